@@ -1,0 +1,54 @@
+"""Constitutive law of the soil skeleton: linear elastic, plane strain, in rate form.
+
+Stress is tension-positive and stored per particle as ``(xx, yy, xy, zz)`` [kPa]; strain is the
+small-strain (tensor) increment of one step.  Large rotations are handled with the Jaumann
+correction, so a rigidly rotating body keeps its stress invariants.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+
+def lame(E, nu):
+    """Lame constants (lambda, mu) [kPa] from Young's modulus E [kPa] and Poisson's ratio nu."""
+    lam = E * nu / ((1 + nu) * (1 - 2 * nu))
+    mu = E / (2 * (1 + nu))
+    return lam, mu
+
+
+def constrained_modulus(E, nu):
+    """Oedometric (P-wave) modulus M = lambda + 2 mu [kPa]."""
+    lam, mu = lame(E, nu)
+    return lam + 2 * mu
+
+
+def elastic_increment(E, nu, grad_du):
+    """Effective-stress increment of one particle from its displacement gradient increment.
+
+    Args:
+        E: Young's modulus [kPa].  nu: Poisson's ratio.
+        grad_du: (2, 2) increment of the displacement gradient, d(du_i)/dx_j [-].
+
+    Returns:
+        (4,) increment (xx, yy, xy, zz) [kPa] (plane strain: zero out-of-plane strain).
+    """
+    lam, mu = lame(E, nu)
+    exx, eyy = grad_du[0, 0], grad_du[1, 1]
+    exy = 0.5 * (grad_du[0, 1] + grad_du[1, 0])
+    tr = exx + eyy
+    return jnp.stack([lam * tr + 2 * mu * exx, lam * tr + 2 * mu * eyy, 2 * mu * exy, lam * tr])
+
+
+def jaumann_rotation(sigma, grad_du):
+    """Objective correction W sigma - sigma W for the spin increment W of one step; (4,) -> (4,)."""
+    omega = 0.5 * (grad_du[0, 1] - grad_du[1, 0])
+    sxx, syy, sxy = sigma[0], sigma[1], sigma[2]
+    return jnp.stack([2 * omega * sxy, -2 * omega * sxy, omega * (syy - sxx), jnp.zeros_like(omega)])
+
+
+def as_tensor(sigma):
+    """(..., 4) stored stress -> (..., 2, 2) in-plane tensor."""
+    return jnp.stack(
+        [jnp.stack([sigma[..., 0], sigma[..., 2]], -1), jnp.stack([sigma[..., 2], sigma[..., 1]], -1)], -2
+    )

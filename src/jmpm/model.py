@@ -1,0 +1,251 @@
+"""From a user `Scene` to the fixed-size arrays of the compiled solver, and the `Params` it
+differentiates.
+
+`Params` holds the material values as traced leaves (changing them never recompiles);
+`Model` holds the discretised scene: material points, tracers (surface points that carry loads,
+settlement gauges and pore-pressure sensors), boundary masks, load tables, plus the static
+configuration (grid, dt, Newmark constants, ...) that fixes shapes and control flow.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import jax.numpy as jnp
+import numpy as np
+
+from ._pytree import pytree, static
+from .grid import GridSpec
+from .pressure import drained_tuple
+from .scene import ConfigError, Material, Scene, _as_polygon
+
+
+@pytree
+class Params:
+    """Material parameters, the leaves `jax.grad` differentiates.
+
+    Any value left as None takes the scene's material value.
+
+    Args:
+        E: Young's modulus [kPa].
+        nu: Poisson's ratio [-].
+        k: permeability (hydraulic conductivity) [m/s].
+        rho: mixture density [Mg/m3].
+        porosity: n [-].
+        Kf: water bulk modulus [kPa].
+        rho_w: water density [Mg/m3].
+    """
+
+    E: object = None
+    nu: object = None
+    k: object = None
+    rho: object = None
+    porosity: object = None
+    Kf: object = None
+    rho_w: object = None
+
+    _NAMES = ("E", "nu", "k", "rho", "porosity", "Kf", "rho_w")
+
+    def resolve(self, material: Material, dtype) -> "Params":
+        """Every field filled (from `material` where None) and cast to `dtype` arrays."""
+        vals = {}
+        for name in self._NAMES:
+            v = getattr(self, name)
+            vals[name] = jnp.asarray(getattr(material, name) if v is None else v, dtype=dtype)
+        return Params(**vals)
+
+    @classmethod
+    def from_material(cls, material: Material) -> "Params":
+        return cls(**{n: getattr(material, n) for n in cls._NAMES})
+
+
+@pytree
+class Model:
+    """The discretised scene (arrays are leaves, the rest is static)."""
+
+    spec: GridSpec = static()
+    dt: float = static()
+    beta: float = static()
+    gamma: float = static()
+    flip: float = static()
+    g: float = static()
+    gravity: bool = static()
+    cg_tol: float = static()
+    cg_maxiter: int = static()
+    save_every: int = static()
+    n_frames: int = static()
+    drained: tuple = static()
+    save_fields: bool = static()
+
+    x0_p: jnp.ndarray  # (n_p, 2) initial positions [m]
+    vol0_p: jnp.ndarray  # (n_p,) initial volumes [m2] (per unit thickness)
+    depth_p: jnp.ndarray  # (n_p,) depth below the top surface [m] (geostatic start)
+    free_I: jnp.ndarray  # (n_nodes, 2) 1 where a velocity component is free, 0 where fixed
+    cell_nodes: jnp.ndarray  # (n_cells, 4) int32
+    x0_t: jnp.ndarray  # (n_t, 2) initial tracer positions [m]
+    load_dir_t: jnp.ndarray  # (n_loads, n_t, 2) force per unit pressure [m] (= kN/m per kPa)
+    load_times: jnp.ndarray  # (n_loads, n_tab) [s]
+    load_values: jnp.ndarray  # (n_loads, n_tab) [kPa]
+    gauge_w: jnp.ndarray  # (n_gauges, n_t) weights of tracers in each gauge (rows sum to 1)
+    sensor_t: jnp.ndarray  # (n_sensors,) int32 tracer index of each pressure sensor
+
+    @property
+    def has_loads(self) -> bool:
+        return self.load_dir_t.shape[0] > 0
+
+    @property
+    def n_steps(self) -> int:
+        return self.save_every * self.n_frames
+
+
+def material_points(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
+    """n x n points per cell inside the union of the bodies: positions (n_p, 2) [m], volumes [m2]."""
+    gr, n = scene.grid, scene.points_per_cell
+    h = gr.cell_size
+    nx, ny = gr.shape
+    a = (np.arange(n) + 0.5) / n
+    sub = np.stack(np.meshgrid(a, a, indexing="xy"), axis=-1).reshape(-1, 2)
+    j, i = np.divmod(np.arange(nx * ny), nx)
+    base = np.stack([i, j], axis=1).astype(float)
+    pts = (base[:, None, :] + sub[None, :, :]).reshape(-1, 2) * h + np.asarray(gr.origin)
+    inside = np.zeros(len(pts), bool)
+    for b in scene.bodies:
+        inside |= _as_polygon(b).contains(pts)
+    pts = pts[inside]
+    if len(pts) == 0:
+        raise ConfigError("the bodies contain no material point: refine the grid or enlarge the bodies")
+    return pts, np.full(len(pts), (h / n) ** 2)
+
+
+def _surface_points(scene: Scene, x0: float, x1: float):
+    """Tracers on the top surface over [x0, x1]: positions, x-widths, outward normals."""
+    h = scene.grid.cell_size / scene.points_per_cell
+    if x1 - x0 <= 1e-12:
+        xs, w = np.array([x0]), np.array([1.0])
+    else:
+        m = max(1, int(math.ceil((x1 - x0) / h - 1e-9)))
+        w = np.full(m, (x1 - x0) / m)
+        xs = x0 + (np.arange(m) + 0.5) * w
+    y, nrm = scene.top_surface(xs)
+    if not np.all(np.isfinite(y)):
+        raise ConfigError(f"the stretch {x0}..{x1} m is not entirely on a body's top surface")
+    return np.stack([xs, y], axis=1), w, nrm
+
+
+def _fixed_mask(scene: Scene) -> np.ndarray:
+    spec = grid_spec(scene)
+    xy = spec.node_xy()
+    free = np.ones((spec.n_nodes, 2))
+    x_min, y_min, x_max, y_max = scene.grid.extent
+    tol = 1e-9 * spec.h
+    on = {
+        "left": np.abs(xy[:, 0] - x_min) < tol,
+        "right": np.abs(xy[:, 0] - x_max) < tol,
+        "bottom": np.abs(xy[:, 1] - y_min) < tol,
+        "top": np.abs(xy[:, 1] - y_max) < tol,
+    }
+    normal = {"left": 0, "right": 0, "bottom": 1, "top": 1}
+    for side, nodes in on.items():
+        kind = getattr(scene.walls, side)
+        if kind == "fixed":
+            free[nodes, :] = 0
+        elif kind == "roller":
+            free[nodes, normal[side]] = 0
+    return free
+
+
+def grid_spec(scene: Scene) -> GridSpec:
+    gr = scene.grid
+    return GridSpec(nx=gr.shape[0], ny=gr.shape[1], h=gr.cell_size, x0=gr.origin[0], y0=gr.origin[1])
+
+
+@functools.lru_cache(maxsize=32)
+def _discretize_host(scene: Scene):
+    spec = grid_spec(scene)
+    x_p, vol_p = material_points(scene)
+    y_top, _ = scene.top_surface(x_p[:, 0])
+    depth = np.where(np.isfinite(y_top), np.maximum(y_top - x_p[:, 1], 0.0), 0.0)
+
+    tracers, load_rows, gauge_rows = [], [], []
+
+    def add(points):
+        start = sum(len(t) for t in tracers)
+        tracers.append(points)
+        return np.arange(start, start + len(points))
+
+    load_parts = []
+    for ld in scene.loads:
+        pts, w, nrm = _surface_points(scene, ld.x0, ld.x1)
+        idx = add(pts)
+        length = w / np.abs(nrm[:, 1])  # surface length of each tributary stretch
+        load_parts.append((idx, -nrm * length[:, None], ld.q.table()))
+    gauge_parts = []
+    for gg in scene.gauges:
+        pts, w, _ = _surface_points(scene, gg.x0, gg.x1)
+        gauge_parts.append((add(pts), w / w.sum()))
+    sensor_idx = add(np.asarray(scene.sensor_positions)) if scene.sensors else np.zeros(0, int)
+    x_t = np.concatenate(tracers, axis=0) if tracers else np.zeros((0, 2))
+    n_t = len(x_t)
+
+    n_tab = max([len(t.times) for _, _, t in load_parts] + [2])
+    load_dir = np.zeros((len(load_parts), n_t, 2))
+    load_times = np.zeros((len(load_parts), n_tab))
+    load_values = np.zeros((len(load_parts), n_tab))
+    for r, (idx, force, tab) in enumerate(load_parts):
+        load_dir[r, idx] = force
+        t, v = list(tab.times), list(tab.values)
+        while len(t) < n_tab:  # pad: hold the last value
+            t.append(t[-1] + 1.0)
+            v.append(v[-1])
+        load_times[r], load_values[r] = t, v
+    gauge_w = np.zeros((len(gauge_parts), n_t))
+    for r, (idx, w) in enumerate(gauge_parts):
+        gauge_w[r, idx] = w
+    del load_rows, gauge_rows
+
+    maxiter = scene.cg_maxiter if scene.cg_maxiter is not None else 2 * spec.n_cells + 20
+    static_fields = dict(
+        spec=spec,
+        dt=float(scene.dt),
+        beta=float(scene.beta),
+        gamma=float(scene.gamma),
+        flip=float(scene.flip),
+        g=float(scene.g),
+        gravity=bool(scene.gravity),
+        cg_tol=float(scene.cg_tol),
+        cg_maxiter=int(maxiter),
+        save_every=scene.save_every,
+        n_frames=scene.n_frames,
+        drained=drained_tuple(scene.drainage),
+        save_fields=bool(scene.save_fields),
+    )
+    arrays = dict(
+        x0_p=x_p,
+        vol0_p=vol_p,
+        depth_p=depth,
+        free_I=_fixed_mask(scene),
+        cell_nodes=spec.cell_nodes(),
+        x0_t=x_t,
+        load_dir_t=load_dir,
+        load_times=load_times,
+        load_values=load_values,
+        gauge_w=gauge_w,
+        sensor_t=np.asarray(sensor_idx, dtype=np.int32),
+    )
+    return static_fields, arrays
+
+
+def discretize(scene: Scene, dtype=None) -> Model:
+    """The compiled solver's view of `scene` (host work cached per scene).
+
+    Args:
+        scene: the scene.
+        dtype: float dtype of the arrays (default: JAX's default float, float64 under x64).
+    """
+    static_fields, arrays = _discretize_host(scene)
+    dtype = dtype or jnp.zeros(()).dtype
+    conv = {
+        k: jnp.asarray(v, dtype=jnp.int32 if v.dtype.kind in "iu" else dtype) for k, v in arrays.items()
+    }
+    return Model(**static_fields, **conv)

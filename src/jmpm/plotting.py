@@ -1,0 +1,67 @@
+"""Figures a geotechnical modeller would otherwise draw by hand (matplotlib, Agg backend).
+
+Units on every axis: time [s], settlement [mm], excess pore pressure [kPa], height [m].
+"""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+
+def plot_settlement(result, path, theory=None, references=(), title=None):
+    """Settlement [mm] of each gauge against time [s], with a theory and reference curves.
+
+    Args:
+        result: a `jmpm.Result`.
+        path: PNG file to write.
+        theory: optional `jmpm.analytic.Terzaghi` drawn as a dashed line.
+        references: (label, times [s], settlement [m]) tuples, e.g. an FEM history.
+    """
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    t = np.asarray(result.times)
+    s = np.asarray(result.settlements)
+    for i, g in enumerate(result.scene.gauges):
+        ax.plot(t, 1e3 * s[:, i], label=f"MPM-FDM {g.name or i}")
+    tt = np.linspace(0, t[-1], 400)[1:]
+    if theory is not None:
+        ax.plot(tt, 1e3 * theory.settlement(tt), "k--", label="Terzaghi (1D theory)")
+    for label, tr, sr in references:
+        ax.plot(np.asarray(tr), 1e3 * np.asarray(sr), ":", lw=2, label=label)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("settlement [mm]")
+    ax.invert_yaxis()
+    ax.grid(alpha=0.3)
+    ax.legend()
+    ax.set_title(title or result.scene.name)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def plot_isochrones(result, path, times, theory=None, title=None):
+    """Excess pore pressure [kPa] at the sensors against their height [m], at chosen times [s]."""
+    fig, ax = plt.subplots(figsize=(5.0, 5.2))
+    t = np.asarray(result.times)
+    y = result.scene.sensor_positions[:, 1]
+    order = np.argsort(y)
+    for k, tq in enumerate(times):
+        i = int(np.argmin(np.abs(t - tq)))
+        (line,) = ax.plot(np.asarray(result.pore_pressure)[i, order], y[order], "o", label=f"MPM t = {t[i]:.0f} s")
+        if theory is not None:
+            ytop = max(getattr(b, "y1", 0.0) for b in result.scene.bodies)
+            yy = np.linspace(0, ytop, 200)
+            ax.plot(theory.pressure(ytop - yy, t[i])[0], yy, "-", color=line.get_color(), lw=1)
+    ax.set_xlabel("excess pore pressure [kPa]")
+    ax.set_ylabel("height y [m]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(title or f"{result.scene.name}: isochrones (lines: theory)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

@@ -1,0 +1,209 @@
+"""Cell-centred pore pressure: the grid operators of DESIGN §3 and the Schur pressure system.
+
+Excess pore pressure ``p_E`` [kPa, compression positive] lives at the centres of the grid cells that
+hold material ("active" cells); empty cells are outside the system (p = 0 there).  With total stress
+``sigma = sigma' - p I``:
+
+* ``G_EI = sum_{p in E} V_p grad N_I(x_p)`` [m] couples pressure and nodal motion:
+  ``(G p)_I = sum_E G_EI p_E`` is the nodal force of the pressure [kN/m],
+  ``(G^T v)_E = sum_I G_EI . v_I`` the volume rate of cell E [m2/s] (per unit thickness).
+* ``(L p)_E = sum_faces T_f (p_nb - p_E)`` is the 5-point Darcy flux balance [m2/s], with
+  ``T_f = (k / gamma_w) * face length / centroid distance``.  Between two active cells the
+  distance is h; a face to an empty cell (the free surface) or to a drained wall takes p = 0 half a
+  cell away (T = 2 k / gamma_w); an impermeable wall adds nothing.
+* ``S_E = n V_E / Kf`` is the storage of the pore water [m2/kPa].
+
+Continuity, backward Euler in p and Newmark in the motion (c = gamma dt - k / g):
+``c G^T a + (S / dt - L) p = -G^T v* + (S / dt) p^n``, and momentum ``M a = f + G p``.
+Eliminating a gives the symmetric positive definite (for c > 0) system
+``A p = [c G^T M^-1 G + S / dt - L] p = -G^T v* + (S / dt) p^n - c G^T M^-1 f``,
+solved matrix-free with `jax.scipy.sparse.linalg.cg` for the change ``p - p^n`` (so the tolerance
+is relative to what a step changes, not to the whole right-hand side), Jacobi-preconditioned.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from ._pytree import pytree
+from .grid import GridSpec
+
+# Faces in the order left, right, bottom, top (the `drained` wall flags use the same order).
+_FACES = ("left", "right", "bottom", "top")
+
+
+def _shift(q: jnp.ndarray, face: int, fill=0) -> jnp.ndarray:
+    """Value of the neighbour across `face` for every cell of a (ny, nx) field; `fill` outside."""
+    if face == 0:
+        return jnp.pad(q, ((0, 0), (1, 0)), constant_values=fill)[:, :-1]
+    if face == 1:
+        return jnp.pad(q, ((0, 0), (0, 1)), constant_values=fill)[:, 1:]
+    if face == 2:
+        return jnp.pad(q, ((1, 0), (0, 0)), constant_values=fill)[:-1, :]
+    return jnp.pad(q, ((0, 1), (0, 0)), constant_values=fill)[1:, :]
+
+
+def cell_sum(spec: GridSpec, cell_p: jnp.ndarray, w_p: jnp.ndarray) -> jnp.ndarray:
+    """Sum a per-particle quantity over the particles of each cell: (n_p, ...) -> (n_cells, ...)."""
+    return jax.ops.segment_sum(w_p, cell_p, num_segments=spec.n_cells)
+
+
+def gradient_operator(spec: GridSpec, cell_p, vol_p, dN_p) -> jnp.ndarray:
+    """G_EI for the four nodes of each cell: (n_cells, 4, 2) [m]."""
+    return cell_sum(spec, cell_p, vol_p[:, None, None] * dN_p)
+
+
+def apply_G(spec: GridSpec, cell_nodes, G_E, p_E) -> jnp.ndarray:
+    """Nodal force of a cell pressure field, (G p)_I: (n_cells,) -> (n_nodes, 2) [kN/m]."""
+    w = G_E * p_E[:, None, None]
+    return jax.ops.segment_sum(w.reshape(-1, 2), cell_nodes.reshape(-1), num_segments=spec.n_nodes)
+
+
+def apply_GT(cell_nodes, G_E, v_I) -> jnp.ndarray:
+    """Discrete divergence of a nodal vector field, (G^T v)_E: (n_nodes, 2) -> (n_cells,)."""
+    return jnp.einsum("ekd,ekd->e", G_E, v_I[cell_nodes])
+
+
+@pytree
+class Faces:
+    """Face transmissibilities of the active cells [m2/(kPa s)] on the (ny, nx) cell layout.
+
+    couple: (4, ny, nx) T_f to an active neighbour, per face (left, right, bottom, top).
+    sink: (ny, nx) sum of T_f to zero-pressure neighbours (free surface, drained walls).
+    """
+
+    couple: jnp.ndarray
+    sink: jnp.ndarray
+
+
+def transmissibilities(spec: GridSpec, active_E, drained, k_over_gw) -> Faces:
+    """Face transmissibilities from the active-cell mask.
+
+    Args:
+        spec: the grid.
+        active_E: (n_cells,) bool, cells holding material.
+        drained: 4 Python bools, drained walls (left, right, bottom, top).
+        k_over_gw: k / gamma_w [m2/(kPa s)] (m/s divided by kN/m3).
+    """
+    act = active_E.reshape(spec.ny, spec.nx)
+    actf = act.astype(jnp.result_type(k_over_gw))
+    ones = jnp.ones_like(actf)
+    couple, sink = [], jnp.zeros_like(actf)
+    for face in range(4):
+        inside = _shift(ones, face, 0)
+        nb_active = _shift(actf, face, 0)
+        couple.append(k_over_gw * actf * nb_active)
+        to_zero = 2.0 * inside * (1 - nb_active) + (2.0 * (1 - inside) if drained[face] else 0.0)
+        sink = sink + k_over_gw * actf * to_zero
+    return Faces(couple=jnp.stack(couple), sink=sink)
+
+
+def apply_laplacian(spec: GridSpec, faces: Faces, p_E) -> jnp.ndarray:
+    """(L p)_E = sum_f T_f (p_nb - p_E), zero-pressure neighbours included: (n_cells,) [m2/s]."""
+    p = p_E.reshape(spec.ny, spec.nx)
+    out = -faces.sink * p
+    for face in range(4):
+        out = out + faces.couple[face] * (_shift(p, face, 0) - p)
+    return out.reshape(-1)
+
+
+@pytree
+class PressureSystem:
+    """The Schur complement operator A and its diagonal, for one step (DESIGN §3)."""
+
+    G_E: jnp.ndarray  # (n_cells, 4, 2) [m]
+    minv_I: jnp.ndarray  # (n_nodes, 2) inverse lumped mass, 0 on fixed / massless dofs [1/Mg]
+    storage_over_dt: jnp.ndarray  # (n_cells,) S_E / dt [m2/(kPa s)]
+    faces: Faces
+    active_E: jnp.ndarray  # (n_cells,) bool
+    c: jnp.ndarray  # gamma dt - k / g [s]
+    cell_nodes: jnp.ndarray  # (n_cells, 4) int32
+
+    def matvec(self, spec: GridSpec, q_E):
+        """A q: (n_cells,) -> (n_cells,); the identity on inactive cells."""
+        coupling = apply_GT(self.cell_nodes, self.G_E, self.minv_I * apply_G(spec, self.cell_nodes, self.G_E, q_E))
+        out = self.c * coupling + self.storage_over_dt * q_E - apply_laplacian(spec, self.faces, q_E)
+        return jnp.where(self.active_E, out, q_E)
+
+    def diagonal(self):
+        """diag(A) for the Jacobi preconditioner: (n_cells,)."""
+        gmg = jnp.einsum("ekd,ekd->e", self.G_E**2, self.minv_I[self.cell_nodes])
+        lap = (jnp.sum(self.faces.couple, axis=0) + self.faces.sink).reshape(-1)
+        d = self.c * gmg + self.storage_over_dt + lap
+        return jnp.where(self.active_E, d, 1.0)
+
+
+def solve_pressure(spec: GridSpec, system: PressureSystem, rhs_E, p_guess_E, tol: float, maxiter: int):
+    """Solve A p = rhs for p as p_guess + delta with Jacobi-preconditioned CG.
+
+    Returns:
+        p_E: (n_cells,) new cell pressure [kPa].
+        rel_residual: ||rhs - A p|| / max(||rhs - A p_guess||, tiny), measured after the solve.
+        converged: bool, the measured residual met the tolerance (CG itself reports nothing).
+    """
+    r0 = rhs_E - system.matvec(spec, p_guess_E)
+    inv_diag = 1.0 / system.diagonal()
+    eps = jnp.finfo(rhs_E.dtype).eps
+    atol = 10 * eps * jnp.linalg.norm(rhs_E)
+    delta, _ = jax.scipy.sparse.linalg.cg(
+        lambda q: system.matvec(spec, q), r0, M=lambda r: inv_diag * r, tol=tol, atol=atol, maxiter=maxiter
+    )
+    r_final = jnp.linalg.norm(r0 - system.matvec(spec, delta))
+    r0_norm = jnp.linalg.norm(r0)
+    converged = r_final <= 100 * jnp.maximum(tol * r0_norm, atol) + jnp.finfo(rhs_E.dtype).tiny
+    return p_guess_E + delta, r_final / jnp.maximum(r0_norm, jnp.finfo(rhs_E.dtype).tiny), converged
+
+
+def sample_cell_field(spec: GridSpec, faces_drained_mask, p_E, active_E, x):
+    """Pressure at points, reconstructed linearly from the cell values with the stencil's boundaries.
+
+    Inside cell E at offset (xi, eta) from its centre (in cell sizes, |xi|, |eta| <= 1/2), each
+    direction uses the one-sided difference toward the face the point is closer to: to an active
+    neighbour ``p_nb - p_E``, to a drained face ``-2 p_E`` (p = 0 on the face), to an impermeable
+    wall 0.  A point at a cell centre reads the cell value exactly.
+
+    Args:
+        faces_drained_mask: 4 Python bools, drained walls (left, right, bottom, top).
+        p_E: (n_cells,) [kPa]; active_E: (n_cells,) bool; x: (n, 2) points [m].
+
+    Returns:
+        (n,) pressure [kPa]; 0 at points in empty cells.
+    """
+    p = jnp.where(active_E, p_E, 0.0).reshape(spec.ny, spec.nx)
+    act = active_E.reshape(spec.ny, spec.nx)
+    ones = jnp.ones_like(p)
+    diffs = []
+    for face in range(4):
+        inside = _shift(ones, face, 0)
+        nb_act = _shift(act.astype(p.dtype), face, 0)
+        nb = _shift(p, face, 0)
+        zero_face = inside * (1 - nb_act) + (1 - inside) * (1.0 if faces_drained_mask[face] else 0.0)
+        diffs.append((inside * nb_act * (nb - p) - 2.0 * zero_face * p).reshape(-1))
+    s = (x - jnp.array([[spec.x0, spec.y0]], dtype=x.dtype)) / spec.h
+    ij = jnp.clip(jnp.floor(s), 0, jnp.array([[spec.nx - 1, spec.ny - 1]], dtype=x.dtype))
+    cell = (ij[:, 1] * spec.nx + ij[:, 0]).astype(jnp.int32)
+    off = s - ij - 0.5
+    px = jnp.where(off[:, 0] > 0, off[:, 0] * diffs[1][cell], -off[:, 0] * diffs[0][cell])
+    py = jnp.where(off[:, 1] > 0, off[:, 1] * diffs[3][cell], -off[:, 1] * diffs[2][cell])
+    return jnp.where(active_E[cell], p.reshape(-1)[cell] + px + py, 0.0)
+
+
+def drained_tuple(drainage) -> tuple[bool, bool, bool, bool]:
+    """Scene drainage -> the (left, right, bottom, top) flags used by the operators."""
+    return tuple(bool(getattr(drainage, f)) for f in _FACES)
+
+
+__all__ = [
+    "gradient_operator",
+    "apply_G",
+    "apply_GT",
+    "Faces",
+    "transmissibilities",
+    "apply_laplacian",
+    "PressureSystem",
+    "solve_pressure",
+    "sample_cell_field",
+    "cell_sum",
+    "drained_tuple",
+]

@@ -1,0 +1,487 @@
+"""What the user describes: grid, bodies, material, walls, drainage, loads, sensors, timing.
+
+A `Scene` is a plain, frozen, validated Python object (host side, no JAX).  `discretize(scene)`
+turns it into the fixed-size arrays the compiled step works on (material points, tracers, masks).
+
+Units (DESIGN §2): kN, m, s, Mg.  Stress and pressure in kPa, density in Mg/m3, permeability
+(hydraulic conductivity) in m/s, bulk moduli in kPa.  Coordinates: x to the right, y upward.
+Excess pore pressure is positive in compression.
+
+Boundary conditions live on the four walls of the rectangular background grid:
+
+* mechanics: each wall is ``"fixed"`` (both velocity components zero), ``"roller"`` (normal
+  component zero) or ``"free"``;
+* drainage: each wall is drained (excess pressure 0 on the wall) or impermeable.  Faces between a
+  material cell and an empty cell are the body's free surface and are always drained.
+
+A body that should touch a wall must have its edge on that grid line.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Sequence, Union
+
+import numpy as np
+
+__all__ = [
+    "ConfigError",
+    "Grid",
+    "Rectangle",
+    "Polygon",
+    "Material",
+    "Walls",
+    "Drainage",
+    "Step",
+    "Ramp",
+    "Table",
+    "SurfaceLoad",
+    "SettlementGauge",
+    "Scene",
+]
+
+WALL_KINDS = ("fixed", "roller", "free")
+
+
+class ConfigError(ValueError):
+    """A scene or parameter value that the solver cannot accept (says which and why)."""
+
+
+def _require(cond: bool, msg: str) -> None:
+    if not cond:
+        raise ConfigError(msg)
+
+
+def _finite(name: str, value: float) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{name} must be a number, got {value!r}") from None
+    _require(math.isfinite(v), f"{name} must be finite, got {value!r}")
+    return v
+
+
+# --------------------------------------------------------------------------------------------
+# Geometry
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Grid:
+    """Rectangular background grid of square cells.
+
+    Args:
+        cell_size: edge length h of a cell [m].
+        shape: number of cells (nx, ny).
+        origin: lower-left corner (x0, y0) [m].
+    """
+
+    cell_size: float
+    shape: tuple[int, int]
+    origin: tuple[float, float] = (0.0, 0.0)
+
+    def __post_init__(self):
+        h = _finite("grid.cell_size", self.cell_size)
+        _require(h > 0, f"grid.cell_size must be > 0 m, got {self.cell_size}")
+        _require(
+            len(self.shape) == 2 and all(int(n) == n and n >= 1 for n in self.shape),
+            f"grid.shape must be two positive integers (nx, ny), got {self.shape}",
+        )
+        object.__setattr__(self, "cell_size", h)
+        object.__setattr__(self, "shape", (int(self.shape[0]), int(self.shape[1])))
+        object.__setattr__(
+            self, "origin", (_finite("grid.origin[0]", self.origin[0]), _finite("grid.origin[1]", self.origin[1]))
+        )
+
+    @property
+    def extent(self) -> tuple[float, float, float, float]:
+        """(x_min, y_min, x_max, y_max) [m]."""
+        x0, y0 = self.origin
+        return (x0, y0, x0 + self.shape[0] * self.cell_size, y0 + self.shape[1] * self.cell_size)
+
+
+@dataclass(frozen=True)
+class Polygon:
+    """A body outline: vertices [(x, y), ...] in metres, in either orientation, not closed."""
+
+    vertices: tuple[tuple[float, float], ...]
+
+    def __post_init__(self):
+        v = tuple((float(a), float(b)) for a, b in self.vertices)
+        _require(len(v) >= 3, f"a polygon needs at least 3 vertices, got {len(v)}")
+        _require(all(math.isfinite(c) for p in v for c in p), "polygon vertices must be finite")
+        object.__setattr__(self, "vertices", v)
+        _require(abs(self.area) > 0, "polygon has zero area")
+
+    @property
+    def area(self) -> float:
+        v = np.asarray(self.vertices)
+        x, y = v[:, 0], v[:, 1]
+        return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+
+    def contains(self, pts: np.ndarray) -> np.ndarray:
+        """Even-odd rule point-in-polygon for an (n, 2) array of points."""
+        v = np.asarray(self.vertices)
+        x, y = pts[:, 0][:, None], pts[:, 1][:, None]
+        xa, ya = v[:, 0][None, :], v[:, 1][None, :]
+        xb, yb = np.roll(v[:, 0], -1)[None, :], np.roll(v[:, 1], -1)[None, :]
+        crosses = (ya > y) != (yb > y)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            x_at = xa + (y - ya) * (xb - xa) / (yb - ya)
+        return (np.sum(crosses & (x < x_at), axis=1) % 2) == 1
+
+    def top(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Highest boundary point above each x: (y_top, outward unit normal), NaN where none."""
+        v = np.asarray(self.vertices)
+        a, b = v, np.roll(v, -1, axis=0)
+        x = np.asarray(x, dtype=float)[:, None]
+        lo, hi = np.minimum(a[:, 0], b[:, 0])[None, :], np.maximum(a[:, 0], b[:, 0])[None, :]
+        vertical = np.isclose(a[:, 0], b[:, 0])[None, :]
+        on = (x >= lo - 1e-12) & (x <= hi + 1e-12) & ~vertical
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (x - a[:, 0][None, :]) / (b[:, 0] - a[:, 0])[None, :]
+        y = a[:, 1][None, :] + t * (b[:, 1] - a[:, 1])[None, :]
+        y = np.where(on, y, -np.inf)
+        k = np.argmax(y, axis=1)
+        y_top = y[np.arange(len(x)), k]
+        d = b[k] - a[k]
+        n = np.stack([-d[:, 1], d[:, 0]], axis=1) / np.linalg.norm(d, axis=1)[:, None]
+        n = np.where(n[:, 1:2] < 0, -n, n)  # the top of a body faces upward
+        found = np.isfinite(y_top)
+        return np.where(found, y_top, np.nan), np.where(found[:, None], n, np.nan)
+
+
+@dataclass(frozen=True)
+class Rectangle:
+    """An axis-aligned body [x0, x1] x [y0, y1] in metres."""
+
+    x0: float
+    y0: float
+    x1: float
+    y1: float
+
+    def __post_init__(self):
+        for name in ("x0", "y0", "x1", "y1"):
+            object.__setattr__(self, name, _finite(f"rectangle.{name}", getattr(self, name)))
+        _require(self.x1 > self.x0 and self.y1 > self.y0, f"rectangle needs x1 > x0 and y1 > y0, got {self}")
+
+    def polygon(self) -> Polygon:
+        return Polygon(((self.x0, self.y0), (self.x1, self.y0), (self.x1, self.y1), (self.x0, self.y1)))
+
+
+Shape = Union[Rectangle, Polygon]
+
+
+def _as_polygon(shape: Shape) -> Polygon:
+    return shape.polygon() if isinstance(shape, Rectangle) else shape
+
+
+# --------------------------------------------------------------------------------------------
+# Material
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Material:
+    """Linear elastic, plane-strain soil skeleton saturated with water.
+
+    Args:
+        E: Young's modulus of the skeleton [kPa].
+        nu: Poisson's ratio of the skeleton [-], 0 <= nu < 0.5.
+        rho: density of the saturated mixture [Mg/m3].
+        porosity: n [-], 0 < n < 1.
+        k: permeability (hydraulic conductivity, Darcy) [m/s], >= 0.
+        Kf: bulk modulus of the pore water [kPa].
+        rho_w: density of the pore water [Mg/m3].
+
+    Defaults other than E, nu, rho and k are DESIGN §1's choices (the paper does not give them).
+    """
+
+    E: float = 4350.0
+    nu: float = 0.45
+    rho: float = 1.5
+    k: float = 5.52e-5
+    porosity: float = 0.4
+    Kf: float = 2.2e6
+    rho_w: float = 1.0
+
+    def __post_init__(self):
+        for f in dataclasses.fields(self):
+            object.__setattr__(self, f.name, _finite(f"material.{f.name}", getattr(self, f.name)))
+        _require(self.E > 0, f"material.E (Young's modulus) must be > 0 kPa, got {self.E}")
+        _require(0.0 <= self.nu < 0.5, f"material.nu (Poisson's ratio) must be in [0, 0.5), got {self.nu}")
+        _require(self.rho > 0, f"material.rho (mixture density) must be > 0 Mg/m3, got {self.rho}")
+        _require(self.k >= 0, f"material.k (permeability) must be >= 0 m/s, got {self.k}")
+        _require(0 < self.porosity < 1, f"material.porosity must be in (0, 1), got {self.porosity}")
+        _require(self.Kf > 0, f"material.Kf (water bulk modulus) must be > 0 kPa, got {self.Kf}")
+        _require(self.rho_w > 0, f"material.rho_w (water density) must be > 0 Mg/m3, got {self.rho_w}")
+
+    @property
+    def constrained_modulus(self) -> float:
+        """Oedometric modulus M = E (1 - nu) / ((1 + nu)(1 - 2 nu)) [kPa]."""
+        return self.E * (1 - self.nu) / ((1 + self.nu) * (1 - 2 * self.nu))
+
+
+# --------------------------------------------------------------------------------------------
+# Boundary conditions
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Walls:
+    """Mechanical condition on each grid wall: "fixed", "roller" or "free"."""
+
+    left: str = "roller"
+    right: str = "roller"
+    bottom: str = "fixed"
+    top: str = "free"
+
+    def __post_init__(self):
+        for side in ("left", "right", "bottom", "top"):
+            kind = getattr(self, side)
+            _require(kind in WALL_KINDS, f"walls.{side} must be one of {WALL_KINDS}, got {kind!r}")
+
+
+@dataclass(frozen=True)
+class Drainage:
+    """Hydraulic condition on each grid wall: True = drained (p = 0), False = impermeable."""
+
+    left: bool = False
+    right: bool = False
+    bottom: bool = False
+    top: bool = True
+
+    def __post_init__(self):
+        for side in ("left", "right", "bottom", "top"):
+            _require(isinstance(getattr(self, side), bool), f"drainage.{side} must be true or false")
+
+
+# --------------------------------------------------------------------------------------------
+# Loads: time functions and surface tractions
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Table:
+    """Piecewise-linear time function through (t [s], value [kPa]) points, held constant after."""
+
+    times: tuple[float, ...]
+    values: tuple[float, ...]
+
+    def __post_init__(self):
+        t = tuple(_finite("table time", x) for x in self.times)
+        v = tuple(_finite("table value", x) for x in self.values)
+        _require(len(t) == len(v) >= 1, "a load table needs as many times as values, at least one")
+        _require(all(b > a for a, b in zip(t, t[1:])), "load table times must increase strictly")
+        _require(t[0] >= 0, "load table times must be >= 0 s")
+        object.__setattr__(self, "times", t)
+        object.__setattr__(self, "values", v)
+
+    def table(self) -> "Table":
+        return self
+
+    def __call__(self, t):
+        return np.interp(t, self.times, self.values) if len(self.times) > 1 else np.full_like(np.asarray(t, float), self.values[0])
+
+
+@dataclass(frozen=True)
+class Step:
+    """A load q [kPa] applied at t = 0 and held."""
+
+    q: float
+
+    def table(self) -> Table:
+        return Table((0.0,), (float(self.q),))
+
+    def __call__(self, t):
+        return self.table()(t)
+
+
+@dataclass(frozen=True)
+class Ramp:
+    """A load rising linearly from 0 at t = 0 to q [kPa] at t = t_ramp [s], then held."""
+
+    q: float
+    t_ramp: float
+
+    def __post_init__(self):
+        _require(_finite("ramp.t_ramp", self.t_ramp) > 0, f"ramp.t_ramp must be > 0 s, got {self.t_ramp}")
+
+    def table(self) -> Table:
+        return Table((0.0, float(self.t_ramp)), (0.0, float(self.q)))
+
+    def __call__(self, t):
+        return self.table()(t)
+
+
+TimeFunction = Union[Step, Ramp, Table]
+
+
+@dataclass(frozen=True)
+class SurfaceLoad:
+    """Pressure q(t) [kPa] normal to the body's top surface for x0 <= x <= x1 [m].
+
+    Positive q pushes into the body (a surcharge).  The load is carried by surface tracers that
+    move with the body, so it stays on the deformed surface.
+    """
+
+    x0: float
+    x1: float
+    q: TimeFunction
+
+    def __post_init__(self):
+        _require(_finite("load.x1", self.x1) > _finite("load.x0", self.x0), f"a load needs x1 > x0, got {self.x0}..{self.x1}")
+        _require(isinstance(self.q, (Step, Ramp, Table)), "load.q must be a Step, Ramp or Table time function")
+
+
+@dataclass(frozen=True)
+class SettlementGauge:
+    """Mean settlement [m, positive downward] of the top surface over x0 <= x <= x1 [m].
+
+    x1 = x0 (the default) is a settlement plate at a single point.
+    """
+
+    x0: float
+    x1: float | None = None
+    name: str = ""
+
+    def __post_init__(self):
+        x1 = self.x0 if self.x1 is None else self.x1
+        _require(_finite("gauge.x1", x1) >= _finite("gauge.x0", self.x0), "a settlement gauge needs x1 >= x0")
+        object.__setattr__(self, "x1", float(x1))
+
+
+# --------------------------------------------------------------------------------------------
+# Scene
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Scene:
+    """Everything the solver needs to know about a problem, validated on construction.
+
+    Args:
+        grid: the background grid.
+        bodies: rectangles and/or polygons filled with material points (their union).
+        material: the soil (default values of `jmpm.Params`).
+        points_per_cell: n, so that each full cell holds n x n material points.
+        dt: time step [s].
+        t_end: end time [s]; rounded to a whole number of output intervals.
+        output_interval: time between saved frames [s]; a multiple of dt.
+        walls, drainage: boundary conditions on the grid walls.
+        loads: surface loads.
+        gravity: apply the buoyant weight (rho - rho_w) g and start from geostatic effective
+            stress (K0 = nu / (1 - nu)); off by default.
+        g: gravitational acceleration [m/s2] (also enters Darcy's law through k / g).
+        gauges: settlement gauges (the first is `Result.settlement`).
+        sensors: pore-pressure sensors, points (x, y) [m] in the initial configuration; they move
+            with the soil.
+        beta, gamma: Newmark parameters (the paper's damped 0.3025, 0.6).
+        flip: FLIP fraction of the particle velocity update (1 = pure FLIP, 0 = pure PIC).
+        cg_tol: relative tolerance of the pressure solve (on the pressure change of a step).
+        cg_maxiter: iteration cap of the pressure solve (None: 2 x cells + 20).
+        save_fields: also store particle fields (positions, pressure, effective stress) per frame.
+        name: a label.
+    """
+
+    grid: Grid
+    bodies: tuple[Shape, ...]
+    material: Material = field(default_factory=Material)
+    points_per_cell: int = 2
+    dt: float = 0.0005
+    t_end: float = 3000.0
+    output_interval: float = 10.0
+    walls: Walls = field(default_factory=Walls)
+    drainage: Drainage = field(default_factory=Drainage)
+    loads: tuple[SurfaceLoad, ...] = ()
+    gravity: bool = False
+    g: float = 9.81
+    gauges: tuple[SettlementGauge, ...] = ()
+    sensors: tuple[tuple[float, float], ...] = ()
+    beta: float = 0.3025
+    gamma: float = 0.6
+    flip: float = 0.99
+    cg_tol: float = 1e-6
+    cg_maxiter: int | None = None
+    save_fields: bool = False
+    name: str = "scene"
+
+    def __post_init__(self):
+        bodies = tuple(self.bodies) if isinstance(self.bodies, (list, tuple)) else (self.bodies,)
+        object.__setattr__(self, "bodies", bodies)
+        object.__setattr__(self, "loads", tuple(self.loads))
+        object.__setattr__(self, "gauges", tuple(self.gauges))
+        object.__setattr__(self, "sensors", tuple((float(x), float(y)) for x, y in self.sensors))
+        _require(isinstance(self.grid, Grid), "scene.grid must be a jmpm.Grid")
+        _require(isinstance(self.material, Material), "scene.material must be a jmpm.Material")
+        _require(len(bodies) >= 1, "a scene needs at least one body")
+        _require(all(isinstance(b, (Rectangle, Polygon)) for b in bodies), "bodies must be Rectangle or Polygon")
+        _require(int(self.points_per_cell) == self.points_per_cell and 1 <= self.points_per_cell <= 8,
+                 f"points_per_cell must be an integer in 1..8, got {self.points_per_cell}")
+        object.__setattr__(self, "points_per_cell", int(self.points_per_cell))
+        dt = _finite("dt", self.dt)
+        _require(dt > 0, f"dt must be > 0 s, got {self.dt}")
+        _require(_finite("t_end", self.t_end) > 0, f"t_end must be > 0 s, got {self.t_end}")
+        _require(_finite("output_interval", self.output_interval) > 0, "output_interval must be > 0 s")
+        ratio = self.output_interval / dt
+        _require(ratio >= 1 - 1e-9 and abs(ratio - round(ratio)) < 1e-6 * max(1.0, ratio),
+                 f"output_interval ({self.output_interval} s) must be a whole multiple of dt ({dt} s)")
+        _require(0 < self.gamma <= 1 and 0 <= self.beta <= 0.5, "Newmark needs 0 < gamma <= 1 and 0 <= beta <= 0.5")
+        _require(0 <= self.flip <= 1, f"flip must be in [0, 1], got {self.flip}")
+        _require(_finite("cg_tol", self.cg_tol) > 0, "cg_tol must be > 0")
+        _require(_finite("g", self.g) > 0, "g must be > 0 m/s2")
+        x_min, y_min, x_max, y_max = self.grid.extent
+        tol = 1e-9 * max(1.0, abs(x_max) + abs(y_max))
+        for b in bodies:
+            v = np.asarray(_as_polygon(b).vertices)
+            _require(
+                v[:, 0].min() >= x_min - tol and v[:, 0].max() <= x_max + tol
+                and v[:, 1].min() >= y_min - tol and v[:, 1].max() <= y_max + tol,
+                f"body {b} lies (partly) outside the grid [{x_min}, {x_max}] x [{y_min}, {y_max}] m",
+            )
+        for ld in self.loads:
+            _require(isinstance(ld, SurfaceLoad), "loads must be jmpm.SurfaceLoad")
+            _require(np.isfinite(self.top_surface(np.array([0.5 * (ld.x0 + ld.x1)]))[0]).all(),
+                     f"load on {ld.x0}..{ld.x1} m is on no body surface")
+        for gg in self.gauges:
+            _require(isinstance(gg, SettlementGauge), "gauges must be jmpm.SettlementGauge")
+            _require(np.isfinite(self.top_surface(np.array([gg.x0, gg.x1]))[0]).all(),
+                     f"settlement gauge at {gg.x0}..{gg.x1} m is on no body surface")
+        for s in self.sensors:
+            _require(x_min <= s[0] <= x_max and y_min <= s[1] <= y_max, f"sensor {s} is outside the grid")
+
+    # -- derived quantities --------------------------------------------------------------------
+
+    @property
+    def sensor_positions(self) -> np.ndarray:
+        """(n_sensors, 2) initial sensor positions [m] (columns of `Result.pore_pressure`)."""
+        return np.asarray(self.sensors, dtype=float).reshape(-1, 2)
+
+    @property
+    def save_every(self) -> int:
+        return int(round(self.output_interval / self.dt))
+
+    @property
+    def n_frames(self) -> int:
+        return max(1, int(round(self.t_end / self.output_interval)))
+
+    @property
+    def n_steps(self) -> int:
+        return self.save_every * self.n_frames
+
+    def top_surface(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Top of the union of bodies above each x: (y [m], outward normal), NaN where none."""
+        best_y = np.full(len(x), -np.inf)
+        best_n = np.full((len(x), 2), np.nan)
+        for b in self.bodies:
+            y, n = _as_polygon(b).top(x)
+            better = np.nan_to_num(y, nan=-np.inf) > best_y
+            best_y = np.where(better, y, best_y)
+            best_n = np.where(better[:, None], n, best_n)
+        return np.where(np.isfinite(best_y), best_y, np.nan), best_n
+
+    def replace(self, **changes) -> "Scene":
+        """A copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)

@@ -1,0 +1,151 @@
+"""Built-in reference scenes (DESIGN §4).  Units: m, s, kPa.
+
+Each function returns a validated `jmpm.Scene`; cell size, points per cell, dt and t_end can be
+overridden, and any other `Scene` field can be passed through ``**overrides``.  Every grid has one
+row of empty cells above the body, so the top surface is a free (drained) surface that may move.
+"""
+
+from __future__ import annotations
+
+from .scene import (
+    ConfigError,
+    Drainage,
+    Grid,
+    Material,
+    Polygon,
+    Ramp,
+    Rectangle,
+    Scene,
+    SettlementGauge,
+    Step,
+    SurfaceLoad,
+    Walls,
+)
+
+COLUMN_HEIGHT = 10.0  # m
+LOAD = 50.0  # kPa
+
+
+def _cells(length: float, h: float, what: str) -> int:
+    n = length / h
+    if abs(n - round(n)) > 1e-9 * max(1.0, n):
+        raise ConfigError(f"cell_size = {h} m must divide the {what} ({length} m) into whole cells")
+    return int(round(n))
+
+
+def _column(name, load, cell_size, points_per_cell, dt, t_end, width_cells, output_interval, **overrides):
+    h = float(cell_size)
+    ny = _cells(COLUMN_HEIGHT, h, "column height")
+    if int(width_cells) != width_cells or width_cells < 1:
+        raise ConfigError(f"width_cells must be a positive integer, got {width_cells}")
+    W = int(width_cells) * h
+    kw = dict(
+        grid=Grid(cell_size=h, shape=(int(width_cells), ny + 1)),
+        bodies=(Rectangle(0.0, 0.0, W, COLUMN_HEIGHT),),
+        material=Material(),
+        points_per_cell=points_per_cell,
+        dt=dt,
+        t_end=t_end,
+        output_interval=output_interval,
+        walls=Walls(left="roller", right="roller", bottom="fixed", top="free"),
+        drainage=Drainage(left=False, right=False, bottom=False, top=True),
+        loads=(SurfaceLoad(0.0, W, load),),
+        gauges=(SettlementGauge(0.0, W, name="top"),),
+        sensors=tuple((W / 2, float(y)) for y in range(0, 10)),
+        name=name,
+    )
+    kw.update(overrides)
+    return Scene(**kw)
+
+
+def seed_column(cell_size=0.5, points_per_cell=2, dt=0.0005, t_end=3000.0, *, width_cells=1,
+                output_interval=10.0, **overrides) -> Scene:
+    """The paper's verification case as a column: H = 10 m, 50 kPa ramped over 1000 s, held.
+
+    Lateral walls roller and impermeable, bottom fixed and impermeable, top free and drained.
+    Material: E = 4350 kPa, nu = 0.45, rho = 1.5 Mg/m3, k = 5.52e-5 m/s (n = 0.4, Kf = 2.2e6 kPa).
+    Defaults are the paper's: dt = 0.0005 s, t_end = 3000 s.  Sensors at the column's axis at
+    y = 0, 1, ..., 9 m; one settlement gauge over the whole top.
+
+    Args:
+        cell_size: h [m], must divide 10 m.
+        points_per_cell: n for n x n material points per cell.
+        dt: time step [s].  t_end: end time [s].
+        width_cells: width of the column in cells.
+        output_interval: time between frames [s].
+    """
+    return _column("seed_column", Ramp(LOAD, 1000.0), cell_size, points_per_cell, dt, t_end, width_cells,
+                   output_interval, **overrides)
+
+
+def terzaghi(cell_size=0.5, points_per_cell=2, dt=0.0005, t_end=3000.0, *, width_cells=1,
+             output_interval=10.0, **overrides) -> Scene:
+    """`seed_column` with the 50 kPa applied at t = 0 and held (Terzaghi's classical problem)."""
+    return _column("terzaghi", Step(LOAD), cell_size, points_per_cell, dt, t_end, width_cells,
+                   output_interval, **overrides)
+
+
+def strip_footing(cell_size=0.5, points_per_cell=2, dt=0.0005, t_end=3000.0, *, output_interval=10.0,
+                  **overrides) -> Scene:
+    """A strip load on a 20 m x 10 m layer (half model, x = 0 is the symmetry plane).
+
+    50 kPa on 0 <= x <= 2 m ramped over 100 s, held to t_end.  Walls: left and right roller and
+    impermeable, bottom fixed and impermeable; the top surface is free and drained.  Gauges: the
+    mean under the footing, its centre (x = 0) and its edge (x = 2 m).
+    """
+    h = float(cell_size)
+    W, H = 20.0, COLUMN_HEIGHT
+    kw = dict(
+        grid=Grid(cell_size=h, shape=(_cells(W, h, "width"), _cells(H, h, "height") + 1)),
+        bodies=(Rectangle(0.0, 0.0, W, H),),
+        material=Material(),
+        points_per_cell=points_per_cell,
+        dt=dt,
+        t_end=t_end,
+        output_interval=output_interval,
+        walls=Walls(left="roller", right="roller", bottom="fixed", top="free"),
+        drainage=Drainage(left=False, right=False, bottom=False, top=True),
+        loads=(SurfaceLoad(0.0, 2.0, Ramp(LOAD, 100.0)),),
+        gauges=(SettlementGauge(0.0, 2.0, name="footing"), SettlementGauge(0.0, name="centre"),
+                SettlementGauge(2.0, name="edge")),
+        sensors=((0.0, 9.0), (0.0, 8.0), (0.0, 6.0), (0.0, 4.0), (2.0, 9.0), (2.0, 8.0), (2.0, 6.0),
+                 (5.0, 8.0), (5.0, 5.0)),
+        name="strip_footing",
+    )
+    kw.update(overrides)
+    return Scene(**kw)
+
+
+def levee(cell_size=0.5, points_per_cell=2, dt=0.0005, t_end=1000.0, *, output_interval=10.0,
+          surcharge=30.0, **overrides) -> Scene:
+    """A levee: trapezoidal embankment (crest 4 m, height 4 m, slopes 1:2) on a 5 m foundation.
+
+    Half model (x = 0 is the levee axis), 25 m wide.  A surcharge [kPa] on the half crest
+    (0 <= x <= 2 m), ramped over 100 s.  Crest, slopes and ground surface are free and drained.
+    """
+    h = float(cell_size)
+    W, Hf, Hl, crest, slope = 25.0, 5.0, 4.0, 2.0, 2.0
+    toe = crest + slope * Hl
+    if min(_cells(W, h, "width"), _cells(Hf, h, "foundation")) < 1:
+        raise ConfigError("grid too coarse")
+    kw = dict(
+        grid=Grid(cell_size=h, shape=(_cells(W, h, "width"), _cells(Hf + Hl, h, "height") + 2)),
+        bodies=(Rectangle(0.0, 0.0, W, Hf),
+                Polygon(((0.0, Hf), (toe, Hf), (crest, Hf + Hl), (0.0, Hf + Hl)))),
+        material=Material(),
+        points_per_cell=points_per_cell,
+        dt=dt,
+        t_end=t_end,
+        output_interval=output_interval,
+        walls=Walls(left="roller", right="roller", bottom="fixed", top="free"),
+        drainage=Drainage(left=False, right=False, bottom=False, top=True),
+        loads=(SurfaceLoad(0.0, crest, Ramp(surcharge, 100.0)),),
+        gauges=(SettlementGauge(0.0, crest, name="crest"), SettlementGauge(toe + 1.0, name="beyond toe")),
+        sensors=((0.0, Hf + 2.0), (0.0, Hf - 1.0), (0.0, 2.0), (toe, Hf - 1.0)),
+        name="levee",
+    )
+    kw.update(overrides)
+    return Scene(**kw)
+
+
+__all__ = ["seed_column", "terzaghi", "strip_footing", "levee"]

@@ -1,0 +1,235 @@
+"""The time loop and its outputs: `simulate(params, scene) -> Result`.
+
+The loop is two nested `lax.scan`s: the outer one over saved frames, the inner one over the
+`save_every` steps of a frame, wrapped in `jax.checkpoint`.  Reverse-mode memory therefore grows
+with the number of frames plus one frame's steps, not with the number of steps.  Outputs
+(settlement, sensor pressures, fields) are computed on output frames only.
+
+Compilation happens once per scene structure (grid, particle count, dt, save interval, ...);
+changing `Params` values never recompiles.
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._pytree import pytree, static
+from .grid import locate
+from .model import Model, Params, discretize
+from .pressure import cell_sum, sample_cell_field
+from .scene import ConfigError, Scene
+from .step import STATUS_BITS, State, initial_state, step
+
+
+class SimulationError(RuntimeError):
+    """The run failed (NaN, unstable step, CG not converged, ...); the message says what to change."""
+
+
+# Measured stability limit of this scheme (explicit effective stress at the Newmark predictor,
+# implicit pressure): dt_crit = factor(points per cell) * h / sqrt(M / rho), bisected on a column
+# two cells wide (benchmarks/stability.py).  More points per cell integrate the stiffness more
+# exactly and lower the limit; the elastic CFL estimate h / sqrt(M / rho) is factor 1.
+STABILITY_FACTORS = {1: 2.45, 2: 1.85, 3: 1.70, 4: 1.64}
+SAFETY = 0.9
+
+
+def stability_factor(points_per_cell: int) -> float:
+    """Measured dt_crit / (h / sqrt(M / rho)) for n x n points per cell."""
+    return STABILITY_FACTORS.get(points_per_cell, min(STABILITY_FACTORS.values()) * 0.95)
+
+
+def critical_dt(scene: Scene, params: Params | None = None) -> float:
+    """Measured stability limit dt_crit [s] of the scheme for a scene's grid and material."""
+    vals = _concrete_values(params or Params(), scene)
+    M = vals["E"] * (1 - vals["nu"]) / ((1 + vals["nu"]) * (1 - 2 * vals["nu"]))
+    return stability_factor(scene.points_per_cell) * scene.grid.cell_size / math.sqrt(M / vals["rho"])
+
+
+def stable_dt(scene: Scene, params: Params | None = None) -> float:
+    """A safe time step [s]: SAFETY x the measured stability limit (`critical_dt`)."""
+    return SAFETY * critical_dt(scene, params)
+
+
+def _concrete_values(params: Params, scene: Scene) -> dict | None:
+    """Parameter values as floats (the scene's where None), or None when any is traced."""
+    vals = {}
+    for n in Params._NAMES:
+        v = getattr(params, n)
+        if v is None:
+            v = getattr(scene.material, n)
+        try:
+            vals[n] = float(v)
+        except (jax.errors.ConcretizationTypeError, TypeError):
+            return None
+    return vals
+
+
+@pytree
+class Result:
+    """Output of `simulate`.
+
+    Attributes:
+        times: (n_frames,) output times [s].
+        settlements: (n_frames, n_gauges) settlement of each gauge [m, positive downward].
+        pore_pressure: (n_frames, n_sensors) excess pore pressure at the sensors [kPa,
+            compression positive], columns in the order of `scene.sensors`.
+        fields: dict of per-frame particle fields when `scene.save_fields` (positions "x" [m],
+            displacement "u" [m], pressure "p" [kPa], effective stress "sigma" (xx, yy, xy, zz)
+            [kPa], volume "vol" [m2]) and the cell pressure "p_cell" [kPa]; else empty.
+        status: int failure bits (0 = fine).  max_residual: largest relative CG residual.
+        final: the solver `State` at the end (for restarts and inspection).
+        scene: the scene that was run.
+    """
+
+    times: jnp.ndarray
+    settlements: jnp.ndarray
+    pore_pressure: jnp.ndarray
+    fields: dict
+    status: jnp.ndarray
+    max_residual: jnp.ndarray
+    final: State
+    scene: Scene = static()
+
+    @property
+    def settlement(self) -> jnp.ndarray:
+        """(n_frames,) settlement of the scene's first gauge [m, positive downward]."""
+        return self.settlements[:, 0]
+
+
+def _frame_outputs(params: Params, model: Model, state: State):
+    x_t = model.x0_t + state.u_t
+    settle = -(model.gauge_w @ state.u_t[:, 1]) if model.gauge_w.shape[0] else jnp.zeros((0,), x_t.dtype)
+    if model.sensor_t.shape[0]:
+        cell_p = locate(model.spec, model.x0_p + state.u_p)[0]
+        active = cell_sum(model.spec, cell_p, state.vol_p) > 0
+        pp = sample_cell_field(model.spec, model.drained, state.p_E, active, x_t[model.sensor_t])
+    else:
+        pp = jnp.zeros((0,), x_t.dtype)
+    fields = {}
+    if model.save_fields:
+        fields = dict(
+            x=model.x0_p + state.u_p, u=state.u_p, p=state.p_p, sigma=state.sigma_p, vol=state.vol_p, p_cell=state.p_E
+        )
+    return settle, pp, fields
+
+
+@jax.jit
+def _run(params: Params, model: Model, state0: State):
+    def one_step(state, _):
+        return step(params, model, state), None
+
+    @jax.checkpoint
+    def one_frame(state):
+        state, _ = jax.lax.scan(one_step, state, None, length=model.save_every)
+        return state
+
+    def frame(state, _):
+        state = one_frame(state)
+        return state, _frame_outputs(params, model, state)
+
+    final, (settle, pp, fields) = jax.lax.scan(frame, state0, None, length=model.n_frames)
+    return final, settle, pp, fields
+
+
+def simulate_cache_size() -> int:
+    """Number of compiled programs of the time loop (for tests that count recompilations)."""
+    return _run._cache_size()
+
+
+def describe_status(status: int) -> str:
+    """Human-readable list of the failure bits in `status`."""
+    return "; ".join(msg for bit, msg in STATUS_BITS.items() if status & bit)
+
+
+def _host_checks(params: Params, scene: Scene) -> None:
+    """Fail fast, before compiling, on concrete parameters that cannot work."""
+    vals = _concrete_values(params, scene)
+    if vals is None:
+        return  # traced: the in-graph status bits take over
+    for name, v in vals.items():
+        if not math.isfinite(v):
+            raise ConfigError(f"parameter {name} = {v} is not finite")
+    if vals["E"] <= 0:
+        raise ConfigError(f"E must be > 0 kPa, got {vals['E']}")
+    if not 0 <= vals["nu"] < 0.5:
+        raise ConfigError(f"nu must be in [0, 0.5), got {vals['nu']}")
+    if vals["k"] < 0 or vals["rho"] <= 0 or vals["Kf"] <= 0 or not 0 < vals["porosity"] < 1:
+        raise ConfigError(f"invalid material parameters {vals}")
+    c = scene.gamma * scene.dt - vals["k"] / scene.g
+    if c <= 0:
+        raise ConfigError(
+            f"gamma*dt - k/g = {c:.3g} s <= 0 (dt = {scene.dt} s, k = {vals['k']} m/s): the pressure system "
+            f"is not positive definite; use dt > {vals['k'] / (scene.g * scene.gamma):.3g} s"
+        )
+    dt_crit = critical_dt(scene, params)
+    if scene.dt > dt_crit:
+        raise ConfigError(
+            f"dt = {scene.dt} s is beyond the stability limit of this scheme, about {dt_crit:.3g} s for "
+            f"h = {scene.grid.cell_size} m, {scene.points_per_cell}x{scene.points_per_cell} points per cell and "
+            f"M/rho = {vals['E'] * (1 - vals['nu']) / ((1 + vals['nu']) * (1 - 2 * vals['nu'])) / vals['rho']:.4g} "
+            f"m2/s2; use dt <= {stable_dt(scene, params):.3g} s (jmpm.stable_dt)"
+        )
+
+
+def _raise_on_status(status, max_residual):
+    status = int(status)
+    if status:
+        raise SimulationError(
+            f"simulation failed (status {status}, max CG residual {float(max_residual):.3g}): "
+            + describe_status(status)
+        )
+
+
+def simulate(params: Params, scene: Scene, *, throw: bool = True, dtype=None) -> Result:
+    """Run a scene.
+
+    Args:
+        params: material parameters (`jmpm.Params`); None fields take the scene's values.  The
+            values may be traced (`jax.grad`, `jax.jit`, `jax.vmap`) without recompiling.
+        scene: the scene (`jmpm.scenes.*` or a `jmpm.Scene`).
+        throw: raise `SimulationError` if any failure bit is set.  With concrete inputs the check is
+            made on the host after the run; under a JAX transformation it is a callback that raises
+            at run time (on an accelerator such errors may only be printed).
+        dtype: float dtype (default: JAX's default, float64 with x64 enabled).
+
+    Returns:
+        `Result` with output times [s], settlements [m], sensor pore pressures [kPa] and fields.
+
+    Raises:
+        ConfigError: parameters that cannot work (checked before running when concrete), e.g. dt
+            beyond the stability limit or gamma*dt - k/g <= 0.
+        SimulationError: the run failed; the message names the cause and what to change.
+    """
+    if not isinstance(scene, Scene):
+        raise ConfigError(f"scene must be a jmpm.Scene, got {type(scene).__name__}")
+    if not isinstance(params, Params):
+        raise ConfigError(f"params must be a jmpm.Params, got {type(params).__name__}")
+    _host_checks(params, scene)
+    model = discretize(scene, dtype)
+    dt_ = model.x0_p.dtype
+    p = params.resolve(scene.material, dt_)
+    final, settle, pp, fields = _run(p, model, initial_state(p, model))
+    times = jnp.asarray(scene.output_interval * np.arange(1, model.n_frames + 1), dtype=dt_)
+    result = Result(
+        times=times,
+        settlements=settle,
+        pore_pressure=pp,
+        fields=fields,
+        status=final.status,
+        max_residual=final.max_residual,
+        final=final,
+        scene=scene,
+    )
+    if throw:
+        if isinstance(final.status, jax.core.Tracer):
+            jax.debug.callback(_raise_on_status, final.status, final.max_residual)
+        else:
+            _raise_on_status(final.status, final.max_residual)
+    return result
+
+
+__all__ = ["simulate", "simulate_cache_size", "Result", "SimulationError", "stable_dt", "critical_dt", "describe_status"]

@@ -1,0 +1,234 @@
+"""One step of the coupled two-phase MPM-FDM scheme, in the order of the paper's Fig. 1.
+
+1. particle mass and momentum to the grid (lumped mass), nodal velocity v^n;
+2. effective stress at the Newmark predictor displacement and the nodal forces it gives
+   (evaluating it at the *previous* stress is unstable in 2D, DESIGN §7);
+3. cell pressure p^n = volume-weighted mean of the particle pressures in each cell;
+4. momentum + continuity solved together: the Schur pressure system for p^{n+1}, then
+   a = M^-1 (f + G p);
+5. Newmark: v^{n+1} = v^n + dt ((1 - gamma) a^n + gamma a),
+   du = dt v^n + dt^2 ((1/2 - beta) a^n + beta a);
+6. particle strain increment from du, stress increment from the constitutive law;
+7. particle velocity (FLIP/PIC blend), displacement, volume;
+8. every particle takes its cell's new pressure; tracers (loads, gauges, sensors) move with du.
+
+Failures are bits in `State.status` (see `STATUS_BITS`); nothing is raised inside the step.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from . import material as mat
+from ._pytree import pytree
+from .grid import locate
+from .model import Model, Params
+from .pressure import (
+    PressureSystem,
+    apply_G,
+    apply_GT,
+    cell_sum,
+    gradient_operator,
+    solve_pressure,
+    transmissibilities,
+)
+from .transfer import (
+    gather_from_nodes,
+    gather_gradient,
+    internal_force,
+    lumped_mass_and_momentum,
+)
+
+# Failure bits of State.status, with what the user should change.
+NAN = 1
+CG_NOT_CONVERGED = 2
+NEGATIVE_VOLUME = 4
+LEFT_GRID = 8
+C_NOT_POSITIVE = 16
+STATUS_BITS = {
+    NAN: "the solution became NaN or infinite: the step is unstable (reduce dt, or use dt='auto')",
+    CG_NOT_CONVERGED: "the pressure solve (CG) did not converge: raise cg_maxiter or cg_tol, or reduce dt",
+    NEGATIVE_VOLUME: "a material point's volume became zero or negative: the motion is unstable or too "
+    "large for the grid (reduce dt or refine the grid)",
+    LEFT_GRID: "material points or tracers left the grid: enlarge the grid or check the loads and "
+    "boundary conditions (an unstable step also does this: reduce dt)",
+    C_NOT_POSITIVE: "gamma*dt - k/g <= 0: the pressure system is not positive definite; increase dt "
+    "above k/(g*gamma) or lower the permeability",
+}
+
+
+@pytree
+class State:
+    """Solver state between steps.
+
+    Particle arrays (suffix _p), nodal (_I), cell (_E), tracer (_t):
+        u_p: (n_p, 2) displacement from the initial position [m] (kept apart from the position so
+            float32 still resolves a step's motion).
+        v_p: (n_p, 2) velocity [m/s].
+        sigma_p: (n_p, 4) effective stress (xx, yy, xy, zz) [kPa], tension positive.
+        p_p: (n_p,) excess pore pressure [kPa], compression positive.
+        vol_p: (n_p,) volume [m2 per unit thickness].
+        a_I: (n_nodes, 2) nodal acceleration of the last step [m/s2] (Newmark).
+        p_E: (n_cells,) last cell pressure [kPa].
+        u_t: (n_t, 2) tracer displacement [m].
+        step: int32 steps taken.  status: int32 failure bits.  max_residual: largest measured
+            relative CG residual so far.
+    """
+
+    u_p: jnp.ndarray
+    v_p: jnp.ndarray
+    sigma_p: jnp.ndarray
+    p_p: jnp.ndarray
+    vol_p: jnp.ndarray
+    a_I: jnp.ndarray
+    p_E: jnp.ndarray
+    u_t: jnp.ndarray
+    step: jnp.ndarray
+    status: jnp.ndarray
+    max_residual: jnp.ndarray
+
+
+def initial_state(params: Params, model: Model) -> State:
+    """At rest, zero excess pressure; geostatic effective stress (K0 = nu/(1-nu)) with gravity."""
+    n_p = model.x0_p.shape[0]
+    dt = model.x0_p.dtype
+    sigma = jnp.zeros((n_p, 4), dt)
+    if model.gravity:
+        sv = -(params.rho - params.rho_w) * model.g * model.depth_p
+        k0 = params.nu / (1 - params.nu)
+        sigma = jnp.stack([k0 * sv, sv, jnp.zeros_like(sv), k0 * sv], axis=1)
+    return State(
+        u_p=jnp.zeros((n_p, 2), dt),
+        v_p=jnp.zeros((n_p, 2), dt),
+        sigma_p=sigma,
+        p_p=jnp.zeros((n_p,), dt),
+        vol_p=model.vol0_p,
+        a_I=jnp.zeros((model.spec.n_nodes, 2), dt),
+        p_E=jnp.zeros((model.spec.n_cells,), dt),
+        u_t=jnp.zeros_like(model.x0_t),
+        step=jnp.zeros((), jnp.int32),
+        status=jnp.zeros((), jnp.int32),
+        max_residual=jnp.zeros((), dt),
+    )
+
+
+def load_at(model: Model, t) -> jnp.ndarray:
+    """Load value of each surface load at time t: (n_loads,) [kPa]."""
+    return jax.vmap(lambda ts, vs: jnp.interp(t, ts, vs))(model.load_times, model.load_values)
+
+
+@jax.named_call
+def step(params: Params, model: Model, state: State) -> State:
+    """Advance one Newmark step of the u-p MPM-FDM scheme (DESIGN §3).
+
+    Args:
+        params: resolved material parameters (every field an array; see `Params.resolve`).
+        model: the discretised scene.
+        state: the state at t^n.
+
+    Returns:
+        The state at t^{n+1} = t^n + dt.
+    """
+    spec, dt, beta, gamma = model.spec, model.dt, model.beta, model.gamma
+    E, nu = params.E, params.nu
+    mass_p = params.rho * model.vol0_p
+    gamma_w = params.rho_w * model.g
+
+    # 1. particles -> grid
+    x_p = model.x0_p + state.u_p
+    cell_p, N_p, dN_p, out_p = locate(spec, x_p)
+    nodes_p = model.cell_nodes[cell_p]
+    m_I, mv_I = lumped_mass_and_momentum(spec.n_nodes, nodes_p, N_p, mass_p, state.v_p)
+    has_mass = m_I > 0
+    safe_m = jnp.where(has_mass, m_I, 1.0)
+    free_I = model.free_I * has_mass[:, None]
+    minv_I = free_I / safe_m[:, None]
+    v_I = free_I * mv_I / safe_m[:, None]
+    a_n = free_I * state.a_I
+
+    # 2. forces with the effective stress at the Newmark predictor
+    du_pred = dt * v_I + dt**2 * (0.5 - beta) * a_n
+    grad_pred = gather_gradient(nodes_p, dN_p, du_pred)
+    sigma_pred = state.sigma_p + jax.vmap(mat.elastic_increment, (None, None, 0))(E, nu, grad_pred)
+    f_I = internal_force(spec.n_nodes, nodes_p, dN_p, state.vol_p, mat.as_tensor(sigma_pred))
+    t_next = (state.step + 1).astype(x_p.dtype) * dt
+    x_t = model.x0_t + state.u_t
+    cell_t, N_t, _, out_t = locate(spec, x_t)
+    nodes_t = model.cell_nodes[cell_t]
+    if model.has_loads:
+        q = load_at(model, t_next)
+        force_t = jnp.einsum("l,ltd->td", q, model.load_dir_t)
+        f_I = f_I + jax.ops.segment_sum(
+            (N_t[:, :, None] * force_t[:, None, :]).reshape(-1, 2), nodes_t.reshape(-1), num_segments=spec.n_nodes
+        )
+    if model.gravity:
+        buoyant_g = -(1.0 - params.rho_w / params.rho) * model.g
+        f_I = f_I.at[:, 1].add(buoyant_g * m_I)
+
+    # 3. cell pressure from the particles
+    V_E = cell_sum(spec, cell_p, state.vol_p)
+    active_E = V_E > 0
+    safe_V = jnp.where(active_E, V_E, 1.0)
+    p_n = jnp.where(active_E, cell_sum(spec, cell_p, state.vol_p * state.p_p) / safe_V, 0.0)
+
+    # 4. momentum + continuity: the Schur pressure system
+    c = gamma * dt - params.k / model.g
+    G_E = gradient_operator(spec, cell_p, state.vol_p, dN_p)
+    system = PressureSystem(
+        G_E=G_E,
+        minv_I=minv_I,
+        storage_over_dt=params.porosity * V_E / (params.Kf * dt),
+        faces=transmissibilities(spec, active_E, model.drained, params.k / gamma_w),
+        active_E=active_E,
+        c=c,
+        cell_nodes=model.cell_nodes,
+    )
+    v_star = v_I + (1 - gamma) * dt * a_n
+    rhs = (
+        -apply_GT(model.cell_nodes, G_E, v_star)
+        + system.storage_over_dt * p_n
+        - c * apply_GT(model.cell_nodes, G_E, minv_I * f_I)
+    )
+    rhs = jnp.where(active_E, rhs, 0.0)
+    p_E, rel_res, converged = solve_pressure(spec, system, rhs, p_n, model.cg_tol, model.cg_maxiter)
+    a_I = minv_I * (f_I + apply_G(spec, model.cell_nodes, G_E, p_E))
+
+    # 5. Newmark update on the grid
+    v_new = v_star + gamma * dt * a_I
+    du_I = dt * v_I + dt**2 * ((0.5 - beta) * a_n + beta * a_I)
+
+    # 6.-7. grid -> particles
+    grad_du = gather_gradient(nodes_p, dN_p, du_I)
+    d_sigma = jax.vmap(mat.elastic_increment, (None, None, 0))(E, nu, grad_du)
+    spin = jax.vmap(mat.jaumann_rotation)(state.sigma_p, grad_du)
+    sigma_new = state.sigma_p + d_sigma + spin
+    det_F = (1 + grad_du[:, 0, 0]) * (1 + grad_du[:, 1, 1]) - grad_du[:, 0, 1] * grad_du[:, 1, 0]
+    v_pic = gather_from_nodes(nodes_p, N_p, v_new)
+    v_old = gather_from_nodes(nodes_p, N_p, v_I)
+    v_p = v_pic + model.flip * (state.v_p - v_old)
+    u_p = state.u_p + gather_from_nodes(nodes_p, N_p, du_I)
+
+    # 8. pressures back to the particles, tracers follow the grid motion
+    p_p = p_E[cell_p]
+    u_t = state.u_t + gather_from_nodes(nodes_t, N_t, du_I)
+
+    status = state.status
+    status |= jnp.where(jnp.all(jnp.isfinite(u_p)) & jnp.all(jnp.isfinite(p_E)), 0, NAN)
+    status |= jnp.where(converged, 0, CG_NOT_CONVERGED)
+    status |= jnp.where(jnp.all(det_F > 0), 0, NEGATIVE_VOLUME)
+    status |= jnp.where(jnp.any(out_p) | jnp.any(out_t), LEFT_GRID, 0)
+    status |= jnp.where(c > 0, 0, C_NOT_POSITIVE)
+    return State(
+        u_p=u_p,
+        v_p=v_p,
+        sigma_p=sigma_new,
+        p_p=p_p,
+        vol_p=state.vol_p * det_F,
+        a_I=a_I,
+        p_E=p_E,
+        u_t=u_t,
+        step=state.step + 1,
+        status=status,
+        max_residual=jnp.maximum(state.max_residual, jnp.where(jnp.isfinite(rel_res), rel_res, jnp.inf)),
+    )

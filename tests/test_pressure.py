@@ -1,0 +1,122 @@
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jmpm.grid import GridSpec, locate
+from jmpm.pressure import (
+    PressureSystem,
+    apply_G,
+    apply_GT,
+    apply_laplacian,
+    cell_sum,
+    gradient_operator,
+    sample_cell_field,
+    solve_pressure,
+    transmissibilities,
+)
+
+SPEC = GridSpec(nx=5, ny=4, h=0.5, x0=0.0, y0=0.0)
+DRAINED = (False, True, False, True)
+
+
+def _system(rng, empty=(3, 4, 9)):
+    """Random particles in all cells but `empty`, random masses, some fixed dofs."""
+    centres = SPEC.cell_centres()
+    keep = np.setdiff1d(np.arange(SPEC.n_cells), empty)
+    x = np.concatenate([centres[keep] + rng.uniform(-0.24, 0.24, (len(keep), 2)) for _ in range(4)])
+    vol = jnp.asarray(rng.uniform(0.03, 0.07, len(x)))
+    cell, N, dN, _ = locate(SPEC, jnp.asarray(x))
+    cn = jnp.asarray(SPEC.cell_nodes())
+    G_E = gradient_operator(SPEC, cell, vol, dN)
+    V_E = cell_sum(SPEC, cell, vol)
+    active = V_E > 0
+    minv = jnp.asarray(rng.uniform(0.5, 2.0, (SPEC.n_nodes, 2)) * (rng.uniform(size=(SPEC.n_nodes, 2)) > 0.2))
+    faces = transmissibilities(SPEC, active, DRAINED, jnp.asarray(5.6e-6))
+    sys_ = PressureSystem(G_E=G_E, minv_I=minv, storage_over_dt=0.4 * V_E / (2.2e6 * 0.01), faces=faces,
+                          active_E=active, c=jnp.asarray(0.006), cell_nodes=cn)
+    return sys_, active, cn
+
+
+def _dense(sys_):
+    return np.asarray(jax.vmap(lambda e: sys_.matvec(SPEC, e))(jnp.eye(SPEC.n_cells))).T
+
+
+def test_GT_is_the_adjoint_of_G(rng):
+    sys_, _, cn = _system(rng)
+    p = jnp.asarray(rng.normal(size=SPEC.n_cells))
+    v = jnp.asarray(rng.normal(size=(SPEC.n_nodes, 2)))
+    lhs = jnp.vdot(apply_G(SPEC, cn, sys_.G_E, p), v)
+    rhs = jnp.vdot(p, apply_GT(cn, sys_.G_E, v))
+    np.testing.assert_allclose(lhs, rhs, rtol=1e-12)
+
+
+def test_divergence_of_a_linear_velocity_field_is_exact(rng):
+    sys_, active, cn = _system(rng)
+    xy = jnp.asarray(SPEC.node_xy())
+    v = jnp.stack([0.3 * xy[:, 0] - 0.1 * xy[:, 1], 0.2 * xy[:, 0] + 0.7 * xy[:, 1]], axis=1)
+    div = apply_GT(cn, sys_.G_E, v)
+    # (G^T v)_E = V_E div v for a linear field, div v = 0.3 + 0.7
+    vol_E = np.asarray(sys_.storage_over_dt) * 2.2e6 * 0.01 / 0.4
+    np.testing.assert_allclose(np.asarray(div), 1.0 * vol_E, rtol=1e-12, atol=1e-14)
+
+
+def test_cell_laplacian_is_exact_for_a_quadratic_field():
+    active = jnp.ones(SPEC.n_cells, bool)
+    T = 5.6e-6
+    faces = transmissibilities(SPEC, active, DRAINED, jnp.asarray(T))
+    c = SPEC.cell_centres()
+    a, b, cxy, d, e = 0.7, -1.3, 0.4, 2.0, -0.5
+    p = a * c[:, 0] ** 2 + b * c[:, 1] ** 2 + cxy * c[:, 0] * c[:, 1] + d * c[:, 0] + e * c[:, 1] + 3.0
+    Lp = np.asarray(apply_laplacian(SPEC, faces, jnp.asarray(p))).reshape(SPEC.ny, SPEC.nx)
+    expected = T * (2 * a + 2 * b) * SPEC.h**2  # flux balance = integral of T lap p over the cell
+    np.testing.assert_allclose(Lp[1:-1, 1:-1], expected, rtol=1e-10)
+
+
+def test_drained_face_sits_half_a_cell_away():
+    # one column of cells, drained on top: a linear p vanishing at the top face is reproduced
+    spec = GridSpec(nx=1, ny=6, h=0.5, x0=0.0, y0=0.0)
+    faces = transmissibilities(spec, jnp.ones(6, bool), (False, False, False, True), jnp.asarray(1.0))
+    y = spec.cell_centres()[:, 1]
+    p = 3.0 - y  # zero at the top face y = 3, slope -1
+    Lp = np.asarray(apply_laplacian(spec, faces, jnp.asarray(p)))
+    np.testing.assert_allclose(Lp[1:], 0.0, atol=1e-12)  # interior and top cell: no net flux
+    # bottom cell: impermeable below, so only the face above: T (p_1 - p_0) = T * slope * h
+    np.testing.assert_allclose(Lp[0], 1.0 * (-1.0) * spec.h, rtol=1e-12)
+
+
+def test_pressure_operator_is_symmetric_positive_definite(rng):
+    sys_, active, _ = _system(rng)
+    A = _dense(sys_)
+    np.testing.assert_allclose(A, A.T, rtol=1e-12, atol=1e-12 * np.abs(A).max())
+    eig = np.linalg.eigvalsh(0.5 * (A + A.T))
+    assert eig.min() > 0
+    np.testing.assert_allclose(np.asarray(sys_.diagonal()), np.diag(A), rtol=1e-12)
+    # empty cells are outside the system: identity rows
+    inactive = ~np.asarray(active)
+    np.testing.assert_allclose(A[inactive][:, inactive], np.eye(inactive.sum()))
+    assert np.all(A[inactive][:, ~inactive] == 0)
+
+
+def test_cg_solve_matches_a_dense_solve(rng):
+    sys_, active, _ = _system(rng)
+    A = _dense(sys_)
+    b = jnp.where(active, jnp.asarray(rng.normal(size=SPEC.n_cells)), 0.0)
+    guess = jnp.where(active, jnp.asarray(rng.normal(size=SPEC.n_cells)), 0.0)
+    p, rel, ok = solve_pressure(SPEC, sys_, b, guess, tol=1e-10, maxiter=200)
+    assert bool(ok) and float(rel) < 1e-8
+    np.testing.assert_allclose(np.asarray(p), np.linalg.solve(A, np.asarray(b)), rtol=1e-7, atol=1e-9)
+    _, _, ok1 = solve_pressure(SPEC, sys_, b, guess, tol=1e-10, maxiter=1)
+    assert not bool(ok1)  # a truncated solve is reported
+
+
+def test_sampling_reads_cell_values_at_centres_and_zero_on_drained_faces(rng):
+    active = jnp.ones(SPEC.n_cells, bool).at[4].set(False)
+    p = jnp.where(active, jnp.asarray(rng.uniform(1, 2, SPEC.n_cells)), 0.0)
+    c = jnp.asarray(SPEC.cell_centres())
+    np.testing.assert_allclose(sample_cell_field(SPEC, DRAINED, p, active, c), p, rtol=1e-13)
+    # top wall drained: p = 0 on it; left wall impermeable: value of the cell; right of cell 3 is empty cell 4
+    pts = jnp.array([[0.75, 2.0], [0.0, 0.75], [1.999999, 0.25]])
+    out = np.asarray(sample_cell_field(SPEC, DRAINED, p, active, pts))
+    np.testing.assert_allclose(out[0], 0.0, atol=1e-12)
+    np.testing.assert_allclose(out[1], float(p[5]) + 0.5 * float(p[5] - p[5]), rtol=1e-12)
+    np.testing.assert_allclose(out[2], 0.0, atol=1e-5)

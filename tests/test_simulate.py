@@ -1,0 +1,146 @@
+"""The forward solver against Terzaghi, in 1D and 2D, and its error reporting."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jmpm
+from jmpm.analytic import Terzaghi
+
+CHECK_TIMES = (250.0, 500.0, 1000.0, 2000.0)
+DT = 0.008  # s; inside the measured stability limit for 0.5 m cells (about 0.0089 s)
+
+
+def _errors(scene, result, times=CHECK_TIMES):
+    th = Terzaghi.for_scene(scene)
+    t = np.asarray(result.times)
+    s_err, p_err = [], []
+    for tq in times:
+        i = int(np.argmin(np.abs(t - tq)))
+        assert abs(t[i] - tq) < 1e-9
+        s_th = th.settlement(tq)[0]
+        s_err.append((float(result.settlement[i]) - s_th) / s_th)
+        z = 10.0 - scene.sensor_positions[:, 1]
+        p_err.append(np.max(np.abs(np.asarray(result.pore_pressure[i]) - th.pressure(z, tq)[0])) / 50.0)
+    return np.array(s_err), np.array(p_err)
+
+
+@pytest.fixture(scope="module")
+def seed_run():
+    scene = jmpm.scenes.seed_column(cell_size=0.5, points_per_cell=2, dt=DT, t_end=2000.0)
+    return scene, jmpm.simulate(jmpm.Params(E=4350.0, nu=0.45, k=5.52e-5), scene)
+
+
+def test_seed_column_matches_terzaghi_ramp(seed_run):
+    scene, result = seed_run
+    s_err, p_err = _errors(scene, result)
+    assert np.all(np.abs(s_err) < 0.005), s_err
+    assert np.all(p_err < 0.02), p_err
+    assert int(result.status) == 0
+
+
+def test_halving_the_cell_size_does_not_increase_the_error(seed_run):
+    scene, result = seed_run
+    fine = jmpm.scenes.seed_column(cell_size=0.25, points_per_cell=2, dt=DT / 2, t_end=1000.0)
+    s_coarse, _ = _errors(scene, result, CHECK_TIMES[:3])
+    s_fine, _ = _errors(fine, jmpm.simulate(jmpm.Params(), fine), CHECK_TIMES[:3])
+    assert np.max(np.abs(s_fine)) <= np.max(np.abs(s_coarse))
+    assert np.all(np.abs(s_fine) <= np.abs(s_coarse) + 1e-5)
+
+
+def test_instantaneous_load_matches_terzaghi():
+    scene = jmpm.scenes.terzaghi(dt=DT, t_end=1000.0, output_interval=50.0)
+    r = jmpm.simulate(jmpm.Params(), scene)
+    th = Terzaghi.for_scene(scene)
+    t = np.asarray(r.times)
+    later = t >= 100.0  # after the first tenth of the consolidation time
+    s_th = th.settlement(t)
+    assert np.max(np.abs(np.asarray(r.settlement)[later] / s_th[later] - 1)) < 0.01
+    z = 10.0 - scene.sensor_positions[:, 1]
+    assert np.max(np.abs(np.asarray(r.pore_pressure)[later] - th.pressure(z, t[later]))) < 0.02 * 50.0
+
+
+def test_column_width_does_not_change_the_answer():
+    results = []
+    for w in (1, 2, 4):
+        scene = jmpm.scenes.seed_column(dt=DT, t_end=500.0, output_interval=50.0, width_cells=w, save_fields=True)
+        results.append(jmpm.simulate(jmpm.Params(), scene))
+    base = np.asarray(results[0].settlement)
+    for r in results[1:]:
+        np.testing.assert_allclose(np.asarray(r.settlement), base, rtol=1e-3)
+        p_cell = np.asarray(r.fields["p_cell"][-1])  # (n_cells,) on the (ny, nx) layout
+        nx = r.scene.grid.shape[0]
+        rows = p_cell.reshape(-1, nx)
+        spread = rows.max(axis=1) - rows.min(axis=1)
+        assert spread.max() < 1e-6 * 50.0  # laterally uniform
+
+
+def test_changing_params_does_not_recompile():
+    scene = jmpm.scenes.seed_column(dt=DT, t_end=40.0, output_interval=20.0)
+    jmpm.simulate(jmpm.Params(), scene)
+    before = jmpm.simulate_cache_size()
+    r1 = jmpm.simulate(jmpm.Params(E=5000.0, k=1e-4), scene)
+    r2 = jmpm.simulate(jmpm.Params(E=3000.0, nu=0.3), scene)
+    assert jmpm.simulate_cache_size() == before
+    assert float(r1.settlement[-1]) != float(r2.settlement[-1])
+    jmpm.simulate(jmpm.Params(), scene.replace(t_end=60.0))
+    assert jmpm.simulate_cache_size() == before + 1  # a new number of frames is a new program
+
+
+# -- failures are never silent ------------------------------------------------------------------
+
+
+def test_dt_beyond_the_stability_limit_is_refused_with_a_stable_dt():
+    scene = jmpm.scenes.seed_column(dt=0.02, t_end=20.0)
+    with pytest.raises(jmpm.ConfigError, match=r"stability limit.*use dt <="):
+        jmpm.simulate(jmpm.Params(), scene)
+
+
+def test_an_unstable_run_stops_with_an_error(monkeypatch):
+    import jmpm.simulate as sim
+
+    monkeypatch.setattr(sim, "_host_checks", lambda *a: None)  # bypass the up-front check
+    scene = jmpm.scenes.seed_column(dt=0.02, t_end=200.0, output_interval=20.0)
+    with pytest.raises(jmpm.SimulationError, match="unstable"):
+        jmpm.simulate(jmpm.Params(), scene)
+
+
+def test_nonpositive_c_is_refused():
+    scene = jmpm.scenes.seed_column(dt=0.001, t_end=1.0, output_interval=0.5)
+    with pytest.raises(jmpm.ConfigError, match=r"gamma\*dt - k/g"):
+        jmpm.simulate(jmpm.Params(k=0.1), scene)
+
+
+def test_unconverged_pressure_solve_is_reported():
+    scene = jmpm.scenes.seed_column(dt=DT, t_end=8.0, output_interval=8.0, cg_maxiter=1, cg_tol=1e-12)
+    with pytest.raises(jmpm.SimulationError, match="CG"):
+        jmpm.simulate(jmpm.Params(), scene)
+
+
+def test_particles_leaving_the_grid_are_reported():
+    scene = jmpm.scenes.seed_column(dt=DT, t_end=4.0, output_interval=0.4, gravity=True, loads=(),
+                                    walls=jmpm.Walls(left="roller", right="roller", bottom="free", top="free"))
+    with pytest.raises(jmpm.SimulationError, match="left the grid"):
+        jmpm.simulate(jmpm.Params(), scene)
+
+
+def test_bad_parameters_are_refused():
+    scene = jmpm.scenes.seed_column(dt=DT, t_end=8.0, output_interval=8.0)
+    for bad, msg in ((dict(E=-1.0), "E must be"), (dict(nu=0.5), "nu must be"), (dict(k=float("nan")), "not finite")):
+        with pytest.raises(jmpm.ConfigError, match=msg):
+            jmpm.simulate(jmpm.Params(**bad), scene)
+
+
+def test_failure_under_a_transformation_raises_at_run_time():
+    scene = jmpm.scenes.seed_column(dt=DT, t_end=8.0, output_interval=8.0, cg_maxiter=1, cg_tol=1e-12)
+    with pytest.raises(Exception, match="CG"):
+        jax.jit(lambda E: jmpm.simulate(jmpm.Params(E=E), scene).settlement[-1])(jnp.asarray(4350.0)).block_until_ready()
+
+
+def test_gravity_starts_in_geostatic_equilibrium():
+    scene = jmpm.scenes.seed_column(dt=DT, t_end=20.0, output_interval=4.0, gravity=True, loads=())
+    r = jmpm.simulate(jmpm.Params(), scene)
+    # no load, geostatic start: nothing should move or pressurise beyond discretisation noise
+    assert np.max(np.abs(np.asarray(r.settlement))) < 1e-4
+    assert np.max(np.abs(np.asarray(r.pore_pressure))) < 0.5
