@@ -1,0 +1,290 @@
+"""Quasi-static Biot u-p finite elements, the project's independent reference (DESIGN §5).
+
+Taylor-Hood quadrilaterals (biquadratic displacement Q2, bilinear pressure Q1) on a structured
+mesh of the scene's rectangular body, assembled with scikit-fem; backward Euler in time; the
+symmetric indefinite system is factorised once per time-step size (sparse LU) and back-substituted.
+Time integration is backward Euler or (default) its second-order sibling, variable-step BDF2.
+
+Small strain, plane strain, linear elastic skeleton, incompressible grains, compressible water:
+
+    div(sigma' - p I) = 0,             sigma' = D : eps(u)      (tension positive, p compression)
+    div(du/dt) + (n / Kf) dp/dt - div((k / gamma_w) grad p) = 0
+
+Weak form with K = int eps(v):D:eps(u), C = int p div v, S = int (n/Kf) q p,
+H = int (k/gamma_w) grad q . grad p, and backward Euler:
+
+    [ K      -C         ] [u]^{n+1}   [ F^{n+1}              ]
+    [ -C^T   -(S + dt H)] [p]       = [ -C^T u^n - S p^n      ]
+
+Boundary conditions follow the scene: a body edge on a grid wall takes that wall's mechanical kind
+(fixed, roller, free) and drainage; every other edge is a free, drained surface (p = 0).
+Surface loads act on the top edge.  Outputs mirror `jmpm.simulate`: settlement of each gauge
+[m, positive downward], pore pressure at each sensor [kPa], optional nodal fields.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+from skfem import (
+    Basis,
+    BilinearForm,
+    ElementQuad1,
+    ElementQuad2,
+    ElementVector,
+    FacetBasis,
+    LinearForm,
+    MeshQuad,
+    asm,
+)
+from skfem.helpers import div, dot, grad
+from skfem.models.elasticity import lame_parameters, linear_elasticity
+
+from ..scene import ConfigError, Rectangle, Scene
+
+
+@dataclasses.dataclass
+class FEMResult:
+    """Output of `jmpm.fem.simulate`, with the same names as `jmpm.Result`.
+
+    times: (n_frames,) [s]; settlements: (n_frames, n_gauges) [m, down positive];
+    pore_pressure: (n_frames, n_sensors) [kPa]; fields: per-frame nodal fields when
+    `scene.save_fields` ("u": (n_frames, n_u_nodes, 2) [m] at the Q2 nodes "x_u", "p":
+    (n_frames, n_p_nodes) [kPa] at the mesh vertices "x_p"); wall_time [s]; mesh and time-step info.
+    """
+
+    times: np.ndarray
+    settlements: np.ndarray
+    pore_pressure: np.ndarray
+    fields: dict
+    scene: Scene
+    wall_time: float
+    info: dict
+
+    @property
+    def settlement(self) -> np.ndarray:
+        """(n_frames,) settlement of the scene's first gauge [m, positive downward]."""
+        return self.settlements[:, 0]
+
+
+def _body(scene: Scene) -> Rectangle:
+    if len(scene.bodies) != 1 or not isinstance(scene.bodies[0], Rectangle):
+        raise ConfigError("the FEM reference supports scenes with a single rectangular body")
+    return scene.bodies[0]
+
+
+def _material(params, scene):
+    vals = {}
+    for n in ("E", "nu", "k", "rho", "porosity", "Kf", "rho_w"):
+        v = getattr(params, n, None) if params is not None else None
+        vals[n] = float(getattr(scene.material, n) if v is None else v)
+    return vals
+
+
+def _time_steps(scene: Scene, dt_max: float, dt_first: float, growth: float) -> np.ndarray:
+    """Step end times: uniform dt_max, graded from dt_first after every jump of the load."""
+    tab = [ld.q.table() for ld in scene.loads]
+    jumps = [0.0] if any(abs(t.values[0]) > 0 for t in tab) else []
+    t_end = scene.n_frames * scene.output_interval
+    out, t, dt = [], 0.0, (dt_first if jumps else dt_max)
+    frames = scene.output_interval * np.arange(1, scene.n_frames + 1)
+    k = 0
+    while t < t_end - 1e-9:
+        nxt = min(t + dt, frames[k])
+        out.append(nxt)
+        t = nxt
+        if abs(t - frames[k]) < 1e-9:
+            k += 1
+        dt = min(dt * growth, dt_max)
+    return np.asarray(out)
+
+
+def simulate(params, scene: Scene, *, refine: int = 1, dt: float | None = None, dt_first: float = 1e-3,
+             growth: float = 1.2, scheme: str = "bdf2") -> FEMResult:
+    """Run the FEM reference for a rectangular scene.
+
+    Args:
+        params: `jmpm.Params` (None fields take the scene's material) or None.
+        scene: the scene; its grid cell size sets the element size (divided by `refine`).
+        refine: elements per grid cell along each axis.
+        dt: largest time step [s] (default: output_interval / 20); the step after a load jump
+            starts at `dt_first` [s] and grows by `growth` per step.
+        scheme: "euler" (backward Euler, first order) or "bdf2" (variable-step BDF2, second
+            order, Euler on the first step; the default: Euler needs ~20x smaller steps for the
+            same settlement accuracy at early times).
+
+    Returns:
+        `FEMResult` with the same outputs as `jmpm.simulate`.
+    """
+    t_start = time.perf_counter()
+    body = _body(scene)
+    mat = _material(params, scene)
+    h = scene.grid.cell_size / refine
+    nx = int(round((body.x1 - body.x0) / h))
+    ny = int(round((body.y1 - body.y0) / h))
+    xs = np.linspace(body.x0, body.x1, nx + 1)
+    ys = np.linspace(body.y0, body.y1, ny + 1)
+    # keep load and gauge ends on element edges where they fall inside the body
+    extra = sorted({v for ld in scene.loads for v in (ld.x0, ld.x1)} | {v for g in scene.gauges for v in (g.x0, g.x1)})
+    xs = np.unique(np.concatenate([xs, [v for v in extra if body.x0 < v < body.x1]]))
+    gx0, gy0, gx1, gy1 = scene.grid.extent
+    tol = 1e-9 * max(1.0, gx1 - gx0, gy1 - gy0)
+    on_wall = {
+        "left": abs(body.x0 - gx0) < tol,
+        "right": abs(body.x1 - gx1) < tol,
+        "bottom": abs(body.y0 - gy0) < tol,
+        "top": abs(body.y1 - gy1) < tol,
+    }
+    mesh = MeshQuad.init_tensor(xs, ys).with_boundaries(
+        {
+            "left": lambda x: np.isclose(x[0], body.x0),
+            "right": lambda x: np.isclose(x[0], body.x1),
+            "bottom": lambda x: np.isclose(x[1], body.y0),
+            "top": lambda x: np.isclose(x[1], body.y1),
+        }
+    )
+    eu, ep = ElementVector(ElementQuad2()), ElementQuad1()
+    bu, bp = Basis(mesh, eu, intorder=4), Basis(mesh, ep, intorder=4)
+
+    lam, mu = lame_parameters(mat["E"], mat["nu"])
+    K = asm(linear_elasticity(lam, mu), bu)
+    kw = mat["k"] / (mat["rho_w"] * scene.g)
+    storage = mat["porosity"] / mat["Kf"]
+
+    @BilinearForm
+    def coupling(p, v, w):
+        return p * div(v)
+
+    @BilinearForm
+    def flow(p, q, w):
+        return kw * dot(grad(p), grad(q))
+
+    @BilinearForm
+    def store(p, q, w):
+        return storage * p * q
+
+    C = asm(coupling, bp, bu)  # (n_u, n_p)
+    H = asm(flow, bp)
+    S = asm(store, bp)
+
+    # external load per unit pressure, one vector per surface load
+    top_facets = mesh.boundaries["top"]
+    fb = FacetBasis(mesh, eu, facets=top_facets, intorder=4)
+    unit_loads = []
+    for ld in scene.loads:
+        @LinearForm
+        def traction(v, w, a=ld.x0, b=ld.x1):
+            inside = (w.x[0] >= a - 1e-12) & (w.x[0] <= b + 1e-12)
+            return -inside.astype(float) * v[1]  # pressure q pushes down on the top edge
+
+        unit_loads.append(asm(traction, fb))
+
+    # boundary conditions
+    fixed_u = []
+    for side in ("left", "right", "bottom", "top"):
+        kind = getattr(scene.walls, side) if on_wall[side] else "free"
+        dofs = bu.get_dofs(side)
+        if kind == "fixed":
+            fixed_u.append(dofs.all())
+        elif kind == "roller":
+            fixed_u.append(dofs.all("u^1" if side in ("left", "right") else "u^2"))
+    fixed_p = []
+    for side in ("left", "right", "bottom", "top"):
+        drained = getattr(scene.drainage, side) if on_wall[side] else True
+        if drained:
+            fixed_p.append(bp.get_dofs(side).all())
+    fixed_u = np.unique(np.concatenate(fixed_u)) if fixed_u else np.zeros(0, int)
+    fixed_p = np.unique(np.concatenate(fixed_p)) if fixed_p else np.zeros(0, int)
+    nu_, np_ = bu.N, bp.N
+    fixed = np.concatenate([fixed_u, nu_ + fixed_p])
+    free = np.setdiff1d(np.arange(nu_ + np_), fixed)
+
+    # outputs
+    gauge_ops = [_gauge_operator(mesh, eu, bu, g) for g in scene.gauges]
+    P_sensor = bp.probes(scene.sensor_positions.T) if scene.sensors else sp.csr_matrix((0, np_))
+
+    if scheme not in ("euler", "bdf2"):
+        raise ConfigError(f"scheme must be 'euler' or 'bdf2', got {scheme!r}")
+    steps = _time_steps(scene, dt or scene.output_interval / 20, dt_first, growth)
+    frames = scene.output_interval * np.arange(1, scene.n_frames + 1)
+    u = np.zeros(nu_)
+    p = np.zeros(np_)
+    u_old, p_old = u, p  # the step before (BDF2)
+    t_prev, dt_prev = 0.0, None
+    lu, lu_key = None, None
+    out_s, out_p, out_u, out_pf = [], [], [], []
+    tables = [ld.q for ld in scene.loads]
+    k_frame = 0
+    for t in steps:
+        dt_n = t - t_prev
+        # d/dt y ~ (a0 y^{n+1} + a1 y^n + a2 y^{n-1}) / dt  (variable-step BDF2; Euler on a first step)
+        if scheme == "bdf2" and dt_prev is not None:
+            w = dt_n / dt_prev
+            a0, a1, a2 = (1 + 2 * w) / (1 + w), -(1 + w), w**2 / (1 + w)
+        else:
+            a0, a1, a2 = 1.0, -1.0, 0.0
+        dt_eff = dt_n / a0
+        key = round(dt_eff, 12)
+        if lu is None or key != lu_key:
+            A = sp.bmat([[K, -C], [-C.T, -(S + dt_eff * H)]], format="csr")
+            lu = spla.splu(A[free][:, free].tocsc())
+            lu_key = key
+        F = np.zeros(nu_)
+        for q, f in zip(tables, unit_loads):
+            F += float(q(t)) * f
+        hist_u = (a1 * u + a2 * u_old) / a0
+        hist_p = (a1 * p + a2 * p_old) / a0
+        rhs = np.concatenate([F, C.T @ hist_u + S @ hist_p])
+        x = np.zeros(nu_ + np_)
+        x[free] = lu.solve(rhs[free])
+        u_old, p_old = u, p
+        u, p = x[:nu_], x[nu_:]
+        t_prev, dt_prev = t, dt_n
+        if k_frame < len(frames) and abs(t - frames[k_frame]) < 1e-9:
+            out_s.append([-(op @ u) for op in gauge_ops])
+            out_p.append(P_sensor @ p)
+            if scene.save_fields:
+                out_u.append(u.copy())
+                out_pf.append(p.copy())
+            k_frame += 1
+
+    fields = {}
+    if scene.save_fields:
+        U = np.asarray(out_u)
+        fields = dict(
+            x_u=bu.doflocs[:, bu.nodal_dofs[0]].T,
+            u=np.stack([U[:, bu.nodal_dofs[0]], U[:, bu.nodal_dofs[1]]], axis=2),
+            x_p=bp.doflocs.T,
+            p=np.asarray(out_pf),
+        )
+    return FEMResult(
+        times=frames,
+        settlements=np.asarray(out_s).reshape(len(frames), len(scene.gauges)),
+        pore_pressure=np.asarray(out_p).reshape(len(frames), len(scene.sensors)),
+        fields=fields,
+        scene=scene,
+        wall_time=time.perf_counter() - t_start,
+        info=dict(elements=(len(xs) - 1, ny), n_u=nu_, n_p=np_, n_steps=len(steps), refine=refine,
+                  dt_max=float(np.max(np.diff(np.concatenate([[0.0], steps])))), scheme=scheme),
+    )
+
+
+def _gauge_operator(mesh, eu, bu, gauge):
+    """Row vector g with g @ u = mean vertical displacement of the top over the gauge [m]."""
+    if gauge.x1 - gauge.x0 <= 1e-12:
+        y_top = mesh.p[1].max()
+        P = bu.probes(np.array([[gauge.x0], [y_top]]))
+        return np.asarray(P[1].todense()).ravel() if sp.issparse(P) else np.asarray(P[1]).ravel()
+    fb = FacetBasis(mesh, eu, facets=mesh.boundaries["top"], intorder=4)
+    length = gauge.x1 - gauge.x0
+
+    @LinearForm
+    def mean_uy(v, w):
+        inside = (w.x[0] >= gauge.x0 - 1e-12) & (w.x[0] <= gauge.x1 + 1e-12)
+        return inside.astype(float) * v[1] / length
+
+    return asm(mean_uy, fb)
