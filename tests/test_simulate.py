@@ -98,7 +98,9 @@ def test_dt_beyond_the_stability_limit_is_refused_with_a_stable_dt():
 
 
 def test_an_unstable_run_stops_with_an_error(monkeypatch):
-    import jmpm.simulate as sim
+    import importlib
+
+    sim = importlib.import_module("jmpm.simulate")  # the module, not the function
 
     monkeypatch.setattr(sim, "_host_checks", lambda *a: None)  # bypass the up-front check
     scene = jmpm.scenes.seed_column(dt=0.02, t_end=200.0, output_interval=20.0)

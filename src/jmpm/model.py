@@ -73,6 +73,7 @@ class Model:
     gravity: bool = static()
     cg_tol: float = static()
     cg_maxiter: int = static()
+    preconditioner: str = static()
     save_every: int = static()
     n_frames: int = static()
     drained: tuple = static()
@@ -215,6 +216,7 @@ def _discretize_host(scene: Scene):
         gravity=bool(scene.gravity),
         cg_tol=float(scene.cg_tol),
         cg_maxiter=int(maxiter),
+        preconditioner=scene.preconditioner,
         save_every=scene.save_every,
         n_frames=scene.n_frames,
         drained=drained_tuple(scene.drainage),

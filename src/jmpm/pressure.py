@@ -134,8 +134,15 @@ class PressureSystem:
         return jnp.where(self.active_E, d, 1.0)
 
 
-def solve_pressure(spec: GridSpec, system: PressureSystem, rhs_E, p_guess_E, tol: float, maxiter: int):
-    """Solve A p = rhs for p as p_guess + delta with Jacobi-preconditioned CG.
+def solve_pressure(spec: GridSpec, system: PressureSystem, rhs_E, p_guess_E, tol: float, maxiter: int,
+                   delta_guess_E=None, preconditioner: str = "multigrid"):
+    """Solve A p = rhs for p as p_guess + delta with preconditioned CG.
+
+    preconditioner: "multigrid" (one V-cycle of `jmpm.multigrid`, iterations nearly independent of
+    the grid size) or "jacobi" (diag(A); iterations grow like the number of cells along the grid).
+
+    CG's tolerance is relative to the right-hand side of the delta system, i.e. to what a step
+    changes; `delta_guess_E` (e.g. the previous step's change) warm-starts it.
 
     Returns:
         p_E: (n_cells,) new cell pressure [kPa].
@@ -143,11 +150,25 @@ def solve_pressure(spec: GridSpec, system: PressureSystem, rhs_E, p_guess_E, tol
         converged: bool, the measured residual met the tolerance (CG itself reports nothing).
     """
     r0 = rhs_E - system.matvec(spec, p_guess_E)
-    inv_diag = 1.0 / system.diagonal()
+    if preconditioner == "multigrid":
+        from . import multigrid
+
+        hierarchy = multigrid.build(multigrid.assemble_stencil(spec, system), system.active_E.reshape(spec.ny, spec.nx))
+
+        def precondition(r):
+            return multigrid.v_cycle(hierarchy, r.reshape(spec.ny, spec.nx)).reshape(-1)
+    elif preconditioner == "jacobi":
+        inv_diag = 1.0 / system.diagonal()
+
+        def precondition(r):
+            return inv_diag * r
+    else:
+        raise ValueError(f"unknown preconditioner {preconditioner!r}")
     eps = jnp.finfo(rhs_E.dtype).eps
     atol = 10 * eps * jnp.linalg.norm(rhs_E)
+    x0 = None if delta_guess_E is None else jnp.where(system.active_E, delta_guess_E, 0.0)
     delta, _ = jax.scipy.sparse.linalg.cg(
-        lambda q: system.matvec(spec, q), r0, M=lambda r: inv_diag * r, tol=tol, atol=atol, maxiter=maxiter
+        lambda q: system.matvec(spec, q), r0, x0=x0, M=precondition, tol=tol, atol=atol, maxiter=maxiter
     )
     r_final = jnp.linalg.norm(r0 - system.matvec(spec, delta))
     r0_norm = jnp.linalg.norm(r0)

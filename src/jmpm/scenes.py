@@ -33,15 +33,16 @@ def _cells(length: float, h: float, what: str) -> int:
     return int(round(n))
 
 
-def _column(name, load, cell_size, points_per_cell, dt, t_end, width_cells, output_interval, **overrides):
+def _column(name, load, cell_size, points_per_cell, dt, t_end, width_cells, output_interval, height=COLUMN_HEIGHT,
+            **overrides):
     h = float(cell_size)
-    ny = _cells(COLUMN_HEIGHT, h, "column height")
+    ny = _cells(height, h, "column height")
     if int(width_cells) != width_cells or width_cells < 1:
         raise ConfigError(f"width_cells must be a positive integer, got {width_cells}")
     W = int(width_cells) * h
     kw = dict(
         grid=Grid(cell_size=h, shape=(int(width_cells), ny + 1)),
-        bodies=(Rectangle(0.0, 0.0, W, COLUMN_HEIGHT),),
+        bodies=(Rectangle(0.0, 0.0, W, float(height)),),
         material=Material(),
         points_per_cell=points_per_cell,
         dt=dt,
@@ -51,7 +52,7 @@ def _column(name, load, cell_size, points_per_cell, dt, t_end, width_cells, outp
         drainage=Drainage(left=False, right=False, bottom=False, top=True),
         loads=(SurfaceLoad(0.0, W, load),),
         gauges=(SettlementGauge(0.0, W, name="top"),),
-        sensors=tuple((W / 2, float(y)) for y in range(0, 10)),
+        sensors=tuple((W / 2, float(height) * j / 10) for j in range(0, 10)),
         name=name,
     )
     kw.update(overrides)
@@ -59,7 +60,7 @@ def _column(name, load, cell_size, points_per_cell, dt, t_end, width_cells, outp
 
 
 def seed_column(cell_size=0.5, points_per_cell=2, dt=0.0005, t_end=3000.0, *, width_cells=1,
-                output_interval=10.0, **overrides) -> Scene:
+                output_interval=10.0, height=COLUMN_HEIGHT, **overrides) -> Scene:
     """The paper's verification case as a column: H = 10 m, 50 kPa ramped over 1000 s, held.
 
     Lateral walls roller and impermeable, bottom fixed and impermeable, top free and drained.
@@ -73,16 +74,17 @@ def seed_column(cell_size=0.5, points_per_cell=2, dt=0.0005, t_end=3000.0, *, wi
         dt: time step [s].  t_end: end time [s].
         width_cells: width of the column in cells.
         output_interval: time between frames [s].
+        height: column height [m] (10 m in the paper; sensors at heights 0, 0.1 H, ..., 0.9 H).
     """
     return _column("seed_column", Ramp(LOAD, 1000.0), cell_size, points_per_cell, dt, t_end, width_cells,
-                   output_interval, **overrides)
+                   output_interval, height, **overrides)
 
 
 def terzaghi(cell_size=0.5, points_per_cell=2, dt=0.0005, t_end=3000.0, *, width_cells=1,
-             output_interval=10.0, **overrides) -> Scene:
+             output_interval=10.0, height=COLUMN_HEIGHT, **overrides) -> Scene:
     """`seed_column` with the 50 kPa applied at t = 0 and held (Terzaghi's classical problem)."""
     return _column("terzaghi", Step(LOAD), cell_size, points_per_cell, dt, t_end, width_cells,
-                   output_interval, **overrides)
+                   output_interval, height, **overrides)
 
 
 def strip_footing(cell_size=0.5, points_per_cell=2, dt=0.0005, t_end=3000.0, *, output_interval=10.0,
@@ -111,6 +113,36 @@ def strip_footing(cell_size=0.5, points_per_cell=2, dt=0.0005, t_end=3000.0, *, 
         sensors=((0.0, 9.0), (0.0, 8.0), (0.0, 6.0), (0.0, 4.0), (2.0, 9.0), (2.0, 8.0), (2.0, 6.0),
                  (5.0, 8.0), (5.0, 5.0)),
         name="strip_footing",
+    )
+    kw.update(overrides)
+    return Scene(**kw)
+
+
+def bank_load(cell_size=0.5, points_per_cell=2, dt=0.0005, t_end=1500.0, *, output_interval=10.0,
+              **overrides) -> Scene:
+    """A surcharge next to a free, drained vertical bank: lateral flow and shear.
+
+    A 12 m x 6 m block (x = 0 a symmetry plane, roller and impermeable; bottom fixed and
+    impermeable) whose right face x = 12 m is free and drained, with 2 m of empty grid beyond it.
+    40 kPa on 0 <= x <= 4 m, ramped over 50 s and held.  Gauges under the load and at the bank's
+    crest (x = 12 m); sensors under the load and toward the bank.
+    """
+    h = float(cell_size)
+    W, H = 12.0, 6.0
+    kw = dict(
+        grid=Grid(cell_size=h, shape=(_cells(W + 2.0, h, "width"), _cells(H, h, "height") + 1)),
+        bodies=(Rectangle(0.0, 0.0, W, H),),
+        material=Material(),
+        points_per_cell=points_per_cell,
+        dt=dt,
+        t_end=t_end,
+        output_interval=output_interval,
+        walls=Walls(left="roller", right="roller", bottom="fixed", top="free"),
+        drainage=Drainage(left=False, right=False, bottom=False, top=True),
+        loads=(SurfaceLoad(0.0, 4.0, Ramp(40.0, 50.0)),),
+        gauges=(SettlementGauge(0.0, 4.0, name="load"), SettlementGauge(W, name="bank crest")),
+        sensors=((0.0, 4.0), (2.0, 2.0), (4.0, 3.0), (8.0, 3.0), (11.0, 2.0)),
+        name="bank_load",
     )
     kw.update(overrides)
     return Scene(**kw)
@@ -148,4 +180,4 @@ def levee(cell_size=0.5, points_per_cell=2, dt=0.0005, t_end=1000.0, *, output_i
     return Scene(**kw)
 
 
-__all__ = ["seed_column", "terzaghi", "strip_footing", "levee"]
+__all__ = ["seed_column", "terzaghi", "strip_footing", "bank_load", "levee"]

@@ -71,6 +71,7 @@ class State:
         vol_p: (n_p,) volume [m2 per unit thickness].
         a_I: (n_nodes, 2) nodal acceleration of the last step [m/s2] (Newmark).
         p_E: (n_cells,) last cell pressure [kPa].
+        dp_E: (n_cells,) last step's pressure change [kPa] (warm start of the next solve).
         u_t: (n_t, 2) tracer displacement [m].
         step: int32 steps taken.  status: int32 failure bits.  max_residual: largest measured
             relative CG residual so far.
@@ -83,6 +84,7 @@ class State:
     vol_p: jnp.ndarray
     a_I: jnp.ndarray
     p_E: jnp.ndarray
+    dp_E: jnp.ndarray
     u_t: jnp.ndarray
     step: jnp.ndarray
     status: jnp.ndarray
@@ -106,6 +108,7 @@ def initial_state(params: Params, model: Model) -> State:
         vol_p=model.vol0_p,
         a_I=jnp.zeros((model.spec.n_nodes, 2), dt),
         p_E=jnp.zeros((model.spec.n_cells,), dt),
+        dp_E=jnp.zeros((model.spec.n_cells,), dt),
         u_t=jnp.zeros_like(model.x0_t),
         step=jnp.zeros((), jnp.int32),
         status=jnp.zeros((), jnp.int32),
@@ -191,7 +194,8 @@ def step(params: Params, model: Model, state: State) -> State:
         - c * apply_GT(model.cell_nodes, G_E, minv_I * f_I)
     )
     rhs = jnp.where(active_E, rhs, 0.0)
-    p_E, rel_res, converged = solve_pressure(spec, system, rhs, p_n, model.cg_tol, model.cg_maxiter)
+    p_E, rel_res, converged = solve_pressure(spec, system, rhs, p_n, model.cg_tol, model.cg_maxiter, state.dp_E,
+                                             model.preconditioner)
     a_I = minv_I * (f_I + apply_G(spec, model.cell_nodes, G_E, p_E))
 
     # 5. Newmark update on the grid
@@ -227,6 +231,7 @@ def step(params: Params, model: Model, state: State) -> State:
         vol_p=state.vol_p * det_F,
         a_I=a_I,
         p_E=p_E,
+        dp_E=p_E - p_n,
         u_t=u_t,
         step=state.step + 1,
         status=status,

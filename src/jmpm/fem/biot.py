@@ -231,7 +231,9 @@ def simulate(params, scene: Scene, *, refine: int = 1, dt: float | None = None, 
         key = round(dt_eff, 12)
         if lu is None or key != lu_key:
             A = sp.bmat([[K, -C], [-C.T, -(S + dt_eff * H)]], format="csr")
-            lu = spla.splu(A[free][:, free].tocsc())
+            # symmetric quasi-definite: a symmetric ordering without pivoting keeps the fill low
+            lu = spla.splu(A[free][:, free].tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                           options=dict(SymmetricMode=True))
             lu_key = key
         F = np.zeros(nu_)
         for q, f in zip(tables, unit_loads):
@@ -278,7 +280,7 @@ def _gauge_operator(mesh, eu, bu, gauge):
     if gauge.x1 - gauge.x0 <= 1e-12:
         y_top = mesh.p[1].max()
         P = bu.probes(np.array([[gauge.x0], [y_top]]))
-        return np.asarray(P[1].todense()).ravel() if sp.issparse(P) else np.asarray(P[1]).ravel()
+        return np.asarray(sp.csr_matrix(P)[1].todense()).ravel()
     fb = FacetBasis(mesh, eu, facets=mesh.boundaries["top"], intorder=4)
     length = gauge.x1 - gauge.x0
 

@@ -1,0 +1,116 @@
+"""Reference histories of the FEM for the built-in scenes, stored as small HDF5 files.
+
+Regenerate them all (minutes) with
+
+    python -m jmpm.fem.references tests/data
+
+Each file holds `times` [s], `settlements` [m] (frames x gauges), `pore_pressure` [kPa]
+(frames x sensors), `sensors` [m] and, as attributes, the scene (repr), the material, the FEM
+mesh and time step, the convergence check against a finer mesh and a finer time step (largest
+relative settlement change and largest pressure change over the load, after the first tenth of the
+loading), the FEM wall time and the package version.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import h5py
+import numpy as np
+
+from .. import scenes
+from .biot import simulate
+
+# scene factory, stored FEM resolution (refine, dt), finer check (refine, dt)
+REFERENCES = {
+    "seed_column": (scenes.seed_column, (4, 1.0), [(8, 1.0), (4, 0.5)]),
+    "terzaghi": (scenes.terzaghi, (4, 1.0), [(8, 1.0), (4, 0.5)]),
+    "strip_footing": (scenes.strip_footing, (2, 1.0), [(4, 1.0), (2, 0.5)]),
+    "bank_load": (scenes.bank_load, (4, 1.0), [(8, 1.0), (4, 0.5)]),
+}
+
+
+def load_reference(path):
+    """Read a stored reference: dict of arrays plus `attrs`."""
+    with h5py.File(path, "r") as f:
+        out = {k: f[k][()] for k in f.keys()}
+        out["attrs"] = dict(f.attrs)
+    return out
+
+
+def compare(a, b, q_ref, t_from):
+    """Largest relative settlement and pressure/q_ref differences of two results for t >= t_from."""
+    m = np.asarray(a.times) >= t_from
+    ds = np.max(np.abs(np.asarray(a.settlements)[m] / np.asarray(b.settlements)[m] - 1))
+    dp = np.max(np.abs(np.asarray(a.pore_pressure)[m] - np.asarray(b.pore_pressure)[m])) / q_ref
+    return float(ds), float(dp)
+
+
+def load_scale(scene) -> tuple[float, float]:
+    """(largest load value [kPa], end of its loading [s]) of a scene."""
+    tabs = [ld.q.table() for ld in scene.loads]
+    q = max(max(abs(v) for v in t.values) for t in tabs)
+    t_load = max(t.times[-1] for t in tabs)
+    return q, t_load
+
+
+def first_tenth(scene) -> float:
+    """Start of the compared window: a tenth of the loading time (or of t_end for a step load)."""
+    _, t_load = load_scale(scene)
+    return 0.1 * (t_load if t_load > 0 else scene.t_end)
+
+
+def generate(name, folder, check=True):
+    make, (refine, dt), finer = REFERENCES[name]
+    scene = make()
+    t0 = time.perf_counter()
+    ref = simulate(None, scene, refine=refine, dt=dt)
+    wall = time.perf_counter() - t0
+    q, _ = load_scale(scene)
+    attrs = dict(
+        scene=repr(scene),
+        material=repr(scene.material),
+        fem_refine=refine,
+        fem_element_size_m=scene.grid.cell_size / refine,
+        fem_dt_max_s=dt,
+        fem_scheme=ref.info["scheme"],
+        fem_wall_time_s=wall,
+        units="times s; settlements m (positive down); pore_pressure kPa (compression positive); sensors m",
+    )
+    if check:
+        for r2, dt2 in finer:
+            fine = simulate(None, scene, refine=r2, dt=dt2)
+            ds, dp = compare(ref, fine, q, first_tenth(scene))
+            attrs[f"check_refine{r2}_dt{dt2}_settlement_rel"] = ds
+            attrs[f"check_refine{r2}_dt{dt2}_pressure_over_q"] = dp
+    from .. import __version__
+
+    attrs["jmpm_version"] = __version__
+    os.makedirs(folder, exist_ok=True)
+    path = os.path.join(folder, f"{name}.h5")
+    with h5py.File(path, "w") as f:
+        f["times"] = ref.times
+        f["settlements"] = ref.settlements
+        f["pore_pressure"] = ref.pore_pressure
+        f["sensors"] = scene.sensor_positions
+        f["gauges"] = np.array([[g.x0, g.x1] for g in scene.gauges])
+        for k, v in attrs.items():
+            f.attrs[k] = v
+    return path, attrs
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description="Regenerate the FEM reference histories")
+    ap.add_argument("folder", nargs="?", default="tests/data")
+    ap.add_argument("--only", nargs="*", default=list(REFERENCES))
+    ap.add_argument("--no-check", action="store_true", help="skip the finer-mesh / finer-dt check")
+    a = ap.parse_args(argv)
+    for name in a.only:
+        path, attrs = generate(name, a.folder, check=not a.no_check)
+        print(path, {k: (round(v, 6) if isinstance(v, float) else v) for k, v in attrs.items() if k.startswith(("check", "fem_wall"))})
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,313 @@
+"""Inverse calibration of material parameters (default k and E) from measured histories.
+
+Observations are settlement histories (per gauge) and/or pore-pressure histories (per sensor),
+each with its own time stamps [s] and noise level (standard deviation, in the data's units) or
+weights.  The misfit is the weighted least-squares
+
+    loss(theta) = 1/2 sum_i ((model_i(theta) - obs_i) / sigma_i)^2,
+
+with the model read from `jmpm.simulate` and interpolated linearly to the observation times.
+Parameters are optimised in log space (theta = log value), optionally inside bounds
+(theta = log lo + (log hi - log lo) * sigmoid(phi)), with optax (Adam or L-BFGS).  Gradients go
+through the whole time loop (`jax.value_and_grad`, checkpointed scan, implicit CG adjoint).
+
+At the optimum, standard errors come from the Gauss-Newton approximation of the Hessian,
+cov(log p) = s^2 (J^T J)^-1 with J the Jacobian of the weighted residuals (forward mode) and s^2 = 1
+when noise levels are given (or the reduced chi-square when only weights are).  Standard errors
+of the values follow by the delta method: se(p) = p se(log p).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+from typing import Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from .model import Params
+from .scene import ConfigError, Scene
+from .simulate import simulate
+
+
+@dataclasses.dataclass(frozen=True)
+class Series:
+    """One observed history.
+
+    Args:
+        kind: "settlement" (values in m, positive downward) or "pressure" (kPa).
+        index: gauge index (settlement) or sensor index (pressure) in the scene.
+        times: (n,) observation times [s].
+        values: (n,) observed values.
+        sigma: noise standard deviation (scalar or (n,)), in the values' units; None with `weight`.
+        weight: relative weight when the noise level is unknown (sigma = 1 / sqrt(weight)).
+    """
+
+    kind: str
+    index: int
+    times: np.ndarray
+    values: np.ndarray
+    sigma: float | np.ndarray | None = None
+    weight: float = 1.0
+
+    def __post_init__(self):
+        if self.kind not in ("settlement", "pressure"):
+            raise ConfigError(f"observation kind must be 'settlement' or 'pressure', got {self.kind!r}")
+        t = np.asarray(self.times, float)
+        v = np.asarray(self.values, float)
+        if t.shape != v.shape or t.ndim != 1 or len(t) == 0:
+            raise ConfigError("observation times and values must be 1-D arrays of the same length")
+        if not (np.all(np.isfinite(t)) and np.all(np.isfinite(v))):
+            raise ConfigError("observations contain NaN or infinite values")
+        object.__setattr__(self, "times", t)
+        object.__setattr__(self, "values", v)
+
+    @property
+    def noise_given(self) -> bool:
+        return self.sigma is not None
+
+    def sigmas(self) -> np.ndarray:
+        s = (1.0 / np.sqrt(self.weight)) if self.sigma is None else self.sigma
+        return np.broadcast_to(np.asarray(s, float), self.values.shape)
+
+
+def series_from_csv(path, kind, index=0, sigma=None, time_column="time", value_column=None) -> Series:
+    """Read one history from a CSV file with a header (time [s], value) -> `Series`."""
+    try:
+        with open(path, newline="") as f:
+            rows = list(csv.DictReader(f))
+    except OSError as e:
+        raise ConfigError(f"cannot read observations from {path}: {e}") from None
+    if not rows:
+        raise ConfigError(f"{path}: no data rows")
+    cols = list(rows[0].keys())
+    value_column = value_column or [c for c in cols if c != time_column][0]
+    try:
+        t = [float(r[time_column]) for r in rows]
+        v = [float(r[value_column]) for r in rows]
+    except (KeyError, ValueError) as e:
+        raise ConfigError(f"{path}: columns {time_column!r}, {value_column!r} must hold numbers ({e})") from None
+    return Series(kind, index, np.array(t), np.array(v), sigma)
+
+
+def series_from_hdf5(path, dataset_times, dataset_values, kind, index=0, sigma=None) -> Series:
+    """Read one history from two datasets of an HDF5 file -> `Series`."""
+    import h5py
+
+    try:
+        with h5py.File(path, "r") as f:
+            return Series(kind, index, f[dataset_times][()], f[dataset_values][()], sigma)
+    except (OSError, KeyError) as e:
+        raise ConfigError(f"cannot read observations from {path}: {e}") from None
+
+
+def synthetic(scene: Scene, params: Params, noise: float = 0.0, seed: int = 0, kinds=("settlement", "pressure"),
+              sensors: Sequence[int] | None = None):
+    """Observations made by the forward model itself, with relative Gaussian noise.
+
+    noise: standard deviation relative to the largest magnitude of each history (0.02 = 2%).
+    Returns a list of `Series` with sigma set to the noise level used (or 1% of the magnitude
+    when noise = 0, so that standard errors still have a scale).
+    """
+    r = simulate(params, scene)
+    rng = np.random.default_rng(seed)
+    t = np.asarray(r.times)
+    out = []
+    if "settlement" in kinds:
+        for g in range(len(scene.gauges)):
+            v = np.asarray(r.settlements[:, g])
+            s = (noise or 0.01) * np.max(np.abs(v))
+            out.append(Series("settlement", g, t, v + (rng.normal(0, s, v.shape) if noise else 0), sigma=s))
+    if "pressure" in kinds:
+        for j in sensors if sensors is not None else range(len(scene.sensors)):
+            v = np.asarray(r.pore_pressure[:, j])
+            s = (noise or 0.01) * np.max(np.abs(v))
+            out.append(Series("pressure", j, t, v + (rng.normal(0, s, v.shape) if noise else 0), sigma=s))
+    return out
+
+
+@dataclasses.dataclass
+class Calibration:
+    """Result of `calibrate`.
+
+    fitted: {name: value} in physical units (k [m/s], E [kPa], ...).
+    params: the fitted `jmpm.Params`.
+    std_errors: {name: standard error} in physical units (delta method from log space).
+    log_covariance: (n, n) covariance of the log-parameters (Gauss-Newton).
+    loss_history, param_history: per iteration (values in physical units).
+    n_iter: iterations run; converged: gradient norm below the tolerance.
+    """
+
+    fitted: dict
+    params: Params
+    std_errors: dict
+    log_covariance: np.ndarray
+    loss_history: list
+    param_history: list
+    n_iter: int
+    converged: bool
+    names: tuple
+
+
+class _Problem:
+    """The misfit as a function of the unconstrained vector phi."""
+
+    def __init__(self, scene, observations, base: Params, names, bounds):
+        self.scene, self.names = scene, tuple(names)
+        self.base = base
+        self.obs = list(observations)
+        if not self.obs:
+            raise ConfigError("calibrate needs at least one observed history")
+        for o in self.obs:
+            n_max = len(scene.gauges) if o.kind == "settlement" else len(scene.sensors)
+            if not 0 <= o.index < n_max:
+                raise ConfigError(f"{o.kind} observation index {o.index} is not in the scene (has {n_max})")
+            if o.times.min() < 0 or o.times.max() > scene.n_frames * scene.output_interval + 1e-9:
+                raise ConfigError(f"{o.kind} observation times must lie within the simulated 0..{scene.t_end} s")
+        self.bounds = {}
+        for n in self.names:
+            if n not in Params._NAMES:
+                raise ConfigError(f"cannot fit {n!r}: parameters are {Params._NAMES}")
+            lo, hi = (bounds or {}).get(n, (None, None))
+            if lo is not None and not (0 < lo < hi):
+                raise ConfigError(f"bounds for {n} must satisfy 0 < lo < hi, got {(lo, hi)}")
+            self.bounds[n] = (lo, hi)
+        self.t_model = jnp.asarray(np.concatenate([[0.0], scene.output_interval * np.arange(1, scene.n_frames + 1)]))
+
+    def to_log(self, phi):
+        out = []
+        for i, n in enumerate(self.names):
+            lo, hi = self.bounds[n]
+            if lo is None:
+                out.append(phi[i])
+            else:
+                out.append(jnp.log(lo) + (jnp.log(hi) - jnp.log(lo)) * jax.nn.sigmoid(phi[i]))
+        return jnp.stack(out)
+
+    def from_log(self, logp):
+        phi = []
+        for i, n in enumerate(self.names):
+            lo, hi = self.bounds[n]
+            if lo is None:
+                phi.append(logp[i])
+            else:
+                u = (logp[i] - np.log(lo)) / (np.log(hi) - np.log(lo))
+                u = np.clip(u, 1e-6, 1 - 1e-6)
+                phi.append(np.log(u / (1 - u)))
+        return jnp.asarray(np.array(phi, float))
+
+    def params_of(self, logp) -> Params:
+        vals = {n: getattr(self.base, n) for n in Params._NAMES}
+        for i, n in enumerate(self.names):
+            vals[n] = jnp.exp(logp[i])
+        return Params(**vals)
+
+    def residuals_log(self, logp):
+        r = simulate(self.params_of(logp), self.scene)
+        res = []
+        for o in self.obs:
+            hist = r.settlements[:, o.index] if o.kind == "settlement" else r.pore_pressure[:, o.index]
+            hist = jnp.concatenate([jnp.zeros((1,), hist.dtype), hist])  # at rest at t = 0
+            model = jnp.interp(jnp.asarray(o.times), self.t_model, hist)
+            res.append((model - jnp.asarray(o.values)) / jnp.asarray(o.sigmas()))
+        return jnp.concatenate(res)
+
+    def loss(self, phi):
+        r = self.residuals_log(self.to_log(phi))
+        return 0.5 * jnp.sum(r**2)
+
+
+def calibrate(scene: Scene, observations, initial: Params, fit=("k", "E"), *, bounds=None, optimizer="lbfgs",
+              steps=50, learning_rate=0.1, gtol=1e-6, callback=None) -> Calibration:
+    """Fit parameters of `scene` to observed histories.
+
+    Args:
+        scene: the forward model's scene.
+        observations: `Series` list (see `synthetic`, `series_from_csv`, `series_from_hdf5`).
+        initial: starting `Params` (values of the fitted names must be given and > 0); the other
+            fields stay fixed at their values (None: the scene's).
+        fit: names of the parameters to fit (default k and E).
+        bounds: optional {name: (lo, hi)} in physical units.
+        optimizer: "lbfgs" (optax.lbfgs with its zoom line search) or "adam".
+        steps: maximum iterations.  learning_rate: Adam's step in log space.
+            The scene's dt must stay stable over the whole search range: bound E so that
+            dt <= jmpm.stable_dt(scene, Params(E=E_max)).
+        gtol: stop when the gradient norm (in log space) falls below this.
+        callback: optional f(iteration, loss, {name: value}) called every iteration.
+
+    Returns:
+        `Calibration` with fitted values, loss/parameter histories and standard errors.
+    """
+    prob = _Problem(scene, observations, initial, fit, bounds)
+    start = []
+    for n in prob.names:
+        v = getattr(initial, n)
+        v = getattr(scene.material, n) if v is None else v
+        if not float(v) > 0:
+            raise ConfigError(f"initial {n} must be > 0, got {v}")
+        start.append(np.log(float(v)))
+    phi = prob.from_log(np.array(start))
+    value_and_grad = jax.jit(jax.value_and_grad(prob.loss))
+    loss_fn = jax.jit(prob.loss)
+    if optimizer == "adam":
+        opt = optax.adam(learning_rate)
+    elif optimizer == "lbfgs":
+        opt = optax.lbfgs()
+    else:
+        raise ConfigError(f"optimizer must be 'lbfgs' or 'adam', got {optimizer!r}")
+    state = opt.init(phi)
+    if optimizer == "lbfgs":
+        # jitted once: the line search inside calls the (compiled) forward model
+        update = jax.jit(lambda g, s, x, v: opt.update(g, s, x, value=v, grad=g, value_fn=prob.loss))
+    else:
+        update = jax.jit(lambda g, s, x, v: opt.update(g, s, x))
+    losses, path = [], []
+    converged = False
+    it = 0
+    for it in range(1, steps + 1):
+        value, grad = value_and_grad(phi)
+        if not (np.isfinite(float(value)) and np.all(np.isfinite(np.asarray(grad)))):
+            raise ConfigError(f"the misfit or its gradient became non-finite at iteration {it}: "
+                              "tighten the bounds or start closer")
+        current = {n: float(np.exp(v)) for n, v in zip(prob.names, np.asarray(prob.to_log(phi)))}
+        losses.append(float(value))
+        path.append(current)
+        if callback is not None:
+            callback(it, float(value), current)
+        if float(jnp.linalg.norm(grad)) < gtol:
+            converged = True
+            break
+        updates, state = update(grad, state, phi, value)
+        phi = optax.apply_updates(phi, updates)
+    logp = prob.to_log(phi)
+    final_loss = float(loss_fn(phi))
+    J = jax.jacfwd(prob.residuals_log)(logp)
+    J = np.asarray(J)
+    m, k = J.shape
+    s2 = 1.0
+    if not all(o.noise_given for o in prob.obs):
+        s2 = 2 * final_loss / max(m - k, 1)
+    cov = s2 * np.linalg.inv(J.T @ J)
+    values = np.exp(np.asarray(logp))
+    se = np.sqrt(np.diag(cov)) * values
+    fitted = {n: float(v) for n, v in zip(prob.names, values)}
+    if not losses or losses[-1] != final_loss:
+        losses.append(final_loss)
+        path.append(dict(fitted))
+    return Calibration(
+        fitted=fitted,
+        params=prob.params_of(logp),
+        std_errors={n: float(s) for n, s in zip(prob.names, se)},
+        log_covariance=cov,
+        loss_history=losses,
+        param_history=path,
+        n_iter=it,
+        converged=converged,
+        names=prob.names,
+    )
+
+
+__all__ = ["Series", "Calibration", "calibrate", "synthetic", "series_from_csv", "series_from_hdf5"]

@@ -1,0 +1,56 @@
+"""The FEM reference on its own against Terzaghi, and the stored reference histories."""
+
+import os
+
+import numpy as np
+import pytest
+
+pytest.importorskip("skfem")
+
+import jmpm  # noqa: E402
+from jmpm import fem  # noqa: E402
+from jmpm.analytic import Terzaghi  # noqa: E402
+from jmpm.fem.references import REFERENCES, compare, first_tenth, load_reference, load_scale  # noqa: E402
+
+DATA = os.path.join(os.path.dirname(__file__), "data")
+
+
+def _fem_errors(scene, refine, dt):
+    r = fem.simulate(None, scene, refine=refine, dt=dt)
+    th = Terzaghi.for_scene(scene)
+    t = r.times
+    m = t >= 100.0
+    s_err = np.max(np.abs(r.settlement[m] / th.settlement(t[m]) - 1))
+    z = 10.0 - scene.sensor_positions[:, 1]
+    p_err = np.max(np.abs(r.pore_pressure[m] - th.pressure(z, t[m]))) / 50.0
+    return s_err, p_err
+
+
+@pytest.mark.parametrize("make", [jmpm.scenes.terzaghi, jmpm.scenes.seed_column])
+def test_fem_converges_to_terzaghi(make):
+    scene = make(t_end=2000.0)
+    errs = [_fem_errors(scene, refine, dt) for refine, dt in ((1, 4.0), (2, 2.0), (4, 1.0))]
+    s, p = np.array(errs).T
+    assert s[-1] < 1e-3 and p[-1] < 5e-3, errs  # refined: 0.1% settlement, 0.5% of the load
+    assert s[0] > s[1] > s[2] and p[0] > p[1] > p[2], errs  # the refinement study converges
+    assert s[0] / s[2] > 4  # at least first order over a factor 4 in h and dt (measured: about 2nd)
+
+
+@pytest.mark.parametrize("name", sorted(REFERENCES))
+def test_stored_reference_matches_a_fresh_coarse_fem_run(name):
+    """Regression guard: the stored file still agrees with today's FEM on a coarser mesh/step."""
+    stored = load_reference(os.path.join(DATA, f"{name}.h5"))
+    make = REFERENCES[name][0]
+    scene = make()
+    assert stored["attrs"]["scene"] == repr(scene), "the scene changed: regenerate the references"
+    coarse = fem.simulate(None, scene, refine=1, dt=2.0)
+
+    class Stored:
+        times = stored["times"]
+        settlements = stored["settlements"]
+        pore_pressure = stored["pore_pressure"]
+
+    q, _ = load_scale(scene)
+    ds, dp = compare(coarse, Stored, q, first_tenth(scene))
+    assert ds < 0.01 and dp < 0.01, (ds, dp)
+    np.testing.assert_allclose(stored["sensors"], scene.sensor_positions)

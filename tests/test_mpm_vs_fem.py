@@ -1,0 +1,52 @@
+"""MPM forward results against the stored FEM reference histories (tests/data, made by
+`python -m jmpm.fem.references tests/data`), the paper's own verification made permanent."""
+
+import os
+
+import numpy as np
+import pytest
+
+import jmpm
+from jmpm.compare import mpm_dt
+from jmpm.fem.references import first_tenth, load_reference, load_scale
+
+DATA = os.path.join(os.path.dirname(__file__), "data")
+
+
+def _run(name):
+    base = getattr(jmpm.scenes, name)()  # default: 0.5 m cells, 2 x 2 points per cell
+    scene = base.replace(dt=mpm_dt(base))
+    ref = load_reference(os.path.join(DATA, f"{name}.h5"))
+    r = jmpm.simulate(jmpm.Params(), scene)
+    t = np.asarray(r.times)
+    np.testing.assert_allclose(t, ref["times"])
+    later = t > first_tenth(scene)  # every stored time after the first tenth of the loading
+    q, _ = load_scale(scene)
+    s_mpm, s_fem = np.asarray(r.settlements)[later], ref["settlements"][later]
+    dp = np.max(np.abs(np.asarray(r.pore_pressure)[later] - ref["pore_pressure"][later]), axis=0) / q
+    return scene, s_mpm, s_fem, dp
+
+
+def test_seed_column_against_fem():
+    _, s_mpm, s_fem, dp = _run("seed_column")
+    rel = np.abs(s_mpm[:, 0] / s_fem[:, 0] - 1)
+    assert rel.max() < 0.005, rel.max()
+    assert dp.max() < 0.02, dp
+
+
+def test_strip_footing_against_fem():
+    scene, s_mpm, s_fem, dp = _run("strip_footing")
+    names = [g.name for g in scene.gauges]
+    for g in ("centre", "edge"):
+        i = names.index(g)
+        rel = np.abs(s_mpm[:, i] / s_fem[:, i] - 1)
+        assert rel.max() < 0.03, (g, rel.max())
+    assert dp.max() < 0.03, dp
+
+
+@pytest.mark.slow
+def test_bank_load_against_fem():
+    scene, s_mpm, s_fem, dp = _run("bank_load")
+    scale = np.abs(s_fem[:, 0])[:, None]  # the crest moves little: compare against the load's settlement
+    assert np.max(np.abs(s_mpm - s_fem) / scale) < 0.03
+    assert dp.max() < 0.03, dp
