@@ -120,3 +120,31 @@ def test_sampling_reads_cell_values_at_centres_and_zero_on_drained_faces(rng):
     np.testing.assert_allclose(out[0], 0.0, atol=1e-12)
     np.testing.assert_allclose(out[1], float(p[5]) + 0.5 * float(p[5] - p[5]), rtol=1e-12)
     np.testing.assert_allclose(out[2], 0.0, atol=1e-5)
+
+
+def test_multigrid_stencil_equals_the_operator_and_the_v_cycle_is_spd(rng):
+    from jmpm import multigrid as mg
+
+    sys_, active, _ = _system(rng)
+    st = mg.assemble_stencil(SPEC, sys_)
+    x = jnp.asarray(rng.normal(size=SPEC.n_cells))
+    np.testing.assert_allclose(mg.stencil_apply(st, x.reshape(SPEC.ny, SPEC.nx)).reshape(-1),
+                               sys_.matvec(SPEC, x), rtol=1e-12, atol=1e-12 * float(jnp.max(jnp.abs(x))))
+    h = mg.build(st, active.reshape(SPEC.ny, SPEC.nx), min_size=2)
+    assert h.n_levels >= 2
+    P = np.asarray(jax.vmap(lambda e: mg.v_cycle(h, e.reshape(SPEC.ny, SPEC.nx)).reshape(-1))(jnp.eye(SPEC.n_cells))).T
+    np.testing.assert_allclose(P, P.T, atol=1e-12 * np.abs(P).max())
+    assert np.linalg.eigvalsh(0.5 * (P + P.T)).min() > 0
+    A = _dense(sys_)
+    ev = np.linalg.eigvals(P @ A).real
+    ev_j = np.linalg.eigvals(A / np.diag(A)[:, None]).real
+    assert ev.max() / ev.min() < ev_j.max() / ev_j.min()  # better conditioned than Jacobi
+
+
+def test_multigrid_preconditioned_solve_matches(rng):
+    sys_, active, _ = _system(rng)
+    A = _dense(sys_)
+    b = jnp.where(active, jnp.asarray(rng.normal(size=SPEC.n_cells)), 0.0)
+    p, rel, ok = solve_pressure(SPEC, sys_, b, jnp.zeros_like(b), tol=1e-10, maxiter=100, preconditioner="multigrid")
+    assert bool(ok)
+    np.testing.assert_allclose(np.asarray(p), np.linalg.solve(A, np.asarray(b)), rtol=1e-7, atol=1e-9)

@@ -146,3 +146,12 @@ def test_gravity_starts_in_geostatic_equilibrium():
     # no load, geostatic start: nothing should move or pressurise beyond discretisation noise
     assert np.max(np.abs(np.asarray(r.settlement))) < 1e-4
     assert np.max(np.abs(np.asarray(r.pore_pressure))) < 0.5
+
+
+def test_multigrid_and_jacobi_preconditioners_give_the_same_answer():
+    runs = []
+    for pre in ("jacobi", "multigrid"):
+        scene = jmpm.scenes.seed_column(dt=DT, t_end=160.0, output_interval=40.0, width_cells=2, preconditioner=pre)
+        runs.append(jmpm.simulate(jmpm.Params(), scene))
+    np.testing.assert_allclose(np.asarray(runs[1].settlement), np.asarray(runs[0].settlement), rtol=1e-5)
+    np.testing.assert_allclose(np.asarray(runs[1].pore_pressure), np.asarray(runs[0].pore_pressure), atol=1e-4)

@@ -65,3 +65,49 @@ def plot_isochrones(result, path, times, theory=None, title=None):
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
+
+
+def plot_calibration(cal, scene, observations, fitted_result, path, truth=None):
+    """Loss and parameter path of a `jmpm.inverse.Calibration`, and fitted against observed.
+
+    Args:
+        cal: the calibration.  scene: its scene.  observations: the `Series` list.
+        fitted_result: `jmpm.simulate(cal.params, scene)`.
+        path: PNG file.  truth: optional {name: value} drawn as reference lines.
+    """
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4.0))
+    ax = axes[0]
+    ax.semilogy(np.arange(len(cal.loss_history)), cal.loss_history, "o-")
+    ax.set_xlabel("iteration")
+    ax.set_ylabel("misfit 1/2 sum ((model - obs)/sigma)^2")
+    ax = axes[1]
+    names = cal.names
+    for n in names:
+        v = np.array([p[n] for p in cal.param_history])
+        ref = truth[n] if truth else cal.fitted[n]
+        ax.plot(v / ref, "o-", label=f"{n} / {'truth' if truth else 'fit'}")
+    ax.axhline(1.0, color="k", lw=0.8)
+    ax.set_yscale("log")
+    ax.set_xlabel("iteration")
+    ax.set_ylabel("parameter (relative)")
+    ax.legend()
+    ax = axes[2]
+    t = np.asarray(fitted_result.times)
+    for o in observations:
+        if o.kind == "settlement":
+            model, scale, unit = np.asarray(fitted_result.settlements[:, o.index]) * 1e3, 1e3, "mm"
+            label = f"settlement {scene.gauges[o.index].name} [{unit}]"
+        else:
+            model, scale, unit = np.asarray(fitted_result.pore_pressure[:, o.index]), 1.0, "kPa"
+            label = f"p at {tuple(scene.sensor_positions[o.index])} [{unit}]"
+        (ln,) = ax.plot(t, model, lw=1.5, label=label)
+        ax.plot(o.times, o.values * scale, ".", ms=3, color=ln.get_color())
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("fitted (lines) and observed (dots)")
+    ax.legend(fontsize=7)
+    se = ", ".join(f"{n} = {cal.fitted[n]:.4g} ± {cal.std_errors[n]:.2g}" for n in names)
+    fig.suptitle(f"{scene.name}: {se}")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -1,0 +1,48 @@
+"""Gradient cost: wall time of jax.value_and_grad over wall time of the forward run, and peak
+memory of each, on seed_column (paper parameters, 0.5 m cells, dt = 0.008 s ~ the largest stable,
+t_end = 3000 s).  Each mode runs in its own process so that peak RSS is its own.
+
+    python benchmarks/gradient.py [--t-end 3000] [--dt 0.008]
+"""
+
+import argparse
+import json
+import subprocess
+import sys
+
+CHILD = r"""
+import json, resource, sys, time
+import jax
+jax.config.update("jax_enable_x64", True)
+import jax.numpy as jnp
+import jmpm
+mode, t_end, dt = sys.argv[1], float(sys.argv[2]), float(sys.argv[3])
+scene = jmpm.scenes.seed_column(dt=dt, t_end=t_end)
+def loss(x):
+    r = jmpm.simulate(jmpm.Params(k=jnp.exp(x[0]), E=jnp.exp(x[1])), scene)
+    return jnp.sum(r.settlement ** 2) + 1e-4 * jnp.sum(r.pore_pressure ** 2)
+f = jax.jit(loss) if mode == "forward" else jax.jit(jax.value_and_grad(loss))
+x = jnp.log(jnp.array([5.52e-5, 4350.0]))
+t0 = time.perf_counter(); jax.block_until_ready(f(x)); first = time.perf_counter() - t0
+t0 = time.perf_counter(); out = jax.block_until_ready(f(x)); wall = time.perf_counter() - t0
+print(json.dumps(dict(mode=mode, wall_s=wall, first_call_s=first,
+                      peak_rss_MiB=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)))
+"""
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--t-end", type=float, default=3000.0)
+    ap.add_argument("--dt", type=float, default=0.008)
+    a = ap.parse_args()
+    res = {}
+    for mode in ("forward", "gradient"):
+        out = subprocess.run([sys.executable, "-c", CHILD, mode, str(a.t_end), str(a.dt)], capture_output=True,
+                             text=True, check=True)
+        res[mode] = json.loads(out.stdout.strip().splitlines()[-1])
+    res["ratio_gradient_over_forward"] = res["gradient"]["wall_s"] / res["forward"]["wall_s"]
+    print(json.dumps(res, indent=1))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,20 @@
+"""The notebooks stay executable (in their fast configuration)."""
+
+import os
+
+import pytest
+
+nbformat = pytest.importorskip("nbformat")
+nbclient = pytest.importorskip("nbclient")
+
+ROOT = os.path.join(os.path.dirname(__file__), "..", "notebooks")
+
+
+@pytest.mark.parametrize("name", sorted(n for n in os.listdir(ROOT) if n.endswith(".ipynb")))
+def test_notebook_runs(name, monkeypatch):
+    monkeypatch.setenv("JMPM_FAST", "1")
+    monkeypatch.setenv("MPLBACKEND", "Agg")
+    nb = nbformat.read(os.path.join(ROOT, name), as_version=4)
+    nbclient.NotebookClient(nb, timeout=900, kernel_name="python3", resources={"metadata": {"path": ROOT}}).execute()
+    errors = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []) if o.output_type == "error"]
+    assert not errors
