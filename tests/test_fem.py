@@ -10,7 +10,7 @@ pytest.importorskip("skfem")
 import jmpm  # noqa: E402
 from jmpm import fem  # noqa: E402
 from jmpm.analytic import Terzaghi  # noqa: E402
-from jmpm.fem.references import REFERENCES, compare, first_tenth, load_reference, load_scale  # noqa: E402
+from jmpm.fem.references import REFERENCES, compare, first_tenth, load_reference, load_scale, physics_key  # noqa: E402
 
 DATA = os.path.join(os.path.dirname(__file__), "data")
 
@@ -42,7 +42,7 @@ def test_stored_reference_matches_a_fresh_coarse_fem_run(name):
     stored = load_reference(os.path.join(DATA, f"{name}.h5"))
     make = REFERENCES[name][0]
     scene = make()
-    assert stored["attrs"]["scene"] == repr(scene), "the scene changed: regenerate the references"
+    assert stored["attrs"]["physics"] == physics_key(scene), "the scene changed: regenerate the references"
     coarse = fem.simulate(None, scene, refine=1, dt=2.0)
 
     class Stored:
@@ -51,6 +51,6 @@ def test_stored_reference_matches_a_fresh_coarse_fem_run(name):
         pore_pressure = stored["pore_pressure"]
 
     q, _ = load_scale(scene)
-    ds, dp = compare(coarse, Stored, q, first_tenth(scene))
+    ds, dp = compare(coarse, Stored, q, first_tenth(scene), scale="max")
     assert ds < 0.01 and dp < 0.01, (ds, dp)
     np.testing.assert_allclose(stored["sensors"], scene.sensor_positions)

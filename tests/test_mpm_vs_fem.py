@@ -13,17 +13,21 @@ from jmpm.fem.references import first_tenth, load_reference, load_scale
 DATA = os.path.join(os.path.dirname(__file__), "data")
 
 
-def _run(name):
-    base = getattr(jmpm.scenes, name)()  # default: 0.5 m cells, 2 x 2 points per cell
-    scene = base.replace(dt=mpm_dt(base))
+def _run(name, t_end=None):
+    """MPM on the scene's defaults (0.5 m cells, 2 x 2 points per cell, stable dt), up to t_end
+    (default: the whole stored history), against every stored time after the first tenth of the
+    loading."""
+    base = getattr(jmpm.scenes, name)()
+    scene = base.replace(dt=mpm_dt(base), t_end=t_end or base.t_end)
     ref = load_reference(os.path.join(DATA, f"{name}.h5"))
     r = jmpm.simulate(jmpm.Params(), scene)
     t = np.asarray(r.times)
-    np.testing.assert_allclose(t, ref["times"])
-    later = t > first_tenth(scene)  # every stored time after the first tenth of the loading
+    n = len(t)
+    np.testing.assert_allclose(t, ref["times"][:n])
+    later = t > first_tenth(base)
     q, _ = load_scale(scene)
-    s_mpm, s_fem = np.asarray(r.settlements)[later], ref["settlements"][later]
-    dp = np.max(np.abs(np.asarray(r.pore_pressure)[later] - ref["pore_pressure"][later]), axis=0) / q
+    s_mpm, s_fem = np.asarray(r.settlements)[later], ref["settlements"][:n][later]
+    dp = np.max(np.abs(np.asarray(r.pore_pressure)[later] - ref["pore_pressure"][:n][later]), axis=0) / q
     return scene, s_mpm, s_fem, dp
 
 
@@ -34,14 +38,24 @@ def test_seed_column_against_fem():
     assert dp.max() < 0.02, dp
 
 
-def test_strip_footing_against_fem():
-    scene, s_mpm, s_fem, dp = _run("strip_footing")
+def _check_strip(scene, s_mpm, s_fem, dp):
     names = [g.name for g in scene.gauges]
     for g in ("centre", "edge"):
         i = names.index(g)
         rel = np.abs(s_mpm[:, i] / s_fem[:, i] - 1)
         assert rel.max() < 0.03, (g, rel.max())
     assert dp.max() < 0.03, dp
+
+
+def test_strip_footing_against_fem_through_the_main_consolidation():
+    # the first 1000 s (loading and ~95% of the consolidation) keep CI short; the full history is
+    # the slow test below (about 12 min on a 2-core CPU)
+    _check_strip(*_run("strip_footing", t_end=1000.0))
+
+
+@pytest.mark.slow
+def test_strip_footing_against_fem_whole_history():
+    _check_strip(*_run("strip_footing"))
 
 
 @pytest.mark.slow

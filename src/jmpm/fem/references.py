@@ -32,6 +32,15 @@ REFERENCES = {
 }
 
 
+PHYSICS_FIELDS = ("grid", "bodies", "material", "walls", "drainage", "loads", "gravity", "g", "gauges", "sensors",
+                  "t_end", "output_interval")
+
+
+def physics_key(scene) -> str:
+    """What the FEM answer depends on (solver settings such as dt or the CG preconditioner left out)."""
+    return repr(tuple((f, getattr(scene, f)) for f in PHYSICS_FIELDS))
+
+
 def load_reference(path):
     """Read a stored reference: dict of arrays plus `attrs`."""
     with h5py.File(path, "r") as f:
@@ -40,10 +49,16 @@ def load_reference(path):
     return out
 
 
-def compare(a, b, q_ref, t_from):
-    """Largest relative settlement and pressure/q_ref differences of two results for t >= t_from."""
+def compare(a, b, q_ref, t_from, scale="gauge"):
+    """Largest relative settlement and pressure/q_ref differences of two results for t >= t_from.
+
+    scale: "gauge" divides each gauge's difference by its own settlement, "max" by the largest
+    settlement of any gauge at that time (for gauges that barely move, e.g. beside a load).
+    """
     m = np.asarray(a.times) >= t_from
-    ds = np.max(np.abs(np.asarray(a.settlements)[m] / np.asarray(b.settlements)[m] - 1))
+    sa, sb = np.asarray(a.settlements)[m], np.asarray(b.settlements)[m]
+    ref = np.abs(sb) if scale == "gauge" else np.max(np.abs(sb), axis=1, keepdims=True)
+    ds = np.max(np.abs(sa - sb) / ref)
     dp = np.max(np.abs(np.asarray(a.pore_pressure)[m] - np.asarray(b.pore_pressure)[m])) / q_ref
     return float(ds), float(dp)
 
@@ -71,6 +86,7 @@ def generate(name, folder, check=True):
     q, _ = load_scale(scene)
     attrs = dict(
         scene=repr(scene),
+        physics=physics_key(scene),
         material=repr(scene.material),
         fem_refine=refine,
         fem_element_size_m=scene.grid.cell_size / refine,
