@@ -168,7 +168,7 @@ def _discretize_host(scene: Scene):
     y_top, _ = scene.top_surface(x_p[:, 0])
     depth = np.where(np.isfinite(y_top), np.maximum(y_top - x_p[:, 1], 0.0), 0.0)
 
-    tracers, load_rows, gauge_rows = [], [], []
+    tracers = []
 
     def add(points):
         start = sum(len(t) for t in tracers)
@@ -203,7 +203,6 @@ def _discretize_host(scene: Scene):
     gauge_w = np.zeros((len(gauge_parts), n_t))
     for r, (idx, w) in enumerate(gauge_parts):
         gauge_w[r, idx] = w
-    del load_rows, gauge_rows
 
     maxiter = scene.cg_maxiter if scene.cg_maxiter is not None else 2 * spec.n_cells + 20
     static_fields = dict(

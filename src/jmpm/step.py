@@ -38,6 +38,7 @@ from .transfer import (
     gather_gradient,
     internal_force,
     lumped_mass_and_momentum,
+    scatter_to_nodes,
 )
 
 # Failure bits of State.status, with what the user should change.
@@ -47,7 +48,7 @@ NEGATIVE_VOLUME = 4
 LEFT_GRID = 8
 C_NOT_POSITIVE = 16
 STATUS_BITS = {
-    NAN: "the solution became NaN or infinite: the step is unstable (reduce dt, or use dt='auto')",
+    NAN: "the solution became NaN or infinite: the step is unstable (reduce dt to jmpm.stable_dt(scene) or below)",
     CG_NOT_CONVERGED: "the pressure solve (CG) did not converge: raise cg_maxiter or cg_tol, or reduce dt",
     NEGATIVE_VOLUME: "a material point's volume became zero or negative: the motion is unstable or too "
     "large for the grid (reduce dt or refine the grid)",
@@ -162,9 +163,7 @@ def step(params: Params, model: Model, state: State) -> State:
     if model.has_loads:
         q = load_at(model, t_next)
         force_t = jnp.einsum("l,ltd->td", q, model.load_dir_t)
-        f_I = f_I + jax.ops.segment_sum(
-            (N_t[:, :, None] * force_t[:, None, :]).reshape(-1, 2), nodes_t.reshape(-1), num_segments=spec.n_nodes
-        )
+        f_I = f_I + scatter_to_nodes(spec.n_nodes, nodes_t, N_t[:, :, None] * force_t[:, None, :])
     if model.gravity:
         buoyant_g = -(1.0 - params.rho_w / params.rho) * model.g
         f_I = f_I.at[:, 1].add(buoyant_g * m_I)
