@@ -155,3 +155,18 @@ def test_multigrid_and_jacobi_preconditioners_give_the_same_answer():
         runs.append(jmpm.simulate(jmpm.Params(), scene))
     np.testing.assert_allclose(np.asarray(runs[1].settlement), np.asarray(runs[0].settlement), rtol=1e-5)
     np.testing.assert_allclose(np.asarray(runs[1].pore_pressure), np.asarray(runs[0].pore_pressure), atol=1e-4)
+
+
+def test_auto_dt_is_stable_divides_the_output_interval_and_is_logged(caplog):
+    import logging
+
+    with caplog.at_level(logging.INFO, logger="jmpm"):
+        scene = jmpm.scenes.seed_column(dt="auto", t_end=40.0)
+    assert "dt='auto'" in caplog.text
+    assert scene.dt <= jmpm.stable_dt(scene) * (1 + 1e-12)
+    assert abs(scene.output_interval / scene.dt - round(scene.output_interval / scene.dt)) < 1e-9
+    assert scene.dt > 0.8 * jmpm.stable_dt(scene)
+    r = jmpm.simulate(jmpm.Params(), scene)
+    assert int(r.status) == 0
+    with pytest.raises(jmpm.ConfigError, match="'auto'"):
+        jmpm.scenes.seed_column(dt="fast")

@@ -12,18 +12,14 @@ every sensor against time).
 from __future__ import annotations
 
 import argparse
-import math
 import os
 
 import numpy as np
 
 
-def mpm_dt(scene, fraction=1.0):
-    """The largest dt <= fraction * stable_dt that divides the scene's output interval [s]."""
-    from .simulate import stable_dt
-
-    n = math.ceil(scene.output_interval / (fraction * stable_dt(scene)))
-    return scene.output_interval / n
+def mpm_dt(scene):
+    """The scene's dt="auto" choice: the largest stable dt that divides the output interval [s]."""
+    return scene.replace(dt="auto").dt
 
 
 def differences(mpm, ref, scene):

@@ -20,6 +20,7 @@ A body that should touch a wall must have its edge on that grid line.
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
 from dataclasses import dataclass, field
 from typing import Union
@@ -43,6 +44,24 @@ __all__ = [
 ]
 
 WALL_KINDS = ("fixed", "roller", "free")
+
+# Measured stability limit of the scheme (explicit effective stress at the Newmark predictor with the
+# paper's beta = 0.3025, gamma = 0.6; implicit pressure): dt_crit = factor * h / sqrt(M / rho),
+# bisected on a column two cells wide (bisected values 2.45, 1.89, 1.73, 1.69).  More points per cell
+# integrate the stiffness more exactly and lower it; the elastic CFL estimate h / sqrt(M / rho) is 1.
+STABILITY_FACTORS = {1: 2.45, 2: 1.85, 3: 1.70, 4: 1.64}
+SAFETY = 0.9  # dt = "auto" and `jmpm.stable_dt` take this fraction of the limit
+
+
+def stability_factor(points_per_cell: int) -> float:
+    """Measured dt_crit / (h / sqrt(M / rho)) for n x n points per cell."""
+    return STABILITY_FACTORS.get(points_per_cell, min(STABILITY_FACTORS.values()) * 0.95)
+
+
+def critical_dt_for(h: float, points_per_cell: int, E: float, nu: float, rho: float) -> float:
+    """Stability limit [s] for cell size h [m], E [kPa], nu, mixture density rho [Mg/m3]."""
+    M = E * (1 - nu) / ((1 + nu) * (1 - 2 * nu))
+    return stability_factor(points_per_cell) * h / math.sqrt(M / rho)
 
 
 class ConfigError(ValueError):
@@ -367,7 +386,9 @@ class Scene:
         bodies: rectangles and/or polygons filled with material points (their union).
         material: the soil (default values of `jmpm.Params`).
         points_per_cell: n, so that each full cell holds n x n material points.
-        dt: time step [s].
+        dt: time step [s], or "auto": the largest step within SAFETY x the measured stability limit
+            (for the scene's material) that divides `output_interval`; the choice is logged
+            (logger "jmpm") and is `scene.dt` afterwards.
         t_end: end time [s]; rounded to a whole number of output intervals.
         output_interval: time between saved frames [s]; a multiple of dt.
         walls, drainage: boundary conditions on the grid walls.
@@ -392,7 +413,7 @@ class Scene:
     bodies: tuple[Shape, ...]
     material: Material = field(default_factory=Material)
     points_per_cell: int = 2
-    dt: float = 0.0005
+    dt: float | str = 0.0005
     t_end: float = 3000.0
     output_interval: float = 10.0
     walls: Walls = field(default_factory=Walls)
@@ -424,6 +445,17 @@ class Scene:
         _require(int(self.points_per_cell) == self.points_per_cell and 1 <= self.points_per_cell <= 8,
                  f"points_per_cell must be an integer in 1..8, got {self.points_per_cell}")
         object.__setattr__(self, "points_per_cell", int(self.points_per_cell))
+        if isinstance(self.dt, str):
+            _require(self.dt == "auto", f"dt must be a number of seconds or 'auto', got {self.dt!r}")
+            _require(_finite("output_interval", self.output_interval) > 0, "output_interval must be > 0 s")
+            m = self.material
+            limit = critical_dt_for(self.grid.cell_size, self.points_per_cell, m.E, m.nu, m.rho)
+            n = math.ceil(self.output_interval / (SAFETY * limit) - 1e-9)
+            object.__setattr__(self, "dt", self.output_interval / n)
+            logging.getLogger("jmpm").info(
+                "dt='auto': dt = %.6g s (%.0f%% of the measured stability limit %.4g s for h = %g m, %dx%d points "
+                "per cell; %d steps per output interval)", self.dt, 100 * self.dt / limit, limit,
+                self.grid.cell_size, self.points_per_cell, self.points_per_cell, n)
         dt = _finite("dt", self.dt)
         _require(dt > 0, f"dt must be > 0 s, got {self.dt}")
         _require(_finite("t_end", self.t_end) > 0, f"t_end must be > 0 s, got {self.t_end}")

@@ -21,7 +21,7 @@ from ._pytree import pytree, static
 from .grid import locate
 from .model import Model, Params, discretize
 from .pressure import cell_sum, sample_cell_field
-from .scene import ConfigError, Scene
+from .scene import SAFETY, ConfigError, Scene, critical_dt_for
 from .step import STATUS_BITS, State, initial_state, step
 
 
@@ -29,24 +29,10 @@ class SimulationError(RuntimeError):
     """The run failed (NaN, unstable step, CG not converged, ...); the message says what to change."""
 
 
-# Measured stability limit of this scheme (explicit effective stress at the Newmark predictor,
-# implicit pressure): dt_crit = factor(points per cell) * h / sqrt(M / rho), bisected on a column
-# two cells wide (benchmarks/stability.py).  More points per cell integrate the stiffness more
-# exactly and lower the limit; the elastic CFL estimate h / sqrt(M / rho) is factor 1.
-STABILITY_FACTORS = {1: 2.45, 2: 1.85, 3: 1.70, 4: 1.64}
-SAFETY = 0.9
-
-
-def stability_factor(points_per_cell: int) -> float:
-    """Measured dt_crit / (h / sqrt(M / rho)) for n x n points per cell."""
-    return STABILITY_FACTORS.get(points_per_cell, min(STABILITY_FACTORS.values()) * 0.95)
-
-
 def critical_dt(scene: Scene, params: Params | None = None) -> float:
     """Measured stability limit dt_crit [s] of the scheme for a scene's grid and material."""
     vals = _concrete_values(params or Params(), scene)
-    M = vals["E"] * (1 - vals["nu"]) / ((1 + vals["nu"]) * (1 - 2 * vals["nu"]))
-    return stability_factor(scene.points_per_cell) * scene.grid.cell_size / math.sqrt(M / vals["rho"])
+    return critical_dt_for(scene.grid.cell_size, scene.points_per_cell, vals["E"], vals["nu"], vals["rho"])
 
 
 def stable_dt(scene: Scene, params: Params | None = None) -> float:
@@ -171,7 +157,7 @@ def _host_checks(params: Params, scene: Scene) -> None:
             f"dt = {scene.dt} s is beyond the stability limit of this scheme, about {dt_crit:.3g} s for "
             f"h = {scene.grid.cell_size} m, {scene.points_per_cell}x{scene.points_per_cell} points per cell and "
             f"M/rho = {vals['E'] * (1 - vals['nu']) / ((1 + vals['nu']) * (1 - 2 * vals['nu'])) / vals['rho']:.4g} "
-            f"m2/s2; use dt <= {stable_dt(scene, params):.3g} s (jmpm.stable_dt)"
+            f"m2/s2; use dt <= {stable_dt(scene, params):.3g} s (jmpm.stable_dt, or dt='auto' in the scene)"
         )
 
 

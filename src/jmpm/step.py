@@ -48,7 +48,7 @@ NEGATIVE_VOLUME = 4
 LEFT_GRID = 8
 C_NOT_POSITIVE = 16
 STATUS_BITS = {
-    NAN: "the solution became NaN or infinite: the step is unstable (reduce dt to jmpm.stable_dt(scene) or below)",
+    NAN: "the solution became NaN or infinite: the step is unstable (reduce dt to jmpm.stable_dt(scene) or below, or use dt='auto')",
     CG_NOT_CONVERGED: "the pressure solve (CG) did not converge: raise cg_maxiter or cg_tol, or reduce dt",
     NEGATIVE_VOLUME: "a material point's volume became zero or negative: the motion is unstable or too "
     "large for the grid (reduce dt or refine the grid)",
