@@ -219,3 +219,42 @@ def simulate(params: Params, scene: Scene, *, throw: bool = True, dtype=None) ->
 
 
 __all__ = ["simulate", "simulate_cache_size", "Result", "SimulationError", "stable_dt", "critical_dt", "describe_status"]
+
+
+def simulate_chunks(params: Params, scene: Scene, frames_per_chunk: int = 50, *, dtype=None, state: State | None = None,
+                    first_frame: int = 0):
+    """Run a scene in chunks of output frames, yielding each chunk as soon as it is done.
+
+    The same compiled program serves every full chunk (only the last, shorter chunk compiles
+    again), so progress can be reported and results written without slowing the step.
+
+    Args:
+        params, scene: as for `simulate` (concrete parameter values).
+        frames_per_chunk: output frames per chunk.
+        state: a `State` to continue from (e.g. a checkpoint); default the initial state.
+        first_frame: index of the first frame to compute (with `state`, the frames already done).
+
+    Yields:
+        dict(times, settlements, pore_pressure, fields, state, frames_done) per chunk.
+
+    Raises:
+        ConfigError, SimulationError: as `simulate` (checked after every chunk).
+    """
+    _host_checks(params, scene)
+    frames_per_chunk = max(1, int(frames_per_chunk))
+    done = int(first_frame)
+    p = None
+    while done < scene.n_frames:
+        n = min(frames_per_chunk, scene.n_frames - done)
+        chunk_scene = scene.replace(t_end=n * scene.output_interval)
+        model = discretize(chunk_scene, dtype)
+        if p is None:
+            p = params.resolve(scene.material, model.x0_p.dtype)
+            if state is None:
+                state = initial_state(p, model)
+        state, settle, pp, fields = _run(p, model, state)
+        _raise_on_status(state.status, state.max_residual)
+        times = scene.output_interval * np.arange(done + 1, done + n + 1)
+        done += n
+        yield dict(times=times, settlements=np.asarray(settle), pore_pressure=np.asarray(pp),
+                   fields={k: np.asarray(v) for k, v in fields.items()}, state=state, frames_done=done)
