@@ -11,6 +11,7 @@ for the motion, backward Euler for the pressure).  Units: kN, m, s, Mg (stress i
 """
 
 from . import analytic, scenes
+from .scenefile import dump_scene, load_scene
 from .model import Params, discretize
 from .scene import (
     ConfigError,
@@ -32,6 +33,8 @@ from .simulate import Result, SimulationError, critical_dt, simulate, simulate_c
 __version__ = "0.1.0"
 
 __all__ = [
+    "load_scene",
+    "dump_scene",
     "analytic",
     "scenes",
     "Params",

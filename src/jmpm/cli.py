@@ -4,6 +4,7 @@
     jmpm run seed_column --out run.h5 --resume           # continue an interrupted run
     jmpm info run.h5
     jmpm plot run.h5 --out figures/
+    jmpm export run.h5 --vtk vtk/                        # ParaView: open vtk/particles.pvd, vtk/cells.pvd
     jmpm fem strip_footing --out ref.h5
     jmpm compare strip_footing --out figures/
 
@@ -27,9 +28,20 @@ BUILTIN = ("seed_column", "terzaghi", "strip_footing", "bank_load", "levee")
 
 def _scene(args):
     from . import scenes
+    from .scenefile import load_scene
 
+    if args.scene.endswith(".toml") or os.path.sep in args.scene:
+        scene = load_scene(args.scene)
+        kw = {k: getattr(args, k) for k in ("t_end", "output_interval") if getattr(args, k, None) is not None}
+        if getattr(args, "dt", None) is not None:
+            kw["dt"] = "auto" if args.dt == "auto" else float(args.dt)
+        if getattr(args, "cell_size", None) is not None or getattr(args, "points_per_cell", None) is not None:
+            raise SystemExit("jmpm: --cell-size and --points-per-cell apply to built-in scenes; edit the TOML file")
+        scene = scene.replace(**kw) if kw else scene
+        return scene.replace(save_fields=True) if getattr(args, "fields", False) else scene
     if args.scene not in BUILTIN:
-        raise SystemExit(f"jmpm: unknown scene {args.scene!r}; built-in scenes are {', '.join(BUILTIN)}")
+        raise SystemExit(f"jmpm: unknown scene {args.scene!r}; built-in scenes are {', '.join(BUILTIN)}, "
+                         "or give a .toml scene file")
     kw = {}
     for name in ("cell_size", "points_per_cell", "t_end", "output_interval"):
         v = getattr(args, name, None)
@@ -84,6 +96,8 @@ def cmd_run(args):
     from .simulate import simulate_chunks
     from .step import initial_state
 
+    if args.dt is None and not args.scene.endswith(".toml"):
+        args.dt = "auto"
     scene = _scene(args)
     params = Params(E=args.E, nu=args.nu, k=args.k)
     state, first = None, 0
@@ -103,7 +117,11 @@ def cmd_run(args):
             state = io.read_checkpoint(args.out, like)
         writer = io.RunWriter(args.out, scene, params, mode="a")
     else:
-        writer = io.RunWriter(args.out, scene, params, mode="w")
+        os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
+        try:
+            writer = io.RunWriter(args.out, scene, params, mode="w")
+        except OSError as e:
+            raise SystemExit(f"jmpm: cannot write {args.out}: {e}") from None
     print(f"{scene.name}: {scene.n_steps} steps of {scene.dt:.6g} s, {scene.n_frames} frames -> {args.out}",
           file=sys.stderr)
     bar = Progress(scene.n_frames, force=args.progress)
@@ -142,7 +160,7 @@ def cmd_plot(args):
 
     from . import io
     from .analytic import Terzaghi
-    from .plotting import plot_isochrones, plot_settlement
+    from .plotting import plot_deformed, plot_isochrones, plot_settlement
 
     run = io.load(args.file)
     if not len(run["times"]):
@@ -172,7 +190,21 @@ def cmd_plot(args):
         t = run["times"]
         picks = [t[int(i)] for i in np.linspace(0, len(t) - 1, 5)]
         paths.append(plot_isochrones(res, base + "_isochrones.png", picks, theory=theory))
+    F = run["fields"]
+    if F:
+        i = len(run["times"]) - 1 if args.frame is None else args.frame
+        paths.append(plot_deformed(F["x"][i], F["u"][i], F["p"][i], base + "_deformed.png", args.magnification,
+                                   title=f"{scene.name}, t = {run['times'][i]:.6g} s (displacement x "
+                                         f"{args.magnification:g})"))
     for p in paths:
+        print(p)
+    return 0
+
+
+def cmd_export(args):
+    from . import io
+
+    for p in io.export_vtk(args.file, args.vtk):
         print(p)
     return 0
 
@@ -197,7 +229,7 @@ def main(argv=None):
     sub = ap.add_subparsers(dest="cmd", required=True)
 
     def scene_args(p):
-        p.add_argument("scene", help=f"built-in scene ({', '.join(BUILTIN)})")
+        p.add_argument("scene", help=f"built-in scene ({', '.join(BUILTIN)}) or a .toml scene file")
         p.add_argument("--cell-size", type=float, help="cell size [m]")
         p.add_argument("--points-per-cell", type=int, help="n for n x n material points per cell")
         p.add_argument("--t-end", type=float, help="end time [s]")
@@ -205,7 +237,8 @@ def main(argv=None):
 
     p = sub.add_parser("run", help="run a scene and write an HDF5 run file")
     scene_args(p)
-    p.add_argument("--dt", default="auto", help="time step [s] or 'auto' (default)")
+    p.add_argument("--dt", default=None, help="time step [s] or 'auto' (default: auto for built-in scenes, "
+                   "the file's value for a TOML scene)")
     p.add_argument("--out", required=True, help="HDF5 run file")
     p.add_argument("--E", type=float, help="Young's modulus [kPa] (default: the scene's)")
     p.add_argument("--nu", type=float, help="Poisson's ratio (default: the scene's)")
@@ -224,7 +257,14 @@ def main(argv=None):
     p = sub.add_parser("plot", help="settlement and isochrone PNGs of a run file")
     p.add_argument("file")
     p.add_argument("--out", default=".", help="folder for the PNGs")
+    p.add_argument("--magnification", type=float, default=50.0, help="displacement scale of the deformed plot")
+    p.add_argument("--frame", type=int, default=None, help="frame of the deformed plot (default: the last)")
     p.set_defaults(func=cmd_plot)
+
+    p = sub.add_parser("export", help="ParaView time series (.pvd/.vtu) of a run file made with --fields")
+    p.add_argument("file")
+    p.add_argument("--vtk", required=True, help="output folder")
+    p.set_defaults(func=cmd_export)
 
     p = sub.add_parser("fem", help="run the FEM reference for a built-in scene")
     scene_args(p)

@@ -135,3 +135,85 @@ def load(path) -> dict:
     attrs["gauge_names"] = json.loads(attrs.get("gauge_names", "[]"))
     out["attrs"] = attrs
     return out
+
+
+# -- ParaView output -----------------------------------------------------------------------------
+
+
+def _vtu(path, points, cells, cell_type, point_data=None, cell_data=None):
+    """Write an ASCII VTK UnstructuredGrid (.vtu) file."""
+
+    def arr(name, a):
+        a = np.asarray(a, float)
+        nc = 1 if a.ndim == 1 else a.shape[1]
+        body = " ".join(f"{v:.9g}" for v in a.ravel())
+        return f'<DataArray type="Float64" Name="{name}" NumberOfComponents="{nc}" format="ascii">{body}</DataArray>'
+
+    pts = np.zeros((len(points), 3))
+    pts[:, :2] = points
+    n_per = cells.shape[1]
+    conn = " ".join(str(int(i)) for i in cells.ravel())
+    offs = " ".join(str(n_per * (i + 1)) for i in range(len(cells)))
+    types = " ".join([str(cell_type)] * len(cells))
+    pd = "".join(arr(k, v) for k, v in (point_data or {}).items())
+    cd = "".join(arr(k, v) for k, v in (cell_data or {}).items())
+    with open(path, "w") as f:
+        f.write('<?xml version="1.0"?>\n<VTKFile type="UnstructuredGrid" version="0.1" byte_order="LittleEndian">'
+                f'<UnstructuredGrid><Piece NumberOfPoints="{len(pts)}" NumberOfCells="{len(cells)}">'
+                f"<PointData>{pd}</PointData><CellData>{cd}</CellData>"
+                f"<Points>{arr('Points', pts)}</Points>"
+                f'<Cells><DataArray type="Int64" Name="connectivity" format="ascii">{conn}</DataArray>'
+                f'<DataArray type="Int64" Name="offsets" format="ascii">{offs}</DataArray>'
+                f'<DataArray type="UInt8" Name="types" format="ascii">{types}</DataArray></Cells>'
+                "</Piece></UnstructuredGrid></VTKFile>\n")
+
+
+def _pvd(path, entries):
+    with open(path, "w") as f:
+        f.write('<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1"><Collection>\n')
+        for t, name in entries:
+            f.write(f'<DataSet timestep="{t:.9g}" file="{name}"/>\n')
+        f.write("</Collection></VTKFile>\n")
+
+
+def export_vtk(path, folder, scene=None) -> list:
+    """Write a ParaView time series of a run file: particles (points with every field) and grid cells
+    (excess pore pressure), as .vtu frames and particles.pvd / cells.pvd collections.
+
+    Returns the two .pvd paths.  The run must have been made with fields (`--fields`).
+    """
+    import os
+
+    from .model import grid_spec
+    from .scene import ConfigError
+
+    run = load(path)
+    if not run["fields"]:
+        raise ConfigError(f"{path} has no field frames: run with --fields (scene.save_fields = true)")
+    if scene is None:
+        from .cli import scene_from_repr
+
+        scene = scene_from_repr(run["attrs"]["scene"])
+    spec = grid_spec(scene)
+    os.makedirs(folder, exist_ok=True)
+    F = run["fields"]
+    nodes = spec.node_xy()
+    quads = spec.cell_nodes()
+    p_list, c_list = [], []
+    n_p = F["x"].shape[1]
+    verts = np.arange(n_p)[:, None]
+    for i, t in enumerate(run["times"]):
+        u3 = np.zeros((n_p, 3))
+        u3[:, :2] = F["u"][i]
+        pdata = {"displacement": u3, "p": F["p"][i], "sigma_xx": F["sigma"][i][:, 0], "sigma_yy": F["sigma"][i][:, 1],
+                 "sigma_xy": F["sigma"][i][:, 2], "sigma_zz": F["sigma"][i][:, 3], "volume": F["vol"][i]}
+        name = f"particles_{i:05d}.vtu"
+        _vtu(os.path.join(folder, name), F["x"][i], verts, 1, point_data=pdata)
+        p_list.append((t, name))
+        cname = f"cells_{i:05d}.vtu"
+        _vtu(os.path.join(folder, cname), nodes, quads, 9, cell_data={"p": F["p_cell"][i]})
+        c_list.append((t, cname))
+    out = [os.path.join(folder, "particles.pvd"), os.path.join(folder, "cells.pvd")]
+    _pvd(out[0], p_list)
+    _pvd(out[1], c_list)
+    return out

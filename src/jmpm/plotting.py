@@ -111,3 +111,26 @@ def plot_calibration(cal, scene, observations, fitted_result, path, truth=None):
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def plot_deformed(x, u, p, path, magnification=50.0, title=None, cell_size=None):
+    """The deformed body coloured by excess pore pressure (like the paper's Fig. 3).
+
+    Args:
+        x: (n_p, 2) current particle positions [m]; u: (n_p, 2) displacements [m];
+        p: (n_p,) excess pore pressure [kPa]; magnification: displacement scale factor.
+    """
+    x, u, p = np.asarray(x), np.asarray(u), np.asarray(p)
+    shown = x - u + magnification * u
+    fig, ax = plt.subplots(figsize=(7.0, 4.4))
+    size = 4.0 if cell_size is None else max(1.0, 30.0 * cell_size)
+    sc = ax.scatter(shown[:, 0], shown[:, 1], c=p, s=size, cmap="viridis", marker="s", linewidths=0)
+    fig.colorbar(sc, ax=ax, label="excess pore pressure [kPa]")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title(title or f"deformed shape (displacement x {magnification:g})")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

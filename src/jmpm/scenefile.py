@@ -1,0 +1,241 @@
+"""Scene files in TOML (read with the standard library's tomllib; written by `dump_scene`).
+
+Every part of a `jmpm.Scene` has a key; units are those of the package (m, s, kPa, Mg/m3, m/s).
+Example (the built-in scenes are in examples/*.toml)::
+
+    name = "levee"
+    dt = "auto"                  # s, or "auto"
+    t_end = 1000.0               # s
+    output_interval = 10.0       # s
+    points_per_cell = 2
+    gravity = false
+    sensors = [[0.0, 7.0], [0.0, 4.0]]          # m
+
+    [grid]
+    cell_size = 0.5              # m
+    shape = [50, 20]             # cells (nx, ny)
+    origin = [0.0, 0.0]          # m
+
+    [[bodies]]
+    rectangle = [0.0, 0.0, 25.0, 5.0]           # x0, y0, x1, y1 [m]
+    [[bodies]]
+    polygon = [[0.0, 5.0], [10.0, 5.0], [2.0, 9.0], [0.0, 9.0]]   # m
+
+    [material]                   # E kPa, nu -, rho Mg/m3, k m/s, porosity -, Kf kPa, rho_w Mg/m3
+    E = 4350.0
+
+    [walls]                      # fixed | roller | free
+    left = "roller"
+    [drainage]                   # true = drained
+    top = true
+
+    [[loads]]                    # pressure on the top surface over x0..x1 [m]
+    x0 = 0.0
+    x1 = 2.0
+    ramp = { q = 30.0, t_ramp = 100.0 }          # or step = { q = 50.0 }, or table = { times = [..], values = [..] }
+
+    [[gauges]]
+    name = "crest"
+    x0 = 0.0
+    x1 = 2.0
+
+Errors name the file, the key and what was expected, as `ConfigError`.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+
+from .scene import (
+    ConfigError,
+    Drainage,
+    Grid,
+    Material,
+    Polygon,
+    Ramp,
+    Rectangle,
+    Scene,
+    SettlementGauge,
+    Step,
+    SurfaceLoad,
+    Table,
+    Walls,
+)
+
+_TOP = {
+    "name": (str, "a label"),
+    "dt": ((int, float, str), "time step in s, or \"auto\""),
+    "t_end": ((int, float), "end time in s"),
+    "output_interval": ((int, float), "time between frames in s"),
+    "points_per_cell": (int, "an integer 1..8"),
+    "gravity": (bool, "true or false"),
+    "g": ((int, float), "m/s2"),
+    "sensors": (list, "a list of [x, y] points in m"),
+    "beta": ((int, float), "Newmark beta"),
+    "gamma": ((int, float), "Newmark gamma"),
+    "flip": ((int, float), "FLIP fraction 0..1"),
+    "cg_tol": ((int, float), "relative tolerance"),
+    "cg_maxiter": (int, "an integer"),
+    "preconditioner": (str, "\"jacobi\" or \"multigrid\""),
+    "save_fields": (bool, "true or false"),
+    "grid": (dict, "a table"),
+    "bodies": (list, "an array of tables [[bodies]]"),
+    "material": (dict, "a table"),
+    "walls": (dict, "a table"),
+    "drainage": (dict, "a table"),
+    "loads": (list, "an array of tables [[loads]]"),
+    "gauges": (list, "an array of tables [[gauges]]"),
+}
+_GRID = {"cell_size": ((int, float), "m"), "shape": (list, "[nx, ny] cells"), "origin": (list, "[x0, y0] in m")}
+_MATERIAL = {
+    "E": ((int, float), "kPa"), "nu": ((int, float), "-, 0 <= nu < 0.5"), "rho": ((int, float), "Mg/m3"),
+    "k": ((int, float), "m/s"), "porosity": ((int, float), "-, 0 < n < 1"), "Kf": ((int, float), "kPa"),
+    "rho_w": ((int, float), "Mg/m3"),
+}
+_WALLS = {s: (str, "\"fixed\", \"roller\" or \"free\"") for s in ("left", "right", "bottom", "top")}
+_DRAINAGE = {s: (bool, "true (drained) or false (impermeable)") for s in ("left", "right", "bottom", "top")}
+_BODY = {"rectangle": (list, "[x0, y0, x1, y1] in m"), "polygon": (list, "[[x, y], ...] in m")}
+_LOAD = {"x0": ((int, float), "m"), "x1": ((int, float), "m"), "step": (dict, "{ q = kPa }"),
+         "ramp": (dict, "{ q = kPa, t_ramp = s }"), "table": (dict, "{ times = [s], values = [kPa] }")}
+_GAUGE = {"name": (str, "a label"), "x0": ((int, float), "m"), "x1": ((int, float), "m")}
+
+
+def _check(where: str, table: dict, schema: dict, origin: str) -> dict:
+    if not isinstance(table, dict):
+        raise ConfigError(f"{origin}: {where} must be a table")
+    for key, value in table.items():
+        if key not in schema:
+            raise ConfigError(f"{origin}: unknown key '{where + '.' if where else ''}{key}'; "
+                              f"expected one of {', '.join(sorted(schema))}")
+        types, what = schema[key]
+        bad = not isinstance(value, types) or (isinstance(value, bool) and bool not in
+                                               (types if isinstance(types, tuple) else (types,)))
+        if bad:
+            raise ConfigError(f"{origin}: {where + '.' if where else ''}{key} must be {what}, got {value!r}")
+    return table
+
+
+def load_scene(path) -> Scene:
+    """Read and validate a TOML scene file.
+
+    Raises:
+        ConfigError: unreadable file, TOML syntax, unknown key, wrong type, or any value the
+            scene rejects (the message names the file and the field).
+    """
+    origin = str(path)
+    try:
+        with open(path, "rb") as f:
+            data = tomllib.load(f)
+    except OSError as e:
+        raise ConfigError(f"{origin}: cannot read the scene file ({e.strerror or e})") from None
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"{origin}: not valid TOML ({e})") from None
+    return scene_from_dict(data, origin)
+
+
+def scene_from_dict(data: dict, origin: str = "<scene>") -> Scene:
+    """Build a `Scene` from the parsed TOML structure (see the module docstring)."""
+    _check("", data, _TOP, origin)
+    for key in ("grid", "bodies"):
+        if key not in data:
+            raise ConfigError(f"{origin}: missing [{key}]")
+    try:
+        g = _check("grid", data["grid"], _GRID, origin)
+        if "cell_size" not in g or "shape" not in g:
+            raise ConfigError("grid needs cell_size (m) and shape ([nx, ny])")
+        grid = Grid(cell_size=g["cell_size"], shape=tuple(g["shape"]), origin=tuple(g.get("origin", (0.0, 0.0))))
+        bodies = []
+        for i, b in enumerate(data["bodies"]):
+            _check(f"bodies[{i}]", b, _BODY, origin)
+            if len(b) != 1:
+                raise ConfigError(f"bodies[{i}] needs exactly one of rectangle, polygon")
+            if "rectangle" in b:
+                r = b["rectangle"]
+                if len(r) != 4:
+                    raise ConfigError(f"bodies[{i}].rectangle must be [x0, y0, x1, y1] in m")
+                bodies.append(Rectangle(*r))
+            else:
+                bodies.append(Polygon(tuple(tuple(p) for p in b["polygon"])))
+        material = Material(**_check("material", data.get("material", {}), _MATERIAL, origin))
+        walls = Walls(**_check("walls", data.get("walls", {}), _WALLS, origin))
+        drainage = Drainage(**_check("drainage", data.get("drainage", {}), _DRAINAGE, origin))
+        loads = []
+        for i, ld in enumerate(data.get("loads", [])):
+            _check(f"loads[{i}]", ld, _LOAD, origin)
+            kinds = [k for k in ("step", "ramp", "table") if k in ld]
+            if len(kinds) != 1 or "x0" not in ld or "x1" not in ld:
+                raise ConfigError(f"loads[{i}] needs x0, x1 (m) and exactly one of step, ramp, table")
+            spec = ld[kinds[0]]
+            try:
+                q = {"step": lambda s: Step(**s), "ramp": lambda s: Ramp(**s),
+                     "table": lambda s: Table(tuple(s["times"]), tuple(s["values"]))}[kinds[0]](spec)
+            except (TypeError, KeyError) as e:
+                raise ConfigError(f"loads[{i}].{kinds[0]}: {e}") from None
+            loads.append(SurfaceLoad(ld["x0"], ld["x1"], q))
+        gauges = []
+        for i, gg in enumerate(data.get("gauges", [])):
+            _check(f"gauges[{i}]", gg, _GAUGE, origin)
+            if "x0" not in gg:
+                raise ConfigError(f"gauges[{i}] needs x0 (m)")
+            gauges.append(SettlementGauge(gg["x0"], gg.get("x1"), gg.get("name", "")))
+        kw = {k: data[k] for k in _TOP if k in data and k not in
+              ("grid", "bodies", "material", "walls", "drainage", "loads", "gauges", "sensors")}
+        sensors = tuple(tuple(s) for s in data.get("sensors", []))
+        if any(len(s) != 2 for s in sensors):
+            raise ConfigError("sensors must be [x, y] points in m")
+        return Scene(grid=grid, bodies=tuple(bodies), material=material, walls=walls, drainage=drainage,
+                     loads=tuple(loads), gauges=tuple(gauges), sensors=sensors, **kw)
+    except ConfigError as e:
+        msg = str(e)
+        raise ConfigError(msg if msg.startswith(origin) else f"{origin}: {msg}") from None
+
+
+def _fmt(v):
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return '"' + v.replace('"', '\\"') + '"'
+    if isinstance(v, float):
+        return repr(v) if math.isfinite(v) else ("inf" if v > 0 else "-inf")
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_fmt(x) for x in v) + "]"
+    return str(v)
+
+
+def dump_scene(scene: Scene) -> str:
+    """The TOML text of a scene (`load_scene` reads it back to an equal scene)."""
+    lines = [f"# jmpm scene file (units: m, s, kPa, Mg/m3, m/s)", f"name = {_fmt(scene.name)}"]
+    for k in ("dt", "t_end", "output_interval", "points_per_cell", "gravity", "g", "beta", "gamma", "flip", "cg_tol",
+              "preconditioner", "save_fields"):
+        lines.append(f"{k} = {_fmt(getattr(scene, k))}")
+    if scene.cg_maxiter is not None:
+        lines.append(f"cg_maxiter = {scene.cg_maxiter}")
+    lines.append(f"sensors = {_fmt([list(s) for s in scene.sensors])}")
+    gr = scene.grid
+    lines += ["", "[grid]", f"cell_size = {_fmt(gr.cell_size)}", f"shape = {_fmt(list(gr.shape))}",
+              f"origin = {_fmt(list(gr.origin))}"]
+    for b in scene.bodies:
+        lines += ["", "[[bodies]]"]
+        if isinstance(b, Rectangle):
+            lines.append(f"rectangle = {_fmt([b.x0, b.y0, b.x1, b.y1])}")
+        else:
+            lines.append(f"polygon = {_fmt([list(p) for p in b.vertices])}")
+    lines += ["", "[material]"] + [f"{k} = {_fmt(getattr(scene.material, k))}" for k in _MATERIAL]
+    lines += ["", "[walls]"] + [f"{k} = {_fmt(getattr(scene.walls, k))}" for k in _WALLS]
+    lines += ["", "[drainage]"] + [f"{k} = {_fmt(getattr(scene.drainage, k))}" for k in _DRAINAGE]
+    for ld in scene.loads:
+        lines += ["", "[[loads]]", f"x0 = {_fmt(ld.x0)}", f"x1 = {_fmt(ld.x1)}"]
+        q = ld.q
+        if isinstance(q, Step):
+            lines.append(f"step = {{ q = {_fmt(float(q.q))} }}")
+        elif isinstance(q, Ramp):
+            lines.append(f"ramp = {{ q = {_fmt(float(q.q))}, t_ramp = {_fmt(float(q.t_ramp))} }}")
+        else:
+            lines.append(f"table = {{ times = {_fmt(list(q.times))}, values = {_fmt(list(q.values))} }}")
+    for gg in scene.gauges:
+        lines += ["", "[[gauges]]", f"name = {_fmt(gg.name)}", f"x0 = {_fmt(gg.x0)}", f"x1 = {_fmt(gg.x1)}"]
+    return "\n".join(lines) + "\n"
+
+
+__all__ = ["load_scene", "scene_from_dict", "dump_scene"]

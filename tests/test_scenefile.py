@@ -1,0 +1,106 @@
+"""TOML scene files, HDF5 round trips and the ParaView export."""
+
+import glob
+import os
+import tomllib
+
+import numpy as np
+import pytest
+
+import jmpm
+from jmpm import io
+from jmpm.cli import main
+from jmpm.scenefile import dump_scene, scene_from_dict
+
+EXAMPLES = sorted(glob.glob(os.path.join(os.path.dirname(__file__), "..", "examples", "*.toml")))
+
+
+def test_examples_include_the_builtins_and_a_levee():
+    names = {os.path.basename(p)[:-5] for p in EXAMPLES}
+    assert {"seed_column", "terzaghi", "strip_footing", "bank_load", "levee"} <= names
+
+
+@pytest.mark.parametrize("path", EXAMPLES, ids=lambda p: os.path.basename(p))
+def test_example_parses_runs_and_round_trips(path, tmp_path):
+    scene = jmpm.load_scene(path)
+    assert scene_from_dict(tomllib.loads(dump_scene(scene))) == scene
+    short = scene.replace(t_end=2 * 0.08, output_interval=0.08, dt="auto", save_fields=True)
+    r = jmpm.simulate(jmpm.Params(), short)
+    out = str(tmp_path / "r.h5")
+    io.save(r, out)
+    back = io.load(out)
+    assert back["attrs"]["complete"]
+    for name in ("times", "settlements", "pore_pressure"):
+        np.testing.assert_array_equal(back[name], np.asarray(getattr(r, name)))
+    for k, v in r.fields.items():
+        np.testing.assert_array_equal(back["fields"][k], np.asarray(v))
+
+
+BASE = """
+t_end = 1.0
+output_interval = 0.5
+dt = 0.01
+[grid]
+cell_size = 0.5
+shape = [2, 4]
+[[bodies]]
+rectangle = [0.0, 0.0, 1.0, 1.5]
+[material]
+E = 4350.0
+[[loads]]
+x0 = 0.0
+x1 = 1.0
+step = { q = 10.0 }
+"""
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        (("t_end = 1.0", "t_end = 1.0\ncolour = 3"), r"unknown key 'colour'"),
+        (("E = 4350.0", "E = \"stiff\""), r"material.E must be kPa"),
+        (("E = 4350.0", "E = -10.0"), r"material.E .*must be > 0 kPa"),
+        (("E = 4350.0", "E = 4350.0\nnu = 0.5"), r"material.nu"),
+        (("rectangle = [0.0, 0.0, 1.0, 1.5]", "rectangle = [0.0, 0.0, 3.0, 1.5]"), r"outside the grid"),
+        (("x0 = 0.0\nx1 = 1.0", "x0 = 2.0\nx1 = 3.0"), r"on no body surface"),
+        (("[material]", "[material]\nshear = 1"), r"unknown key 'material.shear'"),
+    ],
+)
+def test_bad_scene_files_name_the_file_and_field_and_exit_nonzero(tmp_path, capsys, change, message):
+    path = tmp_path / "bad.toml"
+    path.write_text(BASE.replace(*change))
+    with pytest.raises(jmpm.ConfigError, match=message) as e:
+        jmpm.load_scene(path)
+    assert str(path) in str(e.value)
+    out = tmp_path / "bad.h5"
+    assert main(["run", str(path), "--out", str(out)]) == 2
+    assert "error" in capsys.readouterr().err
+    assert not out.exists()  # nothing that could pass for a result
+
+
+def test_unreadable_and_invalid_files(tmp_path):
+    with pytest.raises(jmpm.ConfigError, match="cannot read"):
+        jmpm.load_scene(tmp_path / "none.toml")
+    bad = tmp_path / "syntax.toml"
+    bad.write_text("[grid\ncell_size = ")
+    with pytest.raises(jmpm.ConfigError, match="not valid TOML"):
+        jmpm.load_scene(bad)
+
+
+def test_vtk_export_opens_with_meshio(tmp_path):
+    meshio = pytest.importorskip("meshio")
+    out = str(tmp_path / "run.h5")
+    assert main(["run", "strip_footing", "--cell-size", "1.0", "--t-end", "0.32", "--output-interval", "0.16",
+                 "--fields", "--out", out]) == 0
+    assert main(["export", out, "--vtk", str(tmp_path / "vtk")]) == 0
+    scene = jmpm.scenes.strip_footing(cell_size=1.0)
+    n_p = jmpm.discretize(scene).x0_p.shape[0]
+    m = meshio.read(tmp_path / "vtk" / "particles_00001.vtu")
+    assert m.points.shape == (n_p, 3)
+    assert {"displacement", "p", "sigma_xx", "sigma_yy", "sigma_xy", "sigma_zz", "volume"} <= set(m.point_data)
+    p_ref = io.load(out)["fields"]["p"][1]
+    np.testing.assert_allclose(np.ravel(m.point_data["p"]), p_ref, rtol=1e-8, atol=1e-8 * np.abs(p_ref).max())  # 9 digits in the file
+    c = meshio.read(tmp_path / "vtk" / "cells_00001.vtu")
+    assert c.cell_data["p"][0].shape[0] == scene.grid.shape[0] * scene.grid.shape[1]
+    assert (tmp_path / "vtk" / "particles.pvd").exists()
+    assert main(["export", str(tmp_path / "run.h5"), "--vtk", str(tmp_path / "v2")]) == 0
