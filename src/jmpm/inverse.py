@@ -138,7 +138,8 @@ class Calibration:
     std_errors: {name: standard error} in physical units (delta method from log space).
     log_covariance: (n, n) covariance of the log-parameters (Gauss-Newton).
     loss_history, param_history: per iteration (values in physical units).
-    n_iter: iterations run; converged: gradient norm below the tolerance.
+    n_iter: iterations run; converged: the gradient norm fell below gtol or the misfit stopped
+    changing (ftol).
     """
 
     fitted: dict
@@ -221,7 +222,7 @@ class _Problem:
 
 
 def calibrate(scene: Scene, observations, initial: Params, fit=("k", "E"), *, bounds=None, optimizer="lbfgs",
-              steps=50, learning_rate=0.1, gtol=1e-6, callback=None) -> Calibration:
+              steps=50, learning_rate=0.1, gtol=1e-6, ftol=1e-12, callback=None) -> Calibration:
     """Fit parameters of `scene` to observed histories.
 
     Args:
@@ -236,6 +237,7 @@ def calibrate(scene: Scene, observations, initial: Params, fit=("k", "E"), *, bo
             The scene's dt must stay stable over the whole search range: bound E so that
             dt <= jmpm.stable_dt(scene, Params(E=E_max)).
         gtol: stop when the gradient norm (in log space) falls below this.
+        ftol: or when the misfit changed by less than ftol (relative) over the last iteration.
         callback: optional f(iteration, loss, {name: value}) called every iteration.
 
     Returns:
@@ -277,7 +279,8 @@ def calibrate(scene: Scene, observations, initial: Params, fit=("k", "E"), *, bo
         path.append(current)
         if callback is not None:
             callback(it, float(value), current)
-        if float(jnp.linalg.norm(grad)) < gtol:
+        stalled = len(losses) > 1 and abs(losses[-2] - losses[-1]) <= ftol * max(abs(losses[-1]), 1e-300)
+        if float(jnp.linalg.norm(grad)) < gtol or stalled:
             converged = True
             break
         updates, state = update(grad, state, phi, value)

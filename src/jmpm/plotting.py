@@ -99,7 +99,8 @@ def plot_calibration(cal, scene, observations, fitted_result, path, truth=None):
             label = f"settlement {scene.gauges[o.index].name} [{unit}]"
         else:
             model, scale, unit = np.asarray(fitted_result.pore_pressure[:, o.index]), 1.0, "kPa"
-            label = f"p at {tuple(scene.sensor_positions[o.index])} [{unit}]"
+            x, y = scene.sensor_positions[o.index]
+            label = f"p at ({x:g}, {y:g}) m [{unit}]"
         (ln,) = ax.plot(t, model, lw=1.5, label=label)
         ax.plot(o.times, o.values * scale, ".", ms=3, color=ln.get_color())
     ax.set_xlabel("time [s]")
