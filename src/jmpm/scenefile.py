@@ -205,7 +205,7 @@ def _fmt(v):
 
 def dump_scene(scene: Scene) -> str:
     """The TOML text of a scene (`load_scene` reads it back to an equal scene)."""
-    lines = [f"# jmpm scene file (units: m, s, kPa, Mg/m3, m/s)", f"name = {_fmt(scene.name)}"]
+    lines = ["# jmpm scene file (units: m, s, kPa, Mg/m3, m/s)", f"name = {_fmt(scene.name)}"]
     for k in ("dt", "t_end", "output_interval", "points_per_cell", "gravity", "g", "beta", "gamma", "flip", "cg_tol",
               "preconditioner", "save_fields"):
         lines.append(f"{k} = {_fmt(getattr(scene, k))}")

@@ -33,16 +33,13 @@ def _cells(length: float, h: float, what: str) -> int:
     return int(round(n))
 
 
-def _column(name, load, cell_size, points_per_cell, dt, t_end, width_cells, output_interval, height=COLUMN_HEIGHT,
-            **overrides):
-    h = float(cell_size)
-    ny = _cells(height, h, "column height")
-    if int(width_cells) != width_cells or width_cells < 1:
-        raise ConfigError(f"width_cells must be a positive integer, got {width_cells}")
-    W = int(width_cells) * h
+def _reference_scene(name, grid, bodies, loads, gauges, sensors, points_per_cell, dt, t_end, output_interval,
+                     overrides) -> Scene:
+    """The common frame of the built-in scenes: the paper's material, lateral walls roller and
+    impermeable, bottom fixed and impermeable, free drained top; `overrides` win."""
     kw = dict(
-        grid=Grid(cell_size=h, shape=(int(width_cells), ny + 1)),
-        bodies=(Rectangle(0.0, 0.0, W, float(height)),),
+        grid=grid,
+        bodies=bodies,
         material=Material(),
         points_per_cell=points_per_cell,
         dt=dt,
@@ -50,13 +47,27 @@ def _column(name, load, cell_size, points_per_cell, dt, t_end, width_cells, outp
         output_interval=output_interval,
         walls=Walls(left="roller", right="roller", bottom="fixed", top="free"),
         drainage=Drainage(left=False, right=False, bottom=False, top=True),
-        loads=(SurfaceLoad(0.0, W, load),),
-        gauges=(SettlementGauge(0.0, W, name="top"),),
-        sensors=tuple((W / 2, float(height) * j / 10) for j in range(0, 10)),
+        loads=loads,
+        gauges=gauges,
+        sensors=sensors,
         name=name,
     )
     kw.update(overrides)
     return Scene(**kw)
+
+
+def _column(name, load, cell_size, points_per_cell, dt, t_end, width_cells, output_interval, height=COLUMN_HEIGHT,
+            **overrides):
+    h = float(cell_size)
+    ny = _cells(height, h, "column height")
+    if int(width_cells) != width_cells or width_cells < 1:
+        raise ConfigError(f"width_cells must be a positive integer, got {width_cells}")
+    W = int(width_cells) * h
+    return _reference_scene(
+        name, Grid(cell_size=h, shape=(int(width_cells), ny + 1)), (Rectangle(0.0, 0.0, W, float(height)),),
+        (SurfaceLoad(0.0, W, load),), (SettlementGauge(0.0, W, name="top"),),
+        tuple((W / 2, float(height) * j / 10) for j in range(0, 10)),
+        points_per_cell, dt, t_end, output_interval, overrides)
 
 
 def seed_column(cell_size=0.5, points_per_cell=2, dt=0.0005, t_end=3000.0, *, width_cells=1,
@@ -97,25 +108,12 @@ def strip_footing(cell_size=0.5, points_per_cell=2, dt=0.0005, t_end=3000.0, *, 
     """
     h = float(cell_size)
     W, H = 20.0, COLUMN_HEIGHT
-    kw = dict(
-        grid=Grid(cell_size=h, shape=(_cells(W, h, "width"), _cells(H, h, "height") + 1)),
-        bodies=(Rectangle(0.0, 0.0, W, H),),
-        material=Material(),
-        points_per_cell=points_per_cell,
-        dt=dt,
-        t_end=t_end,
-        output_interval=output_interval,
-        walls=Walls(left="roller", right="roller", bottom="fixed", top="free"),
-        drainage=Drainage(left=False, right=False, bottom=False, top=True),
-        loads=(SurfaceLoad(0.0, 2.0, Ramp(LOAD, 100.0)),),
-        gauges=(SettlementGauge(0.0, 2.0, name="footing"), SettlementGauge(0.0, name="centre"),
-                SettlementGauge(2.0, name="edge")),
-        sensors=((0.0, 9.0), (0.0, 8.0), (0.0, 6.0), (0.0, 4.0), (2.0, 9.0), (2.0, 8.0), (2.0, 6.0),
-                 (5.0, 8.0), (5.0, 5.0)),
-        name="strip_footing",
-    )
-    kw.update(overrides)
-    return Scene(**kw)
+    return _reference_scene(
+        "strip_footing", Grid(cell_size=h, shape=(_cells(W, h, "width"), _cells(H, h, "height") + 1)),
+        (Rectangle(0.0, 0.0, W, H),), (SurfaceLoad(0.0, 2.0, Ramp(LOAD, 100.0)),),
+        (SettlementGauge(0.0, 2.0, name="footing"), SettlementGauge(0.0, name="centre"), SettlementGauge(2.0, name="edge")),
+        ((0.0, 9.0), (0.0, 8.0), (0.0, 6.0), (0.0, 4.0), (2.0, 9.0), (2.0, 8.0), (2.0, 6.0), (5.0, 8.0), (5.0, 5.0)),
+        points_per_cell, dt, t_end, output_interval, overrides)
 
 
 def bank_load(cell_size=0.5, points_per_cell=2, dt=0.0005, t_end=1500.0, *, output_interval=10.0,
@@ -129,23 +127,12 @@ def bank_load(cell_size=0.5, points_per_cell=2, dt=0.0005, t_end=1500.0, *, outp
     """
     h = float(cell_size)
     W, H = 12.0, 6.0
-    kw = dict(
-        grid=Grid(cell_size=h, shape=(_cells(W + 2.0, h, "width"), _cells(H, h, "height") + 1)),
-        bodies=(Rectangle(0.0, 0.0, W, H),),
-        material=Material(),
-        points_per_cell=points_per_cell,
-        dt=dt,
-        t_end=t_end,
-        output_interval=output_interval,
-        walls=Walls(left="roller", right="roller", bottom="fixed", top="free"),
-        drainage=Drainage(left=False, right=False, bottom=False, top=True),
-        loads=(SurfaceLoad(0.0, 4.0, Ramp(40.0, 50.0)),),
-        gauges=(SettlementGauge(0.0, 4.0, name="load"), SettlementGauge(W, name="bank crest")),
-        sensors=((0.0, 4.0), (2.0, 2.0), (4.0, 3.0), (8.0, 3.0), (11.0, 2.0)),
-        name="bank_load",
-    )
-    kw.update(overrides)
-    return Scene(**kw)
+    return _reference_scene(
+        "bank_load", Grid(cell_size=h, shape=(_cells(W + 2.0, h, "width"), _cells(H, h, "height") + 1)),
+        (Rectangle(0.0, 0.0, W, H),), (SurfaceLoad(0.0, 4.0, Ramp(40.0, 50.0)),),
+        (SettlementGauge(0.0, 4.0, name="load"), SettlementGauge(W, name="bank crest")),
+        ((0.0, 4.0), (2.0, 2.0), (4.0, 3.0), (8.0, 3.0), (11.0, 2.0)),
+        points_per_cell, dt, t_end, output_interval, overrides)
 
 
 def levee(cell_size=0.5, points_per_cell=2, dt=0.0005, t_end=1000.0, *, output_interval=10.0,
@@ -160,24 +147,13 @@ def levee(cell_size=0.5, points_per_cell=2, dt=0.0005, t_end=1000.0, *, output_i
     toe = crest + slope * Hl
     if min(_cells(W, h, "width"), _cells(Hf, h, "foundation")) < 1:
         raise ConfigError("grid too coarse")
-    kw = dict(
-        grid=Grid(cell_size=h, shape=(_cells(W, h, "width"), _cells(Hf + Hl, h, "height") + 2)),
-        bodies=(Rectangle(0.0, 0.0, W, Hf),
-                Polygon(((0.0, Hf), (toe, Hf), (crest, Hf + Hl), (0.0, Hf + Hl)))),
-        material=Material(),
-        points_per_cell=points_per_cell,
-        dt=dt,
-        t_end=t_end,
-        output_interval=output_interval,
-        walls=Walls(left="roller", right="roller", bottom="fixed", top="free"),
-        drainage=Drainage(left=False, right=False, bottom=False, top=True),
-        loads=(SurfaceLoad(0.0, crest, Ramp(surcharge, 100.0)),),
-        gauges=(SettlementGauge(0.0, crest, name="crest"), SettlementGauge(toe + 1.0, name="beyond toe")),
-        sensors=((0.0, Hf + 2.0), (0.0, Hf - 1.0), (0.0, 2.0), (toe, Hf - 1.0)),
-        name="levee",
-    )
-    kw.update(overrides)
-    return Scene(**kw)
+    return _reference_scene(
+        "levee", Grid(cell_size=h, shape=(_cells(W, h, "width"), _cells(Hf + Hl, h, "height") + 2)),
+        (Rectangle(0.0, 0.0, W, Hf), Polygon(((0.0, Hf), (toe, Hf), (crest, Hf + Hl), (0.0, Hf + Hl)))),
+        (SurfaceLoad(0.0, crest, Ramp(surcharge, 100.0)),),
+        (SettlementGauge(0.0, crest, name="crest"), SettlementGauge(toe + 1.0, name="beyond toe")),
+        ((0.0, Hf + 2.0), (0.0, Hf - 1.0), (0.0, 2.0), (toe, Hf - 1.0)), points_per_cell, dt, t_end, output_interval,
+        overrides)
 
 
 __all__ = ["seed_column", "terzaghi", "strip_footing", "bank_load", "levee"]
