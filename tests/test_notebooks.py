@@ -1,6 +1,7 @@
 """The notebooks stay executable (in their fast configuration)."""
 
 import os
+import sys
 
 import pytest
 
@@ -14,6 +15,8 @@ ROOT = os.path.join(os.path.dirname(__file__), "..", "notebooks")
 def test_notebook_runs(name, monkeypatch):
     monkeypatch.setenv("JMPM_FAST", "1")
     monkeypatch.setenv("MPLBACKEND", "Agg")
+    # the kernel spec launches "python": make it this interpreter (CI runs the venv's python without activating it)
+    monkeypatch.setenv("PATH", os.path.dirname(sys.executable) + os.pathsep + os.environ.get("PATH", ""))
     nb = nbformat.read(os.path.join(ROOT, name), as_version=4)
     nbclient.NotebookClient(nb, timeout=900, kernel_name="python3", resources={"metadata": {"path": ROOT}}).execute()
     errors = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []) if o.output_type == "error"]
