@@ -44,13 +44,7 @@ def test_stored_reference_matches_a_fresh_coarse_fem_run(name):
     scene = make()
     assert stored["attrs"]["physics"] == physics_key(scene), "the scene changed: regenerate the references"
     coarse = fem.simulate(None, scene, refine=1, dt=2.0)
-
-    class Stored:
-        times = stored["times"]
-        settlements = stored["settlements"]
-        pore_pressure = stored["pore_pressure"]
-
     q, _ = load_scale(scene)
-    ds, dp = compare(coarse, Stored, q, first_tenth(scene), scale="max")
+    ds, dp = compare(coarse, stored, q, first_tenth(scene), scale="max")
     assert ds < 0.01 and dp < 0.01, (ds, dp)
     np.testing.assert_allclose(stored["sensors"], scene.sensor_positions)

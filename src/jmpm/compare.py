@@ -23,19 +23,12 @@ def mpm_dt(scene):
 
 
 def differences(mpm, ref, scene):
-    """Largest |MPM - FEM| per gauge (relative to the FEM) and per sensor (over the load)."""
-    from .fem.references import first_tenth, load_scale
+    """Largest |MPM - FEM| per gauge (relative to the FEM) and per sensor (over the load), after the
+    first tenth of the loading."""
+    from .fem.references import column_differences, first_tenth, load_scale
 
     q, _ = load_scale(scene)
-    t = np.asarray(ref["times"] if isinstance(ref, dict) else ref.times)
-    m = t >= first_tenth(scene)
-    s_ref = np.asarray(ref["settlements"] if isinstance(ref, dict) else ref.settlements)[m]
-    p_ref = np.asarray(ref["pore_pressure"] if isinstance(ref, dict) else ref.pore_pressure)[m]
-    s_mpm = np.asarray(mpm.settlements)[m]
-    p_mpm = np.asarray(mpm.pore_pressure)[m]
-    ds = np.max(np.abs(s_mpm - s_ref) / np.abs(s_ref), axis=0)
-    dp = np.max(np.abs(p_mpm - p_ref), axis=0) / q
-    return ds, dp
+    return column_differences(mpm, ref, q, first_tenth(scene))
 
 
 def plot_compare(mpm, ref, scene, path, theory=None):

@@ -55,10 +55,6 @@ class Params:
             vals[name] = jnp.asarray(getattr(material, name) if v is None else v, dtype=dtype)
         return Params(**vals)
 
-    @classmethod
-    def from_material(cls, material: Material) -> "Params":
-        return cls(**{n: getattr(material, n) for n in cls._NAMES})
-
 
 @pytree
 class Model:

@@ -155,9 +155,9 @@ def _host_checks(params: Params, scene: Scene) -> None:
     if scene.dt > dt_crit:
         raise ConfigError(
             f"dt = {scene.dt} s is beyond the stability limit of this scheme, about {dt_crit:.3g} s for "
-            f"h = {scene.grid.cell_size} m, {scene.points_per_cell}x{scene.points_per_cell} points per cell and "
-            f"M/rho = {vals['E'] * (1 - vals['nu']) / ((1 + vals['nu']) * (1 - 2 * vals['nu'])) / vals['rho']:.4g} "
-            f"m2/s2; use dt <= {stable_dt(scene, params):.3g} s (jmpm.stable_dt, or dt='auto' in the scene)"
+            f"h = {scene.grid.cell_size} m, {scene.points_per_cell}x{scene.points_per_cell} points per cell, "
+            f"E = {vals['E']:.4g} kPa, nu = {vals['nu']:.3g}, rho = {vals['rho']:.3g} Mg/m3; use dt <= "
+            f"{stable_dt(scene, params):.3g} s (jmpm.stable_dt, or dt='auto' in the scene)"
         )
 
 

@@ -49,18 +49,30 @@ def load_reference(path):
     return out
 
 
-def compare(a, b, q_ref, t_from, scale="gauge"):
-    """Largest relative settlement and pressure/q_ref differences of two results for t >= t_from.
+def _series(run, name):
+    """A history of a result object or of a dict read by `load_reference`."""
+    return np.asarray(run[name] if isinstance(run, dict) else getattr(run, name))
+
+
+def column_differences(a, b, q_ref, t_from, scale="gauge"):
+    """Per gauge: largest |a - b| relative settlement difference; per sensor: largest |a - b| / q_ref;
+    over the frames with t >= t_from.  `a` and `b` are results or reference dicts (b is the reference).
 
     scale: "gauge" divides each gauge's difference by its own settlement, "max" by the largest
     settlement of any gauge at that time (for gauges that barely move, e.g. beside a load).
     """
-    m = np.asarray(a.times) >= t_from
-    sa, sb = np.asarray(a.settlements)[m], np.asarray(b.settlements)[m]
+    m = _series(b, "times") >= t_from
+    sa, sb = _series(a, "settlements")[m], _series(b, "settlements")[m]
     ref = np.abs(sb) if scale == "gauge" else np.max(np.abs(sb), axis=1, keepdims=True)
-    ds = np.max(np.abs(sa - sb) / ref)
-    dp = np.max(np.abs(np.asarray(a.pore_pressure)[m] - np.asarray(b.pore_pressure)[m])) / q_ref
-    return float(ds), float(dp)
+    ds = np.max(np.abs(sa - sb) / ref, axis=0)
+    dp = np.max(np.abs(_series(a, "pore_pressure")[m] - _series(b, "pore_pressure")[m]), axis=0) / q_ref
+    return ds, dp
+
+
+def compare(a, b, q_ref, t_from, scale="gauge"):
+    """Largest settlement and pressure differences over all gauges and sensors (`column_differences`)."""
+    ds, dp = column_differences(a, b, q_ref, t_from, scale)
+    return float(ds.max()), float(dp.max())
 
 
 def load_scale(scene) -> tuple[float, float]:
