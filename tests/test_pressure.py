@@ -45,8 +45,8 @@ def test_GT_is_the_adjoint_of_G(rng):
     sys_, _, cn = _system(rng)
     p = jnp.asarray(rng.normal(size=SPEC.n_cells))
     v = jnp.asarray(rng.normal(size=(SPEC.n_nodes, 2)))
-    lhs = jnp.vdot(apply_G(SPEC, cn, sys_.G_E, p), v)
-    rhs = jnp.vdot(p, apply_GT(cn, sys_.G_E, v))
+    lhs = jnp.vdot(apply_G(SPEC, sys_.G_E, p), v)
+    rhs = jnp.vdot(p, apply_GT(SPEC, sys_.G_E, v))
     np.testing.assert_allclose(lhs, rhs, rtol=1e-12)
 
 
@@ -54,7 +54,7 @@ def test_divergence_of_a_linear_velocity_field_is_exact(rng):
     sys_, active, cn = _system(rng)
     xy = jnp.asarray(SPEC.node_xy())
     v = jnp.stack([0.3 * xy[:, 0] - 0.1 * xy[:, 1], 0.2 * xy[:, 0] + 0.7 * xy[:, 1]], axis=1)
-    div = apply_GT(cn, sys_.G_E, v)
+    div = apply_GT(SPEC, sys_.G_E, v)
     # (G^T v)_E = V_E div v for a linear field, div v = 0.3 + 0.7
     vol_E = np.asarray(sys_.storage_over_dt) * 2.2e6 * 0.01 / 0.4
     np.testing.assert_allclose(np.asarray(div), 1.0 * vol_E, rtol=1e-12, atol=1e-14)
@@ -102,11 +102,12 @@ def test_cg_solve_matches_a_dense_solve(rng):
     A = _dense(sys_)
     b = jnp.where(active, jnp.asarray(rng.normal(size=SPEC.n_cells)), 0.0)
     guess = jnp.where(active, jnp.asarray(rng.normal(size=SPEC.n_cells)), 0.0)
-    p, rel, ok = solve_pressure(SPEC, sys_, b, guess, tol=1e-10, maxiter=200)
+    p, rel, ok, its = solve_pressure(SPEC, sys_, b, guess, tol=1e-10, maxiter=200, preconditioner="jacobi")
     assert bool(ok) and float(rel) < 1e-8
     np.testing.assert_allclose(np.asarray(p), np.linalg.solve(A, np.asarray(b)), rtol=1e-7, atol=1e-9)
-    _, _, ok1 = solve_pressure(SPEC, sys_, b, guess, tol=1e-10, maxiter=1)
-    assert not bool(ok1)  # a truncated solve is reported
+    assert 1 < int(its) <= 200
+    _, _, ok1, its1 = solve_pressure(SPEC, sys_, b, guess, tol=1e-10, maxiter=1, preconditioner="jacobi")
+    assert not bool(ok1) and int(its1) == 1  # a truncated solve is reported
 
 
 def test_sampling_reads_cell_values_at_centres_and_zero_on_drained_faces(rng):
@@ -122,6 +123,21 @@ def test_sampling_reads_cell_values_at_centres_and_zero_on_drained_faces(rng):
     np.testing.assert_allclose(out[2], 0.0, atol=1e-5)
 
 
+def test_structured_G_equals_the_scatter_definition(rng):
+    sys_, _, cn = _system(rng)
+    p = rng.normal(size=SPEC.n_cells)
+    ref = np.zeros((SPEC.n_nodes, 2))
+    np.add.at(ref, np.asarray(cn).reshape(-1), (np.asarray(sys_.G_E) * p[:, None, None]).reshape(-1, 2))
+    np.testing.assert_allclose(np.asarray(apply_G(SPEC, sys_.G_E, jnp.asarray(p))), ref, rtol=1e-13, atol=1e-15)
+
+
+def _preconditioner_matrix(h, spec):
+    from jmpm import multigrid as mg
+
+    eye = jnp.eye(spec.n_cells)
+    return np.asarray(jax.vmap(lambda e: mg.v_cycle(h, e.reshape(spec.ny, spec.nx)).reshape(-1))(eye)).T
+
+
 def test_multigrid_stencil_equals_the_operator_and_the_v_cycle_is_spd(rng):
     from jmpm import multigrid as mg
 
@@ -130,9 +146,9 @@ def test_multigrid_stencil_equals_the_operator_and_the_v_cycle_is_spd(rng):
     x = jnp.asarray(rng.normal(size=SPEC.n_cells))
     np.testing.assert_allclose(mg.stencil_apply(st, x.reshape(SPEC.ny, SPEC.nx)).reshape(-1),
                                sys_.matvec(SPEC, x), rtol=1e-12, atol=1e-12 * float(jnp.max(jnp.abs(x))))
-    h = mg.build(st, active.reshape(SPEC.ny, SPEC.nx), min_size=2)
+    h = mg.build(st, active.reshape(SPEC.ny, SPEC.nx), dense_max=4)
     assert h.n_levels >= 2
-    P = np.asarray(jax.vmap(lambda e: mg.v_cycle(h, e.reshape(SPEC.ny, SPEC.nx)).reshape(-1))(jnp.eye(SPEC.n_cells))).T
+    P = _preconditioner_matrix(h, SPEC)
     np.testing.assert_allclose(P, P.T, atol=1e-12 * np.abs(P).max())
     assert np.linalg.eigvalsh(0.5 * (P + P.T)).min() > 0
     A = _dense(sys_)
@@ -141,10 +157,91 @@ def test_multigrid_stencil_equals_the_operator_and_the_v_cycle_is_spd(rng):
     assert ev.max() / ev.min() < ev_j.max() / ev_j.min()  # better conditioned than Jacobi
 
 
+def _uniform_system(spec, storage):
+    """Two points per cell direction everywhere, lumped masses of a uniform body, roller sides."""
+    from jmpm import multigrid as mg
+
+    a = np.array([0.25, 0.75])
+    sub = np.stack(np.meshgrid(a, a), -1).reshape(-1, 2)
+    j, i = np.divmod(np.arange(spec.n_cells), spec.nx)
+    x = ((np.stack([i, j], 1)[:, None, :] + sub[None]) * spec.h).reshape(-1, 2)
+    vol = jnp.full(len(x), spec.h**2 / 4)
+    cell, N, dN, _ = locate(spec, jnp.asarray(x))
+    cn = jnp.asarray(spec.cell_nodes())
+    m = jax.ops.segment_sum((1.5 * vol[:, None] * N).reshape(-1), cn[cell].reshape(-1), num_segments=spec.n_nodes)
+    xy = spec.node_xy()
+    free = np.ones((spec.n_nodes, 2))
+    free[np.isclose(xy[:, 0], 0) | np.isclose(xy[:, 0], spec.nx * spec.h), 0] = 0
+    free[np.isclose(xy[:, 1], 0), :] = 0
+    V = cell_sum(spec, cell, vol)
+    act = V > 0
+    sys_ = PressureSystem(G_E=gradient_operator(spec, cell, vol, dN), minv_I=jnp.asarray(free) / m[:, None],
+                          storage_over_dt=storage * V, faces=transmissibilities(spec, act, (False, False, False, True),
+                                                                                 jnp.asarray(5.6e-6)),
+                          active_E=act, c=jnp.asarray(0.005), cell_nodes=cn)
+    return sys_, mg.assemble_stencil(spec, sys_), act
+
+
+def test_multigrid_removes_the_checkerboard_near_null_mode():
+    """Q1-P0: G maps the checkerboard pressure to zero on interior nodes, so with little storage A is
+    nearly singular on it and Jacobi is badly conditioned; the two-vector coarse space fixes it."""
+    from jmpm import multigrid as mg
+
+    conds = []
+    for n in (8, 16):
+        spec = GridSpec(nx=n, ny=n, h=0.5, x0=0.0, y0=0.0)
+        sys_, st, act = _uniform_system(spec, 1e-5)
+        A = np.asarray(jax.vmap(lambda e: sys_.matvec(spec, e))(jnp.eye(spec.n_cells))).T
+        j, i = np.divmod(np.arange(spec.n_cells), n)
+        force = np.asarray(apply_G(spec, sys_.G_E, jnp.asarray((-1.0) ** (i + j)))).reshape(n + 1, n + 1, 2)
+        np.testing.assert_allclose(force[1:-1, 1:-1], 0.0, atol=1e-14)  # no force on interior nodes
+        d = np.diag(A)
+        ev_j = np.linalg.eigvalsh(A / np.sqrt(np.outer(d, d)))
+        P = _preconditioner_matrix(mg.build(st, act.reshape(n, n), dense_max=8), spec)
+        ev = np.sort(np.linalg.eigvals(P @ A).real)
+        conds.append((ev_j[-1] / ev_j[0], ev[-1] / ev[0]))
+    (j8, m8), (j16, m16) = conds
+    assert j16 > 3 * j8 and j16 > 300  # Jacobi: condition number grows like the cell count
+    assert m8 < 8 and m16 < 8  # V-cycle: bounded
+
+
+def test_column_one_cell_wide_is_solved_exactly_by_the_tridiagonal_path(rng):
+    from jmpm import multigrid as mg
+
+    spec = GridSpec(nx=1, ny=12, h=0.5, x0=0.0, y0=0.0)
+    sys_, st, act = _uniform_system(spec, 1e-5)
+    h = mg.build(st, act.reshape(12, 1))
+    assert h.tridiagonal and h.n_levels == 1
+    A = np.asarray(jax.vmap(lambda e: sys_.matvec(spec, e))(jnp.eye(12))).T
+    np.testing.assert_allclose(_preconditioner_matrix(h, spec) @ A, np.eye(12), atol=1e-10)
+    b = jnp.asarray(rng.normal(size=12))
+    p, _, ok, its = solve_pressure(spec, sys_, b, jnp.zeros(12), tol=1e-10, maxiter=50)
+    assert bool(ok) and int(its) == 1
+    np.testing.assert_allclose(np.asarray(p), np.linalg.solve(A, np.asarray(b)), rtol=1e-9)
+
+
 def test_multigrid_preconditioned_solve_matches(rng):
     sys_, active, _ = _system(rng)
     A = _dense(sys_)
     b = jnp.where(active, jnp.asarray(rng.normal(size=SPEC.n_cells)), 0.0)
-    p, rel, ok = solve_pressure(SPEC, sys_, b, jnp.zeros_like(b), tol=1e-10, maxiter=100, preconditioner="multigrid")
+    p, rel, ok, _ = solve_pressure(SPEC, sys_, b, jnp.zeros_like(b), tol=1e-10, maxiter=100, preconditioner="multigrid")
     assert bool(ok)
     np.testing.assert_allclose(np.asarray(p), np.linalg.solve(A, np.asarray(b)), rtol=1e-7, atol=1e-9)
+
+
+def test_cg_gradient_through_the_solve_matches_finite_differences(rng):
+    """custom_linear_solve: d p / d(storage) through the implicit solve, against central differences."""
+    sys_, active, _ = _system(rng)
+    b = jnp.where(active, jnp.asarray(rng.normal(size=SPEC.n_cells)), 0.0)
+
+    def f(scale):
+        s = sys_.replace(storage_over_dt=sys_.storage_over_dt * scale) if hasattr(sys_, "replace") else \
+            PressureSystem(G_E=sys_.G_E, minv_I=sys_.minv_I, storage_over_dt=sys_.storage_over_dt * scale,
+                           faces=sys_.faces, active_E=sys_.active_E, c=sys_.c, cell_nodes=sys_.cell_nodes)
+        p, _, _, _ = solve_pressure(SPEC, s, b, jnp.zeros_like(b), tol=1e-12, maxiter=200)
+        return jnp.sum(p**2)
+
+    g = jax.grad(f)(1.0)
+    eps = 1e-5
+    fd = (f(1.0 + eps) - f(1.0 - eps)) / (2 * eps)
+    np.testing.assert_allclose(float(g), float(fd), rtol=1e-5)

@@ -67,6 +67,7 @@ class Model:
     flip: float = static()
     g: float = static()
     gravity: bool = static()
+    water: bool = static()
     cg_tol: float = static()
     cg_maxiter: int = static()
     preconditioner: str = static()
@@ -209,6 +210,7 @@ def _discretize_host(scene: Scene):
         flip=float(scene.flip),
         g=float(scene.g),
         gravity=bool(scene.gravity),
+        water=bool(scene.water),
         cg_tol=float(scene.cg_tol),
         cg_maxiter=int(maxiter),
         preconditioner=scene.preconditioner,

@@ -1,19 +1,30 @@
-"""A geometric multigrid V-cycle for the pressure system, used as the CG preconditioner.
+"""Geometric multigrid for the pressure system: the CG preconditioner that keeps iterations flat.
 
 The Schur operator ``A = c G^T M^-1 G + S/dt - L`` of `jmpm.pressure` couples a cell with the
-eight cells that share a node with it, so it is a 9-point stencil on the (ny, nx) cell layout.
-We assemble that stencil each step (cheap: shifted products of G), build coarser levels by
-Galerkin coarsening with 2 x 2 aggregation (piecewise-constant prolongation over the active cells),
-which keeps a 9-point stencil on every level, and smooth with l1-Jacobi (diagonal
-``sum_j |a_ij|``, convergent for any SPD matrix without a tuned damping).  One symmetric V-cycle
-(one pre- and one post-smoothing sweep, a dense solve on the coarsest level) is a symmetric
-positive definite preconditioner, as CG requires.
+eight cells that share a node with it: a 9-point stencil on the (ny, nx) cell layout, assembled
+once per step (`assemble_stencil`) and applied matrix-free (`stencil_apply`).
 
-Inactive (empty) cells are identity rows on the fine level and are left out of the aggregates.
+Why plain aggregation is not enough here.  With bilinear velocities and cell-constant pressures
+(Q1-P0), the checkerboard pressure ``(-1)^(i+j)`` exerts no force on interior nodes: ``G`` maps it
+to zero, so it lies in the near-null space of ``c G^T M^-1 G``, held up only by the small storage
+and Darcy terms.  A point smoother cannot reduce it (A barely acts on it) and piecewise-constant
+coarse cells cannot represent it: CG then needs 20-40 iterations on a 840-cell grid, more on finer
+ones.  So the first coarsening is a two-vector aggregation: each 2 x 2 aggregate carries a
+constant and a checkerboard coarse unknown (a degenerate aggregate, whose active cells all have one
+checkerboard sign, keeps only the constant).  Coarser levels aggregate these 2-vectors 2 x 2 again
+(block-constant).  Every coarse operator is the Galerkin product ``P^T A P``, which keeps a 9-point
+block stencil on every level.  Smoothing is l1-Jacobi (diagonal ``sum_j |a_ij|``, convergent for
+any SPD matrix with no tuned damping); the coarsest level (at most `DENSE_MAX` unknowns) is
+solved exactly with a dense inverse, so a small grid (a column) is solved exactly in one step.
+One symmetric V-cycle is a symmetric positive definite preconditioner, as CG requires.
+
+Stencils on a level are (9, ny, nx, d, d) blocks (d = 1 on the fine level, 2 below); fields are
+(ny, nx, d).  Inactive (empty) cells are identity rows and are left out of every aggregate.
 """
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 
 from ._pytree import pytree, static
@@ -23,6 +34,7 @@ OFFSETS = tuple((dy, dx) for dy in (-1, 0, 1) for dx in (-1, 0, 1))
 CENTRE = 4
 # local node k of a cell -> (dj, di) of the node relative to the cell's lower-left node
 _LOCAL = ((0, 0), (0, 1), (1, 1), (1, 0))
+DENSE_MAX = 48  # the coarsest level is solved by a dense inverse once it has at most this many unknowns
 
 
 def _shift2(q, dy, dx):
@@ -59,92 +71,161 @@ def assemble_stencil(spec, system) -> jnp.ndarray:
 
 
 def stencil_apply(st, x):
-    """y = A x for a (9, ny, nx) stencil and an (ny, nx) field."""
-    y = jnp.zeros_like(x)
+    """y = A x for a scalar (9, ny, nx) stencil and an (ny, nx) field."""
+    y = st[CENTRE] * x
     for o, (dy, dx) in enumerate(OFFSETS):
-        y = y + st[o] * _shift2(x, dy, dx)
+        if o != CENTRE:
+            y = y + st[o] * _shift2(x, dy, dx)
     return y
 
 
-def _pad_even(a, fill=0.0):
-    ny, nx = a.shape[-2:]
-    pad = [(0, 0)] * (a.ndim - 2) + [(0, ny % 2), (0, nx % 2)]
-    return jnp.pad(a, pad, constant_values=fill)
+def block_apply(st, x):
+    """y = A x for a block (9, ny, nx, d, d) stencil and an (ny, nx, d) field."""
+    y = jnp.sum(st[CENTRE] * x[:, :, None, :], axis=-1)
+    for o, (dy, dx) in enumerate(OFFSETS):
+        if o != CENTRE:
+            y = y + jnp.sum(st[o] * _shift2(x, dy, dx)[:, :, None, :], axis=-1)
+    return y
 
 
-def coarsen(st, active):
-    """Galerkin coarse stencil P^T A P for 2 x 2 aggregation over the active cells."""
-    st = _pad_even(st * active[None].astype(st.dtype))
-    st = st * _pad_even(active.astype(st.dtype))[None]  # rows of inactive cells out
-    ny, nx = st.shape[1:]
-    # mask columns: the neighbour must be active (columns of P are zero on inactive cells)
-    act = _pad_even(active.astype(st.dtype))
-    cols = jnp.stack([_shift2(act, dy, dx) for dy, dx in OFFSETS])
-    st = st * cols
-    Ny, Nx = ny // 2, nx // 2
-    coarse = [jnp.zeros((Ny, Nx), st.dtype) for _ in OFFSETS]
-    for ay in (0, 1):
-        for ax in (0, 1):
-            block = st[:, ay::2, ax::2]  # (9, Ny, Nx): fine cells at position (ay, ax) of each aggregate
-            for o, (dy, dx) in enumerate(OFFSETS):
-                O = OFFSETS.index(((ay + dy) // 2, (ax + dx) // 2))
-                coarse[O] = coarse[O] + block[o]
-    c_active = (act.reshape(Ny, 2, Nx, 2).sum(axis=(1, 3))) > 0
-    coarse = [jnp.where(c_active, s, 1.0 if o == CENTRE else 0.0) for o, s in enumerate(coarse)]
-    return jnp.stack(coarse), c_active
+def _pad_even(a):
+    """Pad the leading two (ny, nx) axes with zeros to even sizes."""
+    ny, nx = a.shape[:2]
+    return jnp.pad(a, [(0, ny % 2), (0, nx % 2)] + [(0, 0)] * (a.ndim - 2))
 
 
-def _restrict(r, active):
-    r = _pad_even(r * active)
-    Ny, Nx = r.shape[0] // 2, r.shape[1] // 2
-    return r.reshape(Ny, 2, Nx, 2).sum(axis=(1, 3))
+def _aggregates(a):
+    """(ny, nx, ...) -> (2, 2, Ny, Nx, ...): the four fine positions (ay, ax) of every 2 x 2 aggregate."""
+    a = _pad_even(a)
+    ny, nx = a.shape[:2]
+    a = a.reshape((ny // 2, 2, nx // 2, 2) + a.shape[2:])
+    return jnp.moveaxis(a, (1, 3), (0, 1))
 
 
-def _prolong(e, active):
+def fine_basis(active):
+    """Prolongation basis of the first coarsening, (ny, nx, 1, 2): constant and checkerboard.
+
+    The checkerboard column is dropped (zero) in aggregates where it equals +-the constant (all
+    active cells of one sign), and everywhere on grids one cell wide or high (no 2-D checkerboard
+    mode there, and a 2-vector aggregate would not coarsen at all).
+    """
     ny, nx = active.shape
-    f = jnp.repeat(jnp.repeat(e, 2, axis=0), 2, axis=1)[:ny, :nx]
-    return f * active
+    actf = active.astype(jnp.result_type(float))
+    if nx == 1 or ny == 1:
+        return actf[:, :, None, None]
+    j, i = jnp.meshgrid(jnp.arange(ny), jnp.arange(nx), indexing="ij")
+    chk = jnp.where((i + j) % 2 == 0, 1.0, -1.0).astype(actf.dtype) * actf
+    count = _aggregates(actf).sum(axis=(0, 1))
+    sign_sum = _aggregates(chk).sum(axis=(0, 1))
+    keep = jnp.abs(sign_sum) < count  # both signs present: the two columns are independent
+    keep_f = jnp.repeat(jnp.repeat(keep, 2, axis=0), 2, axis=1)[:ny, :nx]
+    return jnp.stack([actf, chk * keep_f], axis=-1)[:, :, None, :]
+
+
+def _block_basis(active):
+    """Block-constant prolongation basis of a coarse level: (ny, nx, d, d) identity on active dofs."""
+    d = active.shape[-1]
+    return jnp.eye(d, dtype=jnp.result_type(float))[None, None] * active.astype(jnp.result_type(float))[..., None]
+
+
+def coarsen(st, B):
+    """Galerkin coarse block stencil P^T A P for 2 x 2 aggregation with the per-cell basis B.
+
+    Args:
+        st: (9, ny, nx, df, df) fine stencil.  B: (ny, nx, df, dc) basis (zero on inactive cells).
+
+    Returns:
+        (9, Ny, Nx, dc, dc) coarse stencil (identity rows on coarse dofs without any fine support)
+        and the (Ny, Nx, dc) bool mask of the supported coarse dofs.
+    """
+    Ba = _aggregates(B)
+    Ny, Nx, dc = Ba.shape[2], Ba.shape[3], B.shape[-1]
+    coarse = [jnp.zeros((Ny, Nx, dc, dc), st.dtype) for _ in OFFSETS]
+    st_a = [_aggregates(jnp.moveaxis(st, 0, 2))[:, :, :, :, o] for o in range(9)]  # (2, 2, Ny, Nx, df, df)
+    for o, (dy, dx) in enumerate(OFFSETS):
+        Bn = _aggregates(_shift2(B, dy, dx))
+        for ay in (0, 1):
+            for ax in (0, 1):
+                O = OFFSETS.index(((ay + dy) // 2, (ax + dx) // 2))
+                AB = jnp.sum(st_a[o][ay, ax][..., :, :, None] * Bn[ay, ax][..., None, :, :], axis=-2)
+                coarse[O] = coarse[O] + jnp.sum(Ba[ay, ax][..., :, :, None] * AB[..., :, None, :], axis=-3)
+    support = jnp.sum(Ba**2, axis=(0, 1, 4)) > 0  # (Ny, Nx, dc)
+    eye = jnp.eye(dc, dtype=st.dtype)
+    coarse[CENTRE] = coarse[CENTRE] + eye[None, None] * (~support).astype(st.dtype)[..., None]
+    return jnp.stack(coarse), support
+
+
+def _dense(st):
+    """Dense matrix of a block stencil: (ny nx d, ny nx d)."""
+    ny, nx, d = st.shape[1], st.shape[2], st.shape[3]
+    n = ny * nx * d
+    eye = jnp.eye(n, dtype=st.dtype).reshape(n, ny, nx, d)
+    return jax.vmap(lambda e: block_apply(st, e).reshape(-1))(eye).T
 
 
 @pytree
 class Hierarchy:
-    """Stencils, active masks and l1-Jacobi diagonals of every level; the coarsest dense inverse."""
+    """Block stencils, prolongation bases and l1-Jacobi diagonals per level; the coarsest inverse."""
 
-    stencils: tuple
-    actives: tuple
-    l1: tuple
-    coarse_inv: jnp.ndarray
+    stencils: tuple  # (9, ny, nx, d, d) per level
+    bases: tuple  # (ny, nx, d_level, d_next) per level above the coarsest
+    l1: tuple  # (ny, nx, d) per level above the coarsest
+    coarse_inv: jnp.ndarray  # dense inverse of the coarsest level, or its (3, ny) tridiagonal bands
     n_levels: int = static()
+    tridiagonal: bool = static()
 
 
-def build(st, active, min_size: int = 4) -> Hierarchy:
-    """Coarsen until the grid is at most `min_size` cells along each axis."""
-    stencils, actives = [st], [active]
-    while max(stencils[-1].shape[1:]) > min_size:
-        s, a = coarsen(stencils[-1], actives[-1])
+def build(st, active, dense_max: int = DENSE_MAX) -> Hierarchy:
+    """Coarsen the scalar (9, ny, nx) stencil until a level has at most `dense_max` unknowns.
+
+    A grid one cell wide (a column) is tridiagonal: it is solved exactly on the fine level
+    (`jax.lax.linalg.tridiagonal_solve`), with no coarsening at all."""
+    if st.shape[2] == 1:
+        bands = jnp.stack([st[1, :, 0], st[CENTRE, :, 0], st[7, :, 0]])  # below, centre, above
+        return Hierarchy(stencils=(st[..., None, None],), bases=(), l1=(), coarse_inv=bands, n_levels=1,
+                         tridiagonal=True)
+    stencils, bases = [st[..., None, None]], []
+    B = fine_basis(active)
+    while stencils[-1].shape[1] * stencils[-1].shape[2] * stencils[-1].shape[3] > dense_max:
+        s, support = coarsen(stencils[-1], B)
+        bases.append(B)
         stencils.append(s)
-        actives.append(a)
-    l1 = tuple(jnp.sum(jnp.abs(s), axis=0) for s in stencils)
-    last = stencils[-1]
-    ny, nx = last.shape[1:]
-    eye = jnp.eye(ny * nx, dtype=last.dtype).reshape(ny * nx, ny, nx)
-    dense = jnp.stack([stencil_apply(last, e).reshape(-1) for e in eye], axis=1)
-    return Hierarchy(stencils=tuple(stencils), actives=tuple(actives), l1=l1, coarse_inv=jnp.linalg.inv(dense),
-                     n_levels=len(stencils))
+        B = _block_basis(support)
+    l1 = tuple(jnp.sum(jnp.abs(s), axis=(0, 4)) for s in stencils[:-1])
+    return Hierarchy(stencils=tuple(stencils), bases=tuple(bases), l1=l1, coarse_inv=jnp.linalg.inv(_dense(stencils[-1])),
+                     n_levels=len(stencils), tridiagonal=False)
 
 
-def v_cycle(h: Hierarchy, r, level: int = 0):
-    """One symmetric V-cycle: an approximation of A^-1 r on `level` ((ny, nx) fields)."""
-    if level == h.n_levels - 1:
+def _restrict(B, r):
+    """Coarse residual sum_{aggregate} B^T r: (ny, nx, df) -> (Ny, Nx, dc)."""
+    return jnp.sum(_aggregates(jnp.sum(B * r[..., :, None], axis=-2)), axis=(0, 1))
+
+
+def _prolong(B, e):
+    """Fine correction B e_coarse: (Ny, Nx, dc) -> (ny, nx, df)."""
+    ny, nx = B.shape[:2]
+    ef = jnp.repeat(jnp.repeat(e, 2, axis=0), 2, axis=1)[:ny, :nx]
+    return jnp.sum(B * ef[:, :, None, :], axis=-1)
+
+
+def _cycle(h: Hierarchy, r, lv: int):
+    if h.tridiagonal:
+        lower, diag, upper = h.coarse_inv
+        lower = lower.at[0].set(0.0)
+        upper = upper.at[-1].set(0.0)
+        return jax.lax.linalg.tridiagonal_solve(lower, diag, upper, r.reshape(-1, 1)).reshape(r.shape)
+    if lv == h.n_levels - 1:
         return (h.coarse_inv @ r.reshape(-1)).reshape(r.shape)
-    st, act, d = h.stencils[level], h.actives[level], h.l1[level]
-    actf = act.astype(r.dtype)
+    st, B, d = h.stencils[lv], h.bases[lv], h.l1[lv]
     x = r / d  # pre-smoothing from zero
-    res = r - stencil_apply(st, x)
-    ec = v_cycle(h, _restrict(res, actf), level + 1)
-    x = x + _prolong(ec, actf)
-    x = x + (r - stencil_apply(st, x)) / d  # post-smoothing
-    return x
+    x = x + _prolong(B, _cycle(h, _restrict(B, r - block_apply(st, x)), lv + 1))
+    return x + (r - block_apply(st, x)) / d  # post-smoothing
 
 
-__all__ = ["assemble_stencil", "stencil_apply", "coarsen", "build", "v_cycle", "Hierarchy"]
+def v_cycle(h: Hierarchy, r):
+    """One symmetric V-cycle: an approximation of A^-1 r for an (ny, nx) fine-level field."""
+    return _cycle(h, r[..., None], 0)[..., 0]
+
+
+__all__ = ["assemble_stencil", "stencil_apply", "block_apply", "fine_basis", "coarsen", "build", "v_cycle", "Hierarchy",
+           "DENSE_MAX"]

@@ -17,8 +17,9 @@ Continuity, backward Euler in p and Newmark in the motion (c = gamma dt - k / g)
 ``c G^T a + (S / dt - L) p = -G^T v* + (S / dt) p^n``, and momentum ``M a = f + G p``.
 Eliminating a gives the symmetric positive definite (for c > 0) system
 ``A p = [c G^T M^-1 G + S / dt - L] p = -G^T v* + (S / dt) p^n - c G^T M^-1 f``,
-solved matrix-free with `jax.scipy.sparse.linalg.cg` for the change ``p - p^n`` (so the tolerance
-is relative to what a step changes, not to the whole right-hand side), Jacobi-preconditioned.
+solved with preconditioned CG (`pcg`, on the assembled 9-point stencil of `jmpm.multigrid`) for the
+change ``p - p^n`` (so the tolerance is relative to what a step changes, not to the whole
+right-hand side), preconditioned by a multigrid V-cycle (default) or Jacobi.
 """
 
 from __future__ import annotations
@@ -54,15 +55,32 @@ def gradient_operator(spec: GridSpec, cell_p, vol_p, dN_p) -> jnp.ndarray:
     return cell_sum(spec, cell_p, vol_p[:, None, None] * dN_p)
 
 
-def apply_G(spec: GridSpec, cell_nodes, G_E, p_E) -> jnp.ndarray:
-    """Nodal force of a cell pressure field, (G p)_I: (n_cells,) -> (n_nodes, 2) [kN/m]."""
-    w = G_E * p_E[:, None, None]
-    return jax.ops.segment_sum(w.reshape(-1, 2), cell_nodes.reshape(-1), num_segments=spec.n_nodes)
+# local node k of a cell -> (dj, di) of that node from the cell's lower-left node (grid.py's order)
+_LOCAL = ((0, 0), (0, 1), (1, 1), (1, 0))
 
 
-def apply_GT(cell_nodes, G_E, v_I) -> jnp.ndarray:
-    """Discrete divergence of a nodal vector field, (G^T v)_E: (n_nodes, 2) -> (n_cells,)."""
-    return jnp.einsum("ekd,ekd->e", G_E, v_I[cell_nodes])
+def apply_G(spec: GridSpec, G_E, p_E) -> jnp.ndarray:
+    """Nodal force of a cell pressure field, (G p)_I: (n_cells,) -> (n_nodes, 2) [kN/m].
+
+    Scatter-free: on the structured grid each of a cell's four local nodes is a shifted copy of
+    the (ny, nx) cell layout on the (ny + 1, nx + 1) node layout."""
+    ny, nx = spec.ny, spec.nx
+    w = (G_E * p_E[:, None, None]).reshape(ny, nx, 4, 2)
+    out = 0.0
+    for k, (dj, di) in enumerate(_LOCAL):
+        out = out + jnp.pad(w[:, :, k, :], ((dj, 1 - dj), (di, 1 - di), (0, 0)))
+    return out.reshape(spec.n_nodes, 2)
+
+
+def apply_GT(spec: GridSpec, G_E, v_I) -> jnp.ndarray:
+    """Discrete divergence of a nodal vector field, (G^T v)_E: (n_nodes, 2) -> (n_cells,) [m2/s]."""
+    ny, nx = spec.ny, spec.nx
+    G4 = G_E.reshape(ny, nx, 4, 2)
+    v = v_I.reshape(ny + 1, nx + 1, 2)
+    out = 0.0
+    for k, (dj, di) in enumerate(_LOCAL):
+        out = out + jnp.sum(G4[:, :, k, :] * v[dj:dj + ny, di:di + nx, :], axis=-1)
+    return out.reshape(-1)
 
 
 @pytree
@@ -122,7 +140,7 @@ class PressureSystem:
 
     def matvec(self, spec: GridSpec, q_E):
         """A q: (n_cells,) -> (n_cells,); the identity on inactive cells."""
-        coupling = apply_GT(self.cell_nodes, self.G_E, self.minv_I * apply_G(spec, self.cell_nodes, self.G_E, q_E))
+        coupling = apply_GT(spec, self.G_E, self.minv_I * apply_G(spec, self.G_E, q_E))
         out = self.c * coupling + self.storage_over_dt * q_E - apply_laplacian(spec, self.faces, q_E)
         return jnp.where(self.active_E, out, q_E)
 
@@ -134,12 +152,51 @@ class PressureSystem:
         return jnp.where(self.active_E, d, 1.0)
 
 
+def pcg(matvec, b, x0, precondition, tol, atol, maxiter):
+    """Preconditioned conjugate gradients that also counts its iterations.
+
+    Stops when ||b - A x|| <= max(tol ||b||, atol) or after `maxiter` iterations.  Wrapped in
+    `jax.lax.custom_linear_solve`, so gradients go through the implicit function theorem (one
+    more solve with A, symmetric) rather than through the iterations.
+
+    Returns:
+        x, and the number of iterations taken (int32).
+    """
+    thresh2 = jnp.maximum(tol * jnp.linalg.norm(b), atol) ** 2
+
+    def solve(mv, rhs):
+        x = x0
+        r = rhs - mv(x)
+        z = precondition(r)
+        rz = jnp.vdot(r, z)
+
+        def cond(c):
+            _, r, _, _, k = c
+            return (jnp.vdot(r, r) > thresh2) & (k < maxiter)
+
+        def body(c):
+            x, r, p, rz, k = c
+            Ap = mv(p)
+            alpha = rz / jnp.vdot(p, Ap)
+            x = x + alpha * p
+            r = r - alpha * Ap
+            z = precondition(r)
+            rz_new = jnp.vdot(r, z)
+            return x, r, z + (rz_new / rz) * p, rz_new, k + 1
+
+        x, _, _, _, k = jax.lax.while_loop(cond, body, (x, r, z, rz, jnp.zeros((), jnp.int32)))
+        return x, k
+
+    return jax.lax.custom_linear_solve(matvec, b, solve, symmetric=True, has_aux=True)
+
+
 def solve_pressure(spec: GridSpec, system: PressureSystem, rhs_E, p_guess_E, tol: float, maxiter: int,
                    delta_guess_E=None, preconditioner: str = "multigrid"):
-    """Solve A p = rhs for p as p_guess + delta with preconditioned CG.
+    """Solve A p = rhs for p as p_guess + delta with preconditioned CG on the assembled stencil.
 
-    preconditioner: "multigrid" (one V-cycle of `jmpm.multigrid`, iterations nearly independent of
-    the grid size) or "jacobi" (diag(A); iterations grow like the number of cells along the grid).
+    preconditioner: "multigrid" (one V-cycle of `jmpm.multigrid`: iterations nearly independent of
+    the grid size; small grids are solved exactly by its dense coarsest level) or "jacobi"
+    (diag(A); iterations grow like the number of cells along the grid).
 
     CG's tolerance is relative to the right-hand side of the delta system, i.e. to what a step
     changes; `delta_guess_E` (e.g. the previous step's change) warm-starts it.
@@ -147,18 +204,25 @@ def solve_pressure(spec: GridSpec, system: PressureSystem, rhs_E, p_guess_E, tol
     Returns:
         p_E: (n_cells,) new cell pressure [kPa].
         rel_residual: ||rhs - A p|| / max(||rhs - A p_guess||, tiny), measured after the solve.
-        converged: bool, the measured residual met the tolerance (CG itself reports nothing).
+        converged: bool, the measured residual met the tolerance.
+        iterations: int32 CG iterations taken.
     """
-    r0 = rhs_E - system.matvec(spec, p_guess_E)
-    if preconditioner == "multigrid":
-        from . import multigrid
+    from . import multigrid
 
-        hierarchy = multigrid.build(multigrid.assemble_stencil(spec, system), system.active_E.reshape(spec.ny, spec.nx))
+    shape = (spec.ny, spec.nx)
+    stencil = multigrid.assemble_stencil(spec, system)
+
+    def matvec(q):
+        return multigrid.stencil_apply(stencil, q.reshape(shape)).reshape(-1)
+
+    r0 = rhs_E - matvec(p_guess_E)
+    if preconditioner == "multigrid":
+        hierarchy = multigrid.build(stencil, system.active_E.reshape(shape))
 
         def precondition(r):
-            return multigrid.v_cycle(hierarchy, r.reshape(spec.ny, spec.nx)).reshape(-1)
+            return multigrid.v_cycle(hierarchy, r.reshape(shape)).reshape(-1)
     elif preconditioner == "jacobi":
-        inv_diag = 1.0 / system.diagonal()
+        inv_diag = 1.0 / stencil[multigrid.CENTRE].reshape(-1)
 
         def precondition(r):
             return inv_diag * r
@@ -166,14 +230,12 @@ def solve_pressure(spec: GridSpec, system: PressureSystem, rhs_E, p_guess_E, tol
         raise ValueError(f"unknown preconditioner {preconditioner!r}")
     eps = jnp.finfo(rhs_E.dtype).eps
     atol = 10 * eps * jnp.linalg.norm(rhs_E)
-    x0 = None if delta_guess_E is None else jnp.where(system.active_E, delta_guess_E, 0.0)
-    delta, _ = jax.scipy.sparse.linalg.cg(
-        lambda q: system.matvec(spec, q), r0, x0=x0, M=precondition, tol=tol, atol=atol, maxiter=maxiter
-    )
-    r_final = jnp.linalg.norm(r0 - system.matvec(spec, delta))
+    x0 = jnp.zeros_like(r0) if delta_guess_E is None else jnp.where(system.active_E, delta_guess_E, 0.0)
+    delta, iterations = pcg(matvec, r0, x0, precondition, tol, atol, maxiter)
+    r_final = jnp.linalg.norm(r0 - matvec(delta))
     r0_norm = jnp.linalg.norm(r0)
     converged = r_final <= 100 * jnp.maximum(tol * r0_norm, atol) + jnp.finfo(rhs_E.dtype).tiny
-    return p_guess_E + delta, r_final / jnp.maximum(r0_norm, jnp.finfo(rhs_E.dtype).tiny), converged
+    return p_guess_E + delta, r_final / jnp.maximum(r0_norm, jnp.finfo(rhs_E.dtype).tiny), converged, iterations
 
 
 def sample_cell_field(spec: GridSpec, faces_drained_mask, p_E, active_E, x):
@@ -224,6 +286,7 @@ __all__ = [
     "apply_laplacian",
     "PressureSystem",
     "solve_pressure",
+    "pcg",
     "sample_cell_field",
     "cell_sum",
     "drained_tuple",

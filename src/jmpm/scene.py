@@ -393,8 +393,11 @@ class Scene:
         output_interval: time between saved frames [s]; a multiple of dt.
         walls, drainage: boundary conditions on the grid walls.
         loads: surface loads.
-        gravity: apply the buoyant weight (rho - rho_w) g and start from geostatic effective
-            stress (K0 = nu / (1 - nu)); off by default.
+        gravity: apply the buoyant weight (rho - rho_w) g (rho g for a dry scene) and start from
+            geostatic effective stress (K0 = nu / (1 - nu)); off by default.
+        water: True (default): saturated soil, the coupled u-p scheme.  False: a dry skeleton, no
+            pore water at all; the compiled step has no pressure solve, `material.rho` is the dry
+            density and k, porosity, Kf, rho_w are not used (pore pressures are reported as 0).
         g: gravitational acceleration [m/s2] (also enters Darcy's law through k / g).
         gauges: settlement gauges (the first is `Result.settlement`).
         sensors: pore-pressure sensors, points (x, y) [m] in the initial configuration; they move
@@ -403,8 +406,8 @@ class Scene:
         flip: FLIP fraction of the particle velocity update (1 = pure FLIP, 0 = pure PIC).
         cg_tol: relative tolerance of the pressure solve (on the pressure change of a step).
         cg_maxiter: iteration cap of the pressure solve (None: 2 x cells + 20).
-        preconditioner: "jacobi" (the default: cheapest on small grids on a CPU) or "multigrid"
-            (one V-cycle of `jmpm.multigrid`: far fewer CG iterations on large grids).
+        preconditioner: "multigrid" (the default: one V-cycle of `jmpm.multigrid`, a few CG
+            iterations per step on any grid; exact on columns one cell wide) or "jacobi".
         save_fields: also store particle fields (positions, pressure, effective stress) per frame.
         name: a label.
     """
@@ -420,6 +423,7 @@ class Scene:
     drainage: Drainage = field(default_factory=Drainage)
     loads: tuple[SurfaceLoad, ...] = ()
     gravity: bool = False
+    water: bool = True
     g: float = 9.81
     gauges: tuple[SettlementGauge, ...] = ()
     sensors: tuple[tuple[float, float], ...] = ()
@@ -428,7 +432,7 @@ class Scene:
     flip: float = 0.99
     cg_tol: float = 1e-6
     cg_maxiter: int | None = None
-    preconditioner: str = "jacobi"
+    preconditioner: str = "multigrid"
     save_fields: bool = False
     name: str = "scene"
 

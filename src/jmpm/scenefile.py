@@ -70,6 +70,7 @@ _TOP = {
     "output_interval": ((int, float), "time between frames in s"),
     "points_per_cell": (int, "an integer 1..8"),
     "gravity": (bool, "true or false"),
+    "water": (bool, "true (saturated) or false (dry)"),
     "g": ((int, float), "m/s2"),
     "sensors": (list, "a list of [x, y] points in m"),
     "beta": ((int, float), "Newmark beta"),
@@ -206,7 +207,7 @@ def _fmt(v):
 def dump_scene(scene: Scene) -> str:
     """The TOML text of a scene (`load_scene` reads it back to an equal scene)."""
     lines = ["# jmpm scene file (units: m, s, kPa, Mg/m3, m/s)", f"name = {_fmt(scene.name)}"]
-    for k in ("dt", "t_end", "output_interval", "points_per_cell", "gravity", "g", "beta", "gamma", "flip", "cg_tol",
+    for k in ("dt", "t_end", "output_interval", "points_per_cell", "gravity", "water", "g", "beta", "gamma", "flip", "cg_tol",
               "preconditioner", "save_fields"):
         lines.append(f"{k} = {_fmt(getattr(scene, k))}")
     if scene.cg_maxiter is not None:

@@ -81,6 +81,16 @@ class Result:
     scene: Scene = static()
 
     @property
+    def cg_iterations_per_step(self) -> float:
+        """Mean CG iterations of the pressure solve per step (0 for a dry scene)."""
+        return float(self.final.cg_iterations) / max(int(self.final.step), 1)
+
+    @property
+    def max_cg_iterations(self) -> int:
+        """The most CG iterations any step needed."""
+        return int(self.final.max_cg_iterations)
+
+    @property
     def settlement(self) -> jnp.ndarray:
         """(n_frames,) settlement of the scene's first gauge [m, positive downward]."""
         return self.settlements[:, 0]
@@ -146,7 +156,7 @@ def _host_checks(params: Params, scene: Scene) -> None:
     if vals["k"] < 0 or vals["rho"] <= 0 or vals["Kf"] <= 0 or not 0 < vals["porosity"] < 1:
         raise ConfigError(f"invalid material parameters {vals}")
     c = scene.gamma * scene.dt - vals["k"] / scene.g
-    if c <= 0:
+    if c <= 0 and scene.water:
         raise ConfigError(
             f"gamma*dt - k/g = {c:.3g} s <= 0 (dt = {scene.dt} s, k = {vals['k']} m/s): the pressure system "
             f"is not positive definite; use dt > {vals['k'] / (scene.g * scene.gamma):.3g} s"

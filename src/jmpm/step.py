@@ -29,17 +29,10 @@ from .pressure import (
     apply_G,
     apply_GT,
     cell_sum,
-    gradient_operator,
     solve_pressure,
     transmissibilities,
 )
-from .transfer import (
-    gather_from_nodes,
-    gather_gradient,
-    internal_force,
-    lumped_mass_and_momentum,
-    scatter_to_nodes,
-)
+from .transfer import gather_from_nodes, gather_gradient, scatter_to_nodes
 
 # Failure bits of State.status, with what the user should change.
 NAN = 1
@@ -75,7 +68,8 @@ class State:
         dp_E: (n_cells,) last step's pressure change [kPa] (warm start of the next solve).
         u_t: (n_t, 2) tracer displacement [m].
         step: int32 steps taken.  status: int32 failure bits.  max_residual: largest measured
-            relative CG residual so far.
+            relative CG residual so far.  cg_iterations: int32 CG iterations summed over all
+            steps; max_cg_iterations: the most in one step.
     """
 
     u_p: jnp.ndarray
@@ -90,6 +84,8 @@ class State:
     step: jnp.ndarray
     status: jnp.ndarray
     max_residual: jnp.ndarray
+    cg_iterations: jnp.ndarray
+    max_cg_iterations: jnp.ndarray
 
 
 def initial_state(params: Params, model: Model) -> State:
@@ -98,7 +94,7 @@ def initial_state(params: Params, model: Model) -> State:
     dt = model.x0_p.dtype
     sigma = jnp.zeros((n_p, 4), dt)
     if model.gravity:
-        sv = -(params.rho - params.rho_w) * model.g * model.depth_p
+        sv = -(params.rho - (params.rho_w if model.water else 0.0)) * model.g * model.depth_p
         k0 = params.nu / (1 - params.nu)
         sigma = jnp.stack([k0 * sv, sv, jnp.zeros_like(sv), k0 * sv], axis=1)
     return State(
@@ -114,17 +110,66 @@ def initial_state(params: Params, model: Model) -> State:
         step=jnp.zeros((), jnp.int32),
         status=jnp.zeros((), jnp.int32),
         max_residual=jnp.zeros((), dt),
+        cg_iterations=jnp.zeros((), jnp.int32),
+        max_cg_iterations=jnp.zeros((), jnp.int32),
     )
 
 
 def load_at(model: Model, t) -> jnp.ndarray:
-    """Load value of each surface load at time t: (n_loads,) [kPa]."""
-    return jax.vmap(lambda ts, vs: jnp.interp(t, ts, vs))(model.load_times, model.load_values)
+    """Load value of each surface load at time t: (n_loads,) [kPa].
+
+    The tables are piecewise linear (held constant before the first and after the last time, a
+    zero-length segment is a jump), written as a sum of clipped ramps so that it fuses into one
+    elementwise kernel (same values as `numpy.interp`)."""
+    ts, vs = model.load_times, model.load_values
+    seg = ts[:, 1:] - ts[:, :-1]
+    frac = jnp.where(seg > 0, jnp.clip((t - ts[:, :-1]) / jnp.where(seg > 0, seg, 1.0), 0.0, 1.0),
+                     (t >= ts[:, 1:]).astype(ts.dtype))
+    return vs[:, 0] + jnp.sum((vs[:, 1:] - vs[:, :-1]) * frac, axis=1)
+
+
+def _node_gather(nodes_p, N_p, dN_p, q_I):
+    """Values and gradients at the particles of a stacked nodal field q_I (n_nodes, d), one gather:
+    (n_p, d) interpolated values and (n_p, d, 2) gradients."""
+    q = q_I[nodes_p]  # (n_p, 4, d)
+    return jnp.sum(N_p[:, :, None] * q, axis=1), jnp.sum(q[:, :, :, None] * dN_p[:, :, None, :], axis=1)
+
+
+def _pressure_and_acceleration(params, model, state, cell_p, dN_p, minv_I, f_I, v_star):
+    """Steps 3-4: cell pressure p^n from the particles, the Schur system for p^{n+1}, a = M^-1 (f + G p)."""
+    spec, dt, gamma = model.spec, model.dt, model.gamma
+    n_p = dN_p.shape[0]
+    per_cell = cell_sum(spec, cell_p, jnp.concatenate(
+        [state.vol_p[:, None], (state.vol_p * state.p_p)[:, None], state.vol_p[:, None] * dN_p.reshape(n_p, 8)], axis=1))
+    V_E, G_E = per_cell[:, 0], per_cell[:, 2:].reshape(spec.n_cells, 4, 2)
+    active_E = V_E > 0
+    p_n = jnp.where(active_E, per_cell[:, 1] / jnp.where(active_E, V_E, 1.0), 0.0)
+
+    c = gamma * dt - params.k / model.g
+    system = PressureSystem(
+        G_E=G_E,
+        minv_I=minv_I,
+        storage_over_dt=params.porosity * V_E / (params.Kf * dt),
+        faces=transmissibilities(spec, active_E, model.drained, params.k / (params.rho_w * model.g)),
+        active_E=active_E,
+        c=c,
+        cell_nodes=model.cell_nodes,
+    )
+    rhs = system.storage_over_dt * p_n - apply_GT(spec, G_E, v_star + c * minv_I * f_I)
+    rhs = jnp.where(active_E, rhs, 0.0)
+    p_E, rel_res, converged, iterations = solve_pressure(
+        spec, system, rhs, p_n, model.cg_tol, model.cg_maxiter, state.dp_E, model.preconditioner)
+    a_I = minv_I * (f_I + apply_G(spec, G_E, p_E))
+    return p_E, p_E - p_n, a_I, rel_res, converged, iterations
 
 
 @jax.named_call
 def step(params: Params, model: Model, state: State) -> State:
     """Advance one Newmark step of the u-p MPM-FDM scheme (DESIGN §3).
+
+    Particle-grid transfers are fused: one scatter for the nodal mass and momentum, one for the
+    cell sums (volume, pressure, G), one for all nodal forces, and one gather for everything the
+    particles read back; cell-node operators are shifted copies on the structured grid.
 
     Args:
         params: resolved material parameters (every field an array; see `Params.resolve`).
@@ -136,92 +181,76 @@ def step(params: Params, model: Model, state: State) -> State:
     """
     spec, dt, beta, gamma = model.spec, model.dt, model.beta, model.gamma
     E, nu = params.E, params.nu
-    mass_p = params.rho * model.vol0_p
-    gamma_w = params.rho_w * model.g
 
-    # 1. particles -> grid
+    # 1. particles -> grid: mass and momentum on the nodes (and volume, pressure and G on the cells)
     x_p = model.x0_p + state.u_p
     cell_p, N_p, dN_p, out_p = locate(spec, x_p)
     nodes_p = model.cell_nodes[cell_p]
-    m_I, mv_I = lumped_mass_and_momentum(spec.n_nodes, nodes_p, N_p, mass_p, state.v_p)
+    mN = (params.rho * model.vol0_p)[:, None] * N_p  # (n_p, 4)
+    nodal = scatter_to_nodes(spec.n_nodes, nodes_p, jnp.concatenate(
+        [mN[:, :, None], mN[:, :, None] * state.v_p[:, None, :]], axis=2))
+    m_I, mv_I = nodal[:, 0], nodal[:, 1:]
     has_mass = m_I > 0
     safe_m = jnp.where(has_mass, m_I, 1.0)
     free_I = model.free_I * has_mass[:, None]
     minv_I = free_I / safe_m[:, None]
-    v_I = free_I * mv_I / safe_m[:, None]
+    v_I = minv_I * mv_I
     a_n = free_I * state.a_I
 
-    # 2. forces with the effective stress at the Newmark predictor
+    # 2. forces with the effective stress at the Newmark predictor (loads and gravity if the scene has them)
     du_pred = dt * v_I + dt**2 * (0.5 - beta) * a_n
     grad_pred = gather_gradient(nodes_p, dN_p, du_pred)
     sigma_pred = state.sigma_p + jax.vmap(mat.elastic_increment, (None, None, 0))(E, nu, grad_pred)
-    f_I = internal_force(spec.n_nodes, nodes_p, dN_p, state.vol_p, mat.as_tensor(sigma_pred))
-    t_next = (state.step + 1).astype(x_p.dtype) * dt
+    f_rows = -state.vol_p[:, None, None] * jnp.einsum("pij,pkj->pki", mat.as_tensor(sigma_pred), dN_p)
+    f_nodes = nodes_p
     x_t = model.x0_t + state.u_t
     cell_t, N_t, _, out_t = locate(spec, x_t)
     nodes_t = model.cell_nodes[cell_t]
     if model.has_loads:
-        q = load_at(model, t_next)
-        force_t = jnp.einsum("l,ltd->td", q, model.load_dir_t)
-        f_I = f_I + scatter_to_nodes(spec.n_nodes, nodes_t, N_t[:, :, None] * force_t[:, None, :])
-    if model.gravity:
-        buoyant_g = -(1.0 - params.rho_w / params.rho) * model.g
-        f_I = f_I.at[:, 1].add(buoyant_g * m_I)
+        t_next = (state.step + 1).astype(x_p.dtype) * dt
+        force_t = jnp.einsum("l,ltd->td", load_at(model, t_next), model.load_dir_t)
+        f_rows = jnp.concatenate([f_rows, N_t[:, :, None] * force_t[:, None, :]], axis=0)
+        f_nodes = jnp.concatenate([nodes_p, nodes_t], axis=0)
+    f_I = scatter_to_nodes(spec.n_nodes, f_nodes, f_rows)
+    if model.gravity:  # buoyant weight of the saturated soil, the full weight of a dry one
+        g_eff = -(1.0 - params.rho_w / params.rho) * model.g if model.water else -model.g
+        f_I = f_I + (g_eff * m_I)[:, None] * jnp.array([0.0, 1.0], f_I.dtype)[None, :]
 
-    # 3. cell pressure from the particles
-    V_E = cell_sum(spec, cell_p, state.vol_p)
-    active_E = V_E > 0
-    safe_V = jnp.where(active_E, V_E, 1.0)
-    p_n = jnp.where(active_E, cell_sum(spec, cell_p, state.vol_p * state.p_p) / safe_V, 0.0)
-
-    # 4. momentum + continuity: the Schur pressure system
-    c = gamma * dt - params.k / model.g
-    G_E = gradient_operator(spec, cell_p, state.vol_p, dN_p)
-    system = PressureSystem(
-        G_E=G_E,
-        minv_I=minv_I,
-        storage_over_dt=params.porosity * V_E / (params.Kf * dt),
-        faces=transmissibilities(spec, active_E, model.drained, params.k / gamma_w),
-        active_E=active_E,
-        c=c,
-        cell_nodes=model.cell_nodes,
-    )
     v_star = v_I + (1 - gamma) * dt * a_n
-    rhs = (
-        -apply_GT(model.cell_nodes, G_E, v_star)
-        + system.storage_over_dt * p_n
-        - c * apply_GT(model.cell_nodes, G_E, minv_I * f_I)
-    )
-    rhs = jnp.where(active_E, rhs, 0.0)
-    p_E, rel_res, converged = solve_pressure(spec, system, rhs, p_n, model.cg_tol, model.cg_maxiter, state.dp_E,
-                                             model.preconditioner)
-    a_I = minv_I * (f_I + apply_G(spec, model.cell_nodes, G_E, p_E))
+    if model.water:
+        # 3.-4. cell pressure from the particles, momentum + continuity: the Schur pressure system
+        p_E, dp_E, a_I, rel_res, converged, iterations = _pressure_and_acceleration(
+            params, model, state, cell_p, dN_p, minv_I, f_I, v_star)
+    else:  # dry: no pore water, nothing to solve
+        p_E, dp_E = state.p_E, state.dp_E
+        a_I = minv_I * f_I
+        rel_res, converged, iterations = jnp.zeros((), f_I.dtype), True, jnp.zeros((), jnp.int32)
 
     # 5. Newmark update on the grid
     v_new = v_star + gamma * dt * a_I
     du_I = dt * v_I + dt**2 * ((0.5 - beta) * a_n + beta * a_I)
 
-    # 6.-7. grid -> particles
-    grad_du = gather_gradient(nodes_p, dN_p, du_I)
+    # 6.-7. grid -> particles: one gather of (v^{n+1}, v^n, du) with its gradient
+    vals, grads = _node_gather(nodes_p, N_p, dN_p, jnp.concatenate([v_new, v_I, du_I], axis=1))
+    v_pic, v_old, du_p, grad_du = vals[:, 0:2], vals[:, 2:4], vals[:, 4:6], grads[:, 4:6]
     d_sigma = jax.vmap(mat.elastic_increment, (None, None, 0))(E, nu, grad_du)
     spin = jax.vmap(mat.jaumann_rotation)(state.sigma_p, grad_du)
     sigma_new = state.sigma_p + d_sigma + spin
     det_F = (1 + grad_du[:, 0, 0]) * (1 + grad_du[:, 1, 1]) - grad_du[:, 0, 1] * grad_du[:, 1, 0]
-    v_pic = gather_from_nodes(nodes_p, N_p, v_new)
-    v_old = gather_from_nodes(nodes_p, N_p, v_I)
     v_p = v_pic + model.flip * (state.v_p - v_old)
-    u_p = state.u_p + gather_from_nodes(nodes_p, N_p, du_I)
+    u_p = state.u_p + du_p
 
     # 8. pressures back to the particles, tracers follow the grid motion
     p_p = p_E[cell_p]
     u_t = state.u_t + gather_from_nodes(nodes_t, N_t, du_I)
 
     status = state.status
-    status |= jnp.where(jnp.all(jnp.isfinite(u_p)) & jnp.all(jnp.isfinite(p_E)), 0, NAN)
+    status |= jnp.where(jnp.isfinite(jnp.sum(u_p) + jnp.sum(p_E)), 0, NAN)  # a NaN or inf anywhere
     status |= jnp.where(converged, 0, CG_NOT_CONVERGED)
     status |= jnp.where(jnp.all(det_F > 0), 0, NEGATIVE_VOLUME)
     status |= jnp.where(jnp.any(out_p) | jnp.any(out_t), LEFT_GRID, 0)
-    status |= jnp.where(c > 0, 0, C_NOT_POSITIVE)
+    if model.water:
+        status |= jnp.where(model.gamma * dt - params.k / model.g > 0, 0, C_NOT_POSITIVE)
     return State(
         u_p=u_p,
         v_p=v_p,
@@ -230,9 +259,11 @@ def step(params: Params, model: Model, state: State) -> State:
         vol_p=state.vol_p * det_F,
         a_I=a_I,
         p_E=p_E,
-        dp_E=p_E - p_n,
+        dp_E=dp_E,
         u_t=u_t,
         step=state.step + 1,
         status=status,
         max_residual=jnp.maximum(state.max_residual, jnp.where(jnp.isfinite(rel_res), rel_res, jnp.inf)),
+        cg_iterations=state.cg_iterations + iterations,
+        max_cg_iterations=jnp.maximum(state.max_cg_iterations, iterations),
     )

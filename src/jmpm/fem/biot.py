@@ -121,6 +121,8 @@ def simulate(params, scene: Scene, *, refine: int = 1, dt: float | None = None, 
         `FEMResult` with the same outputs as `jmpm.simulate`.
     """
     t_start = time.perf_counter()
+    if not scene.water:
+        raise ConfigError("the FEM reference solves the saturated (u-p) problem; this scene is dry (water = false)")
     body = _body(scene)
     mat = _material(params, scene)
     h = scene.grid.cell_size / refine

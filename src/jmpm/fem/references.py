@@ -37,8 +37,10 @@ PHYSICS_FIELDS = ("grid", "bodies", "material", "walls", "drainage", "loads", "g
 
 
 def physics_key(scene) -> str:
-    """What the FEM answer depends on (solver settings such as dt or the CG preconditioner left out)."""
-    return repr(tuple((f, getattr(scene, f)) for f in PHYSICS_FIELDS))
+    """What the FEM answer depends on (solver settings such as dt or the CG preconditioner left out).
+    The stored references are all saturated; a dry scene's key says so (and matches none)."""
+    key = repr(tuple((f, getattr(scene, f)) for f in PHYSICS_FIELDS))
+    return key if scene.water else key + " dry"
 
 
 def load_reference(path):
