@@ -11,6 +11,11 @@ bypassed, to see what the scheme itself does).  A run is classified as
 * "ok": it finished and the settlement and pressures match Terzaghi (within 2% of the final
   settlement and 2% of the load, at every frame);
 * "WRONG": it finished without an error but disagrees with Terzaghi; the goal is none;
+* "no-ref": it finished, disagrees with Terzaghi, but the strain q/M exceeds 2% (E = 100 kPa under
+  50 kPa: 13%), where the small-strain theory is no reference for a large-deformation solver;
+
+Every dt of one case covers the same physical window (so a difference between dt's is the dt's
+doing); the smallest dt of the issue's range (1e-5 s) runs at most 200 000 steps.
 * the checkerboard index |sum (-1)^(i+j) p_E| / sum |p_E| of the last cell pressures is reported
   (about 0 for a smooth field, 1 for a pure checkerboard).
 """
@@ -33,7 +38,7 @@ from jmpm.analytic import Terzaghi  # noqa: E402
 sim = importlib.import_module("jmpm.simulate")
 
 
-def run_case(change, dt_factor, frames=30):
+def run_case(change, dt_factor, frames=30, dt_abs=None):
     material = dict(E=4350.0, nu=0.45, k=5.52e-5, Kf=2.2e6)
     scene_kw = dict(points_per_cell=2, width_cells=1)
     load = "step"
@@ -46,16 +51,20 @@ def run_case(change, dt_factor, frames=30):
             scene_kw[k] = v
     base = (jmpm.scenes.terzaghi if load == "step" else jmpm.scenes.seed_column)(
         material=jmpm.Material(**material), **scene_kw)
-    dt = dt_factor * jmpm.critical_dt(base)
+    dt_crit = jmpm.critical_dt(base)
+    dt = dt_abs if dt_abs is not None else dt_factor * dt_crit
     th = Terzaghi.for_scene(base)
-    # a quarter of the consolidation time, but 300 to 30000 steps, in `frames` frames
+    # one physical window for every dt of a case: a quarter of the consolidation time, but 300 to 30000
+    # steps of 0.9 dt_crit; at most MAX_STEPS steps (a very small dt covers less)
     t_c = th.H**2 / th.cv
-    interval = min(max(0.25 * t_c, 300 * dt), 30000 * dt) / frames
-    interval = dt * max(1, round(interval / dt))
+    dt_ref = 0.9 * dt_crit
+    window = min(max(0.25 * t_c, 300 * dt_ref), 30000 * dt_ref, MAX_STEPS * dt)
+    interval = dt * max(1, round(window / frames / dt))
     scene = base.replace(dt=dt, output_interval=interval, t_end=frames * interval, save_fields=True)
-    out = dict(change=change, dt_factor=dt_factor, dt=dt, n_steps=scene.n_steps)
+    strain = 50.0 / th.M
+    out = dict(change=change, dt_factor=dt / dt_crit, dt=dt, n_steps=scene.n_steps, strain=strain)
     check = sim._host_checks
-    if dt_factor > 1:
+    if dt > dt_crit:
         sim._host_checks = lambda *a: None
     t0 = time.perf_counter()
     try:
@@ -76,8 +85,16 @@ def run_case(change, dt_factor, frames=30):
     j, i = np.indices(p.shape)
     cb = float(abs(np.sum((-1.0) ** (i + j) * p)) / max(np.sum(np.abs(p)), 1e-300))
     ok = ds < 0.02 and dp < 0.02
-    return dict(out, result="ok" if ok else "WRONG", settlement_err=ds, pressure_err=dp, checkerboard=cb,
-                wall_s=time.perf_counter() - t0)
+    if strain > LARGE_STRAIN:  # Terzaghi is small-strain theory: no reference here
+        result = "ok" if ok else "no-ref"
+    else:
+        result = "ok" if ok else "WRONG"
+    return dict(out, result=result, settlement_err=ds, pressure_err=dp, checkerboard=cb,
+                cg_iterations_per_step=r.cg_iterations_per_step, wall_s=time.perf_counter() - t0)
+
+
+MAX_STEPS = 200_000
+LARGE_STRAIN = 0.02  # q / M above which the small-strain Terzaghi solution is not a reference
 
 
 def cases(quick):
@@ -89,8 +106,11 @@ def cases(quick):
     changes += [{"points_per_cell": n} for n in ((1, 3, 4) if not quick else (1, 4))]
     changes += [{"width_cells": w} for w in ((2, 8) if not quick else (4,))]
     changes += [{"load": "ramp"}]
+    changes += [{"nu": 0.0, "Kf": 1e4}, {"nu": 0.3, "Kf": 1e3}]
     factors = (0.5, 0.9, 1.1) if quick else (0.1, 0.5, 0.9, 1.0, 1.1, 1.5)
-    return [(c, f) for c in changes for f in factors]
+    out = [(c, f, None) for c in changes for f in factors]
+    out += [({}, None, 1e-5), ({"k": 1e-3}, None, 1e-5)]  # the smallest dt of the range
+    return out
 
 
 def main():
@@ -99,17 +119,51 @@ def main():
     ap.add_argument("--out", default="out/stability.json")
     a = ap.parse_args()
     rows = []
-    for change, f in cases(a.quick):
-        row = run_case(change, f)
+    for change, f, dt_abs in cases(a.quick):
+        row = run_case(change, f, dt_abs=dt_abs)
         rows.append(row)
         extra = (f"s_err {row['settlement_err']:.2%} p_err {row['pressure_err']:.2%} cb {row['checkerboard']:.2g}"
                  if "settlement_err" in row else row.get("message", "")[:90])
-        print(f"{json.dumps(change):28s} dt = {f:4.2f} dt_crit: {row['result']:8s} {extra}", flush=True)
+        print(f"{json.dumps(change):28s} dt = {row['dt_factor']:6.4f} dt_crit ({row['dt']:.3g} s): {row['result']:8s} {extra}",
+              flush=True)
     os.makedirs(os.path.dirname(a.out) or ".", exist_ok=True)
     with open(a.out, "w") as fh:
         json.dump(rows, fh, indent=1)
     wrong = [r for r in rows if r["result"] == "WRONG"]
     print(f"{len(rows)} cases, {len(wrong)} wrong without an error")
+    for r in wrong:
+        print("  WRONG:", json.dumps(r["change"]), f"dt = {r['dt_factor']:.3g} dt_crit")
+    plot_map(rows, os.path.splitext(a.out)[0] + ".png")
+
+
+def plot_map(rows, path):
+    """The stability map: one row per case, dt / dt_crit across, coloured by outcome."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    labels = []
+    for r in rows:
+        lab = json.dumps(r["change"]) if r["change"] else "paper values"
+        if lab not in labels:
+            labels.append(lab)
+    colours = {"ok": "tab:green", "error": "tab:red", "refused": "tab:orange", "WRONG": "black", "no-ref": "tab:gray"}
+    fig, ax = plt.subplots(figsize=(8, 0.32 * len(labels) + 1.5))
+    for r in rows:
+        y = labels.index(json.dumps(r["change"]) if r["change"] else "paper values")
+        marker = "s" if r.get("checkerboard", 0) < 0.1 else "x"
+        ax.scatter(r["dt_factor"], y, c=colours[r["result"]], marker=marker, s=40)
+    for name, c in colours.items():
+        ax.scatter([], [], c=c, label=name)
+    ax.axvline(1.0, color="k", lw=0.8, ls=":")
+    ax.set_xscale("log")
+    ax.set_yticks(range(len(labels)), labels, fontsize=7)
+    ax.set_xlabel("dt / jmpm.critical_dt (measured limit)")
+    ax.set_title("stability stress test: Terzaghi column, one parameter changed")
+    ax.legend(fontsize=7, loc="lower left")
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
 
 
 if __name__ == "__main__":

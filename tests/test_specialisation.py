@@ -75,12 +75,13 @@ def test_outputs_are_not_computed_inside_the_step():
 def test_dry_elastic_column_settles_to_q_h_over_m():
     """Dry, weightless column under a step load: static settlement q H / M (uniform 1-D strain)."""
     mat = jmpm.Material()
-    scene = jmpm.scenes.terzaghi(dt=DT, t_end=60.0, output_interval=2.0, water=False)
+    scene = jmpm.scenes.terzaghi(dt="auto", t_end=240.0, output_interval=4.0, water=False)
+    assert scene.dt < 0.6 * DT  # the dry skeleton has no implicit water to lean on: a smaller limit
     r = jmpm.simulate(jmpm.Params(), scene)
     M = mat.E * (1 - mat.nu) / ((1 + mat.nu) * (1 - 2 * mat.nu))
     expected = 50.0 * 10.0 / M
     s = np.asarray(r.settlement)
-    np.testing.assert_allclose(s[-5:], expected, rtol=5e-3)  # damped by the Newmark constants
+    np.testing.assert_allclose(s[-5:], expected, rtol=2e-3)  # the wave is damped by Newmark (gamma > 1/2)
     assert np.all(np.asarray(r.pore_pressure) == 0.0) and r.cg_iterations_per_step == 0.0
 
 

@@ -75,6 +75,7 @@ class Model:
     n_frames: int = static()
     drained: tuple = static()
     save_fields: bool = static()
+    unroll: int = static()  # steps per iteration of the compiled time loop (small scenes: loop overhead)
 
     x0_p: jnp.ndarray  # (n_p, 2) initial positions [m]
     vol0_p: jnp.ndarray  # (n_p,) initial volumes [m2] (per unit thickness)
@@ -158,6 +159,9 @@ def grid_spec(scene: Scene) -> GridSpec:
     return GridSpec(nx=gr.shape[0], ny=gr.shape[1], h=gr.cell_size, x0=gr.origin[0], y0=gr.origin[1])
 
 
+UNROLL_MAX_POINTS = 1000
+
+
 @functools.lru_cache(maxsize=32)
 def _discretize_host(scene: Scene):
     spec = grid_spec(scene)
@@ -218,6 +222,9 @@ def _discretize_host(scene: Scene):
         n_frames=scene.n_frames,
         drained=drained_tuple(scene.drainage),
         save_fields=bool(scene.save_fields),
+        # a small scene's step is a few microseconds of work: unrolling the time loop removes most of
+        # its per-iteration overhead; a large one would only compile longer
+        unroll=4 if len(x_p) <= UNROLL_MAX_POINTS else 1,
     )
     arrays = dict(
         x0_p=x_p,

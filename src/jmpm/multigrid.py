@@ -34,6 +34,8 @@ OFFSETS = tuple((dy, dx) for dy in (-1, 0, 1) for dx in (-1, 0, 1))
 CENTRE = 4
 # local node k of a cell -> (dj, di) of the node relative to the cell's lower-left node
 _LOCAL = ((0, 0), (0, 1), (1, 1), (1, 0))
+import os
+CYCLE = os.environ.get("JMPM_CYCLE", "W")
 DENSE_MAX = 48  # the coarsest level is solved by a dense inverse once it has at most this many unknowns
 
 
@@ -60,7 +62,8 @@ def assemble_stencil(spec, system) -> jnp.ndarray:
             if (lj, li) not in _LOCAL:
                 continue
             kk = _LOCAL.index((lj, li))
-            st[o] = st[o] + system.c * jnp.sum(Gm * _shift2(G4[:, :, kk, :], dy, dx), axis=-1)
+            Gn = _shift2(G4[:, :, kk, :], dy, dx)
+            st[o] = st[o] + system.c * (Gm[..., 0] * Gn[..., 0] + Gm[..., 1] * Gn[..., 1])
     faces = system.faces
     st[CENTRE] = st[CENTRE] + system.storage_over_dt.reshape(ny, nx) + jnp.sum(faces.couple, axis=0) + faces.sink
     for face, o in zip(range(4), (3, 5, 1, 7)):  # left, right, bottom, top
@@ -79,12 +82,17 @@ def stencil_apply(st, x):
     return y
 
 
+def _matvec_small(a, x):
+    """(..., d, d) @ (..., d) with the d-sum written out (elementwise, fusable)."""
+    return sum(a[..., :, c] * x[..., c, None] for c in range(a.shape[-1]))
+
+
 def block_apply(st, x):
     """y = A x for a block (9, ny, nx, d, d) stencil and an (ny, nx, d) field."""
-    y = jnp.sum(st[CENTRE] * x[:, :, None, :], axis=-1)
+    y = _matvec_small(st[CENTRE], x)
     for o, (dy, dx) in enumerate(OFFSETS):
         if o != CENTRE:
-            y = y + jnp.sum(st[o] * _shift2(x, dy, dx)[:, :, None, :], axis=-1)
+            y = y + _matvec_small(st[o], _shift2(x, dy, dx))
     return y
 
 
@@ -147,8 +155,10 @@ def coarsen(st, B):
         for ay in (0, 1):
             for ax in (0, 1):
                 O = OFFSETS.index(((ay + dy) // 2, (ax + dx) // 2))
-                AB = jnp.sum(st_a[o][ay, ax][..., :, :, None] * Bn[ay, ax][..., None, :, :], axis=-2)
-                coarse[O] = coarse[O] + jnp.sum(Ba[ay, ax][..., :, :, None] * AB[..., :, None, :], axis=-3)
+                A_, Bs, Bt = st_a[o][ay, ax], Ba[ay, ax], Bn[ay, ax]  # (.., df, df), (.., df, dc), (.., df, dc)
+                df = A_.shape[-1]
+                AB = sum(A_[..., :, g, None] * Bt[..., g, None, :] for g in range(df))  # (.., df, dc)
+                coarse[O] = coarse[O] + sum(Bs[..., f, :, None] * AB[..., f, None, :] for f in range(df))
     support = jnp.sum(Ba**2, axis=(0, 1, 4)) > 0  # (Ny, Nx, dc)
     eye = jnp.eye(dc, dtype=st.dtype)
     coarse[CENTRE] = coarse[CENTRE] + eye[None, None] * (~support).astype(st.dtype)[..., None]
@@ -174,6 +184,11 @@ class Hierarchy:
     n_levels: int = static()
     tridiagonal: bool = static()
 
+    @property
+    def exact(self) -> bool:
+        """One level only: the V-cycle is the exact inverse (tridiagonal or dense)."""
+        return self.n_levels == 1
+
 
 def build(st, active, dense_max: int = DENSE_MAX) -> Hierarchy:
     """Coarsen the scalar (9, ny, nx) stencil until a level has at most `dense_max` unknowns.
@@ -191,34 +206,41 @@ def build(st, active, dense_max: int = DENSE_MAX) -> Hierarchy:
         bases.append(B)
         stencils.append(s)
         B = _block_basis(support)
-    l1 = tuple(jnp.sum(jnp.abs(s), axis=(0, 4)) for s in stencils[:-1])
+    l1 = tuple(sum(jnp.abs(s[o, ..., c]) for o in range(9) for c in range(s.shape[-1])) for s in stencils[:-1])
     return Hierarchy(stencils=tuple(stencils), bases=tuple(bases), l1=l1, coarse_inv=jnp.linalg.inv(_dense(stencils[-1])),
                      n_levels=len(stencils), tridiagonal=False)
 
 
 def _restrict(B, r):
     """Coarse residual sum_{aggregate} B^T r: (ny, nx, df) -> (Ny, Nx, dc)."""
-    return jnp.sum(_aggregates(jnp.sum(B * r[..., :, None], axis=-2)), axis=(0, 1))
+    rc = _aggregates(sum(B[..., f, :] * r[..., f, None] for f in range(B.shape[-2])))
+    return rc[0, 0] + rc[0, 1] + rc[1, 0] + rc[1, 1]
 
 
 def _prolong(B, e):
     """Fine correction B e_coarse: (Ny, Nx, dc) -> (ny, nx, df)."""
     ny, nx = B.shape[:2]
     ef = jnp.repeat(jnp.repeat(e, 2, axis=0), 2, axis=1)[:ny, :nx]
-    return jnp.sum(B * ef[:, :, None, :], axis=-1)
+    return sum(B[..., :, c] * ef[:, :, c, None] for c in range(B.shape[-1]))
+
+
+def _coarse_correction(h: Hierarchy, rc, lv: int):
+    """Approximate A_lv^-1 rc: one cycle, or two (a W-cycle) where the level is not the coarsest."""
+    e = _cycle(h, rc, lv)
+    if CYCLE == "W" and lv < h.n_levels - 1:
+        e = e + _cycle(h, rc - block_apply(h.stencils[lv], e), lv)
+    return e
 
 
 def _cycle(h: Hierarchy, r, lv: int):
     if h.tridiagonal:
-        lower, diag, upper = h.coarse_inv
-        lower = lower.at[0].set(0.0)
-        upper = upper.at[-1].set(0.0)
+        lower, diag, upper = h.coarse_inv  # the couplings out of the grid are zero by construction
         return jax.lax.linalg.tridiagonal_solve(lower, diag, upper, r.reshape(-1, 1)).reshape(r.shape)
     if lv == h.n_levels - 1:
         return (h.coarse_inv @ r.reshape(-1)).reshape(r.shape)
     st, B, d = h.stencils[lv], h.bases[lv], h.l1[lv]
     x = r / d  # pre-smoothing from zero
-    x = x + _prolong(B, _cycle(h, _restrict(B, r - block_apply(st, x)), lv + 1))
+    x = x + _prolong(B, _coarse_correction(h, _restrict(B, r - block_apply(st, x)), lv + 1))
     return x + (r - block_apply(st, x)) / d  # post-smoothing
 
 

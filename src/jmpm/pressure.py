@@ -79,7 +79,8 @@ def apply_GT(spec: GridSpec, G_E, v_I) -> jnp.ndarray:
     v = v_I.reshape(ny + 1, nx + 1, 2)
     out = 0.0
     for k, (dj, di) in enumerate(_LOCAL):
-        out = out + jnp.sum(G4[:, :, k, :] * v[dj:dj + ny, di:di + nx, :], axis=-1)
+        vk = v[dj:dj + ny, di:di + nx, :]
+        out = out + G4[:, :, k, 0] * vk[..., 0] + G4[:, :, k, 1] * vk[..., 1]
     return out.reshape(-1)
 
 
@@ -194,8 +195,9 @@ def solve_pressure(spec: GridSpec, system: PressureSystem, rhs_E, p_guess_E, tol
                    delta_guess_E=None, preconditioner: str = "multigrid"):
     """Solve A p = rhs for p as p_guess + delta with preconditioned CG on the assembled stencil.
 
-    preconditioner: "multigrid" (one V-cycle of `jmpm.multigrid`: iterations nearly independent of
-    the grid size; small grids are solved exactly by its dense coarsest level) or "jacobi"
+    preconditioner: "multigrid" (one W-cycle of `jmpm.multigrid`: iterations nearly independent of
+    the grid size; a grid small enough for one level, or one cell wide, is solved directly by it
+    and reported as one iteration) or "jacobi"
     (diag(A); iterations grow like the number of cells along the grid).
 
     CG's tolerance is relative to the right-hand side of the delta system, i.e. to what a step
@@ -230,8 +232,12 @@ def solve_pressure(spec: GridSpec, system: PressureSystem, rhs_E, p_guess_E, tol
         raise ValueError(f"unknown preconditioner {preconditioner!r}")
     eps = jnp.finfo(rhs_E.dtype).eps
     atol = 10 * eps * jnp.linalg.norm(rhs_E)
-    x0 = jnp.zeros_like(r0) if delta_guess_E is None else jnp.where(system.active_E, delta_guess_E, 0.0)
-    delta, iterations = pcg(matvec, r0, x0, precondition, tol, atol, maxiter)
+    if preconditioner == "multigrid" and hierarchy.exact:  # a small grid: the preconditioner is the inverse
+        delta = jax.lax.custom_linear_solve(matvec, r0, lambda _, b: precondition(b), symmetric=True)
+        iterations = jnp.ones((), jnp.int32)
+    else:
+        x0 = jnp.zeros_like(r0) if delta_guess_E is None else jnp.where(system.active_E, delta_guess_E, 0.0)
+        delta, iterations = pcg(matvec, r0, x0, precondition, tol, atol, maxiter)
     r_final = jnp.linalg.norm(r0 - matvec(delta))
     r0_norm = jnp.linalg.norm(r0)
     converged = r_final <= 100 * jnp.maximum(tol * r0_norm, atol) + jnp.finfo(rhs_E.dtype).tiny

@@ -46,22 +46,47 @@ __all__ = [
 WALL_KINDS = ("fixed", "roller", "free")
 
 # Measured stability limit of the scheme (explicit effective stress at the Newmark predictor with the
-# paper's beta = 0.3025, gamma = 0.6; implicit pressure): dt_crit = factor * h / sqrt(M / rho),
-# bisected on a column two cells wide (bisected values 2.45, 1.89, 1.73, 1.69).  More points per cell
-# integrate the stiffness more exactly and lower it; the elastic CFL estimate h / sqrt(M / rho) is 1.
-STABILITY_FACTORS = {1: 2.45, 2: 1.85, 3: 1.70, 4: 1.64}
+# paper's beta = 0.3025, gamma = 0.6; implicit pressure): dt_crit = f * h / sqrt(M / rho), M the drained
+# constrained modulus, so f = 1 is the elastic CFL estimate of the explicit skeleton.  Bisected with
+# `benchmarks/stability_limit.py` (Terzaghi column two cells wide, 0.5 m cells; numbers in the README):
+# * dry skeleton: f = 0.92-0.98 for any nu and 1, 2 or 4 points per cell -> DRY_FACTOR;
+# * saturated, stiff water (Kf / (n M) >~ 5): the implicit pressure holds the volumetric modes, so the
+#   limit is set by the (nearly) isochoric ones and f grows with nu -> WET_FACTORS[points per cell]
+#   as (nu, f) nodes, interpolated linearly (values at or below the measured ones);
+# * soft water: f falls back toward the dry value as R = Kf / (n M) drops (R = 1.5: 65% of the way,
+#   R = 0.43: 14%); `_water_fraction` stays under these.
+DRY_FACTOR = 0.90
+WET_FACTORS = {
+    1: ((0.0, 1.38), (0.3, 1.85), (0.45, 2.45), (0.5, 2.45)),
+    2: ((0.0, 1.36), (0.3, 1.72), (0.45, 1.88), (0.5, 1.94)),
+    3: ((0.0, 1.20), (0.3, 1.53), (0.45, 1.67), (0.5, 1.67)),
+    4: ((0.0, 1.20), (0.3, 1.53), (0.45, 1.67), (0.5, 1.67)),
+}
 SAFETY = 0.9  # dt = "auto" and `jmpm.stable_dt` take this fraction of the limit
 
 
-def stability_factor(points_per_cell: int) -> float:
-    """Measured dt_crit / (h / sqrt(M / rho)) for n x n points per cell."""
-    return STABILITY_FACTORS.get(points_per_cell, min(STABILITY_FACTORS.values()) * 0.95)
+def _water_fraction(R: float) -> float:
+    """How much of the saturated gain in the limit holds for water-to-skeleton stiffness R = Kf / (n M)."""
+    return min(max((R - 0.3) / 5.0, 0.0), 1.0)
 
 
-def critical_dt_for(h: float, points_per_cell: int, E: float, nu: float, rho: float) -> float:
-    """Stability limit [s] for cell size h [m], E [kPa], nu, mixture density rho [Mg/m3]."""
+def stability_factor(points_per_cell: int, nu: float = 0.45, *, water: bool = True, water_ratio: float = 1e3) -> float:
+    """Measured dt_crit / (h / sqrt(M / rho)) for n x n points per cell, Poisson's ratio nu, and (saturated)
+    the water-to-skeleton stiffness ratio Kf / (n M)."""
+    if not water:
+        return DRY_FACTOR
+    nodes = WET_FACTORS.get(points_per_cell, WET_FACTORS[4])
+    wet = float(np.interp(nu, [n for n, _ in nodes], [f for _, f in nodes]))
+    return DRY_FACTOR + (wet - DRY_FACTOR) * _water_fraction(water_ratio)
+
+
+def critical_dt_for(h: float, points_per_cell: int, E: float, nu: float, rho: float, *, water: bool = True,
+                    Kf: float = 2.2e6, porosity: float = 0.4) -> float:
+    """Stability limit [s] for cell size h [m], E [kPa], nu, density rho [Mg/m3]; for a saturated scene
+    also the water bulk modulus Kf [kPa] and the porosity."""
     M = E * (1 - nu) / ((1 + nu) * (1 - 2 * nu))
-    return stability_factor(points_per_cell) * h / math.sqrt(M / rho)
+    f = stability_factor(points_per_cell, nu, water=water, water_ratio=Kf / (porosity * M))
+    return f * h / math.sqrt(M / rho)
 
 
 class ConfigError(ValueError):
@@ -453,7 +478,8 @@ class Scene:
             _require(self.dt == "auto", f"dt must be a number of seconds or 'auto', got {self.dt!r}")
             _require(_finite("output_interval", self.output_interval) > 0, "output_interval must be > 0 s")
             m = self.material
-            limit = critical_dt_for(self.grid.cell_size, self.points_per_cell, m.E, m.nu, m.rho)
+            limit = critical_dt_for(self.grid.cell_size, self.points_per_cell, m.E, m.nu, m.rho, water=self.water,
+                                    Kf=m.Kf, porosity=m.porosity)
             n = math.ceil(self.output_interval / (SAFETY * limit) - 1e-9)
             object.__setattr__(self, "dt", self.output_interval / n)
             logging.getLogger("jmpm").info(

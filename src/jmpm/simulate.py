@@ -32,7 +32,8 @@ class SimulationError(RuntimeError):
 def critical_dt(scene: Scene, params: Params | None = None) -> float:
     """Measured stability limit dt_crit [s] of the scheme for a scene's grid and material."""
     vals = _concrete_values(params or Params(), scene)
-    return critical_dt_for(scene.grid.cell_size, scene.points_per_cell, vals["E"], vals["nu"], vals["rho"])
+    return critical_dt_for(scene.grid.cell_size, scene.points_per_cell, vals["E"], vals["nu"], vals["rho"],
+                           water=scene.water, Kf=vals["Kf"], porosity=vals["porosity"])
 
 
 def stable_dt(scene: Scene, params: Params | None = None) -> float:
@@ -120,7 +121,7 @@ def _run(params: Params, model: Model, state0: State):
 
     @jax.checkpoint
     def one_frame(state):
-        state, _ = jax.lax.scan(one_step, state, None, length=model.save_every)
+        state, _ = jax.lax.scan(one_step, state, None, length=model.save_every, unroll=model.unroll)
         return state
 
     def frame(state, _):

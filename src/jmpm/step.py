@@ -132,7 +132,10 @@ def _node_gather(nodes_p, N_p, dN_p, q_I):
     """Values and gradients at the particles of a stacked nodal field q_I (n_nodes, d), one gather:
     (n_p, d) interpolated values and (n_p, d, 2) gradients."""
     q = q_I[nodes_p]  # (n_p, 4, d)
-    return jnp.sum(N_p[:, :, None] * q, axis=1), jnp.sum(q[:, :, :, None] * dN_p[:, :, None, :], axis=1)
+    # explicit sums over the four nodes: elementwise, so XLA fuses them into one loop
+    vals = sum(N_p[:, k, None] * q[:, k] for k in range(4))
+    grads = sum(q[:, k, :, None] * dN_p[:, k, None, :] for k in range(4))
+    return vals, grads
 
 
 def _pressure_and_acceleration(params, model, state, cell_p, dN_p, minv_I, f_I, v_star):
