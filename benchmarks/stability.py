@@ -76,11 +76,23 @@ def run_case(change, dt_factor, frames=30, dt_abs=None):
     finally:
         sim._host_checks = check
     t = np.asarray(r.times)
+    # Terzaghi is quasi-static; a step load rings (an elastic wave, damped only by Darcy flow and the
+    # Newmark constants, less so at small dt).  Compare where the ringing has gone: the later half of
+    # the window and at least 50 undrained transit periods 4H/c_u in.
+    mat = base.material
+    c_u = np.sqrt((th.M + mat.Kf / mat.porosity) / mat.rho)  # undrained P-wave speed
+    t_from = max(0.5 * t[-1], 50 * 4 * th.H / c_u) if load == "step" else 0.0
+    late = t >= t_from
+    out["compared_from_s"] = float(t_from)
+    if not np.any(late):
+        return dict(out, result="no-ref", message=f"window {t[-1]:.3g} s is all dynamic ringing (t_from = {t_from:.3g} s)",
+                    wall_s=time.perf_counter() - t0)
+    t = t[late]
     s_th = th.settlement(t)
     s_final = th.H / th.M * 50.0
     z = 10.0 - scene.sensor_positions[:, 1]
-    ds = float(np.max(np.abs(np.asarray(r.settlement) - s_th)) / s_final)
-    dp = float(np.max(np.abs(np.asarray(r.pore_pressure) - th.pressure(z, t))) / 50.0)
+    ds = float(np.max(np.abs(np.asarray(r.settlement)[late] - s_th)) / s_final)
+    dp = float(np.max(np.abs(np.asarray(r.pore_pressure)[late] - th.pressure(z, t))) / 50.0)
     p = np.asarray(r.fields["p_cell"][-1]).reshape(scene.grid.shape[1], scene.grid.shape[0])
     j, i = np.indices(p.shape)
     cb = float(abs(np.sum((-1.0) ** (i + j) * p)) / max(np.sum(np.abs(p)), 1e-300))

@@ -46,9 +46,14 @@ def _unused_leaves(closed, model):
 
 
 def test_wet_scene_has_a_pressure_solve_and_a_dry_scene_has_none():
-    wet = jmpm.scenes.seed_column(dt=DT, t_end=8.0, output_interval=8.0)
+    wet = jmpm.scenes.seed_column(dt=DT, t_end=8.0, output_interval=8.0, width_cells=4)  # multigrid-CG
     prims_wet = _primitives(_jaxpr(wet)[0])
     assert "custom_linear_solve" in prims_wet and "while" in prims_wet
+    narrow = _primitives(_jaxpr(wet.replace(grid=jmpm.Grid(cell_size=0.5, shape=(1, 21)),
+                                            bodies=(jmpm.Rectangle(0.0, 0.0, 0.5, 10.0),),
+                                            loads=(jmpm.SurfaceLoad(0.0, 0.5, jmpm.Step(50.0)),),
+                                            gauges=(jmpm.SettlementGauge(0.0, 0.5),), sensors=()))[0])
+    assert "custom_linear_solve" in narrow and "tridiagonal_solve" in narrow and "while" not in narrow  # direct
     prims_dry = _primitives(_jaxpr(wet.replace(water=False))[0])
     assert "custom_linear_solve" not in prims_dry and "while" not in prims_dry
     assert len(prims_dry) < 0.6 * len(prims_wet)

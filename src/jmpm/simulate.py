@@ -11,6 +11,7 @@ changing `Params` values never recompiles.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import jax
@@ -207,6 +208,10 @@ def simulate(params: Params, scene: Scene, *, throw: bool = True, dtype=None) ->
         raise ConfigError(f"params must be a jmpm.Params, got {type(params).__name__}")
     _host_checks(params, scene)
     model = discretize(scene, dtype)
+    if any(isinstance(v, jax.core.Tracer) for v in jax.tree_util.tree_leaves(params)):
+        # under jax.grad / jit / vmap: an unrolled time loop only lengthens compilation and the
+        # reverse pass (3.5x slower calibration measured); unrolling is for plain forward runs
+        model = dataclasses.replace(model, unroll=1)
     dt_ = model.x0_p.dtype
     p = params.resolve(scene.material, dt_)
     final, settle, pp, fields = _run(p, model, initial_state(p, model))
