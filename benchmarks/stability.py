@@ -15,7 +15,8 @@ bypassed, to see what the scheme itself does).  A run is classified as
   50 kPa: 13%), where the small-strain theory is no reference for a large-deformation solver;
 
 Every dt of one case covers the same physical window (so a difference between dt's is the dt's
-doing); the smallest dt of the issue's range (1e-5 s) runs at most 200 000 steps.
+doing); the smallest dt of the issue's range (1e-5 s) runs at most 2.5 million steps (25 s).  Frames are
+compared once the drained-top boundary layer sqrt(cv t) spans two cells.
 * the checkerboard index |sum (-1)^(i+j) p_E| / sum |p_E| of the last cell pressures is reported
   (about 0 for a smooth field, 1 for a pure checkerboard).
 """
@@ -51,6 +52,9 @@ def run_case(change, dt_factor, frames=30, dt_abs=None):
             scene_kw[k] = v
     base = (jmpm.scenes.terzaghi if load == "step" else jmpm.scenes.seed_column)(
         material=jmpm.Material(**material), **scene_kw)
+    if load == "ramp 1 s":  # 50 undrained wave periods: quasi-static, and short enough for tiny dt
+        W = base.grid.shape[0] * base.grid.cell_size
+        base = base.replace(loads=(jmpm.SurfaceLoad(0.0, W, jmpm.Ramp(50.0, 1.0)),))
     dt_crit = jmpm.critical_dt(base)
     dt = dt_abs if dt_abs is not None else dt_factor * dt_crit
     th = Terzaghi.for_scene(base)
@@ -81,7 +85,10 @@ def run_case(change, dt_factor, frames=30, dt_abs=None):
     # the window and at least 50 undrained transit periods 4H/c_u in.
     mat = base.material
     c_u = np.sqrt((th.M + mat.Kf / mat.porosity) / mat.rho)  # undrained P-wave speed
-    t_from = max(0.5 * t[-1], 50 * 4 * th.H / c_u) if load == "step" else 0.0
+    t_from = max(0.5 * t[-1], 50 * 4 * th.H / c_u) if load == "step" else 1.0 if load == "ramp 1 s" else 0.0
+    # and where the consolidation boundary layer at the drained top, sqrt(cv t), spans two cells (before
+    # that the cell-centred drained boundary is under-resolved: a few % of q, whatever dt, see README)
+    t_from = max(t_from, (2 * scene.grid.cell_size) ** 2 / th.cv)
     late = t >= t_from
     out["compared_from_s"] = float(t_from)
     if not np.any(late):
@@ -105,7 +112,7 @@ def run_case(change, dt_factor, frames=30, dt_abs=None):
                 cg_iterations_per_step=r.cg_iterations_per_step, wall_s=time.perf_counter() - t0)
 
 
-MAX_STEPS = 200_000
+MAX_STEPS = 2_500_000
 LARGE_STRAIN = 0.02  # q / M above which the small-strain Terzaghi solution is not a reference
 
 
@@ -121,7 +128,8 @@ def cases(quick):
     changes += [{"nu": 0.0, "Kf": 1e4}, {"nu": 0.3, "Kf": 1e3}]
     factors = (0.5, 0.9, 1.1) if quick else (0.1, 0.5, 0.9, 1.0, 1.1, 1.5)
     out = [(c, f, None) for c in changes for f in factors]
-    out += [({}, None, 1e-5), ({"k": 1e-3}, None, 1e-5)]  # the smallest dt of the range
+    out += [({"load": "ramp 1 s"}, None, 1e-5), ({"load": "ramp 1 s"}, 0.9, None),  # the smallest dt of the range
+            ({"load": "ramp 1 s", "k": 1e-3}, None, 1e-5)]
     return out
 
 
