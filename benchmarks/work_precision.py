@@ -107,8 +107,9 @@ def sweep(quick, strip_t_end):
             scene = base.replace(dt=base.dt * fdt) if fdt != 1.0 else base
             rows.append(measure("seed_column", _divisible(scene), f64, knob="h,dt", dt_fraction=fdt))
             print(json.dumps(rows[-1]), flush=True)
-    for ppc in ((1, 3) if quick else (1, 3, 4)):
-        rows.append(measure("seed_column", jmpm.scenes.seed_column(points_per_cell=ppc, dt="auto"), f64, knob="ppc"))
+    for h, ppc in ((0.5, 1), (0.5, 3), (1.0, 1), (2.0, 1)) + (() if quick else ((0.5, 4), (0.25, 1))):
+        scene = jmpm.scenes.seed_column(cell_size=h, points_per_cell=ppc, dt="auto")
+        rows.append(measure("seed_column", scene, f64, knob="ppc"))
         print(json.dumps(rows[-1]), flush=True)
     for dtype in (f32,):
         for h in (1.0, 0.5):
@@ -126,9 +127,17 @@ def sweep(quick, strip_t_end):
             scene = jmpm.scenes.strip_footing(cell_size=h, dt="auto", t_end=strip_t_end, preconditioner=pre)
             rows.append(measure("strip_footing", scene, f64, ref, knob=f"h ({pre})"))
             print(json.dumps(rows[-1]), flush=True)
-    if not quick:
-        scene = jmpm.scenes.strip_footing(dt="auto", t_end=strip_t_end)
-        rows.append(measure("strip_footing", scene, f32, ref, knob="float32"))
+    for tol in ((1e-3,) if quick else (1e-2, 1e-3, 1e-4, 1e-8)):  # the columns are solved directly: tol matters here
+        scene = jmpm.scenes.strip_footing(dt="auto", t_end=strip_t_end, cg_tol=tol)
+        rows.append(measure("strip_footing", scene, f64, ref, knob=f"cg_tol {tol:g}"))
+        print(json.dumps(rows[-1]), flush=True)
+    for ppc in ((1,) if quick else (1, 3)):
+        scene = jmpm.scenes.strip_footing(dt="auto", t_end=strip_t_end, points_per_cell=ppc)
+        rows.append(measure("strip_footing", scene, f64, ref, knob=f"ppc {ppc}"))
+        print(json.dumps(rows[-1]), flush=True)
+    scene = jmpm.scenes.strip_footing(dt="auto", t_end=strip_t_end)
+    rows.append(measure("strip_footing", scene, f32, ref, knob="float32"))
+    print(json.dumps(rows[-1]), flush=True)
     rows += fem_points(strip_t_end, ref)
     return rows
 
@@ -192,9 +201,9 @@ def plot(rows, path):
                       ms=6, alpha=0.8)
             label = r["knob"] if fem_ else f"h={r['cell_size']:g} n={r['points_per_cell']} dt={r['dt']:.2g}"
             ax.annotate(label, (w, e), fontsize=6, xytext=(3, 3), textcoords="offset points")
-        front = pareto(pts)
-        fx = [pts[i] for i in front]
-        ax.loglog([p[0] for p in fx], [p[1] for p in fx], "k--", lw=1, label="Pareto front")
+        mpm = [i for i, r in enumerate(ok) if r["solver"] == "mpm"]
+        fx = [pts[mpm[i]] for i in pareto([pts[i] for i in mpm])]
+        ax.loglog([p[0] for p in fx], [p[1] for p in fx], "k--", lw=1, label="Pareto front (MPM)")
         ax.set_xlabel("wall time after compile [s]")
         ax.set_ylabel("settlement error" + (" vs Terzaghi (of final)" if name == "seed_column" else " vs FEM (of max)"))
         ax.set_title(name + "  (blue: MPM float64, orange: float32, red squares: FEM)")

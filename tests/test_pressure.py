@@ -135,10 +135,10 @@ def _preconditioner_matrix(h, spec):
     from jmpm import multigrid as mg
 
     eye = jnp.eye(spec.n_cells)
-    return np.asarray(jax.vmap(lambda e: mg.v_cycle(h, e.reshape(spec.ny, spec.nx)).reshape(-1))(eye)).T
+    return np.asarray(jax.vmap(lambda e: mg.cycle(h, e.reshape(spec.ny, spec.nx)).reshape(-1))(eye)).T
 
 
-def test_multigrid_stencil_equals_the_operator_and_the_v_cycle_is_spd(rng):
+def test_multigrid_stencil_equals_the_operator_and_the_cycle_is_spd(rng):
     from jmpm import multigrid as mg
 
     sys_, active, _ = _system(rng)
@@ -202,7 +202,7 @@ def test_multigrid_removes_the_checkerboard_near_null_mode():
         conds.append((ev_j[-1] / ev_j[0], ev[-1] / ev[0]))
     (j8, m8), (j16, m16) = conds
     assert j16 > 3 * j8 and j16 > 300  # Jacobi: condition number grows like the cell count
-    assert m8 < 8 and m16 < 8  # V-cycle: bounded
+    assert m8 < 8 and m16 < 8  # multigrid: bounded
 
 
 def test_column_one_cell_wide_is_solved_exactly_by_the_tridiagonal_path(rng):
@@ -245,3 +245,13 @@ def test_cg_gradient_through_the_solve_matches_finite_differences(rng):
     eps = 1e-5
     fd = (f(1.0 + eps) - f(1.0 - eps)) / (2 * eps)
     np.testing.assert_allclose(float(g), float(fd), rtol=1e-5)
+
+
+def test_auto_preconditioner_choice():
+    from jmpm.pressure import AUTO_MULTIGRID_CELLS, auto_preconditioner
+
+    assert auto_preconditioner(GridSpec(nx=1, ny=200, h=0.05, x0=0.0, y0=0.0)) == "multigrid"  # direct, tridiagonal
+    assert auto_preconditioner(GridSpec(nx=2, ny=21, h=0.5, x0=0.0, y0=0.0)) == "multigrid"  # direct, one dense level
+    assert auto_preconditioner(GridSpec(nx=40, ny=21, h=0.5, x0=0.0, y0=0.0)) == "jacobi"
+    big = GridSpec(nx=80, ny=AUTO_MULTIGRID_CELLS // 80 + 1, h=0.25, x0=0.0, y0=0.0)
+    assert auto_preconditioner(big) == "multigrid"

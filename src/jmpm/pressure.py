@@ -19,7 +19,7 @@ Eliminating a gives the symmetric positive definite (for c > 0) system
 ``A p = [c G^T M^-1 G + S / dt - L] p = -G^T v* + (S / dt) p^n - c G^T M^-1 f``,
 solved with preconditioned CG (`pcg`, on the assembled 9-point stencil of `jmpm.multigrid`) for the
 change ``p - p^n`` (so the tolerance is relative to what a step changes, not to the whole
-right-hand side), preconditioned by a multigrid V-cycle (default) or Jacobi.
+right-hand side), preconditioned by a multigrid W-cycle (default) or Jacobi.
 """
 
 from __future__ import annotations
@@ -191,13 +191,29 @@ def pcg(matvec, b, x0, precondition, tol, atol, maxiter):
     return jax.lax.custom_linear_solve(matvec, b, solve, symmetric=True, has_aux=True)
 
 
+# Measured on a 2-core CPU (benchmarks/scaling.py, strip_footing): one W-cycle costs about as much as 20
+# Jacobi iterations on grids of 10^2-10^3 cells, where kernel launches, not flops, set the cost; the
+# two break even near 3300 cells.  "auto" takes Jacobi below this size and multigrid above it.
+AUTO_MULTIGRID_CELLS = 3000
+
+
+def auto_preconditioner(spec: GridSpec) -> str:
+    """The preconditioner "auto" picks for a grid: "multigrid" where it solves directly (one cell
+    wide, or small enough for one level) or where the grid is large, else "jacobi"."""
+    from . import multigrid
+
+    if spec.nx == 1 or spec.n_cells <= multigrid.DENSE_MAX or spec.n_cells >= AUTO_MULTIGRID_CELLS:
+        return "multigrid"
+    return "jacobi"
+
+
 def solve_pressure(spec: GridSpec, system: PressureSystem, rhs_E, p_guess_E, tol: float, maxiter: int,
                    delta_guess_E=None, preconditioner: str = "multigrid"):
     """Solve A p = rhs for p as p_guess + delta with preconditioned CG on the assembled stencil.
 
-    preconditioner: "multigrid" (one W-cycle of `jmpm.multigrid`: iterations nearly independent of
-    the grid size; a grid small enough for one level, or one cell wide, is solved directly by it
-    and reported as one iteration) or "jacobi"
+    preconditioner: "auto" (`auto_preconditioner`), "multigrid" (one W-cycle of `jmpm.multigrid`:
+    iterations nearly independent of the grid size; a grid small enough for one level, or one cell
+    wide, is solved directly by it and reported as one iteration) or "jacobi"
     (diag(A); iterations grow like the number of cells along the grid).
 
     CG's tolerance is relative to the right-hand side of the delta system, i.e. to what a step
@@ -218,11 +234,13 @@ def solve_pressure(spec: GridSpec, system: PressureSystem, rhs_E, p_guess_E, tol
         return multigrid.stencil_apply(stencil, q.reshape(shape)).reshape(-1)
 
     r0 = rhs_E - matvec(p_guess_E)
+    if preconditioner == "auto":
+        preconditioner = auto_preconditioner(spec)
     if preconditioner == "multigrid":
         hierarchy = multigrid.build(stencil, system.active_E.reshape(shape))
 
         def precondition(r):
-            return multigrid.v_cycle(hierarchy, r.reshape(shape)).reshape(-1)
+            return multigrid.cycle(hierarchy, r.reshape(shape)).reshape(-1)
     elif preconditioner == "jacobi":
         inv_diag = 1.0 / stencil[multigrid.CENTRE].reshape(-1)
 

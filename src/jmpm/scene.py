@@ -431,8 +431,10 @@ class Scene:
         flip: FLIP fraction of the particle velocity update (1 = pure FLIP, 0 = pure PIC).
         cg_tol: relative tolerance of the pressure solve (on the pressure change of a step).
         cg_maxiter: iteration cap of the pressure solve (None: 2 x cells + 20).
-        preconditioner: "multigrid" (the default: one V-cycle of `jmpm.multigrid`, a few CG
-            iterations per step on any grid; exact on columns one cell wide) or "jacobi".
+        preconditioner: "auto" (the default: a direct solve on columns one cell wide and on tiny
+            grids, Jacobi on mid-size grids where it is the fastest on a CPU, multigrid from 3000
+            cells on), "multigrid" (one W-cycle of `jmpm.multigrid`: about 8 CG iterations per step
+            on any grid) or "jacobi" (iterations grow with the grid).
         save_fields: also store particle fields (positions, pressure, effective stress) per frame.
         name: a label.
     """
@@ -457,7 +459,7 @@ class Scene:
     flip: float = 0.99
     cg_tol: float = 1e-6
     cg_maxiter: int | None = None
-    preconditioner: str = "multigrid"
+    preconditioner: str = "auto"
     save_fields: bool = False
     name: str = "scene"
 
@@ -497,8 +499,8 @@ class Scene:
         _require(0 <= self.flip <= 1, f"flip must be in [0, 1], got {self.flip}")
         _require(_finite("cg_tol", self.cg_tol) > 0, "cg_tol must be > 0")
         _require(_finite("g", self.g) > 0, "g must be > 0 m/s2")
-        _require(self.preconditioner in ("multigrid", "jacobi"),
-                 f"preconditioner must be 'multigrid' or 'jacobi', got {self.preconditioner!r}")
+        _require(self.preconditioner in ("auto", "multigrid", "jacobi"),
+                 f"preconditioner must be 'auto', 'multigrid' or 'jacobi', got {self.preconditioner!r}")
         x_min, y_min, x_max, y_max = self.grid.extent
         tol = 1e-9 * max(1.0, abs(x_max) + abs(y_max))
         for b in bodies:

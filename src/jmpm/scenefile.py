@@ -78,7 +78,7 @@ _TOP = {
     "flip": ((int, float), "FLIP fraction 0..1"),
     "cg_tol": ((int, float), "relative tolerance"),
     "cg_maxiter": (int, "an integer"),
-    "preconditioner": (str, "\"jacobi\" or \"multigrid\""),
+    "preconditioner": (str, "\"auto\", \"jacobi\" or \"multigrid\""),
     "save_fields": (bool, "true or false"),
     "grid": (dict, "a table"),
     "bodies": (list, "an array of tables [[bodies]]"),
