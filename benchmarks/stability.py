@@ -86,9 +86,6 @@ def run_case(change, dt_factor, frames=30, dt_abs=None):
     mat = base.material
     c_u = np.sqrt((th.M + mat.Kf / mat.porosity) / mat.rho)  # undrained P-wave speed
     t_from = max(0.5 * t[-1], 50 * 4 * th.H / c_u) if load == "step" else 1.0 if load == "ramp 1 s" else 0.0
-    # and where the consolidation boundary layer at the drained top, sqrt(cv t), spans two cells (before
-    # that the cell-centred drained boundary is under-resolved: a few % of q, whatever dt, see README)
-    t_from = max(t_from, (2 * scene.grid.cell_size) ** 2 / th.cv)
     late = t >= t_from
     out["compared_from_s"] = float(t_from)
     if not np.any(late):
@@ -99,7 +96,14 @@ def run_case(change, dt_factor, frames=30, dt_abs=None):
     s_final = th.H / th.M * 50.0
     z = 10.0 - scene.sensor_positions[:, 1]
     ds = float(np.max(np.abs(np.asarray(r.settlement)[late] - s_th)) / s_final)
-    dp = float(np.max(np.abs(np.asarray(r.pore_pressure)[late] - th.pressure(z, t))) / 50.0)
+    # pressures where the consolidation boundary layer at the drained top is resolved: sqrt(cv t) spans two
+    # cells, or the sensor lies well below the layer (before that the cell-centred drained boundary is
+    # under-resolved: a few % of q at the top sensors, whatever dt; see README "Accuracy")
+    h = scene.grid.cell_size
+    layer = np.sqrt(th.cv * t)[:, None]
+    resolved = (layer >= 2 * h) | (z[None, :] >= 3 * layer + 2 * h)
+    diff = np.abs(np.asarray(r.pore_pressure)[late] - th.pressure(z, t))
+    dp = float(np.max(np.where(resolved, diff, 0.0)) / 50.0)
     p = np.asarray(r.fields["p_cell"][-1]).reshape(scene.grid.shape[1], scene.grid.shape[0])
     j, i = np.indices(p.shape)
     cb = float(abs(np.sum((-1.0) ** (i + j) * p)) / max(np.sum(np.abs(p)), 1e-300))

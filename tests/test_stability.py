@@ -1,0 +1,40 @@
+"""The measured stability limit (jmpm.critical_dt) against the scheme itself, dry and saturated."""
+
+import importlib
+
+import numpy as np
+import pytest
+
+import jmpm
+
+sim = importlib.import_module("jmpm.simulate")
+
+
+def _survives(scene, factor, steps=2000):
+    dt = factor * jmpm.critical_dt(scene)
+    run = scene.replace(dt=dt, output_interval=dt * steps / 4, t_end=dt * steps)
+    check = sim._host_checks
+    sim._host_checks = lambda *a: None  # beyond the limit the up-front refusal would stop it
+    try:
+        r = jmpm.simulate(jmpm.Params(), run, throw=False)
+    finally:
+        sim._host_checks = check
+    s = np.asarray(r.settlement)
+    m = scene.material
+    static = 50.0 * 10.0 * (1 + m.nu) * (1 - 2 * m.nu) / (m.E * (1 - m.nu))  # q H / M
+    # unstable: a failure bit, or (slow growth) the settlement beyond ten times its static value, as in
+    # benchmarks/stability_limit.py, which measured the table
+    return int(r.status) == 0 and bool(np.all(np.isfinite(s))) and float(np.max(np.abs(s))) < 10 * static
+
+
+@pytest.mark.parametrize("water,nu,Kf", [(False, 0.3, 2.2e6), (True, 0.0, 2.2e6), (True, 0.45, 1e4)])
+def test_limit_is_inside_the_measured_one_and_not_far_below_it(water, nu, Kf):
+    scene = jmpm.scenes.terzaghi(width_cells=2, water=water, material=jmpm.Material(nu=nu, Kf=Kf),
+                                 dt=0.001, t_end=1.0, output_interval=1.0)
+    assert _survives(scene, jmpm.scene.SAFETY)  # dt = "auto" and stable_dt are stable
+    assert not _survives(scene, 1.6)  # and the limit is not a gross underestimate
+
+
+def test_dry_limit_is_below_the_saturated_one():
+    wet = jmpm.scenes.terzaghi(dt=0.001, t_end=1.0, output_interval=1.0)
+    assert jmpm.critical_dt(wet.replace(water=False)) < 0.6 * jmpm.critical_dt(wet)
