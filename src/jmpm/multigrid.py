@@ -38,6 +38,10 @@ _LOCAL = ((0, 0), (0, 1), (1, 1), (1, 0))
 # "W": two coarse corrections per level (iterations stay flat as the grid is refined: ~8 per step from
 # 220 to 3280 cells on strip_footing, against 8.7 -> 14 with a V-cycle, at the same cost per step)
 CYCLE = "W"
+# l1-Jacobi sweeps before and after each coarse correction.  2 gives 7.3-7.8 iterations (at most 10) on
+# strip_footing from 840 to 12 960 cells instead of 8.1-9.0 (at most 11), but costs 35-60% more per step
+# and twice the compile time on a CPU (benchmarks/scaling.py), so 1.
+SWEEPS = 1
 DENSE_MAX = 48  # the coarsest level is solved by a dense inverse once it has at most this many unknowns
 
 
@@ -242,8 +246,12 @@ def _cycle(h: Hierarchy, r, lv: int):
         return (h.coarse_inv @ r.reshape(-1)).reshape(r.shape)
     st, B, d = h.stencils[lv], h.bases[lv], h.l1[lv]
     x = r / d  # pre-smoothing from zero
+    for _ in range(SWEEPS - 1):
+        x = x + (r - block_apply(st, x)) / d
     x = x + _prolong(B, _coarse_correction(h, _restrict(B, r - block_apply(st, x)), lv + 1))
-    return x + (r - block_apply(st, x)) / d  # post-smoothing
+    for _ in range(SWEEPS):
+        x = x + (r - block_apply(st, x)) / d  # post-smoothing
+    return x
 
 
 def cycle(h: Hierarchy, r):
