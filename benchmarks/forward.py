@@ -8,9 +8,7 @@ on a shared machine are noisy: compare ratios measured in the same process.
 """
 
 import argparse
-import importlib
 import json
-import time
 
 import jax
 
@@ -19,26 +17,12 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
 import jmpm  # noqa: E402
+from _timing import compile_and_run  # noqa: E402
 from jmpm.analytic import Terzaghi  # noqa: E402
-
-sim = importlib.import_module("jmpm.simulate")
-step_mod = importlib.import_module("jmpm.step")
 
 
 def measure(scene, repeat=3):
-    model = jmpm.discretize(scene)
-    p = jmpm.Params().resolve(scene.material, model.x0_p.dtype)
-    s0 = step_mod.initial_state(p, model)
-    t0 = time.perf_counter()
-    compiled = sim._run.lower(p, model, s0).compile()
-    t_compile = time.perf_counter() - t0
-    walls = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = compiled(p, model, s0)
-        jax.block_until_ready(out)
-        walls.append(time.perf_counter() - t0)
-    wall = min(walls)
+    out, model, t_compile, wall = compile_and_run(scene, repeat=repeat)
     n_p = model.x0_p.shape[0]
     res = dict(
         scene=scene.name, cell_size=scene.grid.cell_size, points_per_cell=scene.points_per_cell, dt=scene.dt,

@@ -11,33 +11,22 @@ particle-step and particle-steps per second (after compile), compile time.
 """
 
 import argparse
-import importlib
 import json
 import os
-import time
 
 import jax
 
 jax.config.update("jax_enable_x64", True)
 
-import jmpm
+from _timing import compile_and_run
 
-sim = importlib.import_module("jmpm.simulate")
-step_mod = importlib.import_module("jmpm.step")
+import jmpm
 
 
 def run(h, steps, preconditioner):
     base = jmpm.scenes.strip_footing(cell_size=h, dt="auto")
     scene = base.replace(t_end=steps * base.dt, output_interval=steps * base.dt, preconditioner=preconditioner)
-    model = jmpm.discretize(scene)
-    p = jmpm.Params().resolve(scene.material, model.x0_p.dtype)
-    s0 = step_mod.initial_state(p, model)
-    t0 = time.perf_counter()
-    compiled = sim._run.lower(p, model, s0).compile()
-    t_compile = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    final = jax.block_until_ready(compiled(p, model, s0))[0]
-    wall = time.perf_counter() - t0
+    (final, *_), model, t_compile, wall = compile_and_run(scene)
     n_p = int(model.x0_p.shape[0])
     return dict(cell_size=h, preconditioner=preconditioner, n_cells=model.spec.n_cells, n_particles=n_p, steps=steps,
                 dt=scene.dt, status=int(final.status), cg_iterations_per_step=float(final.cg_iterations) / steps,

@@ -52,7 +52,7 @@ def _scene(c):
 
 def bisect(nu, Kf, ppc, water, steps, lo=0.5, hi=4.0, rel=0.01):
     assert is_stable(lo, nu, Kf, ppc, water, steps), "lower bracket unstable"
-    while not (not is_stable(hi, nu, Kf, ppc, water, steps)):
+    while is_stable(hi, nu, Kf, ppc, water, steps):
         lo, hi = hi, 2 * hi
     while hi / lo > 1 + rel:
         mid = math.sqrt(lo * hi)

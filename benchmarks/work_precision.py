@@ -23,7 +23,6 @@ Writes OUT.csv, OUT.json and OUT.png (log-log error against wall time, Pareto fr
 
 import argparse
 import csv
-import importlib
 import json
 import os
 import time
@@ -36,26 +35,18 @@ jax.config.update("jax_enable_x64", True)
 import jax.numpy as jnp
 import numpy as np
 
+from _timing import compile_and_run
+
 import jmpm
 from jmpm.analytic import Terzaghi
 from jmpm.fem import references as refs
 
-sim = importlib.import_module("jmpm.simulate")
-step_mod = importlib.import_module("jmpm.step")
 DATA = Path(__file__).resolve().parents[1] / "tests" / "data"
 
 
 def run_timed(scene, dtype):
-    """Compile and run `scene` once; (outputs, compile_s, wall_s, final state)."""
-    model = jmpm.discretize(scene, dtype)
-    p = jmpm.Params().resolve(scene.material, model.x0_p.dtype)
-    s0 = step_mod.initial_state(p, model)
-    t0 = time.perf_counter()
-    compiled = sim._run.lower(p, model, s0).compile()
-    t_compile = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    final, settle, pp, _ = jax.block_until_ready(compiled(p, model, s0))
-    wall = time.perf_counter() - t0
+    """Compile and run `scene` once; (outputs, compile_s, wall_s, final state, model)."""
+    (final, settle, pp, _), model, t_compile, wall = compile_and_run(scene, dtype)
     return dict(times=scene.output_interval * np.arange(1, scene.n_frames + 1), settlements=np.asarray(settle),
                 pore_pressure=np.asarray(pp)), t_compile, wall, final, model
 

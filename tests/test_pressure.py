@@ -1,3 +1,5 @@
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -33,7 +35,7 @@ def _system(rng, empty=(3, 4, 9)):
     minv = jnp.asarray(rng.uniform(0.5, 2.0, (SPEC.n_nodes, 2)) * (rng.uniform(size=(SPEC.n_nodes, 2)) > 0.2))
     faces = transmissibilities(SPEC, active, DRAINED, jnp.asarray(5.6e-6))
     sys_ = PressureSystem(G_E=G_E, minv_I=minv, storage_over_dt=0.4 * V_E / (2.2e6 * 0.01), faces=faces,
-                          active_E=active, c=jnp.asarray(0.006), cell_nodes=cn)
+                          active_E=active, c=jnp.asarray(0.006))
     return sys_, active, cn
 
 
@@ -90,7 +92,10 @@ def test_pressure_operator_is_symmetric_positive_definite(rng):
     np.testing.assert_allclose(A, A.T, rtol=1e-12, atol=1e-12 * np.abs(A).max())
     eig = np.linalg.eigvalsh(0.5 * (A + A.T))
     assert eig.min() > 0
-    np.testing.assert_allclose(np.asarray(sys_.diagonal()), np.diag(A), rtol=1e-12)
+    from jmpm import multigrid as mg
+
+    centre = np.asarray(mg.assemble_stencil(SPEC, sys_)[mg.CENTRE]).reshape(-1)
+    np.testing.assert_allclose(centre, np.diag(A), rtol=1e-12)  # the Jacobi preconditioner
     # empty cells are outside the system: identity rows
     inactive = ~np.asarray(active)
     np.testing.assert_allclose(A[inactive][:, inactive], np.eye(inactive.sum()))
@@ -178,7 +183,7 @@ def _uniform_system(spec, storage):
     sys_ = PressureSystem(G_E=gradient_operator(spec, cell, vol, dN), minv_I=jnp.asarray(free) / m[:, None],
                           storage_over_dt=storage * V, faces=transmissibilities(spec, act, (False, False, False, True),
                                                                                  jnp.asarray(5.6e-6)),
-                          active_E=act, c=jnp.asarray(0.005), cell_nodes=cn)
+                          active_E=act, c=jnp.asarray(0.005))
     return sys_, mg.assemble_stencil(spec, sys_), act
 
 
@@ -235,9 +240,7 @@ def test_cg_gradient_through_the_solve_matches_finite_differences(rng):
     b = jnp.where(active, jnp.asarray(rng.normal(size=SPEC.n_cells)), 0.0)
 
     def f(scale):
-        s = sys_.replace(storage_over_dt=sys_.storage_over_dt * scale) if hasattr(sys_, "replace") else \
-            PressureSystem(G_E=sys_.G_E, minv_I=sys_.minv_I, storage_over_dt=sys_.storage_over_dt * scale,
-                           faces=sys_.faces, active_E=sys_.active_E, c=sys_.c, cell_nodes=sys_.cell_nodes)
+        s = dataclasses.replace(sys_, storage_over_dt=sys_.storage_over_dt * scale)
         p, _, _, _ = solve_pressure(SPEC, s, b, jnp.zeros_like(b), tol=1e-12, maxiter=200)
         return jnp.sum(p**2)
 

@@ -129,7 +129,7 @@ def apply_laplacian(spec: GridSpec, faces: Faces, p_E) -> jnp.ndarray:
 
 @pytree
 class PressureSystem:
-    """The Schur complement operator A and its diagonal, for one step (DESIGN §3)."""
+    """The Schur complement operator A for one step (DESIGN §3); `jmpm.multigrid.assemble_stencil` assembles it."""
 
     G_E: jnp.ndarray  # (n_cells, 4, 2) [m]
     minv_I: jnp.ndarray  # (n_nodes, 2) inverse lumped mass, 0 on fixed / massless dofs [1/Mg]
@@ -137,20 +137,12 @@ class PressureSystem:
     faces: Faces
     active_E: jnp.ndarray  # (n_cells,) bool
     c: jnp.ndarray  # gamma dt - k / g [s]
-    cell_nodes: jnp.ndarray  # (n_cells, 4) int32
 
     def matvec(self, spec: GridSpec, q_E):
         """A q: (n_cells,) -> (n_cells,); the identity on inactive cells."""
         coupling = apply_GT(spec, self.G_E, self.minv_I * apply_G(spec, self.G_E, q_E))
         out = self.c * coupling + self.storage_over_dt * q_E - apply_laplacian(spec, self.faces, q_E)
         return jnp.where(self.active_E, out, q_E)
-
-    def diagonal(self):
-        """diag(A) for the Jacobi preconditioner: (n_cells,)."""
-        gmg = jnp.einsum("ekd,ekd->e", self.G_E**2, self.minv_I[self.cell_nodes])
-        lap = (jnp.sum(self.faces.couple, axis=0) + self.faces.sink).reshape(-1)
-        d = self.c * gmg + self.storage_over_dt + lap
-        return jnp.where(self.active_E, d, 1.0)
 
 
 def pcg(matvec, b, x0, precondition, tol, atol, maxiter):

@@ -156,14 +156,14 @@ def _pressure_and_acceleration(params, model, state, cell_p, dN_p, minv_I, f_I, 
         faces=transmissibilities(spec, active_E, model.drained, params.k / (params.rho_w * model.g)),
         active_E=active_E,
         c=c,
-        cell_nodes=model.cell_nodes,
     )
     rhs = system.storage_over_dt * p_n - apply_GT(spec, G_E, v_star + c * minv_I * f_I)
     rhs = jnp.where(active_E, rhs, 0.0)
     p_E, rel_res, converged, iterations = solve_pressure(
         spec, system, rhs, p_n, model.cg_tol, model.cg_maxiter, state.dp_E, model.preconditioner)
     a_I = minv_I * (f_I + apply_G(spec, G_E, p_E))
-    return p_E, p_E - p_n, a_I, rel_res, converged, iterations
+    bits = jnp.where(converged, 0, CG_NOT_CONVERGED) | jnp.where(c > 0, 0, C_NOT_POSITIVE)
+    return p_E, p_E - p_n, a_I, rel_res, bits, iterations
 
 
 @jax.named_call
@@ -222,12 +222,12 @@ def step(params: Params, model: Model, state: State) -> State:
     v_star = v_I + (1 - gamma) * dt * a_n
     if model.water:
         # 3.-4. cell pressure from the particles, momentum + continuity: the Schur pressure system
-        p_E, dp_E, a_I, rel_res, converged, iterations = _pressure_and_acceleration(
+        p_E, dp_E, a_I, rel_res, solve_bits, iterations = _pressure_and_acceleration(
             params, model, state, cell_p, dN_p, minv_I, f_I, v_star)
     else:  # dry: no pore water, nothing to solve
         p_E, dp_E = state.p_E, state.dp_E
         a_I = minv_I * f_I
-        rel_res, converged, iterations = jnp.zeros((), f_I.dtype), True, jnp.zeros((), jnp.int32)
+        rel_res, solve_bits, iterations = jnp.zeros((), f_I.dtype), 0, jnp.zeros((), jnp.int32)
 
     # 5. Newmark update on the grid
     v_new = v_star + gamma * dt * a_I
@@ -249,11 +249,9 @@ def step(params: Params, model: Model, state: State) -> State:
 
     status = state.status
     status |= jnp.where(jnp.isfinite(jnp.sum(u_p) + jnp.sum(p_E)), 0, NAN)  # a NaN or inf anywhere
-    status |= jnp.where(converged, 0, CG_NOT_CONVERGED)
+    status |= solve_bits  # CG_NOT_CONVERGED, C_NOT_POSITIVE
     status |= jnp.where(jnp.all(det_F > 0), 0, NEGATIVE_VOLUME)
     status |= jnp.where(jnp.any(out_p) | jnp.any(out_t), LEFT_GRID, 0)
-    if model.water:
-        status |= jnp.where(model.gamma * dt - params.k / model.g > 0, 0, C_NOT_POSITIVE)
     return State(
         u_p=u_p,
         v_p=v_p,
