@@ -32,7 +32,7 @@ def measure(scene, repeat=3):
     )
     if scene.name in ("seed_column", "terzaghi"):
         th = Terzaghi.for_scene(scene)
-        t = scene.output_interval * np.arange(1, scene.n_frames + 1)
+        t = scene.frame_times[1:]
         s = np.asarray(out[1])[:, 0]
         m = t >= 0.1 * scene.t_end
         res["max_settlement_error_vs_terzaghi"] = float(np.max(np.abs(s[m] / th.settlement(t[m]) - 1)))

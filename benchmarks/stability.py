@@ -22,7 +22,6 @@ compared once the drained-top boundary layer sqrt(cv t) spans two cells.
 """
 
 import argparse
-import importlib
 import json
 import os
 import time
@@ -36,7 +35,6 @@ import numpy as np  # noqa: E402
 import jmpm  # noqa: E402
 from jmpm.analytic import Terzaghi  # noqa: E402
 
-sim = importlib.import_module("jmpm.simulate")
 
 
 def run_case(change, dt_factor, frames=30, dt_abs=None):
@@ -67,18 +65,13 @@ def run_case(change, dt_factor, frames=30, dt_abs=None):
     scene = base.replace(dt=dt, output_interval=interval, t_end=frames * interval, save_fields=True)
     strain = 50.0 / th.M
     out = dict(change=change, dt_factor=dt / dt_crit, dt=dt, n_steps=scene.n_steps, strain=strain)
-    check = sim._host_checks
-    if dt > dt_crit:
-        sim._host_checks = lambda *a: None
     t0 = time.perf_counter()
     try:
-        r = jmpm.simulate(jmpm.Params(), scene)
+        r = jmpm.simulate(jmpm.Params(), scene, check_stability=dt <= dt_crit)
     except jmpm.ConfigError as e:
         return dict(out, result="refused", message=str(e)[:160])
     except jmpm.SimulationError as e:
         return dict(out, result="error", message=str(e)[:160])
-    finally:
-        sim._host_checks = check
     t = np.asarray(r.times)
     # Terzaghi is quasi-static; a step load rings (an elastic wave, damped only by Darcy flow and the
     # Newmark constants, less so at small dt).  Compare where the ringing has gone: the later half of

@@ -10,7 +10,6 @@ f = 1 is the elastic CFL estimate of the explicit skeleton.  The bisection inter
 """
 
 import argparse
-import importlib
 import json
 import math
 import os
@@ -24,7 +23,6 @@ import numpy as np
 
 import jmpm
 
-sim = importlib.import_module("jmpm.simulate")
 
 
 def is_stable(f, nu, Kf, ppc, water, steps):
@@ -34,12 +32,7 @@ def is_stable(f, nu, Kf, ppc, water, steps):
     dt = f * h / math.sqrt(M / mat.rho)
     scene = jmpm.scenes.terzaghi(cell_size=h, points_per_cell=ppc, width_cells=2, material=mat, water=water, dt=dt,
                                  output_interval=dt * steps / 10, t_end=dt * steps)
-    check = sim._host_checks
-    sim._host_checks = lambda *a: None  # the limit itself is being measured
-    try:
-        r = jmpm.simulate(jmpm.Params(), scene, throw=False)
-    finally:
-        sim._host_checks = check
+    r = jmpm.simulate(jmpm.Params(), scene, throw=False, check_stability=False)  # the limit itself is measured
     s = np.asarray(r.settlement)
     return int(r.status) == 0 and bool(np.all(np.isfinite(s))) and float(np.max(np.abs(s))) < 10 * 50.0 * 10.0 / M
 

@@ -8,7 +8,7 @@ Scenes and error measures:
 * ``seed_column`` (the paper's case, 3000 s) against Terzaghi: the largest settlement difference
   over the whole history as a fraction of the final settlement, ``max_t |s - s_th| / s_th(t_end)``,
   and the largest pore-pressure difference at the sensors as a fraction of the load;
-* ``strip_footing`` against the stored FEM reference (tests/data/strip_footing.h5) over the first
+* ``strip_footing`` against the stored FEM reference (package data, jmpm/data/strip_footing.h5) over the first
   `--strip-t-end` seconds: the largest gauge difference as a fraction of the largest settlement at
   that time (`jmpm.fem.references.column_differences`, scale "max"), from a tenth of the ramp on.
 
@@ -41,13 +41,13 @@ import jmpm
 from jmpm.analytic import Terzaghi
 from jmpm.fem import references as refs
 
-DATA = Path(__file__).resolve().parents[1] / "tests" / "data"
+DATA = Path(__file__).resolve().parents[1] / "src" / "jmpm" / "data"
 
 
 def run_timed(scene, dtype):
     """Compile and run `scene` once; (outputs, compile_s, wall_s, final state, model)."""
     (final, settle, pp, _), model, t_compile, wall = compile_and_run(scene, dtype)
-    return dict(times=scene.output_interval * np.arange(1, scene.n_frames + 1), settlements=np.asarray(settle),
+    return dict(times=scene.frame_times[1:], settlements=np.asarray(settle),
                 pore_pressure=np.asarray(pp)), t_compile, wall, final, model
 
 
@@ -109,7 +109,7 @@ def sweep(quick, strip_t_end):
     for tol in ((1e-3, 1e-8) if quick else (1e-2, 1e-3, 1e-4, 1e-8)):
         rows.append(measure("seed_column", jmpm.scenes.seed_column(dt="auto", cg_tol=tol), f64, knob="cg_tol"))
         print(json.dumps(rows[-1]), flush=True)
-    rows.append(measure("seed_column", jmpm.scenes.seed_column(), f64, knob="paper dt"))  # dt = 0.0005 s
+    rows.append(measure("seed_column", jmpm.scenes.seed_column(dt=0.0005), f64, knob="paper dt"))
     print(json.dumps(rows[-1]), flush=True)
     # strip_footing against the stored FEM
     ref = refs.load_reference(DATA / "strip_footing.h5")

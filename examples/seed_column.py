@@ -3,22 +3,19 @@
     python examples/seed_column.py [--dt 0.008] [--out out]
 
 The paper's own dt = 0.0005 s takes 6 million steps; the default here is dt = 0.008 s, inside the
-measured stability limit of the scheme (`jmpm.stable_dt`), which gives the same curve.
+measured stability limit of the scheme (`jmpm.stable_dt`), which gives the same curve.  Computes in
+float64 (`import jmpm` enables it).
 """
 
 import argparse
 import os
 import time
 
-import jax
+import numpy as np
 
-jax.config.update("jax_enable_x64", True)
-
-import numpy as np  # noqa: E402
-
-import jmpm  # noqa: E402
-from jmpm.analytic import Terzaghi  # noqa: E402
-from jmpm.plotting import plot_isochrones, plot_settlement  # noqa: E402
+import jmpm
+from jmpm.analytic import Terzaghi
+from jmpm.plotting import plot_isochrones, plot_pressures, plot_settlement
 
 
 def main():
@@ -45,7 +42,8 @@ def main():
     p1 = plot_settlement(result, os.path.join(a.out, "seed_column_settlement.png"), theory=theory)
     p2 = plot_isochrones(result, os.path.join(a.out, "seed_column_isochrones.png"), (100, 500, 1000, 1500, 2500),
                          theory=theory)
-    print("wrote", p1, p2)
+    p3 = plot_pressures(result, os.path.join(a.out, "seed_column_pressure.png"), theory=theory)
+    print("wrote", p1, p2, p3)
 
 
 if __name__ == "__main__":

@@ -1,57 +1,193 @@
-"""The command line: run with frames written as they come, info, plot, errors, kill and resume."""
+"""The command line: run with frames written as they come, info, plot, errors, kill and resume, and
+run files that are data only."""
 
 import os
+import shutil
 import signal
 import subprocess
 import sys
 
+import h5py
 import numpy as np
 import pytest
 
+import jmpm
 from jmpm import io
 from jmpm.cli import main
 
 RUN = ["run", "seed_column", "--t-end", "60", "--output-interval", "10", "--chunk", "2"]
 
 
-def test_run_info_plot_round_trip(tmp_path, capsys):
-    out = str(tmp_path / "run.h5")
+@pytest.fixture(scope="module")
+def small_run(tmp_path_factory):
+    """A finished 60 s seed_column run file (frames at 0, 10, ..., 60 s)."""
+    out = str(tmp_path_factory.mktemp("run") / "run.h5")
     assert main(RUN + ["--out", out]) == 0
-    run = io.load(out)
-    assert run["attrs"]["complete"] and run["attrs"]["frames_done"] == 6
-    np.testing.assert_allclose(run["times"], [10, 20, 30, 40, 50, 60])
-    assert run["settlements"].shape == (6, 1) and run["pore_pressure"].shape == (6, 10)
+    return out
+
+
+def test_run_info_plot_round_trip(small_run, tmp_path, capsys):
+    run = io.load(small_run)
+    assert run["attrs"]["complete"] and run["attrs"]["frames_done"] == 7
+    assert run["attrs"]["precision"] == "float64"
+    np.testing.assert_allclose(run["times"], [0, 10, 20, 30, 40, 50, 60])
+    assert run["settlements"].shape == (7, 1) and run["pore_pressure"].shape == (7, 10)
+    assert run["settlements"][0, 0] == 0 and np.all(run["pore_pressure"][0] == 0)  # at rest at t = 0
     assert np.all(np.diff(run["settlements"][:, 0]) > 0)
-    assert main(["info", out]) == 0
+    assert run["scene"] == jmpm.scenes.seed_column(t_end=60.0, output_interval=10.0)
+    assert main(["info", small_run]) == 0
     assert "complete: True" in capsys.readouterr().out
-    assert main(["plot", out, "--out", str(tmp_path)]) == 0
-    for name in ("run_settlement.png", "run_isochrones.png"):
+    assert main(["plot", small_run, "--out", str(tmp_path)]) == 0
+    for name in ("run_settlement.png", "run_pressure.png", "run_isochrones.png"):
         assert os.path.getsize(tmp_path / name) > 1000
+    assert not [p for p in os.listdir(tmp_path) if p.endswith(".partial")]
 
 
-def test_chunked_run_equals_one_simulate_call(tmp_path):
-    import jax
-
-    jax.config.update("jax_enable_x64", True)
-    import jmpm
-
-    out = str(tmp_path / "run.h5")
-    assert main(RUN + ["--out", out]) == 0
-    scene = jmpm.scenes.seed_column(t_end=60.0, output_interval=10.0, dt="auto")
+def test_chunked_run_equals_one_simulate_call(small_run):
+    scene = jmpm.scenes.seed_column(t_end=60.0, output_interval=10.0)
     r = jmpm.simulate(jmpm.Params(), scene)
-    np.testing.assert_allclose(io.load(out)["settlements"], np.asarray(r.settlements), rtol=1e-12)
+    np.testing.assert_allclose(io.load(small_run)["settlements"], np.asarray(r.settlements), rtol=1e-12)
 
 
-def test_errors_exit_nonzero_and_leave_no_complete_file(tmp_path, capsys):
+def _one_error_line(capsys) -> str:
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("jmpm: error: "), err
+    return err[0]
+
+
+def _rc(args) -> int:
+    """main's exit status, whether it returns it or argparse exits with it."""
+    try:
+        return main(args)
+    except SystemExit as e:
+        return e.code
+
+
+@pytest.mark.parametrize("args, message", [
+    (["run", "seed_column", "--t-end", "20", "--dt", "0.05"], "stability limit"),
+    (["run", "seed_column", "--t-end", "20", "--dt", "5e-6"], r"gamma\*dt - k/g"),  # dt too small for k
+    (["run", "seed_column", "--t-end", "20", "--E", "-5"], r"params\.E"),
+    (["run", "seed_column", "--t-end", "20", "--k=-1e-5"], r"params\.k \(permeability\)"),
+    (["run", "seed_column", "--dt", "fast"], "--dt must be a time step"),
+    (["run", "seed_column", "--t-end", "25"], "whole number of output intervals"),
+    (["run", "nosuchscene"], "unknown scene"),
+    (["run", "examples/seed_column.toml", "--cell-size", "0.25"], "apply to built-in scenes"),
+    (["run", "seed_column", "--no-such-option"], "unrecognized arguments"),
+])
+def test_user_errors_give_one_line_exit_2_and_leave_no_file(tmp_path, capsys, monkeypatch, args, message):
+    import re
+
+    monkeypatch.chdir(os.path.join(os.path.dirname(__file__), ".."))
     out = tmp_path / "bad.h5"
-    assert main(["run", "seed_column", "--t-end", "20", "--dt", "0.05", "--out", str(out)]) == 2
-    assert "stability limit" in capsys.readouterr().err
-    assert not io.load(str(out))["attrs"]["complete"]
-    assert main(["run", "seed_column", "--t-end", "20", "--E", "-5", "--out", str(tmp_path / "e.h5")]) == 2
-    assert "E must be" in capsys.readouterr().err
-    with pytest.raises(SystemExit, match="unknown scene"):
-        main(["run", "nosuchscene", "--out", str(tmp_path / "x.h5")])
+    assert _rc(args + ["--out", str(out)]) == 2
+    assert re.search(message, _one_error_line(capsys))
+    assert not out.exists() and os.listdir(tmp_path) == []
+
+
+def test_outputs_that_cannot_be_written(tmp_path, capsys, small_run):
+    blocker = tmp_path / "afile"
+    blocker.write_text("x")
+    assert main(RUN + ["--out", str(blocker / "run.h5")]) == 2
+    assert "is a file, not a folder" in _one_error_line(capsys)
+    assert main(RUN + ["--out", "/proc/jmpm-no-such-folder/run.h5"]) == 2  # unwritable, also as root
+    assert "cannot write" in _one_error_line(capsys)
     assert main(["info", str(tmp_path / "missing.h5")]) == 2
+    assert "does not exist" in _one_error_line(capsys)
+    assert main(["plot", small_run, "--out", str(blocker)]) == 2
+    assert "is a file" in _one_error_line(capsys)
+    assert main(["export", small_run, "--vtk", str(tmp_path / "vtk")]) == 2
+    assert "no field frames" in _one_error_line(capsys)
+
+
+def test_an_existing_run_file_is_kept_unless_force(tmp_path, capsys, small_run):
+    out = tmp_path / "run.h5"
+    shutil.copy(small_run, out)
+    before = out.read_bytes()
+    assert main(RUN + ["--out", str(out)]) == 2
+    assert "--force" in _one_error_line(capsys)
+    assert out.read_bytes() == before
+    assert main(RUN + ["--out", str(out), "--force"]) == 0
+    assert io.load(str(out))["attrs"]["complete"]
+
+
+PAYLOAD = ("[c for c in ().__class__.__base__.__subclasses__() if c.__name__ == '_wrap_close'][0]"
+           ".__init__.__globals__['system']('touch {marker}')")
+
+
+def _crafted_files(folder, good):
+    """Run files an attacker or a crash could hand over: code where the scene should be, a
+    truncated file, a foreign HDF5 file, inconsistent shapes, a checkpoint of the wrong shape."""
+    marker = folder / "PWNED"
+    files = {}
+    old = folder / "old_style.h5"  # the jmpm 0.1 layout: the scene as a repr, which was eval'ed
+    shutil.copy(good, old)
+    with h5py.File(old, "a") as f:
+        del f.attrs["scene_toml"]
+        f.attrs["scene"] = PAYLOAD.format(marker=marker)
+    files["old_style"] = old
+    code = folder / "code_in_toml.h5"
+    shutil.copy(good, code)
+    with h5py.File(code, "a") as f:
+        f.attrs["scene_toml"] = PAYLOAD.format(marker=marker)
+    files["code_in_toml"] = code
+    trunc = folder / "truncated.h5"
+    data = open(good, "rb").read()
+    trunc.write_bytes(data[: len(data) // 3])
+    files["truncated"] = trunc
+    foreign = folder / "foreign.h5"
+    with h5py.File(foreign, "w") as f:
+        f["x"] = np.arange(3)
+    files["foreign"] = foreign
+    shapes = folder / "shapes.h5"
+    shutil.copy(good, shapes)
+    with h5py.File(shapes, "a") as f:
+        del f["pore_pressure"]
+        f["pore_pressure"] = np.zeros((3, 2))
+    files["shapes"] = shapes
+    params = folder / "params.h5"
+    shutil.copy(good, params)
+    with h5py.File(params, "a") as f:
+        f.attrs["params"] = '{"E": "__import__(\'os\')"}'
+    files["params"] = params
+    return marker, files
+
+
+def test_crafted_or_damaged_run_files_never_run_code(tmp_path, capsys):
+    good = tmp_path / "partial.h5"
+    assert main(["run", "seed_column", "--t-end", "40", "--output-interval", "10", "--chunk", "1",
+                 "--out", str(good)]) == 0
+    with h5py.File(good, "a") as f:  # make it resumable
+        f.attrs["complete"] = False
+    ckpt = tmp_path / "checkpoint.h5"
+    shutil.copy(good, ckpt)
+    with h5py.File(ckpt, "a") as f:
+        del f["checkpoint/u_p"]
+        f["checkpoint/u_p"] = np.zeros((3, 3))
+    capsys.readouterr()
+    marker, files = _crafted_files(tmp_path, good)
+    files["checkpoint"] = ckpt
+    for kind, path in files.items():
+        commands = [["info", str(path)], ["plot", str(path), "--out", str(tmp_path / "figs")],
+                    ["export", str(path), "--vtk", str(tmp_path / "vtk")], ["run", "seed_column", "--out", str(path),
+                                                                            "--resume"]]
+        if kind == "checkpoint":
+            commands = [["run", "seed_column", "--out", str(path), "--resume"]]
+        for cmd in commands:
+            assert main(cmd) == 2, (kind, cmd)
+            line = _one_error_line(capsys)
+            assert str(path) in line, line
+    assert not marker.exists()
+
+
+def test_no_eval_exec_or_pickle_in_the_package():
+    root = os.path.join(os.path.dirname(jmpm.__file__))
+    bad = ("eval(", "exec(", "pickle", "allow_pickle", "__import__(", "literal_eval")
+    for folder, _, names in os.walk(root):
+        for n in names:
+            if n.endswith(".py"):
+                text = open(os.path.join(folder, n)).read()
+                for word in bad:
+                    assert word not in text, f"{word!r} in {os.path.join(folder, n)}"
 
 
 def test_killed_run_keeps_its_frames_and_resumes_to_the_same_answer(tmp_path):
@@ -61,7 +197,7 @@ def test_killed_run_keeps_its_frames_and_resumes_to_the_same_answer(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "jmpm.cli"] + args + ["--out", out], stderr=subprocess.PIPE,
                             env=env)
     buf = b""
-    while b"frame 5/" not in buf:
+    while b" 6/41 " not in buf:  # tqdm's "n/total": six frames written
         ch = proc.stderr.read(1)
         if not ch:
             break
@@ -71,11 +207,21 @@ def test_killed_run_keeps_its_frames_and_resumes_to_the_same_answer(tmp_path):
     partial = io.load(out)
     assert not partial["attrs"]["complete"]
     done = partial["attrs"]["frames_done"]
-    assert 5 <= done < 40 and len(partial["times"]) == done
+    assert 6 <= done < 41 and len(partial["times"]) == done
     assert main(["run", "seed_column", "--out", out, "--resume"]) == 0
     resumed = io.load(out)
-    assert resumed["attrs"]["complete"] and len(resumed["times"]) == 40
+    assert resumed["attrs"]["complete"] and len(resumed["times"]) == 41
     full = str(tmp_path / "full.h5")
     assert main(args[:-1] + ["--out", full]) == 0
     np.testing.assert_allclose(resumed["settlements"], io.load(full)["settlements"], rtol=1e-12)
     np.testing.assert_allclose(resumed["pore_pressure"], io.load(full)["pore_pressure"], rtol=1e-10, atol=1e-12)
+
+
+def test_float32_is_explicit_and_recorded(tmp_path):
+    out = str(tmp_path / "f32.h5")
+    assert main(RUN + ["--out", out, "--float32"]) == 0
+    run = io.load(out)
+    assert run["attrs"]["precision"] == "float32"
+    r64 = jmpm.simulate(jmpm.Params(), jmpm.scenes.seed_column(t_end=60.0, output_interval=10.0))
+    assert r64.precision == "float64"
+    np.testing.assert_allclose(run["settlements"][1:], np.asarray(r64.settlements)[1:], rtol=2e-3)

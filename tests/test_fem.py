@@ -1,7 +1,5 @@
 """The FEM reference on its own against Terzaghi, and the stored reference histories."""
 
-import os
-
 import numpy as np
 import pytest
 
@@ -10,9 +8,15 @@ pytest.importorskip("skfem")
 import jmpm  # noqa: E402
 from jmpm import fem  # noqa: E402
 from jmpm.analytic import Terzaghi  # noqa: E402
-from jmpm.fem.references import REFERENCES, compare, first_tenth, load_reference, load_scale, physics_key  # noqa: E402
-
-DATA = os.path.join(os.path.dirname(__file__), "data")
+from jmpm.fem.references import (  # noqa: E402
+    REFERENCES,
+    compare,
+    first_tenth,
+    load_reference,
+    load_scale,
+    physics_key,
+    reference_path,
+)
 
 
 def _fem_errors(scene, refine, dt):
@@ -39,7 +43,7 @@ def test_fem_converges_to_terzaghi(make):
 @pytest.mark.parametrize("name", sorted(REFERENCES))
 def test_stored_reference_matches_a_fresh_coarse_fem_run(name):
     """Regression guard: the stored file still agrees with today's FEM on a coarser mesh/step."""
-    stored = load_reference(os.path.join(DATA, f"{name}.h5"))
+    stored = load_reference(reference_path(name))
     make = REFERENCES[name][0]
     scene = make()
     assert stored["attrs"]["physics"] == physics_key(scene), "the scene changed: regenerate the references"

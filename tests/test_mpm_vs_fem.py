@@ -1,16 +1,12 @@
-"""MPM forward results against the stored FEM reference histories (tests/data, made by
-`python -m jmpm.fem.references tests/data`), the paper's own verification made permanent."""
-
-import os
+"""MPM forward results against the stored FEM reference histories (package data, made by
+`python -m jmpm.fem.references src/jmpm/data`), the paper's own verification made permanent."""
 
 import numpy as np
 import pytest
 
 import jmpm
 from jmpm.compare import mpm_dt
-from jmpm.fem.references import first_tenth, load_reference, load_scale
-
-DATA = os.path.join(os.path.dirname(__file__), "data")
+from jmpm.fem.references import first_tenth, load_reference, load_scale, reference_path
 
 
 def _run(name, t_end=None):
@@ -19,11 +15,12 @@ def _run(name, t_end=None):
     loading."""
     base = getattr(jmpm.scenes, name)()
     scene = base.replace(dt=mpm_dt(base), t_end=t_end or base.t_end)
-    ref = load_reference(os.path.join(DATA, f"{name}.h5"))
+    ref = load_reference(reference_path(name))
     r = jmpm.simulate(jmpm.Params(), scene)
     t = np.asarray(r.times)
     n = len(t)
     np.testing.assert_allclose(t, ref["times"][:n])
+    assert t[0] == 0 and np.all(ref["settlements"][0] == 0)
     later = t > first_tenth(base)
     q, _ = load_scale(scene)
     s_mpm, s_fem = np.asarray(r.settlements)[later], ref["settlements"][:n][later]

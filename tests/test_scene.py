@@ -19,9 +19,22 @@ def _scene(**kw):
         (lambda: Material(k=-1e-5), "permeability"),
         (lambda: Grid(-0.5, (2, 2)), "cell_size"),
         (lambda: _scene(bodies=(Rectangle(0, 0, 1.5, 1.0),)), "outside the grid"),
-        (lambda: _scene(loads=(SurfaceLoad(1.2, 2.0, Step(10.0)),)), "on no body surface"),
-        (lambda: _scene(gauges=(SettlementGauge(3.0),)), "on no body surface"),
-        (lambda: _scene(output_interval=0.015), "whole multiple of dt"),
+        (lambda: _scene(loads=(SurfaceLoad(1.2, 2.0, Step(10.0)),)), r"loads\[0\].*not entirely on a body"),
+        # a load reaching past the body is refused whatever its midpoint (the midpoint 0.6 m is on the body)
+        (lambda: _scene(loads=(SurfaceLoad(0.0, 1.2, Step(10.0)),)), r"nothing below x = 1 m"),
+        (lambda: _scene(loads=(SurfaceLoad(-0.5, 1.0, Step(10.0)),)), r"nothing below x = -0.5 m"),
+        (lambda: _scene(gauges=(SettlementGauge(3.0),)), r"gauges\[0\].*not entirely on a body"),
+        (lambda: _scene(gauges=(SettlementGauge(0.5, 1.5),)), r"gauges\[0\]"),
+        (lambda: _scene(sensors=((0.5, 1.8),)), r"sensors\[0\].*not in the soil"),  # in the empty row above
+        (lambda: _scene(t_end=0.25), r"t_end \(0.25 s\) must be a whole number of output intervals.*0.2 or 0.3 s"),
+        (lambda: _scene(t_end=0.05), r"use t_end = 0.1 s"),
+        (lambda: _scene(points_per_cell="2"), "points_per_cell must be an integer"),
+        (lambda: _scene(gravity="yes"), "gravity must be True or False"),
+        (lambda: _scene(sensors=(5.0,)), r"sensors\[0\]"),
+        (lambda: Grid(0.5, ("a", 2)), r"grid.shape\[0\]"),
+        (lambda: jmpm.Polygon(((0, 0), (1,), (1, 1))), "polygon vertex 1"),
+        (lambda: jmpm.Ramp("q", 10.0), "ramp.q must be a number"),
+        (lambda: _scene(output_interval=0.025), "whole multiple of dt"),
         (lambda: _scene(dt=-1.0), "dt must be > 0"),
         (lambda: _scene(walls=jmpm.Walls(left="glued")), "walls.left"),
         (lambda: _scene(points_per_cell=0), "points_per_cell"),
@@ -33,9 +46,20 @@ def test_bad_input_names_the_field(make, msg):
         make()
 
 
+def test_sensors_on_the_boundary_and_loads_over_touching_bodies_are_accepted():
+    s = _scene(sensors=((0.5, 0.0), (1.0, 1.5), (0.25, 0.75)))  # bottom edge, top corner, inside
+    assert s.sensor_positions.shape == (3, 2)
+    two = _scene(bodies=(Rectangle(0, 0, 0.5, 1.5), Rectangle(0.5, 0, 1.0, 1.0)), loads=(SurfaceLoad(0.0, 1.0, Step(1.0)),))
+    assert len(two.loads) == 1
+
+
 def test_builtin_scenes_and_overrides():
     s = jmpm.scenes.seed_column()
-    assert s.dt == 0.0005 and s.t_end == 3000.0 and s.n_steps == 6_000_000
+    assert s.dt == jmpm.stable_dt(s) or s.dt <= jmpm.stable_dt(s)  # dt = "auto" by default
+    assert s.dt > 0.008 * 0.99 and s.t_end == 3000.0 and s.n_frames == 301 and s.frame_times[0] == 0.0
+    paper = jmpm.scenes.seed_column(dt=0.0005)
+    assert paper.n_steps == 6_000_000
+    assert jmpm.Scene(grid=Grid(0.5, (2, 4)), bodies=(Rectangle(0, 0, 1, 1.5),)).dt > 0.008 * 0.99
     assert s.sensor_positions.shape == (10, 2)
     f = jmpm.scenes.strip_footing(cell_size=1.0, dt=0.01, t_end=100.0)
     assert f.grid.shape == (20, 11) and [g.name for g in f.gauges] == ["footing", "centre", "edge"]
@@ -52,3 +76,19 @@ def test_surface_load_resultant_equals_pressure_times_length():
     m = jmpm.discretize(f)
     total = m.load_dir_t.sum(axis=(0, 1))
     assert abs(float(total[1]) + 2.0) < 1e-12 and abs(float(total[0])) < 1e-12  # 2 m of footing, downward
+
+
+def test_params_errors_name_the_field():
+    scene = jmpm.scenes.seed_column(t_end=10.0)
+    for bad, name in ((jmpm.Params(k=-1e-5), r"params\.k \(permeability\)"), (jmpm.Params(nu=0.5), r"params\.nu"),
+                      (jmpm.Params(porosity=0.0), r"params\.porosity"), (jmpm.Params(E=float("nan")), r"params\.E")):
+        with pytest.raises(ConfigError, match=name):
+            jmpm.simulate(bad, scene)
+
+
+def test_a_scene_without_gauges_says_so():
+    scene = _scene(loads=(SurfaceLoad(0.0, 1.0, Step(10.0)),), dt=0.005)
+    r = jmpm.simulate(jmpm.Params(), scene)
+    assert r.settlements.shape == (11, 0)
+    with pytest.raises(ConfigError, match="has no settlement gauge"):
+        r.settlement

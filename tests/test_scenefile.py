@@ -62,7 +62,10 @@ step = { q = 10.0 }
         (("E = 4350.0", "E = -10.0"), r"material.E .*must be > 0 kPa"),
         (("E = 4350.0", "E = 4350.0\nnu = 0.5"), r"material.nu"),
         (("rectangle = [0.0, 0.0, 1.0, 1.5]", "rectangle = [0.0, 0.0, 3.0, 1.5]"), r"outside the grid"),
-        (("x0 = 0.0\nx1 = 1.0", "x0 = 2.0\nx1 = 3.0"), r"on no body surface"),
+        (("x0 = 0.0\nx1 = 1.0", "x0 = 2.0\nx1 = 3.0"), r"loads\[0\].*not entirely on a body"),
+        (("t_end = 1.0", "t_end = 1.2"), r"t_end \(1.2 s\) must be a whole number of output intervals"),
+        (("rectangle = [0.0, 0.0, 1.0, 1.5]", "polygon = [1.0, 2.0, 3.0]"), r"polygon vertex 0"),
+        (("t_end = 1.0", "t_end = 1.0\nsensors = [[0.5, 1.9]]"), r"sensors\[0\].*not in the soil"),
         (("[material]", "[material]\nshear = 1"), r"unknown key 'material.shear'"),
     ],
 )
@@ -95,12 +98,31 @@ def test_vtk_export_opens_with_meshio(tmp_path):
     assert main(["export", out, "--vtk", str(tmp_path / "vtk")]) == 0
     scene = jmpm.scenes.strip_footing(cell_size=1.0)
     n_p = jmpm.discretize(scene).x0_p.shape[0]
-    m = meshio.read(tmp_path / "vtk" / "particles_00001.vtu")
+    m = meshio.read(tmp_path / "vtk" / "particles_00002.vtu")
     assert m.points.shape == (n_p, 3)
     assert {"displacement", "p", "sigma_xx", "sigma_yy", "sigma_xy", "sigma_zz", "volume"} <= set(m.point_data)
-    p_ref = io.load(out)["fields"]["p"][1]
-    np.testing.assert_allclose(np.ravel(m.point_data["p"]), p_ref, rtol=1e-8, atol=1e-8 * np.abs(p_ref).max())  # 9 digits in the file
-    c = meshio.read(tmp_path / "vtk" / "cells_00001.vtu")
+    run = io.load(out)
+    np.testing.assert_array_equal(np.ravel(m.point_data["p"]), run["fields"]["p"][2])  # binary: every digit
+    np.testing.assert_array_equal(m.points[:, :2], run["fields"]["x"][2])
+    assert np.abs(run["fields"]["p"][2]).max() > 0
+    c = meshio.read(tmp_path / "vtk" / "cells_00002.vtu")
     assert c.cell_data["p"][0].shape[0] == scene.grid.shape[0] * scene.grid.shape[1]
-    assert (tmp_path / "vtk" / "particles.pvd").exists()
-    assert main(["export", str(tmp_path / "run.h5"), "--vtk", str(tmp_path / "v2")]) == 0
+    pvd = (tmp_path / "vtk" / "particles.pvd").read_text()
+    assert pvd.count("<DataSet") == 3 and 'timestep="0"' in pvd  # frames at t = 0, 0.16, 0.32 s
+    assert not [p for p in os.listdir(tmp_path / "vtk") if p.endswith(".partial")]
+
+
+def test_plots_of_a_2d_run_with_fields(tmp_path, capsys):
+    out = str(tmp_path / "strip.h5")
+    assert main(["run", "strip_footing", "--cell-size", "1.0", "--t-end", "0.48", "--output-interval", "0.16",
+                 "--fields", "--out", out]) == 0
+    figs = tmp_path / "figs"
+    assert main(["plot", out, "--out", str(figs), "--time", "0.3"]) == 0
+    names = sorted(os.listdir(figs))
+    assert names == ["strip_deformed.png", "strip_pressure.png", "strip_settlement.png"]  # no isochrones in 2D
+    assert all(os.path.getsize(figs / n) > 5000 for n in names)
+    capsys.readouterr()
+    assert main(["plot", out, "--out", str(figs), "--frame", "9"]) == 2
+    assert "--frame 9 is not in the file's 4 frames" in capsys.readouterr().err
+    assert main(["plot", out, "--out", str(figs), "--time", "5"]) == 2
+    assert "outside the saved" in capsys.readouterr().err

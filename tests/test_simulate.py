@@ -97,15 +97,10 @@ def test_dt_beyond_the_stability_limit_is_refused_with_a_stable_dt():
         jmpm.simulate(jmpm.Params(), scene)
 
 
-def test_an_unstable_run_stops_with_an_error(monkeypatch):
-    import importlib
-
-    sim = importlib.import_module("jmpm.simulate")  # the module, not the function
-
-    monkeypatch.setattr(sim, "_host_checks", lambda *a: None)  # bypass the up-front check
+def test_an_unstable_run_stops_with_an_error():
     scene = jmpm.scenes.seed_column(dt=0.02, t_end=200.0, output_interval=20.0)
     with pytest.raises(jmpm.SimulationError, match="unstable"):
-        jmpm.simulate(jmpm.Params(), scene)
+        jmpm.simulate(jmpm.Params(), scene, check_stability=False)  # past the up-front refusal
 
 
 def test_nonpositive_c_is_refused():

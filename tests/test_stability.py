@@ -1,24 +1,17 @@
 """The measured stability limit (jmpm.critical_dt) against the scheme itself, dry and saturated."""
 
-import importlib
 
 import numpy as np
 import pytest
 
 import jmpm
 
-sim = importlib.import_module("jmpm.simulate")
 
 
 def _survives(scene, factor, steps=2000):
     dt = factor * jmpm.critical_dt(scene)
     run = scene.replace(dt=dt, output_interval=dt * steps / 4, t_end=dt * steps)
-    check = sim._host_checks
-    sim._host_checks = lambda *a: None  # beyond the limit the up-front refusal would stop it
-    try:
-        r = jmpm.simulate(jmpm.Params(), run, throw=False)
-    finally:
-        sim._host_checks = check
+    r = jmpm.simulate(jmpm.Params(), run, throw=False, check_stability=False)  # past the up-front refusal
     s = np.asarray(r.settlement)
     m = scene.material
     static = 50.0 * 10.0 * (1 + m.nu) * (1 - 2 * m.nu) / (m.E * (1 - m.nu))  # q H / M

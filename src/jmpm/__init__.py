@@ -8,12 +8,27 @@ for the motion, backward Euler for the pressure).  Units: kN, m, s, Mg (stress i
     scene = jmpm.scenes.seed_column(dt=0.01)
     result = jmpm.simulate(jmpm.Params(E=4350.0, nu=0.45, k=5.52e-5), scene)
     result.times, result.settlement, result.pore_pressure
+
+Precision: `import jmpm` turns on JAX's 64-bit mode (``jax_enable_x64``), so every entry point
+computes in float64 unless float32 is asked for explicitly (``jmpm.simulate(..., dtype="float32")``,
+``jmpm run --float32``); `Result.precision` says which one ran.  The switch is process-wide: code
+beside jmpm that relies on JAX's float32 default should pass dtypes explicitly.
+
+Submodules (`jmpm.inverse`, `jmpm.fem`, `jmpm.io`, `jmpm.plotting`, `jmpm.compare`, ...) are
+imported on first use, so `import jmpm; jmpm.inverse.calibrate(...)` works without importing
+optax or scikit-fem up front.
 """
 
-from . import analytic, scenes
-from .scenefile import dump_scene, load_scene
-from .model import Params, discretize
-from .scene import (
+import importlib as _importlib
+
+import jax as _jax
+
+_jax.config.update("jax_enable_x64", True)
+
+from . import analytic, scenes  # noqa: E402
+from .scenefile import dump_scene, load_scene  # noqa: E402
+from .model import Params, discretize  # noqa: E402
+from .scene import (  # noqa: E402
     ConfigError,
     Drainage,
     Grid,
@@ -28,9 +43,30 @@ from .scene import (
     Table,
     Walls,
 )
-from .simulate import Result, SimulationError, critical_dt, simulate, simulate_cache_size, stable_dt
+from .simulate import (  # noqa: E402
+    Result,
+    SimulationError,
+    critical_dt,
+    simulate,
+    simulate_cache_size,
+    stable_dt,
+    validate_run,
+)
 
-__version__ = "0.1.0"
+_LAZY = ("inverse", "fem", "io", "plotting", "compare", "cli", "multigrid", "pressure", "grid", "material", "model",
+         "scene", "scenefile", "simulate", "step", "transfer")
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        return _importlib.import_module(f".{name}", __name__)
+    raise AttributeError(f"module 'jmpm' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_LAZY))
+
+__version__ = "0.2.0"
 
 __all__ = [
     "load_scene",
@@ -58,4 +94,5 @@ __all__ = [
     "simulate_cache_size",
     "stable_dt",
     "critical_dt",
+    "validate_run",
 ]

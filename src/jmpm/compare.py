@@ -4,7 +4,7 @@
 
 Runs `jmpm.simulate` on the scene (default cell size 0.5 m, 2 x 2 points per cell, dt from
 `jmpm.stable_dt` rounded to divide the output interval), reads the stored FEM history from
-tests/data (or runs the FEM with --fresh-fem), prints the largest differences after the first
+the package data (`jmpm.fem.references`; or runs the FEM with --fresh-fem), prints the largest differences after the first
 tenth of the loading and writes `<scene>_compare.png` (settlement of every gauge and pressure at
 every sensor against time).
 """
@@ -64,9 +64,6 @@ def plot_compare(mpm, ref, scene, path, theory=None):
 
 
 def run(name, out="out", dt=None, fresh_fem=False, data=None):
-    import jax
-
-    jax.config.update("jax_enable_x64", True)
     from . import scenes
     from .analytic import Terzaghi
     from .model import Params
@@ -83,10 +80,9 @@ def run(name, out="out", dt=None, fresh_fem=False, data=None):
         r = fem_simulate(None, base, refine=refine, dt=fdt)
         ref = dict(times=r.times, settlements=r.settlements, pore_pressure=r.pore_pressure)
     else:
-        from .fem.references import load_reference
+        from .fem.references import load_reference, reference_path
 
-        data = data or os.path.join(os.path.dirname(__file__), "..", "..", "tests", "data")
-        ref = load_reference(os.path.join(data, f"{name}.h5"))
+        ref = load_reference(os.path.join(data, f"{name}.h5") if data else reference_path(name))
     ds, dp = differences(mpm, ref, scene)
     theory = Terzaghi.for_scene(scene) if name in ("seed_column", "terzaghi") else None
     os.makedirs(out, exist_ok=True)
@@ -99,7 +95,7 @@ def main(argv=None):
     ap.add_argument("scene", choices=["seed_column", "terzaghi", "strip_footing", "bank_load"])
     ap.add_argument("--out", default="out")
     ap.add_argument("--dt", type=float, default=None, help="MPM time step [s] (default: stable, dividing the output interval)")
-    ap.add_argument("--fresh-fem", action="store_true", help="run the FEM instead of reading tests/data")
+    ap.add_argument("--fresh-fem", action="store_true", help="run the FEM instead of reading the stored reference")
     a = ap.parse_args(argv)
     scene, ds, dp, path = run(a.scene, a.out, a.dt, a.fresh_fem)
     print(f"{scene.name} (MPM dt = {scene.dt:.4g} s), after the first tenth of the loading:")

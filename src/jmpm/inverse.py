@@ -26,7 +26,6 @@ from typing import Sequence
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optax
 
 from .model import Params
 from .scene import ConfigError, Scene
@@ -54,14 +53,32 @@ class Series:
     weight: float = 1.0
 
     def __post_init__(self):
-        if self.kind not in ("settlement", "pressure"):
+        if not isinstance(self.kind, str) or self.kind not in ("settlement", "pressure"):
             raise ConfigError(f"observation kind must be 'settlement' or 'pressure', got {self.kind!r}")
-        t = np.asarray(self.times, float)
-        v = np.asarray(self.values, float)
+        if isinstance(self.index, bool) or not isinstance(self.index, (int, np.integer)) or self.index < 0:
+            raise ConfigError(f"observation index must be a gauge or sensor number >= 0, got {self.index!r}")
+        try:
+            t = np.asarray(self.times, float)
+            v = np.asarray(self.values, float)
+        except (TypeError, ValueError, OverflowError):
+            raise ConfigError("observation times and values must be arrays of numbers") from None
         if t.shape != v.shape or t.ndim != 1 or len(t) == 0:
             raise ConfigError("observation times and values must be 1-D arrays of the same length")
         if not (np.all(np.isfinite(t)) and np.all(np.isfinite(v))):
             raise ConfigError("observations contain NaN or infinite values")
+        if np.any(np.diff(t) < 0):
+            raise ConfigError("observation times must not decrease")
+        if self.sigma is not None:
+            try:
+                sig = np.broadcast_to(np.asarray(self.sigma, float), v.shape)
+            except (TypeError, ValueError):
+                raise ConfigError("observation sigma must be a number or one per value") from None
+            if not np.all(np.isfinite(sig) & (sig > 0)):
+                raise ConfigError("observation sigma (noise level) must be finite and > 0")
+        if isinstance(self.weight, bool) or not isinstance(self.weight, (int, float)) or not (
+                np.isfinite(self.weight) and self.weight > 0):
+            raise ConfigError(f"observation weight must be a number > 0, got {self.weight!r}")
+        object.__setattr__(self, "index", int(self.index))
         object.__setattr__(self, "times", t)
         object.__setattr__(self, "values", v)
 
@@ -78,18 +95,28 @@ def series_from_csv(path, kind, index=0, sigma=None, time_column="time", value_c
     """Read one history from a CSV file with a header (time [s], value) -> `Series`."""
     try:
         with open(path, newline="") as f:
-            rows = list(csv.DictReader(f))
-    except OSError as e:
+            reader = csv.DictReader(f)
+            rows = list(reader)
+            cols = list(reader.fieldnames or [])
+    except (OSError, UnicodeDecodeError, csv.Error) as e:
         raise ConfigError(f"cannot read observations from {path}: {e}") from None
     if not rows:
         raise ConfigError(f"{path}: no data rows")
-    cols = list(rows[0].keys())
-    value_column = value_column or [c for c in cols if c != time_column][0]
+    if time_column not in cols:
+        raise ConfigError(f"{path}: no column {time_column!r} (columns: {', '.join(map(str, cols))})")
+    if value_column is None:
+        others = [c for c in cols if c != time_column]
+        if not others:
+            raise ConfigError(f"{path}: no value column beside {time_column!r}")
+        value_column = others[0]
+    elif value_column not in cols:
+        raise ConfigError(f"{path}: no column {value_column!r} (columns: {', '.join(map(str, cols))})")
     try:
         t = [float(r[time_column]) for r in rows]
         v = [float(r[value_column]) for r in rows]
-    except (KeyError, ValueError) as e:
-        raise ConfigError(f"{path}: columns {time_column!r}, {value_column!r} must hold numbers ({e})") from None
+    except (TypeError, ValueError) as e:
+        raise ConfigError(f"{path}: columns {time_column!r}, {value_column!r} must hold numbers in every row "
+                          f"({e})") from None
     return Series(kind, index, np.array(t), np.array(v), sigma)
 
 
@@ -99,9 +126,17 @@ def series_from_hdf5(path, dataset_times, dataset_values, kind, index=0, sigma=N
 
     try:
         with h5py.File(path, "r") as f:
-            return Series(kind, index, f[dataset_times][()], f[dataset_values][()], sigma)
-    except (OSError, KeyError) as e:
-        raise ConfigError(f"cannot read observations from {path}: {e}") from None
+            data = []
+            for name in (dataset_times, dataset_values):
+                ds = f.get(name)
+                if not isinstance(ds, h5py.Dataset) or ds.dtype.kind not in "fiu":
+                    raise ConfigError(f"{path}: {name!r} is not a numeric dataset")
+                data.append(ds[()])
+    except ConfigError:
+        raise
+    except Exception as e:  # not HDF5, damaged, unreadable
+        raise ConfigError(f"cannot read observations from {path}: {type(e).__name__}: {e}") from None
+    return Series(kind, index, data[0], data[1], sigma)
 
 
 def synthetic(scene: Scene, params: Params, noise: float = 0.0, seed: int = 0, kinds=("settlement", "pressure"),
@@ -166,7 +201,7 @@ class _Problem:
             n_max = len(scene.gauges) if o.kind == "settlement" else len(scene.sensors)
             if not 0 <= o.index < n_max:
                 raise ConfigError(f"{o.kind} observation index {o.index} is not in the scene (has {n_max})")
-            if o.times.min() < 0 or o.times.max() > scene.n_frames * scene.output_interval + 1e-9:
+            if o.times.min() < 0 or o.times.max() > scene.frame_times[-1] + 1e-9:
                 raise ConfigError(f"{o.kind} observation times must lie within the simulated 0..{scene.t_end} s")
         self.bounds = {}
         for n in self.names:
@@ -176,7 +211,7 @@ class _Problem:
             if lo is not None and not (0 < lo < hi):
                 raise ConfigError(f"bounds for {n} must satisfy 0 < lo < hi, got {(lo, hi)}")
             self.bounds[n] = (lo, hi)
-        self.t_model = jnp.asarray(np.concatenate([[0.0], scene.output_interval * np.arange(1, scene.n_frames + 1)]))
+        self.t_model = jnp.asarray(scene.frame_times)
 
     def to_log(self, phi):
         out = []
@@ -211,7 +246,6 @@ class _Problem:
         res = []
         for o in self.obs:
             hist = r.settlements[:, o.index] if o.kind == "settlement" else r.pore_pressure[:, o.index]
-            hist = jnp.concatenate([jnp.zeros((1,), hist.dtype), hist])  # at rest at t = 0
             model = jnp.interp(jnp.asarray(o.times), self.t_model, hist)
             res.append((model - jnp.asarray(o.values)) / jnp.asarray(o.sigmas()))
         return jnp.concatenate(res)
@@ -252,6 +286,10 @@ def calibrate(scene: Scene, observations, initial: Params, fit=("k", "E"), *, bo
             raise ConfigError(f"initial {n} must be > 0, got {v}")
         start.append(np.log(float(v)))
     phi = prob.from_log(np.array(start))
+    try:
+        import optax
+    except ImportError:
+        raise ConfigError("calibrate needs optax: pip install 'jmpm[inverse]'") from None
     value_and_grad = jax.jit(jax.value_and_grad(prob.loss))
     loss_fn = jax.jit(prob.loss)
     if optimizer == "adam":

@@ -1,47 +1,100 @@
 """HDF5 files of runs (h5py): time series, field frames, the scene and parameters, units, version.
 
+A run file is data only: the scene is stored as its TOML text (`jmpm.dump_scene`) and read back
+through `jmpm.load_scene`'s validation, parameters as JSON numbers; nothing in a file is ever
+evaluated or unpickled, and a damaged or crafted file is refused with one `ConfigError` line.
+
 Layout of a run file:
 
-* datasets ``times`` (n,) [s], ``settlements`` (n, n_gauges) [m, down positive],
-  ``pore_pressure`` (n, n_sensors) [kPa], ``sensors`` (n_sensors, 2) [m], and with field output a
-  group ``fields`` (``x``, ``u`` [m], ``p`` [kPa], ``sigma`` [kPa, xx yy xy zz], ``vol`` [m2],
-  ``p_cell`` [kPa]), one row per frame;
-* attributes: ``scene`` (repr), ``scene_name``, ``params`` (JSON, physical units), ``units``,
-  ``jmpm_version``, ``frames_done``, ``n_frames``, and ``complete`` (True only once the run has
-  finished: a run that was killed leaves every frame it completed and ``complete = False``).
+* datasets ``times`` (n,) [s] (the first frame at t = 0), ``settlements`` (n, n_gauges)
+  [m, down positive], ``pore_pressure`` (n, n_sensors) [kPa], ``sensors`` (n_sensors, 2) [m], and
+  with field output a group ``fields`` (``x``, ``u`` [m], ``p`` [kPa], ``sigma`` [kPa, xx yy xy
+  zz], ``vol`` [m2], ``p_cell`` [kPa]), one row per frame;
+* attributes: ``scene_toml`` (the scene), ``scene_name``, ``params`` (JSON, physical units),
+  ``precision`` ("float64" or "float32"), ``units``, ``jmpm_version``, ``frames_done``,
+  ``n_frames``, and ``complete`` (True only once the run has finished: a run that was killed
+  leaves every frame it completed and ``complete = False``).
 
 Frames are appended as they are computed (`RunWriter`), so an interrupted run loses nothing it had
 finished.  A checkpoint (the solver state after the last written frame) is kept in the group
-``checkpoint`` for `jmpm run --resume`.
+``checkpoint``, one dataset per leaf named by its path in the state pytree, for `jmpm run --resume`.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
+import math
+import os
+import tempfile
 
 import h5py
 import numpy as np
 
+from .scene import ConfigError
+
 UNITS = ("times s; settlements m (positive downward); pore_pressure kPa (compression positive); sensors m; "
          "fields: x, u m; p, p_cell kPa; sigma kPa (xx, yy, xy, zz; tension positive); vol m2 per unit thickness")
+PARAM_NAMES = ("E", "nu", "k", "rho", "porosity", "Kf", "rho_w")
+FIELD_WIDTH = {"x": (2,), "u": (2,), "p": (), "sigma": (4,), "vol": (), "p_cell": ()}
 
 
 def params_dict(params, scene) -> dict:
     """Every material parameter as a float (the scene's where None)."""
-    from .model import Params
-
     return {n: float(getattr(scene.material, n) if getattr(params, n) is None else getattr(params, n))
-            for n in Params._NAMES}
+            for n in PARAM_NAMES}
+
+
+@contextlib.contextmanager
+def atomic_path(path):
+    """Yield a temporary name beside `path`; rename it to `path` only if the block succeeds, so a
+    failure never leaves a half-written file under the final name."""
+    folder = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=".partial", dir=folder)
+    os.close(fd)
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def prepare_output(path, *, overwrite: bool = False, what: str = "output file") -> None:
+    """Refuse an output path that cannot be written (a folder on the way is a file, no permission)
+    or that exists (unless `overwrite`); create missing folders.
+
+    Raises:
+        ConfigError: naming the path and what to do.
+    """
+    path = os.path.abspath(path)
+    if os.path.isdir(path):
+        raise ConfigError(f"cannot write {what} {path}: it is a folder")
+    if os.path.exists(path) and not overwrite:
+        raise ConfigError(f"{what} {path} exists: pass --force to overwrite it (or --resume to continue a run)")
+    folder = os.path.dirname(path)
+    try:
+        os.makedirs(folder, exist_ok=True)
+    except (FileExistsError, NotADirectoryError):
+        raise ConfigError(f"cannot write {what} {path}: a part of {folder} is a file, not a folder") from None
+    except OSError as e:
+        raise ConfigError(f"cannot write {what} {path}: {e.strerror or e}") from None
+    if not os.access(folder, os.W_OK):
+        raise ConfigError(f"cannot write {what} {path}: no permission to write in {folder}")
 
 
 class RunWriter:
     """Append frames of a run to an HDF5 file as they come."""
 
-    def __init__(self, path, scene, params, mode="w"):
+    def __init__(self, path, scene, params, mode="w", precision="float64"):
         from . import __version__
+        from .scenefile import dump_scene
 
         self.path = path
-        self.f = h5py.File(path, mode)
+        try:
+            self.f = h5py.File(path, mode)
+        except OSError as e:
+            raise ConfigError(f"cannot write run file {path}: {e}") from None
         f = self.f
         if mode == "w":
             n_g, n_s = len(scene.gauges), len(scene.sensors)
@@ -49,9 +102,10 @@ class RunWriter:
             f.create_dataset("settlements", shape=(0, n_g), maxshape=(None, n_g), dtype="f8")
             f.create_dataset("pore_pressure", shape=(0, n_s), maxshape=(None, n_s), dtype="f8")
             f["sensors"] = scene.sensor_positions
-            f.attrs["scene"] = repr(scene)
+            f.attrs["scene_toml"] = dump_scene(scene)
             f.attrs["scene_name"] = scene.name
             f.attrs["params"] = json.dumps(params_dict(params, scene))
+            f.attrs["precision"] = precision
             f.attrs["units"] = UNITS
             f.attrs["jmpm_version"] = __version__
             f.attrs["n_frames"] = scene.n_frames
@@ -71,7 +125,8 @@ class RunWriter:
         for k, v in chunk["fields"].items():
             g = f.require_group("fields")
             if k not in g:
-                g.create_dataset(k, shape=(0,) + v.shape[1:], maxshape=(None,) + v.shape[1:], dtype="f8")
+                g.create_dataset(k, shape=(0,) + v.shape[1:], maxshape=(None,) + v.shape[1:], dtype="f8",
+                                 chunks=(1,) + v.shape[1:])
             g[k].resize(n0 + n, axis=0)
             g[k][n0:] = v
         if checkpoint:
@@ -80,12 +135,10 @@ class RunWriter:
         f.flush()
 
     def _checkpoint(self, state):
-        import jax
-
         if "checkpoint" in self.f:
             del self.f["checkpoint"]
         g = self.f.create_group("checkpoint")
-        for name, leaf in zip(state.__dataclass_fields__, jax.tree_util.tree_leaves(state)):
+        for name, leaf in state_leaves(state):
             g[name] = np.asarray(leaf)
 
     def close(self, complete: bool):
@@ -93,127 +146,259 @@ class RunWriter:
         self.f.close()
 
 
+def state_leaves(state) -> list:
+    """(path name, leaf) of every leaf of a state pytree, by `tree_flatten_with_path` (nested
+    fields get names like ``law/eps_p``)."""
+    import jax
+
+    out = []
+    for path, leaf in jax.tree_util.tree_flatten_with_path(state)[0]:
+        parts = []
+        for k in path:
+            part = getattr(k, "name", None)
+            part = getattr(k, "key", part) if part is None else part
+            part = getattr(k, "idx", part) if part is None else part
+            parts.append(str(part))
+        out.append(("/".join(parts), leaf))
+    return out
+
+
 def read_checkpoint(path, like_state):
-    """The solver state stored in a run file, shaped like `like_state` (a `State`)."""
+    """The solver state stored in a run file, shaped like `like_state` (a `State`).
+
+    Raises:
+        ConfigError: the checkpoint is missing, or a leaf is missing or of another shape.
+    """
     import jax
     import jax.numpy as jnp
 
-    with h5py.File(path, "r") as f:
-        g = f["checkpoint"]
-        leaves = [jnp.asarray(g[name][()], dtype=getattr(leaf, "dtype", None))
-                  for name, leaf in zip(like_state.__dataclass_fields__, jax.tree_util.tree_leaves(like_state))]
+    def bad(what):
+        return ConfigError(f"{path}: the checkpoint cannot be resumed ({what}); start the run again")
+
+    leaves = []
+    try:
+        with h5py.File(path, "r") as f:
+            if not isinstance(f.get("checkpoint"), h5py.Group):
+                raise bad("no checkpoint group")
+            g = f["checkpoint"]
+            for name, leaf in state_leaves(like_state):
+                ds = g.get(name)
+                if not isinstance(ds, h5py.Dataset):
+                    raise bad(f"no dataset {name!r}")
+                if ds.shape != tuple(leaf.shape) or ds.dtype.kind not in "fiub":
+                    raise bad(f"{name!r} has shape {ds.shape} and type {ds.dtype}, expected {tuple(leaf.shape)}")
+                v = ds[()]
+                if v.dtype.kind == "f" and not np.all(np.isfinite(v)):
+                    raise bad(f"{name!r} holds NaN or infinite values")
+                leaves.append(jnp.asarray(v, dtype=leaf.dtype))
+    except OSError as e:
+        raise bad(str(e)) from None
     return jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(like_state), leaves)
 
 
 def save(result, path, params=None):
-    """Write a finished `jmpm.Result` (or `jmpm.fem.FEMResult`) to an HDF5 run file."""
+    """Write a finished `jmpm.Result` (or `jmpm.fem.FEMResult`) to an HDF5 run file (atomically:
+    the file appears only once it is complete)."""
     from .model import Params
 
     scene = result.scene
-    w = RunWriter(path, scene, params or Params())
-    fields = {k: np.asarray(v) for k, v in getattr(result, "fields", {}).items()
-              if np.asarray(v).ndim >= 1 and np.asarray(v).shape[0] == len(np.asarray(result.times))}
-    w.append(dict(times=np.asarray(result.times), settlements=np.asarray(result.settlements),
-                  pore_pressure=np.asarray(result.pore_pressure), fields=fields), checkpoint=False)
-    w.close(complete=True)
+    with atomic_path(path) as tmp:
+        w = RunWriter(tmp, scene, params or Params(), precision=getattr(result, "precision", "float64"))
+        fields = {k: np.asarray(v) for k, v in getattr(result, "fields", {}).items()
+                  if np.asarray(v).ndim >= 1 and np.asarray(v).shape[0] == len(np.asarray(result.times))}
+        w.append(dict(times=np.asarray(result.times), settlements=np.asarray(result.settlements),
+                      pore_pressure=np.asarray(result.pore_pressure), fields=fields), checkpoint=False)
+        w.close(complete=True)
     return path
 
 
+# -- reading, with every part checked -------------------------------------------------------------
+
+
+class _Bad(Exception):
+    pass
+
+
+def _attr(attrs, name, kind):
+    if name not in attrs:
+        raise _Bad(f"attribute {name!r} is missing")
+    v = attrs[name]
+    if isinstance(v, bytes):
+        v = v.decode("utf-8", "replace")
+    if kind is str:
+        if not isinstance(v, str):
+            raise _Bad(f"attribute {name!r} is not text")
+        return v
+    if kind is bool:
+        if not isinstance(v, (bool, np.bool_)):
+            raise _Bad(f"attribute {name!r} is not true/false")
+        return bool(v)
+    if kind is int:
+        if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)) or v < 0:
+            raise _Bad(f"attribute {name!r} is not a count")
+        return int(v)
+    raise AssertionError(kind)
+
+
+def _dataset(f, name, ndim):
+    ds = f.get(name)
+    if not isinstance(ds, h5py.Dataset):
+        raise _Bad(f"dataset {name!r} is missing")
+    if ds.dtype.kind not in "fiu" or ds.ndim != ndim:
+        raise _Bad(f"dataset {name!r} is not a {ndim}-D numeric array")
+    return np.asarray(ds[()], dtype=float)
+
+
 def load(path) -> dict:
-    """Read a run file: dict with the datasets, "fields" (dict) and "attrs" (params decoded)."""
+    """Read and check a run file: dict with the datasets, "fields" (dict), "attrs" (params
+    decoded) and "scene" (the validated `jmpm.Scene`).
+
+    Raises:
+        ConfigError: one line naming the file and what is wrong (not HDF5, not a jmpm run file,
+            damaged, written by a jmpm that stored the scene as code, inconsistent shapes).
+    """
+    from .scenefile import scene_from_text
+
     try:
         f = h5py.File(path, "r")
-    except OSError as e:
-        from .scene import ConfigError
+    except FileNotFoundError:
+        raise ConfigError(f"run file {path} does not exist") from None
+    except Exception as e:  # h5py raises OSError and others for damaged or foreign files
+        raise ConfigError(f"cannot read run file {path}: not an HDF5 file or damaged ({type(e).__name__})") from None
+    try:
+        with f:
+            attrs = dict(f.attrs)
+            if "scene_toml" not in attrs and "scene" in attrs:
+                raise _Bad("it was written by jmpm 0.1, which stored the scene as Python code; that is not read "
+                           "(it could run code): run the scene again")
+            text = _attr(attrs, "scene_toml", str)
+            out = {"times": _dataset(f, "times", 1), "settlements": _dataset(f, "settlements", 2),
+                   "pore_pressure": _dataset(f, "pore_pressure", 2), "sensors": _dataset(f, "sensors", 2)}
+            fields = {}
+            if "fields" in f:
+                g = f["fields"]
+                if not isinstance(g, h5py.Group):
+                    raise _Bad("'fields' is not a group")
+                for k in g:
+                    if k not in FIELD_WIDTH:
+                        raise _Bad(f"unknown field {k!r}")
+                    fields[k] = _dataset(g, k, 2 + len(FIELD_WIDTH[k]))
+            dec = {"scene_name": _attr(attrs, "scene_name", str), "jmpm_version": _attr(attrs, "jmpm_version", str),
+                   "n_frames": _attr(attrs, "n_frames", int), "frames_done": _attr(attrs, "frames_done", int),
+                   "complete": _attr(attrs, "complete", bool), "scene_toml": text,
+                   "precision": _attr(attrs, "precision", str), "units": attrs.get("units", "")}
+            try:
+                params = json.loads(_attr(attrs, "params", str))
+                names = json.loads(_attr(attrs, "gauge_names", str))
+            except (json.JSONDecodeError, RecursionError):
+                raise _Bad("attribute 'params' or 'gauge_names' is not JSON") from None
+            if not (isinstance(params, dict) and set(params) == set(PARAM_NAMES)
+                    and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                            for v in params.values())):
+                raise _Bad(f"attribute 'params' must give the numbers {', '.join(PARAM_NAMES)}")
+            if not (isinstance(names, list) and all(isinstance(n, str) for n in names)):
+                raise _Bad("attribute 'gauge_names' must be a list of names")
+            if dec["precision"] not in ("float64", "float32"):
+                raise _Bad("attribute 'precision' must be float64 or float32")
+            dec["params"], dec["gauge_names"] = params, names
+    except _Bad as e:
+        raise ConfigError(f"{path} is not a readable jmpm run file: {e}") from None
+    except ConfigError:
+        raise
+    except Exception as e:  # a damaged dataset (h5py/OSError/ValueError on read)
+        raise ConfigError(f"{path} is damaged: {type(e).__name__}: {str(e)[:200]}") from None
+    try:
+        scene = scene_from_text(text, f"{path} (stored scene)")
+    except ConfigError as e:
+        raise ConfigError(f"{path} is not a readable jmpm run file: {e}") from None
 
-        raise ConfigError(f"cannot read run file {path}: {e}") from None
-    with f:
-        out = {k: f[k][()] for k in ("times", "settlements", "pore_pressure", "sensors")}
-        out["fields"] = {k: v[()] for k, v in f["fields"].items()} if "fields" in f else {}
-        attrs = dict(f.attrs)
-    attrs["params"] = json.loads(attrs["params"])
-    attrs["gauge_names"] = json.loads(attrs.get("gauge_names", "[]"))
-    out["attrs"] = attrs
+    def need(cond, what):
+        if not cond:
+            raise ConfigError(f"{path} is not a readable jmpm run file: {what}")
+
+    n = len(out["times"])
+    need(out["settlements"].shape == (n, len(scene.gauges)), "settlements do not match the scene's gauges")
+    need(out["pore_pressure"].shape == (n, len(scene.sensors)), "pore_pressure does not match the scene's sensors")
+    need(out["sensors"].shape == (len(scene.sensors), 2), "sensors do not match the scene")
+    need(len(dec["gauge_names"]) == len(scene.gauges), "gauge_names do not match the scene")
+    need(dec["n_frames"] == scene.n_frames, "n_frames does not match the scene")
+    need(dec["frames_done"] == n <= dec["n_frames"], f"frames_done = {dec['frames_done']} but {n} frames stored")
+    need(np.all(np.isfinite(out["times"])) and np.all(np.diff(out["times"]) > 0), "times are not increasing")
+    for k, v in fields.items():
+        need(v.shape[0] == n and v.shape[2:] == FIELD_WIDTH[k], f"field {k!r} has shape {v.shape}")
+    out["fields"] = fields
+    out["attrs"] = dec
+    out["scene"] = scene
     return out
 
 
 # -- ParaView output -----------------------------------------------------------------------------
 
 
-def _vtu(path, points, cells, cell_type, point_data=None, cell_data=None):
-    """Write an ASCII VTK UnstructuredGrid (.vtu) file."""
-
-    def arr(name, a):
-        a = np.asarray(a, float)
-        nc = 1 if a.ndim == 1 else a.shape[1]
-        body = " ".join(f"{v:.9g}" for v in a.ravel())
-        return f'<DataArray type="Float64" Name="{name}" NumberOfComponents="{nc}" format="ascii">{body}</DataArray>'
-
-    pts = np.zeros((len(points), 3))
-    pts[:, :2] = points
-    n_per = cells.shape[1]
-    conn = " ".join(str(int(i)) for i in cells.ravel())
-    offs = " ".join(str(n_per * (i + 1)) for i in range(len(cells)))
-    types = " ".join([str(cell_type)] * len(cells))
-    pd = "".join(arr(k, v) for k, v in (point_data or {}).items())
-    cd = "".join(arr(k, v) for k, v in (cell_data or {}).items())
-    with open(path, "w") as f:
-        f.write('<?xml version="1.0"?>\n<VTKFile type="UnstructuredGrid" version="0.1" byte_order="LittleEndian">'
-                f'<UnstructuredGrid><Piece NumberOfPoints="{len(pts)}" NumberOfCells="{len(cells)}">'
-                f"<PointData>{pd}</PointData><CellData>{cd}</CellData>"
-                f"<Points>{arr('Points', pts)}</Points>"
-                f'<Cells><DataArray type="Int64" Name="connectivity" format="ascii">{conn}</DataArray>'
-                f'<DataArray type="Int64" Name="offsets" format="ascii">{offs}</DataArray>'
-                f'<DataArray type="UInt8" Name="types" format="ascii">{types}</DataArray></Cells>'
-                "</Piece></UnstructuredGrid></VTKFile>\n")
-
-
 def _pvd(path, entries):
     with open(path, "w") as f:
         f.write('<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1"><Collection>\n')
         for t, name in entries:
-            f.write(f'<DataSet timestep="{t:.9g}" file="{name}"/>\n')
+            f.write(f'<DataSet timestep="{t:.12g}" file="{name}"/>\n')
         f.write("</Collection></VTKFile>\n")
 
 
-def export_vtk(path, folder, scene=None) -> list:
-    """Write a ParaView time series of a run file: particles (points with every field) and grid cells
-    (excess pore pressure), as .vtu frames and particles.pvd / cells.pvd collections.
+def _write_vtu(path, mesh):
+    import meshio
+
+    with atomic_path(path) as tmp:
+        meshio.vtu.write(tmp, mesh, binary=True, compression="zlib")
+
+
+def export_vtk(path, folder) -> list:
+    """Write a ParaView time series of a run file with meshio: particles (vertex cells with every
+    field, binary zlib-compressed .vtu per frame) and grid cells (excess pore pressure), with the
+    collections particles.pvd / cells.pvd (written last, each file renamed into place only when
+    complete).
 
     Returns the two .pvd paths.  The run must have been made with fields (`--fields`).
+
+    Raises:
+        ConfigError: unreadable run file, no fields, or a folder that cannot be written.
     """
-    import os
+    import meshio
 
     from .model import grid_spec
-    from .scene import ConfigError
 
     run = load(path)
     if not run["fields"]:
         raise ConfigError(f"{path} has no field frames: run with --fields (scene.save_fields = true)")
-    if scene is None:
-        from .cli import scene_from_repr
-
-        scene = scene_from_repr(run["attrs"]["scene"])
+    scene = run["scene"]
     spec = grid_spec(scene)
-    os.makedirs(folder, exist_ok=True)
+    if os.path.exists(folder) and not os.path.isdir(folder):
+        raise ConfigError(f"cannot export to {folder}: it is a file")
+    try:
+        os.makedirs(folder, exist_ok=True)
+    except OSError as e:
+        raise ConfigError(f"cannot export to {folder}: {e.strerror or e}") from None
     F = run["fields"]
-    nodes = spec.node_xy()
+    nodes = np.zeros((spec.n_nodes, 3))
+    nodes[:, :2] = spec.node_xy()
     quads = spec.cell_nodes()
-    p_list, c_list = [], []
     n_p = F["x"].shape[1]
     verts = np.arange(n_p)[:, None]
+    p_list, c_list = [], []
     for i, t in enumerate(run["times"]):
+        pts = np.zeros((n_p, 3))
+        pts[:, :2] = F["x"][i]
         u3 = np.zeros((n_p, 3))
         u3[:, :2] = F["u"][i]
-        pdata = {"displacement": u3, "p": F["p"][i], "sigma_xx": F["sigma"][i][:, 0], "sigma_yy": F["sigma"][i][:, 1],
-                 "sigma_xy": F["sigma"][i][:, 2], "sigma_zz": F["sigma"][i][:, 3], "volume": F["vol"][i]}
+        s = F["sigma"][i]
+        pdata = {"displacement": u3, "p": F["p"][i], "sigma_xx": s[:, 0], "sigma_yy": s[:, 1], "sigma_xy": s[:, 2],
+                 "sigma_zz": s[:, 3], "volume": F["vol"][i]}
         name = f"particles_{i:05d}.vtu"
-        _vtu(os.path.join(folder, name), F["x"][i], verts, 1, point_data=pdata)
+        _write_vtu(os.path.join(folder, name), meshio.Mesh(pts, [("vertex", verts)], point_data=pdata))
         p_list.append((t, name))
         cname = f"cells_{i:05d}.vtu"
-        _vtu(os.path.join(folder, cname), nodes, quads, 9, cell_data={"p": F["p_cell"][i]})
+        _write_vtu(os.path.join(folder, cname), meshio.Mesh(nodes, [("quad", quads)], cell_data={"p": [F["p_cell"][i]]}))
         c_list.append((t, cname))
     out = [os.path.join(folder, "particles.pvd"), os.path.join(folder, "cells.pvd")]
-    _pvd(out[0], p_list)
-    _pvd(out[1], c_list)
+    for pvd, entries in zip(out, (p_list, c_list)):
+        with atomic_path(pvd) as tmp:
+            _pvd(tmp, entries)
     return out

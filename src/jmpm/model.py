@@ -72,7 +72,7 @@ class Model:
     cg_maxiter: int = static()
     preconditioner: str = static()
     save_every: int = static()
-    n_frames: int = static()
+    n_intervals: int = static()  # output intervals of the time loop (frames after t = 0)
     drained: tuple = static()
     save_fields: bool = static()
     unroll: int = static()  # steps per iteration of the compiled time loop (small scenes: loop overhead)
@@ -95,7 +95,7 @@ class Model:
 
     @property
     def n_steps(self) -> int:
-        return self.save_every * self.n_frames
+        return self.save_every * self.n_intervals
 
 
 def material_points(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
@@ -219,7 +219,7 @@ def _discretize_host(scene: Scene):
         cg_maxiter=int(maxiter),
         preconditioner=scene.preconditioner,
         save_every=scene.save_every,
-        n_frames=scene.n_frames,
+        n_intervals=scene.n_intervals,
         drained=drained_tuple(scene.drainage),
         save_fields=bool(scene.save_fields),
         # a small scene's step is a few microseconds of work: unrolling the time loop removes most of
@@ -247,10 +247,10 @@ def discretize(scene: Scene, dtype=None) -> Model:
 
     Args:
         scene: the scene.
-        dtype: float dtype of the arrays (default: JAX's default float, float64 under x64).
+        dtype: float dtype of the arrays (default float64).
     """
     static_fields, arrays = _discretize_host(scene)
-    dtype = dtype or jnp.zeros(()).dtype
+    dtype = dtype or jnp.float64
     conv = {
         k: jnp.asarray(v, dtype=jnp.int32 if v.dtype.kind in "iu" else dtype) for k, v in arrays.items()
     }

@@ -1,4 +1,4 @@
-"""Cell-centred pore pressure: the grid operators of DESIGN §3 and the Schur pressure system.
+"""Cell-centred pore pressure: the grid operators of the u-p scheme (README, "Method and signs") and the Schur pressure system.
 
 Excess pore pressure ``p_E`` [kPa, compression positive] lives at the centres of the grid cells that
 hold material ("active" cells); empty cells are outside the system (p = 0 there).  With total stress
@@ -129,7 +129,7 @@ def apply_laplacian(spec: GridSpec, faces: Faces, p_E) -> jnp.ndarray:
 
 @pytree
 class PressureSystem:
-    """The Schur complement operator A for one step (DESIGN §3); `jmpm.multigrid.assemble_stencil` assembles it."""
+    """The Schur complement operator A for one step (README, "Method and signs"); `jmpm.multigrid.assemble_stencil` assembles it."""
 
     G_E: jnp.ndarray  # (n_cells, 4, 2) [m]
     minv_I: jnp.ndarray  # (n_nodes, 2) inverse lumped mass, 0 on fixed / massless dofs [1/Mg]

@@ -3,7 +3,7 @@
 A `Scene` is a plain, frozen, validated Python object (host side, no JAX).  `discretize(scene)`
 turns it into the fixed-size arrays the compiled step works on (material points, tracers, masks).
 
-Units (DESIGN §2): kN, m, s, Mg.  Stress and pressure in kPa, density in Mg/m3, permeability
+Units: kN, m, s, Mg.  Stress and pressure in kPa, density in Mg/m3, permeability
 (hydraulic conductivity) in m/s, bulk moduli in kPa.  Coordinates: x to the right, y upward.
 Excess pore pressure is positive in compression.
 
@@ -99,12 +99,36 @@ def _require(cond: bool, msg: str) -> None:
 
 
 def _finite(name: str, value: float) -> float:
+    if isinstance(value, (bool, str, bytes)):  # float("1") and float(True) would pass silently
+        raise ConfigError(f"{name} must be a number, got {value!r}")
     try:
         v = float(value)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise ConfigError(f"{name} must be a number, got {value!r}") from None
     _require(math.isfinite(v), f"{name} must be finite, got {value!r}")
     return v
+
+
+def _integer(name: str, value, lo: int, hi: int) -> int:
+    """An integer lo..hi (an integral float such as 2.0 is accepted)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ConfigError(f"{name} must be an integer {lo}..{hi}, got {value!r}")
+    _require(math.isfinite(value) and int(value) == value and lo <= int(value) <= hi,
+             f"{name} must be an integer {lo}..{hi}, got {value!r}")
+    return int(value)
+
+
+def _items(name: str, value) -> tuple:
+    """A list or tuple as a tuple (a single object as a 1-tuple for bodies)."""
+    if isinstance(value, (list, tuple)):
+        return tuple(value)
+    if name == "bodies" and isinstance(value, (Rectangle, Polygon)):
+        return (value,)
+    raise ConfigError(f"{name} must be a list, got {value!r}")
+
+
+MAX_CELLS = 50_000_000  # a grid beyond this does not fit in memory (arrays of several fields per cell)
+MAX_FRAMES = 10_000_000
 
 
 # --------------------------------------------------------------------------------------------
@@ -129,15 +153,16 @@ class Grid:
     def __post_init__(self):
         h = _finite("grid.cell_size", self.cell_size)
         _require(h > 0, f"grid.cell_size must be > 0 m, got {self.cell_size}")
-        _require(
-            len(self.shape) == 2 and all(int(n) == n and n >= 1 for n in self.shape),
-            f"grid.shape must be two positive integers (nx, ny), got {self.shape}",
-        )
+        shape = self.shape if isinstance(self.shape, (list, tuple)) else ()
+        _require(len(shape) == 2, f"grid.shape must be two positive integers (nx, ny), got {self.shape!r}")
+        nx = _integer("grid.shape[0]", shape[0], 1, MAX_CELLS)
+        ny = _integer("grid.shape[1]", shape[1], 1, MAX_CELLS)
+        _require(nx * ny <= MAX_CELLS, f"grid.shape {nx} x {ny} has more than {MAX_CELLS} cells")
+        origin = self.origin if isinstance(self.origin, (list, tuple)) else ()
+        _require(len(origin) == 2, f"grid.origin must be (x0, y0) in m, got {self.origin!r}")
         object.__setattr__(self, "cell_size", h)
-        object.__setattr__(self, "shape", (int(self.shape[0]), int(self.shape[1])))
-        object.__setattr__(
-            self, "origin", (_finite("grid.origin[0]", self.origin[0]), _finite("grid.origin[1]", self.origin[1]))
-        )
+        object.__setattr__(self, "shape", (nx, ny))
+        object.__setattr__(self, "origin", (_finite("grid.origin[0]", origin[0]), _finite("grid.origin[1]", origin[1])))
 
     @property
     def extent(self) -> tuple[float, float, float, float]:
@@ -153,9 +178,13 @@ class Polygon:
     vertices: tuple[tuple[float, float], ...]
 
     def __post_init__(self):
-        v = tuple((float(a), float(b)) for a, b in self.vertices)
+        pts = _items("polygon vertices", self.vertices)
+        v = []
+        for i, p in enumerate(pts):
+            _require(isinstance(p, (list, tuple)) and len(p) == 2, f"polygon vertex {i} must be (x, y) in m, got {p!r}")
+            v.append((_finite(f"polygon vertex {i} x", p[0]), _finite(f"polygon vertex {i} y", p[1])))
+        v = tuple(v)
         _require(len(v) >= 3, f"a polygon needs at least 3 vertices, got {len(v)}")
-        _require(all(math.isfinite(c) for p in v for c in p), "polygon vertices must be finite")
         object.__setattr__(self, "vertices", v)
         _require(abs(self.area) > 0, "polygon has zero area")
 
@@ -175,6 +204,15 @@ class Polygon:
         with np.errstate(divide="ignore", invalid="ignore"):
             x_at = xa + (y - ya) * (xb - xa) / (yb - ya)
         return (np.sum(crosses & (x < x_at), axis=1) % 2) == 1
+
+    def distance(self, pts: np.ndarray) -> np.ndarray:
+        """Distance [m] of each point (n, 2) to the polygon's boundary."""
+        v = np.asarray(self.vertices)
+        a, b = v[None, :, :], np.roll(v, -1, axis=0)[None, :, :]
+        p = np.asarray(pts, float)[:, None, :]
+        d = b - a
+        t = np.clip(np.sum((p - a) * d, axis=2) / np.maximum(np.sum(d * d, axis=2), 1e-300), 0.0, 1.0)
+        return np.min(np.linalg.norm(p - (a + t[:, :, None] * d), axis=2), axis=1)
 
     def top(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Highest boundary point above each x: (y_top, outward unit normal), NaN where none."""
@@ -227,6 +265,18 @@ def _as_polygon(shape: Shape) -> Polygon:
 # --------------------------------------------------------------------------------------------
 
 
+def check_material_values(v: dict, prefix: str = "") -> None:
+    """The one rule for material values (floats by name), for `Material` and for concrete `Params`;
+    the message names the field as `prefix + name`."""
+    _require(v["E"] > 0, f"{prefix}E (Young's modulus) must be > 0 kPa, got {v['E']}")
+    _require(0.0 <= v["nu"] < 0.5, f"{prefix}nu (Poisson's ratio) must be in [0, 0.5), got {v['nu']}")
+    _require(v["rho"] > 0, f"{prefix}rho (mixture density) must be > 0 Mg/m3, got {v['rho']}")
+    _require(v["k"] >= 0, f"{prefix}k (permeability) must be >= 0 m/s, got {v['k']}")
+    _require(0 < v["porosity"] < 1, f"{prefix}porosity must be in (0, 1), got {v['porosity']}")
+    _require(v["Kf"] > 0, f"{prefix}Kf (water bulk modulus) must be > 0 kPa, got {v['Kf']}")
+    _require(v["rho_w"] > 0, f"{prefix}rho_w (water density) must be > 0 Mg/m3, got {v['rho_w']}")
+
+
 @dataclass(frozen=True)
 class Material:
     """Linear elastic, plane-strain soil skeleton saturated with water.
@@ -240,7 +290,7 @@ class Material:
         Kf: bulk modulus of the pore water [kPa].
         rho_w: density of the pore water [Mg/m3].
 
-    Defaults other than E, nu, rho and k are DESIGN §1's choices (the paper does not give them).
+    Defaults other than E, nu, rho and k are the project's choices (the paper does not give them).
     """
 
     E: float = 4350.0
@@ -252,15 +302,10 @@ class Material:
     rho_w: float = 1.0
 
     def __post_init__(self):
-        for f in dataclasses.fields(self):
-            object.__setattr__(self, f.name, _finite(f"material.{f.name}", getattr(self, f.name)))
-        _require(self.E > 0, f"material.E (Young's modulus) must be > 0 kPa, got {self.E}")
-        _require(0.0 <= self.nu < 0.5, f"material.nu (Poisson's ratio) must be in [0, 0.5), got {self.nu}")
-        _require(self.rho > 0, f"material.rho (mixture density) must be > 0 Mg/m3, got {self.rho}")
-        _require(self.k >= 0, f"material.k (permeability) must be >= 0 m/s, got {self.k}")
-        _require(0 < self.porosity < 1, f"material.porosity must be in (0, 1), got {self.porosity}")
-        _require(self.Kf > 0, f"material.Kf (water bulk modulus) must be > 0 kPa, got {self.Kf}")
-        _require(self.rho_w > 0, f"material.rho_w (water density) must be > 0 Mg/m3, got {self.rho_w}")
+        values = {f.name: _finite(f"material.{f.name}", getattr(self, f.name)) for f in dataclasses.fields(self)}
+        check_material_values(values, "material.")
+        for name, v in values.items():
+            object.__setattr__(self, name, v)
 
     @property
     def constrained_modulus(self) -> float:
@@ -315,8 +360,8 @@ class Table:
     values: tuple[float, ...]
 
     def __post_init__(self):
-        t = tuple(_finite("table time", x) for x in self.times)
-        v = tuple(_finite("table value", x) for x in self.values)
+        t = tuple(_finite("table time", x) for x in _items("table times", self.times))
+        v = tuple(_finite("table value", x) for x in _items("table values", self.values))
         _require(len(t) == len(v) >= 1, "a load table needs as many times as values, at least one")
         _require(all(b > a for a, b in zip(t, t[1:])), "load table times must increase strictly")
         _require(t[0] >= 0, "load table times must be >= 0 s")
@@ -336,6 +381,9 @@ class Step:
 
     q: float
 
+    def __post_init__(self):
+        object.__setattr__(self, "q", _finite("step.q", self.q))
+
     def table(self) -> Table:
         return Table((0.0,), (float(self.q),))
 
@@ -351,7 +399,9 @@ class Ramp:
     t_ramp: float
 
     def __post_init__(self):
-        _require(_finite("ramp.t_ramp", self.t_ramp) > 0, f"ramp.t_ramp must be > 0 s, got {self.t_ramp}")
+        object.__setattr__(self, "q", _finite("ramp.q", self.q))
+        object.__setattr__(self, "t_ramp", _finite("ramp.t_ramp", self.t_ramp))
+        _require(self.t_ramp > 0, f"ramp.t_ramp must be > 0 s, got {self.t_ramp}")
 
     def table(self) -> Table:
         return Table((0.0, float(self.t_ramp)), (0.0, float(self.q)))
@@ -376,7 +426,9 @@ class SurfaceLoad:
     q: TimeFunction
 
     def __post_init__(self):
-        _require(_finite("load.x1", self.x1) > _finite("load.x0", self.x0), f"a load needs x1 > x0, got {self.x0}..{self.x1}")
+        object.__setattr__(self, "x0", _finite("load.x0", self.x0))
+        object.__setattr__(self, "x1", _finite("load.x1", self.x1))
+        _require(self.x1 > self.x0, f"a load needs x1 > x0, got {self.x0}..{self.x1}")
         _require(isinstance(self.q, (Step, Ramp, Table)), "load.q must be a Step, Ramp or Table time function")
 
 
@@ -392,9 +444,10 @@ class SettlementGauge:
     name: str = ""
 
     def __post_init__(self):
-        x1 = self.x0 if self.x1 is None else self.x1
-        _require(_finite("gauge.x1", x1) >= _finite("gauge.x0", self.x0), "a settlement gauge needs x1 >= x0")
-        object.__setattr__(self, "x1", float(x1))
+        object.__setattr__(self, "x0", _finite("gauge.x0", self.x0))
+        object.__setattr__(self, "x1", self.x0 if self.x1 is None else _finite("gauge.x1", self.x1))
+        _require(self.x1 >= self.x0, f"a settlement gauge needs x1 >= x0, got {self.x0}..{self.x1}")
+        _require(isinstance(self.name, str), f"gauge.name must be a string, got {self.name!r}")
 
 
 # --------------------------------------------------------------------------------------------
@@ -411,11 +464,12 @@ class Scene:
         bodies: rectangles and/or polygons filled with material points (their union).
         material: the soil (default values of `jmpm.Params`).
         points_per_cell: n, so that each full cell holds n x n material points.
-        dt: time step [s], or "auto": the largest step within SAFETY x the measured stability limit
-            (for the scene's material) that divides `output_interval`; the choice is logged
-            (logger "jmpm") and is `scene.dt` afterwards.
-        t_end: end time [s]; rounded to a whole number of output intervals.
-        output_interval: time between saved frames [s]; a multiple of dt.
+        dt: time step [s], or "auto" (the default): the largest step within SAFETY x the measured
+            stability limit (for the scene's material) that divides `output_interval`; the choice
+            is logged (logger "jmpm") and is `scene.dt` afterwards.
+        t_end: end time [s]; a whole number of output intervals (anything else is refused).
+        output_interval: time between saved frames [s]; a multiple of dt.  Frames are saved at
+            t = 0, output_interval, 2 output_interval, ..., t_end.
         walls, drainage: boundary conditions on the grid walls.
         loads: surface loads.
         gravity: apply the buoyant weight (rho - rho_w) g (rho g for a dry scene) and start from
@@ -424,9 +478,10 @@ class Scene:
             pore water at all; the compiled step has no pressure solve, `material.rho` is the dry
             density and k, porosity, Kf, rho_w are not used (pore pressures are reported as 0).
         g: gravitational acceleration [m/s2] (also enters Darcy's law through k / g).
-        gauges: settlement gauges (the first is `Result.settlement`).
-        sensors: pore-pressure sensors, points (x, y) [m] in the initial configuration; they move
-            with the soil.
+        gauges: settlement gauges (the first is `Result.settlement`); each must lie entirely over
+            the bodies.
+        sensors: pore-pressure sensors, points (x, y) [m] in the initial configuration, inside a
+            body or on its boundary; they move with the soil.
         beta, gamma: Newmark parameters (the paper's damped 0.3025, 0.6).
         flip: FLIP fraction of the particle velocity update (1 = pure FLIP, 0 = pure PIC).
         cg_tol: relative tolerance of the pressure solve (on the pressure change of a step).
@@ -443,7 +498,7 @@ class Scene:
     bodies: tuple[Shape, ...]
     material: Material = field(default_factory=Material)
     points_per_cell: int = 2
-    dt: float | str = 0.0005
+    dt: float | str = "auto"
     t_end: float = 3000.0
     output_interval: float = 10.0
     walls: Walls = field(default_factory=Walls)
@@ -464,25 +519,44 @@ class Scene:
     name: str = "scene"
 
     def __post_init__(self):
-        bodies = tuple(self.bodies) if isinstance(self.bodies, (list, tuple)) else (self.bodies,)
+        bodies = _items("bodies", self.bodies)
         object.__setattr__(self, "bodies", bodies)
-        object.__setattr__(self, "loads", tuple(self.loads))
-        object.__setattr__(self, "gauges", tuple(self.gauges))
-        object.__setattr__(self, "sensors", tuple((float(x), float(y)) for x, y in self.sensors))
+        object.__setattr__(self, "loads", _items("loads", self.loads))
+        object.__setattr__(self, "gauges", _items("gauges", self.gauges))
+        sensors = []
+        for i, s in enumerate(_items("sensors", self.sensors)):
+            pt = _items(f"sensors[{i}]", s)
+            _require(len(pt) == 2, f"sensors[{i}] must be an (x, y) point in m, got {s!r}")
+            sensors.append((_finite(f"sensors[{i}][0]", pt[0]), _finite(f"sensors[{i}][1]", pt[1])))
+        object.__setattr__(self, "sensors", tuple(sensors))
         _require(isinstance(self.grid, Grid), "scene.grid must be a jmpm.Grid")
         _require(isinstance(self.material, Material), "scene.material must be a jmpm.Material")
+        _require(isinstance(self.walls, Walls), "scene.walls must be a jmpm.Walls")
+        _require(isinstance(self.drainage, Drainage), "scene.drainage must be a jmpm.Drainage")
         _require(len(bodies) >= 1, "a scene needs at least one body")
         _require(all(isinstance(b, (Rectangle, Polygon)) for b in bodies), "bodies must be Rectangle or Polygon")
-        _require(int(self.points_per_cell) == self.points_per_cell and 1 <= self.points_per_cell <= 8,
-                 f"points_per_cell must be an integer in 1..8, got {self.points_per_cell}")
-        object.__setattr__(self, "points_per_cell", int(self.points_per_cell))
+        object.__setattr__(self, "points_per_cell", _integer("points_per_cell", self.points_per_cell, 1, 8))
+        for name in ("gravity", "water", "save_fields"):
+            _require(isinstance(getattr(self, name), bool), f"{name} must be True or False, got {getattr(self, name)!r}")
+        _require(isinstance(self.name, str), f"name must be a string, got {self.name!r}")
+        for name in ("t_end", "output_interval", "g", "beta", "gamma", "flip", "cg_tol"):
+            object.__setattr__(self, name, _finite(name, getattr(self, name)))
+        _require(self.output_interval > 0, f"output_interval must be > 0 s, got {self.output_interval}")
+        _require(self.t_end > 0, f"t_end must be > 0 s, got {self.t_end}")
+        if self.cg_maxiter is not None:
+            object.__setattr__(self, "cg_maxiter", _integer("cg_maxiter", self.cg_maxiter, 1, 10**7))
         if isinstance(self.dt, str):
             _require(self.dt == "auto", f"dt must be a number of seconds or 'auto', got {self.dt!r}")
-            _require(_finite("output_interval", self.output_interval) > 0, "output_interval must be > 0 s")
             m = self.material
             limit = critical_dt_for(self.grid.cell_size, self.points_per_cell, m.E, m.nu, m.rho, water=self.water,
                                     Kf=m.Kf, porosity=m.porosity)
-            n = math.ceil(self.output_interval / (SAFETY * limit) - 1e-9)
+            with np.errstate(all="ignore"):
+                ratio = self.output_interval / (SAFETY * limit) if limit > 0 else math.inf
+            _require(math.isfinite(ratio) and ratio <= 1e12,
+                     f"dt='auto': the stability limit ({limit:.3g} s for material E = {m.E:g} kPa, rho = {m.rho:g} "
+                     f"Mg/m3) would need {ratio:.3g} steps per output interval: check the material or shorten "
+                     "output_interval")
+            n = max(1, math.ceil(ratio - 1e-9))
             object.__setattr__(self, "dt", self.output_interval / n)
             logging.getLogger("jmpm").info(
                 "dt='auto': dt = %.6g s (%.0f%% of the measured stability limit %.4g s for h = %g m, %dx%d points "
@@ -490,36 +564,46 @@ class Scene:
                 self.grid.cell_size, self.points_per_cell, self.points_per_cell, n)
         dt = _finite("dt", self.dt)
         _require(dt > 0, f"dt must be > 0 s, got {self.dt}")
-        _require(_finite("t_end", self.t_end) > 0, f"t_end must be > 0 s, got {self.t_end}")
-        _require(_finite("output_interval", self.output_interval) > 0, "output_interval must be > 0 s")
+        object.__setattr__(self, "dt", dt)
+        n_int = self.t_end / self.output_interval
+        _require(n_int <= MAX_FRAMES, f"t_end / output_interval = {n_int:.3g} frames: at most {MAX_FRAMES} "
+                 "(raise output_interval)")
+        if abs(n_int - round(n_int)) > 1e-9 * max(1.0, n_int) or round(n_int) < 1:
+            lo, hi = math.floor(n_int) * self.output_interval, math.ceil(n_int) * self.output_interval
+            choices = f"{hi:.12g}" if lo <= 0 else f"{lo:.12g} or {hi:.12g}"
+            raise ConfigError(f"t_end ({self.t_end:.12g} s) must be a whole number of output intervals "
+                              f"({self.output_interval:.12g} s): use t_end = {choices} s")
         ratio = self.output_interval / dt
         _require(ratio >= 1 - 1e-9 and abs(ratio - round(ratio)) < 1e-6 * max(1.0, ratio),
                  f"output_interval ({self.output_interval} s) must be a whole multiple of dt ({dt} s)")
-        _require(0 < self.gamma <= 1 and 0 <= self.beta <= 0.5, "Newmark needs 0 < gamma <= 1 and 0 <= beta <= 0.5")
+        _require(0 < self.gamma <= 1 and 0 <= self.beta <= 0.5,
+                 f"Newmark needs 0 < gamma <= 1 and 0 <= beta <= 0.5, got beta = {self.beta}, gamma = {self.gamma}")
         _require(0 <= self.flip <= 1, f"flip must be in [0, 1], got {self.flip}")
-        _require(_finite("cg_tol", self.cg_tol) > 0, "cg_tol must be > 0")
-        _require(_finite("g", self.g) > 0, "g must be > 0 m/s2")
+        _require(self.cg_tol > 0, f"cg_tol must be > 0, got {self.cg_tol}")
+        _require(self.g > 0, f"g must be > 0 m/s2, got {self.g}")
         _require(self.preconditioner in ("auto", "multigrid", "jacobi"),
                  f"preconditioner must be 'auto', 'multigrid' or 'jacobi', got {self.preconditioner!r}")
         x_min, y_min, x_max, y_max = self.grid.extent
         tol = 1e-9 * max(1.0, abs(x_max) + abs(y_max))
-        for b in bodies:
+        for i, b in enumerate(bodies):
             v = np.asarray(_as_polygon(b).vertices)
             _require(
                 v[:, 0].min() >= x_min - tol and v[:, 0].max() <= x_max + tol
                 and v[:, 1].min() >= y_min - tol and v[:, 1].max() <= y_max + tol,
-                f"body {b} lies (partly) outside the grid [{x_min}, {x_max}] x [{y_min}, {y_max}] m",
+                f"bodies[{i}] {b} lies (partly) outside the grid [{x_min}, {x_max}] x [{y_min}, {y_max}] m",
             )
-        for ld in self.loads:
-            _require(isinstance(ld, SurfaceLoad), "loads must be jmpm.SurfaceLoad")
-            _require(np.isfinite(self.top_surface(np.array([0.5 * (ld.x0 + ld.x1)]))[0]).all(),
-                     f"load on {ld.x0}..{ld.x1} m is on no body surface")
-        for gg in self.gauges:
-            _require(isinstance(gg, SettlementGauge), "gauges must be jmpm.SettlementGauge")
-            _require(np.isfinite(self.top_surface(np.array([gg.x0, gg.x1]))[0]).all(),
-                     f"settlement gauge at {gg.x0}..{gg.x1} m is on no body surface")
-        for s in self.sensors:
-            _require(x_min <= s[0] <= x_max and y_min <= s[1] <= y_max, f"sensor {s} is outside the grid")
+        for i, ld in enumerate(self.loads):
+            _require(isinstance(ld, SurfaceLoad), f"loads[{i}] must be a jmpm.SurfaceLoad")
+            self._require_on_surface(f"loads[{i}] on x = {ld.x0:g}..{ld.x1:g} m", ld.x0, ld.x1)
+        for i, gg in enumerate(self.gauges):
+            _require(isinstance(gg, SettlementGauge), f"gauges[{i}] must be a jmpm.SettlementGauge")
+            self._require_on_surface(f"gauges[{i}] ({gg.name or 'unnamed'}) on x = {gg.x0:g}..{gg.x1:g} m",
+                                     gg.x0, gg.x1)
+        for i, s in enumerate(self.sensors):
+            _require(x_min <= s[0] <= x_max and y_min <= s[1] <= y_max, f"sensors[{i}] at {s} m is outside the grid")
+            _require(bool(self.in_material(np.array([s]))[0]),
+                     f"sensors[{i}] at {s} m is not in the soil (it would read 0 kPa in air): place it inside a "
+                     f"body or on its boundary")
 
     # -- derived quantities --------------------------------------------------------------------
 
@@ -530,15 +614,57 @@ class Scene:
 
     @property
     def save_every(self) -> int:
+        """Time steps per output interval."""
         return int(round(self.output_interval / self.dt))
 
     @property
-    def n_frames(self) -> int:
+    def n_intervals(self) -> int:
+        """Output intervals computed (frames after t = 0)."""
         return max(1, int(round(self.t_end / self.output_interval)))
 
     @property
+    def n_frames(self) -> int:
+        """Saved frames, the initial one at t = 0 included."""
+        return self.n_intervals + 1
+
+    @property
+    def frame_times(self) -> np.ndarray:
+        """(n_frames,) output times [s]: 0, output_interval, ..., t_end."""
+        return self.output_interval * np.arange(self.n_frames, dtype=float)
+
+    @property
     def n_steps(self) -> int:
-        return self.save_every * self.n_frames
+        return self.save_every * self.n_intervals
+
+    def _require_on_surface(self, what: str, x0: float, x1: float) -> None:
+        """The rule for loads and gauges: every x of [x0, x1] has a body below it (the union of the
+        bodies' horizontal extents covers the stretch); nothing is clipped."""
+        spans = sorted((float(v[:, 0].min()), float(v[:, 0].max()))
+                       for v in (np.asarray(_as_polygon(b).vertices) for b in self.bodies))
+        tol = 1e-9 * max(1.0, abs(x0) + abs(x1))
+        reach, started = x0, False
+        for a, b in spans:
+            if b < reach - tol:
+                continue  # wholly left of what is still to be covered
+            if a > reach + tol:
+                break  # a gap
+            reach, started = max(reach, b), True
+        if not started or reach < x1 - tol:
+            covered = ", ".join(f"{a:g}..{b:g}" for a, b in spans)
+            first = max(reach, x0)
+            raise ConfigError(f"{what} is not entirely on a body's top surface (nothing below x = {first:g} m; "
+                              f"the bodies span x = {covered} m): shorten it to the body")
+
+    def in_material(self, pts: np.ndarray) -> np.ndarray:
+        """Whether each point (n, 2) [m] lies inside a body or on its boundary (within 1e-9 of the scale)."""
+        pts = np.asarray(pts, dtype=float).reshape(-1, 2)
+        x_min, y_min, x_max, y_max = self.grid.extent
+        tol = 1e-9 * max(1.0, abs(x_max - x_min) + abs(y_max - y_min))
+        inside = np.zeros(len(pts), bool)
+        for b in self.bodies:
+            poly = _as_polygon(b)
+            inside |= poly.contains(pts) | (poly.distance(pts) <= tol)
+        return inside
 
     def top_surface(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Top of the union of bodies above each x: (y [m], outward normal), NaN where none."""

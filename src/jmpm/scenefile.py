@@ -135,6 +135,17 @@ def load_scene(path) -> Scene:
     return scene_from_dict(data, origin)
 
 
+def scene_from_text(text: str, origin: str = "<scene>") -> Scene:
+    """Parse and validate the TOML text of a scene (as `dump_scene` writes it)."""
+    if not isinstance(text, str):
+        raise ConfigError(f"{origin}: the scene must be TOML text")
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"{origin}: not valid TOML ({e})") from None
+    return scene_from_dict(data, origin)
+
+
 def scene_from_dict(data: dict, origin: str = "<scene>") -> Scene:
     """Build a `Scene` from the parsed TOML structure (see the module docstring)."""
     _check("", data, _TOP, origin)
@@ -157,7 +168,7 @@ def scene_from_dict(data: dict, origin: str = "<scene>") -> Scene:
                     raise ConfigError(f"bodies[{i}].rectangle must be [x0, y0, x1, y1] in m")
                 bodies.append(Rectangle(*r))
             else:
-                bodies.append(Polygon(tuple(tuple(p) for p in b["polygon"])))
+                bodies.append(Polygon(b["polygon"]))
         material = Material(**_check("material", data.get("material", {}), _MATERIAL, origin))
         walls = Walls(**_check("walls", data.get("walls", {}), _WALLS, origin))
         drainage = Drainage(**_check("drainage", data.get("drainage", {}), _DRAINAGE, origin))
@@ -182,9 +193,7 @@ def scene_from_dict(data: dict, origin: str = "<scene>") -> Scene:
             gauges.append(SettlementGauge(gg["x0"], gg.get("x1"), gg.get("name", "")))
         kw = {k: data[k] for k in _TOP if k in data and k not in
               ("grid", "bodies", "material", "walls", "drainage", "loads", "gauges", "sensors")}
-        sensors = tuple(tuple(s) for s in data.get("sensors", []))
-        if any(len(s) != 2 for s in sensors):
-            raise ConfigError("sensors must be [x, y] points in m")
+        sensors = data.get("sensors", [])
         return Scene(grid=grid, bodies=tuple(bodies), material=material, walls=walls, drainage=drainage,
                      loads=tuple(loads), gauges=tuple(gauges), sensors=sensors, **kw)
     except ConfigError as e:
@@ -239,4 +248,4 @@ def dump_scene(scene: Scene) -> str:
     return "\n".join(lines) + "\n"
 
 
-__all__ = ["load_scene", "scene_from_dict", "dump_scene"]
+__all__ = ["load_scene", "scene_from_dict", "scene_from_text", "dump_scene"]

@@ -1,4 +1,4 @@
-"""Built-in reference scenes (DESIGN §4).  Units: m, s, kPa.
+"""Built-in reference scenes.  Units: m, s, kPa.
 
 Each function returns a validated `jmpm.Scene`; cell size, points per cell, dt and t_end can be
 overridden, and any other `Scene` field can be passed through ``**overrides``.  Every grid has one
@@ -70,19 +70,21 @@ def _column(name, load, cell_size, points_per_cell, dt, t_end, width_cells, outp
         points_per_cell, dt, t_end, output_interval, overrides)
 
 
-def seed_column(cell_size=0.5, points_per_cell=2, dt=0.0005, t_end=3000.0, *, width_cells=1,
+def seed_column(cell_size=0.5, points_per_cell=2, dt="auto", t_end=3000.0, *, width_cells=1,
                 output_interval=10.0, height=COLUMN_HEIGHT, **overrides) -> Scene:
     """The paper's verification case as a column: H = 10 m, 50 kPa ramped over 1000 s, held.
 
     Lateral walls roller and impermeable, bottom fixed and impermeable, top free and drained.
     Material: E = 4350 kPa, nu = 0.45, rho = 1.5 Mg/m3, k = 5.52e-5 m/s (n = 0.4, Kf = 2.2e6 kPa).
-    Defaults are the paper's: dt = 0.0005 s, t_end = 3000 s.  Sensors at the column's axis at
+    t_end = 3000 s as in the paper; dt defaults to "auto" (0.008 s at these defaults, the largest
+    stable step): pass the paper's dt = 0.0005 s explicitly for its exact case (6 million steps,
+    same curve).  Sensors at the column's axis at
     y = 0, 1, ..., 9 m; one settlement gauge over the whole top.
 
     Args:
         cell_size: h [m], must divide 10 m.
         points_per_cell: n for n x n material points per cell.
-        dt: time step [s].  t_end: end time [s].
+        dt: time step [s] or "auto".  t_end: end time [s].
         width_cells: width of the column in cells.
         output_interval: time between frames [s].
         height: column height [m] (10 m in the paper; sensors at heights 0, 0.1 H, ..., 0.9 H).
@@ -91,14 +93,14 @@ def seed_column(cell_size=0.5, points_per_cell=2, dt=0.0005, t_end=3000.0, *, wi
                    output_interval, height, **overrides)
 
 
-def terzaghi(cell_size=0.5, points_per_cell=2, dt=0.0005, t_end=3000.0, *, width_cells=1,
+def terzaghi(cell_size=0.5, points_per_cell=2, dt="auto", t_end=3000.0, *, width_cells=1,
              output_interval=10.0, height=COLUMN_HEIGHT, **overrides) -> Scene:
     """`seed_column` with the 50 kPa applied at t = 0 and held (Terzaghi's classical problem)."""
     return _column("terzaghi", Step(LOAD), cell_size, points_per_cell, dt, t_end, width_cells,
                    output_interval, height, **overrides)
 
 
-def strip_footing(cell_size=0.5, points_per_cell=2, dt=0.0005, t_end=3000.0, *, output_interval=10.0,
+def strip_footing(cell_size=0.5, points_per_cell=2, dt="auto", t_end=3000.0, *, output_interval=10.0,
                   **overrides) -> Scene:
     """A strip load on a 20 m x 10 m layer (half model, x = 0 is the symmetry plane).
 
@@ -116,7 +118,7 @@ def strip_footing(cell_size=0.5, points_per_cell=2, dt=0.0005, t_end=3000.0, *, 
         points_per_cell, dt, t_end, output_interval, overrides)
 
 
-def bank_load(cell_size=0.5, points_per_cell=2, dt=0.0005, t_end=1500.0, *, output_interval=10.0,
+def bank_load(cell_size=0.5, points_per_cell=2, dt="auto", t_end=1500.0, *, output_interval=10.0,
               **overrides) -> Scene:
     """A surcharge next to a free, drained vertical bank: lateral flow and shear.
 
@@ -135,7 +137,7 @@ def bank_load(cell_size=0.5, points_per_cell=2, dt=0.0005, t_end=1500.0, *, outp
         points_per_cell, dt, t_end, output_interval, overrides)
 
 
-def levee(cell_size=0.5, points_per_cell=2, dt=0.0005, t_end=1000.0, *, output_interval=10.0,
+def levee(cell_size=0.5, points_per_cell=2, dt="auto", t_end=1000.0, *, output_interval=10.0,
           surcharge=30.0, **overrides) -> Scene:
     """A levee: trapezoidal embankment (crest 4 m, height 4 m, slopes 1:2) on a 5 m foundation.
 

@@ -22,7 +22,7 @@ from ._pytree import pytree, static
 from .grid import locate
 from .model import Model, Params, discretize
 from .pressure import cell_sum, sample_cell_field
-from .scene import SAFETY, ConfigError, Scene, critical_dt_for
+from .scene import SAFETY, ConfigError, Scene, check_material_values, critical_dt_for
 from .step import STATUS_BITS, State, initial_state, step
 
 
@@ -33,6 +33,8 @@ class SimulationError(RuntimeError):
 def critical_dt(scene: Scene, params: Params | None = None) -> float:
     """Measured stability limit dt_crit [s] of the scheme for a scene's grid and material."""
     vals = _concrete_values(params or Params(), scene)
+    if vals is None:
+        raise ConfigError("critical_dt needs concrete parameter values (it is a host-side number)")
     return critical_dt_for(scene.grid.cell_size, scene.points_per_cell, vals["E"], vals["nu"], vals["rho"],
                            water=scene.water, Kf=vals["Kf"], porosity=vals["porosity"])
 
@@ -49,10 +51,14 @@ def _concrete_values(params: Params, scene: Scene) -> dict | None:
         v = getattr(params, n)
         if v is None:
             v = getattr(scene.material, n)
+        if isinstance(v, jax.core.Tracer):
+            return None
         try:
             vals[n] = float(v)
         except (jax.errors.ConcretizationTypeError, TypeError):
-            return None
+            if np.ndim(v) == 0:
+                raise ConfigError(f"params.{n} must be a number, got {v!r}") from None
+            return None  # a batch of values (under vmap or given as an array): checked in the graph
     return vals
 
 
@@ -61,7 +67,8 @@ class Result:
     """Output of `simulate`.
 
     Attributes:
-        times: (n_frames,) output times [s].
+        times: (n_frames,) output times [s]: 0, output_interval, ..., t_end (the first frame is
+            the initial state, before any load acts).
         settlements: (n_frames, n_gauges) settlement of each gauge [m, positive downward].
         pore_pressure: (n_frames, n_sensors) excess pore pressure at the sensors [kPa,
             compression positive], columns in the order of `scene.sensors`.
@@ -71,6 +78,7 @@ class Result:
         status: int failure bits (0 = fine).  max_residual: largest relative CG residual.
         final: the solver `State` at the end (for restarts and inspection).
         scene: the scene that was run.
+        precision: "float64" or "float32", the floating-point type the run computed in.
     """
 
     times: jnp.ndarray
@@ -81,6 +89,7 @@ class Result:
     max_residual: jnp.ndarray
     final: State
     scene: Scene = static()
+    precision: str = static(default="float64")
 
     @property
     def cg_iterations_per_step(self) -> float:
@@ -95,12 +104,20 @@ class Result:
     @property
     def settlement(self) -> jnp.ndarray:
         """(n_frames,) settlement of the scene's first gauge [m, positive downward]."""
-        return self.settlements[:, 0]
+        return first_gauge(self.settlements, self.scene)
+
+
+def first_gauge(settlements, scene):
+    """The first gauge's column, or a clear error for a scene without gauges."""
+    if settlements.shape[-1] == 0:
+        raise ConfigError(f"scene {scene.name!r} has no settlement gauge: add one, e.g. "
+                          "gauges=(jmpm.SettlementGauge(x0, x1),), or read result.settlements (frames x 0)")
+    return settlements[..., 0]
 
 
 def _frame_outputs(params: Params, model: Model, state: State):
     x_t = model.x0_t + state.u_t
-    settle = -(model.gauge_w @ state.u_t[:, 1]) if model.gauge_w.shape[0] else jnp.zeros((0,), x_t.dtype)
+    settle = 0.0 - model.gauge_w @ state.u_t[:, 1] if model.gauge_w.shape[0] else jnp.zeros((0,), x_t.dtype)
     if model.sensor_t.shape[0]:
         cell_p = locate(model.spec, model.x0_p + state.u_p)[0]
         active = cell_sum(model.spec, cell_p, state.vol_p) > 0
@@ -129,8 +146,16 @@ def _run(params: Params, model: Model, state0: State):
         state = one_frame(state)
         return state, _frame_outputs(params, model, state)
 
-    final, (settle, pp, fields) = jax.lax.scan(frame, state0, None, length=model.n_frames)
+    final, (settle, pp, fields) = jax.lax.scan(frame, state0, None, length=model.n_intervals)
     return final, settle, pp, fields
+
+
+_initial_outputs = jax.jit(_frame_outputs)
+
+
+def _with_initial_frame(first, rest):
+    """Frame outputs with the t = 0 frame (`first`, unbatched) in front of the scanned ones."""
+    return jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a[None], b], axis=0), first, rest)
 
 
 def simulate_cache_size() -> int:
@@ -143,26 +168,34 @@ def describe_status(status: int) -> str:
     return "; ".join(msg for bit, msg in STATUS_BITS.items() if status & bit)
 
 
-def _host_checks(params: Params, scene: Scene) -> None:
-    """Fail fast, before compiling, on concrete parameters that cannot work."""
+def validate_run(params: Params, scene: Scene, *, check_stability: bool = True) -> None:
+    """Refuse, before anything is compiled or written, a run that cannot work: parameter values
+    outside their ranges (the message names the field), gamma*dt - k/g <= 0, or (with
+    `check_stability`) a dt beyond the measured stability limit.  Traced parameters are left to the
+    status bits of the run itself.
+
+    Raises:
+        ConfigError: naming the value and what to use instead.
+    """
+    if not isinstance(scene, Scene):
+        raise ConfigError(f"scene must be a jmpm.Scene, got {type(scene).__name__}")
+    if not isinstance(params, Params):
+        raise ConfigError(f"params must be a jmpm.Params, got {type(params).__name__}")
     vals = _concrete_values(params, scene)
     if vals is None:
         return  # traced: the in-graph status bits take over
     for name, v in vals.items():
         if not math.isfinite(v):
-            raise ConfigError(f"parameter {name} = {v} is not finite")
-    if vals["E"] <= 0:
-        raise ConfigError(f"E must be > 0 kPa, got {vals['E']}")
-    if not 0 <= vals["nu"] < 0.5:
-        raise ConfigError(f"nu must be in [0, 0.5), got {vals['nu']}")
-    if vals["k"] < 0 or vals["rho"] <= 0 or vals["Kf"] <= 0 or not 0 < vals["porosity"] < 1:
-        raise ConfigError(f"invalid material parameters {vals}")
+            raise ConfigError(f"params.{name} = {v} is not finite")
+    check_material_values(vals, "params.")
     c = scene.gamma * scene.dt - vals["k"] / scene.g
     if c <= 0 and scene.water:
         raise ConfigError(
             f"gamma*dt - k/g = {c:.3g} s <= 0 (dt = {scene.dt} s, k = {vals['k']} m/s): the pressure system "
             f"is not positive definite; use dt > {vals['k'] / (scene.g * scene.gamma):.3g} s"
         )
+    if not check_stability:
+        return
     dt_crit = critical_dt(scene, params)
     if scene.dt > dt_crit:
         raise ConfigError(
@@ -171,6 +204,22 @@ def _host_checks(params: Params, scene: Scene) -> None:
             f"E = {vals['E']:.4g} kPa, nu = {vals['nu']:.3g}, rho = {vals['rho']:.3g} Mg/m3; use dt <= "
             f"{stable_dt(scene, params):.3g} s (jmpm.stable_dt, or dt='auto' in the scene)"
         )
+
+
+def _dtype(dtype):
+    """The float type of a run: float64 unless float32 is asked for explicitly."""
+    if dtype is None:
+        return jnp.float64
+    try:
+        d = jnp.dtype(dtype)
+    except TypeError:
+        raise ConfigError(f"dtype must be 'float64' or 'float32', got {dtype!r}") from None
+    if d not in (jnp.dtype(jnp.float64), jnp.dtype(jnp.float32)):
+        raise ConfigError(f"dtype must be 'float64' or 'float32', got {dtype!r}")
+    if d == jnp.dtype(jnp.float64) and not jax.config.jax_enable_x64:
+        raise ConfigError("float64 needs jax_enable_x64, which `import jmpm` turns on; it was turned off after "
+                          "the import: jax.config.update('jax_enable_x64', True), or pass dtype='float32'")
+    return d.type
 
 
 def _raise_on_status(status, max_residual):
@@ -182,7 +231,7 @@ def _raise_on_status(status, max_residual):
         )
 
 
-def simulate(params: Params, scene: Scene, *, throw: bool = True, dtype=None) -> Result:
+def simulate(params: Params, scene: Scene, *, throw: bool = True, dtype=None, check_stability: bool = True) -> Result:
     """Run a scene.
 
     Args:
@@ -192,32 +241,34 @@ def simulate(params: Params, scene: Scene, *, throw: bool = True, dtype=None) ->
         throw: raise `SimulationError` if any failure bit is set.  With concrete inputs the check is
             made on the host after the run; under a JAX transformation it is a callback that raises
             at run time (on an accelerator such errors may only be printed).
-        dtype: float dtype (default: JAX's default, float64 with x64 enabled).
+        dtype: None or "float64" (the default: `import jmpm` enables JAX's x64 mode), or "float32"
+            for speed on accelerators (about twice the error on the columns).
+            `Result.precision` says which one ran.
+        check_stability: refuse a dt beyond the measured stability limit before running (True);
+            False runs it anyway (to measure the limit; an unstable run then fails with NaN).
 
     Returns:
-        `Result` with output times [s], settlements [m], sensor pore pressures [kPa] and fields.
+        `Result` with output times [s] (the first frame at t = 0), settlements [m], sensor pore
+        pressures [kPa] and fields.
 
     Raises:
         ConfigError: parameters that cannot work (checked before running when concrete), e.g. dt
             beyond the stability limit or gamma*dt - k/g <= 0.
         SimulationError: the run failed; the message names the cause and what to change.
     """
-    if not isinstance(scene, Scene):
-        raise ConfigError(f"scene must be a jmpm.Scene, got {type(scene).__name__}")
-    if not isinstance(params, Params):
-        raise ConfigError(f"params must be a jmpm.Params, got {type(params).__name__}")
-    _host_checks(params, scene)
-    model = discretize(scene, dtype)
+    validate_run(params, scene, check_stability=check_stability)
+    model = discretize(scene, _dtype(dtype))
     if any(isinstance(v, jax.core.Tracer) for v in jax.tree_util.tree_leaves(params)):
         # under jax.grad / jit / vmap: an unrolled time loop only lengthens compilation and the
         # reverse pass (3.5x slower calibration measured); unrolling is for plain forward runs
         model = dataclasses.replace(model, unroll=1)
     dt_ = model.x0_p.dtype
     p = params.resolve(scene.material, dt_)
-    final, settle, pp, fields = _run(p, model, initial_state(p, model))
-    times = jnp.asarray(scene.output_interval * np.arange(1, model.n_frames + 1), dtype=dt_)
+    state0 = initial_state(p, model)
+    final, settle, pp, fields = _run(p, model, state0)
+    settle, pp, fields = _with_initial_frame(_initial_outputs(p, model, state0), (settle, pp, fields))
     result = Result(
-        times=times,
+        times=jnp.asarray(scene.frame_times, dtype=dt_),
         settlements=settle,
         pore_pressure=pp,
         fields=fields,
@@ -225,6 +276,7 @@ def simulate(params: Params, scene: Scene, *, throw: bool = True, dtype=None) ->
         max_residual=final.max_residual,
         final=final,
         scene=scene,
+        precision=jnp.dtype(dt_).name,
     )
     if throw:
         if isinstance(final.status, jax.core.Tracer):
@@ -234,7 +286,8 @@ def simulate(params: Params, scene: Scene, *, throw: bool = True, dtype=None) ->
     return result
 
 
-__all__ = ["simulate", "simulate_cache_size", "Result", "SimulationError", "stable_dt", "critical_dt", "describe_status"]
+__all__ = ["simulate", "simulate_cache_size", "Result", "SimulationError", "stable_dt", "critical_dt",
+           "describe_status", "validate_run"]
 
 
 def simulate_chunks(params: Params, scene: Scene, frames_per_chunk: int = 50, *, dtype=None, state: State | None = None,
@@ -242,13 +295,16 @@ def simulate_chunks(params: Params, scene: Scene, frames_per_chunk: int = 50, *,
     """Run a scene in chunks of output frames, yielding each chunk as soon as it is done.
 
     The same compiled program serves every full chunk (only the last, shorter chunk compiles
-    again), so progress can be reported and results written without slowing the step.
+    again), so progress can be reported and results written without slowing the step.  The first
+    chunk is the frame at t = 0 alone.
 
     Args:
         params, scene: as for `simulate` (concrete parameter values).
         frames_per_chunk: output frames per chunk.
+        dtype: as for `simulate`.
         state: a `State` to continue from (e.g. a checkpoint); default the initial state.
-        first_frame: index of the first frame to compute (with `state`, the frames already done).
+        first_frame: index of the first frame to compute (with `state`: the frames already done,
+            the t = 0 frame included).
 
     Yields:
         dict(times, settlements, pore_pressure, fields, state, frames_done) per chunk.
@@ -256,21 +312,24 @@ def simulate_chunks(params: Params, scene: Scene, frames_per_chunk: int = 50, *,
     Raises:
         ConfigError, SimulationError: as `simulate` (checked after every chunk).
     """
-    _host_checks(params, scene)
+    validate_run(params, scene)
+    dtype = _dtype(dtype)
     frames_per_chunk = max(1, int(frames_per_chunk))
     done = int(first_frame)
     p = None
     while done < scene.n_frames:
-        n = min(frames_per_chunk, scene.n_frames - done)
-        chunk_scene = scene.replace(t_end=n * scene.output_interval)
-        model = discretize(chunk_scene, dtype)
+        n = 1 if done == 0 else min(frames_per_chunk, scene.n_frames - done)
+        model = discretize(scene.replace(t_end=max(n, 1) * scene.output_interval), dtype)
         if p is None:
             p = params.resolve(scene.material, model.x0_p.dtype)
             if state is None:
                 state = initial_state(p, model)
-        state, settle, pp, fields = _run(p, model, state)
-        _raise_on_status(state.status, state.max_residual)
-        times = scene.output_interval * np.arange(done + 1, done + n + 1)
+        if done == 0:
+            settle, pp, fields = jax.tree_util.tree_map(lambda a: a[None], _initial_outputs(p, model, state))
+        else:
+            state, settle, pp, fields = _run(p, model, state)
+            _raise_on_status(state.status, state.max_residual)
+        times = scene.output_interval * np.arange(done, done + n, dtype=float)
         done += n
         yield dict(times=times, settlements=np.asarray(settle), pore_pressure=np.asarray(pp),
                    fields={k: np.asarray(v) for k, v in fields.items()}, state=state, frames_done=done)

@@ -2,7 +2,7 @@
 
 1. particle mass and momentum to the grid (lumped mass), nodal velocity v^n;
 2. effective stress at the Newmark predictor displacement and the nodal forces it gives
-   (evaluating it at the *previous* stress is unstable in 2D, DESIGN §7);
+   (evaluating it at the *previous* stress is unstable in 2D: the shear modes grow every step);
 3. cell pressure p^n = volume-weighted mean of the particle pressures in each cell;
 4. momentum + continuity solved together: the Schur pressure system for p^{n+1}, then
    a = M^-1 (f + G p);
@@ -168,7 +168,7 @@ def _pressure_and_acceleration(params, model, state, cell_p, dN_p, minv_I, f_I, 
 
 @jax.named_call
 def step(params: Params, model: Model, state: State) -> State:
-    """Advance one Newmark step of the u-p MPM-FDM scheme (DESIGN §3).
+    """Advance one Newmark step of the u-p MPM-FDM scheme (README, "Method and signs").
 
     Particle-grid transfers are fused: one scatter for the nodal mass and momentum, one for the
     cell sums (volume, pressure, G), one for all nodal forces, and one gather for everything the

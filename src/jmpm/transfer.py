@@ -1,4 +1,4 @@
-"""Particle <-> grid transfers with the Q4 shape functions (DESIGN §3, paper eq. 10).
+"""Particle <-> grid transfers with the Q4 shape functions (the paper's eq. 10).
 
 Every particle talks to the four nodes of the cell that contains it: ``nodes_p`` is (n_p, 4),
 ``N_p`` (n_p, 4) and ``dN_p`` (n_p, 4, 2) come from `jmpm.grid.locate`.

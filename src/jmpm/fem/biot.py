@@ -1,4 +1,4 @@
-"""Quasi-static Biot u-p finite elements, the project's independent reference (DESIGN §5).
+"""Quasi-static Biot u-p finite elements, the project's independent reference.
 
 Taylor-Hood quadrilaterals (biquadratic displacement Q2, bilinear pressure Q1) on a structured
 mesh of the scene's rectangular body, assembled with scikit-fem; backward Euler in time; the
@@ -51,7 +51,7 @@ from ..scene import ConfigError, Rectangle, Scene
 class FEMResult:
     """Output of `jmpm.fem.simulate`, with the same names as `jmpm.Result`.
 
-    times: (n_frames,) [s]; settlements: (n_frames, n_gauges) [m, down positive];
+    times: (n_frames,) [s], the first at t = 0; settlements: (n_frames, n_gauges) [m, down positive];
     pore_pressure: (n_frames, n_sensors) [kPa]; fields: per-frame nodal fields when
     `scene.save_fields` ("u": (n_frames, n_u_nodes, 2) [m] at the Q2 nodes "x_u", "p":
     (n_frames, n_p_nodes) [kPa] at the mesh vertices "x_p"); wall_time [s]; mesh and time-step info.
@@ -78,10 +78,13 @@ def _body(scene: Scene) -> Rectangle:
 
 
 def _material(params, scene):
+    from ..scene import check_material_values
+
     vals = {}
     for n in ("E", "nu", "k", "rho", "porosity", "Kf", "rho_w"):
         v = getattr(params, n, None) if params is not None else None
         vals[n] = float(getattr(scene.material, n) if v is None else v)
+    check_material_values(vals, "params.")
     return vals
 
 
@@ -89,9 +92,9 @@ def _time_steps(scene: Scene, dt_max: float, dt_first: float, growth: float) -> 
     """Step end times: uniform dt_max, graded from dt_first after every jump of the load."""
     tab = [ld.q.table() for ld in scene.loads]
     jumps = [0.0] if any(abs(t.values[0]) > 0 for t in tab) else []
-    t_end = scene.n_frames * scene.output_interval
+    frames = scene.frame_times[1:]
+    t_end = frames[-1]
     out, t, dt = [], 0.0, (dt_first if jumps else dt_max)
-    frames = scene.output_interval * np.arange(1, scene.n_frames + 1)
     k = 0
     while t < t_end - 1e-9:
         nxt = min(t + dt, frames[k])
@@ -212,13 +215,15 @@ def simulate(params, scene: Scene, *, refine: int = 1, dt: float | None = None, 
     if scheme not in ("euler", "bdf2"):
         raise ConfigError(f"scheme must be 'euler' or 'bdf2', got {scheme!r}")
     steps = _time_steps(scene, dt or scene.output_interval / 20, dt_first, growth)
-    frames = scene.output_interval * np.arange(1, scene.n_frames + 1)
+    frames = scene.frame_times[1:]
     u = np.zeros(nu_)
     p = np.zeros(np_)
     u_old, p_old = u, p  # the step before (BDF2)
     t_prev, dt_prev = 0.0, None
     lu, lu_key = None, None
-    out_s, out_p, out_u, out_pf = [], [], [], []
+    # the frame at t = 0: at rest, no load yet (as jmpm.simulate)
+    out_s, out_p = [[0.0 for _ in gauge_ops]], [P_sensor @ p]
+    out_u, out_pf = [u.copy()], [p.copy()]
     tables = [ld.q for ld in scene.loads]
     k_frame = 0
     for t in steps:
@@ -265,10 +270,11 @@ def simulate(params, scene: Scene, *, refine: int = 1, dt: float | None = None, 
             x_p=bp.doflocs.T,
             p=np.asarray(out_pf),
         )
+    times = scene.frame_times
     return FEMResult(
-        times=frames,
-        settlements=np.asarray(out_s).reshape(len(frames), len(scene.gauges)),
-        pore_pressure=np.asarray(out_p).reshape(len(frames), len(scene.sensors)),
+        times=times,
+        settlements=np.asarray(out_s).reshape(len(times), len(scene.gauges)),
+        pore_pressure=np.asarray(out_p).reshape(len(times), len(scene.sensors)),
         fields=fields,
         scene=scene,
         wall_time=time.perf_counter() - t_start,

@@ -1,11 +1,13 @@
 """Reference histories of the FEM for the built-in scenes, stored as small HDF5 files.
 
-Regenerate them all (minutes) with
+They ship inside the package (``jmpm/data``, package data), so `jmpm compare` and the FEM overlay
+of `jmpm plot` work from a regular install.  Regenerate them all (minutes) with
 
-    python -m jmpm.fem.references tests/data
+    python -m jmpm.fem.references src/jmpm/data
 
-Each file holds `times` [s], `settlements` [m] (frames x gauges), `pore_pressure` [kPa]
-(frames x sensors), `sensors` [m] and, as attributes, the scene (repr), the material, the FEM
+Each file holds `times` [s] (the first frame at t = 0), `settlements` [m] (frames x gauges),
+`pore_pressure` [kPa] (frames x sensors), `sensors` [m] and, as attributes, the scene (its TOML
+text, `jmpm.dump_scene`), the physics key it was matched by, the material, the FEM
 mesh and time step, the convergence check against a finer mesh and a finer time step (largest
 relative settlement change and largest pressure change over the load, after the first tenth of the
 loading), the FEM wall time and the package version.
@@ -16,6 +18,7 @@ from __future__ import annotations
 import argparse
 import os
 import time
+from importlib import resources
 
 import h5py
 import numpy as np
@@ -43,12 +46,35 @@ def physics_key(scene) -> str:
     return key if scene.water else key + " dry"
 
 
+DATA = resources.files("jmpm") / "data"
+
+
+def reference_path(name: str) -> str | None:
+    """Path of the stored FEM reference of a built-in scene, or None if there is none."""
+    p = DATA / f"{name}.h5"
+    return str(p) if p.is_file() else None
+
+
 def load_reference(path):
-    """Read a stored reference: dict of arrays plus `attrs`."""
+    """Read a stored reference: dict of arrays plus `attrs` (numbers and strings only)."""
     with h5py.File(path, "r") as f:
         out = {k: f[k][()] for k in f.keys()}
         out["attrs"] = dict(f.attrs)
     return out
+
+
+def matching_reference(scene):
+    """The stored FEM reference whose physics equals `scene`'s (same output interval too), or None."""
+    path = reference_path(scene.name)
+    if path is None:
+        return None
+    ref = load_reference(path)
+    t = ref["times"]
+    if len(t) < 2 or abs(scene.output_interval - float(t[1] - t[0])) > 1e-9 * scene.output_interval:
+        return None
+    if ref["attrs"].get("physics") != physics_key(scene.replace(t_end=float(t[-1]))):
+        return None
+    return ref
 
 
 def _series(run, name):
@@ -98,8 +124,10 @@ def generate(name, folder, check=True):
     ref = simulate(None, scene, refine=refine, dt=dt)
     wall = time.perf_counter() - t0
     q, _ = load_scale(scene)
+    from ..scenefile import dump_scene
+
     attrs = dict(
-        scene=repr(scene),
+        scene_toml=dump_scene(scene),
         physics=physics_key(scene),
         material=repr(scene.material),
         fem_refine=refine,
@@ -133,7 +161,7 @@ def generate(name, folder, check=True):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description="Regenerate the FEM reference histories")
-    ap.add_argument("folder", nargs="?", default="tests/data")
+    ap.add_argument("folder", nargs="?", default=str(DATA))
     ap.add_argument("--only", nargs="*", default=list(REFERENCES))
     ap.add_argument("--no-check", action="store_true", help="skip the finer-mesh / finer-dt check")
     a = ap.parse_args(argv)
