@@ -44,9 +44,14 @@ def _check_strip(scene, s_mpm, s_fem, dp):
     assert dp.max() < 0.03, dp
 
 
+def test_strip_footing_against_fem_through_loading_and_early_consolidation():
+    # the first 300 s (the 100 s ramp and the first half of the consolidation) keep CI short; the
+    # main consolidation (1000 s, about 3 min) and the full history (about 12 min) are slow tests
+    _check_strip(*_run("strip_footing", t_end=300.0))
+
+
+@pytest.mark.slow
 def test_strip_footing_against_fem_through_the_main_consolidation():
-    # the first 1000 s (loading and ~95% of the consolidation) keep CI short; the full history is
-    # the slow test below (about 12 min on a 2-core CPU)
     _check_strip(*_run("strip_footing", t_end=1000.0))
 
 

@@ -125,7 +125,7 @@ def test_particles_leaving_the_grid_are_reported():
 
 def test_bad_parameters_are_refused():
     scene = jmpm.scenes.seed_column(dt=DT, t_end=8.0, output_interval=8.0)
-    for bad, msg in ((dict(E=-1.0), "E must be"), (dict(nu=0.5), "nu must be"), (dict(k=float("nan")), "not finite")):
+    for bad, msg in ((dict(E=-1.0), r"params\.E .*must be > 0"), (dict(nu=0.5), r"params\.nu"), (dict(k=float("nan")), "not finite")):
         with pytest.raises(jmpm.ConfigError, match=msg):
             jmpm.simulate(jmpm.Params(**bad), scene)
 
@@ -167,3 +167,18 @@ def test_auto_dt_is_stable_divides_the_output_interval_and_is_logged(caplog):
     assert int(r.status) == 0
     with pytest.raises(jmpm.ConfigError, match="'auto'"):
         jmpm.scenes.seed_column(dt="fast")
+
+
+@pytest.mark.parametrize("width, pre, water", [(1, "auto", True), (2, "jacobi", True), (4, "multigrid", True),
+                                                (2, "auto", False)])
+def test_float32_runs_on_every_solver_path_and_stays_float32(width, pre, water):
+    """Direct (a column), Jacobi-CG, multigrid-CG and dry: float32 when asked for, close to float64."""
+    scene = jmpm.scenes.terzaghi(cell_size=1.0, t_end=40.0, output_interval=20.0, width_cells=width,
+                                 preconditioner=pre, water=water)
+    r32 = jmpm.simulate(jmpm.Params(), scene, dtype="float32")
+    r64 = jmpm.simulate(jmpm.Params(), scene)
+    assert r32.precision == "float32" and r64.precision == "float64"
+    assert r32.settlements.dtype == jnp.float32 and r32.final.p_E.dtype == jnp.float32
+    np.testing.assert_allclose(np.asarray(r32.settlement[1:]), np.asarray(r64.settlement[1:]), rtol=5e-3)
+    with pytest.raises(jmpm.ConfigError, match="dtype"):
+        jmpm.simulate(jmpm.Params(), scene, dtype="float16")

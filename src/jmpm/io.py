@@ -2,7 +2,7 @@
 
 A run file is data only: the scene is stored as its TOML text (`jmpm.dump_scene`) and read back
 through `jmpm.load_scene`'s validation, parameters as JSON numbers; nothing in a file is ever
-evaluated or unpickled, and a damaged or crafted file is refused with one `ConfigError` line.
+evaluated or deserialised into objects, and a damaged or crafted file is refused with one `ConfigError` line.
 
 Layout of a run file:
 

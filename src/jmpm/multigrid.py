@@ -116,7 +116,7 @@ def _aggregates(a):
     return jnp.moveaxis(a, (1, 3), (0, 1))
 
 
-def fine_basis(active):
+def fine_basis(active, dtype=None):
     """Prolongation basis of the first coarsening, (ny, nx, 1, 2): constant and checkerboard.
 
     The checkerboard column is dropped (zero) in aggregates where it equals +-the constant (all
@@ -124,7 +124,7 @@ def fine_basis(active):
     mode there, and a 2-vector aggregate would not coarsen at all).
     """
     ny, nx = active.shape
-    actf = active.astype(jnp.result_type(float))
+    actf = active.astype(dtype or jnp.result_type(float))  # the stencil's dtype: float32 runs stay float32
     if nx == 1 or ny == 1:
         return actf[:, :, None, None]
     j, i = jnp.meshgrid(jnp.arange(ny), jnp.arange(nx), indexing="ij")
@@ -136,10 +136,10 @@ def fine_basis(active):
     return jnp.stack([actf, chk * keep_f], axis=-1)[:, :, None, :]
 
 
-def _block_basis(active):
+def _block_basis(active, dtype):
     """Block-constant prolongation basis of a coarse level: (ny, nx, d, d) identity on active dofs."""
     d = active.shape[-1]
-    return jnp.eye(d, dtype=jnp.result_type(float))[None, None] * active.astype(jnp.result_type(float))[..., None]
+    return jnp.eye(d, dtype=dtype)[None, None] * active.astype(dtype)[..., None]
 
 
 def coarsen(st, B):
@@ -206,12 +206,12 @@ def build(st, active, dense_max: int = DENSE_MAX) -> Hierarchy:
         return Hierarchy(stencils=(st[..., None, None],), bases=(), l1=(), coarse_inv=bands, n_levels=1,
                          tridiagonal=True)
     stencils, bases = [st[..., None, None]], []
-    B = fine_basis(active)
+    B = fine_basis(active, st.dtype)
     while stencils[-1].shape[1] * stencils[-1].shape[2] * stencils[-1].shape[3] > dense_max:
         s, support = coarsen(stencils[-1], B)
         bases.append(B)
         stencils.append(s)
-        B = _block_basis(support)
+        B = _block_basis(support, st.dtype)
     l1 = tuple(sum(jnp.abs(s[o, ..., c]) for o in range(9) for c in range(s.shape[-1])) for s in stencils[:-1])
     return Hierarchy(stencils=tuple(stencils), bases=tuple(bases), l1=l1, coarse_inv=jnp.linalg.inv(_dense(stencils[-1])),
                      n_levels=len(stencils), tridiagonal=False)
