@@ -15,9 +15,9 @@ import jax
 jax.config.update("jax_enable_x64", True)
 
 import numpy as np  # noqa: E402
+from _timing import compile_and_run  # noqa: E402
 
 import jmpm  # noqa: E402
-from _timing import compile_and_run  # noqa: E402
 from jmpm.analytic import Terzaghi  # noqa: E402
 
 
@@ -25,7 +25,7 @@ def measure(scene, repeat=3):
     out, model, t_compile, wall = compile_and_run(scene, repeat=repeat)
     n_p = model.x0_p.shape[0]
     res = dict(
-        scene=scene.name, cell_size=scene.grid.cell_size, points_per_cell=scene.points_per_cell, dt=scene.dt,
+        scene=scene.name, cell_size=scene.grid.cell_size, points_per_cell=scene.points_per_cell, dt=scene.time_step,
         n_steps=scene.n_steps, n_particles=int(n_p), n_cells=model.spec.n_cells, compile_s=round(t_compile, 3),
         wall_s=round(wall, 3), us_per_step=round(1e6 * wall / scene.n_steps, 2),
         particle_steps_per_s=round(n_p * scene.n_steps / wall, 0), status=int(out[0].status),

@@ -25,11 +25,12 @@ import jmpm
 
 def run(h, steps, preconditioner):
     base = jmpm.scenes.strip_footing(cell_size=h, dt="auto")
-    scene = base.replace(t_end=steps * base.dt, output_interval=steps * base.dt, preconditioner=preconditioner)
+    scene = base.replace(dt=base.time_step, t_end=steps * base.time_step, output_interval=steps * base.time_step,
+                         preconditioner=preconditioner)
     (final, *_), model, t_compile, wall = compile_and_run(scene)
     n_p = int(model.x0_p.shape[0])
     return dict(cell_size=h, preconditioner=preconditioner, n_cells=model.spec.n_cells, n_particles=n_p, steps=steps,
-                dt=scene.dt, status=int(final.status), cg_iterations_per_step=float(final.cg_iterations) / steps,
+                dt=scene.time_step, status=int(final.status), cg_iterations_per_step=float(final.cg_iterations) / steps,
                 max_cg_iterations=int(final.max_cg_iterations), us_per_step=round(1e6 * wall / steps, 1),
                 ns_per_particle_step=round(1e9 * wall / (steps * n_p), 1),
                 particle_steps_per_s=round(n_p * steps / wall), compile_s=round(t_compile, 2))

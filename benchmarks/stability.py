@@ -36,7 +36,6 @@ import jmpm  # noqa: E402
 from jmpm.analytic import Terzaghi  # noqa: E402
 
 
-
 def run_case(change, dt_factor, frames=30, dt_abs=None):
     material = dict(E=4350.0, nu=0.45, k=5.52e-5, Kf=2.2e6)
     scene_kw = dict(points_per_cell=2, width_cells=1)

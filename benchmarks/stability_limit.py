@@ -24,7 +24,6 @@ import numpy as np
 import jmpm
 
 
-
 def is_stable(f, nu, Kf, ppc, water, steps):
     mat = jmpm.Material(nu=nu, Kf=Kf)
     M = mat.E * (1 - nu) / ((1 + nu) * (1 - 2 * nu))

@@ -34,7 +34,6 @@ jax.config.update("jax_enable_x64", True)
 
 import jax.numpy as jnp
 import numpy as np
-
 from _timing import compile_and_run
 
 import jmpm
@@ -78,7 +77,7 @@ def measure(name, scene, dtype, ref=None, **labels):
     n_p = int(model.x0_p.shape[0])
     steps = int(final.step)
     return dict(scene=name, **labels, solver="mpm", cell_size=scene.grid.cell_size, points_per_cell=scene.points_per_cell,
-                dt=scene.dt, dtype=jnp.dtype(dtype).name, cg_tol=scene.cg_tol, n_particles=n_p,
+                dt=scene.time_step, dtype=jnp.dtype(dtype).name, cg_tol=scene.cg_tol, n_particles=n_p,
                 n_cells=model.spec.n_cells, n_steps=steps, compile_s=round(t_c, 3), wall_s=round(wall, 4),
                 us_per_step=round(1e6 * wall / steps, 3), particle_steps_per_s=round(n_p * steps / wall),
                 cg_iterations_per_step=round(float(final.cg_iterations) / steps, 3),
@@ -95,7 +94,7 @@ def sweep(quick, strip_t_end):
     for h in hs:
         for fdt in dts:
             base = jmpm.scenes.seed_column(cell_size=h, dt="auto")
-            scene = base.replace(dt=base.dt * fdt) if fdt != 1.0 else base
+            scene = base.replace(dt=base.time_step * fdt) if fdt != 1.0 else base
             rows.append(measure("seed_column", _divisible(scene), f64, knob="h,dt", dt_fraction=fdt))
             print(json.dumps(rows[-1]), flush=True)
     for h, ppc in ((0.5, 1), (0.5, 3), (1.0, 1), (2.0, 1)) + (() if quick else ((0.5, 4), (0.25, 1))):
@@ -135,7 +134,7 @@ def sweep(quick, strip_t_end):
 
 def _divisible(scene):
     """Round dt down so that it divides the output interval."""
-    n = int(np.ceil(scene.output_interval / scene.dt - 1e-9))
+    n = int(np.ceil(scene.output_interval / scene.time_step - 1e-9))
     return scene.replace(dt=scene.output_interval / n)
 
 

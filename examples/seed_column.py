@@ -33,7 +33,7 @@ def main():
     wall = time.perf_counter() - t0
     theory = Terzaghi.for_scene(scene)
     t = np.asarray(result.times)
-    print(f"seed_column: {scene.n_steps} steps of {scene.dt} s in {wall:.1f} s (compile included)")
+    print(f"seed_column: {scene.n_steps} steps of {scene.time_step} s in {wall:.1f} s (compile included)")
     print(" t [s]   MPM [mm]  Terzaghi [mm]  error")
     for tq in (250, 500, 1000, 2000, 3000):
         i = int(np.argmin(np.abs(t - tq)))

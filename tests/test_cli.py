@@ -34,7 +34,8 @@ def test_run_info_plot_round_trip(small_run, tmp_path, capsys):
     assert run["settlements"].shape == (7, 1) and run["pore_pressure"].shape == (7, 10)
     assert run["settlements"][0, 0] == 0 and np.all(run["pore_pressure"][0] == 0)  # at rest at t = 0
     assert np.all(np.diff(run["settlements"][:, 0]) > 0)
-    assert run["scene"] == jmpm.scenes.seed_column(t_end=60.0, output_interval=10.0)
+    scene = jmpm.scenes.seed_column(t_end=60.0, output_interval=10.0)
+    assert run["scene"] == scene.replace(dt=scene.time_step)  # the file keeps the dt that ran
     assert main(["info", small_run]) == 0
     assert "complete: True" in capsys.readouterr().out
     assert main(["plot", small_run, "--out", str(tmp_path)]) == 0

@@ -8,7 +8,6 @@ import pytest
 import jmpm
 from jmpm import inverse
 
-
 K_TRUE, E_TRUE = 1e-3, 4350.0  # a permeable soil keeps the calibration tests short
 
 

@@ -196,7 +196,7 @@ def test_multigrid_removes_the_checkerboard_near_null_mode():
     for n in (8, 16):
         spec = GridSpec(nx=n, ny=n, h=0.5, x0=0.0, y0=0.0)
         sys_, st, act = _uniform_system(spec, 1e-5)
-        A = np.asarray(jax.vmap(lambda e: sys_.matvec(spec, e))(jnp.eye(spec.n_cells))).T
+        A = np.asarray(jax.vmap(lambda e, s=sys_, g=spec: s.matvec(g, e))(jnp.eye(spec.n_cells))).T
         j, i = np.divmod(np.arange(spec.n_cells), n)
         force = np.asarray(apply_G(spec, sys_.G_E, jnp.asarray((-1.0) ** (i + j)))).reshape(n + 1, n + 1, 2)
         np.testing.assert_allclose(force[1:-1, 1:-1], 0.0, atol=1e-14)  # no force on interior nodes
@@ -251,7 +251,10 @@ def test_cg_gradient_through_the_solve_matches_finite_differences(rng):
 
 
 def test_auto_preconditioner_choice():
-    from jmpm.pressure import AUTO_MULTIGRID_CELLS, auto_preconditioner
+    import jmpm
+    from jmpm.pressure import auto_preconditioner
+
+    AUTO_MULTIGRID_CELLS = jmpm.SolverOptions().auto_multigrid_cells
 
     assert auto_preconditioner(GridSpec(nx=1, ny=200, h=0.05, x0=0.0, y0=0.0)) == "multigrid"  # direct, tridiagonal
     assert auto_preconditioner(GridSpec(nx=2, ny=21, h=0.5, x0=0.0, y0=0.0)) == "multigrid"  # direct, one dense level

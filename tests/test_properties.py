@@ -19,6 +19,7 @@ from jmpm import ConfigError
 from jmpm.inverse import Series, series_from_csv, series_from_hdf5
 from jmpm.scenefile import scene_from_dict, scene_from_text
 
+
 def FAST(n):
     """Settings of every property here: n examples, no per-example deadline (shared CI machines),
     derandomized so that CI runs are reproducible."""
@@ -104,9 +105,9 @@ def test_scene_construction_is_valid_or_a_config_error(kw):
         event("refused")
         return
     event("valid scene")
-    assert scene.dt > 0 and scene.n_frames >= 2
+    assert scene.time_step > 0 and scene.n_frames >= 2
     assert math.isclose(scene.frame_times[-1], scene.t_end, rel_tol=1e-9)
-    assert scene.save_every * scene.dt == pytest.approx(scene.output_interval)
+    assert scene.save_every * scene.time_step == pytest.approx(scene.output_interval)
 
 
 BASE = {

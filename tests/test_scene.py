@@ -55,11 +55,11 @@ def test_sensors_on_the_boundary_and_loads_over_touching_bodies_are_accepted():
 
 def test_builtin_scenes_and_overrides():
     s = jmpm.scenes.seed_column()
-    assert s.dt == jmpm.stable_dt(s) or s.dt <= jmpm.stable_dt(s)  # dt = "auto" by default
-    assert s.dt > 0.008 * 0.99 and s.t_end == 3000.0 and s.n_frames == 301 and s.frame_times[0] == 0.0
+    assert s.dt == "auto" and s.time_step <= jmpm.stable_dt(s)  # dt = "auto" by default
+    assert s.time_step > 0.008 * 0.99 and s.t_end == 3000.0 and s.n_frames == 301 and s.frame_times[0] == 0.0
     paper = jmpm.scenes.seed_column(dt=0.0005)
     assert paper.n_steps == 6_000_000
-    assert jmpm.Scene(grid=Grid(0.5, (2, 4)), bodies=(Rectangle(0, 0, 1, 1.5),)).dt > 0.008 * 0.99
+    assert jmpm.Scene(grid=Grid(0.5, (2, 4)), bodies=(Rectangle(0, 0, 1, 1.5),)).time_step > 0.008 * 0.99
     assert s.sensor_positions.shape == (10, 2)
     f = jmpm.scenes.strip_footing(cell_size=1.0, dt=0.01, t_end=100.0)
     assert f.grid.shape == (20, 11) and [g.name for g in f.gauges] == ["footing", "centre", "edge"]
@@ -91,4 +91,4 @@ def test_a_scene_without_gauges_says_so():
     r = jmpm.simulate(jmpm.Params(), scene)
     assert r.settlements.shape == (11, 0)
     with pytest.raises(ConfigError, match="has no settlement gauge"):
-        r.settlement
+        _ = r.settlement

@@ -157,13 +157,14 @@ def test_multigrid_and_jacobi_preconditioners_give_the_same_answer():
 def test_auto_dt_is_stable_divides_the_output_interval_and_is_logged(caplog):
     import logging
 
+    scene = jmpm.scenes.seed_column(dt="auto", t_end=40.0)
+    dt = scene.time_step
+    assert dt <= jmpm.stable_dt(scene) * (1 + 1e-12)
+    assert abs(scene.output_interval / dt - round(scene.output_interval / dt)) < 1e-9
+    assert dt > 0.8 * jmpm.stable_dt(scene)
     with caplog.at_level(logging.INFO, logger="jmpm"):
-        scene = jmpm.scenes.seed_column(dt="auto", t_end=40.0)
-    assert "dt='auto'" in caplog.text
-    assert scene.dt <= jmpm.stable_dt(scene) * (1 + 1e-12)
-    assert abs(scene.output_interval / scene.dt - round(scene.output_interval / scene.dt)) < 1e-9
-    assert scene.dt > 0.8 * jmpm.stable_dt(scene)
-    r = jmpm.simulate(jmpm.Params(), scene)
+        r = jmpm.simulate(jmpm.Params(), scene)
+    assert "dt='auto': dt = 0.00806452 s" in caplog.text  # the run says what it chose
     assert int(r.status) == 0
     with pytest.raises(jmpm.ConfigError, match="'auto'"):
         jmpm.scenes.seed_column(dt="fast")

@@ -81,7 +81,7 @@ def test_dry_elastic_column_settles_to_q_h_over_m():
     """Dry, weightless column under a step load: static settlement q H / M (uniform 1-D strain)."""
     mat = jmpm.Material()
     scene = jmpm.scenes.terzaghi(dt="auto", t_end=240.0, output_interval=4.0, water=False)
-    assert scene.dt < 0.6 * DT  # the dry skeleton has no implicit water to lean on: a smaller limit
+    assert scene.time_step < 0.6 * DT  # the dry skeleton has no implicit water to lean on: a smaller limit
     r = jmpm.simulate(jmpm.Params(), scene)
     M = mat.E * (1 - mat.nu) / ((1 + mat.nu) * (1 - 2 * mat.nu))
     expected = 50.0 * 10.0 / M

@@ -7,7 +7,6 @@ import pytest
 import jmpm
 
 
-
 def _survives(scene, factor, steps=2000):
     dt = factor * jmpm.critical_dt(scene)
     run = scene.replace(dt=dt, output_interval=dt * steps / 4, t_end=dt * steps)
@@ -24,7 +23,7 @@ def _survives(scene, factor, steps=2000):
 def test_limit_is_inside_the_measured_one_and_not_far_below_it(water, nu, Kf):
     scene = jmpm.scenes.terzaghi(width_cells=2, water=water, material=jmpm.Material(nu=nu, Kf=Kf),
                                  dt=0.001, t_end=1.0, output_interval=1.0)
-    assert _survives(scene, jmpm.scene.SAFETY)  # dt = "auto" and stable_dt are stable
+    assert _survives(scene, jmpm.SolverOptions().safety)  # dt = "auto" and stable_dt are stable
     assert not _survives(scene, 1.6)  # and the limit is not a gross underestimate
 
 

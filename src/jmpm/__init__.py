@@ -26,8 +26,8 @@ import jax as _jax
 _jax.config.update("jax_enable_x64", True)
 
 from . import analytic, scenes  # noqa: E402
-from .scenefile import dump_scene, load_scene  # noqa: E402
 from .model import Params, discretize  # noqa: E402
+from .options import OutputOptions, SolverOptions  # noqa: E402
 from .scene import (  # noqa: E402
     ConfigError,
     Drainage,
@@ -43,18 +43,22 @@ from .scene import (  # noqa: E402
     Table,
     Walls,
 )
+from .scenefile import dump_scene, load_scene  # noqa: E402
 from .simulate import (  # noqa: E402
+    CompiledRun,
     Result,
     SimulationError,
+    compile_run,
     critical_dt,
     simulate,
     simulate_cache_size,
     stable_dt,
     validate_run,
 )
+from .step import Status  # noqa: E402
 
 _LAZY = ("inverse", "fem", "io", "plotting", "compare", "cli", "multigrid", "pressure", "grid", "material", "model",
-         "scene", "scenefile", "simulate", "step", "transfer")
+         "scene", "scenefile", "simulate", "step", "transfer", "constitutive", "integrators", "options")
 
 
 def __getattr__(name):
@@ -95,4 +99,9 @@ __all__ = [
     "stable_dt",
     "critical_dt",
     "validate_run",
+    "compile_run",
+    "CompiledRun",
+    "SolverOptions",
+    "OutputOptions",
+    "Status",
 ]

@@ -48,7 +48,7 @@ class Terzaghi:
     n_terms: int = 4000
 
     @classmethod
-    def for_scene(cls, scene, params=None, **kw) -> "Terzaghi":
+    def for_scene(cls, scene, params=None, **kw) -> Terzaghi:
         """The theory for a one-dimensional scene (`seed_column`, `terzaghi`): its material, height
         and first load (params: an optional `jmpm.Params` overriding the material)."""
         m = scene.material

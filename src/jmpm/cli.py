@@ -113,7 +113,7 @@ def cmd_run(args):
         validate_run(params, scene)  # a refused run leaves no file behind
         io.prepare_output(args.out, overwrite=args.force, what="run file")
         writer = io.RunWriter(args.out, scene, params, mode="w", precision=precision)
-    print(f"{scene.name}: {scene.n_steps} steps of {scene.dt:.6g} s, {scene.n_frames} frames ({precision}) -> "
+    print(f"{scene.name}: {scene.n_steps} steps of {scene.time_step:.6g} s, {scene.n_frames} frames ({precision}) -> "
           f"{args.out}", file=sys.stderr)
     bar = tqdm(total=scene.n_frames, initial=first, unit="frame", file=sys.stderr, dynamic_ncols=True,
                disable=not (args.progress or sys.stderr.isatty()), mininterval=0.2)

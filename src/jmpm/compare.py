@@ -19,7 +19,7 @@ import numpy as np
 
 def mpm_dt(scene):
     """The scene's dt="auto" choice: the largest stable dt that divides the output interval [s]."""
-    return scene.replace(dt="auto").dt
+    return scene.replace(dt="auto").time_step
 
 
 def differences(mpm, ref, scene):
@@ -98,7 +98,7 @@ def main(argv=None):
     ap.add_argument("--fresh-fem", action="store_true", help="run the FEM instead of reading the stored reference")
     a = ap.parse_args(argv)
     scene, ds, dp, path = run(a.scene, a.out, a.dt, a.fresh_fem)
-    print(f"{scene.name} (MPM dt = {scene.dt:.4g} s), after the first tenth of the loading:")
+    print(f"{scene.name} (MPM dt = {scene.time_step:.4g} s), after the first tenth of the loading:")
     for g, d in zip(scene.gauges, ds):
         print(f"  settlement {g.name:>12}: max |MPM - FEM| / FEM = {100 * d:.2f}%")
     for (x, y), d in zip(scene.sensor_positions, dp):

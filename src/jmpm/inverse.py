@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-from typing import Sequence
+from collections.abc import Sequence
 
 import jax
 import jax.numpy as jnp

@@ -35,7 +35,8 @@ from .scene import ConfigError
 
 UNITS = ("times s; settlements m (positive downward); pore_pressure kPa (compression positive); sensors m; "
          "fields: x, u m; p, p_cell kPa; sigma kPa (xx, yy, xy, zz; tension positive); vol m2 per unit thickness")
-PARAM_NAMES = ("E", "nu", "k", "rho", "porosity", "Kf", "rho_w")
+from .model import PARAM_NAMES  # noqa: E402
+
 FIELD_WIDTH = {"x": (2,), "u": (2,), "p": (), "sigma": (4,), "vol": (), "p_cell": ()}
 
 
@@ -102,7 +103,7 @@ class RunWriter:
             f.create_dataset("settlements", shape=(0, n_g), maxshape=(None, n_g), dtype="f8")
             f.create_dataset("pore_pressure", shape=(0, n_s), maxshape=(None, n_s), dtype="f8")
             f["sensors"] = scene.sensor_positions
-            f.attrs["scene_toml"] = dump_scene(scene)
+            f.attrs["scene_toml"] = dump_scene(scene.replace(dt=scene.time_step))  # the dt that ran
             f.attrs["scene_name"] = scene.name
             f.attrs["params"] = json.dumps(params_dict(params, scene))
             f.attrs["precision"] = precision

@@ -9,6 +9,7 @@ configuration (grid, dt, Newmark constants, ...) that fixes shapes and control f
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 
@@ -17,6 +18,7 @@ import numpy as np
 
 from ._pytree import pytree, static
 from .grid import GridSpec
+from .options import SolverOptions
 from .pressure import drained_tuple
 from .scene import ConfigError, Material, Scene, _as_polygon
 
@@ -45,9 +47,9 @@ class Params:
     Kf: object = None
     rho_w: object = None
 
-    _NAMES = ("E", "nu", "k", "rho", "porosity", "Kf", "rho_w")
+    _NAMES = ("E", "nu", "k", "rho", "porosity", "Kf", "rho_w")  # = the fields of jmpm.Material (checked below)
 
-    def resolve(self, material: Material, dtype) -> "Params":
+    def resolve(self, material: Material, dtype) -> Params:
         """Every field filled (from `material` where None) and cast to `dtype` arrays."""
         vals = {}
         for name in self._NAMES:
@@ -61,16 +63,14 @@ class Model:
     """The discretised scene (arrays are leaves, the rest is static)."""
 
     spec: GridSpec = static()
-    dt: float = static()
-    beta: float = static()
-    gamma: float = static()
-    flip: float = static()
+    dt: float = static()  # the resolved time step [s]
+    solver: SolverOptions = static()
+    integrator: object = static()  # the time integrator the step is built from (jmpm.integrators)
+    law: object = static()  # the constitutive law (jmpm.constitutive)
     g: float = static()
     gravity: bool = static()
     water: bool = static()
-    cg_tol: float = static()
-    cg_maxiter: int = static()
-    preconditioner: str = static()
+    cg_maxiter: int = static()  # resolved (None -> 2 x cells + 20)
     save_every: int = static()
     n_intervals: int = static()  # output intervals of the time loop (frames after t = 0)
     drained: tuple = static()
@@ -88,6 +88,7 @@ class Model:
     load_values: jnp.ndarray  # (n_loads, n_tab) [kPa]
     gauge_w: jnp.ndarray  # (n_gauges, n_t) weights of tracers in each gauge (rows sum to 1)
     sensor_t: jnp.ndarray  # (n_sensors,) int32 tracer index of each pressure sensor
+    material_p: jnp.ndarray  # (n_p,) int32 material index of each particle (0: the scene's material)
 
     @property
     def has_loads(self) -> bool:
@@ -159,9 +160,6 @@ def grid_spec(scene: Scene) -> GridSpec:
     return GridSpec(nx=gr.shape[0], ny=gr.shape[1], h=gr.cell_size, x0=gr.origin[0], y0=gr.origin[1])
 
 
-UNROLL_MAX_POINTS = 1000
-
-
 @functools.lru_cache(maxsize=32)
 def _discretize_host(scene: Scene):
     spec = grid_spec(scene)
@@ -205,26 +203,24 @@ def _discretize_host(scene: Scene):
     for r, (idx, w) in enumerate(gauge_parts):
         gauge_w[r, idx] = w
 
-    maxiter = scene.cg_maxiter if scene.cg_maxiter is not None else 2 * spec.n_cells + 20
+    maxiter = scene.solver.cg_maxiter if scene.solver.cg_maxiter is not None else 2 * spec.n_cells + 20
     static_fields = dict(
         spec=spec,
-        dt=float(scene.dt),
-        beta=float(scene.beta),
-        gamma=float(scene.gamma),
-        flip=float(scene.flip),
+        dt=float(scene.time_step),
+        solver=scene.solver,
+        integrator=scene.integrator,
+        law=scene.material.law,
         g=float(scene.g),
         gravity=bool(scene.gravity),
         water=bool(scene.water),
-        cg_tol=float(scene.cg_tol),
         cg_maxiter=int(maxiter),
-        preconditioner=scene.preconditioner,
         save_every=scene.save_every,
         n_intervals=scene.n_intervals,
         drained=drained_tuple(scene.drainage),
         save_fields=bool(scene.save_fields),
         # a small scene's step is a few microseconds of work: unrolling the time loop removes most of
         # its per-iteration overhead; a large one would only compile longer
-        unroll=4 if len(x_p) <= UNROLL_MAX_POINTS else 1,
+        unroll=scene.solver.unroll_for(len(x_p)),
     )
     arrays = dict(
         x0_p=x_p,
@@ -238,6 +234,7 @@ def _discretize_host(scene: Scene):
         load_values=load_values,
         gauge_w=gauge_w,
         sensor_t=np.asarray(sensor_idx, dtype=np.int32),
+        material_p=np.zeros(len(x_p), dtype=np.int32),  # one material per scene for now
     )
     return static_fields, arrays
 
@@ -255,3 +252,7 @@ def discretize(scene: Scene, dtype=None) -> Model:
         k: jnp.asarray(v, dtype=jnp.int32 if v.dtype.kind in "iu" else dtype) for k, v in arrays.items()
     }
     return Model(**static_fields, **conv)
+
+
+PARAM_NAMES = Params._NAMES
+assert set(PARAM_NAMES) == {f.name for f in dataclasses.fields(Material)}, "Params and Material must name the same values"

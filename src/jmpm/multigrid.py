@@ -14,7 +14,7 @@ constant and a checkerboard coarse unknown (a degenerate aggregate, whose active
 checkerboard sign, keeps only the constant).  Coarser levels aggregate these 2-vectors 2 x 2 again
 (block-constant).  Every coarse operator is the Galerkin product ``P^T A P``, which keeps a 9-point
 block stencil on every level.  Smoothing is l1-Jacobi (diagonal ``sum_j |a_ij|``, convergent for
-any SPD matrix with no tuned damping); the coarsest level (at most `DENSE_MAX` unknowns) is
+any SPD matrix with no tuned damping); the coarsest level (at most `dense_max` unknowns) is
 solved exactly with a dense inverse, and a grid one cell wide (a column, tridiagonal) by a direct
 tridiagonal solve.  One symmetric W-cycle (two coarse corrections per level) is a symmetric positive
 definite preconditioner, as CG requires.
@@ -35,14 +35,13 @@ OFFSETS = tuple((dy, dx) for dy in (-1, 0, 1) for dx in (-1, 0, 1))
 CENTRE = 4
 # local node k of a cell -> (dj, di) of the node relative to the cell's lower-left node
 _LOCAL = ((0, 0), (0, 1), (1, 1), (1, 0))
-# "W": two coarse corrections per level (iterations stay flat as the grid is refined: ~8 per step from
-# 220 to 3280 cells on strip_footing, against 8.7 -> 14 with a V-cycle, at the same cost per step)
-CYCLE = "W"
-# l1-Jacobi sweeps before and after each coarse correction.  2 gives 7.3-7.8 iterations (at most 10) on
-# strip_footing from 840 to 12 960 cells instead of 8.1-9.0 (at most 11), but costs 35-60% more per step
-# and twice the compile time on a CPU (benchmarks/scaling.py), so 1.
-SWEEPS = 1
-DENSE_MAX = 48  # the coarsest level is solved by a dense inverse once it has at most this many unknowns
+# The cycle's settings are arguments of `build` (from `jmpm.SolverOptions`, part of the compile key):
+# * cycle "W": two coarse corrections per level (iterations stay flat as the grid is refined: ~8 per
+#   step from 220 to 3280 cells on strip_footing, against 8.7 -> 14 with a V-cycle, at the same cost);
+# * sweeps 1: l1-Jacobi sweeps before and after each coarse correction.  2 gives 7.3-7.8 iterations (at
+#   most 10) on strip_footing from 840 to 12 960 cells instead of 8.1-9.0 (at most 11), but costs 35-60%
+#   more per step and twice the compile time on a CPU (benchmarks/scaling.py);
+# * dense_max 48: the coarsest level is solved by a dense inverse once it has at most this many unknowns.
 
 
 def _shift2(q, dy, dx):
@@ -189,6 +188,8 @@ class Hierarchy:
     coarse_inv: jnp.ndarray  # dense inverse of the coarsest level, or its (3, ny) tridiagonal bands
     n_levels: int = static()
     tridiagonal: bool = static()
+    cycle_kind: str = static(default="W")
+    sweeps: int = static(default=1)
 
     @property
     def exact(self) -> bool:
@@ -196,15 +197,16 @@ class Hierarchy:
         return self.n_levels == 1
 
 
-def build(st, active, dense_max: int = DENSE_MAX) -> Hierarchy:
-    """Coarsen the scalar (9, ny, nx) stencil until a level has at most `dense_max` unknowns.
+def build(st, active, dense_max: int = 48, cycle_kind: str = "W", sweeps: int = 1) -> Hierarchy:
+    """Coarsen the scalar (9, ny, nx) stencil until a level has at most `dense_max` unknowns;
+    `cycle_kind` ("W" or "V") and `sweeps` (smoothing sweeps) set the cycle it will run.
 
     A grid one cell wide (a column) is tridiagonal: it is solved exactly on the fine level
     (`jax.lax.linalg.tridiagonal_solve`), with no coarsening at all."""
     if st.shape[2] == 1:
         bands = jnp.stack([st[1, :, 0], st[CENTRE, :, 0], st[7, :, 0]])  # below, centre, above
         return Hierarchy(stencils=(st[..., None, None],), bases=(), l1=(), coarse_inv=bands, n_levels=1,
-                         tridiagonal=True)
+                         tridiagonal=True, cycle_kind=cycle_kind, sweeps=sweeps)
     stencils, bases = [st[..., None, None]], []
     B = fine_basis(active, st.dtype)
     while stencils[-1].shape[1] * stencils[-1].shape[2] * stencils[-1].shape[3] > dense_max:
@@ -214,7 +216,7 @@ def build(st, active, dense_max: int = DENSE_MAX) -> Hierarchy:
         B = _block_basis(support, st.dtype)
     l1 = tuple(sum(jnp.abs(s[o, ..., c]) for o in range(9) for c in range(s.shape[-1])) for s in stencils[:-1])
     return Hierarchy(stencils=tuple(stencils), bases=tuple(bases), l1=l1, coarse_inv=jnp.linalg.inv(_dense(stencils[-1])),
-                     n_levels=len(stencils), tridiagonal=False)
+                     n_levels=len(stencils), tridiagonal=False, cycle_kind=cycle_kind, sweeps=sweeps)
 
 
 def _restrict(B, r):
@@ -233,7 +235,7 @@ def _prolong(B, e):
 def _coarse_correction(h: Hierarchy, rc, lv: int):
     """Approximate A_lv^-1 rc: one cycle, or two (a W-cycle) where the level is not the coarsest."""
     e = _cycle(h, rc, lv)
-    if CYCLE == "W" and lv < h.n_levels - 1:
+    if h.cycle_kind == "W" and lv < h.n_levels - 1:
         e = e + _cycle(h, rc - block_apply(h.stencils[lv], e), lv)
     return e
 
@@ -246,18 +248,17 @@ def _cycle(h: Hierarchy, r, lv: int):
         return (h.coarse_inv @ r.reshape(-1)).reshape(r.shape)
     st, B, d = h.stencils[lv], h.bases[lv], h.l1[lv]
     x = r / d  # pre-smoothing from zero
-    for _ in range(SWEEPS - 1):
+    for _ in range(h.sweeps - 1):
         x = x + (r - block_apply(st, x)) / d
     x = x + _prolong(B, _coarse_correction(h, _restrict(B, r - block_apply(st, x)), lv + 1))
-    for _ in range(SWEEPS):
+    for _ in range(h.sweeps):
         x = x + (r - block_apply(st, x)) / d  # post-smoothing
     return x
 
 
 def cycle(h: Hierarchy, r):
-    """One symmetric multigrid cycle (`CYCLE`): an approximation of A^-1 r for an (ny, nx) fine-level field."""
+    """One symmetric multigrid cycle (`h.cycle_kind`): an approximation of A^-1 r for an (ny, nx) fine-level field."""
     return _cycle(h, r[..., None], 0)[..., 0]
 
 
-__all__ = ["assemble_stencil", "stencil_apply", "block_apply", "fine_basis", "coarsen", "build", "cycle", "Hierarchy",
-           "DENSE_MAX"]
+__all__ = ["assemble_stencil", "stencil_apply", "block_apply", "fine_basis", "coarsen", "build", "cycle", "Hierarchy"]

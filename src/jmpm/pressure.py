@@ -183,24 +183,24 @@ def pcg(matvec, b, x0, precondition, tol, atol, maxiter):
     return jax.lax.custom_linear_solve(matvec, b, solve, symmetric=True, has_aux=True)
 
 
-# Measured on a 2-core CPU (benchmarks/scaling.py, strip_footing): one W-cycle costs about as much as 20
-# Jacobi iterations on grids of 10^2-10^3 cells, where kernel launches, not flops, set the cost; the
-# two break even near 3300 cells.  "auto" takes Jacobi below this size and multigrid above it.
-AUTO_MULTIGRID_CELLS = 3000
-
-
-def auto_preconditioner(spec: GridSpec) -> str:
+def auto_preconditioner(spec: GridSpec, options=None) -> str:
     """The preconditioner "auto" picks for a grid: "multigrid" where it solves directly (one cell
-    wide, or small enough for one level) or where the grid is large, else "jacobi"."""
-    from . import multigrid
+    wide, or small enough for one level) or where the grid has at least
+    `options.auto_multigrid_cells` cells, else "jacobi".
 
-    if spec.nx == 1 or spec.n_cells <= multigrid.DENSE_MAX or spec.n_cells >= AUTO_MULTIGRID_CELLS:
+    Why (measured on a 2-core CPU, benchmarks/scaling.py, strip_footing): one W-cycle costs about as
+    much as 20 Jacobi iterations on grids of 10^2-10^3 cells, where kernel launches, not flops, set
+    the cost; the two break even near 3300 cells."""
+    from .options import SolverOptions
+
+    o = options or SolverOptions()
+    if spec.nx == 1 or spec.n_cells <= o.multigrid_dense_max or spec.n_cells >= o.auto_multigrid_cells:
         return "multigrid"
     return "jacobi"
 
 
 def solve_pressure(spec: GridSpec, system: PressureSystem, rhs_E, p_guess_E, tol: float, maxiter: int,
-                   delta_guess_E=None, preconditioner: str = "multigrid"):
+                   delta_guess_E=None, preconditioner: str = "multigrid", options=None):
     """Solve A p = rhs for p as p_guess + delta with preconditioned CG on the assembled stencil.
 
     preconditioner: "auto" (`auto_preconditioner`), "multigrid" (one W-cycle of `jmpm.multigrid`:
@@ -209,7 +209,8 @@ def solve_pressure(spec: GridSpec, system: PressureSystem, rhs_E, p_guess_E, tol
     (diag(A); iterations grow like the number of cells along the grid).
 
     CG's tolerance is relative to the right-hand side of the delta system, i.e. to what a step
-    changes; `delta_guess_E` (e.g. the previous step's change) warm-starts it.
+    changes; `delta_guess_E` (e.g. the previous step's change) warm-starts it.  `options` (a
+    `jmpm.SolverOptions`, default its defaults) sets the multigrid cycle and the "auto" rule.
 
     Returns:
         p_E: (n_cells,) new cell pressure [kPa].
@@ -218,7 +219,9 @@ def solve_pressure(spec: GridSpec, system: PressureSystem, rhs_E, p_guess_E, tol
         iterations: int32 CG iterations taken.
     """
     from . import multigrid
+    from .options import SolverOptions
 
+    o = options or SolverOptions()
     shape = (spec.ny, spec.nx)
     stencil = multigrid.assemble_stencil(spec, system)
 
@@ -227,9 +230,10 @@ def solve_pressure(spec: GridSpec, system: PressureSystem, rhs_E, p_guess_E, tol
 
     r0 = rhs_E - matvec(p_guess_E)
     if preconditioner == "auto":
-        preconditioner = auto_preconditioner(spec)
+        preconditioner = auto_preconditioner(spec, o)
     if preconditioner == "multigrid":
-        hierarchy = multigrid.build(stencil, system.active_E.reshape(shape))
+        hierarchy = multigrid.build(stencil, system.active_E.reshape(shape), o.multigrid_dense_max, o.multigrid_cycle,
+                                    o.multigrid_sweeps)
 
         def precondition(r):
             return multigrid.cycle(hierarchy, r.reshape(shape)).reshape(-1)

@@ -20,10 +20,9 @@ A body that should touch a wall must have its edge on that grid line.
 from __future__ import annotations
 
 import dataclasses
-import logging
+import functools
 import math
 from dataclasses import dataclass, field
-from typing import Union
 
 import numpy as np
 
@@ -45,87 +44,9 @@ __all__ = [
 
 WALL_KINDS = ("fixed", "roller", "free")
 
-# Measured stability limit of the scheme (explicit effective stress at the Newmark predictor with the
-# paper's beta = 0.3025, gamma = 0.6; implicit pressure): dt_crit = f * h / sqrt(M / rho), M the drained
-# constrained modulus, so f = 1 is the elastic CFL estimate of the explicit skeleton.  Bisected with
-# `benchmarks/stability_limit.py` (Terzaghi column two cells wide, 0.5 m cells; numbers in the README):
-# * dry skeleton: f = 0.92-0.98 for any nu and 1, 2 or 4 points per cell -> DRY_FACTOR;
-# * saturated, stiff water (Kf / (n M) >~ 5): the implicit pressure holds the volumetric modes, so the
-#   limit is set by the (nearly) isochoric ones and f grows with nu -> WET_FACTORS[points per cell]
-#   as (nu, f) nodes, interpolated linearly (values at or below the measured ones);
-# * soft water: f falls back toward the dry value as R = Kf / (n M) drops (R = 1.5: 65% of the way,
-#   R = 0.43: 14%); `_water_fraction` stays under these.
-DRY_FACTOR = 0.90
-WET_FACTORS = {
-    1: ((0.0, 1.38), (0.3, 1.85), (0.45, 2.45), (0.5, 2.45)),
-    2: ((0.0, 1.36), (0.3, 1.72), (0.45, 1.88), (0.5, 1.94)),
-    3: ((0.0, 1.20), (0.3, 1.53), (0.45, 1.67), (0.5, 1.67)),
-    4: ((0.0, 1.20), (0.3, 1.53), (0.45, 1.67), (0.5, 1.67)),
-}
-SAFETY = 0.9  # dt = "auto" and `jmpm.stable_dt` take this fraction of the limit
-
-
-def _water_fraction(R: float) -> float:
-    """How much of the saturated gain in the limit holds for water-to-skeleton stiffness R = Kf / (n M)."""
-    return min(max((R - 0.3) / 5.0, 0.0), 1.0)
-
-
-def stability_factor(points_per_cell: int, nu: float = 0.45, *, water: bool = True, water_ratio: float = 1e3) -> float:
-    """Measured dt_crit / (h / sqrt(M / rho)) for n x n points per cell, Poisson's ratio nu, and (saturated)
-    the water-to-skeleton stiffness ratio Kf / (n M)."""
-    if not water:
-        return DRY_FACTOR
-    nodes = WET_FACTORS.get(points_per_cell, WET_FACTORS[4])
-    wet = float(np.interp(nu, [n for n, _ in nodes], [f for _, f in nodes]))
-    return DRY_FACTOR + (wet - DRY_FACTOR) * _water_fraction(water_ratio)
-
-
-def critical_dt_for(h: float, points_per_cell: int, E: float, nu: float, rho: float, *, water: bool = True,
-                    Kf: float = 2.2e6, porosity: float = 0.4) -> float:
-    """Stability limit [s] for cell size h [m], E [kPa], nu, density rho [Mg/m3]; for a saturated scene
-    also the water bulk modulus Kf [kPa] and the porosity."""
-    M = E * (1 - nu) / ((1 + nu) * (1 - 2 * nu))
-    f = stability_factor(points_per_cell, nu, water=water, water_ratio=Kf / (porosity * M))
-    return f * h / math.sqrt(M / rho)
-
-
-class ConfigError(ValueError):
-    """A scene or parameter value that the solver cannot accept (says which and why)."""
-
-
-def _require(cond: bool, msg: str) -> None:
-    if not cond:
-        raise ConfigError(msg)
-
-
-def _finite(name: str, value: float) -> float:
-    if isinstance(value, (bool, str, bytes)):  # float("1") and float(True) would pass silently
-        raise ConfigError(f"{name} must be a number, got {value!r}")
-    try:
-        v = float(value)
-    except (TypeError, ValueError, OverflowError):
-        raise ConfigError(f"{name} must be a number, got {value!r}") from None
-    _require(math.isfinite(v), f"{name} must be finite, got {value!r}")
-    return v
-
-
-def _integer(name: str, value, lo: int, hi: int) -> int:
-    """An integer lo..hi (an integral float such as 2.0 is accepted)."""
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ConfigError(f"{name} must be an integer {lo}..{hi}, got {value!r}")
-    _require(math.isfinite(value) and int(value) == value and lo <= int(value) <= hi,
-             f"{name} must be an integer {lo}..{hi}, got {value!r}")
-    return int(value)
-
-
-def _items(name: str, value) -> tuple:
-    """A list or tuple as a tuple (a single object as a 1-tuple for bodies)."""
-    if isinstance(value, (list, tuple)):
-        return tuple(value)
-    if name == "bodies" and isinstance(value, (Rectangle, Polygon)):
-        return (value,)
-    raise ConfigError(f"{name} must be a list, got {value!r}")
-
+from ._checks import ConfigError, _finite, _integer, _items, _require  # noqa: E402,F401
+from .integrators import constrained_modulus, critical_dt_for, integrator_for, stability_factor  # noqa: E402,F401
+from .options import OUTPUT_KEYS, SOLVER_KEYS, OutputOptions, SolverOptions, split_legacy  # noqa: E402
 
 MAX_CELLS = 50_000_000  # a grid beyond this does not fit in memory (arrays of several fields per cell)
 MAX_FRAMES = 10_000_000
@@ -253,7 +174,7 @@ class Rectangle:
         return Polygon(((self.x0, self.y0), (self.x1, self.y0), (self.x1, self.y1), (self.x0, self.y1)))
 
 
-Shape = Union[Rectangle, Polygon]
+Shape = Rectangle | Polygon
 
 
 def _as_polygon(shape: Shape) -> Polygon:
@@ -308,9 +229,16 @@ class Material:
             object.__setattr__(self, name, v)
 
     @property
+    def law(self):
+        """The constitutive law of this material (`jmpm.constitutive`): linear elastic."""
+        from .constitutive import LinearElastic
+
+        return LinearElastic()
+
+    @property
     def constrained_modulus(self) -> float:
         """Oedometric modulus M = E (1 - nu) / ((1 + nu)(1 - 2 nu)) [kPa]."""
-        return self.E * (1 - self.nu) / ((1 + self.nu) * (1 - 2 * self.nu))
+        return constrained_modulus(self.E, self.nu)
 
 
 # --------------------------------------------------------------------------------------------
@@ -368,7 +296,7 @@ class Table:
         object.__setattr__(self, "times", t)
         object.__setattr__(self, "values", v)
 
-    def table(self) -> "Table":
+    def table(self) -> Table:
         return self
 
     def __call__(self, t):
@@ -410,7 +338,7 @@ class Ramp:
         return self.table()(t)
 
 
-TimeFunction = Union[Step, Ramp, Table]
+TimeFunction = Step | Ramp | Table
 
 
 @dataclass(frozen=True)
@@ -464,9 +392,11 @@ class Scene:
         bodies: rectangles and/or polygons filled with material points (their union).
         material: the soil (default values of `jmpm.Params`).
         points_per_cell: n, so that each full cell holds n x n material points.
-        dt: time step [s], or "auto" (the default): the largest step within SAFETY x the measured
-            stability limit (for the scene's material) that divides `output_interval`; the choice
-            is logged (logger "jmpm") and is `scene.dt` afterwards.
+        dt: time step [s], or "auto" (the default): the largest step within `solver.safety` x the
+            integrator's stability limit (for the scene's grid and material) that divides
+            `output_interval`.  `scene.dt` stays what was asked for; `scene.time_step` is the step
+            used (a pure function of the scene, so `replace(grid=...)` picks a new one); runs log
+            the choice (logger "jmpm").
         t_end: end time [s]; a whole number of output intervals (anything else is refused).
         output_interval: time between saved frames [s]; a multiple of dt.  Frames are saved at
             t = 0, output_interval, 2 output_interval, ..., t_end.
@@ -482,16 +412,14 @@ class Scene:
             the bodies.
         sensors: pore-pressure sensors, points (x, y) [m] in the initial configuration, inside a
             body or on its boundary; they move with the soil.
-        beta, gamma: Newmark parameters (the paper's damped 0.3025, 0.6).
-        flip: FLIP fraction of the particle velocity update (1 = pure FLIP, 0 = pure PIC).
-        cg_tol: relative tolerance of the pressure solve (on the pressure change of a step).
-        cg_maxiter: iteration cap of the pressure solve (None: 2 x cells + 20).
-        preconditioner: "auto" (the default: a direct solve on columns one cell wide and on tiny
-            grids, Jacobi on mid-size grids where it is the fastest on a CPU, multigrid from 3000
-            cells on), "multigrid" (one W-cycle of `jmpm.multigrid`: about 8 CG iterations per step
-            on any grid) or "jacobi" (iterations grow with the grid).
-        save_fields: also store particle fields (positions, pressure, effective stress) per frame.
+        solver: the numerics (`jmpm.SolverOptions`: integrator, Newmark constants, FLIP, CG
+            tolerance and preconditioner, multigrid and loop settings, dt safety factor).
+        output: what is stored besides gauges and sensors (`jmpm.OutputOptions(save_fields=...)`).
         name: a label.
+
+    The keywords beta, gamma, flip, cg_tol, cg_maxiter, preconditioner and save_fields of earlier
+    versions are accepted by `Scene.replace`, the built-in scene functions and scene files, and
+    read back as properties (`scene.cg_tol` is `scene.solver.cg_tol`).
     """
 
     grid: Grid
@@ -509,17 +437,12 @@ class Scene:
     g: float = 9.81
     gauges: tuple[SettlementGauge, ...] = ()
     sensors: tuple[tuple[float, float], ...] = ()
-    beta: float = 0.3025
-    gamma: float = 0.6
-    flip: float = 0.99
-    cg_tol: float = 1e-6
-    cg_maxiter: int | None = None
-    preconditioner: str = "auto"
-    save_fields: bool = False
+    solver: SolverOptions = field(default_factory=SolverOptions)
+    output: OutputOptions = field(default_factory=OutputOptions)
     name: str = "scene"
 
     def __post_init__(self):
-        bodies = _items("bodies", self.bodies)
+        bodies = _items("bodies", self.bodies, single=(Rectangle, Polygon))
         object.__setattr__(self, "bodies", bodies)
         object.__setattr__(self, "loads", _items("loads", self.loads))
         object.__setattr__(self, "gauges", _items("gauges", self.gauges))
@@ -536,35 +459,21 @@ class Scene:
         _require(len(bodies) >= 1, "a scene needs at least one body")
         _require(all(isinstance(b, (Rectangle, Polygon)) for b in bodies), "bodies must be Rectangle or Polygon")
         object.__setattr__(self, "points_per_cell", _integer("points_per_cell", self.points_per_cell, 1, 8))
-        for name in ("gravity", "water", "save_fields"):
+        _require(isinstance(self.solver, SolverOptions), "scene.solver must be a jmpm.SolverOptions")
+        _require(isinstance(self.output, OutputOptions), "scene.output must be a jmpm.OutputOptions")
+        for name in ("gravity", "water"):
             _require(isinstance(getattr(self, name), bool), f"{name} must be True or False, got {getattr(self, name)!r}")
         _require(isinstance(self.name, str), f"name must be a string, got {self.name!r}")
-        for name in ("t_end", "output_interval", "g", "beta", "gamma", "flip", "cg_tol"):
+        for name in ("t_end", "output_interval", "g"):
             object.__setattr__(self, name, _finite(name, getattr(self, name)))
         _require(self.output_interval > 0, f"output_interval must be > 0 s, got {self.output_interval}")
         _require(self.t_end > 0, f"t_end must be > 0 s, got {self.t_end}")
-        if self.cg_maxiter is not None:
-            object.__setattr__(self, "cg_maxiter", _integer("cg_maxiter", self.cg_maxiter, 1, 10**7))
         if isinstance(self.dt, str):
             _require(self.dt == "auto", f"dt must be a number of seconds or 'auto', got {self.dt!r}")
-            m = self.material
-            limit = critical_dt_for(self.grid.cell_size, self.points_per_cell, m.E, m.nu, m.rho, water=self.water,
-                                    Kf=m.Kf, porosity=m.porosity)
-            with np.errstate(all="ignore"):
-                ratio = self.output_interval / (SAFETY * limit) if limit > 0 else math.inf
-            _require(math.isfinite(ratio) and ratio <= 1e12,
-                     f"dt='auto': the stability limit ({limit:.3g} s for material E = {m.E:g} kPa, rho = {m.rho:g} "
-                     f"Mg/m3) would need {ratio:.3g} steps per output interval: check the material or shorten "
-                     "output_interval")
-            n = max(1, math.ceil(ratio - 1e-9))
-            object.__setattr__(self, "dt", self.output_interval / n)
-            logging.getLogger("jmpm").info(
-                "dt='auto': dt = %.6g s (%.0f%% of the measured stability limit %.4g s for h = %g m, %dx%d points "
-                "per cell; %d steps per output interval)", self.dt, 100 * self.dt / limit, limit,
-                self.grid.cell_size, self.points_per_cell, self.points_per_cell, n)
-        dt = _finite("dt", self.dt)
-        _require(dt > 0, f"dt must be > 0 s, got {self.dt}")
-        object.__setattr__(self, "dt", dt)
+        else:
+            dt = _finite("dt", self.dt)
+            _require(dt > 0, f"dt must be > 0 s, got {self.dt}")
+            object.__setattr__(self, "dt", dt)
         n_int = self.t_end / self.output_interval
         _require(n_int <= MAX_FRAMES, f"t_end / output_interval = {n_int:.3g} frames: at most {MAX_FRAMES} "
                  "(raise output_interval)")
@@ -573,16 +482,12 @@ class Scene:
             choices = f"{hi:.12g}" if lo <= 0 else f"{lo:.12g} or {hi:.12g}"
             raise ConfigError(f"t_end ({self.t_end:.12g} s) must be a whole number of output intervals "
                               f"({self.output_interval:.12g} s): use t_end = {choices} s")
-        ratio = self.output_interval / dt
-        _require(ratio >= 1 - 1e-9 and abs(ratio - round(ratio)) < 1e-6 * max(1.0, ratio),
-                 f"output_interval ({self.output_interval} s) must be a whole multiple of dt ({dt} s)")
-        _require(0 < self.gamma <= 1 and 0 <= self.beta <= 0.5,
-                 f"Newmark needs 0 < gamma <= 1 and 0 <= beta <= 0.5, got beta = {self.beta}, gamma = {self.gamma}")
-        _require(0 <= self.flip <= 1, f"flip must be in [0, 1], got {self.flip}")
-        _require(self.cg_tol > 0, f"cg_tol must be > 0, got {self.cg_tol}")
+        if isinstance(self.dt, float):
+            ratio = self.output_interval / self.dt
+            _require(ratio >= 1 - 1e-9 and abs(ratio - round(ratio)) < 1e-6 * max(1.0, ratio),
+                     f"output_interval ({self.output_interval} s) must be a whole multiple of dt ({self.dt} s)")
         _require(self.g > 0, f"g must be > 0 m/s2, got {self.g}")
-        _require(self.preconditioner in ("auto", "multigrid", "jacobi"),
-                 f"preconditioner must be 'auto', 'multigrid' or 'jacobi', got {self.preconditioner!r}")
+        _ = self.time_step  # dt = "auto" must be possible for this grid and material (computed once, cached)
         x_min, y_min, x_max, y_max = self.grid.extent
         tol = 1e-9 * max(1.0, abs(x_max) + abs(y_max))
         for i, b in enumerate(bodies):
@@ -612,10 +517,53 @@ class Scene:
         """(n_sensors, 2) initial sensor positions [m] (columns of `Result.pore_pressure`)."""
         return np.asarray(self.sensors, dtype=float).reshape(-1, 2)
 
+    # -- the numerics -----------------------------------------------------------------------------
+
+    @property
+    def integrator(self):
+        """The time integrator the step is built from (`jmpm.integrators`)."""
+        return integrator_for(self.solver)
+
+    @functools.cached_property
+    def time_step(self) -> float:
+        """The step [s] a run takes: `dt`, or for dt = "auto" the integrator's choice (a pure
+        function of grid, material, points per cell and solver options)."""
+        if not isinstance(self.dt, str):
+            return self.dt
+        m = self.material
+        limit = self.integrator.critical_dt(self.grid.cell_size, self.points_per_cell, m.E, m.nu, m.rho,
+                                            water=self.water, Kf=m.Kf, porosity=m.porosity)
+        try:
+            dt, _ = self.integrator.auto_dt(self.output_interval, limit, self.solver.safety)
+        except ValueError as e:
+            raise ConfigError(f"dt='auto': the stability limit ({limit:.3g} s for material E = {m.E:g} kPa, "
+                              f"rho = {m.rho:g} Mg/m3) would need {e}: check the material or shorten "
+                              "output_interval") from None
+        return dt
+
+    def describe_time_step(self) -> str:
+        """One line on how the step was chosen (logged by runs with dt = "auto")."""
+        if not isinstance(self.dt, str):
+            return f"dt = {self.dt:.6g} s"
+        m = self.material
+        limit = self.integrator.critical_dt(self.grid.cell_size, self.points_per_cell, m.E, m.nu, m.rho,
+                                            water=self.water, Kf=m.Kf, porosity=m.porosity)
+        return (f"dt='auto': dt = {self.time_step:.6g} s ({100 * self.time_step / limit:.0f}% of the measured "
+                f"stability limit {limit:.4g} s for h = {self.grid.cell_size:g} m, {self.points_per_cell}x"
+                f"{self.points_per_cell} points per cell; {self.save_every} steps per output interval)")
+
+    beta = property(lambda self: self.solver.beta, doc="`solver.beta` (Newmark)")
+    gamma = property(lambda self: self.solver.gamma, doc="`solver.gamma` (Newmark)")
+    flip = property(lambda self: self.solver.flip, doc="`solver.flip`")
+    cg_tol = property(lambda self: self.solver.cg_tol, doc="`solver.cg_tol`")
+    cg_maxiter = property(lambda self: self.solver.cg_maxiter, doc="`solver.cg_maxiter`")
+    preconditioner = property(lambda self: self.solver.preconditioner, doc="`solver.preconditioner`")
+    save_fields = property(lambda self: self.output.save_fields, doc="`output.save_fields`")
+
     @property
     def save_every(self) -> int:
         """Time steps per output interval."""
-        return int(round(self.output_interval / self.dt))
+        return int(round(self.output_interval / self.time_step))
 
     @property
     def n_intervals(self) -> int:
@@ -677,6 +625,21 @@ class Scene:
             best_n = np.where(better[:, None], n, best_n)
         return np.where(np.isfinite(best_y), best_y, np.nan), best_n
 
-    def replace(self, **changes) -> "Scene":
-        """A copy with some fields changed (validated again)."""
+    def replace(self, **changes) -> Scene:
+        """A copy with some fields changed (validated again); the solver and output keywords
+        (cg_tol=..., save_fields=...) change `solver` and `output`."""
+        if any(k in changes for k in SOLVER_KEYS + OUTPUT_KEYS):
+            changes = split_legacy({"solver": self.solver, "output": self.output, **changes})
         return dataclasses.replace(self, **changes)
+
+
+_dataclass_init = Scene.__init__
+
+
+@functools.wraps(_dataclass_init)
+def _scene_init(self, *args, **kwargs):
+    # the solver and output keywords of earlier versions (beta=..., cg_tol=..., save_fields=...)
+    _dataclass_init(self, *args, **split_legacy(kwargs))
+
+
+Scene.__init__ = _scene_init

@@ -11,6 +11,13 @@ Example (the built-in scenes are in examples/*.toml)::
     gravity = false
     sensors = [[0.0, 7.0], [0.0, 4.0]]          # m
 
+    [solver]                     # optional: jmpm.SolverOptions (numerics), every key optional
+    cg_tol = 1e-6
+    preconditioner = "auto"      # auto | jacobi | multigrid
+
+    [output]                     # optional: jmpm.OutputOptions
+    save_fields = true
+
     [grid]
     cell_size = 0.5              # m
     shape = [50, 20]             # cells (nx, ny)
@@ -39,7 +46,9 @@ Example (the built-in scenes are in examples/*.toml)::
     x0 = 0.0
     x1 = 2.0
 
-Errors name the file, the key and what was expected, as `ConfigError`.
+Files of earlier versions, with beta, gamma, flip, cg_tol, cg_maxiter, preconditioner and
+save_fields at the top level, are read the same.  Errors name the file, the key and what was
+expected, as `ConfigError`.
 """
 
 from __future__ import annotations
@@ -47,6 +56,7 @@ from __future__ import annotations
 import math
 import tomllib
 
+from .options import OUTPUT_KEYS, SOLVER_KEYS, OutputOptions, SolverOptions, split_legacy
 from .scene import (
     ConfigError,
     Drainage,
@@ -80,6 +90,8 @@ _TOP = {
     "cg_maxiter": (int, "an integer"),
     "preconditioner": (str, "\"auto\", \"jacobi\" or \"multigrid\""),
     "save_fields": (bool, "true or false"),
+    "solver": (dict, "a table [solver]"),
+    "output": (dict, "a table [output]"),
     "grid": (dict, "a table"),
     "bodies": (list, "an array of tables [[bodies]]"),
     "material": (dict, "a table"),
@@ -99,6 +111,15 @@ _DRAINAGE = {s: (bool, "true (drained) or false (impermeable)") for s in ("left"
 _BODY = {"rectangle": (list, "[x0, y0, x1, y1] in m"), "polygon": (list, "[[x, y], ...] in m")}
 _LOAD = {"x0": ((int, float), "m"), "x1": ((int, float), "m"), "step": (dict, "{ q = kPa }"),
          "ramp": (dict, "{ q = kPa, t_ramp = s }"), "table": (dict, "{ times = [s], values = [kPa] }")}
+_SOLVER = {
+    "integrator": (str, "\"explicit\""), "beta": ((int, float), "Newmark beta"), "gamma": ((int, float), "Newmark gamma"),
+    "flip": ((int, float), "FLIP fraction 0..1"), "cg_tol": ((int, float), "relative tolerance"),
+    "cg_maxiter": (int, "an integer"), "preconditioner": (str, "\"auto\", \"jacobi\" or \"multigrid\""),
+    "auto_multigrid_cells": (int, "cells"), "multigrid_cycle": (str, "\"W\" or \"V\""),
+    "multigrid_sweeps": (int, "an integer"), "multigrid_dense_max": (int, "unknowns"), "unroll": (int, "steps"),
+    "unroll_max_points": (int, "material points"), "safety": ((int, float), "fraction of the stability limit"),
+}
+_OUTPUT = {"save_fields": (bool, "true or false")}
 _GAUGE = {"name": (str, "a label"), "x0": ((int, float), "m"), "x1": ((int, float), "m")}
 
 
@@ -192,7 +213,15 @@ def scene_from_dict(data: dict, origin: str = "<scene>") -> Scene:
                 raise ConfigError(f"gauges[{i}] needs x0 (m)")
             gauges.append(SettlementGauge(gg["x0"], gg.get("x1"), gg.get("name", "")))
         kw = {k: data[k] for k in _TOP if k in data and k not in
-              ("grid", "bodies", "material", "walls", "drainage", "loads", "gauges", "sensors")}
+              ("grid", "bodies", "material", "walls", "drainage", "loads", "gauges", "sensors", "solver", "output")}
+        solver = _check("solver", data.get("solver", {}), _SOLVER, origin)
+        output = _check("output", data.get("output", {}), _OUTPUT, origin)
+        for key, table in (("solver", SOLVER_KEYS), ("output", OUTPUT_KEYS)):
+            both = [k for k in table if k in kw and k in data.get(key, {})]
+            if both:
+                raise ConfigError(f"{both[0]} is given both at the top and in [{key}]: keep the one in [{key}]")
+        kw["solver"], kw["output"] = SolverOptions(**solver), OutputOptions(**output)
+        kw = split_legacy(kw)  # older files: beta, cg_tol, save_fields, ... at the top
         sensors = data.get("sensors", [])
         return Scene(grid=grid, bodies=tuple(bodies), material=material, walls=walls, drainage=drainage,
                      loads=tuple(loads), gauges=tuple(gauges), sensors=sensors, **kw)
@@ -216,12 +245,12 @@ def _fmt(v):
 def dump_scene(scene: Scene) -> str:
     """The TOML text of a scene (`load_scene` reads it back to an equal scene)."""
     lines = ["# jmpm scene file (units: m, s, kPa, Mg/m3, m/s)", f"name = {_fmt(scene.name)}"]
-    for k in ("dt", "t_end", "output_interval", "points_per_cell", "gravity", "water", "g", "beta", "gamma", "flip", "cg_tol",
-              "preconditioner", "save_fields"):
+    for k in ("dt", "t_end", "output_interval", "points_per_cell", "gravity", "water", "g"):
         lines.append(f"{k} = {_fmt(getattr(scene, k))}")
-    if scene.cg_maxiter is not None:
-        lines.append(f"cg_maxiter = {scene.cg_maxiter}")
     lines.append(f"sensors = {_fmt([list(s) for s in scene.sensors])}")
+    lines += ["", "[solver]"] + [f"{k} = {_fmt(getattr(scene.solver, k))}" for k in _SOLVER
+                                 if getattr(scene.solver, k) is not None]
+    lines += ["", "[output]"] + [f"{k} = {_fmt(getattr(scene.output, k))}" for k in _OUTPUT]
     gr = scene.grid
     lines += ["", "[grid]", f"cell_size = {_fmt(gr.cell_size)}", f"shape = {_fmt(list(gr.shape))}",
               f"origin = {_fmt(list(gr.origin))}"]

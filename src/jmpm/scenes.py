@@ -7,6 +7,7 @@ row of empty cells above the body, so the top surface is a free (drained) surfac
 
 from __future__ import annotations
 
+from .options import split_legacy
 from .scene import (
     ConfigError,
     Drainage,
@@ -53,7 +54,7 @@ def _reference_scene(name, grid, bodies, loads, gauges, sensors, points_per_cell
         name=name,
     )
     kw.update(overrides)
-    return Scene(**kw)
+    return Scene(**split_legacy(kw))
 
 
 def _column(name, load, cell_size, points_per_cell, dt, t_end, width_cells, output_interval, height=COLUMN_HEIGHT,

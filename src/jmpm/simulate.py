@@ -12,7 +12,9 @@ changing `Params` values never recompiles.
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
+import time
 
 import jax
 import jax.numpy as jnp
@@ -22,7 +24,7 @@ from ._pytree import pytree, static
 from .grid import locate
 from .model import Model, Params, discretize
 from .pressure import cell_sum, sample_cell_field
-from .scene import SAFETY, ConfigError, Scene, check_material_values, critical_dt_for
+from .scene import ConfigError, Scene, check_material_values
 from .step import STATUS_BITS, State, initial_state, step
 
 
@@ -31,17 +33,18 @@ class SimulationError(RuntimeError):
 
 
 def critical_dt(scene: Scene, params: Params | None = None) -> float:
-    """Measured stability limit dt_crit [s] of the scheme for a scene's grid and material."""
+    """Stability limit dt_crit [s] of the scene's integrator for its grid and material (`params`
+    values where given)."""
     vals = _concrete_values(params or Params(), scene)
     if vals is None:
         raise ConfigError("critical_dt needs concrete parameter values (it is a host-side number)")
-    return critical_dt_for(scene.grid.cell_size, scene.points_per_cell, vals["E"], vals["nu"], vals["rho"],
+    return scene.integrator.critical_dt(scene.grid.cell_size, scene.points_per_cell, vals["E"], vals["nu"], vals["rho"],
                            water=scene.water, Kf=vals["Kf"], porosity=vals["porosity"])
 
 
 def stable_dt(scene: Scene, params: Params | None = None) -> float:
-    """A safe time step [s]: SAFETY x the measured stability limit (`critical_dt`)."""
-    return SAFETY * critical_dt(scene, params)
+    """A safe time step [s]: `scene.solver.safety` x the stability limit (`critical_dt`)."""
+    return scene.solver.safety * critical_dt(scene, params)
 
 
 def _concrete_values(params: Params, scene: Scene) -> dict | None:
@@ -188,18 +191,19 @@ def validate_run(params: Params, scene: Scene, *, check_stability: bool = True) 
         if not math.isfinite(v):
             raise ConfigError(f"params.{name} = {v} is not finite")
     check_material_values(vals, "params.")
-    c = scene.gamma * scene.dt - vals["k"] / scene.g
+    dt, gamma = scene.time_step, scene.solver.gamma
+    c = gamma * dt - vals["k"] / scene.g
     if c <= 0 and scene.water:
         raise ConfigError(
-            f"gamma*dt - k/g = {c:.3g} s <= 0 (dt = {scene.dt} s, k = {vals['k']} m/s): the pressure system "
-            f"is not positive definite; use dt > {vals['k'] / (scene.g * scene.gamma):.3g} s"
+            f"gamma*dt - k/g = {c:.3g} s <= 0 (dt = {dt} s, k = {vals['k']} m/s): the pressure system "
+            f"is not positive definite; use dt > {vals['k'] / (scene.g * gamma):.3g} s"
         )
     if not check_stability:
         return
     dt_crit = critical_dt(scene, params)
-    if scene.dt > dt_crit:
+    if dt > dt_crit:
         raise ConfigError(
-            f"dt = {scene.dt} s is beyond the stability limit of this scheme, about {dt_crit:.3g} s for "
+            f"dt = {dt} s is beyond the stability limit of this scheme, about {dt_crit:.3g} s for "
             f"h = {scene.grid.cell_size} m, {scene.points_per_cell}x{scene.points_per_cell} points per cell, "
             f"E = {vals['E']:.4g} kPa, nu = {vals['nu']:.3g}, rho = {vals['rho']:.3g} Mg/m3; use dt <= "
             f"{stable_dt(scene, params):.3g} s (jmpm.stable_dt, or dt='auto' in the scene)"
@@ -257,6 +261,8 @@ def simulate(params: Params, scene: Scene, *, throw: bool = True, dtype=None, ch
         SimulationError: the run failed; the message names the cause and what to change.
     """
     validate_run(params, scene, check_stability=check_stability)
+    if isinstance(scene.dt, str):
+        logging.getLogger("jmpm").info(scene.describe_time_step())
     model = discretize(scene, _dtype(dtype))
     if any(isinstance(v, jax.core.Tracer) for v in jax.tree_util.tree_leaves(params)):
         # under jax.grad / jit / vmap: an unrolled time loop only lengthens compilation and the
@@ -286,8 +292,44 @@ def simulate(params: Params, scene: Scene, *, throw: bool = True, dtype=None, ch
     return result
 
 
+@dataclasses.dataclass
+class CompiledRun:
+    """A scene's time loop compiled ahead of time (`compile_run`), for timing the run alone.
+
+    Attributes: scene, params (resolved), model, compile_seconds.  Calling it runs the compiled
+    program from the initial state and returns (final `State`, settlements, pore pressures, fields)
+    of the computed frames (after t = 0), blocked until ready.
+    """
+
+    scene: Scene
+    params: Params
+    model: Model
+    compile_seconds: float
+    _compiled: object
+    _state0: State
+
+    def __call__(self):
+        return jax.block_until_ready(self._compiled(self.params, self.model, self._state0))
+
+
+def compile_run(scene: Scene, params: Params | None = None, *, dtype=None, check_stability: bool = True) -> CompiledRun:
+    """Compile `scene`'s time loop without running it (benchmarks: compile time and run time apart).
+
+    Args:
+        scene, params (default `Params()`), dtype, check_stability: as for `simulate`.
+    """
+    params = params or Params()
+    validate_run(params, scene, check_stability=check_stability)
+    model = discretize(scene, _dtype(dtype))
+    p = params.resolve(scene.material, model.x0_p.dtype)
+    s0 = initial_state(p, model)
+    t0 = time.perf_counter()
+    compiled = _run.lower(p, model, s0).compile()
+    return CompiledRun(scene, p, model, time.perf_counter() - t0, compiled, s0)
+
+
 __all__ = ["simulate", "simulate_cache_size", "Result", "SimulationError", "stable_dt", "critical_dt",
-           "describe_status", "validate_run"]
+           "describe_status", "validate_run", "compile_run", "CompiledRun"]
 
 
 def simulate_chunks(params: Params, scene: Scene, frames_per_chunk: int = 50, *, dtype=None, state: State | None = None,

@@ -17,11 +17,14 @@ Failures are bits in `State.status` (see `STATUS_BITS`); nothing is raised insid
 
 from __future__ import annotations
 
+import enum
+
 import jax
 import jax.numpy as jnp
 
 from . import material as mat
 from ._pytree import pytree
+from .constitutive import update_particles
 from .grid import locate
 from .model import Model, Params
 from .pressure import (
@@ -32,14 +35,27 @@ from .pressure import (
     solve_pressure,
     transmissibilities,
 )
-from .transfer import gather_from_nodes, gather_gradient, scatter_to_nodes
+from .transfer import (
+    gather_from_nodes,
+    gather_gradient,
+    gather_values_and_gradients,
+    mass_and_momentum_to_nodes,
+    scatter_to_nodes,
+    stress_force_rows,
+)
 
-# Failure bits of State.status, with what the user should change.
-NAN = 1
-CG_NOT_CONVERGED = 2
-NEGATIVE_VOLUME = 4
-LEFT_GRID = 8
-C_NOT_POSITIVE = 16
+
+class Status(enum.IntFlag):
+    """Failure bits of `State.status` (0: fine); `STATUS_BITS` says what the user should change."""
+
+    NAN = 1
+    CG_NOT_CONVERGED = 2
+    NEGATIVE_VOLUME = 4
+    LEFT_GRID = 8
+    C_NOT_POSITIVE = 16
+
+
+NAN, CG_NOT_CONVERGED, NEGATIVE_VOLUME, LEFT_GRID, C_NOT_POSITIVE = (int(b) for b in Status)
 STATUS_BITS = {
     NAN: "the solution became NaN or infinite: the step is unstable (reduce dt to jmpm.stable_dt(scene) or below, or use dt='auto')",
     CG_NOT_CONVERGED: "the pressure solve (CG) did not converge: raise cg_maxiter or cg_tol, or reduce dt",
@@ -67,6 +83,7 @@ class State:
         p_E: (n_cells,) last cell pressure [kPa].
         dp_E: (n_cells,) last step's pressure change [kPa] (warm start of the next solve).
         u_t: (n_t, 2) tracer displacement [m].
+        law: the constitutive law's per-particle state (`jmpm.constitutive`; {} for linear elasticity).
         step: int32 steps taken.  status: int32 failure bits.  max_residual: largest measured
             relative CG residual so far.  cg_iterations: int32 CG iterations summed over all
             steps; max_cg_iterations: the most in one step.
@@ -81,6 +98,7 @@ class State:
     p_E: jnp.ndarray
     dp_E: jnp.ndarray
     u_t: jnp.ndarray
+    law: dict
     step: jnp.ndarray
     status: jnp.ndarray
     max_residual: jnp.ndarray
@@ -107,6 +125,7 @@ def initial_state(params: Params, model: Model) -> State:
         p_E=jnp.zeros((model.spec.n_cells,), dt),
         dp_E=jnp.zeros((model.spec.n_cells,), dt),
         u_t=jnp.zeros_like(model.x0_t),
+        law=model.law.init_state(params, n_p, dt),
         step=jnp.zeros((), jnp.int32),
         status=jnp.zeros((), jnp.int32),
         max_residual=jnp.zeros((), dt),
@@ -128,19 +147,9 @@ def load_at(model: Model, t) -> jnp.ndarray:
     return vs[:, 0] + jnp.sum((vs[:, 1:] - vs[:, :-1]) * frac, axis=1)
 
 
-def _node_gather(nodes_p, N_p, dN_p, q_I):
-    """Values and gradients at the particles of a stacked nodal field q_I (n_nodes, d), one gather:
-    (n_p, d) interpolated values and (n_p, d, 2) gradients."""
-    q = q_I[nodes_p]  # (n_p, 4, d)
-    # explicit sums over the four nodes: elementwise, so XLA fuses them into one loop
-    vals = sum(N_p[:, k, None] * q[:, k] for k in range(4))
-    grads = sum(q[:, k, :, None] * dN_p[:, k, None, :] for k in range(4))
-    return vals, grads
-
-
-def _pressure_and_acceleration(params, model, state, cell_p, dN_p, minv_I, f_I, v_star):
+def _pressure_and_acceleration(params, model, gamma, state, cell_p, dN_p, minv_I, f_I, v_star):
     """Steps 3-4: cell pressure p^n from the particles, the Schur system for p^{n+1}, a = M^-1 (f + G p)."""
-    spec, dt, gamma = model.spec, model.dt, model.gamma
+    spec, dt = model.spec, model.dt
     n_p = dN_p.shape[0]
     per_cell = cell_sum(spec, cell_p, jnp.concatenate(
         [state.vol_p[:, None], (state.vol_p * state.p_p)[:, None], state.vol_p[:, None] * dN_p.reshape(n_p, 8)], axis=1))
@@ -160,15 +169,22 @@ def _pressure_and_acceleration(params, model, state, cell_p, dN_p, minv_I, f_I, 
     rhs = system.storage_over_dt * p_n - apply_GT(spec, G_E, v_star + c * minv_I * f_I)
     rhs = jnp.where(active_E, rhs, 0.0)
     p_E, rel_res, converged, iterations = solve_pressure(
-        spec, system, rhs, p_n, model.cg_tol, model.cg_maxiter, state.dp_E, model.preconditioner)
+        spec, system, rhs, p_n, model.solver.cg_tol, model.cg_maxiter, state.dp_E, model.solver.preconditioner,
+        model.solver)
     a_I = minv_I * (f_I + apply_G(spec, G_E, p_E))
     bits = jnp.where(converged, 0, CG_NOT_CONVERGED) | jnp.where(c > 0, 0, C_NOT_POSITIVE)
     return p_E, p_E - p_n, a_I, rel_res, bits, iterations
 
 
-@jax.named_call
 def step(params: Params, model: Model, state: State) -> State:
-    """Advance one Newmark step of the u-p MPM-FDM scheme (README, "Method and signs").
+    """Advance one step with the model's integrator (`model.integrator.step`)."""
+    return model.integrator.step(params, model, state)
+
+
+@jax.named_call
+def explicit_step(integrator, params: Params, model: Model, state: State) -> State:
+    """Advance one step of the paper's scheme (`jmpm.integrators.ExplicitNewmark`): explicit
+    effective stress at the Newmark predictor, implicit pore pressure (README, "Method and signs").
 
     Particle-grid transfers are fused: one scatter for the nodal mass and momentum, one for the
     cell sums (volume, pressure, G), one for all nodal forces, and one gather for everything the
@@ -182,17 +198,14 @@ def step(params: Params, model: Model, state: State) -> State:
     Returns:
         The state at t^{n+1} = t^n + dt.
     """
-    spec, dt, beta, gamma = model.spec, model.dt, model.beta, model.gamma
-    E, nu = params.E, params.nu
+    spec, dt, beta, gamma = model.spec, model.dt, integrator.beta, integrator.gamma
+    law = model.law
 
     # 1. particles -> grid: mass and momentum on the nodes (and volume, pressure and G on the cells)
     x_p = model.x0_p + state.u_p
     cell_p, N_p, dN_p, out_p = locate(spec, x_p)
     nodes_p = model.cell_nodes[cell_p]
-    mN = (params.rho * model.vol0_p)[:, None] * N_p  # (n_p, 4)
-    nodal = scatter_to_nodes(spec.n_nodes, nodes_p, jnp.concatenate(
-        [mN[:, :, None], mN[:, :, None] * state.v_p[:, None, :]], axis=2))
-    m_I, mv_I = nodal[:, 0], nodal[:, 1:]
+    m_I, mv_I = mass_and_momentum_to_nodes(spec.n_nodes, nodes_p, N_p, params.rho * model.vol0_p, state.v_p)
     has_mass = m_I > 0
     safe_m = jnp.where(has_mass, m_I, 1.0)
     free_I = model.free_I * has_mass[:, None]
@@ -203,8 +216,8 @@ def step(params: Params, model: Model, state: State) -> State:
     # 2. forces with the effective stress at the Newmark predictor (loads and gravity if the scene has them)
     du_pred = dt * v_I + dt**2 * (0.5 - beta) * a_n
     grad_pred = gather_gradient(nodes_p, dN_p, du_pred)
-    sigma_pred = state.sigma_p + jax.vmap(mat.elastic_increment, (None, None, 0))(E, nu, grad_pred)
-    f_rows = -state.vol_p[:, None, None] * jnp.einsum("pij,pkj->pki", mat.as_tensor(sigma_pred), dN_p)
+    _, sigma_pred = update_particles(law, params, state.law, state.sigma_p, grad_pred, dt)  # trial: state kept
+    f_rows = stress_force_rows(state.vol_p, sigma_pred, dN_p)
     f_nodes = nodes_p
     x_t = model.x0_t + state.u_t
     cell_t, N_t, _, out_t = locate(spec, x_t)
@@ -223,7 +236,7 @@ def step(params: Params, model: Model, state: State) -> State:
     if model.water:
         # 3.-4. cell pressure from the particles, momentum + continuity: the Schur pressure system
         p_E, dp_E, a_I, rel_res, solve_bits, iterations = _pressure_and_acceleration(
-            params, model, state, cell_p, dN_p, minv_I, f_I, v_star)
+            params, model, gamma, state, cell_p, dN_p, minv_I, f_I, v_star)
     else:  # dry: no pore water, nothing to solve
         p_E, dp_E = state.p_E, state.dp_E
         a_I = minv_I * f_I
@@ -234,13 +247,13 @@ def step(params: Params, model: Model, state: State) -> State:
     du_I = dt * v_I + dt**2 * ((0.5 - beta) * a_n + beta * a_I)
 
     # 6.-7. grid -> particles: one gather of (v^{n+1}, v^n, du) with its gradient
-    vals, grads = _node_gather(nodes_p, N_p, dN_p, jnp.concatenate([v_new, v_I, du_I], axis=1))
+    vals, grads = gather_values_and_gradients(nodes_p, N_p, dN_p, jnp.concatenate([v_new, v_I, du_I], axis=1))
     v_pic, v_old, du_p, grad_du = vals[:, 0:2], vals[:, 2:4], vals[:, 4:6], grads[:, 4:6]
-    d_sigma = jax.vmap(mat.elastic_increment, (None, None, 0))(E, nu, grad_du)
+    law_state, sigma_law = update_particles(law, params, state.law, state.sigma_p, grad_du, dt)
     spin = jax.vmap(mat.jaumann_rotation)(state.sigma_p, grad_du)
-    sigma_new = state.sigma_p + d_sigma + spin
+    sigma_new = sigma_law + spin  # the objective (Jaumann) rate: rotate the stress with the spin
     det_F = (1 + grad_du[:, 0, 0]) * (1 + grad_du[:, 1, 1]) - grad_du[:, 0, 1] * grad_du[:, 1, 0]
-    v_p = v_pic + model.flip * (state.v_p - v_old)
+    v_p = v_pic + model.solver.flip * (state.v_p - v_old)
     u_p = state.u_p + du_p
 
     # 8. pressures back to the particles, tracers follow the grid motion
@@ -262,6 +275,7 @@ def step(params: Params, model: Model, state: State) -> State:
         p_E=p_E,
         dp_E=dp_E,
         u_t=u_t,
+        law=law_state,
         step=state.step + 1,
         status=status,
         max_residual=jnp.maximum(state.max_residual, jnp.where(jnp.isfinite(rel_res), rel_res, jnp.inf)),

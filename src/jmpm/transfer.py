@@ -35,14 +35,28 @@ def gather_gradient(nodes_p: jnp.ndarray, dN_p: jnp.ndarray, q_I: jnp.ndarray) -
     return jnp.einsum("pki,pkj->pij", q_I[nodes_p], dN_p)
 
 
-def lumped_mass_and_momentum(n_nodes, nodes_p, N_p, mass_p, v_p):
-    """Lumped nodal mass m_I = sum_p M_p N_I(x_p) [Mg] and momentum sum_p M_p v_p N_I [Mg m/s]."""
-    m_I = scatter_to_nodes(n_nodes, nodes_p, mass_p[:, None] * N_p)
-    mv_I = scatter_to_nodes(n_nodes, nodes_p, (mass_p[:, None] * N_p)[:, :, None] * v_p[:, None, :])
-    return m_I, mv_I
+def mass_and_momentum_to_nodes(n_nodes, nodes_p, N_p, mass_p, v_p):
+    """Lumped nodal mass m_I = sum_p M_p N_I(x_p) [Mg] and momentum sum_p M_p N_I(x_p) v_p
+    [Mg m/s], in one fused scatter: (n_nodes,), (n_nodes, 2)."""
+    mN = mass_p[:, None] * N_p  # (n_p, 4)
+    nodal = scatter_to_nodes(n_nodes, nodes_p, jnp.concatenate([mN[:, :, None], mN[:, :, None] * v_p[:, None, :]], axis=2))
+    return nodal[:, 0], nodal[:, 1:]
 
 
-def internal_force(n_nodes, nodes_p, dN_p, vol_p, sigma_p):
-    """f_I = -sum_p V_p sigma_p . grad N_I(x_p) [kN/m] for a symmetric 2x2 stress sigma_p (n_p, 2, 2)."""
-    w = -vol_p[:, None, None] * jnp.einsum("pij,pkj->pki", sigma_p, dN_p)
-    return scatter_to_nodes(n_nodes, nodes_p, w)
+def stress_force_rows(vol_p, sigma_p, dN_p):
+    """Per-(particle, node) internal force rows -V_p sigma_p . grad N_I(x_p) [kN/m], (n_p, 4, 2), for
+    stored stresses (n_p, 4) = (xx, yy, xy, zz); `scatter_to_nodes` sums them (together with load
+    rows, in one scatter)."""
+    from .material import as_tensor
+
+    return -vol_p[:, None, None] * jnp.einsum("pij,pkj->pki", as_tensor(sigma_p), dN_p)
+
+
+def gather_values_and_gradients(nodes_p, N_p, dN_p, q_I):
+    """Values and gradients at the particles of a stacked nodal field q_I (n_nodes, d), one gather:
+    (n_p, d) interpolated values and (n_p, d, 2) gradients d q_i / d x_j."""
+    q = q_I[nodes_p]  # (n_p, 4, d)
+    # explicit sums over the four nodes: elementwise, so XLA fuses them into one loop
+    vals = sum(N_p[:, k, None] * q[:, k] for k in range(4))
+    grads = sum(q[:, k, :, None] * dN_p[:, k, None, :] for k in range(4))
+    return vals, grads

@@ -81,7 +81,9 @@ def _material(params, scene):
     from ..scene import check_material_values
 
     vals = {}
-    for n in ("E", "nu", "k", "rho", "porosity", "Kf", "rho_w"):
+    from ..model import PARAM_NAMES
+
+    for n in PARAM_NAMES:
         v = getattr(params, n, None) if params is not None else None
         vals[n] = float(getattr(scene.material, n) if v is None else v)
     check_material_values(vals, "params.")

@@ -1,0 +1,107 @@
+"""Time integrators: the scheme a step is built from, and the dt policy that goes with it.
+
+An integrator is a static value (part of the compiled program's key) with
+* `step(params, model, state) -> state`: one time step of the coupled u-p problem;
+* `critical_dt(...)`: the largest stable step [s] for a grid and material (inf if there is none);
+* `auto_dt(...)`: the step dt = "auto" takes, dividing the output interval.
+
+`ExplicitNewmark` is the paper's scheme (explicit effective stress at the Newmark predictor,
+implicit pore pressure, Newmark with the damped beta = 0.3025, gamma = 0.6).  An implicit
+integrator will be a second class here, chosen by `SolverOptions.integrator`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+# Measured stability limit of the scheme (explicit effective stress at the Newmark predictor with the
+# paper's beta = 0.3025, gamma = 0.6; implicit pressure): dt_crit = f * h / sqrt(M / rho), M the drained
+# constrained modulus, so f = 1 is the elastic CFL estimate of the explicit skeleton.  Bisected with
+# `benchmarks/stability_limit.py` (Terzaghi column two cells wide, 0.5 m cells; numbers in the README):
+# * dry skeleton: f = 0.92-0.98 for any nu and 1, 2 or 4 points per cell -> DRY_FACTOR;
+# * saturated, stiff water (Kf / (n M) >~ 5): the implicit pressure holds the volumetric modes, so the
+#   limit is set by the (nearly) isochoric ones and f grows with nu -> WET_FACTORS[points per cell]
+#   as (nu, f) nodes, interpolated linearly (values at or below the measured ones);
+# * soft water: f falls back toward the dry value as R = Kf / (n M) drops (R = 1.5: 65% of the way,
+#   R = 0.43: 14%); `_water_fraction` stays under these.
+DRY_FACTOR = 0.90
+WET_FACTORS = {
+    1: ((0.0, 1.38), (0.3, 1.85), (0.45, 2.45), (0.5, 2.45)),
+    2: ((0.0, 1.36), (0.3, 1.72), (0.45, 1.88), (0.5, 1.94)),
+    3: ((0.0, 1.20), (0.3, 1.53), (0.45, 1.67), (0.5, 1.67)),
+    4: ((0.0, 1.20), (0.3, 1.53), (0.45, 1.67), (0.5, 1.67)),
+}
+
+
+def _water_fraction(R: float) -> float:
+    """How much of the saturated gain in the limit holds for water-to-skeleton stiffness R = Kf / (n M)."""
+    return min(max((R - 0.3) / 5.0, 0.0), 1.0)
+
+
+def stability_factor(points_per_cell: int, nu: float = 0.45, *, water: bool = True, water_ratio: float = 1e3) -> float:
+    """Measured dt_crit / (h / sqrt(M / rho)) for n x n points per cell, Poisson's ratio nu, and (saturated)
+    the water-to-skeleton stiffness ratio Kf / (n M)."""
+    if not water:
+        return DRY_FACTOR
+    nodes = WET_FACTORS.get(points_per_cell, WET_FACTORS[4])
+    wet = float(np.interp(nu, [n for n, _ in nodes], [f for _, f in nodes]))
+    return DRY_FACTOR + (wet - DRY_FACTOR) * _water_fraction(water_ratio)
+
+
+def critical_dt_for(h: float, points_per_cell: int, E: float, nu: float, rho: float, *, water: bool = True,
+                    Kf: float = 2.2e6, porosity: float = 0.4) -> float:
+    """Stability limit [s] for cell size h [m], E [kPa], nu, density rho [Mg/m3]; for a saturated scene
+    also the water bulk modulus Kf [kPa] and the porosity."""
+    M = constrained_modulus(E, nu)
+    f = stability_factor(points_per_cell, nu, water=water, water_ratio=Kf / (porosity * M))
+    return f * h / math.sqrt(M / rho)
+
+
+def constrained_modulus(E, nu):
+    """Oedometric (P-wave) modulus M = E (1 - nu) / ((1 + nu)(1 - 2 nu)) [kPa] (floats or arrays)."""
+    return E * (1 - nu) / ((1 + nu) * (1 - 2 * nu))
+
+
+@dataclass(frozen=True)
+class ExplicitNewmark:
+    """The paper's scheme: explicit effective stress evaluated at the Newmark predictor
+    displacement, implicit pore pressure (a Schur system solved by CG), Newmark-beta on the grid.
+
+    Its step is bound by the measured stability limit (`critical_dt_for`, valid for the paper's
+    beta = 0.3025, gamma = 0.6)."""
+
+    beta: float = 0.3025
+    gamma: float = 0.6
+
+    def step(self, params, model, state):
+        from .step import explicit_step
+
+        return explicit_step(self, params, model, state)
+
+    def critical_dt(self, h, points_per_cell, E, nu, rho, *, water=True, Kf=2.2e6, porosity=0.4) -> float:
+        return critical_dt_for(h, points_per_cell, E, nu, rho, water=water, Kf=Kf, porosity=porosity)
+
+    def auto_dt(self, output_interval: float, limit: float, safety: float) -> tuple[float, int]:
+        """(dt, steps per output interval): the largest dt <= safety x limit dividing the interval.
+
+        Raises ValueError when the limit would need more than 1e12 steps per interval."""
+        with np.errstate(all="ignore"):
+            ratio = output_interval / (safety * limit) if limit > 0 else math.inf
+        if not (math.isfinite(ratio) and ratio <= 1e12):
+            raise ValueError(f"{ratio:.3g} steps per output interval")
+        n = max(1, math.ceil(ratio - 1e-9))
+        return output_interval / n, n
+
+
+def integrator_for(solver) -> ExplicitNewmark:
+    """The integrator a `SolverOptions` value names."""
+    if solver.integrator == "explicit":
+        return ExplicitNewmark(beta=solver.beta, gamma=solver.gamma)
+    raise ValueError(f"unknown integrator {solver.integrator!r}")
+
+
+__all__ = ["ExplicitNewmark", "integrator_for", "critical_dt_for", "stability_factor", "constrained_modulus",
+           "DRY_FACTOR", "WET_FACTORS"]

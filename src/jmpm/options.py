@@ -1,0 +1,129 @@
+"""How a scene is solved and what is written out: `SolverOptions` and `OutputOptions`.
+
+A `jmpm.Scene` is the physical problem; these two values hold the numerics and the outputs.
+Every field is static: it is part of the compiled program's key, so changing one compiles a new
+program (and never silently reuses an old one, as module-level knobs read at trace time would).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ._checks import ConfigError, _finite, _integer, _require
+
+INTEGRATORS = ("explicit",)
+PRECONDITIONERS = ("auto", "multigrid", "jacobi")
+
+
+@dataclass(frozen=True)
+class SolverOptions:
+    """Numerics of the coupled solve.
+
+    Args:
+        integrator: the time integrator the step is built from.  "explicit" (the default, the
+            paper's scheme): explicit effective stress at the Newmark predictor, implicit pore
+            pressure; its dt is bound by a measured stability limit.
+        beta, gamma: Newmark parameters (the paper's damped 0.3025, 0.6; the stability limit was
+            measured for these).
+        flip: FLIP fraction of the particle velocity update (1 = pure FLIP, 0 = pure PIC).
+        cg_tol: relative tolerance of the pressure solve (on the pressure change of a step).
+        cg_maxiter: iteration cap of the pressure solve (None: 2 x cells + 20).
+        preconditioner: "auto" (a direct solve on columns one cell wide and on grids of at most
+            `multigrid_dense_max` cells, Jacobi below `auto_multigrid_cells` cells where it is the
+            fastest on a CPU, multigrid above), "multigrid" (one cycle of `jmpm.multigrid`: about 8
+            CG iterations per step on any grid) or "jacobi" (iterations grow with the grid).
+        auto_multigrid_cells: grid size [cells] from which "auto" takes multigrid.
+        multigrid_cycle: "W" or "V".  multigrid_sweeps: l1-Jacobi sweeps before and after each
+            coarse correction.  multigrid_dense_max: unknowns of the coarsest level, solved by a
+            dense inverse.
+        unroll: time steps per iteration of the compiled loop (None: 4 for scenes of at most
+            `unroll_max_points` material points, else 1; transformed runs always use 1).
+        safety: the fraction of the stability limit that dt = "auto" and `jmpm.stable_dt` take.
+    """
+
+    integrator: str = "explicit"
+    beta: float = 0.3025
+    gamma: float = 0.6
+    flip: float = 0.99
+    cg_tol: float = 1e-6
+    cg_maxiter: int | None = None
+    preconditioner: str = "auto"
+    auto_multigrid_cells: int = 3000
+    multigrid_cycle: str = "W"
+    multigrid_sweeps: int = 1
+    multigrid_dense_max: int = 48
+    unroll: int | None = None
+    unroll_max_points: int = 1000
+    safety: float = 0.9
+
+    def __post_init__(self):
+        _require(self.integrator in INTEGRATORS, f"solver.integrator must be one of {INTEGRATORS}, got {self.integrator!r}")
+        for name in ("beta", "gamma", "flip", "cg_tol", "safety"):
+            object.__setattr__(self, name, _finite(f"solver.{name}", getattr(self, name)))
+        _require(0 < self.gamma <= 1 and 0 <= self.beta <= 0.5,
+                 f"Newmark needs 0 < gamma <= 1 and 0 <= beta <= 0.5, got beta = {self.beta}, gamma = {self.gamma}")
+        _require(0 <= self.flip <= 1, f"solver.flip must be in [0, 1], got {self.flip}")
+        _require(self.cg_tol > 0, f"solver.cg_tol must be > 0, got {self.cg_tol}")
+        _require(0 < self.safety <= 1, f"solver.safety must be in (0, 1], got {self.safety}")
+        if self.cg_maxiter is not None:
+            object.__setattr__(self, "cg_maxiter", _integer("solver.cg_maxiter", self.cg_maxiter, 1, 10**7))
+        _require(self.preconditioner in PRECONDITIONERS,
+                 f"solver.preconditioner must be one of {PRECONDITIONERS}, got {self.preconditioner!r}")
+        _require(self.multigrid_cycle in ("W", "V"), f"solver.multigrid_cycle must be 'W' or 'V', got {self.multigrid_cycle!r}")
+        for name, lo, hi in (("auto_multigrid_cells", 1, 10**9), ("multigrid_sweeps", 1, 16),
+                             ("multigrid_dense_max", 1, 4096), ("unroll_max_points", 0, 10**9)):
+            object.__setattr__(self, name, _integer(f"solver.{name}", getattr(self, name), lo, hi))
+        if self.unroll is not None:
+            object.__setattr__(self, "unroll", _integer("solver.unroll", self.unroll, 1, 64))
+
+    def unroll_for(self, n_points: int) -> int:
+        """Steps per loop iteration for a scene of `n_points` material points."""
+        if self.unroll is not None:
+            return self.unroll
+        return 4 if n_points <= self.unroll_max_points else 1
+
+
+@dataclass(frozen=True)
+class OutputOptions:
+    """What a run stores besides the gauge settlements and sensor pressures (always kept).
+
+    Args:
+        save_fields: also store particle fields (positions, displacement, pressure, effective
+            stress, volume) and the cell pressure, every frame.
+    """
+
+    save_fields: bool = False
+
+    def __post_init__(self):
+        _require(isinstance(self.save_fields, bool), f"output.save_fields must be True or False, got {self.save_fields!r}")
+
+
+SOLVER_KEYS = ("beta", "gamma", "flip", "cg_tol", "cg_maxiter", "preconditioner")
+OUTPUT_KEYS = ("save_fields",)
+
+
+def split_legacy(kwargs: dict) -> dict:
+    """Move the solver and output keywords a `Scene` took before they had their own values
+    (beta, gamma, flip, cg_tol, cg_maxiter, preconditioner, save_fields) into `solver=` and
+    `output=`, on top of any `solver`/`output` given."""
+    kw = dict(kwargs)
+    s = {k: kw.pop(k) for k in SOLVER_KEYS if k in kw}
+    o = {k: kw.pop(k) for k in OUTPUT_KEYS if k in kw}
+    if s:
+        base = kw.get("solver") or SolverOptions()
+        _require(isinstance(base, SolverOptions), "solver must be a jmpm.SolverOptions")
+        kw["solver"] = _replace(base, **s)
+    if o:
+        base = kw.get("output") or OutputOptions()
+        _require(isinstance(base, OutputOptions), "output must be a jmpm.OutputOptions")
+        kw["output"] = _replace(base, **o)
+    return kw
+
+
+def _replace(obj, **changes):
+    import dataclasses
+
+    return dataclasses.replace(obj, **changes)
+
+
+__all__ = ["SolverOptions", "OutputOptions", "split_legacy", "ConfigError"]

@@ -1,0 +1,124 @@
+"""The seams new physics plugs into: a constitutive law defined here, outside the package, runs
+through `jmpm.simulate`; solver options are part of the compiled program's key; failure bits are
+an IntFlag; the time step is a pure function of the scene."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jmpm
+from jmpm.constitutive import LinearElastic, tangent
+
+
+@dataclasses.dataclass(frozen=True)
+class StiffenedElastic:
+    """A toy law, defined in this test file only: plane-strain linear elasticity written out here
+    (not the package's), with the stiffness scaled by `factor`, and a per-particle state that
+    accumulates the vertical strain."""
+
+    factor: float
+    param_names = ("E", "nu")
+
+    def init_state(self, params, n_p, dtype):
+        return {"eps_yy": jnp.zeros((n_p,), dtype)}
+
+    def update(self, params, state, sigma, grad_du, dt):
+        E, nu = self.factor * params.E, params.nu
+        lam, mu = E * nu / ((1 + nu) * (1 - 2 * nu)), E / (2 * (1 + nu))
+        exx, eyy, exy = grad_du[0, 0], grad_du[1, 1], 0.5 * (grad_du[0, 1] + grad_du[1, 0])
+        d = jnp.stack([lam * (exx + eyy) + 2 * mu * exx, lam * (exx + eyy) + 2 * mu * eyy, 2 * mu * exy,
+                       lam * (exx + eyy)])
+        return {"eps_yy": state["eps_yy"] + grad_du[1, 1]}, sigma + d
+
+
+@dataclasses.dataclass(frozen=True)
+class StiffSoil(jmpm.Material):
+    """A material whose law is the toy law."""
+
+    @property
+    def law(self):
+        return StiffenedElastic(factor=2.0)
+
+
+def test_a_law_defined_outside_the_package_runs_through_simulate():
+    kw = dict(cell_size=1.0, t_end=200.0, output_interval=20.0, dt=0.008)
+    toy = jmpm.scenes.terzaghi(material=StiffSoil(), **kw)
+    r = jmpm.simulate(jmpm.Params(), toy)
+    # the same physics through the built-in law with twice the Young's modulus
+    ref = jmpm.simulate(jmpm.Params(E=2 * 4350.0), jmpm.scenes.terzaghi(**kw))
+    np.testing.assert_allclose(np.asarray(r.settlements), np.asarray(ref.settlements), rtol=1e-10, atol=1e-15)
+    np.testing.assert_allclose(np.asarray(r.pore_pressure), np.asarray(ref.pore_pressure), rtol=1e-8, atol=1e-9)
+    # its own state came through the time loop: the mean accumulated strain is the settlement / H
+    eps = np.asarray(r.final.law["eps_yy"])
+    assert eps.shape == (10 * toy.points_per_cell**2,)
+    np.testing.assert_allclose(-eps.mean() * 10.0, float(r.settlement[-1]), rtol=2e-3)
+    # and gradients reach the parameters it reads
+    g = jax.grad(lambda E: jmpm.simulate(jmpm.Params(E=E), toy).settlement[-1])(4350.0)
+    g_ref = jax.grad(lambda E: jmpm.simulate(jmpm.Params(E=2 * E), jmpm.scenes.terzaghi(**kw)).settlement[-1])(4350.0)
+    np.testing.assert_allclose(float(g), float(g_ref), rtol=1e-8)
+
+
+def test_linear_elastic_tangent_by_ad_is_the_elastic_matrix():
+    E, nu = 4350.0, 0.45
+    p = jmpm.Params(E=E, nu=nu).resolve(jmpm.Material(), jnp.float64)
+    C = tangent(LinearElastic(), p, {}, jnp.zeros(4), jnp.zeros((2, 2)), 0.01)
+    lam, mu = E * nu / ((1 + nu) * (1 - 2 * nu)), E / (2 * (1 + nu))
+    np.testing.assert_allclose(C[0, 0, 0], lam + 2 * mu)
+    np.testing.assert_allclose(C[1, 0, 0], lam)
+    np.testing.assert_allclose(C[2, 0, 1], mu)  # d sigma_xy / d (du_x/dy) = 2 mu / 2
+    np.testing.assert_allclose(C[3, 1, 1], lam)
+
+
+def test_solver_options_are_part_of_the_compiled_program():
+    scene = jmpm.scenes.seed_column(t_end=20.0, output_interval=10.0, width_cells=4, preconditioner="multigrid")
+    r1 = jmpm.simulate(jmpm.Params(), scene)
+    n = jmpm.simulate_cache_size()
+    two = scene.replace(solver=dataclasses.replace(scene.solver, multigrid_sweeps=2))
+    r2 = jmpm.simulate(jmpm.Params(), two)
+    assert jmpm.simulate_cache_size() == n + 1  # a new program, not the old one reused
+    assert r2.cg_iterations_per_step != r1.cg_iterations_per_step  # and it runs the cycle asked for
+    np.testing.assert_allclose(np.asarray(r2.settlement), np.asarray(r1.settlement), rtol=1e-6)
+
+
+def test_legacy_solver_keywords_still_work_everywhere():
+    a = jmpm.scenes.seed_column(cg_tol=1e-8, flip=0.9, save_fields=True)
+    assert a.solver.cg_tol == 1e-8 and a.cg_tol == 1e-8 and a.flip == 0.9 and a.output.save_fields and a.save_fields
+    b = a.replace(preconditioner="jacobi", beta=0.3)
+    assert b.solver.preconditioner == "jacobi" and b.solver.cg_tol == 1e-8 and b.beta == 0.3
+    with pytest.raises(jmpm.ConfigError, match="solver.preconditioner"):
+        a.replace(preconditioner="lu")
+
+
+def test_the_time_step_is_a_pure_function_of_the_scene():
+    s = jmpm.scenes.strip_footing()
+    assert s.dt == "auto" and s.time_step == pytest.approx(0.0080645, rel=1e-4)
+    finer = s.replace(grid=jmpm.Grid(0.25, (80, 41)))
+    assert finer.time_step < 0.55 * s.time_step  # picked anew for the finer grid, not carried over
+    assert s.replace(dt=0.001).time_step == 0.001
+
+
+def test_failure_bits_are_an_int_flag():
+    assert jmpm.Status.NAN | jmpm.Status.LEFT_GRID == 9
+    scene = jmpm.scenes.seed_column(dt=0.02, t_end=200.0, output_interval=20.0)
+    r = jmpm.simulate(jmpm.Params(), scene, throw=False, check_stability=False)
+    assert jmpm.Status.NAN in jmpm.Status(int(r.status))
+
+
+def test_compile_run_times_the_run_alone():
+    run = jmpm.compile_run(jmpm.scenes.seed_column(t_end=20.0))
+    final, settle, pp, _ = run()
+    assert run.compile_seconds > 0 and settle.shape == (2, 1) and int(final.status) == 0
+    r = jmpm.simulate(jmpm.Params(), jmpm.scenes.seed_column(t_end=20.0))
+    np.testing.assert_array_equal(np.asarray(settle), np.asarray(r.settlements)[1:])
+
+
+def test_grad_through_the_law_interface():
+    scene = jmpm.scenes.seed_column(cell_size=1.0, t_end=20.0, output_interval=10.0)
+    g = jax.grad(lambda E: jmpm.simulate(jmpm.Params(E=E), scene).settlement[-1])(4350.0)
+    h = 1.0
+    fd = (jmpm.simulate(jmpm.Params(E=4350.0 + h), scene).settlement[-1]
+          - jmpm.simulate(jmpm.Params(E=4350.0 - h), scene).settlement[-1]) / (2 * h)
+    np.testing.assert_allclose(float(g), float(fd), rtol=1e-5)
