@@ -122,3 +122,21 @@ def test_grad_through_the_law_interface():
     fd = (jmpm.simulate(jmpm.Params(E=4350.0 + h), scene).settlement[-1]
           - jmpm.simulate(jmpm.Params(E=4350.0 - h), scene).settlement[-1]) / (2 * h)
     np.testing.assert_allclose(float(g), float(fd), rtol=1e-5)
+
+
+def test_batched_runs_report_per_member_and_one_exception_type():
+    scene = jmpm.scenes.seed_column(cell_size=1.0, t_end=20.0, output_interval=10.0, dt=0.016)
+    Es = jnp.array([4350.0, 4350.0 * 40, 4000.0])  # the middle one is far beyond the stable dt
+
+    def run(E):
+        r = jmpm.simulate(jmpm.Params(E=E), scene, throw=False)
+        return r.status, r.settlement
+
+    status, settle = jax.jit(jax.vmap(run))(Es)
+    assert list(np.asarray(status) != 0) == [False, True, False]  # the others are not aborted or poisoned
+    single = jmpm.simulate(jmpm.Params(E=4000.0), scene).settlement
+    np.testing.assert_allclose(np.asarray(settle[2]), np.asarray(single), rtol=1e-12)
+    with pytest.raises(jmpm.SimulationError, match=r"1 of 3 batch members \(1\)"):
+        jmpm.raise_on_status(status)
+    with pytest.raises(jmpm.SimulationError):  # without jit the in-graph check raises the same type
+        jax.vmap(lambda E: jmpm.simulate(jmpm.Params(E=E), scene).settlement)(Es)

@@ -18,6 +18,8 @@ def test_notebook_runs(name, monkeypatch):
     # the kernel spec launches "python": make it this interpreter (CI runs the venv's python without activating it)
     monkeypatch.setenv("PATH", os.path.dirname(sys.executable) + os.pathsep + os.environ.get("PATH", ""))
     nb = nbformat.read(os.path.join(ROOT, name), as_version=4)
+    # execute() raises CellExecutionError on the first failing cell (the notebook's own asserts included)
     nbclient.NotebookClient(nb, timeout=900, kernel_name="python3", resources={"metadata": {"path": ROOT}}).execute()
-    errors = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []) if o.output_type == "error"]
-    assert not errors
+    text = "".join(o.get("text", "") for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])
+                   if o.output_type == "stream")
+    assert "fitted" in text and "correlation of log k and log E" in text  # it ran to its results

@@ -121,11 +121,12 @@ def test_sampling_reads_cell_values_at_centres_and_zero_on_drained_faces(rng):
     c = jnp.asarray(SPEC.cell_centres())
     np.testing.assert_allclose(sample_cell_field(SPEC, DRAINED, p, active, c), p, rtol=1e-13)
     # top wall drained: p = 0 on it; left wall impermeable: value of the cell; right of cell 3 is empty cell 4
-    pts = jnp.array([[0.75, 2.0], [0.0, 0.75], [1.999999, 0.25]])
+    pts = jnp.array([[0.75, 2.0], [0.0, 0.75], [1.999999, 0.25], [0.5, 0.75]])
     out = np.asarray(sample_cell_field(SPEC, DRAINED, p, active, pts))
     np.testing.assert_allclose(out[0], 0.0, atol=1e-12)
-    np.testing.assert_allclose(out[1], float(p[5]) + 0.5 * float(p[5] - p[5]), rtol=1e-12)
+    np.testing.assert_allclose(out[1], float(p[5]), rtol=1e-12)  # zero gradient into the impermeable wall
     np.testing.assert_allclose(out[2], 0.0, atol=1e-5)
+    np.testing.assert_allclose(out[3], 0.5 * float(p[5] + p[6]), rtol=1e-12)  # on the face of two cells: their mean
 
 
 def test_structured_G_equals_the_scatter_definition(rng):

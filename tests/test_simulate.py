@@ -133,7 +133,7 @@ def test_bad_parameters_are_refused():
 def test_failure_under_a_transformation_raises_at_run_time():
     scene = jmpm.scenes.seed_column(dt=DT, t_end=8.0, output_interval=8.0, cg_maxiter=1, cg_tol=1e-12,
                                     preconditioner="jacobi", width_cells=2)
-    with pytest.raises(Exception, match="CG"):
+    with pytest.raises(jax.errors.JaxRuntimeError, match=r"SimulationError: simulation failed.*\(CG\) did not converge"):
         jax.jit(lambda E: jmpm.simulate(jmpm.Params(E=E), scene).settlement[-1])(jnp.asarray(4350.0)).block_until_ready()
 
 

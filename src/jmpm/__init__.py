@@ -50,6 +50,7 @@ from .simulate import (  # noqa: E402
     SimulationError,
     compile_run,
     critical_dt,
+    raise_on_status,
     simulate,
     simulate_cache_size,
     stable_dt,
@@ -104,4 +105,5 @@ __all__ = [
     "SolverOptions",
     "OutputOptions",
     "Status",
+    "raise_on_status",
 ]

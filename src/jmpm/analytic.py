@@ -56,7 +56,9 @@ class Terzaghi:
         if params is not None:
             vals.update({n: float(getattr(params, n)) for n in vals if getattr(params, n, None) is not None})
         E, nu = vals["E"], vals["nu"]
-        M = E * (1 - nu) / ((1 + nu) * (1 - 2 * nu))
+        from .material import constrained_modulus
+
+        M = constrained_modulus(E, nu)
         ys = [y for b in scene.bodies for y in (getattr(b, "y0", None), getattr(b, "y1", None)) if y is not None]
         H = max(ys) - min(ys)
         return cls(H=H, M=M, k=vals["k"], gamma_w=vals["rho_w"] * scene.g, load=scene.loads[0].q,

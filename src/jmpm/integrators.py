@@ -17,6 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .material import constrained_modulus
+
 # Measured stability limit of the scheme (explicit effective stress at the Newmark predictor with the
 # paper's beta = 0.3025, gamma = 0.6; implicit pressure): dt_crit = f * h / sqrt(M / rho), M the drained
 # constrained modulus, so f = 1 is the elastic CFL estimate of the explicit skeleton.  Bisected with
@@ -58,11 +60,6 @@ def critical_dt_for(h: float, points_per_cell: int, E: float, nu: float, rho: fl
     M = constrained_modulus(E, nu)
     f = stability_factor(points_per_cell, nu, water=water, water_ratio=Kf / (porosity * M))
     return f * h / math.sqrt(M / rho)
-
-
-def constrained_modulus(E, nu):
-    """Oedometric (P-wave) modulus M = E (1 - nu) / ((1 + nu)(1 - 2 nu)) [kPa] (floats or arrays)."""
-    return E * (1 - nu) / ((1 + nu) * (1 - 2 * nu))
 
 
 @dataclass(frozen=True)

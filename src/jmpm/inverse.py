@@ -280,8 +280,7 @@ def calibrate(scene: Scene, observations, initial: Params, fit=("k", "E"), *, bo
     prob = _Problem(scene, observations, initial, fit, bounds)
     start = []
     for n in prob.names:
-        v = getattr(initial, n)
-        v = getattr(scene.material, n) if v is None else v
+        v = initial.filled(scene.material)[n]
         if not float(v) > 0:
             raise ConfigError(f"initial {n} must be > 0, got {v}")
         start.append(np.log(float(v)))

@@ -42,8 +42,7 @@ FIELD_WIDTH = {"x": (2,), "u": (2,), "p": (), "sigma": (4,), "vol": (), "p_cell"
 
 def params_dict(params, scene) -> dict:
     """Every material parameter as a float (the scene's where None)."""
-    return {n: float(getattr(scene.material, n) if getattr(params, n) is None else getattr(params, n))
-            for n in PARAM_NAMES}
+    return {n: float(v) for n, v in params.filled(scene.material).items()}
 
 
 @contextlib.contextmanager

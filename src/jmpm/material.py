@@ -18,9 +18,9 @@ def lame(E, nu):
 
 
 def constrained_modulus(E, nu):
-    """Oedometric (P-wave) modulus M = lambda + 2 mu [kPa]."""
-    lam, mu = lame(E, nu)
-    return lam + 2 * mu
+    """Oedometric (P-wave) modulus M = lambda + 2 mu = E (1 - nu) / ((1 + nu)(1 - 2 nu)) [kPa]; the
+    one definition in the package (floats or arrays)."""
+    return E * (1 - nu) / ((1 + nu) * (1 - 2 * nu))
 
 
 def elastic_increment(E, nu, grad_du):

@@ -49,13 +49,15 @@ class Params:
 
     _NAMES = ("E", "nu", "k", "rho", "porosity", "Kf", "rho_w")  # = the fields of jmpm.Material (checked below)
 
+    def filled(self, material: Material) -> dict:
+        """{name: value} with `material`'s value where this field is None (the one place that rule
+        lives; values may be traced)."""
+        return {name: getattr(material, name) if getattr(self, name) is None else getattr(self, name)
+                for name in self._NAMES}
+
     def resolve(self, material: Material, dtype) -> Params:
-        """Every field filled (from `material` where None) and cast to `dtype` arrays."""
-        vals = {}
-        for name in self._NAMES:
-            v = getattr(self, name)
-            vals[name] = jnp.asarray(getattr(material, name) if v is None else v, dtype=dtype)
-        return Params(**vals)
+        """Every field filled (`filled`) and cast to `dtype` arrays."""
+        return Params(**{name: jnp.asarray(v, dtype=dtype) for name, v in self.filled(material).items()})
 
 
 @pytree

@@ -50,10 +50,7 @@ def stable_dt(scene: Scene, params: Params | None = None) -> float:
 def _concrete_values(params: Params, scene: Scene) -> dict | None:
     """Parameter values as floats (the scene's where None), or None when any is traced."""
     vals = {}
-    for n in Params._NAMES:
-        v = getattr(params, n)
-        if v is None:
-            v = getattr(scene.material, n)
+    for n, v in params.filled(scene.material).items():
         if isinstance(v, jax.core.Tracer):
             return None
         try:
@@ -108,6 +105,15 @@ class Result:
     def settlement(self) -> jnp.ndarray:
         """(n_frames,) settlement of the scene's first gauge [m, positive downward]."""
         return first_gauge(self.settlements, self.scene)
+
+    @property
+    def failed(self):
+        """True where the run failed: a bool, or per member for a batched (vmapped) result."""
+        return np.asarray(self.status) != 0
+
+    def raise_if_failed(self) -> None:
+        """`raise_on_status` on this result (names the failing members of a batch)."""
+        raise_on_status(self.status, self.max_residual)
 
 
 def first_gauge(settlements, scene):
@@ -226,13 +232,30 @@ def _dtype(dtype):
     return d.type
 
 
+def raise_on_status(status, max_residual=None) -> None:
+    """Raise `SimulationError` if any failure bit is set.  `status` may be one run's or a batch's
+    (any leading axes, e.g. from `jax.vmap`): the message then names the failing members.
+
+    This is how to check a run made under `jax.jit` with `throw=False`: return `result.status`
+    from the jitted function and call this on it (inside `jit` the in-graph check can only raise a
+    `jax.errors.JaxRuntimeError` that carries the SimulationError's message)."""
+    st = np.asarray(status).astype(np.int64)
+    res = None if max_residual is None else np.broadcast_to(np.asarray(max_residual, dtype=float), st.shape)
+    if st.ndim == 0:
+        if st:
+            extra = "" if res is None else f", max CG residual {float(res):.3g}"
+            raise SimulationError(f"simulation failed (status {int(st)}{extra}): " + describe_status(int(st)))
+        return
+    bad = np.argwhere(st != 0)
+    if len(bad):
+        members = ", ".join(str(tuple(int(i) for i in b)) if len(b) > 1 else str(int(b[0])) for b in bad[:10])
+        more = f" and {len(bad) - 10} more" if len(bad) > 10 else ""
+        causes = describe_status(int(np.bitwise_or.reduce(st[st != 0])))
+        raise SimulationError(f"simulation failed in {len(bad)} of {st.size} batch members ({members}{more}): {causes}")
+
+
 def _raise_on_status(status, max_residual):
-    status = int(status)
-    if status:
-        raise SimulationError(
-            f"simulation failed (status {status}, max CG residual {float(max_residual):.3g}): "
-            + describe_status(status)
-        )
+    raise_on_status(status, max_residual)
 
 
 def simulate(params: Params, scene: Scene, *, throw: bool = True, dtype=None, check_stability: bool = True) -> Result:
@@ -243,8 +266,11 @@ def simulate(params: Params, scene: Scene, *, throw: bool = True, dtype=None, ch
             values may be traced (`jax.grad`, `jax.jit`, `jax.vmap`) without recompiling.
         scene: the scene (`jmpm.scenes.*` or a `jmpm.Scene`).
         throw: raise `SimulationError` if any failure bit is set.  With concrete inputs the check is
-            made on the host after the run; under a JAX transformation it is a callback that raises
-            at run time (on an accelerator such errors may only be printed).
+            made on the host after the run, and under `jax.vmap` (without jit) once per failing
+            member; under `jax.jit` it is a callback whose SimulationError reaches the caller wrapped
+            in a `jax.errors.JaxRuntimeError` (on an accelerator it may only be printed).  For the
+            same exception everywhere, pass throw=False, return `result.status` and call
+            `jmpm.raise_on_status` on it (it names the failing members of a batch).
         dtype: None or "float64" (the default: `import jmpm` enables JAX's x64 mode), or "float32"
             for speed on accelerators (about twice the error on the columns).
             `Result.precision` says which one ran.
@@ -329,7 +355,7 @@ def compile_run(scene: Scene, params: Params | None = None, *, dtype=None, check
 
 
 __all__ = ["simulate", "simulate_cache_size", "Result", "SimulationError", "stable_dt", "critical_dt",
-           "describe_status", "validate_run", "compile_run", "CompiledRun"]
+           "describe_status", "validate_run", "compile_run", "CompiledRun", "raise_on_status"]
 
 
 def simulate_chunks(params: Params, scene: Scene, frames_per_chunk: int = 50, *, dtype=None, state: State | None = None,

@@ -78,14 +78,10 @@ def _body(scene: Scene) -> Rectangle:
 
 
 def _material(params, scene):
+    from ..model import Params
     from ..scene import check_material_values
 
-    vals = {}
-    from ..model import PARAM_NAMES
-
-    for n in PARAM_NAMES:
-        v = getattr(params, n, None) if params is not None else None
-        vals[n] = float(getattr(scene.material, n) if v is None else v)
+    vals = {n: float(v) for n, v in (params if params is not None else Params()).filled(scene.material).items()}
     check_material_values(vals, "params.")
     return vals
 
