@@ -173,11 +173,13 @@ def test_auto_dt_is_stable_divides_the_output_interval_and_is_logged(caplog):
 @pytest.mark.parametrize("width, pre, water", [(1, "auto", True), (2, "jacobi", True), (4, "multigrid", True),
                                                 (2, "auto", False)])
 def test_float32_runs_on_every_solver_path_and_stays_float32(width, pre, water):
-    """Direct (a column), Jacobi-CG, multigrid-CG and dry: float32 when asked for, close to float64."""
+    """Direct (a column), Jacobi-CG, multigrid-CG and dry: float32 when asked for, close to float64,
+    with no implicit dtype promotion anywhere in the solver (strict mode)."""
     scene = jmpm.scenes.terzaghi(cell_size=1.0, t_end=40.0, output_interval=20.0, width_cells=width,
                                  preconditioner=pre, water=water)
-    r32 = jmpm.simulate(jmpm.Params(), scene, dtype="float32")
-    r64 = jmpm.simulate(jmpm.Params(), scene)
+    with jax.numpy_dtype_promotion("strict"):
+        r32 = jmpm.simulate(jmpm.Params(), scene, dtype="float32")
+        r64 = jmpm.simulate(jmpm.Params(), scene)
     assert r32.precision == "float32" and r64.precision == "float64"
     assert r32.settlements.dtype == jnp.float32 and r32.final.p_E.dtype == jnp.float32
     np.testing.assert_allclose(np.asarray(r32.settlement[1:]), np.asarray(r64.settlement[1:]), rtol=5e-3)

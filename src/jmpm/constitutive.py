@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import jax
 
 from . import material as elastic
+from ._types import ParticleGradient, ParticleStress
 
 
 @dataclass(frozen=True)
@@ -48,7 +49,8 @@ def tangent(law, params, state, sigma, grad_du, dt):
     return jax.jacfwd(lambda g: law.update(params, state, sigma, g, dt)[1])(grad_du)
 
 
-def update_particles(law, params, state, sigma_p, grad_du_p, dt):
+def update_particles(law, params, state, sigma_p: ParticleStress, grad_du_p: ParticleGradient,
+                     dt: float) -> tuple[object, ParticleStress]:
     """``law.update`` over all particles: state (leading axis n_p), sigma (n_p, 4), grad (n_p, 2, 2)."""
     return jax.vmap(law.update, (None, 0, 0, 0, None))(params, state, sigma_p, grad_du_p, dt)
 

@@ -17,7 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._pytree import pytree, static
-from .grid import GridSpec
+from .grid import WALL_NORMAL_AXIS, GridSpec
 from .options import SolverOptions
 from .pressure import drained_tuple
 from .scene import ConfigError, Material, Scene, _as_polygon
@@ -136,24 +136,15 @@ def _surface_points(scene: Scene, x0: float, x1: float):
 
 
 def _fixed_mask(scene: Scene) -> np.ndarray:
+    """(n_nodes, 2): 0 where a wall's condition fixes a velocity component, else 1."""
     spec = grid_spec(scene)
-    xy = spec.node_xy()
     free = np.ones((spec.n_nodes, 2))
-    x_min, y_min, x_max, y_max = scene.grid.extent
-    tol = 1e-9 * spec.h
-    on = {
-        "left": np.abs(xy[:, 0] - x_min) < tol,
-        "right": np.abs(xy[:, 0] - x_max) < tol,
-        "bottom": np.abs(xy[:, 1] - y_min) < tol,
-        "top": np.abs(xy[:, 1] - y_max) < tol,
-    }
-    normal = {"left": 0, "right": 0, "bottom": 1, "top": 1}
-    for side, nodes in on.items():
+    for side, nodes in spec.wall_nodes().items():
         kind = getattr(scene.walls, side)
         if kind == "fixed":
             free[nodes, :] = 0
         elif kind == "roller":
-            free[nodes, normal[side]] = 0
+            free[nodes, WALL_NORMAL_AXIS[side]] = 0
     return free
 
 

@@ -29,12 +29,11 @@ import jax
 import jax.numpy as jnp
 
 from ._pytree import pytree, static
+from .grid import LOCAL_NODES, shifted
 
 # stencil offsets (dy, dx), row-major over dy, dx in -1, 0, 1
 OFFSETS = tuple((dy, dx) for dy in (-1, 0, 1) for dx in (-1, 0, 1))
 CENTRE = 4
-# local node k of a cell -> (dj, di) of the node relative to the cell's lower-left node
-_LOCAL = ((0, 0), (0, 1), (1, 1), (1, 0))
 # The cycle's settings are arguments of `build` (from `jmpm.SolverOptions`, part of the compile key):
 # * cycle "W": two coarse corrections per level (iterations stay flat as the grid is refined: ~8 per
 #   step from 220 to 3280 cells on strip_footing, against 8.7 -> 14 with a V-cycle, at the same cost);
@@ -44,15 +43,6 @@ _LOCAL = ((0, 0), (0, 1), (1, 1), (1, 0))
 # * dense_max 48: the coarsest level is solved by a dense inverse once it has at most this many unknowns.
 
 
-def _shift2(q, dy, dx):
-    """out[j, i] = q[j + dy, i + dx] (zero outside) for a (ny, nx, ...) array."""
-    ny, nx = q.shape[:2]
-    pad = [(max(-dy, 0), max(dy, 0)), (max(-dx, 0), max(dx, 0))] + [(0, 0)] * (q.ndim - 2)
-    qp = jnp.pad(q, pad)
-    j0, i0 = max(dy, 0), max(dx, 0)
-    return qp[j0:j0 + ny, i0:i0 + nx]
-
-
 def assemble_stencil(spec, system) -> jnp.ndarray:
     """The 9-point stencil of the pressure operator: (9, ny, nx), A[o][j, i] couples cell (j, i)
     with cell (j + dy_o, i + dx_o).  Equal to `PressureSystem.matvec` (tested)."""
@@ -60,14 +50,14 @@ def assemble_stencil(spec, system) -> jnp.ndarray:
     G4 = system.G_E.reshape(ny, nx, 4, 2)
     minv = system.minv_I.reshape(ny + 1, nx + 1, 2)
     st = [jnp.zeros((ny, nx), G4.dtype) for _ in OFFSETS]
-    for k, (dj, di) in enumerate(_LOCAL):
+    for k, (dj, di) in enumerate(LOCAL_NODES):
         Gm = G4[:, :, k, :] * minv[dj:dj + ny, di:di + nx, :]
         for o, (dy, dx) in enumerate(OFFSETS):
             lj, li = dj - dy, di - dx  # the same node in the neighbour's local coordinates
-            if (lj, li) not in _LOCAL:
+            if (lj, li) not in LOCAL_NODES:
                 continue
-            kk = _LOCAL.index((lj, li))
-            Gn = _shift2(G4[:, :, kk, :], dy, dx)
+            kk = LOCAL_NODES.index((lj, li))
+            Gn = shifted(G4[:, :, kk, :], dy, dx)
             st[o] = st[o] + system.c * (Gm[..., 0] * Gn[..., 0] + Gm[..., 1] * Gn[..., 1])
     faces = system.faces
     st[CENTRE] = st[CENTRE] + system.storage_over_dt.reshape(ny, nx) + jnp.sum(faces.couple, axis=0) + faces.sink
@@ -83,7 +73,7 @@ def stencil_apply(st, x):
     y = st[CENTRE] * x
     for o, (dy, dx) in enumerate(OFFSETS):
         if o != CENTRE:
-            y = y + st[o] * _shift2(x, dy, dx)
+            y = y + st[o] * shifted(x, dy, dx)
     return y
 
 
@@ -97,7 +87,7 @@ def block_apply(st, x):
     y = _matvec_small(st[CENTRE], x)
     for o, (dy, dx) in enumerate(OFFSETS):
         if o != CENTRE:
-            y = y + _matvec_small(st[o], _shift2(x, dy, dx))
+            y = y + _matvec_small(st[o], shifted(x, dy, dx))
     return y
 
 
@@ -131,7 +121,7 @@ def fine_basis(active, dtype=None):
     count = _aggregates(actf).sum(axis=(0, 1))
     sign_sum = _aggregates(chk).sum(axis=(0, 1))
     keep = jnp.abs(sign_sum) < count  # both signs present: the two columns are independent
-    keep_f = jnp.repeat(jnp.repeat(keep, 2, axis=0), 2, axis=1)[:ny, :nx]
+    keep_f = jnp.repeat(jnp.repeat(keep, 2, axis=0), 2, axis=1)[:ny, :nx].astype(actf.dtype)
     return jnp.stack([actf, chk * keep_f], axis=-1)[:, :, None, :]
 
 
@@ -156,7 +146,7 @@ def coarsen(st, B):
     coarse = [jnp.zeros((Ny, Nx, dc, dc), st.dtype) for _ in OFFSETS]
     st_a = [_aggregates(jnp.moveaxis(st, 0, 2))[:, :, :, :, o] for o in range(9)]  # (2, 2, Ny, Nx, df, df)
     for o, (dy, dx) in enumerate(OFFSETS):
-        Bn = _aggregates(_shift2(B, dy, dx))
+        Bn = _aggregates(shifted(B, dy, dx))
         for ay in (0, 1):
             for ax in (0, 1):
                 O = OFFSETS.index(((ay + dy) // 2, (ax + dx) // 2))

@@ -28,21 +28,7 @@ import jax
 import jax.numpy as jnp
 
 from ._pytree import pytree
-from .grid import GridSpec
-
-# Faces in the order left, right, bottom, top (the `drained` wall flags use the same order).
-_FACES = ("left", "right", "bottom", "top")
-
-
-def _shift(q: jnp.ndarray, face: int, fill=0) -> jnp.ndarray:
-    """Value of the neighbour across `face` for every cell of a (ny, nx) field; `fill` outside."""
-    if face == 0:
-        return jnp.pad(q, ((0, 0), (1, 0)), constant_values=fill)[:, :-1]
-    if face == 1:
-        return jnp.pad(q, ((0, 0), (0, 1)), constant_values=fill)[:, 1:]
-    if face == 2:
-        return jnp.pad(q, ((1, 0), (0, 0)), constant_values=fill)[:-1, :]
-    return jnp.pad(q, ((0, 1), (0, 0)), constant_values=fill)[1:, :]
+from .grid import LOCAL_NODES, WALLS, GridSpec, cell_of, neighbour
 
 
 def cell_sum(spec: GridSpec, cell_p: jnp.ndarray, w_p: jnp.ndarray) -> jnp.ndarray:
@@ -55,8 +41,6 @@ def gradient_operator(spec: GridSpec, cell_p, vol_p, dN_p) -> jnp.ndarray:
     return cell_sum(spec, cell_p, vol_p[:, None, None] * dN_p)
 
 
-# local node k of a cell -> (dj, di) of that node from the cell's lower-left node (grid.py's order)
-_LOCAL = ((0, 0), (0, 1), (1, 1), (1, 0))
 
 
 def apply_G(spec: GridSpec, G_E, p_E) -> jnp.ndarray:
@@ -67,7 +51,7 @@ def apply_G(spec: GridSpec, G_E, p_E) -> jnp.ndarray:
     ny, nx = spec.ny, spec.nx
     w = (G_E * p_E[:, None, None]).reshape(ny, nx, 4, 2)
     out = 0.0
-    for k, (dj, di) in enumerate(_LOCAL):
+    for k, (dj, di) in enumerate(LOCAL_NODES):
         out = out + jnp.pad(w[:, :, k, :], ((dj, 1 - dj), (di, 1 - di), (0, 0)))
     return out.reshape(spec.n_nodes, 2)
 
@@ -78,7 +62,7 @@ def apply_GT(spec: GridSpec, G_E, v_I) -> jnp.ndarray:
     G4 = G_E.reshape(ny, nx, 4, 2)
     v = v_I.reshape(ny + 1, nx + 1, 2)
     out = 0.0
-    for k, (dj, di) in enumerate(_LOCAL):
+    for k, (dj, di) in enumerate(LOCAL_NODES):
         vk = v[dj:dj + ny, di:di + nx, :]
         out = out + G4[:, :, k, 0] * vk[..., 0] + G4[:, :, k, 1] * vk[..., 1]
     return out.reshape(-1)
@@ -110,8 +94,8 @@ def transmissibilities(spec: GridSpec, active_E, drained, k_over_gw) -> Faces:
     ones = jnp.ones_like(actf)
     couple, sink = [], jnp.zeros_like(actf)
     for face in range(4):
-        inside = _shift(ones, face, 0)
-        nb_active = _shift(actf, face, 0)
+        inside = neighbour(ones, face, 0)
+        nb_active = neighbour(actf, face, 0)
         couple.append(k_over_gw * actf * nb_active)
         to_zero = 2.0 * inside * (1 - nb_active) + (2.0 * (1 - inside) if drained[face] else 0.0)
         sink = sink + k_over_gw * actf * to_zero
@@ -123,7 +107,7 @@ def apply_laplacian(spec: GridSpec, faces: Faces, p_E) -> jnp.ndarray:
     p = p_E.reshape(spec.ny, spec.nx)
     out = -faces.sink * p
     for face in range(4):
-        out = out + faces.couple[face] * (_shift(p, face, 0) - p)
+        out = out + faces.couple[face] * (neighbour(p, face, 0) - p)
     return out.reshape(-1)
 
 
@@ -278,14 +262,12 @@ def sample_cell_field(spec: GridSpec, faces_drained_mask, p_E, active_E, x):
     ones = jnp.ones_like(p)
     diffs = []
     for face in range(4):
-        inside = _shift(ones, face, 0)
-        nb_act = _shift(act.astype(p.dtype), face, 0)
-        nb = _shift(p, face, 0)
+        inside = neighbour(ones, face, 0)
+        nb_act = neighbour(act.astype(p.dtype), face, 0)
+        nb = neighbour(p, face, 0)
         zero_face = inside * (1 - nb_act) + (1 - inside) * (1.0 if faces_drained_mask[face] else 0.0)
         diffs.append((inside * nb_act * (nb - p) - 2.0 * zero_face * p).reshape(-1))
-    s = (x - jnp.array([[spec.x0, spec.y0]], dtype=x.dtype)) / spec.h
-    ij = jnp.clip(jnp.floor(s), 0, jnp.array([[spec.nx - 1, spec.ny - 1]], dtype=x.dtype))
-    cell = (ij[:, 1] * spec.nx + ij[:, 0]).astype(jnp.int32)
+    s, ij, cell = cell_of(spec, x)
     off = s - ij - 0.5
     px = jnp.where(off[:, 0] > 0, off[:, 0] * diffs[1][cell], -off[:, 0] * diffs[0][cell])
     py = jnp.where(off[:, 1] > 0, off[:, 1] * diffs[3][cell], -off[:, 1] * diffs[2][cell])
@@ -294,7 +276,7 @@ def sample_cell_field(spec: GridSpec, faces_drained_mask, p_E, active_E, x):
 
 def drained_tuple(drainage) -> tuple[bool, bool, bool, bool]:
     """Scene drainage -> the (left, right, bottom, top) flags used by the operators."""
-    return tuple(bool(getattr(drainage, f)) for f in _FACES)
+    return tuple(bool(getattr(drainage, f)) for f in WALLS)
 
 
 __all__ = [

@@ -45,6 +45,7 @@ __all__ = [
 WALL_KINDS = ("fixed", "roller", "free")
 
 from ._checks import ConfigError, _finite, _integer, _items, _require  # noqa: E402,F401
+from .grid import WALLS  # noqa: E402
 from .integrators import constrained_modulus, critical_dt_for, integrator_for, stability_factor  # noqa: E402,F401
 from .options import OUTPUT_KEYS, SOLVER_KEYS, OutputOptions, SolverOptions, split_legacy  # noqa: E402
 
@@ -256,7 +257,7 @@ class Walls:
     top: str = "free"
 
     def __post_init__(self):
-        for side in ("left", "right", "bottom", "top"):
+        for side in WALLS:
             kind = getattr(self, side)
             _require(kind in WALL_KINDS, f"walls.{side} must be one of {WALL_KINDS}, got {kind!r}")
 
@@ -271,7 +272,7 @@ class Drainage:
     top: bool = True
 
     def __post_init__(self):
-        for side in ("left", "right", "bottom", "top"):
+        for side in WALLS:
             _require(isinstance(getattr(self, side), bool), f"drainage.{side} must be true or false")
 
 

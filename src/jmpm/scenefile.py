@@ -56,6 +56,7 @@ from __future__ import annotations
 import math
 import tomllib
 
+from .grid import WALLS
 from .options import OUTPUT_KEYS, SOLVER_KEYS, OutputOptions, SolverOptions, split_legacy
 from .scene import (
     ConfigError,
@@ -106,8 +107,8 @@ _MATERIAL = {
     "k": ((int, float), "m/s"), "porosity": ((int, float), "-, 0 < n < 1"), "Kf": ((int, float), "kPa"),
     "rho_w": ((int, float), "Mg/m3"),
 }
-_WALLS = {s: (str, "\"fixed\", \"roller\" or \"free\"") for s in ("left", "right", "bottom", "top")}
-_DRAINAGE = {s: (bool, "true (drained) or false (impermeable)") for s in ("left", "right", "bottom", "top")}
+_WALLS = {s: (str, "\"fixed\", \"roller\" or \"free\"") for s in WALLS}
+_DRAINAGE = {s: (bool, "true (drained) or false (impermeable)") for s in WALLS}
 _BODY = {"rectangle": (list, "[x0, y0, x1, y1] in m"), "polygon": (list, "[[x, y], ...] in m")}
 _LOAD = {"x0": ((int, float), "m"), "x1": ((int, float), "m"), "step": (dict, "{ q = kPa }"),
          "ramp": (dict, "{ q = kPa, t_ramp = s }"), "table": (dict, "{ times = [s], values = [kPa] }")}

@@ -240,10 +240,12 @@ def raise_on_status(status, max_residual=None) -> None:
     from the jitted function and call this on it (inside `jit` the in-graph check can only raise a
     `jax.errors.JaxRuntimeError` that carries the SimulationError's message)."""
     st = np.asarray(status).astype(np.int64)
-    res = None if max_residual is None else np.broadcast_to(np.asarray(max_residual, dtype=float), st.shape)
     if st.ndim == 0:
         if st:
-            extra = "" if res is None else f", max CG residual {float(res):.3g}"
+            try:
+                extra = "" if max_residual is None else f", max CG residual {float(max_residual):.3g}"
+            except (TypeError, jax.errors.ConcretizationTypeError, jax.errors.TracerArrayConversionError):
+                extra = ""  # traced (a run under jax.grad): the bits say enough
             raise SimulationError(f"simulation failed (status {int(st)}{extra}): " + describe_status(int(st)))
         return
     bad = np.argwhere(st != 0)
@@ -311,7 +313,7 @@ def simulate(params: Params, scene: Scene, *, throw: bool = True, dtype=None, ch
         precision=jnp.dtype(dt_).name,
     )
     if throw:
-        if isinstance(final.status, jax.core.Tracer):
+        if isinstance(final.status, jax.core.Tracer) or isinstance(final.max_residual, jax.core.Tracer):
             jax.debug.callback(_raise_on_status, final.status, final.max_residual)
         else:
             _raise_on_status(final.status, final.max_residual)

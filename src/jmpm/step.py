@@ -208,7 +208,7 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
     m_I, mv_I = mass_and_momentum_to_nodes(spec.n_nodes, nodes_p, N_p, params.rho * model.vol0_p, state.v_p)
     has_mass = m_I > 0
     safe_m = jnp.where(has_mass, m_I, 1.0)
-    free_I = model.free_I * has_mass[:, None]
+    free_I = model.free_I * has_mass[:, None].astype(m_I.dtype)
     minv_I = free_I / safe_m[:, None]
     v_I = minv_I * mv_I
     a_n = free_I * state.a_I

@@ -9,6 +9,8 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from ._types import NodeScalar, NodeVector, ParticleNodeGradients, ParticleNodes, ParticleScalar, ParticleStress, ParticleVector
+
 
 def scatter_to_nodes(n_nodes: int, nodes_p: jnp.ndarray, w_p: jnp.ndarray) -> jnp.ndarray:
     """Sum per-(particle, node) contributions onto the nodes.
@@ -35,7 +37,8 @@ def gather_gradient(nodes_p: jnp.ndarray, dN_p: jnp.ndarray, q_I: jnp.ndarray) -
     return jnp.einsum("pki,pkj->pij", q_I[nodes_p], dN_p)
 
 
-def mass_and_momentum_to_nodes(n_nodes, nodes_p, N_p, mass_p, v_p):
+def mass_and_momentum_to_nodes(n_nodes: int, nodes_p: ParticleNodes, N_p: ParticleNodes, mass_p: ParticleScalar,
+                               v_p: ParticleVector) -> tuple[NodeScalar, NodeVector]:
     """Lumped nodal mass m_I = sum_p M_p N_I(x_p) [Mg] and momentum sum_p M_p N_I(x_p) v_p
     [Mg m/s], in one fused scatter: (n_nodes,), (n_nodes, 2)."""
     mN = mass_p[:, None] * N_p  # (n_p, 4)
@@ -43,7 +46,7 @@ def mass_and_momentum_to_nodes(n_nodes, nodes_p, N_p, mass_p, v_p):
     return nodal[:, 0], nodal[:, 1:]
 
 
-def stress_force_rows(vol_p, sigma_p, dN_p):
+def stress_force_rows(vol_p: ParticleScalar, sigma_p: ParticleStress, dN_p: ParticleNodeGradients):
     """Per-(particle, node) internal force rows -V_p sigma_p . grad N_I(x_p) [kN/m], (n_p, 4, 2), for
     stored stresses (n_p, 4) = (xx, yy, xy, zz); `scatter_to_nodes` sums them (together with load
     rows, in one scatter)."""
@@ -52,7 +55,7 @@ def stress_force_rows(vol_p, sigma_p, dN_p):
     return -vol_p[:, None, None] * jnp.einsum("pij,pkj->pki", as_tensor(sigma_p), dN_p)
 
 
-def gather_values_and_gradients(nodes_p, N_p, dN_p, q_I):
+def gather_values_and_gradients(nodes_p: ParticleNodes, N_p: ParticleNodes, dN_p: ParticleNodeGradients, q_I):
     """Values and gradients at the particles of a stacked nodal field q_I (n_nodes, d), one gather:
     (n_p, d) interpolated values and (n_p, d, 2) gradients d q_i / d x_j."""
     q = q_I[nodes_p]  # (n_p, 4, d)

@@ -44,6 +44,7 @@ from skfem import (
 from skfem.helpers import div, dot, grad
 from skfem.models.elasticity import lame_parameters, linear_elasticity
 
+from ..grid import WALLS
 from ..scene import ConfigError, Rectangle, Scene
 
 
@@ -188,7 +189,7 @@ def simulate(params, scene: Scene, *, refine: int = 1, dt: float | None = None, 
 
     # boundary conditions
     fixed_u = []
-    for side in ("left", "right", "bottom", "top"):
+    for side in WALLS:
         kind = getattr(scene.walls, side) if on_wall[side] else "free"
         dofs = bu.get_dofs(side)
         if kind == "fixed":
@@ -196,7 +197,7 @@ def simulate(params, scene: Scene, *, refine: int = 1, dt: float | None = None, 
         elif kind == "roller":
             fixed_u.append(dofs.all("u^1" if side in ("left", "right") else "u^2"))
     fixed_p = []
-    for side in ("left", "right", "bottom", "top"):
+    for side in WALLS:
         drained = getattr(scene.drainage, side) if on_wall[side] else True
         if drained:
             fixed_p.append(bp.get_dofs(side).all())
