@@ -1,0 +1,76 @@
+"""Before/after check for refactors: the outputs of every built-in scene, bit for bit.
+
+    python benchmarks/snapshot.py write before.npz        # on the old commit
+    python benchmarks/snapshot.py write after.npz         # on the new one
+    python benchmarks/snapshot.py compare before.npz after.npz
+
+Short runs (float64, fields on) of seed_column, terzaghi (2 cells wide), strip_footing, bank_load
+and levee (with gravity), each saturated and dry: settlements, sensor pressures, every particle
+field, the status and the CG iteration count.  `compare` prints each array that differs and the
+number of identical ones (issue 15's redesign: 100 of 100).
+"""
+
+import argparse
+
+import numpy as np
+
+import jmpm
+
+CASES = {
+    "seed_column": dict(t_end=40.0, output_interval=10.0),
+    "terzaghi": dict(t_end=20.0, output_interval=10.0, width_cells=2),
+    "strip_footing": dict(cell_size=1.0, t_end=20.0, output_interval=10.0),
+    "bank_load": dict(cell_size=1.0, t_end=20.0, output_interval=10.0),
+    "levee": dict(cell_size=1.0, t_end=20.0, output_interval=10.0),
+}
+
+
+def write(path):
+    out = {}
+    for name, kw in CASES.items():
+        for water in (True, False):
+            scene = getattr(jmpm.scenes, name)(save_fields=True, water=water, gravity=(name == "levee"), **kw)
+            r = jmpm.simulate(jmpm.Params(), scene)
+            key = f"{name}_{'wet' if water else 'dry'}"
+            out[key + "_settle"] = np.asarray(r.settlements)
+            out[key + "_pp"] = np.asarray(r.pore_pressure)
+            for k, v in r.fields.items():
+                out[key + "_" + k] = np.asarray(v)
+            out[key + "_status"] = np.asarray(r.status)
+            out[key + "_cg"] = np.asarray(r.final.cg_iterations)
+    np.savez(path, **out)
+    print(f"{path}: {len(out)} arrays")
+
+
+def compare(a_path, b_path):
+    a, b = np.load(a_path), np.load(b_path)
+    worst, same = 0.0, 0
+    for k in a.files:
+        x, y = a[k], b[k]
+        if x.shape != y.shape:
+            print(f"{k}: shape {x.shape} != {y.shape}")
+            continue
+        same += int(np.array_equal(x, y))
+        d = float(np.max(np.abs(x - y))) if x.size else 0.0
+        scale = float(np.max(np.abs(x))) if x.size else 0.0
+        rel = d / scale if scale else d
+        worst = max(worst, rel)
+        if d:
+            print(f"{k}: max |diff| {d:.3g} (relative {rel:.3g})")
+    print(f"identical arrays: {same} of {len(a.files)}; largest relative difference {worst:.3g}")
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    w = sub.add_parser("write")
+    w.add_argument("path")
+    c = sub.add_parser("compare")
+    c.add_argument("a")
+    c.add_argument("b")
+    a = ap.parse_args()
+    write(a.path) if a.cmd == "write" else compare(a.a, a.b)
+
+
+if __name__ == "__main__":
+    main()
