@@ -183,12 +183,7 @@ def cmd_plot(args):
         theory = Terzaghi.for_scene(scene, Params(**run["attrs"]["params"]))
     ref = matching_reference(scene) if run["attrs"]["params"] == io.params_dict(Params(), scene) else None
     i = _frame_index(run, args) if run["fields"] else None
-    if os.path.exists(args.out) and not os.path.isdir(args.out):
-        raise ConfigError(f"--out {args.out} is a file, not a folder")
-    try:
-        os.makedirs(args.out, exist_ok=True)
-    except OSError as e:
-        raise ConfigError(f"cannot write to {args.out}: {e.strerror or e}") from None
+    io.prepare_folder(args.out, "write plots to")
     base = os.path.join(args.out, os.path.splitext(os.path.basename(args.file))[0])
     paths = [plot_settlement(res, base + "_settlement.png", theory=theory, reference=ref)]
     if scene.sensors:

@@ -100,5 +100,4 @@ def integrator_for(solver) -> ExplicitNewmark:
     raise ValueError(f"unknown integrator {solver.integrator!r}")
 
 
-__all__ = ["ExplicitNewmark", "integrator_for", "critical_dt_for", "stability_factor", "constrained_modulus",
-           "DRY_FACTOR", "WET_FACTORS"]
+__all__ = ["ExplicitNewmark", "integrator_for", "critical_dt_for", "stability_factor", "DRY_FACTOR", "WET_FACTORS"]

@@ -2,7 +2,8 @@
 
 A run file is data only: the scene is stored as its TOML text (`jmpm.dump_scene`) and read back
 through `jmpm.load_scene`'s validation, parameters as JSON numbers; nothing in a file is ever
-evaluated or deserialised into objects, and a damaged or crafted file is refused with one `ConfigError` line.
+run as code (only numbers, text and arrays are read), and a damaged or crafted file is refused with one
+`ConfigError` line.
 
 Layout of a run file:
 
@@ -81,6 +82,16 @@ def prepare_output(path, *, overwrite: bool = False, what: str = "output file") 
         raise ConfigError(f"cannot write {what} {path}: {e.strerror or e}") from None
     if not os.access(folder, os.W_OK):
         raise ConfigError(f"cannot write {what} {path}: no permission to write in {folder}")
+
+
+def prepare_folder(folder, what: str = "write to") -> None:
+    """Create an output folder, or refuse with one line: it is a file, or it cannot be made."""
+    if os.path.exists(folder) and not os.path.isdir(folder):
+        raise ConfigError(f"cannot {what} {folder}: it is a file, not a folder")
+    try:
+        os.makedirs(folder, exist_ok=True)
+    except OSError as e:
+        raise ConfigError(f"cannot {what} {folder}: {e.strerror or e}") from None
 
 
 class RunWriter:
@@ -370,12 +381,7 @@ def export_vtk(path, folder) -> list:
         raise ConfigError(f"{path} has no field frames: run with --fields (scene.save_fields = true)")
     scene = run["scene"]
     spec = grid_spec(scene)
-    if os.path.exists(folder) and not os.path.isdir(folder):
-        raise ConfigError(f"cannot export to {folder}: it is a file")
-    try:
-        os.makedirs(folder, exist_ok=True)
-    except OSError as e:
-        raise ConfigError(f"cannot export to {folder}: {e.strerror or e}") from None
+    prepare_folder(folder, "export to")
     F = run["fields"]
     nodes = np.zeros((spec.n_nodes, 3))
     nodes[:, :2] = spec.node_xy()

@@ -18,6 +18,7 @@ import numpy as np
 
 from ._pytree import pytree, static
 from .grid import WALL_NORMAL_AXIS, GridSpec
+from .integrators import integrator_for
 from .options import SolverOptions
 from .pressure import drained_tuple
 from .scene import ConfigError, Material, Scene, _as_polygon
@@ -67,7 +68,6 @@ class Model:
     spec: GridSpec = static()
     dt: float = static()  # the resolved time step [s]
     solver: SolverOptions = static()
-    integrator: object = static()  # the time integrator the step is built from (jmpm.integrators)
     law: object = static()  # the constitutive law (jmpm.constitutive)
     g: float = static()
     gravity: bool = static()
@@ -91,6 +91,11 @@ class Model:
     gauge_w: jnp.ndarray  # (n_gauges, n_t) weights of tracers in each gauge (rows sum to 1)
     sensor_t: jnp.ndarray  # (n_sensors,) int32 tracer index of each pressure sensor
     material_p: jnp.ndarray  # (n_p,) int32 material index of each particle (0: the scene's material)
+
+    @property
+    def integrator(self):
+        """The time integrator the step is built from (`jmpm.integrators`), named by `solver`."""
+        return integrator_for(self.solver)
 
     @property
     def has_loads(self) -> bool:
@@ -201,7 +206,6 @@ def _discretize_host(scene: Scene):
         spec=spec,
         dt=float(scene.time_step),
         solver=scene.solver,
-        integrator=scene.integrator,
         law=scene.material.law,
         g=float(scene.g),
         gravity=bool(scene.gravity),

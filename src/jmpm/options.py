@@ -7,6 +7,7 @@ program (and never silently reuses an old one, as module-level knobs read at tra
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 from ._checks import ConfigError, _finite, _integer, _require
@@ -112,18 +113,12 @@ def split_legacy(kwargs: dict) -> dict:
     if s:
         base = kw.get("solver") or SolverOptions()
         _require(isinstance(base, SolverOptions), "solver must be a jmpm.SolverOptions")
-        kw["solver"] = _replace(base, **s)
+        kw["solver"] = dataclasses.replace(base, **s)
     if o:
         base = kw.get("output") or OutputOptions()
         _require(isinstance(base, OutputOptions), "output must be a jmpm.OutputOptions")
-        kw["output"] = _replace(base, **o)
+        kw["output"] = dataclasses.replace(base, **o)
     return kw
-
-
-def _replace(obj, **changes):
-    import dataclasses
-
-    return dataclasses.replace(obj, **changes)
 
 
 __all__ = ["SolverOptions", "OutputOptions", "split_legacy", "ConfigError"]

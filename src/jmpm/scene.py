@@ -46,8 +46,9 @@ WALL_KINDS = ("fixed", "roller", "free")
 
 from ._checks import ConfigError, _finite, _integer, _items, _require  # noqa: E402,F401
 from .grid import WALLS  # noqa: E402
-from .integrators import constrained_modulus, critical_dt_for, integrator_for, stability_factor  # noqa: E402,F401
-from .options import OUTPUT_KEYS, SOLVER_KEYS, OutputOptions, SolverOptions, split_legacy  # noqa: E402
+from .integrators import critical_dt_for, integrator_for, stability_factor  # noqa: E402,F401
+from .material import constrained_modulus  # noqa: E402
+from .options import OutputOptions, SolverOptions, split_legacy  # noqa: E402
 
 MAX_CELLS = 50_000_000  # a grid beyond this does not fit in memory (arrays of several fields per cell)
 MAX_FRAMES = 10_000_000
@@ -531,9 +532,7 @@ class Scene:
         function of grid, material, points per cell and solver options)."""
         if not isinstance(self.dt, str):
             return self.dt
-        m = self.material
-        limit = self.integrator.critical_dt(self.grid.cell_size, self.points_per_cell, m.E, m.nu, m.rho,
-                                            water=self.water, Kf=m.Kf, porosity=m.porosity)
+        m, limit = self.material, self.stability_limit()
         try:
             dt, _ = self.integrator.auto_dt(self.output_interval, limit, self.solver.safety)
         except ValueError as e:
@@ -542,13 +541,18 @@ class Scene:
                               "output_interval") from None
         return dt
 
+    def stability_limit(self, values: dict | None = None) -> float:
+        """The integrator's stability limit [s] for this grid and the material values (`values`:
+        floats by name, default this scene's material)."""
+        v = values or dataclasses.asdict(self.material)
+        return self.integrator.critical_dt(self.grid.cell_size, self.points_per_cell, v["E"], v["nu"], v["rho"],
+                                           water=self.water, Kf=v["Kf"], porosity=v["porosity"])
+
     def describe_time_step(self) -> str:
         """One line on how the step was chosen (logged by runs with dt = "auto")."""
         if not isinstance(self.dt, str):
             return f"dt = {self.dt:.6g} s"
-        m = self.material
-        limit = self.integrator.critical_dt(self.grid.cell_size, self.points_per_cell, m.E, m.nu, m.rho,
-                                            water=self.water, Kf=m.Kf, porosity=m.porosity)
+        limit = self.stability_limit()
         return (f"dt='auto': dt = {self.time_step:.6g} s ({100 * self.time_step / limit:.0f}% of the measured "
                 f"stability limit {limit:.4g} s for h = {self.grid.cell_size:g} m, {self.points_per_cell}x"
                 f"{self.points_per_cell} points per cell; {self.save_every} steps per output interval)")
@@ -629,9 +633,7 @@ class Scene:
     def replace(self, **changes) -> Scene:
         """A copy with some fields changed (validated again); the solver and output keywords
         (cg_tol=..., save_fields=...) change `solver` and `output`."""
-        if any(k in changes for k in SOLVER_KEYS + OUTPUT_KEYS):
-            changes = split_legacy({"solver": self.solver, "output": self.output, **changes})
-        return dataclasses.replace(self, **changes)
+        return dataclasses.replace(self, **changes)  # the constructor routes the legacy keywords
 
 
 _dataclass_init = Scene.__init__

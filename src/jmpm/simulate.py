@@ -38,8 +38,7 @@ def critical_dt(scene: Scene, params: Params | None = None) -> float:
     vals = _concrete_values(params or Params(), scene)
     if vals is None:
         raise ConfigError("critical_dt needs concrete parameter values (it is a host-side number)")
-    return scene.integrator.critical_dt(scene.grid.cell_size, scene.points_per_cell, vals["E"], vals["nu"], vals["rho"],
-                           water=scene.water, Kf=vals["Kf"], porosity=vals["porosity"])
+    return scene.stability_limit(vals)
 
 
 def stable_dt(scene: Scene, params: Params | None = None) -> float:
@@ -156,10 +155,9 @@ def _run(params: Params, model: Model, state0: State):
         return state, _frame_outputs(params, model, state)
 
     final, (settle, pp, fields) = jax.lax.scan(frame, state0, None, length=model.n_intervals)
-    return final, settle, pp, fields
-
-
-_initial_outputs = jax.jit(_frame_outputs)
+    # the outputs of the state the loop started from (the frame at t = 0 of a run from rest), in the
+    # same program: no second compilation for it
+    return final, _frame_outputs(params, model, state0), settle, pp, fields
 
 
 def _with_initial_frame(first, rest):
@@ -219,7 +217,7 @@ def validate_run(params: Params, scene: Scene, *, check_stability: bool = True) 
 def _dtype(dtype):
     """The float type of a run: float64 unless float32 is asked for explicitly."""
     if dtype is None:
-        return jnp.float64
+        dtype = "float64"
     try:
         d = jnp.dtype(dtype)
     except TypeError:
@@ -299,8 +297,8 @@ def simulate(params: Params, scene: Scene, *, throw: bool = True, dtype=None, ch
     dt_ = model.x0_p.dtype
     p = params.resolve(scene.material, dt_)
     state0 = initial_state(p, model)
-    final, settle, pp, fields = _run(p, model, state0)
-    settle, pp, fields = _with_initial_frame(_initial_outputs(p, model, state0), (settle, pp, fields))
+    final, first, settle, pp, fields = _run(p, model, state0)
+    settle, pp, fields = _with_initial_frame(first, (settle, pp, fields))
     result = Result(
         times=jnp.asarray(scene.frame_times, dtype=dt_),
         settlements=settle,
@@ -337,7 +335,8 @@ class CompiledRun:
     _state0: State
 
     def __call__(self):
-        return jax.block_until_ready(self._compiled(self.params, self.model, self._state0))
+        final, _, settle, pp, fields = jax.block_until_ready(self._compiled(self.params, self.model, self._state0))
+        return final, settle, pp, fields
 
 
 def compile_run(scene: Scene, params: Params | None = None, *, dtype=None, check_stability: bool = True) -> CompiledRun:
@@ -366,7 +365,7 @@ def simulate_chunks(params: Params, scene: Scene, frames_per_chunk: int = 50, *,
 
     The same compiled program serves every full chunk (only the last, shorter chunk compiles
     again), so progress can be reported and results written without slowing the step.  The first
-    chunk is the frame at t = 0 alone.
+    chunk carries the frame at t = 0 in front of its computed frames.
 
     Args:
         params, scene: as for `simulate` (concrete parameter values).
@@ -388,17 +387,17 @@ def simulate_chunks(params: Params, scene: Scene, frames_per_chunk: int = 50, *,
     done = int(first_frame)
     p = None
     while done < scene.n_frames:
-        n = 1 if done == 0 else min(frames_per_chunk, scene.n_frames - done)
-        model = discretize(scene.replace(t_end=max(n, 1) * scene.output_interval), dtype)
+        n = min(frames_per_chunk, scene.n_frames - max(done, 1))  # output intervals computed in this chunk
+        model = discretize(scene.replace(t_end=n * scene.output_interval), dtype)
         if p is None:
             p = params.resolve(scene.material, model.x0_p.dtype)
             if state is None:
                 state = initial_state(p, model)
-        if done == 0:
-            settle, pp, fields = jax.tree_util.tree_map(lambda a: a[None], _initial_outputs(p, model, state))
-        else:
-            state, settle, pp, fields = _run(p, model, state)
-            _raise_on_status(state.status, state.max_residual)
+        state, first, settle, pp, fields = _run(p, model, state)
+        _raise_on_status(state.status, state.max_residual)
+        if done == 0:  # the first chunk also carries the frame at t = 0
+            settle, pp, fields = _with_initial_frame(first, (settle, pp, fields))
+            n += 1
         times = scene.output_interval * np.arange(done, done + n, dtype=float)
         done += n
         yield dict(times=times, settlements=np.asarray(settle), pore_pressure=np.asarray(pp),
