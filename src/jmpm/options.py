@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from ._checks import ConfigError, _finite, _integer, _require
 
 INTEGRATORS = ("explicit",)
+SHAPE_FUNCTIONS = ("gimp", "linear")  # = jmpm.shape.SHAPE_FUNCTIONS (checked there)
 PRECONDITIONERS = ("auto", "multigrid", "jacobi")
 
 
@@ -26,6 +27,9 @@ class SolverOptions:
             pressure; its dt is bound by a measured stability limit.
         beta, gamma: Newmark parameters (the paper's damped 0.3025, 0.6; the stability limit was
             measured for these).
+        shape_functions: "gimp" (the default: a domain per material point, continuous as points
+            cross cell faces, cell volumes that follow the material; `jmpm.shape`) or "linear" (the
+            paper's MPM: the Q4 functions at the point).
         flip: FLIP fraction of the particle velocity update (1 = pure FLIP, 0 = pure PIC).
         cg_tol: relative tolerance of the pressure solve (on the pressure change of a step).
         cg_maxiter: iteration cap of the pressure solve (None: 2 x cells + 20).
@@ -45,6 +49,7 @@ class SolverOptions:
     integrator: str = "explicit"
     beta: float = 0.3025
     gamma: float = 0.6
+    shape_functions: str = "gimp"
     flip: float = 0.99
     cg_tol: float = 1e-6
     cg_maxiter: int | None = None
@@ -59,6 +64,8 @@ class SolverOptions:
 
     def __post_init__(self):
         _require(self.integrator in INTEGRATORS, f"solver.integrator must be one of {INTEGRATORS}, got {self.integrator!r}")
+        _require(self.shape_functions in SHAPE_FUNCTIONS,
+                 f"solver.shape_functions must be one of {SHAPE_FUNCTIONS}, got {self.shape_functions!r}")
         for name in ("beta", "gamma", "flip", "cg_tol", "safety"):
             object.__setattr__(self, name, _finite(f"solver.{name}", getattr(self, name)))
         _require(0 < self.gamma <= 1 and 0 <= self.beta <= 0.5,

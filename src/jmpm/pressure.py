@@ -80,24 +80,59 @@ class Faces:
     sink: jnp.ndarray
 
 
-def transmissibilities(spec: GridSpec, active_E, drained, k_over_gw) -> Faces:
-    """Face transmissibilities from the active-cell mask.
+def cell_offsets(spec: GridSpec, centroid_E, active_E) -> jnp.ndarray:
+    """Material centroid of each cell relative to its lower-left corner, in cell sizes: (n_cells, 2),
+    (0.5, 0.5) for a full cell and for empty ones."""
+    j, i = jnp.divmod(jnp.arange(spec.n_cells), spec.nx)
+    corner = jnp.stack([spec.x0 + i * spec.h, spec.y0 + j * spec.h], axis=1).astype(centroid_E.dtype)
+    return jnp.where(active_E[:, None], jnp.clip((centroid_E - corner) / spec.h, 0.0, 1.0), 0.5)
+
+
+# limits of the flow distances [cell sizes] (a cell with a sliver of material at its surface is
+# treated as if it held a tenth of a cell: its pressure is ~0 anyway, and the system stays well scaled)
+MIN_SINK_DISTANCE = 0.05
+COUPLING_DISTANCE = (0.25, 1.75)
+
+
+def transmissibilities(spec: GridSpec, active_E, drained, k_over_gw, offset_E=None) -> Faces:
+    """Face transmissibilities T_f = (k / gamma_w) (face length h) / (flow distance) from the active-cell mask.
+
+    The pressure of a cell sits at the centroid of its material (`cell_offsets`; the centre when
+    `offset_E` is None or the cell is full), so the distances are:
+    * to an active neighbour: between the two centroids, along the face normal (h for full cells);
+    * to an empty neighbour (the free, drained surface, p = 0): from the centroid to the far side of
+      the material, taking the cell as filled from the opposite face (h/2 for a full cell; a cell
+      a fifth full at the top of a settling column drains over h/10: the drained condition is where
+      the surface is now, not at the cell face);
+    * to a drained wall: from the centroid to the wall (h/2 for a full cell).
 
     Args:
         spec: the grid.
         active_E: (n_cells,) bool, cells holding material.
         drained: 4 Python bools, drained walls (left, right, bottom, top).
         k_over_gw: k / gamma_w [m2/(kPa s)] (m/s divided by kN/m3).
+        offset_E: (n_cells, 2) material centroids in cell sizes from each cell's lower-left corner.
     """
     act = active_E.reshape(spec.ny, spec.nx)
     actf = act.astype(jnp.result_type(k_over_gw))
     ones = jnp.ones_like(actf)
+    if offset_E is None:
+        o_axis = (0.5 * ones, 0.5 * ones)
+    else:
+        o_axis = (offset_E[:, 0].reshape(spec.ny, spec.nx).astype(actf.dtype),
+                  offset_E[:, 1].reshape(spec.ny, spec.nx).astype(actf.dtype))
     couple, sink = [], jnp.zeros_like(actf)
     for face in range(4):
+        o = o_axis[face // 2]
+        upper = face % 2 == 1  # right or top
         inside = neighbour(ones, face, 0)
         nb_active = neighbour(actf, face, 0)
-        couple.append(k_over_gw * actf * nb_active)
-        to_zero = 2.0 * inside * (1 - nb_active) + (2.0 * (1 - inside) if drained[face] else 0.0)
+        nb_o = neighbour(o, face, 0.5)
+        d_couple = jnp.clip(1.0 + (nb_o - o if upper else o - nb_o), *COUPLING_DISTANCE)
+        d_free = jnp.maximum(o if upper else 1.0 - o, MIN_SINK_DISTANCE)
+        d_wall = jnp.maximum(1.0 - o if upper else o, MIN_SINK_DISTANCE)
+        couple.append(k_over_gw * actf * nb_active / d_couple)
+        to_zero = inside * (1 - nb_active) / d_free + ((1 - inside) / d_wall if drained[face] else 0.0)
         sink = sink + k_over_gw * actf * to_zero
     return Faces(couple=jnp.stack(couple), sink=sink)
 
@@ -280,6 +315,7 @@ def drained_tuple(drainage) -> tuple[bool, bool, bool, bool]:
 
 
 __all__ = [
+    "cell_offsets",
     "gradient_operator",
     "apply_G",
     "apply_GT",

@@ -31,10 +31,12 @@ from .pressure import (
     PressureSystem,
     apply_G,
     apply_GT,
+    cell_offsets,
     cell_sum,
     solve_pressure,
     transmissibilities,
 )
+from .shape import support
 from .transfer import (
     gather_from_nodes,
     gather_gradient,
@@ -79,6 +81,8 @@ class State:
         sigma_p: (n_p, 4) effective stress (xx, yy, xy, zz) [kPa], tension positive.
         p_p: (n_p,) excess pore pressure [kPa], compression positive.
         vol_p: (n_p,) volume [m2 per unit thickness].
+        F_p: (n_p, 2, 2) deformation gradient dx/dX [-] (its determinant is vol_p / vol0_p; the
+            GIMP domain follows it).
         a_I: (n_nodes, 2) nodal acceleration of the last step [m/s2] (Newmark).
         p_E: (n_cells,) last cell pressure [kPa].
         dp_E: (n_cells,) last step's pressure change [kPa] (warm start of the next solve).
@@ -94,6 +98,7 @@ class State:
     sigma_p: jnp.ndarray
     p_p: jnp.ndarray
     vol_p: jnp.ndarray
+    F_p: jnp.ndarray
     a_I: jnp.ndarray
     p_E: jnp.ndarray
     dp_E: jnp.ndarray
@@ -121,6 +126,7 @@ def initial_state(params: Params, model: Model) -> State:
         sigma_p=sigma,
         p_p=jnp.zeros((n_p,), dt),
         vol_p=model.vol0_p,
+        F_p=jnp.broadcast_to(jnp.eye(2, dtype=dt), (n_p, 2, 2)),
         a_I=jnp.zeros((model.spec.n_nodes, 2), dt),
         p_E=jnp.zeros((model.spec.n_cells,), dt),
         dp_E=jnp.zeros((model.spec.n_cells,), dt),
@@ -147,22 +153,33 @@ def load_at(model: Model, t) -> jnp.ndarray:
     return vs[:, 0] + jnp.sum((vs[:, 1:] - vs[:, :-1]) * frac, axis=1)
 
 
-def _pressure_and_acceleration(params, model, gamma, state, cell_p, dN_p, minv_I, f_I, v_star):
-    """Steps 3-4: cell pressure p^n from the particles, the Schur system for p^{n+1}, a = M^-1 (f + G p)."""
+def _pressure_and_acceleration(params, model, gamma, state, sup, minv_I, f_I, v_star):
+    """Steps 3-4: cell pressure p^n from the particles, the Schur system for p^{n+1}, a = M^-1 (f + G p).
+
+    Every cell sums over the pieces of material in it (`jmpm.shape`): its volume V_E, pressure,
+    pore volume (the porosity follows the volume, n = 1 - (1 - n0) V0 / V: incompressible grains),
+    material centroid (where its drained surface is, `transmissibilities`) and G_EI."""
     spec, dt = model.spec, model.dt
-    n_p = dN_p.shape[0]
-    per_cell = cell_sum(spec, cell_p, jnp.concatenate(
-        [state.vol_p[:, None], (state.vol_p * state.p_p)[:, None], state.vol_p[:, None] * dN_p.reshape(n_p, 8)], axis=1))
-    V_E, G_E = per_cell[:, 0], per_cell[:, 2:].reshape(spec.n_cells, 4, 2)
+    n_p, n_pc = sup.cell.shape
+    w = state.vol_p[:, None] * sup.frac  # (n_p, P) volume of each piece
+    porosity_p = 1.0 - (1.0 - params.porosity) * model.vol0_p / state.vol_p
+    rows = jnp.concatenate([
+        w[..., None], (w * state.p_p[:, None])[..., None], (w * porosity_p[:, None])[..., None], w[..., None] * sup.centre,
+        state.vol_p[:, None, None] * sup.dN.reshape(n_p, n_pc, 8)], axis=2)
+    per_cell = cell_sum(spec, sup.cell.reshape(-1), rows.reshape(n_p * n_pc, rows.shape[2]))
+    V_E, G_E = per_cell[:, 0], per_cell[:, 5:].reshape(spec.n_cells, 4, 2)
     active_E = V_E > 0
-    p_n = jnp.where(active_E, per_cell[:, 1] / jnp.where(active_E, V_E, 1.0), 0.0)
+    safe_V = jnp.where(active_E, V_E, 1.0)
+    p_n = jnp.where(active_E, per_cell[:, 1] / safe_V, 0.0)
+    centroid_E = per_cell[:, 3:5] / safe_V[:, None]
 
     c = gamma * dt - params.k / model.g
     system = PressureSystem(
         G_E=G_E,
         minv_I=minv_I,
-        storage_over_dt=params.porosity * V_E / (params.Kf * dt),
-        faces=transmissibilities(spec, active_E, model.drained, params.k / (params.rho_w * model.g)),
+        storage_over_dt=per_cell[:, 2] / (params.Kf * dt),
+        faces=transmissibilities(spec, active_E, model.drained, params.k / (params.rho_w * model.g),
+                                 cell_offsets(spec, centroid_E, active_E)),
         active_E=active_E,
         c=c,
     )
@@ -203,8 +220,8 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
 
     # 1. particles -> grid: mass and momentum on the nodes (and volume, pressure and G on the cells)
     x_p = model.x0_p + state.u_p
-    cell_p, N_p, dN_p, out_p = locate(spec, x_p)
-    nodes_p = model.cell_nodes[cell_p]
+    sup = support(model.solver.shape_functions, spec, model.cell_nodes, x_p, state.F_p, model.vol0_p, state.vol_p)
+    nodes_p, N_p, dN_p = sup.flat()
     m_I, mv_I = mass_and_momentum_to_nodes(spec.n_nodes, nodes_p, N_p, params.rho * model.vol0_p, state.v_p)
     has_mass = m_I > 0
     safe_m = jnp.where(has_mass, m_I, 1.0)
@@ -225,8 +242,8 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
     if model.has_loads:
         t_next = (state.step + 1).astype(x_p.dtype) * dt
         force_t = jnp.einsum("l,ltd->td", load_at(model, t_next), model.load_dir_t)
-        f_rows = jnp.concatenate([f_rows, N_t[:, :, None] * force_t[:, None, :]], axis=0)
-        f_nodes = jnp.concatenate([nodes_p, nodes_t], axis=0)
+        f_rows = jnp.concatenate([f_rows.reshape(-1, 1, 2), (N_t[:, :, None] * force_t[:, None, :]).reshape(-1, 1, 2)])
+        f_nodes = jnp.concatenate([nodes_p.reshape(-1, 1), nodes_t.reshape(-1, 1)])
     f_I = scatter_to_nodes(spec.n_nodes, f_nodes, f_rows)
     if model.gravity:  # buoyant weight of the saturated soil, the full weight of a dry one
         g_eff = -(1.0 - params.rho_w / params.rho) * model.g if model.water else -model.g
@@ -236,7 +253,7 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
     if model.water:
         # 3.-4. cell pressure from the particles, momentum + continuity: the Schur pressure system
         p_E, dp_E, a_I, rel_res, solve_bits, iterations = _pressure_and_acceleration(
-            params, model, gamma, state, cell_p, dN_p, minv_I, f_I, v_star)
+            params, model, gamma, state, sup, minv_I, f_I, v_star)
     else:  # dry: no pore water, nothing to solve
         p_E, dp_E = state.p_E, state.dp_E
         a_I = minv_I * f_I
@@ -253,24 +270,29 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
     spin = jax.vmap(mat.jaumann_rotation)(state.sigma_p, grad_du)
     sigma_new = sigma_law + spin  # the objective (Jaumann) rate: rotate the stress with the spin
     det_F = (1 + grad_du[:, 0, 0]) * (1 + grad_du[:, 1, 1]) - grad_du[:, 0, 1] * grad_du[:, 1, 0]
+    F_p = state.F_p + jnp.einsum("pij,pjk->pik", grad_du, state.F_p)
     v_p = v_pic + model.solver.flip * (state.v_p - v_old)
     u_p = state.u_p + du_p
 
     # 8. pressures back to the particles, tracers follow the grid motion
-    p_p = p_E[cell_p]
+    if sup.n_pieces == 1:  # a point lies in one cell: it takes that cell's pressure
+        p_p = p_E[sup.cell[:, 0]]
+    else:  # it spans several: it takes their change (resampling the values would diffuse them every step)
+        p_p = state.p_p + jnp.sum(sup.frac * dp_E[sup.cell], axis=1)
     u_t = state.u_t + gather_from_nodes(nodes_t, N_t, du_I)
 
     status = state.status
     status |= jnp.where(jnp.isfinite(jnp.sum(u_p) + jnp.sum(p_E)), 0, NAN)  # a NaN or inf anywhere
     status |= solve_bits  # CG_NOT_CONVERGED, C_NOT_POSITIVE
     status |= jnp.where(jnp.all(det_F > 0), 0, NEGATIVE_VOLUME)
-    status |= jnp.where(jnp.any(out_p) | jnp.any(out_t), LEFT_GRID, 0)
+    status |= jnp.where(jnp.any(sup.outside) | jnp.any(out_t), LEFT_GRID, 0)
     return State(
         u_p=u_p,
         v_p=v_p,
         sigma_p=sigma_new,
         p_p=p_p,
         vol_p=state.vol_p * det_F,
+        F_p=F_p,
         a_I=a_I,
         p_E=p_E,
         dp_E=dp_E,

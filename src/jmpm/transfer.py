@@ -1,7 +1,8 @@
 """Particle <-> grid transfers with the Q4 shape functions (the paper's eq. 10).
 
-Every particle talks to the four nodes of the cell that contains it: ``nodes_p`` is (n_p, 4),
-``N_p`` (n_p, 4) and ``dN_p`` (n_p, 4, 2) come from `jmpm.grid.locate`.
+Every particle talks to K nodes (the four of its cell with linear shape functions, those of the
+cells its domain overlaps with GIMP, `jmpm.shape`): ``nodes_p`` is (n_p, K), ``N_p`` (n_p, K) and
+``dN_p`` (n_p, K, 2).
 """
 
 from __future__ import annotations
@@ -60,6 +61,6 @@ def gather_values_and_gradients(nodes_p: ParticleNodes, N_p: ParticleNodes, dN_p
     (n_p, d) interpolated values and (n_p, d, 2) gradients d q_i / d x_j."""
     q = q_I[nodes_p]  # (n_p, 4, d)
     # explicit sums over the four nodes: elementwise, so XLA fuses them into one loop
-    vals = sum(N_p[:, k, None] * q[:, k] for k in range(4))
-    grads = sum(q[:, k, :, None] * dN_p[:, k, None, :] for k in range(4))
+    vals = sum(N_p[:, k, None] * q[:, k] for k in range(q.shape[1]))
+    grads = sum(q[:, k, :, None] * dN_p[:, k, None, :] for k in range(q.shape[1]))
     return vals, grads
