@@ -222,7 +222,12 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
     x_p = model.x0_p + state.u_p
     sup = support(model.solver.shape_functions, spec, model.cell_nodes, x_p, state.F_p, model.vol0_p, state.vol_p)
     nodes_p, N_p, dN_p = sup.flat()
-    m_I, mv_I = mass_and_momentum_to_nodes(spec.n_nodes, nodes_p, N_p, params.rho * model.vol0_p, state.v_p)
+    m_I, mv_I, floor_I = mass_and_momentum_to_nodes(spec.n_nodes, nodes_p, N_p, params.rho * model.vol0_p, state.v_p,
+                                                    jnp.repeat(sup.frac, 4, axis=1))
+    # a node at a moving surface over a sliver of material gets a mass ~ (fill)^2 but a stiffness ~ fill:
+    # its explicit step would be unstable; it takes at least an even share of its cells' mass (equal
+    # to its own mass where the cells are evenly filled, so the interior is untouched)
+    m_I = jnp.maximum(m_I, floor_I)
     has_mass = m_I > 0
     safe_m = jnp.where(has_mass, m_I, 1.0)
     free_I = model.free_I * has_mass[:, None].astype(m_I.dtype)

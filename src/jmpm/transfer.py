@@ -39,12 +39,21 @@ def gather_gradient(nodes_p: jnp.ndarray, dN_p: jnp.ndarray, q_I: jnp.ndarray) -
 
 
 def mass_and_momentum_to_nodes(n_nodes: int, nodes_p: ParticleNodes, N_p: ParticleNodes, mass_p: ParticleScalar,
-                               v_p: ParticleVector) -> tuple[NodeScalar, NodeVector]:
+                               v_p: ParticleVector, share_p=None) -> tuple[NodeScalar, NodeVector] | tuple:
     """Lumped nodal mass m_I = sum_p M_p N_I(x_p) [Mg] and momentum sum_p M_p N_I(x_p) v_p
-    [Mg m/s], in one fused scatter: (n_nodes,), (n_nodes, 2)."""
-    mN = mass_p[:, None] * N_p  # (n_p, 4)
-    nodal = scatter_to_nodes(n_nodes, nodes_p, jnp.concatenate([mN[:, :, None], mN[:, :, None] * v_p[:, None, :]], axis=2))
-    return nodal[:, 0], nodal[:, 1:]
+    [Mg m/s], in one fused scatter: (n_nodes,), (n_nodes, 2).
+
+    With ``share_p`` (n_p, K), the fraction of the point's mass in the cell each row belongs to,
+    also the nodal mass floor sum_p M_p share / 4 [Mg]: a node's mass if the material of each cell
+    it touches were spread evenly over the cell (`jmpm.step`)."""
+    mN = mass_p[:, None] * N_p  # (n_p, K)
+    cols = [mN[:, :, None], mN[:, :, None] * v_p[:, None, :]]
+    if share_p is not None:
+        cols.append((0.25 * mass_p[:, None] * share_p)[:, :, None])
+    nodal = scatter_to_nodes(n_nodes, nodes_p, jnp.concatenate(cols, axis=2))
+    if share_p is None:
+        return nodal[:, 0], nodal[:, 1:]
+    return nodal[:, 0], nodal[:, 1:3], nodal[:, 3]
 
 
 def stress_force_rows(vol_p: ParticleScalar, sigma_p: ParticleStress, dN_p: ParticleNodeGradients):
