@@ -23,6 +23,12 @@ def constrained_modulus(E, nu):
     return E * (1 - nu) / ((1 + nu) * (1 - 2 * nu))
 
 
+def current_porosity(n0, vol0, vol):
+    """Porosity of a volume of soil whose grains are incompressible: n = 1 - (1 - n0) V0 / V [-]
+    (the grains keep their volume (1 - n0) V0; the pores take the rest)."""
+    return 1.0 - (1.0 - n0) * vol0 / vol
+
+
 def elastic_increment(E, nu, grad_du):
     """Effective-stress increment of one particle from its displacement gradient increment.
 

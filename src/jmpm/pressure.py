@@ -83,8 +83,9 @@ class Faces:
 def cell_offsets(spec: GridSpec, centroid_E, active_E) -> jnp.ndarray:
     """Material centroid of each cell relative to its lower-left corner, in cell sizes: (n_cells, 2),
     (0.5, 0.5) for a full cell and for empty ones."""
-    j, i = jnp.divmod(jnp.arange(spec.n_cells), spec.nx)
-    corner = jnp.stack([spec.x0 + i * spec.h, spec.y0 + j * spec.h], axis=1).astype(centroid_E.dtype)
+    j, i = jnp.divmod(jnp.arange(spec.n_cells, dtype=jnp.int32), spec.nx)
+    i, j = i.astype(centroid_E.dtype), j.astype(centroid_E.dtype)
+    corner = jnp.stack([spec.x0 + i * spec.h, spec.y0 + j * spec.h], axis=1)
     return jnp.where(active_E[:, None], jnp.clip((centroid_E - corner) / spec.h, 0.0, 1.0), 0.5)
 
 

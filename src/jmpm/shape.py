@@ -36,20 +36,24 @@ from .options import SHAPE_FUNCTIONS
 
 @pytree
 class Support:
-    """The grid support of every material point for one step (P pieces per point).
+    """The grid support of every material point for one step.
 
-    nodes: (n_p, P, 4) int32 nodes of each piece's cell.
-    N: (n_p, P, 4) f_pk N_I(c_pk) [-] (summed over pieces and nodes: 1).
-    dN: (n_p, P, 4, 2) f_pk grad N_I(c_pk) [1/m].
-    cell: (n_p, P) int32 cell of each piece.
-    frac: (n_p, P) f_pk, the fraction of the point's volume in each piece [-].
-    centre: (n_p, P, 2) piece centroids [m].
-    outside: (n_p,) True where the point (or its domain) reaches beyond the grid.
+    Point level (K = 4 nodes for "linear", the 3 x 3 = 9 around the point's domain for "gimp"):
+    nodes: (n_p, K) int32; N: (n_p, K) S_Ip [-] (rows sum to 1); dN: (n_p, K, 2) grad S_Ip [1/m];
+    share: (n_p, K) the fraction of the point's mass that an even spread over each cell of its
+    pieces would give each node (the nodal mass floor of `jmpm.step`).
+
+    Piece level (P = 1 or 4): cell: (n_p, P) int32; frac: (n_p, P) f_pk [-]; centre: (n_p, P, 2)
+    centroids [m].  (A cell's coupling G_EI = sum over its pieces of V_p f_pk grad N_I(c_pk) is
+    V_E grad N_I at the cell's material centroid, grad N_I being affine in a cell: `cell_gradients`.)
+
+    outside: (n_p,) True where a point lies beyond the grid.
     """
 
     nodes: jnp.ndarray
     N: jnp.ndarray
     dN: jnp.ndarray
+    share: jnp.ndarray
     cell: jnp.ndarray
     frac: jnp.ndarray
     centre: jnp.ndarray
@@ -59,42 +63,29 @@ class Support:
     def n_pieces(self) -> int:
         return self.cell.shape[1]
 
-    def flat(self):
-        """(nodes (n_p, 4P), S (n_p, 4P), grad S (n_p, 4P, 2)): the point-level weights, with a
-        node that two pieces share listed twice (the sums are the same)."""
-        n_p = self.cell.shape[0]
-        return (self.nodes.reshape(n_p, -1), self.N.reshape(n_p, -1), self.dN.reshape(n_p, -1, 2))
 
+def _axis(lo_grid, n_cells, h, x, half):
+    """One axis of the support of the intervals [x - half, x + half] (half <= h / 2; 0: a point).
 
-def _q4(spec: GridSpec, ij, x):
-    """Bilinear values (.., 4) and gradients (.., 4, 2) at points x (.., 2) of cells (i, j) = ij (.., 2)."""
-    origin = jnp.array([spec.x0, spec.y0], dtype=x.dtype)
-    loc = (x - origin) / spec.h - ij
-    xi, eta = loc[..., 0], loc[..., 1]
-    N = jnp.stack([(1 - xi) * (1 - eta), xi * (1 - eta), xi * eta, (1 - xi) * eta], axis=-1)
-    dNdx = jnp.stack([-(1 - eta), 1 - eta, eta, -eta], axis=-1) / spec.h
-    dNdy = jnp.stack([-(1 - xi), -xi, xi, 1 - xi], axis=-1) / spec.h
-    return N, jnp.stack([dNdx, dNdy], axis=-1)
-
-
-def _axis_pieces(lo_grid, n_cells, h, x, half):
-    """The two pieces of the interval [x - half, x + half] (half <= h / 2) on a row of cells:
-    cell index (2, n) float, fraction (2, n), centre (2, n); and whether it left the row."""
+    Returns (per point): the first cell i0 (float), the pieces' fractions f (2, n), centres c (2, n),
+    the node weights S (3, n) and gradients dS (3, n) of nodes i0, i0 + 1, i0 + 2 (the mean of
+    the hat functions over the interval and of their slopes), and whether the point left the row."""
     hi_grid = lo_grid + n_cells * h
-    a, b = x - half, x + half
-    outside = (a < lo_grid - 1e-9 * h) | (b > hi_grid + 1e-9 * h)
-    a, b = jnp.clip(a, lo_grid, hi_grid), jnp.clip(b, lo_grid, hi_grid)
+    outside = (x < lo_grid) | (x > hi_grid)  # the point itself (its domain is clipped at the grid's edge)
+    a, b = jnp.clip(x - half, lo_grid, hi_grid), jnp.clip(x + half, lo_grid, hi_grid)
     length = b - a
     i0 = jnp.clip(jnp.floor((a - lo_grid) / h), 0, n_cells - 1)
     face = lo_grid + (i0 + 1) * h
     m = jnp.minimum(b, face)
-    safe = jnp.where(length > 0, length, 1.0)
-    f0 = jnp.where(length > 0, (m - a) / safe, 1.0)
-    c0 = jnp.where(length > 0, 0.5 * (a + m), a)
+    f0 = jnp.where(length > 0, (m - a) / jnp.where(length > 0, length, 1.0), 1.0)
+    f1 = 1.0 - f0
+    c0 = jnp.where(length > 0, 0.5 * (a + m), jnp.clip(x, lo_grid, hi_grid))
     c1 = 0.5 * (face + jnp.maximum(b, face))
-    i1 = jnp.minimum(i0 + 1, n_cells - 1)
-    c1 = jnp.where(i1 > i0, c1, face)  # no second cell: a zero piece on the last face
-    return jnp.stack([i0, i1]), jnp.stack([f0, 1 - f0]), jnp.stack([c0, c1]), outside
+    xi0 = (c0 - (face - h)) / h  # local coordinate of each piece's centre in its cell
+    xi1 = (c1 - face) / h
+    S = jnp.stack([f0 * (1 - xi0), f0 * xi0 + f1 * (1 - xi1), f1 * xi1])
+    dS = jnp.stack([-f0, f0 - f1, f1]) / h
+    return i0, jnp.stack([f0, f1]), jnp.stack([c0, c1]), S, dS, outside
 
 
 def domain_half_lengths(spec: GridSpec, F_p, vol0_p, vol_p):
@@ -106,34 +97,49 @@ def domain_half_lengths(spec: GridSpec, F_p, vol0_p, vol_p):
     return jnp.minimum(ext * scale[:, None], 0.5 * spec.h)
 
 
-def support(kind: str, spec: GridSpec, cell_nodes, x_p, F_p, vol0_p, vol_p) -> Support:
+def support(kind: str, spec: GridSpec, x_p, F_p, vol0_p, vol_p) -> Support:
     """The `Support` of points at x_p (n_p, 2) with deformation gradients F_p (n_p, 2, 2) and
-    initial / current volumes (n_p,), for shape functions `kind` ("gimp" or "linear")."""
-    n_p = x_p.shape[0]
-    if kind == "linear":
-        s = (x_p - jnp.array([[spec.x0, spec.y0]], dtype=x_p.dtype)) / spec.h
-        ij = jnp.clip(jnp.floor(s), 0, jnp.array([[spec.nx - 1, spec.ny - 1]], dtype=x_p.dtype))
-        outside = jnp.any((s < 0) | (s > jnp.array([[spec.nx, spec.ny]], dtype=x_p.dtype)), axis=1)
-        cell = (ij[:, 1] * spec.nx + ij[:, 0]).astype(jnp.int32)[:, None]
-        N, dN = _q4(spec, ij, x_p)
-        return Support(nodes=cell_nodes[cell], N=N[:, None], dN=dN[:, None], cell=cell,
-                       frac=jnp.ones((n_p, 1), x_p.dtype), centre=x_p[:, None], outside=outside)
-    if kind != "gimp":
+    initial / current volumes (n_p,), for shape functions `kind` ("gimp" or "linear").
+
+    Both are tensor products of one-dimensional supports (the hat functions are separable): a
+    point's weight for node (i0 + a, j0 + b) is Sx[a] Sy[b], its gradient (dSx[a] Sy[b], Sx[a] dSy[b])."""
+    if kind not in SHAPE_FUNCTIONS:
         raise ValueError(f"unknown shape functions {kind!r}")
-    half = domain_half_lengths(spec, F_p, vol0_p, vol_p)
-    ix, fx, cx, out_x = _axis_pieces(spec.x0, spec.nx, spec.h, x_p[:, 0], half[:, 0])
-    iy, fy, cy, out_y = _axis_pieces(spec.y0, spec.ny, spec.h, x_p[:, 1], half[:, 1])
-    # pieces (a, b) for a, b in {0, 1}: x piece a, y piece b -> (n_p, 4)
-    pick = ((0, 0), (1, 0), (0, 1), (1, 1))
-    i = jnp.stack([ix[a] for a, _ in pick], axis=1)
-    j = jnp.stack([iy[b] for _, b in pick], axis=1)
-    frac = jnp.stack([fx[a] * fy[b] for a, b in pick], axis=1)
-    centre = jnp.stack([jnp.stack([cx[a], cy[b]], axis=1) for a, b in pick], axis=1)
-    ij = jnp.stack([i, j], axis=2)
-    N, dN = _q4(spec, ij, centre)
-    cell = (j * spec.nx + i).astype(jnp.int32)
-    return Support(nodes=cell_nodes[cell], N=frac[..., None] * N, dN=frac[..., None, None] * dN, cell=cell, frac=frac,
-                   centre=centre, outside=out_x | out_y)
+    gimp = kind == "gimp"
+    half = domain_half_lengths(spec, F_p, vol0_p, vol_p) if gimp else jnp.zeros_like(x_p)
+    i0, fx, cx, Sx, dSx, out_x = _axis(spec.x0, spec.nx, spec.h, x_p[:, 0], half[:, 0])
+    j0, fy, cy, Sy, dSy, out_y = _axis(spec.y0, spec.ny, spec.h, x_p[:, 1], half[:, 1])
+    n_ax = 3 if gimp else 2  # nodes per axis (a point's third node always has weight 0)
+    # point level: the n_ax x n_ax nodes anchored at node (i0, j0), x fastest
+    ia = jnp.minimum(i0[:, None].astype(jnp.int32) + jnp.arange(n_ax, dtype=jnp.int32)[None, :], spec.nx)  # (n_p, n_ax)
+    jb = jnp.minimum(j0[:, None].astype(jnp.int32) + jnp.arange(n_ax, dtype=jnp.int32)[None, :], spec.ny)
+    nodes = (jb[:, :, None] * (spec.nx + 1) + ia[:, None, :]).reshape(-1, n_ax * n_ax)
+    Sx, dSx, Sy, dSy = Sx[:n_ax].T, dSx[:n_ax].T, Sy[:n_ax].T, dSy[:n_ax].T  # (n_p, n_ax)
+    N = (Sy[:, :, None] * Sx[:, None, :]).reshape(-1, n_ax * n_ax)
+    dN = jnp.stack([(Sy[:, :, None] * dSx[:, None, :]).reshape(-1, n_ax * n_ax),
+                    (dSy[:, :, None] * Sx[:, None, :]).reshape(-1, n_ax * n_ax)], axis=2)
+    # each piece spreads evenly: half of its fraction to each of its two nodes per axis
+    gx = jnp.stack([fx[0], fx[0] + fx[1], fx[1]] if gimp else [fx[0], fx[0]], axis=1) * 0.5
+    gy = jnp.stack([fy[0], fy[0] + fy[1], fy[1]] if gimp else [fy[0], fy[0]], axis=1) * 0.5
+    share = (gy[:, :, None] * gx[:, None, :]).reshape(-1, n_ax * n_ax)
+    # piece level: pieces (a, b), a, b in {0, 1} (one piece, a = b = 0, for "linear")
+    pick = ((0, 0), (1, 0), (0, 1), (1, 1)) if gimp else ((0, 0),)
+    cell, frac, centre = [], [], []
+    for a, b in pick:
+        cell.append((jnp.minimum(j0 + b, spec.ny - 1) * spec.nx + jnp.minimum(i0 + a, spec.nx - 1)).astype(jnp.int32))
+        frac.append(fx[a] * fy[b])
+        centre.append(jnp.stack([cx[a], cy[b]], axis=1))
+    return Support(nodes=nodes, N=N, dN=dN, share=share, cell=jnp.stack(cell, axis=1), frac=jnp.stack(frac, axis=1),
+                   centre=jnp.stack(centre, axis=1), outside=out_x | out_y)
 
 
-__all__ = ["SHAPE_FUNCTIONS", "Support", "support", "domain_half_lengths"]
+def cell_gradients(spec: GridSpec, offset_E) -> jnp.ndarray:
+    """grad N_I of each cell's four nodes (`jmpm.grid.LOCAL_NODES` order) at local coordinates
+    offset_E (n_cells, 2) in [0, 1]^2: (n_cells, 4, 2) [1/m]."""
+    xi, eta = offset_E[:, 0], offset_E[:, 1]
+    dNdx = jnp.stack([-(1 - eta), 1 - eta, eta, -eta], axis=1) / spec.h
+    dNdy = jnp.stack([-(1 - xi), -xi, xi, 1 - xi], axis=1) / spec.h
+    return jnp.stack([dNdx, dNdy], axis=2)
+
+
+__all__ = ["SHAPE_FUNCTIONS", "Support", "support", "domain_half_lengths", "cell_gradients"]

@@ -127,7 +127,7 @@ def _frame_outputs(params: Params, model: Model, state: State):
     x_t = model.x0_t + state.u_t
     settle = 0.0 - model.gauge_w @ state.u_t[:, 1] if model.gauge_w.shape[0] else jnp.zeros((0,), x_t.dtype)
     if model.sensor_t.shape[0]:
-        sup = support(model.solver.shape_functions, model.spec, model.cell_nodes, model.x0_p + state.u_p, state.F_p,
+        sup = support(model.solver.shape_functions, model.spec, model.x0_p + state.u_p, state.F_p,
                       model.vol0_p, state.vol_p)
         active = cell_sum(model.spec, sup.cell.reshape(-1), (state.vol_p[:, None] * sup.frac).reshape(-1)) > 0
         pp = sample_cell_field(model.spec, model.drained, state.p_E, active, x_t[model.sensor_t])

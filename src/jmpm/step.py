@@ -36,7 +36,7 @@ from .pressure import (
     solve_pressure,
     transmissibilities,
 )
-from .shape import support
+from .shape import cell_gradients, support
 from .transfer import (
     gather_from_nodes,
     gather_gradient,
@@ -162,24 +162,23 @@ def _pressure_and_acceleration(params, model, gamma, state, sup, minv_I, f_I, v_
     spec, dt = model.spec, model.dt
     n_p, n_pc = sup.cell.shape
     w = state.vol_p[:, None] * sup.frac  # (n_p, P) volume of each piece
-    porosity_p = 1.0 - (1.0 - params.porosity) * model.vol0_p / state.vol_p
-    rows = jnp.concatenate([
-        w[..., None], (w * state.p_p[:, None])[..., None], (w * porosity_p[:, None])[..., None], w[..., None] * sup.centre,
-        state.vol_p[:, None, None] * sup.dN.reshape(n_p, n_pc, 8)], axis=2)
+    porosity_p = mat.current_porosity(params.porosity, model.vol0_p, state.vol_p)
+    rows = jnp.concatenate([w[..., None], (w * state.p_p[:, None])[..., None], (w * porosity_p[:, None])[..., None],
+                            w[..., None] * sup.centre], axis=2)
     per_cell = cell_sum(spec, sup.cell.reshape(-1), rows.reshape(n_p * n_pc, rows.shape[2]))
-    V_E, G_E = per_cell[:, 0], per_cell[:, 5:].reshape(spec.n_cells, 4, 2)
+    V_E = per_cell[:, 0]
     active_E = V_E > 0
     safe_V = jnp.where(active_E, V_E, 1.0)
     p_n = jnp.where(active_E, per_cell[:, 1] / safe_V, 0.0)
-    centroid_E = per_cell[:, 3:5] / safe_V[:, None]
+    offset_E = cell_offsets(spec, per_cell[:, 3:5] / safe_V[:, None], active_E)
+    G_E = V_E[:, None, None] * cell_gradients(spec, offset_E)  # = sum over the pieces of V f grad N (affine)
 
     c = gamma * dt - params.k / model.g
     system = PressureSystem(
         G_E=G_E,
         minv_I=minv_I,
         storage_over_dt=per_cell[:, 2] / (params.Kf * dt),
-        faces=transmissibilities(spec, active_E, model.drained, params.k / (params.rho_w * model.g),
-                                 cell_offsets(spec, centroid_E, active_E)),
+        faces=transmissibilities(spec, active_E, model.drained, params.k / (params.rho_w * model.g), offset_E),
         active_E=active_E,
         c=c,
     )
@@ -220,10 +219,10 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
 
     # 1. particles -> grid: mass and momentum on the nodes (and volume, pressure and G on the cells)
     x_p = model.x0_p + state.u_p
-    sup = support(model.solver.shape_functions, spec, model.cell_nodes, x_p, state.F_p, model.vol0_p, state.vol_p)
-    nodes_p, N_p, dN_p = sup.flat()
+    sup = support(model.solver.shape_functions, spec, x_p, state.F_p, model.vol0_p, state.vol_p)
+    nodes_p, N_p, dN_p = sup.nodes, sup.N, sup.dN
     m_I, mv_I, floor_I = mass_and_momentum_to_nodes(spec.n_nodes, nodes_p, N_p, params.rho * model.vol0_p, state.v_p,
-                                                    jnp.repeat(sup.frac, 4, axis=1))
+                                                    sup.share)
     # a node at a moving surface over a sliver of material gets a mass ~ (fill)^2 but a stiffness ~ fill:
     # its explicit step would be unstable; it takes at least an even share of its cells' mass (equal
     # to its own mass where the cells are evenly filled, so the interior is untouched)

@@ -43,13 +43,13 @@ def mass_and_momentum_to_nodes(n_nodes: int, nodes_p: ParticleNodes, N_p: Partic
     """Lumped nodal mass m_I = sum_p M_p N_I(x_p) [Mg] and momentum sum_p M_p N_I(x_p) v_p
     [Mg m/s], in one fused scatter: (n_nodes,), (n_nodes, 2).
 
-    With ``share_p`` (n_p, K), the fraction of the point's mass in the cell each row belongs to,
-    also the nodal mass floor sum_p M_p share / 4 [Mg]: a node's mass if the material of each cell
-    it touches were spread evenly over the cell (`jmpm.step`)."""
+    With ``share_p`` (n_p, K) (`jmpm.shape.Support.share`), also the nodal mass floor
+    sum_p M_p share_Ip [Mg]: a node's mass if the material in each cell it touches were spread
+    evenly over the cell (`jmpm.step`)."""
     mN = mass_p[:, None] * N_p  # (n_p, K)
     cols = [mN[:, :, None], mN[:, :, None] * v_p[:, None, :]]
     if share_p is not None:
-        cols.append((0.25 * mass_p[:, None] * share_p)[:, :, None])
+        cols.append((mass_p[:, None] * share_p)[:, :, None])
     nodal = scatter_to_nodes(n_nodes, nodes_p, jnp.concatenate(cols, axis=2))
     if share_p is None:
         return nodal[:, 0], nodal[:, 1:]
