@@ -78,15 +78,17 @@ def test_outputs_are_not_computed_inside_the_step():
 
 
 def test_dry_elastic_column_settles_to_q_h_over_m():
-    """Dry, weightless column under a step load: static settlement q H / M (uniform 1-D strain)."""
+    """Dry, weightless column under a step load: the static settlement of the rate law in 1-D,
+    H (1 - exp(-q / M)) (sigma' = M ln(stretch); q H / M is its small-strain limit)."""
     mat = jmpm.Material()
     scene = jmpm.scenes.terzaghi(dt="auto", t_end=240.0, output_interval=4.0, water=False)
     assert scene.time_step < 0.6 * DT  # the dry skeleton has no implicit water to lean on: a smaller limit
     r = jmpm.simulate(jmpm.Params(), scene)
     M = mat.E * (1 - mat.nu) / ((1 + mat.nu) * (1 - 2 * mat.nu))
-    expected = 50.0 * 10.0 / M
+    expected = 10.0 * (1.0 - np.exp(-50.0 / M))
     s = np.asarray(r.settlement)
-    np.testing.assert_allclose(s[-5:], expected, rtol=2e-3)  # the wave is damped by Newmark (gamma > 1/2)
+    np.testing.assert_allclose(s[-5:], expected, rtol=1e-4)  # the wave is damped by Newmark (gamma > 1/2)
+    assert abs(s[-1] / (50.0 * 10.0 / M) - 1) > 1e-3  # and that is not the small-strain value
     assert np.all(np.asarray(r.pore_pressure) == 0.0) and r.cg_iterations_per_step == 0.0
 
 

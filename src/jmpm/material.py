@@ -46,6 +46,17 @@ def elastic_increment(E, nu, grad_du):
     return jnp.stack([lam * tr + 2 * mu * exx, lam * tr + 2 * mu * eyy, 2 * mu * exy, lam * tr])
 
 
+def midpoint_gradient(grad_du):
+    """The displacement-increment gradient taken on the mid-step configuration, (..., 2, 2):
+    d(du)/dx^{n+1/2} = G (I + G/2)^-1 with G = d(du)/dx^n (Hughes and Winget 1980).  In one
+    dimension its increments du/(l + du/2) add up to ln(l_end / l_start) to third order per step,
+    where du/l alone drifts by (du/l)^2/2 per step."""
+    a, b, c, d = 1 + 0.5 * grad_du[..., 0, 0], 0.5 * grad_du[..., 0, 1], 0.5 * grad_du[..., 1, 0], 1 + 0.5 * grad_du[..., 1, 1]
+    det = a * d - b * c
+    inv = jnp.stack([jnp.stack([d, -b], -1), jnp.stack([-c, a], -1)], -2) / det[..., None, None]
+    return jnp.einsum("...ij,...jk->...ik", grad_du, inv)
+
+
 def jaumann_rotation(sigma, grad_du):
     """Objective correction W sigma - sigma W for the spin increment W of one step; (4,) -> (4,)."""
     omega = 0.5 * (grad_du[0, 1] - grad_du[1, 0])

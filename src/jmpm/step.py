@@ -221,12 +221,12 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
     x_p = model.x0_p + state.u_p
     sup = support(model.solver.shape_functions, spec, x_p, state.F_p, model.vol0_p, state.vol_p)
     nodes_p, N_p, dN_p = sup.nodes, sup.N, sup.dN
-    m_I, mv_I, floor_I = mass_and_momentum_to_nodes(spec.n_nodes, nodes_p, N_p, params.rho * model.vol0_p, state.v_p,
-                                                    sup.share)
+    m_true, mv_I, floor_I = mass_and_momentum_to_nodes(spec.n_nodes, nodes_p, N_p, params.rho * model.vol0_p,
+                                                       state.v_p, sup.share)
     # a node at a moving surface over a sliver of material gets a mass ~ (fill)^2 but a stiffness ~ fill:
     # its explicit step would be unstable; it takes at least an even share of its cells' mass (equal
     # to its own mass where the cells are evenly filled, so the interior is untouched)
-    m_I = jnp.maximum(m_I, floor_I)
+    m_I = jnp.maximum(m_true, floor_I)
     has_mass = m_I > 0
     safe_m = jnp.where(has_mass, m_I, 1.0)
     free_I = model.free_I * has_mass[:, None].astype(m_I.dtype)
@@ -237,7 +237,7 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
     # 2. forces with the effective stress at the Newmark predictor (loads and gravity if the scene has them)
     du_pred = dt * v_I + dt**2 * (0.5 - beta) * a_n
     grad_pred = gather_gradient(nodes_p, dN_p, du_pred)
-    _, sigma_pred = update_particles(law, params, state.law, state.sigma_p, grad_pred, dt)  # trial: state kept
+    _, sigma_pred = update_particles(law, params, state.law, state.sigma_p, mat.midpoint_gradient(grad_pred), dt)  # trial
     f_rows = stress_force_rows(state.vol_p, sigma_pred, dN_p)
     f_nodes = nodes_p
     x_t = model.x0_t + state.u_t
@@ -249,9 +249,9 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
         f_rows = jnp.concatenate([f_rows.reshape(-1, 1, 2), (N_t[:, :, None] * force_t[:, None, :]).reshape(-1, 1, 2)])
         f_nodes = jnp.concatenate([nodes_p.reshape(-1, 1), nodes_t.reshape(-1, 1)])
     f_I = scatter_to_nodes(spec.n_nodes, f_nodes, f_rows)
-    if model.gravity:  # buoyant weight of the saturated soil, the full weight of a dry one
+    if model.gravity:  # buoyant weight of the saturated soil, the full weight of a dry one (the true mass)
         g_eff = -(1.0 - params.rho_w / params.rho) * model.g if model.water else -model.g
-        f_I = f_I + (g_eff * m_I)[:, None] * jnp.array([0.0, 1.0], f_I.dtype)[None, :]
+        f_I = f_I + (g_eff * m_true)[:, None] * jnp.array([0.0, 1.0], f_I.dtype)[None, :]
 
     v_star = v_I + (1 - gamma) * dt * a_n
     if model.water:
@@ -270,8 +270,11 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
     # 6.-7. grid -> particles: one gather of (v^{n+1}, v^n, du) with its gradient
     vals, grads = gather_values_and_gradients(nodes_p, N_p, dN_p, jnp.concatenate([v_new, v_I, du_I], axis=1))
     v_pic, v_old, du_p, grad_du = vals[:, 0:2], vals[:, 2:4], vals[:, 4:6], grads[:, 4:6]
-    law_state, sigma_law = update_particles(law, params, state.law, state.sigma_p, grad_du, dt)
-    spin = jax.vmap(mat.jaumann_rotation)(state.sigma_p, grad_du)
+    # the increment's gradient on the mid-step configuration (Hughes and Winget): its symmetric part
+    # sums to the logarithmic strain over a path, however large or oscillating
+    grad_mid = mat.midpoint_gradient(grad_du)
+    law_state, sigma_law = update_particles(law, params, state.law, state.sigma_p, grad_mid, dt)
+    spin = jax.vmap(mat.jaumann_rotation)(state.sigma_p, grad_mid)
     sigma_new = sigma_law + spin  # the objective (Jaumann) rate: rotate the stress with the spin
     det_F = (1 + grad_du[:, 0, 0]) * (1 + grad_du[:, 1, 1]) - grad_du[:, 0, 1] * grad_du[:, 1, 0]
     F_p = state.F_p + jnp.einsum("pij,pjk->pik", grad_du, state.F_p)
