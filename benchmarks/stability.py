@@ -11,8 +11,9 @@ bypassed, to see what the scheme itself does).  A run is classified as
 * "ok": it finished and the settlement and pressures match Terzaghi (within 2% of the final
   settlement and 2% of the load, at every frame);
 * "WRONG": it finished without an error but disagrees with Terzaghi; the goal is none;
-* "no-ref": it finished, disagrees with Terzaghi, but the strain q/M exceeds 2% (E = 100 kPa under
-  50 kPa: 13%), where the small-strain theory is no reference for a large-deformation solver;
+* the reference is Terzaghi while the strain q/M is at most 2%, the large-strain consolidation
+  solution (`jmpm.analytic.LargeStrainConsolidation`, the same law at finite strain) above it
+  (E = 100 kPa under 50 kPa: 13%; soft columns loaded to 1%, 10% and 30% final strain);
 
 Every dt of one case covers the same physical window (so a difference between dt's is the dt's
 doing); the smallest dt of the issue's range (1e-5 s) runs at most 2.5 million steps (25 s).  Frames are
@@ -33,28 +34,36 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
 import jmpm  # noqa: E402
-from jmpm.analytic import Terzaghi  # noqa: E402
+from jmpm.analytic import LargeStrainConsolidation, Terzaghi  # noqa: E402
 
 
 def run_case(change, dt_factor, frames=30, dt_abs=None):
     material = dict(E=4350.0, nu=0.45, k=5.52e-5, Kf=2.2e6)
     scene_kw = dict(points_per_cell=2, width_cells=1)
-    load = "step"
+    load, q = "step", 50.0
     for k, v in change.items():
         if k in material:
             material[k] = v
         elif k == "load":
             load = v
+        elif k == "strain":  # the load that gives this final strain, 1 - exp(-q / M)
+            nu = material["nu"]
+            M = material["E"] * (1 - nu) / ((1 + nu) * (1 - 2 * nu))
+            q = M * np.log(1.0 / (1.0 - v))
         else:
             scene_kw[k] = v
     base = (jmpm.scenes.terzaghi if load == "step" else jmpm.scenes.seed_column)(
         material=jmpm.Material(**material), **scene_kw)
+    W = base.grid.shape[0] * base.grid.cell_size
     if load == "ramp 1 s":  # 50 undrained wave periods: quasi-static, and short enough for tiny dt
-        W = base.grid.shape[0] * base.grid.cell_size
-        base = base.replace(loads=(jmpm.SurfaceLoad(0.0, W, jmpm.Ramp(50.0, 1.0)),))
+        base = base.replace(loads=(jmpm.SurfaceLoad(0.0, W, jmpm.Ramp(q, 1.0)),))
+    elif q != 50.0:
+        base = base.replace(loads=(jmpm.SurfaceLoad(0.0, W, jmpm.Step(q) if load == "step" else jmpm.Ramp(q, 1000.0)),))
     dt_crit = jmpm.critical_dt(base)
     dt = dt_abs if dt_abs is not None else dt_factor * dt_crit
     th = Terzaghi.for_scene(base)
+    strain = q / th.M
+    ref = th if strain <= LARGE_STRAIN else LargeStrainConsolidation.for_scene(base)
     # one physical window for every dt of a case: a quarter of the consolidation time, but 300 to 30000
     # steps of 0.9 dt_crit; at most MAX_STEPS steps (a very small dt covers less)
     t_c = th.H**2 / th.cv
@@ -62,7 +71,6 @@ def run_case(change, dt_factor, frames=30, dt_abs=None):
     window = min(max(0.25 * t_c, 300 * dt_ref), 30000 * dt_ref, MAX_STEPS * dt)
     interval = dt * max(1, round(window / frames / dt))
     scene = base.replace(dt=dt, output_interval=interval, t_end=frames * interval, save_fields=True)
-    strain = 50.0 / th.M
     out = dict(change=change, dt_factor=dt / dt_crit, dt=dt, n_steps=scene.n_steps, strain=strain)
     t0 = time.perf_counter()
     try:
@@ -84,8 +92,8 @@ def run_case(change, dt_factor, frames=30, dt_abs=None):
         return dict(out, result="no-ref", message=f"window {t[-1]:.3g} s is all dynamic ringing (t_from = {t_from:.3g} s)",
                     wall_s=time.perf_counter() - t0)
     t = t[late]
-    s_th = th.settlement(t)
-    s_final = th.H / th.M * 50.0
+    s_th = ref.settlement(t)
+    s_final = th.H / th.M * q if ref is th else ref.final_settlement()
     z = 10.0 - scene.sensor_positions[:, 1]
     ds = float(np.max(np.abs(np.asarray(r.settlement)[late] - s_th)) / s_final)
     # pressures where the consolidation boundary layer at the drained top is resolved: sqrt(cv t) spans two
@@ -94,22 +102,19 @@ def run_case(change, dt_factor, frames=30, dt_abs=None):
     h = scene.grid.cell_size
     layer = np.sqrt(th.cv * t)[:, None]
     resolved = (layer >= 2 * h) | (z[None, :] >= 3 * layer + 2 * h)
-    diff = np.abs(np.asarray(r.pore_pressure)[late] - th.pressure(z, t))
-    dp = float(np.max(np.where(resolved, diff, 0.0)) / 50.0)
+    diff = np.abs(np.asarray(r.pore_pressure)[late] - ref.pressure(z, t))
+    dp = float(np.max(np.where(resolved, diff, 0.0)) / q)
     p = np.asarray(r.fields["p_cell"][-1]).reshape(scene.grid.shape[1], scene.grid.shape[0])
     j, i = np.indices(p.shape)
     cb = float(abs(np.sum((-1.0) ** (i + j) * p)) / max(np.sum(np.abs(p)), 1e-300))
-    ok = ds < 0.02 and dp < 0.02
-    if strain > LARGE_STRAIN:  # Terzaghi is small-strain theory: no reference here
-        result = "ok" if ok else "no-ref"
-    else:
-        result = "ok" if ok else "WRONG"
-    return dict(out, result=result, settlement_err=ds, pressure_err=dp, checkerboard=cb,
+    result = "ok" if ds < 0.02 and dp < 0.02 else "WRONG"
+    return dict(out, result=result, reference="terzaghi" if ref is th else "large strain",
+                settlement_err=ds, pressure_err=dp, checkerboard=cb,
                 cg_iterations_per_step=r.cg_iterations_per_step, wall_s=time.perf_counter() - t0)
 
 
 MAX_STEPS = 2_500_000
-LARGE_STRAIN = 0.02  # q / M above which the small-strain Terzaghi solution is not a reference
+LARGE_STRAIN = 0.02  # q / M above which the large-strain solution is the reference
 
 
 def cases(quick):
@@ -122,6 +127,9 @@ def cases(quick):
     changes += [{"width_cells": w} for w in ((2, 8) if not quick else (4,))]
     changes += [{"load": "ramp"}]
     changes += [{"nu": 0.0, "Kf": 1e4}, {"nu": 0.3, "Kf": 1e3}]
+    soft = dict(E=1000.0, nu=0.25, k=5e-4)  # large strains: final strain 1%, 10%, 30%, step and ramp
+    changes += [dict(soft, strain=e, load=ld) for e in ((0.01, 0.1, 0.3) if not quick else (0.3,))
+                for ld in ("step", "ramp")]
     factors = (0.5, 0.9, 1.1) if quick else (0.1, 0.5, 0.9, 1.0, 1.1, 1.5)
     out = [(c, f, None) for c in changes for f in factors]
     out += [({"load": "ramp 1 s"}, None, 1e-5), ({"load": "ramp 1 s"}, 0.9, None),  # the smallest dt of the range

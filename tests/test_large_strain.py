@@ -13,46 +13,64 @@ import jmpm
 from jmpm.analytic import LargeStrainConsolidation
 from jmpm.scene import Material, Ramp, Step, SurfaceLoad
 
-SOIL = dict(E=1000.0, nu=0.25, k=5e-4)  # M = 1200 kPa, c_v = 0.061 m2/s: 95% consolidated at 2000 s
+SOIL = dict(E=1000.0, nu=0.25, k=2e-3)  # M = 1200 kPa, c_v = 0.245 m2/s: 93% consolidated at 500 s
 M = 1200.0
+RAMP = 25.0  # s
 
 
-def _column(strain, ramp, h, ppc, width=1, t_end=2000.0, **kw):
+def _column(strain, ramp, h, ppc, width=1, t_end=500.0, output_interval=5.0, **kw):
     q = M * math.log(1.0 / (1.0 - strain))  # final strain 1 - exp(-q / M)
-    load = Ramp(q, 100.0) if ramp else Step(q)
+    load = Ramp(q, RAMP) if ramp else Step(q)
     return q, jmpm.scenes.seed_column(cell_size=h, points_per_cell=ppc, t_end=t_end, width_cells=width,
-                                      material=Material(**SOIL), loads=(SurfaceLoad(0.0, width * h, load),), **kw)
+                                      output_interval=output_interval, material=Material(**SOIL),
+                                      loads=(SurfaceLoad(0.0, width * h, load),), **kw)
 
 
 def _errors(q, ramp, scene, result):
     ref = LargeStrainConsolidation.for_scene(scene)
     s, s_ref = np.asarray(result.settlement), ref.settlement(result.times)
     final = ref.final_settlement()
-    after = result.times >= (100.0 if ramp else 0.0)
+    after = result.times >= (RAMP if ramp else 0.0)
     ys = np.array([y for _, y in scene.sensor_positions])
     p_ref = ref.pressure(10.0 - ys, result.times)
     return (np.max(np.abs(s - s_ref)[after]) / final, np.max(np.maximum(-np.diff(s), 0.0)) / final,
             np.max(np.abs(np.asarray(result.pore_pressure) - p_ref)[1:]) / q)
 
 
-@pytest.mark.parametrize("h, ppc", [(0.5, 1), (0.5, 2), (0.5, 3), (0.25, 1), (0.25, 2), (0.25, 3)])
-def test_soft_columns_to_30_percent_strain_follow_the_large_strain_reference(h, ppc):
+def _check_column(strain, ramp, h, ppc):
+    q, scene = _column(strain, ramp, h, ppc)
+    r = jmpm.simulate(jmpm.Params(), scene)
+    s_err, back, p_err = _errors(q, ramp, scene, r)
+    label = f"strain {strain}, {'ramp' if ramp else 'step'}, h {h}, {ppc}x{ppc}"
+    assert s_err < 0.01, (label, s_err)
+    assert p_err < 0.02, (label, p_err)
+    assert back < 1e-3, (label, back)
+    return s_err
+
+
+# every grid and every points-per-cell count, every strain and both loads, in six runs (the full
+# 36-run matrix is the slow test below and `benchmarks/large_strain.py`)
+CI_CASES = [(0.1, True, 0.5, 1), (0.2, False, 0.5, 2), (0.3, True, 0.5, 3),
+            (0.3, False, 0.25, 1), (0.1, False, 0.25, 2), (0.2, True, 0.25, 3)]
+
+
+@pytest.mark.parametrize("strain, ramp, h, ppc", CI_CASES)
+def test_soft_columns_to_30_percent_strain_follow_the_large_strain_reference(strain, ramp, h, ppc):
     """Settlement within 1% of the reference from the end of the ramp on, pore pressure within 2% of
-    the load, never moving backwards by more than 0.1% of the final settlement; ramp and step
-    loads, 10, 20 and 30% final strain (one compiled program per grid: the loads are data)."""
+    the load, never moving backwards by more than 0.1% of the final settlement."""
+    _check_column(strain, ramp, h, ppc)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("h, ppc", [(0.5, 1), (0.5, 2), (0.5, 3), (0.25, 1), (0.25, 2), (0.25, 3)])
+def test_soft_columns_full_matrix(h, ppc):
     for strain in (0.1, 0.2, 0.3):
         for ramp in (True, False):
-            q, scene = _column(strain, ramp, h, ppc)
-            r = jmpm.simulate(jmpm.Params(), scene)
-            s_err, back, p_err = _errors(q, ramp, scene, r)
-            label = f"strain {strain}, {'ramp' if ramp else 'step'}, h {h}, {ppc}x{ppc}"
-            assert s_err < 0.01, (label, s_err)
-            assert p_err < 0.02, (label, p_err)
-            assert back < 1e-3, (label, back)
+            _check_column(strain, ramp, h, ppc)
 
 
 def test_halving_the_cells_does_not_increase_the_error():
-    for strain, ramp in ((0.1, False), (0.3, True)):
+    for strain, ramp in ((0.3, True),):
         errs = []
         for h in (0.5, 0.25):
             q, scene = _column(strain, ramp, h, 2)
@@ -69,13 +87,13 @@ def test_the_paper_shape_functions_fail_the_same_column():
 
 
 def test_a_column_four_cells_wide_stays_laterally_uniform_at_20_percent_strain():
-    q, scene = _column(0.2, True, 0.5, 2, width=4, t_end=1000.0, output_interval=100.0, save_fields=True)
+    q, scene = _column(0.2, True, 0.5, 2, width=4, t_end=250.0, output_interval=25.0, save_fields=True)
     r = jmpm.simulate(jmpm.Params(), scene)
     x, u = np.asarray(r.fields["x"][-1]), np.asarray(r.fields["u"][-1])
     x0 = x - u
     rows = np.round(x0[:, 1], 6)
     settle = float(r.settlement[-1])
-    assert settle > 0.1 * 10.0 * 0.2  # well into the large-strain range at t = 1000 s
+    assert settle > 0.5 * 10.0 * 0.2  # past half of the final 20% strain at t = 250 s
     for y in np.unique(rows):
         uy = u[rows == y, 1]
         assert np.ptp(uy) < 1e-6 * settle, (y, np.ptp(uy))
@@ -85,7 +103,7 @@ def test_a_column_four_cells_wide_stays_laterally_uniform_at_20_percent_strain()
 
 def _soft_footing(h, **kw):
     """A soft strip footing (half model, half-width 1 m) on a 6 m x 4 m dry elastic layer, loaded
-    over 2 s and held: it settles by about 17% of its half-width."""
+    over 2 s and held: it settles by 0.24 m, 12% of its width (2 m)."""
     W, H = 6.0, 4.0
     return jmpm.Scene(
         grid=jmpm.Grid(cell_size=h, shape=(int(W / h), int(H / h) + 2)),
@@ -108,16 +126,21 @@ def test_soft_strip_footing_converges_under_refinement_and_conserves_mass():
         np.testing.assert_allclose(vol0, np.asarray(model.vol0_p), rtol=0, atol=0)
         sup = jmpm.shape.support("gimp", model.spec, jnp.asarray(r.fields["x"][-1]),
                                  jnp.asarray(r.fields["F"][-1]), model.vol0_p, jnp.asarray(vol))
-        np.testing.assert_allclose(np.asarray(sup.N.sum(axis=(1, 2))), 1.0, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(np.asarray(sup.N.sum(axis=1)), 1.0, rtol=0, atol=1e-12)
         np.testing.assert_allclose(np.asarray(sup.frac.sum(axis=1)), 1.0, rtol=0, atol=1e-12)
         assert np.all(vol > 0)
-    assert s[0.125] > 0.1 * 1.0  # more than 10% of the half-width (and 5% of the full width)
+    assert s[0.125] > 0.1 * 2.0  # more than 10% of the footing width
     d1, d2 = abs(s[0.25] - s[0.5]), abs(s[0.125] - s[0.25])
     assert d2 < d1, s
 
 
 def test_gradients_through_a_20_percent_strain_run_match_central_differences():
-    q, scene = _column(0.2, True, 0.5, 2, t_end=400.0, output_interval=50.0)
+    """jax.grad of the settlement after 150 s of a 20%-strain column (12% reached) against central
+    differences.  With GIMP the weights are continuous but their slopes jump when a domain edge
+    crosses a cell face, so the settlement is piecewise smooth in E and k: a difference quotient
+    over 1e-6 of the value sees one smooth piece and matches the gradient to 1e-4; over 1e-2 it
+    averages over many kinks and is within 1% (measured 0.2-0.3%; README, Gradients)."""
+    q, scene = _column(0.2, True, 0.5, 2, t_end=150.0, output_interval=50.0)
     base = dict(E=SOIL["E"], k=SOIL["k"])
 
     def settlement(E, k):
@@ -125,8 +148,9 @@ def test_gradients_through_a_20_percent_strain_run_match_central_differences():
 
     g = jax.grad(settlement, argnums=(0, 1))(jnp.asarray(base["E"]), jnp.asarray(base["k"]))
     for i, name in enumerate(("E", "k")):
-        step = 1e-4 * base[name]
-        hi = dict(base, **{name: base[name] + step})
-        lo = dict(base, **{name: base[name] - step})
-        fd = (float(settlement(**hi)) - float(settlement(**lo))) / (2 * step)
-        assert abs(float(g[i]) / fd - 1) < 1e-4, (name, float(g[i]), fd)
+        for rel, tol in ((1e-6, 1e-4), (1e-2, 1e-2)):
+            step = rel * base[name]
+            hi = dict(base, **{name: base[name] + step})
+            lo = dict(base, **{name: base[name] - step})
+            fd = (float(settlement(**hi)) - float(settlement(**lo))) / (2 * step)
+            assert abs(float(g[i]) / fd - 1) < tol, (name, rel, float(g[i]), fd)

@@ -33,7 +33,12 @@ from ._types import ParticleGradient, ParticleStress
 class LinearElastic:
     """Plane-strain linear elasticity in rate form: d sigma = lambda tr(d eps) I + 2 mu d eps, with
     d eps the symmetric part of ``grad_du`` (the step adds the Jaumann rotation).  Parameters E
-    [kPa] and nu [-]; no internal state."""
+    [kPa] and nu [-]; no internal state.
+
+    At finite strain this is the Jaumann rate of the Cauchy effective stress linear in the rate of
+    deformation; the step passes the increment's gradient on the mid-step configuration, so in
+    one-dimensional (oedometric) compression it integrates to sigma'_zz = M ln(stretch), M the
+    constrained modulus (the law of `jmpm.analytic.LargeStrainConsolidation`)."""
 
     param_names = ("E", "nu")
 

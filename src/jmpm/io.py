@@ -35,10 +35,11 @@ import numpy as np
 from .scene import ConfigError
 
 UNITS = ("times s; settlements m (positive downward); pore_pressure kPa (compression positive); sensors m; "
-         "fields: x, u m; p, p_cell kPa; sigma kPa (xx, yy, xy, zz; tension positive); vol m2 per unit thickness")
+         "fields: x, u m; p, p_cell kPa; sigma kPa (xx, yy, xy, zz; tension positive); vol m2 per unit thickness; "
+         "F deformation gradient dx/dX")
 from .model import PARAM_NAMES  # noqa: E402
 
-FIELD_WIDTH = {"x": (2,), "u": (2,), "p": (), "sigma": (4,), "vol": (), "p_cell": ()}
+FIELD_WIDTH = {"x": (2,), "u": (2,), "p": (), "sigma": (4,), "vol": (), "F": (2, 2), "p_cell": ()}
 
 
 def params_dict(params, scene) -> dict:
@@ -397,6 +398,9 @@ def export_vtk(path, folder) -> list:
         s = F["sigma"][i]
         pdata = {"displacement": u3, "p": F["p"][i], "sigma_xx": s[:, 0], "sigma_yy": s[:, 1], "sigma_xy": s[:, 2],
                  "sigma_zz": s[:, 3], "volume": F["vol"][i]}
+        if "F" in F:  # the volumetric strain ln J, of a large deformation
+            Fi = np.asarray(F["F"][i])
+            pdata["log_volume_strain"] = np.log(np.abs(Fi[:, 0, 0] * Fi[:, 1, 1] - Fi[:, 0, 1] * Fi[:, 1, 0]))
         name = f"particles_{i:05d}.vtu"
         _write_vtu(os.path.join(folder, name), meshio.Mesh(pts, [("vertex", verts)], point_data=pdata))
         p_list.append((t, name))

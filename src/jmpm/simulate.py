@@ -136,7 +136,8 @@ def _frame_outputs(params: Params, model: Model, state: State):
     fields = {}
     if model.save_fields:
         fields = dict(
-            x=model.x0_p + state.u_p, u=state.u_p, p=state.p_p, sigma=state.sigma_p, vol=state.vol_p, p_cell=state.p_E
+            x=model.x0_p + state.u_p, u=state.u_p, p=state.p_p, sigma=state.sigma_p, vol=state.vol_p, F=state.F_p,
+            p_cell=state.p_E
         )
     return settle, pp, fields
 
