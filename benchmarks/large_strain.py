@@ -22,6 +22,7 @@ import json
 import math
 import os
 import time
+import types
 
 import jax
 
@@ -78,8 +79,7 @@ def without(ingredient):
         orig_t = jmpm.step.transmissibilities
         patch("transmissibilities", lambda spec, active, drained, k, offset: orig_t(spec, active, drained, k, None))
     elif ingredient == "porosity update":
-        patch("mat", type("M", (), {"current_porosity": staticmethod(lambda n0, v0, v: n0 + 0.0 * v),
-                                     "jaumann_rotation": jmpm.material.jaumann_rotation}))
+        patch("mat", types.SimpleNamespace(**{**vars(jmpm.material), "current_porosity": lambda n0, v0, v: n0 + 0.0 * v}))
     jax.clear_caches()
     try:
         yield
