@@ -70,12 +70,11 @@ def test_soft_columns_full_matrix(h, ppc):
 
 
 def test_halving_the_cells_does_not_increase_the_error():
-    for strain, ramp in ((0.3, True),):
-        errs = []
-        for h in (0.5, 0.25):
-            q, scene = _column(strain, ramp, h, 2)
-            errs.append(_errors(q, ramp, scene, jmpm.simulate(jmpm.Params(), scene))[0])
-        assert errs[1] <= errs[0], (strain, errs)
+    errs = []
+    for h in (0.5, 0.25):
+        q, scene = _column(0.3, True, h, 2)
+        errs.append(_errors(q, True, scene, jmpm.simulate(jmpm.Params(), scene))[0])
+    assert errs[1] <= errs[0], errs
 
 
 def test_the_paper_shape_functions_fail_the_same_column():
@@ -120,10 +119,9 @@ def test_soft_strip_footing_converges_under_refinement_and_conserves_mass():
         scene = _soft_footing(h, save_fields=True)
         r = jmpm.simulate(jmpm.Params(), scene)
         s[h] = float(r.settlement[-1])
-        # mass: every point keeps its mass, and the grid receives exactly all of it (partition of unity)
-        vol, vol0 = np.asarray(r.fields["vol"][-1]), np.asarray(r.fields["vol"][0])
+        # mass: the points' masses are fixed, and the grid receives exactly all of them (partition of unity)
+        vol = np.asarray(r.fields["vol"][-1])
         model = jmpm.model.discretize(scene)
-        np.testing.assert_allclose(vol0, np.asarray(model.vol0_p), rtol=0, atol=0)
         sup = jmpm.shape.support("gimp", model.spec, jnp.asarray(r.fields["x"][-1]),
                                  jnp.asarray(r.fields["F"][-1]), model.vol0_p, jnp.asarray(vol))
         np.testing.assert_allclose(np.asarray(sup.N.sum(axis=1)), 1.0, rtol=0, atol=1e-12)

@@ -26,18 +26,10 @@ from .scene import Ramp, Step, Table
 
 
 @dataclass(frozen=True)
-class Terzaghi:
-    """One-dimensional consolidation of a layer (units: m, s, kPa).
-
-    Args:
-        H: layer thickness [m] (drainage path length).
-        M: constrained modulus of the skeleton [kPa].
-        k: permeability [m/s].
-        gamma_w: unit weight of water [kN/m3].
-        load: q(t) as a Step, Ramp or Table [kPa].
-        porosity, Kf: water storage n / Kf [1/kPa]; Kf = inf for incompressible water.
-        n_terms: terms of the series.
-    """
+class _Column:
+    """A layer of thickness H [m] with constrained modulus M [kPa], permeability k [m/s], water
+    unit weight gamma_w [kN/m3], porosity and water bulk modulus Kf [kPa] (inf: incompressible),
+    under the load q(t) (a Step, Ramp or Table [kPa]): what both one-dimensional solutions share."""
 
     H: float
     M: float
@@ -46,10 +38,9 @@ class Terzaghi:
     gamma_w: float = 9.81
     porosity: float = 0.4
     Kf: float = float("inf")
-    n_terms: int = 4000
 
     @classmethod
-    def for_scene(cls, scene, params=None, **kw) -> Terzaghi:
+    def for_scene(cls, scene, params=None, **kw) -> _Column:
         """The theory for a one-dimensional scene (`seed_column`, `terzaghi`): its material, height
         and first load (params: an optional `jmpm.Params` overriding the material)."""
         m = scene.material
@@ -64,6 +55,36 @@ class Terzaghi:
         H = max(ys) - min(ys)
         return cls(H=H, M=M, k=vals["k"], gamma_w=vals["rho_w"] * scene.g, load=scene.loads[0].q,
                    porosity=vals["porosity"], Kf=vals["Kf"], **kw)
+
+    def _table(self):
+        q = self.load
+        if isinstance(q, (Step, Ramp)):
+            q = q.table()
+        if not isinstance(q, Table):
+            raise TypeError("load must be a Step, Ramp or Table")
+        return np.asarray(q.times, float), np.asarray(q.values, float)
+
+    def q(self, t):
+        """Load q(t) [kPa]."""
+        ts, vs = self._table()
+        return np.interp(t, ts, vs)
+
+
+@dataclass(frozen=True)
+class Terzaghi(_Column):
+    """One-dimensional consolidation of a layer (units: m, s, kPa).
+
+    Args:
+        H: layer thickness [m] (drainage path length).
+        M: constrained modulus of the skeleton [kPa].
+        k: permeability [m/s].
+        gamma_w: unit weight of water [kN/m3].
+        load: q(t) as a Step, Ramp or Table [kPa].
+        porosity, Kf: water storage n / Kf [1/kPa]; Kf = inf for incompressible water.
+        n_terms: terms of the series.
+    """
+
+    n_terms: int = 4000
 
     @property
     def storage(self) -> float:
@@ -80,14 +101,6 @@ class Terzaghi:
         """Undrained pore-pressure ratio [-]."""
         return (1.0 / self.M) / self.storage
 
-    def _table(self):
-        q = self.load
-        if isinstance(q, (Step, Ramp)):
-            q = q.table()
-        if not isinstance(q, Table):
-            raise TypeError("load must be a Step, Ramp or Table")
-        return np.asarray(q.times, float), np.asarray(q.values, float)
-
     def _I(self, t):
         """I_m(t) for all terms: (n_t, n_terms) [kPa]."""
         t = np.atleast_1d(np.asarray(t, float))[:, None]
@@ -103,11 +116,6 @@ class Terzaghi:
             )
             out = out + self.B * slope * seg
         return out, Mm
-
-    def q(self, t):
-        """Load q(t) [kPa]."""
-        ts, vs = self._table()
-        return np.interp(t, ts, vs)
 
     def pressure(self, z, t):
         """Excess pore pressure [kPa] at depths z [m] below the top and times t [s]: (n_t, n_z)."""
@@ -127,7 +135,7 @@ class Terzaghi:
 
 
 @dataclass(frozen=True)
-class LargeStrainConsolidation:
+class LargeStrainConsolidation(_Column):
     """One-dimensional consolidation at large strain (Gibson-type, written in the Lagrangian
     coordinate), for the skeleton law jmpm uses: the Jaumann rate of the Cauchy effective stress
     linear in the rate of deformation, whose one-dimensional (oedometric) limit is
@@ -157,20 +165,7 @@ class LargeStrainConsolidation:
     coarser of the two solutions.
     """
 
-    H: float
-    M: float
-    k: float
-    load: object
-    gamma_w: float = 9.81
-    porosity: float = 0.4
-    Kf: float = float("inf")
     n_cells: int = 400
-
-    @classmethod
-    def for_scene(cls, scene, params=None, **kw) -> LargeStrainConsolidation:
-        """The reference for a one-dimensional scene (as `Terzaghi.for_scene`)."""
-        th = Terzaghi.for_scene(scene, params)
-        return cls(H=th.H, M=th.M, k=th.k, load=th.load, gamma_w=th.gamma_w, porosity=th.porosity, Kf=th.Kf, **kw)
 
     # --- the semi-discrete system -------------------------------------------------------------
     def _stretch(self, p, q):
@@ -207,9 +202,6 @@ class LargeStrainConsolidation:
             return p
         rate = lambda q, pp: (self._stretch(pp, q) / self.M) / self._capacity(self._stretch(pp, q))
         return solve_ivp(rate, (q0, q1), p, method="RK45", rtol=1e-11, atol=1e-12 * max(1.0, abs(q1))).y[:, -1]
-
-    def _table(self):
-        return Terzaghi._table(self)
 
     def _solve(self, n, times):
         """Cell pressures (len(times), n) at `times` (>= 0), integrating the load table segment by segment."""
@@ -252,11 +244,6 @@ class LargeStrainConsolidation:
         return _cached_fields(self, times)
 
     # --- results ------------------------------------------------------------------------------
-    def q(self, t):
-        """Load q(t) [kPa]."""
-        ts, vs = self._table()
-        return np.interp(t, ts, vs)
-
     def _settlements(self, t):
         (p1, p2), q = self._fields(t)
         s = []

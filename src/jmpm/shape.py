@@ -39,10 +39,8 @@ class Support:
     """The grid support of every material point for one step.
 
     Point level (K = 4 nodes for "linear", the 3 x 3 = 9 around the point's domain for "gimp"):
-    the point's nodes are the n_axis x n_axis block above-right of node ``anchor_node`` (n_p,)
-    int32 (row b, column a: flat index b * n_axis + a), its pieces the cells of the block above-right
-    of cell ``anchor_cell`` (n_p,) int32 (2 x 2 for GIMP, the cell itself for linear);
-    nodes: (n_p, K) int32 the same nodes as indices; N: (n_p, K) S_Ip [-] (rows sum to 1); dN: (n_p, K, 2) grad S_Ip [1/m];
+    nodes: (n_p, K) int32, the 2 x 2 or 3 x 3 block of nodes above-right of the point's first
+    cell (row-major); N: (n_p, K) S_Ip [-] (rows sum to 1); dN: (n_p, K, 2) grad S_Ip [1/m];
     share: (n_p, K) the fraction of the point's mass that an even spread over each cell of its
     pieces would give each node (the nodal mass floor of `jmpm.step`).
 
@@ -53,8 +51,6 @@ class Support:
     outside: (n_p,) True where a point lies beyond the grid.
     """
 
-    anchor_node: jnp.ndarray
-    anchor_cell: jnp.ndarray
     nodes: jnp.ndarray
     N: jnp.ndarray
     dN: jnp.ndarray
@@ -67,11 +63,6 @@ class Support:
     @property
     def n_pieces(self) -> int:
         return self.cell.shape[1]
-
-    @property
-    def n_axis(self) -> int:
-        """Nodes per axis of a point's block (2 or 3)."""
-        return 3 if self.N.shape[1] == 9 else 2
 
 
 def _axis(lo_grid, n_cells, h, x, half):
@@ -139,9 +130,7 @@ def support(kind: str, spec: GridSpec, x_p, F_p, vol0_p, vol_p) -> Support:
         cell.append((jnp.minimum(j0 + b, spec.ny - 1) * spec.nx + jnp.minimum(i0 + a, spec.nx - 1)).astype(jnp.int32))
         frac.append(fx[a] * fy[b])
         centre.append(jnp.stack([cx[a], cy[b]], axis=1))
-    i0i, j0i = i0.astype(jnp.int32), j0.astype(jnp.int32)
-    return Support(anchor_node=j0i * (spec.nx + 1) + i0i, anchor_cell=j0i * spec.nx + i0i, nodes=nodes, N=N, dN=dN,
-                   share=share, cell=jnp.stack(cell, axis=1), frac=jnp.stack(frac, axis=1),
+    return Support(nodes=nodes, N=N, dN=dN, share=share, cell=jnp.stack(cell, axis=1), frac=jnp.stack(frac, axis=1),
                    centre=jnp.stack(centre, axis=1), outside=out_x | out_y)
 
 

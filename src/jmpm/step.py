@@ -203,8 +203,9 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
     effective stress at the Newmark predictor, implicit pore pressure (README, "Method and signs").
 
     Particle-grid transfers are fused: one scatter for the nodal mass and momentum, one for the
-    cell sums (volume, pressure, G), one for all nodal forces, and one gather for everything the
-    particles read back; cell-node operators are shifted copies on the structured grid.
+    cell sums (volume, pressure, pore volume, centroid; G_EI follows from the centroid), one for
+    all nodal forces, and one gather for everything the particles read back; cell-node operators
+    are shifted copies on the structured grid.
 
     Args:
         params: resolved material parameters (every field an array; see `Params.resolve`).

@@ -57,7 +57,7 @@ def mass_and_momentum_to_nodes(n_nodes: int, nodes_p: ParticleNodes, N_p: Partic
 
 
 def stress_force_rows(vol_p: ParticleScalar, sigma_p: ParticleStress, dN_p: ParticleNodeGradients):
-    """Per-(particle, node) internal force rows -V_p sigma_p . grad N_I(x_p) [kN/m], (n_p, 4, 2), for
+    """Per-(particle, node) internal force rows -V_p sigma_p . grad N_I(x_p) [kN/m], (n_p, K, 2), for
     stored stresses (n_p, 4) = (xx, yy, xy, zz); `scatter_to_nodes` sums them (together with load
     rows, in one scatter)."""
     from .material import as_tensor
