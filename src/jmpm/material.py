@@ -54,7 +54,16 @@ def midpoint_gradient(grad_du):
     a, b, c, d = 1 + 0.5 * grad_du[..., 0, 0], 0.5 * grad_du[..., 0, 1], 0.5 * grad_du[..., 1, 0], 1 + 0.5 * grad_du[..., 1, 1]
     det = a * d - b * c
     inv = jnp.stack([jnp.stack([d, -b], -1), jnp.stack([-c, a], -1)], -2) / det[..., None, None]
-    return jnp.einsum("...ij,...jk->...ik", grad_du, inv)
+    return matmul2(grad_du, inv)
+
+
+def matmul2(a, b):
+    """Batched 2 x 2 matrix product (..., 2, 2) x (..., 2, 2), written out: elementwise, so it fuses
+    with its neighbours (a batched dot of 2 x 2 blocks is a kernel launch of its own)."""
+    a00, a01, a10, a11 = a[..., 0, 0], a[..., 0, 1], a[..., 1, 0], a[..., 1, 1]
+    b00, b01, b10, b11 = b[..., 0, 0], b[..., 0, 1], b[..., 1, 0], b[..., 1, 1]
+    return jnp.stack([jnp.stack([a00 * b00 + a01 * b10, a00 * b01 + a01 * b11], -1),
+                      jnp.stack([a10 * b00 + a11 * b10, a10 * b01 + a11 * b11], -1)], -2)
 
 
 def jaumann_rotation(sigma, grad_du):

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
+from ._fusion import materialise
 from ._pytree import pytree
 from .grid import GridSpec
 from .options import SHAPE_FUNCTIONS
@@ -98,7 +99,7 @@ def domain_half_lengths(spec: GridSpec, F_p, vol0_p, vol_p):
     return jnp.minimum(ext * scale[:, None], 0.5 * spec.h)
 
 
-def support(kind: str, spec: GridSpec, x_p, F_p, vol0_p, vol_p) -> Support:
+def support(kind: str, spec: GridSpec, x_p, F_p, vol0_p, vol_p, token=None) -> Support:
     """The `Support` of points at x_p (n_p, 2) with deformation gradients F_p (n_p, 2, 2) and
     initial / current volumes (n_p,), for shape functions `kind` ("gimp" or "linear").
 
@@ -110,6 +111,9 @@ def support(kind: str, spec: GridSpec, x_p, F_p, vol0_p, vol_p) -> Support:
     half = domain_half_lengths(spec, F_p, vol0_p, vol_p) if gimp else jnp.zeros_like(x_p)
     i0, fx, cx, Sx, dSx, out_x = _axis(spec.x0, spec.nx, spec.h, x_p[:, 0], half[:, 0])
     j0, fy, cy, Sy, dSy, out_y = _axis(spec.y0, spec.ny, spec.h, x_p[:, 1], half[:, 1])
+    if token is not None:  # per-point values, read once per node and piece: computed once (`jmpm._fusion`)
+        i0, fx, cx, Sx, dSx, out_x, j0, fy, cy, Sy, dSy, out_y = materialise(
+            (i0, fx, cx, Sx, dSx, out_x, j0, fy, cy, Sy, dSy, out_y), token)
     n_ax = 3 if gimp else 2  # nodes per axis (a point's third node always has weight 0)
     # point level: the n_ax x n_ax nodes anchored at node (i0, j0), x fastest
     ia = jnp.minimum(i0[:, None].astype(jnp.int32) + jnp.arange(n_ax, dtype=jnp.int32)[None, :], spec.nx)  # (n_p, n_ax)
@@ -130,8 +134,9 @@ def support(kind: str, spec: GridSpec, x_p, F_p, vol0_p, vol_p) -> Support:
         cell.append((jnp.minimum(j0 + b, spec.ny - 1) * spec.nx + jnp.minimum(i0 + a, spec.nx - 1)).astype(jnp.int32))
         frac.append(fx[a] * fy[b])
         centre.append(jnp.stack([cx[a], cy[b]], axis=1))
-    return Support(nodes=nodes, N=N, dN=dN, share=share, cell=jnp.stack(cell, axis=1), frac=jnp.stack(frac, axis=1),
-                   centre=jnp.stack(centre, axis=1), outside=out_x | out_y)
+    sup = Support(nodes=nodes, N=N, dN=dN, share=share, cell=jnp.stack(cell, axis=1), frac=jnp.stack(frac, axis=1),
+                  centre=jnp.stack(centre, axis=1), outside=out_x | out_y)
+    return sup if token is None else materialise(sup, token)
 
 
 def cell_gradients(spec: GridSpec, offset_E) -> jnp.ndarray:

@@ -23,6 +23,7 @@ import jax
 import jax.numpy as jnp
 
 from . import material as mat
+from ._fusion import materialise
 from ._pytree import pytree
 from .constitutive import update_particles
 from .grid import locate
@@ -220,7 +221,7 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
 
     # 1. particles -> grid: mass and momentum on the nodes (and volume, pressure and G on the cells)
     x_p = model.x0_p + state.u_p
-    sup = support(model.solver.shape_functions, spec, x_p, state.F_p, model.vol0_p, state.vol_p)
+    sup = support(model.solver.shape_functions, spec, x_p, state.F_p, model.vol0_p, state.vol_p, token=state.step)
     nodes_p, N_p, dN_p = sup.nodes, sup.N, sup.dN
     m_true, mv_I, floor_I = mass_and_momentum_to_nodes(spec.n_nodes, nodes_p, N_p, params.rho * model.vol0_p,
                                                        state.v_p, sup.share)
@@ -237,16 +238,16 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
 
     # 2. forces with the effective stress at the Newmark predictor (loads and gravity if the scene has them)
     du_pred = dt * v_I + dt**2 * (0.5 - beta) * a_n
-    grad_pred = gather_gradient(nodes_p, dN_p, du_pred)
+    grad_pred = gather_gradient(nodes_p, dN_p, materialise(du_pred, state.step))
     _, sigma_pred = update_particles(law, params, state.law, state.sigma_p, mat.midpoint_gradient(grad_pred), dt)  # trial
-    f_rows = stress_force_rows(state.vol_p, sigma_pred, dN_p)
+    f_rows = stress_force_rows(state.vol_p, materialise(sigma_pred, state.step), dN_p)
     f_nodes = nodes_p
     x_t = model.x0_t + state.u_t
     cell_t, N_t, _, out_t = locate(spec, x_t)
     nodes_t = model.cell_nodes[cell_t]
     if model.has_loads:
         t_next = (state.step + 1).astype(x_p.dtype) * dt
-        force_t = jnp.einsum("l,ltd->td", load_at(model, t_next), model.load_dir_t)
+        force_t = jnp.sum(load_at(model, t_next)[:, None, None] * model.load_dir_t, axis=0)
         f_rows = jnp.concatenate([f_rows.reshape(-1, 1, 2), (N_t[:, :, None] * force_t[:, None, :]).reshape(-1, 1, 2)])
         f_nodes = jnp.concatenate([nodes_p.reshape(-1, 1), nodes_t.reshape(-1, 1)])
     f_I = scatter_to_nodes(spec.n_nodes, f_nodes, f_rows)
@@ -269,7 +270,7 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
     du_I = dt * v_I + dt**2 * ((0.5 - beta) * a_n + beta * a_I)
 
     # 6.-7. grid -> particles: one gather of (v^{n+1}, v^n, du) with its gradient
-    vals, grads = gather_values_and_gradients(nodes_p, N_p, dN_p, jnp.concatenate([v_new, v_I, du_I], axis=1))
+    vals, grads = gather_values_and_gradients(nodes_p, N_p, dN_p, materialise(jnp.concatenate([v_new, v_I, du_I], axis=1), state.step))
     v_pic, v_old, du_p, grad_du = vals[:, 0:2], vals[:, 2:4], vals[:, 4:6], grads[:, 4:6]
     # the increment's gradient on the mid-step configuration (Hughes and Winget): its symmetric part
     # sums to the logarithmic strain over a path, however large or oscillating
@@ -278,7 +279,7 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
     spin = jax.vmap(mat.jaumann_rotation)(state.sigma_p, grad_mid)
     sigma_new = sigma_law + spin  # the objective (Jaumann) rate: rotate the stress with the spin
     det_F = (1 + grad_du[:, 0, 0]) * (1 + grad_du[:, 1, 1]) - grad_du[:, 0, 1] * grad_du[:, 1, 0]
-    F_p = state.F_p + jnp.einsum("pij,pjk->pik", grad_du, state.F_p)
+    F_p = state.F_p + mat.matmul2(grad_du, state.F_p)
     v_p = v_pic + model.solver.flip * (state.v_p - v_old)
     u_p = state.u_p + du_p
 

@@ -28,14 +28,23 @@ def scatter_to_nodes(n_nodes: int, nodes_p: jnp.ndarray, w_p: jnp.ndarray) -> jn
     return jax.ops.segment_sum(flat, nodes_p.reshape(-1), num_segments=n_nodes)
 
 
+def _take(q_I, nodes_p):
+    """q_I[nodes_p] for indices known to be in range, the operand materialised once (not recomputed per
+    gathered element inside the gather's fusion)."""
+    q_I = jax.lax.optimization_barrier(q_I)
+    return q_I.at[nodes_p].get(mode="promise_in_bounds")
+
+
 def gather_from_nodes(nodes_p: jnp.ndarray, N_p: jnp.ndarray, q_I: jnp.ndarray) -> jnp.ndarray:
     """Interpolate a nodal field to particles: sum_I N_I(x_p) q_I.  q_I: (n_nodes, d) -> (n_p, d)."""
-    return jnp.einsum("pk,pkd->pd", N_p, q_I[nodes_p])
+    q = _take(q_I, nodes_p)
+    return sum(N_p[:, k, None] * q[:, k] for k in range(q.shape[1]))
 
 
 def gather_gradient(nodes_p: jnp.ndarray, dN_p: jnp.ndarray, q_I: jnp.ndarray) -> jnp.ndarray:
     """Gradient of a nodal vector field at particles: (grad q)_ij = sum_I q_Ii dN_I/dx_j -> (n_p, 2, 2)."""
-    return jnp.einsum("pki,pkj->pij", q_I[nodes_p], dN_p)
+    q = _take(q_I, nodes_p)
+    return sum(q[:, k, :, None] * dN_p[:, k, None, :] for k in range(q.shape[1]))
 
 
 def mass_and_momentum_to_nodes(n_nodes: int, nodes_p: ParticleNodes, N_p: ParticleNodes, mass_p: ParticleScalar,
@@ -60,15 +69,16 @@ def stress_force_rows(vol_p: ParticleScalar, sigma_p: ParticleStress, dN_p: Part
     """Per-(particle, node) internal force rows -V_p sigma_p . grad N_I(x_p) [kN/m], (n_p, K, 2), for
     stored stresses (n_p, 4) = (xx, yy, xy, zz); `scatter_to_nodes` sums them (together with load
     rows, in one scatter)."""
-    from .material import as_tensor
 
-    return -vol_p[:, None, None] * jnp.einsum("pij,pkj->pki", as_tensor(sigma_p), dN_p)
+    sxx, syy, sxy = sigma_p[:, 0, None], sigma_p[:, 1, None], sigma_p[:, 2, None]
+    dx, dy = dN_p[..., 0], dN_p[..., 1]
+    return -vol_p[:, None, None] * jnp.stack([sxx * dx + sxy * dy, sxy * dx + syy * dy], axis=2)
 
 
 def gather_values_and_gradients(nodes_p: ParticleNodes, N_p: ParticleNodes, dN_p: ParticleNodeGradients, q_I):
     """Values and gradients at the particles of a stacked nodal field q_I (n_nodes, d), one gather:
     (n_p, d) interpolated values and (n_p, d, 2) gradients d q_i / d x_j."""
-    q = q_I[nodes_p]  # (n_p, 4, d)
+    q = _take(q_I, nodes_p)  # (n_p, 4, d)
     # explicit sums over the four nodes: elementwise, so XLA fuses them into one loop
     vals = sum(N_p[:, k, None] * q[:, k] for k in range(q.shape[1]))
     grads = sum(q[:, k, :, None] * dN_p[:, k, None, :] for k in range(q.shape[1]))
