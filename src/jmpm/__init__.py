@@ -28,6 +28,7 @@ _jax.config.update("jax_enable_x64", True)
 from . import analytic, scenes  # noqa: E402
 from .model import Params, discretize  # noqa: E402
 from .options import OutputOptions, SolverOptions  # noqa: E402
+from .plasticity import MohrCoulomb  # noqa: E402
 from .scene import (  # noqa: E402
     ConfigError,
     Drainage,
@@ -36,6 +37,7 @@ from .scene import (  # noqa: E402
     Polygon,
     Ramp,
     Rectangle,
+    RigidFooting,
     Scene,
     SettlementGauge,
     Step,
@@ -84,6 +86,8 @@ __all__ = [
     "Drainage",
     "Grid",
     "Material",
+    "MohrCoulomb",
+    "RigidFooting",
     "Polygon",
     "Ramp",
     "Rectangle",

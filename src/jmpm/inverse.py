@@ -205,8 +205,8 @@ class _Problem:
                 raise ConfigError(f"{o.kind} observation times must lie within the simulated 0..{scene.t_end} s")
         self.bounds = {}
         for n in self.names:
-            if n not in Params._NAMES:
-                raise ConfigError(f"cannot fit {n!r}: parameters are {Params._NAMES}")
+            if n not in Params.names_for(scene.material):
+                raise ConfigError(f"cannot fit {n!r}: the material's parameters are {Params.names_for(scene.material)}")
             lo, hi = (bounds or {}).get(n, (None, None))
             if lo is not None and not (0 < lo < hi):
                 raise ConfigError(f"bounds for {n} must satisfy 0 < lo < hi, got {(lo, hi)}")

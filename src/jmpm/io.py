@@ -8,9 +8,11 @@ run as code (only numbers, text and arrays are read), and a damaged or crafted f
 Layout of a run file:
 
 * datasets ``times`` (n,) [s] (the first frame at t = 0), ``settlements`` (n, n_gauges)
-  [m, down positive], ``pore_pressure`` (n, n_sensors) [kPa], ``sensors`` (n_sensors, 2) [m], and
-  with field output a group ``fields`` (``x``, ``u`` [m], ``p`` [kPa], ``sigma`` [kPa, xx yy xy
-  zz], ``vol`` [m2], ``p_cell`` [kPa]), one row per frame;
+  [m, down positive], ``pore_pressure`` (n, n_sensors) [kPa], ``sensors`` (n_sensors, 2) [m],
+  ``footing_force`` (n, n_footings) [kN/m, compression positive] and ``footing_settlement``
+  (n, n_footings) [m, down positive], and with field output a group ``fields`` (``x``, ``u`` [m],
+  ``p`` [kPa], ``sigma`` [kPa, xx yy xy zz], ``vol`` [m2], ``F``, ``p_cell`` [kPa], and for an
+  elasto-plastic law ``plastic_strain``, ``eq_plastic_strain``), one row per frame;
 * attributes: ``scene_toml`` (the scene), ``scene_name``, ``params`` (JSON, physical units),
   ``precision`` ("float64" or "float32"), ``units``, ``jmpm_version``, ``frames_done``,
   ``n_frames``, and ``complete`` (True only once the run has finished: a run that was killed
@@ -36,10 +38,13 @@ from .scene import ConfigError
 
 UNITS = ("times s; settlements m (positive downward); pore_pressure kPa (compression positive); sensors m; "
          "fields: x, u m; p, p_cell kPa; sigma kPa (xx, yy, xy, zz; tension positive); vol m2 per unit thickness; "
-         "F deformation gradient dx/dX")
-from .model import PARAM_NAMES  # noqa: E402
+         "F deformation gradient dx/dX; plastic_strain, eq_plastic_strain -; footing_force kN/m (compression "
+         "positive); footing_settlement m (positive downward)")
+from .model import ELASTIC_NAMES, PARAM_NAMES  # noqa: E402
 
-FIELD_WIDTH = {"x": (2,), "u": (2,), "p": (), "sigma": (4,), "vol": (), "F": (2, 2), "p_cell": ()}
+FOOTING_DATASETS = ("footing_force", "footing_settlement")  # (n, n_footings): kN/m, m
+FIELD_WIDTH = {"x": (2,), "u": (2,), "p": (), "sigma": (4,), "vol": (), "F": (2, 2), "p_cell": (),
+               "plastic_strain": (4,), "eq_plastic_strain": ()}  # the last two: elasto-plastic laws
 
 
 def params_dict(params, scene) -> dict:
@@ -113,6 +118,9 @@ class RunWriter:
             f.create_dataset("times", shape=(0,), maxshape=(None,), dtype="f8")
             f.create_dataset("settlements", shape=(0, n_g), maxshape=(None, n_g), dtype="f8")
             f.create_dataset("pore_pressure", shape=(0, n_s), maxshape=(None, n_s), dtype="f8")
+            n_f = len(scene.footings)
+            for name in FOOTING_DATASETS:
+                f.create_dataset(name, shape=(0, n_f), maxshape=(None, n_f), dtype="f8")
             f["sensors"] = scene.sensor_positions
             f.attrs["scene_toml"] = dump_scene(scene.replace(dt=scene.time_step))  # the dt that ran
             f.attrs["scene_name"] = scene.name
@@ -130,10 +138,10 @@ class RunWriter:
         f = self.f
         n0 = f["times"].shape[0]
         n = len(chunk["times"])
-        for name in ("times", "settlements", "pore_pressure"):
+        for name in ("times", "settlements", "pore_pressure") + FOOTING_DATASETS:
             ds = f[name]
             ds.resize(n0 + n, axis=0)
-            ds[n0:] = chunk[name]
+            ds[n0:] = chunk[name] if name in chunk else np.zeros((n, ds.shape[1]))
         for k, v in chunk["fields"].items():
             g = f.require_group("fields")
             if k not in g:
@@ -219,7 +227,9 @@ def save(result, path, params=None):
         fields = {k: np.asarray(v) for k, v in getattr(result, "fields", {}).items()
                   if np.asarray(v).ndim >= 1 and np.asarray(v).shape[0] == len(np.asarray(result.times))}
         w.append(dict(times=np.asarray(result.times), settlements=np.asarray(result.settlements),
-                      pore_pressure=np.asarray(result.pore_pressure), fields=fields), checkpoint=False)
+                      pore_pressure=np.asarray(result.pore_pressure), fields=fields,
+                      **{k: np.asarray(getattr(result, k)) for k in FOOTING_DATASETS if hasattr(result, k)}),
+                 checkpoint=False)
         w.close(complete=True)
     return path
 
@@ -286,6 +296,8 @@ def load(path) -> dict:
             text = _attr(attrs, "scene_toml", str)
             out = {"times": _dataset(f, "times", 1), "settlements": _dataset(f, "settlements", 2),
                    "pore_pressure": _dataset(f, "pore_pressure", 2), "sensors": _dataset(f, "sensors", 2)}
+            for name in FOOTING_DATASETS:  # files of earlier versions (no footings) lack them
+                out[name] = _dataset(f, name, 2) if name in f else np.zeros((len(out["times"]), 0))
             fields = {}
             if "fields" in f:
                 g = f["fields"]
@@ -304,10 +316,11 @@ def load(path) -> dict:
                 names = json.loads(_attr(attrs, "gauge_names", str))
             except (json.JSONDecodeError, RecursionError):
                 raise _Bad("attribute 'params' or 'gauge_names' is not JSON") from None
-            if not (isinstance(params, dict) and set(params) == set(PARAM_NAMES)
+            if not (isinstance(params, dict) and set(ELASTIC_NAMES) <= set(params) <= set(PARAM_NAMES)
                     and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
                             for v in params.values())):
-                raise _Bad(f"attribute 'params' must give the numbers {', '.join(PARAM_NAMES)}")
+                raise _Bad(f"attribute 'params' must give the numbers {', '.join(ELASTIC_NAMES)} (and the "
+                           f"material's others of {', '.join(PARAM_NAMES[len(ELASTIC_NAMES):])})")
             if not (isinstance(names, list) and all(isinstance(n, str) for n in names)):
                 raise _Bad("attribute 'gauge_names' must be a list of names")
             if dec["precision"] not in ("float64", "float32"):
@@ -332,6 +345,8 @@ def load(path) -> dict:
     need(out["settlements"].shape == (n, len(scene.gauges)), "settlements do not match the scene's gauges")
     need(out["pore_pressure"].shape == (n, len(scene.sensors)), "pore_pressure does not match the scene's sensors")
     need(out["sensors"].shape == (len(scene.sensors), 2), "sensors do not match the scene")
+    for name in FOOTING_DATASETS:
+        need(out[name].shape == (n, len(scene.footings)), f"{name} does not match the scene's footings")
     need(len(dec["gauge_names"]) == len(scene.gauges), "gauge_names do not match the scene")
     need(dec["n_frames"] == scene.n_frames, "n_frames does not match the scene")
     need(dec["frames_done"] == n <= dec["n_frames"], f"frames_done = {dec['frames_done']} but {n} frames stored")
@@ -401,6 +416,11 @@ def export_vtk(path, folder) -> list:
         if "F" in F:  # the volumetric strain ln J, of a large deformation
             Fi = np.asarray(F["F"][i])
             pdata["log_volume_strain"] = np.log(np.abs(Fi[:, 0, 0] * Fi[:, 1, 1] - Fi[:, 0, 1] * Fi[:, 1, 0]))
+        if "eq_plastic_strain" in F:  # an elasto-plastic law
+            pdata["eq_plastic_strain"] = np.asarray(F["eq_plastic_strain"][i])
+            ep = np.asarray(F["plastic_strain"][i])
+            for j, c in enumerate(("xx", "yy", "xy", "zz")):
+                pdata[f"plastic_strain_{c}"] = ep[:, j]
         name = f"particles_{i:05d}.vtu"
         _write_vtu(os.path.join(folder, name), meshio.Mesh(pts, [("vertex", verts)], point_data=pdata))
         p_list.append((t, name))

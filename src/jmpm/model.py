@@ -17,6 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._pytree import pytree, static
+from .footing import footing_arrays
 from .grid import WALL_NORMAL_AXIS, GridSpec
 from .integrators import integrator_for
 from .options import SolverOptions
@@ -28,7 +29,8 @@ from .scene import ConfigError, Material, Scene, _as_polygon
 class Params:
     """Material parameters, the leaves `jax.grad` differentiates.
 
-    Any value left as None takes the scene's material value.
+    Any value left as None takes the scene's material value.  A field the scene's material does
+    not have (cohesion for an elastic `jmpm.Material`) must stay None.
 
     Args:
         E: Young's modulus [kPa].
@@ -38,6 +40,10 @@ class Params:
         porosity: n [-].
         Kf: water bulk modulus [kPa].
         rho_w: water density [Mg/m3].
+        cohesion: c' [kPa] (`jmpm.MohrCoulomb`).
+        friction_angle: phi' [degrees] (`jmpm.MohrCoulomb`).
+        dilation_angle: psi [degrees] (`jmpm.MohrCoulomb`).
+        tension_cutoff: t [kPa] (`jmpm.MohrCoulomb` with a tension cutoff).
     """
 
     E: object = None
@@ -47,17 +53,36 @@ class Params:
     porosity: object = None
     Kf: object = None
     rho_w: object = None
+    cohesion: object = None
+    friction_angle: object = None
+    dilation_angle: object = None
+    tension_cutoff: object = None
 
-    _NAMES = ("E", "nu", "k", "rho", "porosity", "Kf", "rho_w")  # = the fields of jmpm.Material (checked below)
+    _NAMES = ("E", "nu", "k", "rho", "porosity", "Kf", "rho_w", "cohesion", "friction_angle", "dilation_angle",
+              "tension_cutoff")
+
+    @staticmethod
+    def names_for(material: Material) -> tuple[str, ...]:
+        """The parameters `material` has values for, in `Params` order (the elastic seven first)."""
+        have = {f.name for f in dataclasses.fields(material) if getattr(material, f.name) is not None}
+        return tuple(n for n in Params._NAMES if n in have)
 
     def filled(self, material: Material) -> dict:
-        """{name: value} with `material`'s value where this field is None (the one place that rule
-        lives; values may be traced)."""
-        return {name: getattr(material, name) if getattr(self, name) is None else getattr(self, name)
-                for name in self._NAMES}
+        """{name: value} for the parameters of `material` (`names_for`), with `material`'s value
+        where this field is None (the one place that rule lives; values may be traced).
+
+        Raises:
+            ConfigError: a field is set that `material` does not have.
+        """
+        names = self.names_for(material)
+        for n in self._NAMES:
+            if n not in names and getattr(self, n) is not None:
+                raise ConfigError(f"params.{n} is set, but the scene's material ({type(material).__name__}) has no "
+                                  f"{n}; its parameters are {', '.join(names)}")
+        return {name: getattr(material, name) if getattr(self, name) is None else getattr(self, name) for name in names}
 
     def resolve(self, material: Material, dtype) -> Params:
-        """Every field filled (`filled`) and cast to `dtype` arrays."""
+        """Every parameter of `material` filled (`filled`) and cast to `dtype` arrays (the others None)."""
         return Params(**{name: jnp.asarray(v, dtype=dtype) for name, v in self.filled(material).items()})
 
 
@@ -91,6 +116,11 @@ class Model:
     gauge_w: jnp.ndarray  # (n_gauges, n_t) weights of tracers in each gauge (rows sum to 1)
     sensor_t: jnp.ndarray  # (n_sensors,) int32 tracer index of each pressure sensor
     material_p: jnp.ndarray  # (n_p,) int32 material index of each particle (0: the scene's material)
+    footing_w: jnp.ndarray  # (n_f, n_nodes) 1 on the nodes of each rigid footing's columns (jmpm.footing)
+    footing_row0: jnp.ndarray  # (n_f,) grid row of each footing's base at the start
+    footing_rough: jnp.ndarray  # (n_f,) 1 for a rough footing (horizontal motion tied too)
+    footing_times: jnp.ndarray  # (n_f, n_tab) [s] footing velocity tables
+    footing_values: jnp.ndarray  # (n_f, n_tab) [m/s], settlement rate (positive downward)
 
     @property
     def integrator(self):
@@ -100,6 +130,10 @@ class Model:
     @property
     def has_loads(self) -> bool:
         return self.load_dir_t.shape[0] > 0
+
+    @property
+    def has_footings(self) -> bool:
+        return self.footing_w.shape[0] > 0
 
     @property
     def n_steps(self) -> int:
@@ -232,6 +266,7 @@ def _discretize_host(scene: Scene):
         gauge_w=gauge_w,
         sensor_t=np.asarray(sensor_idx, dtype=np.int32),
         material_p=np.zeros(len(x_p), dtype=np.int32),  # one material per scene for now
+        **footing_arrays(scene, spec),
     )
     return static_fields, arrays
 
@@ -252,4 +287,5 @@ def discretize(scene: Scene, dtype=None) -> Model:
 
 
 PARAM_NAMES = Params._NAMES
-assert set(PARAM_NAMES) == {f.name for f in dataclasses.fields(Material)}, "Params and Material must name the same values"
+ELASTIC_NAMES = PARAM_NAMES[:7]  # the values of every material (jmpm.Material's fields)
+assert set(ELASTIC_NAMES) == {f.name for f in dataclasses.fields(Material)}, "Params and Material must name the same values"

@@ -15,6 +15,7 @@ from ._checks import ConfigError, _finite, _integer, _require
 INTEGRATORS = ("explicit",)
 SHAPE_FUNCTIONS = ("gimp", "linear")  # = jmpm.shape.SHAPE_FUNCTIONS (checked there)
 PRECONDITIONERS = ("auto", "multigrid", "jacobi")
+ANTI_LOCKING = ("none", "bbar")
 
 
 @dataclass(frozen=True)
@@ -30,6 +31,10 @@ class SolverOptions:
         shape_functions: "gimp" (the default: a domain per material point, continuous as points
             cross cell faces, cell volumes that follow the material; `jmpm.shape`) or "linear" (the
             paper's MPM: the Q4 functions at the point).
+        anti_locking: "none" (the default) or "bbar": the volumetric part of each point's strain
+            increment is replaced by the volume-weighted mean over the cells its domain covers
+            (B-bar; `jmpm.step`), which lifts the volumetric locking of nearly isochoric (plastic
+            or nearly incompressible) flow.  The point volumes keep their own increments.
         flip: FLIP fraction of the particle velocity update (1 = pure FLIP, 0 = pure PIC).
         cg_tol: relative tolerance of the pressure solve (on the pressure change of a step).
         cg_maxiter: iteration cap of the pressure solve (None: 2 x cells + 20).
@@ -50,6 +55,7 @@ class SolverOptions:
     beta: float = 0.3025
     gamma: float = 0.6
     shape_functions: str = "gimp"
+    anti_locking: str = "none"
     flip: float = 0.99
     cg_tol: float = 1e-6
     cg_maxiter: int | None = None
@@ -66,6 +72,8 @@ class SolverOptions:
         _require(self.integrator in INTEGRATORS, f"solver.integrator must be one of {INTEGRATORS}, got {self.integrator!r}")
         _require(self.shape_functions in SHAPE_FUNCTIONS,
                  f"solver.shape_functions must be one of {SHAPE_FUNCTIONS}, got {self.shape_functions!r}")
+        _require(self.anti_locking in ANTI_LOCKING,
+                 f"solver.anti_locking must be one of {ANTI_LOCKING}, got {self.anti_locking!r}")
         for name in ("beta", "gamma", "flip", "cg_tol", "safety"):
             object.__setattr__(self, name, _finite(f"solver.{name}", getattr(self, name)))
         _require(0 < self.gamma <= 1 and 0 <= self.beta <= 0.5,

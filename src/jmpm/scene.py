@@ -39,6 +39,7 @@ __all__ = [
     "Table",
     "SurfaceLoad",
     "SettlementGauge",
+    "RigidFooting",
     "Scene",
 ]
 
@@ -380,6 +381,42 @@ class SettlementGauge:
         _require(isinstance(self.name, str), f"gauge.name must be a string, got {self.name!r}")
 
 
+@dataclass(frozen=True)
+class RigidFooting:
+    """A rigid strip footing on the body's top surface over x0 <= x <= x1 [m], driven at a
+    prescribed settlement rate (displacement control).
+
+    The grid nodes on the surface under the footing move with it: vertically at `velocity`, and
+    for a rough footing (``rough=True``) not at all horizontally (a smooth one, the default, leaves
+    the soil free to slide).  The surface under it must lie on a grid line at the start.
+    `Result.footing_force` is the vertical reaction the soil gives (kN per metre out of plane,
+    compression positive; a half model gives half) and `Result.footing_settlement` the footing's
+    settlement [m, positive downward].
+
+    Args:
+        x0, x1: the footing's extent [m], x1 > x0.
+        velocity: settlement rate [m/s], positive downward: a number (constant from t = 0) or a
+            `Step`, `Ramp` or `Table` time function of it.
+        rough: tie the horizontal motion of the soil under the footing too.
+        name: a label.
+    """
+
+    x0: float
+    x1: float
+    velocity: float | TimeFunction = 0.0
+    rough: bool = False
+    name: str = ""
+
+    def __post_init__(self):
+        object.__setattr__(self, "x0", _finite("footing.x0", self.x0))
+        object.__setattr__(self, "x1", _finite("footing.x1", self.x1))
+        _require(self.x1 > self.x0, f"a footing needs x1 > x0, got {self.x0}..{self.x1}")
+        if not isinstance(self.velocity, (Step, Ramp, Table)):
+            object.__setattr__(self, "velocity", Step(_finite("footing.velocity", self.velocity)))
+        _require(isinstance(self.rough, bool), f"footing.rough must be True or False, got {self.rough!r}")
+        _require(isinstance(self.name, str), f"footing.name must be a string, got {self.name!r}")
+
+
 # --------------------------------------------------------------------------------------------
 # Scene
 # --------------------------------------------------------------------------------------------
@@ -414,6 +451,7 @@ class Scene:
             the bodies.
         sensors: pore-pressure sensors, points (x, y) [m] in the initial configuration, inside a
             body or on its boundary; they move with the soil.
+        footings: rigid footings (`jmpm.RigidFooting`), each on the top surface, on a grid line.
         solver: the numerics (`jmpm.SolverOptions`: integrator, Newmark constants, FLIP, CG
             tolerance and preconditioner, multigrid and loop settings, dt safety factor).
         output: what is stored besides gauges and sensors (`jmpm.OutputOptions(save_fields=...)`).
@@ -439,6 +477,7 @@ class Scene:
     g: float = 9.81
     gauges: tuple[SettlementGauge, ...] = ()
     sensors: tuple[tuple[float, float], ...] = ()
+    footings: tuple[RigidFooting, ...] = ()
     solver: SolverOptions = field(default_factory=SolverOptions)
     output: OutputOptions = field(default_factory=OutputOptions)
     name: str = "scene"
@@ -448,6 +487,7 @@ class Scene:
         object.__setattr__(self, "bodies", bodies)
         object.__setattr__(self, "loads", _items("loads", self.loads))
         object.__setattr__(self, "gauges", _items("gauges", self.gauges))
+        object.__setattr__(self, "footings", _items("footings", self.footings))
         sensors = []
         for i, s in enumerate(_items("sensors", self.sensors)):
             pt = _items(f"sensors[{i}]", s)
@@ -506,6 +546,11 @@ class Scene:
             _require(isinstance(gg, SettlementGauge), f"gauges[{i}] must be a jmpm.SettlementGauge")
             self._require_on_surface(f"gauges[{i}] ({gg.name or 'unnamed'}) on x = {gg.x0:g}..{gg.x1:g} m",
                                      gg.x0, gg.x1)
+        for i, ft in enumerate(self.footings):
+            _require(isinstance(ft, RigidFooting), f"footings[{i}] must be a jmpm.RigidFooting")
+            where = f"footings[{i}] ({ft.name or 'unnamed'}) on x = {ft.x0:g}..{ft.x1:g} m"
+            self._require_on_surface(where, ft.x0, ft.x1)
+            self.footing_row(i)  # on a grid line, over grid nodes
         for i, s in enumerate(self.sensors):
             _require(x_min <= s[0] <= x_max and y_min <= s[1] <= y_max, f"sensors[{i}] at {s} m is outside the grid")
             _require(bool(self.in_material(np.array([s]))[0]),
@@ -513,6 +558,26 @@ class Scene:
                      f"body or on its boundary")
 
     # -- derived quantities --------------------------------------------------------------------
+
+    def footing_row(self, i: int) -> tuple[int, np.ndarray]:
+        """(grid row j, node columns (n,)) of the nodes under footing i: the surface must be flat and
+        on a grid line there, and the footing must cover at least one node."""
+        ft = self.footings[i]
+        gr = self.grid
+        h, (x0g, y0g) = gr.cell_size, gr.origin
+        where = f"footings[{i}] ({ft.name or 'unnamed'}) on x = {ft.x0:g}..{ft.x1:g} m"
+        xs = np.linspace(ft.x0, ft.x1, 9)
+        y, _ = self.top_surface(xs)
+        _require(np.ptp(y) <= 1e-9 * max(1.0, abs(y[0])), f"{where}: the surface under a rigid footing must be flat")
+        j = (y[0] - y0g) / h
+        _require(abs(j - round(j)) <= 1e-6, f"{where}: the surface under it (y = {y[0]:g} m) must be on a grid line "
+                 f"(y0 + j * {h:g} m)")
+        tol = 1e-9 * max(1.0, abs(ft.x0) + abs(ft.x1))
+        cols = np.arange(gr.shape[0] + 1)
+        xn = x0g + cols * h
+        cols = cols[(xn >= ft.x0 - tol) & (xn <= ft.x1 + tol)]
+        _require(len(cols) >= 1, f"{where} covers no grid node: widen it or refine the grid")
+        return int(round(j)), cols
 
     @property
     def sensor_positions(self) -> np.ndarray:

@@ -30,6 +30,8 @@ Example (the built-in scenes are in examples/*.toml)::
 
     [material]                   # E kPa, nu -, rho Mg/m3, k m/s, porosity -, Kf kPa, rho_w Mg/m3
     E = 4350.0
+    # model = "mohr_coulomb"     # elasto-plastic: cohesion kPa, friction_angle deg, dilation_angle deg,
+    # cohesion = 10.0            # tension_cutoff kPa (optional); the default model is "linear_elastic"
 
     [walls]                      # fixed | roller | free
     left = "roller"
@@ -45,6 +47,12 @@ Example (the built-in scenes are in examples/*.toml)::
     name = "crest"
     x0 = 0.0
     x1 = 2.0
+
+    [[footings]]                 # rigid strip on the surface over x0..x1 [m], pushed down at velocity m/s
+    x0 = 0.0
+    x1 = 0.5
+    velocity = 0.01              # or ramp = { q = 0.01, t_ramp = 1.0 } (m/s), table = {...}
+    rough = false
 
 Files of earlier versions, with beta, gamma, flip, cg_tol, cg_maxiter, preconditioner and
 save_fields at the top level, are read the same.  Errors name the file, the key and what was
@@ -66,6 +74,7 @@ from .scene import (
     Polygon,
     Ramp,
     Rectangle,
+    RigidFooting,
     Scene,
     SettlementGauge,
     Step,
@@ -100,12 +109,15 @@ _TOP = {
     "drainage": (dict, "a table"),
     "loads": (list, "an array of tables [[loads]]"),
     "gauges": (list, "an array of tables [[gauges]]"),
+    "footings": (list, "an array of tables [[footings]]"),
 }
 _GRID = {"cell_size": ((int, float), "m"), "shape": (list, "[nx, ny] cells"), "origin": (list, "[x0, y0] in m")}
 _MATERIAL = {
     "E": ((int, float), "kPa"), "nu": ((int, float), "-, 0 <= nu < 0.5"), "rho": ((int, float), "Mg/m3"),
     "k": ((int, float), "m/s"), "porosity": ((int, float), "-, 0 < n < 1"), "Kf": ((int, float), "kPa"),
-    "rho_w": ((int, float), "Mg/m3"),
+    "rho_w": ((int, float), "Mg/m3"), "model": (str, "\"linear_elastic\" or \"mohr_coulomb\""),
+    "cohesion": ((int, float), "kPa"), "friction_angle": ((int, float), "degrees"),
+    "dilation_angle": ((int, float), "degrees"), "tension_cutoff": ((int, float), "kPa"),
 }
 _WALLS = {s: (str, "\"fixed\", \"roller\" or \"free\"") for s in WALLS}
 _DRAINAGE = {s: (bool, "true (drained) or false (impermeable)") for s in WALLS}
@@ -113,7 +125,8 @@ _BODY = {"rectangle": (list, "[x0, y0, x1, y1] in m"), "polygon": (list, "[[x, y
 _LOAD = {"x0": ((int, float), "m"), "x1": ((int, float), "m"), "step": (dict, "{ q = kPa }"),
          "ramp": (dict, "{ q = kPa, t_ramp = s }"), "table": (dict, "{ times = [s], values = [kPa] }")}
 _SOLVER = {
-    "integrator": (str, "\"explicit\""), "beta": ((int, float), "Newmark beta"), "gamma": ((int, float), "Newmark gamma"),
+    "integrator": (str, "\"explicit\""), "shape_functions": (str, "\"gimp\" or \"linear\""),
+    "anti_locking": (str, "\"none\" or \"bbar\""), "beta": ((int, float), "Newmark beta"), "gamma": ((int, float), "Newmark gamma"),
     "flip": ((int, float), "FLIP fraction 0..1"), "cg_tol": ((int, float), "relative tolerance"),
     "cg_maxiter": (int, "an integer"), "preconditioner": (str, "\"auto\", \"jacobi\" or \"multigrid\""),
     "auto_multigrid_cells": (int, "cells"), "multigrid_cycle": (str, "\"W\" or \"V\""),
@@ -122,6 +135,38 @@ _SOLVER = {
 }
 _OUTPUT = {"save_fields": (bool, "true or false")}
 _GAUGE = {"name": (str, "a label"), "x0": ((int, float), "m"), "x1": ((int, float), "m")}
+
+
+_FOOTING = {"name": (str, "a label"), "x0": ((int, float), "m"), "x1": ((int, float), "m"),
+            "velocity": ((int, float), "m/s, positive downward"), "step": (dict, "{ q = m/s }"),
+            "ramp": (dict, "{ q = m/s, t_ramp = s }"), "table": (dict, "{ times = [s], values = [m/s] }"),
+            "rough": (bool, "true or false")}
+_MODELS = ("linear_elastic", "mohr_coulomb")
+
+
+def _time_function(where: str, kind: str, spec: dict):
+    """A Step, Ramp or Table from its table in a scene file."""
+    try:
+        return {"step": lambda s: Step(**s), "ramp": lambda s: Ramp(**s),
+                "table": lambda s: Table(tuple(s["times"]), tuple(s["values"]))}[kind](spec)
+    except (TypeError, KeyError) as e:
+        raise ConfigError(f"{where}.{kind}: {e}") from None
+
+
+def _material(values: dict):
+    """The [material] table: `Material` (model = "linear_elastic", the default) or `MohrCoulomb`."""
+    values = dict(values)
+    model = values.pop("model", "linear_elastic")
+    if model not in _MODELS:
+        raise ConfigError(f"material.model must be one of {', '.join(_MODELS)}, got {model!r}")
+    strength = [k for k in ("cohesion", "friction_angle", "dilation_angle", "tension_cutoff") if k in values]
+    if model == "linear_elastic":
+        if strength:
+            raise ConfigError(f"material.{strength[0]} needs model = \"mohr_coulomb\"")
+        return Material(**values)
+    from .plasticity import MohrCoulomb
+
+    return MohrCoulomb(**values)
 
 
 def _check(where: str, table: dict, schema: dict, origin: str) -> dict:
@@ -191,7 +236,7 @@ def scene_from_dict(data: dict, origin: str = "<scene>") -> Scene:
                 bodies.append(Rectangle(*r))
             else:
                 bodies.append(Polygon(b["polygon"]))
-        material = Material(**_check("material", data.get("material", {}), _MATERIAL, origin))
+        material = _material(_check("material", data.get("material", {}), _MATERIAL, origin))
         walls = Walls(**_check("walls", data.get("walls", {}), _WALLS, origin))
         drainage = Drainage(**_check("drainage", data.get("drainage", {}), _DRAINAGE, origin))
         loads = []
@@ -200,21 +245,25 @@ def scene_from_dict(data: dict, origin: str = "<scene>") -> Scene:
             kinds = [k for k in ("step", "ramp", "table") if k in ld]
             if len(kinds) != 1 or "x0" not in ld or "x1" not in ld:
                 raise ConfigError(f"loads[{i}] needs x0, x1 (m) and exactly one of step, ramp, table")
-            spec = ld[kinds[0]]
-            try:
-                q = {"step": lambda s: Step(**s), "ramp": lambda s: Ramp(**s),
-                     "table": lambda s: Table(tuple(s["times"]), tuple(s["values"]))}[kinds[0]](spec)
-            except (TypeError, KeyError) as e:
-                raise ConfigError(f"loads[{i}].{kinds[0]}: {e}") from None
-            loads.append(SurfaceLoad(ld["x0"], ld["x1"], q))
+            loads.append(SurfaceLoad(ld["x0"], ld["x1"], _time_function(f"loads[{i}]", kinds[0], ld[kinds[0]])))
         gauges = []
         for i, gg in enumerate(data.get("gauges", [])):
             _check(f"gauges[{i}]", gg, _GAUGE, origin)
             if "x0" not in gg:
                 raise ConfigError(f"gauges[{i}] needs x0 (m)")
             gauges.append(SettlementGauge(gg["x0"], gg.get("x1"), gg.get("name", "")))
+        footings = []
+        for i, ft in enumerate(data.get("footings", [])):
+            _check(f"footings[{i}]", ft, _FOOTING, origin)
+            kinds = [k for k in ("velocity", "step", "ramp", "table") if k in ft]
+            if len(kinds) != 1 or "x0" not in ft or "x1" not in ft:
+                raise ConfigError(f"footings[{i}] needs x0, x1 (m) and exactly one of velocity, step, ramp, table (m/s)")
+            v = ft[kinds[0]] if kinds[0] == "velocity" else _time_function(f"footings[{i}]", kinds[0], ft[kinds[0]])
+            footings.append(RigidFooting(ft["x0"], ft["x1"], velocity=v, rough=ft.get("rough", False),
+                                         name=ft.get("name", "")))
         kw = {k: data[k] for k in _TOP if k in data and k not in
-              ("grid", "bodies", "material", "walls", "drainage", "loads", "gauges", "sensors", "solver", "output")}
+              ("grid", "bodies", "material", "walls", "drainage", "loads", "gauges", "sensors", "solver", "output",
+               "footings")}
         solver = _check("solver", data.get("solver", {}), _SOLVER, origin)
         output = _check("output", data.get("output", {}), _OUTPUT, origin)
         for key, table in (("solver", SOLVER_KEYS), ("output", OUTPUT_KEYS)):
@@ -225,7 +274,7 @@ def scene_from_dict(data: dict, origin: str = "<scene>") -> Scene:
         kw = split_legacy(kw)  # older files: beta, cg_tol, save_fields, ... at the top
         sensors = data.get("sensors", [])
         return Scene(grid=grid, bodies=tuple(bodies), material=material, walls=walls, drainage=drainage,
-                     loads=tuple(loads), gauges=tuple(gauges), sensors=sensors, **kw)
+                     loads=tuple(loads), gauges=tuple(gauges), sensors=sensors, footings=tuple(footings), **kw)
     except ConfigError as e:
         msg = str(e)
         raise ConfigError(msg if msg.startswith(origin) else f"{origin}: {msg}") from None
@@ -261,21 +310,30 @@ def dump_scene(scene: Scene) -> str:
             lines.append(f"rectangle = {_fmt([b.x0, b.y0, b.x1, b.y1])}")
         else:
             lines.append(f"polygon = {_fmt([list(p) for p in b.vertices])}")
-    lines += ["", "[material]"] + [f"{k} = {_fmt(getattr(scene.material, k))}" for k in _MATERIAL]
+    mat = scene.material
+    lines += ["", "[material]"]
+    if type(mat).__name__ == "MohrCoulomb":
+        lines.append('model = "mohr_coulomb"')
+    lines += [f"{k} = {_fmt(getattr(mat, k))}" for k in _MATERIAL if k != "model" and getattr(mat, k, None) is not None]
     lines += ["", "[walls]"] + [f"{k} = {_fmt(getattr(scene.walls, k))}" for k in _WALLS]
     lines += ["", "[drainage]"] + [f"{k} = {_fmt(getattr(scene.drainage, k))}" for k in _DRAINAGE]
     for ld in scene.loads:
         lines += ["", "[[loads]]", f"x0 = {_fmt(ld.x0)}", f"x1 = {_fmt(ld.x1)}"]
-        q = ld.q
-        if isinstance(q, Step):
-            lines.append(f"step = {{ q = {_fmt(float(q.q))} }}")
-        elif isinstance(q, Ramp):
-            lines.append(f"ramp = {{ q = {_fmt(float(q.q))}, t_ramp = {_fmt(float(q.t_ramp))} }}")
-        else:
-            lines.append(f"table = {{ times = {_fmt(list(q.times))}, values = {_fmt(list(q.values))} }}")
+        lines.append(_time_function_line(ld.q))
     for gg in scene.gauges:
         lines += ["", "[[gauges]]", f"name = {_fmt(gg.name)}", f"x0 = {_fmt(gg.x0)}", f"x1 = {_fmt(gg.x1)}"]
+    for ft in scene.footings:
+        lines += ["", "[[footings]]", f"name = {_fmt(ft.name)}", f"x0 = {_fmt(ft.x0)}", f"x1 = {_fmt(ft.x1)}",
+                  f"rough = {_fmt(ft.rough)}", _time_function_line(ft.velocity)]
     return "\n".join(lines) + "\n"
+
+
+def _time_function_line(q) -> str:
+    if isinstance(q, Step):
+        return f"step = {{ q = {_fmt(float(q.q))} }}"
+    if isinstance(q, Ramp):
+        return f"ramp = {{ q = {_fmt(float(q.q))}, t_ramp = {_fmt(float(q.t_ramp))} }}"
+    return f"table = {{ times = {_fmt(list(q.times))}, values = {_fmt(list(q.values))} }}"
 
 
 __all__ = ["load_scene", "scene_from_dict", "scene_from_text", "dump_scene"]

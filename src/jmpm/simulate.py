@@ -22,6 +22,7 @@ import numpy as np
 
 from ._pytree import pytree, static
 from .model import Model, Params, discretize
+from .plasticity import check_mohr_coulomb_values
 from .pressure import cell_sum, sample_cell_field
 from .scene import ConfigError, Scene, check_material_values
 from .shape import support
@@ -71,9 +72,15 @@ class Result:
         settlements: (n_frames, n_gauges) settlement of each gauge [m, positive downward].
         pore_pressure: (n_frames, n_sensors) excess pore pressure at the sensors [kPa,
             compression positive], columns in the order of `scene.sensors`.
+        footing_force: (n_frames, n_footings) vertical force of each rigid footing on the soil [kN
+            per metre out of plane, compression positive], of the modelled part (a half model gives
+            half): the mean over the output interval before each frame.
+        footing_settlement: (n_frames, n_footings) settlement of each footing [m, positive downward].
         fields: dict of per-frame particle fields when `scene.save_fields` (positions "x" [m],
             displacement "u" [m], pressure "p" [kPa], effective stress "sigma" (xx, yy, xy, zz)
-            [kPa], volume "vol" [m2]) and the cell pressure "p_cell" [kPa]; else empty.
+            [kPa], volume "vol" [m2], deformation gradient "F"; with an elasto-plastic law also
+            "plastic_strain" (xx, yy, xy, zz) and "eq_plastic_strain" [-]) and the cell pressure
+            "p_cell" [kPa]; else empty.
         status: int failure bits (0 = fine).  max_residual: largest relative CG residual.
         final: the solver `State` at the end (for restarts and inspection).
         scene: the scene that was run.
@@ -83,6 +90,8 @@ class Result:
     times: jnp.ndarray
     settlements: jnp.ndarray
     pore_pressure: jnp.ndarray
+    footing_force: jnp.ndarray
+    footing_settlement: jnp.ndarray
     fields: dict
     status: jnp.ndarray
     max_residual: jnp.ndarray
@@ -139,7 +148,14 @@ def _frame_outputs(params: Params, model: Model, state: State):
             x=model.x0_p + state.u_p, u=state.u_p, p=state.p_p, sigma=state.sigma_p, vol=state.vol_p, F=state.F_p,
             p_cell=state.p_E
         )
-    return settle, pp, fields
+        # the law's per-particle state that has a name in the saved fields (plastic strains)
+        fields.update({k: v for k, v in state.law.items() if k in ("plastic_strain", "eq_plastic_strain")})
+    # the mean force over the output interval (a driven row that changes makes the force of single
+    # steps jump: jmpm.footing); at t = 0 the force of the state
+    interval = model.save_every * model.dt
+    mean_force = jnp.where(state.step > 0, state.footing_impulse / interval, state.footing_force)
+    foot = jnp.stack([mean_force, state.footing_u], axis=1)  # (n_f, 2)
+    return settle, pp, foot, fields
 
 
 @jax.jit
@@ -149,6 +165,7 @@ def _run(params: Params, model: Model, state0: State):
 
     @jax.checkpoint
     def one_frame(state):
+        state = dataclasses.replace(state, footing_impulse=jnp.zeros_like(state.footing_impulse))
         state, _ = jax.lax.scan(one_step, state, None, length=model.save_every, unroll=model.unroll)
         return state
 
@@ -156,10 +173,10 @@ def _run(params: Params, model: Model, state0: State):
         state = one_frame(state)
         return state, _frame_outputs(params, model, state)
 
-    final, (settle, pp, fields) = jax.lax.scan(frame, state0, None, length=model.n_intervals)
+    final, (settle, pp, foot, fields) = jax.lax.scan(frame, state0, None, length=model.n_intervals)
     # the outputs of the state the loop started from (the frame at t = 0 of a run from rest), in the
     # same program: no second compilation for it
-    return final, _frame_outputs(params, model, state0), settle, pp, fields
+    return final, _frame_outputs(params, model, state0), settle, pp, foot, fields
 
 
 def _with_initial_frame(first, rest):
@@ -197,6 +214,8 @@ def validate_run(params: Params, scene: Scene, *, check_stability: bool = True) 
         if not math.isfinite(v):
             raise ConfigError(f"params.{name} = {v} is not finite")
     check_material_values(vals, "params.")
+    if "cohesion" in vals:
+        check_mohr_coulomb_values(vals, "params.")
     dt, gamma = scene.time_step, scene.solver.gamma
     c = gamma * dt - vals["k"] / scene.g
     if c <= 0 and scene.water:
@@ -299,12 +318,14 @@ def simulate(params: Params, scene: Scene, *, throw: bool = True, dtype=None, ch
     dt_ = model.x0_p.dtype
     p = params.resolve(scene.material, dt_)
     state0 = initial_state(p, model)
-    final, first, settle, pp, fields = _run(p, model, state0)
-    settle, pp, fields = _with_initial_frame(first, (settle, pp, fields))
+    final, first, settle, pp, foot, fields = _run(p, model, state0)
+    settle, pp, foot, fields = _with_initial_frame(first, (settle, pp, foot, fields))
     result = Result(
         times=jnp.asarray(scene.frame_times, dtype=dt_),
         settlements=settle,
         pore_pressure=pp,
+        footing_force=foot[..., 0],
+        footing_settlement=foot[..., 1],
         fields=fields,
         status=final.status,
         max_residual=final.max_residual,
@@ -337,7 +358,7 @@ class CompiledRun:
     _state0: State
 
     def __call__(self):
-        final, _, settle, pp, fields = jax.block_until_ready(self._compiled(self.params, self.model, self._state0))
+        final, _, settle, pp, _, fields = jax.block_until_ready(self._compiled(self.params, self.model, self._state0))
         return final, settle, pp, fields
 
 
@@ -395,12 +416,13 @@ def simulate_chunks(params: Params, scene: Scene, frames_per_chunk: int = 50, *,
             p = params.resolve(scene.material, model.x0_p.dtype)
             if state is None:
                 state = initial_state(p, model)
-        state, first, settle, pp, fields = _run(p, model, state)
+        state, first, settle, pp, foot, fields = _run(p, model, state)
         _raise_on_status(state.status, state.max_residual)
         if done == 0:  # the first chunk also carries the frame at t = 0
-            settle, pp, fields = _with_initial_frame(first, (settle, pp, fields))
+            settle, pp, foot, fields = _with_initial_frame(first, (settle, pp, foot, fields))
             n += 1
         times = scene.output_interval * np.arange(done, done + n, dtype=float)
         done += n
         yield dict(times=times, settlements=np.asarray(settle), pore_pressure=np.asarray(pp),
+                   footing_force=np.asarray(foot)[..., 0], footing_settlement=np.asarray(foot)[..., 1],
                    fields={k: np.asarray(v) for k, v in fields.items()}, state=state, frames_done=done)

@@ -26,6 +26,7 @@ from . import material as mat
 from ._fusion import materialise
 from ._pytree import pytree
 from .constitutive import update_particles
+from .footing import driven_motion, footing_forces, table_at
 from .grid import locate
 from .model import Model, Params
 from .pressure import (
@@ -88,6 +89,10 @@ class State:
         p_E: (n_cells,) last cell pressure [kPa].
         dp_E: (n_cells,) last step's pressure change [kPa] (warm start of the next solve).
         u_t: (n_t, 2) tracer displacement [m].
+        footing_force: (n_f,) vertical force of each rigid footing on the soil in the last step
+            [kN/m], compression positive.  footing_impulse: (n_f,) its time integral since the
+            last output frame [kN s/m] (frames report the mean force over their interval).
+            footing_u: (n_f,) footing settlement [m], positive down.
         law: the constitutive law's per-particle state (`jmpm.constitutive`; {} for linear elasticity).
         step: int32 steps taken.  status: int32 failure bits.  max_residual: largest measured
             relative CG residual so far.  cg_iterations: int32 CG iterations summed over all
@@ -104,6 +109,9 @@ class State:
     p_E: jnp.ndarray
     dp_E: jnp.ndarray
     u_t: jnp.ndarray
+    footing_force: jnp.ndarray
+    footing_impulse: jnp.ndarray
+    footing_u: jnp.ndarray
     law: dict
     step: jnp.ndarray
     status: jnp.ndarray
@@ -132,6 +140,9 @@ def initial_state(params: Params, model: Model) -> State:
         p_E=jnp.zeros((model.spec.n_cells,), dt),
         dp_E=jnp.zeros((model.spec.n_cells,), dt),
         u_t=jnp.zeros_like(model.x0_t),
+        footing_force=jnp.zeros((model.footing_w.shape[0],), dt),
+        footing_impulse=jnp.zeros((model.footing_w.shape[0],), dt),
+        footing_u=jnp.zeros((model.footing_w.shape[0],), dt),
         law=model.law.init_state(params, n_p, dt),
         step=jnp.zeros((), jnp.int32),
         status=jnp.zeros((), jnp.int32),
@@ -142,20 +153,14 @@ def initial_state(params: Params, model: Model) -> State:
 
 
 def load_at(model: Model, t) -> jnp.ndarray:
-    """Load value of each surface load at time t: (n_loads,) [kPa].
-
-    The tables are piecewise linear (held constant before the first and after the last time, a
-    zero-length segment is a jump), written as a sum of clipped ramps so that it fuses into one
-    elementwise kernel (same values as `numpy.interp`)."""
-    ts, vs = model.load_times, model.load_values
-    seg = ts[:, 1:] - ts[:, :-1]
-    frac = jnp.where(seg > 0, jnp.clip((t - ts[:, :-1]) / jnp.where(seg > 0, seg, 1.0), 0.0, 1.0),
-                     (t >= ts[:, 1:]).astype(ts.dtype))
-    return vs[:, 0] + jnp.sum((vs[:, 1:] - vs[:, :-1]) * frac, axis=1)
+    """Load value of each surface load at time t: (n_loads,) [kPa] (piecewise linear tables, the same
+    values as `numpy.interp`; `jmpm.footing.table_at`)."""
+    return table_at(model.load_times, model.load_values, t)
 
 
 def _pressure_and_acceleration(params, model, gamma, state, sup, minv_I, f_I, v_star):
-    """Steps 3-4: cell pressure p^n from the particles, the Schur system for p^{n+1}, a = M^-1 (f + G p).
+    """Steps 3-4: cell pressure p^n from the particles, the Schur system for p^{n+1}, the nodal
+    force f + G p (the acceleration is M^-1 times it).
 
     Every cell sums over the pieces of material in it (`jmpm.shape`): its volume V_E, pressure,
     pore volume (the porosity follows the volume, n = 1 - (1 - n0) V0 / V: incompressible grains),
@@ -188,9 +193,22 @@ def _pressure_and_acceleration(params, model, gamma, state, sup, minv_I, f_I, v_
     p_E, rel_res, converged, iterations = solve_pressure(
         spec, system, rhs, p_n, model.solver.cg_tol, model.cg_maxiter, state.dp_E, model.solver.preconditioner,
         model.solver)
-    a_I = minv_I * (f_I + apply_G(spec, G_E, p_E))
+    force_I = f_I + apply_G(spec, G_E, p_E)
     bits = jnp.where(converged, 0, CG_NOT_CONVERGED) | jnp.where(c > 0, 0, C_NOT_POSITIVE)
-    return p_E, p_E - p_n, a_I, rel_res, bits, iterations
+    return p_E, p_E - p_n, force_I, rel_res, bits, iterations
+
+
+def cell_averaged_volumetric(spec, sup, vol_p, grad_p):
+    """B-bar: ``grad_p`` (n_p, 2, 2) with its trace replaced by the volume-weighted mean trace over
+    the cells the point's pieces lie in (each cell's mean over all the material in it, taken back
+    to the point with its pieces' fractions); the deviatoric part is the point's own."""
+    ev = grad_p[:, 0, 0] + grad_p[:, 1, 1]
+    w = vol_p[:, None] * sup.frac  # (n_p, P)
+    rows = jnp.stack([w, w * ev[:, None]], axis=2).reshape(-1, 2)
+    sums = cell_sum(spec, sup.cell.reshape(-1), rows)
+    ev_E = jnp.where(sums[:, 0] > 0, sums[:, 1] / jnp.where(sums[:, 0] > 0, sums[:, 0], 1.0), 0.0)
+    ev_bar = jnp.sum(sup.frac * ev_E[sup.cell], axis=1)
+    return grad_p + (0.5 * (ev_bar - ev))[:, None, None] * jnp.eye(2, dtype=grad_p.dtype)[None]
 
 
 def step(params: Params, model: Model, state: State) -> State:
@@ -235,11 +253,21 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
     minv_I = free_I / safe_m[:, None]
     v_I = minv_I * mv_I
     a_n = free_I * state.a_I
+    if model.has_footings:  # footing nodes: prescribed like fixed ones, moving with the footing (jmpm.footing)
+        w_f, presc, v_pres, a_pres, vf_n, vf_np1 = driven_motion(model, state.step, state.footing_u, v_I)
+        presc = presc > 0
+        free_I = jnp.where(presc, 0.0, free_I)
+        minv_I = jnp.where(presc, 0.0, minv_I)
+        v_I = jnp.where(presc, v_pres, v_I)
+        a_n = jnp.where(presc, a_pres, a_n)
 
     # 2. forces with the effective stress at the Newmark predictor (loads and gravity if the scene has them)
     du_pred = dt * v_I + dt**2 * (0.5 - beta) * a_n
     grad_pred = gather_gradient(nodes_p, dN_p, materialise(du_pred, state.step))
-    _, sigma_pred = update_particles(law, params, state.law, state.sigma_p, mat.midpoint_gradient(grad_pred), dt)  # trial
+    grad_pred = mat.midpoint_gradient(grad_pred)
+    if model.solver.anti_locking == "bbar":
+        grad_pred = cell_averaged_volumetric(spec, sup, state.vol_p, grad_pred)
+    _, sigma_pred = update_particles(law, params, state.law, state.sigma_p, grad_pred, dt)  # trial
     f_rows = stress_force_rows(state.vol_p, materialise(sigma_pred, state.step), dN_p)
     f_nodes = nodes_p
     x_t = model.x0_t + state.u_t
@@ -258,12 +286,17 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
     v_star = v_I + (1 - gamma) * dt * a_n
     if model.water:
         # 3.-4. cell pressure from the particles, momentum + continuity: the Schur pressure system
-        p_E, dp_E, a_I, rel_res, solve_bits, iterations = _pressure_and_acceleration(
+        p_E, dp_E, force_I, rel_res, solve_bits, iterations = _pressure_and_acceleration(
             params, model, gamma, state, sup, minv_I, f_I, v_star)
     else:  # dry: no pore water, nothing to solve
-        p_E, dp_E = state.p_E, state.dp_E
-        a_I = minv_I * f_I
+        p_E, dp_E, force_I = state.p_E, state.dp_E, f_I
         rel_res, solve_bits, iterations = jnp.zeros((), f_I.dtype), 0, jnp.zeros((), jnp.int32)
+    a_I = minv_I * force_I
+    footing_force, footing_u = state.footing_force, state.footing_u
+    if model.has_footings:
+        a_I = jnp.where(presc, a_pres, a_I)
+        footing_force = footing_forces(w_f, m_I, a_pres, force_I)
+        footing_u = state.footing_u + 0.5 * dt * (vf_n + vf_np1)
 
     # 5. Newmark update on the grid
     v_new = v_star + gamma * dt * a_I
@@ -275,6 +308,8 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
     # the increment's gradient on the mid-step configuration (Hughes and Winget): its symmetric part
     # sums to the logarithmic strain over a path, however large or oscillating
     grad_mid = mat.midpoint_gradient(grad_du)
+    if model.solver.anti_locking == "bbar":
+        grad_mid = cell_averaged_volumetric(spec, sup, state.vol_p, grad_mid)
     law_state, sigma_law = update_particles(law, params, state.law, state.sigma_p, grad_mid, dt)
     spin = jax.vmap(mat.jaumann_rotation)(state.sigma_p, grad_mid)
     sigma_new = sigma_law + spin  # the objective (Jaumann) rate: rotate the stress with the spin
@@ -306,6 +341,9 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
         p_E=p_E,
         dp_E=dp_E,
         u_t=u_t,
+        footing_force=footing_force,
+        footing_impulse=state.footing_impulse + dt * footing_force,
+        footing_u=footing_u,
         law=law_state,
         step=state.step + 1,
         status=status,

@@ -1,0 +1,117 @@
+"""Rigid footings under displacement control: prescribed nodal velocities and their reaction.
+
+A `jmpm.RigidFooting` prescribes the velocity of grid nodes under it (the vertical component, and
+the horizontal one, zero, for a rough footing): in each of its columns one node of the cell its
+base is in now (y_base = y_0 - settlement), the one nearer to the base, driven so that the
+velocity interpolated at the base is the footing's (`driven_motion`); the other node keeps its
+own.  The soil surface under the footing then moves with it wherever the base is in the cell.
+Driven components are treated like fixed ones in the step (no mass inverse: the pressure solve
+sees them as boundary velocities) but carry the driven velocity, with a constant acceleration
+over the step.  The footing force is the reaction of the driven nodes,
+-sum_I (m_I a_I - (f_I + (G p)_I))_y over them [kN/m], compression positive.
+
+Measured alternatives (`tests/test_footing.py` cases): prescribing the velocity of the initial
+surface row only, the surface lags behind the footing once it has moved down and the lag is
+frozen in when the row changes (-10% in the force of an oedometric column at 10% strain);
+prescribing both rows of the cell makes the slice under the base rigid (+15% on Prandtl's bearing
+capacity at h = B / 10); a point force at the base shared by both rows (a velocity constraint)
+gave +12% on Prandtl at h = B / 10.  The driven row changes when the base passes the middle of a
+cell: the force then jumps for a few steps (up to 10% on the oedometric column).
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+
+
+def footing_arrays(scene, spec) -> dict:
+    """Host arrays of the scene's footings: ``footing_w`` (n_f, n_nodes) 1 on the nodes of each
+    footing's columns (every row), ``footing_row0`` (n_f,) the grid row of its base at the start,
+    ``footing_rough`` (n_f,) 1 for a rough footing, ``footing_times`` and ``footing_values``
+    (n_f, n_tab) the velocity tables [s], [m/s]."""
+    n_f = len(scene.footings)
+    w = np.zeros((n_f, spec.n_nodes))
+    row0, rough = np.zeros(n_f), np.zeros(n_f)
+    tables = [ft.velocity.table() for ft in scene.footings]
+    n_tab = max([len(t.times) for t in tables] + [2])
+    times, values = np.zeros((n_f, n_tab)), np.zeros((n_f, n_tab))
+    for f, ft in enumerate(scene.footings):
+        j, cols = scene.footing_row(f)
+        nodes = (np.arange(spec.ny + 1)[:, None] * (spec.nx + 1) + cols[None, :]).ravel()
+        if np.any(w[:, nodes] > 0):
+            from .scene import ConfigError
+
+            raise ConfigError(f"footings[{f}] shares grid columns with another footing: keep footings apart")
+        w[f, nodes] = 1.0
+        row0[f], rough[f] = j, float(ft.rough)
+        t, v = list(tables[f].times), list(tables[f].values)
+        while len(t) < n_tab:  # pad: hold the last value
+            t.append(t[-1] + 1.0)
+            v.append(v[-1])
+        times[f], values[f] = t, v
+    return dict(footing_w=w, footing_row0=row0, footing_rough=rough, footing_times=times, footing_values=values)
+
+
+def table_at(times, values, t):
+    """Piecewise-linear tables (n, n_tab) at time t: (n,) (held before the first and after the last
+    time; a zero-length segment is a jump).  A sum of clipped ramps: one elementwise kernel."""
+    seg = times[:, 1:] - times[:, :-1]
+    frac = jnp.where(seg > 0, jnp.clip((t - times[:, :-1]) / jnp.where(seg > 0, seg, 1.0), 0.0, 1.0),
+                     (t >= times[:, 1:]).astype(times.dtype))
+    return values[:, 0] + jnp.sum((values[:, 1:] - values[:, :-1]) * frac, axis=1)
+
+
+def driven_motion(model, step_count, footing_u, v_I):
+    """The nodes the footings drive in the step from t^n = step_count dt, and their motion.
+
+    Each footing's base is at grid height b = row0 - u / h (u its settlement), in the cell between
+    rows lo = floor(b) and lo + 1 at the fraction xi = b - lo.  The row nearer to the base is
+    driven with the velocity that makes the interpolated velocity at the base the footing's,
+    v_drive = (v_f - (1 - w) v_other) / w (w >= 1/2 its weight at the base: 1 - xi or xi), the
+    other row keeping its own velocity v_other (from the momentum at t^n).
+
+    Args:
+        model: the `Model`; step_count: int32 steps taken; footing_u: (n_f,) settlements [m];
+        v_I: (n_nodes, 2) nodal velocities from the momentum [m/s].
+
+    Returns:
+        (w (n_f, n_nodes) 1 on each footing's driven nodes, mask (n_nodes, 2) 1 where prescribed,
+        v^n (n_nodes, 2), a (n_nodes, 2), v_f^n (n_f,), v_f^{n+1} (n_f,)) (settlement rates
+        [m/s] positive downward; nodal velocities with y up).
+    """
+    spec, dt = model.spec, model.dt
+    dtype = model.footing_w.dtype
+    t_n = step_count.astype(dtype) * dt
+    v_n = table_at(model.footing_times, model.footing_values, t_n)
+    v_np1 = table_at(model.footing_times, model.footing_values, t_n + dt)
+    b = model.footing_row0 - footing_u / spec.h
+    lo = jnp.clip(jnp.floor(b + 1e-9), 0, spec.ny - 1)
+    xi = jnp.clip(b - lo, 0.0, 1.0)
+    upper = xi >= 0.5
+    row = lo + upper.astype(dtype)
+    weight = jnp.where(upper, xi, 1.0 - xi)  # of the driven row at the base, >= 1/2
+    node_row = (jnp.arange(spec.n_nodes) // (spec.nx + 1)).astype(dtype)
+    w = model.footing_w * (node_row[None, :] == row[:, None]).astype(dtype)
+    # the other row's vertical velocity, seen from each driven node (one row below or above)
+    stride = spec.nx + 1
+    vy = v_I[:, 1]
+    below = jnp.concatenate([jnp.zeros((stride,), vy.dtype), vy[:-stride]])
+    above = jnp.concatenate([vy[stride:], jnp.zeros((stride,), vy.dtype)])
+    on = jnp.sum(w, axis=0)  # 1 on driven nodes
+    v_other = jnp.where((w.T @ upper.astype(dtype)) > 0, below, above)
+    weight_I = w.T @ weight + (1.0 - on)  # 1 away from the footings
+    vy_n = on * (-(w.T @ v_n) - (1.0 - weight_I) * v_other) / weight_I
+    vy_np1 = on * (-(w.T @ v_np1) - (1.0 - weight_I) * v_other) / weight_I
+    mask = jnp.stack([w.T @ model.footing_rough, on], axis=1)
+    v_pres = jnp.stack([jnp.zeros_like(vy_n), vy_n], axis=1)
+    a_pres = jnp.stack([jnp.zeros_like(vy_n), (vy_np1 - vy_n) / dt], axis=1)
+    return w, mask, v_pres, a_pres, v_n, v_np1
+
+
+def footing_forces(w, m_I, a_I, force_I):
+    """Vertical force of each footing on the soil (n_f,) [kN/m], compression positive: the force its
+    driven nodes w (n_f, n_nodes) need beyond the others, R = m a - (f + G p) (nodal masses m_I,
+    prescribed accelerations a_I, nodal forces force_I = f + G p)."""
+    reaction_y = m_I * a_I[:, 1] - force_I[:, 1]
+    return -(w @ reaction_y)

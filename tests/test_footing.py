@@ -1,0 +1,139 @@
+"""Rigid footings (displacement control) and bearing capacity on Mohr-Coulomb soil.
+
+References independent of the solver: the oedometric force of a footing over a whole column
+(sigma = M ln(stretch), the law's one-dimensional limit); Prandtl's bearing capacity
+(2 + pi) s_u for a smooth strip on weightless Tresca soil, and c N_c with
+N_c = (N_q - 1) cot(phi), N_q = exp(pi tan(phi)) tan^2(45 + phi/2) for a weightless c-phi soil.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+import jmpm
+
+
+def column_under_footing(velocity, strain, h=0.5, rough=False):
+    """A dry elastic column 1 m wide, 4 m high, pushed down over its whole top."""
+    H, W = 4.0, 1.0
+    mat = jmpm.Material(E=1.0e4, nu=0.3, rho=1.8)
+    t_end = strain * H / velocity
+    return jmpm.Scene(grid=jmpm.Grid(cell_size=h, shape=(round(W / h), round(H / h) + 2)),
+                      bodies=(jmpm.Rectangle(0, 0, W, H),), material=mat, water=False,
+                      footings=(jmpm.RigidFooting(0.0, W, velocity=velocity, rough=rough),),
+                      t_end=t_end, output_interval=t_end / 100)
+
+
+def test_footing_over_a_whole_column_gives_the_oedometric_force():
+    """Pushed to 10% strain (the base crosses cells): the settlement is the prescribed one, and the
+    force (the mean over each output interval) converges to W M ln(H / (H - s)), the rate law's 1D
+    limit, under refinement.  (The driven node row changes as the base passes the middle of a
+    cell; the force of single steps then jumps: `jmpm.footing`.)"""
+    velocity, strain = 0.04, 0.1
+    median, worst = [], []
+    for h in (0.5, 0.25):
+        sc = column_under_footing(velocity, strain, h)
+        r = jmpm.simulate(jmpm.Params(), sc)
+        t = np.asarray(r.times)
+        s = np.asarray(r.footing_settlement[:, 0])
+        np.testing.assert_allclose(s, velocity * t, rtol=1e-12, atol=1e-15)
+        expected = 1.0 * sc.material.constrained_modulus * np.log(4.0 / (4.0 - s))
+        F = np.asarray(r.footing_force[:, 0])
+        late = t > 0.3 * t[-1]  # after the start-up ringing
+        err = np.abs(F[late] / expected[late] - 1)
+        median.append(np.median(err))
+        worst.append(err.max())
+    assert median[1] < 0.5 * median[0] and median[1] < 0.02 and worst[1] < worst[0] < 0.1, (median, worst)
+
+
+def test_footing_inputs_are_checked():
+    sc = column_under_footing(0.02, 0.01)
+    with pytest.raises(jmpm.ConfigError, match="grid line"):
+        sc.replace(bodies=(jmpm.Rectangle(0, 0, 1.0, 3.9),))
+    with pytest.raises(jmpm.ConfigError, match="x1 > x0"):
+        jmpm.RigidFooting(1.0, 0.5, velocity=0.01)
+    with pytest.raises(jmpm.ConfigError, match="footing.velocity"):
+        jmpm.RigidFooting(0.0, 0.5, velocity="fast")
+    with pytest.raises(jmpm.ConfigError, match="covers no grid node"):
+        sc.replace(footings=(jmpm.RigidFooting(0.1, 0.2, velocity=0.01),))
+
+
+def strip_on_weightless_soil(h, phi, anti_locking="bbar", c=10.0, velocity=0.02, settlement=0.04):
+    """Half model of a smooth rigid strip B = 1 m wide on weightless, dry Mohr-Coulomb soil
+    (associated flow), pushed down to `settlement` / B."""
+    B = 1.0
+    W, D = (2.5, 2.0) if phi == 0 else (4.0, 2.5)
+    mat = jmpm.MohrCoulomb(E=1.0e4, nu=0.3, rho=1.8, cohesion=c, friction_angle=phi, dilation_angle=phi)
+    t_end = settlement * B / velocity
+    return jmpm.Scene(grid=jmpm.Grid(cell_size=h, shape=(round(W / h), round(D / h) + math.ceil(0.3 / h))),
+                      bodies=(jmpm.Rectangle(0, 0, W, D),), material=mat, water=False,
+                      walls=jmpm.Walls(left="roller", right="roller", bottom="fixed", top="free"),
+                      footings=(jmpm.RigidFooting(0.0, B / 2, velocity=velocity),),
+                      solver=jmpm.SolverOptions(anti_locking=anti_locking), t_end=t_end, output_interval=t_end / 16)
+
+
+def bearing_capacity(scene):
+    """The largest mean footing pressure [kPa] (the half model's force over the half width)."""
+    r = jmpm.simulate(jmpm.Params(), scene)
+    return float(np.max(np.asarray(r.footing_force[:, 0]))) / 0.5
+
+
+def n_c(phi):
+    if phi == 0:
+        return 2 + math.pi
+    t = math.tan(math.radians(phi))
+    n_q = math.exp(math.pi * t) * math.tan(math.radians(45 + phi / 2)) ** 2
+    return (n_q - 1) / t
+
+
+def test_prandtl_tresca_with_and_without_anti_locking():
+    """Smooth strip on weightless Tresca soil: (2 + pi) s_u within 5% with B-bar; without it the
+    isochoric plastic flow locks and the capacity comes out higher, further from Prandtl."""
+    c = 10.0
+    q_bbar = bearing_capacity(strip_on_weightless_soil(0.1, 0.0, "bbar"))
+    q_none = bearing_capacity(strip_on_weightless_soil(0.1, 0.0, "none"))
+    ref = n_c(0.0) * c
+    assert abs(q_bbar / ref - 1) < 0.05, q_bbar / ref
+    assert q_none / ref - 1 > abs(q_bbar / ref - 1), (q_none / ref, q_bbar / ref)
+
+
+@pytest.mark.slow
+def test_prandtl_error_shrinks_with_refinement():
+    ref = n_c(0.0) * 10.0
+    errors = [abs(bearing_capacity(strip_on_weightless_soil(h, 0.0, "bbar")) / ref - 1) for h in (0.2, 0.1, 0.05)]
+    assert errors[2] < errors[1] < errors[0], errors
+
+
+def test_scene_files_and_run_files_carry_footings_and_mohr_coulomb(tmp_path):
+    """A scene with a Mohr-Coulomb soil and a rough footing goes through its TOML text unchanged;
+    the run file keeps the footing histories and the plastic strain fields (VTK too)."""
+    mat = jmpm.MohrCoulomb(E=1.0e4, nu=0.3, rho=1.8, cohesion=5.0, friction_angle=25.0, dilation_angle=5.0,
+                           tension_cutoff=1.0)
+    sc = column_under_footing(0.04, 0.01).replace(
+        material=mat, footings=(jmpm.RigidFooting(0.0, 1.0, velocity=jmpm.Ramp(0.04, 0.2), rough=True, name="f"),),
+        output=jmpm.OutputOptions(save_fields=True))
+    assert jmpm.scenefile.scene_from_text(jmpm.dump_scene(sc)) == sc
+    text = jmpm.dump_scene(sc).replace('model = "mohr_coulomb"\n', "")
+    with pytest.raises(jmpm.ConfigError, match="mohr_coulomb"):
+        jmpm.scenefile.scene_from_text(text)
+    r = jmpm.simulate(jmpm.Params(), sc)
+    path = jmpm.io.save(r, str(tmp_path / "run.h5"))
+    run = jmpm.io.load(path)
+    np.testing.assert_array_equal(run["footing_force"], np.asarray(r.footing_force))
+    np.testing.assert_array_equal(run["footing_settlement"], np.asarray(r.footing_settlement))
+    assert run["fields"]["eq_plastic_strain"].shape == (len(r.times), r.fields["x"].shape[1])
+    files = jmpm.io.export_vtk(path, str(tmp_path / "vtk"))
+    assert files
+
+
+def test_params_reach_the_strength_and_are_checked():
+    """Params.cohesion changes the answer (traced leaf), and a strength value for an elastic soil is refused."""
+    sc = strip_on_weightless_soil(0.25, 0.0, "bbar", settlement=0.02)
+    q_weak = float(np.max(np.asarray(jmpm.simulate(jmpm.Params(cohesion=5.0), sc).footing_force)))
+    q_strong = float(np.max(np.asarray(jmpm.simulate(jmpm.Params(), sc).footing_force)))
+    assert q_weak < 0.75 * q_strong
+    with pytest.raises(jmpm.ConfigError, match="cohesion"):
+        jmpm.simulate(jmpm.Params(cohesion=5.0), column_under_footing(0.04, 0.01))
+    with pytest.raises(jmpm.ConfigError, match="friction_angle"):
+        jmpm.simulate(jmpm.Params(friction_angle=95.0), sc)
