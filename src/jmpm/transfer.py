@@ -29,9 +29,9 @@ def scatter_to_nodes(n_nodes: int, nodes_p: jnp.ndarray, w_p: jnp.ndarray) -> jn
 
 
 def _take(q_I, nodes_p):
-    """q_I[nodes_p] for indices known to be in range, the operand materialised once (not recomputed per
-    gathered element inside the gather's fusion)."""
-    q_I = jax.lax.optimization_barrier(q_I)
+    """q_I[nodes_p] for indices known to be in range (no wrapping of negative indices per element).
+    The caller passes q_I through `jmpm._fusion.materialise` where it is computed from other fields,
+    so the gather reads it rather than recomputing it per gathered element."""
     return q_I.at[nodes_p].get(mode="promise_in_bounds")
 
 
