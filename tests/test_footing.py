@@ -137,3 +137,23 @@ def test_params_reach_the_strength_and_are_checked():
         jmpm.simulate(jmpm.Params(cohesion=5.0), column_under_footing(0.04, 0.01))
     with pytest.raises(jmpm.ConfigError, match="friction_angle"):
         jmpm.simulate(jmpm.Params(friction_angle=95.0), sc)
+
+
+def test_footing_force_gradients_match_central_differences():
+    """d(mean footing force)/d(cohesion, E) by jax.grad through a plastic footing run (Tresca,
+    B-bar, 432 steps) against central differences at a relative step of 1e-5: the active sets of
+    the return mapping do not change within the step, so the response is smooth there."""
+    import jax
+    import jax.numpy as jnp
+
+    sc = strip_on_weightless_soil(0.25, 0.0, "bbar", settlement=0.02)
+
+    def mean_force(c, E):
+        return jnp.mean(jmpm.simulate(jmpm.Params(cohesion=c, E=E), sc).footing_force[:, 0])
+
+    c, E = 10.0, 1.0e4
+    g = jax.grad(mean_force, argnums=(0, 1))(jnp.asarray(c), jnp.asarray(E))
+    rel = 1e-5
+    fd_c = (mean_force(c * (1 + rel), E) - mean_force(c * (1 - rel), E)) / (2 * c * rel)
+    fd_E = (mean_force(c, E * (1 + rel)) - mean_force(c, E * (1 - rel))) / (2 * E * rel)
+    np.testing.assert_allclose([float(g[0]), float(g[1])], [float(fd_c), float(fd_E)], rtol=1e-4)
