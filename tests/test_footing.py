@@ -157,3 +157,11 @@ def test_footing_force_gradients_match_central_differences():
     fd_c = (mean_force(c * (1 + rel), E) - mean_force(c * (1 - rel), E)) / (2 * c * rel)
     fd_E = (mean_force(c, E * (1 + rel)) - mean_force(c, E * (1 - rel))) / (2 * E * rel)
     np.testing.assert_allclose([float(g[0]), float(g[1])], [float(fd_c), float(fd_E)], rtol=1e-4)
+
+
+def test_jmpm_plot_draws_the_load_settlement_curve_and_the_plastic_strain(tmp_path):
+    sc = strip_on_weightless_soil(0.25, 0.0, "bbar", settlement=0.02).replace(output=jmpm.OutputOptions(save_fields=True))
+    path = jmpm.io.save(jmpm.simulate(jmpm.Params(), sc), str(tmp_path / "strip.h5"))
+    assert jmpm.cli.main(["plot", path, "--out", str(tmp_path / "plots")]) == 0
+    names = sorted(p.name for p in (tmp_path / "plots").iterdir())
+    assert "strip_footing.png" in names and "strip_plastic_strain.png" in names, names

@@ -149,7 +149,8 @@ def cmd_info(args):
 
 
 def _frame_index(run, args) -> int:
-    """--frame or --time (nearest saved frame) or the default: the frame with the largest excess pore pressure."""
+    """--frame or --time (nearest saved frame) or the default: the frame with the largest excess pore pressure
+    (the last frame of a run without any: a dry one)."""
     t = run["times"]
     if args.frame is not None and args.time is not None:
         raise ConfigError("give --frame or --time, not both")
@@ -162,7 +163,7 @@ def _frame_index(run, args) -> int:
             raise ConfigError(f"--time {args.time} s is outside the saved {t[0]:g}..{t[-1]:g} s")
         return int(np.argmin(np.abs(t - args.time)))
     p = np.abs(run["fields"]["p"]).max(axis=1) if run["fields"] else np.zeros(len(t))
-    return int(np.argmax(p))
+    return int(np.argmax(p)) if np.any(p > 0) else len(t) - 1
 
 
 def cmd_plot(args):
@@ -170,14 +171,14 @@ def cmd_plot(args):
     from .analytic import Terzaghi
     from .fem.references import matching_reference
     from .model import Params
-    from .plotting import plot_deformed, plot_isochrones, plot_pressures, plot_settlement
+    from .plotting import plot_deformed, plot_footing, plot_isochrones, plot_plastic_strain, plot_pressures, plot_settlement
 
     run = io.load(args.file)
     if not len(run["times"]):
         raise ConfigError(f"{args.file} holds no frames yet")
     scene = run["scene"]
     res = SimpleNamespace(times=run["times"], settlements=run["settlements"], pore_pressure=run["pore_pressure"],
-                          scene=scene)
+                          footing_force=run["footing_force"], footing_settlement=run["footing_settlement"], scene=scene)
     theory = None
     if scene.name in ("seed_column", "terzaghi"):
         theory = Terzaghi.for_scene(scene, Params(**run["attrs"]["params"]))
@@ -186,6 +187,8 @@ def cmd_plot(args):
     io.prepare_folder(args.out, "write plots to")
     base = os.path.join(args.out, os.path.splitext(os.path.basename(args.file))[0])
     paths = [plot_settlement(res, base + "_settlement.png", theory=theory, reference=ref)]
+    if scene.footings:
+        paths.append(plot_footing(res, base + "_footing.png"))
     if scene.sensors:
         paths.append(plot_pressures(res, base + "_pressure.png", theory=theory, reference=ref))
         xs = scene.sensor_positions[:, 0]
@@ -195,6 +198,9 @@ def cmd_plot(args):
         F = run["fields"]
         paths.append(plot_deformed(scene, F["x"][i], F["u"][i], F["p"][i], run["times"][i], base + "_deformed.png",
                                    magnification=args.magnification))
+        if "eq_plastic_strain" in F:
+            paths.append(plot_plastic_strain(scene, F["x"][i], F["eq_plastic_strain"][i], run["times"][i],
+                                             base + "_plastic_strain.png"))
     for p in paths:
         print(p)
     return 0

@@ -248,3 +248,60 @@ def plot_deformed(scene, x, u, p, time, path, magnification=50.0, title=None):
     ax.legend(fontsize=7, loc="lower right")
     ax.set_title(title or f"{scene.name}, t = {time:.6g} s (displacement x {magnification:g})")
     return _save(fig, path)
+
+
+def plot_footing(result, path, title=None, reference=None):
+    """Load-settlement curve of each rigid footing: mean bearing pressure [kPa] (force over the
+    footing's modelled width) against settlement [mm].
+
+    Args:
+        result: a `jmpm.Result` (or anything with footing_force, footing_settlement and scene).
+        path: PNG file.  reference: optional (label, pressure [kPa]) drawn as a horizontal line,
+            e.g. a bearing capacity.
+    """
+    scene = result.scene
+    F = np.asarray(result.footing_force, dtype=float)
+    s = np.asarray(result.footing_settlement, dtype=float)
+    fig = Figure(figsize=(6.4, 4.2))
+    ax = fig.subplots()
+    for i, ft in enumerate(scene.footings):
+        width = ft.x1 - ft.x0
+        ax.plot(1e3 * s[:, i], F[:, i] / width, lw=1.8,
+                label=f"{ft.name or f'footing {i}'} on x = {ft.x0:g}..{ft.x1:g} m ({'rough' if ft.rough else 'smooth'})")
+    if reference is not None:
+        ax.axhline(reference[1], color="k", ls="--", lw=1, label=reference[0])
+    ax.set_xlabel("settlement [mm]")
+    ax.set_ylabel("mean pressure under the footing [kPa]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="lower right")
+    ax.set_title(title or f"{scene.name}: load-settlement")
+    return _save(fig, path)
+
+
+def plot_plastic_strain(scene, x, eq_plastic_strain, time, path, title=None):
+    """The body at one frame at true scale (the failure mechanism), coloured by the accumulated
+    equivalent plastic strain [-], over the undeformed outline.
+
+    Args:
+        scene: the scene of the run.  x: (n_p, 2) current particle positions [m];
+        eq_plastic_strain: (n_p,) [-]; time: the frame's time [s].  path: PNG file.
+    """
+    x, e = np.asarray(x), np.asarray(eq_plastic_strain)
+    fig = Figure(figsize=(7.6, 4.8))
+    ax = fig.subplots()
+    for i, b in enumerate(scene.bodies):
+        v = np.asarray(_polygon_vertices(b))
+        v = np.vstack([v, v[:1]])
+        ax.plot(v[:, 0], v[:, 1], "-", color="0.35", lw=0.9, label="undeformed outline" if i == 0 else None)
+    h = scene.grid.cell_size / scene.points_per_cell
+    size = max(1.0, (72.0 * 6.0 * h / max(np.ptp(x[:, 0]), 1e-9)) ** 2)
+    sc = ax.scatter(x[:, 0], x[:, 1], c=e, s=size, cmap="magma_r", marker="s", linewidths=0, vmin=0.0)
+    fig.colorbar(sc, ax=ax, label="equivalent plastic strain [-]")
+    for ft in scene.footings:
+        ax.plot([ft.x0, ft.x1], [np.max(x[:, 1]) + 0.02 * np.ptp(x[:, 1])] * 2, color="tab:red", lw=3)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.legend(fontsize=7, loc="lower right")
+    ax.set_title(title or f"{scene.name}, t = {time:.6g} s: plastic strain (true scale)")
+    return _save(fig, path)
