@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
-import math
 from dataclasses import dataclass
 
 import jax.numpy as jnp
@@ -208,14 +207,6 @@ class MohrCoulombLaw:
         return new_state, sigma_new
 
 
-def apex_stress(cohesion: float, friction_angle: float) -> float:
-    """The Mohr-Coulomb apex c cot(phi) [kPa] (tension positive; inf for phi = 0)."""
-    phi = math.radians(friction_angle)
-    return math.inf if phi == 0 else cohesion / math.tan(phi)
-
-
-
-
 def check_mohr_coulomb_values(v: dict, prefix: str = "") -> None:
     """The rule for the strength values (floats by name) of `MohrCoulomb` and of concrete `Params`."""
     _require(v["cohesion"] >= 0, f"{prefix}cohesion must be >= 0 kPa, got {v['cohesion']}")
@@ -267,4 +258,4 @@ class MohrCoulomb(Material):
         return MohrCoulombLaw(cutoff=self.tension_cutoff is not None)
 
 
-__all__ = ["MohrCoulomb", "MohrCoulombLaw", "principal", "apex_stress", "check_mohr_coulomb_values"]
+__all__ = ["MohrCoulomb", "MohrCoulombLaw", "principal", "check_mohr_coulomb_values"]

@@ -201,6 +201,26 @@ def plot_calibration(cal, scene, observations, fitted_result, path, truth=None):
     return _save(fig, path, dpi=110)
 
 
+def _body_figure(scene, x):
+    """(figure, axes, marker size for material points at x (n_p, 2), point spacing h [m]) with the
+    bodies' undeformed outlines drawn."""
+    fig = Figure(figsize=(7.6, 4.8))
+    ax = fig.subplots()
+    for i, b in enumerate(scene.bodies):
+        v = np.asarray(_polygon_vertices(b))
+        v = np.vstack([v, v[:1]])
+        ax.plot(v[:, 0], v[:, 1], "-", color="0.35", lw=0.9, label="undeformed outline" if i == 0 else None)
+    h = scene.grid.cell_size / scene.points_per_cell
+    return fig, ax, max(1.0, (72.0 * 6.0 * h / max(np.ptp(x[:, 0]), 1e-9)) ** 2), h
+
+
+def _finish_body_axes(ax):
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.legend(fontsize=7, loc="lower right")
+
+
 def plot_deformed(scene, x, u, p, time, path, magnification=50.0, title=None):
     """The deformed body at one frame, coloured by excess pore pressure (like the paper's Fig. 3),
     over the undeformed outline, with the surface loads and the sensors drawn.
@@ -214,14 +234,7 @@ def plot_deformed(scene, x, u, p, time, path, magnification=50.0, title=None):
     x, u, p = np.asarray(x), np.asarray(u), np.asarray(p)
     x0 = x - u
     shown = x0 + magnification * u
-    fig = Figure(figsize=(7.6, 4.8))
-    ax = fig.subplots()
-    for i, b in enumerate(scene.bodies):
-        v = np.asarray(_polygon_vertices(b))
-        v = np.vstack([v, v[:1]])
-        ax.plot(v[:, 0], v[:, 1], "-", color="0.35", lw=0.9, label="undeformed outline" if i == 0 else None)
-    h = scene.grid.cell_size / scene.points_per_cell
-    size = max(1.0, (72.0 * 6.0 * h / max(np.ptp(x0[:, 0]), 1e-9)) ** 2)
+    fig, ax, size, h = _body_figure(scene, x0)
     sc = ax.scatter(shown[:, 0], shown[:, 1], c=p, s=size, cmap="viridis", marker="s", linewidths=0)
     fig.colorbar(sc, ax=ax, label="excess pore pressure [kPa]")
     for i, ld in enumerate(scene.loads):
@@ -242,10 +255,7 @@ def plot_deformed(scene, x, u, p, time, path, magnification=50.0, title=None):
         near = np.argmin(np.sum((x0[None, :, :] - sp[:, None, :]) ** 2, axis=2), axis=1)
         ss = sp + magnification * u[near]
         ax.plot(ss[:, 0], ss[:, 1], "x", color="k", ms=5, label="sensors")
-    ax.set_aspect("equal")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.legend(fontsize=7, loc="lower right")
+    _finish_body_axes(ax)
     ax.set_title(title or f"{scene.name}, t = {time:.6g} s (displacement x {magnification:g})")
     return _save(fig, path)
 
@@ -287,21 +297,11 @@ def plot_plastic_strain(scene, x, eq_plastic_strain, time, path, title=None):
         eq_plastic_strain: (n_p,) [-]; time: the frame's time [s].  path: PNG file.
     """
     x, e = np.asarray(x), np.asarray(eq_plastic_strain)
-    fig = Figure(figsize=(7.6, 4.8))
-    ax = fig.subplots()
-    for i, b in enumerate(scene.bodies):
-        v = np.asarray(_polygon_vertices(b))
-        v = np.vstack([v, v[:1]])
-        ax.plot(v[:, 0], v[:, 1], "-", color="0.35", lw=0.9, label="undeformed outline" if i == 0 else None)
-    h = scene.grid.cell_size / scene.points_per_cell
-    size = max(1.0, (72.0 * 6.0 * h / max(np.ptp(x[:, 0]), 1e-9)) ** 2)
+    fig, ax, size, _ = _body_figure(scene, x)
     sc = ax.scatter(x[:, 0], x[:, 1], c=e, s=size, cmap="magma_r", marker="s", linewidths=0, vmin=0.0)
     fig.colorbar(sc, ax=ax, label="equivalent plastic strain [-]")
     for ft in scene.footings:
         ax.plot([ft.x0, ft.x1], [np.max(x[:, 1]) + 0.02 * np.ptp(x[:, 1])] * 2, color="tab:red", lw=3)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.legend(fontsize=7, loc="lower right")
+    _finish_body_axes(ax)
     ax.set_title(title or f"{scene.name}, t = {time:.6g} s: plastic strain (true scale)")
     return _save(fig, path)

@@ -386,9 +386,10 @@ class RigidFooting:
     """A rigid strip footing on the body's top surface over x0 <= x <= x1 [m], driven at a
     prescribed settlement rate (displacement control).
 
-    The grid nodes on the surface under the footing move with it: vertically at `velocity`, and
-    for a rough footing (``rough=True``) not at all horizontally (a smooth one, the default, leaves
-    the soil free to slide).  The surface under it must lie on a grid line at the start.
+    In each of its columns a grid node next to the footing's base is driven so that the soil there
+    moves with the footing (`jmpm.footing`): vertically at `velocity`, and for a rough footing
+    (``rough=True``) not at all horizontally (a smooth one, the default, leaves the soil free to
+    slide).  The surface under it must be flat and lie on a grid line at the start.
     `Result.footing_force` is the vertical reaction the soil gives (kN per metre out of plane,
     compression positive; a half model gives half) and `Result.footing_settlement` the footing's
     settlement [m, positive downward].

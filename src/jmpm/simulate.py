@@ -150,10 +150,8 @@ def _frame_outputs(params: Params, model: Model, state: State):
         )
         # the law's per-particle state that has a name in the saved fields (plastic strains)
         fields.update({k: v for k, v in state.law.items() if k in ("plastic_strain", "eq_plastic_strain")})
-    # the mean force over the output interval (a driven row that changes makes the force of single
-    # steps jump: jmpm.footing); at t = 0 the force of the state
-    interval = model.save_every * model.dt
-    mean_force = jnp.where(state.step > 0, state.footing_impulse / interval, state.footing_force)
+    # the mean force over the output interval (0 at rest, t = 0)
+    mean_force = state.footing_impulse / (model.save_every * model.dt)
     foot = jnp.stack([mean_force, state.footing_u], axis=1)  # (n_f, 2)
     return settle, pp, foot, fields
 

@@ -89,9 +89,9 @@ class State:
         p_E: (n_cells,) last cell pressure [kPa].
         dp_E: (n_cells,) last step's pressure change [kPa] (warm start of the next solve).
         u_t: (n_t, 2) tracer displacement [m].
-        footing_force: (n_f,) vertical force of each rigid footing on the soil in the last step
-            [kN/m], compression positive.  footing_impulse: (n_f,) its time integral since the
-            last output frame [kN s/m] (frames report the mean force over their interval).
+        footing_impulse: (n_f,) time integral of each rigid footing's vertical force on the soil
+            since the last output frame [kN s/m], compression positive (frames report the mean
+            force over their interval: the force of single steps jumps when the driven row changes).
             footing_u: (n_f,) footing settlement [m], positive down.
         law: the constitutive law's per-particle state (`jmpm.constitutive`; {} for linear elasticity).
         step: int32 steps taken.  status: int32 failure bits.  max_residual: largest measured
@@ -109,7 +109,6 @@ class State:
     p_E: jnp.ndarray
     dp_E: jnp.ndarray
     u_t: jnp.ndarray
-    footing_force: jnp.ndarray
     footing_impulse: jnp.ndarray
     footing_u: jnp.ndarray
     law: dict
@@ -140,7 +139,6 @@ def initial_state(params: Params, model: Model) -> State:
         p_E=jnp.zeros((model.spec.n_cells,), dt),
         dp_E=jnp.zeros((model.spec.n_cells,), dt),
         u_t=jnp.zeros_like(model.x0_t),
-        footing_force=jnp.zeros((model.footing_w.shape[0],), dt),
         footing_impulse=jnp.zeros((model.footing_w.shape[0],), dt),
         footing_u=jnp.zeros((model.footing_w.shape[0],), dt),
         law=model.law.init_state(params, n_p, dt),
@@ -256,7 +254,6 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
     if model.has_footings:  # footing nodes: prescribed like fixed ones, moving with the footing (jmpm.footing)
         w_f, presc, v_pres, a_pres, vf_n, vf_np1 = driven_motion(model, state.step, state.footing_u, v_I)
         presc = presc > 0
-        free_I = jnp.where(presc, 0.0, free_I)
         minv_I = jnp.where(presc, 0.0, minv_I)
         v_I = jnp.where(presc, v_pres, v_I)
         a_n = jnp.where(presc, a_pres, a_n)
@@ -292,10 +289,10 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
         p_E, dp_E, force_I = state.p_E, state.dp_E, f_I
         rel_res, solve_bits, iterations = jnp.zeros((), f_I.dtype), 0, jnp.zeros((), jnp.int32)
     a_I = minv_I * force_I
-    footing_force, footing_u = state.footing_force, state.footing_u
+    footing_impulse, footing_u = state.footing_impulse, state.footing_u
     if model.has_footings:
         a_I = jnp.where(presc, a_pres, a_I)
-        footing_force = footing_forces(w_f, m_I, a_pres, force_I)
+        footing_impulse = footing_impulse + dt * footing_forces(w_f, m_I, a_pres, force_I)
         footing_u = state.footing_u + 0.5 * dt * (vf_n + vf_np1)
 
     # 5. Newmark update on the grid
@@ -341,8 +338,7 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
         p_E=p_E,
         dp_E=dp_E,
         u_t=u_t,
-        footing_force=footing_force,
-        footing_impulse=state.footing_impulse + dt * footing_force,
+        footing_impulse=footing_impulse,
         footing_u=footing_u,
         law=law_state,
         step=state.step + 1,
