@@ -6,8 +6,9 @@ An integrator is a static value (part of the compiled program's key) with
 * `auto_dt(...)`: the step dt = "auto" takes, dividing the output interval.
 
 `ExplicitNewmark` is the paper's scheme (explicit effective stress at the Newmark predictor,
-implicit pore pressure, Newmark with the damped beta = 0.3025, gamma = 0.6).  An implicit
-integrator will be a second class here, chosen by `SolverOptions.integrator`.
+implicit pore pressure, Newmark with the damped beta = 0.3025, gamma = 0.6).
+`jmpm.implicit.ImplicitQuasiStatic` ("implicit") solves each step for displacement and pressure
+together, without a stability limit.  `SolverOptions.integrator` chooses.
 """
 
 from __future__ import annotations
@@ -113,10 +114,17 @@ class ExplicitNewmark:
         return output_interval / n, n
 
 
-def integrator_for(solver) -> ExplicitNewmark:
-    """The integrator a `SolverOptions` value names."""
+def integrator_for(solver):
+    """The integrator a `SolverOptions` value names (`ExplicitNewmark` or
+    `jmpm.implicit.ImplicitQuasiStatic`)."""
     if solver.integrator == "explicit":
         return ExplicitNewmark(beta=solver.beta, gamma=solver.gamma)
+    if solver.integrator == "implicit":
+        from .implicit import ImplicitQuasiStatic
+
+        return ImplicitQuasiStatic(newton_tol=solver.newton_tol, newton_maxiter=solver.newton_maxiter,
+                                   linear_solver=solver.linear_solver, dense_max=solver.dense_max,
+                                   steps_per_consolidation_time=solver.steps_per_consolidation_time)
     raise ValueError(f"unknown integrator {solver.integrator!r}")
 
 

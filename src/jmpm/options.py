@@ -12,7 +12,8 @@ from dataclasses import dataclass
 
 from ._checks import ConfigError, _finite, _integer, _require
 
-INTEGRATORS = ("explicit",)
+INTEGRATORS = ("explicit", "implicit")
+LINEAR_SOLVERS = ("auto", "dense", "sparse")  # = jmpm.implicit.LINEAR_SOLVERS
 SHAPE_FUNCTIONS = ("gimp", "linear")  # = jmpm.shape.SHAPE_FUNCTIONS (checked there)
 PRECONDITIONERS = ("auto", "multigrid", "jacobi")
 ANTI_LOCKING = ("none", "bbar")
@@ -25,7 +26,18 @@ class SolverOptions:
     Args:
         integrator: the time integrator the step is built from.  "explicit" (the default, the
             paper's scheme): explicit effective stress at the Newmark predictor, implicit pore
-            pressure; its dt is bound by a measured stability limit.
+            pressure; its dt is bound by a measured stability limit.  "implicit": quasi-static,
+            momentum and continuity solved together for the displacement increment and the cell
+            pressures by Newton's method (`jmpm.implicit`): no stability limit, dt is chosen for
+            accuracy (dt = "auto": `steps_per_consolidation_time` steps per H^2 / c_v).
+        implicit_scheme: the implicit continuity's time discretisation: "bdf2" (the default: second
+            order, L-stable, backward Euler on the first step) or "euler" (backward Euler, first order).
+        newton_tol, newton_maxiter: the implicit step's Newton iteration: relative residual to reach
+            (each block against the magnitude of its terms) and iteration cap.
+        linear_solver: the implicit step's linear solves: "dense" (LU in JAX), "sparse" (SuperLU on
+            the host, through `jax.pure_callback`) or "auto" (dense up to `dense_max` unknowns).
+        steps_per_consolidation_time: implicit dt = "auto" takes dt <= H^2 / (c_v x this), H the
+            height of the bodies, c_v = k M / gamma_w the largest consolidation coefficient.
         beta, gamma: Newmark parameters (the paper's damped 0.3025, 0.6; the stability limit was
             measured for these).
         shape_functions: "gimp" (the default: a domain per material point, continuous as points
@@ -72,6 +84,12 @@ class SolverOptions:
     unroll_max_points: int = 1000
     safety: float = 0.9
     damping: float = 0.0
+    newton_tol: float = 1e-9
+    newton_maxiter: int = 12
+    linear_solver: str = "auto"
+    dense_max: int = 250
+    steps_per_consolidation_time: float = 200.0
+    implicit_scheme: str = "bdf2"
 
     def __post_init__(self):
         _require(self.integrator in INTEGRATORS, f"solver.integrator must be one of {INTEGRATORS}, got {self.integrator!r}")
@@ -79,7 +97,12 @@ class SolverOptions:
                  f"solver.shape_functions must be one of {SHAPE_FUNCTIONS}, got {self.shape_functions!r}")
         _require(self.anti_locking in ANTI_LOCKING,
                  f"solver.anti_locking must be one of {ANTI_LOCKING}, got {self.anti_locking!r}")
-        for name in ("beta", "gamma", "flip", "cg_tol", "safety", "damping"):
+        _require(self.implicit_scheme in ("bdf2", "euler"),
+                 f"solver.implicit_scheme must be 'bdf2' or 'euler', got {self.implicit_scheme!r}")
+        _require(self.linear_solver in LINEAR_SOLVERS,
+                 f"solver.linear_solver must be one of {LINEAR_SOLVERS}, got {self.linear_solver!r}")
+        for name in ("beta", "gamma", "flip", "cg_tol", "safety", "damping", "newton_tol",
+                     "steps_per_consolidation_time"):
             object.__setattr__(self, name, _finite(f"solver.{name}", getattr(self, name)))
         _require(0 < self.gamma <= 1 and 0 <= self.beta <= 0.5,
                  f"Newmark needs 0 < gamma <= 1 and 0 <= beta <= 0.5, got beta = {self.beta}, gamma = {self.gamma}")
@@ -87,13 +110,17 @@ class SolverOptions:
         _require(self.cg_tol > 0, f"solver.cg_tol must be > 0, got {self.cg_tol}")
         _require(0 < self.safety <= 1, f"solver.safety must be in (0, 1], got {self.safety}")
         _require(0 <= self.damping < 1, f"solver.damping must be in [0, 1), got {self.damping}")
+        _require(0 < self.newton_tol < 1, f"solver.newton_tol must be in (0, 1), got {self.newton_tol}")
+        _require(self.steps_per_consolidation_time > 0,
+                 f"solver.steps_per_consolidation_time must be > 0, got {self.steps_per_consolidation_time}")
         if self.cg_maxiter is not None:
             object.__setattr__(self, "cg_maxiter", _integer("solver.cg_maxiter", self.cg_maxiter, 1, 10**7))
         _require(self.preconditioner in PRECONDITIONERS,
                  f"solver.preconditioner must be one of {PRECONDITIONERS}, got {self.preconditioner!r}")
         _require(self.multigrid_cycle in ("W", "V"), f"solver.multigrid_cycle must be 'W' or 'V', got {self.multigrid_cycle!r}")
         for name, lo, hi in (("auto_multigrid_cells", 1, 10**9), ("multigrid_sweeps", 1, 16),
-                             ("multigrid_dense_max", 1, 4096), ("unroll_max_points", 0, 10**9)):
+                             ("multigrid_dense_max", 1, 4096), ("unroll_max_points", 0, 10**9),
+                             ("newton_maxiter", 1, 1000), ("dense_max", 0, 10**6)):
             object.__setattr__(self, name, _integer(f"solver.{name}", getattr(self, name), lo, hi))
         if self.unroll is not None:
             object.__setattr__(self, "unroll", _integer("solver.unroll", self.unroll, 1, 64))
@@ -102,6 +129,8 @@ class SolverOptions:
         """Steps per loop iteration for a scene of `n_points` material points."""
         if self.unroll is not None:
             return self.unroll
+        if self.integrator == "implicit":  # a step is a Newton solve: nothing to gain
+            return 1
         return 4 if n_points <= self.unroll_max_points else 1
 
 
@@ -125,11 +154,13 @@ OUTPUT_KEYS = ("save_fields",)
 
 
 def split_legacy(kwargs: dict) -> dict:
-    """Move the solver and output keywords a `Scene` took before they had their own values
-    (beta, gamma, flip, cg_tol, cg_maxiter, preconditioner, save_fields) into `solver=` and
-    `output=`, on top of any `solver`/`output` given."""
+    """Move the solver and output keywords a `Scene` takes besides its own fields (beta, gamma,
+    flip, cg_tol, cg_maxiter, preconditioner, save_fields, and time_integration for
+    `solver.integrator`) into `solver=` and `output=`, on top of any `solver`/`output` given."""
     kw = dict(kwargs)
     s = {k: kw.pop(k) for k in SOLVER_KEYS if k in kw}
+    if "time_integration" in kw:  # Scene(time_integration="implicit") names solver.integrator
+        s["integrator"] = kw.pop("time_integration")
     o = {k: kw.pop(k) for k in OUTPUT_KEYS if k in kw}
     if s:
         base = kw.get("solver") or SolverOptions()

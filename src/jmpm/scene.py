@@ -699,6 +699,8 @@ class Scene:
         function of grid, material, points per cell and solver options)."""
         if not isinstance(self.dt, str):
             return self.dt
+        if getattr(self.integrator, "implicit", False):  # no stability limit: the consolidation time scale
+            return self.integrator.auto_dt_for(self)[0]
         m, limit = self.material, self.stability_limit()
         try:
             dt, _ = self.integrator.auto_dt(self.output_interval, limit, self.solver.safety)
@@ -724,11 +726,17 @@ class Scene:
         """One line on how the step was chosen (logged by runs with dt = "auto")."""
         if not isinstance(self.dt, str):
             return f"dt = {self.dt:.6g} s"
+        if getattr(self.integrator, "implicit", False):
+            _, n, t_c = self.integrator.auto_dt_for(self)
+            return (f"dt='auto' (implicit): dt = {self.time_step:.6g} s, {n} steps per output interval (at most "
+                    f"H^2/c_v / {self.solver.steps_per_consolidation_time:g}, H^2/c_v = {t_c:.4g} s)")
         limit = self.stability_limit()
         return (f"dt='auto': dt = {self.time_step:.6g} s ({100 * self.time_step / limit:.0f}% of the measured "
                 f"stability limit {limit:.4g} s for h = {self.grid.cell_size:g} m, {self.points_per_cell}x"
                 f"{self.points_per_cell} points per cell; {self.save_every} steps per output interval)")
 
+    time_integration = property(lambda self: self.solver.integrator,
+                                doc='`solver.integrator`: "explicit" (the paper\'s scheme) or "implicit" (`jmpm.implicit`)')
     beta = property(lambda self: self.solver.beta, doc="`solver.beta` (Newmark)")
     gamma = property(lambda self: self.solver.gamma, doc="`solver.gamma` (Newmark)")
     flip = property(lambda self: self.solver.flip, doc="`solver.flip`")

@@ -57,9 +57,10 @@ class Status(enum.IntFlag):
     NEGATIVE_VOLUME = 4
     LEFT_GRID = 8
     C_NOT_POSITIVE = 16
+    NEWTON_NOT_CONVERGED = 32
 
 
-NAN, CG_NOT_CONVERGED, NEGATIVE_VOLUME, LEFT_GRID, C_NOT_POSITIVE = (int(b) for b in Status)
+NAN, CG_NOT_CONVERGED, NEGATIVE_VOLUME, LEFT_GRID, C_NOT_POSITIVE, NEWTON_NOT_CONVERGED = (int(b) for b in Status)
 STATUS_BITS = {
     NAN: "the solution became NaN or infinite: the step is unstable (reduce dt to jmpm.stable_dt(scene) or below, or use dt='auto')",
     CG_NOT_CONVERGED: "the pressure solve (CG) did not converge: raise cg_maxiter or cg_tol, or reduce dt",
@@ -69,6 +70,8 @@ STATUS_BITS = {
     "boundary conditions (an unstable step also does this: reduce dt)",
     C_NOT_POSITIVE: "gamma*dt - k/g <= 0: the pressure system is not positive definite; increase dt "
     "above k/(g*gamma) or lower the permeability",
+    NEWTON_NOT_CONVERGED: "the implicit step's Newton iteration did not converge: reduce dt (or raise "
+    "solver.newton_maxiter / newton_tol)",
 }
 
 
@@ -88,6 +91,8 @@ class State:
         a_I: (n_nodes, 2) nodal acceleration of the last step [m/s2] (Newmark).
         p_E: (n_cells,) last cell pressure [kPa].
         dp_E: (n_cells,) last step's pressure change [kPa] (warm start of the next solve).
+        zeta_E: (n_cells,) last step's change of each cell's fluid content, G^T du + S dp [m2]
+            (the implicit integrator's BDF2; zeros for the explicit one).
         u_t: (n_t, 2) tracer displacement [m].
         footing_impulse: (n_f,) time integral of each rigid footing's vertical force on the soil
             since the last output frame [kN s/m], compression positive (frames report the mean
@@ -109,6 +114,7 @@ class State:
     a_I: jnp.ndarray
     p_E: jnp.ndarray
     dp_E: jnp.ndarray
+    zeta_E: jnp.ndarray
     u_t: jnp.ndarray
     footing_impulse: jnp.ndarray
     footing_u: jnp.ndarray
@@ -160,6 +166,7 @@ def initial_state(params: Params, model: Model) -> State:
         a_I=jnp.zeros((model.spec.n_nodes, 2), dt),
         p_E=jnp.zeros((model.spec.n_cells,), dt),
         dp_E=jnp.zeros((model.spec.n_cells,), dt),
+        zeta_E=jnp.zeros((model.spec.n_cells,), dt),
         u_t=jnp.zeros_like(model.x0_t),
         footing_impulse=jnp.zeros((model.footing_w.shape[0],), dt),
         footing_u=jnp.zeros((model.footing_w.shape[0],), dt),
@@ -180,14 +187,22 @@ def load_at(model: Model, t) -> jnp.ndarray:
     return table_at(model.load_times, model.load_values, t)
 
 
-def _pressure_and_acceleration(params, model, gamma, state, sup, minv_I, f_I, v_star):
-    """Steps 3-4: cell pressure p^n from the particles, the Schur system for p^{n+1}, the nodal
-    force f + G p (the acceleration is M^-1 times it).
+@pytree
+class CellFields:
+    """What the cell-centred pressure needs from the particles in one step (`cell_fields`)."""
 
-    Every cell sums over the pieces of material in it (`jmpm.shape`): its volume V_E, pressure,
+    active_E: jnp.ndarray  # (n_cells,) bool: cells holding material
+    p_n: jnp.ndarray  # (n_cells,) volume-weighted mean particle pressure p^n [kPa]
+    G_E: jnp.ndarray  # (n_cells, 4, 2) G_EI [m]
+    pore_E: jnp.ndarray  # (n_cells,) pore volume n V_E [m2] (storage S_E = pore_E / Kf)
+    faces: object  # `jmpm.pressure.Faces`, the transmissibilities (k / gamma_w) h / distance
+
+
+def cell_fields(params, model, state, sup) -> CellFields:
+    """Cell sums over the pieces of material in each cell (`jmpm.shape`): its volume V_E, pressure,
     pore volume (the porosity follows the volume, n = 1 - (1 - n0) V0 / V: incompressible grains),
-    material centroid (where its drained surface is, `transmissibilities`) and G_EI."""
-    spec, dt = model.spec, model.dt
+    material centroid (where its drained surface is, `transmissibilities`) and G_EI; one scatter."""
+    spec = model.spec
     n_p, n_pc = sup.cell.shape
     pp = per_particle(params, model)
     w = state.vol_p[:, None] * sup.frac  # (n_p, P) volume of each piece
@@ -205,15 +220,24 @@ def _pressure_and_acceleration(params, model, gamma, state, sup, minv_I, f_I, v_
     offset_E = cell_offsets(spec, per_cell[:, 3:5] / safe_V[:, None], active_E)
     G_E = V_E[:, None, None] * cell_gradients(spec, offset_E)  # = sum over the pieces of V f grad N (affine)
     k_E = per_cell[:, 5] / safe_V if model.layered else params.k
+    faces = transmissibilities(spec, active_E, model.drained, k_E / (params.rho_w * model.g), offset_E)
+    return CellFields(active_E=active_E, p_n=p_n, G_E=G_E, pore_E=per_cell[:, 2], faces=faces)
 
+
+def _pressure_and_acceleration(params, model, gamma, state, sup, minv_I, f_I, v_star):
+    """Steps 3-4: cell pressure p^n from the particles (`cell_fields`), the Schur system for
+    p^{n+1}, the nodal force f + G p (the acceleration is M^-1 times it)."""
+    spec, dt = model.spec, model.dt
+    cf = cell_fields(params, model, state, sup)
+    p_n, G_E, active_E = cf.p_n, cf.G_E, cf.active_E
     # the water's inertia term k/g (<= 1e-6 s against gamma dt ~ 1e-3 s) with the largest permeability
     # of the scene, so that the system stays symmetric (exact for one material)
     c = gamma * dt - jnp.max(params.k) / model.g
     system = PressureSystem(
         G_E=G_E,
         minv_I=minv_I,
-        storage_over_dt=per_cell[:, 2] / (params.Kf * dt),
-        faces=transmissibilities(spec, active_E, model.drained, k_E / (params.rho_w * model.g), offset_E),
+        storage_over_dt=cf.pore_E / (params.Kf * dt),
+        faces=cf.faces,
         active_E=active_E,
         c=c,
     )
@@ -225,6 +249,29 @@ def _pressure_and_acceleration(params, model, gamma, state, sup, minv_I, f_I, v_
     force_I = f_I + apply_G(spec, G_E, p_E)
     bits = jnp.where(converged, 0, CG_NOT_CONVERGED) | jnp.where(c > 0, 0, C_NOT_POSITIVE)
     return p_E, p_E - p_n, force_I, rel_res, bits, iterations
+
+
+def weight_force(params, model, pp, x_p, nodes_p, N_p, m_true) -> jnp.ndarray:
+    """(n_nodes,) vertical nodal weight [kN/m]: buoyant below the water table, the full weight above
+    it and of a dry soil (at the particles' current positions)."""
+    if model.layered or (model.water and model.water_table is not None):
+        wet = 0.0
+        if model.water:
+            wet = 1.0 if model.water_table is None else (x_p[:, 1] < model.water_table).astype(x_p.dtype)
+        weight_p = -model.g * model.vol0_p * (pp.rho - wet * params.rho_w)
+        return scatter_to_nodes(model.spec.n_nodes, nodes_p, N_p * weight_p[:, None])
+    return -(1.0 - params.rho_w / params.rho) * model.g * m_true if model.water else -model.g * m_true
+
+
+def tracer_loads(model, state, t):
+    """The tracers (loads, gauges, sensors) on the grid and the surface loads' force on each at time t:
+    (nodes (n_t, 4), N (n_t, 4), outside (n_t,), force (n_t, 2) [kN/m] or None without loads)."""
+    x_t = model.x0_t + state.u_t
+    cell_t, N_t, _, out_t = locate(model.spec, x_t)
+    force_t = None
+    if model.has_loads:
+        force_t = jnp.sum(load_at(model, t)[:, None, None] * model.load_dir_t, axis=0)
+    return model.cell_nodes[cell_t], N_t, out_t, force_t
 
 
 def cell_averaged_volumetric(spec, sup, vol_p, grad_p):
@@ -300,24 +347,13 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
     _, sigma_pred = update_particles(law, pp, state.law, state.sigma_p, grad_pred, dt, model.layered)  # trial
     f_rows = stress_force_rows(state.vol_p, materialise(sigma_pred, state.step), dN_p)
     f_nodes = nodes_p
-    x_t = model.x0_t + state.u_t
-    cell_t, N_t, _, out_t = locate(spec, x_t)
-    nodes_t = model.cell_nodes[cell_t]
+    nodes_t, N_t, out_t, force_t = tracer_loads(model, state, (state.step + 1).astype(x_p.dtype) * dt)
     if model.has_loads:
-        t_next = (state.step + 1).astype(x_p.dtype) * dt
-        force_t = jnp.sum(load_at(model, t_next)[:, None, None] * model.load_dir_t, axis=0)
         f_rows = jnp.concatenate([f_rows.reshape(-1, 1, 2), (N_t[:, :, None] * force_t[:, None, :]).reshape(-1, 1, 2)])
         f_nodes = jnp.concatenate([nodes_p.reshape(-1, 1), nodes_t.reshape(-1, 1)])
     f_I = scatter_to_nodes(spec.n_nodes, f_nodes, f_rows)
     if model.gravity:  # buoyant weight below the water table, the full weight above it and of a dry soil
-        if model.layered or (model.water and model.water_table is not None):
-            wet = 0.0
-            if model.water:
-                wet = 1.0 if model.water_table is None else (x_p[:, 1] < model.water_table).astype(x_p.dtype)
-            weight_p = -model.g * model.vol0_p * (pp.rho - wet * params.rho_w)
-            weight_I = scatter_to_nodes(spec.n_nodes, nodes_p, N_p * weight_p[:, None])
-        else:
-            weight_I = -(1.0 - params.rho_w / params.rho) * model.g * m_true if model.water else -model.g * m_true
+        weight_I = weight_force(params, model, pp, x_p, nodes_p, N_p, m_true)
         f_I = f_I + weight_I[:, None] * jnp.array([0.0, 1.0], f_I.dtype)[None, :]
 
     if model.solver.damping > 0:  # local damping: each force component loses alpha |f| against the motion
@@ -382,6 +418,7 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
         a_I=a_I,
         p_E=p_E,
         dp_E=dp_E,
+        zeta_E=state.zeta_E,
         u_t=u_t,
         footing_impulse=footing_impulse,
         footing_u=footing_u,

@@ -1,0 +1,424 @@
+"""The implicit time integrator: quasi-static u-p consolidation with steps chosen for accuracy.
+
+Each step solves momentum (inertia dropped) and continuity (backward Euler) together for the
+nodal displacement increment du [m] and the cell pressures p^{n+1} [kPa]:
+
+    R_u = sum_p V_p sigma'(du) . grad N_I - f_ext - G p = 0         (free node components)
+    R_p = -(G^T du + S (p - p^n) + dt T p) = 0                       (active cells)
+
+(backward Euler in the continuity; the default is BDF2, second order and L-stable:
+zeta^n - zeta^{n-1} / 3 + (2/3) dt T p = 0 with zeta = G^T du + S (p - p^n) the change of the
+cell's fluid content, backward Euler on the first step)
+
+with the operators of the explicit scheme (`jmpm.pressure`: G_EI, the storage S_E = n V_E / Kf,
+the transmissibilities T = -L of the 5-point Darcy stencil), the effective stress from the
+scene's law (`jmpm.constitutive`) on the mid-step gradient of du with the Jaumann rotation, as in
+the explicit step, and the configuration of the step's start (updated Lagrangian: the grid,
+volumes and G are those of t^n).  For linear elasticity the Jacobian is the symmetric
+quasi-definite ``[[K, -G], [-G^T, -(S + dt T)]]``.  There is no stability limit: dt is chosen for
+accuracy (`ImplicitQuasiStatic.auto_dt_for`).
+
+Newton's method on (du, p): the Jacobian is assembled exactly by forward-mode AD, one `jax.jvp`
+per colour of a structured-grid colouring (no two unknowns of one colour touch the same residual
+row, so the products are the columns of the sparse Jacobian, compressed; `jacobian_pattern`),
+which gives the consistent tangent of any law (return mappings included).  It is solved
+directly: a dense LU in JAX on small problems, SuperLU (scipy, through `jax.pure_callback`) on
+larger ones.  Gradients of a run go through the implicit function theorem at each converged step:
+the Newton iterations run on constants, then one more Newton correction x = x* - J*^{-1} R(x*)
+with the differentiable residual (zero in value) carries dx*/dtheta = -J*^{-1} dR/dtheta
+(`jax.lax.custom_linear_solve`, whose transpose solve is the transposed factorisation).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import material as mat
+from .constitutive import update_particles
+from .model import Model, Params, per_particle
+from .pressure import apply_G, apply_GT, apply_laplacian
+from .shape import support
+from .transfer import gather_from_nodes, gather_gradient, mass_and_momentum_to_nodes, scatter_to_nodes, stress_force_rows
+
+LINEAR_SOLVERS = ("auto", "dense", "sparse")
+
+
+@dataclass(frozen=True)
+class ImplicitQuasiStatic:
+    """Quasi-static implicit u-p steps (module docstring): no stability limit.
+
+    newton_tol: relative residual at which Newton stops (each block against the magnitude of its
+    terms); newton_maxiter: iteration cap (then the NEWTON_NOT_CONVERGED bit); linear_solver:
+    "dense", "sparse" or "auto" (dense up to `dense_max` unknowns); steps_per_consolidation_time:
+    what dt = "auto" takes (`auto_dt_for`)."""
+
+    newton_tol: float = 1e-9
+    newton_maxiter: int = 12
+    linear_solver: str = "auto"
+    dense_max: int = 250
+    steps_per_consolidation_time: float = 200.0
+
+    implicit = True
+
+    def step(self, params, model, state):
+        return implicit_step(self, params, model, state)
+
+    def critical_dt(self, *args, **kwargs) -> float:
+        return math.inf
+
+    def auto_dt_for(self, scene) -> tuple[float, int, float]:
+        """(dt, steps per output interval, t_c) for dt = "auto": t_c = H^2 / c_v, H the height of the
+        bodies and c_v = k M / gamma_w the largest consolidation coefficient of the scene's
+        materials (M the constrained modulus); dt the largest step <= t_c /
+        `steps_per_consolidation_time` that divides the output interval (at most the interval).
+        A dry scene takes one step per output interval."""
+        from .material import constrained_modulus
+
+        interval = scene.output_interval
+        if not scene.water:
+            return interval, 1, math.inf
+        ys = np.concatenate([np.asarray(b.vertices if hasattr(b, "vertices") else
+                                        [(b.x0, b.y0), (b.x1, b.y1)])[:, 1] for b in scene.bodies])
+        height = float(np.ptp(ys)) or scene.grid.cell_size
+        cv = max(m.k * constrained_modulus(m.E, m.nu) / (m.rho_w * scene.g) for m in scene.materials)
+        t_c = height**2 / cv if cv > 0 else math.inf
+        target = t_c / self.steps_per_consolidation_time
+        n = max(1, math.ceil(interval / target - 1e-9)) if math.isfinite(target) else 1
+        return interval / n, n, t_c
+
+
+# ----------------------------------------------------------------------------------------------
+# The sparsity of the Jacobian and its colouring
+# ----------------------------------------------------------------------------------------------
+
+
+def node_reach(shape_functions: str, anti_locking: str) -> int:
+    """How many nodes apart (per axis) two nodes can be and still share a residual row: one
+    particle's nodes span 2 ("linear") or 3 ("gimp") per axis; B-bar couples the particles of a
+    cell, which adds one more with GIMP (with "linear" all of a cell's points have the same nodes)."""
+    if shape_functions == "linear":
+        return 1
+    return 3 if anti_locking == "bbar" else 2
+
+
+def _axis_columns(ref, colour, period, n, reach):
+    """Per row (its position `ref` along one axis), the index of colour `colour` within `reach` of it,
+    for items coloured index % period (period = min(2 reach + 1, n)), and whether it exists."""
+    if period == n:
+        col = np.full_like(ref, colour)
+    else:
+        col = ref + (colour - ref + reach) % period - reach
+    return np.clip(col, 0, n - 1), (col >= 0) & (col < n)
+
+
+@lru_cache(maxsize=32)
+def jacobian_pattern(nx: int, ny: int, reach: int, with_pressure: bool):
+    """The colouring of the unknowns x = (du_I (node-major, x and y), p_E) of an nx x ny grid and the
+    column of each compressed entry.
+
+    Returns (numpy): seeds (n_seeds, n) 0/1 colour vectors; cols (n_seeds, n) int, the unknown whose
+    column seed k carries in row r; valid (n_seeds, n) bool (False: no unknown of that colour can
+    touch row r; the product is zero there)."""
+    n_nodes, n_cells = (nx + 1) * (ny + 1), nx * ny
+    n = 2 * n_nodes + (n_cells if with_pressure else 0)
+    jn, iN = np.divmod(np.arange(n_nodes), nx + 1)
+    jc, ic = np.divmod(np.arange(n_cells), nx)
+    # each row's position (node or cell indices) and kind
+    row_i = np.concatenate([np.repeat(iN, 2)] + ([ic] if with_pressure else []))
+    row_j = np.concatenate([np.repeat(jn, 2)] + ([jc] if with_pressure else []))
+    period = 2 * reach + 1
+    px, py = min(period, nx + 1), min(period, ny + 1)
+    qx, qy = min(3, nx), min(3, ny)  # cells: the 5-point stencil and the four cells of a node
+    seeds, cols, valid = [], [], []
+    for cj in range(py):
+        for ci in range(px):
+            for comp in range(2):
+                s = np.zeros(n)
+                s[2 * (jn * (nx + 1) + iN)[(iN % px == ci) & (jn % py == cj)] + comp] = 1
+                ci_col, ok_i = _axis_columns(row_i, ci, px, nx + 1, reach)
+                cj_col, ok_j = _axis_columns(row_j, cj, py, ny + 1, reach)
+                seeds.append(s)
+                cols.append(2 * (cj_col * (nx + 1) + ci_col) + comp)
+                valid.append(ok_i & ok_j)
+    if with_pressure:
+        for cj in range(qy):
+            for ci in range(qx):
+                s = np.zeros(n)
+                s[2 * n_nodes + (jc * nx + ic)[(ic % qx == ci) & (jc % qy == cj)]] = 1
+                ci_col, ok_i = _axis_columns(row_i, ci, qx, nx, 1)
+                cj_col, ok_j = _axis_columns(row_j, cj, qy, ny, 1)
+                seeds.append(s)
+                cols.append(2 * n_nodes + cj_col * nx + ci_col)
+                valid.append(ok_i & ok_j)
+    return np.stack(seeds), np.stack(cols), np.stack(valid)
+
+
+# ----------------------------------------------------------------------------------------------
+# Linear solves with the compressed Jacobian
+# ----------------------------------------------------------------------------------------------
+
+
+def _host_sparse_solve(vals, b, cols, transpose):
+    """SuperLU solve of the compressed Jacobian (host side; NaN where it is singular)."""
+    import scipy.sparse as sp
+    from scipy.sparse.linalg import splu
+
+    vals, b = np.asarray(vals, np.float64), np.asarray(b, np.float64)
+    n = b.shape[0]
+    rows = np.broadcast_to(np.arange(n)[None, :], cols.shape)
+    keep = vals != 0
+    A = sp.csc_matrix((vals[keep], (rows[keep], cols[keep])), shape=(n, n))
+    try:
+        x = splu(A).solve(b, trans="T" if transpose else "N")
+    except RuntimeError:  # exactly singular
+        x = np.full(n, np.nan)
+    return x
+
+
+class CompressedJacobian:
+    """The Jacobian as (n_seeds, n) compressed values with the static pattern of `jacobian_pattern`."""
+
+    def __init__(self, vals, cols, valid, kind: str):
+        self.vals = jnp.where(valid, vals, 0.0)
+        self.cols = cols  # numpy, static
+        self.kind = kind
+        n = vals.shape[1]
+        if kind == "dense":
+            rows = np.broadcast_to(np.arange(n)[None, :], cols.shape)
+            A = jnp.zeros((n, n), vals.dtype).at[rows.ravel(), cols.ravel()].add(self.vals.ravel())
+            self.lu = jax.scipy.linalg.lu_factor(A)
+
+    def matvec(self, x):
+        return jnp.sum(self.vals * x[self.cols], axis=0)
+
+    def solve(self, b, transpose: bool = False):
+        if self.kind == "dense":
+            return jax.scipy.linalg.lu_solve(self.lu, b, trans=1 if transpose else 0)
+        cols = self.cols
+
+        def host(v, rhs):
+            return _host_sparse_solve(v, rhs, cols, transpose).astype(rhs.dtype)
+
+        return jax.pure_callback(host, jax.ShapeDtypeStruct(b.shape, b.dtype), self.vals, b,
+                                 vmap_method="sequential")
+
+    def differentiable_solve(self, b):
+        """J^{-1} b, differentiable in b (J constant): `jax.lax.custom_linear_solve`."""
+        return jax.lax.custom_linear_solve(self.matvec, b, lambda _, r: self.solve(r),
+                                           lambda _, r: self.solve(r, transpose=True))
+
+
+# ----------------------------------------------------------------------------------------------
+# The step
+# ----------------------------------------------------------------------------------------------
+
+
+def _setup(params: Params, model: Model, state):
+    """What is constant within a step: the support at t^n, the external forces at t^{n+1}, the cell
+    operators, the free components."""
+    from .step import cell_fields, tracer_loads, weight_force
+
+    spec, dt = model.spec, model.dt
+    x_p = model.x0_p + state.u_p
+    sup = support(model.solver.shape_functions, spec, x_p, state.F_p, model.vol0_p, state.vol_p)
+    pp = per_particle(params, model)
+    m_true, _ = mass_and_momentum_to_nodes(spec.n_nodes, sup.nodes, sup.N, pp.rho * model.vol0_p, state.v_p)
+    free_I = model.free_I * (m_true > 0)[:, None].astype(x_p.dtype)
+    nodes_t, N_t, out_t, force_t = tracer_loads(model, state, (state.step + 1).astype(x_p.dtype) * dt)
+    f_ext = jnp.zeros((spec.n_nodes, 2), x_p.dtype)
+    if model.has_loads:
+        f_ext = scatter_to_nodes(spec.n_nodes, nodes_t, N_t[:, :, None] * force_t[:, None, :])
+    if model.gravity:
+        weight_I = weight_force(params, model, pp, x_p, sup.nodes, sup.N, m_true)
+        f_ext = f_ext + weight_I[:, None] * jnp.array([0.0, 1.0], x_p.dtype)[None, :]
+    cf = cell_fields(params, model, state, sup) if _has_pressure(model) else None
+    return dict(sup=sup, pp=pp, free_I=free_I, f_ext=f_ext, cf=cf, nodes_t=nodes_t, N_t=N_t, out_t=out_t)
+
+
+def _has_pressure(model) -> bool:
+    return model.water and not model.drained_phase
+
+
+def _residual(params, model, state, setup, x):
+    """R(x) (module docstring) and what the particles take from the solution."""
+    from .step import cell_averaged_volumetric
+
+    spec, dt = model.spec, model.dt
+    sup, cf = setup["sup"], setup["cf"]
+    n2 = 2 * spec.n_nodes
+    du = x[:n2].reshape(spec.n_nodes, 2)
+    grad = gather_gradient(sup.nodes, sup.dN, du)
+    grad_mid = mat.midpoint_gradient(grad)
+    if model.solver.anti_locking == "bbar":
+        grad_mid = cell_averaged_volumetric(spec, sup, state.vol_p, grad_mid)
+    law_state, sigma_law = update_particles(model.law, setup["pp"], state.law, state.sigma_p, grad_mid, dt,
+                                            model.layered)
+    sigma_new = sigma_law + jax.vmap(mat.jaumann_rotation)(state.sigma_p, grad_mid)
+    f_int = scatter_to_nodes(spec.n_nodes, sup.nodes, stress_force_rows(state.vol_p, sigma_new, sup.dN))
+    force = f_int + setup["f_ext"]
+    scale_u = jnp.maximum(jnp.max(jnp.abs(f_int)), jnp.max(jnp.abs(setup["f_ext"])))
+    parts = [jnp.where(setup["free_I"] > 0, -force, du).reshape(-1)]
+    scales = [scale_u]
+    if cf is not None:
+        p = x[n2:]
+        Gp = apply_G(spec, cf.G_E, p)
+        parts[0] = jnp.where(setup["free_I"] > 0, -(force + Gp), du).reshape(-1)
+        scales[0] = jnp.maximum(scale_u, jnp.max(jnp.abs(Gp)))
+        div = apply_GT(spec, cf.G_E, du)
+        store = cf.pore_E / params.Kf * (p - cf.p_n)
+        flow = -dt * apply_laplacian(spec, cf.faces, p)
+        if model.solver.implicit_scheme == "bdf2":  # (3 zeta^n - zeta^{n-1}) / 2 = dt L p; Euler's on the first step
+            first = state.step == 0
+            w_flow, w_prev = jnp.where(first, 1.0, 2.0 / 3.0), jnp.where(first, 0.0, 1.0 / 3.0)
+            balance = div + store + w_flow * flow - w_prev * state.zeta_E
+        else:
+            balance = div + store + flow
+        parts.append(jnp.where(cf.active_E, -balance, -p))
+        scales.append(jnp.maximum(jnp.max(jnp.abs(div)), jnp.maximum(jnp.max(jnp.abs(store)), jnp.max(jnp.abs(flow)))))
+    aux = dict(grad=grad, grad_mid=grad_mid, law=law_state, sigma=sigma_new,
+               zeta=(div + store) if cf is not None else None)
+    return jnp.concatenate(parts), jnp.stack(scales), aux
+
+
+def _unknowns_guess(model, state, setup):
+    """Newton's start: du = 0, p = p^n."""
+    du = jnp.zeros((2 * model.spec.n_nodes,), state.u_p.dtype)
+    if setup["cf"] is None:
+        return du
+    return jnp.concatenate([du, setup["cf"].p_n])
+
+
+def _rel_residual(model, R, scales):
+    """max over the blocks of max|R_block| / (magnitude of its terms)."""
+    n2 = 2 * model.spec.n_nodes
+    tiny = jnp.finfo(R.dtype).tiny
+    r = jnp.max(jnp.abs(R[:n2])) / jnp.maximum(scales[0], tiny)
+    if R.shape[0] > n2:
+        r = jnp.maximum(r, jnp.max(jnp.abs(R[n2:])) / jnp.maximum(scales[1], tiny))
+    return r
+
+
+@jax.named_call
+def implicit_step(integrator: ImplicitQuasiStatic, params: Params, model: Model, state):
+    """Advance one quasi-static implicit step (module docstring).
+
+    `State.cg_iterations` / `max_cg_iterations` count Newton iterations (linear solves) here, and
+    `max_residual` is the largest relative Newton residual at convergence."""
+    from .step import LEFT_GRID, NAN, NEGATIVE_VOLUME, NEWTON_NOT_CONVERGED, State
+
+    spec, dt = model.spec, model.dt
+    sg = jax.lax.stop_gradient
+    has_p = _has_pressure(model)
+    n_unknowns = 2 * spec.n_nodes + (spec.n_cells if has_p else 0)
+    kind = integrator.linear_solver
+    if kind == "auto":
+        kind = "dense" if n_unknowns <= integrator.dense_max else "sparse"
+    seeds, cols, valid = jacobian_pattern(spec.nx, spec.ny, node_reach(model.solver.shape_functions,
+                                                                      model.solver.anti_locking), has_p)
+    dtype = state.u_p.dtype
+    seeds_j = jnp.asarray(seeds, dtype)
+    tol = max(integrator.newton_tol, 100 * float(jnp.finfo(dtype).eps))
+
+    # Newton on constants (no derivatives through the iterations)
+    params_c, state_c = sg(params), sg(state)
+    setup_c = _setup(params_c, model, state_c)
+
+    def res_c(x):
+        R, scales, _ = _residual(params_c, model, state_c, setup_c, x)
+        return R, scales
+
+    def jacobian(x):
+        R, lin, scales = jax.linearize(res_c, x, has_aux=True)
+        return R, scales, CompressedJacobian(jax.vmap(lin)(seeds_j), cols, valid, kind)
+
+    def check(x):
+        R, scales = res_c(x)
+        rel = _rel_residual(model, R, scales)
+        return R, rel, (rel <= tol) | ~jnp.isfinite(rel)
+
+    def cond(c):
+        return (~c[-1]) & (c[-2] < integrator.newton_maxiter)
+
+    def body(c):  # one Jacobian and one residual per iteration: the check needs no Jacobian
+        x, R, _, _, k, _ = c
+        _, _, J = jacobian(x)
+        x = (x - J.solve(R)) * keep
+        R, rel, done = check(x)
+        return x, R, J.vals, rel, k + 1, done
+
+    # fixed and massless components stay exactly zero (their rows are the identity; the LU's rounding
+    # would leave ~1e-28 m there, enough for a point on a wall to count as off the grid)
+    keep = setup_c["free_I"].reshape(-1)
+    if has_p:
+        keep = jnp.concatenate([keep, jnp.ones((spec.n_cells,), dtype)])
+    x0 = _unknowns_guess(model, state_c, setup_c)
+    R0, rel0, done0 = check(x0)
+    vals0 = jnp.zeros(cols.shape, dtype)
+    x_star, _, vals, rel, iterations, converged = jax.lax.while_loop(
+        cond, body, (x0, R0, vals0, rel0, jnp.zeros((), jnp.int32), done0))
+    # the correction's Jacobian: the last iteration's (at the iterate before x_star: a chord step),
+    # or, where no iteration was needed, one at x_star
+    vals = jax.lax.cond(iterations > 0, lambda: vals, lambda: jacobian(x_star)[2].vals)
+    x_star, vals = sg(x_star), sg(vals)
+    J = CompressedJacobian(vals, cols, valid, kind)
+
+    # the implicit function theorem: one Newton correction with the differentiable residual
+    setup = _setup(params, model, state)
+    R, _, _ = _residual(params, model, state, setup, x_star)
+    x = x_star - J.differentiable_solve(R) * keep
+    _, _, aux = _residual(params, model, state, setup, x)
+
+    sup = setup["sup"]
+    du_I = x[:2 * spec.n_nodes].reshape(spec.n_nodes, 2)
+    grad_du = aux["grad"]
+    det_F = (1 + grad_du[:, 0, 0]) * (1 + grad_du[:, 1, 1]) - grad_du[:, 0, 1] * grad_du[:, 1, 0]
+    du_p = gather_from_nodes(sup.nodes, sup.N, du_I)
+    if has_p:
+        p_E = x[2 * spec.n_nodes:]
+        dp_E = p_E - setup["cf"].p_n
+        if sup.n_pieces == 1:
+            p_p = p_E[sup.cell[:, 0]]
+        else:
+            p_p = state.p_p + jnp.sum(sup.frac * dp_E[sup.cell], axis=1)
+    else:
+        p_E, dp_E, p_p = state.p_E, state.dp_E, state.p_p
+    u_t = state.u_t + gather_from_nodes(setup["nodes_t"], setup["N_t"], du_I)
+    u_p = state.u_p + du_p
+
+    status = state.status
+    status |= jnp.where(jnp.isfinite(jnp.sum(u_p) + jnp.sum(p_E)), 0, NAN)
+    status |= jnp.where(converged, 0, NEWTON_NOT_CONVERGED)
+    status |= jnp.where(jnp.all(det_F > 0), 0, NEGATIVE_VOLUME)
+    status |= jnp.where(jnp.any(sup.outside) | jnp.any(setup["out_t"]), LEFT_GRID, 0)
+    return State(
+        u_p=u_p,
+        v_p=du_p / dt,
+        sigma_p=aux["sigma"],
+        p_p=p_p,
+        vol_p=state.vol_p * det_F,
+        F_p=state.F_p + mat.matmul2(grad_du, state.F_p),
+        a_I=jnp.zeros_like(state.a_I),
+        p_E=p_E,
+        dp_E=dp_E,
+        zeta_E=jnp.where(setup["cf"].active_E, aux["zeta"], 0.0) if has_p else state.zeta_E,
+        u_t=u_t,
+        footing_impulse=state.footing_impulse,
+        footing_u=state.footing_u,
+        footing_v=state.footing_v,
+        footing_reaction=state.footing_reaction,
+        law=aux["law"],
+        step=state.step + 1,
+        status=status,
+        max_residual=jnp.maximum(state.max_residual, jnp.where(jnp.isfinite(rel), rel, jnp.inf)),
+        cg_iterations=state.cg_iterations + iterations,
+        max_cg_iterations=jnp.maximum(state.max_cg_iterations, iterations),
+    )
+
+
+__all__ = ["ImplicitQuasiStatic", "implicit_step", "jacobian_pattern", "node_reach", "LINEAR_SOLVERS"]
