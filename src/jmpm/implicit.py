@@ -47,6 +47,7 @@ from .shape import support
 from .transfer import gather_from_nodes, gather_gradient, mass_and_momentum_to_nodes, scatter_to_nodes, stress_force_rows
 
 LINEAR_SOLVERS = ("auto", "dense", "sparse")
+CONTRACTION = 0.03  # the lagged Newton matrix is rebuilt when an iteration reduces the residual by less
 
 
 @dataclass(frozen=True)
@@ -58,7 +59,7 @@ class ImplicitQuasiStatic:
     "dense", "sparse" or "auto" (dense up to `dense_max` unknowns); steps_per_consolidation_time:
     what dt = "auto" takes (`auto_dt_for`)."""
 
-    newton_tol: float = 1e-9
+    newton_tol: float = 1e-8
     newton_maxiter: int = 12
     linear_solver: str = "auto"
     dense_max: int = 250
@@ -96,6 +97,26 @@ class ImplicitQuasiStatic:
 # ----------------------------------------------------------------------------------------------
 # The sparsity of the Jacobian and its colouring
 # ----------------------------------------------------------------------------------------------
+
+
+def initial_newton(model, dtype) -> dict:
+    """`State.newton` before the first implicit step: no Newton matrix yet (``ready`` False), zero
+    increments; shaped like the step's (`newton_matrix` plus ``du``)."""
+    spec = model.spec
+    seeds, _, _ = jacobian_pattern(spec.nx, spec.ny, node_reach(model.solver.shape_functions, model.solver.anti_locking),
+                                   _has_pressure(model))
+    n = seeds.shape[1]
+    kind = _solver_kind(model.integrator, n)
+    out = {"vals": jnp.zeros(seeds.shape, dtype)} if kind == "sparse" else {
+        "lu": jnp.zeros((n, n), dtype), "perm": jnp.arange(n, dtype=jnp.int32)}
+    return dict(out, ready=jnp.asarray(False), du=jnp.zeros((2 * spec.n_nodes,), dtype))
+
+
+def _solver_kind(integrator, n_unknowns: int) -> str:
+    kind = integrator.linear_solver
+    if kind == "auto":
+        kind = "dense" if n_unknowns <= integrator.dense_max else "sparse"
+    return kind
 
 
 def node_reach(shape_functions: str, anti_locking: str) -> int:
@@ -164,54 +185,95 @@ def jacobian_pattern(nx: int, ny: int, reach: int, with_pressure: bool):
 # ----------------------------------------------------------------------------------------------
 
 
-def _host_sparse_solve(vals, b, cols, transpose):
-    """SuperLU solve of the compressed Jacobian (host side; NaN where it is singular)."""
-    import scipy.sparse as sp
-    from scipy.sparse.linalg import splu
+class _HostFactorisations:
+    """SuperLU factorisations of recent Jacobians, keyed by their values (host side).
 
-    vals, b = np.asarray(vals, np.float64), np.asarray(b, np.float64)
-    n = b.shape[0]
-    rows = np.broadcast_to(np.arange(n)[None, :], cols.shape)
-    keep = vals != 0
-    A = sp.csc_matrix((vals[keep], (rows[keep], cols[keep])), shape=(n, n))
-    try:
-        x = splu(A).solve(b, trans="T" if transpose else "N")
-    except RuntimeError:  # exactly singular
-        x = np.full(n, np.nan)
-    return x
+    A Jacobian is factorised once and then serves every solve with it, within the step and in the
+    steps after (the lagged Newton matrix of `implicit_step`), the transposed solves of the
+    reverse pass included.  The key is a digest of the values: the result of a solve depends on its
+    inputs only, whatever is cached."""
 
+    def __init__(self, size: int = 4):
+        self.size, self.entries = size, {}
 
-class CompressedJacobian:
-    """The Jacobian as (n_seeds, n) compressed values with the static pattern of `jacobian_pattern`."""
+    def solve(self, vals, b, cols, transpose):
+        import hashlib
 
-    def __init__(self, vals, cols, valid, kind: str):
-        self.vals = jnp.where(valid, vals, 0.0)
-        self.cols = cols  # numpy, static
-        self.kind = kind
-        n = vals.shape[1]
-        if kind == "dense":
+        import scipy.sparse as sp
+        from scipy.sparse.linalg import splu
+
+        vals = np.ascontiguousarray(vals, np.float64)
+        key = (hashlib.blake2b(vals.tobytes(), digest_size=16).digest(), cols.shape)
+        lu = self.entries.get(key)
+        if lu is None:
+            n = vals.shape[1]
             rows = np.broadcast_to(np.arange(n)[None, :], cols.shape)
-            A = jnp.zeros((n, n), vals.dtype).at[rows.ravel(), cols.ravel()].add(self.vals.ravel())
-            self.lu = jax.scipy.linalg.lu_factor(A)
+            keep = vals != 0
+            A = sp.csc_matrix((vals[keep], (rows[keep], cols[keep])), shape=(n, n))
+            try:
+                lu = splu(A)
+            except RuntimeError:  # exactly singular: NaN, reported as such by the step
+                lu = False
+            if len(self.entries) >= self.size:
+                self.entries.pop(next(iter(self.entries)))
+            self.entries[key] = lu
+        if lu is False:
+            return np.full(b.shape, np.nan)
+        return lu.solve(np.asarray(b, np.float64), trans="T" if transpose else "N")
 
-    def matvec(self, x):
-        return jnp.sum(self.vals * x[self.cols], axis=0)
 
-    def solve(self, b, transpose: bool = False):
-        if self.kind == "dense":
-            return jax.scipy.linalg.lu_solve(self.lu, b, trans=1 if transpose else 0)
-        cols = self.cols
+_FACTORISATIONS = _HostFactorisations()
 
-        def host(v, rhs):
-            return _host_sparse_solve(v, rhs, cols, transpose).astype(rhs.dtype)
 
-        return jax.pure_callback(host, jax.ShapeDtypeStruct(b.shape, b.dtype), self.vals, b,
-                                 vmap_method="sequential")
+def newton_matrix(vals, cols, valid, kind: str) -> dict:
+    """The Newton matrix from compressed Jacobian values (n_seeds, n) (pattern of `jacobian_pattern`),
+    ready for solves: "dense": its LU factors in JAX ({"lu": (n, n), "perm": (n,)}, P J = L U);
+    "sparse": the values ({"vals"}), factorised by SuperLU on the host when first used (cached)."""
+    vals = jnp.where(valid, vals, 0.0)
+    if kind == "sparse":
+        return {"vals": vals}
+    n = vals.shape[1]
+    rows = np.broadcast_to(np.arange(n)[None, :], cols.shape)
+    A = jnp.zeros((n, n), vals.dtype).at[rows.ravel(), cols.ravel()].add(vals.ravel())
+    lu, _, perm = jax.lax.linalg.lu(A)
+    return {"lu": lu, "perm": perm}
 
-    def differentiable_solve(self, b):
-        """J^{-1} b, differentiable in b (J constant): `jax.lax.custom_linear_solve`."""
-        return jax.lax.custom_linear_solve(self.matvec, b, lambda _, r: self.solve(r),
-                                           lambda _, r: self.solve(r, transpose=True))
+
+def newton_solve(matrix: dict, cols, b, transpose: bool = False):
+    """J^{-1} b (or J^{-T} b) with a `newton_matrix`."""
+    tri = jax.lax.linalg.triangular_solve
+    if "lu" in matrix:
+        lu, perm = matrix["lu"], matrix["perm"]
+        if not transpose:  # L U x = b[perm]
+            y = tri(lu, b[perm][:, None], left_side=True, lower=True, unit_diagonal=True)
+            return tri(lu, y, left_side=True, lower=False)[:, 0]
+        z = tri(lu, b[:, None], left_side=True, lower=False, transpose_a=True)  # U^T z = b
+        w = tri(lu, z, left_side=True, lower=True, unit_diagonal=True, transpose_a=True)[:, 0]  # L^T w = z
+        return jnp.zeros_like(b).at[perm].set(w)
+
+    def host(v, rhs):
+        return _FACTORISATIONS.solve(v, rhs, cols, transpose).astype(rhs.dtype)
+
+    return jax.pure_callback(host, jax.ShapeDtypeStruct(b.shape, b.dtype), matrix["vals"], b,
+                             vmap_method="sequential")
+
+
+def refined_solve(matvec, precondition, b, tol, maxiter):
+    """Solve A y = b (A by `matvec`) by iterative refinement preconditioned with an approximate
+    inverse: y += M (b - A y) until ||b - A y|| <= tol ||b|| (at most `maxiter` corrections)."""
+    b_norm = jnp.max(jnp.abs(b))
+
+    def cond(c):
+        _, r, k = c
+        return (jnp.max(jnp.abs(r)) > tol * b_norm) & (k < maxiter)
+
+    def body(c):
+        y, r, k = c
+        y = y + precondition(r)
+        return y, b - matvec(y), k + 1
+
+    y, _, _ = jax.lax.while_loop(cond, body, (jnp.zeros_like(b), b, jnp.zeros((), jnp.int32)))
+    return y
 
 
 # ----------------------------------------------------------------------------------------------
@@ -239,6 +301,14 @@ def _setup(params: Params, model: Model, state):
         f_ext = f_ext + weight_I[:, None] * jnp.array([0.0, 1.0], x_p.dtype)[None, :]
     cf = cell_fields(params, model, state, sup) if _has_pressure(model) else None
     return dict(sup=sup, pp=pp, free_I=free_I, f_ext=f_ext, cf=cf, nodes_t=nodes_t, N_t=N_t, out_t=out_t)
+
+
+def _zero_tangent(v):
+    """A zero tangent for a primal output that is not differentiated (float0 for integers and bools)."""
+    v = jnp.asarray(v)
+    if jnp.issubdtype(v.dtype, jnp.inexact):
+        return jnp.zeros_like(v)
+    return np.zeros(v.shape, dtype=jax.dtypes.float0)
 
 
 def _has_pressure(model) -> bool:
@@ -287,11 +357,12 @@ def _residual(params, model, state, setup, x):
 
 
 def _unknowns_guess(model, state, setup):
-    """Newton's start: du = 0, p = p^n."""
-    du = jnp.zeros((2 * model.spec.n_nodes,), state.u_p.dtype)
+    """Newton's start: the last step's increments, du^{n-1} and p^n + dp^{n-1} (a smooth history
+    changes little from step to step)."""
+    du = state.newton["du"]
     if setup["cf"] is None:
         return du
-    return jnp.concatenate([du, setup["cf"].p_n])
+    return jnp.concatenate([du, setup["cf"].p_n + jnp.where(setup["cf"].active_E, state.dp_E, 0.0)])
 
 
 def _rel_residual(model, R, scales):
@@ -316,62 +387,98 @@ def implicit_step(integrator: ImplicitQuasiStatic, params: Params, model: Model,
     sg = jax.lax.stop_gradient
     has_p = _has_pressure(model)
     n_unknowns = 2 * spec.n_nodes + (spec.n_cells if has_p else 0)
-    kind = integrator.linear_solver
-    if kind == "auto":
-        kind = "dense" if n_unknowns <= integrator.dense_max else "sparse"
+    kind = _solver_kind(integrator, n_unknowns)
     seeds, cols, valid = jacobian_pattern(spec.nx, spec.ny, node_reach(model.solver.shape_functions,
                                                                       model.solver.anti_locking), has_p)
     dtype = state.u_p.dtype
-    seeds_j = jnp.asarray(seeds, dtype)
     tol = max(integrator.newton_tol, 100 * float(jnp.finfo(dtype).eps))
 
-    # Newton on constants (no derivatives through the iterations)
-    params_c, state_c = sg(params), sg(state)
-    setup_c = _setup(params_c, model, state_c)
-
-    def res_c(x):
-        R, scales, _ = _residual(params_c, model, state_c, setup_c, x)
-        return R, scales
-
-    def jacobian(x):
-        R, lin, scales = jax.linearize(res_c, x, has_aux=True)
-        return R, scales, CompressedJacobian(jax.vmap(lin)(seeds_j), cols, valid, kind)
-
-    def check(x):
-        R, scales = res_c(x)
-        rel = _rel_residual(model, R, scales)
-        return R, rel, (rel <= tol) | ~jnp.isfinite(rel)
-
-    def cond(c):
-        return (~c[-1]) & (c[-2] < integrator.newton_maxiter)
-
-    def body(c):  # one Jacobian and one residual per iteration: the check needs no Jacobian
-        x, R, _, _, k, _ = c
-        _, _, J = jacobian(x)
-        x = (x - J.solve(R)) * keep
-        R, rel, done = check(x)
-        return x, R, J.vals, rel, k + 1, done
-
+    setup = _setup(params, model, state)
     # fixed and massless components stay exactly zero (their rows are the identity; the LU's rounding
     # would leave ~1e-28 m there, enough for a point on a wall to count as off the grid)
-    keep = setup_c["free_I"].reshape(-1)
+    keep = sg(setup["free_I"]).reshape(-1)
     if has_p:
         keep = jnp.concatenate([keep, jnp.ones((spec.n_cells,), dtype)])
-    x0 = _unknowns_guess(model, state_c, setup_c)
-    R0, rel0, done0 = check(x0)
-    vals0 = jnp.zeros(cols.shape, dtype)
-    x_star, _, vals, rel, iterations, converged = jax.lax.while_loop(
-        cond, body, (x0, R0, vals0, rel0, jnp.zeros((), jnp.int32), done0))
-    # the correction's Jacobian: the last iteration's (at the iterate before x_star: a chord step),
-    # or, where no iteration was needed, one at x_star
-    vals = jax.lax.cond(iterations > 0, lambda: vals, lambda: jacobian(x_star)[2].vals)
-    x_star, vals = sg(x_star), sg(vals)
-    J = CompressedJacobian(vals, cols, valid, kind)
 
-    # the implicit function theorem: one Newton correction with the differentiable residual
-    setup = _setup(params, model, state)
-    R, _, _ = _residual(params, model, state, setup, x_star)
-    x = x_star - J.differentiable_solve(R) * keep
+    def newton(params, state, setup, keep):
+        """Newton on (du, p) from the last step's increments (values only)."""
+
+        def res(x):
+            R, scales, _ = _residual(params, model, state, setup, x)
+            return R, scales
+
+        def jacobian_at(x):
+            _, lin, _ = jax.linearize(res, x, has_aux=True)
+            # (the seeds are made here: a constant made outside would be a value of another trace)
+            return newton_matrix(jax.vmap(lin)(jnp.asarray(seeds, dtype)), cols, valid, kind)
+
+        def check(x):
+            R, scales = res(x)
+            rel = _rel_residual(model, R, scales)
+            return R, rel, (rel <= tol) | ~jnp.isfinite(rel)
+
+        # The Newton matrix is lagged: the last step's is kept while each iteration reduces the residual
+        # by `CONTRACTION` or more (consolidation: two or three iterations a step and a new matrix every
+        # few tens of steps, as the points move over the grid); otherwise it is rebuilt at the iterate.
+        x0 = _unknowns_guess(model, state, setup) * keep
+        # (BDF2's second step has other weights than the first step's Euler)
+        stale = (state.step <= (1 if model.solver.implicit_scheme == "bdf2" else 0)) | ~state.newton["ready"]
+        kept = {k: v for k, v in state.newton.items() if k not in ("ready", "du")}
+
+        def cond(c):
+            return ~c[-2] & (c[3] <= integrator.newton_maxiter)
+
+        # one residual and one Jacobian in the program: each iteration checks the iterate, then
+        # (unless it has converged) rebuilds the matrix if asked for and takes the step
+        def body(c):
+            x, fac, rel_prev, k, built, _, _ = c
+            R, rel, done = check(x)
+            rebuild = ~done & (((k == 0) & stale) | (rel > CONTRACTION * rel_prev))
+            fac = jax.lax.cond(rebuild, lambda: jacobian_at(x), lambda: fac)
+            x = jnp.where(done, x, (x - newton_solve(fac, cols, R)) * keep)
+            return x, fac, rel, k + (~done).astype(jnp.int32), built | rebuild, done, rel
+
+        inf = jnp.asarray(jnp.inf, dtype)
+        x_star, fac, _, k, built, converged, rel = jax.lax.while_loop(
+            cond, body, (x0, kept, inf, jnp.zeros((), jnp.int32), jnp.asarray(False), jnp.asarray(False), inf))
+        # a step that needed no iteration (at rest) keeps an unbuilt matrix: the next step builds one
+        ready = state.newton["ready"] | built
+        return x_star, (fac, ready, rel, k, converged)
+
+    # The implicit function theorem at the converged step: dx* = -J*^{-1} (dR/dtheta) dtheta, J* exact
+    # (jvp, and its transpose in reverse mode), solved by refinement preconditioned with the Newton
+    # matrix.  A custom JVP: a plain forward run does the Newton work only.
+    # (everything it uses is an argument: a custom_jvp function must not close over traced values)
+    @jax.custom_jvp
+    def solution(params, state, setup, keep):
+        x_star, info = newton(params, state, setup, keep)
+        return x_star, info
+
+    @solution.defjvp
+    def _solution_jvp(primals, tangents):
+        params, state, setup, keep = primals
+        x_star, info = newton(params, state, setup, keep)
+        fac = info[0]
+        refine_tol = max(1e-12, 10 * float(jnp.finfo(dtype).eps))
+
+        def R_at(p, st, se, x):
+            return _residual(p, model, st, se, x)[0]
+
+        _, J_star = jax.linearize(lambda y: R_at(params, state, setup, y), x_star)
+        _, dR = jax.jvp(lambda p, st, se: R_at(p, st, se, x_star), primals[:3], tangents[:3])
+
+        def solve(mv, r):
+            return refined_solve(mv, lambda q: newton_solve(fac, cols, q), r, refine_tol, 20)
+
+        def transpose_solve(vm, r):
+            return refined_solve(vm, lambda q: newton_solve(fac, cols, q, transpose=True), r, refine_tol, 20)
+
+        dx = -jax.lax.custom_linear_solve(J_star, dR, solve, transpose_solve) * keep
+        zero_info = jax.tree_util.tree_map(_zero_tangent, info)
+        return (x_star, info), (dx, zero_info)
+
+    x, (fac, ready, rel, iterations, converged) = solution(params, state, setup, keep)
+    fac, ready, rel = sg(fac), sg(ready), sg(rel)
     _, _, aux = _residual(params, model, state, setup, x)
 
     sup = setup["sup"]
@@ -412,6 +519,7 @@ def implicit_step(integrator: ImplicitQuasiStatic, params: Params, model: Model,
         footing_u=state.footing_u,
         footing_v=state.footing_v,
         footing_reaction=state.footing_reaction,
+        newton=dict(fac, ready=ready, du=sg(x[:2 * spec.n_nodes])),
         law=aux["law"],
         step=state.step + 1,
         status=status,

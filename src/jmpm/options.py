@@ -84,7 +84,7 @@ class SolverOptions:
     unroll_max_points: int = 1000
     safety: float = 0.9
     damping: float = 0.0
-    newton_tol: float = 1e-9
+    newton_tol: float = 1e-8
     newton_maxiter: int = 12
     linear_solver: str = "auto"
     dense_max: int = 250

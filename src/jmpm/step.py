@@ -99,6 +99,9 @@ class State:
             force over their interval: the force of single steps jumps when the driven row changes).
             footing_u: (n_f,) footing settlement [m], positive down.  footing_v: (n_f,) its rate
             [m/s] at t^n; footing_reaction: (n_f,) its force on the soil in the last step [kN/m].
+        newton: the implicit integrator's Newton matrix (factorised) and last increments
+            (`jmpm.implicit.initial_newton`; {} for the explicit one): kept from step to step while
+            it still converges.
         law: the constitutive law's per-particle state (`jmpm.constitutive`; {} for linear elasticity).
         step: int32 steps taken.  status: int32 failure bits.  max_residual: largest measured
             relative CG residual so far.  cg_iterations: int32 CG iterations summed over all
@@ -120,6 +123,7 @@ class State:
     footing_u: jnp.ndarray
     footing_v: jnp.ndarray
     footing_reaction: jnp.ndarray
+    newton: dict
     law: dict
     step: jnp.ndarray
     status: jnp.ndarray
@@ -142,6 +146,14 @@ def geostatic_stress(params: Params, model: Model) -> jnp.ndarray:
     k0 = jnp.stack([at_rest_ratio(laws[model.law.of_material[m]] if laws else model.law, material_values(params, model, m))
                     for m in range(model.n_materials)])[model.material_p]
     return jnp.stack([k0 * sv, sv, jnp.zeros_like(sv), k0 * sv], axis=1)
+
+
+def _initial_newton(model, dtype) -> dict:
+    if getattr(model.integrator, "implicit", False):
+        from .implicit import initial_newton
+
+        return initial_newton(model, dtype)
+    return {}
 
 
 def initial_state(params: Params, model: Model) -> State:
@@ -172,6 +184,7 @@ def initial_state(params: Params, model: Model) -> State:
         footing_u=jnp.zeros((model.footing_w.shape[0],), dt),
         footing_v=jnp.zeros((model.footing_w.shape[0],), dt),
         footing_reaction=jnp.zeros((model.footing_w.shape[0],), dt),
+        newton=_initial_newton(model, dt),
         law=law_state,
         step=jnp.zeros((), jnp.int32),
         status=jnp.zeros((), jnp.int32),
@@ -424,6 +437,7 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
         footing_u=footing_u,
         footing_v=footing_v,
         footing_reaction=footing_reaction,
+        newton=state.newton,
         law=law_state,
         step=state.step + 1,
         status=status,
