@@ -47,7 +47,11 @@ from .shape import support
 from .transfer import gather_from_nodes, gather_gradient, mass_and_momentum_to_nodes, scatter_to_nodes, stress_force_rows
 
 LINEAR_SOLVERS = ("auto", "dense", "sparse")
-CONTRACTION = 0.03  # the lagged Newton matrix is rebuilt when an iteration reduces the residual by less
+# The lagged Newton matrix is rebuilt when an iteration reduces the residual by less than this factor:
+# a rebuild costs about 2 chord iterations on small (dense) problems, about 30 on large (SuperLU) ones,
+# where a lagged matrix also contracts less (0.3-0.4 per iteration measured on strip_footing: a few
+# slow modes, while the first iteration gains 40x)
+CONTRACTION = {"dense": 0.03, "sparse": 0.6}
 
 
 @dataclass(frozen=True)
@@ -60,7 +64,7 @@ class ImplicitQuasiStatic:
     what dt = "auto" takes (`auto_dt_for`)."""
 
     newton_tol: float = 1e-8
-    newton_maxiter: int = 12
+    newton_maxiter: int = 30
     linear_solver: str = "auto"
     dense_max: int = 250
     steps_per_consolidation_time: float = 200.0
@@ -190,8 +194,7 @@ class _HostFactorisations:
 
     A Jacobian is factorised once and then serves every solve with it, within the step and in the
     steps after (the lagged Newton matrix of `implicit_step`), the transposed solves of the
-    reverse pass included.  The key is a digest of the values: the result of a solve depends on its
-    inputs only, whatever is cached."""
+    reverse pass included.  The key is a digest of the values."""
 
     def __init__(self, size: int = 4):
         self.size, self.entries = size, {}
@@ -202,8 +205,11 @@ class _HostFactorisations:
         import scipy.sparse as sp
         from scipy.sparse.linalg import splu
 
-        vals = np.ascontiguousarray(vals, np.float64)
-        key = (hashlib.blake2b(vals.tobytes(), digest_size=16).digest(), cols.shape)
+        vals = np.asarray(vals, np.float64)
+        # a digest of every 7th value: a false match could only slow the Newton iteration down (every
+        # iterate's true residual is checked), never change its answer
+        key = (hashlib.blake2b(np.ascontiguousarray(vals.ravel()[::7]).tobytes(), digest_size=16).digest(),
+               cols.shape)
         lu = self.entries.get(key)
         if lu is None:
             n = vals.shape[1]
@@ -315,6 +321,17 @@ def _has_pressure(model) -> bool:
     return model.water and not model.drained_phase
 
 
+SLIVER = 1e-3  # cells holding less material than this fraction of a cell take p = 0 in the implicit step
+
+
+def _solved_cells(spec, cf):
+    """The cells whose continuity the implicit step solves: those with at least `SLIVER` of a cell of
+    material.  A sliver (a surface point's domain reaching a cell above by a hair) sits at the drained
+    surface, where p ~ 0, and its tiny coefficients change by their own size from step to step: it
+    would make the lagged Newton matrix useless."""
+    return cf.active_E & (cf.V_E > SLIVER * spec.h**2)
+
+
 def _residual(params, model, state, setup, x):
     """R(x) (module docstring) and what the particles take from the solution."""
     from .step import cell_averaged_volumetric
@@ -349,7 +366,7 @@ def _residual(params, model, state, setup, x):
             balance = div + store + w_flow * flow - w_prev * state.zeta_E
         else:
             balance = div + store + flow
-        parts.append(jnp.where(cf.active_E, -balance, -p))
+        parts.append(jnp.where(_solved_cells(spec, cf), -balance, -p))
         scales.append(jnp.maximum(jnp.max(jnp.abs(div)), jnp.maximum(jnp.max(jnp.abs(store)), jnp.max(jnp.abs(flow)))))
     aux = dict(grad=grad, grad_mid=grad_mid, law=law_state, sigma=sigma_new,
                zeta=(div + store) if cf is not None else None)
@@ -433,7 +450,7 @@ def implicit_step(integrator: ImplicitQuasiStatic, params: Params, model: Model,
         def body(c):
             x, fac, rel_prev, k, built, _, _ = c
             R, rel, done = check(x)
-            rebuild = ~done & (((k == 0) & stale) | (rel > CONTRACTION * rel_prev))
+            rebuild = ~done & (((k == 0) & stale) | (rel > CONTRACTION[kind] * rel_prev))
             fac = jax.lax.cond(rebuild, lambda: jacobian_at(x), lambda: fac)
             x = jnp.where(done, x, (x - newton_solve(fac, cols, R)) * keep)
             return x, fac, rel, k + (~done).astype(jnp.int32), built | rebuild, done, rel

@@ -85,7 +85,7 @@ class SolverOptions:
     safety: float = 0.9
     damping: float = 0.0
     newton_tol: float = 1e-8
-    newton_maxiter: int = 12
+    newton_maxiter: int = 30
     linear_solver: str = "auto"
     dense_max: int = 250
     steps_per_consolidation_time: float = 200.0

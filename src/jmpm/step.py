@@ -205,6 +205,7 @@ class CellFields:
     """What the cell-centred pressure needs from the particles in one step (`cell_fields`)."""
 
     active_E: jnp.ndarray  # (n_cells,) bool: cells holding material
+    V_E: jnp.ndarray  # (n_cells,) material volume [m2]
     p_n: jnp.ndarray  # (n_cells,) volume-weighted mean particle pressure p^n [kPa]
     G_E: jnp.ndarray  # (n_cells, 4, 2) G_EI [m]
     pore_E: jnp.ndarray  # (n_cells,) pore volume n V_E [m2] (storage S_E = pore_E / Kf)
@@ -234,7 +235,7 @@ def cell_fields(params, model, state, sup) -> CellFields:
     G_E = V_E[:, None, None] * cell_gradients(spec, offset_E)  # = sum over the pieces of V f grad N (affine)
     k_E = per_cell[:, 5] / safe_V if model.layered else params.k
     faces = transmissibilities(spec, active_E, model.drained, k_E / (params.rho_w * model.g), offset_E)
-    return CellFields(active_E=active_E, p_n=p_n, G_E=G_E, pore_E=per_cell[:, 2], faces=faces)
+    return CellFields(active_E=active_E, V_E=V_E, p_n=p_n, G_E=G_E, pore_E=per_cell[:, 2], faces=faces)
 
 
 def _pressure_and_acceleration(params, model, gamma, state, sup, minv_I, f_I, v_star):
