@@ -60,7 +60,8 @@ def _scene(args):
         if getattr(args, "cell_size", None) is not None or getattr(args, "points_per_cell", None) is not None:
             raise ConfigError("--cell-size and --points-per-cell apply to built-in scenes; edit the TOML file")
         scene = load_scene(args.scene)
-        kw = {k: getattr(args, k) for k in ("t_end", "output_interval") if getattr(args, k, None) is not None}
+        kw = {k: getattr(args, k) for k in ("t_end", "output_interval", "time_integration")
+              if getattr(args, k, None) is not None}
         if getattr(args, "dt", None) is not None:
             kw["dt"] = args.dt
         scene = scene.replace(**kw) if kw else scene
@@ -69,7 +70,7 @@ def _scene(args):
         raise ConfigError(f"unknown scene {args.scene!r}; built-in scenes are {', '.join(BUILTIN)}, "
                           "or give a .toml scene file")
     kw = {}
-    for name in ("cell_size", "points_per_cell", "t_end", "output_interval"):
+    for name in ("cell_size", "points_per_cell", "t_end", "output_interval", "time_integration"):
         v = getattr(args, name, None)
         if v is not None:
             kw[name] = v
@@ -243,6 +244,8 @@ def main(argv=None):
         p.add_argument("--points-per-cell", type=int, help="n for n x n material points per cell")
         p.add_argument("--t-end", type=float, help="end time [s]")
         p.add_argument("--output-interval", type=float, help="time between frames [s]")
+        p.add_argument("--time-integration", choices=("explicit", "implicit"),
+                       help="explicit (the paper's scheme) or implicit (quasi-static, steps chosen for accuracy)")
 
     p = sub.add_parser("run", help="run a scene and write an HDF5 run file")
     scene_args(p)

@@ -54,7 +54,7 @@ def settle_under_gravity(params: Params, scene: Scene, *, t: float | None = None
     n = max(1, math.ceil(t / dt))
     phase = scene.replace(loads=(), footings=(), gauges=(), sensors=(), dt=dt, t_end=n * dt, output_interval=n * dt,
                           initial_state="k0",
-                          solver=dataclasses.replace(scene.solver, damping=damping),
+                          solver=dataclasses.replace(scene.solver, damping=damping, integrator="explicit"),
                           output=dataclasses.replace(scene.output, save_fields=False))
     model = dataclasses.replace(discretize(phase, _dtype(dtype)), drained_phase=True, unroll=1)
     p = params.resolve(scene, model.x0_p.dtype)

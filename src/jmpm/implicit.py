@@ -113,7 +113,9 @@ def initial_newton(model, dtype) -> dict:
     kind = _solver_kind(model.integrator, n)
     out = {"vals": jnp.zeros(seeds.shape, dtype)} if kind == "sparse" else {
         "lu": jnp.zeros((n, n), dtype), "perm": jnp.arange(n, dtype=jnp.int32)}
-    return dict(out, ready=jnp.asarray(False), du=jnp.zeros((2 * spec.n_nodes,), dtype))
+    n_structure = 2 * spec.n_nodes + (spec.n_cells if _has_pressure(model) else 0)
+    return dict(out, ready=jnp.asarray(False), du=jnp.zeros((2 * spec.n_nodes,), dtype),
+                structure=jnp.zeros((n_structure,), jnp.bool_))
 
 
 def _solver_kind(integrator, n_unknowns: int) -> str:
@@ -296,8 +298,12 @@ def _setup(params: Params, model: Model, state):
     x_p = model.x0_p + state.u_p
     sup = support(model.solver.shape_functions, spec, x_p, state.F_p, model.vol0_p, state.vol_p)
     pp = per_particle(params, model)
-    m_true, _ = mass_and_momentum_to_nodes(spec.n_nodes, sup.nodes, sup.N, pp.rho * model.vol0_p, state.v_p)
-    free_I = model.free_I * (m_true > 0)[:, None].astype(x_p.dtype)
+    m_true, _, floor_I = mass_and_momentum_to_nodes(spec.n_nodes, sup.nodes, sup.N, pp.rho * model.vol0_p, state.v_p,
+                                                    sup.share)
+    # a node over a sliver of material (less than `SLIVER` of a full node's, measured by the even share of
+    # its cells' material) is held: its stiffness ~ fill^2 leaves its motion undetermined (metres)
+    full_node = jnp.max(pp.rho) * spec.h**2
+    free_I = model.free_I * ((m_true > 0) & (floor_I > SLIVER * full_node))[:, None].astype(x_p.dtype)
     nodes_t, N_t, out_t, force_t = tracer_loads(model, state, (state.step + 1).astype(x_p.dtype) * dt)
     f_ext = jnp.zeros((spec.n_nodes, 2), x_p.dtype)
     if model.has_loads:
@@ -330,6 +336,14 @@ def _solved_cells(spec, cf):
     surface, where p ~ 0, and its tiny coefficients change by their own size from step to step: it
     would make the lagged Newton matrix useless."""
     return cf.active_E & (cf.V_E > SLIVER * spec.h**2)
+
+
+def _structure(spec, setup):
+    """Which rows are equations, not identities: the free node components and the solved cells."""
+    free = setup["free_I"].reshape(-1) > 0
+    if setup["cf"] is None:
+        return free
+    return jnp.concatenate([free, _solved_cells(spec, setup["cf"])])
 
 
 def _residual(params, model, state, setup, x):
@@ -417,6 +431,8 @@ def implicit_step(integrator: ImplicitQuasiStatic, params: Params, model: Model,
     if has_p:
         keep = jnp.concatenate([keep, jnp.ones((spec.n_cells,), dtype)])
 
+    structure = sg(_structure(spec, setup))
+
     def newton(params, state, setup, keep):
         """Newton on (du, p) from the last step's increments (values only)."""
 
@@ -439,8 +455,10 @@ def implicit_step(integrator: ImplicitQuasiStatic, params: Params, model: Model,
         # few tens of steps, as the points move over the grid); otherwise it is rebuilt at the iterate.
         x0 = _unknowns_guess(model, state, setup) * keep
         # (BDF2's second step has other weights than the first step's Euler)
-        stale = (state.step <= (1 if model.solver.implicit_scheme == "bdf2" else 0)) | ~state.newton["ready"]
-        kept = {k: v for k, v in state.newton.items() if k not in ("ready", "du")}
+        # (and a matrix built for other free nodes or solved cells: a row there would be wrong)
+        stale = ((state.step <= (1 if model.solver.implicit_scheme == "bdf2" else 0)) | ~state.newton["ready"]
+                 | jnp.any(state.newton["structure"] != structure))
+        kept = {k: v for k, v in state.newton.items() if k not in ("ready", "du", "structure")}
 
         def cond(c):
             return ~c[-2] & (c[3] <= integrator.newton_maxiter)
@@ -536,7 +554,7 @@ def implicit_step(integrator: ImplicitQuasiStatic, params: Params, model: Model,
         footing_u=state.footing_u,
         footing_v=state.footing_v,
         footing_reaction=state.footing_reaction,
-        newton=dict(fac, ready=ready, du=sg(x[:2 * spec.n_nodes])),
+        newton=dict(fac, ready=ready, du=sg(x[:2 * spec.n_nodes]), structure=structure),
         law=aux["law"],
         step=state.step + 1,
         status=status,

@@ -525,6 +525,11 @@ class Scene:
         initial_state: with gravity, how the run starts: "k0" (the default: the geostatic stress of
             horizontal layers, `jmpm.step.geostatic_stress`) or "settled" (a drained, damped gravity
             loading from it to rest first, `jmpm.settle_under_gravity`: sloping ground, levees).
+        time_integration: (a keyword for `solver.integrator`, read back as a property)
+            "explicit" (the default: the paper's scheme, dt bound by its stability limit) or
+            "implicit" (quasi-static, displacement and pressure solved together by Newton's method
+            each step, `jmpm.implicit`: no stability limit, dt = "auto" from the consolidation time
+            H^2 / c_v; rigid footings are not available there yet).
         solver: the numerics (`jmpm.SolverOptions`: integrator, Newmark constants, FLIP, CG
             tolerance and preconditioner, multigrid and loop settings, dt safety factor).
         output: what is stored besides gauges and sensors (`jmpm.OutputOptions(save_fields=...)`).
@@ -632,6 +637,9 @@ class Scene:
             _require(isinstance(gg, SettlementGauge), f"gauges[{i}] must be a jmpm.SettlementGauge")
             self._require_on_surface(f"gauges[{i}] ({gg.name or 'unnamed'}) on x = {gg.x0:g}..{gg.x1:g} m",
                                      gg.x0, gg.x1)
+        _require(not (self.footings and self.solver.integrator == "implicit"),
+                 "rigid footings are not available in the implicit mode yet (their driven nodes are built for the "
+                 "explicit step): use time_integration='explicit', or a surface load")
         for i, ft in enumerate(self.footings):
             _require(isinstance(ft, RigidFooting), f"footings[{i}] must be a jmpm.RigidFooting")
             where = f"footings[{i}] ({ft.name or 'unnamed'}) on x = {ft.x0:g}..{ft.x1:g} m"

@@ -99,6 +99,7 @@ _TOP = {
     "g": ((int, float), "m/s2"),
     "water_table": ((int, float), "y of the phreatic surface in m"),
     "initial_state": (str, "\"k0\" or \"settled\""),
+    "time_integration": (str, "\"explicit\" or \"implicit\""),
     "sensors": (list, "a list of [x, y] points in m"),
     "beta": ((int, float), "Newmark beta"),
     "gamma": ((int, float), "Newmark gamma"),
@@ -135,7 +136,7 @@ _BODY = {"rectangle": (list, "[x0, y0, x1, y1] in m"), "polygon": (list, "[[x, y
 _LOAD = {"x0": ((int, float), "m"), "x1": ((int, float), "m"), "step": (dict, "{ q = kPa }"),
          "ramp": (dict, "{ q = kPa, t_ramp = s }"), "table": (dict, "{ times = [s], values = [kPa] }")}
 _SOLVER = {
-    "integrator": (str, "\"explicit\""), "shape_functions": (str, "\"gimp\" or \"linear\""),
+    "integrator": (str, "\"explicit\" or \"implicit\""), "shape_functions": (str, "\"gimp\" or \"linear\""),
     "anti_locking": (str, "\"none\" or \"bbar\""), "beta": ((int, float), "Newmark beta"), "gamma": ((int, float), "Newmark gamma"),
     "flip": ((int, float), "FLIP fraction 0..1"), "cg_tol": ((int, float), "relative tolerance"),
     "cg_maxiter": (int, "an integer"), "preconditioner": (str, "\"auto\", \"jacobi\" or \"multigrid\""),
@@ -143,6 +144,10 @@ _SOLVER = {
     "multigrid_sweeps": (int, "an integer"), "multigrid_dense_max": (int, "unknowns"), "unroll": (int, "steps"),
     "unroll_max_points": (int, "material points"), "safety": ((int, float), "fraction of the stability limit"),
     "damping": ((int, float), "local damping 0..1"),
+    "newton_tol": ((int, float), "relative residual"), "newton_maxiter": (int, "iterations"),
+    "linear_solver": (str, "\"auto\", \"dense\" or \"sparse\""), "dense_max": (int, "unknowns"),
+    "steps_per_consolidation_time": ((int, float), "steps per H^2 / c_v"),
+    "implicit_scheme": (str, "\"bdf2\" or \"euler\""),
 }
 _OUTPUT = {"save_fields": (bool, "true or false")}
 _GAUGE = {"name": (str, "a label"), "x0": ((int, float), "m"), "x1": ((int, float), "m")}
@@ -298,6 +303,8 @@ def scene_from_dict(data: dict, origin: str = "<scene>") -> Scene:
                "footings")}
         solver = _check("solver", data.get("solver", {}), _SOLVER, origin)
         output = _check("output", data.get("output", {}), _OUTPUT, origin)
+        if "time_integration" in kw and "integrator" in data.get("solver", {}):
+            raise ConfigError("time_integration (top) and [solver] integrator name the same thing: keep one")
         for key, table in (("solver", SOLVER_KEYS), ("output", OUTPUT_KEYS)):
             both = [k for k in table if k in kw and k in data.get(key, {})]
             if both:

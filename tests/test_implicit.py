@@ -1,0 +1,189 @@
+"""The implicit mode (`jmpm.implicit`): its Jacobian, Terzaghi and the FEM reference, the order of its
+time discretisation, gradients by the implicit function theorem, and the plumbing (scene files, CLI)."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jmpm
+from jmpm import implicit
+from jmpm.analytic import Terzaghi
+from jmpm.model import discretize
+from jmpm.scene import ConfigError
+from jmpm.step import initial_state
+
+
+def _small_2d(**solver):
+    """A 4 x 3 cell block under a strip load: enough for every colour of the Jacobian's pattern."""
+    return jmpm.Scene(
+        grid=jmpm.Grid(cell_size=1.0, shape=(6, 5)),
+        bodies=(jmpm.Rectangle(0.0, 0.0, 6.0, 4.0),),
+        material=jmpm.MohrCoulomb(E=3000.0, nu=0.3, rho=1.8, cohesion=5.0, friction_angle=25.0, dilation_angle=5.0,
+                                  k=1e-5),
+        loads=(jmpm.SurfaceLoad(0.0, 2.0, jmpm.Ramp(60.0, 10.0)),),
+        dt=1.0, t_end=4.0, output_interval=1.0, gravity=True,
+        solver=jmpm.SolverOptions(integrator="implicit", **solver))
+
+
+@pytest.mark.parametrize("shape_functions, anti_locking",
+                         [("gimp", "bbar"), pytest.param("linear", "none", marks=pytest.mark.slow)])
+def test_coloured_jacobian_is_the_dense_jacobian(shape_functions, anti_locking):
+    # after a few steps (plastic points, moved points, pressures): the compressed columns by one jvp per
+    # colour, put back in place, equal jax.jacfwd of the residual
+    scene = _small_2d(shape_functions=shape_functions, anti_locking=anti_locking)
+    model = discretize(scene)
+    params = jmpm.Params().resolve(scene, jnp.float64)
+    state = initial_state(params, model)
+    step = jax.jit(lambda s: implicit.implicit_step(model.integrator, params, model, s))
+    for _ in range(4):
+        state = step(state)
+    assert int(state.status) == 0
+    assert float(jnp.max(state.law["eq_plastic_strain"])) > 0  # the tangent is an elasto-plastic one somewhere
+    setup = implicit._setup(params, model, state)
+    x = implicit._unknowns_guess(model, state, setup) + 1e-4  # off the solution, all unknowns nonzero
+
+    def res(y):
+        return implicit._residual(params, model, state, setup, y)[0]
+
+    dense = np.asarray(jax.jit(jax.jacfwd(res))(x))
+    seeds, cols, valid = implicit.jacobian_pattern(model.spec.nx, model.spec.ny,
+                                                   implicit.node_reach(shape_functions, anti_locking), True)
+    _, lin = jax.linearize(res, x)
+    vals = np.where(valid, np.asarray(jax.vmap(lin)(jnp.asarray(seeds))), 0.0)
+    n = vals.shape[1]
+    rebuilt = np.zeros((n, n))
+    np.add.at(rebuilt, (np.broadcast_to(np.arange(n), cols.shape).ravel(), cols.ravel()), vals.ravel())
+    assert np.count_nonzero(dense) > 8 * n  # a real 2D coupling pattern
+    np.testing.assert_allclose(rebuilt, dense, rtol=0, atol=1e-9 * np.abs(dense).max())
+
+
+def test_dense_and_sparse_solvers_agree():
+    runs = [jmpm.simulate(jmpm.Params(), _small_2d(linear_solver=kind)) for kind in ("dense", "sparse")]
+    np.testing.assert_allclose(runs[0].settlements, runs[1].settlements, rtol=1e-9, atol=1e-12)
+    # (the two stop at different iterates within the Newton tolerance, 1e-8 of the residual)
+    np.testing.assert_allclose(runs[0].final.p_E, runs[1].final.p_E, rtol=1e-6, atol=1e-9)
+
+
+@pytest.fixture(scope="module")
+def column_dt10():
+    scene = jmpm.scenes.seed_column(time_integration="implicit", dt=10.0, output_interval=50.0)
+    return scene, jmpm.simulate(jmpm.Params(), scene)
+
+
+def test_seed_column_implicit_dt10_matches_terzaghi(column_dt10):
+    scene, r = column_dt10
+    th = Terzaghi.for_scene(scene)
+    t = np.asarray(r.times)
+    for T in (250.0, 500.0, 1000.0, 2000.0):
+        i = int(np.argmin(np.abs(t - T)))
+        s = float(r.settlements[i, 0])
+        assert abs(s / th.settlement(T)[0] - 1) < 0.005, (T, s, th.settlement(T)[0])
+        depth = 10.0 - scene.sensor_positions[:, 1]
+        dp = np.abs(np.asarray(r.pore_pressure[i]) - th.pressure(depth, T)[0])
+        assert dp.max() < 0.02 * 50.0, (T, dp)
+    # linear consolidation: a few Newton iterations a step on a lagged matrix
+    assert r.cg_iterations_per_step < 5
+
+
+def test_seed_column_implicit_against_fem(column_dt10):
+    from jmpm.fem.references import first_tenth, load_reference, reference_path
+
+    scene, r = column_dt10
+    ref = load_reference(reference_path("seed_column"))
+    t = np.asarray(r.times)
+    rows = np.searchsorted(ref["times"], t)
+    assert np.allclose(ref["times"][rows], t)
+    later = t > first_tenth(scene)
+    rel = np.abs(np.asarray(r.settlements)[later, 0] / ref["settlements"][rows][later, 0] - 1)
+    assert rel.max() < 0.005, rel.max()
+
+
+def _settlement_at(scene, T):
+    r = jmpm.simulate(jmpm.Params(), scene)
+    return float(r.settlements[int(np.argmin(np.abs(np.asarray(r.times) - T))), 0])
+
+
+def test_time_error_falls_with_the_order_of_the_scheme():
+    # errors against a run at dt = 2.5 s (BDF2: its own time error is ~0.01%, far below what is measured)
+    # at t = 250 s on the ramp, where the time error is largest: Euler first order, BDF2 second order
+    base = jmpm.scenes.seed_column(time_integration="implicit", t_end=250.0, output_interval=50.0)
+    ref = _settlement_at(base.replace(dt=2.5), 250.0)
+    euler = [_settlement_at(base.replace(dt=dt, solver=dataclasses.replace(base.solver, implicit_scheme="euler")),
+                            250.0) - ref for dt in (25.0, 12.5)]
+    bdf2 = [_settlement_at(base.replace(dt=dt), 250.0) - ref for dt in (50.0, 25.0)]
+    assert 1.7 < euler[0] / euler[1] < 2.3, euler
+    assert 3.2 < bdf2[0] / bdf2[1] < 5.0, bdf2
+    assert abs(bdf2[1]) < abs(euler[0]) / 5  # at dt = 25 s BDF2 is much the better
+
+
+def test_gradients_through_an_implicit_run_match_finite_differences():
+    scene = jmpm.scenes.seed_column(time_integration="implicit", dt=25.0, t_end=500.0, output_interval=50.0)
+
+    def mean_settlement(E, k):
+        return jnp.mean(jmpm.simulate(jmpm.Params(E=E, k=k), scene).settlements[:, 0])
+
+    E0, k0 = 4350.0, 5.52e-5
+    g = jax.grad(mean_settlement, argnums=(0, 1))(E0, k0)
+    for i, (v, h) in enumerate(((E0, E0 * 1e-5), (k0, k0 * 1e-5))):
+        args_p = (v + h, k0) if i == 0 else (E0, v + h)
+        args_m = (v - h, k0) if i == 0 else (E0, v - h)
+        fd = (float(mean_settlement(*args_p)) - float(mean_settlement(*args_m))) / (2 * h)
+        assert abs(float(g[i]) / fd - 1) < 1e-6, (i, float(g[i]), fd)
+
+
+def test_strip_footing_implicit_against_fem_through_the_loading():
+    from jmpm.fem.references import first_tenth, load_reference, load_scale, reference_path
+
+    base = jmpm.scenes.strip_footing()
+    scene = base.replace(time_integration="implicit", dt=5.0, t_end=200.0)
+    r = jmpm.simulate(jmpm.Params(), scene)
+    ref = load_reference(reference_path("strip_footing"))
+    t = np.asarray(r.times)
+    n = len(t)
+    later = t > first_tenth(base)
+    q, _ = load_scale(scene)
+    names = [g.name for g in scene.gauges]
+    for g in ("centre", "edge"):
+        i = names.index(g)
+        rel = np.abs(np.asarray(r.settlements)[later, i] / ref["settlements"][:n][later, i] - 1)
+        assert rel.max() < 0.03, (g, rel.max())
+    dp = np.abs(np.asarray(r.pore_pressure)[later] - ref["pore_pressure"][:n][later]).max() / q
+    assert dp < 0.03, dp
+
+
+def test_scene_plumbing():
+    s = jmpm.scenes.terzaghi(time_integration="implicit")
+    assert s.time_integration == "implicit" and s.solver.integrator == "implicit"
+    assert jmpm.Scene(grid=s.grid, bodies=s.bodies, time_integration="implicit").time_integration == "implicit"
+    # dt = "auto" from the consolidation time H^2 / c_v (about 1075 s here) over 200, dividing the interval
+    th = Terzaghi.for_scene(s)
+    assert s.time_step <= 10.0 ** 2 / th.cv / 200 * (1 + 1e-12)
+    assert s.output_interval / s.time_step == round(s.output_interval / s.time_step)
+    assert "implicit" in s.describe_time_step()
+    assert s.replace(time_integration="explicit").time_step < 0.1
+    with pytest.raises(ConfigError, match="footings are not available in the implicit mode"):
+        s.replace(footings=(jmpm.RigidFooting(0.0, 0.5, velocity=1e-3),))
+    with pytest.raises(ConfigError, match="solver.integrator"):
+        jmpm.scenes.terzaghi(time_integration="semi")
+
+
+def test_scene_file_and_cli(tmp_path):
+    from jmpm.cli import main
+    from jmpm.scenefile import dump_scene, load_scene
+
+    s = jmpm.scenes.terzaghi(time_integration="implicit", dt=50.0, t_end=200.0, output_interval=100.0)
+    path = tmp_path / "t.toml"
+    path.write_text(dump_scene(s))
+    back = load_scene(path)
+    assert back.time_integration == "implicit" and back.time_step == 50.0
+    text = path.read_text().replace('integrator = "implicit"', 'integrator = "explicit"')
+    path.write_text('time_integration = "implicit"\n' + text)
+    with pytest.raises(ConfigError, match="name the same thing"):
+        load_scene(path)
+    out = tmp_path / "run.h5"
+    assert main(["run", "terzaghi", "--time-integration", "implicit", "--t-end", "200", "--output-interval", "100",
+                 "--out", str(out)]) in (0, None)
+    assert out.exists()
