@@ -433,7 +433,7 @@ def implicit_step(integrator: ImplicitQuasiStatic, params: Params, model: Model,
 
     structure = sg(_structure(spec, setup))
 
-    def newton(params, state, setup, keep):
+    def newton(params, state, setup, keep, structure):
         """Newton on (du, p) from the last step's increments (values only)."""
 
         def res(x):
@@ -485,14 +485,14 @@ def implicit_step(integrator: ImplicitQuasiStatic, params: Params, model: Model,
     # matrix.  A custom JVP: a plain forward run does the Newton work only.
     # (everything it uses is an argument: a custom_jvp function must not close over traced values)
     @jax.custom_jvp
-    def solution(params, state, setup, keep):
-        x_star, info = newton(params, state, setup, keep)
+    def solution(params, state, setup, keep, structure):
+        x_star, info = newton(params, state, setup, keep, structure)
         return x_star, info
 
     @solution.defjvp
     def _solution_jvp(primals, tangents):
-        params, state, setup, keep = primals
-        x_star, info = newton(params, state, setup, keep)
+        params, state, setup, keep, structure = primals
+        x_star, info = newton(params, state, setup, keep, structure)
         fac = info[0]
         refine_tol = max(1e-12, 10 * float(jnp.finfo(dtype).eps))
 
@@ -512,7 +512,7 @@ def implicit_step(integrator: ImplicitQuasiStatic, params: Params, model: Model,
         zero_info = jax.tree_util.tree_map(_zero_tangent, info)
         return (x_star, info), (dx, zero_info)
 
-    x, (fac, ready, rel, iterations, converged) = solution(params, state, setup, keep)
+    x, (fac, ready, rel, iterations, converged) = solution(params, state, setup, keep, structure)
     fac, ready, rel = sg(fac), sg(ready), sg(rel)
     _, _, aux = _residual(params, model, state, setup, x)
 
