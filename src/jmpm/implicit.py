@@ -42,11 +42,11 @@ import numpy as np
 from . import material as mat
 from .constitutive import update_particles
 from .model import Model, Params, per_particle
+from .options import LINEAR_SOLVERS  # noqa: F401  (re-exported: the solver names)
 from .pressure import apply_G, apply_GT, apply_laplacian
 from .shape import support
 from .transfer import gather_from_nodes, gather_gradient, mass_and_momentum_to_nodes, scatter_to_nodes, stress_force_rows
 
-LINEAR_SOLVERS = ("auto", "dense", "sparse")
 # The lagged Newton matrix is rebuilt when an iteration reduces the residual by less than this factor:
 # a rebuild costs about 2 chord iterations on small (dense) problems, about 30 on large (SuperLU) ones,
 # where a lagged matrix also contracts less (0.3-0.4 per iteration measured on strip_footing: a few

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from ._checks import ConfigError, _finite, _integer, _require
 
 INTEGRATORS = ("explicit", "implicit")
-LINEAR_SOLVERS = ("auto", "dense", "sparse")  # = jmpm.implicit.LINEAR_SOLVERS
+LINEAR_SOLVERS = ("auto", "dense", "sparse")  # the implicit step's linear solves (jmpm.implicit)
 SHAPE_FUNCTIONS = ("gimp", "linear")  # = jmpm.shape.SHAPE_FUNCTIONS (checked there)
 PRECONDITIONERS = ("auto", "multigrid", "jacobi")
 ANTI_LOCKING = ("none", "bbar")
