@@ -187,3 +187,47 @@ def test_scene_file_and_cli(tmp_path):
     assert main(["run", "terzaghi", "--time-integration", "implicit", "--t-end", "200", "--output-interval", "100",
                  "--out", str(out)]) in (0, None)
     assert out.exists()
+
+
+def _newmark(scene, dt, beta=0.25, gamma=0.5):
+    return scene.replace(dt=dt, solver=dataclasses.replace(scene.solver, integrator="implicit",
+                                                           implicit_dynamics="newmark", beta=beta, gamma=gamma))
+
+
+def test_newmark_dry_column_rings_as_the_wave_solution():
+    # a dry elastic column (H = 10 m, fixed base, roller sides) under a sudden 50 kPa: the top moves as the
+    # 1-D wave solution, a triangle between 0 and 2 q H / M with period 4 H / c; trapezoidal Newmark at 2.3x
+    # the explicit limit
+    base = jmpm.scenes.terzaghi(water=False, t_end=0.6, output_interval=0.01)
+    M = jmpm.material.constrained_modulus(4350.0, 0.45)
+    c = np.sqrt(M / 1.5)
+    implicit_run = jmpm.simulate(jmpm.Params(), _newmark(base, 0.01))
+    assert 0.01 > 2.2 * base.stability_limit()
+    t, u = np.asarray(implicit_run.times), np.asarray(implicit_run.settlements[:, 0])
+    peak = 2 * 50.0 * 10.0 / M
+    assert abs(u.max() / peak - 1) < 0.06, (u.max(), peak)
+    assert abs(t[np.argmax(u)] / (20.0 / c) - 1) < 0.06, (t[np.argmax(u)], 20.0 / c)
+    back = (t > 0.3) & (t < 0.46)  # back near the start after one period (4 H / c = 0.38 s)
+    assert u[back].min() < 0.12 * peak
+    # (the explicit scheme on the same scene follows the same triangle; at this dt the two differ by a phase
+    # of about half a step, up to 6% of the peak on the steep flanks)
+    # the quasi-static implicit mode has no inertia: it sits at q H / M from the first step
+    static = jmpm.simulate(jmpm.Params(), base.replace(time_integration="implicit", dt=0.01))
+    np.testing.assert_allclose(np.asarray(static.settlements[1:, 0]), 50.0 * 10.0 / M, rtol=0.02)
+
+
+def test_newmark_saturated_column_carries_the_undrained_wave():
+    # saturated and nearly undrained over 0.05 s: the load travels down as the undrained wave, c_u =
+    # sqrt((M + Kf / n) / rho), and the base pressure rings about q with period 4 H / c_u (0.021 s)
+    base = jmpm.scenes.terzaghi(t_end=0.05, output_interval=0.0005)
+    r = jmpm.simulate(jmpm.Params(), _newmark(base, 0.0005))
+    assert int(r.final.status) == 0
+    t, p = np.asarray(r.times), np.asarray(r.pore_pressure[:, 0])  # the sensor at the base
+    c_u = np.sqrt((jmpm.material.constrained_modulus(4350.0, 0.45) + 2.2e6 / 0.4) / 1.5)
+    period = 4 * 10.0 / c_u
+    spectrum = np.abs(np.fft.rfft(p - p.mean(), n=8 * len(p)))
+    freq = np.fft.rfftfreq(8 * len(p), d=t[1] - t[0])
+    assert abs(freq[np.argmax(spectrum)] * period - 1) < 0.08, (1 / freq[np.argmax(spectrum)], period)
+    assert p.max() > 1.7 * 50.0  # the reflected wave doubles the load at the base
+    whole = t <= 2 * period
+    assert abs(np.trapezoid(p[whole], t[whole]) / t[whole][-1] / 50.0 - 1) < 0.15

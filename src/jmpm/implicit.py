@@ -18,6 +18,16 @@ volumes and G are those of t^n).  For linear elasticity the Jacobian is the symm
 quasi-definite ``[[K, -G], [-G^T, -(S + dt T)]]``.  There is no stability limit: dt is chosen for
 accuracy (`ImplicitQuasiStatic.auto_dt_for`).
 
+With ``solver.implicit_dynamics = "newmark"`` (`ImplicitNewmark`) the momentum balance keeps the
+inertia of the skeleton, implicit Newmark on the grid with the scene's beta and gamma:
+
+    R_u = M_I a^{n+1}(du) + (the quasi-static R_u),
+    a^{n+1} = (du - dt v^n - dt^2 (1/2 - beta) a^n) / (beta dt^2),   v^{n+1} = v^n + dt ((1 - gamma) a^n + gamma a^{n+1})
+
+(v^n from the particles' momentum, a^n the nodes' last acceleration, as in the explicit step; the
+particles take v^{n+1} with the scene's FLIP fraction).  beta = 1/4, gamma = 1/2 is the trapezoidal
+rule (no numerical damping); the paper's 0.3025, 0.6 damp the high modes.
+
 Newton's method on (du, p): the Jacobian is assembled exactly by forward-mode AD, one `jax.jvp`
 per colour of a structured-grid colouring (no two unknowns of one colour touch the same residual
 row, so the products are the columns of the sparse Jacobian, compressed; `jacobian_pattern`),
@@ -70,6 +80,7 @@ class ImplicitQuasiStatic:
     steps_per_consolidation_time: float = 200.0
 
     implicit = True
+    dynamic = False  # inertia dropped (`ImplicitNewmark` keeps it)
 
     def step(self, params, model, state):
         return implicit_step(self, params, model, state)
@@ -82,20 +93,45 @@ class ImplicitQuasiStatic:
         bodies and c_v = k M / gamma_w the largest consolidation coefficient of the scene's
         materials (M the constrained modulus); dt the largest step <= t_c /
         `steps_per_consolidation_time` that divides the output interval (at most the interval).
-        A dry scene takes one step per output interval."""
+        A dry scene takes one step per output interval (quasi-static; `ImplicitNewmark` resolves its
+        first mode)."""
         from .material import constrained_modulus
 
         interval = scene.output_interval
-        if not scene.water:
-            return interval, 1, math.inf
         ys = np.concatenate([np.asarray(b.vertices if hasattr(b, "vertices") else
                                         [(b.x0, b.y0), (b.x1, b.y1)])[:, 1] for b in scene.bodies])
         height = float(np.ptp(ys)) or scene.grid.cell_size
         cv = max(m.k * constrained_modulus(m.E, m.nu) / (m.rho_w * scene.g) for m in scene.materials)
-        t_c = height**2 / cv if cv > 0 else math.inf
+        t_c = height**2 / cv if cv > 0 and scene.water else math.inf
         target = t_c / self.steps_per_consolidation_time
+        target = min(target, self._dynamic_dt(scene, height))
         n = max(1, math.ceil(interval / target - 1e-9)) if math.isfinite(target) else 1
         return interval / n, n, t_c
+
+    def _dynamic_dt(self, scene, height) -> float:
+        return math.inf
+
+
+@dataclass(frozen=True)
+class ImplicitNewmark(ImplicitQuasiStatic):
+    """Implicit u-p steps with the skeleton's inertia: implicit Newmark (module docstring), for dynamic
+    problems with steps beyond the explicit stability limit.  dt = "auto" also resolves the first
+    vertical mode of the bodies' height H in the drained skeleton, T_1 = 4 H / sqrt(M / rho), with
+    `STEPS_PER_PERIOD` steps."""
+
+    beta: float = 0.3025
+    gamma: float = 0.6
+
+    dynamic = True
+
+    def _dynamic_dt(self, scene, height) -> float:
+        from .material import constrained_modulus
+
+        c = max(math.sqrt(constrained_modulus(m.E, m.nu) / m.rho) for m in scene.materials)
+        return 4 * height / c / STEPS_PER_PERIOD
+
+
+STEPS_PER_PERIOD = 40  # implicit Newmark's dt = "auto": steps per period of the first vertical mode
 
 
 # ----------------------------------------------------------------------------------------------
@@ -298,7 +334,7 @@ def _setup(params: Params, model: Model, state):
     x_p = model.x0_p + state.u_p
     sup = support(model.solver.shape_functions, spec, x_p, state.F_p, model.vol0_p, state.vol_p)
     pp = per_particle(params, model)
-    m_true, _, floor_I = mass_and_momentum_to_nodes(spec.n_nodes, sup.nodes, sup.N, pp.rho * model.vol0_p, state.v_p,
+    m_true, mv_I, floor_I = mass_and_momentum_to_nodes(spec.n_nodes, sup.nodes, sup.N, pp.rho * model.vol0_p, state.v_p,
                                                     sup.share)
     # a node over a sliver of material (less than `SLIVER` of a full node's, measured by the even share of
     # its cells' material) is held: its stiffness ~ fill^2 leaves its motion undetermined (metres)
@@ -312,7 +348,18 @@ def _setup(params: Params, model: Model, state):
         weight_I = weight_force(params, model, pp, x_p, sup.nodes, sup.N, m_true)
         f_ext = f_ext + weight_I[:, None] * jnp.array([0.0, 1.0], x_p.dtype)[None, :]
     cf = cell_fields(params, model, state, sup) if _has_pressure(model) else None
-    return dict(sup=sup, pp=pp, free_I=free_I, f_ext=f_ext, cf=cf, nodes_t=nodes_t, N_t=N_t, out_t=out_t)
+    out = dict(sup=sup, pp=pp, free_I=free_I, f_ext=f_ext, cf=cf, nodes_t=nodes_t, N_t=N_t, out_t=out_t)
+    if model.integrator.dynamic:  # the grid's mass, velocity (from the momentum) and last acceleration
+        held = free_I > 0
+        v_I = jnp.where(held, mv_I / jnp.where(m_true > 0, m_true, 1.0)[:, None], 0.0)
+        out.update(m_I=m_true, v_I=v_I, a_n=jnp.where(held, state.a_I, 0.0))
+    return out
+
+
+def _newmark_acceleration(integrator, dt, setup, du):
+    """a^{n+1} of the Newmark displacement update for the increment du (n_nodes, 2)."""
+    beta = integrator.beta
+    return (du - dt * setup["v_I"] - dt**2 * (0.5 - beta) * setup["a_n"]) / (beta * dt**2)
 
 
 def _zero_tangent(v):
@@ -364,6 +411,10 @@ def _residual(params, model, state, setup, x):
     f_int = scatter_to_nodes(spec.n_nodes, sup.nodes, stress_force_rows(state.vol_p, sigma_new, sup.dN))
     force = f_int + setup["f_ext"]
     scale_u = jnp.maximum(jnp.max(jnp.abs(f_int)), jnp.max(jnp.abs(setup["f_ext"])))
+    if model.integrator.dynamic:  # Newmark: the inertia M a^{n+1} balances the forces
+        inertia = setup["m_I"][:, None] * _newmark_acceleration(model.integrator, dt, setup, du)
+        force = force - inertia
+        scale_u = jnp.maximum(scale_u, jnp.max(jnp.abs(inertia)))
     parts = [jnp.where(setup["free_I"] > 0, -force, du).reshape(-1)]
     scales = [scale_u]
     if cf is not None:
@@ -532,6 +583,15 @@ def implicit_step(integrator: ImplicitQuasiStatic, params: Params, model: Model,
         p_E, dp_E, p_p = state.p_E, state.dp_E, state.p_p
     u_t = state.u_t + gather_from_nodes(setup["nodes_t"], setup["N_t"], du_I)
     u_p = state.u_p + du_p
+    if integrator.dynamic:  # Newmark's velocity on the grid, to the particles with the FLIP fraction
+        keep_I = setup["free_I"] > 0
+        a_I = jnp.where(keep_I, _newmark_acceleration(integrator, dt, setup, du_I), 0.0)
+        v_new = setup["v_I"] + dt * ((1 - integrator.gamma) * setup["a_n"] + integrator.gamma * a_I)
+        v_pic = gather_from_nodes(sup.nodes, sup.N, v_new)
+        v_old = gather_from_nodes(sup.nodes, sup.N, setup["v_I"])
+        v_p = v_pic + model.solver.flip * (state.v_p - v_old)
+    else:
+        a_I, v_p = jnp.zeros_like(state.a_I), du_p / dt
 
     status = state.status
     status |= jnp.where(jnp.isfinite(jnp.sum(u_p) + jnp.sum(p_E)), 0, NAN)
@@ -540,12 +600,12 @@ def implicit_step(integrator: ImplicitQuasiStatic, params: Params, model: Model,
     status |= jnp.where(jnp.any(sup.outside) | jnp.any(setup["out_t"]), LEFT_GRID, 0)
     return State(
         u_p=u_p,
-        v_p=du_p / dt,
+        v_p=v_p,
         sigma_p=aux["sigma"],
         p_p=p_p,
         vol_p=state.vol_p * det_F,
         F_p=state.F_p + mat.matmul2(grad_du, state.F_p),
-        a_I=jnp.zeros_like(state.a_I),
+        a_I=a_I,
         p_E=p_E,
         dp_E=dp_E,
         zeta_E=jnp.where(setup["cf"].active_E, aux["zeta"], 0.0) if has_p else state.zeta_E,
@@ -564,4 +624,4 @@ def implicit_step(integrator: ImplicitQuasiStatic, params: Params, model: Model,
     )
 
 
-__all__ = ["ImplicitQuasiStatic", "implicit_step", "jacobian_pattern", "node_reach", "LINEAR_SOLVERS"]
+__all__ = ["ImplicitQuasiStatic", "ImplicitNewmark", "implicit_step", "jacobian_pattern", "node_reach", "LINEAR_SOLVERS"]

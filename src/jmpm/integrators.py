@@ -120,11 +120,14 @@ def integrator_for(solver):
     if solver.integrator == "explicit":
         return ExplicitNewmark(beta=solver.beta, gamma=solver.gamma)
     if solver.integrator == "implicit":
-        from .implicit import ImplicitQuasiStatic
+        from .implicit import ImplicitNewmark, ImplicitQuasiStatic
 
-        return ImplicitQuasiStatic(newton_tol=solver.newton_tol, newton_maxiter=solver.newton_maxiter,
-                                   linear_solver=solver.linear_solver, dense_max=solver.dense_max,
-                                   steps_per_consolidation_time=solver.steps_per_consolidation_time)
+        common = dict(newton_tol=solver.newton_tol, newton_maxiter=solver.newton_maxiter,
+                      linear_solver=solver.linear_solver, dense_max=solver.dense_max,
+                      steps_per_consolidation_time=solver.steps_per_consolidation_time)
+        if solver.implicit_dynamics == "newmark":
+            return ImplicitNewmark(beta=solver.beta, gamma=solver.gamma, **common)
+        return ImplicitQuasiStatic(**common)
     raise ValueError(f"unknown integrator {solver.integrator!r}")
 
 

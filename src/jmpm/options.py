@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from ._checks import ConfigError, _finite, _integer, _require
 
 INTEGRATORS = ("explicit", "implicit")
+IMPLICIT_DYNAMICS = ("quasi_static", "newmark")  # the implicit momentum balance (jmpm.implicit)
 LINEAR_SOLVERS = ("auto", "dense", "sparse")  # the implicit step's linear solves (jmpm.implicit)
 SHAPE_FUNCTIONS = ("gimp", "linear")  # = jmpm.shape.SHAPE_FUNCTIONS (checked there)
 PRECONDITIONERS = ("auto", "multigrid", "jacobi")
@@ -32,6 +33,10 @@ class SolverOptions:
             accuracy (dt = "auto": `steps_per_consolidation_time` steps per H^2 / c_v).
         implicit_scheme: the implicit continuity's time discretisation: "bdf2" (the default: second
             order, L-stable, backward Euler on the first step) or "euler" (backward Euler, first order).
+        implicit_dynamics: the implicit momentum balance: "quasi_static" (the default: inertia
+            dropped, for consolidation) or "newmark" (inertia kept, implicit Newmark with `beta` and
+            `gamma` on the grid: dynamic problems with steps beyond the explicit limit; dt = "auto"
+            then also resolves the bodies' first vertical mode, `jmpm.implicit`).
         newton_tol, newton_maxiter: the implicit step's Newton iteration: relative residual to reach
             (each block against the magnitude of its terms) and iteration cap.
         linear_solver: the implicit step's linear solves: "dense" (LU in JAX), "sparse" (SuperLU on
@@ -90,6 +95,7 @@ class SolverOptions:
     dense_max: int = 250
     steps_per_consolidation_time: float = 200.0
     implicit_scheme: str = "bdf2"
+    implicit_dynamics: str = "quasi_static"
 
     def __post_init__(self):
         _require(self.integrator in INTEGRATORS, f"solver.integrator must be one of {INTEGRATORS}, got {self.integrator!r}")
@@ -99,6 +105,8 @@ class SolverOptions:
                  f"solver.anti_locking must be one of {ANTI_LOCKING}, got {self.anti_locking!r}")
         _require(self.implicit_scheme in ("bdf2", "euler"),
                  f"solver.implicit_scheme must be 'bdf2' or 'euler', got {self.implicit_scheme!r}")
+        _require(self.implicit_dynamics in IMPLICIT_DYNAMICS,
+                 f"solver.implicit_dynamics must be one of {IMPLICIT_DYNAMICS}, got {self.implicit_dynamics!r}")
         _require(self.linear_solver in LINEAR_SOLVERS,
                  f"solver.linear_solver must be one of {LINEAR_SOLVERS}, got {self.linear_solver!r}")
         for name in ("beta", "gamma", "flip", "cg_tol", "safety", "damping", "newton_tol",
@@ -106,6 +114,8 @@ class SolverOptions:
             object.__setattr__(self, name, _finite(f"solver.{name}", getattr(self, name)))
         _require(0 < self.gamma <= 1 and 0 <= self.beta <= 0.5,
                  f"Newmark needs 0 < gamma <= 1 and 0 <= beta <= 0.5, got beta = {self.beta}, gamma = {self.gamma}")
+        _require(self.beta > 0 or self.integrator != "implicit" or self.implicit_dynamics != "newmark",
+                 "implicit Newmark needs beta > 0 (beta = 0 is the explicit central difference)")
         _require(0 <= self.flip <= 1, f"solver.flip must be in [0, 1], got {self.flip}")
         _require(self.cg_tol > 0, f"solver.cg_tol must be > 0, got {self.cg_tol}")
         _require(0 < self.safety <= 1, f"solver.safety must be in (0, 1], got {self.safety}")

@@ -529,7 +529,8 @@ class Scene:
             "explicit" (the default: the paper's scheme, dt bound by its stability limit) or
             "implicit" (quasi-static, displacement and pressure solved together by Newton's method
             each step, `jmpm.implicit`: no stability limit, dt = "auto" from the consolidation time
-            H^2 / c_v; rigid footings are not available there yet).
+            H^2 / c_v; rigid footings are not available there yet).  Its inertia: quasi-static
+            (dropped) by default, implicit Newmark with `solver.implicit_dynamics = "newmark"`.
         solver: the numerics (`jmpm.SolverOptions`: integrator, Newmark constants, FLIP, CG
             tolerance and preconditioner, multigrid and loop settings, dt safety factor).
         output: what is stored besides gauges and sensors (`jmpm.OutputOptions(save_fields=...)`).
@@ -736,8 +737,9 @@ class Scene:
             return f"dt = {self.dt:.6g} s"
         if getattr(self.integrator, "implicit", False):
             _, n, t_c = self.integrator.auto_dt_for(self)
+            extra = ", and 1/40 of the first mode's period (Newmark)" if self.integrator.dynamic else ""
             return (f"dt='auto' (implicit): dt = {self.time_step:.6g} s, {n} steps per output interval (at most "
-                    f"H^2/c_v / {self.solver.steps_per_consolidation_time:g}, H^2/c_v = {t_c:.4g} s)")
+                    f"H^2/c_v / {self.solver.steps_per_consolidation_time:g}, H^2/c_v = {t_c:.4g} s{extra})")
         limit = self.stability_limit()
         return (f"dt='auto': dt = {self.time_step:.6g} s ({100 * self.time_step / limit:.0f}% of the measured "
                 f"stability limit {limit:.4g} s for h = {self.grid.cell_size:g} m, {self.points_per_cell}x"

@@ -148,6 +148,7 @@ _SOLVER = {
     "linear_solver": (str, "\"auto\", \"dense\" or \"sparse\""), "dense_max": (int, "unknowns"),
     "steps_per_consolidation_time": ((int, float), "steps per H^2 / c_v"),
     "implicit_scheme": (str, "\"bdf2\" or \"euler\""),
+    "implicit_dynamics": (str, "\"quasi_static\" or \"newmark\""),
 }
 _OUTPUT = {"save_fields": (bool, "true or false")}
 _GAUGE = {"name": (str, "a label"), "x0": ((int, float), "m"), "x1": ((int, float), "m")}
