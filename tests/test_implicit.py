@@ -231,3 +231,39 @@ def test_newmark_saturated_column_carries_the_undrained_wave():
     assert p.max() > 1.7 * 50.0  # the reflected wave doubles the load at the base
     whole = t <= 2 * period
     assert abs(np.trapezoid(p[whole], t[whole]) / t[whole][-1] / 50.0 - 1) < 0.15
+
+
+def test_pressure_jump_stabilisation_removes_the_undrained_checkerboard():
+    # nearly undrained steps (k = 5.5e-11 m/s, dt = 25 s) of the bank load: without the stabilisation the
+    # partly filled cells at the surface and the bank face take an alternating pressure; with it, none
+    from jmpm.pressure import checkerboard_index
+
+    base = jmpm.scenes.bank_load(time_integration="implicit", dt=25.0, t_end=100.0, output_interval=25.0,
+                                 save_fields=True)
+    spec = discretize(base).spec
+
+    def worst(alpha):
+        r = jmpm.simulate(jmpm.Params(k=5.52e-11),
+                          base.replace(solver=dataclasses.replace(base.solver, pressure_jump=alpha)))
+        pc = np.asarray(r.fields["p_cell"])[1:]
+        return max(checkerboard_index(spec, p, p != 0, 40.0) for p in pc), np.asarray(r.settlements)
+
+    before, s_before = worst(0.0)
+    after, s_after = worst(base.solver.pressure_jump)
+    assert before > 0.05 and after < 0.01, (before, after)
+    # the settlement under the load hardly notices
+    assert np.abs(s_after[:, 0] - s_before[:, 0]).max() < 0.01 * np.abs(s_before[:, 0]).max()
+
+
+def test_checkerboard_index_sees_the_mode_and_not_smooth_fields():
+    from jmpm.grid import GridSpec  # noqa: F401  (the spec of a built-in scene is enough)
+    from jmpm.pressure import checkerboard_index
+
+    spec = discretize(jmpm.scenes.strip_footing()).spec
+    j, i = np.divmod(np.arange(spec.n_cells), spec.nx)
+    everywhere = np.ones(spec.n_cells, bool)
+    assert checkerboard_index(spec, 3.0 * (-1.0) ** (i + j) + 10.0, everywhere, 3.0) == pytest.approx(1.0)
+    smooth = 50.0 * np.exp(-((i - 4.0) ** 2 + (j - 18.0) ** 2) / 20.0) + 0.01 * i**3
+    assert checkerboard_index(spec, smooth, everywhere, 50.0) < 1e-3
+    sharp = np.where(i < 4, 50.0, 0.0)  # a jump: three alternating third differences, no more
+    assert checkerboard_index(spec, sharp, everywhere, 50.0) == 0.0

@@ -349,11 +349,26 @@ def _setup(params: Params, model: Model, state):
         f_ext = f_ext + weight_I[:, None] * jnp.array([0.0, 1.0], x_p.dtype)[None, :]
     cf = cell_fields(params, model, state, sup) if _has_pressure(model) else None
     out = dict(sup=sup, pp=pp, free_I=free_I, f_ext=f_ext, cf=cf, nodes_t=nodes_t, N_t=N_t, out_t=out_t)
+    if cf is not None and model.jump_coefficient > 0:
+        out["jump_faces"] = pressure_jump_faces(spec, _solved_cells(spec, cf))
     if model.integrator.dynamic:  # the grid's mass, velocity (from the momentum) and last acceleration
         held = free_I > 0
         v_I = jnp.where(held, mv_I / jnp.where(m_true > 0, m_true, 1.0)[:, None], 0.0)
         out.update(m_I=m_true, v_I=v_I, a_n=jnp.where(held, state.a_I, 0.0))
     return out
+
+
+def pressure_jump_faces(spec, solved_E):
+    """The faces between two solved cells, weight 1 (no sinks): with them `apply_laplacian` is minus
+    the sum of the pressure jumps over a cell's faces.  The continuity of the implicit step adds
+    ``c_j sum_faces (dp_E - dp_F)``, c_j = `SolverOptions.pressure_jump` h^2 / M (M the softest
+    material's drained constrained modulus; `Model.jump_coefficient`): zero on a smooth field to
+    O(h^2), it lifts the Q1-P0 checkerboard mode (its Schur eigenvalue ~ 0 without it, ~ 8 c_j with
+    it, against ~ h^2 / M of the smooth modes)."""
+    from .pressure import Faces, transmissibilities
+
+    faces = transmissibilities(spec, solved_E, (False,) * 4, 1.0)
+    return Faces(couple=faces.couple, sink=jnp.zeros_like(faces.sink))
 
 
 def _newmark_acceleration(integrator, dt, setup, du):
@@ -431,6 +446,8 @@ def _residual(params, model, state, setup, x):
             balance = div + store + w_flow * flow - w_prev * state.zeta_E
         else:
             balance = div + store + flow
+        if model.jump_coefficient > 0:  # pressure-jump stabilisation of the Q1-P0 pair (`pressure_jump_faces`)
+            balance = balance - model.jump_coefficient * apply_laplacian(spec, setup["jump_faces"], p - cf.p_n)
         parts.append(jnp.where(_solved_cells(spec, cf), -balance, -p))
         scales.append(jnp.maximum(jnp.max(jnp.abs(div)), jnp.maximum(jnp.max(jnp.abs(store)), jnp.max(jnp.abs(flow)))))
     aux = dict(grad=grad, grad_mid=grad_mid, law=law_state, sigma=sigma_new,

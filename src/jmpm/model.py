@@ -21,6 +21,7 @@ from .constitutive import law_of
 from .footing import footing_arrays
 from .grid import WALL_NORMAL_AXIS, GridSpec
 from .integrators import integrator_for
+from .material import constrained_modulus
 from .options import SolverOptions
 from .pressure import drained_tuple
 from .scene import ConfigError, Material, Scene, _as_polygon
@@ -232,6 +233,7 @@ class Model:
     drained: tuple = static()
     save_fields: bool = static()
     unroll: int = static()  # steps per iteration of the compiled time loop (small scenes: loop overhead)
+    jump_coefficient: float = static()  # the implicit step's pressure-jump stabilisation [m2/kPa] (jmpm.implicit)
 
     x0_p: jnp.ndarray  # (n_p, 2) initial positions [m]
     vol0_p: jnp.ndarray  # (n_p,) initial volumes [m2] (per unit thickness)
@@ -423,6 +425,8 @@ def _discretize_host(scene: Scene):
         spec=spec,
         dt=float(scene.time_step),
         solver=scene.solver,
+        jump_coefficient=float(scene.solver.pressure_jump * spec.h**2
+                               / min(constrained_modulus(m.E, m.nu) for m in scene.materials)),
         law=law_of(scene.materials),
         n_materials=len(scene.materials),
         water_table=None if scene.water_table is None else float(scene.water_table),

@@ -43,6 +43,12 @@ class SolverOptions:
             the host, through `jax.pure_callback`) or "auto" (dense up to `dense_max` unknowns).
         steps_per_consolidation_time: implicit dt = "auto" takes dt <= H^2 / (c_v x this), H the
             height of the bodies, c_v = k M / gamma_w the largest consolidation coefficient.
+        pressure_jump: the implicit step's pressure-jump stabilisation of the Q1-P0 pair (cell
+            pressures with Q4 displacements), alpha in c = alpha h^2 / M on the jumps of the pressure
+            change across faces (`jmpm.implicit.pressure_jump_faces`; M the softest material's
+            constrained modulus).  Nearly undrained steps otherwise grow a checkerboard in partly
+            filled surface cells (index 0.39 -> 0.008 at 0.05 on bank_load, k = 5.5e-11 m/s); the default
+            0.1 changes the Terzaghi column's settlement by under 0.1%.  0 turns it off.
         beta, gamma: Newmark parameters (the paper's damped 0.3025, 0.6; the stability limit was
             measured for these).
         shape_functions: "gimp" (the default: a domain per material point, continuous as points
@@ -96,6 +102,7 @@ class SolverOptions:
     steps_per_consolidation_time: float = 200.0
     implicit_scheme: str = "bdf2"
     implicit_dynamics: str = "quasi_static"
+    pressure_jump: float = 0.1
 
     def __post_init__(self):
         _require(self.integrator in INTEGRATORS, f"solver.integrator must be one of {INTEGRATORS}, got {self.integrator!r}")
@@ -109,13 +116,14 @@ class SolverOptions:
                  f"solver.implicit_dynamics must be one of {IMPLICIT_DYNAMICS}, got {self.implicit_dynamics!r}")
         _require(self.linear_solver in LINEAR_SOLVERS,
                  f"solver.linear_solver must be one of {LINEAR_SOLVERS}, got {self.linear_solver!r}")
-        for name in ("beta", "gamma", "flip", "cg_tol", "safety", "damping", "newton_tol",
+        for name in ("beta", "gamma", "flip", "cg_tol", "safety", "damping", "newton_tol", "pressure_jump",
                      "steps_per_consolidation_time"):
             object.__setattr__(self, name, _finite(f"solver.{name}", getattr(self, name)))
         _require(0 < self.gamma <= 1 and 0 <= self.beta <= 0.5,
                  f"Newmark needs 0 < gamma <= 1 and 0 <= beta <= 0.5, got beta = {self.beta}, gamma = {self.gamma}")
         _require(self.beta > 0 or self.integrator != "implicit" or self.implicit_dynamics != "newmark",
                  "implicit Newmark needs beta > 0 (beta = 0 is the explicit central difference)")
+        _require(self.pressure_jump >= 0, f"solver.pressure_jump must be >= 0, got {self.pressure_jump}")
         _require(0 <= self.flip <= 1, f"solver.flip must be in [0, 1], got {self.flip}")
         _require(self.cg_tol > 0, f"solver.cg_tol must be > 0, got {self.cg_tol}")
         _require(0 < self.safety <= 1, f"solver.safety must be in (0, 1], got {self.safety}")

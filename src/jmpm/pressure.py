@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from ._pytree import pytree
 from .grid import LOCAL_NODES, WALLS, GridSpec, cell_of, neighbour
@@ -321,12 +322,41 @@ def sample_cell_field(spec: GridSpec, faces_drained_mask, p_E, active_E, x):
     return jnp.where(active_E[cell], p.reshape(-1)[cell] + px + py, 0.0)
 
 
+def checkerboard_index(spec: GridSpec, p_E, active_E, scale: float | None = None) -> float:
+    """How much of a cell pressure field is the Q1-P0 checkerboard, the mode (-1)^(i+j): along each
+    axis the third difference d_i = (-p_{i-1} + 3 p_i - 3 p_{i+1} + p_{i+2}) / 8 (a checkerboard of
+    amplitude a gives d = +-a, alternating; any quadratic trend 0) is taken where it alternates in
+    sign over four consecutive positions (seven active cells: a checkerboard persists, a kink gives
+    two alternating values and a jump three), as the smallest |d| of the four; the index is the largest such
+    amplitude over the grid divided by `scale` [kPa] (default max |p|).  0 for a field without the
+    mode, 1 for a pure checkerboard."""
+    p = np.asarray(p_E, np.float64).reshape(spec.ny, spec.nx)
+    act = np.asarray(active_E, bool).reshape(spec.ny, spec.nx)
+    scale = float(np.max(np.abs(np.where(act, p, 0.0)))) if scale is None else float(scale)
+    worst = 0.0
+    for q, a in ((p, act), (p.T, act.T)):
+        if q.shape[1] < 7:
+            continue
+        d = (-q[:, :-3] + 3 * q[:, 1:-2] - 3 * q[:, 2:-1] + q[:, 3:]) / 8
+        ok = a[:, :-3] & a[:, 1:-2] & a[:, 2:-1] & a[:, 3:]
+        m = d.shape[1] - 3
+        ds = [d[:, r:r + m] for r in range(4)]
+        alternating = ok[:, 0:m] & ok[:, 1:m + 1] & ok[:, 2:m + 2] & ok[:, 3:m + 3]
+        for r in range(3):
+            alternating &= ds[r] * ds[r + 1] < 0
+        amp = np.min(np.abs(np.stack(ds)), axis=0)
+        if alternating.any():
+            worst = max(worst, float(np.max(amp[alternating])))
+    return worst / scale if scale > 0 else 0.0
+
+
 def drained_tuple(drainage) -> tuple[bool, bool, bool, bool]:
     """Scene drainage -> the (left, right, bottom, top) flags used by the operators."""
     return tuple(bool(getattr(drainage, f)) for f in WALLS)
 
 
 __all__ = [
+    "checkerboard_index",
     "cell_offsets",
     "gradient_operator",
     "apply_G",

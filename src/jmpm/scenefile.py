@@ -149,6 +149,7 @@ _SOLVER = {
     "steps_per_consolidation_time": ((int, float), "steps per H^2 / c_v"),
     "implicit_scheme": (str, "\"bdf2\" or \"euler\""),
     "implicit_dynamics": (str, "\"quasi_static\" or \"newmark\""),
+    "pressure_jump": ((int, float), "stabilisation factor >= 0"),
 }
 _OUTPUT = {"save_fields": (bool, "true or false")}
 _GAUGE = {"name": (str, "a label"), "x0": ((int, float), "m"), "x1": ((int, float), "m")}
