@@ -154,6 +154,38 @@ def test_strip_footing_implicit_against_fem_through_the_loading():
     assert dp < 0.03, dp
 
 
+def _against_fem(name, scene):
+    """(settlements, FEM settlements, max |dp| / q) after the first tenth of the loading."""
+    from jmpm.fem.references import first_tenth, load_reference, load_scale, reference_path
+
+    r = jmpm.simulate(jmpm.Params(), scene)
+    ref = load_reference(reference_path(name))
+    t = np.asarray(r.times)
+    n = len(t)
+    np.testing.assert_allclose(t, ref["times"][:n])
+    later = t > first_tenth(getattr(jmpm.scenes, name)())
+    q, _ = load_scale(scene)
+    dp = np.abs(np.asarray(r.pore_pressure)[later] - ref["pore_pressure"][:n][later]).max() / q
+    return np.asarray(r.settlements)[later], ref["settlements"][:n][later], dp
+
+
+def test_bank_load_implicit_against_fem_through_the_loading_and_early_consolidation():
+    # dt = 5 s over the 50 s ramp and the first 250 s of consolidation, the explicit mode's tolerances
+    # (its whole history is a slow test)
+    scene = jmpm.scenes.bank_load(time_integration="implicit", dt=5.0, t_end=300.0)
+    s, s_fem, dp = _against_fem("bank_load", scene)
+    scale = np.abs(s_fem[:, 0])[:, None]  # the crest moves little: against the load's settlement
+    assert np.max(np.abs(s - s_fem) / scale) < 0.03
+    assert dp < 0.03, dp
+
+
+@pytest.mark.slow
+def test_bank_load_implicit_against_fem_whole_history():
+    s, s_fem, dp = _against_fem("bank_load", jmpm.scenes.bank_load(time_integration="implicit", dt=5.0))
+    assert np.max(np.abs(s - s_fem) / np.abs(s_fem[:, 0])[:, None]) < 0.03
+    assert dp < 0.03, dp
+
+
 def test_scene_plumbing():
     s = jmpm.scenes.terzaghi(time_integration="implicit")
     assert s.time_integration == "implicit" and s.solver.integrator == "implicit"
@@ -267,3 +299,45 @@ def test_checkerboard_index_sees_the_mode_and_not_smooth_fields():
     assert checkerboard_index(spec, smooth, everywhere, 50.0) < 1e-3
     sharp = np.where(i < 4, 50.0, 0.0)  # a jump: three alternating third differences, no more
     assert checkerboard_index(spec, sharp, everywhere, 50.0) == 0.0
+
+
+def _graded(scene, growth):
+    return scene.replace(solver=dataclasses.replace(scene.solver, dt_growth=growth))
+
+
+def test_graded_steps_restart_at_load_kinks_and_end_on_the_outputs():
+    s = _graded(jmpm.scenes.strip_footing(time_integration="implicit", dt=25.0, t_end=400.0, output_interval=50.0), 1.3)
+    sched = s.step_schedule
+    assert sched.shape == (s.n_intervals, s.save_every)
+    np.testing.assert_allclose(sched.sum(axis=1), 50.0, rtol=1e-12)  # every interval exactly
+    steps = sched[sched > 0]
+    ends = np.cumsum(steps)
+    assert s.n_steps_taken == len(steps) and steps.max() <= 1.5 * 25.0 + 1e-9
+    k = int(np.argmin(np.abs(ends - 100.0)))  # the ramp's end (100 s) is a step end, then a restart
+    assert abs(ends[k] - 100.0) < 1e-9 and steps[k + 1] < 0.05 * steps[k]
+    cv = 5.52e-5 * jmpm.material.constrained_modulus(4350.0, 0.45) / 9.81
+    assert steps[0] == pytest.approx(0.5**2 / (10 * cv)) and steps[k + 1] == pytest.approx(steps[0])
+    ratios = steps[1:] / steps[:-1]
+    assert np.all(ratios[np.arange(1, len(steps)) != k + 1] <= 1.5 * 1.3 + 1e-9)  # zero-stable BDF2
+    with pytest.raises(ConfigError, match="dt_growth"):
+        jmpm.scenes.terzaghi(solver=jmpm.SolverOptions(dt_growth=1.3))
+
+
+def test_graded_steps_resolve_a_sudden_load_that_uniform_steps_miss():
+    # Terzaghi under a step load: uniform 50 s steps are 12% off at 50 s; graded steps up to 50 s (75 of
+    # them to 3000 s) are within 1% everywhere and match the uniform 10 s run (300 steps) late
+    base = jmpm.scenes.terzaghi(time_integration="implicit", dt=50.0, output_interval=50.0)
+    th = Terzaghi.for_scene(base)
+    times = (50.0, 100.0, 250.0, 1000.0, 3000.0)
+
+    def errors(scene):
+        r = jmpm.simulate(jmpm.Params(), scene)
+        assert int(r.final.status) == 0
+        t = np.asarray(r.times)
+        return np.array([float(r.settlements[int(np.argmin(np.abs(t - T))), 0]) / th.settlement(T)[0] - 1
+                         for T in times])
+
+    uniform, graded = errors(base), errors(_graded(base, 1.3))
+    assert abs(uniform[0]) > 0.1
+    assert np.abs(graded).max() < 0.01, graded
+    assert _graded(base, 1.3).n_steps_taken < 100

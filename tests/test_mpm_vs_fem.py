@@ -1,6 +1,8 @@
 """MPM forward results against the stored FEM reference histories (package data, made by
 `python -m jmpm.fem.references src/jmpm/data`), the paper's own verification made permanent."""
 
+import functools
+
 import numpy as np
 import pytest
 
@@ -9,14 +11,20 @@ from jmpm.compare import mpm_dt
 from jmpm.fem.references import first_tenth, load_reference, load_scale, reference_path
 
 
-def _run(name, t_end=None):
-    """MPM on the scene's defaults (0.5 m cells, 2 x 2 points per cell, stable dt), up to t_end
-    (default: the whole stored history), against every stored time after the first tenth of the
-    loading."""
+@functools.lru_cache(maxsize=2)
+def _simulated(name, t_end=None):
+    """(scene, result): MPM on the scene's defaults (0.5 m cells, 2 x 2 points per cell, stable dt),
+    up to t_end (default: the whole stored history); kept for the tests of this module."""
     base = getattr(jmpm.scenes, name)()
     scene = base.replace(dt=mpm_dt(base), t_end=t_end or base.t_end)
+    return scene, jmpm.simulate(jmpm.Params(), scene)
+
+
+def _run(name, t_end=None):
+    """`_simulated` against every stored time after the first tenth of the loading."""
+    base = getattr(jmpm.scenes, name)()
+    scene, r = _simulated(name, t_end)
     ref = load_reference(reference_path(name))
-    r = jmpm.simulate(jmpm.Params(), scene)
     t = np.asarray(r.times)
     n = len(t)
     np.testing.assert_allclose(t, ref["times"][:n])
@@ -66,3 +74,17 @@ def test_bank_load_against_fem():
     scale = np.abs(s_fem[:, 0])[:, None]  # the crest moves little: compare against the load's settlement
     assert np.max(np.abs(s_mpm - s_fem) / scale) < 0.03
     assert dp.max() < 0.03, dp
+
+
+def test_explicit_and_implicit_runs_of_the_seed_column_agree():
+    # the same scene, the paper's explicit scheme at its stable dt and the implicit mode at dt = 10 s
+    # (3 orders of magnitude apart): settlements within 0.5%, sensor pressures within 0.5% of the load
+    scene, explicit_run = _simulated("seed_column")
+    r = jmpm.simulate(jmpm.Params(), scene.replace(time_integration="implicit", dt=10.0))
+    t = np.asarray(r.times)
+    np.testing.assert_allclose(t, np.asarray(explicit_run.times))
+    later = t > first_tenth(scene)
+    rel = np.abs(np.asarray(r.settlements)[later, 0] / np.asarray(explicit_run.settlements)[later, 0] - 1)
+    assert rel.max() < 0.005, rel.max()
+    dp = np.abs(np.asarray(r.pore_pressure)[later] - np.asarray(explicit_run.pore_pressure)[later]).max()
+    assert dp < 0.005 * 50.0, dp

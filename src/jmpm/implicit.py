@@ -41,6 +41,7 @@ with the differentiable residual (zero in value) carries dx*/dtheta = -J*^{-1} d
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from functools import lru_cache
@@ -111,6 +112,54 @@ class ImplicitQuasiStatic:
     def _dynamic_dt(self, scene, height) -> float:
         return math.inf
 
+    def step_schedule(self, scene) -> np.ndarray | None:
+        """The graded steps of `SolverOptions.dt_growth` > 1: (n_intervals, S) step sizes [s], each
+        output interval's steps then zeros (steps that do nothing), S the most any interval takes; None
+        for uniform steps.  After t = 0 and after every kink of a surface load's history the step
+        restarts at dt_first = h^2 / (10 c_v) (a tenth of the time water takes to drain one cell; at
+        most dt_max) and grows by the factor `dt_growth` per step up to dt_max (the uniform step:
+        `scene.time_step`); steps end on the output times and the kinks.  A step grows from the
+        one before it, so neighbouring steps differ by at most 1.5 x growth (variable-step BDF2 is
+        zero-stable below 2.4)."""
+        growth = scene.solver.dt_growth
+        if growth <= 1.0:
+            return None
+        dt_max = float(scene.time_step)
+        cv = max(m.k * _constrained(m) / (m.rho_w * scene.g) for m in scene.materials) if scene.water else 0.0
+        dt_first = min(scene.grid.cell_size**2 / (10 * cv), dt_max) if cv > 0 else dt_max
+        interval, n_int = scene.output_interval, scene.n_intervals
+        kinks = set()
+        for ld in scene.loads:
+            tab = ld.q.table()
+            t, v = np.asarray(tab.times, float), np.asarray(tab.values, float)
+            slopes = np.diff(v) / np.maximum(np.diff(t), 1e-300) if len(t) > 1 else np.zeros(0)
+            slopes = np.concatenate([slopes, [0.0]])  # held after the last point
+            kinks.update(float(t[i]) for i in range(len(t)) if i == 0 or slopes[i] != slopes[i - 1])
+        ends = sorted(set(np.round(interval * np.arange(1, n_int + 1), 12)) | {k for k in kinks if 0 < k < n_int * interval})
+        steps = [[] for _ in range(n_int)]
+        t, dt, k_end = 0.0, dt_first, 0
+        tol = 1e-9 * interval
+        while k_end < len(ends):
+            end = ends[k_end]
+            step = end - t if end - t <= 1.5 * dt + tol else dt
+            t_new = end if step == end - t else t + step
+            steps[min(int((t_new - tol) // interval), n_int - 1)].append(t_new - t)
+            if t_new == end:
+                k_end += 1
+                restart = any(abs(end - kink) <= tol for kink in kinks)
+            else:
+                restart = False
+            dt = dt_first if restart else min(growth * (t_new - t), dt_max)
+            t = t_new
+        width = max(len(s) for s in steps)
+        return np.array([s + [0.0] * (width - len(s)) for s in steps])
+
+
+def _constrained(material) -> float:
+    from .material import constrained_modulus
+
+    return constrained_modulus(material.E, material.nu)
+
 
 @dataclass(frozen=True)
 class ImplicitNewmark(ImplicitQuasiStatic):
@@ -151,7 +200,7 @@ def initial_newton(model, dtype) -> dict:
         "lu": jnp.zeros((n, n), dtype), "perm": jnp.arange(n, dtype=jnp.int32)}
     n_structure = 2 * spec.n_nodes + (spec.n_cells if _has_pressure(model) else 0)
     return dict(out, ready=jnp.asarray(False), du=jnp.zeros((2 * spec.n_nodes,), dtype),
-                structure=jnp.zeros((n_structure,), jnp.bool_))
+                structure=jnp.zeros((n_structure,), jnp.bool_), dt_prev=jnp.zeros((), dtype))
 
 
 def _solver_kind(integrator, n_unknowns: int) -> str:
@@ -330,7 +379,8 @@ def _setup(params: Params, model: Model, state):
     operators, the free components."""
     from .step import cell_fields, tracer_loads, weight_force
 
-    spec, dt = model.spec, model.dt
+    spec = model.spec
+    dt, t_next = step_time(model, state)
     x_p = model.x0_p + state.u_p
     sup = support(model.solver.shape_functions, spec, x_p, state.F_p, model.vol0_p, state.vol_p)
     pp = per_particle(params, model)
@@ -340,7 +390,7 @@ def _setup(params: Params, model: Model, state):
     # its cells' material) is held: its stiffness ~ fill^2 leaves its motion undetermined (metres)
     full_node = jnp.max(pp.rho) * spec.h**2
     free_I = model.free_I * ((m_true > 0) & (floor_I > SLIVER * full_node))[:, None].astype(x_p.dtype)
-    nodes_t, N_t, out_t, force_t = tracer_loads(model, state, (state.step + 1).astype(x_p.dtype) * dt)
+    nodes_t, N_t, out_t, force_t = tracer_loads(model, state, t_next)
     f_ext = jnp.zeros((spec.n_nodes, 2), x_p.dtype)
     if model.has_loads:
         f_ext = scatter_to_nodes(spec.n_nodes, nodes_t, N_t[:, :, None] * force_t[:, None, :])
@@ -348,7 +398,8 @@ def _setup(params: Params, model: Model, state):
         weight_I = weight_force(params, model, pp, x_p, sup.nodes, sup.N, m_true)
         f_ext = f_ext + weight_I[:, None] * jnp.array([0.0, 1.0], x_p.dtype)[None, :]
     cf = cell_fields(params, model, state, sup) if _has_pressure(model) else None
-    out = dict(sup=sup, pp=pp, free_I=free_I, f_ext=f_ext, cf=cf, nodes_t=nodes_t, N_t=N_t, out_t=out_t)
+    out = dict(sup=sup, pp=pp, free_I=free_I, f_ext=f_ext, cf=cf, nodes_t=nodes_t, N_t=N_t, out_t=out_t, dt=dt,
+               bdf2=_bdf2_weights(model, state, dt))
     if cf is not None and model.jump_coefficient > 0:
         out["jump_faces"] = pressure_jump_faces(spec, _solved_cells(spec, cf))
     if model.integrator.dynamic:  # the grid's mass, velocity (from the momentum) and last acceleration
@@ -356,6 +407,29 @@ def _setup(params: Params, model: Model, state):
         v_I = jnp.where(held, mv_I / jnp.where(m_true > 0, m_true, 1.0)[:, None], 0.0)
         out.update(m_I=m_true, v_I=v_I, a_n=jnp.where(held, state.a_I, 0.0))
     return out
+
+
+def step_time(model, state):
+    """(dt, t^{n+1}) of the step from `state` [s]: uniform, or the graded schedule's (`Model.dt_steps`)."""
+    dtype = state.u_p.dtype
+    if model.graded:
+        return model.dt_steps[state.step], model.t_steps[state.step]
+    return jnp.asarray(model.dt, dtype), (state.step + 1).astype(dtype) * model.dt
+
+
+def _bdf2_weights(model, state, dt):
+    """(w_flow, w_prev) of the continuity ``zeta^{n+1} - w_prev zeta^n + w_flow dt T p = 0``: variable-step
+    BDF2 with omega = dt / dt_prev, w_flow = (1 + omega) / (1 + 2 omega), w_prev = omega^2 / (1 + 2 omega)
+    (2/3 and 1/3 for uniform steps); backward Euler (1, 0) on the first step and with
+    implicit_scheme = "euler"."""
+    one, zero = jnp.ones((), dt.dtype), jnp.zeros((), dt.dtype)
+    if model.solver.implicit_scheme != "bdf2":
+        return one, zero
+    dt_prev = state.newton["dt_prev"]
+    first = dt_prev <= 0
+    omega = dt / jnp.where(first, 1.0, dt_prev)
+    return (jnp.where(first, one, (1 + omega) / (1 + 2 * omega)),
+            jnp.where(first, zero, omega**2 / (1 + 2 * omega)))
 
 
 def pressure_jump_faces(spec, solved_E):
@@ -412,7 +486,7 @@ def _residual(params, model, state, setup, x):
     """R(x) (module docstring) and what the particles take from the solution."""
     from .step import cell_averaged_volumetric
 
-    spec, dt = model.spec, model.dt
+    spec, dt = model.spec, setup["dt"]
     sup, cf = setup["sup"], setup["cf"]
     n2 = 2 * spec.n_nodes
     du = x[:n2].reshape(spec.n_nodes, 2)
@@ -440,12 +514,8 @@ def _residual(params, model, state, setup, x):
         div = apply_GT(spec, cf.G_E, du)
         store = cf.pore_E / params.Kf * (p - cf.p_n)
         flow = -dt * apply_laplacian(spec, cf.faces, p)
-        if model.solver.implicit_scheme == "bdf2":  # (3 zeta^n - zeta^{n-1}) / 2 = dt L p; Euler's on the first step
-            first = state.step == 0
-            w_flow, w_prev = jnp.where(first, 1.0, 2.0 / 3.0), jnp.where(first, 0.0, 1.0 / 3.0)
-            balance = div + store + w_flow * flow - w_prev * state.zeta_E
-        else:
-            balance = div + store + flow
+        w_flow, w_prev = setup["bdf2"]  # BDF2 (Euler's on the first step, `_bdf2_weights`)
+        balance = div + store + w_flow * flow - w_prev * state.zeta_E
         if model.jump_coefficient > 0:  # pressure-jump stabilisation of the Q1-P0 pair (`pressure_jump_faces`)
             balance = balance - model.jump_coefficient * apply_laplacian(spec, setup["jump_faces"], p - cf.p_n)
         parts.append(jnp.where(_solved_cells(spec, cf), -balance, -p))
@@ -476,13 +546,22 @@ def _rel_residual(model, R, scales):
 
 @jax.named_call
 def implicit_step(integrator: ImplicitQuasiStatic, params: Params, model: Model, state):
-    """Advance one quasi-static implicit step (module docstring).
+    """Advance one implicit step (module docstring); with graded steps (`Model.graded`) an empty
+    one (dt = 0, after an output interval's last step) only counts itself.
 
     `State.cg_iterations` / `max_cg_iterations` count Newton iterations (linear solves) here, and
     `max_residual` is the largest relative Newton residual at convergence."""
+    if not model.graded:
+        return _advance(integrator, params, model, state)
+    dt, _ = step_time(model, state)
+    return jax.lax.cond(dt > 0, lambda s: _advance(integrator, params, model, s),
+                        lambda s: dataclasses.replace(s, step=s.step + 1), state)
+
+
+def _advance(integrator: ImplicitQuasiStatic, params: Params, model: Model, state):
     from .step import LEFT_GRID, NAN, NEGATIVE_VOLUME, NEWTON_NOT_CONVERGED, State
 
-    spec, dt = model.spec, model.dt
+    spec = model.spec
     sg = jax.lax.stop_gradient
     has_p = _has_pressure(model)
     n_unknowns = 2 * spec.n_nodes + (spec.n_cells if has_p else 0)
@@ -493,6 +572,7 @@ def implicit_step(integrator: ImplicitQuasiStatic, params: Params, model: Model,
     tol = max(integrator.newton_tol, 100 * float(jnp.finfo(dtype).eps))
 
     setup = _setup(params, model, state)
+    dt = setup["dt"]
     # fixed and massless components stay exactly zero (their rows are the identity; the LU's rounding
     # would leave ~1e-28 m there, enough for a point on a wall to count as off the grid)
     keep = sg(setup["free_I"]).reshape(-1)
@@ -526,7 +606,7 @@ def implicit_step(integrator: ImplicitQuasiStatic, params: Params, model: Model,
         # (and a matrix built for other free nodes or solved cells: a row there would be wrong)
         stale = ((state.step <= (1 if model.solver.implicit_scheme == "bdf2" else 0)) | ~state.newton["ready"]
                  | jnp.any(state.newton["structure"] != structure))
-        kept = {k: v for k, v in state.newton.items() if k not in ("ready", "du", "structure")}
+        kept = {k: v for k, v in state.newton.items() if k not in ("ready", "du", "structure", "dt_prev")}
 
         def cond(c):
             return ~c[-2] & (c[3] <= integrator.newton_maxiter)
@@ -631,7 +711,7 @@ def implicit_step(integrator: ImplicitQuasiStatic, params: Params, model: Model,
         footing_u=state.footing_u,
         footing_v=state.footing_v,
         footing_reaction=state.footing_reaction,
-        newton=dict(fac, ready=ready, du=sg(x[:2 * spec.n_nodes]), structure=structure),
+        newton=dict(fac, ready=ready, du=sg(x[:2 * spec.n_nodes]), structure=structure, dt_prev=sg(dt)),
         law=aux["law"],
         step=state.step + 1,
         status=status,

@@ -234,6 +234,7 @@ class Model:
     save_fields: bool = static()
     unroll: int = static()  # steps per iteration of the compiled time loop (small scenes: loop overhead)
     jump_coefficient: float = static()  # the implicit step's pressure-jump stabilisation [m2/kPa] (jmpm.implicit)
+    graded: bool = static()  # graded implicit steps: dt_steps / t_steps hold each step's size and end time
 
     x0_p: jnp.ndarray  # (n_p, 2) initial positions [m]
     vol0_p: jnp.ndarray  # (n_p,) initial volumes [m2] (per unit thickness)
@@ -248,6 +249,8 @@ class Model:
     gauge_w: jnp.ndarray  # (n_gauges, n_t) weights of tracers in each gauge (rows sum to 1)
     sensor_t: jnp.ndarray  # (n_sensors,) int32 tracer index of each pressure sensor
     material_p: jnp.ndarray  # (n_p,) int32 material index of each particle (0: the scene's material)
+    dt_steps: jnp.ndarray  # (n_steps,) graded implicit steps [s] (0: a step that does nothing); (0,) if uniform
+    t_steps: jnp.ndarray  # (n_steps,) the time at the end of each of them [s]
     footing_w: jnp.ndarray  # (n_f, n_nodes) 1 on the nodes of each rigid footing's columns (jmpm.footing)
     footing_row0: jnp.ndarray  # (n_f,) grid row of each footing's base at the start
     footing_rough: jnp.ndarray  # (n_f,) 1 for a rough footing (horizontal motion tied too)
@@ -420,6 +423,7 @@ def _discretize_host(scene: Scene):
     for r, (idx, w) in enumerate(gauge_parts):
         gauge_w[r, idx] = w
 
+    schedule = scene.step_schedule
     maxiter = scene.solver.cg_maxiter if scene.solver.cg_maxiter is not None else 2 * spec.n_cells + 20
     static_fields = dict(
         spec=spec,
@@ -441,6 +445,7 @@ def _discretize_host(scene: Scene):
         # a small scene's step is a few microseconds of work: unrolling the time loop removes most of
         # its per-iteration overhead; a large one would only compile longer
         unroll=scene.solver.unroll_for(len(x_p)),
+        graded=schedule is not None,
     )
     arrays = dict(
         x0_p=x_p,
@@ -455,6 +460,8 @@ def _discretize_host(scene: Scene):
         gauge_w=gauge_w,
         sensor_t=np.asarray(sensor_idx, dtype=np.int32),
         material_p=material_p,
+        dt_steps=np.zeros(0) if schedule is None else schedule.reshape(-1),
+        t_steps=np.zeros(0) if schedule is None else np.cumsum(schedule.reshape(-1)),
         **footing_arrays(scene, spec),
     )
     return static_fields, arrays

@@ -43,6 +43,10 @@ class SolverOptions:
             the host, through `jax.pure_callback`) or "auto" (dense up to `dense_max` unknowns).
         steps_per_consolidation_time: implicit dt = "auto" takes dt <= H^2 / (c_v x this), H the
             height of the bodies, c_v = k M / gamma_w the largest consolidation coefficient.
+        dt_growth: implicit steps only: 1 (the default) takes uniform steps; above 1 the steps are
+            graded (`jmpm.implicit.ImplicitQuasiStatic.step_schedule`): after t = 0 and each kink of
+            a load history they restart at a tenth of the time the water needs to drain one cell and
+            grow by this factor per step up to the uniform dt (`dt`, or dt = "auto"'s).  E.g. 1.3.
         pressure_jump: the implicit step's pressure-jump stabilisation of the Q1-P0 pair (cell
             pressures with Q4 displacements), alpha in c = alpha h^2 / M on the jumps of the pressure
             change across faces (`jmpm.implicit.pressure_jump_faces`; M the softest material's
@@ -103,6 +107,7 @@ class SolverOptions:
     implicit_scheme: str = "bdf2"
     implicit_dynamics: str = "quasi_static"
     pressure_jump: float = 0.1
+    dt_growth: float = 1.0
 
     def __post_init__(self):
         _require(self.integrator in INTEGRATORS, f"solver.integrator must be one of {INTEGRATORS}, got {self.integrator!r}")
@@ -116,13 +121,16 @@ class SolverOptions:
                  f"solver.implicit_dynamics must be one of {IMPLICIT_DYNAMICS}, got {self.implicit_dynamics!r}")
         _require(self.linear_solver in LINEAR_SOLVERS,
                  f"solver.linear_solver must be one of {LINEAR_SOLVERS}, got {self.linear_solver!r}")
-        for name in ("beta", "gamma", "flip", "cg_tol", "safety", "damping", "newton_tol", "pressure_jump",
+        for name in ("beta", "gamma", "flip", "cg_tol", "safety", "damping", "newton_tol", "pressure_jump", "dt_growth",
                      "steps_per_consolidation_time"):
             object.__setattr__(self, name, _finite(f"solver.{name}", getattr(self, name)))
         _require(0 < self.gamma <= 1 and 0 <= self.beta <= 0.5,
                  f"Newmark needs 0 < gamma <= 1 and 0 <= beta <= 0.5, got beta = {self.beta}, gamma = {self.gamma}")
         _require(self.beta > 0 or self.integrator != "implicit" or self.implicit_dynamics != "newmark",
                  "implicit Newmark needs beta > 0 (beta = 0 is the explicit central difference)")
+        _require(1.0 <= self.dt_growth <= 2.0, f"solver.dt_growth must be in [1, 2], got {self.dt_growth}")
+        _require(self.dt_growth == 1.0 or self.integrator == "implicit",
+                 "solver.dt_growth grades implicit steps: it needs integrator = 'implicit'")
         _require(self.pressure_jump >= 0, f"solver.pressure_jump must be >= 0, got {self.pressure_jump}")
         _require(0 <= self.flip <= 1, f"solver.flip must be in [0, 1], got {self.flip}")
         _require(self.cg_tol > 0, f"solver.cg_tol must be > 0, got {self.cg_tol}")

@@ -757,8 +757,27 @@ class Scene:
 
     @property
     def save_every(self) -> int:
-        """Time steps per output interval."""
+        """Time steps per output interval (graded implicit steps: the most any interval takes; the
+        others end with steps that do nothing)."""
+        schedule = self.step_schedule
+        if schedule is not None:
+            return int(schedule.shape[1])
         return int(round(self.output_interval / self.time_step))
+
+    @functools.cached_property
+    def step_schedule(self):
+        """Graded implicit steps, (n_intervals, save_every) sizes [s] with zeros after each interval's
+        last step (`SolverOptions.dt_growth` > 1; `jmpm.implicit.ImplicitQuasiStatic.step_schedule`), or
+        None for uniform steps of `time_step`."""
+        if not getattr(self.integrator, "implicit", False):
+            return None
+        return self.integrator.step_schedule(self)
+
+    @property
+    def n_steps_taken(self) -> int:
+        """Steps that advance time (`n_steps` less the empty ones of graded steps)."""
+        schedule = self.step_schedule
+        return self.n_steps if schedule is None else int(np.count_nonzero(schedule))
 
     @property
     def n_intervals(self) -> int:

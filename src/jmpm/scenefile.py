@@ -150,6 +150,7 @@ _SOLVER = {
     "implicit_scheme": (str, "\"bdf2\" or \"euler\""),
     "implicit_dynamics": (str, "\"quasi_static\" or \"newmark\""),
     "pressure_jump": ((int, float), "stabilisation factor >= 0"),
+    "dt_growth": ((int, float), "growth factor 1..2 of graded implicit steps"),
 }
 _OUTPUT = {"save_fields": (bool, "true or false")}
 _GAUGE = {"name": (str, "a label"), "x0": ((int, float), "m"), "x1": ((int, float), "m")}
