@@ -2,7 +2,10 @@
 memory of each, on seed_column (paper parameters, 0.5 m cells, dt = 0.008 s ~ the largest stable,
 t_end = 3000 s).  Each mode runs in its own process so that peak RSS is its own.
 
-    python benchmarks/gradient.py [--t-end 3000] [--dt 0.008]
+    python benchmarks/gradient.py [--t-end 3000] [--dt 0.008] [--implicit]
+
+--implicit: the implicit mode (`jmpm.implicit`, gradients by the implicit function theorem), e.g.
+--implicit --dt 25 (120 steps).
 """
 
 import argparse
@@ -16,8 +19,8 @@ import jax
 jax.config.update("jax_enable_x64", True)
 import jax.numpy as jnp
 import jmpm
-mode, t_end, dt = sys.argv[1], float(sys.argv[2]), float(sys.argv[3])
-scene = jmpm.scenes.seed_column(dt=dt, t_end=t_end)
+mode, t_end, dt, integ = sys.argv[1], float(sys.argv[2]), float(sys.argv[3]), sys.argv[4]
+scene = jmpm.scenes.seed_column(dt=dt, t_end=t_end, time_integration=integ, output_interval=max(10.0, dt))
 def loss(x):
     r = jmpm.simulate(jmpm.Params(k=jnp.exp(x[0]), E=jnp.exp(x[1])), scene)
     return jnp.sum(r.settlement ** 2) + 1e-4 * jnp.sum(r.pore_pressure ** 2)
@@ -34,10 +37,12 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--t-end", type=float, default=3000.0)
     ap.add_argument("--dt", type=float, default=0.008)
+    ap.add_argument("--implicit", action="store_true")
     a = ap.parse_args()
     res = {}
     for mode in ("forward", "gradient"):
-        out = subprocess.run([sys.executable, "-c", CHILD, mode, str(a.t_end), str(a.dt)], capture_output=True,
+        out = subprocess.run([sys.executable, "-c", CHILD, mode, str(a.t_end), str(a.dt),
+                              "implicit" if a.implicit else "explicit"], capture_output=True,
                              text=True, check=True)
         res[mode] = json.loads(out.stdout.strip().splitlines()[-1])
     res["ratio_gradient_over_forward"] = res["gradient"]["wall_s"] / res["forward"]["wall_s"]

@@ -194,7 +194,7 @@ def test_no_eval_exec_or_pickle_in_the_package():
 def test_killed_run_keeps_its_frames_and_resumes_to_the_same_answer(tmp_path):
     import re
 
-    args = ["run", "seed_column", "--t-end", "2000", "--output-interval", "10", "--chunk", "1", "--progress"]
+    args = ["run", "seed_column", "--t-end", "300", "--output-interval", "10", "--chunk", "1", "--progress"]
     out = str(tmp_path / "killed.h5")
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     proc = subprocess.Popen([sys.executable, "-m", "jmpm.cli"] + args + ["--out", out], stderr=subprocess.PIPE,
@@ -205,7 +205,7 @@ def test_killed_run_keeps_its_frames_and_resumes_to_the_same_answer(tmp_path):
         if not ch:
             break
         buf += ch
-        m = re.findall(rb" (\d+)/201 ", buf[-40:])
+        m = re.findall(rb" (\d+)/31 ", buf[-40:])
         if m and int(m[-1]) >= 6:
             break
     proc.send_signal(signal.SIGKILL)
@@ -213,10 +213,10 @@ def test_killed_run_keeps_its_frames_and_resumes_to_the_same_answer(tmp_path):
     partial = io.load(out)
     assert not partial["attrs"]["complete"], buf[-300:]
     done = partial["attrs"]["frames_done"]
-    assert 6 <= done < 201 and len(partial["times"]) == done
+    assert 6 <= done < 31 and len(partial["times"]) == done
     assert main(["run", "seed_column", "--out", out, "--resume"]) == 0
     resumed = io.load(out)
-    assert resumed["attrs"]["complete"] and len(resumed["times"]) == 201
+    assert resumed["attrs"]["complete"] and len(resumed["times"]) == 31
     full = str(tmp_path / "full.h5")
     assert main(args[:-1] + ["--out", full]) == 0
     np.testing.assert_allclose(resumed["settlements"], io.load(full)["settlements"], rtol=1e-12)

@@ -42,17 +42,22 @@ def test_coloured_jacobian_is_the_dense_jacobian(shape_functions, anti_locking):
         state = step(state)
     assert int(state.status) == 0
     assert float(jnp.max(state.law["eq_plastic_strain"])) > 0  # the tangent is an elasto-plastic one somewhere
-    setup = implicit._setup(params, model, state)
-    x = implicit._unknowns_guess(model, state, setup) + 1e-4  # off the solution, all unknowns nonzero
-
-    def res(y):
-        return implicit._residual(params, model, state, setup, y)[0]
-
-    dense = np.asarray(jax.jit(jax.jacfwd(res))(x))
     seeds, cols, valid = implicit.jacobian_pattern(model.spec.nx, model.spec.ny,
                                                    implicit.node_reach(shape_functions, anti_locking), True)
-    _, lin = jax.linearize(res, x)
-    vals = np.where(valid, np.asarray(jax.vmap(lin)(jnp.asarray(seeds))), 0.0)
+
+    @jax.jit
+    def both(state):
+        setup = implicit._setup(params, model, state)
+        x = implicit._unknowns_guess(model, state, setup) + 1e-4  # off the solution, all unknowns nonzero
+
+        def res(y):
+            return implicit._residual(params, model, state, setup, y)[0]
+
+        _, lin = jax.linearize(res, x)
+        return jax.jacfwd(res)(x), jax.vmap(lin)(jnp.asarray(seeds, x.dtype))
+
+    dense, compressed = (np.asarray(a) for a in both(state))
+    vals = np.where(valid, compressed, 0.0)
     n = vals.shape[1]
     rebuilt = np.zeros((n, n))
     np.add.at(rebuilt, (np.broadcast_to(np.arange(n), cols.shape).ravel(), cols.ravel()), vals.ravel())

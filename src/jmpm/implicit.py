@@ -436,7 +436,8 @@ def pressure_jump_faces(spec, solved_E):
     """The faces between two solved cells, weight 1 (no sinks): with them `apply_laplacian` is minus
     the sum of the pressure jumps over a cell's faces.  The continuity of the implicit step adds
     ``c_j sum_faces (dp_E - dp_F)``, c_j = `SolverOptions.pressure_jump` h^2 / M (M the softest
-    material's drained constrained modulus; `Model.jump_coefficient`): zero on a smooth field to
+    material's drained constrained modulus; `Model.jump_coefficient`; with Newmark over
+    1 + rho h^2 / (beta M dt^2), `jmpm.model._jump_coefficients`): zero on a smooth field to
     O(h^2), it lifts the Q1-P0 checkerboard mode (its Schur eigenvalue ~ 0 without it, ~ 8 c_j with
     it, against ~ h^2 / M of the smooth modes)."""
     from .pressure import Faces, transmissibilities
@@ -517,7 +518,8 @@ def _residual(params, model, state, setup, x):
         w_flow, w_prev = setup["bdf2"]  # BDF2 (Euler's on the first step, `_bdf2_weights`)
         balance = div + store + w_flow * flow - w_prev * state.zeta_E
         if model.jump_coefficient > 0:  # pressure-jump stabilisation of the Q1-P0 pair (`pressure_jump_faces`)
-            balance = balance - model.jump_coefficient * apply_laplacian(spec, setup["jump_faces"], p - cf.p_n)
+            c_jump = model.jump_coefficient / (1 + model.jump_inertia / dt**2)
+            balance = balance - c_jump * apply_laplacian(spec, setup["jump_faces"], p - cf.p_n)
         parts.append(jnp.where(_solved_cells(spec, cf), -balance, -p))
         scales.append(jnp.maximum(jnp.max(jnp.abs(div)), jnp.maximum(jnp.max(jnp.abs(store)), jnp.max(jnp.abs(flow)))))
     aux = dict(grad=grad, grad_mid=grad_mid, law=law_state, sigma=sigma_new,

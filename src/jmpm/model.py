@@ -234,6 +234,7 @@ class Model:
     save_fields: bool = static()
     unroll: int = static()  # steps per iteration of the compiled time loop (small scenes: loop overhead)
     jump_coefficient: float = static()  # the implicit step's pressure-jump stabilisation [m2/kPa] (jmpm.implicit)
+    jump_inertia: float = static()  # [s2]: with Newmark it is divided by 1 + this / dt^2 (`_jump_coefficients`)
     graded: bool = static()  # graded implicit steps: dt_steps / t_steps hold each step's size and end time
 
     x0_p: jnp.ndarray  # (n_p, 2) initial positions [m]
@@ -429,8 +430,7 @@ def _discretize_host(scene: Scene):
         spec=spec,
         dt=float(scene.time_step),
         solver=scene.solver,
-        jump_coefficient=float(scene.solver.pressure_jump * spec.h**2
-                               / min(constrained_modulus(m.E, m.nu) for m in scene.materials)),
+        **_jump_coefficients(scene, spec.h),
         law=law_of(scene.materials),
         n_materials=len(scene.materials),
         water_table=None if scene.water_table is None else float(scene.water_table),
@@ -465,6 +465,19 @@ def _discretize_host(scene: Scene):
         **footing_arrays(scene, spec),
     )
     return static_fields, arrays
+
+
+def _jump_coefficients(scene: Scene, h: float) -> dict:
+    """The implicit step's pressure-jump stabilisation `SolverOptions.pressure_jump` x h^2 / M, the
+    scale of the Schur complement G^T K^-1 G of the Q1-P0 pair (M the softest material's drained
+    constrained modulus); with implicit Newmark the displacement block is K + M_mass / (beta dt^2)
+    and the scale h^2 / (M + rho h^2 / (beta dt^2)): the coefficient is divided by 1 + jump_inertia /
+    dt^2, jump_inertia = rho h^2 / (beta M) (a resolved dynamic step needs far less)."""
+    soft = min(scene.materials, key=lambda m: constrained_modulus(m.E, m.nu))
+    M = constrained_modulus(soft.E, soft.nu)
+    dynamic = getattr(scene.integrator, "dynamic", False)
+    return dict(jump_coefficient=float(scene.solver.pressure_jump * h**2 / M),
+                jump_inertia=float(soft.rho * h**2 / (scene.solver.beta * M)) if dynamic else 0.0)
 
 
 def discretize(scene: Scene, dtype=None) -> Model:
