@@ -98,12 +98,18 @@ def test_overconsolidated_sample_is_elastic_inside_its_surface_and_yields_on_it(
 def test_the_return_is_differentiable_and_matches_finite_differences():
     pr, st, sig = start(80.0)
 
-    def final_q(e):
-        path = drive(pr, st, sig, jnp.array([[e, 0.0], [0.0, -e]]), 30)
-        return invariants(path[-1][0])[1]
+    @jax.jit
+    def final_q(e):  # the 30 increments of `drive`, as one scanned program
+        grad = jnp.array([[e, 0.0], [0.0, -e]])
+
+        def one(c, _):
+            return LAW.update(pr, c[0], c[1], grad, 1.0), None
+
+        (_, sigma), _ = jax.lax.scan(one, (st, sig), None, length=30)
+        return invariants(sigma)[1]
 
     e = 1e-3
-    g = jax.grad(lambda x: final_q(x))(e)
+    g = jax.jit(jax.grad(final_q))(e)
     d = 1e-7
     fd = (final_q(e + d) - final_q(e - d)) / (2 * d)
     assert float(g) == pytest.approx(float(fd), rel=1e-5)

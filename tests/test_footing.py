@@ -66,6 +66,7 @@ def test_force_controlled_footing_over_a_whole_column_settles_as_the_oedometer()
     assert np.max(np.abs(s / expected - 1)) < 0.03  # the elastic ringing of an undamped column
 
 
+@pytest.mark.slow
 def test_force_control_brackets_the_bearing_capacity_of_displacement_control():
     """Prandtl's strip (Tresca, h = B/4): 0.9 x the capacity found under displacement control settles
     a little and holds; 1.1 x plunges (it stops only once the footing is embedded deep enough)."""
@@ -181,12 +182,12 @@ def test_params_reach_the_strength_and_are_checked():
 
 def test_footing_force_gradients_match_central_differences():
     """d(mean footing force)/d(cohesion, E) by jax.grad through a plastic footing run (Tresca,
-    B-bar, 432 steps) against central differences at a relative step of 1e-5: the active sets of
+    B-bar, 216 steps to 1% of B, past the elastic range) against central differences at a relative step of 1e-5: the active sets of
     the return mapping do not change within the step, so the response is smooth there."""
     import jax
     import jax.numpy as jnp
 
-    sc = strip_on_weightless_soil(0.25, 0.0, "bbar", settlement=0.02)
+    sc = strip_on_weightless_soil(0.25, 0.0, "bbar", settlement=0.01)
 
     def mean_force(c, E):
         return jnp.mean(jmpm.simulate(jmpm.Params(cohesion=c, E=E), sc).footing_force[:, 0])
@@ -197,6 +198,9 @@ def test_footing_force_gradients_match_central_differences():
     fd_c = (mean_force(c * (1 + rel), E) - mean_force(c * (1 - rel), E)) / (2 * c * rel)
     fd_E = (mean_force(c, E * (1 + rel)) - mean_force(c, E * (1 - rel))) / (2 * E * rel)
     np.testing.assert_allclose([float(g[0]), float(g[1])], [float(fd_c), float(fd_E)], rtol=1e-4)
+    # the soil under the footing has yielded by then: these are gradients of an elasto-plastic response
+    final = jmpm.simulate(jmpm.Params(cohesion=c, E=E), sc).final
+    assert float(jnp.max(final.law["eq_plastic_strain"])) > 1e-3
 
 
 def test_jmpm_plot_draws_the_load_settlement_curve_and_the_plastic_strain(tmp_path):

@@ -27,7 +27,7 @@ def _moved(r):
     return float(np.max(np.abs(np.asarray(r.fields["u"][-1]))))
 
 
-@pytest.mark.parametrize("water", [False, True])
+@pytest.mark.parametrize("water", [pytest.param(False, marks=pytest.mark.slow), True])
 def test_a_slope_settled_under_gravity_stays_at_rest_and_one_from_k0_does_not(water):
     sc = slope(water=water, water_table=5.0 if water else None)
     from_k0 = jmpm.simulate(jmpm.Params(), sc)

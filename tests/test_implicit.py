@@ -111,17 +111,25 @@ def _settlement_at(scene, T):
     return float(r.settlements[int(np.argmin(np.abs(np.asarray(r.times) - T))), 0])
 
 
-def test_time_error_falls_with_the_order_of_the_scheme():
+def _time_errors(scheme, dts):
     # errors against a run at dt = 2.5 s (BDF2: its own time error is ~0.01%, far below what is measured)
-    # at t = 250 s on the ramp, where the time error is largest: Euler first order, BDF2 second order
+    # at t = 250 s on the ramp, where the time error is largest
     base = jmpm.scenes.seed_column(time_integration="implicit", t_end=250.0, output_interval=50.0)
     ref = _settlement_at(base.replace(dt=2.5), 250.0)
-    euler = [_settlement_at(base.replace(dt=dt, solver=dataclasses.replace(base.solver, implicit_scheme="euler")),
-                            250.0) - ref for dt in (25.0, 12.5)]
-    bdf2 = [_settlement_at(base.replace(dt=dt), 250.0) - ref for dt in (50.0, 25.0)]
-    assert 1.7 < euler[0] / euler[1] < 2.3, euler
+    scene = base.replace(solver=dataclasses.replace(base.solver, implicit_scheme=scheme))
+    return [_settlement_at(scene.replace(dt=dt), 250.0) - ref for dt in dts]
+
+
+def test_bdf2_time_error_falls_as_the_second_order():
+    bdf2 = _time_errors("bdf2", (50.0, 25.0))
     assert 3.2 < bdf2[0] / bdf2[1] < 5.0, bdf2
-    assert abs(bdf2[1]) < abs(euler[0]) / 5  # at dt = 25 s BDF2 is much the better
+
+
+@pytest.mark.slow
+def test_euler_time_error_falls_as_the_first_order_and_is_the_larger():
+    euler = _time_errors("euler", (25.0, 12.5))
+    assert 1.7 < euler[0] / euler[1] < 2.3, euler
+    assert abs(_time_errors("bdf2", (25.0,))[0]) < abs(euler[0]) / 5  # at dt = 25 s BDF2 is much the better
 
 
 def test_gradients_through_an_implicit_run_match_finite_differences():

@@ -62,6 +62,7 @@ def test_gradient_is_finite_for_every_builtin_scene(name):
     assert np.all(np.isfinite(np.asarray(g))) and float(jnp.abs(g[1])) > 0
 
 
+@pytest.mark.slow
 def test_noise_free_calibration_recovers_k_and_E():
     scene = _small_column()
     truth = jmpm.Params(k=K_TRUE, E=E_TRUE)
