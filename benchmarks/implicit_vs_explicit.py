@@ -62,6 +62,8 @@ def main():
             out[f"{m}_vs_fem_settlement_pct"] = errors(s[m], s_fem, crest)
             out[f"{m}_vs_fem_dp_pct_of_q"] = round(100 * float(np.abs(p[m] - p_fem).max()) / q, 3)
         out["implicit_vs_explicit_settlement_pct"] = errors(s["implicit"], s["explicit"], crest)
+        out["implicit_vs_explicit_pct_of_final"] = round(
+            100 * float(np.max(np.abs(s["implicit"] - s["explicit"]) / np.abs(s["explicit"][-1:, :1]))), 3)
         out["implicit_vs_explicit_dp_pct_of_q"] = round(100 * float(np.abs(p["implicit"] - p["explicit"]).max()) / q, 3)
         print(json.dumps(out), flush=True)
 

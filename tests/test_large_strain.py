@@ -50,8 +50,8 @@ def _check_column(strain, ramp, h, ppc):
 
 # every grid and every points-per-cell count, every strain and both loads, in six runs (the full
 # 36-run matrix is the slow test below and `benchmarks/large_strain.py`)
-CI_CASES = [(0.1, True, 0.5, 1), (0.2, False, 0.5, 2), (0.3, True, 0.5, 3),
-            (0.3, False, 0.25, 1), (0.1, False, 0.25, 2), (0.2, True, 0.25, 3)]
+# each strain, ramp and step, both cell sizes and 1-3 points per cell once (CI time); all 36 are the slow matrix
+CI_CASES = [(0.1, True, 0.5, 1), (0.3, False, 0.5, 3), (0.2, True, 0.25, 2)]
 
 
 @pytest.mark.parametrize("strain, ramp, h, ppc", CI_CASES)

@@ -3,6 +3,7 @@ import dataclasses
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from jmpm.grid import GridSpec, locate
 from jmpm.pressure import (
@@ -188,6 +189,7 @@ def _uniform_system(spec, storage):
     return sys_, mg.assemble_stencil(spec, sys_), act
 
 
+@pytest.mark.slow  # (multigrid = Jacobi answers and the SPD cycle stay in CI)
 def test_multigrid_removes_the_checkerboard_near_null_mode():
     """Q1-P0: G maps the checkerboard pressure to zero on interior nodes, so with little storage A is
     nearly singular on it and Jacobi is badly conditioned; the two-vector coarse space fixes it."""

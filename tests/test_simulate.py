@@ -61,6 +61,7 @@ def test_instantaneous_load_matches_terzaghi():
     assert np.max(np.abs(np.asarray(r.pore_pressure)[later] - th.pressure(z, t[later]))) < 0.02 * 50.0
 
 
+@pytest.mark.slow  # (a column four cells wide at 20% strain stays uniform: tests/test_large_strain.py)
 def test_column_width_does_not_change_the_answer():
     results = []
     for w in (1, 2, 4):
@@ -173,8 +174,8 @@ def test_auto_dt_is_stable_divides_the_output_interval_and_is_logged(caplog):
         jmpm.scenes.seed_column(dt="fast")
 
 
-@pytest.mark.parametrize("width, pre, water", [(1, "auto", True), (2, "jacobi", True), (4, "multigrid", True),
-                                                (2, "auto", False)])
+@pytest.mark.parametrize("width, pre, water", [(1, "auto", True), pytest.param(2, "jacobi", True, marks=pytest.mark.slow),
+                                                (4, "multigrid", True), pytest.param(2, "auto", False, marks=pytest.mark.slow)])
 def test_float32_runs_on_every_solver_path_and_stays_float32(width, pre, water):
     """Direct (a column), Jacobi-CG, multigrid-CG and dry: float32 when asked for, close to float64,
     with no implicit dtype promotion anywhere in the solver (strict mode)."""
