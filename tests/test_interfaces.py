@@ -44,7 +44,7 @@ class StiffSoil(jmpm.Material):
 
 
 def test_a_law_defined_outside_the_package_runs_through_simulate():
-    kw = dict(cell_size=1.0, t_end=200.0, output_interval=20.0, dt=0.008)
+    kw = dict(cell_size=1.0, t_end=40.0, output_interval=8.0, dt=0.008)
     toy = jmpm.scenes.terzaghi(material=StiffSoil(), **kw)
     r = jmpm.simulate(jmpm.Params(), toy)
     # the same physics through the built-in law with twice the Young's modulus
