@@ -96,13 +96,11 @@ class ImplicitQuasiStatic:
         `steps_per_consolidation_time` that divides the output interval (at most the interval).
         A dry scene takes one step per output interval (quasi-static; `ImplicitNewmark` resolves its
         first mode)."""
-        from .material import constrained_modulus
-
         interval = scene.output_interval
         ys = np.concatenate([np.asarray(b.vertices if hasattr(b, "vertices") else
                                         [(b.x0, b.y0), (b.x1, b.y1)])[:, 1] for b in scene.bodies])
         height = float(np.ptp(ys)) or scene.grid.cell_size
-        cv = max(m.k * constrained_modulus(m.E, m.nu) / (m.rho_w * scene.g) for m in scene.materials)
+        cv = max(m.k * m.constrained_modulus / (m.rho_w * scene.g) for m in scene.materials)
         t_c = height**2 / cv if cv > 0 and scene.water else math.inf
         target = t_c / self.steps_per_consolidation_time
         target = min(target, self._dynamic_dt(scene, height))
@@ -125,7 +123,7 @@ class ImplicitQuasiStatic:
         if growth <= 1.0:
             return None
         dt_max = float(scene.time_step)
-        cv = max(m.k * _constrained(m) / (m.rho_w * scene.g) for m in scene.materials) if scene.water else 0.0
+        cv = max(m.k * m.constrained_modulus / (m.rho_w * scene.g) for m in scene.materials) if scene.water else 0.0
         dt_first = min(scene.grid.cell_size**2 / (10 * cv), dt_max) if cv > 0 else dt_max
         interval, n_int = scene.output_interval, scene.n_intervals
         kinks = set()
@@ -155,12 +153,6 @@ class ImplicitQuasiStatic:
         return np.array([s + [0.0] * (width - len(s)) for s in steps])
 
 
-def _constrained(material) -> float:
-    from .material import constrained_modulus
-
-    return constrained_modulus(material.E, material.nu)
-
-
 @dataclass(frozen=True)
 class ImplicitNewmark(ImplicitQuasiStatic):
     """Implicit u-p steps with the skeleton's inertia: implicit Newmark (module docstring), for dynamic
@@ -174,9 +166,7 @@ class ImplicitNewmark(ImplicitQuasiStatic):
     dynamic = True
 
     def _dynamic_dt(self, scene, height) -> float:
-        from .material import constrained_modulus
-
-        c = max(math.sqrt(constrained_modulus(m.E, m.nu) / m.rho) for m in scene.materials)
+        c = max(math.sqrt(m.constrained_modulus / m.rho) for m in scene.materials)
         return 4 * height / c / STEPS_PER_PERIOD
 
 

@@ -21,7 +21,6 @@ from .constitutive import law_of
 from .footing import footing_arrays
 from .grid import WALL_NORMAL_AXIS, GridSpec
 from .integrators import integrator_for
-from .material import constrained_modulus
 from .options import SolverOptions
 from .pressure import drained_tuple
 from .scene import ConfigError, Material, Scene, _as_polygon
@@ -473,8 +472,8 @@ def _jump_coefficients(scene: Scene, h: float) -> dict:
     constrained modulus); with implicit Newmark the displacement block is K + M_mass / (beta dt^2)
     and the scale h^2 / (M + rho h^2 / (beta dt^2)): the coefficient is divided by 1 + jump_inertia /
     dt^2, jump_inertia = rho h^2 / (beta M) (a resolved dynamic step needs far less)."""
-    soft = min(scene.materials, key=lambda m: constrained_modulus(m.E, m.nu))
-    M = constrained_modulus(soft.E, soft.nu)
+    soft = min(scene.materials, key=lambda m: m.constrained_modulus)
+    M = soft.constrained_modulus
     dynamic = getattr(scene.integrator, "dynamic", False)
     return dict(jump_coefficient=float(scene.solver.pressure_jump * h**2 / M),
                 jump_inertia=float(soft.rho * h**2 / (scene.solver.beta * M)) if dynamic else 0.0)
