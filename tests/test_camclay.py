@@ -224,6 +224,7 @@ def clay_reference(times, g=9.81, n=240, dt=0.25):
     return np.array(out_s), lambda zz, i: np.interp(zz, z, out_p[i])
 
 
+@pytest.mark.slow  # CI time; the oedometer's NCL/swelling test stays
 def test_normally_consolidated_clay_consolidates_as_the_1d_solution():
     scene = clay_under_fill(200.0)
     r = jmpm.simulate(jmpm.Params(), scene)

@@ -180,6 +180,7 @@ def test_params_reach_the_strength_and_are_checked():
         jmpm.simulate(jmpm.Params(friction_angle=95.0), sc)
 
 
+@pytest.mark.slow  # CI time; gradients by layer and through an implicit run stay
 def test_footing_force_gradients_match_central_differences():
     """d(mean footing force)/d(cohesion, E) by jax.grad through a plastic footing run (Tresca,
     B-bar, 216 steps to 1% of B, past the elastic range) against central differences at a relative step of 1e-5: the active sets of
@@ -225,6 +226,7 @@ def saturated_strip(k, h=0.125):
                       solver=jmpm.SolverOptions(anti_locking="bbar"), t_end=t_end, output_interval=t_end / 10)
 
 
+@pytest.mark.slow  # CI time; the drained bearing capacity stays
 def test_undrained_loading_builds_pore_pressure_and_fails_at_a_lower_load_than_drained():
     """The same push at the same rate: in a soil of k = 1e-8 m/s the water cannot leave (undrained), with
     psi = 0 the skeleton cannot dilate, so the mean effective stress cannot grow and the strength stays

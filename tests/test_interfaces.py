@@ -56,9 +56,12 @@ def test_a_law_defined_outside_the_package_runs_through_simulate():
     assert eps.shape == (10 * toy.points_per_cell**2,)
     np.testing.assert_allclose(-eps.mean() * 10.0, float(r.settlement[-1]), rtol=2e-3)
     # and gradients reach the parameters it reads
+    # (checked against central differences of the built-in law's runs: no second gradient program)
     g = jax.grad(lambda E: jmpm.simulate(jmpm.Params(E=E), toy).settlement[-1])(4350.0)
-    g_ref = jax.grad(lambda E: jmpm.simulate(jmpm.Params(E=2 * E), jmpm.scenes.terzaghi(**kw)).settlement[-1])(4350.0)
-    np.testing.assert_allclose(float(g), float(g_ref), rtol=1e-8)
+    h = 0.5
+    fd = [float(jmpm.simulate(jmpm.Params(E=2 * (4350.0 + s * h)), jmpm.scenes.terzaghi(**kw)).settlement[-1])
+          for s in (1, -1)]
+    np.testing.assert_allclose(float(g), (fd[0] - fd[1]) / (2 * h), rtol=1e-6)
 
 
 def test_linear_elastic_tangent_by_ad_is_the_elastic_matrix():
@@ -72,6 +75,7 @@ def test_linear_elastic_tangent_by_ad_is_the_elastic_matrix():
     np.testing.assert_allclose(C[3, 1, 1], lam)
 
 
+@pytest.mark.slow  # CI time
 def test_solver_options_are_part_of_the_compiled_program():
     scene = jmpm.scenes.seed_column(t_end=20.0, output_interval=10.0, width_cells=4, preconditioner="multigrid")
     r1 = jmpm.simulate(jmpm.Params(), scene)
@@ -115,6 +119,7 @@ def test_compile_run_times_the_run_alone():
     np.testing.assert_array_equal(np.asarray(settle), np.asarray(r.settlements)[1:])
 
 
+@pytest.mark.slow  # CI time; the FD gradient test of test_inverse runs the same law
 def test_grad_through_the_law_interface():
     scene = jmpm.scenes.seed_column(cell_size=1.0, t_end=20.0, output_interval=10.0)
     g = jax.grad(lambda E: jmpm.simulate(jmpm.Params(E=E), scene).settlement[-1])(4350.0)

@@ -43,6 +43,7 @@ def test_gradient_matches_central_finite_differences():
         assert abs(float(g[i]) / float(fd) - 1) < 1e-4, (i, g[i], fd)
 
 
+@pytest.mark.slow  # CI time; the central-difference check of the gradient stays
 def test_forward_and_reverse_mode_agree():
     scene = jmpm.scenes.seed_column(cell_size=1.0, dt=0.016, t_end=80.0, output_interval=16.0)
     f = _loss(scene)
@@ -52,7 +53,8 @@ def test_forward_and_reverse_mode_agree():
     np.testing.assert_allclose([float(jk), float(jE)], [float(g[0]), float(g[1])], rtol=1e-8)
 
 
-@pytest.mark.parametrize("name", ["seed_column", "terzaghi", "strip_footing", "bank_load", "levee"])
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow)  # CI time; the FD test covers seed_column
+                                                    for n in ("seed_column", "terzaghi", "strip_footing", "bank_load", "levee")])
 def test_gradient_is_finite_for_every_builtin_scene(name):
     scene = getattr(jmpm.scenes, name)(cell_size=1.0, dt=0.016, t_end=0.64, output_interval=0.32)
     def f(log_k, log_E):

@@ -113,6 +113,7 @@ def _soft_footing(h, **kw):
         name="soft_footing", **kw)
 
 
+@pytest.mark.slow  # CI time; the columns' refinement test stays
 def test_soft_strip_footing_converges_under_refinement_and_conserves_mass():
     s = {}
     for h in (0.5, 0.25, 0.125):
@@ -132,6 +133,7 @@ def test_soft_strip_footing_converges_under_refinement_and_conserves_mass():
     assert d2 < d1, s
 
 
+@pytest.mark.slow  # CI time; gradients of small-strain, layered and implicit runs stay
 def test_gradients_through_a_20_percent_strain_run_match_central_differences():
     """jax.grad of the settlement after 150 s of a 20%-strain column (12% reached) against central
     differences.  With GIMP the weights are continuous but their slopes jump when a domain edge

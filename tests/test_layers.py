@@ -99,6 +99,7 @@ def test_layered_column_matches_a_1d_finite_volume_solution(column_run):
     assert np.max(np.abs(s / uniform_s - 1)) > 5 * np.max(np.abs(s / s_ref - 1))
 
 
+@pytest.mark.slow  # CI time; gradient checks of one-material, implicit and batched runs stay
 def test_gradients_reach_each_layers_values():
     scene = _layered_column(t_end=200.0, output_interval=50.0)
 

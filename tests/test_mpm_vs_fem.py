@@ -52,6 +52,7 @@ def _check_strip(scene, s_mpm, s_fem, dp):
     assert dp.max() < 0.03, dp
 
 
+@pytest.mark.slow  # CI time (5 min); seed_column against the FEM and the implicit strip footing against it stay
 def test_strip_footing_against_fem_through_loading_and_early_consolidation():
     # the first 300 s (the 100 s ramp and the first half of the consolidation) keep CI short; the
     # main consolidation (1000 s, about 3 min) and the full history (about 12 min) are slow tests

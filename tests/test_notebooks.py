@@ -11,6 +11,7 @@ nbclient = pytest.importorskip("nbclient")
 ROOT = os.path.join(os.path.dirname(__file__), "..", "notebooks")
 
 
+@pytest.mark.slow  # CI time (7+ minutes); what they call is tested in test_inverse.py and test_batch.py
 @pytest.mark.parametrize("name", sorted(n for n in os.listdir(ROOT) if n.endswith(".ipynb")))
 def test_notebook_runs(name, monkeypatch):
     monkeypatch.setenv("JMPM_FAST", "1")
@@ -22,4 +23,7 @@ def test_notebook_runs(name, monkeypatch):
     nbclient.NotebookClient(nb, timeout=900, kernel_name="python3", resources={"metadata": {"path": ROOT}}).execute()
     text = "".join(o.get("text", "") for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])
                    if o.output_type == "stream")
-    assert "fitted" in text and "correlation of log k and log E" in text  # it ran to its results
+    # it ran to its results
+    expect = {"calibrate_k_E.ipynb": ("fitted", "correlation of log k and log E"),
+              "batches_k_E.ipynb": ("best start", "d ln s / d ln E", "5-95% band")}[name]
+    assert all(e in text for e in expect), text[-2000:]

@@ -20,7 +20,8 @@ def test_examples_include_the_builtins_and_a_levee():
     assert {"seed_column", "terzaghi", "strip_footing", "bank_load", "levee"} <= names
 
 
-@pytest.mark.parametrize("path", EXAMPLES, ids=lambda p: os.path.basename(p))
+@pytest.mark.parametrize("path", [pytest.param(p, marks=pytest.mark.slow) if p.endswith("levee_failure.toml") else p
+                                  for p in EXAMPLES], ids=lambda p: os.path.basename(p))  # levee_failure: CI time
 def test_example_parses_runs_and_round_trips(path, tmp_path):
     scene = jmpm.load_scene(path)
     assert scene_from_dict(tomllib.loads(dump_scene(scene))) == scene

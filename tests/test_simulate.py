@@ -40,6 +40,7 @@ def test_seed_column_matches_terzaghi_ramp(seed_run):
     assert int(result.status) == 0
 
 
+@pytest.mark.slow  # CI time; the large-strain column's refinement test stays
 def test_halving_the_cell_size_does_not_increase_the_error(seed_run):
     scene, result = seed_run
     fine = jmpm.scenes.seed_column(cell_size=0.25, points_per_cell=2, dt=DT / 2, t_end=1000.0)
@@ -149,6 +150,7 @@ def test_gravity_starts_in_geostatic_equilibrium():
     assert np.max(np.abs(np.asarray(r.pore_pressure))) < 0.5
 
 
+@pytest.mark.slow  # CI time; the multigrid stencil and cycle tests of test_pressure stay
 def test_multigrid_and_jacobi_preconditioners_give_the_same_answer():
     runs = []
     for pre in ("jacobi", "multigrid"):
@@ -174,7 +176,8 @@ def test_auto_dt_is_stable_divides_the_output_interval_and_is_logged(caplog):
         jmpm.scenes.seed_column(dt="fast")
 
 
-@pytest.mark.parametrize("width, pre, water", [(1, "auto", True), pytest.param(2, "jacobi", True, marks=pytest.mark.slow),
+@pytest.mark.parametrize("width, pre, water", [pytest.param(1, "auto", True, marks=pytest.mark.slow),
+                                                pytest.param(2, "jacobi", True, marks=pytest.mark.slow),
                                                 (4, "multigrid", True), pytest.param(2, "auto", False, marks=pytest.mark.slow)])
 def test_float32_runs_on_every_solver_path_and_stays_float32(width, pre, water):
     """Direct (a column), Jacobi-CG, multigrid-CG and dry: float32 when asked for, close to float64,

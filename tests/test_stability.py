@@ -20,7 +20,8 @@ def _survives(scene, factor, steps=2000):
 
 
 @pytest.mark.parametrize("water,nu,Kf,k,E", [(False, 0.3, 2.2e6, 5.52e-5, 4350.0), (True, 0.0, 2.2e6, 5.52e-5, 4350.0),
-                                         (True, 0.45, 1e4, 5.52e-5, 4350.0), (True, 0.3, 2.2e6, 3e-3, 5e4)])
+                                         pytest.param(True, 0.45, 1e4, 5.52e-5, 4350.0, marks=pytest.mark.slow),
+                                         pytest.param(True, 0.3, 2.2e6, 3e-3, 5e4, marks=pytest.mark.slow)])  # CI time
 def test_limit_is_inside_the_measured_one_and_not_far_below_it(water, nu, Kf, k, E):
     # the last case is a permeable (sand-like) soil: its water no longer holds the volumetric modes, the
     # limit is about 0.6 of a clay's with the same stiffness (`jmpm.integrators.PERMEABLE_COEF`)

@@ -26,6 +26,7 @@ import jax as _jax
 _jax.config.update("jax_enable_x64", True)
 
 from . import analytic, scenes  # noqa: E402
+from .batch import simulate_batch  # noqa: E402
 from .camclay import CamClay  # noqa: E402
 from .geostatic import settle_under_gravity  # noqa: E402
 from .model import Params, discretize  # noqa: E402
@@ -62,7 +63,7 @@ from .simulate import (  # noqa: E402
 )
 from .step import Status  # noqa: E402
 
-_LAZY = ("inverse", "fem", "io", "plotting", "compare", "cli", "multigrid", "pressure", "grid", "material", "model",
+_LAZY = ("batch", "inverse", "fem", "io", "plotting", "compare", "cli", "multigrid", "pressure", "grid", "material", "model",
          "scene", "scenefile", "simulate", "step", "transfer", "constitutive", "integrators", "options")
 
 
@@ -104,6 +105,7 @@ __all__ = [
     "Result",
     "SimulationError",
     "simulate",
+    "simulate_batch",
     "simulate_cache_size",
     "stable_dt",
     "critical_dt",

@@ -175,6 +175,8 @@ class Calibration:
     loss_history, param_history: per iteration (values in physical units).
     n_iter: iterations run; converged: the gradient norm fell below gtol or the misfit stopped
     changing (ftol).
+    starts: with ``calibrate(..., starts=N)``, one dict per start (start and fitted {name: value},
+    loss, n_iter, converged, failed), in start order; the best one is the result.  [] for one start.
     """
 
     fitted: dict
@@ -186,6 +188,7 @@ class Calibration:
     n_iter: int
     converged: bool
     names: tuple
+    starts: list = dataclasses.field(default_factory=list)
 
 
 class _Problem:
@@ -240,22 +243,40 @@ class _Problem:
     def params_of(self, logp) -> Params:
         return self.base.with_flat({n: jnp.exp(logp[i]) for i, n in enumerate(self.names)})
 
-    def residuals_log(self, logp):
-        r = simulate(self.params_of(logp), self.scene)
+    def residuals_log(self, logp, throw=True):
+        r = simulate(self.params_of(logp), self.scene, throw=throw)
         res = []
         for o in self.obs:
             hist = r.settlements[:, o.index] if o.kind == "settlement" else r.pore_pressure[:, o.index]
             model = jnp.interp(jnp.asarray(o.times), self.t_model, hist)
             res.append((model - jnp.asarray(o.values)) / jnp.asarray(o.sigmas()))
-        return jnp.concatenate(res)
+        res = jnp.concatenate(res)
+        if not throw:  # a failed run (one start of a batch) reads NaN instead of raising for all
+            res = jnp.where(r.status == 0, res, jnp.nan)
+        return res
 
-    def loss(self, phi):
-        r = self.residuals_log(self.to_log(phi))
+    def loss(self, phi, throw=True):
+        r = self.residuals_log(self.to_log(phi), throw)
         return 0.5 * jnp.sum(r**2)
+
+    def start_points(self, initial_log, starts: int, spread: float, seed: int) -> np.ndarray:
+        """(starts, n) log-parameter starts: the first is `initial_log`; the others a Latin
+        hypercube over each name's bounds, or over [initial / spread, initial x spread] unbounded."""
+        rng = np.random.default_rng(seed)
+        out = np.empty((starts, len(self.names)))
+        out[0] = initial_log
+        for j, n in enumerate(self.names):
+            lo, hi = self.bounds[n]
+            a, b = ((np.log(lo), np.log(hi)) if lo is not None else
+                    (initial_log[j] - np.log(spread), initial_log[j] + np.log(spread)))
+            strata = (rng.permutation(starts - 1) + rng.uniform(size=starts - 1)) / max(starts - 1, 1)
+            out[1:, j] = a + (b - a) * strata
+        return out
 
 
 def calibrate(scene: Scene, observations, initial: Params, fit=("k", "E"), *, bounds=None, optimizer="lbfgs",
-              steps=50, learning_rate=0.1, gtol=1e-6, ftol=1e-12, callback=None) -> Calibration:
+              steps=50, learning_rate=0.1, gtol=1e-6, ftol=1e-12, callback=None, starts: int = 1,
+              spread: float = 10.0, seed: int = 0) -> Calibration:
     """Fit parameters of `scene` to observed histories.
 
     Args:
@@ -272,10 +293,19 @@ def calibrate(scene: Scene, observations, initial: Params, fit=("k", "E"), *, bo
             dt <= jmpm.stable_dt(scene, Params(E=E_max)).
         gtol: stop when the gradient norm (in log space) falls below this.
         ftol: or when the misfit changed by less than ftol (relative) over the last iteration.
-        callback: optional f(iteration, loss, {name: value}) called every iteration.
+        callback: optional f(iteration, loss, {name: value}) called every iteration (with several
+            starts: f(iteration, losses (starts,), {name: values (starts,)})).
+        starts: run this many optimisations from different starting values as one batch (`jax.vmap`
+            of the misfit and its gradient over the starts: one compiled program, the step's cost
+            shared) and return the best.  The first start is `initial`; the others fill each fitted
+            name's bounds (or [initial / spread, initial x spread] where a name has none) as a Latin
+            hypercube in log space drawn with `seed`.  A start whose run fails (an unstable E, say)
+            is dropped; the others go on.  Each start stops on its own criteria.
+        spread, seed: the range and the draw of the starts (above).
 
     Returns:
-        `Calibration` with fitted values, loss/parameter histories and standard errors.
+        `Calibration` with fitted values, loss/parameter histories and standard errors (of the best
+        start; `Calibration.starts` lists every start's outcome).
     """
     prob = _Problem(scene, observations, initial, fit, bounds)
     start = []
@@ -285,19 +315,25 @@ def calibrate(scene: Scene, observations, initial: Params, fit=("k", "E"), *, bo
         if not float(v) > 0:
             raise ConfigError(f"initial {n} must be > 0, got {v}")
         start.append(np.log(float(v)))
-    phi = prob.from_log(np.array(start))
+    if isinstance(starts, bool) or not isinstance(starts, (int, np.integer)) or starts < 1:
+        raise ConfigError(f"starts must be an integer >= 1, got {starts!r}")
+    if not (isinstance(spread, (int, float)) and spread > 1):
+        raise ConfigError(f"spread must be a number > 1 (a factor), got {spread!r}")
     try:
         import optax
     except ImportError:
         raise ConfigError("calibrate needs optax: pip install 'jmpm[inverse]'") from None
-    value_and_grad = jax.jit(jax.value_and_grad(prob.loss))
-    loss_fn = jax.jit(prob.loss)
     if optimizer == "adam":
         opt = optax.adam(learning_rate)
     elif optimizer == "lbfgs":
         opt = optax.lbfgs()
     else:
         raise ConfigError(f"optimizer must be 'lbfgs' or 'adam', got {optimizer!r}")
+    if starts > 1:
+        return _calibrate_starts(prob, opt, optimizer, prob.start_points(np.array(start), int(starts), spread, seed),
+                                 steps, gtol, ftol, callback)
+    phi = prob.from_log(np.array(start))
+    value_and_grad = jax.jit(jax.value_and_grad(prob.loss))
     state = opt.init(phi)
     if optimizer == "lbfgs":
         # jitted once: the line search inside calls the (compiled) forward model
@@ -323,8 +359,13 @@ def calibrate(scene: Scene, observations, initial: Params, fit=("k", "E"), *, bo
             break
         updates, state = update(grad, state, phi, value)
         phi = optax.apply_updates(phi, updates)
+    return _finish(prob, phi, losses, path, it, converged)
+
+
+def _finish(prob: _Problem, phi, losses: list, path: list, it: int, converged: bool, starts=()) -> Calibration:
+    """The `Calibration` at `phi`: the final misfit and the Gauss-Newton standard errors there."""
     logp = prob.to_log(phi)
-    final_loss = float(loss_fn(phi))
+    final_loss = float(jax.jit(prob.loss)(phi))
     J = jax.jacfwd(prob.residuals_log)(logp)
     J = np.asarray(J)
     m, k = J.shape
@@ -348,7 +389,65 @@ def calibrate(scene: Scene, observations, initial: Params, fit=("k", "E"), *, bo
         n_iter=it,
         converged=converged,
         names=prob.names,
+        starts=list(starts),
     )
+
+
+def _calibrate_starts(prob: _Problem, opt, optimizer: str, logp0: np.ndarray, steps, gtol, ftol, callback):
+    """`calibrate` from each row of `logp0` at once: the misfit, its gradient and the optimiser's
+    update vmapped over the starts; a start stops (its values frozen) when it converges or fails."""
+    import optax
+
+    n_starts = logp0.shape[0]
+    phi = jnp.stack([prob.from_log(row) for row in logp0])
+    loss = lambda x: prob.loss(x, throw=False)  # noqa: E731  (a failed start reads NaN)
+    value_and_grad = jax.jit(jax.vmap(jax.value_and_grad(loss)))
+    state = jax.vmap(opt.init)(phi)
+    if optimizer == "lbfgs":
+        one = lambda g, s, x, v: opt.update(g, s, x, value=v, grad=g, value_fn=loss)  # noqa: E731
+    else:
+        one = lambda g, s, x, v: opt.update(g, s, x)  # noqa: E731
+    update = jax.jit(jax.vmap(one))
+    active = np.ones(n_starts, bool)
+    failed = np.zeros(n_starts, bool)
+    converged = np.zeros(n_starts, bool)
+    n_iter = np.zeros(n_starts, int)
+    losses = [[] for _ in range(n_starts)]
+    paths = [[] for _ in range(n_starts)]
+    for it in range(1, steps + 1):
+        values, grads = value_and_grad(phi)
+        values, grads = np.asarray(values), np.asarray(grads)
+        logp = np.asarray(jax.vmap(prob.to_log)(phi))
+        bad = active & ~(np.isfinite(values) & np.all(np.isfinite(grads), axis=1))
+        failed |= bad
+        active &= ~bad
+        for i in np.flatnonzero(active):
+            losses[i].append(float(values[i]))
+            paths[i].append({n: float(np.exp(v)) for n, v in zip(prob.names, logp[i])})
+            n_iter[i] = it
+            stalled = len(losses[i]) > 1 and abs(losses[i][-2] - losses[i][-1]) <= ftol * max(abs(losses[i][-1]), 1e-300)
+            if np.linalg.norm(grads[i]) < gtol or stalled:
+                converged[i] = True
+        active &= ~converged
+        if callback is not None:
+            callback(it, values, {n: np.exp(logp[:, j]) for j, n in enumerate(prob.names)})
+        if not active.any():
+            break
+        updates, new_state = update(jnp.asarray(grads), state, phi, jnp.asarray(values))
+        keep = jnp.asarray(active)
+        phi = jnp.where(keep[:, None], optax.apply_updates(phi, updates), phi)
+        state = jax.tree_util.tree_map(
+            lambda new, old, keep=keep: jnp.where(keep.reshape((-1,) + (1,) * (new.ndim - 1)), new, old), new_state, state)
+    final = np.array([losses[i][-1] if losses[i] else np.inf for i in range(n_starts)])
+    final[failed] = np.inf
+    if not np.isfinite(final).any():
+        raise ConfigError(f"every one of the {n_starts} starts failed (its run or misfit became non-finite): "
+                          "tighten the bounds or start closer")
+    best = int(np.argmin(final))
+    table = [dict(start={n: float(np.exp(v)) for n, v in zip(prob.names, logp0[i])},
+                  fitted=paths[i][-1] if paths[i] else {}, loss=float(final[i]), n_iter=int(n_iter[i]),
+                  converged=bool(converged[i]), failed=bool(failed[i])) for i in range(n_starts)]
+    return _finish(prob, phi[best], losses[best], paths[best], int(n_iter[best]), bool(converged[best]), table)
 
 
 __all__ = ["Series", "Calibration", "calibrate", "synthetic", "series_from_csv", "series_from_hdf5"]

@@ -130,6 +130,12 @@ class Result:
         """True where the run failed: a bool, or per member for a batched (vmapped) result."""
         return np.asarray(self.status) != 0
 
+    def member(self, i: int) -> Result:
+        """Member i of a batched result (`jmpm.simulate_batch`) as the `Result` of one run."""
+        from .batch import result_member
+
+        return result_member(self, i)
+
     def raise_if_failed(self) -> None:
         """`raise_on_status` on this result (names the failing members of a batch)."""
         raise_on_status(self.status, self.max_residual)

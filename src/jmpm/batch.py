@@ -1,0 +1,196 @@
+"""Many runs of one scene at once: `simulate_batch(params, scene) -> Result` with a batch axis.
+
+A calibration with several starts, a sensitivity map over (k, E) or a Monte Carlo study runs the
+same scene with different soil values.  The scene's structure (grid, points, dt, outputs) fixes
+the compiled program; the values are its inputs, so one program serves the whole batch:
+`jax.vmap` of the time loop over the parameter values, compiled once, the members computed side
+by side (the step's fixed cost, its loop and kernel overhead, is shared by all of them).
+
+The batch is split across the available devices (`jax.devices()`, or `devices=`) with
+`jax.sharding`: a one-dimensional mesh with the axis ``"batch"``, each device running its slice.
+The result's arrays stay on the devices, sharded along their first axis (`jax.Array`); nothing is
+gathered to the host until it is read.  On one CPU host `XLA_FLAGS=--xla_force_host_platform_device_count=N`
+(set before JAX starts) gives N devices.  Several hosts: start every process with
+`jax.distributed.initialize(...)` first (README, "Batches"); `jax.devices()` then lists the
+devices of all of them and the same call splits the batch over all.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+from .model import Params, discretize
+from .scene import ConfigError, Scene
+from .simulate import Result, SimulationError, _dtype, _run, raise_on_status, validate_run
+from .step import initial_state
+
+BATCH_AXIS = "batch"
+
+
+def batch_size(params: Params) -> int:
+    """The number of members of a batched `Params`: the common length of its fields' first axis
+    (fields that are scalars or None are the same for every member).
+
+    Raises:
+        ConfigError: fields with different leading lengths, or no field with a batch axis.
+    """
+    sizes = {}
+    for path, leaf in jax.tree_util.tree_leaves_with_path(params):
+        if np.ndim(leaf) > 0:
+            sizes[jax.tree_util.keystr(path)] = int(np.shape(leaf)[0])
+    if not sizes:
+        raise ConfigError("simulate_batch needs params with a batch axis: e.g. jmpm.Params(E=np.array([4e3, 5e3])) "
+                          "(for one run use jmpm.simulate)")
+    if len(set(sizes.values())) > 1:
+        listed = ", ".join(f"params{k}: {n}" for k, n in sizes.items())
+        raise ConfigError(f"the fields of a batch must have the same leading length (members): {listed}")
+    return next(iter(sizes.values()))
+
+
+def member(params: Params, i: int) -> Params:
+    """Member i of a batched `Params` (fields without a batch axis are shared)."""
+    return jax.tree_util.tree_map(lambda v: v[i] if np.ndim(v) > 0 else v, params)
+
+
+def _broadcast(params: Params, n: int) -> Params:
+    """Every field with the batch axis, (n, ...)."""
+    return jax.tree_util.tree_map(
+        lambda v: jnp.asarray(v) if np.ndim(v) > 0 else jnp.broadcast_to(jnp.asarray(v), (n,)), params)
+
+
+def batch_sharding(devices=None) -> NamedSharding:
+    """The sharding of a batch's leading axis over `devices` (default all, `jax.devices()`)."""
+    devs = list(jax.devices() if devices is None else devices)
+    if not devs:
+        raise ConfigError("simulate_batch: no devices to run on")
+    return NamedSharding(Mesh(np.array(devs), (BATCH_AXIS,)), PartitionSpec(BATCH_AXIS))
+
+
+def _replicated(sharding: NamedSharding) -> NamedSharding:
+    return NamedSharding(sharding.mesh, PartitionSpec())
+
+
+@jax.jit
+def _run_batch(params, model, state0):
+    # the step counter is the same for every member: kept unbatched, the step's conditionals on it
+    # (`jmpm._fusion.materialise`, the graded implicit steps) stay conditionals instead of selects
+    axes = dataclasses.replace(jax.tree_util.tree_map(lambda _: 0, state0), step=None)
+    return jax.vmap(_run, in_axes=(0, None, axes))(params, model, dataclasses.replace(state0, step=state0.step[0]))
+
+
+def _pad(tree, n_pad: int):
+    """Repeat the last member n_pad times (the mesh needs a batch divisible by its devices)."""
+    if n_pad == 0:
+        return tree
+    return jax.tree_util.tree_map(lambda a: jnp.concatenate([a, jnp.repeat(a[-1:], n_pad, axis=0)]), tree)
+
+
+def simulate_batch(params: Params, scene: Scene, *, throw: bool = True, dtype=None, check_stability: bool = True,
+                   devices=None) -> Result:
+    """Run `scene` once per member of a batch of parameter values, all in one compiled program.
+
+    Args:
+        params: `jmpm.Params` whose fields carry a leading batch axis, e.g.
+            ``jmpm.Params(k=np.array([1e-5, 2e-5, 4e-5]), E=np.full(3, 4350.0))``; a scalar or None
+            field is the same for every member.
+        scene: the scene (one structure for the whole batch).
+        throw: raise `SimulationError` after the run if any member failed; the error names the
+            members and carries the whole batch's result as ``error.result`` (nothing computed is
+            lost).  throw=False returns it with per-member `Result.status` instead.
+        dtype, check_stability: as for `jmpm.simulate`; each member's values are checked before
+            anything runs (the message names the member).
+        devices: the devices to split the batch over (default `jax.devices()`): the batch is
+            padded to a multiple of their number by repeating its last member, and the padding is
+            dropped from the result.
+
+    Returns:
+        `Result` whose arrays have the batch axis first (settlements (n_batch, n_frames, n_gauges),
+        pore_pressure, footing histories, fields, status (n_batch,), max_residual, final) and are
+        sharded across the devices along it; `times` (n_frames,) is the batch's common clock.
+        `result.member(i)` is member i as the `Result` of a single run.  Each member equals its
+        single `jmpm.simulate` run (same program, same arithmetic, to round-off).
+
+    Raises:
+        ConfigError: a member's values that cannot work (named), fields of different batch lengths.
+        SimulationError: (with throw) a member failed; ``error.result`` holds the batch.
+    """
+    if not isinstance(scene, Scene):
+        raise ConfigError(f"scene must be a jmpm.Scene, got {type(scene).__name__}")
+    if not isinstance(params, Params):
+        raise ConfigError(f"params must be a jmpm.Params, got {type(params).__name__}")
+    n = batch_size(params)
+    for i in range(n):
+        try:
+            validate_run(member(params, i), scene, check_stability=check_stability)
+        except ConfigError as e:
+            raise ConfigError(f"batch member {i}: {e}") from None
+    model = discretize(scene, _dtype(dtype))
+    fdt = model.x0_p.dtype
+    p = jax.vmap(lambda q: q.resolve(scene, fdt))(_broadcast(params, n))
+    if scene.initial_state == "settled":
+        from .geostatic import settle_under_gravity
+
+        state0 = jax.vmap(lambda q: settle_under_gravity(q, scene, dtype=dtype))(_broadcast(params, n))
+        state0 = jax.tree_util.tree_map(lambda a: jnp.asarray(a, fdt) if jnp.issubdtype(a.dtype, jnp.floating) else a,
+                                        state0)
+    else:
+        state0 = jax.vmap(initial_state, in_axes=(0, None))(p, model)
+    sharding = batch_sharding(devices)
+    n_dev = sharding.mesh.devices.size
+    n_pad = (-n) % n_dev
+    p, state0 = _pad(p, n_pad), _pad(state0, n_pad)
+    p, state0 = jax.device_put((p, state0), sharding)
+    model = jax.device_put(model, _replicated(sharding))
+    final, first, settle, pp, foot, fields = _run_batch(p, model, state0)
+    if n_pad:
+        final, first, settle, pp, foot, fields = jax.tree_util.tree_map(
+            lambda a: a[:n], (final, first, settle, pp, foot, fields))
+    # the t = 0 frame in front, per member: (n, 1 + n_intervals, ...)
+    settle, pp, foot, fields = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a[:, None], b], axis=1), first,
+                                                      (settle, pp, foot, fields))
+    result = Result(
+        times=jnp.asarray(scene.frame_times, dtype=fdt),
+        settlements=settle,
+        pore_pressure=pp,
+        footing_force=foot[..., 0],
+        footing_settlement=foot[..., 1],
+        fields=fields,
+        status=final.status,
+        max_residual=final.max_residual,
+        final=final,
+        scene=scene,
+        precision=jnp.dtype(fdt).name,
+    )
+    if throw and isinstance(result.status, jax.core.Tracer):  # under jax.grad / jit: checked in the graph
+        jax.debug.callback(raise_on_status, result.status)
+    elif throw:
+        try:
+            raise_on_status(result.status)
+        except SimulationError as e:
+            e.result = result
+            raise
+    return result
+
+
+def result_member(result: Result, i: int) -> Result:
+    """Member i of a batched `Result` (`simulate_batch`) as the `Result` of a single run."""
+    take = lambda a: a[i]  # noqa: E731
+    return dataclasses.replace(
+        result,
+        settlements=take(result.settlements),
+        pore_pressure=take(result.pore_pressure),
+        footing_force=take(result.footing_force),
+        footing_settlement=take(result.footing_settlement),
+        fields=jax.tree_util.tree_map(take, result.fields),
+        status=take(result.status),
+        max_residual=take(result.max_residual),
+        final=jax.tree_util.tree_map(take, result.final),
+    )
+
+
+__all__ = ["simulate_batch", "batch_size", "member", "batch_sharding", "result_member"]
