@@ -107,3 +107,24 @@ def test_a_batch_sharded_over_four_simulated_devices():
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4", JAX_PLATFORMS="cpu")
     out = subprocess.run([sys.executable, "-c", SHARDED], env=env, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0 and "SHARDED OK" in out.stdout, out.stderr[-3000:]
+
+
+@pytest.mark.slow  # two processes compile the same programs (~1 min); the 4-device test above stays in CI
+def test_the_two_process_launch_recipe_splits_a_batch_over_both():
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("localhost", 0))
+        port = s.getsockname()[1]
+    script = os.path.join(os.path.dirname(__file__), "..", "examples", "batch_two_processes.py")
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2", JAX_PLATFORMS="cpu")
+    procs = [subprocess.Popen([sys.executable, script, "--process-id", str(i), "--num-processes", "2",
+                               "--coordinator", f"localhost:{port}"], env=env, stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True) for i in range(2)]
+    outs = [p.communicate(timeout=600) for p in procs]
+    for p, (_out, err) in zip(procs, outs):
+        assert p.returncode == 0, err[-3000:]
+    members = sorted(int(line.split("member ")[1].split(",")[0]) for out, _ in outs for line in out.splitlines()
+                     if "member" in line)
+    assert members == list(range(8))  # each process ran and checked its own half of the batch
+    assert all("(2 of 4 devices)" in line for out, _ in outs for line in out.splitlines() if "member" in line)

@@ -95,3 +95,25 @@ def test_observations_from_csv_and_bad_input(tmp_path):
         inverse.series_from_csv(tmp_path / "missing.csv", "settlement")
     with pytest.raises(jmpm.ConfigError, match="kind"):
         inverse.Series("tilt", 0, [1.0], [1.0])
+
+
+@pytest.mark.slow  # ~15 min here: the batch's line search runs as long as its slowest start's (README, "Batches")
+def test_multi_start_calibration_runs_the_starts_as_one_batch_and_keeps_the_best():
+    scene = _small_column(dt=0.004)  # stable up to E ~ 2e4 kPa; the bounds reach 1e5: some starts blow up
+    truth = {"k": K_TRUE, "E": E_TRUE}
+    obs = inverse.synthetic(scene, jmpm.Params(**truth), noise=0.02, seed=3, sensors=[0, 5])
+    bounds = {"k": (1e-5, 1e-1), "E": (300.0, 1e5)}
+    seen = []
+    cal = inverse.calibrate(scene, obs, jmpm.Params(k=K_TRUE / 3, E=3 * E_TRUE), steps=15, bounds=bounds, starts=4,
+                            seed=0, callback=lambda i, f, p: seen.append((np.shape(f), np.shape(p["E"]))))
+    assert len(cal.starts) == 4 and seen[0] == ((4,), (4,))  # one batch of four, reported per start
+    starts_E = [s["start"]["E"] for s in cal.starts]
+    assert starts_E[0] == pytest.approx(3 * E_TRUE) and len(set(np.round(starts_E))) == 4
+    ok = [s for s in cal.starts if not s["failed"]]
+    assert ok and min(s["loss"] for s in ok) == pytest.approx(cal.loss_history[-1], rel=1e-6)
+    # the best start fits the truth, within its own standard errors
+    for n, v in truth.items():
+        assert abs(cal.fitted[n] / v - 1) < 0.05, cal.fitted
+        assert abs(cal.fitted[n] - v) < 3 * cal.std_errors[n], (n, cal.fitted[n], cal.std_errors[n])
+    with pytest.raises(jmpm.ConfigError, match="starts"):
+        inverse.calibrate(scene, obs, jmpm.Params(k=K_TRUE, E=E_TRUE), starts=0)

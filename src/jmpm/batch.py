@@ -169,8 +169,13 @@ def simulate_batch(params: Params, scene: Scene, *, throw: bool = True, dtype=No
     if throw and isinstance(result.status, jax.core.Tracer):  # under jax.grad / jit: checked in the graph
         jax.debug.callback(raise_on_status, result.status)
     elif throw:
+        status = result.status
+        if not status.is_fully_addressable:  # several processes: every one sees the whole batch's bits
+            from jax.experimental import multihost_utils
+
+            status = multihost_utils.process_allgather(status, tiled=True)
         try:
-            raise_on_status(result.status)
+            raise_on_status(status)
         except SimulationError as e:
             e.result = result
             raise

@@ -421,6 +421,13 @@ def _calibrate_starts(prob: _Problem, opt, optimizer: str, logp0: np.ndarray, st
         bad = active & ~(np.isfinite(values) & np.all(np.isfinite(grads), axis=1))
         failed |= bad
         active &= ~bad
+        if bad.any() and active.any():
+            # a failed start's slot computes a copy of a live one from now on: its NaN would keep the
+            # batch's line search running to its cap every iteration (its own record stays as it was)
+            donor = int(np.flatnonzero(active)[0])
+            idx = jnp.asarray(np.where(failed, donor, np.arange(n_starts)))
+            phi, state = phi[idx], jax.tree_util.tree_map(lambda a, idx=idx: a[idx], state)
+            values, grads = values[np.asarray(idx)], grads[np.asarray(idx)]
         for i in np.flatnonzero(active):
             losses[i].append(float(values[i]))
             paths[i].append({n: float(np.exp(v)) for n, v in zip(prob.names, logp[i])})
