@@ -4,7 +4,9 @@ A calibration with several starts, a sensitivity map over (k, E) or a Monte Carl
 same scene with different soil values.  The scene's structure (grid, points, dt, outputs) fixes
 the compiled program; the values are its inputs, so one program serves the whole batch:
 `jax.vmap` of the time loop over the parameter values, compiled once, the members computed side
-by side (the step's fixed cost, its loop and kernel overhead, is shared by all of them).
+by side.  (Measured on seed_column: on one device the batch costs what its members cost one after
+another, the step being per-particle work rather than a fixed overhead; the speed-up comes from
+the devices, see `benchmarks/batch.py`.)
 
 The batch is split across the available devices (`jax.devices()`, or `devices=`) with
 `jax.sharding`: a one-dimensional mesh with the axis ``"batch"``, each device running its slice.
