@@ -71,6 +71,17 @@ def test_a_failing_member_is_named_and_the_others_kept():
     np.testing.assert_array_equal(np.asarray(err.value.result.settlements[0]), np.asarray(r.settlements[0]))
 
 
+def test_a_batch_that_starts_settled_under_gravity_equals_its_single_runs():
+    scene = jmpm.scenes.seed_column(cell_size=1.0, t_end=4.0, output_interval=2.0, height=4.0, gravity=True,
+                                    initial_state="settled")  # each member settles with its own values
+    E = np.array([4000.0, 4350.0])
+    r = jmpm.simulate_batch(jmpm.Params(E=E), scene)
+    for i in range(2):
+        one = jmpm.simulate(jmpm.Params(E=E[i]), scene)
+        np.testing.assert_allclose(np.asarray(r.settlements[i]), np.asarray(one.settlements), rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(np.asarray(r.final.sigma_p[i]), np.asarray(one.final.sigma_p), rtol=1e-12, atol=1e-9)
+    assert float(r.settlements[0, -1, 0]) > float(r.settlements[1, -1, 0]) > 0  # softer settles more
+
 def test_gradients_of_a_batched_run_equal_the_single_ones():
     def settle(k, e):
         return jmpm.simulate(jmpm.Params(k=k, E=e), SCENE).settlement[-1]
