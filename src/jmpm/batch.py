@@ -28,7 +28,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from .model import Params, discretize
 from .scene import ConfigError, Scene
-from .simulate import Result, SimulationError, _dtype, _run, raise_on_status, validate_run
+from .simulate import Result, SimulationError, _dtype, _result, _run, raise_on_status, validate_run
 from .step import initial_state
 
 BATCH_AXIS = "batch"
@@ -138,8 +138,6 @@ def simulate_batch(params: Params, scene: Scene, *, throw: bool = True, dtype=No
         from .geostatic import settle_under_gravity
 
         state0 = jax.vmap(lambda q: settle_under_gravity(q, scene, dtype=dtype))(_broadcast(params, n))
-        state0 = jax.tree_util.tree_map(lambda a: jnp.asarray(a, fdt) if jnp.issubdtype(a.dtype, jnp.floating) else a,
-                                        state0)
     else:
         state0 = jax.vmap(initial_state, in_axes=(0, None))(p, model)
     sharding = batch_sharding(devices)
@@ -153,21 +151,9 @@ def simulate_batch(params: Params, scene: Scene, *, throw: bool = True, dtype=No
         final, first, settle, pp, foot, fields = jax.tree_util.tree_map(
             lambda a: a[:n], (final, first, settle, pp, foot, fields))
     # the t = 0 frame in front, per member: (n, 1 + n_intervals, ...)
-    settle, pp, foot, fields = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a[:, None], b], axis=1), first,
-                                                      (settle, pp, foot, fields))
-    result = Result(
-        times=jnp.asarray(scene.frame_times, dtype=fdt),
-        settlements=settle,
-        pore_pressure=pp,
-        footing_force=foot[..., 0],
-        footing_settlement=foot[..., 1],
-        fields=fields,
-        status=final.status,
-        max_residual=final.max_residual,
-        final=final,
-        scene=scene,
-        precision=jnp.dtype(fdt).name,
-    )
+    frames = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a[:, None], b], axis=1), first,
+                                    (settle, pp, foot, fields))
+    result = _result(scene, final, frames, fdt)
     if throw and isinstance(result.status, jax.core.Tracer):  # under jax.grad / jit: checked in the graph
         jax.debug.callback(raise_on_status, result.status)
     elif throw:

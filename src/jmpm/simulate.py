@@ -194,6 +194,25 @@ def _run(params: Params, model: Model, state0: State):
     return final, _frame_outputs(params, model, state0), settle, pp, foot, fields
 
 
+def _result(scene: Scene, final: State, frames, dtype) -> Result:
+    """The `Result` of a run's final state and its frame outputs (settlements, sensor pressures,
+    footing force and settlement, fields), the t = 0 frame included; batched or not."""
+    settle, pp, foot, fields = frames
+    return Result(
+        times=jnp.asarray(scene.frame_times, dtype=dtype),
+        settlements=settle,
+        pore_pressure=pp,
+        footing_force=foot[..., 0],
+        footing_settlement=foot[..., 1],
+        fields=fields,
+        status=final.status,
+        max_residual=final.max_residual,
+        final=final,
+        scene=scene,
+        precision=jnp.dtype(dtype).name,
+    )
+
+
 def _with_initial_frame(first, rest):
     """Frame outputs with the t = 0 frame (`first`, unbatched) in front of the scanned ones."""
     return jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a[None], b], axis=0), first, rest)
@@ -360,20 +379,7 @@ def simulate(params: Params, scene: Scene, *, throw: bool = True, dtype=None, ch
                               "jmpm.settle_under_gravity(params, scene) for the same scene")
         state0 = jax.tree_util.tree_map(lambda a, b: jnp.asarray(a, b.dtype), initial, state0)
     final, first, settle, pp, foot, fields = _run(p, model, state0)
-    settle, pp, foot, fields = _with_initial_frame(first, (settle, pp, foot, fields))
-    result = Result(
-        times=jnp.asarray(scene.frame_times, dtype=dt_),
-        settlements=settle,
-        pore_pressure=pp,
-        footing_force=foot[..., 0],
-        footing_settlement=foot[..., 1],
-        fields=fields,
-        status=final.status,
-        max_residual=final.max_residual,
-        final=final,
-        scene=scene,
-        precision=jnp.dtype(dt_).name,
-    )
+    result = _result(scene, final, _with_initial_frame(first, (settle, pp, foot, fields)), dt_)
     if throw:
         if isinstance(final.status, jax.core.Tracer) or isinstance(final.max_residual, jax.core.Tracer):
             jax.debug.callback(_raise_on_status, final.status, final.max_residual)
