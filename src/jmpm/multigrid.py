@@ -28,6 +28,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from ._fusion import materialise
 from ._pytree import pytree, static
 from .grid import LOCAL_NODES, shifted
 
@@ -68,13 +69,18 @@ def assemble_stencil(spec, system) -> jnp.ndarray:
     return jnp.stack(st)
 
 
+def _shifts(x):
+    """The nine neighbour views x[j + dy, i + dx] (zero outside) of an (ny, nx, ...) field, in
+    `OFFSETS` order, from one padded copy (a pad per offset would be a buffer per offset, each
+    recomputing x when x is an expression)."""
+    ny, nx = x.shape[:2]
+    xp = jnp.pad(x, [(1, 1), (1, 1)] + [(0, 0)] * (x.ndim - 2))
+    return [xp[1 + dy:1 + dy + ny, 1 + dx:1 + dx + nx] for dy, dx in OFFSETS]
+
+
 def stencil_apply(st, x):
     """y = A x for a scalar (9, ny, nx) stencil and an (ny, nx) field."""
-    y = st[CENTRE] * x
-    for o, (dy, dx) in enumerate(OFFSETS):
-        if o != CENTRE:
-            y = y + st[o] * shifted(x, dy, dx)
-    return y
+    return sum(st[o] * xs for o, xs in enumerate(_shifts(x)))
 
 
 def _matvec_small(a, x):
@@ -84,11 +90,7 @@ def _matvec_small(a, x):
 
 def block_apply(st, x):
     """y = A x for a block (9, ny, nx, d, d) stencil and an (ny, nx, d) field."""
-    y = _matvec_small(st[CENTRE], x)
-    for o, (dy, dx) in enumerate(OFFSETS):
-        if o != CENTRE:
-            y = y + _matvec_small(st[o], shifted(x, dy, dx))
-    return y
+    return sum(_matvec_small(st[o], xs) for o, xs in enumerate(_shifts(x)))
 
 
 def _pad_even(a):
@@ -222,33 +224,47 @@ def _prolong(B, e):
     return sum(B[..., :, c] * ef[:, :, c, None] for c in range(B.shape[-1]))
 
 
-def _coarse_correction(h: Hierarchy, rc, lv: int):
+def _coarse_correction(h: Hierarchy, rc, lv: int, token):
     """Approximate A_lv^-1 rc: one cycle, or two (a W-cycle) where the level is not the coarsest."""
-    e = _cycle(h, rc, lv)
+    e = _cycle(h, rc, lv, token)
     if h.cycle_kind == "W" and lv < h.n_levels - 1:
-        e = e + _cycle(h, rc - block_apply(h.stencils[lv], e), lv)
+        e = e + _cycle(h, rc - block_apply(h.stencils[lv], _kept(e, token)), lv, token)
     return e
 
 
-def _cycle(h: Hierarchy, r, lv: int):
+def _kept(x, token):
+    """x computed into memory before a stencil reads it nine times (`jmpm._fusion.materialise`;
+    without a token, as it is)."""
+    return x if token is None else materialise(x, token)
+
+
+def _cycle(h: Hierarchy, r, lv: int, token=None):
     if h.tridiagonal:
         lower, diag, upper = h.coarse_inv  # the couplings out of the grid are zero by construction
         return jax.lax.linalg.tridiagonal_solve(lower, diag, upper, r.reshape(-1, 1)).reshape(r.shape)
     if lv == h.n_levels - 1:
         return (h.coarse_inv @ r.reshape(-1)).reshape(r.shape)
     st, B, d = h.stencils[lv], h.bases[lv], h.l1[lv]
+    r = _kept(r, token)
     x = r / d  # pre-smoothing from zero
     for _ in range(h.sweeps - 1):
+        x = _kept(x, token)
         x = x + (r - block_apply(st, x)) / d
-    x = x + _prolong(B, _coarse_correction(h, _restrict(B, r - block_apply(st, x)), lv + 1))
+    x = _kept(x, token)
+    x = x + _prolong(B, _coarse_correction(h, _restrict(B, r - block_apply(st, x)), lv + 1, token))
     for _ in range(h.sweeps):
+        x = _kept(x, token)
         x = x + (r - block_apply(st, x)) / d  # post-smoothing
     return x
 
 
-def cycle(h: Hierarchy, r):
-    """One symmetric multigrid cycle (`h.cycle_kind`): an approximation of A^-1 r for an (ny, nx) fine-level field."""
-    return _cycle(h, r[..., None], 0)[..., 0]
+def cycle(h: Hierarchy, r, token=None):
+    """One symmetric multigrid cycle (`h.cycle_kind`): an approximation of A^-1 r for an (ny, nx) fine-level field.
+
+    token: a traced int32 scalar the compiler cannot know (e.g. CG's iteration counter): each
+    level's iterate is then computed into memory once before a stencil reads it (`jmpm._fusion`),
+    instead of being recomputed for each of the nine neighbours it is read as."""
+    return _cycle(h, r[..., None], 0, token)[..., 0]
 
 
 __all__ = ["assemble_stencil", "stencil_apply", "block_apply", "fine_basis", "coarsen", "build", "cycle", "Hierarchy"]

@@ -28,6 +28,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._fusion import materialise
 from ._pytree import pytree
 from .grid import LOCAL_NODES, WALLS, GridSpec, cell_of, neighbour
 
@@ -205,7 +206,9 @@ def pcg(matvec, b, x0, precondition, tol, atol, maxiter):
             alpha = rz / jnp.vdot(p, Ap)
             x = x + alpha * p
             r = r - alpha * Ap
-            z = precondition(r)
+            # computed once into memory: otherwise every consumer (the dot, the new direction)
+            # recomputes the cycle's prolongation chain from the coarse levels (jmpm._fusion)
+            z = materialise(precondition(r, k), k)
             rz_new = jnp.vdot(r, z)
             return x, r, z + (rz_new / rz) * p, rz_new, k + 1
 
@@ -267,12 +270,12 @@ def solve_pressure(spec: GridSpec, system: PressureSystem, rhs_E, p_guess_E, tol
         hierarchy = multigrid.build(stencil, system.active_E.reshape(shape), o.multigrid_dense_max, o.multigrid_cycle,
                                     o.multigrid_sweeps)
 
-        def precondition(r):
-            return multigrid.cycle(hierarchy, r.reshape(shape)).reshape(-1)
+        def precondition(r, token=None):
+            return multigrid.cycle(hierarchy, r.reshape(shape), token).reshape(-1)
     elif preconditioner == "jacobi":
         inv_diag = 1.0 / stencil[multigrid.CENTRE].reshape(-1)
 
-        def precondition(r):
+        def precondition(r, token=None):
             return inv_diag * r
     else:
         raise ValueError(f"unknown preconditioner {preconditioner!r}")

@@ -354,7 +354,9 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
 
     # 2. forces with the effective stress at the Newmark predictor (loads and gravity if the scene has them)
     du_pred = dt * v_I + dt**2 * (0.5 - beta) * a_n
-    grad_pred = gather_gradient(nodes_p, dN_p, materialise(du_pred, state.step))
+    # the gathered gradient into memory once: every entry of what follows reads all four of its
+    # entries, each a sum over the point's nodes (`jmpm._fusion`)
+    grad_pred = materialise(gather_gradient(nodes_p, dN_p, materialise(du_pred, state.step)), state.step)
     grad_pred = mat.midpoint_gradient(grad_pred)
     if model.solver.anti_locking == "bbar":
         grad_pred = cell_averaged_volumetric(spec, sup, state.vol_p, grad_pred)
@@ -395,7 +397,8 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
     du_I = dt * v_I + dt**2 * ((0.5 - beta) * a_n + beta * a_I)
 
     # 6.-7. grid -> particles: one gather of (v^{n+1}, v^n, du) with its gradient
-    vals, grads = gather_values_and_gradients(nodes_p, N_p, dN_p, materialise(jnp.concatenate([v_new, v_I, du_I], axis=1), state.step))
+    vals, grads = materialise(gather_values_and_gradients(
+        nodes_p, N_p, dN_p, materialise(jnp.concatenate([v_new, v_I, du_I], axis=1), state.step)), state.step)
     v_pic, v_old, du_p, grad_du = vals[:, 0:2], vals[:, 2:4], vals[:, 4:6], grads[:, 4:6]
     # the increment's gradient on the mid-step configuration (Hughes and Winget): its symmetric part
     # sums to the logarithmic strain over a path, however large or oscillating
