@@ -28,3 +28,12 @@ def materialise(tree, token):
             the conditional is kept; the other branch (NaN, -1) is never taken.
     """
     return jax.lax.cond(token >= 0, lambda t: t, lambda t: jax.tree.map(_poisoned, t), tree)
+
+
+def small_sum(a, axis: int):
+    """The sum of ``a`` over a short axis (a point's 4 or 9 nodes or pieces, a 2-vector), written
+    out as additions: they fuse with the producer of ``a``, where a reduction is a kernel of its
+    own (on the CPU an XNNPACK reduction: on a batch of seed_column, 60-90 ns per point for a sum
+    of two, measured)."""
+    a = jnp.moveaxis(a, axis, 0)
+    return sum(a[k] for k in range(a.shape[0]))

@@ -51,6 +51,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import material as mat
+from ._fusion import small_sum
 from .constitutive import update_particles
 from .model import Model, Params, per_particle
 from .options import LINEAR_SOLVERS  # noqa: F401  (re-exported: the solver names)
@@ -667,7 +668,7 @@ def _advance(integrator: ImplicitQuasiStatic, params: Params, model: Model, stat
         if sup.n_pieces == 1:
             p_p = p_E[sup.cell[:, 0]]
         else:
-            p_p = state.p_p + jnp.sum(sup.frac * dp_E[sup.cell], axis=1)
+            p_p = state.p_p + small_sum(sup.frac * dp_E[sup.cell], 1)
     else:
         p_E, dp_E, p_p = state.p_E, state.dp_E, state.p_p
     u_t = state.u_t + gather_from_nodes(setup["nodes_t"], setup["N_t"], du_I)

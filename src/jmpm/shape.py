@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from ._fusion import materialise
+from ._fusion import materialise, small_sum
 from ._pytree import pytree
 from .grid import GridSpec
 from .options import SHAPE_FUNCTIONS
@@ -94,7 +94,7 @@ def domain_half_lengths(spec: GridSpec, F_p, vol0_p, vol_p):
     """Half-extents (n_p, 2) [m] of each point's GIMP domain: the box around F times the initial
     square, scaled to the current volume, at most half a cell."""
     half0 = 0.5 * jnp.sqrt(vol0_p)
-    ext = jnp.abs(F_p).sum(axis=2) * half0[:, None]  # (|F_xx| + |F_xy|, |F_yx| + |F_yy|) l0 / 2
+    ext = small_sum(jnp.abs(F_p), 2) * half0[:, None]  # (|F_xx| + |F_xy|, |F_yx| + |F_yy|) l0 / 2
     scale = jnp.sqrt(vol_p / jnp.maximum(4.0 * ext[:, 0] * ext[:, 1], 1e-300))
     return jnp.minimum(ext * scale[:, None], 0.5 * spec.h)
 

@@ -23,7 +23,7 @@ import jax
 import jax.numpy as jnp
 
 from . import material as mat
-from ._fusion import materialise
+from ._fusion import materialise, small_sum
 from ._pytree import pytree
 from .constitutive import MixedLaw, at_rest_ratio, particle_axes, update_particles
 from .footing import driven_motion, footing_forces, table_at
@@ -297,7 +297,7 @@ def cell_averaged_volumetric(spec, sup, vol_p, grad_p):
     rows = jnp.stack([w, w * ev[:, None]], axis=2).reshape(-1, 2)
     sums = cell_sum(spec, sup.cell.reshape(-1), rows)
     ev_E = jnp.where(sums[:, 0] > 0, sums[:, 1] / jnp.where(sums[:, 0] > 0, sums[:, 0], 1.0), 0.0)
-    ev_bar = jnp.sum(sup.frac * ev_E[sup.cell], axis=1)
+    ev_bar = small_sum(sup.frac * ev_E[sup.cell], 1)
     return grad_p + (0.5 * (ev_bar - ev))[:, None, None] * jnp.eye(2, dtype=grad_p.dtype)[None]
 
 
@@ -417,7 +417,7 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
     if sup.n_pieces == 1:  # a point lies in one cell: it takes that cell's pressure
         p_p = p_E[sup.cell[:, 0]]
     else:  # it spans several: it takes their change (resampling the values would diffuse them every step)
-        p_p = state.p_p + jnp.sum(sup.frac * dp_E[sup.cell], axis=1)
+        p_p = state.p_p + small_sum(sup.frac * dp_E[sup.cell], 1)
     u_t = state.u_t + gather_from_nodes(nodes_t, N_t, du_I)
 
     status = state.status
