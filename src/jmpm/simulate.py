@@ -1,9 +1,14 @@
 """The time loop and its outputs: `simulate(params, scene) -> Result`.
 
 The loop is two nested `lax.scan`s: the outer one over saved frames, the inner one over the
-`save_every` steps of a frame, wrapped in `jax.checkpoint`.  Reverse-mode memory therefore grows
-with the number of frames plus one frame's steps, not with the number of steps.  Outputs
-(settlement, sensor pressures, fields) are computed on output frames only.
+`save_every` steps of a frame.  Checkpointing (reverse mode): the frame is a `jax.checkpoint`, and
+so is each step within it.  The forward pass keeps only the state at each frame; the backward pass
+runs a frame again keeping the state at each of its steps, then each step once more, keeping that
+step's intermediate values only while its cotangent is formed.  Memory therefore grows with the
+number of frames plus one frame's step *states* (not its intermediates); the cost is about three
+forward passes plus one backward pass (keeping a frame's intermediates instead was slower on the
+CPU: they are written into stacked buffers step by step).  Outputs (settlement, sensor pressures,
+fields) are computed on output frames only.
 
 Compilation happens once per scene structure (grid, particle count, dt, save interval, ...);
 changing `Params` values never recompiles.
@@ -175,6 +180,7 @@ def _frame_outputs(params: Params, model: Model, state: State):
 
 @jax.jit
 def _run(params: Params, model: Model, state0: State):
+    @jax.checkpoint  # reverse mode: a step's intermediates are rebuilt from its state (module docstring)
     def one_step(state, _):
         return step(params, model, state), None
 

@@ -226,7 +226,7 @@ def cell_fields(params, model, state, sup) -> CellFields:
     if model.layered:  # layers: each cell's permeability is the volume-weighted mean of its material's
         cols.append((w * pp.k[:, None])[..., None])
     rows = jnp.concatenate(cols, axis=2)
-    per_cell = cell_sum(spec, sup.cell.reshape(-1), rows.reshape(n_p * n_pc, rows.shape[2]))
+    per_cell = materialise(cell_sum(spec, sup.cell.reshape(-1), rows.reshape(n_p * n_pc, rows.shape[2])), state.step)
     V_E = per_cell[:, 0]
     active_E = V_E > 0
     safe_V = jnp.where(active_E, V_E, 1.0)
@@ -332,8 +332,10 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
     sup = support(model.solver.shape_functions, spec, x_p, state.F_p, model.vol0_p, state.vol_p, token=state.step)
     nodes_p, N_p, dN_p = sup.nodes, sup.N, sup.dN
     pp = per_particle(params, model)  # each particle's material values (the same scalars for one material)
-    m_true, mv_I, floor_I = mass_and_momentum_to_nodes(spec.n_nodes, nodes_p, N_p, pp.rho * model.vol0_p,
-                                                       state.v_p, sup.share)
+    # scatter outputs go into memory (`materialise`): in reverse mode their cotangents, gathered back
+    # to the points, are then read from memory instead of being recomputed for every gathered element
+    m_true, mv_I, floor_I = materialise(mass_and_momentum_to_nodes(spec.n_nodes, nodes_p, N_p, pp.rho * model.vol0_p,
+                                                                   state.v_p, sup.share), state.step)
     # a node at a moving surface over a sliver of material gets a mass ~ (fill)^2 but a stiffness ~ fill:
     # its explicit step would be unstable; it takes at least an even share of its cells' mass (equal
     # to its own mass where the cells are evenly filled, so the interior is untouched)
@@ -367,7 +369,7 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
     if model.has_loads:
         f_rows = jnp.concatenate([f_rows.reshape(-1, 1, 2), (N_t[:, :, None] * force_t[:, None, :]).reshape(-1, 1, 2)])
         f_nodes = jnp.concatenate([nodes_p.reshape(-1, 1), nodes_t.reshape(-1, 1)])
-    f_I = scatter_to_nodes(spec.n_nodes, f_nodes, f_rows)
+    f_I = materialise(scatter_to_nodes(spec.n_nodes, f_nodes, f_rows), state.step)
     if model.gravity:  # buoyant weight below the water table, the full weight above it and of a dry soil
         weight_I = weight_force(params, model, pp, x_p, nodes_p, N_p, m_true)
         f_I = f_I + weight_I[:, None] * jnp.array([0.0, 1.0], f_I.dtype)[None, :]
