@@ -1,8 +1,10 @@
-"""Gradient cost: wall time of jax.value_and_grad over wall time of the forward run, and peak
-memory of each, on seed_column (paper parameters, 0.5 m cells, dt = 0.008 s ~ the largest stable,
-t_end = 3000 s).  Each mode runs in its own process so that peak RSS is its own.
+"""Gradient cost: wall time of jax.value_and_grad over wall time of the forward run (both
+`jax.jit`-compiled, after compilation), and peak memory of each, on seed_column (paper parameters,
+0.5 m cells, dt = 0.008 s ~ the largest stable, t_end = 3000 s) or another built-in scene
+(`--scene strip_footing`, `--scene levee`: their default cells, dt = "auto" unless --dt).  Each mode
+runs in its own process so that peak RSS is its own.
 
-    python benchmarks/gradient.py [--t-end 3000] [--dt 0.008] [--implicit]
+    python benchmarks/gradient.py [--scene seed_column] [--t-end 3000] [--dt 0.008] [--implicit]
 
 --implicit: the implicit mode (`jmpm.implicit`, gradients by the implicit function theorem), e.g.
 --implicit --dt 25 (120 steps).
@@ -19,8 +21,10 @@ import jax
 jax.config.update("jax_enable_x64", True)
 import jax.numpy as jnp
 import jmpm
-mode, t_end, dt, integ = sys.argv[1], float(sys.argv[2]), float(sys.argv[3]), sys.argv[4]
-scene = jmpm.scenes.seed_column(dt=dt, t_end=t_end, time_integration=integ, output_interval=max(10.0, dt))
+mode, t_end, dt, integ, name = sys.argv[1], float(sys.argv[2]), sys.argv[3], sys.argv[4], sys.argv[5]
+dt = "auto" if dt == "auto" else float(dt)
+out = max(10.0, dt) if dt != "auto" else 10.0
+scene = getattr(jmpm.scenes, name)(dt=dt, t_end=t_end, output_interval=min(out, t_end), time_integration=integ)
 def loss(x):
     r = jmpm.simulate(jmpm.Params(k=jnp.exp(x[0]), E=jnp.exp(x[1])), scene)
     return jnp.sum(r.settlement ** 2) + 1e-4 * jnp.sum(r.pore_pressure ** 2)
@@ -28,7 +32,7 @@ f = jax.jit(loss) if mode == "forward" else jax.jit(jax.value_and_grad(loss))
 x = jnp.log(jnp.array([5.52e-5, 4350.0]))
 t0 = time.perf_counter(); jax.block_until_ready(f(x)); first = time.perf_counter() - t0
 t0 = time.perf_counter(); out = jax.block_until_ready(f(x)); wall = time.perf_counter() - t0
-print(json.dumps(dict(mode=mode, wall_s=wall, first_call_s=first,
+print(json.dumps(dict(mode=mode, scene=name, steps=scene.n_steps_taken, wall_s=wall, first_call_s=first,
                       peak_rss_MiB=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)))
 """
 
@@ -36,13 +40,15 @@ print(json.dumps(dict(mode=mode, wall_s=wall, first_call_s=first,
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--t-end", type=float, default=3000.0)
-    ap.add_argument("--dt", type=float, default=0.008)
+    ap.add_argument("--dt", default=None, help="time step [s] (default 0.008 on seed_column, else auto)")
+    ap.add_argument("--scene", default="seed_column")
     ap.add_argument("--implicit", action="store_true")
     a = ap.parse_args()
     res = {}
     for mode in ("forward", "gradient"):
-        out = subprocess.run([sys.executable, "-c", CHILD, mode, str(a.t_end), str(a.dt),
-                              "implicit" if a.implicit else "explicit"], capture_output=True,
+        dt = a.dt or ("0.008" if a.scene == "seed_column" else "auto")
+        out = subprocess.run([sys.executable, "-c", CHILD, mode, str(a.t_end), dt,
+                              "implicit" if a.implicit else "explicit", a.scene], capture_output=True,
                              text=True, check=True)
         res[mode] = json.loads(out.stdout.strip().splitlines()[-1])
     res["ratio_gradient_over_forward"] = res["gradient"]["wall_s"] / res["forward"]["wall_s"]
