@@ -6,6 +6,8 @@ runs in its own process so that peak RSS is its own.
 
     python benchmarks/gradient.py [--scene seed_column] [--t-end 3000] [--dt 0.008] [--implicit]
 
+--memory-only: compile the gradient program and print its buffers (`memory_analysis`), without
+running it: `--t-end 8000` is 10^6 steps of seed_column.
 --implicit: the implicit mode (`jmpm.implicit`, gradients by the implicit function theorem), e.g.
 --implicit --dt 25 (120 steps).
 """
@@ -29,7 +31,12 @@ def loss(x):
     r = jmpm.simulate(jmpm.Params(k=jnp.exp(x[0]), E=jnp.exp(x[1])), scene)
     return jnp.sum(r.settlement ** 2) + 1e-4 * jnp.sum(r.pore_pressure ** 2)
 f = jax.jit(loss) if mode == "forward" else jax.jit(jax.value_and_grad(loss))
-x = jnp.log(jnp.array([5.52e-5, 4350.0]))
+x = jnp.log(jnp.array([scene.material.k, scene.material.E]))
+if mode == "memory":  # the compiled gradient's buffers (XLA's buffer assignment), without running it
+    m = f.lower(x).compile().memory_analysis()
+    print(json.dumps(dict(mode=mode, scene=name, steps=scene.n_steps, frames=scene.n_intervals,
+                          temp_MiB=m.temp_size_in_bytes / 2**20)))
+    sys.exit(0)
 t0 = time.perf_counter(); jax.block_until_ready(f(x)); first = time.perf_counter() - t0
 t0 = time.perf_counter(); out = jax.block_until_ready(f(x)); wall = time.perf_counter() - t0
 print(json.dumps(dict(mode=mode, scene=name, steps=scene.n_steps_taken, wall_s=wall, first_call_s=first,
@@ -43,15 +50,18 @@ def main():
     ap.add_argument("--dt", default=None, help="time step [s] (default 0.008 on seed_column, else auto)")
     ap.add_argument("--scene", default="seed_column")
     ap.add_argument("--implicit", action="store_true")
+    ap.add_argument("--memory-only", action="store_true",
+                    help="compile the gradient only and print its buffer size (e.g. --t-end 8000: 10^6 steps)")
     a = ap.parse_args()
     res = {}
-    for mode in ("forward", "gradient"):
+    for mode in (("memory",) if a.memory_only else ("forward", "gradient")):
         dt = a.dt or ("0.008" if a.scene == "seed_column" else "auto")
         out = subprocess.run([sys.executable, "-c", CHILD, mode, str(a.t_end), dt,
                               "implicit" if a.implicit else "explicit", a.scene], capture_output=True,
                              text=True, check=True)
         res[mode] = json.loads(out.stdout.strip().splitlines()[-1])
-    res["ratio_gradient_over_forward"] = res["gradient"]["wall_s"] / res["forward"]["wall_s"]
+    if not a.memory_only:
+        res["ratio_gradient_over_forward"] = res["gradient"]["wall_s"] / res["forward"]["wall_s"]
     print(json.dumps(res, indent=1))
 
 
