@@ -192,3 +192,26 @@ def test_float32_runs_on_every_solver_path_and_stays_float32(width, pre, water):
     np.testing.assert_allclose(np.asarray(r32.settlement[1:]), np.asarray(r64.settlement[1:]), rtol=5e-3)
     with pytest.raises(jmpm.ConfigError, match="dtype"):
         jmpm.simulate(jmpm.Params(), scene, dtype="float16")
+
+
+def test_reverse_mode_memory_grows_by_a_state_per_step_not_by_its_intermediates():
+    """Checkpointing policy (simulate module docstring): a frame's steps keep their states only.
+    The compiled gradient's buffers (XLA's buffer assignment, nothing run) for one frame of 100 and
+    of 400 steps differ by about 300 states; keeping each step's intermediates instead costs ~20x
+    a state per step (measured: 374 against 20 MiB for 10^6 steps of seed_column)."""
+    from jmpm.model import discretize
+    from jmpm.step import initial_state
+
+    def temp_bytes(steps):
+        scene = jmpm.scenes.seed_column(dt=0.008, t_end=steps * 0.008, output_interval=steps * 0.008)
+
+        def loss(x):
+            return jnp.sum(jmpm.simulate(jmpm.Params(E=jnp.exp(x)), scene, throw=False).settlement ** 2)
+
+        return jax.jit(jax.grad(loss)).lower(jnp.log(4350.0)).compile().memory_analysis().temp_size_in_bytes
+
+    scene = jmpm.scenes.seed_column()
+    model = discretize(scene, jnp.float64)
+    state_bytes = sum(a.nbytes for a in jax.tree_util.tree_leaves(initial_state(jmpm.Params().resolve(scene, jnp.float64), model)))
+    per_step = (temp_bytes(400) - temp_bytes(100)) / 300
+    assert per_step < 3 * state_bytes, (per_step, state_bytes)
