@@ -24,8 +24,6 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from ._fusion import small_sum
-
 
 def footing_arrays(scene, spec) -> dict:
     """Host arrays of the scene's footings: ``footing_w`` (n_f, n_nodes) 1 on the nodes of each
@@ -64,7 +62,7 @@ def table_at(times, values, t):
     seg = times[:, 1:] - times[:, :-1]
     frac = jnp.where(seg > 0, jnp.clip((t - times[:, :-1]) / jnp.where(seg > 0, seg, 1.0), 0.0, 1.0),
                      (t >= times[:, 1:]).astype(times.dtype))
-    return values[:, 0] + small_sum((values[:, 1:] - values[:, :-1]) * frac, 1)
+    return values[:, 0] + jnp.sum((values[:, 1:] - values[:, :-1]) * frac, axis=1)
 
 
 def driven_motion(model, step_count, footing_u, v_I, m_I=None, footing_v=None, reaction=None):

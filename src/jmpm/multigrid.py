@@ -263,8 +263,9 @@ def cycle(h: Hierarchy, r, token=None):
 
     token: a traced int32 scalar the compiler cannot know (e.g. CG's iteration counter): each
     level's iterate is then computed into memory once before a stencil reads it (`jmpm._fusion`),
-    instead of being recomputed for each of the nine neighbours it is read as."""
-    return _cycle(h, r[..., None], 0, token)[..., 0]
+    instead of being recomputed for each of the nine neighbours it is read as, and so is the result
+    (its consumers, CG's dot and new direction, would each recompute the prolongation chain)."""
+    return _kept(_cycle(h, r[..., None], 0, token)[..., 0], token)
 
 
 __all__ = ["assemble_stencil", "stencil_apply", "block_apply", "fine_basis", "coarsen", "build", "cycle", "Hierarchy"]

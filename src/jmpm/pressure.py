@@ -28,7 +28,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._fusion import materialise
 from ._pytree import pytree
 from .grid import LOCAL_NODES, WALLS, GridSpec, cell_of, neighbour
 
@@ -206,9 +205,9 @@ def pcg(matvec, b, x0, precondition, tol, atol, maxiter):
             alpha = rz / jnp.vdot(p, Ap)
             x = x + alpha * p
             r = r - alpha * Ap
-            # computed once into memory: otherwise every consumer (the dot, the new direction)
-            # recomputes the cycle's prolongation chain from the coarse levels (jmpm._fusion)
-            z = materialise(precondition(r, k), k)
+            # the token lets a preconditioner keep its result in memory (`multigrid.cycle`: otherwise
+            # every consumer here recomputes the cycle's prolongation chain; `jmpm._fusion`)
+            z = precondition(r, k)
             rz_new = jnp.vdot(r, z)
             return x, r, z + (rz_new / rz) * p, rz_new, k + 1
 
