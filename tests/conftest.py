@@ -1,5 +1,25 @@
-import jax
-import pytest
+import os
+from pathlib import Path
+
+# XLA's compiled programs are kept on disk and shared by the test processes (the two pytest-xdist
+# workers and the `jmpm` command-line runs the CLI tests start, which inherit these variables): most of
+# a test's time is compilation, and many tests compile the same programs (the same scenes with other
+# values).  Measured on the 2-core CPU: the suite in 14 min from an empty cache, 27-32 min without.  The
+# cache is keyed by the program, the compile options and the JAX version, so it is never stale;
+# JMPM_TEST_JAX_CACHE=0 turns it off, JMPM_TEST_JAX_CACHE=<dir> puts it elsewhere.
+_cache = os.environ.get("JMPM_TEST_JAX_CACHE", str(Path(__file__).resolve().parent.parent / ".pytest_cache" / "jax"))
+if _cache != "0":
+    os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", _cache)
+    os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
+    os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES", "-1")
+
+import jax  # noqa: E402  (after the cache's variables)
+import pytest  # noqa: E402
+
+if _cache != "0":  # (also where jax was imported before this file: its flags read the variables once)
+    jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
 
 jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_numpy_rank_promotion", "raise")

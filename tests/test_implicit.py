@@ -209,8 +209,9 @@ def test_scene_plumbing():
     assert s.output_interval / s.time_step == round(s.output_interval / s.time_step)
     assert "implicit" in s.describe_time_step()
     assert s.replace(time_integration="explicit").time_step < 0.1
-    with pytest.raises(ConfigError, match="footings are not available in the implicit mode"):
-        s.replace(footings=(jmpm.RigidFooting(0.0, 0.5, velocity=1e-3),))
+    assert s.replace(footings=(jmpm.RigidFooting(0.0, 0.5, velocity=1e-3),)).footings  # displacement control
+    with pytest.raises(ConfigError, match="force-controlled rigid footings are not available in the implicit mode"):
+        s.replace(footings=(jmpm.RigidFooting(0.0, 0.5, force=10.0),))
     with pytest.raises(ConfigError, match="solver.integrator"):
         jmpm.scenes.terzaghi(time_integration="semi")
 

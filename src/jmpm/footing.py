@@ -65,6 +65,62 @@ def table_at(times, values, t):
     return values[:, 0] + jnp.sum((values[:, 1:] - values[:, :-1]) * frac, axis=1)
 
 
+def table_integral(times, values, t):
+    """The integral from 0 to t >= 0 of the tables (n, n_tab) as `table_at` reads them (n,): exact for
+    the piecewise-linear history (each clipped ramp of `table_at` integrates to a parabola, then a line)."""
+    seg = times[:, 1:] - times[:, :-1]
+    start, end = times[:, :-1], times[:, 1:]
+    inside = jnp.clip(t - start, 0.0, jnp.where(seg > 0, seg, 0.0))
+    ramp = jnp.where(seg > 0, inside**2 / (2 * jnp.where(seg > 0, seg, 1.0)), 0.0) + jnp.maximum(t - end, 0.0)
+    ramp = jnp.where(seg > 0, ramp, jnp.maximum(t - end, 0.0))
+    return values[:, 0] * t + jnp.sum((values[:, 1:] - values[:, :-1]) * ramp, axis=1)
+
+
+def driven_rows(model, footing_u):
+    """Each footing's driven row (`driven_motion`): (w (n_f, n_nodes) 1 on its driven nodes, upper
+    (n_f,) True where the driven row is the upper one of the base's cell, weight (n_f,) >= 1/2 the
+    driven row's interpolation weight at the base)."""
+    spec, dtype = model.spec, model.footing_w.dtype
+    b = model.footing_row0 - footing_u / spec.h
+    lo = jnp.clip(jnp.floor(b + 1e-9), 0, spec.ny - 1)
+    xi = jnp.clip(b - lo, 0.0, 1.0)
+    upper = xi >= 0.5
+    row = lo + upper.astype(dtype)
+    weight = jnp.where(upper, xi, 1.0 - xi)  # of the driven row at the base, >= 1/2
+    node_row = (jnp.arange(spec.n_nodes) // (spec.nx + 1)).astype(dtype)
+    w = model.footing_w * (node_row[None, :] == row[:, None]).astype(dtype)
+    return w, upper, weight
+
+
+def driven_constraint(model, footing_u, t_n, dt):
+    """The footings' constraints on the implicit step's displacement increment du (the quasi-static
+    form of `driven_motion`): on each driven node I, w_I du_I,y + (1 - w_I) du_J,y = -ds_f, J the
+    other node of its column in the base's cell, so that the increment interpolated at the base is
+    the footing's settlement increment ds_f = the integral of its rate over [t_n, t_n + dt]
+    (`table_integral`: exact, whatever table points the step holds); du_I,x = 0 under a rough
+    footing.  The other node keeps its own force balance.
+
+    Returns dict: w (n_f, n_nodes) the driven nodes; mask (n_nodes, 2) 1 on the constrained
+    components; weight_I (n_nodes,) w_I (1 elsewhere); other_I (n_nodes,) int32 J; target_I
+    (n_nodes, 2) the right-hand side (-ds on y, 0 on x) [m]; ds (n_f,) [m]; v_np1 (n_f,) [m/s]."""
+    spec = model.spec
+    dtype = model.footing_w.dtype
+    v_np1 = table_at(model.footing_times, model.footing_values, t_n + dt)
+    ds = (table_integral(model.footing_times, model.footing_values, t_n + dt)
+          - table_integral(model.footing_times, model.footing_values, t_n))
+    w, upper, weight = driven_rows(model, footing_u)
+    on = jnp.sum(w, axis=0)
+    stride = spec.nx + 1
+    node = jnp.arange(spec.n_nodes, dtype=jnp.int32)
+    up_I = (w.T @ upper.astype(dtype)) > 0
+    other = jnp.clip(jnp.where(up_I, node - stride, node + stride), 0, spec.n_nodes - 1)
+    weight_I = w.T @ weight + (1.0 - on)
+    mask = jnp.stack([w.T @ model.footing_rough, on], axis=1)
+    target = jnp.stack([jnp.zeros_like(on), -(w.T @ ds)], axis=1)
+    return dict(w=w, mask=mask, weight_I=weight_I, other_I=jnp.where(on > 0, other, node), target_I=target,
+                ds=ds, v_np1=v_np1)
+
+
 def driven_motion(model, step_count, footing_u, v_I, m_I=None, footing_v=None, reaction=None):
     """The nodes the footings drive in the step from t^n = step_count dt, and their motion.
 
@@ -92,14 +148,7 @@ def driven_motion(model, step_count, footing_u, v_I, m_I=None, footing_v=None, r
     t_n = step_count.astype(dtype) * dt
     v_n = table_at(model.footing_times, model.footing_values, t_n)
     v_np1 = table_at(model.footing_times, model.footing_values, t_n + dt)
-    b = model.footing_row0 - footing_u / spec.h
-    lo = jnp.clip(jnp.floor(b + 1e-9), 0, spec.ny - 1)
-    xi = jnp.clip(b - lo, 0.0, 1.0)
-    upper = xi >= 0.5
-    row = lo + upper.astype(dtype)
-    weight = jnp.where(upper, xi, 1.0 - xi)  # of the driven row at the base, >= 1/2
-    node_row = (jnp.arange(spec.n_nodes) // (spec.nx + 1)).astype(dtype)
-    w = model.footing_w * (node_row[None, :] == row[:, None]).astype(dtype)
+    w, upper, weight = driven_rows(model, footing_u)
     if m_I is not None:  # force control: the footing's own rate from its force balance
         ctrl = model.footing_force_control > 0
         m_star = 2.0 * (w @ m_I)

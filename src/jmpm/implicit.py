@@ -28,12 +28,24 @@ inertia of the skeleton, implicit Newmark on the grid with the scene's beta and 
 particles take v^{n+1} with the scene's FLIP fraction).  beta = 1/4, gamma = 1/2 is the trapezoidal
 rule (no numerical damping); the paper's 0.3025, 0.6 damp the high modes.
 
+Rigid footings under displacement control (`jmpm.RigidFooting(velocity=...)`): each driven node
+component's row is the footing's constraint instead of a force balance, w_I du_I + (1 - w_I) du_J =
+-ds (`jmpm.footing.driven_constraint`: the increment interpolated at the base is the footing's
+settlement increment, the exact integral of its rate table over the step), and the footing force
+is the reaction of those rows, the force their constraint holds, integrated over the step by the
+trapezoid.  (Force control is not available here: the footing's settlement would be one more,
+dense, unknown.)
+
 Newton's method on (du, p): the Jacobian is assembled exactly by forward-mode AD, one `jax.jvp`
 per colour of a structured-grid colouring (no two unknowns of one colour touch the same residual
 row, so the products are the columns of the sparse Jacobian, compressed; `jacobian_pattern`),
 which gives the consistent tangent of any law (return mappings included).  It is solved
 directly: a dense LU in JAX on small problems, SuperLU (scipy, through `jax.pure_callback`) on
-larger ones.  Gradients of a run go through the implicit function theorem at each converged step:
+larger ones.  Each Newton step is damped by a backtracking line search where the full step would
+raise the residual (squared, each block over its magnitude: `_merit`): at a plastic mechanism
+(Prandtl's, measured) the full steps of the lagged matrix diverge.  Nodes over little material
+move with their neighbours, or are held (`thin_nodes`).
+Gradients of a run go through the implicit function theorem at each converged step:
 the Newton iterations run on constants, then one more Newton correction x = x* - J*^{-1} R(x*)
 with the differentiable residual (zero in value) carries dx*/dtheta = -J*^{-1} dR/dtheta
 (`jax.lax.custom_linear_solve`, whose transpose solve is the transposed factorisation).
@@ -53,6 +65,7 @@ import numpy as np
 from . import material as mat
 from ._fusion import small_sum
 from .constitutive import update_particles
+from .footing import driven_constraint
 from .model import Model, Params, per_particle
 from .options import LINEAR_SOLVERS  # noqa: F401  (re-exported: the solver names)
 from .pressure import apply_G, apply_GT, apply_laplacian
@@ -114,7 +127,7 @@ class ImplicitQuasiStatic:
     def step_schedule(self, scene) -> np.ndarray | None:
         """The graded steps of `SolverOptions.dt_growth` > 1: (n_intervals, S) step sizes [s], each
         output interval's steps then zeros (steps that do nothing), S the most any interval takes; None
-        for uniform steps.  After t = 0 and after every kink of a surface load's history the step
+        for uniform steps.  After t = 0 and after every kink of a surface load's history (or of a footing's rate) the step
         restarts at dt_first = h^2 / (10 c_v) (a tenth of the time water takes to drain one cell; at
         most dt_max) and grows by the factor `dt_growth` per step up to dt_max (the uniform step:
         `scene.time_step`); steps end on the output times and the kinks.  A step grows from the
@@ -128,8 +141,7 @@ class ImplicitQuasiStatic:
         dt_first = min(scene.grid.cell_size**2 / (10 * cv), dt_max) if cv > 0 else dt_max
         interval, n_int = scene.output_interval, scene.n_intervals
         kinks = set()
-        for ld in scene.loads:
-            tab = ld.q.table()
+        for tab in [ld.q.table() for ld in scene.loads] + [ft.program.table() for ft in scene.footings]:
             t, v = np.asarray(tab.times, float), np.asarray(tab.values, float)
             slopes = np.diff(v) / np.maximum(np.diff(t), 1e-300) if len(t) > 1 else np.zeros(0)
             slopes = np.concatenate([slopes, [0.0]])  # held after the last point
@@ -189,7 +201,7 @@ def initial_newton(model, dtype) -> dict:
     kind = _solver_kind(model.integrator, n)
     out = {"vals": jnp.zeros(seeds.shape, dtype)} if kind == "sparse" else {
         "lu": jnp.zeros((n, n), dtype), "perm": jnp.arange(n, dtype=jnp.int32)}
-    n_structure = 2 * spec.n_nodes + (spec.n_cells if _has_pressure(model) else 0)
+    n_structure = 4 * spec.n_nodes + (spec.n_cells if _has_pressure(model) else 0)
     return dict(out, ready=jnp.asarray(False), du=jnp.zeros((2 * spec.n_nodes,), dtype),
                 structure=jnp.zeros((n_structure,), jnp.bool_), dt_prev=jnp.zeros((), dtype))
 
@@ -378,10 +390,13 @@ def _setup(params: Params, model: Model, state):
     pp = per_particle(params, model)
     m_true, mv_I, floor_I = mass_and_momentum_to_nodes(spec.n_nodes, sup.nodes, sup.N, pp.rho * model.vol0_p, state.v_p,
                                                     sup.share)
-    # a node over a sliver of material (less than `SLIVER` of a full node's, measured by the even share of
-    # its cells' material) is held: its stiffness ~ fill^2 leaves its motion undetermined (metres)
-    full_node = jnp.max(pp.rho) * spec.h**2
-    free_I = model.free_I * ((m_true > 0) & (floor_I > SLIVER * full_node))[:, None].astype(x_p.dtype)
+    # nodes over little material (`thin_nodes`): held, or moving with their neighbours
+    free_I, extend = thin_nodes(spec, model.free_I, m_true, floor_I / (jnp.max(pp.rho) * spec.h**2))
+    drive = None
+    if model.has_footings:  # the footings' driven components: constraints on du, not force balances
+        drive = driven_constraint(model, state.footing_u, t_next - dt, dt)
+        free_I = jnp.where(drive["mask"] > 0, 0.0, free_I)
+        extend = dict(extend, mask=jnp.where(drive["mask"] > 0, 0.0, extend["mask"]))
     nodes_t, N_t, out_t, force_t = tracer_loads(model, state, t_next)
     f_ext = jnp.zeros((spec.n_nodes, 2), x_p.dtype)
     if model.has_loads:
@@ -391,7 +406,9 @@ def _setup(params: Params, model: Model, state):
         f_ext = f_ext + weight_I[:, None] * jnp.array([0.0, 1.0], x_p.dtype)[None, :]
     cf = cell_fields(params, model, state, sup) if _has_pressure(model) else None
     out = dict(sup=sup, pp=pp, free_I=free_I, f_ext=f_ext, cf=cf, nodes_t=nodes_t, N_t=N_t, out_t=out_t, dt=dt,
-               bdf2=_bdf2_weights(model, state, dt))
+               bdf2=_bdf2_weights(model, state, dt), drive=drive, extend=extend,
+               # the constraint rows in force units: a stiffness of the scene's stiffest material
+               row_stiffness=jax.lax.stop_gradient(jnp.max(pp.E / (1 - pp.nu**2))))
     if cf is not None and model.jump_coefficient > 0:
         out["jump_faces"] = pressure_jump_faces(spec, _solved_cells(spec, cf))
     if model.integrator.dynamic:  # the grid's mass, velocity (from the momentum) and last acceleration
@@ -456,6 +473,8 @@ def _has_pressure(model) -> bool:
     return model.water and not model.drained_phase
 
 
+NODE_SLIVER = 1e-3  # nodes over less material than this fraction of a full node's are held in the implicit step
+NODE_THIN = 5e-2  # ... and below this they move with their neighbours (`thin_nodes`)
 SLIVER = 1e-3  # cells holding less material than this fraction of a cell take p = 0 in the implicit step
 
 
@@ -468,11 +487,41 @@ def _solved_cells(spec, cf):
 
 
 def _structure(spec, setup):
-    """Which rows are equations, not identities: the free node components and the solved cells."""
-    free = setup["free_I"].reshape(-1) > 0
-    if setup["cf"] is None:
-        return free
-    return jnp.concatenate([free, _solved_cells(spec, setup["cf"])])
+    """Which rows are which equations: the free node components, the thin nodes' and the solved cells."""
+    rows = [setup["free_I"].reshape(-1) > 0, setup["extend"]["mask"].reshape(-1) > 0]
+    if setup["cf"] is not None:
+        rows.append(_solved_cells(spec, setup["cf"]))
+    return jnp.concatenate(rows)
+
+
+def thin_nodes(spec, free_I, m_true, fill):
+    """The implicit step's treatment of nodes over little material, by their fill (the even share of
+    their cells' material over a full node's): below `NODE_SLIVER` (0.1%) a node is held (du = 0);
+    below `NODE_THIN` (5%) it moves with the mean of its axis neighbours of at least that fill (its
+    row du_I - mean du_J = 0 replaces its force balance; held where it has none).  Such a node's
+    stiffness ~ fill^2 against forces ~ fill leaves its motion undetermined: measured on Prandtl's
+    strip at h = B/10, a heaving surface node beside the footing let two points swell and collapse
+    by 10-30% in one step, and the run failed after it; held instead of following, thin nodes at
+    bank_load's sloping surface cut its crest settlement by a quarter (the gauges read them).
+
+    Returns (free_I (n_nodes, 2) the components with a force balance, {"mask": (n_nodes, 2) the
+    following components, "nodes": (n_nodes, 4) int32 the neighbours, "w": (n_nodes, 4) their
+    weights})."""
+    nx, ny = spec.nx, spec.ny
+    stride = nx + 1
+    node = jnp.arange(spec.n_nodes, dtype=jnp.int32)
+    i, j = node % stride, node // stride
+    nbrs = jnp.stack([node - 1, node + 1, node - stride, node + stride], axis=1)
+    inside = jnp.stack([i > 0, i < nx, j > 0, j < ny], axis=1)
+    nbrs = jnp.where(inside, nbrs, node[:, None])
+    has = (m_true > 0) & (fill > NODE_SLIVER)
+    thick = has & (fill >= NODE_THIN)
+    ok = (inside & thick[nbrs]).astype(free_I.dtype)
+    n_ok = jnp.sum(ok, axis=1)
+    follow = has & ~thick & (n_ok > 0)
+    free = free_I * thick[:, None].astype(free_I.dtype)
+    return free, {"mask": free_I * follow[:, None].astype(free_I.dtype), "nodes": nbrs,
+                  "w": ok / jnp.maximum(n_ok, 1.0)[:, None]}
 
 
 def _residual(params, model, state, setup, x):
@@ -499,13 +548,22 @@ def _residual(params, model, state, setup, x):
         inertia = setup["m_I"][:, None] * _newmark_acceleration(model.integrator, dt, setup, du)
         force = force - inertia
         scale_u = jnp.maximum(scale_u, jnp.max(jnp.abs(inertia)))
-    parts = [jnp.where(setup["free_I"] > 0, -force, du).reshape(-1)]
-    scales = [scale_u]
+    k_row = setup["row_stiffness"]
+    ext = setup["extend"]  # a thin node moves with its neighbours (`thin_nodes`)
+    held = jnp.where(ext["mask"] > 0, k_row * (du - jnp.sum(ext["w"][:, :, None] * du[ext["nodes"]], axis=1)), du)
+    drive = setup["drive"]
+    if drive is not None:  # a footing's driven components: w du_I + (1 - w) du_J = target (`driven_constraint`)
+        gap = drive["weight_I"][:, None] * du + (1 - drive["weight_I"][:, None]) * du[drive["other_I"]] - drive["target_I"]
+        held = jnp.where(drive["mask"] > 0, k_row * gap, held)
+        scale_u = jnp.maximum(scale_u, k_row * jnp.max(jnp.abs(drive["target_I"])))
     if cf is not None:
         p = x[n2:]
         Gp = apply_G(spec, cf.G_E, p)
-        parts[0] = jnp.where(setup["free_I"] > 0, -(force + Gp), du).reshape(-1)
-        scales[0] = jnp.maximum(scale_u, jnp.max(jnp.abs(Gp)))
+        force = force + Gp
+        scale_u = jnp.maximum(scale_u, jnp.max(jnp.abs(Gp)))
+    parts = [jnp.where(setup["free_I"] > 0, -force, held).reshape(-1)]
+    scales = [scale_u]
+    if cf is not None:
         div = apply_GT(spec, cf.G_E, du)
         store = cf.pore_E / params.Kf * (p - cf.p_n)
         flow = -dt * apply_laplacian(spec, cf.faces, p)
@@ -516,7 +574,7 @@ def _residual(params, model, state, setup, x):
             balance = balance - c_jump * apply_laplacian(spec, setup["jump_faces"], p - cf.p_n)
         parts.append(jnp.where(_solved_cells(spec, cf), -balance, -p))
         scales.append(jnp.maximum(jnp.max(jnp.abs(div)), jnp.maximum(jnp.max(jnp.abs(store)), jnp.max(jnp.abs(flow)))))
-    aux = dict(grad=grad, grad_mid=grad_mid, law=law_state, sigma=sigma_new,
+    aux = dict(grad=grad, grad_mid=grad_mid, law=law_state, sigma=sigma_new, force=force,
                zeta=(div + store) if cf is not None else None)
     return jnp.concatenate(parts), jnp.stack(scales), aux
 
@@ -528,6 +586,19 @@ def _unknowns_guess(model, state, setup):
     if setup["cf"] is None:
         return du
     return jnp.concatenate([du, setup["cf"].p_n + jnp.where(setup["cf"].active_E, state.dp_E, 0.0)])
+
+
+def _merit(model, R, scales):
+    """The line search's merit: the squared residual, each block over the magnitude of its terms."""
+    n2 = 2 * model.spec.n_nodes
+    tiny = jnp.finfo(R.dtype).tiny
+    m = jnp.sum(R[:n2] ** 2) / jnp.maximum(scales[0], tiny) ** 2
+    if R.shape[0] > n2:
+        m = m + jnp.sum(R[n2:] ** 2) / jnp.maximum(scales[1], tiny) ** 2
+    return m
+
+
+LINE_SEARCH_HALVINGS = 6  # the Newton step's line search tries 1, 1/2, ..., 1/64 of it
 
 
 def _rel_residual(model, R, scales):
@@ -571,7 +642,9 @@ def _advance(integrator: ImplicitQuasiStatic, params: Params, model: Model, stat
     dt = setup["dt"]
     # fixed and massless components stay exactly zero (their rows are the identity; the LU's rounding
     # would leave ~1e-28 m there, enough for a point on a wall to count as off the grid)
-    keep = sg(setup["free_I"]).reshape(-1)
+    keep = jnp.maximum(sg(setup["free_I"]), sg(setup["extend"]["mask"])).reshape(-1)  # (thin ones follow)
+    if setup["drive"] is not None:  # (and the footings' driven ones move with them)
+        keep = jnp.maximum(keep, sg(setup["drive"]["mask"]).reshape(-1))
     if has_p:
         keep = jnp.concatenate([keep, jnp.ones((spec.n_cells,), dtype)])
 
@@ -590,9 +663,10 @@ def _advance(integrator: ImplicitQuasiStatic, params: Params, model: Model, stat
             return newton_matrix(jax.vmap(lin)(jnp.asarray(seeds, dtype)), cols, valid, kind)
 
         def check(x):
+            """(R, relative residual, merit (`_merit`; inf where not finite)) at x."""
             R, scales = res(x)
-            rel = _rel_residual(model, R, scales)
-            return R, rel, (rel <= tol) | ~jnp.isfinite(rel)
+            merit = _merit(model, R, scales)
+            return R, _rel_residual(model, R, scales), jnp.where(jnp.isfinite(merit), merit, jnp.inf)
 
         # The Newton matrix is lagged: the last step's is kept while each iteration reduces the residual
         # by `CONTRACTION` or more (consolidation: two or three iterations a step and a new matrix every
@@ -604,22 +678,42 @@ def _advance(integrator: ImplicitQuasiStatic, params: Params, model: Model, stat
                  | jnp.any(state.newton["structure"] != structure))
         kept = {k: v for k, v in state.newton.items() if k not in ("ready", "du", "structure", "dt_prev")}
 
-        def cond(c):
-            return ~c[-2] & (c[3] <= integrator.newton_maxiter)
+        def finished(rel):
+            return (rel <= tol) | ~jnp.isfinite(rel)
 
-        # one residual and one Jacobian in the program: each iteration checks the iterate, then
-        # (unless it has converged) rebuilds the matrix if asked for and takes the step
+        def line_search(x, dx, merit):
+            """x - a dx for a = 1, 1/2, ... (at most `LINE_SEARCH_HALVINGS` halvings) until the merit
+            falls below the current one; the last trial where none does."""
+
+            def trial(i):
+                return check((x - (0.5 ** i.astype(dtype)) * dx) * keep)
+
+            def more(c):
+                return (c[1][2] >= merit) & jnp.isfinite(merit) & (c[0] < LINE_SEARCH_HALVINGS)
+
+            zero = jnp.zeros((), jnp.int32)
+            i, (R, rel, m) = jax.lax.while_loop(more, lambda c: (c[0] + 1, trial(c[0] + 1)), (zero, trial(zero)))
+            return (x - (0.5 ** i.astype(dtype)) * dx) * keep, R, rel, m
+
+        def cond(c):
+            return ~finished(c[2]) & (c[5] < integrator.newton_maxiter)
+
+        # one residual and one Jacobian in the program: each iteration rebuilds the matrix if asked for
+        # (the first of a step with a stale one; an iteration that did not contract by `CONTRACTION`),
+        # takes the Newton step, damped by the line search where it would raise the residual, and
+        # checks the new iterate
         def body(c):
-            x, fac, rel_prev, k, built, _, _ = c
-            R, rel, done = check(x)
-            rebuild = ~done & (((k == 0) & stale) | (rel > CONTRACTION[kind] * rel_prev))
+            x, R, rel, merit, rel_prev, k, fac, built = c
+            rebuild = ((k == 0) & stale) | (rel > CONTRACTION[kind] * rel_prev)
             fac = jax.lax.cond(rebuild, lambda: jacobian_at(x), lambda: fac)
-            x = jnp.where(done, x, (x - newton_solve(fac, cols, R)) * keep)
-            return x, fac, rel, k + (~done).astype(jnp.int32), built | rebuild, done, rel
+            x_new, R_new, rel_new, merit_new = line_search(x, newton_solve(fac, cols, R) * keep, merit)
+            return x_new, R_new, rel_new, merit_new, rel, k + 1, fac, built | rebuild
 
         inf = jnp.asarray(jnp.inf, dtype)
-        x_star, fac, _, k, built, converged, rel = jax.lax.while_loop(
-            cond, body, (x0, kept, inf, jnp.zeros((), jnp.int32), jnp.asarray(False), jnp.asarray(False), inf))
+        R0, rel0, merit0 = check(x0)
+        x_star, _, rel, _, _, k, fac, built = jax.lax.while_loop(
+            cond, body, (x0, R0, rel0, merit0, inf, jnp.zeros((), jnp.int32), kept, jnp.asarray(False)))
+        converged = rel <= tol
         # a step that needed no iteration (at rest) keeps an unbuilt matrix: the next step builds one
         ready = state.newton["ready"] | built
         return x_star, (fac, ready, rel, k, converged)
@@ -686,6 +780,17 @@ def _advance(integrator: ImplicitQuasiStatic, params: Params, model: Model, stat
     else:
         a_I, v_p = jnp.zeros_like(state.a_I), du_p / dt
 
+    footing_impulse, footing_u = state.footing_impulse, state.footing_u
+    footing_v, footing_reaction = state.footing_v, state.footing_reaction
+    if model.has_footings:  # the reaction of the driven nodes: the force their constraint holds (`footing_forces`)
+        drive = setup["drive"]
+        footing_reaction = drive["w"] @ aux["force"][:, 1]
+        # the impulse by the trapezoid over the step (a step here may be long against the force's change;
+        # the run starts at rest, its footings carrying nothing)
+        footing_impulse = footing_impulse + 0.5 * dt * (state.footing_reaction + footing_reaction)
+        footing_u = footing_u + drive["ds"]
+        footing_v = drive["v_np1"]
+
     status = state.status
     status |= jnp.where(jnp.isfinite(jnp.sum(u_p) + jnp.sum(p_E)), 0, NAN)
     status |= jnp.where(converged, 0, NEWTON_NOT_CONVERGED)
@@ -703,10 +808,10 @@ def _advance(integrator: ImplicitQuasiStatic, params: Params, model: Model, stat
         dp_E=dp_E,
         zeta_E=jnp.where(setup["cf"].active_E, aux["zeta"], 0.0) if has_p else state.zeta_E,
         u_t=u_t,
-        footing_impulse=state.footing_impulse,
-        footing_u=state.footing_u,
-        footing_v=state.footing_v,
-        footing_reaction=state.footing_reaction,
+        footing_impulse=footing_impulse,
+        footing_u=footing_u,
+        footing_v=footing_v,
+        footing_reaction=footing_reaction,
         newton=dict(fac, ready=ready, du=sg(x[:2 * spec.n_nodes]), structure=structure, dt_prev=sg(dt)),
         law=aux["law"],
         step=state.step + 1,

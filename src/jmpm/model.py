@@ -228,6 +228,7 @@ class Model:
     water: bool = static()
     cg_maxiter: int = static()  # resolved (None -> 2 x cells + 20)
     save_every: int = static()
+    output_interval: float = static()  # [s] between frames (save_every steps; their sizes vary when graded)
     n_intervals: int = static()  # output intervals of the time loop (frames after t = 0)
     drained: tuple = static()
     save_fields: bool = static()
@@ -438,6 +439,7 @@ def _discretize_host(scene: Scene):
         water=bool(scene.water),
         cg_maxiter=int(maxiter),
         save_every=scene.save_every,
+        output_interval=float(scene.output_interval),
         n_intervals=scene.n_intervals,
         drained=drained_tuple(scene.drainage),
         save_fields=bool(scene.save_fields),

@@ -195,7 +195,9 @@ class MohrCoulombLaw:
         s_out = jnp.where(plastic, s_new[best], s)
         deps = jnp.where(plastic, flow[best], 0.0)
         # back to (xx, yy, xy, zz): the sorted slots of a, b and zz
-        sigma = _from_principal(s_out[pos[0]], s_out[pos[1]], c2, s2, s_out[pos[2]])
+        # (an elastic trial is returned as it is: its principal round trip has no tangent in the
+        # deviatoric directions at an isotropic stress, where the directions are undefined)
+        sigma = jnp.where(plastic, _from_principal(s_out[pos[0]], s_out[pos[1]], c2, s2, s_out[pos[2]]), trial)
         e_a, e_b, e_zz = deps[pos[0]], deps[pos[1]], deps[pos[2]]
         m, d = 0.5 * (e_a + e_b), 0.5 * (e_a - e_b)
         deps4 = jnp.stack([m + d * c2, m - d * c2, d * s2, e_zz])

@@ -638,9 +638,10 @@ class Scene:
             _require(isinstance(gg, SettlementGauge), f"gauges[{i}] must be a jmpm.SettlementGauge")
             self._require_on_surface(f"gauges[{i}] ({gg.name or 'unnamed'}) on x = {gg.x0:g}..{gg.x1:g} m",
                                      gg.x0, gg.x1)
-        _require(not (self.footings and self.solver.integrator == "implicit"),
-                 "rigid footings are not available in the implicit mode yet (their driven nodes are built for the "
-                 "explicit step): use time_integration='explicit', or a surface load")
+        _require(not (any(ft.force_controlled for ft in self.footings) and self.solver.integrator == "implicit"),
+                 "force-controlled rigid footings are not available in the implicit mode yet (the footing's settlement "
+                 "would be one more unknown of the Newton system): use time_integration='explicit', a footing under "
+                 "displacement control, or a surface load")
         for i, ft in enumerate(self.footings):
             _require(isinstance(ft, RigidFooting), f"footings[{i}] must be a jmpm.RigidFooting")
             where = f"footings[{i}] ({ft.name or 'unnamed'}) on x = {ft.x0:g}..{ft.x1:g} m"

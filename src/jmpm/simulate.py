@@ -173,7 +173,7 @@ def _frame_outputs(params: Params, model: Model, state: State):
         # the law's per-particle state that has a name in the saved fields (plastic strains)
         fields.update({k: v for k, v in state.law.items() if k in ("plastic_strain", "eq_plastic_strain", "pc")})
     # the mean force over the output interval (0 at rest, t = 0)
-    mean_force = state.footing_impulse / (model.save_every * model.dt)
+    mean_force = state.footing_impulse / model.output_interval
     foot = jnp.stack([mean_force, state.footing_u], axis=1)  # (n_f, 2)
     return settle, pp, foot, fields
 

@@ -1,0 +1,101 @@
+"""Rigid footings in the implicit mode (displacement control): the driven nodes are constraints of
+the Newton system (`jmpm.footing.driven_constraint`), their reaction is the footing force.
+
+References independent of the solver: the oedometric force W M ln(H / (H - s)) of a footing over
+a whole dry column (the rate law's 1D limit); Prandtl's (2 + pi) s_u for a smooth strip on
+weightless Tresca soil; the drained force of a saturated column once its excess pressure has
+gone.  And the explicit scheme on the same scenes.
+"""
+
+import math
+
+import numpy as np
+from test_footing import bearing_capacity, column_under_footing, n_c, strip_on_weightless_soil
+
+import jmpm
+
+
+def implicit(scene, dt, **solver):
+    return scene.replace(dt=dt, solver=jmpm.SolverOptions(**{"integrator": "implicit",
+                                                             "anti_locking": scene.solver.anti_locking, **solver}))
+
+
+def test_implicit_footing_over_a_whole_column_gives_the_oedometric_force():
+    """Pushed to 10% strain in 100 steps (the base crosses two cells): the settlement is the
+    prescribed one and the force is W M ln(H / (H - s)) within the explicit test's bounds at this
+    cell size (measured: median 1.6%, worst 4.4%; explicit 1.3%, 4.6%)."""
+    sc = column_under_footing(0.04, 0.1, h=0.25)
+    r = jmpm.simulate(jmpm.Params(), implicit(sc, sc.t_end / 100))
+    t = np.asarray(r.times)
+    s = np.asarray(r.footing_settlement[:, 0])
+    np.testing.assert_allclose(s, 0.04 * t, rtol=1e-12, atol=1e-15)
+    # the footing force of a frame is its mean over the output interval: so is the reference
+    tau = t[1:, None] - sc.output_interval * (np.arange(1000) + 0.5)[None, :] / 1000
+    expected = sc.material.constrained_modulus * np.mean(np.log(4.0 / (4.0 - 0.04 * tau)), axis=1)
+    F = np.asarray(r.footing_force[1:, 0])
+    err = np.abs(F / expected - 1)
+    assert np.median(err) < 0.02 and err.max() < 0.1, (np.median(err), err.max())
+    # linear elasticity: a few Newton iterations a step (the matrix lagged; rebuilt where the driven row changes)
+    assert r.cg_iterations_per_step < 4, r.cg_iterations_per_step
+
+
+def test_implicit_prandtl_tresca_within_5_percent_and_equal_to_the_explicit_capacity():
+    """Weightless Tresca soil, associated flow, B-bar: the implicit run's bearing capacity at h = B/10 in
+    32 steps is within 5% of (2 + pi) s_u (measured +3.03%; the explicit run +3.08%), Newton converging
+    in every step with the elasto-plastic tangent (measured 12.7 iterations a step on the lagged sparse
+    matrix, at most 27); at h = B/4 it equals the explicit run's within 0.5% (measured 0.06%)."""
+    ref = n_c(0.0) * 10.0
+    fine = strip_on_weightless_soil(0.1, 0.0)
+    r = jmpm.simulate(jmpm.Params(), implicit(fine, fine.t_end / 32))
+    q = float(np.max(np.asarray(r.footing_force[:, 0]))) / 0.5
+    assert abs(q / ref - 1) < 0.05, q / ref
+    assert float(np.max(np.asarray(r.final.law["eq_plastic_strain"]))) > 0.1  # a mechanism formed
+    coarse = strip_on_weightless_soil(0.25, 0.0)
+    q_imp = bearing_capacity(implicit(coarse, coarse.t_end / 16))
+    q_exp = bearing_capacity(coarse)
+    assert abs(q_imp / q_exp - 1) < 5e-3, (q_imp, q_exp)
+
+
+def saturated_column_under_footing():
+    """A saturated elastic column 1 m wide, 4 m high (k = 1e-4 m/s: t_c = H^2 / c_v = 117 s), drained at
+    the top, pushed down 0.0201 m (0.5%) over its whole top in the first 1.01 s and then held."""
+    H, W, h = 4.0, 1.0, 0.5
+    mat = jmpm.Material(E=1.0e4, nu=0.3, rho=1.8, k=1e-4)
+    push = jmpm.Table(times=(0.0, 1.0, 1.01), values=(0.02, 0.02, 0.0))
+    return jmpm.Scene(grid=jmpm.Grid(cell_size=h, shape=(round(W / h), round(H / h) + 2)),
+                      bodies=(jmpm.Rectangle(0, 0, W, H),), material=mat,
+                      drainage=jmpm.Drainage(left=False, right=False, bottom=False, top=True),
+                      footings=(jmpm.RigidFooting(0.0, W, velocity=push),), sensors=((0.25, 2.0),),
+                      t_end=300.0, output_interval=5.0)
+
+
+def test_implicit_footing_on_saturated_soil_relaxes_to_the_drained_force_as_the_explicit_run():
+    """The push is nearly undrained (the force 5x the drained one over the first 5 s); as the water
+    leaves the force relaxes to the drained W M ln(H / (H - s)) (within 1%; measured -0.5% at h = 0.5,
+    as the explicit run).  Implicit (graded steps up to 2.5 s, 900 steps) and explicit (33 540 steps)
+    agree: force within 1% from t = 15 s on (measured 0.4%, falling to 0.03%); over the first two
+    intervals, whose means hold the 1 s push and the fast drainage after it, within 6% (measured -4.7% and
+    +1.0%; -1.6% and +0.9% with uniform 0.02 s steps); sensor pressure within 3% of its largest value
+    (measured 1.8%)."""
+    sc = saturated_column_under_footing()
+    imp = jmpm.simulate(jmpm.Params(), implicit(sc, 2.5, dt_growth=1.15))
+    exp = jmpm.simulate(jmpm.Params(), sc.replace(dt="auto"))
+    s = float(imp.footing_settlement[-1, 0])
+    assert abs(s / 0.0201 - 1) < 1e-9, s
+    drained = sc.material.constrained_modulus * 1.0 * math.log(4.0 / (4.0 - s))
+    F_imp, F_exp = np.asarray(imp.footing_force[:, 0]), np.asarray(exp.footing_force[:, 0])
+    p_imp, p_exp = np.asarray(imp.pore_pressure[:, 0]), np.asarray(exp.pore_pressure[:, 0])
+    assert F_imp[1] > 4 * drained and abs(F_imp[-1] / drained - 1) < 0.01, (F_imp[1] / drained, F_imp[-1] / drained)
+    np.testing.assert_allclose(F_imp[1:3], F_exp[1:3], rtol=0.06)
+    np.testing.assert_allclose(F_imp[3:], F_exp[3:], rtol=0.01)
+    assert np.max(np.abs(p_imp - p_exp)) < 0.03 * np.max(p_exp), (p_imp[:4], p_exp[:4])
+
+
+def test_force_controlled_footings_are_refused_in_the_implicit_mode():
+    sc = column_under_footing(0.01, 0.01).replace(footings=(jmpm.RigidFooting(0.0, 1.0, force=jmpm.Ramp(10.0, 1.0)),))
+    try:
+        implicit(sc, 0.01)
+    except jmpm.ConfigError as e:
+        assert "force-controlled" in str(e) and "implicit" in str(e)
+    else:
+        raise AssertionError("a force-controlled footing was accepted in the implicit mode")
