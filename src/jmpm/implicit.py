@@ -307,16 +307,35 @@ class _HostFactorisations:
             rows = np.broadcast_to(np.arange(n)[None, :], cols.shape)
             keep = vals != 0
             A = sp.csc_matrix((vals[keep], (rows[keep], cols[keep])), shape=(n, n))
-            try:
-                lu = splu(A)
-            except RuntimeError:  # exactly singular: NaN, reported as such by the step
-                lu = False
+            lu = _factorise(A, splu)
             if len(self.entries) >= self.size:
                 self.entries.pop(next(iter(self.entries)))
             self.entries[key] = lu
         if lu is False:
             return np.full(b.shape, np.nan)
         return lu.solve(np.asarray(b, np.float64), trans="T" if transpose else "N")
+
+
+def _factorise(A, splu):
+    """SuperLU factors of A, first in its symmetric mode (a minimum-degree ordering of A + A^T, pivots
+    on the diagonal): the Jacobian's pattern is symmetric and its matrix nearly so (quasi-definite for
+    linear elasticity), and the symmetric ordering fills less (measured on `strip_footing` at 0.25 m
+    cells, 10 084 unknowns: 3.0 M against 5.5 M entries, 127 ms against 395 ms).  Where those pivots fail
+    (a backward error above 1e-10 on a random right-hand side) the default partial pivoting is used;
+    False where A is singular."""
+    try:
+        lu = splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
+        b = np.random.default_rng(0).standard_normal(A.shape[0])
+        x = lu.solve(b)
+        scale = abs(A).max() * np.abs(x).max() + np.abs(b).max()
+        if np.all(np.isfinite(x)) and np.abs(A @ x - b).max() <= 1e-10 * scale:
+            return lu
+    except RuntimeError:
+        pass
+    try:
+        return splu(A)
+    except RuntimeError:  # exactly singular: NaN, reported as such by the step
+        return False
 
 
 _FACTORISATIONS = _HostFactorisations()
