@@ -6,9 +6,9 @@ For `seed_column` (0.5 m cells, 2 x 2 points, 3000 s) in implicit mode at each d
 the compiled run (best of --repeat), Newton iterations per step, and the settlement error against
 Terzaghi at 250, 500, 1000, 2000 and 3000 s; beside it, in the same process, the FEM reference
 (`jmpm.fem.simulate`, Taylor-Hood, BDF2, sparse direct) with the same number of uniform steps.
---strip adds `strip_footing` to 300 s (--strip-t-end) at dt = 5 s (time per step) at each of --strip-cells; --explicit the explicit run of the
-column at dt = 'auto' (about a minute).  One JSON line per case.  Timings on a shared machine are
-noisy: compare within one run.
+--strip adds `strip_footing` to 300 s (--strip-t-end) at dt = 5 s (time per step) at each of
+--strip-cells; --explicit the explicit run of the column at dt = 'auto' (about a minute).  One
+JSON line per case.  Timings on a shared machine are noisy: compare within one run.
 """
 
 import argparse
