@@ -10,6 +10,7 @@ gone.  And the explicit scheme on the same scenes.
 import math
 
 import numpy as np
+import pytest
 from test_footing import bearing_capacity, column_under_footing, n_c, strip_on_weightless_soil
 
 import jmpm
@@ -39,21 +40,27 @@ def test_implicit_footing_over_a_whole_column_gives_the_oedometric_force():
     assert r.cg_iterations_per_step < 4, r.cg_iterations_per_step
 
 
-def test_implicit_prandtl_tresca_within_5_percent_and_equal_to_the_explicit_capacity():
-    """Weightless Tresca soil, associated flow, B-bar: the implicit run's bearing capacity at h = B/10 in
-    32 steps is within 5% of (2 + pi) s_u (measured +3.03%; the explicit run +3.08%), Newton converging
-    in every step with the elasto-plastic tangent (measured 12.7 iterations a step on the lagged sparse
-    matrix, at most 27); at h = B/4 it equals the explicit run's within 0.5% (measured 0.06%)."""
-    ref = n_c(0.0) * 10.0
-    fine = strip_on_weightless_soil(0.1, 0.0)
-    r = jmpm.simulate(jmpm.Params(), implicit(fine, fine.t_end / 32))
-    q = float(np.max(np.asarray(r.footing_force[:, 0]))) / 0.5
-    assert abs(q / ref - 1) < 0.05, q / ref
-    assert float(np.max(np.asarray(r.final.law["eq_plastic_strain"]))) > 0.1  # a mechanism formed
+def test_implicit_prandtl_tresca_equals_the_explicit_capacity():
+    """Weightless Tresca soil, associated flow, B-bar, h = B/4: the implicit run's bearing capacity in 16
+    steps equals the explicit run's within 0.5% (measured 0.06%; both +11.8% of (2 + pi) s_u at this
+    cell size, the explicit +3.1% at h = B/10 is a test of tests/test_footing.py), Newton converging in
+    every step on the elasto-plastic AD tangent (measured 4.2 iterations a step, at most 6)."""
     coarse = strip_on_weightless_soil(0.25, 0.0)
-    q_imp = bearing_capacity(implicit(coarse, coarse.t_end / 16))
+    r = jmpm.simulate(jmpm.Params(), implicit(coarse, coarse.t_end / 16))
+    q_imp = float(np.max(np.asarray(r.footing_force[:, 0]))) / 0.5
+    assert float(np.max(np.asarray(r.final.law["eq_plastic_strain"]))) > 0.1  # a mechanism formed
+    assert r.cg_iterations_per_step < 10, r.cg_iterations_per_step
     q_exp = bearing_capacity(coarse)
     assert abs(q_imp / q_exp - 1) < 5e-3, (q_imp, q_exp)
+
+
+@pytest.mark.slow  # CI time: the explicit-implicit equality at h = B/4 and the explicit Prandtl at B/10 stay
+def test_implicit_prandtl_tresca_within_5_percent():
+    """h = B/10 in 32 steps: within 5% of (2 + pi) s_u (measured +2.98%; the explicit run +3.08%); 11.5
+    Newton iterations a step on the lagged sparse matrix, at most 23; 22 s."""
+    fine = strip_on_weightless_soil(0.1, 0.0)
+    q = bearing_capacity(implicit(fine, fine.t_end / 32))
+    assert abs(q / (n_c(0.0) * 10.0) - 1) < 0.05, q
 
 
 def saturated_column_under_footing():
