@@ -209,9 +209,8 @@ def test_scene_plumbing():
     assert s.output_interval / s.time_step == round(s.output_interval / s.time_step)
     assert "implicit" in s.describe_time_step()
     assert s.replace(time_integration="explicit").time_step < 0.1
-    assert s.replace(footings=(jmpm.RigidFooting(0.0, 0.5, velocity=1e-3),)).footings  # displacement control
-    with pytest.raises(ConfigError, match="force-controlled rigid footings are not available in the implicit mode"):
-        s.replace(footings=(jmpm.RigidFooting(0.0, 0.5, force=10.0),))
+    for ft in (jmpm.RigidFooting(0.0, 0.5, velocity=1e-3), jmpm.RigidFooting(0.0, 0.5, force=10.0)):
+        assert s.replace(footings=(ft,)).footings == (ft,)  # displacement and force control
     with pytest.raises(ConfigError, match="solver.integrator"):
         jmpm.scenes.terzaghi(time_integration="semi")
 

@@ -98,11 +98,66 @@ def test_implicit_footing_on_saturated_soil_relaxes_to_the_drained_force_as_the_
     assert np.max(np.abs(p_imp - p_exp)) < 0.03 * np.max(p_exp), (p_imp[:4], p_exp[:4])
 
 
-def test_force_controlled_footings_are_refused_in_the_implicit_mode():
-    sc = column_under_footing(0.01, 0.01).replace(footings=(jmpm.RigidFooting(0.0, 1.0, force=jmpm.Ramp(10.0, 1.0)),))
-    try:
-        implicit(sc, 0.01)
-    except jmpm.ConfigError as e:
-        assert "force-controlled" in str(e) and "implicit" in str(e)
-    else:
-        raise AssertionError("a force-controlled footing was accepted in the implicit mode")
+def test_implicit_force_controlled_footing_over_a_whole_column_settles_as_the_oedometer():
+    """A force ramped to F in 1 s and held on the whole top of a dry elastic column, 60 implicit steps:
+    the reported force is the applied one, the settlement that of the rate law's 1-D limit,
+    s = H (1 - exp(-F / (W M))), within 1% (measured +0.75%, as the explicit run)."""
+    H, W, F = 4.0, 1.0, 100.0
+    sc = column_under_footing(0.01, 0.01, h=0.25).replace(
+        footings=(jmpm.RigidFooting(0.0, W, force=jmpm.Ramp(F, 1.0)),), t_end=3.0, output_interval=0.1)
+    r = jmpm.simulate(jmpm.Params(), implicit(sc, 0.05))
+    t = np.asarray(r.times)
+    held = t > 1.05
+    np.testing.assert_allclose(np.asarray(r.footing_force[:, 0])[held], F, rtol=1e-5)  # (to the Newton tolerance)
+    expected = H * (1 - math.exp(-F / (W * sc.material.constrained_modulus)))
+    s = np.asarray(r.footing_settlement[:, 0])[held]
+    assert np.max(np.abs(s / expected - 1)) < 0.01, (s.min() / expected, s.max() / expected)
+
+
+def saturated_column_under_load(t_end=300.0):
+    """The saturated column of `saturated_column_under_footing` under a rigid footing pushed by a force
+    of 20 kN/m ramped over 10 s and held (20 kPa over the whole top: an oedometer, Terzaghi's problem)."""
+    sc = saturated_column_under_footing()
+    return sc.replace(footings=(jmpm.RigidFooting(0.0, 1.0, force=jmpm.Ramp(20.0, 10.0)),), t_end=t_end,
+                      output_interval=10.0, sensors=((0.25, 0.25),))
+
+
+def test_implicit_force_controlled_footing_on_saturated_soil_consolidates_as_terzaghi():
+    """A rigid footing over the whole saturated column under a constant force: the settlement follows
+    Terzaghi's (ramp load, compressible water) within 1% from t = 20 s on (measured at most 0.1%; -2% at the
+    ramp's end, 10 s, the drained boundary's early error at 0.5 m cells), the base pressure within 2% of
+    the load (measured 0.4%), the footing force is the applied one; 0.8 Newton iterations a step on graded
+    steps up to 5 s."""
+    from jmpm.analytic import Terzaghi
+
+    sc = saturated_column_under_load()
+    r = jmpm.simulate(jmpm.Params(), implicit(sc, 5.0, dt_growth=1.3))
+    m = sc.material
+    ref = Terzaghi(H=4.0, M=m.constrained_modulus, k=m.k, gamma_w=9.81, load=jmpm.Ramp(20.0, 10.0),
+                   porosity=m.porosity, Kf=2.2e6)
+    t = np.asarray(r.times)
+    late = t >= 20.0
+    s = np.asarray(r.footing_settlement[:, 0])
+    np.testing.assert_allclose(s[late], ref.settlement(t[late]), rtol=0.01)
+    p_ref = ref.pressure(np.array([4.0 - 0.25]), t).reshape(-1)
+    assert np.max(np.abs(np.asarray(r.pore_pressure[:, 0]) - p_ref)[1:]) < 0.02 * 20.0
+    np.testing.assert_allclose(np.asarray(r.footing_force[2:, 0]), 20.0, rtol=1e-6)
+
+
+def test_gradients_through_a_force_controlled_implicit_run_match_finite_differences():
+    """d(mean settlement)/d(E, k) of the loaded saturated column to 60 s, by the implicit function
+    theorem through the bordered Newton system (its transposed block solve), against central
+    differences (measured 1e-6, 3e-6: the differences' own noise)."""
+    import jax
+    import jax.numpy as jnp
+
+    sc = implicit(saturated_column_under_load(60.0), 5.0)
+
+    def settle(E, k):
+        return jnp.mean(jmpm.simulate(jmpm.Params(E=E, k=k), sc).footing_settlement[1:, 0])
+
+    g = jax.jit(jax.grad(settle, argnums=(0, 1)))(1.0e4, 1.0e-4)
+    f = jax.jit(settle)
+    fd_E = (f(1.0e4 + 1.0, 1.0e-4) - f(1.0e4 - 1.0, 1.0e-4)) / 2.0
+    fd_k = (f(1.0e4, 1.0e-4 + 1e-8) - f(1.0e4, 1.0e-4 - 1e-8)) / 2e-8
+    np.testing.assert_allclose([float(g[0]), float(g[1])], [float(fd_E), float(fd_k)], rtol=1e-4)

@@ -30,12 +30,16 @@ def footing_arrays(scene, spec) -> dict:
     footing's columns (every row), ``footing_row0`` (n_f,) the grid row of its base at the start,
     ``footing_rough`` (n_f,) 1 for a rough footing, ``footing_times`` and ``footing_values``
     (n_f, n_tab) the velocity [m/s] or force [kN/m] tables [s], ``footing_force_control`` (n_f,)
-    1 where the table is a force."""
+    1 where the table is a force, ``footing_stiffness`` (n_f,) [kN/m per m] an upper bound of the
+    soil's stiffness against the footing's settlement: the stiffest material's undrained constrained
+    modulus (M + Kf / n with pore water) over the footing's width and one cell's depth (`driven_motion`)."""
     n_f = len(scene.footings)
     w = np.zeros((n_f, spec.n_nodes))
     row0, rough = np.zeros(n_f), np.zeros(n_f)
     tables = [ft.program.table() for ft in scene.footings]
     force_ctrl = np.array([float(ft.force_controlled) for ft in scene.footings])
+    modulus = max(m.constrained_modulus + (m.Kf / m.porosity if scene.water else 0.0) for m in scene.materials)
+    stiffness = np.array([modulus * (ft.x1 - ft.x0) / spec.h for ft in scene.footings])
     n_tab = max([len(t.times) for t in tables] + [2])
     times, values = np.zeros((n_f, n_tab)), np.zeros((n_f, n_tab))
     for f, ft in enumerate(scene.footings):
@@ -53,7 +57,7 @@ def footing_arrays(scene, spec) -> dict:
             v.append(v[-1])
         times[f], values[f] = t, v
     return dict(footing_w=w, footing_row0=row0, footing_rough=rough, footing_times=times, footing_values=values,
-                footing_force_control=force_ctrl)
+                footing_force_control=force_ctrl, footing_stiffness=stiffness)
 
 
 def table_at(times, values, t):
@@ -131,7 +135,8 @@ def driven_motion(model, step_count, footing_u, v_I, m_I=None, footing_v=None, r
     other row keeping its own velocity v_other (from the momentum at t^n).
 
     A force-controlled footing's rate is its own: v_f^{n+1} = v_f^n + dt (F(t^{n+1}) - R^{n-1}) / m*,
-    m* = 2 sum of the driven nodes' masses, R^{n-1} the reaction of the step before (`RigidFooting`).
+    m* = 2 sum of the driven nodes' masses, at least K dt^2 (K = `footing_stiffness`), R^{n-1} the
+    reaction of the step before (`RigidFooting`).
 
     Args:
         model: the `Model`; step_count: int32 steps taken; footing_u: (n_f,) settlements [m];
@@ -151,7 +156,10 @@ def driven_motion(model, step_count, footing_u, v_I, m_I=None, footing_v=None, r
     w, upper, weight = driven_rows(model, footing_u)
     if m_I is not None:  # force control: the footing's own rate from its force balance
         ctrl = model.footing_force_control > 0
-        m_star = 2.0 * (w @ m_I)
+        # twice the driven nodes' mass, and at least what keeps this explicit update of the footing stable
+        # against the soil's stiffness K (dt < 2 sqrt(m*/K), with a factor 2 to spare): on saturated soil the
+        # undrained stiffness (Kf / n) would otherwise need steps 10-20x below the skeleton's
+        m_star = jnp.maximum(2.0 * (w @ m_I), model.footing_stiffness * dt**2)
         force_np1 = v_np1  # the table holds the force [kN/m]
         v_n = jnp.where(ctrl, footing_v, v_n)
         v_np1 = jnp.where(ctrl, footing_v + dt * (force_np1 - reaction) / jnp.where(m_star > 0, m_star, 1.0), v_np1)

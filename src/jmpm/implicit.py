@@ -33,8 +33,11 @@ component's row is the footing's constraint instead of a force balance, w_I du_I
 -ds (`jmpm.footing.driven_constraint`: the increment interpolated at the base is the footing's
 settlement increment, the exact integral of its rate table over the step), and the footing force
 is the reaction of those rows, the force their constraint holds, integrated over the step by the
-trapezoid.  (Force control is not available here: the footing's settlement would be one more,
-dense, unknown.)
+trapezoid.  Under force control (any footing with ``force=``) each footing's settlement increment
+ds is one more unknown, with the equation reaction = F(t^{n+1}) (ds = its prescribed value for a
+displacement-controlled one): a dense border of the coloured system, J = [[A, B], [C, D]], solved
+by block elimination with A's factors (`bordered_matrix`, `solve_newton`; its columns by forward
+products, its rows by one reverse product each).
 
 Newton's method on (du, p): the Jacobian is assembled exactly by forward-mode AD, one `jax.jvp`
 per colour of a structured-grid colouring (no two unknowns of one colour touch the same residual
@@ -65,7 +68,7 @@ import numpy as np
 from . import material as mat
 from ._fusion import small_sum
 from .constitutive import update_particles
-from .footing import driven_constraint
+from .footing import driven_constraint, table_at
 from .model import Model, Params, per_particle
 from .options import LINEAR_SOLVERS  # noqa: F401  (re-exported: the solver names)
 from .pressure import apply_G, apply_GT, apply_laplacian
@@ -202,6 +205,11 @@ def initial_newton(model, dtype) -> dict:
     out = {"vals": jnp.zeros(seeds.shape, dtype)} if kind == "sparse" else {
         "lu": jnp.zeros((n, n), dtype), "perm": jnp.arange(n, dtype=jnp.int32)}
     n_structure = 4 * spec.n_nodes + (spec.n_cells if _has_pressure(model) else 0)
+    if model.footing_unknowns:  # the border of the footings' unknowns (`bordered_matrix`)
+        n_f = model.footing_w.shape[0]
+        out.update(B=jnp.zeros((n, n_f), dtype), C=jnp.zeros((n_f, n), dtype), D=jnp.zeros((n_f, n_f), dtype),
+                   Y=jnp.zeros((n, n_f), dtype), S=jnp.zeros((n_f, n_f), dtype))
+        out["ds"] = jnp.zeros((n_f,), dtype)
     return dict(out, ready=jnp.asarray(False), du=jnp.zeros((2 * spec.n_nodes,), dtype),
                 structure=jnp.zeros((n_structure,), jnp.bool_), dt_prev=jnp.zeros((), dtype))
 
@@ -374,6 +382,41 @@ def newton_solve(matrix: dict, cols, b, transpose: bool = False):
                              vmap_method="sequential")
 
 
+def bordered_matrix(fac, cols, B, C, D) -> dict:
+    """The Newton matrix of the system bordered by the footings' settlement increments (force control):
+    J = [[A, B], [C, D]], A the coloured Jacobian (factorised: `fac`), B (n, n_f) the columns of the
+    increments, C (n_f, n) and D (n_f, n_f) the rows of the footings' force balances.  Kept with A's
+    factors: Y = A^-1 B and the Schur complement S = D - C Y."""
+    Y = jnp.stack([newton_solve(fac, cols, B[:, k]) for k in range(B.shape[1])], axis=1)
+    return dict(fac, B=B, C=C, D=D, Y=Y, S=D - C @ Y)
+
+
+def _small_solve(A, b):
+    """A^-1 b for a small dense A (the border's Schur complement): LU by lax (jnp.linalg.solve is a
+    custom linear solve itself, which does not nest inside the implicit function theorem's)."""
+    lu, _, perm = jax.lax.linalg.lu(A)
+    tri = jax.lax.linalg.triangular_solve
+    y = tri(lu, b[perm][:, None], left_side=True, lower=True, unit_diagonal=True)
+    return tri(lu, y, left_side=True, lower=False)[:, 0]
+
+
+def solve_newton(fac, cols, b, transpose: bool = False):
+    """J^{-1} b (or J^{-T} b) with a `newton_matrix`, bordered (`bordered_matrix`) where it has a border:
+    block elimination, x_f = S^-1 (b_f - C A^-1 b_a), x_a = A^-1 b_a - Y x_f (transposed: the same with
+    A^T, C^T for B, B^T for C; A^-T C^T solved here)."""
+    if "S" not in fac:
+        return newton_solve(fac, cols, b, transpose)
+    n_f = fac["S"].shape[0]
+    b_a, b_f = b[:-n_f], b[-n_f:]
+    y = newton_solve(fac, cols, b_a, transpose)
+    if not transpose:
+        x_f = _small_solve(fac["S"], b_f - fac["C"] @ y)
+        return jnp.concatenate([y - fac["Y"] @ x_f, x_f])
+    Z = jnp.stack([newton_solve(fac, cols, fac["C"][k], True) for k in range(n_f)], axis=1)
+    x_f = _small_solve(fac["D"].T - fac["B"].T @ Z, b_f - fac["B"].T @ y)
+    return jnp.concatenate([y - Z @ x_f, x_f])
+
+
 def refined_solve(matvec, precondition, b, tol, maxiter):
     """Solve A y = b (A by `matvec`) by iterative refinement preconditioned with an approximate
     inverse: y += M (b - A y) until ||b - A y|| <= tol ||b|| (at most `maxiter` corrections)."""
@@ -424,10 +467,16 @@ def _setup(params: Params, model: Model, state):
         weight_I = weight_force(params, model, pp, x_p, sup.nodes, sup.N, m_true)
         f_ext = f_ext + weight_I[:, None] * jnp.array([0.0, 1.0], x_p.dtype)[None, :]
     cf = cell_fields(params, model, state, sup) if _has_pressure(model) else None
-    out = dict(sup=sup, pp=pp, free_I=free_I, f_ext=f_ext, cf=cf, nodes_t=nodes_t, N_t=N_t, out_t=out_t, dt=dt,
+    out = dict(sup=sup, pp=pp, free_I=free_I, f_ext=f_ext, cf=cf, nodes_t=nodes_t, N_t=N_t, out_t=out_t, dt=dt, t_next=t_next,
                bdf2=_bdf2_weights(model, state, dt), drive=drive, extend=extend,
                # the constraint rows in force units: a stiffness of the scene's stiffest material
-               row_stiffness=jax.lax.stop_gradient(jnp.max(pp.E / (1 - pp.nu**2))))
+               row_stiffness=jax.lax.stop_gradient(jnp.max(pp.E / (1 - pp.nu**2))),
+               # (what the residual reads of the model: `newton`, a custom_jvp function, must not close
+               # over traced values, and under jit the model's arrays are)
+               vol0_p=model.vol0_p)
+    if model.footing_unknowns:
+        out.update(footing_F=table_at(model.footing_times, model.footing_values, t_next),
+                   footing_ctrl=model.footing_force_control)
     if cf is not None and model.jump_coefficient > 0:
         out["jump_faces"] = pressure_jump_faces(spec, _solved_cells(spec, cf))
     if model.integrator.dynamic:  # the grid's mass, velocity (from the momentum) and last acceleration
@@ -551,15 +600,16 @@ def _residual(params, model, state, setup, x):
     sup, cf = setup["sup"], setup["cf"]
     n2 = 2 * spec.n_nodes
     du = x[:n2].reshape(spec.n_nodes, 2)
+    n_main = _n_main(model)
     grad = gather_gradient(sup.nodes, sup.dN, du)
     bbar = model.solver.anti_locking == "bbar"
     if bbar:  # B-bar as in the explicit step: the strain, the points' kinematics and, transposed, the forces
-        grad = cell_averaged_volumetric(spec, sup, model.vol0_p, grad)
+        grad = cell_averaged_volumetric(spec, sup, setup["vol0_p"], grad)
     grad_mid = mat.midpoint_gradient(grad)
     law_state, sigma_law = update_particles(model.law, setup["pp"], state.law, state.sigma_p, grad_mid, dt,
                                             model.layered)
     sigma_new = sigma_law + jax.vmap(mat.jaumann_rotation)(state.sigma_p, grad_mid)
-    sigma_force = cell_averaged_mean_stress(spec, sup, model.vol0_p, state.vol_p, sigma_new) if bbar else sigma_new
+    sigma_force = cell_averaged_mean_stress(spec, sup, setup["vol0_p"], state.vol_p, sigma_new) if bbar else sigma_new
     f_int = scatter_to_nodes(spec.n_nodes, sup.nodes, stress_force_rows(state.vol_p, sigma_force, sup.dN))
     force = f_int + setup["f_ext"]
     scale_u = jnp.maximum(jnp.max(jnp.abs(f_int)), jnp.max(jnp.abs(setup["f_ext"])))
@@ -572,11 +622,15 @@ def _residual(params, model, state, setup, x):
     held = jnp.where(ext["mask"] > 0, k_row * (du - jnp.sum(ext["w"][:, :, None] * du[ext["nodes"]], axis=1)), du)
     drive = setup["drive"]
     if drive is not None:  # a footing's driven components: w du_I + (1 - w) du_J = target (`driven_constraint`)
-        gap = drive["weight_I"][:, None] * du + (1 - drive["weight_I"][:, None]) * du[drive["other_I"]] - drive["target_I"]
+        target = drive["target_I"]
+        if model.footing_unknowns:  # the increments are unknowns: the last n_f of x
+            ds = x[n_main:]
+            target = jnp.stack([jnp.zeros_like(target[:, 0]), -(drive["w"].T @ ds)], axis=1)
+        gap = drive["weight_I"][:, None] * du + (1 - drive["weight_I"][:, None]) * du[drive["other_I"]] - target
         held = jnp.where(drive["mask"] > 0, k_row * gap, held)
         scale_u = jnp.maximum(scale_u, k_row * jnp.max(jnp.abs(drive["target_I"])))
     if cf is not None:
-        p = x[n2:]
+        p = x[n2:n_main]
         Gp = apply_G(spec, cf.G_E, p)
         force = force + Gp
         scale_u = jnp.maximum(scale_u, jnp.max(jnp.abs(Gp)))
@@ -593,28 +647,50 @@ def _residual(params, model, state, setup, x):
             balance = balance - c_jump * apply_laplacian(spec, setup["jump_faces"], p - cf.p_n)
         parts.append(jnp.where(_solved_cells(spec, cf), -balance, -p))
         scales.append(jnp.maximum(jnp.max(jnp.abs(div)), jnp.maximum(jnp.max(jnp.abs(store)), jnp.max(jnp.abs(flow)))))
-    aux = dict(grad=grad, grad_mid=grad_mid, law=law_state, sigma=sigma_new, force=force,
+    reaction = drive["w"] @ force[:, 1] if drive is not None else None
+    if model.footing_unknowns:  # each footing's equation: its reaction is the force (force control), or its
+        # increment the prescribed one (displacement control)
+        ctrl = setup["footing_ctrl"] > 0
+        F = setup["footing_F"]
+        parts.append(jnp.where(ctrl, reaction - F, k_row * (ds - drive["ds"])))
+        scales[0] = jnp.maximum(scales[0], jnp.max(jnp.abs(jnp.where(ctrl, F, 0.0))))
+    aux = dict(grad=grad, grad_mid=grad_mid, law=law_state, sigma=sigma_new, force=force, reaction=reaction,
                zeta=(div + store) if cf is not None else None)
     return jnp.concatenate(parts), jnp.stack(scales), aux
+
+
+def _n_main(model) -> int:
+    """Unknowns before the footings' increments: du (2 n_nodes) and the cell pressures."""
+    return 2 * model.spec.n_nodes + (model.spec.n_cells if _has_pressure(model) else 0)
 
 
 def _unknowns_guess(model, state, setup):
     """Newton's start: the last step's increments, du^{n-1} and p^n + dp^{n-1} (a smooth history
     changes little from step to step)."""
-    du = state.newton["du"]
-    if setup["cf"] is None:
-        return du
-    return jnp.concatenate([du, setup["cf"].p_n + jnp.where(setup["cf"].active_E, state.dp_E, 0.0)])
+    parts = [state.newton["du"]]
+    if setup["cf"] is not None:
+        parts.append(setup["cf"].p_n + jnp.where(setup["cf"].active_E, state.dp_E, 0.0))
+    if model.footing_unknowns:
+        parts.append(state.newton["ds"])
+    return jnp.concatenate(parts)
+
+
+def _blocks(model, R):
+    """The residual's blocks with the index of their scale: the forces (and the footings' rows, in
+    force units), the continuity."""
+    n2, n_main = 2 * model.spec.n_nodes, _n_main(model)
+    blocks = [(R[:n2], 0)]
+    if n_main > n2:
+        blocks.append((R[n2:n_main], 1))
+    if R.shape[0] > n_main:
+        blocks.append((R[n_main:], 0))
+    return blocks
 
 
 def _merit(model, R, scales):
     """The line search's merit: the squared residual, each block over the magnitude of its terms."""
-    n2 = 2 * model.spec.n_nodes
     tiny = jnp.finfo(R.dtype).tiny
-    m = jnp.sum(R[:n2] ** 2) / jnp.maximum(scales[0], tiny) ** 2
-    if R.shape[0] > n2:
-        m = m + jnp.sum(R[n2:] ** 2) / jnp.maximum(scales[1], tiny) ** 2
-    return m
+    return sum(jnp.sum(r**2) / jnp.maximum(scales[i], tiny) ** 2 for r, i in _blocks(model, R))
 
 
 LINE_SEARCH_HALVINGS = 6  # the Newton step's line search tries 1, 1/2, ..., 1/64 of it
@@ -622,12 +698,8 @@ LINE_SEARCH_HALVINGS = 6  # the Newton step's line search tries 1, 1/2, ..., 1/6
 
 def _rel_residual(model, R, scales):
     """max over the blocks of max|R_block| / (magnitude of its terms)."""
-    n2 = 2 * model.spec.n_nodes
     tiny = jnp.finfo(R.dtype).tiny
-    r = jnp.max(jnp.abs(R[:n2])) / jnp.maximum(scales[0], tiny)
-    if R.shape[0] > n2:
-        r = jnp.maximum(r, jnp.max(jnp.abs(R[n2:])) / jnp.maximum(scales[1], tiny))
-    return r
+    return jnp.max(jnp.stack([jnp.max(jnp.abs(r)) / jnp.maximum(scales[i], tiny) for r, i in _blocks(model, R)]))
 
 
 @jax.named_call
@@ -666,6 +738,9 @@ def _advance(integrator: ImplicitQuasiStatic, params: Params, model: Model, stat
         keep = jnp.maximum(keep, sg(setup["drive"]["mask"]).reshape(-1))
     if has_p:
         keep = jnp.concatenate([keep, jnp.ones((spec.n_cells,), dtype)])
+    n_f = model.footing_w.shape[0] if model.footing_unknowns else 0
+    if n_f:
+        keep = jnp.concatenate([keep, jnp.ones((n_f,), dtype)])
 
     structure = sg(_structure(spec, setup))
 
@@ -679,7 +754,17 @@ def _advance(integrator: ImplicitQuasiStatic, params: Params, model: Model, stat
         def jacobian_at(x):
             _, lin, _ = jax.linearize(res, x, has_aux=True)
             # (the seeds are made here: a constant made outside would be a value of another trace)
-            return newton_matrix(jax.vmap(lin)(jnp.asarray(seeds, dtype)), cols, valid, kind)
+            seeds_x = jnp.asarray(np.pad(seeds, ((0, 0), (0, n_f))), dtype)
+            n = seeds.shape[1]
+            fac = newton_matrix(jax.vmap(lin)(seeds_x)[:, :n], cols, valid, kind)
+            if not n_f:
+                return fac
+            # the border: the footings' columns by forward products, their rows by the transpose
+            unit = jnp.eye(n + n_f, dtype=dtype)[n:]
+            cols_f = jax.vmap(lin)(unit)  # (n_f, n + n_f)
+            _, pullback = jax.vjp(lambda y: res(y)[0], x)
+            rows_f = jax.vmap(lambda e: pullback(e)[0])(unit)  # (n_f, n + n_f)
+            return bordered_matrix(fac, cols, cols_f[:, :n].T, rows_f[:, :n], cols_f[:, n:].T)
 
         def check(x):
             """(R, relative residual, merit (`_merit`; inf where not finite)) at x."""
@@ -695,7 +780,7 @@ def _advance(integrator: ImplicitQuasiStatic, params: Params, model: Model, stat
         # (and a matrix built for other free nodes or solved cells: a row there would be wrong)
         stale = ((state.step <= (1 if model.solver.implicit_scheme == "bdf2" else 0)) | ~state.newton["ready"]
                  | jnp.any(state.newton["structure"] != structure))
-        kept = {k: v for k, v in state.newton.items() if k not in ("ready", "du", "structure", "dt_prev")}
+        kept = {k: v for k, v in state.newton.items() if k not in ("ready", "du", "ds", "structure", "dt_prev")}
 
         def finished(rel):
             return (rel <= tol) | ~jnp.isfinite(rel)
@@ -725,7 +810,7 @@ def _advance(integrator: ImplicitQuasiStatic, params: Params, model: Model, stat
             x, R, rel, merit, rel_prev, k, fac, built = c
             rebuild = ((k == 0) & stale) | (rel > CONTRACTION[kind] * rel_prev)
             fac = jax.lax.cond(rebuild, lambda: jacobian_at(x), lambda: fac)
-            x_new, R_new, rel_new, merit_new = line_search(x, newton_solve(fac, cols, R) * keep, merit)
+            x_new, R_new, rel_new, merit_new = line_search(x, solve_newton(fac, cols, R) * keep, merit)
             return x_new, R_new, rel_new, merit_new, rel, k + 1, fac, built | rebuild
 
         inf = jnp.asarray(jnp.inf, dtype)
@@ -760,10 +845,10 @@ def _advance(integrator: ImplicitQuasiStatic, params: Params, model: Model, stat
         _, dR = jax.jvp(lambda p, st, se: R_at(p, st, se, x_star), primals[:3], tangents[:3])
 
         def solve(mv, r):
-            return refined_solve(mv, lambda q: newton_solve(fac, cols, q), r, refine_tol, 20)
+            return refined_solve(mv, lambda q: solve_newton(fac, cols, q), r, refine_tol, 20)
 
         def transpose_solve(vm, r):
-            return refined_solve(vm, lambda q: newton_solve(fac, cols, q, transpose=True), r, refine_tol, 20)
+            return refined_solve(vm, lambda q: solve_newton(fac, cols, q, transpose=True), r, refine_tol, 20)
 
         dx = -jax.lax.custom_linear_solve(J_star, dR, solve, transpose_solve) * keep
         zero_info = jax.tree_util.tree_map(_zero_tangent, info)
@@ -779,7 +864,7 @@ def _advance(integrator: ImplicitQuasiStatic, params: Params, model: Model, stat
     det_F = (1 + grad_du[:, 0, 0]) * (1 + grad_du[:, 1, 1]) - grad_du[:, 0, 1] * grad_du[:, 1, 0]
     du_p = gather_from_nodes(sup.nodes, sup.N, du_I)
     if has_p:
-        p_E = x[2 * spec.n_nodes:]
+        p_E = x[2 * spec.n_nodes:_n_main(model)]
         dp_E = p_E - setup["cf"].p_n
         if sup.n_pieces == 1:
             p_p = p_E[sup.cell[:, 0]]
@@ -803,7 +888,9 @@ def _advance(integrator: ImplicitQuasiStatic, params: Params, model: Model, stat
     footing_v, footing_reaction = state.footing_v, state.footing_reaction
     if model.has_footings:  # the reaction of the driven nodes: the force their constraint holds (`footing_forces`)
         drive = setup["drive"]
-        footing_reaction = drive["w"] @ aux["force"][:, 1]
+        footing_reaction = aux["reaction"]
+        if n_f:  # the increments were unknowns
+            drive = dict(drive, ds=x[_n_main(model):], v_np1=x[_n_main(model):] / dt)
         # the impulse by the trapezoid over the step (a step here may be long against the force's change;
         # the run starts at rest, its footings carrying nothing)
         footing_impulse = footing_impulse + 0.5 * dt * (state.footing_reaction + footing_reaction)
@@ -831,7 +918,8 @@ def _advance(integrator: ImplicitQuasiStatic, params: Params, model: Model, stat
         footing_u=footing_u,
         footing_v=footing_v,
         footing_reaction=footing_reaction,
-        newton=dict(fac, ready=ready, du=sg(x[:2 * spec.n_nodes]), structure=structure, dt_prev=sg(dt)),
+        newton=dict(fac, ready=ready, du=sg(x[:2 * spec.n_nodes]), structure=structure, dt_prev=sg(dt),
+                    **({"ds": sg(x[_n_main(model):])} if n_f else {})),
         law=aux["law"],
         step=state.step + 1,
         status=status,

@@ -258,6 +258,9 @@ class Model:
     footing_times: jnp.ndarray  # (n_f, n_tab) [s] footing velocity tables
     footing_values: jnp.ndarray  # (n_f, n_tab) [m/s] settlement rate (positive downward), or [kN/m] force
     footing_force_control: jnp.ndarray  # (n_f,) 1 for a force-controlled footing
+    footing_stiffness: jnp.ndarray  # (n_f,) [kN/m/m] bound of the soil's stiffness under it (its numerical mass)
+    # the implicit step solves for the footings' settlement increments too (a force-controlled footing)
+    footing_unknowns: bool = static(default=False)
     drained_phase: bool = static(default=False)  # no pressure solve, excess p = 0 (`jmpm.settle_under_gravity`)
 
     @property
@@ -447,6 +450,7 @@ def _discretize_host(scene: Scene):
         # its per-iteration overhead; a large one would only compile longer
         unroll=scene.solver.unroll_for(len(x_p)),
         graded=schedule is not None,
+        footing_unknowns=bool(scene.solver.integrator == "implicit" and any(ft.force_controlled for ft in scene.footings)),
     )
     arrays = dict(
         x0_p=x_p,

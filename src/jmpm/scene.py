@@ -430,8 +430,10 @@ class RigidFooting:
 
     Under force control the footing is a rigid body whose settlement rate follows Newton's law,
     m* dv/dt = F(t) - R, with R the soil's reaction of the step before and m* twice the mass of the
-    soil nodes it drives (a numerical mass: the explicit step stays stable and R tracks F within a
-    few steps of a change); a force beyond the soil's capacity makes the footing run away (the run
+    soil nodes it drives, at least K dt^2 with K a bound of the soil's stiffness under it (undrained on
+    saturated soil: a numerical mass, so the explicit step stays stable and R tracks F within a few
+    steps of a change); in the implicit mode the footing's settlement increment is an unknown of the
+    Newton system and R = F at every step; a force beyond the soil's capacity makes the footing run away (the run
     then stops when material leaves the grid).  Apply the force slowly against the wave transit
     time for a quasi-static response.
 
@@ -638,10 +640,6 @@ class Scene:
             _require(isinstance(gg, SettlementGauge), f"gauges[{i}] must be a jmpm.SettlementGauge")
             self._require_on_surface(f"gauges[{i}] ({gg.name or 'unnamed'}) on x = {gg.x0:g}..{gg.x1:g} m",
                                      gg.x0, gg.x1)
-        _require(not (any(ft.force_controlled for ft in self.footings) and self.solver.integrator == "implicit"),
-                 "force-controlled rigid footings are not available in the implicit mode yet (the footing's settlement "
-                 "would be one more unknown of the Newton system): use time_integration='explicit', a footing under "
-                 "displacement control, or a surface load")
         for i, ft in enumerate(self.footings):
             _require(isinstance(ft, RigidFooting), f"footings[{i}] must be a jmpm.RigidFooting")
             where = f"footings[{i}] ({ft.name or 'unnamed'}) on x = {ft.x0:g}..{ft.x1:g} m"
