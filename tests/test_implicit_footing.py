@@ -161,3 +161,27 @@ def test_gradients_through_a_force_controlled_implicit_run_match_finite_differen
     fd_E = (f(1.0e4 + 1.0, 1.0e-4) - f(1.0e4 - 1.0, 1.0e-4)) / 2.0
     fd_k = (f(1.0e4, 1.0e-4 + 1e-8) - f(1.0e4, 1.0e-4 - 1e-8)) / 2e-8
     np.testing.assert_allclose([float(g[0]), float(g[1])], [float(fd_E), float(fd_k)], rtol=1e-4)
+
+
+def test_implicit_force_control_holds_below_the_capacity_and_fails_clearly_above_it():
+    """Prandtl's strip at h = B/4 (capacity q_u = 1.1177 (2 + pi) s_u measured under displacement control at
+    this cell size, implicit and explicit): 0.9 q_u ramped in 1 s settles and stays (the reported force the
+    applied one); 1.1 q_u has no quasi-static equilibrium: the run stops with the Newton failure, whose
+    message names the load."""
+    sc = strip_on_weightless_soil(0.25, 0.0)
+    q_u = 1.1177 * n_c(0.0) * 10.0
+
+    def loaded(frac):
+        F = frac * q_u * 0.5  # the half model carries half
+        return implicit(sc.replace(footings=(jmpm.RigidFooting(0.0, 0.5, force=jmpm.Ramp(F, 1.0)),), t_end=2.0,
+                                   output_interval=0.25), 0.05), F
+
+    scene, F = loaded(0.9)
+    r = jmpm.simulate(jmpm.Params(), scene)
+    t = np.asarray(r.times)
+    np.testing.assert_allclose(np.asarray(r.footing_force[:, 0])[t > 1.1], F, rtol=1e-5)
+    s = np.asarray(r.footing_settlement[:, 0])[t > 1.1]
+    assert s.max() - s.min() < 1e-3 * s.max(), s
+    scene, _ = loaded(1.1)
+    with pytest.raises(jmpm.SimulationError, match="beyond the bearing capacity"):
+        jmpm.simulate(jmpm.Params(), scene)

@@ -71,7 +71,9 @@ STATUS_BITS = {
     C_NOT_POSITIVE: "gamma*dt - k/g <= 0: the pressure system is not positive definite; increase dt "
     "above k/(g*gamma) or lower the permeability",
     NEWTON_NOT_CONVERGED: "the implicit step's Newton iteration did not converge: reduce dt (or raise "
-    "solver.newton_maxiter / newton_tol)",
+    "solver.newton_maxiter / newton_tol); or the loads exceed what the soil can carry (a force-controlled "
+    "footing or a surface load beyond the bearing capacity has no quasi-static equilibrium: use "
+    "displacement control to follow the failure)",
 }
 
 
