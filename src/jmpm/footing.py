@@ -112,6 +112,7 @@ def driven_constraint(model, footing_u, t_n, dt):
     v_np1 = table_at(model.footing_times, model.footing_values, t_n + dt)
     ds = (table_integral(model.footing_times, model.footing_values, t_n + dt)
           - table_integral(model.footing_times, model.footing_values, t_n))
+    ds = jnp.where(model.footing_force_control > 0, 0.0, ds)  # (a force table: the increment is an unknown)
     w, upper, weight = driven_rows(model, footing_u)
     on = jnp.sum(w, axis=0)
     stride = spec.nx + 1
