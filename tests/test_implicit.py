@@ -372,3 +372,18 @@ def test_gradients_through_an_implicit_b_bar_run_match_finite_differences():
     fd_E = (f(4351.0, 5.52e-5) - f(4349.0, 5.52e-5)) / 2.0
     fd_k = (f(4350.0, 5.52e-5 * (1 + 1e-4)) - f(4350.0, 5.52e-5 * (1 - 1e-4))) / (2e-4 * 5.52e-5)
     np.testing.assert_allclose([float(g[0]), float(g[1])], [float(fd_E), float(fd_k)], rtol=1e-5)
+
+
+def test_graded_steps_run_in_chunks_as_in_one_run():
+    """`jmpm.simulate.simulate_chunks` (what `jmpm run` writes frame by frame) with graded implicit steps equals one
+    `simulate` call: each chunk continues the whole run's schedule.  (Before session 12 each chunk
+    restarted it, and past the first chunk its steps were empty: the run stood still.)"""
+    from jmpm.simulate import simulate_chunks
+
+    scene = jmpm.scenes.terzaghi(time_integration="implicit", dt=50.0, t_end=600.0, output_interval=50.0)
+    scene = scene.replace(solver=dataclasses.replace(scene.solver, dt_growth=1.3))
+    whole = jmpm.simulate(jmpm.Params(), scene)
+    chunks = list(simulate_chunks(jmpm.Params(), scene, frames_per_chunk=4))
+    assert len(chunks) == 3
+    settle = np.concatenate([c["settlements"] for c in chunks])
+    np.testing.assert_allclose(settle, np.asarray(whole.settlements), rtol=1e-12, atol=1e-15)

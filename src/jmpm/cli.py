@@ -114,8 +114,9 @@ def cmd_run(args):
         validate_run(params, scene)  # a refused run leaves no file behind
         io.prepare_output(args.out, overwrite=args.force, what="run file")
         writer = io.RunWriter(args.out, scene, params, mode="w", precision=precision)
-    print(f"{scene.name}: {scene.n_steps} steps of {scene.time_step:.6g} s, {scene.n_frames} frames ({precision}) -> "
-          f"{args.out}", file=sys.stderr)
+    steps = (f"{scene.n_steps} steps of {scene.time_step:.6g} s" if scene.step_schedule is None else
+             f"{scene.n_steps_taken} graded steps up to {scene.time_step:.6g} s")
+    print(f"{scene.name}: {steps}, {scene.n_frames} frames ({precision}) -> {args.out}", file=sys.stderr)
     bar = tqdm(total=scene.n_frames, initial=first, unit="frame", file=sys.stderr, dynamic_ncols=True,
                disable=not (args.progress or sys.stderr.isatty()), mininterval=0.2)
     ok = False

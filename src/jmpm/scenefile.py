@@ -312,6 +312,8 @@ def scene_from_dict(data: dict, origin: str = "<scene>") -> Scene:
             both = [k for k in table if k in kw and k in data.get(key, {})]
             if both:
                 raise ConfigError(f"{both[0]} is given both at the top and in [{key}]: keep the one in [{key}]")
+        if "time_integration" in kw:  # (before the options are checked: dt_growth etc. need the integrator)
+            solver = dict(solver, integrator=kw.pop("time_integration"))
         kw["solver"], kw["output"] = SolverOptions(**solver), OutputOptions(**output)
         kw = split_legacy(kw)  # older files: beta, cg_tol, save_fields, ... at the top
         sensors = data.get("sensors", [])

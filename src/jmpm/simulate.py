@@ -462,9 +462,13 @@ def simulate_chunks(params: Params, scene: Scene, frames_per_chunk: int = 50, *,
     frames_per_chunk = max(1, int(frames_per_chunk))
     done = int(first_frame)
     p = None
+    # one model of the whole run, cut to each chunk's intervals: its graded steps (`Model.dt_steps`) are
+    # indexed by the step count from t = 0 (a model of each chunk's length alone restarted the schedule,
+    # and past the first chunk its steps were empty)
+    whole = discretize(scene, dtype)
     while done < scene.n_frames:
         n = min(frames_per_chunk, scene.n_frames - max(done, 1))  # output intervals computed in this chunk
-        model = discretize(scene.replace(t_end=n * scene.output_interval), dtype)
+        model = dataclasses.replace(whole, n_intervals=n)
         if p is None:
             p = params.resolve(scene, model.x0_p.dtype)
             if state is None and scene.initial_state == "settled":
