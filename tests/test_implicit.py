@@ -356,24 +356,6 @@ def test_graded_steps_resolve_a_sudden_load_that_uniform_steps_miss():
     assert _graded(base, 1.3).n_steps_taken < 100
 
 
-def test_gradients_through_an_implicit_b_bar_run_match_finite_differences():
-    """B-bar in the implicit mode (its cell means read the points' initial volumes): the gradient of the
-    mean settlement with respect to E and k equals central differences.  (Until session 12 this stopped
-    under jit with a leaked tracer: the Newton solve, a custom_jvp function, closed over the model's
-    traced arrays.)"""
-    sc = jmpm.scenes.seed_column(time_integration="implicit", dt=25.0, t_end=200.0, output_interval=50.0)
-    sc = sc.replace(solver=jmpm.SolverOptions(integrator="implicit", anti_locking="bbar"))
-
-    def settle(E, k):
-        return jnp.mean(jmpm.simulate(jmpm.Params(E=E, k=k), sc).settlement)
-
-    g = jax.jit(jax.grad(settle, argnums=(0, 1)))(4350.0, 5.52e-5)
-    f = jax.jit(settle)
-    fd_E = (f(4351.0, 5.52e-5) - f(4349.0, 5.52e-5)) / 2.0
-    fd_k = (f(4350.0, 5.52e-5 * (1 + 1e-4)) - f(4350.0, 5.52e-5 * (1 - 1e-4))) / (2e-4 * 5.52e-5)
-    np.testing.assert_allclose([float(g[0]), float(g[1])], [float(fd_E), float(fd_k)], rtol=1e-5)
-
-
 def test_graded_steps_run_in_chunks_as_in_one_run():
     """`jmpm.simulate.simulate_chunks` (what `jmpm run` writes frame by frame) with graded implicit steps equals one
     `simulate` call: each chunk continues the whole run's schedule.  (Before session 12 each chunk

@@ -146,12 +146,14 @@ def test_implicit_force_controlled_footing_on_saturated_soil_consolidates_as_ter
 
 def test_gradients_through_a_force_controlled_implicit_run_match_finite_differences():
     """d(mean settlement)/d(E, k) of the loaded saturated column to 60 s, by the implicit function
-    theorem through the bordered Newton system (its transposed block solve), against central
-    differences (measured 1e-6, 3e-6: the differences' own noise)."""
+    theorem through the bordered Newton system (its transposed block solve), with B-bar, against central
+    differences (measured 1e-6, 3e-6: the differences' own noise).  (Before session 12 a gradient through
+    any implicit B-bar run stopped under jit with a leaked tracer: the Newton solve, a custom_jvp
+    function, closed over the model's traced arrays.)"""
     import jax
     import jax.numpy as jnp
 
-    sc = implicit(saturated_column_under_load(60.0), 5.0)
+    sc = implicit(saturated_column_under_load(60.0), 5.0, anti_locking="bbar")
 
     def settle(E, k):
         return jnp.mean(jmpm.simulate(jmpm.Params(E=E, k=k), sc).footing_settlement[1:, 0])
