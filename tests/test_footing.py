@@ -105,6 +105,7 @@ def strip_on_weightless_soil(h, phi, anti_locking="bbar", c=10.0, velocity=0.02,
     W, D = (2.5, 2.0) if phi == 0 else (4.0, 2.5)
     mat = jmpm.MohrCoulomb(E=1.0e4, nu=0.3, rho=1.8, cohesion=c, friction_angle=phi, dilation_angle=phi)
     t_end = settlement * B / velocity
+    W = h * round(W / h)  # the far boundary on a grid line (h = 0.2: 2.4 m)
     return jmpm.Scene(grid=jmpm.Grid(cell_size=h, shape=(round(W / h), round(D / h) + math.ceil(0.3 / h))),
                       bodies=(jmpm.Rectangle(0, 0, W, D),), material=mat, water=False,
                       walls=jmpm.Walls(left="roller", right="roller", bottom="fixed", top="free"),
