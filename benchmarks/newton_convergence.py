@@ -61,11 +61,7 @@ def history(case, steps_before, iterations=8):
                                                                              model.solver.anti_locking), has_p)
     n = seeds.shape[1]
     kind = im._solver_kind(model.integrator, n)
-    keep = jnp.maximum(setup["free_I"], setup["extend"]["mask"]).reshape(-1)
-    if setup["drive"] is not None:
-        keep = jnp.maximum(keep, setup["drive"]["mask"].reshape(-1))
-    if has_p:
-        keep = jnp.concatenate([keep, jnp.ones((spec.n_cells,), keep.dtype)])
+    keep = im.moving_unknowns(model, setup)
 
     @jax.jit
     def newton_step(x):

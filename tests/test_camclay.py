@@ -224,9 +224,9 @@ def clay_reference(times, g=9.81, n=240, dt=0.25):
     return np.array(out_s), lambda zz, i: np.interp(zz, z, out_p[i])
 
 
-@pytest.mark.slow  # CI time; the oedometer's NCL/swelling test stays
-def test_normally_consolidated_clay_consolidates_as_the_1d_solution():
-    scene = clay_under_fill(200.0)
+def _against_clay_reference(scene):
+    """Run the clay under its fill; assert settlement within 2% and pressures within 2% of the load
+    of `clay_reference` from t = 50 s on; return the result."""
     r = jmpm.simulate(jmpm.Params(), scene)
     t = np.asarray(r.times)
     check = t >= 50.0
@@ -237,22 +237,17 @@ def test_normally_consolidated_clay_consolidates_as_the_1d_solution():
     pp = np.asarray(r.pore_pressure)[check]
     err = max(np.max(np.abs(pp[i] - p_ref(z, i))) for i in range(len(s)))
     assert err < 0.02 * Q, err
+    return r
+
+
+@pytest.mark.slow  # CI time; the oedometer's NCL/swelling test stays
+def test_normally_consolidated_clay_consolidates_as_the_1d_solution():
+    _against_clay_reference(clay_under_fill(200.0))
 
 
 def test_implicit_steps_consolidate_the_clay_as_the_1d_solution():
     """The same clay under its fill in the implicit mode, 40 steps of 5 s (Newton on the Cam-Clay
     return's consistent tangent by AD): within the explicit run's tolerances of the 1-D solution
     (measured: settlement 0.31%, pressures 0.24% of the load, 3.4 Newton iterations a step, at most 5)."""
-    scene = clay_under_fill(200.0)
-    scene = scene.replace(dt=5.0, solver=jmpm.SolverOptions(integrator="implicit"))
-    r = jmpm.simulate(jmpm.Params(), scene)
-    t = np.asarray(r.times)
-    check = t >= 50.0
-    s_ref, p_ref = clay_reference(t[check])
-    s = np.asarray(r.settlement)[check] - float(r.settlement[0])
-    assert np.max(np.abs(s / s_ref - 1)) < 0.02, (s, s_ref)
-    z = scene.sensor_positions[:, 1]
-    pp = np.asarray(r.pore_pressure)[check]
-    err = max(np.max(np.abs(pp[i] - p_ref(z, i))) for i in range(len(s)))
-    assert err < 0.02 * Q, err
+    r = _against_clay_reference(clay_under_fill(200.0).replace(dt=5.0, solver=jmpm.SolverOptions(integrator="implicit")))
     assert r.cg_iterations_per_step < 6, r.cg_iterations_per_step

@@ -659,6 +659,19 @@ def _residual(params, model, state, setup, x):
     return jnp.concatenate(parts), jnp.stack(scales), aux
 
 
+def moving_unknowns(model, setup):
+    """1 on the unknowns a Newton step may change, 0 on the fixed and massless node components: those
+    stay exactly zero (their rows are the identity; the LU's rounding would leave ~1e-28 m there,
+    enough for a point on a wall to count as off the grid).  Free, thin (following) and footing-driven
+    node components, the cell pressures and the footings' increments move."""
+    keep = jnp.maximum(setup["free_I"], setup["extend"]["mask"])
+    if setup["drive"] is not None:
+        keep = jnp.maximum(keep, setup["drive"]["mask"])
+    keep = keep.reshape(-1)
+    n_rest = _n_main(model) - keep.shape[0] + (model.footing_w.shape[0] if model.footing_unknowns else 0)
+    return jnp.concatenate([keep, jnp.ones((n_rest,), keep.dtype)])
+
+
 def _n_main(model) -> int:
     """Unknowns before the footings' increments: du (2 n_nodes) and the cell pressures."""
     return 2 * model.spec.n_nodes + (model.spec.n_cells if _has_pressure(model) else 0)
@@ -722,8 +735,7 @@ def _advance(integrator: ImplicitQuasiStatic, params: Params, model: Model, stat
     spec = model.spec
     sg = jax.lax.stop_gradient
     has_p = _has_pressure(model)
-    n_unknowns = 2 * spec.n_nodes + (spec.n_cells if has_p else 0)
-    kind = _solver_kind(integrator, n_unknowns)
+    kind = _solver_kind(integrator, _n_main(model))
     seeds, cols, valid = jacobian_pattern(spec.nx, spec.ny, node_reach(model.solver.shape_functions,
                                                                       model.solver.anti_locking), has_p)
     dtype = state.u_p.dtype
@@ -731,16 +743,8 @@ def _advance(integrator: ImplicitQuasiStatic, params: Params, model: Model, stat
 
     setup = _setup(params, model, state)
     dt = setup["dt"]
-    # fixed and massless components stay exactly zero (their rows are the identity; the LU's rounding
-    # would leave ~1e-28 m there, enough for a point on a wall to count as off the grid)
-    keep = jnp.maximum(sg(setup["free_I"]), sg(setup["extend"]["mask"])).reshape(-1)  # (thin ones follow)
-    if setup["drive"] is not None:  # (and the footings' driven ones move with them)
-        keep = jnp.maximum(keep, sg(setup["drive"]["mask"]).reshape(-1))
-    if has_p:
-        keep = jnp.concatenate([keep, jnp.ones((spec.n_cells,), dtype)])
+    keep = sg(moving_unknowns(model, setup))
     n_f = model.footing_w.shape[0] if model.footing_unknowns else 0
-    if n_f:
-        keep = jnp.concatenate([keep, jnp.ones((n_f,), dtype)])
 
     structure = sg(_structure(spec, setup))
 
