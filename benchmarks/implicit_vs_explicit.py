@@ -4,13 +4,16 @@ against each other.
     python benchmarks/implicit_vs_explicit.py [--scenes seed_column strip_footing bank_load] [--t-end T]
 
 Each scene at its defaults (0.5 m cells, 2 x 2 points): explicit at its stable dt (`mpm_dt`), implicit at
-dt = 5 s (10 s for seed_column); over the frames after the first tenth of the loading, the largest
+dt = 5 s (10 s for seed_column) in uniform steps and in graded ones (``--growth``, `SolverOptions.dt_growth`:
+after t = 0 and each kink of a load history the steps restart small and grow to that dt); over the
+frames after the first tenth of the loading, the largest
 settlement error of every gauge against the FEM (relative; bank_load's crest against the load gauge's
 settlement, as in the tests), the largest pore-pressure difference over the load, and the same two
 between the modes.  Wall times include compilation.  One JSON line per scene.
 """
 
 import argparse
+import dataclasses
 import json
 import time
 
@@ -37,6 +40,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--scenes", nargs="+", default=["seed_column", "strip_footing", "bank_load"])
     ap.add_argument("--t-end", type=float, default=None)
+    ap.add_argument("--growth", type=float, default=1.3, help="dt_growth of the graded implicit run")
     args = ap.parse_args()
     for name in args.scenes:
         base = getattr(jmpm.scenes, name)()
@@ -44,9 +48,10 @@ def main():
         ref = load_reference(reference_path(name))
         q, _ = load_scale(base)
         runs, walls = {}, {}
-        for mode, scene in (("explicit", base.replace(dt=mpm_dt(base), t_end=t_end)),
-                            ("implicit", base.replace(time_integration="implicit", dt=IMPLICIT_DT.get(name, 5.0),
-                                                      t_end=t_end))):
+        implicit = base.replace(time_integration="implicit", dt=IMPLICIT_DT.get(name, 5.0), t_end=t_end)
+        graded = implicit.replace(solver=dataclasses.replace(implicit.solver, dt_growth=args.growth))
+        for mode, scene in (("explicit", base.replace(dt=mpm_dt(base), t_end=t_end)), ("implicit", implicit),
+                            ("implicit_graded", graded)):
             t0 = time.perf_counter()
             runs[mode] = jmpm.simulate(jmpm.Params(), scene)
             walls[mode] = round(time.perf_counter() - t0, 1)
@@ -61,10 +66,11 @@ def main():
         for m in runs:
             out[f"{m}_vs_fem_settlement_pct"] = errors(s[m], s_fem, crest)
             out[f"{m}_vs_fem_dp_pct_of_q"] = round(100 * float(np.abs(p[m] - p_fem).max()) / q, 3)
-        out["implicit_vs_explicit_settlement_pct"] = errors(s["implicit"], s["explicit"], crest)
-        out["implicit_vs_explicit_pct_of_final"] = round(
-            100 * float(np.max(np.abs(s["implicit"] - s["explicit"]) / np.abs(s["explicit"][-1:, :1]))), 3)
-        out["implicit_vs_explicit_dp_pct_of_q"] = round(100 * float(np.abs(p["implicit"] - p["explicit"]).max()) / q, 3)
+        for m in ("implicit", "implicit_graded"):
+            out[f"{m}_vs_explicit_settlement_pct"] = errors(s[m], s["explicit"], crest)
+            out[f"{m}_vs_explicit_pct_of_final"] = round(
+                100 * float(np.max(np.abs(s[m] - s["explicit"]) / np.abs(s["explicit"][-1:, :1]))), 3)
+            out[f"{m}_vs_explicit_dp_pct_of_q"] = round(100 * float(np.abs(p[m] - p["explicit"]).max()) / q, 3)
         print(json.dumps(out), flush=True)
 
 

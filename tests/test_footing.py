@@ -27,9 +27,11 @@ def column_under_footing(velocity, strain, h=0.5, rough=False):
 
 def test_footing_over_a_whole_column_gives_the_oedometric_force():
     """Pushed to 10% strain (the base crosses cells): the settlement is the prescribed one, and the
-    force (the mean over each output interval) converges to W M ln(H / (H - s)), the rate law's 1D
-    limit, under refinement.  (The driven node row changes as the base passes the middle of a
-    cell; the force of single steps then jumps: `jmpm.footing`.)"""
+    force (the mean over each output interval) is W M ln(H / (H - s)), the rate law's 1D limit,
+    within the ringing of the push at every cell size: the footing's push is spread over its base
+    cell's two nodes as the base's interpolation, so a uniform stress under it is an equilibrium
+    wherever the base is (`jmpm.footing`; measured: median 0.74 / 0.77%, worst 1.6% at h = 0.5 /
+    0.25 m; with one driven node per column 4.7 / 1.3%, worst 7.2 / 4.6%)."""
     velocity, strain = 0.04, 0.1
     median, worst = [], []
     for h in (0.5, 0.25):
@@ -44,7 +46,7 @@ def test_footing_over_a_whole_column_gives_the_oedometric_force():
         err = np.abs(F[late] / expected[late] - 1)
         median.append(np.median(err))
         worst.append(err.max())
-    assert median[1] < 0.5 * median[0] and median[1] < 0.02 and worst[1] < worst[0] < 0.1, (median, worst)
+    assert max(median) < 0.01 and max(worst) < 0.02, (median, worst)
 
 
 def test_force_controlled_footing_over_a_whole_column_settles_as_the_oedometer():
@@ -98,10 +100,16 @@ def test_footing_inputs_are_checked():
         sc.replace(footings=(jmpm.RigidFooting(0.1, 0.2, velocity=0.01),))
 
 
-def strip_on_weightless_soil(h, phi, anti_locking="bbar", c=10.0, velocity=0.02, settlement=0.04):
+def strip_on_weightless_soil(h, phi, anti_locking="bbar", c=10.0, velocity=0.02, settlement=None):
     """Half model of a smooth rigid strip B = 1 m wide on weightless, dry Mohr-Coulomb soil
-    (associated flow), pushed down to `settlement` / B."""
+    (associated flow), pushed down to `settlement` / B: by default just past the knee of the
+    load-settlement curve, where the mechanism has formed (0.02 B on Tresca soil, 0.035 B with
+    phi = 20: its elastic settlement to failure is larger).  Beyond the knee the force keeps rising
+    (measured ~1.1 (2 + pi) c per unit s / B on Tresca soil at h = B/10 and B/20 alike: the large
+    deformation's geometric hardening, which Prandtl's small-strain solution leaves out)."""
     B = 1.0
+    if settlement is None:
+        settlement = 0.02 if phi == 0 else 0.035
     W, D = (2.5, 2.0) if phi == 0 else (4.0, 2.5)
     mat = jmpm.MohrCoulomb(E=1.0e4, nu=0.3, rho=1.8, cohesion=c, friction_angle=phi, dilation_angle=phi)
     t_end = settlement * B / velocity
@@ -127,36 +135,43 @@ def n_c(phi):
     return (n_q - 1) / t
 
 
-def test_prandtl_tresca_with_and_without_anti_locking():
-    """Smooth strip on weightless Tresca soil: (2 + pi) s_u within 5% with B-bar; without it the
-    isochoric plastic flow locks and the capacity comes out higher, further from Prandtl."""
-    c = 10.0
-    q_bbar = bearing_capacity(strip_on_weightless_soil(0.1, 0.0, "bbar"))
-    q_none = bearing_capacity(strip_on_weightless_soil(0.1, 0.0, "none"))
-    ref = n_c(0.0) * c
-    assert abs(q_bbar / ref - 1) < 0.05, q_bbar / ref
-    assert q_none / ref - 1 > abs(q_bbar / ref - 1), (q_none / ref, q_bbar / ref)
+def test_prandtl_tresca_converges_from_above_and_locks_without_anti_locking():
+    """Smooth strip on weightless Tresca soil: the capacity comes out above (2 + pi) s_u and the
+    excess halves from h = B/4 to B/10 (measured +16.3% / +7.8%: the footing's edge sits on a node,
+    whose velocity the soil of the next cell partly follows, an excess of order h); without B-bar the
+    isochoric plastic flow locks and the capacity comes out higher still (+18.7% at B/10)."""
+    ref = n_c(0.0) * 10.0
+    e = {h: bearing_capacity(strip_on_weightless_soil(h, 0.0, "bbar")) / ref - 1 for h in (0.25, 0.1)}
+    assert 0 < e[0.1] < 0.6 * e[0.25] and e[0.1] < 0.1, e
+    e_none = bearing_capacity(strip_on_weightless_soil(0.1, 0.0, "none")) / ref - 1
+    assert e_none > e[0.1], (e_none, e[0.1])
 
 
-def test_prandtl_c_phi_within_8_percent_and_closer_on_a_finer_grid():
+def test_prandtl_c_phi_converges_from_above():
     """Smooth strip on weightless c-phi soil, phi = 20 degrees, associated flow: c N_c with
-    N_c = (N_q - 1) cot phi = 14.83 (Prandtl-Reissner).  Measured (B-bar with its consistent
-    forces): +14% at h = B/4, +5.2% at h = B/10; at B/20 +1.6% at s = 0.033 B, after which that run
-    stops with NaN (points squeezed out at the footing's corner fly off the weightless soil).  Before
-    the forces were made the transpose of the B-bar strain this run blew up after a peak 15% low."""
-    c, phi = 10.0, 20.0
-    ref = n_c(phi) * c
-    coarse = bearing_capacity(strip_on_weightless_soil(0.25, phi)) / ref - 1
-    fine = bearing_capacity(strip_on_weightless_soil(0.1, phi)) / ref - 1
-    assert abs(fine) < 0.08, fine
-    assert abs(fine) < abs(coarse), (fine, coarse)
+    N_c = (N_q - 1) cot phi = 14.83 (Prandtl-Reissner), read at s = 0.035 B, past the knee.
+    Measured: +17.4% at h = B/4, +9.1% at h = B/10 (with one driven node per column, the force's
+    largest value to 0.04 B: +14% and +5.2%, its curve stepping where the driven row changed)."""
+    ref = n_c(20.0) * 10.0
+    e = {h: bearing_capacity(strip_on_weightless_soil(h, 20.0)) / ref - 1 for h in (0.25, 0.1)}
+    assert 0 < e[0.1] < 0.6 * e[0.25] and e[0.1] < 0.12, e
 
 
 @pytest.mark.slow
-def test_prandtl_error_shrinks_with_refinement():
+def test_prandtl_error_shrinks_with_refinement_and_the_curve_has_no_steps():
+    """h = B/4, B/10, B/20 (the edge on a node each time), Tresca: the excess shrinks by at least a
+    quarter per refinement (measured +16.3 / +7.8 / +5.0%), and at B/20 pushed to 0.06 B the force never
+    falls between frames by more than 1% of Prandtl's nor rises by more than 2% once the mechanism has
+    formed (with one driven node per column it stepped up 5-9% as the driven row changed, at s = 0.025 B)."""
     ref = n_c(0.0) * 10.0
-    errors = [abs(bearing_capacity(strip_on_weightless_soil(h, 0.0, "bbar")) / ref - 1) for h in (0.2, 0.1, 0.05)]
-    assert errors[2] < errors[1] < errors[0], errors
+    errors = [bearing_capacity(strip_on_weightless_soil(h, 0.0, "bbar")) / ref - 1 for h in (0.25, 0.1, 0.05)]
+    assert 0 < errors[2] < 0.75 * errors[1] < 0.75**2 * errors[0], errors
+    sc = strip_on_weightless_soil(0.05, 0.0, "bbar", settlement=0.06)
+    r = jmpm.simulate(jmpm.Params(), sc.replace(output_interval=sc.t_end / 40))
+    q = np.asarray(r.footing_force[:, 0]) / 0.5 / ref
+    s = np.asarray(r.footing_settlement[:, 0])
+    jumps = np.diff(q)[s[1:] > 0.02]
+    assert jumps.min() > -0.01 and jumps.max() < 0.02, (jumps.min(), jumps.max())
 
 
 def test_scene_files_and_run_files_carry_footings_and_mohr_coulomb(tmp_path):

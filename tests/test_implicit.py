@@ -28,12 +28,16 @@ def _small_2d(**solver):
         solver=jmpm.SolverOptions(integrator="implicit", **solver))
 
 
-@pytest.mark.parametrize("shape_functions, anti_locking",
-                         [("gimp", "bbar"), pytest.param("linear", "none", marks=pytest.mark.slow)])
-def test_coloured_jacobian_is_the_dense_jacobian(shape_functions, anti_locking):
+@pytest.mark.parametrize("shape_functions, anti_locking, footing",
+                         [("gimp", "bbar", False), ("gimp", "bbar", True),
+                          pytest.param("linear", "none", False, marks=pytest.mark.slow)])
+def test_coloured_jacobian_is_the_dense_jacobian(shape_functions, anti_locking, footing):
     # after a few steps (plastic points, moved points, pressures): the compressed columns by one jvp per
-    # colour, put back in place, equal jax.jacfwd of the residual
+    # colour, put back in place, equal jax.jacfwd of the residual; with a rigid footing (its columns' free
+    # nodes take a share of the driven nodes' forces: one node further)
     scene = _small_2d(shape_functions=shape_functions, anti_locking=anti_locking)
+    if footing:
+        scene = scene.replace(loads=(), footings=(jmpm.RigidFooting(0.0, 2.0, velocity=0.05),))
     model = discretize(scene)
     params = jmpm.Params().resolve(scene, jnp.float64)
     state = initial_state(params, model)
@@ -43,7 +47,7 @@ def test_coloured_jacobian_is_the_dense_jacobian(shape_functions, anti_locking):
     assert int(state.status) == 0
     assert float(jnp.max(state.law["eq_plastic_strain"])) > 0  # the tangent is an elasto-plastic one somewhere
     seeds, cols, valid = implicit.jacobian_pattern(model.spec.nx, model.spec.ny,
-                                                   implicit.node_reach(shape_functions, anti_locking), True)
+                                                   implicit.node_reach(shape_functions, anti_locking, footing), True)
 
     @jax.jit
     def both(state):
@@ -70,6 +74,26 @@ def test_dense_and_sparse_solvers_agree():
     np.testing.assert_allclose(runs[0].settlements, runs[1].settlements, rtol=1e-9, atol=1e-12)
     # (the two stop at different iterates within the Newton tolerance, 1e-8 of the residual)
     np.testing.assert_allclose(runs[0].final.p_E, runs[1].final.p_E, rtol=1e-6, atol=1e-9)
+
+
+def test_newton_linear_auto_picks_the_chord_for_elasticity_and_krylov_for_plastic_laws():
+    pick = implicit.newton_linear_for
+    integ = implicit.ImplicitQuasiStatic()
+    assert pick(integ, jmpm.Material().law) == "direct"
+    assert pick(integ, jmpm.MohrCoulomb(cohesion=5.0).law) == "gmres"
+    assert pick(dataclasses.replace(integ, newton_linear="direct"), jmpm.MohrCoulomb(cohesion=5.0).law) == "direct"
+    with pytest.raises(ConfigError, match="newton_linear"):
+        jmpm.SolverOptions(newton_linear="cg")
+
+
+def test_newton_krylov_and_chord_steps_reach_the_same_solution():
+    # plastic points and pressures (the small block of the Jacobian test): both iterations stop within
+    # the Newton tolerance of the same solution
+    runs = [jmpm.simulate(jmpm.Params(), _small_2d(newton_linear=m)) for m in ("gmres", "direct")]
+    assert float(np.max(runs[0].final.law["eq_plastic_strain"])) > 0
+    np.testing.assert_allclose(runs[0].settlements, runs[1].settlements, rtol=1e-8, atol=1e-12)
+    np.testing.assert_allclose(runs[0].final.p_E, runs[1].final.p_E, rtol=1e-6, atol=1e-9)
+    assert runs[0].cg_iterations_per_step <= runs[1].cg_iterations_per_step
 
 
 @pytest.fixture(scope="module")

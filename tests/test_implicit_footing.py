@@ -23,8 +23,10 @@ def implicit(scene, dt, **solver):
 
 def test_implicit_footing_over_a_whole_column_gives_the_oedometric_force():
     """Pushed to 10% strain in 100 steps (the base crosses two cells): the settlement is the
-    prescribed one and the force is W M ln(H / (H - s)) within the explicit test's bounds at this
-    cell size (measured: median 1.6%, worst 4.4%; explicit 1.3%, 4.6%)."""
+    prescribed one and the force is W M ln(H / (H - s)) to the Newton tolerance's order: the push
+    spread over the base cell's two nodes makes the uniform stress an equilibrium wherever the base
+    is (measured: median 2e-6, worst 0.05%, at h = 0.5 and 0.125 m too; with one driven node per
+    column 1.6% and 4.4%)."""
     sc = column_under_footing(0.04, 0.1, h=0.25)
     r = jmpm.simulate(jmpm.Params(), implicit(sc, sc.t_end / 100))
     t = np.asarray(r.times)
@@ -35,32 +37,62 @@ def test_implicit_footing_over_a_whole_column_gives_the_oedometric_force():
     expected = sc.material.constrained_modulus * np.mean(np.log(4.0 / (4.0 - 0.04 * tau)), axis=1)
     F = np.asarray(r.footing_force[1:, 0])
     err = np.abs(F / expected - 1)
-    assert np.median(err) < 0.02 and err.max() < 0.1, (np.median(err), err.max())
+    assert np.median(err) < 1e-4 and err.max() < 2e-3, (np.median(err), err.max())
     # linear elasticity: a few Newton iterations a step (the matrix lagged; rebuilt where the driven row changes)
     assert r.cg_iterations_per_step < 4, r.cg_iterations_per_step
 
 
 def test_implicit_prandtl_tresca_equals_the_explicit_capacity():
     """Weightless Tresca soil, associated flow, B-bar, h = B/4: the implicit run's bearing capacity in 16
-    steps equals the explicit run's within 0.5% (measured 0.06%; both +11.8% of (2 + pi) s_u at this
-    cell size, the explicit +3.1% at h = B/10 is a test of tests/test_footing.py), Newton converging in
-    every step on the elasto-plastic AD tangent (measured 4.2 iterations a step, at most 6)."""
+    steps equals the explicit run's within 0.5% (measured 0.37%; implicit +15.9%, explicit +16.3% of
+    (2 + pi) s_u at this cell size: the footings' push is spread over the base cell's two nodes in both
+    modes, `jmpm.footing`), Newton converging in every step on the elasto-plastic AD tangent (measured
+    2.9 iterations a step)."""
     coarse = strip_on_weightless_soil(0.25, 0.0)
     r = jmpm.simulate(jmpm.Params(), implicit(coarse, coarse.t_end / 16))
     q_imp = float(np.max(np.asarray(r.footing_force[:, 0]))) / 0.5
-    assert float(np.max(np.asarray(r.final.law["eq_plastic_strain"]))) > 0.1  # a mechanism formed
-    assert r.cg_iterations_per_step < 10, r.cg_iterations_per_step
+    assert float(np.max(np.asarray(r.final.law["eq_plastic_strain"]))) > 0.02  # a mechanism formed (0.05 measured)
+    assert r.cg_iterations_per_step < 6, r.cg_iterations_per_step
     q_exp = bearing_capacity(coarse)
     assert abs(q_imp / q_exp - 1) < 5e-3, (q_imp, q_exp)
 
 
 @pytest.mark.slow  # CI time: the explicit-implicit equality at h = B/4 and the explicit Prandtl at B/10 stay
-def test_implicit_prandtl_tresca_within_5_percent():
-    """h = B/10 in 32 steps: within 5% of (2 + pi) s_u (measured +2.98%; the explicit run +3.08%); 11.5
-    Newton iterations a step on the lagged sparse matrix, at most 23; 22 s."""
+def test_implicit_prandtl_tresca_at_b_over_10_as_the_explicit_run():
+    """h = B/10 in 32 steps: +7.6% of (2 + pi) s_u, the explicit run's +7.8% within 1% (measured 0.24%);
+    3.3 Newton iterations a step (with one driven node per column: 11.5)."""
     fine = strip_on_weightless_soil(0.1, 0.0)
-    q = bearing_capacity(implicit(fine, fine.t_end / 32))
-    assert abs(q / (n_c(0.0) * 10.0) - 1) < 0.05, q
+    r = jmpm.simulate(jmpm.Params(), implicit(fine, fine.t_end / 32))
+    q = float(np.max(np.asarray(r.footing_force[:, 0]))) / 0.5
+    assert abs(q / bearing_capacity(fine) - 1) < 0.01, q
+    assert 0 < q / (n_c(0.0) * 10.0) - 1 < 0.1, q
+    assert r.cg_iterations_per_step < 6, r.cg_iterations_per_step
+
+
+def test_newton_krylov_follows_a_c_phi_mechanism_in_fewer_iterations_than_the_chord():
+    """c-phi 20 Prandtl at h = B/4 in 16 steps: plastic laws take Newton-Krylov steps by default
+    (`jmpm.implicit.newton_linear_for`: GMRES on the exact Jacobian's products, preconditioned by the
+    lagged matrix); the chord iteration with that matrix ("direct") reaches the same capacity in three
+    times the iterations (measured 3.8 against 12.1 a step, pushed to 0.04 B)."""
+    sc = strip_on_weightless_soil(0.25, 20.0)
+    runs = {m: jmpm.simulate(jmpm.Params(), implicit(sc, sc.t_end / 16, newton_linear=m)) for m in ("auto", "direct")}
+    q = {m: float(np.max(np.asarray(r.footing_force[:, 0]))) for m, r in runs.items()}
+    assert abs(q["auto"] / q["direct"] - 1) < 1e-7, q
+    its = {m: float(r.cg_iterations_per_step) for m, r in runs.items()}
+    assert its["auto"] < 5 and its["direct"] > 2 * its["auto"], its
+
+
+@pytest.mark.slow  # CI: the h = B/4 comparison above
+def test_newton_krylov_on_c_phi_prandtl_at_b_over_10():
+    """h = B/10 in 32 steps to 0.04 B: Newton-Krylov 4.4 iterations a step, the chord 11.3 (measured; with one
+    driven node per column the chord failed after the peak), the same capacity, +8.0% of c N_c; 50 / 86 s."""
+    fine = strip_on_weightless_soil(0.1, 20.0, settlement=0.04)
+    runs = {m: jmpm.simulate(jmpm.Params(), implicit(fine, fine.t_end / 32, newton_linear=m)) for m in ("auto", "direct")}
+    q = {m: float(np.max(np.asarray(r.footing_force[:, 0]))) / 0.5 for m, r in runs.items()}
+    assert abs(q["auto"] / q["direct"] - 1) < 1e-6, q
+    assert 0 < q["auto"] / (n_c(20.0) * 10.0) - 1 < 0.12, q
+    its = {m: float(r.cg_iterations_per_step) for m, r in runs.items()}
+    assert its["auto"] < 0.6 * its["direct"], its
 
 
 def saturated_column_under_footing():

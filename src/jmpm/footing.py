@@ -1,22 +1,34 @@
-"""Rigid footings under displacement control: prescribed nodal velocities and their reaction.
+"""Rigid footings: the soil under the base moved with the footing, and the force it takes.
 
-A `jmpm.RigidFooting` prescribes the velocity of grid nodes under it (the vertical component, and
-the horizontal one, zero, for a rough footing): in each of its columns one node of the cell its
-base is in now (y_base = y_0 - settlement), the one nearer to the base, driven so that the
-velocity interpolated at the base is the footing's (`driven_motion`); the other node keeps its
-own.  The soil surface under the footing then moves with it wherever the base is in the cell.
-Driven components are treated like fixed ones in the step (no mass inverse: the pressure solve
-sees them as boundary velocities) but carry the driven velocity, with a constant acceleration
-over the step.  The footing force is the reaction of the driven nodes,
--sum_I (m_I a_I - (f_I + (G p)_I))_y over them [kN/m], compression positive.
+A `jmpm.RigidFooting` moves the soil under it through the grid nodes of the cell its base is in
+now (y_base = y_0 - settlement, at the fraction xi between the cell's lower node row and its upper
+one): in each of its columns the two nodes of that cell move so that the displacement increment
+interpolated at the base is the footing's, xi du_u + (1 - xi) du_l = -ds (vertically; under a rough
+footing the nearer node is also held horizontally), and the footing's force on them is one push
+lambda per column at the base, spread as the base's interpolation weights (xi lambda on the upper
+node, (1 - xi) lambda on the lower): the Lagrange multiplier of that constraint.  The explicit step
+solves it per column (`pair_motion`: both nodes then prescribed for the step, so the pressure solve
+sees their velocities); the implicit step holds the constraint in the nearer node's row and adds
+the other node's share to that node's force balance (`driven_constraint`; `jmpm.implicit`).  The
+footing force is the sum of the lambdas [kN/m], compression positive.
 
-Measured alternatives (`tests/test_footing.py` cases): prescribing the velocity of the initial
-surface row only, the surface lags behind the footing once it has moved down and the lag is
-frozen in when the row changes (-10% in the force of an oedometric column at 10% strain);
-prescribing both rows of the cell makes the slice under the base rigid (+15% on Prandtl's bearing
-capacity at h = B / 10); a point force at the base shared by both rows (a velocity constraint)
-gave +12% on Prandtl at h = B / 10.  The driven row changes when the base passes the middle of a
-cell: the force then jumps for a few steps (up to 10% on the oedometric column).
+Why this distribution (measured; `tests/test_footing.py`, `tests/test_implicit_footing.py`): with
+only the nearer node driven and the other one free, the soil between the base and the free node
+must carry the whole push through the driven node's small weight: while the driven node is above
+the base (xi > 1/2) that slice is loaded by q / xi, once the nearer node is the lower one the free
+node above the base is a free surface over compressed soil and the slice unloads.  An oedometric
+column's force was then off by 4.7 / 1.3 / 0.9% (median) at h = 0.5 / 0.25 / 0.125 m, and on
+Prandtl's strip the force stepped up by 5-9% each time the driven row changed (h = B/20) while its
+first plateau, +0.3%, came from two errors cancelling (the overloaded slice yielding early against the
+footing edge's excess below).  With the push spread as the interpolation, a
+uniform stress under the base is an equilibrium: the implicit column's force is W M ln(H/(H - s))
+to 0.05% at every cell size (the explicit one: median 0.8%, worst 1.6%, the ringing of its push), and Prandtl's force
+rises smoothly with the settlement, its excess shrinking with the cell (+7.4 / +4.6% at s = 0.018 B,
+h = B/10, B/20: the footing's edge on a node, whose velocity the next cell's soil partly follows).
+
+Earlier alternatives, measured: prescribing the velocity of the initial surface row only (the
+surface lags, -10% on the oedometric column); prescribing both rows at the footing's velocity (the
+slice under the base rigid, +15% on Prandtl at h = B/10).
 """
 
 from __future__ import annotations
@@ -32,7 +44,7 @@ def footing_arrays(scene, spec) -> dict:
     (n_f, n_tab) the velocity [m/s] or force [kN/m] tables [s], ``footing_force_control`` (n_f,)
     1 where the table is a force, ``footing_stiffness`` (n_f,) [kN/m per m] an upper bound of the
     soil's stiffness against the footing's settlement: the stiffest material's undrained constrained
-    modulus (M + Kf / n with pore water) over the footing's width and one cell's depth (`driven_motion`)."""
+    modulus (M + Kf / n with pore water) over the footing's width and one cell's depth (`pair_motion`)."""
     n_f = len(scene.footings)
     w = np.zeros((n_f, spec.n_nodes))
     row0, rough = np.zeros(n_f), np.zeros(n_f)
@@ -81,7 +93,8 @@ def table_integral(times, values, t):
 
 
 def driven_rows(model, footing_u):
-    """Each footing's driven row (`driven_motion`): (w (n_f, n_nodes) 1 on its driven nodes, upper
+    """Each footing's nearer row (the implicit step's constraint rows, a rough footing's held nodes): (w
+    (n_f, n_nodes) 1 on its driven nodes, upper
     (n_f,) True where the driven row is the upper one of the base's cell, weight (n_f,) >= 1/2 the
     driven row's interpolation weight at the base)."""
     spec, dtype = model.spec, model.footing_w.dtype
@@ -98,11 +111,12 @@ def driven_rows(model, footing_u):
 
 def driven_constraint(model, footing_u, t_n, dt):
     """The footings' constraints on the implicit step's displacement increment du (the quasi-static
-    form of `driven_motion`): on each driven node I, w_I du_I,y + (1 - w_I) du_J,y = -ds_f, J the
+    form of `pair_motion`): on each driven node I, w_I du_I,y + (1 - w_I) du_J,y = -ds_f, J the
     other node of its column in the base's cell, so that the increment interpolated at the base is
     the footing's settlement increment ds_f = the integral of its rate over [t_n, t_n + dt]
     (`table_integral`: exact, whatever table points the step holds); du_I,x = 0 under a rough
-    footing.  The other node keeps its own force balance.
+    footing.  The other node's force balance takes the share (1 - w_I) / w_I of the driven node's
+    push (`jmpm.implicit`: the module docstring's Lagrange multiplier, eliminated).
 
     Returns dict: w (n_f, n_nodes) the driven nodes; mask (n_nodes, 2) 1 on the constrained
     components; weight_I (n_nodes,) w_I (1 elsewhere); other_I (n_nodes,) int32 J; target_I
@@ -126,63 +140,77 @@ def driven_constraint(model, footing_u, t_n, dt):
                 ds=ds, v_np1=v_np1)
 
 
-def driven_motion(model, step_count, footing_u, v_I, m_I=None, footing_v=None, reaction=None):
-    """The nodes the footings drive in the step from t^n = step_count dt, and their motion.
-
-    Each footing's base is at grid height b = row0 - u / h (u its settlement), in the cell between
-    rows lo = floor(b) and lo + 1 at the fraction xi = b - lo.  The row nearer to the base is
-    driven with the velocity that makes the interpolated velocity at the base the footing's,
-    v_drive = (v_f - (1 - w) v_other) / w (w >= 1/2 its weight at the base: 1 - xi or xi), the
-    other row keeping its own velocity v_other (from the momentum at t^n).
+def base_pairs(model, step_count, footing_u, m_I, footing_v=None, reaction=None):
+    """The explicit step's footing constraints (module docstring): in each footing column the two nodes
+    of the cell the base is in (rows lo and lo + 1, the base at the fraction xi between them), whose
+    displacement increments must interpolate to the footing's at the base, xi du_u + (1 - xi) du_l = -ds,
+    pushed by lambda per column spread as (xi, 1 - xi) (`pair_accelerations`; the pressure solve
+    carries the same constraint, `jmpm.pressure.PressureSystem.pairs`).
 
     A force-controlled footing's rate is its own: v_f^{n+1} = v_f^n + dt (F(t^{n+1}) - R^{n-1}) / m*,
-    m* = 2 sum of the driven nodes' masses, at least K dt^2 (K = `footing_stiffness`), R^{n-1} the
+    m* = 2 sum of the nearer nodes' masses, at least K dt^2 (K = `footing_stiffness`: on saturated soil
+    the undrained stiffness would otherwise need steps 10-20x below the skeleton's), R^{n-1} the
     reaction of the step before (`RigidFooting`).
 
-    Args:
-        model: the `Model`; step_count: int32 steps taken; footing_u: (n_f,) settlements [m];
-        v_I: (n_nodes, 2) nodal velocities from the momentum [m/s]; m_I: (n_nodes,) nodal masses
-        [Mg], footing_v: (n_f,) rates [m/s] and reaction: (n_f,) last reactions [kN/m] (force control).
-
-    Returns:
-        (w (n_f, n_nodes) 1 on each footing's driven nodes, mask (n_nodes, 2) 1 where prescribed,
-        v^n (n_nodes, 2), a (n_nodes, 2), v_f^n (n_f,), v_f^{n+1} (n_f,)) (settlement rates
-        [m/s] positive downward; nodal velocities with y up).
+    Returns (pairs, v_f^n (n_f,), v_f^{n+1} (n_f,)) [m/s, positive down]; pairs: dict of node arrays
+    on (n_nodes,) 1 on each column's lower node, xi (n_nodes,) the base's fraction there, ds (n_nodes,)
+    the step's settlement increment there [m], and w_lo (n_f, n_nodes) each footing's lower nodes.
     """
     spec, dt = model.spec, model.dt
     dtype = model.footing_w.dtype
     t_n = step_count.astype(dtype) * dt
     v_n = table_at(model.footing_times, model.footing_values, t_n)
     v_np1 = table_at(model.footing_times, model.footing_values, t_n + dt)
-    w, upper, weight = driven_rows(model, footing_u)
-    if m_I is not None:  # force control: the footing's own rate from its force balance
+    if reaction is not None:  # force control: the footing's own rate from its force balance
+        w_near, _, _ = driven_rows(model, footing_u)
         ctrl = model.footing_force_control > 0
-        # twice the driven nodes' mass, and at least what keeps this explicit update of the footing stable
-        # against the soil's stiffness K (dt < 2 sqrt(m*/K), with a factor 2 to spare): on saturated soil the
-        # undrained stiffness (Kf / n) would otherwise need steps 10-20x below the skeleton's
-        m_star = jnp.maximum(2.0 * (w @ m_I), model.footing_stiffness * dt**2)
-        force_np1 = v_np1  # the table holds the force [kN/m]
+        m_star = jnp.maximum(2.0 * (w_near @ m_I), model.footing_stiffness * dt**2)
         v_n = jnp.where(ctrl, footing_v, v_n)
-        v_np1 = jnp.where(ctrl, footing_v + dt * (force_np1 - reaction) / jnp.where(m_star > 0, m_star, 1.0), v_np1)
-    # the other row's vertical velocity, seen from each driven node (one row below or above)
-    stride = spec.nx + 1
-    vy = v_I[:, 1]
-    below = jnp.concatenate([jnp.zeros((stride,), vy.dtype), vy[:-stride]])
-    above = jnp.concatenate([vy[stride:], jnp.zeros((stride,), vy.dtype)])
-    on = jnp.sum(w, axis=0)  # 1 on driven nodes
-    v_other = jnp.where((w.T @ upper.astype(dtype)) > 0, below, above)
-    weight_I = w.T @ weight + (1.0 - on)  # 1 away from the footings
-    vy_n = on * (-(w.T @ v_n) - (1.0 - weight_I) * v_other) / weight_I
-    vy_np1 = on * (-(w.T @ v_np1) - (1.0 - weight_I) * v_other) / weight_I
-    mask = jnp.stack([w.T @ model.footing_rough, on], axis=1)
-    v_pres = jnp.stack([jnp.zeros_like(vy_n), vy_n], axis=1)
-    a_pres = jnp.stack([jnp.zeros_like(vy_n), (vy_np1 - vy_n) / dt], axis=1)
-    return w, mask, v_pres, a_pres, v_n, v_np1
+        v_np1 = jnp.where(ctrl, footing_v + dt * (v_np1 - reaction) / jnp.where(m_star > 0, m_star, 1.0), v_np1)
+    ds = 0.5 * dt * (v_n + v_np1)
+    b = model.footing_row0 - footing_u / spec.h
+    lo = jnp.clip(jnp.floor(b + 1e-9), 0, spec.ny - 1)
+    xi = jnp.clip(b - lo, 0.0, 1.0)
+    node_row = (jnp.arange(spec.n_nodes) // (spec.nx + 1)).astype(dtype)
+    w_lo = model.footing_w * (node_row[None, :] == lo[:, None]).astype(dtype)
+    pairs = dict(on=jnp.sum(w_lo, axis=0), xi=w_lo.T @ xi, ds=w_lo.T @ ds, w_lo=w_lo)
+    return pairs, v_n, v_np1
 
 
-def footing_forces(w, m_I, a_I, force_I):
-    """Vertical force of each footing on the soil (n_f,) [kN/m], compression positive: the force its
-    driven nodes w (n_f, n_nodes) need beyond the others, R = m a - (f + G p) (nodal masses m_I,
-    prescribed accelerations a_I, nodal forces force_I = f + G p)."""
-    reaction_y = m_I * a_I[:, 1] - force_I[:, 1]
-    return -(w @ reaction_y)
+def _above(spec, a):
+    """Each node's view of the value at the node above it (0 on the top row)."""
+    s = spec.nx + 1
+    return jnp.concatenate([a[s:], jnp.zeros((s,), a.dtype)])
+
+
+def _to_above(spec, a):
+    """Values at nodes moved to the node above each (the inverse of `_above`)."""
+    s = spec.nx + 1
+    return jnp.concatenate([jnp.zeros((s,), a.dtype), a[:-s]])
+
+
+def pair_dot(spec, pairs, a_y):
+    """n . a per column at its lower node: xi a_u + (1 - xi) a_l ((n_nodes,) vertical components)."""
+    return pairs["on"] * (pairs["xi"] * _above(spec, a_y) + (1.0 - pairs["xi"]) * a_y)
+
+
+def pair_spread(spec, pairs, t):
+    """n t on the nodes: (1 - xi) t on each column's lower node, xi t on its upper one."""
+    t = pairs["on"] * t
+    return (1.0 - pairs["xi"]) * t + _to_above(spec, pairs["xi"] * t)
+
+
+def pair_target(spec, pairs, dt, beta, v_y, a_n_y):
+    """The weighted acceleration n . a^{n+1} [m/s2] at which the Newmark increment du = dt v +
+    dt^2 ((1/2 - beta) a^n + beta a^{n+1}) interpolates to -ds at the base."""
+    free = pair_dot(spec, pairs, dt * v_y + dt**2 * (0.5 - beta) * a_n_y)
+    return pairs["on"] * (-pairs["ds"] - free) / (beta * dt**2)
+
+
+def pair_accelerations(spec, pairs, minv_y, a_y, alpha):
+    """The accelerations a + M^-1 n lambda that meet n . a = alpha (vertical components (n_nodes,)),
+    and lambda (n_nodes,) at each column's lower node [kN/m, y up]: lambda = (alpha - n . a) / s,
+    s = n . M^-1 n = xi^2 / m_u + (1 - xi)^2 / m_l."""
+    s = pairs["on"] * (pairs["xi"] ** 2 * _above(spec, minv_y) + (1.0 - pairs["xi"]) ** 2 * minv_y)
+    lam = jnp.where(s > 0, (alpha - pair_dot(spec, pairs, a_y)) / jnp.where(s > 0, s, 1.0), 0.0)
+    return a_y + minv_y * pair_spread(spec, pairs, lam), lam

@@ -42,9 +42,15 @@ products, its rows by one reverse product each).
 Newton's method on (du, p): the Jacobian is assembled exactly by forward-mode AD, one `jax.jvp`
 per colour of a structured-grid colouring (no two unknowns of one colour touch the same residual
 row, so the products are the columns of the sparse Jacobian, compressed; `jacobian_pattern`),
-which gives the consistent tangent of any law (return mappings included).  It is solved
+which gives the consistent tangent of any law (return mappings included).  It is factorised
 directly: a dense LU in JAX on small problems, SuperLU (scipy, through `jax.pure_callback`) on
-larger ones.  Each Newton step is damped by a backtracking line search where the full step would
+larger ones, and kept (lagged) over iterations and steps.  With linear elasticity each Newton step
+is a solve with it (a chord iteration); with plastic laws (`newton_linear_for`) a Newton-Krylov step:
+GMRES on the exact Jacobian's products, one `jax.linearize` per iteration, preconditioned by the
+lagged factors (`krylov_step`).  Measured on strip_footing (elastic, dt = 5 s): 3.6 / 4.1 / 3.5 GMRES
+iterations per Newton step at 0.5 / 0.25 / 0.125 m cells (flat with refinement), Newton iterations
+per step 1.8 / 2.1 / 2.0 against the chord's 3.0 / 5.0 / 3.2.  Each Newton step is damped by a
+backtracking line search where the full step would
 raise the residual (squared, each block over its magnitude: `_merit`): at a plastic mechanism
 (Prandtl's, measured) the full steps of the lagged matrix diverge.  Nodes over little material
 move with their neighbours, or are held (`thin_nodes`).
@@ -80,6 +86,10 @@ from .transfer import gather_from_nodes, gather_gradient, mass_and_momentum_to_n
 # where a lagged matrix also contracts less (0.3-0.4 per iteration measured on strip_footing: a few
 # slow modes, while the first iteration gains 40x)
 CONTRACTION = {"dense": 0.03, "sparse": 0.6}
+# Newton-Krylov (newton_linear = "gmres"): each step is solved to a relative tolerance of about the
+# residual itself, so an iteration contracts quadratically while the preconditioner (the lagged matrix)
+# lets GMRES converge within its iterations; it is rebuilt when an iteration contracts by less than this
+KRYLOV_CONTRACTION = 0.25
 
 
 @dataclass(frozen=True)
@@ -89,13 +99,17 @@ class ImplicitQuasiStatic:
     newton_tol: relative residual at which Newton stops (each block against the magnitude of its
     terms); newton_maxiter: iteration cap (then the NEWTON_NOT_CONVERGED bit); linear_solver:
     "dense", "sparse" or "auto" (dense up to `dense_max` unknowns); steps_per_consolidation_time:
-    what dt = "auto" takes (`auto_dt_for`)."""
+    what dt = "auto" takes (`auto_dt_for`); newton_linear: "direct" (chord steps with the lagged
+    matrix), "gmres" (Newton-Krylov, `krylov_step`, at most `gmres_restart` iterations a step) or
+    "auto" (`newton_linear_for`)."""
 
     newton_tol: float = 1e-8
     newton_maxiter: int = 30
     linear_solver: str = "auto"
     dense_max: int = 250
     steps_per_consolidation_time: float = 200.0
+    newton_linear: str = "auto"
+    gmres_restart: int = 20
 
     implicit = True
     dynamic = False  # inertia dropped (`ImplicitNewmark` keeps it)
@@ -198,7 +212,8 @@ def initial_newton(model, dtype) -> dict:
     """`State.newton` before the first implicit step: no Newton matrix yet (``ready`` False), zero
     increments; shaped like the step's (`newton_matrix` plus ``du``)."""
     spec = model.spec
-    seeds, _, _ = jacobian_pattern(spec.nx, spec.ny, node_reach(model.solver.shape_functions, model.solver.anti_locking),
+    seeds, _, _ = jacobian_pattern(spec.nx, spec.ny, node_reach(model.solver.shape_functions, model.solver.anti_locking,
+                                                                model.has_footings),
                                    _has_pressure(model))
     n = seeds.shape[1]
     kind = _solver_kind(model.integrator, n)
@@ -214,6 +229,20 @@ def initial_newton(model, dtype) -> dict:
                 structure=jnp.zeros((n_structure,), jnp.bool_), dt_prev=jnp.zeros((), dtype))
 
 
+def newton_linear_for(integrator, law) -> str:
+    """How the Newton steps are solved: the integrator's `newton_linear`; "auto": "direct" where every
+    material is linear elastic (the lagged matrix is then nearly exact and its solves are the cheaper,
+    strip_footing at 0.25 m cells: 5.5 s against 6.8 s), "gmres" for any other law (a plastic mechanism's
+    lagged matrix contracts little or diverges: c-phi Prandtl at h = B/10 in 32 steps fails with "direct"
+    after the peak and runs with "gmres", 4.9 Newton iterations a step)."""
+    from .constitutive import LinearElastic, MixedLaw
+
+    if integrator.newton_linear != "auto":
+        return integrator.newton_linear
+    laws = law.laws if isinstance(law, MixedLaw) else (law,)
+    return "direct" if all(isinstance(m, LinearElastic) for m in laws) else "gmres"
+
+
 def _solver_kind(integrator, n_unknowns: int) -> str:
     kind = integrator.linear_solver
     if kind == "auto":
@@ -221,14 +250,15 @@ def _solver_kind(integrator, n_unknowns: int) -> str:
     return kind
 
 
-def node_reach(shape_functions: str, anti_locking: str) -> int:
+def node_reach(shape_functions: str, anti_locking: str, footings: bool = False) -> int:
     """How many nodes apart (per axis) two nodes can be and still share a residual row: one
     particle's nodes span 2 ("linear") or 3 ("gimp") per axis; B-bar couples the particles of a
     cell, which adds one more with GIMP for each of its two averages, the strain's and the force's (with
     "linear" all of a cell's points have the same nodes)."""
+    extra = 1 if footings else 0  # a footing column's free node's row also reads the driven node's forces
     if shape_functions == "linear":
-        return 1
-    return 4 if anti_locking == "bbar" else 2  # B-bar averages twice: the strain, and (transposed) the forces
+        return 1 + extra
+    return (4 if anti_locking == "bbar" else 2) + extra  # B-bar averages twice: the strain, and (transposed) the forces
 
 
 def _axis_columns(ref, colour, period, n, reach):
@@ -415,6 +445,31 @@ def solve_newton(fac, cols, b, transpose: bool = False):
     Z = jnp.stack([newton_solve(fac, cols, fac["C"][k], True) for k in range(n_f)], axis=1)
     x_f = _small_solve(fac["D"].T - fac["B"].T @ Z, b_f - fac["B"].T @ y)
     return jnp.concatenate([y - Z @ x_f, x_f])
+
+
+def krylov_step(linear, precondition, R, keep, n_blocks, rtol, restart: int):
+    """The Newton step dx with J dx = R by GMRES (`jax.scipy.sparse.linalg.gmres`, left-preconditioned,
+    one cycle of at most `restart` iterations, each checked), J by its products (`linear`: the
+    linearised residual, `jax.linearize`), started from the chord step M R (M = `precondition`, the
+    lagged Newton matrix's solve: exact where the matrix is current, when GMRES has nothing to do).
+
+    The unknowns are scaled by the chord step's magnitude in each block (`n_blocks`: the slices of
+    du, p and the footings' increments), so that the displacements [m] and pressures [kPa] weigh
+    alike in the preconditioned residual GMRES minimises.  `keep` (0 on the fixed unknowns, whose
+    rows are the identity): the preconditioner there is the identity.  rtol: the relative tolerance
+    on the preconditioned residual (the forcing term of the inexact Newton iteration)."""
+    from jax.scipy.sparse.linalg import gmres
+
+    def apply_m(r):
+        return keep * precondition(r) + (1 - keep) * r
+
+    chord = apply_m(R)
+    tiny = jnp.finfo(R.dtype).tiny
+    scale = jnp.concatenate([jnp.full((b - a,), jnp.maximum(jnp.max(jnp.abs(chord[a:b])), tiny), R.dtype)
+                             for a, b in n_blocks])
+    y, _ = gmres(lambda y: linear(scale * y), R, x0=chord / scale, tol=rtol, atol=0.0, restart=restart, maxiter=1,
+                 M=lambda r: apply_m(r) / scale, solve_method="incremental")
+    return scale * y
 
 
 def refined_solve(matvec, precondition, b, tol, maxiter):
@@ -634,7 +689,14 @@ def _residual(params, model, state, setup, x):
         Gp = apply_G(spec, cf.G_E, p)
         force = force + Gp
         scale_u = jnp.maximum(scale_u, jnp.max(jnp.abs(Gp)))
-    parts = [jnp.where(setup["free_I"] > 0, -force, held).reshape(-1)]
+    balance_u = force
+    if drive is not None:  # the footing's push at its base, lambda per column, spread over the base cell's two
+        # nodes as the base's interpolation weights (w lambda, (1 - w) lambda): the driven node's row holds the
+        # constraint and gives w lambda = -force_d; the other node's balance takes (1 - w) lambda
+        g = drive["mask"][:, 1] * (1 - drive["weight_I"]) / drive["weight_I"]
+        share = jnp.zeros_like(force[:, 1]).at[drive["other_I"]].add(g * force[:, 1])
+        balance_u = force - jnp.stack([jnp.zeros_like(share), share], axis=1)
+    parts = [jnp.where(setup["free_I"] > 0, -balance_u, held).reshape(-1)]
     scales = [scale_u]
     if cf is not None:
         div = apply_GT(spec, cf.G_E, du)
@@ -647,7 +709,8 @@ def _residual(params, model, state, setup, x):
             balance = balance - c_jump * apply_laplacian(spec, setup["jump_faces"], p - cf.p_n)
         parts.append(jnp.where(_solved_cells(spec, cf), -balance, -p))
         scales.append(jnp.maximum(jnp.max(jnp.abs(div)), jnp.maximum(jnp.max(jnp.abs(store)), jnp.max(jnp.abs(flow)))))
-    reaction = drive["w"] @ force[:, 1] if drive is not None else None
+    # each footing's force on the soil, compression positive: the sum of its lambdas
+    reaction = drive["w"] @ (force[:, 1] / drive["weight_I"]) if drive is not None else None
     if model.footing_unknowns:  # each footing's equation: its reaction is the force (force control), or its
         # increment the prescribed one (displacement control)
         ctrl = setup["footing_ctrl"] > 0
@@ -737,7 +800,8 @@ def _advance(integrator: ImplicitQuasiStatic, params: Params, model: Model, stat
     has_p = _has_pressure(model)
     kind = _solver_kind(integrator, _n_main(model))
     seeds, cols, valid = jacobian_pattern(spec.nx, spec.ny, node_reach(model.solver.shape_functions,
-                                                                      model.solver.anti_locking), has_p)
+                                                                      model.solver.anti_locking, model.has_footings),
+                                          has_p)
     dtype = state.u_p.dtype
     tol = max(integrator.newton_tol, 100 * float(jnp.finfo(dtype).eps))
 
@@ -747,6 +811,9 @@ def _advance(integrator: ImplicitQuasiStatic, params: Params, model: Model, stat
     n_f = model.footing_w.shape[0] if model.footing_unknowns else 0
 
     structure = sg(_structure(spec, setup))
+    newton_linear = newton_linear_for(integrator, model.law)
+    n2, n_main = 2 * spec.n_nodes, _n_main(model)
+    block_slices = [(0, n2)] + ([(n2, n_main)] if n_main > n2 else []) + ([(n_main, n_main + n_f)] if n_f else [])
 
     def newton(params, state, setup, keep, structure):
         """Newton on (du, p) from the last step's increments (values only)."""
@@ -810,11 +877,22 @@ def _advance(integrator: ImplicitQuasiStatic, params: Params, model: Model, stat
         # (the first of a step with a stale one; an iteration that did not contract by `CONTRACTION`),
         # takes the Newton step, damped by the line search where it would raise the residual, and
         # checks the new iterate
+        def newton_step(x, R, rel, fac):
+            if newton_linear == "direct":  # a chord step with the lagged matrix
+                return solve_newton(fac, cols, R) * keep
+            # Newton-Krylov: the exact Jacobian's products, forcing term ~ the residual (quadratic)
+            _, linear = jax.linearize(lambda y: res(y)[0], x)
+            rtol = jnp.clip(rel, 10 * tol, 0.1)
+            return krylov_step(linear, lambda r: solve_newton(fac, cols, r), R, keep, block_slices, rtol,
+                               integrator.gmres_restart) * keep
+
+        contraction = KRYLOV_CONTRACTION if newton_linear == "gmres" else CONTRACTION[kind]
+
         def body(c):
             x, R, rel, merit, rel_prev, k, fac, built = c
-            rebuild = ((k == 0) & stale) | (rel > CONTRACTION[kind] * rel_prev)
+            rebuild = ((k == 0) & stale) | (rel > contraction * rel_prev)
             fac = jax.lax.cond(rebuild, lambda: jacobian_at(x), lambda: fac)
-            x_new, R_new, rel_new, merit_new = line_search(x, solve_newton(fac, cols, R) * keep, merit)
+            x_new, R_new, rel_new, merit_new = line_search(x, newton_step(x, R, rel, fac), merit)
             return x_new, R_new, rel_new, merit_new, rel, k + 1, fac, built | rebuild
 
         inf = jnp.asarray(jnp.inf, dtype)
@@ -890,7 +968,7 @@ def _advance(integrator: ImplicitQuasiStatic, params: Params, model: Model, stat
 
     footing_impulse, footing_u = state.footing_impulse, state.footing_u
     footing_v, footing_reaction = state.footing_v, state.footing_reaction
-    if model.has_footings:  # the reaction of the driven nodes: the force their constraint holds (`footing_forces`)
+    if model.has_footings:  # the reaction: the footing's pushes, the force the constraints hold (`_residual`)
         drive = setup["drive"]
         footing_reaction = aux["reaction"]
         if n_f:  # the increments were unknowns
@@ -933,4 +1011,5 @@ def _advance(integrator: ImplicitQuasiStatic, params: Params, model: Model, stat
     )
 
 
-__all__ = ["ImplicitQuasiStatic", "ImplicitNewmark", "implicit_step", "jacobian_pattern", "node_reach", "LINEAR_SOLVERS"]
+__all__ = ["ImplicitQuasiStatic", "ImplicitNewmark", "implicit_step", "krylov_step", "newton_linear_for", "jacobian_pattern",
+           "node_reach", "LINEAR_SOLVERS"]

@@ -124,6 +124,7 @@ def integrator_for(solver):
 
         common = dict(newton_tol=solver.newton_tol, newton_maxiter=solver.newton_maxiter,
                       linear_solver=solver.linear_solver, dense_max=solver.dense_max,
+                      newton_linear=solver.newton_linear, gmres_restart=solver.gmres_restart,
                       steps_per_consolidation_time=solver.steps_per_consolidation_time)
         if solver.implicit_dynamics == "newmark":
             return ImplicitNewmark(beta=solver.beta, gamma=solver.gamma, **common)

@@ -15,6 +15,7 @@ from ._checks import ConfigError, _finite, _integer, _require
 INTEGRATORS = ("explicit", "implicit")
 IMPLICIT_DYNAMICS = ("quasi_static", "newmark")  # the implicit momentum balance (jmpm.implicit)
 LINEAR_SOLVERS = ("auto", "dense", "sparse")  # the implicit step's linear solves (jmpm.implicit)
+NEWTON_LINEAR = ("auto", "direct", "gmres")  # how each Newton step is solved (jmpm.implicit)
 SHAPE_FUNCTIONS = ("gimp", "linear")  # = jmpm.shape.SHAPE_FUNCTIONS (checked there)
 PRECONDITIONERS = ("auto", "multigrid", "jacobi")
 ANTI_LOCKING = ("none", "bbar")
@@ -41,6 +42,13 @@ class SolverOptions:
             (each block against the magnitude of its terms) and iteration cap.
         linear_solver: the implicit step's linear solves: "dense" (LU in JAX), "sparse" (SuperLU on
             the host, through `jax.pure_callback`) or "auto" (dense up to `dense_max` unknowns).
+        newton_linear: how the implicit step solves each Newton step: "direct" (with the lagged
+            Newton matrix: a chord iteration, the matrix rebuilt when an iteration contracts little),
+            "gmres" (Newton-Krylov: GMRES on the exact Jacobian's products, `jax.jvp`, preconditioned
+            by the lagged matrix's factors; `jmpm.implicit.krylov_step`) or "auto" (the default:
+            "direct" for linear elasticity, where it is the faster, "gmres" for every other law, where
+            the lagged matrix of a plastic mechanism stops contracting: measured, a c-phi footing that
+            "direct" cannot follow past its peak).  gmres_restart: GMRES iterations per Newton step at most.
         steps_per_consolidation_time: implicit dt = "auto" takes dt <= H^2 / (c_v x this), H the
             height of the bodies, c_v = k M / gamma_w the largest consolidation coefficient.
         dt_growth: implicit steps only: 1 (the default) takes uniform steps; above 1 the steps are
@@ -106,6 +114,8 @@ class SolverOptions:
     newton_maxiter: int = 30
     linear_solver: str = "auto"
     dense_max: int = 250
+    newton_linear: str = "auto"
+    gmres_restart: int = 20
     steps_per_consolidation_time: float = 200.0
     implicit_scheme: str = "bdf2"
     implicit_dynamics: str = "quasi_static"
@@ -124,6 +134,8 @@ class SolverOptions:
                  f"solver.implicit_dynamics must be one of {IMPLICIT_DYNAMICS}, got {self.implicit_dynamics!r}")
         _require(self.linear_solver in LINEAR_SOLVERS,
                  f"solver.linear_solver must be one of {LINEAR_SOLVERS}, got {self.linear_solver!r}")
+        _require(self.newton_linear in NEWTON_LINEAR,
+                 f"solver.newton_linear must be one of {NEWTON_LINEAR}, got {self.newton_linear!r}")
         for name in ("beta", "gamma", "flip", "cg_tol", "safety", "damping", "newton_tol", "pressure_jump", "dt_growth",
                      "steps_per_consolidation_time"):
             object.__setattr__(self, name, _finite(f"solver.{name}", getattr(self, name)))
@@ -149,7 +161,8 @@ class SolverOptions:
         _require(self.multigrid_cycle in ("W", "V"), f"solver.multigrid_cycle must be 'W' or 'V', got {self.multigrid_cycle!r}")
         for name, lo, hi in (("auto_multigrid_cells", 1, 10**9), ("multigrid_sweeps", 1, 16),
                              ("multigrid_dense_max", 1, 4096), ("unroll_max_points", 0, 10**9),
-                             ("newton_maxiter", 1, 1000), ("dense_max", 0, 10**6)):
+                             ("newton_maxiter", 1, 1000), ("dense_max", 0, 10**6),
+                             ("gmres_restart", 1, 1000)):
             object.__setattr__(self, name, _integer(f"solver.{name}", getattr(self, name), lo, hi))
         if self.unroll is not None:
             object.__setattr__(self, "unroll", _integer("solver.unroll", self.unroll, 1, 64))

@@ -169,12 +169,26 @@ class PressureSystem:
     faces: Faces
     active_E: jnp.ndarray  # (n_cells,) bool
     c: jnp.ndarray  # gamma dt - k / g [s]
+    # rigid footings' node pairs (`jmpm.footing.base_pairs`) or None: the accelerations M^-1 (f + G p) are
+    # projected on the pairs' constraints (a rank-one change per footing column, not in the stencil)
+    pairs: object = None
 
     def matvec(self, spec: GridSpec, q_E):
         """A q: (n_cells,) -> (n_cells,); the identity on inactive cells."""
         coupling = apply_GT(spec, self.G_E, self.minv_I * apply_G(spec, self.G_E, q_E))
         out = self.c * coupling + self.storage_over_dt * q_E - apply_laplacian(spec, self.faces, q_E)
-        return jnp.where(self.active_E, out, q_E)
+        return jnp.where(self.active_E, out + self.pair_correction(spec, q_E), q_E)
+
+    def pair_correction(self, spec: GridSpec, q_E):
+        """c G^T (P - I) M^-1 G q, P the projection of the footing pairs' constraints (0 without)."""
+        if self.pairs is None:
+            return jnp.zeros_like(q_E)
+        from .footing import pair_accelerations
+
+        a = self.minv_I[:, 1] * apply_G(spec, self.G_E, q_E)[:, 1]
+        projected, _ = pair_accelerations(spec, self.pairs, self.minv_I[:, 1], a, 0.0)
+        change = jnp.stack([jnp.zeros_like(a), projected - a], axis=1)
+        return jnp.where(self.active_E, self.c * apply_GT(spec, self.G_E, change), 0.0)
 
 
 def pcg(matvec, b, x0, precondition, tol, atol, maxiter):
@@ -260,7 +274,8 @@ def solve_pressure(spec: GridSpec, system: PressureSystem, rhs_E, p_guess_E, tol
     stencil = multigrid.assemble_stencil(spec, system)
 
     def matvec(q):
-        return multigrid.stencil_apply(stencil, q.reshape(shape)).reshape(-1)
+        out = multigrid.stencil_apply(stencil, q.reshape(shape)).reshape(-1)
+        return out if system.pairs is None else out + system.pair_correction(spec, q)
 
     r0 = rhs_E - matvec(p_guess_E)
     if preconditioner == "auto":
@@ -280,7 +295,7 @@ def solve_pressure(spec: GridSpec, system: PressureSystem, rhs_E, p_guess_E, tol
         raise ValueError(f"unknown preconditioner {preconditioner!r}")
     eps = jnp.finfo(rhs_E.dtype).eps
     atol = 10 * eps * jnp.linalg.norm(rhs_E)
-    if preconditioner == "multigrid" and hierarchy.exact:  # a small grid: the preconditioner is the inverse
+    if preconditioner == "multigrid" and hierarchy.exact and system.pairs is None:  # the preconditioner is the inverse
         delta = jax.lax.custom_linear_solve(matvec, r0, lambda _, b: precondition(b), symmetric=True)
         iterations = jnp.ones((), jnp.int32)
     else:

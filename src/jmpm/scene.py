@@ -420,17 +420,17 @@ class RigidFooting:
     prescribed settlement rate (displacement control, ``velocity=``) or pushed by a prescribed
     force (force control, ``force=``).
 
-    In each of its columns a grid node next to the footing's base is driven so that the soil there
-    moves with the footing (`jmpm.footing`): vertically at `velocity`, and for a rough footing
-    (``rough=True``) not at all horizontally (a smooth one, the default, leaves the soil free to
-    slide).  The surface under it must be flat and lie on a grid line at the start.
+    In each of its columns the two grid nodes of the cell its base is in move so that the soil at the
+    base moves with the footing (`jmpm.footing`), pushed by the footing's force at the base:
+    vertically at `velocity`, and for a rough footing (``rough=True``) not at all horizontally (a
+    smooth one, the default, leaves the soil free to slide).  The surface under it must be flat and lie on a grid line at the start.
     `Result.footing_force` is the vertical reaction the soil gives (kN per metre out of plane,
     compression positive; a half model gives half) and `Result.footing_settlement` the footing's
     settlement [m, positive downward].
 
     Under force control the footing is a rigid body whose settlement rate follows Newton's law,
     m* dv/dt = F(t) - R, with R the soil's reaction of the step before and m* twice the mass of the
-    soil nodes it drives, at least K dt^2 with K a bound of the soil's stiffness under it (undrained on
+    soil nodes nearest its base, at least K dt^2 with K a bound of the soil's stiffness under it (undrained on
     saturated soil: a numerical mass, so the explicit step stays stable and R tracks F within a few
     steps of a change); in the implicit mode the footing's settlement increment is an unknown of the
     Newton system and R = F at every step; a force beyond the soil's capacity makes the footing run away (the run

@@ -146,6 +146,7 @@ _SOLVER = {
     "damping": ((int, float), "local damping 0..1"),
     "newton_tol": ((int, float), "relative residual"), "newton_maxiter": (int, "iterations"),
     "linear_solver": (str, "\"auto\", \"dense\" or \"sparse\""), "dense_max": (int, "unknowns"),
+    "newton_linear": (str, "\"auto\", \"direct\" or \"gmres\""), "gmres_restart": (int, "iterations"),
     "steps_per_consolidation_time": ((int, float), "steps per H^2 / c_v"),
     "implicit_scheme": (str, "\"bdf2\" or \"euler\""),
     "implicit_dynamics": (str, "\"quasi_static\" or \"newmark\""),

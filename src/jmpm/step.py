@@ -26,7 +26,7 @@ from . import material as mat
 from ._fusion import materialise, small_sum
 from ._pytree import pytree
 from .constitutive import MixedLaw, at_rest_ratio, particle_axes, update_particles
-from .footing import driven_motion, footing_forces, table_at
+from .footing import base_pairs, driven_rows, pair_accelerations, pair_target, table_at
 from .grid import locate
 from .model import Model, Params, material_values, per_particle
 from .pressure import (
@@ -240,9 +240,10 @@ def cell_fields(params, model, state, sup) -> CellFields:
     return CellFields(active_E=active_E, V_E=V_E, p_n=p_n, G_E=G_E, pore_E=per_cell[:, 2], faces=faces)
 
 
-def _pressure_and_acceleration(params, model, gamma, state, sup, minv_I, f_I, v_star):
+def _pressure_and_acceleration(params, model, gamma, state, sup, minv_I, f_I, v_star, pairs=None):
     """Steps 3-4: cell pressure p^n from the particles (`cell_fields`), the Schur system for
-    p^{n+1}, the nodal force f + G p (the acceleration is M^-1 times it)."""
+    p^{n+1}, the nodal force f + G p (the acceleration is M^-1 times it; with rigid footings' `pairs`
+    (`jmpm.footing.base_pairs`) projected on their constraints, in the system as after it)."""
     spec, dt = model.spec, model.dt
     cf = cell_fields(params, model, state, sup)
     p_n, G_E, active_E = cf.p_n, cf.G_E, cf.active_E
@@ -256,8 +257,13 @@ def _pressure_and_acceleration(params, model, gamma, state, sup, minv_I, f_I, v_
         faces=cf.faces,
         active_E=active_E,
         c=c,
+        pairs=pairs,
     )
-    rhs = system.storage_over_dt * p_n - apply_GT(spec, G_E, v_star + c * minv_I * f_I)
+    accel_f = minv_I * f_I
+    if pairs is not None:
+        a_y, _ = pair_accelerations(spec, pairs, minv_I[:, 1], accel_f[:, 1], pairs["alpha"])
+        accel_f = jnp.stack([accel_f[:, 0], a_y], axis=1)
+    rhs = system.storage_over_dt * p_n - apply_GT(spec, G_E, v_star + c * accel_f)
     rhs = jnp.where(active_E, rhs, 0.0)
     p_E, rel_res, converged, iterations = solve_pressure(
         spec, system, rhs, p_n, model.solver.cg_tol, model.cg_maxiter, state.dp_E, model.solver.preconditioner,
@@ -371,13 +377,12 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
     minv_I = free_I / safe_m[:, None]
     v_I = minv_I * mv_I
     a_n = free_I * state.a_I
-    if model.has_footings:  # footing nodes: prescribed like fixed ones, moving with the footing (jmpm.footing)
-        w_f, presc, v_pres, a_pres, vf_n, vf_np1 = driven_motion(model, state.step, state.footing_u, v_I, m_I,
-                                                                 state.footing_v, state.footing_reaction)
-        presc = presc > 0
-        minv_I = jnp.where(presc, 0.0, minv_I)
-        v_I = jnp.where(presc, v_pres, v_I)
-        a_n = jnp.where(presc, a_pres, a_n)
+    if model.has_footings:  # under a rough footing the nearer node of each column is held horizontally
+        w_near, _, _ = driven_rows(model, state.footing_u)
+        hold_x = ((w_near.T @ model.footing_rough) > 0)[:, None] & jnp.array([True, False])[None, :]
+        minv_I = jnp.where(hold_x, 0.0, minv_I)
+        v_I = jnp.where(hold_x, 0.0, v_I)
+        a_n = jnp.where(hold_x, 0.0, a_n)
 
     # 2. forces with the effective stress at the Newmark predictor (loads and gravity if the scene has them)
     du_pred = dt * v_I + dt**2 * (0.5 - beta) * a_n
@@ -404,19 +409,26 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
     if model.solver.damping > 0:  # local damping: each force component loses alpha |f| against the motion
         f_I = f_I - model.solver.damping * jnp.abs(f_I) * jnp.sign(v_I)
     v_star = v_I + (1 - gamma) * dt * a_n
+    pairs = None
+    if model.has_footings:  # the two nodes of each footing column's base cell, pushed so that the soil at the
+        # base moves with the footing (`jmpm.footing`): a constraint on the accelerations, in the pressure solve too
+        pairs, vf_n, vf_np1 = base_pairs(model, state.step, state.footing_u, m_I, state.footing_v,
+                                         state.footing_reaction)
+        pairs = dict(pairs, alpha=pair_target(spec, pairs, dt, beta, v_I[:, 1], a_n[:, 1]))
     if model.water and not model.drained_phase:
         # 3.-4. cell pressure from the particles, momentum + continuity: the Schur pressure system
         p_E, dp_E, force_I, rel_res, solve_bits, iterations = _pressure_and_acceleration(
-            params, model, gamma, state, sup, minv_I, f_I, v_star)
+            params, model, gamma, state, sup, minv_I, f_I, v_star, pairs)
     else:  # dry: no pore water, nothing to solve
         p_E, dp_E, force_I = state.p_E, state.dp_E, f_I
         rel_res, solve_bits, iterations = jnp.zeros((), f_I.dtype), 0, jnp.zeros((), jnp.int32)
     a_I = minv_I * force_I
     footing_impulse, footing_u = state.footing_impulse, state.footing_u
     footing_v, footing_reaction = state.footing_v, state.footing_reaction
-    if model.has_footings:
-        a_I = jnp.where(presc, a_pres, a_I)
-        footing_reaction = footing_forces(w_f, m_I, a_pres, force_I)
+    if model.has_footings:  # the footing's push: lambda per column, its force the sum (compression positive)
+        a_y, lam = pair_accelerations(spec, pairs, minv_I[:, 1], a_I[:, 1], pairs["alpha"])
+        a_I = jnp.stack([a_I[:, 0], a_y], axis=1)
+        footing_reaction = -(pairs["w_lo"] @ lam)
         footing_impulse = footing_impulse + dt * footing_reaction
         footing_u = state.footing_u + 0.5 * dt * (vf_n + vf_np1)
         footing_v = vf_np1
