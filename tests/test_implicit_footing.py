@@ -74,7 +74,7 @@ def test_newton_krylov_follows_a_c_phi_mechanism_in_fewer_iterations_than_the_ch
     (`jmpm.implicit.newton_linear_for`: GMRES on the exact Jacobian's products, preconditioned by the
     lagged matrix); the chord iteration with that matrix ("direct") reaches the same capacity in three
     times the iterations (measured 3.8 against 12.1 a step, pushed to 0.04 B)."""
-    sc = strip_on_weightless_soil(0.25, 20.0)
+    sc = strip_on_weightless_soil(0.25, 20.0, settlement=0.04)
     runs = {m: jmpm.simulate(jmpm.Params(), implicit(sc, sc.t_end / 16, newton_linear=m)) for m in ("auto", "direct")}
     q = {m: float(np.max(np.asarray(r.footing_force[:, 0]))) for m, r in runs.items()}
     assert abs(q["auto"] / q["direct"] - 1) < 1e-7, q

@@ -31,13 +31,15 @@ rule (no numerical damping); the paper's 0.3025, 0.6 damp the high modes.
 Rigid footings under displacement control (`jmpm.RigidFooting(velocity=...)`): each driven node
 component's row is the footing's constraint instead of a force balance, w_I du_I + (1 - w_I) du_J =
 -ds (`jmpm.footing.driven_constraint`: the increment interpolated at the base is the footing's
-settlement increment, the exact integral of its rate table over the step), and the footing force
-is the reaction of those rows, the force their constraint holds, integrated over the step by the
-trapezoid.  Under force control (any footing with ``force=``) each footing's settlement increment
-ds is one more unknown, with the equation reaction = F(t^{n+1}) (ds = its prescribed value for a
-displacement-controlled one): a dense border of the coloured system, J = [[A, B], [C, D]], solved
-by block elimination with A's factors (`bordered_matrix`, `solve_newton`; its columns by forward
-products, its rows by one reverse product each).
+settlement increment, the exact integral of its rate table over the step); the footing pushes at
+its base, w_I lambda on I and (1 - w_I) lambda on J, so J's force balance takes (1 - w_I) / w_I of
+I's (the multiplier eliminated; J's row reads I's forces, one node further: `node_reach`), and the
+footing force is the sum of the lambdas, integrated over the step by the trapezoid.  Under force
+control (any footing with ``force=``) each footing's settlement increment ds is one more unknown,
+with the equation reaction = F(t^{n+1}) (ds = its prescribed value for a displacement-controlled
+one): a dense border of the coloured system, J = [[A, B], [C, D]], solved by block elimination with
+A's factors (`bordered_matrix`, `solve_newton`; its columns by forward products, its rows by one
+reverse product each).
 
 Newton's method on (du, p): the Jacobian is assembled exactly by forward-mode AD, one `jax.jvp`
 per colour of a structured-grid colouring (no two unknowns of one colour touch the same residual
@@ -47,9 +49,9 @@ directly: a dense LU in JAX on small problems, SuperLU (scipy, through `jax.pure
 larger ones, and kept (lagged) over iterations and steps.  With linear elasticity each Newton step
 is a solve with it (a chord iteration); with plastic laws (`newton_linear_for`) a Newton-Krylov step:
 GMRES on the exact Jacobian's products, one `jax.linearize` per iteration, preconditioned by the
-lagged factors (`krylov_step`).  Measured on strip_footing (elastic, dt = 5 s): 3.6 / 4.1 / 3.5 GMRES
-iterations per Newton step at 0.5 / 0.25 / 0.125 m cells (flat with refinement), Newton iterations
-per step 1.8 / 2.1 / 2.0 against the chord's 3.0 / 5.0 / 3.2.  Each Newton step is damped by a
+lagged factors (`krylov_step`).  Measured on strip_footing (elastic, dt = 5 s, 20 steps): 3.6 / 4.1 / 4.5
+GMRES iterations per Newton step at 0.5 / 0.25 / 0.125 m cells (nearly flat with refinement), Newton
+iterations per step 1.8 / 2.1 / 2.05 against the chord's 2.95 / 5.0 / 6.35.  Each Newton step is damped by a
 backtracking line search where the full step would
 raise the residual (squared, each block over its magnitude: `_merit`): at a plastic mechanism
 (Prandtl's, measured) the full steps of the lagged matrix diverge.  Nodes over little material
@@ -233,8 +235,8 @@ def newton_linear_for(integrator, law) -> str:
     """How the Newton steps are solved: the integrator's `newton_linear`; "auto": "direct" where every
     material is linear elastic (the lagged matrix is then nearly exact and its solves are the cheaper,
     strip_footing at 0.25 m cells: 5.5 s against 6.8 s), "gmres" for any other law (a plastic mechanism's
-    lagged matrix contracts little or diverges: c-phi Prandtl at h = B/10 in 32 steps fails with "direct"
-    after the peak and runs with "gmres", 4.9 Newton iterations a step)."""
+    lagged matrix contracts little: c-phi Prandtl at h = B/10 in 32 steps, 4.4 Newton iterations a step
+    against 11.3, 50 s against 86 s)."""
     from .constitutive import LinearElastic, MixedLaw
 
     if integrator.newton_linear != "auto":

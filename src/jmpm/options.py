@@ -47,8 +47,8 @@ class SolverOptions:
             "gmres" (Newton-Krylov: GMRES on the exact Jacobian's products, `jax.jvp`, preconditioned
             by the lagged matrix's factors; `jmpm.implicit.krylov_step`) or "auto" (the default:
             "direct" for linear elasticity, where it is the faster, "gmres" for every other law, where
-            the lagged matrix of a plastic mechanism stops contracting: measured, a c-phi footing that
-            "direct" cannot follow past its peak).  gmres_restart: GMRES iterations per Newton step at most.
+            the lagged matrix of a plastic mechanism contracts little: measured, a c-phi footing in a
+            third of the chord's iterations).  gmres_restart: GMRES iterations per Newton step at most.
         steps_per_consolidation_time: implicit dt = "auto" takes dt <= H^2 / (c_v x this), H the
             height of the bodies, c_v = k M / gamma_w the largest consolidation coefficient.
         dt_growth: implicit steps only: 1 (the default) takes uniform steps; above 1 the steps are
