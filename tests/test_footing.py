@@ -51,27 +51,29 @@ def test_footing_over_a_whole_column_gives_the_oedometric_force():
 
 def test_force_controlled_footing_over_a_whole_column_settles_as_the_oedometer():
     """A force ramped to F and held on the whole top of a dry elastic column: the reported force is
-    the applied one, the settlement that of the rate law's 1D limit, s = H (1 - exp(-F / (W M))).
-    (Measured +0.75% at 0.7% strain, h = 0.25 and 0.125 m; at 3% strain +3% with the base in the middle
-    of a cell, and where the driven row has changed the footing's own settlement drifts from the soil
-    surface: the limits of the driven-row design, see the notes of issue 11.)"""
+    the applied one, the settlement that of the rate law's 1D limit, s = H (1 - exp(-F / (W M))), in the
+    mean over the held time (measured 0.007% at h = 0.25 m, 0.04% at 0.125 m; with one driven node per
+    column +0.75%).  The footing's numerical mass m* (twice the pushed nodes': the plunge beyond a
+    capacity needs it, `jmpm.footing.base_pairs`) rings on the undamped column: at h = 0.25 m the
+    settlement swings by up to 6.9% around its mean and the force by 1.5% (0.77% and 0.06% at 0.125 m)."""
     H, W, F = 4.0, 1.0, 100.0  # 100 kPa on a 1 m wide column: 0.74% strain
     sc = column_under_footing(0.01, 0.01, h=0.25).replace(
         footings=(jmpm.RigidFooting(0.0, W, force=jmpm.Ramp(F, 1.0)),), t_end=3.0, output_interval=0.1)
     r = jmpm.simulate(jmpm.Params(), sc)
     t = np.asarray(r.times)
     held = t > 1.5
-    np.testing.assert_allclose(np.asarray(r.footing_force[:, 0])[held], F, rtol=2e-3)
+    np.testing.assert_allclose(np.asarray(r.footing_force[:, 0])[held], F, rtol=0.02)
     expected = H * (1 - math.exp(-F / (W * sc.material.constrained_modulus)))
     s = np.asarray(r.footing_settlement[:, 0])[held]
-    assert abs(np.mean(s) / expected - 1) < 0.01, (np.mean(s), expected)
-    assert np.max(np.abs(s / expected - 1)) < 0.03  # the elastic ringing of an undamped column
+    assert abs(np.mean(s) / expected - 1) < 1e-3, (np.mean(s), expected)
+    assert np.max(np.abs(s / expected - 1)) < 0.1  # the ringing of m* on an undamped column
 
 
 @pytest.mark.slow
 def test_force_control_brackets_the_bearing_capacity_of_displacement_control():
-    """Prandtl's strip (Tresca, h = B/4): 0.9 x the capacity found under displacement control settles
-    a little and holds; 1.1 x plunges (it stops only once the footing is embedded deep enough)."""
+    """Prandtl's strip (Tresca, h = B/4): 0.9 x the capacity found under displacement control (at the
+    knee, s = 0.02 B) settles a little and holds; 1.1 x flows plastically to many times that settlement
+    (it stops once the geometric hardening beyond the knee carries it, near 0.1 B)."""
     sc = strip_on_weightless_soil(0.25, 0.0, "bbar")
     q_u = bearing_capacity(sc)
     settle = []
@@ -79,9 +81,9 @@ def test_force_control_brackets_the_bearing_capacity_of_displacement_control():
         F = frac * q_u * 0.5  # the half model carries half
         r = jmpm.simulate(jmpm.Params(), sc.replace(footings=(jmpm.RigidFooting(0.0, 0.5, force=jmpm.Ramp(F, 1.0)),),
                                                      t_end=2.0, output_interval=0.25))
-        np.testing.assert_allclose(np.asarray(r.footing_force[-2:, 0]), F, rtol=5e-3)
+        np.testing.assert_allclose(np.asarray(r.footing_force[-2:, 0]), F, rtol=0.02)
         settle.append(float(r.footing_settlement[-1, 0]))
-    assert settle[0] < 0.02 and settle[1] > 10 * settle[0], settle
+    assert settle[0] < 0.02 and settle[1] > 5 * settle[0], settle
 
 
 def test_footing_inputs_are_checked():

@@ -148,7 +148,7 @@ def base_pairs(model, step_count, footing_u, m_I, footing_v=None, reaction=None)
     carries the same constraint, `jmpm.pressure.PressureSystem.pairs`).
 
     A force-controlled footing's rate is its own: v_f^{n+1} = v_f^n + dt (F(t^{n+1}) - R^{n-1}) / m*,
-    m* = 2 sum of the nearer nodes' masses, at least K dt^2 (K = `footing_stiffness`: on saturated soil
+    m* = 2 sum of the pushed nodes' masses, at least K dt^2 (K = `footing_stiffness`: on saturated soil
     the undrained stiffness would otherwise need steps 10-20x below the skeleton's), R^{n-1} the
     reaction of the step before (`RigidFooting`).
 
@@ -161,18 +161,20 @@ def base_pairs(model, step_count, footing_u, m_I, footing_v=None, reaction=None)
     t_n = step_count.astype(dtype) * dt
     v_n = table_at(model.footing_times, model.footing_values, t_n)
     v_np1 = table_at(model.footing_times, model.footing_values, t_n + dt)
-    if reaction is not None:  # force control: the footing's own rate from its force balance
-        w_near, _, _ = driven_rows(model, footing_u)
-        ctrl = model.footing_force_control > 0
-        m_star = jnp.maximum(2.0 * (w_near @ m_I), model.footing_stiffness * dt**2)
-        v_n = jnp.where(ctrl, footing_v, v_n)
-        v_np1 = jnp.where(ctrl, footing_v + dt * (v_np1 - reaction) / jnp.where(m_star > 0, m_star, 1.0), v_np1)
-    ds = 0.5 * dt * (v_n + v_np1)
     b = model.footing_row0 - footing_u / spec.h
     lo = jnp.clip(jnp.floor(b + 1e-9), 0, spec.ny - 1)
     xi = jnp.clip(b - lo, 0.0, 1.0)
     node_row = (jnp.arange(spec.n_nodes) // (spec.nx + 1)).astype(dtype)
     w_lo = model.footing_w * (node_row[None, :] == lo[:, None]).astype(dtype)
+    if reaction is not None:  # force control: the footing's own rate from its force balance
+        # (m* at least twice the pushed nodes' mass: the lagged reaction carries their inertia, and a
+        # feedback above half of m* oscillates and grows; measured with the nearer nodes' mass alone: NaN
+        # in the plunge beyond the capacity)
+        ctrl = model.footing_force_control > 0
+        m_star = jnp.maximum(2.0 * (w_lo @ (m_I + _above(spec, m_I))), model.footing_stiffness * dt**2)
+        v_n = jnp.where(ctrl, footing_v, v_n)
+        v_np1 = jnp.where(ctrl, footing_v + dt * (v_np1 - reaction) / jnp.where(m_star > 0, m_star, 1.0), v_np1)
+    ds = 0.5 * dt * (v_n + v_np1)
     pairs = dict(on=jnp.sum(w_lo, axis=0), xi=w_lo.T @ xi, ds=w_lo.T @ ds, w_lo=w_lo)
     return pairs, v_n, v_np1
 
