@@ -55,10 +55,7 @@ def history(case, steps_before, iterations=8):
     for _ in range(steps_before):
         state = step(state)
     setup = jax.jit(lambda s: im._setup(p, model, s))(state)
-    spec = model.spec
-    has_p = im._has_pressure(model)
-    reach = im.node_reach(model.solver.shape_functions, model.solver.anti_locking, model.has_footings)
-    seeds, cols, valid = im.jacobian_pattern(spec.nx, spec.ny, reach, has_p)
+    seeds, cols, valid = im.model_pattern(model)
     n = seeds.shape[1]
     kind = im._solver_kind(model.integrator, n)
     keep = im.moving_unknowns(model, setup)

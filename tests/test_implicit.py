@@ -36,8 +36,10 @@ def test_coloured_jacobian_is_the_dense_jacobian(shape_functions, anti_locking, 
     # colour, put back in place, equal jax.jacfwd of the residual; with a rigid footing (its columns' free
     # nodes take a share of the driven nodes' forces: one node further)
     scene = _small_2d(shape_functions=shape_functions, anti_locking=anti_locking)
-    if footing:
-        scene = scene.replace(loads=(), footings=(jmpm.RigidFooting(0.0, 2.0, velocity=0.05),))
+    if footing:  # pushed past the middle of its cell (the lower node driven, the share going up), on a
+        # grid taller than the colouring's period of the cells
+        scene = scene.replace(grid=jmpm.Grid(cell_size=1.0, shape=(6, 7)), bodies=(jmpm.Rectangle(0.0, 0.0, 6.0, 6.0),),
+                              loads=(), footings=(jmpm.RigidFooting(0.0, 2.0, velocity=0.15),))
     model = discretize(scene)
     params = jmpm.Params().resolve(scene, jnp.float64)
     state = initial_state(params, model)
@@ -46,8 +48,7 @@ def test_coloured_jacobian_is_the_dense_jacobian(shape_functions, anti_locking, 
         state = step(state)
     assert int(state.status) == 0
     assert float(jnp.max(state.law["eq_plastic_strain"])) > 0  # the tangent is an elasto-plastic one somewhere
-    seeds, cols, valid = implicit.jacobian_pattern(model.spec.nx, model.spec.ny,
-                                                   implicit.node_reach(shape_functions, anti_locking, footing), True)
+    seeds, cols, valid = implicit.model_pattern(model)
 
     @jax.jit
     def both(state):

@@ -7,9 +7,10 @@ interpolated at the base is the footing's, xi du_u + (1 - xi) du_l = -ds (vertic
 footing the nearer node is also held horizontally), and the footing's force on them is one push
 lambda per column at the base, spread as the base's interpolation weights (xi lambda on the upper
 node, (1 - xi) lambda on the lower): the Lagrange multiplier of that constraint.  The explicit step
-solves it per column (`pair_motion`: both nodes then prescribed for the step, so the pressure solve
-sees their velocities); the implicit step holds the constraint in the nearer node's row and adds
-the other node's share to that node's force balance (`driven_constraint`; `jmpm.implicit`).  The
+solves it per column (`base_pairs`, `pair_accelerations`), in its pressure solve too (the
+accelerations there projected on the constraints, `jmpm.pressure.PressureSystem.pairs`); the
+implicit step holds the constraint in the nearer node's row and adds the other node's share to that
+node's force balance (`driven_constraint`; `jmpm.implicit`).  The
 footing force is the sum of the lambdas [kN/m], compression positive.
 
 Why this distribution (measured; `tests/test_footing.py`, `tests/test_implicit_footing.py`): with
@@ -44,7 +45,7 @@ def footing_arrays(scene, spec) -> dict:
     (n_f, n_tab) the velocity [m/s] or force [kN/m] tables [s], ``footing_force_control`` (n_f,)
     1 where the table is a force, ``footing_stiffness`` (n_f,) [kN/m per m] an upper bound of the
     soil's stiffness against the footing's settlement: the stiffest material's undrained constrained
-    modulus (M + Kf / n with pore water) over the footing's width and one cell's depth (`pair_motion`)."""
+    modulus (M + Kf / n with pore water) over the footing's width and one cell's depth (`base_pairs`)."""
     n_f = len(scene.footings)
     w = np.zeros((n_f, spec.n_nodes))
     row0, rough = np.zeros(n_f), np.zeros(n_f)
@@ -92,26 +93,34 @@ def table_integral(times, values, t):
     return values[:, 0] * t + jnp.sum((values[:, 1:] - values[:, :-1]) * ramp, axis=1)
 
 
-def driven_rows(model, footing_u):
-    """Each footing's nearer row (the implicit step's constraint rows, a rough footing's held nodes): (w
-    (n_f, n_nodes) 1 on its driven nodes, upper
-    (n_f,) True where the driven row is the upper one of the base's cell, weight (n_f,) >= 1/2 the
-    driven row's interpolation weight at the base)."""
+def _base_cell(model, footing_u):
+    """Where each footing's base is: the lower node row lo (n_f,) of the cell it is in, its fraction xi
+    (n_f,) above that row, and each footing's nodes on a row: ``on_row(r)`` (n_f, n_nodes)."""
     spec, dtype = model.spec, model.footing_w.dtype
     b = model.footing_row0 - footing_u / spec.h
     lo = jnp.clip(jnp.floor(b + 1e-9), 0, spec.ny - 1)
     xi = jnp.clip(b - lo, 0.0, 1.0)
-    upper = xi >= 0.5
-    row = lo + upper.astype(dtype)
-    weight = jnp.where(upper, xi, 1.0 - xi)  # of the driven row at the base, >= 1/2
     node_row = (jnp.arange(spec.n_nodes) // (spec.nx + 1)).astype(dtype)
-    w = model.footing_w * (node_row[None, :] == row[:, None]).astype(dtype)
-    return w, upper, weight
+
+    def on_row(r):
+        return model.footing_w * (node_row[None, :] == r[:, None]).astype(dtype)
+
+    return lo, xi, on_row
+
+
+def driven_rows(model, footing_u):
+    """Each footing's nearer row (the implicit step's constraint rows, a rough footing's held nodes): (w
+    (n_f, n_nodes) 1 on its driven nodes, upper (n_f,) True where the driven row is the upper one of
+    the base's cell, weight (n_f,) >= 1/2 the driven row's interpolation weight at the base)."""
+    lo, xi, on_row = _base_cell(model, footing_u)
+    upper = xi >= 0.5
+    weight = jnp.where(upper, xi, 1.0 - xi)  # of the driven row at the base, >= 1/2
+    return on_row(lo + upper.astype(xi.dtype)), upper, weight
 
 
 def driven_constraint(model, footing_u, t_n, dt):
     """The footings' constraints on the implicit step's displacement increment du (the quasi-static
-    form of `pair_motion`): on each driven node I, w_I du_I,y + (1 - w_I) du_J,y = -ds_f, J the
+    form of `base_pairs`): on each driven node I, w_I du_I,y + (1 - w_I) du_J,y = -ds_f, J the
     other node of its column in the base's cell, so that the increment interpolated at the base is
     the footing's settlement increment ds_f = the integral of its rate over [t_n, t_n + dt]
     (`table_integral`: exact, whatever table points the step holds); du_I,x = 0 under a rough
@@ -161,11 +170,8 @@ def base_pairs(model, step_count, footing_u, m_I, footing_v=None, reaction=None)
     t_n = step_count.astype(dtype) * dt
     v_n = table_at(model.footing_times, model.footing_values, t_n)
     v_np1 = table_at(model.footing_times, model.footing_values, t_n + dt)
-    b = model.footing_row0 - footing_u / spec.h
-    lo = jnp.clip(jnp.floor(b + 1e-9), 0, spec.ny - 1)
-    xi = jnp.clip(b - lo, 0.0, 1.0)
-    node_row = (jnp.arange(spec.n_nodes) // (spec.nx + 1)).astype(dtype)
-    w_lo = model.footing_w * (node_row[None, :] == lo[:, None]).astype(dtype)
+    lo, xi, on_row = _base_cell(model, footing_u)
+    w_lo = on_row(lo)
     if reaction is not None:  # force control: the footing's own rate from its force balance
         # (m* at least twice the pushed nodes' mass: the lagged reaction carries their inertia, and a
         # feedback above half of m* oscillates and grows; measured with the nearer nodes' mass alone: NaN

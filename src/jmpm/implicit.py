@@ -33,11 +33,11 @@ component's row is the footing's constraint instead of a force balance, w_I du_I
 -ds (`jmpm.footing.driven_constraint`: the increment interpolated at the base is the footing's
 settlement increment, the exact integral of its rate table over the step); the footing pushes at
 its base, w_I lambda on I and (1 - w_I) lambda on J, so J's force balance takes (1 - w_I) / w_I of
-I's (the multiplier eliminated; J's row reads I's forces, one node further: `node_reach`), and the
-footing force is the sum of the lambdas, integrated over the step by the trapezoid.  Under force
-control (any footing with ``force=``) each footing's settlement increment ds is one more unknown,
-with the equation reaction = F(t^{n+1}) (ds = its prescribed value for a displacement-controlled
-one): a dense border of the coloured system, J = [[A, B], [C, D]], solved by block elimination with
+I's (the multiplier eliminated; J's row reads I's forces, one node and one cell further:
+`model_pattern`), and the footing force is the sum of the lambdas, integrated over the step by the
+trapezoid.  Under force control (any footing with ``force=``) each footing's settlement increment ds
+is one more unknown, with the equation reaction = F(t^{n+1}) (ds = its prescribed value for a
+displacement-controlled one): a dense border of the coloured system, J = [[A, B], [C, D]], solved by block elimination with
 A's factors (`bordered_matrix`, `solve_newton`; its columns by forward products, its rows by one
 reverse product each).
 
@@ -51,10 +51,10 @@ is a solve with it (a chord iteration); with plastic laws (`newton_linear_for`) 
 GMRES on the exact Jacobian's products, one `jax.linearize` per iteration, preconditioned by the
 lagged factors (`krylov_step`).  Measured on strip_footing (elastic, dt = 5 s, 20 steps): 3.6 / 4.1 / 4.5
 GMRES iterations per Newton step at 0.5 / 0.25 / 0.125 m cells (nearly flat with refinement), Newton
-iterations per step 1.8 / 2.1 / 2.05 against the chord's 2.95 / 5.0 / 6.35.  Each Newton step is damped by a
-backtracking line search where the full step would
-raise the residual (squared, each block over its magnitude: `_merit`): at a plastic mechanism
-(Prandtl's, measured) the full steps of the lagged matrix diverge.  Nodes over little material
+iterations per step 1.8 / 2.1 / 2.05 against the chord's 2.95 / 5.0 / 6.35.  Each Newton step is
+damped by a backtracking line search where the full step would raise the residual (squared, each
+block over its magnitude: `_merit`): at a plastic mechanism (Prandtl's, measured) the full steps of
+the lagged matrix diverge.  Nodes over little material
 move with their neighbours, or are held (`thin_nodes`).
 Gradients of a run go through the implicit function theorem at each converged step:
 the Newton iterations run on constants, then one more Newton correction x = x* - J*^{-1} R(x*)
@@ -214,9 +214,7 @@ def initial_newton(model, dtype) -> dict:
     """`State.newton` before the first implicit step: no Newton matrix yet (``ready`` False), zero
     increments; shaped like the step's (`newton_matrix` plus ``du``)."""
     spec = model.spec
-    seeds, _, _ = jacobian_pattern(spec.nx, spec.ny, node_reach(model.solver.shape_functions, model.solver.anti_locking,
-                                                                model.has_footings),
-                                   _has_pressure(model))
+    seeds, _, _ = model_pattern(model)
     n = seeds.shape[1]
     kind = _solver_kind(model.integrator, n)
     out = {"vals": jnp.zeros(seeds.shape, dtype)} if kind == "sparse" else {
@@ -273,10 +271,21 @@ def _axis_columns(ref, colour, period, n, reach):
     return np.clip(col, 0, n - 1), (col >= 0) & (col < n)
 
 
+def model_pattern(model):
+    """`jacobian_pattern` of a model: its node reach (`node_reach`), with footings one cell further for
+    the cell pressures too (the free node of a footing column reads the driven node's pressure forces,
+    from the cells around it), and the pressure columns where it has them."""
+    footings = model.has_footings
+    return jacobian_pattern(model.spec.nx, model.spec.ny,
+                            node_reach(model.solver.shape_functions, model.solver.anti_locking, footings),
+                            _has_pressure(model), 2 if footings else 1)
+
+
 @lru_cache(maxsize=32)
-def jacobian_pattern(nx: int, ny: int, reach: int, with_pressure: bool):
+def jacobian_pattern(nx: int, ny: int, reach: int, with_pressure: bool, cell_reach: int = 1):
     """The colouring of the unknowns x = (du_I (node-major, x and y), p_E) of an nx x ny grid and the
-    column of each compressed entry.
+    column of each compressed entry; a node's row reaches nodes `reach` apart and cells `cell_reach`
+    apart (1: the four cells around it and the 5-point stencil of a cell's row).
 
     Returns (numpy): seeds (n_seeds, n) 0/1 colour vectors; cols (n_seeds, n) int, the unknown whose
     column seed k carries in row r; valid (n_seeds, n) bool (False: no unknown of that colour can
@@ -290,7 +299,7 @@ def jacobian_pattern(nx: int, ny: int, reach: int, with_pressure: bool):
     row_j = np.concatenate([np.repeat(jn, 2)] + ([jc] if with_pressure else []))
     period = 2 * reach + 1
     px, py = min(period, nx + 1), min(period, ny + 1)
-    qx, qy = min(3, nx), min(3, ny)  # cells: the 5-point stencil and the four cells of a node
+    qx, qy = min(2 * cell_reach + 1, nx), min(2 * cell_reach + 1, ny)  # cells
     seeds, cols, valid = [], [], []
     for cj in range(py):
         for ci in range(px):
@@ -307,8 +316,8 @@ def jacobian_pattern(nx: int, ny: int, reach: int, with_pressure: bool):
             for ci in range(qx):
                 s = np.zeros(n)
                 s[2 * n_nodes + (jc * nx + ic)[(ic % qx == ci) & (jc % qy == cj)]] = 1
-                ci_col, ok_i = _axis_columns(row_i, ci, qx, nx, 1)
-                cj_col, ok_j = _axis_columns(row_j, cj, qy, ny, 1)
+                ci_col, ok_i = _axis_columns(row_i, ci, qx, nx, cell_reach)
+                cj_col, ok_j = _axis_columns(row_j, cj, qy, ny, cell_reach)
                 seeds.append(s)
                 cols.append(2 * n_nodes + cj_col * nx + ci_col)
                 valid.append(ok_i & ok_j)
@@ -455,7 +464,7 @@ def krylov_step(linear, precondition, R, keep, n_blocks, rtol, restart: int):
     linearised residual, `jax.linearize`), started from the chord step M R (M = `precondition`, the
     lagged Newton matrix's solve: exact where the matrix is current, when GMRES has nothing to do).
 
-    The unknowns are scaled by the chord step's magnitude in each block (`n_blocks`: the slices of
+    The unknowns are scaled by the chord step's magnitude in each block (`n_blocks`: `_block_slices`,
     du, p and the footings' increments), so that the displacements [m] and pressures [kPa] weigh
     alike in the preconditioned residual GMRES minimises.  `keep` (0 on the fixed unknowns, whose
     rows are the identity): the preconditioner there is the identity.  rtol: the relative tolerance
@@ -468,7 +477,7 @@ def krylov_step(linear, precondition, R, keep, n_blocks, rtol, restart: int):
     chord = apply_m(R)
     tiny = jnp.finfo(R.dtype).tiny
     scale = jnp.concatenate([jnp.full((b - a,), jnp.maximum(jnp.max(jnp.abs(chord[a:b])), tiny), R.dtype)
-                             for a, b in n_blocks])
+                             for a, b, _ in n_blocks])
     y, _ = gmres(lambda y: linear(scale * y), R, x0=chord / scale, tol=rtol, atol=0.0, restart=restart, maxiter=1,
                  M=lambda r: apply_m(r) / scale, solve_method="incremental")
     return scale * y
@@ -753,16 +762,17 @@ def _unknowns_guess(model, state, setup):
     return jnp.concatenate(parts)
 
 
-def _blocks(model, R):
-    """The residual's blocks with the index of their scale: the forces (and the footings' rows, in
-    force units), the continuity."""
+def _block_slices(model):
+    """[(start, stop, scale index)] of the unknowns' (and the residual's) blocks: du (the forces), the
+    cell pressures (the continuity), the footings' increments (their rows in force units)."""
     n2, n_main = 2 * model.spec.n_nodes, _n_main(model)
-    blocks = [(R[:n2], 0)]
-    if n_main > n2:
-        blocks.append((R[n2:n_main], 1))
-    if R.shape[0] > n_main:
-        blocks.append((R[n_main:], 0))
-    return blocks
+    n_f = model.footing_w.shape[0] if model.footing_unknowns else 0
+    return [(0, n2, 0)] + ([(n2, n_main, 1)] if n_main > n2 else []) + ([(n_main, n_main + n_f, 0)] if n_f else [])
+
+
+def _blocks(model, R):
+    """The residual's blocks with the index of their scale (`_block_slices`)."""
+    return [(R[a:b], i) for a, b, i in _block_slices(model)]
 
 
 def _merit(model, R, scales):
@@ -801,9 +811,7 @@ def _advance(integrator: ImplicitQuasiStatic, params: Params, model: Model, stat
     sg = jax.lax.stop_gradient
     has_p = _has_pressure(model)
     kind = _solver_kind(integrator, _n_main(model))
-    seeds, cols, valid = jacobian_pattern(spec.nx, spec.ny, node_reach(model.solver.shape_functions,
-                                                                      model.solver.anti_locking, model.has_footings),
-                                          has_p)
+    seeds, cols, valid = model_pattern(model)
     dtype = state.u_p.dtype
     tol = max(integrator.newton_tol, 100 * float(jnp.finfo(dtype).eps))
 
@@ -814,8 +822,6 @@ def _advance(integrator: ImplicitQuasiStatic, params: Params, model: Model, stat
 
     structure = sg(_structure(spec, setup))
     newton_linear = newton_linear_for(integrator, model.law)
-    n2, n_main = 2 * spec.n_nodes, _n_main(model)
-    block_slices = [(0, n2)] + ([(n2, n_main)] if n_main > n2 else []) + ([(n_main, n_main + n_f)] if n_f else [])
 
     def newton(params, state, setup, keep, structure):
         """Newton on (du, p) from the last step's increments (values only)."""
@@ -885,7 +891,7 @@ def _advance(integrator: ImplicitQuasiStatic, params: Params, model: Model, stat
             # Newton-Krylov: the exact Jacobian's products, forcing term ~ the residual (quadratic)
             _, linear = jax.linearize(lambda y: res(y)[0], x)
             rtol = jnp.clip(rel, 10 * tol, 0.1)
-            return krylov_step(linear, lambda r: solve_newton(fac, cols, r), R, keep, block_slices, rtol,
+            return krylov_step(linear, lambda r: solve_newton(fac, cols, r), R, keep, _block_slices(model), rtol,
                                integrator.gmres_restart) * keep
 
         contraction = KRYLOV_CONTRACTION if newton_linear == "gmres" else CONTRACTION[kind]
@@ -1014,4 +1020,4 @@ def _advance(integrator: ImplicitQuasiStatic, params: Params, model: Model, stat
 
 
 __all__ = ["ImplicitQuasiStatic", "ImplicitNewmark", "implicit_step", "krylov_step", "newton_linear_for", "jacobian_pattern",
-           "node_reach", "LINEAR_SOLVERS"]
+           "model_pattern", "node_reach", "LINEAR_SOLVERS"]

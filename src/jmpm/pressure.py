@@ -177,12 +177,12 @@ class PressureSystem:
         """A q: (n_cells,) -> (n_cells,); the identity on inactive cells."""
         coupling = apply_GT(spec, self.G_E, self.minv_I * apply_G(spec, self.G_E, q_E))
         out = self.c * coupling + self.storage_over_dt * q_E - apply_laplacian(spec, self.faces, q_E)
-        return jnp.where(self.active_E, out + self.pair_correction(spec, q_E), q_E)
+        if self.pairs is not None:
+            out = out + self.pair_correction(spec, q_E)
+        return jnp.where(self.active_E, out, q_E)
 
     def pair_correction(self, spec: GridSpec, q_E):
-        """c G^T (P - I) M^-1 G q, P the projection of the footing pairs' constraints (0 without)."""
-        if self.pairs is None:
-            return jnp.zeros_like(q_E)
+        """c G^T (P - I) M^-1 G q on the active cells, P the projection of the footing pairs' constraints."""
         from .footing import pair_accelerations
 
         a = self.minv_I[:, 1] * apply_G(spec, self.G_E, q_E)[:, 1]
