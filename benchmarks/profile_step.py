@@ -1,7 +1,7 @@
 """Where a step's time goes: a per-operation profile of the compiled time loop.
 
     python benchmarks/profile_step.py [--scene strip_footing] [--cell-size 0.0625] [--steps 20]
-                                      [--mode forward|gradient] [--top 30]
+                                      [--mode forward|gradient] [--top 30] [--batch B]
 
 Compiles the scene's run (forward: `jmpm.simulate.compile_run`; gradient: `jax.value_and_grad`
 of a settlement loss through `jmpm.simulate`), runs it once to warm up, once timed and once under
@@ -59,9 +59,28 @@ def main():
     ap.add_argument("--steps", type=int, default=20)
     ap.add_argument("--mode", choices=("forward", "gradient"), default="forward")
     ap.add_argument("--top", type=int, default=30)
+    ap.add_argument("--batch", type=int, default=0, help="forward: a `jmpm.simulate_batch` of this many members "
+                    "(k and E varied as in benchmarks/batch.py); particle-steps count every member's")
     a = ap.parse_args()
     scene = scene_for(a)
-    if a.mode == "forward":
+    if a.batch:
+        import numpy as np
+
+        from jmpm.batch import _broadcast, _run_batch
+        from jmpm.step import initial_state
+
+        s = np.linspace(0.0, 1.0, a.batch)
+        params = jmpm.Params(k=scene.material.k * 2.0 ** (2 * s - 1), E=scene.material.E * 0.8 ** s[::-1])
+        model = jmpm.model.discretize(scene, jnp.float64)
+        p = jax.vmap(lambda q: q.resolve(scene, jnp.float64))(_broadcast(params, a.batch))
+        state0 = jax.vmap(initial_state, in_axes=(0, None))(p, model)
+        compiled = _run_batch.lower(p, model, state0).compile()
+        n_p = a.batch * int(model.x0_p.shape[0])
+        hlo = compiled.as_text()
+
+        def call():
+            return jax.block_until_ready(compiled(p, model, state0))
+    elif a.mode == "forward":
         run = compile_run(scene)
         n_p = int(run.model.x0_p.shape[0])
         hlo = run._compiled.as_text()

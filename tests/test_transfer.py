@@ -3,6 +3,7 @@ analytic fields."""
 
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from jmpm.grid import GridSpec, locate
 from jmpm.transfer import (
@@ -58,3 +59,104 @@ def test_a_constant_stress_is_self_equilibrated_and_its_boundary_forces_are_the_
     s = np.array([[1.0, 0.5], [0.5, -2.0]])
     expected = -h * h * np.einsum("ij,kj->ki", s, np.asarray(dN1[0]))
     np.testing.assert_allclose(rows, expected, atol=1e-14)
+
+
+def _supports(rng, kind, n=400):
+    """A GIMP or linear support of points spread over a grid, stretched and sheared, some in the last
+    cells and at the grid's edges (where the window reaches past the last node)."""
+    from jmpm.shape import support
+
+    spec = GridSpec(nx=7, ny=5, h=0.5, x0=-1.0, y0=0.5)
+    lo, hi = np.array([spec.x0, spec.y0]), np.array([spec.x0 + spec.nx * spec.h, spec.y0 + spec.ny * spec.h])
+    x = rng.uniform(lo, hi, (n, 2))
+    x[:20] = np.clip(x[:20], None, hi - 1e-3)  # hugging the top and right edges
+    x[:10, 0] = hi[0] - 0.01
+    x[10:20, 1] = hi[1] - 0.01
+    F = np.eye(2)[None] + rng.uniform(-0.3, 0.3, (n, 2, 2))
+    vol0 = np.full(n, (0.5 * spec.h) ** 2)
+    vol = vol0 * np.linalg.det(F)
+    return spec, support(kind, spec, jnp.asarray(x), jnp.asarray(F), jnp.asarray(vol0), jnp.asarray(vol))
+
+
+@pytest.mark.parametrize("kind", ["gimp", "linear"])
+def test_windowed_transfers_equal_the_per_node_sums_and_so_do_their_transposes(rng, kind):
+    """The step's windowed scatters and gathers (one window of the point's n x n nodes, weights as
+    per-axis factors) against the flat per-(point, node) sums built from the same support, forward and
+    transposed (reverse mode)."""
+    import jax
+
+    from jmpm.pressure import cell_sum
+    from jmpm.transfer import (
+        cells_at_pieces,
+        gather_from_nodes,
+        gather_gradient,
+        internal_force,
+        interpolate,
+        interpolate_gradient,
+        interpolate_with_gradient,
+        mass_and_momentum,
+        pieces_to_cells,
+    )
+
+    spec, sup = _supports(rng, kind)
+    n = sup.frac.shape[0]
+    np.testing.assert_allclose(np.asarray(sup.N.sum(axis=1)), 1.0, atol=1e-13)
+    mass, vol = jnp.asarray(rng.uniform(0.5, 2.0, n)), jnp.asarray(rng.uniform(0.01, 0.1, n))
+    v = jnp.asarray(rng.normal(size=(n, 2)))
+    sigma = jnp.asarray(rng.normal(size=(n, 4)))
+    body = jnp.asarray(rng.normal(size=n))
+    m, mv, floor = mass_and_momentum(spec, sup, mass, v)
+    m0, mv0, floor0 = mass_and_momentum_to_nodes(spec.n_nodes, sup.nodes, sup.N, mass, v, sup.share)
+    for a, b in ((m, m0), (mv, mv0), (floor, floor0)):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-14)
+    f = internal_force(spec, sup, vol, sigma, body)
+    f0 = scatter_to_nodes(spec.n_nodes, sup.nodes, stress_force_rows(vol, sigma, sup.dN))
+    f0 = f0.at[:, 1].add(scatter_to_nodes(spec.n_nodes, sup.nodes, sup.N * body[:, None]))
+    np.testing.assert_allclose(f, f0, rtol=1e-12, atol=1e-13)
+    q = jnp.asarray(rng.normal(size=(spec.n_nodes, 3)))
+    vals, grads = interpolate_with_gradient(spec, sup, q)
+    np.testing.assert_allclose(vals, gather_from_nodes(sup.nodes, sup.N, q), rtol=1e-12, atol=1e-13)
+    np.testing.assert_allclose(interpolate(spec, sup, q), vals, rtol=1e-13, atol=1e-14)
+    np.testing.assert_allclose(grads, gather_gradient(sup.nodes, sup.dN, q), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(interpolate_gradient(spec, sup, q), grads, rtol=1e-13, atol=1e-13)
+    rows = sup.frac[:, :, None] * jnp.asarray(rng.normal(size=(n, sup.n_pieces, 2)))  # (a piece past the edge: f = 0)
+    np.testing.assert_allclose(pieces_to_cells(spec, sup, rows),
+                               cell_sum(spec, sup.cell.reshape(-1), rows.reshape(-1, 2)), rtol=1e-12, atol=1e-13)
+    p_E = jnp.asarray(rng.normal(size=spec.n_cells))
+    np.testing.assert_allclose(sup.frac * cells_at_pieces(spec, sup, p_E), sup.frac * p_E[sup.cell], rtol=0, atol=0)
+    # transposes: the vector-Jacobian products of the gathers are the scatters of the flat form
+    ct_v, ct_g = jnp.asarray(rng.normal(size=(n, 3))), jnp.asarray(rng.normal(size=(n, 3, 2)))
+    (dq,) = jax.vjp(lambda q: interpolate_with_gradient(spec, sup, q), q)[1]((ct_v, ct_g))
+    (dq0,) = jax.vjp(lambda q: (gather_from_nodes(sup.nodes, sup.N, q), gather_gradient(sup.nodes, sup.dN, q)), q)[1](
+        (ct_v, ct_g))
+    np.testing.assert_allclose(dq, dq0, rtol=1e-12, atol=1e-12)
+    (dsig,) = jax.vjp(lambda s: internal_force(spec, sup, vol, s), sigma)[1](q[:, :2])
+    (dsig0,) = jax.vjp(lambda s: scatter_to_nodes(spec.n_nodes, sup.nodes, stress_force_rows(vol, s, sup.dN)), sigma)[1](
+        q[:, :2])
+    np.testing.assert_allclose(dsig, dsig0, rtol=1e-12, atol=1e-12)
+
+
+def test_import_sets_the_xla_reduction_option_only_where_it_can_take_effect():
+    """`import jmpm` adds XLA's YNNPACK option (`jmpm._xla_tuning`) before JAX starts; not when opted
+    out, nor over the user's own setting, nor after JAX's back ends started (it would be ignored)."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("import os, sys\n"
+            "if sys.argv[1] == 'started':\n    import jax; jax.numpy.ones(2).block_until_ready()\n"
+            "import jmpm\nprint(jmpm._xla_tuning.tuned()[0], os.environ.get('XLA_FLAGS', ''))")
+
+    def run(case, **env):
+        base = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "JMPM_XLA_TUNING")}
+        out = subprocess.run([sys.executable, "-c", code, case], env=dict(base, JAX_PLATFORMS="cpu", **env),
+                             capture_output=True, text=True, check=True).stdout.split()
+        return out[0] == "True", " ".join(out[1:])
+
+    from jmpm._xla_tuning import FLAG, _jaxlib_knows_flag
+
+    known = _jaxlib_knows_flag()
+    assert run("fresh") == (known, FLAG if known else "")
+    assert run("fresh", JMPM_XLA_TUNING="0") == (False, "")
+    assert run("fresh", XLA_FLAGS=FLAG) == (False, FLAG)  # the user's own, not repeated
+    assert run("started") == (False, "")

@@ -21,7 +21,11 @@ optax or scikit-fem up front.
 
 import importlib as _importlib
 
-import jax as _jax
+from . import _xla_tuning
+
+_xla_tuning.tune()  # before JAX starts its back ends: XLA CPU options the step is written for (`jmpm._xla_tuning`)
+
+import jax as _jax  # noqa: E402
 
 _jax.config.update("jax_enable_x64", True)
 

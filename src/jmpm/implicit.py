@@ -81,7 +81,16 @@ from .model import Model, Params, per_particle
 from .options import LINEAR_SOLVERS  # noqa: F401  (re-exported: the solver names)
 from .pressure import apply_G, apply_GT, apply_laplacian
 from .shape import support
-from .transfer import gather_from_nodes, gather_gradient, mass_and_momentum_to_nodes, scatter_to_nodes, stress_force_rows
+from .transfer import (
+    cells_at_pieces,
+    gather_from_nodes,
+    internal_force,
+    interpolate,
+    interpolate_gradient,
+    mass_and_momentum,
+    scatter_to_nodes,
+    spread,
+)
 
 # The lagged Newton matrix is rebuilt when an iteration reduces the residual by less than this factor:
 # a rebuild costs about 2 chord iterations on small (dense) problems, about 30 on large (SuperLU) ones,
@@ -509,15 +518,14 @@ def refined_solve(matvec, precondition, b, tol, maxiter):
 def _setup(params: Params, model: Model, state):
     """What is constant within a step: the support at t^n, the external forces at t^{n+1}, the cell
     operators, the free components."""
-    from .step import cell_fields, tracer_loads, weight_force
+    from .step import cell_fields, point_weights, tracer_loads, weight_force
 
     spec = model.spec
     dt, t_next = step_time(model, state)
     x_p = model.x0_p + state.u_p
     sup = support(model.solver.shape_functions, spec, x_p, state.F_p, model.vol0_p, state.vol_p)
     pp = per_particle(params, model)
-    m_true, mv_I, floor_I = mass_and_momentum_to_nodes(spec.n_nodes, sup.nodes, sup.N, pp.rho * model.vol0_p, state.v_p,
-                                                    sup.share)
+    m_true, mv_I, floor_I = mass_and_momentum(spec, sup, pp.rho * model.vol0_p, state.v_p)
     # nodes over little material (`thin_nodes`): held, or moving with their neighbours
     free_I, extend = thin_nodes(spec, model.free_I, m_true, floor_I / (jnp.max(pp.rho) * spec.h**2))
     drive = None
@@ -530,7 +538,9 @@ def _setup(params: Params, model: Model, state):
     if model.has_loads:
         f_ext = scatter_to_nodes(spec.n_nodes, nodes_t, N_t[:, :, None] * force_t[:, None, :])
     if model.gravity:
-        weight_I = weight_force(params, model, pp, x_p, sup.nodes, sup.N, m_true)
+        weight_p = point_weights(params, model, pp, x_p)
+        weight_I = spread(spec, sup, weight_p[:, None])[:, 0] if weight_p is not None else \
+            weight_force(params, model, pp, x_p, None, None, m_true)
         f_ext = f_ext + weight_I[:, None] * jnp.array([0.0, 1.0], x_p.dtype)[None, :]
     cf = cell_fields(params, model, state, sup) if _has_pressure(model) else None
     out = dict(sup=sup, pp=pp, free_I=free_I, f_ext=f_ext, cf=cf, nodes_t=nodes_t, N_t=N_t, out_t=out_t, dt=dt, t_next=t_next,
@@ -667,7 +677,7 @@ def _residual(params, model, state, setup, x):
     n2 = 2 * spec.n_nodes
     du = x[:n2].reshape(spec.n_nodes, 2)
     n_main = _n_main(model)
-    grad = gather_gradient(sup.nodes, sup.dN, du)
+    grad = interpolate_gradient(spec, sup, du)
     bbar = model.solver.anti_locking == "bbar"
     if bbar:  # B-bar as in the explicit step: the strain, the points' kinematics and, transposed, the forces
         grad = cell_averaged_volumetric(spec, sup, setup["vol0_p"], grad)
@@ -676,7 +686,7 @@ def _residual(params, model, state, setup, x):
                                             model.layered)
     sigma_new = sigma_law + jax.vmap(mat.jaumann_rotation)(state.sigma_p, grad_mid)
     sigma_force = cell_averaged_mean_stress(spec, sup, setup["vol0_p"], state.vol_p, sigma_new) if bbar else sigma_new
-    f_int = scatter_to_nodes(spec.n_nodes, sup.nodes, stress_force_rows(state.vol_p, sigma_force, sup.dN))
+    f_int = internal_force(spec, sup, state.vol_p, sigma_force)
     force = f_int + setup["f_ext"]
     scale_u = jnp.maximum(jnp.max(jnp.abs(f_int)), jnp.max(jnp.abs(setup["f_ext"])))
     if model.integrator.dynamic:  # Newmark: the inertia M a^{n+1} balances the forces
@@ -952,14 +962,14 @@ def _advance(integrator: ImplicitQuasiStatic, params: Params, model: Model, stat
     du_I = x[:2 * spec.n_nodes].reshape(spec.n_nodes, 2)
     grad_du = aux["grad"]
     det_F = (1 + grad_du[:, 0, 0]) * (1 + grad_du[:, 1, 1]) - grad_du[:, 0, 1] * grad_du[:, 1, 0]
-    du_p = gather_from_nodes(sup.nodes, sup.N, du_I)
+    du_p = interpolate(spec, sup, du_I)
     if has_p:
         p_E = x[2 * spec.n_nodes:_n_main(model)]
         dp_E = p_E - setup["cf"].p_n
         if sup.n_pieces == 1:
-            p_p = p_E[sup.cell[:, 0]]
+            p_p = cells_at_pieces(spec, sup, p_E)[:, 0]
         else:
-            p_p = state.p_p + small_sum(sup.frac * dp_E[sup.cell], 1)
+            p_p = state.p_p + small_sum(sup.frac * cells_at_pieces(spec, sup, dp_E), 1)
     else:
         p_E, dp_E, p_p = state.p_E, state.dp_E, state.p_p
     u_t = state.u_t + gather_from_nodes(setup["nodes_t"], setup["N_t"], du_I)
@@ -968,8 +978,8 @@ def _advance(integrator: ImplicitQuasiStatic, params: Params, model: Model, stat
         keep_I = setup["free_I"] > 0
         a_I = jnp.where(keep_I, _newmark_acceleration(integrator, dt, setup, du_I), 0.0)
         v_new = setup["v_I"] + dt * ((1 - integrator.gamma) * setup["a_n"] + integrator.gamma * a_I)
-        v_pic = gather_from_nodes(sup.nodes, sup.N, v_new)
-        v_old = gather_from_nodes(sup.nodes, sup.N, setup["v_I"])
+        v_pic = interpolate(spec, sup, v_new)
+        v_old = interpolate(spec, sup, setup["v_I"])
         v_p = v_pic + model.solver.flip * (state.v_p - v_old)
     else:
         a_I, v_p = jnp.zeros_like(state.a_I), du_p / dt

@@ -30,40 +30,83 @@ from __future__ import annotations
 import jax.numpy as jnp
 
 from ._fusion import materialise, small_sum
-from ._pytree import pytree
+from ._pytree import pytree, static
 from .grid import GridSpec
 from .options import SHAPE_FUNCTIONS
 
 
 @pytree
 class Support:
-    """The grid support of every material point for one step.
+    """The grid support of every material point for one step, kept in the separable form.
 
-    Point level (K = 4 nodes for "linear", the 3 x 3 = 9 around the point's domain for "gimp"):
-    nodes: (n_p, K) int32, the 2 x 2 or 3 x 3 block of nodes above-right of the point's first
-    cell (row-major); N: (n_p, K) S_Ip [-] (rows sum to 1); dN: (n_p, K, 2) grad S_Ip [1/m];
-    share: (n_p, K) the fraction of the point's mass that an even spread over each cell of its
-    pieces would give each node (the nodal mass floor of `jmpm.step`).
+    Point level: each point talks to a window of n x n nodes (n = 2 for "linear", 3 for "gimp"),
+    the block anchored at node ``anchor`` = (j0, i0) (row, column; int32 (n_p, 2)), and its weight
+    for node (j0 + b, i0 + a) is Sy[b] Sx[a] (the hat functions are separable):
+    Sx, Sy: (n_p, n) the mean of each axis's hat functions over the point's domain [-];
+    dSx, dSy: (n_p, n) the mean of their slopes [1/m];
+    gx, gy: (n_p, n) each axis's even spread over the pieces' cells (``share`` below) [-].
+    The flat views ``nodes`` (n_p, K = n^2), ``N`` (n_p, K), ``dN`` (n_p, K, 2) and ``share``
+    (n_p, K) are computed from them on demand (row-major, x fastest; a window node beyond the
+    grid's last column or row, whose weight is always 0, is folded onto the last).
 
-    Piece level (P = 1 or 4): cell: (n_p, P) int32; frac: (n_p, P) f_pk [-]; centre: (n_p, P, 2)
-    centroids [m].  (A cell's coupling G_EI = sum over its pieces of V_p f_pk grad N_I(c_pk) is
-    V_E grad N_I at the cell's material centroid, grad N_I being affine in a cell: `cell_gradients`.)
+    Piece level (P = 1 or 4 = 2 x 2): the pieces lie in the cells of the window of cells anchored
+    at cell (j0, i0) (cell (j0 + b, i0 + a) for piece a + 2 b); frac: (n_p, P) f_pk [-];
+    centre: (n_p, P, 2) centroids [m]; ``cell``: (n_p, P) their flat cell indices (on demand).
+    (A cell's coupling G_EI = sum over its pieces of V_p f_pk grad N_I(c_pk) is V_E grad N_I at the
+    cell's material centroid, grad N_I being affine in a cell: `cell_gradients`.)
 
-    outside: (n_p,) True where a point lies beyond the grid.
+    outside: (n_p,) True where a point lies beyond the grid.  nx, ny: the grid's cells per axis.
     """
 
-    nodes: jnp.ndarray
-    N: jnp.ndarray
-    dN: jnp.ndarray
-    share: jnp.ndarray
-    cell: jnp.ndarray
+    anchor: jnp.ndarray
+    Sx: jnp.ndarray
+    dSx: jnp.ndarray
+    Sy: jnp.ndarray
+    dSy: jnp.ndarray
+    gx: jnp.ndarray
+    gy: jnp.ndarray
     frac: jnp.ndarray
     centre: jnp.ndarray
     outside: jnp.ndarray
+    nx: int = static()
+    ny: int = static()
 
     @property
     def n_pieces(self) -> int:
-        return self.cell.shape[1]
+        return self.frac.shape[1]
+
+    @property
+    def window(self) -> int:
+        """Nodes per axis of a point's window (2 or 3)."""
+        return self.Sx.shape[1]
+
+    @property
+    def nodes(self) -> jnp.ndarray:
+        n = self.window
+        ia = jnp.minimum(self.anchor[:, 1:2] + jnp.arange(n, dtype=jnp.int32)[None, :], self.nx)
+        jb = jnp.minimum(self.anchor[:, 0:1] + jnp.arange(n, dtype=jnp.int32)[None, :], self.ny)
+        return (jb[:, :, None] * (self.nx + 1) + ia[:, None, :]).reshape(-1, n * n)
+
+    @property
+    def N(self) -> jnp.ndarray:
+        return (self.Sy[:, :, None] * self.Sx[:, None, :]).reshape(-1, self.window ** 2)
+
+    @property
+    def dN(self) -> jnp.ndarray:
+        k = self.window ** 2
+        return jnp.stack([(self.Sy[:, :, None] * self.dSx[:, None, :]).reshape(-1, k),
+                          (self.dSy[:, :, None] * self.Sx[:, None, :]).reshape(-1, k)], axis=2)
+
+    @property
+    def share(self) -> jnp.ndarray:
+        return (self.gy[:, :, None] * self.gx[:, None, :]).reshape(-1, self.window ** 2)
+
+    @property
+    def cell(self) -> jnp.ndarray:
+        pick = ((0, 0), (1, 0), (0, 1), (1, 1)) if self.n_pieces == 4 else ((0, 0),)
+        j0, i0 = self.anchor[:, 0], self.anchor[:, 1]
+        return jnp.stack([jnp.minimum(j0 + b, self.ny - 1) * self.nx + jnp.minimum(i0 + a, self.nx - 1)
+                          for a, b in pick], axis=1)
 
 
 def _axis(lo_grid, n_cells, h, x, half):
@@ -115,27 +158,17 @@ def support(kind: str, spec: GridSpec, x_p, F_p, vol0_p, vol_p, token=None) -> S
         i0, fx, cx, Sx, dSx, out_x, j0, fy, cy, Sy, dSy, out_y = materialise(
             (i0, fx, cx, Sx, dSx, out_x, j0, fy, cy, Sy, dSy, out_y), token)
     n_ax = 3 if gimp else 2  # nodes per axis (a point's third node always has weight 0)
-    # point level: the n_ax x n_ax nodes anchored at node (i0, j0), x fastest
-    ia = jnp.minimum(i0[:, None].astype(jnp.int32) + jnp.arange(n_ax, dtype=jnp.int32)[None, :], spec.nx)  # (n_p, n_ax)
-    jb = jnp.minimum(j0[:, None].astype(jnp.int32) + jnp.arange(n_ax, dtype=jnp.int32)[None, :], spec.ny)
-    nodes = (jb[:, :, None] * (spec.nx + 1) + ia[:, None, :]).reshape(-1, n_ax * n_ax)
     Sx, dSx, Sy, dSy = Sx[:n_ax].T, dSx[:n_ax].T, Sy[:n_ax].T, dSy[:n_ax].T  # (n_p, n_ax)
-    N = (Sy[:, :, None] * Sx[:, None, :]).reshape(-1, n_ax * n_ax)
-    dN = jnp.stack([(Sy[:, :, None] * dSx[:, None, :]).reshape(-1, n_ax * n_ax),
-                    (dSy[:, :, None] * Sx[:, None, :]).reshape(-1, n_ax * n_ax)], axis=2)
     # each piece spreads evenly: half of its fraction to each of its two nodes per axis
     gx = jnp.stack([fx[0], fx[0] + fx[1], fx[1]] if gimp else [fx[0], fx[0]], axis=1) * 0.5
     gy = jnp.stack([fy[0], fy[0] + fy[1], fy[1]] if gimp else [fy[0], fy[0]], axis=1) * 0.5
-    share = (gy[:, :, None] * gx[:, None, :]).reshape(-1, n_ax * n_ax)
     # piece level: pieces (a, b), a, b in {0, 1} (one piece, a = b = 0, for "linear")
     pick = ((0, 0), (1, 0), (0, 1), (1, 1)) if gimp else ((0, 0),)
-    cell, frac, centre = [], [], []
-    for a, b in pick:
-        cell.append((jnp.minimum(j0 + b, spec.ny - 1) * spec.nx + jnp.minimum(i0 + a, spec.nx - 1)).astype(jnp.int32))
-        frac.append(fx[a] * fy[b])
-        centre.append(jnp.stack([cx[a], cy[b]], axis=1))
-    sup = Support(nodes=nodes, N=N, dN=dN, share=share, cell=jnp.stack(cell, axis=1), frac=jnp.stack(frac, axis=1),
-                  centre=jnp.stack(centre, axis=1), outside=out_x | out_y)
+    frac = jnp.stack([fx[a] * fy[b] for a, b in pick], axis=1)
+    centre = jnp.stack([jnp.stack([cx[a], cy[b]], axis=1) for a, b in pick], axis=1)
+    anchor = jnp.stack([j0, i0], axis=1).astype(jnp.int32)
+    sup = Support(anchor=anchor, Sx=Sx, dSx=dSx, Sy=Sy, dSy=dSy, gx=gx, gy=gy, frac=frac, centre=centre,
+                  outside=out_x | out_y, nx=spec.nx, ny=spec.ny)
     return sup if token is None else materialise(sup, token)
 
 

@@ -29,10 +29,11 @@ from ._pytree import pytree, static
 from .camclay import check_cam_clay_values
 from .model import Model, Params, discretize
 from .plasticity import check_mohr_coulomb_values
-from .pressure import cell_sum, sample_cell_field
+from .pressure import sample_cell_field
 from .scene import ConfigError, Scene, check_material_values
 from .shape import support
 from .step import STATUS_BITS, State, initial_state, step
+from .transfer import pieces_to_cells
 
 
 class SimulationError(RuntimeError):
@@ -160,7 +161,7 @@ def _frame_outputs(params: Params, model: Model, state: State):
     if model.sensor_t.shape[0]:
         sup = support(model.solver.shape_functions, model.spec, model.x0_p + state.u_p, state.F_p,
                       model.vol0_p, state.vol_p)
-        active = cell_sum(model.spec, sup.cell.reshape(-1), (state.vol_p[:, None] * sup.frac).reshape(-1)) > 0
+        active = pieces_to_cells(model.spec, sup, state.vol_p[:, None] * sup.frac) > 0
         pp = sample_cell_field(model.spec, model.drained, state.p_E, active, x_t[model.sensor_t])
     else:
         pp = jnp.zeros((0,), x_t.dtype)

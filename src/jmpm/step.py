@@ -34,18 +34,19 @@ from .pressure import (
     apply_G,
     apply_GT,
     cell_offsets,
-    cell_sum,
     solve_pressure,
     transmissibilities,
 )
 from .shape import cell_gradients, support
 from .transfer import (
+    cells_at_pieces,
     gather_from_nodes,
-    gather_gradient,
-    gather_values_and_gradients,
-    mass_and_momentum_to_nodes,
+    internal_force,
+    interpolate_gradient,
+    interpolate_with_gradient,
+    mass_and_momentum,
+    pieces_to_cells,
     scatter_to_nodes,
-    stress_force_rows,
 )
 
 
@@ -219,7 +220,6 @@ def cell_fields(params, model, state, sup) -> CellFields:
     pore volume (the porosity follows the volume, n = 1 - (1 - n0) V0 / V: incompressible grains),
     material centroid (where its drained surface is, `transmissibilities`) and G_EI; one scatter."""
     spec = model.spec
-    n_p, n_pc = sup.cell.shape
     pp = per_particle(params, model)
     w = state.vol_p[:, None] * sup.frac  # (n_p, P) volume of each piece
     porosity_p = mat.current_porosity(pp.porosity, model.vol0_p, state.vol_p)
@@ -227,8 +227,7 @@ def cell_fields(params, model, state, sup) -> CellFields:
             w[..., None] * sup.centre]
     if model.layered:  # layers: each cell's permeability is the volume-weighted mean of its material's
         cols.append((w * pp.k[:, None])[..., None])
-    rows = jnp.concatenate(cols, axis=2)
-    per_cell = materialise(cell_sum(spec, sup.cell.reshape(-1), rows.reshape(n_p * n_pc, rows.shape[2])), state.step)
+    per_cell = materialise(pieces_to_cells(spec, sup, jnp.concatenate(cols, axis=2)), state.step)
     V_E = per_cell[:, 0]
     active_E = V_E > 0
     safe_V = jnp.where(active_E, V_E, 1.0)
@@ -273,14 +272,24 @@ def _pressure_and_acceleration(params, model, gamma, state, sup, minv_I, f_I, v_
     return p_E, p_E - p_n, force_I, rel_res, bits, iterations
 
 
-def weight_force(params, model, pp, x_p, nodes_p, N_p, m_true) -> jnp.ndarray:
-    """(n_nodes,) vertical nodal weight [kN/m]: buoyant below the water table, the full weight above
-    it and of a dry soil (at the particles' current positions)."""
+def point_weights(params, model, pp, x_p):
+    """(n_p,) vertical weight of each point [kN/m] where it differs from point to point (layers, a
+    water table): buoyant below the water table, the full weight above it and of a dry soil (at the
+    points' current positions); None where the unit weight is uniform (`weight_force` takes it from
+    the nodal mass)."""
     if model.layered or (model.water and model.water_table is not None):
         wet = 0.0
         if model.water:
             wet = 1.0 if model.water_table is None else (x_p[:, 1] < model.water_table).astype(x_p.dtype)
-        weight_p = -model.g * model.vol0_p * (pp.rho - wet * params.rho_w)
+        return -model.g * model.vol0_p * (pp.rho - wet * params.rho_w)
+    return None
+
+
+def weight_force(params, model, pp, x_p, nodes_p, N_p, m_true) -> jnp.ndarray:
+    """(n_nodes,) vertical nodal weight [kN/m]: buoyant below the water table, the full weight above
+    it and of a dry soil (at the particles' current positions)."""
+    weight_p = point_weights(params, model, pp, x_p)
+    if weight_p is not None:
         return scatter_to_nodes(model.spec.n_nodes, nodes_p, N_p * weight_p[:, None])
     return -(1.0 - params.rho_w / params.rho) * model.g * m_true if model.water else -model.g * m_true
 
@@ -300,10 +309,10 @@ def cell_mean(spec, sup, weight_p, value_p, norm_p=None):
     """sum weight value / sum norm (norm: the weight by default) over the material in each cell,
     taken back to each point with its pieces' fractions: (n_p,) (the averaging of B-bar)."""
     norm_p = weight_p if norm_p is None else norm_p
-    rows = jnp.stack([norm_p[:, None] * sup.frac, (weight_p * value_p)[:, None] * sup.frac], axis=2).reshape(-1, 2)
-    sums = cell_sum(spec, sup.cell.reshape(-1), rows)
+    rows = jnp.stack([norm_p[:, None] * sup.frac, (weight_p * value_p)[:, None] * sup.frac], axis=2)
+    sums = pieces_to_cells(spec, sup, rows)
     mean_E = jnp.where(sums[:, 0] > 0, sums[:, 1] / jnp.where(sums[:, 0] > 0, sums[:, 0], 1.0), 0.0)
-    return small_sum(sup.frac * mean_E[sup.cell], 1)
+    return small_sum(sup.frac * cells_at_pieces(spec, sup, mean_E), 1)
 
 
 def cell_averaged_volumetric(spec, sup, vol0_p, grad_p):
@@ -361,12 +370,10 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
     # 1. particles -> grid: mass and momentum on the nodes (and volume, pressure and G on the cells)
     x_p = model.x0_p + state.u_p
     sup = support(model.solver.shape_functions, spec, x_p, state.F_p, model.vol0_p, state.vol_p, token=state.step)
-    nodes_p, N_p, dN_p = sup.nodes, sup.N, sup.dN
     pp = per_particle(params, model)  # each particle's material values (the same scalars for one material)
     # scatter outputs go into memory (`materialise`): in reverse mode their cotangents, gathered back
     # to the points, are then read from memory instead of being recomputed for every gathered element
-    m_true, mv_I, floor_I = materialise(mass_and_momentum_to_nodes(spec.n_nodes, nodes_p, N_p, pp.rho * model.vol0_p,
-                                                                   state.v_p, sup.share), state.step)
+    m_true, mv_I, floor_I = materialise(mass_and_momentum(spec, sup, pp.rho * model.vol0_p, state.v_p), state.step)
     # a node at a moving surface over a sliver of material gets a mass ~ (fill)^2 but a stiffness ~ fill:
     # its explicit step would be unstable; it takes at least an even share of its cells' mass (equal
     # to its own mass where the cells are evenly filled, so the interior is untouched)
@@ -388,23 +395,23 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
     du_pred = dt * v_I + dt**2 * (0.5 - beta) * a_n
     # the gathered gradient into memory once: every entry of what follows reads all four of its
     # entries, each a sum over the point's nodes (`jmpm._fusion`)
-    grad_pred = materialise(gather_gradient(nodes_p, dN_p, materialise(du_pred, state.step)), state.step)
+    grad_pred = materialise(interpolate_gradient(spec, sup, materialise(du_pred, state.step)), state.step)
     if model.solver.anti_locking == "bbar":
         grad_pred = cell_averaged_volumetric(spec, sup, model.vol0_p, grad_pred)
     grad_pred = mat.midpoint_gradient(grad_pred)
     _, sigma_pred = update_particles(law, pp, state.law, state.sigma_p, grad_pred, dt, model.layered)  # trial
     if model.solver.anti_locking == "bbar":  # the forces of the B-bar strain: its transpose
         sigma_pred = cell_averaged_mean_stress(spec, sup, model.vol0_p, state.vol_p, sigma_pred)
-    f_rows = stress_force_rows(state.vol_p, materialise(sigma_pred, state.step), dN_p)
-    f_nodes = nodes_p
+    # gravity: buoyant weight below the water table, the full weight above it and of a dry soil; a
+    # weight that differs from point to point (layers, a water table) in the force rows' scatter
+    weight_p = point_weights(params, model, pp, x_p) if model.gravity else None
+    f_I = internal_force(spec, sup, state.vol_p, materialise(sigma_pred, state.step), weight_p)
     nodes_t, N_t, out_t, force_t = tracer_loads(model, state, (state.step + 1).astype(x_p.dtype) * dt)
     if model.has_loads:
-        f_rows = jnp.concatenate([f_rows.reshape(-1, 1, 2), (N_t[:, :, None] * force_t[:, None, :]).reshape(-1, 1, 2)])
-        f_nodes = jnp.concatenate([nodes_p.reshape(-1, 1), nodes_t.reshape(-1, 1)])
-    f_I = materialise(scatter_to_nodes(spec.n_nodes, f_nodes, f_rows), state.step)
-    if model.gravity:  # buoyant weight below the water table, the full weight above it and of a dry soil
-        weight_I = weight_force(params, model, pp, x_p, nodes_p, N_p, m_true)
-        f_I = f_I + weight_I[:, None] * jnp.array([0.0, 1.0], f_I.dtype)[None, :]
+        f_I = f_I + scatter_to_nodes(spec.n_nodes, nodes_t, N_t[:, :, None] * force_t[:, None, :])
+    f_I = materialise(f_I, state.step)
+    if model.gravity and weight_p is None:  # a uniform unit weight: the nodal mass's
+        f_I = f_I + weight_force(params, model, pp, x_p, None, None, m_true)[:, None] * jnp.array([0.0, 1.0], f_I.dtype)[None, :]
 
     if model.solver.damping > 0:  # local damping: each force component loses alpha |f| against the motion
         f_I = f_I - model.solver.damping * jnp.abs(f_I) * jnp.sign(v_I)
@@ -438,8 +445,8 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
     du_I = dt * v_I + dt**2 * ((0.5 - beta) * a_n + beta * a_I)
 
     # 6.-7. grid -> particles: one gather of (v^{n+1}, v^n, du) with its gradient
-    vals, grads = materialise(gather_values_and_gradients(
-        nodes_p, N_p, dN_p, materialise(jnp.concatenate([v_new, v_I, du_I], axis=1), state.step)), state.step)
+    vals, grads = materialise(interpolate_with_gradient(
+        spec, sup, materialise(jnp.concatenate([v_new, v_I, du_I], axis=1), state.step)), state.step)
     v_pic, v_old, du_p, grad_du = vals[:, 0:2], vals[:, 2:4], vals[:, 4:6], grads[:, 4:6]
     if model.solver.anti_locking == "bbar":  # the points' kinematics follow the strain their stress sees
         grad_du = cell_averaged_volumetric(spec, sup, model.vol0_p, grad_du)
@@ -456,9 +463,9 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
 
     # 8. pressures back to the particles, tracers follow the grid motion
     if sup.n_pieces == 1:  # a point lies in one cell: it takes that cell's pressure
-        p_p = p_E[sup.cell[:, 0]]
+        p_p = cells_at_pieces(spec, sup, p_E)[:, 0]
     else:  # it spans several: it takes their change (resampling the values would diffuse them every step)
-        p_p = state.p_p + small_sum(sup.frac * dp_E[sup.cell], 1)
+        p_p = state.p_p + small_sum(sup.frac * cells_at_pieces(spec, sup, dp_E), 1)
     u_t = state.u_t + gather_from_nodes(nodes_t, N_t, du_I)
 
     status = state.status

@@ -83,3 +83,127 @@ def gather_values_and_gradients(nodes_p: ParticleNodes, N_p: ParticleNodes, dN_p
     vals = sum(N_p[:, k, None] * q[:, k] for k in range(q.shape[1]))
     grads = sum(q[:, k, :, None] * dN_p[:, k, None, :] for k in range(q.shape[1]))
     return vals, grads
+
+
+# --- windowed transfers: every point's n x n block of nodes (or its 2 x 2 block of cells) moved in one
+# window of one scatter or gather (`jmpm.shape.Support`), its weights kept as the per-axis factors
+
+
+def _window_dims(rank: int):
+    return tuple(range(1, rank))
+
+
+def window_scatter(shape: tuple[int, int], anchor: jnp.ndarray, rows: jnp.ndarray) -> jnp.ndarray:
+    """Sum per-point windows into a (rows, columns) field: ``rows`` (n_p, wy, wx, ...) added at
+    [anchor_j + b, anchor_i + a] for every point, one scatter; (shape[0], shape[1], ...).
+
+    The field is padded so that every window fits (a window reaching one node past the grid's
+    edge carries zero weights there); the padding is cut off afterwards.  Its transpose (reverse
+    mode) is `window_gather`: no slicing and padding per node.
+    """
+    wy, wx = rows.shape[1:3]
+    ny, nx = shape
+    tail = rows.shape[3:]
+    out = jnp.zeros((ny + wy - 1, nx + wx - 1) + tail, rows.dtype)
+    dnums = jax.lax.ScatterDimensionNumbers(update_window_dims=_window_dims(rows.ndim), inserted_window_dims=(),
+                                            scatter_dims_to_operand_dims=(0, 1))
+    out = jax.lax.scatter_add(out, anchor, rows, dnums, mode=jax.lax.GatherScatterMode.PROMISE_IN_BOUNDS)
+    return out[:ny, :nx]
+
+
+def window_gather(field: jnp.ndarray, anchor: jnp.ndarray, wy: int, wx: int) -> jnp.ndarray:
+    """Each point's window of a (rows, columns, ...) field: (n_p, wy, wx, ...) = field[anchor_j + b,
+    anchor_i + a] (zero past the field's edge), one gather."""
+    tail = field.shape[2:]
+    padded = jnp.pad(field, ((0, wy - 1), (0, wx - 1)) + ((0, 0),) * len(tail))
+    dnums = jax.lax.GatherDimensionNumbers(offset_dims=_window_dims(3 + len(tail)), collapsed_slice_dims=(),
+                                           start_index_map=(0, 1))
+    return jax.lax.gather(padded, anchor, dnums, slice_sizes=(wy, wx) + tail,
+                          mode=jax.lax.GatherScatterMode.PROMISE_IN_BOUNDS)
+
+
+def node_weights(sup) -> jnp.ndarray:
+    """S_Ip over each point's window: (n_p, n, n) [-]."""
+    return sup.Sy[:, :, None] * sup.Sx[:, None, :]
+
+
+def node_weight_gradients(sup) -> jnp.ndarray:
+    """grad S_Ip over each point's window: (n_p, n, n, 2) [1/m]."""
+    return jnp.stack([sup.Sy[:, :, None] * sup.dSx[:, None, :], sup.dSy[:, :, None] * sup.Sx[:, None, :]], axis=3)
+
+
+def to_nodes(spec, sup, rows: jnp.ndarray) -> jnp.ndarray:
+    """Per-(point, window node) rows (n_p, n, n, d) summed onto the nodes: (n_nodes, d)."""
+    return window_scatter((spec.ny + 1, spec.nx + 1), sup.anchor, rows).reshape((spec.n_nodes,) + rows.shape[3:])
+
+
+def node_windows(spec, sup, q_I: jnp.ndarray) -> jnp.ndarray:
+    """Each point's window of a nodal field q_I (n_nodes, d): (n_p, n, n, d)."""
+    n = sup.window
+    return window_gather(q_I.reshape((spec.ny + 1, spec.nx + 1) + q_I.shape[1:]), sup.anchor, n, n)
+
+
+def interpolate(spec, sup, q_I: jnp.ndarray) -> jnp.ndarray:
+    """sum_I S_Ip q_I: (n_nodes, d) -> (n_p, d)."""
+    return jnp.sum(node_weights(sup)[..., None] * node_windows(spec, sup, q_I), axis=(1, 2))
+
+
+def interpolate_gradient(spec, sup, q_I: jnp.ndarray) -> jnp.ndarray:
+    """(grad q)_ij = sum_I q_Ii dS_I/dx_j at the points: (n_nodes, d) -> (n_p, d, 2)."""
+    return jnp.sum(node_windows(spec, sup, q_I)[..., None] * node_weight_gradients(sup)[:, :, :, None, :], axis=(1, 2))
+
+
+def interpolate_with_gradient(spec, sup, q_I: jnp.ndarray):
+    """`interpolate` and `interpolate_gradient` of one nodal field from one gather: (n_p, d), (n_p, d, 2)."""
+    q = node_windows(spec, sup, q_I)
+    vals = jnp.sum(node_weights(sup)[..., None] * q, axis=(1, 2))
+    grads = jnp.sum(q[..., None] * node_weight_gradients(sup)[:, :, :, None, :], axis=(1, 2))
+    return vals, grads
+
+
+def spread(spec, sup, w_p: jnp.ndarray) -> jnp.ndarray:
+    """sum_p S_Ip w_p: point values (n_p, d) spread onto the nodes with the weights, (n_nodes, d)."""
+    return to_nodes(spec, sup, node_weights(sup)[..., None] * w_p[:, None, None, :])
+
+
+def mass_and_momentum(spec, sup, mass_p: ParticleScalar, v_p: ParticleVector):
+    """Lumped nodal mass m_I = sum_p M_p S_Ip [Mg], momentum sum_p M_p S_Ip v_p [Mg m/s] and the
+    nodal mass floor sum_p M_p share_Ip [Mg] (`jmpm.shape.Support`), one windowed scatter:
+    (n_nodes,), (n_nodes, 2), (n_nodes,)."""
+    mN = mass_p[:, None, None] * node_weights(sup)
+    share = mass_p[:, None, None] * (sup.gy[:, :, None] * sup.gx[:, None, :])
+    rows = jnp.stack([mN, mN * v_p[:, None, None, 0], mN * v_p[:, None, None, 1], share], axis=3)
+    nodal = to_nodes(spec, sup, rows)
+    return nodal[:, 0], nodal[:, 1:3], nodal[:, 3]
+
+
+def internal_force(spec, sup, vol_p: ParticleScalar, sigma_p: ParticleStress, body_y=None) -> jnp.ndarray:
+    """Nodal internal force sum_p -V_p sigma_p . grad S_Ip [kN/m] of stored stresses (n_p, 4) =
+    (xx, yy, xy, zz), plus, with ``body_y`` (n_p,) [kN/m], the vertical point forces spread with the
+    weights S_Ip (the weight of layered soil); one windowed scatter: (n_nodes, 2)."""
+    dN = node_weight_gradients(sup)
+    dx, dy = dN[..., 0], dN[..., 1]
+    s = -vol_p[:, None, None]
+    sxx, syy, sxy = sigma_p[:, None, None, 0], sigma_p[:, None, None, 1], sigma_p[:, None, None, 2]
+    fy = s * (sxy * dx + syy * dy)
+    if body_y is not None:
+        fy = fy + body_y[:, None, None] * node_weights(sup)
+    return to_nodes(spec, sup, jnp.stack([s * (sxx * dx + sxy * dy), fy], axis=3))
+
+
+def _cell_window(sup) -> int:
+    return 2 if sup.n_pieces == 4 else 1
+
+
+def pieces_to_cells(spec, sup, rows: jnp.ndarray) -> jnp.ndarray:
+    """Per-(point, piece) rows (n_p, P, d) summed over the pieces in each cell: (n_cells, d)."""
+    w = _cell_window(sup)
+    rows = rows.reshape((rows.shape[0], w, w) + rows.shape[2:])  # piece a + 2 b -> [b, a]
+    return window_scatter((spec.ny, spec.nx), sup.anchor, rows).reshape((spec.n_cells,) + rows.shape[3:])
+
+
+def cells_at_pieces(spec, sup, q_E: jnp.ndarray) -> jnp.ndarray:
+    """A cell field q_E (n_cells, ...) read at each point's pieces: (n_p, P, ...)."""
+    w = _cell_window(sup)
+    q = window_gather(q_E.reshape((spec.ny, spec.nx) + q_E.shape[1:]), sup.anchor, w, w)
+    return q.reshape((q.shape[0], w * w) + q.shape[3:])
