@@ -1,6 +1,7 @@
 """Cost per step of the working tree against an earlier commit, measured alternately.
 
-    python benchmarks/against_commit.py [--commit 53545a7] [--runs 5] [--scene seed_column]
+    python benchmarks/against_commit.py [--commit 53545a7] [--runs 5] [--scene seed_column] [--cell-size 0.5]
+                                        [--dt 0.008] [--t-end 1000] [--output-interval 10]
 
 Checks the commit out into a temporary git worktree and runs `benchmarks/forward.py` of each
 tree in turn (subprocesses, the same interpreter; the old tree's package is put first on
@@ -35,8 +36,11 @@ def main():
     ap.add_argument("--scene", default="seed_column")
     ap.add_argument("--t-end", type=float, default=1000.0)
     ap.add_argument("--dt", type=float, default=0.008)
+    ap.add_argument("--cell-size", type=float, default=0.5)
+    ap.add_argument("--output-interval", type=float, default=10.0)
     a = ap.parse_args()
-    args = ["--scene", a.scene, "--t-end", str(a.t_end), "--dt", str(a.dt), "--repeat", "3"]
+    args = ["--scene", a.scene, "--t-end", str(a.t_end), "--dt", str(a.dt), "--repeat", "3",
+            "--cell-size", str(a.cell_size), "--output-interval", str(a.output_interval)]
     with tempfile.TemporaryDirectory() as tmp:
         old = os.path.join(tmp, "old")
         subprocess.run(["git", "-C", ROOT, "worktree", "add", "--detach", old, a.commit], check=True,

@@ -114,6 +114,12 @@ def main():
             total[name] += e["dur"]
             count[name] += 1
     per = 1e3 / (a.steps * n_p)  # us -> ns per particle-step
+    other = collections.Counter()
+    for e in events:
+        if e.get("ph") == "X" and e.get("name", "") not in meta:
+            other[e.get("name", "")] += e["dur"]
+    print("unattributed (not an operation of the compiled program):",
+          ", ".join(f"{n} {per * v:.0f}" for n, v in other.most_common(8)))
     print(json.dumps(dict(scene=a.scene, mode=a.mode, particles=n_p, steps=a.steps,
                           ns_per_particle_step=round(1e9 * wall / (a.steps * n_p), 1),
                           profiled_ns_per_particle_step=round(per * sum(total.values()), 1))))

@@ -93,32 +93,35 @@ def _window_dims(rank: int):
     return tuple(range(1, rank))
 
 
-def window_scatter(shape: tuple[int, int], anchor: jnp.ndarray, rows: jnp.ndarray) -> jnp.ndarray:
+def window_scatter(shape: tuple[int, int], anchor: jnp.ndarray, rows: jnp.ndarray, cells: tuple[int, int]) -> jnp.ndarray:
     """Sum per-point windows into a (rows, columns) field: ``rows`` (n_p, wy, wx, ...) added at
     [anchor_j + b, anchor_i + a] for every point, one scatter; (shape[0], shape[1], ...).
 
-    The field is padded so that every window fits (a window reaching one node past the grid's
-    edge carries zero weights there); the padding is cut off afterwards.  Its transpose (reverse
-    mode) is `window_gather`: no slicing and padding per node.
+    Anchors lie on the grid's ``cells`` = (ny, nx) (a point's first cell); where a window from the
+    last cell reaches past the field (GIMP: the node after the last, always with zero weight), the
+    field is padded and the padding cut off afterwards.  The transpose (reverse mode) is
+    `window_gather`: no slicing and padding per node.
     """
     wy, wx = rows.shape[1:3]
     ny, nx = shape
     tail = rows.shape[3:]
-    out = jnp.zeros((ny + wy - 1, nx + wx - 1) + tail, rows.dtype)
+    out = jnp.zeros((max(ny, cells[0] - 1 + wy), max(nx, cells[1] - 1 + wx)) + tail, rows.dtype)
     dnums = jax.lax.ScatterDimensionNumbers(update_window_dims=_window_dims(rows.ndim), inserted_window_dims=(),
                                             scatter_dims_to_operand_dims=(0, 1))
     out = jax.lax.scatter_add(out, anchor, rows, dnums, mode=jax.lax.GatherScatterMode.PROMISE_IN_BOUNDS)
-    return out[:ny, :nx]
+    return out if out.shape[:2] == (ny, nx) else out[:ny, :nx]
 
 
-def window_gather(field: jnp.ndarray, anchor: jnp.ndarray, wy: int, wx: int) -> jnp.ndarray:
+def window_gather(field: jnp.ndarray, anchor: jnp.ndarray, wy: int, wx: int, cells: tuple[int, int]) -> jnp.ndarray:
     """Each point's window of a (rows, columns, ...) field: (n_p, wy, wx, ...) = field[anchor_j + b,
-    anchor_i + a] (zero past the field's edge), one gather."""
+    anchor_i + a] (zero past the field's edge; anchors on the grid's ``cells``), one gather."""
     tail = field.shape[2:]
-    padded = jnp.pad(field, ((0, wy - 1), (0, wx - 1)) + ((0, 0),) * len(tail))
+    pad = (max(0, cells[0] - 1 + wy - field.shape[0]), max(0, cells[1] - 1 + wx - field.shape[1]))
+    if any(pad):
+        field = jnp.pad(field, ((0, pad[0]), (0, pad[1])) + ((0, 0),) * len(tail))
     dnums = jax.lax.GatherDimensionNumbers(offset_dims=_window_dims(3 + len(tail)), collapsed_slice_dims=(),
                                            start_index_map=(0, 1))
-    return jax.lax.gather(padded, anchor, dnums, slice_sizes=(wy, wx) + tail,
+    return jax.lax.gather(field, anchor, dnums, slice_sizes=(wy, wx) + tail,
                           mode=jax.lax.GatherScatterMode.PROMISE_IN_BOUNDS)
 
 
@@ -134,13 +137,13 @@ def node_weight_gradients(sup) -> jnp.ndarray:
 
 def to_nodes(spec, sup, rows: jnp.ndarray) -> jnp.ndarray:
     """Per-(point, window node) rows (n_p, n, n, d) summed onto the nodes: (n_nodes, d)."""
-    return window_scatter((spec.ny + 1, spec.nx + 1), sup.anchor, rows).reshape((spec.n_nodes,) + rows.shape[3:])
+    return window_scatter((spec.ny + 1, spec.nx + 1), sup.anchor, rows, (spec.ny, spec.nx)).reshape((spec.n_nodes,) + rows.shape[3:])
 
 
 def node_windows(spec, sup, q_I: jnp.ndarray) -> jnp.ndarray:
     """Each point's window of a nodal field q_I (n_nodes, d): (n_p, n, n, d)."""
     n = sup.window
-    return window_gather(q_I.reshape((spec.ny + 1, spec.nx + 1) + q_I.shape[1:]), sup.anchor, n, n)
+    return window_gather(q_I.reshape((spec.ny + 1, spec.nx + 1) + q_I.shape[1:]), sup.anchor, n, n, (spec.ny, spec.nx))
 
 
 def interpolate(spec, sup, q_I: jnp.ndarray) -> jnp.ndarray:
@@ -199,11 +202,11 @@ def pieces_to_cells(spec, sup, rows: jnp.ndarray) -> jnp.ndarray:
     """Per-(point, piece) rows (n_p, P, d) summed over the pieces in each cell: (n_cells, d)."""
     w = _cell_window(sup)
     rows = rows.reshape((rows.shape[0], w, w) + rows.shape[2:])  # piece a + 2 b -> [b, a]
-    return window_scatter((spec.ny, spec.nx), sup.anchor, rows).reshape((spec.n_cells,) + rows.shape[3:])
+    return window_scatter((spec.ny, spec.nx), sup.anchor, rows, (spec.ny, spec.nx)).reshape((spec.n_cells,) + rows.shape[3:])
 
 
 def cells_at_pieces(spec, sup, q_E: jnp.ndarray) -> jnp.ndarray:
     """A cell field q_E (n_cells, ...) read at each point's pieces: (n_p, P, ...)."""
     w = _cell_window(sup)
-    q = window_gather(q_E.reshape((spec.ny, spec.nx) + q_E.shape[1:]), sup.anchor, w, w)
+    q = window_gather(q_E.reshape((spec.ny, spec.nx) + q_E.shape[1:]), sup.anchor, w, w, (spec.ny, spec.nx))
     return q.reshape((q.shape[0], w * w) + q.shape[3:])
