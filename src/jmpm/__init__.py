@@ -14,6 +14,11 @@ computes in float64 unless float32 is asked for explicitly (``jmpm.simulate(...,
 ``jmpm run --float32``); `Result.precision` says which one ran.  The switch is process-wide: code
 beside jmpm that relies on JAX's float32 default should pass dtypes explicitly.
 
+XLA option: `import jmpm` adds ``--xla_cpu_experimental_ynn_fusion_type=-reduce`` to ``XLA_FLAGS``
+before JAX starts (the step's window sums are 5x slower as YNNPACK kernels on the CPU), unless the
+user's XLA_FLAGS set it, JAX has already started, the jaxlib does not know it, or
+``JMPM_XLA_TUNING=0``; `jmpm._xla_tuning.tuned()` says whether it did.
+
 Submodules (`jmpm.inverse`, `jmpm.fem`, `jmpm.io`, `jmpm.plotting`, `jmpm.compare`, ...) are
 imported on first use, so `import jmpm; jmpm.inverse.calibrate(...)` works without importing
 optax or scikit-fem up front.

@@ -1,8 +1,19 @@
 """Particle <-> grid transfers with the Q4 shape functions (the paper's eq. 10).
 
 Every particle talks to K nodes (the four of its cell with linear shape functions, those of the
-cells its domain overlaps with GIMP, `jmpm.shape`): ``nodes_p`` is (n_p, K), ``N_p`` (n_p, K) and
-``dN_p`` (n_p, K, 2).
+cells its domain overlaps with GIMP, `jmpm.shape`).
+
+Two forms of the same sums:
+* windowed (what the steps use: `mass_and_momentum`, `internal_force`, `spread`, `interpolate`,
+  `interpolate_gradient`, `interpolate_with_gradient`, `pieces_to_cells`, `cells_at_pieces`): a
+  point's n x n nodes are one window of one scatter or gather at its anchor node, its weights the
+  per-axis factors of `jmpm.shape.Support`, the contractions reductions over the window (their
+  transposes in reverse mode are broadcasts and one windowed gather or scatter);
+* flat (per-(point, node) rows with explicit node indices: ``nodes_p`` (n_p, K), ``N_p`` (n_p, K),
+  ``dN_p`` (n_p, K, 2)): `scatter_to_nodes`, `gather_from_nodes` (the tracers, 4 nodes each, and the
+  layered weight of `jmpm.step.weight_force`), and `gather_gradient`, `gather_values_and_gradients`,
+  `mass_and_momentum_to_nodes`, `stress_force_rows`, kept as the reference the windowed form is
+  tested against (`tests/test_transfer.py`).
 """
 
 from __future__ import annotations
