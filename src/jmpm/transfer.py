@@ -157,21 +157,39 @@ def node_windows(spec, sup, q_I: jnp.ndarray) -> jnp.ndarray:
     return window_gather(q_I.reshape((spec.ny + 1, spec.nx + 1) + q_I.shape[1:]), sup.anchor, n, n, (spec.ny, spec.nx))
 
 
+@jax.custom_jvp
+def window_sum(a: jnp.ndarray) -> jnp.ndarray:
+    """The sum of (n_p, wy, wx, ...) over each point's window, axes 1 and 2.
+
+    Evaluated as written-out additions (they fuse with the product they sum: at 80 points 6.4
+    against 12 ns per particle-step for the reduction, measured); differentiated as the reduction
+    (its transpose in reverse mode is a broadcast, where the additions' slices transpose into one
+    pad per window node)."""
+    wy, wx = a.shape[1:3]
+    return sum(a[:, b, c] for b in range(wy) for c in range(wx))
+
+
+@window_sum.defjvp
+def _window_sum_jvp(primals, tangents):
+    (a,), (da,) = primals, tangents
+    return window_sum(a), jnp.sum(da, axis=(1, 2))
+
+
 def interpolate(spec, sup, q_I: jnp.ndarray) -> jnp.ndarray:
     """sum_I S_Ip q_I: (n_nodes, d) -> (n_p, d)."""
-    return jnp.sum(node_weights(sup)[..., None] * node_windows(spec, sup, q_I), axis=(1, 2))
+    return window_sum(node_weights(sup)[..., None] * node_windows(spec, sup, q_I))
 
 
 def interpolate_gradient(spec, sup, q_I: jnp.ndarray) -> jnp.ndarray:
     """(grad q)_ij = sum_I q_Ii dS_I/dx_j at the points: (n_nodes, d) -> (n_p, d, 2)."""
-    return jnp.sum(node_windows(spec, sup, q_I)[..., None] * node_weight_gradients(sup)[:, :, :, None, :], axis=(1, 2))
+    return window_sum(node_windows(spec, sup, q_I)[..., None] * node_weight_gradients(sup)[:, :, :, None, :])
 
 
 def interpolate_with_gradient(spec, sup, q_I: jnp.ndarray):
     """`interpolate` and `interpolate_gradient` of one nodal field from one gather: (n_p, d), (n_p, d, 2)."""
     q = node_windows(spec, sup, q_I)
-    vals = jnp.sum(node_weights(sup)[..., None] * q, axis=(1, 2))
-    grads = jnp.sum(q[..., None] * node_weight_gradients(sup)[:, :, :, None, :], axis=(1, 2))
+    vals = window_sum(node_weights(sup)[..., None] * q)
+    grads = window_sum(q[..., None] * node_weight_gradients(sup)[:, :, :, None, :])
     return vals, grads
 
 
