@@ -89,7 +89,6 @@ from .transfer import (
     interpolate_gradient,
     mass_and_momentum,
     scatter_to_nodes,
-    spread,
 )
 
 # The lagged Newton matrix is rebuilt when an iteration reduces the residual by less than this factor:
@@ -518,7 +517,7 @@ def refined_solve(matvec, precondition, b, tol, maxiter):
 def _setup(params: Params, model: Model, state):
     """What is constant within a step: the support at t^n, the external forces at t^{n+1}, the cell
     operators, the free components."""
-    from .step import cell_fields, point_weights, tracer_loads, weight_force
+    from .step import cell_fields, tracer_loads, weight_force
 
     spec = model.spec
     dt, t_next = step_time(model, state)
@@ -538,9 +537,7 @@ def _setup(params: Params, model: Model, state):
     if model.has_loads:
         f_ext = scatter_to_nodes(spec.n_nodes, nodes_t, N_t[:, :, None] * force_t[:, None, :])
     if model.gravity:
-        weight_p = point_weights(params, model, pp, x_p)
-        weight_I = spread(spec, sup, weight_p[:, None])[:, 0] if weight_p is not None else \
-            weight_force(params, model, pp, x_p, None, None, m_true)
+        weight_I = weight_force(params, model, pp, x_p, sup, m_true)
         f_ext = f_ext + weight_I[:, None] * jnp.array([0.0, 1.0], x_p.dtype)[None, :]
     cf = cell_fields(params, model, state, sup) if _has_pressure(model) else None
     out = dict(sup=sup, pp=pp, free_I=free_I, f_ext=f_ext, cf=cf, nodes_t=nodes_t, N_t=N_t, out_t=out_t, dt=dt, t_next=t_next,

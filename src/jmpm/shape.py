@@ -34,6 +34,9 @@ from ._pytree import pytree, static
 from .grid import GridSpec
 from .options import SHAPE_FUNCTIONS
 
+# the pieces (a, b) of a point's domain, piece a + 2 b in cell (j0 + b, i0 + a): one for "linear", 2 x 2 for "gimp"
+_PIECES = {False: ((0, 0),), True: ((0, 0), (1, 0), (0, 1), (1, 1))}
+
 
 @pytree
 class Support:
@@ -103,7 +106,7 @@ class Support:
 
     @property
     def cell(self) -> jnp.ndarray:
-        pick = ((0, 0), (1, 0), (0, 1), (1, 1)) if self.n_pieces == 4 else ((0, 0),)
+        pick = _PIECES[self.n_pieces == 4]
         j0, i0 = self.anchor[:, 0], self.anchor[:, 1]
         return jnp.stack([jnp.minimum(j0 + b, self.ny - 1) * self.nx + jnp.minimum(i0 + a, self.nx - 1)
                           for a, b in pick], axis=1)
@@ -163,7 +166,7 @@ def support(kind: str, spec: GridSpec, x_p, F_p, vol0_p, vol_p, token=None) -> S
     gx = jnp.stack([fx[0], fx[0] + fx[1], fx[1]] if gimp else [fx[0], fx[0]], axis=1) * 0.5
     gy = jnp.stack([fy[0], fy[0] + fy[1], fy[1]] if gimp else [fy[0], fy[0]], axis=1) * 0.5
     # piece level: pieces (a, b), a, b in {0, 1} (one piece, a = b = 0, for "linear")
-    pick = ((0, 0), (1, 0), (0, 1), (1, 1)) if gimp else ((0, 0),)
+    pick = _PIECES[gimp]
     frac = jnp.stack([fx[a] * fy[b] for a, b in pick], axis=1)
     centre = jnp.stack([jnp.stack([cx[a], cy[b]], axis=1) for a, b in pick], axis=1)
     anchor = jnp.stack([j0, i0], axis=1).astype(jnp.int32)

@@ -47,6 +47,7 @@ from .transfer import (
     mass_and_momentum,
     pieces_to_cells,
     scatter_to_nodes,
+    spread,
 )
 
 
@@ -285,12 +286,13 @@ def point_weights(params, model, pp, x_p):
     return None
 
 
-def weight_force(params, model, pp, x_p, nodes_p, N_p, m_true) -> jnp.ndarray:
+def weight_force(params, model, pp, x_p, sup, m_true) -> jnp.ndarray:
     """(n_nodes,) vertical nodal weight [kN/m]: buoyant below the water table, the full weight above
-    it and of a dry soil (at the particles' current positions)."""
+    it and of a dry soil (at the particles' current positions): the point weights (`point_weights`)
+    spread with the support `sup`, or for a uniform unit weight the nodal mass m_true's."""
     weight_p = point_weights(params, model, pp, x_p)
     if weight_p is not None:
-        return scatter_to_nodes(model.spec.n_nodes, nodes_p, N_p * weight_p[:, None])
+        return spread(model.spec, sup, weight_p[:, None])[:, 0]
     return -(1.0 - params.rho_w / params.rho) * model.g * m_true if model.water else -model.g * m_true
 
 
@@ -411,7 +413,7 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
         f_I = f_I + scatter_to_nodes(spec.n_nodes, nodes_t, N_t[:, :, None] * force_t[:, None, :])
     f_I = materialise(f_I, state.step)
     if model.gravity and weight_p is None:  # a uniform unit weight: the nodal mass's
-        f_I = f_I + weight_force(params, model, pp, x_p, None, None, m_true)[:, None] * jnp.array([0.0, 1.0], f_I.dtype)[None, :]
+        f_I = f_I + weight_force(params, model, pp, x_p, sup, m_true)[:, None] * jnp.array([0.0, 1.0], f_I.dtype)[None, :]
 
     if model.solver.damping > 0:  # local damping: each force component loses alpha |f| against the motion
         f_I = f_I - model.solver.damping * jnp.abs(f_I) * jnp.sign(v_I)

@@ -10,10 +10,9 @@ Two forms of the same sums:
   per-axis factors of `jmpm.shape.Support`, the contractions reductions over the window (their
   transposes in reverse mode are broadcasts and one windowed gather or scatter);
 * flat (per-(point, node) rows with explicit node indices: ``nodes_p`` (n_p, K), ``N_p`` (n_p, K),
-  ``dN_p`` (n_p, K, 2)): `scatter_to_nodes`, `gather_from_nodes` (the tracers, 4 nodes each, and the
-  layered weight of `jmpm.step.weight_force`), and `gather_gradient`, `gather_values_and_gradients`,
-  `mass_and_momentum_to_nodes`, `stress_force_rows`, kept as the reference the windowed form is
-  tested against (`tests/test_transfer.py`).
+  ``dN_p`` (n_p, K, 2)): `scatter_to_nodes`, `gather_from_nodes` (the tracers, 4 nodes each), and
+  `gather_gradient`, `gather_values_and_gradients`, `mass_and_momentum_to_nodes`, `stress_force_rows`,
+  kept as the reference the windowed form is tested against (`tests/test_transfer.py`).
 """
 
 from __future__ import annotations
