@@ -1,5 +1,7 @@
 """The forward solver against Terzaghi, in 1D and 2D, and its error reporting."""
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -215,3 +217,38 @@ def test_reverse_mode_memory_grows_by_a_state_per_step_not_by_its_intermediates(
     state_bytes = sum(a.nbytes for a in jax.tree_util.tree_leaves(initial_state(jmpm.Params().resolve(scene, jnp.float64), model)))
     per_step = (temp_bytes(400) - temp_bytes(100)) / 300
     assert per_step < 3 * state_bytes, (per_step, state_bytes)
+
+
+def test_reverse_mode_plans_give_the_same_gradient_and_keep_what_they_say():
+    """`SolverOptions.checkpoint`: "steps" keeps every step's state, "frames" a state per frame
+    plus one frame's steps (the gradient is the same); "auto" takes "steps" within its budget."""
+    from jmpm.model import discretize
+    from jmpm.simulate import checkpoint_plan
+    from jmpm.step import initial_state
+
+    base = jmpm.scenes.seed_column(dt=0.008, t_end=40 * 25 * 0.008, output_interval=25 * 0.008)
+    model = discretize(base, jnp.float64)
+    state_bytes = sum(a.nbytes for a in jax.tree_util.tree_leaves(initial_state(jmpm.Params().resolve(base, jnp.float64), model)))
+
+    def compiled(plan):
+        scene = base.replace(solver=dataclasses.replace(base.solver, checkpoint=plan))
+
+        def loss(x):
+            r = jmpm.simulate(jmpm.Params(k=jnp.exp(x[0]), E=jnp.exp(x[1])), scene, throw=False)
+            return jnp.sum(r.settlement ** 2) + 1e-4 * jnp.sum(r.pore_pressure ** 2)
+
+        return jax.jit(jax.grad(loss)).lower(jnp.log(jnp.array([5.52e-5, 4350.0]))).compile()
+
+    x = jnp.log(jnp.array([5.52e-5, 4350.0]))
+    steps, frames = compiled("steps"), compiled("frames")
+    np.testing.assert_allclose(np.asarray(steps(x)), np.asarray(frames(x)), rtol=1e-12)
+    kept_steps = steps.memory_analysis().temp_size_in_bytes
+    kept_frames = frames.memory_analysis().temp_size_in_bytes
+    assert kept_steps > 0.9 * 1000 * state_bytes, (kept_steps, state_bytes)  # 1000 steps' states
+    assert kept_frames < 0.5 * 1000 * state_bytes, (kept_frames, state_bytes)  # 40 frames + 25 steps
+    state0 = initial_state(jmpm.Params().resolve(base, jnp.float64), model)
+    assert checkpoint_plan(model, state0) == ("steps", pytest.approx(1000 * state_bytes / 2**20))
+    small = dataclasses.replace(model, solver=dataclasses.replace(base.solver, checkpoint_memory_mib=1.0))
+    assert checkpoint_plan(small, state0) == ("frames", pytest.approx(65 * state_bytes / 2**20))
+    batch = dataclasses.replace(model, batch_members=1000)
+    assert checkpoint_plan(batch, state0)[0] == "frames"  # 1000 members x 10 MiB > 1 GiB

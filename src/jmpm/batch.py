@@ -145,7 +145,8 @@ def simulate_batch(params: Params, scene: Scene, *, throw: bool = True, dtype=No
     n_pad = (-n) % n_dev
     p, state0 = _pad(p, n_pad), _pad(state0, n_pad)
     p, state0 = jax.device_put((p, state0), sharding)
-    model = jax.device_put(model, _replicated(sharding))
+    # reverse mode's memory plan counts every member's kept states (`jmpm.simulate.checkpoint_plan`)
+    model = jax.device_put(dataclasses.replace(model, batch_members=n + n_pad), _replicated(sharding))
     final, first, settle, pp, foot, fields = _run_batch(p, model, state0)
     if n_pad:
         final, first, settle, pp, foot, fields = jax.tree_util.tree_map(

@@ -261,6 +261,7 @@ class Model:
     footing_stiffness: jnp.ndarray  # (n_f,) [kN/m/m] bound of the soil's stiffness under it (its numerical mass)
     # the implicit step solves for the footings' settlement increments too (a force-controlled footing)
     footing_unknowns: bool = static(default=False)
+    batch_members: int = static(default=1)  # members of a `simulate_batch` run (reverse mode's memory plan)
     drained_phase: bool = static(default=False)  # no pressure solve, excess p = 0 (`jmpm.settle_under_gravity`)
 
     @property

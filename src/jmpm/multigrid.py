@@ -30,11 +30,12 @@ import jax.numpy as jnp
 
 from ._fusion import materialise
 from ._pytree import pytree, static
-from .grid import LOCAL_NODES, shifted
+from .grid import shifted
 
 # stencil offsets (dy, dx), row-major over dy, dx in -1, 0, 1
 OFFSETS = tuple((dy, dx) for dy in (-1, 0, 1) for dx in (-1, 0, 1))
 CENTRE = 4
+FACE_OFFSETS = (3, 5, 1, 7)  # the offsets of the faces left, right, bottom, top (`jmpm.grid.WALLS`)
 # The cycle's settings are arguments of `build` (from `jmpm.SolverOptions`, part of the compile key):
 # * cycle "W": two coarse corrections per level (iterations stay flat as the grid is refined: ~8 per
 #   step from 220 to 3280 cells on strip_footing, against 8.7 -> 14 with a V-cycle, at the same cost);
@@ -46,27 +47,36 @@ CENTRE = 4
 
 def assemble_stencil(spec, system) -> jnp.ndarray:
     """The 9-point stencil of the pressure operator: (9, ny, nx), A[o][j, i] couples cell (j, i)
-    with cell (j + dy_o, i + dx_o).  Equal to `PressureSystem.matvec` (tested)."""
+    with cell (j + dy_o, i + dx_o).  Equal to `PressureSystem.matvec` (tested).
+
+    The coupling part c G^T M^-1 G is read off nine products with probe fields (probe q is 1 on
+    the cells with (j mod 3, i mod 3) = divmod(q, 3)): a cell's 3 x 3 neighbours all have
+    different colours, so (A probe_q)[E] is the coefficient of E's one neighbour of colour q.  A
+    few whole-field operations, where the coefficients written out (4 nodes x 9 offsets of shifted
+    slices) transposed into ~80 separate kernels per step in reverse mode."""
+    from .pressure import apply_G, apply_GT
+
     ny, nx = spec.ny, spec.nx
-    G4 = system.G_E.reshape(ny, nx, 4, 2)
-    minv = system.minv_I.reshape(ny + 1, nx + 1, 2)
-    st = [jnp.zeros((ny, nx), G4.dtype) for _ in OFFSETS]
-    for k, (dj, di) in enumerate(LOCAL_NODES):
-        Gm = G4[:, :, k, :] * minv[dj:dj + ny, di:di + nx, :]
-        for o, (dy, dx) in enumerate(OFFSETS):
-            lj, li = dj - dy, di - dx  # the same node in the neighbour's local coordinates
-            if (lj, li) not in LOCAL_NODES:
-                continue
-            kk = LOCAL_NODES.index((lj, li))
-            Gn = shifted(G4[:, :, kk, :], dy, dx)
-            st[o] = st[o] + system.c * (Gm[..., 0] * Gn[..., 0] + Gm[..., 1] * Gn[..., 1])
+    dtype = system.G_E.dtype
+    row = jax.lax.broadcasted_iota(jnp.int32, (ny, nx), 0)
+    col = jax.lax.broadcasted_iota(jnp.int32, (ny, nx), 1)
+    colour = 3 * (row % 3) + col % 3
+    probes = (colour[None] == jnp.arange(9, dtype=jnp.int32)[:, None, None]).astype(dtype).reshape(9, -1)
+    coupled = jax.vmap(lambda q: apply_GT(spec, system.G_E, system.minv_I * apply_G(spec, system.G_E, q)))(probes)
+    coupled = system.c * coupled.reshape(9, ny, nx)
+    # the coefficient of offset o is probe q's value where the neighbour at o has colour q
+    dy = jnp.array([d for d, _ in OFFSETS], jnp.int32)[:, None, None]
+    dx = jnp.array([d for _, d in OFFSETS], jnp.int32)[:, None, None]
+    neighbour_colour = 3 * ((row[None] + dy) % 3) + (col[None] + dx) % 3  # (9, ny, nx)
+    pick = (neighbour_colour[:, None] == jnp.arange(9, dtype=jnp.int32)[None, :, None, None]).astype(dtype)
+    st = jnp.sum(pick * coupled[None], axis=1)
     faces = system.faces
-    st[CENTRE] = st[CENTRE] + system.storage_over_dt.reshape(ny, nx) + jnp.sum(faces.couple, axis=0) + faces.sink
-    for face, o in zip(range(4), (3, 5, 1, 7)):  # left, right, bottom, top
-        st[o] = st[o] - faces.couple[face]
-    act = system.active_E.reshape(ny, nx)
-    st = [jnp.where(act, s, 1.0 if o == CENTRE else 0.0) for o, s in enumerate(st)]
-    return jnp.stack(st)
+    zero = jnp.zeros((ny, nx), dtype)
+    centre = system.storage_over_dt.reshape(ny, nx) + jnp.sum(faces.couple, axis=0) + faces.sink
+    rest = [centre if o == CENTRE else -faces.couple[FACE_OFFSETS.index(o)] if o in FACE_OFFSETS else zero
+            for o in range(len(OFFSETS))]
+    identity = (jnp.arange(len(OFFSETS)) == CENTRE).astype(dtype)[:, None, None]
+    return jnp.where(system.active_E.reshape(ny, nx)[None], st + jnp.stack(rest), identity)
 
 
 def _shifts(x):

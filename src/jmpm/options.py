@@ -19,6 +19,7 @@ NEWTON_LINEAR = ("auto", "direct", "gmres")  # how each Newton step is solved (j
 SHAPE_FUNCTIONS = ("gimp", "linear")  # = jmpm.shape.SHAPE_FUNCTIONS (checked there)
 PRECONDITIONERS = ("auto", "multigrid", "jacobi")
 ANTI_LOCKING = ("none", "bbar")
+CHECKPOINTS = ("auto", "steps", "frames")  # reverse mode's checkpointing of the time loop (jmpm.simulate)
 
 
 @dataclass(frozen=True)
@@ -91,6 +92,17 @@ class SolverOptions:
             skeleton loses alpha |f| against the node's motion (Cundall's damping: it removes kinetic
             energy without a viscosity, for quasi-static phases such as `jmpm.settle_under_gravity`).
             0 (the default): the paper's scheme, undamped.
+        checkpoint: what reverse mode (`jax.grad` through `jmpm.simulate`) keeps of the time loop's
+            forward pass (`jmpm.simulate.checkpoint_plan`): "steps" keeps every step's state (and
+            its pressure solution), so the backward pass reruns each step once: the gradient costs
+            about 2 forward runs plus the transposed steps (3.3x the forward on seed_column, 37 500
+            steps); memory grows as steps x state size.  "frames" keeps the state at each output
+            frame only; the backward pass reruns a frame to recover its step states, then each
+            step: one forward run more, memory frames x state + one frame's steps (10^6 steps of
+            seed_column in 21 MiB).  "auto" (the default) takes "steps" when the kept states fit in
+            `checkpoint_memory_mib`, else "frames".
+        checkpoint_memory_mib: the memory [MiB] "auto" lets the kept step states take (a batch
+            counts all its members).
     """
 
     integrator: str = "explicit"
@@ -121,6 +133,8 @@ class SolverOptions:
     implicit_dynamics: str = "quasi_static"
     pressure_jump: float = 0.1
     dt_growth: float = 1.0
+    checkpoint: str = "auto"
+    checkpoint_memory_mib: float = 1024.0
 
     def __post_init__(self):
         _require(self.integrator in INTEGRATORS, f"solver.integrator must be one of {INTEGRATORS}, got {self.integrator!r}")
@@ -136,8 +150,10 @@ class SolverOptions:
                  f"solver.linear_solver must be one of {LINEAR_SOLVERS}, got {self.linear_solver!r}")
         _require(self.newton_linear in NEWTON_LINEAR,
                  f"solver.newton_linear must be one of {NEWTON_LINEAR}, got {self.newton_linear!r}")
+        _require(self.checkpoint in CHECKPOINTS,
+                 f"solver.checkpoint must be one of {CHECKPOINTS}, got {self.checkpoint!r}")
         for name in ("beta", "gamma", "flip", "cg_tol", "safety", "damping", "newton_tol", "pressure_jump", "dt_growth",
-                     "steps_per_consolidation_time"):
+                     "steps_per_consolidation_time", "checkpoint_memory_mib"):
             object.__setattr__(self, name, _finite(f"solver.{name}", getattr(self, name)))
         _require(0 < self.gamma <= 1 and 0 <= self.beta <= 0.5,
                  f"Newmark needs 0 < gamma <= 1 and 0 <= beta <= 0.5, got beta = {self.beta}, gamma = {self.gamma}")
@@ -146,6 +162,8 @@ class SolverOptions:
         _require(1.0 <= self.dt_growth <= 2.0, f"solver.dt_growth must be in [1, 2], got {self.dt_growth}")
         _require(self.dt_growth == 1.0 or self.integrator == "implicit",
                  "solver.dt_growth grades implicit steps: it needs integrator = 'implicit'")
+        _require(self.checkpoint_memory_mib >= 0,
+                 f"solver.checkpoint_memory_mib must be >= 0, got {self.checkpoint_memory_mib}")
         _require(self.pressure_jump >= 0, f"solver.pressure_jump must be >= 0, got {self.pressure_jump}")
         _require(0 <= self.flip <= 1, f"solver.flip must be in [0, 1], got {self.flip}")
         _require(self.cg_tol > 0, f"solver.cg_tol must be > 0, got {self.cg_tol}")

@@ -27,6 +27,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.ad_checkpoint import checkpoint_name
 
 from ._pytree import pytree
 from .grid import LOCAL_NODES, WALLS, GridSpec, cell_of, neighbour
@@ -191,6 +192,9 @@ class PressureSystem:
         return jnp.where(self.active_E, self.c * apply_GT(spec, self.G_E, change), 0.0)
 
 
+PRESSURE_SOLUTION = "jmpm_pressure_solution"  # `jax.ad_checkpoint.checkpoint_name` of CG's result
+
+
 def pcg(matvec, b, x0, precondition, tol, atol, maxiter):
     """Preconditioned conjugate gradients that also counts its iterations.
 
@@ -301,6 +305,9 @@ def solve_pressure(spec: GridSpec, system: PressureSystem, rhs_E, p_guess_E, tol
     else:
         x0 = jnp.zeros_like(r0) if delta_guess_E is None else jnp.where(system.active_E, delta_guess_E, 0.0)
         delta, iterations = pcg(matvec, r0, x0, precondition, tol, atol, maxiter)
+        # reverse mode keeps the solution with the step's state (`jmpm.simulate`): rerunning the step
+        # for its cotangent then skips CG
+        delta, iterations = checkpoint_name((delta, iterations), PRESSURE_SOLUTION)
     r_final = jnp.linalg.norm(r0 - matvec(delta))
     r0_norm = jnp.linalg.norm(r0)
     converged = r_final <= 100 * jnp.maximum(tol * r0_norm, atol) + jnp.finfo(rhs_E.dtype).tiny

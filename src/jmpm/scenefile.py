@@ -144,6 +144,7 @@ _SOLVER = {
     "multigrid_sweeps": (int, "an integer"), "multigrid_dense_max": (int, "unknowns"), "unroll": (int, "steps"),
     "unroll_max_points": (int, "material points"), "safety": ((int, float), "fraction of the stability limit"),
     "damping": ((int, float), "local damping 0..1"),
+    "checkpoint": (str, "\"auto\", \"steps\" or \"frames\""), "checkpoint_memory_mib": ((int, float), "MiB"),
     "newton_tol": ((int, float), "relative residual"), "newton_maxiter": (int, "iterations"),
     "linear_solver": (str, "\"auto\", \"dense\" or \"sparse\""), "dense_max": (int, "unknowns"),
     "newton_linear": (str, "\"auto\", \"direct\" or \"gmres\""), "gmres_restart": (int, "iterations"),

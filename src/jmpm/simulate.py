@@ -1,14 +1,25 @@
 """The time loop and its outputs: `simulate(params, scene) -> Result`.
 
 The loop is two nested `lax.scan`s: the outer one over saved frames, the inner one over the
-`save_every` steps of a frame.  Checkpointing (reverse mode): the frame is a `jax.checkpoint`, and
-so is each step within it.  The forward pass keeps only the state at each frame; the backward pass
-runs a frame again keeping the state at each of its steps, then each step once more, keeping that
-step's intermediate values only while its cotangent is formed.  Memory therefore grows with the
-number of frames plus one frame's step *states* (not its intermediates); the cost is about three
-forward passes plus one backward pass (keeping a frame's intermediates instead was slower on the
-CPU: they are written into stacked buffers step by step).  Outputs (settlement, sensor pressures,
-fields) are computed on output frames only.
+`save_every` steps of a frame.  Outputs (settlement, sensor pressures, fields) are computed on
+output frames only.
+
+Reverse mode (`jax.grad` through `simulate`) rebuilds each step's intermediate values from the
+step's state while its cotangent is formed (the step is a `jax.checkpoint`; its pressure solution
+is kept with the state, so the rebuilt step skips CG).  What the forward pass keeps is
+`SolverOptions.checkpoint` (`checkpoint_plan`):
+
+* "steps": every step's state.  Cost: the forward pass, each step once more, and the transposed
+  steps: ~3.3x the forward on seed_column.  Memory: steps x state (10.2 KiB a step on seed_column,
+  384 KiB on strip_footing).
+* "frames": the state at each output frame (the frame is a `jax.checkpoint` too).  The backward
+  pass runs a frame again to recover its step states, then each step: one forward pass more.
+  Memory: frames x state + one frame's step states (10^6 steps of seed_column: 21 MiB).
+* "auto" (the default): "steps" if the kept states fit in `SolverOptions.checkpoint_memory_mib`
+  (1 GiB), else "frames".
+
+Keeping each step's intermediates themselves (a step's residuals) was slower on the CPU than
+rebuilding them: they are written into stacked buffers step by step.
 
 Compilation happens once per scene structure (grid, particle count, dt, save interval, ...);
 changing `Params` values never recompiles.
@@ -17,6 +28,7 @@ changing `Params` values never recompiles.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import logging
 import math
 import time
@@ -29,7 +41,7 @@ from ._pytree import pytree, static
 from .camclay import check_cam_clay_values
 from .model import Model, Params, discretize
 from .plasticity import check_mohr_coulomb_values
-from .pressure import sample_cell_field
+from .pressure import PRESSURE_SOLUTION, sample_cell_field
 from .scene import ConfigError, Scene, check_material_values
 from .shape import support
 from .step import STATUS_BITS, State, initial_state, step
@@ -179,17 +191,37 @@ def _frame_outputs(params: Params, model: Model, state: State):
     return settle, pp, foot, fields
 
 
+def checkpoint_plan(model: Model, state0: State) -> tuple[str, float]:
+    """Reverse mode's checkpointing of the time loop (module docstring): ("steps" or "frames", the
+    memory [MiB] the kept states take), from `model.solver.checkpoint` and its memory budget; the
+    states of a batch's members (`model.batch_members`) count together."""
+    state_bytes = sum(math.prod(np.shape(a)) * jnp.dtype(a.dtype).itemsize for a in jax.tree_util.tree_leaves(state0))
+    steps = model.save_every * model.n_intervals
+    frames = model.n_intervals
+    mib = lambda n: n * state_bytes * model.batch_members / 2**20  # noqa: E731
+    plan = model.solver.checkpoint
+    if plan == "auto":
+        plan = "steps" if mib(steps) <= model.solver.checkpoint_memory_mib else "frames"
+    return plan, (mib(steps) if plan == "steps" else mib(frames + model.save_every))
+
+
+_KEEP_PRESSURE = jax.checkpoint_policies.save_only_these_names(PRESSURE_SOLUTION)
+
+
 @jax.jit
 def _run(params: Params, model: Model, state0: State):
-    @jax.checkpoint  # reverse mode: a step's intermediates are rebuilt from its state (module docstring)
+    # reverse mode: a step's intermediates are rebuilt from its state and pressure solution
+    @functools.partial(jax.checkpoint, policy=_KEEP_PRESSURE)
     def one_step(state, _):
         return step(params, model, state), None
 
-    @jax.checkpoint
     def one_frame(state):
         state = dataclasses.replace(state, footing_impulse=jnp.zeros_like(state.footing_impulse))
         state, _ = jax.lax.scan(one_step, state, None, length=model.save_every, unroll=model.unroll)
         return state
+
+    if checkpoint_plan(model, state0)[0] == "frames":
+        one_frame = jax.checkpoint(one_frame)
 
     def frame(state, _):
         state = one_frame(state)
