@@ -164,6 +164,27 @@ def test_multigrid_stencil_equals_the_operator_and_the_cycle_is_spd(rng):
     assert ev.max() / ev.min() < ev_j.max() / ev_j.min()  # better conditioned than Jacobi
 
 
+@pytest.mark.parametrize("nx, ny", [(1, 6), (6, 1)])
+def test_stencil_of_a_grid_one_cell_wide_equals_the_operator(rng, nx, ny):
+    """`assemble_stencil` skips the offsets across a grid one cell wide or high."""
+    from jmpm import multigrid as mg
+
+    spec = GridSpec(nx=nx, ny=ny, h=0.5, x0=0.0, y0=0.0)
+    x = np.concatenate([spec.cell_centres() + rng.uniform(-0.24, 0.24, (spec.n_cells, 2)) for _ in range(4)])
+    vol = jnp.asarray(rng.uniform(0.03, 0.07, len(x)))
+    cell, N, dN, _ = locate(spec, jnp.asarray(x))
+    V = cell_sum(spec, cell, vol)
+    sys_ = PressureSystem(G_E=gradient_operator(spec, cell, vol, dN),
+                          minv_I=jnp.asarray(rng.uniform(0.5, 2.0, (spec.n_nodes, 2))), storage_over_dt=0.4 * V,
+                          faces=transmissibilities(spec, V > 0, DRAINED, jnp.asarray(5.6e-6)), active_E=V > 0,
+                          c=jnp.asarray(0.006))
+    st = mg.assemble_stencil(spec, sys_)
+    A = np.asarray(jax.vmap(lambda e: sys_.matvec(spec, e))(jnp.eye(spec.n_cells))).T
+    A_st = np.asarray(jax.vmap(lambda e: mg.stencil_apply(st, e.reshape(ny, nx)).reshape(-1))(jnp.eye(spec.n_cells))).T
+    assert np.abs(A).max() > 0 and np.count_nonzero(np.abs(A) > 1e-12 * np.abs(A).max()) >= 3 * spec.n_cells - 2
+    np.testing.assert_allclose(A_st, A, rtol=1e-12, atol=1e-12 * np.abs(A).max())
+
+
 def _uniform_system(spec, storage):
     """Two points per cell direction everywhere, lumped masses of a uniform body, roller sides."""
     from jmpm import multigrid as mg

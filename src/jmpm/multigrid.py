@@ -30,7 +30,7 @@ import jax.numpy as jnp
 
 from ._fusion import materialise
 from ._pytree import pytree, static
-from .grid import shifted
+from .grid import LOCAL_NODES, shifted
 
 # stencil offsets (dy, dx), row-major over dy, dx in -1, 0, 1
 OFFSETS = tuple((dy, dx) for dy in (-1, 0, 1) for dx in (-1, 0, 1))
@@ -49,34 +49,31 @@ def assemble_stencil(spec, system) -> jnp.ndarray:
     """The 9-point stencil of the pressure operator: (9, ny, nx), A[o][j, i] couples cell (j, i)
     with cell (j + dy_o, i + dx_o).  Equal to `PressureSystem.matvec` (tested).
 
-    The coupling part c G^T M^-1 G is read off nine products with probe fields (probe q is 1 on
-    the cells with (j mod 3, i mod 3) = divmod(q, 3)): a cell's 3 x 3 neighbours all have
-    different colours, so (A probe_q)[E] is the coefficient of E's one neighbour of colour q.  A
-    few whole-field operations, where the coefficients written out (4 nodes x 9 offsets of shifted
-    slices) transposed into ~80 separate kernels per step in reverse mode."""
-    from .pressure import apply_G, apply_GT
-
+    The coupling c G^T M^-1 G is written out per shared node (4 local nodes x the offsets that
+    share it: one fused kernel forward).  On a grid one cell wide (or high) the offsets across
+    it are skipped: their terms are zero, and in reverse mode each term is a few kernels of its
+    own (~40 fewer a step on seed_column).  Assembling it instead from nine probe products
+    (whole-field operations) was 4x slower forward and backward on strip_footing's grid."""
     ny, nx = spec.ny, spec.nx
-    dtype = system.G_E.dtype
-    row = jax.lax.broadcasted_iota(jnp.int32, (ny, nx), 0)
-    col = jax.lax.broadcasted_iota(jnp.int32, (ny, nx), 1)
-    colour = 3 * (row % 3) + col % 3
-    probes = (colour[None] == jnp.arange(9, dtype=jnp.int32)[:, None, None]).astype(dtype).reshape(9, -1)
-    coupled = jax.vmap(lambda q: apply_GT(spec, system.G_E, system.minv_I * apply_G(spec, system.G_E, q)))(probes)
-    coupled = system.c * coupled.reshape(9, ny, nx)
-    # the coefficient of offset o is probe q's value where the neighbour at o has colour q
-    dy = jnp.array([d for d, _ in OFFSETS], jnp.int32)[:, None, None]
-    dx = jnp.array([d for _, d in OFFSETS], jnp.int32)[:, None, None]
-    neighbour_colour = 3 * ((row[None] + dy) % 3) + (col[None] + dx) % 3  # (9, ny, nx)
-    pick = (neighbour_colour[:, None] == jnp.arange(9, dtype=jnp.int32)[None, :, None, None]).astype(dtype)
-    st = jnp.sum(pick * coupled[None], axis=1)
+    G4 = system.G_E.reshape(ny, nx, 4, 2)
+    minv = system.minv_I.reshape(ny + 1, nx + 1, 2)
+    st = [jnp.zeros((ny, nx), G4.dtype) for _ in OFFSETS]
+    for k, (dj, di) in enumerate(LOCAL_NODES):
+        Gm = G4[:, :, k, :] * minv[dj:dj + ny, di:di + nx, :]
+        for o, (dy, dx) in enumerate(OFFSETS):
+            lj, li = dj - dy, di - dx  # the same node in the neighbour's local coordinates
+            if (lj, li) not in LOCAL_NODES or (dx and nx == 1) or (dy and ny == 1):
+                continue
+            kk = LOCAL_NODES.index((lj, li))
+            Gn = shifted(G4[:, :, kk, :], dy, dx)
+            st[o] = st[o] + system.c * (Gm[..., 0] * Gn[..., 0] + Gm[..., 1] * Gn[..., 1])
     faces = system.faces
-    zero = jnp.zeros((ny, nx), dtype)
-    centre = system.storage_over_dt.reshape(ny, nx) + jnp.sum(faces.couple, axis=0) + faces.sink
-    rest = [centre if o == CENTRE else -faces.couple[FACE_OFFSETS.index(o)] if o in FACE_OFFSETS else zero
-            for o in range(len(OFFSETS))]
-    identity = (jnp.arange(len(OFFSETS)) == CENTRE).astype(dtype)[:, None, None]
-    return jnp.where(system.active_E.reshape(ny, nx)[None], st + jnp.stack(rest), identity)
+    st[CENTRE] = st[CENTRE] + system.storage_over_dt.reshape(ny, nx) + jnp.sum(faces.couple, axis=0) + faces.sink
+    for face, o in enumerate(FACE_OFFSETS):
+        st[o] = st[o] - faces.couple[face]
+    act = system.active_E.reshape(ny, nx)
+    st = [jnp.where(act, s, 1.0 if o == CENTRE else 0.0) for o, s in enumerate(st)]
+    return jnp.stack(st)
 
 
 def _shifts(x):
@@ -89,8 +86,11 @@ def _shifts(x):
 
 
 def stencil_apply(st, x):
-    """y = A x for a scalar (9, ny, nx) stencil and an (ny, nx) field."""
-    return sum(st[o] * xs for o, xs in enumerate(_shifts(x)))
+    """y = A x for a scalar (9, ny, nx) stencil and an (ny, nx) field (on a grid one cell wide or
+    high the offsets across it, zero, are left out)."""
+    ny, nx = x.shape[:2]
+    return sum(st[o] * xs for o, xs in enumerate(_shifts(x))
+               if not (OFFSETS[o][1] and nx == 1) and not (OFFSETS[o][0] and ny == 1))
 
 
 def _matvec_small(a, x):
