@@ -30,10 +30,23 @@ def materialise(tree, token):
     return jax.lax.cond(token >= 0, lambda t: t, lambda t: jax.tree.map(_poisoned, t), tree)
 
 
+def parts(a, axis: int = -1):
+    """The slices of ``a`` along a short axis (its components), as one `lax.split`.  Its transpose
+    is one concatenation; indexing each component instead transposes into a zero-padded copy per
+    component, each a kernel of its own in reverse mode (on strip_footing ~40 kernels of a
+    point-sized array per step, from the 2 x 2 algebra of the points)."""
+    axis = axis % a.ndim
+    return [jnp.squeeze(q, axis) for q in jax.lax.split(a, (1,) * a.shape[axis], axis=axis)]
+
+
+def matrix_parts(a):
+    """The four entries (a00, a01, a10, a11) of (..., 2, 2) matrices (`parts`)."""
+    return parts(a.reshape(a.shape[:-2] + (4,)), -1)
+
+
 def small_sum(a, axis: int):
     """The sum of ``a`` over a short axis (a point's 4 or 9 nodes or pieces, a 2-vector), written
     out as additions: they fuse with the producer of ``a``, where a reduction is a kernel of its
     own (on the CPU an XNNPACK reduction: on a batch of seed_column, 60-90 ns per point for a sum
     of two, measured)."""
-    a = jnp.moveaxis(a, axis, 0)
-    return sum(a[k] for k in range(a.shape[0]))
+    return sum(parts(a, axis))

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
+from ._fusion import matrix_parts, parts
+
 
 def lame(E, nu):
     """Lame constants (lambda, mu) [kPa] from Young's modulus E [kPa] and Poisson's ratio nu."""
@@ -40,8 +42,8 @@ def elastic_increment(E, nu, grad_du):
         (4,) increment (xx, yy, xy, zz) [kPa] (plane strain: zero out-of-plane strain).
     """
     lam, mu = lame(E, nu)
-    exx, eyy = grad_du[0, 0], grad_du[1, 1]
-    exy = 0.5 * (grad_du[0, 1] + grad_du[1, 0])
+    exx, g01, g10, eyy = matrix_parts(grad_du)
+    exy = 0.5 * (g01 + g10)
     tr = exx + eyy
     return jnp.stack([lam * tr + 2 * mu * exx, lam * tr + 2 * mu * eyy, 2 * mu * exy, lam * tr])
 
@@ -51,7 +53,8 @@ def midpoint_gradient(grad_du):
     d(du)/dx^{n+1/2} = G (I + G/2)^-1 with G = d(du)/dx^n (Hughes and Winget 1980).  In one
     dimension its increments du/(l + du/2) add up to ln(l_end / l_start) to third order per step,
     where du/l alone drifts by (du/l)^2/2 per step."""
-    a, b, c, d = 1 + 0.5 * grad_du[..., 0, 0], 0.5 * grad_du[..., 0, 1], 0.5 * grad_du[..., 1, 0], 1 + 0.5 * grad_du[..., 1, 1]
+    g00, g01, g10, g11 = matrix_parts(grad_du)
+    a, b, c, d = 1 + 0.5 * g00, 0.5 * g01, 0.5 * g10, 1 + 0.5 * g11
     det = a * d - b * c
     inv = jnp.stack([jnp.stack([d, -b], -1), jnp.stack([-c, a], -1)], -2) / det[..., None, None]
     return matmul2(grad_du, inv)
@@ -60,21 +63,21 @@ def midpoint_gradient(grad_du):
 def matmul2(a, b):
     """Batched 2 x 2 matrix product (..., 2, 2) x (..., 2, 2), written out: elementwise, so it fuses
     with its neighbours (a batched dot of 2 x 2 blocks is a kernel launch of its own)."""
-    a00, a01, a10, a11 = a[..., 0, 0], a[..., 0, 1], a[..., 1, 0], a[..., 1, 1]
-    b00, b01, b10, b11 = b[..., 0, 0], b[..., 0, 1], b[..., 1, 0], b[..., 1, 1]
+    a00, a01, a10, a11 = matrix_parts(a)
+    b00, b01, b10, b11 = matrix_parts(b)
     return jnp.stack([jnp.stack([a00 * b00 + a01 * b10, a00 * b01 + a01 * b11], -1),
                       jnp.stack([a10 * b00 + a11 * b10, a10 * b01 + a11 * b11], -1)], -2)
 
 
 def jaumann_rotation(sigma, grad_du):
     """Objective correction W sigma - sigma W for the spin increment W of one step; (4,) -> (4,)."""
-    omega = 0.5 * (grad_du[0, 1] - grad_du[1, 0])
-    sxx, syy, sxy = sigma[0], sigma[1], sigma[2]
+    _, g01, g10, _ = matrix_parts(grad_du)
+    omega = 0.5 * (g01 - g10)
+    sxx, syy, sxy, _ = parts(sigma)
     return jnp.stack([2 * omega * sxy, -2 * omega * sxy, omega * (syy - sxx), jnp.zeros_like(omega)])
 
 
 def as_tensor(sigma):
     """(..., 4) stored stress -> (..., 2, 2) in-plane tensor."""
-    return jnp.stack(
-        [jnp.stack([sigma[..., 0], sigma[..., 2]], -1), jnp.stack([sigma[..., 2], sigma[..., 1]], -1)], -2
-    )
+    sxx, syy, sxy, _ = parts(sigma)
+    return jnp.stack([jnp.stack([sxx, sxy], -1), jnp.stack([sxy, syy], -1)], -2)

@@ -37,6 +37,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._checks import _finite, _require
+from ._fusion import parts
 from .material import elastic_increment, lame
 from .scene import Material, check_material_values
 
@@ -58,7 +59,7 @@ def principal(sigma):
 
     Returns (s_a, s_b, c2, s2): the in-plane principal values s_a >= s_b and cos, sin of twice the
     angle of s_a's direction from x; safe (and differentiable) where s_a = s_b."""
-    sxx, syy, sxy, szz = sigma[0], sigma[1], sigma[2], sigma[3]
+    sxx, syy, sxy, szz = parts(sigma)
     m = 0.5 * (sxx + syy)
     d = 0.5 * (sxx - syy)
     r2 = d * d + sxy * sxy
