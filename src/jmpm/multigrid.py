@@ -28,7 +28,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from ._fusion import materialise
+from ._fusion import materialise, parts, small_sum
 from ._pytree import pytree, static
 from .grid import LOCAL_NODES, shifted
 
@@ -58,15 +58,16 @@ def assemble_stencil(spec, system) -> jnp.ndarray:
     G4 = system.G_E.reshape(ny, nx, 4, 2)
     minv = system.minv_I.reshape(ny + 1, nx + 1, 2)
     st = [jnp.zeros((ny, nx), G4.dtype) for _ in OFFSETS]
+    G_k = parts(G4, 2)  # one split: its transpose is one concatenation (`jmpm._fusion.parts`)
     for k, (dj, di) in enumerate(LOCAL_NODES):
-        Gm = G4[:, :, k, :] * minv[dj:dj + ny, di:di + nx, :]
+        Gm = G_k[k] * minv[dj:dj + ny, di:di + nx, :]
         for o, (dy, dx) in enumerate(OFFSETS):
             lj, li = dj - dy, di - dx  # the same node in the neighbour's local coordinates
             if (lj, li) not in LOCAL_NODES or (dx and nx == 1) or (dy and ny == 1):
                 continue
             kk = LOCAL_NODES.index((lj, li))
-            Gn = shifted(G4[:, :, kk, :], dy, dx)
-            st[o] = st[o] + system.c * (Gm[..., 0] * Gn[..., 0] + Gm[..., 1] * Gn[..., 1])
+            Gn = shifted(G_k[kk], dy, dx)
+            st[o] = st[o] + system.c * small_sum(Gm * Gn, -1)
     faces = system.faces
     st[CENTRE] = st[CENTRE] + system.storage_over_dt.reshape(ny, nx) + jnp.sum(faces.couple, axis=0) + faces.sink
     for face, o in enumerate(FACE_OFFSETS):
@@ -89,7 +90,7 @@ def stencil_apply(st, x):
     """y = A x for a scalar (9, ny, nx) stencil and an (ny, nx) field (on a grid one cell wide or
     high the offsets across it, zero, are left out)."""
     ny, nx = x.shape[:2]
-    return sum(st[o] * xs for o, xs in enumerate(_shifts(x))
+    return sum(a * xs for o, (a, xs) in enumerate(zip(parts(st, 0), _shifts(x)))
                if not (OFFSETS[o][1] and nx == 1) and not (OFFSETS[o][0] and ny == 1))
 
 

@@ -29,6 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.ad_checkpoint import checkpoint_name
 
+from ._fusion import parts, small_sum
 from ._pytree import pytree
 from .grid import LOCAL_NODES, WALLS, GridSpec, cell_of, neighbour
 
@@ -51,22 +52,21 @@ def apply_G(spec: GridSpec, G_E, p_E) -> jnp.ndarray:
     Scatter-free: on the structured grid each of a cell's four local nodes is a shifted copy of
     the (ny, nx) cell layout on the (ny + 1, nx + 1) node layout."""
     ny, nx = spec.ny, spec.nx
-    w = (G_E * p_E[:, None, None]).reshape(ny, nx, 4, 2)
+    w = parts((G_E * p_E[:, None, None]).reshape(ny, nx, 4, 2), 2)  # (`jmpm._fusion.parts`: reverse mode)
     out = 0.0
     for k, (dj, di) in enumerate(LOCAL_NODES):
-        out = out + jnp.pad(w[:, :, k, :], ((dj, 1 - dj), (di, 1 - di), (0, 0)))
+        out = out + jnp.pad(w[k], ((dj, 1 - dj), (di, 1 - di), (0, 0)))
     return out.reshape(spec.n_nodes, 2)
 
 
 def apply_GT(spec: GridSpec, G_E, v_I) -> jnp.ndarray:
     """Discrete divergence of a nodal vector field, (G^T v)_E: (n_nodes, 2) -> (n_cells,) [m2/s]."""
     ny, nx = spec.ny, spec.nx
-    G4 = G_E.reshape(ny, nx, 4, 2)
+    G_k = parts(G_E.reshape(ny, nx, 4, 2), 2)
     v = v_I.reshape(ny + 1, nx + 1, 2)
     out = 0.0
     for k, (dj, di) in enumerate(LOCAL_NODES):
-        vk = v[dj:dj + ny, di:di + nx, :]
-        out = out + G4[:, :, k, 0] * vk[..., 0] + G4[:, :, k, 1] * vk[..., 1]
+        out = out + small_sum(G_k[k] * v[dj:dj + ny, di:di + nx, :], -1)
     return out.reshape(-1)
 
 

@@ -23,7 +23,7 @@ import jax
 import jax.numpy as jnp
 
 from . import material as mat
-from ._fusion import materialise, small_sum
+from ._fusion import materialise, parts, small_sum
 from ._pytree import pytree
 from .constitutive import MixedLaw, at_rest_ratio, particle_axes, update_particles
 from .footing import base_pairs, driven_rows, pair_accelerations, pair_target, table_at
@@ -229,15 +229,15 @@ def cell_fields(params, model, state, sup) -> CellFields:
     if model.layered:  # layers: each cell's permeability is the volume-weighted mean of its material's
         cols.append((w * pp.k[:, None])[..., None])
     per_cell = materialise(pieces_to_cells(spec, sup, jnp.concatenate(cols, axis=2)), state.step)
-    V_E = per_cell[:, 0]
+    V_E, pv_E, pore_E, cx_E, cy_E, *k_sum = parts(per_cell, 1)
     active_E = V_E > 0
     safe_V = jnp.where(active_E, V_E, 1.0)
-    p_n = jnp.where(active_E, per_cell[:, 1] / safe_V, 0.0)
-    offset_E = cell_offsets(spec, per_cell[:, 3:5] / safe_V[:, None], active_E)
+    p_n = jnp.where(active_E, pv_E / safe_V, 0.0)
+    offset_E = cell_offsets(spec, jnp.stack([cx_E, cy_E], axis=1) / safe_V[:, None], active_E)
     G_E = V_E[:, None, None] * cell_gradients(spec, offset_E)  # = sum over the pieces of V f grad N (affine)
-    k_E = per_cell[:, 5] / safe_V if model.layered else params.k
+    k_E = k_sum[0] / safe_V if model.layered else params.k
     faces = transmissibilities(spec, active_E, model.drained, k_E / (params.rho_w * model.g), offset_E)
-    return CellFields(active_E=active_E, V_E=V_E, p_n=p_n, G_E=G_E, pore_E=per_cell[:, 2], faces=faces)
+    return CellFields(active_E=active_E, V_E=V_E, p_n=p_n, G_E=G_E, pore_E=pore_E, faces=faces)
 
 
 def _pressure_and_acceleration(params, model, gamma, state, sup, minv_I, f_I, v_star, pairs=None):
@@ -449,7 +449,9 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
     # 6.-7. grid -> particles: one gather of (v^{n+1}, v^n, du) with its gradient
     vals, grads = materialise(interpolate_with_gradient(
         spec, sup, materialise(jnp.concatenate([v_new, v_I, du_I], axis=1), state.step)), state.step)
-    v_pic, v_old, du_p, grad_du = vals[:, 0:2], vals[:, 2:4], vals[:, 4:6], grads[:, 4:6]
+    # (one split each: its transpose is one concatenation, `jmpm._fusion.parts`)
+    v_pic, v_old, du_p = jax.lax.split(vals, (2, 2, 2), axis=1)
+    grad_du = jax.lax.split(grads, (4, 2), axis=1)[1]
     if model.solver.anti_locking == "bbar":  # the points' kinematics follow the strain their stress sees
         grad_du = cell_averaged_volumetric(spec, sup, model.vol0_p, grad_du)
     # the increment's gradient on the mid-step configuration (Hughes and Winget): its symmetric part

@@ -20,6 +20,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from ._fusion import parts
 from ._types import NodeScalar, NodeVector, ParticleNodeGradients, ParticleNodes, ParticleScalar, ParticleStress, ParticleVector
 
 
@@ -212,10 +213,9 @@ def internal_force(spec, sup, vol_p: ParticleScalar, sigma_p: ParticleStress, bo
     """Nodal internal force sum_p -V_p sigma_p . grad S_Ip [kN/m] of stored stresses (n_p, 4) =
     (xx, yy, xy, zz), plus, with ``body_y`` (n_p,) [kN/m], the vertical point forces spread with the
     weights S_Ip (the weight of layered soil); one windowed scatter: (n_nodes, 2)."""
-    dN = node_weight_gradients(sup)
-    dx, dy = dN[..., 0], dN[..., 1]
+    dx, dy = parts(node_weight_gradients(sup))
     s = -vol_p[:, None, None]
-    sxx, syy, sxy = sigma_p[:, None, None, 0], sigma_p[:, None, None, 1], sigma_p[:, None, None, 2]
+    sxx, syy, sxy, _ = (q[:, None, None] for q in parts(sigma_p))
     fy = s * (sxy * dx + syy * dy)
     if body_y is not None:
         fy = fy + body_y[:, None, None] * node_weights(sup)
