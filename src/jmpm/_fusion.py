@@ -11,6 +11,8 @@ through one, so it is computed once and its consumers read memory.
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
 
@@ -44,9 +46,17 @@ def matrix_parts(a):
     return parts(a.reshape(a.shape[:-2] + (4,)), -1)
 
 
+@functools.partial(jax.custom_jvp, nondiff_argnums=(1,))
 def small_sum(a, axis: int):
     """The sum of ``a`` over a short axis (a point's 4 or 9 nodes or pieces, a 2-vector), written
     out as additions: they fuse with the producer of ``a``, where a reduction is a kernel of its
     own (on the CPU an XNNPACK reduction: on a batch of seed_column, 60-90 ns per point for a sum
-    of two, measured)."""
+    of two, measured).  Differentiated as the reduction: its transpose is a broadcast, which fuses
+    with its consumer (the additions' transpose is a concatenation of copies, a kernel per sum)."""
     return sum(parts(a, axis))
+
+
+@small_sum.defjvp
+def _small_sum_jvp(axis, primals, tangents):
+    (a,), (da,) = primals, tangents
+    return small_sum(a, axis), jnp.sum(da, axis=axis)

@@ -43,9 +43,10 @@ def elastic_increment(E, nu, grad_du):
     """
     lam, mu = lame(E, nu)
     exx, g01, g10, eyy = matrix_parts(grad_du)
-    exy = 0.5 * (g01 + g10)
     tr = exx + eyy
-    return jnp.stack([lam * tr + 2 * mu * exx, lam * tr + 2 * mu * eyy, 2 * mu * exy, lam * tr])
+    zero = jnp.zeros_like(tr)
+    # lam and mu once each (in reverse mode each product with them is a sum over the points)
+    return lam * jnp.stack([tr, tr, zero, tr]) + 2 * mu * jnp.stack([exx, eyy, 0.5 * (g01 + g10), zero])
 
 
 def midpoint_gradient(grad_du):
