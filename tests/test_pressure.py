@@ -285,3 +285,23 @@ def test_auto_preconditioner_choice():
     assert auto_preconditioner(GridSpec(nx=40, ny=21, h=0.5, x0=0.0, y0=0.0)) == "jacobi"
     big = GridSpec(nx=80, ny=AUTO_MULTIGRID_CELLS // 80 + 1, h=0.25, x0=0.0, y0=0.0)
     assert auto_preconditioner(big) == "multigrid"
+
+
+@pytest.mark.parametrize("scale", [1.0, 1e-12, 1e9])
+def test_adjoint_solve_meets_the_tolerance_whatever_the_cotangent_scale(rng, scale):
+    """The gradient of w . p(rhs) through CG is A^-1 w (A symmetric) whatever w's size: the adjoint
+    solve stops relative to its own right-hand side, not to the forward one's."""
+    sys_, active, _ = _system(rng)
+    A = _dense(sys_)
+    rhs = jnp.asarray(rng.normal(size=SPEC.n_cells)) * active
+    w = jnp.asarray(rng.normal(size=SPEC.n_cells)) * active * scale
+    guess = jnp.asarray(rng.normal(size=SPEC.n_cells)) * active
+
+    def loss(b):
+        p, _, _, _ = solve_pressure(SPEC, sys_, b, jnp.zeros_like(b), 1e-10, 500, delta_guess_E=guess,
+                                    preconditioner="jacobi")
+        return jnp.vdot(w, p)
+
+    g = np.asarray(jax.grad(loss)(rhs))
+    exact = np.linalg.solve(A.T, np.asarray(w))
+    np.testing.assert_allclose(g, exact, rtol=1e-7, atol=1e-7 * np.abs(exact).max())

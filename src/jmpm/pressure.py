@@ -200,15 +200,17 @@ def pcg(matvec, b, x0, precondition, tol, atol, maxiter):
 
     Stops when ||b - A x|| <= max(tol ||b||, atol) or after `maxiter` iterations.  Wrapped in
     `jax.lax.custom_linear_solve`, so gradients go through the implicit function theorem (one
-    more solve with A, symmetric) rather than through the iterations.
+    more solve with A, symmetric) rather than through the iterations.  That adjoint solve starts
+    from zero and stops at tol relative to its own right-hand side (a cotangent: its scale has
+    nothing to do with b's, so b's threshold and warm start would mean too few or too many
+    iterations); atol there is 10 eps of its right-hand side.
 
     Returns:
         x, and the number of iterations taken (int32).
     """
-    thresh2 = jnp.maximum(tol * jnp.linalg.norm(b), atol) ** 2
 
-    def solve(mv, rhs):
-        x = x0
+    def run(mv, rhs, x, atol_):
+        thresh2 = jnp.maximum(tol * jnp.linalg.norm(rhs), atol_) ** 2
         r = rhs - mv(x)
         z = precondition(r)
         rz = jnp.vdot(r, z)
@@ -232,7 +234,13 @@ def pcg(matvec, b, x0, precondition, tol, atol, maxiter):
         x, _, _, _, k = jax.lax.while_loop(cond, body, (x, r, z, rz, jnp.zeros((), jnp.int32)))
         return x, k
 
-    return jax.lax.custom_linear_solve(matvec, b, solve, symmetric=True, has_aux=True)
+    def solve(mv, rhs):
+        return run(mv, rhs, x0, atol)
+
+    def adjoint_solve(_, rhs):  # A is symmetric: its own matvec, not the transposed one JAX offers
+        return run(matvec, rhs, jnp.zeros_like(rhs), 10 * jnp.finfo(rhs.dtype).eps * jnp.linalg.norm(rhs))
+
+    return jax.lax.custom_linear_solve(matvec, b, solve, transpose_solve=adjoint_solve, has_aux=True)
 
 
 def auto_preconditioner(spec: GridSpec, options=None) -> str:
