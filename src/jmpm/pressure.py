@@ -198,7 +198,8 @@ PRESSURE_SOLUTION = "jmpm_pressure_solution"  # `jax.ad_checkpoint.checkpoint_na
 def pcg(matvec, b, x0, precondition, tol, atol, maxiter):
     """Preconditioned conjugate gradients that also counts its iterations.
 
-    Stops when ||b - A x|| <= max(tol ||b||, atol) or after `maxiter` iterations.  Wrapped in
+    Stops when ||b - A x|| <= max(tol ||b||, atol) or after `maxiter` iterations (atol None: 10 eps
+    ||b||).  Wrapped in
     `jax.lax.custom_linear_solve`, so gradients go through the implicit function theorem (one
     more solve with A, symmetric) rather than through the iterations.  That adjoint solve starts
     from zero and stops at tol relative to its own right-hand side (a cotangent: its scale has
@@ -210,6 +211,8 @@ def pcg(matvec, b, x0, precondition, tol, atol, maxiter):
     """
 
     def run(mv, rhs, x, atol_):
+        if atol_ is None:
+            atol_ = 10 * jnp.finfo(rhs.dtype).eps * jnp.linalg.norm(rhs)
         thresh2 = jnp.maximum(tol * jnp.linalg.norm(rhs), atol_) ** 2
         r = rhs - mv(x)
         z = precondition(r)
@@ -238,7 +241,7 @@ def pcg(matvec, b, x0, precondition, tol, atol, maxiter):
         return run(mv, rhs, x0, atol)
 
     def adjoint_solve(_, rhs):  # A is symmetric: its own matvec, not the transposed one JAX offers
-        return run(matvec, rhs, jnp.zeros_like(rhs), 10 * jnp.finfo(rhs.dtype).eps * jnp.linalg.norm(rhs))
+        return run(matvec, rhs, jnp.zeros_like(rhs), None)
 
     return jax.lax.custom_linear_solve(matvec, b, solve, transpose_solve=adjoint_solve, has_aux=True)
 
@@ -285,37 +288,59 @@ def solve_pressure(spec: GridSpec, system: PressureSystem, rhs_E, p_guess_E, tol
     shape = (spec.ny, spec.nx)
     stencil = multigrid.assemble_stencil(spec, system)
 
-    def matvec(q):
-        out = multigrid.stencil_apply(stencil, q.reshape(shape)).reshape(-1)
-        return out if system.pairs is None else out + system.pair_correction(spec, q)
+    def operator(ops):
+        st, sy = ops
 
-    r0 = rhs_E - matvec(p_guess_E)
+        def matvec(q):
+            out = multigrid.stencil_apply(st, q.reshape(shape)).reshape(-1)
+            return out if sy.pairs is None else out + sy.pair_correction(spec, q)
+        return matvec
+
     if preconditioner == "auto":
         preconditioner = auto_preconditioner(spec, o)
-    if preconditioner == "multigrid":
-        hierarchy = multigrid.build(stencil, system.active_E.reshape(shape), o.multigrid_dense_max, o.multigrid_cycle,
-                                    o.multigrid_sweeps)
-
-        def precondition(r, token=None):
-            return multigrid.cycle(hierarchy, r.reshape(shape), token).reshape(-1)
-    elif preconditioner == "jacobi":
-        inv_diag = 1.0 / stencil[multigrid.CENTRE].reshape(-1)
-
-        def precondition(r, token=None):
-            return inv_diag * r
-    else:
+    if preconditioner not in ("multigrid", "jacobi"):
         raise ValueError(f"unknown preconditioner {preconditioner!r}")
+
+    def preconditioner_of(ops):
+        st, sy = ops
+        if preconditioner == "jacobi":
+            inv_diag = 1.0 / st[multigrid.CENTRE].reshape(-1)
+            return lambda r, token=None: inv_diag * r
+        hierarchy = multigrid.build(st, sy.active_E.reshape(shape), o.multigrid_dense_max, o.multigrid_cycle,
+                                    o.multigrid_sweeps)
+        return lambda r, token=None: multigrid.cycle(hierarchy, r.reshape(shape), token).reshape(-1)
+
+    ops = (stencil, system)
+    matvec = operator(ops)
+    r0 = rhs_E - matvec(p_guess_E)
     eps = jnp.finfo(rhs_E.dtype).eps
     atol = 10 * eps * jnp.linalg.norm(rhs_E)
-    if preconditioner == "multigrid" and hierarchy.exact and system.pairs is None:  # the preconditioner is the inverse
+    exact = preconditioner == "multigrid" and system.pairs is None and multigrid.build(
+        stencil, system.active_E.reshape(shape), o.multigrid_dense_max, o.multigrid_cycle, o.multigrid_sweeps).exact
+    if exact:  # the preconditioner is the inverse
+        precondition = preconditioner_of(ops)
         delta = jax.lax.custom_linear_solve(matvec, r0, lambda _, b: precondition(b), symmetric=True)
         iterations = jnp.ones((), jnp.int32)
     else:
         x0 = jnp.zeros_like(r0) if delta_guess_E is None else jnp.where(system.active_E, delta_guess_E, 0.0)
-        delta, iterations = pcg(matvec, r0, x0, precondition, tol, atol, maxiter)
-        # reverse mode keeps the solution with the step's state (`jmpm.simulate`): rerunning the step
-        # for its cotangent then skips CG
-        delta, iterations = checkpoint_name((delta, iterations), PRESSURE_SOLUTION)
+
+        @jax.custom_jvp
+        def cg(ops, b, x0, atol):
+            return pcg(operator(ops), b, x0, preconditioner_of(ops), tol, atol, maxiter)
+
+        @cg.defjvp
+        def _cg_jvp(primals, tangents):
+            # the tangent from the solution by name: reverse mode keeps it with the step's state
+            # (`jmpm.simulate`), so that the step rerun for its cotangent does not run CG again
+            ops, b, x0, atol = primals
+            d_ops, db = tangents[:2]
+            x, k = cg(ops, b, x0, atol)
+            x = checkpoint_name(x, PRESSURE_SOLUTION)
+            _, dA_x = jax.jvp(lambda o: operator(o)(x), (ops,), (d_ops,))
+            dx, _ = pcg(operator(ops), db - dA_x, jnp.zeros_like(b), preconditioner_of(ops), tol, None, maxiter)
+            return (x, k), (dx, np.zeros((), jax.dtypes.float0))
+
+        delta, iterations = cg(ops, r0, x0, atol)
     r_final = jnp.linalg.norm(r0 - matvec(delta))
     r0_norm = jnp.linalg.norm(r0)
     converged = r_final <= 100 * jnp.maximum(tol * r0_norm, atol) + jnp.finfo(rhs_E.dtype).tiny
