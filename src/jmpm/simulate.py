@@ -10,8 +10,8 @@ is kept with the state, so the rebuilt step skips CG).  What the forward pass ke
 `SolverOptions.checkpoint` (`checkpoint_plan`):
 
 * "steps": every step's state.  Cost: the forward pass, each step once more, and the transposed
-  steps: ~3.3x the forward on seed_column.  Memory: steps x state (10.2 KiB a step on seed_column,
-  384 KiB on strip_footing).
+  steps: 3.5x the forward on strip_footing and levee, 4.8x on seed_column (README).  Memory:
+  steps x state (10.2 KiB a step on seed_column, 384 KiB on strip_footing).
 * "frames": the state at each output frame (the frame is a `jax.checkpoint` too).  The backward
   pass runs a frame again to recover its step states, then each step: one forward pass more.
   Memory: frames x state + one frame's step states (10^6 steps of seed_column: 21 MiB).
@@ -19,7 +19,10 @@ is kept with the state, so the rebuilt step skips CG).  What the forward pass ke
   (1 GiB), else "frames".
 
 Keeping each step's intermediates themselves (a step's residuals) was slower on the CPU than
-rebuilding them: they are written into stacked buffers step by step.
+rebuilding them: they are written into stacked buffers step by step (seed_column 3.4x slower,
+levee 1.35x, session 15); so was keeping the points' supports as well (1.3x slower on seed_column).
+Under a user's own `jax.vmap` of `simulate` the budget counts one member: `jmpm.simulate_batch`
+counts them all.
 
 Compilation happens once per scene structure (grid, particle count, dt, save interval, ...);
 changing `Params` values never recompiles.
