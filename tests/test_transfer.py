@@ -160,3 +160,27 @@ def test_import_sets_the_xla_reduction_option_only_where_it_can_take_effect():
     assert run("fresh", JMPM_XLA_TUNING="0") == (False, "")
     assert run("fresh", XLA_FLAGS=FLAG) == (False, FLAG)  # the user's own, not repeated
     assert run("started") == (False, "")
+
+
+@pytest.mark.parametrize("axis", [0, 1, -1])
+def test_parts_and_small_sum_are_slices_and_sums_in_every_mode(rng, axis):
+    """`jmpm._fusion.parts` and `small_sum` (written-out additions, differentiated as the reduction)
+    equal indexing and jnp.sum, and so do their jvp and vjp."""
+    import jax
+
+    from jmpm._fusion import matrix_parts, parts, small_sum
+
+    a = jnp.asarray(rng.normal(size=(5, 3, 4)))
+    da = jnp.asarray(rng.normal(size=a.shape))
+    for k, q in enumerate(parts(a, axis)):
+        np.testing.assert_array_equal(q, jnp.take(a, k, axis=axis))
+    np.testing.assert_array_equal(jnp.stack(matrix_parts(a[:, :2, :2]), -1), a[:, :2, :2].reshape(5, 4))
+    np.testing.assert_allclose(small_sum(a, axis), jnp.sum(a, axis=axis), rtol=1e-15)
+    y, dy = jax.jvp(lambda x: small_sum(x, axis), (a,), (da,))
+    np.testing.assert_allclose(dy, jnp.sum(da, axis=axis), rtol=1e-14)
+    w = jnp.asarray(rng.normal(size=y.shape))
+    g = jax.grad(lambda x: jnp.vdot(w, small_sum(x ** 2, axis)))(a)
+    np.testing.assert_allclose(g, 2 * a * jnp.expand_dims(w, axis), rtol=1e-14)
+    c = jnp.asarray(rng.normal(size=a.shape))  # the vjp of parts: the cotangents put back in place
+    g = jax.grad(lambda x: sum(jnp.vdot(c_k, q) for c_k, q in zip(parts(c, axis), parts(x, axis))))(a)
+    np.testing.assert_array_equal(g, c)

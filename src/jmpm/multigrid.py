@@ -52,7 +52,7 @@ def assemble_stencil(spec, system) -> jnp.ndarray:
     The coupling c G^T M^-1 G is written out per shared node (4 local nodes x the offsets that
     share it: one fused kernel forward).  On a grid one cell wide (or high) the offsets across
     it are skipped: their terms are zero, and in reverse mode each term is a few kernels of its
-    own (~40 fewer a step on seed_column).  Assembling it instead from nine probe products
+    own (24 fewer in seed_column's backward step).  Assembling it instead from nine probe products
     (whole-field operations) was 4x slower forward and backward on strip_footing's grid."""
     ny, nx = spec.ny, spec.nx
     G4 = system.G_E.reshape(ny, nx, 4, 2)
