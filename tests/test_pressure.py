@@ -305,3 +305,16 @@ def test_adjoint_solve_meets_the_tolerance_whatever_the_cotangent_scale(rng, sca
     g = np.asarray(jax.grad(loss)(rhs))
     exact = np.linalg.solve(A.T, np.asarray(w))
     np.testing.assert_allclose(g, exact, rtol=1e-7, atol=1e-7 * np.abs(exact).max())
+
+
+def test_solves_directly_says_what_build_makes(rng):
+    """The rule `solve_pressure` and the "auto" preconditioner read without building a hierarchy."""
+    from jmpm import multigrid as mg
+
+    sys_, active, _ = _system(rng)
+    st = mg.assemble_stencil(SPEC, sys_)
+    for dense_max in (4, 19, 20, 48):
+        h = mg.build(st, active.reshape(SPEC.ny, SPEC.nx), dense_max=dense_max)
+        assert mg.solves_directly(SPEC.ny, SPEC.nx, dense_max) == h.exact, dense_max
+    column = jnp.ones((9, 6, 1))
+    assert mg.build(column, jnp.ones((6, 1), bool), dense_max=2).exact and mg.solves_directly(6, 1, 2)

@@ -47,12 +47,18 @@ def matrix_parts(a):
 
 
 @functools.partial(jax.custom_jvp, nondiff_argnums=(1,))
-def small_sum(a, axis: int):
-    """The sum of ``a`` over a short axis (a point's 4 or 9 nodes or pieces, a 2-vector), written
-    out as additions: they fuse with the producer of ``a``, where a reduction is a kernel of its
-    own (on the CPU an XNNPACK reduction: on a batch of seed_column, 60-90 ns per point for a sum
-    of two, measured).  Differentiated as the reduction: its transpose is a broadcast, which fuses
-    with its consumer (the additions' transpose is a concatenation of copies, a kernel per sum)."""
+def small_sum(a, axis):
+    """The sum of ``a`` over a short axis, or a tuple of adjacent axes summed in row-major order (a
+    point's 4 or 9 nodes or pieces, a 2-vector, a point's window), written out as additions: they
+    fuse with the producer of ``a``, where a reduction is a kernel of its own (on the CPU an
+    XNNPACK reduction: on a batch of seed_column, 60-90 ns per point for a sum of two; the window
+    sums at 80 points 6.4 against 12 ns per particle-step, measured).  Differentiated as the
+    reduction: its transpose is a broadcast, which fuses with its consumer (the additions'
+    transpose is a concatenation of copies, a kernel per sum)."""
+    if isinstance(axis, tuple):  # adjacent axes: merged into one
+        lo = min(ax % a.ndim for ax in axis)
+        a = a.reshape(a.shape[:lo] + (-1,) + a.shape[lo + len(axis):])
+        axis = lo
     return sum(parts(a, axis))
 
 

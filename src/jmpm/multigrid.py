@@ -200,6 +200,12 @@ class Hierarchy:
         return self.n_levels == 1
 
 
+def solves_directly(ny: int, nx: int, dense_max: int) -> bool:
+    """Whether `build` makes a one-level hierarchy (`Hierarchy.exact`) for an (ny, nx) grid: a
+    column one cell wide (tridiagonal) or at most `dense_max` cells (a dense inverse)."""
+    return nx == 1 or ny * nx <= dense_max
+
+
 def build(st, active, dense_max: int = 48, cycle_kind: str = "W", sweeps: int = 1) -> Hierarchy:
     """Coarsen the scalar (9, ny, nx) stencil until a level has at most `dense_max` unknowns;
     `cycle_kind` ("W" or "V") and `sweeps` (smoothing sweeps) set the cycle it will run.
@@ -279,4 +285,5 @@ def cycle(h: Hierarchy, r, token=None):
     return _kept(_cycle(h, r[..., None], 0, token)[..., 0], token)
 
 
-__all__ = ["assemble_stencil", "stencil_apply", "block_apply", "fine_basis", "coarsen", "build", "cycle", "Hierarchy"]
+__all__ = ["solves_directly", "assemble_stencil", "stencil_apply", "block_apply", "fine_basis", "coarsen", "build", "cycle",
+           "Hierarchy"]

@@ -198,10 +198,10 @@ PRESSURE_SOLUTION = "jmpm_pressure_solution"  # `jax.ad_checkpoint.checkpoint_na
 def pcg(matvec, b, x0, precondition, tol, atol, maxiter):
     """Preconditioned conjugate gradients that also counts its iterations.
 
-    Stops when ||b - A x|| <= max(tol ||b||, atol) or after `maxiter` iterations (atol None: 10 eps
-    ||b||).  Wrapped in
-    `jax.lax.custom_linear_solve`, so gradients go through the implicit function theorem (one
-    more solve with A, symmetric) rather than through the iterations.  That adjoint solve starts
+    Stops when ||b - A x|| <= max(tol ||b||, atol) or after `maxiter` iterations (atol None:
+    10 eps ||b||).  Wrapped in `jax.lax.custom_linear_solve`, so gradients go through the
+    implicit function theorem (one more solve with A, symmetric) rather than through the
+    iterations.  That adjoint solve starts
     from zero and stops at tol relative to its own right-hand side (a cotangent: its scale has
     nothing to do with b's, so b's threshold and warm start would mean too few or too many
     iterations); atol there is 10 eps of its right-hand side.
@@ -257,7 +257,9 @@ def auto_preconditioner(spec: GridSpec, options=None) -> str:
     from .options import SolverOptions
 
     o = options or SolverOptions()
-    if spec.nx == 1 or spec.n_cells <= o.multigrid_dense_max or spec.n_cells >= o.auto_multigrid_cells:
+    from .multigrid import solves_directly
+
+    if solves_directly(spec.ny, spec.nx, o.multigrid_dense_max) or spec.n_cells >= o.auto_multigrid_cells:
         return "multigrid"
     return "jacobi"
 
@@ -315,9 +317,8 @@ def solve_pressure(spec: GridSpec, system: PressureSystem, rhs_E, p_guess_E, tol
     r0 = rhs_E - matvec(p_guess_E)
     eps = jnp.finfo(rhs_E.dtype).eps
     atol = 10 * eps * jnp.linalg.norm(rhs_E)
-    exact = preconditioner == "multigrid" and system.pairs is None and multigrid.build(
-        stencil, system.active_E.reshape(shape), o.multigrid_dense_max, o.multigrid_cycle, o.multigrid_sweeps).exact
-    if exact:  # the preconditioner is the inverse
+    if preconditioner == "multigrid" and system.pairs is None and multigrid.solves_directly(
+            spec.ny, spec.nx, o.multigrid_dense_max):  # the preconditioner is the inverse
         precondition = preconditioner_of(ops)
         delta = jax.lax.custom_linear_solve(matvec, r0, lambda _, b: precondition(b), symmetric=True)
         iterations = jnp.ones((), jnp.int32)

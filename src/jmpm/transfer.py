@@ -20,7 +20,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from ._fusion import parts
+from ._fusion import parts, small_sum
 from ._types import NodeScalar, NodeVector, ParticleNodeGradients, ParticleNodes, ParticleScalar, ParticleStress, ParticleVector
 
 
@@ -157,22 +157,10 @@ def node_windows(spec, sup, q_I: jnp.ndarray) -> jnp.ndarray:
     return window_gather(q_I.reshape((spec.ny + 1, spec.nx + 1) + q_I.shape[1:]), sup.anchor, n, n, (spec.ny, spec.nx))
 
 
-@jax.custom_jvp
 def window_sum(a: jnp.ndarray) -> jnp.ndarray:
-    """The sum of (n_p, wy, wx, ...) over each point's window, axes 1 and 2.
-
-    Evaluated as written-out additions (they fuse with the product they sum: at 80 points 6.4
-    against 12 ns per particle-step for the reduction, measured); differentiated as the reduction
-    (its transpose in reverse mode is a broadcast, where the additions' slices transpose into one
-    pad per window node)."""
-    wy, wx = a.shape[1:3]
-    return sum(a[:, b, c] for b in range(wy) for c in range(wx))
-
-
-@window_sum.defjvp
-def _window_sum_jvp(primals, tangents):
-    (a,), (da,) = primals, tangents
-    return window_sum(a), jnp.sum(da, axis=(1, 2))
+    """The sum of (n_p, wy, wx, ...) over each point's window, axes 1 and 2: written-out additions,
+    differentiated as the reduction (`jmpm._fusion.small_sum`)."""
+    return small_sum(a, (1, 2))
 
 
 def interpolate(spec, sup, q_I: jnp.ndarray) -> jnp.ndarray:
