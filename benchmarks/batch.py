@@ -39,9 +39,9 @@ def main():
     for n in (int(x) for x in a.sizes.split(",")):
         params = members(n)
         m = min(n, a.singles)
-        jax.block_until_ready(single(jmpm.batch.member(params, 0)))  # compile
+        jax.block_until_ready(single(jmpm.run.batch.member(params, 0)))  # compile
         t0 = time.perf_counter()
-        refs = [jax.block_until_ready(single(jmpm.batch.member(params, i))) for i in range(m)]
+        refs = [jax.block_until_ready(single(jmpm.run.batch.member(params, i))) for i in range(m)]
         t_single = (time.perf_counter() - t0) / m
         jmpm.simulate_batch(params, scene)  # compile
         t0 = time.perf_counter()

@@ -4,7 +4,7 @@
 
 strip_footing (the load edge) and bank_load (a free bank face and a heaving surface, partly filled
 cells) with k from the paper's 5.52e-5 m/s down to 5.5e-11 m/s (practically undrained over the run).
-The index is `jmpm.pressure.checkerboard_index` (the persistent alternating third difference of the
+The index is `jmpm.solvers.pressure.checkerboard_index` (the persistent alternating third difference of the
 cell pressures, over the load: 0 smooth, 1 a pure checkerboard), the largest over the frames.
 --implicit runs the implicit mode at dt (default 25 s) with and without its pressure-jump stabilisation
 (`SolverOptions.pressure_jump`); otherwise the explicit scheme at dt = "auto" (its pressure solve is
@@ -22,8 +22,8 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
 import jmpm  # noqa: E402
-from jmpm.model import discretize  # noqa: E402
-from jmpm.pressure import checkerboard_index  # noqa: E402
+from jmpm.discretisation import discretize  # noqa: E402
+from jmpm.solvers.pressure import checkerboard_index  # noqa: E402
 
 LOADS = {"strip_footing": 50.0, "bank_load": 40.0}
 

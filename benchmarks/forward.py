@@ -18,7 +18,7 @@ import numpy as np  # noqa: E402
 from _timing import compile_and_run  # noqa: E402
 
 import jmpm  # noqa: E402
-from jmpm.analytic import Terzaghi  # noqa: E402
+from jmpm.analysis.analytic import Terzaghi  # noqa: E402
 
 
 def measure(scene, repeat=3):

@@ -18,7 +18,7 @@ import jax
 jax.config.update("jax_enable_x64", True)
 
 import jmpm  # noqa: E402
-from jmpm.scenes import deposit_extent, granular_collapse  # noqa: E402
+from jmpm.problem.scenes import deposit_extent, granular_collapse  # noqa: E402
 
 
 def main():

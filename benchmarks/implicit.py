@@ -23,7 +23,7 @@ import numpy as np  # noqa: E402
 from _timing import compile_and_run  # noqa: E402
 
 import jmpm  # noqa: E402
-from jmpm.analytic import Terzaghi  # noqa: E402
+from jmpm.analysis.analytic import Terzaghi  # noqa: E402
 
 TIMES = (250.0, 500.0, 1000.0, 2000.0, 3000.0)
 

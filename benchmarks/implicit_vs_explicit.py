@@ -24,7 +24,7 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
 import jmpm  # noqa: E402
-from jmpm.compare import mpm_dt  # noqa: E402
+from jmpm.analysis.compare import mpm_dt  # noqa: E402
 from jmpm.fem.references import first_tenth, load_reference, load_scale, reference_path  # noqa: E402
 
 IMPLICIT_DT = {"seed_column": 10.0}

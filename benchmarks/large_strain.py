@@ -31,12 +31,12 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np
 
 import jmpm
-import jmpm.step
-from jmpm.analytic import LargeStrainConsolidation
-from jmpm.scene import Material, Ramp, Step, SurfaceLoad
+import jmpm.integrators.explicit
+from jmpm.analysis.analytic import LargeStrainConsolidation
+from jmpm.problem.scene import Material, Ramp, Step, SurfaceLoad
 
 SOIL = dict(E=1000.0, nu=0.25, k=5e-4)
-M = jmpm.material.constrained_modulus(SOIL["E"], SOIL["nu"])
+M = jmpm.laws.kinematics.constrained_modulus(SOIL["E"], SOIL["nu"])
 
 
 def load_for_strain(strain):
@@ -73,10 +73,10 @@ def without(ingredient):
         setattr(jmpm.step, name, value)
 
     if ingredient == "mass floor":
-        orig = jmpm.step.mass_and_momentum_to_nodes
+        orig = jmpm.integrators.explicit.mass_and_momentum_to_nodes
         patch("mass_and_momentum_to_nodes", lambda *a: (lambda m, mv, fl: (m, mv, 0.0 * fl))(*orig(*a)))
     elif ingredient == "drained surface where the material is":
-        orig_t = jmpm.step.transmissibilities
+        orig_t = jmpm.integrators.explicit.transmissibilities
         patch("transmissibilities", lambda spec, active, drained, k, offset: orig_t(spec, active, drained, k, None))
     elif ingredient == "porosity update":
         patch("mat", types.SimpleNamespace(**{**vars(jmpm.material), "current_porosity": lambda n0, v0, v: n0 + 0.0 * v}))

@@ -24,9 +24,9 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jmpm  # noqa: E402
-from jmpm import implicit as im  # noqa: E402
-from jmpm.model import discretize  # noqa: E402
-from jmpm.step import initial_state  # noqa: E402
+from jmpm.integrators import implicit as im  # noqa: E402
+from jmpm.discretisation import discretize  # noqa: E402
+from jmpm.integrators.explicit import initial_state  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 
@@ -48,7 +48,7 @@ def history(case, steps_before, iterations=8):
     p = jmpm.Params().resolve(sc, jnp.float64)
     state = initial_state(p, model)
     if sc.initial_state == "settled":
-        from jmpm.geostatic import settle_under_gravity
+        from jmpm.run.geostatic import settle_under_gravity
 
         state = settle_under_gravity(jmpm.Params(), sc)
     step = jax.jit(lambda s: im.implicit_step(model.integrator, p, model, s))

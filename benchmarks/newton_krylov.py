@@ -1,6 +1,6 @@
 """The implicit step's two Newton iterations side by side: chord steps with the lagged matrix
 ("direct") and Newton-Krylov ("gmres": GMRES on the exact Jacobian's products, preconditioned by the
-lagged matrix; `jmpm.implicit.krylov_step`).
+lagged matrix; `jmpm.integrators.implicit.krylov_step`).
 
     python benchmarks/newton_krylov.py [--cells 0.5 0.25 0.125] [--t-end 100] [--prandtl]
 
@@ -26,7 +26,7 @@ jax.config.update("jax_enable_x64", True)
 import jax.scipy.sparse.linalg as jsl  # noqa: E402
 
 import jmpm  # noqa: E402
-import jmpm.implicit as im  # noqa: E402
+import jmpm.integrators.implicit as im  # noqa: E402
 
 COUNT = collections.Counter()
 COUNTING = [False]

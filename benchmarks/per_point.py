@@ -23,7 +23,7 @@ def main():
     a = ap.parse_args()
     for h in (float(c) for c in a.cells.split(",")):
         base = jmpm.scenes.strip_footing(cell_size=h, dt="auto")
-        model = jmpm.model.discretize(base)
+        model = jmpm.discretisation.discretize(base)
         n_p = int(model.x0_p.shape[0])
         n = max(5, min(400, int(4e6 / n_p)))
         n += n % 2  # two frames: a run of one frame puts the step loop at the program's top level, where

@@ -3,7 +3,7 @@
     python benchmarks/profile_step.py [--scene strip_footing] [--cell-size 0.0625] [--steps 20]
                                       [--mode forward|gradient] [--top 30] [--batch B]
 
-Compiles the scene's run (forward: `jmpm.simulate.compile_run`; gradient: `jax.value_and_grad`
+Compiles the scene's run (forward: `jmpm.run.simulate.compile_run`; gradient: `jax.value_and_grad`
 of a settlement loss through `jmpm.simulate`), runs it once to warm up, once timed and once under
 `jax.profiler.trace`, and reads the trace: the time of every compiled operation (XLA fusion,
 scatter, gather, solve) summed over the run.  Prints the wall time per particle-step, then the
@@ -14,7 +14,7 @@ scatter, gather, solve) summed over the run.  Prints the wall time per particle-
 Times under the profiler are larger than without it (each operation is timed); the shares are what
 to read.  An operation that costs far more per element than its arithmetic suggests is usually one
 that XLA fused with an expensive producer and recomputes for every element it reads
-(`jmpm._fusion.materialise` is the remedy used in the step).
+(`jmpm.kernels.fusion.materialise` is the remedy used in the step).
 """
 
 import argparse
@@ -32,7 +32,7 @@ jax.config.update("jax_enable_x64", True)
 import jax.numpy as jnp
 
 import jmpm
-from jmpm.simulate import compile_run
+from jmpm.run.simulate import compile_run
 
 
 def scene_for(a):
@@ -66,12 +66,12 @@ def main():
     if a.batch:
         import numpy as np
 
-        from jmpm.batch import _broadcast, _run_batch
-        from jmpm.step import initial_state
+        from jmpm.integrators.explicit import initial_state
+        from jmpm.run.batch import _broadcast, _run_batch
 
         s = np.linspace(0.0, 1.0, a.batch)
         params = jmpm.Params(k=scene.material.k * 2.0 ** (2 * s - 1), E=scene.material.E * 0.8 ** s[::-1])
-        model = jmpm.model.discretize(scene, jnp.float64)
+        model = jmpm.discretisation.discretize(scene, jnp.float64)
         p = jax.vmap(lambda q: q.resolve(scene, jnp.float64))(_broadcast(params, a.batch))
         state0 = jax.vmap(initial_state, in_axes=(0, None))(p, model)
         compiled = _run_batch.lower(p, model, state0).compile()
@@ -93,7 +93,7 @@ def main():
         f = jax.jit(jax.value_and_grad(loss))
         x = jnp.log(jnp.array([scene.material.k, scene.material.E]))
         hlo = f.lower(x).compile().as_text()
-        n_p = int(jmpm.model.discretize(scene, jnp.float64).x0_p.shape[0])
+        n_p = int(jmpm.discretisation.discretize(scene, jnp.float64).x0_p.shape[0])
 
         def call():
             return jax.block_until_ready(f(x))

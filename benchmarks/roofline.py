@@ -32,8 +32,8 @@ import jax
 import jax.numpy as jnp
 
 import jmpm
-from jmpm.model import discretize
-from jmpm.step import initial_state, step
+from jmpm.discretisation import discretize
+from jmpm.integrators.explicit import initial_state, step
 
 
 def _best(fn, *args, repeat=5):

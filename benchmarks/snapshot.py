@@ -5,12 +5,16 @@
     python benchmarks/snapshot.py compare before.npz after.npz
 
 Short runs (float64, fields on) of seed_column, terzaghi (2 cells wide), strip_footing, bank_load
-and levee (with gravity), each saturated and dry: settlements, sensor pressures, every particle
-field, the status and the CG iteration count.  `compare` prints each array that differs and the
-number of identical ones (issue 15's redesign: 100 of 100).
+and levee (with gravity), each saturated and dry, in the explicit and the implicit integrator; and
+every scene file in examples/ (its first few output intervals, in the integrator it names and in
+the other one where the scene allows it): settlements, sensor pressures, footing forces, every
+particle field, the status and the CG iteration count.  `compare` prints each array that differs
+and the number of identical ones.
 """
 
 import argparse
+import dataclasses
+import pathlib
 
 import numpy as np
 
@@ -25,19 +29,47 @@ CASES = {
 }
 
 
+EXAMPLES = pathlib.Path(__file__).resolve().parent.parent / "examples"
+INTERVALS = 3  # output intervals of each example scene file
+
+
+def _record(out, key, r):
+    out[key + "_settle"] = np.asarray(r.settlements)
+    out[key + "_pp"] = np.asarray(r.pore_pressure)
+    for k, v in r.fields.items():
+        out[key + "_" + k] = np.asarray(v)
+    for name in ("footing_force", "footing_settlement"):
+        if getattr(r, name, None) is not None:
+            out[key + "_" + name] = np.asarray(getattr(r, name))
+    out[key + "_status"] = np.asarray(r.status)
+    out[key + "_cg"] = np.asarray(r.final.cg_iterations)
+
+
+def _with_integrator(scene, integrator):
+    solver = dataclasses.replace(scene.solver, integrator=integrator)
+    return scene.replace(solver=solver)
+
+
 def write(path):
     out = {}
     for name, kw in CASES.items():
         for water in (True, False):
-            scene = getattr(jmpm.scenes, name)(save_fields=True, water=water, gravity=(name == "levee"), **kw)
-            r = jmpm.simulate(jmpm.Params(), scene)
-            key = f"{name}_{'wet' if water else 'dry'}"
-            out[key + "_settle"] = np.asarray(r.settlements)
-            out[key + "_pp"] = np.asarray(r.pore_pressure)
-            for k, v in r.fields.items():
-                out[key + "_" + k] = np.asarray(v)
-            out[key + "_status"] = np.asarray(r.status)
-            out[key + "_cg"] = np.asarray(r.final.cg_iterations)
+            for integrator in ("explicit", "implicit"):
+                scene = getattr(jmpm.scenes, name)(save_fields=True, water=water, gravity=(name == "levee"), **kw)
+                scene = _with_integrator(scene, integrator)
+                r = jmpm.simulate(jmpm.Params(), scene, throw=False)
+                _record(out, f"{name}_{'wet' if water else 'dry'}_{integrator}", r)
+    for toml in sorted(EXAMPLES.glob("*.toml")):
+        base = jmpm.load_scene(toml)
+        base = base.replace(t_end=INTERVALS * base.output_interval, output=dataclasses.replace(base.output, save_fields=True))
+        for integrator in ("explicit", "implicit"):
+            try:
+                scene = _with_integrator(base, integrator)
+            except jmpm.ConfigError:
+                continue
+            r = jmpm.simulate(jmpm.Params(), scene, throw=False)
+            _record(out, f"{toml.stem}_{integrator}", r)
+            print(toml.stem, integrator, int(np.max(np.asarray(r.status))), flush=True)
     np.savez(path, **out)
     print(f"{path}: {len(out)} arrays")
 

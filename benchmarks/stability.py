@@ -34,7 +34,7 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
 import jmpm  # noqa: E402
-from jmpm.analytic import LargeStrainConsolidation, Terzaghi  # noqa: E402
+from jmpm.analysis.analytic import LargeStrainConsolidation, Terzaghi  # noqa: E402
 
 
 def run_case(change, dt_factor, frames=30, dt_abs=None):

@@ -37,7 +37,7 @@ import numpy as np
 from _timing import compile_and_run
 
 import jmpm
-from jmpm.analytic import Terzaghi
+from jmpm.analysis.analytic import Terzaghi
 from jmpm.fem import references as refs
 
 DATA = Path(__file__).resolve().parents[1] / "src" / "jmpm" / "data"

@@ -14,8 +14,8 @@ import time
 import numpy as np
 
 import jmpm
-from jmpm.analytic import Terzaghi
-from jmpm.plotting import plot_isochrones, plot_pressures, plot_settlement
+from jmpm.analysis.analytic import Terzaghi
+from jmpm.analysis.plotting import plot_isochrones, plot_pressures, plot_settlement
 
 
 def main():

@@ -18,8 +18,8 @@ jax.config.update("jax_enable_x64", True)
 
 import jmpm  # noqa: E402
 from jmpm import inverse  # noqa: E402
-from jmpm.plotting import plot_calibration  # noqa: E402
-from jmpm.scenefile import load_scene  # noqa: E402
+from jmpm.analysis.plotting import plot_calibration  # noqa: E402
+from jmpm.problem.scenefile import load_scene  # noqa: E402
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 

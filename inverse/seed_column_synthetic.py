@@ -17,7 +17,7 @@ jax.config.update("jax_enable_x64", True)
 
 import jmpm  # noqa: E402
 from jmpm import inverse  # noqa: E402
-from jmpm.plotting import plot_calibration  # noqa: E402
+from jmpm.analysis.plotting import plot_calibration  # noqa: E402
 
 
 def main():

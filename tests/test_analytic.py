@@ -2,8 +2,8 @@
 
 import numpy as np
 
-from jmpm.analytic import Terzaghi
-from jmpm.scene import Ramp, Step
+from jmpm.analysis.analytic import Terzaghi
+from jmpm.problem.scene import Ramp, Step
 
 
 def _fd_column(H, cv, B, load, t_end, nz=200, nt=20000):
@@ -89,7 +89,7 @@ def _gibson_stretch_fd(H, M, k, gamma_w, q, times, nz=400, nt=4000):
 
 
 def test_large_strain_reference_matches_an_independent_solution_in_the_stretch():
-    from jmpm.analytic import LargeStrainConsolidation
+    from jmpm.analysis.analytic import LargeStrainConsolidation
 
     H, M, k = 10.0, 1200.0, 5e-4  # a soft soil; q = 300 kPa gives 22% strain
     ref = LargeStrainConsolidation(H=H, M=M, k=k, load=Step(300.0), porosity=0.4, Kf=float("inf"))
@@ -105,7 +105,7 @@ def test_large_strain_reference_matches_an_independent_solution_in_the_stretch()
 
 
 def test_large_strain_reference_reduces_to_terzaghi_as_the_load_vanishes():
-    from jmpm.analytic import LargeStrainConsolidation
+    from jmpm.analysis.analytic import LargeStrainConsolidation
 
     times = np.array([50.0, 200.0, 1000.0, 3000.0])
     diffs = []

@@ -52,7 +52,7 @@ def test_a_batch_computed_in_chunks_equals_single_runs(singles):
 
 
 def test_default_chunk_keeps_a_cpu_chunk_near_its_point_budget():
-    from jmpm.batch import CPU_CHUNK_POINTS, default_chunk
+    from jmpm.run.batch import CPU_CHUNK_POINTS, default_chunk
 
     assert default_chunk(80, 32, "cpu") == CPU_CHUNK_POINTS // 80  # seed_column: 8 members side by side
     assert default_chunk(80, 3, "cpu") == 3  # never more than the device's members

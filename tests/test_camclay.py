@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import jmpm
-from jmpm.camclay import CamClayLaw, invariants
+from jmpm.laws.cam_clay import CamClayLaw, invariants
 
 LAM, KAP, M, NU = 0.2, 0.04, 1.2, 0.3
 LAW = CamClayLaw()
@@ -121,18 +121,18 @@ def test_cam_clay_material_values_are_checked_and_scene_files_take_it():
     with pytest.raises(jmpm.ConfigError, match="OCR must be >= 1"):
         jmpm.CamClay(OCR=0.5)
     sc = jmpm.scenes.seed_column(t_end=10.0, material=jmpm.CamClay(E=2e4, preconsolidation=60.0), gravity=True)
-    text = jmpm.scenefile.dump_scene(sc)
-    assert 'model = "cam_clay"' in text and jmpm.scenefile.scene_from_text(text) == sc
+    text = jmpm.problem.scenefile.dump_scene(sc)
+    assert 'model = "cam_clay"' in text and jmpm.problem.scenefile.scene_from_text(text) == sc
     with pytest.raises(jmpm.ConfigError, match='lambda_ needs model = "cam_clay"'):
-        jmpm.scenefile.scene_from_text(text.replace('model = "cam_clay"\n', ""))
+        jmpm.problem.scenefile.scene_from_text(text.replace('model = "cam_clay"\n', ""))
     with pytest.raises(jmpm.ConfigError, match=r"params.kappa must be > 0"):
         jmpm.simulate(jmpm.Params(kappa=-1.0), sc)
 
 
 def test_normally_consolidated_k0_is_kept_by_one_dimensional_loading():
     """From rest at the law's normal K0 on its yield surface, 1-D (oedometric) loading keeps the stress
-    ratio: sigma_xx / sigma_yy stays K0 (`jmpm.camclay.normal_k0`, the closed form of that path)."""
-    from jmpm.camclay import normal_k0
+    ratio: sigma_xx / sigma_yy stays K0 (`jmpm.laws.cam_clay.normal_k0`, the closed form of that path)."""
+    from jmpm.laws.cam_clay import normal_k0
 
     pr = params()
     k0 = float(normal_k0(pr))

@@ -7,7 +7,7 @@ pytest.importorskip("skfem")
 
 import jmpm  # noqa: E402
 from jmpm import fem  # noqa: E402
-from jmpm.analytic import Terzaghi  # noqa: E402
+from jmpm.analysis.analytic import Terzaghi  # noqa: E402
 from jmpm.fem.references import (  # noqa: E402
     REFERENCES,
     compare,

@@ -54,7 +54,7 @@ def test_force_controlled_footing_over_a_whole_column_settles_as_the_oedometer()
     the applied one, the settlement that of the rate law's 1D limit, s = H (1 - exp(-F / (W M))), in the
     mean over the held time (measured 0.007% at h = 0.25 m, 0.04% at 0.125 m; with one driven node per
     column +0.75%).  The footing's numerical mass m* (twice the pushed nodes': the plunge beyond a
-    capacity needs it, `jmpm.footing.base_pairs`) rings on the undamped column: at h = 0.25 m the
+    capacity needs it, `jmpm.boundary.footing.base_pairs`) rings on the undamped column: at h = 0.25 m the
     settlement swings by up to 6.9% around its mean and the force by 1.5% (0.77% and 0.06% at 0.125 m)."""
     H, W, F = 4.0, 1.0, 100.0  # 100 kPa on a 1 m wide column: 0.74% strain
     sc = column_under_footing(0.01, 0.01, h=0.25).replace(
@@ -184,12 +184,12 @@ def test_scene_files_and_run_files_carry_footings_and_mohr_coulomb(tmp_path):
     sc = column_under_footing(0.04, 0.01).replace(
         material=mat, footings=(jmpm.RigidFooting(0.0, 1.0, velocity=jmpm.Ramp(0.04, 0.2), rough=True, name="f"),),
         output=jmpm.OutputOptions(save_fields=True))
-    assert jmpm.scenefile.scene_from_text(jmpm.dump_scene(sc)) == sc
+    assert jmpm.problem.scenefile.scene_from_text(jmpm.dump_scene(sc)) == sc
     forced = sc.replace(footings=(jmpm.RigidFooting(0.0, 1.0, force=jmpm.Ramp(30.0, 0.2)),))
-    assert jmpm.scenefile.scene_from_text(jmpm.dump_scene(forced)) == forced
+    assert jmpm.problem.scenefile.scene_from_text(jmpm.dump_scene(forced)) == forced
     text = jmpm.dump_scene(sc).replace('model = "mohr_coulomb"\n', "")
     with pytest.raises(jmpm.ConfigError, match="mohr_coulomb"):
-        jmpm.scenefile.scene_from_text(text)
+        jmpm.problem.scenefile.scene_from_text(text)
     r = jmpm.simulate(jmpm.Params(), sc)
     path = jmpm.io.save(r, str(tmp_path / "run.h5"))
     run = jmpm.io.load(path)

@@ -64,7 +64,7 @@ def test_settling_needs_gravity_and_a_state_must_fit_its_scene():
         jmpm.simulate(jmpm.Params(), slope(), initial=state)
     with pytest.raises(jmpm.ConfigError, match="needs gravity"):
         slope(gravity=False, initial_state="settled")
-    text = jmpm.scenefile.dump_scene(slope(initial_state="settled"))
-    assert jmpm.scenefile.scene_from_text(text).initial_state == "settled"
+    text = jmpm.problem.scenefile.dump_scene(slope(initial_state="settled"))
+    assert jmpm.problem.scenefile.scene_from_text(text).initial_state == "settled"
     with pytest.raises(jmpm.ConfigError, match="solver.damping"):
         jmpm.SolverOptions(damping=1.0)

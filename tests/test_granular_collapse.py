@@ -18,7 +18,7 @@ import types
 import pytest
 
 import jmpm
-from jmpm.scenes import deposit_extent, granular_collapse
+from jmpm.problem.scenes import deposit_extent, granular_collapse
 
 L0 = 0.2
 

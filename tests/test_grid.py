@@ -1,7 +1,7 @@
 import jax.numpy as jnp
 import numpy as np
 
-from jmpm.grid import GridSpec, locate
+from jmpm.kernels.grid import GridSpec, locate
 
 
 def test_shape_functions_partition_unity_and_reproduce_linear_fields(rng):

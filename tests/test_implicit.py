@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 
 import jmpm
-from jmpm import implicit
-from jmpm.analytic import Terzaghi
-from jmpm.model import discretize
-from jmpm.scene import ConfigError
-from jmpm.step import initial_state
+from jmpm.integrators import implicit
+from jmpm.analysis.analytic import Terzaghi
+from jmpm.discretisation import discretize
+from jmpm.integrators.explicit import initial_state
+from jmpm.problem.scene import ConfigError
 
 
 def _small_2d(**solver):
@@ -242,7 +242,7 @@ def test_scene_plumbing():
 
 def test_scene_file_and_cli(tmp_path):
     from jmpm.cli import main
-    from jmpm.scenefile import dump_scene, load_scene
+    from jmpm.problem.scenefile import dump_scene, load_scene
 
     s = jmpm.scenes.terzaghi(time_integration="implicit", dt=50.0, t_end=200.0, output_interval=100.0)
     path = tmp_path / "t.toml"
@@ -269,7 +269,7 @@ def test_newmark_dry_column_rings_as_the_wave_solution():
     # 1-D wave solution, a triangle between 0 and 2 q H / M with period 4 H / c; trapezoidal Newmark at 2.3x
     # the explicit limit
     base = jmpm.scenes.terzaghi(water=False, t_end=0.6, output_interval=0.01)
-    M = jmpm.material.constrained_modulus(4350.0, 0.45)
+    M = jmpm.laws.kinematics.constrained_modulus(4350.0, 0.45)
     c = np.sqrt(M / 1.5)
     implicit_run = jmpm.simulate(jmpm.Params(), _newmark(base, 0.01))
     assert 0.01 > 2.2 * base.stability_limit()
@@ -293,7 +293,7 @@ def test_newmark_saturated_column_carries_the_undrained_wave():
     r = jmpm.simulate(jmpm.Params(), _newmark(base, 0.0005))
     assert int(r.final.status) == 0
     t, p = np.asarray(r.times), np.asarray(r.pore_pressure[:, 0])  # the sensor at the base
-    c_u = np.sqrt((jmpm.material.constrained_modulus(4350.0, 0.45) + 2.2e6 / 0.4) / 1.5)
+    c_u = np.sqrt((jmpm.laws.kinematics.constrained_modulus(4350.0, 0.45) + 2.2e6 / 0.4) / 1.5)
     period = 4 * 10.0 / c_u
     spectrum = np.abs(np.fft.rfft(p - p.mean(), n=8 * len(p)))
     freq = np.fft.rfftfreq(8 * len(p), d=t[1] - t[0])
@@ -306,7 +306,7 @@ def test_newmark_saturated_column_carries_the_undrained_wave():
 def test_pressure_jump_stabilisation_removes_the_undrained_checkerboard():
     # nearly undrained steps (k = 5.5e-11 m/s, dt = 25 s) of the bank load: without the stabilisation the
     # partly filled cells at the surface and the bank face take an alternating pressure; with it, none
-    from jmpm.pressure import checkerboard_index
+    from jmpm.solvers.pressure import checkerboard_index
 
     base = jmpm.scenes.bank_load(time_integration="implicit", dt=25.0, t_end=100.0, output_interval=25.0,
                                  save_fields=True)
@@ -326,8 +326,8 @@ def test_pressure_jump_stabilisation_removes_the_undrained_checkerboard():
 
 
 def test_checkerboard_index_sees_the_mode_and_not_smooth_fields():
-    from jmpm.grid import GridSpec  # noqa: F401  (the spec of a built-in scene is enough)
-    from jmpm.pressure import checkerboard_index
+    from jmpm.kernels.grid import GridSpec  # noqa: F401  (the spec of a built-in scene is enough)
+    from jmpm.solvers.pressure import checkerboard_index
 
     spec = discretize(jmpm.scenes.strip_footing()).spec
     j, i = np.divmod(np.arange(spec.n_cells), spec.nx)
@@ -353,7 +353,7 @@ def test_graded_steps_restart_at_load_kinks_and_end_on_the_outputs():
     assert s.n_steps_taken == len(steps) and steps.max() <= 1.5 * 25.0 + 1e-9
     k = int(np.argmin(np.abs(ends - 100.0)))  # the ramp's end (100 s) is a step end, then a restart
     assert abs(ends[k] - 100.0) < 1e-9 and steps[k + 1] < 0.05 * steps[k]
-    cv = 5.52e-5 * jmpm.material.constrained_modulus(4350.0, 0.45) / 9.81
+    cv = 5.52e-5 * jmpm.laws.kinematics.constrained_modulus(4350.0, 0.45) / 9.81
     assert steps[0] == pytest.approx(0.5**2 / (10 * cv)) and steps[k + 1] == pytest.approx(steps[0])
     ratios = steps[1:] / steps[:-1]
     assert np.all(ratios[np.arange(1, len(steps)) != k + 1] <= 1.5 * 1.3 + 1e-9)  # zero-stable BDF2
@@ -382,10 +382,10 @@ def test_graded_steps_resolve_a_sudden_load_that_uniform_steps_miss():
 
 
 def test_graded_steps_run_in_chunks_as_in_one_run():
-    """`jmpm.simulate.simulate_chunks` (what `jmpm run` writes frame by frame) with graded implicit steps equals one
+    """`jmpm.run.simulate.simulate_chunks` (what `jmpm run` writes frame by frame) with graded implicit steps equals one
     `simulate` call: each chunk continues the whole run's schedule.  (Before session 12 each chunk
     restarted it, and past the first chunk its steps were empty: the run stood still.)"""
-    from jmpm.simulate import simulate_chunks
+    from jmpm.run.simulate import simulate_chunks
 
     scene = jmpm.scenes.terzaghi(time_integration="implicit", dt=50.0, t_end=600.0, output_interval=50.0)
     scene = scene.replace(solver=dataclasses.replace(scene.solver, dt_growth=1.3))

@@ -1,5 +1,5 @@
 """Rigid footings in the implicit mode (displacement control): the driven nodes are constraints of
-the Newton system (`jmpm.footing.driven_constraint`), their reaction is the footing force.
+the Newton system (`jmpm.boundary.footing.driven_constraint`), their reaction is the footing force.
 
 References independent of the solver: the oedometric force W M ln(H / (H - s)) of a footing over
 a whole dry column (the rate law's 1D limit); Prandtl's (2 + pi) s_u for a smooth strip on
@@ -71,7 +71,7 @@ def test_implicit_prandtl_tresca_at_b_over_10_as_the_explicit_run():
 
 def test_newton_krylov_follows_a_c_phi_mechanism_in_fewer_iterations_than_the_chord():
     """c-phi 20 Prandtl at h = B/4 in 16 steps: plastic laws take Newton-Krylov steps by default
-    (`jmpm.implicit.newton_linear_for`: GMRES on the exact Jacobian's products, preconditioned by the
+    (`jmpm.integrators.implicit.newton_linear_for`: GMRES on the exact Jacobian's products, preconditioned by the
     lagged matrix); the chord iteration with that matrix ("direct") reaches the same capacity in three
     times the iterations (measured 3.8 against 12.1 a step, pushed to 0.04 B)."""
     sc = strip_on_weightless_soil(0.25, 20.0, settlement=0.04)
@@ -160,7 +160,7 @@ def test_implicit_force_controlled_footing_on_saturated_soil_consolidates_as_ter
     ramp's end, 10 s, the drained boundary's early error at 0.5 m cells), the base pressure within 2% of
     the load (measured 0.4%), the footing force is the applied one; 0.8 Newton iterations a step on graded
     steps up to 5 s."""
-    from jmpm.analytic import Terzaghi
+    from jmpm.analysis.analytic import Terzaghi
 
     sc = saturated_column_under_load()
     r = jmpm.simulate(jmpm.Params(), implicit(sc, 5.0, dt_growth=1.3))

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import jmpm
-from jmpm.constitutive import LinearElastic, tangent
+from jmpm.laws.base import LinearElastic, tangent
 
 
 @dataclasses.dataclass(frozen=True)

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 import jmpm
-from jmpm.analytic import LargeStrainConsolidation
-from jmpm.scene import Material, Ramp, Step, SurfaceLoad
+from jmpm.analysis.analytic import LargeStrainConsolidation
+from jmpm.problem.scene import Material, Ramp, Step, SurfaceLoad
 
 SOIL = dict(E=1000.0, nu=0.25, k=2e-3)  # M = 1200 kPa, c_v = 0.245 m2/s: 93% consolidated at 500 s
 M = 1200.0
@@ -122,8 +122,8 @@ def test_soft_strip_footing_converges_under_refinement_and_conserves_mass():
         s[h] = float(r.settlement[-1])
         # mass: the points' masses are fixed, and the grid receives exactly all of them (partition of unity)
         vol = np.asarray(r.fields["vol"][-1])
-        model = jmpm.model.discretize(scene)
-        sup = jmpm.shape.support("gimp", model.spec, jnp.asarray(r.fields["x"][-1]),
+        model = jmpm.discretisation.discretize(scene)
+        sup = jmpm.kernels.shape.support("gimp", model.spec, jnp.asarray(r.fields["x"][-1]),
                                  jnp.asarray(r.fields["F"][-1]), model.vol0_p, jnp.asarray(vol))
         np.testing.assert_allclose(np.asarray(sup.N.sum(axis=1)), 1.0, rtol=0, atol=1e-12)
         np.testing.assert_allclose(np.asarray(sup.frac.sum(axis=1)), 1.0, rtol=0, atol=1e-12)

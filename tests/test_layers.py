@@ -71,7 +71,7 @@ def test_the_last_body_decides_and_materials_are_listed(column_run):
     scene, r = column_run
     assert scene.materials == (scene.material, SOFT)
     assert scene.body_material_index(1) == 1 and scene.body_material_index(0) == 0
-    model = jmpm.model.discretize(scene)
+    model = jmpm.discretisation.discretize(scene)
     y = np.asarray(model.x0_p[:, 1])
     np.testing.assert_array_equal(np.asarray(model.material_p), (y < H_SOFT).astype(int))
     # dt = "auto" and the stability check take the most demanding material
@@ -143,12 +143,12 @@ def test_scene_files_carry_body_materials_and_the_water_table(tmp_path):
     mc = jmpm.MohrCoulomb(E=8000.0, cohesion=12.0, friction_angle=25.0)
     scene = _layered_column(t_end=100.0, output_interval=50.0, gravity=True, water_table=8.0)
     scene = scene.replace(bodies=scene.bodies + (jmpm.Rectangle(0.0, 8.0, 0.5, 10.0, material=mc),))
-    text = jmpm.scenefile.dump_scene(scene)
-    back = jmpm.scenefile.scene_from_text(text)
+    text = jmpm.problem.scenefile.dump_scene(scene)
+    back = jmpm.problem.scenefile.scene_from_text(text)
     assert back == scene and back.materials == scene.materials and back.water_table == 8.0
     bad = text.replace("cohesion = 12.0", "cohesion = -1.0")
     with pytest.raises(jmpm.ConfigError, match=r"bodies\[2\].material.cohesion must be >= 0"):
-        jmpm.scenefile.scene_from_text(bad)
+        jmpm.problem.scenefile.scene_from_text(bad)
 
 
 def _sigma_v_by_hand(y, y_top, table, layers, rho_w, g):
@@ -173,7 +173,7 @@ def test_layered_ground_with_a_water_table_starts_at_rest():
                                    material=fill, water_table=7.0)
     col = base.bodies[0]
     scene = base.replace(bodies=(col, jmpm.Rectangle(col.x0, 0.0, col.x1, 5.0, material=clay)), save_fields=True)
-    assert isinstance(jmpm.model.discretize(scene).law, jmpm.constitutive.MixedLaw)
+    assert isinstance(jmpm.discretisation.discretize(scene).law, jmpm.laws.base.MixedLaw)
     r = jmpm.simulate(jmpm.Params(), scene)
     x = np.asarray(r.fields["x"][0])
     sig = np.asarray(r.fields["sigma"][0])

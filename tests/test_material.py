@@ -1,7 +1,7 @@
 import jax.numpy as jnp
 import numpy as np
 
-from jmpm import material as mat
+from jmpm.laws import kinematics as mat
 
 
 def test_uniaxial_strain_gives_constrained_modulus():

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import jmpm
-from jmpm.compare import mpm_dt
+from jmpm.analysis.compare import mpm_dt
 from jmpm.fem.references import first_tenth, load_reference, load_scale, reference_path
 
 

@@ -15,8 +15,8 @@ import pytest
 from scipy.optimize import minimize
 
 import jmpm
-from jmpm.material import lame
-from jmpm.plasticity import MohrCoulombLaw
+from jmpm.laws.kinematics import lame
+from jmpm.laws.mohr_coulomb import MohrCoulombLaw
 
 E, NU = 1.0e4, 0.3
 

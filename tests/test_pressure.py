@@ -5,8 +5,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jmpm.grid import GridSpec, locate
-from jmpm.pressure import (
+from jmpm.kernels.grid import GridSpec, locate
+from jmpm.solvers.pressure import (
     PressureSystem,
     apply_G,
     apply_GT,
@@ -93,7 +93,7 @@ def test_pressure_operator_is_symmetric_positive_definite(rng):
     np.testing.assert_allclose(A, A.T, rtol=1e-12, atol=1e-12 * np.abs(A).max())
     eig = np.linalg.eigvalsh(0.5 * (A + A.T))
     assert eig.min() > 0
-    from jmpm import multigrid as mg
+    from jmpm.solvers import multigrid as mg
 
     centre = np.asarray(mg.assemble_stencil(SPEC, sys_)[mg.CENTRE]).reshape(-1)
     np.testing.assert_allclose(centre, np.diag(A), rtol=1e-12)  # the Jacobi preconditioner
@@ -139,14 +139,14 @@ def test_structured_G_equals_the_scatter_definition(rng):
 
 
 def _preconditioner_matrix(h, spec):
-    from jmpm import multigrid as mg
+    from jmpm.solvers import multigrid as mg
 
     eye = jnp.eye(spec.n_cells)
     return np.asarray(jax.vmap(lambda e: mg.cycle(h, e.reshape(spec.ny, spec.nx)).reshape(-1))(eye)).T
 
 
 def test_multigrid_stencil_equals_the_operator_and_the_cycle_is_spd(rng):
-    from jmpm import multigrid as mg
+    from jmpm.solvers import multigrid as mg
 
     sys_, active, _ = _system(rng)
     st = mg.assemble_stencil(SPEC, sys_)
@@ -167,7 +167,7 @@ def test_multigrid_stencil_equals_the_operator_and_the_cycle_is_spd(rng):
 @pytest.mark.parametrize("nx, ny", [(1, 6), (6, 1)])
 def test_stencil_of_a_grid_one_cell_wide_equals_the_operator(rng, nx, ny):
     """`assemble_stencil` skips the offsets across a grid one cell wide or high."""
-    from jmpm import multigrid as mg
+    from jmpm.solvers import multigrid as mg
 
     spec = GridSpec(nx=nx, ny=ny, h=0.5, x0=0.0, y0=0.0)
     x = np.concatenate([spec.cell_centres() + rng.uniform(-0.24, 0.24, (spec.n_cells, 2)) for _ in range(4)])
@@ -187,7 +187,7 @@ def test_stencil_of_a_grid_one_cell_wide_equals_the_operator(rng, nx, ny):
 
 def _uniform_system(spec, storage):
     """Two points per cell direction everywhere, lumped masses of a uniform body, roller sides."""
-    from jmpm import multigrid as mg
+    from jmpm.solvers import multigrid as mg
 
     a = np.array([0.25, 0.75])
     sub = np.stack(np.meshgrid(a, a), -1).reshape(-1, 2)
@@ -214,7 +214,7 @@ def _uniform_system(spec, storage):
 def test_multigrid_removes_the_checkerboard_near_null_mode():
     """Q1-P0: G maps the checkerboard pressure to zero on interior nodes, so with little storage A is
     nearly singular on it and Jacobi is badly conditioned; the two-vector coarse space fixes it."""
-    from jmpm import multigrid as mg
+    from jmpm.solvers import multigrid as mg
 
     conds = []
     for n in (8, 16):
@@ -235,7 +235,7 @@ def test_multigrid_removes_the_checkerboard_near_null_mode():
 
 
 def test_column_one_cell_wide_is_solved_exactly_by_the_tridiagonal_path(rng):
-    from jmpm import multigrid as mg
+    from jmpm.solvers import multigrid as mg
 
     spec = GridSpec(nx=1, ny=12, h=0.5, x0=0.0, y0=0.0)
     sys_, st, act = _uniform_system(spec, 1e-5)
@@ -279,7 +279,7 @@ def test_gradient_through_the_direct_solve_matches_finite_differences(rng, grid)
     """The direct paths (a column one cell wide: tridiagonal; a grid of at most multigrid_dense_max
     cells: a dense inverse) differentiate like CG: d/ds of a loss of p(storage s, rhs), forward and
     reverse, against central differences."""
-    from jmpm import multigrid as mg
+    from jmpm.solvers import multigrid as mg
 
     if grid == "column":
         spec = GridSpec(nx=1, ny=12, h=0.5, x0=0.0, y0=0.0)
@@ -304,7 +304,7 @@ def test_gradient_through_the_direct_solve_matches_finite_differences(rng, grid)
 
 def test_auto_preconditioner_choice():
     import jmpm
-    from jmpm.pressure import auto_preconditioner
+    from jmpm.solvers.pressure import auto_preconditioner
 
     AUTO_MULTIGRID_CELLS = jmpm.SolverOptions().auto_multigrid_cells
 
@@ -337,7 +337,7 @@ def test_adjoint_solve_meets_the_tolerance_whatever_the_cotangent_scale(rng, sca
 
 def test_solves_directly_says_what_build_makes(rng):
     """The rule `solve_pressure` and the "auto" preconditioner read without building a hierarchy."""
-    from jmpm import multigrid as mg
+    from jmpm.solvers import multigrid as mg
 
     sys_, active, _ = _system(rng)
     st = mg.assemble_stencil(SPEC, sys_)

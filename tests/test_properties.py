@@ -16,8 +16,8 @@ from hypothesis import strategies as st
 
 import jmpm
 from jmpm import ConfigError
-from jmpm.inverse import Series, series_from_csv, series_from_hdf5
-from jmpm.scenefile import scene_from_dict, scene_from_text
+from jmpm.analysis.inverse import Series, series_from_csv, series_from_hdf5
+from jmpm.problem.scenefile import scene_from_dict, scene_from_text
 
 
 def FAST(n):

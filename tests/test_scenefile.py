@@ -10,7 +10,7 @@ import pytest
 import jmpm
 from jmpm import io
 from jmpm.cli import main
-from jmpm.scenefile import dump_scene, scene_from_dict
+from jmpm.problem.scenefile import dump_scene, scene_from_dict
 
 EXAMPLES = sorted(glob.glob(os.path.join(os.path.dirname(__file__), "..", "examples", "*.toml")))
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import jmpm
-from jmpm.analytic import Terzaghi
+from jmpm.analysis.analytic import Terzaghi
 
 CHECK_TIMES = (250.0, 500.0, 1000.0, 2000.0)
 DT = 0.008  # s; inside the measured stability limit for 0.5 m cells (about 0.0089 s)
@@ -201,8 +201,8 @@ def test_reverse_mode_memory_grows_by_a_state_per_step_not_by_its_intermediates(
     The compiled gradient's buffers (XLA's buffer assignment, nothing run) for one frame of 100 and
     of 400 steps differ by about 300 states; keeping each step's intermediates instead costs ~20x
     a state per step (measured: 374 against 20 MiB for 10^6 steps of seed_column)."""
-    from jmpm.model import discretize
-    from jmpm.step import initial_state
+    from jmpm.discretisation import discretize
+    from jmpm.integrators.explicit import initial_state
 
     def temp_bytes(steps):
         scene = jmpm.scenes.seed_column(dt=0.008, t_end=steps * 0.008, output_interval=steps * 0.008)
@@ -222,9 +222,9 @@ def test_reverse_mode_memory_grows_by_a_state_per_step_not_by_its_intermediates(
 def test_reverse_mode_plans_give_the_same_gradient_and_keep_what_they_say():
     """`SolverOptions.checkpoint`: "steps" keeps every step's state, "frames" a state per frame
     plus one frame's steps (the gradient is the same); "auto" takes "steps" within its budget."""
-    from jmpm.model import discretize
-    from jmpm.simulate import checkpoint_plan
-    from jmpm.step import initial_state
+    from jmpm.discretisation import discretize
+    from jmpm.integrators.explicit import initial_state
+    from jmpm.run.simulate import checkpoint_plan
 
     base = jmpm.scenes.seed_column(dt=0.008, t_end=40 * 25 * 0.008, output_interval=25 * 0.008)
     model = discretize(base, jnp.float64)

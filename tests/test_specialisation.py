@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 import jmpm
-from jmpm.model import discretize
-from jmpm.step import initial_state, step
+from jmpm.discretisation import discretize
+from jmpm.integrators.explicit import initial_state, step
 
 DT = 0.008
 

@@ -24,7 +24,7 @@ def _survives(scene, factor, steps=2000):
                                          pytest.param(True, 0.3, 2.2e6, 3e-3, 5e4, marks=pytest.mark.slow)])  # CI time
 def test_limit_is_inside_the_measured_one_and_not_far_below_it(water, nu, Kf, k, E):
     # the last case is a permeable (sand-like) soil: its water no longer holds the volumetric modes, the
-    # limit is about 0.6 of a clay's with the same stiffness (`jmpm.integrators.PERMEABLE_COEF`)
+    # limit is about 0.6 of a clay's with the same stiffness (`jmpm.integrators.table.PERMEABLE_COEF`)
     scene = jmpm.scenes.terzaghi(width_cells=2, water=water, material=jmpm.Material(nu=nu, Kf=Kf, k=k, E=E),
                                  dt=0.001, t_end=1.0, output_interval=1.0)
     assert _survives(scene, jmpm.SolverOptions().safety)  # dt = "auto" and stable_dt are stable

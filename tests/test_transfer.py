@@ -5,8 +5,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jmpm.grid import GridSpec, locate
-from jmpm.transfer import (
+from jmpm.kernels.grid import GridSpec, locate
+from jmpm.kernels.transfer import (
     gather_values_and_gradients,
     mass_and_momentum_to_nodes,
     scatter_to_nodes,
@@ -64,7 +64,7 @@ def test_a_constant_stress_is_self_equilibrated_and_its_boundary_forces_are_the_
 def _supports(rng, kind, n=400):
     """A GIMP or linear support of points spread over a grid, stretched and sheared, some in the last
     cells and at the grid's edges (where the window reaches past the last node)."""
-    from jmpm.shape import support
+    from jmpm.kernels.shape import support
 
     spec = GridSpec(nx=7, ny=5, h=0.5, x0=-1.0, y0=0.5)
     lo, hi = np.array([spec.x0, spec.y0]), np.array([spec.x0 + spec.nx * spec.h, spec.y0 + spec.ny * spec.h])
@@ -85,8 +85,7 @@ def test_windowed_transfers_equal_the_per_node_sums_and_so_do_their_transposes(r
     transposed (reverse mode)."""
     import jax
 
-    from jmpm.pressure import cell_sum
-    from jmpm.transfer import (
+    from jmpm.kernels.transfer import (
         cells_at_pieces,
         gather_from_nodes,
         gather_gradient,
@@ -97,6 +96,7 @@ def test_windowed_transfers_equal_the_per_node_sums_and_so_do_their_transposes(r
         mass_and_momentum,
         pieces_to_cells,
     )
+    from jmpm.solvers.pressure import cell_sum
 
     spec, sup = _supports(rng, kind)
     n = sup.frac.shape[0]
@@ -145,7 +145,7 @@ def test_import_sets_the_xla_reduction_option_only_where_it_can_take_effect():
 
     code = ("import os, sys\n"
             "if sys.argv[1] == 'started':\n    import jax; jax.numpy.ones(2).block_until_ready()\n"
-            "import jmpm\nprint(jmpm._xla_tuning.tuned()[0], os.environ.get('XLA_FLAGS', ''))")
+            "import jmpm\nprint(jmpm.xla.tuned()[0], os.environ.get('XLA_FLAGS', ''))")
 
     def run(case, **env):
         base = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "JMPM_XLA_TUNING")}
@@ -153,7 +153,7 @@ def test_import_sets_the_xla_reduction_option_only_where_it_can_take_effect():
                              capture_output=True, text=True, check=True).stdout.split()
         return out[0] == "True", " ".join(out[1:])
 
-    from jmpm._xla_tuning import FLAG, _jaxlib_knows_flag
+    from jmpm.xla import FLAG, _jaxlib_knows_flag
 
     known = _jaxlib_knows_flag()
     assert run("fresh") == (known, FLAG if known else "")
@@ -164,11 +164,11 @@ def test_import_sets_the_xla_reduction_option_only_where_it_can_take_effect():
 
 @pytest.mark.parametrize("axis", [0, 1, -1])
 def test_parts_and_small_sum_are_slices_and_sums_in_every_mode(rng, axis):
-    """`jmpm._fusion.parts` and `small_sum` (written-out additions, differentiated as the reduction)
+    """`jmpm.kernels.fusion.parts` and `small_sum` (written-out additions, differentiated as the reduction)
     equal indexing and jnp.sum, and so do their jvp and vjp."""
     import jax
 
-    from jmpm._fusion import matrix_parts, parts, small_sum
+    from jmpm.kernels.fusion import matrix_parts, parts, small_sum
 
     a = jnp.asarray(rng.normal(size=(5, 3, 4)))
     da = jnp.asarray(rng.normal(size=a.shape))

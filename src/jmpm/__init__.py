@@ -17,7 +17,7 @@ beside jmpm that relies on JAX's float32 default should pass dtypes explicitly.
 XLA option: `import jmpm` adds ``--xla_cpu_experimental_ynn_fusion_type=-reduce`` to ``XLA_FLAGS``
 before JAX starts (the step's window sums are 5x slower as YNNPACK kernels on the CPU), unless the
 user's XLA_FLAGS set it, JAX has already started, the jaxlib does not know it, or
-``JMPM_XLA_TUNING=0``; `jmpm._xla_tuning.tuned()` says whether it did.
+``JMPM_XLA_TUNING=0``; `jmpm.xla.tuned()` says whether it did.
 
 Submodules (`jmpm.inverse`, `jmpm.fem`, `jmpm.io`, `jmpm.plotting`, `jmpm.compare`, ...) are
 imported on first use, so `import jmpm; jmpm.inverse.calibrate(...)` works without importing
@@ -26,7 +26,7 @@ optax or scikit-fem up front.
 
 import importlib as _importlib
 
-from . import _xla_tuning
+from jmpm import xla as _xla_tuning
 
 _xla_tuning.tune()  # before JAX starts its back ends: XLA CPU options the step is written for (`jmpm._xla_tuning`)
 
@@ -34,14 +34,14 @@ import jax as _jax  # noqa: E402
 
 _jax.config.update("jax_enable_x64", True)
 
-from . import analytic, scenes  # noqa: E402
-from .batch import simulate_batch  # noqa: E402
-from .camclay import CamClay  # noqa: E402
-from .geostatic import settle_under_gravity  # noqa: E402
-from .model import Params, discretize  # noqa: E402
-from .options import OutputOptions, SolverOptions  # noqa: E402
-from .plasticity import MohrCoulomb  # noqa: E402
-from .scene import (  # noqa: E402
+from jmpm.analysis import analytic  # noqa: E402
+from jmpm.discretisation import Params, discretize  # noqa: E402
+from jmpm.integrators.explicit import Status  # noqa: E402
+from jmpm.laws.cam_clay import CamClay  # noqa: E402
+from jmpm.laws.mohr_coulomb import MohrCoulomb  # noqa: E402
+from jmpm.problem import scenes  # noqa: E402
+from jmpm.problem.options import OutputOptions, SolverOptions  # noqa: E402
+from jmpm.problem.scene import (  # noqa: E402
     ConfigError,
     Drainage,
     Grid,
@@ -57,8 +57,10 @@ from .scene import (  # noqa: E402
     Table,
     Walls,
 )
-from .scenefile import dump_scene, load_scene  # noqa: E402
-from .simulate import (  # noqa: E402
+from jmpm.problem.scenefile import dump_scene, load_scene  # noqa: E402
+from jmpm.run.batch import simulate_batch  # noqa: E402
+from jmpm.run.geostatic import settle_under_gravity  # noqa: E402
+from jmpm.run.simulate import (  # noqa: E402
     CompiledRun,
     Result,
     SimulationError,
@@ -70,15 +72,19 @@ from .simulate import (  # noqa: E402
     stable_dt,
     validate_run,
 )
-from .step import Status  # noqa: E402
 
-_LAZY = ("batch", "inverse", "fem", "io", "plotting", "compare", "cli", "multigrid", "pressure", "grid", "material", "model",
-         "scene", "scenefile", "simulate", "step", "transfer", "constitutive", "integrators", "options")
+# Public modules imported on first use (optax, scikit-fem and matplotlib only when needed); the
+# layers (problem, laws, boundary, kernels, solvers, integrators, run, analysis, io, fem) are
+# subpackages, imported on first use too.
+_LAZY = {"inverse": "jmpm.analysis.inverse", "plotting": "jmpm.analysis.plotting", "compare": "jmpm.analysis.compare",
+         "fem": "jmpm.fem", "io": "jmpm.io", "cli": "jmpm.cli", "discretisation": "jmpm.discretisation", "xla": "jmpm.xla",
+         **{layer: f"jmpm.{layer}" for layer in ("problem", "laws", "boundary", "kernels", "solvers", "integrators", "run",
+                                                 "analysis")}}
 
 
 def __getattr__(name):
     if name in _LAZY:
-        return _importlib.import_module(f".{name}", __name__)
+        return _importlib.import_module(_LAZY[name])
     raise AttributeError(f"module 'jmpm' has no attribute {name!r}")
 
 

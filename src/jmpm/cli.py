@@ -26,7 +26,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from .scene import ConfigError
+from jmpm.problem.scene import ConfigError
 
 BUILTIN = ("seed_column", "terzaghi", "strip_footing", "bank_load", "levee", "granular_collapse")
 
@@ -53,8 +53,8 @@ def _dt(text):
 
 
 def _scene(args):
-    from . import scenes
-    from .scenefile import load_scene
+    from jmpm.problem import scenes
+    from jmpm.problem.scenefile import load_scene
 
     if args.scene.endswith(".toml") or os.path.sep in args.scene:
         if getattr(args, "cell_size", None) is not None or getattr(args, "points_per_cell", None) is not None:
@@ -85,10 +85,10 @@ def _scene(args):
 def cmd_run(args):
     from tqdm import tqdm
 
-    from . import io
-    from .model import Params, discretize
-    from .simulate import _dtype, simulate_chunks, validate_run
-    from .step import initial_state
+    from jmpm.discretisation import Params, discretize
+    from jmpm.integrators.explicit import initial_state
+    from jmpm.io.hdf5 import hdf5 as io
+    from jmpm.run.simulate import _dtype, simulate_chunks, validate_run
 
     precision = "float32" if args.float32 else "float64"
     state, first = None, 0
@@ -134,7 +134,7 @@ def cmd_run(args):
 
 
 def cmd_info(args):
-    from . import io
+    from jmpm.io.hdf5 import hdf5 as io
 
     run = io.load(args.file)
     a = run["attrs"]
@@ -169,11 +169,18 @@ def _frame_index(run, args) -> int:
 
 
 def cmd_plot(args):
-    from . import io
-    from .analytic import Terzaghi
-    from .fem.references import matching_reference
-    from .model import Params
-    from .plotting import plot_deformed, plot_footing, plot_isochrones, plot_plastic_strain, plot_pressures, plot_settlement
+    from jmpm.analysis.analytic import Terzaghi
+    from jmpm.analysis.plotting import (
+        plot_deformed,
+        plot_footing,
+        plot_isochrones,
+        plot_plastic_strain,
+        plot_pressures,
+        plot_settlement,
+    )
+    from jmpm.discretisation import Params
+    from jmpm.fem.references import matching_reference
+    from jmpm.io.hdf5 import hdf5 as io
 
     run = io.load(args.file)
     if not len(run["times"]):
@@ -209,7 +216,7 @@ def cmd_plot(args):
 
 
 def cmd_export(args):
-    from . import io
+    from jmpm.io.hdf5 import hdf5 as io
 
     for p in io.export_vtk(args.file, args.vtk):
         print(p)
@@ -217,8 +224,8 @@ def cmd_export(args):
 
 
 def cmd_fem(args):
-    from . import io
-    from .fem import simulate as fem_simulate
+    from jmpm.fem import simulate as fem_simulate
+    from jmpm.io.hdf5 import hdf5 as io
 
     args.dt = None
     scene = _scene(args)
@@ -230,7 +237,7 @@ def cmd_fem(args):
 
 
 def cmd_compare(args):
-    from .compare import main as compare_main
+    from jmpm.analysis.compare import main as compare_main
 
     return compare_main(args.rest)
 
@@ -299,7 +306,7 @@ def main(argv=None):
     p.set_defaults(func=cmd_compare)
 
     args = ap.parse_args(argv)
-    from .simulate import SimulationError
+    from jmpm.run.simulate import SimulationError
 
     try:
         return args.func(args) or 0

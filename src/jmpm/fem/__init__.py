@@ -5,6 +5,6 @@ Needs the optional extra: ``pip install 'jmpm[fem]'``.  Same call as the MPM sol
     ref = jmpm.fem.simulate(params, scene)     # ref.times, ref.settlement, ref.pore_pressure
 """
 
-from .biot import FEMResult, simulate
+from jmpm.fem.biot import FEMResult, simulate
 
 __all__ = ["simulate", "FEMResult"]

@@ -44,8 +44,8 @@ from skfem import (
 from skfem.helpers import div, dot, grad
 from skfem.models.elasticity import lame_parameters, linear_elasticity
 
-from ..grid import WALLS
-from ..scene import ConfigError, Rectangle, Scene
+from jmpm.kernels.grid import WALLS
+from jmpm.problem.scene import ConfigError, Rectangle, Scene
 
 
 @dataclasses.dataclass
@@ -79,8 +79,8 @@ def _body(scene: Scene) -> Rectangle:
 
 
 def _material(params, scene):
-    from ..model import Params
-    from ..scene import check_material_values
+    from jmpm.discretisation import Params
+    from jmpm.problem.scene import check_material_values
 
     vals = {n: float(v) for n, v in (params if params is not None else Params()).filled(scene.material).items()}
     check_material_values(vals, "params.")

@@ -23,8 +23,8 @@ from importlib import resources
 import h5py
 import numpy as np
 
-from .. import scenes
-from .biot import simulate
+from jmpm.fem.biot import simulate
+from jmpm.problem import scenes
 
 # scene factory, stored FEM resolution (refine, dt), finer check (refine, dt)
 REFERENCES = {
@@ -124,7 +124,7 @@ def generate(name, folder, check=True):
     ref = simulate(None, scene, refine=refine, dt=dt)
     wall = time.perf_counter() - t0
     q, _ = load_scale(scene)
-    from ..scenefile import dump_scene
+    from jmpm.problem.scenefile import dump_scene
 
     attrs = dict(
         scene_toml=dump_scene(scene),
@@ -143,7 +143,7 @@ def generate(name, folder, check=True):
             ds, dp = compare(ref, fine, q, first_tenth(scene))
             attrs[f"check_refine{r2}_dt{dt2}_settlement_rel"] = ds
             attrs[f"check_refine{r2}_dt{dt2}_pressure_over_q"] = dp
-    from .. import __version__
+    from jmpm import __version__
 
     attrs["jmpm_version"] = __version__
     os.makedirs(folder, exist_ok=True)

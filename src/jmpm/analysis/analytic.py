@@ -1,0 +1,291 @@
+"""Terzaghi's one-dimensional consolidation, computed independently of the solver (series).
+
+A layer of thickness H [m], drained at the top, impermeable at the bottom, under a uniform load
+q(t) [kPa] on the top (any piecewise-linear history: instantaneous, ramp, table).  The pore water
+may be compressible: with the skeleton's compressibility m_v = 1/M and the water's n/Kf,
+
+    (1/M + n/Kf) dp/dt = (k / gamma_w) d2p/dz2 + (1/M) dq/dt,
+
+so c_v = (k / gamma_w) / (1/M + n/Kf) and the undrained pore-pressure ratio is
+B = (1/M) / (1/M + n/Kf); Kf = inf gives the classical Terzaghi solution with c_v = k M / gamma_w.
+With z the depth below the drained top and M_m = pi (2m + 1) / 2,
+
+    p(z, t) = sum_m (2 / M_m) sin(M_m z / H) I_m(t),
+    I_m(t)  = integral_0^t B q'(tau) exp(-M_m^2 c_v (t - tau) / H^2) dtau  (jumps included),
+    s(t)    = (H / M) [q(t) - sum_m (2 / M_m^2) I_m(t)]   (settlement, positive downward).
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import numpy as np
+
+from jmpm.problem.scene import Ramp, Step, Table
+
+
+@dataclass(frozen=True)
+class _Column:
+    """A layer of thickness H [m] with constrained modulus M [kPa], permeability k [m/s], water
+    unit weight gamma_w [kN/m3], porosity and water bulk modulus Kf [kPa] (inf: incompressible),
+    under the load q(t) (a Step, Ramp or Table [kPa]): what both one-dimensional solutions share."""
+
+    H: float
+    M: float
+    k: float
+    load: object
+    gamma_w: float = 9.81
+    porosity: float = 0.4
+    Kf: float = float("inf")
+
+    @classmethod
+    def for_scene(cls, scene, params=None, **kw) -> _Column:
+        """The theory for a one-dimensional scene (`seed_column`, `terzaghi`): its material, height
+        and first load (params: an optional `jmpm.Params` overriding the material)."""
+        m = scene.material
+        vals = {n: getattr(m, n) for n in ("E", "nu", "k", "rho_w", "porosity", "Kf")}
+        if params is not None:
+            vals.update({n: float(getattr(params, n)) for n in vals if getattr(params, n, None) is not None})
+        E, nu = vals["E"], vals["nu"]
+        from jmpm.laws.kinematics import constrained_modulus
+
+        M = constrained_modulus(E, nu)
+        ys = [y for b in scene.bodies for y in (getattr(b, "y0", None), getattr(b, "y1", None)) if y is not None]
+        H = max(ys) - min(ys)
+        return cls(H=H, M=M, k=vals["k"], gamma_w=vals["rho_w"] * scene.g, load=scene.loads[0].q,
+                   porosity=vals["porosity"], Kf=vals["Kf"], **kw)
+
+    def _table(self):
+        q = self.load
+        if isinstance(q, (Step, Ramp)):
+            q = q.table()
+        if not isinstance(q, Table):
+            raise TypeError("load must be a Step, Ramp or Table")
+        return np.asarray(q.times, float), np.asarray(q.values, float)
+
+    def q(self, t):
+        """Load q(t) [kPa]."""
+        ts, vs = self._table()
+        return np.interp(t, ts, vs)
+
+
+@dataclass(frozen=True)
+class Terzaghi(_Column):
+    """One-dimensional consolidation of a layer (units: m, s, kPa).
+
+    Args:
+        H: layer thickness [m] (drainage path length).
+        M: constrained modulus of the skeleton [kPa].
+        k: permeability [m/s].
+        gamma_w: unit weight of water [kN/m3].
+        load: q(t) as a Step, Ramp or Table [kPa].
+        porosity, Kf: water storage n / Kf [1/kPa]; Kf = inf for incompressible water.
+        n_terms: terms of the series.
+    """
+
+    n_terms: int = 4000
+
+    @property
+    def storage(self) -> float:
+        """1/M + n/Kf [1/kPa]."""
+        return 1.0 / self.M + self.porosity / self.Kf
+
+    @property
+    def cv(self) -> float:
+        """Coefficient of consolidation [m2/s]."""
+        return self.k / self.gamma_w / self.storage
+
+    @property
+    def B(self) -> float:
+        """Undrained pore-pressure ratio [-]."""
+        return (1.0 / self.M) / self.storage
+
+    def _I(self, t):
+        """I_m(t) for all terms: (n_t, n_terms) [kPa]."""
+        t = np.atleast_1d(np.asarray(t, float))[:, None]
+        Mm = np.pi * (2 * np.arange(self.n_terms) + 1) / 2
+        lam = (Mm**2 * self.cv / self.H**2)[None, :]
+        ts, vs = self._table()
+        out = self.B * vs[0] * np.exp(-lam * t)  # the value at t = 0 acts as a jump at 0
+        for t0, t1, v0, v1 in zip(ts[:-1], ts[1:], vs[:-1], vs[1:]):
+            slope = (v1 - v0) / (t1 - t0)
+            hi = np.minimum(t, t1)
+            seg = np.where(
+                t > t0, (np.exp(-lam * (t - hi)) - np.exp(-lam * (t - t0))) / lam, 0.0
+            )
+            out = out + self.B * slope * seg
+        return out, Mm
+
+    def pressure(self, z, t):
+        """Excess pore pressure [kPa] at depths z [m] below the top and times t [s]: (n_t, n_z)."""
+        I, Mm = self._I(t)
+        z = np.atleast_1d(np.asarray(z, float))
+        modes = (2 / Mm)[:, None] * np.sin(np.outer(Mm, z) / self.H)
+        return I @ modes
+
+    def settlement(self, t):
+        """Settlement of the top [m, positive downward] at times t [s]."""
+        I, Mm = self._I(t)
+        return self.H / self.M * (self.q(np.atleast_1d(t)) - I @ (2 / Mm**2))
+
+    def degree_of_consolidation(self, t):
+        """Settlement over its final value, s(t) / (H q(t) / M)."""
+        return self.settlement(t) / (self.H / self.M * self.q(np.atleast_1d(t)))
+
+
+@dataclass(frozen=True)
+class LargeStrainConsolidation(_Column):
+    """One-dimensional consolidation at large strain (Gibson-type, written in the Lagrangian
+    coordinate), for the skeleton law jmpm uses: the Jaumann rate of the Cauchy effective stress
+    linear in the rate of deformation, whose one-dimensional (oedometric) limit is
+
+        sigma'(Z, t) = M ln(lambda),   lambda = dz/dZ the stretch (< 1 in compression),
+
+    with M the constrained modulus.  Z is the depth below the drained top in the undeformed layer
+    (0 <= Z <= H0), z the current depth; no gravity (the load q(t) is the only action).  With
+    tension-positive effective stress, equilibrium gives sigma' = p - q, so
+    lambda = exp(-(q - p) / M).  The solid grains are incompressible, so the porosity follows the
+    stretch, n = 1 - (1 - n0) / lambda; the water has bulk modulus Kf; the permeability k is
+    constant, Darcy's law holds in the current configuration, q_w = -(k / gamma_w) dp/dz.  Mass of
+    water per unit reference length, linearised in the water's density change:
+
+        (n lambda / Kf + lambda / M) dp/dt = d/dZ [ (k / gamma_w) (1 / lambda) dp/dZ ] + (lambda / M) dq/dt,
+
+    p = 0 at the drained top Z = 0, dp/dZ = 0 at the impermeable bottom Z = H0.  As q / M -> 0
+    (lambda -> 1, n -> n0) this is Terzaghi's equation with storage 1/M + n0/Kf (`Terzaghi`).
+
+    Solved by the method of lines: second-order finite volumes in Z (n_cells and 2 n_cells cells,
+    Richardson-extrapolated; `error_estimate` is the size of that correction), each segment of the
+    load table integrated with SciPy's stiff BDF integrator (rtol 1e-10); a jump of the load (a
+    `Step`, or a zero-length segment of a `Table`) is undrained: every cell follows
+    dp/dq = (lambda / M) / (n lambda / Kf + lambda / M) through the jump.
+
+    Args: as `Terzaghi` (H is the initial thickness H0 [m]); n_cells: finite volumes of the
+    coarser of the two solutions.
+    """
+
+    n_cells: int = 400
+
+    # --- the semi-discrete system -------------------------------------------------------------
+    def _stretch(self, p, q):
+        return np.exp(-(q - p) / self.M)
+
+    def _capacity(self, lam):
+        """n lambda / Kf + lambda / M [1/kPa] per unit reference length."""
+        n_lam = lam - (1.0 - self.porosity)  # n lambda
+        return n_lam / self.Kf + lam / self.M
+
+    def _rhs(self, n, q_of_t, dq):
+        """d p / dt of the finite-volume cells (centres at (i + 1/2) H / n) while dq/dt = dq."""
+        dZ = self.H / n
+        kw = self.k / self.gamma_w
+
+        def f(t, p):
+            q = q_of_t(t)
+            lam = self._stretch(p, q)
+            # Darcy flux toward larger Z through each face, k / (gamma_w lambda) dp/dZ, lambda on a
+            # face the mean of its two sides; the top face sees p = 0 half a cell away
+            flux = np.empty(n + 1)
+            flux[0] = kw / (0.5 * (lam[0] + self._stretch(0.0, q))) * p[0] / (0.5 * dZ)
+            flux[1:-1] = kw / (0.5 * (lam[1:] + lam[:-1])) * (p[1:] - p[:-1]) / dZ
+            flux[-1] = 0.0
+            return ((flux[1:] - flux[:-1]) / dZ + lam / self.M * dq) / self._capacity(lam)
+
+        return f
+
+    def _jump(self, p, q0, q1):
+        """Undrained response of every cell to a jump of the load from q0 to q1."""
+        from scipy.integrate import solve_ivp
+
+        if q1 == q0:
+            return p
+        rate = lambda q, pp: (self._stretch(pp, q) / self.M) / self._capacity(self._stretch(pp, q))
+        return solve_ivp(rate, (q0, q1), p, method="RK45", rtol=1e-11, atol=1e-12 * max(1.0, abs(q1))).y[:, -1]
+
+    def _solve(self, n, times):
+        """Cell pressures (len(times), n) at `times` (>= 0), integrating the load table segment by segment."""
+        from scipy.integrate import solve_ivp
+        from scipy.sparse import diags
+
+        ts, vs = self._table()
+        times = np.asarray(times, float)
+        out = np.empty((len(times), n))
+        sparsity = diags([1.0, 1.0, 1.0], [-1, 0, 1], shape=(n, n))
+        # the load is 0 before t = 0 and vs[0] at t = 0 (a jump, undrained); then piecewise linear,
+        # zero-length segments being jumps, held after the last time
+        p = self._jump(np.zeros(n), 0.0, float(vs[0]))
+        out[times <= 0.0] = p
+        t_last = float(times.max(initial=0.0))
+        knots = list(zip(ts.tolist(), vs.tolist()))
+        if knots[-1][0] < t_last:
+            knots.append((t_last, knots[-1][1]))
+        for (t0, v0), (t1, v1) in zip(knots[:-1], knots[1:]):
+            if t0 >= t_last:
+                break
+            if t1 <= t0:
+                p = self._jump(p, v0, v1)
+                continue
+            slope = (v1 - v0) / (t1 - t0)
+            sol = solve_ivp(self._rhs(n, lambda t, v0=v0, t0=t0, slope=slope: v0 + slope * (t - t0), slope),
+                            (t0, t1), p, method="BDF", rtol=1e-10, atol=1e-10 * max(1.0, abs(v0), abs(v1)),
+                            jac_sparsity=sparsity, dense_output=True)
+            if not sol.success:
+                raise RuntimeError(f"the large-strain reference did not integrate: {sol.message}")
+            inside = (times > t0) & (times <= t1)
+            if inside.any():
+                out[inside] = sol.sol(times[inside]).T
+            p = sol.y[:, -1]
+        return out
+
+    def _fields(self, times):
+        """Pressures at the cell centres for n and 2n cells, the load, at `times`."""
+        times = tuple(float(t) for t in np.atleast_1d(np.asarray(times, float)))
+        return _cached_fields(self, times)
+
+    # --- results ------------------------------------------------------------------------------
+    def _settlements(self, t):
+        (p1, p2), q = self._fields(t)
+        s = []
+        for p in (p1, p2):
+            lam = self._stretch(p, q[:, None])
+            s.append(np.sum(1.0 - lam, axis=1) * self.H / p.shape[1])
+        return s
+
+    def settlement(self, t):
+        """Settlement of the top [m, positive downward] at times t [s]: H0 - current thickness."""
+        s1, s2 = self._settlements(t)
+        return s2 + (s2 - s1) / 3.0
+
+    def error_estimate(self, t):
+        """Size of the Richardson correction of `settlement` [m] (an upper estimate of its error)."""
+        s1, s2 = self._settlements(t)
+        return np.abs(s2 - s1) / 3.0
+
+    def pressure(self, Z, t):
+        """Excess pore pressure [kPa] at reference depths Z [m] below the top (material points: a
+        point starting at depth Z stays at Z) and times t [s]: (n_t, n_Z)."""
+        (p1, p2), _ = self._fields(t)
+        Z = np.atleast_1d(np.asarray(Z, float))
+
+        def interp(p):
+            n = p.shape[1]
+            zc = (np.arange(n) + 0.5) * self.H / n
+            # the top value is 0 (drained); beyond the last centre the field is flat (impermeable)
+            zz = np.concatenate([[0.0], zc, [self.H]])
+            return np.stack([np.interp(Z, zz, np.concatenate([[0.0], row, [row[-1]]])) for row in p])
+
+        a, b = interp(p1), interp(p2)
+        return b + (b - a) / 3.0
+
+    def final_settlement(self, q=None):
+        """Drained settlement under the load q [kPa] (default: the last load): H0 (1 - exp(-q / M))."""
+        q = self._table()[1][-1] if q is None else q
+        return self.H * (1.0 - np.exp(-q / self.M))
+
+
+@functools.lru_cache(maxsize=16)
+def _cached_fields(ref: LargeStrainConsolidation, times: tuple):
+    p1 = ref._solve(ref.n_cells, times)
+    p2 = ref._solve(2 * ref.n_cells, times)
+    return (p1, p2), ref.q(np.asarray(times))

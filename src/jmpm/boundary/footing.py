@@ -1,0 +1,224 @@
+"""Rigid footings: the soil under the base moved with the footing, and the force it takes.
+
+A `jmpm.RigidFooting` moves the soil under it through the grid nodes of the cell its base is in
+now (y_base = y_0 - settlement, at the fraction xi between the cell's lower node row and its upper
+one): in each of its columns the two nodes of that cell move so that the displacement increment
+interpolated at the base is the footing's, xi du_u + (1 - xi) du_l = -ds (vertically; under a rough
+footing the nearer node is also held horizontally), and the footing's force on them is one push
+lambda per column at the base, spread as the base's interpolation weights (xi lambda on the upper
+node, (1 - xi) lambda on the lower): the Lagrange multiplier of that constraint.  The explicit step
+solves it per column (`base_pairs`, `pair_accelerations`), in its pressure solve too (the
+accelerations there projected on the constraints, `jmpm.solvers.pressure.PressureSystem.pairs`); the
+implicit step holds the constraint in the nearer node's row and adds the other node's share to that
+node's force balance (`driven_constraint`; `jmpm.implicit`).  The
+footing force is the sum of the lambdas [kN/m], compression positive.
+
+Why this distribution (measured; `tests/test_footing.py`, `tests/test_implicit_footing.py`): with
+only the nearer node driven and the other one free, the soil between the base and the free node
+must carry the whole push through the driven node's small weight: while the driven node is above
+the base (xi > 1/2) that slice is loaded by q / xi, once the nearer node is the lower one the free
+node above the base is a free surface over compressed soil and the slice unloads.  An oedometric
+column's force was then off by 4.7 / 1.3 / 0.9% (median) at h = 0.5 / 0.25 / 0.125 m, and on
+Prandtl's strip the force stepped up by 5-9% each time the driven row changed (h = B/20) while its
+first plateau, +0.3%, came from two errors cancelling (the overloaded slice yielding early against the
+footing edge's excess below).  With the push spread as the interpolation, a
+uniform stress under the base is an equilibrium: the implicit column's force is W M ln(H/(H - s))
+to 0.05% at every cell size (the explicit one: median 0.8%, worst 1.6%, the ringing of its push), and Prandtl's force
+rises smoothly with the settlement, its excess shrinking with the cell (+7.4 / +4.6% at s = 0.018 B,
+h = B/10, B/20: the footing's edge on a node, whose velocity the next cell's soil partly follows).
+
+Earlier alternatives, measured: prescribing the velocity of the initial surface row only (the
+surface lags, -10% on the oedometric column); prescribing both rows at the footing's velocity (the
+slice under the base rigid, +15% on Prandtl at h = B/10).
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+
+
+def footing_arrays(scene, spec) -> dict:
+    """Host arrays of the scene's footings: ``footing_w`` (n_f, n_nodes) 1 on the nodes of each
+    footing's columns (every row), ``footing_row0`` (n_f,) the grid row of its base at the start,
+    ``footing_rough`` (n_f,) 1 for a rough footing, ``footing_times`` and ``footing_values``
+    (n_f, n_tab) the velocity [m/s] or force [kN/m] tables [s], ``footing_force_control`` (n_f,)
+    1 where the table is a force, ``footing_stiffness`` (n_f,) [kN/m per m] an upper bound of the
+    soil's stiffness against the footing's settlement: the stiffest material's undrained constrained
+    modulus (M + Kf / n with pore water) over the footing's width and one cell's depth (`base_pairs`)."""
+    n_f = len(scene.footings)
+    w = np.zeros((n_f, spec.n_nodes))
+    row0, rough = np.zeros(n_f), np.zeros(n_f)
+    tables = [ft.program.table() for ft in scene.footings]
+    force_ctrl = np.array([float(ft.force_controlled) for ft in scene.footings])
+    modulus = max(m.constrained_modulus + (m.Kf / m.porosity if scene.water else 0.0) for m in scene.materials)
+    stiffness = np.array([modulus * (ft.x1 - ft.x0) / spec.h for ft in scene.footings])
+    n_tab = max([len(t.times) for t in tables] + [2])
+    times, values = np.zeros((n_f, n_tab)), np.zeros((n_f, n_tab))
+    for f, ft in enumerate(scene.footings):
+        j, cols = scene.footing_row(f)
+        nodes = (np.arange(spec.ny + 1)[:, None] * (spec.nx + 1) + cols[None, :]).ravel()
+        if np.any(w[:, nodes] > 0):
+            from jmpm.problem.scene import ConfigError
+
+            raise ConfigError(f"footings[{f}] shares grid columns with another footing: keep footings apart")
+        w[f, nodes] = 1.0
+        row0[f], rough[f] = j, float(ft.rough)
+        t, v = list(tables[f].times), list(tables[f].values)
+        while len(t) < n_tab:  # pad: hold the last value
+            t.append(t[-1] + 1.0)
+            v.append(v[-1])
+        times[f], values[f] = t, v
+    return dict(footing_w=w, footing_row0=row0, footing_rough=rough, footing_times=times, footing_values=values,
+                footing_force_control=force_ctrl, footing_stiffness=stiffness)
+
+
+def table_at(times, values, t):
+    """Piecewise-linear tables (n, n_tab) at time t: (n,) (held before the first and after the last
+    time; a zero-length segment is a jump).  A sum of clipped ramps: one elementwise kernel."""
+    seg = times[:, 1:] - times[:, :-1]
+    frac = jnp.where(seg > 0, jnp.clip((t - times[:, :-1]) / jnp.where(seg > 0, seg, 1.0), 0.0, 1.0),
+                     (t >= times[:, 1:]).astype(times.dtype))
+    return values[:, 0] + jnp.sum((values[:, 1:] - values[:, :-1]) * frac, axis=1)
+
+
+def table_integral(times, values, t):
+    """The integral from 0 to t >= 0 of the tables (n, n_tab) as `table_at` reads them (n,): exact for
+    the piecewise-linear history (each clipped ramp of `table_at` integrates to a parabola, then a line)."""
+    seg = times[:, 1:] - times[:, :-1]
+    start, end = times[:, :-1], times[:, 1:]
+    inside = jnp.clip(t - start, 0.0, jnp.where(seg > 0, seg, 0.0))
+    ramp = jnp.where(seg > 0, inside**2 / (2 * jnp.where(seg > 0, seg, 1.0)), 0.0) + jnp.maximum(t - end, 0.0)
+    ramp = jnp.where(seg > 0, ramp, jnp.maximum(t - end, 0.0))
+    return values[:, 0] * t + jnp.sum((values[:, 1:] - values[:, :-1]) * ramp, axis=1)
+
+
+def _base_cell(model, footing_u):
+    """Where each footing's base is: the lower node row lo (n_f,) of the cell it is in, its fraction xi
+    (n_f,) above that row, and each footing's nodes on a row: ``on_row(r)`` (n_f, n_nodes)."""
+    spec, dtype = model.spec, model.footing_w.dtype
+    b = model.footing_row0 - footing_u / spec.h
+    lo = jnp.clip(jnp.floor(b + 1e-9), 0, spec.ny - 1)
+    xi = jnp.clip(b - lo, 0.0, 1.0)
+    node_row = (jnp.arange(spec.n_nodes) // (spec.nx + 1)).astype(dtype)
+
+    def on_row(r):
+        return model.footing_w * (node_row[None, :] == r[:, None]).astype(dtype)
+
+    return lo, xi, on_row
+
+
+def driven_rows(model, footing_u):
+    """Each footing's nearer row (the implicit step's constraint rows, a rough footing's held nodes): (w
+    (n_f, n_nodes) 1 on its driven nodes, upper (n_f,) True where the driven row is the upper one of
+    the base's cell, weight (n_f,) >= 1/2 the driven row's interpolation weight at the base)."""
+    lo, xi, on_row = _base_cell(model, footing_u)
+    upper = xi >= 0.5
+    weight = jnp.where(upper, xi, 1.0 - xi)  # of the driven row at the base, >= 1/2
+    return on_row(lo + upper.astype(xi.dtype)), upper, weight
+
+
+def driven_constraint(model, footing_u, t_n, dt):
+    """The footings' constraints on the implicit step's displacement increment du (the quasi-static
+    form of `base_pairs`): on each driven node I, w_I du_I,y + (1 - w_I) du_J,y = -ds_f, J the
+    other node of its column in the base's cell, so that the increment interpolated at the base is
+    the footing's settlement increment ds_f = the integral of its rate over [t_n, t_n + dt]
+    (`table_integral`: exact, whatever table points the step holds); du_I,x = 0 under a rough
+    footing.  The other node's force balance takes the share (1 - w_I) / w_I of the driven node's
+    push (`jmpm.implicit`: the module docstring's Lagrange multiplier, eliminated).
+
+    Returns dict: w (n_f, n_nodes) the driven nodes; mask (n_nodes, 2) 1 on the constrained
+    components; weight_I (n_nodes,) w_I (1 elsewhere); other_I (n_nodes,) int32 J; target_I
+    (n_nodes, 2) the right-hand side (-ds on y, 0 on x) [m]; ds (n_f,) [m]; v_np1 (n_f,) [m/s]."""
+    spec = model.spec
+    dtype = model.footing_w.dtype
+    v_np1 = table_at(model.footing_times, model.footing_values, t_n + dt)
+    ds = (table_integral(model.footing_times, model.footing_values, t_n + dt)
+          - table_integral(model.footing_times, model.footing_values, t_n))
+    ds = jnp.where(model.footing_force_control > 0, 0.0, ds)  # (a force table: the increment is an unknown)
+    w, upper, weight = driven_rows(model, footing_u)
+    on = jnp.sum(w, axis=0)
+    stride = spec.nx + 1
+    node = jnp.arange(spec.n_nodes, dtype=jnp.int32)
+    up_I = (w.T @ upper.astype(dtype)) > 0
+    other = jnp.clip(jnp.where(up_I, node - stride, node + stride), 0, spec.n_nodes - 1)
+    weight_I = w.T @ weight + (1.0 - on)
+    mask = jnp.stack([w.T @ model.footing_rough, on], axis=1)
+    target = jnp.stack([jnp.zeros_like(on), -(w.T @ ds)], axis=1)
+    return dict(w=w, mask=mask, weight_I=weight_I, other_I=jnp.where(on > 0, other, node), target_I=target,
+                ds=ds, v_np1=v_np1)
+
+
+def base_pairs(model, step_count, footing_u, m_I, footing_v=None, reaction=None):
+    """The explicit step's footing constraints (module docstring): in each footing column the two nodes
+    of the cell the base is in (rows lo and lo + 1, the base at the fraction xi between them), whose
+    displacement increments must interpolate to the footing's at the base, xi du_u + (1 - xi) du_l = -ds,
+    pushed by lambda per column spread as (xi, 1 - xi) (`pair_accelerations`; the pressure solve
+    carries the same constraint, `jmpm.solvers.pressure.PressureSystem.pairs`).
+
+    A force-controlled footing's rate is its own: v_f^{n+1} = v_f^n + dt (F(t^{n+1}) - R^{n-1}) / m*,
+    m* = 2 sum of the pushed nodes' masses, at least K dt^2 (K = `footing_stiffness`: on saturated soil
+    the undrained stiffness would otherwise need steps 10-20x below the skeleton's), R^{n-1} the
+    reaction of the step before (`RigidFooting`).
+
+    Returns (pairs, v_f^n (n_f,), v_f^{n+1} (n_f,)) [m/s, positive down]; pairs: dict of node arrays
+    on (n_nodes,) 1 on each column's lower node, xi (n_nodes,) the base's fraction there, ds (n_nodes,)
+    the step's settlement increment there [m], and w_lo (n_f, n_nodes) each footing's lower nodes.
+    """
+    spec, dt = model.spec, model.dt
+    dtype = model.footing_w.dtype
+    t_n = step_count.astype(dtype) * dt
+    v_n = table_at(model.footing_times, model.footing_values, t_n)
+    v_np1 = table_at(model.footing_times, model.footing_values, t_n + dt)
+    lo, xi, on_row = _base_cell(model, footing_u)
+    w_lo = on_row(lo)
+    if reaction is not None:  # force control: the footing's own rate from its force balance
+        # (m* at least twice the pushed nodes' mass: the lagged reaction carries their inertia, and a
+        # feedback above half of m* oscillates and grows; measured with the nearer nodes' mass alone: NaN
+        # in the plunge beyond the capacity)
+        ctrl = model.footing_force_control > 0
+        m_star = jnp.maximum(2.0 * (w_lo @ (m_I + _above(spec, m_I))), model.footing_stiffness * dt**2)
+        v_n = jnp.where(ctrl, footing_v, v_n)
+        v_np1 = jnp.where(ctrl, footing_v + dt * (v_np1 - reaction) / jnp.where(m_star > 0, m_star, 1.0), v_np1)
+    ds = 0.5 * dt * (v_n + v_np1)
+    pairs = dict(on=jnp.sum(w_lo, axis=0), xi=w_lo.T @ xi, ds=w_lo.T @ ds, w_lo=w_lo)
+    return pairs, v_n, v_np1
+
+
+def _above(spec, a):
+    """Each node's view of the value at the node above it (0 on the top row)."""
+    s = spec.nx + 1
+    return jnp.concatenate([a[s:], jnp.zeros((s,), a.dtype)])
+
+
+def _to_above(spec, a):
+    """Values at nodes moved to the node above each (the inverse of `_above`)."""
+    s = spec.nx + 1
+    return jnp.concatenate([jnp.zeros((s,), a.dtype), a[:-s]])
+
+
+def pair_dot(spec, pairs, a_y):
+    """n . a per column at its lower node: xi a_u + (1 - xi) a_l ((n_nodes,) vertical components)."""
+    return pairs["on"] * (pairs["xi"] * _above(spec, a_y) + (1.0 - pairs["xi"]) * a_y)
+
+
+def pair_spread(spec, pairs, t):
+    """n t on the nodes: (1 - xi) t on each column's lower node, xi t on its upper one."""
+    t = pairs["on"] * t
+    return (1.0 - pairs["xi"]) * t + _to_above(spec, pairs["xi"] * t)
+
+
+def pair_target(spec, pairs, dt, beta, v_y, a_n_y):
+    """The weighted acceleration n . a^{n+1} [m/s2] at which the Newmark increment du = dt v +
+    dt^2 ((1/2 - beta) a^n + beta a^{n+1}) interpolates to -ds at the base."""
+    free = pair_dot(spec, pairs, dt * v_y + dt**2 * (0.5 - beta) * a_n_y)
+    return pairs["on"] * (-pairs["ds"] - free) / (beta * dt**2)
+
+
+def pair_accelerations(spec, pairs, minv_y, a_y, alpha):
+    """The accelerations a + M^-1 n lambda that meet n . a = alpha (vertical components (n_nodes,)),
+    and lambda (n_nodes,) at each column's lower node [kN/m, y up]: lambda = (alpha - n . a) / s,
+    s = n . M^-1 n = xi^2 / m_u + (1 - xi)^2 / m_l."""
+    s = pairs["on"] * (pairs["xi"] ** 2 * _above(spec, minv_y) + (1.0 - pairs["xi"]) ** 2 * minv_y)
+    lam = jnp.where(s > 0, (alpha - pair_dot(spec, pairs, a_y)) / jnp.where(s > 0, s, 1.0), 0.0)
+    return a_y + minv_y * pair_spread(spec, pairs, lam), lam

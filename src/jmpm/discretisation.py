@@ -1,0 +1,523 @@
+"""From a user `Scene` to the fixed-size arrays of the compiled solver, and the `Params` it
+differentiates.
+
+`Params` holds the material values as traced leaves (changing them never recompiles);
+`Model` holds the discretised scene: material points, tracers (surface points that carry loads,
+settlement gauges and pore-pressure sensors), boundary masks, load tables, plus the static
+configuration (grid, dt, Newmark constants, ...) that fixes shapes and control flow.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+
+import jax.numpy as jnp
+import numpy as np
+
+from jmpm.boundary.footing import footing_arrays
+from jmpm.integrators.table import integrator_for
+from jmpm.kernels.grid import WALL_NORMAL_AXIS, GridSpec
+from jmpm.kernels.pytree import pytree, static
+from jmpm.laws.base import law_of
+from jmpm.problem.options import SolverOptions
+from jmpm.problem.scene import ConfigError, Material, Scene, _as_polygon
+from jmpm.solvers.pressure import drained_tuple
+
+
+@pytree
+class Params:
+    """Material parameters, the leaves `jax.grad` differentiates.
+
+    Any value left as None takes the scene's material value.  A field the scene's material does
+    not have (cohesion for an elastic `jmpm.Material`) must stay None.
+
+    Layered ground: the fields above are the values of ``scene.materials[0]`` (`Scene.material`,
+    the soil of every body without a material of its own); ``materials={i: Params(...)}`` gives
+    those of ``scene.materials[i]``, i >= 1 (a body's own material, `Scene.materials` lists them).
+    Example, a clay layer (body 0, the scene's material) under a sand fill (body 1, its own)::
+
+        jmpm.Params(k=1e-8, materials={1: jmpm.Params(E=3e4)})
+
+    `jax.grad` returns the same form.  Flat names (`flat`, `from_flat`; the calibration, the run
+    files and the command line) write the value of material i as ``"E[i]"`` (``"E"`` is ``"E[0]"``).
+    The pore water is one fluid: Kf and rho_w are set at the top level only.
+
+    Args:
+        E: Young's modulus [kPa].
+        nu: Poisson's ratio [-].
+        k: permeability (hydraulic conductivity) [m/s].
+        rho: mixture density [Mg/m3].
+        porosity: n [-].
+        Kf: water bulk modulus [kPa].
+        rho_w: water density [Mg/m3].
+        cohesion: c' [kPa] (`jmpm.MohrCoulomb`).
+        friction_angle: phi' [degrees] (`jmpm.MohrCoulomb`).
+        dilation_angle: psi [degrees] (`jmpm.MohrCoulomb`).
+        tension_cutoff: t [kPa] (`jmpm.MohrCoulomb` with a tension cutoff).
+        lambda_, kappa: slopes of the normal compression and swelling lines [-] (`jmpm.CamClay`).
+        M: critical-state stress ratio [-]; OCR [-]; preconsolidation: lower bound of the initial
+            p_c [kPa] (`jmpm.CamClay`).
+    """
+
+    E: object = None
+    nu: object = None
+    k: object = None
+    rho: object = None
+    porosity: object = None
+    Kf: object = None
+    rho_w: object = None
+    cohesion: object = None
+    friction_angle: object = None
+    dilation_angle: object = None
+    tension_cutoff: object = None
+    lambda_: object = None
+    kappa: object = None
+    M: object = None
+    OCR: object = None
+    preconsolidation: object = None
+    materials: object = None  # {i: Params} for scene.materials[i], i >= 1
+
+    _NAMES = ("E", "nu", "k", "rho", "porosity", "Kf", "rho_w", "cohesion", "friction_angle", "dilation_angle",
+              "tension_cutoff", "lambda_", "kappa", "M", "OCR", "preconsolidation")
+    FLUID = ("Kf", "rho_w")  # values of the pore water: one for every material
+
+    @staticmethod
+    def names_for(material: Material) -> tuple[str, ...]:
+        """The parameters `material` has values for, in `Params` order (the elastic seven first)."""
+        have = {f.name for f in dataclasses.fields(material) if getattr(material, f.name) is not None}
+        return tuple(n for n in Params._NAMES if n in have)
+
+    def filled(self, material: Material) -> dict:
+        """{name: value} for the parameters of `material` (`names_for`), with `material`'s value
+        where this field is None (the one place that rule lives; values may be traced).
+
+        Raises:
+            ConfigError: a field is set that `material` does not have.
+        """
+        names = self.names_for(material)
+        for n in self._NAMES:
+            if n not in names and getattr(self, n) is not None:
+                raise ConfigError(f"params.{n} is set, but the scene's material ({type(material).__name__}) has no "
+                                  f"{n}; its parameters are {', '.join(names)}")
+        return {name: getattr(material, name) if getattr(self, name) is None else getattr(self, name) for name in names}
+
+    def _entries(self, n_materials: int) -> dict:
+        """{i: Params} of `materials`, checked against the scene's number of materials."""
+        entries = {} if self.materials is None else self.materials
+        if not isinstance(entries, dict):
+            raise ConfigError(f"params.materials must be a dict {{index: jmpm.Params}}, got {type(entries).__name__}")
+        for i, e in entries.items():
+            if isinstance(i, bool) or not isinstance(i, int) or not 1 <= i < n_materials:
+                have = f"1..{n_materials - 1}" if n_materials > 1 else "none: the scene has one material"
+                raise ConfigError(f"params.materials[{i!r}]: no such material (scene.materials[i] for i = {have}; "
+                                  f"index 0 is the top level of Params)")
+            if not isinstance(e, Params) or e.materials is not None:
+                raise ConfigError(f"params.materials[{i}] must be a jmpm.Params without materials of its own")
+            for n in self.FLUID:
+                if getattr(e, n) is not None:
+                    raise ConfigError(f"params.materials[{i}].{n} is set: the pore water is one fluid, set params.{n}")
+        return entries
+
+    def filled_all(self, scene) -> list[dict]:
+        """`filled` for every material of `scene` (`Scene.materials`), in order; the pore water's
+        values (Kf, rho_w) are those of material 0 everywhere.
+
+        Raises:
+            ConfigError: an entry of `materials` that the scene does not have, or a field set that its
+                material does not have.
+        """
+        mats = scene.materials
+        entries = self._entries(len(mats))
+        out = [self.filled(mats[0])]
+        for i in range(1, len(mats)):
+            try:
+                v = entries.get(i, Params()).filled(mats[i])
+            except ConfigError as e:
+                raise ConfigError(str(e).replace("params.", f"params.materials[{i}].", 1)
+                                  .replace("the scene's material", f"scene.materials[{i}]")) from None
+            v.update({n: out[0][n] for n in self.FLUID})
+            out.append(v)
+        return out
+
+    def resolve(self, scene, dtype) -> Params:
+        """The values the compiled step reads, cast to `dtype` arrays (fields no material has: None).
+
+        `scene` may be a `Scene` or, for one material, a `Material`.  With one material every field
+        is a scalar; with several (layers), each field is an array (n_materials,) (the fluid's Kf and
+        rho_w stay scalars), and where a material lacks a field (cohesion in an elastic layer) it
+        holds another material's value, never read for it."""
+        if isinstance(scene, Material):
+            return Params(**{name: jnp.asarray(v, dtype=dtype) for name, v in self.filled(scene).items()})
+        vals = self.filled_all(scene)
+        if len(vals) == 1:
+            return Params(**{name: jnp.asarray(v, dtype=dtype) for name, v in vals[0].items()})
+        out = {}
+        for name in self._NAMES:
+            have = [v[name] for v in vals if name in v]
+            if not have:
+                continue
+            if name in self.FLUID:
+                out[name] = jnp.asarray(vals[0][name], dtype=dtype)
+            else:
+                out[name] = jnp.stack([jnp.asarray(v.get(name, have[0]), dtype=dtype) for v in vals])
+        return Params(**out)
+
+    def flat(self, scene) -> dict:
+        """{name: value} of every parameter of every material of `scene`, the scene's values where
+        None: ``"E"`` for material 0, ``"E[i]"`` for material i (see the class docstring)."""
+        out = {}
+        for i, v in enumerate(self.filled_all(scene)):
+            out.update({(n if i == 0 else f"{n}[{i}]"): x for n, x in v.items() if i == 0 or n not in self.FLUID})
+        return out
+
+    def with_flat(self, values: dict) -> Params:
+        """A copy with the values of flat names (`flat`) set: ``params.with_flat({"k[1]": 1e-8})``."""
+        top = {n: getattr(self, n) for n in self._NAMES}
+        entries = dict(self.materials or {})
+        for key, v in values.items():
+            name, i = parse_flat_name(key)
+            if i == 0:
+                top[name] = v
+            else:
+                entries[i] = dataclasses.replace(entries.get(i, Params()), **{name: v})
+        return Params(**top, materials=entries or None)
+
+    @staticmethod
+    def from_flat(values: dict) -> Params:
+        """The `Params` of flat names (`flat`): ``{"E": 5e3, "k[1]": 1e-8}``."""
+        top, entries = {}, {}
+        for key, v in values.items():
+            name, i = parse_flat_name(key)
+            if i == 0:
+                top[name] = v
+            else:
+                entries.setdefault(i, {})[name] = v
+        return Params(**top, materials={i: Params(**e) for i, e in sorted(entries.items())} or None)
+
+
+def parse_flat_name(key: str) -> tuple[str, int]:
+    """``"E"`` -> ("E", 0), ``"k[2]"`` -> ("k", 2).
+
+    Raises:
+        ConfigError: not a parameter name (with an optional [index]).
+    """
+    name, i = key, 0
+    if isinstance(key, str) and key.endswith("]") and "[" in key:
+        name, _, idx = key[:-1].partition("[")
+        i = int(idx) if idx.isdigit() else -1
+    if name not in Params._NAMES or i < 0:
+        raise ConfigError(f"{key!r} is not a parameter name: one of {', '.join(Params._NAMES)}, for a body's own "
+                          f"material with its index in scene.materials, e.g. 'E[1]'")
+    return name, i
+
+
+@pytree
+class Model:
+    """The discretised scene (arrays are leaves, the rest is static)."""
+
+    spec: GridSpec = static()
+    dt: float = static()  # the resolved time step [s]
+    solver: SolverOptions = static()
+    law: object = static()  # the constitutive law (jmpm.constitutive; a MixedLaw for layers of different laws)
+    n_materials: int = static()  # len(scene.materials): > 1 means per-particle parameter values
+    water_table: float | None = static()  # y of the phreatic surface [m] (None: above the ground)
+    g: float = static()
+    gravity: bool = static()
+    water: bool = static()
+    cg_maxiter: int = static()  # resolved (None -> 2 x cells + 20)
+    save_every: int = static()
+    output_interval: float = static()  # [s] between frames (save_every steps; their sizes vary when graded)
+    n_intervals: int = static()  # output intervals of the time loop (frames after t = 0)
+    drained: tuple = static()
+    save_fields: bool = static()
+    unroll: int = static()  # steps per iteration of the compiled time loop (small scenes: loop overhead)
+    jump_coefficient: float = static()  # the implicit step's pressure-jump stabilisation [m2/kPa] (jmpm.implicit)
+    jump_inertia: float = static()  # [s2]: with Newmark it is divided by 1 + this / dt^2 (`_jump_coefficients`)
+    graded: bool = static()  # graded implicit steps: dt_steps / t_steps hold each step's size and end time
+
+    x0_p: jnp.ndarray  # (n_p, 2) initial positions [m]
+    vol0_p: jnp.ndarray  # (n_p,) initial volumes [m2] (per unit thickness)
+    overburden_p: jnp.ndarray  # (n_p, n_materials, 2) length of each material above each point [m], above /
+    # below the water table (`overburden_lengths`: the geostatic start)
+    free_I: jnp.ndarray  # (n_nodes, 2) 1 where a velocity component is free, 0 where fixed
+    cell_nodes: jnp.ndarray  # (n_cells, 4) int32
+    x0_t: jnp.ndarray  # (n_t, 2) initial tracer positions [m]
+    load_dir_t: jnp.ndarray  # (n_loads, n_t, 2) force per unit pressure [m] (= kN/m per kPa)
+    load_times: jnp.ndarray  # (n_loads, n_tab) [s]
+    load_values: jnp.ndarray  # (n_loads, n_tab) [kPa]
+    gauge_w: jnp.ndarray  # (n_gauges, n_t) weights of tracers in each gauge (rows sum to 1)
+    sensor_t: jnp.ndarray  # (n_sensors,) int32 tracer index of each pressure sensor
+    material_p: jnp.ndarray  # (n_p,) int32 material index of each particle (0: the scene's material)
+    dt_steps: jnp.ndarray  # (n_steps,) graded implicit steps [s] (0: a step that does nothing); (0,) if uniform
+    t_steps: jnp.ndarray  # (n_steps,) the time at the end of each of them [s]
+    footing_w: jnp.ndarray  # (n_f, n_nodes) 1 on the nodes of each rigid footing's columns (jmpm.footing)
+    footing_row0: jnp.ndarray  # (n_f,) grid row of each footing's base at the start
+    footing_rough: jnp.ndarray  # (n_f,) 1 for a rough footing (horizontal motion tied too)
+    footing_times: jnp.ndarray  # (n_f, n_tab) [s] footing velocity tables
+    footing_values: jnp.ndarray  # (n_f, n_tab) [m/s] settlement rate (positive downward), or [kN/m] force
+    footing_force_control: jnp.ndarray  # (n_f,) 1 for a force-controlled footing
+    footing_stiffness: jnp.ndarray  # (n_f,) [kN/m/m] bound of the soil's stiffness under it (its numerical mass)
+    # the implicit step solves for the footings' settlement increments too (a force-controlled footing)
+    footing_unknowns: bool = static(default=False)
+    batch_members: int = static(default=1)  # members of a `simulate_batch` run (reverse mode's memory plan)
+    drained_phase: bool = static(default=False)  # no pressure solve, excess p = 0 (`jmpm.settle_under_gravity`)
+
+    @property
+    def integrator(self):
+        """The time integrator the step is built from (`jmpm.integrators`), named by `solver`."""
+        return integrator_for(self.solver)
+
+    @property
+    def layered(self) -> bool:
+        """Several materials: parameter values are per particle (`per_particle`)."""
+        return self.n_materials > 1
+
+    @property
+    def has_loads(self) -> bool:
+        return self.load_dir_t.shape[0] > 0
+
+    @property
+    def has_footings(self) -> bool:
+        return self.footing_w.shape[0] > 0
+
+    @property
+    def n_steps(self) -> int:
+        return self.save_every * self.n_intervals
+
+
+def material_points(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
+    """n x n points per cell inside the union of the bodies: positions (n_p, 2) [m], volumes [m2]."""
+    pts, vol, _ = _material_points(scene)
+    return pts, vol
+
+
+def _material_points(scene: Scene):
+    """`material_points` and the index in `scene.materials` of each point's material (the last body
+    that contains it decides)."""
+    gr, n = scene.grid, scene.points_per_cell
+    h = gr.cell_size
+    nx, ny = gr.shape
+    a = (np.arange(n) + 0.5) / n
+    sub = np.stack(np.meshgrid(a, a, indexing="xy"), axis=-1).reshape(-1, 2)
+    j, i = np.divmod(np.arange(nx * ny), nx)
+    base = np.stack([i, j], axis=1).astype(float)
+    pts = (base[:, None, :] + sub[None, :, :]).reshape(-1, 2) * h + np.asarray(gr.origin)
+    which = np.full(len(pts), -1)
+    for i, b in enumerate(scene.bodies):
+        which = np.where(_as_polygon(b).contains(pts), scene.body_material_index(i), which)
+    inside = which >= 0
+    pts = pts[inside]
+    if len(pts) == 0:
+        raise ConfigError("the bodies contain no material point: refine the grid or enlarge the bodies")
+    return pts, np.full(len(pts), (h / n) ** 2), which[inside].astype(np.int32)
+
+
+def overburden_lengths(scene: Scene, x_p: np.ndarray, material_p: np.ndarray) -> np.ndarray:
+    """(n_p, n_materials, 2): the length [m] of each material in the column above each point (from
+    the point up to the top surface), split into the part above (``[..., 0]``) and below
+    (``[..., 1]``) the water table; the geostatic stress is the weight of these lengths.
+
+    The points lie on a lattice of columns; each represents the square of side s = h / n around it,
+    the point itself the upper half of its own.  The topmost point of a column also stands for the
+    material between its square and the surface above it (a sloping top), so the lengths of a column
+    add up to the depth below the top surface."""
+    s = scene.grid.cell_size / scene.points_per_cell
+    n_mat = len(scene.materials)
+    col = np.round((x_p[:, 0] - scene.grid.origin[0]) / s - 0.5).astype(np.int64)
+    y = x_p[:, 1]
+    y_top, _ = scene.top_surface(x_p[:, 0])
+    y_top = np.where(np.isfinite(y_top), y_top, y + 0.5 * s)
+    order = np.lexsort((-y, col))  # by column, from the top down
+    out = np.zeros((len(y), n_mat, 2))
+    table = np.inf if scene.water_table is None or not scene.water else scene.water_table
+    cols = col[order]
+    bounds = np.concatenate([[0], np.flatnonzero(np.diff(cols)) + 1, [len(order)]])
+
+    def lengths(m, lo, hi):  # (n, n_mat, 2) lengths of [lo, hi] of material m above / below the table
+        full = np.maximum(hi - lo, 0.0)
+        wet = np.clip(np.minimum(hi, table) - lo, 0.0, full)
+        seg = np.zeros((len(m), n_mat, 2))
+        seg[np.arange(len(m)), m, 0], seg[np.arange(len(m)), m, 1] = full - wet, wet
+        return seg
+
+    for start, stop in zip(bounds[:-1], bounds[1:]):
+        idx = order[start:stop]  # one column, top first
+        m = material_p[idx]
+        hi = y[idx] + 0.5 * s  # the top of each point's square; of the topmost point: the surface
+        hi[0] = max(y_top[idx[0]], y[idx[0]])
+        whole = lengths(m, y[idx] - 0.5 * s, hi)
+        above = np.cumsum(whole, axis=0) - whole  # the squares of the points above each point
+        out[idx] = above + lengths(m, y[idx], hi)  # + the upper half of its own (the topmost: to the surface)
+    return out
+
+
+def _surface_points(scene: Scene, x0: float, x1: float):
+    """Tracers on the top surface over [x0, x1]: positions, x-widths, outward normals."""
+    h = scene.grid.cell_size / scene.points_per_cell
+    if x1 - x0 <= 1e-12:
+        xs, w = np.array([x0]), np.array([1.0])
+    else:
+        m = max(1, int(math.ceil((x1 - x0) / h - 1e-9)))
+        w = np.full(m, (x1 - x0) / m)
+        xs = x0 + (np.arange(m) + 0.5) * w
+    y, nrm = scene.top_surface(xs)
+    if not np.all(np.isfinite(y)):
+        raise ConfigError(f"the stretch {x0}..{x1} m is not entirely on a body's top surface")
+    return np.stack([xs, y], axis=1), w, nrm
+
+
+def _fixed_mask(scene: Scene) -> np.ndarray:
+    """(n_nodes, 2): 0 where a wall's condition fixes a velocity component, else 1."""
+    spec = grid_spec(scene)
+    free = np.ones((spec.n_nodes, 2))
+    for side, nodes in spec.wall_nodes().items():
+        kind = getattr(scene.walls, side)
+        if kind == "fixed":
+            free[nodes, :] = 0
+        elif kind == "roller":
+            free[nodes, WALL_NORMAL_AXIS[side]] = 0
+    return free
+
+
+def grid_spec(scene: Scene) -> GridSpec:
+    gr = scene.grid
+    return GridSpec(nx=gr.shape[0], ny=gr.shape[1], h=gr.cell_size, x0=gr.origin[0], y0=gr.origin[1])
+
+
+@functools.lru_cache(maxsize=32)
+def _discretize_host(scene: Scene):
+    spec = grid_spec(scene)
+    x_p, vol_p, material_p = _material_points(scene)
+    overburden = overburden_lengths(scene, x_p, material_p)
+
+    tracers = []
+
+    def add(points):
+        start = sum(len(t) for t in tracers)
+        tracers.append(points)
+        return np.arange(start, start + len(points))
+
+    load_parts = []
+    for ld in scene.loads:
+        pts, w, nrm = _surface_points(scene, ld.x0, ld.x1)
+        idx = add(pts)
+        length = w / np.abs(nrm[:, 1])  # surface length of each tributary stretch
+        load_parts.append((idx, -nrm * length[:, None], ld.q.table()))
+    gauge_parts = []
+    for gg in scene.gauges:
+        pts, w, _ = _surface_points(scene, gg.x0, gg.x1)
+        gauge_parts.append((add(pts), w / w.sum()))
+    sensor_idx = add(np.asarray(scene.sensor_positions)) if scene.sensors else np.zeros(0, int)
+    x_t = np.concatenate(tracers, axis=0) if tracers else np.zeros((0, 2))
+    n_t = len(x_t)
+
+    n_tab = max([len(t.times) for _, _, t in load_parts] + [2])
+    load_dir = np.zeros((len(load_parts), n_t, 2))
+    load_times = np.zeros((len(load_parts), n_tab))
+    load_values = np.zeros((len(load_parts), n_tab))
+    for r, (idx, force, tab) in enumerate(load_parts):
+        load_dir[r, idx] = force
+        t, v = list(tab.times), list(tab.values)
+        while len(t) < n_tab:  # pad: hold the last value
+            t.append(t[-1] + 1.0)
+            v.append(v[-1])
+        load_times[r], load_values[r] = t, v
+    gauge_w = np.zeros((len(gauge_parts), n_t))
+    for r, (idx, w) in enumerate(gauge_parts):
+        gauge_w[r, idx] = w
+
+    schedule = scene.step_schedule
+    maxiter = scene.solver.cg_maxiter if scene.solver.cg_maxiter is not None else 2 * spec.n_cells + 20
+    static_fields = dict(
+        spec=spec,
+        dt=float(scene.time_step),
+        solver=scene.solver,
+        **_jump_coefficients(scene, spec.h),
+        law=law_of(scene.materials),
+        n_materials=len(scene.materials),
+        water_table=None if scene.water_table is None else float(scene.water_table),
+        g=float(scene.g),
+        gravity=bool(scene.gravity),
+        water=bool(scene.water),
+        cg_maxiter=int(maxiter),
+        save_every=scene.save_every,
+        output_interval=float(scene.output_interval),
+        n_intervals=scene.n_intervals,
+        drained=drained_tuple(scene.drainage),
+        save_fields=bool(scene.save_fields),
+        # a small scene's step is a few microseconds of work: unrolling the time loop removes most of
+        # its per-iteration overhead; a large one would only compile longer
+        unroll=scene.solver.unroll_for(len(x_p)),
+        graded=schedule is not None,
+        footing_unknowns=bool(scene.solver.integrator == "implicit" and any(ft.force_controlled for ft in scene.footings)),
+    )
+    arrays = dict(
+        x0_p=x_p,
+        vol0_p=vol_p,
+        overburden_p=overburden,
+        free_I=_fixed_mask(scene),
+        cell_nodes=spec.cell_nodes(),
+        x0_t=x_t,
+        load_dir_t=load_dir,
+        load_times=load_times,
+        load_values=load_values,
+        gauge_w=gauge_w,
+        sensor_t=np.asarray(sensor_idx, dtype=np.int32),
+        material_p=material_p,
+        dt_steps=np.zeros(0) if schedule is None else schedule.reshape(-1),
+        t_steps=np.zeros(0) if schedule is None else np.cumsum(schedule.reshape(-1)),
+        **footing_arrays(scene, spec),
+    )
+    return static_fields, arrays
+
+
+def _jump_coefficients(scene: Scene, h: float) -> dict:
+    """The implicit step's pressure-jump stabilisation `SolverOptions.pressure_jump` x h^2 / M, the
+    scale of the Schur complement G^T K^-1 G of the Q1-P0 pair (M the softest material's drained
+    constrained modulus); with implicit Newmark the displacement block is K + M_mass / (beta dt^2)
+    and the scale h^2 / (M + rho h^2 / (beta dt^2)): the coefficient is divided by 1 + jump_inertia /
+    dt^2, jump_inertia = rho h^2 / (beta M) (a resolved dynamic step needs far less)."""
+    soft = min(scene.materials, key=lambda m: m.constrained_modulus)
+    M = soft.constrained_modulus
+    dynamic = getattr(scene.integrator, "dynamic", False)
+    return dict(jump_coefficient=float(scene.solver.pressure_jump * h**2 / M),
+                jump_inertia=float(soft.rho * h**2 / (scene.solver.beta * M)) if dynamic else 0.0)
+
+
+def discretize(scene: Scene, dtype=None) -> Model:
+    """The compiled solver's view of `scene` (host work cached per scene).
+
+    Args:
+        scene: the scene.
+        dtype: float dtype of the arrays (default float64).
+    """
+    static_fields, arrays = _discretize_host(scene)
+    dtype = dtype or jnp.float64
+    conv = {
+        k: jnp.asarray(v, dtype=jnp.int32 if v.dtype.kind in "iu" else dtype) for k, v in arrays.items()
+    }
+    return Model(**static_fields, **conv)
+
+
+def per_particle(params: Params, model: Model) -> Params:
+    """The parameter values of each particle's material, fields (n_p,), for a layered model (resolved
+    `params` hold (n_materials,) arrays); the resolved scalars otherwise.  The fluid's Kf and rho_w
+    stay scalars."""
+    if not model.layered:
+        return params
+    return Params(**{n: (v if n in Params.FLUID else v[model.material_p])
+                     for n in Params._NAMES if (v := getattr(params, n)) is not None})
+
+
+def material_values(params: Params, model: Model, m: int) -> Params:
+    """The resolved values of material m (scalars)."""
+    if not model.layered:
+        return params
+    return Params(**{n: (v if n in Params.FLUID else v[m]) for n in Params._NAMES if (v := getattr(params, n)) is not None})
+
+
+PARAM_NAMES = Params._NAMES
+ELASTIC_NAMES = PARAM_NAMES[:7]  # the values of every material (jmpm.Material's fields)
+assert set(ELASTIC_NAMES) == {f.name for f in dataclasses.fields(Material)}, "Params and Material must name the same values"

@@ -1,0 +1,503 @@
+"""One step of the coupled two-phase MPM-FDM scheme, in the order of the paper's Fig. 1.
+
+1. particle mass and momentum to the grid (lumped mass), nodal velocity v^n;
+2. effective stress at the Newmark predictor displacement and the nodal forces it gives
+   (evaluating it at the *previous* stress is unstable in 2D: the shear modes grow every step);
+3. cell pressure p^n = volume-weighted mean of the particle pressures in each cell;
+4. momentum + continuity solved together: the Schur pressure system for p^{n+1}, then
+   a = M^-1 (f + G p);
+5. Newmark: v^{n+1} = v^n + dt ((1 - gamma) a^n + gamma a),
+   du = dt v^n + dt^2 ((1/2 - beta) a^n + beta a);
+6. particle strain increment from du, stress increment from the constitutive law;
+7. particle velocity (FLIP/PIC blend), displacement, volume;
+8. every particle takes its cell's new pressure; tracers (loads, gauges, sensors) move with du.
+
+Failures are bits in `State.status` (see `STATUS_BITS`); nothing is raised inside the step.
+"""
+
+from __future__ import annotations
+
+import enum
+
+import jax
+import jax.numpy as jnp
+
+from jmpm.boundary.footing import base_pairs, driven_rows, pair_accelerations, pair_target, table_at
+from jmpm.discretisation import Model, Params, material_values, per_particle
+from jmpm.kernels.fusion import materialise, parts, small_sum
+from jmpm.kernels.grid import locate
+from jmpm.kernels.pytree import pytree
+from jmpm.kernels.shape import cell_gradients, support
+from jmpm.kernels.transfer import (
+    cells_at_pieces,
+    gather_from_nodes,
+    internal_force,
+    interpolate_gradient,
+    interpolate_with_gradient,
+    mass_and_momentum,
+    pieces_to_cells,
+    scatter_to_nodes,
+    spread,
+)
+from jmpm.laws import kinematics as mat
+from jmpm.laws.base import MixedLaw, at_rest_ratio, particle_axes, update_particles
+from jmpm.solvers.pressure import (
+    PressureSystem,
+    apply_G,
+    apply_GT,
+    cell_offsets,
+    solve_pressure,
+    transmissibilities,
+)
+
+
+class Status(enum.IntFlag):
+    """Failure bits of `State.status` (0: fine); `STATUS_BITS` says what the user should change."""
+
+    NAN = 1
+    CG_NOT_CONVERGED = 2
+    NEGATIVE_VOLUME = 4
+    LEFT_GRID = 8
+    C_NOT_POSITIVE = 16
+    NEWTON_NOT_CONVERGED = 32
+
+
+NAN, CG_NOT_CONVERGED, NEGATIVE_VOLUME, LEFT_GRID, C_NOT_POSITIVE, NEWTON_NOT_CONVERGED = (int(b) for b in Status)
+STATUS_BITS = {
+    NAN: "the solution became NaN or infinite: the step is unstable (reduce dt to jmpm.stable_dt(scene) or below, or use dt='auto')",
+    CG_NOT_CONVERGED: "the pressure solve (CG) did not converge: raise cg_maxiter or cg_tol, or reduce dt",
+    NEGATIVE_VOLUME: "a material point's volume became zero or negative: the motion is unstable or too "
+    "large for the grid (reduce dt or refine the grid)",
+    LEFT_GRID: "material points or tracers left the grid: enlarge the grid or check the loads and "
+    "boundary conditions (an unstable step also does this: reduce dt)",
+    C_NOT_POSITIVE: "gamma*dt - k/g <= 0: the pressure system is not positive definite; increase dt "
+    "above k/(g*gamma) or lower the permeability",
+    NEWTON_NOT_CONVERGED: "the implicit step's Newton iteration did not converge: reduce dt (or raise "
+    "solver.newton_maxiter / newton_tol); or the loads exceed what the soil can carry (a force-controlled "
+    "footing or a surface load beyond the bearing capacity has no quasi-static equilibrium: use "
+    "displacement control to follow the failure)",
+}
+
+
+@pytree
+class State:
+    """Solver state between steps.
+
+    Particle arrays (suffix _p), nodal (_I), cell (_E), tracer (_t):
+        u_p: (n_p, 2) displacement from the initial position [m] (kept apart from the position so
+            float32 still resolves a step's motion).
+        v_p: (n_p, 2) velocity [m/s].
+        sigma_p: (n_p, 4) effective stress (xx, yy, xy, zz) [kPa], tension positive.
+        p_p: (n_p,) excess pore pressure [kPa], compression positive.
+        vol_p: (n_p,) volume [m2 per unit thickness].
+        F_p: (n_p, 2, 2) deformation gradient dx/dX [-] (its determinant is vol_p / vol0_p; the
+            GIMP domain follows it).
+        a_I: (n_nodes, 2) nodal acceleration of the last step [m/s2] (Newmark).
+        p_E: (n_cells,) last cell pressure [kPa].
+        dp_E: (n_cells,) last step's pressure change [kPa] (warm start of the next solve).
+        zeta_E: (n_cells,) last step's change of each cell's fluid content, G^T du + S dp [m2]
+            (the implicit integrator's BDF2; zeros for the explicit one).
+        u_t: (n_t, 2) tracer displacement [m].
+        footing_impulse: (n_f,) time integral of each rigid footing's vertical force on the soil
+            since the last output frame [kN s/m], compression positive (frames report the mean
+            force over their interval: the force of single steps jumps when the driven row changes).
+            footing_u: (n_f,) footing settlement [m], positive down.  footing_v: (n_f,) its rate
+            [m/s] at t^n; footing_reaction: (n_f,) its force on the soil in the last step [kN/m].
+        newton: the implicit integrator's Newton matrix (factorised) and last increments
+            (`jmpm.integrators.implicit.initial_newton`; {} for the explicit one): kept from step to step while
+            it still converges.
+        law: the constitutive law's per-particle state (`jmpm.constitutive`; {} for linear elasticity).
+        step: int32 steps taken.  status: int32 failure bits.  max_residual: largest measured
+            relative CG residual so far.  cg_iterations: int32 CG iterations summed over all
+            steps; max_cg_iterations: the most in one step.
+    """
+
+    u_p: jnp.ndarray
+    v_p: jnp.ndarray
+    sigma_p: jnp.ndarray
+    p_p: jnp.ndarray
+    vol_p: jnp.ndarray
+    F_p: jnp.ndarray
+    a_I: jnp.ndarray
+    p_E: jnp.ndarray
+    dp_E: jnp.ndarray
+    zeta_E: jnp.ndarray
+    u_t: jnp.ndarray
+    footing_impulse: jnp.ndarray
+    footing_u: jnp.ndarray
+    footing_v: jnp.ndarray
+    footing_reaction: jnp.ndarray
+    newton: dict
+    law: dict
+    step: jnp.ndarray
+    status: jnp.ndarray
+    max_residual: jnp.ndarray
+    cg_iterations: jnp.ndarray
+    max_cg_iterations: jnp.ndarray
+
+
+def geostatic_stress(params: Params, model: Model) -> jnp.ndarray:
+    """(n_p, 4) effective stress at rest under gravity: sigma'_v = -g sum over the materials above of
+    (rho, or rho - rho_w below the water table) x their length (`jmpm.discretisation.overburden_lengths`),
+    sigma'_h = sigma'_zz = K0 sigma'_v with K0 of the point's material (`at_rest_ratio`: nu / (1 - nu)
+    for elastic soil, Jaky's 1 - sin(phi') for Mohr-Coulomb).  Exact equilibrium for horizontal
+    layers; sloping ground is not at rest under it."""
+    rho = jnp.atleast_1d(params.rho)  # (n_materials,)
+    rho_w = params.rho_w if model.water else 0.0
+    unit = jnp.stack([rho, rho - rho_w], axis=1)  # (n_materials, 2): above / below the table
+    sv = -model.g * jnp.sum(model.overburden_p * unit[None], axis=(1, 2))
+    laws = model.law.laws if isinstance(model.law, MixedLaw) else None
+    k0 = jnp.stack([at_rest_ratio(laws[model.law.of_material[m]] if laws else model.law, material_values(params, model, m))
+                    for m in range(model.n_materials)])[model.material_p]
+    return jnp.stack([k0 * sv, sv, jnp.zeros_like(sv), k0 * sv], axis=1)
+
+
+def _initial_newton(model, dtype) -> dict:
+    if getattr(model.integrator, "implicit", False):
+        from jmpm.integrators.implicit import initial_newton
+
+        return initial_newton(model, dtype)
+    return {}
+
+
+def initial_state(params: Params, model: Model) -> State:
+    """At rest, zero excess pressure; with gravity the geostatic effective stress (`geostatic_stress`)."""
+    n_p = model.x0_p.shape[0]
+    dt = model.x0_p.dtype
+    sigma = geostatic_stress(params, model).astype(dt) if model.gravity else jnp.zeros((n_p, 4), dt)
+    pp = per_particle(params, model)  # a law's init_state sees each particle's values (scalars for one material)
+    if isinstance(model.law, MixedLaw):
+        law_state = model.law.init_state(pp, n_p, dt, model.material_p)
+    else:
+        law_state = model.law.init_state(pp, n_p, dt)
+    if hasattr(model.law, "at_rest"):  # a law whose state depends on the initial stress (Cam-Clay's p_c)
+        law_state = jax.vmap(model.law.at_rest, (particle_axes(pp, model.layered), 0, 0))(pp, law_state, sigma)
+    return State(
+        u_p=jnp.zeros((n_p, 2), dt),
+        v_p=jnp.zeros((n_p, 2), dt),
+        sigma_p=sigma,
+        p_p=jnp.zeros((n_p,), dt),
+        vol_p=model.vol0_p,
+        F_p=jnp.broadcast_to(jnp.eye(2, dtype=dt), (n_p, 2, 2)),
+        a_I=jnp.zeros((model.spec.n_nodes, 2), dt),
+        p_E=jnp.zeros((model.spec.n_cells,), dt),
+        dp_E=jnp.zeros((model.spec.n_cells,), dt),
+        zeta_E=jnp.zeros((model.spec.n_cells,), dt),
+        u_t=jnp.zeros_like(model.x0_t),
+        footing_impulse=jnp.zeros((model.footing_w.shape[0],), dt),
+        footing_u=jnp.zeros((model.footing_w.shape[0],), dt),
+        footing_v=jnp.zeros((model.footing_w.shape[0],), dt),
+        footing_reaction=jnp.zeros((model.footing_w.shape[0],), dt),
+        newton=_initial_newton(model, dt),
+        law=law_state,
+        step=jnp.zeros((), jnp.int32),
+        status=jnp.zeros((), jnp.int32),
+        max_residual=jnp.zeros((), dt),
+        cg_iterations=jnp.zeros((), jnp.int32),
+        max_cg_iterations=jnp.zeros((), jnp.int32),
+    )
+
+
+def load_at(model: Model, t) -> jnp.ndarray:
+    """Load value of each surface load at time t: (n_loads,) [kPa] (piecewise linear tables, the same
+    values as `numpy.interp`; `jmpm.boundary.footing.table_at`)."""
+    return table_at(model.load_times, model.load_values, t)
+
+
+@pytree
+class CellFields:
+    """What the cell-centred pressure needs from the particles in one step (`cell_fields`)."""
+
+    active_E: jnp.ndarray  # (n_cells,) bool: cells holding material
+    V_E: jnp.ndarray  # (n_cells,) material volume [m2]
+    p_n: jnp.ndarray  # (n_cells,) volume-weighted mean particle pressure p^n [kPa]
+    G_E: jnp.ndarray  # (n_cells, 4, 2) G_EI [m]
+    pore_E: jnp.ndarray  # (n_cells,) pore volume n V_E [m2] (storage S_E = pore_E / Kf)
+    faces: object  # `jmpm.solvers.pressure.Faces`, the transmissibilities (k / gamma_w) h / distance
+
+
+def cell_fields(params, model, state, sup) -> CellFields:
+    """Cell sums over the pieces of material in each cell (`jmpm.shape`): its volume V_E, pressure,
+    pore volume (the porosity follows the volume, n = 1 - (1 - n0) V0 / V: incompressible grains),
+    material centroid (where its drained surface is, `transmissibilities`) and G_EI; one scatter."""
+    spec = model.spec
+    pp = per_particle(params, model)
+    w = state.vol_p[:, None] * sup.frac  # (n_p, P) volume of each piece
+    porosity_p = mat.current_porosity(pp.porosity, model.vol0_p, state.vol_p)
+    cols = [w[..., None], (w * state.p_p[:, None])[..., None], (w * porosity_p[:, None])[..., None],
+            w[..., None] * sup.centre]
+    if model.layered:  # layers: each cell's permeability is the volume-weighted mean of its material's
+        cols.append((w * pp.k[:, None])[..., None])
+    per_cell = materialise(pieces_to_cells(spec, sup, jnp.concatenate(cols, axis=2)), state.step)
+    V_E, pv_E, pore_E, cx_E, cy_E, *k_sum = parts(per_cell, 1)
+    active_E = V_E > 0
+    safe_V = jnp.where(active_E, V_E, 1.0)
+    p_n = jnp.where(active_E, pv_E / safe_V, 0.0)
+    offset_E = cell_offsets(spec, jnp.stack([cx_E, cy_E], axis=1) / safe_V[:, None], active_E)
+    G_E = V_E[:, None, None] * cell_gradients(spec, offset_E)  # = sum over the pieces of V f grad N (affine)
+    k_E = k_sum[0] / safe_V if model.layered else params.k
+    faces = transmissibilities(spec, active_E, model.drained, k_E / (params.rho_w * model.g), offset_E)
+    return CellFields(active_E=active_E, V_E=V_E, p_n=p_n, G_E=G_E, pore_E=pore_E, faces=faces)
+
+
+def _pressure_and_acceleration(params, model, gamma, state, sup, minv_I, f_I, v_star, pairs=None):
+    """Steps 3-4: cell pressure p^n from the particles (`cell_fields`), the Schur system for
+    p^{n+1}, the nodal force f + G p (the acceleration is M^-1 times it; with rigid footings' `pairs`
+    (`jmpm.boundary.footing.base_pairs`) projected on their constraints, in the system as after it)."""
+    spec, dt = model.spec, model.dt
+    cf = cell_fields(params, model, state, sup)
+    p_n, G_E, active_E = cf.p_n, cf.G_E, cf.active_E
+    # the water's inertia term k/g (<= 1e-6 s against gamma dt ~ 1e-3 s) with the largest permeability
+    # of the scene, so that the system stays symmetric (exact for one material)
+    c = gamma * dt - jnp.max(params.k) / model.g
+    system = PressureSystem(
+        G_E=G_E,
+        minv_I=minv_I,
+        storage_over_dt=cf.pore_E / (params.Kf * dt),
+        faces=cf.faces,
+        active_E=active_E,
+        c=c,
+        pairs=pairs,
+    )
+    accel_f = minv_I * f_I
+    if pairs is not None:
+        a_y, _ = pair_accelerations(spec, pairs, minv_I[:, 1], accel_f[:, 1], pairs["alpha"])
+        accel_f = jnp.stack([accel_f[:, 0], a_y], axis=1)
+    rhs = system.storage_over_dt * p_n - apply_GT(spec, G_E, v_star + c * accel_f)
+    rhs = jnp.where(active_E, rhs, 0.0)
+    p_E, rel_res, converged, iterations = solve_pressure(
+        spec, system, rhs, p_n, model.solver.cg_tol, model.cg_maxiter, state.dp_E, model.solver.preconditioner,
+        model.solver)
+    force_I = f_I + apply_G(spec, G_E, p_E)
+    bits = jnp.where(converged, 0, CG_NOT_CONVERGED) | jnp.where(c > 0, 0, C_NOT_POSITIVE)
+    return p_E, p_E - p_n, force_I, rel_res, bits, iterations
+
+
+def point_weights(params, model, pp, x_p):
+    """(n_p,) vertical weight of each point [kN/m] where it differs from point to point (layers, a
+    water table): buoyant below the water table, the full weight above it and of a dry soil (at the
+    points' current positions); None where the unit weight is uniform (`weight_force` takes it from
+    the nodal mass)."""
+    if model.layered or (model.water and model.water_table is not None):
+        wet = 0.0
+        if model.water:
+            wet = 1.0 if model.water_table is None else (x_p[:, 1] < model.water_table).astype(x_p.dtype)
+        return -model.g * model.vol0_p * (pp.rho - wet * params.rho_w)
+    return None
+
+
+def weight_force(params, model, pp, x_p, sup, m_true) -> jnp.ndarray:
+    """(n_nodes,) vertical nodal weight [kN/m]: buoyant below the water table, the full weight above
+    it and of a dry soil (at the particles' current positions): the point weights (`point_weights`)
+    spread with the support `sup`, or for a uniform unit weight the nodal mass m_true's."""
+    weight_p = point_weights(params, model, pp, x_p)
+    if weight_p is not None:
+        return spread(model.spec, sup, weight_p[:, None])[:, 0]
+    return -(1.0 - params.rho_w / params.rho) * model.g * m_true if model.water else -model.g * m_true
+
+
+def tracer_loads(model, state, t):
+    """The tracers (loads, gauges, sensors) on the grid and the surface loads' force on each at time t:
+    (nodes (n_t, 4), N (n_t, 4), outside (n_t,), force (n_t, 2) [kN/m] or None without loads)."""
+    x_t = model.x0_t + state.u_t
+    cell_t, N_t, _, out_t = locate(model.spec, x_t)
+    force_t = None
+    if model.has_loads:
+        force_t = jnp.sum(load_at(model, t)[:, None, None] * model.load_dir_t, axis=0)
+    return model.cell_nodes[cell_t], N_t, out_t, force_t
+
+
+def cell_mean(spec, sup, weight_p, value_p, norm_p=None):
+    """sum weight value / sum norm (norm: the weight by default) over the material in each cell,
+    taken back to each point with its pieces' fractions: (n_p,) (the averaging of B-bar)."""
+    norm_p = weight_p if norm_p is None else norm_p
+    rows = jnp.stack([norm_p[:, None] * sup.frac, (weight_p * value_p)[:, None] * sup.frac], axis=2)
+    sums = pieces_to_cells(spec, sup, rows)
+    mean_E = jnp.where(sums[:, 0] > 0, sums[:, 1] / jnp.where(sums[:, 0] > 0, sums[:, 0], 1.0), 0.0)
+    return small_sum(sup.frac * cells_at_pieces(spec, sup, mean_E), 1)
+
+
+def cell_averaged_volumetric(spec, sup, vol0_p, grad_p):
+    """B-bar: ``grad_p`` (n_p, 2, 2) with its trace replaced by its mean over the material of the
+    cells the point's pieces lie in (`cell_mean`, weighted by the points' initial volumes V0, the
+    reference configuration's quadrature weights: a point stretched far beyond its domain, which
+    GIMP caps at a cell, does not outweigh its neighbours); the deviatoric part is the point's own.
+    The step also moves the points' deformation gradients and volumes with it, so that a point's
+    volume follows the strain its stress has seen (its own volumetric strain within a cell is
+    otherwise free: a mode without stress, along which points swell and shrink)."""
+    ev = grad_p[:, 0, 0] + grad_p[:, 1, 1]
+    ev_bar = cell_mean(spec, sup, vol0_p, ev)
+    return grad_p + (0.5 * (ev_bar - ev))[:, None, None] * jnp.eye(2, dtype=grad_p.dtype)[None]
+
+
+def cell_averaged_mean_stress(spec, sup, vol0_p, vol_p, sigma_p):
+    """The stress that B-bar's nodal forces are built from, its transpose: ``sigma_p`` (n_p, 4) with
+    its in-plane mean m = (sigma_xx + sigma_yy) / 2 replaced by (V0_p / V_p) x the cells' sum of
+    V m over their sum of V0 (`cell_mean`), the deviator the point's own.  With it the forces are
+    the derivative of the internal work sum_p V_p sigma_p : eps_bar(du) of the B-bar strain
+    (`cell_averaged_volumetric`); forces from the points' own stresses are not, and where the mean
+    stress differs from point to point in a cell (dilatant Mohr-Coulomb flow by a footing edge,
+    apex returns) such a step gains energy and blows up (c-phi Prandtl, measured)."""
+    m = sigma_p[:, 0] + sigma_p[:, 1]
+    m_hat = (vol0_p / vol_p) * cell_mean(spec, sup, vol_p, m, norm_p=vol0_p)
+    return sigma_p + (0.5 * (m_hat - m))[:, None] * jnp.array([1.0, 1.0, 0.0, 0.0], sigma_p.dtype)[None]
+
+
+def step(params: Params, model: Model, state: State) -> State:
+    """Advance one step with the model's integrator (`model.integrator.step`)."""
+    return model.integrator.step(params, model, state)
+
+
+@jax.named_call
+def explicit_step(integrator, params: Params, model: Model, state: State) -> State:
+    """Advance one step of the paper's scheme (`jmpm.integrators.table.ExplicitNewmark`): explicit
+    effective stress at the Newmark predictor, implicit pore pressure (README, "Method and signs").
+
+    Particle-grid transfers are fused: one scatter for the nodal mass and momentum, one for the
+    cell sums (volume, pressure, pore volume, centroid; G_EI follows from the centroid), one for
+    all nodal forces, and one gather for everything the particles read back; cell-node operators
+    are shifted copies on the structured grid.
+
+    Args:
+        params: resolved material parameters (every field an array; see `Params.resolve`).
+        model: the discretised scene.
+        state: the state at t^n.
+
+    Returns:
+        The state at t^{n+1} = t^n + dt.
+    """
+    spec, dt, beta, gamma = model.spec, model.dt, integrator.beta, integrator.gamma
+    law = model.law
+
+    # 1. particles -> grid: mass and momentum on the nodes (and volume, pressure and G on the cells)
+    x_p = model.x0_p + state.u_p
+    sup = support(model.solver.shape_functions, spec, x_p, state.F_p, model.vol0_p, state.vol_p, token=state.step)
+    pp = per_particle(params, model)  # each particle's material values (the same scalars for one material)
+    # scatter outputs go into memory (`materialise`): in reverse mode their cotangents, gathered back
+    # to the points, are then read from memory instead of being recomputed for every gathered element
+    m_true, mv_I, floor_I = materialise(mass_and_momentum(spec, sup, pp.rho * model.vol0_p, state.v_p), state.step)
+    # a node at a moving surface over a sliver of material gets a mass ~ (fill)^2 but a stiffness ~ fill:
+    # its explicit step would be unstable; it takes at least an even share of its cells' mass (equal
+    # to its own mass where the cells are evenly filled, so the interior is untouched)
+    m_I = jnp.maximum(m_true, floor_I)
+    has_mass = m_I > 0
+    safe_m = jnp.where(has_mass, m_I, 1.0)
+    free_I = model.free_I * has_mass[:, None].astype(m_I.dtype)
+    minv_I = free_I / safe_m[:, None]
+    v_I = minv_I * mv_I
+    a_n = free_I * state.a_I
+    if model.has_footings:  # under a rough footing the nearer node of each column is held horizontally
+        w_near, _, _ = driven_rows(model, state.footing_u)
+        hold_x = ((w_near.T @ model.footing_rough) > 0)[:, None] & jnp.array([True, False])[None, :]
+        minv_I = jnp.where(hold_x, 0.0, minv_I)
+        v_I = jnp.where(hold_x, 0.0, v_I)
+        a_n = jnp.where(hold_x, 0.0, a_n)
+
+    # 2. forces with the effective stress at the Newmark predictor (loads and gravity if the scene has them)
+    du_pred = dt * v_I + dt**2 * (0.5 - beta) * a_n
+    # the gathered gradient into memory once: every entry of what follows reads all four of its
+    # entries, each a sum over the point's nodes (`jmpm._fusion`)
+    grad_pred = materialise(interpolate_gradient(spec, sup, materialise(du_pred, state.step)), state.step)
+    if model.solver.anti_locking == "bbar":
+        grad_pred = cell_averaged_volumetric(spec, sup, model.vol0_p, grad_pred)
+    grad_pred = mat.midpoint_gradient(grad_pred)
+    _, sigma_pred = update_particles(law, pp, state.law, state.sigma_p, grad_pred, dt, model.layered)  # trial
+    if model.solver.anti_locking == "bbar":  # the forces of the B-bar strain: its transpose
+        sigma_pred = cell_averaged_mean_stress(spec, sup, model.vol0_p, state.vol_p, sigma_pred)
+    # gravity: buoyant weight below the water table, the full weight above it and of a dry soil; a
+    # weight that differs from point to point (layers, a water table) in the force rows' scatter
+    weight_p = point_weights(params, model, pp, x_p) if model.gravity else None
+    f_I = internal_force(spec, sup, state.vol_p, materialise(sigma_pred, state.step), weight_p)
+    nodes_t, N_t, out_t, force_t = tracer_loads(model, state, (state.step + 1).astype(x_p.dtype) * dt)
+    if model.has_loads:
+        f_I = f_I + scatter_to_nodes(spec.n_nodes, nodes_t, N_t[:, :, None] * force_t[:, None, :])
+    f_I = materialise(f_I, state.step)
+    if model.gravity and weight_p is None:  # a uniform unit weight: the nodal mass's
+        f_I = f_I + weight_force(params, model, pp, x_p, sup, m_true)[:, None] * jnp.array([0.0, 1.0], f_I.dtype)[None, :]
+
+    if model.solver.damping > 0:  # local damping: each force component loses alpha |f| against the motion
+        f_I = f_I - model.solver.damping * jnp.abs(f_I) * jnp.sign(v_I)
+    v_star = v_I + (1 - gamma) * dt * a_n
+    pairs = None
+    if model.has_footings:  # the two nodes of each footing column's base cell, pushed so that the soil at the
+        # base moves with the footing (`jmpm.footing`): a constraint on the accelerations, in the pressure solve too
+        pairs, vf_n, vf_np1 = base_pairs(model, state.step, state.footing_u, m_I, state.footing_v,
+                                         state.footing_reaction)
+        pairs = dict(pairs, alpha=pair_target(spec, pairs, dt, beta, v_I[:, 1], a_n[:, 1]))
+    if model.water and not model.drained_phase:
+        # 3.-4. cell pressure from the particles, momentum + continuity: the Schur pressure system
+        p_E, dp_E, force_I, rel_res, solve_bits, iterations = _pressure_and_acceleration(
+            params, model, gamma, state, sup, minv_I, f_I, v_star, pairs)
+    else:  # dry: no pore water, nothing to solve
+        p_E, dp_E, force_I = state.p_E, state.dp_E, f_I
+        rel_res, solve_bits, iterations = jnp.zeros((), f_I.dtype), 0, jnp.zeros((), jnp.int32)
+    a_I = minv_I * force_I
+    footing_impulse, footing_u = state.footing_impulse, state.footing_u
+    footing_v, footing_reaction = state.footing_v, state.footing_reaction
+    if model.has_footings:  # the footing's push: lambda per column, its force the sum (compression positive)
+        a_y, lam = pair_accelerations(spec, pairs, minv_I[:, 1], a_I[:, 1], pairs["alpha"])
+        a_I = jnp.stack([a_I[:, 0], a_y], axis=1)
+        footing_reaction = -(pairs["w_lo"] @ lam)
+        footing_impulse = footing_impulse + dt * footing_reaction
+        footing_u = state.footing_u + 0.5 * dt * (vf_n + vf_np1)
+        footing_v = vf_np1
+
+    # 5. Newmark update on the grid
+    v_new = v_star + gamma * dt * a_I
+    du_I = dt * v_I + dt**2 * ((0.5 - beta) * a_n + beta * a_I)
+
+    # 6.-7. grid -> particles: one gather of (v^{n+1}, v^n, du) with its gradient
+    vals, grads = materialise(interpolate_with_gradient(
+        spec, sup, materialise(jnp.concatenate([v_new, v_I, du_I], axis=1), state.step)), state.step)
+    # (one split each: its transpose is one concatenation, `jmpm.kernels.fusion.parts`)
+    v_pic, v_old, du_p = jax.lax.split(vals, (2, 2, 2), axis=1)
+    grad_du = jax.lax.split(grads, (4, 2), axis=1)[1]
+    if model.solver.anti_locking == "bbar":  # the points' kinematics follow the strain their stress sees
+        grad_du = cell_averaged_volumetric(spec, sup, model.vol0_p, grad_du)
+    # the increment's gradient on the mid-step configuration (Hughes and Winget): its symmetric part
+    # sums to the logarithmic strain over a path, however large or oscillating
+    grad_mid = mat.midpoint_gradient(grad_du)
+    law_state, sigma_law = update_particles(law, pp, state.law, state.sigma_p, grad_mid, dt, model.layered)
+    spin = jax.vmap(mat.jaumann_rotation)(state.sigma_p, grad_mid)
+    sigma_new = sigma_law + spin  # the objective (Jaumann) rate: rotate the stress with the spin
+    det_F = (1 + grad_du[:, 0, 0]) * (1 + grad_du[:, 1, 1]) - grad_du[:, 0, 1] * grad_du[:, 1, 0]
+    F_p = state.F_p + mat.matmul2(grad_du, state.F_p)
+    v_p = v_pic + model.solver.flip * (state.v_p - v_old)
+    u_p = state.u_p + du_p
+
+    # 8. pressures back to the particles, tracers follow the grid motion
+    if sup.n_pieces == 1:  # a point lies in one cell: it takes that cell's pressure
+        p_p = cells_at_pieces(spec, sup, p_E)[:, 0]
+    else:  # it spans several: it takes their change (resampling the values would diffuse them every step)
+        p_p = state.p_p + small_sum(sup.frac * cells_at_pieces(spec, sup, dp_E), 1)
+    u_t = state.u_t + gather_from_nodes(nodes_t, N_t, du_I)
+
+    status = state.status
+    status |= jnp.where(jnp.isfinite(jnp.sum(u_p) + jnp.sum(p_E)), 0, NAN)  # a NaN or inf anywhere
+    status |= solve_bits  # CG_NOT_CONVERGED, C_NOT_POSITIVE
+    status |= jnp.where(jnp.all(det_F > 0), 0, NEGATIVE_VOLUME)
+    status |= jnp.where(jnp.any(sup.outside) | jnp.any(out_t), LEFT_GRID, 0)
+    return State(
+        u_p=u_p,
+        v_p=v_p,
+        sigma_p=sigma_new,
+        p_p=p_p,
+        vol_p=state.vol_p * det_F,
+        F_p=F_p,
+        a_I=a_I,
+        p_E=p_E,
+        dp_E=dp_E,
+        zeta_E=state.zeta_E,
+        u_t=u_t,
+        footing_impulse=footing_impulse,
+        footing_u=footing_u,
+        footing_v=footing_v,
+        footing_reaction=footing_reaction,
+        newton=state.newton,
+        law=law_state,
+        step=state.step + 1,
+        status=status,
+        max_residual=jnp.maximum(state.max_residual, jnp.where(jnp.isfinite(rel_res), rel_res, jnp.inf)),
+        cg_iterations=state.cg_iterations + iterations,
+        max_cg_iterations=jnp.maximum(state.max_cg_iterations, iterations),
+    )

@@ -1,0 +1,1030 @@
+"""The implicit time integrator: quasi-static u-p consolidation with steps chosen for accuracy.
+
+Each step solves momentum (inertia dropped) and continuity (backward Euler) together for the
+nodal displacement increment du [m] and the cell pressures p^{n+1} [kPa]:
+
+    R_u = sum_p V_p sigma'(du) . grad N_I - f_ext - G p = 0         (free node components)
+    R_p = -(G^T du + S (p - p^n) + dt T p) = 0                       (active cells)
+
+(backward Euler in the continuity; the default is BDF2, second order and L-stable:
+zeta^n - zeta^{n-1} / 3 + (2/3) dt T p = 0 with zeta = G^T du + S (p - p^n) the change of the
+cell's fluid content, backward Euler on the first step)
+
+with the operators of the explicit scheme (`jmpm.pressure`: G_EI, the storage S_E = n V_E / Kf,
+the transmissibilities T = -L of the 5-point Darcy stencil), the effective stress from the
+scene's law (`jmpm.constitutive`) on the mid-step gradient of du with the Jaumann rotation, as in
+the explicit step, and the configuration of the step's start (updated Lagrangian: the grid,
+volumes and G are those of t^n).  For linear elasticity the Jacobian is the symmetric
+quasi-definite ``[[K, -G], [-G^T, -(S + dt T)]]``.  There is no stability limit: dt is chosen for
+accuracy (`ImplicitQuasiStatic.auto_dt_for`).
+
+With ``solver.implicit_dynamics = "newmark"`` (`ImplicitNewmark`) the momentum balance keeps the
+inertia of the skeleton, implicit Newmark on the grid with the scene's beta and gamma:
+
+    R_u = M_I a^{n+1}(du) + (the quasi-static R_u),
+    a^{n+1} = (du - dt v^n - dt^2 (1/2 - beta) a^n) / (beta dt^2),   v^{n+1} = v^n + dt ((1 - gamma) a^n + gamma a^{n+1})
+
+(v^n from the particles' momentum, a^n the nodes' last acceleration, as in the explicit step; the
+particles take v^{n+1} with the scene's FLIP fraction).  beta = 1/4, gamma = 1/2 is the trapezoidal
+rule (no numerical damping); the paper's 0.3025, 0.6 damp the high modes.
+
+Rigid footings under displacement control (`jmpm.RigidFooting(velocity=...)`): each driven node
+component's row is the footing's constraint instead of a force balance, w_I du_I + (1 - w_I) du_J =
+-ds (`jmpm.boundary.footing.driven_constraint`: the increment interpolated at the base is the footing's
+settlement increment, the exact integral of its rate table over the step); the footing pushes at
+its base, w_I lambda on I and (1 - w_I) lambda on J, so J's force balance takes (1 - w_I) / w_I of
+I's (the multiplier eliminated; J's row reads I's forces, one node and one cell further:
+`model_pattern`), and the footing force is the sum of the lambdas, integrated over the step by the
+trapezoid.  Under force control (any footing with ``force=``) each footing's settlement increment ds
+is one more unknown, with the equation reaction = F(t^{n+1}) (ds = its prescribed value for a
+displacement-controlled one): a dense border of the coloured system, J = [[A, B], [C, D]], solved by block elimination with
+A's factors (`bordered_matrix`, `solve_newton`; its columns by forward products, its rows by one
+reverse product each).
+
+Newton's method on (du, p): the Jacobian is assembled exactly by forward-mode AD, one `jax.jvp`
+per colour of a structured-grid colouring (no two unknowns of one colour touch the same residual
+row, so the products are the columns of the sparse Jacobian, compressed; `jacobian_pattern`),
+which gives the consistent tangent of any law (return mappings included).  It is factorised
+directly: a dense LU in JAX on small problems, SuperLU (scipy, through `jax.pure_callback`) on
+larger ones, and kept (lagged) over iterations and steps.  With linear elasticity each Newton step
+is a solve with it (a chord iteration); with plastic laws (`newton_linear_for`) a Newton-Krylov step:
+GMRES on the exact Jacobian's products, one `jax.linearize` per iteration, preconditioned by the
+lagged factors (`krylov_step`).  Measured on strip_footing (elastic, dt = 5 s, 20 steps): 3.6 / 4.1 / 4.5
+GMRES iterations per Newton step at 0.5 / 0.25 / 0.125 m cells (nearly flat with refinement), Newton
+iterations per step 1.8 / 2.1 / 2.05 against the chord's 2.95 / 5.0 / 6.35.  Each Newton step is
+damped by a backtracking line search where the full step would raise the residual (squared, each
+block over its magnitude: `_merit`): at a plastic mechanism (Prandtl's, measured) the full steps of
+the lagged matrix diverge.  Nodes over little material
+move with their neighbours, or are held (`thin_nodes`).
+Gradients of a run go through the implicit function theorem at each converged step:
+the Newton iterations run on constants, then one more Newton correction x = x* - J*^{-1} R(x*)
+with the differentiable residual (zero in value) carries dx*/dtheta = -J*^{-1} dR/dtheta
+(`jax.lax.custom_linear_solve`, whose transpose solve is the transposed factorisation).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jmpm.boundary.footing import driven_constraint, table_at
+from jmpm.discretisation import Model, Params, per_particle
+from jmpm.kernels.fusion import small_sum
+from jmpm.kernels.shape import support
+from jmpm.kernels.transfer import (
+    cells_at_pieces,
+    gather_from_nodes,
+    internal_force,
+    interpolate,
+    interpolate_gradient,
+    mass_and_momentum,
+    scatter_to_nodes,
+)
+from jmpm.laws import kinematics as mat
+from jmpm.laws.base import update_particles
+from jmpm.problem.options import LINEAR_SOLVERS  # noqa: F401  (re-exported: the solver names)
+from jmpm.solvers.pressure import apply_G, apply_GT, apply_laplacian
+
+# The lagged Newton matrix is rebuilt when an iteration reduces the residual by less than this factor:
+# a rebuild costs about 2 chord iterations on small (dense) problems, about 30 on large (SuperLU) ones,
+# where a lagged matrix also contracts less (0.3-0.4 per iteration measured on strip_footing: a few
+# slow modes, while the first iteration gains 40x)
+CONTRACTION = {"dense": 0.03, "sparse": 0.6}
+# Newton-Krylov (newton_linear = "gmres"): each step is solved to a relative tolerance of about the
+# residual itself, so an iteration contracts quadratically while the preconditioner (the lagged matrix)
+# lets GMRES converge within its iterations; it is rebuilt when an iteration contracts by less than this
+KRYLOV_CONTRACTION = 0.25
+
+
+@dataclass(frozen=True)
+class ImplicitQuasiStatic:
+    """Quasi-static implicit u-p steps (module docstring): no stability limit.
+
+    newton_tol: relative residual at which Newton stops (each block against the magnitude of its
+    terms); newton_maxiter: iteration cap (then the NEWTON_NOT_CONVERGED bit); linear_solver:
+    "dense", "sparse" or "auto" (dense up to `dense_max` unknowns); steps_per_consolidation_time:
+    what dt = "auto" takes (`auto_dt_for`); newton_linear: "direct" (chord steps with the lagged
+    matrix), "gmres" (Newton-Krylov, `krylov_step`, at most `gmres_restart` iterations a step) or
+    "auto" (`newton_linear_for`)."""
+
+    newton_tol: float = 1e-8
+    newton_maxiter: int = 30
+    linear_solver: str = "auto"
+    dense_max: int = 250
+    steps_per_consolidation_time: float = 200.0
+    newton_linear: str = "auto"
+    gmres_restart: int = 20
+
+    implicit = True
+    dynamic = False  # inertia dropped (`ImplicitNewmark` keeps it)
+
+    def step(self, params, model, state):
+        return implicit_step(self, params, model, state)
+
+    def critical_dt(self, *args, **kwargs) -> float:
+        return math.inf
+
+    def auto_dt_for(self, scene) -> tuple[float, int, float]:
+        """(dt, steps per output interval, t_c) for dt = "auto": t_c = H^2 / c_v, H the height of the
+        bodies and c_v = k M / gamma_w the largest consolidation coefficient of the scene's
+        materials (M the constrained modulus); dt the largest step <= t_c /
+        `steps_per_consolidation_time` that divides the output interval (at most the interval).
+        A dry scene takes one step per output interval (quasi-static; `ImplicitNewmark` resolves its
+        first mode)."""
+        interval = scene.output_interval
+        ys = np.concatenate([np.asarray(b.vertices if hasattr(b, "vertices") else
+                                        [(b.x0, b.y0), (b.x1, b.y1)])[:, 1] for b in scene.bodies])
+        height = float(np.ptp(ys)) or scene.grid.cell_size
+        cv = max(m.k * m.constrained_modulus / (m.rho_w * scene.g) for m in scene.materials)
+        t_c = height**2 / cv if cv > 0 and scene.water else math.inf
+        target = t_c / self.steps_per_consolidation_time
+        target = min(target, self._dynamic_dt(scene, height))
+        n = max(1, math.ceil(interval / target - 1e-9)) if math.isfinite(target) else 1
+        return interval / n, n, t_c
+
+    def _dynamic_dt(self, scene, height) -> float:
+        return math.inf
+
+    def step_schedule(self, scene) -> np.ndarray | None:
+        """The graded steps of `SolverOptions.dt_growth` > 1: (n_intervals, S) step sizes [s], each
+        output interval's steps then zeros (steps that do nothing), S the most any interval takes; None
+        for uniform steps.  After t = 0 and after every kink of a surface load's history (or of a footing's rate) the step
+        restarts at dt_first = h^2 / (10 c_v) (a tenth of the time water takes to drain one cell; at
+        most dt_max) and grows by the factor `dt_growth` per step up to dt_max (the uniform step:
+        `scene.time_step`); steps end on the output times and the kinks.  A step grows from the
+        one before it, so neighbouring steps differ by at most 1.5 x growth (variable-step BDF2 is
+        zero-stable below 2.4)."""
+        growth = scene.solver.dt_growth
+        if growth <= 1.0:
+            return None
+        dt_max = float(scene.time_step)
+        cv = max(m.k * m.constrained_modulus / (m.rho_w * scene.g) for m in scene.materials) if scene.water else 0.0
+        dt_first = min(scene.grid.cell_size**2 / (10 * cv), dt_max) if cv > 0 else dt_max
+        interval, n_int = scene.output_interval, scene.n_intervals
+        kinks = set()
+        for tab in [ld.q.table() for ld in scene.loads] + [ft.program.table() for ft in scene.footings]:
+            t, v = np.asarray(tab.times, float), np.asarray(tab.values, float)
+            slopes = np.diff(v) / np.maximum(np.diff(t), 1e-300) if len(t) > 1 else np.zeros(0)
+            slopes = np.concatenate([slopes, [0.0]])  # held after the last point
+            kinks.update(float(t[i]) for i in range(len(t)) if i == 0 or slopes[i] != slopes[i - 1])
+        ends = sorted(set(np.round(interval * np.arange(1, n_int + 1), 12)) | {k for k in kinks if 0 < k < n_int * interval})
+        steps = [[] for _ in range(n_int)]
+        t, dt, k_end = 0.0, dt_first, 0
+        tol = 1e-9 * interval
+        while k_end < len(ends):
+            end = ends[k_end]
+            step = end - t if end - t <= 1.5 * dt + tol else dt
+            t_new = end if step == end - t else t + step
+            steps[min(int((t_new - tol) // interval), n_int - 1)].append(t_new - t)
+            if t_new == end:
+                k_end += 1
+                restart = any(abs(end - kink) <= tol for kink in kinks)
+            else:
+                restart = False
+            dt = dt_first if restart else min(growth * (t_new - t), dt_max)
+            t = t_new
+        width = max(len(s) for s in steps)
+        return np.array([s + [0.0] * (width - len(s)) for s in steps])
+
+
+@dataclass(frozen=True)
+class ImplicitNewmark(ImplicitQuasiStatic):
+    """Implicit u-p steps with the skeleton's inertia: implicit Newmark (module docstring), for dynamic
+    problems with steps beyond the explicit stability limit.  dt = "auto" also resolves the first
+    vertical mode of the bodies' height H in the drained skeleton, T_1 = 4 H / sqrt(M / rho), with
+    `STEPS_PER_PERIOD` steps."""
+
+    beta: float = 0.3025
+    gamma: float = 0.6
+
+    dynamic = True
+
+    def _dynamic_dt(self, scene, height) -> float:
+        c = max(math.sqrt(m.constrained_modulus / m.rho) for m in scene.materials)
+        return 4 * height / c / STEPS_PER_PERIOD
+
+
+STEPS_PER_PERIOD = 40  # implicit Newmark's dt = "auto": steps per period of the first vertical mode
+
+
+# ----------------------------------------------------------------------------------------------
+# The sparsity of the Jacobian and its colouring
+# ----------------------------------------------------------------------------------------------
+
+
+def initial_newton(model, dtype) -> dict:
+    """`State.newton` before the first implicit step: no Newton matrix yet (``ready`` False), zero
+    increments; shaped like the step's (`newton_matrix` plus ``du``)."""
+    spec = model.spec
+    seeds, _, _ = model_pattern(model)
+    n = seeds.shape[1]
+    kind = _solver_kind(model.integrator, n)
+    out = {"vals": jnp.zeros(seeds.shape, dtype)} if kind == "sparse" else {
+        "lu": jnp.zeros((n, n), dtype), "perm": jnp.arange(n, dtype=jnp.int32)}
+    n_structure = 4 * spec.n_nodes + (spec.n_cells if _has_pressure(model) else 0)
+    if model.footing_unknowns:  # the border of the footings' unknowns (`bordered_matrix`)
+        n_f = model.footing_w.shape[0]
+        out.update(B=jnp.zeros((n, n_f), dtype), C=jnp.zeros((n_f, n), dtype), D=jnp.zeros((n_f, n_f), dtype),
+                   Y=jnp.zeros((n, n_f), dtype), S=jnp.zeros((n_f, n_f), dtype))
+        out["ds"] = jnp.zeros((n_f,), dtype)
+    return dict(out, ready=jnp.asarray(False), du=jnp.zeros((2 * spec.n_nodes,), dtype),
+                structure=jnp.zeros((n_structure,), jnp.bool_), dt_prev=jnp.zeros((), dtype))
+
+
+def newton_linear_for(integrator, law) -> str:
+    """How the Newton steps are solved: the integrator's `newton_linear`; "auto": "direct" where every
+    material is linear elastic (the lagged matrix is then nearly exact and its solves are the cheaper,
+    strip_footing at 0.25 m cells: 5.5 s against 6.8 s), "gmres" for any other law (a plastic mechanism's
+    lagged matrix contracts little: c-phi Prandtl at h = B/10 in 32 steps, 4.4 Newton iterations a step
+    against 11.3, 50 s against 86 s)."""
+    from jmpm.laws.base import LinearElastic, MixedLaw
+
+    if integrator.newton_linear != "auto":
+        return integrator.newton_linear
+    laws = law.laws if isinstance(law, MixedLaw) else (law,)
+    return "direct" if all(isinstance(m, LinearElastic) for m in laws) else "gmres"
+
+
+def _solver_kind(integrator, n_unknowns: int) -> str:
+    kind = integrator.linear_solver
+    if kind == "auto":
+        kind = "dense" if n_unknowns <= integrator.dense_max else "sparse"
+    return kind
+
+
+def node_reach(shape_functions: str, anti_locking: str, footings: bool = False) -> int:
+    """How many nodes apart (per axis) two nodes can be and still share a residual row: one
+    particle's nodes span 2 ("linear") or 3 ("gimp") per axis; B-bar couples the particles of a
+    cell, which adds one more with GIMP for each of its two averages, the strain's and the force's (with
+    "linear" all of a cell's points have the same nodes)."""
+    extra = 1 if footings else 0  # a footing column's free node's row also reads the driven node's forces
+    if shape_functions == "linear":
+        return 1 + extra
+    return (4 if anti_locking == "bbar" else 2) + extra  # B-bar averages twice: the strain, and (transposed) the forces
+
+
+def _axis_columns(ref, colour, period, n, reach):
+    """Per row (its position `ref` along one axis), the index of colour `colour` within `reach` of it,
+    for items coloured index % period (period = min(2 reach + 1, n)), and whether it exists."""
+    if period == n:
+        col = np.full_like(ref, colour)
+    else:
+        col = ref + (colour - ref + reach) % period - reach
+    return np.clip(col, 0, n - 1), (col >= 0) & (col < n)
+
+
+def model_pattern(model):
+    """`jacobian_pattern` of a model: its node reach (`node_reach`), with footings one cell further for
+    the cell pressures too (the free node of a footing column reads the driven node's pressure forces,
+    from the cells around it), and the pressure columns where it has them."""
+    footings = model.has_footings
+    return jacobian_pattern(model.spec.nx, model.spec.ny,
+                            node_reach(model.solver.shape_functions, model.solver.anti_locking, footings),
+                            _has_pressure(model), 2 if footings else 1)
+
+
+@lru_cache(maxsize=32)
+def jacobian_pattern(nx: int, ny: int, reach: int, with_pressure: bool, cell_reach: int = 1):
+    """The colouring of the unknowns x = (du_I (node-major, x and y), p_E) of an nx x ny grid and the
+    column of each compressed entry; a node's row reaches nodes `reach` apart and cells `cell_reach`
+    apart (1: the four cells around it and the 5-point stencil of a cell's row).
+
+    Returns (numpy): seeds (n_seeds, n) 0/1 colour vectors; cols (n_seeds, n) int, the unknown whose
+    column seed k carries in row r; valid (n_seeds, n) bool (False: no unknown of that colour can
+    touch row r; the product is zero there)."""
+    n_nodes, n_cells = (nx + 1) * (ny + 1), nx * ny
+    n = 2 * n_nodes + (n_cells if with_pressure else 0)
+    jn, iN = np.divmod(np.arange(n_nodes), nx + 1)
+    jc, ic = np.divmod(np.arange(n_cells), nx)
+    # each row's position (node or cell indices) and kind
+    row_i = np.concatenate([np.repeat(iN, 2)] + ([ic] if with_pressure else []))
+    row_j = np.concatenate([np.repeat(jn, 2)] + ([jc] if with_pressure else []))
+    period = 2 * reach + 1
+    px, py = min(period, nx + 1), min(period, ny + 1)
+    qx, qy = min(2 * cell_reach + 1, nx), min(2 * cell_reach + 1, ny)  # cells
+    seeds, cols, valid = [], [], []
+    for cj in range(py):
+        for ci in range(px):
+            for comp in range(2):
+                s = np.zeros(n)
+                s[2 * (jn * (nx + 1) + iN)[(iN % px == ci) & (jn % py == cj)] + comp] = 1
+                ci_col, ok_i = _axis_columns(row_i, ci, px, nx + 1, reach)
+                cj_col, ok_j = _axis_columns(row_j, cj, py, ny + 1, reach)
+                seeds.append(s)
+                cols.append(2 * (cj_col * (nx + 1) + ci_col) + comp)
+                valid.append(ok_i & ok_j)
+    if with_pressure:
+        for cj in range(qy):
+            for ci in range(qx):
+                s = np.zeros(n)
+                s[2 * n_nodes + (jc * nx + ic)[(ic % qx == ci) & (jc % qy == cj)]] = 1
+                ci_col, ok_i = _axis_columns(row_i, ci, qx, nx, cell_reach)
+                cj_col, ok_j = _axis_columns(row_j, cj, qy, ny, cell_reach)
+                seeds.append(s)
+                cols.append(2 * n_nodes + cj_col * nx + ci_col)
+                valid.append(ok_i & ok_j)
+    return np.stack(seeds), np.stack(cols), np.stack(valid)
+
+
+# ----------------------------------------------------------------------------------------------
+# Linear solves with the compressed Jacobian
+# ----------------------------------------------------------------------------------------------
+
+
+class _HostFactorisations:
+    """SuperLU factorisations of recent Jacobians, keyed by their values (host side).
+
+    A Jacobian is factorised once and then serves every solve with it, within the step and in the
+    steps after (the lagged Newton matrix of `implicit_step`), the transposed solves of the
+    reverse pass included.  The key is a digest of the values."""
+
+    def __init__(self, size: int = 4):
+        self.size, self.entries = size, {}
+
+    def solve(self, vals, b, cols, transpose):
+        import hashlib
+
+        import scipy.sparse as sp
+        from scipy.sparse.linalg import splu
+
+        vals = np.asarray(vals, np.float64)
+        # a digest of every 7th value: a false match could only slow the Newton iteration down (every
+        # iterate's true residual is checked), never change its answer
+        key = (hashlib.blake2b(np.ascontiguousarray(vals.ravel()[::7]).tobytes(), digest_size=16).digest(),
+               cols.shape)
+        lu = self.entries.get(key)
+        if lu is None:
+            n = vals.shape[1]
+            rows = np.broadcast_to(np.arange(n)[None, :], cols.shape)
+            keep = vals != 0
+            A = sp.csc_matrix((vals[keep], (rows[keep], cols[keep])), shape=(n, n))
+            lu = _factorise(A, splu)
+            if len(self.entries) >= self.size:
+                self.entries.pop(next(iter(self.entries)))
+            self.entries[key] = lu
+        if lu is False:
+            return np.full(b.shape, np.nan)
+        return lu.solve(np.asarray(b, np.float64), trans="T" if transpose else "N")
+
+
+def _factorise(A, splu):
+    """SuperLU factors of A, first in its symmetric mode (a minimum-degree ordering of A + A^T, pivots
+    on the diagonal): the Jacobian's pattern is symmetric and its matrix nearly so (quasi-definite for
+    linear elasticity), and the symmetric ordering fills less (measured on `strip_footing` at 0.25 m
+    cells, 10 084 unknowns: 3.0 M against 5.5 M entries, 127 ms against 395 ms).  Where those pivots fail
+    (a backward error above 1e-10 on a random right-hand side) the default partial pivoting is used;
+    False where A is singular."""
+    try:
+        lu = splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
+        b = np.random.default_rng(0).standard_normal(A.shape[0])
+        x = lu.solve(b)
+        scale = abs(A).max() * np.abs(x).max() + np.abs(b).max()
+        if np.all(np.isfinite(x)) and np.abs(A @ x - b).max() <= 1e-10 * scale:
+            return lu
+    except RuntimeError:
+        pass
+    try:
+        return splu(A)
+    except RuntimeError:  # exactly singular: NaN, reported as such by the step
+        return False
+
+
+_FACTORISATIONS = _HostFactorisations()
+
+
+def newton_matrix(vals, cols, valid, kind: str) -> dict:
+    """The Newton matrix from compressed Jacobian values (n_seeds, n) (pattern of `jacobian_pattern`),
+    ready for solves: "dense": its LU factors in JAX ({"lu": (n, n), "perm": (n,)}, P J = L U);
+    "sparse": the values ({"vals"}), factorised by SuperLU on the host when first used (cached)."""
+    vals = jnp.where(valid, vals, 0.0)
+    if kind == "sparse":
+        return {"vals": vals}
+    n = vals.shape[1]
+    rows = np.broadcast_to(np.arange(n)[None, :], cols.shape)
+    A = jnp.zeros((n, n), vals.dtype).at[rows.ravel(), cols.ravel()].add(vals.ravel())
+    lu, _, perm = jax.lax.linalg.lu(A)
+    return {"lu": lu, "perm": perm}
+
+
+def newton_solve(matrix: dict, cols, b, transpose: bool = False):
+    """J^{-1} b (or J^{-T} b) with a `newton_matrix`."""
+    tri = jax.lax.linalg.triangular_solve
+    if "lu" in matrix:
+        lu, perm = matrix["lu"], matrix["perm"]
+        if not transpose:  # L U x = b[perm]
+            y = tri(lu, b[perm][:, None], left_side=True, lower=True, unit_diagonal=True)
+            return tri(lu, y, left_side=True, lower=False)[:, 0]
+        z = tri(lu, b[:, None], left_side=True, lower=False, transpose_a=True)  # U^T z = b
+        w = tri(lu, z, left_side=True, lower=True, unit_diagonal=True, transpose_a=True)[:, 0]  # L^T w = z
+        return jnp.zeros_like(b).at[perm].set(w)
+
+    def host(v, rhs):
+        return _FACTORISATIONS.solve(v, rhs, cols, transpose).astype(rhs.dtype)
+
+    return jax.pure_callback(host, jax.ShapeDtypeStruct(b.shape, b.dtype), matrix["vals"], b,
+                             vmap_method="sequential")
+
+
+def bordered_matrix(fac, cols, B, C, D) -> dict:
+    """The Newton matrix of the system bordered by the footings' settlement increments (force control):
+    J = [[A, B], [C, D]], A the coloured Jacobian (factorised: `fac`), B (n, n_f) the columns of the
+    increments, C (n_f, n) and D (n_f, n_f) the rows of the footings' force balances.  Kept with A's
+    factors: Y = A^-1 B and the Schur complement S = D - C Y."""
+    Y = jnp.stack([newton_solve(fac, cols, B[:, k]) for k in range(B.shape[1])], axis=1)
+    return dict(fac, B=B, C=C, D=D, Y=Y, S=D - C @ Y)
+
+
+def _small_solve(A, b):
+    """A^-1 b for a small dense A (the border's Schur complement): LU by lax (jnp.linalg.solve is a
+    custom linear solve itself, which does not nest inside the implicit function theorem's)."""
+    lu, _, perm = jax.lax.linalg.lu(A)
+    tri = jax.lax.linalg.triangular_solve
+    y = tri(lu, b[perm][:, None], left_side=True, lower=True, unit_diagonal=True)
+    return tri(lu, y, left_side=True, lower=False)[:, 0]
+
+
+def solve_newton(fac, cols, b, transpose: bool = False):
+    """J^{-1} b (or J^{-T} b) with a `newton_matrix`, bordered (`bordered_matrix`) where it has a border:
+    block elimination, x_f = S^-1 (b_f - C A^-1 b_a), x_a = A^-1 b_a - Y x_f (transposed: the same with
+    A^T, C^T for B, B^T for C; A^-T C^T solved here)."""
+    if "S" not in fac:
+        return newton_solve(fac, cols, b, transpose)
+    n_f = fac["S"].shape[0]
+    b_a, b_f = b[:-n_f], b[-n_f:]
+    y = newton_solve(fac, cols, b_a, transpose)
+    if not transpose:
+        x_f = _small_solve(fac["S"], b_f - fac["C"] @ y)
+        return jnp.concatenate([y - fac["Y"] @ x_f, x_f])
+    Z = jnp.stack([newton_solve(fac, cols, fac["C"][k], True) for k in range(n_f)], axis=1)
+    x_f = _small_solve(fac["D"].T - fac["B"].T @ Z, b_f - fac["B"].T @ y)
+    return jnp.concatenate([y - Z @ x_f, x_f])
+
+
+def krylov_step(linear, precondition, R, keep, n_blocks, rtol, restart: int):
+    """The Newton step dx with J dx = R by GMRES (`jax.scipy.sparse.linalg.gmres`, left-preconditioned,
+    one cycle of at most `restart` iterations, each checked), J by its products (`linear`: the
+    linearised residual, `jax.linearize`), started from the chord step M R (M = `precondition`, the
+    lagged Newton matrix's solve: exact where the matrix is current, when GMRES has nothing to do).
+
+    The unknowns are scaled by the chord step's magnitude in each block (`n_blocks`: `_block_slices`,
+    du, p and the footings' increments), so that the displacements [m] and pressures [kPa] weigh
+    alike in the preconditioned residual GMRES minimises.  `keep` (0 on the fixed unknowns, whose
+    rows are the identity): the preconditioner there is the identity.  rtol: the relative tolerance
+    on the preconditioned residual (the forcing term of the inexact Newton iteration)."""
+    from jax.scipy.sparse.linalg import gmres
+
+    def apply_m(r):
+        return keep * precondition(r) + (1 - keep) * r
+
+    chord = apply_m(R)
+    tiny = jnp.finfo(R.dtype).tiny
+    scale = jnp.concatenate([jnp.full((b - a,), jnp.maximum(jnp.max(jnp.abs(chord[a:b])), tiny), R.dtype)
+                             for a, b, _ in n_blocks])
+    y, _ = gmres(lambda y: linear(scale * y), R, x0=chord / scale, tol=rtol, atol=0.0, restart=restart, maxiter=1,
+                 M=lambda r: apply_m(r) / scale, solve_method="incremental")
+    return scale * y
+
+
+def refined_solve(matvec, precondition, b, tol, maxiter):
+    """Solve A y = b (A by `matvec`) by iterative refinement preconditioned with an approximate
+    inverse: y += M (b - A y) until ||b - A y|| <= tol ||b|| (at most `maxiter` corrections)."""
+    b_norm = jnp.max(jnp.abs(b))
+
+    def cond(c):
+        _, r, k = c
+        return (jnp.max(jnp.abs(r)) > tol * b_norm) & (k < maxiter)
+
+    def body(c):
+        y, r, k = c
+        y = y + precondition(r)
+        return y, b - matvec(y), k + 1
+
+    y, _, _ = jax.lax.while_loop(cond, body, (jnp.zeros_like(b), b, jnp.zeros((), jnp.int32)))
+    return y
+
+
+# ----------------------------------------------------------------------------------------------
+# The step
+# ----------------------------------------------------------------------------------------------
+
+
+def _setup(params: Params, model: Model, state):
+    """What is constant within a step: the support at t^n, the external forces at t^{n+1}, the cell
+    operators, the free components."""
+    from jmpm.integrators.explicit import cell_fields, tracer_loads, weight_force
+
+    spec = model.spec
+    dt, t_next = step_time(model, state)
+    x_p = model.x0_p + state.u_p
+    sup = support(model.solver.shape_functions, spec, x_p, state.F_p, model.vol0_p, state.vol_p)
+    pp = per_particle(params, model)
+    m_true, mv_I, floor_I = mass_and_momentum(spec, sup, pp.rho * model.vol0_p, state.v_p)
+    # nodes over little material (`thin_nodes`): held, or moving with their neighbours
+    free_I, extend = thin_nodes(spec, model.free_I, m_true, floor_I / (jnp.max(pp.rho) * spec.h**2))
+    drive = None
+    if model.has_footings:  # the footings' driven components: constraints on du, not force balances
+        drive = driven_constraint(model, state.footing_u, t_next - dt, dt)
+        free_I = jnp.where(drive["mask"] > 0, 0.0, free_I)
+        extend = dict(extend, mask=jnp.where(drive["mask"] > 0, 0.0, extend["mask"]))
+    nodes_t, N_t, out_t, force_t = tracer_loads(model, state, t_next)
+    f_ext = jnp.zeros((spec.n_nodes, 2), x_p.dtype)
+    if model.has_loads:
+        f_ext = scatter_to_nodes(spec.n_nodes, nodes_t, N_t[:, :, None] * force_t[:, None, :])
+    if model.gravity:
+        weight_I = weight_force(params, model, pp, x_p, sup, m_true)
+        f_ext = f_ext + weight_I[:, None] * jnp.array([0.0, 1.0], x_p.dtype)[None, :]
+    cf = cell_fields(params, model, state, sup) if _has_pressure(model) else None
+    out = dict(sup=sup, pp=pp, free_I=free_I, f_ext=f_ext, cf=cf, nodes_t=nodes_t, N_t=N_t, out_t=out_t, dt=dt, t_next=t_next,
+               bdf2=_bdf2_weights(model, state, dt), drive=drive, extend=extend,
+               # the constraint rows in force units: a stiffness of the scene's stiffest material
+               row_stiffness=jax.lax.stop_gradient(jnp.max(pp.E / (1 - pp.nu**2))),
+               # (what the residual reads of the model: `newton`, a custom_jvp function, must not close
+               # over traced values, and under jit the model's arrays are)
+               vol0_p=model.vol0_p)
+    if model.footing_unknowns:
+        out.update(footing_F=table_at(model.footing_times, model.footing_values, t_next),
+                   footing_ctrl=model.footing_force_control)
+    if cf is not None and model.jump_coefficient > 0:
+        out["jump_faces"] = pressure_jump_faces(spec, _solved_cells(spec, cf))
+    if model.integrator.dynamic:  # the grid's mass, velocity (from the momentum) and last acceleration
+        held = free_I > 0
+        v_I = jnp.where(held, mv_I / jnp.where(m_true > 0, m_true, 1.0)[:, None], 0.0)
+        out.update(m_I=m_true, v_I=v_I, a_n=jnp.where(held, state.a_I, 0.0))
+    return out
+
+
+def step_time(model, state):
+    """(dt, t^{n+1}) of the step from `state` [s]: uniform, or the graded schedule's (`Model.dt_steps`)."""
+    dtype = state.u_p.dtype
+    if model.graded:
+        return model.dt_steps[state.step], model.t_steps[state.step]
+    return jnp.asarray(model.dt, dtype), (state.step + 1).astype(dtype) * model.dt
+
+
+def _bdf2_weights(model, state, dt):
+    """(w_flow, w_prev) of the continuity ``zeta^{n+1} - w_prev zeta^n + w_flow dt T p = 0``: variable-step
+    BDF2 with omega = dt / dt_prev, w_flow = (1 + omega) / (1 + 2 omega), w_prev = omega^2 / (1 + 2 omega)
+    (2/3 and 1/3 for uniform steps); backward Euler (1, 0) on the first step and with
+    implicit_scheme = "euler"."""
+    one, zero = jnp.ones((), dt.dtype), jnp.zeros((), dt.dtype)
+    if model.solver.implicit_scheme != "bdf2":
+        return one, zero
+    dt_prev = state.newton["dt_prev"]
+    first = dt_prev <= 0
+    omega = dt / jnp.where(first, 1.0, dt_prev)
+    return (jnp.where(first, one, (1 + omega) / (1 + 2 * omega)),
+            jnp.where(first, zero, omega**2 / (1 + 2 * omega)))
+
+
+def pressure_jump_faces(spec, solved_E):
+    """The faces between two solved cells, weight 1 (no sinks): with them `apply_laplacian` is minus
+    the sum of the pressure jumps over a cell's faces.  The continuity of the implicit step adds
+    ``c_j sum_faces (dp_E - dp_F)``, c_j = `SolverOptions.pressure_jump` h^2 / M (M the softest
+    material's drained constrained modulus; `Model.jump_coefficient`; with Newmark over
+    1 + rho h^2 / (beta M dt^2), `jmpm.discretisation._jump_coefficients`): zero on a smooth field to
+    O(h^2), it lifts the Q1-P0 checkerboard mode (its Schur eigenvalue ~ 0 without it, ~ 8 c_j with
+    it, against ~ h^2 / M of the smooth modes)."""
+    from jmpm.solvers.pressure import Faces, transmissibilities
+
+    faces = transmissibilities(spec, solved_E, (False,) * 4, 1.0)
+    return Faces(couple=faces.couple, sink=jnp.zeros_like(faces.sink))
+
+
+def _newmark_acceleration(integrator, dt, setup, du):
+    """a^{n+1} of the Newmark displacement update for the increment du (n_nodes, 2)."""
+    beta = integrator.beta
+    return (du - dt * setup["v_I"] - dt**2 * (0.5 - beta) * setup["a_n"]) / (beta * dt**2)
+
+
+def _zero_tangent(v):
+    """A zero tangent for a primal output that is not differentiated (float0 for integers and bools)."""
+    v = jnp.asarray(v)
+    if jnp.issubdtype(v.dtype, jnp.inexact):
+        return jnp.zeros_like(v)
+    return np.zeros(v.shape, dtype=jax.dtypes.float0)
+
+
+def _has_pressure(model) -> bool:
+    return model.water and not model.drained_phase
+
+
+NODE_SLIVER = 1e-3  # nodes over less material than this fraction of a full node's are held in the implicit step
+NODE_THIN = 5e-2  # ... and below this they move with their neighbours (`thin_nodes`)
+SLIVER = 1e-3  # cells holding less material than this fraction of a cell take p = 0 in the implicit step
+
+
+def _solved_cells(spec, cf):
+    """The cells whose continuity the implicit step solves: those with at least `SLIVER` of a cell of
+    material.  A sliver (a surface point's domain reaching a cell above by a hair) sits at the drained
+    surface, where p ~ 0, and its tiny coefficients change by their own size from step to step: it
+    would make the lagged Newton matrix useless."""
+    return cf.active_E & (cf.V_E > SLIVER * spec.h**2)
+
+
+def _structure(spec, setup):
+    """Which rows are which equations: the free node components, the thin nodes' and the solved cells."""
+    rows = [setup["free_I"].reshape(-1) > 0, setup["extend"]["mask"].reshape(-1) > 0]
+    if setup["cf"] is not None:
+        rows.append(_solved_cells(spec, setup["cf"]))
+    return jnp.concatenate(rows)
+
+
+def thin_nodes(spec, free_I, m_true, fill):
+    """The implicit step's treatment of nodes over little material, by their fill (the even share of
+    their cells' material over a full node's): below `NODE_SLIVER` (0.1%) a node is held (du = 0);
+    below `NODE_THIN` (5%) it moves with the mean of its axis neighbours of at least that fill (its
+    row du_I - mean du_J = 0 replaces its force balance; held where it has none).  Such a node's
+    stiffness ~ fill^2 against forces ~ fill leaves its motion undetermined: measured on Prandtl's
+    strip at h = B/10, a heaving surface node beside the footing let two points swell and collapse
+    by 10-30% in one step, and the run failed after it; held instead of following, thin nodes at
+    bank_load's sloping surface cut its crest settlement by a quarter (the gauges read them).
+
+    Returns (free_I (n_nodes, 2) the components with a force balance, {"mask": (n_nodes, 2) the
+    following components, "nodes": (n_nodes, 4) int32 the neighbours, "w": (n_nodes, 4) their
+    weights})."""
+    nx, ny = spec.nx, spec.ny
+    stride = nx + 1
+    node = jnp.arange(spec.n_nodes, dtype=jnp.int32)
+    i, j = node % stride, node // stride
+    nbrs = jnp.stack([node - 1, node + 1, node - stride, node + stride], axis=1)
+    inside = jnp.stack([i > 0, i < nx, j > 0, j < ny], axis=1)
+    nbrs = jnp.where(inside, nbrs, node[:, None])
+    has = (m_true > 0) & (fill > NODE_SLIVER)
+    thick = has & (fill >= NODE_THIN)
+    ok = (inside & thick[nbrs]).astype(free_I.dtype)
+    n_ok = jnp.sum(ok, axis=1)
+    follow = has & ~thick & (n_ok > 0)
+    free = free_I * thick[:, None].astype(free_I.dtype)
+    return free, {"mask": free_I * follow[:, None].astype(free_I.dtype), "nodes": nbrs,
+                  "w": ok / jnp.maximum(n_ok, 1.0)[:, None]}
+
+
+def _residual(params, model, state, setup, x):
+    """R(x) (module docstring) and what the particles take from the solution."""
+    from jmpm.integrators.explicit import cell_averaged_mean_stress, cell_averaged_volumetric
+
+    spec, dt = model.spec, setup["dt"]
+    sup, cf = setup["sup"], setup["cf"]
+    n2 = 2 * spec.n_nodes
+    du = x[:n2].reshape(spec.n_nodes, 2)
+    n_main = _n_main(model)
+    grad = interpolate_gradient(spec, sup, du)
+    bbar = model.solver.anti_locking == "bbar"
+    if bbar:  # B-bar as in the explicit step: the strain, the points' kinematics and, transposed, the forces
+        grad = cell_averaged_volumetric(spec, sup, setup["vol0_p"], grad)
+    grad_mid = mat.midpoint_gradient(grad)
+    law_state, sigma_law = update_particles(model.law, setup["pp"], state.law, state.sigma_p, grad_mid, dt,
+                                            model.layered)
+    sigma_new = sigma_law + jax.vmap(mat.jaumann_rotation)(state.sigma_p, grad_mid)
+    sigma_force = cell_averaged_mean_stress(spec, sup, setup["vol0_p"], state.vol_p, sigma_new) if bbar else sigma_new
+    f_int = internal_force(spec, sup, state.vol_p, sigma_force)
+    force = f_int + setup["f_ext"]
+    scale_u = jnp.maximum(jnp.max(jnp.abs(f_int)), jnp.max(jnp.abs(setup["f_ext"])))
+    if model.integrator.dynamic:  # Newmark: the inertia M a^{n+1} balances the forces
+        inertia = setup["m_I"][:, None] * _newmark_acceleration(model.integrator, dt, setup, du)
+        force = force - inertia
+        scale_u = jnp.maximum(scale_u, jnp.max(jnp.abs(inertia)))
+    k_row = setup["row_stiffness"]
+    ext = setup["extend"]  # a thin node moves with its neighbours (`thin_nodes`)
+    held = jnp.where(ext["mask"] > 0, k_row * (du - jnp.sum(ext["w"][:, :, None] * du[ext["nodes"]], axis=1)), du)
+    drive = setup["drive"]
+    if drive is not None:  # a footing's driven components: w du_I + (1 - w) du_J = target (`driven_constraint`)
+        target = drive["target_I"]
+        if model.footing_unknowns:  # the increments are unknowns: the last n_f of x
+            ds = x[n_main:]
+            target = jnp.stack([jnp.zeros_like(target[:, 0]), -(drive["w"].T @ ds)], axis=1)
+        gap = drive["weight_I"][:, None] * du + (1 - drive["weight_I"][:, None]) * du[drive["other_I"]] - target
+        held = jnp.where(drive["mask"] > 0, k_row * gap, held)
+        scale_u = jnp.maximum(scale_u, k_row * jnp.max(jnp.abs(drive["target_I"])))
+    if cf is not None:
+        p = x[n2:n_main]
+        Gp = apply_G(spec, cf.G_E, p)
+        force = force + Gp
+        scale_u = jnp.maximum(scale_u, jnp.max(jnp.abs(Gp)))
+    balance_u = force
+    if drive is not None:  # the footing's push at its base, lambda per column, spread over the base cell's two
+        # nodes as the base's interpolation weights (w lambda, (1 - w) lambda): the driven node's row holds the
+        # constraint and gives w lambda = -force_d; the other node's balance takes (1 - w) lambda
+        g = drive["mask"][:, 1] * (1 - drive["weight_I"]) / drive["weight_I"]
+        share = jnp.zeros_like(force[:, 1]).at[drive["other_I"]].add(g * force[:, 1])
+        balance_u = force - jnp.stack([jnp.zeros_like(share), share], axis=1)
+    parts = [jnp.where(setup["free_I"] > 0, -balance_u, held).reshape(-1)]
+    scales = [scale_u]
+    if cf is not None:
+        div = apply_GT(spec, cf.G_E, du)
+        store = cf.pore_E / params.Kf * (p - cf.p_n)
+        flow = -dt * apply_laplacian(spec, cf.faces, p)
+        w_flow, w_prev = setup["bdf2"]  # BDF2 (Euler's on the first step, `_bdf2_weights`)
+        balance = div + store + w_flow * flow - w_prev * state.zeta_E
+        if model.jump_coefficient > 0:  # pressure-jump stabilisation of the Q1-P0 pair (`pressure_jump_faces`)
+            c_jump = model.jump_coefficient / (1 + model.jump_inertia / dt**2)
+            balance = balance - c_jump * apply_laplacian(spec, setup["jump_faces"], p - cf.p_n)
+        parts.append(jnp.where(_solved_cells(spec, cf), -balance, -p))
+        scales.append(jnp.maximum(jnp.max(jnp.abs(div)), jnp.maximum(jnp.max(jnp.abs(store)), jnp.max(jnp.abs(flow)))))
+    # each footing's force on the soil, compression positive: the sum of its lambdas
+    reaction = drive["w"] @ (force[:, 1] / drive["weight_I"]) if drive is not None else None
+    if model.footing_unknowns:  # each footing's equation: its reaction is the force (force control), or its
+        # increment the prescribed one (displacement control)
+        ctrl = setup["footing_ctrl"] > 0
+        F = setup["footing_F"]
+        parts.append(jnp.where(ctrl, reaction - F, k_row * (ds - drive["ds"])))
+        scales[0] = jnp.maximum(scales[0], jnp.max(jnp.abs(jnp.where(ctrl, F, 0.0))))
+    aux = dict(grad=grad, grad_mid=grad_mid, law=law_state, sigma=sigma_new, force=force, reaction=reaction,
+               zeta=(div + store) if cf is not None else None)
+    return jnp.concatenate(parts), jnp.stack(scales), aux
+
+
+def moving_unknowns(model, setup):
+    """1 on the unknowns a Newton step may change, 0 on the fixed and massless node components: those
+    stay exactly zero (their rows are the identity; the LU's rounding would leave ~1e-28 m there,
+    enough for a point on a wall to count as off the grid).  Free, thin (following) and footing-driven
+    node components, the cell pressures and the footings' increments move."""
+    keep = jnp.maximum(setup["free_I"], setup["extend"]["mask"])
+    if setup["drive"] is not None:
+        keep = jnp.maximum(keep, setup["drive"]["mask"])
+    keep = keep.reshape(-1)
+    n_rest = _n_main(model) - keep.shape[0] + (model.footing_w.shape[0] if model.footing_unknowns else 0)
+    return jnp.concatenate([keep, jnp.ones((n_rest,), keep.dtype)])
+
+
+def _n_main(model) -> int:
+    """Unknowns before the footings' increments: du (2 n_nodes) and the cell pressures."""
+    return 2 * model.spec.n_nodes + (model.spec.n_cells if _has_pressure(model) else 0)
+
+
+def _unknowns_guess(model, state, setup):
+    """Newton's start: the last step's increments, du^{n-1} and p^n + dp^{n-1} (a smooth history
+    changes little from step to step)."""
+    parts = [state.newton["du"]]
+    if setup["cf"] is not None:
+        parts.append(setup["cf"].p_n + jnp.where(setup["cf"].active_E, state.dp_E, 0.0))
+    if model.footing_unknowns:
+        parts.append(state.newton["ds"])
+    return jnp.concatenate(parts)
+
+
+def _block_slices(model):
+    """[(start, stop, scale index)] of the unknowns' (and the residual's) blocks: du (the forces), the
+    cell pressures (the continuity), the footings' increments (their rows in force units)."""
+    n2, n_main = 2 * model.spec.n_nodes, _n_main(model)
+    n_f = model.footing_w.shape[0] if model.footing_unknowns else 0
+    return [(0, n2, 0)] + ([(n2, n_main, 1)] if n_main > n2 else []) + ([(n_main, n_main + n_f, 0)] if n_f else [])
+
+
+def _blocks(model, R):
+    """The residual's blocks with the index of their scale (`_block_slices`)."""
+    return [(R[a:b], i) for a, b, i in _block_slices(model)]
+
+
+def _merit(model, R, scales):
+    """The line search's merit: the squared residual, each block over the magnitude of its terms."""
+    tiny = jnp.finfo(R.dtype).tiny
+    return sum(jnp.sum(r**2) / jnp.maximum(scales[i], tiny) ** 2 for r, i in _blocks(model, R))
+
+
+LINE_SEARCH_HALVINGS = 6  # the Newton step's line search tries 1, 1/2, ..., 1/64 of it
+
+
+def _rel_residual(model, R, scales):
+    """max over the blocks of max|R_block| / (magnitude of its terms)."""
+    tiny = jnp.finfo(R.dtype).tiny
+    return jnp.max(jnp.stack([jnp.max(jnp.abs(r)) / jnp.maximum(scales[i], tiny) for r, i in _blocks(model, R)]))
+
+
+@jax.named_call
+def implicit_step(integrator: ImplicitQuasiStatic, params: Params, model: Model, state):
+    """Advance one implicit step (module docstring); with graded steps (`Model.graded`) an empty
+    one (dt = 0, after an output interval's last step) only counts itself.
+
+    `State.cg_iterations` / `max_cg_iterations` count Newton iterations (linear solves) here, and
+    `max_residual` is the largest relative Newton residual at convergence."""
+    if not model.graded:
+        return _advance(integrator, params, model, state)
+    dt, _ = step_time(model, state)
+    return jax.lax.cond(dt > 0, lambda s: _advance(integrator, params, model, s),
+                        lambda s: dataclasses.replace(s, step=s.step + 1), state)
+
+
+def _advance(integrator: ImplicitQuasiStatic, params: Params, model: Model, state):
+    from jmpm.integrators.explicit import LEFT_GRID, NAN, NEGATIVE_VOLUME, NEWTON_NOT_CONVERGED, State
+
+    spec = model.spec
+    sg = jax.lax.stop_gradient
+    has_p = _has_pressure(model)
+    kind = _solver_kind(integrator, _n_main(model))
+    seeds, cols, valid = model_pattern(model)
+    dtype = state.u_p.dtype
+    tol = max(integrator.newton_tol, 100 * float(jnp.finfo(dtype).eps))
+
+    setup = _setup(params, model, state)
+    dt = setup["dt"]
+    keep = sg(moving_unknowns(model, setup))
+    n_f = model.footing_w.shape[0] if model.footing_unknowns else 0
+
+    structure = sg(_structure(spec, setup))
+    newton_linear = newton_linear_for(integrator, model.law)
+
+    def newton(params, state, setup, keep, structure):
+        """Newton on (du, p) from the last step's increments (values only)."""
+
+        def res(x):
+            R, scales, _ = _residual(params, model, state, setup, x)
+            return R, scales
+
+        def jacobian_at(x):
+            _, lin, _ = jax.linearize(res, x, has_aux=True)
+            # (the seeds are made here: a constant made outside would be a value of another trace)
+            seeds_x = jnp.asarray(np.pad(seeds, ((0, 0), (0, n_f))), dtype)
+            n = seeds.shape[1]
+            fac = newton_matrix(jax.vmap(lin)(seeds_x)[:, :n], cols, valid, kind)
+            if not n_f:
+                return fac
+            # the border: the footings' columns by forward products, their rows by the transpose
+            unit = jnp.eye(n + n_f, dtype=dtype)[n:]
+            cols_f = jax.vmap(lin)(unit)  # (n_f, n + n_f)
+            _, pullback = jax.vjp(lambda y: res(y)[0], x)
+            rows_f = jax.vmap(lambda e: pullback(e)[0])(unit)  # (n_f, n + n_f)
+            return bordered_matrix(fac, cols, cols_f[:, :n].T, rows_f[:, :n], cols_f[:, n:].T)
+
+        def check(x):
+            """(R, relative residual, merit (`_merit`; inf where not finite)) at x."""
+            R, scales = res(x)
+            merit = _merit(model, R, scales)
+            return R, _rel_residual(model, R, scales), jnp.where(jnp.isfinite(merit), merit, jnp.inf)
+
+        # The Newton matrix is lagged: the last step's is kept while each iteration reduces the residual
+        # by `CONTRACTION` or more (consolidation: two or three iterations a step and a new matrix every
+        # few tens of steps, as the points move over the grid); otherwise it is rebuilt at the iterate.
+        x0 = _unknowns_guess(model, state, setup) * keep
+        # (BDF2's second step has other weights than the first step's Euler)
+        # (and a matrix built for other free nodes or solved cells: a row there would be wrong)
+        stale = ((state.step <= (1 if model.solver.implicit_scheme == "bdf2" else 0)) | ~state.newton["ready"]
+                 | jnp.any(state.newton["structure"] != structure))
+        kept = {k: v for k, v in state.newton.items() if k not in ("ready", "du", "ds", "structure", "dt_prev")}
+
+        def finished(rel):
+            return (rel <= tol) | ~jnp.isfinite(rel)
+
+        def line_search(x, dx, merit):
+            """x - a dx for a = 1, 1/2, ... (at most `LINE_SEARCH_HALVINGS` halvings) until the merit
+            falls below the current one; the last trial where none does."""
+
+            def trial(i):
+                return check((x - (0.5 ** i.astype(dtype)) * dx) * keep)
+
+            def more(c):
+                return (c[1][2] >= merit) & jnp.isfinite(merit) & (c[0] < LINE_SEARCH_HALVINGS)
+
+            zero = jnp.zeros((), jnp.int32)
+            i, (R, rel, m) = jax.lax.while_loop(more, lambda c: (c[0] + 1, trial(c[0] + 1)), (zero, trial(zero)))
+            return (x - (0.5 ** i.astype(dtype)) * dx) * keep, R, rel, m
+
+        def cond(c):
+            return ~finished(c[2]) & (c[5] < integrator.newton_maxiter)
+
+        # one residual and one Jacobian in the program: each iteration rebuilds the matrix if asked for
+        # (the first of a step with a stale one; an iteration that did not contract by `CONTRACTION`),
+        # takes the Newton step, damped by the line search where it would raise the residual, and
+        # checks the new iterate
+        def newton_step(x, R, rel, fac):
+            if newton_linear == "direct":  # a chord step with the lagged matrix
+                return solve_newton(fac, cols, R) * keep
+            # Newton-Krylov: the exact Jacobian's products, forcing term ~ the residual (quadratic)
+            _, linear = jax.linearize(lambda y: res(y)[0], x)
+            rtol = jnp.clip(rel, 10 * tol, 0.1)
+            return krylov_step(linear, lambda r: solve_newton(fac, cols, r), R, keep, _block_slices(model), rtol,
+                               integrator.gmres_restart) * keep
+
+        contraction = KRYLOV_CONTRACTION if newton_linear == "gmres" else CONTRACTION[kind]
+
+        def body(c):
+            x, R, rel, merit, rel_prev, k, fac, built = c
+            rebuild = ((k == 0) & stale) | (rel > contraction * rel_prev)
+            fac = jax.lax.cond(rebuild, lambda: jacobian_at(x), lambda: fac)
+            x_new, R_new, rel_new, merit_new = line_search(x, newton_step(x, R, rel, fac), merit)
+            return x_new, R_new, rel_new, merit_new, rel, k + 1, fac, built | rebuild
+
+        inf = jnp.asarray(jnp.inf, dtype)
+        R0, rel0, merit0 = check(x0)
+        x_star, _, rel, _, _, k, fac, built = jax.lax.while_loop(
+            cond, body, (x0, R0, rel0, merit0, inf, jnp.zeros((), jnp.int32), kept, jnp.asarray(False)))
+        converged = rel <= tol
+        # a step that needed no iteration (at rest) keeps an unbuilt matrix: the next step builds one
+        ready = state.newton["ready"] | built
+        return x_star, (fac, ready, rel, k, converged)
+
+    # The implicit function theorem at the converged step: dx* = -J*^{-1} (dR/dtheta) dtheta, J* exact
+    # (jvp, and its transpose in reverse mode), solved by refinement preconditioned with the Newton
+    # matrix.  A custom JVP: a plain forward run does the Newton work only.
+    # (everything it uses is an argument: a custom_jvp function must not close over traced values)
+    @jax.custom_jvp
+    def solution(params, state, setup, keep, structure):
+        x_star, info = newton(params, state, setup, keep, structure)
+        return x_star, info
+
+    @solution.defjvp
+    def _solution_jvp(primals, tangents):
+        params, state, setup, keep, structure = primals
+        x_star, info = newton(params, state, setup, keep, structure)
+        fac = info[0]
+        refine_tol = max(1e-12, 10 * float(jnp.finfo(dtype).eps))
+
+        def R_at(p, st, se, x):
+            return _residual(p, model, st, se, x)[0]
+
+        _, J_star = jax.linearize(lambda y: R_at(params, state, setup, y), x_star)
+        _, dR = jax.jvp(lambda p, st, se: R_at(p, st, se, x_star), primals[:3], tangents[:3])
+
+        def solve(mv, r):
+            return refined_solve(mv, lambda q: solve_newton(fac, cols, q), r, refine_tol, 20)
+
+        def transpose_solve(vm, r):
+            return refined_solve(vm, lambda q: solve_newton(fac, cols, q, transpose=True), r, refine_tol, 20)
+
+        dx = -jax.lax.custom_linear_solve(J_star, dR, solve, transpose_solve) * keep
+        zero_info = jax.tree_util.tree_map(_zero_tangent, info)
+        return (x_star, info), (dx, zero_info)
+
+    x, (fac, ready, rel, iterations, converged) = solution(params, state, setup, keep, structure)
+    fac, ready, rel = sg(fac), sg(ready), sg(rel)
+    _, _, aux = _residual(params, model, state, setup, x)
+
+    sup = setup["sup"]
+    du_I = x[:2 * spec.n_nodes].reshape(spec.n_nodes, 2)
+    grad_du = aux["grad"]
+    det_F = (1 + grad_du[:, 0, 0]) * (1 + grad_du[:, 1, 1]) - grad_du[:, 0, 1] * grad_du[:, 1, 0]
+    du_p = interpolate(spec, sup, du_I)
+    if has_p:
+        p_E = x[2 * spec.n_nodes:_n_main(model)]
+        dp_E = p_E - setup["cf"].p_n
+        if sup.n_pieces == 1:
+            p_p = cells_at_pieces(spec, sup, p_E)[:, 0]
+        else:
+            p_p = state.p_p + small_sum(sup.frac * cells_at_pieces(spec, sup, dp_E), 1)
+    else:
+        p_E, dp_E, p_p = state.p_E, state.dp_E, state.p_p
+    u_t = state.u_t + gather_from_nodes(setup["nodes_t"], setup["N_t"], du_I)
+    u_p = state.u_p + du_p
+    if integrator.dynamic:  # Newmark's velocity on the grid, to the particles with the FLIP fraction
+        keep_I = setup["free_I"] > 0
+        a_I = jnp.where(keep_I, _newmark_acceleration(integrator, dt, setup, du_I), 0.0)
+        v_new = setup["v_I"] + dt * ((1 - integrator.gamma) * setup["a_n"] + integrator.gamma * a_I)
+        v_pic = interpolate(spec, sup, v_new)
+        v_old = interpolate(spec, sup, setup["v_I"])
+        v_p = v_pic + model.solver.flip * (state.v_p - v_old)
+    else:
+        a_I, v_p = jnp.zeros_like(state.a_I), du_p / dt
+
+    footing_impulse, footing_u = state.footing_impulse, state.footing_u
+    footing_v, footing_reaction = state.footing_v, state.footing_reaction
+    if model.has_footings:  # the reaction: the footing's pushes, the force the constraints hold (`_residual`)
+        drive = setup["drive"]
+        footing_reaction = aux["reaction"]
+        if n_f:  # the increments were unknowns
+            drive = dict(drive, ds=x[_n_main(model):], v_np1=x[_n_main(model):] / dt)
+        # the impulse by the trapezoid over the step (a step here may be long against the force's change;
+        # the run starts at rest, its footings carrying nothing)
+        footing_impulse = footing_impulse + 0.5 * dt * (state.footing_reaction + footing_reaction)
+        footing_u = footing_u + drive["ds"]
+        footing_v = drive["v_np1"]
+
+    status = state.status
+    status |= jnp.where(jnp.isfinite(jnp.sum(u_p) + jnp.sum(p_E)), 0, NAN)
+    status |= jnp.where(converged, 0, NEWTON_NOT_CONVERGED)
+    status |= jnp.where(jnp.all(det_F > 0), 0, NEGATIVE_VOLUME)
+    status |= jnp.where(jnp.any(sup.outside) | jnp.any(setup["out_t"]), LEFT_GRID, 0)
+    return State(
+        u_p=u_p,
+        v_p=v_p,
+        sigma_p=aux["sigma"],
+        p_p=p_p,
+        vol_p=state.vol_p * det_F,
+        F_p=state.F_p + mat.matmul2(grad_du, state.F_p),
+        a_I=a_I,
+        p_E=p_E,
+        dp_E=dp_E,
+        zeta_E=jnp.where(setup["cf"].active_E, aux["zeta"], 0.0) if has_p else state.zeta_E,
+        u_t=u_t,
+        footing_impulse=footing_impulse,
+        footing_u=footing_u,
+        footing_v=footing_v,
+        footing_reaction=footing_reaction,
+        newton=dict(fac, ready=ready, du=sg(x[:2 * spec.n_nodes]), structure=structure, dt_prev=sg(dt),
+                    **({"ds": sg(x[_n_main(model):])} if n_f else {})),
+        law=aux["law"],
+        step=state.step + 1,
+        status=status,
+        max_residual=jnp.maximum(state.max_residual, jnp.where(jnp.isfinite(rel), rel, jnp.inf)),
+        cg_iterations=state.cg_iterations + iterations,
+        max_cg_iterations=jnp.maximum(state.max_cg_iterations, iterations),
+    )
+
+
+__all__ = ["ImplicitQuasiStatic", "ImplicitNewmark", "implicit_step", "krylov_step", "newton_linear_for", "jacobian_pattern",
+           "model_pattern", "node_reach", "LINEAR_SOLVERS"]

@@ -1,0 +1,446 @@
+"""HDF5 files of runs (h5py): time series, field frames, the scene and parameters, units, version.
+
+A run file is data only: the scene is stored as its TOML text (`jmpm.dump_scene`) and read back
+through `jmpm.load_scene`'s validation, parameters as JSON numbers; nothing in a file is ever
+run as code (only numbers, text and arrays are read), and a damaged or crafted file is refused with one
+`ConfigError` line.
+
+Layout of a run file:
+
+* datasets ``times`` (n,) [s] (the first frame at t = 0), ``settlements`` (n, n_gauges)
+  [m, down positive], ``pore_pressure`` (n, n_sensors) [kPa], ``sensors`` (n_sensors, 2) [m],
+  ``footing_force`` (n, n_footings) [kN/m, compression positive] and ``footing_settlement``
+  (n, n_footings) [m, down positive], and with field output a group ``fields`` (``x``, ``u`` [m],
+  ``p`` [kPa], ``sigma`` [kPa, xx yy xy zz], ``vol`` [m2], ``F``, ``p_cell`` [kPa], and for an
+  elasto-plastic law ``plastic_strain``, ``eq_plastic_strain``), one row per frame;
+* attributes: ``scene_toml`` (the scene), ``scene_name``, ``params`` (JSON, physical units),
+  ``precision`` ("float64" or "float32"), ``units``, ``jmpm_version``, ``frames_done``,
+  ``n_frames``, and ``complete`` (True only once the run has finished: a run that was killed
+  leaves every frame it completed and ``complete = False``).
+
+Frames are appended as they are computed (`RunWriter`), so an interrupted run loses nothing it had
+finished.  A checkpoint (the solver state after the last written frame) is kept in the group
+``checkpoint``, one dataset per leaf named by its path in the state pytree, for `jmpm run --resume`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+import tempfile
+
+import h5py
+import numpy as np
+
+from jmpm.problem.scene import ConfigError
+
+UNITS = ("times s; settlements m (positive downward); pore_pressure kPa (compression positive); sensors m; "
+         "fields: x, u m; p, p_cell kPa; sigma kPa (xx, yy, xy, zz; tension positive); vol m2 per unit thickness; "
+         "F deformation gradient dx/dX; plastic_strain, eq_plastic_strain -; pc kPa; footing_force kN/m (compression "
+         "positive); footing_settlement m (positive downward)")
+from jmpm.discretisation import ELASTIC_NAMES, PARAM_NAMES, parse_flat_name  # noqa: E402
+
+FOOTING_DATASETS = ("footing_force", "footing_settlement")  # (n, n_footings): kN/m, m
+FIELD_WIDTH = {"x": (2,), "u": (2,), "p": (), "sigma": (4,), "vol": (), "F": (2, 2), "p_cell": (),
+               "plastic_strain": (4,), "eq_plastic_strain": (), "pc": ()}  # elasto-plastic laws; pc: Cam-Clay
+
+
+def _is_param_name(key) -> bool:
+    try:
+        parse_flat_name(key)
+    except ConfigError:
+        return False
+    return True
+
+
+def params_dict(params, scene) -> dict:
+    """Every parameter of every material as a float (the scene's where None), by flat name
+    (`jmpm.Params.flat`: "E", "E[1]", ...)."""
+    return {n: float(v) for n, v in params.flat(scene).items()}
+
+
+@contextlib.contextmanager
+def atomic_path(path):
+    """Yield a temporary name beside `path`; rename it to `path` only if the block succeeds, so a
+    failure never leaves a half-written file under the final name."""
+    folder = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=".partial", dir=folder)
+    os.close(fd)
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def prepare_output(path, *, overwrite: bool = False, what: str = "output file") -> None:
+    """Refuse an output path that cannot be written (a folder on the way is a file, no permission)
+    or that exists (unless `overwrite`); create missing folders.
+
+    Raises:
+        ConfigError: naming the path and what to do.
+    """
+    path = os.path.abspath(path)
+    if os.path.isdir(path):
+        raise ConfigError(f"cannot write {what} {path}: it is a folder")
+    if os.path.exists(path) and not overwrite:
+        raise ConfigError(f"{what} {path} exists: pass --force to overwrite it (or --resume to continue a run)")
+    folder = os.path.dirname(path)
+    try:
+        os.makedirs(folder, exist_ok=True)
+    except (FileExistsError, NotADirectoryError):
+        raise ConfigError(f"cannot write {what} {path}: a part of {folder} is a file, not a folder") from None
+    except OSError as e:
+        raise ConfigError(f"cannot write {what} {path}: {e.strerror or e}") from None
+    if not os.access(folder, os.W_OK):
+        raise ConfigError(f"cannot write {what} {path}: no permission to write in {folder}")
+
+
+def prepare_folder(folder, what: str = "write to") -> None:
+    """Create an output folder, or refuse with one line: it is a file, or it cannot be made."""
+    if os.path.exists(folder) and not os.path.isdir(folder):
+        raise ConfigError(f"cannot {what} {folder}: it is a file, not a folder")
+    try:
+        os.makedirs(folder, exist_ok=True)
+    except OSError as e:
+        raise ConfigError(f"cannot {what} {folder}: {e.strerror or e}") from None
+
+
+class RunWriter:
+    """Append frames of a run to an HDF5 file as they come."""
+
+    def __init__(self, path, scene, params, mode="w", precision="float64"):
+        from jmpm import __version__
+        from jmpm.problem.scenefile import dump_scene
+
+        self.path = path
+        try:
+            self.f = h5py.File(path, mode)
+        except OSError as e:
+            raise ConfigError(f"cannot write run file {path}: {e}") from None
+        f = self.f
+        if mode == "w":
+            n_g, n_s = len(scene.gauges), len(scene.sensors)
+            f.create_dataset("times", shape=(0,), maxshape=(None,), dtype="f8")
+            f.create_dataset("settlements", shape=(0, n_g), maxshape=(None, n_g), dtype="f8")
+            f.create_dataset("pore_pressure", shape=(0, n_s), maxshape=(None, n_s), dtype="f8")
+            n_f = len(scene.footings)
+            for name in FOOTING_DATASETS:
+                f.create_dataset(name, shape=(0, n_f), maxshape=(None, n_f), dtype="f8")
+            f["sensors"] = scene.sensor_positions
+            f.attrs["scene_toml"] = dump_scene(scene.replace(dt=scene.time_step))  # the dt that ran
+            f.attrs["scene_name"] = scene.name
+            f.attrs["params"] = json.dumps(params_dict(params, scene))
+            f.attrs["precision"] = precision
+            f.attrs["units"] = UNITS
+            f.attrs["jmpm_version"] = __version__
+            f.attrs["n_frames"] = scene.n_frames
+            f.attrs["frames_done"] = 0
+            f.attrs["complete"] = False
+            f.attrs["gauge_names"] = json.dumps([g.name for g in scene.gauges])
+        f.flush()
+
+    def append(self, chunk, checkpoint=True):
+        f = self.f
+        n0 = f["times"].shape[0]
+        n = len(chunk["times"])
+        for name in ("times", "settlements", "pore_pressure") + FOOTING_DATASETS:
+            ds = f[name]
+            ds.resize(n0 + n, axis=0)
+            ds[n0:] = chunk[name] if name in chunk else np.zeros((n, ds.shape[1]))
+        for k, v in chunk["fields"].items():
+            g = f.require_group("fields")
+            if k not in g:
+                g.create_dataset(k, shape=(0,) + v.shape[1:], maxshape=(None,) + v.shape[1:], dtype="f8",
+                                 chunks=(1,) + v.shape[1:])
+            g[k].resize(n0 + n, axis=0)
+            g[k][n0:] = v
+        if checkpoint:
+            self._checkpoint(chunk["state"])
+        f.attrs["frames_done"] = n0 + n
+        f.flush()
+
+    def _checkpoint(self, state):
+        if "checkpoint" in self.f:
+            del self.f["checkpoint"]
+        g = self.f.create_group("checkpoint")
+        for name, leaf in state_leaves(state):
+            g[name] = np.asarray(leaf)
+
+    def close(self, complete: bool):
+        self.f.attrs["complete"] = bool(complete)
+        self.f.close()
+
+
+def state_leaves(state) -> list:
+    """(path name, leaf) of every leaf of a state pytree, by `tree_flatten_with_path` (nested
+    fields get names like ``law/eps_p``)."""
+    import jax
+
+    out = []
+    for path, leaf in jax.tree_util.tree_flatten_with_path(state)[0]:
+        parts = []
+        for k in path:
+            part = getattr(k, "name", None)
+            part = getattr(k, "key", part) if part is None else part
+            part = getattr(k, "idx", part) if part is None else part
+            parts.append(str(part))
+        out.append(("/".join(parts), leaf))
+    return out
+
+
+def read_checkpoint(path, like_state):
+    """The solver state stored in a run file, shaped like `like_state` (a `State`).
+
+    Raises:
+        ConfigError: the checkpoint is missing, or a leaf is missing or of another shape.
+    """
+    import jax
+    import jax.numpy as jnp
+
+    def bad(what):
+        return ConfigError(f"{path}: the checkpoint cannot be resumed ({what}); start the run again")
+
+    leaves = []
+    try:
+        with h5py.File(path, "r") as f:
+            if not isinstance(f.get("checkpoint"), h5py.Group):
+                raise bad("no checkpoint group")
+            g = f["checkpoint"]
+            for name, leaf in state_leaves(like_state):
+                ds = g.get(name)
+                if not isinstance(ds, h5py.Dataset):
+                    raise bad(f"no dataset {name!r}")
+                if ds.shape != tuple(leaf.shape) or ds.dtype.kind not in "fiub":
+                    raise bad(f"{name!r} has shape {ds.shape} and type {ds.dtype}, expected {tuple(leaf.shape)}")
+                v = ds[()]
+                if v.dtype.kind == "f" and not np.all(np.isfinite(v)):
+                    raise bad(f"{name!r} holds NaN or infinite values")
+                leaves.append(jnp.asarray(v, dtype=leaf.dtype))
+    except OSError as e:
+        raise bad(str(e)) from None
+    return jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(like_state), leaves)
+
+
+def save(result, path, params=None):
+    """Write a finished `jmpm.Result` (or `jmpm.fem.FEMResult`) to an HDF5 run file (atomically:
+    the file appears only once it is complete)."""
+    from jmpm.discretisation import Params
+
+    scene = result.scene
+    with atomic_path(path) as tmp:
+        w = RunWriter(tmp, scene, params or Params(), precision=getattr(result, "precision", "float64"))
+        fields = {k: np.asarray(v) for k, v in getattr(result, "fields", {}).items()
+                  if np.asarray(v).ndim >= 1 and np.asarray(v).shape[0] == len(np.asarray(result.times))}
+        w.append(dict(times=np.asarray(result.times), settlements=np.asarray(result.settlements),
+                      pore_pressure=np.asarray(result.pore_pressure), fields=fields,
+                      **{k: np.asarray(getattr(result, k)) for k in FOOTING_DATASETS if hasattr(result, k)}),
+                 checkpoint=False)
+        w.close(complete=True)
+    return path
+
+
+# -- reading, with every part checked -------------------------------------------------------------
+
+
+class _Bad(Exception):
+    pass
+
+
+def _attr(attrs, name, kind):
+    if name not in attrs:
+        raise _Bad(f"attribute {name!r} is missing")
+    v = attrs[name]
+    if isinstance(v, bytes):
+        v = v.decode("utf-8", "replace")
+    if kind is str:
+        if not isinstance(v, str):
+            raise _Bad(f"attribute {name!r} is not text")
+        return v
+    if kind is bool:
+        if not isinstance(v, (bool, np.bool_)):
+            raise _Bad(f"attribute {name!r} is not true/false")
+        return bool(v)
+    if kind is int:
+        if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)) or v < 0:
+            raise _Bad(f"attribute {name!r} is not a count")
+        return int(v)
+    raise AssertionError(kind)
+
+
+def _dataset(f, name, ndim):
+    ds = f.get(name)
+    if not isinstance(ds, h5py.Dataset):
+        raise _Bad(f"dataset {name!r} is missing")
+    if ds.dtype.kind not in "fiu" or ds.ndim != ndim:
+        raise _Bad(f"dataset {name!r} is not a {ndim}-D numeric array")
+    return np.asarray(ds[()], dtype=float)
+
+
+def load(path) -> dict:
+    """Read and check a run file: dict with the datasets, "fields" (dict), "attrs" (params
+    decoded) and "scene" (the validated `jmpm.Scene`).
+
+    Raises:
+        ConfigError: one line naming the file and what is wrong (not HDF5, not a jmpm run file,
+            damaged, written by a jmpm that stored the scene as code, inconsistent shapes).
+    """
+    from jmpm.problem.scenefile import scene_from_text
+
+    try:
+        f = h5py.File(path, "r")
+    except FileNotFoundError:
+        raise ConfigError(f"run file {path} does not exist") from None
+    except Exception as e:  # h5py raises OSError and others for damaged or foreign files
+        raise ConfigError(f"cannot read run file {path}: not an HDF5 file or damaged ({type(e).__name__})") from None
+    try:
+        with f:
+            attrs = dict(f.attrs)
+            if "scene_toml" not in attrs and "scene" in attrs:
+                raise _Bad("it was written by jmpm 0.1, which stored the scene as Python code; that is not read "
+                           "(it could run code): run the scene again")
+            text = _attr(attrs, "scene_toml", str)
+            out = {"times": _dataset(f, "times", 1), "settlements": _dataset(f, "settlements", 2),
+                   "pore_pressure": _dataset(f, "pore_pressure", 2), "sensors": _dataset(f, "sensors", 2)}
+            for name in FOOTING_DATASETS:  # files of earlier versions (no footings) lack them
+                out[name] = _dataset(f, name, 2) if name in f else np.zeros((len(out["times"]), 0))
+            fields = {}
+            if "fields" in f:
+                g = f["fields"]
+                if not isinstance(g, h5py.Group):
+                    raise _Bad("'fields' is not a group")
+                for k in g:
+                    if k not in FIELD_WIDTH:
+                        raise _Bad(f"unknown field {k!r}")
+                    fields[k] = _dataset(g, k, 2 + len(FIELD_WIDTH[k]))
+            dec = {"scene_name": _attr(attrs, "scene_name", str), "jmpm_version": _attr(attrs, "jmpm_version", str),
+                   "n_frames": _attr(attrs, "n_frames", int), "frames_done": _attr(attrs, "frames_done", int),
+                   "complete": _attr(attrs, "complete", bool), "scene_toml": text,
+                   "precision": _attr(attrs, "precision", str), "units": attrs.get("units", "")}
+            try:
+                params = json.loads(_attr(attrs, "params", str))
+                names = json.loads(_attr(attrs, "gauge_names", str))
+            except (json.JSONDecodeError, RecursionError):
+                raise _Bad("attribute 'params' or 'gauge_names' is not JSON") from None
+            if not (isinstance(params, dict) and set(ELASTIC_NAMES) <= set(params) and all(_is_param_name(n) for n in params)
+                    and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                            for v in params.values())):
+                raise _Bad(f"attribute 'params' must give the numbers {', '.join(ELASTIC_NAMES)} (and the "
+                           f"material's others of {', '.join(PARAM_NAMES[len(ELASTIC_NAMES):])}; 'E[1]' for the "
+                           "values of scene.materials[1])")
+            if not (isinstance(names, list) and all(isinstance(n, str) for n in names)):
+                raise _Bad("attribute 'gauge_names' must be a list of names")
+            if dec["precision"] not in ("float64", "float32"):
+                raise _Bad("attribute 'precision' must be float64 or float32")
+            dec["params"], dec["gauge_names"] = params, names
+    except _Bad as e:
+        raise ConfigError(f"{path} is not a readable jmpm run file: {e}") from None
+    except ConfigError:
+        raise
+    except Exception as e:  # a damaged dataset (h5py/OSError/ValueError on read)
+        raise ConfigError(f"{path} is damaged: {type(e).__name__}: {str(e)[:200]}") from None
+    try:
+        scene = scene_from_text(text, f"{path} (stored scene)")
+    except ConfigError as e:
+        raise ConfigError(f"{path} is not a readable jmpm run file: {e}") from None
+
+    def need(cond, what):
+        if not cond:
+            raise ConfigError(f"{path} is not a readable jmpm run file: {what}")
+
+    n = len(out["times"])
+    need(out["settlements"].shape == (n, len(scene.gauges)), "settlements do not match the scene's gauges")
+    need(out["pore_pressure"].shape == (n, len(scene.sensors)), "pore_pressure does not match the scene's sensors")
+    need(out["sensors"].shape == (len(scene.sensors), 2), "sensors do not match the scene")
+    for name in FOOTING_DATASETS:
+        need(out[name].shape == (n, len(scene.footings)), f"{name} does not match the scene's footings")
+    need(len(dec["gauge_names"]) == len(scene.gauges), "gauge_names do not match the scene")
+    need(dec["n_frames"] == scene.n_frames, "n_frames does not match the scene")
+    need(dec["frames_done"] == n <= dec["n_frames"], f"frames_done = {dec['frames_done']} but {n} frames stored")
+    need(np.all(np.isfinite(out["times"])) and np.all(np.diff(out["times"]) > 0), "times are not increasing")
+    for k, v in fields.items():
+        need(v.shape[0] == n and v.shape[2:] == FIELD_WIDTH[k], f"field {k!r} has shape {v.shape}")
+    out["fields"] = fields
+    out["attrs"] = dec
+    out["scene"] = scene
+    return out
+
+
+# -- ParaView output -----------------------------------------------------------------------------
+
+
+def _pvd(path, entries):
+    with open(path, "w") as f:
+        f.write('<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1"><Collection>\n')
+        for t, name in entries:
+            f.write(f'<DataSet timestep="{t:.12g}" file="{name}"/>\n')
+        f.write("</Collection></VTKFile>\n")
+
+
+def _write_vtu(path, mesh):
+    import meshio
+
+    with atomic_path(path) as tmp:
+        meshio.vtu.write(tmp, mesh, binary=True, compression="zlib")
+
+
+def export_vtk(path, folder) -> list:
+    """Write a ParaView time series of a run file with meshio: particles (vertex cells with every
+    field, binary zlib-compressed .vtu per frame) and grid cells (excess pore pressure), with the
+    collections particles.pvd / cells.pvd (written last, each file renamed into place only when
+    complete).
+
+    Returns the two .pvd paths.  The run must have been made with fields (`--fields`).
+
+    Raises:
+        ConfigError: unreadable run file, no fields, or a folder that cannot be written.
+    """
+    import meshio
+
+    from jmpm.discretisation import grid_spec
+
+    run = load(path)
+    if not run["fields"]:
+        raise ConfigError(f"{path} has no field frames: run with --fields (scene.save_fields = true)")
+    scene = run["scene"]
+    spec = grid_spec(scene)
+    prepare_folder(folder, "export to")
+    F = run["fields"]
+    nodes = np.zeros((spec.n_nodes, 3))
+    nodes[:, :2] = spec.node_xy()
+    quads = spec.cell_nodes()
+    n_p = F["x"].shape[1]
+    verts = np.arange(n_p)[:, None]
+    p_list, c_list = [], []
+    for i, t in enumerate(run["times"]):
+        pts = np.zeros((n_p, 3))
+        pts[:, :2] = F["x"][i]
+        u3 = np.zeros((n_p, 3))
+        u3[:, :2] = F["u"][i]
+        s = F["sigma"][i]
+        pdata = {"displacement": u3, "p": F["p"][i], "sigma_xx": s[:, 0], "sigma_yy": s[:, 1], "sigma_xy": s[:, 2],
+                 "sigma_zz": s[:, 3], "volume": F["vol"][i]}
+        if "F" in F:  # the volumetric strain ln J, of a large deformation
+            Fi = np.asarray(F["F"][i])
+            pdata["log_volume_strain"] = np.log(np.abs(Fi[:, 0, 0] * Fi[:, 1, 1] - Fi[:, 0, 1] * Fi[:, 1, 0]))
+        if "pc" in F:  # Cam-Clay's preconsolidation pressure
+            pdata["pc"] = np.asarray(F["pc"][i])
+        if "eq_plastic_strain" in F:  # an elasto-plastic law
+            pdata["eq_plastic_strain"] = np.asarray(F["eq_plastic_strain"][i])
+            ep = np.asarray(F["plastic_strain"][i])
+            for j, c in enumerate(("xx", "yy", "xy", "zz")):
+                pdata[f"plastic_strain_{c}"] = ep[:, j]
+        name = f"particles_{i:05d}.vtu"
+        _write_vtu(os.path.join(folder, name), meshio.Mesh(pts, [("vertex", verts)], point_data=pdata))
+        p_list.append((t, name))
+        cname = f"cells_{i:05d}.vtu"
+        _write_vtu(os.path.join(folder, cname), meshio.Mesh(nodes, [("quad", quads)], cell_data={"p": [F["p_cell"][i]]}))
+        c_list.append((t, cname))
+    out = [os.path.join(folder, "particles.pvd"), os.path.join(folder, "cells.pvd")]
+    for pvd, entries in zip(out, (p_list, c_list)):
+        with atomic_path(pvd) as tmp:
+            _pvd(tmp, entries)
+    return out

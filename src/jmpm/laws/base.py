@@ -1,0 +1,151 @@
+"""Constitutive laws of the soil skeleton, behind one interface.
+
+A law is a static value (hashable, no array fields: part of the compiled program's key) with
+
+* ``param_names``: the `jmpm.Params` fields it reads (their values are traced leaves, so changing
+  them never recompiles and `jax.grad` reaches them);
+* ``init_state(params, n_p, dtype)``: its per-particle state (a pytree of arrays with leading axis
+  n_p, e.g. plastic strain and hardening variables; ``{}`` for a law without memory), carried in
+  `State.law` and in checkpoints;
+* ``update(params, state, sigma, grad_du, dt) -> (state, sigma)``: one particle over one step, a
+  pure function: effective stress ``sigma`` (4,) = (xx, yy, xy, zz) [kPa], tension positive,
+  the increment ``grad_du`` (2, 2) of the displacement gradient d(du_i)/dx_j [-] and the step dt
+  [s].  The step vmaps it over the particles.  The objective (Jaumann) rotation of the stress is
+  kinematics and is added by the step, not by the law, so a law states its rate law only.
+
+Optionally ``at_rest(params, state, sigma) -> state``: one particle's state given its initial
+(geostatic) stress (Cam-Clay's preconsolidation pressure from the OCR); and ``k0(params)``: the
+ratio sigma'_h / sigma'_v of the geostatic start (default nu / (1 - nu), the elastic one).  A
+scene whose materials have different laws (layers) runs them all through `MixedLaw`; per-particle
+parameter values reach ``update`` already taken for the particle's material (the step vmaps them
+with the particles).
+
+The consistent tangent an implicit solver needs is `tangent` (forward-mode AD of ``update``), not
+a second hand-written formula.  A material value (`jmpm.Material`) names its law with its ``law``
+property; a new law is a new class here (or in the user's own code: the interface is all the
+solver sees).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+
+from jmpm.kernels.types import ParticleGradient, ParticleStress
+from jmpm.laws import kinematics as elastic
+
+
+@dataclass(frozen=True)
+class LinearElastic:
+    """Plane-strain linear elasticity in rate form: d sigma = lambda tr(d eps) I + 2 mu d eps, with
+    d eps the symmetric part of ``grad_du`` (the step adds the Jaumann rotation).  Parameters E
+    [kPa] and nu [-]; no internal state.
+
+    At finite strain this is the Jaumann rate of the Cauchy effective stress linear in the rate of
+    deformation; the step passes the increment's gradient on the mid-step configuration, so in
+    one-dimensional (oedometric) compression it integrates to sigma'_zz = M ln(stretch), M the
+    constrained modulus (the law of `jmpm.analytic.LargeStrainConsolidation`)."""
+
+    param_names = ("E", "nu")
+
+    def init_state(self, params, n_p: int, dtype) -> dict:
+        return {}
+
+    def update(self, params, state, sigma, grad_du, dt):
+        return state, sigma + elastic.elastic_increment(params.E, params.nu, grad_du)
+
+
+def at_rest_ratio(law, params):
+    """K0 = sigma'_h / sigma'_v of the geostatic start: ``law.k0(params)``, else nu / (1 - nu)."""
+    k0 = getattr(law, "k0", None)
+    return k0(params) if k0 is not None else params.nu / (1 - params.nu)
+
+
+@dataclass(frozen=True)
+class MixedLaw:
+    """The laws of a layered scene whose materials differ in law (an elastic fill on a Mohr-Coulomb
+    clay): every particle is advanced by its own material's law.
+
+    ``laws``: the distinct laws; ``of_material``: the index in ``laws`` of each material's law.
+    The state is the union of the laws' state dicts (a key two laws share, ``plastic_strain``,
+    is one array) plus ``"_law"``, the int32 index of each particle's law.  Each law is evaluated
+    for every particle and the particle's own result kept (the cost is the sum of the laws'); the
+    other laws see the particle's parameters completed with finite stand-ins (`Params.resolve`),
+    so nothing non-finite reaches the gradient."""
+
+    laws: tuple
+    of_material: tuple
+
+    @property
+    def param_names(self) -> tuple:
+        names = []
+        for law in self.laws:
+            names += [n for n in law.param_names if n not in names]
+        return tuple(names)
+
+    def init_state(self, params, n_p: int, dtype, material_p=None) -> dict:
+        state = {}
+        for law in self.laws:
+            sub = law.init_state(params, n_p, dtype)
+            if not isinstance(sub, dict):
+                raise TypeError(f"{type(law).__name__}.init_state must return a dict to be mixed with other laws")
+            state.update({k: v for k, v in sub.items() if k not in state})
+        which = jnp.zeros((n_p,), jnp.int32) if material_p is None else jnp.asarray(self.of_material, jnp.int32)[material_p]
+        return {**state, "_law": which}
+
+    def k0(self, params):
+        raise NotImplementedError("MixedLaw has no single K0: take each material's law's (at_rest_ratio)")
+
+    def at_rest(self, params, state, sigma):
+        """Each law's `at_rest` (where it has one) for the particles of that law."""
+        new = dict(state)
+        for i, law in enumerate(self.laws):
+            if hasattr(law, "at_rest"):
+                s_i = law.at_rest(params, state, sigma)
+                new.update({k: jnp.where(state["_law"] == i, v, new[k]) for k, v in s_i.items() if k != "_law"})
+        return new
+
+    def update(self, params, state, sigma, grad_du, dt):
+        which = state["_law"]
+        new, sigma_new = dict(state), sigma
+        for i, law in enumerate(self.laws):
+            s_i, sig_i = law.update(params, state, sigma, grad_du, dt)
+            mine = which == i
+            sigma_new = jnp.where(mine, sig_i, sigma_new)
+            new.update({k: jnp.where(mine, v, new[k]) for k, v in s_i.items()})
+        return new, sigma_new
+
+
+def law_of(materials) -> object:
+    """The law a scene with these materials runs: the common one, else a `MixedLaw`."""
+    laws = []
+    for m in materials:
+        if m.law not in laws:
+            laws.append(m.law)
+    if len(laws) == 1:
+        return laws[0]
+    return MixedLaw(laws=tuple(laws), of_material=tuple(laws.index(m.law) for m in materials))
+
+
+def tangent(law, params, state, sigma, grad_du, dt):
+    """d sigma_new / d grad_du of one particle, (4, 2, 2), by forward-mode AD of ``law.update``."""
+    return jax.jacfwd(lambda g: law.update(params, state, sigma, g, dt)[1])(grad_du)
+
+
+def update_particles(law, params, state, sigma_p: ParticleStress, grad_du_p: ParticleGradient,
+                     dt: float, per_particle: bool = False) -> tuple[object, ParticleStress]:
+    """``law.update`` over all particles: state (leading axis n_p), sigma (n_p, 4), grad (n_p, 2, 2);
+    ``params`` the same for all, or with `per_particle` each field (n_p,) (layers)."""
+    return jax.vmap(law.update, (particle_axes(params, per_particle), 0, 0, 0, None))(params, state, sigma_p,
+                                                                                     grad_du_p, dt)
+
+
+def particle_axes(params, per_particle: bool):
+    """vmap axes of per-particle parameter values: every (n_p,) field mapped, the scalars (the fluid's
+    Kf, rho_w) shared; None (all shared) for one material."""
+    return jax.tree_util.tree_map(lambda v: 0 if jnp.ndim(v) else None, params) if per_particle else None
+
+
+__all__ = ["LinearElastic", "MixedLaw", "at_rest_ratio", "law_of", "tangent", "update_particles"]

@@ -1,0 +1,268 @@
+"""Elasto-plastic laws of the soil skeleton (behind the `jmpm.constitutive` interface).
+
+`MohrCoulombLaw`: linear elasticity (rate form, as `jmpm.laws.base.LinearElastic`) bounded by
+the Mohr-Coulomb criterion, perfectly plastic, with a Mohr-Coulomb plastic potential of dilation
+angle psi (psi = phi: associated flow; psi < phi: non-associated), an optional tension cutoff
+(Rankine planes sigma_i <= t), and friction_angle = 0 giving Tresca.
+
+The return mapping is exact (one step, no iteration): in plane strain the three principal
+stresses (the in-plane pair and sigma_zz) are sorted, sigma_1 >= sigma_2 >= sigma_3 (tension
+positive).  Every yield surface is then a plane in principal stress space,
+
+    f_13 = (s1 - s3) + (s1 + s3) sin(phi) - 2 c cos(phi)        (the main plane)
+    f_23, f_12 (the neighbouring sextant planes: the edges s1 = s2 and s2 = s3)
+    s_i - t                                                     (tension cutoff, if any)
+
+and the flow directions are the gradients of the matching potential planes (sin(psi) for
+sin(phi)).  With an isotropic elastic stiffness the return keeps the trial stress's principal
+directions and, for an active set A of planes, is the linear solve
+
+    sum_{j in A} (a_i . D b_j) dlambda_j = f_i(trial)    (i in A),    sigma = trial - D sum_j b_j dlambda_j.
+
+Every active set of one, two or three planes is solved (main plane, edges, apex, and the cutoff
+combinations) and the one satisfying the Kuhn-Tucker conditions (all dlambda >= 0, no plane
+violated) is taken: this is the return to the main plane, to an edge or to the apex
+(sigma_1 = sigma_2 = sigma_3 = c cot(phi)), decided by the conditions rather than by a
+tolerance-dependent region test.  The choice is piecewise constant, so `jax.grad` of a stress
+path is the derivative of the branch taken (the consistent tangent).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+from dataclasses import dataclass
+
+import jax.numpy as jnp
+import numpy as np
+
+from jmpm.kernels.fusion import parts
+from jmpm.laws.kinematics import elastic_increment, lame
+from jmpm.problem.checks import _finite, _require
+from jmpm.problem.scene import Material, check_material_values
+
+# principal-space planes in the sorted frame: (i, j) for f_ij = (s_i - s_j) + (s_i + s_j) sin(phi) - 2 c cos(phi)
+_MC_PAIRS = ((0, 2), (1, 2), (0, 1))
+
+
+def _active_sets(n_planes: int) -> np.ndarray:
+    """Every set of 1 to 3 planes as (n_sets, 3) plane indices, padded with -1."""
+    sets = []
+    for m in (1, 2, 3):
+        for comb in itertools.combinations(range(n_planes), m):
+            sets.append(list(comb) + [-1] * (3 - m))
+    return np.asarray(sets, dtype=np.int32)
+
+
+def principal(sigma):
+    """In-plane principal decomposition of a stored stress (4,) = (xx, yy, xy, zz).
+
+    Returns (s_a, s_b, c2, s2): the in-plane principal values s_a >= s_b and cos, sin of twice the
+    angle of s_a's direction from x; safe (and differentiable) where s_a = s_b."""
+    sxx, syy, sxy, szz = parts(sigma)
+    m = 0.5 * (sxx + syy)
+    d = 0.5 * (sxx - syy)
+    r2 = d * d + sxy * sxy
+    tiny = r2 <= 1e-30 * (1.0 + m * m)
+    r = jnp.sqrt(jnp.where(tiny, 1.0, r2))
+    c2 = jnp.where(tiny, 1.0, d / r)
+    s2 = jnp.where(tiny, 0.0, sxy / r)
+    r = jnp.where(tiny, 0.0, r)
+    return m + r, m - r, c2, s2, szz
+
+
+def _from_principal(s_a, s_b, c2, s2, szz):
+    """The stored stress (4,) with in-plane principal values s_a, s_b in the directions given by
+    (c2, s2) (`principal`), and sigma_zz."""
+    m = 0.5 * (s_a + s_b)
+    d = 0.5 * (s_a - s_b)
+    return jnp.stack([m + d * c2, m - d * c2, d * s2, szz])
+
+
+def _sort3(s_a, s_b, szz):
+    """(sorted (3,), position of a, b, zz in the sorted vector) for s_a >= s_b."""
+    zz_first = szz >= s_a
+    zz_last = szz < s_b
+    pos_zz = jnp.where(zz_first, 0, jnp.where(zz_last, 2, 1))
+    pos_a = jnp.where(zz_first, 1, 0)
+    pos_b = jnp.where(zz_last, 1, 2)
+    s = jnp.stack([s_a, s_b, szz])
+    pos = jnp.stack([pos_a, pos_b, pos_zz])
+    sorted_ = jnp.zeros(3, s.dtype).at[pos].set(s)
+    return sorted_, pos
+
+
+def _adjugate3(K):
+    """Adjugate and determinant of (n, 3, 3) matrices, written out (elementwise: a batched LAPACK
+    call per particle and active set would dominate the step)."""
+    a, b, c = K[:, 0, 0], K[:, 0, 1], K[:, 0, 2]
+    d, e, f = K[:, 1, 0], K[:, 1, 1], K[:, 1, 2]
+    g, h, i = K[:, 2, 0], K[:, 2, 1], K[:, 2, 2]
+    A, B, C = e * i - f * h, -(d * i - f * g), d * h - e * g
+    adj = jnp.stack([jnp.stack([A, -(b * i - c * h), b * f - c * e], -1),
+                     jnp.stack([B, a * i - c * g, -(a * f - c * d)], -1),
+                     jnp.stack([C, -(a * h - b * g), a * e - b * d], -1)], -2)
+    return adj, a * A + b * B + c * C
+
+
+@dataclass(frozen=True)
+class MohrCoulombLaw:
+    """Elastic-perfectly plastic Mohr-Coulomb (see the module docstring).
+
+    Parameters (from `jmpm.Params`): E [kPa], nu [-], cohesion c [kPa], friction_angle phi
+    [degrees], dilation_angle psi [degrees] (0 <= psi <= phi), tension_cutoff t [kPa] (only read
+    when ``cutoff`` is True: a static choice, since it adds planes to the return).
+
+    State per particle: ``plastic_strain`` (4,) = (xx, yy, xy, zz), the accumulated plastic
+    strain (tensor components, tension positive) [-], and ``eq_plastic_strain``, the accumulated
+    equivalent plastic strain sum of sqrt(2/3 d eps_p : d eps_p) [-].
+    """
+
+    cutoff: bool = False
+
+    @property
+    def param_names(self):
+        base = ("E", "nu", "cohesion", "friction_angle", "dilation_angle")
+        return base + (("tension_cutoff",) if self.cutoff else ())
+
+    def k0(self, params):
+        """K0 of the geostatic start: Jaky's 1 - sin(phi') (normally consolidated soil; 1 for Tresca)."""
+        return 1.0 - jnp.sin(jnp.deg2rad(params.friction_angle))
+
+    def init_state(self, params, n_p: int, dtype) -> dict:
+        return {"plastic_strain": jnp.zeros((n_p, 4), dtype), "eq_plastic_strain": jnp.zeros((n_p,), dtype)}
+
+    def planes(self, params):
+        """(a (m, 3), b (m, 3), r (m,)): the yield planes a . s <= r in the sorted principal frame
+        and their flow directions b."""
+        phi = jnp.deg2rad(params.friction_angle)
+        psi = jnp.deg2rad(params.dilation_angle)
+        sp, cp, sq = jnp.sin(phi), jnp.cos(phi), jnp.sin(psi)
+        a, b, r = [], [], []
+        for i, j in _MC_PAIRS:
+            ei, ej = np.eye(3)[i], np.eye(3)[j]
+            a.append((1 + sp) * ei - (1 - sp) * ej)
+            b.append((1 + sq) * ei - (1 - sq) * ej)
+            r.append(2 * params.cohesion * cp)
+        if self.cutoff:
+            for i in range(3):
+                a.append(jnp.asarray(np.eye(3)[i]) * jnp.ones_like(sp))
+                b.append(jnp.asarray(np.eye(3)[i]) * jnp.ones_like(sp))
+                r.append(params.tension_cutoff * jnp.ones_like(sp))
+        return jnp.stack(a), jnp.stack(b), jnp.stack(r)
+
+    def return_map(self, params, trial):
+        """The stress (4,) and the plastic strain increment (4,) of a trial stress (4,)."""
+        lam, mu = lame(params.E, params.nu)
+        s_a, s_b, c2, s2, szz = principal(trial)
+        s, pos = _sort3(s_a, s_b, szz)
+        a, b, r = self.planes(params)
+        f_trial = a @ s - r
+        D = lam * jnp.ones((3, 3), s.dtype) + 2 * mu * jnp.eye(3, dtype=s.dtype)
+        Db = b @ D  # (m, 3): D b_j (D symmetric)
+        sets = _active_sets(a.shape[0])  # (n_sets, 3), static
+        used = jnp.asarray(sets >= 0)
+        idx = np.maximum(sets, 0)
+        A, DB, F = a[idx], Db[idx], f_trial[idx]  # (n_sets, 3, 3), (n_sets, 3, 3), (n_sets, 3)
+        K = jnp.einsum("nik,njk->nij", A, DB) / params.E  # dimensionless
+        pair = used[:, :, None] & used[:, None, :]
+        K = jnp.where(pair, K, jnp.eye(3, dtype=s.dtype)[None])
+        adj, det = _adjugate3(K)
+        singular = jnp.abs(det) < 1e-9
+        det = jnp.where(singular, 1.0, det)
+        dlam = jnp.einsum("nij,nj->ni", adj, jnp.where(used, F, 0.0)) / det[:, None] / params.E  # (n_sets, 3)
+        dlam = jnp.where(used, dlam, 0.0)
+        s_new = s[None, :] - jnp.einsum("nj,njk->nk", dlam, DB)  # (n_sets, 3)
+        f_new = s_new @ a.T - r[None, :]  # (n_sets, m)
+        # the return keeps the order of the principal stresses (isotropy): a set whose stress leaves
+        # the trial's sextant is not the solution
+        unsorted = jnp.maximum(s_new[:, 1] - s_new[:, 0], s_new[:, 2] - s_new[:, 1])
+        scale = params.cohesion + jnp.max(jnp.abs(s)) + 1e-12 * params.E
+        score = jnp.maximum(jnp.maximum(jnp.max(f_new, axis=1), jnp.max(-dlam * params.E, axis=1)), unsorted) / scale
+        score = jnp.where(singular, jnp.inf, score)
+        flow = jnp.einsum("nj,njk->nk", dlam, b[idx])  # (n_sets, 3) plastic strain increments
+        # the apex c cot(phi) (phi > 0) where no set satisfies the conditions: with non-associated flow
+        # the regions of the plane and edge returns leave a gap beyond the apex (psi = 0: no plastic
+        # volume change at all, the apex cannot be reached by the flow rule); the plastic strain
+        # takes what the elastic one cannot (Clausen et al. 2007)
+        apex = jnp.full((3,), params.cohesion / jnp.tan(jnp.deg2rad(jnp.maximum(params.friction_angle, 1e-6))), s.dtype)
+        apex_flow = (s - apex - lam / (3 * lam + 2 * mu) * jnp.sum(s - apex)) / (2 * mu)  # D^-1 (s - apex)
+        apex_ok = params.friction_angle > 0
+        s_new = jnp.concatenate([s_new, apex[None]])
+        flow = jnp.concatenate([flow, apex_flow[None]])
+        score = jnp.concatenate([score, jnp.where(apex_ok, 1e-8, jnp.inf)[None]])
+        best = jnp.argmin(score)
+        plastic = jnp.max(f_trial) > 0
+        s_out = jnp.where(plastic, s_new[best], s)
+        deps = jnp.where(plastic, flow[best], 0.0)
+        # back to (xx, yy, xy, zz): the sorted slots of a, b and zz
+        # (an elastic trial is returned as it is: its principal round trip has no tangent in the
+        # deviatoric directions at an isotropic stress, where the directions are undefined)
+        sigma = jnp.where(plastic, _from_principal(s_out[pos[0]], s_out[pos[1]], c2, s2, s_out[pos[2]]), trial)
+        e_a, e_b, e_zz = deps[pos[0]], deps[pos[1]], deps[pos[2]]
+        m, d = 0.5 * (e_a + e_b), 0.5 * (e_a - e_b)
+        deps4 = jnp.stack([m + d * c2, m - d * c2, d * s2, e_zz])
+        return sigma, deps4
+
+    def update(self, params, state, sigma, grad_du, dt):
+        trial = sigma + elastic_increment(params.E, params.nu, grad_du)
+        sigma_new, deps = self.return_map(params, trial)
+        norm2 = deps[0] ** 2 + deps[1] ** 2 + 2 * deps[2] ** 2 + deps[3] ** 2
+        eq = jnp.sqrt(jnp.where(norm2 > 0, 2.0 / 3.0 * norm2, 1.0)) * (norm2 > 0)
+        new_state = {"plastic_strain": state["plastic_strain"] + deps,
+                     "eq_plastic_strain": state["eq_plastic_strain"] + eq}
+        return new_state, sigma_new
+
+
+def check_mohr_coulomb_values(v: dict, prefix: str = "") -> None:
+    """The rule for the strength values (floats by name) of `MohrCoulomb` and of concrete `Params`."""
+    _require(v["cohesion"] >= 0, f"{prefix}cohesion must be >= 0 kPa, got {v['cohesion']}")
+    _require(0 <= v["friction_angle"] < 90, f"{prefix}friction_angle must be in [0, 90) degrees, got {v['friction_angle']}")
+    _require(0 <= v["dilation_angle"] <= v["friction_angle"],
+             f"{prefix}dilation_angle must be in [0, friction_angle = {v['friction_angle']}] degrees, got {v['dilation_angle']}")
+    _require(v["cohesion"] > 0 or v["friction_angle"] > 0,
+             f"{prefix}cohesion and friction_angle are both 0: the soil has no strength")
+    t = v.get("tension_cutoff")
+    if t is not None:
+        _require(t >= 0, f"{prefix}tension_cutoff must be >= 0 kPa (tension positive), got {t}")
+
+
+@dataclass(frozen=True)
+class MohrCoulomb(Material):
+    """Elastic-perfectly plastic Mohr-Coulomb soil skeleton (plane strain), saturated with water.
+
+    The elastic part and the two-phase values are those of `jmpm.Material`; the strength is in
+    effective stress.
+
+    Args:
+        E [kPa], nu [-], rho [Mg/m3], k [m/s], porosity [-], Kf [kPa], rho_w [Mg/m3]: as `jmpm.Material`.
+        cohesion: c' [kPa], >= 0.
+        friction_angle: phi' [degrees], 0 <= phi' < 90; 0 is Tresca (undrained strength s_u = c).
+        dilation_angle: psi [degrees], 0 <= psi <= phi' (psi = phi': associated flow).
+        tension_cutoff: None (the default: the Mohr-Coulomb apex c cot(phi) is the only limit in
+            tension, none for Tresca) or the largest principal effective stress t [kPa], >= 0
+            (tension positive).
+    """
+
+    cohesion: float = 10.0
+    friction_angle: float = 30.0
+    dilation_angle: float = 0.0
+    tension_cutoff: float | None = None
+
+    def __post_init__(self):
+        names = [f.name for f in dataclasses.fields(self) if f.name != "tension_cutoff"]
+        values = {name: _finite(f"material.{name}", getattr(self, name)) for name in names}
+        if self.tension_cutoff is not None:
+            values["tension_cutoff"] = _finite("material.tension_cutoff", self.tension_cutoff)
+        check_material_values(values, "material.")
+        check_mohr_coulomb_values({**values, "tension_cutoff": values.get("tension_cutoff")}, "material.")
+        for name, v in values.items():
+            object.__setattr__(self, name, v)
+
+    @property
+    def law(self):
+        """`MohrCoulombLaw` (with the tension cutoff planes when ``tension_cutoff`` is given)."""
+        return MohrCoulombLaw(cutoff=self.tension_cutoff is not None)
+
+
+__all__ = ["MohrCoulomb", "MohrCoulombLaw", "principal", "check_mohr_coulomb_values"]

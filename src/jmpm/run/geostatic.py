@@ -1,0 +1,69 @@
+"""The initial state of ground that is not horizontal: gravity loading with local damping.
+
+The K0 start (`jmpm.integrators.explicit.geostatic_stress`) is in equilibrium for horizontal layers only; a slope,
+an embankment or a levee starting from it moves as soon as the run begins.  `settle_under_gravity`
+runs the scene's own discretisation under gravity alone (no loads, footings held still), drained
+(the excess pore pressure stays 0: the buoyant weight below the water table, the full weight above
+it) and with local damping, from the K0 state until it is at rest, and returns that state with the
+displacements, velocities and step count set back to zero: the stresses (and any plastic state the
+gravity loading caused) are kept.  Pass it to `jmpm.simulate(..., initial=state)`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax.numpy as jnp
+import numpy as np
+
+from jmpm.discretisation import Params, discretize
+from jmpm.integrators.explicit import initial_state
+from jmpm.problem.scene import ConfigError, Scene, _as_polygon
+from jmpm.run.simulate import _dtype, _run, validate_run
+
+
+def settle_under_gravity(params: Params, scene: Scene, *, t: float | None = None, damping: float = 0.7, dtype=None):
+    """The state at rest under gravity of `scene` (see the module docstring).
+
+    Args:
+        params: the material values (as for `jmpm.simulate`; may be traced).
+        scene: a scene with gravity.
+        t: duration of the damped phase [s]; default 40 transit times of the slowest elastic wave over
+            the height of the bodies.
+        damping: the local damping of the phase (`SolverOptions.damping`).
+        dtype: as for `jmpm.simulate`.
+
+    Returns:
+        A `jmpm.integrators.explicit.State` for `jmpm.simulate(params, scene, initial=state)`; its ``max_residual``
+        holds the largest nodal speed at the end of the phase [m/s] (a measure of how still it is).
+
+    Raises:
+        ConfigError: a scene without gravity, or values `jmpm.simulate` would refuse.
+    """
+    if not scene.gravity:
+        raise ConfigError("settle_under_gravity needs a scene with gravity=True")
+    validate_run(params, scene)
+    # drained: no pressure solve holds the volumetric modes, so the dry skeleton's limit applies
+    dt = min(scene.time_step, scene.solver.safety * scene.replace(water=False).stability_limit())
+    if t is None:
+        ys = [y for b in scene.bodies for y in np.asarray(_as_polygon(b).vertices)[:, 1]]
+        height = max(ys) - min(ys)
+        c_min = min(math.sqrt(m.constrained_modulus / m.rho) for m in scene.materials)
+        t = 40.0 * height / c_min
+    n = max(1, math.ceil(t / dt))
+    phase = scene.replace(loads=(), footings=(), gauges=(), sensors=(), dt=dt, t_end=n * dt, output_interval=n * dt,
+                          initial_state="k0",
+                          solver=dataclasses.replace(scene.solver, damping=damping, integrator="explicit"),
+                          output=dataclasses.replace(scene.output, save_fields=False))
+    model = dataclasses.replace(discretize(phase, _dtype(dtype)), drained_phase=True, unroll=1)
+    p = params.resolve(scene, model.x0_p.dtype)
+    final = _run(p, model, initial_state(p, model))[0]
+    speed = jnp.max(jnp.abs(final.v_p))
+    full = discretize(scene, _dtype(dtype))
+    start = initial_state(p, full)  # the shapes of the full scene (footings, tracers)
+    return dataclasses.replace(
+        start, sigma_p=final.sigma_p, law=final.law, status=final.status, max_residual=speed)
+
+
+__all__ = ["settle_under_gravity"]

@@ -1,0 +1,289 @@
+"""Geometric multigrid for the pressure system: the CG preconditioner that keeps iterations flat.
+
+The Schur operator ``A = c G^T M^-1 G + S/dt - L`` of `jmpm.pressure` couples a cell with the
+eight cells that share a node with it: a 9-point stencil on the (ny, nx) cell layout, assembled
+once per step (`assemble_stencil`) and applied matrix-free (`stencil_apply`).
+
+Why plain aggregation is not enough here.  With bilinear velocities and cell-constant pressures
+(Q1-P0), the checkerboard pressure ``(-1)^(i+j)`` exerts no force on interior nodes: ``G`` maps it
+to zero, so it lies in the near-null space of ``c G^T M^-1 G``, held up only by the small storage
+and Darcy terms.  A point smoother cannot reduce it (A barely acts on it) and piecewise-constant
+coarse cells cannot represent it: CG then needs 20-40 iterations on a 840-cell grid, more on finer
+ones.  So the first coarsening is a two-vector aggregation: each 2 x 2 aggregate carries a
+constant and a checkerboard coarse unknown (a degenerate aggregate, whose active cells all have one
+checkerboard sign, keeps only the constant).  Coarser levels aggregate these 2-vectors 2 x 2 again
+(block-constant).  Every coarse operator is the Galerkin product ``P^T A P``, which keeps a 9-point
+block stencil on every level.  Smoothing is l1-Jacobi (diagonal ``sum_j |a_ij|``, convergent for
+any SPD matrix with no tuned damping); the coarsest level (at most `dense_max` unknowns) is
+solved exactly with a dense inverse, and a grid one cell wide (a column, tridiagonal) by a direct
+tridiagonal solve.  One symmetric W-cycle (two coarse corrections per level) is a symmetric positive
+definite preconditioner, as CG requires.
+
+Stencils on a level are (9, ny, nx, d, d) blocks (d = 1 on the fine level, 2 below); fields are
+(ny, nx, d).  Inactive (empty) cells are identity rows and are left out of every aggregate.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from jmpm.kernels.fusion import materialise, parts, small_sum
+from jmpm.kernels.grid import LOCAL_NODES, shifted
+from jmpm.kernels.pytree import pytree, static
+
+# stencil offsets (dy, dx), row-major over dy, dx in -1, 0, 1
+OFFSETS = tuple((dy, dx) for dy in (-1, 0, 1) for dx in (-1, 0, 1))
+CENTRE = 4
+FACE_OFFSETS = (3, 5, 1, 7)  # the offsets of the faces left, right, bottom, top (`jmpm.kernels.grid.WALLS`)
+# The cycle's settings are arguments of `build` (from `jmpm.SolverOptions`, part of the compile key):
+# * cycle "W": two coarse corrections per level (iterations stay flat as the grid is refined: ~8 per
+#   step from 220 to 3280 cells on strip_footing, against 8.7 -> 14 with a V-cycle, at the same cost);
+# * sweeps 1: l1-Jacobi sweeps before and after each coarse correction.  2 gives 7.3-7.8 iterations (at
+#   most 10) on strip_footing from 840 to 12 960 cells instead of 8.1-9.0 (at most 11), but costs 35-60%
+#   more per step and twice the compile time on a CPU (benchmarks/scaling.py);
+# * dense_max 48: the coarsest level is solved by a dense inverse once it has at most this many unknowns.
+
+
+def assemble_stencil(spec, system) -> jnp.ndarray:
+    """The 9-point stencil of the pressure operator: (9, ny, nx), A[o][j, i] couples cell (j, i)
+    with cell (j + dy_o, i + dx_o).  Equal to `PressureSystem.matvec` (tested).
+
+    The coupling c G^T M^-1 G is written out per shared node (4 local nodes x the offsets that
+    share it: one fused kernel forward).  On a grid one cell wide (or high) the offsets across
+    it are skipped: their terms are zero, and in reverse mode each term is a few kernels of its
+    own (24 fewer in seed_column's backward step).  Assembling it instead from nine probe products
+    (whole-field operations) was 4x slower forward and backward on strip_footing's grid."""
+    ny, nx = spec.ny, spec.nx
+    G4 = system.G_E.reshape(ny, nx, 4, 2)
+    minv = system.minv_I.reshape(ny + 1, nx + 1, 2)
+    st = [jnp.zeros((ny, nx), G4.dtype) for _ in OFFSETS]
+    G_k = parts(G4, 2)  # one split: its transpose is one concatenation (`jmpm.kernels.fusion.parts`)
+    for k, (dj, di) in enumerate(LOCAL_NODES):
+        Gm = G_k[k] * minv[dj:dj + ny, di:di + nx, :]
+        for o, (dy, dx) in enumerate(OFFSETS):
+            lj, li = dj - dy, di - dx  # the same node in the neighbour's local coordinates
+            if (lj, li) not in LOCAL_NODES or (dx and nx == 1) or (dy and ny == 1):
+                continue
+            kk = LOCAL_NODES.index((lj, li))
+            Gn = shifted(G_k[kk], dy, dx)
+            st[o] = st[o] + system.c * small_sum(Gm * Gn, -1)
+    faces = system.faces
+    st[CENTRE] = st[CENTRE] + system.storage_over_dt.reshape(ny, nx) + jnp.sum(faces.couple, axis=0) + faces.sink
+    for face, o in enumerate(FACE_OFFSETS):
+        st[o] = st[o] - faces.couple[face]
+    act = system.active_E.reshape(ny, nx)
+    st = [jnp.where(act, s, 1.0 if o == CENTRE else 0.0) for o, s in enumerate(st)]
+    return jnp.stack(st)
+
+
+def _shifts(x):
+    """The nine neighbour views x[j + dy, i + dx] (zero outside) of an (ny, nx, ...) field, in
+    `OFFSETS` order, from one padded copy (a pad per offset would be a buffer per offset, each
+    recomputing x when x is an expression)."""
+    ny, nx = x.shape[:2]
+    xp = jnp.pad(x, [(1, 1), (1, 1)] + [(0, 0)] * (x.ndim - 2))
+    return [xp[1 + dy:1 + dy + ny, 1 + dx:1 + dx + nx] for dy, dx in OFFSETS]
+
+
+def stencil_apply(st, x):
+    """y = A x for a scalar (9, ny, nx) stencil and an (ny, nx) field (on a grid one cell wide or
+    high the offsets across it, zero, are left out)."""
+    ny, nx = x.shape[:2]
+    return sum(a * xs for o, (a, xs) in enumerate(zip(parts(st, 0), _shifts(x)))
+               if not (OFFSETS[o][1] and nx == 1) and not (OFFSETS[o][0] and ny == 1))
+
+
+def _matvec_small(a, x):
+    """(..., d, d) @ (..., d) with the d-sum written out (elementwise, fusable)."""
+    return sum(a[..., :, c] * x[..., c, None] for c in range(a.shape[-1]))
+
+
+def block_apply(st, x):
+    """y = A x for a block (9, ny, nx, d, d) stencil and an (ny, nx, d) field."""
+    return sum(_matvec_small(st[o], xs) for o, xs in enumerate(_shifts(x)))
+
+
+def _pad_even(a):
+    """Pad the leading two (ny, nx) axes with zeros to even sizes."""
+    ny, nx = a.shape[:2]
+    return jnp.pad(a, [(0, ny % 2), (0, nx % 2)] + [(0, 0)] * (a.ndim - 2))
+
+
+def _aggregates(a):
+    """(ny, nx, ...) -> (2, 2, Ny, Nx, ...): the four fine positions (ay, ax) of every 2 x 2 aggregate."""
+    a = _pad_even(a)
+    ny, nx = a.shape[:2]
+    a = a.reshape((ny // 2, 2, nx // 2, 2) + a.shape[2:])
+    return jnp.moveaxis(a, (1, 3), (0, 1))
+
+
+def fine_basis(active, dtype=None):
+    """Prolongation basis of the first coarsening, (ny, nx, 1, 2): constant and checkerboard.
+
+    The checkerboard column is dropped (zero) in aggregates where it equals +-the constant (all
+    active cells of one sign), and everywhere on grids one cell wide or high (no 2-D checkerboard
+    mode there, and a 2-vector aggregate would not coarsen at all).
+    """
+    ny, nx = active.shape
+    actf = active.astype(dtype or jnp.result_type(float))  # the stencil's dtype: float32 runs stay float32
+    if nx == 1 or ny == 1:
+        return actf[:, :, None, None]
+    j, i = jnp.meshgrid(jnp.arange(ny), jnp.arange(nx), indexing="ij")
+    chk = jnp.where((i + j) % 2 == 0, 1.0, -1.0).astype(actf.dtype) * actf
+    count = _aggregates(actf).sum(axis=(0, 1))
+    sign_sum = _aggregates(chk).sum(axis=(0, 1))
+    keep = jnp.abs(sign_sum) < count  # both signs present: the two columns are independent
+    keep_f = jnp.repeat(jnp.repeat(keep, 2, axis=0), 2, axis=1)[:ny, :nx].astype(actf.dtype)
+    return jnp.stack([actf, chk * keep_f], axis=-1)[:, :, None, :]
+
+
+def _block_basis(active, dtype):
+    """Block-constant prolongation basis of a coarse level: (ny, nx, d, d) identity on active dofs."""
+    d = active.shape[-1]
+    return jnp.eye(d, dtype=dtype)[None, None] * active.astype(dtype)[..., None]
+
+
+def coarsen(st, B):
+    """Galerkin coarse block stencil P^T A P for 2 x 2 aggregation with the per-cell basis B.
+
+    Args:
+        st: (9, ny, nx, df, df) fine stencil.  B: (ny, nx, df, dc) basis (zero on inactive cells).
+
+    Returns:
+        (9, Ny, Nx, dc, dc) coarse stencil (identity rows on coarse dofs without any fine support)
+        and the (Ny, Nx, dc) bool mask of the supported coarse dofs.
+    """
+    Ba = _aggregates(B)
+    Ny, Nx, dc = Ba.shape[2], Ba.shape[3], B.shape[-1]
+    coarse = [jnp.zeros((Ny, Nx, dc, dc), st.dtype) for _ in OFFSETS]
+    st_a = [_aggregates(jnp.moveaxis(st, 0, 2))[:, :, :, :, o] for o in range(9)]  # (2, 2, Ny, Nx, df, df)
+    for o, (dy, dx) in enumerate(OFFSETS):
+        Bn = _aggregates(shifted(B, dy, dx))
+        for ay in (0, 1):
+            for ax in (0, 1):
+                O = OFFSETS.index(((ay + dy) // 2, (ax + dx) // 2))
+                A_, Bs, Bt = st_a[o][ay, ax], Ba[ay, ax], Bn[ay, ax]  # (.., df, df), (.., df, dc), (.., df, dc)
+                df = A_.shape[-1]
+                AB = sum(A_[..., :, g, None] * Bt[..., g, None, :] for g in range(df))  # (.., df, dc)
+                coarse[O] = coarse[O] + sum(Bs[..., f, :, None] * AB[..., f, None, :] for f in range(df))
+    support = jnp.sum(Ba**2, axis=(0, 1, 4)) > 0  # (Ny, Nx, dc)
+    eye = jnp.eye(dc, dtype=st.dtype)
+    coarse[CENTRE] = coarse[CENTRE] + eye[None, None] * (~support).astype(st.dtype)[..., None]
+    return jnp.stack(coarse), support
+
+
+def _dense(st):
+    """Dense matrix of a block stencil: (ny nx d, ny nx d)."""
+    ny, nx, d = st.shape[1], st.shape[2], st.shape[3]
+    n = ny * nx * d
+    eye = jnp.eye(n, dtype=st.dtype).reshape(n, ny, nx, d)
+    return jax.vmap(lambda e: block_apply(st, e).reshape(-1))(eye).T
+
+
+@pytree
+class Hierarchy:
+    """Block stencils, prolongation bases and l1-Jacobi diagonals per level; the coarsest inverse."""
+
+    stencils: tuple  # (9, ny, nx, d, d) per level
+    bases: tuple  # (ny, nx, d_level, d_next) per level above the coarsest
+    l1: tuple  # (ny, nx, d) per level above the coarsest
+    coarse_inv: jnp.ndarray  # dense inverse of the coarsest level, or its (3, ny) tridiagonal bands
+    n_levels: int = static()
+    tridiagonal: bool = static()
+    cycle_kind: str = static(default="W")
+    sweeps: int = static(default=1)
+
+    @property
+    def exact(self) -> bool:
+        """One level only: the cycle is the exact inverse (tridiagonal or dense)."""
+        return self.n_levels == 1
+
+
+def solves_directly(ny: int, nx: int, dense_max: int) -> bool:
+    """Whether `build` makes a one-level hierarchy (`Hierarchy.exact`) for an (ny, nx) grid: a
+    column one cell wide (tridiagonal) or at most `dense_max` cells (a dense inverse)."""
+    return nx == 1 or ny * nx <= dense_max
+
+
+def build(st, active, dense_max: int = 48, cycle_kind: str = "W", sweeps: int = 1) -> Hierarchy:
+    """Coarsen the scalar (9, ny, nx) stencil until a level has at most `dense_max` unknowns;
+    `cycle_kind` ("W" or "V") and `sweeps` (smoothing sweeps) set the cycle it will run.
+
+    A grid one cell wide (a column) is tridiagonal: it is solved exactly on the fine level
+    (`jax.lax.linalg.tridiagonal_solve`), with no coarsening at all."""
+    if st.shape[2] == 1:
+        bands = jnp.stack([st[1, :, 0], st[CENTRE, :, 0], st[7, :, 0]])  # below, centre, above
+        return Hierarchy(stencils=(st[..., None, None],), bases=(), l1=(), coarse_inv=bands, n_levels=1,
+                         tridiagonal=True, cycle_kind=cycle_kind, sweeps=sweeps)
+    stencils, bases = [st[..., None, None]], []
+    B = fine_basis(active, st.dtype)
+    while stencils[-1].shape[1] * stencils[-1].shape[2] * stencils[-1].shape[3] > dense_max:
+        s, support = coarsen(stencils[-1], B)
+        bases.append(B)
+        stencils.append(s)
+        B = _block_basis(support, st.dtype)
+    l1 = tuple(sum(jnp.abs(s[o, ..., c]) for o in range(9) for c in range(s.shape[-1])) for s in stencils[:-1])
+    return Hierarchy(stencils=tuple(stencils), bases=tuple(bases), l1=l1, coarse_inv=jnp.linalg.inv(_dense(stencils[-1])),
+                     n_levels=len(stencils), tridiagonal=False, cycle_kind=cycle_kind, sweeps=sweeps)
+
+
+def _restrict(B, r):
+    """Coarse residual sum_{aggregate} B^T r: (ny, nx, df) -> (Ny, Nx, dc)."""
+    rc = _aggregates(sum(B[..., f, :] * r[..., f, None] for f in range(B.shape[-2])))
+    return rc[0, 0] + rc[0, 1] + rc[1, 0] + rc[1, 1]
+
+
+def _prolong(B, e):
+    """Fine correction B e_coarse: (Ny, Nx, dc) -> (ny, nx, df)."""
+    ny, nx = B.shape[:2]
+    ef = jnp.repeat(jnp.repeat(e, 2, axis=0), 2, axis=1)[:ny, :nx]
+    return sum(B[..., :, c] * ef[:, :, c, None] for c in range(B.shape[-1]))
+
+
+def _coarse_correction(h: Hierarchy, rc, lv: int, token):
+    """Approximate A_lv^-1 rc: one cycle, or two (a W-cycle) where the level is not the coarsest."""
+    e = _cycle(h, rc, lv, token)
+    if h.cycle_kind == "W" and lv < h.n_levels - 1:
+        e = e + _cycle(h, rc - block_apply(h.stencils[lv], _kept(e, token)), lv, token)
+    return e
+
+
+def _kept(x, token):
+    """x computed into memory before a stencil reads it nine times (`jmpm.kernels.fusion.materialise`;
+    without a token, as it is)."""
+    return x if token is None else materialise(x, token)
+
+
+def _cycle(h: Hierarchy, r, lv: int, token=None):
+    if h.tridiagonal:
+        lower, diag, upper = h.coarse_inv  # the couplings out of the grid are zero by construction
+        return jax.lax.linalg.tridiagonal_solve(lower, diag, upper, r.reshape(-1, 1)).reshape(r.shape)
+    if lv == h.n_levels - 1:
+        return (h.coarse_inv @ r.reshape(-1)).reshape(r.shape)
+    st, B, d = h.stencils[lv], h.bases[lv], h.l1[lv]
+    r = _kept(r, token)
+    x = r / d  # pre-smoothing from zero
+    for _ in range(h.sweeps - 1):
+        x = _kept(x, token)
+        x = x + (r - block_apply(st, x)) / d
+    x = _kept(x, token)
+    x = x + _prolong(B, _coarse_correction(h, _restrict(B, r - block_apply(st, x)), lv + 1, token))
+    for _ in range(h.sweeps):
+        x = _kept(x, token)
+        x = x + (r - block_apply(st, x)) / d  # post-smoothing
+    return x
+
+
+def cycle(h: Hierarchy, r, token=None):
+    """One symmetric multigrid cycle (`h.cycle_kind`): an approximation of A^-1 r for an (ny, nx) fine-level field.
+
+    token: a traced int32 scalar the compiler cannot know (e.g. CG's iteration counter): each
+    level's iterate is then computed into memory once before a stencil reads it (`jmpm._fusion`),
+    instead of being recomputed for each of the nine neighbours it is read as, and so is the result
+    (its consumers, CG's dot and new direction, would each recompute the prolongation chain)."""
+    return _kept(_cycle(h, r[..., None], 0, token)[..., 0], token)
+
+
+__all__ = ["solves_directly", "assemble_stencil", "stencil_apply", "block_apply", "fine_basis", "coarsen", "build", "cycle",
+           "Hierarchy"]
