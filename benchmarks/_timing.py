@@ -4,6 +4,8 @@ import time
 
 import jmpm
 
+jmpm.xla.tune()  # XLA's CPU options for the step (`jmpm.xla`), before the first computation
+
 
 def compile_and_run(scene, dtype=None, repeat=1):
     """Compile `scene`'s time loop (timed, `jmpm.compile_run`), run it `repeat` times.

@@ -18,6 +18,8 @@ import numpy as np
 
 import jmpm
 
+jmpm.xla.tune()  # XLA's CPU options for the step (`jmpm.xla`), before the first computation
+
 
 def members(n):
     s = np.linspace(0.0, 1.0, n)

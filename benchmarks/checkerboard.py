@@ -25,6 +25,8 @@ import jmpm  # noqa: E402
 from jmpm.discretisation import discretize  # noqa: E402
 from jmpm.solvers.pressure import checkerboard_index  # noqa: E402
 
+jmpm.xla.tune()  # XLA's CPU options for the step (`jmpm.xla`), before the first computation
+
 LOADS = {"strip_footing": 50.0, "bank_load": 40.0}
 
 

@@ -20,6 +20,8 @@ from _timing import compile_and_run  # noqa: E402
 import jmpm  # noqa: E402
 from jmpm.analysis.analytic import Terzaghi  # noqa: E402
 
+jmpm.xla.tune()  # XLA's CPU options for the step (`jmpm.xla`), before the first computation
+
 
 def measure(scene, repeat=3):
     out, model, t_compile, wall = compile_and_run(scene, repeat=repeat)

@@ -25,6 +25,7 @@ import jax
 jax.config.update("jax_enable_x64", True)
 import jax.numpy as jnp
 import jmpm
+jmpm.xla.tune()
 mode, t_end, dt, integ, name = sys.argv[1], float(sys.argv[2]), sys.argv[3], sys.argv[4], sys.argv[5]
 dt = "auto" if dt == "auto" else float(dt)
 out = max(10.0, dt) if dt != "auto" else 10.0

@@ -20,6 +20,8 @@ jax.config.update("jax_enable_x64", True)
 import jmpm  # noqa: E402
 from jmpm.problem.scenes import deposit_extent, granular_collapse  # noqa: E402
 
+jmpm.xla.tune()  # XLA's CPU options for the step (`jmpm.xla`), before the first computation
+
 
 def main():
     ap = argparse.ArgumentParser()

@@ -25,6 +25,8 @@ from _timing import compile_and_run  # noqa: E402
 import jmpm  # noqa: E402
 from jmpm.analysis.analytic import Terzaghi  # noqa: E402
 
+jmpm.xla.tune()  # XLA's CPU options for the step (`jmpm.xla`), before the first computation
+
 TIMES = (250.0, 500.0, 1000.0, 2000.0, 3000.0)
 
 

@@ -27,6 +27,8 @@ import jmpm  # noqa: E402
 from jmpm.analysis.compare import mpm_dt  # noqa: E402
 from jmpm.fem.references import first_tenth, load_reference, load_scale, reference_path  # noqa: E402
 
+jmpm.xla.tune()  # XLA's CPU options for the step (`jmpm.xla`), before the first computation
+
 IMPLICIT_DT = {"seed_column": 10.0}
 
 

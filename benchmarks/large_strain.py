@@ -35,6 +35,8 @@ import jmpm.integrators.explicit
 from jmpm.analysis.analytic import LargeStrainConsolidation
 from jmpm.problem.scene import Material, Ramp, Step, SurfaceLoad
 
+jmpm.xla.tune()  # XLA's CPU options for the step (`jmpm.xla`), before the first computation
+
 SOIL = dict(E=1000.0, nu=0.25, k=5e-4)
 M = jmpm.laws.kinematics.constrained_modulus(SOIL["E"], SOIL["nu"])
 

@@ -21,6 +21,8 @@ import numpy as np  # noqa: E402
 
 import jmpm  # noqa: E402
 
+jmpm.xla.tune()  # XLA's CPU options for the step (`jmpm.xla`), before the first computation
+
 MATERIALS = {
     "linear_elastic": jmpm.Material(E=2.0e4, nu=0.3, rho=1.8),
     "mohr_coulomb": jmpm.MohrCoulomb(E=2.0e4, nu=0.3, rho=1.8, cohesion=20.0, friction_angle=25.0),

@@ -28,6 +28,8 @@ from jmpm.integrators import implicit as im  # noqa: E402
 from jmpm.discretisation import discretize  # noqa: E402
 from jmpm.integrators.explicit import initial_state  # noqa: E402
 
+jmpm.xla.tune()  # XLA's CPU options for the step (`jmpm.xla`), before the first computation
+
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 
 

@@ -28,6 +28,8 @@ import jax.scipy.sparse.linalg as jsl  # noqa: E402
 import jmpm  # noqa: E402
 import jmpm.integrators.implicit as im  # noqa: E402
 
+jmpm.xla.tune()  # XLA's CPU options for the step (`jmpm.xla`), before the first computation
+
 COUNT = collections.Counter()
 COUNTING = [False]
 

@@ -15,6 +15,8 @@ import jax
 
 import jmpm
 
+jmpm.xla.tune()  # XLA's CPU options for the step (`jmpm.xla`), before the first computation
+
 
 def main():
     ap = argparse.ArgumentParser()

@@ -34,6 +34,8 @@ import jax.numpy as jnp
 import jmpm
 from jmpm.run.simulate import compile_run
 
+jmpm.xla.tune()  # XLA's CPU options for the step (`jmpm.xla`), before the first computation
+
 
 def scene_for(a):
     kw = {} if a.cell_size is None else dict(cell_size=a.cell_size)

@@ -35,6 +35,8 @@ import jmpm
 from jmpm.discretisation import discretize
 from jmpm.integrators.explicit import initial_state, step
 
+jmpm.xla.tune()  # XLA's CPU options for the step (`jmpm.xla`), before the first computation
+
 
 def _best(fn, *args, repeat=5):
     jax.block_until_ready(fn(*args))

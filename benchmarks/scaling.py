@@ -22,6 +22,8 @@ from _timing import compile_and_run
 
 import jmpm
 
+jmpm.xla.tune()  # XLA's CPU options for the step (`jmpm.xla`), before the first computation
+
 
 def run(h, steps, preconditioner):
     base = jmpm.scenes.strip_footing(cell_size=h, dt="auto")

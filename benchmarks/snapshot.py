@@ -20,6 +20,8 @@ import numpy as np
 
 import jmpm
 
+jmpm.xla.tune()  # XLA's CPU options for the step (`jmpm.xla`), before the first computation
+
 CASES = {
     "seed_column": dict(t_end=40.0, output_interval=10.0),
     "terzaghi": dict(t_end=20.0, output_interval=10.0, width_cells=2),

@@ -36,6 +36,8 @@ import numpy as np  # noqa: E402
 import jmpm  # noqa: E402
 from jmpm.analysis.analytic import LargeStrainConsolidation, Terzaghi  # noqa: E402
 
+jmpm.xla.tune()  # XLA's CPU options for the step (`jmpm.xla`), before the first computation
+
 
 def run_case(change, dt_factor, frames=30, dt_abs=None):
     material = dict(E=4350.0, nu=0.45, k=5.52e-5, Kf=2.2e6)

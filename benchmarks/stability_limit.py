@@ -23,6 +23,8 @@ import numpy as np
 
 import jmpm
 
+jmpm.xla.tune()  # XLA's CPU options for the step (`jmpm.xla`), before the first computation
+
 
 def is_stable(f, nu, Kf, ppc, water, steps):
     mat = jmpm.Material(nu=nu, Kf=Kf)

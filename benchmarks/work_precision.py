@@ -40,6 +40,8 @@ import jmpm
 from jmpm.analysis.analytic import Terzaghi
 from jmpm.fem import references as refs
 
+jmpm.xla.tune()  # XLA's CPU options for the step (`jmpm.xla`), before the first computation
+
 DATA = Path(__file__).resolve().parents[1] / "src" / "jmpm" / "data"
 
 

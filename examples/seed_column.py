@@ -17,6 +17,8 @@ import jmpm
 from jmpm.analysis.analytic import Terzaghi
 from jmpm.analysis.plotting import plot_isochrones, plot_pressures, plot_settlement
 
+jmpm.xla.tune()  # XLA's CPU options for the step (`jmpm.xla`), before the first computation
+
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])

@@ -21,6 +21,8 @@ from jmpm import inverse  # noqa: E402
 from jmpm.analysis.plotting import plot_calibration  # noqa: E402
 from jmpm.problem.scenefile import load_scene  # noqa: E402
 
+jmpm.xla.tune()  # XLA's CPU options for the step (`jmpm.xla`), before the first computation
+
 HERE = os.path.dirname(os.path.abspath(__file__))
 
 

@@ -19,6 +19,8 @@ import jmpm  # noqa: E402
 from jmpm import inverse  # noqa: E402
 from jmpm.analysis.plotting import plot_calibration  # noqa: E402
 
+jmpm.xla.tune()  # XLA's CPU options for the step (`jmpm.xla`), before the first computation
+
 
 def main():
     ap = argparse.ArgumentParser()

@@ -16,6 +16,10 @@ if _cache != "0":
 import jax  # noqa: E402  (after the cache's variables)
 import pytest  # noqa: E402
 
+import jmpm  # noqa: E402
+
+jmpm.xla.tune()  # the step's XLA options, as the command line sets them (before the first computation)
+
 if _cache != "0":  # (also where jax was imported before this file: its flags read the variables once)
     jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)

@@ -136,30 +136,57 @@ def test_windowed_transfers_equal_the_per_node_sums_and_so_do_their_transposes(r
     np.testing.assert_allclose(dsig, dsig0, rtol=1e-12, atol=1e-12)
 
 
-def test_import_sets_the_xla_reduction_option_only_where_it_can_take_effect():
-    """`import jmpm` adds XLA's YNNPACK option (`jmpm._xla_tuning`) before JAX starts; not when opted
-    out, nor over the user's own setting, nor after JAX's back ends started (it would be ignored)."""
+def test_xla_option_is_set_by_tune_only_where_it_can_take_effect():
+    """`import jmpm` changes no XLA option; `jmpm.xla.tune()` adds the YNNPACK option before JAX
+    starts, not when opted out, nor over the user's own setting, nor after JAX's back ends started
+    (it would be ignored); the command line calls it."""
     import os
     import subprocess
     import sys
 
     code = ("import os, sys\n"
+            "import jmpm\n"
+            "flags = os.environ.get('XLA_FLAGS', '')\n"
             "if sys.argv[1] == 'started':\n    import jax; jax.numpy.ones(2).block_until_ready()\n"
-            "import jmpm\nprint(jmpm.xla.tuned()[0], os.environ.get('XLA_FLAGS', ''))")
+            "if sys.argv[1] != 'import':\n    jmpm.xla.tune()\n"
+            "print(jmpm.xla.tuned()[0], flags == os.environ.get('XLA_FLAGS', ''), os.environ.get('XLA_FLAGS', ''))")
 
     def run(case, **env):
         base = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "JMPM_XLA_TUNING")}
         out = subprocess.run([sys.executable, "-c", code, case], env=dict(base, JAX_PLATFORMS="cpu", **env),
                              capture_output=True, text=True, check=True).stdout.split()
-        return out[0] == "True", " ".join(out[1:])
+        return out[0] == "True", out[1] == "True", " ".join(out[2:])
 
     from jmpm.xla import FLAG, _jaxlib_knows_flag
 
     known = _jaxlib_knows_flag()
-    assert run("fresh") == (known, FLAG if known else "")
-    assert run("fresh", JMPM_XLA_TUNING="0") == (False, "")
-    assert run("fresh", XLA_FLAGS=FLAG) == (False, FLAG)  # the user's own, not repeated
-    assert run("started") == (False, "")
+    assert run("import") == (False, True, "")  # the import alone: nothing changed
+    assert run("fresh") == (known, not known, FLAG if known else "")
+    assert run("fresh", JMPM_XLA_TUNING="0") == (False, True, "")
+    assert run("fresh", XLA_FLAGS=FLAG) == (False, True, FLAG)  # the user's own, not repeated
+    assert run("started") == (False, True, "")
+
+
+def test_x64_switch_is_on_by_default_and_can_be_opted_out():
+    """`import jmpm` turns on JAX's x64 mode unless JMPM_X64=0; without it float64 runs are refused
+    with a message and float32 runs work."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("import jax, jmpm\n"
+            "print(jax.config.jax_enable_x64)\n"
+            "try:\n    jmpm.simulate(jmpm.Params(), jmpm.scenes.seed_column(cell_size=2.0, t_end=2.0, output_interval=1.0))\n"
+            "except jmpm.ConfigError as e:\n    print('refused', 'JMPM_X64' in str(e) or 'x64' in str(e))\n"
+            "r = jmpm.simulate(jmpm.Params(), jmpm.scenes.seed_column(cell_size=2.0, t_end=2.0, output_interval=1.0), dtype='float32')\n"
+            "print(r.precision)")
+    base = {k: v for k, v in os.environ.items() if k != "JMPM_X64"}
+    on = subprocess.run([sys.executable, "-c", code], env=dict(base, JAX_PLATFORMS="cpu"), capture_output=True, text=True,
+                        check=True).stdout.split()
+    off = subprocess.run([sys.executable, "-c", code], env=dict(base, JAX_PLATFORMS="cpu", JMPM_X64="0"),
+                         capture_output=True, text=True, check=True).stdout.split()
+    assert on == ["True", "float32"]
+    assert off == ["False", "refused", "True", "float32"]
 
 
 @pytest.mark.parametrize("axis", [0, 1, -1])

@@ -11,13 +11,14 @@ for the motion, backward Euler for the pressure).  Units: kN, m, s, Mg (stress i
 
 Precision: `import jmpm` turns on JAX's 64-bit mode (``jax_enable_x64``), so every entry point
 computes in float64 unless float32 is asked for explicitly (``jmpm.simulate(..., dtype="float32")``,
-``jmpm run --float32``); `Result.precision` says which one ran.  The switch is process-wide: code
-beside jmpm that relies on JAX's float32 default should pass dtypes explicitly.
+``jmpm run --float32``); `Result.precision` says which one ran.  The switch is process-wide; to
+keep JAX's float32 default, set the environment variable ``JMPM_X64=0`` before the import and pass
+``dtype="float32"`` to the entry points (float64 without the x64 mode is refused with a message).
 
-XLA option: `import jmpm` adds ``--xla_cpu_experimental_ynn_fusion_type=-reduce`` to ``XLA_FLAGS``
-before JAX starts (the step's window sums are 5x slower as YNNPACK kernels on the CPU), unless the
-user's XLA_FLAGS set it, JAX has already started, the jaxlib does not know it, or
-``JMPM_XLA_TUNING=0``; `jmpm.xla.tuned()` says whether it did.
+XLA options: on a CPU the step runs fastest with XLA's YNNPACK fusion of reductions turned off;
+`jmpm.xla.tune()` sets that option, and must be called before the first JAX computation of the
+process.  The command line (`jmpm ...`) calls it; a Python program that wants the same speed calls
+it right after ``import jmpm``.  Importing jmpm changes no XLA option.
 
 Submodules (`jmpm.inverse`, `jmpm.fem`, `jmpm.io`, `jmpm.plotting`, `jmpm.compare`, ...) are
 imported on first use, so `import jmpm; jmpm.inverse.calibrate(...)` works without importing
@@ -25,23 +26,21 @@ optax or scikit-fem up front.
 """
 
 import importlib as _importlib
+import os as _os
 
-from jmpm import xla as _xla_tuning
+import jax as _jax
 
-_xla_tuning.tune()  # before JAX starts its back ends: XLA CPU options the step is written for (`jmpm._xla_tuning`)
+if _os.environ.get("JMPM_X64", "1") != "0":  # the documented opt-out (module docstring)
+    _jax.config.update("jax_enable_x64", True)
 
-import jax as _jax  # noqa: E402
-
-_jax.config.update("jax_enable_x64", True)
-
-from jmpm.analysis import analytic  # noqa: E402
-from jmpm.discretisation import Params, discretize  # noqa: E402
-from jmpm.integrators.explicit import Status  # noqa: E402
-from jmpm.laws.cam_clay import CamClay  # noqa: E402
-from jmpm.laws.mohr_coulomb import MohrCoulomb  # noqa: E402
-from jmpm.problem import scenes  # noqa: E402
-from jmpm.problem.options import OutputOptions, SolverOptions  # noqa: E402
-from jmpm.problem.scene import (  # noqa: E402
+from jmpm.analysis import analytic
+from jmpm.discretisation import Params, discretize
+from jmpm.integrators.explicit import Status
+from jmpm.laws.cam_clay import CamClay
+from jmpm.laws.mohr_coulomb import MohrCoulomb
+from jmpm.problem import scenes
+from jmpm.problem.options import OutputOptions, SolverOptions
+from jmpm.problem.scene import (
     ConfigError,
     Drainage,
     Grid,
@@ -57,10 +56,10 @@ from jmpm.problem.scene import (  # noqa: E402
     Table,
     Walls,
 )
-from jmpm.problem.scenefile import dump_scene, load_scene  # noqa: E402
-from jmpm.run.batch import simulate_batch  # noqa: E402
-from jmpm.run.geostatic import settle_under_gravity  # noqa: E402
-from jmpm.run.simulate import (  # noqa: E402
+from jmpm.problem.scenefile import dump_scene, load_scene
+from jmpm.run.batch import simulate_batch
+from jmpm.run.geostatic import settle_under_gravity
+from jmpm.run.simulate import (
     CompiledRun,
     Result,
     SimulationError,

@@ -26,6 +26,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from jmpm import xla
 from jmpm.problem.scene import ConfigError
 
 BUILTIN = ("seed_column", "terzaghi", "strip_footing", "bank_load", "levee", "granular_collapse")
@@ -87,7 +88,7 @@ def cmd_run(args):
 
     from jmpm.discretisation import Params, discretize
     from jmpm.integrators.explicit import initial_state
-    from jmpm.io.hdf5 import hdf5 as io
+    from jmpm.io import hdf5 as io
     from jmpm.run.simulate import _dtype, simulate_chunks, validate_run
 
     precision = "float32" if args.float32 else "float64"
@@ -134,7 +135,7 @@ def cmd_run(args):
 
 
 def cmd_info(args):
-    from jmpm.io.hdf5 import hdf5 as io
+    from jmpm.io import hdf5 as io
 
     run = io.load(args.file)
     a = run["attrs"]
@@ -180,7 +181,7 @@ def cmd_plot(args):
     )
     from jmpm.discretisation import Params
     from jmpm.fem.references import matching_reference
-    from jmpm.io.hdf5 import hdf5 as io
+    from jmpm.io import hdf5 as io
 
     run = io.load(args.file)
     if not len(run["times"]):
@@ -216,7 +217,7 @@ def cmd_plot(args):
 
 
 def cmd_export(args):
-    from jmpm.io.hdf5 import hdf5 as io
+    from jmpm.io import hdf5 as io
 
     for p in io.export_vtk(args.file, args.vtk):
         print(p)
@@ -225,7 +226,7 @@ def cmd_export(args):
 
 def cmd_fem(args):
     from jmpm.fem import simulate as fem_simulate
-    from jmpm.io.hdf5 import hdf5 as io
+    from jmpm.io import hdf5 as io
 
     args.dt = None
     scene = _scene(args)
@@ -243,6 +244,7 @@ def cmd_compare(args):
 
 
 def main(argv=None):
+    xla.tune()  # XLA's CPU options for the step, before the first computation (`jmpm.xla`)
     ap = _Parser(prog="jmpm", description="Two-phase MPM-FDM for saturated soil (units: m, s, kPa)")
     sub = ap.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
 

@@ -1,4 +1,4 @@
-"""XLA's CPU compiler options that jmpm's step is written for, set on import.
+"""XLA's CPU compiler options that jmpm's step is written for: `tune()`, an explicit call.
 
 The step's particle-grid transfers contract each point's window of nodes with its weights as
 short sums (`jmpm.transfer`: ``sum over the 3 x 3 window of S_Ip q_I``), written as reductions so
@@ -8,7 +8,9 @@ fusing them into the loop that produces their operand; on the step's short, many
 is 5x slower (measured: the sum over 9 nodes of (204 800, 9, 2) products, 65 against 12 ns per
 point) and it doubles `seed_column`'s forward step.  `tune()` removes reductions from YNNPACK's
 fusion types (``--xla_cpu_experimental_ynn_fusion_type=-reduce``) through ``XLA_FLAGS``, which
-XLA reads when JAX starts its CPU back end, i.e. at the first computation.
+XLA reads when JAX starts its CPU back end, i.e. at the first computation.  `import jmpm` does
+not call it: the command line does, and a Python program calls it after ``import jmpm`` and
+before its first computation.
 
 It does so only where it can take effect and be understood:
 * the installed jaxlib knows the flag (an unknown flag in XLA_FLAGS aborts the process; the
@@ -62,7 +64,7 @@ def tune() -> bool:
     elif "ynn_fusion_type" in flags:
         _state.update(tuned=False, why="XLA_FLAGS already sets the YNNPACK fusion types")
     elif _backends_started():
-        _state.update(tuned=False, why="JAX's back ends were started before jmpm was imported")
+        _state.update(tuned=False, why="JAX's back ends were started before tune() was called")
     elif not _jaxlib_knows_flag():
         _state.update(tuned=False, why="this jaxlib has no YNNPACK fusion flag")
     else:

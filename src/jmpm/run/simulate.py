@@ -334,8 +334,9 @@ def _dtype(dtype):
     if d not in (jnp.dtype(jnp.float64), jnp.dtype(jnp.float32)):
         raise ConfigError(f"dtype must be 'float64' or 'float32', got {dtype!r}")
     if d == jnp.dtype(jnp.float64) and not jax.config.jax_enable_x64:
-        raise ConfigError("float64 needs jax_enable_x64, which `import jmpm` turns on; it was turned off after "
-                          "the import: jax.config.update('jax_enable_x64', True), or pass dtype='float32'")
+        raise ConfigError("float64 needs JAX's x64 mode, which `import jmpm` turns on unless JMPM_X64=0 (or it "
+                          "was turned off after the import): jax.config.update('jax_enable_x64', True), or pass "
+                          "dtype='float32'")
     return d.type
 
 
