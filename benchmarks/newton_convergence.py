@@ -24,8 +24,8 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jmpm  # noqa: E402
-from jmpm.integrators import implicit as im  # noqa: E402
 from jmpm.discretisation import discretize  # noqa: E402
+from jmpm.integrators import implicit as im  # noqa: E402
 from jmpm.integrators.explicit import initial_state  # noqa: E402
 
 jmpm.xla.tune()  # XLA's CPU options for the step (`jmpm.xla`), before the first computation

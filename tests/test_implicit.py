@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 import jmpm
-from jmpm.integrators import implicit
 from jmpm.analysis.analytic import Terzaghi
 from jmpm.discretisation import discretize
+from jmpm.integrators import implicit
 from jmpm.integrators.explicit import initial_state
 from jmpm.problem.scene import ConfigError
 

@@ -176,9 +176,10 @@ def test_x64_switch_is_on_by_default_and_can_be_opted_out():
 
     code = ("import jax, jmpm\n"
             "print(jax.config.jax_enable_x64)\n"
-            "try:\n    jmpm.simulate(jmpm.Params(), jmpm.scenes.seed_column(cell_size=2.0, t_end=2.0, output_interval=1.0))\n"
+            "scene = jmpm.scenes.seed_column(cell_size=2.0, t_end=2.0, output_interval=1.0)\n"
+            "try:\n    jmpm.simulate(jmpm.Params(), scene)\n"
             "except jmpm.ConfigError as e:\n    print('refused', 'JMPM_X64' in str(e) or 'x64' in str(e))\n"
-            "r = jmpm.simulate(jmpm.Params(), jmpm.scenes.seed_column(cell_size=2.0, t_end=2.0, output_interval=1.0), dtype='float32')\n"
+            "r = jmpm.simulate(jmpm.Params(), scene, dtype='float32')\n"
             "print(r.precision)")
     base = {k: v for k, v in os.environ.items() if k != "JMPM_X64"}
     on = subprocess.run([sys.executable, "-c", code], env=dict(base, JAX_PLATFORMS="cpu"), capture_output=True, text=True,

@@ -162,7 +162,8 @@ def apply_laplacian(spec: GridSpec, faces: Faces, p_E) -> jnp.ndarray:
 
 @pytree
 class PressureSystem:
-    """The Schur complement operator A for one step (README, "Method and signs"); `jmpm.solvers.multigrid.assemble_stencil` assembles it."""
+    """The Schur complement operator A for one step (README, "Method and signs");
+    `jmpm.solvers.multigrid.assemble_stencil` assembles it."""
 
     G_E: jnp.ndarray  # (n_cells, 4, 2) [m]
     minv_I: jnp.ndarray  # (n_nodes, 2) inverse lumped mass, 0 on fixed / massless dofs [1/Mg]
