@@ -1,13 +1,14 @@
-"""Cost per step of the working tree against an earlier commit, measured alternately.
+"""Cost per step of the working tree against another revision of the code, timed alternately.
 
-    python benchmarks/against_commit.py [--commit 53545a7] [--runs 5] [--scene seed_column] [--cell-size 0.5]
+    python benchmarks/against_commit.py [--commit REV] [--runs 5] [--scene seed_column] [--cell-size 0.5]
                                         [--dt 0.008] [--t-end 1000] [--output-interval 10]
 
-Checks the commit out into a temporary git worktree and runs `benchmarks/forward.py` of each
-tree in turn (subprocesses, the same interpreter; the old tree's package is put first on
+Checks the revision out into a temporary git worktree and runs `benchmarks/forward.py` of each
+tree in turn (subprocesses, the same interpreter; the other tree's package is put first on
 PYTHONPATH), `--runs` times each; prints each pair's us per step and their ratio, and the median
-ratio.  Issue 10's budget was measured so: `seed_column` (0.5 m cells, dt = 0.008 s, 1000 s)
-against 53545a7, the last commit before GIMP.
+ratio.  Alternating the two trees makes a slow phase of a shared machine hit both alike, so the
+ratio is the number to read.  The default revision is the last one with linear shape functions
+only, the baseline of the GIMP step's cost.
 """
 
 import argparse

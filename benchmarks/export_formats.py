@@ -5,10 +5,10 @@
 Compares, for the same particle fields as `jmpm export` writes (positions, displacement,
 pressure, four stress components, volume) on a synthetic run of the given size:
 * VTU per frame, binary and zlib-compressed (what `jmpm export` writes) + a .pvd collection;
-* VTU per frame, ASCII (the size class of the hand-written writer jmpm 0.1 had);
+* VTU per frame, ASCII (the size class of a hand-written writer);
 * XDMF time series with an HDF5 heavy-data file (meshio.xdmf.TimeSeriesWriter): one mesh for all
   frames, so the material points cannot move (ParaView would have to warp by the displacement).
-Reports MB and seconds per frame; the numbers go into the README and the notes.
+Reports MB and seconds per frame: why `jmpm export` writes binary, compressed VTU.
 """
 
 import argparse

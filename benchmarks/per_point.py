@@ -27,7 +27,7 @@ def main():
         n_p = int(model.x0_p.shape[0])
         n = max(5, min(400, int(4e6 / n_p)))
         n += n % 2  # two frames: a run of one frame puts the step loop at the program's top level, where
-        # XLA spreads small scenes' kernels over both cores and runs them ~1.6x slower (README, Speed)
+        # XLA spreads small scenes' kernels over both cores and runs them ~1.6x slower
         scene = base.replace(dt=base.time_step, t_end=n * base.time_step, output_interval=n // 2 * base.time_step)
         jmpm.simulate(jmpm.Params(), scene, dtype=a.dtype)  # compile
         walls = []

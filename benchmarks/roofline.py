@@ -103,8 +103,7 @@ def scene_costs(name: str, h: float, dtype) -> dict:
     bodies = _while_bodies(text)
     n = max(5, int(2e6 / n_p))  # ~2 million particle-steps: long enough that a call's overhead does not count
     # two frames or more, of at most 1000 steps: a time loop of small kernels run as one frame (the
-    # loop at the program's top level) is executed over both cores and runs ~1.6x slower on this CPU
-    # (README, Speed)
+    # loop at the program's top level) is executed over both cores and runs ~1.6x slower on a CPU
     frames = max(2, n // 1000)
     n = frames * (n // frames)
     scene = base.replace(dt=base.time_step, t_end=n * base.time_step, output_interval=n // frames * base.time_step)

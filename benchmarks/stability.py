@@ -16,7 +16,7 @@ bypassed, to see what the scheme itself does).  A run is classified as
   (E = 100 kPa under 50 kPa: 13%; soft columns loaded to 1%, 10% and 30% final strain);
 
 Every dt of one case covers the same physical window (so a difference between dt's is the dt's
-doing); the smallest dt of the issue's range (1e-5 s) runs at most 2.5 million steps (25 s).  Frames are
+doing); the smallest dt of the range (1e-5 s) runs at most 2.5 million steps (25 s).  Frames are
 compared once the drained-top boundary layer sqrt(cv t) spans two cells.
 * the checkerboard index |sum (-1)^(i+j) p_E| / sum |p_E| of the last cell pressures is reported
   (about 0 for a smooth field, 1 for a pure checkerboard).
@@ -98,7 +98,7 @@ def run_case(change, dt_factor, frames=30, dt_abs=None):
     ds = float(np.max(np.abs(np.asarray(r.settlement)[late] - s_th)) / s_final)
     # pressures where the consolidation boundary layer at the drained top is resolved: sqrt(cv t) spans two
     # cells, or the sensor lies well below the layer (before that the cell-centred drained boundary is
-    # under-resolved: a few % of q at the top sensors, whatever dt; see README "Accuracy")
+    # under-resolved: a few % of q at the top sensors, whatever dt)
     h = scene.grid.cell_size
     layer = np.sqrt(th.cv * t)[:, None]
     resolved = (layer >= 2 * h) | (z[None, :] >= 3 * layer + 2 * h)

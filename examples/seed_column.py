@@ -3,8 +3,7 @@
     python examples/seed_column.py [--dt 0.008] [--out out]
 
 The paper's own dt = 0.0005 s takes 6 million steps; the default here is dt = 0.008 s, inside the
-measured stability limit of the scheme (`jmpm.stable_dt`), which gives the same curve.  Computes in
-float64 (`import jmpm` enables it).
+scheme's stability limit (`jmpm.stable_dt`), which gives the same curve.  Computes in float64.
 """
 
 import argparse

@@ -4,9 +4,8 @@ from pathlib import Path
 # XLA's compiled programs are kept on disk and shared by the test processes (the two pytest-xdist
 # workers and the `jmpm` command-line runs the CLI tests start, which inherit these variables): most of
 # a test's time is compilation, and many tests compile the same programs (the same scenes with other
-# values).  Measured on the 2-core CPU: the suite in 14 min from an empty cache, 27-32 min without.  The
-# cache is keyed by the program, the compile options and the JAX version, so it is never stale;
-# JMPM_TEST_JAX_CACHE=0 turns it off, JMPM_TEST_JAX_CACHE=<dir> puts it elsewhere.
+# values), so the cache roughly halves the suite's time.  The cache is keyed by the program, the compile
+# options and the JAX version, so it is never stale; JMPM_TEST_JAX_CACHE=0 turns it off, JMPM_TEST_JAX_CACHE=<dir> puts it elsewhere.
 _cache = os.environ.get("JMPM_TEST_JAX_CACHE", str(Path(__file__).resolve().parent.parent / ".pytest_cache" / "jax"))
 if _cache != "0":
     os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", _cache)

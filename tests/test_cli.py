@@ -120,7 +120,7 @@ def _crafted_files(folder, good):
     truncated file, a foreign HDF5 file, inconsistent shapes, a checkpoint of the wrong shape."""
     marker = folder / "PWNED"
     files = {}
-    old = folder / "old_style.h5"  # the jmpm 0.1 layout: the scene as a repr, which was eval'ed
+    old = folder / "old_style.h5"  # the scene as a Python repr: a reader that eval'ed it would run code
     shutil.copy(good, old)
     with h5py.File(old, "a") as f:
         del f.attrs["scene_toml"]

@@ -37,7 +37,7 @@ def test_fem_converges_to_terzaghi(make):
     s, p = np.array(errs).T
     assert s[-1] < 1e-3 and p[-1] < 5e-3, errs  # refined: 0.1% settlement, 0.5% of the load
     assert s[0] > s[1] > s[2] and p[0] > p[1] > p[2], errs  # the refinement study converges
-    assert s[0] / s[2] > 4  # at least first order over a factor 4 in h and dt (measured: about 2nd)
+    assert s[0] / s[2] > 4  # at least first order over a factor 4 in h and dt (it is about 2nd)
 
 
 @pytest.mark.parametrize("name", sorted(REFERENCES))

@@ -30,8 +30,9 @@ def test_footing_over_a_whole_column_gives_the_oedometric_force():
     force (the mean over each output interval) is W M ln(H / (H - s)), the rate law's 1D limit,
     within the ringing of the push at every cell size: the footing's push is spread over its base
     cell's two nodes as the base's interpolation, so a uniform stress under it is an equilibrium
-    wherever the base is (`jmpm.footing`; measured: median 0.74 / 0.77%, worst 1.6% at h = 0.5 /
-    0.25 m; with one driven node per column 4.7 / 1.3%, worst 7.2 / 4.6%)."""
+    wherever the base is (`jmpm.boundary.footing`; median 0.74 / 0.77%, worst 1.6% at h = 0.5 /
+    0.25 m).  Driving only the nearer node of each column instead overloads the slice between the base
+    and the free node, and the force misses by several percent."""
     velocity, strain = 0.04, 0.1
     median, worst = [], []
     for h in (0.5, 0.25):
@@ -52,8 +53,7 @@ def test_footing_over_a_whole_column_gives_the_oedometric_force():
 def test_force_controlled_footing_over_a_whole_column_settles_as_the_oedometer():
     """A force ramped to F and held on the whole top of a dry elastic column: the reported force is
     the applied one, the settlement that of the rate law's 1D limit, s = H (1 - exp(-F / (W M))), in the
-    mean over the held time (measured 0.007% at h = 0.25 m, 0.04% at 0.125 m; with one driven node per
-    column +0.75%).  The footing's numerical mass m* (twice the pushed nodes': the plunge beyond a
+    mean over the held time (0.007% at h = 0.25 m, 0.04% at 0.125 m).  The footing's numerical mass m* (twice the pushed nodes': the plunge beyond a
     capacity needs it, `jmpm.boundary.footing.base_pairs`) rings on the undamped column: at h = 0.25 m the
     settlement swings by up to 6.9% around its mean and the force by 1.5% (0.77% and 0.06% at 0.125 m)."""
     H, W, F = 4.0, 1.0, 100.0  # 100 kPa on a 1 m wide column: 0.74% strain
@@ -107,7 +107,7 @@ def strip_on_weightless_soil(h, phi, anti_locking="bbar", c=10.0, velocity=0.02,
     (associated flow), pushed down to `settlement` / B: by default just past the knee of the
     load-settlement curve, where the mechanism has formed (0.02 B on Tresca soil, 0.035 B with
     phi = 20: its elastic settlement to failure is larger).  Beyond the knee the force keeps rising
-    (measured ~1.1 (2 + pi) c per unit s / B on Tresca soil at h = B/10 and B/20 alike: the large
+    (~1.1 (2 + pi) c per unit s / B on Tresca soil at h = B/10 and B/20 alike: the large
     deformation's geometric hardening, which Prandtl's small-strain solution leaves out)."""
     B = 1.0
     if settlement is None:
@@ -139,7 +139,7 @@ def n_c(phi):
 
 def test_prandtl_tresca_converges_from_above_and_locks_without_anti_locking():
     """Smooth strip on weightless Tresca soil: the capacity comes out above (2 + pi) s_u and the
-    excess halves from h = B/4 to B/10 (measured +16.3% / +7.8%: the footing's edge sits on a node,
+    excess halves from h = B/4 to B/10 (+16.3% / +7.8%: the footing's edge sits on a node,
     whose velocity the soil of the next cell partly follows, an excess of order h); without B-bar the
     isochoric plastic flow locks and the capacity comes out higher still (+18.7% at B/10)."""
     ref = n_c(0.0) * 10.0
@@ -152,8 +152,7 @@ def test_prandtl_tresca_converges_from_above_and_locks_without_anti_locking():
 def test_prandtl_c_phi_converges_from_above():
     """Smooth strip on weightless c-phi soil, phi = 20 degrees, associated flow: c N_c with
     N_c = (N_q - 1) cot phi = 14.83 (Prandtl-Reissner), read at s = 0.035 B, past the knee.
-    Measured: +17.4% at h = B/4, +9.1% at h = B/10 (with one driven node per column, the force's
-    largest value to 0.04 B: +14% and +5.2%, its curve stepping where the driven row changed)."""
+    +17.4% at h = B/4, +9.1% at h = B/10: the excess is of order h, from above."""
     ref = n_c(20.0) * 10.0
     e = {h: bearing_capacity(strip_on_weightless_soil(h, 20.0)) / ref - 1 for h in (0.25, 0.1)}
     assert 0 < e[0.1] < 0.6 * e[0.25] and e[0.1] < 0.12, e
@@ -162,9 +161,10 @@ def test_prandtl_c_phi_converges_from_above():
 @pytest.mark.slow
 def test_prandtl_error_shrinks_with_refinement_and_the_curve_has_no_steps():
     """h = B/4, B/10, B/20 (the edge on a node each time), Tresca: the excess shrinks by at least a
-    quarter per refinement (measured +16.3 / +7.8 / +5.0%), and at B/20 pushed to 0.06 B the force never
+    quarter per refinement (+16.3 / +7.8 / +5.0%), and at B/20 pushed to 0.06 B the force never
     falls between frames by more than 1% of Prandtl's nor rises by more than 2% once the mechanism has
-    formed (with one driven node per column it stepped up 5-9% as the driven row changed, at s = 0.025 B)."""
+    formed: the push is spread over the base cell's two nodes, so nothing jumps when the base crosses a
+    cell (a single driven node per column makes the curve step each time the driven row changes)."""
     ref = n_c(0.0) * 10.0
     errors = [bearing_capacity(strip_on_weightless_soil(h, 0.0, "bbar")) / ref - 1 for h in (0.25, 0.1, 0.05)]
     assert 0 < errors[2] < 0.75 * errors[1] < 0.75**2 * errors[0], errors

@@ -38,7 +38,7 @@ def low_and_high():
 
 def test_low_column_runs_out_as_lubes_linear_law_and_keeps_its_top(low_and_high):
     spread, height, creep, r = low_and_high[0.5]
-    assert abs(spread / (1.2 * 0.5) - 1) < 0.10, spread  # measured -1.3%
+    assert abs(spread / (1.2 * 0.5) - 1) < 0.10, spread  # -1.3% here
     assert height > 0.98 * 0.5, height  # H_inf = H0 (to a point spacing)
     assert abs(creep) < 0.01 * spread, creep  # at rest at the end
     assert float(r.settlement[-1]) < 0.01 * 0.5 * L0  # the gauge on the top by the back wall stays put
@@ -48,8 +48,8 @@ def test_high_column_spreads_between_the_fits_and_settles_within_the_experiments
     a = 2.0
     spread, height, creep, r = low_and_high[a]
     # a = 2 lies between Lube's two regimes; his data there lie between the two fits
-    assert 0.9 * 1.2 * a < spread < 1.1 * 1.9 * a ** (2 / 3), spread  # measured 2.70 (fits: 2.40 .. 3.02)
-    assert a ** (1 / 3) / 1.42 < height < a ** 0.4, height  # measured 1.15 (0.89 .. 1.32)
+    assert 0.9 * 1.2 * a < spread < 1.1 * 1.9 * a ** (2 / 3), spread  # 2.70 here (fits: 2.40 .. 3.02)
+    assert a ** (1 / 3) / 1.42 < height < a ** 0.4, height  # 1.15 here (0.89 .. 1.32)
     assert abs(creep) < 0.01 * spread, creep
     assert float(r.settlement[-1]) > 0.1 * a * L0  # the top came down
 
@@ -57,7 +57,7 @@ def test_high_column_spreads_between_the_fits_and_settles_within_the_experiments
 def test_runout_grows_with_the_aspect_ratio_as_the_experiments_scale(low_and_high):
     exponent = math.log(low_and_high[2.0][0] / low_and_high[0.5][0]) / math.log(4.0)
     # Lube's fits give 1.0 .. 1.16 from a = 0.5 to 2; Balmforth and Kerswell 0.9 +- 0.1
-    assert 0.8 < exponent < 1.16, exponent  # measured 1.09
+    assert 0.8 < exponent < 1.16, exponent  # 1.09 here
 
 
 def test_collapse_inputs_are_checked():

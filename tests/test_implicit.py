@@ -137,7 +137,7 @@ def _settlement_at(scene, T):
 
 
 def _time_errors(scheme, dts):
-    # errors against a run at dt = 2.5 s (BDF2: its own time error is ~0.01%, far below what is measured)
+    # errors against a run at dt = 2.5 s (BDF2: its own time error is ~0.01%, far below the errors compared)
     # at t = 250 s on the ramp, where the time error is largest
     base = jmpm.scenes.seed_column(time_integration="implicit", t_end=250.0, output_interval=50.0)
     ref = _settlement_at(base.replace(dt=2.5), 250.0)
@@ -383,8 +383,8 @@ def test_graded_steps_resolve_a_sudden_load_that_uniform_steps_miss():
 
 def test_graded_steps_run_in_chunks_as_in_one_run():
     """`jmpm.run.simulate.simulate_chunks` (what `jmpm run` writes frame by frame) with graded implicit steps equals one
-    `simulate` call: each chunk continues the whole run's schedule.  (Before session 12 each chunk
-    restarted it, and past the first chunk its steps were empty: the run stood still.)"""
+    `simulate` call: each chunk continues the whole run's schedule (a chunk that restarted it would find
+    its steps empty past the first chunk, and the run would stand still)."""
     from jmpm.run.simulate import simulate_chunks
 
     scene = jmpm.scenes.terzaghi(time_integration="implicit", dt=50.0, t_end=600.0, output_interval=50.0)

@@ -25,8 +25,8 @@ def test_implicit_footing_over_a_whole_column_gives_the_oedometric_force():
     """Pushed to 10% strain in 100 steps (the base crosses two cells): the settlement is the
     prescribed one and the force is W M ln(H / (H - s)) to the Newton tolerance's order: the push
     spread over the base cell's two nodes makes the uniform stress an equilibrium wherever the base
-    is (measured: median 2e-6, worst 0.05%, at h = 0.5 and 0.125 m too; with one driven node per
-    column 1.6% and 4.4%)."""
+    is (median 2e-6, worst 0.05%, at h = 0.5 and 0.125 m too; driving only the nearer node of each
+    column would overload the slice between the base and the free node and miss by percents)."""
     sc = column_under_footing(0.04, 0.1, h=0.25)
     r = jmpm.simulate(jmpm.Params(), implicit(sc, sc.t_end / 100))
     t = np.asarray(r.times)
@@ -44,14 +44,14 @@ def test_implicit_footing_over_a_whole_column_gives_the_oedometric_force():
 
 def test_implicit_prandtl_tresca_equals_the_explicit_capacity():
     """Weightless Tresca soil, associated flow, B-bar, h = B/4: the implicit run's bearing capacity in 16
-    steps equals the explicit run's within 0.5% (measured 0.37%; implicit +15.9%, explicit +16.3% of
+    steps equals the explicit run's within 0.5% (0.37% here; implicit +15.9%, explicit +16.3% of
     (2 + pi) s_u at this cell size: the footings' push is spread over the base cell's two nodes in both
-    modes, `jmpm.footing`), Newton converging in every step on the elasto-plastic AD tangent (measured
-    2.9 iterations a step)."""
+    modes, `jmpm.boundary.footing`), Newton converging in every step on the elasto-plastic AD tangent
+    (2.9 iterations a step)."""
     coarse = strip_on_weightless_soil(0.25, 0.0)
     r = jmpm.simulate(jmpm.Params(), implicit(coarse, coarse.t_end / 16))
     q_imp = float(np.max(np.asarray(r.footing_force[:, 0]))) / 0.5
-    assert float(np.max(np.asarray(r.final.law["eq_plastic_strain"]))) > 0.02  # a mechanism formed (0.05 measured)
+    assert float(np.max(np.asarray(r.final.law["eq_plastic_strain"]))) > 0.02  # a mechanism formed (0.05 here)
     assert r.cg_iterations_per_step < 6, r.cg_iterations_per_step
     q_exp = bearing_capacity(coarse)
     assert abs(q_imp / q_exp - 1) < 5e-3, (q_imp, q_exp)
@@ -59,8 +59,8 @@ def test_implicit_prandtl_tresca_equals_the_explicit_capacity():
 
 @pytest.mark.slow  # CI time: the explicit-implicit equality at h = B/4 and the explicit Prandtl at B/10 stay
 def test_implicit_prandtl_tresca_at_b_over_10_as_the_explicit_run():
-    """h = B/10 in 32 steps: +7.6% of (2 + pi) s_u, the explicit run's +7.8% within 1% (measured 0.24%);
-    3.3 Newton iterations a step (with one driven node per column: 11.5)."""
+    """h = B/10 in 32 steps: +7.6% of (2 + pi) s_u, the explicit run's +7.8% within 1% (0.24% here);
+    3.3 Newton iterations a step."""
     fine = strip_on_weightless_soil(0.1, 0.0)
     r = jmpm.simulate(jmpm.Params(), implicit(fine, fine.t_end / 32))
     q = float(np.max(np.asarray(r.footing_force[:, 0]))) / 0.5
@@ -73,7 +73,7 @@ def test_newton_krylov_follows_a_c_phi_mechanism_in_fewer_iterations_than_the_ch
     """c-phi 20 Prandtl at h = B/4 in 16 steps: plastic laws take Newton-Krylov steps by default
     (`jmpm.integrators.implicit.newton_linear_for`: GMRES on the exact Jacobian's products, preconditioned by the
     lagged matrix); the chord iteration with that matrix ("direct") reaches the same capacity in three
-    times the iterations (measured 3.8 against 12.1 a step, pushed to 0.04 B)."""
+    times the iterations (3.8 against 12.1 a step, pushed to 0.04 B)."""
     sc = strip_on_weightless_soil(0.25, 20.0, settlement=0.04)
     runs = {m: jmpm.simulate(jmpm.Params(), implicit(sc, sc.t_end / 16, newton_linear=m)) for m in ("auto", "direct")}
     q = {m: float(np.max(np.asarray(r.footing_force[:, 0]))) for m, r in runs.items()}
@@ -84,8 +84,8 @@ def test_newton_krylov_follows_a_c_phi_mechanism_in_fewer_iterations_than_the_ch
 
 @pytest.mark.slow  # CI: the h = B/4 comparison above
 def test_newton_krylov_on_c_phi_prandtl_at_b_over_10():
-    """h = B/10 in 32 steps to 0.04 B: Newton-Krylov 4.4 iterations a step, the chord 11.3 (measured; with one
-    driven node per column the chord failed after the peak), the same capacity, +8.0% of c N_c; 50 / 86 s."""
+    """h = B/10 in 32 steps to 0.04 B: Newton-Krylov 4.4 iterations a step, the chord 11.3, the same
+    capacity, +8.0% of c N_c: at a plastic mechanism the lagged matrix alone contracts little."""
     fine = strip_on_weightless_soil(0.1, 20.0, settlement=0.04)
     runs = {m: jmpm.simulate(jmpm.Params(), implicit(fine, fine.t_end / 32, newton_linear=m)) for m in ("auto", "direct")}
     q = {m: float(np.max(np.asarray(r.footing_force[:, 0]))) / 0.5 for m, r in runs.items()}
@@ -110,12 +110,12 @@ def saturated_column_under_footing():
 
 def test_implicit_footing_on_saturated_soil_relaxes_to_the_drained_force_as_the_explicit_run():
     """The push is nearly undrained (the force 5x the drained one over the first 5 s); as the water
-    leaves the force relaxes to the drained W M ln(H / (H - s)) (within 1%; measured -0.5% at h = 0.5,
-    as the explicit run).  Implicit (graded steps up to 2.5 s, 900 steps) and explicit (33 540 steps)
-    agree: force within 1% from t = 15 s on (measured 0.4%, falling to 0.03%); over the first two
-    intervals, whose means hold the 1 s push and the fast drainage after it, within 6% (measured -4.7% and
-    +1.0%; -1.6% and +0.9% with uniform 0.02 s steps); sensor pressure within 3% of its largest value
-    (measured 1.8%)."""
+    leaves the force relaxes to the drained W M ln(H / (H - s)) (within 1%; -0.5% at h = 0.5, as the
+    explicit run).  Implicit (graded steps up to 2.5 s, 900 steps) and explicit (33 540 steps) agree:
+    force within 1% from t = 15 s on (0.4%, falling to 0.03%); over the first two intervals, whose means
+    hold the 1 s push and the fast drainage after it, within 6% (-4.7% and +1.0%; -1.6% and +0.9% with
+    uniform 0.02 s steps: the graded steps' time error); sensor pressure within 3% of its largest value
+    (1.8%)."""
     sc = saturated_column_under_footing()
     imp = jmpm.simulate(jmpm.Params(), implicit(sc, 2.5, dt_growth=1.15))
     exp = jmpm.simulate(jmpm.Params(), sc.replace(dt="auto"))
@@ -133,7 +133,7 @@ def test_implicit_footing_on_saturated_soil_relaxes_to_the_drained_force_as_the_
 def test_implicit_force_controlled_footing_over_a_whole_column_settles_as_the_oedometer():
     """A force ramped to F in 1 s and held on the whole top of a dry elastic column, 60 implicit steps:
     the reported force is the applied one, the settlement that of the rate law's 1-D limit,
-    s = H (1 - exp(-F / (W M))), within 1% (measured +0.75%, as the explicit run)."""
+    s = H (1 - exp(-F / (W M))), within 1% (+0.75%, as the explicit run)."""
     H, W, F = 4.0, 1.0, 100.0
     sc = column_under_footing(0.01, 0.01, h=0.25).replace(
         footings=(jmpm.RigidFooting(0.0, W, force=jmpm.Ramp(F, 1.0)),), t_end=3.0, output_interval=0.1)
@@ -156,9 +156,9 @@ def saturated_column_under_load(t_end=300.0):
 
 def test_implicit_force_controlled_footing_on_saturated_soil_consolidates_as_terzaghi():
     """A rigid footing over the whole saturated column under a constant force: the settlement follows
-    Terzaghi's (ramp load, compressible water) within 1% from t = 20 s on (measured at most 0.1%; -2% at the
+    Terzaghi's (ramp load, compressible water) within 1% from t = 20 s on (at most 0.1%; -2% at the
     ramp's end, 10 s, the drained boundary's early error at 0.5 m cells), the base pressure within 2% of
-    the load (measured 0.4%), the footing force is the applied one; 0.8 Newton iterations a step on graded
+    the load (0.4%), the footing force is the applied one; 0.8 Newton iterations a step on graded
     steps up to 5 s."""
     from jmpm.analysis.analytic import Terzaghi
 
@@ -179,9 +179,8 @@ def test_implicit_force_controlled_footing_on_saturated_soil_consolidates_as_ter
 def test_gradients_through_a_force_controlled_implicit_run_match_finite_differences():
     """d(mean settlement)/d(E, k) of the loaded saturated column to 60 s, by the implicit function
     theorem through the bordered Newton system (its transposed block solve), with B-bar, against central
-    differences (measured 1e-6, 3e-6: the differences' own noise).  (Before session 12 a gradient through
-    any implicit B-bar run stopped under jit with a leaked tracer: the Newton solve, a custom_jvp
-    function, closed over the model's traced arrays.)"""
+    differences (1e-6, 3e-6: the differences' own noise).  Run under jit, so that a Newton solve (a
+    custom_jvp function) that closed over the model's traced arrays would fail here with a leaked tracer."""
     import jax
     import jax.numpy as jnp
 
@@ -198,7 +197,7 @@ def test_gradients_through_a_force_controlled_implicit_run_match_finite_differen
 
 
 def test_implicit_force_control_holds_below_the_capacity_and_fails_clearly_above_it():
-    """Prandtl's strip at h = B/4 (capacity q_u = 1.1177 (2 + pi) s_u measured under displacement control at
+    """Prandtl's strip at h = B/4 (capacity q_u = 1.1177 (2 + pi) s_u found under displacement control at
     this cell size, implicit and explicit): 0.9 q_u ramped in 1 s settles and stays (the reported force the
     applied one); 1.1 q_u has no quasi-static equilibrium: the run stops with the Newton failure, whose
     message names the load."""

@@ -97,7 +97,7 @@ def test_observations_from_csv_and_bad_input(tmp_path):
         inverse.Series("tilt", 0, [1.0], [1.0])
 
 
-@pytest.mark.slow  # ~15 min here: the batch's line search runs as long as its slowest start's (README, "Batches")
+@pytest.mark.slow  # ~15 min on 2 cores: the batch's line search runs as long as its slowest start's
 def test_multi_start_calibration_runs_the_starts_as_one_batch_and_keeps_the_best():
     scene = _small_column(dt=0.004)  # stable up to E ~ 2e4 kPa; the bounds reach 1e5: some starts blow up
     truth = {"k": K_TRUE, "E": E_TRUE}

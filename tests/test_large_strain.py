@@ -139,7 +139,7 @@ def test_gradients_through_a_20_percent_strain_run_match_central_differences():
     differences.  With GIMP the weights are continuous but their slopes jump when a domain edge
     crosses a cell face, so the settlement is piecewise smooth in E and k: a difference quotient
     over 1e-6 of the value sees one smooth piece and matches the gradient to 1e-4; over 1e-2 it
-    averages over many kinks and is within 1% (measured 0.2-0.3%; README, Gradients)."""
+    averages over many kinks and is within 1% (0.2-0.3% here)."""
     q, scene = _column(0.2, True, 0.5, 2, t_end=150.0, output_interval=50.0)
     base = dict(E=SOIL["E"], k=SOIL["k"])
 

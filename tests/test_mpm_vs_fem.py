@@ -82,7 +82,7 @@ def test_explicit_and_implicit_runs_of_the_seed_column_agree():
     # (3 orders of magnitude apart): settlement histories within 0.5% of the final settlement, sensor
     # pressures within 0.5% of the load.  (Frame by frame the relative difference peaks at 0.59% just
     # after the first tenth of the ramp, where the explicit mode is itself 0.47% off the FEM and the
-    # implicit one 0.14%: its cell-centred drained boundary early on, README "Accuracy".)
+    # implicit one 0.14%: the explicit run's cell-centred drained boundary early on.)
     scene, explicit_run = _simulated("seed_column")
     r = jmpm.simulate(jmpm.Params(), scene.replace(time_integration="implicit", dt=10.0))
     t = np.asarray(r.times)

@@ -200,7 +200,7 @@ def test_reverse_mode_memory_grows_by_a_state_per_step_not_by_its_intermediates(
     """Checkpointing policy (simulate module docstring): a frame's steps keep their states only.
     The compiled gradient's buffers (XLA's buffer assignment, nothing run) for one frame of 100 and
     of 400 steps differ by about 300 states; keeping each step's intermediates instead costs ~20x
-    a state per step (measured: 374 against 20 MiB for 10^6 steps of seed_column)."""
+    a state per step (374 against 20 MiB for 10^6 steps of seed_column)."""
     from jmpm.discretisation import discretize
     from jmpm.integrators.explicit import initial_state
 

@@ -15,7 +15,7 @@ def _survives(scene, factor, steps=2000):
     m = scene.material
     static = 50.0 * 10.0 * (1 + m.nu) * (1 - 2 * m.nu) / (m.E * (1 - m.nu))  # q H / M
     # unstable: a failure bit, or (slow growth) the settlement beyond ten times its static value, as in
-    # benchmarks/stability_limit.py, which measured the table
+    # benchmarks/stability_limit.py, which bisects the table's limits
     return int(r.status) == 0 and bool(np.all(np.isfinite(s))) and float(np.max(np.abs(s))) < 10 * static
 
 

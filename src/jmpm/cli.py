@@ -8,8 +8,8 @@
     jmpm fem strip_footing --out ref.h5
     jmpm compare strip_footing --out figures/
 
-SCENE is a built-in scene name (seed_column, terzaghi, strip_footing, bank_load, levee) or a TOML
-scene file.  Every user error (bad option, scene, parameter, unreadable or crafted run file,
+SCENE is a built-in scene name (seed_column, terzaghi, strip_footing, bank_load, levee,
+granular_collapse) or a TOML scene file.  Every user error (bad option, scene, parameter, unreadable or crafted run file,
 unwritable output) prints one line ``jmpm: error: ...`` saying what to change and exits with status
 2; a run refused before it starts leaves no file.  A run that fails or is interrupted part-way
 leaves a readable file with every completed frame and the attribute complete = False.  Everything

@@ -23,7 +23,7 @@ from jmpm.laws.kinematics import constrained_modulus
 # Measured stability limit of the scheme (explicit effective stress at the Newmark predictor with the
 # paper's beta = 0.3025, gamma = 0.6; implicit pressure): dt_crit = f * h / sqrt(M / rho), M the drained
 # constrained modulus, so f = 1 is the elastic CFL estimate of the explicit skeleton.  Bisected with
-# `benchmarks/stability_limit.py` (Terzaghi column two cells wide, 0.5 m cells; numbers in the README):
+# `benchmarks/stability_limit.py` (Terzaghi column two cells wide, 0.5 m cells):
 # * dry skeleton: f = 0.92-0.98 for any nu and 1, 2 or 4 points per cell -> DRY_FACTOR;
 # * saturated, stiff water (Kf / (n M) >~ 5): the implicit pressure holds the volumetric modes, so the
 #   limit is set by the (nearly) isochoric ones and f grows with nu -> WET_FACTORS[points per cell]

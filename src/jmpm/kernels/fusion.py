@@ -3,7 +3,7 @@
 XLA fuses cheap elementwise producers into their consumers.  When the consumer reads each
 element many times (a gather of nodal values for every point's 9 nodes, a point's support read
 for each of its nodes, a point's stress for each of its force rows), the producer is recomputed
-for every read: on `seed_column` with GIMP this was most of the step's time.  On the CPU
+for every read: on `seed_column` with GIMP that would be most of the step's time.  On the CPU
 `jax.lax.optimization_barrier` does not prevent it (the barrier is expanded before fusion), but
 the two branches of a conditional are separate computations: `materialise` passes a value
 through one, so it is computed once and its consumers read memory.
@@ -51,8 +51,8 @@ def small_sum(a, axis):
     """The sum of ``a`` over a short axis, or a tuple of adjacent axes summed in row-major order (a
     point's 4 or 9 nodes or pieces, a 2-vector, a point's window), written out as additions: they
     fuse with the producer of ``a``, where a reduction is a kernel of its own (on the CPU an
-    XNNPACK reduction: on a batch of seed_column, 60-90 ns per point for a sum of two; the window
-    sums at 80 points 6.4 against 12 ns per particle-step, measured).  Differentiated as the
+    XNNPACK reduction: on these short sums about twice the cost of additions fused into their
+    producer's loop).  Differentiated as the
     reduction: its transpose is a broadcast, which fuses with its consumer (the additions'
     transpose is a concatenation of copies, a kernel per sum)."""
     if isinstance(axis, tuple):  # adjacent axes: merged into one

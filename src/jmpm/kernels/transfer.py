@@ -1,7 +1,7 @@
 """Particle <-> grid transfers with the Q4 shape functions (the paper's eq. 10).
 
-Every particle talks to K nodes (the four of its cell with linear shape functions, those of the
-cells its domain overlaps with GIMP, `jmpm.shape`).
+Every particle talks to K nodes (the four of its cell with linear shape functions, the 3 x 3 around
+it with GIMP, whose domain overlaps the neighbouring cells: `jmpm.kernels.shape`).
 
 Two forms of the same sums:
 * windowed (what the steps use: `mass_and_momentum`, `internal_force`, `spread`, `interpolate`,
@@ -37,8 +37,8 @@ def scatter_to_nodes(n_nodes: int, nodes_p: jnp.ndarray, w_p: jnp.ndarray) -> jn
 
     Args:
         n_nodes: number of grid nodes.
-        nodes_p: (n_p, 4) node indices.
-        w_p: (n_p, 4) or (n_p, 4, d) contributions.
+        nodes_p: (n_p, K) node indices (K = 4 or 9, `jmpm.kernels.types`).
+        w_p: (n_p, K) or (n_p, K, d) contributions.
 
     Returns:
         (n_nodes,) or (n_nodes, d) nodal sums.
@@ -97,8 +97,8 @@ def stress_force_rows(vol_p: ParticleScalar, sigma_p: ParticleStress, dN_p: Part
 def gather_values_and_gradients(nodes_p: ParticleNodes, N_p: ParticleNodes, dN_p: ParticleNodeGradients, q_I):
     """Values and gradients at the particles of a stacked nodal field q_I (n_nodes, d), one gather:
     (n_p, d) interpolated values and (n_p, d, 2) gradients d q_i / d x_j."""
-    q = _take(q_I, nodes_p)  # (n_p, 4, d)
-    # explicit sums over the four nodes: elementwise, so XLA fuses them into one loop
+    q = _take(q_I, nodes_p)  # (n_p, K, d)
+    # explicit sums over the K nodes: elementwise, so XLA fuses them into one loop
     vals = sum(N_p[:, k, None] * q[:, k] for k in range(q.shape[1]))
     grads = sum(q[:, k, :, None] * dN_p[:, k, None, :] for k in range(q.shape[1]))
     return vals, grads

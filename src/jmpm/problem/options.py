@@ -48,7 +48,7 @@ class SolverOptions:
             "gmres" (Newton-Krylov: GMRES on the exact Jacobian's products, `jax.jvp`, preconditioned
             by the lagged matrix's factors; `jmpm.integrators.implicit.krylov_step`) or "auto" (the default:
             "direct" for linear elasticity, where it is the faster, "gmres" for every other law, where
-            the lagged matrix of a plastic mechanism contracts little: measured, a c-phi footing in a
+            the lagged matrix of a plastic mechanism contracts little: a c-phi footing takes a
             third of the chord's iterations).  gmres_restart: GMRES iterations per Newton step at most.
         steps_per_consolidation_time: implicit dt = "auto" takes dt <= H^2 / (c_v x this), H the
             height of the bodies, c_v = k M / gamma_w the largest consolidation coefficient.
@@ -62,8 +62,8 @@ class SolverOptions:
             constrained modulus).  Nearly undrained steps otherwise grow a checkerboard in partly
             filled surface cells (index 0.39 -> 0.008 at 0.05 on bank_load, k = 5.5e-11 m/s); the default
             0.1 changes the Terzaghi column's settlement by under 0.1%.  0 turns it off.
-        beta, gamma: Newmark parameters (the paper's damped 0.3025, 0.6; the stability limit was
-            measured for these).
+        beta, gamma: Newmark parameters (the paper's damped 0.3025, 0.6; the explicit stability
+            table, `jmpm.integrators.table`, was bisected with these).
         shape_functions: "gimp" (the default: a domain per material point, continuous as points
             cross cell faces, cell volumes that follow the material; `jmpm.shape`) or "linear" (the
             paper's MPM: the Q4 functions at the point).
@@ -96,8 +96,7 @@ class SolverOptions:
             forward pass (`jmpm.run.simulate.checkpoint_plan`): "steps" keeps every step's state (and
             its pressure solution), so the backward pass reruns each step once: the gradient costs
             the forward run, the steps rerun (without the pressure solve) and the transposed steps
-            (3.5x the forward on strip_footing and levee, 4.8x on seed_column's 37 500 steps,
-            README); memory grows as steps x state size.  "frames" keeps the state at each output frame only; the
+            (`benchmarks/gradient.py` gives the ratio to the forward); memory grows as steps x state size.  "frames" keeps the state at each output frame only; the
             backward pass reruns a frame to recover its step states, then each step: one forward
             run more, memory frames x state + one frame's steps (10^6 steps of seed_column in 21
             MiB).  "auto" (the default) takes "steps" when the kept states fit in

@@ -531,7 +531,7 @@ class Scene:
             "explicit" (the default: the paper's scheme, dt bound by its stability limit) or
             "implicit" (quasi-static, displacement and pressure solved together by Newton's method
             each step, `jmpm.implicit`: no stability limit, dt = "auto" from the consolidation time
-            H^2 / c_v; rigid footings are not available there yet).  Its inertia: quasi-static
+            H^2 / c_v; rigid footings work there too, under displacement or force control).  Its inertia: quasi-static
             (dropped) by default, implicit Newmark with `solver.implicit_dynamics = "newmark"`.
         solver: the numerics (`jmpm.SolverOptions`: integrator, Newmark constants, FLIP, CG
             tolerance and preconditioner, multigrid and loop settings, dt safety factor).

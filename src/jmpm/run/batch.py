@@ -80,14 +80,11 @@ def _replicated(sharding: NamedSharding) -> NamedSharding:
     return NamedSharding(sharding.mesh, PartitionSpec())
 
 
-# members computed side by side on a CPU device: together about this many material points.  Measured
-# on seed_column (80 points, ~9 KB moved per point-step, `benchmarks/roofline.py`), B = 32 on one
-# device: all side by side 35.2 us per member-step (XLA runs the step's mid-size kernels over both
-# cores, 1.2 cores busy, and the hand-offs cost more than they give; pinned to one core 28.5 us: the
-# caches), chunks of 8 24.8 us (25.6 pinned), chunks of 4 26.1, single runs 31.8-33.3 us a step;
-# at 0.25 m cells (160 points) chunks of 4 were best (1.34x all side by side).  Members of more
-# than half this many points run all side by side (strip_footing, 3200 points, B = 8: 15.7 s
-# against 16.8 in chunks of 2 and 17.2 one by one).
+# members computed side by side on a CPU device: together about this many material points.  With all
+# members of a small scene side by side, XLA spreads the step's mid-size kernels over the cores and
+# the hand-offs cost more than they give; chunks of about 640 points (seed_column, 80 points:
+# 8 members) are the fastest on `benchmarks/batch.py`.  Members of more than half this many points
+# gain nothing from chunks and run all side by side.
 CPU_CHUNK_POINTS = 640
 
 

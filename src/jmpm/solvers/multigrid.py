@@ -52,8 +52,8 @@ def assemble_stencil(spec, system) -> jnp.ndarray:
     The coupling c G^T M^-1 G is written out per shared node (4 local nodes x the offsets that
     share it: one fused kernel forward).  On a grid one cell wide (or high) the offsets across
     it are skipped: their terms are zero, and in reverse mode each term is a few kernels of its
-    own (24 fewer in seed_column's backward step).  Assembling it instead from nine probe products
-    (whole-field operations) was 4x slower forward and backward on strip_footing's grid."""
+    own (24 fewer in seed_column's backward step).  It is assembled per node rather than from nine
+    probe products (whole-field operations), which cost about 4x as much forward and backward."""
     ny, nx = spec.ny, spec.nx
     G4 = system.G_E.reshape(ny, nx, 4, 2)
     minv = system.minv_I.reshape(ny + 1, nx + 1, 2)
