@@ -53,7 +53,8 @@ def test_footing_over_a_whole_column_gives_the_oedometric_force():
 def test_force_controlled_footing_over_a_whole_column_settles_as_the_oedometer():
     """A force ramped to F and held on the whole top of a dry elastic column: the reported force is
     the applied one, the settlement that of the rate law's 1D limit, s = H (1 - exp(-F / (W M))), in the
-    mean over the held time (0.007% at h = 0.25 m, 0.04% at 0.125 m).  The footing's numerical mass m* (twice the pushed nodes': the plunge beyond a
+    mean over the held time (0.007% at h = 0.25 m, 0.04% at 0.125 m).  The footing's numerical mass m*
+    (twice the pushed nodes': the plunge beyond a
     capacity needs it, `jmpm.boundary.footing.base_pairs`) rings on the undamped column: at h = 0.25 m the
     settlement swings by up to 6.9% around its mean and the force by 1.5% (0.77% and 0.06% at 0.125 m)."""
     H, W, F = 4.0, 1.0, 100.0  # 100 kPa on a 1 m wide column: 0.74% strain

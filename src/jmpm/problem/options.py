@@ -96,7 +96,8 @@ class SolverOptions:
             forward pass (`jmpm.run.simulate.checkpoint_plan`): "steps" keeps every step's state (and
             its pressure solution), so the backward pass reruns each step once: the gradient costs
             the forward run, the steps rerun (without the pressure solve) and the transposed steps
-            (`benchmarks/gradient.py` gives the ratio to the forward); memory grows as steps x state size.  "frames" keeps the state at each output frame only; the
+            (`benchmarks/gradient.py` gives the ratio to the forward); memory grows as steps x state
+            size.  "frames" keeps the state at each output frame only; the
             backward pass reruns a frame to recover its step states, then each step: one forward
             run more, memory frames x state + one frame's steps (10^6 steps of seed_column in 21
             MiB).  "auto" (the default) takes "steps" when the kept states fit in
