@@ -34,7 +34,7 @@ _state = {"tuned": False, "why": "not tried"}
 
 def _jaxlib_knows_flag() -> bool:
     try:
-        import jaxlib
+        import jaxlib  # only to find its XLA library's file; a jax without jaxlib answers no
     except ImportError:
         return False
     libs = sorted(glob.glob(os.path.join(os.path.dirname(jaxlib.__file__), "*.so")), key=os.path.getsize, reverse=True)
@@ -50,7 +50,7 @@ def _jaxlib_knows_flag() -> bool:
 
 def _backends_started() -> bool:
     try:
-        from jax._src import xla_bridge
+        from jax._src import xla_bridge  # private to jax, and may move: guarded, read only
     except ImportError:  # pragma: no cover - a jax without this module: assume started, change nothing
         return True
     return bool(getattr(xla_bridge, "_backends", {"?": None}))

@@ -21,7 +21,10 @@ import functools
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.integrate import solve_ivp
+from scipy.sparse import diags
 
+from jmpm.laws.kinematics import constrained_modulus
 from jmpm.problem.scene import Ramp, Step, Table
 
 
@@ -48,8 +51,6 @@ class _Column:
         if params is not None:
             vals.update({n: float(getattr(params, n)) for n in vals if getattr(params, n, None) is not None})
         E, nu = vals["E"], vals["nu"]
-        from jmpm.laws.kinematics import constrained_modulus
-
         M = constrained_modulus(E, nu)
         ys = [y for b in scene.bodies for y in (getattr(b, "y0", None), getattr(b, "y1", None)) if y is not None]
         H = max(ys) - min(ys)
@@ -196,8 +197,6 @@ class LargeStrainConsolidation(_Column):
 
     def _jump(self, p, q0, q1):
         """Undrained response of every cell to a jump of the load from q0 to q1."""
-        from scipy.integrate import solve_ivp
-
         if q1 == q0:
             return p
         rate = lambda q, pp: (self._stretch(pp, q) / self.M) / self._capacity(self._stretch(pp, q))
@@ -205,9 +204,6 @@ class LargeStrainConsolidation(_Column):
 
     def _solve(self, n, times):
         """Cell pressures (len(times), n) at `times` (>= 0), integrating the load table segment by segment."""
-        from scipy.integrate import solve_ivp
-        from scipy.sparse import diags
-
         ts, vs = self._table()
         times = np.asarray(times, float)
         out = np.empty((len(times), n))

@@ -16,6 +16,11 @@ import os
 
 import numpy as np
 
+from jmpm.analysis.analytic import Terzaghi
+from jmpm.discretisation import Params
+from jmpm.problem import scenes
+from jmpm.run.simulate import simulate
+
 
 def mpm_dt(scene):
     """The scene's dt="auto" choice: the largest stable dt that divides the output interval [s]."""
@@ -25,6 +30,7 @@ def mpm_dt(scene):
 def differences(mpm, ref, scene):
     """Largest |MPM - FEM| per gauge (relative to the FEM) and per sensor (over the load), after the
     first tenth of the loading."""
+    # jmpm.fem needs scikit-fem, the optional `fem` extra: imported when a comparison is made
     from jmpm.fem.references import column_differences, first_tenth, load_scale
 
     q, _ = load_scale(scene)
@@ -32,10 +38,10 @@ def differences(mpm, ref, scene):
 
 
 def plot_compare(mpm, ref, scene, path, theory=None):
-    import matplotlib
+    import matplotlib  # imported here: selecting the Agg backend must precede pyplot's import
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # after the backend choice above
 
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4.2))
     t = np.asarray(mpm.times)
@@ -64,15 +70,11 @@ def plot_compare(mpm, ref, scene, path, theory=None):
 
 
 def run(name, out="out", dt=None, fresh_fem=False, data=None):
-    from jmpm.analysis.analytic import Terzaghi
-    from jmpm.discretisation import Params
-    from jmpm.problem import scenes
-    from jmpm.run.simulate import simulate
-
     base = getattr(scenes, name)()
     scene = base.replace(dt=dt or mpm_dt(base))
     mpm = simulate(Params(), scene)
     if fresh_fem:
+        # jmpm.fem needs scikit-fem, the optional `fem` extra
         from jmpm.fem import simulate as fem_simulate
         from jmpm.fem.references import REFERENCES
 
@@ -80,6 +82,7 @@ def run(name, out="out", dt=None, fresh_fem=False, data=None):
         r = fem_simulate(None, base, refine=refine, dt=fdt)
         ref = dict(times=r.times, settlements=r.settlements, pore_pressure=r.pore_pressure)
     else:
+        # jmpm.fem needs scikit-fem, the optional `fem` extra
         from jmpm.fem.references import load_reference, reference_path
 
         ref = load_reference(os.path.join(data, f"{name}.h5") if data else reference_path(name))

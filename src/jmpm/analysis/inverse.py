@@ -23,6 +23,7 @@ import csv
 import dataclasses
 from collections.abc import Sequence
 
+import h5py
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -122,8 +123,6 @@ def series_from_csv(path, kind, index=0, sigma=None, time_column="time", value_c
 
 def series_from_hdf5(path, dataset_times, dataset_values, kind, index=0, sigma=None) -> Series:
     """Read one history from two datasets of an HDF5 file -> `Series`."""
-    import h5py
-
     try:
         with h5py.File(path, "r") as f:
             data = []
@@ -320,7 +319,7 @@ def calibrate(scene: Scene, observations, initial: Params, fit=("k", "E"), *, bo
     if not (isinstance(spread, (int, float)) and spread > 1):
         raise ConfigError(f"spread must be a number > 1 (a factor), got {spread!r}")
     try:
-        import optax
+        import optax  # the optional `inverse` extra: refused with its install line if absent
     except ImportError:
         raise ConfigError("calibrate needs optax: pip install 'jmpm[inverse]'") from None
     if optimizer == "adam":
@@ -396,7 +395,7 @@ def _finish(prob: _Problem, phi, losses: list, path: list, it: int, converged: b
 def _calibrate_starts(prob: _Problem, opt, optimizer: str, logp0: np.ndarray, steps, gtol, ftol, callback):
     """`calibrate` from each row of `logp0` at once: the misfit, its gradient and the optimiser's
     update vmapped over the starts; a start stops (its values frozen) when it converges or fails."""
-    import optax
+    import optax  # the optional `inverse` extra (`calibrate` checked it is installed)
 
     n_starts = logp0.shape[0]
     phi = jnp.stack([prob.from_log(row) for row in logp0])

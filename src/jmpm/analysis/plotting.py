@@ -11,10 +11,10 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.figure import Figure
 
+from jmpm.io.hdf5 import atomic_path
+
 
 def _save(fig, path, dpi=120):
-    from jmpm.io.hdf5 import atomic_path
-
     fig.tight_layout()
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=dpi, format="png")

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from types import SimpleNamespace
 
 import numpy as np
 import scipy.sparse as sp
@@ -44,8 +45,9 @@ from skfem import (
 from skfem.helpers import div, dot, grad
 from skfem.models.elasticity import lame_parameters, linear_elasticity
 
+from jmpm.discretisation import Params
 from jmpm.kernels.grid import WALLS
-from jmpm.problem.scene import ConfigError, Rectangle, Scene
+from jmpm.problem.scene import ConfigError, Rectangle, Scene, check_material_values
 
 
 @dataclasses.dataclass
@@ -79,9 +81,6 @@ def _body(scene: Scene) -> Rectangle:
 
 
 def _material(params, scene):
-    from jmpm.discretisation import Params
-    from jmpm.problem.scene import check_material_values
-
     vals = {n: float(v) for n, v in (params if params is not None else Params()).filled(scene.material).items()}
     check_material_values(vals, "params.")
     return vals
@@ -127,6 +126,42 @@ def simulate(params, scene: Scene, *, refine: int = 1, dt: float | None = None, 
         raise ConfigError("the FEM reference solves the saturated (u-p) problem; this scene is dry (water = false)")
     body = _body(scene)
     mat = _material(params, scene)
+    mesh, xs, ny, on_wall = _mesh(scene, body, refine)
+    eu, ep = ElementVector(ElementQuad2()), ElementQuad1()
+    bu, bp = Basis(mesh, eu, intorder=4), Basis(mesh, ep, intorder=4)
+    ops = _operators(scene, mat, mesh, eu, bu, bp)
+    free = _free_dofs(scene, on_wall, bu, bp)
+    if scheme not in ("euler", "bdf2"):
+        raise ConfigError(f"scheme must be 'euler' or 'bdf2', got {scheme!r}")
+    steps = _time_steps(scene, dt or scene.output_interval / 20, dt_first, growth)
+    gauge_ops = [_gauge_operator(mesh, eu, bu, g) for g in scene.gauges]
+    P_sensor = bp.probes(scene.sensor_positions.T) if scene.sensors else sp.csr_matrix((0, bp.N))
+    out_s, out_p, out_u, out_pf = _march(scene, ops, free, steps, scheme, gauge_ops, P_sensor, bu.N, bp.N)
+    fields = {}
+    if scene.save_fields:
+        U = np.asarray(out_u)
+        fields = dict(
+            x_u=bu.doflocs[:, bu.nodal_dofs[0]].T,
+            u=np.stack([U[:, bu.nodal_dofs[0]], U[:, bu.nodal_dofs[1]]], axis=2),
+            x_p=bp.doflocs.T,
+            p=np.asarray(out_pf),
+        )
+    times = scene.frame_times
+    return FEMResult(
+        times=times,
+        settlements=np.asarray(out_s).reshape(len(times), len(scene.gauges)),
+        pore_pressure=np.asarray(out_p).reshape(len(times), len(scene.sensors)),
+        fields=fields,
+        scene=scene,
+        wall_time=time.perf_counter() - t_start,
+        info=dict(elements=(len(xs) - 1, ny), n_u=bu.N, n_p=bp.N, n_steps=len(steps), refine=refine,
+                  dt_max=float(np.max(np.diff(np.concatenate([[0.0], steps])))), scheme=scheme),
+    )
+
+
+def _mesh(scene: Scene, body: Rectangle, refine: int):
+    """The body's tensor mesh of quadrilaterals (element edges at load and gauge ends), the element
+    node abscissae, the number of element rows, and which of the grid's walls the body touches."""
     h = scene.grid.cell_size / refine
     nx = int(round((body.x1 - body.x0) / h))
     ny = int(round((body.y1 - body.y0) / h))
@@ -151,11 +186,14 @@ def simulate(params, scene: Scene, *, refine: int = 1, dt: float | None = None, 
             "top": lambda x: np.isclose(x[1], body.y1),
         }
     )
-    eu, ep = ElementVector(ElementQuad2()), ElementQuad1()
-    bu, bp = Basis(mesh, eu, intorder=4), Basis(mesh, ep, intorder=4)
+    return mesh, xs, ny, on_wall
 
+
+def _operators(scene: Scene, mat: dict, mesh, eu, bu, bp) -> SimpleNamespace:
+    """The u-p system's matrices: stiffness K (n_u, n_u) [kN/m], coupling C (n_u, n_p) (div v
+    against p), flow H (n_p, n_p) (k / gamma_w grad p . grad q), storage S (n_p, n_p) (n / K_f), and
+    the nodal force vector of each surface load per unit of its pressure [kN/m per kPa]."""
     lam, mu = lame_parameters(mat["E"], mat["nu"])
-    K = asm(linear_elasticity(lam, mu), bu)
     kw = mat["k"] / (mat["rho_w"] * scene.g)
     storage = mat["porosity"] / mat["Kf"]
 
@@ -171,13 +209,7 @@ def simulate(params, scene: Scene, *, refine: int = 1, dt: float | None = None, 
     def store(p, q, w):
         return storage * p * q
 
-    C = asm(coupling, bp, bu)  # (n_u, n_p)
-    H = asm(flow, bp)
-    S = asm(store, bp)
-
-    # external load per unit pressure, one vector per surface load
-    top_facets = mesh.boundaries["top"]
-    fb = FacetBasis(mesh, eu, facets=top_facets, intorder=4)
+    fb = FacetBasis(mesh, eu, facets=mesh.boundaries["top"], intorder=4)
     unit_loads = []
     for ld in scene.loads:
         @LinearForm
@@ -186,8 +218,13 @@ def simulate(params, scene: Scene, *, refine: int = 1, dt: float | None = None, 
             return -inside.astype(float) * v[1]  # pressure q pushes down on the top edge
 
         unit_loads.append(asm(traction, fb))
+    return SimpleNamespace(K=asm(linear_elasticity(lam, mu), bu), C=asm(coupling, bp, bu), H=asm(flow, bp),
+                           S=asm(store, bp), unit_loads=unit_loads)
 
-    # boundary conditions
+
+def _free_dofs(scene: Scene, on_wall: dict, bu, bp) -> np.ndarray:
+    """Indices of the unknowns [u, p] not held by a wall (displacement) or a drained face (p = 0);
+    a face of the body off the grid's walls is free and drained."""
     fixed_u = []
     for side in WALLS:
         kind = getattr(scene.walls, side) if on_wall[side] else "free"
@@ -203,20 +240,19 @@ def simulate(params, scene: Scene, *, refine: int = 1, dt: float | None = None, 
             fixed_p.append(bp.get_dofs(side).all())
     fixed_u = np.unique(np.concatenate(fixed_u)) if fixed_u else np.zeros(0, int)
     fixed_p = np.unique(np.concatenate(fixed_p)) if fixed_p else np.zeros(0, int)
-    nu_, np_ = bu.N, bp.N
-    fixed = np.concatenate([fixed_u, nu_ + fixed_p])
-    free = np.setdiff1d(np.arange(nu_ + np_), fixed)
+    fixed = np.concatenate([fixed_u, bu.N + fixed_p])
+    return np.setdiff1d(np.arange(bu.N + bp.N), fixed)
 
-    # outputs
-    gauge_ops = [_gauge_operator(mesh, eu, bu, g) for g in scene.gauges]
-    P_sensor = bp.probes(scene.sensor_positions.T) if scene.sensors else sp.csr_matrix((0, np_))
 
-    if scheme not in ("euler", "bdf2"):
-        raise ConfigError(f"scheme must be 'euler' or 'bdf2', got {scheme!r}")
-    steps = _time_steps(scene, dt or scene.output_interval / 20, dt_first, growth)
+def _march(scene: Scene, ops, free, steps, scheme, gauge_ops, P_sensor, n_u: int, n_p: int):
+    """Step the u-p system through the step end times `steps`: per step
+    [K, -C; -C^T, -(S + dt_eff H)] [u; p]^{n+1} = [F^{n+1}; C^T u_hist + S p_hist] with the BDF2 (or
+    Euler) history terms; the factors are kept while dt_eff does not change.  Returns the gauge
+    settlements, sensor pressures and (with scene.save_fields) the u and p fields at each frame,
+    the frame at t = 0 first."""
     frames = scene.frame_times[1:]
-    u = np.zeros(nu_)
-    p = np.zeros(np_)
+    u = np.zeros(n_u)
+    p = np.zeros(n_p)
     u_old, p_old = u, p  # the step before (BDF2)
     t_prev, dt_prev = 0.0, None
     lu, lu_key = None, None
@@ -236,21 +272,21 @@ def simulate(params, scene: Scene, *, refine: int = 1, dt: float | None = None, 
         dt_eff = dt_n / a0
         key = round(dt_eff, 12)
         if lu is None or key != lu_key:
-            A = sp.bmat([[K, -C], [-C.T, -(S + dt_eff * H)]], format="csr")
+            A = sp.bmat([[ops.K, -ops.C], [-ops.C.T, -(ops.S + dt_eff * ops.H)]], format="csr")
             # symmetric quasi-definite: a symmetric ordering without pivoting keeps the fill low
             lu = spla.splu(A[free][:, free].tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
                            options=dict(SymmetricMode=True))
             lu_key = key
-        F = np.zeros(nu_)
-        for q, f in zip(tables, unit_loads):
+        F = np.zeros(n_u)
+        for q, f in zip(tables, ops.unit_loads):
             F += float(q(t)) * f
         hist_u = (a1 * u + a2 * u_old) / a0
         hist_p = (a1 * p + a2 * p_old) / a0
-        rhs = np.concatenate([F, C.T @ hist_u + S @ hist_p])
-        x = np.zeros(nu_ + np_)
+        rhs = np.concatenate([F, ops.C.T @ hist_u + ops.S @ hist_p])
+        x = np.zeros(n_u + n_p)
         x[free] = lu.solve(rhs[free])
         u_old, p_old = u, p
-        u, p = x[:nu_], x[nu_:]
+        u, p = x[:n_u], x[n_u:]
         t_prev, dt_prev = t, dt_n
         if k_frame < len(frames) and abs(t - frames[k_frame]) < 1e-9:
             out_s.append([-(op @ u) for op in gauge_ops])
@@ -259,27 +295,7 @@ def simulate(params, scene: Scene, *, refine: int = 1, dt: float | None = None, 
                 out_u.append(u.copy())
                 out_pf.append(p.copy())
             k_frame += 1
-
-    fields = {}
-    if scene.save_fields:
-        U = np.asarray(out_u)
-        fields = dict(
-            x_u=bu.doflocs[:, bu.nodal_dofs[0]].T,
-            u=np.stack([U[:, bu.nodal_dofs[0]], U[:, bu.nodal_dofs[1]]], axis=2),
-            x_p=bp.doflocs.T,
-            p=np.asarray(out_pf),
-        )
-    times = scene.frame_times
-    return FEMResult(
-        times=times,
-        settlements=np.asarray(out_s).reshape(len(times), len(scene.gauges)),
-        pore_pressure=np.asarray(out_p).reshape(len(times), len(scene.sensors)),
-        fields=fields,
-        scene=scene,
-        wall_time=time.perf_counter() - t_start,
-        info=dict(elements=(len(xs) - 1, ny), n_u=nu_, n_p=np_, n_steps=len(steps), refine=refine,
-                  dt_max=float(np.max(np.diff(np.concatenate([[0.0], steps])))), scheme=scheme),
-    )
+    return out_s, out_p, out_u, out_pf
 
 
 def _gauge_operator(mesh, eu, bu, gauge):

@@ -23,8 +23,10 @@ from importlib import resources
 import h5py
 import numpy as np
 
+from jmpm import __version__
 from jmpm.fem.biot import simulate
 from jmpm.problem import scenes
+from jmpm.problem.scenefile import dump_scene
 
 # scene factory, stored FEM resolution (refine, dt), finer check (refine, dt)
 REFERENCES = {
@@ -124,8 +126,6 @@ def generate(name, folder, check=True):
     ref = simulate(None, scene, refine=refine, dt=dt)
     wall = time.perf_counter() - t0
     q, _ = load_scale(scene)
-    from jmpm.problem.scenefile import dump_scene
-
     attrs = dict(
         scene_toml=dump_scene(scene),
         physics=physics_key(scene),
@@ -143,8 +143,6 @@ def generate(name, folder, check=True):
             ds, dp = compare(ref, fine, q, first_tenth(scene))
             attrs[f"check_refine{r2}_dt{dt2}_settlement_rel"] = ds
             attrs[f"check_refine{r2}_dt{dt2}_pressure_over_q"] = dp
-    from jmpm import __version__
-
     attrs["jmpm_version"] = __version__
     os.makedirs(folder, exist_ok=True)
     path = os.path.join(folder, f"{name}.h5")
