@@ -1,0 +1,122 @@
+site_name: jmpm
+site_description: A differentiable two-phase MPM-FDM solver for saturated soil, in JAX
+repo_name: jmpm
+docs_dir: docs
+strict: true
+hooks:
+  - mkdocs_hooks.py
+
+theme:
+  name: material
+  features:
+    - navigation.sections
+    - navigation.indexes
+    - navigation.top
+    - content.code.copy
+    - search.highlight
+  palette:
+    - scheme: default
+      toggle:
+        icon: material/brightness-7
+        name: Dark mode
+    - scheme: slate
+      toggle:
+        icon: material/brightness-4
+        name: Light mode
+
+markdown_extensions:
+  - admonition
+  - attr_list
+  - def_list
+  - footnotes
+  - tables
+  - toc:
+      permalink: true
+  - pymdownx.arithmatex:
+      generic: true
+  - pymdownx.details
+  - pymdownx.highlight
+  - pymdownx.inlinehilite
+  - pymdownx.superfences
+
+extra_javascript:
+  - javascripts/mathjax.js
+  # MathJax is loaded by the reader's browser; the build itself needs no network
+  - https://cdn.jsdelivr.net/npm/mathjax@3/es5/tex-mml-chtml.js
+
+validation:
+  nav:
+    omitted_files: warn
+    not_found: warn
+  links:
+    not_found: warn
+    anchors: warn
+
+plugins:
+  - search
+  - mkdocs-jupyter:
+      execute: false
+      include: ["tutorials/*.ipynb"]
+      include_source: true
+  - mkdocstrings:
+      default_handler: python
+      handlers:
+        python:
+          paths: [src]
+          options:
+            docstring_style: google
+            docstring_options:
+              warn_unknown_params: false
+              warn_missing_types: false
+            show_source: false
+            show_root_heading: true
+            show_root_full_path: true
+            show_submodules: false
+            members_order: source
+            filters: ["!^_"]
+            heading_level: 2
+            merge_init_into_class: true
+            separate_signature: true
+            show_signature_annotations: false
+
+nav:
+  - Home: index.md
+  - Quickstart: quickstart.md
+  - Theory:
+      - theory/index.md
+      - The u-p scheme: theory/up-scheme.md
+      - Shape functions (GIMP): theory/gimp.md
+      - B-bar: theory/bbar.md
+      - Pressure solve and multigrid: theory/pressure.md
+      - Rigid footings: theory/footings.md
+      - Implicit mode: theory/implicit.md
+      - Gradients: theory/gradients.md
+  - User guide:
+      - guide/index.md
+      - Scenes (Python): guide/scenes.md
+      - Scene files (TOML): guide/scene-files.md
+      - Materials: guide/materials.md
+      - Solver options: guide/solver.md
+      - Outputs and units: guide/outputs.md
+      - Command line: guide/cli.md
+      - Batches: guide/batches.md
+      - Calibration: guide/calibration.md
+  - Tutorials:
+      - tutorials/index.md
+      - Calibrating k and E: tutorials/calibrate_k_E.ipynb
+      - Batches, sensitivity and Monte Carlo: tutorials/batches_k_E.ipynb
+  - Extending: extending.md
+  - API reference:
+      - api/index.md
+      - jmpm: api/jmpm.md
+      - problem: api/problem.md
+      - laws: api/laws.md
+      - boundary: api/boundary.md
+      - kernels: api/kernels.md
+      - solvers: api/solvers.md
+      - integrators: api/integrators.md
+      - run: api/run.md
+      - analysis: api/analysis.md
+      - io: api/io.md
+      - fem: api/fem.md
+  - Changelog: changelog.md
