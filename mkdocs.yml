@@ -1,6 +1,5 @@
 site_name: jmpm
 site_description: A differentiable two-phase MPM-FDM solver for saturated soil, in JAX
-repo_name: jmpm
 docs_dir: docs
 strict: true
 hooks:
@@ -57,6 +56,7 @@ validation:
 
 plugins:
   - search
+  # docs/tutorials/*.ipynb are links to the notebooks in notebooks/, rendered as stored (no execution)
   - mkdocs-jupyter:
       execute: false
       include: ["tutorials/*.ipynb"]
