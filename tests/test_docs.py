@@ -1,12 +1,16 @@
 """The documentation site's sources stay consistent: every page is in the navigation, every module of
 the layer subpackages has its API entry, and no user-facing file narrates the project's history.
 
-The site itself is built with warnings as errors by `.ci/run` (``mkdocs build --strict``); these
-checks are the fast part, skipped where the ``docs`` extra (mkdocs) is not installed.
+The site itself is built with warnings as errors by `.ci/run` (``mkdocs build --strict``) and by the
+slow test here; the other checks are the fast part.  All are skipped where the ``docs`` extra
+(mkdocs) is not installed.
 """
 
+import os
 import pathlib
 import re
+import subprocess
+import sys
 
 import pytest
 
@@ -80,3 +84,12 @@ def test_no_file_narrates_the_development_history():
             if HISTORY_WORD in API_USES.sub("", line).lower():
                 found.append(f"{path.relative_to(ROOT)}:{i}: {line.strip()[:120]}")
     assert not found, "the word '" + HISTORY_WORD + "' in:\n" + "\n".join(found)
+
+
+@pytest.mark.slow  # CI builds the site in .ci/run
+def test_the_site_builds_with_warnings_as_errors(tmp_path):
+    env = dict(os.environ, PYTHONPATH=str(ROOT / "src"), NO_MKDOCS_2_WARNING="1")
+    run = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "-d", str(tmp_path / "site")],
+                         cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
+    assert (tmp_path / "site" / "index.html").is_file()
