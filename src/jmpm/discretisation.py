@@ -13,10 +13,11 @@ import dataclasses
 import functools
 import math
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jmpm.boundary.footing import footing_arrays
+from jmpm.boundary.base import contributions
 from jmpm.integrators.table import integrator_for
 from jmpm.kernels.grid import WALL_NORMAL_AXIS, GridSpec
 from jmpm.kernels.pytree import pytree, static
@@ -252,15 +253,9 @@ class Model:
     material_p: jnp.ndarray  # (n_p,) int32 material index of each particle (0: the scene's material)
     dt_steps: jnp.ndarray  # (n_steps,) graded implicit steps [s] (0: a step that does nothing); (0,) if uniform
     t_steps: jnp.ndarray  # (n_steps,) the time at the end of each of them [s]
-    footing_w: jnp.ndarray  # (n_f, n_nodes) 1 on the nodes of each rigid footing's columns (jmpm.footing)
-    footing_row0: jnp.ndarray  # (n_f,) grid row of each footing's base at the start
-    footing_rough: jnp.ndarray  # (n_f,) 1 for a rough footing (horizontal motion tied too)
-    footing_times: jnp.ndarray  # (n_f, n_tab) [s] footing velocity tables
-    footing_values: jnp.ndarray  # (n_f, n_tab) [m/s] settlement rate (positive downward), or [kN/m] force
-    footing_force_control: jnp.ndarray  # (n_f,) 1 for a force-controlled footing
-    footing_stiffness: jnp.ndarray  # (n_f,) [kN/m/m] bound of the soil's stiffness under it (its numerical mass)
-    # the implicit step solves for the footings' settlement increments too (a force-controlled footing)
-    footing_unknowns: bool = static(default=False)
+    # the boundary contributions the steps ask (`jmpm.boundary.base`: the rigid footings, `Scene.boundary`),
+    # in their discretised form (pytrees: static configuration, arrays of the run's dtype)
+    boundary: tuple
     batch_members: int = static(default=1)  # members of a `simulate_batch` run (reverse mode's memory plan)
     drained_phase: bool = static(default=False)  # no pressure solve, excess p = 0 (`jmpm.settle_under_gravity`)
 
@@ -277,10 +272,6 @@ class Model:
     @property
     def has_loads(self) -> bool:
         return self.load_dir_t.shape[0] > 0
-
-    @property
-    def has_footings(self) -> bool:
-        return self.footing_w.shape[0] > 0
 
     @property
     def n_steps(self) -> int:
@@ -451,7 +442,6 @@ def _discretize_host(scene: Scene):
         # its per-iteration overhead; a large one would only compile longer
         unroll=scene.solver.unroll_for(len(x_p)),
         graded=schedule is not None,
-        footing_unknowns=bool(scene.solver.integrator == "implicit" and any(ft.force_controlled for ft in scene.footings)),
     )
     arrays = dict(
         x0_p=x_p,
@@ -468,9 +458,9 @@ def _discretize_host(scene: Scene):
         material_p=material_p,
         dt_steps=np.zeros(0) if schedule is None else schedule.reshape(-1),
         t_steps=np.zeros(0) if schedule is None else np.cumsum(schedule.reshape(-1)),
-        **footing_arrays(scene, spec),
     )
-    return static_fields, arrays
+    boundary = tuple(c.discretise(scene, spec) for c in contributions(scene))
+    return static_fields, arrays, boundary
 
 
 def _jump_coefficients(scene: Scene, h: float) -> dict:
@@ -493,12 +483,18 @@ def discretize(scene: Scene, dtype=None) -> Model:
         scene: the scene.
         dtype: float dtype of the arrays (default float64).
     """
-    static_fields, arrays = _discretize_host(scene)
+    static_fields, arrays, boundary = _discretize_host(scene)
     dtype = dtype or jnp.float64
+
     conv = {
         k: jnp.asarray(v, dtype=jnp.int32 if v.dtype.kind in "iu" else dtype) for k, v in arrays.items()
     }
-    return Model(**static_fields, **conv)
+
+    def cast(v):  # a contribution's leaves: integers int32, booleans kept, every other number `dtype`
+        kind = np.asarray(v).dtype.kind
+        return jnp.asarray(v, dtype=jnp.int32 if kind in "iu" else jnp.bool_ if kind == "b" else dtype)
+
+    return Model(**static_fields, **conv, boundary=tuple(jax.tree_util.tree_map(cast, c) for c in boundary))
 
 
 def per_particle(params: Params, model: Model) -> Params:

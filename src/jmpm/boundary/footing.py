@@ -8,10 +8,17 @@ footing the nearer node is also held horizontally), and the footing's force on t
 lambda per column at the base, spread as the base's interpolation weights (xi lambda on the upper
 node, (1 - xi) lambda on the lower): the Lagrange multiplier of that constraint.  The explicit step
 solves it per column (`base_pairs`, `pair_accelerations`), in its pressure solve too (the
-accelerations there projected on the constraints, `jmpm.solvers.pressure.PressureSystem.pairs`); the
+accelerations there projected on the constraints, `jmpm.solvers.pressure.PressureSystem.constraints`); the
 implicit step holds the constraint in the nearer node's row and adds the other node's share to that
 node's force balance (`driven_constraint`; `jmpm.implicit`).  The
 footing force is the sum of the lambdas [kN/m], compression positive.
+
+All footings of a scene are one boundary contribution (`Footings`, `jmpm.boundary.base.Boundary`):
+its state ``State.boundary["footings"]`` holds each footing's settlement ``u`` [m, down positive],
+its rate ``v`` [m/s] at t^n, its force on the soil in the last step ``reaction`` [kN/m] and the time
+integral of that force since the last output frame ``impulse`` [kN s/m] (frames report the mean
+force over their interval, `Result.footing_force`: the force of single steps jumps when the driven
+row changes).
 
 Why this distribution (measured; `tests/test_footing.py`, `tests/test_implicit_footing.py`): with
 only the nearer node driven and the other one free, the soil between the base and the free node
@@ -37,13 +44,169 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
+from jmpm.boundary.base import Boundary, ImplicitTerms
+from jmpm.kernels.pytree import pytree, static
+from jmpm.problem.checks import ConfigError
+
+
+@pytree
+class Footings(Boundary):
+    """The scene's rigid footings as one boundary contribution (module docstring).
+
+    The scene's form (``Footings()``, `jmpm.boundary.base.contributions`) has no arrays; `discretise`
+    fills them from `Scene.footings` (`footing_arrays`).
+
+    Attributes:
+        w: (n_f, n_nodes) 1 on the nodes of each footing's columns (every row).
+        row0: (n_f,) the grid row of each base at the start.
+        rough: (n_f,) 1 for a rough footing (the nearer node of each column held horizontally).
+        times, values: (n_f, n_tab) the velocity [m/s, down positive] or force [kN/m] tables [s].
+        force_control: (n_f,) 1 where the table is a force.
+        stiffness: (n_f,) [kN/m per m] a bound of the soil's stiffness against the settlement (a
+            force-controlled footing's numerical mass, `base_pairs`).
+        unknowns: (static) the implicit step solves for the settlement increments too (force control).
+    """
+
+    w: object = None
+    row0: object = None
+    rough: object = None
+    times: object = None
+    values: object = None
+    force_control: object = None
+    stiffness: object = None
+    unknowns: bool = static(default=False)
+
+    name = "footings"
+    node_reach = 1  # a footing column's other node's row also reads the driven node's forces
+    cell_reach = 2  # ... and its pressure forces, from the cells around the driven node
+
+    def discretise(self, scene, spec) -> Footings:
+        implicit = scene.solver.integrator == "implicit"
+        return Footings(**footing_arrays(scene, spec),
+                        unknowns=bool(implicit and any(ft.force_controlled for ft in scene.footings)))
+
+    def kinks(self, scene) -> tuple[float, ...]:
+        return tuple(t for ft in scene.footings for t in table_kinks(ft.program.table()))
+
+    def n_unknowns(self) -> int:
+        return self.w.shape[0] if self.unknowns else 0
+
+    def init(self, model, dtype):
+        n_f = self.w.shape[0]
+        return dict(impulse=jnp.zeros((n_f,), dtype), u=jnp.zeros((n_f,), dtype), v=jnp.zeros((n_f,), dtype),
+                    reaction=jnp.zeros((n_f,), dtype))
+
+    def frame_start(self, s):
+        return dict(s, impulse=jnp.zeros_like(s["impulse"]))
+
+    def report(self, model, s) -> dict:
+        # the mean force over the output interval (0 at rest, t = 0)
+        return dict(force=s["impulse"] / model.output_interval, settlement=s["u"])
+
+    # the explicit step: the rough footings' held nodes, the base pairs' constraint, the state
+
+    def hold(self, model, s):
+        w_near, _, _ = driven_rows(self, model.spec, s["u"])
+        return ((w_near.T @ self.rough) > 0)[:, None] & jnp.array([True, False])[None, :]
+
+    def constraint(self, model, s, motion):
+        spec = model.spec
+        pairs, vf_n, vf_np1 = base_pairs(self, spec, motion.dt, motion.step, s["u"], motion.m_I, s["v"], s["reaction"])
+        alpha = pair_target(spec, BasePairs(**pairs, alpha=None), motion.dt, motion.beta, motion.v_I[:, 1],
+                            motion.a_n[:, 1])
+        pairs = BasePairs(**pairs, alpha=alpha)
+        return pairs, dict(v_n=vf_n, v_np1=vf_np1, w_lo=pairs.w_lo, dt=motion.dt)
+
+    def explicit_update(self, model, s, record, multipliers, du_I):
+        # the footing's push: lambda per column, its force the sum (compression positive)
+        dt = record["dt"]
+        reaction = -(record["w_lo"] @ multipliers)
+        return dict(impulse=s["impulse"] + dt * reaction, u=s["u"] + 0.5 * dt * (record["v_n"] + record["v_np1"]),
+                    v=record["v_np1"], reaction=reaction)
+
+    # the implicit step: the driven rows' constraints, the multiplier's share, the force balance
+
+    def implicit_setup(self, model, s, t_next, dt):
+        drive = driven_constraint(self, model.spec, s["u"], t_next - dt, dt)
+        if self.unknowns:
+            drive.update(F=table_at(self.times, self.values, t_next), ctrl=self.force_control)
+        return drive
+
+    def implicit_terms(self, model, setup, du, x, force, k_row) -> ImplicitTerms:
+        drive = setup
+        target = drive["target_I"]
+        if self.unknowns:  # the increments are unknowns
+            target = jnp.stack([jnp.zeros_like(target[:, 0]), -(drive["w"].T @ x)], axis=1)
+        # the driven components: w du_I + (1 - w) du_J = target (`driven_constraint`)
+        gap = drive["weight_I"][:, None] * du + (1 - drive["weight_I"][:, None]) * du[drive["other_I"]] - target
+        # the footing's push at its base, lambda per column, spread over the base cell's two nodes as the
+        # base's interpolation weights (w lambda, (1 - w) lambda): the driven node's row holds the
+        # constraint and gives w lambda = -force_d; the other node's balance takes (1 - w) lambda
+        g = drive["mask"][:, 1] * (1 - drive["weight_I"]) / drive["weight_I"]
+        share = jnp.zeros_like(force[:, 1]).at[drive["other_I"]].add(g * force[:, 1])
+        # each footing's force on the soil, compression positive: the sum of its lambdas
+        reaction = drive["w"] @ (force[:, 1] / drive["weight_I"])
+        terms = dict(rows=k_row * gap, row_scale=k_row * jnp.max(jnp.abs(drive["target_I"])),
+                     balance=jnp.stack([jnp.zeros_like(share), share], axis=1), aux=reaction)
+        if self.unknowns:  # each footing's equation: its reaction is the force (force control), or its
+            # increment the prescribed one (displacement control)
+            ctrl = drive["ctrl"] > 0
+            F = drive["F"]
+            terms.update(extra=jnp.where(ctrl, reaction - F, k_row * (x - drive["ds"])),
+                         extra_scale=jnp.max(jnp.abs(jnp.where(ctrl, F, 0.0))))
+        return ImplicitTerms(**terms)
+
+    def implicit_update(self, model, s, setup, aux, x, du_I, dt):
+        # the reaction: the footing's pushes, the force the constraints hold (`implicit_terms`)
+        drive = setup
+        if self.unknowns:  # the increments were unknowns
+            drive = dict(drive, ds=x, v_np1=x / dt)
+        # the impulse by the trapezoid over the step (a step here may be long against the force's change;
+        # the run starts at rest, its footings carrying nothing)
+        return dict(impulse=s["impulse"] + 0.5 * dt * (s["reaction"] + aux), u=s["u"] + drive["ds"],
+                    v=drive["v_np1"], reaction=aux)
+
+
+@pytree
+class BasePairs:
+    """The explicit step's footing constraint on the nodal accelerations (`base_pairs`): node arrays
+    on (n_nodes,) 1 on each column's lower node, xi (n_nodes,) the base's fraction there, ds (n_nodes,)
+    the step's settlement increment there [m], alpha (n_nodes,) the weighted acceleration n . a the
+    constraint asks for [m/s2] (`pair_target`), and w_lo (n_f, n_nodes) each footing's lower nodes."""
+
+    on: object
+    xi: object
+    ds: object
+    w_lo: object
+    alpha: object
+
+    def accelerations(self, spec, minv_I, a_I):
+        """The accelerations (n_nodes, 2) meeting the constraint and the multipliers lambda (n_nodes,)
+        (`pair_accelerations`)."""
+        a_y, lam = pair_accelerations(spec, self, minv_I[:, 1], a_I[:, 1], self.alpha)
+        return jnp.stack([a_I[:, 0], a_y], axis=1), lam
+
+    def change(self, spec, minv_I, f_I):
+        """(P - I) M^-1 f (n_nodes, 2), P the projection on the homogeneous constraint n . a = 0."""
+        a = minv_I[:, 1] * f_I[:, 1]
+        projected, _ = pair_accelerations(spec, self, minv_I[:, 1], a, 0.0)
+        return jnp.stack([jnp.zeros_like(a), projected - a], axis=1)
+
+
+def table_kinks(tab) -> list[float]:
+    """The times [s] where a piecewise-linear table's slope changes (its first point included)."""
+    t, v = np.asarray(tab.times, float), np.asarray(tab.values, float)
+    slopes = np.diff(v) / np.maximum(np.diff(t), 1e-300) if len(t) > 1 else np.zeros(0)
+    slopes = np.concatenate([slopes, [0.0]])  # held after the last point
+    return [float(t[i]) for i in range(len(t)) if i == 0 or slopes[i] != slopes[i - 1]]
+
 
 def footing_arrays(scene, spec) -> dict:
-    """Host arrays of the scene's footings: ``footing_w`` (n_f, n_nodes) 1 on the nodes of each
-    footing's columns (every row), ``footing_row0`` (n_f,) the grid row of its base at the start,
-    ``footing_rough`` (n_f,) 1 for a rough footing, ``footing_times`` and ``footing_values``
-    (n_f, n_tab) the velocity [m/s] or force [kN/m] tables [s], ``footing_force_control`` (n_f,)
-    1 where the table is a force, ``footing_stiffness`` (n_f,) [kN/m per m] an upper bound of the
+    """Host arrays of the scene's footings (the fields of `Footings`): ``w`` (n_f, n_nodes) 1 on the nodes
+    of each footing's columns (every row), ``row0`` (n_f,) the grid row of its base at the start,
+    ``rough`` (n_f,) 1 for a rough footing, ``times`` and ``values`` (n_f, n_tab) the velocity [m/s]
+    or force [kN/m] tables [s], ``force_control`` (n_f,) 1 where the table is a force,
+    ``stiffness`` (n_f,) [kN/m per m] an upper bound of the
     soil's stiffness against the footing's settlement: the stiffest material's undrained constrained
     modulus (M + Kf / n with pore water) over the footing's width and one cell's depth (`base_pairs`)."""
     n_f = len(scene.footings)
@@ -59,8 +222,6 @@ def footing_arrays(scene, spec) -> dict:
         j, cols = scene.footing_row(f)
         nodes = (np.arange(spec.ny + 1)[:, None] * (spec.nx + 1) + cols[None, :]).ravel()
         if np.any(w[:, nodes] > 0):
-            from jmpm.problem.scene import ConfigError
-
             raise ConfigError(f"footings[{f}] shares grid columns with another footing: keep footings apart")
         w[f, nodes] = 1.0
         row0[f], rough[f] = j, float(ft.rough)
@@ -69,8 +230,7 @@ def footing_arrays(scene, spec) -> dict:
             t.append(t[-1] + 1.0)
             v.append(v[-1])
         times[f], values[f] = t, v
-    return dict(footing_w=w, footing_row0=row0, footing_rough=rough, footing_times=times, footing_values=values,
-                footing_force_control=force_ctrl, footing_stiffness=stiffness)
+    return dict(w=w, row0=row0, rough=rough, times=times, values=values, force_control=force_ctrl, stiffness=stiffness)
 
 
 def table_at(times, values, t):
@@ -93,71 +253,69 @@ def table_integral(times, values, t):
     return values[:, 0] * t + jnp.sum((values[:, 1:] - values[:, :-1]) * ramp, axis=1)
 
 
-def _base_cell(model, footing_u):
+def _base_cell(ft, spec, footing_u):
     """Where each footing's base is: the lower node row lo (n_f,) of the cell it is in, its fraction xi
     (n_f,) above that row, and each footing's nodes on a row: ``on_row(r)`` (n_f, n_nodes)."""
-    spec, dtype = model.spec, model.footing_w.dtype
-    b = model.footing_row0 - footing_u / spec.h
+    dtype = ft.w.dtype
+    b = ft.row0 - footing_u / spec.h
     lo = jnp.clip(jnp.floor(b + 1e-9), 0, spec.ny - 1)
     xi = jnp.clip(b - lo, 0.0, 1.0)
     node_row = (jnp.arange(spec.n_nodes) // (spec.nx + 1)).astype(dtype)
 
     def on_row(r):
-        return model.footing_w * (node_row[None, :] == r[:, None]).astype(dtype)
+        return ft.w * (node_row[None, :] == r[:, None]).astype(dtype)
 
     return lo, xi, on_row
 
 
-def driven_rows(model, footing_u):
+def driven_rows(ft, spec, footing_u):
     """Each footing's nearer row (the implicit step's constraint rows, a rough footing's held nodes): (w
     (n_f, n_nodes) 1 on its driven nodes, upper (n_f,) True where the driven row is the upper one of
     the base's cell, weight (n_f,) >= 1/2 the driven row's interpolation weight at the base)."""
-    lo, xi, on_row = _base_cell(model, footing_u)
+    lo, xi, on_row = _base_cell(ft, spec, footing_u)
     upper = xi >= 0.5
     weight = jnp.where(upper, xi, 1.0 - xi)  # of the driven row at the base, >= 1/2
     return on_row(lo + upper.astype(xi.dtype)), upper, weight
 
 
-def driven_constraint(model, footing_u, t_n, dt):
+def driven_constraint(ft, spec, footing_u, t_n, dt):
     """The footings' constraints on the implicit step's displacement increment du (the quasi-static
     form of `base_pairs`): on each driven node I, w_I du_I,y + (1 - w_I) du_J,y = -ds_f, J the
     other node of its column in the base's cell, so that the increment interpolated at the base is
     the footing's settlement increment ds_f = the integral of its rate over [t_n, t_n + dt]
     (`table_integral`: exact, whatever table points the step holds); du_I,x = 0 under a rough
     footing.  The other node's force balance takes the share (1 - w_I) / w_I of the driven node's
-    push (`jmpm.implicit`: the module docstring's Lagrange multiplier, eliminated).
+    push (`Footings.implicit_terms`: the module docstring's Lagrange multiplier, eliminated).
 
     Returns dict: w (n_f, n_nodes) the driven nodes; mask (n_nodes, 2) 1 on the constrained
     components; weight_I (n_nodes,) w_I (1 elsewhere); other_I (n_nodes,) int32 J; target_I
     (n_nodes, 2) the right-hand side (-ds on y, 0 on x) [m]; ds (n_f,) [m]; v_np1 (n_f,) [m/s]."""
-    spec = model.spec
-    dtype = model.footing_w.dtype
-    v_np1 = table_at(model.footing_times, model.footing_values, t_n + dt)
-    ds = (table_integral(model.footing_times, model.footing_values, t_n + dt)
-          - table_integral(model.footing_times, model.footing_values, t_n))
-    ds = jnp.where(model.footing_force_control > 0, 0.0, ds)  # (a force table: the increment is an unknown)
-    w, upper, weight = driven_rows(model, footing_u)
+    dtype = ft.w.dtype
+    v_np1 = table_at(ft.times, ft.values, t_n + dt)
+    ds = table_integral(ft.times, ft.values, t_n + dt) - table_integral(ft.times, ft.values, t_n)
+    ds = jnp.where(ft.force_control > 0, 0.0, ds)  # (a force table: the increment is an unknown)
+    w, upper, weight = driven_rows(ft, spec, footing_u)
     on = jnp.sum(w, axis=0)
     stride = spec.nx + 1
     node = jnp.arange(spec.n_nodes, dtype=jnp.int32)
     up_I = (w.T @ upper.astype(dtype)) > 0
     other = jnp.clip(jnp.where(up_I, node - stride, node + stride), 0, spec.n_nodes - 1)
     weight_I = w.T @ weight + (1.0 - on)
-    mask = jnp.stack([w.T @ model.footing_rough, on], axis=1)
+    mask = jnp.stack([w.T @ ft.rough, on], axis=1)
     target = jnp.stack([jnp.zeros_like(on), -(w.T @ ds)], axis=1)
     return dict(w=w, mask=mask, weight_I=weight_I, other_I=jnp.where(on > 0, other, node), target_I=target,
                 ds=ds, v_np1=v_np1)
 
 
-def base_pairs(model, step_count, footing_u, m_I, footing_v=None, reaction=None):
+def base_pairs(ft, spec, dt, step_count, footing_u, m_I, footing_v=None, reaction=None):
     """The explicit step's footing constraints (module docstring): in each footing column the two nodes
     of the cell the base is in (rows lo and lo + 1, the base at the fraction xi between them), whose
     displacement increments must interpolate to the footing's at the base, xi du_u + (1 - xi) du_l = -ds,
     pushed by lambda per column spread as (xi, 1 - xi) (`pair_accelerations`; the pressure solve
-    carries the same constraint, `jmpm.solvers.pressure.PressureSystem.pairs`).
+    carries the same constraint, `jmpm.solvers.pressure.PressureSystem.constraints`).
 
     A force-controlled footing's rate is its own: v_f^{n+1} = v_f^n + dt (F(t^{n+1}) - R^{n-1}) / m*,
-    m* = 2 sum of the pushed nodes' masses, at least K dt^2 (K = `footing_stiffness`: on saturated soil
+    m* = 2 sum of the pushed nodes' masses, at least K dt^2 (K = `Footings.stiffness`: on saturated soil
     the undrained stiffness would otherwise need steps 10-20x below the skeleton's), R^{n-1} the
     reaction of the step before (`RigidFooting`).
 
@@ -165,19 +323,18 @@ def base_pairs(model, step_count, footing_u, m_I, footing_v=None, reaction=None)
     on (n_nodes,) 1 on each column's lower node, xi (n_nodes,) the base's fraction there, ds (n_nodes,)
     the step's settlement increment there [m], and w_lo (n_f, n_nodes) each footing's lower nodes.
     """
-    spec, dt = model.spec, model.dt
-    dtype = model.footing_w.dtype
+    dtype = ft.w.dtype
     t_n = step_count.astype(dtype) * dt
-    v_n = table_at(model.footing_times, model.footing_values, t_n)
-    v_np1 = table_at(model.footing_times, model.footing_values, t_n + dt)
-    lo, xi, on_row = _base_cell(model, footing_u)
+    v_n = table_at(ft.times, ft.values, t_n)
+    v_np1 = table_at(ft.times, ft.values, t_n + dt)
+    lo, xi, on_row = _base_cell(ft, spec, footing_u)
     w_lo = on_row(lo)
     if reaction is not None:  # force control: the footing's own rate from its force balance
         # (m* at least twice the pushed nodes' mass: the lagged reaction carries their inertia, and a
         # feedback above half of m* oscillates and grows; measured with the nearer nodes' mass alone: NaN
         # in the plunge beyond the capacity)
-        ctrl = model.footing_force_control > 0
-        m_star = jnp.maximum(2.0 * (w_lo @ (m_I + _above(spec, m_I))), model.footing_stiffness * dt**2)
+        ctrl = ft.force_control > 0
+        m_star = jnp.maximum(2.0 * (w_lo @ (m_I + _above(spec, m_I))), ft.stiffness * dt**2)
         v_n = jnp.where(ctrl, footing_v, v_n)
         v_np1 = jnp.where(ctrl, footing_v + dt * (v_np1 - reaction) / jnp.where(m_star > 0, m_star, 1.0), v_np1)
     ds = 0.5 * dt * (v_n + v_np1)
@@ -199,26 +356,26 @@ def _to_above(spec, a):
 
 def pair_dot(spec, pairs, a_y):
     """n . a per column at its lower node: xi a_u + (1 - xi) a_l ((n_nodes,) vertical components)."""
-    return pairs["on"] * (pairs["xi"] * _above(spec, a_y) + (1.0 - pairs["xi"]) * a_y)
+    return pairs.on * (pairs.xi * _above(spec, a_y) + (1.0 - pairs.xi) * a_y)
 
 
 def pair_spread(spec, pairs, t):
     """n t on the nodes: (1 - xi) t on each column's lower node, xi t on its upper one."""
-    t = pairs["on"] * t
-    return (1.0 - pairs["xi"]) * t + _to_above(spec, pairs["xi"] * t)
+    t = pairs.on * t
+    return (1.0 - pairs.xi) * t + _to_above(spec, pairs.xi * t)
 
 
 def pair_target(spec, pairs, dt, beta, v_y, a_n_y):
     """The weighted acceleration n . a^{n+1} [m/s2] at which the Newmark increment du = dt v +
     dt^2 ((1/2 - beta) a^n + beta a^{n+1}) interpolates to -ds at the base."""
     free = pair_dot(spec, pairs, dt * v_y + dt**2 * (0.5 - beta) * a_n_y)
-    return pairs["on"] * (-pairs["ds"] - free) / (beta * dt**2)
+    return pairs.on * (-pairs.ds - free) / (beta * dt**2)
 
 
 def pair_accelerations(spec, pairs, minv_y, a_y, alpha):
     """The accelerations a + M^-1 n lambda that meet n . a = alpha (vertical components (n_nodes,)),
     and lambda (n_nodes,) at each column's lower node [kN/m, y up]: lambda = (alpha - n . a) / s,
     s = n . M^-1 n = xi^2 / m_u + (1 - xi)^2 / m_l."""
-    s = pairs["on"] * (pairs["xi"] ** 2 * _above(spec, minv_y) + (1.0 - pairs["xi"]) ** 2 * minv_y)
+    s = pairs.on * (pairs.xi ** 2 * _above(spec, minv_y) + (1.0 - pairs.xi) ** 2 * minv_y)
     lam = jnp.where(s > 0, (alpha - pair_dot(spec, pairs, a_y)) / jnp.where(s > 0, s, 1.0), 0.0)
     return a_y + minv_y * pair_spread(spec, pairs, lam), lam

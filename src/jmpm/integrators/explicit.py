@@ -18,11 +18,13 @@ Failures are bits in `State.status` (see `STATUS_BITS`); nothing is raised insid
 from __future__ import annotations
 
 import enum
+import functools
 
 import jax
 import jax.numpy as jnp
 
-from jmpm.boundary.footing import base_pairs, driven_rows, pair_accelerations, pair_target, table_at
+from jmpm.boundary.base import Motion
+from jmpm.boundary.footing import table_at
 from jmpm.discretisation import Model, Params, material_values, per_particle
 from jmpm.kernels.fusion import materialise, parts, small_sum
 from jmpm.kernels.grid import locate
@@ -98,11 +100,8 @@ class State:
         zeta_E: (n_cells,) last step's change of each cell's fluid content, G^T du + S dp [m2]
             (the implicit integrator's BDF2; zeros for the explicit one).
         u_t: (n_t, 2) tracer displacement [m].
-        footing_impulse: (n_f,) time integral of each rigid footing's vertical force on the soil
-            since the last output frame [kN s/m], compression positive (frames report the mean
-            force over their interval: the force of single steps jumps when the driven row changes).
-            footing_u: (n_f,) footing settlement [m], positive down.  footing_v: (n_f,) its rate
-            [m/s] at t^n; footing_reaction: (n_f,) its force on the soil in the last step [kN/m].
+        boundary: {name: state} of each boundary contribution (`jmpm.boundary.base.Boundary.init`;
+            the rigid footings' under "footings", `jmpm.boundary.footing`).
         newton: the implicit integrator's Newton matrix (factorised) and last increments
             (`jmpm.integrators.implicit.initial_newton`; {} for the explicit one): kept from step to step while
             it still converges.
@@ -123,10 +122,7 @@ class State:
     dp_E: jnp.ndarray
     zeta_E: jnp.ndarray
     u_t: jnp.ndarray
-    footing_impulse: jnp.ndarray
-    footing_u: jnp.ndarray
-    footing_v: jnp.ndarray
-    footing_reaction: jnp.ndarray
+    boundary: dict
     newton: dict
     law: dict
     step: jnp.ndarray
@@ -184,10 +180,7 @@ def initial_state(params: Params, model: Model) -> State:
         dp_E=jnp.zeros((model.spec.n_cells,), dt),
         zeta_E=jnp.zeros((model.spec.n_cells,), dt),
         u_t=jnp.zeros_like(model.x0_t),
-        footing_impulse=jnp.zeros((model.footing_w.shape[0],), dt),
-        footing_u=jnp.zeros((model.footing_w.shape[0],), dt),
-        footing_v=jnp.zeros((model.footing_w.shape[0],), dt),
-        footing_reaction=jnp.zeros((model.footing_w.shape[0],), dt),
+        boundary={c.name: c.init(model, dt) for c in model.boundary},
         newton=_initial_newton(model, dt),
         law=law_state,
         step=jnp.zeros((), jnp.int32),
@@ -240,10 +233,11 @@ def cell_fields(params, model, state, sup) -> CellFields:
     return CellFields(active_E=active_E, V_E=V_E, p_n=p_n, G_E=G_E, pore_E=pore_E, faces=faces)
 
 
-def _pressure_and_acceleration(params, model, gamma, state, sup, minv_I, f_I, v_star, pairs=None):
+def _pressure_and_acceleration(params, model, gamma, state, sup, minv_I, f_I, v_star, constraints=()):
     """Steps 3-4: cell pressure p^n from the particles (`cell_fields`), the Schur system for
-    p^{n+1}, the nodal force f + G p (the acceleration is M^-1 times it; with rigid footings' `pairs`
-    (`jmpm.boundary.footing.base_pairs`) projected on their constraints, in the system as after it)."""
+    p^{n+1}, the nodal force f + G p (the acceleration is M^-1 times it; with the boundary
+    contributions' `constraints` on the accelerations (`jmpm.boundary.base.Boundary.constraint`)
+    projected on them, in the system as after it)."""
     spec, dt = model.spec, model.dt
     cf = cell_fields(params, model, state, sup)
     p_n, G_E, active_E = cf.p_n, cf.G_E, cf.active_E
@@ -257,12 +251,11 @@ def _pressure_and_acceleration(params, model, gamma, state, sup, minv_I, f_I, v_
         faces=cf.faces,
         active_E=active_E,
         c=c,
-        pairs=pairs,
+        constraints=constraints,
     )
     accel_f = minv_I * f_I
-    if pairs is not None:
-        a_y, _ = pair_accelerations(spec, pairs, minv_I[:, 1], accel_f[:, 1], pairs["alpha"])
-        accel_f = jnp.stack([accel_f[:, 0], a_y], axis=1)
+    for con in constraints:
+        accel_f, _ = con.accelerations(spec, minv_I, accel_f)
     rhs = system.storage_over_dt * p_n - apply_GT(spec, G_E, v_star + c * accel_f)
     rhs = jnp.where(active_E, rhs, 0.0)
     p_E, rel_res, converged, iterations = solve_pressure(
@@ -386,12 +379,13 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
     minv_I = free_I / safe_m[:, None]
     v_I = minv_I * mv_I
     a_n = free_I * state.a_I
-    if model.has_footings:  # under a rough footing the nearer node of each column is held horizontally
-        w_near, _, _ = driven_rows(model, state.footing_u)
-        hold_x = ((w_near.T @ model.footing_rough) > 0)[:, None] & jnp.array([True, False])[None, :]
-        minv_I = jnp.where(hold_x, 0.0, minv_I)
-        v_I = jnp.where(hold_x, 0.0, v_I)
-        a_n = jnp.where(hold_x, 0.0, a_n)
+    boundary, b_state = model.boundary, state.boundary
+    holds = [h for c in boundary if (h := c.hold(model, b_state[c.name])) is not None]
+    if holds:  # node components the boundary holds still this step (a rough footing's nearer nodes)
+        hold = functools.reduce(jnp.logical_or, holds)
+        minv_I = jnp.where(hold, 0.0, minv_I)
+        v_I = jnp.where(hold, 0.0, v_I)
+        a_n = jnp.where(hold, 0.0, a_n)
 
     # 2. forces with the effective stress at the Newmark predictor (loads and gravity if the scene has them)
     du_pred = dt * v_I + dt**2 * (0.5 - beta) * a_n
@@ -408,39 +402,38 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
     # weight that differs from point to point (layers, a water table) in the force rows' scatter
     weight_p = point_weights(params, model, pp, x_p) if model.gravity else None
     f_I = internal_force(spec, sup, state.vol_p, materialise(sigma_pred, state.step), weight_p)
-    nodes_t, N_t, out_t, force_t = tracer_loads(model, state, (state.step + 1).astype(x_p.dtype) * dt)
+    t_next = (state.step + 1).astype(x_p.dtype) * dt
+    nodes_t, N_t, out_t, force_t = tracer_loads(model, state, t_next)
     if model.has_loads:
         f_I = f_I + scatter_to_nodes(spec.n_nodes, nodes_t, N_t[:, :, None] * force_t[:, None, :])
     f_I = materialise(f_I, state.step)
     if model.gravity and weight_p is None:  # a uniform unit weight: the nodal mass's
         f_I = f_I + weight_force(params, model, pp, x_p, sup, m_true)[:, None] * jnp.array([0.0, 1.0], f_I.dtype)[None, :]
+    for c in boundary:  # the boundary's nodal forces at t^{n+1}
+        f_c = c.force(model, b_state[c.name], t_next, du_pred)
+        if f_c is not None:
+            f_I = f_I + f_c
 
     if model.solver.damping > 0:  # local damping: each force component loses alpha |f| against the motion
         f_I = f_I - model.solver.damping * jnp.abs(f_I) * jnp.sign(v_I)
     v_star = v_I + (1 - gamma) * dt * a_n
-    pairs = None
-    if model.has_footings:  # the two nodes of each footing column's base cell, pushed so that the soil at the
-        # base moves with the footing (`jmpm.footing`): a constraint on the accelerations, in the pressure solve too
-        pairs, vf_n, vf_np1 = base_pairs(model, state.step, state.footing_u, m_I, state.footing_v,
-                                         state.footing_reaction)
-        pairs = dict(pairs, alpha=pair_target(spec, pairs, dt, beta, v_I[:, 1], a_n[:, 1]))
+    # the boundary's constraints on the accelerations (a rigid footing's base pairs: the soil at its base
+    # moves with it), kept in the pressure solve too
+    motion = Motion(step=state.step, m_I=m_I, v_I=v_I, a_n=a_n, dt=dt, beta=beta)
+    asked = {c.name: c.constraint(model, b_state[c.name], motion) for c in boundary}
+    constraints = tuple(con for con, _ in asked.values() if con is not None)
     if model.water and not model.drained_phase:
         # 3.-4. cell pressure from the particles, momentum + continuity: the Schur pressure system
         p_E, dp_E, force_I, rel_res, solve_bits, iterations = _pressure_and_acceleration(
-            params, model, gamma, state, sup, minv_I, f_I, v_star, pairs)
+            params, model, gamma, state, sup, minv_I, f_I, v_star, constraints)
     else:  # dry: no pore water, nothing to solve
         p_E, dp_E, force_I = state.p_E, state.dp_E, f_I
         rel_res, solve_bits, iterations = jnp.zeros((), f_I.dtype), 0, jnp.zeros((), jnp.int32)
     a_I = minv_I * force_I
-    footing_impulse, footing_u = state.footing_impulse, state.footing_u
-    footing_v, footing_reaction = state.footing_v, state.footing_reaction
-    if model.has_footings:  # the footing's push: lambda per column, its force the sum (compression positive)
-        a_y, lam = pair_accelerations(spec, pairs, minv_I[:, 1], a_I[:, 1], pairs["alpha"])
-        a_I = jnp.stack([a_I[:, 0], a_y], axis=1)
-        footing_reaction = -(pairs["w_lo"] @ lam)
-        footing_impulse = footing_impulse + dt * footing_reaction
-        footing_u = state.footing_u + 0.5 * dt * (vf_n + vf_np1)
-        footing_v = vf_np1
+    multipliers = {}
+    for name, (con, _) in asked.items():  # projected on the constraints: their multipliers (a footing's push)
+        if con is not None:
+            a_I, multipliers[name] = con.accelerations(spec, minv_I, a_I)
 
     # 5. Newmark update on the grid
     v_new = v_star + gamma * dt * a_I
@@ -471,6 +464,8 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
     else:  # it spans several: it takes their change (resampling the values would diffuse them every step)
         p_p = state.p_p + small_sum(sup.frac * cells_at_pieces(spec, sup, dp_E), 1)
     u_t = state.u_t + gather_from_nodes(nodes_t, N_t, du_I)
+    b_new = {c.name: c.explicit_update(model, b_state[c.name], asked[c.name][1], multipliers.get(c.name), du_I)
+             for c in boundary}
 
     status = state.status
     status |= jnp.where(jnp.isfinite(jnp.sum(u_p) + jnp.sum(p_E)), 0, NAN)  # a NaN or inf anywhere
@@ -489,10 +484,7 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
         dp_E=dp_E,
         zeta_E=state.zeta_E,
         u_t=u_t,
-        footing_impulse=footing_impulse,
-        footing_u=footing_u,
-        footing_v=footing_v,
-        footing_reaction=footing_reaction,
+        boundary=b_new,
         newton=state.newton,
         law=law_state,
         step=state.step + 1,

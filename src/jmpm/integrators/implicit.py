@@ -28,7 +28,10 @@ inertia of the skeleton, implicit Newmark on the grid with the scene's beta and 
 particles take v^{n+1} with the scene's FLIP fraction).  beta = 1/4, gamma = 1/2 is the trapezoidal
 rule (no numerical damping); the paper's 0.3025, 0.6 damp the high modes.
 
-Rigid footings under displacement control (`jmpm.RigidFooting(velocity=...)`): each driven node
+Boundary contributions (`jmpm.boundary.base.Boundary`) add external forces that depend on du
+(`implicit_force`), replace the rows of node components by constraint rows and change the force
+balance of others (`implicit_terms`), and may carry unknowns of their own after du and p (the
+border below).  Rigid footings under displacement control (`jmpm.RigidFooting(velocity=...)`): each driven node
 component's row is the footing's constraint instead of a force balance, w_I du_I + (1 - w_I) du_J =
 -ds (`jmpm.boundary.footing.driven_constraint`: the increment interpolated at the base is the footing's
 settlement increment, the exact integral of its rate table over the step); the footing pushes at
@@ -73,7 +76,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jmpm.boundary.footing import driven_constraint, table_at
+from jmpm.boundary.base import contributions
+from jmpm.boundary.footing import table_kinks
 from jmpm.discretisation import Model, Params, per_particle
 from jmpm.kernels.fusion import small_sum
 from jmpm.kernels.shape import support
@@ -168,11 +172,10 @@ class ImplicitQuasiStatic:
         dt_first = min(scene.grid.cell_size**2 / (10 * cv), dt_max) if cv > 0 else dt_max
         interval, n_int = scene.output_interval, scene.n_intervals
         kinks = set()
-        for tab in [ld.q.table() for ld in scene.loads] + [ft.program.table() for ft in scene.footings]:
-            t, v = np.asarray(tab.times, float), np.asarray(tab.values, float)
-            slopes = np.diff(v) / np.maximum(np.diff(t), 1e-300) if len(t) > 1 else np.zeros(0)
-            slopes = np.concatenate([slopes, [0.0]])  # held after the last point
-            kinks.update(float(t[i]) for i in range(len(t)) if i == 0 or slopes[i] != slopes[i - 1])
+        for ld in scene.loads:
+            kinks.update(table_kinks(ld.q.table()))
+        for c in contributions(scene):  # (a footing's rate table, a contribution's own history)
+            kinks.update(float(t) for t in c.kinks(scene))
         ends = sorted(set(np.round(interval * np.arange(1, n_int + 1), 12)) | {k for k in kinks if 0 < k < n_int * interval})
         steps = [[] for _ in range(n_int)]
         t, dt, k_end = 0.0, dt_first, 0
@@ -228,11 +231,11 @@ def initial_newton(model, dtype) -> dict:
     out = {"vals": jnp.zeros(seeds.shape, dtype)} if kind == "sparse" else {
         "lu": jnp.zeros((n, n), dtype), "perm": jnp.arange(n, dtype=jnp.int32)}
     n_structure = 4 * spec.n_nodes + (spec.n_cells if _has_pressure(model) else 0)
-    if model.footing_unknowns:  # the border of the footings' unknowns (`bordered_matrix`)
-        n_f = model.footing_w.shape[0]
+    n_f = n_extra(model)
+    if n_f:  # the border of the boundary's own unknowns (`bordered_matrix`)
         out.update(B=jnp.zeros((n, n_f), dtype), C=jnp.zeros((n_f, n), dtype), D=jnp.zeros((n_f, n_f), dtype),
                    Y=jnp.zeros((n, n_f), dtype), S=jnp.zeros((n_f, n_f), dtype))
-        out["ds"] = jnp.zeros((n_f,), dtype)
+        out["extra"] = jnp.zeros((n_f,), dtype)
     return dict(out, ready=jnp.asarray(False), du=jnp.zeros((2 * spec.n_nodes,), dtype),
                 structure=jnp.zeros((n_structure,), jnp.bool_), dt_prev=jnp.zeros((), dtype))
 
@@ -258,12 +261,12 @@ def _solver_kind(integrator, n_unknowns: int) -> str:
     return kind
 
 
-def node_reach(shape_functions: str, anti_locking: str, footings: bool = False) -> int:
+def node_reach(shape_functions: str, anti_locking: str, extra: int = 0) -> int:
     """How many nodes apart (per axis) two nodes can be and still share a residual row: one
     particle's nodes span 2 ("linear") or 3 ("gimp") per axis; B-bar couples the particles of a
     cell, which adds one more with GIMP for each of its two averages, the strain's and the force's (with
-    "linear" all of a cell's points have the same nodes)."""
-    extra = 1 if footings else 0  # a footing column's free node's row also reads the driven node's forces
+    "linear" all of a cell's points have the same nodes); `extra` more through the boundary
+    (`Boundary.node_reach`: a footing column's other node's row also reads the driven node's forces)."""
     if shape_functions == "linear":
         return 1 + extra
     return (4 if anti_locking == "bbar" else 2) + extra  # B-bar averages twice: the strain, and (transposed) the forces
@@ -280,13 +283,15 @@ def _axis_columns(ref, colour, period, n, reach):
 
 
 def model_pattern(model):
-    """`jacobian_pattern` of a model: its node reach (`node_reach`), with footings one cell further for
-    the cell pressures too (the free node of a footing column reads the driven node's pressure forces,
-    from the cells around it), and the pressure columns where it has them."""
-    footings = model.has_footings
+    """`jacobian_pattern` of a model: its node reach (`node_reach`) and cell reach, each as far as its
+    boundary contributions take them (`Boundary.node_reach`, `cell_reach`: with footings one node and
+    one cell further, the other node of a footing column reading the driven node's forces and the
+    pressure forces of the cells around it), and the pressure columns where it has them."""
+    extra = max((c.node_reach for c in model.boundary), default=0)
+    cell_reach = max((c.cell_reach for c in model.boundary), default=1)
     return jacobian_pattern(model.spec.nx, model.spec.ny,
-                            node_reach(model.solver.shape_functions, model.solver.anti_locking, footings),
-                            _has_pressure(model), 2 if footings else 1)
+                            node_reach(model.solver.shape_functions, model.solver.anti_locking, extra),
+                            _has_pressure(model), cell_reach)
 
 
 @lru_cache(maxsize=32)
@@ -432,9 +437,9 @@ def newton_solve(matrix: dict, cols, b, transpose: bool = False):
 
 
 def bordered_matrix(fac, cols, B, C, D) -> dict:
-    """The Newton matrix of the system bordered by the footings' settlement increments (force control):
-    J = [[A, B], [C, D]], A the coloured Jacobian (factorised: `fac`), B (n, n_f) the columns of the
-    increments, C (n_f, n) and D (n_f, n_f) the rows of the footings' force balances.  Kept with A's
+    """The Newton matrix of the system bordered by the boundary's own unknowns (the footings' settlement
+    increments under force control): J = [[A, B], [C, D]], A the coloured Jacobian (factorised: `fac`),
+    B (n, n_f) the columns of those unknowns, C (n_f, n) and D (n_f, n_f) their rows.  Kept with A's
     factors: Y = A^-1 B and the Schur complement S = D - C Y."""
     Y = jnp.stack([newton_solve(fac, cols, B[:, k]) for k in range(B.shape[1])], axis=1)
     return dict(fac, B=B, C=C, D=D, Y=Y, S=D - C @ Y)
@@ -527,11 +532,12 @@ def _setup(params: Params, model: Model, state):
     m_true, mv_I, floor_I = mass_and_momentum(spec, sup, pp.rho * model.vol0_p, state.v_p)
     # nodes over little material (`thin_nodes`): held, or moving with their neighbours
     free_I, extend = thin_nodes(spec, model.free_I, m_true, floor_I / (jnp.max(pp.rho) * spec.h**2))
-    drive = None
-    if model.has_footings:  # the footings' driven components: constraints on du, not force balances
-        drive = driven_constraint(model, state.footing_u, t_next - dt, dt)
-        free_I = jnp.where(drive["mask"] > 0, 0.0, free_I)
-        extend = dict(extend, mask=jnp.where(drive["mask"] > 0, 0.0, extend["mask"]))
+    boundary = {}
+    for c in model.boundary:  # what the boundary holds in the step; its constrained components: not force balances
+        b = boundary[c.name] = c.implicit_setup(model, state.boundary[c.name], t_next, dt)
+        if b is not None and "mask" in b:
+            free_I = jnp.where(b["mask"] > 0, 0.0, free_I)
+            extend = dict(extend, mask=jnp.where(b["mask"] > 0, 0.0, extend["mask"]))
     nodes_t, N_t, out_t, force_t = tracer_loads(model, state, t_next)
     f_ext = jnp.zeros((spec.n_nodes, 2), x_p.dtype)
     if model.has_loads:
@@ -541,15 +547,12 @@ def _setup(params: Params, model: Model, state):
         f_ext = f_ext + weight_I[:, None] * jnp.array([0.0, 1.0], x_p.dtype)[None, :]
     cf = cell_fields(params, model, state, sup) if _has_pressure(model) else None
     out = dict(sup=sup, pp=pp, free_I=free_I, f_ext=f_ext, cf=cf, nodes_t=nodes_t, N_t=N_t, out_t=out_t, dt=dt, t_next=t_next,
-               bdf2=_bdf2_weights(model, state, dt), drive=drive, extend=extend,
+               bdf2=_bdf2_weights(model, state, dt), boundary=boundary, extend=extend,
                # the constraint rows in force units: a stiffness of the scene's stiffest material
                row_stiffness=jax.lax.stop_gradient(jnp.max(pp.E / (1 - pp.nu**2))),
                # (what the residual reads of the model: `newton`, a custom_jvp function, must not close
                # over traced values, and under jit the model's arrays are)
                vol0_p=model.vol0_p)
-    if model.footing_unknowns:
-        out.update(footing_F=table_at(model.footing_times, model.footing_values, t_next),
-                   footing_ctrl=model.footing_force_control)
     if cf is not None and model.jump_coefficient > 0:
         out["jump_faces"] = pressure_jump_faces(spec, _solved_cells(spec, cf))
     if model.integrator.dynamic:  # the grid's mass, velocity (from the momentum) and last acceleration
@@ -686,6 +689,11 @@ def _residual(params, model, state, setup, x):
     f_int = internal_force(spec, sup, state.vol_p, sigma_force)
     force = f_int + setup["f_ext"]
     scale_u = jnp.maximum(jnp.max(jnp.abs(f_int)), jnp.max(jnp.abs(setup["f_ext"])))
+    for c in model.boundary:  # the boundary's forces that depend on the increment (a spring)
+        f_c = c.implicit_force(model, state.boundary[c.name], setup["boundary"][c.name], du)
+        if f_c is not None:
+            force = force + f_c
+            scale_u = jnp.maximum(scale_u, jnp.max(jnp.abs(f_c)))
     if model.integrator.dynamic:  # Newmark: the inertia M a^{n+1} balances the forces
         inertia = setup["m_I"][:, None] * _newmark_acceleration(model.integrator, dt, setup, du)
         force = force - inertia
@@ -693,27 +701,29 @@ def _residual(params, model, state, setup, x):
     k_row = setup["row_stiffness"]
     ext = setup["extend"]  # a thin node moves with its neighbours (`thin_nodes`)
     held = jnp.where(ext["mask"] > 0, k_row * (du - jnp.sum(ext["w"][:, :, None] * du[ext["nodes"]], axis=1)), du)
-    drive = setup["drive"]
-    if drive is not None:  # a footing's driven components: w du_I + (1 - w) du_J = target (`driven_constraint`)
-        target = drive["target_I"]
-        if model.footing_unknowns:  # the increments are unknowns: the last n_f of x
-            ds = x[n_main:]
-            target = jnp.stack([jnp.zeros_like(target[:, 0]), -(drive["w"].T @ ds)], axis=1)
-        gap = drive["weight_I"][:, None] * du + (1 - drive["weight_I"][:, None]) * du[drive["other_I"]] - target
-        held = jnp.where(drive["mask"] > 0, k_row * gap, held)
-        scale_u = jnp.maximum(scale_u, k_row * jnp.max(jnp.abs(drive["target_I"])))
     if cf is not None:
         p = x[n2:n_main]
         Gp = apply_G(spec, cf.G_E, p)
         force = force + Gp
         scale_u = jnp.maximum(scale_u, jnp.max(jnp.abs(Gp)))
-    balance_u = force
-    if drive is not None:  # the footing's push at its base, lambda per column, spread over the base cell's two
-        # nodes as the base's interpolation weights (w lambda, (1 - w) lambda): the driven node's row holds the
-        # constraint and gives w lambda = -force_d; the other node's balance takes (1 - w) lambda
-        g = drive["mask"][:, 1] * (1 - drive["weight_I"]) / drive["weight_I"]
-        share = jnp.zeros_like(force[:, 1]).at[drive["other_I"]].add(g * force[:, 1])
-        balance_u = force - jnp.stack([jnp.zeros_like(share), share], axis=1)
+    # the boundary's rows: constraint rows on its masked components (a footing's driven nodes), the share of
+    # the force balance it takes (its eliminated multiplier), the rows of its own unknowns
+    balance_u, extra, extra_scales, b_aux = force, [], [], {}
+    for c in model.boundary:
+        b = setup["boundary"][c.name]
+        terms = c.implicit_terms(model, b, du, x[_extra_slices(model)[c.name]], force, k_row)
+        b_aux[c.name] = None if terms is None else terms.aux
+        if terms is None:
+            continue
+        if terms.rows is not None:
+            held = jnp.where(b["mask"] > 0, terms.rows, held)
+        if terms.row_scale is not None:
+            scale_u = jnp.maximum(scale_u, terms.row_scale)
+        if terms.balance is not None:
+            balance_u = balance_u - terms.balance
+        if terms.extra is not None:
+            extra.append(terms.extra)
+            extra_scales.append(terms.extra_scale)
     parts = [jnp.where(setup["free_I"] > 0, -balance_u, held).reshape(-1)]
     scales = [scale_u]
     if cf is not None:
@@ -727,15 +737,10 @@ def _residual(params, model, state, setup, x):
             balance = balance - c_jump * apply_laplacian(spec, setup["jump_faces"], p - cf.p_n)
         parts.append(jnp.where(_solved_cells(spec, cf), -balance, -p))
         scales.append(jnp.maximum(jnp.max(jnp.abs(div)), jnp.maximum(jnp.max(jnp.abs(store)), jnp.max(jnp.abs(flow)))))
-    # each footing's force on the soil, compression positive: the sum of its lambdas
-    reaction = drive["w"] @ (force[:, 1] / drive["weight_I"]) if drive is not None else None
-    if model.footing_unknowns:  # each footing's equation: its reaction is the force (force control), or its
-        # increment the prescribed one (displacement control)
-        ctrl = setup["footing_ctrl"] > 0
-        F = setup["footing_F"]
-        parts.append(jnp.where(ctrl, reaction - F, k_row * (ds - drive["ds"])))
-        scales[0] = jnp.maximum(scales[0], jnp.max(jnp.abs(jnp.where(ctrl, F, 0.0))))
-    aux = dict(grad=grad, grad_mid=grad_mid, law=law_state, sigma=sigma_new, force=force, reaction=reaction,
+    parts += extra  # (in force units: scaled with the force balance)
+    for sc in extra_scales:
+        scales[0] = jnp.maximum(scales[0], sc)
+    aux = dict(grad=grad, grad_mid=grad_mid, law=law_state, sigma=sigma_new, force=force, boundary=b_aux,
                zeta=(div + store) if cf is not None else None)
     return jnp.concatenate(parts), jnp.stack(scales), aux
 
@@ -743,19 +748,34 @@ def _residual(params, model, state, setup, x):
 def moving_unknowns(model, setup):
     """1 on the unknowns a Newton step may change, 0 on the fixed and massless node components: those
     stay exactly zero (their rows are the identity; the LU's rounding would leave ~1e-28 m there,
-    enough for a point on a wall to count as off the grid).  Free, thin (following) and footing-driven
-    node components, the cell pressures and the footings' increments move."""
+    enough for a point on a wall to count as off the grid).  Free, thin (following) and constrained
+    (a footing's driven) node components, the cell pressures and the boundary's own unknowns move."""
     keep = jnp.maximum(setup["free_I"], setup["extend"]["mask"])
-    if setup["drive"] is not None:
-        keep = jnp.maximum(keep, setup["drive"]["mask"])
+    for b in setup["boundary"].values():
+        if b is not None and "mask" in b:
+            keep = jnp.maximum(keep, b["mask"])
     keep = keep.reshape(-1)
-    n_rest = _n_main(model) - keep.shape[0] + (model.footing_w.shape[0] if model.footing_unknowns else 0)
+    n_rest = _n_main(model) - keep.shape[0] + n_extra(model)
     return jnp.concatenate([keep, jnp.ones((n_rest,), keep.dtype)])
 
 
 def _n_main(model) -> int:
-    """Unknowns before the footings' increments: du (2 n_nodes) and the cell pressures."""
+    """Unknowns before the boundary's own: du (2 n_nodes) and the cell pressures."""
     return 2 * model.spec.n_nodes + (model.spec.n_cells if _has_pressure(model) else 0)
+
+
+def n_extra(model) -> int:
+    """The boundary contributions' own unknowns (`Boundary.n_unknowns`), after du and p, in their order."""
+    return sum(c.n_unknowns() for c in model.boundary)
+
+
+def _extra_slices(model) -> dict:
+    """{name: slice of x} of each contribution's own unknowns."""
+    out, start = {}, _n_main(model)
+    for c in model.boundary:
+        out[c.name] = slice(start, start + c.n_unknowns())
+        start += c.n_unknowns()
+    return out
 
 
 def _unknowns_guess(model, state, setup):
@@ -764,16 +784,16 @@ def _unknowns_guess(model, state, setup):
     parts = [state.newton["du"]]
     if setup["cf"] is not None:
         parts.append(setup["cf"].p_n + jnp.where(setup["cf"].active_E, state.dp_E, 0.0))
-    if model.footing_unknowns:
-        parts.append(state.newton["ds"])
+    if n_extra(model):
+        parts.append(state.newton["extra"])
     return jnp.concatenate(parts)
 
 
 def _block_slices(model):
     """[(start, stop, scale index)] of the unknowns' (and the residual's) blocks: du (the forces), the
-    cell pressures (the continuity), the footings' increments (their rows in force units)."""
+    cell pressures (the continuity), the boundary's own (their rows in force units)."""
     n2, n_main = 2 * model.spec.n_nodes, _n_main(model)
-    n_f = model.footing_w.shape[0] if model.footing_unknowns else 0
+    n_f = n_extra(model)
     return [(0, n2, 0)] + ([(n2, n_main, 1)] if n_main > n2 else []) + ([(n_main, n_main + n_f, 0)] if n_f else [])
 
 
@@ -825,7 +845,7 @@ def _advance(integrator: ImplicitQuasiStatic, params: Params, model: Model, stat
     setup = _setup(params, model, state)
     dt = setup["dt"]
     keep = sg(moving_unknowns(model, setup))
-    n_f = model.footing_w.shape[0] if model.footing_unknowns else 0
+    n_f = n_extra(model)
 
     structure = sg(_structure(spec, setup))
     newton_linear = newton_linear_for(integrator, model.law)
@@ -845,7 +865,7 @@ def _advance(integrator: ImplicitQuasiStatic, params: Params, model: Model, stat
             fac = newton_matrix(jax.vmap(lin)(seeds_x)[:, :n], cols, valid, kind)
             if not n_f:
                 return fac
-            # the border: the footings' columns by forward products, their rows by the transpose
+            # the border: the boundary's unknowns' columns by forward products, their rows by the transpose
             unit = jnp.eye(n + n_f, dtype=dtype)[n:]
             cols_f = jax.vmap(lin)(unit)  # (n_f, n + n_f)
             _, pullback = jax.vjp(lambda y: res(y)[0], x)
@@ -866,7 +886,7 @@ def _advance(integrator: ImplicitQuasiStatic, params: Params, model: Model, stat
         # (and a matrix built for other free nodes or solved cells: a row there would be wrong)
         stale = ((state.step <= (1 if model.solver.implicit_scheme == "bdf2" else 0)) | ~state.newton["ready"]
                  | jnp.any(state.newton["structure"] != structure))
-        kept = {k: v for k, v in state.newton.items() if k not in ("ready", "du", "ds", "structure", "dt_prev")}
+        kept = {k: v for k, v in state.newton.items() if k not in ("ready", "du", "extra", "structure", "dt_prev")}
 
         def finished(rel):
             return (rel <= tol) | ~jnp.isfinite(rel)
@@ -981,18 +1001,10 @@ def _advance(integrator: ImplicitQuasiStatic, params: Params, model: Model, stat
     else:
         a_I, v_p = jnp.zeros_like(state.a_I), du_p / dt
 
-    footing_impulse, footing_u = state.footing_impulse, state.footing_u
-    footing_v, footing_reaction = state.footing_v, state.footing_reaction
-    if model.has_footings:  # the reaction: the footing's pushes, the force the constraints hold (`_residual`)
-        drive = setup["drive"]
-        footing_reaction = aux["reaction"]
-        if n_f:  # the increments were unknowns
-            drive = dict(drive, ds=x[_n_main(model):], v_np1=x[_n_main(model):] / dt)
-        # the impulse by the trapezoid over the step (a step here may be long against the force's change;
-        # the run starts at rest, its footings carrying nothing)
-        footing_impulse = footing_impulse + 0.5 * dt * (state.footing_reaction + footing_reaction)
-        footing_u = footing_u + drive["ds"]
-        footing_v = drive["v_np1"]
+    slices = _extra_slices(model)
+    boundary = {c.name: c.implicit_update(model, state.boundary[c.name], setup["boundary"][c.name],
+                                          aux["boundary"][c.name], x[slices[c.name]], du_I, dt)
+                for c in model.boundary}
 
     status = state.status
     status |= jnp.where(jnp.isfinite(jnp.sum(u_p) + jnp.sum(p_E)), 0, NAN)
@@ -1011,12 +1023,9 @@ def _advance(integrator: ImplicitQuasiStatic, params: Params, model: Model, stat
         dp_E=dp_E,
         zeta_E=jnp.where(setup["cf"].active_E, aux["zeta"], 0.0) if has_p else state.zeta_E,
         u_t=u_t,
-        footing_impulse=footing_impulse,
-        footing_u=footing_u,
-        footing_v=footing_v,
-        footing_reaction=footing_reaction,
+        boundary=boundary,
         newton=dict(fac, ready=ready, du=sg(x[:2 * spec.n_nodes]), structure=structure, dt_prev=sg(dt),
-                    **({"ds": sg(x[_n_main(model):])} if n_f else {})),
+                    **({"extra": sg(x[_n_main(model):])} if n_f else {})),
         law=aux["law"],
         step=state.step + 1,
         status=status,

@@ -45,6 +45,7 @@ __all__ = [
 
 WALL_KINDS = ("fixed", "roller", "free")
 
+from jmpm.boundary.base import Boundary, check_contributions  # noqa: E402,F401
 from jmpm.integrators.table import critical_dt_for, integrator_for, stability_factor  # noqa: E402,F401
 from jmpm.kernels.grid import WALLS  # noqa: E402
 from jmpm.laws.kinematics import constrained_modulus  # noqa: E402
@@ -519,6 +520,10 @@ class Scene:
         sensors: pore-pressure sensors, points (x, y) [m] in the initial configuration, inside a
             body or on its boundary; they move with the soil.
         footings: rigid footings (`jmpm.RigidFooting`), each on the top surface, on a grid line.
+        boundary: further boundary contributions (`jmpm.Boundary` objects, e.g. a spring foundation
+            or a traction defined by the user): each one object with its own state, asked by both
+            integrators' steps (`jmpm.boundary.base`); hashable, with distinct names.  They act
+            after the footings, in this order.
         water_table: with gravity and water, the height y [m] of the phreatic surface: below it the
             pore water is hydrostatic (rho_w g (y_w - y)) plus the excess pressure the solver
             computes and the soil carries its buoyant weight (rho - rho_w) g; above it the soil carries
@@ -531,7 +536,7 @@ class Scene:
             "explicit" (the default: the paper's scheme, dt bound by its stability limit) or
             "implicit" (quasi-static, displacement and pressure solved together by Newton's method
             each step, `jmpm.implicit`: no stability limit, dt = "auto" from the consolidation time
-            H^2 / c_v; rigid footings work there too, under displacement or force control).  Its inertia: quasi-static
+            H^2 / c_v).  Its inertia: quasi-static
             (dropped) by default, implicit Newmark with `solver.implicit_dynamics = "newmark"`.
         solver: the numerics (`jmpm.SolverOptions`: integrator, Newmark constants, FLIP, CG
             tolerance and preconditioner, multigrid and loop settings, dt safety factor).
@@ -559,6 +564,7 @@ class Scene:
     gauges: tuple[SettlementGauge, ...] = ()
     sensors: tuple[tuple[float, float], ...] = ()
     footings: tuple[RigidFooting, ...] = ()
+    boundary: tuple[Boundary, ...] = ()
     water_table: float | None = None
     initial_state: str = "k0"
     solver: SolverOptions = field(default_factory=SolverOptions)
@@ -571,6 +577,7 @@ class Scene:
         object.__setattr__(self, "loads", _items("loads", self.loads))
         object.__setattr__(self, "gauges", _items("gauges", self.gauges))
         object.__setattr__(self, "footings", _items("footings", self.footings))
+        object.__setattr__(self, "boundary", check_contributions(self.boundary))
         sensors = []
         for i, s in enumerate(_items("sensors", self.sensors)):
             pt = _items(f"sensors[{i}]", s)
@@ -645,6 +652,8 @@ class Scene:
             where = f"footings[{i}] ({ft.name or 'unnamed'}) on x = {ft.x0:g}..{ft.x1:g} m"
             self._require_on_surface(where, ft.x0, ft.x1)
             self.footing_row(i)  # on a grid line, over grid nodes
+        for c in self.boundary:
+            c.validate(self)
         for i, s in enumerate(self.sensors):
             _require(x_min <= s[0] <= x_max and y_min <= s[1] <= y_max, f"sensors[{i}] at {s} m is outside the grid")
             _require(bool(self.in_material(np.array([s]))[0]),

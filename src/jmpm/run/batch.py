@@ -101,7 +101,7 @@ def default_chunk(n_points: int, n_local: int, platform: str) -> int:
 def _in_chunks(f, xs, chunk: int):
     """``jax.vmap(f)(xs)`` computed `chunk` members at a time (a `lax.map` over the chunks, the
     remainder vmapped on its own); the same numbers.  (`jax.lax.map`'s own ``batch_size`` fails on
-    the zero-sized state fields of scenes without footings.)"""
+    zero-sized state fields.)"""
     n = jax.tree_util.tree_leaves(xs)[0].shape[0]
     if chunk >= n:
         return jax.vmap(f)(xs)
@@ -202,14 +202,14 @@ def simulate_batch(params: Params, scene: Scene, *, throw: bool = True, dtype=No
         chunk = default_chunk(int(model.x0_p.shape[0]), n_local, sharding.mesh.devices.flat[0].platform)
     elif not (isinstance(chunk, (int, np.integer)) and chunk >= 1):
         raise ConfigError(f"simulate_batch: chunk must be a whole number of members >= 1, got {chunk!r}")
-    final, first, settle, pp, foot, fields = _run_batch(p, model, state0, chunk=min(int(chunk), n_local),
-                                                        mesh=sharding.mesh)
+    final, first, settle, pp, reports, fields = _run_batch(p, model, state0, chunk=min(int(chunk), n_local),
+                                                           mesh=sharding.mesh)
     if n_pad:
-        final, first, settle, pp, foot, fields = jax.tree_util.tree_map(
-            lambda a: a[:n], (final, first, settle, pp, foot, fields))
+        final, first, settle, pp, reports, fields = jax.tree_util.tree_map(
+            lambda a: a[:n], (final, first, settle, pp, reports, fields))
     # the t = 0 frame in front, per member: (n, 1 + n_intervals, ...)
     frames = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a[:, None], b], axis=1), first,
-                                    (settle, pp, foot, fields))
+                                    (settle, pp, reports, fields))
     result = _result(scene, final, frames, fdt)
     if throw and isinstance(result.status, jax.core.Tracer):  # under jax.grad / jit: checked in the graph
         jax.debug.callback(raise_on_status, result.status)
@@ -236,6 +236,7 @@ def result_member(result: Result, i: int) -> Result:
         pore_pressure=take(result.pore_pressure),
         footing_force=take(result.footing_force),
         footing_settlement=take(result.footing_settlement),
+        boundary=jax.tree_util.tree_map(take, result.boundary),
         fields=jax.tree_util.tree_map(take, result.fields),
         status=take(result.status),
         max_residual=take(result.max_residual),

@@ -2,7 +2,9 @@
 
 The K0 start (`jmpm.integrators.explicit.geostatic_stress`) is in equilibrium for horizontal layers only; a slope,
 an embankment or a levee starting from it moves as soon as the run begins.  `settle_under_gravity`
-runs the scene's own discretisation under gravity alone (no loads, footings held still), drained
+runs the scene's own discretisation under gravity alone (no loads, footings held still; the
+contributions of `Scene.boundary` act and keep the state they reach, e.g. a spring base's
+compression under the weight), drained
 (the excess pore pressure stays 0: the buoyant weight below the water table, the full weight above
 it) and with local damping, from the K0 state until it is at rest, and returns that state with the
 displacements, velocities and step count set back to zero: the stresses (and any plastic state the
@@ -62,8 +64,9 @@ def settle_under_gravity(params: Params, scene: Scene, *, t: float | None = None
     speed = jnp.max(jnp.abs(final.v_p))
     full = discretize(scene, _dtype(dtype))
     start = initial_state(p, full)  # the shapes of the full scene (footings, tracers)
+    boundary = {**start.boundary, **{c.name: final.boundary[c.name] for c in scene.boundary}}
     return dataclasses.replace(
-        start, sigma_p=final.sigma_p, law=final.law, status=final.status, max_residual=speed)
+        start, sigma_p=final.sigma_p, law=final.law, boundary=boundary, status=final.status, max_residual=speed)
 
 
 __all__ = ["settle_under_gravity"]

@@ -107,6 +107,9 @@ class Result:
             per metre out of plane, compression positive], of the modelled part (a half model gives
             half): the mean over the output interval before each frame.
         footing_settlement: (n_frames, n_footings) settlement of each footing [m, positive downward].
+        boundary: {name: {key: (n_frames, ...)}} what each boundary contribution reports at each
+            frame (`jmpm.Boundary.report`; the rigid footings' "force" and "settlement" under
+            "footings", the same as `footing_force` and `footing_settlement`).
         fields: dict of per-frame particle fields when `scene.save_fields` (positions "x" [m],
             displacement "u" [m], pressure "p" [kPa], effective stress "sigma" (xx, yy, xy, zz)
             [kPa], volume "vol" [m2], deformation gradient "F"; with an elasto-plastic law also
@@ -124,6 +127,7 @@ class Result:
     pore_pressure: jnp.ndarray
     footing_force: jnp.ndarray
     footing_settlement: jnp.ndarray
+    boundary: dict
     fields: dict
     status: jnp.ndarray
     max_residual: jnp.ndarray
@@ -188,10 +192,8 @@ def _frame_outputs(params: Params, model: Model, state: State):
         )
         # the law's per-particle state that has a name in the saved fields (plastic strains)
         fields.update({k: v for k, v in state.law.items() if k in ("plastic_strain", "eq_plastic_strain", "pc")})
-    # the mean force over the output interval (0 at rest, t = 0)
-    mean_force = state.footing_impulse / model.output_interval
-    foot = jnp.stack([mean_force, state.footing_u], axis=1)  # (n_f, 2)
-    return settle, pp, foot, fields
+    reports = {c.name: c.report(model, state.boundary[c.name]) for c in model.boundary}
+    return settle, pp, reports, fields
 
 
 def checkpoint_plan(model: Model, state0: State) -> tuple[str, float]:
@@ -219,7 +221,8 @@ def _run(params: Params, model: Model, state0: State):
         return step(params, model, state), None
 
     def one_frame(state):
-        state = dataclasses.replace(state, footing_impulse=jnp.zeros_like(state.footing_impulse))
+        state = dataclasses.replace(state, boundary={c.name: c.frame_start(state.boundary[c.name])
+                                                     for c in model.boundary})
         state, _ = jax.lax.scan(one_step, state, None, length=model.save_every, unroll=model.unroll)
         return state
 
@@ -230,22 +233,24 @@ def _run(params: Params, model: Model, state0: State):
         state = one_frame(state)
         return state, _frame_outputs(params, model, state)
 
-    final, (settle, pp, foot, fields) = jax.lax.scan(frame, state0, None, length=model.n_intervals)
+    final, (settle, pp, reports, fields) = jax.lax.scan(frame, state0, None, length=model.n_intervals)
     # the outputs of the state the loop started from (the frame at t = 0 of a run from rest), in the
     # same program: no second compilation for it
-    return final, _frame_outputs(params, model, state0), settle, pp, foot, fields
+    return final, _frame_outputs(params, model, state0), settle, pp, reports, fields
 
 
 def _result(scene: Scene, final: State, frames, dtype) -> Result:
     """The `Result` of a run's final state and its frame outputs (settlements, sensor pressures,
-    footing force and settlement, fields), the t = 0 frame included; batched or not."""
-    settle, pp, foot, fields = frames
+    boundary reports, fields), the t = 0 frame included; batched or not."""
+    settle, pp, reports, fields = frames
+    force, settlement = footing_histories(reports, settle)
     return Result(
         times=jnp.asarray(scene.frame_times, dtype=dtype),
         settlements=settle,
         pore_pressure=pp,
-        footing_force=foot[..., 0],
-        footing_settlement=foot[..., 1],
+        footing_force=force,
+        footing_settlement=settlement,
+        boundary=reports,
         fields=fields,
         status=final.status,
         max_residual=final.max_residual,
@@ -253,6 +258,15 @@ def _result(scene: Scene, final: State, frames, dtype) -> Result:
         scene=scene,
         precision=jnp.dtype(dtype).name,
     )
+
+
+def footing_histories(reports, settle):
+    """(force, settlement) (..., n_frames, n_footings) of the rigid footings' frame reports (`Footings.report`),
+    empty (..., n_frames, 0) where the scene has none (`settle`: the frames' settlements, for the shape)."""
+    if "footings" in reports:
+        return reports["footings"]["force"], reports["footings"]["settlement"]
+    empty = jnp.zeros(settle.shape[:-1] + (0,), settle.dtype)
+    return empty, empty
 
 
 def _with_initial_frame(first, rest):
@@ -421,8 +435,8 @@ def simulate(params: Params, scene: Scene, *, throw: bool = True, dtype=None, ch
             raise ConfigError("initial is not a state of this scene (another grid, bodies or law): make it with "
                               "jmpm.settle_under_gravity(params, scene) for the same scene")
         state0 = jax.tree_util.tree_map(lambda a, b: jnp.asarray(a, b.dtype), initial, state0)
-    final, first, settle, pp, foot, fields = _run(p, model, state0)
-    result = _result(scene, final, _with_initial_frame(first, (settle, pp, foot, fields)), dt_)
+    final, first, settle, pp, reports, fields = _run(p, model, state0)
+    result = _result(scene, final, _with_initial_frame(first, (settle, pp, reports, fields)), dt_)
     if throw:
         if isinstance(final.status, jax.core.Tracer) or isinstance(final.max_residual, jax.core.Tracer):
             jax.debug.callback(_raise_on_status, final.status, final.max_residual)
@@ -489,7 +503,8 @@ def simulate_chunks(params: Params, scene: Scene, frames_per_chunk: int = 50, *,
             the t = 0 frame included).
 
     Yields:
-        dict(times, settlements, pore_pressure, fields, state, frames_done) per chunk.
+        dict(times, settlements, pore_pressure, footing_force, footing_settlement, boundary (the
+        contributions' reports, as `Result.boundary`), fields, state, frames_done) per chunk.
 
     Raises:
         ConfigError, SimulationError: as `simulate` (checked after every chunk).
@@ -514,13 +529,15 @@ def simulate_chunks(params: Params, scene: Scene, frames_per_chunk: int = 50, *,
                 state = settle_under_gravity(params, scene, dtype=dtype)
             elif state is None:
                 state = initial_state(p, model)
-        state, first, settle, pp, foot, fields = _run(p, model, state)
+        state, first, settle, pp, reports, fields = _run(p, model, state)
         _raise_on_status(state.status, state.max_residual)
         if done == 0:  # the first chunk also carries the frame at t = 0
-            settle, pp, foot, fields = _with_initial_frame(first, (settle, pp, foot, fields))
+            settle, pp, reports, fields = _with_initial_frame(first, (settle, pp, reports, fields))
             n += 1
         times = scene.output_interval * np.arange(done, done + n, dtype=float)
         done += n
+        force, settlement = footing_histories(reports, settle)
         yield dict(times=times, settlements=np.asarray(settle), pore_pressure=np.asarray(pp),
-                   footing_force=np.asarray(foot)[..., 0], footing_settlement=np.asarray(foot)[..., 1],
+                   footing_force=np.asarray(force), footing_settlement=np.asarray(settlement),
+                   boundary=jax.tree_util.tree_map(np.asarray, reports),
                    fields={k: np.asarray(v) for k, v in fields.items()}, state=state, frames_done=done)

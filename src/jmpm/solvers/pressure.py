@@ -24,6 +24,8 @@ right-hand side), preconditioned by a multigrid W-cycle (default) or Jacobi.
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -171,25 +173,25 @@ class PressureSystem:
     faces: Faces
     active_E: jnp.ndarray  # (n_cells,) bool
     c: jnp.ndarray  # gamma dt - k / g [s]
-    # rigid footings' node pairs (`jmpm.boundary.footing.base_pairs`) or None: the accelerations M^-1 (f + G p) are
-    # projected on the pairs' constraints (a rank-one change per footing column, not in the stencil)
-    pairs: object = None
+    # constraints of boundary contributions on the nodal accelerations (`jmpm.boundary.base.Boundary.constraint`,
+    # e.g. the rigid footings' base pairs): the accelerations M^-1 (f + G p) are projected on them (a
+    # low-rank change, not in the stencil)
+    constraints: tuple = ()
 
     def matvec(self, spec: GridSpec, q_E):
         """A q: (n_cells,) -> (n_cells,); the identity on inactive cells."""
         coupling = apply_GT(spec, self.G_E, self.minv_I * apply_G(spec, self.G_E, q_E))
         out = self.c * coupling + self.storage_over_dt * q_E - apply_laplacian(spec, self.faces, q_E)
-        if self.pairs is not None:
-            out = out + self.pair_correction(spec, q_E)
+        if self.constraints:
+            out = out + self.constraint_correction(spec, q_E)
         return jnp.where(self.active_E, out, q_E)
 
-    def pair_correction(self, spec: GridSpec, q_E):
-        """c G^T (P - I) M^-1 G q on the active cells, P the projection of the footing pairs' constraints."""
-        from jmpm.boundary.footing import pair_accelerations
-
-        a = self.minv_I[:, 1] * apply_G(spec, self.G_E, q_E)[:, 1]
-        projected, _ = pair_accelerations(spec, self.pairs, self.minv_I[:, 1], a, 0.0)
-        change = jnp.stack([jnp.zeros_like(a), projected - a], axis=1)
+    def constraint_correction(self, spec: GridSpec, q_E):
+        """c G^T (P - I) M^-1 G q on the active cells, P the projection on the constraints (each
+        contribution's ``change``; they act on different nodes, so their changes add)."""
+        f = apply_G(spec, self.G_E, q_E)
+        changes = [con.change(spec, self.minv_I, f) for con in self.constraints]
+        change = functools.reduce(lambda a, b: a + b, changes)
         return jnp.where(self.active_E, self.c * apply_GT(spec, self.G_E, change), 0.0)
 
 
@@ -296,7 +298,7 @@ def solve_pressure(spec: GridSpec, system: PressureSystem, rhs_E, p_guess_E, tol
 
         def matvec(q):
             out = multigrid.stencil_apply(st, q.reshape(shape)).reshape(-1)
-            return out if sy.pairs is None else out + sy.pair_correction(spec, q)
+            return out + sy.constraint_correction(spec, q) if sy.constraints else out
         return matvec
 
     if preconditioner == "auto":
@@ -322,7 +324,7 @@ def solve_pressure(spec: GridSpec, system: PressureSystem, rhs_E, p_guess_E, tol
     r0 = rhs_E - matvec(p_guess_E)
     eps = jnp.finfo(rhs_E.dtype).eps
     atol = 10 * eps * jnp.linalg.norm(rhs_E)
-    if preconditioner == "multigrid" and system.pairs is None and multigrid.solves_directly(
+    if preconditioner == "multigrid" and not system.constraints and multigrid.solves_directly(
             spec.ny, spec.nx, o.multigrid_dense_max):  # the preconditioner is the inverse
         @jax.custom_jvp
         def direct(ops, b):
