@@ -34,6 +34,7 @@ if _os.environ.get("JMPM_X64", "1") != "0":  # the documented opt-out (module do
     _jax.config.update("jax_enable_x64", True)
 
 from jmpm.analysis import analytic
+from jmpm.boundary.base import Boundary
 from jmpm.discretisation import Params, discretize
 from jmpm.integrators.explicit import Status
 from jmpm.laws.cam_clay import CamClay
@@ -107,6 +108,7 @@ __all__ = [
     "CamClay",
     "settle_under_gravity",
     "RigidFooting",
+    "Boundary",
     "Polygon",
     "Ramp",
     "Rectangle",

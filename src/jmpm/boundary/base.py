@@ -157,9 +157,10 @@ class Boundary:
 
     # -- the implicit step --------------------------------------------------------------------
 
-    def implicit_setup(self, model, s, t_n, dt):
-        """What is constant within the implicit step from t_n over dt (a dict, or None); a ``"mask"``
-        entry (n_nodes, 2), 1 on the node components whose rows it replaces (`implicit_terms`)."""
+    def implicit_setup(self, model, s, t_next, dt):
+        """What is constant within the implicit step of length dt [s] that ends at t_next [s] (a dict,
+        or None); a ``"mask"`` entry (n_nodes, 2), 1 on the node components whose rows it replaces
+        (`implicit_terms`)."""
         return None
 
     def implicit_force(self, model, s, setup, du):

@@ -12,7 +12,9 @@ Layout of a run file:
   ``footing_force`` (n, n_footings) [kN/m, compression positive] and ``footing_settlement``
   (n, n_footings) [m, down positive], and with field output a group ``fields`` (``x``, ``u`` [m],
   ``p`` [kPa], ``sigma`` [kPa, xx yy xy zz], ``vol`` [m2], ``F``, ``p_cell`` [kPa], and for an
-  elasto-plastic law ``plastic_strain``, ``eq_plastic_strain``), one row per frame;
+  elasto-plastic law ``plastic_strain``, ``eq_plastic_strain``), one row per frame, and a group
+  ``boundary`` with a group per boundary contribution (`jmpm.Result.boundary`: ``boundary/NAME/KEY``,
+  one row per frame; the rigid footings' under ``footings``);
 * attributes: ``scene_toml`` (the scene), ``scene_name``, ``params`` (JSON, physical units),
   ``precision`` ("float64" or "float32"), ``units``, ``jmpm_version``, ``frames_done``,
   ``n_frames``, and ``complete`` (True only once the run has finished: a run that was killed
@@ -20,7 +22,11 @@ Layout of a run file:
 
 Frames are appended as they are computed (`RunWriter`), so an interrupted run loses nothing it had
 finished.  A checkpoint (the solver state after the last written frame) is kept in the group
-``checkpoint``, one dataset per leaf named by its path in the state pytree, for `jmpm run --resume`.
+``checkpoint``, one dataset per leaf named by its path in the state pytree, for `jmpm run --resume`
+(a boundary contribution's state among them: ``boundary/NAME/...``).  The scene text holds what a
+scene file can say: contributions of `Scene.boundary` are Python objects, not in it (their reports
+and state are in the file; resuming such a run from Python passes the scene again,
+`read_checkpoint` and `jmpm.run.simulate.simulate_chunks`).
 """
 
 from __future__ import annotations
@@ -152,12 +158,11 @@ class RunWriter:
             ds.resize(n0 + n, axis=0)
             ds[n0:] = chunk[name] if name in chunk else np.zeros((n, ds.shape[1]))
         for k, v in chunk["fields"].items():
-            g = f.require_group("fields")
-            if k not in g:
-                g.create_dataset(k, shape=(0,) + v.shape[1:], maxshape=(None,) + v.shape[1:], dtype="f8",
-                                 chunks=(1,) + v.shape[1:])
-            g[k].resize(n0 + n, axis=0)
-            g[k][n0:] = v
+            _append_rows(f.require_group("fields"), k, v, n0)
+        for name, report in chunk.get("boundary", {}).items():
+            g = f.require_group("boundary").require_group(name)
+            for k, v in report.items():
+                _append_rows(g, k, np.asarray(v), n0)
         if checkpoint:
             self._checkpoint(chunk["state"])
         f.attrs["frames_done"] = n0 + n
@@ -173,6 +178,15 @@ class RunWriter:
     def close(self, complete: bool):
         self.f.attrs["complete"] = bool(complete)
         self.f.close()
+
+
+def _append_rows(group, name, v, n0):
+    """Write the frames v (n, ...) at rows n0.. of the growing dataset `name` of `group` (made on first use)."""
+    if name not in group:
+        group.create_dataset(name, shape=(0,) + v.shape[1:], maxshape=(None,) + v.shape[1:], dtype="f8",
+                             chunks=(1,) + v.shape[1:])
+    group[name].resize(n0 + v.shape[0], axis=0)
+    group[name][n0:] = v
 
 
 def state_leaves(state) -> list:
@@ -235,8 +249,10 @@ def save(result, path, params=None):
         w = RunWriter(tmp, scene, params or Params(), precision=getattr(result, "precision", "float64"))
         fields = {k: np.asarray(v) for k, v in getattr(result, "fields", {}).items()
                   if np.asarray(v).ndim >= 1 and np.asarray(v).shape[0] == len(np.asarray(result.times))}
+        boundary = {name: {k: np.asarray(v) for k, v in report.items()}
+                    for name, report in getattr(result, "boundary", {}).items()}
         w.append(dict(times=np.asarray(result.times), settlements=np.asarray(result.settlements),
-                      pore_pressure=np.asarray(result.pore_pressure), fields=fields,
+                      pore_pressure=np.asarray(result.pore_pressure), fields=fields, boundary=boundary,
                       **{k: np.asarray(getattr(result, k)) for k in FOOTING_DATASETS if hasattr(result, k)}),
                  checkpoint=False)
         w.close(complete=True)
@@ -280,9 +296,22 @@ def _dataset(f, name, ndim):
     return np.asarray(ds[()], dtype=float)
 
 
+def _boundary_group(f) -> dict:
+    """{name: {key: array}} of the file's ``boundary`` group ({} in files without it): every
+    member a group of numeric datasets of at least one dimension (the frames)."""
+    if "boundary" not in f:
+        return {}
+    g = f["boundary"]
+    if not isinstance(g, h5py.Group) or not all(isinstance(g[name], h5py.Group) for name in g):
+        raise _Bad("'boundary' is not a group of groups")
+    return {name: {k: _dataset(g[name], k, max(1, getattr(g[name].get(k), "ndim", 1))) for k in g[name]}
+            for name in g}
+
+
 def load(path) -> dict:
-    """Read and check a run file: dict with the datasets, "fields" (dict), "attrs" (params
-    decoded) and "scene" (the validated `jmpm.Scene`).
+    """Read and check a run file: dict with the datasets, "fields" (dict), "boundary" ({name: {key:
+    (n_frames, ...)}}, as `jmpm.Result.boundary`), "attrs" (params decoded) and "scene" (the
+    validated `jmpm.Scene`).
 
     Raises:
         ConfigError: one line naming the file and what is wrong (not HDF5, not a jmpm run file,
@@ -316,6 +345,7 @@ def load(path) -> dict:
                     if k not in FIELD_WIDTH:
                         raise _Bad(f"unknown field {k!r}")
                     fields[k] = _dataset(g, k, 2 + len(FIELD_WIDTH[k]))
+            boundary = _boundary_group(f)
             dec = {"scene_name": _attr(attrs, "scene_name", str), "jmpm_version": _attr(attrs, "jmpm_version", str),
                    "n_frames": _attr(attrs, "n_frames", int), "frames_done": _attr(attrs, "frames_done", int),
                    "complete": _attr(attrs, "complete", bool), "scene_toml": text,
@@ -363,7 +393,11 @@ def load(path) -> dict:
     need(np.all(np.isfinite(out["times"])) and np.all(np.diff(out["times"]) > 0), "times are not increasing")
     for k, v in fields.items():
         need(v.shape[0] == n and v.shape[2:] == FIELD_WIDTH[k], f"field {k!r} has shape {v.shape}")
+    for name, report in boundary.items():
+        for k, v in report.items():
+            need(v.shape[0] == n, f"boundary/{name}/{k} has {v.shape[0]} frames, not {n}")
     out["fields"] = fields
+    out["boundary"] = boundary
     out["attrs"] = dec
     out["scene"] = scene
     return out

@@ -234,8 +234,6 @@ def result_member(result: Result, i: int) -> Result:
         result,
         settlements=take(result.settlements),
         pore_pressure=take(result.pore_pressure),
-        footing_force=take(result.footing_force),
-        footing_settlement=take(result.footing_settlement),
         boundary=jax.tree_util.tree_map(take, result.boundary),
         fields=jax.tree_util.tree_map(take, result.fields),
         status=take(result.status),

@@ -103,13 +103,9 @@ class Result:
         settlements: (n_frames, n_gauges) settlement of each gauge [m, positive downward].
         pore_pressure: (n_frames, n_sensors) excess pore pressure at the sensors [kPa,
             compression positive], columns in the order of `scene.sensors`.
-        footing_force: (n_frames, n_footings) vertical force of each rigid footing on the soil [kN
-            per metre out of plane, compression positive], of the modelled part (a half model gives
-            half): the mean over the output interval before each frame.
-        footing_settlement: (n_frames, n_footings) settlement of each footing [m, positive downward].
         boundary: {name: {key: (n_frames, ...)}} what each boundary contribution reports at each
             frame (`jmpm.Boundary.report`; the rigid footings' "force" and "settlement" under
-            "footings", the same as `footing_force` and `footing_settlement`).
+            "footings": `footing_force`, `footing_settlement`).
         fields: dict of per-frame particle fields when `scene.save_fields` (positions "x" [m],
             displacement "u" [m], pressure "p" [kPa], effective stress "sigma" (xx, yy, xy, zz)
             [kPa], volume "vol" [m2], deformation gradient "F"; with an elasto-plastic law also
@@ -125,8 +121,6 @@ class Result:
     times: jnp.ndarray
     settlements: jnp.ndarray
     pore_pressure: jnp.ndarray
-    footing_force: jnp.ndarray
-    footing_settlement: jnp.ndarray
     boundary: dict
     fields: dict
     status: jnp.ndarray
@@ -144,6 +138,19 @@ class Result:
     def max_cg_iterations(self) -> int:
         """The most CG iterations any step needed."""
         return int(self.final.max_cg_iterations)
+
+    @property
+    def footing_force(self) -> jnp.ndarray:
+        """(n_frames, n_footings) vertical force of each rigid footing on the soil [kN per metre out of
+        plane, compression positive], of the modelled part (a half model gives half): the mean over the
+        output interval before each frame (``boundary["footings"]["force"]``; (n_frames, 0) without footings)."""
+        return footing_histories(self.boundary, self.settlements)[0]
+
+    @property
+    def footing_settlement(self) -> jnp.ndarray:
+        """(n_frames, n_footings) settlement of each footing [m, positive downward]
+        (``boundary["footings"]["settlement"]``)."""
+        return footing_histories(self.boundary, self.settlements)[1]
 
     @property
     def settlement(self) -> jnp.ndarray:
@@ -243,13 +250,10 @@ def _result(scene: Scene, final: State, frames, dtype) -> Result:
     """The `Result` of a run's final state and its frame outputs (settlements, sensor pressures,
     boundary reports, fields), the t = 0 frame included; batched or not."""
     settle, pp, reports, fields = frames
-    force, settlement = footing_histories(reports, settle)
     return Result(
         times=jnp.asarray(scene.frame_times, dtype=dtype),
         settlements=settle,
         pore_pressure=pp,
-        footing_force=force,
-        footing_settlement=settlement,
         boundary=reports,
         fields=fields,
         status=final.status,
