@@ -74,12 +74,12 @@ class SpringBase(jmpm.Boundary):
         return {"u": s["u"] + du_I[:, 1]}
 
 
-def column(integrator, t_end=None, **kw):
+def column(integrator, t_end=None, damping=0.15):
     """A dry elastic column H x W on springs, roller sides, loaded over its whole top: ramped over
-    0.2 s and held (explicit, with local damping: at rest by t_end), or in two quasi-static steps."""
+    0.2 s and held (explicit, with local `damping`: nearly at rest by t_end), or in quasi-static steps."""
     h = 0.25
     explicit = integrator == "explicit"
-    solver = jmpm.SolverOptions(integrator=integrator, damping=0.15 if explicit else 0.0)
+    solver = jmpm.SolverOptions(integrator=integrator, damping=damping if explicit else 0.0)
     t_end = t_end or (0.8 if explicit else 0.4)
     return jmpm.Scene(grid=jmpm.Grid(cell_size=h, shape=(round(W / h), round(H / h) + 1)),
                       bodies=(jmpm.Rectangle(0.0, 0.0, W, H),), material=jmpm.Material(E=1.0e4, nu=0.3, rho=1.8),
@@ -144,8 +144,9 @@ def test_spring_base_is_saved_and_resumed(integrator, tmp_path):
 
 @pytest.mark.parametrize("integrator", ["explicit", "implicit"])
 def test_spring_base_gradient_matches_central_differences(integrator):
-    """d(top settlement at the end)/dE through the spring's hooks equals central finite differences."""
-    scene = column(integrator, t_end=0.4 if integrator == "explicit" else None)
+    """d(top settlement at the end)/dE through the spring's hooks equals central finite differences
+    (explicit: undamped, local damping's sign(v) jumps where a nodal velocity changes sign)."""
+    scene = column(integrator, t_end=0.4 if integrator == "explicit" else None, damping=0.0)
 
     def settlement(E):
         return jmpm.simulate(jmpm.Params(E=E), scene).settlement[-1]
@@ -155,3 +156,17 @@ def test_spring_base_gradient_matches_central_differences(integrator):
     fd = (float(settlement(E + dE)) - float(settlement(E - dE))) / (2 * dE)
     assert grad < 0  # a stiffer column settles less
     np.testing.assert_allclose(grad, fd, rtol=1e-5)
+
+
+def test_a_scene_refuses_contributions_it_cannot_tell_apart():
+    """Contributions are named: a second one of the same name, or the rigid footings' name, is refused,
+    and so is a scene the contribution cannot act in (its own `validate`)."""
+    scene = column("implicit")
+    with pytest.raises(jmpm.ConfigError, match="taken"):
+        scene.replace(boundary=(SpringBase(K_S, 0.0, W), SpringBase(K_S, 0.0, 0.5)))
+    with pytest.raises(jmpm.ConfigError, match="taken"):
+        scene.replace(boundary=(SpringBase(K_S, 0.0, W, name="footings"),))
+    with pytest.raises(jmpm.ConfigError, match="must be a jmpm.Boundary"):
+        scene.replace(boundary=("spring",))
+    with pytest.raises(jmpm.ConfigError, match="walls.bottom"):
+        scene.replace(walls=jmpm.Walls(bottom="roller"))

@@ -339,7 +339,8 @@ def _fmt(v):
 
 
 def dump_scene(scene: Scene) -> str:
-    """The TOML text of a scene (`load_scene` reads it back to an equal scene)."""
+    """The TOML text of a scene (`load_scene` reads it back to an equal scene).  The contributions of
+    `Scene.boundary` are Python objects a scene file cannot name: they are not in the text."""
     lines = ["# jmpm scene file (units: m, s, kPa, Mg/m3, m/s)", f"name = {_fmt(scene.name)}"]
     for k in ("dt", "t_end", "output_interval", "points_per_cell", "gravity", "water", "g"):
         lines.append(f"{k} = {_fmt(getattr(scene, k))}")
