@@ -88,7 +88,6 @@ from jmpm.kernels.transfer import (
 )
 from jmpm.laws import kinematics as mat
 from jmpm.laws.base import update_particles
-from jmpm.problem.options import LINEAR_SOLVERS  # noqa: F401  (re-exported: the solver names)
 from jmpm.solvers.pressure import apply_G, apply_GT, apply_laplacian
 
 # The lagged Newton matrix is rebuilt when an iteration reduces the residual by less than this factor:
@@ -100,117 +99,6 @@ CONTRACTION = {"dense": 0.03, "sparse": 0.6}
 # residual itself, so an iteration contracts quadratically while the preconditioner (the lagged matrix)
 # lets GMRES converge within its iterations; it is rebuilt when an iteration contracts by less than this
 KRYLOV_CONTRACTION = 0.25
-
-
-@dataclass(frozen=True)
-class ImplicitQuasiStatic:
-    """Quasi-static implicit u-p steps (module docstring): no stability limit.
-
-    newton_tol: relative residual at which Newton stops (each block against the magnitude of its
-    terms); newton_maxiter: iteration cap (then the NEWTON_NOT_CONVERGED bit); linear_solver:
-    "dense", "sparse" or "auto" (dense up to `dense_max` unknowns); steps_per_consolidation_time:
-    what dt = "auto" takes (`auto_dt_for`); newton_linear: "direct" (chord steps with the lagged
-    matrix), "gmres" (Newton-Krylov, `krylov_step`, at most `gmres_restart` iterations a step) or
-    "auto" (`newton_linear_for`)."""
-
-    newton_tol: float = 1e-8
-    newton_maxiter: int = 30
-    linear_solver: str = "auto"
-    dense_max: int = 250
-    steps_per_consolidation_time: float = 200.0
-    newton_linear: str = "auto"
-    gmres_restart: int = 20
-
-    implicit = True
-    dynamic = False  # inertia dropped (`ImplicitNewmark` keeps it)
-
-    def step(self, params, model, state):
-        return implicit_step(self, params, model, state)
-
-    def critical_dt(self, *args, **kwargs) -> float:
-        return math.inf
-
-    def auto_dt_for(self, scene) -> tuple[float, int, float]:
-        """(dt, steps per output interval, t_c) for dt = "auto": t_c = H^2 / c_v, H the height of the
-        bodies and c_v = k M / gamma_w the largest consolidation coefficient of the scene's
-        materials (M the constrained modulus); dt the largest step <= t_c /
-        `steps_per_consolidation_time` that divides the output interval (at most the interval).
-        A dry scene takes one step per output interval (quasi-static; `ImplicitNewmark` resolves its
-        first mode)."""
-        interval = scene.output_interval
-        ys = np.concatenate([np.asarray(b.vertices if hasattr(b, "vertices") else
-                                        [(b.x0, b.y0), (b.x1, b.y1)])[:, 1] for b in scene.bodies])
-        height = float(np.ptp(ys)) or scene.grid.cell_size
-        cv = max(m.k * m.constrained_modulus / (m.rho_w * scene.g) for m in scene.materials)
-        t_c = height**2 / cv if cv > 0 and scene.water else math.inf
-        target = t_c / self.steps_per_consolidation_time
-        target = min(target, self._dynamic_dt(scene, height))
-        n = max(1, math.ceil(interval / target - 1e-9)) if math.isfinite(target) else 1
-        return interval / n, n, t_c
-
-    def _dynamic_dt(self, scene, height) -> float:
-        return math.inf
-
-    def step_schedule(self, scene) -> np.ndarray | None:
-        """The graded steps of `SolverOptions.dt_growth` > 1: (n_intervals, S) step sizes [s], each
-        output interval's steps then zeros (steps that do nothing), S the most any interval takes; None
-        for uniform steps.  After t = 0 and after every kink of a surface load's history (or of a footing's rate) the step
-        restarts at dt_first = h^2 / (10 c_v) (a tenth of the time water takes to drain one cell; at
-        most dt_max) and grows by the factor `dt_growth` per step up to dt_max (the uniform step:
-        `scene.time_step`); steps end on the output times and the kinks.  A step grows from the
-        one before it, so neighbouring steps differ by at most 1.5 x growth (variable-step BDF2 is
-        zero-stable below 2.4)."""
-        growth = scene.solver.dt_growth
-        if growth <= 1.0:
-            return None
-        dt_max = float(scene.time_step)
-        cv = max(m.k * m.constrained_modulus / (m.rho_w * scene.g) for m in scene.materials) if scene.water else 0.0
-        dt_first = min(scene.grid.cell_size**2 / (10 * cv), dt_max) if cv > 0 else dt_max
-        interval, n_int = scene.output_interval, scene.n_intervals
-        kinks = set()
-        for tab in [ld.q.table() for ld in scene.loads] + [ft.program.table() for ft in scene.footings]:
-            t, v = np.asarray(tab.times, float), np.asarray(tab.values, float)
-            slopes = np.diff(v) / np.maximum(np.diff(t), 1e-300) if len(t) > 1 else np.zeros(0)
-            slopes = np.concatenate([slopes, [0.0]])  # held after the last point
-            kinks.update(float(t[i]) for i in range(len(t)) if i == 0 or slopes[i] != slopes[i - 1])
-        ends = sorted(set(np.round(interval * np.arange(1, n_int + 1), 12)) | {k for k in kinks if 0 < k < n_int * interval})
-        steps = [[] for _ in range(n_int)]
-        t, dt, k_end = 0.0, dt_first, 0
-        tol = 1e-9 * interval
-        while k_end < len(ends):
-            end = ends[k_end]
-            step = end - t if end - t <= 1.5 * dt + tol else dt
-            t_new = end if step == end - t else t + step
-            steps[min(int((t_new - tol) // interval), n_int - 1)].append(t_new - t)
-            if t_new == end:
-                k_end += 1
-                restart = any(abs(end - kink) <= tol for kink in kinks)
-            else:
-                restart = False
-            dt = dt_first if restart else min(growth * (t_new - t), dt_max)
-            t = t_new
-        width = max(len(s) for s in steps)
-        return np.array([s + [0.0] * (width - len(s)) for s in steps])
-
-
-@dataclass(frozen=True)
-class ImplicitNewmark(ImplicitQuasiStatic):
-    """Implicit u-p steps with the skeleton's inertia: implicit Newmark (module docstring), for dynamic
-    problems with steps beyond the explicit stability limit.  dt = "auto" also resolves the first
-    vertical mode of the bodies' height H in the drained skeleton, T_1 = 4 H / sqrt(M / rho), with
-    `STEPS_PER_PERIOD` steps."""
-
-    beta: float = 0.3025
-    gamma: float = 0.6
-
-    dynamic = True
-
-    def _dynamic_dt(self, scene, height) -> float:
-        c = max(math.sqrt(m.constrained_modulus / m.rho) for m in scene.materials)
-        return 4 * height / c / STEPS_PER_PERIOD
-
-
-STEPS_PER_PERIOD = 40  # implicit Newmark's dt = "auto": steps per period of the first vertical mode
 
 
 # ----------------------------------------------------------------------------------------------

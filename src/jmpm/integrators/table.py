@@ -1,24 +1,29 @@
 """Time integrators: the scheme a step is built from, and the dt policy that goes with it.
 
-An integrator is a static value (part of the compiled program's key) with
+An integrator (`Explicit` or `Implicit`, the scene's ``integrator=``) is a frozen value, validated
+on construction and static in the compiled program (part of its key), with
 * `step(params, model, state) -> state`: one time step of the coupled u-p problem;
 * `critical_dt(...)`: the largest stable step [s] for a grid and material (inf if there is none);
-* `auto_dt(...)`: the step dt = "auto" takes, dividing the output interval.
+* the step dt = "auto" takes, dividing the output interval (`Explicit.auto_dt`: a fraction of the
+  stability limit; `Implicit.auto_dt_for`: a fraction of the consolidation time);
+* `unroll_for(n_points)`: steps per iteration of the compiled time loop.
 
-`ExplicitNewmark` is the paper's scheme (explicit effective stress at the Newmark predictor,
-implicit pore pressure, Newmark with the damped beta = 0.3025, gamma = 0.6).
-`jmpm.integrators.implicit.ImplicitQuasiStatic` ("implicit") solves each step for displacement and pressure
-together, without a stability limit.  `SolverOptions.integrator` chooses.
+`Explicit` is the paper's scheme (explicit effective stress at the Newmark predictor,
+implicit pore pressure, Newmark with the damped beta = 0.3025, gamma = 0.6).  `Implicit` solves
+each step for displacement and pressure together (`jmpm.integrators.implicit`), without a
+stability limit.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from jmpm.laws.kinematics import constrained_modulus
+from jmpm.problem.checks import _finite, _integer, _require
+from jmpm.problem.options import Graded, Newton, Uniform, component_field
 
 # Measured stability limit of the scheme (explicit effective stress at the Newmark predictor with the
 # paper's beta = 0.3025, gamma = 0.6; implicit pressure): dt_crit = f * h / sqrt(M / rho), M the drained
@@ -81,21 +86,70 @@ def critical_dt_for(h: float, points_per_cell: int, E: float, nu: float, rho: fl
     return dt
 
 
-@dataclass(frozen=True)
-class ExplicitNewmark:
-    """The paper's scheme: explicit effective stress evaluated at the Newmark predictor
-    displacement, implicit pore pressure (a Schur system solved by CG), Newmark-beta on the grid.
+def _newmark(obj) -> None:
+    """The Newmark constants of an integrator, checked (0 < gamma <= 1, 0 <= beta <= 0.5)."""
+    name = type(obj).__name__
+    for f in ("beta", "gamma", "flip"):
+        object.__setattr__(obj, f, _finite(f"{name}.{f}", getattr(obj, f)))
+    _require(0 < obj.gamma <= 1, f"{name}.gamma must be in (0, 1] (Newmark), got {obj.gamma}")
+    _require(0 <= obj.beta <= 0.5, f"{name}.beta must be in [0, 0.5] (Newmark), got {obj.beta}")
+    _require(0 <= obj.flip <= 1, f"{name}.flip must be in [0, 1], got {obj.flip}")
 
-    Its step is bound by the measured stability limit (`critical_dt_for`, valid for the paper's
-    beta = 0.3025, gamma = 0.6)."""
+
+@dataclass(frozen=True)
+class Explicit:
+    """The paper's scheme: explicit effective stress evaluated at the Newmark predictor
+    displacement, implicit pore pressure (a Schur system solved by the scene's `pressure_solver`),
+    Newmark-beta on the grid (`jmpm.integrators.explicit.explicit_step`).  Its step is bound by the
+    measured stability limit (`critical_dt_for`, measured for the paper's beta = 0.3025,
+    gamma = 0.6).
+
+    The settings that only this scheme reads are its fields, so that one value says how a step is
+    taken: the damping and the loop unrolling do not exist for the implicit step.
+
+    Args:
+        beta, gamma: Newmark parameters (the paper's damped 0.3025, 0.6).
+        flip: FLIP fraction of the particle velocity update (1 = pure FLIP, 0 = pure PIC).
+        damping: local (non-viscous) damping alpha in [0, 1): each nodal force component of the
+            skeleton loses alpha |f| against the node's motion (Cundall's damping: it removes kinetic
+            energy without a viscosity, for quasi-static phases such as `jmpm.settle_under_gravity`).
+            0 (the default): the paper's scheme, undamped.
+        safety: the fraction of the stability limit that dt = "auto" and `jmpm.stable_dt` take.
+        unroll: time steps per iteration of the compiled loop (None: 4 for scenes of at most
+            `UNROLL_MAX_POINTS` material points, whose step is a few microseconds of work and the
+            loop's per-iteration overhead counts; else 1; transformed runs always use 1).
+    """
 
     beta: float = 0.3025
     gamma: float = 0.6
+    flip: float = 0.99
+    damping: float = 0.0
+    safety: float = 0.9
+    unroll: int | None = None
+
+    kind = "explicit"
+    implicit = False
+
+    def __post_init__(self):
+        _newmark(self)
+        for f in ("damping", "safety"):
+            object.__setattr__(self, f, _finite(f"Explicit.{f}", getattr(self, f)))
+        _require(0 <= self.damping < 1, f"Explicit.damping must be in [0, 1), got {self.damping}")
+        _require(0 < self.safety <= 1, f"Explicit.safety must be in (0, 1], got {self.safety}")
+        if self.unroll is not None:
+            object.__setattr__(self, "unroll", _integer("Explicit.unroll", self.unroll, 1, 64))
 
     def step(self, params, model, state):
+        # deferred: the step imports jmpm.discretisation, which imports the scene, which imports this module
         from jmpm.integrators.explicit import explicit_step
 
         return explicit_step(self, params, model, state)
+
+    def unroll_for(self, n_points: int) -> int:
+        """Steps per loop iteration for a scene of `n_points` material points."""
+        if self.unroll is not None:
+            return self.unroll
+        return 4 if n_points <= UNROLL_MAX_POINTS else 1
 
     def critical_dt(self, h, points_per_cell, E, nu, rho, *, water=True, Kf=2.2e6, porosity=0.4, k=0.0, rho_w=1.0,
                     g=9.81) -> float:
@@ -114,22 +168,157 @@ class ExplicitNewmark:
         return output_interval / n, n
 
 
-def integrator_for(solver):
-    """The integrator a `SolverOptions` value names (`ExplicitNewmark` or
-    `jmpm.integrators.implicit.ImplicitQuasiStatic`)."""
-    if solver.integrator == "explicit":
-        return ExplicitNewmark(beta=solver.beta, gamma=solver.gamma)
-    if solver.integrator == "implicit":
-        from jmpm.integrators.implicit import ImplicitNewmark, ImplicitQuasiStatic
-
-        common = dict(newton_tol=solver.newton_tol, newton_maxiter=solver.newton_maxiter,
-                      linear_solver=solver.linear_solver, dense_max=solver.dense_max,
-                      newton_linear=solver.newton_linear, gmres_restart=solver.gmres_restart,
-                      steps_per_consolidation_time=solver.steps_per_consolidation_time)
-        if solver.implicit_dynamics == "newmark":
-            return ImplicitNewmark(beta=solver.beta, gamma=solver.gamma, **common)
-        return ImplicitQuasiStatic(**common)
-    raise ValueError(f"unknown integrator {solver.integrator!r}")
+UNROLL_MAX_POINTS = 1000  # `Explicit.unroll` = None unrolls the loop of scenes up to this many points
+STEPS_PER_PERIOD = 40  # implicit Newmark's dt = "auto": steps per period of the first vertical mode
+IMPLICIT_DYNAMICS = ("quasi_static", "newmark")
+IMPLICIT_SCHEMES = ("bdf2", "euler")
 
 
-__all__ = ["ExplicitNewmark", "integrator_for", "critical_dt_for", "stability_factor", "DRY_FACTOR", "WET_FACTORS"]
+@dataclass(frozen=True)
+class Implicit:
+    """Implicit u-p steps: momentum and continuity solved together for the displacement increment
+    and the cell pressures by Newton's method (`jmpm.integrators.implicit`): no stability limit,
+    dt is chosen for accuracy (dt = "auto": `auto_dt_for`).
+
+    Args:
+        scheme: the continuity's time discretisation: "bdf2" (the default: second order,
+            L-stable, backward Euler on the first step) or "euler" (backward Euler, first order).
+        dynamics: the momentum balance: "quasi_static" (the default: inertia dropped, for
+            consolidation) or "newmark" (inertia kept, implicit Newmark with `beta` and `gamma` on
+            the grid: dynamic problems with steps beyond the explicit limit; dt = "auto" then also
+            resolves the bodies' first vertical mode with `STEPS_PER_PERIOD` steps).
+        beta, gamma: Newmark parameters of "newmark" (beta > 0: beta = 0 is the explicit central
+            difference); gamma also enters the run's check of the pressure system.
+        flip: FLIP fraction of the particle velocity update.
+        newton: the nonlinear solve of each step (`jmpm.Newton`, with its linear solver).
+        steps: `jmpm.Uniform()` (the default) or `jmpm.Graded(growth=...)` (`step_schedule`).
+        steps_per_consolidation_time: dt = "auto" takes dt <= H^2 / (c_v x this), H the height of
+            the bodies, c_v = k M / gamma_w the largest consolidation coefficient.
+        pressure_jump: the pressure-jump stabilisation of the Q1-P0 pair (cell pressures with Q4
+            displacements), alpha in c = alpha h^2 / M on the jumps of the pressure change across
+            faces (`jmpm.integrators.implicit.pressure_jump_faces`; M the softest material's
+            constrained modulus).  Nearly undrained steps otherwise grow a checkerboard in partly
+            filled surface cells; the default 0.1 changes the Terzaghi column's settlement by under
+            0.1%.  0 turns it off.
+    """
+
+    scheme: str = "bdf2"
+    dynamics: str = "quasi_static"
+    beta: float = 0.3025
+    gamma: float = 0.6
+    flip: float = 0.99
+    newton: Newton = field(default_factory=Newton)
+    steps: Uniform | Graded = field(default_factory=Uniform)
+    steps_per_consolidation_time: float = 200.0
+    pressure_jump: float = 0.1
+
+    kind = "implicit"
+    implicit = True
+
+    def __post_init__(self):
+        for name, choices in (("scheme", IMPLICIT_SCHEMES), ("dynamics", IMPLICIT_DYNAMICS)):
+            value = getattr(self, name)
+            _require(isinstance(value, str) and value in choices,
+                     f"Implicit.{name} must be one of {', '.join(repr(c) for c in choices)}, got {value!r}")
+        _newmark(self)
+        _require(self.beta > 0 or not self.dynamic,
+                 "Implicit.beta must be > 0 with dynamics = 'newmark' (beta = 0 is the explicit central difference)")
+        component_field(self, "newton", (Newton,))
+        component_field(self, "steps", (Uniform, Graded))
+        for f in ("steps_per_consolidation_time", "pressure_jump"):
+            object.__setattr__(self, f, _finite(f"Implicit.{f}", getattr(self, f)))
+        _require(self.steps_per_consolidation_time > 0,
+                 f"Implicit.steps_per_consolidation_time must be > 0, got {self.steps_per_consolidation_time}")
+        _require(self.pressure_jump >= 0, f"Implicit.pressure_jump must be >= 0, got {self.pressure_jump}")
+
+    @property
+    def dynamic(self) -> bool:
+        """Whether the momentum balance keeps the inertia (implicit Newmark)."""
+        return self.dynamics == "newmark"
+
+    def step(self, params, model, state):
+        # deferred: the step imports jmpm.discretisation, which imports the scene, which imports this module
+        from jmpm.integrators.implicit import implicit_step
+
+        return implicit_step(self, params, model, state)
+
+    def unroll_for(self, n_points: int) -> int:
+        """Steps per loop iteration: 1 (a step is a Newton solve: unrolling gains nothing)."""
+        return 1
+
+    def critical_dt(self, *args, **kwargs) -> float:
+        return math.inf
+
+    def auto_dt_for(self, scene) -> tuple[float, int, float]:
+        """(dt, steps per output interval, t_c) for dt = "auto": t_c = H^2 / c_v, H the height of the
+        bodies and c_v = k M / gamma_w the largest consolidation coefficient of the scene's
+        materials (M the constrained modulus); dt the largest step <= t_c /
+        `steps_per_consolidation_time` that divides the output interval (at most the interval).
+        A dry scene takes one step per output interval when quasi-static; Newmark also resolves
+        its first mode (`STEPS_PER_PERIOD`)."""
+        interval = scene.output_interval
+        ys = np.concatenate([np.asarray(b.vertices if hasattr(b, "vertices") else
+                                        [(b.x0, b.y0), (b.x1, b.y1)])[:, 1] for b in scene.bodies])
+        height = float(np.ptp(ys)) or scene.grid.cell_size
+        cv = max(m.k * m.constrained_modulus / (m.rho_w * scene.g) for m in scene.materials)
+        t_c = height**2 / cv if cv > 0 and scene.water else math.inf
+        target = t_c / self.steps_per_consolidation_time
+        target = min(target, self._dynamic_dt(scene, height))
+        n = max(1, math.ceil(interval / target - 1e-9)) if math.isfinite(target) else 1
+        return interval / n, n, t_c
+
+    def _dynamic_dt(self, scene, height) -> float:
+        """Newmark: a `STEPS_PER_PERIOD`-th of the first vertical mode's period T_1 = 4 H / sqrt(M / rho)
+        in the drained skeleton; inf when quasi-static."""
+        if not self.dynamic:
+            return math.inf
+        c = max(math.sqrt(m.constrained_modulus / m.rho) for m in scene.materials)
+        return 4 * height / c / STEPS_PER_PERIOD
+
+    def step_schedule(self, scene) -> np.ndarray | None:
+        """The steps of `Graded`: (n_intervals, S) step sizes [s], each output interval's steps then
+        zeros (steps that do nothing), S the most any interval takes; None for `Uniform` steps.
+        After t = 0 and after every kink of a surface load's history (or of a footing's rate) the step
+        restarts at dt_first = h^2 / (10 c_v) (a tenth of the time water takes to drain one cell; at
+        most dt_max) and grows by the factor `Graded.growth` per step up to dt_max (the uniform step:
+        `scene.time_step`); steps end on the output times and the kinks.  A step grows from the
+        one before it, so neighbouring steps differ by at most 1.5 x growth (variable-step BDF2 is
+        zero-stable below 2.4)."""
+        if not isinstance(self.steps, Graded):
+            return None
+        growth = self.steps.growth
+        dt_max = float(scene.time_step)
+        cv = max(m.k * m.constrained_modulus / (m.rho_w * scene.g) for m in scene.materials) if scene.water else 0.0
+        dt_first = min(scene.grid.cell_size**2 / (10 * cv), dt_max) if cv > 0 else dt_max
+        interval, n_int = scene.output_interval, scene.n_intervals
+        kinks = set()
+        for tab in [ld.q.table() for ld in scene.loads] + [ft.program.table() for ft in scene.footings]:
+            t, v = np.asarray(tab.times, float), np.asarray(tab.values, float)
+            slopes = np.diff(v) / np.maximum(np.diff(t), 1e-300) if len(t) > 1 else np.zeros(0)
+            slopes = np.concatenate([slopes, [0.0]])  # held after the last point
+            kinks.update(float(t[i]) for i in range(len(t)) if i == 0 or slopes[i] != slopes[i - 1])
+        ends = sorted(set(np.round(interval * np.arange(1, n_int + 1), 12)) | {k for k in kinks if 0 < k < n_int * interval})
+        steps = [[] for _ in range(n_int)]
+        t, dt, k_end = 0.0, dt_first, 0
+        tol = 1e-9 * interval
+        while k_end < len(ends):
+            end = ends[k_end]
+            step = end - t if end - t <= 1.5 * dt + tol else dt
+            t_new = end if step == end - t else t + step
+            steps[min(int((t_new - tol) // interval), n_int - 1)].append(t_new - t)
+            if t_new == end:
+                k_end += 1
+                restart = any(abs(end - kink) <= tol for kink in kinks)
+            else:
+                restart = False
+            dt = dt_first if restart else min(growth * (t_new - t), dt_max)
+            t = t_new
+        width = max(len(s) for s in steps)
+        return np.array([s + [0.0] * (width - len(s)) for s in steps])
+
+
+INTEGRATORS = (Explicit, Implicit)
+
+
+__all__ = ["Explicit", "Implicit", "INTEGRATORS", "critical_dt_for", "stability_factor", "DRY_FACTOR", "WET_FACTORS",
+           "STEPS_PER_PERIOD", "UNROLL_MAX_POINTS"]
