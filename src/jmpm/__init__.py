@@ -39,7 +39,8 @@ from jmpm.integrators.explicit import Status
 from jmpm.laws.cam_clay import CamClay
 from jmpm.laws.mohr_coulomb import MohrCoulomb
 from jmpm.problem import scenes
-from jmpm.problem.options import OutputOptions, SolverOptions
+from jmpm.integrators.table import Explicit, Implicit
+from jmpm.problem.options import CG, GMRES, Checkpoint, Direct, Graded, Multigrid, Newton, OutputOptions, Uniform
 from jmpm.problem.scene import (
     ConfigError,
     Drainage,
@@ -126,7 +127,16 @@ __all__ = [
     "validate_run",
     "compile_run",
     "CompiledRun",
-    "SolverOptions",
+    "Explicit",
+    "Implicit",
+    "Newton",
+    "Direct",
+    "GMRES",
+    "Uniform",
+    "Graded",
+    "CG",
+    "Multigrid",
+    "Checkpoint",
     "OutputOptions",
     "Status",
     "raise_on_status",

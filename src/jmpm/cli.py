@@ -27,6 +27,8 @@ from types import SimpleNamespace
 import numpy as np
 
 from jmpm import xla
+from jmpm.integrators.table import integrator_as
+from jmpm.problem.options import OutputOptions
 from jmpm.problem.scene import ConfigError
 
 BUILTIN = ("seed_column", "terzaghi", "strip_footing", "bank_load", "levee", "granular_collapse")
@@ -61,17 +63,18 @@ def _scene(args):
         if getattr(args, "cell_size", None) is not None or getattr(args, "points_per_cell", None) is not None:
             raise ConfigError("--cell-size and --points-per-cell apply to built-in scenes; edit the TOML file")
         scene = load_scene(args.scene)
-        kw = {k: getattr(args, k) for k in ("t_end", "output_interval", "time_integration")
-              if getattr(args, k, None) is not None}
+        kw = {k: getattr(args, k) for k in ("t_end", "output_interval") if getattr(args, k, None) is not None}
         if getattr(args, "dt", None) is not None:
             kw["dt"] = args.dt
+        if getattr(args, "integrator", None) is not None:
+            kw["integrator"] = integrator_as(scene.integrator, args.integrator)
         scene = scene.replace(**kw) if kw else scene
-        return scene.replace(save_fields=True) if getattr(args, "fields", False) else scene
+        return scene.replace(output=OutputOptions(save_fields=True)) if getattr(args, "fields", False) else scene
     if args.scene not in BUILTIN:
         raise ConfigError(f"unknown scene {args.scene!r}; built-in scenes are {', '.join(BUILTIN)}, "
                           "or give a .toml scene file")
     kw = {}
-    for name in ("cell_size", "points_per_cell", "t_end", "output_interval", "time_integration"):
+    for name in ("cell_size", "points_per_cell", "t_end", "output_interval", "integrator"):
         v = getattr(args, name, None)
         if v is not None:
             kw[name] = v
@@ -79,7 +82,7 @@ def _scene(args):
         kw["dt"] = args.dt
     scene = getattr(scenes, args.scene)(**kw)
     if getattr(args, "fields", False):
-        scene = scene.replace(save_fields=True)
+        scene = scene.replace(output=OutputOptions(save_fields=True))
     return scene
 
 
@@ -254,7 +257,7 @@ def main(argv=None):
         p.add_argument("--points-per-cell", type=int, help="n for n x n material points per cell")
         p.add_argument("--t-end", type=float, help="end time [s]")
         p.add_argument("--output-interval", type=float, help="time between frames [s]")
-        p.add_argument("--time-integration", choices=("explicit", "implicit"),
+        p.add_argument("--integrator", choices=("explicit", "implicit"),
                        help="explicit (the paper's scheme) or implicit (quasi-static, steps chosen for accuracy)")
 
     p = sub.add_parser("run", help="run a scene and write an HDF5 run file")

@@ -17,11 +17,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from jmpm.boundary.footing import footing_arrays
-from jmpm.integrators.table import integrator_for
 from jmpm.kernels.grid import WALL_NORMAL_AXIS, GridSpec
 from jmpm.kernels.pytree import pytree, static
 from jmpm.laws.base import law_of
-from jmpm.problem.options import SolverOptions
+from jmpm.problem.options import CG, Checkpoint
 from jmpm.problem.scene import ConfigError, Material, Scene, _as_polygon
 from jmpm.solvers.pressure import drained_tuple
 
@@ -219,7 +218,11 @@ class Model:
 
     spec: GridSpec = static()
     dt: float = static()  # the resolved time step [s]
-    solver: SolverOptions = static()
+    integrator: object = static()  # the time integrator (`jmpm.Explicit` or `jmpm.Implicit`)
+    pressure_solver: CG = static()  # the explicit step's pressure solve
+    adjoint: Checkpoint = static()  # reverse mode's checkpointing of the time loop
+    shape_functions: str = static()  # `Scene.shape_functions`
+    anti_locking: str = static()  # `Scene.anti_locking`
     law: object = static()  # the constitutive law (jmpm.constitutive; a MixedLaw for layers of different laws)
     n_materials: int = static()  # len(scene.materials): > 1 means per-particle parameter values
     water_table: float | None = static()  # y of the phreatic surface [m] (None: above the ground)
@@ -263,11 +266,6 @@ class Model:
     footing_unknowns: bool = static(default=False)
     batch_members: int = static(default=1)  # members of a `simulate_batch` run (reverse mode's memory plan)
     drained_phase: bool = static(default=False)  # no pressure solve, excess p = 0 (`jmpm.settle_under_gravity`)
-
-    @property
-    def integrator(self):
-        """The time integrator the step is built from (`jmpm.integrators`), named by `solver`."""
-        return integrator_for(self.solver)
 
     @property
     def layered(self) -> bool:
@@ -429,11 +427,14 @@ def _discretize_host(scene: Scene):
         gauge_w[r, idx] = w
 
     schedule = scene.step_schedule
-    maxiter = scene.solver.cg_maxiter if scene.solver.cg_maxiter is not None else 2 * spec.n_cells + 20
     static_fields = dict(
         spec=spec,
         dt=float(scene.time_step),
-        solver=scene.solver,
+        integrator=scene.integrator,
+        pressure_solver=scene.pressure_solver,
+        adjoint=scene.adjoint,
+        shape_functions=scene.shape_functions,
+        anti_locking=scene.anti_locking,
         **_jump_coefficients(scene, spec.h),
         law=law_of(scene.materials),
         n_materials=len(scene.materials),
@@ -441,17 +442,17 @@ def _discretize_host(scene: Scene):
         g=float(scene.g),
         gravity=bool(scene.gravity),
         water=bool(scene.water),
-        cg_maxiter=int(maxiter),
+        cg_maxiter=scene.pressure_solver.maxiter_for(spec.n_cells),
         save_every=scene.save_every,
         output_interval=float(scene.output_interval),
         n_intervals=scene.n_intervals,
         drained=drained_tuple(scene.drainage),
-        save_fields=bool(scene.save_fields),
+        save_fields=bool(scene.output.save_fields),
         # a small scene's step is a few microseconds of work: unrolling the time loop removes most of
         # its per-iteration overhead; a large one would only compile longer
-        unroll=scene.solver.unroll_for(len(x_p)),
+        unroll=scene.integrator.unroll_for(len(x_p)),
         graded=schedule is not None,
-        footing_unknowns=bool(scene.solver.integrator == "implicit" and any(ft.force_controlled for ft in scene.footings)),
+        footing_unknowns=bool(scene.integrator.implicit and any(ft.force_controlled for ft in scene.footings)),
     )
     arrays = dict(
         x0_p=x_p,
@@ -474,16 +475,19 @@ def _discretize_host(scene: Scene):
 
 
 def _jump_coefficients(scene: Scene, h: float) -> dict:
-    """The implicit step's pressure-jump stabilisation `SolverOptions.pressure_jump` x h^2 / M, the
+    """The implicit step's pressure-jump stabilisation `Implicit.pressure_jump` x h^2 / M, the
     scale of the Schur complement G^T K^-1 G of the Q1-P0 pair (M the softest material's drained
     constrained modulus); with implicit Newmark the displacement block is K + M_mass / (beta dt^2)
     and the scale h^2 / (M + rho h^2 / (beta dt^2)): the coefficient is divided by 1 + jump_inertia /
-    dt^2, jump_inertia = rho h^2 / (beta M) (a resolved dynamic step needs far less)."""
+    dt^2, jump_inertia = rho h^2 / (beta M) (a resolved dynamic step needs far less).  Both 0 for
+    the explicit integrator (its pressure is not the Q1-P0 pair's)."""
     soft = min(scene.materials, key=lambda m: m.constrained_modulus)
     M = soft.constrained_modulus
-    dynamic = getattr(scene.integrator, "dynamic", False)
-    return dict(jump_coefficient=float(scene.solver.pressure_jump * h**2 / M),
-                jump_inertia=float(soft.rho * h**2 / (scene.solver.beta * M)) if dynamic else 0.0)
+    if not scene.integrator.implicit:
+        return dict(jump_coefficient=0.0, jump_inertia=0.0)
+    integrator = scene.integrator
+    return dict(jump_coefficient=float(integrator.pressure_jump * h**2 / M),
+                jump_inertia=float(soft.rho * h**2 / (integrator.beta * M)) if integrator.dynamic else 0.0)
 
 
 def discretize(scene: Scene, dtype=None) -> Model:

@@ -54,7 +54,7 @@ class FEMResult:
 
     times: (n_frames,) [s], the first at t = 0; settlements: (n_frames, n_gauges) [m, down positive];
     pore_pressure: (n_frames, n_sensors) [kPa]; fields: per-frame nodal fields when
-    `scene.save_fields` ("u": (n_frames, n_u_nodes, 2) [m] at the Q2 nodes "x_u", "p":
+    `scene.output.save_fields` ("u": (n_frames, n_u_nodes, 2) [m] at the Q2 nodes "x_u", "p":
     (n_frames, n_p_nodes) [kPa] at the mesh vertices "x_p"); wall_time [s]; mesh and time-step info.
     """
 
@@ -255,13 +255,13 @@ def simulate(params, scene: Scene, *, refine: int = 1, dt: float | None = None, 
         if k_frame < len(frames) and abs(t - frames[k_frame]) < 1e-9:
             out_s.append([-(op @ u) for op in gauge_ops])
             out_p.append(P_sensor @ p)
-            if scene.save_fields:
+            if scene.output.save_fields:
                 out_u.append(u.copy())
                 out_pf.append(p.copy())
             k_frame += 1
 
     fields = {}
-    if scene.save_fields:
+    if scene.output.save_fields:
         U = np.asarray(out_u)
         fields = dict(
             x_u=bu.doflocs[:, bu.nodal_dofs[0]].T,

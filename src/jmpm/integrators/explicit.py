@@ -65,7 +65,7 @@ class Status(enum.IntFlag):
 NAN, CG_NOT_CONVERGED, NEGATIVE_VOLUME, LEFT_GRID, C_NOT_POSITIVE, NEWTON_NOT_CONVERGED = (int(b) for b in Status)
 STATUS_BITS = {
     NAN: "the solution became NaN or infinite: the step is unstable (reduce dt to jmpm.stable_dt(scene) or below, or use dt='auto')",
-    CG_NOT_CONVERGED: "the pressure solve (CG) did not converge: raise cg_maxiter or cg_tol, or reduce dt",
+    CG_NOT_CONVERGED: "the pressure solve (CG) did not converge: raise CG.maxiter or CG.tol, or reduce dt",
     NEGATIVE_VOLUME: "a material point's volume became zero or negative: the motion is unstable or too "
     "large for the grid (reduce dt or refine the grid)",
     LEFT_GRID: "material points or tracers left the grid: enlarge the grid or check the loads and "
@@ -73,7 +73,7 @@ STATUS_BITS = {
     C_NOT_POSITIVE: "gamma*dt - k/g <= 0: the pressure system is not positive definite; increase dt "
     "above k/(g*gamma) or lower the permeability",
     NEWTON_NOT_CONVERGED: "the implicit step's Newton iteration did not converge: reduce dt (or raise "
-    "solver.newton_maxiter / newton_tol); or the loads exceed what the soil can carry (a force-controlled "
+    "Newton.maxiter / Newton.tol); or the loads exceed what the soil can carry (a force-controlled "
     "footing or a surface load beyond the bearing capacity has no quasi-static equilibrium: use "
     "displacement control to follow the failure)",
 }
@@ -266,8 +266,8 @@ def _pressure_and_acceleration(params, model, gamma, state, sup, minv_I, f_I, v_
     rhs = system.storage_over_dt * p_n - apply_GT(spec, G_E, v_star + c * accel_f)
     rhs = jnp.where(active_E, rhs, 0.0)
     p_E, rel_res, converged, iterations = solve_pressure(
-        spec, system, rhs, p_n, model.solver.cg_tol, model.cg_maxiter, state.dp_E, model.solver.preconditioner,
-        model.solver)
+        spec, system, rhs, p_n, model.pressure_solver.tol, model.cg_maxiter, state.dp_E,
+        model.pressure_solver.preconditioner)
     force_I = f_I + apply_G(spec, G_E, p_E)
     bits = jnp.where(converged, 0, CG_NOT_CONVERGED) | jnp.where(c > 0, 0, C_NOT_POSITIVE)
     return p_E, p_E - p_n, force_I, rel_res, bits, iterations
@@ -350,7 +350,7 @@ def step(params: Params, model: Model, state: State) -> State:
 
 @jax.named_call
 def explicit_step(integrator, params: Params, model: Model, state: State) -> State:
-    """Advance one step of the paper's scheme (`jmpm.integrators.table.ExplicitNewmark`): explicit
+    """Advance one step of the paper's scheme (`jmpm.Explicit`): explicit
     effective stress at the Newmark predictor, implicit pore pressure (README, "Method and signs").
 
     Particle-grid transfers are fused: one scatter for the nodal mass and momentum, one for the
@@ -371,7 +371,7 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
 
     # 1. particles -> grid: mass and momentum on the nodes (and volume, pressure and G on the cells)
     x_p = model.x0_p + state.u_p
-    sup = support(model.solver.shape_functions, spec, x_p, state.F_p, model.vol0_p, state.vol_p, token=state.step)
+    sup = support(model.shape_functions, spec, x_p, state.F_p, model.vol0_p, state.vol_p, token=state.step)
     pp = per_particle(params, model)  # each particle's material values (the same scalars for one material)
     # scatter outputs go into memory (`materialise`): in reverse mode their cotangents, gathered back
     # to the points, are then read from memory instead of being recomputed for every gathered element
@@ -398,11 +398,11 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
     # the gathered gradient into memory once: every entry of what follows reads all four of its
     # entries, each a sum over the point's nodes (`jmpm._fusion`)
     grad_pred = materialise(interpolate_gradient(spec, sup, materialise(du_pred, state.step)), state.step)
-    if model.solver.anti_locking == "bbar":
+    if model.anti_locking == "bbar":
         grad_pred = cell_averaged_volumetric(spec, sup, model.vol0_p, grad_pred)
     grad_pred = mat.midpoint_gradient(grad_pred)
     _, sigma_pred = update_particles(law, pp, state.law, state.sigma_p, grad_pred, dt, model.layered)  # trial
-    if model.solver.anti_locking == "bbar":  # the forces of the B-bar strain: its transpose
+    if model.anti_locking == "bbar":  # the forces of the B-bar strain: its transpose
         sigma_pred = cell_averaged_mean_stress(spec, sup, model.vol0_p, state.vol_p, sigma_pred)
     # gravity: buoyant weight below the water table, the full weight above it and of a dry soil; a
     # weight that differs from point to point (layers, a water table) in the force rows' scatter
@@ -415,8 +415,8 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
     if model.gravity and weight_p is None:  # a uniform unit weight: the nodal mass's
         f_I = f_I + weight_force(params, model, pp, x_p, sup, m_true)[:, None] * jnp.array([0.0, 1.0], f_I.dtype)[None, :]
 
-    if model.solver.damping > 0:  # local damping: each force component loses alpha |f| against the motion
-        f_I = f_I - model.solver.damping * jnp.abs(f_I) * jnp.sign(v_I)
+    if integrator.damping > 0:  # local damping: each force component loses alpha |f| against the motion
+        f_I = f_I - integrator.damping * jnp.abs(f_I) * jnp.sign(v_I)
     v_star = v_I + (1 - gamma) * dt * a_n
     pairs = None
     if model.has_footings:  # the two nodes of each footing column's base cell, pushed so that the soil at the
@@ -452,7 +452,7 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
     # (one split each: its transpose is one concatenation, `jmpm.kernels.fusion.parts`)
     v_pic, v_old, du_p = jax.lax.split(vals, (2, 2, 2), axis=1)
     grad_du = jax.lax.split(grads, (4, 2), axis=1)[1]
-    if model.solver.anti_locking == "bbar":  # the points' kinematics follow the strain their stress sees
+    if model.anti_locking == "bbar":  # the points' kinematics follow the strain their stress sees
         grad_du = cell_averaged_volumetric(spec, sup, model.vol0_p, grad_du)
     # the increment's gradient on the mid-step configuration (Hughes and Winget): its symmetric part
     # sums to the logarithmic strain over a path, however large or oscillating
@@ -462,7 +462,7 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
     sigma_new = sigma_law + spin  # the objective (Jaumann) rate: rotate the stress with the spin
     det_F = (1 + grad_du[:, 0, 0]) * (1 + grad_du[:, 1, 1]) - grad_du[:, 0, 1] * grad_du[:, 1, 0]
     F_p = state.F_p + mat.matmul2(grad_du, state.F_p)
-    v_p = v_pic + model.solver.flip * (state.v_p - v_old)
+    v_p = v_pic + integrator.flip * (state.v_p - v_old)
     u_p = state.u_p + du_p
 
     # 8. pressures back to the particles, tracers follow the grid motion

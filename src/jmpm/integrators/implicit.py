@@ -16,9 +16,9 @@ scene's law (`jmpm.constitutive`) on the mid-step gradient of du with the Jauman
 the explicit step, and the configuration of the step's start (updated Lagrangian: the grid,
 volumes and G are those of t^n).  For linear elasticity the Jacobian is the symmetric
 quasi-definite ``[[K, -G], [-G^T, -(S + dt T)]]``.  There is no stability limit: dt is chosen for
-accuracy (`ImplicitQuasiStatic.auto_dt_for`).
+accuracy (`jmpm.Implicit.auto_dt_for`).
 
-With ``solver.implicit_dynamics = "newmark"`` (`ImplicitNewmark`) the momentum balance keeps the
+With ``jmpm.Implicit(dynamics="newmark")`` the momentum balance keeps the
 inertia of the skeleton, implicit Newmark on the grid with the scene's beta and gamma:
 
     R_u = M_I a^{n+1}(du) + (the quasi-static R_u),
@@ -75,6 +75,7 @@ import numpy as np
 
 from jmpm.boundary.footing import driven_constraint, table_at
 from jmpm.discretisation import Model, Params, per_particle
+from jmpm.integrators.table import Implicit
 from jmpm.kernels.fusion import small_sum
 from jmpm.kernels.shape import support
 from jmpm.kernels.transfer import (
@@ -87,7 +88,8 @@ from jmpm.kernels.transfer import (
     scatter_to_nodes,
 )
 from jmpm.laws import kinematics as mat
-from jmpm.laws.base import update_particles
+from jmpm.laws.base import LinearElastic, MixedLaw, update_particles
+from jmpm.problem.options import GMRES, Direct
 from jmpm.solvers.pressure import apply_G, apply_GT, apply_laplacian
 
 # The lagged Newton matrix is rebuilt when an iteration reduces the residual by less than this factor:
@@ -95,7 +97,7 @@ from jmpm.solvers.pressure import apply_G, apply_GT, apply_laplacian
 # where a lagged matrix also contracts less (0.3-0.4 per iteration measured on strip_footing: a few
 # slow modes, while the first iteration gains 40x)
 CONTRACTION = {"dense": 0.03, "sparse": 0.6}
-# Newton-Krylov (newton_linear = "gmres"): each step is solved to a relative tolerance of about the
+# Newton-Krylov (`jmpm.GMRES`): each step is solved to a relative tolerance of about the
 # residual itself, so an iteration contracts quadratically while the preconditioner (the lagged matrix)
 # lets GMRES converge within its iterations; it is rebuilt when an iteration contracts by less than this
 KRYLOV_CONTRACTION = 0.25
@@ -112,7 +114,7 @@ def initial_newton(model, dtype) -> dict:
     spec = model.spec
     seeds, _, _ = model_pattern(model)
     n = seeds.shape[1]
-    kind = _solver_kind(model.integrator, n)
+    kind = _solver_kind(model.integrator, model.law, n)
     out = {"vals": jnp.zeros(seeds.shape, dtype)} if kind == "sparse" else {
         "lu": jnp.zeros((n, n), dtype), "perm": jnp.arange(n, dtype=jnp.int32)}
     n_structure = 4 * spec.n_nodes + (spec.n_cells if _has_pressure(model) else 0)
@@ -125,25 +127,22 @@ def initial_newton(model, dtype) -> dict:
                 structure=jnp.zeros((n_structure,), jnp.bool_), dt_prev=jnp.zeros((), dtype))
 
 
-def newton_linear_for(integrator, law) -> str:
-    """How the Newton steps are solved: the integrator's `newton_linear`; "auto": "direct" where every
-    material is linear elastic (the lagged matrix is then nearly exact and its solves are the cheaper,
-    strip_footing at 0.25 m cells: 5.5 s against 6.8 s), "gmres" for any other law (a plastic mechanism's
-    lagged matrix contracts little: c-phi Prandtl at h = B/10 in 32 steps, 4.4 Newton iterations a step
-    against 11.3, 50 s against 86 s)."""
-    from jmpm.laws.base import LinearElastic, MixedLaw
-
-    if integrator.newton_linear != "auto":
-        return integrator.newton_linear
+def newton_linear_for(integrator, law):
+    """The linear solver of the Newton steps (a `jmpm.Direct` or `jmpm.GMRES`): the integrator's
+    `Newton.linear`; "auto": `Direct()` where every material is linear elastic (the lagged matrix is
+    then nearly exact and its solves are the cheaper), `GMRES()` for any other law (a plastic
+    mechanism's lagged matrix contracts little: c-phi Prandtl at h = B/10 takes less than half the
+    Newton iterations with GMRES)."""
     laws = law.laws if isinstance(law, MixedLaw) else (law,)
-    return "direct" if all(isinstance(m, LinearElastic) for m in laws) else "gmres"
+    return integrator.newton.linear_for(all(isinstance(m, LinearElastic) for m in laws))
 
 
-def _solver_kind(integrator, n_unknowns: int) -> str:
-    kind = integrator.linear_solver
-    if kind == "auto":
-        kind = "dense" if n_unknowns <= integrator.dense_max else "sparse"
-    return kind
+def _solver_kind(integrator, law, n_unknowns: int) -> str:
+    """"dense" or "sparse": how the lagged Newton matrix of `n_unknowns` is factorised (the `Direct`
+    solver's, or the one of the `GMRES` preconditioner)."""
+    linear = newton_linear_for(integrator, law)
+    direct = linear if isinstance(linear, Direct) else linear.preconditioner
+    return direct.kind_for(n_unknowns)
 
 
 def node_reach(shape_functions: str, anti_locking: str, footings: bool = False) -> int:
@@ -173,7 +172,7 @@ def model_pattern(model):
     from the cells around it), and the pressure columns where it has them."""
     footings = model.has_footings
     return jacobian_pattern(model.spec.nx, model.spec.ny,
-                            node_reach(model.solver.shape_functions, model.solver.anti_locking, footings),
+                            node_reach(model.shape_functions, model.anti_locking, footings),
                             _has_pressure(model), 2 if footings else 1)
 
 
@@ -410,7 +409,7 @@ def _setup(params: Params, model: Model, state):
     spec = model.spec
     dt, t_next = step_time(model, state)
     x_p = model.x0_p + state.u_p
-    sup = support(model.solver.shape_functions, spec, x_p, state.F_p, model.vol0_p, state.vol_p)
+    sup = support(model.shape_functions, spec, x_p, state.F_p, model.vol0_p, state.vol_p)
     pp = per_particle(params, model)
     m_true, mv_I, floor_I = mass_and_momentum(spec, sup, pp.rho * model.vol0_p, state.v_p)
     # nodes over little material (`thin_nodes`): held, or moving with their neighbours
@@ -459,9 +458,9 @@ def _bdf2_weights(model, state, dt):
     """(w_flow, w_prev) of the continuity ``zeta^{n+1} - w_prev zeta^n + w_flow dt T p = 0``: variable-step
     BDF2 with omega = dt / dt_prev, w_flow = (1 + omega) / (1 + 2 omega), w_prev = omega^2 / (1 + 2 omega)
     (2/3 and 1/3 for uniform steps); backward Euler (1, 0) on the first step and with
-    implicit_scheme = "euler"."""
+    `Implicit.scheme` = "euler"."""
     one, zero = jnp.ones((), dt.dtype), jnp.zeros((), dt.dtype)
-    if model.solver.implicit_scheme != "bdf2":
+    if model.integrator.scheme != "bdf2":
         return one, zero
     dt_prev = state.newton["dt_prev"]
     first = dt_prev <= 0
@@ -473,7 +472,7 @@ def _bdf2_weights(model, state, dt):
 def pressure_jump_faces(spec, solved_E):
     """The faces between two solved cells, weight 1 (no sinks): with them `apply_laplacian` is minus
     the sum of the pressure jumps over a cell's faces.  The continuity of the implicit step adds
-    ``c_j sum_faces (dp_E - dp_F)``, c_j = `SolverOptions.pressure_jump` h^2 / M (M the softest
+    ``c_j sum_faces (dp_E - dp_F)``, c_j = `Implicit.pressure_jump` h^2 / M (M the softest
     material's drained constrained modulus; `Model.jump_coefficient`; with Newmark over
     1 + rho h^2 / (beta M dt^2), `jmpm.discretisation._jump_coefficients`): zero on a smooth field to
     O(h^2), it lifts the Q1-P0 checkerboard mode (its Schur eigenvalue ~ 0 without it, ~ 8 c_j with
@@ -563,7 +562,7 @@ def _residual(params, model, state, setup, x):
     du = x[:n2].reshape(spec.n_nodes, 2)
     n_main = _n_main(model)
     grad = interpolate_gradient(spec, sup, du)
-    bbar = model.solver.anti_locking == "bbar"
+    bbar = model.anti_locking == "bbar"
     if bbar:  # B-bar as in the explicit step: the strain, the points' kinematics and, transposed, the forces
         grad = cell_averaged_volumetric(spec, sup, setup["vol0_p"], grad)
     grad_mid = mat.midpoint_gradient(grad)
@@ -686,7 +685,7 @@ def _rel_residual(model, R, scales):
 
 
 @jax.named_call
-def implicit_step(integrator: ImplicitQuasiStatic, params: Params, model: Model, state):
+def implicit_step(integrator: Implicit, params: Params, model: Model, state):
     """Advance one implicit step (module docstring); with graded steps (`Model.graded`) an empty
     one (dt = 0, after an output interval's last step) only counts itself.
 
@@ -699,16 +698,16 @@ def implicit_step(integrator: ImplicitQuasiStatic, params: Params, model: Model,
                         lambda s: dataclasses.replace(s, step=s.step + 1), state)
 
 
-def _advance(integrator: ImplicitQuasiStatic, params: Params, model: Model, state):
+def _advance(integrator: Implicit, params: Params, model: Model, state):
     from jmpm.integrators.explicit import LEFT_GRID, NAN, NEGATIVE_VOLUME, NEWTON_NOT_CONVERGED, State
 
     spec = model.spec
     sg = jax.lax.stop_gradient
     has_p = _has_pressure(model)
-    kind = _solver_kind(integrator, _n_main(model))
+    kind = _solver_kind(integrator, model.law, _n_main(model))
     seeds, cols, valid = model_pattern(model)
     dtype = state.u_p.dtype
-    tol = max(integrator.newton_tol, 100 * float(jnp.finfo(dtype).eps))
+    tol = max(integrator.newton.tol, 100 * float(jnp.finfo(dtype).eps))
 
     setup = _setup(params, model, state)
     dt = setup["dt"]
@@ -752,7 +751,7 @@ def _advance(integrator: ImplicitQuasiStatic, params: Params, model: Model, stat
         x0 = _unknowns_guess(model, state, setup) * keep
         # (BDF2's second step has other weights than the first step's Euler)
         # (and a matrix built for other free nodes or solved cells: a row there would be wrong)
-        stale = ((state.step <= (1 if model.solver.implicit_scheme == "bdf2" else 0)) | ~state.newton["ready"]
+        stale = ((state.step <= (1 if model.integrator.scheme == "bdf2" else 0)) | ~state.newton["ready"]
                  | jnp.any(state.newton["structure"] != structure))
         kept = {k: v for k, v in state.newton.items() if k not in ("ready", "du", "ds", "structure", "dt_prev")}
 
@@ -774,22 +773,22 @@ def _advance(integrator: ImplicitQuasiStatic, params: Params, model: Model, stat
             return (x - (0.5 ** i.astype(dtype)) * dx) * keep, R, rel, m
 
         def cond(c):
-            return ~finished(c[2]) & (c[5] < integrator.newton_maxiter)
+            return ~finished(c[2]) & (c[5] < integrator.newton.maxiter)
 
         # one residual and one Jacobian in the program: each iteration rebuilds the matrix if asked for
         # (the first of a step with a stale one; an iteration that did not contract by `CONTRACTION`),
         # takes the Newton step, damped by the line search where it would raise the residual, and
         # checks the new iterate
         def newton_step(x, R, rel, fac):
-            if newton_linear == "direct":  # a chord step with the lagged matrix
+            if isinstance(newton_linear, Direct):  # a chord step with the lagged matrix
                 return solve_newton(fac, cols, R) * keep
             # Newton-Krylov: the exact Jacobian's products, forcing term ~ the residual (quadratic)
             _, linear = jax.linearize(lambda y: res(y)[0], x)
             rtol = jnp.clip(rel, 10 * tol, 0.1)
             return krylov_step(linear, lambda r: solve_newton(fac, cols, r), R, keep, _block_slices(model), rtol,
-                               integrator.gmres_restart) * keep
+                               newton_linear.restart) * keep
 
-        contraction = KRYLOV_CONTRACTION if newton_linear == "gmres" else CONTRACTION[kind]
+        contraction = KRYLOV_CONTRACTION if isinstance(newton_linear, GMRES) else CONTRACTION[kind]
 
         def body(c):
             x, R, rel, merit, rel_prev, k, fac, built = c
@@ -865,7 +864,7 @@ def _advance(integrator: ImplicitQuasiStatic, params: Params, model: Model, stat
         v_new = setup["v_I"] + dt * ((1 - integrator.gamma) * setup["a_n"] + integrator.gamma * a_I)
         v_pic = interpolate(spec, sup, v_new)
         v_old = interpolate(spec, sup, setup["v_I"])
-        v_p = v_pic + model.solver.flip * (state.v_p - v_old)
+        v_p = v_pic + integrator.flip * (state.v_p - v_old)
     else:
         a_I, v_p = jnp.zeros_like(state.a_I), du_p / dt
 
@@ -914,5 +913,4 @@ def _advance(integrator: ImplicitQuasiStatic, params: Params, model: Model, stat
     )
 
 
-__all__ = ["ImplicitQuasiStatic", "ImplicitNewmark", "implicit_step", "krylov_step", "newton_linear_for", "jacobian_pattern",
-           "model_pattern", "node_reach", "LINEAR_SOLVERS"]
+__all__ = ["implicit_step", "krylov_step", "newton_linear_for", "jacobian_pattern", "model_pattern", "node_reach"]

@@ -23,7 +23,7 @@ import numpy as np
 
 from jmpm.laws.kinematics import constrained_modulus
 from jmpm.problem.checks import _finite, _integer, _require
-from jmpm.problem.options import Graded, Newton, Uniform, component_field
+from jmpm.problem.options import Graded, Newton, Uniform, check_parts
 
 # Measured stability limit of the scheme (explicit effective stress at the Newmark predictor with the
 # paper's beta = 0.3025, gamma = 0.6; implicit pressure): dt_crit = f * h / sqrt(M / rho), M the drained
@@ -128,6 +128,7 @@ class Explicit:
     unroll: int | None = None
 
     kind = "explicit"
+    parts = {}
     implicit = False
 
     def __post_init__(self):
@@ -213,6 +214,7 @@ class Implicit:
     pressure_jump: float = 0.1
 
     kind = "implicit"
+    parts = {"newton": ((Newton,), ()), "steps": ((Uniform, Graded), ())}
     implicit = True
 
     def __post_init__(self):
@@ -223,8 +225,7 @@ class Implicit:
         _newmark(self)
         _require(self.beta > 0 or not self.dynamic,
                  "Implicit.beta must be > 0 with dynamics = 'newmark' (beta = 0 is the explicit central difference)")
-        component_field(self, "newton", (Newton,))
-        component_field(self, "steps", (Uniform, Graded))
+        check_parts(self)
         for f in ("steps_per_consolidation_time", "pressure_jump"):
             object.__setattr__(self, f, _finite(f"Implicit.{f}", getattr(self, f)))
         _require(self.steps_per_consolidation_time > 0,
@@ -320,5 +321,24 @@ class Implicit:
 INTEGRATORS = (Explicit, Implicit)
 
 
-__all__ = ["Explicit", "Implicit", "INTEGRATORS", "critical_dt_for", "stability_factor", "DRY_FACTOR", "WET_FACTORS",
+def integrator_as(integrator, kind: str):
+    """`integrator` as the integrator named `kind` ("explicit" or "implicit"): itself if it is one
+    already, else that integrator's defaults with the Newmark constants and the FLIP fraction, the
+    settings the two share, carried over.
+
+    Raises:
+        ConfigError: an unknown kind, or graded implicit steps (`Graded`) to be made explicit (the
+            explicit step's dt is bound by its stability limit: it has no step schedule).
+    """
+    by_kind = {k.kind: k for k in INTEGRATORS}
+    _require(kind in by_kind, f"integrator must be one of {', '.join(repr(k) for k in by_kind)}, got {kind!r}")
+    if integrator.kind == kind:
+        return integrator
+    _require(not isinstance(getattr(integrator, "steps", None), Graded),
+             "graded steps (Implicit.steps = jmpm.Graded(...)) are the implicit integrator's: an explicit step "
+             "is bound by its stability limit")
+    return by_kind[kind](beta=integrator.beta, gamma=integrator.gamma, flip=integrator.flip)
+
+
+__all__ = ["Explicit", "Implicit", "INTEGRATORS", "integrator_as", "critical_dt_for", "stability_factor", "DRY_FACTOR", "WET_FACTORS",
            "STEPS_PER_PERIOD", "UNROLL_MAX_POINTS"]

@@ -22,6 +22,10 @@ time-step policy in `jmpm.integrators.table`; the values they are built from are
 * `Checkpoint`: what reverse mode keeps of the time loop;
 * `OutputOptions`: what a run stores.
 
+A component without component fields has ``parts = {}``; one with them lists, per field, the
+component types and the plain strings it takes (`check_parts`; scene files read and write nested
+tables through it, `jmpm.problem.scenefile`).
+
 A field that takes a component also takes the name of a component kind as a string, for that
 component with its default values (``linear="gmres"`` is ``linear=GMRES()``); the choices that
 have no settings of their own stay strings (``"auto"``, ``"jacobi"``).  Each component has a
@@ -34,9 +38,12 @@ from dataclasses import dataclass, field
 
 from jmpm.problem.checks import ConfigError, _finite, _integer, _require
 
+SHAPE_FUNCTIONS = ("gimp", "linear")  # `Scene.shape_functions` (jmpm.kernels.shape)
+ANTI_LOCKING = ("none", "bbar")  # `Scene.anti_locking`
 FACTORISATIONS = ("auto", "dense", "sparse")  # the implicit step's direct solves (jmpm.integrators.implicit)
 PRECONDITIONERS = ("auto", "jacobi")  # the pressure solve's choices without settings (with `Multigrid`)
 CHECKPOINT_PLANS = ("auto", "steps", "frames")  # reverse mode's checkpointing (jmpm.run.simulate)
+AUTO_MULTIGRID_CELLS = 3000  # `CG.preconditioner` = "auto" takes `Multigrid()` from this many cells on
 
 
 def _set_float(obj, name: str) -> None:
@@ -56,7 +63,11 @@ def _one_of(obj, name: str, choices: tuple) -> None:
 
 def component_field(obj, name: str, kinds: tuple, strings: tuple = ()) -> None:
     """Field `name` of `obj` as one of the component types `kinds`, or one of the plain `strings`;
-    a string naming a kind becomes that component with its defaults."""
+    a string naming a kind becomes that component with its defaults.
+
+    Raises:
+        ConfigError: anything else (the message names ``Kind.name`` and the accepted values).
+    """
     value = getattr(obj, name)
     if isinstance(value, str):
         by_name = {k.kind: k for k in kinds}
@@ -69,6 +80,13 @@ def component_field(obj, name: str, kinds: tuple, strings: tuple = ()) -> None:
         return
     names = [repr(s) for s in strings] + [f"jmpm.{k.__name__}" for k in kinds] + [repr(k.kind) for k in kinds]
     raise ConfigError(f"{type(obj).__name__}.{name} must be one of {', '.join(names)}, got {value!r}")
+
+
+def check_parts(obj) -> None:
+    """Every field of `obj` that takes a component (its class's `parts`: field name -> (component
+    types, plain strings)), checked and resolved by `component_field`."""
+    for name, (kinds, strings) in type(obj).parts.items():
+        component_field(obj, name, kinds, strings)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -92,6 +110,7 @@ class Direct:
     dense_max: int = 250
 
     kind = "direct"
+    parts = {}
 
     def __post_init__(self):
         _one_of(self, "factorisation", FACTORISATIONS)
@@ -120,10 +139,11 @@ class GMRES:
     preconditioner: Direct = field(default_factory=Direct)
 
     kind = "gmres"
+    parts = {"preconditioner": ((Direct,), ())}
 
     def __post_init__(self):
         _set_int(self, "restart", 1, 1000)
-        component_field(self, "preconditioner", (Direct,))
+        check_parts(self)
 
 
 @dataclass(frozen=True)
@@ -144,12 +164,13 @@ class Newton:
     linear: str | Direct | GMRES = "auto"
 
     kind = "newton"
+    parts = {"linear": ((Direct, GMRES), ("auto",))}
 
     def __post_init__(self):
         _set_float(self, "tol")
         _require(0 < self.tol < 1, f"Newton.tol must be in (0, 1), got {self.tol}")
         _set_int(self, "maxiter", 1, 1000)
-        component_field(self, "linear", (Direct, GMRES), ("auto",))
+        check_parts(self)
 
     def linear_for(self, elastic: bool) -> Direct | GMRES:
         """The linear solver of the Newton steps, "auto" resolved for a scene whose materials are
@@ -169,6 +190,7 @@ class Uniform:
     """Uniform implicit steps of the scene's dt (or dt = "auto"'s)."""
 
     kind = "uniform"
+    parts = {}
 
 
 @dataclass(frozen=True)
@@ -186,6 +208,7 @@ class Graded:
     growth: float = 1.3
 
     kind = "graded"
+    parts = {}
 
     def __post_init__(self):
         _set_float(self, "growth")
@@ -214,6 +237,7 @@ class Multigrid:
     dense_max: int = 48
 
     kind = "multigrid"
+    parts = {}
 
     def __post_init__(self):
         _one_of(self, "cycle", ("W", "V"))
@@ -241,13 +265,18 @@ class CG:
     preconditioner: str | Multigrid = "auto"
 
     kind = "cg"
+    parts = {"preconditioner": ((Multigrid,), PRECONDITIONERS)}
 
     def __post_init__(self):
         _set_float(self, "tol")
         _require(self.tol > 0, f"CG.tol must be > 0, got {self.tol}")
         if self.maxiter is not None:
             _set_int(self, "maxiter", 1, 10**7)
-        component_field(self, "preconditioner", (Multigrid,), PRECONDITIONERS)
+        check_parts(self)
+
+    def maxiter_for(self, n_cells: int) -> int:
+        """The iteration cap for a grid of `n_cells` cells (`maxiter`, or 2 x cells + 20)."""
+        return self.maxiter if self.maxiter is not None else 2 * n_cells + 20
 
 
 # ----------------------------------------------------------------------------------------------
@@ -275,6 +304,7 @@ class Checkpoint:
     memory_mib: float = 1024.0
 
     kind = "checkpoint"
+    parts = {}
 
     def __post_init__(self):
         _one_of(self, "plan", CHECKPOINT_PLANS)
@@ -294,11 +324,12 @@ class OutputOptions:
     save_fields: bool = False
 
     kind = "output"
+    parts = {}
 
     def __post_init__(self):
         _require(isinstance(self.save_fields, bool),
                  f"OutputOptions.save_fields must be True or False, got {self.save_fields!r}")
 
 
-__all__ = ["Direct", "GMRES", "Newton", "Uniform", "Graded", "Multigrid", "CG", "Checkpoint", "OutputOptions",
+__all__ = ["component_field", "check_parts", "Direct", "GMRES", "Newton", "Uniform", "Graded", "Multigrid", "CG", "Checkpoint", "OutputOptions",
            "ConfigError"]

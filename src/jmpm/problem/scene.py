@@ -45,11 +45,18 @@ __all__ = [
 
 WALL_KINDS = ("fixed", "roller", "free")
 
-from jmpm.integrators.table import critical_dt_for, integrator_for, stability_factor  # noqa: E402,F401
+from jmpm.integrators.table import INTEGRATORS, Explicit, Implicit, critical_dt_for, stability_factor  # noqa: E402,F401
 from jmpm.kernels.grid import WALLS  # noqa: E402
 from jmpm.laws.kinematics import constrained_modulus  # noqa: E402
 from jmpm.problem.checks import ConfigError, _finite, _integer, _items, _require  # noqa: E402,F401
-from jmpm.problem.options import OutputOptions, SolverOptions, split_legacy  # noqa: E402
+from jmpm.problem.options import (  # noqa: E402
+    ANTI_LOCKING,
+    CG,
+    SHAPE_FUNCTIONS,
+    Checkpoint,
+    OutputOptions,
+    component_field,
+)
 
 MAX_CELLS = 50_000_000  # a grid beyond this does not fit in memory (arrays of several fields per cell)
 MAX_FRAMES = 10_000_000
@@ -498,7 +505,7 @@ class Scene:
         material: the soil of every body without a material of its own (default values of
             `jmpm.Params`).
         points_per_cell: n, so that each full cell holds n x n material points.
-        dt: time step [s], or "auto" (the default): the largest step within `solver.safety` x the
+        dt: time step [s], or "auto" (the default): the largest step within `Explicit.safety` x the
             integrator's stability limit (for the scene's grid and material) that divides
             `output_interval`.  `scene.dt` stays what was asked for; `scene.time_step` is the step
             used (a pure function of the scene, so `replace(grid=...)` picks a new one); runs log
@@ -527,20 +534,31 @@ class Scene:
         initial_state: with gravity, how the run starts: "k0" (the default: the geostatic stress of
             horizontal layers, `jmpm.integrators.explicit.geostatic_stress`) or "settled" (a drained, damped gravity
             loading from it to rest first, `jmpm.settle_under_gravity`: sloping ground, levees).
-        time_integration: (a keyword for `solver.integrator`, read back as a property)
-            "explicit" (the default: the paper's scheme, dt bound by its stability limit) or
-            "implicit" (quasi-static, displacement and pressure solved together by Newton's method
-            each step, `jmpm.implicit`: no stability limit, dt = "auto" from the consolidation time
-            H^2 / c_v; rigid footings work there too, under displacement or force control).  Its inertia: quasi-static
-            (dropped) by default, implicit Newmark with `solver.implicit_dynamics = "newmark"`.
-        solver: the numerics (`jmpm.SolverOptions`: integrator, Newmark constants, FLIP, CG
-            tolerance and preconditioner, multigrid and loop settings, dt safety factor).
+        shape_functions: "gimp" (the default: a domain per material point, continuous as points
+            cross cell faces, cell volumes that follow the material; `jmpm.kernels.shape`) or
+            "linear" (the paper's MPM: the Q4 functions at the point).
+        anti_locking: "none" (the default) or "bbar": the volumetric part of each point's strain
+            increment is replaced by its mean over the material of the cells its domain covers
+            (B-bar; `jmpm.integrators.explicit.cell_averaged_volumetric`), which lifts the
+            volumetric locking of nearly isochoric (plastic or nearly incompressible) flow.  The
+            points' deformation gradients and volumes follow the averaged increment, and the nodal
+            forces are its transpose (each point's in-plane mean stress replaced by its cells'
+            mean, `jmpm.integrators.explicit.cell_averaged_mean_stress`), so that they derive from
+            the internal work.
+        integrator: the time integrator the step is built from: `jmpm.Explicit(...)` (the default:
+            the paper's scheme, dt bound by its stability limit) or `jmpm.Implicit(...)`
+            (displacement and pressure solved together by Newton's method each step: no stability
+            limit, dt = "auto" from the consolidation time H^2 / c_v; quasi-static, or implicit
+            Newmark with ``dynamics="newmark"``), or the name of either ("explicit", "implicit")
+            for its defaults.
+        pressure_solver: the explicit step's pressure solve (`jmpm.CG`: tolerance, iteration cap,
+            preconditioner).
+        adjoint: what reverse mode keeps of the time loop (`jmpm.Checkpoint`).
         output: what is stored besides gauges and sensors (`jmpm.OutputOptions(save_fields=...)`).
         name: a label.
 
-    The keywords beta, gamma, flip, cg_tol, cg_maxiter, preconditioner and save_fields of earlier
-    versions are accepted by `Scene.replace`, the built-in scene functions and scene files, and
-    read back as properties (`scene.cg_tol` is `scene.solver.cg_tol`).
+    The numerics are components (`jmpm.problem.options`), each validated on construction and
+    static in the compiled program.
     """
 
     grid: Grid
@@ -561,9 +579,16 @@ class Scene:
     footings: tuple[RigidFooting, ...] = ()
     water_table: float | None = None
     initial_state: str = "k0"
-    solver: SolverOptions = field(default_factory=SolverOptions)
+    shape_functions: str = "gimp"
+    anti_locking: str = "none"
+    integrator: Explicit | Implicit = field(default_factory=Explicit)
+    pressure_solver: CG = field(default_factory=CG)
+    adjoint: Checkpoint = field(default_factory=Checkpoint)
     output: OutputOptions = field(default_factory=OutputOptions)
     name: str = "scene"
+
+    parts = {"integrator": (INTEGRATORS, ()), "pressure_solver": ((CG,), ()), "adjoint": ((Checkpoint,), ()),
+             "output": ((OutputOptions,), ())}
 
     def __post_init__(self):
         bodies = _items("bodies", self.bodies, single=(Rectangle, Polygon))
@@ -584,8 +609,12 @@ class Scene:
         _require(len(bodies) >= 1, "a scene needs at least one body")
         _require(all(isinstance(b, (Rectangle, Polygon)) for b in bodies), "bodies must be Rectangle or Polygon")
         object.__setattr__(self, "points_per_cell", _integer("points_per_cell", self.points_per_cell, 1, 8))
-        _require(isinstance(self.solver, SolverOptions), "scene.solver must be a jmpm.SolverOptions")
-        _require(isinstance(self.output, OutputOptions), "scene.output must be a jmpm.OutputOptions")
+        for name, (kinds, strings) in self.parts.items():
+            component_field(self, name, kinds, strings)
+        for name, choices in (("shape_functions", SHAPE_FUNCTIONS), ("anti_locking", ANTI_LOCKING)):
+            value = getattr(self, name)
+            _require(isinstance(value, str) and value in choices,
+                     f"Scene.{name} must be one of {', '.join(repr(c) for c in choices)}, got {value!r}")
         for name in ("gravity", "water"):
             _require(isinstance(getattr(self, name), bool), f"{name} must be True or False, got {getattr(self, name)!r}")
         _require(isinstance(self.name, str), f"name must be a string, got {self.name!r}")
@@ -696,22 +725,17 @@ class Scene:
 
     # -- the numerics -----------------------------------------------------------------------------
 
-    @property
-    def integrator(self):
-        """The time integrator the step is built from (`jmpm.integrators`)."""
-        return integrator_for(self.solver)
-
     @functools.cached_property
     def time_step(self) -> float:
         """The step [s] a run takes: `dt`, or for dt = "auto" the integrator's choice (a pure
         function of grid, material, points per cell and solver options)."""
         if not isinstance(self.dt, str):
             return self.dt
-        if getattr(self.integrator, "implicit", False):  # no stability limit: the consolidation time scale
+        if self.integrator.implicit:  # no stability limit: the consolidation time scale
             return self.integrator.auto_dt_for(self)[0]
         m, limit = self.material, self.stability_limit()
         try:
-            dt, _ = self.integrator.auto_dt(self.output_interval, limit, self.solver.safety)
+            dt, _ = self.integrator.auto_dt(self.output_interval, limit, self.integrator.safety)
         except ValueError as e:
             raise ConfigError(f"dt='auto': the stability limit ({limit:.3g} s for material E = {m.E:g} kPa, "
                               f"rho = {m.rho:g} Mg/m3) would need {e}: check the material or shorten "
@@ -734,25 +758,15 @@ class Scene:
         """One line on how the step was chosen (logged by runs with dt = "auto")."""
         if not isinstance(self.dt, str):
             return f"dt = {self.dt:.6g} s"
-        if getattr(self.integrator, "implicit", False):
+        if self.integrator.implicit:
             _, n, t_c = self.integrator.auto_dt_for(self)
             extra = ", and 1/40 of the first mode's period (Newmark)" if self.integrator.dynamic else ""
             return (f"dt='auto' (implicit): dt = {self.time_step:.6g} s, {n} steps per output interval (at most "
-                    f"H^2/c_v / {self.solver.steps_per_consolidation_time:g}, H^2/c_v = {t_c:.4g} s{extra})")
+                    f"H^2/c_v / {self.integrator.steps_per_consolidation_time:g}, H^2/c_v = {t_c:.4g} s{extra})")
         limit = self.stability_limit()
         return (f"dt='auto': dt = {self.time_step:.6g} s ({100 * self.time_step / limit:.0f}% of the measured "
                 f"stability limit {limit:.4g} s for h = {self.grid.cell_size:g} m, {self.points_per_cell}x"
                 f"{self.points_per_cell} points per cell; {self.save_every} steps per output interval)")
-
-    time_integration = property(lambda self: self.solver.integrator,
-                                doc='`solver.integrator`: "explicit" (the paper\'s scheme) or "implicit" (`jmpm.implicit`)')
-    beta = property(lambda self: self.solver.beta, doc="`solver.beta` (Newmark)")
-    gamma = property(lambda self: self.solver.gamma, doc="`solver.gamma` (Newmark)")
-    flip = property(lambda self: self.solver.flip, doc="`solver.flip`")
-    cg_tol = property(lambda self: self.solver.cg_tol, doc="`solver.cg_tol`")
-    cg_maxiter = property(lambda self: self.solver.cg_maxiter, doc="`solver.cg_maxiter`")
-    preconditioner = property(lambda self: self.solver.preconditioner, doc="`solver.preconditioner`")
-    save_fields = property(lambda self: self.output.save_fields, doc="`output.save_fields`")
 
     @property
     def save_every(self) -> int:
@@ -766,9 +780,9 @@ class Scene:
     @functools.cached_property
     def step_schedule(self):
         """Graded implicit steps, (n_intervals, save_every) sizes [s] with zeros after each interval's
-        last step (`SolverOptions.dt_growth` > 1; `jmpm.integrators.implicit.ImplicitQuasiStatic.step_schedule`), or
+        last step (`jmpm.Implicit(steps=jmpm.Graded(...))`, `jmpm.Implicit.step_schedule`), or
         None for uniform steps of `time_step`."""
-        if not getattr(self.integrator, "implicit", False):
+        if not self.integrator.implicit:
             return None
         return self.integrator.step_schedule(self)
 
@@ -839,18 +853,5 @@ class Scene:
         return np.where(np.isfinite(best_y), best_y, np.nan), best_n
 
     def replace(self, **changes) -> Scene:
-        """A copy with some fields changed (validated again); the solver and output keywords
-        (cg_tol=..., save_fields=...) change `solver` and `output`."""
-        return dataclasses.replace(self, **changes)  # the constructor routes the legacy keywords
-
-
-_dataclass_init = Scene.__init__
-
-
-@functools.wraps(_dataclass_init)
-def _scene_init(self, *args, **kwargs):
-    # the solver and output keywords of earlier versions (beta=..., cg_tol=..., save_fields=...)
-    _dataclass_init(self, *args, **split_legacy(kwargs))
-
-
-Scene.__init__ = _scene_init
+        """A copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)

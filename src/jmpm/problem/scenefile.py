@@ -12,9 +12,25 @@ Example (the built-in scenes are in examples/*.toml)::
     # water_table = 4.0          # m, y of the phreatic surface (with gravity; default: above the ground)
     sensors = [[0.0, 7.0], [0.0, 4.0]]          # m
 
-    [solver]                     # optional: jmpm.SolverOptions (numerics), every key optional
-    cg_tol = 1e-6
-    preconditioner = "auto"      # auto | jacobi | multigrid
+    # shape_functions = "gimp"   # gimp | linear
+    # anti_locking = "bbar"      # none | bbar
+
+    [integrator]                 # optional: jmpm.Explicit (kind = "explicit", the default) or
+    kind = "implicit"            # jmpm.Implicit; every other key optional, named as the fields
+    scheme = "bdf2"
+    [integrator.newton]          # jmpm.Newton
+    tol = 1e-8
+    linear = "auto"              # auto | direct | gmres, or a table [integrator.newton.linear]
+    [integrator.steps]           # jmpm.Uniform (kind = "uniform", the default) or jmpm.Graded
+    kind = "graded"
+    growth = 1.3
+
+    [pressure_solver]            # optional: jmpm.CG (the explicit step's pressure solve)
+    tol = 1e-6
+    preconditioner = "auto"      # auto | jacobi | multigrid, or a table [pressure_solver.preconditioner]
+
+    [adjoint]                    # optional: jmpm.Checkpoint (reverse mode)
+    plan = "auto"                # auto | steps | frames
 
     [output]                     # optional: jmpm.OutputOptions
     save_fields = true
@@ -59,18 +75,19 @@ Example (the built-in scenes are in examples/*.toml)::
     rough = false
     # force = 50.0               # instead: force control [kN/m]; or control = "force" with step/ramp/table
 
-Files of earlier versions, with beta, gamma, flip, cg_tol, cg_maxiter, preconditioner and
-save_fields at the top level, are read the same.  Errors name the file, the key and what was
-expected, as `ConfigError`.
+A table of a component has the component's fields as keys and, where the field takes more than
+one kind of component, ``kind`` (the component's `kind`: "explicit", "implicit", "graded", ...);
+a field that takes a component is a nested table, or the kind's name for its defaults
+(``linear = "gmres"``).  Errors name the file, the key and what was expected, as `ConfigError`.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import tomllib
 
 from jmpm.kernels.grid import WALLS
-from jmpm.problem.options import OUTPUT_KEYS, SOLVER_KEYS, OutputOptions, SolverOptions, split_legacy
 from jmpm.problem.scene import (
     ConfigError,
     Drainage,
@@ -99,17 +116,13 @@ _TOP = {
     "g": ((int, float), "m/s2"),
     "water_table": ((int, float), "y of the phreatic surface in m"),
     "initial_state": (str, "\"k0\" or \"settled\""),
-    "time_integration": (str, "\"explicit\" or \"implicit\""),
     "sensors": (list, "a list of [x, y] points in m"),
-    "beta": ((int, float), "Newmark beta"),
-    "gamma": ((int, float), "Newmark gamma"),
-    "flip": ((int, float), "FLIP fraction 0..1"),
-    "cg_tol": ((int, float), "relative tolerance"),
-    "cg_maxiter": (int, "an integer"),
-    "preconditioner": (str, "\"auto\", \"jacobi\" or \"multigrid\""),
-    "save_fields": (bool, "true or false"),
-    "solver": (dict, "a table [solver]"),
-    "output": (dict, "a table [output]"),
+    "shape_functions": (str, "\"gimp\" or \"linear\""),
+    "anti_locking": (str, "\"none\" or \"bbar\""),
+    "integrator": ((dict, str), "a table [integrator] (kind = \"explicit\" or \"implicit\")"),
+    "pressure_solver": ((dict, str), "a table [pressure_solver]"),
+    "adjoint": ((dict, str), "a table [adjoint]"),
+    "output": ((dict, str), "a table [output]"),
     "grid": (dict, "a table"),
     "bodies": (list, "an array of tables [[bodies]]"),
     "material": (dict, "a table"),
@@ -135,26 +148,6 @@ _BODY = {"rectangle": (list, "[x0, y0, x1, y1] in m"), "polygon": (list, "[[x, y
          "material": (dict, "a table [bodies.material] (keys as [material])")}
 _LOAD = {"x0": ((int, float), "m"), "x1": ((int, float), "m"), "step": (dict, "{ q = kPa }"),
          "ramp": (dict, "{ q = kPa, t_ramp = s }"), "table": (dict, "{ times = [s], values = [kPa] }")}
-_SOLVER = {
-    "integrator": (str, "\"explicit\" or \"implicit\""), "shape_functions": (str, "\"gimp\" or \"linear\""),
-    "anti_locking": (str, "\"none\" or \"bbar\""), "beta": ((int, float), "Newmark beta"), "gamma": ((int, float), "Newmark gamma"),
-    "flip": ((int, float), "FLIP fraction 0..1"), "cg_tol": ((int, float), "relative tolerance"),
-    "cg_maxiter": (int, "an integer"), "preconditioner": (str, "\"auto\", \"jacobi\" or \"multigrid\""),
-    "auto_multigrid_cells": (int, "cells"), "multigrid_cycle": (str, "\"W\" or \"V\""),
-    "multigrid_sweeps": (int, "an integer"), "multigrid_dense_max": (int, "unknowns"), "unroll": (int, "steps"),
-    "unroll_max_points": (int, "material points"), "safety": ((int, float), "fraction of the stability limit"),
-    "damping": ((int, float), "local damping 0..1"),
-    "checkpoint": (str, "\"auto\", \"steps\" or \"frames\""), "checkpoint_memory_mib": ((int, float), "MiB"),
-    "newton_tol": ((int, float), "relative residual"), "newton_maxiter": (int, "iterations"),
-    "linear_solver": (str, "\"auto\", \"dense\" or \"sparse\""), "dense_max": (int, "unknowns"),
-    "newton_linear": (str, "\"auto\", \"direct\" or \"gmres\""), "gmres_restart": (int, "iterations"),
-    "steps_per_consolidation_time": ((int, float), "steps per H^2 / c_v"),
-    "implicit_scheme": (str, "\"bdf2\" or \"euler\""),
-    "implicit_dynamics": (str, "\"quasi_static\" or \"newmark\""),
-    "pressure_jump": ((int, float), "stabilisation factor >= 0"),
-    "dt_growth": ((int, float), "growth factor 1..2 of graded implicit steps"),
-}
-_OUTPUT = {"save_fields": (bool, "true or false")}
 _GAUGE = {"name": (str, "a label"), "x0": ((int, float), "m"), "x1": ((int, float), "m")}
 
 
@@ -205,6 +198,8 @@ def _check(where: str, table: dict, schema: dict, origin: str) -> dict:
     if not isinstance(table, dict):
         raise ConfigError(f"{origin}: {where} must be a table")
     for key, value in table.items():
+        if not where and key not in schema and key in _RENAMED:
+            raise ConfigError(f"{origin}: {_RENAMED[key]}")
         if key not in schema:
             raise ConfigError(f"{origin}: unknown key '{where + '.' if where else ''}{key}'; "
                               f"expected one of {', '.join(sorted(schema))}")
@@ -214,6 +209,66 @@ def _check(where: str, table: dict, schema: dict, origin: str) -> dict:
         if bad:
             raise ConfigError(f"{origin}: {where + '.' if where else ''}{key} must be {what}, got {value!r}")
     return table
+
+
+# keys of the scene files of version 0.1, with where their settings went
+_RENAMED = {
+    "solver": "[solver] is split into the tables of the scene's components: [integrator] (beta, gamma, flip, "
+              "damping, safety, unroll; implicit: kind = \"implicit\", scheme, dynamics, [integrator.newton], "
+              "[integrator.steps]), [pressure_solver] (tol, maxiter, preconditioner), [adjoint] (plan, memory_mib), "
+              "and shape_functions, anti_locking at the top (the scene-file docs, jmpm.problem.scenefile)",
+    "time_integration": "time_integration is [integrator] kind = \"explicit\" or \"implicit\"",
+    **{k: f"{k} belongs to the table [integrator]" for k in ("beta", "gamma", "flip")},
+    "cg_tol": "cg_tol is tol in the table [pressure_solver]",
+    "cg_maxiter": "cg_maxiter is maxiter in the table [pressure_solver]",
+    "preconditioner": "preconditioner belongs to the table [pressure_solver]",
+    "save_fields": "save_fields belongs to the table [output]",
+}
+
+
+def _component(where: str, table, kinds: tuple):
+    """The component of TOML table `table` at `where`: ``kind`` picks one of the types `kinds` (the
+    first where it is missing), the other keys are its fields; a field that takes components
+    (the type's `parts`) may be a nested table.  A string is passed on as it is (a kind's name, for
+    its defaults; the component's field checks it)."""
+    if isinstance(table, str):
+        return table
+    if not isinstance(table, dict):
+        raise ConfigError(f"{where} must be a table")
+    by_kind = {k.kind: k for k in kinds}
+    kind = table.get("kind", kinds[0].kind)
+    if kind not in by_kind:
+        raise ConfigError(f"{where}.kind must be one of {', '.join(repr(k) for k in by_kind)}, got {kind!r}")
+    cls = by_kind[kind]
+    names = [f.name for f in dataclasses.fields(cls)]
+    values = {}
+    for key, value in table.items():
+        if key == "kind":
+            continue
+        if key not in names:
+            raise ConfigError(f"unknown key '{where}.{key}' for {cls.__name__}; expected one of "
+                              f"{', '.join(['kind'] + names if len(kinds) > 1 else names)}")
+        if key in cls.parts and isinstance(value, dict):
+            value = _component(f"{where}.{key}", value, cls.parts[key][0])
+        values[key] = value
+    try:
+        return cls(**values)
+    except ConfigError as e:
+        raise ConfigError(f"[{where}] {e}") from None
+
+
+def _component_lines(where: str, obj, kinds: tuple) -> list[str]:
+    """The TOML table of component `obj` at `where` (its `kind` where `kinds` has several), nested
+    components as sub-tables after its own keys (TOML keeps a table's keys before its sub-tables)."""
+    lines = ["", f"[{where}]"] + ([f"kind = {_fmt(obj.kind)}"] if len(kinds) > 1 else [])
+    nested = []
+    for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        if f.name in obj.parts and not isinstance(value, str):
+            nested += _component_lines(f"{where}.{f.name}", value, obj.parts[f.name][0])
+        elif value is not None:
+            lines.append(f"{f.name} = {_fmt(value)}")
+    return lines + nested
 
 
 def load_scene(path) -> Scene:
@@ -304,20 +359,11 @@ def scene_from_dict(data: dict, origin: str = "<scene>") -> Scene:
             footings.append(RigidFooting(ft["x0"], ft["x1"], rough=ft.get("rough", False), name=ft.get("name", ""),
                                          **{control: v}))
         kw = {k: data[k] for k in _TOP if k in data and k not in
-              ("grid", "bodies", "material", "walls", "drainage", "loads", "gauges", "sensors", "solver", "output",
-               "footings")}
-        solver = _check("solver", data.get("solver", {}), _SOLVER, origin)
-        output = _check("output", data.get("output", {}), _OUTPUT, origin)
-        if "time_integration" in kw and "integrator" in data.get("solver", {}):
-            raise ConfigError("time_integration (top) and [solver] integrator name the same thing: keep one")
-        for key, table in (("solver", SOLVER_KEYS), ("output", OUTPUT_KEYS)):
-            both = [k for k in table if k in kw and k in data.get(key, {})]
-            if both:
-                raise ConfigError(f"{both[0]} is given both at the top and in [{key}]: keep the one in [{key}]")
-        if "time_integration" in kw:  # (before the options are checked: dt_growth etc. need the integrator)
-            solver = dict(solver, integrator=kw.pop("time_integration"))
-        kw["solver"], kw["output"] = SolverOptions(**solver), OutputOptions(**output)
-        kw = split_legacy(kw)  # older files: beta, cg_tol, save_fields, ... at the top
+              ("grid", "bodies", "material", "walls", "drainage", "loads", "gauges", "sensors", "footings")
+              and k not in Scene.parts}
+        for key, (kinds, _) in Scene.parts.items():
+            if key in data:
+                kw[key] = _component(key, data[key], kinds)
         sensors = data.get("sensors", [])
         return Scene(grid=grid, bodies=tuple(bodies), material=material, walls=walls, drainage=drainage,
                      loads=tuple(loads), gauges=tuple(gauges), sensors=sensors, footings=tuple(footings), **kw)
@@ -348,9 +394,9 @@ def dump_scene(scene: Scene) -> str:
     if scene.initial_state != "k0":
         lines.append(f"initial_state = {_fmt(scene.initial_state)}")
     lines.append(f"sensors = {_fmt([list(s) for s in scene.sensors])}")
-    lines += ["", "[solver]"] + [f"{k} = {_fmt(getattr(scene.solver, k))}" for k in _SOLVER
-                                 if getattr(scene.solver, k) is not None]
-    lines += ["", "[output]"] + [f"{k} = {_fmt(getattr(scene.output, k))}" for k in _OUTPUT]
+    lines += [f"{k} = {_fmt(getattr(scene, k))}" for k in ("shape_functions", "anti_locking")]
+    for key, (kinds, _) in Scene.parts.items():
+        lines += _component_lines(key, getattr(scene, key), kinds)
     gr = scene.grid
     lines += ["", "[grid]", f"cell_size = {_fmt(gr.cell_size)}", f"shape = {_fmt(list(gr.shape))}",
               f"origin = {_fmt(list(gr.origin))}"]

@@ -10,7 +10,6 @@ from __future__ import annotations
 import numpy as np
 
 from jmpm.laws.mohr_coulomb import MohrCoulomb
-from jmpm.problem.options import SolverOptions, split_legacy
 from jmpm.problem.scene import (
     ConfigError,
     Drainage,
@@ -57,7 +56,7 @@ def _reference_scene(name, grid, bodies, loads, gauges, sensors, points_per_cell
         name=name,
     )
     kw.update(overrides)
-    return Scene(**split_legacy(kw))
+    return Scene(**kw)
 
 
 def _column(name, load, cell_size, points_per_cell, dt, t_end, width_cells, output_interval, height=COLUMN_HEIGHT,
@@ -191,7 +190,7 @@ def granular_collapse(aspect_ratio=2.0, cell_size=0.02, points_per_cell=2, dt="a
         t_end = output_interval * round((4.0 * (H0 / 9.81) ** 0.5 + 1.0) / output_interval)
     kw = dict(material=MohrCoulomb(E=2000.0, nu=0.3, rho=1.8, cohesion=0.0, friction_angle=friction_angle,
                                    dilation_angle=0.0),
-              gravity=True, water=False, solver=SolverOptions(anti_locking="bbar"))
+              gravity=True, water=False, anti_locking="bbar")
     kw.update(overrides)
     return _reference_scene(
         "granular_collapse", Grid(cell_size=h, shape=(nx, ny)), (Rectangle(0.0, 0.0, L0, H0),), (),

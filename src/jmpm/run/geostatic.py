@@ -19,6 +19,7 @@ import numpy as np
 
 from jmpm.discretisation import Params, discretize
 from jmpm.integrators.explicit import initial_state
+from jmpm.integrators.table import Explicit
 from jmpm.problem.scene import ConfigError, Scene, _as_polygon
 from jmpm.run.simulate import _dtype, _run, validate_run
 
@@ -31,7 +32,7 @@ def settle_under_gravity(params: Params, scene: Scene, *, t: float | None = None
         scene: a scene with gravity.
         t: duration of the damped phase [s]; default 40 transit times of the slowest elastic wave over
             the height of the bodies.
-        damping: the local damping of the phase (`SolverOptions.damping`).
+        damping: the local damping of the phase (`Explicit.damping`).
         dtype: as for `jmpm.simulate`.
 
     Returns:
@@ -45,7 +46,8 @@ def settle_under_gravity(params: Params, scene: Scene, *, t: float | None = None
         raise ConfigError("settle_under_gravity needs a scene with gravity=True")
     validate_run(params, scene)
     # drained: no pressure solve holds the volumetric modes, so the dry skeleton's limit applies
-    dt = min(scene.time_step, scene.solver.safety * scene.replace(water=False).stability_limit())
+    explicit = _settling_integrator(scene.integrator, damping)
+    dt = min(scene.time_step, explicit.safety * scene.replace(water=False).stability_limit())
     if t is None:
         ys = [y for b in scene.bodies for y in np.asarray(_as_polygon(b).vertices)[:, 1]]
         height = max(ys) - min(ys)
@@ -54,7 +56,7 @@ def settle_under_gravity(params: Params, scene: Scene, *, t: float | None = None
     n = max(1, math.ceil(t / dt))
     phase = scene.replace(loads=(), footings=(), gauges=(), sensors=(), dt=dt, t_end=n * dt, output_interval=n * dt,
                           initial_state="k0",
-                          solver=dataclasses.replace(scene.solver, damping=damping, integrator="explicit"),
+                          integrator=explicit,
                           output=dataclasses.replace(scene.output, save_fields=False))
     model = dataclasses.replace(discretize(phase, _dtype(dtype)), drained_phase=True, unroll=1)
     p = params.resolve(scene, model.x0_p.dtype)
@@ -64,6 +66,14 @@ def settle_under_gravity(params: Params, scene: Scene, *, t: float | None = None
     start = initial_state(p, full)  # the shapes of the full scene (footings, tracers)
     return dataclasses.replace(
         start, sigma_p=final.sigma_p, law=final.law, status=final.status, max_residual=speed)
+
+
+def _settling_integrator(integrator, damping: float) -> Explicit:
+    """The explicit integrator of the damped phase: the scene's own with `damping`, or for an
+    implicit scene an `Explicit` with its Newmark constants and FLIP fraction."""
+    if integrator.implicit:
+        return Explicit(beta=integrator.beta, gamma=integrator.gamma, flip=integrator.flip, damping=damping)
+    return dataclasses.replace(integrator, damping=damping)
 
 
 __all__ = ["settle_under_gravity"]

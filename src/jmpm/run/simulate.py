@@ -7,7 +7,7 @@ output frames only.
 Reverse mode (`jax.grad` through `simulate`) rebuilds each step's intermediate values from the
 step's state while its cotangent is formed (the step is a `jax.checkpoint`; its pressure solution
 is kept with the state, so the rebuilt step skips the solve, CG or direct).  What the forward pass keeps is
-`SolverOptions.checkpoint` (`checkpoint_plan`):
+the scene's ``adjoint=jmpm.Checkpoint(plan=...)`` (`checkpoint_plan`):
 
 * "steps": every step's state.  Cost: the forward pass, each step once more, and the transposed
   steps: 3.5x the forward on strip_footing and levee, 4.8x on seed_column (README).  Memory:
@@ -15,7 +15,7 @@ is kept with the state, so the rebuilt step skips the solve, CG or direct).  Wha
 * "frames": the state at each output frame (the frame is a `jax.checkpoint` too).  The backward
   pass runs a frame again to recover its step states, then each step: one forward pass more.
   Memory: frames x state + one frame's step states (10^6 steps of seed_column: 21 MiB).
-* "auto" (the default): "steps" if the kept states fit in `SolverOptions.checkpoint_memory_mib`
+* "auto" (the default): "steps" if the kept states fit in `Checkpoint.memory_mib`
   (1 GiB), else "frames".
 
 Keeping each step's intermediates themselves (a step's residuals) was slower on the CPU than
@@ -65,8 +65,10 @@ def critical_dt(scene: Scene, params: Params | None = None) -> float:
 
 
 def stable_dt(scene: Scene, params: Params | None = None) -> float:
-    """A safe time step [s]: `scene.solver.safety` x the stability limit (`critical_dt`)."""
-    return scene.solver.safety * critical_dt(scene, params)
+    """A safe time step [s]: `Explicit.safety` x the stability limit (`critical_dt`); inf for the
+    implicit integrator, which has no stability limit."""
+    limit = critical_dt(scene, params)
+    return limit if scene.integrator.implicit else scene.integrator.safety * limit
 
 
 def _concrete_values(params: Params, scene: Scene) -> list[dict] | None:
@@ -174,7 +176,7 @@ def _frame_outputs(params: Params, model: Model, state: State):
     x_t = model.x0_t + state.u_t
     settle = 0.0 - model.gauge_w @ state.u_t[:, 1] if model.gauge_w.shape[0] else jnp.zeros((0,), x_t.dtype)
     if model.sensor_t.shape[0]:
-        sup = support(model.solver.shape_functions, model.spec, model.x0_p + state.u_p, state.F_p,
+        sup = support(model.shape_functions, model.spec, model.x0_p + state.u_p, state.F_p,
                       model.vol0_p, state.vol_p)
         active = pieces_to_cells(model.spec, sup, state.vol_p[:, None] * sup.frac) > 0
         pp = sample_cell_field(model.spec, model.drained, state.p_E, active, x_t[model.sensor_t])
@@ -196,15 +198,15 @@ def _frame_outputs(params: Params, model: Model, state: State):
 
 def checkpoint_plan(model: Model, state0: State) -> tuple[str, float]:
     """Reverse mode's checkpointing of the time loop (module docstring): ("steps" or "frames", the
-    memory [MiB] the kept states take), from `model.solver.checkpoint` and its memory budget; the
+    memory [MiB] the kept states take), from `model.adjoint` (`jmpm.Checkpoint`) and its memory budget; the
     states of a batch's members (`model.batch_members`) count together."""
     state_bytes = sum(math.prod(np.shape(a)) * jnp.dtype(a.dtype).itemsize for a in jax.tree_util.tree_leaves(state0))
     steps = model.save_every * model.n_intervals
     frames = model.n_intervals
     mib = lambda n: n * state_bytes * model.batch_members / 2**20  # noqa: E731
-    plan = model.solver.checkpoint
+    plan = model.adjoint.plan
     if plan == "auto":
-        plan = "steps" if mib(steps) <= model.solver.checkpoint_memory_mib else "frames"
+        plan = "steps" if mib(steps) <= model.adjoint.memory_mib else "frames"
     return plan, (mib(steps) if plan == "steps" else mib(frames + model.save_every))
 
 
@@ -295,7 +297,7 @@ def validate_run(params: Params, scene: Scene, *, check_stability: bool = True) 
             check_mohr_coulomb_values(vals, _prefix(i))
         if "kappa" in vals:
             check_cam_clay_values(vals, _prefix(i))
-    dt, gamma = scene.time_step, scene.solver.gamma
+    dt, gamma = scene.time_step, scene.integrator.gamma
     k_max = max(v["k"] for v in all_vals)
     c = gamma * dt - k_max / scene.g
     if c <= 0 and scene.water and isinstance(scene.dt, str):

@@ -36,7 +36,7 @@ from jmpm.kernels.pytree import pytree, static
 OFFSETS = tuple((dy, dx) for dy in (-1, 0, 1) for dx in (-1, 0, 1))
 CENTRE = 4
 FACE_OFFSETS = (3, 5, 1, 7)  # the offsets of the faces left, right, bottom, top (`jmpm.kernels.grid.WALLS`)
-# The cycle's settings are arguments of `build` (from `jmpm.SolverOptions`, part of the compile key):
+# The cycle's settings are arguments of `build` (from `jmpm.Multigrid`, part of the compile key):
 # * cycle "W": two coarse corrections per level (iterations stay flat as the grid is refined: ~8 per
 #   step from 220 to 3280 cells on strip_footing, against 8.7 -> 14 with a V-cycle, at the same cost);
 # * sweeps 1: l1-Jacobi sweeps before and after each coarse correction.  2 gives 7.3-7.8 iterations (at

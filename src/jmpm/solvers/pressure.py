@@ -32,6 +32,8 @@ from jax.ad_checkpoint import checkpoint_name
 from jmpm.kernels.fusion import parts, small_sum
 from jmpm.kernels.grid import LOCAL_NODES, WALLS, GridSpec, cell_of, neighbour
 from jmpm.kernels.pytree import pytree
+from jmpm.problem.options import AUTO_MULTIGRID_CELLS, Multigrid
+from jmpm.solvers import multigrid
 
 
 def cell_sum(spec: GridSpec, cell_p: jnp.ndarray, w_p: jnp.ndarray) -> jnp.ndarray:
@@ -247,36 +249,32 @@ def pcg(matvec, b, x0, precondition, tol, atol, maxiter):
     return jax.lax.custom_linear_solve(matvec, b, solve, transpose_solve=adjoint_solve, has_aux=True)
 
 
-def auto_preconditioner(spec: GridSpec, options=None) -> str:
-    """The preconditioner "auto" picks for a grid: "multigrid" where it solves directly (one cell
-    wide, or small enough for one level) or where the grid has at least
-    `options.auto_multigrid_cells` cells, else "jacobi".
+def auto_preconditioner(spec: GridSpec):
+    """The preconditioner `CG.preconditioner` = "auto" picks for a grid: `Multigrid()` where it
+    solves directly (one cell wide, or small enough for one level) or where the grid has at least
+    `AUTO_MULTIGRID_CELLS` cells, else "jacobi".
 
-    Why (measured on a 2-core CPU, benchmarks/scaling.py, strip_footing): one W-cycle costs about as
-    much as 20 Jacobi iterations on grids of 10^2-10^3 cells, where kernel launches, not flops, set
-    the cost; the two break even near 3300 cells."""
-    from jmpm.problem.options import SolverOptions
-
-    o = options or SolverOptions()
-    from jmpm.solvers.multigrid import solves_directly
-
-    if solves_directly(spec.ny, spec.nx, o.multigrid_dense_max) or spec.n_cells >= o.auto_multigrid_cells:
-        return "multigrid"
+    Why: on a CPU one W-cycle costs about as much as 20 Jacobi iterations on grids of 10^2-10^3
+    cells, where kernel launches, not flops, set the cost; the two break even near 3300 cells
+    (benchmarks/scaling.py)."""
+    default = Multigrid()
+    if multigrid.solves_directly(spec.ny, spec.nx, default.dense_max) or spec.n_cells >= AUTO_MULTIGRID_CELLS:
+        return default
     return "jacobi"
 
 
 def solve_pressure(spec: GridSpec, system: PressureSystem, rhs_E, p_guess_E, tol: float, maxiter: int,
-                   delta_guess_E=None, preconditioner: str = "multigrid", options=None):
+                   delta_guess_E=None, preconditioner="multigrid"):
     """Solve A p = rhs for p as p_guess + delta with preconditioned CG on the assembled stencil.
 
-    preconditioner: "auto" (`auto_preconditioner`), "multigrid" (one W-cycle of `jmpm.multigrid`:
+    preconditioner: a `jmpm.Multigrid` (one cycle of `jmpm.solvers.multigrid` with its settings:
     iterations nearly independent of the grid size; a grid small enough for one level, or one cell
-    wide, is solved directly by it and reported as one iteration) or "jacobi"
-    (diag(A); iterations grow like the number of cells along the grid).
+    wide, is solved directly by it and reported as one iteration), "multigrid" (`Multigrid()`),
+    "jacobi" (diag(A); iterations grow like the number of cells along the grid) or "auto"
+    (`auto_preconditioner`).
 
     CG's tolerance is relative to the right-hand side of the delta system, i.e. to what a step
-    changes; `delta_guess_E` (e.g. the previous step's change) warm-starts it.  `options` (a
-    `jmpm.SolverOptions`, default its defaults) sets the multigrid cycle and the "auto" rule.
+    changes; `delta_guess_E` (e.g. the previous step's change) warm-starts it.
 
     Returns:
         p_E: (n_cells,) new cell pressure [kPa].
@@ -284,10 +282,6 @@ def solve_pressure(spec: GridSpec, system: PressureSystem, rhs_E, p_guess_E, tol
         converged: bool, the measured residual met the tolerance.
         iterations: int32 CG iterations taken.
     """
-    from jmpm.problem.options import SolverOptions
-    from jmpm.solvers import multigrid
-
-    o = options or SolverOptions()
     shape = (spec.ny, spec.nx)
     stencil = multigrid.assemble_stencil(spec, system)
 
@@ -300,17 +294,19 @@ def solve_pressure(spec: GridSpec, system: PressureSystem, rhs_E, p_guess_E, tol
         return matvec
 
     if preconditioner == "auto":
-        preconditioner = auto_preconditioner(spec, o)
-    if preconditioner not in ("multigrid", "jacobi"):
+        preconditioner = auto_preconditioner(spec)
+    if preconditioner == "multigrid":
+        preconditioner = Multigrid()
+    if not (preconditioner == "jacobi" or isinstance(preconditioner, Multigrid)):
         raise ValueError(f"unknown preconditioner {preconditioner!r}")
+    mg = preconditioner if isinstance(preconditioner, Multigrid) else None
 
     def preconditioner_of(ops):
         st, sy = ops
         if preconditioner == "jacobi":
             inv_diag = 1.0 / st[multigrid.CENTRE].reshape(-1)
             return lambda r, token=None: inv_diag * r
-        hierarchy = multigrid.build(st, sy.active_E.reshape(shape), o.multigrid_dense_max, o.multigrid_cycle,
-                                    o.multigrid_sweeps)
+        hierarchy = multigrid.build(st, sy.active_E.reshape(shape), mg.dense_max, mg.cycle, mg.sweeps)
         return lambda r, token=None: multigrid.cycle(hierarchy, r.reshape(shape), token).reshape(-1)
 
     def tangent_rhs(ops, d_ops, db, x):
@@ -322,8 +318,8 @@ def solve_pressure(spec: GridSpec, system: PressureSystem, rhs_E, p_guess_E, tol
     r0 = rhs_E - matvec(p_guess_E)
     eps = jnp.finfo(rhs_E.dtype).eps
     atol = 10 * eps * jnp.linalg.norm(rhs_E)
-    if preconditioner == "multigrid" and system.pairs is None and multigrid.solves_directly(
-            spec.ny, spec.nx, o.multigrid_dense_max):  # the preconditioner is the inverse
+    if mg is not None and system.pairs is None and multigrid.solves_directly(
+            spec.ny, spec.nx, mg.dense_max):  # the preconditioner is the inverse
         @jax.custom_jvp
         def direct(ops, b):
             return preconditioner_of(ops)(b)
