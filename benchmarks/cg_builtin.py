@@ -26,7 +26,8 @@ def main():
         for pre in ("multigrid", "jacobi"):
             base = getattr(jmpm.scenes, name)(dt="auto")
             n = a.steps
-            scene = base.replace(dt=base.time_step, t_end=n * base.time_step, output_interval=n * base.time_step, preconditioner=pre)
+            scene = base.replace(dt=base.time_step, t_end=n * base.time_step, output_interval=n * base.time_step,
+                                 pressure_solver=jmpm.CG(preconditioner=pre))
             r = jmpm.simulate(jmpm.Params(), scene)
             print(json.dumps(dict(scene=name, preconditioner=pre, n_cells=scene.grid.shape[0] * scene.grid.shape[1],
                                   steps=n, dt=scene.time_step, cg_iterations_per_step=round(r.cg_iterations_per_step, 2),

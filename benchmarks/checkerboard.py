@@ -7,12 +7,11 @@ cells) with k from the paper's 5.52e-5 m/s down to 5.5e-11 m/s (practically undr
 The index is `jmpm.solvers.pressure.checkerboard_index` (the persistent alternating third difference of the
 cell pressures, over the load: 0 smooth, 1 a pure checkerboard), the largest over the frames.
 --implicit runs the implicit mode at dt (default 25 s) with and without its pressure-jump stabilisation
-(`SolverOptions.pressure_jump`); otherwise the explicit scheme at dt = "auto" (its pressure solve is
+(`Implicit.pressure_jump`); otherwise the explicit scheme at dt = "auto" (its pressure solve is
 implicit with the storage and the Schur complement of the lumped mass: no stabilisation there).
 """
 
 import argparse
-import dataclasses
 import json
 
 import jax
@@ -39,13 +38,13 @@ def main():
     for name, q in LOADS.items():
         for k in (5.52e-5, 1e-7, 5.52e-11):
             if a.implicit:
-                base = getattr(jmpm.scenes, name)(time_integration="implicit", dt=a.dt, t_end=a.t_end,
-                                                  output_interval=a.dt, save_fields=True)
-                variants = {f"pressure_jump={v:g}": base.replace(solver=dataclasses.replace(base.solver, pressure_jump=v))
-                            for v in (0.0, base.solver.pressure_jump)}
+                base = getattr(jmpm.scenes, name)(integrator="implicit", dt=a.dt, t_end=a.t_end,
+                                                  output_interval=a.dt, output=jmpm.OutputOptions(save_fields=True))
+                variants = {f"pressure_jump={v:g}": base.replace(integrator=jmpm.Implicit(pressure_jump=v))
+                            for v in (0.0, base.integrator.pressure_jump)}
             else:
                 variants = {"explicit": getattr(jmpm.scenes, name)(t_end=min(a.t_end, 20.0), output_interval=5.0,
-                                                                   save_fields=True)}
+                                                                   output=jmpm.OutputOptions(save_fields=True))}
             for label, scene in variants.items():
                 spec = discretize(scene).spec
                 r = jmpm.simulate(jmpm.Params(k=k), scene)

@@ -29,7 +29,7 @@ jmpm.xla.tune()
 mode, t_end, dt, integ, name = sys.argv[1], float(sys.argv[2]), sys.argv[3], sys.argv[4], sys.argv[5]
 dt = "auto" if dt == "auto" else float(dt)
 out = max(10.0, dt) if dt != "auto" else 10.0
-scene = getattr(jmpm.scenes, name)(dt=dt, t_end=t_end, output_interval=min(out, t_end), time_integration=integ)
+scene = getattr(jmpm.scenes, name)(dt=dt, t_end=t_end, output_interval=min(out, t_end), integrator=integ)
 def loss(x):
     r = jmpm.simulate(jmpm.Params(k=jnp.exp(x[0]), E=jnp.exp(x[1])), scene)
     return jnp.sum(r.settlement ** 2) + 1e-4 * jnp.sum(r.pore_pressure ** 2)

@@ -49,7 +49,7 @@ def main():
     ap.add_argument("--explicit", action="store_true")
     args = ap.parse_args()
     for dt in args.dts:
-        scene = jmpm.scenes.seed_column(time_integration="implicit", dt=dt, output_interval=50.0)
+        scene = jmpm.scenes.seed_column(integrator="implicit", dt=dt, output_interval=50.0)
         out, model, t_compile, wall = compile_and_run(scene, repeat=args.repeat)
         t0 = time.perf_counter()
         fem = jmpm.fem.simulate(None, scene, dt=dt, dt_first=dt, growth=1.0)
@@ -61,7 +61,7 @@ def main():
                               fem_wall_s=round(fem_wall, 3), fem_over_implicit=round(fem_wall / wall, 1),
                               fem_error_pct_vs_terzaghi=column_errors(scene, fem.settlements))), flush=True)
     for cell in args.strip_cells if args.strip else ():
-        scene = jmpm.scenes.strip_footing(time_integration="implicit", dt=5.0, t_end=args.strip_t_end, cell_size=cell)
+        scene = jmpm.scenes.strip_footing(integrator="implicit", dt=5.0, t_end=args.strip_t_end, cell_size=cell)
         out, model, t_compile, wall = compile_and_run(scene, repeat=1)
         print(json.dumps(dict(scene="strip_footing", mode="implicit", dt=5.0, cell_size=cell, n_steps=scene.n_steps,
                               unknowns=2 * model.spec.n_nodes + model.spec.n_cells, compile_s=round(t_compile, 2),

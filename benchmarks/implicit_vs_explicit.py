@@ -4,7 +4,7 @@ against each other.
     python benchmarks/implicit_vs_explicit.py [--scenes seed_column strip_footing bank_load] [--t-end T]
 
 Each scene at its defaults (0.5 m cells, 2 x 2 points): explicit at its stable dt (`mpm_dt`), implicit at
-dt = 5 s (10 s for seed_column) in uniform steps and in graded ones (``--growth``, `SolverOptions.dt_growth`:
+dt = 5 s (10 s for seed_column) in uniform steps and in graded ones (``--growth``, `jmpm.Graded`:
 after t = 0 and each kink of a load history the steps restart small and grow to that dt); over the
 frames after the first tenth of the loading, the largest
 settlement error of every gauge against the FEM (relative; bank_load's crest against the load gauge's
@@ -13,7 +13,6 @@ between the modes.  Wall times include compilation.  One JSON line per scene.
 """
 
 import argparse
-import dataclasses
 import json
 import time
 
@@ -42,7 +41,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--scenes", nargs="+", default=["seed_column", "strip_footing", "bank_load"])
     ap.add_argument("--t-end", type=float, default=None)
-    ap.add_argument("--growth", type=float, default=1.3, help="dt_growth of the graded implicit run")
+    ap.add_argument("--growth", type=float, default=1.3, help="growth factor of the graded implicit run (jmpm.Graded)")
     args = ap.parse_args()
     for name in args.scenes:
         base = getattr(jmpm.scenes, name)()
@@ -50,8 +49,8 @@ def main():
         ref = load_reference(reference_path(name))
         q, _ = load_scale(base)
         runs, walls = {}, {}
-        implicit = base.replace(time_integration="implicit", dt=IMPLICIT_DT.get(name, 5.0), t_end=t_end)
-        graded = implicit.replace(solver=dataclasses.replace(implicit.solver, dt_growth=args.growth))
+        implicit = base.replace(integrator="implicit", dt=IMPLICIT_DT.get(name, 5.0), t_end=t_end)
+        graded = implicit.replace(integrator=jmpm.Implicit(steps=jmpm.Graded(args.growth)))
         for mode, scene in (("explicit", base.replace(dt=mpm_dt(base), t_end=t_end)), ("implicit", implicit),
                             ("implicit_graded", graded)):
             t0 = time.perf_counter()

@@ -45,11 +45,11 @@ def load_for_strain(strain):
     return M * math.log(1.0 / (1.0 - strain))
 
 
-def run(strain, ramp, h, ppc, t_end=2000.0, solver=None):
+def run(strain, ramp, h, ppc, t_end=2000.0, shape_functions="gimp"):
     q = load_for_strain(strain)
     load = Ramp(q, 100.0) if ramp else Step(q)
     scene = jmpm.scenes.seed_column(cell_size=h, points_per_cell=ppc, t_end=t_end, material=Material(**SOIL),
-                                    loads=(SurfaceLoad(0.0, h, load),), solver=solver or jmpm.SolverOptions())
+                                    loads=(SurfaceLoad(0.0, h, load),), shape_functions=shape_functions)
     t0 = time.perf_counter()
     r = jmpm.simulate(jmpm.Params(), scene, throw=False)
     wall = time.perf_counter() - t0
@@ -115,7 +115,7 @@ def main():
     if a.ablate:
         for strain in (0.1, 0.3):
             show("linear shape functions (paper)", run(strain, True, 0.5, 2,
-                                                       solver=jmpm.SolverOptions(shape_functions="linear")))
+                                                       shape_functions="linear"))
         for ingredient in ("mass floor", "drained surface where the material is", "porosity update"):
             with without(ingredient):
                 for strain in (0.1, 0.3):

@@ -38,10 +38,10 @@ def scene_for(case):
         from test_footing import strip_on_weightless_soil
 
         sc = strip_on_weightless_soil(0.25, 0.0)
-        return sc.replace(dt=sc.t_end / 16, solver=jmpm.SolverOptions(integrator="implicit", anti_locking="bbar"))
+        return sc.replace(dt=sc.t_end / 16, integrator="implicit", anti_locking="bbar")
     from test_camclay import clay_under_fill
 
-    return clay_under_fill(200.0).replace(dt=5.0, solver=jmpm.SolverOptions(integrator="implicit"))
+    return clay_under_fill(200.0).replace(dt=5.0, integrator="implicit")
 
 
 def history(case, steps_before, iterations=8):

@@ -58,7 +58,7 @@ im.newton_solve = _counted("lagged_solves", im.newton_solve)
 def run(label, scene, n_steps):
     out = {}
     for mode in ("direct", "gmres"):
-        sc = scene.replace(solver=dataclasses.replace(scene.solver, newton_linear=mode))
+        sc = scene.replace(integrator=dataclasses.replace(scene.integrator, newton=jmpm.Newton(linear=mode)))
         COUNTING[0] = False
         t0 = time.perf_counter()
         r = jmpm.simulate(jmpm.Params(), sc, throw=False)
@@ -84,14 +84,14 @@ def main():
     ap.add_argument("--prandtl", action="store_true")
     a = ap.parse_args()
     for h in a.cells:
-        sc = jmpm.scenes.strip_footing(cell_size=h).replace(time_integration="implicit", dt=a.dt, t_end=a.t_end)
+        sc = jmpm.scenes.strip_footing(cell_size=h).replace(integrator="implicit", dt=a.dt, t_end=a.t_end)
         run(f"strip_footing h={h}", sc, round(a.t_end / a.dt))
     if a.prandtl:
         sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "tests"))
         from test_footing import strip_on_weightless_soil
 
         sc = strip_on_weightless_soil(0.1, 20.0)
-        sc = sc.replace(dt=sc.t_end / 32, solver=dataclasses.replace(sc.solver, integrator="implicit"))
+        sc = sc.replace(dt=sc.t_end / 32, integrator="implicit")
         run("c-phi 20 Prandtl h=B/10", sc, 32)
 
 

@@ -28,7 +28,7 @@ jmpm.xla.tune()  # XLA's CPU options for the step (`jmpm.xla`), before the first
 def run(h, steps, preconditioner):
     base = jmpm.scenes.strip_footing(cell_size=h, dt="auto")
     scene = base.replace(dt=base.time_step, t_end=steps * base.time_step, output_interval=steps * base.time_step,
-                         preconditioner=preconditioner)
+                         pressure_solver=jmpm.CG(preconditioner=preconditioner))
     (final, *_), model, t_compile, wall = compile_and_run(scene)
     n_p = int(model.x0_p.shape[0])
     return dict(cell_size=h, preconditioner=preconditioner, n_cells=model.spec.n_cells, n_particles=n_p, steps=steps,

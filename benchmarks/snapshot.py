@@ -47,9 +47,10 @@ def _record(out, key, r):
     out[key + "_cg"] = np.asarray(r.final.cg_iterations)
 
 
-def _with_integrator(scene, integrator):
-    solver = dataclasses.replace(scene.solver, integrator=integrator)
-    return scene.replace(solver=solver)
+def _with_integrator(scene, kind):
+    """`scene` in the integrator named `kind`, its shared settings (Newmark constants, FLIP) kept
+    (`jmpm.integrators.table.integrator_as`; ConfigError for graded implicit steps made explicit)."""
+    return scene.replace(integrator=jmpm.integrators.table.integrator_as(scene.integrator, kind))
 
 
 def write(path):
@@ -57,7 +58,8 @@ def write(path):
     for name, kw in CASES.items():
         for water in (True, False):
             for integrator in ("explicit", "implicit"):
-                scene = getattr(jmpm.scenes, name)(save_fields=True, water=water, gravity=(name == "levee"), **kw)
+                scene = getattr(jmpm.scenes, name)(output=jmpm.OutputOptions(save_fields=True), water=water,
+                                                   gravity=(name == "levee"), **kw)
                 scene = _with_integrator(scene, integrator)
                 r = jmpm.simulate(jmpm.Params(), scene, throw=False)
                 _record(out, f"{name}_{'wet' if water else 'dry'}_{integrator}", r)

@@ -72,7 +72,7 @@ def run_case(change, dt_factor, frames=30, dt_abs=None):
     dt_ref = 0.9 * dt_crit
     window = min(max(0.25 * t_c, 300 * dt_ref), 30000 * dt_ref, MAX_STEPS * dt)
     interval = dt * max(1, round(window / frames / dt))
-    scene = base.replace(dt=dt, output_interval=interval, t_end=frames * interval, save_fields=True)
+    scene = base.replace(dt=dt, output_interval=interval, t_end=frames * interval, output=jmpm.OutputOptions(save_fields=True))
     out = dict(change=change, dt_factor=dt / dt_crit, dt=dt, n_steps=scene.n_steps, strain=strain)
     t0 = time.perf_counter()
     try:

@@ -79,7 +79,7 @@ def measure(name, scene, dtype, ref=None, **labels):
     n_p = int(model.x0_p.shape[0])
     steps = int(final.step)
     return dict(scene=name, **labels, solver="mpm", cell_size=scene.grid.cell_size, points_per_cell=scene.points_per_cell,
-                dt=scene.time_step, dtype=jnp.dtype(dtype).name, cg_tol=scene.cg_tol, n_particles=n_p,
+                dt=scene.time_step, dtype=jnp.dtype(dtype).name, cg_tol=scene.pressure_solver.tol, n_particles=n_p,
                 n_cells=model.spec.n_cells, n_steps=steps, compile_s=round(t_c, 3), wall_s=round(wall, 4),
                 us_per_step=round(1e6 * wall / steps, 3), particle_steps_per_s=round(n_p * steps / wall),
                 cg_iterations_per_step=round(float(final.cg_iterations) / steps, 3),
@@ -108,7 +108,7 @@ def sweep(quick, strip_t_end):
             rows.append(measure("seed_column", jmpm.scenes.seed_column(cell_size=h, dt="auto"), dtype, knob="float32"))
             print(json.dumps(rows[-1]), flush=True)
     for tol in ((1e-3, 1e-8) if quick else (1e-2, 1e-3, 1e-4, 1e-8)):
-        rows.append(measure("seed_column", jmpm.scenes.seed_column(dt="auto", cg_tol=tol), f64, knob="cg_tol"))
+        rows.append(measure("seed_column", jmpm.scenes.seed_column(dt="auto", pressure_solver=jmpm.CG(tol)), f64, knob="cg_tol"))
         print(json.dumps(rows[-1]), flush=True)
     rows.append(measure("seed_column", jmpm.scenes.seed_column(dt=0.0005), f64, knob="paper dt"))
     print(json.dumps(rows[-1]), flush=True)
@@ -116,11 +116,12 @@ def sweep(quick, strip_t_end):
     ref = refs.load_reference(DATA / "strip_footing.h5")
     for h in ((1.0, 0.5) if quick else (1.0, 0.5, 0.25)):
         for pre in ("multigrid",) if quick else ("multigrid", "jacobi"):
-            scene = jmpm.scenes.strip_footing(cell_size=h, dt="auto", t_end=strip_t_end, preconditioner=pre)
+            scene = jmpm.scenes.strip_footing(cell_size=h, dt="auto", t_end=strip_t_end,
+                                              pressure_solver=jmpm.CG(preconditioner=pre))
             rows.append(measure("strip_footing", scene, f64, ref, knob=f"h ({pre})"))
             print(json.dumps(rows[-1]), flush=True)
     for tol in ((1e-3,) if quick else (1e-2, 1e-3, 1e-4, 1e-8)):  # the columns are solved directly: tol matters here
-        scene = jmpm.scenes.strip_footing(dt="auto", t_end=strip_t_end, cg_tol=tol)
+        scene = jmpm.scenes.strip_footing(dt="auto", t_end=strip_t_end, pressure_solver=jmpm.CG(tol))
         rows.append(measure("strip_footing", scene, f64, ref, knob=f"cg_tol {tol:g}"))
         print(json.dumps(rows[-1]), flush=True)
     for ppc in ((1,) if quick else (1, 3)):

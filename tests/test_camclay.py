@@ -249,5 +249,5 @@ def test_implicit_steps_consolidate_the_clay_as_the_1d_solution():
     """The same clay under its fill in the implicit mode, 40 steps of 5 s (Newton on the Cam-Clay
     return's consistent tangent by AD): within the explicit run's tolerances of the 1-D solution
     (settlement 0.31%, pressures 0.24% of the load, 3.4 Newton iterations a step, at most 5)."""
-    r = _against_clay_reference(clay_under_fill(200.0).replace(dt=5.0, solver=jmpm.SolverOptions(integrator="implicit")))
+    r = _against_clay_reference(clay_under_fill(200.0).replace(dt=5.0, integrator="implicit"))
     assert r.cg_iterations_per_step < 6, r.cg_iterations_per_step

@@ -121,7 +121,7 @@ def strip_on_weightless_soil(h, phi, anti_locking="bbar", c=10.0, velocity=0.02,
                       bodies=(jmpm.Rectangle(0, 0, W, D),), material=mat, water=False,
                       walls=jmpm.Walls(left="roller", right="roller", bottom="fixed", top="free"),
                       footings=(jmpm.RigidFooting(0.0, B / 2, velocity=velocity),),
-                      solver=jmpm.SolverOptions(anti_locking=anti_locking), t_end=t_end, output_interval=t_end / 16)
+                      anti_locking=anti_locking, t_end=t_end, output_interval=t_end / 16)
 
 
 def bearing_capacity(scene):
@@ -256,7 +256,7 @@ def saturated_strip(k, h=0.125):
                       walls=jmpm.Walls(left="roller", right="roller", bottom="fixed", top="free"),
                       drainage=jmpm.Drainage(left=False, right=False, bottom=False, top=True),
                       footings=(jmpm.RigidFooting(0.0, B / 2, velocity=v),), sensors=((0.0, 1.75),),
-                      solver=jmpm.SolverOptions(anti_locking="bbar"), t_end=t_end, output_interval=t_end / 10)
+                      anti_locking="bbar", t_end=t_end, output_interval=t_end / 10)
 
 
 @pytest.mark.slow  # CI time; the drained bearing capacity stays

@@ -18,7 +18,7 @@ def slope(**kw):
     base = dict(grid=jmpm.Grid(cell_size=0.5, shape=(40, 18)), bodies=(SLOPE,), material=SOIL, gravity=True,
                 walls=jmpm.Walls(left="roller", right="roller", bottom="fixed", top="free"),
                 gauges=(jmpm.SettlementGauge(0.0, 4.0, name="crest"),), t_end=2.0, output_interval=0.5,
-                save_fields=True)
+                output=jmpm.OutputOptions(save_fields=True))
     base.update(kw)
     return jmpm.Scene(**base)
 
@@ -45,7 +45,7 @@ def test_a_slope_settled_under_gravity_stays_at_rest_and_one_from_k0_does_not(wa
 
 def test_gravity_loading_of_horizontal_ground_reproduces_the_overburden():
     sc = jmpm.scenes.seed_column(width_cells=2, loads=(), gravity=True, t_end=10.0, water_table=6.0,
-                                 material=jmpm.Material(E=1e4, nu=0.3, rho=1.9), save_fields=True)
+                                 material=jmpm.Material(E=1e4, nu=0.3, rho=1.9), output=jmpm.OutputOptions(save_fields=True))
     k0 = jmpm.simulate(jmpm.Params(), sc.replace(t_end=10.0))
     state = jmpm.settle_under_gravity(jmpm.Params(), sc)
     sv_k0 = np.asarray(k0.fields["sigma"][0][:, 1])
@@ -66,5 +66,5 @@ def test_settling_needs_gravity_and_a_state_must_fit_its_scene():
         slope(gravity=False, initial_state="settled")
     text = jmpm.problem.scenefile.dump_scene(slope(initial_state="settled"))
     assert jmpm.problem.scenefile.scene_from_text(text).initial_state == "settled"
-    with pytest.raises(jmpm.ConfigError, match="solver.damping"):
-        jmpm.SolverOptions(damping=1.0)
+    with pytest.raises(jmpm.ConfigError, match="Explicit.damping"):
+        jmpm.Explicit(damping=1.0)

@@ -16,8 +16,9 @@ from jmpm.integrators.explicit import initial_state
 from jmpm.problem.scene import ConfigError
 
 
-def _small_2d(**solver):
-    """A 4 x 3 cell block under a strip load: enough for every colour of the Jacobian's pattern."""
+def _small_2d(linear="auto", **scene):
+    """A 4 x 3 cell block under a strip load: enough for every colour of the Jacobian's pattern; implicit,
+    `linear` the Newton steps' linear solver."""
     return jmpm.Scene(
         grid=jmpm.Grid(cell_size=1.0, shape=(6, 5)),
         bodies=(jmpm.Rectangle(0.0, 0.0, 6.0, 4.0),),
@@ -25,7 +26,7 @@ def _small_2d(**solver):
                                   k=1e-5),
         loads=(jmpm.SurfaceLoad(0.0, 2.0, jmpm.Ramp(60.0, 10.0)),),
         dt=1.0, t_end=4.0, output_interval=1.0, gravity=True,
-        solver=jmpm.SolverOptions(integrator="implicit", **solver))
+        integrator=jmpm.Implicit(newton=jmpm.Newton(linear=linear)), **scene)
 
 
 @pytest.mark.parametrize("shape_functions, anti_locking, footing",
@@ -71,7 +72,8 @@ def test_coloured_jacobian_is_the_dense_jacobian(shape_functions, anti_locking, 
 
 
 def test_dense_and_sparse_solvers_agree():
-    runs = [jmpm.simulate(jmpm.Params(), _small_2d(linear_solver=kind)) for kind in ("dense", "sparse")]
+    runs = [jmpm.simulate(jmpm.Params(), _small_2d(jmpm.GMRES(preconditioner=jmpm.Direct(kind))))
+            for kind in ("dense", "sparse")]
     np.testing.assert_allclose(runs[0].settlements, runs[1].settlements, rtol=1e-9, atol=1e-12)
     # (the two stop at different iterates within the Newton tolerance, 1e-8 of the residual)
     np.testing.assert_allclose(runs[0].final.p_E, runs[1].final.p_E, rtol=1e-6, atol=1e-9)
@@ -79,18 +81,19 @@ def test_dense_and_sparse_solvers_agree():
 
 def test_newton_linear_auto_picks_the_chord_for_elasticity_and_krylov_for_plastic_laws():
     pick = implicit.newton_linear_for
-    integ = implicit.ImplicitQuasiStatic()
-    assert pick(integ, jmpm.Material().law) == "direct"
-    assert pick(integ, jmpm.MohrCoulomb(cohesion=5.0).law) == "gmres"
-    assert pick(dataclasses.replace(integ, newton_linear="direct"), jmpm.MohrCoulomb(cohesion=5.0).law) == "direct"
-    with pytest.raises(ConfigError, match="newton_linear"):
-        jmpm.SolverOptions(newton_linear="cg")
+    integ = jmpm.Implicit()
+    assert pick(integ, jmpm.Material().law) == jmpm.Direct()
+    assert pick(integ, jmpm.MohrCoulomb(cohesion=5.0).law) == jmpm.GMRES()
+    chord = jmpm.Implicit(newton=jmpm.Newton(linear="direct"))
+    assert pick(chord, jmpm.MohrCoulomb(cohesion=5.0).law) == jmpm.Direct()
+    with pytest.raises(ConfigError, match="Newton.linear"):
+        jmpm.Newton(linear="cg")
 
 
 def test_newton_krylov_and_chord_steps_reach_the_same_solution():
     # plastic points and pressures (the small block of the Jacobian test): both iterations stop within
     # the Newton tolerance of the same solution
-    runs = [jmpm.simulate(jmpm.Params(), _small_2d(newton_linear=m)) for m in ("gmres", "direct")]
+    runs = [jmpm.simulate(jmpm.Params(), _small_2d(m)) for m in ("gmres", "direct")]
     assert float(np.max(runs[0].final.law["eq_plastic_strain"])) > 0
     np.testing.assert_allclose(runs[0].settlements, runs[1].settlements, rtol=1e-8, atol=1e-12)
     np.testing.assert_allclose(runs[0].final.p_E, runs[1].final.p_E, rtol=1e-6, atol=1e-9)
@@ -99,7 +102,7 @@ def test_newton_krylov_and_chord_steps_reach_the_same_solution():
 
 @pytest.fixture(scope="module")
 def column_dt10():
-    scene = jmpm.scenes.seed_column(time_integration="implicit", dt=10.0, output_interval=50.0)
+    scene = jmpm.scenes.seed_column(integrator="implicit", dt=10.0, output_interval=50.0)
     return scene, jmpm.simulate(jmpm.Params(), scene)
 
 
@@ -139,9 +142,9 @@ def _settlement_at(scene, T):
 def _time_errors(scheme, dts):
     # errors against a run at dt = 2.5 s (BDF2: its own time error is ~0.01%, far below the errors compared)
     # at t = 250 s on the ramp, where the time error is largest
-    base = jmpm.scenes.seed_column(time_integration="implicit", t_end=250.0, output_interval=50.0)
+    base = jmpm.scenes.seed_column(integrator="implicit", t_end=250.0, output_interval=50.0)
     ref = _settlement_at(base.replace(dt=2.5), 250.0)
-    scene = base.replace(solver=dataclasses.replace(base.solver, implicit_scheme=scheme))
+    scene = base.replace(integrator=jmpm.Implicit(scheme=scheme))
     return [_settlement_at(scene.replace(dt=dt), 250.0) - ref for dt in dts]
 
 
@@ -158,7 +161,7 @@ def test_euler_time_error_falls_as_the_first_order_and_is_the_larger():
 
 
 def test_gradients_through_an_implicit_run_match_finite_differences():
-    scene = jmpm.scenes.seed_column(time_integration="implicit", dt=25.0, t_end=500.0, output_interval=50.0)
+    scene = jmpm.scenes.seed_column(integrator="implicit", dt=25.0, t_end=500.0, output_interval=50.0)
 
     def mean_settlement(E, k):
         return jnp.mean(jmpm.simulate(jmpm.Params(E=E, k=k), scene).settlements[:, 0])
@@ -176,7 +179,7 @@ def test_strip_footing_implicit_against_fem_through_the_loading():
     from jmpm.fem.references import first_tenth, load_reference, load_scale, reference_path
 
     base = jmpm.scenes.strip_footing()
-    scene = base.replace(time_integration="implicit", dt=5.0, t_end=200.0)
+    scene = base.replace(integrator="implicit", dt=5.0, t_end=200.0)
     r = jmpm.simulate(jmpm.Params(), scene)
     ref = load_reference(reference_path("strip_footing"))
     t = np.asarray(r.times)
@@ -210,7 +213,7 @@ def _against_fem(name, scene):
 def test_bank_load_implicit_against_fem_through_the_loading_and_early_consolidation():
     # dt = 5 s over the 50 s ramp and the first 250 s of consolidation, the explicit mode's tolerances
     # (its whole history is a slow test)
-    scene = jmpm.scenes.bank_load(time_integration="implicit", dt=5.0, t_end=300.0)
+    scene = jmpm.scenes.bank_load(integrator="implicit", dt=5.0, t_end=300.0)
     s, s_fem, dp = _against_fem("bank_load", scene)
     scale = np.abs(s_fem[:, 0])[:, None]  # the crest moves little: against the load's settlement
     assert np.max(np.abs(s - s_fem) / scale) < 0.03
@@ -219,49 +222,47 @@ def test_bank_load_implicit_against_fem_through_the_loading_and_early_consolidat
 
 @pytest.mark.slow
 def test_bank_load_implicit_against_fem_whole_history():
-    s, s_fem, dp = _against_fem("bank_load", jmpm.scenes.bank_load(time_integration="implicit", dt=5.0))
+    s, s_fem, dp = _against_fem("bank_load", jmpm.scenes.bank_load(integrator="implicit", dt=5.0))
     assert np.max(np.abs(s - s_fem) / np.abs(s_fem[:, 0])[:, None]) < 0.03
     assert dp < 0.03, dp
 
 
 def test_scene_plumbing():
-    s = jmpm.scenes.terzaghi(time_integration="implicit")
-    assert s.time_integration == "implicit" and s.solver.integrator == "implicit"
-    assert jmpm.Scene(grid=s.grid, bodies=s.bodies, time_integration="implicit").time_integration == "implicit"
+    s = jmpm.scenes.terzaghi(integrator="implicit")
+    assert s.integrator == jmpm.Implicit() and s.integrator.implicit
+    assert jmpm.Scene(grid=s.grid, bodies=s.bodies, integrator="implicit").integrator.kind == "implicit"
     # dt = "auto" from the consolidation time H^2 / c_v (about 1075 s here) over 200, dividing the interval
     th = Terzaghi.for_scene(s)
     assert s.time_step <= 10.0 ** 2 / th.cv / 200 * (1 + 1e-12)
     assert s.output_interval / s.time_step == round(s.output_interval / s.time_step)
     assert "implicit" in s.describe_time_step()
-    assert s.replace(time_integration="explicit").time_step < 0.1
+    assert s.replace(integrator="explicit").time_step < 0.1
     for ft in (jmpm.RigidFooting(0.0, 0.5, velocity=1e-3), jmpm.RigidFooting(0.0, 0.5, force=10.0)):
         assert s.replace(footings=(ft,)).footings == (ft,)  # displacement and force control
-    with pytest.raises(ConfigError, match="solver.integrator"):
-        jmpm.scenes.terzaghi(time_integration="semi")
+    with pytest.raises(ConfigError, match="Scene.integrator"):
+        jmpm.scenes.terzaghi(integrator="semi")
 
 
 def test_scene_file_and_cli(tmp_path):
     from jmpm.cli import main
     from jmpm.problem.scenefile import dump_scene, load_scene
 
-    s = jmpm.scenes.terzaghi(time_integration="implicit", dt=50.0, t_end=200.0, output_interval=100.0)
+    s = jmpm.scenes.terzaghi(integrator="implicit", dt=50.0, t_end=200.0, output_interval=100.0)
     path = tmp_path / "t.toml"
     path.write_text(dump_scene(s))
     back = load_scene(path)
-    assert back.time_integration == "implicit" and back.time_step == 50.0
-    text = path.read_text().replace('integrator = "implicit"', 'integrator = "explicit"')
-    path.write_text('time_integration = "implicit"\n' + text)
-    with pytest.raises(ConfigError, match="name the same thing"):
+    assert back == s and back.time_step == 50.0
+    path.write_text('time_integration = "implicit"\n' + path.read_text())  # the key of version 0.1
+    with pytest.raises(ConfigError, match=r"time_integration is \[integrator\] kind"):
         load_scene(path)
     out = tmp_path / "run.h5"
-    assert main(["run", "terzaghi", "--time-integration", "implicit", "--t-end", "200", "--output-interval", "100",
+    assert main(["run", "terzaghi", "--integrator", "implicit", "--t-end", "200", "--output-interval", "100",
                  "--out", str(out)]) in (0, None)
     assert out.exists()
 
 
 def _newmark(scene, dt, beta=0.25, gamma=0.5):
-    return scene.replace(dt=dt, solver=dataclasses.replace(scene.solver, integrator="implicit",
-                                                           implicit_dynamics="newmark", beta=beta, gamma=gamma))
+    return scene.replace(dt=dt, integrator=jmpm.Implicit(dynamics="newmark", beta=beta, gamma=gamma))
 
 
 def test_newmark_dry_column_rings_as_the_wave_solution():
@@ -282,7 +283,7 @@ def test_newmark_dry_column_rings_as_the_wave_solution():
     # (the explicit scheme on the same scene follows the same triangle; at this dt the two differ by a phase
     # of about half a step, up to 6% of the peak on the steep flanks)
     # the quasi-static implicit mode has no inertia: it sits at q H / M from the first step
-    static = jmpm.simulate(jmpm.Params(), base.replace(time_integration="implicit", dt=0.01))
+    static = jmpm.simulate(jmpm.Params(), base.replace(integrator="implicit", dt=0.01))
     np.testing.assert_allclose(np.asarray(static.settlements[1:, 0]), 50.0 * 10.0 / M, rtol=0.02)
 
 
@@ -308,18 +309,18 @@ def test_pressure_jump_stabilisation_removes_the_undrained_checkerboard():
     # partly filled cells at the surface and the bank face take an alternating pressure; with it, none
     from jmpm.solvers.pressure import checkerboard_index
 
-    base = jmpm.scenes.bank_load(time_integration="implicit", dt=25.0, t_end=100.0, output_interval=25.0,
-                                 save_fields=True)
+    base = jmpm.scenes.bank_load(integrator="implicit", dt=25.0, t_end=100.0, output_interval=25.0,
+                                 output=jmpm.OutputOptions(save_fields=True))
     spec = discretize(base).spec
 
     def worst(alpha):
         r = jmpm.simulate(jmpm.Params(k=5.52e-11),
-                          base.replace(solver=dataclasses.replace(base.solver, pressure_jump=alpha)))
+                          base.replace(integrator=jmpm.Implicit(pressure_jump=alpha)))
         pc = np.asarray(r.fields["p_cell"])[1:]
         return max(checkerboard_index(spec, p, p != 0, 40.0) for p in pc), np.asarray(r.settlements)
 
     before, s_before = worst(0.0)
-    after, s_after = worst(base.solver.pressure_jump)
+    after, s_after = worst(base.integrator.pressure_jump)
     assert before > 0.05 and after < 0.01, (before, after)
     # the settlement under the load hardly notices
     assert np.abs(s_after[:, 0] - s_before[:, 0]).max() < 0.01 * np.abs(s_before[:, 0]).max()
@@ -340,11 +341,11 @@ def test_checkerboard_index_sees_the_mode_and_not_smooth_fields():
 
 
 def _graded(scene, growth):
-    return scene.replace(solver=dataclasses.replace(scene.solver, dt_growth=growth))
+    return scene.replace(integrator=dataclasses.replace(scene.integrator, steps=jmpm.Graded(growth)))
 
 
 def test_graded_steps_restart_at_load_kinks_and_end_on_the_outputs():
-    s = _graded(jmpm.scenes.strip_footing(time_integration="implicit", dt=25.0, t_end=400.0, output_interval=50.0), 1.3)
+    s = _graded(jmpm.scenes.strip_footing(integrator="implicit", dt=25.0, t_end=400.0, output_interval=50.0), 1.3)
     sched = s.step_schedule
     assert sched.shape == (s.n_intervals, s.save_every)
     np.testing.assert_allclose(sched.sum(axis=1), 50.0, rtol=1e-12)  # every interval exactly
@@ -357,14 +358,14 @@ def test_graded_steps_restart_at_load_kinks_and_end_on_the_outputs():
     assert steps[0] == pytest.approx(0.5**2 / (10 * cv)) and steps[k + 1] == pytest.approx(steps[0])
     ratios = steps[1:] / steps[:-1]
     assert np.all(ratios[np.arange(1, len(steps)) != k + 1] <= 1.5 * 1.3 + 1e-9)  # zero-stable BDF2
-    with pytest.raises(ConfigError, match="dt_growth"):
-        jmpm.scenes.terzaghi(solver=jmpm.SolverOptions(dt_growth=1.3))
+    with pytest.raises(ConfigError, match="Graded.growth"):
+        jmpm.Graded(growth=1.0)  # uniform steps are `jmpm.Uniform()`
 
 
 def test_graded_steps_resolve_a_sudden_load_that_uniform_steps_miss():
     # Terzaghi under a step load: uniform 50 s steps are 12% off at 50 s; graded steps up to 50 s (75 of
     # them to 3000 s) are within 1% everywhere and match the uniform 10 s run (300 steps) late
-    base = jmpm.scenes.terzaghi(time_integration="implicit", dt=50.0, output_interval=50.0)
+    base = jmpm.scenes.terzaghi(integrator="implicit", dt=50.0, output_interval=50.0)
     th = Terzaghi.for_scene(base)
     times = (50.0, 100.0, 250.0, 1000.0, 3000.0)
 
@@ -387,8 +388,8 @@ def test_graded_steps_run_in_chunks_as_in_one_run():
     its steps empty past the first chunk, and the run would stand still)."""
     from jmpm.run.simulate import simulate_chunks
 
-    scene = jmpm.scenes.terzaghi(time_integration="implicit", dt=50.0, t_end=600.0, output_interval=50.0)
-    scene = scene.replace(solver=dataclasses.replace(scene.solver, dt_growth=1.3))
+    scene = jmpm.scenes.terzaghi(integrator="implicit", dt=50.0, t_end=600.0, output_interval=50.0)
+    scene = _graded(scene, 1.3)
     whole = jmpm.simulate(jmpm.Params(), scene)
     chunks = list(simulate_chunks(jmpm.Params(), scene, frames_per_chunk=4))
     assert len(chunks) == 3

@@ -16,9 +16,10 @@ from test_footing import bearing_capacity, column_under_footing, n_c, strip_on_w
 import jmpm
 
 
-def implicit(scene, dt, **solver):
-    return scene.replace(dt=dt, solver=jmpm.SolverOptions(**{"integrator": "implicit",
-                                                             "anti_locking": scene.solver.anti_locking, **solver}))
+def implicit(scene, dt, linear="auto", steps="uniform"):
+    """`scene` in the implicit integrator with steps of `dt` (or `steps`) and the Newton steps'
+    linear solver `linear`."""
+    return scene.replace(dt=dt, integrator=jmpm.Implicit(newton=jmpm.Newton(linear=linear), steps=steps))
 
 
 def test_implicit_footing_over_a_whole_column_gives_the_oedometric_force():
@@ -75,7 +76,7 @@ def test_newton_krylov_follows_a_c_phi_mechanism_in_fewer_iterations_than_the_ch
     lagged matrix); the chord iteration with that matrix ("direct") reaches the same capacity in three
     times the iterations (3.8 against 12.1 a step, pushed to 0.04 B)."""
     sc = strip_on_weightless_soil(0.25, 20.0, settlement=0.04)
-    runs = {m: jmpm.simulate(jmpm.Params(), implicit(sc, sc.t_end / 16, newton_linear=m)) for m in ("auto", "direct")}
+    runs = {m: jmpm.simulate(jmpm.Params(), implicit(sc, sc.t_end / 16, linear=m)) for m in ("auto", "direct")}
     q = {m: float(np.max(np.asarray(r.footing_force[:, 0]))) for m, r in runs.items()}
     assert abs(q["auto"] / q["direct"] - 1) < 1e-7, q
     its = {m: float(r.cg_iterations_per_step) for m, r in runs.items()}
@@ -87,7 +88,7 @@ def test_newton_krylov_on_c_phi_prandtl_at_b_over_10():
     """h = B/10 in 32 steps to 0.04 B: Newton-Krylov 4.4 iterations a step, the chord 11.3, the same
     capacity, +8.0% of c N_c: at a plastic mechanism the lagged matrix alone contracts little."""
     fine = strip_on_weightless_soil(0.1, 20.0, settlement=0.04)
-    runs = {m: jmpm.simulate(jmpm.Params(), implicit(fine, fine.t_end / 32, newton_linear=m)) for m in ("auto", "direct")}
+    runs = {m: jmpm.simulate(jmpm.Params(), implicit(fine, fine.t_end / 32, linear=m)) for m in ("auto", "direct")}
     q = {m: float(np.max(np.asarray(r.footing_force[:, 0]))) / 0.5 for m, r in runs.items()}
     assert abs(q["auto"] / q["direct"] - 1) < 1e-6, q
     assert 0 < q["auto"] / (n_c(20.0) * 10.0) - 1 < 0.12, q
@@ -117,7 +118,7 @@ def test_implicit_footing_on_saturated_soil_relaxes_to_the_drained_force_as_the_
     uniform 0.02 s steps: the graded steps' time error); sensor pressure within 3% of its largest value
     (1.8%)."""
     sc = saturated_column_under_footing()
-    imp = jmpm.simulate(jmpm.Params(), implicit(sc, 2.5, dt_growth=1.15))
+    imp = jmpm.simulate(jmpm.Params(), implicit(sc, 2.5, steps=jmpm.Graded(growth=1.15)))
     exp = jmpm.simulate(jmpm.Params(), sc.replace(dt="auto"))
     s = float(imp.footing_settlement[-1, 0])
     assert abs(s / 0.0201 - 1) < 1e-9, s
@@ -163,7 +164,7 @@ def test_implicit_force_controlled_footing_on_saturated_soil_consolidates_as_ter
     from jmpm.analysis.analytic import Terzaghi
 
     sc = saturated_column_under_load()
-    r = jmpm.simulate(jmpm.Params(), implicit(sc, 5.0, dt_growth=1.3))
+    r = jmpm.simulate(jmpm.Params(), implicit(sc, 5.0, steps=jmpm.Graded(growth=1.3)))
     m = sc.material
     ref = Terzaghi(H=4.0, M=m.constrained_modulus, k=m.k, gamma_w=9.81, load=jmpm.Ramp(20.0, 10.0),
                    porosity=m.porosity, Kf=2.2e6)
@@ -184,7 +185,7 @@ def test_gradients_through_a_force_controlled_implicit_run_match_finite_differen
     import jax
     import jax.numpy as jnp
 
-    sc = implicit(saturated_column_under_load(60.0), 5.0, anti_locking="bbar")
+    sc = implicit(saturated_column_under_load(60.0).replace(anti_locking="bbar"), 5.0)
 
     def settle(E, k):
         return jnp.mean(jmpm.simulate(jmpm.Params(E=E, k=k), sc).footing_settlement[1:, 0])

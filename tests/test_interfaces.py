@@ -77,23 +77,37 @@ def test_linear_elastic_tangent_by_ad_is_the_elastic_matrix():
 
 @pytest.mark.slow  # CI time
 def test_solver_options_are_part_of_the_compiled_program():
-    scene = jmpm.scenes.seed_column(t_end=20.0, output_interval=10.0, width_cells=4, preconditioner="multigrid")
+    scene = jmpm.scenes.seed_column(t_end=20.0, output_interval=10.0, width_cells=4,
+                                    pressure_solver=jmpm.CG(preconditioner="multigrid"))
     r1 = jmpm.simulate(jmpm.Params(), scene)
     n = jmpm.simulate_cache_size()
-    two = scene.replace(solver=dataclasses.replace(scene.solver, multigrid_sweeps=2))
+    two = scene.replace(pressure_solver=jmpm.CG(preconditioner=jmpm.Multigrid(sweeps=2)))
     r2 = jmpm.simulate(jmpm.Params(), two)
     assert jmpm.simulate_cache_size() == n + 1  # a new program, not the old one reused
     assert r2.cg_iterations_per_step != r1.cg_iterations_per_step  # and it runs the cycle asked for
     np.testing.assert_allclose(np.asarray(r2.settlement), np.asarray(r1.settlement), rtol=1e-6)
 
 
-def test_legacy_solver_keywords_still_work_everywhere():
-    a = jmpm.scenes.seed_column(cg_tol=1e-8, flip=0.9, save_fields=True)
-    assert a.solver.cg_tol == 1e-8 and a.cg_tol == 1e-8 and a.flip == 0.9 and a.output.save_fields and a.save_fields
-    b = a.replace(preconditioner="jacobi", beta=0.3)
-    assert b.solver.preconditioner == "jacobi" and b.solver.cg_tol == 1e-8 and b.beta == 0.3
-    with pytest.raises(jmpm.ConfigError, match="solver.preconditioner"):
-        a.replace(preconditioner="lu")
+def test_solver_components_are_checked_on_construction_and_hashable():
+    integrator = jmpm.Implicit(newton=jmpm.Newton(linear=jmpm.GMRES(restart=20)), steps=jmpm.Graded(growth=1.3))
+    a = jmpm.scenes.seed_column(integrator=integrator, pressure_solver=jmpm.CG(1e-8, preconditioner="multigrid"),
+                                adjoint=jmpm.Checkpoint(plan="frames"), output=jmpm.OutputOptions(save_fields=True))
+    assert a.integrator == integrator and a.pressure_solver.preconditioner == jmpm.Multigrid()
+    assert hash(a.integrator) == hash(dataclasses.replace(integrator)) and hash(a.pressure_solver)
+    # a kind's name is that component with its defaults
+    assert jmpm.Newton(linear="gmres").linear == jmpm.GMRES() and a.replace(integrator="explicit").integrator == jmpm.Explicit()
+    for make, match in ((lambda: jmpm.CG(preconditioner="lu"), r"CG.preconditioner .*'jacobi'.*got 'lu'"),
+                        (lambda: jmpm.Graded(growth=3.0), r"Graded.growth must be in \(1, 2\], got 3.0"),
+                        (lambda: jmpm.Newton(tol=2.0), r"Newton.tol must be in \(0, 1\)"),
+                        (lambda: jmpm.Explicit(gamma=0.0), r"Explicit.gamma"),
+                        (lambda: jmpm.Implicit(dynamics="newmark", beta=0.0), r"Implicit.beta must be > 0"),
+                        (lambda: jmpm.Implicit(steps="uniformly"), r"Implicit.steps must be one of"),
+                        (lambda: a.replace(integrator="semi"), r"Scene.integrator must be one of"),
+                        (lambda: a.replace(anti_locking="fbar"), r"Scene.anti_locking")):
+        with pytest.raises(jmpm.ConfigError, match=match):
+            make()
+    with pytest.raises(TypeError):  # one name per concept: the keywords of version 0.1 are gone
+        a.replace(cg_tol=1e-8)
 
 
 def test_the_time_step_is_a_pure_function_of_the_scene():

@@ -80,13 +80,13 @@ def test_halving_the_cells_does_not_increase_the_error():
 def test_the_paper_shape_functions_fail_the_same_column():
     """The diagnosis, kept as a test: with the paper's linear (Q4) shape functions the 10% strain
     column is off by several percent (cell crossing), while GIMP is within 1%."""
-    q, scene = _column(0.1, True, 0.5, 2, solver=jmpm.SolverOptions(shape_functions="linear"))
+    q, scene = _column(0.1, True, 0.5, 2, shape_functions="linear")
     r = jmpm.simulate(jmpm.Params(), scene, throw=False)
     assert r.failed or _errors(q, True, scene, r)[0] > 0.02
 
 
 def test_a_column_four_cells_wide_stays_laterally_uniform_at_20_percent_strain():
-    q, scene = _column(0.2, True, 0.5, 2, width=4, t_end=250.0, output_interval=25.0, save_fields=True)
+    q, scene = _column(0.2, True, 0.5, 2, width=4, t_end=250.0, output_interval=25.0, output=jmpm.OutputOptions(save_fields=True))
     r = jmpm.simulate(jmpm.Params(), scene)
     x, u = np.asarray(r.fields["x"][-1]), np.asarray(r.fields["u"][-1])
     x0 = x - u
@@ -117,7 +117,7 @@ def _soft_footing(h, **kw):
 def test_soft_strip_footing_converges_under_refinement_and_conserves_mass():
     s = {}
     for h in (0.5, 0.25, 0.125):
-        scene = _soft_footing(h, save_fields=True)
+        scene = _soft_footing(h, output=jmpm.OutputOptions(save_fields=True))
         r = jmpm.simulate(jmpm.Params(), scene)
         s[h] = float(r.settlement[-1])
         # mass: the points' masses are fixed, and the grid receives exactly all of them (partition of unity)

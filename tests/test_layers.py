@@ -172,7 +172,8 @@ def test_layered_ground_with_a_water_table_starts_at_rest():
     base = jmpm.scenes.seed_column(dt=0.004, t_end=10.0, output_interval=2.0, loads=(), gravity=True, width_cells=2,
                                    material=fill, water_table=7.0)
     col = base.bodies[0]
-    scene = base.replace(bodies=(col, jmpm.Rectangle(col.x0, 0.0, col.x1, 5.0, material=clay)), save_fields=True)
+    scene = base.replace(bodies=(col, jmpm.Rectangle(col.x0, 0.0, col.x1, 5.0, material=clay)),
+                         output=jmpm.OutputOptions(save_fields=True))
     assert isinstance(jmpm.discretisation.discretize(scene).law, jmpm.laws.base.MixedLaw)
     r = jmpm.simulate(jmpm.Params(), scene)
     x = np.asarray(r.fields["x"][0])

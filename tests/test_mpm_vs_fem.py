@@ -84,7 +84,7 @@ def test_explicit_and_implicit_runs_of_the_seed_column_agree():
     # after the first tenth of the ramp, where the explicit mode is itself 0.47% off the FEM and the
     # implicit one 0.14%: the explicit run's cell-centred drained boundary early on.)
     scene, explicit_run = _simulated("seed_column")
-    r = jmpm.simulate(jmpm.Params(), scene.replace(time_integration="implicit", dt=10.0))
+    r = jmpm.simulate(jmpm.Params(), scene.replace(integrator="implicit", dt=10.0))
     t = np.asarray(r.times)
     np.testing.assert_allclose(t, np.asarray(explicit_run.times))
     later = t > first_tenth(scene)

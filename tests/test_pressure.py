@@ -304,15 +304,14 @@ def test_gradient_through_the_direct_solve_matches_finite_differences(rng, grid)
 
 def test_auto_preconditioner_choice():
     import jmpm
+    from jmpm.problem.options import AUTO_MULTIGRID_CELLS
     from jmpm.solvers.pressure import auto_preconditioner
 
-    AUTO_MULTIGRID_CELLS = jmpm.SolverOptions().auto_multigrid_cells
-
-    assert auto_preconditioner(GridSpec(nx=1, ny=200, h=0.05, x0=0.0, y0=0.0)) == "multigrid"  # direct, tridiagonal
-    assert auto_preconditioner(GridSpec(nx=2, ny=21, h=0.5, x0=0.0, y0=0.0)) == "multigrid"  # direct, one dense level
+    assert auto_preconditioner(GridSpec(nx=1, ny=200, h=0.05, x0=0.0, y0=0.0)) == jmpm.Multigrid()  # direct, tridiagonal
+    assert auto_preconditioner(GridSpec(nx=2, ny=21, h=0.5, x0=0.0, y0=0.0)) == jmpm.Multigrid()  # direct, one dense level
     assert auto_preconditioner(GridSpec(nx=40, ny=21, h=0.5, x0=0.0, y0=0.0)) == "jacobi"
     big = GridSpec(nx=80, ny=AUTO_MULTIGRID_CELLS // 80 + 1, h=0.25, x0=0.0, y0=0.0)
-    assert auto_preconditioner(big) == "multigrid"
+    assert auto_preconditioner(big) == jmpm.Multigrid()
 
 
 @pytest.mark.parametrize("scale", [1.0, 1e-12, 1e9])

@@ -25,7 +25,7 @@ def test_examples_include_the_builtins_and_a_levee():
 def test_example_parses_runs_and_round_trips(path, tmp_path):
     scene = jmpm.load_scene(path)
     assert scene_from_dict(tomllib.loads(dump_scene(scene))) == scene
-    short = scene.replace(t_end=2 * 0.08, output_interval=0.08, dt="auto", save_fields=True)
+    short = scene.replace(t_end=2 * 0.08, output_interval=0.08, dt="auto", output=jmpm.OutputOptions(save_fields=True))
     r = jmpm.simulate(jmpm.Params(), short)
     out = str(tmp_path / "r.h5")
     io.save(r, out)
@@ -68,6 +68,12 @@ step = { q = 10.0 }
         (("rectangle = [0.0, 0.0, 1.0, 1.5]", "polygon = [1.0, 2.0, 3.0]"), r"polygon vertex 0"),
         (("t_end = 1.0", "t_end = 1.0\nsensors = [[0.5, 1.9]]"), r"sensors\[0\].*not in the soil"),
         (("[material]", "[material]\nshear = 1"), r"unknown key 'material.shear'"),
+        (("dt = 0.01", 'dt = 0.01\n[integrator]\nkind = "semi"'), r"integrator.kind must be one of 'explicit', 'implicit'"),
+        (("dt = 0.01", 'dt = 0.01\n[integrator]\nkind = "implicit"\n[integrator.newton]\ntol = 2.0'),
+         r"\[integrator.newton\] Newton.tol must be in \(0, 1\), got 2.0"),
+        (("dt = 0.01", "dt = 0.01\n[pressure_solver]\ntolerance = 1e-6"), r"unknown key 'pressure_solver.tolerance'"),
+        (("dt = 0.01", 'dt = 0.01\n[pressure_solver]\npreconditioner = "lu"'), r"CG.preconditioner must be one of"),
+        (("dt = 0.01", "dt = 0.01\n[solver]\ncg_tol = 1e-6"), r"\[solver\] is split into"),
     ],
 )
 def test_bad_scene_files_name_the_file_and_field_and_exit_nonzero(tmp_path, capsys, change, message):

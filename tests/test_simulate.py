@@ -68,7 +68,8 @@ def test_instantaneous_load_matches_terzaghi():
 def test_column_width_does_not_change_the_answer():
     results = []
     for w in (1, 2, 4):
-        scene = jmpm.scenes.seed_column(dt=DT, t_end=500.0, output_interval=50.0, width_cells=w, save_fields=True)
+        scene = jmpm.scenes.seed_column(dt=DT, t_end=500.0, output_interval=50.0, width_cells=w,
+                                        output=jmpm.OutputOptions(save_fields=True))
         results.append(jmpm.simulate(jmpm.Params(), scene))
     base = np.asarray(results[0].settlement)
     for r in results[1:]:
@@ -117,8 +118,8 @@ def test_nonpositive_c_is_refused():
 
 
 def test_unconverged_pressure_solve_is_reported():
-    scene = jmpm.scenes.seed_column(dt=DT, t_end=8.0, output_interval=8.0, cg_maxiter=1, cg_tol=1e-12,
-                                    preconditioner="jacobi", width_cells=2)
+    scene = jmpm.scenes.seed_column(dt=DT, t_end=8.0, output_interval=8.0, width_cells=2,
+                                    pressure_solver=jmpm.CG(tol=1e-12, maxiter=1, preconditioner="jacobi"))
     with pytest.raises(jmpm.SimulationError, match="CG"):
         jmpm.simulate(jmpm.Params(), scene)
 
@@ -138,8 +139,8 @@ def test_bad_parameters_are_refused():
 
 
 def test_failure_under_a_transformation_raises_at_run_time():
-    scene = jmpm.scenes.seed_column(dt=DT, t_end=8.0, output_interval=8.0, cg_maxiter=1, cg_tol=1e-12,
-                                    preconditioner="jacobi", width_cells=2)
+    scene = jmpm.scenes.seed_column(dt=DT, t_end=8.0, output_interval=8.0, width_cells=2,
+                                    pressure_solver=jmpm.CG(tol=1e-12, maxiter=1, preconditioner="jacobi"))
     with pytest.raises(jax.errors.JaxRuntimeError, match=r"SimulationError: simulation failed.*\(CG\) did not converge"):
         jax.jit(lambda E: jmpm.simulate(jmpm.Params(E=E), scene).settlement[-1])(jnp.asarray(4350.0)).block_until_ready()
 
@@ -156,7 +157,8 @@ def test_gravity_starts_in_geostatic_equilibrium():
 def test_multigrid_and_jacobi_preconditioners_give_the_same_answer():
     runs = []
     for pre in ("jacobi", "multigrid"):
-        scene = jmpm.scenes.seed_column(dt=DT, t_end=160.0, output_interval=40.0, width_cells=2, preconditioner=pre)
+        scene = jmpm.scenes.seed_column(dt=DT, t_end=160.0, output_interval=40.0, width_cells=2,
+                                        pressure_solver=jmpm.CG(preconditioner=pre))
         runs.append(jmpm.simulate(jmpm.Params(), scene))
     np.testing.assert_allclose(np.asarray(runs[1].settlement), np.asarray(runs[0].settlement), rtol=1e-5)
     np.testing.assert_allclose(np.asarray(runs[1].pore_pressure), np.asarray(runs[0].pore_pressure), atol=1e-4)
@@ -185,7 +187,7 @@ def test_float32_runs_on_every_solver_path_and_stays_float32(width, pre, water):
     """Direct (a column), Jacobi-CG, multigrid-CG and dry: float32 when asked for, close to float64,
     with no implicit dtype promotion anywhere in the solver (strict mode)."""
     scene = jmpm.scenes.terzaghi(cell_size=1.0, t_end=40.0, output_interval=20.0, width_cells=width,
-                                 preconditioner=pre, water=water)
+                                 pressure_solver=jmpm.CG(preconditioner=pre), water=water)
     with jax.numpy_dtype_promotion("strict"):
         r32 = jmpm.simulate(jmpm.Params(), scene, dtype="float32")
         r64 = jmpm.simulate(jmpm.Params(), scene)
@@ -220,7 +222,7 @@ def test_reverse_mode_memory_grows_by_a_state_per_step_not_by_its_intermediates(
 
 
 def test_reverse_mode_plans_give_the_same_gradient_and_keep_what_they_say():
-    """`SolverOptions.checkpoint`: "steps" keeps every step's state, "frames" a state per frame
+    """`jmpm.Checkpoint`: "steps" keeps every step's state, "frames" a state per frame
     plus one frame's steps (the gradient is the same); "auto" takes "steps" within its budget."""
     from jmpm.discretisation import discretize
     from jmpm.integrators.explicit import initial_state
@@ -231,7 +233,7 @@ def test_reverse_mode_plans_give_the_same_gradient_and_keep_what_they_say():
     state_bytes = sum(a.nbytes for a in jax.tree_util.tree_leaves(initial_state(jmpm.Params().resolve(base, jnp.float64), model)))
 
     def compiled(plan):
-        scene = base.replace(solver=dataclasses.replace(base.solver, checkpoint=plan))
+        scene = base.replace(adjoint=jmpm.Checkpoint(plan=plan))
 
         def loss(x):
             r = jmpm.simulate(jmpm.Params(k=jnp.exp(x[0]), E=jnp.exp(x[1])), scene, throw=False)
@@ -248,7 +250,7 @@ def test_reverse_mode_plans_give_the_same_gradient_and_keep_what_they_say():
     assert kept_frames < 0.5 * 1000 * state_bytes, (kept_frames, state_bytes)  # 40 frames + 25 steps
     state0 = initial_state(jmpm.Params().resolve(base, jnp.float64), model)
     assert checkpoint_plan(model, state0) == ("steps", pytest.approx(1000 * state_bytes / 2**20))
-    small = dataclasses.replace(model, solver=dataclasses.replace(base.solver, checkpoint_memory_mib=1.0))
+    small = dataclasses.replace(model, adjoint=jmpm.Checkpoint(memory_mib=1.0))
     assert checkpoint_plan(small, state0) == ("frames", pytest.approx(65 * state_bytes / 2**20))
     batch = dataclasses.replace(model, batch_members=1000)
     assert checkpoint_plan(batch, state0)[0] == "frames"  # 1000 members x 10 MiB > 1 GiB

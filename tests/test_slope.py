@@ -90,8 +90,8 @@ def slope_scene(h=0.5):
                       material=soil, gravity=True, water=False,
                       walls=jmpm.Walls(left="roller", right="roller", bottom="fixed", top="free"),
                       gauges=(jmpm.SettlementGauge(0.5 * (CREST + TOE), name="face"),),
-                      solver=jmpm.SolverOptions(damping=0.7, anti_locking="bbar"), t_end=8.0, output_interval=1.0,
-                      save_fields=True)
+                      integrator=jmpm.Explicit(damping=0.7), anti_locking="bbar", t_end=8.0, output_interval=1.0,
+                      output=jmpm.OutputOptions(save_fields=True))
 
 
 def reduced(F):

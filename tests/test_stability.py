@@ -27,7 +27,7 @@ def test_limit_is_inside_the_measured_one_and_not_far_below_it(water, nu, Kf, k,
     # limit is about 0.6 of a clay's with the same stiffness (`jmpm.integrators.table.PERMEABLE_COEF`)
     scene = jmpm.scenes.terzaghi(width_cells=2, water=water, material=jmpm.Material(nu=nu, Kf=Kf, k=k, E=E),
                                  dt=0.001, t_end=1.0, output_interval=1.0)
-    assert _survives(scene, jmpm.SolverOptions().safety)  # dt = "auto" and stable_dt are stable
+    assert _survives(scene, jmpm.Explicit().safety)  # dt = "auto" and stable_dt are stable
     assert not _survives(scene, 1.6)  # and the limit is not a gross underestimate
 
 

@@ -36,10 +36,10 @@ if _os.environ.get("JMPM_X64", "1") != "0":  # the documented opt-out (module do
 from jmpm.analysis import analytic
 from jmpm.discretisation import Params, discretize
 from jmpm.integrators.explicit import Status
+from jmpm.integrators.table import Explicit, Implicit
 from jmpm.laws.cam_clay import CamClay
 from jmpm.laws.mohr_coulomb import MohrCoulomb
 from jmpm.problem import scenes
-from jmpm.integrators.table import Explicit, Implicit
 from jmpm.problem.options import CG, GMRES, Checkpoint, Direct, Graded, Multigrid, Newton, OutputOptions, Uniform
 from jmpm.problem.scene import (
     ConfigError,

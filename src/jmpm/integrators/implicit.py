@@ -65,8 +65,6 @@ with the differentiable residual (zero in value) carries dx*/dtheta = -J*^{-1} d
 from __future__ import annotations
 
 import dataclasses
-import math
-from dataclasses import dataclass
 from functools import lru_cache
 
 import jax

@@ -331,5 +331,5 @@ class OutputOptions:
                  f"OutputOptions.save_fields must be True or False, got {self.save_fields!r}")
 
 
-__all__ = ["component_field", "check_parts", "Direct", "GMRES", "Newton", "Uniform", "Graded", "Multigrid", "CG", "Checkpoint", "OutputOptions",
-           "ConfigError"]
+__all__ = ["component_field", "check_parts", "Direct", "GMRES", "Newton", "Uniform", "Graded", "Multigrid", "CG",
+           "Checkpoint", "OutputOptions", "ConfigError", "AUTO_MULTIGRID_CELLS", "SHAPE_FUNCTIONS", "ANTI_LOCKING"]
