@@ -30,7 +30,8 @@ def FAST(n):
 KEYS = ("grid", "shape", "cell_size", "origin", "bodies", "rectangle", "polygon", "material", "E", "nu", "rho", "k",
         "porosity", "Kf", "rho_w", "walls", "drainage", "loads", "load", "step", "ramp", "table", "gauges", "gauge",
         "sensors", "dt", "t_end", "output_interval", "points_per_cell", "gravity", "water", "g", "beta", "gamma",
-        "flip", "cg_tol", "cg_maxiter", "preconditioner", "save_fields", "name", "scene", "x0", "x1", "q", "times",
+        "flip", "integrator", "pressure_solver", "tol", "maxiter", "preconditioner", "save_fields", "name", "scene",
+        "x0", "x1", "q", "times",
         "values", "t_ramp", "TOML", "key")
 
 
@@ -80,11 +81,19 @@ def scenes_kwargs(draw):
     kw["t_end"] = draw(maybe(st.integers(1, 5).map(lambda n: n * interval)))
     for name, good in (("dt", st.one_of(st.just("auto"), st.just(interval / 20), st.floats(1e-4, 0.1))),
                        ("points_per_cell", st.integers(0, 9)),
-                       ("gravity", st.booleans()), ("water", st.booleans()), ("flip", st.floats(0, 1)),
-                       ("preconditioner", st.sampled_from(["auto", "jacobi", "multigrid", "lu"])),
-                       ("cg_maxiter", st.one_of(st.none(), st.integers(-2, 100)))):
+                       ("gravity", st.booleans()), ("water", st.booleans())):
         if draw(st.booleans()):
             kw[name] = draw(maybe(good))
+    components = (("integrator", jmpm.Explicit, (("flip", st.floats(0, 1)),)),
+                  ("pressure_solver", jmpm.CG, (("preconditioner", st.sampled_from(["auto", "jacobi", "multigrid", "lu"])),
+                                                ("maxiter", st.one_of(st.none(), st.integers(-2, 100))))))
+    for name, kind, fields in components:  # each component checks its own fields
+        if draw(st.booleans()):
+            try:
+                kw[name] = kind(**{f: draw(maybe(good)) for f, good in fields if draw(st.booleans())})
+            except ConfigError as e:
+                assert _names_a_key(e), e
+                kw[name] = draw(maybe(st.just(kind.kind)))
     if draw(st.booleans()):
         vals = {n: draw(maybe(st.floats(-1, 1e4))) for n in draw(st.sets(st.sampled_from(
             ["E", "nu", "rho", "k", "porosity", "Kf", "rho_w"]), max_size=3))}

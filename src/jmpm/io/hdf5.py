@@ -404,7 +404,7 @@ def export_vtk(path, folder) -> list:
 
     run = load(path)
     if not run["fields"]:
-        raise ConfigError(f"{path} has no field frames: run with --fields (scene.save_fields = true)")
+        raise ConfigError(f"{path} has no field frames: run with --fields ([output] save_fields = true)")
     scene = run["scene"]
     spec = grid_spec(scene)
     prepare_folder(folder, "export to")

@@ -1,6 +1,6 @@
 """The one vocabulary of input checks: `ConfigError` and the validators every value type uses.
 
-A check names the field it refuses (``grid.cell_size``, ``solver.cg_tol``, ``params.k``) and says
+A check names the field it refuses (``grid.cell_size``, ``CG.tol``, ``params.k``) and says
 what it expected, so that a scene file, the command line and the Python API report the same
 thing.
 """

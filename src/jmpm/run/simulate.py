@@ -109,7 +109,7 @@ class Result:
             per metre out of plane, compression positive], of the modelled part (a half model gives
             half): the mean over the output interval before each frame.
         footing_settlement: (n_frames, n_footings) settlement of each footing [m, positive downward].
-        fields: dict of per-frame particle fields when `scene.save_fields` (positions "x" [m],
+        fields: dict of per-frame particle fields when `scene.output.save_fields` (positions "x" [m],
             displacement "u" [m], pressure "p" [kPa], effective stress "sigma" (xx, yy, xy, zz)
             [kPa], volume "vol" [m2], deformation gradient "F"; with an elasto-plastic law also
             "plastic_strain" (xx, yy, xy, zz) and "eq_plastic_strain" [-]; with Cam-Clay "pc", the
