@@ -1,2 +1,3 @@
 """Time integrators: the explicit Newmark step with implicit pressure (`explicit`), the implicit
-Newton step (`implicit`), and the table that picks one and bounds its time step (`table`)."""
+Newton step (`implicit`), and the integrator values a scene takes, `jmpm.Explicit` and
+`jmpm.Implicit`, with the stability table that bounds the explicit step (`table`)."""

@@ -101,8 +101,7 @@ class Explicit:
     """The paper's scheme: explicit effective stress evaluated at the Newmark predictor
     displacement, implicit pore pressure (a Schur system solved by the scene's `pressure_solver`),
     Newmark-beta on the grid (`jmpm.integrators.explicit.explicit_step`).  Its step is bound by the
-    measured stability limit (`critical_dt_for`, measured for the paper's beta = 0.3025,
-    gamma = 0.6).
+    stability limit `critical_dt_for` (bisected with the paper's beta = 0.3025, gamma = 0.6).
 
     The settings that only this scheme reads are its fields, so that one value says how a step is
     taken: the damping and the loop unrolling do not exist for the implicit step.
