@@ -79,14 +79,14 @@ def column(integrator, t_end=None, damping=0.15):
     0.2 s and held (explicit, with local `damping`: nearly at rest by t_end), or in quasi-static steps."""
     h = 0.25
     explicit = integrator == "explicit"
-    solver = jmpm.SolverOptions(integrator=integrator, damping=damping if explicit else 0.0)
+    scheme = jmpm.Explicit(damping=damping) if explicit else jmpm.Implicit()
     t_end = t_end or (0.8 if explicit else 0.4)
     return jmpm.Scene(grid=jmpm.Grid(cell_size=h, shape=(round(W / h), round(H / h) + 1)),
                       bodies=(jmpm.Rectangle(0.0, 0.0, W, H),), material=jmpm.Material(E=1.0e4, nu=0.3, rho=1.8),
                       water=False, walls=jmpm.Walls(left="roller", right="roller", bottom="free", top="free"),
                       loads=(jmpm.SurfaceLoad(0.0, W, jmpm.Ramp(Q, 0.2)),),
                       gauges=(jmpm.SettlementGauge(0.0, W, name="top"),),
-                      boundary=(SpringBase(K_S, 0.0, W),), solver=solver, t_end=t_end,
+                      boundary=(SpringBase(K_S, 0.0, W),), integrator=scheme, t_end=t_end,
                       output_interval=0.1 if explicit else 0.2, **({} if explicit else {"dt": 0.1}))
 
 
@@ -114,7 +114,7 @@ def test_spring_base_is_saved_and_resumed(integrator, tmp_path):
     """A run interrupted after its first chunk and resumed from the file's checkpoint (the spring's
     state among the saved leaves) writes the same frames as one uninterrupted run; `jmpm.io.save` keeps
     `Result.boundary` too."""
-    scene, params = column(integrator), jmpm.Params()
+    scene, params = column(integrator, t_end=None if integrator == "explicit" else 0.6), jmpm.Params()
     whole = jmpm.simulate(params, scene)
 
     path = tmp_path / "run.h5"

@@ -37,10 +37,11 @@ from jmpm.analysis import analytic
 from jmpm.boundary.base import Boundary
 from jmpm.discretisation import Params, discretize
 from jmpm.integrators.explicit import Status
+from jmpm.integrators.table import Explicit, Implicit
 from jmpm.laws.cam_clay import CamClay
 from jmpm.laws.mohr_coulomb import MohrCoulomb
 from jmpm.problem import scenes
-from jmpm.problem.options import OutputOptions, SolverOptions
+from jmpm.problem.options import CG, GMRES, Checkpoint, Direct, Graded, Multigrid, Newton, OutputOptions, Uniform
 from jmpm.problem.scene import (
     ConfigError,
     Drainage,
@@ -128,7 +129,16 @@ __all__ = [
     "validate_run",
     "compile_run",
     "CompiledRun",
-    "SolverOptions",
+    "Explicit",
+    "Implicit",
+    "Newton",
+    "Direct",
+    "GMRES",
+    "Uniform",
+    "Graded",
+    "CG",
+    "Multigrid",
+    "Checkpoint",
     "OutputOptions",
     "Status",
     "raise_on_status",

@@ -81,7 +81,7 @@ class Footings(Boundary):
     cell_reach = 2  # ... and its pressure forces, from the cells around the driven node
 
     def discretise(self, scene, spec) -> Footings:
-        implicit = scene.solver.integrator == "implicit"
+        implicit = scene.integrator.implicit
         return Footings(**footing_arrays(scene, spec),
                         unknowns=bool(implicit and any(ft.force_controlled for ft in scene.footings)))
 

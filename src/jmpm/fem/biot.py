@@ -56,7 +56,7 @@ class FEMResult:
 
     times: (n_frames,) [s], the first at t = 0; settlements: (n_frames, n_gauges) [m, down positive];
     pore_pressure: (n_frames, n_sensors) [kPa]; fields: per-frame nodal fields when
-    `scene.save_fields` ("u": (n_frames, n_u_nodes, 2) [m] at the Q2 nodes "x_u", "p":
+    `scene.output.save_fields` ("u": (n_frames, n_u_nodes, 2) [m] at the Q2 nodes "x_u", "p":
     (n_frames, n_p_nodes) [kPa] at the mesh vertices "x_p"); wall_time [s]; mesh and time-step info.
     """
 
@@ -138,7 +138,7 @@ def simulate(params, scene: Scene, *, refine: int = 1, dt: float | None = None, 
     P_sensor = bp.probes(scene.sensor_positions.T) if scene.sensors else sp.csr_matrix((0, bp.N))
     out_s, out_p, out_u, out_pf = _march(scene, ops, free, steps, scheme, gauge_ops, P_sensor, bu.N, bp.N)
     fields = {}
-    if scene.save_fields:
+    if scene.output.save_fields:
         U = np.asarray(out_u)
         fields = dict(
             x_u=bu.doflocs[:, bu.nodal_dofs[0]].T,
@@ -248,7 +248,7 @@ def _march(scene: Scene, ops, free, steps, scheme, gauge_ops, P_sensor, n_u: int
     """Step the u-p system through the step end times `steps`: per step
     [K, -C; -C^T, -(S + dt_eff H)] [u; p]^{n+1} = [F^{n+1}; C^T u_hist + S p_hist] with the BDF2 (or
     Euler) history terms; the factors are kept while dt_eff does not change.  Returns the gauge
-    settlements, sensor pressures and (with scene.save_fields) the u and p fields at each frame,
+    settlements, sensor pressures and (with scene.output.save_fields) the u and p fields at each frame,
     the frame at t = 0 first."""
     frames = scene.frame_times[1:]
     u = np.zeros(n_u)
@@ -291,7 +291,7 @@ def _march(scene: Scene, ops, free, steps, scheme, gauge_ops, P_sensor, n_u: int
         if k_frame < len(frames) and abs(t - frames[k_frame]) < 1e-9:
             out_s.append([-(op @ u) for op in gauge_ops])
             out_p.append(P_sensor @ p)
-            if scene.save_fields:
+            if scene.output.save_fields:
                 out_u.append(u.copy())
                 out_pf.append(p.copy())
             k_frame += 1

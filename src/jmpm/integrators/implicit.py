@@ -16,9 +16,9 @@ scene's law (`jmpm.constitutive`) on the mid-step gradient of du with the Jauman
 the explicit step, and the configuration of the step's start (updated Lagrangian: the grid,
 volumes and G are those of t^n).  For linear elasticity the Jacobian is the symmetric
 quasi-definite ``[[K, -G], [-G^T, -(S + dt T)]]``.  There is no stability limit: dt is chosen for
-accuracy (`ImplicitQuasiStatic.auto_dt_for`).
+accuracy (`jmpm.Implicit.auto_dt_for`).
 
-With ``solver.implicit_dynamics = "newmark"`` (`ImplicitNewmark`) the momentum balance keeps the
+With ``jmpm.Implicit(dynamics="newmark")`` the momentum balance keeps the
 inertia of the skeleton, implicit Newmark on the grid with the scene's beta and gamma:
 
     R_u = M_I a^{n+1}(du) + (the quasi-static R_u),
@@ -68,17 +68,14 @@ with the differentiable residual (zero in value) carries dx*/dtheta = -J*^{-1} d
 from __future__ import annotations
 
 import dataclasses
-import math
-from dataclasses import dataclass
 from functools import lru_cache
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jmpm.boundary.base import contributions
-from jmpm.boundary.footing import table_kinks
 from jmpm.discretisation import Model, Params, per_particle
+from jmpm.integrators.table import Implicit
 from jmpm.kernels.fusion import small_sum
 from jmpm.kernels.shape import support
 from jmpm.kernels.transfer import (
@@ -91,8 +88,8 @@ from jmpm.kernels.transfer import (
     scatter_to_nodes,
 )
 from jmpm.laws import kinematics as mat
-from jmpm.laws.base import update_particles
-from jmpm.problem.options import LINEAR_SOLVERS  # noqa: F401  (re-exported: the solver names)
+from jmpm.laws.base import LinearElastic, MixedLaw, update_particles
+from jmpm.problem.options import GMRES, Direct
 from jmpm.solvers.pressure import apply_G, apply_GT, apply_laplacian
 
 # The lagged Newton matrix is rebuilt when an iteration reduces the residual by less than this factor:
@@ -100,120 +97,10 @@ from jmpm.solvers.pressure import apply_G, apply_GT, apply_laplacian
 # where a lagged matrix also contracts less (0.3-0.4 per iteration measured on strip_footing: a few
 # slow modes, while the first iteration gains 40x)
 CONTRACTION = {"dense": 0.03, "sparse": 0.6}
-# Newton-Krylov (newton_linear = "gmres"): each step is solved to a relative tolerance of about the
+# Newton-Krylov (`jmpm.GMRES`): each step is solved to a relative tolerance of about the
 # residual itself, so an iteration contracts quadratically while the preconditioner (the lagged matrix)
 # lets GMRES converge within its iterations; it is rebuilt when an iteration contracts by less than this
 KRYLOV_CONTRACTION = 0.25
-
-
-@dataclass(frozen=True)
-class ImplicitQuasiStatic:
-    """Quasi-static implicit u-p steps (module docstring): no stability limit.
-
-    newton_tol: relative residual at which Newton stops (each block against the magnitude of its
-    terms); newton_maxiter: iteration cap (then the NEWTON_NOT_CONVERGED bit); linear_solver:
-    "dense", "sparse" or "auto" (dense up to `dense_max` unknowns); steps_per_consolidation_time:
-    what dt = "auto" takes (`auto_dt_for`); newton_linear: "direct" (chord steps with the lagged
-    matrix), "gmres" (Newton-Krylov, `krylov_step`, at most `gmres_restart` iterations a step) or
-    "auto" (`newton_linear_for`)."""
-
-    newton_tol: float = 1e-8
-    newton_maxiter: int = 30
-    linear_solver: str = "auto"
-    dense_max: int = 250
-    steps_per_consolidation_time: float = 200.0
-    newton_linear: str = "auto"
-    gmres_restart: int = 20
-
-    implicit = True
-    dynamic = False  # inertia dropped (`ImplicitNewmark` keeps it)
-
-    def step(self, params, model, state):
-        return implicit_step(self, params, model, state)
-
-    def critical_dt(self, *args, **kwargs) -> float:
-        return math.inf
-
-    def auto_dt_for(self, scene) -> tuple[float, int, float]:
-        """(dt, steps per output interval, t_c) for dt = "auto": t_c = H^2 / c_v, H the height of the
-        bodies and c_v = k M / gamma_w the largest consolidation coefficient of the scene's
-        materials (M the constrained modulus); dt the largest step <= t_c /
-        `steps_per_consolidation_time` that divides the output interval (at most the interval).
-        A dry scene takes one step per output interval (quasi-static; `ImplicitNewmark` resolves its
-        first mode)."""
-        interval = scene.output_interval
-        ys = np.concatenate([np.asarray(b.vertices if hasattr(b, "vertices") else
-                                        [(b.x0, b.y0), (b.x1, b.y1)])[:, 1] for b in scene.bodies])
-        height = float(np.ptp(ys)) or scene.grid.cell_size
-        cv = max(m.k * m.constrained_modulus / (m.rho_w * scene.g) for m in scene.materials)
-        t_c = height**2 / cv if cv > 0 and scene.water else math.inf
-        target = t_c / self.steps_per_consolidation_time
-        target = min(target, self._dynamic_dt(scene, height))
-        n = max(1, math.ceil(interval / target - 1e-9)) if math.isfinite(target) else 1
-        return interval / n, n, t_c
-
-    def _dynamic_dt(self, scene, height) -> float:
-        return math.inf
-
-    def step_schedule(self, scene) -> np.ndarray | None:
-        """The graded steps of `SolverOptions.dt_growth` > 1: (n_intervals, S) step sizes [s], each
-        output interval's steps then zeros (steps that do nothing), S the most any interval takes; None
-        for uniform steps.  After t = 0 and after every kink of a surface load's history (or of a footing's rate) the step
-        restarts at dt_first = h^2 / (10 c_v) (a tenth of the time water takes to drain one cell; at
-        most dt_max) and grows by the factor `dt_growth` per step up to dt_max (the uniform step:
-        `scene.time_step`); steps end on the output times and the kinks.  A step grows from the
-        one before it, so neighbouring steps differ by at most 1.5 x growth (variable-step BDF2 is
-        zero-stable below 2.4)."""
-        growth = scene.solver.dt_growth
-        if growth <= 1.0:
-            return None
-        dt_max = float(scene.time_step)
-        cv = max(m.k * m.constrained_modulus / (m.rho_w * scene.g) for m in scene.materials) if scene.water else 0.0
-        dt_first = min(scene.grid.cell_size**2 / (10 * cv), dt_max) if cv > 0 else dt_max
-        interval, n_int = scene.output_interval, scene.n_intervals
-        kinks = set()
-        for ld in scene.loads:
-            kinks.update(table_kinks(ld.q.table()))
-        for c in contributions(scene):  # (a footing's rate table, a contribution's own history)
-            kinks.update(float(t) for t in c.kinks(scene))
-        ends = sorted(set(np.round(interval * np.arange(1, n_int + 1), 12)) | {k for k in kinks if 0 < k < n_int * interval})
-        steps = [[] for _ in range(n_int)]
-        t, dt, k_end = 0.0, dt_first, 0
-        tol = 1e-9 * interval
-        while k_end < len(ends):
-            end = ends[k_end]
-            step = end - t if end - t <= 1.5 * dt + tol else dt
-            t_new = end if step == end - t else t + step
-            steps[min(int((t_new - tol) // interval), n_int - 1)].append(t_new - t)
-            if t_new == end:
-                k_end += 1
-                restart = any(abs(end - kink) <= tol for kink in kinks)
-            else:
-                restart = False
-            dt = dt_first if restart else min(growth * (t_new - t), dt_max)
-            t = t_new
-        width = max(len(s) for s in steps)
-        return np.array([s + [0.0] * (width - len(s)) for s in steps])
-
-
-@dataclass(frozen=True)
-class ImplicitNewmark(ImplicitQuasiStatic):
-    """Implicit u-p steps with the skeleton's inertia: implicit Newmark (module docstring), for dynamic
-    problems with steps beyond the explicit stability limit.  dt = "auto" also resolves the first
-    vertical mode of the bodies' height H in the drained skeleton, T_1 = 4 H / sqrt(M / rho), with
-    `STEPS_PER_PERIOD` steps."""
-
-    beta: float = 0.3025
-    gamma: float = 0.6
-
-    dynamic = True
-
-    def _dynamic_dt(self, scene, height) -> float:
-        c = max(math.sqrt(m.constrained_modulus / m.rho) for m in scene.materials)
-        return 4 * height / c / STEPS_PER_PERIOD
-
-
-STEPS_PER_PERIOD = 40  # implicit Newmark's dt = "auto": steps per period of the first vertical mode
 
 
 # ----------------------------------------------------------------------------------------------
@@ -227,7 +114,7 @@ def initial_newton(model, dtype) -> dict:
     spec = model.spec
     seeds, _, _ = model_pattern(model)
     n = seeds.shape[1]
-    kind = _solver_kind(model.integrator, n)
+    kind = _solver_kind(model.integrator, model.law, n)
     out = {"vals": jnp.zeros(seeds.shape, dtype)} if kind == "sparse" else {
         "lu": jnp.zeros((n, n), dtype), "perm": jnp.arange(n, dtype=jnp.int32)}
     n_structure = 4 * spec.n_nodes + (spec.n_cells if _has_pressure(model) else 0)
@@ -240,25 +127,22 @@ def initial_newton(model, dtype) -> dict:
                 structure=jnp.zeros((n_structure,), jnp.bool_), dt_prev=jnp.zeros((), dtype))
 
 
-def newton_linear_for(integrator, law) -> str:
-    """How the Newton steps are solved: the integrator's `newton_linear`; "auto": "direct" where every
-    material is linear elastic (the lagged matrix is then nearly exact and its solves are the cheaper,
-    strip_footing at 0.25 m cells: 5.5 s against 6.8 s), "gmres" for any other law (a plastic mechanism's
-    lagged matrix contracts little: c-phi Prandtl at h = B/10 in 32 steps, 4.4 Newton iterations a step
-    against 11.3, 50 s against 86 s)."""
-    from jmpm.laws.base import LinearElastic, MixedLaw
-
-    if integrator.newton_linear != "auto":
-        return integrator.newton_linear
+def newton_linear_for(integrator, law):
+    """The linear solver of the Newton steps (a `jmpm.Direct` or `jmpm.GMRES`): the integrator's
+    `Newton.linear`; "auto": `Direct()` where every material is linear elastic (the lagged matrix is
+    then nearly exact and its solves are the cheaper), `GMRES()` for any other law (a plastic
+    mechanism's lagged matrix contracts little: c-phi Prandtl at h = B/10 takes less than half the
+    Newton iterations with GMRES)."""
     laws = law.laws if isinstance(law, MixedLaw) else (law,)
-    return "direct" if all(isinstance(m, LinearElastic) for m in laws) else "gmres"
+    return integrator.newton.linear_for(all(isinstance(m, LinearElastic) for m in laws))
 
 
-def _solver_kind(integrator, n_unknowns: int) -> str:
-    kind = integrator.linear_solver
-    if kind == "auto":
-        kind = "dense" if n_unknowns <= integrator.dense_max else "sparse"
-    return kind
+def _solver_kind(integrator, law, n_unknowns: int) -> str:
+    """"dense" or "sparse": how the lagged Newton matrix of `n_unknowns` is factorised (the `Direct`
+    solver's, or the one of the `GMRES` preconditioner)."""
+    linear = newton_linear_for(integrator, law)
+    direct = linear if isinstance(linear, Direct) else linear.preconditioner
+    return direct.kind_for(n_unknowns)
 
 
 def node_reach(shape_functions: str, anti_locking: str, extra: int = 0) -> int:
@@ -290,7 +174,7 @@ def model_pattern(model):
     extra = max((c.node_reach for c in model.boundary), default=0)
     cell_reach = max((c.cell_reach for c in model.boundary), default=1)
     return jacobian_pattern(model.spec.nx, model.spec.ny,
-                            node_reach(model.solver.shape_functions, model.solver.anti_locking, extra),
+                            node_reach(model.shape_functions, model.anti_locking, extra),
                             _has_pressure(model), cell_reach)
 
 
@@ -527,7 +411,7 @@ def _setup(params: Params, model: Model, state):
     spec = model.spec
     dt, t_next = step_time(model, state)
     x_p = model.x0_p + state.u_p
-    sup = support(model.solver.shape_functions, spec, x_p, state.F_p, model.vol0_p, state.vol_p)
+    sup = support(model.shape_functions, spec, x_p, state.F_p, model.vol0_p, state.vol_p)
     pp = per_particle(params, model)
     m_true, mv_I, floor_I = mass_and_momentum(spec, sup, pp.rho * model.vol0_p, state.v_p)
     # nodes over little material (`thin_nodes`): held, or moving with their neighbours
@@ -574,9 +458,9 @@ def _bdf2_weights(model, state, dt):
     """(w_flow, w_prev) of the continuity ``zeta^{n+1} - w_prev zeta^n + w_flow dt T p = 0``: variable-step
     BDF2 with omega = dt / dt_prev, w_flow = (1 + omega) / (1 + 2 omega), w_prev = omega^2 / (1 + 2 omega)
     (2/3 and 1/3 for uniform steps); backward Euler (1, 0) on the first step and with
-    implicit_scheme = "euler"."""
+    `Implicit.scheme` = "euler"."""
     one, zero = jnp.ones((), dt.dtype), jnp.zeros((), dt.dtype)
-    if model.solver.implicit_scheme != "bdf2":
+    if model.integrator.scheme != "bdf2":
         return one, zero
     dt_prev = state.newton["dt_prev"]
     first = dt_prev <= 0
@@ -588,7 +472,7 @@ def _bdf2_weights(model, state, dt):
 def pressure_jump_faces(spec, solved_E):
     """The faces between two solved cells, weight 1 (no sinks): with them `apply_laplacian` is minus
     the sum of the pressure jumps over a cell's faces.  The continuity of the implicit step adds
-    ``c_j sum_faces (dp_E - dp_F)``, c_j = `SolverOptions.pressure_jump` h^2 / M (M the softest
+    ``c_j sum_faces (dp_E - dp_F)``, c_j = `Implicit.pressure_jump` h^2 / M (M the softest
     material's drained constrained modulus; `Model.jump_coefficient`; with Newmark over
     1 + rho h^2 / (beta M dt^2), `jmpm.discretisation._jump_coefficients`): zero on a smooth field to
     O(h^2), it lifts the Q1-P0 checkerboard mode (its Schur eigenvalue ~ 0 without it, ~ 8 c_j with
@@ -678,7 +562,7 @@ def _residual(params, model, state, setup, x):
     du = x[:n2].reshape(spec.n_nodes, 2)
     n_main = _n_main(model)
     grad = interpolate_gradient(spec, sup, du)
-    bbar = model.solver.anti_locking == "bbar"
+    bbar = model.anti_locking == "bbar"
     if bbar:  # B-bar as in the explicit step: the strain, the points' kinematics and, transposed, the forces
         grad = cell_averaged_volumetric(spec, sup, setup["vol0_p"], grad)
     grad_mid = mat.midpoint_gradient(grad)
@@ -818,7 +702,7 @@ def _rel_residual(model, R, scales):
 
 
 @jax.named_call
-def implicit_step(integrator: ImplicitQuasiStatic, params: Params, model: Model, state):
+def implicit_step(integrator: Implicit, params: Params, model: Model, state):
     """Advance one implicit step (module docstring); with graded steps (`Model.graded`) an empty
     one (dt = 0, after an output interval's last step) only counts itself.
 
@@ -831,16 +715,16 @@ def implicit_step(integrator: ImplicitQuasiStatic, params: Params, model: Model,
                         lambda s: dataclasses.replace(s, step=s.step + 1), state)
 
 
-def _advance(integrator: ImplicitQuasiStatic, params: Params, model: Model, state):
+def _advance(integrator: Implicit, params: Params, model: Model, state):
     from jmpm.integrators.explicit import LEFT_GRID, NAN, NEGATIVE_VOLUME, NEWTON_NOT_CONVERGED, State
 
     spec = model.spec
     sg = jax.lax.stop_gradient
     has_p = _has_pressure(model)
-    kind = _solver_kind(integrator, _n_main(model))
+    kind = _solver_kind(integrator, model.law, _n_main(model))
     seeds, cols, valid = model_pattern(model)
     dtype = state.u_p.dtype
-    tol = max(integrator.newton_tol, 100 * float(jnp.finfo(dtype).eps))
+    tol = max(integrator.newton.tol, 100 * float(jnp.finfo(dtype).eps))
 
     setup = _setup(params, model, state)
     dt = setup["dt"]
@@ -850,7 +734,7 @@ def _advance(integrator: ImplicitQuasiStatic, params: Params, model: Model, stat
     structure = sg(_structure(spec, setup))
     newton_linear = newton_linear_for(integrator, model.law)
 
-    def newton(params, state, setup, keep, structure):
+    def newton(model, params, state, setup, keep, structure):
         """Newton on (du, p) from the last step's increments (values only)."""
 
         def res(x):
@@ -884,7 +768,7 @@ def _advance(integrator: ImplicitQuasiStatic, params: Params, model: Model, stat
         x0 = _unknowns_guess(model, state, setup) * keep
         # (BDF2's second step has other weights than the first step's Euler)
         # (and a matrix built for other free nodes or solved cells: a row there would be wrong)
-        stale = ((state.step <= (1 if model.solver.implicit_scheme == "bdf2" else 0)) | ~state.newton["ready"]
+        stale = ((state.step <= (1 if model.integrator.scheme == "bdf2" else 0)) | ~state.newton["ready"]
                  | jnp.any(state.newton["structure"] != structure))
         kept = {k: v for k, v in state.newton.items() if k not in ("ready", "du", "extra", "structure", "dt_prev")}
 
@@ -906,22 +790,22 @@ def _advance(integrator: ImplicitQuasiStatic, params: Params, model: Model, stat
             return (x - (0.5 ** i.astype(dtype)) * dx) * keep, R, rel, m
 
         def cond(c):
-            return ~finished(c[2]) & (c[5] < integrator.newton_maxiter)
+            return ~finished(c[2]) & (c[5] < integrator.newton.maxiter)
 
         # one residual and one Jacobian in the program: each iteration rebuilds the matrix if asked for
         # (the first of a step with a stale one; an iteration that did not contract by `CONTRACTION`),
         # takes the Newton step, damped by the line search where it would raise the residual, and
         # checks the new iterate
         def newton_step(x, R, rel, fac):
-            if newton_linear == "direct":  # a chord step with the lagged matrix
+            if isinstance(newton_linear, Direct):  # a chord step with the lagged matrix
                 return solve_newton(fac, cols, R) * keep
             # Newton-Krylov: the exact Jacobian's products, forcing term ~ the residual (quadratic)
             _, linear = jax.linearize(lambda y: res(y)[0], x)
             rtol = jnp.clip(rel, 10 * tol, 0.1)
             return krylov_step(linear, lambda r: solve_newton(fac, cols, r), R, keep, _block_slices(model), rtol,
-                               integrator.gmres_restart) * keep
+                               newton_linear.restart) * keep
 
-        contraction = KRYLOV_CONTRACTION if newton_linear == "gmres" else CONTRACTION[kind]
+        contraction = KRYLOV_CONTRACTION if isinstance(newton_linear, GMRES) else CONTRACTION[kind]
 
         def body(c):
             x, R, rel, merit, rel_prev, k, fac, built = c
@@ -943,15 +827,16 @@ def _advance(integrator: ImplicitQuasiStatic, params: Params, model: Model, stat
     # (jvp, and its transpose in reverse mode), solved by refinement preconditioned with the Newton
     # matrix.  A custom JVP: a plain forward run does the Newton work only.
     # (everything it uses is an argument: a custom_jvp function must not close over traced values)
+    # (the model too: its arrays are values of the run's trace)
     @jax.custom_jvp
-    def solution(params, state, setup, keep, structure):
-        x_star, info = newton(params, state, setup, keep, structure)
+    def solution(model, params, state, setup, keep, structure):
+        x_star, info = newton(model, params, state, setup, keep, structure)
         return x_star, info
 
     @solution.defjvp
     def _solution_jvp(primals, tangents):
-        params, state, setup, keep, structure = primals
-        x_star, info = newton(params, state, setup, keep, structure)
+        model, params, state, setup, keep, structure = primals
+        x_star, info = newton(model, params, state, setup, keep, structure)
         fac = info[0]
         refine_tol = max(1e-12, 10 * float(jnp.finfo(dtype).eps))
 
@@ -959,7 +844,7 @@ def _advance(integrator: ImplicitQuasiStatic, params: Params, model: Model, stat
             return _residual(p, model, st, se, x)[0]
 
         _, J_star = jax.linearize(lambda y: R_at(params, state, setup, y), x_star)
-        _, dR = jax.jvp(lambda p, st, se: R_at(p, st, se, x_star), primals[:3], tangents[:3])
+        _, dR = jax.jvp(lambda p, st, se: R_at(p, st, se, x_star), primals[1:4], tangents[1:4])
 
         def solve(mv, r):
             return refined_solve(mv, lambda q: solve_newton(fac, cols, q), r, refine_tol, 20)
@@ -971,7 +856,7 @@ def _advance(integrator: ImplicitQuasiStatic, params: Params, model: Model, stat
         zero_info = jax.tree_util.tree_map(_zero_tangent, info)
         return (x_star, info), (dx, zero_info)
 
-    x, (fac, ready, rel, iterations, converged) = solution(params, state, setup, keep, structure)
+    x, (fac, ready, rel, iterations, converged) = solution(model, params, state, setup, keep, structure)
     fac, ready, rel = sg(fac), sg(ready), sg(rel)
     _, _, aux = _residual(params, model, state, setup, x)
 
@@ -997,7 +882,7 @@ def _advance(integrator: ImplicitQuasiStatic, params: Params, model: Model, stat
         v_new = setup["v_I"] + dt * ((1 - integrator.gamma) * setup["a_n"] + integrator.gamma * a_I)
         v_pic = interpolate(spec, sup, v_new)
         v_old = interpolate(spec, sup, setup["v_I"])
-        v_p = v_pic + model.solver.flip * (state.v_p - v_old)
+        v_p = v_pic + integrator.flip * (state.v_p - v_old)
     else:
         a_I, v_p = jnp.zeros_like(state.a_I), du_p / dt
 
@@ -1035,5 +920,4 @@ def _advance(integrator: ImplicitQuasiStatic, params: Params, model: Model, stat
     )
 
 
-__all__ = ["ImplicitQuasiStatic", "ImplicitNewmark", "implicit_step", "krylov_step", "newton_linear_for", "jacobian_pattern",
-           "model_pattern", "node_reach", "LINEAR_SOLVERS"]
+__all__ = ["implicit_step", "krylov_step", "newton_linear_for", "jacobian_pattern", "model_pattern", "node_reach"]

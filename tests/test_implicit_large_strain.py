@@ -1,0 +1,56 @@
+"""The implicit mode at large strain, with one, two and three material points per cell: a
+consolidating column under a ramp or a step load to 5, 12 and 20% final strain runs to the end and
+follows the large-strain reference (`jmpm.analysis.analytic.LargeStrainConsolidation`, computed
+independently by finite volumes in the Lagrangian coordinate).
+
+The consolidation coefficient c_v = k M / gamma_w is held at one value (k scales with 1 / M), so
+every strain shares the time scale, the step and the compiled program; the strain is set by E
+through `jmpm.Params`.
+"""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+import jmpm
+from jmpm.analysis.analytic import LargeStrainConsolidation
+
+HEIGHT, CELL, LOAD, NU = 5.0, 0.5, 50.0, 0.3
+CV = 0.05  # consolidation coefficient [m2/s]
+T = HEIGHT**2 / CV  # consolidation time scale [s]
+
+
+def _material_for(strain):
+    """E [kPa] and k [m/s] of the column whose final (engineering) strain 1 - exp(-q/M) is `strain`."""
+    M = LOAD / -np.log1p(-strain)
+    E = M * (1 + NU) * (1 - 2 * NU) / (1 - NU)
+    return E, CV * 9.81 / M
+
+
+def _column(points_per_cell, load):
+    make = jmpm.scenes.seed_column if load == "ramp" else jmpm.scenes.terzaghi
+    sc = make(cell_size=CELL, points_per_cell=points_per_cell, t_end=1.5 * T, output_interval=1.5 * T / 15,
+              height=HEIGHT, dt=T / 200)
+    if load == "ramp":
+        sc = sc.replace(loads=(dataclasses.replace(sc.loads[0], q=jmpm.Ramp(LOAD, 0.2 * T)),))
+    E, k = _material_for(0.05)
+    sc = sc.replace(material=dataclasses.replace(sc.material, E=E, nu=NU, k=k))
+    return sc.replace(integrator=jmpm.Implicit())
+
+
+@pytest.mark.parametrize("points_per_cell", [1, 2, 3])
+def test_implicit_columns_follow_the_large_strain_reference(points_per_cell):
+    """Within 1% of the final settlement over the whole history, for every strain and load."""
+    for load in ("ramp", "step"):
+        sc = _column(points_per_cell, load)
+        t = None
+        for strain in (0.05, 0.12, 0.20):
+            E, k = _material_for(strain)
+            r = jmpm.simulate(jmpm.Params(E=E, k=k), sc)  # raises SimulationError on a failed step
+            t, s = np.asarray(r.times), np.asarray(r.settlement)
+            ref = LargeStrainConsolidation.for_scene(sc, jmpm.Params(E=E, k=k))
+            s_ref = ref.settlement(t)
+            assert s_ref[-1] > 0.9 * HEIGHT * strain  # consolidated: the comparison covers the large strain
+            err = np.max(np.abs(s - s_ref)) / s_ref[-1]
+            assert err < 0.01, (points_per_cell, load, strain, err)
