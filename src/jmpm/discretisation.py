@@ -13,6 +13,7 @@ import dataclasses
 import functools
 import math
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -21,75 +22,100 @@ from jmpm.integrators.table import integrator_for
 from jmpm.kernels.grid import WALL_NORMAL_AXIS, GridSpec
 from jmpm.kernels.pytree import pytree, static
 from jmpm.laws.base import law_of
+from jmpm.laws.registry import Soil, fluid_names, ordered, parameter_names
 from jmpm.problem.options import SolverOptions
-from jmpm.problem.scene import ConfigError, Material, Scene, _as_polygon
+from jmpm.problem.scene import ConfigError, Scene, _as_polygon
 from jmpm.solvers.pressure import drained_tuple
 
 
-@pytree
 class Params:
-    """Material parameters, the leaves `jax.grad` differentiates.
+    """Material parameters, the leaves `jax.grad` differentiates: a container of values by name,
+    filled from the parameters the registered laws declare (`jmpm.laws.registry`).
 
-    Any value left as None takes the scene's material value.  A field the scene's material does
-    not have (cohesion for an elastic `jmpm.Material`) must stay None.
+    ``jmpm.Params(E=5e3, k=1e-5)``: any name a registered law declares (E, nu, k, rho, porosity,
+    Kf, rho_w of every material; cohesion, friction_angle, dilation_angle, tension_cutoff of
+    `jmpm.MohrCoulomb`; lambda_, kappa, M, OCR, preconsolidation of `jmpm.CamClay`; a user's own
+    law's).  A name left out (or None) takes the scene's material value; reading it gives None.
+    A name the scene's material does not have (cohesion for an elastic `jmpm.Material`) must stay
+    unset.
 
-    Layered ground: the fields above are the values of ``scene.materials[0]`` (`Scene.material`,
+    Layered ground: the top-level values are those of ``scene.materials[0]`` (`Scene.material`,
     the soil of every body without a material of its own); ``materials={i: Params(...)}`` gives
     those of ``scene.materials[i]``, i >= 1 (a body's own material, `Scene.materials` lists them).
     Example, a clay layer (body 0, the scene's material) under a sand fill (body 1, its own)::
 
         jmpm.Params(k=1e-8, materials={1: jmpm.Params(E=3e4)})
 
-    `jax.grad` returns the same form.  Flat names (`flat`, `from_flat`; the calibration, the run
-    files and the command line) write the value of material i as ``"E[i]"`` (``"E"`` is ``"E[0]"``).
-    The pore water is one fluid: Kf and rho_w are set at the top level only.
+    A pytree: its leaves are the values set (in the registry's order of names), then those of
+    `materials`; `jax.grad` returns the same form.  Flat names (`flat`, `from_flat`; the
+    calibration, the run files and the command line) write the value of material i as ``"E[i]"``
+    (``"E"`` is ``"E[0]"``).  The pore water is one fluid: its values (`FLUID`: Kf, rho_w) are set at
+    the top level only.
 
-    Args:
-        E: Young's modulus [kPa].
-        nu: Poisson's ratio [-].
-        k: permeability (hydraulic conductivity) [m/s].
-        rho: mixture density [Mg/m3].
-        porosity: n [-].
-        Kf: water bulk modulus [kPa].
-        rho_w: water density [Mg/m3].
-        cohesion: c' [kPa] (`jmpm.MohrCoulomb`).
-        friction_angle: phi' [degrees] (`jmpm.MohrCoulomb`).
-        dilation_angle: psi [degrees] (`jmpm.MohrCoulomb`).
-        tension_cutoff: t [kPa] (`jmpm.MohrCoulomb` with a tension cutoff).
-        lambda_, kappa: slopes of the normal compression and swelling lines [-] (`jmpm.CamClay`).
-        M: critical-state stress ratio [-]; OCR [-]; preconsolidation: lower bound of the initial
-            p_c [kPa] (`jmpm.CamClay`).
+    Raises:
+        TypeError: a name no registered law declares (as a dataclass refuses an unknown keyword).
     """
 
-    E: object = None
-    nu: object = None
-    k: object = None
-    rho: object = None
-    porosity: object = None
-    Kf: object = None
-    rho_w: object = None
-    cohesion: object = None
-    friction_angle: object = None
-    dilation_angle: object = None
-    tension_cutoff: object = None
-    lambda_: object = None
-    kappa: object = None
-    M: object = None
-    OCR: object = None
-    preconsolidation: object = None
-    materials: object = None  # {i: Params} for scene.materials[i], i >= 1
+    __slots__ = ("_values", "materials")
+    FLUID = fluid_names()  # values of the pore water: one for every material
 
-    _NAMES = ("E", "nu", "k", "rho", "porosity", "Kf", "rho_w", "cohesion", "friction_angle", "dilation_angle",
-              "tension_cutoff", "lambda_", "kappa", "M", "OCR", "preconsolidation")
-    FLUID = ("Kf", "rho_w")  # values of the pore water: one for every material
+    def __init__(self, *, materials=None, **values):
+        known = parameter_names()
+        unknown = [n for n in values if n not in known]
+        if unknown:
+            raise TypeError(f"Params got an unexpected parameter {unknown[0]!r}: the registered laws' parameters are "
+                            f"{', '.join(known)}")
+        object.__setattr__(self, "_values", {n: values[n] for n in ordered(values) if values[n] is not None})
+        object.__setattr__(self, "materials", materials)
+
+    @classmethod
+    def _of(cls, values: dict, materials=None) -> Params:
+        """A `Params` of `values` as given (any names, None kept: pytree rebuilds and resolved values)."""
+        out = object.__new__(cls)
+        object.__setattr__(out, "_values", dict(values))
+        object.__setattr__(out, "materials", materials)
+        return out
+
+    def __getattr__(self, name):
+        values = object.__getattribute__(self, "_values")
+        if name in values:
+            return values[name]
+        if not name.startswith("_") and name in parameter_names():
+            return None
+        raise AttributeError(f"jmpm.Params has no parameter {name!r}")
+
+    def __setattr__(self, name, value):
+        raise dataclasses.FrozenInstanceError(f"cannot assign to field {name!r} (Params is immutable: use replace)")
+
+    def __repr__(self) -> str:
+        parts = [f"{n}={v!r}" for n, v in self._values.items()]
+        if self.materials is not None:
+            parts.append(f"materials={self.materials!r}")
+        return f"Params({', '.join(parts)})"
+
+    def __eq__(self, other) -> bool:
+        if not isinstance(other, Params):
+            return NotImplemented
+        return self.items() == other.items() and self.materials == other.materials
+
+    __hash__ = None  # values may be arrays
+
+    def items(self) -> dict:
+        """{name: value} of the values set, in the registry's order."""
+        return {n: v for n, v in self._values.items() if v is not None}
+
+    def replace(self, **changes) -> Params:
+        """A copy with the values `changes` set (None: back to the scene's)."""
+        top = {**self._values, **{n: v for n, v in changes.items() if n != "materials"}}
+        return Params(materials=changes.get("materials", self.materials), **top)
 
     @staticmethod
-    def names_for(material: Material) -> tuple[str, ...]:
-        """The parameters `material` has values for, in `Params` order (the elastic seven first)."""
-        have = {f.name for f in dataclasses.fields(material) if getattr(material, f.name) is not None}
-        return tuple(n for n in Params._NAMES if n in have)
+    def names_for(material: Soil) -> tuple[str, ...]:
+        """The parameters `material` has values for (its declared ones that are not None), in the
+        registry's order."""
+        return ordered(n for n, v in material.values().items() if v is not None)
 
-    def filled(self, material: Material) -> dict:
+    def filled(self, material: Soil) -> dict:
         """{name: value} for the parameters of `material` (`names_for`), with `material`'s value
         where this field is None (the one place that rule lives; values may be traced).
 
@@ -97,11 +123,11 @@ class Params:
             ConfigError: a field is set that `material` does not have.
         """
         names = self.names_for(material)
-        for n in self._NAMES:
-            if n not in names and getattr(self, n) is not None:
+        for n, v in self._values.items():
+            if n not in names and v is not None:
                 raise ConfigError(f"params.{n} is set, but the scene's material ({type(material).__name__}) has no "
                                   f"{n}; its parameters are {', '.join(names)}")
-        return {name: getattr(material, name) if getattr(self, name) is None else getattr(self, name) for name in names}
+        return {name: getattr(material, name) if self._values.get(name) is None else self._values[name] for name in names}
 
     def _entries(self, n_materials: int) -> dict:
         """{i: Params} of `materials`, checked against the scene's number of materials."""
@@ -142,27 +168,25 @@ class Params:
         return out
 
     def resolve(self, scene, dtype) -> Params:
-        """The values the compiled step reads, cast to `dtype` arrays (fields no material has: None).
+        """The values the compiled step reads, cast to `dtype` arrays (names no material has: unset).
 
-        `scene` may be a `Scene` or, for one material, a `Material`.  With one material every field
-        is a scalar; with several (layers), each field is an array (n_materials,) (the fluid's Kf and
-        rho_w stay scalars), and where a material lacks a field (cohesion in an elastic layer) it
+        `scene` may be a `Scene` or, for one material, a material.  With one material every value
+        is a scalar; with several (layers), each is an array (n_materials,) (the fluid's Kf and
+        rho_w stay scalars), and where a material lacks a name (cohesion in an elastic layer) it
         holds another material's value, never read for it."""
-        if isinstance(scene, Material):
-            return Params(**{name: jnp.asarray(v, dtype=dtype) for name, v in self.filled(scene).items()})
+        if isinstance(scene, Soil):
+            return Params._of({name: jnp.asarray(v, dtype=dtype) for name, v in self.filled(scene).items()})
         vals = self.filled_all(scene)
         if len(vals) == 1:
-            return Params(**{name: jnp.asarray(v, dtype=dtype) for name, v in vals[0].items()})
+            return Params._of({name: jnp.asarray(v, dtype=dtype) for name, v in vals[0].items()})
         out = {}
-        for name in self._NAMES:
+        for name in ordered(n for v in vals for n in v):
             have = [v[name] for v in vals if name in v]
-            if not have:
-                continue
             if name in self.FLUID:
                 out[name] = jnp.asarray(vals[0][name], dtype=dtype)
             else:
                 out[name] = jnp.stack([jnp.asarray(v.get(name, have[0]), dtype=dtype) for v in vals])
-        return Params(**out)
+        return Params._of(out)
 
     def flat(self, scene) -> dict:
         """{name: value} of every parameter of every material of `scene`, the scene's values where
@@ -174,14 +198,14 @@ class Params:
 
     def with_flat(self, values: dict) -> Params:
         """A copy with the values of flat names (`flat`) set: ``params.with_flat({"k[1]": 1e-8})``."""
-        top = {n: getattr(self, n) for n in self._NAMES}
+        top = dict(self._values)
         entries = dict(self.materials or {})
         for key, v in values.items():
             name, i = parse_flat_name(key)
             if i == 0:
                 top[name] = v
             else:
-                entries[i] = dataclasses.replace(entries.get(i, Params()), **{name: v})
+                entries[i] = entries.get(i, Params()).replace(**{name: v})
         return Params(**top, materials=entries or None)
 
     @staticmethod
@@ -197,6 +221,17 @@ class Params:
         return Params(**top, materials={i: Params(**e) for i, e in sorted(entries.items())} or None)
 
 
+def _flatten_params(p: Params):
+    """Pytree children of a `Params`: its values (keyed by name), then `materials`."""
+    names = tuple(p._values)
+    children = [(jax.tree_util.GetAttrKey(n), v) for n, v in p._values.items()]
+    return children + [(jax.tree_util.GetAttrKey("materials"), p.materials)], names
+
+
+jax.tree_util.register_pytree_with_keys(
+    Params, _flatten_params, lambda names, children: Params._of(dict(zip(names, children[:-1])), children[-1]))
+
+
 def parse_flat_name(key: str) -> tuple[str, int]:
     """``"E"`` -> ("E", 0), ``"k[2]"`` -> ("k", 2).
 
@@ -207,8 +242,8 @@ def parse_flat_name(key: str) -> tuple[str, int]:
     if isinstance(key, str) and key.endswith("]") and "[" in key:
         name, _, idx = key[:-1].partition("[")
         i = int(idx) if idx.isdigit() else -1
-    if name not in Params._NAMES or i < 0:
-        raise ConfigError(f"{key!r} is not a parameter name: one of {', '.join(Params._NAMES)}, for a body's own "
+    if name not in parameter_names() or i < 0:
+        raise ConfigError(f"{key!r} is not a parameter name: one of {', '.join(parameter_names())}, for a body's own "
                           f"material with its index in scene.materials, e.g. 'E[1]'")
     return name, i
 
@@ -507,17 +542,11 @@ def per_particle(params: Params, model: Model) -> Params:
     stay scalars."""
     if not model.layered:
         return params
-    return Params(**{n: (v if n in Params.FLUID else v[model.material_p])
-                     for n in Params._NAMES if (v := getattr(params, n)) is not None})
+    return Params._of({n: (v if n in Params.FLUID else v[model.material_p]) for n, v in params.items().items()})
 
 
 def material_values(params: Params, model: Model, m: int) -> Params:
     """The resolved values of material m (scalars)."""
     if not model.layered:
         return params
-    return Params(**{n: (v if n in Params.FLUID else v[m]) for n in Params._NAMES if (v := getattr(params, n)) is not None})
-
-
-PARAM_NAMES = Params._NAMES
-ELASTIC_NAMES = PARAM_NAMES[:7]  # the values of every material (jmpm.Material's fields)
-assert set(ELASTIC_NAMES) == {f.name for f in dataclasses.fields(Material)}, "Params and Material must name the same values"
+    return Params._of({n: (v if n in Params.FLUID else v[m]) for n, v in params.items().items()})

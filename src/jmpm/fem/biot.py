@@ -80,10 +80,9 @@ def _body(scene: Scene) -> Rectangle:
 
 def _material(params, scene):
     from jmpm.discretisation import Params
-    from jmpm.problem.scene import check_material_values
 
     vals = {n: float(v) for n, v in (params if params is not None else Params()).filled(scene.material).items()}
-    check_material_values(vals, "params.")
+    type(scene.material).check_values(vals, "params.")  # the rules of the material's law
     return vals
 
 

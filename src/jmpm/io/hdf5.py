@@ -11,8 +11,9 @@ Layout of a run file:
   [m, down positive], ``pore_pressure`` (n, n_sensors) [kPa], ``sensors`` (n_sensors, 2) [m],
   ``footing_force`` (n, n_footings) [kN/m, compression positive] and ``footing_settlement``
   (n, n_footings) [m, down positive], and with field output a group ``fields`` (``x``, ``u`` [m],
-  ``p`` [kPa], ``sigma`` [kPa, xx yy xy zz], ``vol`` [m2], ``F``, ``p_cell`` [kPa], and for an
-  elasto-plastic law ``plastic_strain``, ``eq_plastic_strain``), one row per frame;
+  ``p`` [kPa], ``sigma`` [kPa, xx yy xy zz], ``vol`` [m2], ``F``, ``p_cell`` [kPa], and the state
+  variables the law declares saved, e.g. ``plastic_strain``, ``eq_plastic_strain``, ``pc``), one row
+  per frame;
 * attributes: ``scene_toml`` (the scene), ``scene_name``, ``params`` (JSON, physical units),
   ``precision`` ("float64" or "float32"), ``units``, ``jmpm_version``, ``frames_done``,
   ``n_frames``, and ``complete`` (True only once the run has finished: a run that was killed
@@ -36,15 +37,31 @@ import numpy as np
 
 from jmpm.problem.scene import ConfigError
 
-UNITS = ("times s; settlements m (positive downward); pore_pressure kPa (compression positive); sensors m; "
-         "fields: x, u m; p, p_cell kPa; sigma kPa (xx, yy, xy, zz; tension positive); vol m2 per unit thickness; "
-         "F deformation gradient dx/dX; plastic_strain, eq_plastic_strain -; pc kPa; footing_force kN/m (compression "
-         "positive); footing_settlement m (positive downward)")
-from jmpm.discretisation import ELASTIC_NAMES, PARAM_NAMES, parse_flat_name  # noqa: E402
+from jmpm.discretisation import parse_flat_name  # noqa: E402
+from jmpm.laws.registry import parameters_of, saved_state  # noqa: E402
+from jmpm.laws.registry import Soil as _Soil  # noqa: E402
 
 FOOTING_DATASETS = ("footing_force", "footing_settlement")  # (n, n_footings): kN/m, m
-FIELD_WIDTH = {"x": (2,), "u": (2,), "p": (), "sigma": (4,), "vol": (), "F": (2, 2), "p_cell": (),
-               "plastic_strain": (4,), "eq_plastic_strain": (), "pc": ()}  # elasto-plastic laws; pc: Cam-Clay
+# the kinematic fields of every run, (shape per particle or cell, unit); the registered laws' saved
+# state variables come beside them (`field_widths`)
+KINEMATIC_FIELDS = {"x": ((2,), "m"), "u": ((2,), "m"), "p": ((), "kPa"), "sigma": ((4,), "kPa"),
+                    "vol": ((), "m2"), "F": ((2, 2), "-"), "p_cell": ((), "kPa")}
+SOIL_NAMES = tuple(n for n, _ in parameters_of(_Soil))  # the values every material has (a run file's params)
+
+
+def field_widths() -> dict:
+    """{field name: shape per particle} of every field a run file may hold: the kinematic ones and
+    the saved state variables of the registered laws (`jmpm.laws.registry.saved_state`)."""
+    return {**{k: w for k, (w, _) in KINEMATIC_FIELDS.items()}, **{k: v.shape for k, v in saved_state().items()}}
+
+
+def units() -> str:
+    """The ``units`` attribute of a run file: the datasets' units and those of every field."""
+    state = "; ".join(f"{k} {v.unit}" for k, v in saved_state().items())
+    return ("times s; settlements m (positive downward); pore_pressure kPa (compression positive); sensors m; "
+            "fields: x, u m; p, p_cell kPa; sigma kPa (xx, yy, xy, zz; tension positive); vol m2 per unit thickness; "
+            f"F deformation gradient dx/dX; {state}; footing_force kN/m (compression positive); footing_settlement m "
+            "(positive downward)")
 
 
 def _is_param_name(key) -> bool:
@@ -135,7 +152,7 @@ class RunWriter:
             f.attrs["scene_name"] = scene.name
             f.attrs["params"] = json.dumps(params_dict(params, scene))
             f.attrs["precision"] = precision
-            f.attrs["units"] = UNITS
+            f.attrs["units"] = units()
             f.attrs["jmpm_version"] = __version__
             f.attrs["n_frames"] = scene.n_frames
             f.attrs["frames_done"] = 0
@@ -307,15 +324,15 @@ def load(path) -> dict:
                    "pore_pressure": _dataset(f, "pore_pressure", 2), "sensors": _dataset(f, "sensors", 2)}
             for name in FOOTING_DATASETS:  # files of earlier versions (no footings) lack them
                 out[name] = _dataset(f, name, 2) if name in f else np.zeros((len(out["times"]), 0))
-            fields = {}
+            fields, widths = {}, field_widths()
             if "fields" in f:
                 g = f["fields"]
                 if not isinstance(g, h5py.Group):
                     raise _Bad("'fields' is not a group")
                 for k in g:
-                    if k not in FIELD_WIDTH:
-                        raise _Bad(f"unknown field {k!r}")
-                    fields[k] = _dataset(g, k, 2 + len(FIELD_WIDTH[k]))
+                    if k not in widths:
+                        raise _Bad(f"unknown field {k!r} (no registered law saves it)")
+                    fields[k] = _dataset(g, k, 2 + len(widths[k]))
             dec = {"scene_name": _attr(attrs, "scene_name", str), "jmpm_version": _attr(attrs, "jmpm_version", str),
                    "n_frames": _attr(attrs, "n_frames", int), "frames_done": _attr(attrs, "frames_done", int),
                    "complete": _attr(attrs, "complete", bool), "scene_toml": text,
@@ -325,12 +342,11 @@ def load(path) -> dict:
                 names = json.loads(_attr(attrs, "gauge_names", str))
             except (json.JSONDecodeError, RecursionError):
                 raise _Bad("attribute 'params' or 'gauge_names' is not JSON") from None
-            if not (isinstance(params, dict) and set(ELASTIC_NAMES) <= set(params) and all(_is_param_name(n) for n in params)
+            if not (isinstance(params, dict) and set(SOIL_NAMES) <= set(params) and all(_is_param_name(n) for n in params)
                     and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
                             for v in params.values())):
-                raise _Bad(f"attribute 'params' must give the numbers {', '.join(ELASTIC_NAMES)} (and the "
-                           f"material's others of {', '.join(PARAM_NAMES[len(ELASTIC_NAMES):])}; 'E[1]' for the "
-                           "values of scene.materials[1])")
+                raise _Bad(f"attribute 'params' must give the numbers {', '.join(SOIL_NAMES)} and those of the "
+                           "material's law (registered parameter names; 'E[1]' for the values of scene.materials[1])")
             if not (isinstance(names, list) and all(isinstance(n, str) for n in names)):
                 raise _Bad("attribute 'gauge_names' must be a list of names")
             if dec["precision"] not in ("float64", "float32"):
@@ -362,7 +378,7 @@ def load(path) -> dict:
     need(dec["frames_done"] == n <= dec["n_frames"], f"frames_done = {dec['frames_done']} but {n} frames stored")
     need(np.all(np.isfinite(out["times"])) and np.all(np.diff(out["times"]) > 0), "times are not increasing")
     for k, v in fields.items():
-        need(v.shape[0] == n and v.shape[2:] == FIELD_WIDTH[k], f"field {k!r} has shape {v.shape}")
+        need(v.shape[0] == n and v.shape[2:] == tuple(widths[k]), f"field {k!r} has shape {v.shape}")
     out["fields"] = fields
     out["attrs"] = dec
     out["scene"] = scene
@@ -426,13 +442,18 @@ def export_vtk(path, folder) -> list:
         if "F" in F:  # the volumetric strain ln J, of a large deformation
             Fi = np.asarray(F["F"][i])
             pdata["log_volume_strain"] = np.log(np.abs(Fi[:, 0, 0] * Fi[:, 1, 1] - Fi[:, 0, 1] * Fi[:, 1, 0]))
-        if "pc" in F:  # Cam-Clay's preconsolidation pressure
-            pdata["pc"] = np.asarray(F["pc"][i])
-        if "eq_plastic_strain" in F:  # an elasto-plastic law
-            pdata["eq_plastic_strain"] = np.asarray(F["eq_plastic_strain"][i])
-            ep = np.asarray(F["plastic_strain"][i])
-            for j, c in enumerate(("xx", "yy", "xy", "zz")):
-                pdata[f"plastic_strain_{c}"] = ep[:, j]
+        for k in F:  # the law's saved state: scalars as they are, stored tensors by component
+            if k in KINEMATIC_FIELDS:
+                continue
+            v = np.asarray(F[k][i])
+            if v.ndim == 1:
+                pdata[k] = v
+            elif v.shape[1:] == (4,):
+                for j, c in enumerate(("xx", "yy", "xy", "zz")):
+                    pdata[f"{k}_{c}"] = v[:, j]
+            else:
+                for j in range(int(np.prod(v.shape[1:]))):
+                    pdata[f"{k}_{j}"] = v.reshape(len(v), -1)[:, j]
         name = f"particles_{i:05d}.vtu"
         _write_vtu(os.path.join(folder, name), meshio.Mesh(pts, [("vertex", verts)], point_data=pdata))
         p_list.append((t, name))

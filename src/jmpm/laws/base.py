@@ -4,9 +4,11 @@ A law is a static value (hashable, no array fields: part of the compiled program
 
 * ``param_names``: the `jmpm.Params` fields it reads (their values are traced leaves, so changing
   them never recompiles and `jax.grad` reaches them);
-* ``init_state(params, n_p, dtype)``: its per-particle state (a pytree of arrays with leading axis
+* ``init_state(params, n_p, dtype)``: its per-particle state (a dict of arrays with leading axis
   n_p, e.g. plastic strain and hardening variables; ``{}`` for a law without memory), carried in
   `State.law` and in checkpoints;
+* ``state_variables``: the declaration of that state (`jmpm.laws.registry.StateVariable`: name,
+  unit, shape per particle, and whether it is saved with the fields of a run, `saved_fields`);
 * ``update(params, state, sigma, grad_du, dt) -> (state, sigma)``: one particle over one step, a
   pure function: effective stress ``sigma`` (4,) = (xx, yy, xy, zz) [kPa], tension positive,
   the increment ``grad_du`` (2, 2) of the displacement gradient d(du_i)/dx_j [-] and the step dt
@@ -22,8 +24,10 @@ with the particles).
 
 The consistent tangent an implicit solver needs is `tangent` (forward-mode AD of ``update``), not
 a second hand-written formula.  A material value (`jmpm.Material`) names its law with its ``law``
-property; a new law is a new class here (or in the user's own code: the interface is all the
-solver sees).
+property.  A law and its material (parameters, their checks, the time step's stiffness) live in
+one file, registered with `jmpm.laws.registry.register`; the built-in ones are
+`jmpm.laws.linear_elastic`, `jmpm.laws.mohr_coulomb` and `jmpm.laws.cam_clay`, and a law in the
+user's own code plugs in the same way (the interface is all the solver sees).
 """
 
 from __future__ import annotations
@@ -34,27 +38,7 @@ import jax
 import jax.numpy as jnp
 
 from jmpm.kernels.types import ParticleGradient, ParticleStress
-from jmpm.laws import kinematics as elastic
-
-
-@dataclass(frozen=True)
-class LinearElastic:
-    """Plane-strain linear elasticity in rate form: d sigma = lambda tr(d eps) I + 2 mu d eps, with
-    d eps the symmetric part of ``grad_du`` (the step adds the Jaumann rotation).  Parameters E
-    [kPa] and nu [-]; no internal state.
-
-    At finite strain this is the Jaumann rate of the Cauchy effective stress linear in the rate of
-    deformation; the step passes the increment's gradient on the mid-step configuration, so in
-    one-dimensional (oedometric) compression it integrates to sigma'_zz = M ln(stretch), M the
-    constrained modulus (the law of `jmpm.analytic.LargeStrainConsolidation`)."""
-
-    param_names = ("E", "nu")
-
-    def init_state(self, params, n_p: int, dtype) -> dict:
-        return {}
-
-    def update(self, params, state, sigma, grad_du, dt):
-        return state, sigma + elastic.elastic_increment(params.E, params.nu, grad_du)
+from jmpm.laws.linear_elastic import LinearElastic  # re-exported: the default law
 
 
 def at_rest_ratio(law, params):
@@ -84,6 +68,15 @@ class MixedLaw:
         for law in self.laws:
             names += [n for n in law.param_names if n not in names]
         return tuple(names)
+
+    @property
+    def state_variables(self) -> tuple:
+        """The laws' declared state variables, a name two laws share once."""
+        out = {}
+        for law in self.laws:
+            for v in getattr(law, "state_variables", ()):
+                out.setdefault(v.name, v)
+        return tuple(out.values())
 
     def init_state(self, params, n_p: int, dtype, material_p=None) -> dict:
         state = {}
@@ -129,6 +122,12 @@ def law_of(materials) -> object:
     return MixedLaw(laws=tuple(laws), of_material=tuple(laws.index(m.law) for m in materials))
 
 
+def saved_fields(law) -> tuple[str, ...]:
+    """The names of the state variables of `law` that a run saves with its fields (those declared
+    ``saved`` in its ``state_variables``; a law without the declaration saves none)."""
+    return tuple(v.name for v in getattr(law, "state_variables", ()) if v.saved)
+
+
 def tangent(law, params, state, sigma, grad_du, dt):
     """d sigma_new / d grad_du of one particle, (4, 2, 2), by forward-mode AD of ``law.update``."""
     return jax.jacfwd(lambda g: law.update(params, state, sigma, g, dt)[1])(grad_du)
@@ -148,4 +147,4 @@ def particle_axes(params, per_particle: bool):
     return jax.tree_util.tree_map(lambda v: 0 if jnp.ndim(v) else None, params) if per_particle else None
 
 
-__all__ = ["LinearElastic", "MixedLaw", "at_rest_ratio", "law_of", "tangent", "update_particles"]
+__all__ = ["LinearElastic", "MixedLaw", "at_rest_ratio", "law_of", "saved_fields", "tangent", "update_particles"]

@@ -1,5 +1,7 @@
-"""Modified Cam-Clay (Roscoe and Burland 1968) behind the `jmpm.constitutive` interface: the soft
-clays of levee foundations.
+"""Modified Cam-Clay (Roscoe and Burland 1968) in one file: the law `CamClayLaw` (behind the
+`jmpm.laws.base` interface) and its material `CamClay` (parameters, bounds and rules, the stand-in
+stiffness of the time step), registered as ``"cam_clay"`` in scene files; the soft clays of levee
+foundations.
 
 Invariants in effective stress, compression positive: p' = -tr(sigma)/3, q = sqrt(3/2 s:s) with s
 the deviator of the 3-D stress (sigma_zz included: plane strain).
@@ -31,8 +33,9 @@ from dataclasses import dataclass
 import jax
 import jax.numpy as jnp
 
+from jmpm.laws.linear_elastic import Material
+from jmpm.laws.registry import StateVariable, parameter, register
 from jmpm.problem.checks import _require
-from jmpm.problem.scene import Material
 
 P_FLOOR = 1.0  # kPa: the elastic stiffness never falls below that of p' = 1 kPa (a soil at zero stress has none)
 NEWTON_ITERATIONS = 12
@@ -91,6 +94,12 @@ class CamClayLaw:
     """
 
     param_names = ("nu", "porosity", "lambda_", "kappa", "M", "OCR", "preconsolidation")
+    state_variables = (
+        StateVariable("pc", "kPa", description="preconsolidation pressure"),
+        StateVariable("v", "-", saved=False, description="specific volume 1 + e"),
+        StateVariable("plastic_strain", "-", (4,), description="accumulated plastic strain (xx, yy, xy, zz)"),
+        StateVariable("eq_plastic_strain", "-", description="accumulated equivalent plastic strain"),
+    )
 
     def init_state(self, params, n_p: int, dtype) -> dict:
         v0 = 1.0 / (1.0 - params.porosity)
@@ -155,15 +164,7 @@ class CamClayLaw:
         return new_state, sigma_new
 
 
-def check_cam_clay_values(v: dict, prefix: str = "") -> None:
-    """The rule for the Cam-Clay values (floats by name) of `CamClay` and of concrete `Params`."""
-    _require(v["kappa"] > 0, f"{prefix}kappa must be > 0, got {v['kappa']}")
-    _require(v["lambda_"] > v["kappa"], f"{prefix}lambda_ must be > kappa = {v['kappa']}, got {v['lambda_']}")
-    _require(v["M"] > 0, f"{prefix}M (critical-state stress ratio) must be > 0, got {v['M']}")
-    _require(v["OCR"] >= 1, f"{prefix}OCR must be >= 1, got {v['OCR']}")
-    _require(v["preconsolidation"] >= 0, f"{prefix}preconsolidation must be >= 0 kPa, got {v['preconsolidation']}")
-
-
+@register("cam_clay", law=CamClayLaw)
 @dataclass(frozen=True)
 class CamClay(Material):
     """Modified Cam-Clay soil skeleton (plane strain), saturated with water.
@@ -183,19 +184,29 @@ class CamClay(Material):
             initial stress is zero).
     """
 
-    E: float = 10000.0
-    lambda_: float = 0.2
-    kappa: float = 0.03
-    M: float = 1.0
-    OCR: float = 1.0
-    preconsolidation: float = 0.0
+    E: float = parameter(10000.0, "kPa", "Young's modulus", lower=0.0, lower_open=True, label=True)
+    lambda_: float = parameter(0.2, "-", "slope of the normal compression line")
+    kappa: float = parameter(0.03, "-", "slope of the swelling lines", lower=0.0, lower_open=True)
+    M: float = parameter(1.0, "-", "critical-state stress ratio", lower=0.0, lower_open=True, label=True)
+    OCR: float = parameter(1.0, "-", "overconsolidation ratio", lower=1.0)
+    preconsolidation: float = parameter(0.0, "kPa", "lower bound of the initial p_c", lower=0.0)
 
-    def _check_law_values(self, values: dict) -> None:
-        check_cam_clay_values(values, "material.")
+    @classmethod
+    def check_rules(cls, values: dict, prefix: str = "") -> None:
+        """lambda_ > kappa (a normal compression line steeper than the swelling lines)."""
+        _require(values["lambda_"] > values["kappa"],
+                 f"{prefix}lambda_ must be > kappa = {values['kappa']}, got {values['lambda_']}")
+
+    @classmethod
+    def time_step_stiffness(cls, values: dict) -> tuple[float, float]:
+        """(E, nu): the stand-in E (the stiffest Young's modulus the run reaches, see the class
+        docstring) and Poisson's ratio, from which the time step is computed."""
+        return values["E"], values["nu"]
 
     @property
     def law(self):
+        """`CamClayLaw`."""
         return CamClayLaw()
 
 
-__all__ = ["CamClay", "CamClayLaw", "check_cam_clay_values", "invariants"]
+__all__ = ["CamClay", "CamClayLaw", "invariants"]

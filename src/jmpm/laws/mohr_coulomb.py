@@ -1,6 +1,8 @@
-"""Elasto-plastic laws of the soil skeleton (behind the `jmpm.constitutive` interface).
+"""The Mohr-Coulomb law of the soil skeleton in one file: the law `MohrCoulombLaw` (behind the
+`jmpm.laws.base` interface), its material `MohrCoulomb` (parameters, bounds and rules), registered
+as ``"mohr_coulomb"`` in scene files.
 
-`MohrCoulombLaw`: linear elasticity (rate form, as `jmpm.laws.base.LinearElastic`) bounded by
+`MohrCoulombLaw`: linear elasticity (rate form, as `jmpm.laws.linear_elastic.LinearElastic`) bounded by
 the Mohr-Coulomb criterion, perfectly plastic, with a Mohr-Coulomb plastic potential of dilation
 angle psi (psi = phi: associated flow; psi < phi: non-associated), an optional tension cutoff
 (Rankine planes sigma_i <= t), and friction_angle = 0 giving Tresca.
@@ -29,7 +31,6 @@ path is the derivative of the branch taken (the consistent tangent).
 
 from __future__ import annotations
 
-import dataclasses
 import itertools
 from dataclasses import dataclass
 
@@ -38,8 +39,9 @@ import numpy as np
 
 from jmpm.kernels.fusion import parts
 from jmpm.laws.kinematics import elastic_increment, lame
-from jmpm.problem.checks import _finite, _require
-from jmpm.problem.scene import Material, check_material_values
+from jmpm.laws.linear_elastic import Material
+from jmpm.laws.registry import StateVariable, parameter, register
+from jmpm.problem.checks import _require
 
 # principal-space planes in the sorted frame: (i, j) for f_ij = (s_i - s_j) + (s_i + s_j) sin(phi) - 2 c cos(phi)
 _MC_PAIRS = ((0, 2), (1, 2), (0, 1))
@@ -119,6 +121,10 @@ class MohrCoulombLaw:
     """
 
     cutoff: bool = False
+    state_variables = (
+        StateVariable("plastic_strain", "-", (4,), description="accumulated plastic strain (xx, yy, xy, zz)"),
+        StateVariable("eq_plastic_strain", "-", description="accumulated equivalent plastic strain"),
+    )
 
     @property
     def param_names(self):
@@ -214,19 +220,7 @@ class MohrCoulombLaw:
         return new_state, sigma_new
 
 
-def check_mohr_coulomb_values(v: dict, prefix: str = "") -> None:
-    """The rule for the strength values (floats by name) of `MohrCoulomb` and of concrete `Params`."""
-    _require(v["cohesion"] >= 0, f"{prefix}cohesion must be >= 0 kPa, got {v['cohesion']}")
-    _require(0 <= v["friction_angle"] < 90, f"{prefix}friction_angle must be in [0, 90) degrees, got {v['friction_angle']}")
-    _require(0 <= v["dilation_angle"] <= v["friction_angle"],
-             f"{prefix}dilation_angle must be in [0, friction_angle = {v['friction_angle']}] degrees, got {v['dilation_angle']}")
-    _require(v["cohesion"] > 0 or v["friction_angle"] > 0,
-             f"{prefix}cohesion and friction_angle are both 0: the soil has no strength")
-    t = v.get("tension_cutoff")
-    if t is not None:
-        _require(t >= 0, f"{prefix}tension_cutoff must be >= 0 kPa (tension positive), got {t}")
-
-
+@register("mohr_coulomb", law=MohrCoulombLaw)
 @dataclass(frozen=True)
 class MohrCoulomb(Material):
     """Elastic-perfectly plastic Mohr-Coulomb soil skeleton (plane strain), saturated with water.
@@ -244,20 +238,18 @@ class MohrCoulomb(Material):
             (tension positive).
     """
 
-    cohesion: float = 10.0
-    friction_angle: float = 30.0
-    dilation_angle: float = 0.0
-    tension_cutoff: float | None = None
+    cohesion: float = parameter(10.0, "kPa", "cohesion c'", lower=0.0)
+    friction_angle: float = parameter(30.0, "degrees", "friction angle phi'", lower=0.0, upper=90.0)
+    dilation_angle: float = parameter(0.0, "degrees", "dilation angle psi", lower=0.0)
+    tension_cutoff: float | None = parameter(None, "kPa", "largest principal effective stress (tension positive)",
+                                             lower=0.0, optional=True)
 
-    def __post_init__(self):
-        names = [f.name for f in dataclasses.fields(self) if f.name != "tension_cutoff"]
-        values = {name: _finite(f"material.{name}", getattr(self, name)) for name in names}
-        if self.tension_cutoff is not None:
-            values["tension_cutoff"] = _finite("material.tension_cutoff", self.tension_cutoff)
-        check_material_values(values, "material.")
-        check_mohr_coulomb_values({**values, "tension_cutoff": values.get("tension_cutoff")}, "material.")
-        for name, v in values.items():
-            object.__setattr__(self, name, v)
+    @classmethod
+    def check_rules(cls, values: dict, prefix: str = "") -> None:
+        """psi <= phi', and some strength (c' > 0 or phi' > 0)."""
+        phi, psi = values["friction_angle"], values["dilation_angle"]
+        _require(psi <= phi, f"{prefix}dilation_angle must be in [0, friction_angle = {phi}] degrees, got {psi}")
+        _require(values["cohesion"] > 0 or phi > 0, f"{prefix}cohesion and friction_angle are both 0: the soil has no strength")
 
     @property
     def law(self):
@@ -265,4 +257,4 @@ class MohrCoulomb(Material):
         return MohrCoulombLaw(cutoff=self.tension_cutoff is not None)
 
 
-__all__ = ["MohrCoulomb", "MohrCoulombLaw", "principal", "check_mohr_coulomb_values"]
+__all__ = ["MohrCoulomb", "MohrCoulombLaw", "principal"]

@@ -100,15 +100,15 @@ class Soil:
     fields here are keyword-only, so a subclass's own parameters come first in its constructor.
 
     Args:
-        rho: density of the saturated mixture [Mg/m3].
         k: permeability (hydraulic conductivity, Darcy) [m/s], >= 0.
+        rho: density of the saturated mixture [Mg/m3].
         porosity: n [-], 0 < n < 1.
         Kf: bulk modulus of the pore water [kPa].
         rho_w: density of the pore water [Mg/m3].
     """
 
-    rho: float = parameter(1.5, "Mg/m3", "mixture density", lower=0.0, lower_open=True, label=True)
     k: float = parameter(5.52e-5, "m/s", "permeability", lower=0.0, label=True)
+    rho: float = parameter(1.5, "Mg/m3", "mixture density", lower=0.0, lower_open=True, label=True)
     porosity: float = parameter(0.4, "-", "porosity n", lower=0.0, upper=1.0, lower_open=True)
     Kf: float = parameter(2.2e6, "kPa", "water bulk modulus", lower=0.0, lower_open=True, label=True, fluid=True)
     rho_w: float = parameter(1.0, "Mg/m3", "water density", lower=0.0, lower_open=True, label=True, fluid=True)
@@ -154,8 +154,12 @@ class Soil:
 
     @property
     def law(self):
-        """The constitutive law of this material (a static value, `jmpm.laws.base`)."""
-        raise NotImplementedError(f"{type(self).__name__} must name its law")
+        """The constitutive law of this material (a static value, `jmpm.laws.base`): by default an
+        instance, without arguments, of the law class registered with the material's class."""
+        entry = entry_of(self)
+        if entry is None:
+            raise NotImplementedError(f"{type(self).__name__} is not registered (jmpm.laws.register) and names no law")
+        return entry.law()
 
 
 @dataclass(frozen=True)
@@ -232,13 +236,27 @@ def material_class(name: str) -> type:
     return LAWS[name].material
 
 
-def law_name(material) -> str | None:
-    """The registered name of a material's class (or of its nearest registered base class)."""
+def entry_of(material) -> LawEntry | None:
+    """The `LawEntry` of a material's class (or of its nearest registered base class), or None."""
     for cls in type(material).__mro__:
         for entry in LAWS.values():
             if entry.material is cls:
-                return entry.name
+                return entry
     return None
+
+
+def law_name(material) -> str | None:
+    """The registered name of a material's class (or of its nearest registered base class)."""
+    entry = entry_of(material)
+    return None if entry is None else entry.name
+
+
+def ordered(names) -> tuple[str, ...]:
+    """`names` in the order of `parameter_names` (names no registered law has last, as given): the
+    one order of `jmpm.Params`' fields, its flat names and the run files."""
+    rank = {n: i for i, n in enumerate(_ORDER)}
+    names = list(dict.fromkeys(names))
+    return tuple(sorted(names, key=lambda n: (rank.get(n, len(rank)), names.index(n))))
 
 
 def owners(parameter_name: str) -> tuple[str, ...]:
@@ -267,4 +285,5 @@ def saved_state() -> dict[str, StateVariable]:
 
 
 __all__ = ["Parameter", "parameter", "StateVariable", "Soil", "LawEntry", "LAWS", "register", "parameters_of",
-           "parameter_names", "fluid_names", "material_class", "law_name", "owners", "declaration", "saved_state"]
+           "parameter_names", "fluid_names", "material_class", "entry_of", "law_name", "ordered", "owners", "declaration",
+           "saved_state"]

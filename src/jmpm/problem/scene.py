@@ -47,7 +47,8 @@ WALL_KINDS = ("fixed", "roller", "free")
 
 from jmpm.integrators.table import critical_dt_for, integrator_for, stability_factor  # noqa: E402,F401
 from jmpm.kernels.grid import WALLS  # noqa: E402
-from jmpm.laws.kinematics import constrained_modulus  # noqa: E402
+from jmpm.laws.linear_elastic import Material  # noqa: E402
+from jmpm.laws.registry import Soil  # noqa: E402
 from jmpm.problem.checks import ConfigError, _finite, _integer, _items, _require  # noqa: E402,F401
 from jmpm.problem.options import OutputOptions, SolverOptions, split_legacy  # noqa: E402
 
@@ -201,8 +202,9 @@ def _body_repr(self) -> str:
 
 
 def _check_body_material(material, what: str) -> None:
-    _require(material is None or isinstance(material, Material),
-             f"{what}.material must be a jmpm.Material (or jmpm.MohrCoulomb) or None (the scene's), got "
+    _require(material is None or isinstance(material, Soil),
+             f"{what}.material must be a jmpm.Material (or another law's material, a jmpm.laws.Soil) or None (the "
+             "scene's), got "
              f"{type(material).__name__}")
 
 
@@ -218,63 +220,8 @@ def _as_polygon(shape: Shape) -> Polygon:
 # --------------------------------------------------------------------------------------------
 
 
-def check_material_values(v: dict, prefix: str = "") -> None:
-    """The one rule for material values (floats by name), for `Material` and for concrete `Params`;
-    the message names the field as `prefix + name`."""
-    _require(v["E"] > 0, f"{prefix}E (Young's modulus) must be > 0 kPa, got {v['E']}")
-    _require(0.0 <= v["nu"] < 0.5, f"{prefix}nu (Poisson's ratio) must be in [0, 0.5), got {v['nu']}")
-    _require(v["rho"] > 0, f"{prefix}rho (mixture density) must be > 0 Mg/m3, got {v['rho']}")
-    _require(v["k"] >= 0, f"{prefix}k (permeability) must be >= 0 m/s, got {v['k']}")
-    _require(0 < v["porosity"] < 1, f"{prefix}porosity must be in (0, 1), got {v['porosity']}")
-    _require(v["Kf"] > 0, f"{prefix}Kf (water bulk modulus) must be > 0 kPa, got {v['Kf']}")
-    _require(v["rho_w"] > 0, f"{prefix}rho_w (water density) must be > 0 Mg/m3, got {v['rho_w']}")
-
-
-@dataclass(frozen=True)
-class Material:
-    """Linear elastic, plane-strain soil skeleton saturated with water.
-
-    Args:
-        E: Young's modulus of the skeleton [kPa].
-        nu: Poisson's ratio of the skeleton [-], 0 <= nu < 0.5.
-        rho: density of the saturated mixture [Mg/m3].
-        porosity: n [-], 0 < n < 1.
-        k: permeability (hydraulic conductivity, Darcy) [m/s], >= 0.
-        Kf: bulk modulus of the pore water [kPa].
-        rho_w: density of the pore water [Mg/m3].
-
-    Defaults other than E, nu, rho and k are the project's choices (the paper does not give them).
-    """
-
-    E: float = 4350.0
-    nu: float = 0.45
-    rho: float = 1.5
-    k: float = 5.52e-5
-    porosity: float = 0.4
-    Kf: float = 2.2e6
-    rho_w: float = 1.0
-
-    def __post_init__(self):
-        values = {f.name: _finite(f"material.{f.name}", getattr(self, f.name)) for f in dataclasses.fields(self)}
-        check_material_values(values, "material.")
-        self._check_law_values(values)
-        for name, v in values.items():
-            object.__setattr__(self, name, v)
-
-    def _check_law_values(self, values: dict) -> None:
-        """A subclass's checks of its own values (floats by name); none for linear elasticity."""
-
-    @property
-    def law(self):
-        """The constitutive law of this material (`jmpm.constitutive`): linear elastic."""
-        from jmpm.laws.base import LinearElastic
-
-        return LinearElastic()
-
-    @property
-    def constrained_modulus(self) -> float:
-        """Oedometric modulus M = E (1 - nu) / ((1 + nu)(1 - 2 nu)) [kPa]."""
-        return constrained_modulus(self.E, self.nu)
+# `Material` (linear elasticity) is `jmpm.laws.linear_elastic.Material`; every law's material derives
+# from `jmpm.laws.registry.Soil` and declares its parameters in the law's own file.
 
 
 # --------------------------------------------------------------------------------------------
@@ -578,7 +525,7 @@ class Scene:
             sensors.append((_finite(f"sensors[{i}][0]", pt[0]), _finite(f"sensors[{i}][1]", pt[1])))
         object.__setattr__(self, "sensors", tuple(sensors))
         _require(isinstance(self.grid, Grid), "scene.grid must be a jmpm.Grid")
-        _require(isinstance(self.material, Material), "scene.material must be a jmpm.Material")
+        _require(isinstance(self.material, Soil), "scene.material must be a jmpm.Material (a jmpm.laws.Soil)")
         _require(isinstance(self.walls, Walls), "scene.walls must be a jmpm.Walls")
         _require(isinstance(self.drainage, Drainage), "scene.drainage must be a jmpm.Drainage")
         _require(len(bodies) >= 1, "a scene needs at least one body")
@@ -713,22 +660,32 @@ class Scene:
         try:
             dt, _ = self.integrator.auto_dt(self.output_interval, limit, self.solver.safety)
         except ValueError as e:
-            raise ConfigError(f"dt='auto': the stability limit ({limit:.3g} s for material E = {m.E:g} kPa, "
+            E = type(m).time_step_stiffness(m.values())[0]
+            raise ConfigError(f"dt='auto': the stability limit ({limit:.3g} s for material E = {E:g} kPa, "
                               f"rho = {m.rho:g} Mg/m3) would need {e}: check the material or shorten "
                               "output_interval") from None
         return dt
 
     def stability_limit(self, values: dict | list | None = None) -> float:
-        """The integrator's stability limit [s] for this grid and the material values: the smallest
-        over the materials (`values`: floats by name for `material`, or a list of such dicts, one
-        per entry of `materials`; default the scene's)."""
+        """The smallest of `stability_limits`."""
+        return min(self.stability_limits(values))
+
+    def stability_limits(self, values: dict | list | None = None) -> list[float]:
+        """The integrator's stability limit [s] for this grid and each material's values (`values`:
+        floats by name for `material`, or a list of such dicts, one per entry of `materials`;
+        default the scene's).  Each material's stiffness is its law's
+        `time_step_stiffness` (E, nu) of these values."""
         if values is None:
-            values = [dataclasses.asdict(m) for m in self.materials]
+            values = [m.values() for m in self.materials]
         elif isinstance(values, dict):
-            values = [values] + [dataclasses.asdict(m) for m in self.materials[1:]]
-        return min(self.integrator.critical_dt(self.grid.cell_size, self.points_per_cell, v["E"], v["nu"], v["rho"],
-                                               water=self.water, Kf=v["Kf"], porosity=v["porosity"], k=v["k"],
-                                               rho_w=v["rho_w"], g=self.g) for v in values)
+            values = [values] + [m.values() for m in self.materials[1:]]
+        limits = []
+        for m, v in zip(self.materials, values):
+            E, nu = type(m).time_step_stiffness(v)
+            limits.append(self.integrator.critical_dt(self.grid.cell_size, self.points_per_cell, E, nu, v["rho"],
+                                                      water=self.water, Kf=v["Kf"], porosity=v["porosity"], k=v["k"],
+                                                      rho_w=v["rho_w"], g=self.g))
+        return limits
 
     def describe_time_step(self) -> str:
         """One line on how the step was chosen (logged by runs with dt = "auto")."""

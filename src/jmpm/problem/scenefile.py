@@ -36,6 +36,8 @@ Example (the built-in scenes are in examples/*.toml)::
     # model = "mohr_coulomb"     # elasto-plastic: cohesion kPa, friction_angle deg, dilation_angle deg,
     # cohesion = 10.0            # tension_cutoff kPa (optional); the default model is "linear_elastic";
     #                            # model = "cam_clay": lambda_, kappa, M, OCR, preconsolidation kPa
+    #                            # (model: any registered law's name, its keys those it declares:
+    #                            # jmpm.laws.registry)
 
     [walls]                      # fixed | roller | free
     left = "roller"
@@ -70,12 +72,12 @@ import math
 import tomllib
 
 from jmpm.kernels.grid import WALLS
+from jmpm.laws.registry import LAWS, declaration, law_name, material_class, ordered, owners, parameter_names, parameters_of
 from jmpm.problem.options import OUTPUT_KEYS, SOLVER_KEYS, OutputOptions, SolverOptions, split_legacy
 from jmpm.problem.scene import (
     ConfigError,
     Drainage,
     Grid,
-    Material,
     Polygon,
     Ramp,
     Rectangle,
@@ -120,15 +122,16 @@ _TOP = {
     "footings": (list, "an array of tables [[footings]]"),
 }
 _GRID = {"cell_size": ((int, float), "m"), "shape": (list, "[nx, ny] cells"), "origin": (list, "[x0, y0] in m")}
-_MATERIAL = {
-    "E": ((int, float), "kPa"), "nu": ((int, float), "-, 0 <= nu < 0.5"), "rho": ((int, float), "Mg/m3"),
-    "k": ((int, float), "m/s"), "porosity": ((int, float), "-, 0 < n < 1"), "Kf": ((int, float), "kPa"),
-    "rho_w": ((int, float), "Mg/m3"), "model": (str, "\"linear_elastic\", \"mohr_coulomb\" or \"cam_clay\""),
-    "cohesion": ((int, float), "kPa"), "friction_angle": ((int, float), "degrees"),
-    "dilation_angle": ((int, float), "degrees"), "tension_cutoff": ((int, float), "kPa"),
-    "lambda_": ((int, float), "-"), "kappa": ((int, float), "-"), "M": ((int, float), "-"), "OCR": ((int, float), "-"),
-    "preconsolidation": ((int, float), "kPa"),
-}
+def _material_schema() -> dict:
+    """The keys of a [material] table: ``model`` (a registered law's name) and every parameter a
+    registered law declares (a number, in the unit of its declaration)."""
+    schema = {"model": (str, " or ".join(f'"{n}"' for n in LAWS))}
+    for n in parameter_names():
+        decl = declaration(n)
+        schema[n] = ((int, float), decl.unit if decl is not None else "a number")
+    return schema
+
+
 _WALLS = {s: (str, "\"fixed\", \"roller\" or \"free\"") for s in WALLS}
 _DRAINAGE = {s: (bool, "true (drained) or false (impermeable)") for s in WALLS}
 _BODY = {"rectangle": (list, "[x0, y0, x1, y1] in m"), "polygon": (list, "[[x, y], ...] in m"),
@@ -163,10 +166,6 @@ _FOOTING = {"name": (str, "a label"), "x0": ((int, float), "m"), "x1": ((int, fl
             "ramp": (dict, "{ q = m/s, t_ramp = s }"), "table": (dict, "{ times = [s], values = [m/s] }"),
             "rough": (bool, "true or false"), "force": ((int, float), "kN/m, compression positive (force control)"),
             "control": (str, "\"velocity\" (step/ramp/table in m/s, the default) or \"force\" (in kN/m)")}
-_MODELS = ("linear_elastic", "mohr_coulomb", "cam_clay")
-_MODEL_KEYS = {"mohr_coulomb": ("cohesion", "friction_angle", "dilation_angle", "tension_cutoff"),
-               "cam_clay": ("lambda_", "kappa", "M", "OCR", "preconsolidation")}
-
 
 def _time_function(where: str, kind: str, spec: dict):
     """A Step, Ramp or Table from its table in a scene file."""
@@ -178,25 +177,22 @@ def _time_function(where: str, kind: str, spec: dict):
 
 
 def _material(values: dict, where: str = "material"):
-    """A material table: `Material` (model = "linear_elastic", the default) or `MohrCoulomb`."""
+    """A material table: the material of the law named by ``model`` (`jmpm.laws.registry`;
+    "linear_elastic", `Material`, is the default) with the table's values."""
     values = dict(values)
     model = values.pop("model", "linear_elastic")
-    if model not in _MODELS:
-        raise ConfigError(f"{where}.model must be one of {', '.join(_MODELS)}, got {model!r}")
-    for other, keys in _MODEL_KEYS.items():
-        extra = [k for k in keys if k in values]
-        if extra and model != other:
-            raise ConfigError(f"{where}.{extra[0]} needs model = \"{other}\"")
     try:
-        if model == "linear_elastic":
-            return Material(**values)
-        if model == "cam_clay":
-            from jmpm.laws.cam_clay import CamClay
-
-            return CamClay(**values)
-        from jmpm.laws.mohr_coulomb import MohrCoulomb
-
-        return MohrCoulomb(**values)
+        cls = material_class(model)
+    except ConfigError as e:
+        raise ConfigError(f"{where}.{e}") from None
+    own = {n for n, _ in parameters_of(cls)}
+    for key in values:
+        if key not in own:
+            others = [o for o in owners(key) if o != model]
+            need = f'needs model = "{others[0]}"' if others else f'is not a parameter of model = "{model}"'
+            raise ConfigError(f"{where}.{key} {need}")
+    try:
+        return cls(**values)
     except ConfigError as e:
         raise ConfigError(str(e).replace("material.", f"{where}.", 1)) from None
 
@@ -263,7 +259,7 @@ def scene_from_dict(data: dict, origin: str = "<scene>") -> Scene:
                 raise ConfigError(f"bodies[{i}] needs exactly one of rectangle, polygon")
             own = None
             if "material" in b:
-                own = _material(_check(f"bodies[{i}].material", b["material"], _MATERIAL, origin),
+                own = _material(_check(f"bodies[{i}].material", b["material"], _material_schema(), origin),
                                 f"bodies[{i}].material")
             if "rectangle" in b:
                 r = b["rectangle"]
@@ -272,7 +268,7 @@ def scene_from_dict(data: dict, origin: str = "<scene>") -> Scene:
                 bodies.append(Rectangle(*r, material=own))
             else:
                 bodies.append(Polygon(b["polygon"], material=own))
-        material = _material(_check("material", data.get("material", {}), _MATERIAL, origin))
+        material = _material(_check("material", data.get("material", {}), _material_schema(), origin))
         walls = Walls(**_check("walls", data.get("walls", {}), _WALLS, origin))
         drainage = Drainage(**_check("drainage", data.get("drainage", {}), _DRAINAGE, origin))
         loads = []
@@ -378,9 +374,12 @@ def dump_scene(scene: Scene) -> str:
 
 
 def _material_lines(mat) -> list[str]:
-    name = {"MohrCoulomb": "mohr_coulomb", "CamClay": "cam_clay"}.get(type(mat).__name__)
-    lines = [f"model = {_fmt(name)}"] if name else []
-    return lines + [f"{k} = {_fmt(getattr(mat, k))}" for k in _MATERIAL if k != "model" and getattr(mat, k, None) is not None]
+    """The lines of a [material] table: ``model`` (but for the default "linear_elastic") and the
+    material's parameters that are set, in the registry's order."""
+    name = law_name(mat)
+    lines = [f"model = {_fmt(name)}"] if name not in (None, "linear_elastic") else []
+    values = mat.values()
+    return lines + [f"{k} = {_fmt(values[k])}" for k in ordered(values) if values[k] is not None]
 
 
 def _time_function_line(q) -> str:

@@ -45,9 +45,8 @@ from jmpm.integrators.explicit import STATUS_BITS, State, initial_state, step
 from jmpm.kernels.pytree import pytree, static
 from jmpm.kernels.shape import support
 from jmpm.kernels.transfer import pieces_to_cells
-from jmpm.laws.cam_clay import check_cam_clay_values
-from jmpm.laws.mohr_coulomb import check_mohr_coulomb_values
-from jmpm.problem.scene import ConfigError, Scene, check_material_values
+from jmpm.laws.base import saved_fields
+from jmpm.problem.scene import ConfigError, Scene
 from jmpm.solvers.pressure import PRESSURE_SOLUTION, sample_cell_field
 
 
@@ -109,10 +108,10 @@ class Result:
         footing_settlement: (n_frames, n_footings) settlement of each footing [m, positive downward].
         fields: dict of per-frame particle fields when `scene.save_fields` (positions "x" [m],
             displacement "u" [m], pressure "p" [kPa], effective stress "sigma" (xx, yy, xy, zz)
-            [kPa], volume "vol" [m2], deformation gradient "F"; with an elasto-plastic law also
-            "plastic_strain" (xx, yy, xy, zz) and "eq_plastic_strain" [-]; with Cam-Clay "pc", the
-            preconsolidation pressure [kPa]) and the cell pressure
-            "p_cell" [kPa]; else empty.
+            [kPa], volume "vol" [m2], deformation gradient "F", the cell pressure "p_cell" [kPa], and
+            the state variables the law declares saved (`jmpm.laws.base.saved_fields`: an
+            elasto-plastic law's "plastic_strain" (xx, yy, xy, zz) and "eq_plastic_strain" [-],
+            Cam-Clay's preconsolidation pressure "pc" [kPa]); else empty.
         status: int failure bits (0 = fine).  max_residual: largest relative CG residual.
         final: the solver `State` at the end (for restarts and inspection).
         scene: the scene that was run.
@@ -186,8 +185,8 @@ def _frame_outputs(params: Params, model: Model, state: State):
             x=model.x0_p + state.u_p, u=state.u_p, p=state.p_p, sigma=state.sigma_p, vol=state.vol_p, F=state.F_p,
             p_cell=state.p_E
         )
-        # the law's per-particle state that has a name in the saved fields (plastic strains)
-        fields.update({k: v for k, v in state.law.items() if k in ("plastic_strain", "eq_plastic_strain", "pc")})
+        # the law's per-particle state it declares saved (plastic strains, Cam-Clay's p_c)
+        fields.update({k: state.law[k] for k in saved_fields(model.law)})
     # the mean force over the output interval (0 at rest, t = 0)
     mean_force = state.footing_impulse / model.output_interval
     foot = jnp.stack([mean_force, state.footing_u], axis=1)  # (n_f, 2)
@@ -290,11 +289,7 @@ def validate_run(params: Params, scene: Scene, *, check_stability: bool = True) 
         for name, v in vals.items():
             if not math.isfinite(v):
                 raise ConfigError(f"{_prefix(i)}{name} = {v} is not finite")
-        check_material_values(vals, _prefix(i))
-        if "cohesion" in vals:
-            check_mohr_coulomb_values(vals, _prefix(i))
-        if "kappa" in vals:
-            check_cam_clay_values(vals, _prefix(i))
+        type(scene.materials[i]).check_values(vals, _prefix(i))  # the rules its law declares
     dt, gamma = scene.time_step, scene.solver.gamma
     k_max = max(v["k"] for v in all_vals)
     c = gamma * dt - k_max / scene.g
@@ -313,12 +308,13 @@ def validate_run(params: Params, scene: Scene, *, check_stability: bool = True) 
         return
     dt_crit = critical_dt(scene, params)
     if dt > dt_crit:
-        limits = [scene.stability_limit([v]) for v in all_vals]
-        vals = all_vals[int(np.argmin(limits))]
+        i = int(np.argmin(scene.stability_limits(all_vals)))
+        vals = all_vals[i]
+        E, nu = type(scene.materials[i]).time_step_stiffness(vals)
         raise ConfigError(
             f"dt = {dt} s is beyond the stability limit of this scheme, about {dt_crit:.3g} s for "
             f"h = {scene.grid.cell_size} m, {scene.points_per_cell}x{scene.points_per_cell} points per cell, "
-            f"E = {vals['E']:.4g} kPa, nu = {vals['nu']:.3g}, rho = {vals['rho']:.3g} Mg/m3; use dt <= "
+            f"E = {E:.4g} kPa, nu = {nu:.3g}, rho = {vals['rho']:.3g} Mg/m3; use dt <= "
             f"{stable_dt(scene, params):.3g} s (jmpm.stable_dt, or dt='auto' in the scene)"
         )
 
