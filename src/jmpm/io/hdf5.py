@@ -35,11 +35,10 @@ import tempfile
 import h5py
 import numpy as np
 
+from jmpm.discretisation import parse_flat_name
+from jmpm.laws.registry import Soil as _Soil
+from jmpm.laws.registry import parameters_of, saved_state
 from jmpm.problem.scene import ConfigError
-
-from jmpm.discretisation import parse_flat_name  # noqa: E402
-from jmpm.laws.registry import parameters_of, saved_state  # noqa: E402
-from jmpm.laws.registry import Soil as _Soil  # noqa: E402
 
 FOOTING_DATASETS = ("footing_force", "footing_settlement")  # (n, n_footings): kN/m, m
 # the kinematic fields of every run, (shape per particle or cell, unit); the registered laws' saved
