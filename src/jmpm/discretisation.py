@@ -98,7 +98,11 @@ class Params:
             return NotImplemented
         return self.items() == other.items() and self.materials == other.materials
 
-    __hash__ = None  # values may be arrays
+    def __hash__(self) -> int:  # as a frozen dataclass's: of the values (refused for arrays)
+        return hash((tuple(self.items().items()), None if self.materials is None else tuple(self.materials.items())))
+
+    def __reduce__(self):  # copy and pickle rebuild without the (immutable) attribute setter
+        return Params._of, (self._values, self.materials)
 
     def items(self) -> dict:
         """{name: value} of the values set, in the registry's order."""

@@ -1,7 +1,6 @@
 """The one place constitutive laws are registered, and the vocabulary a law declares itself in.
 
-A law is two values in one file (CB-Geo's materials, `include/materials/material.h`, in this
-shape): a material class (a frozen dataclass deriving from `Soil`) whose fields are the law's
+A law is two classes in one file: a material class (a frozen dataclass deriving from `Soil`) whose fields are the law's
 parameters, each declared with `parameter` (default, unit, bounds, description), and a law class
 (the static per-particle update, `jmpm.laws.base`) whose ``state_variables`` declare what it
 carries per particle, with units, and which of it is saved.  ``register(name, law=...)`` on the
@@ -18,8 +17,9 @@ material class enters both under the law's name in scene files (``model = "mohr_
 
 Everything else asks the registry: `jmpm.Params` which names exist (`parameter_names`) and which
 belong to the one pore fluid (`fluid_names`); the scene files which law a name means
-(`material_class`) and which name a material has (`law_name`); the run files and the saved fields
-which state variables a run may write and their units (`saved_state`); the checks of a run its
+(`material_class`) and which name a material has (`law_name`); the run files which state variables
+a run may write and their units (`saved_state`; a run saves those of its own law,
+`jmpm.laws.base.saved_fields`); the checks of a run its
 materials' rules (`Soil.check_values`); the time step a material's stiffness
 (`Soil.time_step_stiffness`).
 """
