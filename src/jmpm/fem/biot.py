@@ -47,7 +47,7 @@ from skfem.models.elasticity import lame_parameters, linear_elasticity
 
 from jmpm.discretisation import Params
 from jmpm.kernels.grid import WALLS
-from jmpm.problem.scene import ConfigError, Rectangle, Scene, check_material_values
+from jmpm.problem.scene import ConfigError, Rectangle, Scene
 
 
 @dataclasses.dataclass
@@ -82,7 +82,7 @@ def _body(scene: Scene) -> Rectangle:
 
 def _material(params, scene):
     vals = {n: float(v) for n, v in (params if params is not None else Params()).filled(scene.material).items()}
-    check_material_values(vals, "params.")
+    type(scene.material).check_values(vals, "params.")  # the rules of the material's law
     return vals
 
 
