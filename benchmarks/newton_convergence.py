@@ -26,7 +26,7 @@ import numpy as np  # noqa: E402
 import jmpm  # noqa: E402
 from jmpm.discretisation import discretize  # noqa: E402
 from jmpm.integrators import implicit as im  # noqa: E402
-from jmpm.integrators.explicit import initial_state  # noqa: E402
+from jmpm.integrators.step import initial_state  # noqa: E402
 
 jmpm.xla.tune()  # XLA's CPU options for the step (`jmpm.xla`), before the first computation
 

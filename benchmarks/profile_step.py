@@ -68,7 +68,7 @@ def main():
     if a.batch:
         import numpy as np
 
-        from jmpm.integrators.explicit import initial_state
+        from jmpm.integrators.step import initial_state
         from jmpm.run.batch import _broadcast, _run_batch
 
         s = np.linspace(0.0, 1.0, a.batch)

@@ -33,7 +33,7 @@ import jax.numpy as jnp
 
 import jmpm
 from jmpm.discretisation import discretize
-from jmpm.integrators.explicit import initial_state, step
+from jmpm.integrators.step import initial_state, step
 
 jmpm.xla.tune()  # XLA's CPU options for the step (`jmpm.xla`), before the first computation
 

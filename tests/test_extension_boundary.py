@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import jmpm
-from jmpm.integrators.explicit import initial_state
+from jmpm.integrators.step import initial_state
 from jmpm.io import hdf5
 from jmpm.run.simulate import simulate_chunks
 

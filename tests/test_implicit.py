@@ -12,7 +12,7 @@ import jmpm
 from jmpm.analysis.analytic import Terzaghi
 from jmpm.discretisation import discretize
 from jmpm.integrators import implicit
-from jmpm.integrators.explicit import initial_state
+from jmpm.integrators.step import initial_state
 from jmpm.problem.scene import ConfigError
 
 

@@ -204,7 +204,7 @@ def test_reverse_mode_memory_grows_by_a_state_per_step_not_by_its_intermediates(
     of 400 steps differ by about 300 states; keeping each step's intermediates instead costs ~20x
     a state per step (374 against 20 MiB for 10^6 steps of seed_column)."""
     from jmpm.discretisation import discretize
-    from jmpm.integrators.explicit import initial_state
+    from jmpm.integrators.step import initial_state
 
     def temp_bytes(steps):
         scene = jmpm.scenes.seed_column(dt=0.008, t_end=steps * 0.008, output_interval=steps * 0.008)
@@ -225,7 +225,7 @@ def test_reverse_mode_plans_give_the_same_gradient_and_keep_what_they_say():
     """`jmpm.Checkpoint`: "steps" keeps every step's state, "frames" a state per frame
     plus one frame's steps (the gradient is the same); "auto" takes "steps" within its budget."""
     from jmpm.discretisation import discretize
-    from jmpm.integrators.explicit import initial_state
+    from jmpm.integrators.step import initial_state
     from jmpm.run.simulate import checkpoint_plan
 
     base = jmpm.scenes.seed_column(dt=0.008, t_end=40 * 25 * 0.008, output_interval=25 * 0.008)

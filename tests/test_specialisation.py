@@ -6,7 +6,7 @@ import pytest
 
 import jmpm
 from jmpm.discretisation import discretize
-from jmpm.integrators.explicit import initial_state, step
+from jmpm.integrators.step import initial_state, step
 
 DT = 0.008
 

@@ -25,11 +25,28 @@ import sys
 from types import SimpleNamespace
 
 import numpy as np
+from tqdm import tqdm
 
 from jmpm import xla
+from jmpm.analysis.analytic import Terzaghi
+from jmpm.analysis.compare import main as compare_main
+from jmpm.analysis.plotting import (
+    plot_deformed,
+    plot_footing,
+    plot_isochrones,
+    plot_plastic_strain,
+    plot_pressures,
+    plot_settlement,
+)
+from jmpm.discretisation import Params, discretize
+from jmpm.integrators.step import initial_state
 from jmpm.integrators.table import integrator_as
+from jmpm.io import hdf5 as io
+from jmpm.problem import scenes
 from jmpm.problem.options import OutputOptions
 from jmpm.problem.scene import ConfigError
+from jmpm.problem.scenefile import load_scene
+from jmpm.run.simulate import SimulationError, resolve_dtype, simulate_chunks, validate_run
 
 BUILTIN = ("seed_column", "terzaghi", "strip_footing", "bank_load", "levee", "granular_collapse")
 
@@ -56,8 +73,6 @@ def _dt(text):
 
 
 def _scene(args):
-    from jmpm.problem import scenes
-    from jmpm.problem.scenefile import load_scene
 
     if args.scene.endswith(".toml") or os.path.sep in args.scene:
         if getattr(args, "cell_size", None) is not None or getattr(args, "points_per_cell", None) is not None:
@@ -87,12 +102,6 @@ def _scene(args):
 
 
 def cmd_run(args):
-    from tqdm import tqdm
-
-    from jmpm.discretisation import Params, discretize
-    from jmpm.integrators.explicit import initial_state
-    from jmpm.io import hdf5 as io
-    from jmpm.run.simulate import _dtype, simulate_chunks, validate_run
 
     precision = "float32" if args.float32 else "float64"
     state, first = None, 0
@@ -109,7 +118,7 @@ def cmd_run(args):
         validate_run(params, scene)
         first = int(stored["frames_done"])
         if first:
-            model = discretize(scene.replace(t_end=scene.output_interval), _dtype(precision))
+            model = discretize(scene.replace(t_end=scene.output_interval), resolve_dtype(precision))
             state = io.read_checkpoint(args.out, initial_state(params.resolve(scene, model.x0_p.dtype), model))
         writer = io.RunWriter(args.out, scene, params, mode="a")
     else:
@@ -138,7 +147,6 @@ def cmd_run(args):
 
 
 def cmd_info(args):
-    from jmpm.io import hdf5 as io
 
     run = io.load(args.file)
     a = run["attrs"]
@@ -173,18 +181,7 @@ def _frame_index(run, args) -> int:
 
 
 def cmd_plot(args):
-    from jmpm.analysis.analytic import Terzaghi
-    from jmpm.analysis.plotting import (
-        plot_deformed,
-        plot_footing,
-        plot_isochrones,
-        plot_plastic_strain,
-        plot_pressures,
-        plot_settlement,
-    )
-    from jmpm.discretisation import Params
-    from jmpm.fem.references import matching_reference
-    from jmpm.io import hdf5 as io
+    from jmpm.fem.references import matching_reference  # the optional `fem` extra (scikit-fem)
 
     run = io.load(args.file)
     if not len(run["times"]):
@@ -220,7 +217,6 @@ def cmd_plot(args):
 
 
 def cmd_export(args):
-    from jmpm.io import hdf5 as io
 
     for p in io.export_vtk(args.file, args.vtk):
         print(p)
@@ -228,8 +224,7 @@ def cmd_export(args):
 
 
 def cmd_fem(args):
-    from jmpm.fem import simulate as fem_simulate
-    from jmpm.io import hdf5 as io
+    from jmpm.fem import simulate as fem_simulate  # the optional `fem` extra (scikit-fem)
 
     args.dt = None
     scene = _scene(args)
@@ -241,7 +236,6 @@ def cmd_fem(args):
 
 
 def cmd_compare(args):
-    from jmpm.analysis.compare import main as compare_main
 
     return compare_main(args.rest)
 
@@ -311,7 +305,6 @@ def main(argv=None):
     p.set_defaults(func=cmd_compare)
 
     args = ap.parse_args(argv)
-    from jmpm.run.simulate import SimulationError
 
     try:
         return args.func(args) or 0

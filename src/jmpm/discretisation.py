@@ -17,13 +17,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jmpm.boundary.base import contributions
+from jmpm.boundary.contributions import contributions
 from jmpm.kernels.grid import WALL_NORMAL_AXIS, GridSpec
 from jmpm.kernels.pytree import pytree, static
 from jmpm.laws.base import law_of
 from jmpm.laws.registry import Soil, fluid_names, ordered, parameter_names
 from jmpm.problem.options import CG, Checkpoint
-from jmpm.problem.scene import ConfigError, Scene, _as_polygon
+from jmpm.problem.scene import ConfigError, Scene, as_polygon
 from jmpm.solvers.pressure import drained_tuple
 
 
@@ -333,7 +333,7 @@ def _material_points(scene: Scene):
     pts = (base[:, None, :] + sub[None, :, :]).reshape(-1, 2) * h + np.asarray(gr.origin)
     which = np.full(len(pts), -1)
     for i, b in enumerate(scene.bodies):
-        which = np.where(_as_polygon(b).contains(pts), scene.body_material_index(i), which)
+        which = np.where(as_polygon(b).contains(pts), scene.body_material_index(i), which)
     inside = which >= 0
     pts = pts[inside]
     if len(pts) == 0:

@@ -75,8 +75,8 @@ def run(name, out="out", dt=None, fresh_fem=False, data=None):
     mpm = simulate(Params(), scene)
     if fresh_fem:
         # jmpm.fem needs scikit-fem, the optional `fem` extra
-        from jmpm.fem import simulate as fem_simulate
-        from jmpm.fem.references import REFERENCES
+        from jmpm.fem import simulate as fem_simulate  # (the optional extra, as above)
+        from jmpm.fem.references import REFERENCES  # (the optional extra, as above)
 
         refine, fdt = REFERENCES[name][1]
         r = fem_simulate(None, base, refine=refine, dt=fdt)

@@ -12,6 +12,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from jmpm.io.hdf5 import atomic_path
+from jmpm.problem.scene import as_polygon
 
 
 def _save(fig, path, dpi=120):
@@ -151,9 +152,8 @@ def plot_isochrones(result, path, times=None, theory=None, title=None):
 
 
 def _polygon_vertices(body):
-    from jmpm.problem.scene import _as_polygon
 
-    return _as_polygon(body).vertices
+    return as_polygon(body).vertices
 
 
 def plot_calibration(cal, scene, observations, fitted_result, path, truth=None):

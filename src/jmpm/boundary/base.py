@@ -179,14 +179,6 @@ class Boundary:
         return s
 
 
-def contributions(scene) -> tuple:
-    """The scene's boundary contributions in the order the steps ask them: the rigid footings
-    (one contribution for all of them, where the scene has any), then `Scene.boundary`."""
-    from jmpm.boundary.footing import Footings  # (footing.py reads this module's classes)
-
-    return ((Footings(),) if scene.footings else ()) + tuple(scene.boundary)
-
-
 def check_contributions(items) -> tuple:
     """`Scene.boundary` checked: a tuple of `Boundary` with distinct names, none "footings".
 

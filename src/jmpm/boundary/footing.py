@@ -53,7 +53,7 @@ from jmpm.problem.checks import ConfigError
 class Footings(Boundary):
     """The scene's rigid footings as one boundary contribution (module docstring).
 
-    The scene's form (``Footings()``, `jmpm.boundary.base.contributions`) has no arrays; `discretise`
+    The scene's form (``Footings()``, `jmpm.boundary.contributions.contributions`) has no arrays; `discretise`
     fills them from `Scene.footings` (`footing_arrays`).
 
     Attributes:

@@ -148,16 +148,9 @@ def geostatic_stress(params: Params, model: Model) -> jnp.ndarray:
     return jnp.stack([k0 * sv, sv, jnp.zeros_like(sv), k0 * sv], axis=1)
 
 
-def _initial_newton(model, dtype) -> dict:
-    if getattr(model.integrator, "implicit", False):
-        from jmpm.integrators.implicit import initial_newton
-
-        return initial_newton(model, dtype)
-    return {}
-
-
-def initial_state(params: Params, model: Model) -> State:
-    """At rest, zero excess pressure; with gravity the geostatic effective stress (`geostatic_stress`)."""
+def rest_state(params: Params, model: Model, newton: dict) -> State:
+    """At rest, zero excess pressure; with gravity the geostatic effective stress (`geostatic_stress`);
+    `newton` the implicit step's solver state (`jmpm.integrators.step.initial_state`)."""
     n_p = model.x0_p.shape[0]
     dt = model.x0_p.dtype
     sigma = geostatic_stress(params, model).astype(dt) if model.gravity else jnp.zeros((n_p, 4), dt)
@@ -181,7 +174,7 @@ def initial_state(params: Params, model: Model) -> State:
         zeta_E=jnp.zeros((model.spec.n_cells,), dt),
         u_t=jnp.zeros_like(model.x0_t),
         boundary={c.name: c.init(model, dt) for c in model.boundary},
-        newton=_initial_newton(model, dt),
+        newton=newton,
         law=law_state,
         step=jnp.zeros((), jnp.int32),
         status=jnp.zeros((), jnp.int32),
@@ -334,11 +327,6 @@ def cell_averaged_mean_stress(spec, sup, vol0_p, vol_p, sigma_p):
     m = sigma_p[:, 0] + sigma_p[:, 1]
     m_hat = (vol0_p / vol_p) * cell_mean(spec, sup, vol_p, m, norm_p=vol0_p)
     return sigma_p + (0.5 * (m_hat - m))[:, None] * jnp.array([1.0, 1.0, 0.0, 0.0], sigma_p.dtype)[None]
-
-
-def step(params: Params, model: Model, state: State) -> State:
-    """Advance one step with the model's integrator (`model.integrator.step`)."""
-    return model.integrator.step(params, model, state)
 
 
 @jax.named_call

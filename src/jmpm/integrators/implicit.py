@@ -68,13 +68,29 @@ with the differentiable residual (zero in value) carries dx*/dtheta = -J*^{-1} d
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 from functools import lru_cache
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+import scipy.sparse as sp
+from jax.scipy.sparse.linalg import gmres
+from scipy.sparse.linalg import splu
 
 from jmpm.discretisation import Model, Params, per_particle
+from jmpm.integrators.explicit import (
+    LEFT_GRID,
+    NAN,
+    NEGATIVE_VOLUME,
+    NEWTON_NOT_CONVERGED,
+    State,
+    cell_averaged_mean_stress,
+    cell_averaged_volumetric,
+    cell_fields,
+    tracer_loads,
+    weight_force,
+)
 from jmpm.integrators.table import Implicit
 from jmpm.kernels.fusion import small_sum
 from jmpm.kernels.shape import support
@@ -90,7 +106,7 @@ from jmpm.kernels.transfer import (
 from jmpm.laws import kinematics as mat
 from jmpm.laws.base import LinearElastic, MixedLaw, update_particles
 from jmpm.problem.options import GMRES, Direct
-from jmpm.solvers.pressure import apply_G, apply_GT, apply_laplacian
+from jmpm.solvers.pressure import Faces, apply_G, apply_GT, apply_laplacian, transmissibilities
 
 # The lagged Newton matrix is rebuilt when an iteration reduces the residual by less than this factor:
 # a rebuild costs about 2 chord iterations on small (dense) problems, about 30 on large (SuperLU) ones,
@@ -237,10 +253,6 @@ class _HostFactorisations:
         self.size, self.entries = size, {}
 
     def solve(self, vals, b, cols, transpose):
-        import hashlib
-
-        import scipy.sparse as sp
-        from scipy.sparse.linalg import splu
 
         vals = np.asarray(vals, np.float64)
         # a digest of every 7th value: a false match could only slow the Newton iteration down (every
@@ -366,7 +378,6 @@ def krylov_step(linear, precondition, R, keep, n_blocks, rtol, restart: int):
     alike in the preconditioned residual GMRES minimises.  `keep` (0 on the fixed unknowns, whose
     rows are the identity): the preconditioner there is the identity.  rtol: the relative tolerance
     on the preconditioned residual (the forcing term of the inexact Newton iteration)."""
-    from jax.scipy.sparse.linalg import gmres
 
     def apply_m(r):
         return keep * precondition(r) + (1 - keep) * r
@@ -406,8 +417,6 @@ def refined_solve(matvec, precondition, b, tol, maxiter):
 def _setup(params: Params, model: Model, state):
     """What is constant within a step: the support at t^n, the external forces at t^{n+1}, the cell
     operators, the free components."""
-    from jmpm.integrators.explicit import cell_fields, tracer_loads, weight_force
-
     spec = model.spec
     dt, t_next = step_time(model, state)
     x_p = model.x0_p + state.u_p
@@ -477,7 +486,6 @@ def pressure_jump_faces(spec, solved_E):
     1 + rho h^2 / (beta M dt^2), `jmpm.discretisation._jump_coefficients`): zero on a smooth field to
     O(h^2), it lifts the Q1-P0 checkerboard mode (its Schur eigenvalue ~ 0 without it, ~ 8 c_j with
     it, against ~ h^2 / M of the smooth modes)."""
-    from jmpm.solvers.pressure import Faces, transmissibilities
 
     faces = transmissibilities(spec, solved_E, (False,) * 4, 1.0)
     return Faces(couple=faces.couple, sink=jnp.zeros_like(faces.sink))
@@ -554,8 +562,6 @@ def thin_nodes(spec, free_I, m_true, fill):
 
 def _residual(params, model, state, setup, x):
     """R(x) (module docstring) and what the particles take from the solution."""
-    from jmpm.integrators.explicit import cell_averaged_mean_stress, cell_averaged_volumetric
-
     spec, dt = model.spec, setup["dt"]
     sup, cf = setup["sup"], setup["cf"]
     n2 = 2 * spec.n_nodes
@@ -716,8 +722,6 @@ def implicit_step(integrator: Implicit, params: Params, model: Model, state):
 
 
 def _advance(integrator: Implicit, params: Params, model: Model, state):
-    from jmpm.integrators.explicit import LEFT_GRID, NAN, NEGATIVE_VOLUME, NEWTON_NOT_CONVERGED, State
-
     spec = model.spec
     sg = jax.lax.stop_gradient
     has_p = _has_pressure(model)

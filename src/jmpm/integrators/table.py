@@ -21,10 +21,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from jmpm.boundary.base import contributions
+from jmpm.boundary.contributions import contributions
 from jmpm.boundary.footing import table_kinks
 from jmpm.laws.kinematics import constrained_modulus
-from jmpm.problem.checks import _finite, _integer, _require
+from jmpm.problem.checks import finite_value, integer_in, require
 from jmpm.problem.options import Graded, Newton, Uniform, check_parts
 
 # Measured stability limit of the scheme (explicit effective stress at the Newmark predictor with the
@@ -92,10 +92,10 @@ def _newmark(obj) -> None:
     """The Newmark constants of an integrator, checked (0 < gamma <= 1, 0 <= beta <= 0.5)."""
     name = type(obj).__name__
     for f in ("beta", "gamma", "flip"):
-        object.__setattr__(obj, f, _finite(f"{name}.{f}", getattr(obj, f)))
-    _require(0 < obj.gamma <= 1, f"{name}.gamma must be in (0, 1] (Newmark), got {obj.gamma}")
-    _require(0 <= obj.beta <= 0.5, f"{name}.beta must be in [0, 0.5] (Newmark), got {obj.beta}")
-    _require(0 <= obj.flip <= 1, f"{name}.flip must be in [0, 1], got {obj.flip}")
+        object.__setattr__(obj, f, finite_value(f"{name}.{f}", getattr(obj, f)))
+    require(0 < obj.gamma <= 1, f"{name}.gamma must be in (0, 1] (Newmark), got {obj.gamma}")
+    require(0 <= obj.beta <= 0.5, f"{name}.beta must be in [0, 0.5] (Newmark), got {obj.beta}")
+    require(0 <= obj.flip <= 1, f"{name}.flip must be in [0, 1], got {obj.flip}")
 
 
 @dataclass(frozen=True)
@@ -135,17 +135,11 @@ class Explicit:
     def __post_init__(self):
         _newmark(self)
         for f in ("damping", "safety"):
-            object.__setattr__(self, f, _finite(f"Explicit.{f}", getattr(self, f)))
-        _require(0 <= self.damping < 1, f"Explicit.damping must be in [0, 1), got {self.damping}")
-        _require(0 < self.safety <= 1, f"Explicit.safety must be in (0, 1], got {self.safety}")
+            object.__setattr__(self, f, finite_value(f"Explicit.{f}", getattr(self, f)))
+        require(0 <= self.damping < 1, f"Explicit.damping must be in [0, 1), got {self.damping}")
+        require(0 < self.safety <= 1, f"Explicit.safety must be in (0, 1], got {self.safety}")
         if self.unroll is not None:
-            object.__setattr__(self, "unroll", _integer("Explicit.unroll", self.unroll, 1, 64))
-
-    def step(self, params, model, state):
-        # deferred: the step imports jmpm.discretisation, which imports the scene, which imports this module
-        from jmpm.integrators.explicit import explicit_step
-
-        return explicit_step(self, params, model, state)
+            object.__setattr__(self, "unroll", integer_in("Explicit.unroll", self.unroll, 1, 64))
 
     def unroll_for(self, n_points: int) -> int:
         """Steps per loop iteration for a scene of `n_points` material points."""
@@ -221,28 +215,22 @@ class Implicit:
     def __post_init__(self):
         for name, choices in (("scheme", IMPLICIT_SCHEMES), ("dynamics", IMPLICIT_DYNAMICS)):
             value = getattr(self, name)
-            _require(isinstance(value, str) and value in choices,
+            require(isinstance(value, str) and value in choices,
                      f"Implicit.{name} must be one of {', '.join(repr(c) for c in choices)}, got {value!r}")
         _newmark(self)
-        _require(self.beta > 0 or not self.dynamic,
+        require(self.beta > 0 or not self.dynamic,
                  "Implicit.beta must be > 0 with dynamics = 'newmark' (beta = 0 is the explicit central difference)")
         check_parts(self)
         for f in ("steps_per_consolidation_time", "pressure_jump"):
-            object.__setattr__(self, f, _finite(f"Implicit.{f}", getattr(self, f)))
-        _require(self.steps_per_consolidation_time > 0,
+            object.__setattr__(self, f, finite_value(f"Implicit.{f}", getattr(self, f)))
+        require(self.steps_per_consolidation_time > 0,
                  f"Implicit.steps_per_consolidation_time must be > 0, got {self.steps_per_consolidation_time}")
-        _require(self.pressure_jump >= 0, f"Implicit.pressure_jump must be >= 0, got {self.pressure_jump}")
+        require(self.pressure_jump >= 0, f"Implicit.pressure_jump must be >= 0, got {self.pressure_jump}")
 
     @property
     def dynamic(self) -> bool:
         """Whether the momentum balance keeps the inertia (implicit Newmark)."""
         return self.dynamics == "newmark"
-
-    def step(self, params, model, state):
-        # deferred: the step imports jmpm.discretisation, which imports the scene, which imports this module
-        from jmpm.integrators.implicit import implicit_step
-
-        return implicit_step(self, params, model, state)
 
     def unroll_for(self, n_points: int) -> int:
         """Steps per loop iteration: 1 (a step is a Newton solve: unrolling gains nothing)."""
@@ -331,10 +319,10 @@ def integrator_as(integrator, kind: str):
             explicit step's dt is bound by its stability limit: it has no step schedule).
     """
     by_kind = {k.kind: k for k in INTEGRATORS}
-    _require(kind in by_kind, f"integrator must be one of {', '.join(repr(k) for k in by_kind)}, got {kind!r}")
+    require(kind in by_kind, f"integrator must be one of {', '.join(repr(k) for k in by_kind)}, got {kind!r}")
     if integrator.kind == kind:
         return integrator
-    _require(not isinstance(getattr(integrator, "steps", None), Graded),
+    require(not isinstance(getattr(integrator, "steps", None), Graded),
              "graded steps (Implicit.steps = jmpm.Graded(...)) are the implicit integrator's: an explicit step "
              "is bound by its stability limit")
     return by_kind[kind](beta=integrator.beta, gamma=integrator.gamma, flip=integrator.flip)

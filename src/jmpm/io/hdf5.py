@@ -38,12 +38,17 @@ import os
 import tempfile
 
 import h5py
+import jax
+import jax.numpy as jnp
+import meshio
 import numpy as np
 
-from jmpm.discretisation import parse_flat_name
+from jmpm import __version__
+from jmpm.discretisation import Params, grid_spec, parse_flat_name
 from jmpm.laws.registry import Soil as _Soil
 from jmpm.laws.registry import parameters_of, saved_state
 from jmpm.problem.scene import ConfigError
+from jmpm.problem.scenefile import dump_scene, scene_from_text
 
 FOOTING_DATASETS = ("footing_force", "footing_settlement")  # (n, n_footings): kN/m, m
 # the kinematic fields of every run, (shape per particle or cell, unit); the registered laws' saved
@@ -134,8 +139,6 @@ class RunWriter:
     """Append frames of a run to an HDF5 file as they come."""
 
     def __init__(self, path, scene, params, mode="w", precision="float64"):
-        from jmpm import __version__
-        from jmpm.problem.scenefile import dump_scene
 
         self.path = path
         try:
@@ -207,7 +210,6 @@ def _append_rows(group, name, v, n0):
 def state_leaves(state) -> list:
     """(path name, leaf) of every leaf of a state pytree, by `tree_flatten_with_path` (nested
     fields get names like ``law/eps_p``)."""
-    import jax
 
     out = []
     for path, leaf in jax.tree_util.tree_flatten_with_path(state)[0]:
@@ -227,8 +229,6 @@ def read_checkpoint(path, like_state):
     Raises:
         ConfigError: the checkpoint is missing, or a leaf is missing or of another shape.
     """
-    import jax
-    import jax.numpy as jnp
 
     def bad(what):
         return ConfigError(f"{path}: the checkpoint cannot be resumed ({what}); start the run again")
@@ -257,7 +257,6 @@ def read_checkpoint(path, like_state):
 def save(result, path, params=None):
     """Write a finished `jmpm.Result` (or `jmpm.fem.FEMResult`) to an HDF5 run file (atomically:
     the file appears only once it is complete)."""
-    from jmpm.discretisation import Params
 
     scene = result.scene
     with atomic_path(path) as tmp:
@@ -332,7 +331,6 @@ def load(path) -> dict:
         ConfigError: one line naming the file and what is wrong (not HDF5, not a jmpm run file,
             damaged, written by a jmpm that stored the scene as code, inconsistent shapes).
     """
-    from jmpm.problem.scenefile import scene_from_text
 
     try:
         f = h5py.File(path, "r")
@@ -429,7 +427,6 @@ def _pvd(path, entries):
 
 
 def _write_vtu(path, mesh):
-    import meshio
 
     with atomic_path(path) as tmp:
         meshio.vtu.write(tmp, mesh, binary=True, compression="zlib")
@@ -446,9 +443,6 @@ def export_vtk(path, folder) -> list:
     Raises:
         ConfigError: unreadable run file, no fields, or a folder that cannot be written.
     """
-    import meshio
-
-    from jmpm.discretisation import grid_spec
 
     run = load(path)
     if not run["fields"]:

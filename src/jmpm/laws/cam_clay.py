@@ -35,7 +35,7 @@ import jax.numpy as jnp
 
 from jmpm.laws.linear_elastic import Material
 from jmpm.laws.registry import StateVariable, parameter, register
-from jmpm.problem.checks import _require
+from jmpm.problem.checks import require
 
 P_FLOOR = 1.0  # kPa: the elastic stiffness never falls below that of p' = 1 kPa (a soil at zero stress has none)
 NEWTON_ITERATIONS = 12
@@ -194,7 +194,7 @@ class CamClay(Material):
     @classmethod
     def check_rules(cls, values: dict, prefix: str = "") -> None:
         """lambda_ > kappa (a normal compression line steeper than the swelling lines)."""
-        _require(values["lambda_"] > values["kappa"],
+        require(values["lambda_"] > values["kappa"],
                  f"{prefix}lambda_ must be > kappa = {values['kappa']}, got {values['lambda_']}")
 
     @classmethod

@@ -41,7 +41,7 @@ from jmpm.kernels.fusion import parts
 from jmpm.laws.kinematics import elastic_increment, lame
 from jmpm.laws.linear_elastic import Material
 from jmpm.laws.registry import StateVariable, parameter, register
-from jmpm.problem.checks import _require
+from jmpm.problem.checks import require
 
 # principal-space planes in the sorted frame: (i, j) for f_ij = (s_i - s_j) + (s_i + s_j) sin(phi) - 2 c cos(phi)
 _MC_PAIRS = ((0, 2), (1, 2), (0, 1))
@@ -248,8 +248,8 @@ class MohrCoulomb(Material):
     def check_rules(cls, values: dict, prefix: str = "") -> None:
         """psi <= phi', and some strength (c' > 0 or phi' > 0)."""
         phi, psi = values["friction_angle"], values["dilation_angle"]
-        _require(psi <= phi, f"{prefix}dilation_angle must be in [0, friction_angle = {phi}] degrees, got {psi}")
-        _require(values["cohesion"] > 0 or phi > 0, f"{prefix}cohesion and friction_angle are both 0: the soil has no strength")
+        require(psi <= phi, f"{prefix}dilation_angle must be in [0, friction_angle = {phi}] degrees, got {psi}")
+        require(values["cohesion"] > 0 or phi > 0, f"{prefix}cohesion and friction_angle are both 0: the soil has no strength")
 
     @property
     def law(self):

@@ -30,7 +30,7 @@ import dataclasses
 from dataclasses import dataclass
 
 from jmpm.laws.kinematics import constrained_modulus
-from jmpm.problem.checks import ConfigError, _finite, _require
+from jmpm.problem.checks import ConfigError, finite_value, require
 
 PARAMETER = "jmpm_parameter"  # the dataclass field metadata key of a declared parameter
 
@@ -117,7 +117,7 @@ class Soil:
         values = {}
         for name, decl in parameters_of(type(self)):
             v = getattr(self, name)
-            values[name] = None if (v is None and decl.optional) else _finite(f"material.{name}", v)
+            values[name] = None if (v is None and decl.optional) else finite_value(f"material.{name}", v)
         type(self).check_values(values, "material.")
         for name, v in values.items():
             object.__setattr__(self, name, v)
@@ -194,14 +194,14 @@ def register(name: str, *, law: type):
     attributes, is refused."""
 
     def enter(cls):
-        _require(isinstance(cls, type) and issubclass(cls, Soil) and dataclasses.is_dataclass(cls),
+        require(isinstance(cls, type) and issubclass(cls, Soil) and dataclasses.is_dataclass(cls),
                  f"register({name!r}): {cls!r} must be a dataclass deriving from jmpm.laws.Soil")
         entry = LawEntry(name, cls, law)
         old = LAWS.get(name)
         if old is not None and (old.material.__qualname__, old.law.__qualname__) != (cls.__qualname__, law.__qualname__):
             raise ConfigError(f"a law named {name!r} is registered already ({old.material.__name__})")
         for n, _ in parameters_of(cls):
-            _require(not n.startswith("_") and n not in _RESERVED,
+            require(not n.startswith("_") and n not in _RESERVED,
                      f"register({name!r}): parameter name {n!r} is reserved (jmpm.Params uses it)")
             if n not in _ORDER:
                 _ORDER.append(n)

@@ -16,32 +16,32 @@ class ConfigError(ValueError):
     """A scene or parameter value that the solver cannot accept (says which and why)."""
 
 
-def _require(cond: bool, msg: str) -> None:
+def require(cond: bool, msg: str) -> None:
     if not cond:
         raise ConfigError(msg)
 
 
-def _finite(name: str, value: float) -> float:
+def finite_value(name: str, value: float) -> float:
     if isinstance(value, (bool, str, bytes)):  # float("1") and float(True) would pass silently
         raise ConfigError(f"{name} must be a number, got {value!r}")
     try:
         v = float(value)
     except (TypeError, ValueError, OverflowError):
         raise ConfigError(f"{name} must be a number, got {value!r}") from None
-    _require(math.isfinite(v), f"{name} must be finite, got {value!r}")
+    require(math.isfinite(v), f"{name} must be finite, got {value!r}")
     return v
 
 
-def _integer(name: str, value, lo: int, hi: int) -> int:
+def integer_in(name: str, value, lo: int, hi: int) -> int:
     """An integer lo..hi (an integral float such as 2.0 is accepted)."""
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise ConfigError(f"{name} must be an integer {lo}..{hi}, got {value!r}")
-    _require(math.isfinite(value) and int(value) == value and lo <= int(value) <= hi,
+    require(math.isfinite(value) and int(value) == value and lo <= int(value) <= hi,
              f"{name} must be an integer {lo}..{hi}, got {value!r}")
     return int(value)
 
 
-def _items(name: str, value, single: tuple = ()) -> tuple:
+def as_items(name: str, value, single: tuple = ()) -> tuple:
     """A list or tuple as a tuple; an instance of one of the `single` types as a 1-tuple."""
     if isinstance(value, (list, tuple)):
         return tuple(value)

@@ -36,7 +36,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from jmpm.problem.checks import ConfigError, _finite, _integer, _require
+from jmpm.problem.checks import ConfigError, finite_value, integer_in, require
 
 SHAPE_FUNCTIONS = ("gimp", "linear")  # `Scene.shape_functions` (jmpm.kernels.shape)
 ANTI_LOCKING = ("none", "bbar")  # `Scene.anti_locking`
@@ -48,16 +48,16 @@ AUTO_MULTIGRID_CELLS = 3000  # `CG.preconditioner` = "auto" takes `Multigrid()` 
 
 def _set_float(obj, name: str) -> None:
     """Field `name` of a frozen component as a finite float (the message names ``Kind.name``)."""
-    object.__setattr__(obj, name, _finite(f"{type(obj).__name__}.{name}", getattr(obj, name)))
+    object.__setattr__(obj, name, finite_value(f"{type(obj).__name__}.{name}", getattr(obj, name)))
 
 
 def _set_int(obj, name: str, lo: int, hi: int) -> None:
-    object.__setattr__(obj, name, _integer(f"{type(obj).__name__}.{name}", getattr(obj, name), lo, hi))
+    object.__setattr__(obj, name, integer_in(f"{type(obj).__name__}.{name}", getattr(obj, name), lo, hi))
 
 
 def _one_of(obj, name: str, choices: tuple) -> None:
     value = getattr(obj, name)
-    _require(isinstance(value, str) and value in choices,
+    require(isinstance(value, str) and value in choices,
              f"{type(obj).__name__}.{name} must be one of {', '.join(repr(c) for c in choices)}, got {value!r}")
 
 
@@ -168,7 +168,7 @@ class Newton:
 
     def __post_init__(self):
         _set_float(self, "tol")
-        _require(0 < self.tol < 1, f"Newton.tol must be in (0, 1), got {self.tol}")
+        require(0 < self.tol < 1, f"Newton.tol must be in (0, 1), got {self.tol}")
         _set_int(self, "maxiter", 1, 1000)
         check_parts(self)
 
@@ -212,7 +212,7 @@ class Graded:
 
     def __post_init__(self):
         _set_float(self, "growth")
-        _require(1.0 < self.growth <= 2.0, f"Graded.growth must be in (1, 2], got {self.growth}")
+        require(1.0 < self.growth <= 2.0, f"Graded.growth must be in (1, 2], got {self.growth}")
 
 
 # ----------------------------------------------------------------------------------------------
@@ -269,7 +269,7 @@ class CG:
 
     def __post_init__(self):
         _set_float(self, "tol")
-        _require(self.tol > 0, f"CG.tol must be > 0, got {self.tol}")
+        require(self.tol > 0, f"CG.tol must be > 0, got {self.tol}")
         if self.maxiter is not None:
             _set_int(self, "maxiter", 1, 10**7)
         check_parts(self)
@@ -309,7 +309,7 @@ class Checkpoint:
     def __post_init__(self):
         _one_of(self, "plan", CHECKPOINT_PLANS)
         _set_float(self, "memory_mib")
-        _require(self.memory_mib >= 0, f"Checkpoint.memory_mib must be >= 0, got {self.memory_mib}")
+        require(self.memory_mib >= 0, f"Checkpoint.memory_mib must be >= 0, got {self.memory_mib}")
 
 
 @dataclass(frozen=True)
@@ -327,7 +327,7 @@ class OutputOptions:
     parts = {}
 
     def __post_init__(self):
-        _require(isinstance(self.save_fields, bool),
+        require(isinstance(self.save_fields, bool),
                  f"OutputOptions.save_fields must be True or False, got {self.save_fields!r}")
 
 

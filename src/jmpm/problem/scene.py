@@ -50,7 +50,7 @@ from jmpm.integrators.table import INTEGRATORS, Explicit, Implicit, critical_dt_
 from jmpm.kernels.grid import WALLS  # noqa: E402
 from jmpm.laws.linear_elastic import Material  # noqa: E402
 from jmpm.laws.registry import Soil  # noqa: E402
-from jmpm.problem.checks import ConfigError, _finite, _integer, _items, _require  # noqa: E402,F401
+from jmpm.problem.checks import ConfigError, as_items, finite_value, integer_in, require  # noqa: E402,F401
 from jmpm.problem.options import (  # noqa: E402
     ANTI_LOCKING,
     CG,
@@ -84,18 +84,18 @@ class Grid:
     origin: tuple[float, float] = (0.0, 0.0)
 
     def __post_init__(self):
-        h = _finite("grid.cell_size", self.cell_size)
-        _require(h > 0, f"grid.cell_size must be > 0 m, got {self.cell_size}")
+        h = finite_value("grid.cell_size", self.cell_size)
+        require(h > 0, f"grid.cell_size must be > 0 m, got {self.cell_size}")
         shape = self.shape if isinstance(self.shape, (list, tuple)) else ()
-        _require(len(shape) == 2, f"grid.shape must be two positive integers (nx, ny), got {self.shape!r}")
-        nx = _integer("grid.shape[0]", shape[0], 1, MAX_CELLS)
-        ny = _integer("grid.shape[1]", shape[1], 1, MAX_CELLS)
-        _require(nx * ny <= MAX_CELLS, f"grid.shape {nx} x {ny} has more than {MAX_CELLS} cells")
+        require(len(shape) == 2, f"grid.shape must be two positive integers (nx, ny), got {self.shape!r}")
+        nx = integer_in("grid.shape[0]", shape[0], 1, MAX_CELLS)
+        ny = integer_in("grid.shape[1]", shape[1], 1, MAX_CELLS)
+        require(nx * ny <= MAX_CELLS, f"grid.shape {nx} x {ny} has more than {MAX_CELLS} cells")
         origin = self.origin if isinstance(self.origin, (list, tuple)) else ()
-        _require(len(origin) == 2, f"grid.origin must be (x0, y0) in m, got {self.origin!r}")
+        require(len(origin) == 2, f"grid.origin must be (x0, y0) in m, got {self.origin!r}")
         object.__setattr__(self, "cell_size", h)
         object.__setattr__(self, "shape", (nx, ny))
-        object.__setattr__(self, "origin", (_finite("grid.origin[0]", origin[0]), _finite("grid.origin[1]", origin[1])))
+        object.__setattr__(self, "origin", (finite_value("grid.origin[0]", origin[0]), finite_value("grid.origin[1]", origin[1])))
 
     @property
     def extent(self) -> tuple[float, float, float, float]:
@@ -120,15 +120,15 @@ class Polygon:
 
     def __post_init__(self):
         _check_body_material(self.material, "polygon")
-        pts = _items("polygon vertices", self.vertices)
+        pts = as_items("polygon vertices", self.vertices)
         v = []
         for i, p in enumerate(pts):
-            _require(isinstance(p, (list, tuple)) and len(p) == 2, f"polygon vertex {i} must be (x, y) in m, got {p!r}")
-            v.append((_finite(f"polygon vertex {i} x", p[0]), _finite(f"polygon vertex {i} y", p[1])))
+            require(isinstance(p, (list, tuple)) and len(p) == 2, f"polygon vertex {i} must be (x, y) in m, got {p!r}")
+            v.append((finite_value(f"polygon vertex {i} x", p[0]), finite_value(f"polygon vertex {i} y", p[1])))
         v = tuple(v)
-        _require(len(v) >= 3, f"a polygon needs at least 3 vertices, got {len(v)}")
+        require(len(v) >= 3, f"a polygon needs at least 3 vertices, got {len(v)}")
         object.__setattr__(self, "vertices", v)
-        _require(abs(self.area) > 0, "polygon has zero area")
+        require(abs(self.area) > 0, "polygon has zero area")
 
     @property
     def area(self) -> float:
@@ -191,8 +191,8 @@ class Rectangle:
     def __post_init__(self):
         _check_body_material(self.material, "rectangle")
         for name in ("x0", "y0", "x1", "y1"):
-            object.__setattr__(self, name, _finite(f"rectangle.{name}", getattr(self, name)))
-        _require(self.x1 > self.x0 and self.y1 > self.y0, f"rectangle needs x1 > x0 and y1 > y0, got {self}")
+            object.__setattr__(self, name, finite_value(f"rectangle.{name}", getattr(self, name)))
+        require(self.x1 > self.x0 and self.y1 > self.y0, f"rectangle needs x1 > x0 and y1 > y0, got {self}")
 
     def __repr__(self) -> str:
         return _body_repr(self)
@@ -210,7 +210,7 @@ def _body_repr(self) -> str:
 
 
 def _check_body_material(material, what: str) -> None:
-    _require(material is None or isinstance(material, Soil),
+    require(material is None or isinstance(material, Soil),
              f"{what}.material must be a jmpm.Material (or another law's material, a jmpm.laws.Soil) or None (the "
              "scene's), got "
              f"{type(material).__name__}")
@@ -219,7 +219,7 @@ def _check_body_material(material, what: str) -> None:
 Shape = Rectangle | Polygon
 
 
-def _as_polygon(shape: Shape) -> Polygon:
+def as_polygon(shape: Shape) -> Polygon:
     return shape.polygon() if isinstance(shape, Rectangle) else shape
 
 
@@ -249,7 +249,7 @@ class Walls:
     def __post_init__(self):
         for side in WALLS:
             kind = getattr(self, side)
-            _require(kind in WALL_KINDS, f"walls.{side} must be one of {WALL_KINDS}, got {kind!r}")
+            require(kind in WALL_KINDS, f"walls.{side} must be one of {WALL_KINDS}, got {kind!r}")
 
 
 @dataclass(frozen=True)
@@ -263,7 +263,7 @@ class Drainage:
 
     def __post_init__(self):
         for side in WALLS:
-            _require(isinstance(getattr(self, side), bool), f"drainage.{side} must be true or false")
+            require(isinstance(getattr(self, side), bool), f"drainage.{side} must be true or false")
 
 
 # --------------------------------------------------------------------------------------------
@@ -279,11 +279,11 @@ class Table:
     values: tuple[float, ...]
 
     def __post_init__(self):
-        t = tuple(_finite("table time", x) for x in _items("table times", self.times))
-        v = tuple(_finite("table value", x) for x in _items("table values", self.values))
-        _require(len(t) == len(v) >= 1, "a load table needs as many times as values, at least one")
-        _require(all(b > a for a, b in zip(t, t[1:])), "load table times must increase strictly")
-        _require(t[0] >= 0, "load table times must be >= 0 s")
+        t = tuple(finite_value("table time", x) for x in as_items("table times", self.times))
+        v = tuple(finite_value("table value", x) for x in as_items("table values", self.values))
+        require(len(t) == len(v) >= 1, "a load table needs as many times as values, at least one")
+        require(all(b > a for a, b in zip(t, t[1:])), "load table times must increase strictly")
+        require(t[0] >= 0, "load table times must be >= 0 s")
         object.__setattr__(self, "times", t)
         object.__setattr__(self, "values", v)
 
@@ -301,7 +301,7 @@ class Step:
     q: float
 
     def __post_init__(self):
-        object.__setattr__(self, "q", _finite("step.q", self.q))
+        object.__setattr__(self, "q", finite_value("step.q", self.q))
 
     def table(self) -> Table:
         return Table((0.0,), (float(self.q),))
@@ -318,9 +318,9 @@ class Ramp:
     t_ramp: float
 
     def __post_init__(self):
-        object.__setattr__(self, "q", _finite("ramp.q", self.q))
-        object.__setattr__(self, "t_ramp", _finite("ramp.t_ramp", self.t_ramp))
-        _require(self.t_ramp > 0, f"ramp.t_ramp must be > 0 s, got {self.t_ramp}")
+        object.__setattr__(self, "q", finite_value("ramp.q", self.q))
+        object.__setattr__(self, "t_ramp", finite_value("ramp.t_ramp", self.t_ramp))
+        require(self.t_ramp > 0, f"ramp.t_ramp must be > 0 s, got {self.t_ramp}")
 
     def table(self) -> Table:
         return Table((0.0, float(self.t_ramp)), (0.0, float(self.q)))
@@ -345,10 +345,10 @@ class SurfaceLoad:
     q: TimeFunction
 
     def __post_init__(self):
-        object.__setattr__(self, "x0", _finite("load.x0", self.x0))
-        object.__setattr__(self, "x1", _finite("load.x1", self.x1))
-        _require(self.x1 > self.x0, f"a load needs x1 > x0, got {self.x0}..{self.x1}")
-        _require(isinstance(self.q, (Step, Ramp, Table)), "load.q must be a Step, Ramp or Table time function")
+        object.__setattr__(self, "x0", finite_value("load.x0", self.x0))
+        object.__setattr__(self, "x1", finite_value("load.x1", self.x1))
+        require(self.x1 > self.x0, f"a load needs x1 > x0, got {self.x0}..{self.x1}")
+        require(isinstance(self.q, (Step, Ramp, Table)), "load.q must be a Step, Ramp or Table time function")
 
 
 @dataclass(frozen=True)
@@ -363,10 +363,10 @@ class SettlementGauge:
     name: str = ""
 
     def __post_init__(self):
-        object.__setattr__(self, "x0", _finite("gauge.x0", self.x0))
-        object.__setattr__(self, "x1", self.x0 if self.x1 is None else _finite("gauge.x1", self.x1))
-        _require(self.x1 >= self.x0, f"a settlement gauge needs x1 >= x0, got {self.x0}..{self.x1}")
-        _require(isinstance(self.name, str), f"gauge.name must be a string, got {self.name!r}")
+        object.__setattr__(self, "x0", finite_value("gauge.x0", self.x0))
+        object.__setattr__(self, "x1", self.x0 if self.x1 is None else finite_value("gauge.x1", self.x1))
+        require(self.x1 >= self.x0, f"a settlement gauge needs x1 >= x0, got {self.x0}..{self.x1}")
+        require(isinstance(self.name, str), f"gauge.name must be a string, got {self.name!r}")
 
 
 @dataclass(frozen=True)
@@ -412,20 +412,20 @@ class RigidFooting:
     force: float | TimeFunction | None = None
 
     def __post_init__(self):
-        object.__setattr__(self, "x0", _finite("footing.x0", self.x0))
-        object.__setattr__(self, "x1", _finite("footing.x1", self.x1))
-        _require(self.x1 > self.x0, f"a footing needs x1 > x0, got {self.x0}..{self.x1}")
-        _require(self.velocity is None or self.force is None,
+        object.__setattr__(self, "x0", finite_value("footing.x0", self.x0))
+        object.__setattr__(self, "x1", finite_value("footing.x1", self.x1))
+        require(self.x1 > self.x0, f"a footing needs x1 > x0, got {self.x0}..{self.x1}")
+        require(self.velocity is None or self.force is None,
                  "a footing is driven by velocity= (displacement control) or force= (force control), not both")
         if self.force is not None:
             if not isinstance(self.force, (Step, Ramp, Table)):
-                object.__setattr__(self, "force", Step(_finite("footing.force", self.force)))
+                object.__setattr__(self, "force", Step(finite_value("footing.force", self.force)))
         elif self.velocity is None:
             object.__setattr__(self, "velocity", Step(0.0))
         elif not isinstance(self.velocity, (Step, Ramp, Table)):
-            object.__setattr__(self, "velocity", Step(_finite("footing.velocity", self.velocity)))
-        _require(isinstance(self.rough, bool), f"footing.rough must be True or False, got {self.rough!r}")
-        _require(isinstance(self.name, str), f"footing.name must be a string, got {self.name!r}")
+            object.__setattr__(self, "velocity", Step(finite_value("footing.velocity", self.velocity)))
+        require(isinstance(self.rough, bool), f"footing.rough must be True or False, got {self.rough!r}")
+        require(isinstance(self.name, str), f"footing.name must be a string, got {self.name!r}")
 
     @property
     def force_controlled(self) -> bool:
@@ -544,46 +544,46 @@ class Scene:
              "output": ((OutputOptions,), ())}
 
     def __post_init__(self):
-        bodies = _items("bodies", self.bodies, single=(Rectangle, Polygon))
+        bodies = as_items("bodies", self.bodies, single=(Rectangle, Polygon))
         object.__setattr__(self, "bodies", bodies)
-        object.__setattr__(self, "loads", _items("loads", self.loads))
-        object.__setattr__(self, "gauges", _items("gauges", self.gauges))
-        object.__setattr__(self, "footings", _items("footings", self.footings))
+        object.__setattr__(self, "loads", as_items("loads", self.loads))
+        object.__setattr__(self, "gauges", as_items("gauges", self.gauges))
+        object.__setattr__(self, "footings", as_items("footings", self.footings))
         object.__setattr__(self, "boundary", check_contributions(self.boundary))
         sensors = []
-        for i, s in enumerate(_items("sensors", self.sensors)):
-            pt = _items(f"sensors[{i}]", s)
-            _require(len(pt) == 2, f"sensors[{i}] must be an (x, y) point in m, got {s!r}")
-            sensors.append((_finite(f"sensors[{i}][0]", pt[0]), _finite(f"sensors[{i}][1]", pt[1])))
+        for i, s in enumerate(as_items("sensors", self.sensors)):
+            pt = as_items(f"sensors[{i}]", s)
+            require(len(pt) == 2, f"sensors[{i}] must be an (x, y) point in m, got {s!r}")
+            sensors.append((finite_value(f"sensors[{i}][0]", pt[0]), finite_value(f"sensors[{i}][1]", pt[1])))
         object.__setattr__(self, "sensors", tuple(sensors))
-        _require(isinstance(self.grid, Grid), "scene.grid must be a jmpm.Grid")
-        _require(isinstance(self.material, Soil), "scene.material must be a jmpm.Material (a jmpm.laws.Soil)")
-        _require(isinstance(self.walls, Walls), "scene.walls must be a jmpm.Walls")
-        _require(isinstance(self.drainage, Drainage), "scene.drainage must be a jmpm.Drainage")
-        _require(len(bodies) >= 1, "a scene needs at least one body")
-        _require(all(isinstance(b, (Rectangle, Polygon)) for b in bodies), "bodies must be Rectangle or Polygon")
-        object.__setattr__(self, "points_per_cell", _integer("points_per_cell", self.points_per_cell, 1, 8))
+        require(isinstance(self.grid, Grid), "scene.grid must be a jmpm.Grid")
+        require(isinstance(self.material, Soil), "scene.material must be a jmpm.Material (a jmpm.laws.Soil)")
+        require(isinstance(self.walls, Walls), "scene.walls must be a jmpm.Walls")
+        require(isinstance(self.drainage, Drainage), "scene.drainage must be a jmpm.Drainage")
+        require(len(bodies) >= 1, "a scene needs at least one body")
+        require(all(isinstance(b, (Rectangle, Polygon)) for b in bodies), "bodies must be Rectangle or Polygon")
+        object.__setattr__(self, "points_per_cell", integer_in("points_per_cell", self.points_per_cell, 1, 8))
         for name, (kinds, strings) in self.parts.items():
             component_field(self, name, kinds, strings)
         for name, choices in (("shape_functions", SHAPE_FUNCTIONS), ("anti_locking", ANTI_LOCKING)):
             value = getattr(self, name)
-            _require(isinstance(value, str) and value in choices,
+            require(isinstance(value, str) and value in choices,
                      f"Scene.{name} must be one of {', '.join(repr(c) for c in choices)}, got {value!r}")
         for name in ("gravity", "water"):
-            _require(isinstance(getattr(self, name), bool), f"{name} must be True or False, got {getattr(self, name)!r}")
-        _require(isinstance(self.name, str), f"name must be a string, got {self.name!r}")
+            require(isinstance(getattr(self, name), bool), f"{name} must be True or False, got {getattr(self, name)!r}")
+        require(isinstance(self.name, str), f"name must be a string, got {self.name!r}")
         for name in ("t_end", "output_interval", "g"):
-            object.__setattr__(self, name, _finite(name, getattr(self, name)))
-        _require(self.output_interval > 0, f"output_interval must be > 0 s, got {self.output_interval}")
-        _require(self.t_end > 0, f"t_end must be > 0 s, got {self.t_end}")
+            object.__setattr__(self, name, finite_value(name, getattr(self, name)))
+        require(self.output_interval > 0, f"output_interval must be > 0 s, got {self.output_interval}")
+        require(self.t_end > 0, f"t_end must be > 0 s, got {self.t_end}")
         if isinstance(self.dt, str):
-            _require(self.dt == "auto", f"dt must be a number of seconds or 'auto', got {self.dt!r}")
+            require(self.dt == "auto", f"dt must be a number of seconds or 'auto', got {self.dt!r}")
         else:
-            dt = _finite("dt", self.dt)
-            _require(dt > 0, f"dt must be > 0 s, got {self.dt}")
+            dt = finite_value("dt", self.dt)
+            require(dt > 0, f"dt must be > 0 s, got {self.dt}")
             object.__setattr__(self, "dt", dt)
         n_int = self.t_end / self.output_interval
-        _require(n_int <= MAX_FRAMES, f"t_end / output_interval = {n_int:.3g} frames: at most {MAX_FRAMES} "
+        require(n_int <= MAX_FRAMES, f"t_end / output_interval = {n_int:.3g} frames: at most {MAX_FRAMES} "
                  "(raise output_interval)")
         if abs(n_int - round(n_int)) > 1e-9 * max(1.0, n_int) or round(n_int) < 1:
             lo, hi = math.floor(n_int) * self.output_interval, math.ceil(n_int) * self.output_interval
@@ -592,17 +592,17 @@ class Scene:
                               f"({self.output_interval:.12g} s): use t_end = {choices} s")
         if isinstance(self.dt, float):
             ratio = self.output_interval / self.dt
-            _require(ratio >= 1 - 1e-9 and abs(ratio - round(ratio)) < 1e-6 * max(1.0, ratio),
+            require(ratio >= 1 - 1e-9 and abs(ratio - round(ratio)) < 1e-6 * max(1.0, ratio),
                      f"output_interval ({self.output_interval} s) must be a whole multiple of dt ({self.dt} s)")
-        _require(self.g > 0, f"g must be > 0 m/s2, got {self.g}")
-        _require(self.initial_state in ("k0", "settled"),
+        require(self.g > 0, f"g must be > 0 m/s2, got {self.g}")
+        require(self.initial_state in ("k0", "settled"),
                  f"initial_state must be 'k0' or 'settled', got {self.initial_state!r}")
-        _require(self.initial_state == "k0" or self.gravity, "initial_state = 'settled' needs gravity=True")
+        require(self.initial_state == "k0" or self.gravity, "initial_state = 'settled' needs gravity=True")
         if self.water_table is not None:
-            object.__setattr__(self, "water_table", _finite("water_table", self.water_table))
+            object.__setattr__(self, "water_table", finite_value("water_table", self.water_table))
         for i, m in enumerate(self.materials[1:], start=1):
             for name in ("Kf", "rho_w"):  # the pore water is one fluid
-                _require(getattr(m, name) == getattr(self.material, name),
+                require(getattr(m, name) == getattr(self.material, name),
                          f"materials[{i}].{name} = {getattr(m, name):g} differs from the scene material's "
                          f"{getattr(self.material, name):g}: the pore water is one fluid, give every material "
                          f"the same {name}")
@@ -610,29 +610,29 @@ class Scene:
         x_min, y_min, x_max, y_max = self.grid.extent
         tol = 1e-9 * max(1.0, abs(x_max) + abs(y_max))
         for i, b in enumerate(bodies):
-            v = np.asarray(_as_polygon(b).vertices)
-            _require(
+            v = np.asarray(as_polygon(b).vertices)
+            require(
                 v[:, 0].min() >= x_min - tol and v[:, 0].max() <= x_max + tol
                 and v[:, 1].min() >= y_min - tol and v[:, 1].max() <= y_max + tol,
                 f"bodies[{i}] {b} lies (partly) outside the grid [{x_min}, {x_max}] x [{y_min}, {y_max}] m",
             )
         for i, ld in enumerate(self.loads):
-            _require(isinstance(ld, SurfaceLoad), f"loads[{i}] must be a jmpm.SurfaceLoad")
+            require(isinstance(ld, SurfaceLoad), f"loads[{i}] must be a jmpm.SurfaceLoad")
             self._require_on_surface(f"loads[{i}] on x = {ld.x0:g}..{ld.x1:g} m", ld.x0, ld.x1)
         for i, gg in enumerate(self.gauges):
-            _require(isinstance(gg, SettlementGauge), f"gauges[{i}] must be a jmpm.SettlementGauge")
+            require(isinstance(gg, SettlementGauge), f"gauges[{i}] must be a jmpm.SettlementGauge")
             self._require_on_surface(f"gauges[{i}] ({gg.name or 'unnamed'}) on x = {gg.x0:g}..{gg.x1:g} m",
                                      gg.x0, gg.x1)
         for i, ft in enumerate(self.footings):
-            _require(isinstance(ft, RigidFooting), f"footings[{i}] must be a jmpm.RigidFooting")
+            require(isinstance(ft, RigidFooting), f"footings[{i}] must be a jmpm.RigidFooting")
             where = f"footings[{i}] ({ft.name or 'unnamed'}) on x = {ft.x0:g}..{ft.x1:g} m"
             self._require_on_surface(where, ft.x0, ft.x1)
             self.footing_row(i)  # on a grid line, over grid nodes
         for c in self.boundary:
             c.validate(self)
         for i, s in enumerate(self.sensors):
-            _require(x_min <= s[0] <= x_max and y_min <= s[1] <= y_max, f"sensors[{i}] at {s} m is outside the grid")
-            _require(bool(self.in_material(np.array([s]))[0]),
+            require(x_min <= s[0] <= x_max and y_min <= s[1] <= y_max, f"sensors[{i}] at {s} m is outside the grid")
+            require(bool(self.in_material(np.array([s]))[0]),
                      f"sensors[{i}] at {s} m is not in the soil (it would read 0 kPa in air): place it inside a "
                      f"body or on its boundary")
 
@@ -663,15 +663,15 @@ class Scene:
         where = f"footings[{i}] ({ft.name or 'unnamed'}) on x = {ft.x0:g}..{ft.x1:g} m"
         xs = np.linspace(ft.x0, ft.x1, 9)
         y, _ = self.top_surface(xs)
-        _require(np.ptp(y) <= 1e-9 * max(1.0, abs(y[0])), f"{where}: the surface under a rigid footing must be flat")
+        require(np.ptp(y) <= 1e-9 * max(1.0, abs(y[0])), f"{where}: the surface under a rigid footing must be flat")
         j = (y[0] - y0g) / h
-        _require(abs(j - round(j)) <= 1e-6, f"{where}: the surface under it (y = {y[0]:g} m) must be on a grid line "
+        require(abs(j - round(j)) <= 1e-6, f"{where}: the surface under it (y = {y[0]:g} m) must be on a grid line "
                  f"(y0 + j * {h:g} m)")
         tol = 1e-9 * max(1.0, abs(ft.x0) + abs(ft.x1))
         cols = np.arange(gr.shape[0] + 1)
         xn = x0g + cols * h
         cols = cols[(xn >= ft.x0 - tol) & (xn <= ft.x1 + tol)]
-        _require(len(cols) >= 1, f"{where} covers no grid node: widen it or refine the grid")
+        require(len(cols) >= 1, f"{where} covers no grid node: widen it or refine the grid")
         return int(round(j)), cols
 
     @property
@@ -781,7 +781,7 @@ class Scene:
         """The rule for loads and gauges: every x of [x0, x1] has a body below it (the union of the
         bodies' horizontal extents covers the stretch); nothing is clipped."""
         spans = sorted((float(v[:, 0].min()), float(v[:, 0].max()))
-                       for v in (np.asarray(_as_polygon(b).vertices) for b in self.bodies))
+                       for v in (np.asarray(as_polygon(b).vertices) for b in self.bodies))
         tol = 1e-9 * max(1.0, abs(x0) + abs(x1))
         reach, started = x0, False
         for a, b in spans:
@@ -803,7 +803,7 @@ class Scene:
         tol = 1e-9 * max(1.0, abs(x_max - x_min) + abs(y_max - y_min))
         inside = np.zeros(len(pts), bool)
         for b in self.bodies:
-            poly = _as_polygon(b)
+            poly = as_polygon(b)
             inside |= poly.contains(pts) | (poly.distance(pts) <= tol)
         return inside
 
@@ -812,7 +812,7 @@ class Scene:
         best_y = np.full(len(x), -np.inf)
         best_n = np.full((len(x), 2), np.nan)
         for b in self.bodies:
-            y, n = _as_polygon(b).top(x)
+            y, n = as_polygon(b).top(x)
             better = np.nan_to_num(y, nan=-np.inf) > best_y
             best_y = np.where(better, y, best_y)
             best_n = np.where(better[:, None], n, best_n)

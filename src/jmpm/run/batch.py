@@ -30,9 +30,19 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from jmpm.discretisation import Params, discretize
-from jmpm.integrators.explicit import initial_state
+from jmpm.integrators.step import initial_state
 from jmpm.problem.scene import ConfigError, Scene
-from jmpm.run.simulate import Result, SimulationError, _dtype, _result, _run, raise_on_status, validate_run
+from jmpm.run.engine import (  # noqa: F401  (result_member: also this module's name)
+    Result,
+    SimulationError,
+    make_result,
+    raise_on_status,
+    resolve_dtype,
+    result_member,
+    run_model,
+    validate_run,
+)
+from jmpm.run.geostatic import settle_under_gravity
 
 BATCH_AXIS = "batch"
 
@@ -123,7 +133,7 @@ def _run_batch(params, model, state0, chunk: int, mesh: Mesh):
 
         def one(member):
             p, s = member
-            return _run(p, model, dataclasses.replace(s, step=step))
+            return run_model(p, model, dataclasses.replace(s, step=step))
 
         return _in_chunks(one, (params, state0), chunk)
 
@@ -181,12 +191,10 @@ def simulate_batch(params: Params, scene: Scene, *, throw: bool = True, dtype=No
             validate_run(member(params, i), scene, check_stability=check_stability)
         except ConfigError as e:
             raise ConfigError(f"batch member {i}: {e}") from None
-    model = discretize(scene, _dtype(dtype))
+    model = discretize(scene, resolve_dtype(dtype))
     fdt = model.x0_p.dtype
     p = jax.vmap(lambda q: q.resolve(scene, fdt))(_broadcast(params, n))
     if scene.initial_state == "settled":
-        from jmpm.run.geostatic import settle_under_gravity
-
         state0 = jax.vmap(lambda q: settle_under_gravity(q, scene, dtype=dtype))(_broadcast(params, n))
     else:
         state0 = jax.vmap(initial_state, in_axes=(0, None))(p, model)
@@ -210,13 +218,13 @@ def simulate_batch(params: Params, scene: Scene, *, throw: bool = True, dtype=No
     # the t = 0 frame in front, per member: (n, 1 + n_intervals, ...)
     frames = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a[:, None], b], axis=1), first,
                                     (settle, pp, reports, fields))
-    result = _result(scene, final, frames, fdt)
+    result = make_result(scene, final, frames, fdt)
     if throw and isinstance(result.status, jax.core.Tracer):  # under jax.grad / jit: checked in the graph
         jax.debug.callback(raise_on_status, result.status)
     elif throw:
         status = result.status
         if not status.is_fully_addressable:  # several processes: every one sees the whole batch's bits
-            from jax.experimental import multihost_utils
+            from jax.experimental import multihost_utils  # only a multi-process run needs it
 
             status = multihost_utils.process_allgather(status, tiled=True)
         try:
@@ -226,20 +234,6 @@ def simulate_batch(params: Params, scene: Scene, *, throw: bool = True, dtype=No
             raise
     return result
 
-
-def result_member(result: Result, i: int) -> Result:
-    """Member i of a batched `Result` (`simulate_batch`) as the `Result` of a single run."""
-    take = lambda a: a[i]  # noqa: E731
-    return dataclasses.replace(
-        result,
-        settlements=take(result.settlements),
-        pore_pressure=take(result.pore_pressure),
-        boundary=jax.tree_util.tree_map(take, result.boundary),
-        fields=jax.tree_util.tree_map(take, result.fields),
-        status=take(result.status),
-        max_residual=take(result.max_residual),
-        final=jax.tree_util.tree_map(take, result.final),
-    )
 
 
 __all__ = ["simulate_batch", "batch_size", "member", "batch_sharding", "result_member", "default_chunk"]

@@ -20,10 +20,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from jmpm.discretisation import Params, discretize
-from jmpm.integrators.explicit import initial_state
+from jmpm.integrators.step import initial_state
 from jmpm.integrators.table import Explicit
-from jmpm.problem.scene import ConfigError, Scene, _as_polygon
-from jmpm.run.simulate import _dtype, _run, validate_run
+from jmpm.problem.scene import ConfigError, Scene, as_polygon
+from jmpm.run.engine import resolve_dtype, run_model, validate_run
 
 
 def settle_under_gravity(params: Params, scene: Scene, *, t: float | None = None, damping: float = 0.7, dtype=None):
@@ -51,7 +51,7 @@ def settle_under_gravity(params: Params, scene: Scene, *, t: float | None = None
     explicit = _settling_integrator(scene.integrator, damping)
     dt = min(scene.time_step, explicit.safety * scene.replace(water=False).stability_limit())
     if t is None:
-        ys = [y for b in scene.bodies for y in np.asarray(_as_polygon(b).vertices)[:, 1]]
+        ys = [y for b in scene.bodies for y in np.asarray(as_polygon(b).vertices)[:, 1]]
         height = max(ys) - min(ys)
         c_min = min(math.sqrt(m.constrained_modulus / m.rho) for m in scene.materials)
         t = 40.0 * height / c_min
@@ -60,11 +60,11 @@ def settle_under_gravity(params: Params, scene: Scene, *, t: float | None = None
                           initial_state="k0",
                           integrator=explicit,
                           output=dataclasses.replace(scene.output, save_fields=False))
-    model = dataclasses.replace(discretize(phase, _dtype(dtype)), drained_phase=True, unroll=1)
+    model = dataclasses.replace(discretize(phase, resolve_dtype(dtype)), drained_phase=True, unroll=1)
     p = params.resolve(scene, model.x0_p.dtype)
-    final = _run(p, model, initial_state(p, model))[0]
+    final = run_model(p, model, initial_state(p, model))[0]
     speed = jnp.max(jnp.abs(final.v_p))
-    full = discretize(scene, _dtype(dtype))
+    full = discretize(scene, resolve_dtype(dtype))
     start = initial_state(p, full)  # the shapes of the full scene (footings, tracers)
     boundary = {**start.boundary, **{c.name: final.boundary[c.name] for c in scene.boundary}}
     return dataclasses.replace(

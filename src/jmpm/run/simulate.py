@@ -1,28 +1,6 @@
-"""The time loop and its outputs: `simulate(params, scene) -> Result`.
-
-The loop is two nested `lax.scan`s: the outer one over saved frames, the inner one over the
-`save_every` steps of a frame.  Outputs (settlement, sensor pressures, fields) are computed on
-output frames only.
-
-Reverse mode (`jax.grad` through `simulate`) rebuilds each step's intermediate values from the
-step's state while its cotangent is formed (the step is a `jax.checkpoint`; its pressure solution
-is kept with the state, so the rebuilt step skips the solve, CG or direct).  What the forward pass keeps is
-the scene's ``adjoint=jmpm.Checkpoint(plan=...)`` (`checkpoint_plan`):
-
-* "steps": every step's state.  Cost: the forward pass, each step once more, and the transposed
-  steps: 3.5x the forward on strip_footing and levee, 4.8x on seed_column (README).  Memory:
-  steps x state (10.2 KiB a step on seed_column, 384 KiB on strip_footing).
-* "frames": the state at each output frame (the frame is a `jax.checkpoint` too).  The backward
-  pass runs a frame again to recover its step states, then each step: one forward pass more.
-  Memory: frames x state + one frame's step states (10^6 steps of seed_column: 21 MiB).
-* "auto" (the default): "steps" if the kept states fit in `Checkpoint.memory_mib`
-  (1 GiB), else "frames".
-
-Keeping each step's intermediates themselves (a step's residuals) was slower on the CPU than
-rebuilding them: they are written into stacked buffers step by step (seed_column 3.4x slower,
-levee 1.35x, session 15); so was keeping the points' supports as well (1.3x slower on seed_column).
-Under a user's own `jax.vmap` of `simulate` the budget counts one member: `jmpm.simulate_batch`
-counts them all.
+"""Running a scene: `simulate(params, scene) -> Result`, a run in chunks of frames
+(`simulate_chunks`, for progress and run files) and a run compiled ahead of time (`compile_run`).
+The time loop itself, its checks and its `Result` are `jmpm.run.engine`.
 
 Compilation happens once per scene structure (grid, particle count, dt, save interval, ...);
 changing `Params` values never recompiles.
@@ -31,9 +9,7 @@ changing `Params` values never recompiles.
 from __future__ import annotations
 
 import dataclasses
-import functools
 import logging
-import math
 import time
 
 import jax
@@ -41,347 +17,27 @@ import jax.numpy as jnp
 import numpy as np
 
 from jmpm.discretisation import Model, Params, discretize
-from jmpm.integrators.explicit import STATUS_BITS, State, initial_state, step
-from jmpm.kernels.pytree import pytree, static
-from jmpm.kernels.shape import support
-from jmpm.kernels.transfer import pieces_to_cells
-from jmpm.laws.base import saved_fields
+from jmpm.integrators.explicit import State
+from jmpm.integrators.step import initial_state
 from jmpm.problem.scene import ConfigError, Scene
-from jmpm.solvers.pressure import PRESSURE_SOLUTION, sample_cell_field
-
-
-class SimulationError(RuntimeError):
-    """The run failed (NaN, unstable step, CG not converged, ...); the message says what to change."""
-
-
-def critical_dt(scene: Scene, params: Params | None = None) -> float:
-    """Stability limit dt_crit [s] of the scene's integrator for its grid and material (`params`
-    values where given)."""
-    vals = _concrete_values(params or Params(), scene)
-    if vals is None:
-        raise ConfigError("critical_dt needs concrete parameter values (it is a host-side number)")
-    return scene.stability_limit(vals)
-
-
-def stable_dt(scene: Scene, params: Params | None = None) -> float:
-    """A safe time step [s]: `Explicit.safety` x the stability limit (`critical_dt`); inf for the
-    implicit integrator, which has no stability limit."""
-    limit = critical_dt(scene, params)
-    return limit if scene.integrator.implicit else scene.integrator.safety * limit
-
-
-def _concrete_values(params: Params, scene: Scene) -> list[dict] | None:
-    """Parameter values as floats (the scene's where None), one dict per material of the scene
-    (`Scene.materials`), or None when any is traced."""
-    out = []
-    for i, filled in enumerate(params.filled_all(scene)):
-        vals = {}
-        for n, v in filled.items():
-            if isinstance(v, jax.core.Tracer):
-                return None
-            try:
-                vals[n] = float(v)
-            except (jax.errors.ConcretizationTypeError, TypeError):
-                if np.ndim(v) == 0:
-                    raise ConfigError(f"{_prefix(i)}{n} must be a number, got {v!r}") from None
-                return None  # a batch of values (under vmap or given as an array): checked in the graph
-        out.append(vals)
-    return out
-
-
-def _prefix(i: int) -> str:
-    """How messages name the values of material i."""
-    return "params." if i == 0 else f"params.materials[{i}]."
-
-
-@pytree
-class Result:
-    """Output of `simulate`.
-
-    Attributes:
-        times: (n_frames,) output times [s]: 0, output_interval, ..., t_end (the first frame is
-            the initial state, before any load acts).
-        settlements: (n_frames, n_gauges) settlement of each gauge [m, positive downward].
-        pore_pressure: (n_frames, n_sensors) excess pore pressure at the sensors [kPa,
-            compression positive], columns in the order of `scene.sensors`.
-        boundary: {name: {key: (n_frames, ...)}} what each boundary contribution reports at each
-            frame (`jmpm.Boundary.report`; the rigid footings' "force" and "settlement" under
-            "footings": `footing_force`, `footing_settlement`).
-        fields: dict of per-frame particle fields when `scene.output.save_fields` (positions "x" [m],
-            displacement "u" [m], pressure "p" [kPa], effective stress "sigma" (xx, yy, xy, zz)
-            [kPa], volume "vol" [m2], deformation gradient "F", the cell pressure "p_cell" [kPa], and
-            the state variables the law declares saved (`jmpm.laws.base.saved_fields`: an
-            elasto-plastic law's "plastic_strain" (xx, yy, xy, zz) and "eq_plastic_strain" [-],
-            Cam-Clay's preconsolidation pressure "pc" [kPa]); else empty.
-        status: int failure bits (0 = fine).  max_residual: largest relative CG residual.
-        final: the solver `State` at the end (for restarts and inspection).
-        scene: the scene that was run.
-        precision: "float64" or "float32", the floating-point type the run computed in.
-    """
-
-    times: jnp.ndarray
-    settlements: jnp.ndarray
-    pore_pressure: jnp.ndarray
-    boundary: dict
-    fields: dict
-    status: jnp.ndarray
-    max_residual: jnp.ndarray
-    final: State
-    scene: Scene = static()
-    precision: str = static(default="float64")
-
-    @property
-    def cg_iterations_per_step(self) -> float:
-        """Mean CG iterations of the pressure solve per step (0 for a dry scene)."""
-        return float(self.final.cg_iterations) / max(int(self.final.step), 1)
-
-    @property
-    def max_cg_iterations(self) -> int:
-        """The most CG iterations any step needed."""
-        return int(self.final.max_cg_iterations)
-
-    @property
-    def footing_force(self) -> jnp.ndarray:
-        """(n_frames, n_footings) vertical force of each rigid footing on the soil [kN per metre out of
-        plane, compression positive], of the modelled part (a half model gives half): the mean over the
-        output interval before each frame (``boundary["footings"]["force"]``; (n_frames, 0) without footings)."""
-        return footing_histories(self.boundary, self.settlements)[0]
-
-    @property
-    def footing_settlement(self) -> jnp.ndarray:
-        """(n_frames, n_footings) settlement of each footing [m, positive downward]
-        (``boundary["footings"]["settlement"]``)."""
-        return footing_histories(self.boundary, self.settlements)[1]
-
-    @property
-    def settlement(self) -> jnp.ndarray:
-        """(n_frames,) settlement of the scene's first gauge [m, positive downward]."""
-        return first_gauge(self.settlements, self.scene)
-
-    @property
-    def failed(self):
-        """True where the run failed: a bool, or per member for a batched (vmapped) result."""
-        return np.asarray(self.status) != 0
-
-    def member(self, i: int) -> Result:
-        """Member i of a batched result (`jmpm.simulate_batch`) as the `Result` of one run."""
-        from jmpm.run.batch import result_member
-
-        return result_member(self, i)
-
-    def raise_if_failed(self) -> None:
-        """`raise_on_status` on this result (names the failing members of a batch)."""
-        raise_on_status(self.status, self.max_residual)
-
-
-def first_gauge(settlements, scene):
-    """The first gauge's column, or a clear error for a scene without gauges."""
-    if settlements.shape[-1] == 0:
-        raise ConfigError(f"scene {scene.name!r} has no settlement gauge: add one, e.g. "
-                          "gauges=(jmpm.SettlementGauge(x0, x1),), or read result.settlements (frames x 0)")
-    return settlements[..., 0]
-
-
-def _frame_outputs(params: Params, model: Model, state: State):
-    x_t = model.x0_t + state.u_t
-    settle = 0.0 - model.gauge_w @ state.u_t[:, 1] if model.gauge_w.shape[0] else jnp.zeros((0,), x_t.dtype)
-    if model.sensor_t.shape[0]:
-        sup = support(model.shape_functions, model.spec, model.x0_p + state.u_p, state.F_p,
-                      model.vol0_p, state.vol_p)
-        active = pieces_to_cells(model.spec, sup, state.vol_p[:, None] * sup.frac) > 0
-        pp = sample_cell_field(model.spec, model.drained, state.p_E, active, x_t[model.sensor_t])
-    else:
-        pp = jnp.zeros((0,), x_t.dtype)
-    fields = {}
-    if model.save_fields:
-        fields = dict(
-            x=model.x0_p + state.u_p, u=state.u_p, p=state.p_p, sigma=state.sigma_p, vol=state.vol_p, F=state.F_p,
-            p_cell=state.p_E
-        )
-        # the law's per-particle state it declares saved (plastic strains, Cam-Clay's p_c)
-        fields.update({k: state.law[k] for k in saved_fields(model.law)})
-    reports = {c.name: c.report(model, state.boundary[c.name]) for c in model.boundary}
-    return settle, pp, reports, fields
-
-
-def checkpoint_plan(model: Model, state0: State) -> tuple[str, float]:
-    """Reverse mode's checkpointing of the time loop (module docstring): ("steps" or "frames", the
-    memory [MiB] the kept states take), from `model.adjoint` (`jmpm.Checkpoint`) and its memory budget; the
-    states of a batch's members (`model.batch_members`) count together."""
-    state_bytes = sum(math.prod(np.shape(a)) * jnp.dtype(a.dtype).itemsize for a in jax.tree_util.tree_leaves(state0))
-    steps = model.save_every * model.n_intervals
-    frames = model.n_intervals
-    mib = lambda n: n * state_bytes * model.batch_members / 2**20  # noqa: E731
-    plan = model.adjoint.plan
-    if plan == "auto":
-        plan = "steps" if mib(steps) <= model.adjoint.memory_mib else "frames"
-    return plan, (mib(steps) if plan == "steps" else mib(frames + model.save_every))
-
-
-_KEEP_PRESSURE = jax.checkpoint_policies.save_only_these_names(PRESSURE_SOLUTION)
-
-
-@jax.jit
-def _run(params: Params, model: Model, state0: State):
-    # reverse mode: a step's intermediates are rebuilt from its state and pressure solution
-    @functools.partial(jax.checkpoint, policy=_KEEP_PRESSURE)
-    def one_step(state, _):
-        return step(params, model, state), None
-
-    def one_frame(state):
-        state = dataclasses.replace(state, boundary={c.name: c.frame_start(state.boundary[c.name])
-                                                     for c in model.boundary})
-        state, _ = jax.lax.scan(one_step, state, None, length=model.save_every, unroll=model.unroll)
-        return state
-
-    if checkpoint_plan(model, state0)[0] == "frames":
-        one_frame = jax.checkpoint(one_frame)
-
-    def frame(state, _):
-        state = one_frame(state)
-        return state, _frame_outputs(params, model, state)
-
-    final, (settle, pp, reports, fields) = jax.lax.scan(frame, state0, None, length=model.n_intervals)
-    # the outputs of the state the loop started from (the frame at t = 0 of a run from rest), in the
-    # same program: no second compilation for it
-    return final, _frame_outputs(params, model, state0), settle, pp, reports, fields
-
-
-def _result(scene: Scene, final: State, frames, dtype) -> Result:
-    """The `Result` of a run's final state and its frame outputs (settlements, sensor pressures,
-    boundary reports, fields), the t = 0 frame included; batched or not."""
-    settle, pp, reports, fields = frames
-    return Result(
-        times=jnp.asarray(scene.frame_times, dtype=dtype),
-        settlements=settle,
-        pore_pressure=pp,
-        boundary=reports,
-        fields=fields,
-        status=final.status,
-        max_residual=final.max_residual,
-        final=final,
-        scene=scene,
-        precision=jnp.dtype(dtype).name,
-    )
-
-
-def footing_histories(reports, settle):
-    """(force, settlement) (..., n_frames, n_footings) of the rigid footings' frame reports (`Footings.report`),
-    empty (..., n_frames, 0) where the scene has none (`settle`: the frames' settlements, for the shape)."""
-    if "footings" in reports:
-        return reports["footings"]["force"], reports["footings"]["settlement"]
-    empty = jnp.zeros(settle.shape[:-1] + (0,), settle.dtype)
-    return empty, empty
-
-
-def _with_initial_frame(first, rest):
-    """Frame outputs with the t = 0 frame (`first`, unbatched) in front of the scanned ones."""
-    return jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a[None], b], axis=0), first, rest)
-
-
-def simulate_cache_size() -> int:
-    """Number of compiled programs of the time loop (for tests that count recompilations)."""
-    return _run._cache_size()
-
-
-def describe_status(status: int) -> str:
-    """Human-readable list of the failure bits in `status`."""
-    return "; ".join(msg for bit, msg in STATUS_BITS.items() if status & bit)
-
-
-def validate_run(params: Params, scene: Scene, *, check_stability: bool = True) -> None:
-    """Refuse, before anything is compiled or written, a run that cannot work: parameter values
-    outside their ranges (the message names the field), gamma*dt - k/g <= 0, or (with
-    `check_stability`) a dt beyond the measured stability limit.  Traced parameters are left to the
-    status bits of the run itself.
-
-    Raises:
-        ConfigError: naming the value and what to use instead.
-    """
-    if not isinstance(scene, Scene):
-        raise ConfigError(f"scene must be a jmpm.Scene, got {type(scene).__name__}")
-    if not isinstance(params, Params):
-        raise ConfigError(f"params must be a jmpm.Params, got {type(params).__name__}")
-    all_vals = _concrete_values(params, scene)
-    if all_vals is None:
-        return  # traced: the in-graph status bits take over
-    for i, vals in enumerate(all_vals):
-        for name, v in vals.items():
-            if not math.isfinite(v):
-                raise ConfigError(f"{_prefix(i)}{name} = {v} is not finite")
-        type(scene.materials[i]).check_values(vals, _prefix(i))  # the rules its law declares
-    dt, gamma = scene.time_step, scene.integrator.gamma
-    k_max = max(v["k"] for v in all_vals)
-    c = gamma * dt - k_max / scene.g
-    if c <= 0 and scene.water and isinstance(scene.dt, str):
-        raise ConfigError(
-            f"dt='auto' found no step: the stability limit ({scene.stability_limit(all_vals):.3g} s for h = "
-            f"{scene.grid.cell_size} m) is below k/(g gamma) = {k_max / (scene.g * gamma):.3g} s, which the pressure "
-            f"system needs (k = {k_max} m/s): this explicit scheme cannot run so permeable a soil on this grid; "
-            "use larger cells or a lower k (a drained, dry layer: water=False)")
-    if c <= 0 and scene.water:
-        raise ConfigError(
-            f"gamma*dt - k/g = {c:.3g} s <= 0 (dt = {dt} s, k = {k_max} m/s): the pressure system "
-            f"is not positive definite; use dt > {k_max / (scene.g * gamma):.3g} s"
-        )
-    if not check_stability:
-        return
-    dt_crit = critical_dt(scene, params)
-    if dt > dt_crit:
-        i = int(np.argmin(scene.stability_limits(all_vals)))
-        vals = all_vals[i]
-        E, nu = type(scene.materials[i]).time_step_stiffness(vals)
-        raise ConfigError(
-            f"dt = {dt} s is beyond the stability limit of this scheme, about {dt_crit:.3g} s for "
-            f"h = {scene.grid.cell_size} m, {scene.points_per_cell}x{scene.points_per_cell} points per cell, "
-            f"E = {E:.4g} kPa, nu = {nu:.3g}, rho = {vals['rho']:.3g} Mg/m3; use dt <= "
-            f"{stable_dt(scene, params):.3g} s (jmpm.stable_dt, or dt='auto' in the scene)"
-        )
-
-
-def _dtype(dtype):
-    """The float type of a run: float64 unless float32 is asked for explicitly."""
-    if dtype is None:
-        dtype = "float64"
-    try:
-        d = jnp.dtype(dtype)
-    except TypeError:
-        raise ConfigError(f"dtype must be 'float64' or 'float32', got {dtype!r}") from None
-    if d not in (jnp.dtype(jnp.float64), jnp.dtype(jnp.float32)):
-        raise ConfigError(f"dtype must be 'float64' or 'float32', got {dtype!r}")
-    if d == jnp.dtype(jnp.float64) and not jax.config.jax_enable_x64:
-        raise ConfigError("float64 needs JAX's x64 mode, which `import jmpm` turns on unless JMPM_X64=0 (or it "
-                          "was turned off after the import): jax.config.update('jax_enable_x64', True), or pass "
-                          "dtype='float32'")
-    return d.type
-
-
-def raise_on_status(status, max_residual=None) -> None:
-    """Raise `SimulationError` if any failure bit is set.  `status` may be one run's or a batch's
-    (any leading axes, e.g. from `jax.vmap`): the message then names the failing members.
-
-    This is how to check a run made under `jax.jit` with `throw=False`: return `result.status`
-    from the jitted function and call this on it (inside `jit` the in-graph check can only raise a
-    `jax.errors.JaxRuntimeError` that carries the SimulationError's message)."""
-    st = np.asarray(status).astype(np.int64)
-    if st.ndim == 0:
-        if st:
-            try:
-                extra = "" if max_residual is None else f", max CG residual {float(max_residual):.3g}"
-            except (TypeError, jax.errors.ConcretizationTypeError, jax.errors.TracerArrayConversionError):
-                extra = ""  # traced (a run under jax.grad): the bits say enough
-            raise SimulationError(f"simulation failed (status {int(st)}{extra}): " + describe_status(int(st)))
-        return
-    bad = np.argwhere(st != 0)
-    if len(bad):
-        members = ", ".join(str(tuple(int(i) for i in b)) if len(b) > 1 else str(int(b[0])) for b in bad[:10])
-        more = f" and {len(bad) - 10} more" if len(bad) > 10 else ""
-        causes = describe_status(int(np.bitwise_or.reduce(st[st != 0])))
-        raise SimulationError(f"simulation failed in {len(bad)} of {st.size} batch members ({members}{more}): {causes}")
-
-
-def _raise_on_status(status, max_residual):
-    raise_on_status(status, max_residual)
+from jmpm.run.engine import (  # noqa: F401  (the run's public names, read here too)
+    Result,
+    SimulationError,
+    checkpoint_plan,
+    critical_dt,
+    describe_status,
+    footing_histories,
+    make_result,
+    raise_on_status,
+    raise_on_status_callback,
+    resolve_dtype,
+    run_model,
+    simulate_cache_size,
+    stable_dt,
+    validate_run,
+    with_initial_frame,
+)
+from jmpm.run.geostatic import settle_under_gravity
 
 
 def simulate(params: Params, scene: Scene, *, throw: bool = True, dtype=None, check_stability: bool = True,
@@ -401,7 +57,7 @@ def simulate(params: Params, scene: Scene, *, throw: bool = True, dtype=None, ch
         dtype: None or "float64" (the default: `import jmpm` enables JAX's x64 mode), or "float32"
             for speed on accelerators (about twice the error on the columns).
             `Result.precision` says which one ran.
-        check_stability: refuse a dt beyond the measured stability limit before running (True);
+        check_stability: refuse a dt beyond the stability limit (`critical_dt`) before running (True);
             False runs it anyway (to measure the limit; an unstable run then fails with NaN).
         initial: the state to start from (default the scene's initial state: at rest, with gravity
             the K0 state); e.g. `jmpm.settle_under_gravity(params, scene)` for sloping ground.
@@ -418,17 +74,15 @@ def simulate(params: Params, scene: Scene, *, throw: bool = True, dtype=None, ch
     validate_run(params, scene, check_stability=check_stability)
     if isinstance(scene.dt, str):
         logging.getLogger("jmpm").info(scene.describe_time_step())
-    model = discretize(scene, _dtype(dtype))
+    model = discretize(scene, resolve_dtype(dtype))
     if any(isinstance(v, jax.core.Tracer) for v in jax.tree_util.tree_leaves(params)):
         # under jax.grad / jit / vmap: an unrolled time loop only lengthens compilation and the
-        # reverse pass (3.5x slower calibration measured); unrolling is for plain forward runs
+        # reverse pass; unrolling is for plain forward runs
         model = dataclasses.replace(model, unroll=1)
     dt_ = model.x0_p.dtype
     p = params.resolve(scene, dt_)
     state0 = initial_state(p, model)
     if initial is None and scene.initial_state == "settled":
-        from jmpm.run.geostatic import settle_under_gravity
-
         initial = settle_under_gravity(params, scene, dtype=dtype)
     if initial is not None:
         same = jax.tree_util.tree_structure(initial) == jax.tree_util.tree_structure(state0) and all(
@@ -437,13 +91,13 @@ def simulate(params: Params, scene: Scene, *, throw: bool = True, dtype=None, ch
             raise ConfigError("initial is not a state of this scene (another grid, bodies or law): make it with "
                               "jmpm.settle_under_gravity(params, scene) for the same scene")
         state0 = jax.tree_util.tree_map(lambda a, b: jnp.asarray(a, b.dtype), initial, state0)
-    final, first, settle, pp, reports, fields = _run(p, model, state0)
-    result = _result(scene, final, _with_initial_frame(first, (settle, pp, reports, fields)), dt_)
+    final, first, settle, pp, reports, fields = run_model(p, model, state0)
+    result = make_result(scene, final, with_initial_frame(first, (settle, pp, reports, fields)), dt_)
     if throw:
         if isinstance(final.status, jax.core.Tracer) or isinstance(final.max_residual, jax.core.Tracer):
-            jax.debug.callback(_raise_on_status, final.status, final.max_residual)
+            jax.debug.callback(raise_on_status_callback, final.status, final.max_residual)
         else:
-            _raise_on_status(final.status, final.max_residual)
+            raise_on_status_callback(final.status, final.max_residual)
     return result
 
 
@@ -476,16 +130,12 @@ def compile_run(scene: Scene, params: Params | None = None, *, dtype=None, check
     """
     params = params or Params()
     validate_run(params, scene, check_stability=check_stability)
-    model = discretize(scene, _dtype(dtype))
+    model = discretize(scene, resolve_dtype(dtype))
     p = params.resolve(scene, model.x0_p.dtype)
     s0 = initial_state(p, model)
     t0 = time.perf_counter()
-    compiled = _run.lower(p, model, s0).compile()
+    compiled = run_model.lower(p, model, s0).compile()
     return CompiledRun(scene, p, model, time.perf_counter() - t0, compiled, s0)
-
-
-__all__ = ["simulate", "simulate_cache_size", "Result", "SimulationError", "stable_dt", "critical_dt",
-           "describe_status", "validate_run", "compile_run", "CompiledRun", "raise_on_status"]
 
 
 def simulate_chunks(params: Params, scene: Scene, frames_per_chunk: int = 50, *, dtype=None, state: State | None = None,
@@ -512,7 +162,7 @@ def simulate_chunks(params: Params, scene: Scene, frames_per_chunk: int = 50, *,
         ConfigError, SimulationError: as `simulate` (checked after every chunk).
     """
     validate_run(params, scene)
-    dtype = _dtype(dtype)
+    dtype = resolve_dtype(dtype)
     frames_per_chunk = max(1, int(frames_per_chunk))
     done = int(first_frame)
     p = None
@@ -526,15 +176,13 @@ def simulate_chunks(params: Params, scene: Scene, frames_per_chunk: int = 50, *,
         if p is None:
             p = params.resolve(scene, model.x0_p.dtype)
             if state is None and scene.initial_state == "settled":
-                from jmpm.run.geostatic import settle_under_gravity
-
                 state = settle_under_gravity(params, scene, dtype=dtype)
             elif state is None:
                 state = initial_state(p, model)
-        state, first, settle, pp, reports, fields = _run(p, model, state)
-        _raise_on_status(state.status, state.max_residual)
+        state, first, settle, pp, reports, fields = run_model(p, model, state)
+        raise_on_status_callback(state.status, state.max_residual)
         if done == 0:  # the first chunk also carries the frame at t = 0
-            settle, pp, reports, fields = _with_initial_frame(first, (settle, pp, reports, fields))
+            settle, pp, reports, fields = with_initial_frame(first, (settle, pp, reports, fields))
             n += 1
         times = scene.output_interval * np.arange(done, done + n, dtype=float)
         done += n
@@ -543,3 +191,7 @@ def simulate_chunks(params: Params, scene: Scene, frames_per_chunk: int = 50, *,
                    footing_force=np.asarray(force), footing_settlement=np.asarray(settlement),
                    boundary=jax.tree_util.tree_map(np.asarray, reports),
                    fields={k: np.asarray(v) for k, v in fields.items()}, state=state, frames_done=done)
+
+
+__all__ = ["simulate", "simulate_cache_size", "Result", "SimulationError", "stable_dt", "critical_dt",
+           "describe_status", "validate_run", "compile_run", "CompiledRun", "raise_on_status", "simulate_chunks"]
