@@ -1,12 +1,12 @@
 """XLA's CPU compiler options that jmpm's step is written for: `tune()`, an explicit call.
 
 The step's particle-grid transfers contract each point's window of nodes with its weights as
-short sums (`jmpm.transfer`: ``sum over the 3 x 3 window of S_Ip q_I``), written as reductions so
+short sums (`jmpm.kernels.transfer`: ``sum over the 3 x 3 window of S_Ip q_I``), written as reductions so
 that their transposes in reverse mode are broadcasts (no slicing and padding per node).  Recent
 XLA CPU back ends hand such reductions to the YNNPACK library as kernels of their own instead of
 fusing them into the loop that produces their operand; on the step's short, many-point sums that
-is 5x slower (measured: the sum over 9 nodes of (204 800, 9, 2) products, 65 against 12 ns per
-point) and it doubles `seed_column`'s forward step.  `tune()` removes reductions from YNNPACK's
+is several times slower than the fused loop (each kernel reads its operand back from memory), and
+it doubles `seed_column`'s forward step.  `tune()` removes reductions from YNNPACK's
 fusion types (``--xla_cpu_experimental_ynn_fusion_type=-reduce``) through ``XLA_FLAGS``, which
 XLA reads when JAX starts its CPU back end, i.e. at the first computation.  `import jmpm` does
 not call it: the command line does, and a Python program calls it after ``import jmpm`` and

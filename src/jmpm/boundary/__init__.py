@@ -1,1 +1,3 @@
-"""Boundary conditions that carry state of their own: rigid footings (`jmpm.boundary.footing`)."""
+"""Boundary conditions behind one seam: the hooks of a contribution (`jmpm.boundary.base`, `jmpm.Boundary`),
+the rigid footings, one contribution (`jmpm.boundary.footing`), and the contributions of a scene in
+the order the steps ask them (`jmpm.boundary.contributions`)."""

@@ -10,7 +10,7 @@ node, (1 - xi) lambda on the lower): the Lagrange multiplier of that constraint.
 solves it per column (`base_pairs`, `pair_accelerations`), in its pressure solve too (the
 accelerations there projected on the constraints, `jmpm.solvers.pressure.PressureSystem.constraints`); the
 implicit step holds the constraint in the nearer node's row and adds the other node's share to that
-node's force balance (`driven_constraint`; `jmpm.implicit`).  The
+node's force balance (`driven_constraint`; `jmpm.integrators.implicit`).  The
 footing force is the sum of the lambdas [kN/m], compression positive.
 
 All footings of a scene are one boundary contribution (`Footings`, `jmpm.boundary.base.Boundary`):
@@ -20,21 +20,21 @@ integral of that force since the last output frame ``impulse`` [kN s/m] (frames 
 force over their interval, `Result.footing_force`: the force of single steps jumps when the driven
 row changes).
 
-Why this distribution (measured; `tests/test_footing.py`, `tests/test_implicit_footing.py`): with
+Why this distribution (`tests/test_footing.py`, `tests/test_implicit_footing.py` check it): with
 only the nearer node driven and the other one free, the soil between the base and the free node
 must carry the whole push through the driven node's small weight: while the driven node is above
 the base (xi > 1/2) that slice is loaded by q / xi, once the nearer node is the lower one the free
 node above the base is a free surface over compressed soil and the slice unloads.  An oedometric
-column's force was then off by 4.7 / 1.3 / 0.9% (median) at h = 0.5 / 0.25 / 0.125 m, and on
-Prandtl's strip the force stepped up by 5-9% each time the driven row changed (h = B/20) while its
-first plateau, +0.3%, came from two errors cancelling (the overloaded slice yielding early against the
+column's force is then off by 4.7 / 1.3 / 0.9% (median) at h = 0.5 / 0.25 / 0.125 m, and on
+Prandtl's strip the force steps up by 5-9% each time the driven row changed (h = B/20) while its
+first plateau, +0.3%, comes from two errors cancelling (the overloaded slice yielding early against the
 footing edge's excess below).  With the push spread as the interpolation, a
 uniform stress under the base is an equilibrium: the implicit column's force is W M ln(H/(H - s))
 to 0.05% at every cell size (the explicit one: median 0.8%, worst 1.6%, the ringing of its push), and Prandtl's force
 rises smoothly with the settlement, its excess shrinking with the cell (+7.4 / +4.6% at s = 0.018 B,
 h = B/10, B/20: the footing's edge on a node, whose velocity the next cell's soil partly follows).
 
-Earlier alternatives, measured: prescribing the velocity of the initial surface row only (the
+Other distributions do worse: prescribing the velocity of the initial surface row only (the
 surface lags, -10% on the oedometric column); prescribing both rows at the footing's velocity (the
 slice under the base rigid, +15% on Prandtl at h = B/10).
 """
@@ -331,8 +331,8 @@ def base_pairs(ft, spec, dt, step_count, footing_u, m_I, footing_v=None, reactio
     w_lo = on_row(lo)
     if reaction is not None:  # force control: the footing's own rate from its force balance
         # (m* at least twice the pushed nodes' mass: the lagged reaction carries their inertia, and a
-        # feedback above half of m* oscillates and grows; measured with the nearer nodes' mass alone: NaN
-        # in the plunge beyond the capacity)
+        # feedback above half of m* oscillates and grows; with the nearer nodes' mass alone the plunge
+        # beyond the capacity turns to NaN)
         ctrl = ft.force_control > 0
         m_star = jnp.maximum(2.0 * (w_lo @ (m_I + _above(spec, m_I))), ft.stiffness * dt**2)
         v_n = jnp.where(ctrl, footing_v, v_n)

@@ -157,7 +157,7 @@ def support(kind: str, spec: GridSpec, x_p, F_p, vol0_p, vol_p, token=None) -> S
     half = domain_half_lengths(spec, F_p, vol0_p, vol_p) if gimp else jnp.zeros_like(x_p)
     i0, fx, cx, Sx, dSx, out_x = _axis(spec.x0, spec.nx, spec.h, x_p[:, 0], half[:, 0])
     j0, fy, cy, Sy, dSy, out_y = _axis(spec.y0, spec.ny, spec.h, x_p[:, 1], half[:, 1])
-    if token is not None:  # per-point values, read once per node and piece: computed once (`jmpm._fusion`)
+    if token is not None:  # per-point values, read once per node and piece: computed once (`jmpm.kernels.fusion`)
         i0, fx, cx, Sx, dSx, out_x, j0, fy, cy, Sy, dSy, out_y = materialise(
             (i0, fx, cx, Sx, dSx, out_x, j0, fy, cy, Sy, dSy, out_y), token)
     n_ax = 3 if gimp else 2  # nodes per axis (a point's third node always has weight 0)

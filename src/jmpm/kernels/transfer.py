@@ -73,7 +73,7 @@ def mass_and_momentum_to_nodes(n_nodes: int, nodes_p: ParticleNodes, N_p: Partic
 
     With ``share_p`` (n_p, K) (`jmpm.kernels.shape.Support.share`), also the nodal mass floor
     sum_p M_p share_Ip [Mg]: a node's mass if the material in each cell it touches were spread
-    evenly over the cell (`jmpm.step`)."""
+    evenly over the cell (`jmpm.integrators.explicit`)."""
     mN = mass_p[:, None] * N_p  # (n_p, K)
     cols = [mN[:, :, None], mN[:, :, None] * v_p[:, None, :]]
     if share_p is not None:

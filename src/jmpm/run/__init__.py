@@ -1,2 +1,3 @@
-"""Running scenes: `simulate` and its `Result` (`jmpm.run.simulate`), batches of parameter sets
+"""Running scenes: `simulate`, runs in chunks and runs compiled ahead of time (`jmpm.run.simulate`),
+the compiled time loop, its checks and its `Result` (`jmpm.run.engine`), batches of parameter sets
 (`jmpm.run.batch`) and the settled initial state under gravity (`jmpm.run.geostatic`)."""

@@ -1,6 +1,6 @@
 """Geometric multigrid for the pressure system: the CG preconditioner that keeps iterations flat.
 
-The Schur operator ``A = c G^T M^-1 G + S/dt - L`` of `jmpm.pressure` couples a cell with the
+The Schur operator ``A = c G^T M^-1 G + S/dt - L`` of `jmpm.solvers.pressure` couples a cell with the
 eight cells that share a node with it: a 9-point stencil on the (ny, nx) cell layout, assembled
 once per step (`assemble_stencil`) and applied matrix-free (`stencil_apply`).
 
@@ -46,14 +46,17 @@ FACE_OFFSETS = (3, 5, 1, 7)  # the offsets of the faces left, right, bottom, top
 
 
 def assemble_stencil(spec, system) -> jnp.ndarray:
-    """The 9-point stencil of the pressure operator: (9, ny, nx), A[o][j, i] couples cell (j, i)
-    with cell (j + dy_o, i + dx_o).  Equal to `PressureSystem.matvec` (tested).
+    """The 9-point stencil ``st`` of the pressure operator A, (9, ny, nx): with (dy_o, dx_o) =
+    ``OFFSETS[o]``, ``st[o][j, i]`` is the entry of A in the row of cell (j, i) and the column of
+    cell (j + dy_o, i + dx_o), so ``(A p)[j, i] = sum_o st[o][j, i] p[j + dy_o, i + dx_o]``
+    (`stencil_apply`; j the row of cells from the bottom, i the column from the left).  Equal to
+    `PressureSystem.matvec` (tested).
 
     The coupling c G^T M^-1 G is written out per shared node (4 local nodes x the offsets that
     share it: one fused kernel forward).  On a grid one cell wide (or high) the offsets across
     it are skipped: their terms are zero, and in reverse mode each term is a few kernels of its
-    own (24 fewer in seed_column's backward step).  It is assembled per node rather than from nine
-    probe products (whole-field operations), which cost about 4x as much forward and backward."""
+    own.  It is assembled per node rather than from nine probe products (whole-field operations,
+    several times the work forward and backward)."""
     ny, nx = spec.ny, spec.nx
     G4 = system.G_E.reshape(ny, nx, 4, 2)
     minv = system.minv_I.reshape(ny + 1, nx + 1, 2)
@@ -279,7 +282,7 @@ def cycle(h: Hierarchy, r, token=None):
     """One symmetric multigrid cycle (`h.cycle_kind`): an approximation of A^-1 r for an (ny, nx) fine-level field.
 
     token: a traced int32 scalar the compiler cannot know (e.g. CG's iteration counter): each
-    level's iterate is then computed into memory once before a stencil reads it (`jmpm._fusion`),
+    level's iterate is then computed into memory once before a stencil reads it (`jmpm.kernels.fusion`),
     instead of being recomputed for each of the nine neighbours it is read as, and so is the result
     (its consumers, CG's dot and new direction, would each recompute the prolongation chain)."""
     return _kept(_cycle(h, r[..., None], 0, token)[..., 0], token)

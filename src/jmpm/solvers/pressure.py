@@ -17,7 +17,7 @@ Continuity, backward Euler in p and Newmark in the motion (c = gamma dt - k / g)
 ``c G^T a + (S / dt - L) p = -G^T v* + (S / dt) p^n``, and momentum ``M a = f + G p``.
 Eliminating a gives the symmetric positive definite (for c > 0) system
 ``A p = [c G^T M^-1 G + S / dt - L] p = -G^T v* + (S / dt) p^n - c G^T M^-1 f``,
-solved with preconditioned CG (`pcg`, on the assembled 9-point stencil of `jmpm.multigrid`) for the
+solved with preconditioned CG (`pcg`, on the assembled 9-point stencil of `jmpm.solvers.multigrid`) for the
 change ``p - p^n`` (so the tolerance is relative to what a step changes, not to the whole
 right-hand side), preconditioned by a multigrid W-cycle (default) or Jacobi.
 """
@@ -234,7 +234,7 @@ def pcg(matvec, b, x0, precondition, tol, atol, maxiter):
             x = x + alpha * p
             r = r - alpha * Ap
             # the token lets a preconditioner keep its result in memory (`multigrid.cycle`: otherwise
-            # every consumer here recomputes the cycle's prolongation chain; `jmpm._fusion`)
+            # every consumer here recomputes the cycle's prolongation chain; `jmpm.kernels.fusion`)
             z = precondition(r, k)
             rz_new = jnp.vdot(r, z)
             return x, r, z + (rz_new / rz) * p, rz_new, k + 1
