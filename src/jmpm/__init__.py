@@ -36,7 +36,7 @@ if _os.environ.get("JMPM_X64", "1") != "0":  # the documented opt-out (module do
 from jmpm.analysis import analytic
 from jmpm.boundary.base import Boundary
 from jmpm.discretisation import Params, discretize
-from jmpm.integrators.explicit import Status
+from jmpm.integrators.status import Status
 from jmpm.integrators.table import Explicit, Implicit
 from jmpm.laws.cam_clay import CamClay
 from jmpm.laws.mohr_coulomb import MohrCoulomb
@@ -67,6 +67,7 @@ from jmpm.run.simulate import (
     SimulationError,
     compile_run,
     critical_dt,
+    describe_status,
     raise_on_status,
     simulate,
     simulate_cache_size,
@@ -142,4 +143,5 @@ __all__ = [
     "OutputOptions",
     "Status",
     "raise_on_status",
+    "describe_status",
 ]

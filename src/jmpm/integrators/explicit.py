@@ -12,12 +12,11 @@
 7. particle velocity (FLIP/PIC blend), displacement, volume;
 8. every particle takes its cell's new pressure; tracers (loads, gauges, sensors) move with du.
 
-Failures are bits in `State.status` (see `STATUS_BITS`); nothing is raised inside the step.
+Failures are bits in `State.status` (`jmpm.integrators.status`); nothing is raised inside the step.
 """
 
 from __future__ import annotations
 
-import enum
 import functools
 
 import jax
@@ -26,6 +25,16 @@ import jax.numpy as jnp
 from jmpm.boundary.base import Motion
 from jmpm.boundary.footing import table_at
 from jmpm.discretisation import Model, Params, material_values, per_particle
+from jmpm.integrators.status import (  # noqa: F401  (the bits, read by the steps here and in implicit.py)
+    C_NOT_POSITIVE,
+    CG_NOT_CONVERGED,
+    EXPLICIT_MESSAGES,
+    LEFT_GRID,
+    NAN,
+    NEGATIVE_VOLUME,
+    NEWTON_NOT_CONVERGED,
+    Status,
+)
 from jmpm.kernels.fusion import materialise, parts, small_sum
 from jmpm.kernels.grid import locate
 from jmpm.kernels.pytree import pytree
@@ -52,33 +61,7 @@ from jmpm.solvers.pressure import (
     transmissibilities,
 )
 
-
-class Status(enum.IntFlag):
-    """Failure bits of `State.status` (0: fine); `STATUS_BITS` says what the user should change."""
-
-    NAN = 1
-    CG_NOT_CONVERGED = 2
-    NEGATIVE_VOLUME = 4
-    LEFT_GRID = 8
-    C_NOT_POSITIVE = 16
-    NEWTON_NOT_CONVERGED = 32
-
-
-NAN, CG_NOT_CONVERGED, NEGATIVE_VOLUME, LEFT_GRID, C_NOT_POSITIVE, NEWTON_NOT_CONVERGED = (int(b) for b in Status)
-STATUS_BITS = {
-    NAN: "the solution became NaN or infinite: the step is unstable (reduce dt to jmpm.stable_dt(scene) or below, or use dt='auto')",
-    CG_NOT_CONVERGED: "the pressure solve (CG) did not converge: raise CG.maxiter or CG.tol, or reduce dt",
-    NEGATIVE_VOLUME: "a material point's volume became zero or negative: the motion is unstable or too "
-    "large for the grid (reduce dt or refine the grid)",
-    LEFT_GRID: "material points or tracers left the grid: enlarge the grid or check the loads and "
-    "boundary conditions (an unstable step also does this: reduce dt)",
-    C_NOT_POSITIVE: "gamma*dt - k/g <= 0: the pressure system is not positive definite; increase dt "
-    "above k/(g*gamma) or lower the permeability",
-    NEWTON_NOT_CONVERGED: "the implicit step's Newton iteration did not converge: reduce dt (or raise "
-    "Newton.maxiter / Newton.tol); or the loads exceed what the soil can carry (a force-controlled "
-    "footing or a surface load beyond the bearing capacity has no quasi-static equilibrium: use "
-    "displacement control to follow the failure)",
-}
+STATUS_BITS = EXPLICIT_MESSAGES  # what each failure bit of the explicit step means (`jmpm.integrators.status`)
 
 
 @pytree

@@ -68,7 +68,6 @@ with the differentiable residual (zero in value) carries dx*/dtheta = -J*^{-1} d
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 from functools import lru_cache
 
 import jax
@@ -131,7 +130,7 @@ def initial_newton(model, dtype) -> dict:
     seeds, _, _ = model_pattern(model)
     n = seeds.shape[1]
     kind = _solver_kind(model.integrator, model.law, n)
-    out = {"vals": jnp.zeros(seeds.shape, dtype)} if kind == "sparse" else {
+    out = {"vals": jnp.zeros(seeds.shape, dtype), "token": jnp.zeros((), jnp.int32)} if kind == "sparse" else {
         "lu": jnp.zeros((n, n), dtype), "perm": jnp.arange(n, dtype=jnp.int32)}
     n_structure = 4 * spec.n_nodes + (spec.n_cells if _has_pressure(model) else 0)
     n_f = n_extra(model)
@@ -242,33 +241,45 @@ def jacobian_pattern(nx: int, ny: int, reach: int, with_pressure: bool, cell_rea
 # ----------------------------------------------------------------------------------------------
 
 
-class _HostFactorisations:
-    """SuperLU factorisations of recent Jacobians, keyed by their values (host side).
+class _HostFactors:
+    """SuperLU factorisations of Newton matrices on the host, each under the token `factorise`
+    issued for it (an integer that travels with the matrix's values in `State.newton`).
 
-    A Jacobian is factorised once and then serves every solve with it, within the step and in the
-    steps after (the lagged Newton matrix of `implicit_step`), the transposed solves of the
-    reverse pass included.  The key is a digest of the values."""
+    A matrix is factorised once, when it is built, and then serves every solve with it, within the
+    step and in the steps after (the lagged Newton matrix of `implicit_step`), the transposed solves
+    of the reverse pass included.  Only the last `size` are kept: a solve whose token is no longer
+    held (a reverse pass over many steps, a batch's members) factorises the values it is given
+    again, so an answer never depends on what is held."""
 
     def __init__(self, size: int = 4):
-        self.size, self.entries = size, {}
+        self.size, self.entries, self.issued = size, {}, 0
 
-    def solve(self, vals, b, cols, transpose):
-
+    @staticmethod
+    def _lu(vals, cols):
         vals = np.asarray(vals, np.float64)
-        # a digest of every 7th value: a false match could only slow the Newton iteration down (every
-        # iterate's true residual is checked), never change its answer
-        key = (hashlib.blake2b(np.ascontiguousarray(vals.ravel()[::7]).tobytes(), digest_size=16).digest(),
-               cols.shape)
-        lu = self.entries.get(key)
+        n = vals.shape[1]
+        rows = np.broadcast_to(np.arange(n)[None, :], cols.shape)
+        keep = vals != 0
+        return _factorise(sp.csc_matrix((vals[keep], (rows[keep], cols[keep])), shape=(n, n)), splu)
+
+    def _hold(self, token: int, lu) -> None:
+        if len(self.entries) >= self.size:
+            self.entries.pop(next(iter(self.entries)))
+        self.entries[token] = lu
+
+    def factorise(self, vals, cols) -> np.ndarray:
+        """Factorise the matrix of compressed values `vals` (pattern `cols`); its token (int32, >= 1)."""
+        self.issued = self.issued % (2**31 - 2) + 1
+        self._hold(self.issued, self._lu(vals, cols))
+        return np.asarray(self.issued, np.int32)
+
+    def solve(self, token, vals, b, cols, transpose):
+        """A^-1 b (A^-T b) with the factors of `token`, or of `vals` where the token is not held."""
+        token = int(token)
+        lu = self.entries.get(token)
         if lu is None:
-            n = vals.shape[1]
-            rows = np.broadcast_to(np.arange(n)[None, :], cols.shape)
-            keep = vals != 0
-            A = sp.csc_matrix((vals[keep], (rows[keep], cols[keep])), shape=(n, n))
-            lu = _factorise(A, splu)
-            if len(self.entries) >= self.size:
-                self.entries.pop(next(iter(self.entries)))
-            self.entries[key] = lu
+            lu = self._lu(vals, cols)
+            self._hold(token, lu)
         if lu is False:
             return np.full(b.shape, np.nan)
         return lu.solve(np.asarray(b, np.float64), trans="T" if transpose else "N")
@@ -277,8 +288,8 @@ class _HostFactorisations:
 def _factorise(A, splu):
     """SuperLU factors of A, first in its symmetric mode (a minimum-degree ordering of A + A^T, pivots
     on the diagonal): the Jacobian's pattern is symmetric and its matrix nearly so (quasi-definite for
-    linear elasticity), and the symmetric ordering fills less (measured on `strip_footing` at 0.25 m
-    cells, 10 084 unknowns: 3.0 M against 5.5 M entries, 127 ms against 395 ms).  Where those pivots fail
+    linear elasticity), and the symmetric ordering fills less (about half the entries of the default
+    column ordering on a footing's Jacobian, and faster).  Where those pivots fail
     (a backward error above 1e-10 on a random right-hand side) the default partial pivoting is used;
     False where A is singular."""
     try:
@@ -296,16 +307,19 @@ def _factorise(A, splu):
         return False
 
 
-_FACTORISATIONS = _HostFactorisations()
+_FACTORS = _HostFactors()
 
 
 def newton_matrix(vals, cols, valid, kind: str) -> dict:
     """The Newton matrix from compressed Jacobian values (n_seeds, n) (pattern of `jacobian_pattern`),
     ready for solves: "dense": its LU factors in JAX ({"lu": (n, n), "perm": (n,)}, P J = L U);
-    "sparse": the values ({"vals"}), factorised by SuperLU on the host when first used (cached)."""
+    "sparse": the values and the token of their SuperLU factors on the host ({"vals", "token"},
+    `_HostFactors`)."""
     vals = jnp.where(valid, vals, 0.0)
     if kind == "sparse":
-        return {"vals": vals}
+        token = jax.pure_callback(lambda v: _FACTORS.factorise(v, cols), jax.ShapeDtypeStruct((), jnp.int32), vals,
+                                  vmap_method="sequential")
+        return {"vals": vals, "token": token}
     n = vals.shape[1]
     rows = np.broadcast_to(np.arange(n)[None, :], cols.shape)
     A = jnp.zeros((n, n), vals.dtype).at[rows.ravel(), cols.ravel()].add(vals.ravel())
@@ -325,10 +339,10 @@ def newton_solve(matrix: dict, cols, b, transpose: bool = False):
         w = tri(lu, z, left_side=True, lower=True, unit_diagonal=True, transpose_a=True)[:, 0]  # L^T w = z
         return jnp.zeros_like(b).at[perm].set(w)
 
-    def host(v, rhs):
-        return _FACTORISATIONS.solve(v, rhs, cols, transpose).astype(rhs.dtype)
+    def host(token, v, rhs):
+        return _FACTORS.solve(token, v, rhs, cols, transpose).astype(rhs.dtype)
 
-    return jax.pure_callback(host, jax.ShapeDtypeStruct(b.shape, b.dtype), matrix["vals"], b,
+    return jax.pure_callback(host, jax.ShapeDtypeStruct(b.shape, b.dtype), matrix["token"], matrix["vals"], b,
                              vmap_method="sequential")
 
 
@@ -721,44 +735,85 @@ def implicit_step(integrator: Implicit, params: Params, model: Model, state):
                         lambda s: dataclasses.replace(s, step=s.step + 1), state)
 
 
-def _advance(integrator: Implicit, params: Params, model: Model, state):
-    spec = model.spec
-    sg = jax.lax.stop_gradient
-    has_p = _has_pressure(model)
-    kind = _solver_kind(integrator, model.law, _n_main(model))
-    seeds, cols, valid = model_pattern(model)
-    dtype = state.u_p.dtype
-    tol = max(integrator.newton.tol, 100 * float(jnp.finfo(dtype).eps))
+@dataclasses.dataclass(frozen=True)
+class _Newton:
+    """The Newton iteration of one implicit step on the unknowns x = (du, p, the boundary's own):
+    static settings of a trace, made from the model by `of`.
 
-    setup = _setup(params, model, state)
-    dt = setup["dt"]
-    keep = sg(moving_unknowns(model, setup))
-    n_f = n_extra(model)
+    The Newton matrix is lagged: the last step's is kept while each iteration reduces the residual
+    by `contraction` or more (consolidation: two or three iterations a step and a new matrix every
+    few tens of steps, as the points move over the grid); otherwise it is rebuilt at the iterate."""
 
-    structure = sg(_structure(spec, setup))
-    newton_linear = newton_linear_for(integrator, model.law)
+    integrator: Implicit
+    kind: str  # "dense" or "sparse" (`_solver_kind`)
+    seeds: np.ndarray  # the coloured Jacobian's seeds, columns and valid entries (`model_pattern`)
+    cols: np.ndarray
+    valid: np.ndarray
+    tol: float  # relative residual at convergence
+    n_f: int  # the boundary contributions' own unknowns (`n_extra`)
+    linear: object  # `Direct` (chord steps) or `GMRES` (Newton-Krylov)
+    contraction: float
+    dtype: object
 
-    def newton(model, params, state, setup, keep, structure):
-        """Newton on (du, p) from the last step's increments (values only)."""
+    @classmethod
+    def of(cls, integrator: Implicit, model: Model, dtype) -> _Newton:
+        kind = _solver_kind(integrator, model.law, _n_main(model))
+        seeds, cols, valid = model_pattern(model)
+        linear = newton_linear_for(integrator, model.law)
+        return cls(integrator, kind, seeds, cols, valid, max(integrator.newton.tol, 100 * float(jnp.finfo(dtype).eps)),
+                   n_extra(model), linear, KRYLOV_CONTRACTION if isinstance(linear, GMRES) else CONTRACTION[kind],
+                   dtype)
+
+    def jacobian_at(self, res, x):
+        """The Newton matrix at x (`newton_matrix` from coloured forward products; with the
+        boundary's own unknowns, bordered by their columns and rows, `bordered_matrix`)."""
+        n_f, seeds, dtype = self.n_f, self.seeds, self.dtype
+        _, lin, _ = jax.linearize(res, x, has_aux=True)
+        # (the seeds are made here: a constant made outside would be a value of another trace)
+        seeds_x = jnp.asarray(np.pad(seeds, ((0, 0), (0, n_f))), dtype)
+        n = seeds.shape[1]
+        fac = newton_matrix(jax.vmap(lin)(seeds_x)[:, :n], self.cols, self.valid, self.kind)
+        if not n_f:
+            return fac
+        # the border: the boundary's unknowns' columns by forward products, their rows by the transpose
+        unit = jnp.eye(n + n_f, dtype=dtype)[n:]
+        cols_f = jax.vmap(lin)(unit)  # (n_f, n + n_f)
+        _, pullback = jax.vjp(lambda y: res(y)[0], x)
+        rows_f = jax.vmap(lambda e: pullback(e)[0])(unit)  # (n_f, n + n_f)
+        return bordered_matrix(fac, self.cols, cols_f[:, :n].T, rows_f[:, :n], cols_f[:, n:].T)
+
+    def line_search(self, check, x, dx, merit, keep):
+        """x - a dx for a = 1, 1/2, ... (at most `LINE_SEARCH_HALVINGS` halvings) until the merit
+        falls below the current one; the last trial where none does.  Returns (x, R, rel, merit)."""
+
+        def trial(i):
+            return check((x - (0.5 ** i.astype(self.dtype)) * dx) * keep)
+
+        def more(c):
+            return (c[1][2] >= merit) & jnp.isfinite(merit) & (c[0] < LINE_SEARCH_HALVINGS)
+
+        zero = jnp.zeros((), jnp.int32)
+        i, (R, rel, m) = jax.lax.while_loop(more, lambda c: (c[0] + 1, trial(c[0] + 1)), (zero, trial(zero)))
+        return (x - (0.5 ** i.astype(self.dtype)) * dx) * keep, R, rel, m
+
+    def direction(self, model, res, x, R, rel, fac, keep):
+        """The Newton step dx (x - dx the next iterate): a chord step with the lagged matrix
+        (`Direct`), or Newton-Krylov (`GMRES` on the exact Jacobian's products, preconditioned by the
+        lagged matrix, forcing term ~ the residual: quadratic convergence)."""
+        if isinstance(self.linear, Direct):
+            return solve_newton(fac, self.cols, R) * keep
+        _, linear = jax.linearize(lambda y: res(y)[0], x)
+        rtol = jnp.clip(rel, 10 * self.tol, 0.1)
+        return krylov_step(linear, lambda r: solve_newton(fac, self.cols, r), R, keep, _block_slices(model), rtol,
+                           self.linear.restart) * keep
+
+    def solve(self, model, params, state, setup, keep, structure):
+        """Newton on x from the last step's increments (values only): (x*, (matrix, ready, relative
+        residual, iterations, converged))."""
 
         def res(x):
             R, scales, _ = _residual(params, model, state, setup, x)
             return R, scales
-
-        def jacobian_at(x):
-            _, lin, _ = jax.linearize(res, x, has_aux=True)
-            # (the seeds are made here: a constant made outside would be a value of another trace)
-            seeds_x = jnp.asarray(np.pad(seeds, ((0, 0), (0, n_f))), dtype)
-            n = seeds.shape[1]
-            fac = newton_matrix(jax.vmap(lin)(seeds_x)[:, :n], cols, valid, kind)
-            if not n_f:
-                return fac
-            # the border: the boundary's unknowns' columns by forward products, their rows by the transpose
-            unit = jnp.eye(n + n_f, dtype=dtype)[n:]
-            cols_f = jax.vmap(lin)(unit)  # (n_f, n + n_f)
-            _, pullback = jax.vjp(lambda y: res(y)[0], x)
-            rows_f = jax.vmap(lambda e: pullback(e)[0])(unit)  # (n_f, n + n_f)
-            return bordered_matrix(fac, cols, cols_f[:, :n].T, rows_f[:, :n], cols_f[:, n:].T)
 
         def check(x):
             """(R, relative residual, merit (`_merit`; inf where not finite)) at x."""
@@ -766,83 +821,56 @@ def _advance(integrator: Implicit, params: Params, model: Model, state):
             merit = _merit(model, R, scales)
             return R, _rel_residual(model, R, scales), jnp.where(jnp.isfinite(merit), merit, jnp.inf)
 
-        # The Newton matrix is lagged: the last step's is kept while each iteration reduces the residual
-        # by `CONTRACTION` or more (consolidation: two or three iterations a step and a new matrix every
-        # few tens of steps, as the points move over the grid); otherwise it is rebuilt at the iterate.
         x0 = _unknowns_guess(model, state, setup) * keep
-        # (BDF2's second step has other weights than the first step's Euler)
-        # (and a matrix built for other free nodes or solved cells: a row there would be wrong)
+        # a stale matrix: BDF2's second step has other weights than the first step's Euler, and a matrix
+        # built for other free nodes or solved cells would be wrong in their rows
         stale = ((state.step <= (1 if model.integrator.scheme == "bdf2" else 0)) | ~state.newton["ready"]
                  | jnp.any(state.newton["structure"] != structure))
         kept = {k: v for k, v in state.newton.items() if k not in ("ready", "du", "extra", "structure", "dt_prev")}
 
-        def finished(rel):
-            return (rel <= tol) | ~jnp.isfinite(rel)
-
-        def line_search(x, dx, merit):
-            """x - a dx for a = 1, 1/2, ... (at most `LINE_SEARCH_HALVINGS` halvings) until the merit
-            falls below the current one; the last trial where none does."""
-
-            def trial(i):
-                return check((x - (0.5 ** i.astype(dtype)) * dx) * keep)
-
-            def more(c):
-                return (c[1][2] >= merit) & jnp.isfinite(merit) & (c[0] < LINE_SEARCH_HALVINGS)
-
-            zero = jnp.zeros((), jnp.int32)
-            i, (R, rel, m) = jax.lax.while_loop(more, lambda c: (c[0] + 1, trial(c[0] + 1)), (zero, trial(zero)))
-            return (x - (0.5 ** i.astype(dtype)) * dx) * keep, R, rel, m
-
         def cond(c):
-            return ~finished(c[2]) & (c[5] < integrator.newton.maxiter)
+            rel = c[2]
+            return ~((rel <= self.tol) | ~jnp.isfinite(rel)) & (c[5] < self.integrator.newton.maxiter)
 
         # one residual and one Jacobian in the program: each iteration rebuilds the matrix if asked for
-        # (the first of a step with a stale one; an iteration that did not contract by `CONTRACTION`),
+        # (the first of a step with a stale one; an iteration that did not contract by `contraction`),
         # takes the Newton step, damped by the line search where it would raise the residual, and
         # checks the new iterate
-        def newton_step(x, R, rel, fac):
-            if isinstance(newton_linear, Direct):  # a chord step with the lagged matrix
-                return solve_newton(fac, cols, R) * keep
-            # Newton-Krylov: the exact Jacobian's products, forcing term ~ the residual (quadratic)
-            _, linear = jax.linearize(lambda y: res(y)[0], x)
-            rtol = jnp.clip(rel, 10 * tol, 0.1)
-            return krylov_step(linear, lambda r: solve_newton(fac, cols, r), R, keep, _block_slices(model), rtol,
-                               newton_linear.restart) * keep
-
-        contraction = KRYLOV_CONTRACTION if isinstance(newton_linear, GMRES) else CONTRACTION[kind]
-
         def body(c):
             x, R, rel, merit, rel_prev, k, fac, built = c
-            rebuild = ((k == 0) & stale) | (rel > contraction * rel_prev)
-            fac = jax.lax.cond(rebuild, lambda: jacobian_at(x), lambda: fac)
-            x_new, R_new, rel_new, merit_new = line_search(x, newton_step(x, R, rel, fac), merit)
+            rebuild = ((k == 0) & stale) | (rel > self.contraction * rel_prev)
+            fac = jax.lax.cond(rebuild, lambda: self.jacobian_at(res, x), lambda: fac)
+            dx = self.direction(model, res, x, R, rel, fac, keep)
+            x_new, R_new, rel_new, merit_new = self.line_search(check, x, dx, merit, keep)
             return x_new, R_new, rel_new, merit_new, rel, k + 1, fac, built | rebuild
 
-        inf = jnp.asarray(jnp.inf, dtype)
+        inf = jnp.asarray(jnp.inf, self.dtype)
         R0, rel0, merit0 = check(x0)
         x_star, _, rel, _, _, k, fac, built = jax.lax.while_loop(
             cond, body, (x0, R0, rel0, merit0, inf, jnp.zeros((), jnp.int32), kept, jnp.asarray(False)))
-        converged = rel <= tol
+        converged = rel <= self.tol
         # a step that needed no iteration (at rest) keeps an unbuilt matrix: the next step builds one
         ready = state.newton["ready"] | built
         return x_star, (fac, ready, rel, k, converged)
 
-    # The implicit function theorem at the converged step: dx* = -J*^{-1} (dR/dtheta) dtheta, J* exact
-    # (jvp, and its transpose in reverse mode), solved by refinement preconditioned with the Newton
-    # matrix.  A custom JVP: a plain forward run does the Newton work only.
-    # (everything it uses is an argument: a custom_jvp function must not close over traced values)
-    # (the model too: its arrays are values of the run's trace)
+
+def _solution(newton: _Newton, model, params, state, setup, keep, structure):
+    """`_Newton.solve` with its derivative by the implicit function theorem at the converged step:
+    dx* = -J*^{-1} (dR/dtheta) dtheta, J* exact (jvp, and its transpose in reverse mode), solved by
+    refinement preconditioned with the Newton matrix.  A custom JVP: a plain forward run does the
+    Newton work only.  (Everything it uses is an argument, the model too: a custom_jvp function must
+    not close over traced values.)"""
+
     @jax.custom_jvp
     def solution(model, params, state, setup, keep, structure):
-        x_star, info = newton(model, params, state, setup, keep, structure)
-        return x_star, info
+        return newton.solve(model, params, state, setup, keep, structure)
 
     @solution.defjvp
     def _solution_jvp(primals, tangents):
         model, params, state, setup, keep, structure = primals
-        x_star, info = newton(model, params, state, setup, keep, structure)
+        x_star, info = newton.solve(model, params, state, setup, keep, structure)
         fac = info[0]
-        refine_tol = max(1e-12, 10 * float(jnp.finfo(dtype).eps))
+        refine_tol = max(1e-12, 10 * float(jnp.finfo(newton.dtype).eps))
 
         def R_at(p, st, se, x):
             return _residual(p, model, st, se, x)[0]
@@ -851,19 +879,52 @@ def _advance(integrator: Implicit, params: Params, model: Model, state):
         _, dR = jax.jvp(lambda p, st, se: R_at(p, st, se, x_star), primals[1:4], tangents[1:4])
 
         def solve(mv, r):
-            return refined_solve(mv, lambda q: solve_newton(fac, cols, q), r, refine_tol, 20)
+            return refined_solve(mv, lambda q: solve_newton(fac, newton.cols, q), r, refine_tol, 20)
 
         def transpose_solve(vm, r):
-            return refined_solve(vm, lambda q: solve_newton(fac, cols, q, transpose=True), r, refine_tol, 20)
+            return refined_solve(vm, lambda q: solve_newton(fac, newton.cols, q, transpose=True), r, refine_tol, 20)
 
         dx = -jax.lax.custom_linear_solve(J_star, dR, solve, transpose_solve) * keep
         zero_info = jax.tree_util.tree_map(_zero_tangent, info)
         return (x_star, info), (dx, zero_info)
 
-    x, (fac, ready, rel, iterations, converged) = solution(model, params, state, setup, keep, structure)
+    return solution(model, params, state, setup, keep, structure)
+
+
+def _advance(integrator: Implicit, params: Params, model: Model, state):
+    """One implicit step: the step's setup at the start (`_setup`), Newton on R(du, p) = 0
+    (`_Newton`, differentiable by `_solution`), then the particles' update from the converged
+    increments (`_particles_after`)."""
+    sg = jax.lax.stop_gradient
+    newton = _Newton.of(integrator, model, state.u_p.dtype)
+    setup = _setup(params, model, state)
+    keep = sg(moving_unknowns(model, setup))
+    structure = sg(_structure(model.spec, setup))
+    x, (fac, ready, rel, iterations, converged) = _solution(newton, model, params, state, setup, keep, structure)
     fac, ready, rel = sg(fac), sg(ready), sg(rel)
     _, _, aux = _residual(params, model, state, setup, x)
+    new = _particles_after(integrator, model, state, setup, x, aux)
+    status = new.status | jnp.where(converged, 0, NEWTON_NOT_CONVERGED)
+    n_f = newton.n_f
+    return dataclasses.replace(
+        new,
+        status=status,
+        newton=dict(fac, ready=ready, du=sg(x[:2 * model.spec.n_nodes]), structure=structure, dt_prev=sg(setup["dt"]),
+                    **({"extra": sg(x[_n_main(model):])} if n_f else {})),
+        max_residual=jnp.maximum(state.max_residual, jnp.where(jnp.isfinite(rel), rel, jnp.inf)),
+        cg_iterations=state.cg_iterations + iterations,
+        max_cg_iterations=jnp.maximum(state.max_cg_iterations, iterations),
+    )
 
+
+def _particles_after(integrator: Implicit, model: Model, state, setup, x, aux):
+    """The state after the step's converged unknowns x: particle displacements, velocities,
+    stresses (aux["sigma"]), volumes and deformation gradients (F <- (I + grad du) F), cell
+    pressures, the tracers, the boundary contributions' states, and the status bits of the step's
+    outcome (NaN, negative volume, a point off the grid; Newton's own bit is `_advance`'s)."""
+    spec = model.spec
+    has_p = _has_pressure(model)
+    dt = setup["dt"]
     sup = setup["sup"]
     du_I = x[:2 * spec.n_nodes].reshape(spec.n_nodes, 2)
     grad_du = aux["grad"]
@@ -897,7 +958,6 @@ def _advance(integrator: Implicit, params: Params, model: Model, state):
 
     status = state.status
     status |= jnp.where(jnp.isfinite(jnp.sum(u_p) + jnp.sum(p_E)), 0, NAN)
-    status |= jnp.where(converged, 0, NEWTON_NOT_CONVERGED)
     status |= jnp.where(jnp.all(det_F > 0), 0, NEGATIVE_VOLUME)
     status |= jnp.where(jnp.any(sup.outside) | jnp.any(setup["out_t"]), LEFT_GRID, 0)
     return State(
@@ -913,14 +973,13 @@ def _advance(integrator: Implicit, params: Params, model: Model, state):
         zeta_E=jnp.where(setup["cf"].active_E, aux["zeta"], 0.0) if has_p else state.zeta_E,
         u_t=u_t,
         boundary=boundary,
-        newton=dict(fac, ready=ready, du=sg(x[:2 * spec.n_nodes]), structure=structure, dt_prev=sg(dt),
-                    **({"extra": sg(x[_n_main(model):])} if n_f else {})),
+        newton=state.newton,
         law=aux["law"],
         step=state.step + 1,
         status=status,
-        max_residual=jnp.maximum(state.max_residual, jnp.where(jnp.isfinite(rel), rel, jnp.inf)),
-        cg_iterations=state.cg_iterations + iterations,
-        max_cg_iterations=jnp.maximum(state.max_cg_iterations, iterations),
+        max_residual=state.max_residual,
+        cg_iterations=state.cg_iterations,
+        max_cg_iterations=state.max_cg_iterations,
     )
 
 

@@ -220,7 +220,7 @@ def simulate_batch(params: Params, scene: Scene, *, throw: bool = True, dtype=No
                                     (settle, pp, reports, fields))
     result = make_result(scene, final, frames, fdt)
     if throw and isinstance(result.status, jax.core.Tracer):  # under jax.grad / jit: checked in the graph
-        jax.debug.callback(raise_on_status, result.status)
+        jax.debug.callback(functools.partial(raise_on_status, integrator=scene.integrator.kind), result.status)
     elif throw:
         status = result.status
         if not status.is_fully_addressable:  # several processes: every one sees the whole batch's bits
@@ -228,7 +228,7 @@ def simulate_batch(params: Params, scene: Scene, *, throw: bool = True, dtype=No
 
             status = multihost_utils.process_allgather(status, tiled=True)
         try:
-            raise_on_status(status)
+            raise_on_status(status, integrator=scene.integrator.kind)
         except SimulationError as e:
             e.result = result
             raise

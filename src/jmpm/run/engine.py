@@ -33,7 +33,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from jmpm.discretisation import Model, Params
-from jmpm.integrators.explicit import STATUS_BITS, State
+from jmpm.integrators import status as status_bits
+from jmpm.integrators.explicit import State
 from jmpm.integrators.step import step
 from jmpm.kernels.pytree import pytree, static
 from jmpm.kernels.shape import support
@@ -162,7 +163,7 @@ class Result:
 
     def raise_if_failed(self) -> None:
         """`raise_on_status` on this result (names the failing members of a batch)."""
-        raise_on_status(self.status, self.max_residual)
+        raise_on_status(self.status, self.max_residual, self.scene.integrator)
 
 
 def first_gauge(settlements, scene):
@@ -192,7 +193,14 @@ def frame_outputs(params: Params, model: Model, state: State):
         # the law's per-particle state it declares saved (plastic strains, Cam-Clay's p_c)
         fields.update({k: state.law[k] for k in saved_fields(model.law)})
     reports = {c.name: c.report(model, state.boundary[c.name]) for c in model.boundary}
-    return settle, pp, reports, fields
+    # a failed run's outputs are NaN from the frame of the failure on, never a frozen last value that a
+    # batch or a calibration could take for an answer (the state itself stays in `Result.final`)
+    failed = state.status != 0
+
+    def nan_if_failed(a):
+        return jnp.where(failed, jnp.nan, a) if jnp.issubdtype(a.dtype, jnp.floating) else a
+
+    return jax.tree_util.tree_map(nan_if_failed, (settle, pp, reports, fields))
 
 
 def checkpoint_plan(model: Model, state0: State) -> tuple[str, float]:
@@ -275,9 +283,10 @@ def simulate_cache_size() -> int:
     return run_model._cache_size()
 
 
-def describe_status(status: int) -> str:
-    """Human-readable list of the failure bits in `status`."""
-    return "; ".join(msg for bit, msg in STATUS_BITS.items() if status & bit)
+def describe_status(status: int, integrator="explicit") -> str:
+    """The failure bits in `status`, each with its cause and the fix that helps with `integrator`
+    ("explicit", "implicit", or a `jmpm.Explicit` / `jmpm.Implicit`; `jmpm.integrators.status`)."""
+    return status_bits.describe(status, integrator)
 
 
 def validate_run(params: Params, scene: Scene, *, check_stability: bool = True) -> None:
@@ -347,32 +356,35 @@ def resolve_dtype(dtype):
     return d.type
 
 
-def raise_on_status(status, max_residual=None) -> None:
+def raise_on_status(status, max_residual=None, integrator="explicit") -> None:
     """Raise `SimulationError` if any failure bit is set.  `status` may be one run's or a batch's
     (any leading axes, e.g. from `jax.vmap`): the message then names the failing members.
 
     This is how to check a run made under `jax.jit` with `throw=False`: return `result.status`
     from the jitted function and call this on it (inside `jit` the in-graph check can only raise a
-    `jax.errors.JaxRuntimeError` that carries the SimulationError's message)."""
+    `jax.errors.JaxRuntimeError` that carries the SimulationError's message).  `integrator` (its kind
+    or the scene's `jmpm.Explicit` / `jmpm.Implicit`) chooses the causes and fixes named."""
     st = np.asarray(status).astype(np.int64)
     if st.ndim == 0:
         if st:
             try:
-                extra = "" if max_residual is None else f", max CG residual {float(max_residual):.3g}"
+                what = "Newton" if status_bits.messages(integrator) is status_bits.IMPLICIT_MESSAGES else "CG"
+                extra = "" if max_residual is None else f", max {what} residual {float(max_residual):.3g}"
             except (TypeError, jax.errors.ConcretizationTypeError, jax.errors.TracerArrayConversionError):
                 extra = ""  # traced (a run under jax.grad): the bits say enough
-            raise SimulationError(f"simulation failed (status {int(st)}{extra}): " + describe_status(int(st)))
+            raise SimulationError(f"simulation failed (status {int(st)}{extra}): " + describe_status(int(st), integrator))
         return
     bad = np.argwhere(st != 0)
     if len(bad):
         members = ", ".join(str(tuple(int(i) for i in b)) if len(b) > 1 else str(int(b[0])) for b in bad[:10])
         more = f" and {len(bad) - 10} more" if len(bad) > 10 else ""
-        causes = describe_status(int(np.bitwise_or.reduce(st[st != 0])))
+        causes = describe_status(int(np.bitwise_or.reduce(st[st != 0])), integrator)
         raise SimulationError(f"simulation failed in {len(bad)} of {st.size} batch members ({members}{more}): {causes}")
 
 
-def raise_on_status_callback(status, max_residual):
-    raise_on_status(status, max_residual)
+def raise_on_status_callback(status, max_residual, integrator="explicit"):
+    """`raise_on_status` with positional arguments (a `jax.debug.callback` target)."""
+    raise_on_status(status, max_residual, integrator)
 
 
 def result_member(result: Result, i: int) -> Result:

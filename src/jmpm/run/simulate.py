@@ -9,6 +9,7 @@ changing `Params` values never recompiles.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import logging
 import time
 
@@ -95,9 +96,10 @@ def simulate(params: Params, scene: Scene, *, throw: bool = True, dtype=None, ch
     result = make_result(scene, final, with_initial_frame(first, (settle, pp, reports, fields)), dt_)
     if throw:
         if isinstance(final.status, jax.core.Tracer) or isinstance(final.max_residual, jax.core.Tracer):
-            jax.debug.callback(raise_on_status_callback, final.status, final.max_residual)
+            jax.debug.callback(functools.partial(raise_on_status_callback, integrator=scene.integrator.kind),
+                               final.status, final.max_residual)
         else:
-            raise_on_status_callback(final.status, final.max_residual)
+            raise_on_status_callback(final.status, final.max_residual, scene.integrator.kind)
     return result
 
 
@@ -180,7 +182,7 @@ def simulate_chunks(params: Params, scene: Scene, frames_per_chunk: int = 50, *,
             elif state is None:
                 state = initial_state(p, model)
         state, first, settle, pp, reports, fields = run_model(p, model, state)
-        raise_on_status_callback(state.status, state.max_residual)
+        raise_on_status_callback(state.status, state.max_residual, scene.integrator.kind)
         if done == 0:  # the first chunk also carries the frame at t = 0
             settle, pp, reports, fields = with_initial_frame(first, (settle, pp, reports, fields))
             n += 1
