@@ -836,18 +836,28 @@ class _Newton:
         # (the first of a step with a stale one; an iteration that did not contract by `contraction`),
         # takes the Newton step, damped by the line search where it would raise the residual, and
         # checks the new iterate
+        # A step with a lagged matrix that raises the merit even at the line search's shortest trial is
+        # refused: the iterate stays and the next iteration rebuilds the matrix there.  (Taken anyway, such
+        # a step can throw the iterate far off, e.g. when a point's domain crosses a node at one point per
+        # cell, and Newton then converges to a root with inverted points.)  Only a step with a matrix
+        # of the iterate itself is taken whatever its merit.
         def body(c):
-            x, R, rel, merit, rel_prev, k, fac, built = c
-            rebuild = ((k == 0) & stale) | (rel > self.contraction * rel_prev)
+            x, R, rel, merit, rel_prev, k, fac, built, refresh = c
+            rebuild = ((k == 0) & stale) | (rel > self.contraction * rel_prev) | refresh
             fac = jax.lax.cond(rebuild, lambda: self.jacobian_at(res, x), lambda: fac)
             dx = self.direction(model, res, x, R, rel, fac, keep)
             x_new, R_new, rel_new, merit_new = self.line_search(check, x, dx, merit, keep)
-            return x_new, R_new, rel_new, merit_new, rel, k + 1, fac, built | rebuild
+            refuse = ~rebuild & ~(merit_new < merit)
+            x_new, R_new, rel_new, merit_new = (jnp.where(refuse, old, new) for new, old in
+                                                ((x_new, x), (R_new, R), (rel_new, rel), (merit_new, merit)))
+            rel_prev = jnp.where(refuse, inf, rel)
+            return x_new, R_new, rel_new, merit_new, rel_prev, k + 1, fac, built | rebuild, refuse
 
         inf = jnp.asarray(jnp.inf, self.dtype)
         R0, rel0, merit0 = check(x0)
-        x_star, _, rel, _, _, k, fac, built = jax.lax.while_loop(
-            cond, body, (x0, R0, rel0, merit0, inf, jnp.zeros((), jnp.int32), kept, jnp.asarray(False)))
+        x_star, _, rel, _, _, k, fac, built, _ = jax.lax.while_loop(
+            cond, body, (x0, R0, rel0, merit0, inf, jnp.zeros((), jnp.int32), kept, jnp.asarray(False),
+                         jnp.asarray(False)))
         converged = rel <= self.tol
         # a step that needed no iteration (at rest) keeps an unbuilt matrix: the next step builds one
         ready = state.newton["ready"] | built
