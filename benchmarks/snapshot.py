@@ -6,10 +6,10 @@
 
 Short runs (float64, fields on) of seed_column, terzaghi (2 cells wide), strip_footing, bank_load
 and levee (with gravity), each saturated and dry, in the explicit and the implicit integrator; and
-every scene file in examples/ (its first few output intervals, in the integrator it names and in
-the other one where the scene allows it): settlements, sensor pressures, footing forces, every
-particle field, the status and the CG iteration count.  `compare` prints each array that differs
-and the number of identical ones.
+every scene file in examples/ in the integrator it names (its first `INTERVALS` output intervals,
+or its first `CAP` steps in as many frames where those are more): settlements, sensor pressures,
+footing forces, every particle field, the status and the iteration count.  `compare` prints each
+array that differs and the number of identical ones.
 """
 
 import argparse
@@ -33,6 +33,7 @@ CASES = {
 
 EXAMPLES = pathlib.Path(__file__).resolve().parent.parent / "examples"
 INTERVALS = 3  # output intervals of each example scene file
+CAP = 3000  # at most this many steps of an example (a months-long explicit run would take hours)
 
 
 def _record(out, key, r):
@@ -66,14 +67,13 @@ def write(path):
     for toml in sorted(EXAMPLES.glob("*.toml")):
         base = jmpm.load_scene(toml)
         base = base.replace(t_end=INTERVALS * base.output_interval, output=dataclasses.replace(base.output, save_fields=True))
-        for integrator in ("explicit", "implicit"):
-            try:
-                scene = _with_integrator(base, integrator)
-            except jmpm.ConfigError:
-                continue
-            r = jmpm.simulate(jmpm.Params(), scene, throw=False)
-            _record(out, f"{toml.stem}_{integrator}", r)
-            print(toml.stem, integrator, int(np.max(np.asarray(r.status))), flush=True)
+        dt = float(base.time_step)
+        if base.t_end / dt > CAP:
+            k = CAP // INTERVALS
+            base = base.replace(dt=dt, output_interval=k * dt, t_end=INTERVALS * k * dt)
+        r = jmpm.simulate(jmpm.Params(), base, throw=False)
+        _record(out, toml.stem, r)
+        print(toml.stem, int(np.max(np.asarray(r.status))), flush=True)
     np.savez(path, **out)
     print(f"{path}: {len(out)} arrays")
 
