@@ -5,6 +5,7 @@
     jmpm info run.h5
     jmpm plot run.h5 --out figures/
     jmpm export run.h5 --vtk vtk/                        # ParaView: open vtk/particles.pvd, vtk/cells.pvd
+    jmpm export run.h5 --csv run.csv                     # the histories, units in the header
     jmpm fem strip_footing --out ref.h5
     jmpm compare strip_footing --out figures/
 
@@ -42,6 +43,7 @@ from jmpm.discretisation import Params, discretize
 from jmpm.integrators.step import initial_state
 from jmpm.integrators.table import integrator_as
 from jmpm.io import hdf5 as io
+from jmpm.io import tables
 from jmpm.problem import scenes
 from jmpm.problem.options import OutputOptions
 from jmpm.problem.scene import ConfigError
@@ -218,7 +220,18 @@ def cmd_plot(args):
 
 def cmd_export(args):
 
-    for p in io.export_vtk(args.file, args.vtk):
+    if args.vtk is None and args.csv is None:
+        raise ConfigError("export needs --vtk FOLDER (ParaView) or --csv FILE (the histories), or both")
+    if args.csv is not None:  # the histories of `jmpm.io.tables.to_dataframe`, written atomically
+        run = io.load(args.file)
+        io.prepare_output(args.csv, overwrite=True, what="CSV file")
+        try:
+            with io.atomic_path(args.csv) as tmp:
+                tables.write_csv(run, tmp)
+        except ImportError as e:  # pandas missing: one error line naming the extra
+            raise ConfigError(str(e)) from None
+        print(args.csv)
+    for p in io.export_vtk(args.file, args.vtk) if args.vtk is not None else ():
         print(p)
     return 0
 
@@ -287,9 +300,12 @@ def main(argv=None):
                         "excess pore pressure")
     p.set_defaults(func=cmd_plot)
 
-    p = sub.add_parser("export", help="ParaView time series (.pvd/.vtu) of a run file made with --fields")
+    p = sub.add_parser("export", help="ParaView time series (.pvd/.vtu) of a run file made with --fields, or its "
+                       "histories as CSV")
     p.add_argument("file")
-    p.add_argument("--vtk", required=True, help="output folder")
+    p.add_argument("--vtk", help="output folder of the ParaView files")
+    p.add_argument("--csv", help="CSV file of the histories (time [s], settlements, sensor pressures, footings; "
+                   "units in the header; needs the tables extra: pip install 'jmpm[tables]')")
     p.set_defaults(func=cmd_export)
 
     p = sub.add_parser("fem", help="run the FEM reference for a built-in scene")

@@ -164,6 +164,20 @@ class Result:
         """`raise_on_status` on this result (names the failing members of a batch)."""
         raise_on_status(self.status, self.max_residual)
 
+    def to_xarray(self, *, fields: bool = True):
+        """This result as an `xarray.Dataset` with named dimensions, units and sign conventions
+        (`jmpm.io.tables.to_xarray`; a batch gets a "member" dimension)."""
+        from jmpm.io import tables  # xarray and pandas load only when asked (the optional `tables` extra)
+
+        return tables.to_xarray(self, fields=fields)
+
+    def to_dataframe(self):
+        """The histories (settlements, sensor pressures, footings) as a `pandas.DataFrame` indexed by
+        time [s], units in the column names (`jmpm.io.tables.to_dataframe`; one run, not a batch)."""
+        from jmpm.io import tables  # xarray and pandas load only when asked (the optional `tables` extra)
+
+        return tables.to_dataframe(self)
+
 
 def first_gauge(settlements, scene):
     """The first gauge's column, or a clear error for a scene without gauges."""
