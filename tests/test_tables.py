@@ -2,6 +2,8 @@
 on named dimensions with units; it survives a netCDF file; the DataFrame holds the histories; a
 saved run file gives the same Dataset and DataFrame; `jmpm export --csv` writes them."""
 
+import sys
+
 import numpy as np
 import pytest
 
@@ -99,8 +101,9 @@ def test_a_saved_run_gives_the_same_dataset_and_dataframe(footing_run, saved):
     run = io.load(saved)
     from_file, from_result = tables.to_xarray(run), footing_run.to_xarray()
     # a file has no status; it has its completeness, frame counts, version and parameters instead
-    xr.testing.assert_identical(from_file.drop_attrs(deep=False),
-                                from_result.drop_vars("status").drop_attrs(deep=False))
+    bare_file, bare_result = from_file.copy(), from_result.drop_vars("status")
+    bare_file.attrs, bare_result.attrs = {}, {}
+    xr.testing.assert_identical(bare_file, bare_result)
     assert {k: from_file.attrs[k] for k in from_result.attrs} == from_result.attrs
     assert from_file.attrs["complete"] == 1 and from_file.attrs["frames_done"] == 3
     pd.testing.assert_frame_equal(tables.to_dataframe(run), footing_run.to_dataframe())
@@ -135,3 +138,9 @@ def test_other_inputs_are_refused():
         tables.to_xarray({"times": []})
     with pytest.raises(jmpm.ConfigError, match="jmpm.Result"):
         tables.to_dataframe(42)
+
+
+def test_without_the_extra_the_error_names_it(footing_run, monkeypatch):
+    monkeypatch.setitem(sys.modules, "pandas", None)  # `import pandas` raises ImportError
+    with pytest.raises(ImportError, match=r"pip install 'jmpm\[tables\]'"):
+        footing_run.to_dataframe()
