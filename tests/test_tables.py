@@ -66,7 +66,8 @@ def test_the_dataset_holds_the_results_arrays_on_named_dimensions(footing_run):
     assert "downward" in ds.settlements.attrs["description"]
     assert "compression positive" in ds.pore_pressure.attrs["description"]
     for name, var in ds.variables.items():
-        assert {"units", "long_name", "description"} <= set(var.attrs), name
+        labels = var.dtype.kind in "UOi" and name in ds.dims  # names, components, indices: no units
+        assert {"long_name", "description"} | (set() if labels else {"units"}) <= set(var.attrs), name
     assert ds.settlements.attrs["units"] == "m" and ds.sigma.attrs["units"] == "kPa"
     assert ds.footing_force.attrs["units"] == "kN/m" and ds.time.attrs["units"] == "s"
     assert int(ds.status) == 0

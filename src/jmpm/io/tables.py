@@ -20,8 +20,9 @@ keys) on named dimensions:
 
 A boundary contribution's other reports (`jmpm.Boundary.report`, not the footings') are the
 variables ``boundary_NAME_KEY``; their units are the contribution's own ("unknown" here).  Every
-variable and coordinate has the attributes ``units`` and ``long_name``, and a ``description`` that
-states the sign convention.  A run file's Dataset has no ``status`` (a file has none), and the
+variable and every coordinate of a quantity has the attributes ``units`` ("1" for a pure number),
+``long_name`` and a ``description`` that states the sign convention; the coordinates of labels and
+indices (names, components, members) have no ``units``.  A run file's Dataset has no ``status`` (a file has none), and the
 attributes ``complete``, ``frames_done``, ``n_frames``, ``jmpm_version`` and ``params`` (JSON)
 instead.
 
@@ -64,8 +65,8 @@ FIELDS = {
     "u": (("point", "direction"), "m", "displacement", "displacement of the material point from its initial position"),
     "p": (("point",), "kPa", "excess pore pressure", "excess pore pressure at the material point, compression positive"),
     "sigma": (("point", "component"), "kPa", "effective stress",
-              "effective stress (xx, yy, xy, zz) at the material point, tension positive; the total stress is "
-              "sigma - p I"),
+              "effective stress (xx, yy, xy, zz) at the material point, tension positive; the excess pore pressure p "
+              "(compression positive) adds -p I to the total stress"),
     "vol": (("point",), "m2", "volume", "material point volume per metre out of plane"),
     "F": (("point", "direction", "reference_direction"), "1", "deformation gradient",
           "deformation gradient F[direction i, reference_direction j] = dx_i/dX_j"),
@@ -139,8 +140,10 @@ def _histories(source) -> dict:
                 status=status, attrs=dict(scene_name=scene.name, precision=getattr(source, "precision", "float64")))
 
 
-def _attrs(units: str, long_name: str, description: str) -> dict:
-    return {"units": _unit(units), "long_name": long_name, "description": description}
+def _attrs(units: str | None, long_name: str, description: str) -> dict:
+    """A variable's attributes; `units` None for labels and indices (names, components), which have none."""
+    out = {"long_name": long_name, "description": description}
+    return out if units is None else {"units": _unit(units), **out}
 
 
 def _field_meta(key: str, shape: tuple) -> tuple:
@@ -175,22 +178,22 @@ def to_xarray(source, *, fields: bool = True):
         "time": ("time", h["times"], _attrs("s", "time", "output time; the frame at 0 is the initial state, before any "
                                                          "load acts")),
         "gauge": ("gauge", np.array(_labels(h["gauge_names"], "gauge"), dtype=str),
-                  _attrs("", "settlement gauge", "the gauge's name")),
+                  _attrs(None, "settlement gauge", "the gauge's name")),
         "gauge_x0": ("gauge", np.array([g.x0 for g in gauges], float), _attrs("m", "gauge start", "left end of the gauge")),
         "gauge_x1": ("gauge", np.array([g.x1 for g in gauges], float), _attrs("m", "gauge end", "right end of the gauge")),
         "sensor": ("sensor", np.arange(len(h["sensors"]), dtype=np.int32),
-                   _attrs("", "pore pressure sensor", "index in scene.sensors")),
+                   _attrs(None, "pore pressure sensor", "index in scene.sensors")),
         "sensor_x": ("sensor", h["sensors"][:, 0], _attrs("m", "sensor x", "initial x of the sensor")),
         "sensor_y": ("sensor", h["sensors"][:, 1], _attrs("m", "sensor y", "initial y of the sensor")),
         "footing": ("footing", np.array(_labels([f.name for f in footings], "footing"), dtype=str),
-                    _attrs("", "rigid footing", "the footing's name")),
+                    _attrs(None, "rigid footing", "the footing's name")),
         "footing_x0": ("footing", np.array([f.x0 for f in footings], float),
                        _attrs("m", "footing start", "left end of the footing")),
         "footing_x1": ("footing", np.array([f.x1 for f in footings], float),
                        _attrs("m", "footing end", "right end of the footing")),
     }
     for i, d in enumerate(mdims):
-        coords[d] = (d, np.arange(lead[i], dtype=np.int32), _attrs("", "batch member", "index of the batch member"))
+        coords[d] = (d, np.arange(lead[i], dtype=np.int32), _attrs(None, "batch member", "index of the batch member"))
     data = {
         "settlements": (mdims + ("time", "gauge"), h["settlements"], _attrs(*SETTLEMENT)),
         "pore_pressure": (mdims + ("time", "sensor"), h["pore_pressure"], _attrs(*PORE_PRESSURE)),
@@ -230,11 +233,11 @@ def _add_fields(h, mdims, coords, data, scene) -> None:
         data[key] = (mdims + ("time",) + dims, v, _attrs(units, long_name, description))
     used = {name for dims, _, _ in data.values() for name in dims}
     if "component" in used:
-        coords["component"] = ("component", np.array(COMPONENTS), _attrs("", "tensor component",
+        coords["component"] = ("component", np.array(COMPONENTS), _attrs(None, "tensor component",
                                                                           "xx, yy, xy in the plane; zz out of plane"))
     for d in ("direction", "reference_direction"):
         if d in used:
-            coords[d] = (d, np.array(DIRECTIONS), _attrs("", d.replace("_", " "), "axis of the plane"))
+            coords[d] = (d, np.array(DIRECTIONS), _attrs(None, d.replace("_", " "), "axis of the plane"))
     if "cell" in used:
         centres = grid_spec(scene).cell_centres()
         coords["cell_x"] = ("cell", centres[:, 0], _attrs("m", "cell centre x", "x of the grid cell's centre"))
