@@ -167,14 +167,14 @@ class Result:
     def to_xarray(self, *, fields: bool = True):
         """This result as an `xarray.Dataset` with named dimensions, units and sign conventions
         (`jmpm.io.tables.to_xarray`; a batch gets a "member" dimension)."""
-        from jmpm.io import tables  # xarray and pandas load only when asked (the optional `tables` extra)
+        from jmpm.io import tables  # jmpm.io (h5py, meshio) and xarray/pandas (the `tables` extra) load only when asked
 
         return tables.to_xarray(self, fields=fields)
 
     def to_dataframe(self):
         """The histories (settlements, sensor pressures, footings) as a `pandas.DataFrame` indexed by
         time [s], units in the column names (`jmpm.io.tables.to_dataframe`; one run, not a batch)."""
-        from jmpm.io import tables  # xarray and pandas load only when asked (the optional `tables` extra)
+        from jmpm.io import tables  # jmpm.io (h5py, meshio) and xarray/pandas (the `tables` extra) load only when asked
 
         return tables.to_dataframe(self)
 
