@@ -413,12 +413,14 @@ def grid_spec(scene: Scene) -> GridSpec:
     return GridSpec(nx=gr.shape[0], ny=gr.shape[1], h=gr.cell_size, x0=gr.origin[0], y0=gr.origin[1])
 
 
-@functools.lru_cache(maxsize=32)
-def _discretize_host(scene: Scene):
-    spec = grid_spec(scene)
-    x_p, vol_p, material_p = _material_points(scene)
-    overburden = overburden_lengths(scene, x_p, material_p)
+def _tracers(scene: Scene):
+    """The tracers (points that move with the soil but carry no material): the surface loads' points,
+    then the gauges', then the sensors.
 
+    Returns (x_t, load_parts, gauge_parts, sensor_idx): positions (n_t, 2) [m]; per load (tracer
+    indices, force per unit pressure (n, 2) [m], its table); per gauge (tracer indices, weights
+    summing to 1); the sensors' tracer indices (n_sensors,).
+    """
     tracers = []
 
     def add(points):
@@ -438,8 +440,13 @@ def _discretize_host(scene: Scene):
         gauge_parts.append((add(pts), w / w.sum()))
     sensor_idx = add(np.asarray(scene.sensor_positions)) if scene.sensors else np.zeros(0, int)
     x_t = np.concatenate(tracers, axis=0) if tracers else np.zeros((0, 2))
-    n_t = len(x_t)
+    return x_t, load_parts, gauge_parts, sensor_idx
 
+
+def _load_tables(load_parts, n_t: int):
+    """The surface loads as arrays: the force per unit pressure on each tracer (n_loads, n_t, 2) [m]
+    and the load tables' times [s] and values [kPa] (n_loads, n_tab), the shorter ones padded by
+    holding their last value."""
     n_tab = max([len(t.times) for _, _, t in load_parts] + [2])
     load_dir = np.zeros((len(load_parts), n_t, 2))
     load_times = np.zeros((len(load_parts), n_tab))
@@ -451,12 +458,22 @@ def _discretize_host(scene: Scene):
             t.append(t[-1] + 1.0)
             v.append(v[-1])
         load_times[r], load_values[r] = t, v
+    return load_dir, load_times, load_values
+
+
+def _gauge_weights(gauge_parts, n_t: int) -> np.ndarray:
+    """(n_gauges, n_t) weights of the tracers in each gauge (rows sum to 1)."""
     gauge_w = np.zeros((len(gauge_parts), n_t))
     for r, (idx, w) in enumerate(gauge_parts):
         gauge_w[r, idx] = w
+    return gauge_w
 
-    schedule = scene.step_schedule
-    static_fields = dict(
+
+def _static_fields(scene: Scene, spec: GridSpec, n_p: int, schedule) -> dict:
+    """The static fields of `Model` (compiled into the program): the grid, the resolved step, the
+    numerics' components, the law, the flags and the output plan; `n_p` material points, `schedule`
+    the graded implicit steps (None if uniform)."""
+    return dict(
         spec=spec,
         dt=float(scene.time_step),
         integrator=scene.integrator,
@@ -479,9 +496,25 @@ def _discretize_host(scene: Scene):
         save_fields=bool(scene.output.save_fields),
         # a small scene's step is a few microseconds of work: unrolling the time loop removes most of
         # its per-iteration overhead; a large one would only compile longer
-        unroll=scene.integrator.unroll_for(len(x_p)),
+        unroll=scene.integrator.unroll_for(n_p),
         graded=schedule is not None,
     )
+
+
+@functools.lru_cache(maxsize=32)
+def _discretize_host(scene: Scene):
+    """The host (NumPy) work of `discretize`, cached per scene: (static fields of `Model`, {name:
+    array} of its leaves in float64 / int, the boundary contributions in their discretised form)."""
+    spec = grid_spec(scene)
+    x_p, vol_p, material_p = _material_points(scene)
+    overburden = overburden_lengths(scene, x_p, material_p)
+    x_t, load_parts, gauge_parts, sensor_idx = _tracers(scene)
+    n_t = len(x_t)
+    load_dir, load_times, load_values = _load_tables(load_parts, n_t)
+    gauge_w = _gauge_weights(gauge_parts, n_t)
+
+    schedule = scene.step_schedule
+    static_fields = _static_fields(scene, spec, len(x_p), schedule)
     arrays = dict(
         x0_p=x_p,
         vol0_p=vol_p,

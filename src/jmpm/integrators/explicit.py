@@ -329,6 +329,209 @@ def cell_averaged_mean_stress(spec, sup, vol0_p, vol_p, sigma_p):
     return sigma_p + (0.5 * (m_hat - m))[:, None] * jnp.array([1.0, 1.0, 0.0, 0.0], sigma_p.dtype)[None]
 
 
+def _nodal_mass_and_velocity(model, pp, state, sup):
+    """Particles to grid: the lumped nodal mass and the nodal velocity v^n.
+
+    Returns (m_true, m_I, minv_I, v_I, a_n): the nodal mass sum_p S_Ip m_p (n_nodes,) [Mg], the mass
+    the step uses (at least the node's even share of its cells' mass) (n_nodes,) [Mg], the inverse
+    mass on the free components (0 on fixed or massless ones) (n_nodes, 2) [1/Mg], the velocity v^n
+    (n_nodes, 2) [m/s] and the last step's acceleration a^n on the free components (n_nodes, 2) [m/s2].
+    """
+    spec = model.spec
+    # m_I = sum_p S_Ip rho_p V0_p, (m v)_I = sum_p S_Ip m_p v_p, v_I = (m v)_I / m_I
+    # scatter outputs go into memory (`materialise`): in reverse mode their cotangents, gathered back
+    # to the points, are then read from memory instead of being recomputed for every gathered element
+    m_true, mv_I, floor_I = materialise(mass_and_momentum(spec, sup, pp.rho * model.vol0_p, state.v_p), state.step)
+    # a node at a moving surface over a sliver of material gets a mass ~ (fill)^2 but a stiffness ~ fill:
+    # its explicit step would be unstable; it takes at least an even share of its cells' mass (equal
+    # to its own mass where the cells are evenly filled, so the interior is untouched)
+    m_I = jnp.maximum(m_true, floor_I)
+    has_mass = m_I > 0
+    safe_m = jnp.where(has_mass, m_I, 1.0)
+    free_I = model.free_I * has_mass[:, None].astype(m_I.dtype)
+    minv_I = free_I / safe_m[:, None]
+    v_I = minv_I * mv_I
+    a_n = free_I * state.a_I
+    return m_true, m_I, minv_I, v_I, a_n
+
+
+def _held_still(model, state, minv_I, v_I, a_n):
+    """The node components the boundary contributions hold still this step (`Boundary.hold`, a rough
+    footing's nearer nodes) take no motion: (minv_I, v_I, a_n), each (n_nodes, 2), 0 there."""
+    boundary, b_state = model.boundary, state.boundary
+    holds = [h for c in boundary if (h := c.hold(model, b_state[c.name])) is not None]
+    if holds:  # M^-1 = v = a^n = 0 on the held components
+        hold = functools.reduce(jnp.logical_or, holds)
+        minv_I = jnp.where(hold, 0.0, minv_I)
+        v_I = jnp.where(hold, 0.0, v_I)
+        a_n = jnp.where(hold, 0.0, a_n)
+    return minv_I, v_I, a_n
+
+
+def _internal_force_at_predictor(integrator, params, model, state, sup, pp, x_p, v_I, a_n):
+    """The nodal internal force of the effective stress at the Newmark predictor displacement, with
+    the point weights where they differ from point to point (`point_weights`).
+
+    Returns (du_pred, f_I, weight_p): the predictor displacement (n_nodes, 2) [m], the force
+    (n_nodes, 2) [kN/m] and the point weights (n_p,) [kN/m] that it holds (None: none in it).
+    """
+    spec, dt, beta = model.spec, model.dt, integrator.beta
+    # du* = dt v^n + dt^2 (1/2 - beta) a^n;  f_I = -sum_p V_p sigma'(grad du*) . grad S_Ip (+ S_Ip W_p)
+    du_pred = dt * v_I + dt**2 * (0.5 - beta) * a_n
+    # the gathered gradient into memory once: every entry of what follows reads all four of its
+    # entries, each a sum over the point's nodes (`jmpm._fusion`)
+    grad_pred = materialise(interpolate_gradient(spec, sup, materialise(du_pred, state.step)), state.step)
+    if model.anti_locking == "bbar":
+        grad_pred = cell_averaged_volumetric(spec, sup, model.vol0_p, grad_pred)
+    grad_pred = mat.midpoint_gradient(grad_pred)
+    _, sigma_pred = update_particles(model.law, pp, state.law, state.sigma_p, grad_pred, dt, model.layered)  # trial
+    if model.anti_locking == "bbar":  # the forces of the B-bar strain: its transpose
+        sigma_pred = cell_averaged_mean_stress(spec, sup, model.vol0_p, state.vol_p, sigma_pred)
+    # gravity: buoyant weight below the water table, the full weight above it and of a dry soil; a
+    # weight that differs from point to point (layers, a water table) in the force rows' scatter
+    weight_p = point_weights(params, model, pp, x_p) if model.gravity else None
+    f_I = internal_force(spec, sup, state.vol_p, materialise(sigma_pred, state.step), weight_p)
+    return du_pred, f_I, weight_p
+
+
+def _external_forces(params, model, state, sup, pp, x_p, m_true, weight_p, du_pred, f_I):
+    """`f_I` (n_nodes, 2) [kN/m] plus the external forces at t^{n+1}: the surface loads on the
+    tracers, the weight from the nodal mass where the unit weight is uniform, the boundary
+    contributions' forces (`Boundary.force`).
+
+    Returns (f_I, tracers): the force and the tracers on the grid, (nodes (n_t, 4), N (n_t, 4),
+    outside (n_t,)) (`tracer_loads`).
+    """
+    spec, dt = model.spec, model.dt
+    # f_I += sum_t N_It q_t(t^{n+1}) + m_I g_buoyant + sum_c f_c(t^{n+1}, du*)
+    t_next = (state.step + 1).astype(x_p.dtype) * dt
+    nodes_t, N_t, out_t, force_t = tracer_loads(model, state, t_next)
+    if model.has_loads:
+        f_I = f_I + scatter_to_nodes(spec.n_nodes, nodes_t, N_t[:, :, None] * force_t[:, None, :])
+    f_I = materialise(f_I, state.step)
+    if model.gravity and weight_p is None:  # a uniform unit weight: the nodal mass's
+        f_I = f_I + weight_force(params, model, pp, x_p, sup, m_true)[:, None] * jnp.array([0.0, 1.0], f_I.dtype)[None, :]
+    b_state = state.boundary
+    for c in model.boundary:  # the boundary's nodal forces at t^{n+1}
+        f_c = c.force(model, b_state[c.name], t_next, du_pred)
+        if f_c is not None:
+            f_I = f_I + f_c
+    return f_I, (nodes_t, N_t, out_t)
+
+
+def _boundary_constraints(integrator, model, state, m_I, v_I, a_n):
+    """The boundary contributions' constraints on the nodal accelerations (`Boundary.constraint`; a
+    rigid footing's base pairs: the soil at its base moves with it), kept in the pressure solve too.
+
+    Returns (asked, constraints): {name: (constraint or None, what its update reads)} of every
+    contribution, and the tuple of the constraints that are not None.
+    """
+    b_state = state.boundary
+    # the accelerations a satisfy each constraint's C a = d (projected on them after the solve)
+    motion = Motion(step=state.step, m_I=m_I, v_I=v_I, a_n=a_n, dt=model.dt, beta=integrator.beta)
+    asked = {c.name: c.constraint(model, b_state[c.name], motion) for c in model.boundary}
+    constraints = tuple(con for con, _ in asked.values() if con is not None)
+    return asked, constraints
+
+
+def _pressure_solve(integrator, params, model, state, sup, minv_I, f_I, v_star, constraints):
+    """Steps 3-4 with pore water (`_pressure_and_acceleration`: the cell pressure p^n, the Schur
+    system for p^{n+1}, the nodal force f + G p); a dry or drained-phase scene keeps its pressures.
+
+    Returns (p_E, dp_E, force_I, rel_res, solve_bits, iterations): p^{n+1} and p^{n+1} - p^n (n_cells,)
+    [kPa], the force (n_nodes, 2) [kN/m], the CG's relative residual, its status bits
+    (CG_NOT_CONVERGED, C_NOT_POSITIVE) and its int32 iteration count.
+    """
+    if model.water and not model.drained_phase:
+        # (c G^T M^-1 G + S/dt - L) p^{n+1} = S/dt p^n - G^T (v* + c M^-1 f);  force = f + G p^{n+1}
+        return _pressure_and_acceleration(params, model, integrator.gamma, state, sup, minv_I, f_I, v_star, constraints)
+    # dry: no pore water, nothing to solve
+    p_E, dp_E, force_I = state.p_E, state.dp_E, f_I
+    rel_res, solve_bits, iterations = jnp.zeros((), f_I.dtype), 0, jnp.zeros((), jnp.int32)
+    return p_E, dp_E, force_I, rel_res, solve_bits, iterations
+
+
+def _constrained_accelerations(model, asked, minv_I, force_I):
+    """The nodal accelerations a (n_nodes, 2) [m/s2] and the constraints' multipliers {name: ...}
+    (a footing's push) of the contributions that constrain them."""
+    # a = M^-1 (f + G p), projected on the constraints
+    a_I = minv_I * force_I
+    multipliers = {}
+    for name, (con, _) in asked.items():
+        if con is not None:
+            a_I, multipliers[name] = con.accelerations(model.spec, minv_I, a_I)
+    return a_I, multipliers
+
+
+def _newmark_corrector(integrator, model, v_star, v_I, a_n, a_I):
+    """Step 5, the Newmark update on the grid: v^{n+1} and the displacement increment du, each
+    (n_nodes, 2) [m/s], [m]."""
+    dt, beta, gamma = model.dt, integrator.beta, integrator.gamma
+    # v^{n+1} = v* + gamma dt a;  du = dt v^n + dt^2 ((1/2 - beta) a^n + beta a)
+    v_new = v_star + gamma * dt * a_I
+    du_I = dt * v_I + dt**2 * ((0.5 - beta) * a_n + beta * a_I)
+    return v_new, du_I
+
+
+def _particle_update(integrator, model, state, sup, pp, v_new, v_I, du_I):
+    """Steps 6-7, grid to particles: one gather of (v^{n+1}, v^n, du) with its gradient, the law's
+    stress at the increment's mid-step gradient, the Jaumann rotation, the deformation gradient, the
+    FLIP/PIC velocity and the displacement.
+
+    Returns (law_state, sigma_new, det_F, F_p, v_p, u_p): the law's state, sigma' (n_p, 4) [kPa],
+    det(1 + grad du) (n_p,) [-], F (n_p, 2, 2) [-], v (n_p, 2) [m/s], u (n_p, 2) [m].
+    """
+    spec, dt = model.spec, model.dt
+    # sigma^{n+1} = sigma'(grad du_mid) + W sigma - sigma W;  F^{n+1} = (1 + grad du) F;
+    # v_p = v_pic + flip (v_p^n - v^n(x_p));  u_p += du(x_p)
+    vals, grads = materialise(interpolate_with_gradient(
+        spec, sup, materialise(jnp.concatenate([v_new, v_I, du_I], axis=1), state.step)), state.step)
+    # (one split each: its transpose is one concatenation, `jmpm.kernels.fusion.parts`)
+    v_pic, v_old, du_p = jax.lax.split(vals, (2, 2, 2), axis=1)
+    grad_du = jax.lax.split(grads, (4, 2), axis=1)[1]
+    if model.anti_locking == "bbar":  # the points' kinematics follow the strain their stress sees
+        grad_du = cell_averaged_volumetric(spec, sup, model.vol0_p, grad_du)
+    # the increment's gradient on the mid-step configuration (Hughes and Winget): its symmetric part
+    # sums to the logarithmic strain over a path, however large or oscillating
+    grad_mid = mat.midpoint_gradient(grad_du)
+    law_state, sigma_law = update_particles(model.law, pp, state.law, state.sigma_p, grad_mid, dt, model.layered)
+    spin = jax.vmap(mat.jaumann_rotation)(state.sigma_p, grad_mid)
+    sigma_new = sigma_law + spin  # the objective (Jaumann) rate: rotate the stress with the spin
+    det_F = (1 + grad_du[:, 0, 0]) * (1 + grad_du[:, 1, 1]) - grad_du[:, 0, 1] * grad_du[:, 1, 0]
+    F_p = state.F_p + mat.matmul2(grad_du, state.F_p)
+    v_p = v_pic + integrator.flip * (state.v_p - v_old)
+    u_p = state.u_p + du_p
+    return law_state, sigma_new, det_F, F_p, v_p, u_p
+
+
+def _particle_pressure(model, state, sup, p_E, dp_E):
+    """Step 8: each particle's pressure p_p (n_p,) [kPa] from its cells' new pressures."""
+    spec = model.spec
+    if sup.n_pieces == 1:  # a point lies in one cell: it takes that cell's pressure, p_p = p_E
+        return cells_at_pieces(spec, sup, p_E)[:, 0]
+    # it spans several: it takes their change, p_p += sum_pieces f dp_E (resampling the values would
+    # diffuse them every step)
+    return state.p_p + small_sum(sup.frac * cells_at_pieces(spec, sup, dp_E), 1)
+
+
+def _boundary_update(model, state, asked, multipliers, du_I):
+    """Each boundary contribution's state after the step (`Boundary.explicit_update`, from its
+    constraint's multipliers and du (n_nodes, 2) [m]): {name: state}."""
+    b_state = state.boundary
+    return {c.name: c.explicit_update(model, b_state[c.name], asked[c.name][1], multipliers.get(c.name), du_I)
+            for c in model.boundary}
+
+
+def _status_bits(state, sup, u_p, p_E, solve_bits, det_F, out_t):
+    """`state.status` with this step's failure bits (`Status`) set: int32."""
+    status = state.status
+    status |= jnp.where(jnp.isfinite(jnp.sum(u_p) + jnp.sum(p_E)), 0, NAN)  # a NaN or inf anywhere
+    status |= solve_bits  # CG_NOT_CONVERGED, C_NOT_POSITIVE
+    status |= jnp.where(jnp.all(det_F > 0), 0, NEGATIVE_VOLUME)
+    status |= jnp.where(jnp.any(sup.outside) | jnp.any(out_t), LEFT_GRID, 0)
+    return status
+
+
 @jax.named_call
 def explicit_step(integrator, params: Params, model: Model, state: State) -> State:
     """Advance one step of the paper's scheme (`jmpm.Explicit`): explicit
@@ -347,119 +550,41 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
     Returns:
         The state at t^{n+1} = t^n + dt.
     """
-    spec, dt, beta, gamma = model.spec, model.dt, integrator.beta, integrator.gamma
-    law = model.law
+    spec, dt, gamma = model.spec, model.dt, integrator.gamma
 
     # 1. particles -> grid: mass and momentum on the nodes (and volume, pressure and G on the cells)
     x_p = model.x0_p + state.u_p
     sup = support(model.shape_functions, spec, x_p, state.F_p, model.vol0_p, state.vol_p, token=state.step)
     pp = per_particle(params, model)  # each particle's material values (the same scalars for one material)
-    # scatter outputs go into memory (`materialise`): in reverse mode their cotangents, gathered back
-    # to the points, are then read from memory instead of being recomputed for every gathered element
-    m_true, mv_I, floor_I = materialise(mass_and_momentum(spec, sup, pp.rho * model.vol0_p, state.v_p), state.step)
-    # a node at a moving surface over a sliver of material gets a mass ~ (fill)^2 but a stiffness ~ fill:
-    # its explicit step would be unstable; it takes at least an even share of its cells' mass (equal
-    # to its own mass where the cells are evenly filled, so the interior is untouched)
-    m_I = jnp.maximum(m_true, floor_I)
-    has_mass = m_I > 0
-    safe_m = jnp.where(has_mass, m_I, 1.0)
-    free_I = model.free_I * has_mass[:, None].astype(m_I.dtype)
-    minv_I = free_I / safe_m[:, None]
-    v_I = minv_I * mv_I
-    a_n = free_I * state.a_I
-    boundary, b_state = model.boundary, state.boundary
-    holds = [h for c in boundary if (h := c.hold(model, b_state[c.name])) is not None]
-    if holds:  # node components the boundary holds still this step (a rough footing's nearer nodes)
-        hold = functools.reduce(jnp.logical_or, holds)
-        minv_I = jnp.where(hold, 0.0, minv_I)
-        v_I = jnp.where(hold, 0.0, v_I)
-        a_n = jnp.where(hold, 0.0, a_n)
+    m_true, m_I, minv_I, v_I, a_n = _nodal_mass_and_velocity(model, pp, state, sup)
+    minv_I, v_I, a_n = _held_still(model, state, minv_I, v_I, a_n)
 
     # 2. forces with the effective stress at the Newmark predictor (loads and gravity if the scene has them)
-    du_pred = dt * v_I + dt**2 * (0.5 - beta) * a_n
-    # the gathered gradient into memory once: every entry of what follows reads all four of its
-    # entries, each a sum over the point's nodes (`jmpm._fusion`)
-    grad_pred = materialise(interpolate_gradient(spec, sup, materialise(du_pred, state.step)), state.step)
-    if model.anti_locking == "bbar":
-        grad_pred = cell_averaged_volumetric(spec, sup, model.vol0_p, grad_pred)
-    grad_pred = mat.midpoint_gradient(grad_pred)
-    _, sigma_pred = update_particles(law, pp, state.law, state.sigma_p, grad_pred, dt, model.layered)  # trial
-    if model.anti_locking == "bbar":  # the forces of the B-bar strain: its transpose
-        sigma_pred = cell_averaged_mean_stress(spec, sup, model.vol0_p, state.vol_p, sigma_pred)
-    # gravity: buoyant weight below the water table, the full weight above it and of a dry soil; a
-    # weight that differs from point to point (layers, a water table) in the force rows' scatter
-    weight_p = point_weights(params, model, pp, x_p) if model.gravity else None
-    f_I = internal_force(spec, sup, state.vol_p, materialise(sigma_pred, state.step), weight_p)
-    t_next = (state.step + 1).astype(x_p.dtype) * dt
-    nodes_t, N_t, out_t, force_t = tracer_loads(model, state, t_next)
-    if model.has_loads:
-        f_I = f_I + scatter_to_nodes(spec.n_nodes, nodes_t, N_t[:, :, None] * force_t[:, None, :])
-    f_I = materialise(f_I, state.step)
-    if model.gravity and weight_p is None:  # a uniform unit weight: the nodal mass's
-        f_I = f_I + weight_force(params, model, pp, x_p, sup, m_true)[:, None] * jnp.array([0.0, 1.0], f_I.dtype)[None, :]
-    for c in boundary:  # the boundary's nodal forces at t^{n+1}
-        f_c = c.force(model, b_state[c.name], t_next, du_pred)
-        if f_c is not None:
-            f_I = f_I + f_c
-
+    du_pred, f_I, weight_p = _internal_force_at_predictor(integrator, params, model, state, sup, pp, x_p, v_I, a_n)
+    f_I, (nodes_t, N_t, out_t) = _external_forces(params, model, state, sup, pp, x_p, m_true, weight_p, du_pred, f_I)
     if integrator.damping > 0:  # local damping: each force component loses alpha |f| against the motion
         f_I = f_I - integrator.damping * jnp.abs(f_I) * jnp.sign(v_I)
+
+    # 3.-4. the grid solve: Newmark predictor v* = v^n + (1 - gamma) dt a^n, the boundary's
+    # constraints, the Schur pressure system, the accelerations projected on the constraints
     v_star = v_I + (1 - gamma) * dt * a_n
-    # the boundary's constraints on the accelerations (a rigid footing's base pairs: the soil at its base
-    # moves with it), kept in the pressure solve too
-    motion = Motion(step=state.step, m_I=m_I, v_I=v_I, a_n=a_n, dt=dt, beta=beta)
-    asked = {c.name: c.constraint(model, b_state[c.name], motion) for c in boundary}
-    constraints = tuple(con for con, _ in asked.values() if con is not None)
-    if model.water and not model.drained_phase:
-        # 3.-4. cell pressure from the particles, momentum + continuity: the Schur pressure system
-        p_E, dp_E, force_I, rel_res, solve_bits, iterations = _pressure_and_acceleration(
-            params, model, gamma, state, sup, minv_I, f_I, v_star, constraints)
-    else:  # dry: no pore water, nothing to solve
-        p_E, dp_E, force_I = state.p_E, state.dp_E, f_I
-        rel_res, solve_bits, iterations = jnp.zeros((), f_I.dtype), 0, jnp.zeros((), jnp.int32)
-    a_I = minv_I * force_I
-    multipliers = {}
-    for name, (con, _) in asked.items():  # projected on the constraints: their multipliers (a footing's push)
-        if con is not None:
-            a_I, multipliers[name] = con.accelerations(spec, minv_I, a_I)
+    asked, constraints = _boundary_constraints(integrator, model, state, m_I, v_I, a_n)
+    p_E, dp_E, force_I, rel_res, solve_bits, iterations = _pressure_solve(
+        integrator, params, model, state, sup, minv_I, f_I, v_star, constraints)
+    a_I, multipliers = _constrained_accelerations(model, asked, minv_I, force_I)
 
     # 5. Newmark update on the grid
-    v_new = v_star + gamma * dt * a_I
-    du_I = dt * v_I + dt**2 * ((0.5 - beta) * a_n + beta * a_I)
+    v_new, du_I = _newmark_corrector(integrator, model, v_star, v_I, a_n, a_I)
 
-    # 6.-7. grid -> particles: one gather of (v^{n+1}, v^n, du) with its gradient
-    vals, grads = materialise(interpolate_with_gradient(
-        spec, sup, materialise(jnp.concatenate([v_new, v_I, du_I], axis=1), state.step)), state.step)
-    # (one split each: its transpose is one concatenation, `jmpm.kernels.fusion.parts`)
-    v_pic, v_old, du_p = jax.lax.split(vals, (2, 2, 2), axis=1)
-    grad_du = jax.lax.split(grads, (4, 2), axis=1)[1]
-    if model.anti_locking == "bbar":  # the points' kinematics follow the strain their stress sees
-        grad_du = cell_averaged_volumetric(spec, sup, model.vol0_p, grad_du)
-    # the increment's gradient on the mid-step configuration (Hughes and Winget): its symmetric part
-    # sums to the logarithmic strain over a path, however large or oscillating
-    grad_mid = mat.midpoint_gradient(grad_du)
-    law_state, sigma_law = update_particles(law, pp, state.law, state.sigma_p, grad_mid, dt, model.layered)
-    spin = jax.vmap(mat.jaumann_rotation)(state.sigma_p, grad_mid)
-    sigma_new = sigma_law + spin  # the objective (Jaumann) rate: rotate the stress with the spin
-    det_F = (1 + grad_du[:, 0, 0]) * (1 + grad_du[:, 1, 1]) - grad_du[:, 0, 1] * grad_du[:, 1, 0]
-    F_p = state.F_p + mat.matmul2(grad_du, state.F_p)
-    v_p = v_pic + integrator.flip * (state.v_p - v_old)
-    u_p = state.u_p + du_p
+    # 6.-7. grid -> particles: strain, stress, deformation gradient, velocity, displacement
+    law_state, sigma_new, det_F, F_p, v_p, u_p = _particle_update(integrator, model, state, sup, pp, v_new, v_I, du_I)
 
-    # 8. pressures back to the particles, tracers follow the grid motion
-    if sup.n_pieces == 1:  # a point lies in one cell: it takes that cell's pressure
-        p_p = cells_at_pieces(spec, sup, p_E)[:, 0]
-    else:  # it spans several: it takes their change (resampling the values would diffuse them every step)
-        p_p = state.p_p + small_sum(sup.frac * cells_at_pieces(spec, sup, dp_E), 1)
+    # 8. pressures back to the particles, tracers follow the grid motion (u_t += sum_I N_It du_I)
+    p_p = _particle_pressure(model, state, sup, p_E, dp_E)
     u_t = state.u_t + gather_from_nodes(nodes_t, N_t, du_I)
-    b_new = {c.name: c.explicit_update(model, b_state[c.name], asked[c.name][1], multipliers.get(c.name), du_I)
-             for c in boundary}
+    b_new = _boundary_update(model, state, asked, multipliers, du_I)
 
-    status = state.status
-    status |= jnp.where(jnp.isfinite(jnp.sum(u_p) + jnp.sum(p_E)), 0, NAN)  # a NaN or inf anywhere
-    status |= solve_bits  # CG_NOT_CONVERGED, C_NOT_POSITIVE
-    status |= jnp.where(jnp.all(det_F > 0), 0, NEGATIVE_VOLUME)
-    status |= jnp.where(jnp.any(sup.outside) | jnp.any(out_t), LEFT_GRID, 0)
+    status = _status_bits(state, sup, u_p, p_E, solve_bits, det_F, out_t)
     return State(
         u_p=u_p,
         v_p=v_p,

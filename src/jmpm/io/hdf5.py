@@ -322,73 +322,86 @@ def _boundary_group(f) -> dict:
             for name in g}
 
 
-def load(path) -> dict:
-    """Read and check a run file: dict with the datasets, "fields" (dict), "boundary" ({name: {key:
-    (n_frames, ...)}}, as `jmpm.Result.boundary`), "attrs" (params decoded) and "scene" (the
-    validated `jmpm.Scene`).
-
-    Raises:
-        ConfigError: one line naming the file and what is wrong (not HDF5, not a jmpm run file,
-            damaged, written by a jmpm that stored the scene as code, inconsistent shapes).
-    """
-
+def _open(path):
+    """The run file at `path` opened for reading (ConfigError if it is missing or not HDF5)."""
     try:
-        f = h5py.File(path, "r")
+        return h5py.File(path, "r")
     except FileNotFoundError:
         raise ConfigError(f"run file {path} does not exist") from None
     except Exception as e:  # h5py raises OSError and others for damaged or foreign files
         raise ConfigError(f"cannot read run file {path}: not an HDF5 file or damaged ({type(e).__name__})") from None
-    try:
-        with f:
-            attrs = dict(f.attrs)
-            if "scene_toml" not in attrs and "scene" in attrs:
-                raise _Bad("it was written by jmpm 0.1, which stored the scene as Python code; that is not read "
-                           "(it could run code): run the scene again")
-            text = _attr(attrs, "scene_toml", str)
-            out = {"times": _dataset(f, "times", 1), "settlements": _dataset(f, "settlements", 2),
-                   "pore_pressure": _dataset(f, "pore_pressure", 2), "sensors": _dataset(f, "sensors", 2)}
-            for name in FOOTING_DATASETS:  # files of earlier versions (no footings) lack them
-                out[name] = _dataset(f, name, 2) if name in f else np.zeros((len(out["times"]), 0))
-            fields, widths = {}, field_widths()
-            if "fields" in f:
-                g = f["fields"]
-                if not isinstance(g, h5py.Group):
-                    raise _Bad("'fields' is not a group")
-                for k in g:
-                    if k not in widths:
-                        raise _Bad(f"unknown field {k!r} (no registered law saves it)")
-                    fields[k] = _dataset(g, k, 2 + len(widths[k]))
-            boundary = _boundary_group(f)
-            dec = {"scene_name": _attr(attrs, "scene_name", str), "jmpm_version": _attr(attrs, "jmpm_version", str),
-                   "n_frames": _attr(attrs, "n_frames", int), "frames_done": _attr(attrs, "frames_done", int),
-                   "complete": _attr(attrs, "complete", bool), "scene_toml": text,
-                   "precision": _attr(attrs, "precision", str), "units": attrs.get("units", "")}
-            try:
-                params = json.loads(_attr(attrs, "params", str))
-                names = json.loads(_attr(attrs, "gauge_names", str))
-            except (json.JSONDecodeError, RecursionError):
-                raise _Bad("attribute 'params' or 'gauge_names' is not JSON") from None
-            if not (isinstance(params, dict) and set(SOIL_NAMES) <= set(params) and all(_is_param_name(n) for n in params)
-                    and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-                            for v in params.values())):
-                raise _Bad(f"attribute 'params' must give the numbers {', '.join(SOIL_NAMES)} and those of the "
-                           "material's law (registered parameter names; 'E[1]' for the values of scene.materials[1])")
-            if not (isinstance(names, list) and all(isinstance(n, str) for n in names)):
-                raise _Bad("attribute 'gauge_names' must be a list of names")
-            if dec["precision"] not in ("float64", "float32"):
-                raise _Bad("attribute 'precision' must be float64 or float32")
-            dec["params"], dec["gauge_names"] = params, names
-    except _Bad as e:
-        raise ConfigError(f"{path} is not a readable jmpm run file: {e}") from None
-    except ConfigError:
-        raise
-    except Exception as e:  # a damaged dataset (h5py/OSError/ValueError on read)
-        raise ConfigError(f"{path} is damaged: {type(e).__name__}: {str(e)[:200]}") from None
-    try:
-        scene = scene_from_text(text, f"{path} (stored scene)")
-    except ConfigError as e:
-        raise ConfigError(f"{path} is not a readable jmpm run file: {e}") from None
 
+
+def _datasets(f) -> dict:
+    """{name: array} of the run's time series: times (n_frames,) [s], settlements (n_frames, n_gauges)
+    [m], pore_pressure (n_frames, n_sensors) [kPa], sensors (n_sensors, 2) [m] and the footings'
+    (n_frames, n_footings) histories."""
+    out = {"times": _dataset(f, "times", 1), "settlements": _dataset(f, "settlements", 2),
+           "pore_pressure": _dataset(f, "pore_pressure", 2), "sensors": _dataset(f, "sensors", 2)}
+    for name in FOOTING_DATASETS:  # files of earlier versions (no footings) lack them
+        out[name] = _dataset(f, name, 2) if name in f else np.zeros((len(out["times"]), 0))
+    return out
+
+
+def _fields(f) -> dict:
+    """{name: (n_frames, n_p, ...)} of the file's ``fields`` group ({} in files without it), each a
+    field some registered law saves (`field_widths`)."""
+    fields, widths = {}, field_widths()
+    if "fields" in f:
+        g = f["fields"]
+        if not isinstance(g, h5py.Group):
+            raise _Bad("'fields' is not a group")
+        for k in g:
+            if k not in widths:
+                raise _Bad(f"unknown field {k!r} (no registered law saves it)")
+            fields[k] = _dataset(g, k, 2 + len(widths[k]))
+    return fields
+
+
+def _decoded_attrs(attrs, text: str) -> dict:
+    """The run's attributes decoded and checked: names, version, frame counts, precision, units, the
+    stored scene's TOML `text`, the parameter values ("params") and the gauge names from their JSON."""
+    dec = {"scene_name": _attr(attrs, "scene_name", str), "jmpm_version": _attr(attrs, "jmpm_version", str),
+           "n_frames": _attr(attrs, "n_frames", int), "frames_done": _attr(attrs, "frames_done", int),
+           "complete": _attr(attrs, "complete", bool), "scene_toml": text,
+           "precision": _attr(attrs, "precision", str), "units": attrs.get("units", "")}
+    try:
+        params = json.loads(_attr(attrs, "params", str))
+        names = json.loads(_attr(attrs, "gauge_names", str))
+    except (json.JSONDecodeError, RecursionError):
+        raise _Bad("attribute 'params' or 'gauge_names' is not JSON") from None
+    if not (isinstance(params, dict) and set(SOIL_NAMES) <= set(params) and all(_is_param_name(n) for n in params)
+            and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                    for v in params.values())):
+        raise _Bad(f"attribute 'params' must give the numbers {', '.join(SOIL_NAMES)} and those of the "
+                   "material's law (registered parameter names; 'E[1]' for the values of scene.materials[1])")
+    if not (isinstance(names, list) and all(isinstance(n, str) for n in names)):
+        raise _Bad("attribute 'gauge_names' must be a list of names")
+    if dec["precision"] not in ("float64", "float32"):
+        raise _Bad("attribute 'precision' must be float64 or float32")
+    dec["params"], dec["gauge_names"] = params, names
+    return dec
+
+
+def _read(f):
+    """(scene TOML, datasets, fields, boundary reports, decoded attributes) of an open run file;
+    `_Bad` where one is missing or malformed."""
+    attrs = dict(f.attrs)
+    if "scene_toml" not in attrs and "scene" in attrs:
+        raise _Bad("it was written by jmpm 0.1, which stored the scene as Python code; that is not read "
+                   "(it could run code): run the scene again")
+    text = _attr(attrs, "scene_toml", str)
+    out = _datasets(f)
+    fields = _fields(f)
+    boundary = _boundary_group(f)
+    dec = _decoded_attrs(attrs, text)
+    return text, out, fields, boundary, dec
+
+
+def _check_against_scene(path, scene, out, fields, boundary, dec) -> None:
+    """Every array's shape and every count matches the stored `scene` and the frames stored
+    (ConfigError naming the first that does not)."""
+    widths = field_widths()
     def need(cond, what):
         if not cond:
             raise ConfigError(f"{path} is not a readable jmpm run file: {what}")
@@ -408,6 +421,34 @@ def load(path) -> dict:
     for name, report in boundary.items():
         for k, v in report.items():
             need(v.shape[0] == n, f"boundary/{name}/{k} has {v.shape[0]} frames, not {n}")
+
+
+def load(path) -> dict:
+    """Read and check a run file: dict with the datasets, "fields" (dict), "boundary" ({name: {key:
+    (n_frames, ...)}}, as `jmpm.Result.boundary`), "attrs" (params decoded) and "scene" (the
+    validated `jmpm.Scene`).
+
+    Raises:
+        ConfigError: one line naming the file and what is wrong (not HDF5, not a jmpm run file,
+            damaged, written by a jmpm that stored the scene as code, inconsistent shapes).
+    """
+
+    f = _open(path)
+    try:
+        with f:
+            text, out, fields, boundary, dec = _read(f)
+    except _Bad as e:
+        raise ConfigError(f"{path} is not a readable jmpm run file: {e}") from None
+    except ConfigError:
+        raise
+    except Exception as e:  # a damaged dataset (h5py/OSError/ValueError on read)
+        raise ConfigError(f"{path} is damaged: {type(e).__name__}: {str(e)[:200]}") from None
+    try:
+        scene = scene_from_text(text, f"{path} (stored scene)")
+    except ConfigError as e:
+        raise ConfigError(f"{path} is not a readable jmpm run file: {e}") from None
+
+    _check_against_scene(path, scene, out, fields, boundary, dec)
     out["fields"] = fields
     out["boundary"] = boundary
     out["attrs"] = dec

@@ -544,6 +544,15 @@ class Scene:
              "output": ((OutputOptions,), ())}
 
     def __post_init__(self):
+        self._as_tuples()
+        self._check_components()
+        self._check_times()
+        self._check_start_and_fluid()
+        self._check_placement()
+
+    def _as_tuples(self):
+        """The sequences as tuples (lists accepted; a single body alone too), the boundary contributions
+        checked (`check_contributions`), each sensor an (x, y) pair of finite floats [m]."""
         bodies = as_items("bodies", self.bodies, single=(Rectangle, Polygon))
         object.__setattr__(self, "bodies", bodies)
         object.__setattr__(self, "loads", as_items("loads", self.loads))
@@ -556,12 +565,16 @@ class Scene:
             require(len(pt) == 2, f"sensors[{i}] must be an (x, y) point in m, got {s!r}")
             sensors.append((finite_value(f"sensors[{i}][0]", pt[0]), finite_value(f"sensors[{i}][1]", pt[1])))
         object.__setattr__(self, "sensors", tuple(sensors))
+
+    def _check_components(self):
+        """Each field of the right type: grid, material, walls, drainage, bodies, points per cell, the
+        numerics' components (`parts`), shape functions and anti-locking among their choices, the flags."""
         require(isinstance(self.grid, Grid), "scene.grid must be a jmpm.Grid")
         require(isinstance(self.material, Soil), "scene.material must be a jmpm.Material (a jmpm.laws.Soil)")
         require(isinstance(self.walls, Walls), "scene.walls must be a jmpm.Walls")
         require(isinstance(self.drainage, Drainage), "scene.drainage must be a jmpm.Drainage")
-        require(len(bodies) >= 1, "a scene needs at least one body")
-        require(all(isinstance(b, (Rectangle, Polygon)) for b in bodies), "bodies must be Rectangle or Polygon")
+        require(len(self.bodies) >= 1, "a scene needs at least one body")
+        require(all(isinstance(b, (Rectangle, Polygon)) for b in self.bodies), "bodies must be Rectangle or Polygon")
         object.__setattr__(self, "points_per_cell", integer_in("points_per_cell", self.points_per_cell, 1, 8))
         for name, (kinds, strings) in self.parts.items():
             component_field(self, name, kinds, strings)
@@ -572,6 +585,10 @@ class Scene:
         for name in ("gravity", "water"):
             require(isinstance(getattr(self, name), bool), f"{name} must be True or False, got {getattr(self, name)!r}")
         require(isinstance(self.name, str), f"name must be a string, got {self.name!r}")
+
+    def _check_times(self):
+        """t_end, output_interval, g and a numeric dt finite floats [s], [m/s2]; t_end a whole number
+        (at most MAX_FRAMES) of output intervals, the output interval a whole multiple of a numeric dt."""
         for name in ("t_end", "output_interval", "g"):
             object.__setattr__(self, name, finite_value(name, getattr(self, name)))
         require(self.output_interval > 0, f"output_interval must be > 0 s, got {self.output_interval}")
@@ -595,6 +612,10 @@ class Scene:
             require(ratio >= 1 - 1e-9 and abs(ratio - round(ratio)) < 1e-6 * max(1.0, ratio),
                      f"output_interval ({self.output_interval} s) must be a whole multiple of dt ({self.dt} s)")
         require(self.g > 0, f"g must be > 0 m/s2, got {self.g}")
+
+    def _check_start_and_fluid(self):
+        """The initial state ("k0", or "settled" with gravity), the water table [m], one pore fluid
+        (Kf, rho_w) for every material, and a step dt = "auto" can find (`time_step`)."""
         require(self.initial_state in ("k0", "settled"),
                  f"initial_state must be 'k0' or 'settled', got {self.initial_state!r}")
         require(self.initial_state == "k0" or self.gravity, "initial_state = 'settled' needs gravity=True")
@@ -607,9 +628,14 @@ class Scene:
                          f"{getattr(self.material, name):g}: the pore water is one fluid, give every material "
                          f"the same {name}")
         _ = self.time_step  # dt = "auto" must be possible for this grid and material (computed once, cached)
+
+    def _check_placement(self):
+        """Bodies within the grid; loads, gauges and footings on the top surface (a footing on a grid
+        line, over nodes); each boundary contribution's own check (`Boundary.validate`); sensors in
+        the grid and in the soil."""
         x_min, y_min, x_max, y_max = self.grid.extent
         tol = 1e-9 * max(1.0, abs(x_max) + abs(y_max))
-        for i, b in enumerate(bodies):
+        for i, b in enumerate(self.bodies):
             v = np.asarray(as_polygon(b).vertices)
             require(
                 v[:, 0].min() >= x_min - tol and v[:, 0].max() <= x_max + tol
