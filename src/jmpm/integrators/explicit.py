@@ -403,7 +403,7 @@ def _external_forces(params, model, state, sup, pp, x_p, m_true, weight_p, du_pr
     outside (n_t,)) (`tracer_loads`).
     """
     spec, dt = model.spec, model.dt
-    # f_I += sum_t N_It q_t(t^{n+1}) + m_I g_buoyant + sum_c f_c(t^{n+1}, du*)
+    # f_I += sum_t N_It q_t(t^{n+1}) + (uniform unit weight) m_I (1 - rho_w / rho) g + sum_c f_c(t^{n+1}, du*)
     t_next = (state.step + 1).astype(x_p.dtype) * dt
     nodes_t, N_t, out_t, force_t = tracer_loads(model, state, t_next)
     if model.has_loads:
@@ -427,7 +427,7 @@ def _boundary_constraints(integrator, model, state, m_I, v_I, a_n):
     contribution, and the tuple of the constraints that are not None.
     """
     b_state = state.boundary
-    # the accelerations a satisfy each constraint's C a = d (projected on them after the solve)
+    # N a = b for each constraint: a <- a + M^-1 N^T lam meets it (after the solve, `_constrained_accelerations`)
     motion = Motion(step=state.step, m_I=m_I, v_I=v_I, a_n=a_n, dt=model.dt, beta=integrator.beta)
     asked = {c.name: c.constraint(model, b_state[c.name], motion) for c in model.boundary}
     constraints = tuple(con for con, _ in asked.values() if con is not None)
@@ -454,7 +454,7 @@ def _pressure_solve(integrator, params, model, state, sup, minv_I, f_I, v_star, 
 def _constrained_accelerations(model, asked, minv_I, force_I):
     """The nodal accelerations a (n_nodes, 2) [m/s2] and the constraints' multipliers {name: ...}
     (a footing's push) of the contributions that constrain them."""
-    # a = M^-1 (f + G p), projected on the constraints
+    # a = M^-1 (f + G p), then a + M^-1 N^T lam on each constraint (lam: its multipliers)
     a_I = minv_I * force_I
     multipliers = {}
     for name, (con, _) in asked.items():
