@@ -100,7 +100,7 @@ class Params:
     def __hash__(self) -> int:  # as a frozen dataclass's: of the values (refused for arrays)
         return hash((tuple(self.items().items()), None if self.materials is None else tuple(self.materials.items())))
 
-    def __reduce__(self):  # copy and pickle rebuild without the (immutable) attribute setter
+    def __reduce__(self):  # copy.copy, deepcopy and serialisation rebuild without the (immutable) attribute setter
         return Params._of, (self._values, self.materials)
 
     def items(self) -> dict:
