@@ -34,6 +34,7 @@ from jmpm.integrators.status import (  # noqa: F401  (the bits, read by the step
     NEGATIVE_VOLUME,
     NEWTON_NOT_CONVERGED,
     Status,
+    step_status,
 )
 from jmpm.kernels.fusion import materialise, parts, small_sum
 from jmpm.kernels.grid import locate
@@ -505,20 +506,10 @@ def _boundary_update(model, state, asked, multipliers, du_I):
             for c in model.boundary}
 
 
-def _status_bits(state, sup, u_p, p_E, solve_bits, det_F, out_t):
-    """`state.status` with this step's failure bits (`Status`) set: int32."""
-    status = state.status
-    status |= jnp.where(jnp.isfinite(jnp.sum(u_p) + jnp.sum(p_E)), 0, NAN)  # a NaN or inf anywhere
-    status |= solve_bits  # CG_NOT_CONVERGED, C_NOT_POSITIVE
-    status |= jnp.where(jnp.all(det_F > 0), 0, NEGATIVE_VOLUME)
-    status |= jnp.where(jnp.any(sup.outside) | jnp.any(out_t), LEFT_GRID, 0)
-    return status
-
-
 @jax.named_call
 def explicit_step(integrator, params: Params, model: Model, state: State) -> State:
     """Advance one step of the paper's scheme (`jmpm.Explicit`): explicit
-    effective stress at the Newmark predictor, implicit pore pressure (README, "Method and signs").
+    effective stress at the Newmark predictor, implicit pore pressure (the theory pages: docs/theory/up-scheme.md).
 
     Particle-grid transfers are fused: one scatter for the nodal mass and momentum, one for the
     cell sums (volume, pressure, pore volume, centroid; G_EI follows from the centroid), one for
@@ -567,7 +558,7 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
     u_t = state.u_t + gather_from_nodes(nodes_t, N_t, du_I)
     b_new = _boundary_update(model, state, asked, multipliers, du_I)
 
-    status = _status_bits(state, sup, u_p, p_E, solve_bits, det_F, out_t)
+    status = step_status(state.status, u_p, p_E, det_F, jnp.any(sup.outside) | jnp.any(out_t), solve_bits)
     return State(
         u_p=u_p,
         v_p=v_p,

@@ -79,9 +79,6 @@ from scipy.sparse.linalg import splu
 
 from jmpm.discretisation import Model, Params, per_particle
 from jmpm.integrators.explicit import (
-    LEFT_GRID,
-    NAN,
-    NEGATIVE_VOLUME,
     NEWTON_NOT_CONVERGED,
     State,
     cell_averaged_mean_stress,
@@ -90,6 +87,7 @@ from jmpm.integrators.explicit import (
     tracer_loads,
     weight_force,
 )
+from jmpm.integrators.status import step_status
 from jmpm.integrators.table import Implicit
 from jmpm.kernels.fusion import small_sum
 from jmpm.kernels.shape import support
@@ -966,10 +964,7 @@ def _particles_after(integrator: Implicit, model: Model, state, setup, x, aux):
                                           aux["boundary"][c.name], x[slices[c.name]], du_I, dt)
                 for c in model.boundary}
 
-    status = state.status
-    status |= jnp.where(jnp.isfinite(jnp.sum(u_p) + jnp.sum(p_E)), 0, NAN)
-    status |= jnp.where(jnp.all(det_F > 0), 0, NEGATIVE_VOLUME)
-    status |= jnp.where(jnp.any(sup.outside) | jnp.any(setup["out_t"]), LEFT_GRID, 0)
+    status = step_status(state.status, u_p, p_E, det_F, jnp.any(sup.outside) | jnp.any(setup["out_t"]))
     return State(
         u_p=u_p,
         v_p=v_p,

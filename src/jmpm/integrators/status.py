@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import enum
 
+import jax.numpy as jnp
+
 
 class Status(enum.IntFlag):
     """Failure bits of `State.status` (0: fine); `messages` says what the user should change."""
@@ -49,6 +51,18 @@ IMPLICIT_MESSAGES = {
 }
 
 
+def step_status(status, u_p, p_E, det_F, outside, solver_bits=0):
+    """`status` (int32) with a step's failure bits set, for either integrator: NaN or inf in the
+    displacements or cell pressures, a point's volume ratio det F <= 0, points or tracers off the
+    grid (`outside`: a bool), and the bits of the step's own solver (`solver_bits`: the explicit
+    step's CG_NOT_CONVERGED and C_NOT_POSITIVE; Newton's bit is set by the implicit step)."""
+    status |= jnp.where(jnp.isfinite(jnp.sum(u_p) + jnp.sum(p_E)), 0, NAN)
+    status |= solver_bits
+    status |= jnp.where(jnp.all(det_F > 0), 0, NEGATIVE_VOLUME)
+    status |= jnp.where(outside, LEFT_GRID, 0)
+    return status
+
+
 def messages(integrator="explicit") -> dict:
     """{bit: what it means and what to change} for the integrator (a kind, "explicit" or
     "implicit", or a `jmpm.Explicit` / `jmpm.Implicit`)."""
@@ -68,4 +82,4 @@ def describe(status: int, integrator="explicit") -> str:
 
 
 __all__ = ["Status", "NAN", "CG_NOT_CONVERGED", "NEGATIVE_VOLUME", "LEFT_GRID", "C_NOT_POSITIVE",
-           "NEWTON_NOT_CONVERGED", "EXPLICIT_MESSAGES", "IMPLICIT_MESSAGES", "messages", "describe"]
+           "NEWTON_NOT_CONVERGED", "EXPLICIT_MESSAGES", "IMPLICIT_MESSAGES", "messages", "describe", "step_status"]
