@@ -74,6 +74,13 @@ step = { q = 10.0 }
         (("dt = 0.01", "dt = 0.01\n[pressure_solver]\ntolerance = 1e-6"), r"unknown key 'pressure_solver.tolerance'"),
         (("dt = 0.01", 'dt = 0.01\n[pressure_solver]\npreconditioner = "lu"'), r"CG.preconditioner must be one of"),
         (("dt = 0.01", "dt = 0.01\n[solver]\ncg_tol = 1e-6"), r"\[solver\] is split into"),
+        (("step = { q = 10.0 }", "ramp = { q = 10, tramp = 5 }"), r"unknown key 'tramp' in loads\[0\]\.ramp; expected q, t_ramp"),
+        (("step = { q = 10.0 }", "table = { time = [0.0], values = [1.0] }"),
+         r"unknown key 'time' in loads\[0\]\.table; expected times, values"),
+        (("step = { q = 10.0 }", "step = { load = 10.0 }"), r"unknown key 'load' in loads\[0\]\.step; expected q"),
+        (("step = { q = 10.0 }", "ramp = { q = 10.0 }"), r"loads\[0\]\.ramp needs t_ramp \(keys: q, t_ramp\)"),
+        (("step = { q = 10.0 }", "step = { q = 10.0 }\n[[footings]]\nx0 = 0.0\nx1 = 1.0\nramp = { q = 1e-3, tramp = 1 }"),
+         r"unknown key 'tramp' in footings\[0\]\.ramp; expected q, t_ramp"),
     ],
 )
 def test_bad_scene_files_name_the_file_and_field_and_exit_nonzero(tmp_path, capsys, change, message):
@@ -95,6 +102,10 @@ def test_unreadable_and_invalid_files(tmp_path):
     bad.write_text("[grid\ncell_size = ")
     with pytest.raises(jmpm.ConfigError, match="not valid TOML"):
         jmpm.load_scene(bad)
+    binary = tmp_path / "binary.toml"
+    binary.write_bytes(b"\xff\xfe[grid]\x89")
+    with pytest.raises(jmpm.ConfigError, match="not a TOML scene file"):
+        jmpm.load_scene(binary)
 
 
 def test_vtk_export_opens_with_meshio(tmp_path):

@@ -160,12 +160,24 @@ _FOOTING = {"name": (str, "a label"), "x0": ((int, float), "m"), "x1": ((int, fl
             "rough": (bool, "true or false"), "force": ((int, float), "kN/m, compression positive (force control)"),
             "control": (str, "\"velocity\" (step/ramp/table in m/s, the default) or \"force\" (in kN/m)")}
 
+_TIME_FUNCTION_KEYS = {"step": ("q",), "ramp": ("q", "t_ramp"), "table": ("times", "values")}
+
+
 def _time_function(where: str, kind: str, spec: dict):
-    """A Step, Ramp or Table from its table in a scene file."""
+    """A Step, Ramp or Table from its inline table in a scene file (``ramp = { q = 10, t_ramp = 5 }``);
+    an unknown or missing key is refused naming the table, the key and the valid keys."""
+    valid = _TIME_FUNCTION_KEYS[kind]
+    for key in spec:
+        if key not in valid:
+            raise ConfigError(f"unknown key '{key}' in {where}.{kind}; expected {', '.join(valid)}")
+    missing = [key for key in valid if key not in spec]
+    if missing:
+        raise ConfigError(f"{where}.{kind} needs {', '.join(missing)} (keys: {', '.join(valid)})")
     try:
-        return {"step": lambda s: Step(**s), "ramp": lambda s: Ramp(**s),
-                "table": lambda s: Table(tuple(s["times"]), tuple(s["values"]))}[kind](spec)
-    except (TypeError, KeyError) as e:
+        if kind == "table":
+            return Table(tuple(spec["times"]), tuple(spec["values"]))
+        return {"step": Step, "ramp": Ramp}[kind](**spec)
+    except TypeError as e:
         raise ConfigError(f"{where}.{kind}: {e}") from None
 
 
@@ -282,6 +294,8 @@ def load_scene(path) -> Scene:
         raise ConfigError(f"{origin}: cannot read the scene file ({e.strerror or e})") from None
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"{origin}: not valid TOML ({e})") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"{origin}: not a TOML scene file (not UTF-8 text: a binary file?)") from None
     return scene_from_dict(data, origin)
 
 
