@@ -1,5 +1,8 @@
 """The FEM reference on its own against Terzaghi, and the stored reference histories."""
 
+import glob
+import os
+
 import numpy as np
 import pytest
 
@@ -52,3 +55,45 @@ def test_stored_reference_matches_a_fresh_coarse_fem_run(name):
     ds, dp = compare(coarse, stored, q, first_tenth(scene), scale="max")
     assert ds < 0.01 and dp < 0.01, (ds, dp)
     np.testing.assert_allclose(stored["sensors"], scene.sensor_positions)
+
+
+EXAMPLES = sorted(glob.glob(os.path.join(os.path.dirname(__file__), "..", "examples", "*.toml")))
+
+
+@pytest.mark.parametrize("path", EXAMPLES, ids=[os.path.basename(p) for p in EXAMPLES])
+def test_every_example_is_refused_or_gives_finite_nonzero_settlements(path):
+    """What the FEM does not model (footings, other laws, several bodies, gravity, dry soil) is
+    refused with a reason; whatever it accepts gives a finite, non-zero answer."""
+    scene = jmpm.load_scene(path)
+    scene = scene.replace(t_end=scene.output_interval)  # one frame after t = 0: quick
+    try:
+        r = fem.simulate(None, scene, refine=1)
+    except jmpm.ConfigError as e:
+        assert "the FEM reference" in str(e) and scene.name in str(e)
+        return
+    s = np.asarray(r.settlements)[1:]
+    assert np.all(np.isfinite(s)) and np.all(s != 0), s
+    assert np.all(np.isfinite(r.pore_pressure))
+
+
+def test_refused_scene_parts_name_the_reason():
+    base = jmpm.scenes.seed_column(t_end=20.0, output_interval=10.0)
+    mc = jmpm.MohrCoulomb(E=4350.0, nu=0.3, cohesion=10.0, friction_angle=20.0)
+    cases = [
+        (base.replace(material=mc), r"linear elastic skeleton only.*'mohr_coulomb'"),
+        (base.replace(bodies=(jmpm.Rectangle(0.0, 0.0, 0.5, 10.0, material=jmpm.Material(E=1000.0)),)),
+         "material of its own"),
+        (base.replace(loads=(), gauges=(), footings=(jmpm.RigidFooting(0.0, 0.5, velocity=1e-5),)),
+         "does not model rigid footings"),
+        (base.replace(gravity=True), "does not model self-weight"),
+        (base.replace(water=False), "is dry"),
+        (base.replace(loads=()), "driven by surface loads"),
+    ]
+    for scene, message in cases:
+        with pytest.raises(jmpm.ConfigError, match=message):
+            fem.simulate(None, scene, refine=1)
+    with pytest.raises(jmpm.ConfigError, match="refine must be"):
+        fem.simulate(None, base, refine=0)
+    info = fem.simulate(None, base, refine=1).info
+    assert all(type(v) in (int, float, str, tuple) for v in info.values()), info
+    assert all(type(v) is int for v in info["elements"]) and type(info["n_u"]) is int

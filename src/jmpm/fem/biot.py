@@ -47,6 +47,8 @@ from skfem.models.elasticity import lame_parameters, linear_elasticity
 
 from jmpm.discretisation import Params
 from jmpm.kernels.grid import WALLS
+from jmpm.laws.linear_elastic import Material
+from jmpm.laws.registry import law_name
 from jmpm.problem.scene import ConfigError, Rectangle, Scene
 
 
@@ -74,9 +76,40 @@ class FEMResult:
         return self.settlements[:, 0]
 
 
-def _body(scene: Scene) -> Rectangle:
+def check_scene(scene: Scene) -> None:
+    """Refuse (ConfigError, with the reason) a scene with a part the FEM does not model: it solves
+    the excess response of one rectangular, linear elastic, saturated body to surface loads, with
+    the walls' supports and drainage; no self-weight, footings or other boundary contributions."""
+    name = f"scene {scene.name!r}"
+    if not scene.water:
+        raise ConfigError(f"the FEM reference solves the saturated (u-p) problem; {name} is dry (water = false)")
     if len(scene.bodies) != 1 or not isinstance(scene.bodies[0], Rectangle):
-        raise ConfigError("the FEM reference supports scenes with a single rectangular body")
+        raise ConfigError(f"the FEM reference supports scenes with a single rectangular body; {name} has "
+                          f"{len(scene.bodies)} bodies ({', '.join(type(b).__name__ for b in scene.bodies)})")
+    for where, mat in (("material", scene.material), ("bodies[0].material", scene.bodies[0].material)):
+        if mat is not None and type(mat) is not Material:
+            law = law_name(mat) or type(mat).__name__
+            raise ConfigError(f"the FEM reference models a linear elastic skeleton only; {name} has {where} of "
+                              f"model = {law!r} (model = \"linear_elastic\" gives the elastic reference)")
+    if scene.bodies[0].material is not None and scene.bodies[0].material != scene.material:
+        raise ConfigError(f"the FEM reference takes the scene's [material]; {name}'s body has a material of its own: "
+                          "move it to [material]")
+    if scene.footings:
+        raise ConfigError(f"the FEM reference does not model rigid footings; {name} has {len(scene.footings)} "
+                          "(use a surface load [[loads]] of the footing's pressure instead)")
+    if scene.boundary:
+        raise ConfigError(f"the FEM reference does not model boundary contributions; {name} has "
+                          f"{', '.join(repr(getattr(c, 'name', type(c).__name__)) for c in scene.boundary)}")
+    if scene.gravity or scene.water_table is not None:
+        raise ConfigError(f"the FEM reference does not model self-weight; {name} has gravity = {scene.gravity}"
+                          + ("" if scene.water_table is None else f", water_table = {scene.water_table:g}")
+                          + ": set gravity = false and compare the response to the loads")
+    if not scene.loads:
+        raise ConfigError(f"the FEM reference is driven by surface loads; {name} has no [[loads]]")
+
+
+def _body(scene: Scene) -> Rectangle:
+    check_scene(scene)
     return scene.bodies[0]
 
 
@@ -122,8 +155,10 @@ def simulate(params, scene: Scene, *, refine: int = 1, dt: float | None = None, 
         `FEMResult` with the same outputs as `jmpm.simulate`.
     """
     t_start = time.perf_counter()
-    if not scene.water:
-        raise ConfigError("the FEM reference solves the saturated (u-p) problem; this scene is dry (water = false)")
+    if isinstance(refine, bool) or not isinstance(refine, (int, np.integer)) or refine < 1:
+        raise ConfigError(f"refine must be a whole number of elements per cell >= 1, got {refine!r}")
+    if dt is not None and not (np.isfinite(dt) and dt > 0):
+        raise ConfigError(f"dt (the largest FEM time step) must be > 0 s, got {dt!r}")
     body = _body(scene)
     mat = _material(params, scene)
     mesh, xs, ny, on_wall = _mesh(scene, body, refine)
@@ -154,7 +189,7 @@ def simulate(params, scene: Scene, *, refine: int = 1, dt: float | None = None, 
         fields=fields,
         scene=scene,
         wall_time=time.perf_counter() - t_start,
-        info=dict(elements=(len(xs) - 1, ny), n_u=bu.N, n_p=bp.N, n_steps=len(steps), refine=refine,
+        info=dict(elements=(len(xs) - 1, int(ny)), n_u=int(bu.N), n_p=int(bp.N), n_steps=len(steps), refine=int(refine),
                   dt_max=float(np.max(np.diff(np.concatenate([[0.0], steps])))), scheme=scheme),
     )
 
