@@ -69,10 +69,25 @@ def _rc(args) -> int:
     (["run", "seed_column", "--t-end", "20", "--dt", "5e-6"], r"gamma\*dt - k/g"),  # dt too small for k
     (["run", "seed_column", "--t-end", "20", "--E", "-5"], r"params\.E"),
     (["run", "seed_column", "--t-end", "20", "--k=-1e-5"], r"params\.k \(permeability\)"),
+    (["run", "seed_column", "--t-end", "20", "--k", "-1e-5"], r"params\.k \(permeability\)"),  # spaced: a value
+    (["run", "seed_column", "--t-end", "20", "--E", "-5E3"], r"params\.E"),
+    (["run", "seed_column", "--t-end", "20", "--nu", "-.3"], r"params\.nu"),
+    (["run", "seed_column", "--t-end", "20", "--cell-size", "-0.5"], r"grid\.cell_size must be > 0"),
+    (["run", "seed_column", "--t-end", "-20"], r"t_end must be > 0"),
+    (["run", "seed_column", "--output-interval", "-1e1"], r"output_interval must be > 0"),
+    (["run", "seed_column", "--t-end", "20", "--chunk", "-2"], r"--chunk must be > 0"),
     (["run", "seed_column", "--dt", "fast"], "--dt must be a time step"),
     (["run", "seed_column", "--t-end", "25"], "whole number of output intervals"),
     (["run", "nosuchscene"], "unknown scene"),
-    (["run", "examples/seed_column.toml", "--cell-size", "0.25"], "apply to built-in scenes"),
+    (["run", "examples/seed_column.toml", "--cell-size", "0.3"],
+     r"--cell-size 0\.3: the grid's extent 0\.5 m x 10\.5 m is not a whole number of 0\.3 m cells"),
+    (["run", "src/jmpm/data/terzaghi.h5"], r"terzaghi\.h5 is an HDF5 file, not a TOML scene file: read a run file "
+                                           r"with jmpm info"),
+    (["fem", "seed_column", "--points-per-cell", "2"], "unrecognized arguments: --points-per-cell"),
+    (["fem", "seed_column", "--integrator", "implicit"], "unrecognized arguments: --integrator"),
+    (["fem", "seed_column", "--refine", "0"], r"--refine must be > 0"),
+    (["fem", "examples/footing_months.toml"], r"linear elastic skeleton only.*'mohr_coulomb'"),
+    (["fem", "examples/levee.toml"], r"single rectangular body"),
     (["run", "seed_column", "--no-such-option"], "unrecognized arguments"),
 ])
 def test_user_errors_give_one_line_exit_2_and_leave_no_file(tmp_path, capsys, monkeypatch, args, message):
@@ -231,3 +246,111 @@ def test_float32_is_explicit_and_recorded(tmp_path):
     r64 = jmpm.simulate(jmpm.Params(), jmpm.scenes.seed_column(t_end=60.0, output_interval=10.0))
     assert r64.precision == "float64"
     np.testing.assert_allclose(run["settlements"][1:], np.asarray(r64.settlements)[1:], rtol=2e-3)
+
+
+def _help(args, capsys) -> str:
+    with pytest.raises(SystemExit) as e:
+        main(args + ["--help"])
+    assert e.value.code == 0
+    return capsys.readouterr().out
+
+
+def test_every_argument_has_help(capsys):
+    text = _help(["compare"], capsys)
+    assert "rest" not in text
+    for option in ("scene", "--out", "--dt", "--fresh-fem", "--refine", "--fem-dt"):
+        assert option in text, option
+    assert ".toml scene file" in text
+    for command in ("info", "plot", "export"):
+        assert "HDF5 run file written by jmpm run" in _help([command], capsys), command
+    fem_help = _help(["fem"], capsys)
+    assert "--points-per-cell" not in fem_help and "--integrator" not in fem_help
+
+
+def test_magnification_must_be_positive(small_run, tmp_path, capsys):
+    for bad in ("-3", "0", "-1e-2"):
+        assert _rc(["plot", small_run, "--out", str(tmp_path), "--magnification", bad]) == 2
+        assert "--magnification must be > 0" in _one_error_line(capsys)
+    assert os.listdir(tmp_path) == []
+
+
+def test_cell_size_and_points_per_cell_apply_to_a_scene_file():
+    from types import SimpleNamespace
+
+    from jmpm.cli import _scene
+
+    path = os.path.join(os.path.dirname(__file__), "..", "examples", "seed_column.toml")
+    base = jmpm.load_scene(path)
+    scene = _scene(SimpleNamespace(scene=path, cell_size=0.25, points_per_cell=3))
+    assert scene.grid.cell_size == 0.25 and scene.points_per_cell == 3
+    assert scene.grid.shape == (2 * base.grid.shape[0], 2 * base.grid.shape[1])
+    assert scene.grid.extent == base.grid.extent
+
+
+def _fem_scene_file(tmp_path, **changes):
+    scene = jmpm.scenes.seed_column(t_end=20.0, output_interval=10.0).replace(**changes)
+    path = tmp_path / "column.toml"
+    path.write_text(jmpm.dump_scene(scene))
+    return str(path)
+
+
+def test_fem_prints_plain_numbers_and_refuses_what_it_does_not_model(tmp_path, capsys):
+    pytest.importorskip("skfem")
+    out = str(tmp_path / "ref.h5")
+    assert main(["fem", "seed_column", "--t-end", "20", "--output-interval", "10", "--refine", "1",
+                 "--out", out]) == 0
+    line = capsys.readouterr().out
+    assert "np." not in line and "int32" not in line and "int64" not in line, line
+    assert "n_u 246" in line, line
+    footing = _fem_scene_file(tmp_path, loads=(), gauges=(), footings=(jmpm.RigidFooting(0.0, 0.5, velocity=1e-5),))
+    bad = str(tmp_path / "bad.h5")
+    assert main(["fem", footing, "--out", bad]) == 2
+    assert "does not model rigid footings" in _one_error_line(capsys)
+    assert not os.path.exists(bad)
+
+
+def test_compare_takes_a_scene_file(tmp_path, capsys):
+    pytest.importorskip("skfem")
+    path = _fem_scene_file(tmp_path, loads=(jmpm.SurfaceLoad(0.0, 0.5, jmpm.Step(50.0)),))
+    assert main(["compare", path, "--out", str(tmp_path / "figs"), "--refine", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "against the fresh FEM" in out and "settlement" in out
+    assert os.path.getsize(tmp_path / "figs" / "seed_column_compare.png") > 1000
+    assert main(["compare", _fem_scene_file(tmp_path), "--out", str(tmp_path / "figs")]) == 2  # ramp of 1000 s
+    assert "raise t_end" in _one_error_line(capsys)
+
+
+def test_plot_and_csv_files_follow_the_umask(small_run, tmp_path):
+    pytest.importorskip("pandas")
+    old = os.umask(0o022)
+    try:
+        assert main(["plot", small_run, "--out", str(tmp_path)]) == 0
+        assert main(["export", small_run, "--csv", str(tmp_path / "run.csv")]) == 0
+    finally:
+        os.umask(old)
+    files = [p for p in os.listdir(tmp_path) if p.endswith((".png", ".csv"))]
+    assert len(files) >= 4
+    for p in files:
+        assert os.stat(tmp_path / p).st_mode & 0o777 == 0o644, p
+
+
+def test_info_shows_footings_and_peak_pressure(small_run, tmp_path, capsys):
+    assert main(["info", small_run]) == 0
+    out = capsys.readouterr().out
+    p = io.load(small_run)["pore_pressure"]
+    assert f"peak excess {p.max():.4g} kPa" in out, out
+    scene = jmpm.Scene(grid=jmpm.Grid(cell_size=0.5, shape=(2, 10)), bodies=(jmpm.Rectangle(0, 0, 1.0, 4.0),),
+                       material=jmpm.Material(E=1.0e4, nu=0.3, rho=1.8), water=False,
+                       footings=(jmpm.RigidFooting(0.0, 1.0, velocity=0.01, name="strip"),),
+                       t_end=0.2, output_interval=0.1)
+    path = tmp_path / "footing.toml"
+    path.write_text(jmpm.dump_scene(scene))
+    run_file = str(tmp_path / "footing.h5")
+    assert main(["run", str(path), "--out", run_file]) == 0
+    capsys.readouterr()
+    assert main(["info", run_file]) == 0
+    out = capsys.readouterr().out
+    run = io.load(run_file)
+    force, settlement = run["footing_force"][-1, 0], run["footing_settlement"][-1, 0]
+    assert settlement > 0 and force > 0
+    assert f"footing   strip: at t = 0.2 s force {force:.4g} kN/m, settlement {1e3 * settlement:.4g} mm" in out, out

@@ -20,8 +20,10 @@ computes in float64 unless --float32 is given.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
+import re
 import sys
 from types import SimpleNamespace
 
@@ -29,8 +31,9 @@ import numpy as np
 from tqdm import tqdm
 
 from jmpm import xla
+from jmpm.analysis import compare
 from jmpm.analysis.analytic import Terzaghi
-from jmpm.analysis.compare import main as compare_main
+from jmpm.analysis.compare import positive
 from jmpm.analysis.plotting import (
     plot_deformed,
     plot_footing,
@@ -38,6 +41,7 @@ from jmpm.analysis.plotting import (
     plot_plastic_strain,
     plot_pressures,
     plot_settlement,
+    with_user_mode,
 )
 from jmpm.discretisation import Params, discretize
 from jmpm.integrators.step import initial_state
@@ -53,8 +57,19 @@ from jmpm.run.simulate import SimulationError, resolve_dtype, simulate_chunks, v
 BUILTIN = ("seed_column", "terzaghi", "strip_footing", "bank_load", "levee", "granular_collapse")
 
 
+# a number with a minus sign, exponent included (-1e-5, -.5, -inf): an option's value, never an option
+_NEGATIVE_NUMBER = re.compile(r"^-(?:(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?|inf|infinity|nan)$", re.IGNORECASE)
+HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
+
+
 class _Parser(argparse.ArgumentParser):
-    """argparse with one `jmpm: error:` line and exit status 2 for a bad command line."""
+    """argparse with one `jmpm: error:` line and exit status 2 for a bad command line, and values
+    such as ``--k -1e-5`` taken as the option's value (argparse's own pattern knows no exponent, so
+    ``-1e-5`` would read as an unknown option and the option as missing its value)."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = _NEGATIVE_NUMBER  # argparse's hook for negative-number values
 
     def error(self, message):
         self.exit(2, f"jmpm: error: {message} (see jmpm {self.prog.split()[-1]} --help)\n"
@@ -74,13 +89,45 @@ def _dt(text):
     return v
 
 
+def _is_file_scene(text: str) -> bool:
+    """A scene argument names a file unless it is a built-in scene's name."""
+    return text not in BUILTIN and (text.endswith(".toml") or os.path.sep in text or os.path.isfile(text))
+
+
+def _read_scene_file(path):
+    """load_scene, with a binary file (an HDF5 run file above all) refused in one line."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(4096)
+    except OSError:
+        head = b""  # load_scene reports the unreadable file
+    if head.startswith(HDF5_SIGNATURE):
+        raise ConfigError(f"{path} is an HDF5 file, not a TOML scene file: read a run file with jmpm info (or plot, "
+                          f"export) {path}; continue an unfinished run with jmpm run SCENE --out {path} --resume")
+    if b"\0" in head:
+        raise ConfigError(f"{path} is a binary file, not a TOML scene file")
+    return load_scene(path)
+
+
+def _regrid(scene, cell_size):
+    """The scene on cells of `cell_size` [m] over the same grid extent (shape recomputed)."""
+    g = scene.grid
+    x0, y0, x1, y1 = g.extent
+    n = [(x1 - x0) / cell_size, (y1 - y0) / cell_size]
+    if any(abs(v - round(v)) > 1e-9 * max(1.0, v) or round(v) < 1 for v in n):
+        raise ConfigError(f"--cell-size {cell_size:g}: the grid's extent {x1 - x0:g} m x {y1 - y0:g} m is not a "
+                          f"whole number of {cell_size:g} m cells; choose a cell size that divides both")
+    return scene.replace(grid=dataclasses.replace(g, cell_size=cell_size, shape=(round(n[0]), round(n[1]))))
+
+
 def _scene(args):
 
-    if args.scene.endswith(".toml") or os.path.sep in args.scene:
-        if getattr(args, "cell_size", None) is not None or getattr(args, "points_per_cell", None) is not None:
-            raise ConfigError("--cell-size and --points-per-cell apply to built-in scenes; edit the TOML file")
-        scene = load_scene(args.scene)
-        kw = {k: getattr(args, k) for k in ("t_end", "output_interval") if getattr(args, k, None) is not None}
+    if _is_file_scene(args.scene):
+        scene = _read_scene_file(args.scene)
+        if getattr(args, "cell_size", None) is not None:
+            scene = _regrid(scene, args.cell_size)
+        kw = {k: getattr(args, k) for k in ("t_end", "output_interval", "points_per_cell")
+              if getattr(args, k, None) is not None}
         if getattr(args, "dt", None) is not None:
             kw["dt"] = args.dt
         if getattr(args, "integrator", None) is not None:
@@ -160,8 +207,24 @@ def cmd_info(args):
         print(f"time      {run['times'][0]:.6g} .. {run['times'][-1]:.6g} s")
         for i, n in enumerate(a["gauge_names"]):
             print(f"gauge     {n or i}: final settlement {1e3 * run['settlements'][-1, i]:.4g} mm")
+        _print_footings_and_pressure(run)
     print(f"fields    {', '.join(run['fields']) or 'none'}")
     return 0
+
+
+def _print_footings_and_pressure(run):
+    """`jmpm info`'s lines of each footing's force and settlement at the last frame and of the peak
+    excess pore pressure over the sensors and frames."""
+    scene = run["scene"]
+    for i, ft in enumerate(scene.footings):
+        print(f"footing   {ft.name or i}: at t = {run['times'][-1]:.6g} s force {run['footing_force'][-1, i]:.4g} kN/m, "
+              f"settlement {1e3 * run['footing_settlement'][-1, i]:.4g} mm")
+    p = run["pore_pressure"]
+    if p.size:
+        k, j = np.unravel_index(int(np.argmax(p)), p.shape)
+        x, y = scene.sensor_positions[j]
+        print(f"pressure  peak excess {float(p[k, j]):.4g} kPa at sensor {j} ({x:g}, {y:g}) m, "
+              f"t = {run['times'][k]:.6g} s")
 
 
 def _frame_index(run, args) -> int:
@@ -228,6 +291,7 @@ def cmd_export(args):
         try:
             with io.atomic_path(args.csv) as tmp:
                 tables.write_csv(run, tmp)
+                with_user_mode(tmp)
         except ImportError as e:  # pandas missing: one error line naming the extra
             raise ConfigError(str(e)) from None
         print(args.csv)
@@ -236,39 +300,61 @@ def cmd_export(args):
     return 0
 
 
+def _plain(v) -> str:
+    """A number (NumPy's too) or a tuple of them as a person writes it: 16482, 0.5, 30 x 20."""
+    if isinstance(v, (tuple, list)):
+        return " x ".join(_plain(x) for x in v)
+    if isinstance(v, (int, np.integer)) and not isinstance(v, bool):
+        return str(int(v))
+    if isinstance(v, (float, np.floating)):
+        return f"{float(v):.6g}"
+    return str(v)
+
+
 def cmd_fem(args):
     from jmpm.fem import simulate as fem_simulate  # the optional `fem` extra (scikit-fem)
+    from jmpm.fem.biot import check_scene as fem_check  # (the optional extra, as above)
 
     args.dt = None
     scene = _scene(args)
+    fem_check(scene)  # a scene the FEM does not model is refused before the output is touched
     io.prepare_output(args.out, overwrite=args.force, what="FEM result file")
     r = fem_simulate(None, scene, refine=args.refine, dt=args.fem_dt)
     io.save(r, args.out)
-    print(f"FEM {scene.name}: {r.info} in {r.wall_time:.1f} s -> {args.out}")
+    info = ", ".join(f"{k} {_plain(v)}" for k, v in r.info.items())
+    print(f"FEM {scene.name}: {info} in {r.wall_time:.1f} s -> {args.out}")
     return 0
 
 
 def cmd_compare(args):
 
-    return compare_main(args.rest)
+    # a built-in scene goes by name (compare reads its stored reference); --dt goes to compare.run, not the scene
+    scene = args.scene if args.scene in BUILTIN else _scene(SimpleNamespace(scene=args.scene))
+    compare.report(*compare.run(scene, args.out, args.dt, args.fresh_fem, refine=args.refine, fem_dt=args.fem_dt))
+    return 0
 
 
-def main(argv=None):
-    xla.tune()  # XLA's CPU options for the step, before the first computation (`jmpm.xla`)
-    ap = _Parser(prog="jmpm", description="Two-phase MPM-FDM for saturated soil (units: m, s, kPa)")
-    sub = ap.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
-
-    def scene_args(p):
-        p.add_argument("scene", help=f"built-in scene ({', '.join(BUILTIN)}) or a .toml scene file")
-        p.add_argument("--cell-size", type=float, help="cell size [m]")
+def _scene_args(p, mpm=True):
+    """The scene argument and the options that change the scene (`_scene`); `mpm=False` leaves out those
+    only the MPM reads."""
+    p.add_argument("scene", help=f"built-in scene ({', '.join(BUILTIN)}) or a .toml scene file")
+    p.add_argument("--cell-size", type=float, help="cell size [m] (a scene file's grid keeps its extent: "
+                   "the cell size must divide it)")
+    if mpm:
         p.add_argument("--points-per-cell", type=int, help="n for n x n material points per cell")
-        p.add_argument("--t-end", type=float, help="end time [s]")
-        p.add_argument("--output-interval", type=float, help="time between frames [s]")
+    p.add_argument("--t-end", type=float, help="end time [s]")
+    p.add_argument("--output-interval", type=float, help="time between frames [s]")
+    if mpm:
         p.add_argument("--integrator", choices=("explicit", "implicit"),
                        help="explicit (the paper's scheme) or implicit (quasi-static, steps chosen for accuracy)")
 
+
+def _parser() -> argparse.ArgumentParser:
+    ap = _Parser(prog="jmpm", description="Two-phase MPM-FDM for saturated soil (units: m, s, kPa)")
+    sub = ap.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
+
     p = sub.add_parser("run", help="run a scene and write an HDF5 run file")
-    scene_args(p)
+    _scene_args(p)
     p.add_argument("--dt", type=_dt, default=None, help="time step [s] or 'auto' (default: the scene's, "
                    "'auto' for built-in scenes)")
     p.add_argument("--out", required=True, help="HDF5 run file (refused if it exists, unless --force or --resume)")
@@ -277,20 +363,21 @@ def main(argv=None):
     p.add_argument("--nu", type=float, help="Poisson's ratio (default: the scene's)")
     p.add_argument("--k", type=float, help="permeability [m/s] (default: the scene's)")
     p.add_argument("--fields", action="store_true", help="store particle fields every frame")
-    p.add_argument("--chunk", type=int, default=20, help="frames per chunk (progress and checkpoint interval)")
+    p.add_argument("--chunk", type=positive("--chunk", int), default=20, help="frames per chunk (progress and checkpoint interval)")
     p.add_argument("--resume", action="store_true", help="continue an interrupted run in --out")
     p.add_argument("--float32", action="store_true", help="single precision (default float64; the file records it)")
     p.add_argument("--progress", action="store_true", help="show the progress bar even when not a terminal")
     p.set_defaults(func=cmd_run)
 
+    run_file = "HDF5 run file written by jmpm run"
     p = sub.add_parser("info", help="summarise a run file")
-    p.add_argument("file")
+    p.add_argument("file", help=run_file)
     p.set_defaults(func=cmd_info)
 
     p = sub.add_parser("plot", help="PNGs of a run file: settlement and load, pore pressure per sensor, deformed body")
-    p.add_argument("file")
+    p.add_argument("file", help=run_file)
     p.add_argument("--out", default=".", help="folder for the PNGs")
-    p.add_argument("--magnification", type=float, default=None,
+    p.add_argument("--magnification", type=positive("--magnification"), default=None,
                    help="displacement scale of the deformed plot (default: 50, or true scale where a point "
                         "moved more than 2%% of the body's size)")
     p.add_argument("--frame", type=int, default=None,
@@ -302,26 +389,31 @@ def main(argv=None):
 
     p = sub.add_parser("export", help="ParaView time series (.pvd/.vtu) of a run file made with --fields, or its "
                        "histories as CSV")
-    p.add_argument("file")
+    p.add_argument("file", help=run_file + " (--vtk needs one run with --fields)")
     p.add_argument("--vtk", help="output folder of the ParaView files")
     p.add_argument("--csv", help="CSV file of the histories (time [s], settlements, sensor pressures, footings; "
                    "units in the header; needs the tables extra: pip install 'jmpm[tables]')")
     p.set_defaults(func=cmd_export)
 
-    p = sub.add_parser("fem", help="run the FEM reference for a built-in scene")
-    scene_args(p)
-    p.add_argument("--out", required=True)
+    p = sub.add_parser("fem", help="run the FEM reference (linear elastic Biot, one rectangular body, "
+                       "surface loads) for a scene")
+    _scene_args(p, mpm=False)
+    p.add_argument("--out", required=True, help="HDF5 file of the FEM histories")
     p.add_argument("--force", action="store_true", help="overwrite an existing file")
-    p.add_argument("--refine", type=int, default=2, help="elements per grid cell along each axis")
-    p.add_argument("--fem-dt", type=float, default=None, help="largest FEM time step [s]")
+    p.add_argument("--refine", type=positive("--refine", int), default=2, help="elements per grid cell along each axis")
+    p.add_argument("--fem-dt", type=positive("--fem-dt"), default=None, help="largest FEM time step [s]")
     p.set_defaults(func=cmd_fem)
 
     p = sub.add_parser("compare", help="MPM against the FEM reference (and Terzaghi), with a plot")
-    p.add_argument("rest", nargs=argparse.REMAINDER)
+    compare.add_arguments(p)
     p.set_defaults(func=cmd_compare)
 
-    args = ap.parse_args(argv)
+    return ap
 
+
+def main(argv=None):
+    xla.tune()  # XLA's CPU options for the step, before the first computation (`jmpm.xla`)
+    args = _parser().parse_args(argv)
     try:
         return args.func(args) or 0
     except (ConfigError, SimulationError) as e:

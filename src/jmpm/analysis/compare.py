@@ -1,12 +1,13 @@
-"""MPM against the FEM reference (and Terzaghi where it applies) for a built-in scene.
+"""MPM against the FEM reference (and Terzaghi where it applies) for a built-in scene or a scene file.
 
-    python -m jmpm.compare seed_column --out out [--dt 0.008] [--fresh-fem]
+    python -m jmpm.analysis.compare seed_column --out out [--dt 0.008] [--fresh-fem]
+    jmpm compare examples/terzaghi.toml --out out --refine 2
 
-Runs `jmpm.simulate` on the scene (default cell size 0.5 m, 2 x 2 points per cell, dt from
-`jmpm.stable_dt` rounded to divide the output interval), reads the stored FEM history from
-the package data (`jmpm.fem.references`; or runs the FEM with --fresh-fem), prints the largest differences after the first
-tenth of the loading and writes `<scene>_compare.png` (settlement of every gauge and pressure at
-every sensor against time).
+Runs `jmpm.simulate` on the scene (dt from the scene's stability limit, rounded to divide the
+output interval), reads the stored FEM history whose physics matches the scene from the package
+data (`jmpm.fem.references`) or, for any other scene (or with --fresh-fem), runs the FEM, prints
+the largest differences after the first tenth of the loading and writes `<scene>_compare.png`
+(settlement of every gauge and pressure at every sensor against time).
 """
 
 from __future__ import annotations
@@ -19,6 +20,8 @@ import numpy as np
 from jmpm.analysis.analytic import Terzaghi
 from jmpm.discretisation import Params
 from jmpm.problem import scenes
+from jmpm.problem.scene import ConfigError
+from jmpm.problem.scenefile import load_scene
 from jmpm.run.simulate import simulate
 
 
@@ -69,44 +72,110 @@ def plot_compare(mpm, ref, scene, path, theory=None):
     return path
 
 
-def run(name, out="out", dt=None, fresh_fem=False, data=None):
-    base = getattr(scenes, name)()
-    scene = base.replace(dt=dt or mpm_dt(base))
-    mpm = simulate(Params(), scene)
-    if fresh_fem:
-        # jmpm.fem needs scikit-fem, the optional `fem` extra
-        from jmpm.fem import simulate as fem_simulate  # (the optional extra, as above)
-        from jmpm.fem.references import REFERENCES  # (the optional extra, as above)
+def run(scene, out="out", dt=None, fresh_fem=False, data=None, *, refine=None, fem_dt=None):
+    """Run the MPM on `scene` (a `Scene` or a built-in scene's name) at `dt` [s] (default: `mpm_dt`)
+    and compare it with the FEM: the stored reference whose physics matches the scene (`data`: a
+    folder of references named after the scenes instead of the package's), else a fresh FEM run
+    (`jmpm.fem.simulate` at `refine` elements per cell, largest step `fem_dt` [s]; for a built-in
+    scene the stored reference's resolution by default).  Returns (scene, settlement differences,
+    pressure differences, path of the plot, where the reference came from)."""
+    # jmpm.fem needs scikit-fem, the optional `fem` extra: imported when a comparison is made
+    from jmpm.fem import simulate as fem_simulate
+    from jmpm.fem.biot import check_scene  # (the optional extra, as above)
+    from jmpm.fem.references import (  # (the optional extra, as above)
+        REFERENCES,
+        first_tenth,
+        load_reference,
+        matching_reference,
+        reference_path,
+    )
 
-        refine, fdt = REFERENCES[name][1]
-        r = fem_simulate(None, base, refine=refine, dt=fdt)
-        ref = dict(times=r.times, settlements=r.settlements, pore_pressure=r.pore_pressure)
-    else:
-        # jmpm.fem needs scikit-fem, the optional `fem` extra
-        from jmpm.fem.references import load_reference, reference_path
-
-        ref = load_reference(os.path.join(data, f"{name}.h5") if data else reference_path(name))
-    ds, dp = differences(mpm, ref, scene)
-    theory = Terzaghi.for_scene(scene) if name in ("seed_column", "terzaghi") else None
+    base = getattr(scenes, scene)() if isinstance(scene, str) else scene
+    check_scene(base)  # refuse what the FEM does not model before the MPM runs
+    if not base.loads:
+        raise ConfigError(f"compare measures the differences against the largest surface load: scene {base.name!r} "
+                          "has no [[loads]]")
+    if base.frame_times[-1] < first_tenth(base):
+        raise ConfigError(f"compare starts after the first tenth of the loading ({first_tenth(base):g} s): "
+                          f"t_end = {base.t_end:g} s ends before it; raise t_end")
+    ref, source = None, "fresh FEM"
+    if not fresh_fem:
+        if data or (isinstance(scene, str) and reference_path(scene)):  # a built-in scene: its stored history
+            ref = load_reference(os.path.join(data, f"{base.name}.h5") if data else reference_path(scene))
+        else:
+            ref = _frames_of(matching_reference(base), base.frame_times)
+        source = "stored FEM reference"
+    if ref is None:
+        stored = REFERENCES[base.name][1] if base.name in REFERENCES else (2, None)
+        r = fem_simulate(None, base, refine=refine or stored[0], dt=fem_dt or stored[1])
+        ref, source = dict(times=r.times, settlements=r.settlements, pore_pressure=r.pore_pressure), "fresh FEM"
+    mpm_scene = base.replace(dt=dt or mpm_dt(base))
+    mpm = simulate(Params(), mpm_scene)
+    ds, dp = differences(mpm, ref, mpm_scene)
+    theory = Terzaghi.for_scene(mpm_scene) if base.name in ("seed_column", "terzaghi") else None
     os.makedirs(out, exist_ok=True)
-    path = plot_compare(mpm, ref, scene, os.path.join(out, f"{name}_compare.png"), theory)
-    return scene, ds, dp, path
+    path = plot_compare(mpm, ref, mpm_scene, os.path.join(out, f"{base.name}_compare.png"), theory)
+    return mpm_scene, ds, dp, path, source
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description="MPM against the FEM reference for a built-in scene")
-    ap.add_argument("scene", choices=["seed_column", "terzaghi", "strip_footing", "bank_load"])
-    ap.add_argument("--out", default="out")
-    ap.add_argument("--dt", type=float, default=None, help="MPM time step [s] (default: stable, dividing the output interval)")
+def _frames_of(ref, times):
+    """The stored reference `ref` cut to the frame times `times` [s] (a shorter run of the same physics), or
+    None where it does not hold them."""
+    if ref is None or len(ref["times"]) < len(times) or not np.allclose(ref["times"][:len(times)], times):
+        return None
+    return {k: (v[:len(times)] if k in ("times", "settlements", "pore_pressure") else v) for k, v in ref.items()}
+
+
+def add_arguments(ap):
+    """Declare compare's arguments on an argparse parser (`python -m jmpm.analysis.compare` and `jmpm compare`)."""
+    ap.add_argument("scene", help="built-in scene (seed_column, terzaghi, strip_footing, bank_load: a stored FEM "
+                    "reference) or a .toml scene file (the FEM runs: one rectangular linear elastic body, surface loads)")
+    ap.add_argument("--out", default="out", help="folder of SCENE_compare.png (default: out)")
+    ap.add_argument("--dt", type=positive("--dt"), default=None,
+                    help="MPM time step [s] (default: stable, dividing the output interval)")
     ap.add_argument("--fresh-fem", action="store_true", help="run the FEM instead of reading the stored reference")
-    a = ap.parse_args(argv)
-    scene, ds, dp, path = run(a.scene, a.out, a.dt, a.fresh_fem)
-    print(f"{scene.name} (MPM dt = {scene.time_step:.4g} s), after the first tenth of the loading:")
+    ap.add_argument("--refine", type=positive("--refine", int), default=None,
+                    help="FEM elements per grid cell along each axis when the FEM runs (default: the stored "
+                         "reference's, 2 for other scenes)")
+    ap.add_argument("--fem-dt", type=positive("--fem-dt"), default=None,
+                    help="largest FEM time step [s] when the FEM runs (default: the stored reference's, else "
+                         "output interval / 20)")
+
+
+def positive(name, kind=float):
+    """An argparse type: a finite number (`kind` float, or int for a whole one) > 0, refused with a
+    message naming the option `name`."""
+
+    def parse(text):
+        try:
+            v = kind(text)
+        except ValueError:
+            what = "a whole number" if kind is int else "a number"
+            raise argparse.ArgumentTypeError(f"{name} must be {what}, got {text!r}") from None
+        if not (v > 0 and np.isfinite(v)):
+            raise argparse.ArgumentTypeError(f"{name} must be > 0, got {text!r}")
+        return v
+
+    return parse
+
+
+def report(scene, ds, dp, path, source):
+    """Print the differences `run` returned."""
+    print(f"{scene.name} (MPM dt = {scene.time_step:.4g} s) against the {source}, after the first tenth of the "
+          "loading:")
     for g, d in zip(scene.gauges, ds):
         print(f"  settlement {g.name:>12}: max |MPM - FEM| / FEM = {100 * d:.2f}%")
     for (x, y), d in zip(scene.sensor_positions, dp):
         print(f"  pressure at ({x:g}, {y:g}) m: max |MPM - FEM| / q = {100 * d:.2f}%")
     print("wrote", path)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description="MPM against the FEM reference for a scene")
+    add_arguments(ap)
+    a = ap.parse_args(argv)
+    scene = load_scene(a.scene) if a.scene.endswith(".toml") or os.path.sep in a.scene else a.scene
+    report(*run(scene, a.out, a.dt, a.fresh_fem, refine=a.refine, fem_dt=a.fem_dt))
 
 
 if __name__ == "__main__":

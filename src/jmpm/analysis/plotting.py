@@ -8,6 +8,8 @@ failure never leaves a half-written PNG.
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 from matplotlib.figure import Figure
 
@@ -15,10 +17,19 @@ from jmpm.io.hdf5 import atomic_path
 from jmpm.problem.scene import as_polygon
 
 
+def with_user_mode(path) -> None:
+    """Give `path` the mode a new file gets under the user's umask (0o666 & ~umask): the temporary
+    file of `atomic_path` is created 0600 by `tempfile.mkstemp`."""
+    umask = os.umask(0)  # the only way to read the umask is to set it: put it straight back
+    os.umask(umask)
+    os.chmod(path, 0o666 & ~umask)
+
+
 def _save(fig, path, dpi=120):
     fig.tight_layout()
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=dpi, format="png")
+        with_user_mode(tmp)
     return path
 
 
