@@ -1,5 +1,6 @@
 """The FEM reference on its own against Terzaghi, and the stored reference histories."""
 
+import dataclasses
 import glob
 import os
 
@@ -76,6 +77,13 @@ def test_every_example_is_refused_or_gives_finite_nonzero_settlements(path):
     assert np.all(np.isfinite(r.pore_pressure))
 
 
+@dataclasses.dataclass(frozen=True)
+class _Contribution(jmpm.Boundary):
+    """A boundary contribution that does nothing: the FEM must refuse it all the same."""
+
+    name: str = "marker"
+
+
 def test_refused_scene_parts_name_the_reason():
     base = jmpm.scenes.seed_column(t_end=20.0, output_interval=10.0)
     mc = jmpm.MohrCoulomb(E=4350.0, nu=0.3, cohesion=10.0, friction_angle=20.0)
@@ -85,6 +93,7 @@ def test_refused_scene_parts_name_the_reason():
          "material of its own"),
         (base.replace(loads=(), gauges=(), footings=(jmpm.RigidFooting(0.0, 0.5, velocity=1e-5),)),
          "does not model rigid footings"),
+        (base.replace(boundary=(_Contribution(),)), "does not model boundary contributions.*'marker'"),
         (base.replace(gravity=True), "does not model self-weight"),
         (base.replace(water=False), "is dry"),
         (base.replace(loads=()), "driven by surface loads"),
