@@ -354,3 +354,16 @@ def test_info_shows_footings_and_peak_pressure(small_run, tmp_path, capsys):
     force, settlement = run["footing_force"][-1, 0], run["footing_settlement"][-1, 0]
     assert settlement > 0 and force > 0
     assert f"footing   strip: at t = 0.2 s force {force:.4g} kN/m, settlement {1e3 * settlement:.4g} mm" in out, out
+
+
+def test_every_writer_gives_its_files_the_users_mode(tmp_path):
+    """`atomic_path` (the run files, `jmpm.io.save`, the VTK export, plots) makes the user's usual mode,
+    not the temporary file's 0600."""
+    old = os.umask(0o027)
+    try:
+        with io.atomic_path(str(tmp_path / "out.vtu")) as tmp:
+            with open(tmp, "w") as f:
+                f.write("x")
+    finally:
+        os.umask(old)
+    assert os.stat(tmp_path / "out.vtu").st_mode & 0o777 == 0o640

@@ -16,6 +16,7 @@ loading), the FEM wall time and the package version.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import time
 from importlib import resources
@@ -41,10 +42,22 @@ PHYSICS_FIELDS = ("grid", "bodies", "material", "walls", "drainage", "loads", "g
                   "t_end", "output_interval")
 
 
+def _canonical(v) -> str:
+    """A text of `v` that does not depend on the order of a dataclass's fields (each object's fields
+    by name), so that a key survives a reordering of a class's fields."""
+    if dataclasses.is_dataclass(v) and not isinstance(v, type):
+        inner = ", ".join(f"{f.name}={_canonical(getattr(v, f.name))}"
+                          for f in sorted(dataclasses.fields(v), key=lambda f: f.name))
+        return f"{type(v).__name__}({inner})"
+    if isinstance(v, (tuple, list)):
+        return "(" + ", ".join(_canonical(x) for x in v) + ("," if len(v) == 1 else "") + ")"
+    return repr(v)
+
+
 def physics_key(scene) -> str:
     """What the FEM answer depends on (solver settings such as dt or the CG preconditioner left out).
     The stored references are all saturated; a dry scene's key says so (and matches none)."""
-    key = repr(tuple((f, getattr(scene, f)) for f in PHYSICS_FIELDS))
+    key = _canonical(tuple((f, getattr(scene, f)) for f in PHYSICS_FIELDS))
     return key if scene.water else key + " dry"
 
 

@@ -90,10 +90,15 @@ def params_dict(params, scene) -> dict:
 @contextlib.contextmanager
 def atomic_path(path):
     """Yield a temporary name beside `path`; rename it to `path` only if the block succeeds, so a
-    failure never leaves a half-written file under the final name."""
+    failure never leaves a half-written file under the final name.  The file has the user's usual
+    mode (0o666 less the umask)."""
     folder = os.path.dirname(os.path.abspath(path))
     fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=".partial", dir=folder)
     os.close(fd)
+    # mkstemp makes the file 0600: the final file gets the mode any new file of the user gets
+    umask = os.umask(0)  # (the umask is read by setting it: it is put straight back)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)
     try:
         yield tmp
         os.replace(tmp, path)
