@@ -14,6 +14,7 @@ import pytest
 import jmpm
 from jmpm import io
 from jmpm.cli import main
+from jmpm.io import hdf5
 
 RUN = ["run", "seed_column", "--t-end", "60", "--output-interval", "10", "--chunk", "2"]
 
@@ -361,7 +362,7 @@ def test_every_writer_gives_its_files_the_users_mode(tmp_path):
     not the temporary file's 0600."""
     old = os.umask(0o027)
     try:
-        with io.atomic_path(str(tmp_path / "out.vtu")) as tmp:
+        with hdf5.atomic_path(str(tmp_path / "out.vtu")) as tmp:
             with open(tmp, "w") as f:
                 f.write("x")
     finally:
