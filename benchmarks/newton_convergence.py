@@ -4,9 +4,9 @@ residual per iteration.
 
     python benchmarks/newton_convergence.py [--case prandtl|camclay|both] [--steps-before 8]
 
-prandtl: the smooth strip on weightless Tresca soil (tests/test_footing.py, h = B/4, 16 steps to
+prandtl: the smooth strip on weightless Tresca soil (tests/verification/test_footing.py, h = B/4, 16 steps to
 s = 0.04 B), the step after --steps-before steps (plastic points under the footing); camclay: the
-normally consolidated clay under its fill (tests/test_camclay.py, dt = 5 s), the step after
+normally consolidated clay under its fill (tests/verification/test_camclay.py, dt = 5 s), the step after
 --steps-before steps.  Quadratic convergence: each residual ~ the square of the one before (the
 printed ratio log r_{k+1} / log r_k near 2) until the floor of rounding (~1e-13).
 """

@@ -5,7 +5,7 @@ lagged matrix; `jmpm.integrators.implicit.krylov_step`).
     python benchmarks/newton_krylov.py [--cells 0.5 0.25 0.125] [--t-end 100] [--prandtl]
 
 strip_footing (elastic, saturated) at dt = 5 s for each cell size, and with ``--prandtl`` the
-smooth strip on weightless c-phi 20 soil at h = B/10 in 32 steps (tests/test_footing.py's case).
+smooth strip on weightless c-phi 20 soil at h = B/10 in 32 steps (tests/verification/test_footing.py's case).
 Each run twice: timed (after compilation: the second call), then counted (the matrix rebuilds, the
 lagged matrix's solves and GMRES's Jacobian products per step, by host callbacks that slow it down).
 One JSON line per run.

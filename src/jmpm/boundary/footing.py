@@ -20,7 +20,7 @@ integral of that force since the last output frame ``impulse`` [kN s/m] (frames 
 force over their interval, `Result.footing_force`: the force of single steps jumps when the driven
 row changes).
 
-Why this distribution (`tests/test_footing.py`, `tests/test_implicit_footing.py` check it): with
+Why this distribution (`tests/verification/test_footing.py`, `tests/verification/test_implicit_footing.py` check it): with
 only the nearer node driven and the other one free, the soil between the base and the free node
 must carry the whole push through the driven node's small weight: while the driven node is above
 the base (xi > 1/2) that slice is loaded by q / xi, once the nearer node is the lower one the free

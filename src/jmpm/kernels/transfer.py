@@ -12,7 +12,7 @@ Two forms of the same sums:
 * flat (per-(point, node) rows with explicit node indices: ``nodes_p`` (n_p, K), ``N_p`` (n_p, K),
   ``dN_p`` (n_p, K, 2)): `scatter_to_nodes`, `gather_from_nodes` (the tracers, 4 nodes each), and
   `gather_gradient`, `gather_values_and_gradients`, `mass_and_momentum_to_nodes`, `stress_force_rows`,
-  kept as the reference the windowed form is tested against (`tests/test_transfer.py`).
+  kept as the reference the windowed form is tested against (`tests/unit/test_transfer.py`).
 """
 
 from __future__ import annotations

@@ -155,7 +155,7 @@ def test_the_two_process_launch_recipe_splits_a_batch_over_both():
     with socket.socket() as s:
         s.bind(("localhost", 0))
         port = s.getsockname()[1]
-    script = os.path.join(os.path.dirname(__file__), "..", "examples", "batch_two_processes.py")
+    script = os.path.join(os.path.dirname(__file__), "..", "..", "examples", "batch_two_processes.py")
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2", JAX_PLATFORMS="cpu")
     procs = [subprocess.Popen([sys.executable, script, "--process-id", str(i), "--num-processes", "2",
                                "--coordinator", f"localhost:{port}"], env=env, stdout=subprocess.PIPE,

@@ -58,7 +58,7 @@ def test_stored_reference_matches_a_fresh_coarse_fem_run(name):
     np.testing.assert_allclose(stored["sensors"], scene.sensor_positions)
 
 
-EXAMPLES = sorted(glob.glob(os.path.join(os.path.dirname(__file__), "..", "examples", "*.toml")))
+EXAMPLES = sorted(glob.glob(os.path.join(os.path.dirname(__file__), "..", "..", "examples", "*.toml")))
 
 
 @pytest.mark.parametrize("path", EXAMPLES, ids=[os.path.basename(p) for p in EXAMPLES])

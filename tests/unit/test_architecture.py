@@ -9,7 +9,7 @@ a cycle).  Imports under ``if TYPE_CHECKING:`` are annotations only and are not 
 import ast
 import pathlib
 
-SRC = pathlib.Path(__file__).resolve().parent.parent / "src" / "jmpm"
+SRC = pathlib.Path(__file__).resolve().parents[2] / "src" / "jmpm"
 MAX_FUNCTION_LINES = 80
 
 

@@ -8,7 +8,7 @@ import pytest
 nbformat = pytest.importorskip("nbformat")
 nbclient = pytest.importorskip("nbclient")
 
-ROOT = os.path.join(os.path.dirname(__file__), "..", "notebooks")
+ROOT = os.path.join(os.path.dirname(__file__), "..", "..", "notebooks")
 
 
 @pytest.mark.slow  # CI time (7+ minutes); what they call is tested in test_inverse.py and test_batch.py

@@ -12,7 +12,7 @@ from jmpm import io
 from jmpm.cli import main
 from jmpm.problem.scenefile import dump_scene, scene_from_dict
 
-EXAMPLES = sorted(glob.glob(os.path.join(os.path.dirname(__file__), "..", "examples", "*.toml")))
+EXAMPLES = sorted(glob.glob(os.path.join(os.path.dirname(__file__), "..", "..", "examples", "*.toml")))
 
 
 def test_examples_include_the_builtins_and_a_levee():

@@ -94,7 +94,7 @@ def _rc(args) -> int:
 def test_user_errors_give_one_line_exit_2_and_leave_no_file(tmp_path, capsys, monkeypatch, args, message):
     import re
 
-    monkeypatch.chdir(os.path.join(os.path.dirname(__file__), ".."))
+    monkeypatch.chdir(os.path.join(os.path.dirname(__file__), "..", ".."))
     out = tmp_path / "bad.h5"
     assert _rc(args + ["--out", str(out)]) == 2
     assert re.search(message, _one_error_line(capsys))
@@ -280,7 +280,7 @@ def test_cell_size_and_points_per_cell_apply_to_a_scene_file():
 
     from jmpm.cli import _scene
 
-    path = os.path.join(os.path.dirname(__file__), "..", "examples", "seed_column.toml")
+    path = os.path.join(os.path.dirname(__file__), "..", "..", "examples", "seed_column.toml")
     base = jmpm.load_scene(path)
     scene = _scene(SimpleNamespace(scene=path, cell_size=0.25, points_per_cell=3))
     assert scene.grid.cell_size == 0.25 and scene.points_per_cell == 3

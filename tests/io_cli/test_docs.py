@@ -17,7 +17,7 @@ import pytest
 pytest.importorskip("mkdocs")
 yaml = pytest.importorskip("yaml")  # installed with mkdocs
 
-ROOT = pathlib.Path(__file__).resolve().parent.parent
+ROOT = pathlib.Path(__file__).resolve().parents[2]
 DOCS = ROOT / "docs"
 SRC = ROOT / "src" / "jmpm"
 LAYERS = ("problem", "laws", "boundary", "kernels", "solvers", "integrators", "run", "analysis", "io", "fem")

@@ -1,7 +1,7 @@
 """The initial state of sloping ground: damped gravity loading (`jmpm.settle_under_gravity`).
 
 References: the K0 start is exact for horizontal layers (the overburden summed by hand in
-`tests/test_layers.py`); a slope started from K0 moves when the run starts, one started from the
+`tests/verification/test_layers.py`); a slope started from K0 moves when the run starts, one started from the
 settled state must not.
 """
 

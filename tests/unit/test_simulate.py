@@ -64,7 +64,7 @@ def test_instantaneous_load_matches_terzaghi():
     assert np.max(np.abs(np.asarray(r.pore_pressure)[later] - th.pressure(z, t[later]))) < 0.02 * 50.0
 
 
-@pytest.mark.slow  # (a column four cells wide at 20% strain stays uniform: tests/test_large_strain.py)
+@pytest.mark.slow  # (a column four cells wide at 20% strain stays uniform: tests/verification/test_large_strain.py)
 def test_column_width_does_not_change_the_answer():
     results = []
     for w in (1, 2, 4):
