@@ -54,3 +54,24 @@ def test_implicit_columns_follow_the_large_strain_reference(points_per_cell):
             assert s_ref[-1] > 0.9 * HEIGHT * strain  # consolidated: the comparison covers the large strain
             err = np.max(np.abs(s - s_ref)) / s_ref[-1]
             assert err < 0.01, (points_per_cell, load, strain, err)
+
+
+def test_one_point_per_cell_at_the_default_step_past_half_a_cell():
+    """The built-in column (10 m, 0.5 m cells) at one point per cell, M = 1000 kPa (about 5% final
+    strain), k = 1e-4 m/s, dt = "auto": a lagged Newton step that raised the residual was once taken,
+    the iterate thrown off at about 0.56 of a cell of settlement and the run stopped (NaN, negative
+    volume, Newton not converged).  It now runs to the end, with the large-strain reference's
+    settlement within 1% and two points per cell's within 0.1%."""
+    E = 1000.0 * (1 + NU) * (1 - 2 * NU) / (1 - NU)
+    out = {}
+    for ppc in (1, 2):
+        sc = jmpm.scenes.seed_column(cell_size=0.5, points_per_cell=ppc, t_end=4000.0, output_interval=100.0,
+                                     integrator="implicit")
+        sc = sc.replace(material=dataclasses.replace(sc.material, E=E, nu=NU, k=1e-4))
+        r = jmpm.simulate(jmpm.Params(), sc)
+        out[ppc] = np.asarray(r.settlement)
+    t = np.asarray(r.times)
+    s_ref = LargeStrainConsolidation.for_scene(sc, jmpm.Params()).settlement(t)
+    assert out[1][-1] > 0.6 * 0.5  # past where it stopped (0.56 of a cell)
+    assert np.max(np.abs(out[1] - s_ref)) < 0.01 * s_ref[-1]
+    assert np.max(np.abs(out[1] - out[2])) < 1e-3 * s_ref[-1]
