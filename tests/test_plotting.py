@@ -161,11 +161,13 @@ def test_the_reference_lines_are_visible_and_in_the_legend_not_in_the_title():
     solid = [ln for ln in ax.get_lines() if ln.get_linestyle() == "-"]
     dashed = [ln for ln in ax.get_lines() if ln.get_linestyle() == "--"]
     assert len(solid) == len(dashed) == len(scene.sensors)
-    # drawn over the solver's lines, in black, thick enough to show
+    # drawn over the solver's lines, in a darker shade of the sensor's colour, thick enough to show
     assert min(ln.get_zorder() for ln in dashed) > max(ln.get_zorder() for ln in solid)
-    assert all(matplotlib.colors.to_hex(ln.get_color()) == "#000000" and ln.get_linewidth() >= 1.0 for ln in dashed)
+    for s, d in zip(solid, dashed):
+        rgb_s, rgb_d = np.array(matplotlib.colors.to_rgb(s.get_color())), np.array(matplotlib.colors.to_rgb(d.get_color()))
+        assert np.all(rgb_d <= rgb_s) and rgb_d.sum() < 0.7 * rgb_s.sum() and d.get_linewidth() >= 1.2
     legend = [t.get_text() for t in ax.get_legend().get_texts()]
-    assert "Terzaghi (dashed)" in legend and "MPM-FDM (solid)" in legend
+    assert "Terzaghi (dashed, darker)" in legend and "MPM-FDM (solid)" in legend
     fig = plotting.plot_settlement(res, None, theory=jmpm.analytic.Terzaghi.for_scene(scene))
     (ln,) = [ln for a in fig.axes for ln in a.get_lines() if ln.get_label() == "Terzaghi (1D theory)"]
     assert ln.get_zorder() > 2 and ln.get_linestyle() == "--"

@@ -16,8 +16,10 @@ squares).
 from __future__ import annotations
 
 import numpy as np
+from matplotlib.colors import to_rgb
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
+from matplotlib.ticker import MaxNLocator
 from matplotlib.tri import Triangulation
 from mpl_toolkits.axes_grid1 import make_axes_locatable
 from scipy.spatial import cKDTree
@@ -202,14 +204,19 @@ def _style_legend_entries(reference, theory):
     if reference is not None:
         out.append(Line2D([], [], color="0.3", ls=":", lw=2, label="FEM reference (dotted)"))
     if theory is not None:
-        out.append(Line2D([], [], color="k", ls="--", lw=1.2, label="Terzaghi (dashed)"))
+        out.append(Line2D([], [], color="k", ls="--", lw=1.4, label="Terzaghi (dashed, darker)"))
     return out
+
+
+def _darker(colour, f=0.55):
+    """`colour` mixed with black: a reference line drawn over the solver's line stays visible."""
+    return tuple(f * c for c in to_rgb(colour))
 
 
 def plot_pressures(result, path, theory=None, reference=None, title=None, time_unit="auto"):
     """Excess pore pressure [kPa] against time at every sensor (labelled by its initial position),
-    with the stored FEM history (dotted, in the sensor's colour) and Terzaghi (dashed black, drawn
-    over the solver's lines) where given.
+    with the stored FEM history (dotted, in the sensor's colour) and Terzaghi (dashed, in a darker
+    shade of the sensor's colour, drawn over the solver's lines) where given.
 
     Args:
         result: a `jmpm.Result`.  path: PNG file; None: return the `Figure`.
@@ -230,7 +237,8 @@ def plot_pressures(result, path, theory=None, reference=None, title=None, time_u
                     color=ln.get_color(), zorder=3)
         if theory is not None:
             tt = np.linspace(0, t[-1], 300)[1:]
-            ax.plot(tt / unit[1], theory.pressure(np.array([top - y]), tt)[:, 0], "--", lw=1.2, color="k", zorder=4)
+            ax.plot(tt / unit[1], theory.pressure(np.array([top - y]), tt)[:, 0], "--", lw=1.4,
+                    color=_darker(ln.get_color()), zorder=4)
     ax.set_xlim(0, t[-1] / unit[1])
     ax.set_xlabel(f"time [{unit[0]}]")
     ax.set_ylabel("excess pore pressure [kPa]")
@@ -293,6 +301,7 @@ def _calibration_history(axes, cal, truth):
     ax = axes[0]
     ax.semilogy(np.arange(len(cal.loss_history)), cal.loss_history, "o-")
     ax.set_xlabel("iteration [-]")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_ylabel("misfit 1/2 sum ((model - obs)/sigma)^2 [-]")
     ax = axes[1]
     for n in cal.names:
@@ -302,6 +311,7 @@ def _calibration_history(axes, cal, truth):
     ax.axhline(1.0, color="k", lw=0.8)
     ax.set_yscale("log")
     ax.set_xlabel("iteration [-]")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_ylabel(f"parameter / {'truth' if truth else 'fitted value'} [-]")
     ax.legend()
 
