@@ -1,29 +1,129 @@
-"""The notebooks stay executable (in their fast configuration)."""
+"""The notebooks: stored with their outputs (the documentation shows them as stored), small, and
+their results right; re-executed (in their default, quick configuration) by the slow test, whose
+fresh outputs get the same checks.
 
+The checks read the numbers the notebooks print, so a notebook holds no ``assert`` of its own.
+To refresh the stored outputs after a change:
+
+    PYTHONPATH=src jupyter execute --inplace notebooks/calibrate_k_E.ipynb notebooks/batches_k_E.ipynb
+"""
+
+import json
 import os
+import re
 import sys
 
+import jax
+import numpy as np
 import pytest
 
+import jmpm
+
 nbformat = pytest.importorskip("nbformat")
-nbclient = pytest.importorskip("nbclient")
 
 ROOT = os.path.join(os.path.dirname(__file__), "..", "notebooks")
+NAMES = ("calibrate_k_E.ipynb", "batches_k_E.ipynb")
+MAX_STORED_BYTES = 400_000  # a notebook with its PNGs
 
 
-@pytest.mark.slow  # CI time (7+ minutes); what they call is tested in test_inverse.py and test_batch.py
-@pytest.mark.parametrize("name", sorted(n for n in os.listdir(ROOT) if n.endswith(".ipynb")))
+def _number(pattern, text, group=1):
+    found = re.findall(pattern, text)
+    assert found, f"no match for {pattern!r} in the notebook's output:\n{text[-2000:]}"
+    return [float(f[group - 1] if isinstance(f, tuple) else f) for f in found]
+
+
+def _stream_text(nb) -> str:
+    return "".join(o.get("text", "") for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])
+                   if o.output_type == "stream")
+
+
+def _check_calibrate(text):
+    # the adjoint gradient agrees with central finite differences
+    assert all(d < 1e-3 for d in _number(r"rel\. diff ([0-9.e+-]+)", text))
+    # the fit recovers k and E within 5%
+    errors = [float(e) for e in re.findall(r"^\w+: fitted .* error ([+-][0-9.]+)%\)", text, flags=re.M)]
+    assert len(errors) == 2 and all(abs(e) < 5.0 for e in errors), errors
+    corr = _number(r"correlation of log k and log E: ([+-][0-9.]+)", text)[0]
+    assert -1.0 <= corr <= 1.0
+
+
+def _check_batches(text):
+    # each member of a batch is its single run to round-off
+    diffs = _number(r"batch - single = ([0-9.e+-]+) m", text)
+    assert len(diffs) == 3 and max(diffs) <= 1e-12, diffs
+    # the best of the multi-start calibration within 5% of the truth
+    errors = [float(e) for e in re.findall(r"best start: \w+ fitted .* error ([+-][0-9.]+)%\)", text)]
+    assert len(errors) == 2 and all(abs(e) < 5.0 for e in errors), errors
+    # as consolidation proceeds the settlement tends to q H / M: its elasticity to E goes to -1, to k to 0
+    el = re.findall(r"d ln s / d ln k = ([+-][0-9.]+), d ln s / d ln E = ([+-][0-9.]+)", text)
+    sk, se = (np.array([float(e[i]) for e in el]) for i in (0, 1))
+    assert len(el) == 3 and sk[0] > sk[1] > sk[2] > -0.02 and se[0] > se[1] > se[2] > -1.05, el
+    # the run with the mean values lies inside the Monte Carlo band
+    band = r"5-95% band ([0-9.+-]+) - ([0-9.+-]+) mm"
+    lo, hi = _number(band, text, 1)[0], _number(band, text, 2)[0]
+    mean = _number(r"final settlement with the mean values: ([0-9.+-]+) mm", text)[0]
+    assert lo < mean < hi, (lo, mean, hi)
+
+
+CHECKS = {"calibrate_k_E.ipynb": _check_calibrate, "batches_k_E.ipynb": _check_batches}
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_the_stored_notebook_holds_its_outputs_and_they_are_right(name):
+    path = os.path.join(ROOT, name)
+    nb = nbformat.read(path, as_version=4)
+    code = [c for c in nb.cells if c.cell_type == "code"]
+    assert all(c.get("outputs") for c in code[1:]), f"{name}: a cell is stored without its output"
+    assert all(isinstance(c.execution_count, int) for c in code), f"{name}: not executed in order"
+    images = [o for c in code for o in c.outputs if "image/png" in o.get("data", {})]
+    assert images, f"{name}: no figure stored"
+    assert os.path.getsize(path) < MAX_STORED_BYTES, f"{name}: {os.path.getsize(path)} bytes stored"
+    assert not any(o.output_type == "error" for c in code for o in c.outputs)
+    assert not any("assert " in c.source for c in code), f"{name}: a check belongs in this file, not in a cell"
+    CHECKS[name](_stream_text(nb))
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_the_notebook_uses_only_public_api(name):
+    nb = nbformat.read(os.path.join(ROOT, name), as_version=4)
+    source = "\n".join(c.source for c in nb.cells if c.cell_type == "code")
+    private = re.findall(r"\b(?:jmpm|inverse|plotting)(?:\.\w+)*\._\w+", source)
+    assert not private, f"{name} uses private names: {private}"
+
+
+def test_every_figure_axis_of_the_stored_notebooks_has_a_unit():
+    """The axis labels in the notebooks' plotting calls name a unit in brackets."""
+    for name in NAMES:
+        nb = nbformat.read(os.path.join(ROOT, name), as_version=4)
+        source = "\n".join(c.source for c in nb.cells if c.cell_type == "code")
+        labels = re.findall(r"set_[xy]label\(\s*f?\"([^\"]*)\"", source) + re.findall(r"label=\"([^\"]*\[[^\"]*)\"",
+                                                                                   source)
+        assert labels, name
+        assert all(re.search(r"\[[^\]]+\]", lb) for lb in labels if not lb.startswith(("5-95", "median", "mean"))), labels
+
+
+def test_the_public_misfit_is_the_one_calibrate_minimises():
+    scene = jmpm.scenes.seed_column(cell_size=0.5, dt=0.004, t_end=0.4, output_interval=0.08, height=2.0)
+    truth = jmpm.Params(k=1e-3, E=4350.0)
+    obs = jmpm.inverse.synthetic(scene, truth, noise=0.0, kinds=("settlement",))
+    f = jmpm.inverse.log_misfit(scene, obs, truth)
+    at_truth = float(f(np.log([1e-3, 4350.0])))
+    assert at_truth < 1e-20
+    value, grad = jax.value_and_grad(f)(np.log([1e-3, 2 * 4350.0]))
+    assert float(value) > 1.0 and np.all(np.isfinite(np.asarray(grad)))
+    assert float(grad[1]) > 0  # E above the truth: the misfit grows with it
+
+
+@pytest.mark.slow  # minutes; what they call is tested in test_inverse.py and test_batch.py
+@pytest.mark.parametrize("name", NAMES)
 def test_notebook_runs(name, monkeypatch):
-    monkeypatch.setenv("JMPM_FAST", "1")
+    nbclient = pytest.importorskip("nbclient")
     monkeypatch.setenv("MPLBACKEND", "Agg")
+    monkeypatch.delenv("JMPM_FULL", raising=False)
     # the kernel spec launches "python": make it this interpreter (CI runs the venv's python without activating it)
     monkeypatch.setenv("PATH", os.path.dirname(sys.executable) + os.pathsep + os.environ.get("PATH", ""))
     nb = nbformat.read(os.path.join(ROOT, name), as_version=4)
-    # execute() raises CellExecutionError on the first failing cell (the notebook's own asserts included)
+    # execute() raises CellExecutionError on the first failing cell
     nbclient.NotebookClient(nb, timeout=900, kernel_name="python3", resources={"metadata": {"path": ROOT}}).execute()
-    text = "".join(o.get("text", "") for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])
-                   if o.output_type == "stream")
-    # it ran to its results
-    expect = {"calibrate_k_E.ipynb": ("fitted", "correlation of log k and log E"),
-              "batches_k_E.ipynb": ("best start", "d ln s / d ln E", "5-95% band")}[name]
-    assert all(e in text for e in expect), text[-2000:]
+    CHECKS[name](_stream_text(nb))
+    json.dumps(nb)  # the outputs are plain JSON (what storing them writes)

@@ -273,6 +273,23 @@ class _Problem:
         return out
 
 
+def log_misfit(scene: Scene, observations, base: Params, fit=("k", "E")):
+    """The misfit `calibrate` minimises, as a function of the logarithms of the fitted values.
+
+    Args:
+        scene, observations: as for `calibrate`.
+        base: the `jmpm.Params` the other fields are taken from (None: the scene's).
+        fit: the names of the fitted parameters (flat names, as for `calibrate`).
+
+    Returns:
+        f(log_values) -> 1/2 sum ((model - obs) / sigma)^2, with log_values the (len(fit),) natural
+        logarithms of the fitted values in the order of `fit`: a JAX function, so `jax.grad(f)` is
+        the misfit's gradient through the whole run (log space: d misfit / d ln p = p d misfit / d p).
+    """
+    prob = _Problem(scene, observations, base, fit, None)
+    return lambda log_values: 0.5 * jnp.sum(prob.residuals_log(jnp.asarray(log_values)) ** 2)
+
+
 def calibrate(scene: Scene, observations, initial: Params, fit=("k", "E"), *, bounds=None, optimizer="lbfgs",
               steps=50, learning_rate=0.1, gtol=1e-6, ftol=1e-12, callback=None, starts: int = 1,
               spread: float = 10.0, seed: int = 0) -> Calibration:
@@ -456,4 +473,4 @@ def _calibrate_starts(prob: _Problem, opt, optimizer: str, logp0: np.ndarray, st
     return _finish(prob, phi[best], losses[best], paths[best], int(n_iter[best]), bool(converged[best]), table)
 
 
-__all__ = ["Series", "Calibration", "calibrate", "synthetic", "series_from_csv", "series_from_hdf5"]
+__all__ = ["Series", "Calibration", "calibrate", "log_misfit", "synthetic", "series_from_csv", "series_from_hdf5"]

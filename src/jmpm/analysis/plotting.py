@@ -375,7 +375,8 @@ def _body_mesh(scene, x0, shown, values, h):
     size is left out: the material has torn there (a slip surface, a runout front).
     """
     edge = _outline_points(scene, 0.5 * h)
-    near = cKDTree(x0).query(edge)[1]
+    dist, near = cKDTree(x0).query(edge)
+    edge, near = edge[dist > 1e-6 * h], near[dist > 1e-6 * h]  # a point on the outline is a vertex already
     ref = np.vstack([x0, edge])
     drawn = np.vstack([shown, edge + (shown - x0)[near]])
     tri = Triangulation(ref[:, 0], ref[:, 1])
