@@ -12,6 +12,7 @@ import pytest
 
 import jmpm
 from jmpm.analysis import plotting
+from jmpm.analysis.compare import plot_compare
 from jmpm.analysis.inverse import Series
 from jmpm.discretisation import material_points
 
@@ -257,3 +258,16 @@ def test_the_figures_are_written_as_png(tmp_path):
     path = plotting.plot_footing(_history(scene), str(tmp_path / "f.png"))
     assert path == str(tmp_path / "f.png")
     assert (tmp_path / "f.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_the_fem_comparison_has_time_in_engineering_units_and_says_its_line_styles_in_the_legend():
+    scene = jmpm.scenes.seed_column()
+    res = _history(scene)
+    ref = {"times": res.times, "settlements": res.settlements, "pore_pressure": res.pore_pressure}
+    fig = plot_compare(res, ref, scene, None, theory=jmpm.analytic.Terzaghi.for_scene(scene))
+    a1, a2 = fig.axes
+    assert a1.get_xlabel() == a2.get_xlabel() == "time [min]"
+    assert a2.get_ylabel() == "excess pore pressure [kPa]"
+    legend = a2.get_legend()
+    assert legend.get_title().get_text() == "piezometer at (x, y) [m] (initial position)"
+    assert "FEM reference (dotted)" in [t.get_text() for t in legend.get_texts()]

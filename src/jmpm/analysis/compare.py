@@ -15,8 +15,11 @@ import argparse
 import os
 
 import numpy as np
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 
 from jmpm.analysis.analytic import Terzaghi
+from jmpm.analysis.plotting import pick_time_unit
 from jmpm.discretisation import Params
 from jmpm.problem import scenes
 from jmpm.run.simulate import simulate
@@ -37,35 +40,41 @@ def differences(mpm, ref, scene):
     return column_differences(mpm, ref, q, first_tenth(scene))
 
 
-def plot_compare(mpm, ref, scene, path, theory=None):
-    import matplotlib  # imported here: selecting the Agg backend must precede pyplot's import
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt  # after the backend choice above
-
-    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4.2))
-    t = np.asarray(mpm.times)
+def plot_compare(mpm, ref, scene, path, theory=None, time_unit="auto"):
+    """Settlement [mm] of every gauge and excess pore pressure [kPa] at every sensor against time,
+    MPM-FDM (solid) over the FEM reference (dotted, in the same colour) and Terzaghi (dashed black)
+    where given; time in the unit `jmpm.plotting.pick_time_unit` chooses (or `time_unit`).
+    path: PNG file; None: return the `Figure`."""
+    fig = Figure(figsize=(11, 4.2), layout="constrained")
+    a1, a2 = fig.subplots(1, 2)
+    name, sec = pick_time_unit(float(np.asarray(mpm.times)[-1]), time_unit)
+    t = np.asarray(mpm.times) / sec
+    t_ref = np.asarray(ref["times"]) / sec
     for i, g in enumerate(scene.gauges):
-        (ln,) = a1.plot(t, 1e3 * np.asarray(mpm.settlements)[:, i], label=f"MPM {g.name}")
-        a1.plot(ref["times"], 1e3 * ref["settlements"][:, i], ":", lw=2.5, color=ln.get_color(), label=f"FEM {g.name}")
+        (ln,) = a1.plot(t, 1e3 * np.asarray(mpm.settlements)[:, i], label=f"MPM-FDM {g.name}")
+        a1.plot(t_ref, 1e3 * ref["settlements"][:, i], ":", lw=2.5, color=ln.get_color(), zorder=3,
+                label=f"FEM {g.name}")
     if theory is not None:
-        a1.plot(t, 1e3 * theory.settlement(t), "k--", lw=1, label="Terzaghi")
-    a1.set_xlabel("time [s]")
+        a1.plot(t, 1e3 * theory.settlement(t * sec), "k--", lw=1.4, zorder=4, label="Terzaghi")
     a1.set_ylabel("settlement [mm]")
     a1.invert_yaxis()
     a1.legend(fontsize=7)
     for j, (x, y) in enumerate(scene.sensor_positions):
-        (ln,) = a2.plot(t, np.asarray(mpm.pore_pressure)[:, j], lw=1, label=f"MPM ({x:g}, {y:g})")
-        a2.plot(ref["times"], ref["pore_pressure"][:, j], ":", lw=2, color=ln.get_color())
-    a2.set_xlabel("time [s]")
-    a2.set_ylabel("excess pore pressure [kPa]  (dotted: FEM)")
-    a2.legend(fontsize=6, ncol=2)
+        (ln,) = a2.plot(t, np.asarray(mpm.pore_pressure)[:, j], lw=1, label=f"({x:g}, {y:g})")
+        a2.plot(t_ref, ref["pore_pressure"][:, j], ":", lw=2, color=ln.get_color(), zorder=3)
+    a2.set_ylabel("excess pore pressure [kPa]")
+    handles = a2.get_legend_handles_labels()[0] + [
+        Line2D([], [], color="0.3", lw=1, label="MPM-FDM (solid)"),
+        Line2D([], [], color="0.3", ls=":", lw=2, label="FEM reference (dotted)")]
+    a2.legend(handles=handles, fontsize=6, ncol=2, title="piezometer at (x, y) [m] (initial position)",
+              title_fontsize=7)
     for a in (a1, a2):
+        a.set_xlabel(f"time [{name}]")
         a.grid(alpha=0.3)
     fig.suptitle(f"{scene.name}: MPM-FDM against the FEM reference")
-    fig.tight_layout()
+    if path is None:
+        return fig
     fig.savefig(path, dpi=120)
-    plt.close(fig)
     return path
 
 
