@@ -105,7 +105,7 @@ def test_a_slope_is_drawn_with_its_straight_outline_not_stair_steps():
     scene = jmpm.scenes.levee()
     x0 = material_points(scene)[0]
     fig = plotting.plot_deformed(scene, x0, np.zeros_like(x0), np.ones(len(x0)), 0.0, None, magnification=1.0)
-    (tri,) = [c for c in fig.axes[0].collections if hasattr(c, "_triangulation")]
+    (tri,) = [c for c in fig.axes[0].collections if c.get_gid() == "body"]
     mesh = tri._triangulation
     t = mesh.get_masked_triangles()
     xy = np.stack([mesh.x, mesh.y], axis=1)[t]
@@ -127,10 +127,30 @@ def test_a_torn_body_is_not_bridged():
     u = np.zeros_like(x0)
     u[x0[:, 1] > 5.0, 0] = 3.0  # the upper half slid 3 m: the triangles across the cut are left out
     fig = plotting.plot_deformed(scene, x0 + u, u, np.ones(len(x0)), 0.0, None, magnification=1.0)
-    (tri,) = [c for c in fig.axes[0].collections if hasattr(c, "_triangulation")]
-    mesh = tri._triangulation
-    xy = np.stack([mesh.x, mesh.y], axis=1)[mesh.get_masked_triangles()]
-    assert np.max(np.ptp(xy[:, :, 0], axis=1)) < 3.0
+    layers = [c for c in fig.axes[0].collections if c.get_gid() in ("body", "body fill")]
+    assert len(layers) == 2
+    for layer in layers:
+        mesh = layer._triangulation
+        xy = np.stack([mesh.x, mesh.y], axis=1)[mesh.get_masked_triangles()]
+        assert np.max(np.ptp(xy[:, :, 0], axis=1)) < 3.0, layer.get_gid()
+
+
+def test_where_the_body_mesh_tears_the_points_own_triangles_fill_beneath_it():
+    """A slip along y = 2.5 m in the levee's foundation, the soil above it moved 2 m: the reference
+    mesh tears across the slip, the drawn points' own triangles close the gap there."""
+    scene = jmpm.scenes.levee()
+    x0 = material_points(scene)[0]
+    u = np.zeros_like(x0)
+    u[x0[:, 1] > 2.5, 0] = 2.0
+    fig = plotting.plot_deformed(scene, x0 + u, u, np.ones(len(x0)), 0.0, None, magnification=1.0)
+    layers = {c.get_gid(): c._triangulation for c in fig.axes[0].collections if c.get_gid()}
+
+    def across(mesh):
+        y = mesh.y[mesh.get_masked_triangles()]
+        return int(np.sum((y.min(axis=1) < 2.5) & (y.max(axis=1) > 2.5)))
+
+    assert across(layers["body"]) == 0
+    assert across(layers["body fill"]) > 2 * (25.0 - 2.0) / 0.25 * 0.9  # two triangles per point spacing
 
 
 def test_a_constant_field_gets_colour_limits_that_mean_something():
@@ -138,18 +158,18 @@ def test_a_constant_field_gets_colour_limits_that_mean_something():
     x0 = material_points(scene)[0]
     fig = plotting.plot_plastic_strain(scene, x0, np.zeros(len(x0)), 10.0, None)
     ax = fig.axes[0]
-    (art,) = [c for c in ax.collections if hasattr(c, "_triangulation")]
+    (art,) = [c for c in ax.collections if c.get_gid() == "body"]
     assert art.get_clim() == (0.0, 1e-3)
     assert "zero everywhere" in _colour_bar_axes(fig, ax).get_ylabel()
     x, u, _ = _deformed(scene)
     fig = plotting.plot_deformed(scene, x, u, np.full(len(x), 5.0), 10.0, None)
     ax = fig.axes[0]
-    (art,) = [c for c in ax.collections if hasattr(c, "_triangulation")]
+    (art,) = [c for c in ax.collections if c.get_gid() == "body"]
     assert art.get_clim() == pytest.approx((4.95, 5.05))
     assert "constant: 5" in _colour_bar_axes(fig, ax).get_ylabel()
     # a field that varies keeps its range (plastic strain from 0)
     fig = plotting.plot_plastic_strain(scene, x0, np.linspace(0.01, 0.2, len(x0)), 10.0, None)
-    (art,) = [c for c in fig.axes[0].collections if hasattr(c, "_triangulation")]
+    (art,) = [c for c in fig.axes[0].collections if c.get_gid() == "body"]
     assert art.get_clim() == pytest.approx((0.0, 0.2))
 
 
@@ -271,3 +291,11 @@ def test_the_fem_comparison_has_time_in_engineering_units_and_says_its_line_styl
     legend = a2.get_legend()
     assert legend.get_title().get_text() == "piezometer at (x, y) [m] (initial position)"
     assert "FEM reference (dotted)" in [t.get_text() for t in legend.get_texts()]
+
+
+def test_a_scene_without_loads_or_footings_gets_no_empty_load_panel():
+    scene = jmpm.scenes.granular_collapse()
+    assert not scene.loads and not scene.footings
+    fig = plotting.plot_settlement(_history(scene), None)
+    (ax,) = fig.axes
+    assert ax.get_ylabel() == "settlement [mm]" and not ax.texts

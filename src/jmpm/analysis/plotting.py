@@ -10,7 +10,8 @@ The bodies are drawn from the material points' reference positions and the bodie
 triangulation of both in the reference configuration, carried to the drawn positions and coloured
 by the field interpolated linearly over each triangle.  The drawn body is continuous, and its edge
 follows the outline given in the scene (a slope is a straight line, not the stair of the points'
-squares).
+squares).  Where that mesh has torn (a slip surface, a runout), the triangles of the drawn points'
+own Delaunay triangulation, at most 3 point spacings long, fill beneath it.
 """
 
 from __future__ import annotations
@@ -153,8 +154,9 @@ def _settlement_lines(ax, result, theory, references, reference, unit):
 
 def plot_settlement(result, path, theory=None, references=(), title=None, reference=None, time_unit="auto"):
     """Settlement [mm] of each gauge (and each rigid footing) against time from t = 0, under the load
-    history: the surface loads' q(t) and the footings' mean pressure [kPa].  A scene with footings
-    gets a third panel, the footings' load-settlement curves (every frame).
+    history: the surface loads' q(t) and the footings' mean pressure [kPa] (no load panel for a scene
+    with neither).  A scene with footings gets a third panel, the footings' load-settlement curves
+    (every frame).
 
     Args:
         result: a `jmpm.Result` (or anything with times, settlements, scene and, with footings,
@@ -175,18 +177,21 @@ def plot_settlement(result, path, theory=None, references=(), title=None, refere
         ax_q = fig.add_subplot(grid[0, 0])
         ax = fig.add_subplot(grid[1, 0], sharex=ax_q)
         _draw_load_settlement(fig.add_subplot(grid[:, 1]), result)
-    else:
+    elif scene.loads:
         ax_q, ax = fig.subplots(2, 1, sharex=True, gridspec_kw=dict(height_ratios=(1, 2.6)))
-    _load_panel(ax_q, result, unit)
+    else:  # neither loads nor footings (a collapse under gravity): no load panel
+        ax_q, ax = None, fig.subplots()
+    if ax_q is not None:
+        _load_panel(ax_q, result, unit)
+        ax_q.set_xlabel(f"time [{unit[0]}]")
     _settlement_lines(ax, result, theory, references, reference, unit)
     t_load = _load_end(scene)
     if 0 < t_load < t[-1]:
-        for a in (ax_q, ax):
+        for a in (ax_q, ax) if ax_q is not None else (ax,):
             a.axvline(t_load / unit[1], color="0.5", lw=0.8, ls="--")
         ax.text(t_load / unit[1], 0.02, " end of loading", transform=ax.get_xaxis_transform(), fontsize=7, color="0.4")
     ax.set_xlim(0, t[-1] / unit[1])
     ax.set_xlabel(f"time [{unit[0]}]")
-    ax_q.set_xlabel(f"time [{unit[0]}]")
     ax.set_ylabel("settlement [mm]")
     ax.invert_yaxis()
     ax.grid(alpha=0.3)
@@ -365,6 +370,19 @@ def _outline_points(scene, spacing):
     return np.vstack(out)
 
 
+def _longest_edge(corners):
+    """The longest edge [m] of each triangle of `corners` (n, 3, 2)."""
+    return np.max(np.linalg.norm(corners - np.roll(corners, 1, axis=1), axis=2), axis=1)
+
+
+def _fill_mesh(shown, h):
+    """The Delaunay triangles of the drawn points (n_p, 2) no longer than 3 point spacings h: what
+    fills, beneath the body's mesh (`_body_mesh`), where that mesh has torn (a runout's front)."""
+    tri = Triangulation(shown[:, 0], shown[:, 1])
+    tri.set_mask(_longest_edge(shown[tri.triangles]) > 3.0 * h)
+    return tri
+
+
 def _body_mesh(scene, x0, shown, values, h):
     """(Triangulation at the drawn positions, values at its vertices) of the body.
 
@@ -385,11 +403,7 @@ def _body_mesh(scene, x0, shown, values, h):
     for b in scene.bodies:
         inside |= as_polygon(b).contains(centroids)
     corners_ref, corners = ref[tri.triangles], drawn[tri.triangles]
-
-    def longest(c):
-        return np.max(np.linalg.norm(c - np.roll(c, 1, axis=1), axis=2), axis=1)
-
-    torn = longest(corners) > np.maximum(3.0 * h, 3.0 * longest(corners_ref))
+    torn = _longest_edge(corners) > np.maximum(3.0 * h, 3.0 * _longest_edge(corners_ref))
     mesh = Triangulation(drawn[:, 0], drawn[:, 1], tri.triangles, mask=~inside | torn)
     return mesh, np.concatenate([values, values[near]])
 
@@ -411,8 +425,9 @@ def _draw_body(fig, ax, scene, x0, shown, values, label, cmap, zero_span, vmin=N
     """The body coloured by `values` (n_p,), with a colour bar of the axes' height."""
     h = scene.grid.cell_size / scene.points_per_cell
     lo, hi, label = _colour_limits(values, label, zero_span, vmin)
+    ax.tripcolor(_fill_mesh(shown, h), values, shading="gouraud", cmap=cmap, vmin=lo, vmax=hi, gid="body fill")
     mesh, vals = _body_mesh(scene, x0, shown, values, h)
-    art = ax.tripcolor(mesh, vals, shading="gouraud", cmap=cmap, vmin=lo, vmax=hi)
+    art = ax.tripcolor(mesh, vals, shading="gouraud", cmap=cmap, vmin=lo, vmax=hi, gid="body")
     cax = make_axes_locatable(ax).append_axes("right", size="4%", pad=0.12)
     fig.colorbar(art, cax=cax, label=label)
     return h
