@@ -98,6 +98,7 @@ nav:
       - guide/index.md
       - Scenes (Python): guide/scenes.md
       - Scene files (TOML): guide/scene-files.md
+      - Scene-file reference: guide/scene-file-reference.md
       - Materials: guide/materials.md
       - Solver options: guide/solver.md
       - Outputs and units: guide/outputs.md

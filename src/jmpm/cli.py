@@ -349,7 +349,8 @@ def _scene_args(p, mpm=True):
                        help="explicit (the paper's scheme) or implicit (quasi-static, steps chosen for accuracy)")
 
 
-def _parser() -> argparse.ArgumentParser:
+def build_parser() -> argparse.ArgumentParser:
+    """The parser of the `jmpm` command and its subcommands (the docs' CLI reference is rendered from it)."""
     ap = _Parser(prog="jmpm", description="Two-phase MPM-FDM for saturated soil (units: m, s, kPa)")
     sub = ap.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
 
@@ -413,7 +414,7 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv=None):
     xla.tune()  # XLA's CPU options for the step, before the first computation (`jmpm.xla`)
-    args = _parser().parse_args(argv)
+    args = build_parser().parse_args(argv)
     try:
         return args.func(args) or 0
     except (ConfigError, SimulationError) as e:

@@ -93,3 +93,144 @@ def test_the_site_builds_with_warnings_as_errors(tmp_path):
                          cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
     assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
     assert (tmp_path / "site" / "index.html").is_file()
+
+
+# ----------------------------------------------------------------------------------------------
+# The generated reference pages (mkdocs_hooks.py): the scene-file keys and the command line
+# ----------------------------------------------------------------------------------------------
+
+UNKNOWN = "zz_not_a_key"
+ARRAY_ITEMS = {"bodies": {"rectangle": [0.0, 0.0, 4.0, 2.0]}, "loads": {"x0": 0.0, "x1": 1.0, "step": {"q": 1.0}},
+               "gauges": {"x0": 0.0}, "footings": {"x0": 0.0, "x1": 1.0}}
+TIME_FUNCTIONS = ("step", "ramp", "table")
+
+
+def _hooks():
+    """The docs build's hook module, loaded from its file (it is not part of the package)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("mkdocs_hooks", ROOT / "mkdocs_hooks.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _probe(table: str, kind: str, rows) -> dict:
+    """A valid scene's dict with an unknown key in `table` read as component `kind` (the kinds of
+    the enclosing component tables taken from the rows of the keys that lead to it)."""
+    data = {"grid": {"cell_size": 1.0, "shape": [4, 4]}, "bodies": [dict(ARRAY_ITEMS["bodies"])]}
+    node = data
+    segments = table.split(".") if table else []
+    kind_of = {(r.table, r.key): r.kind for r in rows}
+    for depth, seg in enumerate(segments):
+        parent = ".".join(segments[:depth])
+        if depth == 0 and seg in ARRAY_ITEMS:
+            node = data[seg][0] if seg in data else data.setdefault(seg, [dict(ARRAY_ITEMS[seg])])[0]
+            continue
+        if seg in TIME_FUNCTIONS:  # exactly one time function in a load or footing
+            for other in TIME_FUNCTIONS:
+                node.pop(other, None)
+        if depth > 0 and segments[0] not in ARRAY_ITEMS and kind_of.get((parent, seg)):
+            node["kind"] = kind_of[(parent, seg)]
+        node = node.setdefault(seg, {})
+    if kind:
+        node["kind"] = kind
+    node[UNKNOWN] = 1.0
+    return data
+
+
+def _accepted(table: str, kind: str, rows) -> set:
+    """The keys the loader accepts in `table` (as component `kind`), read from its refusal of an
+    unknown key, which lists them ("expected one of ..."); a component's table also takes kind."""
+    from jmpm.problem.scene import ConfigError
+    from jmpm.problem.scenefile import scene_from_dict
+
+    with pytest.raises(ConfigError, match=UNKNOWN) as refused:
+        scene_from_dict(_probe(table, kind, rows))
+    listed = re.search(r"expected (?:one of )?(.*)$", str(refused.value)).group(1)
+    return set(listed.split(", ")) | ({"kind"} if kind else set())
+
+
+def _schema_gaps(rows) -> list[str]:
+    """Each (table, kind) of `rows` whose keys differ from what the loader accepts there."""
+    groups = {}
+    for r in rows:
+        groups.setdefault((r.table, r.kind), set()).add(r.key)
+    gaps = []
+    for (table, kind), keys in groups.items():
+        accepted = _accepted(table, kind, rows)
+        if accepted != keys:
+            gaps.append(f"[{table}] {kind}: not in the schema {sorted(accepted - keys)}, "
+                        f"not accepted {sorted(keys - accepted)}")
+    return gaps
+
+
+def test_the_scene_file_schema_lists_every_key_the_loader_accepts():
+    from jmpm.problem.scenefile import schema
+
+    rows = schema()
+    assert _schema_gaps(rows) == []
+    tables = {r.table for r in rows}
+    for expected in ("", "grid", "bodies", "bodies.material", "material", "walls", "drainage", "loads", "loads.ramp",
+                     "gauges", "footings", "footings.table", "integrator", "integrator.newton",
+                     "integrator.newton.linear", "integrator.newton.linear.preconditioner", "integrator.steps",
+                     "pressure_solver", "pressure_solver.preconditioner", "adjoint", "output"):
+        assert expected in tables
+    assert all(r.type and r.meaning for r in rows), [r for r in rows if not (r.type and r.meaning)]
+    material = {r.key: r for r in rows if r.table == "material"}
+    assert material["nu"].bounds == "in [0, 0.5)" and material["E"].meaning.startswith("Young's modulus [kPa]")
+    implicit = {r.key: r for r in rows if r.table == "integrator" and r.kind == "implicit"}
+    assert implicit["scheme"].default == '"bdf2"' and implicit["pressure_jump"].default == "0.1"
+
+
+def test_a_key_the_schema_leaves_out_is_found(monkeypatch):
+    from jmpm.problem import scenefile
+
+    rows = scenefile.schema()
+    dropped = [r for r in rows if not (r.table == "integrator" and r.kind == "implicit" and r.key == "scheme")]
+    assert any("[integrator] implicit: not in the schema ['scheme']" in g for g in _schema_gaps(dropped))
+    monkeypatch.setitem(scenefile._GRID, "spacing", (float, "m"))  # a key the loader takes, the old rows lack
+    gaps = _schema_gaps(rows)
+    assert any("[grid] : not in the schema ['spacing']" in g for g in gaps), gaps
+    assert _schema_gaps(scenefile.schema()) == []  # the schema is built from the loader's tables
+
+
+def test_the_scene_file_reference_page_shows_every_key():
+    from jmpm.problem.scenefile import schema
+
+    page = _hooks().scene_file_reference()
+    sections = re.split(r"^### ", page, flags=re.M)[1:]
+    for r in schema():
+        words = r.table.split(".") if r.table else ["Top level"]
+        found = [s for s in sections if all(w in s.splitlines()[0] for w in words)
+                 and (not r.kind or f'"{r.kind}"' in s)]
+        assert any(f"| `{r.key}` |" in s for s in found), (r.table, r.kind, r.key)
+    text = (DOCS / "guide" / "scene-file-reference.md").read_text(encoding="utf-8")
+    assert _hooks().SCENE_FILE_MARKER in text
+
+
+def test_the_cli_reference_page_shows_every_command_and_option():
+    import contextlib
+    import io
+
+    from jmpm.cli import build_parser
+
+    page = _hooks().cli_reference()
+    main = build_parser().format_help()
+    commands = re.search(r"\{([a-z,]+)\}", main).group(1).split(",")
+    assert len(commands) >= 6
+    for command in commands:
+        out = io.StringIO()
+        with contextlib.redirect_stdout(out), pytest.raises(SystemExit):
+            build_parser().parse_args([command, "--help"])
+        section = page.split(f"### `jmpm {command}`", 1)[1].split("### ", 1)[0]
+        text = out.getvalue()
+        options = set(re.findall(r"^  (--[a-z][\w-]*)", text, flags=re.M))  # each option's own line
+        positional = text.split("positional arguments:", 1)[1].split("\n\n", 1)[0]
+        options |= set(re.findall(r"^  (\w+)", positional, flags=re.M))
+        assert options, command
+        for option in options:
+            assert f"`{option}`" in section, (command, option)
+    text = (DOCS / "guide" / "cli.md").read_text(encoding="utf-8")
+    assert _hooks().CLI_MARKER in text
+    assert _hooks().on_page_markdown(text, None, None, None).count("### `jmpm") == len(commands) + 1

@@ -88,6 +88,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import tomllib
+from typing import NamedTuple
 
 from jmpm.kernels.grid import WALLS
 from jmpm.laws.registry import LAWS, declaration, law_name, material_class, ordered, owners, parameter_names, parameters_of
@@ -451,4 +452,191 @@ def _time_function_line(q) -> str:
     return f"table = {{ times = {_fmt(list(q.times))}, values = {_fmt(list(q.values))} }}"
 
 
-__all__ = ["load_scene", "scene_from_dict", "scene_from_text", "dump_scene"]
+# ----------------------------------------------------------------------------------------------
+# The schema as rows (the scene-file reference of the docs is rendered from them)
+# ----------------------------------------------------------------------------------------------
+
+
+class SchemaRow(NamedTuple):
+    """One key a scene file may give: `table` its table's path ("" at the top level, "grid",
+    "bodies.material", "loads.ramp" for the inline table ``ramp = {...}`` of a load,
+    "integrator.newton", ...), `kind` the component kind the table is read as where it is a
+    component's table ("" elsewhere), `key`, its TOML `type`, its `meaning` (with the unit), its
+    `default` ("required" where the loader needs it, "" where there is none to state) and its
+    `bounds` (where the code declares them: the laws' parameters, the choices of a string)."""
+
+    table: str
+    kind: str
+    key: str
+    type: str
+    meaning: str
+    default: str
+    bounds: str
+
+
+_TYPE_NAMES = {str: "string", int: "integer", float: "number", bool: "boolean", list: "array", dict: "table"}
+
+
+def _type_text(types) -> str:
+    types = types if isinstance(types, tuple) else (types,)
+    if set(types) >= {int, float}:
+        types = tuple(t for t in types if t is not int)
+    return " or ".join(_TYPE_NAMES[t] for t in types)
+
+
+def _value_text(value) -> str:
+    """A default as TOML writes it ("unset" for None, a component by its kind)."""
+    if value is None:
+        return "unset"
+    if isinstance(value, (Step, Ramp, Table)):
+        return _time_function_line(value).split(" = ", 1)[1]
+    if hasattr(value, "kind") and dataclasses.is_dataclass(value):
+        return _fmt(value.kind)
+    if dataclasses.is_dataclass(value):
+        return "the table's defaults"
+    return _fmt(list(value) if isinstance(value, tuple) else value)
+
+
+def _field_defaults(cls) -> dict:
+    """{field name: default text} of a dataclass ("required" for a field without a default)."""
+    out = {}
+    for f in dataclasses.fields(cls):
+        if f.default is not dataclasses.MISSING:
+            out[f.name] = _value_text(f.default)
+        elif f.default_factory is not dataclasses.MISSING:
+            out[f.name] = _value_text(f.default_factory())
+        else:
+            out[f.name] = "required"
+    return out
+
+
+def _docstring_args(cls) -> dict:
+    """{name: text} of the ``Args:`` section of a class's Google-style docstring (``a, b: text``
+    gives both names the text)."""
+    lines = (cls.__doc__ or "").splitlines()
+    out, names, indent = {}, None, None
+    for i, line in enumerate(lines):
+        if line.strip() == "Args:":
+            start = i + 1
+            break
+    else:
+        return out
+    for line in lines[start:]:
+        if not line.strip():
+            break
+        depth = len(line) - len(line.lstrip())
+        indent = depth if indent is None else indent
+        if depth == indent and ":" in line:
+            head, text = line.strip().split(":", 1)
+            names = [n.strip() for n in head.split(",")]
+            for n in names:
+                out[n] = text.strip()
+        elif depth > indent and names:
+            for n in names:
+                out[n] += " " + line.strip()
+        else:
+            break
+    return out
+
+
+def _rows(table: str, schema: dict, cls=None, defaults: dict | None = None) -> list[SchemaRow]:
+    """The rows of a table validated against `schema` (key -> (types, what)), defaults from the
+    dataclass `cls`'s fields of the same names, or from `defaults`."""
+    known = dict(_field_defaults(cls)) if cls is not None else {}
+    known.update(defaults or {})
+    doc = _docstring_args(cls) if cls is not None else {}
+    rows = []
+    for key, (types, what) in schema.items():
+        # the meaning is the field's docstring text where it has one; what the loader expects is then
+        # the value's bounds (unless it only restates the type)
+        meaning = doc.get(key) or what
+        said = not doc.get(key) or what.startswith(("a table", "an array of tables", "true or false", "a label"))
+        rows.append(SchemaRow(table, "", key, _type_text(types), meaning, known.get(key, ""), "" if said else what))
+    return rows
+
+
+def _material_rows(table: str) -> list[SchemaRow]:
+    """model and every registered law's parameter, with the unit, bounds and default of its
+    declaration (a default that differs between laws is given per law)."""
+    rows = [SchemaRow(table, "", "model", "string", "the constitutive law (jmpm.laws.registry)",
+                      _fmt("linear_elastic"), "one of " + ", ".join(_fmt(n) for n in LAWS))]
+    for name in parameter_names():
+        decl = declaration(name)
+        laws = owners(name)
+        defaults = {}
+        for law in laws:
+            f = {f.name: f for f in dataclasses.fields(LAWS[law].material)}[name]
+            defaults.setdefault(_value_text(f.default), []).append(law)
+        default = "; ".join(d if len(defaults) == 1 else f"{d} ({', '.join(ls)})" for d, ls in defaults.items())
+        unit = "" if decl.unit in ("", "-") else f" [{decl.unit}]"
+        models = "every model" if len(laws) == len(LAWS) else "model = " + " or ".join(_fmt(n) for n in laws)
+        rows.append(SchemaRow(table, "", name, "number", f"{decl.description}{unit}; {models}", default,
+                              decl.bounds_text()))
+    return rows
+
+
+_TIME_FUNCTIONS = {"step": Step, "ramp": Ramp, "table": Table}
+
+
+def _time_function_rows(table: str, unit: str) -> list[SchemaRow]:
+    """The keys of the inline tables step, ramp, table of a load or footing (values in `unit`)."""
+    meaning = {"q": f"the value [{unit}]", "t_ramp": "the time at which the ramp reaches q [s]",
+               "times": "the times of the points [s], increasing", "values": f"the values at the times [{unit}]"}
+    types = {"q": "number", "t_ramp": "number", "times": "array", "values": "array"}
+    return [SchemaRow(f"{table}.{kind}", "", key, types[key], meaning[key], "required", "")
+            for kind, keys in _TIME_FUNCTION_KEYS.items() for key in keys]
+
+
+def _component_rows(table: str, kinds: tuple) -> list[SchemaRow]:
+    """The rows of a component table and of its nested ones: ``kind`` and the fields of each kind
+    (defaults from the fields, meanings from the class's docstring); a field that takes a component
+    is a table or a kind's name."""
+    rows, nested = [], []
+    for cls in kinds:
+        doc, defaults = _docstring_args(cls), _field_defaults(cls)
+        rows.append(SchemaRow(table, cls.kind, "kind", "string", f"the component `jmpm.{cls.__name__}`",
+                              _fmt(kinds[0].kind), "one of " + ", ".join(_fmt(k.kind) for k in kinds)))
+        for f in dataclasses.fields(cls):
+            if f.name in cls.parts:
+                sub, strings = cls.parts[f.name]
+                choices = [_fmt(s) for s in strings] + [_fmt(k.kind) for k in sub]
+                rows.append(SchemaRow(table, cls.kind, f.name, "table or string", doc.get(f.name, ""),
+                                      defaults[f.name], "one of " + ", ".join(choices) + f", or a table [{table}.{f.name}]"))
+                if f"{table}.{f.name}" not in {r.table for r in nested}:
+                    nested += _component_rows(f"{table}.{f.name}", sub)
+            else:
+                rows.append(SchemaRow(table, cls.kind, f.name, _annotation_text(f.type), doc.get(f.name, ""),
+                                      defaults[f.name], ""))
+    return rows + nested
+
+
+def _annotation_text(annotation) -> str:
+    names = {"float": "number", "int": "integer", "str": "string", "bool": "boolean", "None": "unset"}
+    parts = [p.strip() for p in str(annotation).split("|")]
+    return " or ".join(names.get(p, p) for p in parts if p != "None")
+
+
+def schema() -> list[SchemaRow]:
+    """Every key a scene file may give, as `SchemaRow`s, from the tables the loader checks against
+    (`scene_from_dict`) and the fields of the scene's components: the top level, [grid],
+    [[bodies]] and [bodies.material], [material], [walls], [drainage], [[loads]] (with their inline
+    step, ramp, table), [[gauges]], [[footings]] (likewise), then the component tables
+    ([integrator] and its nested tables, [pressure_solver], [adjoint], [output])."""
+    rows = _rows("", _TOP, Scene, {"grid": "required", "bodies": "required"})
+    rows += _rows("grid", _GRID, Grid)
+    rows += _rows("bodies", _BODY, defaults={"material": "the scene's [material]"})
+    rows += _material_rows("bodies.material")
+    rows += _material_rows("material")
+    rows += _rows("walls", _WALLS, Walls)
+    rows += _rows("drainage", _DRAINAGE, Drainage)
+    rows += _rows("loads", _LOAD, SurfaceLoad)
+    rows += _time_function_rows("loads", "kPa")
+    rows += _rows("gauges", _GAUGE, SettlementGauge, {"x1": "x0 (a point)"})
+    rows += _rows("footings", _FOOTING, RigidFooting, {"control": _fmt("velocity"), "velocity": "0 (held in place)"})
+    rows += _time_function_rows("footings", "m/s or kN/m")
+    for key, (kinds, _) in Scene.parts.items():
+        rows += _component_rows(key, kinds)
+    return rows
+
+
+__all__ = ["load_scene", "scene_from_dict", "scene_from_text", "dump_scene", "schema", "SchemaRow"]
