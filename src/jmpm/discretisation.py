@@ -320,6 +320,13 @@ def material_points(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
     return pts, vol
 
 
+def point_materials(scene: Scene) -> np.ndarray:
+    """(n_p,) int32: the index in `scene.materials` of the material of each point of
+    `material_points` (same order; the last body that contains a point decides), as
+    `Model.material_p` holds it."""
+    return _material_points(scene)[2]
+
+
 def _material_points(scene: Scene):
     """`material_points` and the index in `scene.materials` of each point's material (the last body
     that contains it decides)."""

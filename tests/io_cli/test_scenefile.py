@@ -118,13 +118,14 @@ def test_vtk_export_opens_with_meshio(tmp_path):
     n_p = jmpm.discretize(scene).x0_p.shape[0]
     m = meshio.read(tmp_path / "vtk" / "particles_00002.vtu")
     assert m.points.shape == (n_p, 3)
-    assert {"displacement", "p", "sigma_xx", "sigma_yy", "sigma_xy", "sigma_zz", "volume"} <= set(m.point_data)
+    assert {"material_id", "displacement_m", "excess_pore_pressure_kPa", "effective_stress_kPa", "total_stress_kPa",
+            "volume_m2"} <= set(m.point_data)
     run = io.load(out)
-    np.testing.assert_array_equal(np.ravel(m.point_data["p"]), run["fields"]["p"][2])  # binary: every digit
+    np.testing.assert_array_equal(np.ravel(m.point_data["excess_pore_pressure_kPa"]), run["fields"]["p"][2])  # binary: every digit
     np.testing.assert_array_equal(m.points[:, :2], run["fields"]["x"][2])
     assert np.abs(run["fields"]["p"][2]).max() > 0
     c = meshio.read(tmp_path / "vtk" / "cells_00002.vtu")
-    assert c.cell_data["p"][0].shape[0] == scene.grid.shape[0] * scene.grid.shape[1]
+    assert c.cell_data["excess_pore_pressure_kPa"][0].shape[0] == scene.grid.shape[0] * scene.grid.shape[1]
     pvd = (tmp_path / "vtk" / "particles.pvd").read_text()
     assert pvd.count("<DataSet") == 3 and 'timestep="0"' in pvd  # frames at t = 0, 0.16, 0.32 s
     assert not [p for p in os.listdir(tmp_path / "vtk") if p.endswith(".partial")]

@@ -18,7 +18,9 @@ Layout of a run file:
 * attributes: ``scene_toml`` (the scene), ``scene_name``, ``params`` (JSON, physical units),
   ``precision`` ("float64" or "float32"), ``units``, ``jmpm_version``, ``frames_done``,
   ``n_frames``, and ``complete`` (True only once the run has finished: a run that was killed
-  leaves every frame it completed and ``complete = False``).
+  leaves every frame it completed and ``complete = False``);
+* on every dataset the attributes ``units`` ("1" for a pure number) and ``description`` (what it
+  holds, its sign convention: `dataset_attrs`); files without them are read all the same.
 
 Frames are appended as they are computed (`RunWriter`), so an interrupted run loses nothing it had
 finished.  A checkpoint (the solver state after the last written frame) is kept in the group
@@ -36,6 +38,7 @@ import json
 import math
 import os
 import tempfile
+import warnings
 
 import h5py
 import jax
@@ -44,9 +47,10 @@ import meshio
 import numpy as np
 
 from jmpm import __version__
-from jmpm.discretisation import Params, grid_spec, parse_flat_name
+from jmpm.discretisation import Params, grid_spec, material_points, parse_flat_name, point_materials
+from jmpm.io.tables import FIELDS, FOOTING_FORCE, FOOTING_SETTLEMENT, PORE_PRESSURE, SETTLEMENT
+from jmpm.laws.registry import LAWS, parameters_of, saved_state
 from jmpm.laws.registry import Soil as _Soil
-from jmpm.laws.registry import parameters_of, saved_state
 from jmpm.problem.scene import ConfigError
 from jmpm.problem.scenefile import dump_scene, scene_from_text
 
@@ -71,6 +75,109 @@ def units() -> str:
             "fields: x, u m; p, p_cell kPa; sigma kPa (xx, yy, xy, zz; tension positive); vol m2 per unit thickness; "
             f"F deformation gradient dx/dX; {state}; footing_force kN/m (compression positive); footing_settlement m "
             "(positive downward)")
+
+
+# (units, description) of the top-level datasets
+DATASETS = {
+    "times": ("s", "output time of each frame; the first frame is the initial state at t = 0"),
+    "settlements": (SETTLEMENT[0], SETTLEMENT[2] + "; one column per gauge, in the order of the attribute gauge_names"),
+    "pore_pressure": (PORE_PRESSURE[0], PORE_PRESSURE[2] + "; one column per sensor, in the order of the scene's sensors"),
+    "sensors": ("m", "initial position (x, y) of each pore-pressure sensor, in the order of the scene's sensors"),
+    "footing_force": (FOOTING_FORCE[0], FOOTING_FORCE[2] + "; one column per footing"),
+    "footing_settlement": (FOOTING_SETTLEMENT[0], FOOTING_SETTLEMENT[2] + "; one column per footing"),
+}
+# the FEM's nodal fields (`jmpm.fem.FEMResult.fields`: no "x", the mesh's own nodes)
+FEM_FIELDS = {"u": ("m", "displacement of each Q2 node of the FEM mesh"),
+              "p": ("kPa", "excess pore pressure at each vertex of the FEM mesh, compression positive")}
+# the checkpoint's leaves of `jmpm.integrators.explicit.State` (the law's, the footings' and the
+# Newton solver's leaves are described by their group)
+CHECKPOINT = {
+    "u_p": ("m", "displacement of each material point from its initial position"),
+    "v_p": ("m/s", "velocity of each material point"),
+    "sigma_p": ("kPa", "effective stress (xx, yy, xy, zz) of each material point, tension positive"),
+    "p_p": ("kPa", "excess pore pressure of each material point, compression positive"),
+    "vol_p": ("m2", "volume of each material point per metre out of plane"),
+    "F_p": ("1", "deformation gradient dx/dX of each material point"),
+    "a_I": ("m/s2", "nodal acceleration of the last step"),
+    "p_E": ("kPa", "excess pore pressure of each grid cell, compression positive"),
+    "dp_E": ("kPa", "the last step's change of each grid cell's excess pore pressure"),
+    "zeta_E": ("m2", "the last step's change of each grid cell's fluid content"),
+    "u_t": ("m", "displacement of each surface tracer (loads, gauges, sensors)"),
+    "step": ("1", "steps taken"),
+    "status": ("1", "failure bits (jmpm.Status; 0: fine)"),
+    "max_residual": ("1", "largest relative CG residual so far"),
+    "cg_iterations": ("1", "CG iterations summed over all steps"),
+    "max_cg_iterations": ("1", "most CG iterations in one step"),
+    "law/_law": ("1", "index of each material point's law among the scene's laws (jmpm.laws.base.MixedLaw)"),
+    "boundary/footings/u": ("m", "settlement of each rigid footing, positive downward"),
+    "boundary/footings/v": ("m/s", "settlement rate of each rigid footing, positive downward"),
+    "boundary/footings/reaction": ("kN/m", "force of each rigid footing on the soil in the last step, compression "
+                                           "positive"),
+    "boundary/footings/impulse": ("kN s/m", "time integral of each rigid footing's force since the last frame"),
+}
+_CHECKPOINT = "solver state after the last written frame (jmpm run --resume): "
+
+
+def _unit(u: str) -> str:
+    return "1" if u in ("-", "") else u  # a pure number, as CF writes it
+
+
+def _law_variable(name):
+    """The `StateVariable` called `name` of a registered law (saved or not), or None."""
+    for e in LAWS.values():
+        for v in getattr(e.law, "state_variables", ()):
+            if v.name == name:
+                return v
+    return None
+
+
+def _field_attrs(key: str, nodal: bool) -> tuple[str, str]:
+    if nodal and key in FEM_FIELDS:
+        units, text = FEM_FIELDS[key]
+    elif key in FIELDS:
+        units, text = FIELDS[key][1], FIELDS[key][3]
+    else:
+        v = _law_variable(key)
+        units, text = ("unknown", f"field {key!r}") if v is None else (_unit(v.unit), v.description or key)
+    return units, text + "; one row per frame"
+
+
+def dataset_attrs(name: str, nodal: bool = False) -> tuple[str, str]:
+    """(units, description) of the dataset at path `name` of a run file (``times``,
+    ``fields/sigma``, ``boundary/footings/force``, ``checkpoint/law/pc``, ...): the physical unit
+    ("1" for a pure number, "unknown" for a boundary contribution's own reports) and what it
+    holds with its sign convention.  `nodal`: the fields are an FEM run's nodal ones."""
+    parts = name.split("/")
+    if name in DATASETS:
+        return DATASETS[name]
+    if parts[0] == "fields" and len(parts) == 2:
+        return _field_attrs(parts[1], nodal)
+    if parts[0] == "boundary" and len(parts) == 3:
+        if parts[1] == "footings" and parts[2] in ("force", "settlement"):
+            units, _, text = FOOTING_FORCE if parts[2] == "force" else FOOTING_SETTLEMENT
+            return units, text + "; one row per frame, one column per footing"
+        return "unknown", f"report {parts[2]!r} of the boundary contribution {parts[1]!r} (jmpm.Boundary.report), one row per frame"
+    if parts[0] == "checkpoint":
+        leaf = "/".join(parts[1:])
+        if leaf in CHECKPOINT:
+            units, text = CHECKPOINT[leaf]
+            return units, _CHECKPOINT + text
+        v = _law_variable(parts[-1]) if parts[1] == "law" else None
+        if v is not None:
+            return _unit(v.unit), _CHECKPOINT + f"{v.description or v.name} (state of the constitutive law)"
+        return "unknown", _CHECKPOINT + f"leaf {leaf!r} of the state pytree"
+    return "unknown", f"dataset {name!r}"
+
+
+def describe_datasets(f, nodal: bool = False) -> None:
+    """Give every dataset of the open run file `f` that has none the attributes ``units`` and
+    ``description`` (`dataset_attrs`)."""
+
+    def visit(name, obj):
+        if isinstance(obj, h5py.Dataset) and "units" not in obj.attrs:
+            obj.attrs["units"], obj.attrs["description"] = dataset_attrs(name, nodal)
+
+    f.visititems(visit)
 
 
 def _is_param_name(key) -> bool:
@@ -170,6 +277,7 @@ class RunWriter:
             f.attrs["frames_done"] = 0
             f.attrs["complete"] = False
             f.attrs["gauge_names"] = json.dumps([g.name for g in scene.gauges])
+        describe_datasets(f)
         f.flush()
 
     def append(self, chunk, checkpoint=True):
@@ -188,6 +296,7 @@ class RunWriter:
                 _append_rows(g, k, np.asarray(v), n0)
         if checkpoint:
             self._checkpoint(chunk["state"])
+        describe_datasets(f, nodal=bool(chunk["fields"]) and "x" not in chunk["fields"])
         f.attrs["frames_done"] = n0 + n
         f.flush()
 
@@ -478,59 +587,126 @@ def _write_vtu(path, mesh):
         meshio.vtu.write(tmp, mesh, binary=True, compression="zlib")
 
 
+def total_stress(sigma, p) -> np.ndarray:
+    """(..., 4) total stress (xx, yy, xy, zz) [kPa], tension positive: sigma' - p I of the effective
+    stress `sigma` (..., 4) [kPa, tension positive] and the excess pore pressure `p` (...) [kPa,
+    compression positive]: p is taken off the normal components xx, yy, zz, the shear xy is the
+    effective one.  With gravity and a water table p is the excess over hydrostatic, and this is the
+    total stress less the hydrostatic pore pressure."""
+    out = np.array(sigma, dtype=float)
+    out[..., [0, 1, 3]] -= np.asarray(p, dtype=float)[..., None]
+    return out
+
+
+def tensor9(s) -> np.ndarray:
+    """(n, 9): the plane-strain tensors (n, 4) = (xx, yy, xy, zz) as 3x3 matrices, row by row
+    (xx, xy, xz, yx, yy, yz, zx, zy, zz; xz = yz = 0), the layout ParaView reads as a tensor."""
+    s = np.asarray(s, dtype=float)
+    t = np.zeros((len(s), 9))
+    t[:, 0], t[:, 1], t[:, 3], t[:, 4], t[:, 8] = s[:, 0], s[:, 2], s[:, 2], s[:, 1], s[:, 3]
+    return t
+
+
+def material_ids(scene, x0) -> np.ndarray | None:
+    """(n_p,) int32: the index in `scene.materials` of each point's material (the discretisation's
+    `jmpm.discretisation.point_materials`, reproduced from the scene), given the points' initial
+    positions `x0` (n_p, 2) [m] from the run; None where those are not the scene's points (a file
+    from a jmpm that placed its points otherwise, a frame of NaN)."""
+    ref = material_points(scene)[0]
+    spacing = scene.grid.cell_size / scene.points_per_cell
+    x0 = np.asarray(x0, dtype=float)
+    if x0.shape != ref.shape or not np.all(np.abs(x0 - ref) <= 1e-3 * spacing):
+        return None
+    return point_materials(scene)
+
+
+def _pad3(v):
+    out = np.zeros((len(v), 3))
+    out[:, :2] = v
+    return out
+
+
+def _particle_data(F, i, material) -> dict:
+    """The point data of frame i of the fields F (`export_vtk`'s table)."""
+    s, p = np.asarray(F["sigma"][i]), np.asarray(F["p"][i])
+    data = {} if material is None else {"material_id": material}
+    data.update({"displacement_m": _pad3(F["u"][i]), "excess_pore_pressure_kPa": p,
+                 "effective_stress_kPa": tensor9(s), "total_stress_kPa": tensor9(total_stress(s, p)),
+                 "volume_m2": np.asarray(F["vol"][i])})
+    if "F" in F:  # the volumetric strain ln J, of a large deformation
+        Fi = np.asarray(F["F"][i])
+        data["log_volume_strain"] = np.log(np.abs(Fi[:, 0, 0] * Fi[:, 1, 1] - Fi[:, 0, 1] * Fi[:, 1, 0]))
+    for k in F:  # the law's saved state: stored tensors as tensors, the unit in the name
+        if k in KINEMATIC_FIELDS:
+            continue
+        v = _law_variable(k)
+        unit = "" if v is None else _unit(v.unit)
+        name = k if unit in ("1", "unknown") else f"{k}_{unit}"
+        a = np.asarray(F[k][i])
+        if a.ndim == 1:
+            data[name] = a
+        elif a.shape[1:] == (4,):
+            data[name] = tensor9(a)
+        else:
+            data[name] = a.reshape(len(a), -1)
+    return data
+
+
 def export_vtk(path, folder) -> list:
-    """Write a ParaView time series of a run file with meshio: particles (vertex cells with every
-    field, binary zlib-compressed .vtu per frame) and grid cells (excess pore pressure), with the
-    collections particles.pvd / cells.pvd (written last, each file renamed into place only when
-    complete).
+    """Write a ParaView time series of a run file with meshio: particles (vertex cells, one binary
+    zlib-compressed .vtu per frame) and grid cells, with the collections particles.pvd / cells.pvd
+    (written last, each file renamed into place only when complete).
+
+    Point data of the particles (the unit is the end of the name, none for a pure number; tensors
+    are 9 components, the 3x3 matrix row by row, xz = yz = 0 in plane strain, which ParaView shows
+    as XX, XY, ... ZZ):
+
+    * ``material_id``: the index in the scene's ``materials`` of the point's body's material (left
+      out, with a warning, where the stored points are not the scene's, `material_ids`);
+    * ``displacement_m`` (3 components, z = 0) [m];
+    * ``excess_pore_pressure_kPa`` [kPa, compression positive; over hydrostatic with a water table];
+    * ``effective_stress_kPa`` [kPa, tension positive];
+    * ``total_stress_kPa`` [kPa, tension positive]: sigma' - p I (`total_stress`; with a water
+      table, less the hydrostatic pore pressure);
+    * ``volume_m2`` [m2 per metre out of plane]; ``log_volume_strain`` ln det F [-];
+    * the law's saved state: ``plastic_strain`` (tensor) and ``eq_plastic_strain`` [-] of the
+      elasto-plastic laws, ``pc_kPa`` of Cam-Clay.
+
+    Velocities are not among a run file's fields and are not exported.  Cell data of the grid
+    cells: ``excess_pore_pressure_kPa`` [kPa].  The names are identifiers, which ParaView's
+    Calculator takes as they are.
 
     Returns the two .pvd paths.  The run must have been made with fields (`--fields`).
 
     Raises:
-        ConfigError: unreadable run file, no fields, or a folder that cannot be written.
+        ConfigError: unreadable run file, no material-point fields, or a folder that cannot be written.
     """
 
     run = load(path)
     if not run["fields"]:
         raise ConfigError(f"{path} has no field frames: run with --fields ([output] save_fields = true)")
+    F = run["fields"]
+    if not {"x", "u", "p", "sigma", "vol", "p_cell"} <= set(F):
+        raise ConfigError(f"{path} has no material-point fields (an FEM run's nodal fields): nothing to export to VTK")
     scene = run["scene"]
     spec = grid_spec(scene)
     prepare_folder(folder, "export to")
-    F = run["fields"]
-    nodes = np.zeros((spec.n_nodes, 3))
-    nodes[:, :2] = spec.node_xy()
+    nodes = _pad3(spec.node_xy())
     quads = spec.cell_nodes()
     n_p = F["x"].shape[1]
     verts = np.arange(n_p)[:, None]
+    material = material_ids(scene, F["x"][0] - F["u"][0]) if len(run["times"]) else None
+    if material is None and len(run["times"]):
+        warnings.warn(f"{path}: the stored points are not those of its scene; material_id is left out", stacklevel=2)
     p_list, c_list = [], []
     for i, t in enumerate(run["times"]):
-        pts = np.zeros((n_p, 3))
-        pts[:, :2] = F["x"][i]
-        u3 = np.zeros((n_p, 3))
-        u3[:, :2] = F["u"][i]
-        s = F["sigma"][i]
-        pdata = {"displacement": u3, "p": F["p"][i], "sigma_xx": s[:, 0], "sigma_yy": s[:, 1], "sigma_xy": s[:, 2],
-                 "sigma_zz": s[:, 3], "volume": F["vol"][i]}
-        if "F" in F:  # the volumetric strain ln J, of a large deformation
-            Fi = np.asarray(F["F"][i])
-            pdata["log_volume_strain"] = np.log(np.abs(Fi[:, 0, 0] * Fi[:, 1, 1] - Fi[:, 0, 1] * Fi[:, 1, 0]))
-        for k in F:  # the law's saved state: scalars as they are, stored tensors by component
-            if k in KINEMATIC_FIELDS:
-                continue
-            v = np.asarray(F[k][i])
-            if v.ndim == 1:
-                pdata[k] = v
-            elif v.shape[1:] == (4,):
-                for j, c in enumerate(("xx", "yy", "xy", "zz")):
-                    pdata[f"{k}_{c}"] = v[:, j]
-            else:
-                for j in range(int(np.prod(v.shape[1:]))):
-                    pdata[f"{k}_{j}"] = v.reshape(len(v), -1)[:, j]
         name = f"particles_{i:05d}.vtu"
-        _write_vtu(os.path.join(folder, name), meshio.Mesh(pts, [("vertex", verts)], point_data=pdata))
+        mesh = meshio.Mesh(_pad3(F["x"][i]), [("vertex", verts)], point_data=_particle_data(F, i, material))
+        _write_vtu(os.path.join(folder, name), mesh)
         p_list.append((t, name))
         cname = f"cells_{i:05d}.vtu"
-        _write_vtu(os.path.join(folder, cname), meshio.Mesh(nodes, [("quad", quads)], cell_data={"p": [F["p_cell"][i]]}))
+        _write_vtu(os.path.join(folder, cname),
+                   meshio.Mesh(nodes, [("quad", quads)], cell_data={"excess_pore_pressure_kPa": [F["p_cell"][i]]}))
         c_list.append((t, cname))
     out = [os.path.join(folder, "particles.pvd"), os.path.join(folder, "cells.pvd")]
     for pvd, entries in zip(out, (p_list, c_list)):
