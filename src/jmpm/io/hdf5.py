@@ -89,8 +89,8 @@ DATASETS = {
 # the FEM's nodal fields (`jmpm.fem.FEMResult.fields`: no "x", the mesh's own nodes)
 FEM_FIELDS = {"u": ("m", "displacement of each Q2 node of the FEM mesh"),
               "p": ("kPa", "excess pore pressure at each vertex of the FEM mesh, compression positive")}
-# the checkpoint's leaves of `jmpm.integrators.explicit.State` (the law's, the footings' and the
-# Newton solver's leaves are described by their group)
+# the checkpoint's leaves of `jmpm.integrators.explicit.State` and of the rigid footings' state (a
+# law's state variables are described by their declaration, the implicit Newton solver's are "unknown")
 CHECKPOINT = {
     "u_p": ("m", "displacement of each material point from its initial position"),
     "v_p": ("m/s", "velocity of each material point"),
