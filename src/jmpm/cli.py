@@ -52,6 +52,7 @@ from jmpm.problem import scenes
 from jmpm.problem.options import OutputOptions
 from jmpm.problem.scene import ConfigError
 from jmpm.problem.scenefile import load_scene
+from jmpm.problem.units import TIME_UNITS, pick_time_unit
 from jmpm.run.simulate import SimulationError, resolve_dtype, simulate_chunks, validate_run
 
 BUILTIN = ("seed_column", "terzaghi", "strip_footing", "bank_load", "levee", "granular_collapse")
@@ -204,7 +205,9 @@ def cmd_info(args):
     print(f"params    {json.dumps(a['params'])}")
     print(f"frames    {a['frames_done']} of {a['n_frames']}  complete: {bool(a['complete'])}")
     if len(run["times"]):
-        print(f"time      {run['times'][0]:.6g} .. {run['times'][-1]:.6g} s")
+        name, sec = pick_time_unit(float(run["times"][-1]))
+        print(f"time      {run['times'][0] / sec:.6g} .. {run['times'][-1] / sec:.6g} {name}"
+              + (f" ({run['times'][-1]:.6g} s)" if name != "s" else ""))
         for i, n in enumerate(a["gauge_names"]):
             print(f"gauge     {n or i}: final settlement {1e3 * run['settlements'][-1, i]:.4g} mm")
         _print_footings_and_pressure(run)
@@ -252,6 +255,7 @@ def cmd_plot(args):
     if not len(run["times"]):
         raise ConfigError(f"{args.file} holds no frames yet")
     scene = run["scene"]
+    tu = args.time_unit
     res = SimpleNamespace(times=run["times"], settlements=run["settlements"], pore_pressure=run["pore_pressure"],
                           footing_force=run["footing_force"], footing_settlement=run["footing_settlement"], scene=scene)
     theory = None
@@ -261,21 +265,21 @@ def cmd_plot(args):
     i = _frame_index(run, args) if run["fields"] else None
     io.prepare_folder(args.out, "write plots to")
     base = os.path.join(args.out, os.path.splitext(os.path.basename(args.file))[0])
-    paths = [plot_settlement(res, base + "_settlement.png", theory=theory, reference=ref)]
+    paths = [plot_settlement(res, base + "_settlement.png", theory=theory, reference=ref, time_unit=tu)]
     if scene.footings:
-        paths.append(plot_footing(res, base + "_footing.png"))
+        paths.append(plot_footing(res, base + "_footing.png", time_unit=tu))
     if scene.sensors:
-        paths.append(plot_pressures(res, base + "_pressure.png", theory=theory, reference=ref))
+        paths.append(plot_pressures(res, base + "_pressure.png", theory=theory, reference=ref, time_unit=tu))
         xs = scene.sensor_positions[:, 0]
         if len(xs) > 1 and np.ptp(xs) < 1e-9:  # sensors on one vertical: isochrones make sense
-            paths.append(plot_isochrones(res, base + "_isochrones.png", theory=theory))
+            paths.append(plot_isochrones(res, base + "_isochrones.png", theory=theory, time_unit=tu))
     if i is not None:
         F = run["fields"]
         paths.append(plot_deformed(scene, F["x"][i], F["u"][i], F["p"][i], run["times"][i], base + "_deformed.png",
-                                   magnification=args.magnification))
+                                   magnification=args.magnification, time_unit=tu))
         if "eq_plastic_strain" in F:
             paths.append(plot_plastic_strain(scene, F["x"][i], F["eq_plastic_strain"][i], run["times"][i],
-                                             base + "_plastic_strain.png"))
+                                             base + "_plastic_strain.png", time_unit=tu))
     for p in paths:
         print(p)
     return 0
@@ -383,6 +387,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "moved more than 2%% of the body's size)")
     p.add_argument("--frame", type=int, default=None,
                    help="frame index of the deformed plot (0 = t 0; negative counts from the end)")
+    p.add_argument("--time-unit", choices=("auto",) + tuple(TIME_UNITS), default="auto",
+                   help="unit of the time axes (default: chosen from the run's length)")
     p.add_argument("--time", type=float, default=None,
                    help="time [s] of the deformed plot (nearest saved frame); default: the frame with the largest "
                         "excess pore pressure")

@@ -368,3 +368,20 @@ def test_every_writer_gives_its_files_the_users_mode(tmp_path):
     finally:
         os.umask(old)
     assert os.stat(tmp_path / "out.vtu").st_mode & 0o777 == 0o640
+
+
+def test_times_in_engineering_units(small_run, tmp_path, capsys):
+    """`Result.times_in`, `jmpm info` and `jmpm plot --time-unit` read time in the unit asked for (or
+    the one the run's length calls for)."""
+    r = jmpm.simulate(jmpm.Params(), jmpm.scenes.seed_column(t_end=600.0, output_interval=300.0))
+    np.testing.assert_allclose(r.times_in("min"), np.asarray(r.times) / 60.0)
+    np.testing.assert_allclose(r.times_in(), np.asarray(r.times) / 60.0)  # 10 minutes: read in minutes
+    np.testing.assert_allclose(r.times_in("s"), np.asarray(r.times))
+    with pytest.raises(jmpm.ConfigError, match="time_unit must be"):
+        r.times_in("fortnight")
+    assert main(["plot", small_run, "--out", str(tmp_path), "--time-unit", "h"]) == 0
+    assert _rc(["plot", small_run, "--out", str(tmp_path), "--time-unit", "week"]) == 2
+    assert main(["info", small_run]) == 0
+    t_end = float(io.load(small_run)["times"][-1])
+    name = jmpm.problem.units.pick_time_unit(t_end)[0]
+    assert f" {name}" in capsys.readouterr().out

@@ -41,6 +41,7 @@ from jmpm.kernels.shape import support
 from jmpm.kernels.transfer import pieces_to_cells
 from jmpm.laws.base import saved_fields
 from jmpm.problem.scene import ConfigError, Scene
+from jmpm.problem.units import pick_time_unit
 from jmpm.solvers.pressure import PRESSURE_SOLUTION, sample_cell_field
 
 
@@ -160,6 +161,11 @@ class Result:
     def member(self, i: int) -> Result:
         """Member i of a batched result (`jmpm.simulate_batch`) as the `Result` of one run."""
         return result_member(self, i)
+
+    def times_in(self, unit: str = "auto") -> np.ndarray:
+        """The output times in `unit` ("s", "min", "h", "day", "year"; "auto": the unit
+        `jmpm.problem.units.pick_time_unit` chooses for the run's length)."""
+        return np.asarray(self.times) / pick_time_unit(float(self.scene.t_end), unit)[1]
 
     def raise_if_failed(self) -> None:
         """`raise_on_status` on this result (names the failing members of a batch)."""
