@@ -83,7 +83,11 @@ def critical_dt_for(h: float, points_per_cell: int, E: float, nu: float, rho: fl
     dt = f * t_wave
     if water and k > 0:
         # f <= PERMEABLE_COEF / sqrt(Lambda(dt)), Lambda = k rho / (rho_w g gamma dt): solved for dt
-        permeable = PERMEABLE_COEF**2 * rho_w * g * gamma * t_wave**2 / (k * rho)
+        try:
+            t_wave2 = t_wave**2
+        except OverflowError:  # a cell past the float range: no bound from the permeability
+            t_wave2 = math.inf
+        permeable = PERMEABLE_COEF**2 * rho_w * g * gamma * t_wave2 / (k * rho)
         dt = min(dt, max(PERMEABLE_FLOOR * t_wave, permeable))
     return dt
 
