@@ -94,10 +94,8 @@ def test_a_scene_without_gauges_says_so():
         _ = r.settlement
 
 
-def test_a_water_table_needs_gravity_and_water():
+def test_a_water_table_needs_gravity():
     base = jmpm.scenes.seed_column(width_cells=2, loads=(), gravity=True, t_end=10.0, output_interval=10.0)
     assert base.replace(water_table=6.0).water_table == 6.0
     with pytest.raises(jmpm.ConfigError, match="water_table = 6.0 m needs gravity = true"):
         base.replace(gravity=False, water_table=6.0)
-    with pytest.raises(jmpm.ConfigError, match="needs gravity = true and water = true"):
-        base.replace(water=False, water_table=6.0)

@@ -622,9 +622,8 @@ class Scene:
         if self.water_table is not None:
             object.__setattr__(self, "water_table", finite_value("water_table", self.water_table))
             # (without gravity there is no hydrostatic pressure nor buoyant weight for it to set)
-            require(self.gravity and self.water, f"water_table = {self.water_table} m needs gravity = true and "
-                    "water = true (it sets the hydrostatic pore pressure and the buoyant weight below it); "
-                    "remove it, or turn gravity on")
+            require(self.gravity, f"water_table = {self.water_table} m needs gravity = true (it sets the hydrostatic "
+                    "pore pressure and the buoyant weight below it); remove it, or turn gravity on")
         for i, m in enumerate(self.materials[1:], start=1):
             for name in ("Kf", "rho_w"):  # the pore water is one fluid
                 require(getattr(m, name) == getattr(self.material, name),
