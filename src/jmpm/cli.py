@@ -53,7 +53,7 @@ from jmpm.problem.options import OutputOptions
 from jmpm.problem.scene import ConfigError
 from jmpm.problem.scenefile import load_scene
 from jmpm.problem.units import TIME_UNITS, pick_time_unit
-from jmpm.run.simulate import SimulationError, resolve_dtype, simulate_chunks, validate_run
+from jmpm.run.simulate import MAX_STEPS, SimulationError, resolve_dtype, simulate_chunks, validate_run
 
 BUILTIN = ("seed_column", "terzaghi", "strip_footing", "bank_load", "levee", "granular_collapse")
 
@@ -154,6 +154,7 @@ def _scene(args):
 def cmd_run(args):
 
     precision = "float32" if args.float32 else "float64"
+    max_steps = args.max_steps if args.max_steps > 0 else None
     state, first = None, 0
     if args.resume:
         if not os.path.exists(args.out):
@@ -165,7 +166,7 @@ def cmd_run(args):
             return 0
         scene, precision = run["scene"], stored["precision"]
         params = Params.from_flat(stored["params"])
-        validate_run(params, scene)
+        validate_run(params, scene, max_steps=max_steps)
         first = int(stored["frames_done"])
         if first:
             model = discretize(scene.replace(t_end=scene.output_interval), resolve_dtype(precision))
@@ -174,7 +175,7 @@ def cmd_run(args):
     else:
         scene = _scene(args)
         params = Params(E=args.E, nu=args.nu, k=args.k)
-        validate_run(params, scene)  # a refused run leaves no file behind
+        validate_run(params, scene, max_steps=max_steps)  # a refused run leaves no file behind
         io.prepare_output(args.out, overwrite=args.force, what="run file")
         writer = io.RunWriter(args.out, scene, params, mode="w", precision=precision)
     steps = (f"{scene.n_steps} steps of {scene.time_step:.6g} s" if scene.step_schedule is None else
@@ -184,7 +185,8 @@ def cmd_run(args):
                disable=not (args.progress or sys.stderr.isatty()), mininterval=0.2)
     ok = False
     try:
-        for chunk in simulate_chunks(params, scene, args.chunk, state=state, first_frame=first, dtype=precision):
+        for chunk in simulate_chunks(params, scene, args.chunk, state=state, first_frame=first, dtype=precision,
+                                     max_steps=max_steps):
             writer.append(chunk)
             bar.set_postfix_str(f"t = {chunk['times'][-1]:.6g} s", refresh=False)
             bar.update(len(chunk["times"]))
@@ -372,6 +374,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", action="store_true", help="continue an interrupted run in --out")
     p.add_argument("--float32", action="store_true", help="single precision (default float64; the file records it)")
     p.add_argument("--progress", action="store_true", help="show the progress bar even when not a terminal")
+    p.add_argument("--max-steps", type=int, default=MAX_STEPS,
+                   help="refuse a run of more steps than this before it starts (0: no bound)")
     p.set_defaults(func=cmd_run)
 
     run_file = "HDF5 run file written by jmpm run"

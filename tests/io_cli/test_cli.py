@@ -385,3 +385,13 @@ def test_times_in_engineering_units(small_run, tmp_path, capsys):
     t_end = float(io.load(small_run)["times"][-1])
     name = jmpm.problem.units.pick_time_unit(t_end)[0]
     assert f" {name}" in capsys.readouterr().out
+
+
+def test_a_run_beyond_max_steps_is_refused_and_leaves_no_file(tmp_path, capsys):
+    out = str(tmp_path / "long.h5")
+    args = ["run", "seed_column", "--t-end", "3e7", "--output-interval", "1e6", "--out", out]
+    assert _rc(args) == 2
+    assert "more than max_steps = 1,000,000" in _one_error_line(capsys)
+    assert not os.path.exists(out)
+    assert _rc(args + ["--max-steps", "100"]) == 2
+    assert "max_steps = 100:" in _one_error_line(capsys)

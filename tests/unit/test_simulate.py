@@ -254,3 +254,18 @@ def test_reverse_mode_plans_give_the_same_gradient_and_keep_what_they_say():
     assert checkpoint_plan(small, state0) == ("frames", pytest.approx(65 * state_bytes / 2**20))
     batch = dataclasses.replace(model, batch_members=1000)
     assert checkpoint_plan(batch, state0)[0] == "frames"  # 1000 members x 10 MiB > 1 GiB
+
+
+def test_a_run_of_more_steps_than_max_steps_is_refused_before_it_starts():
+    """The explicit column over a year would take ~4e9 steps: refused with the count and the fix for
+    its integrator (the implicit mode); `max_steps` raises or lifts the bound."""
+    scene = jmpm.scenes.seed_column(t_end=3.0e7, output_interval=1.0e6)
+    with pytest.raises(jmpm.ConfigError, match=r"steps .*more than max_steps = 1,000,000.*jmpm.Implicit"):
+        jmpm.simulate(jmpm.Params(), scene)
+    implicit = scene.replace(integrator=jmpm.Implicit(), dt=1.0)
+    with pytest.raises(jmpm.ConfigError, match="take larger steps"):
+        jmpm.validate_run(jmpm.Params(), implicit)
+    short = jmpm.scenes.seed_column(t_end=20.0, output_interval=10.0)
+    with pytest.raises(jmpm.ConfigError, match="max_steps = 100"):
+        jmpm.simulate(jmpm.Params(), short, max_steps=100)
+    jmpm.validate_run(jmpm.Params(), scene, max_steps=None)  # no bound: the run is left to the user

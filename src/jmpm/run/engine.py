@@ -309,17 +309,47 @@ def describe_status(status: int, integrator="explicit") -> str:
     return status_bits.describe(status, integrator)
 
 
-def validate_run(params: Params, scene: Scene, *, check_stability: bool = True) -> None:
+MAX_STEPS = 10**6  # the default bound of `validate_run`'s step count
+
+
+def check_step_count(scene: Scene, max_steps: int | None = MAX_STEPS) -> None:
+    """Refuse a run of more than `max_steps` steps (None: no bound) before it starts, naming the
+    count, what sets it and what to change: a run that would sit for hours is far more often a
+    wrong dt or integrator than an intended one.
+
+    Raises:
+        ConfigError: the count, dt and t_end, and the fix for the scene's integrator.
+    """
+    if max_steps is None:
+        return
+    n = scene.n_steps_taken
+    if n <= max_steps:
+        return
+    if scene.integrator.implicit:
+        fix = ("take larger steps: a larger dt, or dt = 'auto' with a lower Implicit.steps_per_consolidation_time "
+               "(the default step is set by the most permeable material)")
+    else:
+        fix = ("the explicit step is bound by its stability limit: for consolidation over long times use "
+               "integrator = jmpm.Implicit() (no stability limit), or larger cells")
+    raise ConfigError(f"the run takes {n:,} steps (dt = {scene.time_step:.4g} s up to t_end = {scene.t_end:.6g} s), "
+                      f"more than max_steps = {max_steps:,}: {fix}; or pass max_steps=None (jmpm run: "
+                      "--max-steps 0) to run it anyway")
+
+
+def validate_run(params: Params, scene: Scene, *, check_stability: bool = True,
+                 max_steps: int | None = MAX_STEPS) -> None:
     """Refuse, before anything is compiled or written, a run that cannot work: parameter values
-    outside their ranges (the message names the field), gamma*dt - k/g <= 0, or (with
-    `check_stability`) a dt beyond the stability limit (`critical_dt`).  Traced parameters are left to the
-    status bits of the run itself.
+    outside their ranges (the message names the field), gamma*dt - k/g <= 0, (with
+    `check_stability`) a dt beyond the stability limit (`critical_dt`), or more than `max_steps`
+    steps (`check_step_count`; None: no bound).  Traced parameters are left to the status bits of
+    the run itself.
 
     Raises:
         ConfigError: naming the value and what to use instead.
     """
     if not isinstance(scene, Scene):
         raise ConfigError(f"scene must be a jmpm.Scene, got {type(scene).__name__}")
+    check_step_count(scene, max_steps)
     if not isinstance(params, Params):
         raise ConfigError(f"params must be a jmpm.Params, got {type(params).__name__}")
     all_vals = _concrete_values(params, scene)
@@ -425,4 +455,4 @@ def result_member(result: Result, i: int) -> Result:
 __all__ = ["Result", "SimulationError", "run_model", "make_result", "resolve_dtype", "frame_outputs",
            "with_initial_frame", "checkpoint_plan", "critical_dt", "stable_dt", "validate_run", "describe_status",
            "raise_on_status", "raise_on_status_callback", "first_gauge", "footing_histories", "result_member",
-           "simulate_cache_size"]
+           "simulate_cache_size", "check_step_count", "MAX_STEPS"]

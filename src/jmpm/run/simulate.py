@@ -22,6 +22,7 @@ from jmpm.integrators.explicit import State
 from jmpm.integrators.step import initial_state
 from jmpm.problem.scene import ConfigError, Scene
 from jmpm.run.engine import (  # noqa: F401  (the run's public names, read here too)
+    MAX_STEPS,
     Result,
     SimulationError,
     checkpoint_plan,
@@ -42,7 +43,7 @@ from jmpm.run.geostatic import settle_under_gravity
 
 
 def simulate(params: Params, scene: Scene, *, throw: bool = True, dtype=None, check_stability: bool = True,
-             initial: State | None = None) -> Result:
+             initial: State | None = None, max_steps: int | None = MAX_STEPS) -> Result:
     """Run a scene.
 
     Args:
@@ -60,6 +61,8 @@ def simulate(params: Params, scene: Scene, *, throw: bool = True, dtype=None, ch
             `Result.precision` says which one ran.
         check_stability: refuse a dt beyond the stability limit (`critical_dt`) before running (True);
             False runs it anyway (to measure the limit; an unstable run then fails with NaN).
+        max_steps: refuse, before running, a run of more steps than this (default 10^6; None: no
+            bound), naming what sets the count and what to change (`check_step_count`).
         initial: the state to start from (default the scene's initial state: at rest, with gravity
             the K0 state); e.g. `jmpm.settle_under_gravity(params, scene)` for sloping ground.
 
@@ -72,7 +75,7 @@ def simulate(params: Params, scene: Scene, *, throw: bool = True, dtype=None, ch
             beyond the stability limit or gamma*dt - k/g <= 0.
         SimulationError: the run failed; the message names the cause and what to change.
     """
-    validate_run(params, scene, check_stability=check_stability)
+    validate_run(params, scene, check_stability=check_stability, max_steps=max_steps)
     if isinstance(scene.dt, str):
         logging.getLogger("jmpm").info(scene.describe_time_step())
     model = discretize(scene, resolve_dtype(dtype))
@@ -141,7 +144,7 @@ def compile_run(scene: Scene, params: Params | None = None, *, dtype=None, check
 
 
 def simulate_chunks(params: Params, scene: Scene, frames_per_chunk: int = 50, *, dtype=None, state: State | None = None,
-                    first_frame: int = 0):
+                    first_frame: int = 0, max_steps: int | None = MAX_STEPS):
     """Run a scene in chunks of output frames, yielding each chunk as soon as it is done.
 
     The same compiled program serves every full chunk (only the last, shorter chunk compiles
@@ -155,6 +158,7 @@ def simulate_chunks(params: Params, scene: Scene, frames_per_chunk: int = 50, *,
         state: a `State` to continue from (e.g. a checkpoint); default the initial state.
         first_frame: index of the first frame to compute (with `state`: the frames already done,
             the t = 0 frame included).
+        max_steps: as for `simulate`.
 
     Yields:
         dict(times, settlements, pore_pressure, footing_force, footing_settlement, boundary (the
@@ -163,7 +167,7 @@ def simulate_chunks(params: Params, scene: Scene, frames_per_chunk: int = 50, *,
     Raises:
         ConfigError, SimulationError: as `simulate` (checked after every chunk).
     """
-    validate_run(params, scene)
+    validate_run(params, scene, max_steps=max_steps)
     dtype = resolve_dtype(dtype)
     frames_per_chunk = max(1, int(frames_per_chunk))
     done = int(first_frame)
