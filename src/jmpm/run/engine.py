@@ -349,7 +349,12 @@ def validate_run(params: Params, scene: Scene, *, check_stability: bool = True,
     """
     if not isinstance(scene, Scene):
         raise ConfigError(f"scene must be a jmpm.Scene, got {type(scene).__name__}")
-    check_step_count(scene, max_steps)
+    _validate_values(params, scene, check_stability)
+    check_step_count(scene, max_steps)  # last: a run that cannot work at all says so first
+
+
+def _validate_values(params: Params, scene: Scene, check_stability: bool) -> None:
+    """`validate_run`'s checks of the parameter values, the pressure system and the stability limit."""
     if not isinstance(params, Params):
         raise ConfigError(f"params must be a jmpm.Params, got {type(params).__name__}")
     all_vals = _concrete_values(params, scene)
