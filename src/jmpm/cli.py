@@ -41,7 +41,6 @@ from jmpm.analysis.plotting import (
     plot_plastic_strain,
     plot_pressures,
     plot_settlement,
-    with_user_mode,
 )
 from jmpm.discretisation import Params, discretize
 from jmpm.integrators.step import initial_state
@@ -297,7 +296,6 @@ def cmd_export(args):
         try:
             with io.atomic_path(args.csv) as tmp:
                 tables.write_csv(run, tmp)
-                with_user_mode(tmp)
         except ImportError as e:  # pandas missing: one error line naming the extra
             raise ConfigError(str(e)) from None
         print(args.csv)

@@ -16,8 +16,6 @@ own Delaunay triangulation, at most 3 point spacings long, fill beneath it.
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 from matplotlib.colors import to_rgb
 from matplotlib.figure import Figure
@@ -37,21 +35,12 @@ def _format_time(t: float, unit: tuple[str, float]) -> str:
     return f"{t / unit[1]:.4g} {unit[0]}"
 
 
-def with_user_mode(path) -> None:
-    """Give `path` the mode a new file gets under the user's umask (0o666 & ~umask): the temporary
-    file of `atomic_path` is created 0600 by `tempfile.mkstemp`."""
-    umask = os.umask(0)  # the only way to read the umask is to set it: put it straight back
-    os.umask(umask)
-    os.chmod(path, 0o666 & ~umask)
-
-
 def _save(fig, path, dpi=120):
     """Write `fig` to the PNG `path` (returned), or return `fig` itself when path is None."""
     if path is None:
         return fig
     with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=dpi, format="png", bbox_inches="tight")
-        with_user_mode(tmp)
+        fig.savefig(tmp, dpi=dpi, format="png", bbox_inches="tight")  # (the user's file mode: `atomic_path`)
     return path
 
 

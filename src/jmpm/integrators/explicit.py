@@ -25,17 +25,7 @@ import jax.numpy as jnp
 from jmpm.boundary.base import Motion
 from jmpm.boundary.footing import table_at
 from jmpm.discretisation import Model, Params, material_values, per_particle
-from jmpm.integrators.status import (  # noqa: F401  (the bits, read by the steps here and in implicit.py)
-    C_NOT_POSITIVE,
-    CG_NOT_CONVERGED,
-    EXPLICIT_MESSAGES,
-    LEFT_GRID,
-    NAN,
-    NEGATIVE_VOLUME,
-    NEWTON_NOT_CONVERGED,
-    Status,
-    step_status,
-)
+from jmpm.integrators.status import C_NOT_POSITIVE, CG_NOT_CONVERGED, step_status
 from jmpm.kernels.fusion import materialise, parts, small_sum
 from jmpm.kernels.grid import locate
 from jmpm.kernels.pytree import pytree
@@ -61,8 +51,6 @@ from jmpm.solvers.pressure import (
     solve_pressure,
     transmissibilities,
 )
-
-STATUS_BITS = EXPLICIT_MESSAGES  # what each failure bit of the explicit step means (`jmpm.integrators.status`)
 
 
 @pytree

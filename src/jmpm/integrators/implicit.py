@@ -79,7 +79,6 @@ from scipy.sparse.linalg import splu
 
 from jmpm.discretisation import Model, Params, per_particle
 from jmpm.integrators.explicit import (
-    NEWTON_NOT_CONVERGED,
     State,
     cell_averaged_mean_stress,
     cell_averaged_volumetric,
@@ -87,7 +86,7 @@ from jmpm.integrators.explicit import (
     tracer_loads,
     weight_force,
 )
-from jmpm.integrators.status import step_status
+from jmpm.integrators.status import NEWTON_NOT_CONVERGED, step_status
 from jmpm.integrators.table import Implicit
 from jmpm.kernels.fusion import small_sum
 from jmpm.kernels.shape import support
