@@ -1,0 +1,360 @@
+"""The verification report: each reference case run at a CI-affordable size, against its independent
+reference, written as a PNG figure and a Markdown table per case into docs/verification/generated/
+(the pages docs/verification/*.md include them).
+
+    python benchmarks/verification_report.py [--out docs/verification/generated] [--cases terzaghi,prandtl]
+
+Cases (`CASES`, each a function of the output folder returning its table's rows):
+
+* terzaghi: `seed_column` (0.5 m cells, explicit at its stable dt and implicit at dt = 10 s)
+  against the Terzaghi series (`jmpm.analysis.analytic.Terzaghi`);
+* large_strain: soft columns to 10-30% strain against `LargeStrainConsolidation`;
+* fem: `seed_column`, `strip_footing` (to 200 s) and `bank_load` (to 300 s) against the stored
+  Taylor-Hood FEM histories (`jmpm.fem.references`);
+* prandtl: a smooth rigid strip on weightless Tresca and c-phi soil against Prandtl's c N_c;
+* slope: the strength-reduction factor of safety against Bishop's simplified method;
+* granular_collapse: the runout and final height of dry granular columns against Lube et al. (2005).
+
+The scenes and the references of the slope, the strip and the large-strain columns are those of
+the tests in tests/verification (imported from there), so the report shows what CI checks.  A new
+case is a function registered with ``@case(name, title)`` and a page docs/verification/NAME.md that
+includes generated/NAME.txt (and a nav entry in mkdocs.yml).
+
+Every generated file is stamped with the machine, the date and the commit that made it.  Takes
+about 10 minutes on one core.
+"""
+
+import argparse
+import functools
+import math
+import os
+import sys
+import time
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+import matplotlib  # noqa: E402
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from _report import stamp, table  # noqa: E402
+
+import jmpm  # noqa: E402
+from jmpm.analysis.analytic import LargeStrainConsolidation, Terzaghi  # noqa: E402
+from jmpm.analysis.compare import mpm_dt  # noqa: E402
+from jmpm.fem.references import first_tenth, load_reference, load_scale, reference_path  # noqa: E402
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.join(ROOT, "tests", "verification"))  # the tests' scenes and references
+
+import test_footing  # noqa: E402
+import test_granular_collapse  # noqa: E402
+import test_large_strain  # noqa: E402
+import test_slope  # noqa: E402
+
+jmpm.xla.tune()  # XLA's CPU options for the step (`jmpm.xla`), before the first computation
+
+CASES = {}
+
+
+def case(name, title):
+    """Register a case: `fn(out)` returns (header, rows, notes) of its table and saves NAME.png in out."""
+
+    def register(fn):
+        CASES[name] = (title, fn)
+        return fn
+
+    return register
+
+
+def pct(x, digits=2) -> str:
+    return f"{100 * x:.{digits}f}%"
+
+
+# -- shared runs ---------------------------------------------------------------------------------
+
+
+@functools.cache
+def column_run(integrator):
+    """seed_column (0.5 m cells, 2 x 2 points, 3000 s): explicit at the stable dt, implicit at dt = 10 s."""
+    base = jmpm.scenes.seed_column()
+    scene = base.replace(dt=mpm_dt(base)) if integrator == "explicit" else base.replace(integrator="implicit", dt=10.0)
+    return scene, jmpm.simulate(jmpm.Params(), scene)
+
+
+# -- the cases -----------------------------------------------------------------------------------
+
+
+@case("terzaghi", "Terzaghi consolidation")
+def terzaghi(out):
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4), constrained_layout=True)
+    rows = []
+    th = None
+    for integrator, style in (("explicit", "o"), ("implicit", "s")):
+        scene, r = column_run(integrator)
+        th = Terzaghi.for_scene(scene)
+        t = np.asarray(r.times)
+        s = np.asarray(r.settlement)
+        later = t > first_tenth(scene)
+        s_err = np.max(np.abs(s[later] / th.settlement(t[later]) - 1))
+        depth = 10.0 - scene.sensor_positions[:, 1]
+        p_ref = th.pressure(depth, t)
+        q = th.q(t[-1])
+        p_err = np.max(np.abs(np.asarray(r.pore_pressure)[later] - p_ref[later])) / q
+        rows.append((integrator, f"{scene.time_step:.3g}", scene.n_steps, pct(s_err), pct(p_err)))
+        every = max(1, len(t) // 30)
+        ax1.plot(t[::every] / 60, 1e3 * s[::every], style, mfc="none", label=f"jmpm, {integrator}")
+        if integrator == "explicit":
+            for T in (250.0, 1000.0, 2000.0, 3000.0):
+                i = int(np.argmin(np.abs(t - T)))
+                ax2.plot(np.asarray(r.pore_pressure)[i], depth, "o", mfc="none", color="C0")
+                zz = np.linspace(0, th.H, 101)
+                ax2.plot(th.pressure(zz, t[i])[0], zz, "-", color="k", lw=1)
+                ax2.annotate(f"{t[i]:.0f} s", (th.pressure([8.0], t[i])[0][0], 8.0), fontsize=8)
+    tt = np.linspace(0, 3000.0, 301)
+    ax1.plot(tt / 60, 1e3 * th.settlement(tt), "k-", lw=1, label="Terzaghi")
+    ax1.set_xlabel("time [min]")
+    ax1.set_ylabel("settlement of the top [mm]")
+    ax1.legend()
+    ax2.plot([], [], "o", mfc="none", color="C0", label="jmpm, explicit (sensors)")
+    ax2.plot([], [], "k-", lw=1, label="Terzaghi")
+    ax2.invert_yaxis()
+    ax2.set_xlabel("excess pore pressure [kPa]")
+    ax2.set_ylabel("depth below the top [m]")
+    ax2.legend(loc="lower left")
+    fig.suptitle("10 m column, 50 kPa ramped over 1000 s, drained at the top")
+    fig.savefig(os.path.join(out, "terzaghi.png"), dpi=90)
+    plt.close(fig)
+    header = ("integrator", "dt [s]", "steps", "max settlement error", "max pore pressure error / load")
+    notes = ("Errors over every output frame after the first tenth of the ramp (100 s); the settlement "
+             "error relative to Terzaghi's settlement at that time, the pressure error at the sensors "
+             "relative to the 50 kPa load.")
+    return header, rows, notes
+
+
+@case("large_strain", "Large-strain consolidation")
+def large_strain(out):
+    fig, ax = plt.subplots(figsize=(6.5, 4), constrained_layout=True)
+    rows = []
+    for n, (strain, ramp, h, ppc) in enumerate(test_large_strain.CI_CASES):
+        q, scene = test_large_strain._column(strain, ramp, h, ppc)
+        r = jmpm.simulate(jmpm.Params(), scene)
+        s_err, back, p_err = test_large_strain._errors(q, ramp, scene, r)
+        rows.append((pct(strain, 0), "ramp" if ramp else "step", f"{q:.0f}", h, f"{ppc} x {ppc}", pct(s_err),
+                     pct(p_err), pct(back, 3)))
+        t = np.asarray(r.times)
+        ref = LargeStrainConsolidation.for_scene(scene)
+        ax.plot(t, np.asarray(r.settlement) / 10.0, "o", ms=3, mfc="none", color=f"C{n}",
+                label=f"jmpm, final strain {strain:.0%} ({'ramp' if ramp else 'step'}, h = {h} m)")
+        tt = np.linspace(0, t[-1], 400)
+        ax.plot(tt, ref.settlement(tt) / 10.0, "-", color=f"C{n}", lw=1)
+        ax.plot(tt, Terzaghi.for_scene(scene).settlement(tt) / 10.0, ":", color=f"C{n}", lw=1)
+    ax.plot([], [], "k-", lw=1, label="large-strain reference")
+    ax.plot([], [], "k:", lw=1, label="small-strain Terzaghi")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("settlement / initial height [-]")
+    ax.legend(fontsize=8)
+    ax.set_title("soft 10 m columns (M = 1200 kPa, k = 2e-3 m/s)")
+    fig.savefig(os.path.join(out, "large_strain.png"), dpi=90)
+    plt.close(fig)
+    header = ("final strain", "load", "q [kPa]", "cell [m]", "points per cell", "max settlement error",
+              "max pore pressure error / q", "largest backward step")
+    notes = ("Settlement error over the frames from the end of the 25 s ramp on, relative to the final "
+             "settlement; pore pressure error at the sensors relative to the load; the largest decrease "
+             "of the settlement between frames, relative to the final settlement.  The dotted lines "
+             "(small-strain theory) show how far the large-strain answer is from Terzaghi's.")
+    return header, rows, notes
+
+
+def _fem_compare(name, scene, r):
+    """(times after the first tenth, MPM settlements, FEM settlements, max |dp| / q) of a run."""
+    ref = load_reference(reference_path(name))
+    t = np.asarray(r.times)
+    n = len(t)
+    np.testing.assert_allclose(t, ref["times"][:n])
+    later = t > first_tenth(getattr(jmpm.scenes, name)())
+    q, _ = load_scale(scene)
+    dp = np.max(np.abs(np.asarray(r.pore_pressure)[later] - ref["pore_pressure"][:n][later])) / q
+    return t, np.asarray(r.settlements), ref["settlements"][:n], later, dp
+
+
+@case("fem", "MPM against the FEM reference")
+def fem(out):
+    runs = [("seed_column", "explicit", *column_run("explicit")), ("seed_column", "implicit", *column_run("implicit"))]
+    strip = jmpm.scenes.strip_footing(integrator="implicit", dt=5.0, t_end=200.0)
+    runs.append(("strip_footing", "implicit", strip, jmpm.simulate(jmpm.Params(), strip)))
+    bank = jmpm.scenes.bank_load(integrator="implicit", dt=5.0, t_end=300.0)
+    runs.append(("bank_load", "implicit", bank, jmpm.simulate(jmpm.Params(), bank)))
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.8), constrained_layout=True)
+    rows = []
+    for name, integrator, scene, r in runs:
+        t, s, s_fem, later, dp = _fem_compare(name, scene, r)
+        names = [g.name or f"gauge {i}" for i, g in enumerate(scene.gauges)]
+        if name == "bank_load":  # the crest moves little: against the loaded gauge's settlement
+            errs = np.max(np.abs(s - s_fem)[later] / np.abs(s_fem[later, :1]), axis=0)
+        else:
+            errs = np.max(np.abs(s[later] / s_fem[later] - 1), axis=0)
+        for i, g in enumerate(names):
+            if name == "strip_footing" and g not in ("centre", "edge"):
+                continue
+            rows.append((name, integrator, f"{scene.time_step:.3g}", f"{t[-1]:.0f}", g, pct(errs[i]), pct(dp)))
+        ax = axes[("seed_column", "strip_footing", "bank_load").index(name)]
+        if name == "seed_column" and integrator == "implicit":
+            ax.plot(t[::10], 1e3 * s[::10, 0], "s", mfc="none", ms=4, label="jmpm, implicit")
+            continue
+        for i, g in enumerate(names):
+            ax.plot(t, 1e3 * s_fem[:, i], "-", color=f"C{i}", lw=1, label=f"FEM, {g}")
+            every = max(1, len(t) // 25)
+            ax.plot(t[::every], 1e3 * s[::every, i], "o", mfc="none", ms=4, color=f"C{i}", label=f"jmpm, {g}")
+        ax.set_title(f"{name} ({integrator})" if name != "seed_column" else "seed_column")
+    for ax in axes:
+        ax.set_xlabel("time [s]")
+        ax.set_ylabel("settlement [mm]")
+        ax.legend(fontsize=7)
+    fig.savefig(os.path.join(out, "fem.png"), dpi=90)
+    plt.close(fig)
+    header = ("scene", "integrator", "dt [s]", "to t [s]", "gauge", "max settlement difference",
+              "max pore pressure difference / load")
+    notes = ("The FEM reference: Taylor-Hood triangles, BDF2, sparse direct solves, on the same scenes "
+             "(`jmpm.fem`, histories stored in the package).  Differences over every frame after the first "
+             "tenth of the loading, relative to the FEM settlement (bank_load: to the loaded gauge's, the "
+             "crest moves little) and to the load.")
+    return header, rows, notes
+
+
+@case("prandtl", "Bearing capacity (Prandtl)")
+def prandtl(out):
+    fig, ax = plt.subplots(figsize=(6.5, 4), constrained_layout=True)
+    rows = []
+    for n, (phi, h) in enumerate(((0.0, 0.25), (0.0, 0.1), (20.0, 0.25), (20.0, 0.1))):
+        scene = test_footing.strip_on_weightless_soil(h, phi)
+        r = jmpm.simulate(jmpm.Params(), scene)
+        q = np.asarray(r.footing_force[:, 0]) / 0.5
+        s = np.asarray(r.footing_settlement[:, 0])
+        ref = test_footing.n_c(phi) * 10.0
+        rows.append((f"{phi:g}", f"{test_footing.n_c(phi):.2f}", f"{ref:.1f}", f"B/{1 / h:.0f}",
+                     f"{q.max():.1f}", f"{100 * (q.max() / ref - 1):+.1f}%"))
+        ax.plot(s / 1.0, q / ref, "o-" if phi == 0 else "s--", ms=3, mfc="none", color=f"C{n}",
+                label=f"phi = {phi:g} deg, h = B/{1 / h:.0f}")
+    ax.axhline(1.0, color="k", lw=1, label="Prandtl, c N_c")
+    ax.set_xlabel("settlement / footing width B [-]")
+    ax.set_ylabel("mean footing pressure / (c N_c) [-]")
+    ax.set_title("smooth rigid strip, B = 1 m, weightless soil, c = 10 kPa")
+    ax.legend(fontsize=8)
+    fig.savefig(os.path.join(out, "prandtl.png"), dpi=90)
+    plt.close(fig)
+    header = ("phi [deg]", "N_c", "c N_c [kPa]", "cell", "jmpm capacity [kPa]", "difference")
+    notes = ("Half model, displacement control at 0.02 m/s, associated flow, B-bar; the capacity is the largest "
+             "mean footing pressure up to s = 0.02 B (Tresca) or 0.035 B (phi = 20 deg), past the knee of the "
+             "curve.  N_c = 2 + pi for Tresca, (N_q - 1) cot phi with N_q = exp(pi tan phi) tan^2(45 + phi/2) "
+             "otherwise.  The excess is of order h (the footing's edge sits on a node) and comes from above.")
+    return header, rows, notes
+
+
+@case("slope", "Slope stability (Bishop)")
+def slope(out):
+    F_b, (xc, yc, R) = test_slope.critical_circle(test_slope.C, test_slope.PHI, test_slope.RHO * test_slope.G)
+    scene = test_slope.slope_scene()
+    rows, failing = [], None
+    for frac in (0.95, 1.05):
+        fails, r = test_slope.fails(scene, frac * F_b)
+        s = np.asarray(r.settlements[:, 0])
+        rows.append((f"{frac:.2f} F_Bishop = {frac * F_b:.3f}", f"{1e3 * (s[-1] - s[2]):.2f}",
+                     "fails" if fails else "at rest"))
+        if fails:
+            failing = r
+    fig, ax = plt.subplots(figsize=(8, 3.8), constrained_layout=True)
+    if failing is not None:
+        x = np.asarray(failing.fields["x"][-1])
+        e = np.asarray(failing.fields["eq_plastic_strain"][-1])
+        sc = ax.scatter(x[:, 0], x[:, 1], c=e, s=4, cmap="viridis")
+        fig.colorbar(sc, ax=ax, label="equivalent plastic strain [-]")
+        band = e > 0.2 * e.max()
+        d = float(np.median(np.abs(np.hypot(x[band, 0] - xc, x[band, 1] - yc) - R)))
+        notes_band = f"; the plastic band's median distance from Bishop's critical circle: {d:.2f} m"
+    else:
+        notes_band = ""
+    a = np.linspace(0, 2 * math.pi, 721)
+    cx, cy = xc + R * np.cos(a), yc + R * np.sin(a)
+    keep = cy < test_slope.ground(cx)
+    ax.plot(np.where(keep, cx, np.nan), np.where(keep, cy, np.nan), "r--", lw=1.5, label="Bishop's critical circle")
+    xs = np.linspace(0, test_slope.X_END, 200)
+    ax.plot(xs, test_slope.ground(xs), "k-", lw=0.8, label="initial surface")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.legend(loc="lower left", fontsize=8)
+    ax.set_title(f"strengths divided by {1.05 * F_b:.3f} (1.05 x Bishop's factor of safety {F_b:.3f})")
+    fig.savefig(os.path.join(out, "slope.png"), dpi=90)
+    plt.close(fig)
+    header = ("strength reduction factor", "face movement over the last 6 s [mm]", "outcome")
+    notes = (f"A 5 m high 1:2 dry slope, c = {test_slope.C:g} kPa, phi = {test_slope.PHI:g} deg, 0.5 m cells, "
+             f"damped gravity loading for 8 s with c / F and tan(phi) / F.  Bishop's simplified method over a "
+             f"search of circles (computed in the test, independently of the solver): F = {F_b:.3f}.  The run "
+             f"fails when its face keeps moving (more than 2 mm over the last 6 s){notes_band}.")
+    return header, rows, notes
+
+
+@case("granular_collapse", "Granular column collapse")
+def granular_collapse(out):
+    L0 = test_granular_collapse.L0
+    fig, axes = plt.subplots(2, 1, figsize=(7, 4.5), constrained_layout=True, sharex=True)
+    rows = []
+    for ax, a in zip(axes, (0.5, 2.0)):
+        spread, height, creep, r = test_granular_collapse.collapse(a)
+        lube_runout = 1.2 * a if a < 1.8 else 1.9 * a ** (2 / 3)
+        band = f"{1.2 * a:.2f} .. {1.9 * a ** (2 / 3):.2f}" if a >= 1.8 else f"{lube_runout:.2f}"
+        h_ref = f"{a:.2f} (top left in place)" if a < 1.15 else f"{a ** (1 / 3) / 1.42:.2f} .. {a ** 0.4:.2f}"
+        rows.append((f"{a:g}", f"{spread:.2f}", band, f"{height:.2f}", h_ref, pct(abs(creep) / spread, 2)))
+        x0, x = np.asarray(r.fields["x"][0]), np.asarray(r.fields["x"][-1])
+        ax.plot(x0[:, 0] / L0, x0[:, 1] / L0, ".", ms=1, color="0.75", label="initial column")
+        ax.plot(x[:, 0] / L0, x[:, 1] / L0, ".", ms=1, color="C0", label="deposit at rest")
+        ax.axvline(1 + lube_runout, color="r", ls="--", lw=1, label="Lube et al. runout")
+        ax.set_ylabel("y / L0 [-]")
+        ax.set_aspect("equal")
+        ax.set_title(f"a = H0 / L0 = {a:g}", fontsize=9)
+        ax.legend(fontsize=7, loc="upper right", markerscale=6)
+    axes[-1].set_xlabel("x / L0 [-]")
+    fig.savefig(os.path.join(out, "granular_collapse.png"), dpi=90)
+    plt.close(fig)
+    header = ("a = H0/L0", "runout (L - L0)/L0", "Lube et al. fit(s)", "final height H/L0",
+              "experiments' heights", "creep in the last 0.2 s / runout")
+    notes = ("Dry cohesionless Mohr-Coulomb (phi = 30 deg, no dilation), L0 = 0.2 m, 0.02 m cells, rough floor, "
+             "smooth back wall.  Lube et al. (2005): runout 1.2 a for a < 1.8, 1.9 a^(2/3) for a > 2.8 (a = 2 lies "
+             "between the regimes and the data between the two fits); final height H0 for a < 1.15; for a = 2 "
+             "the two-dimensional experiments' final heights span a^(1/3)/1.42 .. a^0.4.  The dashed line at "
+             "a = 2 is the 1.9 a^(2/3) fit.")
+    return header, rows, notes
+
+
+def write_case(name, out, info):
+    title, fn = CASES[name]
+    t0 = time.perf_counter()
+    header, rows, notes = fn(out)
+    wall = time.perf_counter() - t0
+    text = (f"![{title}](generated/{name}.png)\n\n{table(header, rows)}\n\n{notes}\n\n"
+            f"<small>Generated by `python benchmarks/verification_report.py --cases {name}` in {wall:.0f} s on "
+            f"{info}.</small>\n")
+    with open(os.path.join(out, f"{name}.txt"), "w") as fh:
+        fh.write(text)
+    print(f"{name}: {wall:.0f} s", flush=True)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", default=os.path.join(ROOT, "docs", "verification", "generated"))
+    ap.add_argument("--cases", default=",".join(CASES), help=f"comma-separated, of {', '.join(CASES)}")
+    a = ap.parse_args()
+    os.makedirs(a.out, exist_ok=True)
+    info = stamp()
+    for name in a.cases.split(","):
+        if name not in CASES:
+            ap.error(f"unknown case {name!r}: one of {', '.join(CASES)}")
+        write_case(name, a.out, info)
+
+
+if __name__ == "__main__":
+    main()
