@@ -159,14 +159,12 @@ def cmd_run(args):
         if not os.path.exists(args.out):
             raise ConfigError(f"--resume: {args.out} does not exist")
         run = io.load(args.out)
-        stored = run["attrs"]
-        if stored["complete"]:
-            print(f"{args.out} is already complete ({stored['frames_done']} frames)")
+        if run.complete:
+            print(f"{args.out} is already complete ({run.attrs['frames_done']} frames)")
             return 0
-        scene, precision = run["scene"], stored["precision"]
-        params = Params.from_flat(stored["params"])
+        scene, precision, params = run.scene, run.precision, run.params
         validate_run(params, scene, max_steps=max_steps)
-        first = int(stored["frames_done"])
+        first = int(run.attrs["frames_done"])
         if first:
             model = discretize(scene.replace(t_end=scene.output_interval), resolve_dtype(precision))
             state = io.read_checkpoint(args.out, initial_state(params.resolve(scene, model.x0_p.dtype), model))
@@ -200,41 +198,41 @@ def cmd_run(args):
 def cmd_info(args):
 
     run = io.load(args.file)
-    a = run["attrs"]
+    a = run.attrs
     print(f"file      {args.file}")
     print(f"scene     {a['scene_name']}  (jmpm {a['jmpm_version']}, {a['precision']})")
     print(f"params    {json.dumps(a['params'])}")
     print(f"frames    {a['frames_done']} of {a['n_frames']}  complete: {bool(a['complete'])}")
-    if len(run["times"]):
-        name, sec = pick_time_unit(float(run["times"][-1]))
-        print(f"time      {run['times'][0] / sec:.6g} .. {run['times'][-1] / sec:.6g} {name}"
-              + (f" ({run['times'][-1]:.6g} s)" if name != "s" else ""))
+    if len(run.times):
+        name, sec = pick_time_unit(float(run.times[-1]))
+        print(f"time      {run.times[0] / sec:.6g} .. {run.times[-1] / sec:.6g} {name}"
+              + (f" ({run.times[-1]:.6g} s)" if name != "s" else ""))
         for i, n in enumerate(a["gauge_names"]):
-            print(f"gauge     {n or i}: final settlement {1e3 * run['settlements'][-1, i]:.4g} mm")
+            print(f"gauge     {n or i}: final settlement {1e3 * run.settlements[-1, i]:.4g} mm")
         _print_footings_and_pressure(run)
-    print(f"fields    {', '.join(run['fields']) or 'none'}")
+    print(f"fields    {', '.join(run.fields) or 'none'}")
     return 0
 
 
 def _print_footings_and_pressure(run):
     """`jmpm info`'s lines of each footing's force and settlement at the last frame and of the peak
     excess pore pressure over the sensors and frames."""
-    scene = run["scene"]
+    scene = run.scene
     for i, ft in enumerate(scene.footings):
-        print(f"footing   {ft.name or i}: at t = {run['times'][-1]:.6g} s force {run['footing_force'][-1, i]:.4g} kN/m, "
-              f"settlement {1e3 * run['footing_settlement'][-1, i]:.4g} mm")
-    p = run["pore_pressure"]
+        print(f"footing   {ft.name or i}: at t = {run.times[-1]:.6g} s force {run.footing_force[-1, i]:.4g} kN/m, "
+              f"settlement {1e3 * run.footing_settlement[-1, i]:.4g} mm")
+    p = run.pore_pressure
     if p.size:
         k, j = np.unravel_index(int(np.argmax(p)), p.shape)
         x, y = scene.sensor_positions[j]
         print(f"pressure  peak excess {float(p[k, j]):.4g} kPa at sensor {j} ({x:g}, {y:g}) m, "
-              f"t = {run['times'][k]:.6g} s")
+              f"t = {run.times[k]:.6g} s")
 
 
 def _frame_index(run, args) -> int:
     """--frame or --time (nearest saved frame) or the default: the frame with the largest excess pore pressure
     (the last frame of a run without any: a dry one)."""
-    t = run["times"]
+    t = run.times
     if args.frame is not None and args.time is not None:
         raise ConfigError("give --frame or --time, not both")
     if args.frame is not None:
@@ -245,7 +243,7 @@ def _frame_index(run, args) -> int:
         if not t[0] - 1e-9 <= args.time <= t[-1] + 1e-9:
             raise ConfigError(f"--time {args.time} s is outside the saved {t[0]:g}..{t[-1]:g} s")
         return int(np.argmin(np.abs(t - args.time)))
-    p = np.abs(run["fields"]["p"]).max(axis=1) if run["fields"] else np.zeros(len(t))
+    p = np.abs(run.fields["p"]).max(axis=1) if run.fields else np.zeros(len(t))
     return int(np.argmax(p)) if np.any(p > 0) else len(t) - 1
 
 
@@ -253,33 +251,31 @@ def cmd_plot(args):
     from jmpm.fem.references import matching_reference  # the optional `fem` extra (scikit-fem)
 
     run = io.load(args.file)
-    if not len(run["times"]):
+    if not len(run.times):
         raise ConfigError(f"{args.file} holds no frames yet")
-    scene = run["scene"]
+    scene = run.scene
     tu = args.time_unit
-    res = SimpleNamespace(times=run["times"], settlements=run["settlements"], pore_pressure=run["pore_pressure"],
-                          footing_force=run["footing_force"], footing_settlement=run["footing_settlement"], scene=scene)
     theory = None
     if scene.name in ("seed_column", "terzaghi"):
-        theory = Terzaghi.for_scene(scene, Params.from_flat(run["attrs"]["params"]))
-    ref = matching_reference(scene) if run["attrs"]["params"] == io.params_dict(Params(), scene) else None
-    i = _frame_index(run, args) if run["fields"] else None
+        theory = Terzaghi.for_scene(scene, run.params)
+    ref = matching_reference(scene) if run.attrs["params"] == io.params_dict(Params(), scene) else None
+    i = _frame_index(run, args) if run.fields else None
     io.prepare_folder(args.out, "write plots to")
     base = os.path.join(args.out, os.path.splitext(os.path.basename(args.file))[0])
-    paths = [plot_settlement(res, base + "_settlement.png", theory=theory, reference=ref, time_unit=tu)]
+    paths = [plot_settlement(run, base + "_settlement.png", theory=theory, reference=ref, time_unit=tu)]
     if scene.footings:
-        paths.append(plot_footing(res, base + "_footing.png", time_unit=tu))
+        paths.append(plot_footing(run, base + "_footing.png", time_unit=tu))
     if scene.sensors:
-        paths.append(plot_pressures(res, base + "_pressure.png", theory=theory, reference=ref, time_unit=tu))
+        paths.append(plot_pressures(run, base + "_pressure.png", theory=theory, reference=ref, time_unit=tu))
         xs = scene.sensor_positions[:, 0]
         if len(xs) > 1 and np.ptp(xs) < 1e-9:  # sensors on one vertical: isochrones make sense
-            paths.append(plot_isochrones(res, base + "_isochrones.png", theory=theory, time_unit=tu))
+            paths.append(plot_isochrones(run, base + "_isochrones.png", theory=theory, time_unit=tu))
     if i is not None:
-        F = run["fields"]
-        paths.append(plot_deformed(scene, F["x"][i], F["u"][i], F["p"][i], run["times"][i], base + "_deformed.png",
+        F = run.fields
+        paths.append(plot_deformed(scene, F["x"][i], F["u"][i], F["p"][i], run.times[i], base + "_deformed.png",
                                    magnification=args.magnification, time_unit=tu))
         if "eq_plastic_strain" in F:
-            paths.append(plot_plastic_strain(scene, F["x"][i], F["eq_plastic_strain"][i], run["times"][i],
+            paths.append(plot_plastic_strain(scene, F["x"][i], F["eq_plastic_strain"][i], run.times[i],
                                              base + "_plastic_strain.png", time_unit=tu))
     for p in paths:
         print(p)

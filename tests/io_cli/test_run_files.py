@@ -1,8 +1,10 @@
-"""Run files as others read them: the ParaView export's named point arrays (material, displacement,
-effective and total stress, plastic strain, excess pore pressure) and the units and description
-on every HDF5 dataset, with files without them still read."""
+"""Run files as others read them: `jmpm.io.load`'s `RunFile` (the attributes and methods of the
+`jmpm.Result` it was saved from, and a mapping of its parts), the ParaView export's named point
+arrays (material, displacement, effective and total stress, plastic strain, excess pore pressure)
+and the units and description on every HDF5 dataset, with files without them still read."""
 
 import shutil
+from collections.abc import Mapping
 
 import h5py
 import meshio
@@ -39,10 +41,53 @@ def cli_run(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def saved_run(tmp_path_factory):
-    """`jmpm.io.save` of the layered scene's `jmpm.Result`."""
+def saved(tmp_path_factory):
+    """The layered scene's `jmpm.Result` and the path of its `jmpm.io.save`."""
     out = str(tmp_path_factory.mktemp("saved") / "saved.h5")
-    return io.save(jmpm.simulate(jmpm.Params(), _layered_scene()), out)
+    r = jmpm.simulate(jmpm.Params(), _layered_scene())
+    return r, io.save(r, out)
+
+
+@pytest.fixture(scope="module")
+def saved_run(saved):
+    return saved[1]
+
+
+def test_load_returns_the_results_attributes_and_methods(saved):
+    r, path = saved
+    run = io.load(path)
+    assert isinstance(run, io.RunFile) and isinstance(run, Mapping)
+    for name in ("times", "settlements", "pore_pressure", "footing_force", "footing_settlement", "settlement"):
+        np.testing.assert_array_equal(getattr(run, name), np.asarray(getattr(r, name)), err_msg=name)
+    assert run.scene.name == r.scene.name and run.scene.time_step == r.scene.time_step and run.complete
+    assert run.precision == r.precision == "float64"
+    np.testing.assert_array_equal(run.times_in("min"), r.times_in("min"))
+    np.testing.assert_array_equal(run.times_in(), r.times_in())
+    assert set(run.fields) == set(r.fields)
+    for k in r.fields:
+        np.testing.assert_array_equal(run.fields[k], np.asarray(r.fields[k]), err_msg=k)
+    assert set(run.boundary) == set(r.boundary)
+    np.testing.assert_array_equal(run.sensors, r.scene.sensor_positions)
+    assert hdf5.params_dict(run.params, run.scene) == run.attrs["params"] == hdf5.params_dict(jmpm.Params(), r.scene)
+    assert "seed_column" in repr(run) and "3 of 3 frames" in repr(run)
+    # the tables of the file are those of the result (`jmpm.io.tables` compares them in full)
+    pd = pytest.importorskip("pandas")
+    pytest.importorskip("xarray")
+    pd.testing.assert_frame_equal(run.to_dataframe(), r.to_dataframe())
+    np.testing.assert_array_equal(run.to_xarray().sigma.values, r.to_xarray().sigma.values)
+    assert run.to_xarray(fields=False).attrs["complete"] == 1
+
+
+def test_load_is_also_the_mapping_of_earlier_versions(saved_run):
+    run = io.load(saved_run)
+    assert list(run) == list(io.RunFile.KEYS) and len(run) == len(io.RunFile.KEYS)
+    for k in run:
+        assert run[k] is getattr(run, k), k
+    assert dict(run)["attrs"]["frames_done"] == 3 and run.get("nothing") is None
+    with pytest.raises(KeyError):
+        run["nothing"]
+    # what took the dict takes the RunFile, and a plain dict with its keys still
+    np.testing.assert_array_equal(io.to_dataframe(dict(run)).to_numpy(), run.to_dataframe().to_numpy())
 
 
 def _matrix(s):

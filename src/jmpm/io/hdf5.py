@@ -39,6 +39,7 @@ import math
 import os
 import tempfile
 import warnings
+from collections.abc import Mapping
 
 import h5py
 import jax
@@ -48,11 +49,21 @@ import numpy as np
 
 from jmpm import __version__
 from jmpm.discretisation import Params, grid_spec, material_points, parse_flat_name, point_materials
-from jmpm.io.tables import FIELDS, FOOTING_FORCE, FOOTING_SETTLEMENT, PORE_PRESSURE, SETTLEMENT
+from jmpm.io.tables import (
+    FIELDS,
+    FOOTING_FORCE,
+    FOOTING_SETTLEMENT,
+    PORE_PRESSURE,
+    SETTLEMENT,
+    to_dataframe,
+    to_xarray,
+)
 from jmpm.laws.registry import LAWS, parameters_of, saved_state
 from jmpm.laws.registry import Soil as _Soil
 from jmpm.problem.scene import ConfigError
 from jmpm.problem.scenefile import dump_scene, scene_from_text
+from jmpm.problem.units import pick_time_unit
+from jmpm.run.engine import first_gauge
 
 FOOTING_DATASETS = ("footing_force", "footing_settlement")  # (n, n_footings): kN/m, m
 # the kinematic fields of every run, (shape per particle or cell, unit); the registered laws' saved
@@ -537,10 +548,98 @@ def _check_against_scene(path, scene, out, fields, boundary, dec) -> None:
             need(v.shape[0] == n, f"boundary/{name}/{k} has {v.shape[0]} frames, not {n}")
 
 
-def load(path) -> dict:
-    """Read and check a run file: dict with the datasets, "fields" (dict), "boundary" ({name: {key:
-    (n_frames, ...)}}, as `jmpm.Result.boundary`), "attrs" (params decoded) and "scene" (the
-    validated `jmpm.Scene`).
+class RunFile(Mapping):
+    """A run file as `load` reads it: the outputs under the names of `jmpm.Result`'s attributes,
+    the stored scene and parameters, and the file's attributes.
+
+    Attributes (arrays as numpy, float64):
+        times: (n_frames,) output times [s] (the first frame at t = 0).
+        settlements: (n_frames, n_gauges) settlement of each gauge [m, positive downward].
+        pore_pressure: (n_frames, n_sensors) excess pore pressure at the sensors [kPa, compression positive].
+        sensors: (n_sensors, 2) the sensors' initial positions [m].
+        footing_force: (n_frames, n_footings) [kN/m, compression positive]; footing_settlement:
+            (n_frames, n_footings) [m, positive downward] (as `jmpm.Result.footing_force`).
+        fields: {name: (n_frames, n_points, ...)} the field frames ({} without field output),
+            named and in the units of `jmpm.Result.fields`.
+        boundary: {name: {key: (n_frames, ...)}} the boundary contributions' reports (`jmpm.Result.boundary`).
+        scene: the stored `jmpm.Scene`, validated as a scene file is.
+        attrs: the file's attributes, decoded: scene_name, jmpm_version, n_frames, frames_done,
+            complete, precision, units, scene_toml, params (flat names: {"E": ..., "k[1]": ...}),
+            gauge_names.
+        path: the file read.
+
+    What a file does not hold (the solver's final state, the failure bits) has no attribute here:
+    a stopped run's file has ``complete`` False and every frame it finished.
+
+    It is also a read-only mapping with the keys "times", "settlements", "pore_pressure",
+    "sensors", "footing_force", "footing_settlement", "fields", "boundary", "attrs" and "scene"
+    (``run["settlements"]`` is ``run.settlements``), so code that read the dict `load` returned in
+    earlier versions works unchanged.
+    """
+
+    KEYS = ("times", "settlements", "pore_pressure", "sensors", *FOOTING_DATASETS, "fields", "boundary", "attrs",
+            "scene")
+
+    def __init__(self, path, data: dict):
+        self.path = str(path)
+        self._data = {k: data[k] for k in self.KEYS}
+        for k, v in self._data.items():
+            setattr(self, k, v)
+
+    def __getitem__(self, key):
+        return self._data[key]
+
+    def __iter__(self):
+        return iter(self._data)
+
+    def __len__(self) -> int:
+        return len(self._data)
+
+    def __repr__(self) -> str:
+        a = self.attrs
+        return (f"RunFile({self.path!r}: scene {a['scene_name']!r}, {a['frames_done']} of {a['n_frames']} frames, "
+                f"complete={a['complete']}, fields={sorted(self.fields)})")
+
+    @property
+    def params(self) -> Params:
+        """The parameter values the run used, as `jmpm.Params` (`attrs["params"]`)."""
+        return Params.from_flat(self.attrs["params"])
+
+    @property
+    def precision(self) -> str:
+        """"float64" or "float32", the floating-point type the run computed in."""
+        return self.attrs["precision"]
+
+    @property
+    def complete(self) -> bool:
+        """True once the run finished; False for a run stopped before t_end (its frames are all there)."""
+        return bool(self.attrs["complete"])
+
+    @property
+    def settlement(self) -> np.ndarray:
+        """(n_frames,) settlement of the scene's first gauge [m, positive downward]."""
+        return first_gauge(self.settlements, self.scene)
+
+    def times_in(self, unit: str = "auto") -> np.ndarray:
+        """The output times in `unit` ("s", "min", "h", "day", "year"; "auto": the unit
+        `jmpm.problem.units.pick_time_unit` chooses for the scene's length), as `jmpm.Result.times_in`."""
+        return np.asarray(self.times) / pick_time_unit(float(self.scene.t_end), unit)[1]
+
+    def to_xarray(self, *, fields: bool = True):
+        """The run as an `xarray.Dataset` (`jmpm.io.tables.to_xarray`): the Dataset of its `jmpm.Result`,
+        with the file's attributes (complete, frames_done, n_frames, jmpm_version, params)."""
+        return to_xarray(self, fields=fields)
+
+    def to_dataframe(self):
+        """The histories as a `pandas.DataFrame` indexed by time [s] (`jmpm.io.tables.to_dataframe`)."""
+        return to_dataframe(self)
+
+
+def load(path) -> RunFile:
+    """Read and check a run file: a `RunFile`, whose attributes are named as `jmpm.Result`'s (times,
+    settlements, pore_pressure, footing_force, footing_settlement, fields, boundary, scene,
+    precision, settlement, `times_in`, `to_xarray`, `to_dataframe`) and which is also a mapping
+    of them (``run["times"]``), with "sensors" and "attrs" (the file's attributes, parameters decoded).
 
     Raises:
         ConfigError: one line naming the file and what is wrong (not HDF5, not a jmpm run file,
@@ -563,11 +662,7 @@ def load(path) -> dict:
         raise ConfigError(f"{path} is not a readable jmpm run file: {e}") from None
 
     _check_against_scene(path, scene, out, fields, boundary, dec)
-    out["fields"] = fields
-    out["boundary"] = boundary
-    out["attrs"] = dec
-    out["scene"] = scene
-    return out
+    return RunFile(path, dict(out, fields=fields, boundary=boundary, attrs=dec, scene=scene))
 
 
 # -- ParaView output -----------------------------------------------------------------------------
@@ -683,23 +778,23 @@ def export_vtk(path, folder) -> list:
     """
 
     run = load(path)
-    if not run["fields"]:
+    if not run.fields:
         raise ConfigError(f"{path} has no field frames: run with --fields ([output] save_fields = true)")
-    F = run["fields"]
+    F = run.fields
     if not {"x", "u", "p", "sigma", "vol", "p_cell"} <= set(F):
         raise ConfigError(f"{path} has no material-point fields (an FEM run's nodal fields): nothing to export to VTK")
-    scene = run["scene"]
+    scene = run.scene
     spec = grid_spec(scene)
     prepare_folder(folder, "export to")
     nodes = _pad3(spec.node_xy())
     quads = spec.cell_nodes()
     n_p = F["x"].shape[1]
     verts = np.arange(n_p)[:, None]
-    material = material_ids(scene, F["x"][0] - F["u"][0]) if len(run["times"]) else None
-    if material is None and len(run["times"]):
+    material = material_ids(scene, F["x"][0] - F["u"][0]) if len(run.times) else None
+    if material is None and len(run.times):
         warnings.warn(f"{path}: the stored points are not those of its scene; material_id is left out", stacklevel=2)
     p_list, c_list = [], []
-    for i, t in enumerate(run["times"]):
+    for i, t in enumerate(run.times):
         name = f"particles_{i:05d}.vtu"
         mesh = meshio.Mesh(_pad3(F["x"][i]), [("vertex", verts)], point_data=_particle_data(F, i, material))
         _write_vtu(os.path.join(folder, name), mesh)

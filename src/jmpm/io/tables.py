@@ -1,6 +1,7 @@
 """Labelled and tabular forms of a run's outputs: an `xarray.Dataset` of everything (`to_xarray`)
-and a `pandas.DataFrame` of the histories (`to_dataframe`), from a `jmpm.Result` or from the dict
-`jmpm.io.load` reads from a run file (the same Dataset and DataFrame for a run and its saved file).
+and a `pandas.DataFrame` of the histories (`to_dataframe`), from a `jmpm.Result` or from the
+`jmpm.io.hdf5.RunFile` `jmpm.io.load` reads from a run file (the same Dataset and DataFrame for a run
+and its saved file).
 
 xarray and pandas are the optional extra ``tables`` (``pip install 'jmpm[tables]'``); they are
 imported only when one of these functions is called.
@@ -39,6 +40,7 @@ dimension).
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 
 import numpy as np
 
@@ -106,12 +108,13 @@ def _labels(names, kind: str) -> list[str]:
 
 
 def _histories(source) -> dict:
-    """What both forms are made of, from a `jmpm.Result` or a `jmpm.io.load` dict: arrays as numpy,
-    the scene, the gauges' and footings' names and extents, the sensors' positions."""
-    if isinstance(source, dict):
+    """What both forms are made of, from a `jmpm.Result` or a run file's `jmpm.io.load` (a
+    `RunFile`, or any mapping with its keys): arrays as numpy, the scene, the gauges' and footings'
+    names and extents, the sensors' positions."""
+    if isinstance(source, Mapping):
         if not {"times", "settlements", "scene", "attrs"} <= set(source):
-            raise ConfigError("to_xarray/to_dataframe take a jmpm.Result or the dict of jmpm.io.load(path); this dict "
-                              f"has the keys {sorted(source)}")
+            raise ConfigError("to_xarray/to_dataframe take a jmpm.Result or what jmpm.io.load(path) returns; this "
+                              f"mapping has the keys {sorted(source)}")
         a = source["attrs"]
         reports = {n: r for n, r in source.get("boundary", {}).items() if n != "footings"}
         return dict(scene=source["scene"], times=np.asarray(source["times"]), lead=(),
@@ -124,7 +127,7 @@ def _histories(source) -> dict:
                                complete=int(a["complete"]), frames_done=int(a["frames_done"]),
                                n_frames=int(a["n_frames"]), params=json.dumps(a["params"])))
     if not all(hasattr(source, k) for k in ("times", "settlements", "pore_pressure", "boundary", "fields", "scene")):
-        raise ConfigError(f"to_xarray/to_dataframe take a jmpm.Result or the dict of jmpm.io.load(path), "
+        raise ConfigError(f"to_xarray/to_dataframe take a jmpm.Result or what jmpm.io.load(path) returns, "
                           f"not a {type(source).__name__}")
     scene = source.scene
     status = np.asarray(source.status)
@@ -158,8 +161,8 @@ def _field_meta(key: str, shape: tuple) -> tuple:
 
 
 def to_xarray(source, *, fields: bool = True):
-    """An `xarray.Dataset` of a run (module docstring): a `jmpm.Result` (batched or not) or the dict
-    of `jmpm.io.load`.  The values are the result's arrays as they are (no copy of float32 into float64).
+    """An `xarray.Dataset` of a run (module docstring): a `jmpm.Result` (batched or not) or the
+    `RunFile` of `jmpm.io.load`.  The values are the result's arrays as they are (no copy of float32 into float64).
 
     Args:
         source: the run.
@@ -167,7 +170,7 @@ def to_xarray(source, *, fields: bool = True):
 
     Raises:
         ImportError: xarray is not installed (``pip install 'jmpm[tables]'``).
-        ConfigError: `source` is neither a result nor a run file's dict.
+        ConfigError: `source` is neither a result nor a run file's `RunFile`.
     """
     xr = _xarray()
     h = _histories(source)
@@ -275,13 +278,13 @@ def _columns(source) -> tuple[dict, dict]:
 
 def to_dataframe(source):
     """A `pandas.DataFrame` of the histories of one run (module docstring): a `jmpm.Result` or the
-    dict of `jmpm.io.load`; index ``time [s]``, the units in the column names and in
+    `RunFile` of `jmpm.io.load`; index ``time [s]``, the units in the column names and in
     ``df.attrs["units"]``.
 
     Raises:
         ImportError: pandas is not installed (``pip install 'jmpm[tables]'``).
         ConfigError: a batched result (use ``result.member(i)``), or `source` is neither a result
-            nor a run file's dict.
+            nor a run file's `RunFile`.
     """
     pd = _pandas()
     cols, h = _columns(source)
