@@ -2,6 +2,11 @@ site_name: jmpm
 site_description: A differentiable two-phase MPM-FDM solver for saturated soil, in JAX
 docs_dir: docs
 strict: true
+# the generated tables (benchmarks/verification_report.py, benchmarks/report.py) are included by
+# their pages (pymdownx.snippets), not pages of their own
+exclude_docs: |
+  verification/generated/*.txt
+  performance/generated.txt
 hooks:
   - mkdocs_hooks.py
 
@@ -109,6 +114,19 @@ nav:
       - tutorials/index.md
       - Calibrating k and E: tutorials/calibrate_k_E.ipynb
       - Batches, sensitivity and Monte Carlo: tutorials/batches_k_E.ipynb
+      - Consolidation of a clay layer: tutorials/consolidation_clay.ipynb
+      - Bearing capacity of a strip footing: tutorials/bearing_capacity.ipynb
+      - A levee loaded to failure: tutorials/levee_failure.ipynb
+  - Verification:
+      - verification/index.md
+      - Terzaghi consolidation: verification/terzaghi.md
+      - Large-strain consolidation: verification/large_strain.md
+      - MPM against the FEM: verification/fem.md
+      - Bearing capacity (Prandtl): verification/prandtl.md
+      - Slope stability (Bishop): verification/slope.md
+      - Granular collapse: verification/granular_collapse.md
+      # a new case: its page here (verification/NAME.md), see verification/index.md
+  - Performance: performance/index.md
   - Extending: extending.md
   - API reference:
       - api/index.md

@@ -3,9 +3,10 @@ their results right; re-executed (in their default, quick configuration) by the 
 fresh outputs get the same checks.
 
 The checks read the numbers the notebooks print, so a notebook holds no ``assert`` of its own.
-To refresh the stored outputs after a change:
+To refresh the stored outputs after a change (each runs in a few minutes on one core):
 
-    PYTHONPATH=src jupyter execute --inplace notebooks/calibrate_k_E.ipynb notebooks/batches_k_E.ipynb
+    cd notebooks && PYTHONPATH=../src jupyter nbconvert --to notebook --execute --inplace \
+        calibrate_k_E.ipynb batches_k_E.ipynb consolidation_clay.ipynb bearing_capacity.ipynb levee_failure.ipynb
 """
 
 import json
@@ -22,7 +23,8 @@ import jmpm
 nbformat = pytest.importorskip("nbformat")
 
 ROOT = os.path.join(os.path.dirname(__file__), "..", "..", "notebooks")
-NAMES = ("calibrate_k_E.ipynb", "batches_k_E.ipynb")
+NAMES = ("calibrate_k_E.ipynb", "batches_k_E.ipynb", "consolidation_clay.ipynb", "bearing_capacity.ipynb",
+         "levee_failure.ipynb")
 MAX_STORED_BYTES = 400_000  # a notebook with its PNGs
 
 
@@ -65,7 +67,47 @@ def _check_batches(text):
     assert lo < mean < hi, (lo, mean, hi)
 
 
-CHECKS = {"calibrate_k_E.ipynb": _check_calibrate, "batches_k_E.ipynb": _check_batches}
+def _check_consolidation(text):
+    # the implicit run (dt = 5 days) follows Terzaghi's series: settlement, degree of consolidation, pressures
+    assert _number(r"largest settlement difference from Terzaghi after the filling: ([0-9.]+)%", text)[0] < 2.0
+    diffs = _number(r"U = \d+%: jmpm [0-9.]+ days, Terzaghi [0-9.]+ days, difference ([+-][0-9.]+)%", text)
+    assert len(diffs) == 2 and all(abs(d) < 2.0 for d in diffs), diffs
+    t50 = _number(r"U = 50%: jmpm [0-9.]+ days, Terzaghi ([0-9.]+) days", text)[0]
+    # Tv = 0.197 for an instant load, H^2 / c_v = 507 days; the 20-day ramp delays it by about 10 days
+    assert 0.197 * 507 < t50 < 0.197 * 507 + 20, t50
+    assert _number(r"\(([0-9.]+)% of the load\)", text)[0] < 2.0
+    # drained, the large-strain settlement H (1 - exp(-q/M)) is reached, not the small-strain q H / M
+    final = _number(r"final settlement after \d+ days: ([0-9.]+) mm", text)[0]
+    large = _number(r"large strain H \(1 - exp\(-q / M\)\) = ([0-9.]+) mm", text)[0]
+    small = _number(r"small strain q H / M = ([0-9.]+) mm", text)[0]
+    assert abs(final / large - 1) < 2e-3 and final < small, (final, large, small)
+
+
+def _check_bearing(text):
+    # Prandtl's (2 + pi) s_u, approached from above as the cells shrink (the excess of order h)
+    assert abs(_number(r"Prandtl: q_u = \(2 \+ pi\) s_u = ([0-9.]+) kPa", text)[0] - 51.42) < 0.01
+    excess = [float(e) for e in re.findall(r"bearing capacity at h = B/\d+: [0-9.]+ kPa \(([+-][0-9.]+)%", text)]
+    assert len(excess) == 2 and 0 < excess[1] < excess[0] < 25.0, excess
+
+
+def _check_levee(text):
+    # the soil yields: the crest settles far more than twice as much under the full surcharge as under half
+    ratio = _number(r"ratio ([0-9.]+) \(2 for a linear response\)", text)[0]
+    assert ratio > 2.5, ratio
+    # the mechanism heaves the ground beyond the toe
+    assert _number(r"ground beyond the toe at the end: ([+-][0-9.]+) mm \(positive: heave\)", text)[0] > 50.0
+    # undrained clay: the excess pore pressure is largest under the loaded crest
+    peaks = dict(re.findall(r"piezometer at \(([0-9.]+), 4\.5\) m in the clay: peak excess pore pressure ([0-9.]+) kPa",
+                            text))
+    assert set(peaks) == {"0.5", "6", "11"}, peaks
+    assert float(peaks["0.5"]) > 2 * max(float(peaks["6"]), float(peaks["11"])), peaks
+    # the plastic band reaches down into the clay layer
+    assert _number(r"initial height in the clay \(3 to 6 m\): ([0-9.]+)%", text)[0] > 20.0
+
+
+CHECKS = {"calibrate_k_E.ipynb": _check_calibrate, "batches_k_E.ipynb": _check_batches,
+          "consolidation_clay.ipynb": _check_consolidation, "bearing_capacity.ipynb": _check_bearing,
+          "levee_failure.ipynb": _check_levee}
 
 
 @pytest.mark.parametrize("name", NAMES)
