@@ -266,12 +266,12 @@ def slope(out):
                      "fails" if fails else "at rest"))
         if fails:
             failing = r
-    fig, ax = plt.subplots(figsize=(8, 3.8), constrained_layout=True)
+    fig, ax = plt.subplots(figsize=(9, 3.4), constrained_layout=True)
     if failing is not None:
         x = np.asarray(failing.fields["x"][-1])
         e = np.asarray(failing.fields["eq_plastic_strain"][-1])
         sc = ax.scatter(x[:, 0], x[:, 1], c=e, s=4, cmap="viridis")
-        fig.colorbar(sc, ax=ax, label="equivalent plastic strain [-]")
+        fig.colorbar(sc, ax=ax, label="equivalent plastic strain [-]", shrink=0.8)
         band = e > 0.2 * e.max()
         d = float(np.median(np.abs(np.hypot(x[band, 0] - xc, x[band, 1] - yc) - R)))
         notes_band = f"; the plastic band's median distance from Bishop's critical circle: {d:.2f} m"
