@@ -1,7 +1,7 @@
 """Run files as others read them: `jmpm.io.load`'s `RunFile` (the attributes and methods of the
 `jmpm.Result` it was saved from, and a mapping of its parts), the ParaView export's named point
-arrays (material, displacement, effective and total stress, plastic strain, excess pore pressure)
-and the units and description on every HDF5 dataset, with files without them still read."""
+arrays (material, displacement, velocity, effective and total stress, plastic strain, excess pore
+pressure) and the units and description on every HDF5 dataset, with files without them still read."""
 
 import shutil
 from collections.abc import Mapping
@@ -109,14 +109,16 @@ def test_vtk_point_arrays_are_named_and_hold_the_run(cli_run, tmp_path):
     for i in range(3):
         m = meshio.read(tmp_path / "vtk" / f"particles_{i:05d}.vtu")
         d = {k: np.asarray(v) for k, v in m.point_data.items()}
-        assert {"material_id", "displacement_m", "excess_pore_pressure_kPa", "effective_stress_kPa", "total_stress_kPa",
-                "volume_m2", "log_volume_strain", "plastic_strain", "eq_plastic_strain"} <= set(d), sorted(d)
+        assert {"material_id", "displacement_m", "velocity_m_s", "excess_pore_pressure_kPa", "effective_stress_kPa",
+                "total_stress_kPa", "volume_m2", "log_volume_strain", "plastic_strain", "eq_plastic_strain"} <= set(d)
         assert not any(k.startswith("sigma") or k in ("p", "displacement") for k in d)  # the names say what they are
         np.testing.assert_array_equal(d["material_id"].ravel(), expected_id)
         assert d["material_id"].dtype.kind == "i"
         np.testing.assert_array_equal(m.points[:, :2], F["x"][i])
         np.testing.assert_array_equal(d["displacement_m"][:, :2], F["u"][i])
         assert np.all(d["displacement_m"][:, 2] == 0)
+        np.testing.assert_array_equal(d["velocity_m_s"][:, :2], F["velocity"][i])
+        assert np.all(d["velocity_m_s"][:, 2] == 0)
         p = F["p"][i]
         np.testing.assert_array_equal(d["excess_pore_pressure_kPa"].ravel(), p)
         eff = _matrix(F["sigma"][i])
@@ -134,6 +136,22 @@ def test_vtk_point_arrays_are_named_and_hold_the_run(cli_run, tmp_path):
     wet = p > 0.01
     assert np.all(d["total_stress_kPa"][wet][:, [0, 4, 8]] < d["effective_stress_kPa"][wet][:, [0, 4, 8]])
     np.testing.assert_array_equal(d["total_stress_kPa"][:, 1], d["effective_stress_kPa"][:, 1])  # shear: effective
+    # the velocity is the rate of the displacement: at rest at t = 0, then within 25% of the one-sided
+    # second-order difference of the frames at 0, 10, 20 s (the settlement accelerates under the ramp)
+    u, v = F["u"], F["velocity"]
+    assert np.all(v[0] == 0)
+    rate = (3 * u[2] - 4 * u[1] + u[0]) / (2 * 10.0)
+    top = rate[:, 1] < 0.5 * rate[:, 1].min()  # the points that settle fastest
+    np.testing.assert_allclose(v[2][top, 1], rate[top, 1], rtol=0.25)
+
+
+def test_the_implicit_velocity_is_the_steps_displacement_increment_over_dt():
+    scene = jmpm.scenes.seed_column(t_end=20.0, output_interval=10.0, integrator="implicit", dt=10.0,
+                                    output=jmpm.OutputOptions(save_fields=True))
+    r = jmpm.simulate(jmpm.Params(), scene)
+    u, v = np.asarray(r.fields["u"]), np.asarray(r.fields["velocity"])
+    assert np.all(v[0] == 0) and v[2][:, 1].min() < 0
+    np.testing.assert_allclose(v[2], (u[2] - u[1]) / 10.0, rtol=1e-9, atol=1e-12 * np.abs(v[2]).max())
 
 
 def test_material_ids_need_the_scenes_points():
@@ -164,7 +182,8 @@ def test_every_dataset_has_units_and_a_description(which, request):
               "pore_pressure": ("kPa", "compression positive"), "sensors": ("m", "initial position"),
               "footing_force": ("kN/m", "compression positive"), "footing_settlement": ("m", "positive downward"),
               "fields/sigma": ("kPa", "tension positive"), "fields/p": ("kPa", "compression positive"),
-              "fields/u": ("m", "displacement"), "fields/vol": ("m2", "per metre"), "fields/F": ("1", "dx_i/dX_j"),
+              "fields/u": ("m", "displacement"), "fields/velocity": ("m/s", "velocity"),
+              "fields/vol": ("m2", "per metre"), "fields/F": ("1", "dx_i/dX_j"),
               "fields/plastic_strain": ("1", "plastic strain"), "fields/p_cell": ("kPa", "cell")}
     for name, (units, words) in expect.items():
         assert attrs[name]["units"] == units and words in attrs[name]["description"], (name, attrs[name])

@@ -11,7 +11,7 @@ Layout of a run file:
   [m, down positive], ``pore_pressure`` (n, n_sensors) [kPa], ``sensors`` (n_sensors, 2) [m],
   ``footing_force`` (n, n_footings) [kN/m, compression positive] and ``footing_settlement``
   (n, n_footings) [m, down positive], and with field output a group ``fields`` (``x``, ``u`` [m],
-  ``p`` [kPa], ``sigma`` [kPa, xx yy xy zz], ``vol`` [m2], ``F``, ``p_cell`` [kPa], and the state
+  ``velocity`` [m/s], ``p`` [kPa], ``sigma`` [kPa, xx yy xy zz], ``vol`` [m2], ``F``, ``p_cell`` [kPa], and the state
   variables the law declares saved, e.g. ``plastic_strain``, ``eq_plastic_strain``, ``pc``), one row
   per frame, and a group ``boundary`` with a group per boundary contribution (`jmpm.Result.boundary`:
   ``boundary/NAME/KEY``, one row per frame; the rigid footings' under ``footings``);
@@ -68,7 +68,7 @@ from jmpm.run.engine import first_gauge
 FOOTING_DATASETS = ("footing_force", "footing_settlement")  # (n, n_footings): kN/m, m
 # the kinematic fields of every run, (shape per particle or cell, unit); the registered laws' saved
 # state variables come beside them (`field_widths`)
-KINEMATIC_FIELDS = {"x": ((2,), "m"), "u": ((2,), "m"), "p": ((), "kPa"), "sigma": ((4,), "kPa"),
+KINEMATIC_FIELDS = {"x": ((2,), "m"), "u": ((2,), "m"), "velocity": ((2,), "m/s"), "p": ((), "kPa"), "sigma": ((4,), "kPa"),
                     "vol": ((), "m2"), "F": ((2, 2), "-"), "p_cell": ((), "kPa")}
 SOIL_NAMES = tuple(n for n, _ in parameters_of(_Soil))  # the values every material has (a run file's params)
 
@@ -83,7 +83,7 @@ def units() -> str:
     """The ``units`` attribute of a run file: the datasets' units and those of every field."""
     state = "; ".join(f"{k} {v.unit}" for k, v in saved_state().items())
     return ("times s; settlements m (positive downward); pore_pressure kPa (compression positive); sensors m; "
-            "fields: x, u m; p, p_cell kPa; sigma kPa (xx, yy, xy, zz; tension positive); vol m2 per unit thickness; "
+            "fields: x, u m; velocity m/s; p, p_cell kPa; sigma kPa (xx, yy, xy, zz; tension positive); vol m2 per unit thickness; "
             f"F deformation gradient dx/dX; {state}; footing_force kN/m (compression positive); footing_settlement m "
             "(positive downward)")
 
@@ -300,6 +300,8 @@ class RunWriter:
             ds.resize(n0 + n, axis=0)
             ds[n0:] = chunk[name] if name in chunk else np.zeros((n, ds.shape[1]))
         for k, v in chunk["fields"].items():
+            if n0 and k not in f.get("fields", {}):  # a field the file's first frames lack (an older version's run)
+                continue
             _append_rows(f.require_group("fields"), k, v, n0)
         for name, report in chunk.get("boundary", {}).items():
             g = f.require_group("boundary").require_group(name)
@@ -728,6 +730,8 @@ def _particle_data(F, i, material) -> dict:
     data.update({"displacement_m": _pad3(F["u"][i]), "excess_pore_pressure_kPa": p,
                  "effective_stress_kPa": tensor9(s), "total_stress_kPa": tensor9(total_stress(s, p)),
                  "volume_m2": np.asarray(F["vol"][i])})
+    if "velocity" in F:  # run files written before the velocities were saved have none
+        data["velocity_m_s"] = _pad3(F["velocity"][i])
     if "F" in F:  # the volumetric strain ln J, of a large deformation
         Fi = np.asarray(F["F"][i])
         data["log_volume_strain"] = np.log(np.abs(Fi[:, 0, 0] * Fi[:, 1, 1] - Fi[:, 0, 1] * Fi[:, 1, 0]))
@@ -758,7 +762,9 @@ def export_vtk(path, folder) -> list:
 
     * ``material_id``: the index in the scene's ``materials`` of the point's body's material (left
       out, with a warning, where the stored points are not the scene's, `material_ids`);
-    * ``displacement_m`` (3 components, z = 0) [m];
+    * ``displacement_m`` (3 components, z = 0) [m]; ``velocity_m_s`` (3 components, z = 0) [m/s]
+      (the explicit scheme's point velocity, the implicit mode's displacement increment of the last
+      step over its dt; absent from files written before velocities were saved);
     * ``excess_pore_pressure_kPa`` [kPa, compression positive; over hydrostatic with a water table];
     * ``effective_stress_kPa`` [kPa, tension positive];
     * ``total_stress_kPa`` [kPa, tension positive]: sigma' - p I (`total_stress`; with a water
@@ -767,8 +773,7 @@ def export_vtk(path, folder) -> list:
     * the law's saved state: ``plastic_strain`` (tensor) and ``eq_plastic_strain`` [-] of the
       elasto-plastic laws, ``pc_kPa`` of Cam-Clay.
 
-    Velocities are not among a run file's fields and are not exported.  Cell data of the grid
-    cells: ``excess_pore_pressure_kPa`` [kPa].  The names are identifiers, which ParaView's
+    Cell data of the grid cells: ``excess_pore_pressure_kPa`` [kPa].  The names are identifiers, which ParaView's
     Calculator takes as they are.
 
     Returns the two .pvd paths.  The run must have been made with fields (`--fields`).

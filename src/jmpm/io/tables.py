@@ -65,6 +65,8 @@ FOOTING_SETTLEMENT = ("m", "footing settlement", "settlement of the rigid footin
 FIELDS = {
     "x": (("point", "direction"), "m", "position", "material point position (current configuration)"),
     "u": (("point", "direction"), "m", "displacement", "displacement of the material point from its initial position"),
+    "velocity": (("point", "direction"), "m/s", "velocity",
+                 "velocity of the material point (implicit mode: the last step's displacement increment over its dt)"),
     "p": (("point",), "kPa", "excess pore pressure", "excess pore pressure at the material point, compression positive"),
     "sigma": (("point", "component"), "kPa", "effective stress",
               "effective stress (xx, yy, xy, zz) at the material point, tension positive; the excess pore pressure p "

@@ -103,7 +103,7 @@ class Result:
             frame (`jmpm.Boundary.report`; the rigid footings' "force" and "settlement" under
             "footings": `footing_force`, `footing_settlement`).
         fields: dict of per-frame particle fields when `scene.output.save_fields` (positions "x" [m],
-            displacement "u" [m], pressure "p" [kPa], effective stress "sigma" (xx, yy, xy, zz)
+            displacement "u" [m], velocity "velocity" [m/s], pressure "p" [kPa], effective stress "sigma" (xx, yy, xy, zz)
             [kPa], volume "vol" [m2], deformation gradient "F", the cell pressure "p_cell" [kPa], and
             the state variables the law declares saved (`jmpm.laws.base.saved_fields`: an
             elasto-plastic law's "plastic_strain" (xx, yy, xy, zz) and "eq_plastic_strain" [-],
@@ -207,8 +207,8 @@ def frame_outputs(params: Params, model: Model, state: State):
     fields = {}
     if model.save_fields:
         fields = dict(
-            x=model.x0_p + state.u_p, u=state.u_p, p=state.p_p, sigma=state.sigma_p, vol=state.vol_p, F=state.F_p,
-            p_cell=state.p_E
+            x=model.x0_p + state.u_p, u=state.u_p, velocity=state.v_p, p=state.p_p, sigma=state.sigma_p,
+            vol=state.vol_p, F=state.F_p, p_cell=state.p_E
         )
         # the law's per-particle state it declares saved (plastic strains, Cam-Clay's p_c)
         fields.update({k: state.law[k] for k in saved_fields(model.law)})
