@@ -108,23 +108,21 @@ def terzaghi(out):
         every = max(1, len(t) // 30)
         ax1.plot(t[::every] / 60, 1e3 * s[::every], style, mfc="none", label=f"jmpm, {integrator}")
         if integrator == "explicit":
-            for T in (250.0, 1000.0, 2000.0, 3000.0):
+            for n, T in enumerate((250.0, 1000.0, 2000.0, 3000.0)):
                 i = int(np.argmin(np.abs(t - T)))
-                ax2.plot(np.asarray(r.pore_pressure)[i], depth, "o", mfc="none", color="C0")
+                ax2.plot(np.asarray(r.pore_pressure)[i], depth, "o", mfc="none", color=f"C{n}", label=f"t = {t[i]:.0f} s")
                 zz = np.linspace(0, th.H, 101)
-                ax2.plot(th.pressure(zz, t[i])[0], zz, "-", color="k", lw=1)
-                ax2.annotate(f"{t[i]:.0f} s", (th.pressure([8.0], t[i])[0][0], 8.0), fontsize=8)
+                ax2.plot(th.pressure(zz, t[i])[0], zz, "-", color=f"C{n}", lw=1)
     tt = np.linspace(0, 3000.0, 301)
     ax1.plot(tt / 60, 1e3 * th.settlement(tt), "k-", lw=1, label="Terzaghi")
     ax1.set_xlabel("time [min]")
     ax1.set_ylabel("settlement of the top [mm]")
     ax1.legend()
-    ax2.plot([], [], "o", mfc="none", color="C0", label="jmpm, explicit (sensors)")
-    ax2.plot([], [], "k-", lw=1, label="Terzaghi")
     ax2.invert_yaxis()
     ax2.set_xlabel("excess pore pressure [kPa]")
     ax2.set_ylabel("depth below the top [m]")
-    ax2.legend(loc="lower left")
+    ax2.legend(loc="upper right", title="circles: jmpm, explicit (sensors)\nlines: Terzaghi", fontsize=8,
+               title_fontsize=8)
     fig.suptitle("10 m column, 50 kPa ramped over 1000 s, drained at the top")
     fig.savefig(os.path.join(out, "terzaghi.png"), dpi=90)
     plt.close(fig)
@@ -301,9 +299,11 @@ def slope(out):
 @case("granular_collapse", "Granular column collapse")
 def granular_collapse(out):
     L0 = test_granular_collapse.L0
-    fig, axes = plt.subplots(2, 1, figsize=(7, 4.5), constrained_layout=True, sharex=True)
+    heights = (0.6, 2.1)  # y / L0 shown of the two columns: the panels at one scale
+    fig, axes = plt.subplots(2, 1, figsize=(7, 4.2), constrained_layout=True, sharex=True,
+                             gridspec_kw={"height_ratios": heights})
     rows = []
-    for ax, a in zip(axes, (0.5, 2.0)):
+    for ax, a, top in zip(axes, (0.5, 2.0), heights):
         spread, height, creep, r = test_granular_collapse.collapse(a)
         lube_runout = 1.2 * a if a < 1.8 else 1.9 * a ** (2 / 3)
         band = f"{1.2 * a:.2f} .. {1.9 * a ** (2 / 3):.2f}" if a >= 1.8 else f"{lube_runout:.2f}"
@@ -314,6 +314,8 @@ def granular_collapse(out):
         ax.plot(x[:, 0] / L0, x[:, 1] / L0, ".", ms=1, color="C0", label="deposit at rest")
         ax.axvline(1 + lube_runout, color="r", ls="--", lw=1, label="Lube et al. runout")
         ax.set_ylabel("y / L0 [-]")
+        ax.set_xlim(0.0, 4.3)
+        ax.set_ylim(0.0, top)
         ax.set_aspect("equal")
         ax.set_title(f"a = H0 / L0 = {a:g}", fontsize=9)
         ax.legend(fontsize=7, loc="upper right", markerscale=6)
