@@ -18,7 +18,7 @@ report gives ratios, which move less, beside the absolute times of this machine.
   explicit and implicit (the implicit function theorem's adjoint), the ratio of their fastest runs;
 * batch: `jmpm.simulate_batch` of B parameter sets against B single `jmpm.simulate` calls.
 
-The stamp (machine, date, commit) is that of `verification_report.stamp`.  About 5 minutes on one
+The stamp (machine, date, commit) is `_report.stamp`'s.  About 5 minutes on one
 core (`--quick`: about one).
 """
 
