@@ -183,7 +183,7 @@ def cmd_run(args):
     ok = False
     try:
         for chunk in simulate_chunks(params, scene, args.chunk, state=state, first_frame=first, dtype=precision,
-                                     max_steps=max_steps):
+                                     max_steps=max_steps, initial_frame_alone=True):
             writer.append(chunk)
             bar.set_postfix_str(f"t = {chunk['times'][-1]:.6g} s", refresh=False)
             bar.update(len(chunk["times"]))

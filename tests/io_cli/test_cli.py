@@ -6,6 +6,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import warnings
 
 import h5py
 import numpy as np
@@ -237,6 +238,31 @@ def test_killed_run_keeps_its_frames_and_resumes_to_the_same_answer(tmp_path):
     assert main(args[:-1] + ["--out", full]) == 0
     np.testing.assert_allclose(resumed["settlements"], io.load(full)["settlements"], rtol=1e-12)
     np.testing.assert_allclose(resumed["pore_pressure"], io.load(full)["pore_pressure"], rtol=1e-10, atol=1e-12)
+
+
+def test_a_run_stopped_in_its_first_chunk_holds_the_frame_at_t_0(small_run, tmp_path, monkeypatch, capsys):
+    def stopped(*args):
+        raise KeyboardInterrupt  # the run is stopped before its first step is done
+
+    out = str(tmp_path / "stopped.h5")
+    with monkeypatch.context() as m:
+        m.setattr(sys.modules["jmpm.run.simulate"], "run_model", stopped)  # the module, not jmpm.run.simulate()
+        assert main(RUN + ["--out", out]) == 130
+    run = io.load(out)
+    assert not run.complete and run.attrs["frames_done"] == 1
+    np.testing.assert_array_equal(run.times, [0.0])
+    assert run.settlements[0, 0] == 0 and np.all(run.pore_pressure[0] == 0)  # at rest at t = 0
+    capsys.readouterr()
+    assert main(["info", out]) == 0
+    assert "frames    1 of 7  complete: False" in capsys.readouterr().out
+    with warnings.catch_warnings():  # the time axes run to t_end, not from 0 to 0
+        warnings.filterwarnings("error", message=".*identical low and high xlims")
+        assert main(["plot", out, "--out", str(tmp_path / "plots")]) == 0
+    assert os.path.getsize(tmp_path / "plots" / "stopped_settlement.png") > 1000
+    assert main(["run", "seed_column", "--out", out, "--resume"]) == 0
+    resumed = io.load(out)
+    assert resumed.complete
+    np.testing.assert_allclose(resumed.settlements, io.load(small_run).settlements, rtol=1e-12)
 
 
 def test_float32_is_explicit_and_recorded(tmp_path):

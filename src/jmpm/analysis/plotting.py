@@ -52,6 +52,12 @@ def _times(result):
     return np.asarray(result.times, dtype=float)
 
 
+def _time_axis_end(t, scene) -> float:
+    """The end [s] of a time axis: the last frame's time, or the scene's t_end for a run that holds
+    only its t = 0 frame (stopped in its first chunk)."""
+    return float(t[-1]) if t[-1] > 0 else float(scene.t_end)
+
+
 def _draw_loads(ax, scene, t_end, unit):
     """Each surface load's q(t) [kPa] on `ax` (time in `unit`)."""
     tt = np.linspace(0.0, t_end, 600)
@@ -168,7 +174,7 @@ def plot_settlement(result, path, theory=None, references=(), title=None, refere
         for a in (ax_q, ax) if ax_q is not None else (ax,):
             a.axvline(t_load / unit[1], color="0.5", lw=0.8, ls="--")
         ax.text(t_load / unit[1], 0.02, " end of loading", transform=ax.get_xaxis_transform(), fontsize=7, color="0.4")
-    ax.set_xlim(0, t[-1] / unit[1])
+    ax.set_xlim(0, _time_axis_end(t, scene) / unit[1])
     ax.set_xlabel(f"time [{unit[0]}]")
     ax.set_ylabel("settlement [mm]")
     ax.invert_yaxis()
@@ -222,7 +228,7 @@ def plot_pressures(result, path, theory=None, reference=None, title=None, time_u
             tt = np.linspace(0, t[-1], 300)[1:]
             ax.plot(tt / unit[1], theory.pressure(np.array([top - y]), tt)[:, 0], "--", lw=1.4,
                     color=_darker(ln.get_color()), zorder=4)
-    ax.set_xlim(0, t[-1] / unit[1])
+    ax.set_xlim(0, _time_axis_end(t, scene) / unit[1])
     ax.set_xlabel(f"time [{unit[0]}]")
     ax.set_ylabel("excess pore pressure [kPa]")
     ax.grid(alpha=0.3)
@@ -505,7 +511,7 @@ def plot_footing(result, path, title=None, reference=None, time_unit="auto"):
     s = np.asarray(result.footing_settlement, dtype=float)
     for i, ft in enumerate(scene.footings):
         ax_t.plot(t / unit[1], 1e3 * s[:, i], "o-", ms=3, lw=1.5, label=_footing_name(ft, i))
-    ax_t.set_xlim(0, t[-1] / unit[1])
+    ax_t.set_xlim(0, _time_axis_end(t, scene) / unit[1])
     ax_t.set_xlabel(f"time [{unit[0]}]")
     ax_t.set_ylabel("footing settlement [mm]")
     ax_t.invert_yaxis()

@@ -29,6 +29,7 @@ from jmpm.run.engine import (  # noqa: F401  (the run's public names, read here 
     critical_dt,
     describe_status,
     footing_histories,
+    frame_outputs,
     make_result,
     raise_on_status,
     raise_on_status_callback,
@@ -144,12 +145,14 @@ def compile_run(scene: Scene, params: Params | None = None, *, dtype=None, check
 
 
 def simulate_chunks(params: Params, scene: Scene, frames_per_chunk: int = 50, *, dtype=None, state: State | None = None,
-                    first_frame: int = 0, max_steps: int | None = MAX_STEPS):
+                    first_frame: int = 0, max_steps: int | None = MAX_STEPS, initial_frame_alone: bool = False):
     """Run a scene in chunks of output frames, yielding each chunk as soon as it is done.
 
     The same compiled program serves every full chunk (only the last, shorter chunk compiles
     again), so progress can be reported and results written without slowing the step.  The first
-    chunk carries the frame at t = 0 in front of its computed frames.
+    chunk carries the frame at t = 0 in front of its computed frames, or with
+    `initial_frame_alone` is that frame alone, yielded before any step is taken (what `jmpm run`
+    writes: a run stopped during its first chunk still holds its t = 0 frame).
 
     Args:
         params, scene: as for `simulate` (concrete parameter values).
@@ -159,6 +162,7 @@ def simulate_chunks(params: Params, scene: Scene, frames_per_chunk: int = 50, *,
         first_frame: index of the first frame to compute (with `state`: the frames already done,
             the t = 0 frame included).
         max_steps: as for `simulate`.
+        initial_frame_alone: yield the t = 0 frame as a chunk of its own (with `first_frame` 0).
 
     Yields:
         dict(times, settlements, pore_pressure, footing_force, footing_settlement, boundary (the
@@ -185,6 +189,10 @@ def simulate_chunks(params: Params, scene: Scene, frames_per_chunk: int = 50, *,
                 state = settle_under_gravity(params, scene, dtype=dtype)
             elif state is None:
                 state = initial_state(p, model)
+        if done == 0 and initial_frame_alone:
+            yield _chunk(np.zeros(1), jax.jit(frame_outputs)(p, model, state), state, 1, lead=True)
+            done = 1
+            continue
         state, first, settle, pp, reports, fields = run_model(p, model, state)
         raise_on_status_callback(state.status, state.max_residual, scene.integrator.kind)
         if done == 0:  # the first chunk also carries the frame at t = 0
@@ -192,11 +200,20 @@ def simulate_chunks(params: Params, scene: Scene, frames_per_chunk: int = 50, *,
             n += 1
         times = scene.output_interval * np.arange(done, done + n, dtype=float)
         done += n
-        force, settlement = footing_histories(reports, settle)
-        yield dict(times=times, settlements=np.asarray(settle), pore_pressure=np.asarray(pp),
-                   footing_force=np.asarray(force), footing_settlement=np.asarray(settlement),
-                   boundary=jax.tree_util.tree_map(np.asarray, reports),
-                   fields={k: np.asarray(v) for k, v in fields.items()}, state=state, frames_done=done)
+        yield _chunk(times, (settle, pp, reports, fields), state, done)
+
+
+def _chunk(times, frames, state, done, lead=False) -> dict:
+    """A chunk of `simulate_chunks` from the frame outputs (settle, pp, reports, fields) of its
+    frames (`lead`: of one frame, without the frame axis)."""
+    if lead:
+        frames = jax.tree_util.tree_map(lambda a: a[None], frames)
+    settle, pp, reports, fields = frames
+    force, settlement = footing_histories(reports, settle)
+    return dict(times=times, settlements=np.asarray(settle), pore_pressure=np.asarray(pp),
+                footing_force=np.asarray(force), footing_settlement=np.asarray(settlement),
+                boundary=jax.tree_util.tree_map(np.asarray, reports),
+                fields={k: np.asarray(v) for k, v in fields.items()}, state=state, frames_done=done)
 
 
 __all__ = ["simulate", "simulate_cache_size", "Result", "SimulationError", "stable_dt", "critical_dt",
