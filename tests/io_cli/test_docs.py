@@ -234,3 +234,45 @@ def test_the_cli_reference_page_shows_every_command_and_option():
     text = (DOCS / "guide" / "cli.md").read_text(encoding="utf-8")
     assert _hooks().CLI_MARKER in text
     assert _hooks().on_page_markdown(text, None, None, None).count("### `jmpm") == len(commands) + 1
+
+
+# ----------------------------------------------------------------------------------------------
+# The generated reports: verification pages and the performance page (committed outputs of the
+# benchmarks/ scripts, which the site includes; the build runs none of them)
+# ----------------------------------------------------------------------------------------------
+
+VERIFICATION = DOCS / "verification"
+
+
+def test_every_verification_page_includes_the_generated_table_and_figure_of_its_case():
+    script = (ROOT / "benchmarks" / "verification_report.py").read_text(encoding="utf-8")
+    cases = re.findall(r'^@case\("(\w+)"', script, flags=re.M)
+    pages = sorted(p.stem for p in VERIFICATION.glob("*.md") if p.stem != "index")
+    assert pages and sorted(cases) == pages, (cases, pages)
+    index = (VERIFICATION / "index.md").read_text(encoding="utf-8")
+    for name in pages:
+        page = (VERIFICATION / f"{name}.md").read_text(encoding="utf-8")
+        assert f'--8<-- "docs/verification/generated/{name}.txt"' in page, name
+        assert f"]({name}.md)" in index, f"verification/index.md has no row for {name}"
+        table = (VERIFICATION / "generated" / f"{name}.txt").read_text(encoding="utf-8")
+        assert f"(generated/{name}.png)" in table and (VERIFICATION / "generated" / f"{name}.png").is_file(), name
+        assert re.search(r"^\|.*\|$", table, flags=re.M), f"generated/{name}.txt holds no table"
+        assert f"verification_report.py --cases {name}` in" in table and "commit " in table, "unstamped: " + name
+
+
+def test_the_performance_page_includes_the_generated_report():
+    page = (DOCS / "performance" / "index.md").read_text(encoding="utf-8")
+    assert '--8<-- "docs/performance/generated.txt"' in page
+    report = (DOCS / "performance" / "generated.txt").read_text(encoding="utf-8")
+    assert "benchmarks/report.py" in report and "commit " in report
+    for figure in re.findall(r"\]\(([\w./-]+\.png)\)", report):
+        assert (DOCS / "performance" / figure).is_file(), figure
+
+
+def test_the_readme_is_short_and_its_links_lead_to_pages():
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    assert len(text.splitlines()) <= 150, "README.md: at most about 150 lines, the rest in docs/"
+    links = re.findall(r"\]\(([^)#\s]+)(?:#[^)]*)?\)", text)
+    assert len(links) >= 10, links  # the feature list links to the documentation
+    missing = [ln for ln in links if "://" not in ln and not (ROOT / ln).exists()]
+    assert not missing, f"README.md links to files that do not exist: {missing}"
