@@ -122,6 +122,7 @@ nav:
       - Terzaghi consolidation: verification/terzaghi.md
       - Large-strain consolidation: verification/large_strain.md
       - MPM against the FEM: verification/fem.md
+      - Mandel's problem: verification/mandel.md
       - Bearing capacity (Prandtl): verification/prandtl.md
       - Slope stability (Bishop): verification/slope.md
       - Granular collapse: verification/granular_collapse.md

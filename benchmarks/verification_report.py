@@ -11,6 +11,8 @@ Cases (`CASES`, each a function of the output folder returning its table's rows)
 * large_strain: soft columns to 10-30% strain against `LargeStrainConsolidation`;
 * fem: `seed_column`, `strip_footing` (to 200 s) and `bank_load` (to 300 s) against the stored
   Taylor-Hood FEM histories (`jmpm.fem.references`);
+* mandel: a specimen squeezed between rigid plates (force control, implicit) against Mandel's
+  solution (`Mandel`, here), the pressure at the centre rising before it falls;
 * prandtl: a smooth rigid strip on weightless Tresca and c-phi soil against Prandtl's c N_c;
 * slope: the strength-reduction factor of safety against Bishop's simplified method;
 * granular_collapse: the runout and final height of dry granular columns against Lube et al. (2005).
@@ -21,7 +23,7 @@ case is a function registered with ``@case(name, title)`` and a page docs/verifi
 includes generated/NAME.txt (and a nav entry in mkdocs.yml).
 
 Every generated file is stamped with the machine, the date and the commit that made it.  Takes
-about 10 minutes on one core.
+some minutes per case on one core.
 """
 
 import argparse
@@ -220,6 +222,132 @@ def fem(out):
              "(`jmpm.fem`, histories stored in the package).  Differences over every frame after the first "
              "tenth of the loading, relative to the FEM settlement (bank_load: to the loaded gauge's, the "
              "crest moves little) and to the load.")
+    return header, rows, notes
+
+
+class Mandel:
+    """Mandel's problem in plane strain (Cheng and Detournay 1988, Abousleiman et al. 1996): a
+    specimen 2a x 2b between rigid smooth impermeable plates, drained on its free sides x = +-a,
+    the plates pushed together by a force 2F [kN/m] applied at t = 0 and held.  Incompressible
+    grains (Biot alpha = 1), the pore water of bulk modulus Kf [kPa] filling the porosity n;
+    written here from the papers, apart from the solver.
+
+    p(x, t) = 2 F B (1 + nu_u) / (3 a) sum_n sin(a_n) / (a_n - sin a_n cos a_n)
+              (cos(a_n x / a) - cos a_n) exp(-a_n^2 c t / a^2)
+    settlement of the plate s(t) = F b / (G a) [(1 - nu) / 2 - (1 - nu_u) sum_n sin a_n cos a_n /
+              (a_n - sin a_n cos a_n) exp(-a_n^2 c t / a^2)]
+    with tan a_n = (1 - nu) / (nu_u - nu) a_n, B and nu_u the undrained Skempton coefficient and
+    Poisson's ratio, c = 2 kappa B^2 G (1 - nu) (1 + nu_u)^2 / (9 (1 - nu_u) (nu_u - nu)), kappa = k / gamma_w.
+    """
+
+    def __init__(self, E, nu, k, porosity, Kf, gamma_w, a, b, F, n_terms=200):
+        from scipy.optimize import brentq  # scipy is a dependency of the fem extra this script needs
+
+        G, K = E / (2 * (1 + nu)), E / (3 * (1 - 2 * nu))
+        M_biot = Kf / porosity
+        K_u = K + M_biot
+        self.B, self.nu_u = M_biot / K_u, (3 * K_u - 2 * G) / (2 * (3 * K_u + G))
+        self.c = (2 * (k / gamma_w) * self.B**2 * G * (1 - nu) * (1 + self.nu_u) ** 2
+                  / (9 * (1 - self.nu_u) * (self.nu_u - nu)))
+        C = (1 - nu) / (self.nu_u - nu)
+        g = lambda x: math.sin(x) - C * x * math.cos(x)  # noqa: E731
+        eps = 1e-12
+        self.alpha = np.array([brentq(g, n * math.pi + (eps if n else 1e-6), n * math.pi + math.pi / 2 - eps)
+                               for n in range(n_terms)])
+        self.G, self.nu, self.a, self.b, self.F = G, nu, a, b, F
+        self.p0 = F * self.B * (1 + self.nu_u) / (3 * a)
+
+    def _decay(self, t):
+        t = np.atleast_1d(np.asarray(t, float))[:, None]
+        return np.exp(-self.alpha**2 * self.c * np.maximum(t, 0.0) / self.a**2)
+
+    def pressure(self, x, t):
+        """(n_t, n_x) excess pore pressure [kPa] at x [m] from the centre, t [s] after the load."""
+        al = self.alpha
+        w = np.sin(al) / (al - np.sin(al) * np.cos(al))
+        shape = np.cos(np.outer(np.atleast_1d(x), al) / self.a) - np.cos(al)  # (n_x, n_terms)
+        return 2 * self.F * self.B * (1 + self.nu_u) / (3 * self.a) * (self._decay(t) * w) @ shape.T
+
+    def settlement(self, t):
+        """(n_t,) settlement of the plate [m, positive downward], t [s] after the load."""
+        al = self.alpha
+        w = np.sin(al) * np.cos(al) / (al - np.sin(al) * np.cos(al))
+        return self.F * self.b / (self.G * self.a) * ((1 - self.nu) / 2 - (1 - self.nu_u) * (self._decay(t) @ w))
+
+    def ramped(self, fn, t, t_ramp, n=64):
+        """`fn` (`pressure` or `settlement` as a function of t alone) for the force ramped linearly
+        over t_ramp [s] instead of applied at once: by superposition, the mean of the step response
+        over the ramp's start times (midpoint rule with n points)."""
+        t = np.atleast_1d(np.asarray(t, float))
+        out = 0.0
+        for tau in (np.arange(n) + 0.5) / n * t_ramp:
+            started = (t > tau).reshape((-1,) + (1,) * (np.ndim(fn(t)) - 1))
+            out = out + np.where(started, fn(t - tau), 0.0)
+        return out / n
+
+
+MANDEL = dict(a=1.0, b=1.0, F=10.0, t_ramp=1.0, t_end=60.0)  # m, m, kN/m, s, s
+MANDEL_X = (0.05, 0.25, 0.45, 0.65, 0.85, 0.95)  # m: the sensors, at cell centres of both grids
+
+
+def mandel_scene(h):
+    """The quarter specimen a x b (x = 0, y = 0 symmetry planes: rollers, impermeable), its top the
+    grid's top wall (impermeable) under a smooth rigid plate in force control, its right face free
+    and so drained; the implicit mode at dt = 0.5 s."""
+    a, b = MANDEL["a"], MANDEL["b"]
+    return jmpm.Scene(
+        grid=jmpm.Grid(cell_size=h, shape=(round(1.2 * a / h), round(b / h))),
+        bodies=(jmpm.Rectangle(0.0, 0.0, a, b),), material=jmpm.Material(E=1.0e4, nu=0.3, k=7.3e-6),
+        walls=jmpm.Walls(left="roller", right="roller", bottom="roller", top="free"),
+        drainage=jmpm.Drainage(left=False, right=False, bottom=False, top=False),
+        footings=(jmpm.RigidFooting(0.0, a, force=jmpm.Ramp(MANDEL["F"], MANDEL["t_ramp"]), name="plate"),),
+        sensors=tuple((x, 0.5 * b - 0.5 * h) for x in MANDEL_X),
+        integrator="implicit", dt=0.5, t_end=MANDEL["t_end"], output_interval=1.0, name="mandel")
+
+
+@case("mandel", "Mandel's problem")
+def mandel(out):
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4), constrained_layout=True)
+    rows = []
+    for n, h in enumerate((0.2, 0.1)):
+        scene = mandel_scene(h)
+        m = scene.material
+        ref = Mandel(m.E, m.nu, m.k, m.porosity, m.Kf, m.rho_w * scene.g, MANDEL["a"], MANDEL["b"], MANDEL["F"])
+        r = jmpm.simulate(jmpm.Params(), scene)
+        t = np.asarray(r.times)
+        later = t >= 2 * MANDEL["t_ramp"]
+        p = np.asarray(r.pore_pressure)
+        p_ref = ref.ramped(lambda tt, ref=ref: ref.pressure(MANDEL_X, tt), t, MANDEL["t_ramp"])
+        s = np.asarray(r.footing_settlement[:, 0])
+        s_ref = ref.ramped(ref.settlement, t, MANDEL["t_ramp"])
+        peak, peak_ref = p[:, 0].max() / ref.p0, p_ref[:, 0].max() / ref.p0
+        rows.append((f"a/{MANDEL['a'] / h:.0f}", scene.n_steps, f"{peak:.3f}", f"{peak_ref:.3f}",
+                     pct(np.max(np.abs(p[later] - p_ref[later])) / ref.p0),
+                     pct(np.max(np.abs(s[later] / s_ref[later] - 1)))))
+        T = ref.c * t / MANDEL["a"] ** 2
+        if h == 0.1:
+            for j in (0, 2, 4):
+                ax1.plot(T, p[:, j] / ref.p0, "o", ms=3, mfc="none", color=f"C{j}", label=f"jmpm, x = {MANDEL_X[j]:g} a")
+                ax1.plot(T, p_ref[:, j] / ref.p0, "-", lw=1, color=f"C{j}")
+            ax2.plot(T, 1e3 * s_ref, "k-", lw=1, label="Mandel")
+        ax2.plot(T, 1e3 * s, "os"[n], ms=3, mfc="none", color=f"C{n}", label=f"jmpm, h = a/{MANDEL['a'] / h:.0f}")
+    ax1.axhline(1.0, color="0.6", lw=0.8, ls=":")
+    ax1.plot([], [], "k-", lw=1, label="Mandel")
+    ax1.set_xlabel("c t / a² [-]")
+    ax1.set_ylabel("excess pore pressure / p0 [-]")
+    ax1.legend(fontsize=8)
+    ax1.set_title("h = a/10; above 1 at the centre: the Mandel-Cryer effect", fontsize=9)
+    ax2.set_xlabel("c t / a² [-]")
+    ax2.set_ylabel("settlement of the plate [mm]")
+    ax2.legend(fontsize=8)
+    fig.savefig(os.path.join(out, "mandel.png"), dpi=90)
+    plt.close(fig)
+    header = ("cell", "implicit steps", "peak p / p0 at the centre", "Mandel's", "max pore pressure error / p0",
+              "max settlement error")
+    notes = (f"E = 10 MPa, nu = 0.3, k = 7.3e-6 m/s, n = 0.4, Kf = 2.2 GPa (B = {ref.B:.4f}, nu_u = {ref.nu_u:.4f}); "
+             f"a = b = 1 m, F = 10 kN/m on the quarter model, ramped over 1 s (the reference superposes its step "
+             f"response over the ramp); c = {ref.c:.4g} m2/s, p0 = F B (1 + nu_u) / (3 a) = {ref.p0:.3f} kPa.  "
+             "Errors over the frames from t = 2 s on, at the six sensors from x = 0.05 a to 0.95 a.")
     return header, rows, notes
 
 
