@@ -293,10 +293,12 @@ MANDEL_X = (0.05, 0.25, 0.45, 0.65, 0.85, 0.95)  # m: the sensors, at cell centr
 def mandel_scene(h):
     """The quarter specimen a x b (x = 0, y = 0 symmetry planes: rollers, impermeable), its top the
     grid's top wall (impermeable) under a smooth rigid plate in force control, its right face free
-    and so drained; the implicit mode at dt = 0.5 s."""
+    and so drained; the implicit mode at dt = 0.5 s.  The grid reaches 0.4 a beyond the face: the
+    points' domains spill into the first cell beyond it, and a face is a drained free surface only
+    where an empty cell follows (with one cell of a/5 to the grid's wall it stayed undrained)."""
     a, b = MANDEL["a"], MANDEL["b"]
     return jmpm.Scene(
-        grid=jmpm.Grid(cell_size=h, shape=(round(1.2 * a / h), round(b / h))),
+        grid=jmpm.Grid(cell_size=h, shape=(round(1.4 * a / h), round(b / h))),
         bodies=(jmpm.Rectangle(0.0, 0.0, a, b),), material=jmpm.Material(E=1.0e4, nu=0.3, k=7.3e-6),
         walls=jmpm.Walls(left="roller", right="roller", bottom="roller", top="free"),
         drainage=jmpm.Drainage(left=False, right=False, bottom=False, top=False),
