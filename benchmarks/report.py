@@ -60,6 +60,8 @@ def short(scene, steps, dt=None):
 
 
 def speed(a, base_step):
+    """The speed table and the baseline [s per step]: the fastest of its measurement before and
+    of the same run here (the first case), so that its own row reads 1."""
     rows = []
     seed, strip = jmpm.scenes.seed_column(), jmpm.scenes.strip_footing()
     cases = [("seed_column", "explicit", short(seed, a.steps)),
@@ -69,18 +71,20 @@ def speed(a, base_step):
     per_sim_second = {}
     for name, integ, scene in cases:
         w, its, n_p, _ = timed(scene, a.repeat)
+        if (name, integ) == ("seed_column", "explicit"):  # the baseline's run
+            w = base_step = min(w, base_step)
         per_sim_second[(name, integ)] = w / scene.time_step
-        rows.append([name, integ, n_p, f"{scene.time_step:.3g}", f"{its:.1f}", f"{1e6 * w:.0f}",
-                     f"{w / base_step:.1f}", None])
+        rows.append([name, integ, n_p, f"{scene.time_step:.3g}", f"{its:.1f}", f"{1e6 * w:.0f}", w, None])
         print(name, integ, f"{1e6 * w:.0f} us/step", flush=True)
     for r in rows:
+        r[-2] = f"{r[-2] / base_step:.2f}"
         r[-1] = f"{per_sim_second[(r[0], 'explicit')] / per_sim_second[(r[0], r[1])]:.3g}"
     header = ("scene", "integrator", "points", "dt [s]", "solver iterations per step", "wall per step [us]",
               "per step / baseline", "simulated time per wall second / explicit's")
     notes = ("Solver iterations: CG iterations of the pressure solve (explicit) or Newton iterations (implicit) "
              "per step.  The last column is the speed-up in simulated time of the same scene: the implicit step "
              "costs more, and its dt is three orders of magnitude longer.")
-    return header, rows, notes
+    return header, rows, notes, base_step
 
 
 def scaling(a, out):
@@ -195,7 +199,8 @@ def main():
     t_start = time.perf_counter()
     base, _, n_base, _ = timed(short(jmpm.scenes.seed_column(), a.steps), a.repeat)
     print("baseline", f"{1e6 * base:.0f} us/step", flush=True)
-    parts = [("Speed per step", speed(a, base)), ("Scaling with the number of points", scaling(a, a.out)),
+    *speed_table, base = speed(a, base)
+    parts = [("Speed per step", speed_table), ("Scaling with the number of points", scaling(a, a.out)),
              ("Gradient cost", gradient(a)), ("Batch throughput", batch(a))]
     text = [f"Baseline: seed_column, explicit, {n_base} points, {1e6 * base:.0f} us per step on this machine.\n"]
     for title, (header, rows, notes) in parts:
