@@ -43,16 +43,33 @@ def test_a_slope_settled_under_gravity_stays_at_rest_and_one_from_k0_does_not(wa
             np.max(np.abs(np.asarray(settled.fields["p"][-1]))))
 
 
-def test_gravity_loading_of_horizontal_ground_reproduces_the_overburden():
-    sc = jmpm.scenes.seed_column(width_cells=2, loads=(), gravity=True, t_end=10.0, water_table=6.0,
-                                 material=jmpm.Material(E=1e4, nu=0.3, rho=1.9), output=jmpm.OutputOptions(save_fields=True))
-    k0 = jmpm.simulate(jmpm.Params(), sc.replace(t_end=10.0))
-    state = jmpm.settle_under_gravity(jmpm.Params(), sc)
-    sv_k0 = np.asarray(k0.fields["sigma"][0][:, 1])
-    sv = np.asarray(state.sigma_p[:, 1])
-    deep = sv_k0 < -5.0  # below the first half metre
-    np.testing.assert_allclose(sv[deep], sv_k0[deep], rtol=0.02)
+def _overburden(y, top, table, rho, rho_w, g):
+    """sigma'_v [kPa, compression negative] of a level layer: rho g above the table, (rho - rho_w) g below."""
+    dry = np.clip(top - np.maximum(y, table), 0.0, None)
+    wet = np.clip(table - y, 0.0, None)
+    return -g * (rho * dry + (rho - rho_w) * wet)
+
+
+@pytest.mark.parametrize("method", ["damped", "implicit"])
+def test_gravity_loading_of_horizontal_ground_gives_the_geostatic_stress(method):
+    soil = jmpm.Material(E=1e4, nu=0.3, rho=1.9)
+    sc = jmpm.scenes.seed_column(width_cells=2, loads=(), gravity=True, t_end=10.0, water_table=6.0, material=soil,
+                                 output=jmpm.OutputOptions(save_fields=True))
+    if method == "implicit":
+        sc = sc.replace(integrator=jmpm.Implicit(), dt=1.0)
+    state = jmpm.settle_under_gravity(jmpm.Params(), sc, method=method)
+    model = jmpm.discretisation.discretize(sc)
+    y = np.asarray(model.x0_p[:, 1])
+    top = max(float(np.max(np.asarray(jmpm.problem.scene.as_polygon(b).vertices)[:, 1])) for b in sc.bodies)
+    sv = _overburden(y, top, 6.0, soil.rho, soil.rho_w, model.g)
+    sigma = np.asarray(state.sigma_p)
+    deep = top - y > 0.5  # below the first half metre
+    np.testing.assert_allclose(sigma[deep, 1], sv[deep], rtol=0.01)
+    np.testing.assert_allclose(sigma[deep, 0], soil.nu / (1 - soil.nu) * sv[deep], rtol=0.01)  # K0 = nu / (1 - nu)
     assert float(np.max(np.abs(np.asarray(state.u_p)))) == 0.0 and int(state.step) == 0
+    run = jmpm.simulate(jmpm.Params(), sc.replace(t_end=2.0, output_interval=1.0), initial=state)
+    assert int(run.status) == 0
+    assert float(np.max(np.abs(np.asarray(run.fields["u"][-1])))) < 1e-6  # m: at rest in its own integrator
 
 
 def test_settling_needs_gravity_and_a_state_must_fit_its_scene():
@@ -68,3 +85,62 @@ def test_settling_needs_gravity_and_a_state_must_fit_its_scene():
     assert jmpm.problem.scenefile.scene_from_text(text).initial_state == "settled"
     with pytest.raises(jmpm.ConfigError, match="Explicit.damping"):
         jmpm.Explicit(damping=1.0)
+
+
+ELASTIC = jmpm.Material(E=2e4, nu=0.3, rho=2.0, k=1e-5)
+
+
+def coarse_slope(integrator, **kw):
+    """The slope above on 1 m cells, dry, elastic, a 20 kPa crest load ramped over 1 s."""
+    return slope(grid=jmpm.Grid(cell_size=1.0, shape=(20, 9)), material=ELASTIC, water=False, integrator=integrator,
+                 loads=(jmpm.SurfaceLoad(0.0, 4.0, jmpm.Ramp(20.0, 1.0)),), t_end=2.0, output_interval=1.0,
+                 initial_state="settled", **kw)
+
+
+def test_the_implicit_and_the_damped_explicit_settled_slope_agree():
+    """An elastic body has one equilibrium under its weight: both routes must reach it, and a run of each
+    integrator from its own settled state must give the same crest settlement under a load."""
+    explicit = coarse_slope(jmpm.Explicit(damping=0.7))
+    implicit = coarse_slope(jmpm.Implicit(), dt=0.5)
+    damped = np.asarray(jmpm.settle_under_gravity(jmpm.Params(), explicit).sigma_p)
+    static = np.asarray(jmpm.settle_under_gravity(jmpm.Params(), implicit).sigma_p)
+    k0 = np.asarray(jmpm.simulate(jmpm.Params(), explicit.replace(
+        initial_state="k0", loads=(), t_end=0.5, output_interval=0.5, output=jmpm.OutputOptions(save_fields=True))
+    ).fields["sigma"][0])
+    scale = float(np.max(np.abs(damped)))
+    assert float(np.max(np.abs(static - k0))) > 0.05 * scale  # the settling changed the K0 stress
+    assert float(np.max(np.abs(static - damped))) < 0.01 * scale
+    s_ex = float(jmpm.simulate(jmpm.Params(), explicit).settlements[-1, 0])
+    s_im = float(jmpm.simulate(jmpm.Params(), implicit).settlements[-1, 0])
+    assert s_ex > 1e-3  # m: the load settles the crest by millimetres
+    assert abs(s_im - s_ex) < 0.01 * s_ex, (s_im, s_ex)
+
+
+def fill_on_clay():
+    """A fill polygon on saturated soft clay, consolidating in implicit steps of one day."""
+    clay = jmpm.Material(E=2000.0, nu=0.3, rho=1.6, k=1e-9)
+    fill = jmpm.Polygon(((0, 8), (6, 8), (6, 10), (0, 10)))
+    return jmpm.Scene(grid=jmpm.Grid(cell_size=1.0, shape=(16, 11)), bodies=(jmpm.Rectangle(0, 0, 16, 8), fill),
+                      material=clay, gravity=True, water_table=8.0, integrator=jmpm.Implicit(), dt=86400.0,
+                      t_end=5 * 86400.0, output_interval=86400.0,
+                      walls=jmpm.Walls(left="roller", right="roller", bottom="fixed", top="free"),
+                      gauges=(jmpm.SettlementGauge(0.0, name="centre"),), sensors=((0.5, 4.0),))
+
+
+@pytest.fixture(scope="module")
+def fill_from_k0():
+    return jmpm.simulate(jmpm.Params(), fill_on_clay())
+
+
+@pytest.mark.parametrize("method", ["damped", "implicit"])
+def test_an_implicit_run_from_a_settled_fill_on_soft_clay_takes_steps_of_a_day(method, fill_from_k0):
+    """Settled by either route (the damped one takes the steps of its own explicit limit, not the
+    scene's day), the fill stays at rest, unlike the K0 start, whose stress under the fill is out of balance."""
+    sc = fill_on_clay()
+    r = jmpm.simulate(jmpm.Params(), sc, initial=jmpm.settle_under_gravity(jmpm.Params(), sc, method=method))
+    assert int(r.status) == 0 and int(fill_from_k0.status) == 0
+    s, s_k0 = np.asarray(r.settlements[:, 0]), np.asarray(fill_from_k0.settlements[:, 0])
+    assert np.all(np.isfinite(s))
+    assert float(np.max(np.abs(s))) < 0.1 * float(np.max(np.abs(s_k0)))
+    p, p_k0 = np.asarray(r.pore_pressure[:, 0]), np.asarray(fill_from_k0.pore_pressure[:, 0])
+    assert float(np.max(np.abs(p))) < 0.1 * float(np.max(np.abs(p_k0)))  # kPa: the fill's weight was carried drained
