@@ -1,0 +1,111 @@
+"""Bearing capacity from a rigid footing's load-settlement curve: the width the footing loads on the
+grid, its mean pressure, and the collapse load read by a rule that does not depend on the soil's
+stiffness.
+
+The width.  A `jmpm.RigidFooting` on ``x0 <= x <= x1`` moves the grid nodes in that range
+(`jmpm.boundary.footing`).  Each driven node's push is the integral of the base pressure against
+its shape function, so it carries the pressure of its tributary strip, ``x_I - h/2 .. x_I + h/2``
+(clipped to the grid): the footing loads the union of its nodes' strips, `loaded_width`.  Where an
+edge of the footing lies on a node, that is half a cell wider than ``x1 - x0`` at that edge (a
+half model's edge on a node: ``x1 + h/2``), and the force over ``x1 - x0`` overstates the pressure
+by about ``h / (2 (x1 - x0))``; where the edge lies at a cell's mid-point the two widths agree.
+The mean pressure of the footing is its force over the loaded width (`footing_pressure`).
+
+The rule.  `collapse_load` takes the pressure where the tangent stiffness of the curve first falls
+below a fraction of its initial stiffness: the end of the elastic-plastic transition, whatever the
+soil's modulus (a stiffer soil reaches it at a smaller settlement; a settlement window fixed in s/B
+reads a soft soil on its rising branch and a stiff one on its post-collapse rise).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def loaded_width(scene, i: int = 0) -> float:
+    """The width [m] that footing i of `scene` loads on the grid: the union of its driven nodes'
+    tributary strips ``x_I +- h/2``, clipped to the grid (module docstring)."""
+    gr = scene.grid
+    h, x_grid = gr.cell_size, gr.origin[0]
+    _, cols = scene.footing_row(i)
+    x = x_grid + h * np.asarray(cols, float)
+    lo = max(float(x.min()) - 0.5 * h, x_grid)
+    hi = min(float(x.max()) + 0.5 * h, x_grid + h * gr.shape[0])
+    return hi - lo
+
+
+def footing_pressure(result, i: int = 0) -> np.ndarray:
+    """(n_frames,) mean pressure [kPa] under footing i of a `Result`: its force (`Result.footing_force`,
+    the mean over each output interval) over its `loaded_width`."""
+    return np.asarray(result.footing_force[:, i], float) / loaded_width(result.scene, i)
+
+
+def collapse_load(settlement, load, fraction: float = 0.05, min_points: int = 3) -> float:
+    """The collapse load of a load-settlement curve: the load where its tangent stiffness first falls
+    below `fraction` of the initial one.
+
+    Args:
+        settlement: (n,) increasing settlements [m], the first 0 (any unit: only ratios are used).
+        load: (n,) loads (force or pressure) at those settlements, the first 0.
+        fraction: the tangent stiffness, as a fraction of the initial stiffness, at which the
+            curve counts as collapsed [-].
+        min_points: the tangent is the slope of a least-squares line through this many successive
+            points (the output frames carry the ringing of the push).
+
+    Returns:
+        The largest load up to the centre of the first window whose slope is at or below
+        ``fraction`` x the initial stiffness (the secant to the first frame): the window's slope is
+        the tangent at its centre, and a curve that softens before is read at its peak.  Raises
+        ValueError where the curve never flattens that far: push further.
+    """
+    s = np.asarray(settlement, float)
+    q = np.asarray(load, float)
+    if s.ndim != 1 or s.shape != q.shape or len(s) < min_points + 1:
+        raise ValueError(f"collapse_load needs two equal 1-D arrays of more than {min_points} points")
+    if np.any(np.diff(s) <= 0):
+        raise ValueError("collapse_load: the settlements must increase")
+    k0 = (q[1] - q[0]) / (s[1] - s[0])
+    if not k0 > 0:
+        raise ValueError(f"collapse_load: the initial stiffness {k0:g} is not positive")
+    for j in range(1, len(s) - min_points + 1):
+        win = slice(j, j + min_points)
+        slope = np.polyfit(s[win], q[win], 1)[0]
+        if slope <= fraction * k0:
+            return float(np.max(q[: j + min_points // 2 + 1]))
+    raise ValueError(f"collapse_load: the tangent stiffness never falls below {fraction:g} of the initial one "
+                     f"(last window's slope {slope / k0:.3g} of it): push the footing further")
+
+
+def observed_order(h, value, exact=None):
+    """Observed order of convergence and Richardson extrapolation of a refinement sequence.
+
+    Args:
+        h: (n,) cell sizes, coarse to fine, at a constant ratio.
+        value: (n,) the quantity at each.
+        exact: the exact value if known: the orders are then those of the errors between
+            successive pairs, log(e_k / e_k+1) / log(h_k / h_k+1).
+
+    Returns:
+        dict: ``order`` (n - 1,) the pairwise orders (with `exact`; NaN where an error changes
+        sign or vanishes) or (n - 2,) from three successive values (without it); ``richardson``
+        (n - 1,) the extrapolation of each successive pair at the order ``p`` used (the mean of the
+        finite orders, 1 where there is none): v_fine + (v_fine - v_coarse) / (r^p - 1).
+    """
+    h = np.asarray(h, float)
+    v = np.asarray(value, float)
+    r = h[:-1] / h[1:]
+    if exact is not None:
+        e = v - exact
+        with np.errstate(divide="ignore", invalid="ignore"):
+            order = np.where(e[:-1] * e[1:] > 0, np.log(np.abs(e[:-1] / e[1:])) / np.log(r), np.nan)
+    else:
+        d = np.diff(v)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            order = np.where(d[:-1] * d[1:] > 0, np.log(np.abs(d[:-1] / d[1:])) / np.log(r[1:]), np.nan)
+    finite = order[np.isfinite(order)]
+    p = float(np.mean(finite)) if len(finite) else 1.0
+    richardson = v[1:] + (v[1:] - v[:-1]) / (r**p - 1)
+    return dict(order=order, p=p, richardson=richardson)
+
+
+__all__ = ["collapse_load", "footing_pressure", "loaded_width", "observed_order"]
