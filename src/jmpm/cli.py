@@ -28,7 +28,6 @@ import sys
 from types import SimpleNamespace
 
 import numpy as np
-from tqdm import tqdm
 
 from jmpm import xla
 from jmpm.analysis import compare
@@ -52,6 +51,7 @@ from jmpm.problem.options import OutputOptions
 from jmpm.problem.scene import ConfigError
 from jmpm.problem.scenefile import load_scene
 from jmpm.problem.units import TIME_UNITS, pick_time_unit
+from jmpm.run.progress import RunProgress, describe_steps
 from jmpm.run.simulate import MAX_STEPS, SimulationError, resolve_dtype, simulate_chunks, validate_run
 
 BUILTIN = ("seed_column", "terzaghi", "strip_footing", "bank_load", "levee", "granular_collapse")
@@ -177,21 +177,17 @@ def cmd_run(args):
         validate_run(params, scene, max_steps=max_steps)  # a refused run leaves no file behind
         io.prepare_output(args.out, overwrite=args.force, what="run file")
         writer = io.RunWriter(args.out, scene, params, mode="w", precision=precision)
-    steps = (f"{scene.n_steps} steps of {scene.time_step:.6g} s" if scene.step_schedule is None else
-             f"{scene.n_steps_taken} graded steps up to {scene.time_step:.6g} s")
-    print(f"{scene.name}: {steps}, {scene.n_frames} frames ({precision}) -> {args.out}", file=sys.stderr)
-    bar = tqdm(total=scene.n_frames, initial=first, unit="frame", file=sys.stderr, dynamic_ncols=True,
-               disable=not (args.progress or sys.stderr.isatty()), mininterval=0.2)
+    shown = RunProgress(scene, first_frame=first, show_bar=args.progress or sys.stderr.isatty())
+    shown.say(f"{scene.name}: {describe_steps(scene)}, {scene.n_frames} frames ({precision}) -> {args.out}")
     ok = False
     try:
         for chunk in simulate_chunks(params, scene, args.chunk, state=state, first_frame=first, dtype=precision,
-                                     max_steps=max_steps):
+                                     max_steps=max_steps, on_compiled=shown.compiled):
             writer.append(chunk)
-            bar.set_postfix_str(f"t = {chunk['times'][-1]:.6g} s", refresh=False)
-            bar.update(len(chunk["times"]))
+            shown.chunk(chunk)
         ok = True
     finally:
-        bar.close()
+        shown.close()
         writer.close(complete=ok)
     print(f"done: {args.out}", file=sys.stderr)
     return 0

@@ -269,3 +269,29 @@ def test_a_run_of_more_steps_than_max_steps_is_refused_before_it_starts():
     with pytest.raises(jmpm.ConfigError, match="max_steps = 100"):
         jmpm.simulate(jmpm.Params(), short, max_steps=100)
     jmpm.validate_run(jmpm.Params(), scene, max_steps=None)  # no bound: the run is left to the user
+
+
+def test_a_run_with_progress_states_its_steps_compilation_and_estimate_and_gives_the_same_numbers(capsys):
+    """`simulate(..., progress=True)` runs in chunks of frames, joined: the same frames, bit for bit, as one
+    program; before it runs it states the step count, then the compilation as a stage of its own, then an
+    estimate of the time left from the steps done."""
+    scene = jmpm.scenes.seed_column(t_end=100.0, output_interval=10.0)
+    plain = jmpm.simulate(jmpm.Params(), scene)
+    capsys.readouterr()
+    shown = jmpm.simulate(jmpm.Params(), scene, progress=True)
+    err = capsys.readouterr().err
+    assert f"{scene.n_steps:,} steps of {scene.time_step:.6g} s, 11 frames" in err
+    assert "compiled in" in err and "estimated wall time left" in err
+    assert err.index("steps of") < err.index("compiled in") < err.index("estimated")
+    np.testing.assert_array_equal(np.asarray(shown.times), np.asarray(plain.times))
+    np.testing.assert_array_equal(np.asarray(shown.settlements), np.asarray(plain.settlements))
+    np.testing.assert_array_equal(np.asarray(shown.pore_pressure), np.asarray(plain.pore_pressure))
+    with pytest.raises(jmpm.ConfigError, match="throw=True"):
+        jmpm.simulate(jmpm.Params(), scene, progress=True, throw=False)
+
+
+def test_durations_are_written_for_people():
+    from jmpm.run.progress import format_seconds  # a helper of the progress messages, not a public name
+
+    assert format_seconds(4.2) == "4.2 s" and format_seconds(42.4) == "42 s"
+    assert format_seconds(200.0) == "3 min 20 s" and format_seconds(7500.0) == "2 h 05 min"

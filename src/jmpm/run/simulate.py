@@ -40,10 +40,11 @@ from jmpm.run.engine import (  # noqa: F401  (the run's public names, read here 
     with_initial_frame,
 )
 from jmpm.run.geostatic import settle_under_gravity
+from jmpm.run.progress import RunProgress, describe_steps
 
 
 def simulate(params: Params, scene: Scene, *, throw: bool = True, dtype=None, check_stability: bool = True,
-             initial: State | None = None, max_steps: int | None = MAX_STEPS) -> Result:
+             initial: State | None = None, max_steps: int | None = MAX_STEPS, progress: bool = False) -> Result:
     """Run a scene.
 
     Args:
@@ -65,6 +66,10 @@ def simulate(params: Params, scene: Scene, *, throw: bool = True, dtype=None, ch
             bound), naming what sets the count and what to change (`check_step_count`).
         initial: the state to start from (default the scene's initial state: at rest, with gravity
             the K0 state); e.g. `jmpm.settle_under_gravity(params, scene)` for sloping ground.
+        progress: say on stderr, before the run, its step count, then how long compiling took, an
+            estimate of the wall time after the first chunk of frames, and a bar over the frames
+            (`jmpm.run.progress`).  The run then goes in chunks of frames (`simulate_chunks`): concrete
+            values only, and a failure raises (throw=False is refused); the numbers are the same.
 
     Returns:
         `Result` with output times [s] (the first frame at t = 0), settlements [m], sensor pore
@@ -95,6 +100,8 @@ def simulate(params: Params, scene: Scene, *, throw: bool = True, dtype=None, ch
             raise ConfigError("initial is not a state of this scene (another grid, bodies or law): make it with "
                               "jmpm.settle_under_gravity(params, scene) for the same scene")
         state0 = jax.tree_util.tree_map(lambda a, b: jnp.asarray(a, b.dtype), initial, state0)
+    if progress:
+        return _simulate_with_progress(params, scene, state0, dtype, throw, check_stability, max_steps)
     final, first, settle, pp, reports, fields = run_model(p, model, state0)
     result = make_result(scene, final, with_initial_frame(first, (settle, pp, reports, fields)), dt_)
     if throw:
@@ -104,6 +111,28 @@ def simulate(params: Params, scene: Scene, *, throw: bool = True, dtype=None, ch
         else:
             raise_on_status_callback(final.status, final.max_residual, scene.integrator.kind)
     return result
+
+
+def _simulate_with_progress(params, scene, state0, dtype, throw, check_stability, max_steps) -> Result:
+    """`simulate(..., progress=True)`: the run in chunks of frames with `RunProgress`, its chunks joined."""
+    if not throw:
+        raise ConfigError("simulate(progress=True) raises on a failure: pass throw=True (the default), or "
+                          "progress=False to get the failed run's result")
+    if any(isinstance(v, jax.core.Tracer) for v in jax.tree_util.tree_leaves(params)):
+        raise ConfigError("simulate(progress=True) needs concrete parameter values (not under jax.grad, jit or vmap)")
+    shown = RunProgress(scene)
+    shown.say(f"{scene.name}: {describe_steps(scene)}, {scene.n_frames} frames")
+    chunks = []
+    try:
+        for chunk in simulate_chunks(params, scene, max(1, scene.n_frames // 10), dtype=dtype, state=state0,
+                                     max_steps=max_steps, check_stability=check_stability, on_compiled=shown.compiled):
+            chunks.append(chunk)
+            shown.chunk(chunk)
+    finally:
+        shown.close()
+    join = lambda *parts: jnp.concatenate([jnp.asarray(a) for a in parts], axis=0)  # noqa: E731
+    frames = [(c["settlements"], c["pore_pressure"], c["boundary"], c["fields"]) for c in chunks]
+    return make_result(scene, chunks[-1]["state"], jax.tree_util.tree_map(join, *frames), resolve_dtype(dtype))
 
 
 @dataclasses.dataclass
@@ -144,12 +173,14 @@ def compile_run(scene: Scene, params: Params | None = None, *, dtype=None, check
 
 
 def simulate_chunks(params: Params, scene: Scene, frames_per_chunk: int = 50, *, dtype=None, state: State | None = None,
-                    first_frame: int = 0, max_steps: int | None = MAX_STEPS):
+                    first_frame: int = 0, max_steps: int | None = MAX_STEPS, check_stability: bool = True,
+                    on_compiled=None):
     """Run a scene in chunks of output frames, yielding each chunk as soon as it is done.
 
     The same compiled program serves every full chunk (only the last, shorter chunk compiles
     again), so progress can be reported and results written without slowing the step.  The first
-    chunk carries the frame at t = 0 in front of its computed frames.
+    chunk carries the frame at t = 0 in front of its computed frames.  Each program is compiled
+    ahead of its first chunk, so that the compilation and the steps are timed apart.
 
     Args:
         params, scene: as for `simulate` (concrete parameter values).
@@ -158,20 +189,24 @@ def simulate_chunks(params: Params, scene: Scene, frames_per_chunk: int = 50, *,
         state: a `State` to continue from (e.g. a checkpoint); default the initial state.
         first_frame: index of the first frame to compute (with `state`: the frames already done,
             the t = 0 frame included).
-        max_steps: as for `simulate`.
+        max_steps, check_stability: as for `simulate`.
+        on_compiled: called with the seconds [s] each compilation took, before its chunk runs.
 
     Yields:
         dict(times, settlements, pore_pressure, footing_force, footing_settlement, boundary (the
-        contributions' reports, as `Result.boundary`), fields, state, frames_done) per chunk.
+        contributions' reports, as `Result.boundary`), fields, state, frames_done, steps_before and
+        steps (the step count before the chunk and the steps it took), compile_seconds and
+        run_seconds [s]) per chunk.
 
     Raises:
         ConfigError, SimulationError: as `simulate` (checked after every chunk).
     """
-    validate_run(params, scene, max_steps=max_steps)
+    validate_run(params, scene, max_steps=max_steps, check_stability=check_stability)
     dtype = resolve_dtype(dtype)
     frames_per_chunk = max(1, int(frames_per_chunk))
     done = int(first_frame)
     p = None
+    programs = {}  # the compiled time loop of each chunk length and input types
     # one model of the whole run, cut to each chunk's intervals: its graded steps (`Model.dt_steps`) are
     # indexed by the step count from t = 0 (a model of each chunk's length alone restarted the schedule,
     # and past the first chunk its steps were empty)
@@ -185,7 +220,13 @@ def simulate_chunks(params: Params, scene: Scene, frames_per_chunk: int = 50, *,
                 state = settle_under_gravity(params, scene, dtype=dtype)
             elif state is None:
                 state = initial_state(p, model)
-        state, first, settle, pp, reports, fields = run_model(p, model, state)
+        program, compile_seconds = _program(programs, p, model, state)
+        if compile_seconds and on_compiled is not None:
+            on_compiled(compile_seconds)
+        steps_before = int(state.step)
+        t0 = time.perf_counter()
+        state, first, settle, pp, reports, fields = jax.block_until_ready(program(p, model, state))
+        run_seconds = time.perf_counter() - t0
         raise_on_status_callback(state.status, state.max_residual, scene.integrator.kind)
         if done == 0:  # the first chunk also carries the frame at t = 0
             settle, pp, reports, fields = with_initial_frame(first, (settle, pp, reports, fields))
@@ -196,7 +237,21 @@ def simulate_chunks(params: Params, scene: Scene, frames_per_chunk: int = 50, *,
         yield dict(times=times, settlements=np.asarray(settle), pore_pressure=np.asarray(pp),
                    footing_force=np.asarray(force), footing_settlement=np.asarray(settlement),
                    boundary=jax.tree_util.tree_map(np.asarray, reports),
-                   fields={k: np.asarray(v) for k, v in fields.items()}, state=state, frames_done=done)
+                   fields={k: np.asarray(v) for k, v in fields.items()}, state=state, frames_done=done,
+                   steps_before=steps_before, steps=int(state.step) - steps_before,
+                   compile_seconds=compile_seconds, run_seconds=run_seconds)
+
+
+def _program(programs: dict, p, model: Model, state: State):
+    """The compiled time loop for these inputs (from `programs`, or compiled now and kept there) and the
+    seconds its compilation took (0 when it was kept)."""
+    key = (model.n_intervals, jax.tree_util.tree_structure(state),
+           tuple((np.shape(a), jnp.result_type(a), getattr(a, "weak_type", False)) for a in jax.tree_util.tree_leaves(state)))
+    if key in programs:
+        return programs[key], 0.0
+    t0 = time.perf_counter()
+    programs[key] = run_model.lower(p, model, state).compile()
+    return programs[key], time.perf_counter() - t0
 
 
 __all__ = ["simulate", "simulate_cache_size", "Result", "SimulationError", "stable_dt", "critical_dt",
