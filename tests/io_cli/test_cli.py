@@ -241,12 +241,16 @@ def test_killed_run_keeps_its_frames_and_resumes_to_the_same_answer(tmp_path):
 
 
 def test_a_run_stopped_in_its_first_chunk_holds_the_frame_at_t_0(small_run, tmp_path, monkeypatch, capsys):
-    def stopped(*args):
-        raise KeyboardInterrupt  # the run is stopped before its first step is done
+    class Stopped:  # the time loop, stopped while it compiles or runs its first chunk
+        def lower(self, *args):
+            raise KeyboardInterrupt
+
+        def __call__(self, *args):
+            raise KeyboardInterrupt
 
     out = str(tmp_path / "stopped.h5")
     with monkeypatch.context() as m:
-        m.setattr(sys.modules["jmpm.run.simulate"], "run_model", stopped)  # the module, not jmpm.run.simulate()
+        m.setattr(sys.modules["jmpm.run.simulate"], "run_model", Stopped())  # the module, not jmpm.run.simulate()
         assert main(RUN + ["--out", out]) == 130
     run = io.load(out)
     assert not run.complete and run.attrs["frames_done"] == 1
