@@ -40,6 +40,8 @@ from _report import stamp, table  # noqa: E402
 from _timing import compile_and_run  # noqa: E402
 
 import jmpm  # noqa: E402
+from jmpm.discretisation import grid_spec  # noqa: E402
+from jmpm.solvers.pressure import auto_preconditioner  # noqa: E402
 
 jmpm.xla.tune()  # XLA's CPU options for the step (`jmpm.xla`), before the first computation
 
@@ -83,7 +85,7 @@ def speed(a, base_step):
               "per step / baseline", "simulated time per wall second / explicit's")
     notes = ("Solver iterations: CG iterations of the pressure solve (explicit) or Newton iterations (implicit) "
              "per step.  The last column is the speed-up in simulated time of the same scene: the implicit step "
-             "costs more, and its dt is three orders of magnitude longer.")
+             "costs more, and its dt is orders of magnitude longer.")
     return header, rows, notes, base_step
 
 
@@ -95,7 +97,9 @@ def scaling(a, out):
         w, its, n_p, n_c = timed(short(base, a.scaling_steps), a.repeat)
         pts.append((n_p, w / n_p, its))
         print("scaling", h, f"{1e6 * w:.0f} us/step", flush=True)
-        rows.append((h, n_c, n_p, f"{its:.1f}", f"{1e9 * w / n_p:.0f}", f"{(w / n_p) / pts[0][1]:.2f}"))
+        pre = auto_preconditioner(grid_spec(base))
+        rows.append((h, n_c, n_p, "multigrid" if isinstance(pre, jmpm.Multigrid) else pre, f"{its:.1f}",
+                     f"{1e9 * w / n_p:.0f}", f"{(w / n_p) / pts[0][1]:.2f}"))
     fig, ax1 = plt.subplots(figsize=(6, 3.6), constrained_layout=True)
     n, cost, its = (np.array(v) for v in zip(*pts))
     ax1.loglog(n, cost / cost[0], "o-", label="wall per point-step / coarsest's")
@@ -108,15 +112,17 @@ def scaling(a, out):
     h1, l1 = ax1.get_legend_handles_labels()
     h2, l2 = ax2.get_legend_handles_labels()
     ax1.legend(h1 + h2, l1 + l2, fontsize=8, loc="upper left")
-    ax1.set_title("strip_footing, explicit, multigrid-preconditioned CG")
+    ax1.set_title("strip_footing, explicit, CG with the automatic preconditioner", fontsize=10)
     fig.savefig(os.path.join(out, "scaling.png"), dpi=90)
     plt.close(fig)
-    header = ("cell [m]", "cells", "points", "CG iterations per step", "wall per point-step [ns]",
+    header = ("cell [m]", "cells", "points", "preconditioner", "CG iterations per step", "wall per point-step [ns]",
               "per point-step / coarsest's")
     notes = (f"{a.scaling_steps} steps of the load ramp at the stable dt of each grid (the pressure changes "
              "every step, so the warm start does not make the solve trivial).  A constant last column is "
-             "linear scaling; the CG iterations per step stay bounded under refinement with the multigrid "
-             "preconditioner.")
+             "linear scaling.  The preconditioner is the one `CG(preconditioner=\"auto\")` picks "
+             "(`jmpm.solvers.pressure.auto_preconditioner`): Jacobi, whose iterations grow with the cells "
+             "along the grid, on small grids where it is the cheaper, and the multigrid W-cycle, whose "
+             "iterations do not grow under refinement, from a few thousand cells on.")
     return header, rows, notes
 
 
