@@ -18,7 +18,8 @@ Explicit step (`jmpm.integrators.explicit.explicit_step`), in its order:
 * `force`: external nodal forces at t^{n+1}, added after gravity, before local damping;
 * `constraint`: a linear constraint on the nodal accelerations (an object with ``accelerations``
   and ``change``, see `constraint`), which the pressure solve keeps (`PressureSystem.constraints`)
-  and which the accelerations after the solve are projected on;
+  and which the accelerations after the solve are projected on; its target may hold free
+  parameters that the step solves for with the pressure (a force-controlled footing's rate);
 * `explicit_update`: the contribution's state after the step (from the constraint's multipliers
   and the step's displacement increment).
 
@@ -147,7 +148,14 @@ class Boundary:
         ``accelerations(spec, minv_I, a_I) -> (a_I, multipliers)``: the accelerations a + M^-1 N^T lam
         that meet it, and ``change(spec, minv_I, f_I) -> (n_nodes, 2)``: (P - I) M^-1 f, P the
         projection on its homogeneous form (the pressure system's correction).  Constraints of
-        several contributions must act on different nodes."""
+        several contributions must act on different nodes.
+
+        A constraint may have free parameters theta: ``n_free`` (a static int) of them, its target
+        affine in them, ``accelerations(spec, minv_I, a_I, theta)`` taking them, and
+        ``balance(multipliers, theta) -> (n_free,)`` its equations, affine in the multipliers and
+        theta (e.g. a footing's reaction minus its force).  The step solves them within the step,
+        with the pressure's response to each (one more pressure solve per parameter,
+        `jmpm.integrators.explicit`), and calls ``accelerations`` with the solution."""
         return None, None
 
     def explicit_update(self, model, s, record, multipliers, du_I):

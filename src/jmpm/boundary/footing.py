@@ -8,10 +8,11 @@ footing the nearer node is also held horizontally), and the footing's force on t
 lambda per column at the base, spread as the base's interpolation weights (xi lambda on the upper
 node, (1 - xi) lambda on the lower): the Lagrange multiplier of that constraint.  The explicit step
 solves it per column (`base_pairs`, `pair_accelerations`), in its pressure solve too (the
-accelerations there projected on the constraints, `jmpm.solvers.pressure.PressureSystem.constraints`); the
-implicit step holds the constraint in the nearer node's row and adds the other node's share to that
-node's force balance (`driven_constraint`; `jmpm.integrators.implicit`).  The
-footing force is the sum of the lambdas [kN/m], compression positive.
+accelerations there projected on the constraints, `jmpm.solvers.pressure.PressureSystem.constraints`), and
+under force control solves for the footing's rate within the step too, so that the reaction is the force
+(`BasePairs`: no numerical mass, nothing lagged); the implicit step holds the constraint in the nearer
+node's row and adds the other node's share to that node's force balance (`driven_constraint`;
+`jmpm.integrators.implicit`).  The footing force is the sum of the lambdas [kN/m], compression positive.
 
 All footings of a scene are one boundary contribution (`Footings`, `jmpm.boundary.base.Boundary`):
 its state ``State.boundary["footings"]`` holds each footing's settlement ``u`` [m, down positive],
@@ -62,9 +63,9 @@ class Footings(Boundary):
         rough: (n_f,) 1 for a rough footing (the nearer node of each column held horizontally).
         times, values: (n_f, n_tab) the velocity [m/s, down positive] or force [kN/m] tables [s].
         force_control: (n_f,) 1 where the table is a force.
-        stiffness: (n_f,) [kN/m per m] a bound of the soil's stiffness against the settlement (a
-            force-controlled footing's numerical mass, `base_pairs`).
         unknowns: (static) the implicit step solves for the settlement increments too (force control).
+        free_rates: (static) the explicit step solves for the footings' rates within the step (force
+            control: `BasePairs.n_free`).
     """
 
     w: object = None
@@ -73,8 +74,8 @@ class Footings(Boundary):
     times: object = None
     values: object = None
     force_control: object = None
-    stiffness: object = None
     unknowns: bool = static(default=False)
+    free_rates: bool = static(default=False)
 
     name = "footings"
     node_reach = 1  # a footing column's other node's row also reads the driven node's forces
@@ -82,8 +83,9 @@ class Footings(Boundary):
 
     def discretise(self, scene, spec) -> Footings:
         implicit = scene.integrator.implicit
-        return Footings(**footing_arrays(scene, spec),
-                        unknowns=bool(implicit and any(ft.force_controlled for ft in scene.footings)))
+        forced = any(ft.force_controlled for ft in scene.footings)
+        return Footings(**footing_arrays(scene, spec), unknowns=bool(implicit and forced),
+                        free_rates=bool(not implicit and forced))
 
     def kinks(self, scene) -> tuple[float, ...]:
         return tuple(t for ft in scene.footings for t in table_kinks(ft.program.table()))
@@ -93,8 +95,11 @@ class Footings(Boundary):
 
     def init(self, model, dtype):
         n_f = self.w.shape[0]
-        return dict(impulse=jnp.zeros((n_f,), dtype), u=jnp.zeros((n_f,), dtype), v=jnp.zeros((n_f,), dtype),
-                    reaction=jnp.zeros((n_f,), dtype))
+        s = dict(impulse=jnp.zeros((n_f,), dtype), u=jnp.zeros((n_f,), dtype), v=jnp.zeros((n_f,), dtype),
+                 reaction=jnp.zeros((n_f,), dtype))
+        if self.free_rates:  # the pressure's response to each footing's rate (`BasePairs`), kept as a warm start
+            s["response"] = jnp.zeros((n_f, model.spec.n_cells), dtype)
+        return s
 
     def frame_start(self, s):
         return dict(s, impulse=jnp.zeros_like(s["impulse"]))
@@ -110,19 +115,31 @@ class Footings(Boundary):
         return ((w_near.T @ self.rough) > 0)[:, None] & jnp.array([True, False])[None, :]
 
     def constraint(self, model, s, motion):
-        spec = model.spec
-        pairs, vf_n, vf_np1 = base_pairs(self, spec, motion.dt, motion.step, s["u"], motion.m_I, s["v"], s["reaction"])
-        alpha = pair_target(spec, BasePairs(**pairs, alpha=None), motion.dt, motion.beta, motion.v_I[:, 1],
-                            motion.a_n[:, 1])
-        pairs = BasePairs(**pairs, alpha=alpha)
-        return pairs, dict(v_n=vf_n, v_np1=vf_np1, w_lo=pairs.w_lo, dt=motion.dt)
+        spec, dt = model.spec, motion.dt
+        pairs, vf_n, vf_np1 = base_pairs(self, spec, dt, motion.step, s["u"], s["v"] if self.free_rates else None)
+        alpha = pair_target(spec, BasePairs(**pairs, alpha=None), dt, motion.beta, motion.v_I[:, 1], motion.a_n[:, 1])
+        free = {}
+        if self.free_rates:  # force control: each footing's rate change theta an unknown of the step
+            t_next = (motion.step + 1).astype(self.w.dtype) * dt
+            ctrl_I = pairs["w_lo"].T @ self.force_control
+            free = dict(dalpha=-pairs["on"] * ctrl_I * 0.5 / (motion.beta * dt), ctrl=self.force_control,
+                        target=table_at(self.times, self.values, t_next), responses=s["response"],
+                        n_free=self.w.shape[0])
+        pairs = BasePairs(**pairs, alpha=alpha, **free)
+        return pairs, dict(v_n=vf_n, v_np1=vf_np1, w_lo=pairs.w_lo, dt=dt)
 
     def explicit_update(self, model, s, record, multipliers, du_I):
-        # the footing's push: lambda per column, its force the sum (compression positive)
+        # the footing's push: lambda per column, its force the sum (compression positive); under force
+        # control the rate is v^n + theta, theta solved within the step (`BasePairs.balance`)
         dt = record["dt"]
-        reaction = -(record["w_lo"] @ multipliers)
-        return dict(impulse=s["impulse"] + dt * reaction, u=s["u"] + 0.5 * dt * (record["v_n"] + record["v_np1"]),
-                    v=record["v_np1"], reaction=reaction)
+        reaction = -(record["w_lo"] @ multipliers["lam"])
+        out = dict(s, impulse=s["impulse"] + dt * reaction, v=record["v_np1"], reaction=reaction)
+        if self.free_rates:
+            theta, responses = multipliers["free"]
+            out["v"] = record["v_np1"] + theta
+            if responses is not None:  # (none without a pressure solve)
+                out["response"] = responses
+        return dict(out, u=s["u"] + 0.5 * dt * (record["v_n"] + out["v"]))
 
     # the implicit step: the driven rows' constraints, the multiplier's share, the force balance
 
@@ -172,25 +189,48 @@ class BasePairs:
     """The explicit step's footing constraint on the nodal accelerations (`base_pairs`): node arrays
     on (n_nodes,) 1 on each column's lower node, xi (n_nodes,) the base's fraction there, ds (n_nodes,)
     the step's settlement increment there [m], alpha (n_nodes,) the weighted acceleration n . a the
-    constraint asks for [m/s2] (`pair_target`), and w_lo (n_f, n_nodes) each footing's lower nodes."""
+    constraint asks for [m/s2] (`pair_target`), and w_lo (n_f, n_nodes) each footing's lower nodes.
+
+    Under force control the constraint has free parameters (``n_free`` = n_f, static): each footing's
+    rate change over the step theta_f = v_f^{n+1} - v_f^n [m/s], which moves the target by
+    alpha(theta) = alpha + dalpha (w_lo^T theta) (dalpha (n_nodes,) [1/s], -1 / (2 beta dt) on the
+    columns of force-controlled footings: ds = dt (v^n + theta / 2)), and one equation each,
+    `balance`: the reaction is the force table's value ``target`` (n_f,) [kN/m] at t^{n+1} where
+    ``ctrl`` (n_f,) is 1, theta = 0 elsewhere.  The explicit step solves them with the accelerations
+    and the pressure (`jmpm.integrators.explicit`); ``responses`` (n_f, n_cells) [kPa s/m] are the
+    pressure's responses to a unit theta of the step before (the warm start of their solves)."""
 
     on: object
     xi: object
     ds: object
     w_lo: object
     alpha: object
+    dalpha: object = None
+    ctrl: object = None
+    target: object = None
+    responses: object = None
+    n_free: int = static(default=0)
 
-    def accelerations(self, spec, minv_I, a_I):
-        """The accelerations (n_nodes, 2) meeting the constraint and the multipliers lambda (n_nodes,)
-        (`pair_accelerations`)."""
-        a_y, lam = pair_accelerations(spec, self, minv_I[:, 1], a_I[:, 1], self.alpha)
-        return jnp.stack([a_I[:, 0], a_y], axis=1), lam
+    def accelerations(self, spec, minv_I, a_I, free=None):
+        """The accelerations (n_nodes, 2) meeting the constraint and the multipliers {lam: (n_nodes,),
+        free} (`pair_accelerations`); free = (theta (n_free,), the pressure's responses to them or None)
+        where the constraint has free parameters."""
+        alpha = self.alpha if free is None else self.alpha + self.dalpha * (self.w_lo.T @ free[0])
+        a_y, lam = pair_accelerations(spec, self, minv_I[:, 1], a_I[:, 1], alpha)
+        return jnp.stack([a_I[:, 0], a_y], axis=1), dict(lam=lam, free=free)
 
     def change(self, spec, minv_I, f_I):
         """(P - I) M^-1 f (n_nodes, 2), P the projection on the homogeneous constraint n . a = 0."""
         a = minv_I[:, 1] * f_I[:, 1]
         projected, _ = pair_accelerations(spec, self, minv_I[:, 1], a, 0.0)
         return jnp.stack([jnp.zeros_like(a), projected - a], axis=1)
+
+    def balance(self, multipliers, theta):
+        """The equations of the free parameters (n_free,), affine in the multipliers and theta: each
+        force-controlled footing's reaction minus its force, R_f - F_f(t^{n+1}) [kN/m] (a footing
+        without mass: the soil's reaction is the applied force at every step), theta_f elsewhere."""
+        reaction = -(self.w_lo @ multipliers["lam"])
+        return jnp.where(self.ctrl > 0, reaction - self.target, theta)
 
 
 def table_kinks(tab) -> list[float]:
@@ -205,17 +245,12 @@ def footing_arrays(scene, spec) -> dict:
     """Host arrays of the scene's footings (the fields of `Footings`): ``w`` (n_f, n_nodes) 1 on the nodes
     of each footing's columns (every row), ``row0`` (n_f,) the grid row of its base at the start,
     ``rough`` (n_f,) 1 for a rough footing, ``times`` and ``values`` (n_f, n_tab) the velocity [m/s]
-    or force [kN/m] tables [s], ``force_control`` (n_f,) 1 where the table is a force,
-    ``stiffness`` (n_f,) [kN/m per m] an upper bound of the
-    soil's stiffness against the footing's settlement: the stiffest material's undrained constrained
-    modulus (M + Kf / n with pore water) over the footing's width and one cell's depth (`base_pairs`)."""
+    or force [kN/m] tables [s], ``force_control`` (n_f,) 1 where the table is a force."""
     n_f = len(scene.footings)
     w = np.zeros((n_f, spec.n_nodes))
     row0, rough = np.zeros(n_f), np.zeros(n_f)
     tables = [ft.program.table() for ft in scene.footings]
     force_ctrl = np.array([float(ft.force_controlled) for ft in scene.footings])
-    modulus = max(m.constrained_modulus + (m.Kf / m.porosity if scene.water else 0.0) for m in scene.materials)
-    stiffness = np.array([modulus * (ft.x1 - ft.x0) / spec.h for ft in scene.footings])
     n_tab = max([len(t.times) for t in tables] + [2])
     times, values = np.zeros((n_f, n_tab)), np.zeros((n_f, n_tab))
     for f, ft in enumerate(scene.footings):
@@ -230,7 +265,7 @@ def footing_arrays(scene, spec) -> dict:
             t.append(t[-1] + 1.0)
             v.append(v[-1])
         times[f], values[f] = t, v
-    return dict(w=w, row0=row0, rough=rough, times=times, values=values, force_control=force_ctrl, stiffness=stiffness)
+    return dict(w=w, row0=row0, rough=rough, times=times, values=values, force_control=force_ctrl)
 
 
 def table_at(times, values, t):
@@ -307,17 +342,16 @@ def driven_constraint(ft, spec, footing_u, t_n, dt):
                 ds=ds, v_np1=v_np1)
 
 
-def base_pairs(ft, spec, dt, step_count, footing_u, m_I, footing_v=None, reaction=None):
+def base_pairs(ft, spec, dt, step_count, footing_u, footing_v=None):
     """The explicit step's footing constraints (module docstring): in each footing column the two nodes
     of the cell the base is in (rows lo and lo + 1, the base at the fraction xi between them), whose
     displacement increments must interpolate to the footing's at the base, xi du_u + (1 - xi) du_l = -ds,
     pushed by lambda per column spread as (xi, 1 - xi) (`pair_accelerations`; the pressure solve
     carries the same constraint, `jmpm.solvers.pressure.PressureSystem.constraints`).
 
-    A force-controlled footing's rate is its own: v_f^{n+1} = v_f^n + dt (F(t^{n+1}) - R^{n-1}) / m*,
-    m* = 2 sum of the pushed nodes' masses, at least K dt^2 (K = `Footings.stiffness`: on saturated soil
-    the undrained stiffness would otherwise need steps 10-20x below the skeleton's), R^{n-1} the
-    reaction of the step before (`RigidFooting`).
+    A force-controlled footing's rate (``footing_v`` (n_f,) given) starts from its own, v_f^{n+1} = v_f^n:
+    the step then solves for the change theta within the step, so that the reaction is the force
+    (`BasePairs`); ds = dt (v_f^n + v_f^{n+1}) / 2.
 
     Returns (pairs, v_f^n (n_f,), v_f^{n+1} (n_f,)) [m/s, positive down]; pairs: dict of node arrays
     on (n_nodes,) 1 on each column's lower node, xi (n_nodes,) the base's fraction there, ds (n_nodes,)
@@ -329,14 +363,10 @@ def base_pairs(ft, spec, dt, step_count, footing_u, m_I, footing_v=None, reactio
     v_np1 = table_at(ft.times, ft.values, t_n + dt)
     lo, xi, on_row = _base_cell(ft, spec, footing_u)
     w_lo = on_row(lo)
-    if reaction is not None:  # force control: the footing's own rate from its force balance
-        # (m* at least twice the pushed nodes' mass: the lagged reaction carries their inertia, and a
-        # feedback above half of m* oscillates and grows; with the nearer nodes' mass alone the plunge
-        # beyond the capacity turns to NaN)
+    if footing_v is not None:  # force control: the footing's own rate, held (the step's theta changes it)
         ctrl = ft.force_control > 0
-        m_star = jnp.maximum(2.0 * (w_lo @ (m_I + _above(spec, m_I))), ft.stiffness * dt**2)
         v_n = jnp.where(ctrl, footing_v, v_n)
-        v_np1 = jnp.where(ctrl, footing_v + dt * (v_np1 - reaction) / jnp.where(m_star > 0, m_star, 1.0), v_np1)
+        v_np1 = jnp.where(ctrl, footing_v, v_np1)
     ds = 0.5 * dt * (v_n + v_np1)
     pairs = dict(on=jnp.sum(w_lo, axis=0), xi=w_lo.T @ xi, ds=w_lo.T @ ds, w_lo=w_lo)
     return pairs, v_n, v_np1

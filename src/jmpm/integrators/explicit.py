@@ -202,7 +202,11 @@ def _pressure_and_acceleration(params, model, gamma, state, sup, minv_I, f_I, v_
     """Steps 3-4: cell pressure p^n from the particles (`cell_fields`), the Schur system for
     p^{n+1}, the nodal force f + G p (the acceleration is M^-1 times it; with the boundary
     contributions' `constraints` on the accelerations (`jmpm.boundary.base.Boundary.constraint`)
-    projected on them, in the system as after it)."""
+    projected on them, in the system as after it).  Constraints with free parameters (a
+    force-controlled footing's rate) have them solved with the pressure (`_free_parameters`).
+
+    Returns (p_E, dp_E, force_I, rel_res, bits, iterations, free): free = (theta (n_free,) the free
+    parameters, their pressure responses (n_free, n_cells) or None without free parameters)."""
     spec, dt = model.spec, model.dt
     cf = cell_fields(params, model, state, sup)
     p_n, G_E, active_E = cf.p_n, cf.G_E, cf.active_E
@@ -218,17 +222,102 @@ def _pressure_and_acceleration(params, model, gamma, state, sup, minv_I, f_I, v_
         c=c,
         constraints=constraints,
     )
-    accel_f = minv_I * f_I
-    for con in constraints:
-        accel_f, _ = con.accelerations(spec, minv_I, accel_f)
+    sizes = _free_sizes(constraints)
+    accel_f, _ = _constrain(spec, constraints, minv_I, minv_I * f_I, _split_free(sizes, jnp.zeros((sum(sizes),), f_I.dtype)))
     rhs = system.storage_over_dt * p_n - apply_GT(spec, G_E, v_star + c * accel_f)
     rhs = jnp.where(active_E, rhs, 0.0)
-    p_E, rel_res, converged, iterations = solve_pressure(
-        spec, system, rhs, p_n, model.pressure_solver.tol, model.cg_maxiter, state.dp_E,
-        model.pressure_solver.preconditioner)
+    solver = model.pressure_solver
+
+    def solve(b, guess, delta_guess):
+        return solve_pressure(spec, system, b, guess, solver.tol, model.cg_maxiter, delta_guess, solver.preconditioner)
+
+    p_E, rel_res, converged, iterations = solve(rhs, p_n, state.dp_E)
+    free = (jnp.zeros((0,), f_I.dtype), None)
+    if sum(sizes):  # the pressure's response to each free parameter (warm-started at the last step's), theta
+        guesses = _free_responses(constraints, sizes, p_E)
+        responses = []
+        for k in range(sum(sizes)):
+            d_a = _free_direction(spec, constraints, sizes, minv_I, minv_I * f_I, k)
+            q_k, res_k, conv_k, it_k = solve(jnp.where(active_E, -c * apply_GT(spec, G_E, d_a), 0.0),
+                                             jnp.zeros_like(p_E), guesses[k])
+            responses.append(q_k)
+            rel_res, converged, iterations = jnp.maximum(rel_res, res_k), converged & conv_k, iterations + it_k
+        theta, p_E = _free_parameters(spec, constraints, minv_I, f_I, (G_E, p_E, jnp.stack(responses)))
+        free = (theta, jnp.stack(responses))
     force_I = f_I + apply_G(spec, G_E, p_E)
     bits = jnp.where(converged, 0, CG_NOT_CONVERGED) | jnp.where(c > 0, 0, C_NOT_POSITIVE)
-    return p_E, p_E - p_n, force_I, rel_res, bits, iterations
+    return p_E, p_E - p_n, force_I, rel_res, bits, iterations, free
+
+
+def _free_sizes(constraints) -> tuple[int, ...]:
+    """How many free parameters each constraint has (``n_free``, static; 0 where it has none)."""
+    return tuple(int(getattr(con, "n_free", 0)) for con in constraints)
+
+
+def _split_free(sizes, theta, responses=None) -> list:
+    """The flat vector of free parameters theta (and their pressure responses (n_free, n_cells), or
+    None) as each constraint's piece: (theta_c, responses_c), None for a constraint without."""
+    pieces, i = [], 0
+    for n in sizes:
+        pieces.append((theta[i:i + n], None if responses is None else responses[i:i + n]) if n else None)
+        i += n
+    return pieces
+
+
+def _free_responses(constraints, sizes, p_E) -> list:
+    """The warm starts of the pressure responses (`_pressure_and_acceleration`): each free
+    parameter's (n_cells,), its constraint's ``responses`` of the step before where it keeps them."""
+    guesses = []
+    for con, n in zip(constraints, sizes):
+        kept = getattr(con, "responses", None)
+        guesses += [jnp.zeros_like(p_E) if kept is None else kept[k] for k in range(n)]
+    return guesses
+
+
+def _constrain(spec, constraints, minv_I, a_I, free):
+    """a_I (n_nodes, 2) taken through each constraint in turn (`Boundary.constraint`'s
+    ``accelerations``, with its free parameters where it has them, `_split_free`): (a_I, [multipliers])."""
+    multipliers = []
+    for con, piece in zip(constraints, free):
+        a_I, m = con.accelerations(spec, minv_I, a_I) if piece is None else con.accelerations(spec, minv_I, a_I, piece)
+        multipliers.append(m)
+    return a_I, multipliers
+
+
+def _free_direction(spec, constraints, sizes, minv_I, a_I, k):
+    """d a / d theta_k (n_nodes, 2): how the constrained accelerations change with the k-th free
+    parameter (the constraints are affine in them: exact, whatever theta)."""
+    zero = jnp.zeros((sum(sizes),), a_I.dtype)
+    return jax.jvp(lambda th: _constrain(spec, constraints, minv_I, a_I, _split_free(sizes, th))[0], (zero,),
+                   (zero.at[k].set(1.0),))[1]
+
+
+def _free_parameters(spec, constraints, minv_I, f_I, pressure=None):
+    """The constraints' free parameters theta (n_free,) that meet their equations (``balance``, e.g. a
+    force-controlled footing's reaction equal to its force), and the pressure they give.
+
+    Everything is affine in theta: the accelerations a(theta) = C(M^-1 (f + G p(theta)), theta), with
+    p(theta) = p_0 + sum_k theta_k q_k (`pressure` = (G_E, p_0, q (n_free, n_cells)): the pressure
+    solved at theta = 0 and its responses, A q_k = -c G^T d a / d theta_k; None without pore water),
+    the multipliers and the equations r(theta); one Newton step r(0) + J theta = 0 (J by forward
+    mode) solves them exactly.
+
+    Returns (theta, p (n_cells,) or None)."""
+    sizes = _free_sizes(constraints)
+
+    def pressure_at(theta):
+        return None if pressure is None else pressure[1] + theta @ pressure[2]
+
+    def residual(theta):
+        force = f_I if pressure is None else f_I + apply_G(spec, pressure[0], pressure_at(theta))
+        pieces = _split_free(sizes, theta)
+        _, multipliers = _constrain(spec, constraints, minv_I, minv_I * force, pieces)
+        return jnp.concatenate([con.balance(m, piece[0]) for con, m, piece in zip(constraints, multipliers, pieces)
+                                if piece is not None])
+
+    zero = jnp.zeros((sum(sizes),), f_I.dtype)
+    theta = jnp.linalg.solve(jax.jacfwd(residual)(zero), -residual(zero))
+    return theta, pressure_at(theta)
 
 
 def point_weights(params, model, pp, x_p):
@@ -410,29 +499,33 @@ def _pressure_solve(integrator, params, model, state, sup, minv_I, f_I, v_star, 
     """Steps 3-4 with pore water (`_pressure_and_acceleration`: the cell pressure p^n, the Schur
     system for p^{n+1}, the nodal force f + G p); a dry or drained-phase scene keeps its pressures.
 
-    Returns (p_E, dp_E, force_I, rel_res, solve_bits, iterations): p^{n+1} and p^{n+1} - p^n (n_cells,)
-    [kPa], the force (n_nodes, 2) [kN/m], the CG's relative residual, its status bits
-    (CG_NOT_CONVERGED, C_NOT_POSITIVE) and its int32 iteration count.
+    Returns (p_E, dp_E, force_I, rel_res, solve_bits, iterations, free): p^{n+1} and p^{n+1} - p^n
+    (n_cells,) [kPa], the force (n_nodes, 2) [kN/m], the CG's relative residual, its status bits
+    (CG_NOT_CONVERGED, C_NOT_POSITIVE), its int32 iteration count (all solves) and the constraints'
+    free parameters with their pressure responses (`_pressure_and_acceleration`, `_free_parameters`).
     """
     if model.water and not model.drained_phase:
         # (c G^T M^-1 G + S/dt - L) p^{n+1} = S/dt p^n - G^T (v* + c M^-1 f);  force = f + G p^{n+1}
         return _pressure_and_acceleration(params, model, integrator.gamma, state, sup, minv_I, f_I, v_star, constraints)
-    # dry: no pore water, nothing to solve
+    # dry: no pore water, nothing to solve (the constraints' free parameters from the forces alone)
     p_E, dp_E, force_I = state.p_E, state.dp_E, f_I
     rel_res, solve_bits, iterations = jnp.zeros((), f_I.dtype), 0, jnp.zeros((), jnp.int32)
-    return p_E, dp_E, force_I, rel_res, solve_bits, iterations
+    free = (jnp.zeros((0,), f_I.dtype), None)
+    if sum(_free_sizes(constraints)):
+        free = (_free_parameters(model.spec, constraints, minv_I, f_I)[0], None)
+    return p_E, dp_E, force_I, rel_res, solve_bits, iterations, free
 
 
-def _constrained_accelerations(model, asked, minv_I, force_I):
+def _constrained_accelerations(model, asked, minv_I, force_I, free):
     """The nodal accelerations a (n_nodes, 2) [m/s2] and the constraints' multipliers {name: ...}
-    (a footing's push) of the contributions that constrain them."""
+    (a footing's push) of the contributions that constrain them, with their free parameters and
+    responses `free` (`_pressure_solve`)."""
     # a = M^-1 (f + G p), then a + M^-1 N^T lam on each constraint (lam: its multipliers)
-    a_I = minv_I * force_I
-    multipliers = {}
-    for name, (con, _) in asked.items():
-        if con is not None:
-            a_I, multipliers[name] = con.accelerations(model.spec, minv_I, a_I)
-    return a_I, multipliers
+    names = [name for name, (con, _) in asked.items() if con is not None]
+    constraints = tuple(asked[name][0] for name in names)
+    pieces = _split_free(_free_sizes(constraints), *free)
+    a_I, found = _constrain(model.spec, constraints, minv_I, minv_I * force_I, pieces)
+    return a_I, dict(zip(names, found))
 
 
 def _newmark_corrector(integrator, model, v_star, v_I, a_n, a_I):
@@ -531,9 +624,9 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
     # constraints, the Schur pressure system, the accelerations projected on the constraints
     v_star = v_I + (1 - gamma) * dt * a_n
     asked, constraints = _boundary_constraints(integrator, model, state, m_I, v_I, a_n)
-    p_E, dp_E, force_I, rel_res, solve_bits, iterations = _pressure_solve(
+    p_E, dp_E, force_I, rel_res, solve_bits, iterations, free = _pressure_solve(
         integrator, params, model, state, sup, minv_I, f_I, v_star, constraints)
-    a_I, multipliers = _constrained_accelerations(model, asked, minv_I, force_I)
+    a_I, multipliers = _constrained_accelerations(model, asked, minv_I, force_I, free)
 
     # 5. Newmark update on the grid
     v_new, du_I = _newmark_corrector(integrator, model, v_star, v_I, a_n, a_I)

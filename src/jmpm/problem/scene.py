@@ -383,14 +383,12 @@ class RigidFooting:
     compression positive; a half model gives half) and `Result.footing_settlement` the footing's
     settlement [m, positive downward].
 
-    Under force control the footing is a rigid body whose settlement rate follows Newton's law,
-    m* dv/dt = F(t) - R, with R the soil's reaction of the step before and m* twice the mass of the
-    soil nodes nearest its base, at least K dt^2 with K a bound of the soil's stiffness under it (undrained on
-    saturated soil: a numerical mass, so the explicit step stays stable and R tracks F within a few
-    steps of a change); in the implicit mode the footing's settlement increment is an unknown of the
-    Newton system and R = F at every step; a force beyond the soil's capacity makes the footing run away (the run
-    then stops when material leaves the grid).  Apply the force slowly against the wave transit
-    time for a quasi-static response.
+    Under force control the footing has no mass of its own and the soil's reaction R is the force
+    F(t) at every step: in the explicit mode the footing's rate over the step is solved within the
+    step, with the accelerations and the pore pressure (`jmpm.boundary.footing.BasePairs`), in the
+    implicit mode its settlement increment is an unknown of the Newton system; a force beyond the
+    soil's capacity makes the footing run away (the run then stops when material leaves the grid).
+    Apply the force slowly against the wave transit time for a quasi-static response.
 
     Args:
         x0, x1: the footing's extent [m], x1 > x0.
