@@ -53,10 +53,10 @@ def test_footing_over_a_whole_column_gives_the_oedometric_force():
 def test_force_controlled_footing_over_a_whole_column_settles_as_the_oedometer():
     """A force ramped to F and held on the whole top of a dry elastic column: the reported force is
     the applied one, the settlement that of the rate law's 1D limit, s = H (1 - exp(-F / (W M))), in the
-    mean over the held time (0.007% at h = 0.25 m, 0.04% at 0.125 m).  The footing's numerical mass m*
-    (twice the pushed nodes': the plunge beyond a
-    capacity needs it, `jmpm.boundary.footing.base_pairs`) rings on the undamped column: at h = 0.25 m the
-    settlement swings by up to 6.9% around its mean and the force by 1.5% (0.77% and 0.06% at 0.125 m)."""
+    mean over the held time (0.009% at h = 0.25 m, 0.003% at 0.125 m).  The footing has no mass and its
+    reaction is the force in every step (`jmpm.boundary.footing.BasePairs`); the undamped column rings
+    after the ramp's end (its first period is 0.19 s): the settlement swings by up to 3.7% around its
+    mean (3.9% at 0.125 m)."""
     H, W, F = 4.0, 1.0, 100.0  # 100 kPa on a 1 m wide column: 0.74% strain
     sc = column_under_footing(0.01, 0.01, h=0.25).replace(
         footings=(jmpm.RigidFooting(0.0, W, force=jmpm.Ramp(F, 1.0)),), t_end=3.0, output_interval=0.1)
@@ -67,7 +67,7 @@ def test_force_controlled_footing_over_a_whole_column_settles_as_the_oedometer()
     expected = H * (1 - math.exp(-F / (W * sc.material.constrained_modulus)))
     s = np.asarray(r.footing_settlement[:, 0])[held]
     assert abs(np.mean(s) / expected - 1) < 1e-3, (np.mean(s), expected)
-    assert np.max(np.abs(s / expected - 1)) < 0.1  # the ringing of m* on an undamped column
+    assert np.max(np.abs(s / expected - 1)) < 0.1  # the ringing of the undamped column
 
 
 @pytest.mark.slow
