@@ -132,11 +132,11 @@ def test_force_controlled_footing_on_an_elastic_layer_settles_as_displacement_co
     plate rings by 0.5%; the lagged feedback of a numerical mass rang by 23%)."""
     t_ramp, s0, t_end = 0.5, 1.0e-3, 2.0
     pulse = jmpm.Table(times=(0.0, t_ramp / 2, t_ramp), values=(0.0, 2 * s0 / t_ramp, 0.0))
-    pushed = jmpm.simulate(jmpm.Params(), layer_under_footing(dict(velocity=pulse), t_end))
+    pushed = jmpm.simulate(jmpm.Params(), layer_under_footing(dict(velocity=pulse), t_end, h=0.25))
     t = np.asarray(pushed.times)
     held = t > 2 * t_ramp
     np.testing.assert_allclose(np.asarray(pushed.footing_settlement[:, 0])[held], s0, rtol=1e-12)
     F = float(np.mean(np.asarray(pushed.footing_force[:, 0])[held]))
-    forced = jmpm.simulate(jmpm.Params(), layer_under_footing(dict(force=jmpm.Ramp(F, t_ramp)), t_end))
+    forced = jmpm.simulate(jmpm.Params(), layer_under_footing(dict(force=jmpm.Ramp(F, t_ramp)), t_end, h=0.25))
     np.testing.assert_allclose(np.asarray(forced.footing_force[:, 0])[held], F, rtol=1e-6)
     np.testing.assert_allclose(np.asarray(forced.footing_settlement[:, 0])[held], s0, rtol=0.01)
