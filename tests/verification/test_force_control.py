@@ -128,8 +128,9 @@ def test_force_controlled_plate_on_a_saturated_specimen_follows_mandel_with_damp
 
 def test_force_controlled_footing_on_an_elastic_layer_settles_as_displacement_control():
     """A footing pushed 1 mm (in 0.5 s, a smooth velocity pulse) and held gives the force F; the same
-    footing under F ramped in 0.5 s and held settles those 1 mm: within 1% in every held frame (the
-    plate rings by 0.5%; the lagged feedback of a numerical mass rang by 23%)."""
+    footing under F ramped in 0.5 s and held settles those 1 mm: within 1% in every held frame (mean
+    -0.03%, swing 0.23%; the lagged feedback of a numerical mass swung the settlement by 150% and the
+    force by 21%)."""
     t_ramp, s0, t_end = 0.5, 1.0e-3, 2.0
     pulse = jmpm.Table(times=(0.0, t_ramp / 2, t_ramp), values=(0.0, 2 * s0 / t_ramp, 0.0))
     pushed = jmpm.simulate(jmpm.Params(), layer_under_footing(dict(velocity=pulse), t_end, h=0.25))
