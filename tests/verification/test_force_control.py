@@ -111,9 +111,10 @@ def test_force_controlled_plate_on_a_saturated_specimen_carries_its_force_after_
 def test_force_controlled_plate_on_a_saturated_specimen_follows_mandel_with_damping(cells):
     """The force ramped over 5% of the consolidation time a^2 / c (0.36 s) on the damped specimen (local
     damping 0.1): the reaction is the force within 1% after the ramp, and the settlement follows
-    Mandel's closed form within 10% (+7% at 8 cells in the implicit mode's quasi-static run too: the
-    discretisation's, not the plate's).  dt is 0.8 x the stability limit: with local damping 0.1 the
-    specimen under a plain surface load is unstable at 0.9 x at 8 cells, without a footing."""
+    Mandel's closed form within 10% (-4 ... +5% at 4 cells, -6 ... +1% at 8; the implicit mode's
+    quasi-static run at 8 cells is +5.5 ... +8% off it too: the discretisation's, not the plate's).
+    dt is 0.8 x the stability limit: with local damping 0.1 the specimen under a plain surface load,
+    without a footing, is unstable at 0.9 x at 8 cells."""
     t_ramp, t_end = 0.36, 0.56
     sc = mandel_specimen(cells, t_ramp, t_end=t_end, output_interval=0.04, damping=0.1, safety=0.8)
     err, r = force_error(sc, t_ramp + sc.output_interval)
@@ -122,7 +123,6 @@ def test_force_controlled_plate_on_a_saturated_specimen_follows_mandel_with_damp
     t, s = np.asarray(r.times), np.asarray(r.footing_settlement[:, 0])
     ref = mandel_ramp_settlement(t, t_ramp)
     late = t > t_ramp
-    print(cells, np.round(s[1:] / ref[1:], 4))
     np.testing.assert_allclose(s[late], ref[late], rtol=0.1)
 
 
