@@ -18,12 +18,14 @@ import jax.numpy as jnp
 import numpy as np
 
 from jmpm.boundary.contributions import contributions
+from jmpm.boundary.footing import table_at
 from jmpm.kernels.grid import WALL_NORMAL_AXIS, GridSpec
 from jmpm.kernels.pytree import pytree, static
 from jmpm.laws.base import law_of
 from jmpm.laws.registry import Soil, fluid_names, ordered, parameter_names
 from jmpm.problem.options import CG, Checkpoint
 from jmpm.problem.scene import ConfigError, Scene, as_polygon
+from jmpm.problem.stages import activation_time, body_weights, present_at
 from jmpm.solvers.pressure import drained_tuple
 
 
@@ -252,6 +254,21 @@ def parse_flat_name(key: str) -> tuple[str, int]:
 
 
 @pytree
+class Activation:
+    """The activation weight w(t) of each material point (`jmpm.problem.stages`): that of its body's
+    row, a piecewise-linear table held constant outside it (`jmpm.boundary.footing.table_at`).
+
+    Attributes:
+        times: (n_bodies, n_tab) [s]; values: (n_bodies, n_tab) [-] (shorter tables padded with their
+            last value).  body_p: (n_p,) int32 the body (row) of each point.
+    """
+
+    times: jnp.ndarray
+    values: jnp.ndarray
+    body_p: jnp.ndarray
+
+
+@pytree
 class Model:
     """The discretised scene (arrays are leaves, the rest is static)."""
 
@@ -297,6 +314,8 @@ class Model:
     # the boundary contributions the steps ask (`jmpm.boundary.base`: the rigid footings, `Scene.boundary`),
     # in their discretised form (pytrees: static configuration, arrays of the run's dtype)
     boundary: tuple
+    # staged construction (`Scene.stages`, `jmpm.problem.stages`): the points' activation weights, or None
+    activation: Activation | None = None
     batch_members: int = static(default=1)  # members of a `simulate_batch` run (reverse mode's memory plan)
     drained_phase: bool = static(default=False)  # no pressure solve, excess p = 0 (`jmpm.settle_under_gravity`)
 
@@ -316,7 +335,7 @@ class Model:
 
 def material_points(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
     """n x n points per cell inside the union of the bodies: positions (n_p, 2) [m], volumes [m2]."""
-    pts, vol, _ = _material_points(scene)
+    pts, vol, _, _ = _material_points(scene)
     return pts, vol
 
 
@@ -327,9 +346,15 @@ def point_materials(scene: Scene) -> np.ndarray:
     return _material_points(scene)[2]
 
 
+def point_bodies(scene: Scene) -> np.ndarray:
+    """(n_p,) int32: the index in `scene.bodies` of the body of each point of `material_points` (the
+    last body that contains it; it decides the point's material and its stage)."""
+    return _material_points(scene)[3]
+
+
 def _material_points(scene: Scene):
-    """`material_points` and the index in `scene.materials` of each point's material (the last body
-    that contains it decides)."""
+    """`material_points`, the index in `scene.materials` of each point's material and the index of its
+    body in `scene.bodies` (the last body that contains it decides both)."""
     gr, n = scene.grid, scene.points_per_cell
     h = gr.cell_size
     nx, ny = gr.shape
@@ -339,16 +364,19 @@ def _material_points(scene: Scene):
     base = np.stack([i, j], axis=1).astype(float)
     pts = (base[:, None, :] + sub[None, :, :]).reshape(-1, 2) * h + np.asarray(gr.origin)
     which = np.full(len(pts), -1)
+    body = np.full(len(pts), -1)
     for i, b in enumerate(scene.bodies):
-        which = np.where(as_polygon(b).contains(pts), scene.body_material_index(i), which)
+        inside_b = as_polygon(b).contains(pts)
+        which = np.where(inside_b, scene.body_material_index(i), which)
+        body = np.where(inside_b, i, body)
     inside = which >= 0
     pts = pts[inside]
     if len(pts) == 0:
         raise ConfigError("the bodies contain no material point: refine the grid or enlarge the bodies")
-    return pts, np.full(len(pts), (h / n) ** 2), which[inside].astype(np.int32)
+    return pts, np.full(len(pts), (h / n) ** 2), which[inside].astype(np.int32), body[inside].astype(np.int32)
 
 
-def overburden_lengths(scene: Scene, x_p: np.ndarray, material_p: np.ndarray) -> np.ndarray:
+def overburden_lengths(scene: Scene, x_p: np.ndarray, material_p: np.ndarray, bodies=None) -> np.ndarray:
     """(n_p, n_materials, 2): the length [m] of each material in the column above each point (from
     the point up to the top surface), split into the part above (``[..., 0]``) and below
     (``[..., 1]``) the water table; the geostatic stress is the weight of these lengths.
@@ -356,12 +384,13 @@ def overburden_lengths(scene: Scene, x_p: np.ndarray, material_p: np.ndarray) ->
     The points lie on a lattice of columns; each represents the square of side s = h / n around it,
     the point itself the upper half of its own.  The topmost point of a column also stands for the
     material between its square and the surface above it (a sloping top), so the lengths of a column
-    add up to the depth below the top surface."""
+    add up to the depth below the top surface.  `bodies`: the bodies whose top surface closes the
+    columns (default the scene's; `staged_overburden`)."""
     s = scene.grid.cell_size / scene.points_per_cell
     n_mat = len(scene.materials)
     col = np.round((x_p[:, 0] - scene.grid.origin[0]) / s - 0.5).astype(np.int64)
     y = x_p[:, 1]
-    y_top, _ = scene.top_surface(x_p[:, 0])
+    y_top, _ = scene.top_surface(x_p[:, 0], bodies)
     y_top = np.where(np.isfinite(y_top), y_top, y + 0.5 * s)
     order = np.lexsort((-y, col))  # by column, from the top down
     out = np.zeros((len(y), n_mat, 2))
@@ -385,6 +414,47 @@ def overburden_lengths(scene: Scene, x_p: np.ndarray, material_p: np.ndarray) ->
         above = np.cumsum(whole, axis=0) - whole  # the squares of the points above each point
         out[idx] = above + lengths(m, y[idx], hi)  # + the upper half of its own (the topmost: to the surface)
     return out
+
+
+def staged_overburden(scene: Scene, x_p: np.ndarray, material_p: np.ndarray, body_p: np.ndarray) -> np.ndarray:
+    """`overburden_lengths` of each point at its placement (`jmpm.problem.stages`): for the bodies in
+    place from t = 0, the columns of those bodies only; for a body a stage places, the columns of the
+    bodies in place once that stage has started (itself, those placed with it or before, less those
+    whose removal has started).  Without stages, `overburden_lengths`."""
+    if not scene.stages:
+        return overburden_lengths(scene, x_p, material_p)
+    names = [b.name for b in scene.bodies]
+    placed = [activation_time(scene.stages, n) for n in names]
+    out = np.zeros((len(x_p), len(scene.materials), 2))
+    groups = [(None, [a is None for a in placed])]
+    groups += [(t, present_at(scene.stages, tuple(names), t)) for t in sorted({a for a in placed if a is not None})]
+    for t, present in groups:
+        present = np.asarray(present)
+        mine = np.asarray([a == t for a in placed])[body_p]  # the points placed at t (None: from the start)
+        if not mine.any():
+            continue
+        cols = present[body_p]
+        bodies = [b for b, keep in zip(scene.bodies, present) if keep]
+        lengths = overburden_lengths(scene, x_p[cols], material_p[cols], bodies)
+        out[np.flatnonzero(cols)[mine[cols]]] = lengths[mine[cols]]
+    return out
+
+
+def _activation_tables(scene: Scene, body_p: np.ndarray) -> dict | None:
+    """The points' activation weights as `Activation`'s arrays (one table row per body, padded by
+    holding the last value), or None for a scene without stages."""
+    if not scene.stages:
+        return None
+    tables = [body_weights(scene.stages, b.name) for b in scene.bodies]
+    n_tab = max(2, max(len(t) for t, _ in tables))
+    times, values = np.zeros((len(tables), n_tab)), np.zeros((len(tables), n_tab))
+    for r, (t, v) in enumerate(tables):
+        t, v = list(t), list(v)
+        while len(t) < n_tab:
+            t.append(t[-1] + 1.0)
+            v.append(v[-1])
+        times[r], values[r] = t, v
+    return dict(times=times, values=values, body_p=np.asarray(body_p, np.int32))
 
 
 def _surface_points(scene: Scene, x0: float, x1: float):
@@ -511,10 +581,11 @@ def _static_fields(scene: Scene, spec: GridSpec, n_p: int, schedule) -> dict:
 @functools.lru_cache(maxsize=32)
 def _discretize_host(scene: Scene):
     """The host (NumPy) work of `discretize`, cached per scene: (static fields of `Model`, {name:
-    array} of its leaves in float64 / int, the boundary contributions in their discretised form)."""
+    array} of its leaves in float64 / int, (the boundary contributions in their discretised form, the
+    `Activation` arrays or None))."""
     spec = grid_spec(scene)
-    x_p, vol_p, material_p = _material_points(scene)
-    overburden = overburden_lengths(scene, x_p, material_p)
+    x_p, vol_p, material_p, body_p = _material_points(scene)
+    overburden = staged_overburden(scene, x_p, material_p, body_p)
     x_t, load_parts, gauge_parts, sensor_idx = _tracers(scene)
     n_t = len(x_t)
     load_dir, load_times, load_values = _load_tables(load_parts, n_t)
@@ -539,7 +610,8 @@ def _discretize_host(scene: Scene):
         t_steps=np.zeros(0) if schedule is None else np.cumsum(schedule.reshape(-1)),
     )
     boundary = tuple(c.discretise(scene, spec) for c in contributions(scene))
-    return static_fields, arrays, boundary
+    activation = _activation_tables(scene, body_p)
+    return static_fields, arrays, (boundary, activation)
 
 
 def _jump_coefficients(scene: Scene, h: float) -> dict:
@@ -565,7 +637,7 @@ def discretize(scene: Scene, dtype=None) -> Model:
         scene: the scene.
         dtype: float dtype of the arrays (default float64).
     """
-    static_fields, arrays, boundary = _discretize_host(scene)
+    static_fields, arrays, (boundary, activation) = _discretize_host(scene)
     dtype = dtype or jnp.float64
 
     conv = {
@@ -576,7 +648,27 @@ def discretize(scene: Scene, dtype=None) -> Model:
         kind = np.asarray(v).dtype.kind
         return jnp.asarray(v, dtype=jnp.int32 if kind in "iu" else jnp.bool_ if kind == "b" else dtype)
 
-    return Model(**static_fields, **conv, boundary=tuple(jax.tree_util.tree_map(cast, c) for c in boundary))
+    if activation is not None:
+        activation = Activation(**{k: cast(v) for k, v in activation.items()})
+    return Model(**static_fields, **conv, boundary=tuple(jax.tree_util.tree_map(cast, c) for c in boundary),
+                 activation=activation)
+
+
+def activation_weights(model: Model, t):
+    """(n_p,) the activation weight of each material point at time t [s] (`jmpm.problem.stages`:
+    0 inactive, 1 in place, between while its stage ramps), or None for a scene without stages."""
+    a = model.activation
+    if a is None:
+        return None
+    return table_at(a.times, a.values, jnp.asarray(t, a.times.dtype))[a.body_p]
+
+
+def with_weights(x, w_p):
+    """x (n_p, ...) scaled by the activation weights w_p (n_p,) along its first axis; x itself where
+    w_p is None (no stages) or x is None."""
+    if w_p is None or x is None:
+        return x
+    return x * w_p.reshape(w_p.shape + (1,) * (x.ndim - 1))
 
 
 def per_particle(params: Params, model: Model) -> Params:

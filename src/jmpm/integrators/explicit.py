@@ -24,7 +24,7 @@ import jax.numpy as jnp
 
 from jmpm.boundary.base import Motion
 from jmpm.boundary.footing import table_at
-from jmpm.discretisation import Model, Params, material_values, per_particle
+from jmpm.discretisation import Model, Params, activation_weights, material_values, per_particle, with_weights
 from jmpm.integrators.status import C_NOT_POSITIVE, CG_NOT_CONVERGED, step_status
 from jmpm.kernels.fusion import materialise, parts, small_sum
 from jmpm.kernels.grid import locate
@@ -120,12 +120,16 @@ def geostatic_stress(params: Params, model: Model) -> jnp.ndarray:
     return jnp.stack([k0 * sv, sv, jnp.zeros_like(sv), k0 * sv], axis=1)
 
 
-def rest_state(params: Params, model: Model, newton: dict) -> State:
-    """At rest, zero excess pressure; with gravity the geostatic effective stress (`geostatic_stress`);
-    `newton` the implicit step's solver state (`jmpm.integrators.step.initial_state`)."""
-    n_p = model.x0_p.shape[0]
-    dt = model.x0_p.dtype
-    sigma = geostatic_stress(params, model).astype(dt) if model.gravity else jnp.zeros((n_p, 4), dt)
+def initial_stress(params: Params, model: Model) -> jnp.ndarray:
+    """(n_p, 4) the effective stress at the start [kPa]: the geostatic one with gravity
+    (`geostatic_stress`; a staged body's points: that at their placement), else zero."""
+    n_p, dt = model.x0_p.shape[0], model.x0_p.dtype
+    return geostatic_stress(params, model).astype(dt) if model.gravity else jnp.zeros((n_p, 4), dt)
+
+
+def initial_law_state(params: Params, model: Model, sigma) -> dict:
+    """The constitutive law's per-particle state at the start, at the stress sigma (n_p, 4) [kPa]."""
+    n_p, dt = model.x0_p.shape[0], model.x0_p.dtype
     pp = per_particle(params, model)  # a law's init_state sees each particle's values (scalars for one material)
     if isinstance(model.law, MixedLaw):
         law_state = model.law.init_state(pp, n_p, dt, model.material_p)
@@ -133,6 +137,16 @@ def rest_state(params: Params, model: Model, newton: dict) -> State:
         law_state = model.law.init_state(pp, n_p, dt)
     if hasattr(model.law, "at_rest"):  # a law whose state depends on the initial stress (Cam-Clay's p_c)
         law_state = jax.vmap(model.law.at_rest, (particle_axes(pp, model.layered), 0, 0))(pp, law_state, sigma)
+    return law_state
+
+
+def rest_state(params: Params, model: Model, newton: dict) -> State:
+    """At rest, zero excess pressure; with gravity the geostatic effective stress (`geostatic_stress`);
+    `newton` the implicit step's solver state (`jmpm.integrators.step.initial_state`)."""
+    n_p = model.x0_p.shape[0]
+    dt = model.x0_p.dtype
+    sigma = initial_stress(params, model)
+    law_state = initial_law_state(params, model, sigma)
     return State(
         u_p=jnp.zeros((n_p, 2), dt),
         v_p=jnp.zeros((n_p, 2), dt),
@@ -174,13 +188,15 @@ class CellFields:
     faces: object  # `jmpm.solvers.pressure.Faces`, the transmissibilities (k / gamma_w) h / distance
 
 
-def cell_fields(params, model, state, sup) -> CellFields:
+def cell_fields(params, model, state, sup, w_p=None) -> CellFields:
     """Cell sums over the pieces of material in each cell (`jmpm.shape`): its volume V_E, pressure,
     pore volume (the porosity follows the volume, n = 1 - (1 - n0) V0 / V: incompressible grains),
-    material centroid (where its drained surface is, `transmissibilities`) and G_EI; one scatter."""
+    material centroid (where its drained surface is, `transmissibilities`) and G_EI; one scatter.
+    w_p: the points' activation weights (`jmpm.discretisation.activation_weights`; None: all 1): an
+    inactive point's volume is not in its cells."""
     spec = model.spec
     pp = per_particle(params, model)
-    w = state.vol_p[:, None] * sup.frac  # (n_p, P) volume of each piece
+    w = with_weights(state.vol_p, w_p)[:, None] * sup.frac  # (n_p, P) volume of each piece
     porosity_p = mat.current_porosity(pp.porosity, model.vol0_p, state.vol_p)
     cols = [w[..., None], (w * state.p_p[:, None])[..., None], (w * porosity_p[:, None])[..., None],
             w[..., None] * sup.centre]
@@ -198,13 +214,13 @@ def cell_fields(params, model, state, sup) -> CellFields:
     return CellFields(active_E=active_E, V_E=V_E, p_n=p_n, G_E=G_E, pore_E=pore_E, faces=faces)
 
 
-def _pressure_and_acceleration(params, model, gamma, state, sup, minv_I, f_I, v_star, constraints=()):
+def _pressure_and_acceleration(params, model, gamma, state, sup, minv_I, f_I, v_star, constraints=(), w_p=None):
     """Steps 3-4: cell pressure p^n from the particles (`cell_fields`), the Schur system for
     p^{n+1}, the nodal force f + G p (the acceleration is M^-1 times it; with the boundary
     contributions' `constraints` on the accelerations (`jmpm.boundary.base.Boundary.constraint`)
     projected on them, in the system as after it)."""
     spec, dt = model.spec, model.dt
-    cf = cell_fields(params, model, state, sup)
+    cf = cell_fields(params, model, state, sup, w_p)
     p_n, G_E, active_E = cf.p_n, cf.G_E, cf.active_E
     # the water's inertia term k/g (<= 1e-6 s against gamma dt ~ 1e-3 s) with the largest permeability
     # of the scene, so that the system stays symmetric (exact for one material)
@@ -231,24 +247,25 @@ def _pressure_and_acceleration(params, model, gamma, state, sup, minv_I, f_I, v_
     return p_E, p_E - p_n, force_I, rel_res, bits, iterations
 
 
-def point_weights(params, model, pp, x_p):
+def point_weights(params, model, pp, x_p, w_p=None):
     """(n_p,) vertical weight of each point [kN/m] where it differs from point to point (layers, a
     water table): buoyant below the water table, the full weight above it and of a dry soil (at the
     points' current positions); None where the unit weight is uniform (`weight_force` takes it from
-    the nodal mass)."""
+    the nodal mass).  w_p: the points' activation weights (None: all 1)."""
     if model.layered or (model.water and model.water_table is not None):
         wet = 0.0
         if model.water:
             wet = 1.0 if model.water_table is None else (x_p[:, 1] < model.water_table).astype(x_p.dtype)
-        return -model.g * model.vol0_p * (pp.rho - wet * params.rho_w)
+        return -model.g * with_weights(model.vol0_p, w_p) * (pp.rho - wet * params.rho_w)
     return None
 
 
-def weight_force(params, model, pp, x_p, sup, m_true) -> jnp.ndarray:
+def weight_force(params, model, pp, x_p, sup, m_true, w_p=None) -> jnp.ndarray:
     """(n_nodes,) vertical nodal weight [kN/m]: buoyant below the water table, the full weight above
     it and of a dry soil (at the particles' current positions): the point weights (`point_weights`)
-    spread with the support `sup`, or for a uniform unit weight the nodal mass m_true's."""
-    weight_p = point_weights(params, model, pp, x_p)
+    spread with the support `sup`, or for a uniform unit weight the nodal mass m_true's (w_p: the
+    points' activation weights, already in m_true)."""
+    weight_p = point_weights(params, model, pp, x_p, w_p)
     if weight_p is not None:
         return spread(model.spec, sup, weight_p[:, None])[:, 0]
     return -(1.0 - params.rho_w / params.rho) * model.g * m_true if model.water else -model.g * m_true
@@ -301,19 +318,21 @@ def cell_averaged_mean_stress(spec, sup, vol0_p, vol_p, sigma_p):
     return sigma_p + (0.5 * (m_hat - m))[:, None] * jnp.array([1.0, 1.0, 0.0, 0.0], sigma_p.dtype)[None]
 
 
-def _nodal_mass_and_velocity(model, pp, state, sup):
+def _nodal_mass_and_velocity(model, pp, state, sup, w_p=None):
     """Particles to grid: the lumped nodal mass and the nodal velocity v^n.
 
     Returns (m_true, m_I, minv_I, v_I, a_n): the nodal mass sum_p S_Ip m_p (n_nodes,) [Mg], the mass
     the step uses (at least the node's even share of its cells' mass) (n_nodes,) [Mg], the inverse
     mass on the free components (0 on fixed or massless ones) (n_nodes, 2) [1/Mg], the velocity v^n
     (n_nodes, 2) [m/s] and the last step's acceleration a^n on the free components (n_nodes, 2) [m/s2].
+    w_p: the points' activation weights (None: all 1).
     """
     spec = model.spec
     # m_I = sum_p S_Ip rho_p V0_p, (m v)_I = sum_p S_Ip m_p v_p, v_I = (m v)_I / m_I
     # scatter outputs go into memory (`materialise`): in reverse mode their cotangents, gathered back
     # to the points, are then read from memory instead of being recomputed for every gathered element
-    m_true, mv_I, floor_I = materialise(mass_and_momentum(spec, sup, pp.rho * model.vol0_p, state.v_p), state.step)
+    m_true, mv_I, floor_I = materialise(mass_and_momentum(spec, sup, pp.rho * with_weights(model.vol0_p, w_p), state.v_p),
+                                        state.step)
     # a node at a moving surface over a sliver of material gets a mass ~ (fill)^2 but a stiffness ~ fill:
     # its explicit step would be unstable; it takes at least an even share of its cells' mass (equal
     # to its own mass where the cells are evenly filled, so the interior is untouched)
@@ -340,12 +359,13 @@ def _held_still(model, state, minv_I, v_I, a_n):
     return minv_I, v_I, a_n
 
 
-def _internal_force_at_predictor(integrator, params, model, state, sup, pp, x_p, v_I, a_n):
+def _internal_force_at_predictor(integrator, params, model, state, sup, pp, x_p, v_I, a_n, w_p=None):
     """The nodal internal force of the effective stress at the Newmark predictor displacement, with
     the point weights where they differ from point to point (`point_weights`).
 
     Returns (du_pred, f_I, weight_p): the predictor displacement (n_nodes, 2) [m], the force
-    (n_nodes, 2) [kN/m] and the point weights (n_p,) [kN/m] that it holds (None: none in it).
+    (n_nodes, 2) [kN/m] and the point weights (n_p,) [kN/m] that it holds (None: none in it); w_p
+    the points' activation weights (None: all 1), on their stress's force and weight.
     """
     spec, dt, beta = model.spec, model.dt, integrator.beta
     # du* = dt v^n + dt^2 (1/2 - beta) a^n;  f_I = -sum_p V_p sigma'(grad du*) . grad S_Ip (+ S_Ip W_p)
@@ -361,8 +381,8 @@ def _internal_force_at_predictor(integrator, params, model, state, sup, pp, x_p,
         sigma_pred = cell_averaged_mean_stress(spec, sup, model.vol0_p, state.vol_p, sigma_pred)
     # gravity: buoyant weight below the water table, the full weight above it and of a dry soil; a
     # weight that differs from point to point (layers, a water table) in the force rows' scatter
-    weight_p = point_weights(params, model, pp, x_p) if model.gravity else None
-    f_I = internal_force(spec, sup, state.vol_p, materialise(sigma_pred, state.step), weight_p)
+    weight_p = point_weights(params, model, pp, x_p, w_p) if model.gravity else None
+    f_I = internal_force(spec, sup, with_weights(state.vol_p, w_p), materialise(sigma_pred, state.step), weight_p)
     return du_pred, f_I, weight_p
 
 
@@ -406,7 +426,7 @@ def _boundary_constraints(integrator, model, state, m_I, v_I, a_n):
     return asked, constraints
 
 
-def _pressure_solve(integrator, params, model, state, sup, minv_I, f_I, v_star, constraints):
+def _pressure_solve(integrator, params, model, state, sup, minv_I, f_I, v_star, constraints, w_p=None):
     """Steps 3-4 with pore water (`_pressure_and_acceleration`: the cell pressure p^n, the Schur
     system for p^{n+1}, the nodal force f + G p); a dry or drained-phase scene keeps its pressures.
 
@@ -416,7 +436,8 @@ def _pressure_solve(integrator, params, model, state, sup, minv_I, f_I, v_star, 
     """
     if model.water and not model.drained_phase:
         # (c G^T M^-1 G + S/dt - L) p^{n+1} = S/dt p^n - G^T (v* + c M^-1 f);  force = f + G p^{n+1}
-        return _pressure_and_acceleration(params, model, integrator.gamma, state, sup, minv_I, f_I, v_star, constraints)
+        return _pressure_and_acceleration(params, model, integrator.gamma, state, sup, minv_I, f_I, v_star, constraints,
+                                          w_p)
     # dry: no pore water, nothing to solve
     p_E, dp_E, force_I = state.p_E, state.dp_E, f_I
     rel_res, solve_bits, iterations = jnp.zeros((), f_I.dtype), 0, jnp.zeros((), jnp.int32)
@@ -518,11 +539,14 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
     x_p = model.x0_p + state.u_p
     sup = support(model.shape_functions, spec, x_p, state.F_p, model.vol0_p, state.vol_p, token=state.step)
     pp = per_particle(params, model)  # each particle's material values (the same scalars for one material)
-    m_true, m_I, minv_I, v_I, a_n = _nodal_mass_and_velocity(model, pp, state, sup)
+    # staged construction: each point's share of mass, weight, stress force and cell volume at t^{n+1}
+    w_p = activation_weights(model, (state.step + 1).astype(x_p.dtype) * dt)
+    m_true, m_I, minv_I, v_I, a_n = _nodal_mass_and_velocity(model, pp, state, sup, w_p)
     minv_I, v_I, a_n = _held_still(model, state, minv_I, v_I, a_n)
 
     # 2. forces with the effective stress at the Newmark predictor (loads and gravity if the scene has them)
-    du_pred, f_I, weight_p = _internal_force_at_predictor(integrator, params, model, state, sup, pp, x_p, v_I, a_n)
+    du_pred, f_I, weight_p = _internal_force_at_predictor(integrator, params, model, state, sup, pp, x_p, v_I, a_n,
+                                                          w_p)
     f_I, (nodes_t, N_t, out_t) = _external_forces(params, model, state, sup, pp, x_p, m_true, weight_p, du_pred, f_I)
     if integrator.damping > 0:  # local damping: each force component loses alpha |f| against the motion
         f_I = f_I - integrator.damping * jnp.abs(f_I) * jnp.sign(v_I)
@@ -532,7 +556,7 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
     v_star = v_I + (1 - gamma) * dt * a_n
     asked, constraints = _boundary_constraints(integrator, model, state, m_I, v_I, a_n)
     p_E, dp_E, force_I, rel_res, solve_bits, iterations = _pressure_solve(
-        integrator, params, model, state, sup, minv_I, f_I, v_star, constraints)
+        integrator, params, model, state, sup, minv_I, f_I, v_star, constraints, w_p)
     a_I, multipliers = _constrained_accelerations(model, asked, minv_I, force_I)
 
     # 5. Newmark update on the grid

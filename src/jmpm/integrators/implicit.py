@@ -77,7 +77,7 @@ import scipy.sparse as sp
 from jax.scipy.sparse.linalg import gmres
 from scipy.sparse.linalg import splu
 
-from jmpm.discretisation import Model, Params, per_particle
+from jmpm.discretisation import Model, Params, activation_weights, per_particle, with_weights
 from jmpm.integrators.explicit import (
     State,
     cell_averaged_mean_stress,
@@ -433,7 +433,8 @@ def _setup(params: Params, model: Model, state):
     x_p = model.x0_p + state.u_p
     sup = support(model.shape_functions, spec, x_p, state.F_p, model.vol0_p, state.vol_p)
     pp = per_particle(params, model)
-    m_true, mv_I, floor_I = mass_and_momentum(spec, sup, pp.rho * model.vol0_p, state.v_p)
+    w_p = activation_weights(model, t_next)  # staged construction: the points' shares at t^{n+1} (None: all 1)
+    m_true, mv_I, floor_I = mass_and_momentum(spec, sup, pp.rho * with_weights(model.vol0_p, w_p), state.v_p)
     # nodes over little material (`thin_nodes`): held, or moving with their neighbours
     free_I, extend = thin_nodes(spec, model.free_I, m_true, floor_I / (jnp.max(pp.rho) * spec.h**2))
     boundary = {}
@@ -447,9 +448,9 @@ def _setup(params: Params, model: Model, state):
     if model.has_loads:
         f_ext = scatter_to_nodes(spec.n_nodes, nodes_t, N_t[:, :, None] * force_t[:, None, :])
     if model.gravity:
-        weight_I = weight_force(params, model, pp, x_p, sup, m_true)
+        weight_I = weight_force(params, model, pp, x_p, sup, m_true, w_p)
         f_ext = f_ext + weight_I[:, None] * jnp.array([0.0, 1.0], x_p.dtype)[None, :]
-    cf = cell_fields(params, model, state, sup) if _has_pressure(model) else None
+    cf = cell_fields(params, model, state, sup, w_p) if _has_pressure(model) else None
     out = dict(sup=sup, pp=pp, free_I=free_I, f_ext=f_ext, cf=cf, nodes_t=nodes_t, N_t=N_t, out_t=out_t, dt=dt, t_next=t_next,
                bdf2=_bdf2_weights(model, state, dt), boundary=boundary, extend=extend,
                # the constraint rows in force units: a stiffness of the scene's stiffest material
@@ -457,6 +458,8 @@ def _setup(params: Params, model: Model, state):
                # (what the residual reads of the model: `newton`, a custom_jvp function, must not close
                # over traced values, and under jit the model's arrays are)
                vol0_p=model.vol0_p)
+    if w_p is not None:
+        out["w_p"] = w_p
     if cf is not None and model.jump_coefficient > 0:
         out["jump_faces"] = pressure_jump_faces(spec, _solved_cells(spec, cf))
     if model.integrator.dynamic:  # the grid's mass, velocity (from the momentum) and last acceleration
@@ -587,7 +590,7 @@ def _residual(params, model, state, setup, x):
                                             model.layered)
     sigma_new = sigma_law + jax.vmap(mat.jaumann_rotation)(state.sigma_p, grad_mid)
     sigma_force = cell_averaged_mean_stress(spec, sup, setup["vol0_p"], state.vol_p, sigma_new) if bbar else sigma_new
-    f_int = internal_force(spec, sup, state.vol_p, sigma_force)
+    f_int = internal_force(spec, sup, with_weights(state.vol_p, setup.get("w_p")), sigma_force)
     force = f_int + setup["f_ext"]
     scale_u = jnp.maximum(jnp.max(jnp.abs(f_int)), jnp.max(jnp.abs(setup["f_ext"])))
     for c in model.boundary:  # the boundary's forces that depend on the increment (a spring)

@@ -5,6 +5,7 @@ implicit pressure (`jmpm.integrators.explicit`) or the implicit Newton step
 from __future__ import annotations
 
 from jmpm.discretisation import Model, Params
+from jmpm.integrators.activation import reset_inactive
 from jmpm.integrators.explicit import State, explicit_step, rest_state
 from jmpm.integrators.implicit import implicit_step, initial_newton
 
@@ -18,10 +19,14 @@ def initial_state(params: Params, model: Model) -> State:
 
 
 def step(params: Params, model: Model, state: State) -> State:
-    """Advance one step of `model.dt` (or of the graded schedule) with the model's integrator."""
+    """Advance one step of `model.dt` (or of the graded schedule) with the model's integrator; with
+    staged construction, the points of bodies not in place at its end back to their placement's state
+    (`jmpm.integrators.activation.reset_inactive`)."""
     if model.integrator.implicit:
-        return implicit_step(model.integrator, params, model, state)
-    return explicit_step(model.integrator, params, model, state)
+        new = implicit_step(model.integrator, params, model, state)
+    else:
+        new = explicit_step(model.integrator, params, model, state)
+    return new if model.activation is None else reset_inactive(params, model, new)
 
 
 __all__ = ["initial_state", "step"]

@@ -192,8 +192,10 @@ class Implicit:
         flip: FLIP fraction of the particle velocity update.
         newton: the nonlinear solve of each step (`jmpm.Newton`, with its linear solver).
         steps: `jmpm.Uniform()` (the default) or `jmpm.Graded(growth=...)` (`step_schedule`).
-        steps_per_consolidation_time: dt = "auto" takes dt <= H^2 / (c_v x this), H the height of
-            the bodies, c_v = k M / gamma_w the largest consolidation coefficient.
+        steps_per_consolidation_time: dt = "auto" takes dt <= H^2 / (c_v x this), c_v = k M / gamma_w
+            and H of the soil that consolidates (`consolidating_soil`: the least permeable layers;
+            materials whose c_v is more than `FREE_DRAINING` = 100 times the smallest are free-draining
+            and set nothing).
         pressure_jump: the pressure-jump stabilisation of the Q1-P0 pair (cell pressures with Q4
             displacements), alpha in c = alpha h^2 / M on the jumps of the pressure change across
             faces (`jmpm.integrators.implicit.pressure_jump_faces`; M the softest material's
@@ -244,18 +246,17 @@ class Implicit:
         return math.inf
 
     def auto_dt_for(self, scene) -> tuple[float, int, float]:
-        """(dt, steps per output interval, t_c) for dt = "auto": t_c = H^2 / c_v, H the height of the
-        bodies and c_v = k M / gamma_w the largest consolidation coefficient of the scene's
-        materials (M the constrained modulus); dt the largest step <= t_c /
-        `steps_per_consolidation_time` that divides the output interval (at most the interval).
-        A dry scene takes one step per output interval when quasi-static; Newmark also resolves
-        its first mode (`STEPS_PER_PERIOD`)."""
+        """(dt, steps per output interval, t_c) for dt = "auto": t_c = H^2 / c_v of the soil that
+        consolidates (`consolidating_soil`: c_v = k M / gamma_w the largest consolidation coefficient
+        of the materials within `FREE_DRAINING` of the smallest, M the constrained modulus; H the
+        height of the bodies of those materials: a drained fill or sand layer does not set the step);
+        dt the largest step <= t_c / `steps_per_consolidation_time` that divides the output interval
+        (at most the interval).  A dry scene takes one step per output interval when quasi-static;
+        Newmark also resolves its first mode (`STEPS_PER_PERIOD`, over the height of all bodies)."""
         interval = scene.output_interval
-        ys = np.concatenate([np.asarray(b.vertices if hasattr(b, "vertices") else
-                                        [(b.x0, b.y0), (b.x1, b.y1)])[:, 1] for b in scene.bodies])
-        height = float(np.ptp(ys)) or scene.grid.cell_size
-        cv = max(m.k * m.constrained_modulus / (m.rho_w * scene.g) for m in scene.materials)
-        t_c = height**2 / cv if cv > 0 and scene.water else math.inf
+        height = _height(scene, scene.bodies)
+        cv, layer_height = consolidating_soil(scene)
+        t_c = layer_height**2 / cv if cv > 0 and scene.water else math.inf
         target = t_c / self.steps_per_consolidation_time
         target = min(target, self._dynamic_dt(scene, height))
         n = max(1, math.ceil(interval / target - 1e-9)) if math.isfinite(target) else 1
@@ -282,7 +283,7 @@ class Implicit:
             return None
         growth = self.steps.growth
         dt_max = float(scene.time_step)
-        cv = max(m.k * m.constrained_modulus / (m.rho_w * scene.g) for m in scene.materials) if scene.water else 0.0
+        cv = consolidating_soil(scene)[0] if scene.water else 0.0
         dt_first = min(scene.grid.cell_size**2 / (10 * cv), dt_max) if cv > 0 else dt_max
         interval, n_int = scene.output_interval, scene.n_intervals
         kinks = set()
@@ -290,6 +291,8 @@ class Implicit:
             kinks.update(table_kinks(ld.q.table()))
         for c in contributions(scene):  # (a footing's rate table, a contribution's own history)
             kinks.update(float(t) for t in c.kinks(scene))
+        for st in scene.stages:  # a stage's ramp of weight starts and ends
+            kinks.update((st.start, st.end))
         ends = sorted(set(np.round(interval * np.arange(1, n_int + 1), 12)) | {k for k in kinks if 0 < k < n_int * interval})
         steps = [[] for _ in range(n_int)]
         t, dt, k_end = 0.0, dt_first, 0
@@ -312,6 +315,32 @@ class Implicit:
 
 INTEGRATORS = (Explicit, Implicit)
 
+FREE_DRAINING = 100.0  # a material whose c_v is more than this many times the smallest one's drains freely
+
+
+def _height(scene, bodies) -> float:
+    """The vertical extent of `bodies` [m] (a cell where it is 0)."""
+    ys = np.concatenate([np.asarray(b.vertices if hasattr(b, "vertices") else
+                                    [(b.x0, b.y0), (b.x1, b.y1)])[:, 1] for b in bodies])
+    return float(np.ptp(ys)) or scene.grid.cell_size
+
+
+def consolidating_soil(scene) -> tuple[float, float]:
+    """(c_v [m2/s], H [m]) of the soil whose consolidation sets the implicit step: the materials of
+    the scene whose consolidation coefficient c_v = k M / gamma_w is within `FREE_DRAINING` (100) times
+    the smallest one's (the least permeable layer and those like it; a drained fill or a sand layer,
+    orders of magnitude faster, is free-draining on that time scale and does not set the step), the
+    largest c_v among them, and the height of the bodies made of them."""
+    used = {scene.body_material_index(i) for i in range(len(scene.bodies))}  # (materials[0] may be no body's)
+    cvs = {i: m.k * m.constrained_modulus / (m.rho_w * scene.g) for i, m in enumerate(scene.materials) if i in used}
+    slow = [cv for cv in cvs.values() if cv > 0]
+    if not slow:
+        return 0.0, _height(scene, scene.bodies)
+    c_min = min(slow)
+    keep = {i for i, cv in cvs.items() if 0 < cv <= FREE_DRAINING * c_min}
+    bodies = [b for i, b in enumerate(scene.bodies) if scene.body_material_index(i) in keep]
+    return max(cvs[i] for i in keep), _height(scene, bodies)
+
 
 def integrator_as(integrator, kind: str):
     """`integrator` as the integrator named `kind` ("explicit" or "implicit"): itself if it is one
@@ -333,4 +362,4 @@ def integrator_as(integrator, kind: str):
 
 
 __all__ = ["Explicit", "Implicit", "INTEGRATORS", "integrator_as", "critical_dt_for", "stability_factor", "DRY_FACTOR", "WET_FACTORS",
-           "STEPS_PER_PERIOD", "UNROLL_MAX_POINTS"]
+           "STEPS_PER_PERIOD", "UNROLL_MAX_POINTS", "FREE_DRAINING", "consolidating_soil"]

@@ -40,6 +40,7 @@ __all__ = [
     "SurfaceLoad",
     "SettlementGauge",
     "RigidFooting",
+    "Stage",
     "Scene",
 ]
 
@@ -59,6 +60,7 @@ from jmpm.problem.options import (  # noqa: E402
     OutputOptions,
     component_field,
 )
+from jmpm.problem.stages import Stage, check_stages  # noqa: E402
 
 MAX_CELLS = 50_000_000  # a grid beyond this does not fit in memory (arrays of several fields per cell)
 MAX_FRAMES = 10_000_000
@@ -110,16 +112,19 @@ class Polygon:
 
     ``material``: this body's soil (a `jmpm.Material` or `jmpm.MohrCoulomb`), or None (the
     default) for the scene's material.  Where bodies overlap, the later one in `Scene.bodies`
-    decides the material."""
+    decides the material.  ``name``: a label that `Scene.stages` (`jmpm.Stage`) activates or
+    deactivates it by ("" for none: in place throughout)."""
 
     vertices: tuple[tuple[float, float], ...]
     material: Material | None = None
+    name: str = ""
 
     def __repr__(self) -> str:
         return _body_repr(self)
 
     def __post_init__(self):
         _check_body_material(self.material, "polygon")
+        require(isinstance(self.name, str), f"polygon.name must be a string, got {self.name!r}")
         pts = as_items("polygon vertices", self.vertices)
         v = []
         for i, p in enumerate(pts):
@@ -179,17 +184,19 @@ class Polygon:
 
 @dataclass(frozen=True)
 class Rectangle:
-    """An axis-aligned body [x0, x1] x [y0, y1] in metres; ``material`` as for `Polygon` (None: the
-    scene's)."""
+    """An axis-aligned body [x0, x1] x [y0, y1] in metres; ``material`` and ``name`` as for `Polygon`
+    (None: the scene's material; "": no name)."""
 
     x0: float
     y0: float
     x1: float
     y1: float
     material: Material | None = None
+    name: str = ""
 
     def __post_init__(self):
         _check_body_material(self.material, "rectangle")
+        require(isinstance(self.name, str), f"rectangle.name must be a string, got {self.name!r}")
         for name in ("x0", "y0", "x1", "y1"):
             object.__setattr__(self, name, finite_value(f"rectangle.{name}", getattr(self, name)))
         require(self.x1 > self.x0 and self.y1 > self.y0, f"rectangle needs x1 > x0 and y1 > y0, got {self}")
@@ -199,13 +206,13 @@ class Rectangle:
 
     def polygon(self) -> Polygon:
         return Polygon(((self.x0, self.y0), (self.x1, self.y0), (self.x1, self.y1), (self.x0, self.y1)),
-                       material=self.material)
+                       material=self.material, name=self.name)
 
 
 def _body_repr(self) -> str:
-    """The dataclass repr without ``material=None`` (a body of the scene's material reads as before)."""
+    """The dataclass repr without ``material=None`` and ``name=""`` (the defaults)."""
     parts = [f"{f.name}={getattr(self, f.name)!r}" for f in dataclasses.fields(self)
-             if not (f.name == "material" and self.material is None)]
+             if not (f.name == "material" and self.material is None) and not (f.name == "name" and not self.name)]
     return f"{type(self).__name__}({', '.join(parts)})"
 
 
@@ -508,6 +515,11 @@ class Scene:
         adjoint: what reverse mode keeps of the time loop (`jmpm.Checkpoint`).
         output: what is stored besides gauges and sensors (`jmpm.OutputOptions(save_fields=...)`).
         name: a label.
+        stages: staged construction (`jmpm.Stage`: bodies placed or removed by their names during
+            the run, `jmpm.problem.stages`): an inactive body has no mass, stiffness, weight or pore
+            pressure; one being placed has its weight ramped in over the stage's duration, its points
+            starting from the stress of their own weight.  With gravity, the start is the K0 one of the
+            bodies in place at t = 0 (initial_state = "settled" is refused with stages).
 
     The numerics are components (`jmpm.problem.options`), each validated on construction and
     static in the compiled program.
@@ -539,6 +551,7 @@ class Scene:
     adjoint: Checkpoint = field(default_factory=Checkpoint)
     output: OutputOptions = field(default_factory=OutputOptions)
     name: str = "scene"
+    stages: tuple[Stage, ...] = ()
 
     parts = {"integrator": (INTEGRATORS, ()), "pressure_solver": ((CG,), ()), "adjoint": ((Checkpoint,), ()),
              "output": ((OutputOptions,), ())}
@@ -559,6 +572,7 @@ class Scene:
         object.__setattr__(self, "gauges", as_items("gauges", self.gauges))
         object.__setattr__(self, "footings", as_items("footings", self.footings))
         object.__setattr__(self, "boundary", check_contributions(self.boundary))
+        object.__setattr__(self, "stages", check_stages(self.stages, tuple(b.name for b in bodies)))
         sensors = []
         for i, s in enumerate(as_items("sensors", self.sensors)):
             pt = as_items(f"sensors[{i}]", s)
@@ -619,6 +633,9 @@ class Scene:
         require(self.initial_state in ("k0", "settled"),
                  f"initial_state must be 'k0' or 'settled', got {self.initial_state!r}")
         require(self.initial_state == "k0" or self.gravity, "initial_state = 'settled' needs gravity=True")
+        require(self.initial_state == "k0" or not self.stages,
+                 "initial_state = 'settled' with stages: the settling phase would place the staged bodies too; "
+                 "use initial_state = 'k0' (the bodies in place at t = 0 start from their geostatic stress)")
         if self.water_table is not None:
             object.__setattr__(self, "water_table", finite_value("water_table", self.water_table))
             # (without gravity there is no hydrostatic pressure nor buoyant weight for it to set)
@@ -836,11 +853,12 @@ class Scene:
             inside |= poly.contains(pts) | (poly.distance(pts) <= tol)
         return inside
 
-    def top_surface(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Top of the union of bodies above each x: (y [m], outward normal), NaN where none."""
+    def top_surface(self, x: np.ndarray, bodies=None) -> tuple[np.ndarray, np.ndarray]:
+        """Top of the union of bodies (`bodies`, default the scene's) above each x: (y [m], outward
+        normal), NaN where none."""
         best_y = np.full(len(x), -np.inf)
         best_n = np.full((len(x), 2), np.nan)
-        for b in self.bodies:
+        for b in self.bodies if bodies is None else bodies:
             y, n = as_polygon(b).top(x)
             better = np.nan_to_num(y, nan=-np.inf) > best_y
             best_y = np.where(better, y, best_y)
