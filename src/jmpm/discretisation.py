@@ -25,7 +25,7 @@ from jmpm.laws.base import law_of
 from jmpm.laws.registry import Soil, fluid_names, ordered, parameter_names
 from jmpm.problem.options import CG, Checkpoint
 from jmpm.problem.scene import ConfigError, Scene, as_polygon
-from jmpm.problem.stages import activation_time, body_weights, present_at
+from jmpm.problem.stages import activation_time, body_weights, permanent, present_at
 from jmpm.solvers.pressure import drained_tuple
 
 
@@ -457,8 +457,9 @@ def _activation_tables(scene: Scene, body_p: np.ndarray) -> dict | None:
     return dict(times=times, values=values, body_p=np.asarray(body_p, np.int32))
 
 
-def _surface_points(scene: Scene, x0: float, x1: float):
-    """Tracers on the top surface over [x0, x1]: positions, x-widths, outward normals."""
+def _surface_points(scene: Scene, x0: float, x1: float, bodies=None):
+    """Tracers on the top surface (of `bodies`, default the scene's) over [x0, x1]: positions,
+    x-widths, outward normals."""
     h = scene.grid.cell_size / scene.points_per_cell
     if x1 - x0 <= 1e-12:
         xs, w = np.array([x0]), np.array([1.0])
@@ -466,7 +467,7 @@ def _surface_points(scene: Scene, x0: float, x1: float):
         m = max(1, int(math.ceil((x1 - x0) / h - 1e-9)))
         w = np.full(m, (x1 - x0) / m)
         xs = x0 + (np.arange(m) + 0.5) * w
-    y, nrm = scene.top_surface(xs)
+    y, nrm = scene.top_surface(xs, bodies)
     if not np.all(np.isfinite(y)):
         raise ConfigError(f"the stretch {x0}..{x1} m is not entirely on a body's top surface")
     return np.stack([xs, y], axis=1), w, nrm
@@ -512,8 +513,9 @@ def _tracers(scene: Scene):
         length = w / np.abs(nrm[:, 1])  # surface length of each tributary stretch
         load_parts.append((idx, -nrm * length[:, None], ld.q.table()))
     gauge_parts = []
-    for gg in scene.gauges:
-        pts, w, _ = _surface_points(scene, gg.x0, gg.x1)
+    ground = [b for b, keep in zip(scene.bodies, permanent(scene.stages, [b.name for b in scene.bodies])) if keep]
+    for gg in scene.gauges:  # (with stages: on the ground no stage places or removes, `permanent`)
+        pts, w, _ = _surface_points(scene, gg.x0, gg.x1, ground if scene.stages and ground else None)
         gauge_parts.append((add(pts), w / w.sum()))
     sensor_idx = add(np.asarray(scene.sensor_positions)) if scene.sensors else np.zeros(0, int)
     x_t = np.concatenate(tracers, axis=0) if tracers else np.zeros((0, 2))

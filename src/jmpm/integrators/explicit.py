@@ -188,20 +188,34 @@ class CellFields:
     faces: object  # `jmpm.solvers.pressure.Faces`, the transmissibilities (k / gamma_w) h / distance
 
 
+def series_permeability(k):
+    """k [m/s] bounded below by `K_FLOOR` for the series mean of a cell's permeability (V / sum v / k;
+    an impermeable material, k = 0, stays one)."""
+    return jnp.maximum(k, K_FLOOR)
+
+
+K_FLOOR = 1e-30  # m/s: the smallest permeability in a series mean (k = 0 would divide by zero)
+
+
 def cell_fields(params, model, state, sup, w_p=None) -> CellFields:
     """Cell sums over the pieces of material in each cell (`jmpm.shape`): its volume V_E, pressure,
     pore volume (the porosity follows the volume, n = 1 - (1 - n0) V0 / V: incompressible grains),
     material centroid (where its drained surface is, `transmissibilities`) and G_EI; one scatter.
     w_p: the points' activation weights (`jmpm.discretisation.activation_weights`; None: all 1): an
-    inactive point's volume is not in its cells."""
+    inactive point's volume is not in its cells.  A layered cell's permeability is the volume-weighted
+    mean of its pieces' (with stages the series mean, V / sum v / k)."""
     spec = model.spec
     pp = per_particle(params, model)
     w = with_weights(state.vol_p, w_p)[:, None] * sup.frac  # (n_p, P) volume of each piece
     porosity_p = mat.current_porosity(pp.porosity, model.vol0_p, state.vol_p)
     cols = [w[..., None], (w * state.p_p[:, None])[..., None], (w * porosity_p[:, None])[..., None],
             w[..., None] * sup.centre]
-    if model.layered:  # layers: each cell's permeability is the volume-weighted mean of its material's
-        cols.append((w * pp.k[:, None])[..., None])
+    # layers: each cell's permeability is the volume-weighted mean of its material's; with stages the
+    # series (harmonic) mean: a placed fill settles into the cells of the clay below it, and a sliver
+    # of a drained fill must not drain a clay cell (`series_permeability`)
+    series = model.layered and model.activation is not None
+    if model.layered:
+        cols.append((w * (1.0 / series_permeability(pp.k) if series else pp.k)[:, None])[..., None])
     per_cell = materialise(pieces_to_cells(spec, sup, jnp.concatenate(cols, axis=2)), state.step)
     V_E, pv_E, pore_E, cx_E, cy_E, *k_sum = parts(per_cell, 1)
     active_E = V_E > 0
@@ -209,7 +223,10 @@ def cell_fields(params, model, state, sup, w_p=None) -> CellFields:
     p_n = jnp.where(active_E, pv_E / safe_V, 0.0)
     offset_E = cell_offsets(spec, jnp.stack([cx_E, cy_E], axis=1) / safe_V[:, None], active_E)
     G_E = V_E[:, None, None] * cell_gradients(spec, offset_E)  # = sum over the pieces of V f grad N (affine)
-    k_E = k_sum[0] / safe_V if model.layered else params.k
+    if series:  # (an empty cell: k = 0)
+        k_E = jnp.where(active_E, safe_V / jnp.where(active_E, k_sum[0], 1.0), 0.0)
+    else:
+        k_E = k_sum[0] / safe_V if model.layered else params.k
     faces = transmissibilities(spec, active_E, model.drained, k_E / (params.rho_w * model.g), offset_E)
     return CellFields(active_E=active_E, V_E=V_E, p_n=p_n, G_E=G_E, pore_E=pore_E, faces=faces)
 

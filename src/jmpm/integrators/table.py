@@ -193,9 +193,9 @@ class Implicit:
         newton: the nonlinear solve of each step (`jmpm.Newton`, with its linear solver).
         steps: `jmpm.Uniform()` (the default) or `jmpm.Graded(growth=...)` (`step_schedule`).
         steps_per_consolidation_time: dt = "auto" takes dt <= H^2 / (c_v x this), c_v = k M / gamma_w
-            and H of the soil that consolidates (`consolidating_soil`: the least permeable layers;
-            materials whose c_v is more than `FREE_DRAINING` = 100 times the smallest are free-draining
-            and set nothing).
+            and H of the soil that consolidates (`consolidating_soil`: materials whose consolidation
+            time H^2 / c_v is more than `FREE_DRAINING` = 100 times shorter than the longest are
+            free-draining and set nothing).
         pressure_jump: the pressure-jump stabilisation of the Q1-P0 pair (cell pressures with Q4
             displacements), alpha in c = alpha h^2 / M on the jumps of the pressure change across
             faces (`jmpm.integrators.implicit.pressure_jump_faces`; M the softest material's
@@ -247,9 +247,9 @@ class Implicit:
 
     def auto_dt_for(self, scene) -> tuple[float, int, float]:
         """(dt, steps per output interval, t_c) for dt = "auto": t_c = H^2 / c_v of the soil that
-        consolidates (`consolidating_soil`: c_v = k M / gamma_w the largest consolidation coefficient
-        of the materials within `FREE_DRAINING` of the smallest, M the constrained modulus; H the
-        height of the bodies of those materials: a drained fill or sand layer does not set the step);
+        consolidates (`consolidating_soil`: c_v = k M / gamma_w the largest consolidation coefficient,
+        M the constrained modulus, and H the height of the bodies of the materials whose consolidation
+        time is within `FREE_DRAINING` of the longest: a drained fill or sand layer does not set it);
         dt the largest step <= t_c / `steps_per_consolidation_time` that divides the output interval
         (at most the interval).  A dry scene takes one step per output interval when quasi-static;
         Newmark also resolves its first mode (`STEPS_PER_PERIOD`, over the height of all bodies)."""
@@ -315,7 +315,7 @@ class Implicit:
 
 INTEGRATORS = (Explicit, Implicit)
 
-FREE_DRAINING = 100.0  # a material whose c_v is more than this many times the smallest one's drains freely
+FREE_DRAINING = 100.0  # a material that consolidates this many times faster than the slowest drains freely
 
 
 def _height(scene, bodies) -> float:
@@ -326,19 +326,23 @@ def _height(scene, bodies) -> float:
 
 
 def consolidating_soil(scene) -> tuple[float, float]:
-    """(c_v [m2/s], H [m]) of the soil whose consolidation sets the implicit step: the materials of
-    the scene whose consolidation coefficient c_v = k M / gamma_w is within `FREE_DRAINING` (100) times
-    the smallest one's (the least permeable layer and those like it; a drained fill or a sand layer,
-    orders of magnitude faster, is free-draining on that time scale and does not set the step), the
-    largest c_v among them, and the height of the bodies made of them."""
-    used = {scene.body_material_index(i) for i in range(len(scene.bodies))}  # (materials[0] may be no body's)
-    cvs = {i: m.k * m.constrained_modulus / (m.rho_w * scene.g) for i, m in enumerate(scene.materials) if i in used}
-    slow = [cv for cv in cvs.values() if cv > 0]
-    if not slow:
+    """(c_v [m2/s], H [m]) of the soil whose consolidation sets the implicit step.  Each material of the
+    bodies has c_v = k M / gamma_w (M its constrained modulus) and a consolidation time H_m^2 / c_v,
+    H_m the height of its bodies; a material whose time is more than `FREE_DRAINING` (100) times
+    shorter than the longest one's is free-draining on the time scale of the soil that consolidates
+    (a drained fill, a sand layer) and sets nothing.  Returns the largest c_v among the others and
+    the height of their bodies (one material: its c_v and the height of all bodies)."""
+    used = sorted({scene.body_material_index(i) for i in range(len(scene.bodies))})  # (materials[0] may be no body's)
+    mats = scene.materials
+    cvs = {i: mats[i].k * mats[i].constrained_modulus / (mats[i].rho_w * scene.g) for i in used}
+    heights = {i: _height(scene, [b for j, b in enumerate(scene.bodies) if scene.body_material_index(j) == i])
+               for i in used}
+    t_c = {i: heights[i] ** 2 / cvs[i] for i in used if cvs[i] > 0}
+    if not t_c:
         return 0.0, _height(scene, scene.bodies)
-    c_min = min(slow)
-    keep = {i for i, cv in cvs.items() if 0 < cv <= FREE_DRAINING * c_min}
-    bodies = [b for i, b in enumerate(scene.bodies) if scene.body_material_index(i) in keep]
+    slowest = max(t_c.values())
+    keep = {i for i, t in t_c.items() if t * FREE_DRAINING >= slowest}
+    bodies = [b for j, b in enumerate(scene.bodies) if scene.body_material_index(j) in keep]
     return max(cvs[i] for i in keep), _height(scene, bodies)
 
 

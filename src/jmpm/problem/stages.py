@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 from jmpm.problem.checks import ConfigError, as_items, finite_value, require
 
-__all__ = ["Stage", "check_stages", "body_weights", "activation_time", "present_at"]
+__all__ = ["Stage", "check_stages", "body_weights", "activation_time", "present_at", "permanent"]
 
 
 @dataclass(frozen=True)
@@ -135,3 +135,11 @@ def present_at(stages: tuple[Stage, ...], names: tuple[str, ...], t: float) -> l
         d = next((s.start for s in stages if n and n in s.deactivate), None)
         out.append((a is None or a <= t) and (d is None or d > t))
     return out
+
+
+def permanent(stages: tuple[Stage, ...], names) -> list[bool]:
+    """Which bodies (by their names, in order) no stage activates or deactivates: the ground in place
+    throughout, on whose top surface the settlement gauges of a staged scene stand (a settlement
+    plate under a fill, the floor of an excavation)."""
+    named = {n for s in stages for n in s.activate + s.deactivate}
+    return [not (n and n in named) for n in names]
