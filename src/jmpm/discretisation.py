@@ -665,6 +665,13 @@ def activation_weights(model: Model, t):
     return table_at(a.times, a.values, jnp.asarray(t, a.times.dtype))[a.body_p]
 
 
+def presence(w_p):
+    """(n_p,) 1 where a point's body is in place (activation weight > 0: from its stage's start, until
+    its removal has ended), else 0; None for a scene without stages.  A placed body's mass and pore
+    space are there from the start of its stage, its weight and stiffness ramp in with w_p."""
+    return None if w_p is None else (w_p > 0).astype(w_p.dtype)
+
+
 def with_weights(x, w_p):
     """x (n_p, ...) scaled by the activation weights w_p (n_p,) along its first axis; x itself where
     w_p is None (no stages) or x is None."""

@@ -24,7 +24,7 @@ import jax.numpy as jnp
 
 from jmpm.boundary.base import Motion
 from jmpm.boundary.footing import table_at
-from jmpm.discretisation import Model, Params, activation_weights, material_values, per_particle, with_weights
+from jmpm.discretisation import Model, Params, activation_weights, material_values, per_particle, presence, with_weights
 from jmpm.integrators.status import C_NOT_POSITIVE, CG_NOT_CONVERGED, step_status
 from jmpm.kernels.fusion import materialise, parts, small_sum
 from jmpm.kernels.grid import locate
@@ -268,8 +268,8 @@ def point_weights(params, model, pp, x_p, w_p=None):
     """(n_p,) vertical weight of each point [kN/m] where it differs from point to point (layers, a
     water table): buoyant below the water table, the full weight above it and of a dry soil (at the
     points' current positions); None where the unit weight is uniform (`weight_force` takes it from
-    the nodal mass).  w_p: the points' activation weights (None: all 1)."""
-    if model.layered or (model.water and model.water_table is not None):
+    the nodal mass; with stages always, scaled by the points' activation weights w_p)."""
+    if model.layered or (model.water and model.water_table is not None) or w_p is not None:
         wet = 0.0
         if model.water:
             wet = 1.0 if model.water_table is None else (x_p[:, 1] < model.water_table).astype(x_p.dtype)
@@ -557,8 +557,9 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
     sup = support(model.shape_functions, spec, x_p, state.F_p, model.vol0_p, state.vol_p, token=state.step)
     pp = per_particle(params, model)  # each particle's material values (the same scalars for one material)
     # staged construction: each point's share of mass, weight, stress force and cell volume at t^{n+1}
+    # (mass and pore space from the stage's start, `presence`; weight and stress force ramped in)
     w_p = activation_weights(model, (state.step + 1).astype(x_p.dtype) * dt)
-    m_true, m_I, minv_I, v_I, a_n = _nodal_mass_and_velocity(model, pp, state, sup, w_p)
+    m_true, m_I, minv_I, v_I, a_n = _nodal_mass_and_velocity(model, pp, state, sup, presence(w_p))
     minv_I, v_I, a_n = _held_still(model, state, minv_I, v_I, a_n)
 
     # 2. forces with the effective stress at the Newmark predictor (loads and gravity if the scene has them)
@@ -573,7 +574,7 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
     v_star = v_I + (1 - gamma) * dt * a_n
     asked, constraints = _boundary_constraints(integrator, model, state, m_I, v_I, a_n)
     p_E, dp_E, force_I, rel_res, solve_bits, iterations = _pressure_solve(
-        integrator, params, model, state, sup, minv_I, f_I, v_star, constraints, w_p)
+        integrator, params, model, state, sup, minv_I, f_I, v_star, constraints, presence(w_p))
     a_I, multipliers = _constrained_accelerations(model, asked, minv_I, force_I)
 
     # 5. Newmark update on the grid

@@ -77,7 +77,7 @@ import scipy.sparse as sp
 from jax.scipy.sparse.linalg import gmres
 from scipy.sparse.linalg import splu
 
-from jmpm.discretisation import Model, Params, activation_weights, per_particle, with_weights
+from jmpm.discretisation import Model, Params, activation_weights, per_particle, presence, with_weights
 from jmpm.integrators.explicit import (
     State,
     cell_averaged_mean_stress,
@@ -434,7 +434,8 @@ def _setup(params: Params, model: Model, state):
     sup = support(model.shape_functions, spec, x_p, state.F_p, model.vol0_p, state.vol_p)
     pp = per_particle(params, model)
     w_p = activation_weights(model, t_next)  # staged construction: the points' shares at t^{n+1} (None: all 1)
-    m_true, mv_I, floor_I = mass_and_momentum(spec, sup, pp.rho * with_weights(model.vol0_p, w_p), state.v_p)
+    on_p = presence(w_p)  # (a placed body's mass and pore space from its stage's start, its weight ramped in)
+    m_true, mv_I, floor_I = mass_and_momentum(spec, sup, pp.rho * with_weights(model.vol0_p, on_p), state.v_p)
     # nodes over little material (`thin_nodes`): held, or moving with their neighbours
     free_I, extend = thin_nodes(spec, model.free_I, m_true, floor_I / (jnp.max(pp.rho) * spec.h**2))
     boundary = {}
@@ -450,7 +451,7 @@ def _setup(params: Params, model: Model, state):
     if model.gravity:
         weight_I = weight_force(params, model, pp, x_p, sup, m_true, w_p)
         f_ext = f_ext + weight_I[:, None] * jnp.array([0.0, 1.0], x_p.dtype)[None, :]
-    cf = cell_fields(params, model, state, sup, w_p) if _has_pressure(model) else None
+    cf = cell_fields(params, model, state, sup, on_p) if _has_pressure(model) else None
     out = dict(sup=sup, pp=pp, free_I=free_I, f_ext=f_ext, cf=cf, nodes_t=nodes_t, N_t=N_t, out_t=out_t, dt=dt, t_next=t_next,
                bdf2=_bdf2_weights(model, state, dt), boundary=boundary, extend=extend,
                # the constraint rows in force units: a stiffness of the scene's stiffest material

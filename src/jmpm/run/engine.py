@@ -32,7 +32,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jmpm.discretisation import Model, Params, activation_weights, with_weights
+from jmpm.discretisation import Model, Params, activation_weights, presence, with_weights
 from jmpm.integrators import status as status_bits
 from jmpm.integrators.activation import time_after
 from jmpm.integrators.explicit import State
@@ -201,7 +201,7 @@ def frame_outputs(params: Params, model: Model, state: State):
     if model.sensor_t.shape[0]:
         sup = support(model.shape_functions, model.spec, model.x0_p + state.u_p, state.F_p,
                       model.vol0_p, state.vol_p)
-        vol = with_weights(state.vol_p, activation_weights(model, time_after(model, state)))  # (stages: in place)
+        vol = with_weights(state.vol_p, presence(activation_weights(model, time_after(model, state))))  # (stages: in place)
         active = pieces_to_cells(model.spec, sup, vol[:, None] * sup.frac) > 0
         pp = sample_cell_field(model.spec, model.drained, state.p_E, active, x_t[model.sensor_t])
     else:
