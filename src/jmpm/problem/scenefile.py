@@ -46,6 +46,7 @@ Example (the built-in scenes are in examples/*.toml)::
     polygon = [[0.0, 5.0], [10.0, 5.0], [2.0, 9.0], [0.0, 9.0]]   # m
     [bodies.material]            # optional: this body's own material (a layer; keys as [material])
     E = 20000.0
+    # name = "lift 1"            # optional: the label [[stages]] place or remove the body by
 
     [material]                   # E kPa, nu -, rho Mg/m3, k m/s, porosity -, Kf kPa, rho_w Mg/m3
     E = 4350.0
@@ -77,6 +78,12 @@ Example (the built-in scenes are in examples/*.toml)::
     rough = false
     # force = 50.0               # instead: force control [kN/m]; or control = "force" with step/ramp/table
 
+    [[stages]]                   # staged construction (jmpm.Stage): bodies placed or removed by name
+    start = 0.0                  # s
+    duration = 864000.0          # s, the ramp of their weight
+    activate = ["lift 1"]        # or deactivate = [...] (an excavation); a name or a list of names
+    name = "first lift"
+
 A table of a component has the component's fields as keys and, where the field takes more than
 one kind of component, ``kind`` (the component's `kind`: "explicit", "implicit", "graded", ...);
 a field that takes a component is a nested table, or the kind's name for its defaults
@@ -102,6 +109,7 @@ from jmpm.problem.scene import (
     RigidFooting,
     Scene,
     SettlementGauge,
+    Stage,
     Step,
     SurfaceLoad,
     Table,
@@ -134,6 +142,7 @@ _TOP = {
     "loads": (list, "an array of tables [[loads]]"),
     "gauges": (list, "an array of tables [[gauges]]"),
     "footings": (list, "an array of tables [[footings]]"),
+    "stages": (list, "an array of tables [[stages]]"),
 }
 _GRID = {"cell_size": ((int, float), "m"), "shape": (list, "[nx, ny] cells"), "origin": (list, "[x0, y0] in m")}
 def _material_schema() -> dict:
@@ -149,7 +158,13 @@ def _material_schema() -> dict:
 _WALLS = {s: (str, "\"fixed\", \"roller\" or \"free\"") for s in WALLS}
 _DRAINAGE = {s: (bool, "true (drained) or false (impermeable)") for s in WALLS}
 _BODY = {"rectangle": (list, "[x0, y0, x1, y1] in m"), "polygon": (list, "[[x, y], ...] in m"),
-         "material": (dict, "a table [bodies.material] (keys as [material])")}
+         "material": (dict, "a table [bodies.material] (keys as [material])"),
+         "name": (str, "a label that [[stages]] activate or deactivate the body by")}
+_STAGE = {"start": ((int, float), "a time in s >= 0 (when the stage begins)"),
+          "duration": ((int, float), "a time in s > 0 (how long its bodies' weight ramps in or out)"),
+          "activate": ((list, str), "a body name or a list of body names (bodies.name) to place"),
+          "deactivate": ((list, str), "a body name or a list of body names (bodies.name) to remove"),
+          "name": (str, "a label")}
 _LOAD = {"x0": ((int, float), "m"), "x1": ((int, float), "m"), "step": (dict, "{ q = kPa }"),
          "ramp": (dict, "{ q = kPa, t_ramp = s }"), "table": (dict, "{ times = [s], values = [kPa] }")}
 _GAUGE = {"name": (str, "a label"), "x0": ((int, float), "m"), "x1": ((int, float), "m")}
@@ -325,7 +340,7 @@ def scene_from_dict(data: dict, origin: str = "<scene>") -> Scene:
         bodies = []
         for i, b in enumerate(data["bodies"]):
             _check(f"bodies[{i}]", b, _BODY, origin)
-            if len([k for k in b if k != "material"]) != 1:
+            if len([k for k in b if k not in ("material", "name")]) != 1:
                 raise ConfigError(f"bodies[{i}] needs exactly one of rectangle, polygon")
             own = None
             if "material" in b:
@@ -335,9 +350,9 @@ def scene_from_dict(data: dict, origin: str = "<scene>") -> Scene:
                 r = b["rectangle"]
                 if len(r) != 4:
                     raise ConfigError(f"bodies[{i}].rectangle must be [x0, y0, x1, y1] in m")
-                bodies.append(Rectangle(*r, material=own))
+                bodies.append(Rectangle(*r, material=own, name=b.get("name", "")))
             else:
-                bodies.append(Polygon(b["polygon"], material=own))
+                bodies.append(Polygon(b["polygon"], material=own, name=b.get("name", "")))
         material = _material(_check("material", data.get("material", {}), _material_schema(), origin))
         walls = Walls(**_check("walls", data.get("walls", {}), _WALLS, origin))
         drainage = Drainage(**_check("drainage", data.get("drainage", {}), _DRAINAGE, origin))
@@ -370,8 +385,10 @@ def scene_from_dict(data: dict, origin: str = "<scene>") -> Scene:
             footings.append(RigidFooting(ft["x0"], ft["x1"], rough=ft.get("rough", False), name=ft.get("name", ""),
                                          **{control: v}))
         kw = {k: data[k] for k in _TOP if k in data and k not in
-              ("grid", "bodies", "material", "walls", "drainage", "loads", "gauges", "sensors", "footings")
+              ("grid", "bodies", "material", "walls", "drainage", "loads", "gauges", "sensors", "footings", "stages")
               and k not in Scene.parts}
+        if "stages" in data:
+            kw["stages"] = _stages(data["stages"], origin)
         for key, (kinds, _) in Scene.parts.items():
             if key in data:
                 kw[key] = _component(key, data[key], kinds)
@@ -381,6 +398,23 @@ def scene_from_dict(data: dict, origin: str = "<scene>") -> Scene:
     except ConfigError as e:
         msg = str(e)
         raise ConfigError(msg if msg.startswith(origin) else f"{origin}: {msg}") from None
+
+
+def _stages(tables: list, origin: str) -> tuple:
+    """The [[stages]] of a scene file as `Stage`s (their names checked against the bodies' by `Scene`:
+    its message names the stage, ``stages[i].activate``)."""
+    stages = []
+    for i, st in enumerate(tables):
+        _check(f"stages[{i}]", st, _STAGE, origin)
+        missing = [k for k in ("start", "duration") if k not in st]
+        if missing:
+            raise ConfigError(f"stages[{i}] needs {' and '.join(missing)} (s): e.g. start = 0.0, duration = 86400.0")
+        try:
+            stages.append(Stage(**st))
+        except ConfigError as e:
+            raise ConfigError(str(e).replace("stage.", f"stages[{i}].", 1) if str(e).startswith("stage.")
+                              else f"stages[{i}]: {e}") from None
+    return tuple(stages)
 
 
 def _fmt(v):
@@ -418,6 +452,8 @@ def dump_scene(scene: Scene) -> str:
             lines.append(f"rectangle = {_fmt([b.x0, b.y0, b.x1, b.y1])}")
         else:
             lines.append(f"polygon = {_fmt([list(p) for p in b.vertices])}")
+        if b.name:
+            lines.append(f"name = {_fmt(b.name)}")
         if b.material is not None:
             lines += ["[bodies.material]"] + _material_lines(b.material)
     lines += ["", "[material]"] + _material_lines(scene.material)
@@ -432,6 +468,10 @@ def dump_scene(scene: Scene) -> str:
         lines += ["", "[[footings]]", f"name = {_fmt(ft.name)}", f"x0 = {_fmt(ft.x0)}", f"x1 = {_fmt(ft.x1)}",
                   f"rough = {_fmt(ft.rough)}", f"control = {_fmt('force' if ft.force_controlled else 'velocity')}",
                   _time_function_line(ft.program)]
+    for st in scene.stages:
+        lines += ["", "[[stages]]", f"start = {_fmt(st.start)}", f"duration = {_fmt(st.duration)}"]
+        lines += [f"{k} = {_fmt(list(getattr(st, k)))}" for k in ("activate", "deactivate") if getattr(st, k)]
+        lines += [f"name = {_fmt(st.name)}"] if st.name else []
     return "\n".join(lines) + "\n"
 
 
@@ -624,7 +664,7 @@ def schema() -> list[SchemaRow]:
     ([integrator] and its nested tables, [pressure_solver], [adjoint], [output])."""
     rows = _rows("", _TOP, Scene, {"grid": "required", "bodies": "required"})
     rows += _rows("grid", _GRID, Grid)
-    rows += _rows("bodies", _BODY, defaults={"material": "the scene's [material]"})
+    rows += _rows("bodies", _BODY, defaults={"material": "the scene's [material]", "name": '"" (no stage names it)'})
     rows += _material_rows("bodies.material")
     rows += _material_rows("material")
     rows += _rows("walls", _WALLS, Walls)
@@ -634,6 +674,7 @@ def schema() -> list[SchemaRow]:
     rows += _rows("gauges", _GAUGE, SettlementGauge, {"x1": "x0 (a point)"})
     rows += _rows("footings", _FOOTING, RigidFooting, {"control": _fmt("velocity"), "velocity": "0 (held in place)"})
     rows += _time_function_rows("footings", "m/s or kN/m")
+    rows += _rows("stages", _STAGE, Stage)
     for key, (kinds, _) in Scene.parts.items():
         rows += _component_rows(key, kinds)
     return rows

@@ -53,7 +53,7 @@ class Stage:
     def __post_init__(self):
         object.__setattr__(self, "start", finite_value("stage.start", self.start))
         object.__setattr__(self, "duration", finite_value("stage.duration", self.duration))
-        require(self.start >= 0, f"stage.start must be >= 0 s, got {self.start}")
+        require(self.start >= 0, f"stage.start must be >= 0 s (the time from the run's start), got {self.start}")
         require(self.duration > 0, f"stage.duration must be > 0 s (the time its weight ramps over), got {self.duration}")
         for field in ("activate", "deactivate"):
             value = getattr(self, field)
@@ -72,8 +72,8 @@ class Stage:
 
 def check_stages(stages, body_names: tuple[str, ...]) -> tuple[Stage, ...]:
     """`Scene.stages` checked against the bodies' names: each a `Stage`, every name it gives a body's,
-    each body activated at most once and deactivated at most once, a deactivation not before the
-    body's activation has ended.
+    each body activated at most once and deactivated at most once (not both in one stage), a
+    deactivation not before the body's activation has ended.
 
     Raises:
         ConfigError: naming the stage and the body.
@@ -86,17 +86,23 @@ def check_stages(stages, body_names: tuple[str, ...]) -> tuple[Stage, ...]:
         for field, seen in (("activate", on), ("deactivate", off)):
             for n in getattr(s, field):
                 if n not in known:
-                    have = ", ".join(repr(b) for b in sorted(known)) or "none: give bodies a name="
-                    raise ConfigError(f"stages[{i}].{field}: no body is named {n!r} (the bodies' names: {have})")
+                    have = ", ".join(repr(b) for b in sorted(known)) or "none"
+                    raise ConfigError(f"stages[{i}].{field}: no body is named {n!r} (the bodies' names: {have}); "
+                                      "name the body (Rectangle(..., name=...), name = ... in [[bodies]]) or fix the name")
                 require(n not in seen, f"stages[{i}].{field}: the body {n!r} is {field}d by stages[{seen.get(n)}] "
-                        "already (each body is activated at most once and deactivated at most once)")
+                        f"already: each body is {field}d at most once, drop it from one of the two (or give the "
+                        "bodies different names)")
                 seen[n] = i
+        both = sorted(set(s.activate) & set(s.deactivate))
+        if both:
+            raise ConfigError(f"stages[{i}] both activates and deactivates {both[0]!r}: place it in one stage and "
+                              "remove it in a later one")
     for n, j in off.items():
         if n in on:
             a, d = stages[on[n]], stages[j]
             require(d.start >= a.end - 1e-9 * max(1.0, a.end),
-                    f"stages[{j}] deactivates {n!r} at {d.start:g} s, before its activation (stages[{on[n]}]) "
-                    f"has ended at {a.end:g} s")
+                    f"stages[{j}].start = {d.start:g} s deactivates {n!r} before its activation (stages[{on[n]}], "
+                    f"{a.start:g} .. {a.end:g} s) has ended: start its removal at {a.end:g} s or later")
     return stages
 
 
