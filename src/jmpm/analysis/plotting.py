@@ -97,6 +97,26 @@ def _load_end(scene) -> float:
     return max(ends) if ends else 0.0
 
 
+def stage_label(stage) -> str:
+    """A stage's label on a time axis: its name, else what it places (+) and removes (-)."""
+    if stage.name:
+        return stage.name
+    return ", ".join([f"+{n}" for n in stage.activate] + [f"-{n}" for n in stage.deactivate])
+
+
+def mark_stages(axes, scene, unit, label=True):
+    """The construction stages (`Scene.stages`) on time axes: a shaded span over each stage's ramp
+    (time in `unit`, (name, seconds)), a line at its start and, on the first axis with `label`, its
+    label (`stage_label`) at the top."""
+    for k, st in enumerate(scene.stages):
+        for i, ax in enumerate(axes):
+            ax.axvspan(st.start / unit[1], st.end / unit[1], color="tab:olive", alpha=0.12, lw=0, zorder=0)
+            ax.axvline(st.start / unit[1], color="tab:olive", lw=0.8, zorder=1)
+            if label and i == 0:
+                ax.text(st.start / unit[1], 0.98 - 0.06 * (k % 3), " " + stage_label(st), transform=ax.get_xaxis_transform(),
+                        fontsize=7, color="tab:olive", va="top")
+
+
 def _load_panel(ax, result, unit):
     """The top panel of `plot_settlement`: surface loads and footing pressures [kPa] against time."""
     scene = result.scene
@@ -133,7 +153,8 @@ def _settlement_lines(ax, result, theory, references, reference, unit):
 def plot_settlement(result, path, theory=None, references=(), title=None, reference=None, time_unit="auto"):
     """Settlement [mm] of each gauge (and each rigid footing) against time from t = 0, under the load
     history: the surface loads' q(t) and the footings' mean pressure [kPa] (no load panel for a scene
-    with neither).  A scene with footings gets a third panel, the footings' load-settlement curves
+    with neither); construction stages shaded and labelled on the time axes (`mark_stages`).  A
+    scene with footings gets a third panel, the footings' load-settlement curves
     (every frame).
 
     Args:
@@ -163,6 +184,7 @@ def plot_settlement(result, path, theory=None, references=(), title=None, refere
         _load_panel(ax_q, result, unit)
         ax_q.set_xlabel(f"time [{unit[0]}]")
     _settlement_lines(ax, result, theory, references, reference, unit)
+    mark_stages([ax] if ax_q is None else [ax_q, ax], scene, unit)
     t_load = _load_end(scene)
     if 0 < t_load < t[-1]:
         for a in (ax_q, ax) if ax_q is not None else (ax,):
@@ -198,7 +220,8 @@ def _darker(colour, f=0.55):
 
 def plot_pressures(result, path, theory=None, reference=None, title=None, time_unit="auto"):
     """Excess pore pressure [kPa] against time at every sensor (labelled by its initial position),
-    with the stored FEM history (dotted, in the sensor's colour) and Terzaghi (dashed, in a darker
+    construction stages marked (`mark_stages`), with the stored FEM history (dotted, in the sensor's
+    colour) and Terzaghi (dashed, in a darker
     shade of the sensor's colour, drawn over the solver's lines) where given.
 
     Args:
@@ -222,6 +245,7 @@ def plot_pressures(result, path, theory=None, reference=None, title=None, time_u
             tt = np.linspace(0, t[-1], 300)[1:]
             ax.plot(tt / unit[1], theory.pressure(np.array([top - y]), tt)[:, 0], "--", lw=1.4,
                     color=_darker(ln.get_color()), zorder=4)
+    mark_stages([ax], scene, unit)
     ax.set_xlim(0, t[-1] / unit[1])
     ax.set_xlabel(f"time [{unit[0]}]")
     ax.set_ylabel("excess pore pressure [kPa]")
