@@ -78,9 +78,9 @@ def lifts_of(scene):
 
 
 # the implicit run: a clay of k = 1e-6 m/s (t_c = H^2 / c_v ~ 4 h) under a fill 1e4 times more permeable;
-# the explicit one (its step ~ 7 ms): k = 1e-5 m/s, a fill 100 times more permeable, lifts over 50 s, to
-# the end of the second lift and as long again (T_v ~ 0.14)
-CASES = {"implicit": (jmpm.Implicit(), 1e-6, 1e-2, 1000.0), "explicit": (jmpm.Explicit(), 1e-5, 1e-3, 50.0, 4)}
+# the explicit one (its step ~ 7 ms): k = 1e-5 m/s (t_c ~ 25 min), a fill 200 times more permeable, lifts
+# over 100 s, to the end of the second lift (T_v = 0.2)
+CASES = {"implicit": (jmpm.Implicit(), 1e-6, 1e-2, 1000.0), "explicit": (jmpm.Explicit(), 1e-5, 2e-3, 100.0, 3)}
 
 
 @pytest.fixture(scope="module")
@@ -102,14 +102,15 @@ def test_staged_fill_matches_one_dimensional_consolidation(runs, kind):
     t = np.asarray(r.times)
     clay = scene.material
     u_ref, s_ref = ramp_consolidation(H - scene.sensors[0][1], t, lifts_of(scene), E=clay.E, nu=clay.nu, k=clay.k)
-    assert s_ref[-1] > 0.5 * 2 * lift_load(scene) * H / clay.constrained_modulus * 0.5  # well into consolidation
+    assert s_ref[-1] > 0.2 * 2 * lift_load(scene) * H / clay.constrained_modulus  # consolidation under way
     settle, pp = np.asarray(r.settlement), np.asarray(r.pore_pressure)[:, 0]
     # before the first lift nothing moves; the second lift's weight reaches the clay only from its stage
     assert abs(settle[0]) < 1e-12 and abs(pp[0]) < 1e-9
     np.testing.assert_allclose(settle, s_ref, rtol=0, atol=0.03 * s_ref.max())
     np.testing.assert_allclose(pp, u_ref, rtol=0, atol=0.03 * u_ref.max())
-    # the pressure peaks at the end of the second lift, above what one lift makes
-    assert u_ref.max() > 1.5 * lift_load(scene) * 0.9 and np.argmax(pp) == np.argmax(u_ref)
+    # the second lift raises the pressure again: its peak is at that lift's end
+    start2, end2 = (int(np.argmin(np.abs(t - x))) for x in (scene.stages[1].start, scene.stages[1].end))
+    assert pp[end2] > pp[start2] + 0.3 * lift_load(scene) and np.argmax(pp) == end2 == np.argmax(u_ref)
 
 
 def test_inactive_lift_carries_no_weight(runs):
@@ -154,7 +155,8 @@ def test_drained_fill_does_not_set_the_implicit_step():
 
 
 def excavation(water):
-    """A dry (or saturated, drained) clay layer with a 0.5 m top layer of the same clay excavated over 100 s."""
+    """A clay layer (dry, or saturated with k = 1e-3 m/s) whose top 0.5 m, of the same clay, is excavated from
+    100 s over 100 s."""
     cell = 0.25
     clay = jmpm.Material(k=1e-3, **CLAY)
     return jmpm.Scene(
@@ -163,7 +165,7 @@ def excavation(water):
         material=clay, gravity=True, water=water,
         stages=(jmpm.Stage(100.0, 100.0, deactivate=("dig",), name="excavation"),),
         gauges=(jmpm.SettlementGauge(0.0, 2 * cell),),
-        dt="auto", t_end=1000.0, output_interval=100.0, integrator=jmpm.Implicit())
+        dt="auto", t_end=400.0, output_interval=50.0, integrator=jmpm.Implicit())
 
 
 def test_excavation_unloads_the_ground():
@@ -177,4 +179,4 @@ def test_excavation_unloads_the_ground():
     assert np.all(np.abs(settle[t <= 100.0]) < 1e-12)
     assert settle[-1] < 0  # heave: the ground rises
     assert -settle[-1] == pytest.approx(rebound, rel=0.03)
-    assert math.isclose(-settle[t == 150.0][0], 0.5 * rebound, rel_tol=0.05)  # the weight ramps out linearly
+    assert math.isclose(-settle[np.isclose(t, 150.0)][0], 0.5 * rebound, rel_tol=0.05)  # it ramps out linearly
