@@ -445,6 +445,12 @@ def _activation_tables(scene: Scene, body_p: np.ndarray) -> dict | None:
     holding the last value), or None for a scene without stages."""
     if not scene.stages:
         return None
+    named = {n for st in scene.stages for n in st.activate + st.deactivate}
+    for n in sorted(named):
+        owners = [i for i, b in enumerate(scene.bodies) if b.name == n]
+        if not np.isin(owners, body_p).any():
+            raise ConfigError(f"the stages name the body {n!r}, but it holds no material point (a later body covers "
+                              "it, or it is thinner than the points' spacing): enlarge it or refine the grid")
     tables = [body_weights(scene.stages, b.name) for b in scene.bodies]
     n_tab = max(2, max(len(t) for t, _ in tables))
     times, values = np.zeros((len(tables), n_tab)), np.zeros((len(tables), n_tab))

@@ -130,3 +130,13 @@ def test_plots_mark_the_stages():
     spans = [p for p in ax.patches]
     assert len(spans) == 2
     assert np.allclose(sorted(spans[1].get_x() + np.array([0.0, spans[1].get_width()])), [40 / 60, 50 / 60])
+
+
+def test_a_staged_body_without_points_is_refused():
+    from jmpm.discretisation import discretize
+
+    scene = _scene((jmpm.Stage(0.0, 10.0, activate=("lift 1",)),))
+    hidden = scene.replace(bodies=scene.bodies[:1] + (jmpm.Rectangle(0.0, 2.0, 1.0, 2.5, name="lift 1"),
+                                                     jmpm.Rectangle(0.0, 2.0, 1.0, 3.0, material=FILL)))
+    with pytest.raises(ConfigError, match="the stages name the body 'lift 1', but it holds no material point"):
+        discretize(hidden)
