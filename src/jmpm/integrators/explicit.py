@@ -24,7 +24,7 @@ import jax.numpy as jnp
 
 from jmpm.boundary.base import Motion
 from jmpm.boundary.footing import table_at
-from jmpm.discretisation import Model, Params, material_values, per_particle
+from jmpm.discretisation import Model, Params, activation_weights, material_values, per_particle, presence, with_weights
 from jmpm.integrators.status import C_NOT_POSITIVE, CG_NOT_CONVERGED, step_status
 from jmpm.kernels.fusion import materialise, parts, small_sum
 from jmpm.kernels.grid import locate
@@ -120,12 +120,16 @@ def geostatic_stress(params: Params, model: Model) -> jnp.ndarray:
     return jnp.stack([k0 * sv, sv, jnp.zeros_like(sv), k0 * sv], axis=1)
 
 
-def rest_state(params: Params, model: Model, newton: dict) -> State:
-    """At rest, zero excess pressure; with gravity the geostatic effective stress (`geostatic_stress`);
-    `newton` the implicit step's solver state (`jmpm.integrators.step.initial_state`)."""
-    n_p = model.x0_p.shape[0]
-    dt = model.x0_p.dtype
-    sigma = geostatic_stress(params, model).astype(dt) if model.gravity else jnp.zeros((n_p, 4), dt)
+def initial_stress(params: Params, model: Model) -> jnp.ndarray:
+    """(n_p, 4) the effective stress at the start [kPa]: the geostatic one with gravity
+    (`geostatic_stress`; a staged body's points: that at their placement), else zero."""
+    n_p, dt = model.x0_p.shape[0], model.x0_p.dtype
+    return geostatic_stress(params, model).astype(dt) if model.gravity else jnp.zeros((n_p, 4), dt)
+
+
+def initial_law_state(params: Params, model: Model, sigma) -> dict:
+    """The constitutive law's per-particle state at the start, at the stress sigma (n_p, 4) [kPa]."""
+    n_p, dt = model.x0_p.shape[0], model.x0_p.dtype
     pp = per_particle(params, model)  # a law's init_state sees each particle's values (scalars for one material)
     if isinstance(model.law, MixedLaw):
         law_state = model.law.init_state(pp, n_p, dt, model.material_p)
@@ -133,6 +137,16 @@ def rest_state(params: Params, model: Model, newton: dict) -> State:
         law_state = model.law.init_state(pp, n_p, dt)
     if hasattr(model.law, "at_rest"):  # a law whose state depends on the initial stress (Cam-Clay's p_c)
         law_state = jax.vmap(model.law.at_rest, (particle_axes(pp, model.layered), 0, 0))(pp, law_state, sigma)
+    return law_state
+
+
+def rest_state(params: Params, model: Model, newton: dict) -> State:
+    """At rest, zero excess pressure; with gravity the geostatic effective stress (`geostatic_stress`);
+    `newton` the implicit step's solver state (`jmpm.integrators.step.initial_state`)."""
+    n_p = model.x0_p.shape[0]
+    dt = model.x0_p.dtype
+    sigma = initial_stress(params, model)
+    law_state = initial_law_state(params, model, sigma)
     return State(
         u_p=jnp.zeros((n_p, 2), dt),
         v_p=jnp.zeros((n_p, 2), dt),
@@ -174,18 +188,34 @@ class CellFields:
     faces: object  # `jmpm.solvers.pressure.Faces`, the transmissibilities (k / gamma_w) h / distance
 
 
-def cell_fields(params, model, state, sup) -> CellFields:
+def series_permeability(k):
+    """k [m/s] bounded below by `K_FLOOR` for the series mean of a cell's permeability (V / sum v / k;
+    an impermeable material, k = 0, stays one)."""
+    return jnp.maximum(k, K_FLOOR)
+
+
+K_FLOOR = 1e-30  # m/s: the smallest permeability in a series mean (k = 0 would divide by zero)
+
+
+def cell_fields(params, model, state, sup, w_p=None) -> CellFields:
     """Cell sums over the pieces of material in each cell (`jmpm.shape`): its volume V_E, pressure,
     pore volume (the porosity follows the volume, n = 1 - (1 - n0) V0 / V: incompressible grains),
-    material centroid (where its drained surface is, `transmissibilities`) and G_EI; one scatter."""
+    material centroid (where its drained surface is, `transmissibilities`) and G_EI; one scatter.
+    w_p: the points' activation weights (`jmpm.discretisation.activation_weights`; None: all 1): an
+    inactive point's volume is not in its cells.  A layered cell's permeability is the volume-weighted
+    mean of its pieces' (with stages the series mean, V / sum v / k)."""
     spec = model.spec
     pp = per_particle(params, model)
-    w = state.vol_p[:, None] * sup.frac  # (n_p, P) volume of each piece
+    w = with_weights(state.vol_p, w_p)[:, None] * sup.frac  # (n_p, P) volume of each piece
     porosity_p = mat.current_porosity(pp.porosity, model.vol0_p, state.vol_p)
     cols = [w[..., None], (w * state.p_p[:, None])[..., None], (w * porosity_p[:, None])[..., None],
             w[..., None] * sup.centre]
-    if model.layered:  # layers: each cell's permeability is the volume-weighted mean of its material's
-        cols.append((w * pp.k[:, None])[..., None])
+    # layers: each cell's permeability is the volume-weighted mean of its material's; with stages the
+    # series (harmonic) mean: a placed fill settles into the cells of the clay below it, and a sliver
+    # of a drained fill must not drain a clay cell (`series_permeability`)
+    series = model.layered and model.activation is not None
+    if model.layered:
+        cols.append((w * (1.0 / series_permeability(pp.k) if series else pp.k)[:, None])[..., None])
     per_cell = materialise(pieces_to_cells(spec, sup, jnp.concatenate(cols, axis=2)), state.step)
     V_E, pv_E, pore_E, cx_E, cy_E, *k_sum = parts(per_cell, 1)
     active_E = V_E > 0
@@ -193,18 +223,25 @@ def cell_fields(params, model, state, sup) -> CellFields:
     p_n = jnp.where(active_E, pv_E / safe_V, 0.0)
     offset_E = cell_offsets(spec, jnp.stack([cx_E, cy_E], axis=1) / safe_V[:, None], active_E)
     G_E = V_E[:, None, None] * cell_gradients(spec, offset_E)  # = sum over the pieces of V f grad N (affine)
-    k_E = k_sum[0] / safe_V if model.layered else params.k
+    if series:  # (an empty cell: k = 0)
+        k_E = jnp.where(active_E, safe_V / jnp.where(active_E, k_sum[0], 1.0), 0.0)
+    else:
+        k_E = k_sum[0] / safe_V if model.layered else params.k
     faces = transmissibilities(spec, active_E, model.drained, k_E / (params.rho_w * model.g), offset_E)
     return CellFields(active_E=active_E, V_E=V_E, p_n=p_n, G_E=G_E, pore_E=pore_E, faces=faces)
 
 
-def _pressure_and_acceleration(params, model, gamma, state, sup, minv_I, f_I, v_star, constraints=()):
+def _pressure_and_acceleration(params, model, gamma, state, sup, minv_I, f_I, v_star, constraints=(), w_p=None):
     """Steps 3-4: cell pressure p^n from the particles (`cell_fields`), the Schur system for
     p^{n+1}, the nodal force f + G p (the acceleration is M^-1 times it; with the boundary
     contributions' `constraints` on the accelerations (`jmpm.boundary.base.Boundary.constraint`)
-    projected on them, in the system as after it)."""
+    projected on them, in the system as after it).  Constraints with free parameters (a
+    force-controlled footing's rate) have them solved with the pressure (`_free_parameters`).
+
+    Returns (p_E, dp_E, force_I, rel_res, bits, iterations, free): free = (theta (n_free,) the free
+    parameters, their pressure responses (n_free, n_cells) or None without free parameters)."""
     spec, dt = model.spec, model.dt
-    cf = cell_fields(params, model, state, sup)
+    cf = cell_fields(params, model, state, sup, w_p)
     p_n, G_E, active_E = cf.p_n, cf.G_E, cf.active_E
     # the water's inertia term k/g (<= 1e-6 s against gamma dt ~ 1e-3 s) with the largest permeability
     # of the scene, so that the system stays symmetric (exact for one material)
@@ -218,37 +255,123 @@ def _pressure_and_acceleration(params, model, gamma, state, sup, minv_I, f_I, v_
         c=c,
         constraints=constraints,
     )
-    accel_f = minv_I * f_I
-    for con in constraints:
-        accel_f, _ = con.accelerations(spec, minv_I, accel_f)
+    sizes = _free_sizes(constraints)
+    accel_f, _ = _constrain(spec, constraints, minv_I, minv_I * f_I, _split_free(sizes, jnp.zeros((sum(sizes),), f_I.dtype)))
     rhs = system.storage_over_dt * p_n - apply_GT(spec, G_E, v_star + c * accel_f)
     rhs = jnp.where(active_E, rhs, 0.0)
-    p_E, rel_res, converged, iterations = solve_pressure(
-        spec, system, rhs, p_n, model.pressure_solver.tol, model.cg_maxiter, state.dp_E,
-        model.pressure_solver.preconditioner)
+    solver = model.pressure_solver
+
+    def solve(b, guess, delta_guess):
+        return solve_pressure(spec, system, b, guess, solver.tol, model.cg_maxiter, delta_guess, solver.preconditioner)
+
+    p_E, rel_res, converged, iterations = solve(rhs, p_n, state.dp_E)
+    free = (jnp.zeros((0,), f_I.dtype), None)
+    if sum(sizes):  # the pressure's response to each free parameter (warm-started at the last step's), theta
+        guesses = _free_responses(constraints, sizes, p_E)
+        responses = []
+        for k in range(sum(sizes)):
+            d_a = _free_direction(spec, constraints, sizes, minv_I, minv_I * f_I, k)
+            q_k, res_k, conv_k, it_k = solve(jnp.where(active_E, -c * apply_GT(spec, G_E, d_a), 0.0),
+                                             jnp.zeros_like(p_E), guesses[k])
+            responses.append(q_k)
+            rel_res, converged, iterations = jnp.maximum(rel_res, res_k), converged & conv_k, iterations + it_k
+        theta, p_E = _free_parameters(spec, constraints, minv_I, f_I, (G_E, p_E, jnp.stack(responses)))
+        free = (theta, jnp.stack(responses))
     force_I = f_I + apply_G(spec, G_E, p_E)
     bits = jnp.where(converged, 0, CG_NOT_CONVERGED) | jnp.where(c > 0, 0, C_NOT_POSITIVE)
-    return p_E, p_E - p_n, force_I, rel_res, bits, iterations
+    return p_E, p_E - p_n, force_I, rel_res, bits, iterations, free
 
 
-def point_weights(params, model, pp, x_p):
+def _free_sizes(constraints) -> tuple[int, ...]:
+    """How many free parameters each constraint has (``n_free``, static; 0 where it has none)."""
+    return tuple(int(getattr(con, "n_free", 0)) for con in constraints)
+
+
+def _split_free(sizes, theta, responses=None) -> list:
+    """The flat vector of free parameters theta (and their pressure responses (n_free, n_cells), or
+    None) as each constraint's piece: (theta_c, responses_c), None for a constraint without."""
+    pieces, i = [], 0
+    for n in sizes:
+        pieces.append((theta[i:i + n], None if responses is None else responses[i:i + n]) if n else None)
+        i += n
+    return pieces
+
+
+def _free_responses(constraints, sizes, p_E) -> list:
+    """The warm starts of the pressure responses (`_pressure_and_acceleration`): each free
+    parameter's (n_cells,), its constraint's ``responses`` of the step before where it keeps them."""
+    guesses = []
+    for con, n in zip(constraints, sizes):
+        kept = getattr(con, "responses", None)
+        guesses += [jnp.zeros_like(p_E) if kept is None else kept[k] for k in range(n)]
+    return guesses
+
+
+def _constrain(spec, constraints, minv_I, a_I, free):
+    """a_I (n_nodes, 2) taken through each constraint in turn (`Boundary.constraint`'s
+    ``accelerations``, with its free parameters where it has them, `_split_free`): (a_I, [multipliers])."""
+    multipliers = []
+    for con, piece in zip(constraints, free):
+        a_I, m = con.accelerations(spec, minv_I, a_I) if piece is None else con.accelerations(spec, minv_I, a_I, piece)
+        multipliers.append(m)
+    return a_I, multipliers
+
+
+def _free_direction(spec, constraints, sizes, minv_I, a_I, k):
+    """d a / d theta_k (n_nodes, 2): how the constrained accelerations change with the k-th free
+    parameter (the constraints are affine in them: exact, whatever theta)."""
+    zero = jnp.zeros((sum(sizes),), a_I.dtype)
+    return jax.jvp(lambda th: _constrain(spec, constraints, minv_I, a_I, _split_free(sizes, th))[0], (zero,),
+                   (zero.at[k].set(1.0),))[1]
+
+
+def _free_parameters(spec, constraints, minv_I, f_I, pressure=None):
+    """The constraints' free parameters theta (n_free,) that meet their equations (``balance``, e.g. a
+    force-controlled footing's reaction equal to its force), and the pressure they give.
+
+    Everything is affine in theta: the accelerations a(theta) = C(M^-1 (f + G p(theta)), theta), with
+    p(theta) = p_0 + sum_k theta_k q_k (`pressure` = (G_E, p_0, q (n_free, n_cells)): the pressure
+    solved at theta = 0 and its responses, A q_k = -c G^T d a / d theta_k; None without pore water),
+    the multipliers and the equations r(theta); one Newton step r(0) + J theta = 0 (J by forward
+    mode) solves them exactly.
+
+    Returns (theta, p (n_cells,) or None)."""
+    sizes = _free_sizes(constraints)
+
+    def pressure_at(theta):
+        return None if pressure is None else pressure[1] + theta @ pressure[2]
+
+    def residual(theta):
+        force = f_I if pressure is None else f_I + apply_G(spec, pressure[0], pressure_at(theta))
+        pieces = _split_free(sizes, theta)
+        _, multipliers = _constrain(spec, constraints, minv_I, minv_I * force, pieces)
+        return jnp.concatenate([con.balance(m, piece[0]) for con, m, piece in zip(constraints, multipliers, pieces)
+                                if piece is not None])
+
+    zero = jnp.zeros((sum(sizes),), f_I.dtype)
+    theta = jnp.linalg.solve(jax.jacfwd(residual)(zero), -residual(zero))
+    return theta, pressure_at(theta)
+
+
+def point_weights(params, model, pp, x_p, w_p=None):
     """(n_p,) vertical weight of each point [kN/m] where it differs from point to point (layers, a
     water table): buoyant below the water table, the full weight above it and of a dry soil (at the
     points' current positions); None where the unit weight is uniform (`weight_force` takes it from
-    the nodal mass)."""
-    if model.layered or (model.water and model.water_table is not None):
+    the nodal mass; with stages always, scaled by the points' activation weights w_p)."""
+    if model.layered or (model.water and model.water_table is not None) or w_p is not None:
         wet = 0.0
         if model.water:
             wet = 1.0 if model.water_table is None else (x_p[:, 1] < model.water_table).astype(x_p.dtype)
-        return -model.g * model.vol0_p * (pp.rho - wet * params.rho_w)
+        return -model.g * with_weights(model.vol0_p, w_p) * (pp.rho - wet * params.rho_w)
     return None
 
 
-def weight_force(params, model, pp, x_p, sup, m_true) -> jnp.ndarray:
+def weight_force(params, model, pp, x_p, sup, m_true, w_p=None) -> jnp.ndarray:
     """(n_nodes,) vertical nodal weight [kN/m]: buoyant below the water table, the full weight above
     it and of a dry soil (at the particles' current positions): the point weights (`point_weights`)
-    spread with the support `sup`, or for a uniform unit weight the nodal mass m_true's."""
-    weight_p = point_weights(params, model, pp, x_p)
+    spread with the support `sup`, or for a uniform unit weight the nodal mass m_true's (w_p: the
+    points' activation weights, already in m_true)."""
+    weight_p = point_weights(params, model, pp, x_p, w_p)
     if weight_p is not None:
         return spread(model.spec, sup, weight_p[:, None])[:, 0]
     return -(1.0 - params.rho_w / params.rho) * model.g * m_true if model.water else -model.g * m_true
@@ -301,19 +424,21 @@ def cell_averaged_mean_stress(spec, sup, vol0_p, vol_p, sigma_p):
     return sigma_p + (0.5 * (m_hat - m))[:, None] * jnp.array([1.0, 1.0, 0.0, 0.0], sigma_p.dtype)[None]
 
 
-def _nodal_mass_and_velocity(model, pp, state, sup):
+def _nodal_mass_and_velocity(model, pp, state, sup, w_p=None):
     """Particles to grid: the lumped nodal mass and the nodal velocity v^n.
 
     Returns (m_true, m_I, minv_I, v_I, a_n): the nodal mass sum_p S_Ip m_p (n_nodes,) [Mg], the mass
     the step uses (at least the node's even share of its cells' mass) (n_nodes,) [Mg], the inverse
     mass on the free components (0 on fixed or massless ones) (n_nodes, 2) [1/Mg], the velocity v^n
     (n_nodes, 2) [m/s] and the last step's acceleration a^n on the free components (n_nodes, 2) [m/s2].
+    w_p: the points' activation weights (None: all 1).
     """
     spec = model.spec
     # m_I = sum_p S_Ip rho_p V0_p, (m v)_I = sum_p S_Ip m_p v_p, v_I = (m v)_I / m_I
     # scatter outputs go into memory (`materialise`): in reverse mode their cotangents, gathered back
     # to the points, are then read from memory instead of being recomputed for every gathered element
-    m_true, mv_I, floor_I = materialise(mass_and_momentum(spec, sup, pp.rho * model.vol0_p, state.v_p), state.step)
+    m_true, mv_I, floor_I = materialise(mass_and_momentum(spec, sup, pp.rho * with_weights(model.vol0_p, w_p), state.v_p),
+                                        state.step)
     # a node at a moving surface over a sliver of material gets a mass ~ (fill)^2 but a stiffness ~ fill:
     # its explicit step would be unstable; it takes at least an even share of its cells' mass (equal
     # to its own mass where the cells are evenly filled, so the interior is untouched)
@@ -340,12 +465,13 @@ def _held_still(model, state, minv_I, v_I, a_n):
     return minv_I, v_I, a_n
 
 
-def _internal_force_at_predictor(integrator, params, model, state, sup, pp, x_p, v_I, a_n):
+def _internal_force_at_predictor(integrator, params, model, state, sup, pp, x_p, v_I, a_n, w_p=None):
     """The nodal internal force of the effective stress at the Newmark predictor displacement, with
     the point weights where they differ from point to point (`point_weights`).
 
     Returns (du_pred, f_I, weight_p): the predictor displacement (n_nodes, 2) [m], the force
-    (n_nodes, 2) [kN/m] and the point weights (n_p,) [kN/m] that it holds (None: none in it).
+    (n_nodes, 2) [kN/m] and the point weights (n_p,) [kN/m] that it holds (None: none in it); w_p
+    the points' activation weights (None: all 1), on their stress's force and weight.
     """
     spec, dt, beta = model.spec, model.dt, integrator.beta
     # du* = dt v^n + dt^2 (1/2 - beta) a^n;  f_I = -sum_p V_p sigma'(grad du*) . grad S_Ip (+ S_Ip W_p)
@@ -361,8 +487,8 @@ def _internal_force_at_predictor(integrator, params, model, state, sup, pp, x_p,
         sigma_pred = cell_averaged_mean_stress(spec, sup, model.vol0_p, state.vol_p, sigma_pred)
     # gravity: buoyant weight below the water table, the full weight above it and of a dry soil; a
     # weight that differs from point to point (layers, a water table) in the force rows' scatter
-    weight_p = point_weights(params, model, pp, x_p) if model.gravity else None
-    f_I = internal_force(spec, sup, state.vol_p, materialise(sigma_pred, state.step), weight_p)
+    weight_p = point_weights(params, model, pp, x_p, w_p) if model.gravity else None
+    f_I = internal_force(spec, sup, with_weights(state.vol_p, w_p), materialise(sigma_pred, state.step), weight_p)
     return du_pred, f_I, weight_p
 
 
@@ -406,33 +532,38 @@ def _boundary_constraints(integrator, model, state, m_I, v_I, a_n):
     return asked, constraints
 
 
-def _pressure_solve(integrator, params, model, state, sup, minv_I, f_I, v_star, constraints):
+def _pressure_solve(integrator, params, model, state, sup, minv_I, f_I, v_star, constraints, w_p=None):
     """Steps 3-4 with pore water (`_pressure_and_acceleration`: the cell pressure p^n, the Schur
     system for p^{n+1}, the nodal force f + G p); a dry or drained-phase scene keeps its pressures.
 
-    Returns (p_E, dp_E, force_I, rel_res, solve_bits, iterations): p^{n+1} and p^{n+1} - p^n (n_cells,)
-    [kPa], the force (n_nodes, 2) [kN/m], the CG's relative residual, its status bits
-    (CG_NOT_CONVERGED, C_NOT_POSITIVE) and its int32 iteration count.
+    Returns (p_E, dp_E, force_I, rel_res, solve_bits, iterations, free): p^{n+1} and p^{n+1} - p^n
+    (n_cells,) [kPa], the force (n_nodes, 2) [kN/m], the CG's relative residual, its status bits
+    (CG_NOT_CONVERGED, C_NOT_POSITIVE), its int32 iteration count (all solves) and the constraints'
+    free parameters with their pressure responses (`_pressure_and_acceleration`, `_free_parameters`).
     """
     if model.water and not model.drained_phase:
         # (c G^T M^-1 G + S/dt - L) p^{n+1} = S/dt p^n - G^T (v* + c M^-1 f);  force = f + G p^{n+1}
-        return _pressure_and_acceleration(params, model, integrator.gamma, state, sup, minv_I, f_I, v_star, constraints)
-    # dry: no pore water, nothing to solve
+        return _pressure_and_acceleration(params, model, integrator.gamma, state, sup, minv_I, f_I, v_star, constraints,
+                                          w_p)
+    # dry: no pore water, nothing to solve (the constraints' free parameters from the forces alone)
     p_E, dp_E, force_I = state.p_E, state.dp_E, f_I
     rel_res, solve_bits, iterations = jnp.zeros((), f_I.dtype), 0, jnp.zeros((), jnp.int32)
-    return p_E, dp_E, force_I, rel_res, solve_bits, iterations
+    free = (jnp.zeros((0,), f_I.dtype), None)
+    if sum(_free_sizes(constraints)):
+        free = (_free_parameters(model.spec, constraints, minv_I, f_I)[0], None)
+    return p_E, dp_E, force_I, rel_res, solve_bits, iterations, free
 
 
-def _constrained_accelerations(model, asked, minv_I, force_I):
+def _constrained_accelerations(model, asked, minv_I, force_I, free):
     """The nodal accelerations a (n_nodes, 2) [m/s2] and the constraints' multipliers {name: ...}
-    (a footing's push) of the contributions that constrain them."""
+    (a footing's push) of the contributions that constrain them, with their free parameters and
+    responses `free` (`_pressure_solve`)."""
     # a = M^-1 (f + G p), then a + M^-1 N^T lam on each constraint (lam: its multipliers)
-    a_I = minv_I * force_I
-    multipliers = {}
-    for name, (con, _) in asked.items():
-        if con is not None:
-            a_I, multipliers[name] = con.accelerations(model.spec, minv_I, a_I)
-    return a_I, multipliers
+    names = [name for name, (con, _) in asked.items() if con is not None]
+    constraints = tuple(asked[name][0] for name in names)
+    pieces = _split_free(_free_sizes(constraints), *free)
+    a_I, found = _constrain(model.spec, constraints, minv_I, minv_I * force_I, pieces)
+    return a_I, dict(zip(names, found))
 
 
 def _newmark_corrector(integrator, model, v_star, v_I, a_n, a_I):
@@ -518,11 +649,15 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
     x_p = model.x0_p + state.u_p
     sup = support(model.shape_functions, spec, x_p, state.F_p, model.vol0_p, state.vol_p, token=state.step)
     pp = per_particle(params, model)  # each particle's material values (the same scalars for one material)
-    m_true, m_I, minv_I, v_I, a_n = _nodal_mass_and_velocity(model, pp, state, sup)
+    # staged construction: each point's share of mass, weight, stress force and cell volume at t^{n+1}
+    # (mass and pore space from the stage's start, `presence`; weight and stress force ramped in)
+    w_p = activation_weights(model, (state.step + 1).astype(x_p.dtype) * dt)
+    m_true, m_I, minv_I, v_I, a_n = _nodal_mass_and_velocity(model, pp, state, sup, presence(w_p))
     minv_I, v_I, a_n = _held_still(model, state, minv_I, v_I, a_n)
 
     # 2. forces with the effective stress at the Newmark predictor (loads and gravity if the scene has them)
-    du_pred, f_I, weight_p = _internal_force_at_predictor(integrator, params, model, state, sup, pp, x_p, v_I, a_n)
+    du_pred, f_I, weight_p = _internal_force_at_predictor(integrator, params, model, state, sup, pp, x_p, v_I, a_n,
+                                                          w_p)
     f_I, (nodes_t, N_t, out_t) = _external_forces(params, model, state, sup, pp, x_p, m_true, weight_p, du_pred, f_I)
     if integrator.damping > 0:  # local damping: each force component loses alpha |f| against the motion
         f_I = f_I - integrator.damping * jnp.abs(f_I) * jnp.sign(v_I)
@@ -531,9 +666,9 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
     # constraints, the Schur pressure system, the accelerations projected on the constraints
     v_star = v_I + (1 - gamma) * dt * a_n
     asked, constraints = _boundary_constraints(integrator, model, state, m_I, v_I, a_n)
-    p_E, dp_E, force_I, rel_res, solve_bits, iterations = _pressure_solve(
-        integrator, params, model, state, sup, minv_I, f_I, v_star, constraints)
-    a_I, multipliers = _constrained_accelerations(model, asked, minv_I, force_I)
+    p_E, dp_E, force_I, rel_res, solve_bits, iterations, free = _pressure_solve(
+        integrator, params, model, state, sup, minv_I, f_I, v_star, constraints, presence(w_p))
+    a_I, multipliers = _constrained_accelerations(model, asked, minv_I, force_I, free)
 
     # 5. Newmark update on the grid
     v_new, du_I = _newmark_corrector(integrator, model, v_star, v_I, a_n, a_I)
