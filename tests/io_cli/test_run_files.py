@@ -1,8 +1,10 @@
-"""Run files as others read them: the ParaView export's named point arrays (material, displacement,
-effective and total stress, plastic strain, excess pore pressure) and the units and description
-on every HDF5 dataset, with files without them still read."""
+"""Run files as others read them: `jmpm.io.load`'s `RunFile` (the attributes and methods of the
+`jmpm.Result` it was saved from, and a mapping of its parts), the ParaView export's named point
+arrays (material, displacement, velocity, effective and total stress, plastic strain, excess pore
+pressure) and the units and description on every HDF5 dataset, with files without them still read."""
 
 import shutil
+from collections.abc import Mapping
 
 import h5py
 import meshio
@@ -39,10 +41,53 @@ def cli_run(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def saved_run(tmp_path_factory):
-    """`jmpm.io.save` of the layered scene's `jmpm.Result`."""
+def saved(tmp_path_factory):
+    """The layered scene's `jmpm.Result` and the path of its `jmpm.io.save`."""
     out = str(tmp_path_factory.mktemp("saved") / "saved.h5")
-    return io.save(jmpm.simulate(jmpm.Params(), _layered_scene()), out)
+    r = jmpm.simulate(jmpm.Params(), _layered_scene())
+    return r, io.save(r, out)
+
+
+@pytest.fixture(scope="module")
+def saved_run(saved):
+    return saved[1]
+
+
+def test_load_returns_the_results_attributes_and_methods(saved):
+    r, path = saved
+    run = io.load(path)
+    assert isinstance(run, io.RunFile) and isinstance(run, Mapping)
+    for name in ("times", "settlements", "pore_pressure", "footing_force", "footing_settlement", "settlement"):
+        np.testing.assert_array_equal(getattr(run, name), np.asarray(getattr(r, name)), err_msg=name)
+    assert run.scene.name == r.scene.name and run.scene.time_step == r.scene.time_step and run.complete
+    assert run.precision == r.precision == "float64"
+    np.testing.assert_array_equal(run.times_in("min"), r.times_in("min"))
+    np.testing.assert_array_equal(run.times_in(), r.times_in())
+    assert set(run.fields) == set(r.fields)
+    for k in r.fields:
+        np.testing.assert_array_equal(run.fields[k], np.asarray(r.fields[k]), err_msg=k)
+    assert set(run.boundary) == set(r.boundary)
+    np.testing.assert_array_equal(run.sensors, r.scene.sensor_positions)
+    assert hdf5.params_dict(run.params, run.scene) == run.attrs["params"] == hdf5.params_dict(jmpm.Params(), r.scene)
+    assert "seed_column" in repr(run) and "3 of 3 frames" in repr(run)
+    # the tables of the file are those of the result (`jmpm.io.tables` compares them in full)
+    pd = pytest.importorskip("pandas")
+    pytest.importorskip("xarray")
+    pd.testing.assert_frame_equal(run.to_dataframe(), r.to_dataframe())
+    np.testing.assert_array_equal(run.to_xarray().sigma.values, r.to_xarray().sigma.values)
+    assert run.to_xarray(fields=False).attrs["complete"] == 1
+
+
+def test_load_is_also_the_mapping_of_earlier_versions(saved_run):
+    run = io.load(saved_run)
+    assert list(run) == list(io.RunFile.KEYS) and len(run) == len(io.RunFile.KEYS)
+    for k in run:
+        assert run[k] is getattr(run, k), k
+    assert dict(run)["attrs"]["frames_done"] == 3 and run.get("nothing") is None
+    with pytest.raises(KeyError):
+        run["nothing"]
+    # what took the dict takes the RunFile, and a plain dict with its keys still
+    np.testing.assert_array_equal(io.to_dataframe(dict(run)).to_numpy(), run.to_dataframe().to_numpy())
 
 
 def _matrix(s):
@@ -64,14 +109,16 @@ def test_vtk_point_arrays_are_named_and_hold_the_run(cli_run, tmp_path):
     for i in range(3):
         m = meshio.read(tmp_path / "vtk" / f"particles_{i:05d}.vtu")
         d = {k: np.asarray(v) for k, v in m.point_data.items()}
-        assert {"material_id", "displacement_m", "excess_pore_pressure_kPa", "effective_stress_kPa", "total_stress_kPa",
-                "volume_m2", "log_volume_strain", "plastic_strain", "eq_plastic_strain"} <= set(d), sorted(d)
+        assert {"material_id", "displacement_m", "velocity_m_s", "excess_pore_pressure_kPa", "effective_stress_kPa",
+                "total_stress_kPa", "volume_m2", "log_volume_strain", "plastic_strain", "eq_plastic_strain"} <= set(d)
         assert not any(k.startswith("sigma") or k in ("p", "displacement") for k in d)  # the names say what they are
         np.testing.assert_array_equal(d["material_id"].ravel(), expected_id)
         assert d["material_id"].dtype.kind == "i"
         np.testing.assert_array_equal(m.points[:, :2], F["x"][i])
         np.testing.assert_array_equal(d["displacement_m"][:, :2], F["u"][i])
         assert np.all(d["displacement_m"][:, 2] == 0)
+        np.testing.assert_array_equal(d["velocity_m_s"][:, :2], F["velocity"][i])
+        assert np.all(d["velocity_m_s"][:, 2] == 0)
         p = F["p"][i]
         np.testing.assert_array_equal(d["excess_pore_pressure_kPa"].ravel(), p)
         eff = _matrix(F["sigma"][i])
@@ -89,6 +136,22 @@ def test_vtk_point_arrays_are_named_and_hold_the_run(cli_run, tmp_path):
     wet = p > 0.01
     assert np.all(d["total_stress_kPa"][wet][:, [0, 4, 8]] < d["effective_stress_kPa"][wet][:, [0, 4, 8]])
     np.testing.assert_array_equal(d["total_stress_kPa"][:, 1], d["effective_stress_kPa"][:, 1])  # shear: effective
+    # the velocity is the rate of the displacement: at rest at t = 0, then within 25% of the one-sided
+    # second-order difference of the frames at 0, 10, 20 s (the settlement accelerates under the ramp)
+    u, v = F["u"], F["velocity"]
+    assert np.all(v[0] == 0)
+    rate = (3 * u[2] - 4 * u[1] + u[0]) / (2 * 10.0)
+    top = rate[:, 1] < 0.5 * rate[:, 1].min()  # the points that settle fastest
+    np.testing.assert_allclose(v[2][top, 1], rate[top, 1], rtol=0.25)
+
+
+def test_the_implicit_velocity_is_the_steps_displacement_increment_over_dt():
+    scene = jmpm.scenes.seed_column(t_end=20.0, output_interval=10.0, integrator="implicit", dt=10.0,
+                                    output=jmpm.OutputOptions(save_fields=True))
+    r = jmpm.simulate(jmpm.Params(), scene)
+    u, v = np.asarray(r.fields["u"]), np.asarray(r.fields["velocity"])
+    assert np.all(v[0] == 0) and v[2][:, 1].min() < 0
+    np.testing.assert_allclose(v[2], (u[2] - u[1]) / 10.0, rtol=1e-9, atol=1e-12 * np.abs(v[2]).max())
 
 
 def test_material_ids_need_the_scenes_points():
@@ -119,7 +182,8 @@ def test_every_dataset_has_units_and_a_description(which, request):
               "pore_pressure": ("kPa", "compression positive"), "sensors": ("m", "initial position"),
               "footing_force": ("kN/m", "compression positive"), "footing_settlement": ("m", "positive downward"),
               "fields/sigma": ("kPa", "tension positive"), "fields/p": ("kPa", "compression positive"),
-              "fields/u": ("m", "displacement"), "fields/vol": ("m2", "per metre"), "fields/F": ("1", "dx_i/dX_j"),
+              "fields/u": ("m", "displacement"), "fields/velocity": ("m/s", "velocity"),
+              "fields/vol": ("m2", "per metre"), "fields/F": ("1", "dx_i/dX_j"),
               "fields/plastic_strain": ("1", "plastic strain"), "fields/p_cell": ("kPa", "cell")}
     for name, (units, words) in expect.items():
         assert attrs[name]["units"] == units and words in attrs[name]["description"], (name, attrs[name])

@@ -11,7 +11,7 @@ Layout of a run file:
   [m, down positive], ``pore_pressure`` (n, n_sensors) [kPa], ``sensors`` (n_sensors, 2) [m],
   ``footing_force`` (n, n_footings) [kN/m, compression positive] and ``footing_settlement``
   (n, n_footings) [m, down positive], and with field output a group ``fields`` (``x``, ``u`` [m],
-  ``p`` [kPa], ``sigma`` [kPa, xx yy xy zz], ``vol`` [m2], ``F``, ``p_cell`` [kPa], and the state
+  ``velocity`` [m/s], ``p`` [kPa], ``sigma`` [kPa, xx yy xy zz], ``vol`` [m2], ``F``, ``p_cell`` [kPa], and the state
   variables the law declares saved, e.g. ``plastic_strain``, ``eq_plastic_strain``, ``pc``), one row
   per frame, and a group ``boundary`` with a group per boundary contribution (`jmpm.Result.boundary`:
   ``boundary/NAME/KEY``, one row per frame; the rigid footings' under ``footings``);
@@ -39,6 +39,7 @@ import math
 import os
 import tempfile
 import warnings
+from collections.abc import Mapping
 
 import h5py
 import jax
@@ -48,16 +49,26 @@ import numpy as np
 
 from jmpm import __version__
 from jmpm.discretisation import Params, grid_spec, material_points, parse_flat_name, point_materials
-from jmpm.io.tables import FIELDS, FOOTING_FORCE, FOOTING_SETTLEMENT, PORE_PRESSURE, SETTLEMENT
+from jmpm.io.tables import (
+    FIELDS,
+    FOOTING_FORCE,
+    FOOTING_SETTLEMENT,
+    PORE_PRESSURE,
+    SETTLEMENT,
+    to_dataframe,
+    to_xarray,
+)
 from jmpm.laws.registry import LAWS, parameters_of, saved_state
 from jmpm.laws.registry import Soil as _Soil
 from jmpm.problem.scene import ConfigError
 from jmpm.problem.scenefile import dump_scene, scene_from_text
+from jmpm.problem.units import pick_time_unit
+from jmpm.run.engine import first_gauge
 
 FOOTING_DATASETS = ("footing_force", "footing_settlement")  # (n, n_footings): kN/m, m
 # the kinematic fields of every run, (shape per particle or cell, unit); the registered laws' saved
 # state variables come beside them (`field_widths`)
-KINEMATIC_FIELDS = {"x": ((2,), "m"), "u": ((2,), "m"), "p": ((), "kPa"), "sigma": ((4,), "kPa"),
+KINEMATIC_FIELDS = {"x": ((2,), "m"), "u": ((2,), "m"), "velocity": ((2,), "m/s"), "p": ((), "kPa"), "sigma": ((4,), "kPa"),
                     "vol": ((), "m2"), "F": ((2, 2), "-"), "p_cell": ((), "kPa")}
 SOIL_NAMES = tuple(n for n, _ in parameters_of(_Soil))  # the values every material has (a run file's params)
 
@@ -72,7 +83,7 @@ def units() -> str:
     """The ``units`` attribute of a run file: the datasets' units and those of every field."""
     state = "; ".join(f"{k} {v.unit}" for k, v in saved_state().items())
     return ("times s; settlements m (positive downward); pore_pressure kPa (compression positive); sensors m; "
-            "fields: x, u m; p, p_cell kPa; sigma kPa (xx, yy, xy, zz; tension positive); vol m2 per unit thickness; "
+            "fields: x, u m; velocity m/s; p, p_cell kPa; sigma kPa (xx, yy, xy, zz; tension positive); vol m2 per unit thickness; "
             f"F deformation gradient dx/dX; {state}; footing_force kN/m (compression positive); footing_settlement m "
             "(positive downward)")
 
@@ -289,6 +300,8 @@ class RunWriter:
             ds.resize(n0 + n, axis=0)
             ds[n0:] = chunk[name] if name in chunk else np.zeros((n, ds.shape[1]))
         for k, v in chunk["fields"].items():
+            if n0 and k not in f.get("fields", {}):  # a field the file's first frames lack (an older version's run)
+                continue
             _append_rows(f.require_group("fields"), k, v, n0)
         for name, report in chunk.get("boundary", {}).items():
             g = f.require_group("boundary").require_group(name)
@@ -537,10 +550,98 @@ def _check_against_scene(path, scene, out, fields, boundary, dec) -> None:
             need(v.shape[0] == n, f"boundary/{name}/{k} has {v.shape[0]} frames, not {n}")
 
 
-def load(path) -> dict:
-    """Read and check a run file: dict with the datasets, "fields" (dict), "boundary" ({name: {key:
-    (n_frames, ...)}}, as `jmpm.Result.boundary`), "attrs" (params decoded) and "scene" (the
-    validated `jmpm.Scene`).
+class RunFile(Mapping):
+    """A run file as `load` reads it: the outputs under the names of `jmpm.Result`'s attributes,
+    the stored scene and parameters, and the file's attributes.
+
+    Attributes (arrays as numpy, float64):
+        times: (n_frames,) output times [s] (the first frame at t = 0).
+        settlements: (n_frames, n_gauges) settlement of each gauge [m, positive downward].
+        pore_pressure: (n_frames, n_sensors) excess pore pressure at the sensors [kPa, compression positive].
+        sensors: (n_sensors, 2) the sensors' initial positions [m].
+        footing_force: (n_frames, n_footings) [kN/m, compression positive]; footing_settlement:
+            (n_frames, n_footings) [m, positive downward] (as `jmpm.Result.footing_force`).
+        fields: {name: (n_frames, n_points, ...)} the field frames ({} without field output),
+            named and in the units of `jmpm.Result.fields`.
+        boundary: {name: {key: (n_frames, ...)}} the boundary contributions' reports (`jmpm.Result.boundary`).
+        scene: the stored `jmpm.Scene`, validated as a scene file is.
+        attrs: the file's attributes, decoded: scene_name, jmpm_version, n_frames, frames_done,
+            complete, precision, units, scene_toml, params (flat names: {"E": ..., "k[1]": ...}),
+            gauge_names.
+        path: the file read.
+
+    What a file does not hold (the solver's final state, the failure bits) has no attribute here:
+    a stopped run's file has ``complete`` False and every frame it finished.
+
+    It is also a read-only mapping with the keys "times", "settlements", "pore_pressure",
+    "sensors", "footing_force", "footing_settlement", "fields", "boundary", "attrs" and "scene"
+    (``run["settlements"]`` is ``run.settlements``), so code that read the dict `load` returned in
+    earlier versions works unchanged.
+    """
+
+    KEYS = ("times", "settlements", "pore_pressure", "sensors", *FOOTING_DATASETS, "fields", "boundary", "attrs",
+            "scene")
+
+    def __init__(self, path, data: dict):
+        self.path = str(path)
+        self._data = {k: data[k] for k in self.KEYS}
+        for k, v in self._data.items():
+            setattr(self, k, v)
+
+    def __getitem__(self, key):
+        return self._data[key]
+
+    def __iter__(self):
+        return iter(self._data)
+
+    def __len__(self) -> int:
+        return len(self._data)
+
+    def __repr__(self) -> str:
+        a = self.attrs
+        return (f"RunFile({self.path!r}: scene {a['scene_name']!r}, {a['frames_done']} of {a['n_frames']} frames, "
+                f"complete={a['complete']}, fields={sorted(self.fields)})")
+
+    @property
+    def params(self) -> Params:
+        """The parameter values the run used, as `jmpm.Params` (`attrs["params"]`)."""
+        return Params.from_flat(self.attrs["params"])
+
+    @property
+    def precision(self) -> str:
+        """"float64" or "float32", the floating-point type the run computed in."""
+        return self.attrs["precision"]
+
+    @property
+    def complete(self) -> bool:
+        """True once the run finished; False for a run stopped before t_end (its frames are all there)."""
+        return bool(self.attrs["complete"])
+
+    @property
+    def settlement(self) -> np.ndarray:
+        """(n_frames,) settlement of the scene's first gauge [m, positive downward]."""
+        return first_gauge(self.settlements, self.scene)
+
+    def times_in(self, unit: str = "auto") -> np.ndarray:
+        """The output times in `unit` ("s", "min", "h", "day", "year"; "auto": the unit
+        `jmpm.problem.units.pick_time_unit` chooses for the scene's length), as `jmpm.Result.times_in`."""
+        return np.asarray(self.times) / pick_time_unit(float(self.scene.t_end), unit)[1]
+
+    def to_xarray(self, *, fields: bool = True):
+        """The run as an `xarray.Dataset` (`jmpm.io.tables.to_xarray`): the Dataset of its `jmpm.Result`,
+        with the file's attributes (complete, frames_done, n_frames, jmpm_version, params)."""
+        return to_xarray(self, fields=fields)
+
+    def to_dataframe(self):
+        """The histories as a `pandas.DataFrame` indexed by time [s] (`jmpm.io.tables.to_dataframe`)."""
+        return to_dataframe(self)
+
+
+def load(path) -> RunFile:
+    """Read and check a run file: a `RunFile`, whose attributes are named as `jmpm.Result`'s (times,
+    settlements, pore_pressure, footing_force, footing_settlement, fields, boundary, scene,
+    precision, settlement, `times_in`, `to_xarray`, `to_dataframe`) and which is also a mapping
+    of them (``run["times"]``), with "sensors" and "attrs" (the file's attributes, parameters decoded).
 
     Raises:
         ConfigError: one line naming the file and what is wrong (not HDF5, not a jmpm run file,
@@ -563,11 +664,7 @@ def load(path) -> dict:
         raise ConfigError(f"{path} is not a readable jmpm run file: {e}") from None
 
     _check_against_scene(path, scene, out, fields, boundary, dec)
-    out["fields"] = fields
-    out["boundary"] = boundary
-    out["attrs"] = dec
-    out["scene"] = scene
-    return out
+    return RunFile(path, dict(out, fields=fields, boundary=boundary, attrs=dec, scene=scene))
 
 
 # -- ParaView output -----------------------------------------------------------------------------
@@ -633,6 +730,8 @@ def _particle_data(F, i, material) -> dict:
     data.update({"displacement_m": _pad3(F["u"][i]), "excess_pore_pressure_kPa": p,
                  "effective_stress_kPa": tensor9(s), "total_stress_kPa": tensor9(total_stress(s, p)),
                  "volume_m2": np.asarray(F["vol"][i])})
+    if "velocity" in F:  # run files written before the velocities were saved have none
+        data["velocity_m_s"] = _pad3(F["velocity"][i])
     if "F" in F:  # the volumetric strain ln J, of a large deformation
         Fi = np.asarray(F["F"][i])
         data["log_volume_strain"] = np.log(np.abs(Fi[:, 0, 0] * Fi[:, 1, 1] - Fi[:, 0, 1] * Fi[:, 1, 0]))
@@ -663,7 +762,9 @@ def export_vtk(path, folder) -> list:
 
     * ``material_id``: the index in the scene's ``materials`` of the point's body's material (left
       out, with a warning, where the stored points are not the scene's, `material_ids`);
-    * ``displacement_m`` (3 components, z = 0) [m];
+    * ``displacement_m`` (3 components, z = 0) [m]; ``velocity_m_s`` (3 components, z = 0) [m/s]
+      (the explicit scheme's point velocity, the implicit mode's displacement increment of the last
+      step over its dt; absent from files written before velocities were saved);
     * ``excess_pore_pressure_kPa`` [kPa, compression positive; over hydrostatic with a water table];
     * ``effective_stress_kPa`` [kPa, tension positive];
     * ``total_stress_kPa`` [kPa, tension positive]: sigma' - p I (`total_stress`; with a water
@@ -672,8 +773,7 @@ def export_vtk(path, folder) -> list:
     * the law's saved state: ``plastic_strain`` (tensor) and ``eq_plastic_strain`` [-] of the
       elasto-plastic laws, ``pc_kPa`` of Cam-Clay.
 
-    Velocities are not among a run file's fields and are not exported.  Cell data of the grid
-    cells: ``excess_pore_pressure_kPa`` [kPa].  The names are identifiers, which ParaView's
+    Cell data of the grid cells: ``excess_pore_pressure_kPa`` [kPa].  The names are identifiers, which ParaView's
     Calculator takes as they are.
 
     Returns the two .pvd paths.  The run must have been made with fields (`--fields`).
@@ -683,23 +783,23 @@ def export_vtk(path, folder) -> list:
     """
 
     run = load(path)
-    if not run["fields"]:
+    if not run.fields:
         raise ConfigError(f"{path} has no field frames: run with --fields ([output] save_fields = true)")
-    F = run["fields"]
+    F = run.fields
     if not {"x", "u", "p", "sigma", "vol", "p_cell"} <= set(F):
         raise ConfigError(f"{path} has no material-point fields (an FEM run's nodal fields): nothing to export to VTK")
-    scene = run["scene"]
+    scene = run.scene
     spec = grid_spec(scene)
     prepare_folder(folder, "export to")
     nodes = _pad3(spec.node_xy())
     quads = spec.cell_nodes()
     n_p = F["x"].shape[1]
     verts = np.arange(n_p)[:, None]
-    material = material_ids(scene, F["x"][0] - F["u"][0]) if len(run["times"]) else None
-    if material is None and len(run["times"]):
+    material = material_ids(scene, F["x"][0] - F["u"][0]) if len(run.times) else None
+    if material is None and len(run.times):
         warnings.warn(f"{path}: the stored points are not those of its scene; material_id is left out", stacklevel=2)
     p_list, c_list = [], []
-    for i, t in enumerate(run["times"]):
+    for i, t in enumerate(run.times):
         name = f"particles_{i:05d}.vtu"
         mesh = meshio.Mesh(_pad3(F["x"][i]), [("vertex", verts)], point_data=_particle_data(F, i, material))
         _write_vtu(os.path.join(folder, name), mesh)

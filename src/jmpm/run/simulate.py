@@ -29,6 +29,7 @@ from jmpm.run.engine import (  # noqa: F401  (the run's public names, read here 
     critical_dt,
     describe_status,
     footing_histories,
+    frame_outputs,
     make_result,
     raise_on_status,
     raise_on_status_callback,
@@ -174,13 +175,15 @@ def compile_run(scene: Scene, params: Params | None = None, *, dtype=None, check
 
 def simulate_chunks(params: Params, scene: Scene, frames_per_chunk: int = 50, *, dtype=None, state: State | None = None,
                     first_frame: int = 0, max_steps: int | None = MAX_STEPS, check_stability: bool = True,
-                    on_compiled=None):
+                    on_compiled=None, initial_frame_alone: bool = False):
     """Run a scene in chunks of output frames, yielding each chunk as soon as it is done.
 
     The same compiled program serves every full chunk (only the last, shorter chunk compiles
     again), so progress can be reported and results written without slowing the step.  The first
-    chunk carries the frame at t = 0 in front of its computed frames.  Each program is compiled
-    ahead of its first chunk, so that the compilation and the steps are timed apart.
+    chunk carries the frame at t = 0 in front of its computed frames, or with
+    `initial_frame_alone` is that frame alone, yielded before any step is taken or compiled (what
+    `jmpm run` writes: a run stopped during its first chunk still holds its t = 0 frame).  Each
+    program is compiled ahead of its first chunk, so that the compilation and the steps are timed apart.
 
     Args:
         params, scene: as for `simulate` (concrete parameter values).
@@ -191,6 +194,7 @@ def simulate_chunks(params: Params, scene: Scene, frames_per_chunk: int = 50, *,
             the t = 0 frame included).
         max_steps, check_stability: as for `simulate`.
         on_compiled: called with the seconds [s] each compilation took, before its chunk runs.
+        initial_frame_alone: yield the t = 0 frame as a chunk of its own (with `first_frame` 0).
 
     Yields:
         dict(times, settlements, pore_pressure, footing_force, footing_settlement, boundary (the
@@ -220,6 +224,12 @@ def simulate_chunks(params: Params, scene: Scene, frames_per_chunk: int = 50, *,
                 state = settle_under_gravity(params, scene, dtype=dtype)
             elif state is None:
                 state = initial_state(p, model)
+        if done == 0 and initial_frame_alone:
+            frame = jax.tree_util.tree_map(lambda a: a[None], jax.jit(frame_outputs)(p, model, state))
+            yield _chunk(np.zeros(1), frame, state, 1, steps_before=int(state.step), steps=0, compile_seconds=0.0,
+                         run_seconds=0.0)
+            done = 1
+            continue
         program, compile_seconds = _program(programs, p, model, state)
         if compile_seconds and on_compiled is not None:
             on_compiled(compile_seconds)
@@ -233,13 +243,19 @@ def simulate_chunks(params: Params, scene: Scene, frames_per_chunk: int = 50, *,
             n += 1
         times = scene.output_interval * np.arange(done, done + n, dtype=float)
         done += n
-        force, settlement = footing_histories(reports, settle)
-        yield dict(times=times, settlements=np.asarray(settle), pore_pressure=np.asarray(pp),
-                   footing_force=np.asarray(force), footing_settlement=np.asarray(settlement),
-                   boundary=jax.tree_util.tree_map(np.asarray, reports),
-                   fields={k: np.asarray(v) for k, v in fields.items()}, state=state, frames_done=done,
-                   steps_before=steps_before, steps=int(state.step) - steps_before,
-                   compile_seconds=compile_seconds, run_seconds=run_seconds)
+        yield _chunk(times, (settle, pp, reports, fields), state, done, steps_before=steps_before,
+                     steps=int(state.step) - steps_before, compile_seconds=compile_seconds, run_seconds=run_seconds)
+
+
+def _chunk(times, frames, state, done, **timing) -> dict:
+    """A chunk of `simulate_chunks` from the frame outputs (settle, pp, reports, fields) of its
+    frames, with its step counts and timings."""
+    settle, pp, reports, fields = frames
+    force, settlement = footing_histories(reports, settle)
+    return dict(times=times, settlements=np.asarray(settle), pore_pressure=np.asarray(pp),
+                footing_force=np.asarray(force), footing_settlement=np.asarray(settlement),
+                boundary=jax.tree_util.tree_map(np.asarray, reports),
+                fields={k: np.asarray(v) for k, v in fields.items()}, state=state, frames_done=done, **timing)
 
 
 def _program(programs: dict, p, model: Model, state: State):
