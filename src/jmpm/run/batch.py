@@ -5,10 +5,9 @@ same scene with different soil values.  The scene's structure (grid, points, dt,
 the compiled program; the values are its inputs, so one program serves the whole batch:
 `jax.vmap` of the time loop over the parameter values, compiled once, the members computed side
 by side, in chunks on a CPU (``chunk``, `default_chunk`).  A step's cost is per-point work, not a
-fixed overhead a batch could share: on one CPU device a batch of 32 seed_columns costs 24.8 us per
-member-step in chunks of 8 against 31.8-33.3 us for a single run's step (1.3x) and 35.2 us with
-all 32 side by side (`CPU_CHUNK_POINTS`); the speed-up comes from the devices
-(`benchmarks/batch.py`).
+fixed overhead a batch could share, so on one CPU device a batch gains little over runs one after
+another (chunks of a few members keep the working set in cache, `CPU_CHUNK_POINTS`); the speed-up
+comes from the devices (`benchmarks/batch.py` and the performance page measure it).
 
 The batch is split across the available devices (`jax.devices()`, or `devices=`) with
 `jax.sharding`: a one-dimensional mesh with the axis ``"batch"``, each device running its slice.

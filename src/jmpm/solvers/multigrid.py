@@ -37,11 +37,10 @@ OFFSETS = tuple((dy, dx) for dy in (-1, 0, 1) for dx in (-1, 0, 1))
 CENTRE = 4
 FACE_OFFSETS = (3, 5, 1, 7)  # the offsets of the faces left, right, bottom, top (`jmpm.kernels.grid.WALLS`)
 # The cycle's settings are arguments of `build` (from `jmpm.Multigrid`, part of the compile key):
-# * cycle "W": two coarse corrections per level (iterations stay flat as the grid is refined: ~8 per
-#   step from 220 to 3280 cells on strip_footing, against 8.7 -> 14 with a V-cycle, at the same cost);
-# * sweeps 1: l1-Jacobi sweeps before and after each coarse correction.  2 gives 7.3-7.8 iterations (at
-#   most 10) on strip_footing from 840 to 12 960 cells instead of 8.1-9.0 (at most 11), but costs 35-60%
-#   more per step and twice the compile time on a CPU (benchmarks/scaling.py);
+# * cycle "W": two coarse corrections per level (the iterations stay flat as the grid is refined,
+#   where a V-cycle's grow, at about the same cost per step);
+# * sweeps 1: l1-Jacobi sweeps before and after each coarse correction (2 saves few iterations and
+#   costs more per step and compile time on a CPU; benchmarks/scaling.py measures both);
 # * dense_max 48: the coarsest level is solved by a dense inverse once it has at most this many unknowns.
 
 
