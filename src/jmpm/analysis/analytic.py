@@ -285,3 +285,147 @@ def _cached_fields(ref: LargeStrainConsolidation, times: tuple):
     p1 = ref._solve(ref.n_cells, times)
     p2 = ref._solve(2 * ref.n_cells, times)
     return (p1, p2), ref.q(np.asarray(times))
+
+
+@dataclass(frozen=True)
+class Mandel:
+    """Mandel's problem (Abousleiman et al. 1996, Cheng & Detournay's notation): a plane-strain
+    poroelastic specimen 2a wide (-a <= x <= a), squeezed between two smooth rigid impermeable
+    plates by the force 2 F(t) [kN per metre out of plane], its sides x = +-a free and drained.
+    Incompressible grains (Biot's alpha = 1), water of bulk modulus Kf and porosity n, so that the
+    Biot modulus is Kf / n, the undrained bulk modulus K_u = K + Kf / n, Skempton's
+    B = (Kf / n) / K_u and nu_u = (3 K_u - 2 G) / (2 (3 K_u + G)).  With the roots
+    0 < alpha_1 < alpha_2 < ... of tan(alpha) = (1 - nu) / (nu_u - nu) alpha, the consolidation
+    coefficient c = 2 kappa B^2 G (1 - nu)(1 + nu_u)^2 / (9 (1 - nu_u)(nu_u - nu)), kappa = k / gamma_w,
+    lambda_n = alpha_n^2 c / a^2 and, for a force F(t) per half (any piecewise-linear history,
+    by superposition: jumps included),
+
+        I_n(t) = integral_0^t F'(tau) exp(-lambda_n (t - tau)) dtau,
+        p(x, t) = 2 B (1 + nu_u) / (3 a) sum_n sin(alpha_n) / (alpha_n - sin alpha_n cos alpha_n)
+                  (cos(alpha_n x / a) - cos alpha_n) I_n(t),
+        u_y(y, t) = -y [F(t) (1 - nu) / (2 G a)
+                  - (1 - nu_u) / (G a) sum_n sin alpha_n cos alpha_n / (alpha_n - sin alpha_n cos alpha_n) I_n(t)]
+
+    (excess pore pressure compression positive [kPa]; u_y the vertical displacement [m] at height y
+    above the fixed centre plane).  Just after a jump F0 the pressure is uniform,
+    p0 = F0 B (1 + nu_u) / (3 a); at the centre it first rises above p0 (the Mandel-Cryer effect)
+    before it falls.
+
+    Args:
+        a: half-width [m].
+        E, nu: drained Young's modulus [kPa] and Poisson's ratio of the skeleton.
+        k: permeability [m/s]; gamma_w: unit weight of water [kN/m3].
+        force: F(t), the force on one half [kN/m] (a Step, Ramp or Table, or a number: a step).
+        porosity, Kf: the water's storage n / Kf [1/kPa] (Kf = inf: incompressible).
+        n_terms: terms of the series.
+    """
+
+    a: float
+    E: float
+    nu: float
+    k: float
+    force: object
+    gamma_w: float = 9.81
+    porosity: float = 0.4
+    Kf: float = float("inf")
+    n_terms: int = 400
+
+    @property
+    def G(self) -> float:
+        """Shear modulus [kPa]."""
+        return self.E / (2 * (1 + self.nu))
+
+    @property
+    def K_u(self) -> float:
+        """Undrained bulk modulus [kPa]."""
+        return self.E / (3 * (1 - 2 * self.nu)) + self.Kf / self.porosity
+
+    @property
+    def B(self) -> float:
+        """Skempton's pore-pressure coefficient [-]."""
+        return 1.0 if np.isinf(self.Kf) else (self.Kf / self.porosity) / self.K_u
+
+    @property
+    def nu_u(self) -> float:
+        """Undrained Poisson's ratio [-]."""
+        if np.isinf(self.Kf):
+            return 0.5
+        return (3 * self.K_u - 2 * self.G) / (2 * (3 * self.K_u + self.G))
+
+    @property
+    def c(self) -> float:
+        """Consolidation coefficient [m2/s]."""
+        nu, nu_u = self.nu, self.nu_u
+        return (2 * self.k / self.gamma_w * self.B**2 * self.G * (1 - nu) * (1 + nu_u) ** 2
+                / (9 * (1 - nu_u) * (nu_u - nu)))
+
+    @property
+    def roots(self) -> np.ndarray:
+        """alpha_n, n = 1 ... n_terms: alpha_n in ((n - 1) pi, (n - 1/2) pi)."""
+        return _mandel_roots((1 - self.nu) / (self.nu_u - self.nu), self.n_terms)
+
+    def initial_pressure(self, F0: float | None = None) -> float:
+        """p0 = F0 B (1 + nu_u) / (3 a) [kPa], the uniform pressure just after a jump F0 [kN/m]
+        (default: the force's final value)."""
+        F0 = self._table()[1][-1] if F0 is None else F0
+        return F0 * self.B * (1 + self.nu_u) / (3 * self.a)
+
+    def _table(self):
+        f = self.force
+        if isinstance(f, (int, float)):
+            f = Step(float(f))
+        if isinstance(f, (Step, Ramp)):
+            f = f.table()
+        if not isinstance(f, Table):
+            raise TypeError("force must be a number, a Step, Ramp or Table")
+        return np.asarray(f.times, float), np.asarray(f.values, float)
+
+    def F(self, t):
+        """The force on one half F(t) [kN/m]."""
+        ts, vs = self._table()
+        return np.interp(t, ts, vs)
+
+    def _I(self, t):
+        """I_n(t): (n_t, n_terms) [kN/m]."""
+        t = np.atleast_1d(np.asarray(t, float))[:, None]
+        lam = (self.roots**2 * self.c / self.a**2)[None, :]
+        ts, vs = self._table()
+        out = vs[0] * np.exp(-lam * t)
+        for t0, t1, v0, v1 in zip(ts[:-1], ts[1:], vs[:-1], vs[1:]):
+            if t1 <= t0:  # a jump
+                out = out + (v1 - v0) * np.where(t >= t0, np.exp(-lam * (t - t0)), 0.0)
+                continue
+            hi = np.minimum(t, t1)
+            seg = np.where(t > t0, (np.exp(-lam * (t - hi)) - np.exp(-lam * (t - t0))) / lam, 0.0)
+            out = out + (v1 - v0) / (t1 - t0) * seg
+        return out
+
+    def pressure(self, x, t):
+        """Excess pore pressure [kPa] at x [m] (|x| <= a) and times t [s]: (n_t, n_x)."""
+        al = self.roots
+        x = np.atleast_1d(np.asarray(x, float))
+        modes = (np.sin(al) / (al - np.sin(al) * np.cos(al)))[:, None] * (
+            np.cos(np.outer(al, x) / self.a) - np.cos(al)[:, None])
+        return 2 * self.B * (1 + self.nu_u) / (3 * self.a) * (self._I(t) @ modes)
+
+    def settlement(self, t, height: float):
+        """Settlement [m, positive downward] of the plate at `height` [m] above the fixed plane."""
+        al = self.roots
+        s, co = np.sin(al), np.cos(al)
+        t = np.atleast_1d(np.asarray(t, float))
+        return height * (self.F(t) * (1 - self.nu) / (2 * self.G * self.a)
+                         - (1 - self.nu_u) / (self.G * self.a) * (self._I(t) @ (s * co / (al - s * co))))
+
+
+@functools.lru_cache(maxsize=16)
+def _mandel_roots(C: float, n: int) -> np.ndarray:
+    """The first n positive roots of sin(a) - C a cos(a) = 0 (tan a = C a, C > 1), one in each
+    ((m - 1) pi, (m - 1/2) pi)."""
+    from scipy.optimize import brentq  # only Mandel's series needs a scalar root finder
+
+    def g(a):
+        return np.sin(a) - C * a * np.cos(a)
+
+    tiny = 1e-9
+    return np.array([brentq(g, (m - 1) * np.pi + tiny, (m - 0.5) * np.pi - tiny, xtol=1e-14)
+                     for m in range(1, n + 1)])
