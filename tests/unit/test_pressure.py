@@ -121,13 +121,70 @@ def test_sampling_reads_cell_values_at_centres_and_zero_on_drained_faces(rng):
     p = jnp.where(active, jnp.asarray(rng.uniform(1, 2, SPEC.n_cells)), 0.0)
     c = jnp.asarray(SPEC.cell_centres())
     np.testing.assert_allclose(sample_cell_field(SPEC, DRAINED, p, active, c), p, rtol=1e-13)
-    # top wall drained: p = 0 on it; left wall impermeable: value of the cell; right of cell 3 is empty cell 4
+    # top wall drained: p = 0 on it; left wall impermeable: the even quadratic's wall value; right of cell 3
+    # is empty cell 4
     pts = jnp.array([[0.75, 2.0], [0.0, 0.75], [1.999999, 0.25], [0.5, 0.75]])
     out = np.asarray(sample_cell_field(SPEC, DRAINED, p, active, pts))
     np.testing.assert_allclose(out[0], 0.0, atol=1e-12)
-    np.testing.assert_allclose(out[1], float(p[5]), rtol=1e-12)  # zero gradient into the impermeable wall
+    np.testing.assert_allclose(out[1], float(p[5] - (p[6] - p[5]) / 8), rtol=1e-12)  # zero gradient at the wall
     np.testing.assert_allclose(out[2], 0.0, atol=1e-5)
     np.testing.assert_allclose(out[3], 0.5 * float(p[5] + p[6]), rtol=1e-12)  # on the face of two cells: their mean
+
+
+def test_sampling_honours_the_walls_for_smooth_fields():
+    """Cell means of fields that satisfy the walls' conditions, read back at points: a quadratic with
+    zero slope at the impermeable left and bottom walls exactly at those walls; a field vanishing
+    linearly at the drained top, exactly between the last centres and the top; the cell value alone
+    misses both by O(h^2) times the curvature."""
+    active = jnp.ones(SPEC.n_cells, bool)
+    h = SPEC.h
+    j, i = np.divmod(np.arange(SPEC.n_cells), SPEC.nx)
+    xc, yc = (i + 0.5) * h, (j + 0.5) * h
+
+    def cell_mean_sq(c):  # the mean of s^2 over a cell centred at c
+        return c**2 + h**2 / 12
+
+    p = jnp.asarray(10.0 + 3.0 * cell_mean_sq(xc) + 2.0 * cell_mean_sq(yc))
+    walls = jnp.array([[0.0, 0.25], [0.0, 1.25], [0.75, 0.0], [0.0, 0.0]])  # (at centres along the walls)
+    got = np.asarray(sample_cell_field(SPEC, DRAINED, p, active, walls))
+    w = np.asarray(walls)
+    # the field's value there plus the cells' averaging, h^2 / 12 of each direction's curvature
+    np.testing.assert_allclose(got, 10.0 + 3.0 * w[:, 0] ** 2 + 2.0 * w[:, 1] ** 2 + 5.0 * h**2 / 12, rtol=1e-12)
+    assert abs(float(p[0]) - got[3]) > 0.1  # (the corner cell's own value is off)
+    H = SPEC.ny * h
+    lin = jnp.asarray(5.0 * (H - yc))
+    top = jnp.array([[1.3, H], [1.3, H - 0.25 * h], [0.2, H - 0.5 * h]])
+    np.testing.assert_allclose(np.asarray(sample_cell_field(SPEC, DRAINED, lin, active, top)),
+                               5.0 * (H - np.asarray(top)[:, 1]), rtol=1e-12, atol=1e-12)
+
+
+def test_sampling_reads_linear_fields_exactly_next_to_walls_and_drained_faces(rng):
+    """Linear fields that meet the boundaries' conditions (zero normal slope at an impermeable wall, zero
+    on a drained wall or on a face to an empty cell) are read exactly at random points up to those
+    boundaries, not only at the cell centres."""
+    spec = GridSpec(nx=6, ny=5, h=0.4, x0=0.0, y0=0.0)
+    h, W, H = spec.h, 6 * 0.4, 5 * 0.4
+    xc, yc = spec.cell_centres().T
+    full = jnp.ones(spec.n_cells, bool)
+    open_cols = jnp.asarray(xc < 4 * h)  # columns 4 and 5 empty: a drained face at x = 4 h
+
+    def points(x0, x1, y0, y1, edges):
+        return np.concatenate([np.stack([rng.uniform(x0, x1, 40), rng.uniform(y0, y1, 40)], axis=1), edges])
+
+    cases = [  # (drained walls, active cells, field, points): impermeable sides, drained top
+        ((False, False, False, True), full, lambda x, y: 4.0 * (H - y),
+         points(0.0, W, h / 2, H, [[0.0, H], [0.0, 0.7], [W - 1e-9, 1.3], [1.1, H]])),
+        # all walls impermeable, a drained face to the empty columns; the field constant along y up to the walls
+        ((False, False, False, False), open_cols, lambda x, y: 3.0 * (4 * h - x),
+         points(h / 2, 4 * h, 0.0, H, [[4 * h - 1e-9, 0.0], [0.9, 0.0], [0.9, H], [1.3, H - 1e-9]])),
+        # along the impermeable bottom and top walls, the field varying along them
+        ((False, False, False, False), full, lambda x, y: 2.0 + 5.0 * x,
+         points(h / 2, W - h / 2, 0.0, H, [[0.5, 0.0], [1.7, H], [2.0, 0.0]])),
+    ]
+    for drained, active, field, pts in cases:
+        p = jnp.where(active, jnp.asarray(field(xc, yc)), 0.0)  # (the cell means of a linear field)
+        got = np.asarray(sample_cell_field(spec, drained, p, active, jnp.asarray(pts)))
+        np.testing.assert_allclose(got, field(pts[:, 0], pts[:, 1]), rtol=1e-12, atol=1e-11)
 
 
 def test_structured_G_equals_the_scatter_definition(rng):

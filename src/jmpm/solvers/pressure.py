@@ -363,12 +363,21 @@ def solve_pressure(spec: GridSpec, system: PressureSystem, rhs_E, p_guess_E, tol
 
 
 def sample_cell_field(spec: GridSpec, faces_drained_mask, p_E, active_E, x):
-    """Pressure at points, reconstructed linearly from the cell values with the stencil's boundaries.
+    """Pressure at points, reconstructed from the cell values with the stencil's boundaries.
 
     Inside cell E at offset (xi, eta) from its centre (in cell sizes, |xi|, |eta| <= 1/2), each
-    direction uses the one-sided difference toward the face the point is closer to: to an active
-    neighbour ``p_nb - p_E``, to a drained face ``-2 p_E`` (p = 0 on the face), to an impermeable
-    wall 0.  A point at a cell centre reads the cell value exactly.
+    direction is linear between the centre value p_E and the value on the face the point is
+    closer to, reached at |xi| = 1/2:
+
+    * a face to an active neighbour: (p_E + p_nb) / 2 (linear between the two centres);
+    * a drained face (a drained wall or a face to an empty cell): 0;
+    * an impermeable wall (no flux, zero normal gradient): p_w = p_E - (p_in - p_E) / 8, the wall
+      value of the even quadratic p_w + c s^2 (s the distance from the wall) through p_E at h/2 and
+      the inward neighbour's p_in at 3h/2; p_E where that neighbour is not active.
+
+    Smooth fields are read to O(h^2) up to the walls (a quadratic with zero slope at a wall
+    exactly), where the cell value alone is off by O(h^2) times the curvature.  A point at a cell
+    centre reads the cell value exactly.
 
     Args:
         faces_drained_mask: 4 Python bools, drained walls (left, right, bottom, top).
@@ -378,15 +387,16 @@ def sample_cell_field(spec: GridSpec, faces_drained_mask, p_E, active_E, x):
         (n,) pressure [kPa]; 0 at points in empty cells.
     """
     p = jnp.where(active_E, p_E, 0.0).reshape(spec.ny, spec.nx)
-    act = active_E.reshape(spec.ny, spec.nx)
+    act = active_E.reshape(spec.ny, spec.nx).astype(p.dtype)
     ones = jnp.ones_like(p)
-    diffs = []
+    inside = [neighbour(ones, face, 0) for face in range(4)]  # (left, right, bottom, top)
+    to_nb = [inside[f] * neighbour(act, f, 0) * (neighbour(p, f, 0) - p) for f in range(4)]
+    diffs = []  # twice (the face value - p_E) toward each face: the change over a whole cell
     for face in range(4):
-        inside = neighbour(ones, face, 0)
-        nb_act = neighbour(act.astype(p.dtype), face, 0)
-        nb = neighbour(p, face, 0)
-        zero_face = inside * (1 - nb_act) + (1 - inside) * (1.0 if faces_drained_mask[face] else 0.0)
-        diffs.append((inside * nb_act * (nb - p) - 2.0 * zero_face * p).reshape(-1))
+        drained = inside[face] * (1 - neighbour(act, face, 0)) + (1 - inside[face]) * float(faces_drained_mask[face])
+        wall = (1 - inside[face]) * (0.0 if faces_drained_mask[face] else 1.0)
+        opposite = face ^ 1  # the inward neighbour of a wall cell: the one across the cell
+        diffs.append((to_nb[face] - 2.0 * drained * p - wall * to_nb[opposite] / 4).reshape(-1))
     s, ij, cell = cell_of(spec, x)
     off = s - ij - 0.5
     px = jnp.where(off[:, 0] > 0, off[:, 0] * diffs[1][cell], -off[:, 0] * diffs[0][cell])
