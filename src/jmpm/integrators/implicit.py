@@ -491,12 +491,15 @@ def _bdf2_weights(model, state, dt):
 
 def pressure_jump_faces(spec, solved_E):
     """The faces between two solved cells, weight 1 (no sinks): with them `apply_laplacian` is minus
-    the sum of the pressure jumps over a cell's faces.  The continuity of the implicit step adds
-    ``c_j sum_faces (dp_E - dp_F)``, c_j = `Implicit.pressure_jump` h^2 / M (M the softest
-    material's drained constrained modulus; `Model.jump_coefficient`; with Newmark over
-    1 + rho h^2 / (beta M dt^2), `jmpm.discretisation._jump_coefficients`): zero on a smooth field to
-    O(h^2), it lifts the Q1-P0 checkerboard mode (its Schur eigenvalue ~ 0 without it, ~ 8 c_j with
-    it, against ~ h^2 / M of the smooth modes)."""
+    the sum of the pressure jumps over a cell's faces.  The implicit step's change of fluid content
+    gains ``c_j sum_faces (dp_E - dp_F)``, dp = p - p_hat^n the change of the solved cell pressure
+    over the step (p_hat^n = `State.p_E`, the last step's solution, not the particles' re-averaged
+    pressure): a fictitious storage -c_j L_J p whose increments telescope over the steps, so that the
+    scheme converges as dt -> 0.  c_j = `Implicit.pressure_jump` h^2 / M (M the softest material's
+    drained constrained modulus; `Model.jump_coefficient`; with Newmark over 1 + rho h^2 / (beta M
+    dt^2), `jmpm.discretisation._jump_coefficients`).  On a smooth field its share of the fluid
+    content is O(h^2); it lifts the Q1-P0 checkerboard mode (its Schur eigenvalue ~ 0 without it,
+    ~ 8 c_j with it, against ~ h^2 / M of the smooth modes)."""
 
     faces = transmissibilities(spec, solved_E, (False,) * 4, 1.0)
     return Faces(couple=faces.couple, sink=jnp.zeros_like(faces.sink))
@@ -632,17 +635,18 @@ def _residual(params, model, state, setup, x):
         store = cf.pore_E / params.Kf * (p - cf.p_n)
         flow = -dt * apply_laplacian(spec, cf.faces, p)
         w_flow, w_prev = setup["bdf2"]  # BDF2 (Euler's on the first step, `_bdf2_weights`)
-        balance = div + store + w_flow * flow - w_prev * state.zeta_E
+        zeta = div + store
         if model.jump_coefficient > 0:  # pressure-jump stabilisation of the Q1-P0 pair (`pressure_jump_faces`)
             c_jump = model.jump_coefficient / (1 + model.jump_inertia / dt**2)
-            balance = balance - c_jump * apply_laplacian(spec, setup["jump_faces"], p - cf.p_n)
+            zeta = zeta - c_jump * apply_laplacian(spec, setup["jump_faces"], p - state.p_E)
+        balance = zeta + w_flow * flow - w_prev * state.zeta_E
         parts.append(jnp.where(_solved_cells(spec, cf), -balance, -p))
         scales.append(jnp.maximum(jnp.max(jnp.abs(div)), jnp.maximum(jnp.max(jnp.abs(store)), jnp.max(jnp.abs(flow)))))
     parts += extra  # (in force units: scaled with the force balance)
     for sc in extra_scales:
         scales[0] = jnp.maximum(scales[0], sc)
     aux = dict(grad=grad, grad_mid=grad_mid, law=law_state, sigma=sigma_new, force=force, boundary=b_aux,
-               zeta=(div + store) if cf is not None else None)
+               zeta=zeta if cf is not None else None)
     return jnp.concatenate(parts), jnp.stack(scales), aux
 
 

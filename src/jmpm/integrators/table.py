@@ -195,8 +195,9 @@ class Implicit:
         steps_per_consolidation_time: dt = "auto" takes dt <= H^2 / (c_v x this), H the height of
             the bodies, c_v = k M / gamma_w the largest consolidation coefficient.
         pressure_jump: the pressure-jump stabilisation of the Q1-P0 pair (cell pressures with Q4
-            displacements), alpha in c = alpha h^2 / M on the jumps of the pressure change across
-            faces (`jmpm.integrators.implicit.pressure_jump_faces`; M the softest material's
+            displacements), alpha in c = alpha h^2 / M on the jumps across faces of each step's
+            change of the solved pressure, a fictitious storage that converges as dt falls
+            (`jmpm.integrators.implicit.pressure_jump_faces`; M the softest material's
             constrained modulus).  Nearly undrained steps otherwise grow a checkerboard in partly
             filled surface cells; the default 0.1 changes the Terzaghi column's settlement by under
             0.1%.  0 turns it off.
