@@ -131,30 +131,51 @@ def _check_mandel(r, ref):
     assert abs(s_err) < 0.01, s_err
 
 
-def test_implicit_mandel_at_8_cells_per_half_width_converges_as_dt_falls():
-    """8 cells per half-width, 200, 400, 800 and 1600 uniform steps.  At 800 and 1600 steps the centre
-    pressure is within 1% of p0 at every frame after the ramp, the Mandel-Cryer rise is there and the
-    plate force on its target.  As dt is divided by 2, 4 and 8 the centre pressure's worst error
-    against the series (at the Mandel-Cryer peak) falls, and the plate settlement and the late centre
-    pressure converge: their changes from run to run shrink at least twofold per halving of dt (BDF2,
-    with the pressure-jump stabilisation a fictitious storage on the solved pressure's change, whose
-    terms telescope over the steps; on the particles' re-averaged pressure they grew).  The errors of
-    these two tend to the cells' own, which the dt error approaches from the other side here
-    (`benchmarks/mandel.py`)."""
+def test_implicit_mandel_at_8_cells_per_half_width():
+    """8 cells per half-width, 800 uniform steps: the centre pressure within 1% of p0 at every frame
+    after the ramp (its worst error, at the Mandel-Cryer peak, falls with dt towards the cells' own,
+    `benchmarks/mandel.py`), the rise, the plate force on its target."""
+    _check_mandel(jmpm.simulate(jmpm.Params(), specimen(8, dt=T_END / 800)), reference())
+
+
+def _dt_study(cells, steps, frames):
+    """The centre pressure's worst error, the settlement's error and the late centre pressure over p0
+    as dt is divided by 2, 4 and 8 (`_errors`)."""
     ref = reference()
     p_err, s_err, p_end = [], [], []
-    for n in (200, 400, 800, 1600):
-        r = jmpm.simulate(jmpm.Params(), specimen(8, dt=T_END / n))
-        if n >= 800:
-            _check_mandel(r, ref)
+    for n in steps:
+        r = jmpm.simulate(jmpm.Params(), specimen(cells, dt=T_END / n, frames=frames))
+        assert int(r.final.status) == 0
         e = _errors(r, ref)
         p_err.append(e[0])
         s_err.append(e[3])
         p_end.append(e[4])
+    return p_err, s_err, p_end
+
+
+def _check_converging(p_err, s_err, p_end):
+    """The centre pressure's worst error against the series does not grow as dt falls; the plate
+    settlement and the late centre pressure converge, their changes from run to run shrinking at least
+    twofold per halving of dt.  (Their errors tend to the cells' own, which the dt error approaches from
+    the other side on this specimen: against the series alone they grow towards it by a few hundredths
+    of a percent.)"""
     assert all(b <= a for a, b in zip(p_err, p_err[1:])), p_err
     for q in (s_err, p_end):
         changes = np.abs(np.diff(q))
         assert np.all(changes[1:] <= changes[:-1] / 2), q
+
+
+def test_implicit_mandel_converges_as_dt_falls():
+    """4 cells per half-width, 100, 200, 400 and 800 uniform steps (BDF2, with the pressure-jump
+    stabilisation a fictitious storage on the solved pressure's change, whose terms telescope over the
+    steps; on the particles' re-averaged pressure the settlement's changes grew as dt fell)."""
+    _check_converging(*_dt_study(4, (100, 200, 400, 800), 25))
+
+
+@pytest.mark.slow
+def test_implicit_mandel_at_8_cells_per_half_width_converges_as_dt_falls():
+    """The same at 8 cells per half-width, 200, 400, 800 and 1600 uniform steps."""
+    _check_converging(*_dt_study(8, (200, 400, 800, 1600), 40))
 
 
 @pytest.mark.xfail(reason="the explicit plate rings: explicit force control lags (force control without lag "
