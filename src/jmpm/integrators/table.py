@@ -197,8 +197,9 @@ class Implicit:
             time H^2 / c_v is more than `FREE_DRAINING` = 100 times shorter than the longest are
             free-draining and set nothing).
         pressure_jump: the pressure-jump stabilisation of the Q1-P0 pair (cell pressures with Q4
-            displacements), alpha in c = alpha h^2 / M on the jumps of the pressure change across
-            faces (`jmpm.integrators.implicit.pressure_jump_faces`; M the softest material's
+            displacements), alpha in c = alpha h^2 / M on the jumps across faces of each step's
+            change of the solved pressure, a fictitious storage that converges as dt falls
+            (`jmpm.integrators.implicit.pressure_jump_faces`; M the softest material's
             constrained modulus).  Nearly undrained steps otherwise grow a checkerboard in partly
             filled surface cells; the default 0.1 changes the Terzaghi column's settlement by under
             0.1%.  0 turns it off.
