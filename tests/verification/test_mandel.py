@@ -178,8 +178,8 @@ def test_implicit_mandel_at_8_cells_per_half_width_converges_as_dt_falls():
     _check_converging(*_dt_study(8, (200, 400, 800, 1600), 40))
 
 
-@pytest.mark.xfail(reason="the explicit plate rings: explicit force control lags (force control without lag "
-                          "solved within the step, issue 32)", strict=False)
+@pytest.mark.xfail(reason="explicit Mandel: with the plate's force now exact in every step the centre pressure "
+                          "is still far from the series (about 4 p0 after the ramp); cause not yet found", strict=False)
 def test_explicit_mandel_at_8_cells_per_half_width():
     """The explicit mode at dt = "auto" on the same specimen."""
     _check_mandel(jmpm.simulate(jmpm.Params(), specimen(8, integrator="explicit")), reference())
