@@ -316,14 +316,13 @@ def _plain(v) -> str:
 
 
 def cmd_fem(args):
-    from jmpm.fem import simulate as fem_simulate  # the optional `fem` extra (scikit-fem)
-    from jmpm.fem.biot import check_scene as fem_check  # (the optional extra, as above)
+    from jmpm import fem  # the optional `fem` extra (scikit-fem)
 
     args.dt = None
     scene = _scene(args)
-    fem_check(scene)  # a scene the FEM does not model is refused before the output is touched
+    fem.check_scene(scene)  # a scene no FEM models is refused before the output is touched
     io.prepare_output(args.out, overwrite=args.force, what="FEM result file")
-    r = fem_simulate(None, scene, refine=args.refine, dt=args.fem_dt)
+    r = fem.reference(None, scene, refine=args.refine, dt=args.fem_dt)
     io.save(r, args.out)
     info = ", ".join(f"{k} {_plain(v)}" for k, v in r.info.items())
     print(f"FEM {scene.name}: {info} in {r.wall_time:.1f} s -> {args.out}")
@@ -404,12 +403,14 @@ def build_parser() -> argparse.ArgumentParser:
                    "units in the header; needs the tables extra: pip install 'jmpm[tables]')")
     p.set_defaults(func=cmd_export)
 
-    p = sub.add_parser("fem", help="run the FEM reference (linear elastic Biot, one rectangular body, "
-                       "surface loads) for a scene")
+    p = sub.add_parser("fem", help="run the FEM reference for a scene: linear elastic Biot (one saturated "
+                       "rectangular body, surface loads) or elasto-plastic (a rigid footing on one dry rectangular "
+                       "body of elastic or Mohr-Coulomb soil); anything else is refused")
     _scene_args(p, mpm=False)
     p.add_argument("--out", required=True, help="HDF5 file of the FEM histories")
     p.add_argument("--force", action="store_true", help="overwrite an existing file")
-    p.add_argument("--refine", type=positive("--refine", int), default=2, help="elements per grid cell along each axis")
+    p.add_argument("--refine", type=positive("--refine", int), default=2, help="elements per grid cell along each "
+                   "axis (Biot); the graded mesh's refinement, 4 x refine elements under the footing (footing)")
     p.add_argument("--fem-dt", type=positive("--fem-dt"), default=None, help="largest FEM time step [s]")
     p.set_defaults(func=cmd_fem)
 

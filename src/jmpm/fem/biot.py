@@ -51,6 +51,9 @@ from jmpm.laws.linear_elastic import Material
 from jmpm.laws.registry import law_name
 from jmpm.problem.scene import ConfigError, Rectangle, Scene
 
+# the material parameters the Biot FEM reads (rho is not: no self-weight)
+USED_PARAMETERS = ("E", "nu", "k", "porosity", "Kf", "rho_w")
+
 
 @dataclasses.dataclass
 class FEMResult:
@@ -59,7 +62,8 @@ class FEMResult:
     times: (n_frames,) [s], the first at t = 0; settlements: (n_frames, n_gauges) [m, down positive];
     pore_pressure: (n_frames, n_sensors) [kPa]; fields: per-frame nodal fields when
     `scene.output.save_fields` ("u": (n_frames, n_u_nodes, 2) [m] at the Q2 nodes "x_u", "p":
-    (n_frames, n_p_nodes) [kPa] at the mesh vertices "x_p"); wall_time [s]; mesh and time-step info.
+    (n_frames, n_p_nodes) [kPa] at the mesh vertices "x_p"); wall_time [s]; mesh and time-step info;
+    parameters: the material parameters the FEM used, by flat name (what its run file lists).
     """
 
     times: np.ndarray
@@ -69,6 +73,7 @@ class FEMResult:
     scene: Scene
     wall_time: float
     info: dict
+    parameters: dict = dataclasses.field(default_factory=dict)
 
     @property
     def settlement(self) -> np.ndarray:
@@ -191,6 +196,7 @@ def simulate(params, scene: Scene, *, refine: int = 1, dt: float | None = None, 
         wall_time=time.perf_counter() - t_start,
         info=dict(elements=(len(xs) - 1, int(ny)), n_u=int(bu.N), n_p=int(bp.N), n_steps=len(steps), refine=int(refine),
                   dt_max=float(np.max(np.diff(np.concatenate([[0.0], steps])))), scheme=scheme),
+        parameters={k: mat[k] for k in USED_PARAMETERS},
     )
 
 

@@ -101,13 +101,15 @@ def _principal(stress):
 
 def _planes(soil, edge):
     """(N_f, N_g): the yield and flow normals (3, k) in sorted principal space of the main plane
-    (k = 1), or of the main plane and the right ("right") or left ("left") edge's second plane."""
+    (sigma_1 - sigma_3; k = 1), or of the main plane and the second plane of the edge where
+    sigma_2 = sigma_3 ("right": the plane of sigma_1 - sigma_2) or sigma_1 = sigma_2 ("left": the
+    plane of sigma_2 - sigma_3), de Souza Neto et al.'s right and left corners."""
     sf, sg = math.sin(math.radians(soil.friction_angle)), math.sin(math.radians(soil.psi))
     nf, ng = [[1 + sf, 0, -(1 - sf)]], [[1 + sg, 0, -(1 - sg)]]
     if edge == "right":
-        nf, ng = nf + [[0, 1 + sf, -(1 - sf)]], ng + [[0, 1 + sg, -(1 - sg)]]
-    elif edge == "left":
         nf, ng = nf + [[1 + sf, -(1 - sf), 0]], ng + [[1 + sg, -(1 - sg), 0]]
+    elif edge == "left":
+        nf, ng = nf + [[0, 1 + sf, -(1 - sf)]], ng + [[0, 1 + sg, -(1 - sg)]]
     return np.array(nf).T, np.array(ng).T
 
 
@@ -187,7 +189,7 @@ def return_mapping(strain_e, soil: MohrCoulombSoil):
     return stress, D / _MANDEL[:, None] / _MANDEL[None, :], region
 
 
-class _Model:
+class Model:
     """P2 triangles on `mesh`: strain-displacement arrays, assembly and the material state.
 
     Dofs are numbered 2 * node + component over scikit-fem's P2 nodes (`x`: (N, 2) [m]).
@@ -244,7 +246,7 @@ class _Model:
 
 
 @dataclasses.dataclass
-class _State:
+class State:
     """A converged state: displacement (ndof,) [m], plastic strain and stress (nel, nq, 4)."""
 
     u: np.ndarray
@@ -253,170 +255,106 @@ class _State:
     D: np.ndarray
 
 
-def _initial_state(model, soil):
+def initial_state(model, soil):
     nel, nq = model.dx.shape
     D = np.broadcast_to(elastic_matrix(soil), (nel, nq, 4, 4)).copy()
-    return _State(np.zeros(model.ndof), np.zeros((nel, nq, 4)), np.zeros((nel, nq, 4)), D)
+    return State(np.zeros(model.ndof), np.zeros((nel, nq, 4)), np.zeros((nel, nq, 4)), D)
 
 
-def _newton(model, soil, state, fixed, u_fixed, f_ext, tol=1e-9, maxit=40):
+def _factor(K):
+    """Sparse LU of K (CSC): symmetric ordering without pivoting first (the tangent is symmetric,
+    or nearly so for non-associated flow, with a dominant diagonal; the fill is 4x lower), SuperLU's
+    partial pivoting where that meets a zero pivot."""
+    try:
+        return spla.splu(K, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
+    except RuntimeError:
+        return spla.splu(K, permc_spec="COLAMD")
+
+
+def _solve(K, rhs, K_el):
+    """K^-1 rhs on the free dofs; a singular tangent (a fully plastic mechanism) gets a small share
+    of the elastic stiffness added (1e-8 of its diagonal), so that the step is finite and the
+    line search picks its length."""
+    try:
+        du = _factor(K.tocsc()).solve(rhs)
+        if np.all(np.isfinite(du)):
+            return du
+    except RuntimeError:  # exactly singular
+        pass
+    return _factor((K + sp.diags(1e-8 * K_el.diagonal())).tocsc()).solve(rhs)
+
+
+def _line_search(evaluate, du, g0, tries=8):
+    """Step length a along du where the residual's component along du, g(a) = r(u + a du) . du,
+    has fallen to half of g(0) = g0 < 0 in size (Crisfield's line search; for associated flow g is
+    the derivative of the convex incremental energy, so the root is bracketed by [0, 1] whenever
+    g(1) > 0): a = 1 if that already holds, else regula falsi (Illinois) on [0, 1].  Returns
+    (a, the evaluated state at a)."""
+    a_lo, g_lo, a_hi = 0.0, g0, 1.0
+    out = evaluate(1.0)
+    g_hi = out[0]
+    if g_hi <= 0.0 or abs(g_hi) <= 0.5 * abs(g0):
+        return 1.0, out
+    side, a = 0, 1.0
+    for _ in range(tries):
+        if not g_hi > g_lo:  # no bracket left to shrink (equal values)
+            break
+        a = a_hi - g_hi * (a_hi - a_lo) / (g_hi - g_lo)
+        out = evaluate(a)
+        g = out[0]
+        if abs(g) <= 0.5 * abs(g0):
+            break
+        if g > 0:
+            a_hi, g_hi = a, g
+            g_lo = 0.5 * g_lo if side == 1 else g_lo
+            side = 1
+        else:
+            a_lo, g_lo = a, g
+            g_hi = 0.5 * g_hi if side == -1 else g_hi
+            side = -1
+    return a, out
+
+
+def newton(model, soil, state, fixed, u_fixed, f_ext, tol=1e-9, maxit=60):
     """Newton iterations from the converged `state` to equilibrium with the prescribed values
     u_fixed on the dofs `fixed` (bool mask) and the external forces f_ext [kN/m].  The first
-    iteration carries the prescribed increment through the converged tangent; a step that raises
-    the residual is halved up to six times (the tangent of a perfectly plastic zone is soft in the
-    flow direction, and a full step there can jump across yield regions).  Converged where the
-    free dofs' residual is below `tol` times the larger of the external and reaction forces.
-    Returns (the new state, or None where it does not converge; the number of iterations)."""
+    iteration carries the prescribed increment through the converged tangent; every Newton step
+    goes through `_line_search` (near collapse the consistent tangent of a perfectly plastic zone
+    is singular in the mechanism's direction, and a full step would jump across yield regions).
+    Converged where the free dofs' residual is below `tol` times the larger of the external and
+    reaction forces.  Returns (the new state, or None where it does not converge; iterations)."""
     free = ~fixed
+    K_el = model.stiffness(np.broadcast_to(elastic_matrix(soil), state.D.shape))[free][:, free]
     du_fixed = np.where(fixed, u_fixed - state.u, 0.0)
     K = model.stiffness(state.D)
     fint0 = model.internal(state.stress)
-    r = fint0 - f_ext + K @ du_fixed
+    r = (fint0 - f_ext + K @ du_fixed)[free]
     u = np.where(fixed, u_fixed, state.u)
     ref = max(np.linalg.norm(f_ext), np.linalg.norm(fint0[fixed] + (K @ du_fixed)[fixed]), 1e-30)
-    norm = np.linalg.norm(r[free])
     for it in range(1, maxit + 1):
-        try:
-            du = spla.splu(K[free][:, free].tocsc(), permc_spec="MMD_AT_PLUS_A").solve(-r[free])
-        except RuntimeError:  # a singular tangent: a mechanism under load control
-            return None, it
-        if not np.all(np.isfinite(du)):
-            return None, it
-        for _ in range(7):
+        du = _solve(K[free][:, free], -r, K_el)
+
+        def evaluate(a, u=u, du=du):
             trial = u.copy()
-            trial[free] += du
-            stress, D, _ = model.state(trial, state.eps_p, soil)
-            fint = model.internal(stress)
-            r_new = fint - f_ext
-            if np.linalg.norm(r_new[free]) < norm or norm <= tol * ref:
-                break
-            du *= 0.5
-        u, r, norm = trial, r_new, np.linalg.norm(r_new[free])
+            trial[free] += a * du
+            stress, D, region = model.state(trial, state.eps_p, soil)
+            r_a = (model.internal(stress) - f_ext)[free]
+            return float(r_a @ du), trial, stress, D, r_a, region
+
+        _, (_, u, stress, D, r, region) = _line_search(evaluate, du, float(r @ du))
+        norm = np.linalg.norm(r)
         if DEBUG:
-            print(it, f"{norm / ref:.1e}", np.bincount(_.ravel(), minlength=5))
+            print(it, f"{norm / ref:.1e}", np.bincount(region.ravel(), minlength=5))
         if norm <= tol * ref:
             eps_e = np.linalg.solve(elastic_matrix(soil), stress.reshape(-1, 4).T).T.reshape(stress.shape)
-            return _State(u, model.strain(u) - eps_e, stress, D), it
-        if not norm < 1e6 * ref:
+            return State(u, model.strain(u) - eps_e, stress, D), it
+        if not (np.isfinite(norm) and norm < 1e6 * ref):
             return None, it
         K = model.stiffness(D)
     return None, maxit
 
 
-def graded(length: float, n: int, grading: float) -> np.ndarray:
-    """(n + 1,) coordinates [m] from 0 to `length`, finest at 0: the fixed smooth map
-    x(t) = length (e^{g t} - 1) / (e^g - 1) sampled at t = j / n (g = `grading`; 0: uniform), so
-    that doubling n halves every element of the same mesh family."""
-    t = np.linspace(0.0, 1.0, n + 1)
-    return length * t if grading == 0 else length * np.expm1(grading * t) / math.expm1(grading)
-
-
-def tensor_mesh(x, y, height=None) -> MeshTri:
-    """Triangles on the tensor grid x (nx + 1,) by y (ny + 1,) [m], four per cell about its centre
-    (the crossed pattern, free of a preferred diagonal).  height: optional callable of x scaling y
-    column by column (y * height(x), the grid's y taken from 0 to 1)."""
-    X, Y = np.meshgrid(x, y, indexing="ij")
-    Xc, Yc = np.meshgrid(0.5 * (x[1:] + x[:-1]), 0.5 * (y[1:] + y[:-1]), indexing="ij")
-    nx, ny = len(x) - 1, len(y) - 1
-    p = np.concatenate([np.stack([X.ravel(), Y.ravel()]), np.stack([Xc.ravel(), Yc.ravel()])], 1)
-    v = np.arange((nx + 1) * (ny + 1)).reshape(nx + 1, ny + 1)
-    c = (nx + 1) * (ny + 1) + np.arange(nx * ny).reshape(nx, ny)
-    a, b, d, e = v[:-1, :-1], v[1:, :-1], v[1:, 1:], v[:-1, 1:]  # counter-clockwise corners
-    t = np.concatenate([np.stack([a, b, c]), np.stack([b, d, c]), np.stack([d, e, c]), np.stack([e, a, c])], 1)
-    if height is not None:
-        p[1] = p[1] * height(p[0])
-    return MeshTri(p, t.reshape(3, -1))
-
-
-@dataclasses.dataclass
-class FootingResult:
-    """A rigid strip footing's load-settlement curve.
-
-    settlement: (n,) [m, down positive], from 0; pressure: (n,) mean footing pressure q [kPa];
-    collapse_pressure: the collapse load q_c [kPa] read by the plateau rule of `strip_footing`;
-    plateau: whether the rule was met (False: q_c is the last converged point); n_dofs; mesh.
-    """
-
-    settlement: np.ndarray
-    pressure: np.ndarray
-    collapse_pressure: float
-    plateau: bool
-    n_dofs: int
-    mesh: MeshTri
-
-
-def footing_mesh(half_width=1.0, refinement=1, extent=10.0, depth=6.0) -> MeshTri:
-    """The graded mesh of the half model: x from 0 (the axis) to `extent` half-widths, y from
-    -`depth` half-widths to 0 (the surface) [m].  Elements are finest at the footing's edge
-    (x = half_width, y = 0) and grow geometrically away from it; `refinement` k multiplies every
-    count of intervals (4k under the footing, 12k beyond it, 10k in depth), so that the meshes of
-    k = 1, 2, 4, ... form one family with every element halved at each doubling."""
-    b, k = half_width, refinement
-    x = np.concatenate([b - graded(b, 4 * k, 2.0)[::-1], b + graded((extent - 1.0) * b, 12 * k, 4.1)[1:]])
-    y = -graded(depth * b, 10 * k, 3.5)[::-1]
-    return tensor_mesh(x, y)
-
-
-def strip_footing(soil: MohrCoulombSoil, half_width=1.0, rough=False, refinement=1, extent=10.0, depth=6.0,
-                  plateau=1e-3, max_settlement=None, bbar=True) -> FootingResult:
-    """Push a rigid strip footing of half-width `half_width` [m] into a layer of `soil` (half model).
-
-    Displacement control: every node under the footing (0 <= x <= half_width at the surface) moves
-    down by the same prescribed settlement; smooth (free to slide) or `rough` (no horizontal
-    movement).  The axis x = 0 and the far side are rollers, the base is fixed.  A weighty soil
-    (unit_weight > 0) first takes its own weight with the footing's nodes free, and the push then
-    starts from there (its settlement and pressure counted from the push).
-
-    The settlement increment starts at 1/20 of the elastic settlement scale s_ref = q_ref b / E
-    (q_ref = c (2 + pi)) and grows by 1.25 per step (halved where Newton does not converge).
-    Collapse rule, independent of the soil's stiffness: q_c is the pressure at the first step
-    whose secant stiffness dq/ds falls below `plateau` times that of the first (elastic) step; the
-    curve of a perfectly plastic small-strain model is then flat to that fraction.  The push stops
-    there or at `max_settlement` [m] (default 200 s_ref).  Returns a `FootingResult`.
-    """
-    mesh = footing_mesh(half_width, refinement, extent, depth)
-    model = _Model(mesh, bbar)
-    x, y = model.x[:, 0], model.x[:, 1]
-    tol = 1e-9 * half_width
-    under = (np.abs(y) < tol) & (x <= half_width + tol)
-    fixed = np.zeros(model.ndof, bool)
-    fixed[0::2] = (x < tol) | (x > x.max() - tol) | (y < y.min() + tol) | (under & rough)
-    fixed[1::2] = y < y.min() + tol
-    state = _initial_state(model, soil)
-    if soil.unit_weight > 0:
-        state = _gravity(model, soil, state, fixed, model.weight(soil.unit_weight))
-        if state is None:
-            raise RuntimeError("the layer does not carry its own weight")
-    push = fixed.copy()
-    push[1::2] |= under
-    ydofs = 2 * np.flatnonzero(under) + 1
-    s_ref = soil.cohesion * (2 + math.pi) * half_width / soil.E
-    smax = 200 * s_ref if max_settlement is None else max_settlement
-    f_ext = model.weight(soil.unit_weight)
-    q0 = -model.internal(state.stress)[ydofs].sum() / half_width
-    u0 = state.u.copy()
-    s, q, ds, k0 = [0.0], [0.0], s_ref / 20, None
-    while s[-1] < smax:
-        target = np.where(push, state.u, 0.0)
-        target[ydofs] = u0[ydofs] - (s[-1] + ds)
-        new, _ = _newton(model, soil, state, push, target, f_ext)
-        if new is None:
-            ds *= 0.5
-            if ds < 1e-6 * s_ref:
-                break
-            continue
-        state = new
-        s.append(s[-1] + ds)
-        q.append(-model.internal(state.stress)[ydofs].sum() / half_width - q0)
-        slope = (q[-1] - q[-2]) / ds
-        k0 = slope if k0 is None else k0
-        if slope < plateau * k0:
-            return FootingResult(np.array(s), np.array(q), q[-1], True, model.ndof, mesh)
-        ds = min(1.25 * ds, 2 * s_ref)
-    return FootingResult(np.array(s), np.array(q), q[-1], False, model.ndof, mesh)
-
-
-def _gravity(model, soil, state, fixed, f_weight, steps=(0.25, 0.5, 0.75, 1.0), min_step=1e-3):
+def gravity_load(model, soil, state, fixed, f_weight, steps=(0.25, 0.5, 0.75, 1.0), min_step=1e-3):
     """Load control: the weight f_weight [kN/m] applied by the factors `steps`, each increment
     halved where Newton fails, down to `min_step`.  Returns the state at the full weight, or None
     where the body cannot carry it (its collapse load factor is below 1)."""
@@ -424,7 +362,7 @@ def _gravity(model, soil, state, fixed, f_weight, steps=(0.25, 0.5, 0.75, 1.0), 
     dlam = steps[0]
     while lam < 1.0 - 1e-12:
         target = min(1.0, lam + dlam)
-        new, its = _newton(model, soil, state, fixed, state.u, target * f_weight)
+        new, its = newton(model, soil, state, fixed, state.u, target * f_weight)
         if new is None:
             dlam *= 0.5
             if dlam < min_step:

@@ -269,7 +269,9 @@ class RunWriter:
             f["sensors"] = scene.sensor_positions
             f.attrs["scene_toml"] = dump_scene(scene.replace(dt=scene.time_step))  # the dt that ran
             f.attrs["scene_name"] = scene.name
-            f.attrs["params"] = json.dumps(params_dict(params, scene))
+            f.attrs["params"] = json.dumps(params if isinstance(params, dict) else params_dict(params, scene))
+            if isinstance(params, dict):  # a FEM reference's file: the parameters its model used, no others
+                f.attrs["fem_reference"] = True
             f.attrs["precision"] = precision
             f.attrs["units"] = units()
             f.attrs["jmpm_version"] = __version__
@@ -374,7 +376,9 @@ def save(result, path, params=None):
 
     scene = result.scene
     with atomic_path(path) as tmp:
-        w = RunWriter(tmp, scene, params or Params(), precision=getattr(result, "precision", "float64"))
+        # a FEM result lists the parameters it used (`FEMResult.parameters`), not every one of the material
+        params = params or getattr(result, "parameters", None) or Params()
+        w = RunWriter(tmp, scene, params, precision=getattr(result, "precision", "float64"))
         fields = {k: np.asarray(v) for k, v in getattr(result, "fields", {}).items()
                   if np.asarray(v).ndim >= 1 and np.asarray(v).shape[0] == len(np.asarray(result.times))}
         boundary = {name: {k: np.asarray(v) for k, v in report.items()}
@@ -484,7 +488,8 @@ def _decoded_attrs(attrs, text: str) -> dict:
         names = json.loads(_attr(attrs, "gauge_names", str))
     except (json.JSONDecodeError, RecursionError):
         raise _Bad("attribute 'params' or 'gauge_names' is not JSON") from None
-    if not (isinstance(params, dict) and set(SOIL_NAMES) <= set(params) and all(_is_param_name(n) for n in params)
+    complete = set(SOIL_NAMES) <= set(params) or bool(attrs.get("fem_reference", False)) if isinstance(params, dict) else False
+    if not (isinstance(params, dict) and complete and all(_is_param_name(n) for n in params)
             and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
                     for v in params.values())):
         raise _Bad(f"attribute 'params' must give the numbers {', '.join(SOIL_NAMES)} and those of the "

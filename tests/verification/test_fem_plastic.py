@@ -1,0 +1,117 @@
+"""The elasto-plastic FEM reference (`jmpm.fem.plastic`, `.footing`, `.slope`) against theory.
+
+* The return mapping is the closest point of the Mohr-Coulomb surface in the elastic energy norm
+  (checked against a general constrained minimiser) and its tangent is the derivative of the map
+  (central finite differences).
+* A rigid strip footing on weightless Tresca soil collapses at Prandtl's (2 + pi) s_u, smooth
+  and rough; on weightless c-phi soil (phi = 20 deg, associated) at c N_c with
+  N_c = (N_q - 1) cot(phi), N_q = e^{pi tan phi} tan^2(45 + phi / 2).  CI: the coarsest graded
+  mesh (refinement 1) within 3%, where benchmarks/fem_plastic.py measures -1.3% (smooth), -0.5%
+  (rough) and +1.3% (c-phi), the error falling with refinement; slow: refinement 2 within 1%.
+* The slope of tests/verification/test_slope.py: the factor of safety by strength reduction within
+  2% of Bishop's simplified method (computed there, independently), slow.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+pytest.importorskip("skfem")
+
+from scipy.optimize import minimize  # noqa: E402
+from test_slope import CREST, RHO, TOE, X_END, Y_CREST, Y_TOE, C, G, critical_circle  # noqa: E402
+from test_slope import PHI as PHI_SLOPE  # noqa: E402
+
+from jmpm.fem import footing, plastic, slope  # noqa: E402
+
+S_U = 10.0
+PRANDTL = 2.0 + math.pi
+PHI = 20.0
+N_Q = math.exp(math.pi * math.tan(math.radians(PHI))) * math.tan(math.radians(45.0 + PHI / 2.0)) ** 2
+N_C = (N_Q - 1.0) / math.tan(math.radians(PHI))
+TRESCA = plastic.MohrCoulombSoil(E=3000.0 * S_U, nu=0.49, cohesion=S_U)
+C_PHI = plastic.MohrCoulombSoil(E=3000.0 * S_U, nu=0.3, cohesion=S_U, friction_angle=PHI)
+
+
+def _planes(stress, soil):
+    """The Mohr-Coulomb function of each of the six planes (n, 6) [kPa] of Voigt stresses (n, 4):
+    (s_i - s_j) + (s_i + s_j) sin(phi) - 2 c cos(phi) over the ordered pairs of principal values."""
+    sxx, syy, szz, sxy = np.asarray(stress).T
+    m, r = 0.5 * (sxx + syy), np.hypot(0.5 * (sxx - syy), sxy)
+    pr = np.stack([m + r, m - r, szz], 1)
+    sf, cf = math.sin(math.radians(soil.friction_angle)), math.cos(math.radians(soil.friction_angle))
+    return np.stack([pr[:, i] - pr[:, j] + (pr[:, i] + pr[:, j]) * sf - 2.0 * soil.cohesion * cf
+                     for i in range(3) for j in range(3) if i != j], 1)
+
+
+def _yield(stress, soil):
+    """The largest Mohr-Coulomb function (n,) [kPa]."""
+    return _planes(stress, soil).max(1)
+
+
+@pytest.mark.parametrize("phi", [0.0, 20.0])
+def test_return_mapping_is_the_closest_point_of_the_yield_surface(phi):
+    soil = plastic.MohrCoulombSoil(E=3e4, nu=0.3, cohesion=10.0, friction_angle=phi)
+    eps = np.random.default_rng(1).normal(size=(40, 4)) * 1e-3
+    stress, _, region = plastic.return_mapping(eps, soil)
+    assert np.all(_yield(stress, soil) <= 1e-9 * soil.cohesion)
+    assert set(region) >= ({0, 1, 2, 3} if phi == 0 else {0, 1, 2, 3, 4}), np.bincount(region)
+    D = plastic.elastic_matrix(soil)
+    Dinv = np.linalg.inv(D)
+    for e, s in zip(eps, stress):
+        trial = D @ e
+
+        def energy(x, trial=trial):
+            return 0.5 * (x - trial) @ Dinv @ (x - trial)
+
+        best = min((minimize(energy, x0, method="SLSQP", options=dict(ftol=1e-14, maxiter=500),
+                             constraints=[dict(type="ineq", fun=lambda x: -_planes(x[None], soil)[0])])
+                    for x0 in (s, np.zeros(4))), key=lambda r: r.fun)
+        assert energy(s) <= best.fun * (1 + 1e-6) + 1e-12, (e, s, best.x)  # no point of the surface is nearer
+
+
+def test_consistent_tangent_is_the_derivative_of_the_return():
+    rng = np.random.default_rng(0)
+    for phi in (0.0, 20.0):
+        soil = plastic.MohrCoulombSoil(E=3e4, nu=0.3, cohesion=10.0, friction_angle=phi)
+        eps = rng.normal(size=(300, 4)) * 1e-3
+        _, D, region = plastic.return_mapping(eps, soil)
+        h = 1e-9
+        fd = np.stack([(plastic.return_mapping(eps + h * np.eye(4)[j], soil)[0]
+                        - plastic.return_mapping(eps - h * np.eye(4)[j], soil)[0]) / (2 * h) for j in range(4)], -1)
+        assert np.abs(fd - D).max() < 1e-6 * soil.E, np.bincount(region)
+
+
+@pytest.mark.parametrize("rough", [False, True], ids=["smooth", "rough"])
+def test_tresca_footing_collapses_within_3_percent_of_prandtl_on_the_coarse_mesh(rough):
+    r = footing.strip_footing(TRESCA, rough=rough, refinement=1)
+    assert r.plateau
+    assert r.collapse_pressure / (PRANDTL * S_U) == pytest.approx(1.0, abs=0.03)
+    assert np.all(np.diff(r.pressure) >= -1e-9 * r.collapse_pressure)  # a rising curve up to the plateau
+
+
+def test_c_phi_footing_collapses_within_3_percent_of_c_nc_on_the_coarse_mesh():
+    r = footing.strip_footing(C_PHI, refinement=1)
+    assert r.plateau
+    assert r.collapse_pressure / (N_C * S_U) == pytest.approx(1.0, abs=0.03)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", ["smooth", "rough", "c-phi"])
+def test_footing_collapse_within_1_percent_on_the_refined_mesh(case):
+    soil, rough, exact = {"smooth": (TRESCA, False, PRANDTL), "rough": (TRESCA, True, PRANDTL),
+                          "c-phi": (C_PHI, False, N_C)}[case]
+    r = footing.strip_footing(soil, rough=rough, refinement=2)
+    assert r.plateau
+    assert r.collapse_pressure / (exact * S_U) == pytest.approx(1.0, abs=0.01)
+
+
+@pytest.mark.slow
+def test_slope_factor_of_safety_within_2_percent_of_bishop():
+    F_b, _ = critical_circle(C, PHI_SLOPE, RHO * G)
+    soil = plastic.MohrCoulombSoil(E=2e4, nu=0.3, cohesion=C, friction_angle=PHI_SLOPE, unit_weight=RHO * G)
+    ground = ((0.0, Y_CREST), (CREST, Y_CREST), (TOE, Y_TOE), (X_END, Y_TOE))
+    r = slope.slope_factor_of_safety(soil, ground, refinement=1)
+    assert r.factor_failed - r.factor_of_safety < 0.005 * F_b
+    assert r.factor_of_safety == pytest.approx(F_b, rel=0.02)
