@@ -94,6 +94,7 @@ nav:
       - Rigid footings: theory/footings.md
       - Implicit mode: theory/implicit.md
       - Gradients: theory/gradients.md
+      - Elasto-plastic FEM reference: theory/fem-plastic.md
   - User guide:
       - guide/index.md
       - Scenes (Python): guide/scenes.md

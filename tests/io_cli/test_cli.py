@@ -87,7 +87,7 @@ def _rc(args) -> int:
     (["fem", "seed_column", "--points-per-cell", "2"], "unrecognized arguments: --points-per-cell"),
     (["fem", "seed_column", "--integrator", "implicit"], "unrecognized arguments: --integrator"),
     (["fem", "seed_column", "--refine", "0"], r"--refine must be > 0"),
-    (["fem", "examples/footing_months.toml"], r"linear elastic skeleton only.*'mohr_coulomb'"),
+    (["fem", "examples/footing_months.toml"], r"elasto-plastic FEM reference is drained.*'footing_months'"),
     (["fem", "examples/levee.toml"], r"single rectangular body"),
     (["run", "seed_column", "--no-such-option"], "unrecognized arguments"),
 ])
@@ -306,7 +306,7 @@ def test_fem_prints_plain_numbers_and_refuses_what_it_does_not_model(tmp_path, c
     footing = _fem_scene_file(tmp_path, loads=(), gauges=(), footings=(jmpm.RigidFooting(0.0, 0.5, velocity=1e-5),))
     bad = str(tmp_path / "bad.h5")
     assert main(["fem", footing, "--out", bad]) == 2
-    assert "does not model rigid footings" in _one_error_line(capsys)
+    assert "a footing on saturated soil is not modelled" in _one_error_line(capsys)
     assert not os.path.exists(bad)
 
 

@@ -198,7 +198,7 @@ class Model:
     def __init__(self, mesh: MeshTri, bbar: bool = True):
         basis = Basis(mesh, ElementTriP2(), intorder=2)
         grad = np.stack([basis.basis[i][0].grad for i in range(6)], -1)  # (2, nel, nq, 6)
-        self.value = np.stack([basis.basis[i][0].value for i in range(6)], -1)  # (nel, nq, 6)
+        self.value = np.stack([np.asarray(basis.basis[i][0]) for i in range(6)], -1)  # (nel, nq, 6)
         nel, nq = basis.dx.shape
         B = np.zeros((nel, nq, 4, 12))
         B[:, :, 0, 0::2], B[:, :, 1, 1::2] = grad[0], grad[1]
