@@ -7,9 +7,10 @@ rule) on weightless Tresca soil (s_u = 10 kPa, E = 3000 s_u, nu = 0.49), smooth 
 Prandtl's (2 + pi) s_u, and on weightless c-phi soil (c = 10 kPa, phi = 20 deg, associated,
 E = 3000 c, nu = 0.3) against c N_c.  Slope: the factor of safety by strength reduction of the
 slope of tests/verification/test_slope.py (c = 10 kPa, phi = 25 deg, gamma = 19.62 kN/m^3, 1:2,
-5 m high) against that test's Bishop's simplified method.  Prints one row per case and refinement
-(graded meshes, every element halved per doubling): the value, its relative error, the observed
-order log2(e_k / e_2k) between successive refinements and the wall time; then a JSON line.
+5 m high; elements of 1 m / k) against that test's Bishop's simplified method.  Prints one row per
+case and refinement k (every element halved per doubling): the value, its relative error, the
+observed order log2(e_k / e_2k) between successive refinements (footings) and the wall time; then a
+JSON line.
 """
 
 import argparse
@@ -46,7 +47,7 @@ def _value(case, k):
     """(value, exact, dofs) of one case on refinement k."""
     if case == "slope":
         soil, ground, F_b = _slope()
-        r = slope.slope_factor_of_safety(soil, ground, refinement=k)
+        r = slope.slope_factor_of_safety(soil, ground, refinement=k, cell=1.0)
         return r.factor_of_safety, F_b, r.n_dofs
     soil, rough, exact = FOOTINGS[case]
     r = footing.strip_footing(soil, rough=rough, refinement=k)
@@ -70,7 +71,9 @@ def main():
             v, exact, n = _value(case, k)
             wall = time.perf_counter() - t0
             e = v / exact - 1
-            order = math.log2(abs(prev) / abs(e)) if prev not in (None, 0.0) and e != 0 else float("nan")
+            # (Bishop's simplified method is itself approximate: no order for the slope)
+            order = math.log2(abs(prev) / abs(e)) if prev not in (None, 0.0) and e != 0 and case != "slope" \
+                else float("nan")
             print(f"{case:8s} {k:3d} {n:7d} {v:10.4f} {exact:10.4f} {100 * e:+7.2f}% {order:6.2f} {wall:6.0f}s", flush=True)
             rows.append(dict(case=case, refinement=k, dofs=n, value=v, exact=exact, error=e, order=order, wall_s=wall))
             prev = e

@@ -9,7 +9,8 @@
   mesh (refinement 1) within 3%, where benchmarks/fem_plastic.py measures -1.3% (smooth), -0.5%
   (rough) and +1.3% (c-phi), the error falling with refinement; slow: refinement 2 within 1%.
 * The slope of tests/verification/test_slope.py: the factor of safety by strength reduction within
-  2% of Bishop's simplified method (computed there, independently), slow.
+  2% of Bishop's simplified method (computed there, independently) on 1 m elements (CI) and 0.5 m
+  (slow), where the benchmark measures +0.6% and +0.3%.
 """
 
 import math
@@ -107,11 +108,12 @@ def test_footing_collapse_within_1_percent_on_the_refined_mesh(case):
     assert r.collapse_pressure / (exact * S_U) == pytest.approx(1.0, abs=0.01)
 
 
-@pytest.mark.slow
-def test_slope_factor_of_safety_within_2_percent_of_bishop():
+@pytest.mark.parametrize("cell", [1.0, pytest.param(0.5, marks=pytest.mark.slow)])
+def test_slope_factor_of_safety_within_2_percent_of_bishop(cell):
+    """Associated flow (the strength reduction keeps psi = phi / F), on 1 m and 0.5 m elements."""
     F_b, _ = critical_circle(C, PHI_SLOPE, RHO * G)
     soil = plastic.MohrCoulombSoil(E=2e4, nu=0.3, cohesion=C, friction_angle=PHI_SLOPE, unit_weight=RHO * G)
     ground = ((0.0, Y_CREST), (CREST, Y_CREST), (TOE, Y_TOE), (X_END, Y_TOE))
-    r = slope.slope_factor_of_safety(soil, ground, refinement=1)
+    r = slope.slope_factor_of_safety(soil, ground, cell=cell)
     assert r.factor_failed - r.factor_of_safety < 0.005 * F_b
     assert r.factor_of_safety == pytest.approx(F_b, rel=0.02)

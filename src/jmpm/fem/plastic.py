@@ -9,19 +9,20 @@ increments (the rigid footing) or load increments (gravity).  Numpy and scipy on
 
 Sign convention: tension positive; stresses [kPa], lengths [m], forces per metre of the plane
 [kN/m], unit weights [kN/m^3].  Strain and stress vectors are [xx, yy, zz, xy] with the shear
-strain the engineering one (gamma_xy = 2 eps_xy); zz is out of plane (eps_zz = 0 unless the mean
-dilatation below puts it there).
+strain the engineering one (gamma_xy = 2 eps_xy); zz is out of plane (eps_zz = 0: plane strain;
+sigma_zz follows from the return).
 
 Volumetric locking: a perfectly plastic, isochoric (Tresca) or dilatant flow constrains the
 volume change at every Gauss point; with three points per P2 triangle that constraint count is
-close to the displacement count and the collapse load converges slowly from above.  By default
+close to the displacement count, and the mesh can lock (a collapse load too high).  By default
 the volumetric strain is replaced by its mean over the triangle (B-bar, Hughes 1980), i.e. a P2
 displacement with a piecewise-constant pressure, an inf-sup stable pair: ``bbar=False`` keeps
 the plain P2 strain.
 
-Public entry points: `return_mapping` (one material point), `strip_footing` (a rigid strip footing
-pushed into a layer: the load-settlement curve and its collapse load) and
-`slope_factor_of_safety` (strength reduction with bisection on the factor).
+Public entry points: `MohrCoulombSoil`, `return_mapping` (many material points at once), `Model`
+(the P2 arrays and assembly), `newton` (equilibrium under prescribed displacements and loads) and
+`gravity_load` (self-weight by load control); `jmpm.fem.footing` and `jmpm.fem.slope` build the
+footing and the slope problems on them.
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from skfem import Basis, ElementTriP2, MeshTri
 
-DEBUG = False
+DEBUG = False  # print Newton's residuals and yield regions per iteration
 SQ2 = math.sqrt(2.0)
 _MANDEL = np.array([1.0, 1.0, 1.0, SQ2])  # Voigt (engineering shear) stress -> Mandel
 
@@ -261,27 +262,20 @@ def initial_state(model, soil):
     return State(np.zeros(model.ndof), np.zeros((nel, nq, 4)), np.zeros((nel, nq, 4)), D)
 
 
-def _factor(K):
-    """Sparse LU of K (CSC): symmetric ordering without pivoting first (the tangent is symmetric,
-    or nearly so for non-associated flow, with a dominant diagonal; the fill is 4x lower), SuperLU's
-    partial pivoting where that meets a zero pivot."""
-    try:
-        return spla.splu(K, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
-    except RuntimeError:
-        return spla.splu(K, permc_spec="COLAMD")
-
-
 def _solve(K, rhs, K_el):
-    """K^-1 rhs on the free dofs; a singular tangent (a fully plastic mechanism) gets a small share
-    of the elastic stiffness added (1e-8 of its diagonal), so that the step is finite and the
-    line search picks its length."""
+    """K^-1 rhs on the free dofs.  The tangent of a fully plastic mechanism is singular: 1e-10 of
+    the elastic stiffness's diagonal is added, so that the step is finite (its length is the line
+    search's) and the LU in symmetric mode (ordering of K + K^T, no pivoting: the fill is 4x lower
+    than with partial pivoting) meets no zero pivot; SuperLU's partial pivoting where the symmetric
+    solve still fails or leaves a residual above 1e-8 (a strongly non-associated tangent)."""
+    K = (K + sp.diags(1e-10 * K_el.diagonal())).tocsc()
     try:
-        du = _factor(K.tocsc()).solve(rhs)
-        if np.all(np.isfinite(du)):
+        du = spla.splu(K, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options=dict(SymmetricMode=True)).solve(rhs)
+        if np.all(np.isfinite(du)) and np.linalg.norm(K @ du - rhs) <= 1e-8 * np.linalg.norm(rhs):
             return du
-    except RuntimeError:  # exactly singular
+    except RuntimeError:  # a zero pivot
         pass
-    return _factor((K + sp.diags(1e-8 * K_el.diagonal())).tocsc()).solve(rhs)
+    return spla.splu(K, permc_spec="COLAMD").solve(rhs)
 
 
 def _line_search(evaluate, du, g0, tries=8):
