@@ -106,3 +106,14 @@ def test_footing_scene_parts_the_plastic_reference_does_not_model_are_refused():
     for changes, message in cases:
         with pytest.raises(jmpm.ConfigError, match=message):
             fem.reference(None, s.replace(**changes))
+
+
+def test_weight_leaves_the_tresca_footing_s_collapse_load_at_prandtl_s():
+    """On Tresca soil the self-weight adds the same gamma z to every normal stress, so a surface
+    footing still collapses at (2 + pi) s_u: the gravity stage and the push from it, checked."""
+    s = _footing_scene(gravity=True, t_end=2.0, output_interval=1.0)
+    r = fem.reference(None, s, refine=1)
+    q = r.footing_force[-1, 0] / (s.footings[0].x1 - s.footings[0].x0)
+    assert q / ((2 + math.pi) * s.material.cohesion) == pytest.approx(1.0, abs=0.03)
+    assert r.parameters["rho"] == s.material.rho  # the weight's density is listed, as it is used
+    assert r.settlements[-1, 0] == pytest.approx(r.footing_settlement[-1, 0])  # the gauge spans the footing
