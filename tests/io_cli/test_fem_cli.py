@@ -12,6 +12,7 @@ import json
 import math
 import os
 import re
+import warnings
 
 import h5py
 import numpy as np
@@ -117,3 +118,21 @@ def test_weight_leaves_the_tresca_footing_s_collapse_load_at_prandtl_s():
     assert q / ((2 + math.pi) * s.material.cohesion) == pytest.approx(1.0, abs=0.03)
     assert r.parameters["rho"] == s.material.rho  # the weight's density is listed, as it is used
     assert r.settlements[-1, 0] == pytest.approx(r.footing_settlement[-1, 0])  # the gauge spans the footing
+
+
+def test_an_elastic_layer_under_the_footing_answers_in_proportion_and_back():
+    """Linear elastic soil: the force is proportional to the settlement (the same secant at every
+    frame), and the footing moved down and back up (velocity 0.02 m/s for 1 s, then falling
+    linearly to -0.06 m/s at 2 s: settlements 0, 0.01, 0.02, 0.02, 0 m) ends with no force."""
+    v = jmpm.Table((0.0, 1.0, 2.0), (0.02, 0.02, -0.06))
+    s = _footing_scene(material=jmpm.Material(E=1e4, nu=0.3), t_end=2.0, output_interval=0.5,
+                       footings=(jmpm.RigidFooting(0.0, 0.5, velocity=v),))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)  # no overflow from the infinite strength
+        r = fem.reference(None, s, refine=1)
+    F, d = r.footing_force[:, 0], r.footing_settlement[:, 0]
+    np.testing.assert_allclose(d, [0.0, 0.01, 0.02, 0.02, 0.0], atol=1e-15)
+    assert np.all(F[1:4] > 0)
+    np.testing.assert_allclose(F[1:4] / d[1:4], F[2] / d[2], rtol=1e-6)  # Newton stops at 1e-9 of the force
+    assert abs(F[-1]) < 1e-6 * F[2]
+    assert list(r.parameters) == ["E", "nu"]

@@ -114,12 +114,13 @@ class FootingProblem:
         return True
 
     def push_to(self, settlement: float, ds_max: float, ds_min: float) -> None:
-        """Push to `settlement` [m] in increments of at most ds_max [m], each halved where Newton
-        does not converge (RuntimeError below ds_min)."""
+        """Move the footing to `settlement` [m] (down or back up) in increments of at most ds_max
+        [m], each halved where Newton does not converge (RuntimeError below ds_min)."""
         ds = ds_max
-        while self.settlement < settlement - 1e-12 * max(settlement, self.s_ref):
-            if not self.try_step(min(settlement, self.settlement + ds)):
-                ds *= 0.5
+        while abs(settlement - self.settlement) > 1e-12 * max(abs(settlement), min(self.s_ref, 1.0)):
+            step = math.copysign(min(ds, abs(settlement - self.settlement)), settlement - self.settlement)
+            if not self.try_step(self.settlement + step):
+                ds = 0.5 * min(ds, abs(step))
                 if ds < ds_min:
                     raise RuntimeError(f"Newton does not converge past a settlement of {self.settlement:.4g} m")
             else:

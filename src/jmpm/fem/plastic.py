@@ -44,7 +44,8 @@ _MANDEL = np.array([1.0, 1.0, 1.0, SQ2])  # Voigt (engineering shear) stress -> 
 class MohrCoulombSoil:
     """An elastic-perfectly plastic Mohr-Coulomb soil (Tresca where ``friction_angle = 0``).
 
-    E: Young's modulus [kPa]; nu: Poisson's ratio [-]; cohesion [kPa]; friction_angle and
+    E: Young's modulus [kPa]; nu: Poisson's ratio [-]; cohesion [kPa] (math.inf: a linear
+    elastic soil); friction_angle and
     dilation_angle [degrees] (dilation None: associated, equal to the friction angle);
     unit_weight [kN/m^3] (0: weightless).
     """
@@ -172,6 +173,9 @@ def return_mapping(strain_e, soil: MohrCoulombSoil):
     """
     strain_e = np.atleast_2d(np.asarray(strain_e, float))
     n = len(strain_e)
+    if math.isinf(soil.cohesion):  # no yield surface: a linear elastic soil
+        De = elastic_matrix(soil)
+        return strain_e @ De.T, np.broadcast_to(De, (n, 4, 4)).copy(), np.zeros(n, int)
     _, mu = soil.lame
     vals, vecs = _principal(strain_e @ elastic_matrix(soil).T)
     order = np.argsort(-vals, axis=1, kind="stable")

@@ -26,7 +26,7 @@ from jmpm.fem.plastic import MohrCoulombSoil
 from jmpm.laws.linear_elastic import Material
 from jmpm.laws.mohr_coulomb import MohrCoulomb
 from jmpm.laws.registry import law_name
-from jmpm.problem.scene import ConfigError, Rectangle, Scene, Table
+from jmpm.problem.scene import ConfigError, Rectangle, Scene
 
 
 @dataclasses.dataclass
@@ -105,7 +105,7 @@ def soil_of(params, scene: Scene) -> tuple[MohrCoulombSoil, dict]:
 def footing_settlements(footing, times) -> np.ndarray:
     """(n,) the footing's settlement [m] at `times` [s]: the exact integral of its piecewise-linear
     velocity table (held after its last point) from t = 0."""
-    tab = footing.velocity.table() if not isinstance(footing.velocity, Table) else footing.velocity
+    tab = footing.velocity.table()
     t = np.unique(np.concatenate([[0.0], [x for x in tab.times if x < times[-1]], times]))
     v = tab(t)
     s = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(t))])
