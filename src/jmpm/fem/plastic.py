@@ -313,7 +313,7 @@ def _line_search(evaluate, du, g0, tries=8):
     return a, out
 
 
-def newton(model, soil, state, fixed, u_fixed, f_ext, tol=1e-9, maxit=60):
+def newton(model, soil, state, fixed, u_fixed, f_ext, tol=1e-9, maxit=40):
     """Newton iterations from the converged `state` to equilibrium with the prescribed values
     u_fixed on the dofs `fixed` (bool mask) and the external forces f_ext [kN/m].  The first
     iteration carries the prescribed increment through the converged tangent; every Newton step
