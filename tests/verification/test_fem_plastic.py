@@ -6,11 +6,12 @@
 * A rigid strip footing on weightless Tresca soil collapses at Prandtl's (2 + pi) s_u, smooth
   and rough; on weightless c-phi soil (phi = 20 deg, associated) at c N_c with
   N_c = (N_q - 1) cot(phi), N_q = e^{pi tan phi} tan^2(45 + phi / 2).  CI: the coarsest graded
-  mesh (refinement 1) within 3%, where benchmarks/fem_plastic.py measures -1.3% (smooth), -0.5%
-  (rough) and +1.3% (c-phi), the error falling with refinement; slow: refinement 2 within 1%.
+  mesh (refinement 1, 4 elements under the footing) within 3%, the bound for a mesh that coarse
+  (benchmarks/fem_plastic.py prints the table: the error falls with refinement); slow:
+  refinement 2 within 1%.
 * The slope of tests/verification/test_slope.py: the factor of safety by strength reduction within
   2% of Bishop's simplified method (computed there, independently) on 1 m elements (CI) and 0.5 m
-  (slow), where the benchmark measures +0.6% and +0.3%.
+  (slow).
 """
 
 import math
