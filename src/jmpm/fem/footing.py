@@ -168,8 +168,8 @@ def strip_footing(soil: MohrCoulombSoil, half_width=1.0, rough=False, refinement
     and depth in half-widths) until it collapses.  A weighty soil first takes its own weight.
 
     The settlement increment starts at 1/20 of the elastic settlement scale s_ref = q_ref b / E
-    (q_ref = c (2 + pi)) and grows by 1.25 per step up to 2 s_ref (halved where Newton does not
-    converge).
+    (q_ref = c (2 + pi)) and grows by 1.25 per step up to 2 s_ref while Newton needs at most 12
+    iterations, is kept up to 24 and halved beyond (and halved where Newton does not converge).
     Collapse rule, independent of the soil's stiffness: q_c is the pressure at the first step whose
     secant stiffness dq/ds falls below `plateau` times that of the first (elastic) step; the curve
     of a perfectly plastic small-strain model is then flat to that fraction.  The push stops there
@@ -191,5 +191,7 @@ def strip_footing(soil: MohrCoulombSoil, half_width=1.0, rough=False, refinement
         k0 = slope if k0 is None else k0
         if slope < plateau * k0:
             return FootingResult(np.array(s), np.array(q), q[-1], True, fp.model.ndof, mesh)
-        ds = min(1.25 * ds, 2 * fp.s_ref)
+        # the next increment: larger after an easy step, smaller after a hard one (near collapse the
+        # plastic zone changes over a large increment, and Newton then converges only linearly)
+        ds = min(1.25 * ds, 2 * fp.s_ref) if fp.iterations <= 12 else ds * (0.5 if fp.iterations > 24 else 1.0)
     return FootingResult(np.array(s), np.array(q), q[-1], False, fp.model.ndof, mesh)
