@@ -75,7 +75,8 @@ def main():
             order = math.log2(abs(prev) / abs(e)) if prev not in (None, 0.0) and e != 0 and case != "slope" \
                 else float("nan")
             print(f"{case:8s} {k:3d} {n:7d} {v:10.4f} {exact:10.4f} {100 * e:+7.2f}% {order:6.2f} {wall:6.0f}s", flush=True)
-            rows.append(dict(case=case, refinement=k, dofs=n, value=v, exact=exact, error=e, order=order, wall_s=wall))
+            rows.append(dict(case=case, refinement=k, dofs=int(n), value=float(v), exact=float(exact), error=float(e),
+                             order=order, wall_s=wall))
             prev = e
     print(json.dumps(rows))
 
