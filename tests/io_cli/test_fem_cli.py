@@ -40,6 +40,7 @@ EXPECTED = {
     "granular_collapse": r"the FEM reference solves the saturated \(u-p\) problem; scene 'granular_collapse' is dry",
     "levee": r"single rectangular body; scene 'levee' has 2 bodies \(Rectangle, Polygon\)",
     "levee_failure": r"single rectangular body; scene 'levee_failure' has 3 bodies",
+    "staged_fill": r"does not model staged construction; scene 'staged_fill' has 2 \[\[stages\]\]",
 }
 
 

@@ -88,6 +88,9 @@ def check_scene(scene: Scene) -> None:
     name = f"scene {scene.name!r}"
     if not scene.water:
         raise ConfigError(f"the FEM reference solves the saturated (u-p) problem; {name} is dry (water = false)")
+    if scene.stages:
+        raise ConfigError(f"the FEM reference does not model staged construction; {name} has {len(scene.stages)} "
+                          "[[stages]]")
     if len(scene.bodies) != 1 or not isinstance(scene.bodies[0], Rectangle):
         raise ConfigError(f"the FEM reference supports scenes with a single rectangular body; {name} has "
                           f"{len(scene.bodies)} bodies ({', '.join(type(b).__name__ for b in scene.bodies)})")

@@ -45,6 +45,8 @@ def check_scene(scene: Scene) -> None:
     what = "the elasto-plastic FEM reference"
     if len(scene.footings) != 1:
         raise ConfigError(f"{what} models one rigid footing; {name} has {len(scene.footings)}")
+    if scene.stages:
+        raise ConfigError(f"{what} does not model staged construction; {name} has {len(scene.stages)} [[stages]]")
     if scene.water:
         raise ConfigError(f"{what} is drained (dry soil): a footing on saturated soil is not modelled; {name} has "
                           "water = true")

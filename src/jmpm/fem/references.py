@@ -44,10 +44,13 @@ PHYSICS_FIELDS = ("grid", "bodies", "material", "walls", "drainage", "loads", "g
 
 def _canonical(v) -> str:
     """A text of `v` that does not depend on the order of a dataclass's fields (each object's fields
-    by name), so that a key survives a reordering of a class's fields."""
+    by name), so that a key survives a reordering of a class's fields.  An empty ``name`` (a label
+    left unset, e.g. a body no stage names) is left out: labels do not change the physics, and an
+    unnamed object keeps the key it had before it could be named."""
     if dataclasses.is_dataclass(v) and not isinstance(v, type):
-        inner = ", ".join(f"{f.name}={_canonical(getattr(v, f.name))}"
-                          for f in sorted(dataclasses.fields(v), key=lambda f: f.name))
+        fields = [f for f in sorted(dataclasses.fields(v), key=lambda f: f.name)
+                  if not (f.name == "name" and getattr(v, f.name) == "")]
+        inner = ", ".join(f"{f.name}={_canonical(getattr(v, f.name))}" for f in fields)
         return f"{type(v).__name__}({inner})"
     if isinstance(v, (tuple, list)):
         return "(" + ", ".join(_canonical(x) for x in v) + ("," if len(v) == 1 else "") + ")"
