@@ -570,7 +570,7 @@ class Scene:
         object.__setattr__(self, "gauges", as_items("gauges", self.gauges))
         object.__setattr__(self, "footings", as_items("footings", self.footings))
         object.__setattr__(self, "boundary", check_contributions(self.boundary))
-        object.__setattr__(self, "stages", check_stages(self.stages, tuple(b.name for b in bodies)))
+        object.__setattr__(self, "stages", check_stages(self.stages, tuple(getattr(b, "name", "") for b in bodies)))
         sensors = []
         for i, s in enumerate(as_items("sensors", self.sensors)):
             pt = as_items(f"sensors[{i}]", s)
