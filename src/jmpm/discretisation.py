@@ -297,13 +297,14 @@ class Model:
     graded: bool = static()  # graded implicit steps: dt_steps / t_steps hold each step's size and end time
 
     x0_p: jnp.ndarray  # (n_p, 2) initial positions [m]
-    vol0_p: jnp.ndarray  # (n_p,) initial volumes [m2] (per unit thickness)
+    vol0_p: jnp.ndarray  # (n_p,) initial volumes [m2] per unit thickness (axisymmetric: [m3/rad], area x r)
     overburden_p: jnp.ndarray  # (n_p, n_materials, 2) length of each material above each point [m], above /
     # below the water table (`overburden_lengths`: the geostatic start)
     free_I: jnp.ndarray  # (n_nodes, 2) 1 where a velocity component is free, 0 where fixed
     cell_nodes: jnp.ndarray  # (n_cells, 4) int32
     x0_t: jnp.ndarray  # (n_t, 2) initial tracer positions [m]
-    load_dir_t: jnp.ndarray  # (n_loads, n_t, 2) force per unit pressure [m] (= kN/m per kPa)
+    load_dir_t: jnp.ndarray  # (n_loads, n_t, 2) force per unit pressure [m] (= kN/m per kPa; axisymmetric:
+    # [m2/rad] = kN/rad per kPa, the tributary length x the tracer's initial radius)
     load_times: jnp.ndarray  # (n_loads, n_tab) [s]
     load_values: jnp.ndarray  # (n_loads, n_tab) [kPa]
     gauge_w: jnp.ndarray  # (n_gauges, n_t) weights of tracers in each gauge (rows sum to 1)
@@ -318,6 +319,8 @@ class Model:
     activation: Activation | None = None
     batch_members: int = static(default=1)  # members of a `simulate_batch` run (reverse mode's memory plan)
     drained_phase: bool = static(default=False)  # no pressure solve, excess p = 0 (`jmpm.settle_under_gravity`)
+    # `Scene.geometry` "axisymmetric": x is the radius, volumes, masses, forces and flows per radian (`radii`)
+    axisymmetric: bool = static(default=False)
 
     @property
     def layered(self) -> bool:
@@ -583,6 +586,7 @@ def _static_fields(scene: Scene, spec: GridSpec, n_p: int, schedule) -> dict:
         # its per-iteration overhead; a large one would only compile longer
         unroll=scene.integrator.unroll_for(n_p),
         graded=schedule is not None,
+        axisymmetric=scene.axisymmetric,
     )
 
 
@@ -598,6 +602,9 @@ def _discretize_host(scene: Scene):
     n_t = len(x_t)
     load_dir, load_times, load_values = _load_tables(load_parts, n_t)
     gauge_w = _gauge_weights(gauge_parts, n_t)
+    if scene.axisymmetric:  # per radian: a point's volume area x r, a load's force on its annulus (x r)
+        vol_p = vol_p * x_p[:, 0]
+        load_dir = load_dir * x_t[None, :, 0:1]
 
     schedule = scene.step_schedule
     static_fields = _static_fields(scene, spec, len(x_p), schedule)
@@ -660,6 +667,22 @@ def discretize(scene: Scene, dtype=None) -> Model:
         activation = Activation(**{k: cast(v) for k, v in activation.items()})
     return Model(**static_fields, **conv, boundary=tuple(jax.tree_util.tree_map(cast, c) for c in boundary),
                  activation=activation)
+
+
+def radii(model: Model, x_p):
+    """(n_p,) the radius r = x [m] of points at x_p (n_p, 2) [m] in an axisymmetric model (the
+    weight of every per-radian quantity); None in plane strain."""
+    return x_p[:, 0] if model.axisymmetric else None
+
+
+def gimp_volumes(model: Model, x_p, vol_p):
+    """(initial, current) in-plane areas [m2] of the points, (n_p,) each, that their GIMP domains
+    are built from (`jmpm.kernels.shape.support`): `Model.vol0_p` and vol_p themselves in plane
+    strain; in axisymmetry the per-radian volumes [m3/rad] divided by the initial and current
+    radius x_p[:, 0] [m] (the domain is integrated with the point's own radius as its weight)."""
+    if not model.axisymmetric:
+        return model.vol0_p, vol_p
+    return model.vol0_p / model.x0_p[:, 0], vol_p / x_p[:, 0]
 
 
 def activation_weights(model: Model, t):

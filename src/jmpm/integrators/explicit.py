@@ -24,16 +24,27 @@ import jax.numpy as jnp
 
 from jmpm.boundary.base import Motion
 from jmpm.boundary.footing import table_at
-from jmpm.discretisation import Model, Params, activation_weights, material_values, per_particle, presence, with_weights
+from jmpm.discretisation import (
+    Model,
+    Params,
+    activation_weights,
+    gimp_volumes,
+    material_values,
+    per_particle,
+    presence,
+    radii,
+    with_weights,
+)
 from jmpm.integrators.status import C_NOT_POSITIVE, CG_NOT_CONVERGED, step_status
 from jmpm.kernels.fusion import materialise, parts, small_sum
 from jmpm.kernels.grid import locate
 from jmpm.kernels.pytree import pytree
-from jmpm.kernels.shape import cell_gradients, support
+from jmpm.kernels.shape import cell_gradients, cell_values, support
 from jmpm.kernels.transfer import (
     cells_at_pieces,
     gather_from_nodes,
     internal_force,
+    interpolate,
     interpolate_gradient,
     interpolate_with_gradient,
     mass_and_momentum,
@@ -48,6 +59,7 @@ from jmpm.solvers.pressure import (
     apply_G,
     apply_GT,
     cell_offsets,
+    face_radii,
     solve_pressure,
     transmissibilities,
 )
@@ -181,7 +193,7 @@ class CellFields:
     """What the cell-centred pressure needs from the particles in one step (`cell_fields`)."""
 
     active_E: jnp.ndarray  # (n_cells,) bool: cells holding material
-    V_E: jnp.ndarray  # (n_cells,) material volume [m2]
+    V_E: jnp.ndarray  # (n_cells,) material volume [m2] (axisymmetric: [m3/rad], as every quantity below)
     p_n: jnp.ndarray  # (n_cells,) volume-weighted mean particle pressure p^n [kPa]
     G_E: jnp.ndarray  # (n_cells, 4, 2) G_EI [m]
     pore_E: jnp.ndarray  # (n_cells,) pore volume n V_E [m2] (storage S_E = pore_E / Kf)
@@ -216,19 +228,38 @@ def cell_fields(params, model, state, sup, w_p=None) -> CellFields:
     series = model.layered and model.activation is not None
     if model.layered:
         cols.append((w * (1.0 / series_permeability(pp.k) if series else pp.k)[:, None])[..., None])
+    r_p = radii(model, model.x0_p + state.u_p)
+    if r_p is not None:  # axisymmetry: each piece's area V f / r and its centroid (G's hoop term)
+        area = w / r_p[:, None]
+        cols += [area[..., None], area[..., None] * sup.centre]
     per_cell = materialise(pieces_to_cells(spec, sup, jnp.concatenate(cols, axis=2)), state.step)
-    V_E, pv_E, pore_E, cx_E, cy_E, *k_sum = parts(per_cell, 1)
+    V_E, pv_E, pore_E, cx_E, cy_E, *rest = parts(per_cell, 1)
+    k_sum, hoop_cols = (rest[:1], rest[1:]) if model.layered else ([], rest)
     active_E = V_E > 0
     safe_V = jnp.where(active_E, V_E, 1.0)
     p_n = jnp.where(active_E, pv_E / safe_V, 0.0)
     offset_E = cell_offsets(spec, jnp.stack([cx_E, cy_E], axis=1) / safe_V[:, None], active_E)
     G_E = V_E[:, None, None] * cell_gradients(spec, offset_E)  # = sum over the pieces of V f grad N (affine)
+    if r_p is not None:
+        G_E = G_E + hoop_coupling(spec, active_E, *hoop_cols)
     if series:  # (an empty cell: k = 0)
         k_E = jnp.where(active_E, safe_V / jnp.where(active_E, k_sum[0], 1.0), 0.0)
     else:
         k_E = k_sum[0] / safe_V if model.layered else params.k
-    faces = transmissibilities(spec, active_E, model.drained, k_E / (params.rho_w * model.g), offset_E)
+    faces = transmissibilities(spec, active_E, model.drained, k_E / (params.rho_w * model.g), offset_E,
+                               radius=face_radii(spec) if model.axisymmetric else None)
     return CellFields(active_E=active_E, V_E=V_E, p_n=p_n, G_E=G_E, pore_E=pore_E, faces=faces)
+
+
+def hoop_coupling(spec, active_E, area_E, ax_E, ay_E):
+    """The hoop part of G_EI in axisymmetry, (n_cells, 4, 2) [m2/rad]: the divergence's u_r / r
+    term, sum over the cell's pieces of (V f / r) N_I e_r = A_E N_I(c_A) e_r, taken at the
+    centroid c_A of the material's area A_E [m2] (first moments ax_E, ay_E [m3]; exact where the
+    pieces' local coordinates are uncorrelated, as for a regular n x n arrangement)."""
+    safe_A = jnp.where(active_E, area_E, 1.0)
+    offset_A = cell_offsets(spec, jnp.stack([ax_E, ay_E], axis=1) / safe_A[:, None], active_E)
+    radial = (area_E[:, None] * cell_values(offset_A))[:, :, None]
+    return radial * jnp.array([1.0, 0.0], radial.dtype)[None, None, :]
 
 
 def _pressure_and_acceleration(params, model, gamma, state, sup, minv_I, f_I, v_star, constraints=(), w_p=None):
@@ -481,6 +512,9 @@ def _internal_force_at_predictor(integrator, params, model, state, sup, pp, x_p,
     grad_pred = materialise(interpolate_gradient(spec, sup, materialise(du_pred, state.step)), state.step)
     if model.anti_locking == "bbar":
         grad_pred = cell_averaged_volumetric(spec, sup, model.vol0_p, grad_pred)
+    r_p = radii(model, x_p)
+    if r_p is not None:  # axisymmetry: the hoop strain du_r / r of the predictor
+        grad_pred = law_gradient(grad_pred, interpolate(spec, sup, du_pred), r_p)
     grad_pred = mat.midpoint_gradient(grad_pred)
     _, sigma_pred = update_particles(model.law, pp, state.law, state.sigma_p, grad_pred, dt, model.layered)  # trial
     if model.anti_locking == "bbar":  # the forces of the B-bar strain: its transpose
@@ -488,8 +522,16 @@ def _internal_force_at_predictor(integrator, params, model, state, sup, pp, x_p,
     # gravity: buoyant weight below the water table, the full weight above it and of a dry soil; a
     # weight that differs from point to point (layers, a water table) in the force rows' scatter
     weight_p = point_weights(params, model, pp, x_p, w_p) if model.gravity else None
-    f_I = internal_force(spec, sup, with_weights(state.vol_p, w_p), materialise(sigma_pred, state.step), weight_p)
+    f_I = internal_force(spec, sup, with_weights(state.vol_p, w_p), materialise(sigma_pred, state.step), weight_p,
+                         radius_p=r_p)
     return du_pred, f_I, weight_p
+
+
+def law_gradient(grad_p, du_p, r_p):
+    """The gradient an axisymmetric law receives, (n_p, 3, 3) (`jmpm.laws.kinematics.with_hoop`): the
+    in-plane ``grad_p`` (n_p, 2, 2) and the hoop strain du_r / r of the points' displacement
+    increment du_p (n_p, 2) [m] at their radii r_p (n_p,) [m]."""
+    return mat.with_hoop(grad_p, du_p[:, 0] / r_p)
 
 
 def _external_forces(params, model, state, sup, pp, x_p, m_true, weight_p, du_pred, f_I):
@@ -582,7 +624,8 @@ def _particle_update(integrator, model, state, sup, pp, v_new, v_I, du_I):
     FLIP/PIC velocity and the displacement.
 
     Returns (law_state, sigma_new, det_F, F_p, v_p, u_p): the law's state, sigma' (n_p, 4) [kPa],
-    det(1 + grad du) (n_p,) [-], F (n_p, 2, 2) [-], v (n_p, 2) [m/s], u (n_p, 2) [m].
+    det(1 + grad du) (n_p,) [-] (axisymmetric: times the hoop stretch 1 + du_r / r, the ratio of
+    the per-radian volumes), F (n_p, 2, 2) [-] (in-plane), v (n_p, 2) [m/s], u (n_p, 2) [m].
     """
     spec, dt = model.spec, model.dt
     # sigma^{n+1} = sigma'(grad du_mid) + W sigma - sigma W;  F^{n+1} = (1 + grad du) F;
@@ -596,11 +639,15 @@ def _particle_update(integrator, model, state, sup, pp, v_new, v_I, du_I):
         grad_du = cell_averaged_volumetric(spec, sup, model.vol0_p, grad_du)
     # the increment's gradient on the mid-step configuration (Hughes and Winget): its symmetric part
     # sums to the logarithmic strain over a path, however large or oscillating
-    grad_mid = mat.midpoint_gradient(grad_du)
+    r_p = radii(model, model.x0_p + state.u_p)
+    # axisymmetry: the law sees the hoop strain du_r / r too, and the volume (per radian) its stretch
+    grad_mid = mat.midpoint_gradient(grad_du if r_p is None else law_gradient(grad_du, du_p, r_p))
     law_state, sigma_law = update_particles(model.law, pp, state.law, state.sigma_p, grad_mid, dt, model.layered)
     spin = jax.vmap(mat.jaumann_rotation)(state.sigma_p, grad_mid)
     sigma_new = sigma_law + spin  # the objective (Jaumann) rate: rotate the stress with the spin
     det_F = (1 + grad_du[:, 0, 0]) * (1 + grad_du[:, 1, 1]) - grad_du[:, 0, 1] * grad_du[:, 1, 0]
+    if r_p is not None:
+        det_F = det_F * (1 + du_p[:, 0] / r_p)
     F_p = state.F_p + mat.matmul2(grad_du, state.F_p)
     v_p = v_pic + integrator.flip * (state.v_p - v_old)
     u_p = state.u_p + du_p
@@ -647,7 +694,7 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
 
     # 1. particles -> grid: mass and momentum on the nodes (and volume, pressure and G on the cells)
     x_p = model.x0_p + state.u_p
-    sup = support(model.shape_functions, spec, x_p, state.F_p, model.vol0_p, state.vol_p, token=state.step)
+    sup = support(model.shape_functions, spec, x_p, state.F_p, *gimp_volumes(model, x_p, state.vol_p), token=state.step)
     pp = per_particle(params, model)  # each particle's material values (the same scalars for one material)
     # staged construction: each point's share of mass, weight, stress force and cell volume at t^{n+1}
     # (mass and pore space from the stage's start, `presence`; weight and stress force ramped in)

@@ -82,7 +82,16 @@ import scipy.sparse as sp
 from jax.scipy.sparse.linalg import gmres
 from scipy.sparse.linalg import splu
 
-from jmpm.discretisation import Model, Params, activation_weights, per_particle, presence, with_weights
+from jmpm.discretisation import (
+    Model,
+    Params,
+    activation_weights,
+    gimp_volumes,
+    per_particle,
+    presence,
+    radii,
+    with_weights,
+)
 from jmpm.integrators.explicit import (
     State,
     cell_averaged_mean_stress,
@@ -108,7 +117,7 @@ from jmpm.laws import kinematics as mat
 from jmpm.laws.base import LinearElastic, MixedLaw, update_particles
 from jmpm.problem.options import GMRES, Direct
 from jmpm.solvers import krylov, stencil
-from jmpm.solvers.pressure import Faces, apply_G, apply_GT, apply_laplacian, transmissibilities
+from jmpm.solvers.pressure import Faces, apply_G, apply_GT, apply_laplacian, face_radii, transmissibilities
 
 # The lagged Newton matrix is rebuilt when an iteration reduces the residual by less than this factor:
 # a rebuild costs about 2 chord iterations on small (dense) problems, about 30 on large (SuperLU) ones,
@@ -483,12 +492,15 @@ def _setup(params: Params, model: Model, state):
     spec = model.spec
     dt, t_next = step_time(model, state)
     x_p = model.x0_p + state.u_p
-    sup = support(model.shape_functions, spec, x_p, state.F_p, model.vol0_p, state.vol_p)
+    sup = support(model.shape_functions, spec, x_p, state.F_p, *gimp_volumes(model, x_p, state.vol_p))
     pp = per_particle(params, model)
     w_p = activation_weights(model, t_next)  # staged construction: the points' shares at t^{n+1} (None: all 1)
     on_p = presence(w_p)  # (a placed body's mass and pore space from its stage's start, its weight ramped in)
     m_true, mv_I, floor_I = mass_and_momentum(spec, sup, pp.rho * with_weights(model.vol0_p, on_p), state.v_p)
     # nodes over little material (`thin_nodes`): held, or moving with their neighbours
+    if model.axisymmetric:  # the fill of a node is of its cells' area, not of their per-radian volume
+        area0_p = gimp_volumes(model, x_p, state.vol_p)[0]
+        floor_I = mass_and_momentum(spec, sup, pp.rho * with_weights(area0_p, on_p), state.v_p)[2]
     free_I, extend = thin_nodes(spec, model.free_I, m_true, floor_I / (jnp.max(pp.rho) * spec.h**2))
     boundary = {}
     for c in model.boundary:  # what the boundary holds in the step; its constrained components: not force balances
@@ -513,8 +525,11 @@ def _setup(params: Params, model: Model, state):
                vol0_p=model.vol0_p)
     if w_p is not None:
         out["w_p"] = w_p
+    if model.axisymmetric:  # the points' radii at t^n [m]: the hoop strain and the hoop stress's force
+        out["r_p"] = radii(model, x_p)
     if cf is not None and model.jump_coefficient > 0:
-        out["jump_faces"] = pressure_jump_faces(spec, _solved_cells(spec, cf))
+        out["jump_faces"] = pressure_jump_faces(spec, _solved_cells(spec, cf),
+                                                face_radii(spec) if model.axisymmetric else None)
     if model.integrator.dynamic:  # the grid's mass, velocity (from the momentum) and last acceleration
         held = free_I > 0
         v_I = jnp.where(held, mv_I / jnp.where(m_true > 0, m_true, 1.0)[:, None], 0.0)
@@ -545,7 +560,7 @@ def _bdf2_weights(model, state, dt):
             jnp.where(first, zero, omega**2 / (1 + 2 * omega)))
 
 
-def pressure_jump_faces(spec, solved_E):
+def pressure_jump_faces(spec, solved_E, radius=None):
     """The faces between two solved cells, weight 1 (no sinks): with them `apply_laplacian` is minus
     the sum of the pressure jumps over a cell's faces.  The implicit step's change of fluid content
     gains ``c_j sum_faces (dp_E - dp_F)``, dp = p - p_hat^n the change of the solved cell pressure
@@ -555,9 +570,10 @@ def pressure_jump_faces(spec, solved_E):
     drained constrained modulus; `Model.jump_coefficient`; with Newmark over 1 + rho h^2 / (beta M
     dt^2), `jmpm.discretisation._jump_coefficients`).  On a smooth field its share of the fluid
     content is O(h^2); it lifts the Q1-P0 checkerboard mode (its Schur eigenvalue ~ 0 without it,
-    ~ 8 c_j with it, against ~ h^2 / M of the smooth modes)."""
+    ~ 8 c_j with it, against ~ h^2 / M of the smooth modes).  ``radius``: axisymmetry, each face's
+    radius [m] (`jmpm.solvers.pressure.face_radii`): the weights are r_f [m] (per radian)."""
 
-    faces = transmissibilities(spec, solved_E, (False,) * 4, 1.0)
+    faces = transmissibilities(spec, solved_E, (False,) * 4, 1.0, radius=radius)
     return Faces(couple=faces.couple, sink=jnp.zeros_like(faces.sink))
 
 
@@ -641,12 +657,14 @@ def _residual(params, model, state, setup, x):
     bbar = model.anti_locking == "bbar"
     if bbar:  # B-bar as in the explicit step: the strain, the points' kinematics and, transposed, the forces
         grad = cell_averaged_volumetric(spec, sup, setup["vol0_p"], grad)
-    grad_mid = mat.midpoint_gradient(grad)
+    r_p = setup.get("r_p")  # axisymmetry: the law sees the hoop strain du_r / r too
+    hoop = None if r_p is None else interpolate(spec, sup, du)[:, 0] / r_p
+    grad_mid = mat.midpoint_gradient(grad if r_p is None else mat.with_hoop(grad, hoop))
     law_state, sigma_law = update_particles(model.law, setup["pp"], state.law, state.sigma_p, grad_mid, dt,
                                             model.layered)
     sigma_new = sigma_law + jax.vmap(mat.jaumann_rotation)(state.sigma_p, grad_mid)
     sigma_force = cell_averaged_mean_stress(spec, sup, setup["vol0_p"], state.vol_p, sigma_new) if bbar else sigma_new
-    f_int = internal_force(spec, sup, with_weights(state.vol_p, setup.get("w_p")), sigma_force)
+    f_int = internal_force(spec, sup, with_weights(state.vol_p, setup.get("w_p")), sigma_force, radius_p=r_p)
     force = f_int + setup["f_ext"]
     scale_u = jnp.maximum(jnp.max(jnp.abs(f_int)), jnp.max(jnp.abs(setup["f_ext"])))
     for c in model.boundary:  # the boundary's forces that depend on the increment (a spring)
@@ -703,6 +721,8 @@ def _residual(params, model, state, setup, x):
         scales[0] = jnp.maximum(scales[0], sc)
     aux = dict(grad=grad, grad_mid=grad_mid, law=law_state, sigma=sigma_new, force=force, boundary=b_aux,
                zeta=zeta if cf is not None else None)
+    if hoop is not None:
+        aux["hoop"] = hoop
     return jnp.concatenate(parts), jnp.stack(scales), aux
 
 
@@ -1055,6 +1075,8 @@ def _particles_after(integrator: Implicit, model: Model, state, setup, x, aux):
     du_I = x[:2 * spec.n_nodes].reshape(spec.n_nodes, 2)
     grad_du = aux["grad"]
     det_F = (1 + grad_du[:, 0, 0]) * (1 + grad_du[:, 1, 1]) - grad_du[:, 0, 1] * grad_du[:, 1, 0]
+    if "hoop" in aux:  # axisymmetry: the per-radian volume follows the hoop stretch too
+        det_F = det_F * (1 + aux["hoop"])
     du_p = interpolate(spec, sup, du_I)
     if has_p:
         p_E = x[2 * spec.n_nodes:_n_main(model)]

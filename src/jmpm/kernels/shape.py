@@ -184,4 +184,11 @@ def cell_gradients(spec: GridSpec, offset_E) -> jnp.ndarray:
     return jnp.stack([dNdx, dNdy], axis=2)
 
 
-__all__ = ["SHAPE_FUNCTIONS", "Support", "support", "domain_half_lengths", "cell_gradients"]
+def cell_values(offset_E) -> jnp.ndarray:
+    """N_I of each cell's four nodes (`jmpm.kernels.grid.LOCAL_NODES` order, as `cell_gradients`) at
+    local coordinates offset_E (n_cells, 2) in [0, 1]^2: (n_cells, 4) [-]."""
+    xi, eta = offset_E[:, 0], offset_E[:, 1]
+    return jnp.stack([(1 - xi) * (1 - eta), xi * (1 - eta), xi * eta, (1 - xi) * eta], axis=1)
+
+
+__all__ = ["SHAPE_FUNCTIONS", "Support", "support", "domain_half_lengths", "cell_gradients", "cell_values"]

@@ -205,17 +205,24 @@ def mass_and_momentum(spec, sup, mass_p: ParticleScalar, v_p: ParticleVector):
     return nodal[:, 0], nodal[:, 1:3], nodal[:, 3]
 
 
-def internal_force(spec, sup, vol_p: ParticleScalar, sigma_p: ParticleStress, body_y=None) -> jnp.ndarray:
+def internal_force(spec, sup, vol_p: ParticleScalar, sigma_p: ParticleStress, body_y=None,
+                   radius_p=None) -> jnp.ndarray:
     """Nodal internal force sum_p -V_p sigma_p . grad S_Ip [kN/m] of stored stresses (n_p, 4) =
     (xx, yy, xy, zz), plus, with ``body_y`` (n_p,) [kN/m], the vertical point forces spread with the
-    weights S_Ip (the weight of layered soil); one windowed scatter: (n_nodes, 2)."""
+    weights S_Ip (the weight of layered soil); one windowed scatter: (n_nodes, 2).
+
+    Axisymmetric (``radius_p`` (n_p,) [m], the points' radii; V_p per radian [m3/rad], the forces
+    [kN/rad]): the hoop stress's radial force -V_p sigma_zz S_Ip / r_p joins the radial row."""
     dx, dy = parts(node_weight_gradients(sup))
     s = -vol_p[:, None, None]
-    sxx, syy, sxy, _ = (q[:, None, None] for q in parts(sigma_p))
+    sxx, syy, sxy, szz = (q[:, None, None] for q in parts(sigma_p))
     fy = s * (sxy * dx + syy * dy)
     if body_y is not None:
         fy = fy + body_y[:, None, None] * node_weights(sup)
-    return to_nodes(spec, sup, jnp.stack([s * (sxx * dx + sxy * dy), fy], axis=3))
+    fx = s * (sxx * dx + sxy * dy)
+    if radius_p is not None:
+        fx = fx + (s * szz / radius_p[:, None, None]) * node_weights(sup)
+    return to_nodes(spec, sup, jnp.stack([fx, fy], axis=3))
 
 
 def _cell_window(sup) -> int:

@@ -11,9 +11,19 @@ A law is a static value (hashable, no array fields: part of the compiled program
   unit, shape per particle, and whether it is saved with the fields of a run, `saved_fields`);
 * ``update(params, state, sigma, grad_du, dt) -> (state, sigma)``: one particle over one step, a
   pure function: effective stress ``sigma`` (4,) = (xx, yy, xy, zz) [kPa], tension positive,
-  the increment ``grad_du`` (2, 2) of the displacement gradient d(du_i)/dx_j [-] and the step dt
-  [s].  The step vmaps it over the particles.  The objective (Jaumann) rotation of the stress is
-  kinematics and is added by the step, not by the law, so a law states its rate law only.
+  the increment ``grad_du`` of the displacement gradient d(du_i)/dx_j [-] and the step dt [s].
+  ``grad_du`` is (2, 2) in plane strain (the out-of-plane strain is zero) and (3, 3) in
+  axisymmetry (`jmpm.Scene` ``geometry="axisymmetric"``): the in-plane block (x = r, y = z) and
+  the hoop strain increment du_r / r at [2, 2], the other entries zero; ``zz`` of the stress is
+  then the hoop stress (`jmpm.laws.kinematics.hoop_strain`, `in_plane`).  The step vmaps it over
+  the particles.  The objective (Jaumann) rotation of the stress is kinematics and is added by the
+  step, not by the law, so a law states its rate law only;
+* ``geometries``: the geometries the law handles, ``("plane_strain", "axisymmetric")`` for one
+  that reads the hoop strain (every built-in law).  A law without the attribute is taken as plane
+  strain only (`geometries_of`) and an axisymmetric scene refuses it: a law written for the
+  (2, 2) gradient runs unchanged in plane strain; to run in axisymmetry it adds the hoop strain
+  ``grad_du[2, 2]`` where its (3, 3) form has one (to its trace and its ``zz`` component) and
+  declares both geometries.
 
 Optionally ``at_rest(params, state, sigma) -> state``: one particle's state given its initial
 (geostatic) stress (Cam-Clay's preconsolidation pressure from the OCR); and ``k0(params)``: the
@@ -39,6 +49,11 @@ import jax.numpy as jnp
 
 from jmpm.kernels.types import ParticleGradient, ParticleStress
 from jmpm.laws.linear_elastic import LinearElastic  # re-exported: the default law
+
+
+def geometries_of(law) -> tuple[str, ...]:
+    """The geometries ``law`` declares (its ``geometries``; plane strain only without one)."""
+    return tuple(getattr(law, "geometries", ("plane_strain",)))
 
 
 def at_rest_ratio(law, params):
@@ -68,6 +83,11 @@ class MixedLaw:
         for law in self.laws:
             names += [n for n in law.param_names if n not in names]
         return tuple(names)
+
+    @property
+    def geometries(self) -> tuple:
+        """The geometries every one of the laws declares (`geometries_of`)."""
+        return tuple(g for g in geometries_of(self.laws[0]) if all(g in geometries_of(law) for law in self.laws))
 
     @property
     def state_variables(self) -> tuple:
@@ -129,13 +149,15 @@ def saved_fields(law) -> tuple[str, ...]:
 
 
 def tangent(law, params, state, sigma, grad_du, dt):
-    """d sigma_new / d grad_du of one particle, (4, 2, 2), by forward-mode AD of ``law.update``."""
+    """d sigma_new / d grad_du of one particle, (4, 2, 2) (axisymmetric: (4, 3, 3)), by forward-mode
+    AD of ``law.update``."""
     return jax.jacfwd(lambda g: law.update(params, state, sigma, g, dt)[1])(grad_du)
 
 
 def update_particles(law, params, state, sigma_p: ParticleStress, grad_du_p: ParticleGradient,
                      dt: float, per_particle: bool = False) -> tuple[object, ParticleStress]:
-    """``law.update`` over all particles: state (leading axis n_p), sigma (n_p, 4), grad (n_p, 2, 2);
+    """``law.update`` over all particles: state (leading axis n_p), sigma (n_p, 4), grad (n_p, 2, 2)
+    (axisymmetric: (n_p, 3, 3));
     ``params`` the same for all, or with `per_particle` each field (n_p,) (layers)."""
     return jax.vmap(law.update, (particle_axes(params, per_particle), 0, 0, 0, None))(params, state, sigma_p,
                                                                                      grad_du_p, dt)
@@ -147,4 +169,4 @@ def particle_axes(params, per_particle: bool):
     return jax.tree_util.tree_map(lambda v: 0 if jnp.ndim(v) else None, params) if per_particle else None
 
 
-__all__ = ["LinearElastic", "MixedLaw", "at_rest_ratio", "law_of", "saved_fields", "tangent", "update_particles"]
+__all__ = ["LinearElastic", "MixedLaw", "at_rest_ratio", "geometries_of", "law_of", "saved_fields", "tangent", "update_particles"]

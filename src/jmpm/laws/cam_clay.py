@@ -93,6 +93,7 @@ class CamClayLaw:
     [-], ``plastic_strain`` (4,) and ``eq_plastic_strain`` [-] (as `jmpm.laws.mohr_coulomb.MohrCoulombLaw`).
     """
 
+    geometries = ("plane_strain", "axisymmetric")  # reads the hoop strain grad_du[2, 2] (`jmpm.laws.base`)
     param_names = ("nu", "porosity", "lambda_", "kappa", "M", "OCR", "preconsolidation")
     state_variables = (
         StateVariable("pc", "kPa", description="preconsolidation pressure"),
@@ -127,8 +128,14 @@ class CamClayLaw:
         exx, eyy = grad_du[0, 0], grad_du[1, 1]
         exy = 0.5 * (grad_du[0, 1] + grad_du[1, 0])
         tr = exx + eyy
-        d_sigma = jnp.stack([K * tr + 2 * G * (exx - tr / 3), K * tr + 2 * G * (eyy - tr / 3), 2 * G * exy,
-                             K * tr - 2 * G * tr / 3])
+        if grad_du.shape[-1] == 3:  # axisymmetry: the hoop strain du_r / r (plane strain: zero)
+            ezz = grad_du[2, 2]
+            tr = tr + ezz
+            d_sigma = jnp.stack([K * tr + 2 * G * (exx - tr / 3), K * tr + 2 * G * (eyy - tr / 3), 2 * G * exy,
+                                 K * tr + 2 * G * (ezz - tr / 3)])
+        else:
+            d_sigma = jnp.stack([K * tr + 2 * G * (exx - tr / 3), K * tr + 2 * G * (eyy - tr / 3), 2 * G * exy,
+                                 K * tr - 2 * G * tr / 3])
         trial = sigma + d_sigma
         p_tr, q_tr, s_tr = invariants(trial)
         M2, lk = params.M**2, params.lambda_ - params.kappa

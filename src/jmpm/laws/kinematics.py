@@ -1,8 +1,13 @@
-"""Constitutive law of the soil skeleton: linear elastic, plane strain, in rate form.
+"""Kinematics every law shares: the elastic increment, the mid-step gradient, the Jaumann rotation.
 
 Stress is tension-positive and stored per particle as ``(xx, yy, xy, zz)`` [kPa]; strain is the
 small-strain (tensor) increment of one step.  Large rotations are handled with the Jaumann
 correction, so a rigidly rotating body keeps its stress invariants.
+
+The displacement-increment gradient a law receives is (2, 2) in plane strain (the out-of-plane
+strain is zero) and (3, 3) in axisymmetry: its in-plane block d(du_i)/dx_j (x = r, y = z axial),
+the hoop strain increment du_r / r [-] at [2, 2], zeros elsewhere (`with_hoop`, `hoop_strain`,
+`in_plane`).  The stored ``zz`` is then the hoop stress.
 """
 
 from __future__ import annotations
@@ -31,19 +36,46 @@ def current_porosity(n0, vol0, vol):
     return 1.0 - (1.0 - n0) * vol0 / vol
 
 
+def in_plane(grad_du):
+    """The in-plane block (..., 2, 2) of a law's gradient (itself in plane strain)."""
+    return grad_du if grad_du.shape[-1] == 2 else grad_du[..., :2, :2]
+
+
+def hoop_strain(grad_du):
+    """The out-of-plane (hoop) strain increment du_r / r (...,) [-] of a law's gradient: its [2, 2]
+    entry in axisymmetry, None in plane strain (where it is zero)."""
+    return None if grad_du.shape[-1] == 2 else grad_du[..., 2, 2]
+
+
+def with_hoop(grad_du, hoop):
+    """The (..., 3, 3) gradient of an axisymmetric point: the in-plane block ``grad_du`` (..., 2, 2)
+    and the hoop strain increment ``hoop`` (...,) = du_r / r [-] at [2, 2]."""
+    zero = jnp.zeros_like(hoop)
+    top = jnp.concatenate([grad_du, jnp.zeros(grad_du.shape[:-1] + (1,), grad_du.dtype)], axis=-1)
+    bottom = jnp.stack([zero, zero, hoop], axis=-1)[..., None, :]
+    return jnp.concatenate([top, bottom], axis=-2)
+
+
 def elastic_increment(E, nu, grad_du):
     """Effective-stress increment of one particle from its displacement gradient increment.
 
     Args:
         E: Young's modulus [kPa].  nu: Poisson's ratio.
-        grad_du: (2, 2) increment of the displacement gradient, d(du_i)/dx_j [-].
+        grad_du: (2, 2) increment of the displacement gradient, d(du_i)/dx_j [-] (plane strain:
+            zero out-of-plane strain), or (3, 3) with the hoop strain du_r / r at [2, 2]
+            (axisymmetry).
 
     Returns:
-        (4,) increment (xx, yy, xy, zz) [kPa] (plane strain: zero out-of-plane strain).
+        (4,) increment (xx, yy, xy, zz) [kPa].
     """
     lam, mu = lame(E, nu)
-    exx, g01, g10, eyy = matrix_parts(grad_du)
+    exx, g01, g10, eyy = matrix_parts(in_plane(grad_du))
+    ezz = hoop_strain(grad_du)
     tr = exx + eyy
+    if ezz is not None:  # (plane strain keeps its own expressions, bit for bit)
+        tr = tr + ezz
+        return lam * jnp.stack([tr, tr, jnp.zeros_like(tr), tr]) + 2 * mu * jnp.stack(
+            [exx, eyy, 0.5 * (g01 + g10), ezz])
     zero = jnp.zeros_like(tr)
     # lam and mu once each (in reverse mode each product with them is a sum over the points)
     return lam * jnp.stack([tr, tr, zero, tr]) + 2 * mu * jnp.stack([exx, eyy, 0.5 * (g01 + g10), zero])
@@ -53,7 +85,11 @@ def midpoint_gradient(grad_du):
     """The displacement-increment gradient taken on the mid-step configuration, (..., 2, 2):
     d(du)/dx^{n+1/2} = G (I + G/2)^-1 with G = d(du)/dx^n (Hughes and Winget 1980).  In one
     dimension its increments du/(l + du/2) add up to ln(l_end / l_start) to third order per step,
-    where du/l alone drifts by (du/l)^2/2 per step."""
+    where du/l alone drifts by (du/l)^2/2 per step.  A (..., 3, 3) axisymmetric gradient keeps
+    its form: the hoop entry g becomes g / (1 + g/2) (the hoop stretch is decoupled)."""
+    hoop = hoop_strain(grad_du)
+    if hoop is not None:
+        return with_hoop(midpoint_gradient(in_plane(grad_du)), hoop / (1 + 0.5 * hoop))
     g00, g01, g10, g11 = matrix_parts(grad_du)
     a, b, c, d = 1 + 0.5 * g00, 0.5 * g01, 0.5 * g10, 1 + 0.5 * g11
     det = a * d - b * c
@@ -71,8 +107,9 @@ def matmul2(a, b):
 
 
 def jaumann_rotation(sigma, grad_du):
-    """Objective correction W sigma - sigma W for the spin increment W of one step; (4,) -> (4,)."""
-    _, g01, g10, _ = matrix_parts(grad_du)
+    """Objective correction W sigma - sigma W for the spin increment W of one step; (4,) -> (4,)
+    (an axisymmetric gradient spins in its plane only)."""
+    _, g01, g10, _ = matrix_parts(in_plane(grad_du))
     omega = 0.5 * (g01 - g10)
     sxx, syy, sxy, _ = parts(sigma)
     return jnp.stack([2 * omega * sxy, -2 * omega * sxy, omega * (syy - sxx), jnp.zeros_like(omega)])

@@ -12,8 +12,9 @@ from jmpm.laws.registry import Soil, parameter, register
 
 @dataclass(frozen=True)
 class LinearElastic:
-    """Plane-strain linear elasticity in rate form: d sigma = lambda tr(d eps) I + 2 mu d eps, with
-    d eps the symmetric part of ``grad_du`` (the step adds the Jaumann rotation).  Parameters E
+    """Linear elasticity in rate form: d sigma = lambda tr(d eps) I + 2 mu d eps, with d eps the
+    symmetric part of ``grad_du`` (plane strain, or axisymmetric with the hoop strain; the step adds
+    the Jaumann rotation).  Parameters E
     [kPa] and nu [-]; no internal state.
 
     At finite strain this is the Jaumann rate of the Cauchy effective stress linear in the rate of
@@ -23,6 +24,7 @@ class LinearElastic:
 
     param_names = ("E", "nu")
     state_variables = ()
+    geometries = ("plane_strain", "axisymmetric")  # the hoop strain through `elastic_increment`
 
     def init_state(self, params, n_p: int, dtype) -> dict:
         return {}

@@ -135,6 +135,7 @@ class MohrCoulombLaw:
 
     cutoff: bool = False
     opening: bool = False
+    geometries = ("plane_strain", "axisymmetric")  # reads the hoop strain grad_du[2, 2] (`jmpm.laws.base`)
     state_variables = (
         StateVariable("plastic_strain", "-", (4,), description="accumulated plastic strain (xx, yy, xy, zz)"),
         StateVariable("eq_plastic_strain", "-", description="accumulated equivalent plastic strain"),
@@ -239,6 +240,8 @@ class MohrCoulombLaw:
         by more than opening_strain opens; an open point carries no stress until tr(grad du)
         has closed its opening, and the rest of that step's increment loads it from zero."""
         dv = grad_du[0, 0] + grad_du[1, 1]
+        if grad_du.shape[-1] == 3:  # axisymmetry: the hoop strain is volume too
+            dv = dv + grad_du[2, 2]
         cohesionless = params.cohesion <= 0
         was_open = cohesionless & (state["open"] > 0)
         gap = state["opening"] + dv

@@ -42,13 +42,16 @@ __all__ = [
     "RigidFooting",
     "Stage",
     "Scene",
+    "GEOMETRIES",
 ]
 
 WALL_KINDS = ("fixed", "roller", "free")
+GEOMETRIES = ("plane_strain", "axisymmetric")
 
 from jmpm.boundary.base import Boundary, check_contributions  # noqa: E402,F401
 from jmpm.integrators.table import INTEGRATORS, Explicit, Implicit, critical_dt_for, stability_factor  # noqa: E402,F401
 from jmpm.kernels.grid import WALLS  # noqa: E402
+from jmpm.laws.base import geometries_of  # noqa: E402
 from jmpm.laws.linear_elastic import Material  # noqa: E402
 from jmpm.laws.registry import Soil  # noqa: E402
 from jmpm.problem.checks import ConfigError, as_items, finite_value, integer_in, require  # noqa: E402,F401
@@ -518,6 +521,16 @@ class Scene:
             pressure; one being placed has its weight ramped in over the stage's duration, its points
             starting from the stress of their own weight.  With gravity, the start is the K0 one of the
             bodies in place at t = 0 (initial_state = "settled" is refused with stages).
+        geometry: "plane_strain" (the default: per unit thickness, the out-of-plane strain zero) or
+            "axisymmetric": x is the radius r >= 0 and y the axial coordinate, everything per radian
+            of the circumference: point volumes [m3/rad] = area x r, masses [Mg/rad], nodal forces
+            and surface loads' forces [kN/rad], the boundary contributions' forces taken as per
+            radian too, flows [m3/s/rad]; the out-of-plane component (``zz`` of the stress) is the
+            hoop one and the laws see the hoop strain increment du_r / r.  A grid whose left wall
+            is at x0 = 0 has the axis there: its wall must be "roller" (u_r = 0) or "fixed" and
+            impermeable; with x0 > 0 the left wall is an inner cylindrical face (a drain, a
+            cavity) with the conditions given.  Not yet with rigid footings or ``anti_locking =
+            "bbar"``; every material's law must declare the geometry (`jmpm.laws.base.geometries_of`).
 
     The numerics are components (`jmpm.problem.options`), each validated on construction and
     static in the compiled program.
@@ -550,6 +563,7 @@ class Scene:
     output: OutputOptions = field(default_factory=OutputOptions)
     name: str = "scene"
     stages: tuple[Stage, ...] = ()
+    geometry: str = "plane_strain"
 
     parts = {"integrator": (INTEGRATORS, ()), "pressure_solver": ((CG,), ()), "adjoint": ((Checkpoint,), ()),
              "output": ((OutputOptions,), ())}
@@ -559,6 +573,7 @@ class Scene:
         self._check_components()
         self._check_times()
         self._check_start_and_fluid()
+        self._check_geometry()
         self._check_placement()
 
     def _as_tuples(self):
@@ -646,6 +661,43 @@ class Scene:
                          f"{getattr(self.material, name):g}: the pore water is one fluid, give every material "
                          f"the same {name}")
         _ = self.time_step  # dt = "auto" must be possible for this grid and material (computed once, cached)
+
+    @property
+    def axisymmetric(self) -> bool:
+        """Whether `geometry` is "axisymmetric" (x the radius r, quantities per radian)."""
+        return self.geometry == "axisymmetric"
+
+    def _check_geometry(self):
+        """`geometry` one of `GEOMETRIES`; in axisymmetry the radius x >= 0 everywhere (grid and
+        bodies), the axis (a left wall at x0 = 0) a roller or fixed, impermeable wall, no rigid
+        footing, no B-bar, and laws that declare the geometry (`jmpm.laws.base.geometries_of`)."""
+        require(isinstance(self.geometry, str) and self.geometry in GEOMETRIES,
+                 f"Scene.geometry must be one of {', '.join(repr(g) for g in GEOMETRIES)}, got {self.geometry!r}")
+        if not self.axisymmetric:
+            return
+        x0 = self.grid.origin[0]
+        require(x0 >= 0, f"geometry = 'axisymmetric': x is the radius r >= 0, but the grid starts at x0 = {x0:g} m "
+                 "(put the axis at x0 = 0, or an inner face at x0 > 0)")
+        for i, b in enumerate(self.bodies):
+            x_min = float(np.asarray(as_polygon(b).vertices)[:, 0].min())
+            require(x_min >= 0, f"geometry = 'axisymmetric': bodies[{i}] reaches x = {x_min:g} m < 0, but x is the "
+                     "radius r >= 0 (model the half r >= 0 only)")
+        if x0 == 0:
+            require(self.walls.left in ("roller", "fixed"),
+                     f"geometry = 'axisymmetric' with x0 = 0: the left wall is the axis (radial displacement zero), "
+                     f"walls.left must be 'roller' (or 'fixed'), got {self.walls.left!r}")
+            require(not self.drainage.left, "geometry = 'axisymmetric' with x0 = 0: the left wall is the axis (no "
+                    "flow across it), drainage.left must be false")
+        require(not self.footings, "geometry = 'axisymmetric': rigid footings (circular ones) are not supported yet; "
+                "use a surface load (its force is per radian, on the annulus it covers)")
+        require(self.anti_locking == "none", "geometry = 'axisymmetric': anti_locking = 'bbar' is not supported yet "
+                "(its cell mean leaves out the hoop strain); use anti_locking = 'none'")
+        for i, m in enumerate(self.materials):
+            law = m.law
+            require("axisymmetric" in geometries_of(law),
+                     f"geometry = 'axisymmetric': materials[{i}]'s law {type(law).__name__} does not declare "
+                     f"'axisymmetric' in its `geometries` (it would not see the hoop strain increment "
+                     f"grad_du[2, 2] = du_r / r; `jmpm.laws.base`)")
 
     def _check_placement(self):
         """Bodies within the grid; loads, gauges and footings on the top surface (a footing on a grid

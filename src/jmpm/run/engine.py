@@ -32,7 +32,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jmpm.discretisation import Model, Params, activation_weights, presence, with_weights
+from jmpm.discretisation import Model, Params, activation_weights, gimp_volumes, presence, with_weights
 from jmpm.integrators import status as status_bits
 from jmpm.integrators.activation import time_after
 from jmpm.integrators.explicit import State
@@ -199,8 +199,8 @@ def frame_outputs(params: Params, model: Model, state: State):
     x_t = model.x0_t + state.u_t
     settle = 0.0 - model.gauge_w @ state.u_t[:, 1] if model.gauge_w.shape[0] else jnp.zeros((0,), x_t.dtype)
     if model.sensor_t.shape[0]:
-        sup = support(model.shape_functions, model.spec, model.x0_p + state.u_p, state.F_p,
-                      model.vol0_p, state.vol_p)
+        x_p = model.x0_p + state.u_p
+        sup = support(model.shape_functions, model.spec, x_p, state.F_p, *gimp_volumes(model, x_p, state.vol_p))
         vol = with_weights(state.vol_p, presence(activation_weights(model, time_after(model, state))))  # (stages: in place)
         active = pieces_to_cells(model.spec, sup, vol[:, None] * sup.frac) > 0
         pp = sample_cell_field(model.spec, model.drained, state.p_E, active, x_t[model.sensor_t])

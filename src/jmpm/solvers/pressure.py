@@ -101,7 +101,16 @@ MIN_SINK_DISTANCE = 0.05
 COUPLING_DISTANCE = (0.25, 1.75)
 
 
-def transmissibilities(spec: GridSpec, active_E, drained, k_over_gw, offset_E=None) -> Faces:
+def face_radii(spec: GridSpec) -> jnp.ndarray:
+    """(4, ny, nx) NumPy array: the radius [m] that weights each cell's faces (`WALLS` order) in axisymmetry: a
+    left or right face at its own radius x, a bottom or top face (an annulus from x_i to x_i + h)
+    at the cell centre's, int r dr / h over it."""
+    x_left = spec.x0 + spec.h * np.arange(spec.nx, dtype=float)
+    row = np.stack([x_left, x_left + spec.h, x_left + 0.5 * spec.h, x_left + 0.5 * spec.h])
+    return np.broadcast_to(row[:, None, :], (4, spec.ny, spec.nx))
+
+
+def transmissibilities(spec: GridSpec, active_E, drained, k_over_gw, offset_E=None, radius=None) -> Faces:
     """Face transmissibilities T_f = (k / gamma_w) (face length h) / (flow distance) from the active-cell mask.
 
     The pressure of a cell sits at the centroid of its material (`cell_offsets`; the centre when
@@ -121,6 +130,8 @@ def transmissibilities(spec: GridSpec, active_E, drained, k_over_gw, offset_E=No
             between two cells of different k the face takes the series (harmonic) mean over the two
             centroid-to-face distances, k_f = d / (d_1 / k_1 + d_2 / k_2).
         offset_E: (n_cells, 2) material centroids in cell sizes from each cell's lower-left corner.
+        radius: axisymmetry: (4, ny, nx) the radius [m] of each face (`face_radii`); every face's
+            T_f is multiplied by it (per radian, [m3/(kPa s rad)]).  None: plane strain.
     """
     act = active_E.reshape(spec.ny, spec.nx)
     actf = act.astype(jnp.result_type(k_over_gw))
@@ -149,8 +160,13 @@ def transmissibilities(spec: GridSpec, active_E, drained, k_over_gw, offset_E=No
             d_own, d_nb = (1.0 - o, nb_o) if upper else (o, 1.0 - nb_o)
             den = d_own * k_nb + d_nb * k_over_gw
             k_face = jnp.where(den > 0, k_over_gw * k_nb * (d_own + d_nb) / jnp.where(den > 0, den, 1.0), 0.0)
-        couple.append(k_face * actf * nb_active / d_couple)
         to_zero = inside * (1 - nb_active) / d_free + ((1 - inside) / d_wall if drained[face] else 0.0)
+        if radius is not None:  # axisymmetric: the face's area per radian, h r_f
+            r_f = radius[face].astype(actf.dtype)
+            couple.append(k_face * actf * nb_active / d_couple * r_f)
+            sink = sink + k_over_gw * actf * to_zero * r_f
+            continue
+        couple.append(k_face * actf * nb_active / d_couple)
         sink = sink + k_over_gw * actf * to_zero
     return Faces(couple=jnp.stack(couple), sink=sink)
 
@@ -438,6 +454,7 @@ def drained_tuple(drainage) -> tuple[bool, bool, bool, bool]:
 
 
 __all__ = [
+    "face_radii",
     "checkerboard_index",
     "cell_offsets",
     "gradient_operator",
