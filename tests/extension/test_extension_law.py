@@ -28,6 +28,7 @@ class HardeningElastic:
 
     param_names = ("toy_modulus", "toy_poisson", "toy_hardening")
     state_variables = (StateVariable("toy_strain", "-", description="accumulated |strain increment|"),)
+    geometries = ("plane_strain", "axisymmetric")  # it reads the hoop strain grad_du[2, 2]
 
     def init_state(self, params, n_p, dtype):
         return {"toy_strain": jnp.zeros((n_p,), dtype)}
@@ -40,9 +41,10 @@ class HardeningElastic:
         E, nu = params.toy_modulus * (1 + params.toy_hardening * s), params.toy_poisson
         lam, mu = E * nu / ((1 + nu) * (1 - 2 * nu)), E / (2 * (1 + nu))
         exx, eyy, exy = grad_du[0, 0], grad_du[1, 1], 0.5 * (grad_du[0, 1] + grad_du[1, 0])
-        tr = exx + eyy
-        d_sigma = jnp.stack([lam * tr + 2 * mu * exx, lam * tr + 2 * mu * eyy, 2 * mu * exy, lam * tr])
-        n2 = exx**2 + eyy**2 + 2 * exy**2
+        ezz = grad_du[2, 2] if grad_du.shape[-1] == 3 else 0.0  # the hoop strain du_r / r (axisymmetry)
+        tr = exx + eyy + ezz
+        d_sigma = jnp.stack([lam * tr + 2 * mu * exx, lam * tr + 2 * mu * eyy, 2 * mu * exy, lam * tr + 2 * mu * ezz])
+        n2 = exx**2 + eyy**2 + 2 * exy**2 + ezz**2
         d_s = jnp.sqrt(jnp.where(n2 > 0, n2, 1.0)) * (n2 > 0)  # |d eps|, with a finite derivative at 0
         return {"toy_strain": s + d_s}, sigma + d_sigma
 

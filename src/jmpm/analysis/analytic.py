@@ -1,4 +1,6 @@
-"""Terzaghi's one-dimensional consolidation, computed independently of the solver (series).
+"""Closed-form and series solutions the solver is checked against, computed independently of it:
+Terzaghi's one-dimensional consolidation (below), its large-strain form, Mandel's problem and
+Barron's radial consolidation to a vertical drain (`BarronEqualStrain`).
 
 A layer of thickness H [m], drained at the top, impermeable at the bottom, under a uniform load
 q(t) [kPa] on the top (any piecewise-linear history: instantaneous, ramp, table).  The pore water
@@ -429,3 +431,87 @@ def _mandel_roots(C: float, n: int) -> np.ndarray:
     tiny = 1e-9
     return np.array([brentq(g, (m - 1) * np.pi + tiny, (m - 0.5) * np.pi - tiny, xtol=1e-14)
                      for m in range(1, n + 1)])
+
+
+@dataclass(frozen=True)
+class BarronEqualStrain:
+    """Radial consolidation of a cylinder of soil around a vertical drain under the equal-strain
+    hypothesis (Barron 1948, "Consolidation of fine-grained soils by drain wells", Trans. ASCE 113,
+    718-742; no smear zone, no well resistance).
+
+    A unit cell r_w <= r <= r_e [m], drained at the drain's face r = r_w (excess pressure 0),
+    impermeable at r = r_e, deforming vertically only and equally at every r (a rigid loading plate),
+    the flow radial (Darcy, k [m/s]), the skeleton of constrained modulus M [kPa], the water
+    incompressible.  With c_h = k M / gamma_w [m2/s], d_e = 2 r_e, n = r_e / r_w and
+    T_h = c_h t / d_e^2, the average degree of consolidation under a load applied at t = 0 is
+
+        U_h = 1 - exp(-8 T_h / mu),    mu = n^2 / (n^2 - 1) ln(n) - (3 n^2 - 1) / (4 n^2),
+
+    (the settlement over its final value, and 1 minus the mean excess pore pressure over its initial
+    value: the two coincide under equal strain).
+
+    Args:
+        r_w: drain radius [m].  r_e: radius of the cell (the drain spacing's equivalent) [m], > r_w.
+        k: horizontal permeability [m/s].  M: constrained modulus [kPa].
+        gamma_w: unit weight of water [kN/m3].
+    """
+
+    r_w: float
+    r_e: float
+    k: float
+    M: float
+    gamma_w: float = 9.81
+
+    def __post_init__(self):
+        if not (0 < self.r_w < self.r_e):
+            raise ValueError(f"BarronEqualStrain needs 0 < r_w < r_e, got r_w = {self.r_w}, r_e = {self.r_e}")
+        if not (self.k > 0 and self.M > 0 and self.gamma_w > 0):
+            raise ValueError("BarronEqualStrain needs k, M and gamma_w > 0")
+
+    @property
+    def n(self) -> float:
+        """Spacing ratio r_e / r_w [-]."""
+        return self.r_e / self.r_w
+
+    @property
+    def ch(self) -> float:
+        """Horizontal coefficient of consolidation k M / gamma_w [m2/s]."""
+        return self.k * self.M / self.gamma_w
+
+    @property
+    def mu(self) -> float:
+        """Barron's drain factor F(n) [-]."""
+        n2 = self.n**2
+        return n2 / (n2 - 1) * np.log(self.n) - (3 * n2 - 1) / (4 * n2)
+
+    def time_factor(self, t):
+        """T_h = c_h t / d_e^2 [-] at times t [s]."""
+        return self.ch * np.asarray(t, float) / (2 * self.r_e) ** 2
+
+    def degree_of_consolidation(self, t):
+        """Average degree of consolidation U_h [-] at times t [s]."""
+        return 1.0 - np.exp(-8.0 * self.time_factor(t) / self.mu)
+
+    def time_for(self, U):
+        """The time [s] at which U_h reaches U (0 <= U < 1)."""
+        return -self.mu * np.log(1.0 - np.asarray(U, float)) / 8.0 * (2 * self.r_e) ** 2 / self.ch
+
+    def pressure(self, r, t, q: float = 1.0):
+        """Excess pore pressure [kPa] at radii r [m] and times t [s] under the load q [kPa]: (n_t, n_r),
+        u = (gamma_w / (2 k)) (d eps / dt) [r_e^2 ln(r / r_w) - (r^2 - r_w^2) / 2] (Barron's profile),
+        its mean over the annulus (1 - U_h) q."""
+        r = np.atleast_1d(np.asarray(r, float))[None, :]
+        t = np.atleast_1d(np.asarray(t, float))[:, None]
+        re, rw = self.r_e, self.r_w
+        shape = re**2 * np.log(r / rw) - (r**2 - rw**2) / 2
+        mean_shape = self._mean_shape()
+        u_mean = (1.0 - self.degree_of_consolidation(t)) * q
+        return u_mean * shape / mean_shape
+
+    def _mean_shape(self) -> float:
+        """The area mean of r_e^2 ln(r / r_w) - (r^2 - r_w^2) / 2 over r_w <= r <= r_e [m2]."""
+        re, rw = self.r_e, self.r_w
+        r = np.linspace(rw, re, 20001)
+        f = (re**2 * np.log(r / rw) - (r**2 - rw**2) / 2) * r
+        return float(np.trapezoid(f, r) / ((re**2 - rw**2) / 2))
+

@@ -14,6 +14,7 @@ Example (the built-in scenes are in examples/*.toml)::
 
     # shape_functions = "gimp"   # gimp | linear
     # anti_locking = "bbar"      # none | bbar
+    # geometry = "axisymmetric"  # plane_strain | axisymmetric (x = radius r >= 0; per radian: kN/rad, m3/s/rad)
 
     [integrator]                 # optional: jmpm.Explicit (kind = "explicit", the default) or
     kind = "implicit"            # jmpm.Implicit; every other key optional, named as the fields
@@ -130,6 +131,7 @@ _TOP = {
     "sensors": (list, "a list of [x, y] points in m"),
     "shape_functions": (str, "\"gimp\" or \"linear\""),
     "anti_locking": (str, "\"none\" or \"bbar\""),
+    "geometry": (str, "\"plane_strain\" or \"axisymmetric\" (x the radius r >= 0; forces in kN/rad)"),
     "integrator": ((dict, str), "a table [integrator] (kind = \"explicit\" or \"implicit\")"),
     "pressure_solver": ((dict, str), "a table [pressure_solver]"),
     "adjoint": ((dict, str), "a table [adjoint]"),
@@ -441,6 +443,8 @@ def dump_scene(scene: Scene) -> str:
         lines.append(f"initial_state = {_fmt(scene.initial_state)}")
     lines.append(f"sensors = {_fmt([list(s) for s in scene.sensors])}")
     lines += [f"{k} = {_fmt(getattr(scene, k))}" for k in ("shape_functions", "anti_locking")]
+    if scene.geometry != "plane_strain":
+        lines.append(f"geometry = {_fmt(scene.geometry)}")
     for key, (kinds, _) in Scene.parts.items():
         lines += _component_lines(key, getattr(scene, key), kinds)
     gr = scene.grid
