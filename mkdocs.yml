@@ -99,6 +99,7 @@ nav:
       - Rigid footings: theory/footings.md
       - Implicit mode: theory/implicit.md
       - Gradients: theory/gradients.md
+      - Axisymmetric geometry: theory/axisymmetric.md
       - Elasto-plastic FEM reference: theory/fem-plastic.md
   - User guide:
       - guide/index.md

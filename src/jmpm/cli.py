@@ -176,7 +176,8 @@ def cmd_run(args):
         io.prepare_output(args.out, overwrite=args.force, what="run file")
         writer = io.RunWriter(args.out, scene, params, mode="w", precision=precision)
     shown = RunProgress(scene, first_frame=first, show_bar=args.progress or sys.stderr.isatty())
-    shown.say(f"{scene.name}: {describe_steps(scene)}, {scene.n_frames} frames ({precision}) -> {args.out}")
+    geometry = f", {scene.describe_geometry()}" if scene.axisymmetric else ""
+    shown.say(f"{scene.name}: {describe_steps(scene)}, {scene.n_frames} frames ({precision}){geometry} -> {args.out}")
     ok = False
     try:
         for chunk in simulate_chunks(params, scene, args.chunk, state=state, first_frame=first, dtype=precision,
@@ -198,6 +199,8 @@ def cmd_info(args):
     print(f"file      {args.file}")
     print(f"scene     {a['scene_name']}  (jmpm {a['jmpm_version']}, {a['precision']})")
     print(f"params    {json.dumps(a['params'])}")
+    if run.scene.axisymmetric:
+        print(f"geometry  {run.scene.describe_geometry()}")
     print(f"frames    {a['frames_done']} of {a['n_frames']}  complete: {bool(a['complete'])}")
     if len(run.times):
         name, sec = pick_time_unit(float(run.times[-1]))

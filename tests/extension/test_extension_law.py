@@ -192,3 +192,24 @@ def test_the_gradient_wrt_its_own_parameter_is_the_finite_difference(scene):
 def _write(path, text):
     path.write_text(text)
     return path
+
+
+def test_it_reads_the_hoop_strain_of_an_axisymmetric_scene(scene):
+    """The law's (3, 3) gradient in axisymmetry (`jmpm.laws.base`): the hoop strain du_r / r at [2, 2]
+    enters its trace and its zz stress; the (2, 2) gradient of plane strain is the case without it.
+    Its scene runs as an axisymmetric one (it declares both geometries)."""
+    from jmpm.laws.kinematics import with_hoop  # (the kinematics only this test builds by hand)
+
+    params = jmpm.Params().resolve(scene, jnp.float64)
+    law, state = scene.material.law, {"toy_strain": jnp.asarray(0.0)}
+    g = jnp.array([[-1e-3, 2e-4], [0.0, -2e-3]])
+    _, plane = law.update(params, state, jnp.zeros(4), g, 1.0)
+    _, no_hoop = law.update(params, state, jnp.zeros(4), with_hoop(g, jnp.asarray(0.0)), 1.0)
+    np.testing.assert_allclose(no_hoop, plane, rtol=1e-14)
+    _, hoop = law.update(params, state, jnp.zeros(4), with_hoop(jnp.zeros((2, 2)), jnp.asarray(-1e-3)), 1.0)
+    E, nu = 3000.0, 0.3
+    lam, mu = E * nu / ((1 + nu) * (1 - 2 * nu)), E / (2 * (1 + nu))
+    np.testing.assert_allclose(hoop, [-1e-3 * lam, -1e-3 * lam, 0.0, -1e-3 * (lam + 2 * mu)], rtol=1e-12)
+    axi = scene.replace(geometry="axisymmetric", t_end=1.0)
+    r = jmpm.simulate(jmpm.Params(), axi)
+    assert r.settlement[-1] > 0

@@ -9,7 +9,8 @@ the questions below.  Every hook has a default that contributes nothing, so a co
 answers only those it needs; hooks run at trace time (plain Python), so a scene without a given
 contribution compiles to the program it had without it.
 
-Units: forces [kN/m] (per metre out of plane), displacements [m], times [s]; node arrays are
+Units: forces [kN/m] (per metre out of plane; in an axisymmetric scene per radian, [kN/rad]),
+displacements [m], times [s]; node arrays are
 (n_nodes, 2) in node-major order (`jmpm.kernels.grid.GridSpec`), y up.
 
 Explicit step (`jmpm.integrators.explicit.explicit_step`), in its order:

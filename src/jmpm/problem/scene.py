@@ -667,6 +667,13 @@ class Scene:
         """Whether `geometry` is "axisymmetric" (x the radius r, quantities per radian)."""
         return self.geometry == "axisymmetric"
 
+    def describe_geometry(self) -> str:
+        """The geometry in words, with the units of its extensive quantities (the summaries a run and
+        ``jmpm info`` print)."""
+        if not self.axisymmetric:
+            return "plane strain (per metre out of plane: forces kN/m, flows m2/s)"
+        return "axisymmetric (x = radius r, per radian: forces kN/rad, flows m3/s/rad)"
+
     def _check_geometry(self):
         """`geometry` one of `GEOMETRIES`; in axisymmetry the radius x >= 0 everywhere (grid and
         bodies), the axis (a left wall at x0 = 0) a roller or fixed, impermeable wall, no rigid
