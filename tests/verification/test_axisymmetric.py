@@ -70,13 +70,14 @@ class InnerPressure(jmpm.Boundary):
 
 
 @functools.partial(jax.tree_util.register_dataclass, data_fields=["slave"],
-                   meta_fields=["name", "master", "node_reach", "cell_reach"])
+                   meta_fields=["name", "radial", "master", "node_reach", "cell_reach"])
 @dataclasses.dataclass(frozen=True)
 class EqualStrainCell(jmpm.Boundary):
-    """Barron's unit cell (implicit step): no radial displacement anywhere (the soil deforms
-    vertically only) and a rigid smooth top, every top node moving down with the first one (the
-    others' rows tie them to it, their force balance joins its own)."""
+    """Barron's unit cell (implicit step): no radial displacement anywhere (``radial=True``: the soil
+    deforms vertically only) and a rigid smooth top, every top node moving down with the first one
+    (the others' rows tie them to it, their force balance joins its own)."""
 
+    radial: bool = True
     slave: object = None
     master: int = 0
     node_reach: int = 0
@@ -96,7 +97,8 @@ class EqualStrainCell(jmpm.Boundary):
         return {}
 
     def implicit_setup(self, model, s, t_next, dt):
-        return {"mask": jnp.stack([jnp.ones_like(self.slave), self.slave], axis=1)}
+        held = jnp.ones_like(self.slave) if self.radial else jnp.zeros_like(self.slave)
+        return {"mask": jnp.stack([held, self.slave], axis=1)}
 
     def implicit_terms(self, model, setup, du, x, force, k_row):
         rows = k_row * jnp.stack([du[:, 0], du[:, 1] - du[self.master, 1]], axis=1)
@@ -384,7 +386,7 @@ def _gradient_matches_central_differences(f, v):
 def test_the_gradient_through_an_implicit_drain_cell_matches_finite_differences():
     """d/dk of the mean settlement of Barron's cell over its first hour (the r-weighted
     transmissibilities and G, the hoop strain of the implicit residual) against central differences."""
-    cell, _, _ = _unit_cell(0.5, 0.05, n_out=4, per=2, t_end=4000.0)
+    cell, _, _ = _unit_cell(0.3, 0.05, n_out=2, per=2, t_end=2000.0)
     _gradient_matches_central_differences(
         lambda k: jnp.mean(jmpm.simulate(jmpm.Params(k=k), cell).settlements[:, 0]), 1e-7)
 

@@ -344,7 +344,8 @@ TimeFunction = Step | Ramp | Table
 
 @dataclass(frozen=True)
 class SurfaceLoad:
-    """Pressure q(t) [kPa] normal to the body's top surface for x0 <= x <= x1 [m].
+    """Pressure q(t) [kPa] normal to the body's top surface for x0 <= x <= x1 [m] (in axisymmetry on
+    the annulus x0 <= r <= x1: its nodal forces per radian [kN/rad]).
 
     Positive q pushes into the body (a surcharge).  The load is carried by surface tracers that
     move with the body, so it stays on the deformed surface.
@@ -363,7 +364,8 @@ class SurfaceLoad:
 
 @dataclass(frozen=True)
 class SettlementGauge:
-    """Mean settlement [m, positive downward] of the top surface over x0 <= x <= x1 [m].
+    """Mean settlement [m, positive downward] of the top surface over x0 <= x <= x1 [m] (in
+    axisymmetry the mean over the annulus, weighted by the radius).
 
     x1 = x0 (the default) is a settlement plate at a single point.
     """
@@ -821,7 +823,22 @@ class Scene:
             limits.append(self.integrator.critical_dt(self.grid.cell_size, self.points_per_cell, E, nu, v["rho"],
                                                       water=self.water, Kf=v["Kf"], porosity=v["porosity"], k=v["k"],
                                                       rho_w=v["rho_w"], g=self.g))
+        if self.axisymmetric:
+            limits = [dt * self.hoop_stability_factor for dt in limits]
         return limits
+
+    @property
+    def hoop_stability_factor(self) -> float:
+        """The explicit limit's factor in axisymmetry (1 in plane strain): the hoop stiffness
+        (lambda + 2 mu) V S_I^2 / r^2 adds to a node's radial stiffness about 0.4 (h / r_1)^2 of its
+        in-plane one at the innermost radially free nodes, r_1 = x0 (an inner face) or h (the first
+        column beside the axis; the estimate for 2 x 2 points per cell), so the highest frequency
+        grows by the square root of 1 plus that."""
+        if not self.axisymmetric:
+            return 1.0
+        h, x0 = self.grid.cell_size, self.grid.origin[0]
+        r_1 = x0 if x0 > 0 else h
+        return 1.0 / math.sqrt(1.0 + 0.4 * (h / r_1) ** 2)
 
     def describe_time_step(self) -> str:
         """One line on how the step was chosen (logged by runs with dt = "auto")."""

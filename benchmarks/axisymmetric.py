@@ -1,0 +1,70 @@
+"""The axisymmetric checks' numbers (tests/verification/test_axisymmetric.py), printed: the column against
+the plane-strain one and Terzaghi, Lame's cylinder, Barron's drain at two spacings and cell sizes, with
+the soil laterally confined (Barron's assumption) and free to move radially (the coupled problem).
+
+    PYTHONPATH=src python benchmarks/axisymmetric.py
+"""
+
+import sys
+from pathlib import Path
+
+import jax
+import numpy as np
+
+jax.config.update("jax_enable_x64", True)
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests" / "verification"))
+
+import test_axisymmetric as t  # noqa: E402  (the tests' scenes and contributions)
+
+import jmpm  # noqa: E402
+from jmpm.analysis.analytic import Terzaghi  # noqa: E402
+
+
+def column():
+    for integrator in ("explicit", "implicit"):
+        plane = jmpm.simulate(jmpm.Params(), t._column_scene(integrator, 0.0, "plane_strain"))
+        th = Terzaghi.for_scene(t._column_scene(integrator, 0.0, "plane_strain"))
+        s_p = np.asarray(plane.settlement)[1:]
+        s_th = th.settlement(np.asarray(plane.times)[1:])
+        print(f"column {integrator}: plane strain vs Terzaghi max {np.max(np.abs(s_p / s_th - 1)):.2e}")
+        for x0 in (0.0, 5.0):
+            axi = jmpm.simulate(jmpm.Params(), t._column_scene(integrator, x0, "axisymmetric"))
+            s_a = np.asarray(axi.settlement)[1:]
+            print(f"  x0 = {x0:g} m: axisymmetric vs plane strain max {np.max(np.abs(s_a / s_p - 1)):.2e}, vs Terzaghi "
+                  f"{np.max(np.abs(s_a / s_th - 1)):.2e}, pore pressure max |diff| "
+                  f"{np.max(np.abs(np.asarray(axi.pore_pressure) - np.asarray(plane.pore_pressure))):.2e} kPa")
+
+
+def cylinder():
+    for integrator in ("implicit", "explicit"):
+        scene = t._cylinder(integrator)
+        r = jmpm.simulate(jmpm.Params(), scene)
+        x = np.asarray(jmpm.discretize(scene).x0_p)
+        u, sig = np.asarray(r.final.u_p), np.asarray(r.final.sigma_p)
+        u_ex, _, _ = t._lame(x[:, 0])
+        h = scene.grid.cell_size
+        cell = np.floor((x[:, 0] - t.A_IN) / h).astype(int)
+        n_c = int(cell.max()) + 1
+        mean = [np.bincount(cell, sig[:, i], n_c) / np.bincount(cell, None, n_c) for i in range(4)]
+        _, srr, stt = t._lame(t.A_IN + (np.arange(n_c) + 0.5) * h)
+        print(f"Lame {integrator}: u_r max rel {np.max(np.abs(u[:, 0] / u_ex - 1)):.2e}, cell sigma_rr max "
+              f"|err|/P {np.max(np.abs(mean[0] - srr)) / t.P_IN:.2e}, sigma_tt max rel {np.max(np.abs(mean[3] / stt - 1)):.2e}")
+
+
+def drain():
+    for r_e, h in ((0.5, 0.05), (0.5, 0.025), (1.0, 0.05), (1.0, 0.025)):
+        for confined in (True, False):
+            scene, th, s_final = t._unit_cell(r_e, h)
+            if not confined:  # the coupled problem: radial motion free, only the top rigid
+                scene = scene.replace(boundary=(t.EqualStrainCell(radial=False),))
+            r = jmpm.simulate(jmpm.Params(), scene)
+            U, U_b = np.asarray(r.settlement) / s_final, th.degree_of_consolidation(np.asarray(r.times))
+            sel = (U_b >= 0.1) & (U_b <= 0.9)
+            print(f"Barron n = {r_e / 0.1:g}, h = {h:g} m, {'confined' if confined else 'radially free'}: U max rel "
+                  f"{np.max(np.abs(U[sel] / U_b[sel] - 1)):.2e}, max |dU| {np.max(np.abs(U[sel] - U_b[sel])):.2e}")
+
+
+if __name__ == "__main__":
+    column()
+    cylinder()
+    drain()
