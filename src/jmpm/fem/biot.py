@@ -5,7 +5,8 @@ mesh of the scene's rectangular body, assembled with scikit-fem; backward Euler 
 symmetric indefinite system is factorised once per time-step size (sparse LU) and back-substituted.
 Time integration is backward Euler or (default) its second-order sibling, variable-step BDF2.
 
-Small strain, plane strain, linear elastic skeleton, incompressible grains, compressible water:
+Small strain, plane strain or axisymmetric (`Scene.geometry`), linear elastic skeleton,
+incompressible grains, compressible water:
 
     div(sigma' - p I) = 0,             sigma' = D : eps(u)      (tension positive, p compression)
     div(du/dt) + (n / Kf) dp/dt - div((k / gamma_w) grad p) = 0
@@ -15,6 +16,11 @@ H = int (k/gamma_w) grad q . grad p, and backward Euler:
 
     [ K      -C         ] [u]^{n+1}   [ F^{n+1}              ]
     [ -C^T   -(S + dt H)] [p]       = [ -C^T u^n - S p^n      ]
+
+Axisymmetric scenes (x the radius r): every form is weighted by r (per radian) and the strain holds
+the hoop component u_r / r: K = int r [lambda tr(eps) tr(eps') + 2 mu eps : eps'] with the hoop
+entry in eps, C = int p (r div v + v_r), S and H and the loads' and gauges' forms times r (a gauge
+the mean over its annulus).
 
 Boundary conditions follow the scene: a body edge on a grid wall takes that wall's mechanical kind
 (fixed, roller, free) and drainage; every other edge is a free, drained surface (p = 0).
@@ -42,7 +48,7 @@ from skfem import (
     MeshQuad,
     asm,
 )
-from skfem.helpers import div, dot, grad
+from skfem.helpers import ddot, div, dot, grad, sym_grad, trace
 from skfem.models.elasticity import lame_parameters, linear_elasticity
 
 from jmpm.discretisation import Params
@@ -177,7 +183,7 @@ def simulate(params, scene: Scene, *, refine: int = 1, dt: float | None = None, 
     if scheme not in ("euler", "bdf2"):
         raise ConfigError(f"scheme must be 'euler' or 'bdf2', got {scheme!r}")
     steps = _time_steps(scene, dt or scene.output_interval / 20, dt_first, growth)
-    gauge_ops = [_gauge_operator(mesh, eu, bu, g) for g in scene.gauges]
+    gauge_ops = [_gauge_operator(mesh, eu, bu, g, scene.axisymmetric) for g in scene.gauges]
     P_sensor = bp.probes(scene.sensor_positions.T) if scene.sensors else sp.csr_matrix((0, bp.N))
     out_s, out_p, out_u, out_pf = _march(scene, ops, free, steps, scheme, gauge_ops, P_sensor, bu.N, bp.N)
     fields = {}
@@ -240,18 +246,22 @@ def _operators(scene: Scene, mat: dict, mesh, eu, bu, bp) -> SimpleNamespace:
     lam, mu = lame_parameters(mat["E"], mat["nu"])
     kw = mat["k"] / (mat["rho_w"] * scene.g)
     storage = mat["porosity"] / mat["Kf"]
+    axi = scene.axisymmetric
+
+    def weight(w):  # per radian in axisymmetry: the radius; 1 per metre in plane strain
+        return w.x[0] if axi else 1.0
 
     @BilinearForm
     def coupling(p, v, w):
-        return p * div(v)
+        return p * (w.x[0] * div(v) + v[0]) if axi else p * div(v)
 
     @BilinearForm
     def flow(p, q, w):
-        return kw * dot(grad(p), grad(q))
+        return weight(w) * kw * dot(grad(p), grad(q))
 
     @BilinearForm
     def store(p, q, w):
-        return storage * p * q
+        return weight(w) * storage * p * q
 
     fb = FacetBasis(mesh, eu, facets=mesh.boundaries["top"], intorder=4)
     unit_loads = []
@@ -259,11 +269,25 @@ def _operators(scene: Scene, mat: dict, mesh, eu, bu, bp) -> SimpleNamespace:
         @LinearForm
         def traction(v, w, a=ld.x0, b=ld.x1):
             inside = (w.x[0] >= a - 1e-12) & (w.x[0] <= b + 1e-12)
-            return -inside.astype(float) * v[1]  # pressure q pushes down on the top edge
+            return -weight(w) * inside.astype(float) * v[1]  # pressure q pushes down on the top edge
 
         unit_loads.append(asm(traction, fb))
-    return SimpleNamespace(K=asm(linear_elasticity(lam, mu), bu), C=asm(coupling, bp, bu), H=asm(flow, bp),
-                           S=asm(store, bp), unit_loads=unit_loads)
+    K = asm(_axisymmetric_elasticity(lam, mu) if axi else linear_elasticity(lam, mu), bu)
+    return SimpleNamespace(K=K, C=asm(coupling, bp, bu), H=asm(flow, bp), S=asm(store, bp), unit_loads=unit_loads)
+
+
+def _axisymmetric_elasticity(lam: float, mu: float):
+    """The per-radian stiffness form int r [lambda tr(eps_u) tr(eps_v) + 2 mu eps_u : eps_v] of
+    linear elasticity [kPa], eps holding the hoop strain u_r / r (the radius r = x)."""
+
+    @BilinearForm
+    def stiffness(u, v, w):
+        r = w.x[0]
+        eu, ev = sym_grad(u), sym_grad(v)
+        hu, hv = u[0] / r, v[0] / r
+        return r * (lam * (trace(eu) + hu) * (trace(ev) + hv) + 2 * mu * (ddot(eu, ev) + hu * hv))
+
+    return stiffness
 
 
 def _free_dofs(scene: Scene, on_wall: dict, bu, bp) -> np.ndarray:
@@ -342,18 +366,20 @@ def _march(scene: Scene, ops, free, steps, scheme, gauge_ops, P_sensor, n_u: int
     return out_s, out_p, out_u, out_pf
 
 
-def _gauge_operator(mesh, eu, bu, gauge):
-    """Row vector g with g @ u = mean vertical displacement of the top over the gauge [m]."""
+def _gauge_operator(mesh, eu, bu, gauge, axisymmetric: bool = False):
+    """Row vector g with g @ u = mean vertical displacement of the top over the gauge [m] (in
+    axisymmetry the mean over its annulus)."""
     if gauge.x1 - gauge.x0 <= 1e-12:
         y_top = mesh.p[1].max()
         P = bu.probes(np.array([[gauge.x0], [y_top]]))
         return np.asarray(sp.csr_matrix(P)[1].todense()).ravel()
     fb = FacetBasis(mesh, eu, facets=mesh.boundaries["top"], intorder=4)
-    length = gauge.x1 - gauge.x0
+    axi = axisymmetric
+    length = (gauge.x1**2 - gauge.x0**2) / 2 if axi else gauge.x1 - gauge.x0  # its annulus per radian
 
     @LinearForm
     def mean_uy(v, w):
         inside = (w.x[0] >= gauge.x0 - 1e-12) & (w.x[0] <= gauge.x1 + 1e-12)
-        return inside.astype(float) * v[1] / length
+        return (w.x[0] if axi else 1.0) * inside.astype(float) * v[1] / length
 
     return asm(mean_uy, fb)
