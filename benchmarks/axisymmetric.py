@@ -1,6 +1,7 @@
 """The axisymmetric checks' numbers (tests/verification/test_axisymmetric.py), printed: the column against
 the plane-strain one and Terzaghi, Lame's cylinder, Barron's drain at two spacings and cell sizes, with
-the soil laterally confined (Barron's assumption) and free to move radially (the coupled problem).
+the soil laterally confined (Barron's assumption) and free to move radially (the coupled problem), and
+the comparisons with the axisymmetric FEM reference.
 
     PYTHONPATH=src python benchmarks/axisymmetric.py
 """
@@ -64,7 +65,26 @@ def drain():
                   f"{np.max(np.abs(U[sel] / U_b[sel] - 1)):.2e}, max |dU| {np.max(np.abs(U[sel] - U_b[sel])):.2e}")
 
 
+def fem_reference():
+    from jmpm import fem  # (the fem extra: scikit-fem)
+
+    col = [fem.simulate(jmpm.Params(), t._column_scene("implicit", 0.0, g)) for g in ("axisymmetric", "plane_strain")]
+    print(f"FEM column: axisymmetric vs plane strain max rel "
+          f"{np.max(np.abs(col[0].settlements[1:] / col[1].settlements[1:] - 1)):.2e}")
+    exact = 10.0 * 4.0 / 10000.0
+    print(f"free cylinder, drained settlement / (q H / E) - 1: FEM "
+          f"{float(fem.simulate(jmpm.Params(), t._free_cylinder()).settlement[-1]) / exact - 1:.2e}, MPM "
+          f"{float(jmpm.simulate(jmpm.Params(), t._free_cylinder()).settlement[-1]) / exact - 1:.2e}")
+    scene = t._circular_load()
+    m, f = jmpm.simulate(jmpm.Params(), scene), fem.simulate(jmpm.Params(), scene, refine=2)
+    s_m, s_f = np.asarray(m.settlement), np.asarray(f.settlement)
+    print(f"circular load: MPM vs FEM settlement max |diff| / max {np.max(np.abs(s_m - s_f)) / np.max(np.abs(s_f)):.2e}, "
+          f"final {s_m[-1] / s_f[-1] - 1:+.2e}; pore pressure max |diff| / q "
+          f"{np.max(np.abs(np.asarray(m.pore_pressure) - np.asarray(f.pore_pressure))) / 20.0:.2e}")
+
+
 if __name__ == "__main__":
     column()
     cylinder()
     drain()
+    fem_reference()

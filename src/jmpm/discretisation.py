@@ -525,7 +525,7 @@ def _tracers(scene: Scene):
     ground = [b for b, keep in zip(scene.bodies, permanent(scene.stages, [b.name for b in scene.bodies])) if keep]
     for gg in scene.gauges:  # (with stages: on the ground no stage places or removes, `permanent`)
         pts, w, _ = _surface_points(scene, gg.x0, gg.x1, ground if scene.stages and ground else None)
-        if scene.axisymmetric:  # the mean over the annulus: each tracer's ring area weights it
+        if scene.axisymmetric and gg.x1 > gg.x0:  # the mean over the annulus: each tracer's ring area weights it
             w = w * pts[:, 0]
         gauge_parts.append((add(pts), w / w.sum()))
     sensor_idx = add(np.asarray(scene.sensor_positions)) if scene.sensors else np.zeros(0, int)

@@ -397,3 +397,57 @@ def test_the_gradient_through_an_explicit_cylinder_matches_finite_differences():
     cyl = _cylinder("explicit", h=0.25).replace(t_end=0.02, output_interval=0.01)
     inner = int(np.argmin(np.asarray(jmpm.discretize(cyl).x0_p)[:, 0]))
     _gradient_matches_central_differences(lambda E: jmpm.simulate(jmpm.Params(E=E), cyl).final.u_p[inner, 0], E_CYL)
+
+
+# -- the FEM reference in axisymmetry (`jmpm.fem.biot`: r-weighted forms with the hoop strain) --------
+
+
+def _free_cylinder(integrator="implicit"):
+    """A solid cylinder r <= 2 m, 4 m high, on a smooth base (roller), its outer face free and drained,
+    under 10 kPa on its whole top: drained, it ends in uniaxial stress, settling q H / E (E = 10 MPa:
+    0.1% strain, where the MPM's finite strain and the FEM's small strain agree)."""
+    return jmpm.Scene(grid=jmpm.Grid(0.5, (6, 9)), bodies=(jmpm.Rectangle(0.0, 0.0, 2.0, 4.0),),
+                      material=jmpm.Material(E=10000.0, nu=0.3, k=1e-4),
+                      walls=jmpm.Walls(left="roller", right="roller", bottom="roller", top="free"),
+                      drainage=jmpm.Drainage(top=True), loads=(jmpm.SurfaceLoad(0.0, 2.0, jmpm.Step(10.0)),),
+                      gauges=(jmpm.SettlementGauge(0.0, 2.0, name="top"),), sensors=((0.5, 1.0),),
+                      geometry="axisymmetric", integrator=integrator, dt=10.0, t_end=200.0, output_interval=50.0)
+
+
+def _circular_load():
+    """A circular load of radius 1 m (4 cells of 0.25 m), 20 kPa ramped over 20 s, on a cylinder of clay
+    5 m in radius and depth (fixed base, rollers on the axis and the outer wall, drained top), to 1000 s
+    (E = 5 MPa: below 0.5% strain, where finite and small strain agree)."""
+    return jmpm.Scene(grid=jmpm.Grid(0.25, (20, 21)), bodies=(jmpm.Rectangle(0.0, 0.0, 5.0, 5.0),),
+                      material=jmpm.Material(E=5000.0, nu=0.3, k=2e-6),
+                      walls=jmpm.Walls(left="roller", right="roller", bottom="fixed", top="free"),
+                      drainage=jmpm.Drainage(top=True), loads=(jmpm.SurfaceLoad(0.0, 1.0, jmpm.Ramp(20.0, 20.0)),),
+                      gauges=(jmpm.SettlementGauge(0.0, 1.0, name="under the load"),),
+                      sensors=((0.25, 4.0), (0.5, 3.0), (1.0, 2.0)), geometry="axisymmetric", integrator="implicit",
+                      dt=10.0, t_end=1000.0, output_interval=50.0)
+
+
+def test_the_fem_reference_in_axisymmetry():
+    """The FEM's axisymmetric column is its plane-strain column (no radial motion), and its free
+    cylinder ends in uniaxial stress: q H / E (the hoop strain nu q / E free; Q2 holds the linear
+    field exactly)."""
+    fem = pytest.importorskip("jmpm.fem")
+    col = [fem.simulate(jmpm.Params(), _column_scene("implicit", 0.0, g)) for g in ("axisymmetric", "plane_strain")]
+    np.testing.assert_allclose(col[0].settlements[1:], col[1].settlements[1:], rtol=1e-9)
+    np.testing.assert_allclose(col[0].pore_pressure, col[1].pore_pressure, atol=1e-8)
+    r = fem.simulate(jmpm.Params(), _free_cylinder())
+    assert abs(float(r.settlement[-1]) / (10.0 * 4.0 / 10000.0) - 1) < 1e-6
+
+
+def test_mpm_against_the_axisymmetric_fem():
+    """MPM (implicit) against the FEM: the free cylinder's drained settlement q H / E, and the
+    settlement under a circular load and the pore pressures beneath it through loading and
+    consolidation."""
+    fem = pytest.importorskip("jmpm.fem")
+    r = jmpm.simulate(jmpm.Params(), _free_cylinder())
+    assert abs(float(r.settlement[-1]) / (10.0 * 4.0 / 10000.0) - 1) < 0.01
+    scene = _circular_load()
+    m, f = jmpm.simulate(jmpm.Params(), scene), fem.simulate(jmpm.Params(), scene, refine=2)
+    s_m, s_f = np.asarray(m.settlement), np.asarray(f.settlement)
+    assert np.max(np.abs(s_m - s_f)) < 0.03 * np.max(np.abs(s_f)), (s_m, s_f)
+    assert np.max(np.abs(np.asarray(m.pore_pressure) - np.asarray(f.pore_pressure))) < 0.03 * 20.0
