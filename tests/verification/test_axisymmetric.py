@@ -451,3 +451,19 @@ def test_mpm_against_the_axisymmetric_fem():
     s_m, s_f = np.asarray(m.settlement), np.asarray(f.settlement)
     assert np.max(np.abs(s_m - s_f)) < 0.03 * np.max(np.abs(s_f)), (s_m, s_f)
     assert np.max(np.abs(np.asarray(m.pore_pressure) - np.asarray(f.pore_pressure))) < 0.03 * 20.0
+
+
+@pytest.mark.slow
+def test_the_axisymmetric_seed_column_matches_terzaghi():
+    """The paper's column (0.5 m cells, implicit dt = 10 s) in axisymmetry, about the axis: its
+    settlement within 0.5% of Terzaghi's through the consolidation and within 0.1% of the plane-strain
+    column's, as `tests/verification/test_implicit.py` asks of the plane-strain one."""
+    plane = jmpm.scenes.seed_column(integrator="implicit", dt=10.0, output_interval=50.0)
+    axi = plane.replace(geometry="axisymmetric")
+    r_p, r_a = jmpm.simulate(jmpm.Params(), plane), jmpm.simulate(jmpm.Params(), axi)
+    th = Terzaghi.for_scene(axi)
+    t = np.asarray(r_a.times)
+    for T in (250.0, 500.0, 1000.0, 2000.0):
+        i = int(np.argmin(np.abs(t - T)))
+        assert abs(float(r_a.settlements[i, 0]) / th.settlement(T)[0] - 1) < 0.005
+        assert abs(float(r_a.settlements[i, 0]) / float(r_p.settlements[i, 0]) - 1) < 1e-3
