@@ -467,3 +467,24 @@ def test_the_axisymmetric_seed_column_matches_terzaghi():
         i = int(np.argmin(np.abs(t - T)))
         assert abs(float(r_a.settlements[i, 0]) / th.settlement(T)[0] - 1) < 0.005
         assert abs(float(r_a.settlements[i, 0]) / float(r_p.settlements[i, 0]) - 1) < 1e-3
+
+
+def test_explicit_flow_to_a_drain_is_the_implicit_one():
+    """The explicit step's pressure system (the hoop part of G, the r-weighted storage and faces)
+    against the implicit step (checked against Barron above): a ring of soil r = 0.1..0.5 m, 0.2 m
+    high, drained at the drain and at its free top, under a flexible load ramped over 0.2 s; their
+    settlement histories within 1% of the final settlement."""
+    def ring(integrator):
+        return jmpm.Scene(grid=jmpm.Grid(cell_size=0.05, shape=(8, 5), origin=(0.1, 0.0)),
+                          bodies=(jmpm.Rectangle(0.1, 0.0, 0.5, 0.2),), material=jmpm.Material(E=1000.0, nu=0.3, k=1e-3),
+                          walls=jmpm.Walls(left="roller", right="roller", bottom="fixed", top="free"),
+                          drainage=jmpm.Drainage(left=True, right=False, bottom=False, top=True),
+                          loads=(jmpm.SurfaceLoad(0.1, 0.5, jmpm.Ramp(10.0, 0.2)),),
+                          gauges=(jmpm.SettlementGauge(0.1, 0.5, name="top"),), geometry="axisymmetric",
+                          integrator=integrator, t_end=1.0, output_interval=0.05,
+                          **({"dt": 0.005} if integrator == "implicit" else {}))
+
+    s_e = np.asarray(jmpm.simulate(jmpm.Params(), ring("explicit")).settlement)
+    s_i = np.asarray(jmpm.simulate(jmpm.Params(), ring("implicit")).settlement)
+    assert s_i[-1] > 1.3 * s_i[4]  # consolidating: it grows by more than 30% after the ramp
+    assert np.max(np.abs(s_e - s_i)) < 0.01 * s_i[-1], (s_e, s_i)
