@@ -117,3 +117,25 @@ def test_multi_start_calibration_runs_the_starts_as_one_batch_and_keeps_the_best
         assert abs(cal.fitted[n] - v) < 3 * cal.std_errors[n], (n, cal.fitted[n], cal.std_errors[n])
     with pytest.raises(jmpm.ConfigError, match="starts"):
         inverse.calibrate(scene, obs, jmpm.Params(k=K_TRUE, E=E_TRUE), starts=0)
+
+
+def test_an_implicit_multi_start_runs_its_starts_in_turn_and_its_first_start_is_the_single_one():
+    """Starts of an implicit scene run one after another (its Newton solves may call the host): each
+    start's outcome is the single-start calibration from that start, and the best is returned."""
+    scene = _small_column(dt=0.08).replace(integrator=jmpm.Implicit())
+    obs = inverse.synthetic(scene, jmpm.Params(k=K_TRUE, E=E_TRUE), noise=0.02, seed=3, kinds=("settlement",))
+    bounds = {"k": (1e-5, 1e-1), "E": (300.0, 1e5)}
+    start = jmpm.Params(k=K_TRUE / 3, E=3 * E_TRUE)
+    single = inverse.calibrate(scene, obs, start, steps=6, bounds=bounds)
+    seen = []
+    multi = inverse.calibrate(scene, obs, start, steps=6, bounds=bounds, starts=2, seed=0,
+                              callback=lambda i, f, p: seen.append(np.shape(f)))
+    assert len(multi.starts) == 2 and set(seen) == {()}  # in turn: called as for one start
+    it = single.n_iter
+    assert multi.starts[0]["n_iter"] == it
+    assert multi.starts[0]["fitted"] == single.param_history[it - 1]  # the last iterate evaluated
+    assert multi.starts[0]["loss"] == single.loss_history[it - 1]
+    best = int(np.argmin([s["loss"] for s in multi.starts]))  # the least misfit of the last iterates
+    assert multi.n_iter == multi.starts[best]["n_iter"]
+    assert multi.loss_history[multi.n_iter - 1] == multi.starts[best]["loss"]
+    assert multi.starts[1]["start"] != multi.starts[0]["start"]

@@ -258,6 +258,19 @@ class _Problem:
         r = self.residuals_log(self.to_log(phi), throw)
         return 0.5 * jnp.sum(r**2)
 
+    def compiled(self, opt, optimizer: str):
+        """The jitted misfit-and-gradient and optimiser update, built once per problem (every start
+        of a calibration in turn reuses the compiled programs)."""
+        if getattr(self, "_compiled", None) is None:
+            value_and_grad = jax.jit(jax.value_and_grad(self.loss))
+            if optimizer == "lbfgs":
+                # jitted once: the line search inside calls the (compiled) forward model
+                update = jax.jit(lambda g, s, x, v: opt.update(g, s, x, value=v, grad=g, value_fn=self.loss))
+            else:
+                update = jax.jit(lambda g, s, x, v: opt.update(g, s, x))
+            self._compiled = (value_and_grad, update)
+        return self._compiled
+
     def start_points(self, initial_log, starts: int, spread: float, seed: int) -> np.ndarray:
         """(starts, n) log-parameter starts: the first is `initial_log`; the others a Latin
         hypercube over each name's bounds, or over [initial / spread, initial x spread] unbounded."""
@@ -310,10 +323,12 @@ def calibrate(scene: Scene, observations, initial: Params, fit=("k", "E"), *, bo
         gtol: stop when the gradient norm (in log space) falls below this.
         ftol: or when the misfit changed by less than ftol (relative) over the last iteration.
         callback: optional f(iteration, loss, {name: value}) called every iteration (with several
-            starts: f(iteration, losses (starts,), {name: values (starts,)})).
-        starts: run this many optimisations from different starting values as one batch (`jax.vmap`
-            of the misfit and its gradient over the starts: one compiled program, the step's cost
-            shared) and return the best.  The first start is `initial`; the others fill each fitted
+            starts batched: f(iteration, losses (starts,), {name: values (starts,)}); run in turn,
+            as for one start, start after start).
+        starts: run this many optimisations from different starting values and return the best: as
+            one batch (`jax.vmap` of the misfit and its gradient over the starts: one compiled
+            program, the step's cost shared), or in turn for an implicit scene (its Newton solves
+            call the host, which serialises a batch member by member).  The first start is `initial`; the others fill each fitted
             name's bounds (or [initial / spread, initial x spread] where a name has none) as a Latin
             hypercube in log space drawn with `seed`.  A start whose run fails (an unstable E, say)
             is dropped; the others go on.  Each start stops on its own criteria.
@@ -346,16 +361,21 @@ def calibrate(scene: Scene, observations, initial: Params, fit=("k", "E"), *, bo
     else:
         raise ConfigError(f"optimizer must be 'lbfgs' or 'adam', got {optimizer!r}")
     if starts > 1:
-        return _calibrate_starts(prob, opt, optimizer, prob.start_points(np.array(start), int(starts), spread, seed),
-                                 steps, gtol, ftol, callback)
-    phi = prob.from_log(np.array(start))
-    value_and_grad = jax.jit(jax.value_and_grad(prob.loss))
+        points = prob.start_points(np.array(start), int(starts), spread, seed)
+        if getattr(scene.integrator, "kind", None) == "implicit":
+            return _calibrate_in_turn(prob, opt, optimizer, points, steps, gtol, ftol, callback)
+        return _calibrate_starts(prob, opt, optimizer, points, steps, gtol, ftol, callback)
+    return _finish(prob, *_calibrate_one(prob, opt, optimizer, np.array(start), steps, gtol, ftol, callback))
+
+
+def _calibrate_one(prob: _Problem, opt, optimizer: str, logp0: np.ndarray, steps, gtol, ftol, callback):
+    """One optimisation from the log values `logp0`: (phi, losses, path, iterations, converged);
+    ConfigError where the misfit or its gradient becomes non-finite."""
+    import optax  # the optional `inverse` extra (`calibrate` checked it is installed)
+
+    phi = prob.from_log(logp0)
+    value_and_grad, update = prob.compiled(opt, optimizer)
     state = opt.init(phi)
-    if optimizer == "lbfgs":
-        # jitted once: the line search inside calls the (compiled) forward model
-        update = jax.jit(lambda g, s, x, v: opt.update(g, s, x, value=v, grad=g, value_fn=prob.loss))
-    else:
-        update = jax.jit(lambda g, s, x, v: opt.update(g, s, x))
     losses, path = [], []
     converged = False
     it = 0
@@ -375,7 +395,29 @@ def calibrate(scene: Scene, observations, initial: Params, fit=("k", "E"), *, bo
             break
         updates, state = update(grad, state, phi, value)
         phi = optax.apply_updates(phi, updates)
-    return _finish(prob, phi, losses, path, it, converged)
+    return phi, losses, path, it, converged
+
+
+def _calibrate_in_turn(prob: _Problem, opt, optimizer: str, logp0: np.ndarray, steps, gtol, ftol, callback):
+    """`calibrate` from each row of `logp0`, one start after another (implicit scenes: their Newton
+    solves call the host, which a batch would serialise member by member); the best start's
+    `Calibration`, with every start's outcome in `Calibration.starts`."""
+    results, table = [], []
+    for row in logp0:
+        start = {n: float(np.exp(v)) for n, v in zip(prob.names, row)}
+        try:
+            phi, losses, path, it, converged = _calibrate_one(prob, opt, optimizer, row, steps, gtol, ftol, callback)
+        except ConfigError:  # this start's run failed: dropped, the others go on
+            table.append(dict(start=start, fitted={}, loss=float("inf"), n_iter=0, converged=False, failed=True))
+            results.append(None)
+            continue
+        table.append(dict(start=start, fitted=path[-1], loss=losses[-1], n_iter=it, converged=converged, failed=False))
+        results.append((phi, losses, path, it, converged))
+    final = np.array([t["loss"] for t in table])
+    if not np.isfinite(final).any():
+        raise ConfigError(f"every one of the {len(table)} starts failed (its run or misfit became non-finite): "
+                          "tighten the bounds or start closer")
+    return _finish(prob, *results[int(np.argmin(final))], table)
 
 
 def _finish(prob: _Problem, phi, losses: list, path: list, it: int, converged: bool, starts=()) -> Calibration:

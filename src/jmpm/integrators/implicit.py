@@ -299,6 +299,20 @@ class _HostFactors:
         keep = vals != 0
         return _factorise(sp.csc_matrix((vals[keep], (rows[keep], cols[keep])), shape=(n, n)), splu)
 
+    def batched(self, fn, n_batch: int, *arrays, **kw):
+        """`fn` (`factorise` or `solve`) of each member of a batch: the arrays' first `n_batch` axes
+        are the batch's (a vmapped step's callback receives the whole batch at once); the results
+        stacked in the batch's shape.  At least two factorisations per member are held (a member's
+        current and lagged matrices), so that a batch does not factorise again what it holds."""
+        if n_batch == 0:
+            return fn(*arrays, **kw)
+        shape = np.shape(arrays[0])[:n_batch]
+        count = int(np.prod(shape))
+        self.size = max(self.size, 2 * count)
+        flat = [np.reshape(np.asarray(a), (count,) + np.shape(a)[n_batch:]) for a in arrays]
+        out = np.stack([fn(*(a[i] for a in flat), **kw) for i in range(count)])
+        return out.reshape(shape + out.shape[1:])
+
     def _hold(self, token: int, lu) -> None:
         if len(self.entries) >= self.size:
             self.entries.pop(next(iter(self.entries)))
@@ -364,8 +378,9 @@ def newton_matrix(vals, cols, valid, kind: str) -> dict:
     diagonal = cols == np.arange(cols.shape[1])[None, :]
     vals = vals + jnp.where(diagonal, REGULARISATION * jnp.max(jnp.abs(vals), axis=0), 0.0)
     if kind == "sparse":
-        token = jax.pure_callback(lambda v: _FACTORS.factorise(v, cols), jax.ShapeDtypeStruct((), jnp.int32), vals,
-                                  vmap_method="sequential")
+        # batched (a multi-start calibration): one callback factorises every member (`_HostFactors.batched`)
+        token = jax.pure_callback(lambda v: _FACTORS.batched(_FACTORS.factorise, v.ndim - 2, v, cols=cols),
+                                  jax.ShapeDtypeStruct((), jnp.int32), vals, vmap_method="expand_dims")
         return {"vals": vals, "token": token}
     n = vals.shape[1]
     rows = np.broadcast_to(np.arange(n)[None, :], cols.shape)
@@ -389,10 +404,11 @@ def newton_solve(matrix: dict, cols, b, transpose: bool = False):
         return jnp.zeros_like(b).at[perm].set(w)
 
     def host(token, v, rhs):
-        return _FACTORS.solve(token, v, rhs, cols, transpose).astype(rhs.dtype)
+        return _FACTORS.batched(_FACTORS.solve, token.ndim, token, v, rhs, cols=cols,
+                                transpose=transpose).astype(rhs.dtype)
 
     return jax.pure_callback(host, jax.ShapeDtypeStruct(b.shape, b.dtype), matrix["token"], matrix["vals"], b,
-                             vmap_method="sequential")
+                             vmap_method="broadcast_all")
 
 
 def bordered_matrix(fac, cols, B, C, D) -> dict:
