@@ -13,8 +13,11 @@ solve (GMRES to 1e-2 on the exact products with the preconditioner, or the lagge
 """
 
 import argparse
+import contextlib
 import dataclasses
+import functools
 import json
+import resource
 import time
 
 import jax
@@ -28,11 +31,15 @@ import jmpm  # noqa: E402
 from jmpm.discretisation import discretize  # noqa: E402
 from jmpm.integrators import implicit as im  # noqa: E402
 from jmpm.integrators.step import initial_state  # noqa: E402
-from jmpm.solvers import krylov  # noqa: E402
+from jmpm.solvers import krylov, stencil  # noqa: E402
 
 jmpm.xla.tune()
 
-PATHS = {"superlu": jmpm.GMRES(), "multigrid": jmpm.GMRES(preconditioner=jmpm.Multigrid())}
+PATHS = {"superlu": jmpm.GMRES(), "multigrid": jmpm.GMRES(preconditioner=jmpm.Multigrid()),
+         "multigrid-previous": jmpm.GMRES(preconditioner=jmpm.Multigrid())}
+# the displacement cycle of a path where it is not `jmpm.solvers.multigrid.build_aggregation`'s default
+# (set for that run by wrapping `stencil.build_saddle`, the compilation caches cleared around it)
+PATH_CYCLES = {"multigrid-previous": dict(smoother="jacobi", scaling="l1")}
 
 
 def _scene(h, law, steps, linear):
@@ -76,7 +83,7 @@ def split(scene, path):
     vals = assemble(x)
     t_assembly = _best(assemble, x)
     R = res(x)
-    if path == "multigrid":
+    if path.startswith("multigrid"):
         build = jax.jit(lambda v: im._multigrid_matrix(model, v, keep, structure))
         t_setup = _best(build, vals)
         fac = build(vals)
@@ -99,24 +106,108 @@ def split(scene, path):
     return t_assembly, t_setup, _best(solve, R)
 
 
+# the displacement cycle's variants (`jmpm.solvers.multigrid.build_aggregation`; "default": its defaults)
+VARIANTS = {
+    "l1-jacobi W (previous)": dict(smoother="jacobi", scaling="l1"),
+    "l1-jacobi V": dict(smoother="jacobi", scaling="l1", cycle_kind="V"),
+    "block-jacobi W": dict(smoother="jacobi", scaling="block"),
+    "cheb2 l1 W": dict(smoother="chebyshev", scaling="l1", degree=2),
+    "cheb2 block W": dict(smoother="chebyshev", scaling="block", degree=2),
+    "cheb3 block W": dict(smoother="chebyshev", scaling="block", degree=3),
+    "cheb2 block V": dict(smoother="chebyshev", scaling="block", degree=2, cycle_kind="V"),
+    "cheb3 block V": dict(smoother="chebyshev", scaling="block", degree=3, cycle_kind="V"),
+    "SA cheb2 block W": dict(smoother="chebyshev", scaling="block", degree=2, smoothed=1),
+    "SA cheb2 block V": dict(smoother="chebyshev", scaling="block", degree=2, smoothed=1, cycle_kind="V"),
+    "cheb2 block W coarse 200": dict(smoother="chebyshev", scaling="block", degree=2, dense_max=200),
+}
+
+
+def variants(h, names, repeat=3):
+    """Per displacement-cycle variant at the first step's start of strip_footing (elastic, cell h):
+    the preconditioner's setup, one application, one exact Jacobian product, and GMRES to 1e-2 and
+    1e-6 (restart 40) on the exact products: iterations and time per iteration.  One JSON line each."""
+    sc = _scene(h, "elastic", 1, PATHS["multigrid"])
+    model = discretize(sc)
+    params = jmpm.Params().resolve(sc, jnp.float64)
+    state = initial_state(params, model)
+    _, cols, valid = im.model_pattern(model)
+    seeds = jnp.asarray(im.model_pattern(model)[0], jnp.float64)
+    spec = model.spec
+
+    @jax.jit
+    def prepare(state):
+        setup = im._setup(params, model, state)
+        keep = im.moving_unknowns(model, setup)
+        return setup, keep, im._structure(spec, setup), im._unknowns_guess(model, state, setup) * keep
+
+    setup, keep, structure, x = prepare(state)
+
+    def res(y):
+        return im._residual(params, model, state, setup, y)[0]
+
+    assemble = jax.jit(lambda y: jnp.where(valid, jax.vmap(jax.linearize(res, y)[1])(seeds), 0.0))
+    vals = assemble(x)
+    t_assembly = _best(assemble, x, repeat=repeat)
+    R = res(x) * keep
+    index = stencil.layout(cols, valid, spec.nx, spec.ny, im._pattern_reach(model), True)
+    n2 = 2 * spec.n_nodes
+    keep_u, solved = keep[:n2], structure[4 * spec.n_nodes:].reshape(spec.ny, spec.nx)
+    row_max = jnp.max(jnp.abs(vals), axis=0)
+    w = 1.0 / jnp.where(row_max > 0, row_max, 1.0)
+    product = jax.jit(lambda v: keep * jax.linearize(res, x)[1](keep * v) + (1 - keep) * v)
+    t_product = _best(product, R, repeat=repeat)
+    print(json.dumps(dict(h=h, unknowns=int(x.shape[0]), assembly_ms=round(1e3 * t_assembly, 1),
+                          exact_product_ms=round(1e3 * t_product, 2))), flush=True)
+    for name in names:
+        opts = dict(VARIANTS[name])
+        dense_max, cycle_kind = opts.pop("dense_max", 48), opts.pop("cycle_kind", "W")
+        build = jax.jit(lambda v, o=opts, d=dense_max, c=cycle_kind: stencil.build_saddle(
+            v, index, keep_u, solved, spec.nx, spec.ny, d, c, 1, **o))
+        t0 = time.perf_counter()
+        P = jax.block_until_ready(build(vals))
+        t_compile = time.perf_counter() - t0
+        t_setup = _best(build, vals, repeat=repeat)
+        apply = jax.jit(lambda P, r: stencil.apply_saddle(P, r))
+        t_apply = _best(apply, P, R, repeat=repeat)
+        out = dict(h=h, variant=name, levels=P.u.n_levels, build_first_s=round(t_compile, 1),
+                   setup_ms=round(1e3 * t_setup, 1), apply_ms=round(1e3 * t_apply, 2))
+        for tol in (1e-2, 1e-6):
+            solve = jax.jit(lambda P, R, tol=tol: krylov.gmres(product, R, lambda r: stencil.apply_saddle(P, r),
+                                                               weight=w, rtol=tol, restart=40, max_cycles=5))
+            _, its, rel = solve(P, R)
+            t = _best(solve, P, R, repeat=repeat)
+            out[f"its_{tol:g}"] = int(its)
+            out[f"ms_per_it_{tol:g}"] = round(1e3 * t / max(int(its), 1), 2)
+        print(json.dumps(out), flush=True)
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--cells", type=float, nargs="+", default=[1.0, 0.5, 0.25])
     ap.add_argument("--laws", nargs="+", default=["elastic", "mohr_coulomb"])
     ap.add_argument("--steps", type=int, default=10)
     ap.add_argument("--no-split", action="store_true")
+    ap.add_argument("--paths", nargs="+", default=["superlu", "multigrid"], choices=list(PATHS))
+    ap.add_argument("--variants", nargs="*", help="the displacement cycle's variants at the first step (VARIANTS; "
+                    "none named: all) instead of the runs")
     a = ap.parse_args()
+    if a.variants is not None:
+        for h in a.cells:
+            variants(h, a.variants or list(VARIANTS))
+        return
     for h in a.cells:
         for law in a.laws:
-            for name, linear in PATHS.items():
-                sc = _scene(h, law, a.steps, linear)
-                t0 = time.perf_counter()
-                r = jmpm.simulate(jmpm.Params(), sc, throw=False)
-                jax.block_until_ready(r.settlements)
-                t1 = time.perf_counter()
-                r = jmpm.simulate(jmpm.Params(), sc, throw=False)
-                jax.block_until_ready(r.settlements)
-                wall = time.perf_counter() - t1
+            settled = None
+            for name in a.paths:
+                sc = _scene(h, law, a.steps, PATHS[name])
+                with _cycle_of(name):
+                    t0 = time.perf_counter()
+                    r = jmpm.simulate(jmpm.Params(), sc, throw=False)
+                    jax.block_until_ready(r.settlements)
+                    t1 = time.perf_counter()
+                    r = jmpm.simulate(jmpm.Params(), sc, throw=False)
+                    jax.block_until_ready(r.settlements)
+                    wall = time.perf_counter() - t1
                 n = int(r.final.newton["du"].shape[0] + r.final.p_E.shape[0])
                 newton = float(r.cg_iterations_per_step)
                 out = dict(h=h, law=law, path=name, unknowns=n, status=int(r.status), first_call_s=round(t1 - t0, 1),
@@ -126,9 +217,30 @@ def main():
                 if "krylov" in r.final.newton:
                     out["gmres_per_newton"] = round(int(r.final.newton["krylov"]) / (newton * a.steps), 2)
                 if not a.no_split:
-                    ta, ts, tk = split(sc, name)
+                    with _cycle_of(name):
+                        ta, ts, tk = split(sc, name)
                     out.update(assembly_ms=round(1e3 * ta, 1), setup_ms=round(1e3 * ts, 1), solve_ms=round(1e3 * tk, 1))
+                if settled is None:
+                    settled = out["settlement"]
+                out.update(settlement_vs_first_path=out["settlement"] / settled - 1,
+                           peak_rss_mb=round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024))
                 print(json.dumps(out), flush=True)
+
+
+@contextlib.contextmanager
+def _cycle_of(path):
+    """The displacement cycle of `path` (`PATH_CYCLES`) for the runs inside."""
+    if path not in PATH_CYCLES:
+        yield
+        return
+    original = stencil.build_saddle
+    stencil.build_saddle = functools.partial(original, **PATH_CYCLES[path])
+    jax.clear_caches()
+    try:
+        yield
+    finally:
+        stencil.build_saddle = original
+        jax.clear_caches()
 
 
 if __name__ == "__main__":

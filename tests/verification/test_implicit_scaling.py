@@ -57,6 +57,142 @@ def test_tentative_basis_is_orthonormal_and_spans_the_near_null_space():
         np.testing.assert_allclose(a[:, keep].T @ a[:, keep], np.eye(keep.sum()), atol=1e-12)
 
 
+def _elastic_stencil(nx, ny, held_bottom):
+    """The bilinear (Q1, 2 x 2 Gauss) plane-strain stiffness of an nx x ny grid of unit cells (E = 1, nu = 0.3),
+    assembled densely with numpy (node-major dofs (j, i, component)), and the same matrix as a (9, ny + 1,
+    nx + 1, 2, 2) block stencil; held_bottom: the bottom row's dofs held (identity rows and columns)."""
+    E, nu = 1.0, 0.3
+    Dm = E / ((1 + nu) * (1 - 2 * nu)) * np.array([[1 - nu, nu, 0], [nu, 1 - nu, 0], [0, 0, (1 - 2 * nu) / 2]])
+    corners = [(0, 0), (0, 1), (1, 1), (1, 0)]  # (j, i) of the cell's nodes
+    Ke = np.zeros((8, 8))
+    for gy in (-1, 1):
+        for gx in (-1, 1):
+            xi, eta = gx / np.sqrt(3), gy / np.sqrt(3)
+            dN = np.array([[(2 * i - 1) * (1 + (2 * j - 1) * eta) / 4, (2 * j - 1) * (1 + (2 * i - 1) * xi) / 4]
+                           for j, i in corners]) * 2.0  # d/dx, d/dy for unit cells (dxi/dx = 2)
+            Bm = np.zeros((3, 8))
+            Bm[0, 0::2], Bm[1, 1::2], Bm[2, 0::2], Bm[2, 1::2] = dN[:, 0], dN[:, 1], dN[:, 1], dN[:, 0]
+            Ke += Bm.T @ Dm @ Bm / 4.0
+    n = 2 * (nx + 1) * (ny + 1)
+    K = np.zeros((n, n))
+    for cj in range(ny):
+        for ci in range(nx):
+            dofs = [2 * ((cj + j) * (nx + 1) + ci + i) + c for j, i in corners for c in (0, 1)]
+            K[np.ix_(dofs, dofs)] += Ke
+    if held_bottom:
+        held = np.arange(2 * (nx + 1))
+        K[held, :] = 0.0
+        K[:, held] = 0.0
+        K[held, held] = 1.0
+    Kb = K.reshape(ny + 1, nx + 1, 2, ny + 1, nx + 1, 2)
+    st = np.zeros((9, ny + 1, nx + 1, 2, 2))
+    for o, (dy, dx) in enumerate(mg.offsets(1)):
+        for j in range(ny + 1):
+            for i in range(nx + 1):
+                if 0 <= j + dy <= ny and 0 <= i + dx <= nx:
+                    st[o, j, i] = Kb[j, i, :, j + dy, i + dx, :]
+    return jnp.asarray(st), K
+
+
+def _block_l1(K, d=2):
+    """The node-block l1 diagonal of a dense matrix (numpy): the node's d x d block plus, on its diagonal,
+    the row sums of |K| outside the block."""
+    D = np.zeros_like(K)
+    for a in range(0, K.shape[0], d):
+        blk = slice(a, a + d)
+        D[blk, blk] = K[blk, blk] + np.diag(np.abs(K[blk]).sum(axis=1) - np.abs(K[blk, blk]).sum(axis=1))
+    return D
+
+
+def test_block_l1_inverse_is_the_inverse_node_blocks():
+    st, K = _elastic_stencil(4, 3, held_bottom=True)
+    D = _block_l1(K)
+    Dinv = np.asarray(mg.block_l1_inverse(st)).reshape(-1, 2, 2)
+    for a, blk in enumerate(Dinv):
+        np.testing.assert_allclose(blk, np.linalg.inv(D[2 * a:2 * a + 2, 2 * a:2 * a + 2]), rtol=1e-12)
+
+
+def test_smoothed_prolongator_reproduces_rigid_body_modes():
+    # with no held nodes K Z = 0, so P Z_coarse = (I - omega D^-1 K) B Z_coarse = Z exactly
+    nx, ny = 5, 4
+    st, K = _elastic_stencil(nx, ny, held_bottom=False)
+    Z = stencil.rigid_body_modes(nx, ny, jnp.ones((ny + 1, nx + 1, 2)), jnp.float64)
+    np.testing.assert_allclose(K @ np.asarray(Z).reshape(-1, 3), 0.0, atol=1e-12)  # the near-null space is null
+    B, Zc = mg.tentative_basis(Z)
+    dinv = mg.block_l1_inverse(st)
+    omega = 4.0 / (3.0 * mg.spectral_radius(st, dinv))
+    for m in range(3):
+        PZ = mg._smoothed_prolong(st, B, dinv, omega, Zc[..., m])
+        np.testing.assert_allclose(np.asarray(PZ), np.asarray(Z[..., m]), atol=1e-12)
+
+
+def test_probed_galerkin_operator_is_the_dense_triple_product():
+    # P^T K P of the smoothed prolongator, probed on stencils, against dense numpy matrices
+    nx, ny = 7, 6
+    st, K = _elastic_stencil(nx, ny, held_bottom=True)
+    keep = np.ones((ny + 1, nx + 1, 2))
+    keep[0] = 0.0
+    B, _ = mg.tentative_basis(stencil.rigid_body_modes(nx, ny, jnp.asarray(keep), jnp.float64))
+    Ny, Nx = (ny + 2) // 2, (nx + 2) // 2
+    Pt = np.zeros((K.shape[0], Ny * Nx * 3))  # the tentative prolongator, dense
+    Bn = np.asarray(B)
+    for j in range(ny + 1):
+        for i in range(nx + 1):
+            for c in range(2):
+                Pt[2 * (j * (nx + 1) + i) + c, 3 * ((j // 2) * Nx + i // 2) + np.arange(3)] = Bn[j, i, c]
+    D = _block_l1(K)
+    omega = 0.6
+    P = (np.eye(K.shape[0]) - omega * np.linalg.solve(D, K)) @ Pt
+    Ac = P.T @ K @ P
+    unsupported = np.abs(Pt).sum(axis=0) == 0  # coarse unknowns without fine support: identity rows
+    Ac[unsupported, unsupported] = 1.0
+    coarse = mg.galerkin_probed(st, B, mg.block_l1_inverse(st), jnp.asarray(omega))
+    assert mg.reach_of(coarse) == 2  # (3 r + 1) // 2 for the fine reach r = 1
+    np.testing.assert_allclose(np.asarray(mg._dense(coarse)), Ac, atol=1e-12 * np.abs(Ac).max())
+
+
+@pytest.mark.parametrize("degree", [2, 3])
+def test_chebyshev_smoother_reduces_the_error_by_its_bound(degree):
+    # on the generalised eigenvectors of (K, D) (numpy), D the block-l1 diagonal, the smoother multiplies the
+    # error by the Chebyshev polynomial p(lambda) = T_k((theta - lambda) / delta) / T_k(theta / delta); on
+    # [lmax / 4, lmax] the A-norm of a random error falls by at most 1 / T_k(theta / delta), and by nearly that
+    nx, ny = 6, 5
+    st, K = _elastic_stencil(nx, ny, held_bottom=True)
+    free = np.ones(K.shape[0], bool)
+    free[:2 * (nx + 1)] = False
+    Kf, Df = K[np.ix_(free, free)], _block_l1(K)[np.ix_(free, free)]
+    L = np.linalg.cholesky(Df)
+    lam, W = np.linalg.eigh(np.linalg.solve(L, np.linalg.solve(L, Kf).T).T)
+    V = np.linalg.solve(L.T, W)  # K v = lambda D v
+    assert lam.max() <= 1.0 + 1e-12  # the block-l1 bound
+    lmax = float(mg.spectral_radius(st, mg.block_l1_inverse(st)))
+    assert lam.max() <= lmax <= min(1.0, 1.1 * lam.max() * 1.001)
+    lmin = lmax / 4.0
+    theta, delta = (lmax + lmin) / 2, (lmax - lmin) / 2
+    T = np.polynomial.chebyshev.Chebyshev.basis(degree)
+    p = T((theta - lam) / delta) / T(theta / delta)
+    dinv = mg.block_l1_inverse(st)
+
+    def smooth(e_free):
+        e = np.zeros(K.shape[0])
+        e[free] = e_free
+        out = mg.chebyshev(lambda v: mg.block_apply(st, v), lambda v: mg._dscale(dinv, v), jnp.zeros((ny + 1, nx + 1, 2)),
+                           jnp.asarray(e.reshape(ny + 1, nx + 1, 2)), lmin, lmax, degree)
+        return np.asarray(out).reshape(-1)[free]
+
+    for k in (0, len(lam) // 2, len(lam) - 1):  # eigenvectors: multiplied by p(lambda)
+        np.testing.assert_allclose(smooth(V[:, k]), p[k] * V[:, k], atol=1e-10 * np.abs(V[:, k]).max())
+    band = lam >= lmin
+    e = V[:, band] @ np.random.default_rng(3).standard_normal(band.sum())
+    bound = 1.0 / T(theta / delta)
+
+    def a_norm(v):
+        return np.sqrt(v @ Kf @ v)
+
+    factor = a_norm(smooth(e)) / a_norm(e)
+    assert 0.5 * bound < factor <= bound * (1 + 1e-9), (factor, bound)
+
+
 @pytest.fixture(scope="module")
 def footing_jacobian():
     """The compressed Jacobian of strip_footing (1 m cells) at its first step, its dense matrix and

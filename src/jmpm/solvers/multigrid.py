@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from jmpm.kernels.fusion import materialise, parts, small_sum
 from jmpm.kernels.grid import LOCAL_NODES, shifted
@@ -53,6 +54,9 @@ FACE_OFFSETS = (3, 5, 1, 7)  # the offsets of the faces left, right, bottom, top
 # * sweeps 1: l1-Jacobi sweeps before and after each coarse correction (2 saves few iterations and
 #   costs more per step and compile time on a CPU; benchmarks/scaling.py measures both);
 # * dense_max 48: the coarsest level is solved by a dense inverse once it has at most this many unknowns.
+# `build_aggregation`'s defaults for the displacement block of the implicit step (chosen by measurement on
+# strip_footing, ``benchmarks/implicit_scaling.py --variants``; see `build_aggregation`)
+SMOOTHER, SCALING, DEGREE, SMOOTHED, RATIO = "chebyshev", "block", 2, 0, 4.0
 
 
 def assemble_stencil(spec, system) -> jnp.ndarray:
@@ -228,6 +232,17 @@ class Hierarchy:
     # the W-cycle's two coarse corrections as a loop (one copy of each level's code in the program, not
     # 2^level: compile time linear in the levels, at one stencil product more per correction)
     looped: bool = static(default=False)
+    # `build_aggregation`'s smoothers (the pressure hierarchy of `build` keeps l1-Jacobi on `l1`):
+    # per level above the coarsest the inverse of the smoother's diagonal D ((ny, nx, d) scalar l1, or
+    # (ny, nx, d, d) node-block l1 inverses), lmax the estimate of the largest eigenvalue of D^-1 A,
+    # omega the prolongator smoothing's damping (levels below `smoothed`: P = (I - omega D^-1 A) P_tent)
+    dinv: tuple = ()
+    lmax: tuple = ()
+    omega: tuple = ()
+    smoother: str = static(default="jacobi")  # "jacobi" (sweeps of D^-1) or "chebyshev" (degree `degree` in D^-1 A)
+    degree: int = static(default=2)
+    smoothed: int = static(default=0)  # the top levels whose prolongator is smoothed
+    ratio: float = static(default=RATIO)  # lmax over the lower end of the Chebyshev interval
 
     @property
     def exact(self) -> bool:
@@ -308,22 +323,168 @@ def tentative_basis(Z, tol: float = 1e-8):
     return B, Rm
 
 
-def build_aggregation(st, Z, dense_max: int = 48, cycle_kind: str = "W", sweeps: int = 1) -> Hierarchy:
+def build_aggregation(st, Z, dense_max: int = 48, cycle_kind: str = "W", sweeps: int = 1, smoother: str = SMOOTHER,
+                      scaling: str = SCALING, degree: int = DEGREE, smoothed: int = SMOOTHED,
+                      ratio: float = RATIO) -> Hierarchy:
     """A multigrid hierarchy for a block (n_offsets, ny, nx, d, d) stencil of any reach by 2 x 2
     aggregation with a near-null space Z (ny, nx, d, m) (`tentative_basis`; the coarse levels carry
-    m unknowns per aggregate and Z's coarse representation), Galerkin coarse operators (`coarsen`)
-    until a level has at most `dense_max` unknowns (solved by a dense inverse), l1-Jacobi smoothing;
-    the cycle is `cycle_kind` with `sweeps` sweeps (`block_cycle`)."""
-    stencils, bases = [st], []
+    m unknowns per aggregate and Z's coarse representation) and Galerkin coarse operators until a
+    level has at most `dense_max` unknowns (solved by a dense inverse).
+
+    Args:
+        st, Z: the fine stencil and the near-null space (zero on held unknowns, whose rows and
+            columns are the identity).
+        dense_max: unknowns of the coarsest level.
+        cycle_kind, sweeps: "W" or "V"; the smoothing steps before and after each coarse correction.
+        smoother: "jacobi" (`sweeps` sweeps x <- x + D^-1 (r - A x)) or "chebyshev" (`sweeps` times the
+            Chebyshev polynomial of `degree` in D^-1 A on [lmax / ratio, lmax], `chebyshev`).
+        scaling: D: "l1" (the scalar diagonal sum_j |a_ij|) or "block" (the node blocks A_ii plus the
+            off-block row sums |a_ij| on their diagonal, inverted per node, `block_l1_inverse`): both
+            bound the spectrum of D^-1 A by 1, so neither needs a tuned damping.
+        smoothed: the top levels whose prolongator is smoothed, P = (I - omega D^-1 A) P_tent with
+            omega = 4 / (3 lmax) (smoothed aggregation; the coarse operator P^T A P is then probed,
+            `galerkin_probed`); 0: the tentative prolongator everywhere (`coarsen`).
+        ratio: lmax over the lower end of the Chebyshev interval.
+    """
+    _check_choice("smoother", smoother, ("jacobi", "chebyshev"))
+    _check_choice("scaling", scaling, ("l1", "block"))
+    if degree < 1 or smoothed < 0 or ratio <= 1:
+        raise ValueError(f"build_aggregation: degree >= 1, smoothed >= 0 and ratio > 1 expected, got {degree}, "
+                         f"{smoothed}, {ratio}")
+    stencils, bases, dinv, lmax, omega = [st], [], [], [], []
     while stencils[-1].shape[1] * stencils[-1].shape[2] * stencils[-1].shape[3] > dense_max and \
             stencils[-1].shape[1] * stencils[-1].shape[2] > 1:
-        B, Z = tentative_basis(Z)
-        s, _ = coarsen(stencils[-1], B)
+        a = stencils[-1]
+        dinv.append(block_l1_inverse(a) if scaling == "block" else 1.0 / _l1_diagonals([a, None])[0])
+        lmax.append(spectral_radius(a, dinv[-1]))
+        B, Zc = tentative_basis(Z)
+        if len(stencils) <= smoothed:
+            omega.append(4.0 / (3.0 * lmax[-1]))
+            s = galerkin_probed(a, B, dinv[-1], omega[-1])
+        else:
+            omega.append(jnp.zeros((), st.dtype))
+            s, _ = coarsen(a, B)
+        Z = Zc
         bases.append(B)
         stencils.append(s)
     return Hierarchy(stencils=tuple(stencils), bases=tuple(bases), l1=_l1_diagonals(stencils),
                      coarse_inv=jnp.linalg.inv(_dense(stencils[-1])), n_levels=len(stencils), tridiagonal=False,
-                     cycle_kind=cycle_kind, sweeps=sweeps, looped=True)
+                     cycle_kind=cycle_kind, sweeps=sweeps, looped=True, dinv=tuple(dinv), lmax=tuple(lmax),
+                     omega=tuple(omega), smoother=smoother, degree=degree, smoothed=min(smoothed, len(bases)),
+                     ratio=float(ratio))
+
+
+def _check_choice(name, value, allowed):
+    if value not in allowed:
+        raise ValueError(f"build_aggregation: {name} must be one of {allowed}, got {value!r}")
+
+
+def block_l1_inverse(st):
+    """The inverses (ny, nx, d, d) of the node-block l1 diagonal of a block stencil: per node its
+    block A_ii plus, on its diagonal, the sums |a_kj| of row k over the other nodes' columns.  D - A
+    is then positive semidefinite for a symmetric positive semidefinite A (each off-block pair
+    [[|a|, a], [a, |a|]] is), so D^-1 A has its spectrum in [0, 1]."""
+    centre = st.shape[0] // 2
+    off = sum(jnp.sum(jnp.abs(st[o]), axis=-1) for o in range(st.shape[0]) if o != centre)  # (ny, nx, d)
+    d = st.shape[-1]
+    return jnp.linalg.inv(st[centre] + off[..., None] * jnp.eye(d, dtype=st.dtype)[None, None])
+
+
+def _dscale(dinv, r):
+    """D^-1 r for a scalar (ny, nx, d) or block (ny, nx, d, d) inverse diagonal."""
+    return _matvec_small(dinv, r) if dinv.ndim == r.ndim + 1 else dinv * r
+
+
+def _dscale_transpose(dinv, r):
+    """D^-T r (`_dscale`)."""
+    return _matvec_small(jnp.swapaxes(dinv, -1, -2), r) if dinv.ndim == r.ndim + 1 else dinv * r
+
+
+def _coupled(st):
+    """(ny, nx, d) 1 on the unknowns whose rows are not identity rows (held or unsupported unknowns
+    are decoupled identity rows: their eigenvalue 1 of D^-1 A is no smoothing work)."""
+    centre = st.shape[0] // 2
+    d = st.shape[-1]
+    off = sum(jnp.sum(jnp.abs(st[o]), axis=-1) for o in range(st.shape[0]) if o != centre)
+    return ((off + jnp.sum(jnp.abs(st[centre] - jnp.eye(d, dtype=st.dtype)[None, None]), axis=-1)) > 0).astype(st.dtype)
+
+
+def spectral_radius(st, dinv, iterations: int = 15, safety: float = 1.1):
+    """An upper estimate of the largest eigenvalue of D^-1 A on the coupled unknowns: `iterations`
+    power iterations from a fixed start, times `safety`, at most 1 (the l1 bound of both scalings)."""
+    mask = _coupled(st)
+    ny, nx, d = st.shape[1:4]
+    v = mask * jnp.cos(0.7 * jnp.arange(ny * nx * d, dtype=st.dtype)).reshape(ny, nx, d) + mask
+
+    def power(_, v):
+        w = mask * _dscale(dinv, block_apply(st, v))
+        return w / jnp.maximum(jnp.linalg.norm(w), jnp.finfo(st.dtype).tiny)
+
+    v = jax.lax.fori_loop(0, iterations, power, v / jnp.linalg.norm(v))
+    est = jnp.linalg.norm(mask * _dscale(dinv, block_apply(st, v)))
+    return jnp.minimum(safety * est, 1.0)
+
+
+def chebyshev(apply_a, apply_dinv, b, x, lmin, lmax, degree: int):
+    """`degree` steps of the Chebyshev iteration for A x = b preconditioned by D^-1 on the interval
+    [lmin, lmax] of D^-1 A (Saad, Iterative Methods, Alg. 12.1): the error is multiplied by
+    p(D^-1 A), p(t) = T_degree((theta - t) / delta) / T_degree(theta / delta), theta and delta the
+    interval's centre and half-width, |p| <= 1 / T_degree(theta / delta) on the interval.
+    x None: from zero (one product fewer)."""
+    theta, delta = 0.5 * (lmax + lmin), 0.5 * (lmax - lmin)
+    sigma = theta / delta
+    rho = 1.0 / sigma
+    d = apply_dinv(b if x is None else b - apply_a(x)) / theta
+    x = d if x is None else x + d
+    for _ in range(degree - 1):
+        rho_new = 1.0 / (2.0 * sigma - rho)
+        d = rho_new * rho * d + (2.0 * rho_new / delta) * apply_dinv(b - apply_a(x))
+        x = x + d
+        rho = rho_new
+    return x
+
+
+def _smoothed_prolong(st, B, dinv, omega, e):
+    """P e = (I - omega D^-1 A) P_tent e."""
+    t = _prolong(B, e)
+    return t - omega * _dscale(dinv, block_apply(st, t))
+
+
+def _smoothed_restrict(st, B, dinv, omega, r):
+    """P^T r = P_tent^T (r - omega A^T D^-T r)."""
+    return _restrict(B, r - omega * block_apply_transpose(st, _dscale_transpose(dinv, r)))
+
+
+def galerkin_probed(st, B, dinv, omega):
+    """The coarse block stencil P^T A P of the smoothed prolongator (`_smoothed_prolong`), of reach
+    (3 r + 1) // 2 for a fine stencil of reach r, by probing: the coarse unknowns coloured with period
+    2 R + 1 per axis (no two of one colour within a coarse row's reach R), one product per colour and
+    coarse component; identity rows on coarse unknowns without fine support."""
+    r = reach_of(st)
+    R = (3 * r + 1) // 2
+    p = 2 * R + 1
+    Ba = _aggregates(B)
+    Ny, Nx, dc = Ba.shape[2], Ba.shape[3], B.shape[-1]
+    J, I = np.meshgrid(np.arange(Ny), np.arange(Nx), indexing="ij")
+    probes = np.zeros((p, p, dc, Ny, Nx, dc))
+    for cy in range(p):
+        for cx in range(p):
+            for m in range(dc):
+                probes[cy, cx, m, :, :, m] = (J % p == cy) & (I % p == cx)
+    probes = jnp.asarray(probes.reshape(p * p * dc, Ny, Nx, dc), st.dtype)
+
+    def galerkin(e):
+        return _smoothed_restrict(st, B, dinv, omega, block_apply(st, _smoothed_prolong(st, B, dinv, omega, e)))
+
+    Y = jax.vmap(galerkin)(probes).reshape(p, p, dc, Ny, Nx, dc)  # Y[colour, column comp, J, I, row comp]
+    coarse = []
+    for dy, dx in offsets(R):
+        inside = ((J + dy >= 0) & (J + dy < Ny) & (I + dx >= 0) & (I + dx < Nx)).astype(float)
+        y = Y[(J + dy) % p, (I + dx) % p, :, J, I, :]  # (Ny, Nx, column comp, row comp)
+        coarse.append(jnp.swapaxes(y, -1, -2) * jnp.asarray(inside, st.dtype)[..., None, None])
+    support = (jnp.sum(Ba**2, axis=(0, 1, 4)) > 0).astype(st.dtype)
+    coarse[len(coarse) // 2] = coarse[len(coarse) // 2] + jnp.eye(dc, dtype=st.dtype)[None, None] * (1 - support)[..., None]
+    return jnp.stack(coarse)
 
 
 def block_cycle(h: Hierarchy, r):
@@ -368,6 +529,8 @@ def _cycle(h: Hierarchy, r, lv: int, token=None):
         return jax.lax.linalg.tridiagonal_solve(lower, diag, upper, r.reshape(-1, 1)).reshape(r.shape)
     if lv == h.n_levels - 1:
         return (h.coarse_inv @ r.reshape(-1)).reshape(r.shape)
+    if h.smoother == "chebyshev" or h.smoothed or (h.dinv and h.dinv[lv].ndim == 4):
+        return _smoothed_cycle(h, r, lv, token)
     st, B, d = h.stencils[lv], h.bases[lv], h.l1[lv]
     r = _kept(r, token)
     x = r / d  # pre-smoothing from zero
@@ -382,6 +545,35 @@ def _cycle(h: Hierarchy, r, lv: int, token=None):
     return x
 
 
+def _smooth(h: Hierarchy, lv: int, r, x):
+    """The smoother of level lv on A x = r from x (None: zero): `h.sweeps` Jacobi sweeps or Chebyshev
+    polynomials with the level's D^-1."""
+    st, dinv = h.stencils[lv], h.dinv[lv]
+    lmax = h.lmax[lv]
+    for _ in range(h.sweeps):
+        if h.smoother == "chebyshev":
+            x = chebyshev(lambda v: block_apply(st, v), lambda v: _dscale(dinv, v), r, x, lmax / h.ratio, lmax, h.degree)
+        else:
+            x = _dscale(dinv, r if x is None else r - block_apply(st, x)) + (0.0 if x is None else x)
+    return x
+
+
+def _smoothed_cycle(h: Hierarchy, r, lv: int, token):
+    """`_cycle` with `build_aggregation`'s smoothers and (on the top `h.smoothed` levels) smoothed
+    prolongators."""
+    st, B = h.stencils[lv], h.bases[lv]
+    r = _kept(r, token)
+    x = _kept(_smooth(h, lv, r, None), token)
+    res = r - block_apply(st, x)
+    if lv < h.smoothed:
+        dinv, omega = h.dinv[lv], h.omega[lv]
+        rc = _smoothed_restrict(st, B, dinv, omega, res)
+        x = x + _smoothed_prolong(st, B, dinv, omega, _coarse_correction(h, rc, lv + 1, token))
+    else:
+        x = x + _prolong(B, _coarse_correction(h, _restrict(B, res), lv + 1, token))
+    return _smooth(h, lv, r, _kept(x, token))
+
+
 def cycle(h: Hierarchy, r, token=None):
     """One symmetric multigrid cycle (`h.cycle_kind`): an approximation of A^-1 r for an (ny, nx) fine-level field.
 
@@ -394,4 +586,4 @@ def cycle(h: Hierarchy, r, token=None):
 
 __all__ = ["solves_directly", "assemble_stencil", "stencil_apply", "block_apply", "block_apply_transpose", "fine_basis",
            "coarsen", "build", "cycle", "Hierarchy", "offsets", "reach_of", "tentative_basis", "build_aggregation",
-           "block_cycle"]
+           "block_cycle", "block_l1_inverse", "spectral_radius", "chebyshev", "galerkin_probed"]

@@ -146,7 +146,7 @@ def rigid_body_modes(nx: int, ny: int, keep, dtype):
 
 
 def build_saddle(vals, index: dict, keep, solved, nx: int, ny: int, dense_max: int = 48, cycle_kind: str = "W",
-                 sweeps: int = 1) -> Saddle:
+                 sweeps: int = 1, **displacement) -> Saddle:
     """The block preconditioner from compressed Jacobian values (module docstring).
 
     Args:
@@ -155,6 +155,8 @@ def build_saddle(vals, index: dict, keep, solved, nx: int, ny: int, dense_max: i
         keep: (2 (nx + 1) (ny + 1),) 1 on the moving node components, 0 on the held ones.
         solved: (ny, nx) bool, the cells whose continuity is solved (None without pressures).
         dense_max, cycle_kind, sweeps: the multigrid cycles' settings (`jmpm.Multigrid`).
+        displacement: the displacement cycle's smoother and prolongator (`jmpm.solvers.multigrid.
+            build_aggregation`'s smoother, scaling, degree, smoothed, ratio; its defaults if absent).
     """
     flat = jnp.concatenate([vals.ravel(), jnp.zeros((1,), vals.dtype)])
     keep = keep.reshape(ny + 1, nx + 1, 2)
@@ -165,7 +167,8 @@ def build_saddle(vals, index: dict, keep, solved, nx: int, ny: int, dense_max: i
     K = jnp.stack([K[o] * keep[..., :, None] * shifted(keep, dy, dx)[..., None, :]
                    for o, (dy, dx) in enumerate(mg.offsets(reach))])
     K = K.at[n_off // 2].add(jnp.eye(2, dtype=vals.dtype)[None, None] * (1 - keep)[..., None])
-    hu = mg.build_aggregation(K, rigid_body_modes(nx, ny, keep, vals.dtype), dense_max, cycle_kind, sweeps)
+    hu = mg.build_aggregation(K, rigid_body_modes(nx, ny, keep, vals.dtype), dense_max, cycle_kind, sweeps,
+                              **displacement)
     if "pp" not in index:
         return Saddle(u=hu, p=None, gup=None, keep=keep, nx=nx, ny=ny)
     diag = K[n_off // 2][..., [0, 1], [0, 1]]  # (ny + 1, nx + 1, 2)
