@@ -292,6 +292,21 @@ def test_iterative_path_gives_the_direct_answers(law):
         assert float(jnp.max(iterative.final.law["eq_plastic_strain"])) > 0
 
 
+@pytest.mark.slow  # CI time: two bordered programs, about two minutes
+def test_iterative_path_gives_the_direct_answers_under_force_control():
+    # a rigid footing pushed by a force (its settlement increment an unknown of its own: the bordered system,
+    # `jmpm.integrators.implicit.bordered_matrix`) in place of strip_footing's surface load
+    scene = _footing(t_end=30.0).replace(loads=(), footings=(jmpm.RigidFooting(0.0, 2.0, force=jmpm.Ramp(100.0, 30.0)),))
+    direct, iterative = (_run(_with(scene, lin)) for lin in (jmpm.GMRES(), ITERATIVE))
+    assert int(direct.status) == 0 and int(iterative.status) == 0
+    assert int(iterative.final.newton["krylov"]) > 0
+    s = np.asarray(direct.footing_settlement[:, 0])
+    assert np.abs(s).max() > 0
+    np.testing.assert_allclose(np.asarray(iterative.footing_settlement[:, 0]), s, rtol=0, atol=1e-6 * np.abs(s).max())
+    np.testing.assert_allclose(np.asarray(iterative.footing_force[:, 0]), np.asarray(direct.footing_force[:, 0]),
+                               rtol=1e-6)
+
+
 def _primitives(jaxpr, out):
     for eqn in jaxpr.eqns:
         out.add(eqn.primitive.name)
