@@ -3,13 +3,19 @@
 path (``GMRES()``: the lagged matrix factorised on the host), in one process.
 
     python benchmarks/implicit_scaling.py [--cells 1.0 0.5 0.25] [--laws elastic mohr_coulomb] [--steps 10]
+        [--paths superlu multigrid multigrid-previous] [--no-split]
+    python benchmarks/implicit_scaling.py --cells 1.0 0.25 --variants ["cheb2 block W" ...]
 
 strip_footing (examples/strip_footing.toml's scene) refined, implicit, dt = 10 s.  Per cell size, law and
 path one JSON line: unknowns, the run's wall time per step (after compilation: the second call), Newton
 iterations per step, GMRES iterations per Newton step (the iterative path's count), the time per Newton
 iteration per unknown [us], and the split at the first step's start: the coloured assembly (jvps), the
 preconditioner's setup (multigrid hierarchy, or the SuperLU factorisation), one Newton step's linear
-solve (GMRES to 1e-2 on the exact products with the preconditioner, or the lagged factors' solve).
+solve (GMRES to 1e-2 on the exact products with the preconditioner, or the lagged factors' solve);
+peak_rss_mb is the process's peak resident memory so far (it only grows from row to row: run one
+row per process to read a row's own).  ``multigrid-previous`` runs the former displacement cycle
+(l1-Jacobi); ``--variants`` compares the displacement cycles of `VARIANTS` at the first step instead
+(`variants`).
 """
 
 import argparse
