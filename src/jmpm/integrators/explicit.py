@@ -574,6 +574,18 @@ def _boundary_constraints(integrator, model, state, m_I, v_I, a_n):
     return asked, constraints
 
 
+def _local_damping(alpha, spec, m_I, minv_I, v_I, f_I, constraints):
+    """Local (non-viscous) damping: each nodal force component loses alpha |f_u| against the node's
+    motion, f_u the force the constraints leave unbalanced, f + M (P - I) M^-1 f (`change`, P the
+    projection on each constraint's homogeneous form).  A node a constraint drives (a footing's base
+    pair) has its reaction in f, which the damping must not scale: it would add alpha times the
+    reaction to the footing's force.  Away from constraints f_u = f."""
+    unbalanced = f_I
+    for con in constraints:
+        unbalanced = unbalanced + m_I[:, None] * con.change(spec, minv_I, f_I)
+    return f_I - alpha * jnp.abs(unbalanced) * jnp.sign(v_I)
+
+
 def _pressure_solve(integrator, params, model, state, sup, minv_I, f_I, v_star, constraints, w_p=None):
     """Steps 3-4 with pore water (`_pressure_and_acceleration`: the cell pressure p^n, the Schur
     system for p^{n+1}, the nodal force f + G p); a dry or drained-phase scene keeps its pressures.
@@ -706,13 +718,13 @@ def explicit_step(integrator, params: Params, model: Model, state: State) -> Sta
     du_pred, f_I, weight_p = _internal_force_at_predictor(integrator, params, model, state, sup, pp, x_p, v_I, a_n,
                                                           w_p)
     f_I, (nodes_t, N_t, out_t) = _external_forces(params, model, state, sup, pp, x_p, m_true, weight_p, du_pred, f_I)
-    if integrator.damping > 0:  # local damping: each force component loses alpha |f| against the motion
-        f_I = f_I - integrator.damping * jnp.abs(f_I) * jnp.sign(v_I)
 
     # 3.-4. the grid solve: Newmark predictor v* = v^n + (1 - gamma) dt a^n, the boundary's
     # constraints, the Schur pressure system, the accelerations projected on the constraints
     v_star = v_I + (1 - gamma) * dt * a_n
     asked, constraints = _boundary_constraints(integrator, model, state, m_I, v_I, a_n)
+    if integrator.damping > 0:
+        f_I = _local_damping(integrator.damping, spec, m_I, minv_I, v_I, f_I, constraints)
     p_E, dp_E, force_I, rel_res, solve_bits, iterations, free = _pressure_solve(
         integrator, params, model, state, sup, minv_I, f_I, v_star, constraints, presence(w_p))
     a_I, multipliers = _constrained_accelerations(model, asked, minv_I, force_I, free)

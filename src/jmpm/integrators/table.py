@@ -124,8 +124,10 @@ class Explicit:
         beta, gamma: Newmark parameters (the paper's damped 0.3025, 0.6).
         flip: FLIP fraction of the particle velocity update (1 = pure FLIP, 0 = pure PIC).
         damping: local (non-viscous) damping alpha in [0, 1): each nodal force component of the
-            skeleton loses alpha |f| against the node's motion (Cundall's damping: it removes kinetic
-            energy without a viscosity, for quasi-static phases such as `jmpm.settle_under_gravity`).
+            skeleton loses alpha |f| against the node's motion, f the force the boundary's
+            constraints leave unbalanced (a footing's reaction is not damped) (Cundall's damping: it
+            removes kinetic energy without a viscosity, for quasi-static phases such as
+            `jmpm.settle_under_gravity`).
             0 (the default): the paper's scheme, undamped.
         safety: the fraction of the stability limit that dt = "auto" and `jmpm.stable_dt` take.
         unroll: time steps per iteration of the compiled loop (None: 4 for scenes of at most
