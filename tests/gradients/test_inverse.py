@@ -119,6 +119,7 @@ def test_multi_start_calibration_runs_the_starts_as_one_batch_and_keeps_the_best
         inverse.calibrate(scene, obs, jmpm.Params(k=K_TRUE, E=E_TRUE), starts=0)
 
 
+@pytest.mark.slow  # three implicit calibrations (minutes on 2 cores)
 def test_an_implicit_multi_start_runs_its_starts_in_turn_and_its_first_start_is_the_single_one():
     """Starts of an implicit scene run one after another (its Newton solves may call the host): each
     start's outcome is the single-start calibration from that start, and the best is returned."""

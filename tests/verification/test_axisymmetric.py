@@ -383,6 +383,7 @@ def _gradient_matches_central_differences(f, v):
     assert g != 0 and abs(g / fd - 1) < 1e-6, (g, fd)
 
 
+@pytest.mark.slow  # CI time (minutes on 2 cores); the explicit cylinder's gradient check stays in CI
 def test_the_gradient_through_an_implicit_drain_cell_matches_finite_differences():
     """d/dk of the mean settlement of Barron's cell over its first hour (the r-weighted
     transmissibilities and G, the hoop strain of the implicit residual) against central differences."""
