@@ -680,8 +680,8 @@ def radii(model: Model, x_p):
 def gimp_volumes(model: Model, x_p, vol_p):
     """(initial, current) in-plane areas [m2] of the points, (n_p,) each, that their GIMP domains
     are built from (`jmpm.kernels.shape.support`): `Model.vol0_p` and vol_p themselves in plane
-    strain; in axisymmetry the per-radian volumes [m3/rad] divided by the initial and current
-    radius x_p[:, 0] [m] (the domain is integrated with the point's own radius as its weight)."""
+    strain; in axisymmetry the per-radian volumes [m3/rad] divided by the point's initial and
+    current radius r [m] (the domain is integrated with the point's own radius as its weight)."""
     if not model.axisymmetric:
         return model.vol0_p, vol_p
     return model.vol0_p / model.x0_p[:, 0], vol_p / x_p[:, 0]
