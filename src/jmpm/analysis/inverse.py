@@ -196,6 +196,7 @@ class _Problem:
     def __init__(self, scene, observations, base: Params, names, bounds):
         self.scene, self.names = scene, tuple(names)
         self.base = base
+        self._compiled = None  # (value_and_grad, update), jitted on first use (`compiled`)
         self.obs = list(observations)
         if not self.obs:
             raise ConfigError("calibrate needs at least one observed history")
@@ -261,7 +262,7 @@ class _Problem:
     def compiled(self, opt, optimizer: str):
         """The jitted misfit-and-gradient and optimiser update, built once per problem (every start
         of a calibration in turn reuses the compiled programs)."""
-        if getattr(self, "_compiled", None) is None:
+        if self._compiled is None:
             value_and_grad = jax.jit(jax.value_and_grad(self.loss))
             if optimizer == "lbfgs":
                 # jitted once: the line search inside calls the (compiled) forward model
@@ -328,10 +329,11 @@ def calibrate(scene: Scene, observations, initial: Params, fit=("k", "E"), *, bo
         starts: run this many optimisations from different starting values and return the best: as
             one batch (`jax.vmap` of the misfit and its gradient over the starts: one compiled
             program, the step's cost shared), or in turn for an implicit scene (its Newton solves
-            call the host, which serialises a batch member by member).  The first start is `initial`; the others fill each fitted
-            name's bounds (or [initial / spread, initial x spread] where a name has none) as a Latin
-            hypercube in log space drawn with `seed`.  A start whose run fails (an unstable E, say)
-            is dropped; the others go on.  Each start stops on its own criteria.
+            call the host, which serialises a batch member by member).  The first start is
+            `initial`; the others fill each fitted name's bounds (or [initial / spread, initial x
+            spread] where a name has none) as a Latin hypercube in log space drawn with `seed`.  A
+            start whose run fails (an unstable E, say) is dropped; the others go on.  Each start
+            stops on its own criteria.
         spread, seed: the range and the draw of the starts (above).
 
     Returns:
@@ -413,11 +415,15 @@ def _calibrate_in_turn(prob: _Problem, opt, optimizer: str, logp0: np.ndarray, s
             continue
         table.append(dict(start=start, fitted=path[-1], loss=losses[-1], n_iter=it, converged=converged, failed=False))
         results.append((phi, losses, path, it, converged))
-    final = np.array([t["loss"] for t in table])
+    return _finish(prob, *results[_best_start(np.array([t["loss"] for t in table]))], table)
+
+
+def _best_start(final: np.ndarray) -> int:
+    """The index of the least final misfit (a failed start's is inf); ConfigError where every start failed."""
     if not np.isfinite(final).any():
-        raise ConfigError(f"every one of the {len(table)} starts failed (its run or misfit became non-finite): "
+        raise ConfigError(f"every one of the {len(final)} starts failed (its run or misfit became non-finite): "
                           "tighten the bounds or start closer")
-    return _finish(prob, *results[int(np.argmin(final))], table)
+    return int(np.argmin(final))
 
 
 def _finish(prob: _Problem, phi, losses: list, path: list, it: int, converged: bool, starts=()) -> Calibration:
@@ -505,10 +511,7 @@ def _calibrate_starts(prob: _Problem, opt, optimizer: str, logp0: np.ndarray, st
             lambda new, old, keep=keep: jnp.where(keep.reshape((-1,) + (1,) * (new.ndim - 1)), new, old), new_state, state)
     final = np.array([losses[i][-1] if losses[i] else np.inf for i in range(n_starts)])
     final[failed] = np.inf
-    if not np.isfinite(final).any():
-        raise ConfigError(f"every one of the {n_starts} starts failed (its run or misfit became non-finite): "
-                          "tighten the bounds or start closer")
-    best = int(np.argmin(final))
+    best = _best_start(final)
     table = [dict(start={n: float(np.exp(v)) for n, v in zip(prob.names, logp0[i])},
                   fitted=paths[i][-1] if paths[i] else {}, loss=float(final[i]), n_iter=int(n_iter[i]),
                   converged=bool(converged[i]), failed=bool(failed[i])) for i in range(n_starts)]

@@ -387,7 +387,7 @@ def newton_matrix(vals, cols, valid, kind: str) -> dict:
     diagonal = cols == np.arange(cols.shape[1])[None, :]
     vals = vals + jnp.where(diagonal, REGULARISATION * jnp.max(jnp.abs(vals), axis=0), 0.0)
     if kind == "sparse":
-        # batched (a multi-start calibration): one callback factorises every member (`_HostFactors.batched`)
+        # batched (a vmapped run, `jmpm.batch`): one callback factorises every member (`_HostFactors.batched`)
         token = jax.pure_callback(lambda v: _FACTORS.batched(_FACTORS.factorise, v.ndim - 2, v, cols=cols),
                                   jax.ShapeDtypeStruct((), jnp.int32), vals, vmap_method="expand_dims")
         return {"vals": vals, "token": token}
