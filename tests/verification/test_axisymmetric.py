@@ -8,6 +8,7 @@ and the explicit step."""
 
 import dataclasses
 import functools
+import types
 
 import jax
 import jax.numpy as jnp
@@ -18,7 +19,7 @@ import jmpm
 from jmpm.analysis.analytic import BarronEqualStrain, Terzaghi
 from jmpm.boundary.base import ImplicitTerms
 from jmpm.discretisation import gimp_volumes
-from jmpm.integrators.explicit import cell_fields
+from jmpm.integrators.explicit import cell_averaged_mean_stress, cell_fields, point_strain
 from jmpm.integrators.step import initial_state
 from jmpm.kernels.grid import GridSpec
 from jmpm.kernels.shape import support
@@ -136,10 +137,6 @@ def test_the_geometry_is_checked():
     with pytest.raises(jmpm.ConfigError, match="reaches x = -0.5 m < 0"):
         base.replace(geometry="axisymmetric", grid=jmpm.Grid(1.0, (2, 11), origin=(0.0, 0.0)),
                      bodies=(jmpm.Polygon(((-0.5, 0.0), (1.0, 0.0), (1.0, 10.0))),))
-    with pytest.raises(jmpm.ConfigError, match="bbar"):
-        base.replace(geometry="axisymmetric", anti_locking="bbar")
-    with pytest.raises(jmpm.ConfigError, match="rigid footings"):
-        base.replace(geometry="axisymmetric", loads=(), footings=(jmpm.RigidFooting(0.0, 1.0, velocity=1e-3),))
     # an inner face (x0 > 0) takes any condition: a drain
     inner = _column_scene("explicit", 5.0, "axisymmetric").replace(drainage=jmpm.Drainage(left=True),
                                                                     walls=jmpm.Walls(left="free"))
@@ -294,25 +291,86 @@ def test_an_axisymmetric_column_is_the_plane_strain_column(integrator):
     assert err_plane < 0.03  # (1 m cells, 200 s)
 
 
+@pytest.mark.parametrize("x0", [0.0, 1.0])
+def test_the_bbar_forces_are_the_derivative_of_the_bbar_energy(rng, x0):
+    """Axisymmetric B-bar: f_I = -dW/du_I with W = sum_p V_p eps_bar : C eps_bar / 2, eps_bar the
+    strain with its volumetric part (hoop strain included) replaced by the cells' V0-weighted mean,
+    the forces built from the cells' mean of all three normal stresses (V0 != V: the weights of the
+    strain's mean and of the stress's are not the same); the averaged strain keeps each point's
+    deviator and has the cells' mean volumetric strain."""
+    spec = GridSpec(nx=4, ny=3, h=0.5, x0=x0, y0=0.0)
+    n = 40
+    x = jnp.asarray(np.stack([rng.uniform(x0 + 0.05, x0 + 1.95, n), rng.uniform(0.05, 1.45, n)], axis=1))
+    area = jnp.asarray(rng.uniform(0.01, 0.06, n))
+    vol0, vol = area * x[:, 0], area * x[:, 0] * jnp.asarray(rng.uniform(0.8, 1.2, n))
+    sup = support("gimp", spec, x, jnp.broadcast_to(jnp.eye(2), (n, 2, 2)), area, area)
+    model = types.SimpleNamespace(spec=spec, anti_locking="bbar")
+    E, nu = 2000.0, 0.3
+
+    def strain_and_stress(du):
+        g, hoop = point_strain(model, sup, vol0, interpolate_gradient(spec, sup, du), interpolate(spec, sup, du),
+                               x[:, 0])
+        g3 = with_hoop(g, hoop)
+        return g3, jax.vmap(lambda gp: elastic_increment(E, nu, gp))(g3)
+
+    def energy(du):
+        g, s = strain_and_stress(du)
+        work = s[:, 0] * g[:, 0, 0] + s[:, 1] * g[:, 1, 1] + s[:, 2] * (g[:, 0, 1] + g[:, 1, 0]) + s[:, 3] * g[:, 2, 2]
+        return 0.5 * jnp.sum(vol * work)
+
+    du = jnp.asarray(rng.normal(size=(spec.n_nodes, 2))) * 1e-3
+    sigma = strain_and_stress(du)[1]
+    f = internal_force(spec, sup, vol, cell_averaged_mean_stress(spec, sup, vol0, vol, sigma, axisymmetric=True),
+                       radius_p=x[:, 0])
+    np.testing.assert_allclose(f, -jax.grad(energy)(du), rtol=1e-10, atol=1e-12 * float(jnp.max(jnp.abs(f))))
+    # the averaged strain: each point's deviator, the cells' mean trace (a point in one cell: that cell's)
+    g_own = with_hoop(interpolate_gradient(spec, sup, du), interpolate(spec, sup, du)[:, 0] / x[:, 0])
+    g_bar = strain_and_stress(du)[0]
+    dev = np.asarray(g_bar - g_own)
+    np.testing.assert_allclose(dev - dev[:, :1, :1] * np.eye(3)[None], 0.0, atol=1e-15)
+    # the cells' mean, by hand: each cell's sum of V0 f ev over its pieces, over its sum of V0 f
+    frac, cell = np.asarray(sup.frac), np.asarray(sup.cell)
+    own = np.trace(np.asarray(g_own), axis1=1, axis2=2)
+    w = np.asarray(vol0)[:, None] * frac
+    mean_E = np.bincount(cell.ravel(), (w * own[:, None]).ravel(), spec.n_cells) / np.maximum(
+        np.bincount(cell.ravel(), w.ravel(), spec.n_cells), 1e-300)
+    np.testing.assert_allclose(np.trace(np.asarray(g_bar), axis1=1, axis2=2), np.sum(frac * mean_E[cell], axis=1),
+                               rtol=1e-10, atol=1e-15)
+
+
+@pytest.mark.parametrize("integrator", ["implicit", pytest.param("explicit", marks=pytest.mark.slow)])  # (CI time:
+# the explicit step at nu = 0.4999 takes ~1e5 steps; its B-bar forces are checked by the energy test above)
+def test_bbar_lifts_the_locking_of_a_nearly_incompressible_thick_cylinder(integrator):
+    """Lame's cylinder at nu = 0.4999 (an isochoric displacement u = C / r): with the axisymmetric
+    B-bar within 1% of Lame's at every point; without it the Q4 strain, whose hoop part is not in
+    the cells' volumetric mean, locks (more than 10% off)."""
+    for anti_locking, worst in (("bbar", 0.01), ("none", None)):
+        scene = _cylinder(integrator, nu=0.4999).replace(anti_locking=anti_locking)
+        r = jmpm.simulate(jmpm.Params(), scene)
+        x = np.asarray(jmpm.discretize(scene).x0_p)
+        err = np.max(np.abs(np.asarray(r.final.u_p)[:, 0] / _lame(x[:, 0], nu=0.4999)[0] - 1))
+        assert (err < worst) if worst else (err > 0.1), (anti_locking, err)
+
+
 # Lame: a thick cylinder a <= r <= b under the internal pressure P, plane strain in z (rollers on top and
 # bottom), dry and linear elastic (small strain: P / E = 1e-4)
 A_IN, B_OUT, P_IN, E_CYL, NU_CYL = 1.0, 3.0, 10.0, 1.0e5, 0.3
 
 
-def _lame(r):
+def _lame(r, nu=NU_CYL):
     """(u_r [m], sigma_rr, sigma_tt [kPa], tension positive) of Lame's thick cylinder in plane strain."""
     c = P_IN * A_IN**2 / (B_OUT**2 - A_IN**2)
-    u = c * (1 + NU_CYL) * (1 - 2 * NU_CYL) / E_CYL * r + c * B_OUT**2 * (1 + NU_CYL) / E_CYL / r
+    u = c * (1 + nu) * (1 - 2 * nu) / E_CYL * r + c * B_OUT**2 * (1 + nu) / E_CYL / r
     return u, c * (1 - B_OUT**2 / r**2), c * (1 + B_OUT**2 / r**2)
 
 
-def _cylinder(integrator, h=0.1):
+def _cylinder(integrator, h=0.1, nu=NU_CYL):
     nx = round((B_OUT - A_IN) / h)
     implicit = integrator == "implicit"
     timing = dict(dt=1.0, t_end=1.0, output_interval=1.0) if implicit else dict(t_end=0.6, output_interval=0.1)
     return jmpm.Scene(grid=jmpm.Grid(cell_size=h, shape=(nx, 2), origin=(A_IN, 0.0)),
                       bodies=(jmpm.Rectangle(A_IN, 0.0, B_OUT, 2 * h),),
-                      material=jmpm.Material(E=E_CYL, nu=NU_CYL, rho=1.8), water=False,
+                      material=jmpm.Material(E=E_CYL, nu=nu, rho=1.8), water=False,
                       walls=jmpm.Walls(left="free", right="free", bottom="roller", top="roller"),
                       boundary=(InnerPressure(P_IN, 0.0 if implicit else 0.1),), geometry="axisymmetric",
                       integrator="implicit" if implicit else jmpm.Explicit(damping=0.5), **timing)

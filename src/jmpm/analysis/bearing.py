@@ -9,7 +9,9 @@ its shape function, so it carries the pressure of its tributary strip, ``x_I - h
 edge of the footing lies on a node, that is half a cell wider than ``x1 - x0`` at that edge (a
 half model's edge on a node: ``x1 + h/2``), and the force over ``x1 - x0`` overstates the pressure
 by about ``h / (2 (x1 - x0))``; where the edge lies at a cell's mid-point the two widths agree.
-The mean pressure of the footing is its force over the loaded width (`footing_pressure`).
+The mean pressure of the footing is its force over the loaded width (`footing_pressure`); in an
+axisymmetric scene over the loaded area per radian, (r_hi^2 - r_lo^2) / 2 of the same strips
+(`loaded_area`: a circular footing's force per radian over its area per radian).
 
 The curve.  `Result.footing_force` is the mean force over each output interval; `footing_curve`
 pairs it with the mean settlement over that interval.
@@ -29,22 +31,35 @@ from __future__ import annotations
 import numpy as np
 
 
-def loaded_width(scene, i: int = 0) -> float:
-    """The width [m] that footing i of `scene` loads on the grid: the union of its driven nodes'
-    tributary strips ``x_I +- h/2``, clipped to the grid (module docstring)."""
+def _loaded_strip(scene, i: int) -> tuple[float, float]:
+    """(lo, hi) [m]: the union of footing i's driven nodes' tributary strips ``x_I +- h/2``, clipped
+    to the grid."""
     gr = scene.grid
     h, x_grid = gr.cell_size, gr.origin[0]
     _, cols = scene.footing_row(i)
     x = x_grid + h * np.asarray(cols, float)
-    lo = max(float(x.min()) - 0.5 * h, x_grid)
-    hi = min(float(x.max()) + 0.5 * h, x_grid + h * gr.shape[0])
+    return max(float(x.min()) - 0.5 * h, x_grid), min(float(x.max()) + 0.5 * h, x_grid + h * gr.shape[0])
+
+
+def loaded_width(scene, i: int = 0) -> float:
+    """The width [m] that footing i of `scene` loads on the grid: the union of its driven nodes'
+    tributary strips ``x_I +- h/2``, clipped to the grid (module docstring)."""
+    lo, hi = _loaded_strip(scene, i)
     return hi - lo
+
+
+def loaded_area(scene, i: int = 0) -> float:
+    """The area footing i of `scene` loads, as its force is counted: the `loaded_width` [m2 per m] in
+    plane strain; in axisymmetry the annulus (or disc) of the same strips per radian,
+    (r_hi^2 - r_lo^2) / 2 [m2/rad]."""
+    lo, hi = _loaded_strip(scene, i)
+    return 0.5 * (hi**2 - lo**2) if scene.axisymmetric else hi - lo
 
 
 def footing_pressure(result, i: int = 0) -> np.ndarray:
     """(n_frames,) mean pressure [kPa] under footing i of a `Result`: its force (`Result.footing_force`,
-    the mean over each output interval) over its `loaded_width`."""
-    return np.asarray(result.footing_force[:, i], float) / loaded_width(result.scene, i)
+    the mean over each output interval) over its `loaded_area` (the loaded width in plane strain)."""
+    return np.asarray(result.footing_force[:, i], float) / loaded_area(result.scene, i)
 
 
 def footing_curve(result, i: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -171,5 +186,5 @@ def observed_order(h, value, exact=None):
     return dict(order=order, p=p, richardson=richardson)
 
 
-__all__ = ["collapse_load", "footing_curve", "footing_pressure", "load_at_settlement", "loaded_width", "observed_order",
-           "quasi_static_velocity"]
+__all__ = ["collapse_load", "footing_curve", "footing_pressure", "load_at_settlement", "loaded_area", "loaded_width",
+           "observed_order", "quasi_static_velocity"]

@@ -433,30 +433,64 @@ def cell_mean(spec, sup, weight_p, value_p, norm_p=None):
     return small_sum(sup.frac * cells_at_pieces(spec, sup, mean_E), 1)
 
 
-def cell_averaged_volumetric(spec, sup, vol0_p, grad_p):
+def cell_averaged_volumetric(spec, sup, vol0_p, grad_p, hoop_p=None):
     """B-bar: ``grad_p`` (n_p, 2, 2) with its trace replaced by its mean over the material of the
     cells the point's pieces lie in (`cell_mean`, weighted by the points' initial volumes V0, the
     reference configuration's quadrature weights: a point stretched far beyond its domain, which
     GIMP caps at a cell, does not outweigh its neighbours); the deviatoric part is the point's own.
     The step also moves the points' deformation gradients and volumes with it, so that a point's
     volume follows the strain its stress has seen (its own volumetric strain within a cell is
-    otherwise free: a mode without stress, along which points swell and shrink)."""
+    otherwise free: a mode without stress, along which points swell and shrink).
+
+    Axisymmetric (``hoop_p`` (n_p,), the hoop strain du_r / r [-]): the volumetric strain is the
+    trace of all three normal strains, the mean of the per-radian volumes' change (V0 holds r), and
+    each of them takes a third of the correction (Hughes 1980's axisymmetric B-bar).
+
+    Returns (grad_p, hoop_p) (hoop_p None in plane strain)."""
     ev = grad_p[:, 0, 0] + grad_p[:, 1, 1]
-    ev_bar = cell_mean(spec, sup, vol0_p, ev)
-    return grad_p + (0.5 * (ev_bar - ev))[:, None, None] * jnp.eye(2, dtype=grad_p.dtype)[None]
+    if hoop_p is None:
+        ev_bar = cell_mean(spec, sup, vol0_p, ev)
+        return grad_p + (0.5 * (ev_bar - ev))[:, None, None] * jnp.eye(2, dtype=grad_p.dtype)[None], None
+    ev = ev + hoop_p
+    d = (cell_mean(spec, sup, vol0_p, ev) - ev) / 3.0
+    return grad_p + d[:, None, None] * jnp.eye(2, dtype=grad_p.dtype)[None], hoop_p + d
 
 
-def cell_averaged_mean_stress(spec, sup, vol0_p, vol_p, sigma_p):
+def point_strain(model, sup, vol0_p, grad_p, du_p=None, r_p=None):
+    """The strain increment the points' kinematics and laws see: the in-plane gradient (n_p, 2, 2)
+    and, in axisymmetry (``r_p`` (n_p,) the points' radii [m], ``du_p`` (n_p, 2) their displacement
+    increments [m]), the hoop strain du_r / r (n_p,) (None in plane strain); B-bar's cell-averaged
+    volumetric part where the scene asks for it (`cell_averaged_volumetric`).  Returns (grad, hoop)."""
+    hoop = None if r_p is None else du_p[:, 0] / r_p
+    if model.anti_locking == "bbar":
+        grad_p, hoop = cell_averaged_volumetric(model.spec, sup, vol0_p, grad_p, hoop)
+    return grad_p, hoop
+
+
+def law_strain(grad_p, hoop_p):
+    """The gradient a law receives: the in-plane (n_p, 2, 2), or (n_p, 3, 3) with the hoop strain
+    ``hoop_p`` (n_p,) at [2, 2] in axisymmetry (`jmpm.laws.kinematics.with_hoop`)."""
+    return grad_p if hoop_p is None else mat.with_hoop(grad_p, hoop_p)
+
+
+def cell_averaged_mean_stress(spec, sup, vol0_p, vol_p, sigma_p, axisymmetric=False):
     """The stress that B-bar's nodal forces are built from, its transpose: ``sigma_p`` (n_p, 4) with
     its in-plane mean m = (sigma_xx + sigma_yy) / 2 replaced by (V0_p / V_p) x the cells' sum of
     V m over their sum of V0 (`cell_mean`), the deviator the point's own.  With it the forces are
     the derivative of the internal work sum_p V_p sigma_p : eps_bar(du) of the B-bar strain
     (`cell_averaged_volumetric`); forces from the points' own stresses are not, and where the mean
     stress differs from point to point in a cell (dilatant Mohr-Coulomb flow by a footing edge,
-    apex returns) such a step gains energy and blows up (c-phi Prandtl, measured)."""
-    m = sigma_p[:, 0] + sigma_p[:, 1]
+    apex returns) such a step gains energy and blows up (c-phi Prandtl, measured).
+
+    ``axisymmetric``: the mean of all three normal stresses, (sigma_rr + sigma_zz + sigma_tt) / 3
+    (the hoop stress in the zz slot), the transpose of the axisymmetric B-bar strain."""
+    if not axisymmetric:
+        m = sigma_p[:, 0] + sigma_p[:, 1]
+        m_hat = (vol0_p / vol_p) * cell_mean(spec, sup, vol_p, m, norm_p=vol0_p)
+        return sigma_p + (0.5 * (m_hat - m))[:, None] * jnp.array([1.0, 1.0, 0.0, 0.0], sigma_p.dtype)[None]
+    m = sigma_p[:, 0] + sigma_p[:, 1] + sigma_p[:, 3]
     m_hat = (vol0_p / vol_p) * cell_mean(spec, sup, vol_p, m, norm_p=vol0_p)
-    return sigma_p + (0.5 * (m_hat - m))[:, None] * jnp.array([1.0, 1.0, 0.0, 0.0], sigma_p.dtype)[None]
+    return sigma_p + ((m_hat - m) / 3.0)[:, None] * jnp.array([1.0, 1.0, 0.0, 1.0], sigma_p.dtype)[None]
 
 
 def _nodal_mass_and_velocity(model, pp, state, sup, w_p=None):
@@ -514,28 +548,19 @@ def _internal_force_at_predictor(integrator, params, model, state, sup, pp, x_p,
     # the gathered gradient into memory once: every entry of what follows reads all four of its
     # entries, each a sum over the point's nodes (`jmpm._fusion`)
     grad_pred = materialise(interpolate_gradient(spec, sup, materialise(du_pred, state.step)), state.step)
-    if model.anti_locking == "bbar":
-        grad_pred = cell_averaged_volumetric(spec, sup, model.vol0_p, grad_pred)
-    r_p = radii(model, x_p)
-    if r_p is not None:  # axisymmetry: the hoop strain du_r / r of the predictor
-        grad_pred = law_gradient(grad_pred, interpolate(spec, sup, du_pred), r_p)
-    grad_pred = mat.midpoint_gradient(grad_pred)
+    r_p = radii(model, x_p)  # axisymmetry: the hoop strain du_r / r of the predictor too
+    grad_pred, hoop = point_strain(model, sup, model.vol0_p, grad_pred,
+                                   None if r_p is None else interpolate(spec, sup, du_pred), r_p)
+    grad_pred = mat.midpoint_gradient(law_strain(grad_pred, hoop))
     _, sigma_pred = update_particles(model.law, pp, state.law, state.sigma_p, grad_pred, dt, model.layered)  # trial
     if model.anti_locking == "bbar":  # the forces of the B-bar strain: its transpose
-        sigma_pred = cell_averaged_mean_stress(spec, sup, model.vol0_p, state.vol_p, sigma_pred)
+        sigma_pred = cell_averaged_mean_stress(spec, sup, model.vol0_p, state.vol_p, sigma_pred, r_p is not None)
     # gravity: buoyant weight below the water table, the full weight above it and of a dry soil; a
     # weight that differs from point to point (layers, a water table) in the force rows' scatter
     weight_p = point_weights(params, model, pp, x_p, w_p) if model.gravity else None
     f_I = internal_force(spec, sup, with_weights(state.vol_p, w_p), materialise(sigma_pred, state.step), weight_p,
                          radius_p=r_p)
     return du_pred, f_I, weight_p
-
-
-def law_gradient(grad_p, du_p, r_p):
-    """The gradient an axisymmetric law receives, (n_p, 3, 3) (`jmpm.laws.kinematics.with_hoop`): the
-    in-plane ``grad_p`` (n_p, 2, 2) and the hoop strain du_r / r of the points' displacement
-    increment du_p (n_p, 2) [m] at their radii r_p (n_p,) [m]."""
-    return mat.with_hoop(grad_p, du_p[:, 0] / r_p)
 
 
 def _external_forces(params, model, state, sup, pp, x_p, m_true, weight_p, du_pred, f_I):
@@ -663,19 +688,19 @@ def _particle_update(integrator, model, state, sup, pp, v_new, v_I, du_I):
     # (one split each: its transpose is one concatenation, `jmpm.kernels.fusion.parts`)
     v_pic, v_old, du_p = jax.lax.split(vals, (2, 2, 2), axis=1)
     grad_du = jax.lax.split(grads, (4, 2), axis=1)[1]
-    if model.anti_locking == "bbar":  # the points' kinematics follow the strain their stress sees
-        grad_du = cell_averaged_volumetric(spec, sup, model.vol0_p, grad_du)
+    # axisymmetry: the law sees the hoop strain du_r / r too, and the volume (per radian) its stretch;
+    # B-bar: the points' kinematics follow the strain their stress sees
+    r_p = radii(model, model.x0_p + state.u_p)
+    grad_du, hoop = point_strain(model, sup, model.vol0_p, grad_du, du_p, r_p)
     # the increment's gradient on the mid-step configuration (Hughes and Winget): its symmetric part
     # sums to the logarithmic strain over a path, however large or oscillating
-    r_p = radii(model, model.x0_p + state.u_p)
-    # axisymmetry: the law sees the hoop strain du_r / r too, and the volume (per radian) its stretch
-    grad_mid = mat.midpoint_gradient(grad_du if r_p is None else law_gradient(grad_du, du_p, r_p))
+    grad_mid = mat.midpoint_gradient(law_strain(grad_du, hoop))
     law_state, sigma_law = update_particles(model.law, pp, state.law, state.sigma_p, grad_mid, dt, model.layered)
     spin = jax.vmap(mat.jaumann_rotation)(state.sigma_p, grad_mid)
     sigma_new = sigma_law + spin  # the objective (Jaumann) rate: rotate the stress with the spin
     det_F = (1 + grad_du[:, 0, 0]) * (1 + grad_du[:, 1, 1]) - grad_du[:, 0, 1] * grad_du[:, 1, 0]
-    if r_p is not None:
-        det_F = det_F * (1 + du_p[:, 0] / r_p)
+    if hoop is not None:
+        det_F = det_F * (1 + hoop)
     F_p = state.F_p + mat.matmul2(grad_du, state.F_p)
     v_p = v_pic + integrator.flip * (state.v_p - v_old)
     u_p = state.u_p + du_p

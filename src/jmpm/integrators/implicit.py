@@ -96,8 +96,9 @@ from jmpm.discretisation import (
 from jmpm.integrators.explicit import (
     State,
     cell_averaged_mean_stress,
-    cell_averaged_volumetric,
     cell_fields,
+    law_strain,
+    point_strain,
     tracer_loads,
     weight_force,
 )
@@ -687,15 +688,16 @@ def _residual(params, model, state, setup, x):
     n_main = _n_main(model)
     grad = interpolate_gradient(spec, sup, du)
     bbar = model.anti_locking == "bbar"
-    if bbar:  # B-bar as in the explicit step: the strain, the points' kinematics and, transposed, the forces
-        grad = cell_averaged_volumetric(spec, sup, setup["vol0_p"], grad)
-    r_p = setup.get("r_p")  # axisymmetry: the law sees the hoop strain du_r / r too
-    hoop = None if r_p is None else interpolate(spec, sup, du)[:, 0] / r_p
-    grad_mid = mat.midpoint_gradient(grad if r_p is None else mat.with_hoop(grad, hoop))
+    # as in the explicit step: the hoop strain du_r / r in axisymmetry; B-bar on the strain, the points'
+    # kinematics and, transposed, the forces
+    r_p = setup.get("r_p")
+    grad, hoop = point_strain(model, sup, setup["vol0_p"], grad, None if r_p is None else interpolate(spec, sup, du), r_p)
+    grad_mid = mat.midpoint_gradient(law_strain(grad, hoop))
     law_state, sigma_law = update_particles(model.law, setup["pp"], state.law, state.sigma_p, grad_mid, dt,
                                             model.layered)
     sigma_new = sigma_law + jax.vmap(mat.jaumann_rotation)(state.sigma_p, grad_mid)
-    sigma_force = cell_averaged_mean_stress(spec, sup, setup["vol0_p"], state.vol_p, sigma_new) if bbar else sigma_new
+    sigma_force = (cell_averaged_mean_stress(spec, sup, setup["vol0_p"], state.vol_p, sigma_new, r_p is not None)
+                   if bbar else sigma_new)
     f_int = internal_force(spec, sup, with_weights(state.vol_p, setup.get("w_p")), sigma_force, radius_p=r_p)
     force = f_int + setup["f_ext"]
     scale_u = jnp.maximum(jnp.max(jnp.abs(f_int)), jnp.max(jnp.abs(setup["f_ext"])))

@@ -393,7 +393,9 @@ class RigidFooting:
     smooth one, the default, leaves the soil free to slide).  The surface under it must be flat and lie on a grid line at the start.
     `Result.footing_force` is the vertical reaction the soil gives (kN per metre out of plane,
     compression positive; a half model gives half) and `Result.footing_settlement` the footing's
-    settlement [m, positive downward].
+    settlement [m, positive downward].  In an axisymmetric scene the footing is circular: a disc of
+    radius x1 when x0 = 0 (on the axis), an annulus otherwise, and its force is per radian [kN/rad]
+    (the whole footing's force 2 pi times it; `jmpm.analysis.bearing.loaded_area`).
 
     Under force control the footing has no mass of its own and the soil's reaction R is the force
     F(t) at every step: in the explicit mode the footing's rate over the step is solved within the
@@ -408,8 +410,8 @@ class RigidFooting:
             `Step`, `Ramp` or `Table` time function of it.  The default (neither velocity nor force):
             0, a footing held in place.
         force: instead of `velocity`, the vertical force on the soil [kN per metre out of plane,
-            compression positive, of the modelled part: half of it in a half model]: a number or a
-            time function.
+            compression positive, of the modelled part: half of it in a half model; kN/rad in
+            axisymmetry]: a number or a time function.
         rough: tie the horizontal motion of the soil under the footing too.
         name: a label.
     """
@@ -506,7 +508,8 @@ class Scene:
             points' deformation gradients and volumes follow the averaged increment, and the nodal
             forces are its transpose (each point's in-plane mean stress replaced by its cells'
             mean, `jmpm.integrators.explicit.cell_averaged_mean_stress`), so that they derive from
-            the internal work.
+            the internal work.  In axisymmetry the volumetric strain and the mean stress hold the
+            hoop components too.
         integrator: the time integrator the step is built from: `jmpm.Explicit(...)` (the default:
             the paper's scheme, dt bound by its stability limit) or `jmpm.Implicit(...)`
             (displacement and pressure solved together by Newton's method each step: no stability
@@ -531,8 +534,10 @@ class Scene:
             hoop one and the laws see the hoop strain increment du_r / r.  A grid whose left wall
             is at x0 = 0 has the axis there: its wall must be "roller" (u_r = 0) or "fixed" and
             impermeable; with x0 > 0 the left wall is an inner cylindrical face (a drain, a
-            cavity) with the conditions given.  Not yet with rigid footings or ``anti_locking =
-            "bbar"``; every material's law must declare the geometry (`jmpm.laws.base.geometries_of`).
+            cavity) with the conditions given.  A rigid footing is circular (its x0..x1 an annulus
+            or, from the axis, a disc; its force per radian) and B-bar averages the volumetric
+            strain with the hoop strain in it.  Every material's law must declare the geometry
+            (`jmpm.laws.base.geometries_of`).
 
     The numerics are components (`jmpm.problem.options`), each validated on construction and
     static in the compiled program.
@@ -678,8 +683,8 @@ class Scene:
 
     def _check_geometry(self):
         """`geometry` one of `GEOMETRIES`; in axisymmetry the radius x >= 0 everywhere (grid and
-        bodies), the axis (a left wall at x0 = 0) a roller or fixed, impermeable wall, no rigid
-        footing, no B-bar, and laws that declare the geometry (`jmpm.laws.base.geometries_of`)."""
+        bodies), the axis (a left wall at x0 = 0) a roller or fixed, impermeable wall, and laws that
+        declare the geometry (`jmpm.laws.base.geometries_of`)."""
         require(isinstance(self.geometry, str) and self.geometry in GEOMETRIES,
                  f"Scene.geometry must be one of {', '.join(repr(g) for g in GEOMETRIES)}, got {self.geometry!r}")
         if not self.axisymmetric:
@@ -697,10 +702,6 @@ class Scene:
                      f"walls.left must be 'roller' (or 'fixed'), got {self.walls.left!r}")
             require(not self.drainage.left, "geometry = 'axisymmetric' with x0 = 0: the left wall is the axis (no "
                     "flow across it), drainage.left must be false")
-        require(not self.footings, "geometry = 'axisymmetric': rigid footings (circular ones) are not supported yet; "
-                "use a surface load (its force is per radian, on the annulus it covers)")
-        require(self.anti_locking == "none", "geometry = 'axisymmetric': anti_locking = 'bbar' is not supported yet "
-                "(its cell mean leaves out the hoop strain); use anti_locking = 'none'")
         for i, m in enumerate(self.materials):
             law = m.law
             require("axisymmetric" in geometries_of(law),
