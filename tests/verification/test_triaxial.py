@@ -6,6 +6,8 @@ mapping.  Each run is repeated with half the strain increment (the same program:
 range in as many increments) to show that the step size is far inside the tolerance.
 """
 
+from types import SimpleNamespace
+
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -45,6 +47,12 @@ def test_undrained_path_pore_pressure_and_critical_state(OCR):
     p_f, q_f, u_f = ref.undrained_failure()
     run = _run(OCR, 0.3, 1200, drained=False)
     assert np.max(np.abs(run.eps_v)) < 1e-12  # the volume is held
+    # inside the yield surface the path is exact: p' = p'_0, q = 3 G_0 eps_a (p' and v, so G, constant)
+    G0 = ref.shear_modulus(P0, ref.v0)
+    elastic = run.q < ref.undrained_yield() * (1 - 1e-9)
+    assert elastic.sum() == np.sum(3 * G0 * run.eps_a < ref.undrained_yield())  # yields where it should (NC: at once)
+    assert np.allclose(run.q[elastic], 3 * G0 * run.eps_a[elastic], rtol=1e-12, atol=1e-9)
+    assert np.allclose(run.p[elastic], P0, rtol=1e-13)
     # the effective stress path p'(q) and the pore pressure u(q), all along it
     q = np.minimum(run.q, q_f)
     assert _rel(run.p, ref.undrained_p(q), ref.p0) < TOL
@@ -96,6 +104,7 @@ def test_drained_path_volume_change_and_critical_state(OCR):
     assert run.p[-1] == pytest.approx(p_f, rel=TOL)
     assert run.q[-1] == pytest.approx(q_f, rel=TOL)
     assert run.eps_v[-1] == pytest.approx(ev_f, rel=TOL)
+    assert float(run.state["v"]) == pytest.approx(ref.v0 * np.exp(-run.eps_v[-1]), rel=1e-12)  # the law's own volume
     half = _run(OCR, 0.4, 2000, drained=True)
     assert _rel(half.q[::2], run.q[: half.q.size // 2 + 1], q_f) < 0.1 * TOL
     assert _rel(half.eps_v[::2], run.eps_v[: half.q.size // 2 + 1], ev_f) < 0.1 * TOL
@@ -133,6 +142,9 @@ def test_the_driver_runs_any_law_linear_elasticity():
     G = E / (2 * (1 + NU))
     assert undrained.q[-1] == pytest.approx(3 * G * 1e-3, rel=1e-10)
     assert undrained.u[-1] == pytest.approx(undrained.q[-1] / 3, rel=1e-10)  # p' stays: u = q/3
+    # parameters that are not a pytree (a namespace) are constants of the program: the same answer
+    plain = triaxial(LinearElastic(), SimpleNamespace(E=E, nu=NU), state, sigma, eps, drained=True)
+    assert np.allclose(plain.sigma, drained.sigma, rtol=1e-14, atol=1e-12)
 
 
 def test_bad_input_is_refused():
