@@ -284,7 +284,8 @@ def triaxial(law, params, state, sigma, axial_strain, drained: bool = True, newt
     if "axisymmetric" not in tuple(getattr(law, "geometries", ("plane_strain",))):
         raise ValueError(f"{type(law).__name__} does not declare the axisymmetric geometry (it ignores the hoop strain)")
     d_axial = -jnp.diff(jnp.concatenate([jnp.zeros(1), jnp.asarray(eps, sigma.dtype)]))  # tension positive
-    if jax.tree_util.tree_leaves(params) == [params]:  # not a pytree (a SimpleNamespace): a constant of the program
+    leaves = jax.tree_util.tree_leaves(params)
+    if len(leaves) == 1 and leaves[0] is params:  # not a pytree (a SimpleNamespace): a constant of the program
         run = jax.jit(functools.partial(_scan, law, params, drained=drained, iterations=newton_iterations))
     else:  # `jmpm.Params`: traced, so one compiled program serves every value
         run = functools.partial(_compiled, law, params, drained=drained, iterations=newton_iterations)
