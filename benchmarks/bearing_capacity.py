@@ -1,9 +1,11 @@
 """Bearing capacity of a rigid strip on weightless soil under refinement: Prandtl (Tresca, smooth and
-rough) and c N_c (phi = 20 degrees, associated, smooth), on soils of stiffness 300 s_u and 3000 s_u.
+rough) and c N_c (phi = 20 degrees, associated, smooth), on soils of stiffness 300 s_u and 3000 s_u;
+with ``--geometry axisymmetric`` a rigid circular footing of the same diameter on Tresca soil against
+Eason and Shield's (1960) N_c, 5.69 smooth and 6.05 rough (no c-phi case).
 
     python benchmarks/bearing_capacity.py [--cells 5 10 20] [--stiffness 300 3000]
         [--cases smooth rough cphi] [--velocity V] [--implicit STEPS]
-        [--out out/bearing_capacity.json]
+        [--geometry plane_strain|axisymmetric] [--out out/bearing_capacity.json]
 
 Half model, B = 1 m, h = B / n; the footing pushed at a constant rate to a settlement past the
 knee (longer on the softer soil), explicit with pure FLIP (flip = 1: the PIC share of the default
@@ -35,18 +37,27 @@ C = 10.0  # cohesion / undrained strength [kPa]
 CASES = {"smooth": (0.0, False), "rough": (0.0, True), "cphi": (20.0, False)}
 
 
-def n_c(phi):
-    """(2 + pi) for phi = 0, else (N_q - 1) cot phi with N_q = exp(pi tan phi) tan^2(45 + phi/2)."""
+EASON_SHIELD = {False: 5.69, True: 6.05}  # a rigid circular footing on Tresca soil: N_c smooth, rough
+
+
+def n_c(phi, rough=False, geometry="plane_strain"):
+    """(2 + pi) for phi = 0, else (N_q - 1) cot phi with N_q = exp(pi tan phi) tan^2(45 + phi/2);
+    a circular footing (axisymmetric) on Tresca soil: Eason and Shield's values."""
+    if geometry == "axisymmetric":
+        if phi != 0:
+            raise ValueError("no reference N_c for a circular footing on c-phi soil here")
+        return EASON_SHIELD[rough]
     if phi == 0:
         return 2 + math.pi
     t = math.tan(math.radians(phi))
     return (math.exp(math.pi * t) * math.tan(math.radians(45 + phi / 2)) ** 2 - 1) / t
 
 
-def strip(n, phi, rough, stiffness, velocity=None, implicit_steps=0):
+def strip(n, phi, rough, stiffness, velocity=None, implicit_steps=0, geometry="plane_strain"):
     """The half model at h = B / n on soil of Young's modulus `stiffness` x c, pushed at `velocity`
     (default `quasi_static_velocity`) to past the knee (further on the softer soil); explicit with
-    pure FLIP, or quasi-static implicit with `implicit_steps` steps per output frame."""
+    pure FLIP, or quasi-static implicit with `implicit_steps` steps per output frame.  ``geometry =
+    "axisymmetric"``: the same section about the axis x = 0, a circular footing of diameter B."""
     B, h = 1.0, 1.0 / n
     velocity = quasi_static_velocity(stiffness * C, 0.3, 1.8, C) if velocity is None else velocity
     settlement = (0.06 if stiffness >= 1000 else 0.15) * (1.0 if phi == 0 else 1.5)
@@ -60,7 +71,8 @@ def strip(n, phi, rough, stiffness, velocity=None, implicit_steps=0):
                       bodies=(jmpm.Rectangle(0, 0, W, D),), material=mat, water=False,
                       walls=jmpm.Walls(left="roller", right="roller", bottom="fixed", top="free"),
                       footings=(jmpm.RigidFooting(0.0, B / 2, velocity=velocity, rough=rough),),
-                      anti_locking="bbar", integrator=integrator, dt=dt, t_end=t_end, output_interval=t_end / 60)
+                      anti_locking="bbar", integrator=integrator, dt=dt, t_end=t_end, output_interval=t_end / 60,
+                      geometry=geometry)
 
 
 def readings(s, q):
@@ -76,14 +88,15 @@ def readings(s, q):
     return out
 
 
-def run(n, case, stiffness, velocity=None, implicit_steps=0):
+def run(n, case, stiffness, velocity=None, implicit_steps=0, geometry="plane_strain"):
     phi, rough = CASES[case]
-    sc = strip(n, phi, rough, stiffness, velocity, implicit_steps)
+    sc = strip(n, phi, rough, stiffness, velocity, implicit_steps, geometry)
     t0 = time.perf_counter()
     r = jmpm.simulate(jmpm.Params(), sc)
     wall = time.perf_counter() - t0
     s, q = footing_curve(r)
-    return dict(n=n, case=case, stiffness=stiffness, velocity=velocity, ref=n_c(phi), wall=wall,
+    return dict(n=n, case=case, stiffness=stiffness, velocity=velocity, ref=n_c(phi, rough, geometry), wall=wall,
+                geometry=geometry,
                 push=float(sc.footings[0].program.table().values[0]), **readings(s, q),
                 curve=[[float(a), float(b) / C] for a, b in zip(s, q)])
 
@@ -131,8 +144,14 @@ def main():
                     help="push [m/s] (default: quasi_static_velocity of each soil)")
     ap.add_argument("--implicit", type=int, default=0, metavar="STEPS",
                     help="quasi-static implicit with STEPS steps per frame (into its own --out file)")
-    ap.add_argument("--out", default="out/bearing_capacity.json")
+    ap.add_argument("--geometry", default="plane_strain", choices=["plane_strain", "axisymmetric"],
+                    help="a strip (plane strain) or a circular footing (axisymmetric; into its own --out file)")
+    ap.add_argument("--out", default=None, help="default out/bearing_capacity.json (out/bearing_capacity_axi.json)")
     a = ap.parse_args()
+    if a.out is None:
+        a.out = "out/bearing_capacity" + ("_axi" if a.geometry == "axisymmetric" else "") + ".json"
+    if a.geometry == "axisymmetric" and "cphi" in a.cases:
+        ap.error("--geometry axisymmetric: Tresca cases only (--cases smooth rough): no c-phi reference")
     os.makedirs(os.path.dirname(a.out) or ".", exist_ok=True)
     rows = json.load(open(a.out)) if os.path.exists(a.out) else []
     for n in a.cells:
@@ -141,7 +160,7 @@ def main():
                 if any(r["n"] == n and r["case"] == case and r["stiffness"] == stiff and r["velocity"] == a.velocity
                        for r in rows):
                     continue
-                rows.append(run(n, case, stiff, a.velocity, a.implicit))
+                rows.append(run(n, case, stiff, a.velocity, a.implicit, a.geometry))
                 with open(a.out, "w") as f:
                     json.dump(rows, f)
                 print(table(rows), flush=True)
