@@ -72,12 +72,18 @@ def _footing_name(ft, i):
     return ft.name or f"footing {i}"
 
 
+def _footing_area(scene, ft):
+    """The footing's modelled area as its force is counted: its width x1 - x0 [m2 per m] in plane
+    strain, (x1^2 - x0^2) / 2 [m2/rad] in axisymmetry (a disc or an annulus, per radian)."""
+    return 0.5 * (ft.x1**2 - ft.x0**2) if scene.axisymmetric else ft.x1 - ft.x0
+
+
 def _draw_footing_pressures(ax, result, unit):
-    """Each footing's mean pressure [kPa] (force over its modelled width) at every frame."""
+    """Each footing's mean pressure [kPa] (force over its modelled area) at every frame."""
     t = _times(result)
     F = np.asarray(result.footing_force, dtype=float)
     for i, ft in enumerate(result.scene.footings):
-        ax.plot(t / unit[1], F[:, i] / (ft.x1 - ft.x0), "o-", ms=2.5, lw=1.5,
+        ax.plot(t / unit[1], F[:, i] / _footing_area(result.scene, ft), "o-", ms=2.5, lw=1.5,
                 label=f"footing {_footing_name(ft, i)} (mean pressure)")
 
 
@@ -87,7 +93,7 @@ def _draw_load_settlement(ax, result, reference=None):
     F = np.asarray(result.footing_force, dtype=float)
     s = np.asarray(result.footing_settlement, dtype=float)
     for i, ft in enumerate(result.scene.footings):
-        ax.plot(1e3 * s[:, i], F[:, i] / (ft.x1 - ft.x0), "o-", ms=3, lw=1.5,
+        ax.plot(1e3 * s[:, i], F[:, i] / _footing_area(result.scene, ft), "o-", ms=3, lw=1.5,
                 label=f"{_footing_name(ft, i)} on x = {ft.x0:g}..{ft.x1:g} m ({'rough' if ft.rough else 'smooth'})")
     if reference is not None:
         ax.axhline(reference[1], color="k", ls="--", lw=1.2, zorder=3, label=reference[0])
@@ -517,7 +523,8 @@ def plot_deformed(scene, x, u, p, time, path, magnification=None, title=None, ti
 
 def plot_footing(result, path, title=None, reference=None, time_unit="auto"):
     """Load-settlement curve of each rigid footing, mean bearing pressure [kPa] (force over the
-    footing's modelled width) against settlement [mm], beside its settlement [mm] against time;
+    footing's modelled width, or in axisymmetry its area per radian) against settlement [mm], beside
+    its settlement [mm] against time;
     both with a marker at every frame of the run.
 
     Args:
