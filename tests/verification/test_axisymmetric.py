@@ -14,9 +14,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from test_footing import column_under_footing
 
 import jmpm
 from jmpm.analysis.analytic import BarronEqualStrain, Terzaghi
+from jmpm.analysis.bearing import footing_pressure, loaded_area
 from jmpm.boundary.base import ImplicitTerms
 from jmpm.discretisation import gimp_volumes
 from jmpm.integrators.explicit import cell_averaged_mean_stress, cell_fields, point_strain
@@ -350,6 +352,24 @@ def test_bbar_lifts_the_locking_of_a_nearly_incompressible_thick_cylinder(integr
         x = np.asarray(jmpm.discretize(scene).x0_p)
         err = np.max(np.abs(np.asarray(r.final.u_p)[:, 0] / _lame(x[:, 0], nu=0.4999)[0] - 1))
         assert (err < worst) if worst else (err > 0.1), (anti_locking, err)
+
+
+def test_a_circular_footing_over_a_whole_column_gives_the_oedometric_force_per_radian():
+    """A rigid disc over the whole top of a dry column of radius R = 1 m (the axis and the outer
+    wall rollers: no radial motion), pushed to 10% strain in 100 implicit steps: its force per
+    radian is (R^2 / 2) M ln(H / (H - s)), its mean pressure M ln(H / (H - s)), to the Newton
+    tolerance's order as the plane-strain strip's (a force counted per unit width, or over the
+    annulus's radii instead of their squares, would be off by 2 or more)."""
+    sc = column_under_footing(0.04, 0.1, h=0.25).replace(geometry="axisymmetric")
+    assert loaded_area(sc) == 0.5
+    r = jmpm.simulate(jmpm.Params(), sc.replace(dt=sc.t_end / 100, integrator="implicit"))
+    t = np.asarray(r.times)
+    np.testing.assert_allclose(np.asarray(r.footing_settlement[:, 0]), 0.04 * t, rtol=1e-12, atol=1e-15)
+    tau = t[1:, None] - sc.output_interval * (np.arange(1000) + 0.5)[None, :] / 1000  # the frames' means
+    expected = sc.material.constrained_modulus * np.mean(np.log(4.0 / (4.0 - 0.04 * tau)), axis=1)
+    for got, scale in ((np.asarray(r.footing_force[1:, 0]), 0.5), (footing_pressure(r)[1:], 1.0)):
+        err = np.abs(got / (scale * expected) - 1)
+        assert np.median(err) < 1e-4 and err.max() < 2e-3, (np.median(err), err.max())
 
 
 # Lame: a thick cylinder a <= r <= b under the internal pressure P, plane strain in z (rollers on top and
