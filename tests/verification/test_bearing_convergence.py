@@ -18,9 +18,10 @@ C = 10.0  # [kPa]
 PRANDTL = 2 + math.pi
 
 
-def strip(n, stiffness, settlement, frame, impedance=0.25, rough=False, phi=0.0):
+def strip(n, stiffness, settlement, frame, impedance=0.25, rough=False, phi=0.0, geometry="plane_strain"):
     """The half model at h = B / n on soil of Young's modulus `stiffness` x c, pushed to `settlement`
-    [m] with a frame every `frame` [m] of settlement."""
+    [m] with a frame every `frame` [m] of settlement (``geometry = "axisymmetric"``: a circular
+    footing of diameter B)."""
     B, h = 1.0, 1.0 / n
     W, D = h * round(2.5 / h), h * round(2.0 / h)
     E, nu, rho = stiffness * C, 0.3, 1.8
@@ -32,7 +33,7 @@ def strip(n, stiffness, settlement, frame, impedance=0.25, rough=False, phi=0.0)
                       walls=jmpm.Walls(left="roller", right="roller", bottom="fixed", top="free"),
                       footings=(jmpm.RigidFooting(0.0, B / 2, velocity=v, rough=rough),),
                       anti_locking="bbar", integrator=jmpm.Explicit(flip=1.0), t_end=t_end,
-                      output_interval=t_end / round(settlement / frame))
+                      output_interval=t_end / round(settlement / frame), geometry=geometry)
 
 
 def curve(scene):
@@ -73,3 +74,18 @@ def test_prandtl_within_3_percent_at_b20_on_a_soft_and_a_stiff_soil_by_both_rule
         for q in qs:
             assert abs(q / PRANDTL - 1) < 0.03, (E, read)
     assert abs(read[300.0][0] - read[3000.0][0]) < 0.03 * PRANDTL, read
+
+
+EASON_SHIELD = {False: 5.69, True: 6.05}  # a rigid circular footing on Tresca soil, smooth and rough
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("rough", [False, True], ids=["smooth", "rough"])
+def test_a_circular_footing_converges_to_eason_and_shield(rough):
+    """A rigid circular footing of diameter B (axisymmetric, B-bar with the hoop strain) on the stiff
+    soil, read by the strip's tangent rule: within 5% of Eason and Shield's N_c at B/20 and closer
+    there than at B/10 (the curve of a circle bends more gradually into collapse than a strip's)."""
+    q = {n: collapse_load(*curve(strip(n, 3000.0, 0.02, 0.001, rough=rough, geometry="axisymmetric"))) / C
+         for n in (10, 20)}
+    err = {n: v / EASON_SHIELD[rough] - 1 for n, v in q.items()}
+    assert abs(err[20]) < 0.05 and abs(err[20]) < abs(err[10]), q
