@@ -4,7 +4,8 @@ A `jmpm.RigidFooting` moves the soil under it through the grid nodes of the cell
 now (y_base = y_0 - settlement, at the fraction xi between the cell's lower node row and its upper
 one): in each of its columns the two nodes of that cell move so that the displacement increment
 interpolated at the base is the footing's, xi du_u + (1 - xi) du_l = -ds (vertically; under a rough
-footing the nearer node is also held horizontally), and the footing's force on them is one push
+footing also xi du_u + (1 - xi) du_l = 0 horizontally: the base does not slide, wherever it is in
+its cell), and the footing's force on them is one push
 lambda per column at the base, spread as the base's interpolation weights (xi lambda on the upper
 node, (1 - xi) lambda on the lower): the Lagrange multiplier of that constraint.  The explicit step
 solves it per column (`base_pairs`, `pair_accelerations`), in its pressure solve too (the
@@ -60,7 +61,7 @@ class Footings(Boundary):
     Attributes:
         w: (n_f, n_nodes) 1 on the nodes of each footing's columns (every row).
         row0: (n_f,) the grid row of each base at the start.
-        rough: (n_f,) 1 for a rough footing (the nearer node of each column held horizontally).
+        rough: (n_f,) 1 for a rough footing (each column's base pair held horizontally too).
         times, values: (n_f, n_tab) the velocity [m/s, down positive] or force [kN/m] tables [s].
         force_control: (n_f,) 1 where the table is a force.
         unknowns: (static) the implicit step solves for the settlement increments too (force control).
@@ -76,6 +77,7 @@ class Footings(Boundary):
     force_control: object = None
     unknowns: bool = static(default=False)
     free_rates: bool = static(default=False)
+    any_rough: bool = static(default=False)
 
     name = "footings"
     node_reach = 1  # a footing column's other node's row also reads the driven node's forces
@@ -85,7 +87,7 @@ class Footings(Boundary):
         implicit = scene.integrator.implicit
         forced = any(ft.force_controlled for ft in scene.footings)
         return Footings(**footing_arrays(scene, spec), unknowns=bool(implicit and forced),
-                        free_rates=bool(not implicit and forced))
+                        free_rates=bool(not implicit and forced), any_rough=any(ft.rough for ft in scene.footings))
 
     def kinks(self, scene) -> tuple[float, ...]:
         return tuple(t for ft in scene.footings for t in table_kinks(ft.program.table()))
@@ -108,16 +110,16 @@ class Footings(Boundary):
         # the mean force over the output interval (0 at rest, t = 0)
         return dict(force=s["impulse"] / model.output_interval, settlement=s["u"])
 
-    # the explicit step: the rough footings' held nodes, the base pairs' constraint, the state
-
-    def hold(self, model, s):
-        w_near, _, _ = driven_rows(self, model.spec, s["u"])
-        return ((w_near.T @ self.rough) > 0)[:, None] & jnp.array([True, False])[None, :]
+    # the explicit step: the base pairs' constraint (vertical; horizontal too under a rough footing), the state
 
     def constraint(self, model, s, motion):
         spec, dt = model.spec, motion.dt
         pairs, vf_n, vf_np1 = base_pairs(self, spec, dt, motion.step, s["u"], s["v"] if self.free_rates else None)
         alpha = pair_target(spec, BasePairs(**pairs, alpha=None), dt, motion.beta, motion.v_I[:, 1], motion.a_n[:, 1])
+        if self.any_rough:  # a rough footing: its base does not slide, the horizontal increment interpolated there is 0
+            pairs["rough"] = pairs["w_lo"].T @ self.rough
+            pairs["alpha_x"] = pair_target(spec, _horizontal(BasePairs(**pairs, alpha=None)), dt, motion.beta,
+                                           motion.v_I[:, 0], motion.a_n[:, 0])
         free = {}
         if self.free_rates:  # force control: each footing's rate change theta an unknown of the step
             t_next = (motion.step + 1).astype(self.w.dtype) * dt
@@ -159,12 +161,13 @@ class Footings(Boundary):
         # the footing's push at its base, lambda per column, spread over the base cell's two nodes as the
         # base's interpolation weights (w lambda, (1 - w) lambda): the driven node's row holds the
         # constraint and gives w lambda = -force_d; the other node's balance takes (1 - w) lambda
-        g = drive["mask"][:, 1] * (1 - drive["weight_I"]) / drive["weight_I"]
-        share = jnp.zeros_like(force[:, 1]).at[drive["other_I"]].add(g * force[:, 1])
+        # (vertically; a rough footing's horizontal rows alike)
+        g = drive["mask"] * ((1 - drive["weight_I"]) / drive["weight_I"])[:, None]
+        share = jnp.zeros_like(force).at[drive["other_I"]].add(g * force)
         # each footing's force on the soil, compression positive: the sum of its lambdas
         reaction = drive["w"] @ (force[:, 1] / drive["weight_I"])
         terms = dict(rows=k_row * gap, row_scale=k_row * jnp.max(jnp.abs(drive["target_I"])),
-                     balance=jnp.stack([jnp.zeros_like(share), share], axis=1), aux=reaction)
+                     balance=share, aux=reaction)
         if self.unknowns:  # each footing's equation: its reaction is the force (force control), or its
             # increment the prescribed one (displacement control)
             ctrl = drive["ctrl"] > 0
@@ -205,6 +208,8 @@ class BasePairs:
     ds: object
     w_lo: object
     alpha: object
+    rough: object = None
+    alpha_x: object = None
     dalpha: object = None
     ctrl: object = None
     target: object = None
@@ -217,13 +222,19 @@ class BasePairs:
         where the constraint has free parameters."""
         alpha = self.alpha if free is None else self.alpha + self.dalpha * (self.w_lo.T @ free[0])
         a_y, lam = pair_accelerations(spec, self, minv_I[:, 1], a_I[:, 1], alpha)
-        return jnp.stack([a_I[:, 0], a_y], axis=1), dict(lam=lam, free=free)
+        a_x = a_I[:, 0]
+        if self.rough is not None:  # a rough footing's pairs, horizontally: their own multipliers
+            a_x, _ = pair_accelerations(spec, _horizontal(self), minv_I[:, 0], a_x, self.alpha_x)
+        return jnp.stack([a_x, a_y], axis=1), dict(lam=lam, free=free)
 
     def change(self, spec, minv_I, f_I):
         """(P - I) M^-1 f (n_nodes, 2), P the projection on the homogeneous constraint n . a = 0."""
-        a = minv_I[:, 1] * f_I[:, 1]
-        projected, _ = pair_accelerations(spec, self, minv_I[:, 1], a, 0.0)
-        return jnp.stack([jnp.zeros_like(a), projected - a], axis=1)
+        a = minv_I * f_I
+        projected_y, _ = pair_accelerations(spec, self, minv_I[:, 1], a[:, 1], 0.0)
+        dx = jnp.zeros_like(a[:, 0])
+        if self.rough is not None:
+            dx = pair_accelerations(spec, _horizontal(self), minv_I[:, 0], a[:, 0], 0.0)[0] - a[:, 0]
+        return jnp.stack([dx, projected_y - a[:, 1]], axis=1)
 
     def balance(self, multipliers, theta):
         """The equations of the free parameters (n_free,), affine in the multipliers and theta: each
@@ -231,6 +242,12 @@ class BasePairs:
         without mass: the soil's reaction is the applied force at every step), theta_f elsewhere."""
         reaction = -(self.w_lo @ multipliers["lam"])
         return jnp.where(self.ctrl > 0, reaction - self.target, theta)
+
+
+def _horizontal(pairs):
+    """The horizontal pairs of the rough footings' columns: the same base fraction xi, no increment
+    (the base does not slide), on the columns of ``pairs.rough``."""
+    return BasePairs(on=pairs.rough, xi=pairs.xi, ds=jnp.zeros_like(pairs.xi), w_lo=pairs.w_lo, alpha=None)
 
 
 def table_kinks(tab) -> list[float]:
@@ -304,7 +321,7 @@ def _base_cell(ft, spec, footing_u):
 
 
 def driven_rows(ft, spec, footing_u):
-    """Each footing's nearer row (the implicit step's constraint rows, a rough footing's held nodes): (w
+    """Each footing's nearer row (the implicit step's constraint rows): (w
     (n_f, n_nodes) 1 on its driven nodes, upper (n_f,) True where the driven row is the upper one of
     the base's cell, weight (n_f,) >= 1/2 the driven row's interpolation weight at the base)."""
     lo, xi, on_row = _base_cell(ft, spec, footing_u)
@@ -318,9 +335,10 @@ def driven_constraint(ft, spec, footing_u, t_n, dt):
     form of `base_pairs`): on each driven node I, w_I du_I,y + (1 - w_I) du_J,y = -ds_f, J the
     other node of its column in the base's cell, so that the increment interpolated at the base is
     the footing's settlement increment ds_f = the integral of its rate over [t_n, t_n + dt]
-    (`table_integral`: exact, whatever table points the step holds); du_I,x = 0 under a rough
-    footing.  The other node's force balance takes the share (1 - w_I) / w_I of the driven node's
-    push (`Footings.implicit_terms`: the module docstring's Lagrange multiplier, eliminated).
+    (`table_integral`: exact, whatever table points the step holds); w_I du_I,x + (1 - w_I) du_J,x = 0
+    under a rough footing.  The other node's force balance takes the share (1 - w_I) / w_I of the
+    driven node's push, horizontal and vertical (`Footings.implicit_terms`: the module docstring's
+    Lagrange multipliers, eliminated).
 
     Returns dict: w (n_f, n_nodes) the driven nodes; mask (n_nodes, 2) 1 on the constrained
     components; weight_I (n_nodes,) w_I (1 elsewhere); other_I (n_nodes,) int32 J; target_I
