@@ -1,6 +1,7 @@
 """Closed-form and series solutions the solver is checked against, computed independently of it:
 Terzaghi's one-dimensional consolidation (below), its large-strain form, Mandel's problem and
-Barron's radial consolidation to a vertical drain (`BarronEqualStrain`).
+Barron's radial consolidation to a vertical drain (`BarronEqualStrain`) and its form with a smear zone
+(`HansboSmear`).
 
 A layer of thickness H [m], drained at the top, impermeable at the bottom, under a uniform load
 q(t) [kPa] on the top (any piecewise-linear history: instantaneous, ramp, table).  The pore water
@@ -433,8 +434,25 @@ def _mandel_roots(C: float, n: int) -> np.ndarray:
                      for m in range(1, n + 1)])
 
 
+class _EqualStrainDrain:
+    """What the equal-strain solutions of a drain's unit cell share: U_h = 1 - exp(-8 T_h / mu) with
+    T_h = c_h t / d_e^2 (the subclass gives r_e [m], ch [m2/s] and mu [-])."""
+
+    def time_factor(self, t):
+        """T_h = c_h t / d_e^2 [-] at times t [s]."""
+        return self.ch * np.asarray(t, float) / (2 * self.r_e) ** 2
+
+    def degree_of_consolidation(self, t):
+        """Average degree of consolidation U_h [-] at times t [s]."""
+        return 1.0 - np.exp(-8.0 * self.time_factor(t) / self.mu)
+
+    def time_for(self, U):
+        """The time [s] at which U_h reaches U (0 <= U < 1)."""
+        return -self.mu * np.log(1.0 - np.asarray(U, float)) / 8.0 * (2 * self.r_e) ** 2 / self.ch
+
+
 @dataclass(frozen=True)
-class BarronEqualStrain:
+class BarronEqualStrain(_EqualStrainDrain):
     """Radial consolidation of a cylinder of soil around a vertical drain under the equal-strain
     hypothesis (Barron 1948, "Consolidation of fine-grained soils by drain wells", Trans. ASCE 113,
     718-742; no smear zone, no well resistance).
@@ -484,18 +502,6 @@ class BarronEqualStrain:
         n2 = self.n**2
         return n2 / (n2 - 1) * np.log(self.n) - (3 * n2 - 1) / (4 * n2)
 
-    def time_factor(self, t):
-        """T_h = c_h t / d_e^2 [-] at times t [s]."""
-        return self.ch * np.asarray(t, float) / (2 * self.r_e) ** 2
-
-    def degree_of_consolidation(self, t):
-        """Average degree of consolidation U_h [-] at times t [s]."""
-        return 1.0 - np.exp(-8.0 * self.time_factor(t) / self.mu)
-
-    def time_for(self, U):
-        """The time [s] at which U_h reaches U (0 <= U < 1)."""
-        return -self.mu * np.log(1.0 - np.asarray(U, float)) / 8.0 * (2 * self.r_e) ** 2 / self.ch
-
     def pressure(self, r, t, q: float = 1.0):
         """Excess pore pressure [kPa] at radii r [m] and times t [s] under the load q [kPa]: (n_t, n_r),
         u = (gamma_w / (2 k)) (d eps / dt) [r_e^2 ln(r / r_w) - (r^2 - r_w^2) / 2] (Barron's profile),
@@ -515,3 +521,94 @@ class BarronEqualStrain:
         f = (re**2 * np.log(r / rw) - (r**2 - rw**2) / 2) * r
         return float(np.trapezoid(f, r) / ((re**2 - rw**2) / 2))
 
+
+@dataclass(frozen=True)
+class HansboSmear(_EqualStrainDrain):
+    """Radial consolidation to a vertical drain with a smear zone, under the equal-strain hypothesis
+    (Hansbo 1981, "Consolidation of fine-grained soils by prefabricated drains", Proc. 10th ICSMFE,
+    Stockholm, 3, 677-682; no well resistance): Barron's unit cell (`BarronEqualStrain`) whose soil
+    next to the drain, r_w <= r <= r_s, was remoulded by the installation to a permeability k_s
+    lower than the undisturbed soil's k (horizontal) out to r_e, the skeleton's constrained modulus M
+    the same in both.
+
+    Darcy's radial flow of an equal vertical strain rate eps' (the same at every r), no flow at r_e
+    and u = 0 at the drain's face give, with K = k / k_s,
+
+        u(r) = (gamma_w eps' / (2 k)) f(r),
+        f(r) = K [r_e^2 ln(r / r_w) - (r^2 - r_w^2) / 2]                         (r_w <= r <= r_s),
+        f(r) = K [r_e^2 ln(s) - (r_s^2 - r_w^2) / 2] + r_e^2 ln(r / r_s) - (r^2 - r_s^2) / 2   (r_s <= r),
+
+    and the area mean u_bar = (gamma_w eps' / (2 k)) mu r_e^2 with eps' = -du_bar/dt / M, so that
+    U_h = 1 - u_bar / q = 1 - exp(-8 T_h / mu), T_h = c_h t / d_e^2, c_h = k M / gamma_w [m2/s]
+    (the undisturbed soil's), d_e = 2 r_e, n = r_e / r_w, s = r_s / r_w.  The exact equal-strain
+    drain factor (the area mean of f over the annulus r_w..r_e, over r_e^2) is
+
+        mu = 2 / (n^2 (n^2 - 1)) [ K (n^2 (s^2 ln(s) / 2 - (s^2 - 1) / 4) - (s^2 - 1)^2 / 8)
+                                   + K (n^2 ln(s) - (s^2 - 1) / 2) (n^2 - s^2) / 2
+                                   + n^4 ln(n / s) / 2 - n^2 (n^2 - s^2) / 4 - (n^2 - s^2)^2 / 8 ],
+
+    Barron's F(n) for s = 1 or K = 1, and ln(n / s) + K ln(s) - 3/4 (Hansbo's form, `mu_hansbo`) for
+    n >> s.
+
+    Args:
+        r_w: drain radius [m].  r_s: outer radius of the smear zone [m], r_w <= r_s <= r_e.
+        r_e: radius of the cell (the drain spacing's equivalent) [m], > r_w.
+        k: horizontal permeability of the undisturbed soil [m/s].  k_s: of the smear zone [m/s].
+        M: constrained modulus [kPa].  gamma_w: unit weight of water [kN/m3].
+    """
+
+    r_w: float
+    r_s: float
+    r_e: float
+    k: float
+    k_s: float
+    M: float
+    gamma_w: float = 9.81
+
+    def __post_init__(self):
+        if not (0 < self.r_w <= self.r_s <= self.r_e and self.r_w < self.r_e):
+            raise ValueError(f"HansboSmear needs 0 < r_w <= r_s <= r_e and r_w < r_e, got r_w = {self.r_w}, "
+                             f"r_s = {self.r_s}, r_e = {self.r_e}")
+        if not (self.k > 0 and self.k_s > 0 and self.M > 0 and self.gamma_w > 0):
+            raise ValueError("HansboSmear needs k, k_s, M and gamma_w > 0")
+
+    @property
+    def n(self) -> float:
+        """Spacing ratio r_e / r_w [-]."""
+        return self.r_e / self.r_w
+
+    @property
+    def s(self) -> float:
+        """Smear ratio r_s / r_w [-]."""
+        return self.r_s / self.r_w
+
+    @property
+    def ch(self) -> float:
+        """Horizontal coefficient of consolidation of the undisturbed soil, k M / gamma_w [m2/s]."""
+        return self.k * self.M / self.gamma_w
+
+    @property
+    def mu(self) -> float:
+        """The exact equal-strain drain factor [-] (the class docstring)."""
+        n2, s2, K, ln_s = self.n**2, self.s**2, self.k / self.k_s, np.log(self.s)
+        smear = K * (n2 * (s2 * ln_s / 2 - (s2 - 1) / 4) - (s2 - 1) ** 2 / 8)
+        outer = (K * (n2 * ln_s - (s2 - 1) / 2) * (n2 - s2) / 2 + n2**2 * np.log(self.n / self.s) / 2
+                 - n2 * (n2 - s2) / 4 - (n2 - s2) ** 2 / 8)
+        return 2.0 * (smear + outer) / (n2 * (n2 - 1))
+
+    @property
+    def mu_hansbo(self) -> float:
+        """Hansbo's simplified drain factor ln(n / s) + (k / k_s) ln(s) - 3/4 [-] (n >> s)."""
+        return np.log(self.n / self.s) + self.k / self.k_s * np.log(self.s) - 0.75
+
+    def pressure(self, r, t, q: float = 1.0):
+        """Excess pore pressure [kPa] at radii r [m] (r_w..r_e) and times t [s] under the load q [kPa]
+        applied at t = 0: (n_t, n_r), u = u_bar f(r) / (mu r_e^2) with u_bar = (1 - U_h) q (the
+        class docstring's profile f)."""
+        r = np.atleast_1d(np.asarray(r, float))[None, :]
+        t = np.atleast_1d(np.asarray(t, float))[:, None]
+        rw, rs, re, K = self.r_w, self.r_s, self.r_e, self.k / self.k_s
+        inner = K * (re**2 * np.log(np.minimum(r, rs) / rw) - (np.minimum(r, rs) ** 2 - rw**2) / 2)
+        rr = np.maximum(r, rs)
+        f = inner + re**2 * np.log(rr / rs) - (rr**2 - rs**2) / 2
+        return (1.0 - self.degree_of_consolidation(t)) * q * f / (self.mu * re**2)
