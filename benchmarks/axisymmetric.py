@@ -1,7 +1,8 @@
 """The axisymmetric checks' numbers (tests/verification/test_axisymmetric.py), printed: the column against
 the plane-strain one and Terzaghi, Lame's cylinder, Barron's drain at two spacings and cell sizes, with
-the soil laterally confined (Barron's assumption) and free to move radially (the coupled problem), and
-the comparisons with the axisymmetric FEM reference.
+the soil laterally confined (Barron's assumption) and free to move radially (the coupled problem), the
+drain with a smear zone against Hansbo's solution (tests/verification/test_vertical_drain.py), and the
+comparisons with the axisymmetric FEM reference.
 
     PYTHONPATH=src python benchmarks/axisymmetric.py
 """
@@ -16,6 +17,7 @@ jax.config.update("jax_enable_x64", True)
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests" / "verification"))
 
 import test_axisymmetric as t  # noqa: E402  (the tests' scenes and contributions)
+import test_vertical_drain as vd  # noqa: E402
 
 import jmpm  # noqa: E402
 from jmpm.analysis.analytic import Terzaghi  # noqa: E402
@@ -65,6 +67,22 @@ def drain():
                   f"{np.max(np.abs(U[sel] / U_b[sel] - 1)):.2e}, max |dU| {np.max(np.abs(U[sel] - U_b[sel])):.2e}")
 
 
+def smear():
+    for r_e in (0.5, 1.0):
+        for h in (0.05, 0.025, 0.0125):
+            tt, U, th = vd.degree_of_consolidation(r_e, h)
+            U_h = th.degree_of_consolidation(tt)
+            sel = (U_h >= 0.1) & (U_h <= 0.9)
+            print(f"Hansbo n = {r_e / vd.R_W:g}, s = 2, k/k_s = 3 (mu {th.mu:.4f}), h = {h:g} m: "
+                  f"U max rel {np.max(np.abs(U[sel] / U_h[sel] - 1)):.2e}, max |dU| {np.max(np.abs(U[sel] - U_h[sel])):.2e}, "
+                  f"t50 / theory - 1 {vd.t50(tt, U) / th.time_for(0.5) - 1:+.2e}")
+    t_s, U_s, th_s = vd.degree_of_consolidation(0.5, 0.025)
+    t_b, U_b, _ = vd.degree_of_consolidation(0.5, 0.025, ratio=1.0)
+    expected = th_s.mu / vd.BarronEqualStrain(vd.R_W, 0.5, th_s.k, th_s.M, th_s.gamma_w).mu
+    print(f"Hansbo n = 5, h = 0.025 m: t50 smear / t50 Barron {vd.t50(t_s, U_s) / vd.t50(t_b, U_b):.4f}, closed form "
+          f"{expected:.4f}")
+
+
 def fem_reference():
     from jmpm import fem  # (the fem extra: scikit-fem)
 
@@ -87,4 +105,5 @@ if __name__ == "__main__":
     column()
     cylinder()
     drain()
+    smear()
     fem_reference()

@@ -112,7 +112,7 @@ def smear_cell(r_e, h, s=2.0, ratio=3.0, k=1e-7, n_out=40, per=4, q=10.0, t_end=
     return scene, th, q * h / mat.constrained_modulus
 
 
-@functools.lru_cache(maxsize=4)
+@functools.lru_cache(maxsize=8)
 def degree_of_consolidation(r_e, h, s=2.0, ratio=3.0):
     """(times [s], the MPM's U = settlement / final settlement, the theory) of `smear_cell`."""
     scene, th, s_final = smear_cell(r_e, h, s, ratio)
