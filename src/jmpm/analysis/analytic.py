@@ -434,25 +434,8 @@ def _mandel_roots(C: float, n: int) -> np.ndarray:
                      for m in range(1, n + 1)])
 
 
-class _EqualStrainDrain:
-    """What the equal-strain solutions of a drain's unit cell share: U_h = 1 - exp(-8 T_h / mu) with
-    T_h = c_h t / d_e^2 (the subclass gives r_e [m], ch [m2/s] and mu [-])."""
-
-    def time_factor(self, t):
-        """T_h = c_h t / d_e^2 [-] at times t [s]."""
-        return self.ch * np.asarray(t, float) / (2 * self.r_e) ** 2
-
-    def degree_of_consolidation(self, t):
-        """Average degree of consolidation U_h [-] at times t [s]."""
-        return 1.0 - np.exp(-8.0 * self.time_factor(t) / self.mu)
-
-    def time_for(self, U):
-        """The time [s] at which U_h reaches U (0 <= U < 1)."""
-        return -self.mu * np.log(1.0 - np.asarray(U, float)) / 8.0 * (2 * self.r_e) ** 2 / self.ch
-
-
 @dataclass(frozen=True)
-class BarronEqualStrain(_EqualStrainDrain):
+class BarronEqualStrain:
     """Radial consolidation of a cylinder of soil around a vertical drain under the equal-strain
     hypothesis (Barron 1948, "Consolidation of fine-grained soils by drain wells", Trans. ASCE 113,
     718-742; no smear zone, no well resistance).
@@ -502,6 +485,18 @@ class BarronEqualStrain(_EqualStrainDrain):
         n2 = self.n**2
         return n2 / (n2 - 1) * np.log(self.n) - (3 * n2 - 1) / (4 * n2)
 
+    def time_factor(self, t):
+        """T_h = c_h t / d_e^2 [-] at times t [s]."""
+        return self.ch * np.asarray(t, float) / (2 * self.r_e) ** 2
+
+    def degree_of_consolidation(self, t):
+        """Average degree of consolidation U_h [-] at times t [s]."""
+        return 1.0 - np.exp(-8.0 * self.time_factor(t) / self.mu)
+
+    def time_for(self, U):
+        """The time [s] at which U_h reaches U (0 <= U < 1)."""
+        return -self.mu * np.log(1.0 - np.asarray(U, float)) / 8.0 * (2 * self.r_e) ** 2 / self.ch
+
     def pressure(self, r, t, q: float = 1.0):
         """Excess pore pressure [kPa] at radii r [m] and times t [s] under the load q [kPa]: (n_t, n_r),
         u = (gamma_w / (2 k)) (d eps / dt) [r_e^2 ln(r / r_w) - (r^2 - r_w^2) / 2] (Barron's profile),
@@ -523,7 +518,7 @@ class BarronEqualStrain(_EqualStrainDrain):
 
 
 @dataclass(frozen=True)
-class HansboSmear(_EqualStrainDrain):
+class HansboSmear:
     """Radial consolidation to a vertical drain with a smear zone, under the equal-strain hypothesis
     (Hansbo 1981, "Consolidation of fine-grained soils by prefabricated drains", Proc. 10th ICSMFE,
     Stockholm, 3, 677-682; no well resistance): Barron's unit cell (`BarronEqualStrain`) whose soil
@@ -600,6 +595,18 @@ class HansboSmear(_EqualStrainDrain):
     def mu_hansbo(self) -> float:
         """Hansbo's simplified drain factor ln(n / s) + (k / k_s) ln(s) - 3/4 [-] (n >> s)."""
         return np.log(self.n / self.s) + self.k / self.k_s * np.log(self.s) - 0.75
+
+    def time_factor(self, t):
+        """T_h = c_h t / d_e^2 [-] (c_h of the undisturbed soil) at times t [s]."""
+        return self.ch * np.asarray(t, float) / (2 * self.r_e) ** 2
+
+    def degree_of_consolidation(self, t):
+        """Average degree of consolidation U_h [-] at times t [s]."""
+        return 1.0 - np.exp(-8.0 * self.time_factor(t) / self.mu)
+
+    def time_for(self, U):
+        """The time [s] at which U_h reaches U (0 <= U < 1)."""
+        return -self.mu * np.log(1.0 - np.asarray(U, float)) / 8.0 * (2 * self.r_e) ** 2 / self.ch
 
     def pressure(self, r, t, q: float = 1.0):
         """Excess pore pressure [kPa] at radii r [m] (r_w..r_e) and times t [s] under the load q [kPa]
