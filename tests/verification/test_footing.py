@@ -270,3 +270,21 @@ def test_undrained_loading_builds_pore_pressure_and_fails_at_a_lower_load_than_d
     p = {k: np.asarray(r.pore_pressure[1:, 0]) for k, r in runs.items()}
     assert np.all(q[1e-8] < 0.7 * q[1e-3]) and q[1e-8][-1] < 0.5 * q[1e-3][-1], (q[1e-8], q[1e-3])
     assert p[1e-8][-1] > 10.0 and p[1e-8][-1] > 5 * p[1e-3][-1], (p[1e-8], p[1e-3])
+
+
+def test_a_rough_footing_does_not_step_when_its_base_crosses_half_a_cell():
+    """A rough strip (h = B/4, Tresca) pushed to a cell's depth: the force rises smoothly past s = h/2,
+    where the nearer node of each column changes from the surface row to the one below.  The base
+    holds the soil horizontally as it pushes it vertically, through the base cell's two nodes as the
+    base's interpolation, so nothing changes there; holding the nearer node instead pins a row a
+    cell deeper once it becomes the nearer one, and the force steps up (by five times the rise of a
+    frame before it)."""
+    sc = strip_on_weightless_soil(0.25, 0.0, settlement=0.25)
+    sc = sc.replace(footings=(jmpm.RigidFooting(0.0, 0.5, velocity=0.02, rough=True),), output_interval=sc.t_end / 40)
+    r = jmpm.simulate(jmpm.Params(), sc)
+    q = np.asarray(r.footing_force[:, 0]) / 0.5
+    s = np.asarray(r.footing_settlement[:, 0])
+    rise = np.diff(q)
+    before = rise[(s[1:] > 0.06) & (s[1:] < 0.12)]
+    across = rise[(s[1:] > 0.12) & (s[1:] < 0.15)]
+    assert np.all(before > 0) and across.max() < 2 * before.mean(), (before, across)
