@@ -220,3 +220,21 @@ def test_implicit_force_control_holds_below_the_capacity_and_fails_clearly_above
     scene, _ = loaded(1.1)
     with pytest.raises(jmpm.SimulationError, match="beyond the bearing capacity"):
         jmpm.simulate(jmpm.Params(), scene)
+
+
+@pytest.mark.slow  # CI time (a minute of compilation and Newton; the explicit run's test stays in CI)
+def test_implicit_rough_footing_runs_smoothly_across_half_a_cell():
+    """The rough strip of the explicit test (h = B/4, Tresca, to a cell's depth) in implicit steps:
+    its horizontal rows are the base pair's interpolation, and the other node of each pair takes
+    its share of the horizontal push, as the vertical one does; the force rises without a step past
+    s = h/2.  (With the nearer node's horizontal row alone and no share the Newton iteration lost
+    its way there: status 45.)"""
+    sc = strip_on_weightless_soil(0.25, 0.0, settlement=0.25)
+    sc = sc.replace(footings=(jmpm.RigidFooting(0.0, 0.5, velocity=0.02, rough=True),), output_interval=sc.t_end / 40)
+    r = jmpm.simulate(jmpm.Params(), implicit(sc, sc.output_interval))
+    q = np.asarray(r.footing_force[:, 0]) / 0.5
+    s = np.asarray(r.footing_settlement[:, 0])
+    rise = np.diff(q)
+    before = rise[(s[1:] > 0.06) & (s[1:] < 0.12)]
+    across = rise[(s[1:] > 0.12) & (s[1:] < 0.15)]
+    assert np.all(across > 0) and across.max() < 2 * before.mean(), (before, across)
