@@ -118,3 +118,96 @@ def test_slope_factor_of_safety_within_2_percent_of_bishop(cell):
     r = slope.slope_factor_of_safety(soil, ground, cell=cell)
     assert r.factor_failed - r.factor_of_safety < 0.005 * F_b
     assert r.factor_of_safety == pytest.approx(F_b, rel=0.02)
+
+
+# -- axisymmetry ---------------------------------------------------------------------------------
+
+EASON_SHIELD = {False: 5.69, True: 6.05}  # N_c of a smooth and a rough circular footing (Eason & Shield 1960)
+
+
+def _axi_model(bbar=True):
+    """A small axisymmetric P2 model reaching the axis (r = 0 .. 1.2 m, y = -1 .. 0 m)."""
+    mesh = footing.tensor_mesh(np.array([0.0, 0.3, 0.7, 1.2]), np.array([-1.0, -0.4, 0.0]))
+    return plastic.Model(mesh, bbar, axisymmetric=True)
+
+
+@pytest.mark.parametrize("bbar", [True, False], ids=["bbar", "plain"])
+def test_axisymmetric_internal_force_is_the_derivative_of_the_elastic_energy(bbar):
+    """f_int(u) = dW/du for W = sum over Gauss points of eps:D:eps / 2 r dA, the strain with the
+    hoop term and B-bar's r-weighted volumetric mean: central differences of W along random
+    directions."""
+    model = _axi_model(bbar)
+    soil = plastic.MohrCoulombSoil(E=3e4, nu=0.3, cohesion=math.inf)
+    D = plastic.elastic_matrix(soil)
+    rng = np.random.default_rng(3)
+    u = rng.normal(size=model.ndof) * 1e-3
+
+    def energy(v):
+        eps = model.strain(v)
+        return 0.5 * np.einsum("eqk,kl,eql,eq->", eps, D, eps, model.dx)
+
+    f = model.internal(model.strain(u) @ D.T)
+    for _ in range(5):
+        d = rng.normal(size=model.ndof)
+        h = 1e-4
+        fd = (energy(u + h * d) - energy(u - h * d)) / (2 * h)
+        assert fd == pytest.approx(f @ d, rel=1e-9)
+
+
+@pytest.mark.parametrize("bbar", [True, False], ids=["bbar", "plain"])
+def test_axisymmetric_tangent_is_the_derivative_of_the_internal_force(bbar):
+    """The assembled consistent tangent against central differences of the internal force, with
+    Tresca points on the main plane and on both edges; symmetric (associated flow)."""
+    model = _axi_model(bbar)
+    soil = plastic.MohrCoulombSoil(E=3e4, nu=0.3, cohesion=10.0)
+    rng = np.random.default_rng(4)
+    u = rng.normal(size=model.ndof) * 2e-3
+    eps_p = np.zeros(model.dx.shape + (4,))
+    _, D, region = model.state(u, eps_p, soil)
+    assert set(region.ravel()) >= {1, 2, 3}, np.bincount(region.ravel())
+    K = model.stiffness(D).toarray()
+    h = 1e-9
+    fd = np.stack([(model.internal(model.state(u + h * e, eps_p, soil)[0])
+                    - model.internal(model.state(u - h * e, eps_p, soil)[0])) / (2 * h) for e in np.eye(model.ndof)], 1)
+    assert np.abs(fd - K).max() < 1e-6 * np.abs(K).max()
+    assert np.abs(K - K.T).max() < 1e-10 * np.abs(K).max()
+
+
+def _lame(model, a, b, p, soil):
+    """Lame's thick cylinder a <= r <= b [m] under the internal pressure p [kPa], axially plane
+    (u_y = 0 on the ends): the FEM with u_r(a) prescribed from the closed form; returns (u_r at
+    the outer face / its closed form, the inner face's force per radian / p a H)."""
+    lam, mu = soil.lame
+    A, B = p * a**2 / (b**2 - a**2), p * a**2 * b**2 / (b**2 - a**2)  # sigma_rr = A - B/r^2, sigma_tt = A + B/r^2
+
+    def u_r(r):  # eps_rr = du/dr, eps_tt = u/r, eps_yy = 0: u = C r + E / r with sigma_rr(a) = -p, sigma_rr(b) = 0
+        return A / (2 * (lam + mu)) * r + B / (2 * mu) / r
+
+    x, y = model.x[:, 0], model.x[:, 1]
+    inner, outer = np.isclose(x, a), np.isclose(x, b)
+    fixed = np.zeros(model.ndof, bool)
+    fixed[0::2] = inner
+    fixed[1::2] = np.isclose(y, y.min()) | np.isclose(y, y.max())
+    u_fixed = np.zeros(model.ndof)
+    u_fixed[0::2][inner] = u_r(a)
+    state, _ = plastic.newton(model, soil, plastic.initial_state(model, soil), fixed, u_fixed, np.zeros(model.ndof))
+    force = model.internal(state.stress)[0::2][inner].sum()
+    return state.u[0::2][outer].mean() / u_r(b), force / (p * a * np.ptp(y))
+
+
+@pytest.mark.parametrize("bbar", [True, False], ids=["bbar", "plain"])
+def test_axisymmetric_elastic_thick_cylinder_matches_lame(bbar):
+    """Lame (plane axial strain): the outer face's displacement and the inner face's force within
+    1e-4 on 8 elements across the wall.  Without the hoop strain (its row of B zeroed: the
+    r-weighted forms alone) the same model misses by far more than that."""
+    soil = plastic.MohrCoulombSoil(E=3e4, nu=0.3, cohesion=math.inf)
+    a, b, p = 1.0, 3.0, 100.0
+    mesh = footing.tensor_mesh(a + footing.graded(b - a, 8, 1.5), np.array([0.0, 0.25, 0.5]))
+    model = plastic.Model(mesh, bbar, axisymmetric=True)
+    u_ratio, f_ratio = _lame(model, a, b, p, soil)
+    assert u_ratio == pytest.approx(1.0, abs=1e-4)
+    assert f_ratio == pytest.approx(1.0, abs=1e-4)
+    if not bbar:  # (B-bar's mean would bring the hoop strain back into the normal strains)
+        model.B[:, :, 2] = 0.0
+        u_ratio, f_ratio = _lame(model, a, b, p, soil)
+        assert abs(u_ratio - 1.0) > 0.1 or abs(f_ratio - 1.0) > 0.1, (u_ratio, f_ratio)

@@ -1,12 +1,17 @@
-"""A rigid strip footing on an elastic-perfectly plastic layer: the FEM's collapse-load reference.
+"""A rigid strip or circular footing on an elastic-perfectly plastic layer: the FEM's collapse-load
+reference.
 
 Half model of a layer 0 <= x <= extent, -depth <= y <= 0 [m] (the surface at y = 0, the footing's
 centre line the axis x = 0) on the graded P2 meshes of `footing_mesh`, with the soil and solver of
-`jmpm.fem.plastic`.  The footing is rigid: every node under it (0 <= x <= half_width at the
-surface) moves down by the same prescribed settlement (displacement control), free to slide
-(smooth) or held horizontally (rough).  The axis and the far side are rollers, the base is fixed.
+`jmpm.fem.plastic`: in plane strain a strip footing of half-width b, in axisymmetry (x the radius)
+a circular footing of radius a, the same meshes with every form per radian.  The footing is
+rigid: every node under it (0 <= x <= half_width at the surface) moves down by the same prescribed
+settlement (displacement control), free to slide (smooth) or held horizontally (rough).  The axis
+and the far side are rollers, the base is fixed.
 Its pressure q [kPa] is the reaction of those nodes (the internal forces of the consistent
-assembly, so that the nodal reactions integrate the traction exactly) divided by half_width.
+assembly, so that the nodal reactions integrate the traction exactly) divided by the loaded area:
+half_width [m2 per m] in plane strain, the disc's a^2 / 2 [m2/rad] in axisymmetry (the reaction
+then per radian [kN/rad], the whole footing's force 2 pi times it).
 Signs: settlement positive downward, pressure positive in compression.
 """
 
@@ -63,15 +68,19 @@ def footing_mesh(half_width=1.0, refinement=1, extent=10.0, depth=6.0) -> MeshTr
 class FootingProblem:
     """The rigid footing on `mesh` (surface at its top y = 0, axis at x = 0) in `soil`, at rest
     under the soil's own weight (if any) with the footing's nodes free; then pushed by `push_to`.
+    axisymmetric: a circular footing of radius `half_width` (x the radius, forms per radian).
 
-    Attributes: settlement [m] and pressure [kPa] of the last converged state (both from the
-    push's start), u the nodal displacement (ndof,) [m] (2 * node + component), model.
+    Attributes: settlement [m], pressure [kPa] and force (the pressure times `area`: [kN/m] of the
+    half model in plane strain, [kN/rad] in axisymmetry) of the last converged state (all from
+    the push's start), area the loaded area [m2 per m; m2/rad], u the nodal displacement (ndof,)
+    [m] (2 * node + component), model.
     """
 
     def __init__(self, soil: MohrCoulombSoil, mesh: MeshTri, half_width: float, rough: bool = False,
-                 bbar: bool = True, x_fixed_far: bool = True):
-        self.soil, self.half_width = soil, half_width
-        self.model = model = Model(mesh, bbar)
+                 bbar: bool = True, x_fixed_far: bool = True, axisymmetric: bool = False):
+        self.soil, self.half_width, self.axisymmetric = soil, half_width, axisymmetric
+        self.area = 0.5 * half_width**2 if axisymmetric else half_width
+        self.model = model = Model(mesh, bbar, axisymmetric)
         x, y = model.x[:, 0], model.x[:, 1]
         tol = 1e-9 * max(1.0, float(np.ptp(x)))
         self.top = np.abs(y - y.max()) < tol
@@ -99,7 +108,7 @@ class FootingProblem:
         return self.state.u - self.u0
 
     def _reaction(self) -> float:
-        return float(-self.model.internal(self.state.stress)[self.ydofs].sum() / self.half_width)
+        return float(-self.model.internal(self.state.stress)[self.ydofs].sum() / self.area)
 
     def try_step(self, settlement: float) -> bool:
         """One Newton solve from the last converged state to the footing at `settlement` [m];
@@ -112,6 +121,11 @@ class FootingProblem:
         self.state, self.settlement = new, settlement
         self.pressure = self._reaction() - self.q0
         return True
+
+    @property
+    def force(self) -> float:
+        """The footing's force from the push's start [kN/m of the half model; kN/rad in axisymmetry]."""
+        return self.pressure * self.area
 
     def push_to(self, settlement: float, ds_max: float, ds_min: float) -> None:
         """Move the footing to `settlement` [m] (down or back up) in increments of at most ds_max
@@ -128,7 +142,8 @@ class FootingProblem:
 
     def surface_settlement(self, x0: float, x1: float) -> float:
         """Mean settlement [m, down positive] of the surface over x0 <= x <= x1 (the value at x0
-        where x1 = x0), integrated exactly on the P2 trace (Gauss-Legendre per surface edge)."""
+        where x1 = x0), integrated exactly on the P2 trace (Gauss-Legendre per surface edge); in
+        axisymmetry the mean over the annulus (weighted by the radius)."""
         model = self.model
         basis = Basis(model.mesh, ElementTriP2())
         if x1 - x0 <= 1e-12:
@@ -140,13 +155,16 @@ class FootingProblem:
         xm, hw = 0.5 * (xv[1:] + xv[:-1]), 0.5 * np.diff(xv)
         xs = (xm[:, None] + hw[:, None] * g).ravel()
         ws = (hw[:, None] * w).ravel()
+        length = x1 - x0
+        if self.axisymmetric:  # per radian: the annulus r dr
+            ws, length = ws * xs, 0.5 * (x1**2 - x0**2)
         pts = np.stack([xs, np.full_like(xs, model.x[self.top, 1].max())])
-        return float(-(ws @ (basis.probes(pts) @ self.u[1::2])) / (x1 - x0))
+        return float(-(ws @ (basis.probes(pts) @ self.u[1::2])) / length)
 
 
 @dataclasses.dataclass
 class FootingResult:
-    """A rigid strip footing's load-settlement curve.
+    """A rigid strip or circular footing's load-settlement curve.
 
     settlement: (n,) [m, down positive], from 0; pressure: (n,) mean footing pressure q [kPa];
     collapse_pressure: the collapse load q_c [kPa] read by the plateau rule of `strip_footing`;
@@ -175,8 +193,25 @@ def strip_footing(soil: MohrCoulombSoil, half_width=1.0, rough=False, refinement
     of a perfectly plastic small-strain model is then flat to that fraction.  The push stops there
     or at `max_settlement` [m] (default 200 s_ref).  Returns a `FootingResult`.
     """
+    return _push_to_collapse(soil, half_width, rough, refinement, extent, depth, plateau, max_settlement, bbar,
+                             axisymmetric=False)
+
+
+def circular_footing(soil: MohrCoulombSoil, radius=1.0, rough=False, refinement=1, extent=10.0, depth=6.0,
+                     plateau=1e-3, max_settlement=None, bbar=True) -> FootingResult:
+    """Push a rigid circular footing of radius `radius` [m] into a layer of `soil` until it
+    collapses: the axisymmetric twin of `strip_footing` (the same meshes, x the radius, extent and
+    depth in radii, the same increments and collapse rule).  The pressure is the footing's force
+    over its area, the reaction per radian [kN/rad] over a^2 / 2 [m2/rad].  On weightless Tresca
+    soil q_c / s_u tends to Eason and Shield's (1960) 5.69 (smooth) and 6.05 (rough)."""
+    return _push_to_collapse(soil, radius, rough, refinement, extent, depth, plateau, max_settlement, bbar,
+                             axisymmetric=True)
+
+
+def _push_to_collapse(soil, half_width, rough, refinement, extent, depth, plateau, max_settlement, bbar,
+                      axisymmetric):
     mesh = footing_mesh(half_width, refinement, extent * half_width, depth * half_width)
-    fp = FootingProblem(soil, mesh, half_width, rough, bbar)
+    fp = FootingProblem(soil, mesh, half_width, rough, bbar, axisymmetric=axisymmetric)
     smax = 200 * fp.s_ref if max_settlement is None else max_settlement
     s, q, ds, k0 = [0.0], [0.0], fp.s_ref / 20, None
     while s[-1] < smax:

@@ -198,9 +198,15 @@ class Model:
     """P2 triangles on `mesh`: strain-displacement arrays, assembly and the material state.
 
     Dofs are numbered 2 * node + component over scikit-fem's P2 nodes (`x`: (N, 2) [m]).
+
+    axisymmetric: x is the radius r >= 0 and y the axis's direction; every form is per radian (the
+    measure `dx` is r dA [m3/rad], forces [kN/rad]) and the strain's zz entry is the hoop strain
+    u_r / r (zero in plane strain).  Gauss points are interior, so r > 0 at each; a node on the axis
+    must have u_r = 0 (the caller's support).  B-bar's volumetric mean is then the r-weighted mean
+    over the triangle of the whole volumetric strain, hoop strain included.
     """
 
-    def __init__(self, mesh: MeshTri, bbar: bool = True):
+    def __init__(self, mesh: MeshTri, bbar: bool = True, axisymmetric: bool = False):
         basis = Basis(mesh, ElementTriP2(), intorder=2)
         grad = np.stack([basis.basis[i][0].grad for i in range(6)], -1)  # (2, nel, nq, 6)
         self.value = np.stack([np.asarray(basis.basis[i][0]) for i in range(6)], -1)  # (nel, nq, 6)
@@ -208,11 +214,23 @@ class Model:
         B = np.zeros((nel, nq, 4, 12))
         B[:, :, 0, 0::2], B[:, :, 1, 1::2] = grad[0], grad[1]
         B[:, :, 3, 0::2], B[:, :, 3, 1::2] = grad[1], grad[0]
-        if bbar:  # the in-plane volumetric strain replaced by its mean over the triangle; eps_zz = 0
-            vol = B[:, :, 0] + B[:, :, 1]
-            mean = np.einsum("eqj,eq->ej", vol, basis.dx) / basis.dx.sum(1)[:, None]
-            B[:, :, :2] += (mean[:, None, :] - vol)[:, :, None, :] / 2.0
-        self.B, self.dx, self.mesh = B, basis.dx, mesh
+        dx = basis.dx
+        if axisymmetric:
+            r = basis.mapping.F(basis.X)[0]  # (nel, nq) the Gauss points' radii [m]
+            if np.any(r <= 0):
+                raise ValueError("an axisymmetric mesh must lie in r = x >= 0 (a Gauss point is at r <= 0)")
+            B[:, :, 2, 0::2] = self.value / r[:, :, None]
+            dx = dx * r
+        if bbar:  # the volumetric strain replaced by its mean over the triangle
+            if axisymmetric:  # the hoop strain's share in it: all three normal strains take a third
+                vol = B[:, :, 0] + B[:, :, 1] + B[:, :, 2]
+                mean = np.einsum("eqj,eq->ej", vol, dx) / dx.sum(1)[:, None]
+                B[:, :, :3] += (mean[:, None, :] - vol)[:, :, None, :] / 3.0
+            else:  # the in-plane volumetric strain; eps_zz = 0
+                vol = B[:, :, 0] + B[:, :, 1]
+                mean = np.einsum("eqj,eq->ej", vol, basis.dx) / basis.dx.sum(1)[:, None]
+                B[:, :, :2] += (mean[:, None, :] - vol)[:, :, None, :] / 2.0
+        self.B, self.dx, self.mesh, self.axisymmetric = B, dx, mesh, axisymmetric
         self.x = basis.doflocs.T
         self.ndof = 2 * basis.N
         self.gdofs = (2 * basis.element_dofs.T[:, :, None] + np.arange(2)).reshape(nel, 12)
@@ -226,19 +244,21 @@ class Model:
         return np.einsum("eqkj,ej->eqk", self.B, u[self.gdofs])
 
     def internal(self, stress):
-        """(ndof,) internal nodal forces [kN/m] of the stress (nel, nq, 4) [kPa]."""
+        """(ndof,) internal nodal forces [kN/m; kN/rad in axisymmetry] of the stress (nel, nq, 4)
+        [kPa]: B^T stress integrated, the transpose of `strain` (so `stiffness` is its derivative)."""
         fe = np.einsum("eqkj,eqk,eq->ej", self.B, stress, self.dx)
         return np.bincount(self.gdofs.ravel(), fe.ravel(), self.ndof)
 
     def stiffness(self, D):
-        """Sparse (ndof, ndof) tangent [kN/m per m] of the material tangents D (nel, nq, 4, 4)."""
+        """Sparse (ndof, ndof) tangent [kN/m (kN/rad) per m] of the material tangents D (nel, nq, 4, 4)."""
         DB = np.matmul(D, self.B * self.dx[:, :, None, None])
         Ke = np.matmul(self.B.transpose(0, 1, 3, 2), DB).sum(1)
         data = np.bincount(self._scatter, Ke.ravel(), len(self._rc[0]))
         return sp.csr_matrix((data, self._rc), shape=(self.ndof, self.ndof))
 
     def weight(self, unit_weight):
-        """(ndof,) nodal forces [kN/m] of the body's own weight (unit_weight [kN/m^3], down)."""
+        """(ndof,) nodal forces [kN/m; kN/rad in axisymmetry] of the body's own weight
+        (unit_weight [kN/m^3], down)."""
         fe = np.einsum("eqi,eq->ei", self.value, self.dx) * -unit_weight
         return np.bincount(self.gdofs[:, 1::2].ravel(), fe.ravel(), self.ndof)
 

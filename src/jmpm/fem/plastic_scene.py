@@ -1,13 +1,17 @@
-"""A scene's rigid strip footing on a dry elasto-plastic body, solved by the FEM of
-`jmpm.fem.footing` (the reference `jmpm fem` writes for footing scenes).
+"""A scene's rigid strip (or, in an axisymmetric scene, circular) footing on a dry elasto-plastic
+body, solved by the FEM of `jmpm.fem.footing` (the reference `jmpm fem` writes for footing scenes).
 
 What it models: one rectangular, dry body of linear elastic or Mohr-Coulomb (Tresca) soil (without
 a tension cutoff or an opening strain), with or without its own weight, on a fixed base between roller walls; one rigid
 footing at the body's left edge (the half model's axis) under displacement control, smooth or
-rough.  Small strain, quasi-static: the answer at each frame is the equilibrium at the footing's
-settlement then (the integral of its velocity), whatever the rate.  Gauges read the surface's mean
-settlement [m, down positive]; the footing's force is the vertical reaction of the modelled half
-[kN/m, compression positive] as in `jmpm.Result.footing_force`; sensors read 0 (dry soil).
+rough.  In an axisymmetric scene (`Scene.geometry`) the body and the grid start at the axis r = 0
+and the footing is a disc of radius x1 on it; everything is per radian.  Small strain,
+quasi-static: the answer at each frame is the equilibrium at the footing's settlement then (the
+integral of its velocity), whatever the rate.  Gauges read the surface's mean
+settlement [m, down positive] (in axisymmetry the mean over the gauge's annulus); the footing's
+force is the vertical reaction of the modelled half [kN/m, compression positive; in axisymmetry of
+the whole disc per radian, kN/rad: 2 pi times it is the footing's force] as in
+`jmpm.Result.footing_force`; sensors read 0 (dry soil).
 Everything else is refused by `check_scene` with the reason.
 """
 
@@ -32,7 +36,8 @@ from jmpm.problem.scene import ConfigError, Rectangle, Scene
 @dataclasses.dataclass
 class FootingFEMResult(FEMResult):
     """`FEMResult` with the footing's histories (n_frames, 1) of `jmpm.Result`: footing_force
-    [kN/m, compression positive, of the modelled half] and footing_settlement [m, down positive]."""
+    [kN/m, compression positive, of the modelled half; kN/rad in axisymmetry] and
+    footing_settlement [m, down positive]."""
 
     footing_force: np.ndarray = None
     footing_settlement: np.ndarray = None
@@ -86,6 +91,9 @@ def _check_geometry(scene, body, footing, name, what):
     if footing.force_controlled:
         raise ConfigError(f"{what} pushes the footing by displacement (velocity =); {name}'s footing is force "
                           "controlled")
+    if scene.axisymmetric and abs(gx0) > tol:
+        raise ConfigError(f"{what} models a circular footing on the axis (a disc: grid and body from r = 0); {name} "
+                          f"is axisymmetric with its grid from r = {gx0:g} (an inner face, an annular footing)")
     if abs(footing.x0 - body.x0) > tol or footing.x1 >= body.x1 - tol:
         raise ConfigError(f"{what} models a footing from the half model's axis (x0 = {body.x0:g}) to inside the "
                           f"body; {name}'s footing spans {footing.x0:g}..{footing.x1:g}")
@@ -129,13 +137,13 @@ def simulate(params, scene: Scene, *, refine: int = 1) -> FootingFEMResult:
     b = footing.x1 - footing.x0
     # the mesh in the body's own frame: x from its left edge (the axis), y = 0 at its top
     mesh = footing_mesh(b, int(refine), body.x1 - body.x0, body.y1 - body.y0)
-    fp = FootingProblem(soil, mesh, b, footing.rough)
+    fp = FootingProblem(soil, mesh, b, footing.rough, axisymmetric=scene.axisymmetric)
     times = scene.frame_times
     s_frames = footing_settlements(footing, times)
     force, settle, gauges = [], [], []
     for s in s_frames:
         fp.push_to(float(s), ds_max=2 * fp.s_ref, ds_min=1e-6 * fp.s_ref)
-        force.append(fp.pressure * b)
+        force.append(fp.force)
         settle.append(fp.settlement)
         gauges.append([fp.surface_settlement(g.x0 - body.x0, g.x1 - body.x0) for g in scene.gauges])
     n = len(times)
@@ -144,5 +152,6 @@ def simulate(params, scene: Scene, *, refine: int = 1) -> FootingFEMResult:
         pore_pressure=np.zeros((n, len(scene.sensors))), fields={}, scene=scene,
         wall_time=time.perf_counter() - t_start,
         info=dict(model="elasto-plastic P2 footing", n_dofs=int(fp.model.ndof), n_elements=int(mesh.t.shape[1]),
-                  refine=int(refine), rough=bool(footing.rough)),
+                  refine=int(refine), rough=bool(footing.rough), geometry=scene.geometry,
+                  footing_force_unit="kN/rad (per radian)" if scene.axisymmetric else "kN/m (of the half model)"),
         parameters=used, footing_force=np.asarray(force).reshape(n, 1), footing_settlement=np.asarray(settle).reshape(n, 1))
