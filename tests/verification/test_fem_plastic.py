@@ -15,6 +15,7 @@
 """
 
 import math
+import os
 
 import numpy as np
 import pytest
@@ -25,6 +26,8 @@ from scipy.optimize import minimize  # noqa: E402
 from test_slope import CREST, RHO, TOE, X_END, Y_CREST, Y_TOE, C, G, critical_circle  # noqa: E402
 from test_slope import PHI as PHI_SLOPE  # noqa: E402
 
+import jmpm  # noqa: E402
+from jmpm import fem  # noqa: E402
 from jmpm.fem import footing, plastic, slope  # noqa: E402
 
 S_U = 10.0
@@ -211,3 +214,41 @@ def test_axisymmetric_elastic_thick_cylinder_matches_lame(bbar):
         model.B[:, :, 2] = 0.0
         u_ratio, f_ratio = _lame(model, a, b, p, soil)
         assert abs(u_ratio - 1.0) > 0.1 or abs(f_ratio - 1.0) > 0.1, (u_ratio, f_ratio)
+
+
+@pytest.mark.parametrize("rough", [False, True], ids=["smooth", "rough"])
+def test_tresca_circular_footing_collapses_within_1_percent_of_eason_shield_on_the_coarse_mesh(rough):
+    """The axisymmetric twin of the strip test on the same coarse mesh (in radii): q_c / s_u within
+    1% of 5.69 (smooth) and 6.05 (rough), well clear of the strip's 2 + pi (8% lower)."""
+    r = footing.circular_footing(TRESCA, rough=rough, refinement=1)
+    assert r.plateau
+    assert r.collapse_pressure / (EASON_SHIELD[rough] * S_U) == pytest.approx(1.0, abs=0.01)
+    assert np.all(np.diff(r.pressure) >= -1e-9 * r.collapse_pressure)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("rough", [False, True], ids=["smooth", "rough"])
+def test_tresca_circular_footing_collapses_within_half_a_percent_on_the_refined_mesh(rough):
+    r = footing.circular_footing(TRESCA, rough=rough, refinement=2)
+    assert r.plateau
+    assert r.collapse_pressure / (EASON_SHIELD[rough] * S_U) == pytest.approx(1.0, abs=0.005)
+
+
+def test_jmpm_fem_on_an_axisymmetric_footing_scene_reads_a_circular_footing_per_radian():
+    """examples/prandtl_tresca.toml made axisymmetric (a smooth disc of radius 0.5 m on the axis):
+    the force per radian over a^2 / 2 is within 1% of Eason and Shield's 5.69 s_u at a settlement of
+    0.08 a; the gauge over the disc (the annulus mean) moves with it.  An axisymmetric grid with an
+    inner face (an annular footing) is refused."""
+    path = os.path.join(os.path.dirname(__file__), "..", "..", "examples", "prandtl_tresca.toml")
+    s = jmpm.load_scene(path).replace(geometry="axisymmetric", t_end=2.0, output_interval=1.0)
+    r = fem.reference(None, s, refine=1)
+    a = s.footings[0].x1
+    assert r.info["geometry"] == "axisymmetric" and "kN/rad" in r.info["footing_force_unit"]
+    assert r.footing_settlement[-1, 0] == pytest.approx(0.08 * a)
+    assert r.footing_force[-1, 0] / (0.5 * a**2) / (EASON_SHIELD[False] * s.material.cohesion) == pytest.approx(1.0, abs=0.01)
+    assert r.settlements[-1, 0] == pytest.approx(r.footing_settlement[-1, 0])
+    g = s.grid
+    annulus = s.replace(grid=jmpm.Grid(g.cell_size, g.shape, (0.5, 0.0)), bodies=(jmpm.Rectangle(0.5, 0.0, 3.0, 2.0),),
+                        footings=(jmpm.RigidFooting(0.5, 1.0, velocity=0.02),), gauges=())
+    with pytest.raises(jmpm.ConfigError, match="models a circular footing on the axis.*grid from r = 0.5"):
+        fem.reference(None, annulus)
