@@ -9,6 +9,11 @@
   mesh (refinement 1, 4 elements under the footing) within 3%, the bound for a mesh that coarse
   (benchmarks/fem_plastic.py prints the table: the error falls with refinement); slow:
   refinement 2 within 1%.
+* Axisymmetry: the internal forces are the derivative of the elastic energy and the tangent that
+  of the internal forces (central differences, hoop strain and B-bar's r-weighted mean in both);
+  Lame's thick cylinder within 1e-4, and missed without the hoop strain; a smooth and a rough
+  rigid circular footing on weightless Tresca soil within 1% of Eason and Shield's 5.69 and 6.05
+  on the coarse mesh (slow: 0.5% at refinement 2); `jmpm fem` on an axisymmetric footing scene.
 * The slope of tests/verification/test_slope.py: the factor of safety by strength reduction within
   2% of Bishop's simplified method (computed there, independently) on 1 m elements (CI) and 0.5 m
   (slow).
