@@ -195,6 +195,23 @@ def test_every_dataset_has_units_and_a_description(which, request):
     assert run["attrs"]["complete"] and run["fields"]["sigma"].shape[0] == 3
 
 
+def test_an_axisymmetric_run_file_counts_forces_and_volumes_per_radian(tmp_path):
+    """A circular footing's run: the file, its tables and its units attribute say kN/rad and m3/rad."""
+    sc = jmpm.Scene(grid=jmpm.Grid(cell_size=0.5, shape=(2, 4)), bodies=(jmpm.Rectangle(0, 0, 1.0, 1.5),),
+                    material=jmpm.Material(E=1.0e4, nu=0.3, rho=1.8), water=False, geometry="axisymmetric",
+                    footings=(jmpm.RigidFooting(0.0, 1.0, velocity=0.01),), t_end=0.02, output_interval=0.01,
+                    output=jmpm.OutputOptions(save_fields=True))
+    r = jmpm.simulate(jmpm.Params(), sc)
+    path = io.save(r, str(tmp_path / "disc.h5"))
+    attrs = _dataset_attrs(path)
+    assert attrs["footing_force"]["units"] == "kN/rad" and "per radian" in attrs["footing_force"]["description"]
+    assert attrs["fields/vol"]["units"] == "m3/rad"
+    with h5py.File(path, "r") as f:
+        assert "footing_force kN/rad" in f.attrs["units"] and "vol m3/rad" in f.attrs["units"]
+    assert any(c.endswith("[kN/rad]") for c in r.to_dataframe().columns)
+    assert r.to_xarray()["footing_force"].attrs["units"] == "kN/rad"
+
+
 def test_a_file_without_dataset_attributes_still_loads_and_exports(saved_run, tmp_path):
     old = tmp_path / "old.h5"
     shutil.copy(saved_run, old)

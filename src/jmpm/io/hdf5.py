@@ -52,9 +52,11 @@ from jmpm.discretisation import Params, grid_spec, material_points, parse_flat_n
 from jmpm.io.tables import (
     FIELDS,
     FOOTING_FORCE,
+    FOOTING_FORCE_PER_RADIAN,
     FOOTING_SETTLEMENT,
     PORE_PRESSURE,
     SETTLEMENT,
+    VOLUME_PER_RADIAN,
     to_dataframe,
     to_xarray,
 )
@@ -79,12 +81,14 @@ def field_widths() -> dict:
     return {**{k: w for k, (w, _) in KINEMATIC_FIELDS.items()}, **{k: v.shape for k, v in saved_state().items()}}
 
 
-def units() -> str:
-    """The ``units`` attribute of a run file: the datasets' units and those of every field."""
+def units(axisymmetric: bool = False) -> str:
+    """The ``units`` attribute of a run file: the datasets' units and those of every field (an
+    axisymmetric run's volumes and forces per radian)."""
     state = "; ".join(f"{k} {v.unit}" for k, v in saved_state().items())
+    vol, force = ("m3/rad per radian", "kN/rad") if axisymmetric else ("m2 per unit thickness", "kN/m")
     return ("times s; settlements m (positive downward); pore_pressure kPa (compression positive); sensors m; "
-            "fields: x, u m; velocity m/s; p, p_cell kPa; sigma kPa (xx, yy, xy, zz; tension positive); vol m2 per unit thickness; "
-            f"F deformation gradient dx/dX; {state}; footing_force kN/m (compression positive); footing_settlement m "
+            f"fields: x, u m; velocity m/s; p, p_cell kPa; sigma kPa (xx, yy, xy, zz; tension positive); vol {vol}; "
+            f"F deformation gradient dx/dX; {state}; footing_force {force} (compression positive); footing_settlement m "
             "(positive downward)")
 
 
@@ -153,12 +157,17 @@ def _field_attrs(key: str, nodal: bool) -> tuple[str, str]:
     return units, text + "; one row per frame"
 
 
-def dataset_attrs(name: str, nodal: bool = False) -> tuple[str, str]:
+def dataset_attrs(name: str, nodal: bool = False, axisymmetric: bool = False) -> tuple[str, str]:
     """(units, description) of the dataset at path `name` of a run file (``times``,
     ``fields/sigma``, ``boundary/footings/force``, ``checkpoint/law/pc``, ...): the physical unit
     ("1" for a pure number, "unknown" for a boundary contribution's own reports) and what it
-    holds with its sign convention.  `nodal`: the fields are an FEM run's nodal ones."""
+    holds with its sign convention.  `nodal`: the fields are an FEM run's nodal ones;
+    `axisymmetric`: an axisymmetric run's (forces and volumes per radian)."""
     parts = name.split("/")
+    if axisymmetric and name in ("footing_force", "boundary/footings/force"):
+        return FOOTING_FORCE_PER_RADIAN[0], FOOTING_FORCE_PER_RADIAN[2] + "; one column per footing"
+    if axisymmetric and name in ("fields/vol", "checkpoint/vol_p"):
+        return VOLUME_PER_RADIAN
     if name in DATASETS:
         return DATASETS[name]
     if parts[0] == "fields" and len(parts) == 2:
@@ -180,13 +189,13 @@ def dataset_attrs(name: str, nodal: bool = False) -> tuple[str, str]:
     return "unknown", f"dataset {name!r}"
 
 
-def describe_datasets(f, nodal: bool = False) -> None:
+def describe_datasets(f, nodal: bool = False, axisymmetric: bool = False) -> None:
     """Give every dataset of the open run file `f` that has none the attributes ``units`` and
     ``description`` (`dataset_attrs`)."""
 
     def visit(name, obj):
         if isinstance(obj, h5py.Dataset) and "units" not in obj.attrs:
-            obj.attrs["units"], obj.attrs["description"] = dataset_attrs(name, nodal)
+            obj.attrs["units"], obj.attrs["description"] = dataset_attrs(name, nodal, axisymmetric)
 
     f.visititems(visit)
 
@@ -264,6 +273,7 @@ class RunWriter:
     def __init__(self, path, scene, params, mode="w", precision="float64"):
 
         self.path = path
+        self.axisymmetric = scene.axisymmetric
         try:
             self.f = h5py.File(path, mode)
         except OSError as e:
@@ -284,13 +294,13 @@ class RunWriter:
             if isinstance(params, dict):  # a FEM reference's file: the parameters its model used, no others
                 f.attrs["fem_reference"] = True
             f.attrs["precision"] = precision
-            f.attrs["units"] = units()
+            f.attrs["units"] = units(scene.axisymmetric)
             f.attrs["jmpm_version"] = __version__
             f.attrs["n_frames"] = scene.n_frames
             f.attrs["frames_done"] = 0
             f.attrs["complete"] = False
             f.attrs["gauge_names"] = json.dumps([g.name for g in scene.gauges])
-        describe_datasets(f)
+        describe_datasets(f, axisymmetric=self.axisymmetric)
         f.flush()
 
     def append(self, chunk, checkpoint=True):
@@ -311,7 +321,7 @@ class RunWriter:
                 _append_rows(g, k, np.asarray(v), n0)
         if checkpoint:
             self._checkpoint(chunk["state"])
-        describe_datasets(f, nodal=bool(chunk["fields"]) and "x" not in chunk["fields"])
+        describe_datasets(f, nodal=bool(chunk["fields"]) and "x" not in chunk["fields"], axisymmetric=self.axisymmetric)
         f.attrs["frames_done"] = n0 + n
         f.flush()
 

@@ -61,6 +61,18 @@ FOOTING_FORCE = ("kN/m", "footing force",
                  "vertical force of the rigid footing on the soil per metre out of plane, compression positive, of the "
                  "modelled part (a half model gives half); the mean over the output interval before the frame (0 at t = 0)")
 FOOTING_SETTLEMENT = ("m", "footing settlement", "settlement of the rigid footing, positive downward")
+# an axisymmetric run's (x the radius): forces and volumes per radian of the circumference
+FOOTING_FORCE_PER_RADIAN = ("kN/rad", "footing force",
+                            "vertical force of the rigid circular footing on the soil per radian of its circumference "
+                            "(the whole footing's force is 2 pi times it), compression positive; the mean over the "
+                            "output interval before the frame (0 at t = 0)")
+VOLUME_PER_RADIAN = ("m3/rad", "material point volume per radian of the circumference (its in-plane area x its radius)")
+
+
+def footing_force_attrs(axisymmetric: bool = False) -> tuple[str, str, str]:
+    """(units, long name, description) of a footing's force: per metre out of plane, or per radian in an
+    axisymmetric run."""
+    return FOOTING_FORCE_PER_RADIAN if axisymmetric else FOOTING_FORCE
 # the kinematic fields: (dimensions after time, units, long name, description)
 FIELDS = {
     "x": (("point", "direction"), "m", "position", "material point position (current configuration)"),
@@ -151,8 +163,10 @@ def _attrs(units: str | None, long_name: str, description: str) -> dict:
     return out if units is None else {"units": _unit(units), **out}
 
 
-def _field_meta(key: str, shape: tuple) -> tuple:
+def _field_meta(key: str, shape: tuple, axisymmetric: bool = False) -> tuple:
     """(dimensions after time, units, long name, description) of field `key` of per-frame `shape`."""
+    if key == "vol" and axisymmetric:
+        return (FIELDS["vol"][0], VOLUME_PER_RADIAN[0], FIELDS["vol"][2], VOLUME_PER_RADIAN[1])
     if key in FIELDS:
         return FIELDS[key]
     v = saved_state().get(key)
@@ -202,7 +216,8 @@ def to_xarray(source, *, fields: bool = True):
     data = {
         "settlements": (mdims + ("time", "gauge"), h["settlements"], _attrs(*SETTLEMENT)),
         "pore_pressure": (mdims + ("time", "sensor"), h["pore_pressure"], _attrs(*PORE_PRESSURE)),
-        "footing_force": (mdims + ("time", "footing"), h["footing_force"], _attrs(*FOOTING_FORCE)),
+        "footing_force": (mdims + ("time", "footing"), h["footing_force"],
+                          _attrs(*footing_force_attrs(h["scene"].axisymmetric))),
         "footing_settlement": (mdims + ("time", "footing"), h["footing_settlement"], _attrs(*FOOTING_SETTLEMENT)),
     }
     if h["status"] is not None:
@@ -234,7 +249,7 @@ def _add_fields(h, mdims, coords, data, scene) -> None:
     nl = len(mdims)
     for key, v in h["fields"].items():
         v = np.asarray(v)
-        dims, units, long_name, description = _field_meta(key, v.shape[nl + 1:])
+        dims, units, long_name, description = _field_meta(key, v.shape[nl + 1:], h["scene"].axisymmetric)
         data[key] = (mdims + ("time",) + dims, v, _attrs(units, long_name, description))
     used = {name for dims, _, _ in data.values() for name in dims}
     if "component" in used:
@@ -263,8 +278,9 @@ def _columns(source) -> tuple[dict, dict]:
     for i, ((x, y), col) in enumerate(zip(h["sensors"], h["pore_pressure"].T)):
         cols[f"pore_pressure s{i} x={x:g} y={y:g} [kPa]"] = (PORE_PRESSURE[0], f"sensor {i}: {PORE_PRESSURE[2]}", col)
     labels = _labels([f.name for f in h["scene"].footings], "footing")
+    force = footing_force_attrs(h["scene"].axisymmetric)
     for label, col in zip(labels, h["footing_force"].T):
-        cols[f"footing_force {label} [kN/m]"] = (FOOTING_FORCE[0], f"{label}: {FOOTING_FORCE[2]}", col)
+        cols[f"footing_force {label} [{force[0]}]"] = (force[0], f"{label}: {force[2]}", col)
     for label, col in zip(labels, h["footing_settlement"].T):
         cols[f"footing_settlement {label} [m]"] = (FOOTING_SETTLEMENT[0], f"{label}: {FOOTING_SETTLEMENT[2]}", col)
     for name, report in h["boundary"].items():
