@@ -36,10 +36,12 @@ EXPECTED = {
     "strip_footing": "biot",
     "terzaghi": "biot",
     "prandtl_tresca": "footing",
+    "circular_footing": "footing",
     "footing_months": r"elasto-plastic FEM reference is drained \(dry soil\).*'footing_months' has water = true",
     "granular_collapse": r"the FEM reference solves the saturated \(u-p\) problem; scene 'granular_collapse' is dry",
     "levee": r"single rectangular body; scene 'levee' has 2 bodies \(Rectangle, Polygon\)",
     "levee_failure": r"single rectangular body; scene 'levee_failure' has 3 bodies",
+    "vertical_drain": r"single rectangular body; scene 'vertical_drain' has 2 bodies",
     "staged_fill": r"does not model staged construction; scene 'staged_fill' has 2 \[\[stages\]\]",
     "trial_embankment": r"does not model staged construction; scene 'trial_embankment' has 2 \[\[stages\]\]",
     "embankment_failure": r"the FEM reference solves the saturated \(u-p\) problem; scene 'embankment_failure' is dry",
@@ -61,8 +63,9 @@ def test_fem_on_the_example_gives_its_reference_or_refuses(path, tmp_path, capsy
     scene = jmpm.load_scene(path)
     expected = EXPECTED[scene.name]
     out = str(tmp_path / "ref.h5")
-    if expected == "footing":
-        args = ["--t-end", "1.0", "--output-interval", "0.5"]  # a settlement of 2% of B: on the plateau
+    if expected == "footing":  # to a settlement of 2% of B: on the plateau
+        t_end = 0.02 * 2 * (scene.footings[0].x1 - scene.footings[0].x0) / scene.footings[0].program(0.0)
+        args = ["--t-end", f"{t_end:g}", "--output-interval", f"{t_end / 2:g}"]
     else:
         args = ["--t-end", str(scene.output_interval)]  # one frame after t = 0: quick
     rc = main(["fem", path, "--out", out, "--refine", "1"] + args)
@@ -82,9 +85,11 @@ def test_fem_on_the_example_gives_its_reference_or_refuses(path, tmp_path, capsy
         assert listed == {k: float(getattr(mat, k)) for k in BIOT}  # rho is not read (no self-weight)
         return
     b = scene.footings[0].x1 - scene.footings[0].x0
-    q = run["footing_force"][-1, 0] / b
+    # the mean pressure: force per unit width over the half width, or per radian over the disc's a^2 / 2
+    q = run["footing_force"][-1, 0] / (b**2 / 2 if scene.axisymmetric else b)
     assert run["footing_settlement"][-1, 0] == pytest.approx(0.02 * 2 * b)
-    assert q / ((2 + math.pi) * mat.cohesion) == pytest.approx(1.0, abs=0.03)  # Prandtl, smooth, weightless
+    n_c = 5.69 if scene.axisymmetric else 2 + math.pi  # smooth, weightless: Eason and Shield's circle, Prandtl's strip
+    assert q / (n_c * mat.cohesion) == pytest.approx(1.0, abs=0.03)
     assert listed == {k: float(getattr(mat, k)) for k in ("E", "nu", "cohesion", "friction_angle", "dilation_angle")}
 
 
