@@ -54,6 +54,19 @@ def cylinder():
               f"|err|/P {np.max(np.abs(mean[0] - srr)) / t.P_IN:.2e}, sigma_tt max rel {np.max(np.abs(mean[3] / stt - 1)):.2e}")
 
 
+def locking():
+    """Lame's cylinder, implicit, as Poisson's ratio approaches 1/2: the worst point's radial
+    displacement error with and without the axisymmetric B-bar."""
+    for nu in (0.3, 0.49, 0.4999):
+        errs = []
+        for anti_locking in ("none", "bbar"):
+            scene = t._cylinder("implicit", nu=nu).replace(anti_locking=anti_locking)
+            r = jmpm.simulate(jmpm.Params(), scene)
+            x = np.asarray(jmpm.discretize(scene).x0_p)
+            errs.append(np.max(np.abs(np.asarray(r.final.u_p)[:, 0] / t._lame(x[:, 0], nu=nu)[0] - 1)))
+        print(f"cylinder nu = {nu:g}: u_r worst error without B-bar {errs[0]:.2e}, with {errs[1]:.2e}")
+
+
 def drain():
     for r_e, h in ((0.5, 0.05), (0.5, 0.025), (1.0, 0.05), (1.0, 0.025)):
         for confined in (True, False):
@@ -104,6 +117,7 @@ def fem_reference():
 if __name__ == "__main__":
     column()
     cylinder()
+    locking()
     drain()
     smear()
     fem_reference()
