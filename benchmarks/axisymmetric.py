@@ -2,7 +2,7 @@
 the plane-strain one and Terzaghi, Lame's cylinder, Barron's drain at two spacings and cell sizes, with
 the soil laterally confined (Barron's assumption) and free to move radially (the coupled problem), the
 drain with a smear zone against Hansbo's solution (tests/verification/test_vertical_drain.py), and the
-comparisons with the axisymmetric FEM reference.
+comparisons with the axisymmetric FEM reference; B-bar against locking as nu approaches 1/2.
 
     PYTHONPATH=src python benchmarks/axisymmetric.py
 """
