@@ -1,0 +1,318 @@
+"""A rigid body of any polygonal outline in contact with the material points (explicit integrator).
+
+The body (`RigidBody`) moves at a prescribed velocity (displacement control): its outline at a time
+is the initial one translated by the integral of its velocity.  Each explicit step it constrains
+the grid nodes that carry soil mass and lie inside its outline at t^{n+1}, or outside within the
+contact distance d of its surface (`contact_nodes`): on such a node I the normal n_I is the
+outline's outward unit normal at the closest surface point (the direction from it to the node; on
+the surface itself the edge's normal, at a vertex the bisector of its two edges' normals), and the
+constraint is that the node's Newmark increment du_I = dt v_I + dt^2 ((1/2 - beta) a^n + beta a_I)
+moves with the body's increment du_b over the step
+
+* smooth (``rough=False``): n_I . du_I = n_I . du_b, the tangential motion free;
+* rough (``rough=True``): du_I = du_b (both components, full stick),
+
+enforced by a nodal force on the soil, the Lagrange multiplier: lambda_I n_I (smooth) or the vector
+f_I (rough), a_I <- a_I + M^-1 (that force) (`Contact`).  Contact is one-sided: a node whose
+multiplier would pull the soil towards the body (lambda_I < 0, or n_I . f_I < 0 when rough) is released
+in that step (its force 0: the soil is leaving the body, Bardenhagen et al. 2001's criterion of the
+trial motion, here the whole unconstrained step's).  The nodes are independent of each other
+(one node, one multiplier), so this one pass solves the one-sided contact of the step exactly
+where there is no pore water; with pore water the pressure solve (`jmpm.solvers.pressure.PressureSystem.constraints`,
+through `Contact.change`) keeps every candidate node constrained, and a node released after it is
+free of a force the pressure was solved with (one active-set pass).
+
+The body's reaction is the soil's force on it, the negative sum of the multipliers' forces [kN/m,
+x and y, y up: a body pushed down reads a positive vertical reaction; kN/rad in an axisymmetric
+scene]; frames report its mean over their interval (``Result.boundary[name]["force"]``, (n_frames,
+2)) and the body's displacement at the frame (``"displacement"``, (n_frames, 2) [m]).
+
+The implicit integrator does not take a rigid body (`RigidBody.validate` refuses it).
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+
+from jmpm.boundary.base import Boundary
+from jmpm.boundary.footing import table_at, table_integral
+from jmpm.kernels.pytree import pytree, static
+from jmpm.problem.checks import ConfigError
+from jmpm.problem.scene import Polygon, Ramp, Step, Table
+
+_TIME_FUNCTIONS = (Step, Ramp, Table)
+
+
+def _velocity_component(name, value):
+    """One velocity component as a time function [m/s] (a number: constant from t = 0)."""
+    if isinstance(value, _TIME_FUNCTIONS):
+        return value
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{name} must be a number [m/s] or a jmpm.Step/Ramp/Table, got {value!r}") from None
+    if not np.isfinite(v):
+        raise ConfigError(f"{name} must be finite, got {value!r}")
+    return Step(v)
+
+
+@pytree
+class RigidBody(Boundary):
+    """A rigid body of polygonal outline pushed into the soil at a prescribed velocity, in contact
+    with the material points, smooth or rough (module docstring; explicit integrator only).  Pass it
+    in ``Scene(boundary=(...))``.
+
+    Args:
+        outline: the body's outline at t = 0 (a `jmpm.Polygon`, its material unused; any simple
+            polygon, either orientation) [m].
+        velocity: (vx, vy) [m/s, y up], each a number (constant from t = 0) or a `jmpm.Step`, `Ramp`
+            or `Table` time function: e.g. ``(0.0, -0.01)`` a push down at 10 mm/s, ``(0.0,
+            jmpm.Table((0, 10, 10), (-0.01, -0.01, 0)))`` one held after 10 s.
+        rough: stick (the whole velocity of the body's) instead of a smooth contact (its normal
+            component only).
+        name: the key of its state and outputs (``Result.boundary[name]``).
+
+    Arrays that `discretise` fills (the compiled form): vertices (n_v, 2) the outline at t = 0,
+    counter-clockwise [m]; edge_normal (n_v, 2) the outward unit normal of edge k (vertex k to
+    k + 1); vertex_normal (n_v, 2) the bisector at vertex k; times (2, n_tab) [s] and values
+    (2, n_tab) [m/s] the velocity tables of x and y.
+    """
+
+    outline: Polygon = static(default=None)
+    velocity: tuple = static(default=(0.0, 0.0))
+    rough: bool = static(default=False)
+    name: str = static(default="rigid_body")
+    vertices: object = None
+    edge_normal: object = None
+    vertex_normal: object = None
+    times: object = None
+    values: object = None
+
+    def __post_init__(self):
+        if not isinstance(self.outline, Polygon):
+            raise ConfigError(f"RigidBody.outline must be a jmpm.Polygon, got {type(self.outline).__name__}")
+        vel = self.velocity
+        if not isinstance(vel, (tuple, list)) or len(vel) != 2:
+            raise ConfigError(f"RigidBody.velocity must be (vx, vy) in m/s, got {vel!r}")
+        object.__setattr__(self, "velocity", tuple(_velocity_component(f"RigidBody.velocity[{i}]", v)
+                                                   for i, v in enumerate(vel)))
+        if not isinstance(self.rough, bool):
+            raise ConfigError(f"RigidBody.rough must be True or False, got {self.rough!r}")
+
+    # -- on the host --------------------------------------------------------------------------
+
+    def validate(self, scene) -> None:
+        if scene.integrator.implicit:
+            raise ConfigError(f"RigidBody {self.name!r}: the implicit integrator has no rigid-body contact; use "
+                              "jmpm.Explicit() (or a jmpm.RigidFooting for a flat footing)")
+
+    def discretise(self, scene, spec) -> RigidBody:
+        v = np.asarray(self.outline.vertices, float)
+        if self.outline.area < 0:  # counter-clockwise: the outward normal of edge d is (d_y, -d_x) / |d|
+            v = v[::-1]
+        d = np.roll(v, -1, axis=0) - v
+        edge = np.stack([d[:, 1], -d[:, 0]], axis=1) / np.linalg.norm(d, axis=1)[:, None]
+        bis = edge + np.roll(edge, 1, axis=0)  # vertex k joins edges k - 1 and k
+        norm = np.linalg.norm(bis, axis=1)[:, None]
+        bis = np.where(norm > 1e-12, bis / np.where(norm > 1e-12, norm, 1.0), edge)
+        tabs = [c.table() for c in self.velocity]
+        n_tab = max(max(len(t.times) for t in tabs), 2)
+        times, values = np.zeros((2, n_tab)), np.zeros((2, n_tab))
+        for i, t in enumerate(tabs):
+            ti, vi = list(t.times), list(t.values)
+            while len(ti) < n_tab:  # pad: hold the last value
+                ti.append(ti[-1] + 1.0)
+                vi.append(vi[-1])
+            times[i], values[i] = ti, vi
+        return RigidBody(outline=self.outline, velocity=self.velocity, rough=self.rough, name=self.name,
+                         vertices=v, edge_normal=edge, vertex_normal=bis, times=times, values=values)
+
+    # -- state and frames ---------------------------------------------------------------------
+
+    def init(self, model, dtype):
+        z = jnp.zeros((2,), dtype)
+        return dict(u=z, impulse=z, reaction=z)
+
+    def frame_start(self, s):
+        return dict(s, impulse=jnp.zeros_like(s["impulse"]))
+
+    def report(self, model, s) -> dict:
+        return dict(force=s["impulse"] / model.output_interval, displacement=s["u"])
+
+    def displacement(self, t):
+        """The body's displacement at time t [s] (2,) [m]: the exact integral of its velocity tables."""
+        return table_integral(self.times, self.values, t)
+
+    # -- the explicit step --------------------------------------------------------------------
+
+    def constraint(self, model, s, motion):
+        spec, dt, beta = model.spec, motion.dt, motion.beta
+        t_n = motion.step.astype(self.times.dtype) * dt
+        u_np1 = self.displacement(t_n + dt)
+        du_b = u_np1 - self.displacement(t_n)
+        vertices = self.vertices + u_np1[None, :]
+        phi, normal = signed_distance(spec, vertices, self.edge_normal, self.vertex_normal)
+        # the acceleration at which the Newmark increment is the body's: du_b = dt v + dt^2 ((1/2 - beta) a^n + beta a)
+        free = dt * motion.v_I + dt**2 * (0.5 - beta) * motion.a_n
+        target = (du_b[None, :] - free) / (beta * dt**2)
+        con = contact_constraint(spec, vertices, phi, normal, motion.m_I > 0, target, self.rough)
+        return con, dict(du_b=du_b, dt=dt)
+
+    def explicit_update(self, model, s, record, multipliers, du_I):
+        reaction = -jnp.sum(multipliers["force"], axis=0)  # the soil's force on the body
+        dt = record["dt"]
+        return dict(u=s["u"] + record["du_b"], impulse=s["impulse"] + dt * reaction, reaction=reaction)
+
+
+@pytree
+class Contact:
+    """The explicit step's contact constraint on the nodal accelerations (`RigidBody.constraint`,
+    `contact_constraint`): each node is in at most one of
+
+    * a pair (``pair`` (n_nodes,) 1 on its outer node L, ``partner`` (n_nodes,) int32 its inner node
+      U, ``xi`` (n_nodes,) the surface's fraction from L to U): one multiplier lambda that makes the
+      increment interpolated at the surface point, (1 - xi) du_L + xi du_U, move with the body, its
+      force spread as (1 - xi) lambda on L and xi lambda on U;
+    * a node constraint (``node`` (n_nodes,) 1): the node's own increment moves with the body;
+
+    along ``normal`` (n_nodes, 2) (smooth) or in both components (``rough``, static).  ``target``
+    (n_nodes, 2) the accelerations [m/s2] at which a node's increment is the body's."""
+
+    pair: object
+    partner: object
+    xi: object
+    node: object
+    normal: object
+    target: object
+    rough: bool = static(default=False)
+
+    def _force(self, minv_I, a_I, target, release):
+        """The multipliers' nodal force (n_nodes, 2) [kN/m] that brings a_I to the target; with
+        `release`, 0 on the constraints whose force would pull (n . lambda < 0)."""
+        n, U, xi = self.normal, self.partner, self.xi[:, None]
+        # the constraint's value and the weighted inverse mass, per constraint (at its L or its node)
+        w_L = jnp.where(self.pair[:, None] > 0, 1.0 - xi, 1.0)
+        w_U = jnp.where(self.pair[:, None] > 0, xi, 0.0)
+        gap = w_L * (target - a_I) + w_U * (target[U] - a_I[U])  # (n_nodes, 2)
+        s = w_L**2 * minv_I + w_U**2 * minv_I[U]
+        on = (self.pair + self.node)[:, None]
+        if self.rough:  # per free component
+            lam = on * jnp.where(s > 0, gap / jnp.where(s > 0, s, 1.0), 0.0)
+        else:  # along the normal: lambda = n . gap / (n . S n)
+            s_n = jnp.sum(n * n * s, axis=1)
+            lam = on * jnp.where(s_n > 0, jnp.sum(n * gap, axis=1) / jnp.where(s_n > 0, s_n, 1.0), 0.0)[:, None] * n
+        if release:
+            lam = jnp.where((jnp.sum(lam * n, axis=1) > 0)[:, None], lam, 0.0)
+        # spread: w_L lambda on L (or the node), w_U lambda on U
+        return w_L * lam + jnp.zeros_like(lam).at[U].add(w_U * lam)
+
+    def accelerations(self, spec, minv_I, a_I):
+        """The accelerations (n_nodes, 2) meeting the contact and the multipliers {force: (n_nodes, 2)
+        the contact's force on the soil [kN/m]}: a constraint whose force would pull is released."""
+        f = self._force(minv_I, a_I, self.target, release=True)
+        return a_I + minv_I * f, dict(force=f)
+
+    def change(self, spec, minv_I, f_I):
+        """(P - I) M^-1 f (n_nodes, 2), P the projection on the homogeneous constraint (every candidate
+        held to zero relative motion: the pressure solve's linear form)."""
+        return minv_I * self._force(minv_I, minv_I * f_I, jnp.zeros_like(f_I), release=False)
+
+
+def signed_distance(spec, vertices, edge_normal, vertex_normal):
+    """The grid nodes' signed distance to the outline `vertices` (n_v, 2) [m] (counter-clockwise;
+    edge_normal, vertex_normal (n_v, 2) as `RigidBody`'s), positive outside, and each node's outward
+    unit normal (n_nodes, 2): the direction from the closest surface point to the node (outside) or
+    from the node to it (inside), the edge's normal on the surface (within 1e-9 h), the vertex's
+    bisector at a vertex.  Returns (phi (n_nodes,) [m], normal)."""
+    dtype = vertices.dtype
+    ix = jnp.arange(spec.n_nodes) % (spec.nx + 1)
+    iy = jnp.arange(spec.n_nodes) // (spec.nx + 1)
+    x = jnp.stack([spec.x0 + ix * spec.h, spec.y0 + iy * spec.h], axis=1).astype(dtype)
+    a = vertices[None, :, :]
+    d = jnp.roll(vertices, -1, axis=0)[None, :, :] - a
+    t = jnp.clip(jnp.sum((x[:, None, :] - a) * d, axis=2) / jnp.sum(d * d, axis=2), 0.0, 1.0)
+    gap = x[:, None, :] - (a + t[:, :, None] * d)  # (n_nodes, n_v, 2): node minus closest point of each edge
+    dist2 = jnp.sum(gap * gap, axis=2)
+    k = jnp.argmin(dist2, axis=1)
+    g = jnp.take_along_axis(gap, k[:, None, None], axis=1)[:, 0]
+    dist = jnp.sqrt(jnp.take_along_axis(dist2, k[:, None], axis=1)[:, 0])
+    tk = jnp.take_along_axis(t, k[:, None], axis=1)[:, 0]
+    inside = _inside(x, vertices)
+    tiny = 1e-9 * spec.h
+    on_surface = edge_normal[k]
+    n_v = vertices.shape[0]
+    on_surface = jnp.where((tk <= 0.0)[:, None], vertex_normal[k], on_surface)
+    on_surface = jnp.where((tk >= 1.0)[:, None], vertex_normal[(k + 1) % n_v], on_surface)
+    direction = jnp.where(inside[:, None], -g, g) / jnp.where(dist > tiny, dist, 1.0)[:, None]
+    normal = jnp.where((dist > tiny)[:, None], direction, on_surface)
+    return jnp.where(inside, -dist, dist), normal
+
+
+def _crossing(p, q, vertices):
+    """Where each segment p -> q (n, 2) [m] first crosses the outline `vertices` (n_v, 2): the fraction
+    t in [0, 1] along it (n,) (1 where it does not cross: q on the surface within rounding)."""
+    e = (q - p)[:, None, :]
+    a = vertices[None, :, :]
+    d = jnp.roll(vertices, -1, axis=0)[None, :, :] - a
+    r = a - p[:, None, :]
+
+    def cross(u, v):
+        return u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
+
+    den = cross(e, d)
+    ok = jnp.abs(den) > 1e-12 * jnp.sum(e * e, axis=2)
+    safe = jnp.where(ok, den, 1.0)
+    t, u = cross(r, d) / safe, cross(r, e) / safe
+    hit = ok & (t >= 0) & (t <= 1) & (u >= 0) & (u <= 1)
+    return jnp.min(jnp.where(hit, t, 1.0), axis=1)
+
+
+def contact_constraint(spec, vertices, phi, normal, has_mass, target, rough):
+    """The contact's constraints (`Contact`) from the nodes' signed distances phi (n_nodes,) [m] and
+    normals (`signed_distance`), has_mass (n_nodes,) bool, target (n_nodes, 2) [m/s2].
+
+    Pairs: a node L outside (0 < phi_L) whose neighbour U along the grid axis nearest its normal,
+    towards the body, is inside or on the surface (phi_U <= 0) pairs with it, the surface at the
+    fraction xi from L to U where the grid line L -> U crosses the outline `vertices`; a node U claimed by
+    several such L keeps one pair: a vertical one before a horizontal one (a body pushed down bears
+    on its faces that look down; beside a footing's edge the soil's horizontal pair with the side
+    would otherwise take the edge column's node), then the nearest L (the smallest phi_L).  Nodes: every other node with mass inside or on the surface."""
+    nxp, h = spec.nx + 1, spec.h
+    idx = jnp.arange(spec.n_nodes)
+    ix, iy = idx % nxp, idx // nxp
+    horizontal = jnp.abs(normal[:, 0]) > jnp.abs(normal[:, 1]) + 1e-12
+    ux = ix - jnp.where(horizontal, jnp.sign(normal[:, 0]), 0).astype(ix.dtype)
+    uy = iy - jnp.where(horizontal, 0, jnp.sign(normal[:, 1])).astype(iy.dtype)
+    valid = (ux >= 0) & (ux <= spec.nx) & (uy >= 0) & (uy <= spec.ny) & (ux * 0 + uy * 0 == 0)
+    U = (jnp.clip(uy, 0, spec.ny) * nxp + jnp.clip(ux, 0, spec.nx)).astype(jnp.int32)
+    tiny = 1e-9 * h
+    phi_U = phi[U]
+    cand = valid & (phi > tiny) & (phi_U <= tiny) & (has_mass | has_mass[U]) & (U != idx)
+    # one pair per U: a vertical pair first (the push's direction), then the nearest L, then the lower index
+    key = phi + 2 * h * horizontal + 1e-9 * h * idx / spec.n_nodes
+    key = jnp.where(cand, key, jnp.inf)
+    best = jnp.full((spec.n_nodes,), jnp.inf, phi.dtype).at[U].min(key)
+    pair = cand & (key == best[U])
+    is_U = jnp.zeros((spec.n_nodes,), bool).at[U].max(pair)
+    node = has_mass & (phi <= tiny) & ~is_U
+    dtype = target.dtype
+    x = jnp.stack([spec.x0 + ix * h, spec.y0 + iy * h], axis=1).astype(dtype)
+    xi = jnp.where(pair, _crossing(x, x[U], vertices), 0.0)
+    return Contact(pair=pair.astype(dtype), partner=jnp.where(pair, U, idx).astype(jnp.int32), xi=xi,
+                   node=node.astype(dtype), normal=normal, target=target, rough=rough)
+
+
+def _inside(x, vertices):
+    """Even-odd rule: which points x (n, 2) lie strictly inside the polygon `vertices` (n_v, 2)."""
+    xa, ya = vertices[None, :, 0], vertices[None, :, 1]
+    b = jnp.roll(vertices, -1, axis=0)
+    xb, yb = b[None, :, 0], b[None, :, 1]
+    px, py = x[:, 0:1], x[:, 1:2]
+    crosses = (ya > py) != (yb > py)
+    dy = jnp.where(crosses, yb - ya, 1.0)
+    x_at = xa + (py - ya) * (xb - xa) / dy
+    return (jnp.sum(crosses & (px < x_at), axis=1) % 2) == 1
+
+
+__all__ = ["Contact", "RigidBody", "contact_constraint", "signed_distance"]
