@@ -2,32 +2,36 @@
 
 The body (`RigidBody`) moves at a prescribed velocity (displacement control): its outline at a time
 is the initial one translated by the integral of its velocity.  Each explicit step it constrains
-the grid nodes that carry soil mass and lie inside its outline at t^{n+1}, or outside within the
-contact distance d of its surface (`contact_nodes`): on such a node I the normal n_I is the
-outline's outward unit normal at the closest surface point (the direction from it to the node; on
-the surface itself the edge's normal, at a vertex the bisector of its two edges' normals), and the
-constraint is that the node's Newmark increment du_I = dt v_I + dt^2 ((1/2 - beta) a^n + beta a_I)
-moves with the body's increment du_b over the step
+the grid nodes around its outline at t^{n+1} (`signed_distance`, `contact_constraint`), through
+the signed distance phi_I of each node (positive outside) and its outward unit normal n_I (the
+direction from the closest surface point to the node; on the surface the edge's normal, at a vertex
+the bisector):
 
-* smooth (``rough=False``): n_I . du_I = n_I . du_b, the tangential motion free;
-* rough (``rough=True``): du_I = du_b (both components, full stick),
+* pairs across the surface: a node L outside whose neighbour U one cell along the grid axis nearest
+  n_L (towards the body) is inside or on the outline; the grid line L -> U crosses the outline at the
+  fraction xi from L, and the increment interpolated there moves with the body's increment du_b,
+  n_L . ((1 - xi) du_L + xi du_U) = n_L . du_b (smooth; rough: both components), pushed by one
+  multiplier spread as the interpolation, (1 - xi) lambda n_L on L and xi lambda n_L on U: the rigid
+  footing's base pairs (`jmpm.boundary.footing`) for a face of any direction, so that a uniform
+  stress under a flat face is an equilibrium wherever the face lies in its cell;
+* every other node with soil mass inside or on the outline (soil that entered the body) on its
+  own, n_I . du_I = n_I . du_b (rough: du_I = du_b);
 
-enforced by a nodal force on the soil, the Lagrange multiplier: lambda_I n_I (smooth) or the vector
-f_I (rough), a_I <- a_I + M^-1 (that force) (`Contact`).  Contact is one-sided: a node whose
-multiplier would pull the soil towards the body (lambda_I < 0, or n_I . f_I < 0 when rough) is released
-in that step (its force 0: the soil is leaving the body, Bardenhagen et al. 2001's criterion of the
-trial motion, here the whole unconstrained step's).  The nodes are independent of each other
-(one node, one multiplier), so this one pass solves the one-sided contact of the step exactly
-where there is no pore water; with pore water the pressure solve (`jmpm.solvers.pressure.PressureSystem.constraints`,
-through `Contact.change`) keeps every candidate node constrained, and a node released after it is
-free of a force the pressure was solved with (one active-set pass).
+each node in one constraint at most (a node claimed by two pairs keeps one, `contact_constraint`),
+so the constraints are independent.  The increments are the Newmark ones, du_I = dt v_I + dt^2
+((1/2 - beta) a^n + beta a_I): each constraint is one on the accelerations (`Contact`).  Contact is
+one-sided: a constraint whose multiplier would pull the soil onto the body (n . lambda < 0) is
+released in that step, which solves the step's one-sided contact exactly where there is no pore
+water (the constraints being independent); with pore water the pressure solve
+(`jmpm.solvers.pressure.PressureSystem.constraints`, through `Contact.change`) keeps every
+candidate held, and a release after it is one active-set pass.
 
 The body's reaction is the soil's force on it, the negative sum of the multipliers' forces [kN/m,
 x and y, y up: a body pushed down reads a positive vertical reaction; kN/rad in an axisymmetric
 scene]; frames report its mean over their interval (``Result.boundary[name]["force"]``, (n_frames,
-2)) and the body's displacement at the frame (``"displacement"``, (n_frames, 2) [m]).
-
-The implicit integrator does not take a rigid body (`RigidBody.validate` refuses it).
+2)) and the body's displacement at the frame (``"displacement"``, (n_frames, 2) [m]).  An outline
+that ends at a symmetry plane or the axis should reach past it (an edge on the axis would be a
+surface of the body).  The implicit integrator does not take a rigid body (`RigidBody.validate`).
 """
 
 from __future__ import annotations
@@ -36,7 +40,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jmpm.boundary.base import Boundary
-from jmpm.boundary.footing import table_at, table_integral
+from jmpm.boundary.footing import table_integral
 from jmpm.kernels.pytree import pytree, static
 from jmpm.problem.checks import ConfigError
 from jmpm.problem.scene import Polygon, Ramp, Step, Table
@@ -274,17 +278,18 @@ def contact_constraint(spec, vertices, phi, normal, has_mass, target, rough):
 
     Pairs: a node L outside (0 < phi_L) whose neighbour U along the grid axis nearest its normal,
     towards the body, is inside or on the surface (phi_U <= 0) pairs with it, the surface at the
-    fraction xi from L to U where the grid line L -> U crosses the outline `vertices`; a node U claimed by
-    several such L keeps one pair: a vertical one before a horizontal one (a body pushed down bears
-    on its faces that look down; beside a footing's edge the soil's horizontal pair with the side
-    would otherwise take the edge column's node), then the nearest L (the smallest phi_L).  Nodes: every other node with mass inside or on the surface."""
+    fraction xi from L to U where the grid line L -> U crosses the outline `vertices`; a node U
+    claimed by several such L keeps one pair: a vertical one before a horizontal one (a body pushed
+    down bears on its faces that look down; beside a footing's edge the soil's horizontal pair with
+    the side would otherwise take the edge column's node), then the nearest L (the smallest phi_L).
+    Nodes: every other node with mass inside or on the surface."""
     nxp, h = spec.nx + 1, spec.h
     idx = jnp.arange(spec.n_nodes)
     ix, iy = idx % nxp, idx // nxp
     horizontal = jnp.abs(normal[:, 0]) > jnp.abs(normal[:, 1]) + 1e-12
     ux = ix - jnp.where(horizontal, jnp.sign(normal[:, 0]), 0).astype(ix.dtype)
     uy = iy - jnp.where(horizontal, 0, jnp.sign(normal[:, 1])).astype(iy.dtype)
-    valid = (ux >= 0) & (ux <= spec.nx) & (uy >= 0) & (uy <= spec.ny) & (ux * 0 + uy * 0 == 0)
+    valid = (ux >= 0) & (ux <= spec.nx) & (uy >= 0) & (uy <= spec.ny)
     U = (jnp.clip(uy, 0, spec.ny) * nxp + jnp.clip(ux, 0, spec.nx)).astype(jnp.int32)
     tiny = 1e-9 * h
     phi_U = phi[U]

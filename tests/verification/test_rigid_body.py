@@ -1,0 +1,186 @@
+"""A rigid body in contact with the material points (`jmpm.RigidBody`, `jmpm.boundary.rigid_body`).
+
+References independent of the solver: the oedometric force of a plate over a whole column (sigma =
+M ln(stretch), the rate law's one-dimensional limit); the exact crossing of a grid line with a
+polygon's edge; Prandtl's (2 + pi) s_u for a smooth strip and Eason and Shield's (1960) 5.69 s_u for
+a smooth circular punch on weightless Tresca soil.  Beside them the rigid footing (`jmpm.RigidFooting`)
+whose base pairs the contact generalises: on a flat base over grid columns both give the same force.
+"""
+
+import math
+import pathlib
+import sys
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jmpm
+from jmpm.analysis.bearing import collapse_load, footing_curve
+from jmpm.boundary.rigid_body import contact_constraint, signed_distance
+from jmpm.kernels.grid import GridSpec
+
+H, W = 4.0, 1.0  # the column [m]
+
+
+def plate(velocity, h=0.5):
+    """A rigid plate wider than the column's top (its outline past both side walls), touching it at t = 0."""
+    return jmpm.RigidBody(jmpm.Polygon(((-0.5, H), (W + 0.5, H), (W + 0.5, H + 1.0), (-0.5, H + 1.0))),
+                          velocity=(0.0, velocity), name="plate")
+
+
+def column(body=None, footing=None, h=0.5, t_end=10.0, frames=100):
+    """A dry elastic column W x H, rollers on its sides, under a plate (or a footing) over its top."""
+    return jmpm.Scene(grid=jmpm.Grid(cell_size=h, shape=(round(W / h), round(H / h) + 2)),
+                      bodies=(jmpm.Rectangle(0, 0, W, H),), material=jmpm.Material(E=1.0e4, nu=0.3, rho=1.8),
+                      water=False, boundary=() if body is None else (body,),
+                      footings=() if footing is None else (footing,), t_end=t_end, output_interval=t_end / frames)
+
+
+def oedometric(scene, s):
+    """The force [kN/m] of the column compressed by s [m]: W M ln(H / (H - s))."""
+    return W * scene.material.constrained_modulus * np.log(H / (H - np.asarray(s)))
+
+
+def test_plate_over_a_whole_column_gives_the_oedometric_force_and_the_footings():
+    """Pushed at 0.04 m/s to 10% strain (the plate crosses cells): its displacement is the integral
+    of its velocity, its vertical reaction W M ln(H / (H - s)) within the ringing of the push (median
+    0.73%, worst 1.6% at h = 0.5 m, as the footing's), its horizontal one zero; and a rigid footing
+    over the same top takes the same force frame by frame (the contact's pairs are the footing's
+    base pairs on a flat base): to 1e-6 of the force."""
+    v = 0.04
+    sc = column(plate(-v))
+    r = jmpm.simulate(jmpm.Params(), sc)
+    t = np.asarray(r.times)
+    out = r.boundary["plate"]
+    np.testing.assert_allclose(np.asarray(out["displacement"]), np.stack([0 * t, -v * t], axis=1), atol=1e-12)
+    F = np.asarray(out["force"])
+    late = t > 0.3 * t[-1]  # after the start-up ringing
+    err = np.abs(F[late, 1] / oedometric(sc, v * t[late]) - 1)
+    assert np.median(err) < 0.01 and err.max() < 0.02, (np.median(err), err.max())
+    assert np.max(np.abs(F[:, 0])) < 1e-9 * np.max(F[:, 1])
+    ref = jmpm.simulate(jmpm.Params(), column(footing=jmpm.RigidFooting(0.0, W, velocity=v)))
+    np.testing.assert_allclose(F[:, 1], np.asarray(ref.footing_force[:, 0]), rtol=1e-6, atol=1e-6 * F[:, 1].max())
+
+
+def test_plate_held_keeps_its_force_and_lets_go_when_pulled_back():
+    """Pushed to 5% strain in 5 s, held 2 s, then drawn back up at the same rate past the column's
+    first top: held, it keeps the oedometric force of its settlement (the mean over the hold within
+    1%); drawn back, the elastic column follows it up, and once the plate is above the column's top
+    (2.8 cm above it from t = 12.7 s) the contact lets go instead of pulling: the reaction is never a
+    pull, and zero there."""
+    v = 0.04
+    vy = jmpm.Table((0.0, 5.0, 5.0, 7.0, 7.0), (-v, -v, 0.0, 0.0, v))
+    sc = column(jmpm.RigidBody(plate(-v).outline, velocity=(0.0, vy), name="plate"), t_end=13.5, frames=135)
+    r = jmpm.simulate(jmpm.Params(), sc)
+    t = np.asarray(r.times)
+    out = r.boundary["plate"]
+    u = np.asarray(out["displacement"])[:, 1]
+    s_hold = 5.0 * v
+    np.testing.assert_allclose(u[(t >= 5.0) & (t <= 7.0)], -s_hold, rtol=1e-12)
+    F = np.asarray(out["force"])[:, 1]
+    held = (t > 5.5) & (t <= 7.0)
+    assert abs(np.mean(F[held]) / oedometric(sc, s_hold) - 1) < 0.01, np.mean(F[held])
+    assert np.min(F) > -1e-9 * np.max(F)  # never a pull
+    assert np.all(np.abs(F[t > 12.7]) < 1e-12 * np.max(F))  # let go
+
+
+def test_contact_pairs_cross_the_outline_where_its_faces_are():
+    """The pairs of a 60-degree cone tip pushed into a grid: each pair's outer node L lies outside and its
+    inner node U inside (or on) the outline, one grid step apart along the axis nearest L's normal, and
+    the surface fraction xi is where the segment L -> U crosses the face (the face's equation, solved by
+    hand); a node is in at most one constraint; the normals are unit vectors, on the cone's faces
+    (cos 30, -sin 30) outward."""
+    spec = GridSpec(nx=8, ny=8, h=0.25, x0=0.0, y0=0.0)
+    R, tip = 0.6, 0.7  # the cone's radius [m] and its apex height [m]
+    tan30 = math.tan(math.radians(30))
+    verts = jnp.array([(-R, tip + R / tan30), (0.0, tip), (R, tip + R / tan30), (R, 3.0), (-R, 3.0)])
+    body = jmpm.RigidBody(jmpm.Polygon([tuple(map(float, v)) for v in verts]), velocity=(0.0, -1.0), name="cone")
+    d = body.discretise(None, spec)
+    phi, n = signed_distance(spec, jnp.asarray(d.vertices), jnp.asarray(d.edge_normal), jnp.asarray(d.vertex_normal))
+    np.testing.assert_allclose(np.linalg.norm(np.asarray(n), axis=1), 1.0, rtol=1e-12)
+    mass = jnp.ones((spec.n_nodes,), bool)
+    con = contact_constraint(spec, jnp.asarray(d.vertices), phi, n, mass, jnp.zeros((spec.n_nodes, 2)), False)
+    xy = spec.node_xy()
+    pair = np.asarray(con.pair) > 0
+    U = np.asarray(con.partner)
+    assert pair.sum() >= 6
+    used = np.concatenate([np.nonzero(pair)[0], U[pair], np.nonzero(np.asarray(con.node) > 0)[0]])
+    assert len(used) == len(set(used.tolist()))  # one constraint per node
+    phi = np.asarray(phi)
+    for L in np.nonzero(pair)[0]:
+        assert phi[L] > 0 and phi[U[L]] <= 1e-12
+        step = xy[U[L]] - xy[L]
+        assert np.isclose(np.linalg.norm(step), spec.h)
+        p = xy[L] + float(con.xi[L]) * step  # the crossing point: on the face y = tip + |x| / tan 30 below the shaft
+        if p[1] < tip + R / tan30 - 1e-9:
+            assert abs(p[1] - (tip + abs(p[0]) / tan30)) < 1e-9, (xy[L], p)
+        if xy[L][0] > 0.05 and xy[L][1] < tip + R / tan30 - spec.h:  # beside the face: its normal
+            np.testing.assert_allclose(np.asarray(n[L]), [math.cos(math.radians(30)), -0.5], atol=1e-9)
+
+
+def test_rigid_body_refuses_what_it_cannot_do():
+    """The implicit integrator, a velocity that is not (vx, vy), an outline that is not a polygon,
+    a rough flag that is not a bool: one ConfigError each."""
+    body = plate(-0.01)
+    with pytest.raises(jmpm.ConfigError, match="implicit"):
+        column(body).replace(integrator=jmpm.Implicit(), dt=0.1)
+    with pytest.raises(jmpm.ConfigError, match="velocity"):
+        jmpm.RigidBody(body.outline, velocity=-0.01, name="p")
+    with pytest.raises(jmpm.ConfigError, match="velocity"):
+        jmpm.RigidBody(body.outline, velocity=(0.0, "fast"), name="p")
+    with pytest.raises(jmpm.ConfigError, match="Polygon"):
+        jmpm.RigidBody(((0, 0), (1, 0), (1, 1)), velocity=(0.0, -0.01), name="p")
+    with pytest.raises(jmpm.ConfigError, match="rough"):
+        jmpm.RigidBody(body.outline, velocity=(0.0, -0.01), rough=1, name="p")
+
+
+# -- bearing capacity: the benchmark's strip and punch, the footing beside the body ---------------
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[2] / "benchmarks"))
+
+
+def strip_pair(n, geometry="plane_strain", rough=False, settlement=None):
+    """The bearing-capacity benchmark's half model at h = B / n (`bearing_capacity.strip`, E = 3000 c),
+    and the same scene with the footing replaced by a RigidBody of its width (its outline past the
+    axis), pushed at the footing's rate; optionally only to `settlement` [m]."""
+    from bearing_capacity import strip  # (the benchmark's scene: benchmarks/ is not a package)
+
+    sc = strip(n, 0.0, rough, 3000.0, geometry=geometry)
+    if settlement is not None:
+        v = float(sc.footings[0].program.table().values[0])
+        sc = sc.replace(t_end=settlement / v, output_interval=settlement / v / 30)
+    v = float(sc.footings[0].program.table().values[0])
+    D, h = sc.bodies[0].y1, 1.0 / n
+    body = jmpm.RigidBody(jmpm.Polygon(((-h, D), (0.5, D), (0.5, D + 0.5), (-h, D + 0.5))), velocity=(0.0, -v),
+                          rough=rough, name="strip")
+    return sc, sc.replace(footings=(), boundary=(body,))
+
+
+@pytest.mark.parametrize("geometry", ["plane_strain", "axisymmetric"])
+def test_smooth_strip_and_punch_take_the_footings_force(geometry):
+    """A smooth strip (a circular punch in axisymmetry) at h = B/5 pushed to s = 0.02 B as a RigidBody
+    takes the force of the RigidFooting of the same width at every frame (to 1e-6: the footing's
+    base pairs are the contact's on a flat base, and no pair is released under it)."""
+    sc_f, sc_b = strip_pair(5, geometry, settlement=0.02)
+    rf, rb = jmpm.simulate(jmpm.Params(), sc_f), jmpm.simulate(jmpm.Params(), sc_b)
+    F_f = np.asarray(rf.footing_force[:, 0])
+    F_b = np.asarray(rb.boundary["strip"]["force"][:, 1])
+    assert F_f.max() > 0
+    np.testing.assert_allclose(F_b, F_f, rtol=1e-6, atol=1e-6 * F_f.max())
+
+
+@pytest.mark.slow
+def test_smooth_strip_as_a_rigid_body_against_prandtl():
+    """h = B/10: the RigidBody's collapse load (the tangent rule) over the width its force is spread on
+    (the footing's tributary width B/2 + h/2, `jmpm.analysis.bearing.loaded_width`) within 5% of
+    (2 + pi) c, and its curve the footing's."""
+    sc_f, sc_b = strip_pair(10)
+    rf, rb = jmpm.simulate(jmpm.Params(), sc_f), jmpm.simulate(jmpm.Params(), sc_b)
+    s_f, q_f = footing_curve(rf)
+    s = -np.asarray(rb.boundary["strip"]["displacement"][:, 1])
+    s = np.concatenate([s[:1], 0.5 * (s[1:] + s[:-1])])
+    q = np.asarray(rb.boundary["strip"]["force"][:, 1]) / (0.5 + 0.05)
+    np.testing.assert_allclose(q, q_f, rtol=1e-4)
+    c = sc_b.material.cohesion
+    assert abs(collapse_load(s, q) / (c * (2 + math.pi)) - 1) < 0.05
