@@ -2,7 +2,7 @@
 
 The body (`RigidBody`) moves at a prescribed velocity (displacement control): its outline at a time
 is the initial one translated by the integral of its velocity.  Each explicit step it constrains
-the grid nodes around its outline at t^{n+1} (`signed_distance`, `contact_constraint`), through
+the grid nodes around its outline at t^n (`signed_distance`, `contact_constraint`), through
 the signed distance phi_I of each node (positive outside) and its outward unit normal n_I (the
 direction from the closest surface point to the node; on the surface the edge's normal, at a vertex
 the bisector):
@@ -31,7 +31,8 @@ x and y, y up: a body pushed down reads a positive vertical reaction; kN/rad in 
 scene]; frames report its mean over their interval (``Result.boundary[name]["force"]``, (n_frames,
 2)) and the body's displacement at the frame (``"displacement"``, (n_frames, 2) [m]).  An outline
 that ends at a symmetry plane or the axis should reach past it (an edge on the axis would be a
-surface of the body).  The implicit integrator does not take a rigid body (`RigidBody.validate`).
+surface of the body), and a body must be thicker than a cell where it bears (a pair needs its
+inner node inside the outline).  The implicit integrator does not take a rigid body (`RigidBody.validate`).
 """
 
 from __future__ import annotations
@@ -153,9 +154,9 @@ class RigidBody(Boundary):
     def constraint(self, model, s, motion):
         spec, dt, beta = model.spec, motion.dt, motion.beta
         t_n = motion.step.astype(self.times.dtype) * dt
-        u_np1 = self.displacement(t_n + dt)
-        du_b = u_np1 - self.displacement(t_n)
-        vertices = self.vertices + u_np1[None, :]
+        u_n = self.displacement(t_n)
+        du_b = self.displacement(t_n + dt) - u_n
+        vertices = self.vertices + u_n[None, :]  # where it is at the step's start (as a footing's base)
         phi, normal = signed_distance(spec, vertices, self.edge_normal, self.vertex_normal)
         # the acceleration at which the Newmark increment is the body's: du_b = dt v + dt^2 ((1/2 - beta) a^n + beta a)
         free = dt * motion.v_I + dt**2 * (0.5 - beta) * motion.a_n
