@@ -6,7 +6,7 @@ beside the range of Teh and Houlsby (1991) for the soil's rigidity index I_r = G
         [--out out/cone_penetration.json]
 
 The cone's radius R = 1 m (weightless soil: only ratios matter), its apex at the surface at the
-start, the soil 6 R in radius and 8 R deep (rollers on the axis and the far side, fixed base),
+start, the soil 6 R in radius and 4 R deeper than the tip's final depth (rollers on the axis and the far side, fixed base),
 h = R / cells, E = 2 (1 + nu) I_r s_u with nu = 0.3; the push at the quasi-static rate
 (`jmpm.analysis.bearing.quasi_static_velocity`), explicit with pure FLIP and B-bar.  q_c = F / (R^2 / 2),
 F the vertical reaction per radian (a rough cone's includes its shaft's friction).  Teh and
@@ -38,7 +38,7 @@ def cone_scene(cells=4, I_r=100.0, depth=4.0, rough=False):
     h = R / cells
     E = 2 * (1 + NU) * I_r * C
     v = quasi_static_velocity(E, NU, 1.8, C)
-    W, D = 6.0 * R, 8.0 * R
+    W, D = 6.0 * R, (depth + 4.0) * R  # 4 R of soil below the tip's final depth
     mat = jmpm.MohrCoulomb(E=E, nu=NU, rho=1.8, cohesion=C, friction_angle=0.0, dilation_angle=0.0)
     top = R / math.tan(math.radians(30))  # the cone's height (apex angle 60 degrees)
     # the outline mirrored past the axis (an edge on the axis would be a surface of the body)

@@ -188,3 +188,36 @@ def test_smooth_strip_as_a_rigid_body_against_prandtl():
     np.testing.assert_allclose(q, q_f, rtol=1e-4)
     c = sc_b.material.cohesion
     assert abs(collapse_load(s, q) / (c * (2 + math.pi)) - 1) < 0.05
+
+
+def test_plate_on_a_saturated_specimen_relaxes_as_its_pore_pressure_dissipates():
+    """Mandel's specimen (a quarter 1 m x 1 m, drained free right side, `test_force_control`'s soil,
+    c_v = 0.137 m2/s) squeezed by a smooth impermeable rigid plate pushed down 5.05 mm in 0.5 s and
+    then held: the pore pressure carries part of the push at first and dissipates, and the plate's
+    force relaxes to the drained one, sigma a with sigma = 2 G s / (b (1 - nu)) (Mandel's drained
+    settlement under a plate of force sigma a), within 2% at t = 20 s (about 3 a^2 / c_v).  The same
+    scene with a RigidFooting driven by the same settlement history takes the same force at every
+    frame, through the pressure solve with the constraints in it, to 1e-3 of the largest (3.2e-4
+    measured, after the push; the contact's active set is fixed before each solve,
+    `jmpm.boundary.rigid_body.contact_active`, the footing's pairs always act; not traced further)."""
+    mat = jmpm.Material(E=1.0e4, nu=0.3, rho=1.8, k=1.0e-4)
+    v, t_push, t_end = 0.01, 0.5, 20.0
+    vy = jmpm.Table((0.0, t_push, t_push + 0.01), (v, v, 0.0))  # down positive for the footing
+    base = jmpm.Scene(grid=jmpm.Grid(cell_size=0.25, shape=(6, 6)), bodies=(jmpm.Rectangle(0, 0, 1.0, 1.0),),
+                      material=mat, walls=jmpm.Walls(left="roller", right="free", bottom="roller", top="free"),
+                      drainage=jmpm.Drainage(left=False, right=True, bottom=False, top=False),
+                      t_end=t_end, output_interval=t_end / 40)
+    down = jmpm.Table(vy.times, tuple(-x for x in vy.values))
+    outline = jmpm.Polygon(((-0.5, 1.0), (2.0, 1.0), (2.0, 2.0), (-0.5, 2.0)))
+    rb = jmpm.simulate(jmpm.Params(), base.replace(boundary=(jmpm.RigidBody(outline, velocity=(0.0, down),
+                                                                            name="plate"),)))
+    rf = jmpm.simulate(jmpm.Params(), base.replace(footings=(jmpm.RigidFooting(0.0, 1.0, velocity=vy),)))
+    F = np.asarray(rb.boundary["plate"]["force"][:, 1])
+    F_f = np.asarray(rf.footing_force[:, 0])
+    np.testing.assert_allclose(F, F_f, rtol=0, atol=1e-3 * F_f.max())
+    s = -float(rb.boundary["plate"]["displacement"][-1, 1])
+    np.testing.assert_allclose(s, v * (t_push + 0.005), rtol=1e-9)
+    G = mat.E / (2 * (1 + mat.nu))
+    drained = 2 * G * s / (1.0 * (1 - mat.nu)) * 1.0
+    assert F.max() > 1.2 * drained  # the water carried part of the push
+    assert abs(F[-1] / drained - 1) < 0.02, (F[-1], drained)

@@ -22,9 +22,11 @@ so the constraints are independent.  The increments are the Newmark ones, du_I =
 ((1/2 - beta) a^n + beta a_I): each constraint is one on the accelerations (`Contact`).  Contact is
 one-sided: a constraint whose multiplier would pull the soil onto the body (n . lambda < 0) is
 released in that step, which solves the step's one-sided contact exactly where there is no pore
-water (the constraints being independent); with pore water the pressure solve
-(`jmpm.solvers.pressure.PressureSystem.constraints`, through `Contact.change`) keeps every
-candidate held, and a release after it is one active-set pass.
+water (the constraints being independent).  With pore water the pressure solve
+(`jmpm.solvers.pressure.PressureSystem.constraints`, through `Contact.change`) needs a constraint
+linear within the step: its active set is fixed before the solve (`contact_active`), from the step
+before (a constraint that pushed stays) and the trial motion (one the body would overtake is taken
+up), so that a pull lasts one step.
 
 The body's reaction is the soil's force on it, the negative sum of the multipliers' forces [kN/m,
 x and y, y up: a body pushed down reads a positive vertical reaction; kN/rad in an axisymmetric
@@ -137,7 +139,7 @@ class RigidBody(Boundary):
 
     def init(self, model, dtype):
         z = jnp.zeros((2,), dtype)
-        return dict(u=z, impulse=z, reaction=z)
+        return dict(u=z, impulse=z, reaction=z, push=jnp.zeros((model.spec.n_nodes,), dtype))
 
     def frame_start(self, s):
         return dict(s, impulse=jnp.zeros_like(s["impulse"]))
@@ -162,12 +164,15 @@ class RigidBody(Boundary):
         free = dt * motion.v_I + dt**2 * (0.5 - beta) * motion.a_n
         target = (du_b[None, :] - free) / (beta * dt**2)
         con = contact_constraint(spec, vertices, phi, normal, motion.m_I > 0, target, self.rough)
+        if model.water and not model.drained_phase:  # the pressure solve needs a linear constraint
+            con = contact_active(con, s["push"], free, du_b)
         return con, dict(du_b=du_b, dt=dt)
 
     def explicit_update(self, model, s, record, multipliers, du_I):
         reaction = -jnp.sum(multipliers["force"], axis=0)  # the soil's force on the body
         dt = record["dt"]
-        return dict(u=s["u"] + record["du_b"], impulse=s["impulse"] + dt * reaction, reaction=reaction)
+        return dict(u=s["u"] + record["du_b"], impulse=s["impulse"] + dt * reaction, reaction=reaction,
+                    push=multipliers["push"])
 
 
 @pytree
@@ -191,6 +196,7 @@ class Contact:
     normal: object
     target: object
     rough: bool = static(default=False)
+    release: bool = static(default=True)
 
     def _force(self, minv_I, a_I, target, release):
         """The multipliers' nodal force (n_nodes, 2) [kN/m] that brings a_I to the target; with
@@ -210,18 +216,36 @@ class Contact:
         if release:
             lam = jnp.where((jnp.sum(lam * n, axis=1) > 0)[:, None], lam, 0.0)
         # spread: w_L lambda on L (or the node), w_U lambda on U
-        return w_L * lam + jnp.zeros_like(lam).at[U].add(w_U * lam)
+        return w_L * lam + jnp.zeros_like(lam).at[U].add(w_U * lam), jnp.sum(lam * n, axis=1)
 
     def accelerations(self, spec, minv_I, a_I):
         """The accelerations (n_nodes, 2) meeting the contact and the multipliers {force: (n_nodes, 2)
-        the contact's force on the soil [kN/m]}: a constraint whose force would pull is released."""
-        f = self._force(minv_I, a_I, self.target, release=True)
-        return a_I + minv_I * f, dict(force=f)
+        the contact's force on the soil [kN/m], push: (n_nodes,) n . lambda of each constraint, at its L
+        or its node}: with ``release`` (a scene without a pressure solve) a constraint whose force would
+        pull is released (with one, the active set is the step's `contact_active`)."""
+        f, push = self._force(minv_I, a_I, self.target, release=self.release)
+        return a_I + minv_I * f, dict(force=f, push=push)
 
     def change(self, spec, minv_I, f_I):
         """(P - I) M^-1 f (n_nodes, 2), P the projection on the homogeneous constraint (every candidate
         held to zero relative motion: the pressure solve's linear form)."""
-        return minv_I * self._force(minv_I, minv_I * f_I, jnp.zeros_like(f_I), release=False)
+        return minv_I * self._force(minv_I, minv_I * f_I, jnp.zeros_like(f_I), release=False)[0]
+
+
+def contact_active(con, push, free, du_b):
+    """`con` with its active set for a step with a pressure solve (the constraint linear within the
+    step, `Contact.release` off): a constraint stays held where it pushed in the step before (push
+    (n_nodes,) > 0, n . lambda at its L or node) and is taken up where the body would overtake the
+    soil's free motion, n . ((1 - xi) d_L + xi d_U) < n . du_b, d_I = free (n_nodes, 2) the Newmark
+    increment without this step's acceleration [m], du_b (2,) the body's [m]; else released (a pull
+    lasts one step)."""
+    n, U, xi = con.normal, con.partner, con.xi[:, None]
+    w_L = jnp.where(con.pair[:, None] > 0, 1.0 - xi, 1.0)
+    w_U = jnp.where(con.pair[:, None] > 0, xi, 0.0)
+    trial = jnp.sum(n * (w_L * free + w_U * free[U] - du_b[None, :]), axis=1)
+    active = (push > 0) | (trial < 0)
+    return Contact(pair=con.pair * active, partner=con.partner, xi=con.xi, node=con.node * active, normal=con.normal,
+                   target=con.target, rough=con.rough, release=False)
 
 
 def signed_distance(spec, vertices, edge_normal, vertex_normal):
@@ -321,4 +345,4 @@ def _inside(x, vertices):
     return (jnp.sum(crosses & (px < x_at), axis=1) % 2) == 1
 
 
-__all__ = ["Contact", "RigidBody", "contact_constraint", "signed_distance"]
+__all__ = ["Contact", "RigidBody", "contact_active", "contact_constraint", "signed_distance"]
