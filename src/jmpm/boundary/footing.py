@@ -193,6 +193,9 @@ class BasePairs:
     on (n_nodes,) 1 on each column's lower node, xi (n_nodes,) the base's fraction there, ds (n_nodes,)
     the step's settlement increment there [m], alpha (n_nodes,) the weighted acceleration n . a the
     constraint asks for [m/s2] (`pair_target`), and w_lo (n_f, n_nodes) each footing's lower nodes.
+    Where a footing is rough, rough (n_nodes,) 1 on its columns' lower nodes and alpha_x (n_nodes,)
+    [m/s2] the horizontal pairs' target (the interpolated horizontal increment 0; `_horizontal`);
+    None where no footing is.
 
     Under force control the constraint has free parameters (``n_free`` = n_f, static): each footing's
     rate change over the step theta_f = v_f^{n+1} - v_f^n [m/s], which moves the target by
