@@ -223,16 +223,26 @@ def test_every_law_reads_the_hoop_strain(material):
         np.testing.assert_allclose(hoop_only, [lam * e, lam * e, 0.0, (lam + 2 * mu) * e], rtol=1e-13)
 
 
+def _scattered_points(rng, x0, n=40):
+    """(spec, x (n, 2), area (n,), sup): n points at random on a 4 x 3 grid of 0.5 m cells whose left
+    wall is at x0 [m], with random in-plane areas [m2] and their GIMP support."""
+    spec = GridSpec(nx=4, ny=3, h=0.5, x0=x0, y0=0.0)
+    x = jnp.asarray(np.stack([rng.uniform(x0 + 0.05, x0 + 1.95, n), rng.uniform(0.05, 1.45, n)], axis=1))
+    area = jnp.asarray(rng.uniform(0.01, 0.06, n))
+    return spec, x, area, support("gimp", spec, x, jnp.broadcast_to(jnp.eye(2), (n, 2, 2)), area, area)
+
+
+def _work(g, s):
+    """sigma : eps per point of (n, 3, 3) gradients and (n, 4) stresses (xx, yy, xy, zz = hoop)."""
+    return s[:, 0] * g[:, 0, 0] + s[:, 1] * g[:, 1, 1] + s[:, 2] * (g[:, 0, 1] + g[:, 1, 0]) + s[:, 3] * g[:, 2, 2]
+
+
 @pytest.mark.parametrize("x0", [0.0, 1.0])
 def test_the_internal_force_is_the_derivative_of_the_elastic_energy(rng, x0):
     """f_I = -dW/du_I with W = sum_p V_p eps : C eps / 2, eps holding the hoop strain u_r / r and V_p
     per radian: the hoop stress's radial force and the hoop strain are each other's transpose."""
-    spec = GridSpec(nx=4, ny=3, h=0.5, x0=x0, y0=0.0)
-    n = 40
-    x = jnp.asarray(np.stack([rng.uniform(x0 + 0.05, x0 + 1.95, n), rng.uniform(0.05, 1.45, n)], axis=1))
-    area = jnp.asarray(rng.uniform(0.01, 0.06, n))
+    spec, x, area, sup = _scattered_points(rng, x0)
     vol = area * x[:, 0]
-    sup = support("gimp", spec, x, jnp.broadcast_to(jnp.eye(2), (n, 2, 2)), area, area)
     E, nu = 2000.0, 0.3
 
     def strain_and_stress(du):
@@ -240,9 +250,7 @@ def test_the_internal_force_is_the_derivative_of_the_elastic_energy(rng, x0):
         return g, jax.vmap(lambda gp: elastic_increment(E, nu, gp))(g)
 
     def energy(du):
-        g, s = strain_and_stress(du)
-        work = s[:, 0] * g[:, 0, 0] + s[:, 1] * g[:, 1, 1] + s[:, 2] * (g[:, 0, 1] + g[:, 1, 0]) + s[:, 3] * g[:, 2, 2]
-        return 0.5 * jnp.sum(vol * work)
+        return 0.5 * jnp.sum(vol * _work(*strain_and_stress(du)))
 
     du = jnp.asarray(rng.normal(size=(spec.n_nodes, 2))) * 1e-3
     f = internal_force(spec, sup, vol, strain_and_stress(du)[1], radius_p=x[:, 0])
@@ -300,12 +308,8 @@ def test_the_bbar_forces_are_the_derivative_of_the_bbar_energy(rng, x0):
     the forces built from the cells' mean of all three normal stresses (V0 != V: the weights of the
     strain's mean and of the stress's are not the same); the averaged strain keeps each point's
     deviator and has the cells' mean volumetric strain."""
-    spec = GridSpec(nx=4, ny=3, h=0.5, x0=x0, y0=0.0)
-    n = 40
-    x = jnp.asarray(np.stack([rng.uniform(x0 + 0.05, x0 + 1.95, n), rng.uniform(0.05, 1.45, n)], axis=1))
-    area = jnp.asarray(rng.uniform(0.01, 0.06, n))
-    vol0, vol = area * x[:, 0], area * x[:, 0] * jnp.asarray(rng.uniform(0.8, 1.2, n))
-    sup = support("gimp", spec, x, jnp.broadcast_to(jnp.eye(2), (n, 2, 2)), area, area)
+    spec, x, area, sup = _scattered_points(rng, x0)
+    vol0, vol = area * x[:, 0], area * x[:, 0] * jnp.asarray(rng.uniform(0.8, 1.2, len(area)))
     model = types.SimpleNamespace(spec=spec, anti_locking="bbar")
     E, nu = 2000.0, 0.3
 
@@ -316,9 +320,7 @@ def test_the_bbar_forces_are_the_derivative_of_the_bbar_energy(rng, x0):
         return g3, jax.vmap(lambda gp: elastic_increment(E, nu, gp))(g3)
 
     def energy(du):
-        g, s = strain_and_stress(du)
-        work = s[:, 0] * g[:, 0, 0] + s[:, 1] * g[:, 1, 1] + s[:, 2] * (g[:, 0, 1] + g[:, 1, 0]) + s[:, 3] * g[:, 2, 2]
-        return 0.5 * jnp.sum(vol * work)
+        return 0.5 * jnp.sum(vol * _work(*strain_and_stress(du)))
 
     du = jnp.asarray(rng.normal(size=(spec.n_nodes, 2))) * 1e-3
     sigma = strain_and_stress(du)[1]

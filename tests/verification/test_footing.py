@@ -279,12 +279,19 @@ def test_a_rough_footing_does_not_step_when_its_base_crosses_half_a_cell():
     base's interpolation, so nothing changes there; holding the nearer node instead pins a row a
     cell deeper once it becomes the nearer one, and the force steps up (by five times the rise of a
     frame before it)."""
-    sc = strip_on_weightless_soil(0.25, 0.0, settlement=0.25)
-    sc = sc.replace(footings=(jmpm.RigidFooting(0.0, 0.5, velocity=0.02, rough=True),), output_interval=sc.t_end / 40)
-    r = jmpm.simulate(jmpm.Params(), sc)
-    q = np.asarray(r.footing_force[:, 0]) / 0.5
-    s = np.asarray(r.footing_settlement[:, 0])
-    rise = np.diff(q)
-    before = rise[(s[1:] > 0.06) & (s[1:] < 0.12)]
-    across = rise[(s[1:] > 0.12) & (s[1:] < 0.15)]
+    before, across = rises_before_and_across_half_a_cell(jmpm.simulate(jmpm.Params(), rough_strip_to_a_cell()))
     assert np.all(before > 0) and across.max() < 2 * before.mean(), (before, across)
+
+
+def rough_strip_to_a_cell():
+    """A rough strip (h = B/4, Tresca) pushed to a cell's depth in 40 frames."""
+    sc = strip_on_weightless_soil(0.25, 0.0, settlement=0.25)
+    return sc.replace(footings=(jmpm.RigidFooting(0.0, 0.5, velocity=0.02, rough=True),), output_interval=sc.t_end / 40)
+
+
+def rises_before_and_across_half_a_cell(result):
+    """The frame-to-frame rises of `rough_strip_to_a_cell`'s mean pressure [kPa] before its base
+    reaches half a cell (s = 0.06-0.12 m) and across it (0.12-0.15 m)."""
+    rise = np.diff(np.asarray(result.footing_force[:, 0]) / 0.5)
+    s = np.asarray(result.footing_settlement[1:, 0])
+    return rise[(s > 0.06) & (s < 0.12)], rise[(s > 0.12) & (s < 0.15)]

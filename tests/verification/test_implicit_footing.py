@@ -11,7 +11,14 @@ import math
 
 import numpy as np
 import pytest
-from test_footing import bearing_capacity, column_under_footing, n_c, strip_on_weightless_soil
+from test_footing import (
+    bearing_capacity,
+    column_under_footing,
+    n_c,
+    rises_before_and_across_half_a_cell,
+    rough_strip_to_a_cell,
+    strip_on_weightless_soil,
+)
 
 import jmpm
 
@@ -229,12 +236,6 @@ def test_implicit_rough_footing_runs_smoothly_across_half_a_cell():
     its share of the horizontal push, as the vertical one does; the force rises without a step past
     s = h/2.  (With the nearer node's horizontal row alone and no share the Newton iteration lost
     its way there: status 45.)"""
-    sc = strip_on_weightless_soil(0.25, 0.0, settlement=0.25)
-    sc = sc.replace(footings=(jmpm.RigidFooting(0.0, 0.5, velocity=0.02, rough=True),), output_interval=sc.t_end / 40)
-    r = jmpm.simulate(jmpm.Params(), implicit(sc, sc.output_interval))
-    q = np.asarray(r.footing_force[:, 0]) / 0.5
-    s = np.asarray(r.footing_settlement[:, 0])
-    rise = np.diff(q)
-    before = rise[(s[1:] > 0.06) & (s[1:] < 0.12)]
-    across = rise[(s[1:] > 0.12) & (s[1:] < 0.15)]
+    sc = rough_strip_to_a_cell()
+    before, across = rises_before_and_across_half_a_cell(jmpm.simulate(jmpm.Params(), implicit(sc, sc.output_interval)))
     assert np.all(across > 0) and across.max() < 2 * before.mean(), (before, across)

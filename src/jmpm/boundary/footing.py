@@ -269,10 +269,8 @@ def footing_arrays(scene, spec) -> dict:
     n_f = len(scene.footings)
     w = np.zeros((n_f, spec.n_nodes))
     row0, rough = np.zeros(n_f), np.zeros(n_f)
-    tables = [ft.program.table() for ft in scene.footings]
     force_ctrl = np.array([float(ft.force_controlled) for ft in scene.footings])
-    n_tab = max([len(t.times) for t in tables] + [2])
-    times, values = np.zeros((n_f, n_tab)), np.zeros((n_f, n_tab))
+    times, values = padded_tables([ft.program.table() for ft in scene.footings])
     for f, ft in enumerate(scene.footings):
         j, cols = scene.footing_row(f)
         nodes = (np.arange(spec.ny + 1)[:, None] * (spec.nx + 1) + cols[None, :]).ravel()
@@ -280,12 +278,21 @@ def footing_arrays(scene, spec) -> dict:
             raise ConfigError(f"footings[{f}] shares grid columns with another footing: keep footings apart")
         w[f, nodes] = 1.0
         row0[f], rough[f] = j, float(ft.rough)
-        t, v = list(tables[f].times), list(tables[f].values)
+    return dict(w=w, row0=row0, rough=rough, times=times, values=values, force_control=force_ctrl)
+
+
+def padded_tables(tables) -> tuple[np.ndarray, np.ndarray]:
+    """(times, values) (n, n_tab) [s], [unit of the tables] of n `Table`s, each padded to the longest
+    (at least 2 points) by holding its last value one second apart (as `table_at` reads them)."""
+    n_tab = max([len(t.times) for t in tables] + [2])
+    times, values = np.zeros((len(tables), n_tab)), np.zeros((len(tables), n_tab))
+    for i, tab in enumerate(tables):
+        t, v = list(tab.times), list(tab.values)
         while len(t) < n_tab:  # pad: hold the last value
             t.append(t[-1] + 1.0)
             v.append(v[-1])
-        times[f], values[f] = t, v
-    return dict(w=w, row0=row0, rough=rough, times=times, values=values, force_control=force_ctrl)
+        times[i], values[i] = t, v
+    return times, values
 
 
 def table_at(times, values, t):

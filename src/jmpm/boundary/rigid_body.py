@@ -43,7 +43,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jmpm.boundary.base import Boundary
-from jmpm.boundary.footing import table_integral
+from jmpm.boundary.footing import padded_tables, table_integral
 from jmpm.kernels.pytree import pytree, static
 from jmpm.problem.checks import ConfigError
 from jmpm.problem.scene import Polygon, Ramp, Step, Table
@@ -123,15 +123,7 @@ class RigidBody(Boundary):
         bis = edge + np.roll(edge, 1, axis=0)  # vertex k joins edges k - 1 and k
         norm = np.linalg.norm(bis, axis=1)[:, None]
         bis = np.where(norm > 1e-12, bis / np.where(norm > 1e-12, norm, 1.0), edge)
-        tabs = [c.table() for c in self.velocity]
-        n_tab = max(max(len(t.times) for t in tabs), 2)
-        times, values = np.zeros((2, n_tab)), np.zeros((2, n_tab))
-        for i, t in enumerate(tabs):
-            ti, vi = list(t.times), list(t.values)
-            while len(ti) < n_tab:  # pad: hold the last value
-                ti.append(ti[-1] + 1.0)
-                vi.append(vi[-1])
-            times[i], values[i] = ti, vi
+        times, values = padded_tables([c.table() for c in self.velocity])
         return RigidBody(outline=self.outline, velocity=self.velocity, rough=self.rough, name=self.name,
                          vertices=v, edge_normal=edge, vertex_normal=bis, times=times, values=values)
 
@@ -201,10 +193,9 @@ class Contact:
     def _force(self, minv_I, a_I, target, release):
         """The multipliers' nodal force (n_nodes, 2) [kN/m] that brings a_I to the target; with
         `release`, 0 on the constraints whose force would pull (n . lambda < 0)."""
-        n, U, xi = self.normal, self.partner, self.xi[:, None]
+        n, U = self.normal, self.partner
         # the constraint's value and the weighted inverse mass, per constraint (at its L or its node)
-        w_L = jnp.where(self.pair[:, None] > 0, 1.0 - xi, 1.0)
-        w_U = jnp.where(self.pair[:, None] > 0, xi, 0.0)
+        w_L, w_U = _weights(self)
         gap = w_L * (target - a_I) + w_U * (target[U] - a_I[U])  # (n_nodes, 2)
         s = w_L**2 * minv_I + w_U**2 * minv_I[U]
         on = (self.pair + self.node)[:, None]
@@ -232,6 +223,13 @@ class Contact:
         return minv_I * self._force(minv_I, minv_I * f_I, jnp.zeros_like(f_I), release=False)[0]
 
 
+def _weights(con):
+    """Each constraint's interpolation weights (n_nodes, 1) on its L (or its node) and on its U: (1 - xi,
+    xi) for a pair, (1, 0) for a node constraint."""
+    xi = con.xi[:, None]
+    return jnp.where(con.pair[:, None] > 0, 1.0 - xi, 1.0), jnp.where(con.pair[:, None] > 0, xi, 0.0)
+
+
 def contact_active(con, push, free, du_b):
     """`con` with its active set for a step with a pressure solve (the constraint linear within the
     step, `Contact.release` off): a constraint stays held where it pushed in the step before (push
@@ -239,9 +237,8 @@ def contact_active(con, push, free, du_b):
     soil's free motion, n . ((1 - xi) d_L + xi d_U) < n . du_b, d_I = free (n_nodes, 2) the Newmark
     increment without this step's acceleration [m], du_b (2,) the body's [m]; else released (a pull
     lasts one step)."""
-    n, U, xi = con.normal, con.partner, con.xi[:, None]
-    w_L = jnp.where(con.pair[:, None] > 0, 1.0 - xi, 1.0)
-    w_U = jnp.where(con.pair[:, None] > 0, xi, 0.0)
+    n, U = con.normal, con.partner
+    w_L, w_U = _weights(con)
     trial = jnp.sum(n * (w_L * free + w_U * free[U] - du_b[None, :]), axis=1)
     active = (push > 0) | (trial < 0)
     return Contact(pair=con.pair * active, partner=con.partner, xi=con.xi, node=con.node * active, normal=con.normal,

@@ -221,15 +221,14 @@ class Model:
                 raise ValueError("an axisymmetric mesh must lie in r = x >= 0 (a Gauss point is at r <= 0)")
             B[:, :, 2, 0::2] = self.value / r[:, :, None]
             dx = dx * r
-        if bbar:  # the volumetric strain replaced by its mean over the triangle
-            if axisymmetric:  # the hoop strain's share in it: all three normal strains take a third
-                vol = B[:, :, 0] + B[:, :, 1] + B[:, :, 2]
-                mean = np.einsum("eqj,eq->ej", vol, dx) / dx.sum(1)[:, None]
-                B[:, :, :3] += (mean[:, None, :] - vol)[:, :, None, :] / 3.0
-            else:  # the in-plane volumetric strain; eps_zz = 0
-                vol = B[:, :, 0] + B[:, :, 1]
-                mean = np.einsum("eqj,eq->ej", vol, basis.dx) / basis.dx.sum(1)[:, None]
-                B[:, :, :2] += (mean[:, None, :] - vol)[:, :, None, :] / 2.0
+        if bbar:  # the volumetric strain replaced by its mean over the triangle: the in-plane one (eps_zz = 0),
+            # or with the hoop strain in it (axisymmetric), each normal strain taking its share
+            n = 3 if axisymmetric else 2
+            vol = B[:, :, 0] + B[:, :, 1]
+            if axisymmetric:
+                vol = vol + B[:, :, 2]
+            mean = np.einsum("eqj,eq->ej", vol, dx) / dx.sum(1)[:, None]
+            B[:, :, :n] += (mean[:, None, :] - vol)[:, :, None, :] / float(n)
         self.B, self.dx, self.mesh, self.axisymmetric = B, dx, mesh, axisymmetric
         self.x = basis.doflocs.T
         self.ndof = 2 * basis.N

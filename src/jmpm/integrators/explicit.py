@@ -448,12 +448,10 @@ def cell_averaged_volumetric(spec, sup, vol0_p, grad_p, hoop_p=None):
 
     Returns (grad_p, hoop_p) (hoop_p None in plane strain)."""
     ev = grad_p[:, 0, 0] + grad_p[:, 1, 1]
-    if hoop_p is None:
-        ev_bar = cell_mean(spec, sup, vol0_p, ev)
-        return grad_p + (0.5 * (ev_bar - ev))[:, None, None] * jnp.eye(2, dtype=grad_p.dtype)[None], None
-    ev = ev + hoop_p
-    d = (cell_mean(spec, sup, vol0_p, ev) - ev) / 3.0
-    return grad_p + d[:, None, None] * jnp.eye(2, dtype=grad_p.dtype)[None], hoop_p + d
+    if hoop_p is not None:
+        ev = ev + hoop_p
+    d = (cell_mean(spec, sup, vol0_p, ev) - ev) / (2.0 if hoop_p is None else 3.0)  # each normal strain's share
+    return grad_p + d[:, None, None] * jnp.eye(2, dtype=grad_p.dtype)[None], None if hoop_p is None else hoop_p + d
 
 
 def point_strain(model, sup, vol0_p, grad_p, du_p=None, r_p=None):
@@ -484,13 +482,12 @@ def cell_averaged_mean_stress(spec, sup, vol0_p, vol_p, sigma_p, axisymmetric=Fa
 
     ``axisymmetric``: the mean of all three normal stresses, (sigma_rr + sigma_zz + sigma_tt) / 3
     (the hoop stress in the zz slot), the transpose of the axisymmetric B-bar strain."""
-    if not axisymmetric:
-        m = sigma_p[:, 0] + sigma_p[:, 1]
-        m_hat = (vol0_p / vol_p) * cell_mean(spec, sup, vol_p, m, norm_p=vol0_p)
-        return sigma_p + (0.5 * (m_hat - m))[:, None] * jnp.array([1.0, 1.0, 0.0, 0.0], sigma_p.dtype)[None]
-    m = sigma_p[:, 0] + sigma_p[:, 1] + sigma_p[:, 3]
+    m = sigma_p[:, 0] + sigma_p[:, 1]
+    if axisymmetric:
+        m = m + sigma_p[:, 3]
     m_hat = (vol0_p / vol_p) * cell_mean(spec, sup, vol_p, m, norm_p=vol0_p)
-    return sigma_p + ((m_hat - m) / 3.0)[:, None] * jnp.array([1.0, 1.0, 0.0, 1.0], sigma_p.dtype)[None]
+    normal = [1.0, 1.0, 0.0, 1.0 if axisymmetric else 0.0]  # the stresses that share the mean
+    return sigma_p + ((m_hat - m) / sum(normal))[:, None] * jnp.array(normal, sigma_p.dtype)[None]
 
 
 def _nodal_mass_and_velocity(model, pp, state, sup, w_p=None):
