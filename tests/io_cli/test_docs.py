@@ -101,7 +101,8 @@ def test_the_site_builds_with_warnings_as_errors(tmp_path):
 
 UNKNOWN = "zz_not_a_key"
 ARRAY_ITEMS = {"bodies": {"rectangle": [0.0, 0.0, 4.0, 2.0]}, "loads": {"x0": 0.0, "x1": 1.0, "step": {"q": 1.0}},
-               "gauges": {"x0": 0.0}, "footings": {"x0": 0.0, "x1": 1.0}, "stages": {"start": 0.0, "duration": 1.0}}
+               "gauges": {"x0": 0.0}, "footings": {"x0": 0.0, "x1": 1.0},
+               "rigid_bodies": {"polygon": [[0.0, 2.0], [1.0, 2.0], [1.0, 3.0]], "velocity": [0.0, 0.0]}, "stages": {"start": 0.0, "duration": 1.0}}
 TIME_FUNCTIONS = ("step", "ramp", "table")
 
 
@@ -172,7 +173,7 @@ def test_the_scene_file_schema_lists_every_key_the_loader_accepts():
     assert _schema_gaps(rows) == []
     tables = {r.table for r in rows}
     for expected in ("", "grid", "bodies", "bodies.material", "material", "walls", "drainage", "loads", "loads.ramp",
-                     "gauges", "footings", "footings.table", "integrator", "integrator.newton",
+                     "gauges", "footings", "footings.table", "rigid_bodies", "integrator", "integrator.newton",
                      "integrator.newton.linear", "integrator.newton.linear.preconditioner", "integrator.steps",
                      "pressure_solver", "pressure_solver.preconditioner", "adjoint", "output"):
         assert expected in tables

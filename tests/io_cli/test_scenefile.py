@@ -10,7 +10,7 @@ import pytest
 import jmpm
 from jmpm import io
 from jmpm.cli import main
-from jmpm.problem.scenefile import dump_scene, scene_from_dict
+from jmpm.problem.scenefile import dump_scene, scene_from_dict, scene_from_text
 
 EXAMPLES = sorted(glob.glob(os.path.join(os.path.dirname(__file__), "..", "..", "examples", "*.toml")))
 
@@ -151,3 +151,62 @@ def test_plots_of_a_2d_run_with_fields(tmp_path, capsys):
     assert "--frame 9 is not in the file's 4 frames" in capsys.readouterr().err
     assert main(["plot", out, "--out", str(figs), "--time", "5"]) == 2
     assert "outside the saved" in capsys.readouterr().err
+
+
+PLATE = """
+t_end = 0.4
+output_interval = 0.2
+water = false
+[grid]
+cell_size = 0.5
+shape = [2, 10]
+[[bodies]]
+rectangle = [0.0, 0.0, 1.0, 4.0]
+[material]
+E = 10000.0
+rho = 1.8
+[[rigid_bodies]]
+name = "plate"
+polygon = [[-0.5, 4.0], [1.5, 4.0], [1.5, 5.0], [-0.5, 5.0]]
+velocity = [0.0, { table = { times = [0.0, 0.2, 0.4], values = [-0.04, -0.04, 0.0] } }]
+"""
+
+
+def test_a_rigid_body_in_a_scene_file_is_the_python_one_and_its_run_file_states_its_units(tmp_path):
+    """[[rigid_bodies]] reads as the `jmpm.RigidBody` built in Python, dumps and reads back equal, and
+    the run of the file writes the body's reports with their units and what they hold."""
+    scene = scene_from_text(PLATE)
+    body = jmpm.RigidBody(jmpm.Polygon(((-0.5, 4.0), (1.5, 4.0), (1.5, 5.0), (-0.5, 5.0))),
+                          velocity=(0.0, jmpm.Table((0.0, 0.2, 0.4), (-0.04, -0.04, 0.0))), name="plate")
+    assert scene.boundary == (body,)
+    assert scene_from_dict(tomllib.loads(dump_scene(scene))) == scene
+    constant = scene_from_text(PLATE.replace("velocity = [0.0, {", "velocity = [0.0, -0.04] # {"))
+    assert constant.boundary[0].velocity == (jmpm.Step(0.0), jmpm.Step(-0.04))
+    assert scene_from_dict(tomllib.loads(dump_scene(constant))) == constant
+    r = jmpm.simulate(jmpm.Params(), scene)
+    out = str(tmp_path / "plate.h5")
+    io.save(r, out)
+    back = io.load(out)
+    np.testing.assert_array_equal(back["boundary"]["plate"]["force"], np.asarray(r.boundary["plate"]["force"]))
+    assert np.asarray(r.boundary["plate"]["force"])[-1, 1] > 0  # pushed down: the soil pushes back up
+    import h5py  # (only this test reads the attributes themselves)
+
+    with h5py.File(out) as f:
+        assert f["boundary/plate/force"].attrs["units"] == "kN/m"
+        assert f["boundary/plate/displacement"].attrs["units"] == "m"
+        assert "y up" in f["boundary/plate/force"].attrs["description"]
+
+
+@pytest.mark.parametrize("change, message", [
+    (("velocity = [0.0, {", "velocity = [{"), r"rigid_bodies\[0\].velocity must be \[vx, vy\]"),
+    (("velocity = [0.0, {", 'velocity = ["fast", {'), r"rigid_bodies\[0\].velocity's x component must be a number"),
+    (("{ table = { times", "{ tabel = { times"), r"velocity's y component must be a number \(m/s\) or an inline table"),
+    (('name = "plate"\npolygon', 'name = "plate"\noutline'), r"unknown key 'rigid_bodies\[0\].outline'"),
+    (("[[rigid_bodies]]", '[integrator]\nkind = "implicit"\n[[rigid_bodies]]'), r"implicit integrator has no rigid-body"),
+])
+def test_bad_rigid_bodies_are_refused_naming_the_key(tmp_path, change, message):
+    path = tmp_path / "bad.toml"
+    path.write_text(PLATE.replace(*change))
+    with pytest.raises(jmpm.ConfigError, match=message) as e:
+        jmpm.load_scene(path)
+    assert str(path) in str(e.value)

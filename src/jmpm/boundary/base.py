@@ -132,6 +132,12 @@ class Boundary:
         """{key: array} it reports at each frame (`Result.boundary[name]`)."""
         return {}
 
+    def report_attrs(self, axisymmetric: bool) -> dict:
+        """{key: (units, description)} of the reports, for the run file's dataset attributes
+        (`jmpm.io.hdf5.dataset_attrs`; a key not given reads "unknown"); `axisymmetric`: the scene's
+        geometry (forces per radian there)."""
+        return {}
+
     # -- the explicit step --------------------------------------------------------------------
 
     def hold(self, model, s):

@@ -139,6 +139,12 @@ class RigidBody(Boundary):
     def report(self, model, s) -> dict:
         return dict(force=s["impulse"] / model.output_interval, displacement=s["u"])
 
+    def report_attrs(self, axisymmetric: bool) -> dict:
+        force = "kN/rad" if axisymmetric else "kN/m"
+        return dict(force=(force, "mean reaction of the soil on the rigid body over the output interval before the "
+                                  "frame, [x, y] with y up (a body pushed down reads a positive y)"),
+                    displacement=("m", "displacement of the rigid body at the frame, [x, y] with y up"))
+
     def displacement(self, t):
         """The body's displacement at time t [s] (2,) [m]: the exact integral of its velocity tables."""
         return table_integral(self.times, self.values, t)

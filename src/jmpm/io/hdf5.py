@@ -26,8 +26,9 @@ Frames are appended as they are computed (`RunWriter`), so an interrupted run lo
 finished.  A checkpoint (the solver state after the last written frame) is kept in the group
 ``checkpoint``, one dataset per leaf named by its path in the state pytree, for `jmpm run --resume`
 (a boundary contribution's state among them: ``boundary/NAME/...``).  The scene text holds what a
-scene file can say: contributions of `Scene.boundary` are Python objects, not in it (their reports
-and state are in the file; resuming such a run from Python passes the scene again,
+scene file can say: its rigid bodies (``[[rigid_bodies]]``), but not the other contributions of
+`Scene.boundary`, which are Python objects (their reports and state are in the file; resuming such a
+run from Python passes the scene again,
 `read_checkpoint` and `jmpm.run.simulate.simulate_chunks`).
 """
 
@@ -157,12 +158,14 @@ def _field_attrs(key: str, nodal: bool) -> tuple[str, str]:
     return units, text + "; one row per frame"
 
 
-def dataset_attrs(name: str, nodal: bool = False, axisymmetric: bool = False) -> tuple[str, str]:
+def dataset_attrs(name: str, nodal: bool = False, axisymmetric: bool = False,
+                  reports: dict | None = None) -> tuple[str, str]:
     """(units, description) of the dataset at path `name` of a run file (``times``,
     ``fields/sigma``, ``boundary/footings/force``, ``checkpoint/law/pc``, ...): the physical unit
     ("1" for a pure number, "unknown" for a boundary contribution's own reports) and what it
     holds with its sign convention.  `nodal`: the fields are an FEM run's nodal ones;
-    `axisymmetric`: an axisymmetric run's (forces and volumes per radian)."""
+    `axisymmetric`: an axisymmetric run's (forces and volumes per radian); `reports`: {contribution
+    name: {key: (units, description)}} of the scene's boundary contributions (`Boundary.report_attrs`)."""
     parts = name.split("/")
     if axisymmetric and name in ("footing_force", "boundary/footings/force"):
         return FOOTING_FORCE_PER_RADIAN[0], FOOTING_FORCE_PER_RADIAN[2] + "; one column per footing"
@@ -176,6 +179,10 @@ def dataset_attrs(name: str, nodal: bool = False, axisymmetric: bool = False) ->
         if parts[1] == "footings" and parts[2] in ("force", "settlement"):
             units, _, text = FOOTING_FORCE if parts[2] == "force" else FOOTING_SETTLEMENT
             return units, text + "; one row per frame, one column per footing"
+        known = (reports or {}).get(parts[1], {})
+        if parts[2] in known:
+            units, text = known[parts[2]]
+            return units, text + "; one row per frame"
         return "unknown", f"report {parts[2]!r} of the boundary contribution {parts[1]!r} (jmpm.Boundary.report), one row per frame"
     if parts[0] == "checkpoint":
         leaf = "/".join(parts[1:])
@@ -189,13 +196,13 @@ def dataset_attrs(name: str, nodal: bool = False, axisymmetric: bool = False) ->
     return "unknown", f"dataset {name!r}"
 
 
-def describe_datasets(f, nodal: bool = False, axisymmetric: bool = False) -> None:
+def describe_datasets(f, nodal: bool = False, axisymmetric: bool = False, reports: dict | None = None) -> None:
     """Give every dataset of the open run file `f` that has none the attributes ``units`` and
     ``description`` (`dataset_attrs`)."""
 
     def visit(name, obj):
         if isinstance(obj, h5py.Dataset) and "units" not in obj.attrs:
-            obj.attrs["units"], obj.attrs["description"] = dataset_attrs(name, nodal, axisymmetric)
+            obj.attrs["units"], obj.attrs["description"] = dataset_attrs(name, nodal, axisymmetric, reports)
 
     f.visititems(visit)
 
@@ -274,6 +281,7 @@ class RunWriter:
 
         self.path = path
         self.axisymmetric = scene.axisymmetric
+        self.reports = {c.name: c.report_attrs(scene.axisymmetric) for c in scene.boundary}
         try:
             self.f = h5py.File(path, mode)
         except OSError as e:
@@ -300,7 +308,7 @@ class RunWriter:
             f.attrs["frames_done"] = 0
             f.attrs["complete"] = False
             f.attrs["gauge_names"] = json.dumps([g.name for g in scene.gauges])
-        describe_datasets(f, axisymmetric=self.axisymmetric)
+        describe_datasets(f, axisymmetric=self.axisymmetric, reports=self.reports)
         f.flush()
 
     def append(self, chunk, checkpoint=True):
@@ -321,7 +329,8 @@ class RunWriter:
                 _append_rows(g, k, np.asarray(v), n0)
         if checkpoint:
             self._checkpoint(chunk["state"])
-        describe_datasets(f, nodal=bool(chunk["fields"]) and "x" not in chunk["fields"], axisymmetric=self.axisymmetric)
+        describe_datasets(f, nodal=bool(chunk["fields"]) and "x" not in chunk["fields"], axisymmetric=self.axisymmetric,
+                          reports=self.reports)
         f.attrs["frames_done"] = n0 + n
         f.flush()
 

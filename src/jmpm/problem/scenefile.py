@@ -79,6 +79,12 @@ Example (the built-in scenes are in examples/*.toml)::
     rough = false
     # force = 50.0               # instead: force control [kN/m]; or control = "force" with step/ramp/table
 
+    [[rigid_bodies]]             # jmpm.RigidBody (explicit): a polygonal rigid body in contact with the soil
+    name = "cone"
+    polygon = [[0.0, 5.0], [0.2, 5.3], [0.2, 6.0], [-0.1, 6.0], [-0.1, 5.0]]   # its outline at t = 0 [m]
+    velocity = [0.0, -0.02]      # [vx, vy] m/s, y up; each a number or { step = .. } / { ramp = .. } / { table = .. }
+    rough = false
+
     [[stages]]                   # staged construction (jmpm.Stage): bodies placed or removed by name
     start = 0.0                  # s
     duration = 864000.0          # s, the ramp of their weight
@@ -98,6 +104,7 @@ import math
 import tomllib
 from typing import NamedTuple
 
+from jmpm.boundary.rigid_body import RigidBody
 from jmpm.kernels.grid import WALLS
 from jmpm.laws.registry import LAWS, declaration, law_name, material_class, ordered, owners, parameter_names, parameters_of
 from jmpm.problem.scene import (
@@ -144,6 +151,7 @@ _TOP = {
     "loads": (list, "an array of tables [[loads]]"),
     "gauges": (list, "an array of tables [[gauges]]"),
     "footings": (list, "an array of tables [[footings]]"),
+    "rigid_bodies": (list, "an array of tables [[rigid_bodies]]"),
     "stages": (list, "an array of tables [[stages]]"),
 }
 _GRID = {"cell_size": ((int, float), "m"), "shape": (list, "[nx, ny] cells"), "origin": (list, "[x0, y0] in m")}
@@ -177,6 +185,11 @@ _FOOTING = {"name": (str, "a label"), "x0": ((int, float), "m"), "x1": ((int, fl
             "ramp": (dict, "{ q = m/s, t_ramp = s }"), "table": (dict, "{ times = [s], values = [m/s] }"),
             "rough": (bool, "true or false"), "force": ((int, float), "kN/m, compression positive (force control)"),
             "control": (str, "\"velocity\" (step/ramp/table in m/s, the default) or \"force\" (in kN/m)")}
+
+_RIGID_BODY = {"name": (str, "a label"), "polygon": (list, "[[x, y], ...]: the outline at t = 0 in m"),
+               "velocity": (list, "[vx, vy] in m/s (y up), each a number or an inline table { step = {...} }, "
+                                  "{ ramp = {...} } or { table = {...} } (their keys as a footing's)"),
+               "rough": (bool, "true or false")}
 
 _TIME_FUNCTION_KEYS = {"step": ("q",), "ramp": ("q", "t_ramp"), "table": ("times", "values")}
 
@@ -387,8 +400,10 @@ def scene_from_dict(data: dict, origin: str = "<scene>") -> Scene:
             footings.append(RigidFooting(ft["x0"], ft["x1"], rough=ft.get("rough", False), name=ft.get("name", ""),
                                          **{control: v}))
         kw = {k: data[k] for k in _TOP if k in data and k not in
-              ("grid", "bodies", "material", "walls", "drainage", "loads", "gauges", "sensors", "footings", "stages")
-              and k not in Scene.parts}
+              ("grid", "bodies", "material", "walls", "drainage", "loads", "gauges", "sensors", "footings", "stages",
+               "rigid_bodies") and k not in Scene.parts}
+        if "rigid_bodies" in data:
+            kw["boundary"] = tuple(_rigid_body(i, rb, origin) for i, rb in enumerate(data["rigid_bodies"]))
         if "stages" in data:
             kw["stages"] = _stages(data["stages"], origin)
         for key, (kinds, _) in Scene.parts.items():
@@ -400,6 +415,41 @@ def scene_from_dict(data: dict, origin: str = "<scene>") -> Scene:
     except ConfigError as e:
         msg = str(e)
         raise ConfigError(msg if msg.startswith(origin) else f"{origin}: {msg}") from None
+
+
+def _rigid_body(i: int, table: dict, origin: str) -> RigidBody:
+    """A [[rigid_bodies]] table as a `RigidBody`: ``polygon`` its outline, ``velocity`` [vx, vy] with
+    each component a number [m/s] or an inline table ``{ step = {...} }``, ``{ ramp = {...} }`` or
+    ``{ table = {...} }`` (a time function, as a footing's)."""
+    where = f"rigid_bodies[{i}]"
+    _check(where, table, _RIGID_BODY, origin)
+    if "polygon" not in table or "velocity" not in table:
+        raise ConfigError(f"{where} needs polygon ([[x, y], ...] in m) and velocity ([vx, vy] in m/s)")
+    velocity = table["velocity"]
+    if len(velocity) != 2:
+        raise ConfigError(f"{where}.velocity must be [vx, vy] in m/s, got {velocity!r}")
+    components = []
+    for axis, v in zip("xy", velocity):
+        if isinstance(v, dict):
+            if len(v) != 1 or next(iter(v)) not in _TIME_FUNCTION_KEYS:
+                raise ConfigError(f"{where}.velocity's {axis} component must be a number (m/s) or an inline table "
+                                  f"with one of step, ramp, table, got {v!r}")
+            kind = next(iter(v))
+            v = _time_function(f"{where}.velocity", kind, v[kind])
+        elif isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise ConfigError(f"{where}.velocity's {axis} component must be a number (m/s) or an inline table "
+                              f"step, ramp or table, got {v!r}")
+        components.append(v)
+    return RigidBody(Polygon(table["polygon"]), velocity=tuple(components), rough=table.get("rough", False),
+                     name=table.get("name", "rigid_body"))
+
+
+def _velocity_text(q) -> str:
+    """A rigid body's velocity component as its scene file writes it: a number for a constant (a
+    `Step`), else the inline table of its time function."""
+    if isinstance(q, Step):
+        return _fmt(float(q.q))
+    return "{ " + _time_function_line(q) + " }"
 
 
 def _stages(tables: list, origin: str) -> tuple:
@@ -432,8 +482,9 @@ def _fmt(v):
 
 
 def dump_scene(scene: Scene) -> str:
-    """The TOML text of a scene (`load_scene` reads it back to an equal scene).  The contributions of
-    `Scene.boundary` are Python objects a scene file cannot name: they are not in the text."""
+    """The TOML text of a scene (`load_scene` reads it back to an equal scene).  Of the contributions
+    of `Scene.boundary`, the rigid bodies are written ([[rigid_bodies]]); the others are Python
+    objects a scene file cannot name: they are not in the text."""
     lines = ["# jmpm scene file (units: m, s, kPa, Mg/m3, m/s)", f"name = {_fmt(scene.name)}"]
     for k in ("dt", "t_end", "output_interval", "points_per_cell", "gravity", "water", "g"):
         lines.append(f"{k} = {_fmt(getattr(scene, k))}")
@@ -472,6 +523,10 @@ def dump_scene(scene: Scene) -> str:
         lines += ["", "[[footings]]", f"name = {_fmt(ft.name)}", f"x0 = {_fmt(ft.x0)}", f"x1 = {_fmt(ft.x1)}",
                   f"rough = {_fmt(ft.rough)}", f"control = {_fmt('force' if ft.force_controlled else 'velocity')}",
                   _time_function_line(ft.program)]
+    for rb in (c for c in scene.boundary if isinstance(c, RigidBody)):
+        lines += ["", "[[rigid_bodies]]", f"name = {_fmt(rb.name)}",
+                  f"polygon = {_fmt([list(p) for p in rb.outline.vertices])}",
+                  f"velocity = [{', '.join(_velocity_text(q) for q in rb.velocity)}]", f"rough = {_fmt(rb.rough)}"]
     for st in scene.stages:
         lines += ["", "[[stages]]", f"start = {_fmt(st.start)}", f"duration = {_fmt(st.duration)}"]
         lines += [f"{k} = {_fmt(list(getattr(st, k)))}" for k in ("activate", "deactivate") if getattr(st, k)]
@@ -664,7 +719,7 @@ def schema() -> list[SchemaRow]:
     """Every key a scene file may give, as `SchemaRow`s, from the tables the loader checks against
     (`scene_from_dict`) and the fields of the scene's components: the top level, [grid],
     [[bodies]] and [bodies.material], [material], [walls], [drainage], [[loads]] (with their inline
-    step, ramp, table), [[gauges]], [[footings]] (likewise), then the component tables
+    step, ramp, table), [[gauges]], [[footings]] (likewise), [[rigid_bodies]], [[stages]], then the component tables
     ([integrator] and its nested tables, [pressure_solver], [adjoint], [output])."""
     rows = _rows("", _TOP, Scene, {"grid": "required", "bodies": "required"})
     rows += _rows("grid", _GRID, Grid)
@@ -678,6 +733,7 @@ def schema() -> list[SchemaRow]:
     rows += _rows("gauges", _GAUGE, SettlementGauge, {"x1": "x0 (a point)"})
     rows += _rows("footings", _FOOTING, RigidFooting, {"control": _fmt("velocity"), "velocity": "0 (held in place)"})
     rows += _time_function_rows("footings", "m/s or kN/m")
+    rows += _rows("rigid_bodies", _RIGID_BODY, RigidBody, {"polygon": "required", "velocity": "required"})
     rows += _rows("stages", _STAGE, Stage)
     for key, (kinds, _) in Scene.parts.items():
         rows += _component_rows(key, kinds)
