@@ -102,7 +102,8 @@ def test_the_site_builds_with_warnings_as_errors(tmp_path):
 UNKNOWN = "zz_not_a_key"
 ARRAY_ITEMS = {"bodies": {"rectangle": [0.0, 0.0, 4.0, 2.0]}, "loads": {"x0": 0.0, "x1": 1.0, "step": {"q": 1.0}},
                "gauges": {"x0": 0.0}, "footings": {"x0": 0.0, "x1": 1.0},
-               "rigid_bodies": {"polygon": [[0.0, 2.0], [1.0, 2.0], [1.0, 3.0]], "velocity": [0.0, 0.0]}, "stages": {"start": 0.0, "duration": 1.0}}
+               "rigid_bodies": {"polygon": [[0.0, 2.0], [1.0, 2.0], [1.0, 3.0]], "velocity": [0.0, 0.0]},
+               "stages": {"start": 0.0, "duration": 1.0}}
 TIME_FUNCTIONS = ("step", "ramp", "table")
 
 

@@ -17,7 +17,7 @@ import pytest
 
 import jmpm
 from jmpm.analysis.bearing import collapse_load, footing_curve
-from jmpm.boundary.rigid_body import contact_constraint, signed_distance
+from jmpm.boundary.rigid_body import contact_constraint, implicit_contact, signed_distance
 from jmpm.kernels.grid import GridSpec
 
 H, W = 4.0, 1.0  # the column [m]
@@ -119,12 +119,67 @@ def test_contact_pairs_cross_the_outline_where_its_faces_are():
             np.testing.assert_allclose(np.asarray(n[L]), [math.cos(math.radians(30)), -0.5], atol=1e-9)
 
 
+def test_implicit_contact_drives_the_heavier_node_and_holds_the_force_the_soil_leaves_unbalanced():
+    """The implicit step's form of the cone's contact (`implicit_contact`, `RigidBody.implicit_terms`):
+    each pair drives (its rows replaced) the node of the larger interpolation weight, w_D >= 1/2,
+    w_D + w_O = 1; held still (du_b = 0) with no push before, only nodes inside the body act, pushed
+    down the pairs under the faces that look down; a node on the axis (x held) is driven along y only.
+    For any nodal force f and increment du the rows vanish exactly where the constrained system is
+    met: the gap n . (w_D du_D + w_O du_O - du_b) = 0 and, with the multiplier's share on O, the
+    driven node's balance along its tangent; the body's reaction is minus the sum of the multipliers,
+    each -(n . f_D) / w_D along n (its share w_D on D, w_O on O)."""
+    spec = GridSpec(nx=8, ny=8, h=0.25, x0=0.0, y0=0.0)
+    R, tip = 0.6, 0.7
+    tan30 = math.tan(math.radians(30))
+    outline = jmpm.Polygon(((-R, tip + R / tan30), (0.0, tip), (R, tip + R / tan30), (R, 3.0), (-R, 3.0)))
+    d = jmpm.RigidBody(outline, velocity=(0.0, -1.0), name="cone").discretise(None, spec)
+    phi, n = signed_distance(spec, jnp.asarray(d.vertices), jnp.asarray(d.edge_normal), jnp.asarray(d.vertex_normal))
+    con = contact_constraint(spec, jnp.asarray(d.vertices), phi, n, jnp.ones((spec.n_nodes,), bool),
+                             jnp.zeros((spec.n_nodes, 2)), False)
+    free = np.ones((spec.n_nodes, 2))
+    free[spec.node_xy()[:, 0] < 1e-9, 0] = 0.0  # the axis: radial motion held
+    push0 = jnp.zeros((spec.n_nodes,))
+    held = implicit_contact(con, jnp.asarray(free), push0, jnp.zeros(2))
+    pair = np.asarray(con.pair) > 0
+    nn = np.asarray(n)
+    D = np.asarray(held["driven"])
+    holds = np.sum(free[D] * nn**2, axis=1) > 1e-12  # a normal along the axis' held radial motion holds nothing
+    assert np.array_equal(np.asarray(held["on"]) > 0, (np.asarray(con.node) > 0) & holds)
+    down = implicit_contact(con, jnp.asarray(free), push0, jnp.array([0.0, -0.01]))
+    on = np.asarray(down["on"]) > 0
+    assert np.array_equal(on & pair, pair & (nn[:, 1] < 0) & holds)
+    w_D, w_O = np.asarray(down["w_D"]), np.asarray(down["w_O"])
+    assert np.all(w_D[pair] >= 0.5) and np.allclose((w_D + w_O)[pair], 1.0)
+    D, O = np.asarray(down["driven"]), np.asarray(down["other"])
+    assert on.sum() >= 6 and (free[D[on], 0] == 0).any()  # faces and the axis both in the test
+    mask = np.asarray(down["mask"])
+    assert np.array_equal(mask[D[on]], free[D[on]]) and mask.sum() == free[D[on]].sum()
+    rng = np.random.default_rng(3)
+    f, du = rng.normal(size=(spec.n_nodes, 2)), 0.01 * rng.normal(size=(spec.n_nodes, 2))
+    body = jmpm.RigidBody(outline, velocity=(0.0, -1.0), name="cone")
+    terms = body.implicit_terms(None, down, jnp.asarray(du), None, jnp.asarray(f), 7.0)
+    rows, share = np.asarray(terms.rows), np.asarray(terms.balance)
+    lam = np.zeros((spec.n_nodes, 2))
+    for c in np.nonzero(on)[0]:
+        n_f = free[D[c]] * nn[c]
+        lam_c = -(n_f @ f[D[c]]) / (n_f @ nn[c]) / w_D[c]
+        lam[c] = lam_c * nn[c]
+        gap = nn[c] @ (w_D[c] * du[D[c]] + w_O[c] * du[O[c]] - np.asarray(down["du_b"]))
+        balanced = f[D[c]] + w_D[c] * lam[c]  # its tangential part is the other row
+        t = np.array([-nn[c, 1], nn[c, 0]])
+        if free[D[c]].all():
+            np.testing.assert_allclose(rows[D[c]] @ nn[c], 7.0 * gap, atol=1e-12)
+            np.testing.assert_allclose(rows[D[c]] @ t, -(balanced @ t), atol=1e-12)
+        else:  # on the axis: the free component's row is the gap's
+            assert abs(abs(rows[D[c], 1]) - 7.0 * abs(gap)) < 1e-12
+        np.testing.assert_allclose(share[O[c]], -w_O[c] * lam[c] if O[c] != D[c] else 0.0, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(terms.aux["reaction"]), -lam.sum(axis=0), atol=1e-12)
+
+
 def test_rigid_body_refuses_what_it_cannot_do():
-    """The implicit integrator, a velocity that is not (vx, vy), an outline that is not a polygon,
-    a rough flag that is not a bool: one ConfigError each."""
+    """A velocity that is not (vx, vy), an outline that is not a polygon, a rough flag that is not a
+    bool: one ConfigError each."""
     body = plate(-0.01)
-    with pytest.raises(jmpm.ConfigError, match="implicit"):
-        column(body).replace(integrator=jmpm.Implicit(), dt=0.1)
     with pytest.raises(jmpm.ConfigError, match="velocity"):
         jmpm.RigidBody(body.outline, velocity=-0.01, name="p")
     with pytest.raises(jmpm.ConfigError, match="velocity"):
@@ -191,7 +246,8 @@ def test_smooth_strip_as_a_rigid_body_against_prandtl():
     assert abs(collapse_load(s, q) / (c * (2 + math.pi)) - 1) < 0.05
 
 
-def test_plate_on_a_saturated_specimen_relaxes_as_its_pore_pressure_dissipates():
+@pytest.mark.parametrize("integrator", ["explicit", "implicit"])
+def test_plate_on_a_saturated_specimen_relaxes_as_its_pore_pressure_dissipates(integrator):
     """Mandel's specimen (a quarter 1 m x 1 m, drained free right side, `test_force_control`'s soil,
     c_v = 0.137 m2/s) squeezed by a smooth impermeable rigid plate pushed down 5.05 mm in 0.5 s and
     then held: the pore pressure carries part of the push at first and dissipates, and the plate's
@@ -200,7 +256,9 @@ def test_plate_on_a_saturated_specimen_relaxes_as_its_pore_pressure_dissipates()
     scene with a RigidFooting driven by the same settlement history takes the same force at every
     frame, through the pressure solve with the constraints in it, to 1e-3 of the largest (3.2e-4
     measured, after the push; the contact's active set is fixed before each solve,
-    `jmpm.boundary.rigid_body.contact_active`, the footing's pairs always act; not traced further)."""
+    `jmpm.boundary.rigid_body.contact_active`, the footing's pairs always act; not traced further).
+    In the implicit mode (0.1 s steps) the plate's constraint rows are the footing's, its driven nodes
+    and multipliers too (`implicit_contact`): the forces agree to rounding (1e-9 of the largest)."""
     mat = jmpm.Material(E=1.0e4, nu=0.3, rho=1.8, k=1.0e-4)
     v, t_push, t_end = 0.01, 0.5, 20.0
     vy = jmpm.Table((0.0, t_push, t_push + 0.01), (v, v, 0.0))  # down positive for the footing
@@ -208,6 +266,8 @@ def test_plate_on_a_saturated_specimen_relaxes_as_its_pore_pressure_dissipates()
                       material=mat, walls=jmpm.Walls(left="roller", right="free", bottom="roller", top="free"),
                       drainage=jmpm.Drainage(left=False, right=True, bottom=False, top=False),
                       t_end=t_end, output_interval=t_end / 40)
+    if integrator == "implicit":
+        base = base.replace(integrator=jmpm.Implicit(), dt=0.1)
     down = jmpm.Table(vy.times, tuple(-x for x in vy.values))
     outline = jmpm.Polygon(((-0.5, 1.0), (2.0, 1.0), (2.0, 2.0), (-0.5, 2.0)))
     rb = jmpm.simulate(jmpm.Params(), base.replace(boundary=(jmpm.RigidBody(outline, velocity=(0.0, down),
@@ -215,7 +275,7 @@ def test_plate_on_a_saturated_specimen_relaxes_as_its_pore_pressure_dissipates()
     rf = jmpm.simulate(jmpm.Params(), base.replace(footings=(jmpm.RigidFooting(0.0, 1.0, velocity=vy),)))
     F = np.asarray(rb.boundary["plate"]["force"][:, 1])
     F_f = np.asarray(rf.footing_force[:, 0])
-    np.testing.assert_allclose(F, F_f, rtol=0, atol=1e-3 * F_f.max())
+    np.testing.assert_allclose(F, F_f, rtol=0, atol=(1e-9 if integrator == "implicit" else 1e-3) * F_f.max())
     s = -float(rb.boundary["plate"]["displacement"][-1, 1])
     np.testing.assert_allclose(s, v * (t_push + 0.005), rtol=1e-9)
     G = mat.E / (2 * (1 + mat.nu))

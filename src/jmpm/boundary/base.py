@@ -94,11 +94,15 @@ class Boundary:
             (unique in a scene; "footings" is the scene's rigid footings').
         node_reach: how many more nodes apart a row of the implicit Jacobian reaches through it.
         cell_reach: how many cells apart a node's row reaches (1: the four cells around it).
+        reads_free_components: the implicit step passes `implicit_setup` the node components that
+            have a force balance in the step, ``free_I`` (n_nodes, 2) (1: free and over enough
+            material, `jmpm.integrators.implicit.thin_nodes`; 0: held by a wall or thin).
     """
 
     name: str = ""
     node_reach: int = 0
     cell_reach: int = 1
+    reads_free_components: bool = False
 
     # -- on the host --------------------------------------------------------------------------
 
@@ -175,7 +179,7 @@ class Boundary:
     def implicit_setup(self, model, s, t_next, dt):
         """What is constant within the implicit step of length dt [s] that ends at t_next [s] (a dict,
         or None); a ``"mask"`` entry (n_nodes, 2), 1 on the node components whose rows it replaces
-        (`implicit_terms`)."""
+        (`implicit_terms`).  With ``reads_free_components`` it is called with ``free_I=`` too."""
         return None
 
     def implicit_force(self, model, s, setup, du):

@@ -1,4 +1,4 @@
-"""A rigid body of any polygonal outline in contact with the material points (explicit integrator).
+"""A rigid body of any polygonal outline in contact with the material points (both integrators).
 
 The body (`RigidBody`) moves at a prescribed velocity (displacement control): its outline at a time
 is the initial one translated by the integral of its velocity.  Each explicit step it constrains
@@ -34,7 +34,15 @@ scene]; frames report its mean over their interval (``Result.boundary[name]["for
 2)) and the body's displacement at the frame (``"displacement"``, (n_frames, 2) [m]).  An outline
 that ends at a symmetry plane or the axis should reach past it (an edge on the axis would be a
 surface of the body), and a body must be thicker than a cell where it bears (a pair needs its
-inner node inside the outline).  The implicit integrator does not take a rigid body (`RigidBody.validate`).
+inner node inside the outline).
+
+The implicit step (`implicit_contact`, `RigidBody.implicit_terms`) takes the same constraints from
+the outline at t^n, with the multiplier eliminated as a rigid footing's: each pair drives the node of
+the larger interpolation weight among those with a force balance (its rows: the gap along the normal
+times the rows' stiffness and, smooth, its balance along the tangent; rough, the gap in both
+components), and the other node's balance takes its share of the multiplier.  The active set is
+fixed within the step (Newton needs a smooth residual): nodes inside the body, pairs that pushed in
+the step before and pairs the body moves towards; a pull is released at the next step.
 """
 
 from __future__ import annotations
@@ -42,7 +50,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from jmpm.boundary.base import Boundary
+from jmpm.boundary.base import Boundary, ImplicitTerms
 from jmpm.boundary.footing import padded_tables, table_integral
 from jmpm.kernels.pytree import pytree, static
 from jmpm.problem.checks import ConfigError
@@ -67,8 +75,8 @@ def _velocity_component(name, value):
 @pytree
 class RigidBody(Boundary):
     """A rigid body of polygonal outline pushed into the soil at a prescribed velocity, in contact
-    with the material points, smooth or rough (module docstring; explicit integrator only).  Pass it
-    in ``Scene(boundary=(...))``.
+    with the material points, smooth or rough (module docstring; explicit or implicit integrator).
+    Pass it in ``Scene(boundary=(...))`` (a scene file's ``[[rigid_bodies]]``).
 
     Args:
         outline: the body's outline at t = 0 (a `jmpm.Polygon`, its material unused; any simple
@@ -85,6 +93,10 @@ class RigidBody(Boundary):
     k + 1); vertex_normal (n_v, 2) the bisector at vertex k; times (2, n_tab) [s] and values
     (2, n_tab) [m/s] the velocity tables of x and y.
     """
+
+    node_reach = 1  # the other node of a pair reads the driven node's forces
+    cell_reach = 2  # ... and its pressure forces, from the cells around the driven node
+    reads_free_components = True  # the driven node of a pair is one with a force balance
 
     outline: Polygon = static(default=None)
     velocity: tuple = static(default=(0.0, 0.0))
@@ -108,11 +120,6 @@ class RigidBody(Boundary):
             raise ConfigError(f"RigidBody.rough must be True or False, got {self.rough!r}")
 
     # -- on the host --------------------------------------------------------------------------
-
-    def validate(self, scene) -> None:
-        if scene.integrator.implicit:
-            raise ConfigError(f"RigidBody {self.name!r}: the implicit integrator has no rigid-body contact; use "
-                              "jmpm.Explicit() (or a jmpm.RigidFooting for a flat footing)")
 
     def discretise(self, scene, spec) -> RigidBody:
         v = np.asarray(self.outline.vertices, float)
@@ -171,6 +178,50 @@ class RigidBody(Boundary):
         dt = record["dt"]
         return dict(u=s["u"] + record["du_b"], impulse=s["impulse"] + dt * reaction, reaction=reaction,
                     push=multipliers["push"])
+
+    # -- the implicit step --------------------------------------------------------------------
+
+    def implicit_setup(self, model, s, t_next, dt, free_I=None):
+        t_n = t_next - dt
+        u_n = self.displacement(t_n)
+        du_b = self.displacement(t_next) - u_n
+        vertices = self.vertices + u_n[None, :]  # where it is at the step's start (as the explicit step)
+        spec = model.spec
+        phi, normal = signed_distance(spec, vertices, self.edge_normal, self.vertex_normal)
+        con = contact_constraint(spec, vertices, phi, normal, jnp.any(free_I > 0, axis=1), jnp.zeros_like(normal),
+                                 self.rough)
+        return implicit_contact(con, free_I, s["push"], du_b)
+
+    def implicit_terms(self, model, setup, du, x, force, k_row) -> ImplicitTerms:
+        c = setup
+        D, O, on = c["driven"], c["other"], c["on"][:, None]
+        gap = c["w_D"][:, None] * du[D] + c["w_O"][:, None] * du[O] - c["du_b"][None, :]
+        f_D = force[D]
+        F = c["free_D"]  # the driven node's components with a force balance
+        n = c["normal"]
+        if self.rough:  # both (free) components: lambda = -f_D / w_D there
+            lam = -on * F * f_D / c["w_D"][:, None]
+            rows = k_row * F * gap
+        else:  # along the normal: n_f . (f_D + w_D lambda n) = 0, n_f = F n
+            n_f = F * n
+            nn = jnp.sum(n_f * n, axis=1)
+            ok = jnp.abs(nn) > 1e-12
+            lam = -on * (jnp.where(ok, jnp.sum(n_f * f_D, axis=1) / jnp.where(ok, nn, 1.0) / c["w_D"], 0.0))[:, None] * n
+            size = jnp.linalg.norm(n_f, axis=1, keepdims=True)
+            n_hat = n_f / jnp.where(size > 0, size, 1.0)
+            # the gap on the normal, the tangential balance (the part the smooth contact does not push) beside it
+            tangential = F * f_D - n_hat * jnp.sum(n_hat * f_D, axis=1, keepdims=True)
+            rows = k_row * jnp.sum(n * gap, axis=1, keepdims=True) * n_hat - tangential
+        # rows on the driven nodes' components, the other node's share w_O lambda of the multiplier
+        row_I = jnp.zeros_like(force).at[D].add(on * rows)
+        share = jnp.zeros_like(force).at[O].add(-c["w_O"][:, None] * lam)
+        aux = dict(reaction=-jnp.sum(lam, axis=0), push=jnp.sum(lam * n, axis=1))
+        return ImplicitTerms(rows=row_I, row_scale=k_row * jnp.max(jnp.abs(c["du_b"])), balance=share, aux=aux)
+
+    def implicit_update(self, model, s, setup, aux, x, du_I, dt):
+        # the impulse by the trapezoid over the step (a step may be long against the force's change)
+        return dict(u=s["u"] + setup["du_b"], impulse=s["impulse"] + 0.5 * dt * (s["reaction"] + aux["reaction"]),
+                    reaction=aux["reaction"], push=aux["push"])
 
 
 @pytree
@@ -234,6 +285,40 @@ def _weights(con):
     xi) for a pair, (1, 0) for a node constraint."""
     xi = con.xi[:, None]
     return jnp.where(con.pair[:, None] > 0, 1.0 - xi, 1.0), jnp.where(con.pair[:, None] > 0, xi, 0.0)
+
+
+def implicit_contact(con, free_I, push, du_b):
+    """The implicit step's form of the contact `con` (`contact_constraint`), constant within the step:
+    per constraint (indexed by its L or its node, (n_nodes,) arrays) the driven node D whose rows it
+    replaces and the other one O, with their weights w_D, w_O in the interpolated increment
+    w_D du_D + w_O du_O (a node constraint: D the node, w_O = 0).  D is the pair's node of the larger
+    weight among those with a force balance (`free_I` (n_nodes, 2), `Boundary.reads_free_components`),
+    so that the multiplier, lambda = -(its balance) / w_D, is not amplified.  The active set (the
+    contact is one-sided; an implicit step keeps it fixed): a node inside the body always; a pair
+    where it pushed in the step before (push (n_nodes,) > 0) or where the body's increment du_b (2,)
+    [m] moves towards its outer node (n . du_b > 0); released otherwise (a pull lasts one step), and
+    where a smooth constraint's normal lies along the driven node's held components.
+    Returns a dict: on, driven, other (int32), w_D, w_O, free_D (n_nodes, 2), normal, mask (n_nodes,
+    2) (the driven components), du_b."""
+    idx = jnp.arange(con.pair.shape[0], dtype=jnp.int32)
+    pair = con.pair > 0
+    U = con.partner
+    has = jnp.any(free_I > 0, axis=1)
+    take_U = pair & has[U] & (~has | (con.xi > 0.5))
+    driven = jnp.where(take_U, U, idx)
+    other = jnp.where(take_U, idx, U)
+    w_L, w_U = _weights(con)
+    w_D = jnp.where(take_U, w_U[:, 0], w_L[:, 0])
+    w_O = jnp.where(pair, 1.0 - w_D, 0.0)
+    toward = jnp.sum(con.normal * du_b[None, :], axis=1) > 0
+    free_D = free_I[driven]
+    on = ((pair & ((push > 0) | toward)) | (con.node > 0)) & has[driven]
+    if not con.rough:  # a smooth constraint along a held direction (a normal across the axis) holds nothing more
+        on = on & (jnp.sum(free_D * con.normal**2, axis=1) > 1e-12)
+    on = on.astype(free_I.dtype)
+    mask = jnp.zeros_like(free_I).at[driven].max(on[:, None] * free_D)
+    return dict(on=on, driven=driven, other=other, w_D=w_D, w_O=w_O, free_D=free_D, normal=con.normal, mask=mask,
+                du_b=du_b)
 
 
 def contact_active(con, push, free, du_b):
@@ -348,4 +433,4 @@ def _inside(x, vertices):
     return (jnp.sum(crosses & (px < x_at), axis=1) % 2) == 1
 
 
-__all__ = ["Contact", "RigidBody", "contact_active", "contact_constraint", "signed_distance"]
+__all__ = ["Contact", "RigidBody", "contact_active", "contact_constraint", "implicit_contact", "signed_distance"]

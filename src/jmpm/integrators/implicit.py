@@ -537,7 +537,8 @@ def _setup(params: Params, model: Model, state):
     free_I, extend = thin_nodes(spec, model.free_I, m_true, floor_I / (jnp.max(pp.rho) * spec.h**2))
     boundary = {}
     for c in model.boundary:  # what the boundary holds in the step; its constrained components: not force balances
-        b = boundary[c.name] = c.implicit_setup(model, state.boundary[c.name], t_next, dt)
+        more = dict(free_I=free_I) if c.reads_free_components else {}
+        b = boundary[c.name] = c.implicit_setup(model, state.boundary[c.name], t_next, dt, **more)
         if b is not None and "mask" in b:
             free_I = jnp.where(b["mask"] > 0, 0.0, free_I)
             extend = dict(extend, mask=jnp.where(b["mask"] > 0, 0.0, extend["mask"]))

@@ -79,7 +79,7 @@ Example (the built-in scenes are in examples/*.toml)::
     rough = false
     # force = 50.0               # instead: force control [kN/m]; or control = "force" with step/ramp/table
 
-    [[rigid_bodies]]             # jmpm.RigidBody (explicit): a polygonal rigid body in contact with the soil
+    [[rigid_bodies]]             # jmpm.RigidBody: a polygonal rigid body in contact with the soil
     name = "cone"
     polygon = [[0.0, 5.0], [0.2, 5.3], [0.2, 6.0], [-0.1, 6.0], [-0.1, 5.0]]   # its outline at t = 0 [m]
     velocity = [0.0, -0.02]      # [vx, vy] m/s, y up; each a number or { step = .. } / { ramp = .. } / { table = .. }
