@@ -426,3 +426,25 @@ def test_graded_steps_run_in_chunks_as_in_one_run():
     assert len(chunks) == 3
     settle = np.concatenate([c["settlements"] for c in chunks])
     np.testing.assert_allclose(settle, np.asarray(whole.settlements), rtol=1e-12, atol=1e-15)
+
+
+@pytest.mark.parametrize("geometry", ["plane_strain", "axisymmetric"])
+def test_a_dense_layer_does_not_make_the_nodes_of_a_light_one_thin(geometry):
+    """The implicit step holds or ties nodes over little material (`implicit.thin_nodes`) by their
+    fill, the material's area over them: a clay under a ballast layer 300 times as dense has the
+    force balances of the same clay under a ballast as light as itself (the fill by mass over the
+    densest material would call every clay node thin)."""
+    def free_components(rho_ballast):
+        clay = jmpm.Material(E=5000.0, nu=0.3, rho=1.7, k=1e-8)
+        sc = jmpm.Scene(grid=jmpm.Grid(cell_size=0.5, shape=(4, 6)),
+                        bodies=(jmpm.Rectangle(0, 0, 2.0, 2.0),
+                                jmpm.Rectangle(0, 2.0, 2.0, 2.5, material=dataclasses.replace(clay, rho=rho_ballast))),
+                        material=clay, integrator=jmpm.Implicit(), dt=1.0, t_end=1.0, output_interval=1.0,
+                        geometry=geometry)
+        model = discretize(sc)
+        p = jmpm.Params().resolve(sc, jnp.float64)
+        return np.asarray(implicit._setup(p, model, initial_state(p, model))["free_I"])
+
+    light, dense = free_components(1.7), free_components(1.7 * 300)
+    assert light.sum() > 20
+    np.testing.assert_array_equal(dense, light)

@@ -51,7 +51,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jmpm.boundary.base import Boundary, ImplicitTerms
-from jmpm.boundary.footing import padded_tables, table_integral
+from jmpm.boundary.footing import padded_tables, table_integral, table_kinks
 from jmpm.kernels.pytree import pytree, static
 from jmpm.problem.checks import ConfigError
 from jmpm.problem.scene import Polygon, Ramp, Step, Table
@@ -133,6 +133,10 @@ class RigidBody(Boundary):
         times, values = padded_tables([c.table() for c in self.velocity])
         return RigidBody(outline=self.outline, velocity=self.velocity, rough=self.rough, name=self.name,
                          vertices=v, edge_normal=edge, vertex_normal=bis, times=times, values=values)
+
+    def kinks(self, scene) -> tuple[float, ...]:
+        # graded implicit steps restart where its velocity bends (the start of a hold)
+        return tuple(sorted({t for c in self.velocity for t in table_kinks(c.table())}))
 
     # -- state and frames ---------------------------------------------------------------------
 
