@@ -282,3 +282,20 @@ def test_plate_on_a_saturated_specimen_relaxes_as_its_pore_pressure_dissipates(i
     drained = 2 * G * s / (1.0 * (1 - mat.nu)) * 1.0
     assert F.max() > 1.2 * drained  # the water carried part of the push
     assert abs(F[-1] / drained - 1) < 0.02, (F[-1], drained)
+
+
+def test_a_rigid_body_is_held_where_it_starts_while_the_ground_settles():
+    """`initial_state = "settled"` (`jmpm.run.geostatic.settle_under_gravity`) holds a moving rigid body
+    still (`Boundary.at_rest`): after settling, the plate over the column has not moved and the column,
+    pulled down by its weight, does not hang on it (the contact is one-sided); the run then pushes
+    the plate from its place at t = 0."""
+    from jmpm.run.geostatic import settle_under_gravity  # (the settling phase itself, not through simulate)
+
+    v = 0.04
+    sc = column(plate(-v), t_end=1.0, frames=10).replace(gravity=True, integrator=jmpm.Implicit(), dt=0.1)
+    state = settle_under_gravity(jmpm.Params(), sc)
+    assert int(state.status) == 0
+    np.testing.assert_array_equal(np.asarray(state.boundary["plate"]["u"]), 0.0)
+    assert abs(float(state.boundary["plate"]["reaction"][1])) < 1e-9 * 1.8 * 9.81 * H * W
+    r = jmpm.simulate(jmpm.Params(), sc.replace(initial_state="settled"))
+    np.testing.assert_allclose(np.asarray(r.boundary["plate"]["displacement"])[:, 1], -v * np.asarray(r.times), atol=1e-12)

@@ -114,6 +114,11 @@ class Boundary:
         arrays (`jmpm.discretize` casts floats to the run's dtype, integers to int32)."""
         return self
 
+    def at_rest(self) -> Boundary:
+        """Its host form in the settling phase under gravity (`jmpm.run.geostatic`): itself by
+        default; a body that moves is held still there."""
+        return self
+
     def kinks(self, scene) -> tuple[float, ...]:
         """Times [s] where its history bends: graded implicit steps restart there."""
         return ()

@@ -134,6 +134,10 @@ class RigidBody(Boundary):
         return RigidBody(outline=self.outline, velocity=self.velocity, rough=self.rough, name=self.name,
                          vertices=v, edge_normal=edge, vertex_normal=bis, times=times, values=values)
 
+    def at_rest(self) -> RigidBody:
+        # held where it is at t = 0 while the ground settles around it (a cone wished in place)
+        return RigidBody(outline=self.outline, velocity=(Step(0.0), Step(0.0)), rough=self.rough, name=self.name)
+
     def kinks(self, scene) -> tuple[float, ...]:
         # graded implicit steps restart where its velocity bends (the start of a hold)
         return tuple(sorted({t for c in self.velocity for t in table_kinks(c.table())}))

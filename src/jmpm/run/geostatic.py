@@ -3,8 +3,9 @@
 The K0 start (`jmpm.integrators.explicit.geostatic_stress`) is in equilibrium for horizontal layers only; a slope,
 an embankment or a levee starting from it moves as soon as the run begins.  `settle_under_gravity`
 runs the scene's own discretisation under gravity alone (no loads, footings held still; the
-contributions of `Scene.boundary` act and keep the state they reach, e.g. a spring base's
-compression under the weight), drained (the excess pore pressure stays 0: the buoyant weight below
+contributions of `Scene.boundary` act in their form at rest, `Boundary.at_rest`, and keep the state
+they reach, e.g. a spring base's compression under the weight or a rigid body's reaction, held where
+it is at t = 0), drained (the excess pore pressure stays 0: the buoyant weight below
 the water table, the full weight above it), from the K0 state until it is in equilibrium, and
 returns that state with the displacements, velocities and step count set back to zero: the
 stresses (and any plastic state the gravity loading caused) are kept.  Pass it to
@@ -83,7 +84,7 @@ def settle_under_gravity(params: Params, scene: Scene, *, t: float | None = None
 def _phase(scene: Scene, integrator, dt: float, n: int) -> Scene:
     """The settling phase of `scene`: gravity alone, n steps of dt, no outputs but its end."""
     return scene.replace(loads=(), footings=(), gauges=(), sensors=(), dt=dt, t_end=n * dt, output_interval=n * dt,
-                         initial_state="k0", integrator=integrator,
+                         initial_state="k0", integrator=integrator, boundary=tuple(c.at_rest() for c in scene.boundary),
                          output=dataclasses.replace(scene.output, save_fields=False))
 
 
