@@ -1,13 +1,14 @@
 """Granular column collapse against the 2D experiments' scaling: final runout and height per aspect
 ratio (`jmpm.scenes.granular_collapse`, `jmpm.scenes.deposit_extent`).
 
-    python benchmarks/granular_collapse.py [--aspect-ratios 0.5 1 2] [--cell-size 0.02] [--opening-strain 0]
+    python benchmarks/granular_collapse.py [--aspect-ratios 0.5 1 2] [--cell-size 0.02] [--opening-strain inf]
 
 Prints one JSON line per aspect ratio a = H0 / L0: Delta L / L0 and H_inf / L0 at the end, how far the
 front moved in the last 0.2 s, the kinetic energy at the end over its peak, and Lube et al.'s (2005)
 fits (1.2 a below a = 1.8, 1.9 a^(2/3) above; H_inf = H0 below a = 1.15, a^0.4 L0 above), then the
-runout's exponent between the first and last a.  ``--opening-strain`` turns on the Mohr-Coulomb
-law's opening state (`jmpm.MohrCoulomb.opening_strain`), without which the column of a = 3 fails.
+runout's exponent between the first and last a.  ``--opening-strain`` sets the Mohr-Coulomb law's
+opening strain (`jmpm.MohrCoulomb.opening_strain`; the material's default unless given): inf is the
+plain law, without the opening state, with which the column of a = 3 fails.
 """
 
 import argparse
@@ -55,7 +56,7 @@ def main():
         spread = (float(runout[-1]) - L0) / L0
         ke = kinetic_energy(r)
         spreads.append(spread)
-        print(json.dumps(dict(aspect_ratio=ar, cell_size=a.cell_size, opening_strain=a.opening_strain,
+        print(json.dumps(dict(aspect_ratio=ar, cell_size=a.cell_size, opening_strain=str(scene.material.opening_strain),
                               status=int(r.status), wall_s=round(wall, 1),
                               runout_over_L0=round(spread, 4), height_over_L0=round(float(height[-1]) / L0, 4),
                               front_moved_last_02s_over_L0=round((float(runout[-1] - runout[-1 - back])) / L0, 4),

@@ -1,7 +1,8 @@
 """A dry granular column collapsing on a rough floor (`jmpm.scenes.granular_collapse`: cohesionless
 Mohr-Coulomb, phi = 30 degrees, no dilation) against the scaling of the published two-dimensional
-experiments; the tall column (a = 3) with the Mohr-Coulomb law's opening state
-(`jmpm.MohrCoulomb.opening_strain`), and that state on one point against its definition.
+experiments; the tall column (a = 3), which runs on the Mohr-Coulomb law's opening state (the
+cohesionless material's default, `jmpm.MohrCoulomb.opening_strain`), and that state on one point
+against its definition.
 
 References (written here from the papers, not computed by jmpm):
 * Lube, Huppert, Sparks and Freundt 2005 (Phys. Rev. E 72, 041301), quasi-2D channel, four
@@ -23,12 +24,15 @@ import pytest
 
 import jmpm
 from jmpm.laws.mohr_coulomb import MohrCoulombLaw
+from jmpm.problem.scenefile import scene_from_text
 from jmpm.problem.scenes import deposit_extent, granular_collapse
 
 L0 = 0.2
 
 
 def collapse(a, cell_size=0.02, opening_strain=None, throw=True):
+    """(runout, height, creep in the last 0.2 s over L0, result); opening_strain None: the material's
+    default."""
     scene = granular_collapse(a, cell_size=cell_size, width=L0, output=jmpm.OutputOptions(save_fields=True))
     if opening_strain is not None:
         scene = dataclasses.replace(scene, material=dataclasses.replace(scene.material, opening_strain=opening_strain))
@@ -96,26 +100,37 @@ def tall_column_checks(a, spread, height, creep, r):
     assert a ** (1 / 3) / 1.42 < height < a ** 0.4, height
 
 
-def test_tall_column_with_the_opening_state_runs_to_rest_within_lubes_scatter():
+def test_tall_column_runs_to_rest_within_lubes_scatter():
     a = 3.0
-    spread, height, creep, r = collapse(a, opening_strain=0.0)
-    tall_column_checks(a, spread, height, creep, r)  # 3.72 and 1.14 here (0.02 m cells)
+    spread, height, creep, r = collapse(a)
+    tall_column_checks(a, spread, height, creep, r)  # 4.01 and 1.32 here (0.02 m cells)
 
 
 @pytest.mark.slow
-def test_tall_column_on_finer_cells_with_the_opening_state():
+def test_tall_column_on_finer_cells():
     a = 3.0
-    spread, height, creep, r = collapse(a, cell_size=0.01, opening_strain=0.0)
-    tall_column_checks(a, spread, height, creep, r)  # 3.45 and 1.14 here
+    spread, height, creep, r = collapse(a, cell_size=0.01)
+    tall_column_checks(a, spread, height, creep, r)  # 3.73 and 1.29 here
 
 
 @pytest.mark.slow
 def test_tall_column_without_the_opening_state_fails():
-    """The failure the opening state removes: points thrown off the front swell stress-free (det F
-    above 50 by 1 s here), are stiff again at each compression at their swollen volume, and the
-    run fails (NaN, a negative volume, points off the grid)."""
-    *_, r = collapse(3.0, throw=False)
+    """The failure the opening state removes: points at the free surface and thrown off the front
+    swell stress-free (det F above 50 by 1 s here), are stiff again at each compression at their
+    swollen volume, and the run fails (NaN, a negative volume, points off the grid)."""
+    *_, r = collapse(3.0, opening_strain=math.inf, throw=False)
     assert int(r.status) != 0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("a", [0.5, 1.0, 2.0])
+def test_the_opening_state_leaves_the_lower_columns_as_the_plain_law(a):
+    """The opening state (the default) against the plain law (opening_strain = inf): runout and
+    final height within 2% for the columns the plain law runs to rest (the issue's bound; the
+    scheme's own scatter, a 5% smaller step, is up to 3% in runout)."""
+    default, plain = collapse(a), collapse(a, opening_strain=math.inf)
+    assert abs(default[0] / plain[0] - 1) < 0.02, (default[0], plain[0])
+    assert abs(default[1] / plain[1] - 1) < 0.02, (default[1], plain[1])
 
 
 E, NU = 2000.0, 0.3
@@ -187,10 +202,48 @@ def test_a_point_dilated_less_than_the_opening_strain_or_cohesive_keeps_the_plai
     assert loose[3][1]["opening"] == pytest.approx(SIGMA0[[0, 1, 3]].sum() / (3 * K) + 8 * E_STEP, rel=1e-12)
 
 
+def test_the_loosening_adds_up_over_the_run_and_an_open_point_closes_at_the_loosest_state():
+    """Dilation at the apex interrupted by a compression that loads the point still adds up: the point
+    opens once the sum passes opening_strain, and compressed it carries stress again at that
+    loosest state, not at its initial density."""
+    limit = 0.02
+    steps = [E_STEP] * 4 + [-E_STEP] + [E_STEP] * 4 + [-E_STEP] * 2
+    out = path(MohrCoulombLaw(opening=True), point(opening_strain=limit), SIGMA0, steps)
+    first = SIGMA0[[0, 1, 3]].sum() / (3 * K) + 8 * E_STEP  # 0.0151 after the four dilating steps
+    one = np.array([-2 * (LAM + MU) * E_STEP] * 2 + [0.0, -2 * LAM * E_STEP])  # one compression from zero stress
+    # the compression loads the point elastically; its loosening stays; the next step unloads it
+    np.testing.assert_allclose(out[4][0], one, rtol=1e-12)
+    assert out[4][1]["opening"] == pytest.approx(first, rel=1e-12) and out[4][1]["open"] == 0.0
+    assert np.all(out[5][0] == 0.0) and out[5][1]["opening"] == pytest.approx(first, rel=1e-12)
+    # then each step dilates by 2 e: 0.0191 (closed), 0.0231 (open), 0.0271
+    for i, n, is_open in ((6, 1, 0.0), (7, 2, 1.0), (8, 3, 1.0)):
+        assert out[i][1]["open"] == is_open and out[i][1]["opening"] == pytest.approx(first + 2 * n * E_STEP, rel=1e-12)
+        assert np.max(np.abs(out[i][0])) < 1e-12
+    # compressed by 2 e it is still 0.0031 looser than the limit: open, no stress
+    assert out[9][1]["open"] == 1.0 and np.all(out[9][0] == 0.0)
+    assert out[9][1]["opening"] == pytest.approx(first + 4 * E_STEP, rel=1e-12)
+    # the next compression passes the limit: its part f beyond loads the point from zero stress
+    f = 1.0 - (first + 4 * E_STEP - limit) / (2 * E_STEP)  # 0.225
+    sigma, st = out[10]
+    assert st["open"] == 0.0 and st["opening"] == limit
+    np.testing.assert_allclose(sigma, f * one, rtol=1e-12, atol=1e-12)
+
+
 def test_the_opening_state_is_the_materials_choice():
-    assert jmpm.MohrCoulomb(cohesion=0.0).law == MohrCoulombLaw()
-    assert jmpm.MohrCoulomb(cohesion=0.0, opening_strain=0.0).law == MohrCoulombLaw(opening=True)
+    """On by default for a cohesionless material; the plain law for a cohesive one and with
+    opening_strain = inf (None is the same), which a scene file writes and reads back."""
+    assert jmpm.MohrCoulomb(cohesion=0.0).law == MohrCoulombLaw(opening=True)
+    assert jmpm.MohrCoulomb(cohesion=0.0).opening_strain == 2.0
+    assert jmpm.MohrCoulomb(cohesion=1.0).law == MohrCoulombLaw()
+    for off in (math.inf, None):
+        mat = jmpm.MohrCoulomb(cohesion=0.0, opening_strain=off)
+        assert mat.law == MohrCoulombLaw() and mat.opening_strain == math.inf
     assert "opening_strain" in MohrCoulombLaw(opening=True).param_names
     assert "opening_strain" not in MohrCoulombLaw().param_names
-    with pytest.raises(jmpm.ConfigError, match="opening_strain"):
-        jmpm.MohrCoulomb(cohesion=0.0, opening_strain=-0.1)
+    scene = granular_collapse(0.5)
+    for value in (math.inf, 0.5):
+        s = scene.replace(material=dataclasses.replace(scene.material, opening_strain=value))
+        assert scene_from_text(jmpm.dump_scene(s)).material == s.material
+    for bad, match in ((-0.1, ">= 0"), (-math.inf, "finite"), (math.nan, "finite")):
+        with pytest.raises(jmpm.ConfigError, match=f"opening_strain must be {match}"):
+            jmpm.MohrCoulomb(cohesion=0.0, opening_strain=bad)

@@ -2,10 +2,11 @@
 body, solved by the FEM of `jmpm.fem.footing` (the reference `jmpm fem` writes for footing scenes).
 
 What it models: one rectangular, dry body of linear elastic or Mohr-Coulomb (Tresca) soil (without
-a tension cutoff or an opening strain), with or without its own weight, on a fixed base between roller walls; one rigid
-footing at the body's left edge (the half model's axis) under displacement control, smooth or
-rough.  In an axisymmetric scene (`Scene.geometry`) the body and the grid start at the axis r = 0
-and the footing is a disc of radius x1 on it; everything is per radian.  Small strain,
+a tension cutoff; cohesionless only without the opening state, opening_strain = inf), with or
+without its own weight, on a fixed base between roller walls; one rigid footing at the body's
+left edge (the half model's axis) under displacement control, smooth or rough.  In an
+axisymmetric scene (`Scene.geometry`) the body and the grid start at the axis r = 0 and the
+footing is a disc of radius x1 on it; everything is per radian.  Small strain,
 quasi-static: the answer at each frame is the equilibrium at the footing's settlement then (the
 integral of its velocity), whatever the rate.  Gauges read the surface's mean
 settlement [m, down positive] (in axisymmetry the mean over the gauge's annulus); the footing's
@@ -67,9 +68,9 @@ def check_scene(scene: Scene) -> None:
                           f"model = {law_name(mat) or type(mat).__name__!r}")
     if getattr(mat, "tension_cutoff", None) is not None:
         raise ConfigError(f"{what} does not model a tension cutoff; {name} has tension_cutoff = {mat.tension_cutoff:g}")
-    if getattr(mat, "opening_strain", None) is not None:
-        raise ConfigError(f"{what} does not model the opening of cohesionless points; {name} has opening_strain = "
-                          f"{mat.opening_strain:g}")
+    if isinstance(mat, MohrCoulomb) and mat.law.opening:
+        raise ConfigError(f"{what} does not model the opening of cohesionless points; {name} has cohesion = 0 and "
+                          f"opening_strain = {mat.opening_strain:g} (opening_strain = inf: the plain law)")
     for part, present in (("surface loads", scene.loads), ("boundary contributions", scene.boundary)):
         if present:
             raise ConfigError(f"{what} does not model {part} beside the footing; {name} has {len(present)}")

@@ -32,6 +32,7 @@ path is the derivative of the branch taken (the consistent tangent).
 from __future__ import annotations
 
 import itertools
+import math
 from dataclasses import dataclass
 
 import jax.numpy as jnp
@@ -119,18 +120,22 @@ class MohrCoulombLaw:
     strain (tensor components, tension positive) [-], and ``eq_plastic_strain``, the accumulated
     equivalent plastic strain sum of sqrt(2/3 d eps_p : d eps_p) [-].
 
-    ``opening`` (static; `MohrCoulomb` sets it when ``opening_strain`` is given): the opening state
-    of a cohesionless point that loses contact, read where the particle's cohesion is 0 (a
-    cohesive point keeps the plain return).  Two more state variables, not saved with the fields:
-    ``opening`` [-], the volumetric strain beyond the stress-free state, and ``open`` (1 or 0).
-    Where the return reaches the stress-free apex with plastic dilation, that dilation adds up
-    over the steps at the apex (any other step resets it); beyond the parameter opening_strain
-    [-] the point is open: it carries no stress, its opening follows the volumetric increment
-    tr(grad du), and it regains stress only when compressed back to the density at which it
-    was stress-free (opening <= 0), from zero stress by the part of that step's increment beyond
-    re-contact.  Without it a point thrown off a collapsing front and swollen by the motion
-    regains the full stiffness at any volume the moment it is compressed, with the mass of its
-    initial volume spread over the swollen one: a stiffer point than the stable step allows.
+    ``opening`` (static; `MohrCoulomb` sets it for a cohesionless material with a finite
+    ``opening_strain``): the opening state of a cohesionless point that loses contact, read where
+    the particle's cohesion is 0 (a cohesive point keeps the plain return).  Two more state
+    variables, not saved with the fields: ``opening`` [-], the point's loosening, and ``open``
+    (1 or 0).  The loosening is the volumetric strain the point has taken stress-free: the
+    plastic dilation of each return to the stress-free apex, added up over the whole run (the
+    compression of a stressed point is elastic and does not densify it), and, while the point is
+    open, each volumetric increment tr(grad du); it is thus about ln(V / V0) less the elastic
+    strain.  Beyond the parameter opening_strain [-] the point is open: it carries no stress, and
+    it regains stress only when compressed back to that loosest state (loosening <=
+    opening_strain), from zero stress by the part of that step's increment beyond re-contact.  No
+    point carries stress at a volume beyond about exp(opening_strain) times its initial one.
+    Without it a point at a flow's free surface or thrown off its front swells stress-free at each
+    step that pulls it and is stiff again at each that pushes it, so its volume ratchets up (by
+    two orders of magnitude in a tall column's collapse), and it carries stress with the mass of
+    its initial volume spread over the swollen one: a stiffer point than the stable step allows.
     """
 
     cutoff: bool = False
@@ -236,28 +241,28 @@ class MohrCoulombLaw:
         return {**state, **_plastic_state(state, deps)}, sigma_new
 
     def _update_opening(self, params, state, sigma, grad_du):
-        """`update` with the opening state (class docstring): a point that has dilated at the apex
-        by more than opening_strain opens; an open point carries no stress until tr(grad du)
-        has closed its opening, and the rest of that step's increment loads it from zero."""
+        """`update` with the opening state (class docstring)."""
         dv = grad_du[0, 0] + grad_du[1, 1]
         if grad_du.shape[-1] == 3:  # axisymmetry: the hoop strain is volume too
             dv = dv + grad_du[2, 2]
         cohesionless = params.cohesion <= 0
+        limit = params.opening_strain
         was_open = cohesionless & (state["open"] > 0)
-        gap = state["opening"] + dv
+        gap = state["opening"] + dv - limit  # an open point's volumetric strain beyond the loosest state
         stays_open = was_open & (gap > 0)
         # re-contact within the step: the fraction -gap / -dv of the increment acts from zero stress
         beyond = jnp.clip(-gap / jnp.where(dv < 0, -dv, 1.0), 0.0, 1.0)
         start = jnp.where(was_open, 0.0, sigma)
         trial = start + elastic_increment(params.E, params.nu, jnp.where(was_open, beyond, 1.0) * grad_du)
         sigma_new, deps = self.return_map(params, trial)
-        # at the stress-free apex with plastic dilation the dilation adds up (reset by any other step);
-        # beyond opening_strain the point has lost contact
+        # plastic dilation at the stress-free apex loosens the point; a stressed point does not densify
+        # (its compression is elastic): the loosening only grows until the point opens
         dilation = deps[0] + deps[1] + deps[3]
         freed = cohesionless & (jnp.max(jnp.abs(sigma_new)) <= 1e-9 * jnp.max(jnp.abs(trial))) & (dilation > 0)
-        loose = jnp.where(freed, jnp.where(was_open, 0.0, state["opening"]) + dilation, 0.0)
-        opens = loose > params.opening_strain
-        opening = jnp.where(stays_open, gap, loose)
+        closed_at = jnp.where(was_open, limit, state["opening"])  # re-contact: at the loosest state
+        loose = jnp.where(cohesionless, closed_at + jnp.where(freed, dilation, 0.0), 0.0)
+        opens = loose > limit
+        opening = jnp.where(stays_open, state["opening"] + dv, loose)
         deps = jnp.where(stays_open, 0.0, deps)
         sigma_new = jnp.where(stays_open, 0.0, sigma_new)
         new = {"opening": opening, "open": (stays_open | opens).astype(opening.dtype)}
@@ -287,10 +292,14 @@ class MohrCoulomb(Material):
         tension_cutoff: None (the default: the Mohr-Coulomb apex c cot(phi) is the only limit in
             tension, none for Tresca) or the largest principal effective stress t [kPa], >= 0
             (tension positive).
-        opening_strain: None (the default: no opening state) or the volumetric strain [-], >= 0,
-            that a cohesionless point (c' = 0) dilates at the stress-free apex before it opens: it
-            then carries no stress until compressed back to its density at the apex
-            (`MohrCoulombLaw`, the opening state; 0: at any dilation).
+        opening_strain: the loosening [-], >= 0, beyond which a point of a cohesionless material
+            (c' = 0) opens (`MohrCoulombLaw`, the opening state): the volumetric strain it has
+            taken stress-free, at the apex, about ln(V / V0); open, it carries no stress until
+            compressed back to that loosest state.  The default, 2 (a volume about e^2 = 7.4
+            times the initial one), is far looser than a granular packing: a flow whose points
+            stay in contact never reaches it, while a point thrown clear of it does.  inf (or
+            None): no opening state, the plain law.  A cohesive material (c' > 0) has the plain
+            law whatever the value.
     """
 
     cohesion: float = parameter(10.0, "kPa", "cohesion c'", lower=0.0)
@@ -299,8 +308,13 @@ class MohrCoulomb(Material):
     tension_cutoff: float | None = parameter(None, "kPa", "largest principal effective stress (tension positive)",
                                              lower=0.0, optional=True)
 
-    opening_strain: float | None = parameter(None, "-", "dilation at the stress-free apex beyond which a "
-                                             "cohesionless point opens", lower=0.0, optional=True)
+    opening_strain: float = parameter(2.0, "-", "loosening at the stress-free apex beyond which a cohesionless "
+                                      "point opens (inf: never)", lower=0.0, infinite=True)
+
+    def __post_init__(self):
+        if self.opening_strain is None:  # the plain law, written inf (a scene file has no None)
+            object.__setattr__(self, "opening_strain", math.inf)
+        super().__post_init__()
 
     @classmethod
     def check_rules(cls, values: dict, prefix: str = "") -> None:
@@ -312,8 +326,9 @@ class MohrCoulomb(Material):
     @property
     def law(self):
         """`MohrCoulombLaw` (with the tension cutoff planes when ``tension_cutoff`` is given, and the
-        opening state when ``opening_strain`` is given)."""
-        return MohrCoulombLaw(cutoff=self.tension_cutoff is not None, opening=self.opening_strain is not None)
+        opening state for a cohesionless material, c' = 0, with a finite ``opening_strain``)."""
+        opening = self.cohesion == 0 and math.isfinite(self.opening_strain)
+        return MohrCoulombLaw(cutoff=self.tension_cutoff is not None, opening=opening)
 
 
 __all__ = ["MohrCoulomb", "MohrCoulombLaw", "principal"]

@@ -27,6 +27,7 @@ materials' rules (`Soil.check_values`); the time step a material's stiffness
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 
 from jmpm.laws.kinematics import constrained_modulus
@@ -39,7 +40,8 @@ PARAMETER = "jmpm_parameter"  # the dataclass field metadata key of a declared p
 class Parameter:
     """A material parameter's declaration: unit ("-" for none), a description (shown in messages
     as ``name (description)`` when ``label``), bounds with their kind, and whether None is a
-    value (an optional parameter, e.g. Mohr-Coulomb's tension cutoff) or whether the value belongs
+    value (an optional parameter, e.g. Mohr-Coulomb's tension cutoff), whether +inf is (``infinite``:
+    a limit that is never reached, e.g. Mohr-Coulomb's opening strain) or whether the value belongs
     to the pore water (one value for every material of a scene: ``fluid``)."""
 
     unit: str
@@ -50,6 +52,7 @@ class Parameter:
     upper_open: bool = True  # value < upper (else value <= upper)
     label: bool = False  # messages name it as "name (description)"
     optional: bool = False
+    infinite: bool = False
     fluid: bool = False
 
     def bounds_text(self) -> str:
@@ -76,7 +79,7 @@ class Parameter:
 
 def parameter(default, unit: str, description: str, **declaration) -> dataclasses.Field:
     """A material class's field that is a law parameter (`Parameter`'s keywords: lower, upper,
-    lower_open, upper_open, label, optional, fluid)."""
+    lower_open, upper_open, label, optional, infinite, fluid)."""
     return dataclasses.field(default=default, metadata={PARAMETER: Parameter(unit, description, **declaration)})
 
 
@@ -117,7 +120,12 @@ class Soil:
         values = {}
         for name, decl in parameters_of(type(self)):
             v = getattr(self, name)
-            values[name] = None if (v is None and decl.optional) else finite_value(f"material.{name}", v)
+            if v is None and decl.optional:
+                values[name] = None
+            elif decl.infinite and isinstance(v, (int, float)) and not isinstance(v, bool) and v == math.inf:
+                values[name] = math.inf
+            else:
+                values[name] = finite_value(f"material.{name}", v)
         type(self).check_values(values, "material.")
         for name, v in values.items():
             object.__setattr__(self, name, v)
