@@ -231,19 +231,20 @@ def test_the_loosening_adds_up_over_the_run_and_an_open_point_closes_at_the_loos
 
 def test_the_opening_state_is_the_materials_choice():
     """On by default for a cohesionless material; the plain law for a cohesive one and with
-    opening_strain = inf (None is the same), which a scene file writes and reads back."""
+    opening_strain = None (inf is the same), which a scene file writes as inf and reads back."""
     assert jmpm.MohrCoulomb(cohesion=0.0).law == MohrCoulombLaw(opening=True)
     assert jmpm.MohrCoulomb(cohesion=0.0).opening_strain == 2.0
     assert jmpm.MohrCoulomb(cohesion=1.0).law == MohrCoulombLaw()
     for off in (math.inf, None):
         mat = jmpm.MohrCoulomb(cohesion=0.0, opening_strain=off)
-        assert mat.law == MohrCoulombLaw() and mat.opening_strain == math.inf
+        assert mat.law == MohrCoulombLaw() and mat.opening_strain is None
     assert "opening_strain" in MohrCoulombLaw(opening=True).param_names
     assert "opening_strain" not in MohrCoulombLaw().param_names
     scene = granular_collapse(0.5)
-    for value in (math.inf, 0.5):
+    for value in (None, 0.5):
         s = scene.replace(material=dataclasses.replace(scene.material, opening_strain=value))
         assert scene_from_text(jmpm.dump_scene(s)).material == s.material
+    assert "opening_strain = inf" in jmpm.dump_scene(scene.replace(material=jmpm.MohrCoulomb(opening_strain=None)))
     for bad, match in ((-0.1, ">= 0"), (-math.inf, "finite"), (math.nan, "finite")):
         with pytest.raises(jmpm.ConfigError, match=f"opening_strain must be {match}"):
             jmpm.MohrCoulomb(cohesion=0.0, opening_strain=bad)

@@ -2,7 +2,7 @@
 body, solved by the FEM of `jmpm.fem.footing` (the reference `jmpm fem` writes for footing scenes).
 
 What it models: one rectangular, dry body of linear elastic or Mohr-Coulomb (Tresca) soil (without
-a tension cutoff; cohesionless only without the opening state, opening_strain = inf), with or
+a tension cutoff; cohesionless only without the opening state, opening_strain = None), with or
 without its own weight, on a fixed base between roller walls; one rigid footing at the body's
 left edge (the half model's axis) under displacement control, smooth or rough.  In an
 axisymmetric scene (`Scene.geometry`) the body and the grid start at the axis r = 0 and the
@@ -70,7 +70,7 @@ def check_scene(scene: Scene) -> None:
         raise ConfigError(f"{what} does not model a tension cutoff; {name} has tension_cutoff = {mat.tension_cutoff:g}")
     if isinstance(mat, MohrCoulomb) and mat.law.opening:
         raise ConfigError(f"{what} does not model the opening of cohesionless points; {name} has cohesion = 0 and "
-                          f"opening_strain = {mat.opening_strain:g} (opening_strain = inf: the plain law)")
+                          f"opening_strain = {mat.opening_strain:g} (opening_strain = None, or inf in a scene file: the plain law)")
     for part, present in (("surface loads", scene.loads), ("boundary contributions", scene.boundary)):
         if present:
             raise ConfigError(f"{what} does not model {part} beside the footing; {name} has {len(present)}")

@@ -32,7 +32,6 @@ path is the derivative of the branch taken (the consistent tangent).
 from __future__ import annotations
 
 import itertools
-import math
 from dataclasses import dataclass
 
 import jax.numpy as jnp
@@ -120,7 +119,7 @@ class MohrCoulombLaw:
     strain (tensor components, tension positive) [-], and ``eq_plastic_strain``, the accumulated
     equivalent plastic strain sum of sqrt(2/3 d eps_p : d eps_p) [-].
 
-    ``opening`` (static; `MohrCoulomb` sets it for a cohesionless material with a finite
+    ``opening`` (static; `MohrCoulomb` sets it for a cohesionless material with an
     ``opening_strain``): the opening state of a cohesionless point that loses contact, read where
     the particle's cohesion is 0 (a cohesive point keeps the plain return).  Two more state
     variables, not saved with the fields: ``opening`` [-], the point's loosening, and ``open``
@@ -133,9 +132,9 @@ class MohrCoulombLaw:
     opening_strain), from zero stress by the part of that step's increment beyond re-contact.  No
     point carries stress at a volume beyond about exp(opening_strain) times its initial one.
     Without it a point at a flow's free surface or thrown off its front swells stress-free at each
-    step that pulls it and is stiff again at each that pushes it, so its volume ratchets up (by
-    two orders of magnitude in a tall column's collapse), and it carries stress with the mass of
-    its initial volume spread over the swollen one: a stiffer point than the stable step allows.
+    step that pulls it and is stiff again at each that pushes it, so its volume ratchets up, and
+    it carries stress with the mass of its initial volume spread over the swollen one: a stiffer
+    point than the stable step allows.
     """
 
     cutoff: bool = False
@@ -294,12 +293,12 @@ class MohrCoulomb(Material):
             (tension positive).
         opening_strain: the loosening [-], >= 0, beyond which a point of a cohesionless material
             (c' = 0) opens (`MohrCoulombLaw`, the opening state): the volumetric strain it has
-            taken stress-free, at the apex, about ln(V / V0); open, it carries no stress until
-            compressed back to that loosest state.  The default, 2 (a volume about e^2 = 7.4
-            times the initial one), is far looser than a granular packing: a flow whose points
-            stay in contact never reaches it, while a point thrown clear of it does.  inf (or
-            None): no opening state, the plain law.  A cohesive material (c' > 0) has the plain
-            law whatever the value.
+            taken stress-free, about ln(V / V0); open, it carries no stress until compressed
+            back to that loosest state.  The default, 2 (a volume about e^2 = 7.4 times the
+            initial one), is far looser than a granular packing: a flow whose points stay in
+            contact does not reach it, while a point thrown clear of it does.  None (or inf, as
+            scene files write it): no opening state, the plain law.  A cohesive material
+            (c' > 0) has the plain law whatever the value.
     """
 
     cohesion: float = parameter(10.0, "kPa", "cohesion c'", lower=0.0)
@@ -308,13 +307,8 @@ class MohrCoulomb(Material):
     tension_cutoff: float | None = parameter(None, "kPa", "largest principal effective stress (tension positive)",
                                              lower=0.0, optional=True)
 
-    opening_strain: float = parameter(2.0, "-", "loosening at the stress-free apex beyond which a cohesionless "
-                                      "point opens (inf: never)", lower=0.0, infinite=True)
-
-    def __post_init__(self):
-        if self.opening_strain is None:  # the plain law, written inf (a scene file has no None)
-            object.__setattr__(self, "opening_strain", math.inf)
-        super().__post_init__()
+    opening_strain: float | None = parameter(2.0, "-", "loosening at the stress-free apex beyond which a "
+                                             "cohesionless point opens", lower=0.0, optional=True, infinite=True)
 
     @classmethod
     def check_rules(cls, values: dict, prefix: str = "") -> None:
@@ -326,8 +320,8 @@ class MohrCoulomb(Material):
     @property
     def law(self):
         """`MohrCoulombLaw` (with the tension cutoff planes when ``tension_cutoff`` is given, and the
-        opening state for a cohesionless material, c' = 0, with a finite ``opening_strain``)."""
-        opening = self.cohesion == 0 and math.isfinite(self.opening_strain)
+        opening state for a cohesionless material, c' = 0, with an ``opening_strain``)."""
+        opening = self.cohesion == 0 and self.opening_strain is not None
         return MohrCoulombLaw(cutoff=self.tension_cutoff is not None, opening=opening)
 
 

@@ -40,9 +40,10 @@ PARAMETER = "jmpm_parameter"  # the dataclass field metadata key of a declared p
 class Parameter:
     """A material parameter's declaration: unit ("-" for none), a description (shown in messages
     as ``name (description)`` when ``label``), bounds with their kind, and whether None is a
-    value (an optional parameter, e.g. Mohr-Coulomb's tension cutoff), whether +inf is (``infinite``:
-    a limit that is never reached, e.g. Mohr-Coulomb's opening strain) or whether the value belongs
-    to the pore water (one value for every material of a scene: ``fluid``)."""
+    value (an optional parameter, e.g. Mohr-Coulomb's tension cutoff; with ``infinite`` also, +inf
+    is taken as None and scene files write None as inf: a limit never reached, where the default
+    is finite, e.g. Mohr-Coulomb's opening strain) or whether the value belongs to the pore water
+    (one value for every material of a scene: ``fluid``)."""
 
     unit: str
     description: str
@@ -52,7 +53,7 @@ class Parameter:
     upper_open: bool = True  # value < upper (else value <= upper)
     label: bool = False  # messages name it as "name (description)"
     optional: bool = False
-    infinite: bool = False
+    infinite: bool = False  # (optional only) +inf is None
     fluid: bool = False
 
     def bounds_text(self) -> str:
@@ -120,12 +121,9 @@ class Soil:
         values = {}
         for name, decl in parameters_of(type(self)):
             v = getattr(self, name)
-            if v is None and decl.optional:
-                values[name] = None
-            elif decl.infinite and isinstance(v, (int, float)) and not isinstance(v, bool) and v == math.inf:
-                values[name] = math.inf
-            else:
-                values[name] = finite_value(f"material.{name}", v)
+            if decl.infinite and isinstance(v, (int, float)) and not isinstance(v, bool) and v == math.inf:
+                v = None  # a limit never reached
+            values[name] = None if (v is None and decl.optional) else finite_value(f"material.{name}", v)
         type(self).check_values(values, "material.")
         for name, v in values.items():
             object.__setattr__(self, name, v)

@@ -481,10 +481,12 @@ def dump_scene(scene: Scene) -> str:
 
 def _material_lines(mat) -> list[str]:
     """The lines of a [material] table: ``model`` (but for the default "linear_elastic") and the
-    material's parameters that are set, in the registry's order."""
+    material's parameters that are set, in the registry's order (an unset one whose None is inf,
+    `jmpm.laws.registry.Parameter.infinite`, as inf)."""
     name = law_name(mat)
     lines = [f"model = {_fmt(name)}"] if name not in (None, "linear_elastic") else []
-    values = mat.values()
+    decls = dict(parameters_of(type(mat)))
+    values = {k: math.inf if v is None and decls[k].infinite else v for k, v in mat.values().items()}
     return lines + [f"{k} = {_fmt(values[k])}" for k in ordered(values) if values[k] is not None]
 
 
