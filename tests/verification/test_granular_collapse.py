@@ -114,6 +114,14 @@ def test_tall_column_on_finer_cells():
 
 
 @pytest.mark.slow
+def test_high_column_on_finer_cells():
+    """a = 2 on 0.01 m cells, where the plain law (opening_strain = None) fails too."""
+    a = 2.0
+    spread, height, creep, r = collapse(a, cell_size=0.01)
+    tall_column_checks(a, spread, height, creep, r)  # 2.66 and 1.12 here
+
+
+@pytest.mark.slow
 def test_tall_column_without_the_opening_state_fails():
     """The failure the opening state removes: points at the free surface and thrown off the front
     swell stress-free (det F above 50 by 1 s here), are stiff again at each compression at their
