@@ -420,6 +420,31 @@ def overburden_lengths(scene: Scene, x_p: np.ndarray, material_p: np.ndarray, bo
     return out
 
 
+def far_field_overburden(scene: Scene, x_p: np.ndarray, material_p: np.ndarray) -> np.ndarray:
+    """`overburden_lengths` as the far side's layers give them at each point's level
+    (``initial_state = "k0_far_field"``): the lengths of the column of points farthest along x
+    (the far field of a half model or of an axisymmetric one), interpolated linearly in y at every
+    point and falling to zero at that column's top surface; a point above it has none.  For bodies
+    wished in place (a cone or a pile in a horizontally layered ground): the soil beside and under
+    them starts with the stress of the undisturbed layers at its depth, which the bodies' faces
+    then carry, instead of the little weight left in its own column."""
+    lengths = overburden_lengths(scene, x_p, material_p)
+    s = scene.grid.cell_size / scene.points_per_cell
+    col = np.round((x_p[:, 0] - scene.grid.origin[0]) / s - 0.5).astype(np.int64)
+    far = np.flatnonzero(col == col.max())
+    order = far[np.argsort(x_p[far, 1])]
+    y_ref = x_p[order, 1]
+    y_top = float(scene.top_surface(x_p[order[-1:], 0])[0][0])
+    y_top = y_top if np.isfinite(y_top) and y_top > y_ref[-1] else y_ref[-1] + 0.5 * s
+    ys = np.concatenate([y_ref, [y_top]])
+    out = np.zeros_like(lengths)
+    for m in range(lengths.shape[1]):
+        for k in range(2):
+            ref = np.concatenate([lengths[order, m, k], [0.0]])
+            out[:, m, k] = np.interp(x_p[:, 1], ys, ref, right=0.0)
+    return out
+
+
 def staged_overburden(scene: Scene, x_p: np.ndarray, material_p: np.ndarray, body_p: np.ndarray) -> np.ndarray:
     """`overburden_lengths` of each point at its placement (`jmpm.problem.stages`): for the bodies in
     place from t = 0, the columns of those bodies only; for a body a stage places, the columns of the
@@ -600,7 +625,8 @@ def _discretize_host(scene: Scene):
     `Activation` arrays or None))."""
     spec = grid_spec(scene)
     x_p, vol_p, material_p, body_p = _material_points(scene)
-    overburden = staged_overburden(scene, x_p, material_p, body_p)
+    overburden = (far_field_overburden(scene, x_p, material_p) if scene.initial_state == "k0_far_field"
+                  else staged_overburden(scene, x_p, material_p, body_p))
     x_t, load_parts, gauge_parts, sensor_idx = _tracers(scene)
     n_t = len(x_t)
     load_dir, load_times, load_values = _load_tables(load_parts, n_t)

@@ -144,3 +144,40 @@ def test_an_implicit_run_from_a_settled_fill_on_soft_clay_takes_steps_of_a_day(m
     assert float(np.max(np.abs(s))) < 0.1 * float(np.max(np.abs(s_k0)))
     p, p_k0 = np.asarray(r.pore_pressure[:, 0]), np.asarray(fill_from_k0.pore_pressure[:, 0])
     assert float(np.max(np.abs(p))) < 0.1 * float(np.max(np.abs(p_k0)))  # kPa: the fill's weight was carried drained
+
+
+def test_far_field_k0_gives_a_notch_the_undisturbed_layers_stress_at_its_depth():
+    """``initial_state = "k0_far_field"``: in a two-layer ground with a conical notch cut from its top
+    at the axis (where a cone is wished in place), every point starts with the geostatic stress of the
+    layers at the far side at its level, sigma'_v = -g sum (rho - rho_w) L over the layers above that
+    level there (by hand: 0.5 m of a 20 Mg/m3 top layer, then the clay), and sigma'_h = K0 sigma'_v
+    with its own material's K0; with "k0" the points under the notch have only the clay above them."""
+    from jmpm.discretisation import discretize
+    from jmpm.integrators.explicit import geostatic_stress
+
+    clay = jmpm.Material(E=5000.0, nu=0.3, rho=1.7, k=1e-8)
+    top = jmpm.Material(E=5000.0, nu=0.25, rho=20.0, k=1e-4)
+    notch = ((0.0, 0.0), (2.0, 0.0), (2.0, 1.5), (0.5, 1.5), (0.0, 0.7))
+    sc = jmpm.Scene(grid=jmpm.Grid(cell_size=0.25, shape=(8, 10)),
+                    bodies=(jmpm.Polygon(notch), jmpm.Rectangle(0.5, 1.5, 2.0, 2.0, material=top)), material=clay,
+                    initial_state="k0_far_field", dt=0.01, t_end=0.01, output_interval=0.01)
+    g = sc.g
+    for state, far in (("k0_far_field", True), ("k0", False)):
+        model = discretize(sc.replace(initial_state=state))
+        sig = np.asarray(geostatic_stress(jmpm.Params().resolve(sc, np.float64), model))
+        x = np.asarray(model.x0_p)
+        clay_p = np.asarray(model.material_p) == 0
+        under = clay_p & (x[:, 0] < 0.25) & (x[:, 1] < 0.6)  # below the notch
+        y = x[under, 1]
+        by_layers = -g * ((20.0 - 1.0) * 0.5 + (1.7 - 1.0) * (1.5 - y))
+        if far:
+            np.testing.assert_allclose(sig[under, 1], by_layers, rtol=1e-12)
+            np.testing.assert_allclose(sig[under, 0], 0.3 / 0.7 * by_layers, rtol=1e-12)
+            ballast = ~clay_p
+            yb = x[ballast, 1]
+            np.testing.assert_allclose(sig[ballast, 1], -g * (20.0 - 1.0) * (2.0 - yb), rtol=1e-12)
+            np.testing.assert_allclose(sig[ballast, 0], 0.25 / 0.75 * sig[ballast, 1], rtol=1e-12)
+        else:
+            assert np.all(sig[under, 1] > 0.5 * by_layers)  # not even half the weight of the layers
+    with pytest.raises(jmpm.ConfigError, match="k0_far_field"):
+        sc.replace(initial_state="k0_farfield")

@@ -496,8 +496,12 @@ class Scene:
             its full weight rho g (no suction is modelled; the pores there are still solved as
             saturated, drained at the surface).  None (default): at or above the ground everywhere.
         initial_state: with gravity, how the run starts: "k0" (the default: the geostatic stress of
-            horizontal layers, `jmpm.integrators.explicit.geostatic_stress`) or "settled" (a drained, damped gravity
-            loading from it to rest first, `jmpm.settle_under_gravity`: sloping ground, levees).
+            horizontal layers, `jmpm.integrators.explicit.geostatic_stress`, from the material above
+            each point), "k0_far_field" (the same stress, from the layers of the far side, the
+            largest x, at each point's level: for a cone, pile or plate wished in place, whose faces
+            carry the stress of the undisturbed ground; `jmpm.discretisation.far_field_overburden`)
+            or "settled" (a drained, damped gravity loading from the K0 state to rest first,
+            `jmpm.settle_under_gravity`: sloping ground, levees).
         shape_functions: "gimp" (the default: a domain per material point, continuous as points
             cross cell faces, cell volumes that follow the material; `jmpm.kernels.shape`) or
             "linear" (the paper's MPM: the Q4 functions at the point).
@@ -648,12 +652,15 @@ class Scene:
         require(self.g > 0, f"g must be > 0 m/s2, got {self.g}")
 
     def _check_start_and_fluid(self):
-        """The initial state ("k0", or "settled" with gravity), the water table [m], one pore fluid
+        """The initial state ("k0", "k0_far_field", or "settled" with gravity), the water table [m], one pore fluid
         (Kf, rho_w) for every material, and a step dt = "auto" can find (`time_step`)."""
-        require(self.initial_state in ("k0", "settled"),
-                 f"initial_state must be 'k0' or 'settled', got {self.initial_state!r}")
-        require(self.initial_state == "k0" or self.gravity, "initial_state = 'settled' needs gravity=True")
-        require(self.initial_state == "k0" or not self.stages,
+        require(self.initial_state in ("k0", "k0_far_field", "settled"),
+                 f"initial_state must be 'k0', 'k0_far_field' or 'settled', got {self.initial_state!r}")
+        require(self.initial_state != "settled" or self.gravity, "initial_state = 'settled' needs gravity=True")
+        require(self.initial_state != "k0_far_field" or not self.stages,
+                "initial_state = 'k0_far_field' with stages: use initial_state = 'k0' (each staged body starts "
+                "from the geostatic stress at its placement)")
+        require(self.initial_state != "settled" or not self.stages,
                  "initial_state = 'settled' with stages: the settling phase would place the staged bodies too; "
                  "use initial_state = 'k0' (the bodies in place at t = 0 start from their geostatic stress)")
         if self.water_table is not None:

@@ -134,7 +134,7 @@ _TOP = {
     "water": (bool, "true (saturated) or false (dry)"),
     "g": ((int, float), "m/s2"),
     "water_table": ((int, float), "y of the phreatic surface in m"),
-    "initial_state": (str, "\"k0\" or \"settled\""),
+    "initial_state": (str, "\"k0\", \"k0_far_field\" or \"settled\""),
     "sensors": (list, "a list of [x, y] points in m"),
     "shape_functions": (str, "\"gimp\" or \"linear\""),
     "anti_locking": (str, "\"none\" or \"bbar\""),
