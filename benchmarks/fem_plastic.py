@@ -15,6 +15,20 @@ observed order log2(e_k / e_2k) between successive refinements (footings), the w
 the third refinement on, the Richardson extrapolation of the last three values (their own order
 p = log2((v_k - v_k/2) / (v_2k - v_k)), v + (v_2k - v_k) / (2^p - 1); blank where the differences
 do not shrink); then a JSON line.
+
+    python benchmarks/fem_plastic.py --updated [--cells 10 20] [--stiffness 300 3000]
+        [--cases smooth rough circular-smooth] [--increment 0.001] [--to 0.1] [--geometry straight]
+        [--out out/fem_updated.json]
+
+Large deformation against small strain: the rigid footing of width B = 1 m (half model, half-width
+0.5 m) on the MPM benchmark's domain (benchmarks/bearing_capacity.py: 2.5 m wide, 2 m deep, rollers
+on the sides, fixed base) meshed with square cells of B / n (four triangles each) in weightless
+Tresca soil (c = 10 kPa, nu = 0.3, E = stiffness x c), pushed by increments of `--increment` x B
+(halved where Newton fails) to `--to` x B, or until the updated-Lagrangian mesh would turn an
+element inside out (the stop is printed); Newton to 1e-4 of the forces.  For each path, the pressure F / b and, for the smooth
+footing (whose edge node slides outward with the soil it is glued to, widening the loaded width),
+F / (b + u_x at the edge); its values at s/B = 0.01 ... 0.1 and its slopes d(q/c)/d(s/B) over
+0.01-0.03, 0.02-0.05 and 0.05-0.1 (where reached), and one JSON object per run into --out.
 """
 
 import argparse
@@ -24,7 +38,9 @@ import os
 import sys
 import time
 
-from jmpm.fem import footing, plastic, slope
+import numpy as np
+
+from jmpm.fem import footing, plastic, slope, updated
 
 PHI = 20.0
 N_Q = math.exp(math.pi * math.tan(math.radians(PHI))) * math.tan(math.radians(45.0 + PHI / 2.0)) ** 2
@@ -76,11 +92,95 @@ def _richardson(v):
     return v[2] + (v[2] - v[1]) / (2.0**p - 1.0)
 
 
+UPDATED_CASES = {"smooth": (False, False), "rough": (True, False), "circular-smooth": (False, True),
+                 "circular-rough": (True, True)}
+READ_AT = (0.005, 0.01, 0.02, 0.03, 0.05, 0.075, 0.1)
+INTERVALS = ((0.01, 0.03), (0.02, 0.05), (0.05, 0.1))
+
+
+def _push(case, stiffness, n, geometry, increment, to):
+    """One push of `updated`'s study (geometry None: small strain): the curve as a dict."""
+    rough, axi = UPDATED_CASES[case]
+    B, h = 1.0, 1.0 / n
+    mesh = footing.tensor_mesh(h * np.arange(round(2.5 / h) + 1), h * np.arange(-round(2.0 / h), 1))
+    soil = plastic.MohrCoulombSoil(E=stiffness * S_U, nu=0.3, cohesion=S_U)
+    fp = footing.FootingProblem(soil, mesh, 0.5 * B, rough=rough, axisymmetric=axi, updated=geometry)
+    # Newton's tolerance: on these uniform meshes the iterations at collapse stall near 1e-5 of the
+    # forces, Tresca points flipping between the main plane and an edge (a residual that the next
+    # increment starts from, so it does not accumulate)
+    fp.tol = 1e-4
+    edge = 2 * np.flatnonzero(fp.top & np.isclose(fp.model.x[:, 0], 0.5 * B))[0]
+    s, q, q_w, ds, stop, t0 = [0.0], [0.0], [0.0], increment * B, "reached", time.perf_counter()
+    while s[-1] < to * B * (1 - 1e-9):
+        try:
+            ok = fp.try_step(min(s[-1] + ds, to * B))
+        except updated.InvertedElement:
+            stop = "an element would turn inside out"
+            break
+        if not ok:
+            ds *= 0.5
+            if ds < 1e-3 * increment * B:
+                stop = "Newton fails"
+                break
+            continue
+        width = 0.5 * B + fp.u[edge]  # the loaded width of the half model (the edge node's current x)
+        s.append(fp.settlement)
+        q.append(fp.pressure / S_U)
+        q_w.append(fp.pressure / S_U * (0.5 * B / width) ** (2 if axi else 1))
+        ds = min(2 * ds, increment * B)
+    return dict(case=case, stiffness=stiffness, n=n, geometry=geometry or "small strain", increment=increment,
+                stop=stop, s_end=s[-1] / B, dofs=int(fp.model.ndof), wall_s=time.perf_counter() - t0,
+                edge_slide=float(fp.u[edge]) / B, s=[x / B for x in s], q=q, q_width=q_w)
+
+
+def _summary(r, key):
+    s, q = np.array(r["s"]), np.array(r[key])
+    at = " ".join(f"{np.interp(x, s, q):6.3f}" if x <= s[-1] + 1e-12 else "     -" for x in READ_AT)
+    slopes = " ".join(f"{(np.interp(b, s, q) - np.interp(a, s, q)) / (b - a):6.2f}" if b <= s[-1] + 1e-12
+                      else "     -" for a, b in INTERVALS)
+    return f"{r['case']:15s} {r['stiffness']:5g} B/{r['n']:<3d} {r['geometry']:12s} {key:7s} {at}  {slopes}"
+
+
+def updated_study(a):
+    """The large-deformation study (module docstring): prints the table, appends to a.out."""
+    rows = json.load(open(a.out)) if os.path.exists(a.out) else []
+    print(f"{'case':15s} {'E/c':>5s} {'h':5s} {'path':12s} {'q':7s} "
+          + " ".join(f"{x:6g}" for x in READ_AT) + "  " + " ".join(f"{a_}-{b_}" for a_, b_ in INTERVALS))
+    for case in a.cases:
+        for stiff in a.stiffness:
+            for n in a.cells:
+                for geometry in (None, a.geometry):
+                    r = _push(case, stiff, n, geometry, a.increment, a.to)
+                    rows.append(r)
+                    os.makedirs(os.path.dirname(a.out) or ".", exist_ok=True)
+                    with open(a.out, "w") as f:
+                        json.dump(rows, f)
+                    for key in ("q", "q_width") if not UPDATED_CASES[case][0] else ("q",):
+                        print(_summary(r, key), flush=True)
+                    print(f"    stop at s/B = {r['s_end']:.4f} ({r['stop']}), edge slide {r['edge_slide']:.4f} B, "
+                          f"{r['dofs']} dofs, {r['wall_s']:.0f} s", flush=True)
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--refinements", type=int, nargs="+", default=[1, 2, 4])
-    ap.add_argument("--cases", nargs="+", default=CASES, choices=CASES)
+    ap.add_argument("--cases", nargs="+", default=None)
+    ap.add_argument("--updated", action="store_true", help="the large-deformation study (module docstring)")
+    ap.add_argument("--cells", type=int, nargs="+", default=[10, 20], help="--updated: B / h")
+    ap.add_argument("--stiffness", type=float, nargs="+", default=[300.0, 3000.0], help="--updated: E / c")
+    ap.add_argument("--increment", type=float, default=0.001, help="--updated: settlement increment / B")
+    ap.add_argument("--to", type=float, default=0.1, help="--updated: final settlement / B")
+    ap.add_argument("--geometry", default="straight", choices=["straight", "curved"], help="--updated: the mesh's")
+    ap.add_argument("--out", default="out/fem_updated.json", help="--updated: the JSON file")
     a = ap.parse_args()
+    if a.updated:
+        a.cases = a.cases or ["smooth"]
+        if not set(a.cases) <= set(UPDATED_CASES):
+            ap.error(f"--updated: cases among {list(UPDATED_CASES)}")
+        return updated_study(a)
+    a.cases = a.cases or CASES
+    if not set(a.cases) <= set(CASES):
+        ap.error(f"cases among {CASES}")
     rows = []
     print(f"{'case':15s} {'k':>3s} {'dofs':>7s} {'value':>10s} {'exact':>10s} {'error':>8s} {'order':>6s} {'wall':>7s} "
           f"{'Richardson':>10s}")

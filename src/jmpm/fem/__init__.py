@@ -6,7 +6,8 @@ Needs the optional extra: ``pip install 'jmpm[fem]'``.
   surface loads; same call as the MPM solver: ``ref = jmpm.fem.simulate(params, scene)``.
 * `jmpm.fem.plastic`, `jmpm.fem.footing`, `jmpm.fem.slope`: small-strain elasto-plastic P2
   triangles (Mohr-Coulomb / Tresca): a rigid strip footing's collapse load, a slope's factor of
-  safety by strength reduction.
+  safety by strength reduction; `jmpm.fem.updated`: their updated-Lagrangian (large-deformation)
+  twin, the footings' ``updated=`` path.
 * `reference(params, scene)`: the reference of a scene, whichever of the two models it
   (`jmpm.fem.plastic_scene` for a rigid footing on dry soil, the Biot FEM otherwise); a scene part
   neither models is refused (`check_scene`) with the reason.

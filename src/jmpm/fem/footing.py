@@ -24,6 +24,7 @@ import numpy as np
 from skfem import Basis, ElementTriP2, MeshTri
 
 from jmpm.fem.plastic import Model, MohrCoulombSoil, gravity_load, initial_state, newton
+from jmpm.fem.updated import InvertedElement, UpdatedLagrangian
 
 
 def graded(length: float, n: int, grading: float) -> np.ndarray:
@@ -69,16 +70,22 @@ class FootingProblem:
     """The rigid footing on `mesh` (surface at its top y = 0, axis at x = 0) in `soil`, at rest
     under the soil's own weight (if any) with the footing's nodes free; then pushed by `push_to`.
     axisymmetric: a circular footing of radius `half_width` (x the radius, forms per radian).
+    updated: None (small strain), or "curved" or "straight": the updated-Lagrangian path of
+    `jmpm.fem.updated.UpdatedLagrangian` with that geometry (weightless soil only), the footing's
+    nodes those under it at the start.
 
     Attributes: settlement [m], pressure [kPa] and force (the pressure times `area`: [kN/m] of the
     half model in plane strain, [kN/rad] in axisymmetry) of the last converged state (all from
     the push's start), area the loaded area [m2 per m; m2/rad], u the nodal displacement (ndof,)
-    [m] (2 * node + component), model.
+    [m] (2 * node + component), model, tol Newton's relative tolerance (default 1e-9).
     """
 
     def __init__(self, soil: MohrCoulombSoil, mesh: MeshTri, half_width: float, rough: bool = False,
-                 bbar: bool = True, x_fixed_far: bool = True, axisymmetric: bool = False):
+                 bbar: bool = True, x_fixed_far: bool = True, axisymmetric: bool = False, updated: str | None = None):
         self.soil, self.half_width, self.axisymmetric = soil, half_width, axisymmetric
+        if updated and soil.unit_weight > 0:
+            raise ValueError("the updated-Lagrangian footing models a weightless soil only (unit_weight = 0)")
+        self.updated = UpdatedLagrangian(soil, mesh, bbar, axisymmetric, updated) if updated else None
         self.area = 0.5 * half_width**2 if axisymmetric else half_width
         self.model = model = Model(mesh, bbar, axisymmetric)
         x, y = model.x[:, 0], model.x[:, 1]
@@ -100,22 +107,35 @@ class FootingProblem:
         self.state, self.u0 = state, state.u.copy()
         self.q0 = self._reaction()
         self.settlement, self.pressure, self.iterations = 0.0, 0.0, 0
+        self.tol = 1e-9  # Newton's tolerance, relative to the forces (`plastic.newton`)
         # the elastic settlement scale [m] (infinite for an elastic soil: no steps needed)
         self.s_ref = soil.cohesion * (2 + math.pi) * half_width / soil.E
 
     @property
     def u(self) -> np.ndarray:
-        return self.state.u - self.u0
+        return self.updated.u if self.updated else self.state.u - self.u0
 
     def _reaction(self) -> float:
-        return float(-self.model.internal(self.state.stress)[self.ydofs].sum() / self.area)
+        f_int = self.updated.reaction if self.updated else self.model.internal(self.state.stress)
+        return float(-f_int[self.ydofs].sum() / self.area)
 
     def try_step(self, settlement: float) -> bool:
         """One Newton solve from the last converged state to the footing at `settlement` [m];
-        True (and the state advanced) where it converges; `iterations` holds Newton's count."""
+        True (and the state advanced) where it converges; `iterations` holds Newton's count.
+        Updated-Lagrangian: one increment of `UpdatedLagrangian.step` (the footing's nodes move
+        down by the settlement's increment, the mesh with them); the reaction is that of the
+        configuration the increment was solved on."""
+        if self.updated:
+            du = np.zeros(self.model.ndof)
+            du[self.ydofs] = self.settlement - settlement
+            ok = self.updated.step(self.push, du, np.zeros(self.model.ndof), tol=self.tol)
+            self.iterations = self.updated.iterations
+            if ok:
+                self.settlement, self.pressure = settlement, self._reaction() - self.q0
+            return ok
         target = np.where(self.push, self.state.u, 0.0)
         target[self.ydofs] = self.u0[self.ydofs] - settlement
-        new, self.iterations = newton(self.model, self.soil, self.state, self.push, target, self.f_ext)
+        new, self.iterations = newton(self.model, self.soil, self.state, self.push, target, self.f_ext, tol=self.tol)
         if new is None:
             return False
         self.state, self.settlement = new, settlement
@@ -180,7 +200,8 @@ class FootingResult:
 
 
 def strip_footing(soil: MohrCoulombSoil, half_width=1.0, rough=False, refinement=1, extent=10.0, depth=6.0,
-                  plateau=1e-3, max_settlement=None, bbar=True) -> FootingResult:
+                  plateau=1e-3, max_settlement=None, bbar=True, updated=None,
+                  max_increment=None) -> FootingResult:
     """Push a rigid strip footing of half-width `half_width` [m] into a layer of `soil` (half model
     on `footing_mesh(half_width, refinement, extent * half_width, depth * half_width)`; extent
     and depth in half-widths) until it collapses.  A weighty soil first takes its own weight.
@@ -192,30 +213,44 @@ def strip_footing(soil: MohrCoulombSoil, half_width=1.0, rough=False, refinement
     secant stiffness dq/ds falls below `plateau` times that of the first (elastic) step; the curve
     of a perfectly plastic small-strain model is then flat to that fraction.  The push stops there
     or at `max_settlement` [m] (default 200 s_ref).  Returns a `FootingResult`.
+
+    updated: None (small strain), or large deformation on a mesh of that geometry, "curved" or
+    "straight" (`jmpm.fem.updated`, weightless soil only): the mesh follows the soil, the curve
+    is followed to `max_settlement` without the collapse rule (its pressure may keep rising with
+    the geometry), and the push stops early where an element would turn inside out (plateau
+    False, the curve up to there).  max_increment: the largest settlement increment
+    [m] (default 2 s_ref; with `updated` an accuracy setting: the error is of first order in it).
     """
     return _push_to_collapse(soil, half_width, rough, refinement, extent, depth, plateau, max_settlement, bbar,
-                             axisymmetric=False)
+                             axisymmetric=False, updated=updated, max_increment=max_increment)
 
 
 def circular_footing(soil: MohrCoulombSoil, radius=1.0, rough=False, refinement=1, extent=10.0, depth=6.0,
-                     plateau=1e-3, max_settlement=None, bbar=True) -> FootingResult:
+                     plateau=1e-3, max_settlement=None, bbar=True, updated=None,
+                  max_increment=None) -> FootingResult:
     """Push a rigid circular footing of radius `radius` [m] into a layer of `soil` until it
     collapses: the axisymmetric twin of `strip_footing` (the same meshes, x the radius, extent and
     depth in radii, the same increments and collapse rule).  The pressure is the footing's force
     over its area, the reaction per radian [kN/rad] over a^2 / 2 [m2/rad].  On weightless Tresca
     soil q_c / s_u tends to Eason and Shield's (1960) 5.69 (smooth) and 6.05 (rough)."""
     return _push_to_collapse(soil, radius, rough, refinement, extent, depth, plateau, max_settlement, bbar,
-                             axisymmetric=True)
+                             axisymmetric=True, updated=updated, max_increment=max_increment)
 
 
 def _push_to_collapse(soil, half_width, rough, refinement, extent, depth, plateau, max_settlement, bbar,
-                      axisymmetric):
+                      axisymmetric, updated=None, max_increment=None):
     mesh = footing_mesh(half_width, refinement, extent * half_width, depth * half_width)
-    fp = FootingProblem(soil, mesh, half_width, rough, bbar, axisymmetric=axisymmetric)
+    fp = FootingProblem(soil, mesh, half_width, rough, bbar, axisymmetric=axisymmetric, updated=updated)
     smax = 200 * fp.s_ref if max_settlement is None else max_settlement
-    s, q, ds, k0 = [0.0], [0.0], fp.s_ref / 20, None
-    while s[-1] < smax:
-        if not fp.try_step(s[-1] + ds):
+    ds_max = 2 * fp.s_ref if max_increment is None else max_increment
+    s, q, ds, k0 = [0.0], [0.0], min(fp.s_ref / 20, ds_max), None
+    end = smax * (1 - 1e-12) if updated else smax  # (updated: the curve to max_settlement, its last step cut to it)
+    while s[-1] < end:
+        try:
+            ok = fp.try_step(min(s[-1] + ds, smax) if updated else s[-1] + ds)
+        except InvertedElement:  # (updated) the next increment would turn an element inside out
+            break
+        if not ok:
             ds *= 0.5
             if ds < 1e-6 * fp.s_ref:
                 break
@@ -224,9 +259,9 @@ def _push_to_collapse(soil, half_width, rough, refinement, extent, depth, platea
         q.append(fp.pressure)
         slope = (q[-1] - q[-2]) / (s[-1] - s[-2])
         k0 = slope if k0 is None else k0
-        if slope < plateau * k0:
+        if slope < plateau * k0 and not updated:
             return FootingResult(np.array(s), np.array(q), q[-1], True, fp.model.ndof, mesh)
         # the next increment: larger after an easy step, smaller after a hard one (near collapse the
         # plastic zone changes over a large increment, and Newton then converges only linearly)
-        ds = min(1.25 * ds, 2 * fp.s_ref) if fp.iterations <= 12 else ds * (0.5 if fp.iterations > 24 else 1.0)
+        ds = min(1.25 * ds, ds_max) if fp.iterations <= 12 else ds * (0.5 if fp.iterations > 24 else 1.0)
     return FootingResult(np.array(s), np.array(q), q[-1], False, fp.model.ndof, mesh)

@@ -230,6 +230,9 @@ class Model:
             mean = np.einsum("eqj,eq->ej", vol, dx) / dx.sum(1)[:, None]
             B[:, :, :n] += (mean[:, None, :] - vol)[:, :, None, :] / float(n)
         self.B, self.dx, self.mesh, self.axisymmetric = B, dx, mesh, axisymmetric
+        self.bbar = bbar
+        self.grad = grad  # (2, nel, nq, 6) the basis gradients [1/m] (`jmpm.fem.updated`'s displacement gradient)
+        self.radius = r if axisymmetric else None  # (nel, nq) the Gauss points' radii [m]
         self.x = basis.doflocs.T
         self.ndof = 2 * basis.N
         self.gdofs = (2 * basis.element_dofs.T[:, :, None] + np.arange(2)).reshape(nel, 12)
@@ -248,9 +251,11 @@ class Model:
         fe = np.einsum("eqkj,eqk,eq->ej", self.B, stress, self.dx)
         return np.bincount(self.gdofs.ravel(), fe.ravel(), self.ndof)
 
-    def stiffness(self, D):
-        """Sparse (ndof, ndof) tangent [kN/m (kN/rad) per m] of the material tangents D (nel, nq, 4, 4)."""
-        DB = np.matmul(D, self.B * self.dx[:, :, None, None])
+    def stiffness(self, D, right=None):
+        """Sparse (ndof, ndof) tangent [kN/m (kN/rad) per m] of the material tangents D (nel, nq, 4, 4):
+        the integral of B^T D B; with `right` (nel, nq, m, 12), a map of the dofs to m kinematic
+        quantities, that of B^T D right for tangents D (nel, nq, 4, m) (`jmpm.fem.updated`)."""
+        DB = np.matmul(D, (self.B if right is None else right) * self.dx[:, :, None, None])
         Ke = np.matmul(self.B.transpose(0, 1, 3, 2), DB).sum(1)
         data = np.bincount(self._scatter, Ke.ravel(), len(self._rc[0]))
         return sp.csr_matrix((data, self._rc), shape=(self.ndof, self.ndof))
@@ -285,7 +290,7 @@ def initial_state(model, soil):
     return State(np.zeros(model.ndof), np.zeros((nel, nq, 4)), np.zeros((nel, nq, 4)), D)
 
 
-def _solve(K, rhs, K_el):
+def solve_tangent(K, rhs, K_el):
     """K^-1 rhs on the free dofs.  The tangent of a fully plastic mechanism is singular: 1e-10 of
     the elastic stiffness's diagonal is added, so that the step is finite (its length is the line
     search's) and the LU in symmetric mode (ordering of K + K^T, no pivoting: the fill is 4x lower
@@ -301,7 +306,7 @@ def _solve(K, rhs, K_el):
     return spla.splu(K, permc_spec="COLAMD").solve(rhs)
 
 
-def _line_search(evaluate, du, g0, tries=8):
+def line_search(evaluate, du, g0, tries=8):
     """Step length a along du where the residual's component along du, g(a) = r(u + a du) . du,
     has fallen to half of g(0) = g0 < 0 in size (Crisfield's line search; for associated flow g is
     the derivative of the convex incremental energy, so the root is bracketed by [0, 1] whenever
@@ -336,7 +341,7 @@ def newton(model, soil, state, fixed, u_fixed, f_ext, tol=1e-9, maxit=40):
     """Newton iterations from the converged `state` to equilibrium with the prescribed values
     u_fixed on the dofs `fixed` (bool mask) and the external forces f_ext [kN/m].  The first
     iteration carries the prescribed increment through the converged tangent; every Newton step
-    goes through `_line_search` (near collapse the consistent tangent of a perfectly plastic zone
+    goes through `line_search` (near collapse the consistent tangent of a perfectly plastic zone
     is singular in the mechanism's direction, and a full step would jump across yield regions).
     Converged where the free dofs' residual is below `tol` times the larger of the external and
     reaction forces.  Returns (the new state, or None where it does not converge; iterations)."""
@@ -349,7 +354,7 @@ def newton(model, soil, state, fixed, u_fixed, f_ext, tol=1e-9, maxit=40):
     u = np.where(fixed, u_fixed, state.u)
     ref = max(np.linalg.norm(f_ext), np.linalg.norm(fint0[fixed] + (K @ du_fixed)[fixed]), 1e-30)
     for it in range(1, maxit + 1):
-        du = _solve(K[free][:, free], -r, K_el)
+        du = solve_tangent(K[free][:, free], -r, K_el)
 
         def evaluate(a, u=u, du=du):
             trial = u.copy()
@@ -358,7 +363,7 @@ def newton(model, soil, state, fixed, u_fixed, f_ext, tol=1e-9, maxit=40):
             r_a = (model.internal(stress) - f_ext)[free]
             return float(r_a @ du), trial, stress, D, r_a, region
 
-        _, (_, u, stress, D, r, region) = _line_search(evaluate, du, float(r @ du))
+        _, (_, u, stress, D, r, region) = line_search(evaluate, du, float(r @ du))
         norm = np.linalg.norm(r)
         if DEBUG:
             print(it, f"{norm / ref:.1e}", np.bincount(region.ravel(), minlength=5))
