@@ -25,10 +25,12 @@ Large deformation against small strain: the rigid footing of width B = 1 m (half
 on the sides, fixed base) meshed with square cells of B / n (four triangles each) in weightless
 Tresca soil (c = 10 kPa, nu = 0.3, E = stiffness x c), pushed by increments of `--increment` x B
 (halved where Newton fails) to `--to` x B, or until the updated-Lagrangian mesh would turn an
-element inside out (the stop is printed); Newton to 1e-4 of the forces.  For each path, the pressure F / b and, for the smooth
-footing (whose edge node slides outward with the soil it is glued to, widening the loaded width),
-F / (b + u_x at the edge); its values at s/B = 0.01 ... 0.1 and its slopes d(q/c)/d(s/B) over
-0.01-0.03, 0.02-0.05 and 0.05-0.1 (where reached), and one JSON object per run into --out.
+element inside out (the stop is printed); Newton to 1e-3 of the forces; the small-strain push
+stops at `strip_footing`'s collapse rule (slope below 1e-3 of the first), flat from there.  For
+each path, the pressure F / b and, for the smooth footing (whose edge node slides outward with the
+soil it is glued to, widening the loaded width), F / (b + u_x at the edge); its values at
+s/B = 0.005 ... 0.1 and its slopes d(q/c)/d(s/B) over 0.01-0.03, 0.02-0.05 and 0.05-0.1 (where
+reached), and one JSON object per run into --out.
 """
 
 import argparse
@@ -105,10 +107,10 @@ def _push(case, stiffness, n, geometry, increment, to):
     mesh = footing.tensor_mesh(h * np.arange(round(2.5 / h) + 1), h * np.arange(-round(2.0 / h), 1))
     soil = plastic.MohrCoulombSoil(E=stiffness * S_U, nu=0.3, cohesion=S_U)
     fp = footing.FootingProblem(soil, mesh, 0.5 * B, rough=rough, axisymmetric=axi, updated=geometry)
-    # Newton's tolerance: on these uniform meshes the iterations at collapse stall near 1e-5 of the
-    # forces, Tresca points flipping between the main plane and an edge (a residual that the next
-    # increment starts from, so it does not accumulate)
-    fp.tol = 1e-4
+    # Newton's tolerance: on these uniform meshes the iterations in the plastic flow stall near
+    # 1e-5 ... 1e-4 of the forces, Tresca points flipping between the main plane and an edge (a
+    # residual that the next increment starts from, so it does not accumulate)
+    fp.tol = 1e-3
     edge = 2 * np.flatnonzero(fp.top & np.isclose(fp.model.x[:, 0], 0.5 * B))[0]
     s, q, q_w, ds, stop, t0 = [0.0], [0.0], [0.0], increment * B, "reached", time.perf_counter()
     while s[-1] < to * B * (1 - 1e-9):
@@ -128,6 +130,10 @@ def _push(case, stiffness, n, geometry, increment, to):
         q.append(fp.pressure / S_U)
         q_w.append(fp.pressure / S_U * (0.5 * B / width) ** (2 if axi else 1))
         ds = min(2 * ds, increment * B)
+        k0 = (q[1] - q[0]) / (s[1] - s[0])
+        if geometry is None and (q[-1] - q[-2]) / (s[-1] - s[-2]) < 1e-3 * k0:  # small strain: flat from here on
+            stop = "collapse (small strain: flat from here)"
+            break
     return dict(case=case, stiffness=stiffness, n=n, geometry=geometry or "small strain", increment=increment,
                 stop=stop, s_end=s[-1] / B, dofs=int(fp.model.ndof), wall_s=time.perf_counter() - t0,
                 edge_slide=float(fp.u[edge]) / B, s=[x / B for x in s], q=q, q_width=q_w)
@@ -135,6 +141,8 @@ def _push(case, stiffness, n, geometry, increment, to):
 
 def _summary(r, key):
     s, q = np.array(r["s"]), np.array(r[key])
+    if r["stop"].startswith("collapse"):
+        s, q = np.append(s, r["s_end"] + 1.0), np.append(q, q[-1])
     at = " ".join(f"{np.interp(x, s, q):6.3f}" if x <= s[-1] + 1e-12 else "     -" for x in READ_AT)
     slopes = " ".join(f"{(np.interp(b, s, q) - np.interp(a, s, q)) / (b - a):6.2f}" if b <= s[-1] + 1e-12
                       else "     -" for a, b in INTERVALS)
