@@ -111,8 +111,7 @@ def test_implicit_strip_on_soft_soil_runs_on_as_the_node_beside_its_edge_fills()
     Its row passes gradually from following its neighbours to its own force balance
     (`jmpm.integrators.implicit.thin_nodes`); freed at once, that force balance had nearly no stiffness,
     Newton's steps threw the node by metres and the run stopped there (status 37).  The run goes on, in
-    about 3 Newton iterations a step, its force within 1.5% of the explicit run's past the knee (the
-    node's release lowers it by about half a percent)."""
+    about 3 Newton iterations a step, its force within 1% of the explicit run's past the knee."""
     sc = strip_on_weightless_soil(1 / 6, 0.0, settlement=0.09)
     sc = sc.replace(material=dataclasses.replace(sc.material, E=300.0 * 10.0), output_interval=sc.t_end / 36)
     r = jmpm.simulate(jmpm.Params(), implicit(sc, sc.output_interval))
@@ -120,7 +119,7 @@ def test_implicit_strip_on_soft_soil_runs_on_as_the_node_beside_its_edge_fills()
     F_imp = np.asarray(r.footing_force[:, 0])
     F_exp = np.asarray(jmpm.simulate(jmpm.Params(), sc).footing_force[:, 0])
     past_knee = np.asarray(r.footing_settlement[:, 0]) >= 0.03
-    np.testing.assert_allclose(F_imp[past_knee], F_exp[past_knee], rtol=0.015)
+    np.testing.assert_allclose(F_imp[past_knee], F_exp[past_knee], rtol=0.01)
 
 
 def saturated_column_under_footing():

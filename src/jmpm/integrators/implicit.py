@@ -631,7 +631,7 @@ def _has_pressure(model) -> bool:
 
 NODE_SLIVER = 1e-3  # nodes over less material than this fraction of a full node's are held in the implicit step
 NODE_THIN = 5e-2  # ... and below this they move with their neighbours (`thin_nodes`)
-NODE_FREE = 1.2 * NODE_THIN  # ... and below this their force balance still ties them to them, less as they fill
+NODE_FREE = 2 * NODE_THIN  # ... and below this their force balance still ties them to them, less as they fill
 SLIVER = 1e-3  # cells holding less material than this fraction of a cell take p = 0 in the implicit step
 
 
@@ -661,15 +661,14 @@ def thin_nodes(spec, free_I, m_true, fill):
     by 10-30% in one step, and the run failed after it; held instead of following, thin nodes at
     bank_load's sloping surface cut its crest settlement by a quarter (the gauges read them).
 
-    From `NODE_THIN` to `NODE_FREE` (6%) a node's row passes from the one to the other as it fills:
+    From `NODE_THIN` to `NODE_FREE` (10%) a node's row passes from the one to the other as it fills:
     its force balance plus s k (du_I - mean du_J), k the constraint rows' stiffness, s falling
     linearly from 1 to 0 (``blend``), so that its motion is released over a few steps.  Freed at once,
     a node just past `NODE_THIN` has a force balance of nearly no stiffness (~ fill^2 of a full node's,
     less where its few points yield: the heaving surface node beside a footing's edge) and an
     equilibrium far from where it followed; Newton's steps, whose soft direction is that node's
-    motion, throw it by many cells, and the iteration stalls and diverges.  The range is kept narrow:
-    a surface gauge reads such nodes, and a node held to its neighbours up to a larger fill moves
-    otherwise.
+    motion, throw it by many cells, and the iteration stalls and diverges.  (A narrower range, to 6%,
+    still lost its way on a finer grid.)  A surface gauge that reads such a node moves otherwise.
 
     Returns (free_I (n_nodes, 2) the components with a force balance, {"mask": (n_nodes, 2) the
     following components, "nodes": (n_nodes, 4) int32 the neighbours, "w": (n_nodes, 4) their
