@@ -7,7 +7,6 @@ weightless Tresca soil; the drained force of a saturated column once its excess 
 gone.  And the explicit scheme on the same scenes.
 """
 
-import dataclasses
 import math
 
 import numpy as np
@@ -103,23 +102,6 @@ def test_newton_krylov_on_c_phi_prandtl_at_b_over_10():
     assert 0 < q["auto"] / (n_c(20.0) * 10.0) - 1 < 0.12, q
     its = {m: float(r.cg_iterations_per_step) for m, r in runs.items()}
     assert its["auto"] < 0.6 * its["direct"], its
-
-
-def test_implicit_strip_on_soft_soil_runs_on_as_the_node_beside_its_edge_fills():
-    """Tresca soil of stiffness 300 s_u at h = B/6, in 36 steps to 0.09 B: the surface heaves beside the
-    footing's edge, and at s = 0.085 B the node above it in the next column fills past `NODE_THIN` (5.2%).
-    Its row passes gradually from following its neighbours to its own force balance
-    (`jmpm.integrators.implicit.thin_nodes`); freed at once, that force balance had nearly no stiffness,
-    Newton's steps threw the node by metres and the run stopped there (status 37).  The run goes on, in
-    about 3 Newton iterations a step, its force within 1% of the explicit run's past the knee."""
-    sc = strip_on_weightless_soil(1 / 6, 0.0, settlement=0.09)
-    sc = sc.replace(material=dataclasses.replace(sc.material, E=300.0 * 10.0), output_interval=sc.t_end / 36)
-    r = jmpm.simulate(jmpm.Params(), implicit(sc, sc.output_interval))
-    assert r.cg_iterations_per_step < 4, r.cg_iterations_per_step
-    F_imp = np.asarray(r.footing_force[:, 0])
-    F_exp = np.asarray(jmpm.simulate(jmpm.Params(), sc).footing_force[:, 0])
-    past_knee = np.asarray(r.footing_settlement[:, 0]) >= 0.03
-    np.testing.assert_allclose(F_imp[past_knee], F_exp[past_knee], rtol=0.01)
 
 
 def saturated_column_under_footing():

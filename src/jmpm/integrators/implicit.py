@@ -549,8 +549,7 @@ def _setup(params: Params, model: Model, state):
         b = boundary[c.name] = c.implicit_setup(model, state.boundary[c.name], t_next, dt, **more)
         if b is not None and "mask" in b:
             free_I = jnp.where(b["mask"] > 0, 0.0, free_I)
-            extend = dict(extend, mask=jnp.where(b["mask"] > 0, 0.0, extend["mask"]),
-                          blend=jnp.where(b["mask"] > 0, 0.0, extend["blend"]))
+            extend = dict(extend, mask=jnp.where(b["mask"] > 0, 0.0, extend["mask"]))
     nodes_t, N_t, out_t, force_t = tracer_loads(model, state, t_next)
     f_ext = jnp.zeros((spec.n_nodes, 2), x_p.dtype)
     if model.has_loads:
@@ -640,7 +639,6 @@ def _has_pressure(model) -> bool:
 
 NODE_SLIVER = 1e-3  # nodes over less material than this fraction of a full node's are held in the implicit step
 NODE_THIN = 5e-2  # ... and below this they move with their neighbours (`thin_nodes`)
-NODE_FREE = 2 * NODE_THIN  # ... and below this their force balance still ties them to them, less as they fill
 SLIVER = 1e-3  # cells holding less material than this fraction of a cell take p = 0 in the implicit step
 
 
@@ -670,19 +668,9 @@ def thin_nodes(spec, free_I, m_true, fill):
     by 10-30% in one step, and the run failed after it; held instead of following, thin nodes at
     bank_load's sloping surface cut its crest settlement by a quarter (the gauges read them).
 
-    From `NODE_THIN` to `NODE_FREE` (10%) a node's row passes from the one to the other as it fills:
-    its force balance plus s k (du_I - mean du_J), k the constraint rows' stiffness, s falling
-    linearly from 1 to 0 (``blend``), so that its motion is released over a few steps.  Freed at once,
-    a node just past `NODE_THIN` has a force balance of nearly no stiffness (~ fill^2 of a full node's,
-    less where its few points yield: the heaving surface node beside a footing's edge) and an
-    equilibrium far from where it followed; Newton's steps, whose soft direction is that node's
-    motion, throw it by many cells, and the iteration stalls and diverges.  (A narrower range, to 6%,
-    still lost its way on a finer grid.)  A surface gauge that reads such a node moves otherwise.
-
     Returns (free_I (n_nodes, 2) the components with a force balance, {"mask": (n_nodes, 2) the
     following components, "nodes": (n_nodes, 4) int32 the neighbours, "w": (n_nodes, 4) their
-    weights, "blend": (n_nodes, 2) s on the free components (0 where a node has no neighbour to
-    follow)})."""
+    weights})."""
     nx, ny = spec.nx, spec.ny
     stride = nx + 1
     node = jnp.arange(spec.n_nodes, dtype=jnp.int32)
@@ -696,9 +684,8 @@ def thin_nodes(spec, free_I, m_true, fill):
     n_ok = jnp.sum(ok, axis=1)
     follow = has & ~thick & (n_ok > 0)
     free = free_I * thick[:, None].astype(free_I.dtype)
-    s = jnp.clip((NODE_FREE - fill) / (NODE_FREE - NODE_THIN), 0.0, 1.0) * (n_ok > 0)
     return free, {"mask": free_I * follow[:, None].astype(free_I.dtype), "nodes": nbrs,
-                  "w": ok / jnp.maximum(n_ok, 1.0)[:, None], "blend": free * s[:, None]}
+                  "w": ok / jnp.maximum(n_ok, 1.0)[:, None]}
 
 
 def _residual(params, model, state, setup, x):
@@ -734,8 +721,7 @@ def _residual(params, model, state, setup, x):
         scale_u = jnp.maximum(scale_u, jnp.max(jnp.abs(inertia)))
     k_row = setup["row_stiffness"]
     ext = setup["extend"]  # a thin node moves with its neighbours (`thin_nodes`)
-    off_mean = du - jnp.sum(ext["w"][:, :, None] * du[ext["nodes"]], axis=1)
-    held = jnp.where(ext["mask"] > 0, k_row * off_mean, du)
+    held = jnp.where(ext["mask"] > 0, k_row * (du - jnp.sum(ext["w"][:, :, None] * du[ext["nodes"]], axis=1)), du)
     if cf is not None:
         p = x[n2:n_main]
         Gp = apply_G(spec, cf.G_E, p)
@@ -759,8 +745,6 @@ def _residual(params, model, state, setup, x):
         if terms.extra is not None:
             extra.append(terms.extra)
             extra_scales.append(terms.extra_scale)
-    # a node filling from thin to free: its force balance still holds it to its neighbours (`thin_nodes`)
-    balance_u = balance_u - k_row * ext["blend"] * off_mean
     parts = [jnp.where(setup["free_I"] > 0, -balance_u, held).reshape(-1)]
     scales = [scale_u]
     if cf is not None:
