@@ -202,7 +202,7 @@ def test_a_rigid_body_in_a_scene_file_is_the_python_one_and_its_run_file_states_
     (("velocity = [0.0, {", 'velocity = ["fast", {'), r"rigid_bodies\[0\].velocity's x component must be a number"),
     (("{ table = { times", "{ tabel = { times"), r"velocity's y component must be a number \(m/s\) or an inline table"),
     (('name = "plate"\npolygon', 'name = "plate"\noutline'), r"unknown key 'rigid_bodies\[0\].outline'"),
-    (("[[rigid_bodies]]", '[integrator]\nkind = "implicit"\n[[rigid_bodies]]'), r"implicit integrator has no rigid-body"),
+    (('name = "plate"', 'name = "plate"\nrough = 1'), r"rigid_bodies\[0\].rough must be true or false"),
 ])
 def test_bad_rigid_bodies_are_refused_naming_the_key(tmp_path, change, message):
     path = tmp_path / "bad.toml"
