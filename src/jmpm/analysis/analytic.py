@@ -434,8 +434,38 @@ def _mandel_roots(C: float, n: int) -> np.ndarray:
                      for m in range(1, n + 1)])
 
 
+class EqualStrainDrain:
+    """What the equal-strain unit cells around a vertical drain share (`BarronEqualStrain`,
+    `HansboSmear`): a cell r_w <= r <= r_e [m] of permeability k [m/s] and constrained modulus M
+    [kPa] whose average degree of consolidation under a load applied at t = 0 is
+    U_h = 1 - exp(-8 T_h / mu), T_h = c_h t / d_e^2, d_e = 2 r_e; a subclass gives its drain
+    factor ``mu``."""
+
+    @property
+    def n(self) -> float:
+        """Spacing ratio r_e / r_w [-]."""
+        return self.r_e / self.r_w
+
+    @property
+    def ch(self) -> float:
+        """Horizontal coefficient of consolidation (of the undisturbed soil) k M / gamma_w [m2/s]."""
+        return self.k * self.M / self.gamma_w
+
+    def time_factor(self, t):
+        """T_h = c_h t / d_e^2 [-] at times t [s]."""
+        return self.ch * np.asarray(t, float) / (2 * self.r_e) ** 2
+
+    def degree_of_consolidation(self, t):
+        """Average degree of consolidation U_h [-] at times t [s]."""
+        return 1.0 - np.exp(-8.0 * self.time_factor(t) / self.mu)
+
+    def time_for(self, U):
+        """The time [s] at which U_h reaches U (0 <= U < 1)."""
+        return -self.mu * np.log(1.0 - np.asarray(U, float)) / 8.0 * (2 * self.r_e) ** 2 / self.ch
+
+
 @dataclass(frozen=True)
-class BarronEqualStrain:
+class BarronEqualStrain(EqualStrainDrain):
     """Radial consolidation of a cylinder of soil around a vertical drain under the equal-strain
     hypothesis (Barron 1948, "Consolidation of fine-grained soils by drain wells", Trans. ASCE 113,
     718-742; no smear zone, no well resistance).
@@ -470,32 +500,10 @@ class BarronEqualStrain:
             raise ValueError("BarronEqualStrain needs k, M and gamma_w > 0")
 
     @property
-    def n(self) -> float:
-        """Spacing ratio r_e / r_w [-]."""
-        return self.r_e / self.r_w
-
-    @property
-    def ch(self) -> float:
-        """Horizontal coefficient of consolidation k M / gamma_w [m2/s]."""
-        return self.k * self.M / self.gamma_w
-
-    @property
     def mu(self) -> float:
         """Barron's drain factor F(n) [-]."""
         n2 = self.n**2
         return n2 / (n2 - 1) * np.log(self.n) - (3 * n2 - 1) / (4 * n2)
-
-    def time_factor(self, t):
-        """T_h = c_h t / d_e^2 [-] at times t [s]."""
-        return self.ch * np.asarray(t, float) / (2 * self.r_e) ** 2
-
-    def degree_of_consolidation(self, t):
-        """Average degree of consolidation U_h [-] at times t [s]."""
-        return 1.0 - np.exp(-8.0 * self.time_factor(t) / self.mu)
-
-    def time_for(self, U):
-        """The time [s] at which U_h reaches U (0 <= U < 1)."""
-        return -self.mu * np.log(1.0 - np.asarray(U, float)) / 8.0 * (2 * self.r_e) ** 2 / self.ch
 
     def pressure(self, r, t, q: float = 1.0):
         """Excess pore pressure [kPa] at radii r [m] and times t [s] under the load q [kPa]: (n_t, n_r),
@@ -518,7 +526,7 @@ class BarronEqualStrain:
 
 
 @dataclass(frozen=True)
-class HansboSmear:
+class HansboSmear(EqualStrainDrain):
     """Radial consolidation to a vertical drain with a smear zone, under the equal-strain hypothesis
     (Hansbo 1981, "Consolidation of fine-grained soils by prefabricated drains", Proc. 10th ICSMFE,
     Stockholm, 3, 677-682; no well resistance): Barron's unit cell (`BarronEqualStrain`) whose soil
@@ -568,19 +576,9 @@ class HansboSmear:
             raise ValueError("HansboSmear needs k, k_s, M and gamma_w > 0")
 
     @property
-    def n(self) -> float:
-        """Spacing ratio r_e / r_w [-]."""
-        return self.r_e / self.r_w
-
-    @property
     def s(self) -> float:
         """Smear ratio r_s / r_w [-]."""
         return self.r_s / self.r_w
-
-    @property
-    def ch(self) -> float:
-        """Horizontal coefficient of consolidation of the undisturbed soil, k M / gamma_w [m2/s]."""
-        return self.k * self.M / self.gamma_w
 
     @property
     def mu(self) -> float:
@@ -595,18 +593,6 @@ class HansboSmear:
     def mu_hansbo(self) -> float:
         """Hansbo's simplified drain factor ln(n / s) + (k / k_s) ln(s) - 3/4 [-] (n >> s)."""
         return np.log(self.n / self.s) + self.k / self.k_s * np.log(self.s) - 0.75
-
-    def time_factor(self, t):
-        """T_h = c_h t / d_e^2 [-] (c_h of the undisturbed soil) at times t [s]."""
-        return self.ch * np.asarray(t, float) / (2 * self.r_e) ** 2
-
-    def degree_of_consolidation(self, t):
-        """Average degree of consolidation U_h [-] at times t [s]."""
-        return 1.0 - np.exp(-8.0 * self.time_factor(t) / self.mu)
-
-    def time_for(self, U):
-        """The time [s] at which U_h reaches U (0 <= U < 1)."""
-        return -self.mu * np.log(1.0 - np.asarray(U, float)) / 8.0 * (2 * self.r_e) ** 2 / self.ch
 
     def pressure(self, r, t, q: float = 1.0):
         """Excess pore pressure [kPa] at radii r [m] (r_w..r_e) and times t [s] under the load q [kPa]
