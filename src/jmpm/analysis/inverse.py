@@ -272,6 +272,13 @@ class _Problem:
             self._compiled = (value_and_grad, update)
         return self._compiled
 
+    def value(self, phi) -> float:
+        """The misfit at `phi`, by the compiled misfit-and-gradient where one calibration built it (a
+        run of the model and its gradient costs less than compiling the model alone again)."""
+        if self._compiled is not None:
+            return float(self._compiled[0](phi)[0])
+        return float(jax.jit(self.loss)(phi))
+
     def start_points(self, initial_log, starts: int, spread: float, seed: int) -> np.ndarray:
         """(starts, n) log-parameter starts: the first is `initial_log`; the others a Latin
         hypercube over each name's bounds, or over [initial / spread, initial x spread] unbounded."""
@@ -377,7 +384,7 @@ def _calibrate_one(prob: _Problem, opt, optimizer: str, logp0: np.ndarray, steps
 
     phi = prob.from_log(logp0)
     value_and_grad, update = prob.compiled(opt, optimizer)
-    state = opt.init(phi)
+    state = _strong(opt.init(phi))
     losses, path = [], []
     converged = False
     it = 0
@@ -418,6 +425,13 @@ def _calibrate_in_turn(prob: _Problem, opt, optimizer: str, logp0: np.ndarray, s
     return _finish(prob, *results[_best_start(np.array([t["loss"] for t in table]))], table)
 
 
+def _strong(state):
+    """The optimiser's state with its weakly typed scalars (optax's initial counters and line-search
+    values) made strongly typed, as its update returns them: otherwise the jitted update, which runs
+    the whole forward model and its gradient in the line search, compiles twice."""
+    return jax.tree_util.tree_map(lambda a: jnp.array(a, dtype=jnp.result_type(a)), state)
+
+
 def _best_start(final: np.ndarray) -> int:
     """The index of the least final misfit (a failed start's is inf); ConfigError where every start failed."""
     if not np.isfinite(final).any():
@@ -429,7 +443,7 @@ def _best_start(final: np.ndarray) -> int:
 def _finish(prob: _Problem, phi, losses: list, path: list, it: int, converged: bool, starts=()) -> Calibration:
     """The `Calibration` at `phi`: the final misfit and the Gauss-Newton standard errors there."""
     logp = prob.to_log(phi)
-    final_loss = float(jax.jit(prob.loss)(phi))
+    final_loss = prob.value(phi)
     J = jax.jacfwd(prob.residuals_log)(logp)
     J = np.asarray(J)
     m, k = J.shape
@@ -466,7 +480,7 @@ def _calibrate_starts(prob: _Problem, opt, optimizer: str, logp0: np.ndarray, st
     phi = jnp.stack([prob.from_log(row) for row in logp0])
     loss = lambda x: prob.loss(x, throw=False)  # noqa: E731  (a failed start reads NaN)
     value_and_grad = jax.jit(jax.vmap(jax.value_and_grad(loss)))
-    state = jax.vmap(opt.init)(phi)
+    state = _strong(jax.vmap(opt.init)(phi))
     if optimizer == "lbfgs":
         one = lambda g, s, x, v: opt.update(g, s, x, value=v, grad=g, value_fn=loss)  # noqa: E731
     else:
