@@ -419,3 +419,32 @@ def test_solves_directly_says_what_build_makes(rng):
         assert mg.solves_directly(SPEC.ny, SPEC.nx, dense_max) == h.exact, dense_max
     column = jnp.ones((9, 6, 1))
     assert mg.build(column, jnp.ones((6, 1), bool), dense_max=2).exact and mg.solves_directly(6, 1, 2)
+
+
+def test_a_face_to_a_sealed_empty_cell_is_an_impermeable_wall(rng):
+    """An empty cell that an impermeable body fills (`sealed_E`) closes the face to it: a 3 x 4 block
+    whose top row of cells is empty and sealed has the transmissibilities and the point readings of
+    the 3 x 3 block below it with an impermeable top wall, where the same empty row unsealed is the
+    drained free surface."""
+    tall, short = GridSpec(nx=3, ny=4, h=0.5, x0=0.0, y0=0.0), GridSpec(nx=3, ny=3, h=0.5, x0=0.0, y0=0.0)
+    active = np.ones(12, bool)
+    active[9:] = False
+    sealed = ~active
+    drained = (True, False, False, False)  # a drained left wall, the rest impermeable
+    k = rng.uniform(0.5, 2.0, 12)
+    t_sealed = transmissibilities(tall, jnp.asarray(active), drained, jnp.asarray(k), sealed_E=jnp.asarray(sealed))
+    t_short = transmissibilities(short, jnp.ones(9, bool), drained, jnp.asarray(k[:9]))
+    t_open = transmissibilities(tall, jnp.asarray(active), drained, jnp.asarray(k))
+    np.testing.assert_allclose(np.asarray(t_sealed.sink).reshape(4, 3)[:3], np.asarray(t_short.sink).reshape(3, 3), atol=1e-12)
+    np.testing.assert_allclose(np.asarray(t_sealed.couple)[:, :3], np.asarray(t_short.couple), atol=1e-12)
+    assert np.all(np.asarray(t_open.sink).reshape(4, 3)[2] > np.asarray(t_sealed.sink).reshape(4, 3)[2])
+    p = rng.uniform(1.0, 3.0, 12)
+    p[9:] = 0.0
+    x = np.column_stack([rng.uniform(0.0, 1.5, 50), rng.uniform(0.0, 1.5, 50)])
+    read_sealed = sample_cell_field(tall, drained, jnp.asarray(p), jnp.asarray(active), jnp.asarray(x),
+                                    sealed_E=jnp.asarray(sealed))
+    read_short = sample_cell_field(short, drained, jnp.asarray(p[:9]), jnp.ones(9, bool), jnp.asarray(x))
+    np.testing.assert_allclose(np.asarray(read_sealed), np.asarray(read_short), atol=1e-12)
+    top = x[:, 1] > 1.25  # the top half of the top soil cells: the open face pulls the reading to 0
+    read_open = sample_cell_field(tall, drained, jnp.asarray(p), jnp.asarray(active), jnp.asarray(x))
+    assert np.all(np.asarray(read_open)[top] < np.asarray(read_sealed)[top])

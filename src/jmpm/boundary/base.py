@@ -33,6 +33,10 @@ Implicit step (`jmpm.integrators.implicit`):
   the rows of its own unknowns (`n_unknowns` of them, after du and p in the Newton unknowns);
 * `implicit_update`: its state after the converged step.
 
+Both steps, and the frames' sensors: `sealed_cells`, the empty cells an impermeable body fills at
+the step's start, whose faces to the soil carry no flow (the pressure field's free surface is
+elsewhere: `jmpm.solvers.pressure.transmissibilities`).
+
 Frames (`jmpm.run.simulate`): `frame_start` at the start of each output interval, `report` at
 its end (arrays that become ``Result.boundary[name][key]``, one row per frame).
 """
@@ -146,6 +150,14 @@ class Boundary:
         (`jmpm.io.hdf5.dataset_attrs`; a key not given reads "unknown"); `axisymmetric`: the scene's
         geometry (forces per radian there)."""
         return {}
+
+    # -- both steps -----------------------------------------------------------------------------
+
+    def sealed_cells(self, model, s, t):
+        """(n_cells,) bool: the cells it fills at time `t` [s] as an impermeable body, or None.  A face
+        from a soil cell to an empty cell it fills carries no flow (a face to an empty cell is
+        otherwise the drained free surface)."""
+        return None
 
     # -- the explicit step --------------------------------------------------------------------
 

@@ -86,6 +86,10 @@ class RigidBody(Boundary):
             jmpm.Table((0, 10, 10), (-0.01, -0.01, 0)))`` one held after 10 s.
         rough: stick (the whole velocity of the body's) instead of a smooth contact (its normal
             component only).
+        drained: whether water passes through the body: False (the default, a body of steel or
+            concrete): the faces of soil cells to the empty cells it fills are impermeable
+            (`sealed_cells`, the cells whose centre it covers); True: they are the drained free
+            surface, as anywhere else soil meets an empty cell.
         name: the key of its state and outputs (``Result.boundary[name]``).
 
     Arrays that `discretise` fills (the compiled form): vertices (n_v, 2) the outline at t = 0,
@@ -101,6 +105,7 @@ class RigidBody(Boundary):
     outline: Polygon = static(default=None)
     velocity: tuple = static(default=(0.0, 0.0))
     rough: bool = static(default=False)
+    drained: bool = static(default=False)
     name: str = static(default="rigid_body")
     vertices: object = None
     edge_normal: object = None
@@ -118,6 +123,8 @@ class RigidBody(Boundary):
                                                    for i, v in enumerate(vel)))
         if not isinstance(self.rough, bool):
             raise ConfigError(f"RigidBody.rough must be True or False, got {self.rough!r}")
+        if not isinstance(self.drained, bool):
+            raise ConfigError(f"RigidBody.drained must be True or False, got {self.drained!r}")
 
     # -- on the host --------------------------------------------------------------------------
 
@@ -131,12 +138,13 @@ class RigidBody(Boundary):
         norm = np.linalg.norm(bis, axis=1)[:, None]
         bis = np.where(norm > 1e-12, bis / np.where(norm > 1e-12, norm, 1.0), edge)
         times, values = padded_tables([c.table() for c in self.velocity])
-        return RigidBody(outline=self.outline, velocity=self.velocity, rough=self.rough, name=self.name,
-                         vertices=v, edge_normal=edge, vertex_normal=bis, times=times, values=values)
+        return RigidBody(outline=self.outline, velocity=self.velocity, rough=self.rough, drained=self.drained,
+                         name=self.name, vertices=v, edge_normal=edge, vertex_normal=bis, times=times, values=values)
 
     def at_rest(self) -> RigidBody:
         # held where it is at t = 0 while the ground settles around it (a cone wished in place)
-        return RigidBody(outline=self.outline, velocity=(Step(0.0), Step(0.0)), rough=self.rough, name=self.name)
+        return RigidBody(outline=self.outline, velocity=(Step(0.0), Step(0.0)), rough=self.rough, drained=self.drained,
+                         name=self.name)
 
     def kinks(self, scene) -> tuple[float, ...]:
         # graded implicit steps restart where its velocity bends (the start of a hold)
@@ -163,6 +171,16 @@ class RigidBody(Boundary):
     def displacement(self, t):
         """The body's displacement at time t [s] (2,) [m]: the exact integral of its velocity tables."""
         return table_integral(self.times, self.values, t)
+
+    # -- both steps -----------------------------------------------------------------------------
+
+    def sealed_cells(self, model, s, t):
+        if self.drained:
+            return None
+        spec = model.spec
+        i = jnp.arange(spec.n_cells)
+        centres = jnp.stack([spec.x0 + (i % spec.nx + 0.5) * spec.h, spec.y0 + (i // spec.nx + 0.5) * spec.h], axis=1)
+        return _inside(centres.astype(self.vertices.dtype), self.vertices + self.displacement(t)[None, :])
 
     # -- the explicit step --------------------------------------------------------------------
 

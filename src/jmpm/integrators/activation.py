@@ -16,14 +16,7 @@ import jax
 import jax.numpy as jnp
 
 from jmpm.discretisation import Model, Params, activation_weights
-from jmpm.integrators.explicit import State, initial_law_state, initial_stress
-
-
-def time_after(model: Model, state: State):
-    """The time [s] a state has reached: its steps' sum (uniform: step x dt; graded: the schedule's)."""
-    if model.graded:
-        return model.t_steps[jnp.maximum(state.step - 1, 0)] * (state.step > 0)
-    return state.step.astype(model.x0_p.dtype) * model.dt
+from jmpm.integrators.explicit import State, initial_law_state, initial_stress, time_after
 
 
 def reset_inactive(params: Params, model: Model, state: State) -> State:
@@ -52,4 +45,4 @@ def reset_inactive(params: Params, model: Model, state: State) -> State:
     )
 
 
-__all__ = ["reset_inactive", "time_after"]
+__all__ = ["reset_inactive"]

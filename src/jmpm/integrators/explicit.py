@@ -247,8 +247,24 @@ def cell_fields(params, model, state, sup, w_p=None) -> CellFields:
     else:
         k_E = k_sum[0] / safe_V if model.layered else params.k
     faces = transmissibilities(spec, active_E, model.drained, k_E / (params.rho_w * model.g), offset_E,
-                               radius=face_radii(spec) if model.axisymmetric else None, open_walls=model.open_walls)
+                               radius=face_radii(spec) if model.axisymmetric else None, open_walls=model.open_walls,
+                               sealed_E=sealed_cells(model, state))
     return CellFields(active_E=active_E, V_E=V_E, p_n=p_n, G_E=G_E, pore_E=pore_E, faces=faces)
+
+
+def time_after(model, state):
+    """The time [s] a state has reached: its steps' sum (uniform: step x dt; graded: the schedule's)."""
+    if model.graded:
+        return model.t_steps[jnp.maximum(state.step - 1, 0)] * (state.step > 0)
+    return state.step.astype(model.x0_p.dtype) * model.dt
+
+
+def sealed_cells(model, state):
+    """(n_cells,) bool: the cells the impermeable boundary bodies fill at the state's time
+    (`jmpm.boundary.base.Boundary.sealed_cells`), or None where no contribution seals any."""
+    masks = [c.sealed_cells(model, state.boundary[c.name], time_after(model, state)) for c in model.boundary]
+    masks = [m for m in masks if m is not None]
+    return functools.reduce(jnp.logical_or, masks) if masks else None
 
 
 def hoop_coupling(spec, active_E, area_E, ax_E, ay_E):

@@ -12,7 +12,8 @@ Boundary conditions live on the four walls of the rectangular background grid:
 * mechanics: each wall is ``"fixed"`` (both velocity components zero), ``"roller"`` (normal
   component zero) or ``"free"``;
 * drainage: each wall is drained (excess pressure 0 on the wall) or impermeable.  Faces between a
-  material cell and an empty cell are the body's free surface and are always drained.
+  material cell and an empty cell are the body's free surface and are drained, unless an
+  impermeable rigid body fills the empty cell (`jmpm.RigidBody`, impermeable unless drained=True).
 
 A body that should touch a wall must have its edge on that grid line.
 """

@@ -34,8 +34,7 @@ import numpy as np
 
 from jmpm.discretisation import Model, Params, activation_weights, gimp_volumes, presence, with_weights
 from jmpm.integrators import status as status_bits
-from jmpm.integrators.activation import time_after
-from jmpm.integrators.explicit import State
+from jmpm.integrators.explicit import State, sealed_cells, time_after
 from jmpm.integrators.step import step
 from jmpm.kernels.pytree import pytree, static
 from jmpm.kernels.shape import support
@@ -204,7 +203,7 @@ def frame_outputs(params: Params, model: Model, state: State):
         vol = with_weights(state.vol_p, presence(activation_weights(model, time_after(model, state))))  # (stages: in place)
         active = pieces_to_cells(model.spec, sup, vol[:, None] * sup.frac) > 0
         pp = sample_cell_field(model.spec, tuple(d or o for d, o in zip(model.drained, model.open_walls)), state.p_E,
-                               active, x_t[model.sensor_t])
+                               active, x_t[model.sensor_t], sealed_cells(model, state))
     else:
         pp = jnp.zeros((0,), x_t.dtype)
     fields = {}

@@ -111,7 +111,7 @@ def face_radii(spec: GridSpec) -> jnp.ndarray:
 
 
 def transmissibilities(spec: GridSpec, active_E, drained, k_over_gw, offset_E=None, radius=None,
-                       open_walls=(False, False, False, False)) -> Faces:
+                       open_walls=(False, False, False, False), sealed_E=None) -> Faces:
     """Face transmissibilities T_f = (k / gamma_w) (face length h) / (flow distance) from the active-cell mask.
 
     The pressure of a cell sits at the centroid of its material (`cell_offsets`; the centre when
@@ -120,7 +120,8 @@ def transmissibilities(spec: GridSpec, active_E, drained, k_over_gw, offset_E=No
     * to an empty neighbour (the free, drained surface, p = 0): from the centroid to the far side of
       the material, taking the cell as filled from the opposite face (h/2 for a full cell; a cell
       a fifth full at the top of a settling column drains over h/10: the drained condition is where
-      the surface is now, not at the cell face);
+      the surface is now, not at the cell face); no flow where an impermeable body fills that
+      neighbour (`sealed_E`);
     * to a drained wall: from the centroid to the wall (h/2 for a full cell);
     * to an open wall (`open_walls`: a free wall no body touched at the start, beyond which there is
       no material): as to an empty neighbour, whatever `drained` says.
@@ -136,6 +137,8 @@ def transmissibilities(spec: GridSpec, active_E, drained, k_over_gw, offset_E=No
         radius: axisymmetry: (4, ny, nx) the radius [m] of each face (`face_radii`); every face's
             T_f is multiplied by it (per radian, [m3/(kPa s rad)]).  None: plane strain.
         open_walls: 4 Python bools, the open walls (left, right, bottom, top).
+        sealed_E: (n_cells,) bool, the cells impermeable bodies fill (`Boundary.sealed_cells`), or
+            None: a face from a soil cell to an empty one of them is impermeable.
     """
     act = active_E.reshape(spec.ny, spec.nx)
     actf = act.astype(jnp.result_type(k_over_gw))
@@ -149,6 +152,7 @@ def transmissibilities(spec: GridSpec, active_E, drained, k_over_gw, offset_E=No
         o_axis = (offset_E[:, 0].reshape(spec.ny, spec.nx).astype(actf.dtype),
                   offset_E[:, 1].reshape(spec.ny, spec.nx).astype(actf.dtype))
     couple, sink = [], jnp.zeros_like(actf)
+    open_E = ones if sealed_E is None else 1.0 - sealed_E.reshape(spec.ny, spec.nx).astype(actf.dtype)
     for face in range(4):
         o = o_axis[face // 2]
         upper = face % 2 == 1  # right or top
@@ -165,7 +169,8 @@ def transmissibilities(spec: GridSpec, active_E, drained, k_over_gw, offset_E=No
             d_own, d_nb = (1.0 - o, nb_o) if upper else (o, 1.0 - nb_o)
             den = d_own * k_nb + d_nb * k_over_gw
             k_face = jnp.where(den > 0, k_over_gw * k_nb * (d_own + d_nb) / jnp.where(den > 0, den, 1.0), 0.0)
-        to_zero = inside * (1 - nb_active) / d_free + ((1 - inside) / d_wall if drained[face] else 0.0)
+        free = (1 - nb_active) if sealed_E is None else (1 - nb_active) * neighbour(open_E, face, 1.0)
+        to_zero = inside * free / d_free + ((1 - inside) / d_wall if drained[face] else 0.0)
         if radius is not None:  # axisymmetric: the face's area per radian, h r_f
             r_f = radius[face].astype(actf.dtype)
             couple.append(k_face * actf * nb_active / d_couple * r_f)
@@ -383,7 +388,7 @@ def solve_pressure(spec: GridSpec, system: PressureSystem, rhs_E, p_guess_E, tol
     return p_guess_E + delta, r_final / jnp.maximum(r0_norm, jnp.finfo(rhs_E.dtype).tiny), converged, iterations
 
 
-def sample_cell_field(spec: GridSpec, faces_drained_mask, p_E, active_E, x):
+def sample_cell_field(spec: GridSpec, faces_drained_mask, p_E, active_E, x, sealed_E=None):
     """Pressure at points, reconstructed from the cell values with the stencil's boundaries.
 
     Inside cell E at offset (xi, eta) from its centre (in cell sizes, |xi|, |eta| <= 1/2), each
@@ -394,7 +399,8 @@ def sample_cell_field(spec: GridSpec, faces_drained_mask, p_E, active_E, x):
     * a drained face (a drained wall or a face to an empty cell): 0;
     * an impermeable wall (no flux, zero normal gradient): p_w = p_E - (p_in - p_E) / 8, the wall
       value of the even quadratic p_w + c s^2 (s the distance from the wall) through p_E at h/2 and
-      the inward neighbour's p_in at 3h/2; p_E where that neighbour is not active.
+      the inward neighbour's p_in at 3h/2; p_E where that neighbour is not active;
+    * a face to an empty cell an impermeable body fills (`sealed_E`): as an impermeable wall.
 
     Smooth fields are read to O(h^2) up to the walls (a quadratic with zero slope at a wall
     exactly), where the cell value alone is off by O(h^2) times the curvature.  A point at a cell
@@ -403,6 +409,7 @@ def sample_cell_field(spec: GridSpec, faces_drained_mask, p_E, active_E, x):
     Args:
         faces_drained_mask: 4 Python bools, drained walls (left, right, bottom, top).
         p_E: (n_cells,) [kPa]; active_E: (n_cells,) bool; x: (n, 2) points [m].
+        sealed_E: (n_cells,) bool, the cells impermeable bodies fill, or None (`transmissibilities`).
 
     Returns:
         (n,) pressure [kPa]; 0 at points in empty cells.
@@ -416,6 +423,9 @@ def sample_cell_field(spec: GridSpec, faces_drained_mask, p_E, active_E, x):
     for face in range(4):
         drained = inside[face] * (1 - neighbour(act, face, 0)) + (1 - inside[face]) * float(faces_drained_mask[face])
         wall = (1 - inside[face]) * (0.0 if faces_drained_mask[face] else 1.0)
+        if sealed_E is not None:  # a face to an empty cell an impermeable body fills: as a wall
+            closed = inside[face] * (1 - neighbour(act, face, 0)) * neighbour(sealed_E.reshape(act.shape).astype(p.dtype), face, 0)
+            drained, wall = drained - closed, wall + closed
         opposite = face ^ 1  # the inward neighbour of a wall cell: the one across the cell
         diffs.append((to_nb[face] - 2.0 * drained * p - wall * to_nb[opposite] / 4).reshape(-1))
     s, ij, cell = cell_of(spec, x)
