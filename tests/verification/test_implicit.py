@@ -448,3 +448,23 @@ def test_a_dense_layer_does_not_make_the_nodes_of_a_light_one_thin(geometry):
     light, dense = free_components(1.7), free_components(1.7 * 300)
     assert light.sum() > 20
     np.testing.assert_array_equal(dense, light)
+
+
+def test_a_plate_held_on_sealed_soil_keeps_its_pore_pressure():
+    """A saturated column in a sealed, confined box (every wall impermeable, the soil up to the top
+    wall) pushed 0.1 mm by a rigid plate and then held: no water can leave, so the pressure stays at
+    the undrained p = eps_v K_f / n of the push (550 kPa) for the rest of the run.  The steps after
+    the stop change nothing, and Newton's test of the mass balance is measured against the storage
+    and flow of the pressure's level (`_mass_floor`), not only against the step's changes, which
+    are rounding there (it stopped with status 32 at the first of them)."""
+    mat = jmpm.Material(E=1.0e4, nu=0.3, rho=1.8, k=1.0e-4)
+    v = 1e-4 / 0.505
+    scene = jmpm.Scene(grid=jmpm.Grid(cell_size=0.25, shape=(4, 4)), bodies=(jmpm.Rectangle(0, 0, 1.0, 1.0),),
+                       material=mat, walls=jmpm.Walls(left="roller", right="roller", bottom="roller", top="free"),
+                       drainage=jmpm.Drainage(left=False, right=False, bottom=False, top=False),
+                       footings=(jmpm.RigidFooting(0.0, 1.0, velocity=jmpm.Table((0.0, 0.5, 0.51), (v, v, 0.0))),),
+                       sensors=((0.5, 0.5),), integrator=jmpm.Implicit(), dt=0.1, t_end=2.0, output_interval=0.2)
+    r = jmpm.simulate(jmpm.Params(), scene)
+    p = np.asarray(r.pore_pressure[:, 0])
+    undrained = 1e-4 * mat.Kf / mat.porosity
+    np.testing.assert_allclose(p[3:], undrained, rtol=1e-3)

@@ -758,7 +758,8 @@ def _residual(params, model, state, setup, x):
             zeta = zeta - c_jump * apply_laplacian(spec, setup["jump_faces"], p - state.p_E)
         balance = zeta + w_flow * flow - w_prev * state.zeta_E
         parts.append(jnp.where(_solved_cells(spec, cf), -balance, -p))
-        scales.append(jnp.maximum(jnp.max(jnp.abs(div)), jnp.maximum(jnp.max(jnp.abs(store)), jnp.max(jnp.abs(flow)))))
+        scales.append(jnp.maximum(jnp.maximum(jnp.max(jnp.abs(div)), jnp.maximum(jnp.max(jnp.abs(store)), jnp.max(jnp.abs(flow)))),
+                                  _mass_floor(params, cf, p, dt, scale_u, k_row)))
     parts += extra  # (in force units: scaled with the force balance)
     for sc in extra_scales:
         scales[0] = jnp.maximum(scales[0], sc)
@@ -833,6 +834,19 @@ def _merit(model, R, scales):
 
 
 LINE_SEARCH_HALVINGS = 6  # the Newton step's line search tries 1, 1/2, ..., 1/64 of it
+
+
+def _mass_floor(params, cf, p, dt, scale_u, k_row):
+    """The least magnitude [m3/m] the mass balance's rows are measured against (`_residual`'s scales):
+    the larger of the storage and flow terms a pressure of the field's current level brings into a row
+    (so the pressure converges to the tolerance of its level), and the volume change of a displacement
+    of the force balance's scale over the stiffness (the displacement error the force rows leave
+    shows in the mass rows through G).  Without it a step in which nothing changes (a plate held
+    on sealed soil, a column at rest after its consolidation) has a scale of rounding only, and its
+    relative residual never falls below the tolerance."""
+    diag = cf.pore_E / params.Kf + dt * (jnp.sum(cf.faces.couple, axis=0) + cf.faces.sink).reshape(-1)
+    level = jnp.max(diag) * jnp.max(jnp.abs(p))
+    return jnp.maximum(level, jnp.max(jnp.abs(cf.G_E)) * scale_u / k_row)
 
 
 def _rel_residual(model, R, scales):
