@@ -188,6 +188,13 @@ def test_rigid_body_refuses_what_it_cannot_do():
         jmpm.RigidBody(((0, 0), (1, 0), (1, 1)), velocity=(0.0, -0.01), name="p")
     with pytest.raises(jmpm.ConfigError, match="rough"):
         jmpm.RigidBody(body.outline, velocity=(0.0, -0.01), rough=1, name="p")
+    with pytest.raises(jmpm.ConfigError, match="drained"):
+        jmpm.RigidBody(body.outline, velocity=(0.0, -0.01), drained="no", name="p")
+    with pytest.raises(jmpm.ConfigError, match=r"sensors\[0\]"):
+        jmpm.RigidBody(body.outline, velocity=(0.0, -0.01), sensors=((0.5,),), name="p")
+    far = jmpm.RigidBody(body.outline, velocity=(0.0, -0.01), sensors=((0.5, 50.0),), name="p")
+    with pytest.raises(jmpm.ConfigError, match="from its outline"):
+        far.discretise(None, GridSpec(nx=4, ny=4, h=0.25, x0=0.0, y0=0.0))
 
 
 # -- bearing capacity: the benchmark's strip and punch, the footing beside the body ---------------
@@ -293,12 +300,13 @@ def _plate_on_a_column(height, drained, push=1e-4, t_end=8.0):
     mat = jmpm.Material(E=1.0e4, nu=0.3, rho=1.8, k=1.0e-4)
     down = jmpm.Table((0.0, 0.5, 0.51), (-push / 0.505, -push / 0.505, 0.0))
     plate = jmpm.RigidBody(jmpm.Polygon(((-0.5, height), (1.5, height), (1.5, height + 1.0), (-0.5, height + 1.0))),
-                           velocity=(0.0, down), drained=drained, name="plate")
+                           velocity=(0.0, down), drained=drained, sensors=((0.5, height),), name="plate")
     return jmpm.Scene(grid=jmpm.Grid(cell_size=0.25, shape=(4, round(height / 0.25) + 2)),
                       bodies=(jmpm.Rectangle(0, 0, 1.0, height),), material=mat,
                       walls=jmpm.Walls(left="roller", right="roller", bottom="roller", top="free"),
                       drainage=jmpm.Drainage(left=False, right=False, bottom=True, top=False), boundary=(plate,),
-                      sensors=((0.5, 0.5),), integrator=jmpm.Implicit(), dt=0.1, t_end=t_end, output_interval=0.2)
+                      sensors=((0.5, 0.5), (0.5, height - 0.125)), integrator=jmpm.Implicit(), dt=0.1, t_end=t_end,
+                      output_interval=0.2)
 
 
 def test_an_impermeable_plate_drains_its_column_from_the_base_alone():
@@ -309,7 +317,8 @@ def test_an_impermeable_plate_drains_its_column_from_the_base_alone():
     push: pushed as far, the short column's pore pressure and plate force are twice the tall one's at
     every frame (the problem is linear; measured to rounding and the large-strain kinematics' 1e-4).
     A drained plate on the short column lets the water out at its top too, and the pressure falls
-    faster (single against double drainage)."""
+    faster (single against double drainage).  The plate's own sensor, on its base, reads the soil half a
+    cell below it, as a scene sensor there does."""
     short, tall = (jmpm.simulate(jmpm.Params(), _plate_on_a_column(h, d)) for h, d in ((1.0, False), (2.0, True)))
     short_drained = jmpm.simulate(jmpm.Params(), _plate_on_a_column(1.0, True, t_end=4.0))
     p_s, p_t, p_d = (np.asarray(r.pore_pressure[:, 0]) for r in (short, tall, short_drained))
@@ -319,6 +328,9 @@ def test_an_impermeable_plate_drains_its_column_from_the_base_alone():
     np.testing.assert_allclose(F_s, 2 * F_t, rtol=0, atol=1e-3 * F_s.max())
     late = slice(10, 21)  # t = 2 ... 4 s
     assert np.all(p_d[late] < 0.5 * p_s[late]), (p_d, p_s)
+    on_plate = np.asarray(short.boundary["plate"]["pore_pressure"])
+    assert on_plate.shape == (41, 1)
+    np.testing.assert_allclose(on_plate[:, 0], np.asarray(short.pore_pressure[:, 1]), rtol=0, atol=1e-3 * p_s.max())
 
 
 def test_a_rigid_body_is_held_where_it_starts_while_the_ground_settles():

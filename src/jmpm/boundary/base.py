@@ -38,7 +38,8 @@ the step's start, whose faces to the soil carry no flow (the pressure field's fr
 elsewhere: `jmpm.solvers.pressure.transmissibilities`).
 
 Frames (`jmpm.run.simulate`): `frame_start` at the start of each output interval, `report` at
-its end (arrays that become ``Result.boundary[name][key]``, one row per frame).
+its end (arrays that become ``Result.boundary[name][key]``, one row per frame); `sensor_points`,
+points it carries where each frame reads the pore pressure (``Result.boundary[name]["pore_pressure"]``).
 """
 
 from __future__ import annotations
@@ -144,6 +145,12 @@ class Boundary:
     def report(self, model, s) -> dict:
         """{key: array} it reports at each frame (`Result.boundary[name]`)."""
         return {}
+
+    def sensor_points(self, model, s, t):
+        """(n, 2) points [m] where the frame at time `t` [s] reads the excess pore pressure for it
+        (``Result.boundary[name]["pore_pressure"]``, (n_frames, n) [kPa], as the scene's sensors
+        read it: `jmpm.solvers.pressure.sample_cell_field`), or None."""
+        return None
 
     def report_attrs(self, axisymmetric: bool) -> dict:
         """{key: (units, description)} of the reports, for the run file's dataset attributes

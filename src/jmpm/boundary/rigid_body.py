@@ -90,12 +90,18 @@ class RigidBody(Boundary):
             concrete): the faces of soil cells to the empty cells it fills are impermeable
             (`sealed_cells`, the cells whose centre it covers); True: they are the drained free
             surface, as anywhere else soil meets an empty cell.
+        sensors: pore-pressure sensors carried by the body (a piezocone's filter), points (x, y) [m]
+            on its outline at t = 0 (within a cell of it).  Each reads, at every frame, the soil's
+            excess pore pressure half a cell out from the outline along the outward normal of its
+            nearest edge, where the soil touching the body is: ``Result.boundary[name]
+            ["pore_pressure"]`` (n_frames, n_sensors) [kPa, compression positive].
         name: the key of its state and outputs (``Result.boundary[name]``).
 
     Arrays that `discretise` fills (the compiled form): vertices (n_v, 2) the outline at t = 0,
     counter-clockwise [m]; edge_normal (n_v, 2) the outward unit normal of edge k (vertex k to
     k + 1); vertex_normal (n_v, 2) the bisector at vertex k; times (2, n_tab) [s] and values
-    (2, n_tab) [m/s] the velocity tables of x and y.
+    (2, n_tab) [m/s] the velocity tables of x and y; sensor_x (n_sensors, 2) the points its sensors
+    read at t = 0 [m] (None without sensors).
     """
 
     node_reach = 1  # the other node of a pair reads the driven node's forces
@@ -106,12 +112,14 @@ class RigidBody(Boundary):
     velocity: tuple = static(default=(0.0, 0.0))
     rough: bool = static(default=False)
     drained: bool = static(default=False)
+    sensors: tuple = static(default=())
     name: str = static(default="rigid_body")
     vertices: object = None
     edge_normal: object = None
     vertex_normal: object = None
     times: object = None
     values: object = None
+    sensor_x: object = None
 
     def __post_init__(self):
         if not isinstance(self.outline, Polygon):
@@ -125,6 +133,16 @@ class RigidBody(Boundary):
             raise ConfigError(f"RigidBody.rough must be True or False, got {self.rough!r}")
         if not isinstance(self.drained, bool):
             raise ConfigError(f"RigidBody.drained must be True or False, got {self.drained!r}")
+        points = []
+        for i, pt in enumerate(self.sensors if isinstance(self.sensors, (tuple, list)) else [self.sensors]):
+            try:
+                xy = tuple(float(c) for c in pt)
+            except (TypeError, ValueError):
+                xy = ()
+            if len(xy) != 2 or not all(np.isfinite(xy)):
+                raise ConfigError(f"RigidBody.sensors[{i}] must be an (x, y) point in m, got {pt!r}")
+            points.append(xy)
+        object.__setattr__(self, "sensors", tuple(points))
 
     # -- on the host --------------------------------------------------------------------------
 
@@ -139,12 +157,31 @@ class RigidBody(Boundary):
         bis = np.where(norm > 1e-12, bis / np.where(norm > 1e-12, norm, 1.0), edge)
         times, values = padded_tables([c.table() for c in self.velocity])
         return RigidBody(outline=self.outline, velocity=self.velocity, rough=self.rough, drained=self.drained,
-                         name=self.name, vertices=v, edge_normal=edge, vertex_normal=bis, times=times, values=values)
+                         sensors=self.sensors, name=self.name, vertices=v, edge_normal=edge, vertex_normal=bis,
+                         times=times, values=values, sensor_x=self._sensor_points(v, edge, spec.h))
+
+    def _sensor_points(self, v, edge, h):
+        """(n_sensors, 2) [m]: each sensor moved from its nearest point of the outline (counter-clockwise
+        vertices `v`, edge normals `edge`) half a cell `h` out along that edge's normal; None without
+        sensors.  ConfigError for a sensor more than a cell from the outline."""
+        if not self.sensors:
+            return None
+        d = np.roll(v, -1, axis=0) - v
+        out = []
+        for i, pt in enumerate(np.asarray(self.sensors, float)):
+            t = np.clip(np.sum((pt - v) * d, axis=1) / np.sum(d * d, axis=1), 0.0, 1.0)
+            dist = np.linalg.norm(pt - (v + t[:, None] * d), axis=1)
+            k = int(np.argmin(dist))
+            if dist[k] > h:
+                raise ConfigError(f"RigidBody {self.name!r}: sensors[{i}] at {tuple(pt)} m is {dist[k]:.3g} m from its "
+                                  f"outline: place it on the outline (within a cell, {h:g} m)")
+            out.append(v[k] + t[k] * d[k] + 0.5 * h * edge[k])
+        return np.asarray(out)
 
     def at_rest(self) -> RigidBody:
         # held where it is at t = 0 while the ground settles around it (a cone wished in place)
         return RigidBody(outline=self.outline, velocity=(Step(0.0), Step(0.0)), rough=self.rough, drained=self.drained,
-                         name=self.name)
+                         sensors=self.sensors, name=self.name)
 
     def kinks(self, scene) -> tuple[float, ...]:
         # graded implicit steps restart where its velocity bends (the start of a hold)
@@ -162,11 +199,18 @@ class RigidBody(Boundary):
     def report(self, model, s) -> dict:
         return dict(force=s["impulse"] / model.output_interval, displacement=s["u"])
 
+    def sensor_points(self, model, s, t):
+        if self.sensor_x is None:
+            return None
+        return self.sensor_x + self.displacement(t)[None, :]
+
     def report_attrs(self, axisymmetric: bool) -> dict:
         force = "kN/rad" if axisymmetric else "kN/m"
         return dict(force=(force, "mean reaction of the soil on the rigid body over the output interval before the "
                                   "frame, [x, y] with y up (a body pushed down reads a positive y)"),
-                    displacement=("m", "displacement of the rigid body at the frame, [x, y] with y up"))
+                    displacement=("m", "displacement of the rigid body at the frame, [x, y] with y up"),
+                    pore_pressure=("kPa", "excess pore pressure at the body's sensors (half a cell out from its "
+                                          "outline), compression positive, columns in the order of its sensors"))
 
     def displacement(self, t):
         """The body's displacement at time t [s] (2,) [m]: the exact integral of its velocity tables."""

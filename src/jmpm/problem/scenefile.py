@@ -190,7 +190,8 @@ _RIGID_BODY = {"name": (str, "a label"), "polygon": (list, "[[x, y], ...]: the o
                "velocity": (list, "[vx, vy] in m/s (y up), each a number or an inline table { step = {...} }, "
                                   "{ ramp = {...} } or { table = {...} } (their keys as a footing's)"),
                "rough": (bool, "true or false"),
-               "drained": (bool, "true (water passes through it) or false (impermeable, the default)")}
+               "drained": (bool, "true (water passes through it) or false (impermeable, the default)"),
+               "sensors": (list, "[[x, y], ...]: pore-pressure sensors on its outline at t = 0 in m")}
 
 _TIME_FUNCTION_KEYS = {"step": ("q",), "ramp": ("q", "t_ramp"), "table": ("times", "values")}
 
@@ -442,7 +443,8 @@ def _rigid_body(i: int, table: dict, origin: str) -> RigidBody:
                               f"step, ramp or table, got {v!r}")
         components.append(v)
     return RigidBody(Polygon(table["polygon"]), velocity=tuple(components), rough=table.get("rough", False),
-                     drained=table.get("drained", False), name=table.get("name", "rigid_body"))
+                     drained=table.get("drained", False), sensors=tuple(table.get("sensors", ())),
+                     name=table.get("name", "rigid_body"))
 
 
 def _velocity_text(q) -> str:
@@ -528,7 +530,7 @@ def dump_scene(scene: Scene) -> str:
         lines += ["", "[[rigid_bodies]]", f"name = {_fmt(rb.name)}",
                   f"polygon = {_fmt([list(p) for p in rb.outline.vertices])}",
                   f"velocity = [{', '.join(_velocity_text(q) for q in rb.velocity)}]", f"rough = {_fmt(rb.rough)}",
-                  f"drained = {_fmt(rb.drained)}"]
+                  f"drained = {_fmt(rb.drained)}"] + ([f"sensors = {_fmt([list(p) for p in rb.sensors])}"] if rb.sensors else [])
     for st in scene.stages:
         lines += ["", "[[stages]]", f"start = {_fmt(st.start)}", f"duration = {_fmt(st.duration)}"]
         lines += [f"{k} = {_fmt(list(getattr(st, k)))}" for k in ("activate", "deactivate") if getattr(st, k)]

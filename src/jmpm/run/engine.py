@@ -194,18 +194,31 @@ def first_gauge(settlements, scene):
     return settlements[..., 0]
 
 
+def _pressure_reader(model: Model, state: State):
+    """f(x (n, 2) [m]) -> (n,) the excess pore pressure [kPa] at points of the state's configuration,
+    reconstructed from its cells with their boundaries (`sample_cell_field`)."""
+    x_p = model.x0_p + state.u_p
+    sup = support(model.shape_functions, model.spec, x_p, state.F_p, *gimp_volumes(model, x_p, state.vol_p))
+    vol = with_weights(state.vol_p, presence(activation_weights(model, time_after(model, state))))  # (stages: in place)
+    active = pieces_to_cells(model.spec, sup, vol[:, None] * sup.frac) > 0
+    drained = tuple(d or o for d, o in zip(model.drained, model.open_walls))
+    sealed = sealed_cells(model, state)
+    return lambda x: sample_cell_field(model.spec, drained, state.p_E, active, x, sealed)
+
+
 def frame_outputs(params: Params, model: Model, state: State):
     x_t = model.x0_t + state.u_t
     settle = 0.0 - model.gauge_w @ state.u_t[:, 1] if model.gauge_w.shape[0] else jnp.zeros((0,), x_t.dtype)
-    if model.sensor_t.shape[0]:
-        x_p = model.x0_p + state.u_p
-        sup = support(model.shape_functions, model.spec, x_p, state.F_p, *gimp_volumes(model, x_p, state.vol_p))
-        vol = with_weights(state.vol_p, presence(activation_weights(model, time_after(model, state))))  # (stages: in place)
-        active = pieces_to_cells(model.spec, sup, vol[:, None] * sup.frac) > 0
-        pp = sample_cell_field(model.spec, tuple(d or o for d, o in zip(model.drained, model.open_walls)), state.p_E,
-                               active, x_t[model.sensor_t], sealed_cells(model, state))
-    else:
-        pp = jnp.zeros((0,), x_t.dtype)
+    carried = {c.name: c.sensor_points(model, state.boundary[c.name], time_after(model, state)) for c in model.boundary}
+    carried = {k: v for k, v in carried.items() if v is not None}
+    pp = jnp.zeros((0,), x_t.dtype)
+    reports = {c.name: c.report(model, state.boundary[c.name]) for c in model.boundary}
+    if model.sensor_t.shape[0] or carried:
+        read = _pressure_reader(model, state)
+        if model.sensor_t.shape[0]:
+            pp = read(x_t[model.sensor_t])
+        for name, x in carried.items():
+            reports[name] = dict(reports[name], pore_pressure=read(x))
     fields = {}
     if model.save_fields:
         fields = dict(
@@ -214,7 +227,6 @@ def frame_outputs(params: Params, model: Model, state: State):
         )
         # the law's per-particle state it declares saved (plastic strains, Cam-Clay's p_c)
         fields.update({k: state.law[k] for k in saved_fields(model.law)})
-    reports = {c.name: c.report(model, state.boundary[c.name]) for c in model.boundary}
     # a failed run's outputs are NaN from the frame of the failure on, never a frozen last value that a
     # batch or a calibration could take for an answer (the state itself stays in `Result.final`)
     failed = state.status != 0
