@@ -169,6 +169,7 @@ rho = 1.8
 name = "plate"
 polygon = [[-0.5, 4.0], [1.5, 4.0], [1.5, 5.0], [-0.5, 5.0]]
 velocity = [0.0, { table = { times = [0.0, 0.2, 0.4], values = [-0.04, -0.04, 0.0] } }]
+sensors = [[0.5, 4.0]]
 """
 
 
@@ -177,9 +178,13 @@ def test_a_rigid_body_in_a_scene_file_is_the_python_one_and_its_run_file_states_
     the run of the file writes the body's reports with their units and what they hold."""
     scene = scene_from_text(PLATE)
     body = jmpm.RigidBody(jmpm.Polygon(((-0.5, 4.0), (1.5, 4.0), (1.5, 5.0), (-0.5, 5.0))),
-                          velocity=(0.0, jmpm.Table((0.0, 0.2, 0.4), (-0.04, -0.04, 0.0))), name="plate")
+                          velocity=(0.0, jmpm.Table((0.0, 0.2, 0.4), (-0.04, -0.04, 0.0))), sensors=((0.5, 4.0),),
+                          name="plate")
     assert scene.boundary == (body,)
     assert scene_from_dict(tomllib.loads(dump_scene(scene))) == scene
+    drained = scene_from_text(PLATE.replace('name = "plate"', 'name = "plate"\ndrained = true'))
+    assert drained.boundary[0].drained and not scene.boundary[0].drained
+    assert scene_from_dict(tomllib.loads(dump_scene(drained))) == drained
     constant = scene_from_text(PLATE.replace("velocity = [0.0, {", "velocity = [0.0, -0.04] # {"))
     assert constant.boundary[0].velocity == (jmpm.Step(0.0), jmpm.Step(-0.04))
     assert scene_from_dict(tomllib.loads(dump_scene(constant))) == constant
@@ -195,6 +200,8 @@ def test_a_rigid_body_in_a_scene_file_is_the_python_one_and_its_run_file_states_
         assert f["boundary/plate/force"].attrs["units"] == "kN/m"
         assert f["boundary/plate/displacement"].attrs["units"] == "m"
         assert "y up" in f["boundary/plate/force"].attrs["description"]
+        assert f["boundary/plate/pore_pressure"].attrs["units"] == "kPa"
+    assert back["boundary"]["plate"]["pore_pressure"].shape == (len(r.times), 1)
 
 
 @pytest.mark.parametrize("change, message", [
@@ -203,6 +210,7 @@ def test_a_rigid_body_in_a_scene_file_is_the_python_one_and_its_run_file_states_
     (("{ table = { times", "{ tabel = { times"), r"velocity's y component must be a number \(m/s\) or an inline table"),
     (('name = "plate"\npolygon', 'name = "plate"\noutline'), r"unknown key 'rigid_bodies\[0\].outline'"),
     (('name = "plate"', 'name = "plate"\nrough = 1'), r"rigid_bodies\[0\].rough must be true or false"),
+    (('name = "plate"', 'name = "plate"\ndrained = "yes"'), r"rigid_bodies\[0\].drained must be true"),
 ])
 def test_bad_rigid_bodies_are_refused_naming_the_key(tmp_path, change, message):
     path = tmp_path / "bad.toml"
