@@ -90,14 +90,21 @@ def test_implicit_strip_on_soft_soil_runs_on_as_the_node_beside_its_edge_fills()
     """35 implicit steps of 0.0025 B to 0.0875 B: the surface heaves beside the footing's edge, and in
     the 35th step the node one column outside it, one row above the initial surface, fills past
     `NODE_THIN` (5.2%) and takes its own force balance, with ~0.3% of a full node's stiffness; Newton's
-    steps threw it by metres and the run stopped there (status 37).  With Newton's direction damped on
-    the nodes of 5-10% fill (`jmpm.integrators.implicit.thin_nodes`) every step converges on the same
-    residual (Newton's tolerance, 1e-8), and the force stays within 1% of the explicit run's past the
-    knee (0.8% at 0.0875 B)."""
-    sc = soft_strip(0.0875)
-    r = jmpm.simulate(jmpm.Params(), implicit(sc, sc.output_interval))
+    steps threw it by metres and the run stopped there (status 36: Newton, a point inverted).  With
+    Newton's direction damped on the nodes of 5-10% fill (`jmpm.integrators.implicit.thin_nodes`)
+    every step converges on the same residual (Newton's tolerance, 1e-8), in 3.8 iterations a step (3.4
+    without the damping up to 0.085 B, where that still converges)."""
+    r = jmpm.simulate(jmpm.Params(), implicit(soft_strip(0.0875), 0.125))
     assert float(r.max_residual) <= 1e-8 and int(r.final.step) == 35, (float(r.max_residual), int(r.final.step))
     assert r.cg_iterations_per_step < 4.5, r.cg_iterations_per_step
+
+
+@pytest.mark.slow  # CI time: the explicit run (the run past the switch above stays in CI)
+def test_implicit_strip_on_soft_soil_past_the_switch_as_the_explicit_run():
+    """The soft strip of the test above: its force within 1% of the explicit run's past the knee
+    (0.8% at 0.0875 B, where the implicit run is the lower)."""
+    sc = soft_strip(0.0875)
+    r = jmpm.simulate(jmpm.Params(), implicit(sc, sc.output_interval))
     F_imp = np.asarray(r.footing_force[:, 0])
     F_exp = np.asarray(jmpm.simulate(jmpm.Params(), sc).footing_force[:, 0])
     past_knee = np.asarray(r.footing_settlement[:, 0]) >= 0.03
