@@ -62,7 +62,8 @@ iterations per step than the chord's (`benchmarks/newton_krylov.py`).  Each Newt
 damped by a backtracking line search where the full step would raise the residual (squared, each
 block over its magnitude: `_merit`): at a plastic mechanism (Prandtl's, measured) the full steps of
 the lagged matrix diverge.  Nodes over little material
-move with their neighbours, or are held (`thin_nodes`).
+move with their neighbours, or are held (`thin_nodes`); on those just past that, whose force balance
+has little stiffness, Newton's first directions are damped (`thin_nodes`, `_Newton.solve`).
 Gradients of a run go through the implicit function theorem at each converged step:
 the Newton iterations run on constants, then one more Newton correction x = x* - J*^{-1} R(x*)
 with the differentiable residual (zero in value) carries dx*/dtheta = -J*^{-1} dR/dtheta
