@@ -195,6 +195,9 @@ def test_rigid_body_refuses_what_it_cannot_do():
     far = jmpm.RigidBody(body.outline, velocity=(0.0, -0.01), sensors=((0.5, 50.0),), name="p")
     with pytest.raises(jmpm.ConfigError, match="from its outline"):
         far.discretise(None, GridSpec(nx=4, ny=4, h=0.25, x0=0.0, y0=0.0))
+    outward = jmpm.RigidBody(body.outline, velocity=(0.0, -0.01), sensors=((-0.5, H + 0.5),), name="p")
+    with pytest.raises(jmpm.ConfigError, match="outside the grid"):  # the edge past the wall faces no soil
+        column(outward)
 
 
 # -- bearing capacity: the benchmark's strip and punch, the footing beside the body ---------------

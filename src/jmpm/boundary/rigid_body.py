@@ -59,6 +59,16 @@ from jmpm.problem.scene import Polygon, Ramp, Step, Table
 _TIME_FUNCTIONS = (Step, Ramp, Table)
 
 
+def _counter_clockwise(outline: Polygon):
+    """(vertices (n_v, 2) counter-clockwise [m], outward unit normal of each edge k (vertex k to k + 1)):
+    counter-clockwise, the outward normal of edge d is (d_y, -d_x) / |d|."""
+    v = np.asarray(outline.vertices, float)
+    if outline.area < 0:
+        v = v[::-1]
+    d = np.roll(v, -1, axis=0) - v
+    return v, np.stack([d[:, 1], -d[:, 0]], axis=1) / np.linalg.norm(d, axis=1)[:, None]
+
+
 def _velocity_component(name, value):
     """One velocity component as a time function [m/s] (a number: constant from t = 0)."""
     if isinstance(value, _TIME_FUNCTIONS):
@@ -147,11 +157,7 @@ class RigidBody(Boundary):
     # -- on the host --------------------------------------------------------------------------
 
     def discretise(self, scene, spec) -> RigidBody:
-        v = np.asarray(self.outline.vertices, float)
-        if self.outline.area < 0:  # counter-clockwise: the outward normal of edge d is (d_y, -d_x) / |d|
-            v = v[::-1]
-        d = np.roll(v, -1, axis=0) - v
-        edge = np.stack([d[:, 1], -d[:, 0]], axis=1) / np.linalg.norm(d, axis=1)[:, None]
+        v, edge = _counter_clockwise(self.outline)
         bis = edge + np.roll(edge, 1, axis=0)  # vertex k joins edges k - 1 and k
         norm = np.linalg.norm(bis, axis=1)[:, None]
         bis = np.where(norm > 1e-12, bis / np.where(norm > 1e-12, norm, 1.0), edge)
@@ -177,6 +183,16 @@ class RigidBody(Boundary):
                                   f"outline: place it on the outline (within a cell, {h:g} m)")
             out.append(v[k] + t[k] * d[k] + 0.5 * h * edge[k])
         return np.asarray(out)
+
+    def validate(self, scene) -> None:
+        if not self.sensors:
+            return
+        g = scene.grid
+        x_max, y_max = g.origin[0] + g.shape[0] * g.cell_size, g.origin[1] + g.shape[1] * g.cell_size
+        for i, x in enumerate(self._sensor_points(*_counter_clockwise(self.outline), g.cell_size)):
+            if not (g.origin[0] <= x[0] <= x_max and g.origin[1] <= x[1] <= y_max):
+                raise ConfigError(f"RigidBody {self.name!r}: sensors[{i}] reads the soil at {tuple(np.round(x, 6))} m, "
+                                  "outside the grid: place it on an edge that faces the soil")
 
     def at_rest(self) -> RigidBody:
         # held where it is at t = 0 while the ground settles around it (a cone wished in place)
