@@ -318,9 +318,11 @@ def _primitives(jaxpr, out):
     return out
 
 
-@pytest.mark.parametrize("linear, callback", [(ITERATIVE, False), (jmpm.GMRES(), True)])
-def test_compiled_step_has_no_host_callback(linear, callback):
-    scene = _with(_footing(t_end=10.0), linear)
+@pytest.mark.parametrize("linear, callback, water", [(ITERATIVE, False, True), (jmpm.GMRES(), True, True),
+                                                     (ITERATIVE, False, False)])
+def test_compiled_step_has_no_host_callback(linear, callback, water):
+    # (dry: the multigrid kind's matrix for the displacements alone, which failed to trace)
+    scene = _with(_footing(t_end=10.0, water=water), linear)
     model = discretize(scene)
     params = jmpm.Params().resolve(scene, jnp.float64)
     state = initial_state(params, model)
@@ -363,3 +365,17 @@ def test_krylov_iterations_stay_flat_with_the_permeability():
         assert int(r.status) == 0
         counts.append(int(r.final.newton["krylov"]) / (float(r.cg_iterations_per_step) * r.final.step))
     assert max(counts) <= 1.5 * min(counts), counts
+
+
+@pytest.mark.slow  # CI time (two programs); the dry step's trace is in CI (test_compiled_step_has_no_host_callback)
+def test_the_iterative_path_runs_a_dry_scene():
+    """Without pore water the Newton system has no cell rows: the multigrid kind's matrix is built for
+    the displacements alone (it failed to build, reshaping the empty cell part of its structure), and
+    its answers are the direct path's."""
+    scene = _footing(t_end=20.0, water=False)
+    direct, iterative = (_run(_with(scene, lin)) for lin in (jmpm.GMRES(), ITERATIVE))
+    assert int(direct.status) == 0 and int(iterative.status) == 0
+    assert int(iterative.final.newton["krylov"]) > 0
+    s = np.abs(np.asarray(direct.settlements)).max()
+    assert s > 0
+    np.testing.assert_allclose(np.asarray(iterative.settlements), np.asarray(direct.settlements), rtol=0, atol=1e-6 * s)

@@ -194,7 +194,8 @@ def _multigrid_matrix(model, vals, keep, structure) -> dict:
     if structure is None:
         keep, solved = jnp.ones((n2,), vals.dtype), jnp.ones((spec.ny, spec.nx), bool)
     else:
-        keep, solved = keep[:n2].astype(vals.dtype), structure[4 * spec.n_nodes:].reshape(spec.ny, spec.nx)
+        keep = keep[:n2].astype(vals.dtype)
+        solved = structure[4 * spec.n_nodes:].reshape(spec.ny, spec.nx) if has_p else None  # (dry: no cells)
     mgo = newton_linear_for(model.integrator, model.law).preconditioner
     vals = jnp.where(valid, vals, 0.0)
     row_max = jnp.max(jnp.abs(vals), axis=0)  # GMRES's row weights: each row over its largest entry
