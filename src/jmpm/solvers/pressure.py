@@ -420,11 +420,12 @@ def sample_cell_field(spec: GridSpec, faces_drained_mask, p_E, active_E, x, seal
     inside = [neighbour(ones, face, 0) for face in range(4)]  # (left, right, bottom, top)
     to_nb = [inside[f] * neighbour(act, f, 0) * (neighbour(p, f, 0) - p) for f in range(4)]
     diffs = []  # twice (the face value - p_E) toward each face: the change over a whole cell
+    sealed = None if sealed_E is None else sealed_E.reshape(act.shape).astype(p.dtype)
     for face in range(4):
         drained = inside[face] * (1 - neighbour(act, face, 0)) + (1 - inside[face]) * float(faces_drained_mask[face])
         wall = (1 - inside[face]) * (0.0 if faces_drained_mask[face] else 1.0)
-        if sealed_E is not None:  # a face to an empty cell an impermeable body fills: as a wall
-            closed = inside[face] * (1 - neighbour(act, face, 0)) * neighbour(sealed_E.reshape(act.shape).astype(p.dtype), face, 0)
+        if sealed is not None:  # a face to an empty cell an impermeable body fills: as a wall
+            closed = inside[face] * (1 - neighbour(act, face, 0)) * neighbour(sealed, face, 0)
             drained, wall = drained - closed, wall + closed
         opposite = face ^ 1  # the inward neighbour of a wall cell: the one across the cell
         diffs.append((to_nb[face] - 2.0 * drained * p - wall * to_nb[opposite] / 4).reshape(-1))
