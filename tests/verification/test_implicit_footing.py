@@ -7,6 +7,7 @@ weightless Tresca soil; the drained force of a saturated column once its excess 
 gone.  And the explicit scheme on the same scenes.
 """
 
+import dataclasses
 import math
 
 import numpy as np
@@ -21,6 +22,7 @@ from test_footing import (
 )
 
 import jmpm
+from jmpm.integrators import implicit as implicit_module
 
 
 def implicit(scene, dt, linear="auto", steps="uniform"):
@@ -75,6 +77,54 @@ def test_implicit_prandtl_tresca_at_b_over_10_as_the_explicit_run():
     assert abs(q / bearing_capacity(fine) - 1) < 0.01, q
     assert 0 < q / (n_c(0.0) * 10.0) - 1 < 0.1, q
     assert r.cg_iterations_per_step < 6, r.cg_iterations_per_step
+
+
+def soft_strip(settlement):
+    """`strip_on_weightless_soil` at h = B/6 on Tresca soil of stiffness 300 s_u (E = 3 MPa, s_u = 10
+    kPa), pushed to `settlement` / B with frames of 0.0025 B (0.125 s at 0.02 m/s)."""
+    sc = strip_on_weightless_soil(1 / 6, 0.0, settlement=settlement)
+    return sc.replace(material=dataclasses.replace(sc.material, E=300.0 * 10.0), output_interval=0.125)
+
+
+def test_implicit_strip_on_soft_soil_runs_on_as_the_node_beside_its_edge_fills():
+    """35 implicit steps of 0.0025 B to 0.0875 B: the surface heaves beside the footing's edge, and in
+    the 35th step the node one column outside it, one row above the initial surface, fills past
+    `NODE_THIN` (5.2%) and takes its own force balance, with ~0.3% of a full node's stiffness; Newton's
+    steps threw it by metres and the run stopped there (status 36: Newton, a point inverted).  With
+    Newton's direction damped on the nodes of 5-10% fill (`jmpm.integrators.implicit.thin_nodes`)
+    every step converges on the same residual (Newton's tolerance, 1e-8), in 3.8 iterations a step (3.4
+    without the damping up to 0.085 B, where that still converges)."""
+    r = jmpm.simulate(jmpm.Params(), implicit(soft_strip(0.0875), 0.125))
+    assert float(r.max_residual) <= 1e-8 and int(r.final.step) == 35, (float(r.max_residual), int(r.final.step))
+    assert r.cg_iterations_per_step < 4.5, r.cg_iterations_per_step
+
+
+@pytest.mark.slow  # CI time: the explicit run (the run past the switch above stays in CI)
+def test_implicit_strip_on_soft_soil_past_the_switch_as_the_explicit_run():
+    """The soft strip of the test above: its force within 1% of the explicit run's past the knee
+    (0.8% at 0.0875 B, where the implicit run is the lower)."""
+    sc = soft_strip(0.0875)
+    r = jmpm.simulate(jmpm.Params(), implicit(sc, sc.output_interval))
+    F_imp = np.asarray(r.footing_force[:, 0])
+    F_exp = np.asarray(jmpm.simulate(jmpm.Params(), sc).footing_force[:, 0])
+    past_knee = np.asarray(r.footing_settlement[:, 0]) >= 0.03
+    np.testing.assert_allclose(F_imp[past_knee], F_exp[past_knee], rtol=0.01)
+
+
+@pytest.mark.slow  # CI time: two implicit runs of 34 steps
+def test_the_damping_of_thin_nodes_leaves_each_step_s_equilibrium(monkeypatch):
+    """The soft strip to 0.085 B (34 steps: from 0.07 B on, nodes beside the footing's edge have 5-10%
+    fill, where Newton's direction is damped), against the same run without the damping (`LM_START`
+    = 0: Newton's own steps, which converge up to there): the damped Newton path differs, its
+    equilibria do not (the forces within 1e-8 of their largest)."""
+    sc = implicit(soft_strip(0.085), 0.125)
+    damped = np.asarray(jmpm.simulate(jmpm.Params(), sc).footing_force[:, 0])
+    monkeypatch.setattr(implicit_module, "LM_START", 0.0)
+    # (another Newton.maxiter, not reached: a new program, traced with the patched constant)
+    plain = np.asarray(jmpm.simulate(jmpm.Params(), sc.replace(
+        integrator=jmpm.Implicit(newton=jmpm.Newton(maxiter=31)))).footing_force[:, 0])
+    assert np.any(damped != plain)
+    np.testing.assert_allclose(damped, plain, rtol=0, atol=1e-8 * np.max(np.abs(plain)))
 
 
 @pytest.mark.slow  # CI time: an iteration count (Newton-Krylov and the chord reach one solution: test_implicit.py)

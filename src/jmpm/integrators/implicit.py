@@ -62,7 +62,8 @@ iterations per step than the chord's (`benchmarks/newton_krylov.py`).  Each Newt
 damped by a backtracking line search where the full step would raise the residual (squared, each
 block over its magnitude: `_merit`): at a plastic mechanism (Prandtl's, measured) the full steps of
 the lagged matrix diverge.  Nodes over little material
-move with their neighbours, or are held (`thin_nodes`).
+move with their neighbours, or are held (`thin_nodes`); on those just past that, whose force balance
+has little stiffness, Newton's first directions are damped (`thin_nodes`, `_Newton.solve`).
 Gradients of a run go through the implicit function theorem at each converged step:
 the Newton iterations run on constants, then one more Newton correction x = x* - J*^{-1} R(x*)
 with the differentiable residual (zero in value) carries dx*/dtheta = -J*^{-1} dR/dtheta
@@ -561,6 +562,8 @@ def _setup(params: Params, model: Model, state):
     cf = cell_fields(params, model, state, sup, on_p) if _has_pressure(model) else None
     out = dict(sup=sup, pp=pp, free_I=free_I, f_ext=f_ext, cf=cf, nodes_t=nodes_t, N_t=N_t, out_t=out_t, dt=dt, t_next=t_next,
                bdf2=_bdf2_weights(model, state, dt), boundary=boundary, extend=extend,
+               # the force balances whose Newton direction is damped (`thin_nodes`; 0 elsewhere)
+               damp=jax.lax.stop_gradient((extend["band"][:, None] * free_I).reshape(-1)),
                # the constraint rows in force units: a stiffness of the scene's stiffest material
                row_stiffness=jax.lax.stop_gradient(jnp.max(pp.E / (1 - pp.nu**2))),
                # (what the residual reads of the model: `newton`, a custom_jvp function, must not close
@@ -640,6 +643,11 @@ def _has_pressure(model) -> bool:
 
 NODE_SLIVER = 1e-3  # nodes over less material than this fraction of a full node's are held in the implicit step
 NODE_THIN = 5e-2  # ... and below this they move with their neighbours (`thin_nodes`)
+NODE_DAMPED = 2 * NODE_THIN  # ... and below this Newton's direction is damped on their force balance (`thin_nodes`)
+# The damping's Levenberg-Marquardt factor at a step's k-th Newton iteration: LM_START LM_DECAY^k
+# (`_Newton.solve`): the shift falls as Newton converges, undamped within a few iterations
+LM_START = 1e-2
+LM_DECAY = 0.1
 SLIVER = 1e-3  # cells holding less material than this fraction of a cell take p = 0 in the implicit step
 
 
@@ -669,9 +677,18 @@ def thin_nodes(spec, free_I, m_true, fill):
     by 10-30% in one step, and the run failed after it; held instead of following, thin nodes at
     bank_load's sloping surface cut its crest settlement by a quarter (the gauges read them).
 
+    From `NODE_THIN` to `NODE_DAMPED` (10%) a node has its own force balance, whose stiffness, ~ fill^2,
+    is still small: switched to it beside a footing's edge on soft Tresca soil (0.3% of a full node's
+    stiffness at 5.2% fill; the smallest singular values of the Jacobian on that node and its pair),
+    Newton's steps put metres of motion on it and the run stopped.  Its residual is the exact force
+    balance; only Newton's direction is damped there (`_Newton.solve`): the Jacobian's diagonal
+    raised by lam s k_row (Levenberg-Marquardt; lam falling over the iterations, s ("band") falling
+    linearly from 1 at `NODE_THIN` to 0 at `NODE_DAMPED`, k_row the stiffest material's row stiffness),
+    so the equilibrium a step converges to is the same.
+
     Returns (free_I (n_nodes, 2) the components with a force balance, {"mask": (n_nodes, 2) the
     following components, "nodes": (n_nodes, 4) int32 the neighbours, "w": (n_nodes, 4) their
-    weights})."""
+    weights, "band": (n_nodes,) s})."""
     nx, ny = spec.nx, spec.ny
     stride = nx + 1
     node = jnp.arange(spec.n_nodes, dtype=jnp.int32)
@@ -685,8 +702,9 @@ def thin_nodes(spec, free_I, m_true, fill):
     n_ok = jnp.sum(ok, axis=1)
     follow = has & ~thick & (n_ok > 0)
     free = free_I * thick[:, None].astype(free_I.dtype)
+    band = jnp.where(thick, jnp.clip((NODE_DAMPED - fill) / (NODE_DAMPED - NODE_THIN), 0.0, 1.0), 0.0)
     return free, {"mask": free_I * follow[:, None].astype(free_I.dtype), "nodes": nbrs,
-                  "w": ok / jnp.maximum(n_ok, 1.0)[:, None]}
+                  "w": ok / jnp.maximum(n_ok, 1.0)[:, None], "band": band.astype(free_I.dtype)}
 
 
 def _residual(params, model, state, setup, x):
@@ -946,24 +964,37 @@ class _Newton:
         i, (R, rel, m) = jax.lax.while_loop(more, lambda c: (c[0] + 1, trial(c[0] + 1)), (zero, trial(zero)))
         return (x - (0.5 ** i.astype(self.dtype)) * dx) * keep, R, rel, m
 
-    def direction(self, model, res, x, R, rel, fac, keep):
+    def direction(self, model, res, x, R, rel, fac, keep, shift):
         """The Newton step dx (x - dx the next iterate): a chord step with the lagged matrix
         (`Direct`), or Newton-Krylov (`GMRES` on the exact Jacobian's products, preconditioned by the
-        lagged matrix, forcing term ~ the residual: quadratic convergence)."""
-        if isinstance(self.linear, Direct):
-            return solve_newton(fac, self.cols, R) * keep
-        _, linear = jax.linearize(lambda y: res(y)[0], x)
-        rtol = jnp.clip(rel, 10 * self.tol, 0.1)
-        return krylov_step(linear, lambda r: solve_newton(fac, self.cols, r), R, keep, _block_slices(model), rtol,
-                           self.linear.restart) * keep
+        lagged matrix, forcing term ~ the residual: quadratic convergence).  With a damping `shift`
+        (`thin_nodes`; 0 on the rows it leaves exact), the step of J + diag(shift), by Newton-Krylov with
+        either solver, preconditioned by the lagged matrix as it is (the factorised matrix, and so the
+        implicit function theorem's solves with it, stay those of the exact Jacobian)."""
 
-    def multigrid_direction(self, res, x, R, rel, rel_prev, fac, keep):
+        def damped_krylov(restart):
+            _, linear = jax.linearize(lambda y: res(y)[0], x)
+            rtol = jnp.clip(rel, 10 * self.tol, 0.1)
+            return krylov_step(lambda v: linear(v) + shift * v, lambda r: solve_newton(fac, self.cols, r), R, keep,
+                               _block_slices(model), rtol, restart) * keep
+
+        if isinstance(self.linear, Direct):
+            return jax.lax.cond(jnp.any(shift > 0), lambda: damped_krylov(GMRES().restart),
+                                lambda: solve_newton(fac, self.cols, R) * keep)
+        return damped_krylov(self.linear.restart)
+
+    def multigrid_direction(self, res, x, R, rel, rel_prev, fac, keep, shift):
         """The Newton step of the "multigrid" kind: GMRES (`jmpm.solvers.krylov.gmres`) on the exact
-        Jacobian's products, right-preconditioned by the lagged block multigrid (`solve_newton`),
+        Jacobian's products (plus the damping `shift` on the diagonal, `direction`),
+        right-preconditioned by the lagged block multigrid (`solve_newton`),
         each row weighted by the inverse of its largest entry in the lagged matrix (the border's rows
         by theirs), forcing by Eisenstat-Walker (`jmpm.solvers.krylov.eisenstat_walker`).
         Returns (dx, GMRES iterations)."""
-        _, linear = jax.linearize(lambda y: res(y)[0], x)
+        _, exact = jax.linearize(lambda y: res(y)[0], x)
+
+        def linear(v):
+            return exact(v) + shift * v
+
         weight = fac["w"]
         if self.n_f:
             border = jnp.max(jnp.abs(jnp.concatenate([fac["C"], fac["D"]], axis=1)), axis=1)
@@ -1013,14 +1044,22 @@ class _Newton:
         # a step can throw the iterate far off, e.g. when a point's domain crosses a node at one point per
         # cell, and Newton then converges to a root with inverted points.)  Only a step with a matrix
         # of the iterate itself is taken whatever its merit.
+        # The damping of `thin_nodes`'s band (Levenberg-Marquardt): the shift lam s k_row on those force
+        # balances' diagonal (s their "band" weight, k_row the stiffest material's row stiffness), lam =
+        # LM_START LM_DECAY^k at the k-th iteration: the first steps are damped there, the last ones are
+        # Newton's own; the residual, and so the root, is not changed.
+        damp = jnp.concatenate([setup["damp"] * setup["row_stiffness"],
+                                jnp.zeros((x0.shape[0] - setup["damp"].shape[0],), self.dtype)])
+
         def body(c):
             x, R, rel, merit, rel_prev, k, fac, built, refresh = c[:9]
+            shift = LM_START * LM_DECAY ** k.astype(self.dtype) * damp
             rebuild = ((k == 0) & stale) | (rel > self.contraction * rel_prev) | refresh | self.too_slow(rel, rel_prev, k)
             fac = jax.lax.cond(rebuild, lambda: self.jacobian_at(res, x, model, keep, structure), lambda: fac)
             if mg_kind:
-                dx, its = self.multigrid_direction(res, x, R, rel, rel_prev, fac, keep)
+                dx, its = self.multigrid_direction(res, x, R, rel, rel_prev, fac, keep, shift)
             else:
-                dx = self.direction(model, res, x, R, rel, fac, keep)
+                dx = self.direction(model, res, x, R, rel, fac, keep, shift)
             x_new, R_new, rel_new, merit_new = self.line_search(check, x, dx, merit, keep)
             refuse = ~rebuild & ~(merit_new < merit)
             x_new, R_new, rel_new, merit_new = (jnp.where(refuse, old, new) for new, old in
