@@ -110,6 +110,22 @@ class _RecordingFactors:
         self.threads.add(get_ident())
 
 
+def test_refined_solve_reaches_the_solution_where_its_preconditioner_makes_refinement_diverge():
+    """The implicit function theorem's solves are refined with the lagged Newton matrix, which can be far
+    from the converged step's Jacobian: refinement then diverges (the spectral radius of I - M A above
+    one, here 2), and the solve must still reach A^-1 b (numpy's), in both orientations."""
+    rng = np.random.default_rng(0)
+    n = 12
+    A = np.eye(n) * 4.0 + rng.normal(size=(n, n))
+    M = np.linalg.inv(A) @ (np.eye(n) * 3.0)  # M A = 3 I: I - M A = -2 I, refinement's residual doubles
+    b = rng.normal(size=n)
+    assert np.max(np.abs(np.linalg.eigvals(np.eye(n) - M @ A))) > 1.0
+    for mat, pre in ((A, M), (A.T, M.T)):
+        y = implicit.refined_solve(lambda v, a=mat: jnp.asarray(a) @ v, lambda r, m=pre: jnp.asarray(m) @ r,
+                                   jnp.asarray(b), 1e-12, 20)
+        np.testing.assert_allclose(np.asarray(y), np.linalg.solve(mat, b), rtol=1e-9, atol=1e-12)
+
+
 def test_newton_linear_auto_picks_the_chord_for_elasticity_and_krylov_for_plastic_laws():
     pick = implicit.newton_linear_for
     integ = jmpm.Implicit()

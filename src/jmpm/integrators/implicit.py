@@ -498,22 +498,32 @@ def krylov_step(linear, precondition, R, keep, n_blocks, rtol, restart: int):
     return scale * y
 
 
-def refined_solve(matvec, precondition, b, tol, maxiter):
+def refined_solve(matvec, precondition, b, tol, maxiter, restart: int = 20):
     """Solve A y = b (A by `matvec`) by iterative refinement preconditioned with an approximate
-    inverse: y += M (b - A y) until ||b - A y|| <= tol ||b|| (at most `maxiter` corrections)."""
+    inverse: y += M (b - A y) until ||b - A y|| <= tol ||b|| (at most `maxiter` corrections).
+
+    Refinement converges only while M is close enough to A's inverse (the spectral radius of
+    I - M A below one); a lagged Newton matrix need not be (the Newton iterations that converge by
+    Krylov steps do not refresh it).  Where a correction does not lower the residual, or `maxiter`
+    corrections do not reach `tol`, the rest is GMRES preconditioned by the same M
+    (`jmpm.solvers.krylov.gmres`, `restart` iterations a cycle, at most 20 cycles) from the best y."""
     b_norm = jnp.max(jnp.abs(b))
 
     def cond(c):
-        _, r, k = c
-        return (jnp.max(jnp.abs(r)) > tol * b_norm) & (k < maxiter)
+        _, r, k, stalled = c
+        return (jnp.max(jnp.abs(r)) > tol * b_norm) & (k < maxiter) & ~stalled
 
     def body(c):
-        y, r, k = c
-        y = y + precondition(r)
-        return y, b - matvec(y), k + 1
+        y, r, k, _ = c
+        y_new = y + precondition(r)
+        r_new = b - matvec(y_new)
+        stalled = ~(jnp.max(jnp.abs(r_new)) < jnp.max(jnp.abs(r)))
+        return jnp.where(stalled, y, y_new), jnp.where(stalled, r, r_new), k + 1, stalled
 
-    y, _, _ = jax.lax.while_loop(cond, body, (jnp.zeros_like(b), b, jnp.zeros((), jnp.int32)))
-    return y
+    y, r, _, _ = jax.lax.while_loop(cond, body, (jnp.zeros_like(b), b, jnp.zeros((), jnp.int32), jnp.zeros((), bool)))
+    return jax.lax.cond(jnp.max(jnp.abs(r)) <= tol * b_norm, lambda: y,
+                        lambda: krylov.gmres(matvec, b, precondition, x0=y, rtol=tol, restart=restart,
+                                             max_cycles=20)[0])
 
 
 # ----------------------------------------------------------------------------------------------
