@@ -156,14 +156,15 @@ def test_newton_krylov_on_c_phi_prandtl_at_b_over_10():
 
 def saturated_column_under_footing():
     """A saturated elastic column 1 m wide, 4 m high (k = 1e-4 m/s: t_c = H^2 / c_v = 117 s), drained at
-    the top, pushed down 0.0201 m (0.5%) over its whole top in the first 1.01 s and then held."""
+    the top through a porous footing (``drained=True``), pushed down 0.0201 m (0.5%) over its whole top in
+    the first 1.01 s and then held."""
     H, W, h = 4.0, 1.0, 0.5
     mat = jmpm.Material(E=1.0e4, nu=0.3, rho=1.8, k=1e-4)
     push = jmpm.Table(times=(0.0, 1.0, 1.01), values=(0.02, 0.02, 0.0))
     return jmpm.Scene(grid=jmpm.Grid(cell_size=h, shape=(round(W / h), round(H / h) + 2)),
                       bodies=(jmpm.Rectangle(0, 0, W, H),), material=mat,
                       drainage=jmpm.Drainage(left=False, right=False, bottom=False, top=True),
-                      footings=(jmpm.RigidFooting(0.0, W, velocity=push),), sensors=((0.25, 2.0),),
+                      footings=(jmpm.RigidFooting(0.0, W, velocity=push, drained=True),), sensors=((0.25, 2.0),),
                       t_end=300.0, output_interval=5.0)
 
 
@@ -207,9 +208,10 @@ def test_implicit_force_controlled_footing_over_a_whole_column_settles_as_the_oe
 
 def saturated_column_under_load(t_end=300.0):
     """The saturated column of `saturated_column_under_footing` under a rigid footing pushed by a force
-    of 20 kN/m ramped over 10 s and held (20 kPa over the whole top: an oedometer, Terzaghi's problem)."""
+    of 20 kN/m ramped over 10 s and held (20 kPa over the whole top: an oedometer, Terzaghi's problem,
+    drained at the top through the porous footing)."""
     sc = saturated_column_under_footing()
-    return sc.replace(footings=(jmpm.RigidFooting(0.0, 1.0, force=jmpm.Ramp(20.0, 10.0)),), t_end=t_end,
+    return sc.replace(footings=(jmpm.RigidFooting(0.0, 1.0, force=jmpm.Ramp(20.0, 10.0), drained=True),), t_end=t_end,
                       output_interval=10.0, sensors=((0.25, 0.25),))
 
 

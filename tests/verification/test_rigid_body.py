@@ -264,8 +264,8 @@ def test_plate_on_a_saturated_specimen_relaxes_as_its_pore_pressure_dissipates(i
     force relaxes to the drained one, sigma a with sigma = 2 G s / (b (1 - nu)) (Mandel's drained
     settlement under a plate of force sigma a), within 2% at t = 20 s (about 3 a^2 / c_v).  The same
     scene with a RigidFooting driven by the same settlement history takes the same force at every
-    frame (the plate drains, `drained=True`, as the soil under a RigidFooting's base drains to the
-    empty cells above it), through the pressure solve with the constraints in it, to 1e-3 of the largest (3.2e-4
+    frame (both impermeable, the default of each: the faces to the empty cells above the plate's base
+    carry no flow), through the pressure solve with the constraints in it, to 1e-3 of the largest (3.2e-4
     measured, after the push; the contact's active set is fixed before each solve,
     `jmpm.boundary.rigid_body.contact_active`, the footing's pairs always act; not traced further).
     In the implicit mode (0.1 s steps) the plate's constraint rows are the footing's, its driven nodes
@@ -281,8 +281,7 @@ def test_plate_on_a_saturated_specimen_relaxes_as_its_pore_pressure_dissipates(i
         base = base.replace(integrator=jmpm.Implicit(), dt=0.1)
     down = jmpm.Table(vy.times, tuple(-x for x in vy.values))
     outline = jmpm.Polygon(((-0.5, 1.0), (2.0, 1.0), (2.0, 2.0), (-0.5, 2.0)))
-    rb = jmpm.simulate(jmpm.Params(), base.replace(boundary=(jmpm.RigidBody(outline, velocity=(0.0, down), drained=True,
-                                                                            name="plate"),)))
+    rb = jmpm.simulate(jmpm.Params(), base.replace(boundary=(jmpm.RigidBody(outline, velocity=(0.0, down), name="plate"),)))
     rf = jmpm.simulate(jmpm.Params(), base.replace(footings=(jmpm.RigidFooting(0.0, 1.0, velocity=vy),)))
     F = np.asarray(rb.boundary["plate"]["force"][:, 1])
     F_f = np.asarray(rf.footing_force[:, 0])
@@ -295,45 +294,57 @@ def test_plate_on_a_saturated_specimen_relaxes_as_its_pore_pressure_dissipates(i
     assert abs(F[-1] / drained - 1) < 0.02, (F[-1], drained)
 
 
-def _plate_on_a_column(height, drained, push=1e-4, t_end=8.0):
+def _plate_on_a_column(height, drained, push=1e-4, t_end=8.0, footing=False):
     """A saturated, weightless column `height` [m] tall and 1 m wide between smooth impermeable side walls
     on a drained base (0.25 m cells, k = 1e-4 m/s, c_v ~ 0.14 m2/s), under a rigid plate that fills the
-    cells above it, pushed down `push` [m] in 0.5 s and held; implicit, 0.1 s steps; a sensor 0.5 m
-    above the base."""
+    cells above it (a `jmpm.RigidBody`, or with `footing` a `jmpm.RigidFooting` over the whole top),
+    pushed down `push` [m] in 0.5 s and held; implicit, 0.1 s steps; a sensor 0.5 m above the base."""
     mat = jmpm.Material(E=1.0e4, nu=0.3, rho=1.8, k=1.0e-4)
     down = jmpm.Table((0.0, 0.5, 0.51), (-push / 0.505, -push / 0.505, 0.0))
     plate = jmpm.RigidBody(jmpm.Polygon(((-0.5, height), (1.5, height), (1.5, height + 1.0), (-0.5, height + 1.0))),
                            velocity=(0.0, down), drained=drained, sensors=((0.5, height),), name="plate")
-    return jmpm.Scene(grid=jmpm.Grid(cell_size=0.25, shape=(4, round(height / 0.25) + 2)),
-                      bodies=(jmpm.Rectangle(0, 0, 1.0, height),), material=mat,
-                      walls=jmpm.Walls(left="roller", right="roller", bottom="roller", top="free"),
-                      drainage=jmpm.Drainage(left=False, right=False, bottom=True, top=False), boundary=(plate,),
-                      sensors=((0.5, 0.5), (0.5, height - 0.125)), integrator=jmpm.Implicit(), dt=0.1, t_end=t_end,
-                      output_interval=0.2)
+    scene = jmpm.Scene(grid=jmpm.Grid(cell_size=0.25, shape=(4, round(height / 0.25) + 2)),
+                       bodies=(jmpm.Rectangle(0, 0, 1.0, height),), material=mat,
+                       walls=jmpm.Walls(left="roller", right="roller", bottom="roller", top="free"),
+                       drainage=jmpm.Drainage(left=False, right=False, bottom=True, top=False), boundary=(plate,),
+                       sensors=((0.5, 0.5), (0.5, height - 0.125)), integrator=jmpm.Implicit(), dt=0.1, t_end=t_end,
+                       output_interval=0.2)
+    if footing:
+        settle = jmpm.Table(down.times, tuple(-v for v in down.values))  # down positive for a footing
+        scene = scene.replace(boundary=(), footings=(jmpm.RigidFooting(0.0, 1.0, velocity=settle, drained=drained),))
+    return scene
 
 
-def test_an_impermeable_plate_drains_its_column_from_the_base_alone():
-    """A rigid body is impermeable by default: the faces of the soil to the cells it fills carry no
-    flow.  A column H = 1 m under an impermeable plate, drained at its base, is then the lower half of
-    a column 2 H under a drained plate (``drained=True``: the top face is the free, drained surface),
-    whose mid-plane is a plane of symmetry with no flow across it and which moves by half the plate's
-    push: pushed as far, the short column's pore pressure and plate force are twice the tall one's at
-    every frame (the problem is linear; measured to rounding and the large-strain kinematics' 1e-4).
-    A drained plate on the short column lets the water out at its top too, and the pressure falls
-    faster (single against double drainage).  The plate's own sensor, on its base, reads the soil half a
-    cell below it, as a scene sensor there does."""
-    short, tall = (jmpm.simulate(jmpm.Params(), _plate_on_a_column(h, d)) for h, d in ((1.0, False), (2.0, True)))
-    short_drained = jmpm.simulate(jmpm.Params(), _plate_on_a_column(1.0, True, t_end=4.0))
+def _plate_force(result, footing):
+    return np.asarray(result.footing_force[:, 0] if footing else result.boundary["plate"]["force"][:, 1])
+
+
+@pytest.mark.parametrize("footing", [False, True], ids=["rigid_body", "rigid_footing"])
+def test_an_impermeable_plate_drains_its_column_from_the_base_alone(footing):
+    """A rigid body, and a rigid footing, is impermeable by default: the faces of the soil to the cells
+    it fills (above the footing's base) carry no flow.  A column H = 1 m under an impermeable plate,
+    drained at its base, is then the lower half of a column 2 H under a drained plate (``drained=True``:
+    the top face is the free, drained surface), whose mid-plane is a plane of symmetry with no flow
+    across it and which moves by half the plate's push: pushed as far, the short column's pore pressure
+    and plate force are twice the tall one's at every frame (the problem is linear; measured to rounding
+    and the large-strain kinematics' 1e-4).  A drained plate on the short column lets the water out at
+    its top too, and the pressure falls faster (single against double drainage).  The rigid body's own
+    sensor, on its base, reads the soil half a cell below it, as a scene sensor there does."""
+    short, tall = (jmpm.simulate(jmpm.Params(), _plate_on_a_column(h, d, footing=footing))
+                   for h, d in ((1.0, False), (2.0, True)))
+    short_drained = jmpm.simulate(jmpm.Params(), _plate_on_a_column(1.0, True, t_end=4.0, footing=footing))
     p_s, p_t, p_d = (np.asarray(r.pore_pressure[:, 0]) for r in (short, tall, short_drained))
-    F_s, F_t = (np.asarray(r.boundary["plate"]["force"][:, 1]) for r in (short, tall))
+    F_s, F_t = (_plate_force(r, footing) for r in (short, tall))
     assert p_t.max() > 0 and F_t.max() > 0
     np.testing.assert_allclose(p_s, 2 * p_t, rtol=0, atol=1e-3 * p_s.max())
     np.testing.assert_allclose(F_s, 2 * F_t, rtol=0, atol=1e-3 * F_s.max())
     late = slice(10, 21)  # t = 2 ... 4 s
     assert np.all(p_d[late] < 0.5 * p_s[late]), (p_d, p_s)
-    on_plate = np.asarray(short.boundary["plate"]["pore_pressure"])
-    assert on_plate.shape == (41, 1)
-    np.testing.assert_allclose(on_plate[:, 0], np.asarray(short.pore_pressure[:, 1]), rtol=0, atol=1e-3 * p_s.max())
+    if not footing:
+        on_plate = np.asarray(short.boundary["plate"]["pore_pressure"])
+        assert on_plate.shape == (41, 1)
+        np.testing.assert_allclose(on_plate[:, 0], np.asarray(short.pore_pressure[:, 1]), rtol=0,
+                                   atol=1e-3 * p_s.max())
 
 
 def test_a_rigid_body_is_held_where_it_starts_while_the_ground_settles():

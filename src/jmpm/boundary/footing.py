@@ -64,6 +64,8 @@ class Footings(Boundary):
         rough: (n_f,) 1 for a rough footing (each column's base pair held horizontally too).
         times, values: (n_f, n_tab) the velocity [m/s, down positive] or force [kN/m] tables [s].
         force_control: (n_f,) 1 where the table is a force.
+        sealing: (n_f, n_cells) 1 on the cells of each impermeable footing's columns (their centre within
+            x0..x1; `RigidFooting.drained` False), 0 elsewhere.
         unknowns: (static) the implicit step solves for the settlement increments too (force control).
         free_rates: (static) the explicit step solves for the footings' rates within the step (force
             control: `BasePairs.n_free`).
@@ -75,9 +77,11 @@ class Footings(Boundary):
     times: object = None
     values: object = None
     force_control: object = None
+    sealing: object = None
     unknowns: bool = static(default=False)
     free_rates: bool = static(default=False)
     any_rough: bool = static(default=False)
+    any_sealed: bool = static(default=False)
 
     name = "footings"
     node_reach = 1  # a footing column's other node's row also reads the driven node's forces
@@ -87,7 +91,8 @@ class Footings(Boundary):
         implicit = scene.integrator.implicit
         forced = any(ft.force_controlled for ft in scene.footings)
         return Footings(**footing_arrays(scene, spec), unknowns=bool(implicit and forced),
-                        free_rates=bool(not implicit and forced), any_rough=any(ft.rough for ft in scene.footings))
+                        free_rates=bool(not implicit and forced), any_rough=any(ft.rough for ft in scene.footings),
+                        any_sealed=any(not ft.drained for ft in scene.footings))
 
     def kinks(self, scene) -> tuple[float, ...]:
         return tuple(t for ft in scene.footings for t in table_kinks(ft.program.table()))
@@ -105,6 +110,17 @@ class Footings(Boundary):
 
     def frame_start(self, s):
         return dict(s, impulse=jnp.zeros_like(s["impulse"]))
+
+    def sealed_cells(self, model, s, t):
+        # the cells of an impermeable footing's columns whose centre lies above its base (settlement
+        # s["u"] at the state's time), as a rigid body's: cells whose centre the footing covers
+        if not self.any_sealed:
+            return None
+        spec = model.spec
+        row_E = (jnp.arange(spec.n_cells) // spec.nx).astype(self.row0.dtype)
+        base = self.row0 - s["u"] / spec.h  # (n_f,) in node rows
+        above = (row_E[None, :] + 0.5) > base[:, None]
+        return jnp.any((self.sealing > 0) & above, axis=0)
 
     def report(self, model, s) -> dict:
         # the mean force over the output interval (0 at rest, t = 0)
@@ -265,10 +281,13 @@ def footing_arrays(scene, spec) -> dict:
     """Host arrays of the scene's footings (the fields of `Footings`): ``w`` (n_f, n_nodes) 1 on the nodes
     of each footing's columns (every row), ``row0`` (n_f,) the grid row of its base at the start,
     ``rough`` (n_f,) 1 for a rough footing, ``times`` and ``values`` (n_f, n_tab) the velocity [m/s]
-    or force [kN/m] tables [s], ``force_control`` (n_f,) 1 where the table is a force."""
+    or force [kN/m] tables [s], ``force_control`` (n_f,) 1 where the table is a force, ``sealing``
+    (n_f, n_cells) 1 on the cells of an impermeable footing's columns."""
     n_f = len(scene.footings)
     w = np.zeros((n_f, spec.n_nodes))
     row0, rough = np.zeros(n_f), np.zeros(n_f)
+    sealing = np.zeros((n_f, spec.n_cells))
+    x_E = spec.x0 + (np.arange(spec.n_cells) % spec.nx + 0.5) * spec.h
     force_ctrl = np.array([float(ft.force_controlled) for ft in scene.footings])
     times, values = padded_tables([ft.program.table() for ft in scene.footings])
     for f, ft in enumerate(scene.footings):
@@ -278,7 +297,8 @@ def footing_arrays(scene, spec) -> dict:
             raise ConfigError(f"footings[{f}] shares grid columns with another footing: keep footings apart")
         w[f, nodes] = 1.0
         row0[f], rough[f] = j, float(ft.rough)
-    return dict(w=w, row0=row0, rough=rough, times=times, values=values, force_control=force_ctrl)
+        sealing[f] = 0.0 if ft.drained else (x_E > ft.x0) & (x_E < ft.x1)
+    return dict(w=w, row0=row0, rough=rough, times=times, values=values, force_control=force_ctrl, sealing=sealing)
 
 
 def padded_tables(tables) -> tuple[np.ndarray, np.ndarray]:

@@ -415,6 +415,10 @@ class RigidFooting:
             axisymmetry]: a number or a time function.
         rough: tie the horizontal motion of the soil under the footing too.
         name: a label.
+        drained: whether water passes through the footing: False (the default, a concrete or steel
+            footing): the faces from the soil under it to the empty cells above its base are
+            impermeable (the cells of its columns whose centre lies above the base); True: its base
+            is the drained free surface, as the soil's surface anywhere else.
     """
 
     x0: float
@@ -423,6 +427,7 @@ class RigidFooting:
     rough: bool = False
     name: str = ""
     force: float | TimeFunction | None = None
+    drained: bool = False
 
     def __post_init__(self):
         object.__setattr__(self, "x0", finite_value("footing.x0", self.x0))
@@ -438,6 +443,7 @@ class RigidFooting:
         elif not isinstance(self.velocity, (Step, Ramp, Table)):
             object.__setattr__(self, "velocity", Step(finite_value("footing.velocity", self.velocity)))
         require(isinstance(self.rough, bool), f"footing.rough must be True or False, got {self.rough!r}")
+        require(isinstance(self.drained, bool), f"footing.drained must be True or False, got {self.drained!r}")
         require(isinstance(self.name, str), f"footing.name must be a string, got {self.name!r}")
 
     @property

@@ -184,7 +184,8 @@ _FOOTING = {"name": (str, "a label"), "x0": ((int, float), "m"), "x1": ((int, fl
             "velocity": ((int, float), "m/s, positive downward"), "step": (dict, "{ q = m/s }"),
             "ramp": (dict, "{ q = m/s, t_ramp = s }"), "table": (dict, "{ times = [s], values = [m/s] }"),
             "rough": (bool, "true or false"), "force": ((int, float), "kN/m, compression positive (force control)"),
-            "control": (str, "\"velocity\" (step/ramp/table in m/s, the default) or \"force\" (in kN/m)")}
+            "control": (str, "\"velocity\" (step/ramp/table in m/s, the default) or \"force\" (in kN/m)"),
+            "drained": (bool, "true (its base drains) or false (impermeable, the default)")}
 
 _RIGID_BODY = {"name": (str, "a label"), "polygon": (list, "[[x, y], ...]: the outline at t = 0 in m"),
                "velocity": (list, "[vx, vy] in m/s (y up), each a number or an inline table { step = {...} }, "
@@ -400,7 +401,7 @@ def scene_from_dict(data: dict, origin: str = "<scene>") -> Scene:
             v = ft[kinds[0]] if kinds[0] in ("velocity", "force") else _time_function(f"footings[{i}]", kinds[0],
                                                                                       ft[kinds[0]])
             footings.append(RigidFooting(ft["x0"], ft["x1"], rough=ft.get("rough", False), name=ft.get("name", ""),
-                                         **{control: v}))
+                                         drained=ft.get("drained", False), **{control: v}))
         kw = {k: data[k] for k in _TOP if k in data and k not in
               ("grid", "bodies", "material", "walls", "drainage", "loads", "gauges", "sensors", "footings", "stages",
                "rigid_bodies") and k not in Scene.parts}
@@ -524,8 +525,8 @@ def dump_scene(scene: Scene) -> str:
         lines += ["", "[[gauges]]", f"name = {_fmt(gg.name)}", f"x0 = {_fmt(gg.x0)}", f"x1 = {_fmt(gg.x1)}"]
     for ft in scene.footings:
         lines += ["", "[[footings]]", f"name = {_fmt(ft.name)}", f"x0 = {_fmt(ft.x0)}", f"x1 = {_fmt(ft.x1)}",
-                  f"rough = {_fmt(ft.rough)}", f"control = {_fmt('force' if ft.force_controlled else 'velocity')}",
-                  _time_function_line(ft.program)]
+                  f"rough = {_fmt(ft.rough)}", f"drained = {_fmt(ft.drained)}",
+                  f"control = {_fmt('force' if ft.force_controlled else 'velocity')}", _time_function_line(ft.program)]
     for rb in (c for c in scene.boundary if isinstance(c, RigidBody)):
         lines += ["", "[[rigid_bodies]]", f"name = {_fmt(rb.name)}",
                   f"polygon = {_fmt([list(p) for p in rb.outline.vertices])}",
