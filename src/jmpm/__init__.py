@@ -35,6 +35,7 @@ if _os.environ.get("JMPM_X64", "1") != "0":  # the documented opt-out (module do
 
 from jmpm.analysis import analytic
 from jmpm.boundary.base import Boundary
+from jmpm.boundary.cell_pressure import CellPressure
 from jmpm.boundary.rigid_body import RigidBody
 from jmpm.discretisation import Params, discretize
 from jmpm.integrators.status import Status
@@ -113,6 +114,7 @@ __all__ = [
     "settle_under_gravity",
     "RigidFooting",
     "RigidBody",
+    "CellPressure",
     "Boundary",
     "Polygon",
     "Ramp",

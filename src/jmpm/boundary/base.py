@@ -160,6 +160,13 @@ class Boundary:
 
     # -- both steps -----------------------------------------------------------------------------
 
+    def surface_pressure(self, model, t):
+        """A pressure [kPa] it puts on the soil's whole surface at time `t` [s] (a triaxial cell's), or
+        None: both steps take the forces of the stress its value adds to the points' normal stresses,
+        and the points start at the effective stress of its value at t = 0
+        (`jmpm.boundary.cell_pressure`)."""
+        return None
+
     def sealed_cells(self, model, s, t):
         """(n_cells,) bool: the cells it fills at time `t` [s] as an impermeable body, or None.  A face
         from a soil cell to an empty cell it fills carries no flow (a face to an empty cell is

@@ -134,9 +134,28 @@ def geostatic_stress(params: Params, model: Model) -> jnp.ndarray:
 
 def initial_stress(params: Params, model: Model) -> jnp.ndarray:
     """(n_p, 4) the effective stress at the start [kPa]: the geostatic one with gravity
-    (`geostatic_stress`; a staged body's points: that at their placement), else zero."""
+    (`geostatic_stress`; a staged body's points: that at their placement), else zero; under a
+    surface pressure p (a triaxial cell's, `surface_pressure`), consolidated under p(0): -p(0) I."""
     n_p, dt = model.x0_p.shape[0], model.x0_p.dtype
-    return geostatic_stress(params, model).astype(dt) if model.gravity else jnp.zeros((n_p, 4), dt)
+    sigma = geostatic_stress(params, model).astype(dt) if model.gravity else jnp.zeros((n_p, 4), dt)
+    return with_surface_pressure(sigma, surface_pressure(model, jnp.zeros((), dt)), sign=-1.0)
+
+
+def surface_pressure(model, t):
+    """The pressure [kPa] the boundary contributions put on the soil's whole surface at time `t` [s]
+    (`jmpm.boundary.base.Boundary.surface_pressure`, their sum), or None where none does."""
+    ps = [c.surface_pressure(model, t) for c in model.boundary]
+    ps = [p for p in ps if p is not None]
+    return functools.reduce(jnp.add, ps) if ps else None
+
+
+def with_surface_pressure(sigma_p, p, sign=1.0):
+    """sigma_p (n_p, 4) (xx, yy, xy, zz) [kPa] with sign x p [kPa] on its normal components (p None:
+    sigma_p itself).  The forces of sigma' + p I are those of sigma' under the traction -p n on the
+    material's whole surface (divergence theorem, `jmpm.boundary.cell_pressure`)."""
+    if p is None:
+        return sigma_p
+    return sigma_p + (sign * p) * jnp.array([[1.0, 1.0, 0.0, 1.0]], sigma_p.dtype)
 
 
 def initial_law_state(params: Params, model: Model, sigma) -> dict:
@@ -571,6 +590,8 @@ def _internal_force_at_predictor(integrator, params, model, state, sup, pp, x_p,
     # gravity: buoyant weight below the water table, the full weight above it and of a dry soil; a
     # weight that differs from point to point (layers, a water table) in the force rows' scatter
     weight_p = point_weights(params, model, pp, x_p, w_p) if model.gravity else None
+    # a surface pressure (a triaxial cell's) at t^{n+1}: the forces of the stress it adds
+    sigma_pred = with_surface_pressure(sigma_pred, surface_pressure(model, (state.step + 1).astype(x_p.dtype) * dt))
     f_I = internal_force(spec, sup, with_weights(state.vol_p, w_p), materialise(sigma_pred, state.step), weight_p,
                          radius_p=r_p)
     return du_pred, f_I, weight_p

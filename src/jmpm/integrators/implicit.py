@@ -100,8 +100,10 @@ from jmpm.integrators.explicit import (
     cell_fields,
     law_strain,
     point_strain,
+    surface_pressure,
     tracer_loads,
     weight_force,
+    with_surface_pressure,
 )
 from jmpm.integrators.status import NEWTON_NOT_CONVERGED, step_status
 from jmpm.integrators.table import Implicit
@@ -736,9 +738,17 @@ def _residual(params, model, state, setup, x):
     sigma_new = sigma_law + jax.vmap(mat.jaumann_rotation)(state.sigma_p, grad_mid)
     sigma_force = (cell_averaged_mean_stress(spec, sup, setup["vol0_p"], state.vol_p, sigma_new, r_p is not None)
                    if bbar else sigma_new)
-    f_int = internal_force(spec, sup, with_weights(state.vol_p, setup.get("w_p")), sigma_force, radius_p=r_p)
-    force = f_int + setup["f_ext"]
+    vol_w = with_weights(state.vol_p, setup.get("w_p"))
+    f_int = internal_force(spec, sup, vol_w, sigma_force, radius_p=r_p)
     scale_u = jnp.maximum(jnp.max(jnp.abs(f_int)), jnp.max(jnp.abs(setup["f_ext"])))
+    p_cell = surface_pressure(model, setup["t_next"])
+    if p_cell is not None:  # a surface pressure (a triaxial cell's) at t^{n+1}: the forces of the stress it adds,
+        # a scale of the force rows too (at rest they cancel the effective stress's to rounding)
+        f_cell = internal_force(spec, sup, vol_w, with_surface_pressure(jnp.zeros_like(sigma_force), p_cell),
+                                radius_p=r_p)
+        f_int = f_int + f_cell
+        scale_u = jnp.maximum(scale_u, jnp.max(jnp.abs(f_cell)))
+    force = f_int + setup["f_ext"]
     for c in model.boundary:  # the boundary's forces that depend on the increment (a spring)
         f_c = c.implicit_force(model, state.boundary[c.name], setup["boundary"][c.name], du)
         if f_c is not None:

@@ -85,6 +85,10 @@ Example (the built-in scenes are in examples/*.toml)::
     velocity = [0.0, -0.02]      # [vx, vy] m/s, y up; each a number or { step = .. } / { ramp = .. } / { table = .. }
     rough = false
 
+    [cell_pressure]              # jmpm.CellPressure: a triaxial cell's pressure on the soil's whole surface
+    pressure = 100.0             # kPa (or step / ramp / table = {...}); the sample starts consolidated under it
+    membrane = true              # its free surface impermeable (drains through drained walls and footings)
+
     [[stages]]                   # staged construction (jmpm.Stage): bodies placed or removed by name
     start = 0.0                  # s
     duration = 864000.0          # s, the ramp of their weight
@@ -104,6 +108,7 @@ import math
 import tomllib
 from typing import NamedTuple
 
+from jmpm.boundary.cell_pressure import CellPressure
 from jmpm.boundary.rigid_body import RigidBody
 from jmpm.kernels.grid import WALLS
 from jmpm.laws.registry import LAWS, declaration, law_name, material_class, ordered, owners, parameter_names, parameters_of
@@ -152,6 +157,7 @@ _TOP = {
     "gauges": (list, "an array of tables [[gauges]]"),
     "footings": (list, "an array of tables [[footings]]"),
     "rigid_bodies": (list, "an array of tables [[rigid_bodies]]"),
+    "cell_pressure": (dict, "a table [cell_pressure]"),
     "stages": (list, "an array of tables [[stages]]"),
 }
 _GRID = {"cell_size": ((int, float), "m"), "shape": (list, "[nx, ny] cells"), "origin": (list, "[x0, y0] in m")}
@@ -193,6 +199,11 @@ _RIGID_BODY = {"name": (str, "a label"), "polygon": (list, "[[x, y], ...]: the o
                "rough": (bool, "true or false"),
                "drained": (bool, "true (water passes through it) or false (impermeable, the default)"),
                "sensors": (list, "[[x, y], ...]: pore-pressure sensors on its outline at t = 0 in m")}
+
+_CELL_PRESSURE = {"name": (str, "a label"), "pressure": ((int, float), "kPa, compression positive (held from t = 0)"),
+                  "step": (dict, "{ q = kPa }"), "ramp": (dict, "{ q = kPa, t_ramp = s }"),
+                  "table": (dict, "{ times = [s], values = [kPa] }"),
+                  "membrane": (bool, "true (the free surface impermeable, the default) or false")}
 
 _TIME_FUNCTION_KEYS = {"step": ("q",), "ramp": ("q", "t_ramp"), "table": ("times", "values")}
 
@@ -404,9 +415,12 @@ def scene_from_dict(data: dict, origin: str = "<scene>") -> Scene:
                                          drained=ft.get("drained", False), **{control: v}))
         kw = {k: data[k] for k in _TOP if k in data and k not in
               ("grid", "bodies", "material", "walls", "drainage", "loads", "gauges", "sensors", "footings", "stages",
-               "rigid_bodies") and k not in Scene.parts}
-        if "rigid_bodies" in data:
-            kw["boundary"] = tuple(_rigid_body(i, rb, origin) for i, rb in enumerate(data["rigid_bodies"]))
+               "rigid_bodies", "cell_pressure") and k not in Scene.parts}
+        boundary = tuple(_rigid_body(i, rb, origin) for i, rb in enumerate(data.get("rigid_bodies", ())))
+        if "cell_pressure" in data:
+            boundary += (_cell_pressure(data["cell_pressure"], origin),)
+        if boundary:
+            kw["boundary"] = boundary
         if "stages" in data:
             kw["stages"] = _stages(data["stages"], origin)
         for key, (kinds, _) in Scene.parts.items():
@@ -448,6 +462,17 @@ def _rigid_body(i: int, table: dict, origin: str) -> RigidBody:
                      name=table.get("name", "rigid_body"))
 
 
+def _cell_pressure(table: dict, origin: str) -> CellPressure:
+    """The [cell_pressure] table as a `CellPressure`: exactly one of ``pressure`` [kPa] or a time function
+    ``step``, ``ramp``, ``table`` of it; ``membrane``; ``name``."""
+    _check("cell_pressure", table, _CELL_PRESSURE, origin)
+    kinds = [k for k in ("pressure", "step", "ramp", "table") if k in table]
+    if len(kinds) != 1:
+        raise ConfigError("cell_pressure needs exactly one of pressure (kPa), step, ramp, table")
+    p = table["pressure"] if kinds[0] == "pressure" else _time_function("cell_pressure", kinds[0], table[kinds[0]])
+    return CellPressure(p, membrane=table.get("membrane", True), name=table.get("name", "cell"))
+
+
 def _velocity_text(q) -> str:
     """A rigid body's velocity component as its scene file writes it: a number for a constant (a
     `Step`), else the inline table of its time function."""
@@ -487,8 +512,8 @@ def _fmt(v):
 
 def dump_scene(scene: Scene) -> str:
     """The TOML text of a scene (`load_scene` reads it back to an equal scene).  Of the contributions
-    of `Scene.boundary`, the rigid bodies are written ([[rigid_bodies]]); the others are Python
-    objects a scene file cannot name: they are not in the text."""
+    of `Scene.boundary`, the rigid bodies ([[rigid_bodies]]) and a cell pressure ([cell_pressure]) are
+    written; the others are Python objects a scene file cannot name: they are not in the text."""
     lines = ["# jmpm scene file (units: m, s, kPa, Mg/m3, m/s)", f"name = {_fmt(scene.name)}"]
     for k in ("dt", "t_end", "output_interval", "points_per_cell", "gravity", "water", "g"):
         lines.append(f"{k} = {_fmt(getattr(scene, k))}")
@@ -532,6 +557,9 @@ def dump_scene(scene: Scene) -> str:
                   f"polygon = {_fmt([list(p) for p in rb.outline.vertices])}",
                   f"velocity = [{', '.join(_velocity_text(q) for q in rb.velocity)}]", f"rough = {_fmt(rb.rough)}",
                   f"drained = {_fmt(rb.drained)}"] + ([f"sensors = {_fmt([list(p) for p in rb.sensors])}"] if rb.sensors else [])
+    for cp in (c for c in scene.boundary if isinstance(c, CellPressure)):
+        lines += ["", "[cell_pressure]", f"name = {_fmt(cp.name)}", _time_function_line(cp.pressure),
+                  f"membrane = {_fmt(cp.membrane)}"]
     for st in scene.stages:
         lines += ["", "[[stages]]", f"start = {_fmt(st.start)}", f"duration = {_fmt(st.duration)}"]
         lines += [f"{k} = {_fmt(list(getattr(st, k)))}" for k in ("activate", "deactivate") if getattr(st, k)]
@@ -726,7 +754,7 @@ def schema() -> list[SchemaRow]:
     """Every key a scene file may give, as `SchemaRow`s, from the tables the loader checks against
     (`scene_from_dict`) and the fields of the scene's components: the top level, [grid],
     [[bodies]] and [bodies.material], [material], [walls], [drainage], [[loads]] (with their inline
-    step, ramp, table), [[gauges]], [[footings]] (likewise), [[rigid_bodies]], [[stages]], then the component tables
+    step, ramp, table), [[gauges]], [[footings]] (likewise), [[rigid_bodies]], [cell_pressure], [[stages]], then the component tables
     ([integrator] and its nested tables, [pressure_solver], [adjoint], [output])."""
     rows = _rows("", _TOP, Scene, {"grid": "required", "bodies": "required"})
     rows += _rows("grid", _GRID, Grid)
@@ -741,6 +769,8 @@ def schema() -> list[SchemaRow]:
     rows += _rows("footings", _FOOTING, RigidFooting, {"control": _fmt("velocity"), "velocity": "0 (held in place)"})
     rows += _time_function_rows("footings", "m/s or kN/m")
     rows += _rows("rigid_bodies", _RIGID_BODY, RigidBody, {"polygon": "required", "velocity": "required"})
+    rows += _rows("cell_pressure", _CELL_PRESSURE, CellPressure, {"pressure": "required (or step, ramp, table)"})
+    rows += _time_function_rows("cell_pressure", "kPa")
     rows += _rows("stages", _STAGE, Stage)
     for key, (kinds, _) in Scene.parts.items():
         rows += _component_rows(key, kinds)
