@@ -37,6 +37,7 @@ EXPECTED = {
     "terzaghi": "biot",
     "prandtl_tresca": "footing",
     "circular_footing": "footing",
+    "triaxial_undrained": r"elasto-plastic FEM reference is drained \(dry soil\).*'triaxial_undrained' has water",
     "footing_months": r"elasto-plastic FEM reference is drained \(dry soil\).*'footing_months' has water = true",
     "granular_collapse": r"the FEM reference solves the saturated \(u-p\) problem; scene 'granular_collapse' is dry",
     "levee": r"single rectangular body; scene 'levee' has 2 bodies \(Rectangle, Polygon\)",

@@ -20,10 +20,12 @@ def test_examples_include_the_builtins_and_a_levee():
     assert {"seed_column", "terzaghi", "strip_footing", "bank_load", "levee"} <= names
 
 
-SLOW_EXAMPLES = ("levee_failure.toml", "trial_embankment.toml", "embankment_failure.toml", "footing_months.toml")
+SLOW_EXAMPLES = ("levee_failure.toml", "trial_embankment.toml", "embankment_failure.toml", "footing_months.toml",
+                 "triaxial_undrained.toml")
 # CI time (the second and third are loaded, round-tripped and run in tests/verification/test_trial_embankment.py,
 # test_embankment_failure.py; footing_months' force-controlled implicit footing on saturated soil in
-# tests/verification/test_implicit_footing.py, and it is parsed and refused by tests/io_cli/test_fem_cli.py)
+# tests/verification/test_implicit_footing.py, and it is parsed and refused by tests/io_cli/test_fem_cli.py; the
+# undrained triaxial's implicit Cam-Clay shearing in tests/verification/test_cell_pressure.py, which round-trips it)
 
 
 @pytest.mark.parametrize("path", [pytest.param(p, marks=pytest.mark.slow) if p.endswith(SLOW_EXAMPLES) else p

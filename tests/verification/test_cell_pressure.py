@@ -6,11 +6,17 @@ closed-form undrained path in conventional triaxial compression (`jmpm.analysis.
 law's own rate equations integrated independently of its return mapping).
 """
 
+import pathlib
+import tomllib
+
 import numpy as np
 import pytest
 
 import jmpm
 from jmpm.analysis.triaxial import CamClayTriaxial
+from jmpm.problem.scenefile import dump_scene, scene_from_dict, scene_from_text
+
+EXAMPLES = pathlib.Path(__file__).resolve().parents[2] / "examples"
 
 E, NU = 1.0e4, 0.3
 R, H = 0.5, 1.0  # the sample's radius (half-width) and height [m]
@@ -52,6 +58,18 @@ def test_a_rise_of_the_cell_pressure_strains_the_sample_as_elasticity(geometry, 
     np.testing.assert_allclose(sigma[:, :2], -(50.0 + dp), rtol=1e-3)
 
 
+def test_the_triaxial_example_reads_and_writes_its_cell_pressure():
+    """examples/triaxial_undrained.toml: its [cell_pressure] table is the `CellPressure` the scene runs,
+    and the scene written back (`dump_scene`) reads to an equal scene."""
+    scene = jmpm.load_scene(EXAMPLES / "triaxial_undrained.toml")
+    assert scene.boundary == (jmpm.CellPressure(100.0, membrane=True, name="cell"),)
+    assert scene_from_dict(tomllib.loads(dump_scene(scene))) == scene
+    text = dump_scene(scene.replace(boundary=(jmpm.CellPressure(jmpm.Ramp(50.0, 2.0), membrane=False),)))
+    assert scene_from_dict(tomllib.loads(text)).boundary == (jmpm.CellPressure(jmpm.Ramp(50.0, 2.0), membrane=False),)
+    with pytest.raises(jmpm.ConfigError, match="exactly one of pressure"):
+        scene_from_text(text.replace("ramp = { q = 50.0, t_ramp = 2.0 }", "pressure = 1.0\nstep = { q = 2.0 }"))
+
+
 def test_the_cell_pressure_is_refused_where_it_has_no_meaning():
     with pytest.raises(jmpm.ConfigError, match="finite number"):
         jmpm.CellPressure(float("nan"))
@@ -65,28 +83,21 @@ def test_the_cell_pressure_is_refused_where_it_has_no_meaning():
 LAM, KAP, M, N0, P0 = 0.2, 0.04, 1.2, 0.5, 100.0  # Cam-Clay, its porosity (v0 = 2) and the cell pressure [kPa]
 
 
-def undrained_triaxial(h=0.125, steps=40, strain=0.10):
-    """A normally consolidated Modified Cam-Clay sample R x H (axisymmetric, h cells) consolidated under
-    the cell pressure P0, sheared undrained by a smooth rigid top cap (a `RigidFooting`, impermeable, on
-    a smooth pedestal) to `strain` axial strain in `steps` implicit steps: the membrane seals its side, no
-    wall drains.  k = 1e-5 m/s: slow enough a shearing for the pore pressure to equalise inside the
-    sample, as a laboratory test is run."""
-    mat = jmpm.CamClay(E=12000.0, nu=NU, rho=2.0, k=1e-5, porosity=N0, lambda_=LAM, kappa=KAP, M=M)
-    t_end = 10.0
-    return jmpm.Scene(grid=jmpm.Grid(cell_size=h, shape=(round(2 * R / h), round(1.5 * H / h))),
-                      bodies=(jmpm.Rectangle(0, 0, R, H),), material=mat,
-                      walls=jmpm.Walls(left="roller", right="free", bottom="roller", top="free"),
-                      drainage=jmpm.Drainage(left=False, right=False, bottom=False, top=False),
-                      footings=(jmpm.RigidFooting(0.0, R, velocity=strain * H / t_end),),
-                      boundary=(jmpm.CellPressure(P0),), geometry="axisymmetric", integrator=jmpm.Implicit(),
-                      dt=t_end / steps, t_end=t_end, output_interval=t_end / 20,
-                      output=jmpm.OutputOptions(save_fields=True))
+def undrained_triaxial(h=0.125):
+    """examples/triaxial_undrained.toml: a normally consolidated Modified Cam-Clay sample R x H
+    (axisymmetric) consolidated under the cell pressure P0, sheared undrained by a smooth rigid top cap
+    (an impermeable `RigidFooting`, on a smooth pedestal) to 10% axial strain in 40 implicit steps
+    over 100 s: the membrane seals its side, no wall drains; k = 1e-5 m/s lets the pore pressure
+    equalise inside the sample.  `h`: its cells [m] (the grid's extent kept)."""
+    scene = jmpm.load_scene(EXAMPLES / "triaxial_undrained.toml")
+    assert scene.material.lambda_ == LAM and scene.material.kappa == KAP and scene.material.M == M
+    return scene.replace(grid=jmpm.Grid(cell_size=h, shape=(round(2 * R / h), round(1.5 * H / h))))
 
 
 @pytest.mark.slow  # CI time: an implicit Cam-Clay run of 40 steps (~2 minutes); the elastic samples stay
 def test_undrained_triaxial_compression_follows_cam_clay_s_path_to_its_critical_state():
     """The sample's stress path (the volume-weighted mean of its points' p' and q) lies within 1% of P0
-    of the closed-form undrained path in the (p', q) plane, and ends (10% axial strain) within 1% of
+    of the closed-form undrained path in the (p', q) plane, and ends (10% axial strain, examples/triaxial_undrained.toml) within 1% of
     the critical state (p'_f, q_f); the mean excess pore pressure is the total stress path's,
     u = P0 + q/3 - p' (the cell pressure holding the side, the cap adding q), within 1% of P0 at every
     frame and of u_f at the end.  The cap reports the deviator load: its force over the sample's
