@@ -100,8 +100,9 @@ def test_undrained_triaxial_compression_follows_cam_clay_s_path_to_its_critical_
     of the closed-form undrained path in the (p', q) plane, and ends (10% axial strain, examples/triaxial_undrained.toml) within 1% of
     the critical state (p'_f, q_f); the mean excess pore pressure is the total stress path's,
     u = P0 + q/3 - p' (the cell pressure holding the side, the cap adding q), within 1% of P0 at every
-    frame and of u_f at the end.  The cap reports the deviator load: its force over the sample's
-    current area (constant volume: A0 / (1 - eps_a)) is q within 2% once the sample yields."""
+    frame and of u_f at the end.  The cap reports the deviator load: its force (the mean over each
+    frame's interval) over the sample's current area (constant volume: A0 / (1 - eps_a)) is the frame's
+    mean q (trapezoidal) within 1% once the sample yields."""
     r = jmpm.simulate(jmpm.Params(), undrained_triaxial())
     sig, vol = np.asarray(r.fields["sigma"]), np.asarray(r.fields["vol"])
     mean = np.sum(sig * vol[..., None], axis=1) / np.sum(vol, axis=1)[:, None]
@@ -118,6 +119,33 @@ def test_undrained_triaxial_compression_follows_cam_clay_s_path_to_its_critical_
     np.testing.assert_allclose(u, P0 + q / 3 - p, rtol=0, atol=0.01 * P0)
     assert abs(u[-1] - u_f) < 0.01 * P0, (u[-1], u_f)
     eps = np.asarray(r.footing_settlement[:, 0]) / H
-    q_cap = np.asarray(r.footing_force[:, 0]) / (R**2 / 2) * (1 - eps)
-    yielded = eps > 0.02
-    np.testing.assert_allclose(q_cap[yielded], q[yielded], rtol=0.02)
+    eps_mid = 0.5 * (eps[1:] + eps[:-1])
+    q_cap = np.asarray(r.footing_force[1:, 0]) / (R**2 / 2) * (1 - eps_mid)
+    yielded = eps_mid > 0.02
+    np.testing.assert_allclose(q_cap[yielded], 0.5 * (q[1:] + q[:-1])[yielded], rtol=0.01)
+
+
+@pytest.mark.slow  # CI time: an implicit Cam-Clay run of 60 steps (~3 minutes)
+def test_drained_triaxial_compression_follows_cam_clay_s_drained_path():
+    """The sample of `undrained_triaxial` dry (the effective stress is the total one: drained), sheared
+    to 15% axial strain in 60 steps: its mean stress path is p' = P0 + q/3 (the cell pressure holding
+    the side) within 1e-2 P0; its volumetric strain ln(V0/V) is the closed form's at its own q (exact
+    in the law's integration, `CamClayTriaxial.drained_volumetric_strain`) within 1e-3; and q at the
+    end within 1% of the law's rate equations integrated to the same logarithmic axial strain
+    (backward-Euler steps of the return mapping lag the closed form early on, by 4% at the first frame
+    at 60 steps)."""
+    sc = undrained_triaxial()
+    sc = sc.replace(water=False, sensors=(), dt=sc.t_end / 60,
+                    footings=(jmpm.RigidFooting(0.0, R, velocity=0.15 * H / sc.t_end),))
+    r = jmpm.simulate(jmpm.Params(), sc)
+    sig, vol = np.asarray(r.fields["sigma"]), np.asarray(r.fields["vol"])
+    mean = np.sum(sig * vol[..., None], axis=1) / np.sum(vol, axis=1)[:, None]
+    p = -(mean[:, 0] + mean[:, 1] + mean[:, 3]) / 3
+    q = mean[:, 0] - mean[:, 1]
+    eps_v = np.log(vol[0].sum() / vol.sum(axis=1))
+    eps_a = -np.log(1 - np.asarray(r.footing_settlement[:, 0]) / H)
+    cc = CamClayTriaxial(lambda_=LAM, kappa=KAP, M=M, nu=NU, v0=1 / (1 - N0), p0=P0)
+    np.testing.assert_allclose(p, P0 + q / 3, rtol=0, atol=0.01 * P0)
+    np.testing.assert_allclose(eps_v, cc.drained_volumetric_strain(q), rtol=0, atol=1e-3)
+    _, q_end, _ = cc.drained(eps_a[-1:])
+    assert abs(q[-1] / q_end[0] - 1) < 0.01, (q[-1], q_end)
