@@ -264,8 +264,9 @@ def test_plate_on_a_saturated_specimen_relaxes_as_its_pore_pressure_dissipates(i
     force relaxes to the drained one, sigma a with sigma = 2 G s / (b (1 - nu)) (Mandel's drained
     settlement under a plate of force sigma a), within 2% at t = 20 s (about 3 a^2 / c_v).  The same
     scene with a RigidFooting driven by the same settlement history takes the same force at every
-    frame (both impermeable, the default of each: the faces to the empty cells above the plate's base
-    carry no flow), through the pressure solve with the constraints in it, to 1e-3 of the largest (3.2e-4
+    frame (both porous, ``drained=True``: impermeable, the plate, wider than the specimen, would seal
+    the soil its side bulges out under it, the footing only that of its columns), through the
+    pressure solve with the constraints in it, to 1e-3 of the largest (3.2e-4
     measured, after the push; the contact's active set is fixed before each solve,
     `jmpm.boundary.rigid_body.contact_active`, the footing's pairs always act; not traced further).
     In the implicit mode (0.1 s steps) the plate's constraint rows are the footing's, its driven nodes
@@ -281,8 +282,9 @@ def test_plate_on_a_saturated_specimen_relaxes_as_its_pore_pressure_dissipates(i
         base = base.replace(integrator=jmpm.Implicit(), dt=0.1)
     down = jmpm.Table(vy.times, tuple(-x for x in vy.values))
     outline = jmpm.Polygon(((-0.5, 1.0), (2.0, 1.0), (2.0, 2.0), (-0.5, 2.0)))
-    rb = jmpm.simulate(jmpm.Params(), base.replace(boundary=(jmpm.RigidBody(outline, velocity=(0.0, down), name="plate"),)))
-    rf = jmpm.simulate(jmpm.Params(), base.replace(footings=(jmpm.RigidFooting(0.0, 1.0, velocity=vy),)))
+    rb = jmpm.simulate(jmpm.Params(), base.replace(boundary=(jmpm.RigidBody(outline, velocity=(0.0, down), drained=True,
+                                                                            name="plate"),)))
+    rf = jmpm.simulate(jmpm.Params(), base.replace(footings=(jmpm.RigidFooting(0.0, 1.0, velocity=vy, drained=True),)))
     F = np.asarray(rb.boundary["plate"]["force"][:, 1])
     F_f = np.asarray(rf.footing_force[:, 0])
     np.testing.assert_allclose(F, F_f, rtol=0, atol=(1e-9 if integrator == "implicit" else 1e-3) * F_f.max())
