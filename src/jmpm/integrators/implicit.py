@@ -719,6 +719,25 @@ def thin_nodes(spec, free_I, m_true, fill):
                   "w": ok / jnp.maximum(n_ok, 1.0)[:, None], "band": band.astype(free_I.dtype)}
 
 
+def _stress_forces(model, state, setup, sigma_force):
+    """The nodal forces of the points' stresses `sigma_force` (n_p, 4) [kPa] on the step's support, and
+    with a surface pressure (a triaxial cell's, at t^{n+1}) those of the stress it adds
+    (`jmpm.boundary.cell_pressure`): (f_int (n_nodes, 2) [kN/m], the force rows' scale [kN/m], the
+    largest of the stresses', the external forces' and the cell pressure's alone: at rest the first
+    and the last cancel to rounding)."""
+    spec, sup, r_p = model.spec, setup["sup"], setup.get("r_p")
+    vol_w = with_weights(state.vol_p, setup.get("w_p"))
+    f_int = internal_force(spec, sup, vol_w, sigma_force, radius_p=r_p)
+    scale_u = jnp.maximum(jnp.max(jnp.abs(f_int)), jnp.max(jnp.abs(setup["f_ext"])))
+    p_cell = surface_pressure(model, setup["t_next"])
+    if p_cell is not None:
+        f_cell = internal_force(spec, sup, vol_w, with_surface_pressure(jnp.zeros_like(sigma_force), p_cell),
+                                radius_p=r_p)
+        f_int = f_int + f_cell
+        scale_u = jnp.maximum(scale_u, jnp.max(jnp.abs(f_cell)))
+    return f_int, scale_u
+
+
 def _residual(params, model, state, setup, x):
     """R(x) (module docstring) and what the particles take from the solution."""
     spec, dt = model.spec, setup["dt"]
@@ -738,16 +757,7 @@ def _residual(params, model, state, setup, x):
     sigma_new = sigma_law + jax.vmap(mat.jaumann_rotation)(state.sigma_p, grad_mid)
     sigma_force = (cell_averaged_mean_stress(spec, sup, setup["vol0_p"], state.vol_p, sigma_new, r_p is not None)
                    if bbar else sigma_new)
-    vol_w = with_weights(state.vol_p, setup.get("w_p"))
-    f_int = internal_force(spec, sup, vol_w, sigma_force, radius_p=r_p)
-    scale_u = jnp.maximum(jnp.max(jnp.abs(f_int)), jnp.max(jnp.abs(setup["f_ext"])))
-    p_cell = surface_pressure(model, setup["t_next"])
-    if p_cell is not None:  # a surface pressure (a triaxial cell's) at t^{n+1}: the forces of the stress it adds,
-        # a scale of the force rows too (at rest they cancel the effective stress's to rounding)
-        f_cell = internal_force(spec, sup, vol_w, with_surface_pressure(jnp.zeros_like(sigma_force), p_cell),
-                                radius_p=r_p)
-        f_int = f_int + f_cell
-        scale_u = jnp.maximum(scale_u, jnp.max(jnp.abs(f_cell)))
+    f_int, scale_u = _stress_forces(model, state, setup, sigma_force)
     force = f_int + setup["f_ext"]
     for c in model.boundary:  # the boundary's forces that depend on the increment (a spring)
         f_c = c.implicit_force(model, state.boundary[c.name], setup["boundary"][c.name], du)
