@@ -71,8 +71,10 @@ def test_the_triaxial_example_reads_and_writes_its_cell_pressure():
 
 
 def test_the_cell_pressure_is_refused_where_it_has_no_meaning():
-    with pytest.raises(jmpm.ConfigError, match="finite number"):
+    with pytest.raises(jmpm.ConfigError, match="must be finite"):
         jmpm.CellPressure(float("nan"))
+    with pytest.raises(jmpm.ConfigError, match="must be a number"):
+        jmpm.CellPressure("100 kPa")
     with pytest.raises(jmpm.ConfigError, match="membrane"):
         jmpm.CellPressure(100.0, membrane="yes")
     base = elastic_sample("axisymmetric", "explicit")

@@ -26,14 +26,12 @@ too would then be an excess pressure of p there: not modelled).
 
 from __future__ import annotations
 
-import math
-
 import jax.numpy as jnp
 
 from jmpm.boundary.base import Boundary
 from jmpm.boundary.footing import padded_tables, table_at, table_kinks
 from jmpm.kernels.pytree import pytree, static
-from jmpm.problem.checks import ConfigError
+from jmpm.problem.checks import ConfigError, finite_value
 from jmpm.problem.scene import Ramp, Step, Table
 
 
@@ -60,12 +58,8 @@ class CellPressure(Boundary):
     values: object = None
 
     def __post_init__(self):
-        p = self.pressure
-        if not isinstance(p, (Step, Ramp, Table)):
-            if isinstance(p, bool) or not isinstance(p, (int, float)) or not math.isfinite(p):
-                raise ConfigError(f"CellPressure.pressure must be a finite number [kPa] or a Step, Ramp or Table, "
-                                  f"got {p!r}")
-            object.__setattr__(self, "pressure", Step(float(p)))
+        if not isinstance(self.pressure, (Step, Ramp, Table)):  # a number [kPa], held from t = 0
+            object.__setattr__(self, "pressure", Step(finite_value("CellPressure.pressure", self.pressure)))
         if not isinstance(self.membrane, bool):
             raise ConfigError(f"CellPressure.membrane must be True or False, got {self.membrane!r}")
 

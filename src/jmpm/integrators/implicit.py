@@ -585,6 +585,9 @@ def _setup(params: Params, model: Model, state):
         out["w_p"] = w_p
     if model.axisymmetric:  # the points' radii at t^n [m]: the hoop strain and the hoop stress's force
         out["r_p"] = radii(model, x_p)
+    f_cell = _cell_forces(model, state, sup, t_next, w_p, out.get("r_p"))
+    if f_cell is not None:
+        out["f_cell"] = f_cell
     if cf is not None and model.jump_coefficient > 0:
         out["jump_faces"] = pressure_jump_faces(spec, _solved_cells(spec, cf),
                                                 face_radii(spec) if model.axisymmetric else None)
@@ -720,22 +723,28 @@ def thin_nodes(spec, free_I, m_true, fill):
 
 
 def _stress_forces(model, state, setup, sigma_force):
-    """The nodal forces of the points' stresses `sigma_force` (n_p, 4) [kPa] on the step's support, and
-    with a surface pressure (a triaxial cell's, at t^{n+1}) those of the stress it adds
-    (`jmpm.boundary.cell_pressure`): (f_int (n_nodes, 2) [kN/m], the force rows' scale [kN/m], the
-    largest of the stresses', the external forces' and the cell pressure's alone: at rest the first
-    and the last cancel to rounding)."""
-    spec, sup, r_p = model.spec, setup["sup"], setup.get("r_p")
-    vol_w = with_weights(state.vol_p, setup.get("w_p"))
-    f_int = internal_force(spec, sup, vol_w, sigma_force, radius_p=r_p)
+    """The nodal forces of the points' stresses `sigma_force` (n_p, 4) [kPa] on the step's support, plus
+    a surface pressure's (a triaxial cell's, `_cell_forces`): (f_int (n_nodes, 2) [kN/m], the force rows'
+    scale [kN/m], the largest of the stresses', the external forces' and the cell pressure's alone: at
+    rest the first and the last cancel to rounding)."""
+    f_int = internal_force(model.spec, setup["sup"], with_weights(state.vol_p, setup.get("w_p")), sigma_force,
+                           radius_p=setup.get("r_p"))
     scale_u = jnp.maximum(jnp.max(jnp.abs(f_int)), jnp.max(jnp.abs(setup["f_ext"])))
-    p_cell = surface_pressure(model, setup["t_next"])
-    if p_cell is not None:
-        f_cell = internal_force(spec, sup, vol_w, with_surface_pressure(jnp.zeros_like(sigma_force), p_cell),
-                                radius_p=r_p)
-        f_int = f_int + f_cell
-        scale_u = jnp.maximum(scale_u, jnp.max(jnp.abs(f_cell)))
+    if "f_cell" in setup:
+        f_int = f_int + setup["f_cell"]
+        scale_u = jnp.maximum(scale_u, jnp.max(jnp.abs(setup["f_cell"])))
     return f_int, scale_u
+
+
+def _cell_forces(model, state, sup, t_next, w_p, r_p):
+    """(n_nodes, 2) [kN/m]: the forces of the stress p I a surface pressure p (a triaxial cell's, at
+    t^{n+1}; `jmpm.boundary.cell_pressure`) adds to the points', on the step's configuration (t^n, as
+    every stress force of the step: constant within it), or None without one."""
+    p_cell = surface_pressure(model, t_next)
+    if p_cell is None:
+        return None
+    return internal_force(model.spec, sup, with_weights(state.vol_p, w_p),
+                          with_surface_pressure(jnp.zeros_like(state.sigma_p), p_cell), radius_p=r_p)
 
 
 def _residual(params, model, state, setup, x):
