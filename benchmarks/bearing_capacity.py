@@ -5,7 +5,7 @@ Eason and Shield's (1960) N_c, 5.69 smooth and 6.05 rough (no c-phi case).
 
     python benchmarks/bearing_capacity.py [--cells 5 10 20] [--stiffness 300 3000]
         [--cases smooth rough cphi] [--velocity V] [--implicit STEPS]
-        [--geometry plane_strain|axisymmetric] [--out out/bearing_capacity.json]
+        [--geometry plane_strain|axisymmetric] [--settlement S] [--out out/bearing_capacity.json]
 
 Half model, B = 1 m, h = B / n; the footing pushed at a constant rate to a settlement past the
 knee (longer on the softer soil), explicit with pure FLIP (flip = 1: the PIC share of the default
@@ -53,25 +53,28 @@ def n_c(phi, rough=False, geometry="plane_strain"):
     return (math.exp(math.pi * t) * math.tan(math.radians(45 + phi / 2)) ** 2 - 1) / t
 
 
-def strip(n, phi, rough, stiffness, velocity=None, implicit_steps=0, geometry="plane_strain"):
+def strip(n, phi, rough, stiffness, velocity=None, implicit_steps=0, geometry="plane_strain", settlement=None):
     """The half model at h = B / n on soil of Young's modulus `stiffness` x c, pushed at `velocity`
-    (default `quasi_static_velocity`) to past the knee (further on the softer soil); explicit with
-    pure FLIP, or quasi-static implicit with `implicit_steps` steps per output frame.  ``geometry =
+    (default `quasi_static_velocity`) to past the knee (further on the softer soil), or to
+    `settlement` x B with frames as far apart as the default push's; explicit with pure FLIP, or
+    quasi-static implicit with `implicit_steps` steps per output frame.  ``geometry =
     "axisymmetric"``: the same section about the axis x = 0, a circular footing of diameter B."""
     B, h = 1.0, 1.0 / n
     velocity = quasi_static_velocity(stiffness * C, 0.3, 1.8, C) if velocity is None else velocity
-    settlement = (0.06 if stiffness >= 1000 else 0.15) * (1.0 if phi == 0 else 1.5)
+    default = (0.06 if stiffness >= 1000 else 0.15) * (1.0 if phi == 0 else 1.5)
+    frames = 60 if settlement is None else max(4, round(60 * settlement / default))
+    settlement = default if settlement is None else settlement
     W, D = (2.5, 2.0) if phi == 0 else (4.0, 2.5)
     W, D = h * round(W / h), h * round(D / h)  # the far boundaries on grid lines
     mat = jmpm.MohrCoulomb(E=stiffness * C, nu=0.3, rho=1.8, cohesion=C, friction_angle=phi, dilation_angle=phi)
     t_end = settlement * B / velocity
     integrator = jmpm.Implicit() if implicit_steps else jmpm.Explicit(flip=1.0)
-    dt = t_end / 60 / implicit_steps if implicit_steps else "auto"
+    dt = t_end / frames / implicit_steps if implicit_steps else "auto"
     return jmpm.Scene(grid=jmpm.Grid(cell_size=h, shape=(round(W / h), round(D / h) + math.ceil(0.3 / h))),
                       bodies=(jmpm.Rectangle(0, 0, W, D),), material=mat, water=False,
                       walls=jmpm.Walls(left="roller", right="roller", bottom="fixed", top="free"),
                       footings=(jmpm.RigidFooting(0.0, B / 2, velocity=velocity, rough=rough),),
-                      anti_locking="bbar", integrator=integrator, dt=dt, t_end=t_end, output_interval=t_end / 60,
+                      anti_locking="bbar", integrator=integrator, dt=dt, t_end=t_end, output_interval=t_end / frames,
                       geometry=geometry)
 
 
@@ -88,9 +91,9 @@ def readings(s, q):
     return out
 
 
-def run(n, case, stiffness, velocity=None, implicit_steps=0, geometry="plane_strain"):
+def run(n, case, stiffness, velocity=None, implicit_steps=0, geometry="plane_strain", settlement=None):
     phi, rough = CASES[case]
-    sc = strip(n, phi, rough, stiffness, velocity, implicit_steps, geometry)
+    sc = strip(n, phi, rough, stiffness, velocity, implicit_steps, geometry, settlement)
     t0 = time.perf_counter()
     r = jmpm.simulate(jmpm.Params(), sc)
     wall = time.perf_counter() - t0
@@ -146,6 +149,8 @@ def main():
                     help="quasi-static implicit with STEPS steps per frame (into its own --out file)")
     ap.add_argument("--geometry", default="plane_strain", choices=["plane_strain", "axisymmetric"],
                     help="a strip (plane strain) or a circular footing (axisymmetric; into its own --out file)")
+    ap.add_argument("--settlement", type=float, default=None, metavar="S",
+                    help="push to S x B (frames as far apart as the default push's; into its own --out file)")
     ap.add_argument("--out", default=None, help="default out/bearing_capacity.json (out/bearing_capacity_axi.json)")
     a = ap.parse_args()
     if a.out is None:
@@ -160,7 +165,7 @@ def main():
                 if any(r["n"] == n and r["case"] == case and r["stiffness"] == stiff and r["velocity"] == a.velocity
                        for r in rows):
                     continue
-                rows.append(run(n, case, stiff, a.velocity, a.implicit, a.geometry))
+                rows.append(run(n, case, stiff, a.velocity, a.implicit, a.geometry, a.settlement))
                 with open(a.out, "w") as f:
                     json.dump(rows, f)
                 print(table(rows), flush=True)

@@ -47,12 +47,16 @@ from _report import stamp, table  # noqa: E402
 import jmpm  # noqa: E402
 from jmpm.analysis.analytic import LargeStrainConsolidation, Terzaghi  # noqa: E402
 from jmpm.analysis.compare import mpm_dt  # noqa: E402
+from jmpm.analysis.bearing import collapse_load, footing_curve  # noqa: E402
+from jmpm.fem import footing as fem_footing  # noqa: E402
+from jmpm.fem import plastic  # noqa: E402
 from jmpm.fem.references import first_tenth, load_reference, load_scale, reference_path  # noqa: E402
+import fem_plastic  # noqa: E402  (benchmarks/fem_plastic.py: the large-deformation FEM push)
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(ROOT, "tests", "verification"))  # the tests' scenes and references
 
-import test_footing  # noqa: E402
+import bearing_capacity  # noqa: E402  (benchmarks/bearing_capacity.py: the strip's scene and readings)
 import test_granular_collapse  # noqa: E402
 import test_large_strain  # noqa: E402
 import test_slope  # noqa: E402
@@ -353,32 +357,70 @@ def mandel(out):
     return header, rows, notes
 
 
+# the strip runs of the prandtl case: (soil, E / c, B / h, implicit steps per frame, settlement / B); the
+# stiff soils are pushed just past their knee (near 0.006 B), the soft one past its own (near 0.06 B)
+PRANDTL_RUNS = (("smooth", 3000.0, 5, 0, 0.015), ("smooth", 3000.0, 10, 0, 0.015), ("smooth", 3000.0, 10, 1, 0.015),
+                ("smooth", 300.0, 5, 0, 0.1), ("smooth", 300.0, 10, 0, 0.1), ("cphi", 3000.0, 10, 0, 0.03))
+
+
+def _fem_curve(case, stiffness):
+    """The small-strain elasto-plastic FEM (`jmpm.fem.footing.strip_footing`, graded P2 mesh) on the
+    MPM's domain and soil: (settlement / B, q / c, q_c / c by its plateau rule)."""
+    phi, rough = bearing_capacity.CASES[case]
+    width, depth = (2.5, 2.0) if phi == 0 else (4.0, 2.5)
+    soil = plastic.MohrCoulombSoil(E=stiffness * bearing_capacity.C, nu=0.3, cohesion=bearing_capacity.C,
+                                   friction_angle=phi)
+    r = fem_footing.strip_footing(soil, half_width=0.5, rough=rough, extent=width / 0.5, depth=depth / 0.5)
+    return r.settlement, r.pressure / bearing_capacity.C, r.collapse_pressure / bearing_capacity.C
+
+
 @case("prandtl", "Bearing capacity (Prandtl)")
 def prandtl(out):
-    fig, ax = plt.subplots(figsize=(6.5, 4), constrained_layout=True)
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4), constrained_layout=True)
+    panels = {("smooth", 3000.0): axes[0], ("smooth", 300.0): axes[1], ("cphi", 3000.0): axes[2]}
     rows = []
-    for n, (phi, h) in enumerate(((0.0, 0.25), (0.0, 0.1), (20.0, 0.25), (20.0, 0.1))):
-        scene = test_footing.strip_on_weightless_soil(h, phi)
-        r = jmpm.simulate(jmpm.Params(), scene)
-        q = np.asarray(r.footing_force[:, 0]) / 0.5
-        s = np.asarray(r.footing_settlement[:, 0])
-        ref = test_footing.n_c(phi) * 10.0
-        rows.append((f"{phi:g}", f"{test_footing.n_c(phi):.2f}", f"{ref:.1f}", f"B/{1 / h:.0f}",
-                     f"{q.max():.1f}", f"{100 * (q.max() / ref - 1):+.1f}%"))
-        ax.plot(s / 1.0, q / ref, "o-" if phi == 0 else "s--", ms=3, mfc="none", color=f"C{n}",
-                label=f"phi = {phi:g} deg, h = B/{1 / h:.0f}")
-    ax.axhline(1.0, color="k", lw=1, label="Prandtl, c N_c")
-    ax.set_xlabel("settlement / footing width B [-]")
-    ax.set_ylabel("mean footing pressure / (c N_c) [-]")
-    ax.set_title("smooth rigid strip, B = 1 m, weightless soil, c = 10 kPa")
-    ax.legend(fontsize=8)
+    for (case, stiff), ax in panels.items():
+        ref = bearing_capacity.n_c(bearing_capacity.CASES[case][0])
+        s, q, q_c = _fem_curve(case, stiff)
+        ax.plot(s, q / ref, "k-", lw=1.2, label="FEM, small strain")
+        rows.append((case, f"{stiff:g}", "FEM small strain (P2, graded)", "-", f"{q_c:.3f}", f"{q_c / ref - 1:+.2%}"))
+        ax.axhline(1.0, color="k", lw=0.8, ls=":", label="c N_c")
+    for n, (case, stiff, cells, implicit, settlement) in enumerate(PRANDTL_RUNS):
+        phi, rough = bearing_capacity.CASES[case]
+        scene = bearing_capacity.strip(cells, phi, rough, stiff, implicit_steps=implicit, settlement=settlement)
+        s, q = footing_curve(jmpm.simulate(jmpm.Params(), scene))
+        ref = bearing_capacity.n_c(phi)
+        q_c = collapse_load(s, q) / bearing_capacity.C
+        how = "MPM implicit" if implicit else "MPM explicit"
+        rows.append((case, f"{stiff:g}", how, f"B/{cells}", f"{q_c:.3f}", f"{q_c / ref - 1:+.2%}"))
+        panels[case, stiff].plot(s, q / bearing_capacity.C / ref, "s--" if implicit else "o-", ms=3, mfc="none",
+                                 color=f"C{n}", label=f"{how}, h = B/{cells}")
+    # the large-deformation FEM on the soft soil (uniform cells of B/10): the geometric hardening
+    r = fem_plastic._push("smooth", 300.0, 10, "straight", 0.002, 0.1)
+    panels["smooth", 300.0].plot(r["s"], np.asarray(r["q"]) / bearing_capacity.n_c(0.0), "k--", lw=1.2,
+                                 label="FEM, large deformation (h = B/10)")
+    titles = {("smooth", 3000.0): "Tresca, E = 3000 c", ("smooth", 300.0): "Tresca, E = 300 c",
+              ("cphi", 3000.0): "phi = 20 deg, E = 3000 c"}
+    for key, ax in panels.items():
+        ax.set_title(f"smooth strip, {titles[key]}", fontsize=9)
+        ax.set_xlabel("settlement / footing width B [-]")
+        ax.legend(fontsize=7)
+    axes[0].set_ylabel("mean footing pressure / (c N_c) [-]")
     fig.savefig(os.path.join(out, "prandtl.png"), dpi=90)
     plt.close(fig)
-    header = ("phi [deg]", "N_c", "c N_c [kPa]", "cell", "jmpm capacity [kPa]", "difference")
-    notes = ("Half model, displacement control at 0.02 m/s, associated flow, B-bar; the capacity is the largest "
-             "mean footing pressure up to s = 0.02 B (Tresca) or 0.035 B (phi = 20 deg), past the knee of the "
-             "curve.  N_c = 2 + pi for Tresca, (N_q - 1) cot phi with N_q = exp(pi tan phi) tan^2(45 + phi/2) "
-             "otherwise.  The excess is of order h (the footing's edge sits on a node) and comes from above.")
+    header = ("soil", "E / c", "model", "cell", "collapse q_c / c", "against c N_c")
+    notes = ("A smooth rigid strip B = 1 m wide (half model, the edge on a node) on a dry weightless layer 2.5 m "
+             "wide and 2 m deep (4 m by 2.5 m for phi = 20 deg), c = 10 kPa, nu = 0.3, associated flow, B-bar; "
+             "pushed at the quasi-static rate of each soil with pure FLIP (explicit) or one implicit step per "
+             "frame; the curve is each frame's mean pressure over the loaded width at its mean settlement "
+             "(`jmpm.analysis.bearing.footing_curve`).  The collapse load of every curve is read by one rule, "
+             "whatever the soil's stiffness: the load where the tangent stiffness falls below 5% of the initial "
+             "one (`jmpm.analysis.bearing.collapse_load`); the small-strain FEM's by its plateau rule (tangent "
+             "below 0.1% of the initial).  N_c = 2 + pi for Tresca, (N_q - 1) cot phi with "
+             "N_q = exp(pi tan phi) tan^2(45 + phi/2) otherwise.  Past the knee the large-deformation curves "
+             "(MPM and FEM alike) keep rising: the footing sinks into the heaved soil beside it, which a "
+             "small-strain analysis leaves out.  `benchmarks/bearing_capacity.py` runs the refinement study "
+             "(B/5 ... B/40, rough footings, the observed order).")
     return header, rows, notes
 
 
