@@ -40,18 +40,18 @@ jax.config.update("jax_enable_x64", True)
 import matplotlib  # noqa: E402
 
 matplotlib.use("Agg")
+import fem_plastic  # noqa: E402  (benchmarks/fem_plastic.py: the large-deformation FEM push)
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from _report import stamp, table  # noqa: E402
 
 import jmpm  # noqa: E402
 from jmpm.analysis.analytic import LargeStrainConsolidation, Terzaghi  # noqa: E402
-from jmpm.analysis.compare import mpm_dt  # noqa: E402
 from jmpm.analysis.bearing import collapse_load, footing_curve  # noqa: E402
+from jmpm.analysis.compare import mpm_dt  # noqa: E402
 from jmpm.fem import footing as fem_footing  # noqa: E402
 from jmpm.fem import plastic  # noqa: E402
 from jmpm.fem.references import first_tenth, load_reference, load_scale, reference_path  # noqa: E402
-import fem_plastic  # noqa: E402  (benchmarks/fem_plastic.py: the large-deformation FEM push)
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(ROOT, "tests", "verification"))  # the tests' scenes and references
