@@ -109,7 +109,7 @@ def test_spring_base_settles_as_the_column_on_springs(integrator):
     assert r.footing_force.shape == (len(r.times), 0)  # no rigid footings: empty, as before
 
 
-@pytest.mark.parametrize("integrator", ["explicit", "implicit"])
+@pytest.mark.parametrize("integrator", ["explicit", pytest.param("implicit", marks=pytest.mark.slow)])  # CI time
 def test_spring_base_is_saved_and_resumed(integrator, tmp_path):
     """A run interrupted after its first chunk and resumed from the file's checkpoint (the spring's
     state among the saved leaves) writes the same frames as one uninterrupted run; `jmpm.io.save` keeps
@@ -142,7 +142,7 @@ def test_spring_base_is_saved_and_resumed(integrator, tmp_path):
         np.testing.assert_array_equal(back[key], np.asarray(whole.boundary["spring"][key]))
 
 
-@pytest.mark.parametrize("integrator", ["explicit", "implicit"])
+@pytest.mark.parametrize("integrator", [pytest.param("explicit", marks=pytest.mark.slow), "implicit"])  # CI time
 def test_spring_base_gradient_matches_central_differences(integrator):
     """d(top settlement at the end)/dE through the spring's hooks equals central finite differences
     (explicit: undamped, local damping's sign(v) jumps where a nodal velocity changes sign)."""

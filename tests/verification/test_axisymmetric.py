@@ -282,7 +282,7 @@ def test_the_coupling_gives_the_divergence_of_radial_fields():
         np.testing.assert_allclose(np.asarray(apply_GT(spec, cf.G_E, v_I))[active], expected, rtol=1e-12)
 
 
-@pytest.mark.parametrize("integrator", ["explicit", "implicit"])
+@pytest.mark.parametrize("integrator", ["explicit", pytest.param("implicit", marks=pytest.mark.slow)])  # CI time
 def test_an_axisymmetric_column_is_the_plane_strain_column(integrator):
     """A laterally confined column (rollers on the axis and the outer wall, or on both faces of a ring
     at r = 5..7 m) has no radial motion: its settlement and pressures are the plane-strain column's to

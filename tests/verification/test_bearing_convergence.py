@@ -18,12 +18,15 @@ C = 10.0  # [kPa]
 PRANDTL = 2 + math.pi
 
 
-def strip(n, stiffness, settlement, frame, impedance=0.25, rough=False, phi=0.0, geometry="plane_strain"):
+def strip(n, stiffness, settlement, frame, impedance=0.25, rough=False, phi=0.0, geometry="plane_strain",
+          anti_locking="bbar"):
     """The half model at h = B / n on soil of Young's modulus `stiffness` x c, pushed to `settlement`
     [m] with a frame every `frame` [m] of settlement (``geometry = "axisymmetric"``: a circular
-    footing of diameter B)."""
+    footing of diameter B); the layer 2.5 m wide and 2 m deep, 4 m by 2.5 m for c-phi soil, whose
+    mechanism reaches further."""
     B, h = 1.0, 1.0 / n
-    W, D = h * round(2.5 / h), h * round(2.0 / h)
+    W, D = (2.5, 2.0) if phi == 0 else (4.0, 2.5)
+    W, D = h * round(W / h), h * round(D / h)
     E, nu, rho = stiffness * C, 0.3, 1.8
     mat = jmpm.MohrCoulomb(E=E, nu=nu, rho=rho, cohesion=C, friction_angle=phi, dilation_angle=phi)
     v = quasi_static_velocity(E, nu, rho, C, impedance)
@@ -32,7 +35,7 @@ def strip(n, stiffness, settlement, frame, impedance=0.25, rough=False, phi=0.0,
                       bodies=(jmpm.Rectangle(0, 0, W, D),), material=mat, water=False,
                       walls=jmpm.Walls(left="roller", right="roller", bottom="fixed", top="free"),
                       footings=(jmpm.RigidFooting(0.0, B / 2, velocity=v, rough=rough),),
-                      anti_locking="bbar", integrator=jmpm.Explicit(flip=1.0), t_end=t_end,
+                      anti_locking=anti_locking, integrator=jmpm.Explicit(flip=1.0), t_end=t_end,
                       output_interval=t_end / round(settlement / frame), geometry=geometry)
 
 
@@ -60,6 +63,23 @@ def test_prandtl_within_5_percent_at_b10_on_a_soft_and_a_stiff_soil(b10):
 def test_the_tangent_rule_reads_a_soft_and_a_stiff_soil_within_4_percent(b10):
     """The reading rule does not depend on the soil's stiffness: the two soils read alike."""
     assert abs(b10[300.0]["tangent"] - b10[3000.0]["tangent"]) < 0.04 * PRANDTL, b10
+
+
+def test_without_anti_locking_the_isochoric_flow_locks(b10):
+    """Without B-bar the plastic flow (isochoric on Tresca soil) locks on the GIMP points: the stiff
+    soil's collapse load at B/10 comes out more than 5% above (2 + pi) c, and above the B-bar one by
+    more than 5%, read by the same rule."""
+    locked = collapse_load(*curve(strip(10, 3000.0, 0.015, 0.001, anti_locking="none"))) / C
+    assert locked / PRANDTL - 1 > 0.05 and locked > 1.05 * b10[3000.0]["tangent"], (locked, b10)
+
+
+def test_c_phi_within_5_percent_of_c_nc_at_b10():
+    """phi = 20 degrees, associated flow, the stiff soil: c N_c with N_c = (N_q - 1) cot phi = 14.83
+    (Prandtl-Reissner), read by the tangent rule."""
+    t = math.tan(math.radians(20.0))
+    n_c = (math.exp(math.pi * t) * math.tan(math.radians(55.0)) ** 2 - 1) / t
+    q = collapse_load(*curve(strip(10, 3000.0, 0.03, 0.001, phi=20.0))) / C
+    assert abs(q / n_c - 1) < 0.05, (q, n_c)
 
 
 @pytest.mark.slow

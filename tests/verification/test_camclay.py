@@ -245,6 +245,7 @@ def test_normally_consolidated_clay_consolidates_as_the_1d_solution():
     _against_clay_reference(clay_under_fill(200.0))
 
 
+@pytest.mark.slow  # CI time: the implicit Cam-Clay runs in the trial embankment and the triaxial tests
 def test_implicit_steps_consolidate_the_clay_as_the_1d_solution():
     """The same clay under its fill in the implicit mode, 40 steps of 5 s (Newton on the Cam-Clay
     return's consistent tangent by AD): within the explicit run's tolerances of the 1-D solution

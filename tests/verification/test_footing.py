@@ -138,37 +138,14 @@ def n_c(phi):
     return (n_q - 1) / t
 
 
-def test_prandtl_tresca_converges_from_above_and_locks_without_anti_locking():
-    """Smooth strip on weightless Tresca soil: the capacity comes out above (2 + pi) s_u and the
-    excess halves from h = B/4 to B/10 (+16.3% / +7.8%: the footing's edge sits on a node,
-    whose velocity the soil of the next cell partly follows, an excess of order h); without B-bar the
-    isochoric plastic flow locks and the capacity comes out higher still (+18.7% at B/10)."""
-    ref = n_c(0.0) * 10.0
-    e = {h: bearing_capacity(strip_on_weightless_soil(h, 0.0, "bbar")) / ref - 1 for h in (0.25, 0.1)}
-    assert 0 < e[0.1] < 0.6 * e[0.25] and e[0.1] < 0.1, e
-    e_none = bearing_capacity(strip_on_weightless_soil(0.1, 0.0, "none")) / ref - 1
-    assert e_none > e[0.1], (e_none, e[0.1])
-
-
-def test_prandtl_c_phi_converges_from_above():
-    """Smooth strip on weightless c-phi soil, phi = 20 degrees, associated flow: c N_c with
-    N_c = (N_q - 1) cot phi = 14.83 (Prandtl-Reissner), read at s = 0.035 B, past the knee.
-    +17.4% at h = B/4, +9.1% at h = B/10: the excess is of order h, from above."""
-    ref = n_c(20.0) * 10.0
-    e = {h: bearing_capacity(strip_on_weightless_soil(h, 20.0)) / ref - 1 for h in (0.25, 0.1)}
-    assert 0 < e[0.1] < 0.6 * e[0.25] and e[0.1] < 0.12, e
-
-
 @pytest.mark.slow
-def test_prandtl_error_shrinks_with_refinement_and_the_curve_has_no_steps():
-    """h = B/4, B/10, B/20 (the edge on a node each time), Tresca: the excess shrinks by at least a
-    quarter per refinement (+16.3 / +7.8 / +5.0%), and at B/20 pushed to 0.06 B the force never
-    falls between frames by more than 1% of Prandtl's nor rises by more than 2% once the mechanism has
-    formed: the push is spread over the base cell's two nodes, so nothing jumps when the base crosses a
-    cell (a single driven node per column makes the curve step each time the driven row changes)."""
+def test_the_curve_has_no_steps_where_the_base_crosses_a_cell():
+    """At h = B/20 pushed to 0.06 B the force never falls between frames by more than 1% of
+    Prandtl's nor rises by more than 2% once the mechanism has formed: the push is spread over the
+    base cell's two nodes, so nothing jumps when the base crosses a cell (a single driven node per
+    column makes the curve step each time the driven row changes).  The collapse load itself under
+    refinement: tests/verification/test_bearing_convergence.py."""
     ref = n_c(0.0) * 10.0
-    errors = [bearing_capacity(strip_on_weightless_soil(h, 0.0, "bbar")) / ref - 1 for h in (0.25, 0.1, 0.05)]
-    assert 0 < errors[2] < 0.75 * errors[1] < 0.75**2 * errors[0], errors
     sc = strip_on_weightless_soil(0.05, 0.0, "bbar", settlement=0.06)
     r = jmpm.simulate(jmpm.Params(), sc.replace(output_interval=sc.t_end / 40))
     q = np.asarray(r.footing_force[:, 0]) / 0.5 / ref

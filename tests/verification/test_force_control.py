@@ -88,7 +88,7 @@ def mandel_ramp_settlement(t, t_ramp, **kw):
     return np.array(out)
 
 
-@pytest.mark.parametrize("cells", [4, 8])
+@pytest.mark.parametrize("cells", [pytest.param(4, marks=pytest.mark.slow), 8])  # CI time: the finer one
 def test_force_controlled_plate_on_a_saturated_specimen_carries_its_force_after_a_short_ramp(cells):
     """The force reached in 0.02 s (under a third of the specimen's first vertical period, about
     0.07 s): the plate's reaction is its force within 1% in every frame after the ramp, and the plate
@@ -107,7 +107,7 @@ def test_force_controlled_plate_on_a_saturated_specimen_carries_its_force_after_
     assert np.ptp(last) <= np.ptp(first), (np.ptp(first) / drained, np.ptp(last) / drained)
 
 
-@pytest.mark.parametrize("cells", [4, 8])
+@pytest.mark.parametrize("cells", [pytest.param(4, marks=pytest.mark.slow), 8])  # CI time: the finer one
 def test_force_controlled_plate_on_a_saturated_specimen_follows_mandel_with_damping(cells):
     """The force ramped over 5% of the consolidation time a^2 / c (0.36 s) on the damped specimen (local
     damping 0.1): the reaction is the force within 1% after the ramp, and the settlement follows

@@ -31,7 +31,8 @@ def _small_2d(linear="auto", **scene):
 
 
 @pytest.mark.parametrize("shape_functions, anti_locking, footing",
-                         [("gimp", "bbar", False), ("gimp", "bbar", True),
+                         [pytest.param("gimp", "bbar", False, marks=pytest.mark.slow), ("gimp", "bbar", True),  # CI time: the footing's
+                          # couplings are a superset
                           pytest.param("linear", "none", False, marks=pytest.mark.slow)])
 def test_coloured_jacobian_is_the_dense_jacobian(shape_functions, anti_locking, footing):
     # after a few steps (plastic points, moved points, pressures): the compressed columns by one jvp per
@@ -72,6 +73,7 @@ def test_coloured_jacobian_is_the_dense_jacobian(shape_functions, anti_locking, 
     np.testing.assert_allclose(rebuilt, dense, rtol=0, atol=1e-9 * np.abs(dense).max())
 
 
+@pytest.mark.slow  # CI time: the iterative and the direct path agree in test_implicit_scaling.py
 def test_dense_and_sparse_solvers_agree():
     runs = [jmpm.simulate(jmpm.Params(), _small_2d(jmpm.GMRES(preconditioner=jmpm.Direct(kind))))
             for kind in ("dense", "sparse")]

@@ -237,6 +237,7 @@ def test_implicit_force_controlled_footing_on_saturated_soil_consolidates_as_ter
     np.testing.assert_allclose(np.asarray(r.footing_force[2:, 0]), 20.0, rtol=1e-6)
 
 
+@pytest.mark.slow  # CI time: the implicit run's gradients stay in test_implicit.py and test_extension_boundary.py
 def test_gradients_through_a_force_controlled_implicit_run_match_finite_differences():
     """d(mean settlement)/d(E, k) of the loaded saturated column to 60 s, by the implicit function
     theorem through the bordered Newton system (its transposed block solve), with B-bar, against central

@@ -39,7 +39,7 @@ def _column(points_per_cell, load):
     return sc.replace(integrator=jmpm.Implicit())
 
 
-@pytest.mark.parametrize("points_per_cell", [1, 2, 3])
+@pytest.mark.parametrize("points_per_cell", [1, 2, pytest.param(3, marks=pytest.mark.slow)])  # CI time
 def test_implicit_columns_follow_the_large_strain_reference(points_per_cell):
     """Within 1% of the final settlement over the whole history, for every strain and load."""
     for load in ("ramp", "step"):

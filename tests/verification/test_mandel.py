@@ -139,6 +139,7 @@ def test_implicit_mandel_at_8_cells_per_half_width():
     _check_mandel(jmpm.simulate(jmpm.Params(), specimen(8, dt=T_END / 800)), reference())
 
 
+@pytest.mark.slow  # CI time: tests/unit/test_pressure.py checks the open wall's transmissibilities
 def test_a_free_side_one_empty_column_from_the_grid_wall_drains():
     """The side's points bulge into the last column of cells, whose outer face is the grid's free
     wall: that face is the specimen's free surface, drained as a face to an empty cell is (taken as

@@ -256,7 +256,8 @@ def test_smooth_strip_as_a_rigid_body_against_prandtl():
     assert abs(collapse_load(s, q) / (c * (2 + math.pi)) - 1) < 0.05
 
 
-@pytest.mark.parametrize("integrator", ["explicit", "implicit"])
+@pytest.mark.parametrize("integrator", [pytest.param("explicit", marks=pytest.mark.slow),  # CI time: explicit force
+                                        "implicit"])  # control on Mandel's specimen runs in test_force_control.py
 def test_plate_on_a_saturated_specimen_relaxes_as_its_pore_pressure_dissipates(integrator):
     """Mandel's specimen (a quarter 1 m x 1 m, drained free right side, `test_force_control`'s soil,
     c_v = 0.137 m2/s) squeezed by a smooth rigid plate pushed down 5.05 mm in 0.5 s and
@@ -321,7 +322,8 @@ def _plate_force(result, footing):
     return np.asarray(result.footing_force[:, 0] if footing else result.boundary["plate"]["force"][:, 1])
 
 
-@pytest.mark.parametrize("footing", [False, True], ids=["rigid_body", "rigid_footing"])
+@pytest.mark.parametrize("footing", [False, pytest.param(True, marks=pytest.mark.slow)],  # CI time: one of the twins
+                         ids=["rigid_body", "rigid_footing"])
 def test_an_impermeable_plate_drains_its_column_from_the_base_alone(footing):
     """A rigid body, and a rigid footing, is impermeable by default: the faces of the soil to the cells
     it fills (above the footing's base) carry no flow.  A column H = 1 m under an impermeable plate,
