@@ -31,8 +31,8 @@ def _small_2d(linear="auto", **scene):
 
 
 @pytest.mark.parametrize("shape_functions, anti_locking, footing",
-                         [pytest.param("gimp", "bbar", False, marks=pytest.mark.slow), ("gimp", "bbar", True),  # CI time: the footing's
-                          # couplings are a superset
+                         [pytest.param("gimp", "bbar", False, marks=pytest.mark.slow),  # CI time: the footing's
+                          ("gimp", "bbar", True),  # couplings are a superset
                           pytest.param("linear", "none", False, marks=pytest.mark.slow)])
 def test_coloured_jacobian_is_the_dense_jacobian(shape_functions, anti_locking, footing):
     # after a few steps (plastic points, moved points, pressures): the compressed columns by one jvp per
