@@ -382,7 +382,7 @@ def prandtl(out):
     for (case, stiff), ax in panels.items():
         ref = bearing_capacity.n_c(bearing_capacity.CASES[case][0])
         s, q, q_c = _fem_curve(case, stiff)
-        ax.plot(s, q / ref, "k-", lw=1.2, label="FEM, small strain")
+        ax.plot(s, q / ref, "k-", lw=1.2, label="FEM, small strain", zorder=5)  # above the MPM curves it meets
         rows.append((case, f"{stiff:g}", "FEM small strain (P2, graded)", "-", f"{q_c:.3f}", f"{q_c / ref - 1:+.2%}"))
         ax.axhline(1.0, color="k", lw=0.8, ls=":", label="c N_c")
     for n, (case, stiff, cells, implicit, settlement) in enumerate(PRANDTL_RUNS):

@@ -53,11 +53,11 @@ def test_implicit_footing_over_a_whole_column_gives_the_oedometric_force():
 
 
 def test_implicit_prandtl_tresca_equals_the_explicit_capacity():
-    """Weightless Tresca soil, associated flow, B-bar, h = B/4: the implicit run's bearing capacity in 16
-    steps equals the explicit run's within 0.5% (0.37% here; implicit +15.9%, explicit +16.3% of
-    (2 + pi) s_u at this cell size: the footings' push is spread over the base cell's two nodes in both
-    modes, `jmpm.boundary.footing`), Newton converging in every step on the elasto-plastic AD tangent
-    (2.9 iterations a step)."""
+    """Weightless Tresca soil, associated flow, B-bar, h = B/4: the implicit run's largest footing force
+    in 16 steps equals the explicit run's within 0.5% (the footings' push is spread over the base
+    cell's two nodes in both modes, `jmpm.boundary.footing`), Newton converging in every step on the
+    elasto-plastic AD tangent.  The collapse load against Prandtl's, by the tangent rule:
+    tests/verification/test_bearing_convergence.py."""
     coarse = strip_on_weightless_soil(0.25, 0.0)
     r = jmpm.simulate(jmpm.Params(), implicit(coarse, coarse.t_end / 16))
     q_imp = float(np.max(np.asarray(r.footing_force[:, 0]))) / 0.5
@@ -69,13 +69,11 @@ def test_implicit_prandtl_tresca_equals_the_explicit_capacity():
 
 @pytest.mark.slow  # CI time: the explicit-implicit equality at h = B/4 and the explicit Prandtl at B/10 stay
 def test_implicit_prandtl_tresca_at_b_over_10_as_the_explicit_run():
-    """h = B/10 in 32 steps: +7.6% of (2 + pi) s_u, the explicit run's +7.8% within 1% (0.24% here);
-    3.3 Newton iterations a step."""
+    """h = B/10 in 32 steps: the largest footing force is the explicit run's within 1%."""
     fine = strip_on_weightless_soil(0.1, 0.0)
     r = jmpm.simulate(jmpm.Params(), implicit(fine, fine.t_end / 32))
     q = float(np.max(np.asarray(r.footing_force[:, 0]))) / 0.5
     assert abs(q / bearing_capacity(fine) - 1) < 0.01, q
-    assert 0 < q / (n_c(0.0) * 10.0) - 1 < 0.1, q
     assert r.cg_iterations_per_step < 6, r.cg_iterations_per_step
 
 
