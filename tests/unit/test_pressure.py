@@ -87,12 +87,10 @@ def test_drained_face_sits_half_a_cell_away():
     np.testing.assert_allclose(Lp[0], 1.0 * (-1.0) * spec.h, rtol=1e-12)
 
 
-def test_open_and_drained_walls_drain_at_the_material_surface_and_a_closed_one_not():
+def test_an_open_wall_drains_at_the_material_surface_and_a_closed_one_not():
     # one row of cells; the last cell holds material in its left fifth (centroid at 0.1 h): with the
     # right wall open (free, untouched at the start) its face to the wall is a free surface 0.1 h
-    # from the centroid, as to an empty cell; impermeable, no flow; drained, at that surface too (the
-    # gap to the wall is drained space, not the 0.9 h to the wall); the material against the drained
-    # wall (in the cell's right fifth, centroid at 0.9 h) drains into the wall, 0.1 h away
+    # from the centroid, as to an empty cell; impermeable, no flow; drained, at the wall (0.9 h)
     spec = GridSpec(nx=3, ny=1, h=0.5, x0=0.0, y0=0.0)
     active, offset = jnp.ones(3, bool), jnp.asarray([[0.5, 0.5], [0.5, 0.5], [0.1, 0.5]])
     sink = {}
@@ -103,28 +101,7 @@ def test_open_and_drained_walls_drain_at_the_material_surface_and_a_closed_one_n
                                                    open_walls=open_walls).sink).ravel()
     np.testing.assert_allclose(sink["open"], [0.0, 0.0, 2.0 / 0.1], rtol=1e-12)
     np.testing.assert_allclose(sink["closed"], 0.0, atol=0.0)
-    np.testing.assert_allclose(sink["drained"], [0.0, 0.0, 2.0 / 0.1], rtol=1e-12)
-    against = jnp.asarray([[0.5, 0.5], [0.5, 0.5], [0.9, 0.5]])
-    sink_against = transmissibilities(spec, active, (False, True, False, False), jnp.asarray(2.0), against).sink
-    np.testing.assert_allclose(np.asarray(sink_against).ravel(), [0.0, 0.0, 2.0 / 0.1], rtol=1e-12)
-
-
-def test_a_drained_top_wall_over_a_settled_column_is_its_surface(rng):
-    """A column whose top cells settled to 60% full (centroids at 0.3 h) under a drained top grid wall
-    drains as the same column with an empty row above it and the wall closed: the drained condition
-    is at the material's surface, wherever the wall is."""
-    short, tall = GridSpec(nx=2, ny=2, h=0.5, x0=0.0, y0=0.0), GridSpec(nx=2, ny=3, h=0.5, x0=0.0, y0=0.0)
-    offset = np.full((6, 2), 0.5)
-    offset[2:4, 1] = 0.3
-    k = rng.uniform(0.5, 2.0, 6)
-    active = np.ones(6, bool)
-    active[4:] = False
-    t_short = transmissibilities(short, jnp.ones(4, bool), (False, False, False, True), jnp.asarray(k[:4]),
-                                 jnp.asarray(offset[:4]))
-    t_tall = transmissibilities(tall, jnp.asarray(active), (False,) * 4, jnp.asarray(k), jnp.asarray(offset))
-    np.testing.assert_allclose(np.asarray(t_short.sink), np.asarray(t_tall.sink).reshape(3, 2)[:2], rtol=1e-12)
-    np.testing.assert_allclose(np.asarray(t_short.sink).reshape(2, 2)[1], k[2:4] / 0.3, rtol=1e-12)
-    np.testing.assert_allclose(np.asarray(t_short.couple), np.asarray(t_tall.couple)[:, :2], rtol=1e-12)
+    np.testing.assert_allclose(sink["drained"], [0.0, 0.0, 2.0 / 0.9], rtol=1e-12)
 
 
 def test_pressure_operator_is_symmetric_positive_definite(rng):

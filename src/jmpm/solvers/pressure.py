@@ -122,9 +122,7 @@ def transmissibilities(spec: GridSpec, active_E, drained, k_over_gw, offset_E=No
       a fifth full at the top of a settling column drains over h/10: the drained condition is where
       the surface is now, not at the cell face); no flow where an impermeable body fills that
       neighbour (`sealed_E`);
-    * to a drained wall: from the centroid to the wall or to the far side of the material, whichever
-      is nearer (h/2 for a full cell): material that has pulled away from a drained wall drains at its
-      own surface, as to an empty neighbour, and material against the wall drains into it;
+    * to a drained wall: from the centroid to the wall (h/2 for a full cell);
     * to an open wall (`open_walls`: a free wall no body touched at the start, beyond which there is
       no material): as to an empty neighbour, whatever `drained` says.
 
@@ -172,7 +170,7 @@ def transmissibilities(spec: GridSpec, active_E, drained, k_over_gw, offset_E=No
             den = d_own * k_nb + d_nb * k_over_gw
             k_face = jnp.where(den > 0, k_over_gw * k_nb * (d_own + d_nb) / jnp.where(den > 0, den, 1.0), 0.0)
         free = (1 - nb_active) if sealed_E is None else (1 - nb_active) * neighbour(open_E, face, 1.0)
-        to_zero = inside * free / d_free + ((1 - inside) / jnp.minimum(d_wall, d_free) if drained[face] else 0.0)
+        to_zero = inside * free / d_free + ((1 - inside) / d_wall if drained[face] else 0.0)
         if radius is not None:  # axisymmetric: the face's area per radian, h r_f
             r_f = radius[face].astype(actf.dtype)
             couple.append(k_face * actf * nb_active / d_couple * r_f)
