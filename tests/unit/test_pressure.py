@@ -104,6 +104,27 @@ def test_an_open_wall_drains_at_the_material_surface_and_a_closed_one_not():
     np.testing.assert_allclose(sink["drained"], [0.0, 0.0, 2.0 / 0.9], rtol=1e-12)
 
 
+def test_a_drained_top_wall_over_a_settled_column_is_its_surface(rng):
+    """A column whose top cells settled to 60% full (centroids at 0.3 h) under a drained top grid wall
+    drains as the same column with an empty row above it and the wall closed: the drained condition
+    is at the material's surface, however many empty rows the grid has above it; a full top row
+    drains over h/2 to the wall either way."""
+    short, tall = GridSpec(nx=2, ny=2, h=0.5, x0=0.0, y0=0.0), GridSpec(nx=2, ny=3, h=0.5, x0=0.0, y0=0.0)
+    offset = np.full((6, 2), 0.5)
+    offset[2:4, 1] = 0.3
+    k = rng.uniform(0.5, 2.0, 6)
+    active = np.ones(6, bool)
+    active[4:] = False
+    top = (False, False, False, True)
+    t_short = transmissibilities(short, jnp.ones(4, bool), top, jnp.asarray(k[:4]), jnp.asarray(offset[:4]))
+    t_tall = transmissibilities(tall, jnp.asarray(active), (False,) * 4, jnp.asarray(k), jnp.asarray(offset))
+    np.testing.assert_allclose(np.asarray(t_short.sink), np.asarray(t_tall.sink).reshape(3, 2)[:2], rtol=1e-12)
+    np.testing.assert_allclose(np.asarray(t_short.sink).reshape(2, 2)[1], k[2:4] / 0.3, rtol=1e-12)
+    np.testing.assert_allclose(np.asarray(t_short.couple), np.asarray(t_tall.couple)[:, :2], rtol=1e-12)
+    full = transmissibilities(short, jnp.ones(4, bool), top, jnp.asarray(k[:4]), jnp.full((4, 2), 0.5)).sink
+    np.testing.assert_allclose(np.asarray(full).reshape(2, 2)[1], k[2:4] / 0.5, rtol=1e-12)
+
+
 def test_pressure_operator_is_symmetric_positive_definite(rng):
     sys_, active, _ = _system(rng)
     A = _dense(sys_)

@@ -122,7 +122,11 @@ def transmissibilities(spec: GridSpec, active_E, drained, k_over_gw, offset_E=No
       a fifth full at the top of a settling column drains over h/10: the drained condition is where
       the surface is now, not at the cell face); no flow where an impermeable body fills that
       neighbour (`sealed_E`);
-    * to a drained wall: from the centroid to the wall (h/2 for a full cell);
+    * to a drained wall: from the centroid to the wall (h/2 for a full cell); at the top wall, the
+      nearer of the wall and the material's far side, as to an empty neighbour: soil that heaves
+      into the top row, or settles in it, drains at its own surface, so the answer does not depend
+      on how many empty rows lie above the soil (at the other walls a centroid off the cell's centre
+      need not mean the material left the wall);
     * to an open wall (`open_walls`: a free wall no body touched at the start, beyond which there is
       no material): as to an empty neighbour, whatever `drained` says.
 
@@ -170,6 +174,8 @@ def transmissibilities(spec: GridSpec, active_E, drained, k_over_gw, offset_E=No
             den = d_own * k_nb + d_nb * k_over_gw
             k_face = jnp.where(den > 0, k_over_gw * k_nb * (d_own + d_nb) / jnp.where(den > 0, den, 1.0), 0.0)
         free = (1 - nb_active) if sealed_E is None else (1 - nb_active) * neighbour(open_E, face, 1.0)
+        if face == 3:  # the top wall: material leaves it only by settling, so its far side is its surface
+            d_wall = jnp.minimum(d_wall, d_free)
         to_zero = inside * free / d_free + ((1 - inside) / d_wall if drained[face] else 0.0)
         if radius is not None:  # axisymmetric: the face's area per radian, h r_f
             r_f = radius[face].astype(actf.dtype)
