@@ -53,6 +53,12 @@ def n_c(phi, rough=False, geometry="plane_strain"):
     return (math.exp(math.pi * t) * math.tan(math.radians(45 + phi / 2)) ** 2 - 1) / t
 
 
+def layer(phi):
+    """The soil layer's width and depth [m] (B = 1 m): wider and deeper on c-phi soil, whose
+    mechanism reaches further."""
+    return (2.5, 2.0) if phi == 0 else (4.0, 2.5)
+
+
 def strip(n, phi, rough, stiffness, velocity=None, implicit_steps=0, geometry="plane_strain", settlement=None):
     """The half model at h = B / n on soil of Young's modulus `stiffness` x c, pushed at `velocity`
     (default `quasi_static_velocity`) to past the knee (further on the softer soil), or to
@@ -64,7 +70,7 @@ def strip(n, phi, rough, stiffness, velocity=None, implicit_steps=0, geometry="p
     default = (0.06 if stiffness >= 1000 else 0.15) * (1.0 if phi == 0 else 1.5)
     frames = 60 if settlement is None else max(4, round(60 * settlement / default))
     settlement = default if settlement is None else settlement
-    W, D = (2.5, 2.0) if phi == 0 else (4.0, 2.5)
+    W, D = layer(phi)
     W, D = h * round(W / h), h * round(D / h)  # the far boundaries on grid lines
     mat = jmpm.MohrCoulomb(E=stiffness * C, nu=0.3, rho=1.8, cohesion=C, friction_angle=phi, dilation_angle=phi)
     t_end = settlement * B / velocity

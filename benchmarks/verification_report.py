@@ -367,7 +367,7 @@ def _fem_curve(case, stiffness):
     """The small-strain elasto-plastic FEM (`jmpm.fem.footing.strip_footing`, graded P2 mesh) on the
     MPM's domain and soil: (settlement / B, q / c, q_c / c by its plateau rule)."""
     phi, rough = bearing_capacity.CASES[case]
-    width, depth = (2.5, 2.0) if phi == 0 else (4.0, 2.5)
+    width, depth = bearing_capacity.layer(phi)
     soil = plastic.MohrCoulombSoil(E=stiffness * bearing_capacity.C, nu=0.3, cohesion=bearing_capacity.C,
                                    friction_angle=phi)
     r = fem_footing.strip_footing(soil, half_width=0.5, rough=rough, extent=width / 0.5, depth=depth / 0.5)

@@ -10,6 +10,7 @@ criterion (largest pressure up to s = 0.05 B, `load_at_settlement`) and by the t
 import math
 
 import pytest
+from test_footing import n_c
 
 import jmpm
 from jmpm.analysis.bearing import collapse_load, footing_curve, load_at_settlement, quasi_static_velocity
@@ -76,10 +77,8 @@ def test_without_anti_locking_the_isochoric_flow_locks(b10):
 def test_c_phi_within_5_percent_of_c_nc_at_b10():
     """phi = 20 degrees, associated flow, the stiff soil: c N_c with N_c = (N_q - 1) cot phi = 14.83
     (Prandtl-Reissner), read by the tangent rule."""
-    t = math.tan(math.radians(20.0))
-    n_c = (math.exp(math.pi * t) * math.tan(math.radians(55.0)) ** 2 - 1) / t
     q = collapse_load(*curve(strip(10, 3000.0, 0.03, 0.001, phi=20.0))) / C
-    assert abs(q / n_c - 1) < 0.05, (q, n_c)
+    assert abs(q / n_c(20.0) - 1) < 0.05, (q, n_c(20.0))
 
 
 @pytest.mark.slow

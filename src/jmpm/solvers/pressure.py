@@ -174,7 +174,7 @@ def transmissibilities(spec: GridSpec, active_E, drained, k_over_gw, offset_E=No
             den = d_own * k_nb + d_nb * k_over_gw
             k_face = jnp.where(den > 0, k_over_gw * k_nb * (d_own + d_nb) / jnp.where(den > 0, den, 1.0), 0.0)
         free = (1 - nb_active) if sealed_E is None else (1 - nb_active) * neighbour(open_E, face, 1.0)
-        if face == 3:  # the top wall: material leaves it only by settling, so its far side is its surface
+        if WALLS[face] == "top":  # material leaves the top wall only by settling: its far side is its surface
             d_wall = jnp.minimum(d_wall, d_free)
         to_zero = inside * free / d_free + ((1 - inside) / d_wall if drained[face] else 0.0)
         if radius is not None:  # axisymmetric: the face's area per radian, h r_f
