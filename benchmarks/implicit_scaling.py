@@ -85,7 +85,7 @@ def split(scene, path):
     def res(y):
         return im._residual(params, model, state, setup, y)[0]
 
-    assemble = jax.jit(lambda y: jax.vmap(jax.linearize(res, y)[1])(seeds))
+    assemble = jax.jit(lambda y: im.coloured_products(jax.linearize(res, y)[1], seeds))
     vals = assemble(x)
     t_assembly = _best(assemble, x)
     R = res(x)
@@ -151,7 +151,7 @@ def variants(h, names, repeat=3):
     def res(y):
         return im._residual(params, model, state, setup, y)[0]
 
-    assemble = jax.jit(lambda y: jnp.where(valid, jax.vmap(jax.linearize(res, y)[1])(seeds), 0.0))
+    assemble = jax.jit(lambda y: jnp.where(valid, im.coloured_products(jax.linearize(res, y)[1], seeds), 0.0))
     vals = assemble(x)
     t_assembly = _best(assemble, x, repeat=repeat)
     R = res(x) * keep

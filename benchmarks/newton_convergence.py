@@ -69,7 +69,7 @@ def history(case, steps_before, iterations=8):
             return R, scales
 
         R, lin, scales = jax.linearize(res, x, has_aux=True)
-        fac = im.newton_matrix(jax.vmap(lin)(jnp.asarray(seeds, jnp.float64)), cols, valid, kind)
+        fac = im.newton_matrix(im.coloured_products(lin, jnp.asarray(seeds, jnp.float64)), cols, valid, kind)
         return (x - im.newton_solve(fac, cols, R)) * keep, im._rel_residual(model, R, scales)
 
     x = im._unknowns_guess(model, state, setup) * keep

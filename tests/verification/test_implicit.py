@@ -62,7 +62,7 @@ def test_coloured_jacobian_is_the_dense_jacobian(shape_functions, anti_locking, 
             return implicit._residual(params, model, state, setup, y)[0]
 
         _, lin = jax.linearize(res, x)
-        return jax.jacfwd(res)(x), jax.vmap(lin)(jnp.asarray(seeds, x.dtype))
+        return jax.jacfwd(res)(x), implicit.coloured_products(lin, jnp.asarray(seeds, x.dtype))
 
     dense, compressed = (np.asarray(a) for a in both(state))
     vals = np.where(valid, compressed, 0.0)

@@ -210,7 +210,7 @@ def footing_jacobian():
         keep = implicit.moving_unknowns(model, setup)
         x = implicit._unknowns_guess(model, state, setup) * keep + 1e-4 * keep
         _, lin = jax.linearize(lambda y: implicit._residual(params, model, state, setup, y)[0], x)
-        vals = jnp.where(valid, jax.vmap(lin)(jnp.asarray(seeds, x.dtype)), 0.0)
+        vals = jnp.where(valid, implicit.coloured_products(lin, jnp.asarray(seeds, x.dtype)), 0.0)
         return vals, keep, implicit._structure(model.spec, setup)
 
     vals, keep, structure = get(state)

@@ -184,6 +184,15 @@ def _solver_kind(integrator, law, n_unknowns: int) -> str:
     return newton_linear_for(integrator, law).kind_for(n_unknowns)
 
 
+def coloured_products(lin, seeds):
+    """The compressed Jacobian's values (n_seeds, n): the linear map `lin` (a `jax.linearize`d residual)
+    applied to each colour's seed vector (`jacobian_pattern`), one product after the other.  In turn
+    rather than batched (`jax.vmap`): a batched product carries every colour's per-point intermediates
+    at once, n_seeds times the memory traffic of one product, and the products are memory-bound; the
+    values are the same."""
+    return jax.lax.map(lin, seeds)
+
+
 def _multigrid_matrix(model, vals, keep, structure) -> dict:
     """The lagged Newton matrix of the "multigrid" kind from compressed values (n_seeds, n):
     {"mg": `jmpm.solvers.stencil.Saddle`}, built for the moving unknowns `keep` (`moving_unknowns`)
@@ -966,7 +975,7 @@ class _Newton:
         # (the seeds are made here: a constant made outside would be a value of another trace)
         seeds_x = jnp.asarray(np.pad(seeds, ((0, 0), (0, n_f))), dtype)
         n = seeds.shape[1]
-        vals = jax.vmap(lin)(seeds_x)[:, :n]
+        vals = coloured_products(lin, seeds_x)[:, :n]
         if self.kind == "multigrid":
             fac = _multigrid_matrix(model, vals, keep, structure)
         else:
