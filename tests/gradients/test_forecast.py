@@ -32,6 +32,31 @@ def staged_clay(t_end_days=240.0, interval_days=20.0):
         t_end=t_end_days * DAY, output_interval=interval_days * DAY, name="staged_clay")
 
 
+def test_the_staged_fill_settlement_gradient_is_the_central_difference():
+    """What the calibration below descends on: d/d ln k and d/d ln E of the sum of the centre plate's
+    settlements over two lifts (implicit, the implicit function theorem at each step, through the
+    lagged Newton matrices of the staged fill) equal central differences in log space."""
+    import jax
+    import jax.numpy as jnp
+
+    scene = staged_clay(t_end_days=120.0)
+
+    def f(log_k, log_E):
+        r = jmpm.simulate(jmpm.Params(k=jnp.exp(log_k), E=jnp.exp(log_E)), scene)
+        return jnp.sum(r.settlements[:, 0])
+
+    x0 = (float(np.log(K_TRUE)), float(np.log(E_TRUE)))
+    g = jax.grad(f, argnums=(0, 1))(*x0)
+    for i in range(2):
+        h = 1e-4
+        xp, xm = list(x0), list(x0)
+        xp[i] += h
+        xm[i] -= h
+        fd = (float(f(*xp)) - float(f(*xm))) / (2 * h)
+        assert np.isfinite(float(g[i])) and abs(float(g[i]) / fd - 1) < 1e-5, (i, g[i], fd)
+
+
+@pytest.mark.slow  # CI time: 40 calibration steps of an implicit staged run; its gradient is checked above
 def test_the_staged_fill_calibration_recovers_k_and_E_and_its_standard_errors_cover_them():
     """1% noise on the centre plate and a mid-depth piezometer: k and E within 2% of the truth, each
     within two standard errors of it."""

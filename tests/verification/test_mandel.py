@@ -179,6 +179,7 @@ def _check_converging(p_err, s_err, p_end):
         assert np.all(changes[1:] <= changes[:-1] / 2), q
 
 
+@pytest.mark.slow  # CI time (four step programs): the implicit step's dt convergence stays in test_implicit.py (BDF2's order)
 def test_implicit_mandel_converges_as_dt_falls():
     """4 cells per half-width, 100, 200, 400 and 800 uniform steps (BDF2, with the pressure-jump
     stabilisation a fictitious storage on the solved pressure's change, whose terms telescope over the
