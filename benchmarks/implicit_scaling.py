@@ -2,8 +2,8 @@
 (``GMRES(preconditioner=Multigrid())``: block multigrid, `jmpm.solvers.stencil`) against the SuperLU
 path (``GMRES()``: the lagged matrix factorised on the host), in one process.
 
-    python benchmarks/implicit_scaling.py [--cells 1.0 0.5 0.25] [--laws elastic mohr_coulomb] [--steps 10]
-        [--paths superlu multigrid multigrid-previous] [--no-split]
+    python benchmarks/implicit_scaling.py [--cells 1.0 0.5 0.25] [--laws elastic mohr_coulomb] [--steps 10] [--skip 0]
+        [--paths default superlu multigrid multigrid-previous] [--no-split]
     python benchmarks/implicit_scaling.py --cells 1.0 0.25 --variants ["cheb2 block W" ...]
 
 strip_footing (examples/strip_footing.toml's scene) refined, implicit, dt = 10 s.  Per cell size, law and
@@ -13,8 +13,12 @@ iteration per unknown [us], and the split at the first step's start: the coloure
 preconditioner's setup (multigrid hierarchy, or the SuperLU factorisation), one Newton step's linear
 solve (GMRES to 1e-2 on the exact products with the preconditioner, or the lagged factors' solve);
 peak_rss_mb is the process's peak resident memory so far (it only grows from row to row: run one
-row per process to read a row's own).  ``multigrid-previous`` runs the former displacement cycle
-(l1-Jacobi); ``--variants`` compares the displacement cycles of `VARIANTS` at the first step instead
+row per process to read a row's own).  With ``--skip K`` the per-step figures are those of the steps
+after the first K (a run of K steps subtracted from one of K + steps), which leaves out the early
+steps' rebuilds of the Newton matrix (the footing's contact forming).  ``default`` is the scene's own
+choice (`jmpm.Newton`'s "auto": the chord iteration on SuperLU factors for elastic soil);
+``multigrid-aggregation`` runs the displacement cycle by aggregation (rigid-body modes, Chebyshev), and
+``multigrid-previous`` that with l1-Jacobi; ``--variants`` compares the displacement cycles of `VARIANTS` at the first step instead
 (`variants`).
 """
 
@@ -41,11 +45,13 @@ from jmpm.solvers import krylov, stencil  # noqa: E402
 
 jmpm.xla.tune()
 
-PATHS = {"superlu": jmpm.GMRES(), "multigrid": jmpm.GMRES(preconditioner=jmpm.Multigrid()),
+PATHS = {"default": "auto", "superlu": jmpm.GMRES(), "multigrid": jmpm.GMRES(preconditioner=jmpm.Multigrid()),
+         "multigrid-aggregation": jmpm.GMRES(preconditioner=jmpm.Multigrid()),
          "multigrid-previous": jmpm.GMRES(preconditioner=jmpm.Multigrid())}
 # the displacement cycle of a path where it is not `jmpm.solvers.multigrid.build_aggregation`'s default
 # (set for that run by wrapping `stencil.build_saddle`, the compilation caches cleared around it)
-PATH_CYCLES = {"multigrid-previous": dict(smoother="jacobi", scaling="l1")}
+PATH_CYCLES = {"multigrid-aggregation": dict(transfer="aggregation"),
+               "multigrid-previous": dict(transfer="aggregation", smoother="jacobi", scaling="l1")}
 
 
 def _scene(h, law, steps, linear):
@@ -114,17 +120,19 @@ def split(scene, path):
 
 # the displacement cycle's variants (`jmpm.solvers.multigrid.build_aggregation`; "default": its defaults)
 VARIANTS = {
-    "l1-jacobi W (previous)": dict(smoother="jacobi", scaling="l1"),
-    "l1-jacobi V": dict(smoother="jacobi", scaling="l1", cycle_kind="V"),
-    "block-jacobi W": dict(smoother="jacobi", scaling="block"),
-    "cheb2 l1 W": dict(smoother="chebyshev", scaling="l1", degree=2),
-    "cheb2 block W": dict(smoother="chebyshev", scaling="block", degree=2),
-    "cheb3 block W": dict(smoother="chebyshev", scaling="block", degree=3),
-    "cheb2 block V": dict(smoother="chebyshev", scaling="block", degree=2, cycle_kind="V"),
-    "cheb3 block V": dict(smoother="chebyshev", scaling="block", degree=3, cycle_kind="V"),
-    "SA cheb2 block W": dict(smoother="chebyshev", scaling="block", degree=2, smoothed=1),
-    "SA cheb2 block V": dict(smoother="chebyshev", scaling="block", degree=2, smoothed=1, cycle_kind="V"),
-    "cheb2 block W coarse 200": dict(smoother="chebyshev", scaling="block", degree=2, dense_max=200),
+    "geometric cheb2 block W (default)": dict(),
+    "geometric cheb2 block V": dict(cycle_kind="V"),
+    "l1-jacobi W (previous)": dict(transfer="aggregation", smoother="jacobi", scaling="l1"),
+    "l1-jacobi V": dict(transfer="aggregation", smoother="jacobi", scaling="l1", cycle_kind="V"),
+    "block-jacobi W": dict(transfer="aggregation", smoother="jacobi", scaling="block"),
+    "cheb2 l1 W": dict(transfer="aggregation", smoother="chebyshev", scaling="l1", degree=2),
+    "cheb2 block W": dict(transfer="aggregation", smoother="chebyshev", scaling="block", degree=2),
+    "cheb3 block W": dict(transfer="aggregation", smoother="chebyshev", scaling="block", degree=3),
+    "cheb2 block V": dict(transfer="aggregation", smoother="chebyshev", scaling="block", degree=2, cycle_kind="V"),
+    "cheb3 block V": dict(transfer="aggregation", smoother="chebyshev", scaling="block", degree=3, cycle_kind="V"),
+    "SA cheb2 block W": dict(transfer="aggregation", smoother="chebyshev", scaling="block", degree=2, smoothed=1),
+    "SA cheb2 block V": dict(transfer="aggregation", smoother="chebyshev", scaling="block", degree=2, smoothed=1, cycle_kind="V"),
+    "cheb2 block W coarse 200": dict(transfer="aggregation", smoother="chebyshev", scaling="block", degree=2, dense_max=200),
 }
 
 
@@ -192,6 +200,8 @@ def main():
     ap.add_argument("--cells", type=float, nargs="+", default=[1.0, 0.5, 0.25])
     ap.add_argument("--laws", nargs="+", default=["elastic", "mohr_coulomb"])
     ap.add_argument("--steps", type=int, default=10)
+    ap.add_argument("--skip", type=int, default=0, help="time the steps after the first SKIP (a run of SKIP steps "
+                    "subtracted): the run's early steps rebuild the Newton matrix while the footing's contact forms")
     ap.add_argument("--no-split", action="store_true")
     ap.add_argument("--paths", nargs="+", default=["superlu", "multigrid"], choices=list(PATHS))
     ap.add_argument("--variants", nargs="*", help="the displacement cycle's variants at the first step (VARIANTS; "
@@ -205,23 +215,25 @@ def main():
         for law in a.laws:
             settled = None
             for name in a.paths:
-                sc = _scene(h, law, a.steps, PATHS[name])
                 with _cycle_of(name):
-                    t0 = time.perf_counter()
-                    r = jmpm.simulate(jmpm.Params(), sc, throw=False)
-                    jax.block_until_ready(r.settlements)
-                    t1 = time.perf_counter()
-                    r = jmpm.simulate(jmpm.Params(), sc, throw=False)
-                    jax.block_until_ready(r.settlements)
-                    wall = time.perf_counter() - t1
+                    runs = {k: _timed(_scene(h, law, k, PATHS[name])) for k in sorted({a.skip, a.skip + a.steps} - {0})}
+                r, wall, first = runs[a.skip + a.steps]
+                newton_total = float(r.cg_iterations_per_step) * (a.skip + a.steps)
+                krylov_total = int(r.final.newton.get("krylov", 0))
+                if a.skip:  # the steps after the first `skip` alone: the difference of the two runs
+                    r0, wall0, _ = runs[a.skip]
+                    wall -= wall0
+                    newton_total -= float(r0.cg_iterations_per_step) * a.skip
+                    krylov_total -= int(r0.final.newton.get("krylov", 0))
+                sc = _scene(h, law, a.steps, PATHS[name])
                 n = int(r.final.newton["du"].shape[0] + r.final.p_E.shape[0])
-                newton = float(r.cg_iterations_per_step)
-                out = dict(h=h, law=law, path=name, unknowns=n, status=int(r.status), first_call_s=round(t1 - t0, 1),
-                           step_ms=round(1e3 * wall / a.steps, 1), newton_per_step=round(newton, 2),
+                newton = newton_total / a.steps
+                out = dict(h=h, law=law, path=name, unknowns=n, status=int(r.status), first_call_s=round(first, 1),
+                           skipped_steps=a.skip, step_ms=round(1e3 * wall / a.steps, 1), newton_per_step=round(newton, 2),
                            us_per_newton_per_unknown=round(1e6 * wall / (a.steps * newton) / n, 3),
                            settlement=float(r.settlements[-1, 0]))
                 if "krylov" in r.final.newton:
-                    out["gmres_per_newton"] = round(int(r.final.newton["krylov"]) / (newton * a.steps), 2)
+                    out["gmres_per_newton"] = round(krylov_total / newton_total, 2)
                 if not a.no_split:
                     with _cycle_of(name):
                         ta, ts, tk = split(sc, name)
@@ -231,6 +243,16 @@ def main():
                 out.update(settlement_vs_first_path=out["settlement"] / settled - 1,
                            peak_rss_mb=round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024))
                 print(json.dumps(out), flush=True)
+
+
+def _timed(scene):
+    """(the run's result, its wall time on the second call [s], the first call's (compilation and run) [s])."""
+    t0 = time.perf_counter()
+    jax.block_until_ready(jmpm.simulate(jmpm.Params(), scene, throw=False).settlements)
+    t1 = time.perf_counter()
+    r = jmpm.simulate(jmpm.Params(), scene, throw=False)
+    jax.block_until_ready(r.settlements)
+    return r, time.perf_counter() - t1, t1 - t0
 
 
 @contextlib.contextmanager

@@ -151,6 +151,72 @@ def test_probed_galerkin_operator_is_the_dense_triple_product():
     np.testing.assert_allclose(np.asarray(mg._dense(coarse)), Ac, atol=1e-12 * np.abs(Ac).max())
 
 
+def _bilinear_dense(n_fine, n_coarse):
+    """The 1-D linear interpolation from every other node (numpy, (n_fine, n_coarse))."""
+    P = np.zeros((n_fine, n_coarse))
+    for f in range(n_fine):
+        if f % 2 == 0:
+            P[f, f // 2] = 1.0
+        else:
+            P[f, f // 2] = P[f, f // 2 + 1] = 0.5
+    return P
+
+
+def test_bilinear_transfers_are_transposes_and_interpolate_linear_fields_exactly():
+    rng = np.random.default_rng(3)
+    for ny, nx in ((7, 8), (6, 5)):  # odd and even node counts per axis
+        Ny, Nx = mg._coarse_count(ny), mg._coarse_count(nx)
+        mask = jnp.asarray((rng.random((ny, nx, 2)) > 0.2).astype(float))
+        e, r = (jnp.asarray(rng.standard_normal(shape)) for shape in ((Ny, Nx, 2), (ny, nx, 2)))
+        lhs = float(jnp.sum(mg._bilinear_prolong(mask, e) * r))
+        rhs = float(jnp.sum(e * mg._bilinear_restrict(mask, r, (Ny, Nx))))
+        assert abs(lhs - rhs) < 1e-12 * abs(lhs), (lhs, rhs)
+        J, I = np.meshgrid(np.arange(Ny), np.arange(Nx), indexing="ij")
+        j, i = np.meshgrid(np.arange(ny), np.arange(nx), indexing="ij")
+        coarse = jnp.asarray(np.stack([2.0 * J + 0.5 * I, 1.0 - I], axis=-1) * 2.0)  # at fine coordinates 2J, 2I
+        fine = np.stack([2.0 * j + 0.5 * i, 2.0 - i], axis=-1)
+        np.testing.assert_allclose(np.asarray(mg._bilinear_prolong(jnp.ones((ny, nx, 2)), coarse)), fine, atol=1e-12)
+
+
+def test_geometric_galerkin_operator_is_the_dense_triple_product():
+    # P^T K P of the bilinear prolongator with the held bottom row out, probed on stencils, against numpy
+    nx, ny = 7, 6  # 8 x 7 nodes
+    st, K = _elastic_stencil(nx, ny, held_bottom=True)
+    keep = np.ones((ny + 1, nx + 1, 2))
+    keep[0] = 0.0
+    h = mg.build_geometric(st, jnp.asarray(keep), dense_max=1)
+    Ny, Nx = mg._coarse_count(ny + 1), mg._coarse_count(nx + 1)
+    P = np.kron(np.kron(_bilinear_dense(ny + 1, Ny), _bilinear_dense(nx + 1, Nx)), np.eye(2)) * keep.reshape(-1, 1)
+    Ac = P.T @ K @ P
+    unsupported = np.abs(P).sum(axis=0) == 0
+    Ac[unsupported, unsupported] = 1.0
+    assert mg.reach_of(h.stencils[1]) == 1 and h.stencils[1].shape[1:3] == (Ny, Nx)
+    np.testing.assert_allclose(np.asarray(mg._dense(h.stencils[1])), Ac, atol=1e-12 * np.abs(Ac).max())
+
+
+def test_geometric_cycle_keeps_the_iterations_flat_as_an_elastic_grid_is_refined():
+    # a Q1 plane-strain stiffness on its bottom row, 8 ... 32 cells a side: GMRES with one geometric W-cycle
+    # needs about as many iterations on every grid; with aggregation (rigid-body modes) they grow
+    counts = {"geometric": [], "aggregation": []}
+    for n in (8, 16, 32):
+        st, K = _elastic_stencil(n, n, held_bottom=True)
+        keep = np.ones((n + 1, n + 1, 2))
+        keep[0] = 0.0
+        keep = jnp.asarray(keep)
+        b = jnp.asarray(np.random.default_rng(n).standard_normal(K.shape[0])) * keep.reshape(-1)
+        for kind, h in (("geometric", mg.build_geometric(st, keep)),
+                        ("aggregation", mg.build_aggregation(st, stencil.rigid_body_modes(n, n, keep, jnp.float64)))):
+            def M(r, h=h, shape=(n + 1, n + 1, 2)):
+                return mg.block_cycle(h, r.reshape(shape)).reshape(-1)
+
+            Kj = jnp.asarray(K)
+            x, its, rel = krylov.gmres(lambda v, Kj=Kj: Kj @ v, b, M, rtol=1e-8, restart=100, max_cycles=2)
+            assert float(rel) <= 1e-8
+            counts[kind].append(int(its))
+    g, a = counts["geometric"], counts["aggregation"]
+    assert max(g) <= 1.25 * min(g) and g[-1] < a[-1], counts
+
+
 @pytest.mark.parametrize("degree", [2, 3])
 def test_chebyshev_smoother_reduces_the_error_by_its_bound(degree):
     # on the generalised eigenvectors of (K, D) (numpy), D the block-l1 diagonal, the smoother multiplies the

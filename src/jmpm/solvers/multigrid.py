@@ -243,6 +243,9 @@ class Hierarchy:
     degree: int = static(default=2)
     smoothed: int = static(default=0)  # the top levels whose prolongator is smoothed
     ratio: float = static(default=RATIO)  # lmax over the lower end of the Chebyshev interval
+    # how a level's corrections reach the level above: "aggregation" (the per-aggregate bases of
+    # `bases`) or "bilinear" (`build_geometric`: `bases` holds each level's mask of moving unknowns)
+    transfer: str = static(default="aggregation")
 
     @property
     def exact(self) -> bool:
@@ -461,34 +464,134 @@ def _smoothed_restrict(st, B, dinv, omega, r):
 
 def galerkin_probed(st, B, dinv, omega):
     """The coarse block stencil P^T A P of the smoothed prolongator (`_smoothed_prolong`), of reach
-    (3 r + 1) // 2 for a fine stencil of reach r, by probing: the coarse unknowns coloured with period
-    2 R + 1 per axis (no two of one colour within a coarse row's reach R), one product per colour and
-    coarse component; identity rows on coarse unknowns without fine support."""
-    r = reach_of(st)
-    R = (3 * r + 1) // 2
-    p = 2 * R + 1
+    (3 r + 1) // 2 for a fine stencil of reach r, by probing (`_probed_stencil`); identity rows on
+    coarse unknowns without fine support."""
+    R = (3 * reach_of(st) + 1) // 2
     Ba = _aggregates(B)
     Ny, Nx, dc = Ba.shape[2], Ba.shape[3], B.shape[-1]
+
+    def galerkin(e):
+        return _smoothed_restrict(st, B, dinv, omega, block_apply(st, _smoothed_prolong(st, B, dinv, omega, e)))
+
+    support = (jnp.sum(Ba**2, axis=(0, 1, 4)) > 0).astype(st.dtype)
+    return _probed_stencil(galerkin, (Ny, Nx, dc), R, support, st.dtype)
+
+
+def _probed_stencil(galerkin, shape, R: int, support, dtype):
+    """The block stencil of reach R of the linear map `galerkin` on (Ny, Nx, dc) fields, by probing:
+    the unknowns coloured with period 2 R + 1 per axis (no two of one colour within a row's reach R),
+    one product per colour and component; identity rows where `support` (Ny, Nx, dc) is 0."""
+    Ny, Nx, dc = shape
+    p = 2 * R + 1
     J, I = np.meshgrid(np.arange(Ny), np.arange(Nx), indexing="ij")
     probes = np.zeros((p, p, dc, Ny, Nx, dc))
     for cy in range(p):
         for cx in range(p):
             for m in range(dc):
                 probes[cy, cx, m, :, :, m] = (J % p == cy) & (I % p == cx)
-    probes = jnp.asarray(probes.reshape(p * p * dc, Ny, Nx, dc), st.dtype)
-
-    def galerkin(e):
-        return _smoothed_restrict(st, B, dinv, omega, block_apply(st, _smoothed_prolong(st, B, dinv, omega, e)))
-
+    probes = jnp.asarray(probes.reshape(p * p * dc, Ny, Nx, dc), dtype)
     Y = jax.vmap(galerkin)(probes).reshape(p, p, dc, Ny, Nx, dc)  # Y[colour, column comp, J, I, row comp]
     coarse = []
     for dy, dx in offsets(R):
         inside = ((J + dy >= 0) & (J + dy < Ny) & (I + dx >= 0) & (I + dx < Nx)).astype(float)
         y = Y[(J + dy) % p, (I + dx) % p, :, J, I, :]  # (Ny, Nx, column comp, row comp)
-        coarse.append(jnp.swapaxes(y, -1, -2) * jnp.asarray(inside, st.dtype)[..., None, None])
-    support = (jnp.sum(Ba**2, axis=(0, 1, 4)) > 0).astype(st.dtype)
-    coarse[len(coarse) // 2] = coarse[len(coarse) // 2] + jnp.eye(dc, dtype=st.dtype)[None, None] * (1 - support)[..., None]
+        coarse.append(jnp.swapaxes(y, -1, -2) * jnp.asarray(inside, dtype)[..., None, None])
+    coarse[len(coarse) // 2] = coarse[len(coarse) // 2] + jnp.eye(dc, dtype=dtype)[None, None] * (1 - support)[..., None]
     return jnp.stack(coarse)
+
+
+# ----------------------------------------------------------------------------------------------
+# Geometric (vertex-centred) coarsening of node fields, for the implicit step's displacement block
+# ----------------------------------------------------------------------------------------------
+
+
+def _coarse_count(n: int) -> int:
+    """Nodes of the coarse level of an axis of n nodes: every other node, the last one kept (n <= 2: no
+    coarsening)."""
+    return n if n <= 2 else n // 2 + 1
+
+
+def _interpolate_axis(e, n: int, axis: int):
+    """Linear interpolation along `axis` from the coarse nodes (the even fine nodes) to n fine nodes."""
+    N = e.shape[axis]
+    if N == n:
+        return e
+    lo = jax.lax.slice_in_dim(e, 0, N - 1, axis=axis)
+    mid = 0.5 * (lo + jax.lax.slice_in_dim(e, 1, N, axis=axis))
+    pairs = jnp.stack([lo, mid], axis=axis + 1)
+    shape = list(e.shape)
+    shape[axis] = 2 * (N - 1)
+    fine = jnp.concatenate([pairs.reshape(shape), jax.lax.slice_in_dim(e, N - 1, N, axis=axis)], axis=axis)
+    return jax.lax.slice_in_dim(fine, 0, n, axis=axis)
+
+
+def _restrict_axis(r, N: int, axis: int):
+    """The transpose of `_interpolate_axis`: n fine nodes -> N coarse ones."""
+    n = r.shape[axis]
+    if N == n:
+        return r
+    pad = [(0, 0)] * r.ndim
+    pad[axis] = (0, 2 * N - 1 - n)
+    r = jnp.pad(r, pad)
+    even = jax.lax.slice_in_dim(r, 0, 2 * N - 1, stride=2, axis=axis)
+    odd = jax.lax.slice_in_dim(r, 1, 2 * N - 2, stride=2, axis=axis)
+    left, right = [(0, 0)] * r.ndim, [(0, 0)] * r.ndim
+    left[axis], right[axis] = (1, 0), (0, 1)
+    return even + 0.5 * (jnp.pad(odd, left) + jnp.pad(odd, right))
+
+
+def _bilinear_prolong(mask, e):
+    """P e: bilinear interpolation of a coarse (Ny, Nx, d) node field to the fine nodes of `mask`
+    (ny, nx, d), zero on the fine unknowns the mask holds (0)."""
+    ny, nx = mask.shape[:2]
+    return mask * _interpolate_axis(_interpolate_axis(e, ny, 0), nx, 1)
+
+
+def _bilinear_restrict(mask, r, shape):
+    """P^T r (`_bilinear_prolong`) onto the coarse (Ny, Nx) nodes of `shape`."""
+    return _restrict_axis(_restrict_axis(mask * r, shape[0], 0), shape[1], 1)
+
+
+def build_geometric(st, keep, dense_max: int = 48, cycle_kind: str = "W", sweeps: int = 1, smoother: str = SMOOTHER,
+                    scaling: str = SCALING, degree: int = DEGREE, ratio: float = RATIO) -> Hierarchy:
+    """A multigrid hierarchy for a block (n_offsets, ny, nx, d, d) stencil of any reach on a grid's
+    nodes by geometric coarsening: every other node per axis (vertex-centred), bilinear prolongation
+    of each component, Galerkin coarse operators P^T A P (probed, `_probed_stencil`: a fine reach r
+    gives (r + 2) // 2, so reach 2 stays 2), until a level has at most `dense_max` unknowns (or
+    neither axis coarsens further), solved by a dense inverse.  Unlike aggregation with piecewise
+    rigid-body modes, bilinear interpolation reproduces the smooth displacement fields of elasticity
+    at every scale, which keeps the iterations flat as the grid is refined.
+
+    Args:
+        st: the fine stencil (identity rows and columns on held unknowns).
+        keep: (ny, nx, d) 1 on the moving unknowns, 0 on the held ones (left out of every coarse space).
+        dense_max, cycle_kind, sweeps, smoother, scaling, degree, ratio: as `build_aggregation`.
+    """
+    _check_choice("smoother", smoother, ("jacobi", "chebyshev"))
+    _check_choice("scaling", scaling, ("l1", "block"))
+    stencils, masks, dinv, lmax = [st], [], [], []
+    mask = keep.astype(st.dtype)
+    while True:
+        a = stencils[-1]
+        ny, nx, d = a.shape[1:4]
+        Ny, Nx = _coarse_count(ny), _coarse_count(nx)
+        if ny * nx * d <= dense_max or (Ny, Nx) == (ny, nx):
+            break
+        dinv.append(block_l1_inverse(a) if scaling == "block" else 1.0 / _l1_diagonals([a, None])[0])
+        lmax.append(spectral_radius(a, dinv[-1]))
+        support = (_bilinear_restrict(mask, mask, (Ny, Nx)) > 0).astype(st.dtype)
+
+        def galerkin(e, a=a, mask=mask, shape=(Ny, Nx)):
+            return _bilinear_restrict(mask, block_apply(a, _bilinear_prolong(mask, e)), shape)
+
+        masks.append(mask)
+        stencils.append(_probed_stencil(galerkin, (Ny, Nx, d), (reach_of(a) + 2) // 2, support, st.dtype))
+        mask = support
+    return Hierarchy(stencils=tuple(stencils), bases=tuple(masks), l1=_l1_diagonals(stencils),
+                     coarse_inv=jnp.linalg.inv(_dense(stencils[-1])), n_levels=len(stencils), tridiagonal=False,
+                     cycle_kind=cycle_kind, sweeps=sweeps, looped=True, dinv=tuple(dinv), lmax=tuple(lmax),
+                     omega=tuple(jnp.zeros((), st.dtype) for _ in dinv), smoother=smoother, degree=degree,
+                     smoothed=0, ratio=float(ratio), transfer="bilinear")
 
 
 def block_cycle(h: Hierarchy, r):
@@ -533,7 +636,7 @@ def _cycle(h: Hierarchy, r, lv: int, token=None):
         return jax.lax.linalg.tridiagonal_solve(lower, diag, upper, r.reshape(-1, 1)).reshape(r.shape)
     if lv == h.n_levels - 1:
         return (h.coarse_inv @ r.reshape(-1)).reshape(r.shape)
-    if h.smoother == "chebyshev" or h.smoothed or (h.dinv and h.dinv[lv].ndim == 4):
+    if h.smoother == "chebyshev" or h.smoothed or h.transfer == "bilinear" or (h.dinv and h.dinv[lv].ndim == 4):
         return _smoothed_cycle(h, r, lv, token)
     st, B, d = h.stencils[lv], h.bases[lv], h.l1[lv]
     r = _kept(r, token)
@@ -569,7 +672,10 @@ def _smoothed_cycle(h: Hierarchy, r, lv: int, token):
     r = _kept(r, token)
     x = _kept(_smooth(h, lv, r, None), token)
     res = r - block_apply(st, x)
-    if lv < h.smoothed:
+    if h.transfer == "bilinear":
+        shape = h.stencils[lv + 1].shape[1:3]
+        x = x + _bilinear_prolong(B, _coarse_correction(h, _bilinear_restrict(B, res, shape), lv + 1, token))
+    elif lv < h.smoothed:
         dinv, omega = h.dinv[lv], h.omega[lv]
         rc = _smoothed_restrict(st, B, dinv, omega, res)
         x = x + _smoothed_prolong(st, B, dinv, omega, _coarse_correction(h, rc, lv + 1, token))
@@ -590,4 +696,4 @@ def cycle(h: Hierarchy, r, token=None):
 
 __all__ = ["solves_directly", "assemble_stencil", "stencil_apply", "block_apply", "block_apply_transpose", "fine_basis",
            "coarsen", "build", "cycle", "Hierarchy", "offsets", "reach_of", "tentative_basis", "build_aggregation",
-           "block_cycle", "block_l1_inverse", "spectral_radius", "chebyshev", "galerkin_probed"]
+           "block_cycle", "block_l1_inverse", "spectral_radius", "chebyshev", "galerkin_probed", "build_geometric"]

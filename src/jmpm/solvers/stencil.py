@@ -19,9 +19,10 @@ The preconditioner (`build_saddle`, applied by `apply_saddle`) is block upper tr
 
     M^-1 = [[K, Jup], [0, S]]^-1,    S = Jpp - Gpu diag(K)^-1 Gup   (the approximate Schur complement)
 
-with K^-1 one cycle of aggregation multigrid on the node blocks (2 x 2 nodes per aggregate, the
-three rigid-body modes of 2-D as the near-null space: `jmpm.solvers.multigrid.build_aggregation`)
-and S^-1 one cycle of the explicit mode's pressure multigrid on -S (constant and checkerboard
+with K^-1 one cycle of geometric multigrid on the node blocks (every other node per axis, bilinear
+interpolation, Galerkin coarse operators: `jmpm.solvers.multigrid.build_geometric`; aggregation with
+the three rigid-body modes as the near-null space, `build_aggregation`, on request) and S^-1 one
+cycle of the explicit mode's pressure multigrid on -S (constant and checkerboard
 coarse vectors; -S = S_storage + dt T + jump + G^T diag(K)^-1 G is symmetric positive definite
 for linear elasticity).  The held node components (``keep`` 0: walls, massless nodes, whose rows
 are the identity) are taken out of K (identity rows and columns) and of the coarse spaces.
@@ -155,8 +156,10 @@ def build_saddle(vals, index: dict, keep, solved, nx: int, ny: int, dense_max: i
         keep: (2 (nx + 1) (ny + 1),) 1 on the moving node components, 0 on the held ones.
         solved: (ny, nx) bool, the cells whose continuity is solved (None without pressures).
         dense_max, cycle_kind, sweeps: the multigrid cycles' settings (`jmpm.Multigrid`).
-        displacement: the displacement cycle's smoother and prolongator (`jmpm.solvers.multigrid.
-            build_aggregation`'s smoother, scaling, degree, smoothed, ratio; its defaults if absent).
+        displacement: the displacement cycle's coarsening, ``transfer="bilinear"`` (the default:
+            `jmpm.solvers.multigrid.build_geometric`) or ``"aggregation"`` (`build_aggregation`, with
+            the rigid-body modes), and its smoother (their smoother, scaling, degree, ratio, and
+            aggregation's smoothed; their defaults if absent).
     """
     flat = jnp.concatenate([vals.ravel(), jnp.zeros((1,), vals.dtype)])
     keep = keep.reshape(ny + 1, nx + 1, 2)
@@ -167,8 +170,11 @@ def build_saddle(vals, index: dict, keep, solved, nx: int, ny: int, dense_max: i
     K = jnp.stack([K[o] * keep[..., :, None] * shifted(keep, dy, dx)[..., None, :]
                    for o, (dy, dx) in enumerate(mg.offsets(reach))])
     K = K.at[n_off // 2].add(jnp.eye(2, dtype=vals.dtype)[None, None] * (1 - keep)[..., None])
-    hu = mg.build_aggregation(K, rigid_body_modes(nx, ny, keep, vals.dtype), dense_max, cycle_kind, sweeps,
-                              **displacement)
+    if displacement.pop("transfer", "bilinear") == "aggregation":
+        hu = mg.build_aggregation(K, rigid_body_modes(nx, ny, keep, vals.dtype), dense_max, cycle_kind, sweeps,
+                                  **displacement)
+    else:
+        hu = mg.build_geometric(K, keep, dense_max, cycle_kind, sweeps, **displacement)
     if "pp" not in index:
         return Saddle(u=hu, p=None, gup=None, keep=keep, nx=nx, ny=ny)
     diag = K[n_off // 2][..., [0, 1], [0, 1]]  # (ny + 1, nx + 1, 2)
