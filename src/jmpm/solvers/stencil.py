@@ -122,7 +122,7 @@ def layout(cols, valid, nx: int, ny: int, node_reach: int, with_pressure: bool) 
 @pytree
 class Saddle:
     """The block preconditioner of the u-p system (module docstring): the displacement block's
-    aggregation hierarchy, the pressure Schur complement's hierarchy (None without pressures), the
+    multigrid hierarchy, the pressure Schur complement's hierarchy (None without pressures), the
     u-p couplings Gup (4, ny, nx, 2) and the moving node components keep (ny + 1, nx + 1, 2)."""
 
     u: mg.Hierarchy
