@@ -170,7 +170,10 @@ def build_saddle(vals, index: dict, keep, solved, nx: int, ny: int, dense_max: i
     K = jnp.stack([K[o] * keep[..., :, None] * shifted(keep, dy, dx)[..., None, :]
                    for o, (dy, dx) in enumerate(mg.offsets(reach))])
     K = K.at[n_off // 2].add(jnp.eye(2, dtype=vals.dtype)[None, None] * (1 - keep)[..., None])
-    if displacement.pop("transfer", "bilinear") == "aggregation":
+    transfer = displacement.pop("transfer", "bilinear")
+    if transfer not in ("bilinear", "aggregation"):
+        raise ValueError(f"build_saddle: transfer must be 'bilinear' or 'aggregation', got {transfer!r}")
+    if transfer == "aggregation":
         hu = mg.build_aggregation(K, rigid_body_modes(nx, ny, keep, vals.dtype), dense_max, cycle_kind, sweeps,
                                   **displacement)
     else:
