@@ -5,6 +5,8 @@ elastic clay drained at its top and base, implicit.  Its synthetic record (the m
 truth, with noise) is fitted from starts a factor of 3 off.
 """
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -36,9 +38,6 @@ def test_the_staged_fill_settlement_gradient_is_the_central_difference():
     """What the calibration below descends on: d/d ln k and d/d ln E of the sum of the centre plate's
     settlements over two lifts (implicit, the implicit function theorem at each step, through the
     lagged Newton matrices of the staged fill) equal central differences in log space."""
-    import jax
-    import jax.numpy as jnp
-
     scene = staged_clay(t_end_days=120.0)
 
     def f(log_k, log_E):

@@ -349,8 +349,7 @@ def build_aggregation(st, Z, dense_max: int = 48, cycle_kind: str = "W", sweeps:
             `galerkin_probed`); 0: the tentative prolongator everywhere (`coarsen`).
         ratio: lmax over the lower end of the Chebyshev interval.
     """
-    _check_choice("smoother", smoother, ("jacobi", "chebyshev"))
-    _check_choice("scaling", scaling, ("l1", "block"))
+    _check_smoother(smoother, scaling)
     if degree < 1 or smoothed < 0 or ratio <= 1:
         raise ValueError(f"build_aggregation: degree >= 1, smoothed >= 0 and ratio > 1 expected, got {degree}, "
                          f"{smoothed}, {ratio}")
@@ -358,8 +357,9 @@ def build_aggregation(st, Z, dense_max: int = 48, cycle_kind: str = "W", sweeps:
     while stencils[-1].shape[1] * stencils[-1].shape[2] * stencils[-1].shape[3] > dense_max and \
             stencils[-1].shape[1] * stencils[-1].shape[2] > 1:
         a = stencils[-1]
-        dinv.append(block_l1_inverse(a) if scaling == "block" else 1.0 / _l1_diagonals([a, None])[0])
-        lmax.append(spectral_radius(a, dinv[-1]))
+        d_a, l_a = _smoother_scaling(a, scaling)
+        dinv.append(d_a)
+        lmax.append(l_a)
         B, Zc = tentative_basis(Z)
         if len(stencils) <= smoothed:
             omega.append(4.0 / (3.0 * lmax[-1]))
@@ -375,6 +375,18 @@ def build_aggregation(st, Z, dense_max: int = 48, cycle_kind: str = "W", sweeps:
                      cycle_kind=cycle_kind, sweeps=sweeps, looped=True, dinv=tuple(dinv), lmax=tuple(lmax),
                      omega=tuple(omega), smoother=smoother, degree=degree, smoothed=min(smoothed, len(bases)),
                      ratio=float(ratio))
+
+
+def _check_smoother(smoother: str, scaling: str) -> None:
+    _check_choice("smoother", smoother, ("jacobi", "chebyshev"))
+    _check_choice("scaling", scaling, ("l1", "block"))
+
+
+def _smoother_scaling(a, scaling: str):
+    """A level's smoother diagonal D^-1 (`build_aggregation`'s `scaling`) and the estimate of the
+    largest eigenvalue of D^-1 A (`spectral_radius`)."""
+    dinv = block_l1_inverse(a) if scaling == "block" else 1.0 / _l1_diagonals([a, None])[0]
+    return dinv, spectral_radius(a, dinv)
 
 
 def _check_choice(name, value, allowed):
@@ -567,8 +579,7 @@ def build_geometric(st, keep, dense_max: int = 48, cycle_kind: str = "W", sweeps
         keep: (ny, nx, d) 1 on the moving unknowns, 0 on the held ones (left out of every coarse space).
         dense_max, cycle_kind, sweeps, smoother, scaling, degree, ratio: as `build_aggregation`.
     """
-    _check_choice("smoother", smoother, ("jacobi", "chebyshev"))
-    _check_choice("scaling", scaling, ("l1", "block"))
+    _check_smoother(smoother, scaling)
     stencils, masks, dinv, lmax = [st], [], [], []
     mask = keep.astype(st.dtype)
     while True:
@@ -577,8 +588,9 @@ def build_geometric(st, keep, dense_max: int = 48, cycle_kind: str = "W", sweeps
         Ny, Nx = _coarse_count(ny), _coarse_count(nx)
         if ny * nx * d <= dense_max or (Ny, Nx) == (ny, nx):
             break
-        dinv.append(block_l1_inverse(a) if scaling == "block" else 1.0 / _l1_diagonals([a, None])[0])
-        lmax.append(spectral_radius(a, dinv[-1]))
+        d_a, l_a = _smoother_scaling(a, scaling)
+        dinv.append(d_a)
+        lmax.append(l_a)
         support = (_bilinear_restrict(mask, mask, (Ny, Nx)) > 0).astype(st.dtype)
 
         def galerkin(e, a=a, mask=mask, shape=(Ny, Nx)):
@@ -590,8 +602,7 @@ def build_geometric(st, keep, dense_max: int = 48, cycle_kind: str = "W", sweeps
     return Hierarchy(stencils=tuple(stencils), bases=tuple(masks), l1=_l1_diagonals(stencils),
                      coarse_inv=jnp.linalg.inv(_dense(stencils[-1])), n_levels=len(stencils), tridiagonal=False,
                      cycle_kind=cycle_kind, sweeps=sweeps, looped=True, dinv=tuple(dinv), lmax=tuple(lmax),
-                     omega=tuple(jnp.zeros((), st.dtype) for _ in dinv), smoother=smoother, degree=degree,
-                     smoothed=0, ratio=float(ratio), transfer="bilinear")
+                     smoother=smoother, degree=degree, ratio=float(ratio), transfer="bilinear")
 
 
 def block_cycle(h: Hierarchy, r):
