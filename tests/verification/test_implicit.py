@@ -2,6 +2,7 @@
 time discretisation, gradients by the implicit function theorem, and the plumbing (scene files, CLI)."""
 
 import dataclasses
+import pathlib
 import threading
 
 import jax
@@ -110,6 +111,80 @@ class _RecordingFactors:
 
     def __del__(self, get_ident=threading.get_ident):
         self.threads.add(get_ident())
+
+
+def _compressed(rng, n, n_seeds):
+    """A random compressed matrix (vals, cols, valid) (n_seeds, n) with the diagonal among each row's
+    entries, diagonally dominant, and its dense form."""
+    cols = np.stack([np.arange(n)] + [rng.permutation(n) for _ in range(n_seeds - 1)])
+    valid = np.ones_like(cols, bool)
+    for r in range(n):  # one entry per column in each row
+        _, first = np.unique(cols[:, r], return_index=True)
+        valid[:, r] = np.isin(np.arange(n_seeds), first)
+    vals = np.where(valid, rng.normal(size=cols.shape), 0.0)
+    vals[0] += 4.0 * n_seeds
+    return vals, cols, valid
+
+
+def _dense(vals, cols):
+    A = np.zeros((vals.shape[1],) * 2)
+    np.add.at(A, (np.broadcast_to(np.arange(vals.shape[1]), cols.shape), cols), vals)
+    return A
+
+
+def test_row_update_solves_the_factors_with_rows_replaced_and_slots_shifted():
+    """A SuperLU factorisation corrected in a few rows (`implicit.row_update`: the rows of a kept matrix
+    whose structure changed, and rows damped by a diagonal shift) solves the matrix with those rows
+    replaced and shifted, as numpy's dense solve of it; a second update in the same rows (its factor
+    solves kept) with other new rows too."""
+    rng = np.random.default_rng(3)
+    n = 40
+    vals, cols, valid = _compressed(rng, n, 7)
+    fac = implicit.newton_matrix(jnp.asarray(vals), cols, valid, "sparse")
+    fac = dict(fac, **implicit.no_row_update(n, jnp.float64))
+    A0 = _dense(np.asarray(fac["vals"]), cols)  # (regularised on the diagonal as factorised)
+    changed = np.zeros(n, bool)
+    changed[[3, 17, 29]] = True
+    rows = changed.copy()
+    rows[[5, 17, 38]] = True  # damped rows: two more, one of them (17) also replaced
+    b = rng.normal(size=n)
+    shift = np.where(rows, rng.uniform(1.0, 5.0, n), 0.0)
+    for _ in range(2):
+        new_rows = rng.normal(size=(n, n))
+        fac = implicit.row_update(fac, cols, jnp.asarray(rows), jnp.asarray(changed),
+                                  lambda e, new=new_rows: e @ jnp.asarray(new))
+        A = np.where(changed[:, None], new_rows, A0)
+        np.testing.assert_allclose(np.asarray(implicit.solve_newton(fac, cols, jnp.asarray(b))), np.linalg.solve(A, b),
+                                   rtol=1e-9, atol=1e-12)
+        shifted = implicit.with_shift(fac, jnp.asarray(shift))
+        np.testing.assert_allclose(np.asarray(implicit.solve_newton(shifted, cols, jnp.asarray(b))),
+                                   np.linalg.solve(A + np.diag(shift), b), rtol=1e-9, atol=1e-12)
+    np.testing.assert_array_equal(np.asarray(implicit.row_slots(fac, n)), rows)
+    assert int(jnp.sum(fac["row_rows"] >= 0)) == 5 <= implicit.STRUCTURE_KEPT
+
+
+def test_a_kept_matrix_corrected_in_the_rows_whose_kind_changed_gives_the_rebuilt_answers(monkeypatch):
+    """examples/embankment_years.toml over 350 days (SuperLU chord steps): as the clay settles, surface
+    cells and nodes change their kind (solved or not, free or following) a few at a time.  The lagged
+    matrix is kept through such steps, corrected in those rows (`implicit.row_update`), rather than
+    assembled and factorised again: the settlements and pressures are those of the run that rebuilds
+    at every change (`STRUCTURE_KEPT` = 0) to the Newton tolerance, with fewer factorisations."""
+    examples = pathlib.Path(__file__).resolve().parents[2] / "examples"
+    scene = jmpm.load_scene(examples / "embankment_years.toml").replace(t_end=35 * 864000.0)
+    runs, factorisations = [], []
+    for kept in (implicit.STRUCTURE_KEPT, 0):
+        monkeypatch.setattr(implicit, "STRUCTURE_KEPT", kept)
+        jax.clear_caches()  # (the constant is read when the step is traced)
+        issued = implicit._FACTORS.issued
+        runs.append(jmpm.simulate(jmpm.Params(), scene))
+        factorisations.append(implicit._FACTORS.issued - issued)
+    assert discretize(scene).spec.n_nodes * 2 > jmpm.Direct().dense_max  # (the sparse kind)
+    assert float(runs[0].settlements[-1, 0]) > 0.1  # (the centre has settled)
+    np.testing.assert_allclose(runs[0].settlements, runs[1].settlements, rtol=1e-7, atol=1e-9)
+    np.testing.assert_allclose(runs[0].pore_pressure, runs[1].pore_pressure, rtol=1e-6, atol=1e-6)
+    # (measured 2 against 9; without the correction the chord fails to contract where a row's kind changed,
+    # and the matrix is rebuilt after all: 7)
+    assert factorisations[0] <= factorisations[1] / 3
 
 
 def test_refined_solve_reaches_the_solution_where_its_preconditioner_makes_refinement_diverge():

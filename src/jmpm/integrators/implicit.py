@@ -135,6 +135,12 @@ CONTRACTION = {"dense": 0.03, "sparse": 0.6}
 KRYLOV_CONTRACTION = 0.25
 # The Newton matrix's diagonal is raised by this fraction of its row's largest entry (`newton_matrix`)
 REGULARISATION = 1e-8
+# A lagged SuperLU or multigrid matrix built for a structure (`_structure`) that differs from the step's
+# in at most this many rows is kept rather than assembled and factorised again (the surface of a settling
+# body crosses cells a few at a time, each a change of a row's kind): SuperLU factors are corrected
+# in those rows by the Sherman-Morrison-Woodbury formula (`row_update`), the multigrid preconditioner
+# serves GMRES on the exact products as it is.  A dense matrix is rebuilt at any change (cheap there).
+STRUCTURE_KEPT = 8
 
 
 # ----------------------------------------------------------------------------------------------
@@ -159,6 +165,8 @@ def initial_newton(model, dtype) -> dict:
             "lu": jnp.zeros((n, n), dtype), "perm": jnp.arange(n, dtype=jnp.int32)}
     n_structure = 4 * spec.n_nodes + (spec.n_cells if _has_pressure(model) else 0)
     n_f = n_extra(model)
+    if _row_updates(kind):
+        out.update(no_row_update(n + n_f, dtype))
     if n_f:  # the border of the boundary's own unknowns (`bordered_matrix`)
         out.update(B=jnp.zeros((n, n_f), dtype), C=jnp.zeros((n_f, n), dtype), D=jnp.zeros((n_f, n_f), dtype),
                    Y=jnp.zeros((n, n_f), dtype), S=jnp.zeros((n_f, n_f), dtype))
@@ -459,6 +467,82 @@ def bordered_matrix(fac, cols, B, C, D) -> dict:
     return dict(fac, B=B, C=C, D=D, Y=Y, S=D - C @ Y)
 
 
+def _row_updates(kind: str) -> bool:
+    """Whether Newton matrices of this kind carry a `row_update` (SuperLU factors; `STRUCTURE_KEPT` > 0)."""
+    return kind == "sparse" and STRUCTURE_KEPT > 0
+
+
+ROW_UPDATE = ("row_Z", "row_W", "row_C", "row_s", "row_rows", "row_token")  # `row_update`'s entries of a Newton matrix
+
+
+def no_row_update(n: int, dtype) -> dict:
+    """The entries of `row_update` that change nothing (Z = 0, W = 0, C = I), for n unknowns."""
+    r = STRUCTURE_KEPT
+    return {"row_Z": jnp.zeros((n, r), dtype), "row_W": jnp.zeros((r, n), dtype), "row_C": jnp.eye(r, dtype=dtype),
+            "row_s": jnp.zeros((r,), dtype), "row_rows": jnp.full((r,), -1, jnp.int32),
+            "row_token": jnp.zeros((), jnp.int32)}
+
+
+def row_update(fac, cols, rows, changed, row_at):
+    """Slots for a correction of the factorised Newton matrix A0 in a few rows (`rows`, bool (n,), at
+    most `STRUCTURE_KEPT` true; `with_shift` adds a diagonal shift there): in the rows `changed` (a
+    subset) A0's row is replaced by `row_at(e)` (e (n,) a unit row; the exact Jacobian's row there, by
+    a reverse product).  A = A0 + E^T W with E the slots' unit rows and W the new rows less A0's (zero
+    in the other slots), solved by the Sherman-Morrison-Woodbury formula, A^-1 b = y - Z C^-1 W y,
+    y = A0^-1 b, Z = A0^-1 E^T, C = I + W Z (r x r; `solve_newton`).  A0's rows are read from its
+    compressed values (and its border's columns B).  A column of Z is one solve with A0's factors,
+    kept from the last update while the factors and the slot's row are the same (``row_rows``,
+    ``token``); unused slots have E = 0, W = 0, Z = 0."""
+    r = STRUCTURE_KEPT
+    n = fac["vals"].shape[1]
+    n_all = rows.shape[0]
+    dtype = fac["vals"].dtype
+    used = jnp.arange(r) < jnp.sum(rows)
+    idx = jnp.where(used, jnp.nonzero(rows, size=r, fill_value=0)[0], -1).astype(jnp.int32)
+    E = jax.nn.one_hot(idx, n_all, dtype=dtype)  # (zero rows where idx = -1)
+    at = jnp.maximum(idx, 0)
+    replaced = used & changed[at]
+    old = jnp.zeros((r, n_all), dtype).at[jnp.arange(r)[:, None], jnp.asarray(cols)[:, at].T].add(fac["vals"][:, at].T)
+    if "B" in fac:
+        old = old.at[:, n:].set(fac["B"][at])
+    plain = {k: v for k, v in fac.items() if k not in ROW_UPDATE}
+    same = (idx == fac["row_rows"]) & (fac["row_token"] == fac["token"])
+
+    def slot(j):
+        row = jax.lax.cond(replaced[j], lambda: row_at(E[j]) - old[j], lambda: jnp.zeros((n_all,), dtype))
+        z = jax.lax.cond(used[j] & ~same[j], lambda: solve_newton(plain, cols, E[j]),
+                         lambda: jnp.where(used[j], fac["row_Z"][:, j], 0.0))
+        return row, z
+
+    W, Zt = jax.lax.map(slot, jnp.arange(r))
+    Z = Zt.T
+    return dict(fac, row_Z=Z, row_W=W, row_C=jnp.eye(r, dtype=dtype) + W @ Z, row_s=jnp.zeros((r,), dtype),
+                row_rows=idx, row_token=fac["token"])
+
+
+def row_slots(fac, n: int):
+    """The unknowns of a `row_update`'s slots (bool (n,))."""
+    idx = fac["row_rows"]
+    return jnp.zeros((n,), bool).at[jnp.where(idx >= 0, idx, n)].set(True, mode="drop")
+
+
+def with_shift(fac, shift):
+    """A `row_update`d matrix with `shift` (n,) added to the diagonal in its slots (A + diag(shift)
+    there; the shift elsewhere is not seen: `row_slots` tells where it is)."""
+    idx = fac["row_rows"]
+    at = jnp.maximum(idx, 0)
+    s = jnp.where(idx >= 0, shift[at], 0.0)  # W + diag(s) E: C = I + W Z gains diag(s) E Z, E Z being Z's rows
+    return dict(fac, row_s=s, row_C=fac["row_C"] + s[:, None] * fac["row_Z"][at, :])
+
+
+def _changed_rows(model, built_for, structure):
+    """The unknowns whose row differs in kind between two structures (`_structure`): a node component
+    whose free or following state changed, a cell whose solved state changed (bool over all unknowns)."""
+    nn = 2 * model.spec.n_nodes
+    d = built_for != structure
+    return jnp.concatenate([d[:nn] | d[nn:2 * nn], d[2 * nn:], jnp.zeros((n_extra(model),), bool)])
+
+
 def _small_solve(A, b):
     """A^-1 b for a small dense A (the border's Schur complement): LU by lax (jnp.linalg.solve is a
     custom linear solve itself, which does not nest inside the implicit function theorem's)."""
@@ -471,7 +555,16 @@ def _small_solve(A, b):
 def solve_newton(fac, cols, b, transpose: bool = False):
     """J^{-1} b (or J^{-T} b) with a `newton_matrix`, bordered (`bordered_matrix`) where it has a border:
     block elimination, x_f = S^-1 (b_f - C A^-1 b_a), x_a = A^-1 b_a - Y x_f (transposed: the same with
-    A^T, C^T for B, B^T for C; A^-T C^T solved here)."""
+    A^T, C^T for B, B^T for C; A^-T C^T solved here); corrected in a few rows where it carries a
+    `row_update` (not in the transposed solve: there the factors are an approximate inverse only, which
+    the implicit function theorem's solves refine)."""
+    if "row_Z" in fac:  # the factors corrected in a few rows (`row_update`)
+        y = solve_newton({k: v for k, v in fac.items() if k not in ROW_UPDATE}, cols, b, transpose)
+        if transpose:
+            return y
+        idx = fac["row_rows"]
+        wy = fac["row_W"] @ y + fac["row_s"] * y[jnp.maximum(idx, 0)]  # (W + diag(s) E) y
+        return y - fac["row_Z"] @ _small_solve(fac["row_C"], wy)
     if "S" not in fac:
         return newton_solve(fac, cols, b, transpose)
     n_f = fac["S"].shape[0]
@@ -943,7 +1036,11 @@ class _Newton:
 
     The Newton matrix is lagged: the last step's is kept while each iteration reduces the residual
     by `contraction` or more (consolidation: two or three iterations a step and a new matrix every
-    few tens of steps, as the points move over the grid); otherwise it is rebuilt at the iterate."""
+    few tens of steps, as the points move over the grid); otherwise it is rebuilt at the iterate.
+    It is also rebuilt where the step's structure (`_structure`) differs from the one it was built
+    for, except in a few rows (`STRUCTURE_KEPT`): SuperLU factors are then corrected there
+    (`row_update`, at the step's first iteration and after a rebuild, with the damped rows'
+    slots), the multigrid preconditioner kept as it is."""
 
     integrator: Implicit
     kind: str  # "dense" or "sparse" (`_solver_kind`)
@@ -980,6 +1077,7 @@ class _Newton:
             fac = _multigrid_matrix(model, vals, keep, structure)
         else:
             fac = newton_matrix(vals, self.cols, self.valid, self.kind)
+        fac = dict(fac, **(no_row_update(n + n_f, dtype) if _row_updates(self.kind) else {}))
         if not n_f:
             return fac
         # the border: the boundary's unknowns' columns by forward products, their rows by the transpose
@@ -988,6 +1086,11 @@ class _Newton:
         _, pullback = jax.vjp(lambda y: res(y)[0], x)
         rows_f = jax.vmap(lambda e: pullback(e)[0])(unit)  # (n_f, n + n_f)
         return bordered_matrix(fac, self.cols, cols_f[:, :n].T, rows_f[:, :n], cols_f[:, n:].T)
+
+    @staticmethod
+    def row_at(res, x, e):
+        """The Jacobian's row e J at x (e (n,) a unit row) by a reverse product."""
+        return jax.vjp(lambda y: res(y)[0], x)[1](e)[0]
 
     def too_slow(self, rel, rel_prev, k):
         """Whether the iteration, contracting as in its last iteration (rel / rel_prev), would not reach
@@ -1016,9 +1119,11 @@ class _Newton:
         """The Newton step dx (x - dx the next iterate): a chord step with the lagged matrix
         (`Direct`), or Newton-Krylov (`GMRES` on the exact Jacobian's products, preconditioned by the
         lagged matrix, forcing term ~ the residual: quadratic convergence).  With a damping `shift`
-        (`thin_nodes`; 0 on the rows it leaves exact), the step of J + diag(shift), by Newton-Krylov with
-        either solver, preconditioned by the lagged matrix as it is (the factorised matrix, and so the
-        implicit function theorem's solves with it, stay those of the exact Jacobian)."""
+        (`thin_nodes`; 0 on the rows it leaves exact), the step of J + diag(shift): with SuperLU factors
+        whose `row_update` slots hold every shifted row, a chord step with the shift in the slots
+        (`with_shift`); otherwise by Newton-Krylov with either solver, preconditioned by the lagged
+        matrix as it is (the factorised matrix, and so the implicit function theorem's solves with it,
+        stay those of the exact Jacobian)."""
 
         def damped_krylov(restart):
             _, linear = jax.linearize(lambda y: res(y)[0], x)
@@ -1026,6 +1131,10 @@ class _Newton:
             return krylov_step(lambda v: linear(v) + shift * v, lambda r: solve_newton(fac, self.cols, r), R, keep,
                                _block_slices(model), rtol, restart) * keep
 
+        if isinstance(self.linear, Direct) and "row_Z" in fac:  # the damping in the factors' slots if it fits
+            covered = jnp.all((shift <= 0) | row_slots(fac, shift.shape[0]))
+            return jax.lax.cond(covered, lambda: solve_newton(with_shift(fac, shift), self.cols, R) * keep,
+                                lambda: damped_krylov(GMRES().restart))
         if isinstance(self.linear, Direct):
             return jax.lax.cond(jnp.any(shift > 0), lambda: damped_krylov(GMRES().restart),
                                 lambda: solve_newton(fac, self.cols, R) * keep)
@@ -1058,7 +1167,7 @@ class _Newton:
 
     def solve(self, model, params, state, setup, keep, structure):
         """Newton on x from the last step's increments (values only): (x*, (matrix, ready, relative
-        residual, iterations, converged))."""
+        residual, iterations, converged, the structure the matrix was built for))."""
 
         def res(x):
             R, scales, _ = _residual(params, model, state, setup, x)
@@ -1072,9 +1181,11 @@ class _Newton:
 
         x0 = _unknowns_guess(model, state, setup) * keep
         # a stale matrix: BDF2's second step has other weights than the first step's Euler, and a matrix
-        # built for other free nodes or solved cells would be wrong in their rows
+        # built for other free nodes or solved cells would be wrong in their rows (kept where they are
+        # few, `STRUCTURE_KEPT`: the steps with it are then Krylov steps on the exact products)
+        changed = jnp.sum(state.newton["structure"] != structure)
         stale = ((state.step <= (1 if model.integrator.scheme == "bdf2" else 0)) | ~state.newton["ready"]
-                 | jnp.any(state.newton["structure"] != structure))
+                 | (changed > (0 if self.kind == "dense" else STRUCTURE_KEPT)))
         kept = {k: v for k, v in state.newton.items()
                 if k not in ("ready", "du", "extra", "structure", "dt_prev", "krylov")}
         mg_kind = self.kind == "multigrid"
@@ -1100,10 +1211,20 @@ class _Newton:
                                 jnp.zeros((x0.shape[0] - setup["damp"].shape[0],), self.dtype)])
 
         def body(c):
-            x, R, rel, merit, rel_prev, k, fac, built, refresh = c[:9]
+            x, R, rel, merit, rel_prev, k, fac, built, refresh, built_for = c[:10]
             shift = LM_START * LM_DECAY ** k.astype(self.dtype) * damp
             rebuild = ((k == 0) & stale) | (rel > self.contraction * rel_prev) | refresh | self.too_slow(rel, rel_prev, k)
             fac = jax.lax.cond(rebuild, lambda: self.jacobian_at(res, x, model, keep, structure), lambda: fac)
+            built_for = jnp.where(rebuild, structure, built_for)
+            if _row_updates(self.kind):
+                # SuperLU factors: the rows of a kept matrix's other structure replaced, and the
+                # damped rows given slots for their shift (`row_update`), where they are few
+                changed = _changed_rows(model, built_for, structure)
+                rows = changed | (damp > 0)
+                rows = jnp.where(jnp.sum(rows) <= STRUCTURE_KEPT, rows, changed)
+                fac = jax.lax.cond(((k == 0) | rebuild) & jnp.any(rows), lambda: row_update(
+                    fac, self.cols, rows, changed, lambda e: self.row_at(res, x, e)), lambda: jax.lax.cond(
+                        (k == 0) | rebuild, lambda: dict(fac, **no_row_update(x.shape[0], self.dtype)), lambda: fac))
             if mg_kind:
                 dx, its = self.multigrid_direction(res, x, R, rel, rel_prev, fac, keep, shift)
             else:
@@ -1113,21 +1234,22 @@ class _Newton:
             x_new, R_new, rel_new, merit_new = (jnp.where(refuse, old, new) for new, old in
                                                 ((x_new, x), (R_new, R), (rel_new, rel), (merit_new, merit)))
             rel_prev = jnp.where(refuse, inf, rel)
-            out = x_new, R_new, rel_new, merit_new, rel_prev, k + 1, fac, built | rebuild, refuse
-            return out + ((c[9] + its,) if mg_kind else ())
+            out = x_new, R_new, rel_new, merit_new, rel_prev, k + 1, fac, built | rebuild, refuse, built_for
+            return out + ((c[10] + its,) if mg_kind else ())
 
         inf = jnp.asarray(jnp.inf, self.dtype)
         R0, rel0, merit0 = check(x0)
         zero = jnp.zeros((), jnp.int32)
         out = jax.lax.while_loop(cond, body, (x0, R0, rel0, merit0, inf, zero, kept, jnp.asarray(False),
-                                              jnp.asarray(False)) + ((zero,) if mg_kind else ()))
-        x_star, _, rel, _, _, k, fac, built, _ = out[:9]
+                                              jnp.asarray(False), state.newton["structure"])
+                                 + ((zero,) if mg_kind else ()))
+        x_star, _, rel, _, _, k, fac, built, _, built_for = out[:10]
         if mg_kind:  # the GMRES iterations of the run so far (`State.newton["krylov"]`)
-            fac = dict(fac, krylov=state.newton["krylov"] + out[9])
+            fac = dict(fac, krylov=state.newton["krylov"] + out[10])
         converged = rel <= self.tol
         # a step that needed no iteration (at rest) keeps an unbuilt matrix: the next step builds one
         ready = state.newton["ready"] | built
-        return x_star, (fac, ready, rel, k, converged)
+        return x_star, (fac, ready, rel, k, converged, built_for)
 
 
 def _solution(newton: _Newton, model, params, state, setup, keep, structure):
@@ -1191,7 +1313,8 @@ def _advance(integrator: Implicit, params: Params, model: Model, state):
     setup = _setup(params, model, state)
     keep = sg(moving_unknowns(model, setup))
     structure = sg(_structure(model.spec, setup))
-    x, (fac, ready, rel, iterations, converged) = _solution(newton, model, params, state, setup, keep, structure)
+    x, (fac, ready, rel, iterations, converged, built_for) = _solution(newton, model, params, state, setup, keep,
+                                                                       structure)
     fac, ready, rel = sg(fac), sg(ready), sg(rel)
     _, _, aux = _residual(params, model, state, setup, x)
     new = _particles_after(integrator, model, state, setup, x, aux)
@@ -1200,7 +1323,7 @@ def _advance(integrator: Implicit, params: Params, model: Model, state):
     return dataclasses.replace(
         new,
         status=status,
-        newton=dict(fac, ready=ready, du=sg(x[:2 * model.spec.n_nodes]), structure=structure, dt_prev=sg(setup["dt"]),
+        newton=dict(fac, ready=ready, du=sg(x[:2 * model.spec.n_nodes]), structure=sg(built_for), dt_prev=sg(setup["dt"]),
                     **({"extra": sg(x[_n_main(model):])} if n_f else {})),
         max_residual=jnp.maximum(state.max_residual, jnp.where(jnp.isfinite(rel), rel, jnp.inf)),
         cg_iterations=state.cg_iterations + iterations,
