@@ -1182,7 +1182,7 @@ class _Newton:
         x0 = _unknowns_guess(model, state, setup) * keep
         # a stale matrix: BDF2's second step has other weights than the first step's Euler, and a matrix
         # built for other free nodes or solved cells would be wrong in their rows (kept where they are
-        # few, `STRUCTURE_KEPT`: the steps with it are then Krylov steps on the exact products)
+        # few, `STRUCTURE_KEPT`: SuperLU factors corrected there, the multigrid preconditioner as it is)
         changed = jnp.sum(state.newton["structure"] != structure)
         stale = ((state.step <= (1 if model.integrator.scheme == "bdf2" else 0)) | ~state.newton["ready"]
                  | (changed > (0 if self.kind == "dense" else STRUCTURE_KEPT)))
