@@ -1087,6 +1087,19 @@ class _Newton:
         rows_f = jax.vmap(lambda e: pullback(e)[0])(unit)  # (n_f, n + n_f)
         return bordered_matrix(fac, self.cols, cols_f[:, :n].T, rows_f[:, :n], cols_f[:, n:].T)
 
+    def kept_rows(self, model, res, x, fac, update, built_for, structure, damp):
+        """SuperLU factors `fac` built for the structure `built_for`, where `update` (the step's first
+        iteration, or a rebuild): the rows whose kind differs from the step's `structure` replaced,
+        and the damped rows (`damp` > 0) given slots for their shift, where they are few enough
+        (`row_update`; else the changed rows alone); no update where there are none."""
+        changed = _changed_rows(model, built_for, structure)
+        rows = changed | (damp > 0)
+        rows = jnp.where(jnp.sum(rows) <= STRUCTURE_KEPT, rows, changed)
+        return jax.lax.cond(update & jnp.any(rows),
+                            lambda: row_update(fac, self.cols, rows, changed, lambda e: self.row_at(res, x, e)),
+                            lambda: jax.lax.cond(update, lambda: dict(fac, **no_row_update(x.shape[0], self.dtype)),
+                                                 lambda: fac))
+
     @staticmethod
     def row_at(res, x, e):
         """The Jacobian's row e J at x (e (n,) a unit row) by a reverse product."""
@@ -1217,14 +1230,7 @@ class _Newton:
             fac = jax.lax.cond(rebuild, lambda: self.jacobian_at(res, x, model, keep, structure), lambda: fac)
             built_for = jnp.where(rebuild, structure, built_for)
             if _row_updates(self.kind):
-                # SuperLU factors: the rows of a kept matrix's other structure replaced, and the
-                # damped rows given slots for their shift (`row_update`), where they are few
-                changed = _changed_rows(model, built_for, structure)
-                rows = changed | (damp > 0)
-                rows = jnp.where(jnp.sum(rows) <= STRUCTURE_KEPT, rows, changed)
-                fac = jax.lax.cond(((k == 0) | rebuild) & jnp.any(rows), lambda: row_update(
-                    fac, self.cols, rows, changed, lambda e: self.row_at(res, x, e)), lambda: jax.lax.cond(
-                        (k == 0) | rebuild, lambda: dict(fac, **no_row_update(x.shape[0], self.dtype)), lambda: fac))
+                fac = self.kept_rows(model, res, x, fac, (k == 0) | rebuild, built_for, structure, damp)
             if mg_kind:
                 dx, its = self.multigrid_direction(res, x, R, rel, rel_prev, fac, keep, shift)
             else:
