@@ -6,11 +6,12 @@ examples/embankment_years.toml (two stages, two years, SuperLU chord steps) with
 --cells m, run one compiled step at a time.  Per step one line: its wall time, the rows of the Newton
 system whose kind changed from the structure the lagged matrix was built for (a node held or
 following its neighbours, a cell solved or not: `jmpm.integrators.implicit._structure`), the nodes
-whose Newton direction is damped (`thin_nodes`'s band), the SuperLU factorisations made and the
-Newton iterations taken; at the end one JSON line with the totals and the centre's settlement.
---kept sets `jmpm.integrators.implicit.STRUCTURE_KEPT` (the changed rows up to which the lagged
-factors are kept and corrected, `row_update`; 0: rebuilt at any change).  Run two settings side by
-side (two processes) to compare them: timings on a shared machine are noisy.
+in `thin_nodes`'s band (5-10% fill; Newton's direction is damped on those among them whose row
+changed), the SuperLU factorisations made and the Newton iterations taken; at the end one JSON line
+with the totals and the largest settlement.  --kept sets `jmpm.integrators.implicit.STRUCTURE_KEPT`
+(the changed rows up to which the lagged factors are kept and corrected, `row_update`; 0: rebuilt
+at any change).  Run two settings side by side (two processes) to compare them: timings on a
+shared machine are noisy.
 """
 
 import argparse
@@ -63,7 +64,7 @@ def main():
         factorisations, newton = factorisations + made, newton + its
         after_first += dt if i else 0.0
         if i % a.every == 0:
-            print(f"step {i:4d} {1e3 * dt:9.1f} ms  rows changed {changed:6d}  damped {n_damped:5d}  "
+            print(f"step {i:4d} {1e3 * dt:9.1f} ms  rows changed {changed:6d}  in the band {n_damped:5d}  "
                   f"factorisations {made}  newton {its:3d}  status {int(s_next.status)}", flush=True)
         s = s_next
     print(json.dumps(dict(cells=h, kept=a.kept, unknowns=int(s.newton["du"].shape[0] + s.p_E.shape[0]), steps=a.steps,

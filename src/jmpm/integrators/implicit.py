@@ -801,7 +801,8 @@ def thin_nodes(spec, free_I, m_true, fill):
     balance; only Newton's direction is damped there (`_Newton.solve`): the Jacobian's diagonal
     raised by lam s k_row (Levenberg-Marquardt; lam falling over the iterations, s ("band") falling
     linearly from 1 at `NODE_THIN` to 0 at `NODE_DAMPED`, k_row the stiffest material's row stiffness),
-    so the equilibrium a step converges to is the same.
+    so the equilibrium a step converges to is the same; on the nodes whose row changed its kind since
+    the lagged Newton matrix was built (those that have just taken their own force balance).
 
     Returns (free_I (n_nodes, 2) the components with a force balance, {"mask": (n_nodes, 2) the
     following components, "nodes": (n_nodes, 4) int32 the neighbours, "w": (n_nodes, 4) their
@@ -1219,9 +1220,14 @@ class _Newton:
         # The damping of `thin_nodes`'s band (Levenberg-Marquardt): the shift lam s k_row on those force
         # balances' diagonal (s their "band" weight, k_row the stiffest material's row stiffness), lam =
         # LM_START LM_DECAY^k at the k-th iteration: the first steps are damped there, the last ones are
-        # Newton's own; the residual, and so the root, is not changed.
-        damp = jnp.concatenate([setup["damp"] * setup["row_stiffness"],
-                                jnp.zeros((x0.shape[0] - setup["damp"].shape[0],), self.dtype)])
+        # Newton's own; the residual, and so the root, is not changed.  Only the nodes whose row is new
+        # since the lagged matrix was built are damped (a node that has just taken a force balance of its
+        # own, whose first residual over its small stiffness is what throws Newton off); a node that
+        # thins out while keeping its force balance (a settling surface's) converged on it before.
+        n2 = setup["damp"].shape[0]
+        new_rows = _changed_rows(model, state.newton["structure"], structure)[:n2]
+        damp = jnp.concatenate([jnp.where(new_rows, setup["damp"], 0.0) * setup["row_stiffness"],
+                                jnp.zeros((x0.shape[0] - n2,), self.dtype)])
 
         def body(c):
             x, R, rel, merit, rel_prev, k, fac, built, refresh, built_for = c[:10]
