@@ -178,6 +178,7 @@ def test_a_kept_matrix_corrected_in_the_rows_whose_kind_changed_gives_the_rebuil
         issued = implicit._FACTORS.issued
         runs.append(jmpm.simulate(jmpm.Params(), scene))
         factorisations.append(implicit._FACTORS.issued - issued)
+    jax.clear_caches()  # (no program traced with the patched constant outlives the test)
     assert discretize(scene).spec.n_nodes * 2 > jmpm.Direct().dense_max  # (the sparse kind)
     assert float(runs[0].settlements[-1, 0]) > 0.1  # (the centre has settled)
     np.testing.assert_allclose(runs[0].settlements, runs[1].settlements, rtol=1e-7, atol=1e-9)

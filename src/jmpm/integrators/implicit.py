@@ -1096,10 +1096,9 @@ class _Newton:
         changed = _changed_rows(model, built_for, structure)
         rows = changed | (damp > 0)
         rows = jnp.where(jnp.sum(rows) <= STRUCTURE_KEPT, rows, changed)
-        return jax.lax.cond(update & jnp.any(rows),
-                            lambda: row_update(fac, self.cols, rows, changed, lambda e: self.row_at(res, x, e)),
-                            lambda: jax.lax.cond(update, lambda: dict(fac, **no_row_update(x.shape[0], self.dtype)),
-                                                 lambda: fac))
+        return jax.lax.cond(update, lambda: jax.lax.cond(
+            jnp.any(rows), lambda: row_update(fac, self.cols, rows, changed, lambda e: self.row_at(res, x, e)),
+            lambda: dict(fac, **no_row_update(x.shape[0], self.dtype))), lambda: fac)
 
     @staticmethod
     def row_at(res, x, e):
